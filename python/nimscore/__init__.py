@@ -1,0 +1,54 @@
+"""nimscore: cable-robot aquatic sensing, after the NIMS-RD / NIMS-AQ thesis (2008).
+
+The echo pipeline (smoothing spline, local maxima, the nearest-neighbour,
+multiple-reflection and expected-range filters, clustering over pings) runs
+in Rust (:mod:`nimscore._core`); :mod:`nimscore.reference` is the same in
+plain NumPy, the executable specification. :mod:`nimscore.io` reads
+Imagenex ``.852`` recordings. Every deliberate error is a
+:class:`nimscore.errors.NimscoreError`.
+"""
+
+from __future__ import annotations
+
+from . import errors
+from .echo import (
+    ROBUST_PARAMS,
+    SEED_PARAMS,
+    BatchResult,
+    EchoProcessor,
+    PingResult,
+    RangeEstimate,
+    cluster_1d,
+    dominant_periods,
+    er_filter,
+    local_maxima,
+    mr_filter,
+    nn_filter,
+    periodogram,
+    smooth,
+    smoothing_spline,
+    spline_coefficients,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ROBUST_PARAMS",
+    "SEED_PARAMS",
+    "BatchResult",
+    "EchoProcessor",
+    "PingResult",
+    "RangeEstimate",
+    "__version__",
+    "cluster_1d",
+    "dominant_periods",
+    "er_filter",
+    "errors",
+    "local_maxima",
+    "mr_filter",
+    "nn_filter",
+    "periodogram",
+    "smooth",
+    "smoothing_spline",
+    "spline_coefficients",
+]

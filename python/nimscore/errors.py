@@ -1,0 +1,77 @@
+"""One exception tree for nimscore.
+
+Every error that nimscore raises on purpose is a :class:`NimscoreError`. Each
+subclass also derives from the builtin exception a caller would expect
+(``ValueError``, ``TypeError``, ``TimeoutError``, ``OSError``), so code that only
+knows the builtins still catches them.
+
+Examples
+--------
+>>> import nimscore
+>>> try:
+...     nimscore.smooth([], lam=20.0)
+... except nimscore.errors.InputError as exc:
+...     print(exc.argument)
+x
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "DeviceError",
+    "DeviceTimeout",
+    "FormatError",
+    "InputError",
+    "InputTypeError",
+    "NimscoreError",
+    "ProtocolError",
+    "TruncatedFileError",
+]
+
+
+class NimscoreError(Exception):
+    """Base class of every error nimscore raises on purpose."""
+
+
+class InputError(NimscoreError, ValueError):
+    """An argument has a bad value (NaN, empty, out of range, wrong length).
+
+    Parameters
+    ----------
+    argument : str
+        Name of the offending argument, as the caller spelled it.
+    message : str
+        What is wrong with it.
+    """
+
+    def __init__(self, argument: str, message: str) -> None:
+        self.argument = argument
+        super().__init__(f"{argument}: {message}")
+
+
+class InputTypeError(NimscoreError, TypeError):
+    """An argument has the wrong type, dtype or number of dimensions."""
+
+    def __init__(self, argument: str, message: str) -> None:
+        self.argument = argument
+        super().__init__(f"{argument}: {message}")
+
+
+class FormatError(NimscoreError, ValueError):
+    """A file does not follow its format (bad magic, bad sizes, bad frame)."""
+
+
+class TruncatedFileError(FormatError):
+    """A file ends in the middle of a record."""
+
+
+class ProtocolError(NimscoreError, ValueError):
+    """A device sent bytes that do not follow its protocol."""
+
+
+class DeviceError(NimscoreError, OSError):
+    """A device or its port failed (vanished, refused, closed)."""
+
+
+class DeviceTimeout(DeviceError, TimeoutError):
+    """A device did not answer before its deadline."""

@@ -1,0 +1,160 @@
+"""The robust range pipeline, in plain NumPy: what the seed lacks.
+
+Per ping (``echo`` of n samples, values 0..255):
+
+1. smooth with the real smoothing spline (:func:`~.spline.smooth`, not its
+   coefficients);
+2. noise floor = median of the raw echo, noise spread = 1.4826 x its median
+   absolute deviation (at least ``min_sigma``); detection threshold =
+   floor + ``k_sigma`` x spread, and at least floor + ``min_excess``;
+3. ring-down: the transmit ring-down is the run at the start of the ping that
+   stays above the threshold, where dips below it shorter than ``gap`` samples
+   do not end it; it ends at the first sample of a ``gap``-long quiet run,
+   and never later than ``max_blank`` x n;
+4. candidates = local maxima of the smoothed signal past the ring-down and
+   above the threshold, thinned by the nearest-neighbour filter;
+5. multiple reflections: a candidate at ``m_j`` is a multiple of an earlier
+   candidate ``m_i`` when ``|m_j - q m_i| <= mr_window`` for a whole q >= 2 and
+   ``m_i`` is at least ``mr_rel`` times as strong (above the floor) -- so a
+   weak maximum ahead of the bottom can never delete the bottom;
+6. an optional expected range keeps candidates within ``er_window`` of it;
+7. the bottom is the first candidate at least ``first_rel`` times as strong as
+   the strongest one left;
+8. the range is the echo's leading edge: the first raw sample, within
+   ``edge_window`` samples before the chosen maximum, that reaches
+   floor + ``edge_frac`` x (peak - floor), where peak is the raw maximum there;
+9. confidence in [0, 1] = SNR term x uniqueness term, where the SNR term
+   rises linearly from 0 at the threshold to 1 at ``snr_full`` spreads above
+   the floor, and the uniqueness term is ``1 - 0.5 r`` with r the strength of
+   the strongest rival candidate relative to the chosen one (capped at 1).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .peaks import er_filter, local_maxima, nn_filter
+from .spline import smooth
+
+__all__ = ["RobustParams", "RobustPing", "noise_floor", "ringdown_end", "robust_process"]
+
+
+@dataclass(frozen=True)
+class RobustParams:
+    """Tuning of the robust pipeline (all lengths in samples)."""
+
+    lam: float = 3.0
+    k_sigma: float = 6.0
+    min_sigma: float = 1.0
+    min_excess: float = 8.0
+    gap: int = 8
+    max_blank: float = 0.06
+    nn_window: float = 10.0
+    mr_window: float = 6.0
+    mr_rel: float = 0.5
+    max_multiple: int = 4
+    first_rel: float = 0.5
+    edge_window: int = 20
+    edge_frac: float = 0.5
+    snr_full: float = 30.0
+    peak_rel: float = 0.3
+    expected: float | None = None
+    er_window: float = 25.0
+    cluster_level: float = 5.0
+
+
+@dataclass(frozen=True)
+class RobustPing:
+    """What the robust pipeline finds in one ping."""
+
+    index: int  # leading edge, -1 when nothing was found
+    peak: int  # chosen maximum, -1 when nothing was found
+    confidence: float
+    maxima: np.ndarray  # surviving candidates, ascending
+    floor: float
+    sigma: float
+    blank: int
+
+
+def noise_floor(echo: np.ndarray, min_sigma: float) -> tuple[float, float]:
+    """Lower quartile and spread ``(median - lower quartile) / 0.6745``.
+
+    Quartiles, not mean and deviation, so that a bottom filling up to half of
+    the ping does not lift the floor; the spread is at least ``min_sigma``.
+    """
+    x = np.sort(np.asarray(echo, dtype=np.float64))
+    q25 = float(x[(len(x) - 1) // 4])
+    q50 = float(x[(len(x) - 1) // 2])
+    return q25, max((q50 - q25) / 0.6745, min_sigma)
+
+
+def ringdown_end(smoothed: np.ndarray, threshold: float, gap: int, limit: int) -> int:
+    """First sample of the first ``gap``-long run below ``threshold`` (capped at ``limit``)."""
+    quiet = 0
+    for i in range(min(len(smoothed), limit)):
+        if smoothed[i] < threshold:
+            quiet += 1
+            if quiet >= gap:
+                return i - gap + 1
+        else:
+            quiet = 0
+    return min(len(smoothed), limit)
+
+
+def robust_process(echo: np.ndarray, p: RobustParams = RobustParams()) -> RobustPing:
+    """Run the robust pipeline on one echo (see the module docstring)."""
+    raw = np.asarray(echo, dtype=np.float64)
+    n = len(raw)
+    s = smooth(raw, p.lam) if n > 1 else raw.copy()
+    floor, sigma = noise_floor(raw, p.min_sigma)
+    threshold = floor + max(p.k_sigma * sigma, p.min_excess)
+    blank = ringdown_end(s, threshold, p.gap, int(p.max_blank * n))
+
+    maxima = local_maxima(np.concatenate([s, [-np.inf]]))
+    if len(maxima):
+        peak_level = floor + p.peak_rel * (
+            float(np.max(s[maxima[maxima >= blank]], initial=floor)) - floor
+        )
+        threshold = max(threshold, peak_level)
+    maxima = maxima[(maxima >= blank) & (s[maxima] >= threshold)]
+    maxima = nn_filter(s, maxima, p.nn_window)
+
+    strength = s - floor
+    keep: list[int] = []
+    for j in maxima:
+        multiple = False
+        for i in keep:
+            if strength[i] < p.mr_rel * strength[j]:
+                continue
+            for q in range(2, p.max_multiple + 1):
+                if abs(j - q * i) <= p.mr_window:
+                    multiple = True
+        if not multiple:
+            keep.append(int(j))
+    maxima = np.asarray(keep, dtype=np.int64)
+    if p.expected is not None:
+        maxima = er_filter(maxima, p.expected, p.er_window)
+
+    if len(maxima) == 0:
+        return RobustPing(-1, -1, 0.0, maxima, floor, sigma, blank)
+    best = float(np.max(strength[maxima]))
+    peak = int(next(m for m in maxima if strength[m] >= p.first_rel * best))
+
+    lo = max(blank, peak - p.edge_window)
+    level = floor + p.edge_frac * strength[peak]
+    edge = peak
+    while edge > lo and s[edge - 1] >= level:
+        edge -= 1
+
+    snr = strength[peak] / sigma
+    k_eff = (threshold - floor) / sigma
+    c_snr = min(max((snr - k_eff) / max(p.snr_full - k_eff, 1e-12), 0.0), 1.0)
+    rivals = [strength[m] for m in maxima if m != peak]
+    rival = min(max(rivals) / strength[peak], 1.0) if rivals else 0.0
+    confidence = c_snr * (1.0 - 0.5 * rival)
+    if math.isnan(confidence):
+        confidence = 0.0
+    return RobustPing(edge, peak, confidence, maxima, floor, sigma, blank)

@@ -1,0 +1,78 @@
+//! Times the pieces of the robust pipeline on a synthetic echo:
+//! `cargo run --release --example profile`.
+
+use std::time::Instant;
+
+use _core::echo::processor::{EchoProcessor, Mode};
+use _core::echo::robust::{noise_floor, RobustParams};
+use _core::echo::seed::SeedParams;
+use _core::echo::spline::SmoothingFilter;
+
+fn main() {
+    let n = 500;
+    let mut echo = vec![0u8; n];
+    let mut state = 12345u64;
+    for (i, v) in echo.iter_mut().enumerate() {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        *v = ((state >> 60) as u8) + if (200..230).contains(&i) { 100 } else { 0 };
+    }
+    let reps = 200_000;
+    let p = EchoProcessor::new(
+        Mode::Robust,
+        10.0,
+        n,
+        SeedParams::default(),
+        RobustParams::default(),
+    )
+    .unwrap();
+    let mut ws = p.workspace();
+    let t = Instant::now();
+    let mut acc = 0i64;
+    for _ in 0..reps {
+        acc += p.process(&echo, &mut ws, None).unwrap().index;
+    }
+    println!(
+        "robust pipeline: {:.2} us/ping ({acc})",
+        t.elapsed().as_secs_f64() / reps as f64 * 1e6
+    );
+    let f = SmoothingFilter::new(3.0, n).unwrap();
+    let x: Vec<f64> = echo.iter().map(|&v| v as f64).collect();
+    let (mut w, mut c, mut o) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let t = Instant::now();
+    for _ in 0..reps {
+        f.smooth_into(&x, &mut w, &mut c, &mut o);
+    }
+    println!(
+        "smooth: {:.2} us ({})",
+        t.elapsed().as_secs_f64() / reps as f64 * 1e6,
+        o[3]
+    );
+    let mut sorted = vec![0.0; n];
+    let t = Instant::now();
+    let mut s = 0.0;
+    for _ in 0..reps {
+        s += noise_floor(&x, &mut sorted, 1.0, true).0;
+    }
+    println!(
+        "noise floor: {:.2} us ({s})",
+        t.elapsed().as_secs_f64() / reps as f64 * 1e6
+    );
+    let p = EchoProcessor::new(
+        Mode::Seed,
+        10.0,
+        n,
+        SeedParams::default(),
+        RobustParams::default(),
+    )
+    .unwrap();
+    let t = Instant::now();
+    for _ in 0..reps / 10 {
+        acc += p.process(&echo, &mut ws, None).unwrap().index;
+    }
+    println!(
+        "seed pipeline: {:.2} us/ping ({acc})",
+        t.elapsed().as_secs_f64() / (reps / 10) as f64 * 1e6
+    );
+}

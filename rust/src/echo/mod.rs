@@ -1,0 +1,11 @@
+//! Echo processing: smoothing, spectrum, peaks, the seed's filters,
+//! clustering, and the two pipelines (seed-faithful and robust).
+
+pub mod cluster;
+pub mod peaks;
+pub mod processor;
+pub mod robust;
+pub mod seed;
+pub mod spectrum;
+pub mod spline;
+pub mod workspace;

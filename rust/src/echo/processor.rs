@@ -1,0 +1,546 @@
+//! The per-ping pipeline, its batch form and the estimate over pings.
+
+use super::cluster::sorted_runs;
+use super::robust::{robust_process, RobustParams};
+use super::seed::{seed_process, SeedParams};
+use super::spline::SmoothingFilter;
+use super::workspace::{Sample, Workspace};
+use crate::error::{CoreError, Result};
+
+/// Which pipeline runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// The seed's `process()` / `get_range()`, quirks included.
+    Seed,
+    /// The robust pipeline (noise floor, ring-down, leading edge, confidence).
+    Robust,
+}
+
+/// One ping's result; its surviving maxima are left in the workspace.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PingOut {
+    /// Range sample index (robust: leading edge; seed: first survivor), -1 if none.
+    pub index: i64,
+    /// Confidence in [0, 1].
+    pub confidence: f64,
+}
+
+/// The results of many pings, as flat arrays.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Batch {
+    /// Range of each ping in metres (NaN where nothing was found).
+    pub range_m: Vec<f64>,
+    /// Range sample index of each ping (-1 where nothing was found).
+    pub index: Vec<i64>,
+    /// Confidence of each ping.
+    pub confidence: Vec<f64>,
+    /// All surviving maxima, ping after ping.
+    pub maxima: Vec<i64>,
+    /// Ping `i`'s maxima are `maxima[offsets[i]..offsets[i + 1]]`.
+    pub offsets: Vec<i64>,
+}
+
+/// A range over several pings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    /// Range in metres, NaN if no cluster stands.
+    pub range_m: f64,
+    /// Range in samples (may be fractional), NaN if none.
+    pub index: f64,
+    /// Confidence in [0, 1].
+    pub confidence: f64,
+    /// Number of values in the chosen cluster.
+    pub support: usize,
+}
+
+/// A configured pipeline for echoes of `n_samples` over `range_m` metres.
+#[derive(Debug, Clone)]
+pub struct EchoProcessor {
+    mode: Mode,
+    range_m: f64,
+    n_samples: usize,
+    seed: SeedParams,
+    robust: RobustParams,
+    filter: SmoothingFilter,
+}
+
+fn positive(arg: &'static str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(CoreError::range(
+            arg,
+            format!("must be finite and > 0, got {v}"),
+        ))
+    }
+}
+
+fn fraction(arg: &'static str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 && v <= 1.0 {
+        Ok(())
+    } else {
+        Err(CoreError::range(arg, format!("must be in (0, 1], got {v}")))
+    }
+}
+
+fn non_negative(arg: &'static str, v: f64) -> Result<()> {
+    crate::error::check_non_negative(arg, v)
+}
+
+impl SeedParams {
+    /// Checks every constant.
+    pub fn validate(&self) -> Result<()> {
+        positive("lam", self.lam)?;
+        non_negative("nn_window", self.nn_window)?;
+        non_negative("mr_window", self.mr_window)?;
+        non_negative("far_ratio", self.far_ratio)?;
+        non_negative("period_rel", self.period_rel)?;
+        non_negative("cluster_level", self.cluster_level)?;
+        non_negative("min_support", self.min_support)?;
+        if self.min_index < 0 || self.far_gap < 0 {
+            return Err(CoreError::range("min_index/far_gap", "must be >= 0"));
+        }
+        Ok(())
+    }
+}
+
+impl RobustParams {
+    /// Checks every constant.
+    pub fn validate(&self) -> Result<()> {
+        positive("lam", self.lam)?;
+        non_negative("k_sigma", self.k_sigma)?;
+        positive("min_sigma", self.min_sigma)?;
+        non_negative("min_excess", self.min_excess)?;
+        if self.gap == 0 {
+            return Err(CoreError::range("gap", "must be >= 1"));
+        }
+        if !(self.max_blank.is_finite() && (0.0..=1.0).contains(&self.max_blank)) {
+            return Err(CoreError::range(
+                "max_blank",
+                format!("must be in [0, 1], got {}", self.max_blank),
+            ));
+        }
+        non_negative("nn_window", self.nn_window)?;
+        non_negative("mr_window", self.mr_window)?;
+        non_negative("mr_rel", self.mr_rel)?;
+        fraction("first_rel", self.first_rel)?;
+        fraction("edge_frac", self.edge_frac)?;
+        positive("snr_full", self.snr_full)?;
+        if !(self.peak_rel.is_finite() && (0.0..=1.0).contains(&self.peak_rel)) {
+            return Err(CoreError::range(
+                "peak_rel",
+                format!("must be in [0, 1], got {}", self.peak_rel),
+            ));
+        }
+        if let Some(e) = self.expected {
+            if !e.is_finite() {
+                return Err(CoreError::range(
+                    "expected",
+                    format!("must be finite, got {e}"),
+                ));
+            }
+        }
+        non_negative("er_window", self.er_window)?;
+        non_negative("cluster_level", self.cluster_level)
+    }
+}
+
+impl EchoProcessor {
+    /// A pipeline in `mode` for echoes of `n_samples` covering `range_m` metres.
+    pub fn new(
+        mode: Mode,
+        range_m: f64,
+        n_samples: usize,
+        seed: SeedParams,
+        robust: RobustParams,
+    ) -> Result<Self> {
+        positive("range_m", range_m)?;
+        if n_samples == 0 {
+            return Err(CoreError::range("n_samples", "must be >= 1"));
+        }
+        let lam = match mode {
+            Mode::Seed => {
+                seed.validate()?;
+                seed.lam
+            }
+            Mode::Robust => {
+                robust.validate()?;
+                robust.lam
+            }
+        };
+        let filter = SmoothingFilter::new(lam, n_samples)?;
+        Ok(Self {
+            mode,
+            range_m,
+            n_samples,
+            seed,
+            robust,
+            filter,
+        })
+    }
+
+    /// Samples per echo.
+    pub fn n_samples(&self) -> usize {
+        self.n_samples
+    }
+
+    /// Metres per sample.
+    pub fn resolution(&self) -> f64 {
+        self.range_m / self.n_samples as f64
+    }
+
+    /// The mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// Fresh scratch for this pipeline.
+    pub fn workspace(&self) -> Workspace {
+        Workspace::new(self.n_samples)
+    }
+
+    fn check_len(&self, got: usize) -> Result<()> {
+        if got == self.n_samples {
+            Ok(())
+        } else {
+            Err(CoreError::Length {
+                arg: "echo",
+                expected: self.n_samples,
+                got,
+            })
+        }
+    }
+
+    /// Runs one ping already loaded into `ws.x`; survivors left in `ws.keep`.
+    pub fn run_loaded(&self, ws: &mut Workspace, expected: Option<f64>) -> PingOut {
+        match self.mode {
+            Mode::Seed => {
+                seed_process(ws, &self.seed, &self.filter);
+                let index = ws.keep.first().map_or(-1, |&m| m as i64);
+                let confidence = if ws.keep.is_empty() {
+                    0.0
+                } else {
+                    1.0 / ws.keep.len() as f64
+                };
+                PingOut { index, confidence }
+            }
+            Mode::Robust => {
+                let mut p = self.robust;
+                if expected.is_some() {
+                    p.expected = expected;
+                }
+                let r = robust_process(ws, &p, &self.filter);
+                PingOut {
+                    index: r.index,
+                    confidence: r.confidence,
+                }
+            }
+        }
+    }
+
+    /// Range in metres of a sample index (NaN for -1).
+    pub fn to_metres(&self, index: f64) -> f64 {
+        if index < 0.0 || index.is_nan() {
+            f64::NAN
+        } else {
+            index * self.resolution()
+        }
+    }
+
+    /// Checks and runs one echo.
+    pub fn process<T: Sample>(
+        &self,
+        echo: &[T],
+        ws: &mut Workspace,
+        expected: Option<f64>,
+    ) -> Result<PingOut> {
+        self.check_len(echo.len())?;
+        ws.load(echo);
+        crate::error::check_finite("echo", &ws.x)?;
+        if let Some(e) = expected {
+            if !e.is_finite() {
+                return Err(CoreError::range(
+                    "expected",
+                    format!("must be finite, got {e}"),
+                ));
+            }
+        }
+        Ok(self.run_loaded(ws, expected))
+    }
+
+    /// Runs every row of the row-major `data` (`rows x n_samples`) on up to
+    /// `threads` threads.
+    pub fn process_batch<T: Sample>(&self, data: &[T], threads: usize) -> Result<Batch> {
+        let n = self.n_samples;
+        if data.len() % n != 0 {
+            return Err(CoreError::Length {
+                arg: "echoes",
+                expected: n,
+                got: data.len() % n,
+            });
+        }
+        let rows = data.len() / n;
+        if let Some(i) = data.iter().position(|&v| !Into::<f64>::into(v).is_finite()) {
+            return Err(CoreError::range(
+                "echoes",
+                format!("ping {}, sample {} is NaN or infinite", i / n, i % n),
+            ));
+        }
+        let mut out = Batch {
+            range_m: vec![f64::NAN; rows],
+            index: vec![-1; rows],
+            confidence: vec![0.0; rows],
+            maxima: Vec::new(),
+            offsets: Vec::with_capacity(rows + 1),
+        };
+        let threads = threads.clamp(1, rows.max(1)).min(rows.div_ceil(256).max(1));
+        let per = rows.div_ceil(threads).max(1);
+        let mut pieces: Vec<(Vec<i64>, Vec<i64>)> = Vec::with_capacity(threads);
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = data
+                .chunks(per * n)
+                .zip(out.range_m.chunks_mut(per))
+                .zip(
+                    out.index
+                        .chunks_mut(per)
+                        .zip(out.confidence.chunks_mut(per)),
+                )
+                .map(|((chunk, range), (index, conf))| {
+                    scope.spawn(move || {
+                        let mut ws = self.workspace();
+                        let mut maxima = Vec::with_capacity(chunk.len() / n * 4);
+                        let mut counts = Vec::with_capacity(chunk.len() / n);
+                        for (r, echo) in chunk.chunks_exact(n).enumerate() {
+                            ws.load(echo);
+                            let ping = self.run_loaded(&mut ws, None);
+                            index[r] = ping.index;
+                            conf[r] = ping.confidence;
+                            range[r] = self.to_metres(ping.index as f64);
+                            maxima.extend(ws.keep.iter().map(|&m| m as i64));
+                            counts.push(ws.keep.len() as i64);
+                        }
+                        (maxima, counts)
+                    })
+                })
+                .collect();
+            for h in handles {
+                pieces.push(h.join().expect("pipeline threads do not panic"));
+            }
+        });
+        out.offsets.push(0);
+        for (maxima, counts) in pieces {
+            out.maxima.extend_from_slice(&maxima);
+            for c in counts {
+                let last = *out.offsets.last().expect("starts with 0");
+                out.offsets.push(last + c);
+            }
+        }
+        Ok(out)
+    }
+
+    /// A range over the pings of `batch` (the seed's `get_range`, or the
+    /// robust clustering of leading edges weighted by confidence).
+    pub fn estimate(&self, batch: &Batch) -> Estimate {
+        let pings = batch.index.len();
+        let none = Estimate {
+            range_m: f64::NAN,
+            index: f64::NAN,
+            confidence: 0.0,
+            support: 0,
+        };
+        let mut runs = Vec::new();
+        match self.mode {
+            Mode::Seed => {
+                let mut values: Vec<f64> = batch.maxima.iter().map(|&m| m as f64).collect();
+                sorted_runs(&mut values, self.seed.cluster_level, &mut runs);
+                // The seed's removal loop: pop a small cluster, then advance anyway.
+                let mut i = 0;
+                while i < runs.len() {
+                    let (a, b) = runs[i];
+                    if ((b - a) as f64) < self.seed.min_support * pings as f64 {
+                        runs.remove(i);
+                    } else {
+                        break;
+                    }
+                    i += 1;
+                }
+                let Some(&(a, b)) = runs.first() else {
+                    return none;
+                };
+                let cluster = &values[a..b];
+                let (mut best, mut best_count, mut k) = (cluster[0], 0usize, 0usize);
+                while k < cluster.len() {
+                    let mut e = k;
+                    while e < cluster.len() && cluster[e] == cluster[k] {
+                        e += 1;
+                    }
+                    if e - k > best_count {
+                        best = cluster[k];
+                        best_count = e - k;
+                    }
+                    k = e;
+                }
+                let support = b - a;
+                Estimate {
+                    range_m: self.to_metres(best),
+                    index: best,
+                    confidence: if pings == 0 {
+                        0.0
+                    } else {
+                        (support as f64 / pings as f64).min(1.0)
+                    },
+                    support,
+                }
+            }
+            Mode::Robust => {
+                let mut pairs: Vec<(f64, f64)> = batch
+                    .index
+                    .iter()
+                    .zip(&batch.confidence)
+                    .filter(|(&i, _)| i >= 0)
+                    .map(|(&i, &c)| (i as f64, c))
+                    .collect();
+                if pairs.is_empty() {
+                    return none;
+                }
+                pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let mut values: Vec<f64> = pairs.iter().map(|p| p.0).collect();
+                sorted_runs(&mut values, self.robust.cluster_level, &mut runs);
+                let score = |&(a, b): &(usize, usize)| pairs[a..b].iter().map(|p| p.1).sum::<f64>();
+                let mut chosen = runs[0];
+                let mut chosen_score = score(&chosen);
+                for r in &runs[1..] {
+                    let s = score(r);
+                    if s > chosen_score {
+                        chosen = *r;
+                        chosen_score = s;
+                    }
+                }
+                let (a, b) = chosen;
+                let c = &values[a..b];
+                let m = c.len();
+                let median = if m % 2 == 1 {
+                    c[m / 2]
+                } else {
+                    (c[m / 2 - 1] + c[m / 2]) / 2.0
+                };
+                Estimate {
+                    range_m: self.to_metres(median),
+                    index: median,
+                    confidence: (chosen_score / pings as f64).clamp(0.0, 1.0),
+                    support: m,
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn synthetic(n: usize, bottom: usize) -> Vec<u8> {
+        let mut e = vec![1u8; n];
+        for (i, v) in e.iter_mut().enumerate().take(20) {
+            *v = 30u8.saturating_sub(i as u8);
+        }
+        for k in 0..8 {
+            e[bottom + k] = 120;
+            if 2 * bottom + k < n {
+                e[2 * bottom + k] = 60;
+            }
+        }
+        e
+    }
+
+    #[test]
+    fn robust_finds_the_bottom_not_its_multiple() {
+        let p = EchoProcessor::new(
+            Mode::Robust,
+            10.0,
+            500,
+            SeedParams::default(),
+            RobustParams::default(),
+        )
+        .unwrap();
+        let mut ws = p.workspace();
+        let out = p.process(&synthetic(500, 200), &mut ws, None).unwrap();
+        assert!((out.index - 200).abs() <= 2, "{out:?}");
+        assert!(out.confidence > 0.5);
+        assert_eq!(
+            ws.keep.len(),
+            1,
+            "the multiple at 400 is rejected: {:?}",
+            ws.keep
+        );
+        let flat = vec![3u8; 500];
+        assert_eq!(p.process(&flat, &mut ws, None).unwrap().index, -1);
+    }
+
+    #[test]
+    fn batch_equals_single_and_estimate_clusters() {
+        let p = EchoProcessor::new(
+            Mode::Robust,
+            10.0,
+            500,
+            SeedParams::default(),
+            RobustParams::default(),
+        )
+        .unwrap();
+        let mut data = Vec::new();
+        for b in [200, 201, 199, 300, 200] {
+            data.extend(synthetic(500, b));
+        }
+        let batch = p.process_batch(&data, 2).unwrap();
+        let mut ws = p.workspace();
+        for (r, echo) in data.chunks(500).enumerate() {
+            assert_eq!(
+                p.process(echo, &mut ws, None).unwrap().index,
+                batch.index[r]
+            );
+        }
+        let est = p.estimate(&batch);
+        assert_eq!(est.support, 4);
+        assert!((est.range_m - 4.0).abs() < 0.1, "{est:?}");
+        assert!(p.process(&[1u8; 10], &mut ws, None).is_err());
+        assert!(p.process_batch(&[1u8; 501], 2).is_err());
+    }
+
+    #[test]
+    fn seed_mode_runs_and_estimates() {
+        let p = EchoProcessor::new(
+            Mode::Seed,
+            10.0,
+            500,
+            SeedParams::default(),
+            RobustParams::default(),
+        )
+        .unwrap();
+        let mut data = Vec::new();
+        for _ in 0..10 {
+            data.extend(synthetic(500, 200));
+        }
+        let batch = p.process_batch(&data, 1).unwrap();
+        assert_eq!(batch.offsets.len(), 11);
+        let est = p.estimate(&batch);
+        assert!(est.support >= 4);
+        assert!(est.index.is_finite());
+    }
+
+    #[test]
+    fn bad_params_are_refused() {
+        let bad = RobustParams {
+            first_rel: 1.5,
+            ..RobustParams::default()
+        };
+        assert!(EchoProcessor::new(Mode::Robust, 10.0, 500, SeedParams::default(), bad).is_err());
+        assert!(EchoProcessor::new(
+            Mode::Robust,
+            -1.0,
+            500,
+            SeedParams::default(),
+            RobustParams::default()
+        )
+        .is_err());
+    }
+}

@@ -1,0 +1,36 @@
+"""Shared fixtures: the real Imagenex recordings in ../shared/data/real."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from hypothesis import settings
+
+settings.register_profile("ci", max_examples=60, deadline=None, derandomize=True)
+settings.register_profile("dev", max_examples=200, deadline=None)
+settings.load_profile("ci")
+
+REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+ECHOSOUNDER = REAL / "cidco-2016-11-18-echosounder.852"
+SCANNING = REAL / "hanse2012-scanningsonar.852"
+
+
+@pytest.fixture(scope="session")
+def echosounder():
+    """The CIDCO echo-sounder recording (917 pings of 500 samples, 10 m)."""
+    if not ECHOSOUNDER.exists():
+        pytest.skip(f"real recording not found at {ECHOSOUNDER}")
+    from nimscore.io import read_852
+
+    return read_852(ECHOSOUNDER)
+
+
+@pytest.fixture(scope="session")
+def scanning():
+    """The HANSE scanning-head recording (1744 pings of 252 samples, 30 m)."""
+    if not SCANNING.exists():
+        pytest.skip(f"real recording not found at {SCANNING}")
+    from nimscore.io import read_852
+
+    return read_852(SCANNING)

@@ -1,0 +1,391 @@
+"""Tests of the .852 reader against the two real recordings in shared/data/real.
+
+HANSE2012 ``scanningsonar.852``: 852 scanning head (0x10), 1744 IMX shots of 384 bytes.
+CIDCO ``19_26_51-2016_11_18-sonar.852``: 852 echo sounder (0x11), 917 IGX shots of 640 bytes.
+Expected values come from shared/docs/devices.md §1.5 and §1.8 and from the raw bytes.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import logging
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nimscore.errors import FormatError, InputTypeError, TruncatedFileError
+from nimscore.io import Record852, Recording852, decode_reply_header, iter_852, read_852
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+HANSE = DATA / "hanse2012-scanningsonar.852"
+CIDCO = DATA / "cidco-2016-11-18-echosounder.852"
+IMX_SHOT, IGX_SHOT, IPX_SHOT = 384, 640, 128
+REPLY = 100  # offset of the raw reply inside a shot
+
+
+def _need(path: Path) -> Path:
+    if not path.is_file():
+        pytest.skip(f"real recording {path} not present (shared/data/real is not checked out)")
+    return path
+
+
+@pytest.fixture(scope="module")
+def hanse_path() -> Path:
+    return _need(HANSE)
+
+
+@pytest.fixture(scope="module")
+def cidco_path() -> Path:
+    return _need(CIDCO)
+
+
+@pytest.fixture(scope="module")
+def hanse(hanse_path: Path) -> Recording852:
+    return read_852(hanse_path)
+
+
+@pytest.fixture(scope="module")
+def cidco(cidco_path: Path) -> Recording852:
+    return read_852(str(cidco_path))
+
+
+@pytest.fixture(scope="module")
+def hanse_bytes(hanse_path: Path) -> bytes:
+    return hanse_path.read_bytes()
+
+
+@pytest.fixture(scope="module")
+def cidco_bytes(cidco_path: Path) -> bytes:
+    return cidco_path.read_bytes()
+
+
+def _shot(data: bytes, index: int, size: int) -> bytearray:
+    return bytearray(data[index * size : (index + 1) * size])
+
+
+def _write(tmp_path: Path, name: str, data: bytes | bytearray) -> Path:
+    path = tmp_path / name
+    path.write_bytes(bytes(data))
+    return path
+
+
+def _ipx_shot(imx_shot: bytes) -> bytes:
+    """A 128-byte IPX shot built from a real IMX shot's file header and reply header."""
+    shot = bytearray(imx_shot[:REPLY])
+    shot[3] = 0  # nToReadIndex
+    shot[4:6] = (128).to_bytes(2, "big")
+    shot[6:8] = (13).to_bytes(2, "big")
+    reply = bytearray(imx_shot[REPLY : REPLY + 12])
+    reply[1] = ord("P")
+    reply[10:12] = b"\x00\x00"  # zero data bytes
+    shot += reply + b"\xfc"
+    return bytes(shot.ljust(IPX_SHOT, b"\0"))
+
+
+# --- real files: sizes and shapes ---------------------------------------------------------
+
+
+def test_record_counts_and_shapes(hanse: Recording852, cidco: Recording852) -> None:
+    assert len(hanse) == 1744
+    assert len(cidco) == 917
+    assert hanse.n_samples == 252
+    assert cidco.n_samples == 500
+    for rec, shape in ((hanse, (1744, 252)), (cidco, (917, 500))):
+        assert rec.echoes.shape == shape
+        assert rec.echoes.dtype == np.uint8
+        assert rec.echoes.flags.c_contiguous
+        assert not rec.echoes.flags.writeable
+        assert len(rec.records) == shape[0]
+        assert all(isinstance(r, Record852) for r in rec.records)
+        assert {r.header.kind for r in rec.records} == ({"IMX"} if shape[1] == 252 else {"IGX"})
+
+
+def test_iter_852_yields_same_records_as_read_852(hanse_path: Path, hanse: Recording852) -> None:
+    records = list(iter_852(hanse_path))
+    assert len(records) == 1744
+    assert np.array_equal(np.stack([r.echo for r in records]), hanse.echoes)
+    assert [r.timestamp for r in records] == [r.timestamp for r in hanse.records]
+    assert [r.header for r in records] == [r.header for r in hanse.records]
+
+
+def test_columns_match_records(hanse: Recording852) -> None:
+    headers = [r.header for r in hanse.records]
+    assert hanse.range_m.dtype == np.float64
+    assert np.array_equal(hanse.range_m, [h.range_m for h in headers])
+    assert np.array_equal(hanse.head_angle_deg, [h.head_angle_deg for h in headers])
+    assert np.array_equal(hanse.start_gain_db, [r.start_gain_db for r in hanse.records])
+    assert hanse.timestamps.dtype == np.dtype("datetime64[ms]")
+    for column in (hanse.range_m, hanse.profile_range_m, hanse.head_angle_deg, hanse.timestamps):
+        assert not column.flags.writeable
+        assert column.shape == (1744,)
+
+
+# --- the worked example of devices.md §1.5 --------------------------------------------------
+
+
+def test_hanse_record0_worked_example(hanse: Recording852, hanse_bytes: bytes) -> None:
+    assert hanse_bytes[REPLY : REPLY + 12] == bytes.fromhex("49 4D 58 10 42 25 0B 1E 56 01 7C 01")
+    r = hanse.records[0]
+    h = r.header
+    assert h.kind == "IMX"
+    assert h.head_id == 0x10
+    assert h.status == 0x42
+    assert h.head_position == 1445
+    assert h.head_angle_deg == pytest.approx(6.75)
+    assert h.clockwise is False
+    assert h.range_m == 30
+    assert h.profile_range_cm == 214
+    assert h.data_bytes == 252
+    assert r.echo.shape == (252,)
+    assert r.echo[:8].tolist() == [6, 11, 14, 10, 4, 1, 5, 9]
+    assert hanse.profile_range_m[0] == pytest.approx(2.14)
+    assert hanse.head_angle_deg[0] == pytest.approx(6.75)
+    assert hanse.range_m[0] == 30.0
+
+
+def test_decode_reply_header_on_real_frame(hanse_bytes: bytes) -> None:
+    frame = hanse_bytes[REPLY : REPLY + 265]
+    assert frame[-1] == 0xFC
+    h = decode_reply_header(frame)
+    assert (h.kind, h.head_position, h.profile_range_cm, h.data_bytes) == ("IMX", 1445, 214, 252)
+    assert decode_reply_header(bytearray(frame)) == h
+    assert decode_reply_header(memoryview(frame)) == h
+
+
+def test_direction_bit_is_not_part_of_position(hanse_bytes: bytes) -> None:
+    frame = bytearray(hanse_bytes[REPLY : REPLY + 265])
+    frame[6] |= 0x40  # byte 6 bit 6: clockwise
+    h = decode_reply_header(frame)
+    assert h.clockwise is True
+    assert h.head_position == 1445
+    assert h.head_angle_deg == pytest.approx(6.75)
+
+
+def test_decode_reply_header_rejects_bad_frames(hanse_bytes: bytes) -> None:
+    frame = hanse_bytes[REPLY : REPLY + 265]
+    with pytest.raises(FormatError, match=r"bad reply header b'IQX'"):
+        decode_reply_header(b"IQX" + frame[3:])
+    with pytest.raises(FormatError, match=r"bad reply header b'IM'"):
+        decode_reply_header(b"IM")
+    with pytest.raises(FormatError, match=r"IMX reply length is 264 bytes, expected 265"):
+        decode_reply_header(frame[:-1])
+
+
+def test_hanse_file_header_fields(hanse: Recording852) -> None:
+    r = hanse.records[0]
+    assert r.user_text == "Imagenex Technology Corp."
+    assert r.sector_width_deg == 360  # byte 39 = 120
+    assert r.train_angle_deg == 0  # byte 40 = 70
+    assert r.pulse_length_us == 100
+    assert r.profile_mode == 0
+    assert r.start_gain_db == 6
+    assert r.file_head_id == 0x10
+    assert (r.step_fast, r.transducer_up, r.clockwise_flag) == (False, False, False)  # 0x08
+    freqs = [x.frequency_khz for x in hanse.records]
+    assert freqs[:364] == [675] * 364  # byte 87 = 0 for the first 364 shots
+    assert freqs[364:] == [850] * 1380  # then 1
+    assert np.unique(hanse.start_gain_db).tolist() == [6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0]
+
+
+# --- scanning head vs echo sounder ----------------------------------------------------------
+
+
+def test_echo_sounder_status_and_fixed_head(cidco: Recording852) -> None:
+    headers = [r.header for r in cidco.records]
+    assert {h.status for h in headers} == {0x45}
+    assert {h.head_position for h in headers} == {1400}
+    assert {h.head_id for h in headers} == {0x11}
+    assert {r.file_head_id for r in cidco.records} == {0x11}
+    assert {h.range_m for h in headers} == {10}
+    assert np.all(cidco.head_angle_deg == 0.0)
+    assert cidco.records[0].start_gain_db == 12
+
+
+def test_hanse_head_steps_minus_15_counts(hanse: Recording852) -> None:
+    pos = np.array([r.header.head_position for r in hanse.records])
+    assert pos.min() == 200
+    assert pos.max() == 2585
+    step = np.diff(pos)
+    assert np.all((step + 15) % 2400 == 0)  # -15 counts, or +2385 at the wrap
+    assert np.count_nonzero(step == -15) == 1732
+    assert np.count_nonzero(step == 2385) == 11
+    assert {r.header.status for r in hanse.records} == {0x42}
+    assert not any(r.header.clockwise for r in hanse.records)
+
+
+def test_echo_values_are_7_bit(hanse: Recording852, cidco: Recording852) -> None:
+    assert hanse.echoes.max() == 127
+    assert cidco.echoes.max() == 127
+
+
+def test_profile_range_nan_where_zero(hanse: Recording852, cidco: Recording852) -> None:
+    for rec in (hanse, cidco):
+        cm = np.array([r.header.profile_range_cm for r in rec.records])
+        assert np.array_equal(np.isnan(rec.profile_range_m), cm == 0)
+        assert np.allclose(rec.profile_range_m[cm > 0], cm[cm > 0] / 100)
+    assert np.count_nonzero(np.isnan(hanse.profile_range_m)) == 280
+    assert cidco.records[0].header.profile_range_cm == 448
+
+
+def test_sound_velocity(hanse: Recording852, cidco: Recording852, cidco_bytes: bytes) -> None:
+    assert cidco_bytes[46:48] == b"\xb9\x08"
+    assert {r.sound_velocity_m_s for r in cidco.records} == {1460.0}
+    assert hanse.records[0].sound_velocity_m_s == 1500.0  # 0xBA98: bit 15 set, 15000 / 10
+
+
+def test_sound_velocity_default_when_bit15_clear(tmp_path: Path, cidco_bytes: bytes) -> None:
+    shot = _shot(cidco_bytes, 0, IGX_SHOT)
+    shot[46:48] = b"\x39\x08"  # same value, bit 15 clear: not valid -> 1500
+    (record,) = iter_852(_write(tmp_path, "sv.852", shot))
+    assert record.sound_velocity_m_s == 1500.0
+
+
+def test_timestamps(hanse: Recording852, cidco: Recording852) -> None:
+    assert cidco.records[0].timestamp == dt.datetime(2016, 11, 18, 19, 29, 10, 170000)
+    assert hanse.records[0].timestamp == dt.datetime(2011, 2, 2, 14, 42, 59, 820000)
+    assert cidco.timestamps[0] == np.datetime64("2016-11-18T19:29:10.170")
+    assert hanse.timestamps[0] == np.datetime64("2011-02-02T14:42:59.820")
+    assert cidco.timestamps[-1] == np.datetime64("2016-11-18T19:44:26.020")
+    for rec in (hanse, cidco):
+        assert np.all(np.diff(rec.timestamps) >= np.timedelta64(0, "ms"))
+
+
+# --- bad input ------------------------------------------------------------------------------
+
+
+def test_truncated_file(
+    tmp_path: Path, hanse: Recording852, hanse_bytes: bytes, caplog: pytest.LogCaptureFixture
+) -> None:
+    cut = 3 * IMX_SHOT + 200  # inside record 3
+    path = _write(tmp_path, "cut.852", hanse_bytes[:cut])
+    with pytest.raises(TruncatedFileError, match=r"byte offset 1352.*record 3"):
+        read_852(path)
+    with pytest.raises(TruncatedFileError):
+        list(iter_852(path))
+    with caplog.at_level(logging.WARNING, logger="nimscore.io.sonar852"):
+        rec = read_852(path, allow_truncated=True)
+    assert len(rec) == 3
+    assert np.array_equal(rec.echoes, hanse.echoes[:3])
+    warnings = [r for r in caplog.records if r.name == "nimscore.io.sonar852"]
+    assert len(warnings) == 1
+    assert warnings[0].levelno == logging.WARNING
+    assert "record 3" in warnings[0].getMessage()
+    assert len(list(iter_852(path, allow_truncated=True))) == 3
+
+
+def test_truncated_inside_shot_prefix(tmp_path: Path, hanse_bytes: bytes) -> None:
+    path = _write(tmp_path, "cut.852", hanse_bytes[: 2 * IMX_SHOT + 5])
+    with pytest.raises(TruncatedFileError, match="record 2"):
+        read_852(path)
+    assert len(read_852(path, allow_truncated=True)) == 2
+
+
+def test_bad_magic(tmp_path: Path, hanse_bytes: bytes) -> None:
+    data = bytearray(hanse_bytes[: 3 * IMX_SHOT])
+    data[IMX_SHOT : IMX_SHOT + 3] = b"853"
+    with pytest.raises(FormatError, match=r"record 1 at byte offset 384.*magic b'853'"):
+        read_852(_write(tmp_path, "magic.852", data))
+
+
+def test_bad_terminator(tmp_path: Path, hanse_bytes: bytes) -> None:
+    shot = _shot(hanse_bytes, 0, IMX_SHOT)
+    shot[REPLY + 264] = 0x00
+    with pytest.raises(FormatError, match=r"terminator is 0x00, expected 0xFC"):
+        read_852(_write(tmp_path, "term.852", shot))
+
+
+def test_wrong_data_byte_count(tmp_path: Path, hanse_bytes: bytes) -> None:
+    shot = _shot(hanse_bytes, 0, IMX_SHOT)
+    shot[REPLY + 10] = 0x7A  # 250 instead of 252
+    with pytest.raises(FormatError, match=r"data-byte count is 250, expected 252"):
+        read_852(_write(tmp_path, "count.852", shot))
+
+
+def test_bad_reply_header(tmp_path: Path, hanse_bytes: bytes) -> None:
+    shot = _shot(hanse_bytes, 0, IMX_SHOT)
+    shot[REPLY + 1] = ord("G")  # IGX header in a 265-byte frame
+    with pytest.raises(FormatError, match=r"IGX reply length is 265 bytes, expected 513"):
+        read_852(_write(tmp_path, "kind.852", shot))
+
+
+def test_inconsistent_shot_sizes(tmp_path: Path, hanse_bytes: bytes) -> None:
+    shot = _shot(hanse_bytes, 0, IMX_SHOT)
+    bad_size = bytearray(shot)
+    bad_size[4:6] = (400).to_bytes(2, "big")
+    with pytest.raises(FormatError, match=r"shot size is 400"):
+        read_852(_write(tmp_path, "size.852", bad_size))
+    bad_index = bytearray(shot)
+    bad_index[3] = 3
+    with pytest.raises(FormatError, match=r"nToReadIndex \(byte 3\) is 3"):
+        read_852(_write(tmp_path, "index.852", bad_index))
+    bad_count = bytearray(shot)
+    bad_count[6:8] = (513).to_bytes(2, "big")
+    with pytest.raises(FormatError, match=r"nToRead \(bytes 6-7\) is 513"):
+        read_852(_write(tmp_path, "nread.852", bad_count))
+
+
+def test_bad_date(tmp_path: Path, hanse_bytes: bytes) -> None:
+    shot = _shot(hanse_bytes, 0, IMX_SHOT)
+    shot[11:14] = b"XYZ"
+    with pytest.raises(FormatError, match=r"bad date/time '02-XYZ-2011'"):
+        read_852(_write(tmp_path, "date.852", shot))
+
+
+def test_empty_file(tmp_path: Path) -> None:
+    path = _write(tmp_path, "empty.852", b"")
+    with pytest.raises(FormatError, match="no records"):
+        read_852(path)
+    assert list(iter_852(path)) == []
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError):
+        read_852(tmp_path / "absent.852")
+    with pytest.raises(FileNotFoundError):
+        next(iter_852(os.fspath(tmp_path / "absent.852")))
+
+
+def test_bad_argument_types() -> None:
+    with pytest.raises(InputTypeError, match="path"):
+        read_852(42)  # type: ignore[arg-type]
+    with pytest.raises(InputTypeError, match="allow_truncated"):
+        iter_852(HANSE, allow_truncated="yes")  # type: ignore[arg-type]
+    with pytest.raises(InputTypeError, match="frame"):
+        decode_reply_header("IMX")  # type: ignore[arg-type]
+
+
+def test_mixed_sample_counts(tmp_path: Path, hanse_bytes: bytes, cidco_bytes: bytes) -> None:
+    data = _shot(hanse_bytes, 0, IMX_SHOT) + _shot(cidco_bytes, 0, IGX_SHOT)
+    path = _write(tmp_path, "mixed.852", data)
+    with pytest.raises(FormatError, match="iter_852") as info:
+        read_852(path)
+    assert "252" in str(info.value) and "500" in str(info.value)
+    records = list(iter_852(path))
+    assert [r.header.kind for r in records] == ["IMX", "IGX"]
+    assert [r.echo.size for r in records] == [252, 500]
+    assert records[1].timestamp == dt.datetime(2016, 11, 18, 19, 29, 10, 170000)
+
+
+def test_ipx_shot_and_mixed_with_imx(tmp_path: Path, hanse_bytes: bytes) -> None:
+    imx = bytes(_shot(hanse_bytes, 0, IMX_SHOT))
+    path = _write(tmp_path, "ipx.852", _ipx_shot(imx) + imx)
+    records = list(iter_852(path))
+    assert [r.header.kind for r in records] == ["IPX", "IMX"]
+    assert records[0].echo.shape == (0,)
+    assert records[0].header.data_bytes == 0
+    assert records[0].header.profile_range_cm == 214
+    with pytest.raises(FormatError, match=r"0 samples.*252 samples|252 samples.*0 samples"):
+        read_852(path)
+    only_ipx = read_852(_write(tmp_path, "ipx_only.852", _ipx_shot(imx) * 2))
+    assert only_ipx.echoes.shape == (2, 0)
+
+
+def test_echo_arrays_are_read_only(hanse: Recording852) -> None:
+    with pytest.raises(ValueError):
+        hanse.echoes[0, 0] = 1
+    with pytest.raises(ValueError):
+        hanse.records[0].echo[0] = 1
+    with pytest.raises(ValueError):
+        hanse.profile_range_m[0] = 0.0
