@@ -478,7 +478,10 @@ class EchoProcessor:
         """
         expected = None
         if expected_m is not None:
-            expected = _real(expected_m, "expected_m") * self.n_samples / self.range_m
+            expected_m = _real(expected_m, "expected_m")
+            if not np.isfinite(expected_m):
+                raise InputError("expected_m", f"must be finite, got {expected_m}")
+            expected = expected_m * self.n_samples / self.range_m
         if (
             type(echo) is np.ndarray
             and echo.dtype == np.uint8

@@ -64,7 +64,7 @@ impl SmoothingFilter {
         let a1 = -2.0 * rho * omega.cos();
         let a2 = rho * rho;
         let tail = (TAIL.ln() / rho.ln()).ceil() as usize + 1;
-        let length = (max_len + 3).min(tail);
+        let length = max_len.saturating_add(3).min(tail);
         let c0 = cs * cs * (1.0 + rho * rho)
             / (1.0 - rho * rho)
             / (1.0 - 2.0 * rho * rho * (2.0 * omega).cos() + rho.powf(4.0));
@@ -215,11 +215,35 @@ pub fn evaluate_into(c: &[f64], out: &mut [f64]) {
     }
 }
 
+/// The filter for `lam`, tabulated once per thread and reused: the table
+/// terms cost hundreds of transcendental calls, the filtering itself far less.
+/// It is built for any length (the table stops at its tail), which gives the
+/// same coefficients as a table cut at `n + 3` terms.
+pub fn cached_filter(lam: f64) -> Result<std::rc::Rc<SmoothingFilter>> {
+    use std::cell::RefCell;
+    use std::rc::Rc;
+    thread_local! {
+        static CACHE: RefCell<Vec<Rc<SmoothingFilter>>> = const { RefCell::new(Vec::new()) };
+    }
+    CACHE.with(|cache| {
+        let mut cache = cache.borrow_mut();
+        if let Some(f) = cache.iter().find(|f| f.lam.to_bits() == lam.to_bits()) {
+            return Ok(Rc::clone(f));
+        }
+        let f = Rc::new(SmoothingFilter::new(lam, usize::MAX / 4)?);
+        if cache.len() >= 8 {
+            cache.remove(0);
+        }
+        cache.push(Rc::clone(&f));
+        Ok(f)
+    })
+}
+
 /// Checked one-shot [`SmoothingFilter::coefficients_into`].
 pub fn spline_coefficients(x: &[f64], lam: f64) -> Result<Vec<f64>> {
     check_len("x", x.len(), 1)?;
     check_finite("x", x)?;
-    let filter = SmoothingFilter::new(lam, x.len())?;
+    let filter = cached_filter(lam)?;
     let mut work = vec![0.0; x.len()];
     let mut out = vec![0.0; x.len()];
     filter.coefficients_into(x, &mut work, &mut out);

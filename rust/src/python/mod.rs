@@ -4,7 +4,7 @@
 //! normalised by `nimscore.echo` (contiguous, right dtype); every kernel runs
 //! on borrowed slices and its result moves into NumPy without a copy.
 
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -240,6 +240,8 @@ struct PyEchoProcessor {
     ws: crate::echo::workspace::Workspace,
 }
 
+type PingTuple<'py> = (i64, f64, Bound<'py, PyArray1<i64>>);
+
 type BatchArrays<'py> = (
     Bound<'py, PyArray1<f64>>,
     Bound<'py, PyArray1<i64>>,
@@ -256,6 +258,13 @@ fn batch_arrays(py: Python<'_>, b: processor::Batch) -> BatchArrays<'_> {
         b.maxima.into_pyarray(py),
         b.offsets.into_pyarray(py),
     )
+}
+
+impl PyEchoProcessor {
+    fn ping_tuple<'py>(&self, py: Python<'py>, out: processor::PingOut) -> PingTuple<'py> {
+        let maxima = PyArray1::from_iter(py, self.ws.keep.iter().map(|&m| m as i64));
+        (out.index, out.confidence, maxima)
+    }
 }
 
 #[pymethods]
@@ -349,16 +358,18 @@ impl PyEchoProcessor {
     fn process_f64<'py>(
         &mut self,
         py: Python<'py>,
-        echo: PyReadonlyArray1<'py, f64>,
+        echo: &Bound<'py, PyArray1<f64>>,
         expected: Option<f64>,
-    ) -> PyResult<(i64, f64, Bound<'py, PyArray1<i64>>)> {
-        let e = slice(&echo)?;
+    ) -> PyResult<PingTuple<'py>> {
+        // SAFETY: the GIL is held for the whole call and the slice does not
+        // outlive it; nothing else can write the array meanwhile. This skips
+        // rust-numpy's borrow registry, which costs more than the pipeline.
+        let e = unsafe { echo.as_slice() }.map_err(|e| PyValueError::new_err(e.to_string()))?;
         let out = self
             .inner
             .process(e, &mut self.ws, expected)
             .map_err(|e| to_py(py, e))?;
-        let maxima: Vec<i64> = self.ws.keep.iter().map(|&m| m as i64).collect();
-        Ok((out.index, out.confidence, maxima.into_pyarray(py)))
+        Ok(self.ping_tuple(py, out))
     }
 
     /// One uint8 echo -> (index, confidence, maxima).
@@ -366,18 +377,16 @@ impl PyEchoProcessor {
     fn process_u8<'py>(
         &mut self,
         py: Python<'py>,
-        echo: PyReadonlyArray1<'py, u8>,
+        echo: &Bound<'py, PyArray1<u8>>,
         expected: Option<f64>,
-    ) -> PyResult<(i64, f64, Bound<'py, PyArray1<i64>>)> {
-        let e = echo
-            .as_slice()
-            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    ) -> PyResult<PingTuple<'py>> {
+        // SAFETY: as in `process_f64`.
+        let e = unsafe { echo.as_slice() }.map_err(|e| PyValueError::new_err(e.to_string()))?;
         let out = self
             .inner
             .process(e, &mut self.ws, expected)
             .map_err(|e| to_py(py, e))?;
-        let maxima: Vec<i64> = self.ws.keep.iter().map(|&m| m as i64).collect();
-        Ok((out.index, out.confidence, maxima.into_pyarray(py)))
+        Ok(self.ping_tuple(py, out))
     }
 
     /// Rows of a C-contiguous uint8 array, GIL released, on `threads` threads.

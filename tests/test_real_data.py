@@ -1,0 +1,103 @@
+"""Acceptance on the real recordings in ../shared/data/real.
+
+The CIDCO echo sounder reports its own bottom (reply bytes 8-9, cm) on 452 of
+917 pings. Robust mode must agree within max(10 cm, 2 samples) on >= 95% of
+them; the seed's pipeline is measured the same way (it mostly picks the
+transmit ring-down, see the README).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import nimscore
+from nimscore import reference as ref
+
+from .conftest import ECHOSOUNDER, SCANNING
+
+
+def agreement(rec, mode):
+    proc = nimscore.EchoProcessor(float(rec.range_m[0]), rec.n_samples, mode=mode)
+    batch = proc.process_batch(rec.echoes)
+    device = rec.profile_range_m
+    has = ~np.isnan(device)
+    tol = max(0.10, 2 * proc.resolution_m) + 1e-9  # inclusive, despite round-off in cm -> m
+    ok = np.abs(batch.range_m - device) <= tol  # NaN compares False
+    return ok[has].mean(), batch, has
+
+
+def test_echosounder_robust_agrees_with_device(echosounder):
+    frac, batch, has = agreement(echosounder, "robust")
+    assert has.sum() == 452
+    assert frac >= 0.95, f"robust agreement {frac:.3f}"
+    # Where the device reports nothing, the bottom is usually beyond its reach:
+    # what robust mode still reports there must carry less confidence.
+    assert np.nanmean(batch.confidence[has]) > np.nanmean(batch.confidence[~has])
+
+
+def test_echosounder_seed_figure(echosounder):
+    frac, batch, _ = agreement(echosounder, "seed")
+    robust, _, _ = agreement(echosounder, "robust")
+    # The measured figure is in the README (0.4%); it must stay far below robust mode's.
+    assert frac < 0.05 < robust
+    # The seed's first survivor sits in the ring-down on most pings.
+    assert np.median(batch.index[batch.index >= 0]) < 30
+
+
+def test_real_pings_rust_equals_reference(echosounder, scanning):
+    for rec in (echosounder, scanning):
+        picks = np.linspace(0, len(rec) - 1, 40).astype(int)
+        for mode in ("robust", "seed"):
+            p = nimscore.EchoProcessor(float(rec.range_m[0]), rec.n_samples, mode=mode)
+            r = ref.EchoProcessor(float(rec.range_m[0]), rec.n_samples, mode=mode)
+            got = p.process_batch(rec.echoes[picks])
+            want = r.process_batch(rec.echoes[picks])
+            np.testing.assert_array_equal(got.index, want[1])
+            np.testing.assert_array_equal(got.maxima, want[3])
+            np.testing.assert_allclose(got.confidence, want[2], rtol=1e-9, atol=1e-12)
+
+
+def test_scanning_head_first_echo(scanning):
+    # The harbour scan has no bottom: the beam sweeps walls and hulls and the head's
+    # profile range is its first strong echo. Robust mode (tuned on a downward
+    # echo sounder) finds a range on most pings but agrees with the head on only
+    # about a quarter, less than the seed's 39% (README: open work); this guards
+    # the figure against getting worse.
+    frac, batch, _ = agreement(scanning, "robust")
+    assert np.mean(batch.index >= 0) > 0.8
+    assert frac > 0.2
+
+
+@pytest.mark.parametrize("path", [ECHOSOUNDER, SCANNING])
+def test_cli_prints_a_range_per_ping(path):
+    if not path.exists():
+        pytest.skip(f"real recording not found at {path}")
+    out = subprocess.run(
+        [sys.executable, "-m", "nimscore", "ranges", str(path)],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=120,
+    ).stdout.splitlines()
+    assert out[0].split("\t") == ["ping", "time", "range_m", "confidence", "device_m"]
+    rows = [line.split("\t") for line in out[1:]]
+    assert len(rows) == (917 if "cidco" in path.name else 1744)
+    assert sum(r[2] != "nan" for r in rows) > len(rows) // 2
+
+
+def test_cli_reports_bad_files(tmp_path):
+    bad = tmp_path / "bad.852"
+    bad.write_bytes(b"not a sonar file at all" * 10)
+    res = subprocess.run(
+        [sys.executable, "-m", "nimscore", "ranges", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert res.returncode == 2
+    assert "bad.852" in res.stderr
+    assert "Traceback" not in res.stderr
