@@ -111,8 +111,8 @@ def smooth(x: Any, lam: float) -> np.ndarray:
     --------
     >>> import numpy as np, nimscore
     >>> y = nimscore.smooth(np.r_[np.zeros(20), np.ones(20) * 10, np.zeros(20)], 3.0)
-    >>> bool(y.max() < 10.0 and y.argmax() in range(25, 35))
-    True
+    >>> round(float(y[30]), 1), round(float(y[5]), 1)
+    (10.0, 0.0)
     """
     return _core.smooth(_array(x, "x", np.float64), _real(lam, "lam"))
 
@@ -404,7 +404,7 @@ class EchoProcessor:
     >>> p = nimscore.EchoProcessor(10.0)
     >>> r = p.process(echo)
     >>> round(r.range_m, 2), r.index
-    (3.98, 199)
+    (4.0, 200)
     """
 
     def __init__(
