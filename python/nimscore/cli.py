@@ -1,6 +1,10 @@
 """The ``nimscore`` command line.
 
-``nimscore ranges FILE.852`` prints one range per ping of a recording.
+* ``nimscore ranges FILE.852`` / ``nimscore sonar replay FILE.852``: a range per ping
+  of a recording, by the echo core's processor.
+* ``nimscore sonar ping --port URL [settings]``: one ping, decoded.
+* ``nimscore sonar record --port URL --out F.852 --count N``: record pings, crash-safe.
+* ``nimscore sim sonar``: start a simulated Imagenex 852 and print its port.
 """
 
 from __future__ import annotations
@@ -8,62 +12,207 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import signal
 import sys
+import threading
 from collections.abc import Sequence
+from typing import TextIO
 
-from .echo import EchoProcessor
 from .errors import NimscoreError
-from .io import read_852
 
 log = logging.getLogger("nimscore")
 
 
-def _ranges(args: argparse.Namespace) -> int:
-    rec = read_852(args.file, allow_truncated=args.allow_truncated)
+def _write_ranges(path: str, mode: str, csv: bool, allow_truncated: bool, out: TextIO) -> int:
+    from .echo import EchoProcessor
+    from .io import read_852
+
+    rec = read_852(path, allow_truncated=allow_truncated)
     ranges = {float(r) for r in rec.range_m}
     if len(ranges) != 1:
-        raise NimscoreError(
-            f"{args.file}: range setting changes within the file ({sorted(ranges)})"
-        )
-    range_m = ranges.pop()
-    proc = EchoProcessor(range_m, rec.n_samples, mode=args.mode)
+        raise NimscoreError(f"{path}: range setting changes within the file ({sorted(ranges)})")
+    proc = EchoProcessor(ranges.pop(), rec.n_samples, mode=mode)
     batch = proc.process_batch(rec.echoes)
-    out = sys.stdout
-    sep = "," if args.csv else "\t"
+    sep = "," if csv else "\t"
     out.write(sep.join(["ping", "time", "range_m", "confidence", "device_m"]) + "\n")
     found = 0
     for i in range(batch.n_pings):
         r = float(batch.range_m[i])
         dev = float(rec.profile_range_m[i])
         found += not math.isnan(r)
-        out.write(
-            sep.join(
-                [
-                    str(i),
-                    str(rec.timestamps[i]),
-                    "nan" if math.isnan(r) else f"{r:.3f}",
-                    f"{batch.confidence[i]:.2f}",
-                    "nan" if math.isnan(dev) else f"{dev:.3f}",
-                ]
-            )
-            + "\n"
-        )
-    log.info("%s: %d pings, %d with a range (%s mode)", args.file, batch.n_pings, found, args.mode)
+        row = [
+            str(i),
+            str(rec.timestamps[i]),
+            "nan" if math.isnan(r) else f"{r:.3f}",
+            f"{batch.confidence[i]:.2f}",
+            "nan" if math.isnan(dev) else f"{dev:.3f}",
+        ]
+        out.write(sep.join(row) + "\n")
+    log.info("%s: %d pings, %d with a range (%s mode)", path, batch.n_pings, found, mode)
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``nimscore`` command."""
-    parser = argparse.ArgumentParser(prog="nimscore", description=__doc__)
-    parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("ranges", help="print a range per ping of an Imagenex .852 recording")
+def _ranges(args: argparse.Namespace) -> int:
+    return _write_ranges(args.file, args.mode, args.csv, args.allow_truncated, sys.stdout)
+
+
+def _settings(args: argparse.Namespace):  # -> SonarSettings
+    from .devices.sonar852 import SonarSettings
+
+    return SonarSettings(
+        range_m=args.range,
+        start_gain_db=args.gain,
+        train_deg=args.train,
+        pulse_us=args.pulse,
+        data_points=args.points,
+        frequency_khz=args.frequency,
+    )
+
+
+def _sonar_ping(args: argparse.Namespace) -> int:
+    from .devices.sonar852 import Sonar852
+    from .echo import EchoProcessor
+
+    s = _settings(args)
+    with Sonar852(args.port, s, timeout=args.timeout) as sonar:
+        r = sonar.ping()
+    rng = EchoProcessor(float(s.range_m), len(r.echo)).process(r.echo) if len(r.echo) else None
+    out = sys.stdout
+    out.write(f"{r.kind} head={r.head_id:#04x} status={r.status:#04x} ")
+    out.write(f"angle={r.head_angle_deg:.2f} range={r.range_m} m ")
+    out.write(f"profile={r.profile_range_m:.2f} m samples={r.data_bytes}")
+    if rng is not None:
+        out.write(f" bottom={rng.range_m:.3f} m confidence={rng.confidence:.2f}")
+    out.write("\n")
+    return 0
+
+
+class _Progress:
+    """A progress bar on stderr when it is a terminal, log lines otherwise."""
+
+    def __init__(self, total: int, stream: TextIO = sys.stderr) -> None:
+        self.total, self.stream, self.tty = total, stream, stream.isatty()
+        self.last_decile = -1
+
+    def update(self, done: int) -> None:
+        if self.tty:
+            width = 30
+            filled = width * done // max(self.total, 1)
+            bar = "#" * filled + "." * (width - filled)
+            self.stream.write(f"\r[{bar}] {done}/{self.total}")
+            if done >= self.total:
+                self.stream.write("\n")
+            self.stream.flush()
+        elif (decile := 10 * done // max(self.total, 1)) != self.last_decile:
+            self.last_decile = decile
+            log.info("recorded %d/%d pings", done, self.total)
+
+
+def _sonar_record(args: argparse.Namespace) -> int:
+    from .devices.sonar852 import Sonar852
+    from .io import Writer852
+
+    s = _settings(args)
+    progress = _Progress(args.count)
+    meta = {
+        "start_gain_db": s.start_gain_db,
+        "train_angle_deg": s.train_deg,
+        "pulse_length_us": s.pulse_us,
+        "frequency_khz": s.frequency_khz,
+        "sector_width_deg": s.sector_width_deg,
+    }
+    with Sonar852(args.port, s, timeout=args.timeout) as sonar, Writer852(args.out) as w:
+        for i in range(args.count):
+            reply = sonar.ping()
+            w.write(reply.raw, settings=meta)
+            progress.update(i + 1)
+    log.info("wrote %d pings to %s", args.count, args.out)
+    return 0
+
+
+def _sonar_replay(args: argparse.Namespace) -> int:
+    return _write_ranges(args.file, args.mode, args.csv, args.allow_truncated, sys.stdout)
+
+
+def _sim_sonar(args: argparse.Namespace) -> int:
+    from .sim.sonar852 import SimulatedSonar852
+
+    sim = SimulatedSonar852(
+        "tcp" if args.tcp is not None else "pty",
+        port=args.tcp or 0,
+        head_id=0x11 if args.echo_sounder else 0x10,
+        timing=args.timing,
+        seed=args.seed,
+    )
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    with sim:
+        sys.stdout.write(sim.url + "\n")
+        sys.stdout.flush()
+        stop.wait(args.seconds if args.seconds else None)
+    return 0
+
+
+def _settings_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--port", required=True, help="serial URL: /dev/ttyUSB0, a pty, socket://h:p")
+    p.add_argument("--range", type=int, default=10, help="range setting, m")
+    p.add_argument("--gain", type=int, default=12, help="start gain, dB")
+    p.add_argument("--train", type=int, default=0, help="train angle, deg (multiple of 3)")
+    p.add_argument("--pulse", type=int, default=100, help="pulse length, us")
+    p.add_argument("--points", type=int, default=500, choices=[252, 500])
+    p.add_argument("--frequency", type=int, default=675, choices=[675, 850])
+    p.add_argument("--timeout", type=float, default=0.5, help="seconds per attempt")
+
+
+def _replay_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", help="the .852 file")
     p.add_argument("--mode", choices=["robust", "seed"], default="robust")
     p.add_argument("--csv", action="store_true", help="comma-separated instead of tabs")
     p.add_argument("--allow-truncated", action="store_true", help="drop a partial last record")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``nimscore``."""
+    parser = argparse.ArgumentParser(prog="nimscore", description=__doc__)
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("ranges", help="a range per ping of an Imagenex .852 recording")
+    _replay_args(p)
     p.set_defaults(func=_ranges)
-    args = parser.parse_args(argv)
+
+    sonar = sub.add_parser("sonar", help="talk to an Imagenex 852").add_subparsers(
+        dest="sonar_command", required=True
+    )
+    p = sonar.add_parser("ping", help="one ping, decoded")
+    _settings_args(p)
+    p.set_defaults(func=_sonar_ping)
+    p = sonar.add_parser("record", help="record pings to a .852 file")
+    _settings_args(p)
+    p.add_argument("--out", required=True, help="the .852 file (appended to)")
+    p.add_argument("--count", type=int, required=True, help="number of pings")
+    p.set_defaults(func=_sonar_record)
+    p = sonar.add_parser("replay", help="a range per ping of a recording")
+    _replay_args(p)
+    p.set_defaults(func=_sonar_replay)
+
+    sim = sub.add_parser("sim", help="simulated devices").add_subparsers(
+        dest="sim_command", required=True
+    )
+    p = sim.add_parser("sonar", help="start a simulated Imagenex 852 and print its port")
+    p.add_argument("--tcp", type=int, nargs="?", const=0, default=None, help="serve TCP (port)")
+    p.add_argument("--echo-sounder", action="store_true", help="head id 0x11 instead of 0x10")
+    p.add_argument("--timing", type=float, default=1.0, help="scale of realistic delays")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seconds", type=float, default=0.0, help="stop after this long (0: never)")
+    p.set_defaults(func=_sim_sonar)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``nimscore`` command."""
+    args = build_parser().parse_args(argv)
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",

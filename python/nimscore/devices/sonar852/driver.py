@@ -1,0 +1,248 @@
+"""Imagenex 852 driver: moves bytes through a pyserial port, nothing else.
+
+The port is opened only through :func:`serial.serial_for_url`, so a device
+path, a pty, ``socket://host:port``, ``loop://`` and ``spy://`` all work.
+Framing lives in :mod:`.protocol`; this module owns timing (monotonic
+deadlines, bounded retries) and the seed's head-position check.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any
+
+import serial
+
+from ...errors import DeviceError, DeviceTimeout, InputError
+from .protocol import (
+    DEG_PER_COUNT,
+    FrameParser,
+    HeadPositionError,
+    SonarReply,
+    SonarSettings,
+    encode_switch,
+)
+
+__all__ = ["DriverStats", "Sonar852"]
+
+log = logging.getLogger(__name__)
+
+BAUDRATE = 115200
+
+try:  # termios errors are not OSErrors; a vanished pty raises them
+    from termios import error as _termios_error
+except ImportError:  # pragma: no cover - not POSIX
+    _termios_error = OSError  # type: ignore[misc,assignment]
+
+#: What a failing or vanished port raises inside pyserial.
+PORT_ERRORS = (serial.SerialException, OSError, _termios_error)
+
+
+@dataclass
+class DriverStats:
+    """What the driver has seen on the line."""
+
+    pings: int = 0
+    retries: int = 0
+    timeouts: int = 0
+    position_mismatches: int = 0
+
+
+class Sonar852:
+    """An Imagenex 852 head on a serial port.
+
+    Parameters
+    ----------
+    url : str
+        Anything :func:`serial.serial_for_url` opens: ``/dev/ttyUSB0``, a pty
+        path, ``socket://127.0.0.1:4001``, ``loop://``, ``spy://...``.
+    settings : SonarSettings, optional
+        The settings each ping sends (``train_deg`` may be overridden per ping).
+    timeout : float
+        Seconds one attempt may take, from sending the command to the last byte.
+    retries : int
+        Further attempts after a timeout or a head-position mismatch.
+    head_id : int
+        0x10 for the scanning head, 0x11.. for echo sounders.
+    check_position : bool, optional
+        Check the replied head angle against the commanded train angle (the
+        seed's check). Default: only for the scanning head, sector width 0.
+
+    Examples
+    --------
+    >>> from nimscore.sim.sonar852 import SimulatedSonar852   # doctest: +SKIP
+    >>> with SimulatedSonar852() as sim, Sonar852(sim.url) as sonar:  # doctest: +SKIP
+    ...     reply = sonar.ping(train_deg=0)
+    """
+
+    def __init__(
+        self,
+        url: str,
+        settings: SonarSettings | None = None,
+        *,
+        timeout: float = 0.5,
+        retries: int = 2,
+        head_id: int = 0x10,
+        check_position: bool | None = None,
+    ) -> None:
+        if not (timeout > 0):
+            raise InputError("timeout", f"must be > 0, got {timeout}")
+        if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+            raise InputError("retries", f"must be an integer >= 0, got {retries!r}")
+        self.settings = settings or SonarSettings()
+        self.timeout = float(timeout)
+        self.retries = retries
+        self.head_id = head_id
+        self._check_position = check_position
+        self.parser = FrameParser()
+        self.stats = DriverStats()
+        try:
+            self._port = serial.serial_for_url(
+                url, baudrate=BAUDRATE, bytesize=8, parity="N", stopbits=1, timeout=0
+            )
+        except (*PORT_ERRORS, ValueError) as exc:
+            raise DeviceError(f"cannot open sonar port {url!r}: {exc}") from exc
+        self.url = url
+        log.info("opened Imagenex 852 on %s", url)
+
+    def __enter__(self) -> Sonar852:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the port (idempotent)."""
+        if self._port is not None and self._port.is_open:
+            self._port.close()
+            log.info("closed %s", self.url)
+
+    def _checks_position(self, settings: SonarSettings) -> bool:
+        if self._check_position is not None:
+            return self._check_position
+        return self.head_id == 0x10 and settings.sector_width_deg == 0
+
+    def _read_reply(self, deadline: float) -> SonarReply:
+        """Bytes from the port into the parser until one reply or the deadline."""
+        port = self._port
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise DeviceTimeout(
+                    f"no complete reply from {self.url} within {self.timeout:.3f} s "
+                    f"({self.parser.pending} bytes of a frame pending)"
+                )
+            try:
+                port.timeout = min(remaining, 0.05)
+                chunk = port.read(max(1, port.in_waiting or 1))
+            except PORT_ERRORS as exc:
+                raise DeviceError(f"sonar port {self.url!r} failed: {exc}") from exc
+            if not chunk:
+                continue
+            replies = self.parser.feed(chunk)
+            if replies:
+                if len(replies) > 1:
+                    log.warning("%d replies to one command; keeping the last", len(replies))
+                return replies[-1]
+
+    def _send(self, command: bytes) -> None:
+        try:
+            self._port.reset_input_buffer()
+            self._port.write(command)
+            self._port.flush()
+        except PORT_ERRORS as exc:
+            raise DeviceError(f"sonar port {self.url!r} failed: {exc}") from exc
+
+    def ping(
+        self, train_deg: int | None = None, settings: SonarSettings | None = None
+    ) -> SonarReply:
+        """Send one switch data command and return the head's reply.
+
+        Parameters
+        ----------
+        train_deg : int, optional
+            Train angle for this ping (a multiple of 3); default that of the settings.
+        settings : SonarSettings, optional
+            Settings for this ping; default the driver's.
+
+        Raises
+        ------
+        DeviceTimeout
+            No valid reply within ``timeout`` on every attempt (within
+            ``timeout * (retries + 1)`` in all).
+        HeadPositionError
+            The head kept answering from another angle.
+        DeviceError
+            The port failed or vanished.
+        """
+        s = settings or self.settings
+        if train_deg is not None:
+            s = s.with_(train_deg=train_deg)
+        command = encode_switch(s, self.head_id)
+        last: Exception | None = None
+        for attempt in range(self.retries + 1):
+            if attempt:
+                self.stats.retries += 1
+                log.debug("retry %d of ping at %d deg: %s", attempt, s.train_deg, last)
+            self.parser.reset()
+            self._send(command)
+            deadline = time.monotonic() + self.timeout
+            try:
+                reply = self._read_reply(deadline)
+            except DeviceTimeout as exc:
+                self.stats.timeouts += 1
+                last = exc
+                continue
+            if self._checks_position(s) and not _same_angle(reply.head_angle_deg, s.train_deg):
+                self.stats.position_mismatches += 1
+                last = HeadPositionError(
+                    f"commanded {s.train_deg} deg, head at {reply.head_angle_deg:.2f} deg"
+                )
+                continue
+            self.stats.pings += 1
+            return reply
+        assert last is not None
+        raise last
+
+    def sweep(
+        self, angles: Iterable[int], settings: SonarSettings | None = None
+    ) -> Iterator[SonarReply]:
+        """Ping at each train angle in turn (a generator)."""
+        for a in angles:
+            yield self.ping(a, settings)
+
+    def sector_scan(
+        self,
+        start_deg: int,
+        stop_deg: int,
+        step_deg: int = 3,
+        settings: SonarSettings | None = None,
+    ) -> list[SonarReply]:
+        """Ping from ``start_deg`` to ``stop_deg`` inclusive every ``step_deg`` (multiples of 3)."""
+        if step_deg == 0 or step_deg % 3:
+            raise InputError("step_deg", f"must be a non-zero multiple of 3, got {step_deg}")
+        sign = 1 if stop_deg >= start_deg else -1
+        angles = range(start_deg, stop_deg + sign, sign * abs(step_deg))
+        return list(self.sweep(angles, settings))
+
+    def __repr__(self) -> str:
+        return f"Sonar852({self.url!r}, timeout={self.timeout}, retries={self.retries})"
+
+    @property
+    def port(self) -> Any:
+        """The underlying pyserial port."""
+        return self._port
+
+
+def _same_angle(head_deg: float, train_deg: int) -> bool:
+    """The seed's check, up to one position count: equal, or 360 degrees apart."""
+    return any(abs(head_deg - (train_deg + k)) <= DEG_PER_COUNT / 2 + 1e-9 for k in (0, 360, -360))
