@@ -8,6 +8,14 @@ Two layers, both pure bytes in, Python objects out:
   fixed-size "shots" of 128 (IPX), 384 (IMX) or 640 (IGX) bytes, each holding a
   100-byte file header and the raw reply from byte 100 on.
 
+:func:`read_852` reads the file in large chunks straight into NumPy arrays and, when
+every shot has the same size and passes the checks, decodes all shots at once with
+array arithmetic (no Python loop per record); the :class:`Record852` objects are
+built only when :attr:`Recording852.records` is first used. Any other file (mixed
+shot sizes, a check that fails) goes through the shot-by-shot path of
+:func:`iter_852`, so every error names the record and byte offset exactly as that
+path does.
+
 The layouts follow Imagenex's "852 echo sounder serial interface specification" and
 "852 data storage file format" documents (see ``shared/docs/devices.md`` §1.4, §1.7).
 
@@ -22,15 +30,18 @@ Examples
 from __future__ import annotations
 
 import datetime as dt
+import io
 import logging
 import os
+import threading
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass, field
-from typing import BinaryIO
+from dataclasses import FrozenInstanceError, dataclass, field
+from typing import Any, BinaryIO
 
 import numpy as np
 
-from nimscore.errors import FormatError, InputTypeError, TruncatedFileError
+from ..devices.sonar852.protocol import decode_reply
+from ..errors import FormatError, InputTypeError, ProtocolError, TruncatedFileError
 
 __all__ = [
     "Record852",
@@ -48,11 +59,6 @@ logger = logging.getLogger(__name__)
 _REPLY_HEADER_LEN = 12
 _REPLY_TERMINATOR = 0xFC
 # byte 1 of the reply -> (kind, frame length, data-byte count)
-_REPLY_KINDS: dict[int, tuple[str, int, int]] = {
-    ord("M"): ("IMX", 265, 252),
-    ord("G"): ("IGX", 513, 500),
-    ord("P"): ("IPX", 13, 0),
-}
 _CENTRE_POSITION = 1400  # head position of 0 degrees, in 0.15 degree counts
 
 # --- .852 file shots --------------------------------------------------------------------
@@ -69,10 +75,22 @@ _MONTHS = {
         start=1,
     )
 }
+# shot size -> (reply kind, reply byte 1, data-byte count)
+_SHOT_KINDS: dict[int, tuple[str, int, int]] = {
+    128: ("IPX", ord("P"), 0),
+    384: ("IMX", ord("M"), 252),
+    640: ("IGX", ord("G"), 500),
+}
 # byte 87: 0 = 675 kHz, 1 = 850 kHz (IMX-FILE); 135 is the 850 kHz switch-command
 # code, which HANSE's own recorder copies into this byte.
 _FREQUENCIES_KHZ = {0: 675, 1: 850, 135: 850}
 _DEFAULT_SOUND_VELOCITY = 1500.0
+
+
+def _shot_prefix(size: int) -> bytes:
+    """Bytes 0-7 of every valid shot of ``size`` bytes (magic, index, size, nToRead)."""
+    index, n_to_read = _SHOT_SIZES[size]
+    return _MAGIC + bytes([index]) + size.to_bytes(2, "big") + n_to_read.to_bytes(2, "big")
 
 
 @dataclass(frozen=True, slots=True)
@@ -113,27 +131,6 @@ class ReplyHeader:
     data_bytes: int
 
 
-def _decode_14bit(lo: int, hi: int, hi_mask: int = 0x7E) -> int:
-    """Join a 7-bit-per-byte pair into one value (bit 0 of ``hi`` is bit 7 of the low byte)."""
-    high = (hi & hi_mask) >> 1
-    low = ((hi & 0x01) << 7) | (lo & 0x7F)
-    return (high << 8) | low
-
-
-def _reply_kind(frame: bytes) -> tuple[str, int, int]:
-    """Check the ``I?X`` header and return ``(kind, frame length, data bytes)``."""
-    if (
-        len(frame) < 3
-        or frame[0] != ord("I")
-        or frame[2] != ord("X")
-        or frame[1] not in _REPLY_KINDS
-    ):
-        raise FormatError(
-            f"bad reply header {bytes(frame[:3])!r}: expected b'IMX', b'IGX' or b'IPX'"
-        )
-    return _REPLY_KINDS[frame[1]]
-
-
 def decode_reply_header(frame: bytes | bytearray | memoryview) -> ReplyHeader:
     """Check one complete 852 reply frame and decode its header.
 
@@ -166,26 +163,20 @@ def decode_reply_header(frame: bytes | bytearray | memoryview) -> ReplyHeader:
     """
     if not isinstance(frame, (bytes, bytearray, memoryview)):
         raise InputTypeError("frame", f"expected bytes, got {type(frame).__name__}")
-    frame = bytes(frame)
-    kind, length, data_bytes = _reply_kind(frame)
-    if len(frame) != length:
-        raise FormatError(f"{kind} reply length is {len(frame)} bytes, expected {length}")
-    if frame[-1] != _REPLY_TERMINATOR:
-        raise FormatError(f"{kind} reply terminator is 0x{frame[-1]:02X}, expected 0xFC")
-    count = _decode_14bit(frame[10], frame[11])
-    if count != data_bytes:
-        raise FormatError(f"{kind} reply data-byte count is {count}, expected {data_bytes}")
-    position = _decode_14bit(frame[5], frame[6], hi_mask=0x3E)
+    try:
+        r = decode_reply(bytes(frame))
+    except ProtocolError as exc:  # the protocol's checks, reported as a file-format error
+        raise FormatError(str(exc)) from exc
     return ReplyHeader(
-        kind=kind,
-        head_id=frame[3],
-        status=frame[4],
-        head_position=position,
-        head_angle_deg=(position - _CENTRE_POSITION) * 3 / 20,
-        clockwise=bool(frame[6] & 0x40),
-        range_m=frame[7],
-        profile_range_cm=_decode_14bit(frame[8], frame[9]),
-        data_bytes=count,
+        kind=r.kind,
+        head_id=r.head_id,
+        status=r.status,
+        head_position=r.head_position,
+        head_angle_deg=r.head_angle_deg,
+        clockwise=r.clockwise,
+        range_m=r.range_m,
+        profile_range_cm=r.profile_range_cm,
+        data_bytes=r.data_bytes,
     )
 
 
@@ -369,30 +360,34 @@ def _truncated(name: str, index: int, start: int, got: int, need: int, allow: bo
     logger.warning("%s; dropping the partial record", message)
 
 
+def _iter_stream(stream: BinaryIO, name: str, allow_truncated: bool) -> Iterator[Record852]:
+    """Decode the shots of an open binary stream one at a time (``name`` for messages)."""
+    index = offset = 0
+    while prefix := _read_up_to(stream, _SHOT_PREFIX_LEN):
+        if len(prefix) < _SHOT_PREFIX_LEN:
+            _truncated(name, index, offset, len(prefix), _SHOT_PREFIX_LEN, allow_truncated)
+            return
+        try:
+            size = _check_shot_prefix(prefix)
+        except FormatError as exc:
+            raise FormatError(f"{name}: record {index} at byte offset {offset}: {exc}") from exc
+        shot = prefix + _read_up_to(stream, size - _SHOT_PREFIX_LEN)
+        if len(shot) < size:
+            _truncated(name, index, offset, len(shot), size, allow_truncated)
+            return
+        try:
+            record = _parse_shot(shot)
+        except FormatError as exc:
+            raise FormatError(f"{name}: record {index} at byte offset {offset}: {exc}") from exc
+        yield record
+        index += 1
+        offset += size
+
+
 def _iter_shots(path: str | os.PathLike[str], allow_truncated: bool) -> Iterator[Record852]:
     """The generator behind :func:`iter_852`."""
-    name = os.fsdecode(path)
     with open(path, "rb") as stream:
-        index = offset = 0
-        while prefix := _read_up_to(stream, _SHOT_PREFIX_LEN):
-            if len(prefix) < _SHOT_PREFIX_LEN:
-                _truncated(name, index, offset, len(prefix), _SHOT_PREFIX_LEN, allow_truncated)
-                return
-            try:
-                size = _check_shot_prefix(prefix)
-            except FormatError as exc:
-                raise FormatError(f"{name}: record {index} at byte offset {offset}: {exc}") from exc
-            shot = prefix + _read_up_to(stream, size - _SHOT_PREFIX_LEN)
-            if len(shot) < size:
-                _truncated(name, index, offset, len(shot), size, allow_truncated)
-                return
-            try:
-                record = _parse_shot(shot)
-            except FormatError as exc:
-                raise FormatError(f"{name}: record {index} at byte offset {offset}: {exc}") from exc
-            yield record
-            index += 1
-            offset += size
+        yield from _iter_stream(stream, os.fsdecode(path), allow_truncated)
 
 
 def iter_852(path: str | os.PathLike[str], *, allow_truncated: bool = False) -> Iterator[Record852]:
@@ -475,22 +470,28 @@ def _check_records(records: tuple[Record852, ...]) -> None:
         )
 
 
-@dataclass(frozen=True, slots=True, eq=False)
+_COLUMNS = ("echoes", "range_m", "profile_range_m", "head_angle_deg", "start_gain_db", "timestamps")
+
+
 class Recording852:
     """All records of a ``.852`` file with one sample count, plus column arrays.
 
     Build it with :func:`read_852`, or from records: ``Recording852(records)``. Every
-    array is read-only and has one entry (row) per record.
+    array is read-only and has one entry (row) per record. Instances are immutable
+    (assigning an attribute raises :class:`dataclasses.FrozenInstanceError`) and compare
+    by identity.
 
     Parameters
     ----------
-    records : sequence of Record852
+    records : iterable of Record852
         At least one record; all must have the same number of echo samples.
 
     Attributes
     ----------
     records : tuple of Record852
-        The records in file order.
+        The records in file order. A recording from the fast path of :func:`read_852`
+        builds this tuple the first time it is used (then keeps it), so reading only
+        the arrays never pays for one Python object per ping.
     echoes : numpy.ndarray
         ``uint8`` array of shape ``(n_pings, n_samples)``, C-contiguous.
     range_m : numpy.ndarray
@@ -514,16 +515,34 @@ class Recording852:
         If an item of `records` is not a :class:`Record852`.
     """
 
-    records: tuple[Record852, ...]
-    echoes: np.ndarray = field(init=False, repr=False)
-    range_m: np.ndarray = field(init=False, repr=False)
-    profile_range_m: np.ndarray = field(init=False, repr=False)
-    head_angle_deg: np.ndarray = field(init=False, repr=False)
-    start_gain_db: np.ndarray = field(init=False, repr=False)
-    timestamps: np.ndarray = field(init=False, repr=False)
+    __slots__ = (
+        "_kinds",
+        "_lazy",
+        "_lock",
+        "_n",
+        "_records",
+        "echoes",
+        "head_angle_deg",
+        "profile_range_m",
+        "range_m",
+        "start_gain_db",
+        "timestamps",
+    )
 
-    def __post_init__(self) -> None:
-        records = tuple(self.records)
+    echoes: np.ndarray
+    range_m: np.ndarray
+    profile_range_m: np.ndarray
+    head_angle_deg: np.ndarray
+    start_gain_db: np.ndarray
+    timestamps: np.ndarray
+    _records: tuple[Record852, ...] | None
+    _lazy: _LazyRecords | None
+    _lock: threading.Lock
+    _kinds: str
+    _n: int
+
+    def __init__(self, records: Iterable[Record852]) -> None:
+        records = tuple(records)
         _check_records(records)
         headers = [r.header for r in records]
         echoes = np.stack([r.echo for r in records])
@@ -531,17 +550,55 @@ class Recording852:
         profile = np.array([h.profile_range_cm for h in headers], dtype=np.float64) / 100
         profile[profile == 0] = np.nan
         profile.setflags(write=False)
-        columns = {
-            "records": records,
-            "echoes": echoes,
-            "range_m": _readonly((h.range_m for h in headers), np.float64),
-            "profile_range_m": profile,
-            "head_angle_deg": _readonly((h.head_angle_deg for h in headers), np.float64),
-            "start_gain_db": _readonly((r.start_gain_db for r in records), np.float64),
-            "timestamps": _readonly((r.timestamp for r in records), "datetime64[ms]"),
-        }
-        for name, value in columns.items():
-            object.__setattr__(self, name, value)
+        self._init(
+            records=records,
+            lazy=None,
+            kinds="/".join(sorted({h.kind for h in headers})),
+            echoes=echoes,
+            range_m=_readonly((h.range_m for h in headers), np.float64),
+            profile_range_m=profile,
+            head_angle_deg=_readonly((h.head_angle_deg for h in headers), np.float64),
+            start_gain_db=_readonly((r.start_gain_db for r in records), np.float64),
+            timestamps=_readonly((r.timestamp for r in records), "datetime64[ms]"),
+        )
+
+    def _init(
+        self,
+        *,
+        records: tuple[Record852, ...] | None,
+        lazy: _LazyRecords | None,
+        kinds: str,
+        **columns: np.ndarray,
+    ) -> None:
+        set_ = object.__setattr__
+        set_(self, "_records", records)
+        set_(self, "_lazy", lazy)
+        set_(self, "_lock", threading.Lock())
+        set_(self, "_kinds", kinds)
+        set_(self, "_n", len(columns["echoes"]))
+        for name in _COLUMNS:
+            set_(self, name, columns[name])
+
+    @classmethod
+    def _from_columns(cls, lazy: _LazyRecords, kind: str, **columns: np.ndarray) -> Recording852:
+        """A recording whose records are built from ``lazy`` when first needed."""
+        self = cls.__new__(cls)
+        self._init(records=None, lazy=lazy, kinds=kind, **columns)
+        return self
+
+    @property
+    def records(self) -> tuple[Record852, ...]:
+        """The records in file order (built on first use after the fast path)."""
+        records = self._records
+        if records is None:
+            with self._lock:
+                records = self._records
+                if records is None:
+                    assert self._lazy is not None
+                    records = self._lazy.build(self.echoes, self.timestamps)
+                    object.__setattr__(self, "_records", records)
+                    object.__setattr__(self, "_lazy", None)
+        return records
 
     @property
     def n_samples(self) -> int:
@@ -550,19 +607,305 @@ class Recording852:
 
     def __len__(self) -> int:
         """Number of pings (records)."""
-        return len(self.records)
+        return self._n
+
+    def _first_last(self) -> tuple[dt.datetime, dt.datetime]:
+        records = self._records
+        if records is not None:
+            return records[0].timestamp, records[-1].timestamp
+        # fast path: the stamps are whole hundredths, so datetime64[ms] holds them exactly
+        first, last = self.timestamps[[0, -1]].astype("datetime64[us]").tolist()
+        return first, last
 
     def __repr__(self) -> str:
-        kinds = sorted({r.header.kind for r in self.records})
+        first, last = self._first_last()
         return (
             f"Recording852(n_pings={len(self)}, n_samples={self.n_samples}, "
-            f"kind={'/'.join(kinds)}, first={self.records[0].timestamp.isoformat()}, "
-            f"last={self.records[-1].timestamp.isoformat()})"
+            f"kind={self._kinds}, first={first.isoformat()}, last={last.isoformat()})"
         )
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise FrozenInstanceError(f"cannot assign to field {name!r}")
+
+    def __delattr__(self, name: str) -> None:
+        raise FrozenInstanceError(f"cannot delete field {name!r}")
+
+    def __getstate__(self) -> dict[str, Any]:
+        with self._lock:  # _records and _lazy change together
+            names = (*_COLUMNS, "_kinds", "_n", "_records", "_lazy")
+            return {name: getattr(self, name) for name in names}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        for name, value in state.items():
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "_lock", threading.Lock())
+        # pickle restores arrays writeable: make them read-only again
+        arrays = [getattr(self, name) for name in _COLUMNS]
+        if self._lazy is not None:
+            arrays.append(self._lazy.head)
+        if self._records is not None:
+            arrays.extend(record.echo for record in self._records)
+        for array in arrays:
+            array.setflags(write=False)
+
+
+# --- vectorised decoding (the fast path of read_852) -----------------------------------
+
+# Offsets inside bytes 8-32 of a shot ("DD-MMM-YYYY\0HH:MM:SS\0.hh\0").
+_STAMP_START, _STAMP_END = 8, 33
+_STAMP_FIXED = {2: b"-", 6: b"-", 11: b"\0", 14: b":", 17: b":", 20: b"\0", 21: b".", 24: b"\0"}
+_STAMP_DIGITS = (0, 1, 7, 8, 9, 10, 12, 13, 15, 16, 18, 19, 22, 23)
+_MONTH_TABLE = sorted(
+    ((ord(name[0]) << 16) | (ord(name[1]) << 8) | ord(name[2]), number)
+    for name, number in _MONTHS.items()
+)
+_MONTH_KEYS = np.array([key for key, _ in _MONTH_TABLE], dtype=np.int64)
+_MONTH_NUMBERS = np.array([number for _, number in _MONTH_TABLE], dtype=np.int64)
+# byte 87 -> kHz, 0 where the code is unknown
+_FREQUENCY_LUT = np.zeros(256, dtype=np.int64)
+for _code, _khz in _FREQUENCIES_KHZ.items():
+    _FREQUENCY_LUT[_code] = _khz
+del _code, _khz
+_KEEP = _REPLY_OFFSET + _REPLY_HEADER_LEN  # bytes of each shot kept for building records
+_CHUNK_BYTES = 1 << 20  # read size of the fast path (whole shots, about 1 MiB)
+
+
+def _decode_14bit_array(lo: np.ndarray, hi: np.ndarray, hi_mask: int = 0x7E) -> np.ndarray:
+    """:func:`~nimscore.devices.sonar852.protocol.join14` on columns of bytes."""
+    lo = lo.astype(np.int64)
+    hi = hi.astype(np.int64)
+    return (((hi & hi_mask) >> 1) << 8) | ((hi & 0x01) << 7) | (lo & 0x7F)
+
+
+def _timestamps_array(shots: np.ndarray) -> np.ndarray | None:
+    """``datetime64[ms]`` stamps of all shots, or ``None`` if any string is not canonical.
+
+    Accepts exactly ``DD-MMM-YYYY\0HH:MM:SS\0.hh\0`` with ASCII digits, a month name in
+    any letter case, and a valid calendar date and time; for such strings the result is
+    what :func:`_parse_timestamp` gives. Anything else goes to the per-record path,
+    which then reports (or accepts) it.
+    """
+    raw = np.ascontiguousarray(shots[:, _STAMP_START:_STAMP_END])
+    fixed_at = list(_STAMP_FIXED)
+    fixed = np.frombuffer(b"".join(_STAMP_FIXED.values()), dtype=np.uint8)
+    if not np.array_equal(raw[:, fixed_at], np.broadcast_to(fixed, (len(raw), len(fixed)))):
+        return None
+    digits = raw[:, list(_STAMP_DIGITS)] - np.uint8(ord("0"))  # wraps below '0'
+    if digits.max(initial=0) > 9:
+        return None
+    d = digits.astype(np.int64)
+    day = d[:, 0] * 10 + d[:, 1]
+    year = d[:, 2] * 1000 + d[:, 3] * 100 + d[:, 4] * 10 + d[:, 5]
+    hour, minute, second = d[:, 6] * 10 + d[:, 7], d[:, 8] * 10 + d[:, 9], d[:, 10] * 10 + d[:, 11]
+    hundredths = d[:, 12] * 10 + d[:, 13]
+    letters = raw[:, 3:6].astype(np.int64)
+    upper = letters & 0xDF  # ASCII upper case; stays outside 'A'..'Z' for non-letters
+    is_letter = (upper >= ord("A")) & (upper <= ord("Z"))
+    key = (upper[:, 0] << 16) | (upper[:, 1] << 8) | upper[:, 2]
+    slot = np.minimum(np.searchsorted(_MONTH_KEYS, key), len(_MONTH_KEYS) - 1)
+    if not (is_letter.all() and np.array_equal(_MONTH_KEYS[slot], key)):
+        return None
+    month = _MONTH_NUMBERS[slot]
+    if year.min() < dt.MINYEAR or hour.max() > 23 or minute.max() > 59 or second.max() > 59:
+        return None
+    months = ((year - 1970) * 12 + (month - 1)).astype("datetime64[M]")
+    first_day = months.astype("datetime64[D]")
+    days_in_month = ((months + 1).astype("datetime64[D]") - first_day).astype(np.int64)
+    if day.min() < 1 or np.any(day > days_in_month):
+        return None
+    offset_ms = (((day - 1) * 24 + hour) * 60 + minute) * 60_000 + second * 1000 + hundredths * 10
+    return first_day.astype("datetime64[ms]") + offset_ms.astype("timedelta64[ms]")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _LazyRecords:
+    """What the fast path keeps to build the :class:`Record852` objects on demand."""
+
+    kind: str
+    data_bytes: int
+    head: np.ndarray  # (n, 112) uint8: the 100-byte file header and the 12-byte reply header
+
+    def build(self, echoes: np.ndarray, timestamps: np.ndarray) -> tuple[Record852, ...]:
+        """The records, field for field what :func:`_parse_shot` makes of each shot."""
+        head = self.head
+        reply = head[:, _REPLY_OFFSET:]
+        b46 = head[:, 46].astype(np.int64)
+        velocity = np.where(
+            b46 & 0x80, ((b46 & 0x7F) << 8 | head[:, 47]) / 10, _DEFAULT_SOUND_VELOCITY
+        )
+        flags = head[:, 37]
+        text_bytes = np.ascontiguousarray(head[:, 48:80]).tobytes()
+        texts: dict[bytes, str] = {}
+        columns = zip(
+            timestamps.astype("datetime64[us]").tolist(),
+            reply[:, 3].tolist(),
+            reply[:, 4].tolist(),
+            _decode_14bit_array(reply[:, 5], reply[:, 6], hi_mask=0x3E).tolist(),
+            (reply[:, 6] & 0x40 != 0).tolist(),
+            reply[:, 7].tolist(),
+            _decode_14bit_array(reply[:, 8], reply[:, 9]).tolist(),
+            head[:, 38].tolist(),
+            (head[:, 39].astype(np.int64) * 3).tolist(),
+            ((head[:, 40].astype(np.int64) - 70) * 3).tolist(),
+            head[:, 44].tolist(),
+            head[:, 45].tolist(),
+            velocity.tolist(),
+            _FREQUENCY_LUT[head[:, 87]].tolist(),
+            head[:, 88].tolist(),
+            (flags & 0x01 != 0).tolist(),
+            (flags & 0x40 != 0).tolist(),
+            (flags & 0x80 != 0).tolist(),
+            strict=True,
+        )
+        records = []
+        for i, (stamp, hid, status, pos, cw, rng, cm, gain, *rest) in enumerate(columns):
+            sector, train, pulse, mode, sv, khz, fhid, fast, up, cwf = rest
+            raw_text = text_bytes[32 * i : 32 * i + 32]
+            text = texts.get(raw_text)
+            if text is None:
+                text = texts[raw_text] = _cstring(raw_text)
+            header = ReplyHeader(
+                kind=self.kind,
+                head_id=hid,
+                status=status,
+                head_position=pos,
+                head_angle_deg=(pos - _CENTRE_POSITION) * 3 / 20,
+                clockwise=cw,
+                range_m=rng,
+                profile_range_cm=cm,
+                data_bytes=self.data_bytes,
+            )
+            records.append(
+                Record852(
+                    timestamp=stamp,
+                    header=header,
+                    start_gain_db=gain,
+                    sector_width_deg=sector,
+                    train_angle_deg=train,
+                    pulse_length_us=pulse,
+                    profile_mode=mode,
+                    sound_velocity_m_s=sv,
+                    user_text=text,
+                    frequency_khz=khz,
+                    file_head_id=fhid,
+                    step_fast=fast,
+                    transducer_up=up,
+                    clockwise_flag=cwf,
+                    echo=echoes[i],
+                )
+            )
+        return tuple(records)
+
+
+def _readinto_full(stream: BinaryIO, buffer: np.ndarray) -> int:
+    """Fill ``buffer`` from ``stream``; fewer bytes only at end of file."""
+    view = memoryview(buffer.data).cast("B")
+    got = 0
+    while got < len(view):
+        n = stream.readinto(view[got:])  # type: ignore[attr-defined]
+        if not n:
+            break
+        got += n
+    return got
+
+
+def _read_fast(stream: BinaryIO, name: str, allow_truncated: bool) -> Recording852 | None:
+    """Decode a whole file of equal-size shots at once; ``None`` if it is not one.
+
+    The file is read in chunks of whole shots straight into the final arrays (the echo
+    block, the first 112 bytes of each shot, the terminator column), so peak memory is
+    about one copy of the echoes, not two copies of the file. ``None`` means "use the
+    per-record path" (the stream is then at its start or untouched): the file is empty
+    or not a regular file, its first shot size is not 128/384/640, some complete shot
+    fails a check (prefix, reply header, terminator, data-byte count, date/time strings,
+    frequency byte), or the bytes after the last complete shot are not the start of a
+    shot of the same size. A partial last shot of the same size is handled here, with
+    the per-record path's message.
+    """
+    try:
+        total = os.fstat(stream.fileno()).st_size
+        seekable = stream.seekable()
+    except (OSError, AttributeError, io.UnsupportedOperation):
+        return None
+    if total < _SHOT_PREFIX_LEN or not seekable:
+        return None
+    first = _read_up_to(stream, _SHOT_PREFIX_LEN)
+    stream.seek(0)
+    size = int.from_bytes(first[4:6], "big")
+    if size not in _SHOT_SIZES:
+        return None
+    n = total // size
+    if n == 0:
+        return None
+    prefix = _shot_prefix(size)
+    expected = np.frombuffer(prefix, dtype=np.uint8)
+    _, n_to_read = _SHOT_SIZES[size]
+    kind, letter, data_bytes = _SHOT_KINDS[size]
+    end = _REPLY_OFFSET + n_to_read - 1  # the terminator's offset in the shot
+    head = np.empty((n, _KEEP), dtype=np.uint8)
+    echoes = np.empty((n, data_bytes), dtype=np.uint8)
+    terminators = np.empty(n, dtype=np.uint8)
+    per_chunk = max(1, _CHUNK_BYTES // size)
+    buffer = np.empty(per_chunk * size, dtype=np.uint8)
+    for start in range(0, n, per_chunk):
+        k = min(per_chunk, n - start)
+        chunk = buffer[: k * size]
+        if _readinto_full(stream, chunk) != k * size:  # the file shrank while we read it
+            stream.seek(0)
+            return None
+        shots = chunk.reshape(k, size)
+        if not np.array_equal(shots[:, :_SHOT_PREFIX_LEN], np.broadcast_to(expected, (k, 8))):
+            stream.seek(0)
+            return None
+        head[start : start + k] = shots[:, :_KEEP]
+        echoes[start : start + k] = shots[:, _KEEP : _KEEP + data_bytes]
+        terminators[start : start + k] = shots[:, end]
+    rest = _read_up_to(stream, size)
+    stream.seek(0)
+    tail = len(rest)
+    if tail == size or (tail >= _SHOT_PREFIX_LEN and rest[:_SHOT_PREFIX_LEN] != prefix):
+        return None  # another shot (the file grew, or a different size) or a bad one
+    reply = head[:, _REPLY_OFFSET:]
+    if not (
+        np.all(reply[:, 0] == ord("I"))
+        and np.all(reply[:, 1] == letter)
+        and np.all(reply[:, 2] == ord("X"))
+        and np.all(terminators == _REPLY_TERMINATOR)
+        and np.all(_decode_14bit_array(reply[:, 10], reply[:, 11]) == data_bytes)
+        and np.all(_FREQUENCY_LUT[head[:, 87]] != 0)
+    ):
+        return None
+    timestamps = _timestamps_array(head)
+    if timestamps is None:
+        return None
+    if tail:  # every complete shot is good: the per-record path would stop right here
+        need = size if tail >= _SHOT_PREFIX_LEN else _SHOT_PREFIX_LEN
+        _truncated(name, n, n * size, tail, need, allow_truncated)
+    profile = _decode_14bit_array(reply[:, 8], reply[:, 9]) / 100
+    profile[profile == 0] = np.nan
+    position = _decode_14bit_array(reply[:, 5], reply[:, 6], hi_mask=0x3E)
+    columns: dict[str, np.ndarray] = {
+        "echoes": echoes,
+        "range_m": reply[:, 7].astype(np.float64),
+        "profile_range_m": profile,
+        "head_angle_deg": (position - _CENTRE_POSITION) * 3 / 20,
+        "start_gain_db": head[:, 38].astype(np.float64),
+        "timestamps": timestamps,
+    }
+    for column in columns.values():
+        column.setflags(write=False)
+    head.setflags(write=False)
+    return Recording852._from_columns(_LazyRecords(kind, data_bytes, head), kind, **columns)
 
 
 def read_852(path: str | os.PathLike[str], *, allow_truncated: bool = False) -> Recording852:
     """Read a whole ``.852`` file whose records all have one sample count.
+
+    When all shots have the size given by bytes 4-5 of the first one and every check
+    passes, the file is read in large chunks straight into the column arrays and
+    decoded with array arithmetic (hundreds of MB/s), and :attr:`Recording852.records`
+    is built on first use; otherwise it is decoded shot by shot as by
+    :func:`iter_852`. Results and error messages are the same either way.
 
     Parameters
     ----------
@@ -597,8 +940,13 @@ def read_852(path: str | os.PathLike[str], *, allow_truncated: bool = False) -> 
     """
     _check_path(path)
     _check_flag(allow_truncated)
-    records = tuple(iter_852(path, allow_truncated=allow_truncated))
+    name = os.fsdecode(path)
+    with open(path, "rb") as stream:
+        recording = _read_fast(stream, name, allow_truncated)
+        if recording is not None:
+            return recording
+        records = tuple(_iter_stream(stream, name, allow_truncated))
     try:
         return Recording852(records)
     except FormatError as exc:
-        raise FormatError(f"{os.fsdecode(path)}: {exc}") from exc
+        raise FormatError(f"{name}: {exc}") from exc

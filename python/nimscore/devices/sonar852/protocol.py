@@ -248,7 +248,8 @@ def _split14(value: int, mask_hi: int) -> tuple[int, int]:
     return value & 0x7F, ((value >> 7) & 1) | (((value >> 8) << 1) & mask_hi)
 
 
-def _join14(lo: int, hi: int, mask_hi: int) -> int:
+def join14(lo: int, hi: int, mask_hi: int = 0x7E) -> int:
+    """Join the head's 7-bit-per-byte pair (``mask_hi`` 0x3E for the head position)."""
     return (((hi & mask_hi) >> 1) << 8) | ((hi & 0x01) << 7) | (lo & 0x7F)
 
 
@@ -306,26 +307,25 @@ def decode_reply(frame: bytes) -> SonarReply:
     f = bytes(frame)
     kind = f[:3]
     if kind not in KINDS:
-        raise BadHeaderError(f"reply must start with IMX, IGX or IPX, got {kind!r}")
+        raise BadHeaderError(f"bad reply header {kind!r}: expected b'IMX', b'IGX' or b'IPX'")
     n_samples, length = KINDS[kind]
+    name = kind.decode()
     if len(f) != length:
-        raise BadLengthError(f"{kind.decode()} reply must be {length} bytes, got {len(f)}")
+        raise BadLengthError(f"{name} reply length is {len(f)} bytes, expected {length}")
     if f[-1] != REPLY_END:
-        raise BadTerminatorError(f"reply must end with FC, got {f[-1]:02X}")
-    count = _join14(f[10], f[11], 0x7E)
+        raise BadTerminatorError(f"{name} reply terminator is 0x{f[-1]:02X}, expected 0xFC")
+    count = join14(f[10], f[11], 0x7E)
     if count != n_samples:
-        raise DataCountError(
-            f"{kind.decode()} reply must carry {n_samples} data bytes, header says {count}"
-        )
+        raise DataCountError(f"{name} reply data-byte count is {count}, expected {n_samples}")
     echo = np.frombuffer(f, dtype=np.uint8, count=n_samples, offset=HEADER_LENGTH)
     return SonarReply(
         kind=kind.decode(),
         head_id=f[3],
         status=f[4],
-        head_position=_join14(f[5], f[6], 0x3E),
+        head_position=join14(f[5], f[6], 0x3E),
         clockwise=bool(f[6] & 0x40),
         range_m=f[7],
-        profile_range_cm=_join14(f[8], f[9], 0x7E),
+        profile_range_cm=join14(f[8], f[9], 0x7E),
         data_bytes=count,
         echo=echo,
         raw=f,
@@ -439,7 +439,7 @@ class FrameParser:
             n_samples, length = KINDS[bytes(buf[:3])]
             if len(buf) < HEADER_LENGTH:
                 break
-            if _join14(buf[10], buf[11], 0x7E) != n_samples:
+            if join14(buf[10], buf[11], 0x7E) != n_samples:
                 self.bad_frames += 1
                 self._drop(1)
                 continue

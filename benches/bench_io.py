@@ -1,0 +1,50 @@
+"""Reading speed of read_852 on a ~100 MB file (pytest-benchmark).
+
+Run for numbers:   python -m pytest benches/bench_io.py --benchmark-only
+The throughput is in the report's extra_info: ``MB_per_s`` from the fastest round,
+``MB_per_s_mean`` from the mean (the first round also pays for fresh memory).
+With --benchmark-disable the read runs once, unmeasured, and only its result is checked.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nimscore.io import read_852
+
+REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+CIDCO = REAL / "cidco-2016-11-18-echosounder.852"
+TARGET_BYTES = 100_000_000
+
+
+@pytest.fixture(scope="module")
+def big_852(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int]:
+    """The real echo-sounder file's shots repeated to at least 100 MB."""
+    if not CIDCO.is_file():
+        pytest.skip(f"real recording not found at {CIDCO}")
+    one = CIDCO.read_bytes()
+    copies = -(-TARGET_BYTES // len(one))
+    path = tmp_path_factory.mktemp("bench_io") / "big.852"
+    with open(path, "wb") as stream:
+        for _ in range(copies):
+            stream.write(one)
+    return path, copies
+
+
+@pytest.mark.benchmark(group="read_852 (100 MB)")
+def test_read_852_100mb(benchmark, big_852: tuple[Path, int]) -> None:
+    path, copies = big_852
+    size = path.stat().st_size
+    rec = benchmark.pedantic(read_852, args=(path,), rounds=3, iterations=1)
+    assert len(rec) == 917 * copies
+    assert rec.echoes.shape == (917 * copies, 500)
+    assert np.array_equal(rec.echoes[917:1834], rec.echoes[:917])
+    benchmark.extra_info["file_MB"] = round(size / 1e6, 1)
+    if benchmark.stats is not None:  # None under --benchmark-disable
+        stats = benchmark.stats.stats
+        benchmark.extra_info["MB_per_s"] = round(size / 1e6 / stats.min, 1)
+        benchmark.extra_info["MB_per_s_mean"] = round(size / 1e6 / stats.mean, 1)
+        assert benchmark.extra_info["MB_per_s"] >= benchmark.extra_info["MB_per_s_mean"] > 0
