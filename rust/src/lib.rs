@@ -10,6 +10,8 @@
 //! * [`echo::cluster`] -- O(n log n) single-linkage clustering of scalars;
 //! * [`echo::processor`] -- the per-ping pipeline (seed or robust), its
 //!   multi-threaded batch form and the estimate over pings;
+//! * [`grid`] -- the sparse voxel occupancy grid (Algorithm 4), beam geometry
+//!   through the sonar mount (nalgebra), and atomic text / binary map files;
 //! * [`error`] -- the one error type.
 //!
 //! This crate is plain Rust and is tested with `cargo test`; the Python
@@ -17,6 +19,7 @@
 
 pub mod echo;
 pub mod error;
+pub mod grid;
 
 #[cfg(feature = "python")]
 mod python;

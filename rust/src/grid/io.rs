@@ -1,0 +1,305 @@
+//! Saving and loading grids: the seed's text format and a compact binary one.
+//!
+//! Text: one `xi yi zi count` line per cell (the seed wrote `xi, yi, zi,
+//! count`; both are read). Binary (`.nimsgrid`): magic `NIMSGRID`, version,
+//! the grid's constants, the cell count, the cells sorted by key as
+//! little-endian `i32 i32 i32 u8`, and a CRC-32 of everything before it.
+//! Saves are atomic: a temporary file in the same folder, fsync, rename,
+//! fsync of the folder -- a crash leaves the old file or the new one.
+
+use std::fs::{self, File};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::path::Path;
+
+use super::beam::Mount;
+use super::occupancy::{GridParams, Key, OccupancyGrid};
+
+/// Magic bytes of the binary format.
+pub const MAGIC: &[u8; 8] = b"NIMSGRID";
+/// Current binary format version.
+pub const VERSION: u32 = 1;
+const CELL: usize = 13;
+const HEADER: usize = 8 + 4 + 8 + 8 + 8 + 1 + 1 + 24 + 8;
+
+/// Why a map file could not be read or written.
+#[derive(Debug)]
+pub enum MapError {
+    /// The file is not a grid, is corrupt or is cut short.
+    Format(String),
+    /// The operating system refused.
+    Io(std::io::Error),
+}
+
+impl std::fmt::Display for MapError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            MapError::Format(m) => write!(f, "{m}"),
+            MapError::Io(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for MapError {}
+
+impl From<std::io::Error> for MapError {
+    fn from(e: std::io::Error) -> Self {
+        MapError::Io(e)
+    }
+}
+
+fn format_err(path: &Path, what: impl std::fmt::Display) -> MapError {
+    MapError::Format(format!("{}: {what}", path.display()))
+}
+
+/// Writes `bytes` to `path` atomically (temp file, fsync, rename, fsync dir).
+pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), MapError> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .ok_or_else(|| format_err(path, "not a file path"))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    {
+        let mut f = File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    fs::rename(&tmp, path).inspect_err(|_| {
+        let _ = fs::remove_file(&tmp);
+    })?;
+    if let Ok(d) = File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// The binary image of a grid.
+pub fn to_binary(grid: &OccupancyGrid) -> Vec<u8> {
+    let p = grid.params();
+    let cells = grid.cells_sorted();
+    let mut out = Vec::with_capacity(HEADER + cells.len() * CELL + 4);
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&VERSION.to_le_bytes());
+    out.extend_from_slice(&p.resolution.to_le_bytes());
+    out.extend_from_slice(&p.hit_threshold.to_le_bytes());
+    out.extend_from_slice(&p.miss_threshold.to_le_bytes());
+    out.push(p.max_count);
+    let (lo, hi) = p.bounds.unwrap_or(([0; 3], [0; 3]));
+    out.push(p.bounds.is_some() as u8);
+    for v in lo.iter().chain(hi.iter()) {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    out.extend_from_slice(&(cells.len() as u64).to_le_bytes());
+    for (k, c) in &cells {
+        for v in k {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        out.push(*c);
+    }
+    let crc = crc32fast::hash(&out);
+    out.extend_from_slice(&crc.to_le_bytes());
+    out
+}
+
+fn take<const N: usize>(b: &[u8], at: &mut usize) -> [u8; N] {
+    let mut a = [0u8; N];
+    a.copy_from_slice(&b[*at..*at + N]);
+    *at += N;
+    a
+}
+
+/// A grid from its binary image.
+pub fn from_binary(path: &Path, b: &[u8]) -> Result<OccupancyGrid, MapError> {
+    if b.len() < HEADER + 4 || &b[..8] != MAGIC {
+        return Err(format_err(
+            path,
+            "not a nimscore grid (bad magic or too short)",
+        ));
+    }
+    let body = &b[..b.len() - 4];
+    let crc = u32::from_le_bytes(b[b.len() - 4..].try_into().expect("4 bytes"));
+    let mut at = 8;
+    let version = u32::from_le_bytes(take(b, &mut at));
+    if version != VERSION {
+        return Err(format_err(
+            path,
+            format!("unsupported grid version {version}"),
+        ));
+    }
+    let resolution = f64::from_le_bytes(take(b, &mut at));
+    let hit = f64::from_le_bytes(take(b, &mut at));
+    let miss = f64::from_le_bytes(take(b, &mut at));
+    let max_count = take::<1>(b, &mut at)[0];
+    let has_bounds = take::<1>(b, &mut at)[0];
+    let mut k = [0i32; 6];
+    for v in &mut k {
+        *v = i32::from_le_bytes(take(b, &mut at));
+    }
+    let n = u64::from_le_bytes(take(b, &mut at)) as usize;
+    let want = n.checked_mul(CELL).and_then(|v| v.checked_add(HEADER + 4));
+    if want != Some(b.len()) {
+        return Err(format_err(
+            path,
+            format!(
+                "truncated or padded: {n} cells need {want:?} bytes, file has {}",
+                b.len()
+            ),
+        ));
+    }
+    if crc32fast::hash(body) != crc {
+        return Err(format_err(path, "checksum mismatch (corrupt file)"));
+    }
+    let bounds = match has_bounds {
+        0 => None,
+        1 => Some(([k[0], k[1], k[2]], [k[3], k[4], k[5]])),
+        v => return Err(format_err(path, format!("bad bounds flag {v}"))),
+    };
+    let params = GridParams {
+        resolution,
+        hit_threshold: hit,
+        miss_threshold: miss,
+        max_count,
+        bounds,
+    };
+    let mut grid =
+        OccupancyGrid::new(params, Mount::identity()).map_err(|e| format_err(path, e))?;
+    let cells = (0..n).map(|_| {
+        let key: Key = [
+            i32::from_le_bytes(take(b, &mut at)),
+            i32::from_le_bytes(take(b, &mut at)),
+            i32::from_le_bytes(take(b, &mut at)),
+        ];
+        (key, take::<1>(b, &mut at)[0])
+    });
+    grid.set_cells(cells);
+    Ok(grid)
+}
+
+/// The seed's text image: `xi yi zi count` lines, sorted by key.
+pub fn to_text(grid: &OccupancyGrid) -> Vec<u8> {
+    let mut out = Vec::with_capacity(grid.len() * 16);
+    for (k, c) in grid.cells_sorted() {
+        writeln!(out, "{} {} {} {}", k[0], k[1], k[2], c).expect("writing to a Vec");
+    }
+    out
+}
+
+/// Cells from a text map (spaces or the seed's commas between fields).
+pub fn cells_from_text(path: &Path, reader: impl Read) -> Result<Vec<(Key, u8)>, MapError> {
+    let mut cells = Vec::new();
+    for (n, line) in BufReader::new(reader).lines().enumerate() {
+        let line = line?;
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = line
+            .split(|c: char| c == ',' || c.is_whitespace())
+            .filter(|s| !s.is_empty())
+            .collect();
+        let bad = || {
+            format_err(
+                path,
+                format!("line {}: expected 'xi yi zi count', got {line:?}", n + 1),
+            )
+        };
+        if fields.len() != 4 {
+            return Err(bad());
+        }
+        let mut key = [0i32; 3];
+        for a in 0..3 {
+            key[a] = fields[a].parse().map_err(|_| bad())?;
+        }
+        let count: u8 = fields[3].parse().map_err(|_| bad())?;
+        cells.push((key, count));
+    }
+    Ok(cells)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> OccupancyGrid {
+        let p = GridParams {
+            resolution: 0.05,
+            hit_threshold: 15.0,
+            miss_threshold: 10.0,
+            max_count: 127,
+            bounds: None,
+        };
+        let mut g = OccupancyGrid::new(p, Mount::identity()).unwrap();
+        let mut echo = vec![0u8; 200];
+        for i in (20..200).step_by(17) {
+            echo[i] = 90;
+        }
+        for a in 0..30 {
+            g.update_beam(
+                [a as f64 * 0.1, 0.0, -0.5],
+                a as f64 * 3.0,
+                &echo,
+                10.0,
+                None,
+            )
+            .unwrap();
+        }
+        g
+    }
+
+    #[test]
+    fn binary_round_trip_and_corruption() {
+        let g = sample();
+        let b = to_binary(&g);
+        let path = Path::new("mem.nimsgrid");
+        let h = from_binary(path, &b).unwrap();
+        assert_eq!(h.cells_sorted(), g.cells_sorted());
+        assert_eq!(h.params(), g.params());
+        let mut bad = b.clone();
+        bad[HEADER + 5] ^= 1;
+        assert!(
+            matches!(from_binary(path, &bad), Err(MapError::Format(m)) if m.contains("checksum"))
+        );
+        assert!(matches!(
+            from_binary(path, &b[..b.len() - 3]),
+            Err(MapError::Format(_))
+        ));
+        assert!(matches!(
+            from_binary(path, b"hello"),
+            Err(MapError::Format(_))
+        ));
+    }
+
+    #[test]
+    fn text_round_trip_and_seed_commas() {
+        let g = sample();
+        let t = to_text(&g);
+        let cells = cells_from_text(Path::new("m.txt"), &t[..]).unwrap();
+        assert_eq!(cells, g.cells_sorted());
+        let seed = cells_from_text(Path::new("m.txt"), &b"1, 2, -3, 4\n"[..]).unwrap();
+        assert_eq!(seed, vec![([1, 2, -3], 4)]);
+        assert!(cells_from_text(Path::new("m.txt"), &b"1 2 3\n"[..]).is_err());
+        assert!(cells_from_text(Path::new("m.txt"), &b"1 2 3 300\n"[..]).is_err());
+    }
+
+    #[test]
+    fn atomic_write_replaces() {
+        let dir = std::env::temp_dir().join(format!("nimsgrid-test-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("g.nimsgrid");
+        atomic_write(&p, b"one").unwrap();
+        atomic_write(&p, b"two").unwrap();
+        assert_eq!(fs::read(&p).unwrap(), b"two");
+        assert_eq!(
+            fs::read_dir(&dir).unwrap().count(),
+            1,
+            "no temp file left behind"
+        );
+        fs::remove_dir_all(&dir).unwrap();
+    }
+}
