@@ -29,6 +29,7 @@ from .echo import (
     smoothing_spline,
     spline_coefficients,
 )
+from .grid import OccupancyGrid
 
 __version__ = "0.1.0"
 
@@ -37,6 +38,7 @@ __all__ = [
     "SEED_PARAMS",
     "BatchResult",
     "EchoProcessor",
+    "OccupancyGrid",
     "PingResult",
     "RangeEstimate",
     "__version__",

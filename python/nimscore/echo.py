@@ -359,6 +359,8 @@ ROBUST_PARAMS: dict[str, float | None] = {
     "k_sigma": 6.0,
     "min_sigma": 1.0,
     "min_excess": 8.0,
+    "ring_k_sigma": 3.0,
+    "ring_min_excess": 4.0,
     "gap": 8,
     "max_blank": 0.06,
     "nn_window": 10.0,

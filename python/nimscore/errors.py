@@ -23,6 +23,7 @@ __all__ = [
     "FormatError",
     "InputError",
     "InputTypeError",
+    "MapFormatError",
     "NimscoreError",
     "ProtocolError",
     "TruncatedFileError",
@@ -75,3 +76,7 @@ class DeviceError(NimscoreError, OSError):
 
 class DeviceTimeout(DeviceError, TimeoutError):
     """A device did not answer before its deadline."""
+
+
+class MapFormatError(FormatError):
+    """A saved occupancy map is corrupt, truncated or of an unknown version."""

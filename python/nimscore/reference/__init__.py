@@ -8,6 +8,7 @@ the Rust core is tested against (integer outputs exactly, floats within
 from __future__ import annotations
 
 from .cluster import cluster_1d
+from .grid import DictGrid, beam_keys
 from .peaks import er_filter, local_maxima, mr_filter, nn_filter
 from .processor import EchoProcessor, robust_estimate
 from .robust import RobustParams, RobustPing, robust_process
@@ -16,10 +17,12 @@ from .spectrum import dominant_periods, periodogram
 from .spline import smooth, smoothing_spline, spline_coefficients
 
 __all__ = [
+    "DictGrid",
     "EchoProcessor",
     "RobustParams",
     "RobustPing",
     "SeedParams",
+    "beam_keys",
     "cluster_1d",
     "dominant_periods",
     "er_filter",

@@ -8,15 +8,18 @@ Per ping (``echo`` of n samples, values 0..255):
    absolute deviation (at least ``min_sigma``); detection threshold =
    floor + ``k_sigma`` x spread, and at least floor + ``min_excess``;
 3. ring-down: the transmit ring-down is the run at the start of the ping that
-   stays above the threshold, where dips below it shorter than ``gap`` samples
-   do not end it; it ends at the first sample of a ``gap``-long quiet run,
-   and never later than ``max_blank`` x n;
+   stays above a lower level, floor + ``ring_k_sigma`` x spread (at least
+   floor + ``ring_min_excess``), where dips below it shorter than ``gap``
+   samples do not end it; it ends at the first sample of a ``gap``-long quiet
+   run, and never later than ``max_blank`` x n (the lower level keeps a weak
+   tail of the ring-down from ending it before its second bump);
 4. candidates = local maxima of the smoothed signal past the ring-down and
    above the threshold, thinned by the nearest-neighbour filter;
-5. multiple reflections: a candidate at ``m_j`` is a multiple of an earlier
-   candidate ``m_i`` when ``|m_j - q m_i| <= mr_window`` for a whole q >= 2 and
-   ``m_i`` is at least ``mr_rel`` times as strong (above the floor) -- so a
-   weak maximum ahead of the bottom can never delete the bottom;
+5. multiple reflections: a candidate at ``m_j`` is the q-th multiple of an
+   earlier candidate ``m_i`` when ``|m_j - q m_i| <= mr_window`` (q = 2 ..
+   ``max_multiple``) and ``m_i`` is at least ``mr_rel * (q - 1)`` times as
+   strong (above the floor) -- higher multiples are weaker, and a weak maximum
+   ahead of the bottom can never delete the bottom;
 6. an optional expected range keeps candidates within ``er_window`` of it;
 7. the bottom is the first candidate at least ``first_rel`` times as strong as
    the strongest one left;
@@ -50,6 +53,8 @@ class RobustParams:
     k_sigma: float = 6.0
     min_sigma: float = 1.0
     min_excess: float = 8.0
+    ring_k_sigma: float = 3.0
+    ring_min_excess: float = 4.0
     gap: int = 8
     max_blank: float = 0.06
     nn_window: float = 10.0
@@ -111,7 +116,8 @@ def robust_process(echo: np.ndarray, p: RobustParams = RobustParams()) -> Robust
     s = smooth(raw, p.lam) if n > 1 else raw.copy()
     floor, sigma = noise_floor(raw, p.min_sigma)
     threshold = floor + max(p.k_sigma * sigma, p.min_excess)
-    blank = ringdown_end(s, threshold, p.gap, int(p.max_blank * n))
+    ring_level = floor + max(p.ring_k_sigma * sigma, p.ring_min_excess)
+    blank = ringdown_end(s, ring_level, p.gap, int(p.max_blank * n))
 
     maxima = local_maxima(np.concatenate([s, [-np.inf]]))
     if len(maxima):
@@ -127,10 +133,12 @@ def robust_process(echo: np.ndarray, p: RobustParams = RobustParams()) -> Robust
     for j in maxima:
         multiple = False
         for i in keep:
-            if strength[i] < p.mr_rel * strength[j]:
-                continue
             for q in range(2, p.max_multiple + 1):
-                if abs(j - q * i) <= p.mr_window:
+                # a q-th multiple is weaker than its primary the higher q is
+                if (
+                    abs(j - q * i) <= p.mr_window
+                    and strength[i] >= p.mr_rel * (q - 1) * strength[j]
+                ):
                     multiple = True
         if not multiple:
             keep.append(int(j))

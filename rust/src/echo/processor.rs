@@ -111,6 +111,8 @@ impl RobustParams {
         non_negative("k_sigma", self.k_sigma)?;
         positive("min_sigma", self.min_sigma)?;
         non_negative("min_excess", self.min_excess)?;
+        non_negative("ring_k_sigma", self.ring_k_sigma)?;
+        non_negative("ring_min_excess", self.ring_min_excess)?;
         if self.gap == 0 {
             return Err(CoreError::range("gap", "must be >= 1"));
         }

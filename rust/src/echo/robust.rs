@@ -19,6 +19,10 @@ pub struct RobustParams {
     pub min_sigma: f64,
     /// Smallest threshold above the floor, in echo units.
     pub min_excess: f64,
+    /// The ring-down is what stays above this many spreads over the floor...
+    pub ring_k_sigma: f64,
+    /// ... and at least this far above it.
+    pub ring_min_excess: f64,
     /// A quiet run this long ends the ring-down.
     pub gap: usize,
     /// The ring-down ends by this fraction of the ping at the latest.
@@ -56,6 +60,8 @@ impl Default for RobustParams {
             k_sigma: 6.0,
             min_sigma: 1.0,
             min_excess: 8.0,
+            ring_k_sigma: 3.0,
+            ring_min_excess: 4.0,
             gap: 8,
             max_blank: 0.06,
             nn_window: 10.0,
@@ -162,8 +168,9 @@ pub fn robust_process(
     }
     let (floor, sigma) = noise_floor(&ws.x, &mut ws.sorted, p.min_sigma, ws.bytes);
     let mut threshold = floor + (p.k_sigma * sigma).max(p.min_excess);
+    let ring_level = floor + (p.ring_k_sigma * sigma).max(p.ring_min_excess);
     let s = &ws.smooth;
-    let blank = ringdown_end(s, threshold, p.gap, (p.max_blank * n as f64) as usize);
+    let blank = ringdown_end(s, ring_level, p.gap, (p.max_blank * n as f64) as usize);
 
     local_maxima_open_end_into(s, &mut ws.keep);
     if !ws.keep.is_empty() {
@@ -178,13 +185,16 @@ pub fn robust_process(
     ws.keep.retain(|&m| m >= blank && s[m] >= threshold);
     nn_filter_into(s, &ws.keep, p.nn_window, 0, &mut ws.removed, &mut ws.maxima);
 
-    // Multiple reflections: drop m_j near q * m_i of a strong-enough earlier survivor.
+    // Multiple reflections: drop m_j near q * m_i of an earlier survivor strong
+    // enough to have made it (higher multiples are weaker).
     ws.keep.clear();
     for &j in &ws.maxima {
         let sj = s[j] - floor;
         let multiple = ws.keep.iter().any(|&i| {
-            s[i] - floor >= p.mr_rel * sj
-                && (2..=p.max_multiple).any(|q| ((j as f64) - (q * i) as f64).abs() <= p.mr_window)
+            (2..=p.max_multiple).any(|q| {
+                ((j as f64) - (q * i) as f64).abs() <= p.mr_window
+                    && s[i] - floor >= p.mr_rel * (q - 1) as f64 * sj
+            })
         });
         if !multiple {
             ws.keep.push(j);

@@ -9,11 +9,13 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+mod grid;
+
 use crate::echo::{cluster, peaks, processor, robust, seed, spectrum, spline};
 use crate::error::CoreError;
 
 /// Maps a core error to `nimscore.errors.InputError(argument, message)`.
-fn to_py(py: Python<'_>, err: CoreError) -> PyErr {
+pub(crate) fn to_py(py: Python<'_>, err: CoreError) -> PyErr {
     let (arg, message) = match &err {
         CoreError::TooShort { arg, min, got } => {
             (*arg, format!("needs at least {min} value(s), got {got}"))
@@ -332,6 +334,8 @@ impl PyEchoProcessor {
             k_sigma: get(params, "k_sigma", r.k_sigma)?,
             min_sigma: get(params, "min_sigma", r.min_sigma)?,
             min_excess: get(params, "min_excess", r.min_excess)?,
+            ring_k_sigma: get(params, "ring_k_sigma", r.ring_k_sigma)?,
+            ring_min_excess: get(params, "ring_min_excess", r.ring_min_excess)?,
             gap: get(params, "gap", r.gap)?,
             max_blank: get(params, "max_blank", r.max_blank)?,
             nn_window,
@@ -466,5 +470,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(er_filter, m)?)?;
     m.add_function(wrap_pyfunction!(cluster_1d, m)?)?;
     m.add_class::<PyEchoProcessor>()?;
+    m.add_class::<grid::PyGrid>()?;
     Ok(())
 }

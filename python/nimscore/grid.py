@@ -1,0 +1,276 @@
+"""The sparse voxel occupancy grid (seed §6.1.3, Algorithm 4), backed by Rust.
+
+A hash map of occupied cells: echo samples above ``hit_threshold`` count a
+cell up (new cells start at 1, counts saturate at ``max_count``), samples
+below ``miss_threshold`` count an existing cell down and remove it at zero.
+Cells are ``floor(coordinate / resolution)`` on each axis.
+
+Beam geometry (seed §6.1): the platform at ``(x_p, y_p, z_p)`` (z up), the
+head's train angle ``a`` in the Imagenex convention (0 deg = straight down),
+``theta = a - 90 deg``; sample ``i`` of ``n`` over ``range_m`` lies at
+``r = i * (range_m / n)``: ``x = x_p``, ``y = y_p + r cos(theta)``,
+``z = z_p + r sin(theta)``, then through the sonar's mount if one is given.
+
+Examples
+--------
+>>> import numpy as np, nimscore
+>>> g = nimscore.OccupancyGrid(0.1)
+>>> echo = np.zeros(100, np.uint8); echo[50] = 90      # an echo 5 m below
+>>> g.update_beam((2.0, 0.0, 0.0), 0.0, echo, 10.0)
+>>> len(g), g.points().round(2).tolist()
+(1, [[2.05, 0.05, -4.95]])
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any
+
+import numpy as np
+
+from . import _core
+from .echo import _array, _count, _real
+from .errors import InputError, InputTypeError, MapFormatError
+
+__all__ = ["OccupancyGrid"]
+
+_MAGIC = b"NIMSGRID"
+
+
+def _vector(v: Any, name: str) -> tuple[float, float, float]:
+    a = np.asarray(v, dtype=np.float64).ravel()
+    if a.size == 2:  # the seed's (x_p, z_p)
+        a = np.array([a[0], 0.0, a[1]])
+    if a.size != 3 or not np.all(np.isfinite(a)):
+        raise InputError(name, f"must be 3 (or x, z) finite numbers, got {v!r}")
+    return float(a[0]), float(a[1]), float(a[2])
+
+
+class OccupancyGrid:
+    """A sparse voxel occupancy grid.
+
+    Parameters
+    ----------
+    resolution_m : float
+        Cell edge in metres (the seed used 0.01).
+    bounds : ((xmin, ymin, zmin), (xmax, ymax, zmax)), optional
+        Metres; samples outside are counted in :attr:`out_of_bounds`, not stored.
+    hit_threshold, miss_threshold : float
+        Echo levels above / below which a sample counts its cell up / down
+        (the seed's 15 and 10).
+    max_count : int
+        Saturation count, 1..255 (the seed's 127).
+    mount_offset_m, mount_rpy_deg : sequence of 3 floats, optional
+        The sonar's offset and roll / pitch / yaw on the platform.
+    """
+
+    def __init__(
+        self,
+        resolution_m: float,
+        bounds: Any = None,
+        hit_threshold: float = 15,
+        miss_threshold: float = 10,
+        max_count: int = 127,
+        *,
+        mount_offset_m: Any = None,
+        mount_rpy_deg: Any = None,
+    ) -> None:
+        res = _real(resolution_m, "resolution_m")
+        if not (math.isfinite(res) and res > 0):
+            raise InputError("resolution_m", f"must be finite and > 0, got {res}")
+        max_count = _count(max_count, "max_count")
+        if not 1 <= max_count <= 255:
+            raise InputError("max_count", f"must be 1..255, got {max_count}")
+        key_bounds = None
+        if bounds is not None:
+            try:
+                lo, hi = (_vector(b, "bounds") for b in bounds)
+            except (TypeError, ValueError) as exc:
+                raise InputError("bounds", f"must be (min xyz, max xyz), got {bounds!r}") from exc
+            key_bounds = (
+                tuple(math.floor(v / res) for v in lo),
+                tuple(math.floor(v / res) for v in hi),
+            )
+        offset = None if mount_offset_m is None else _vector(mount_offset_m, "mount_offset_m")
+        rpy = None if mount_rpy_deg is None else _vector(mount_rpy_deg, "mount_rpy_deg")
+        self._core = _core.OccupancyGrid(
+            res,
+            _real(hit_threshold, "hit_threshold"),
+            _real(miss_threshold, "miss_threshold"),
+            max_count,
+            key_bounds,
+            offset,
+            rpy,
+        )
+
+    @classmethod
+    def _wrap(cls, core: Any) -> OccupancyGrid:
+        g = cls.__new__(cls)
+        g._core = core
+        return g
+
+    # -- updates ----------------------------------------------------------------
+    def update_beam(
+        self, position: Any, angle_deg: float, echo: Any, range_m: float, hits: Any = None
+    ) -> None:
+        """Algorithm 4 along one beam.
+
+        Parameters
+        ----------
+        position : (x, y, z) or (x, z)
+            Platform position, metres (z up).
+        angle_deg : float
+            Head train angle, 0 = straight down.
+        echo : array_like, shape (n,)
+            Echo samples (uint8 as the head sends them, or any real dtype).
+        range_m : float
+            Range setting: sample i lies at ``i * range_m / n``.
+        hits : array_like of int, optional
+            Ascending sample indices that may count up (the maxima the echo
+            core kept, as in the seed's gridmap); default: every sample above
+            ``hit_threshold``.
+        """
+        p = _vector(position, "position")
+        a = _real(angle_deg, "angle_deg")
+        r = _real(range_m, "range_m")
+        h = None if hits is None else _array(hits, "hits", np.int64)
+        e = np.asarray(echo)
+        if e.dtype == np.uint8 and e.ndim == 1:
+            self._core.update_beam_u8(p, a, np.ascontiguousarray(e), r, h)
+        else:
+            self._core.update_beam_f64(p, a, _array(e, "echo", np.float64), r, h)
+
+    def update_beams(
+        self, positions: Any, angles: Any, echoes: Any, range_m: float, hits: Any = None
+    ) -> None:
+        """Many beams in order, with the GIL released.
+
+        ``hits`` is a :class:`nimscore.BatchResult` (its ``maxima`` and
+        ``offsets``), a ``(flat, offsets)`` pair, or a list of index arrays.
+        """
+        pos = np.asarray(positions, dtype=np.float64)
+        if pos.ndim == 2 and pos.shape[1] == 2:
+            pos = np.column_stack([pos[:, 0], np.zeros(len(pos)), pos[:, 1]])
+        if pos.ndim != 2 or pos.shape[1] != 3:
+            raise InputTypeError("positions", f"must have shape (n, 3) or (n, 2), got {pos.shape}")
+        if not np.all(np.isfinite(pos)):
+            raise InputError("positions", "must be finite")
+        ang = _array(angles, "angles", np.float64)
+        e = np.asarray(echoes)
+        if e.ndim != 2:
+            raise InputTypeError("echoes", f"must have 2 dimensions, got {e.ndim}")
+        if not (len(pos) == len(ang) == len(e)):
+            raise InputError("angles", f"positions, angles and echoes differ in length: "
+                             f"{len(pos)}, {len(ang)}, {len(e)}")  # fmt: skip
+        if not np.all(np.isfinite(ang)):
+            raise InputError("angles", "must be finite")
+        flat = offsets = None
+        if hits is not None:
+            if hasattr(hits, "maxima") and hasattr(hits, "offsets"):
+                flat, offsets = hits.maxima, hits.offsets
+            elif isinstance(hits, tuple) and len(hits) == 2:
+                flat, offsets = hits
+            else:
+                parts = [np.asarray(h, dtype=np.int64) for h in hits]
+                offsets = np.concatenate([[0], np.cumsum([len(p) for p in parts])])
+                flat = np.concatenate(parts) if parts else np.zeros(0, np.int64)
+            flat = _array(flat, "hits", np.int64)
+            offsets = _array(offsets, "hits", np.int64)
+        if e.dtype == np.uint8:
+            self._core.update_beams_u8(
+                np.ascontiguousarray(pos), ang, np.ascontiguousarray(e), _real(range_m, "range_m"),
+                flat, offsets,
+            )  # fmt: skip
+        else:
+            e8 = _array(e, "echoes", np.float64, ndim=2)
+            for i in range(len(e8)):
+                sub = None if flat is None else flat[offsets[i] : offsets[i + 1]]
+                self._core.update_beam_f64(tuple(pos[i]), float(ang[i]), e8[i], float(range_m), sub)
+
+    # -- queries ----------------------------------------------------------------
+    def cells(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(keys int32[N, 3], counts uint8[N])``, sorted by key."""
+        return self._core.cells()
+
+    def occupied(self, min_count: int = 1) -> np.ndarray:
+        """Keys of the cells whose count is at least ``min_count``."""
+        keys, counts = self.cells()
+        return keys[counts >= _count(min_count, "min_count")]
+
+    def points(self, min_count: int = 1) -> np.ndarray:
+        """Centres (metres) of the cells whose count is at least ``min_count``."""
+        return (self.occupied(min_count) + 0.5) * self.resolution_m
+
+    def count(self, key: Any) -> int:
+        """Count of the cell with key ``(xi, yi, zi)`` (0 if absent)."""
+        k = tuple(int(v) for v in key)
+        return int(self._core.get(k))
+
+    def __len__(self) -> int:
+        return len(self._core)
+
+    def memory_bytes(self) -> int:
+        """Heap bytes the map holds."""
+        return int(self._core.memory_bytes())
+
+    @property
+    def resolution_m(self) -> float:
+        """Cell edge, metres."""
+        return float(self._core.resolution)
+
+    @property
+    def out_of_bounds(self) -> int:
+        """Samples that fell outside the bounds."""
+        return int(self._core.out_of_bounds)
+
+    @property
+    def samples(self) -> int:
+        """Samples seen."""
+        return int(self._core.samples)
+
+    def merge(self, other: OccupancyGrid) -> None:
+        """Add ``other``'s counts into this grid (saturating at ``max_count``)."""
+        if not isinstance(other, OccupancyGrid):
+            raise InputTypeError("other", f"must be an OccupancyGrid, got {type(other).__name__}")
+        self._core.merge(other._core)
+
+    def __repr__(self) -> str:
+        return f"OccupancyGrid({self.resolution_m} m, {len(self)} cells)"
+
+    # -- files ------------------------------------------------------------------
+    def save(self, path: str | os.PathLike[str], format: str | None = None) -> None:
+        """Save atomically (temp file, fsync, rename).
+
+        ``format`` is ``"binary"`` (header, version, CRC-32) or ``"text"``
+        (the seed's ``xi yi zi count`` lines); default by suffix: ``.txt`` is
+        text, anything else binary.
+        """
+        fmt = format or ("text" if os.fspath(path).endswith(".txt") else "binary")
+        if fmt not in ("binary", "text"):
+            raise InputError("format", f"must be 'binary' or 'text', got {format!r}")
+        self._core.save(os.fspath(path), fmt == "binary")
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], **params: Any) -> OccupancyGrid:
+        """Load a saved grid; a text map needs the grid's parameters (``resolution_m`` ...).
+
+        Raises
+        ------
+        MapFormatError
+            Corrupt, truncated or unknown files.
+        """
+        p = os.fspath(path)
+        with open(p, "rb") as f:
+            head = f.read(len(_MAGIC))
+        if head == _MAGIC:
+            if params:
+                raise InputError(next(iter(params)), "a binary map carries its own parameters")
+            return cls._wrap(_core.OccupancyGrid.load_binary(p))
+        if "resolution_m" not in params:
+            raise MapFormatError(
+                f"{p}: not a binary nimscore map; a text map needs resolution_m=..."
+            )
+        g = cls(**params)
+        g._core.load_text_cells(p)
+        return g

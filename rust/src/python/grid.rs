@@ -1,0 +1,298 @@
+//! Binding of the occupancy grid: `nimscore._core.OccupancyGrid`.
+
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
+    PyUntypedArrayMethods,
+};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use crate::error::CoreError;
+use crate::grid::io::{self, MapError};
+use crate::grid::{GridParams, Mount, OccupancyGrid};
+
+use super::to_py;
+
+fn map_err(py: Python<'_>, e: MapError) -> PyErr {
+    match e {
+        MapError::Io(e) => e.into(),
+        MapError::Format(m) => match py
+            .import("nimscore.errors")
+            .and_then(|m| m.getattr("MapFormatError"))
+        {
+            Ok(cls) => match cls.call1((m,)) {
+                Ok(v) => PyErr::from_value(v),
+                Err(e) => e,
+            },
+            Err(e) => e,
+        },
+    }
+}
+
+fn not_contiguous(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(format!("array is not contiguous: {e}"))
+}
+
+fn hits_of(h: Option<&PyReadonlyArray1<'_, i64>>, n: usize) -> PyResult<Option<Vec<usize>>> {
+    let Some(h) = h else { return Ok(None) };
+    let h = h.as_slice().map_err(not_contiguous)?;
+    let mut out = Vec::with_capacity(h.len());
+    for &v in h {
+        if v < 0 || v as usize >= n || out.last().is_some_and(|&p| p >= v as usize) {
+            return Err(PyValueError::new_err(
+                "hits must be ascending sample indices inside the echo",
+            ));
+        }
+        out.push(v as usize);
+    }
+    Ok(Some(out))
+}
+
+/// The sparse voxel occupancy grid.
+#[pyclass(name = "OccupancyGrid", module = "nimscore._core")]
+pub struct PyGrid {
+    inner: OccupancyGrid,
+}
+
+#[pymethods]
+impl PyGrid {
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (resolution, hit_threshold, miss_threshold, max_count, bounds=None, mount_offset=None, mount_rpy_deg=None))]
+    fn new(
+        py: Python<'_>,
+        resolution: f64,
+        hit_threshold: f64,
+        miss_threshold: f64,
+        max_count: u8,
+        bounds: Option<([i32; 3], [i32; 3])>,
+        mount_offset: Option<[f64; 3]>,
+        mount_rpy_deg: Option<[f64; 3]>,
+    ) -> PyResult<Self> {
+        let params = GridParams {
+            resolution,
+            hit_threshold,
+            miss_threshold,
+            max_count,
+            bounds,
+        };
+        let mount = Mount::new(
+            mount_offset.unwrap_or([0.0; 3]),
+            mount_rpy_deg.unwrap_or([0.0; 3]),
+        );
+        let inner = OccupancyGrid::new(params, mount).map_err(|e| to_py(py, e))?;
+        Ok(Self { inner })
+    }
+
+    /// One beam of uint8 echo samples.
+    #[pyo3(signature = (position, angle_deg, echo, range_m, hits=None))]
+    fn update_beam_u8(
+        &mut self,
+        py: Python<'_>,
+        position: [f64; 3],
+        angle_deg: f64,
+        echo: PyReadonlyArray1<'_, u8>,
+        range_m: f64,
+        hits: Option<PyReadonlyArray1<'_, i64>>,
+    ) -> PyResult<()> {
+        let e = echo.as_slice().map_err(not_contiguous)?;
+        let h = hits_of(hits.as_ref(), e.len())?;
+        self.inner
+            .update_beam(position, angle_deg, e, range_m, h.as_deref())
+            .map_err(|e| to_py(py, e))
+    }
+
+    /// One beam of float64 echo samples.
+    #[pyo3(signature = (position, angle_deg, echo, range_m, hits=None))]
+    fn update_beam_f64(
+        &mut self,
+        py: Python<'_>,
+        position: [f64; 3],
+        angle_deg: f64,
+        echo: PyReadonlyArray1<'_, f64>,
+        range_m: f64,
+        hits: Option<PyReadonlyArray1<'_, i64>>,
+    ) -> PyResult<()> {
+        let e = echo.as_slice().map_err(not_contiguous)?;
+        if e.iter().any(|v| !v.is_finite()) {
+            return Err(to_py(py, CoreError::range("echo", "must be finite")));
+        }
+        let h = hits_of(hits.as_ref(), e.len())?;
+        self.inner
+            .update_beam(position, angle_deg, e, range_m, h.as_deref())
+            .map_err(|e| to_py(py, e))
+    }
+
+    /// Many uint8 beams in order, GIL released. `hits` = (flat indices, offsets).
+    #[pyo3(signature = (positions, angles, echoes, range_m, hits=None, offsets=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn update_beams_u8(
+        &mut self,
+        py: Python<'_>,
+        positions: PyReadonlyArray2<'_, f64>,
+        angles: PyReadonlyArray1<'_, f64>,
+        echoes: PyReadonlyArray2<'_, u8>,
+        range_m: f64,
+        hits: Option<PyReadonlyArray1<'_, i64>>,
+        offsets: Option<PyReadonlyArray1<'_, i64>>,
+    ) -> PyResult<()> {
+        let pos = positions.as_slice().map_err(not_contiguous)?;
+        let ang = angles.as_slice().map_err(not_contiguous)?;
+        let n = echoes.shape()[1];
+        let data = echoes.as_slice().map_err(not_contiguous)?;
+        let rows = ang.len();
+        if pos.len() != rows * 3 || (n > 0 && data.len() != rows * n) {
+            return Err(to_py(
+                py,
+                CoreError::Length {
+                    arg: "positions",
+                    expected: rows,
+                    got: pos.len() / 3,
+                },
+            ));
+        }
+        let per_beam: Option<Vec<Vec<usize>>> = match (&hits, &offsets) {
+            (Some(h), Some(o)) => {
+                let h = h.as_slice().map_err(not_contiguous)?;
+                let o = o.as_slice().map_err(not_contiguous)?;
+                if o.len() != rows + 1
+                    || o.windows(2).any(|w| w[0] > w[1])
+                    || o[0] < 0
+                    || o[rows] as usize > h.len()
+                {
+                    return Err(PyValueError::new_err(
+                        "offsets must be rows + 1 ascending bounds into hits",
+                    ));
+                }
+                let mut v = Vec::with_capacity(rows);
+                for r in 0..rows {
+                    let beam = &h[o[r] as usize..o[r + 1] as usize];
+                    let mut b = Vec::with_capacity(beam.len());
+                    for &x in beam {
+                        if x < 0 || x as usize >= n || b.last().is_some_and(|&p| p >= x as usize) {
+                            return Err(PyValueError::new_err(
+                                "hits must be ascending sample indices inside each echo",
+                            ));
+                        }
+                        b.push(x as usize);
+                    }
+                    v.push(b);
+                }
+                Some(v)
+            }
+            (None, None) => None,
+            _ => return Err(PyValueError::new_err("hits and offsets go together")),
+        };
+        let grid = &mut self.inner;
+        py.detach(|| -> crate::error::Result<()> {
+            for r in 0..rows {
+                let p = [pos[3 * r], pos[3 * r + 1], pos[3 * r + 2]];
+                let h = per_beam.as_ref().map(|v| v[r].as_slice());
+                grid.update_beam(p, ang[r], &data[r * n..(r + 1) * n], range_m, h)?;
+            }
+            Ok(())
+        })
+        .map_err(|e| to_py(py, e))
+    }
+
+    /// `(keys int32[N, 3], counts uint8[N])`, sorted by key.
+    fn cells<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray2<i32>>, Bound<'py, PyArray1<u8>>) {
+        let cells = self.inner.cells_sorted();
+        let mut keys = Vec::with_capacity(cells.len() * 3);
+        let mut counts = Vec::with_capacity(cells.len());
+        for (k, c) in &cells {
+            keys.extend_from_slice(k);
+            counts.push(*c);
+        }
+        let keys = keys
+            .into_pyarray(py)
+            .reshape([cells.len(), 3])
+            .expect("3 values per cell");
+        (keys, counts.into_pyarray(py))
+    }
+
+    /// Count of the cell holding key `(xi, yi, zi)`.
+    fn get(&self, key: [i32; 3]) -> u8 {
+        self.inner.get(key)
+    }
+
+    fn __len__(&self) -> usize {
+        self.inner.len()
+    }
+
+    /// Heap bytes held by the map.
+    fn memory_bytes(&self) -> usize {
+        self.inner.memory_bytes()
+    }
+
+    /// Samples that fell outside the bounds.
+    #[getter]
+    fn out_of_bounds(&self) -> u64 {
+        self.inner.out_of_bounds()
+    }
+
+    /// Samples processed.
+    #[getter]
+    fn samples(&self) -> u64 {
+        self.inner.samples()
+    }
+
+    /// Adds another grid's counts (saturating).
+    fn merge(&mut self, py: Python<'_>, other: PyRef<'_, PyGrid>) -> PyResult<()> {
+        self.inner.merge(&other.inner).map_err(|e| to_py(py, e))
+    }
+
+    /// Atomic save: `binary` (CRC-checked) or the seed's text lines.
+    fn save(&self, py: Python<'_>, path: std::path::PathBuf, binary: bool) -> PyResult<()> {
+        let bytes = if binary {
+            io::to_binary(&self.inner)
+        } else {
+            io::to_text(&self.inner)
+        };
+        py.detach(|| io::atomic_write(&path, &bytes))
+            .map_err(|e| map_err(py, e))
+    }
+
+    /// A grid from a binary file.
+    #[staticmethod]
+    fn load_binary(py: Python<'_>, path: std::path::PathBuf) -> PyResult<Self> {
+        let inner = py
+            .detach(|| -> Result<OccupancyGrid, MapError> {
+                let bytes = std::fs::read(&path)?;
+                io::from_binary(&path, &bytes)
+            })
+            .map_err(|e| map_err(py, e))?;
+        Ok(Self { inner })
+    }
+
+    /// Replaces the cells with those of a text map file.
+    fn load_text_cells(&mut self, py: Python<'_>, path: std::path::PathBuf) -> PyResult<()> {
+        let cells = py
+            .detach(|| -> Result<_, MapError> {
+                let f = std::fs::File::open(&path)?;
+                io::cells_from_text(&path, f)
+            })
+            .map_err(|e| map_err(py, e))?;
+        self.inner.set_cells(cells);
+        Ok(())
+    }
+
+    /// Metres per cell.
+    #[getter]
+    fn resolution(&self) -> f64 {
+        self.inner.params().resolution
+    }
+
+    /// `(hit, miss, max_count)`.
+    #[getter]
+    fn thresholds(&self) -> (f64, f64, u8) {
+        let p = self.inner.params();
+        (p.hit_threshold, p.miss_threshold, p.max_count)
+    }
+
+    /// Key bounds, if any.
+    #[getter]
+    fn bounds(&self) -> Option<([i32; 3], [i32; 3])> {
+        self.inner.params().bounds
+    }
+}

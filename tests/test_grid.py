@@ -1,0 +1,218 @@
+"""Occupancy grid: Rust == the dict reference of Algorithm 4; files; bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import nimscore
+from nimscore import reference as ref
+from nimscore.errors import InputError, InputTypeError, MapFormatError
+
+
+def as_dict(g: nimscore.OccupancyGrid) -> dict:
+    keys, counts = g.cells()
+    return {tuple(int(v) for v in k): int(c) for k, c in zip(keys, counts, strict=True)}
+
+
+beam = st.tuples(
+    st.tuples(st.floats(-5, 5), st.floats(-2, 2), st.floats(-3, 1)),
+    st.sampled_from([0.0, 3.0, -45.0, 90.0, 180.0]) | st.floats(-210, 210),
+    st.integers(1, 120),
+    st.data(),
+)
+
+
+@given(
+    st.lists(beam, min_size=1, max_size=12),
+    st.sampled_from([0.01, 0.05, 0.1, 0.3]),
+    st.sampled_from([3, 127, 255]),
+    st.booleans(),
+    st.booleans(),
+)
+def test_rust_equals_dict_reference(beams, res, max_count, use_hits, use_bounds):
+    bounds_m = ((-2.0, -1.0, -3.0), (3.0, 1.0, 0.5)) if use_bounds else None
+    g = nimscore.OccupancyGrid(res, bounds=bounds_m, max_count=max_count)
+    key_bounds = None
+    if use_bounds:
+        key_bounds = tuple(tuple(math.floor(v / res) for v in b) for b in bounds_m)
+    d = ref.DictGrid(res, max_count=max_count, bounds=key_bounds)
+    for position, angle, n, data in beams:
+        echo = np.array(
+            data.draw(
+                st.lists(st.sampled_from([0, 5, 12, 15, 16, 90, 127]), min_size=n, max_size=n)
+            ),
+            np.uint8,
+        )
+        hits = None
+        if use_hits:
+            hits = sorted(data.draw(st.sets(st.integers(0, n - 1), max_size=n)))
+        g.update_beam(position, angle, echo, 5.0, hits)
+        d.update_beam(position, angle, echo, 5.0, hits)
+    assert as_dict(g) == d.cells
+    assert g.out_of_bounds == d.out_of_bounds
+    assert len(g) == len(d.cells)
+
+
+def test_update_beams_equals_single_beams():
+    rng = np.random.default_rng(3)
+    n_beams, n = 200, 250
+    pos = np.column_stack([rng.uniform(0, 4, n_beams), np.zeros(n_beams), np.full(n_beams, -0.2)])
+    ang = rng.uniform(-45, 45, n_beams)
+    echoes = rng.integers(0, 128, (n_beams, n)).astype(np.uint8)
+    a = nimscore.OccupancyGrid(0.05)
+    a.update_beams(pos, ang, echoes, 10.0)
+    b = nimscore.OccupancyGrid(0.05)
+    for i in range(n_beams):
+        b.update_beam(pos[i], ang[i], echoes[i], 10.0)
+    assert as_dict(a) == as_dict(b)
+    # With the echo core's maxima as hits, only those can count up.
+    batch = nimscore.EchoProcessor(10.0, n_samples=n).process_batch(echoes)
+    c = nimscore.OccupancyGrid(0.05)
+    c.update_beams(pos, ang, echoes, 10.0, hits=batch)
+    d = ref.DictGrid(0.05)
+    for i in range(n_beams):
+        d.update_beam(pos[i], ang[i], echoes[i], 10.0, batch.ping(i).maxima)
+    assert as_dict(c) == d.cells
+    assert len(c) < len(a)
+
+
+def test_counts_saturate_and_cells_vanish():
+    g = nimscore.OccupancyGrid(0.1, max_count=4)
+    echo = np.zeros(100, np.uint8)
+    echo[40] = 100
+    for _ in range(10):
+        g.update_beam((0.0, 0.0), 0.0, echo, 10.0)
+    (key,) = g.occupied()
+    assert g.count(key) == 4
+    echo[40] = 0
+    for _ in range(3):
+        g.update_beam((0.0, 0.0), 0.0, echo, 10.0)
+    assert len(g) == 1 and g.count(key) == 1
+    g.update_beam((0.0, 0.0), 0.0, echo, 10.0)
+    assert len(g) == 0
+    np.testing.assert_allclose(g.points(), np.zeros((0, 3)))
+
+
+def test_geometry_follows_the_seed():
+    g = nimscore.OccupancyGrid(0.01)
+    echo = np.zeros(500, np.uint8)
+    echo[250] = 90  # r = 5 m at 10 m range
+    g.update_beam((1.0, 0.0, -0.5), 45.0, echo, 10.0)  # theta = -45 deg
+    (p,) = g.points()
+    want = (1.0, 5 * math.cos(math.radians(-45)), -0.5 + 5 * math.sin(math.radians(-45)))
+    np.testing.assert_allclose(p, want, atol=0.01)
+
+
+def test_mount_offset_moves_points():
+    echo = np.zeros(100, np.uint8)
+    echo[50] = 90
+    plain = nimscore.OccupancyGrid(0.1)
+    plain.update_beam((0, 0, 0), 0.0, echo, 10.0)
+    mounted = nimscore.OccupancyGrid(0.1, mount_offset_m=(0.0, 0.0, -0.3))
+    mounted.update_beam((0, 0, 0), 0.0, echo, 10.0)
+    np.testing.assert_allclose(mounted.points() - plain.points(), [[0, 0, -0.3]], atol=1e-9)
+    tilted = nimscore.OccupancyGrid(0.1, mount_rpy_deg=(90.0, 0.0, 0.0))
+    tilted.update_beam((0, 0, 0), 0.0, echo, 10.0)
+    assert not np.allclose(tilted.points(), plain.points())
+
+
+def test_merge_and_memory():
+    a, b = nimscore.OccupancyGrid(0.1, max_count=5), nimscore.OccupancyGrid(0.1)
+    echo = np.full(50, 90, np.uint8)
+    for _ in range(3):
+        a.update_beam((0, 0, 0), 0.0, echo, 5.0)
+        b.update_beam((0, 0, 0), 0.0, echo, 5.0)
+    a.merge(b)
+    assert set(as_dict(a).values()) == {5}
+    assert a.memory_bytes() > 0
+    with pytest.raises(InputTypeError):
+        a.merge("grid")
+
+
+@pytest.mark.parametrize("suffix", [".nimsgrid", ".txt"])
+def test_save_load_round_trip(tmp_path, suffix):
+    rng = np.random.default_rng(0)
+    g = nimscore.OccupancyGrid(0.05, bounds=((-5, -5, -5), (5, 5, 5)), max_count=90)
+    for _ in range(50):
+        g.update_beam(
+            rng.uniform(-1, 1, 3),
+            rng.uniform(-60, 60),
+            rng.integers(0, 128, 200).astype(np.uint8),
+            5.0,
+        )
+    path = tmp_path / f"map{suffix}"
+    g.save(path)
+    if suffix == ".txt":
+        h = nimscore.OccupancyGrid.load(path, resolution_m=0.05)
+        first = path.read_text().splitlines()[0].split()
+        assert len(first) == 4
+    else:
+        h = nimscore.OccupancyGrid.load(path)
+    assert as_dict(h) == as_dict(g)
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]  # no temp file left
+
+
+def test_seed_text_format_with_commas(tmp_path):
+    p = tmp_path / "seed_map.txt"
+    p.write_text("10, -3, -40, 7\n11, -3, -40, 2\n")
+    g = nimscore.OccupancyGrid.load(p, resolution_m=0.01)
+    assert as_dict(g) == {(10, -3, -40): 7, (11, -3, -40): 2}
+
+
+def test_corrupt_and_truncated_maps(tmp_path):
+    g = nimscore.OccupancyGrid(0.1)
+    g.update_beam((0, 0, 0), 0.0, np.full(30, 90, np.uint8), 3.0)
+    path = tmp_path / "m.nimsgrid"
+    g.save(path)
+    data = bytearray(path.read_bytes())
+    bad = tmp_path / "bad.nimsgrid"
+    bad.write_bytes(bytes(data[:-7]))
+    with pytest.raises(MapFormatError, match="truncated"):
+        nimscore.OccupancyGrid.load(bad)
+    data[70] ^= 0xFF
+    bad.write_bytes(bytes(data))
+    with pytest.raises(MapFormatError, match="checksum"):
+        nimscore.OccupancyGrid.load(bad)
+    junk = tmp_path / "junk.txt"
+    junk.write_text("1 2 three 4\n")
+    with pytest.raises(MapFormatError, match="line 1"):
+        nimscore.OccupancyGrid.load(junk, resolution_m=0.1)
+    with pytest.raises(MapFormatError):
+        nimscore.OccupancyGrid.load(junk)
+
+
+@pytest.mark.parametrize(
+    ("call", "arg"),
+    [
+        (lambda: nimscore.OccupancyGrid(0.0), "resolution_m"),
+        (lambda: nimscore.OccupancyGrid(0.1, max_count=0), "max_count"),
+        (lambda: nimscore.OccupancyGrid(0.1, hit_threshold=5, miss_threshold=10), "miss_threshold"),
+        (
+            lambda: nimscore.OccupancyGrid(0.1).update_beam((0, np.nan, 0), 0, [1, 2], 5.0),
+            "position",
+        ),
+        (
+            lambda: nimscore.OccupancyGrid(0.1).update_beam((0, 0, 0), np.inf, [1, 2], 5.0),
+            "angle_deg",
+        ),
+        (lambda: nimscore.OccupancyGrid(0.1).update_beam((0, 0, 0), 0, [1, 2], -5.0), "range_m"),
+        (lambda: nimscore.OccupancyGrid(0.1).update_beam((0, 0, 0), 0, [1.0, np.nan], 5.0), "echo"),
+    ],
+)
+def test_bad_input(call, arg):
+    with pytest.raises((InputError, InputTypeError)) as info:
+        call()
+    assert info.value.argument == arg
+
+
+def test_bad_hits_are_refused():
+    g = nimscore.OccupancyGrid(0.1)
+    with pytest.raises(ValueError):
+        g.update_beam((0, 0, 0), 0, np.zeros(10, np.uint8), 5.0, hits=[5, 3])
+    with pytest.raises(ValueError):
+        g.update_beam((0, 0, 0), 0, np.zeros(10, np.uint8), 5.0, hits=[10])
