@@ -185,8 +185,11 @@ class _Segment:
 
     @property
     def end(self) -> tuple[float, float, float]:
-        p, v = self.state(self.t0 + self.duration)
-        return self.t0 + self.duration, p, v
+        """Time, position and velocity at the end (computed from ``duration`` alone, so
+        that positions do not depend on the wall-clock instant the plan was made)."""
+        d = self.duration
+        p = self.p0 + self.v0 * d + 0.5 * self.acc * d * d
+        return self.t0 + d, p, self.v0 + self.acc * d
 
 
 class _AxisPlan:
