@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from typing import TextIO
 
 from .errors import NimscoreError
+from .progress import Progress
 
 log = logging.getLogger("nimscore")
 
@@ -87,33 +88,12 @@ def _sonar_ping(args: argparse.Namespace) -> int:
     return 0
 
 
-class _Progress:
-    """A progress bar on stderr when it is a terminal, log lines otherwise."""
-
-    def __init__(self, total: int, stream: TextIO = sys.stderr) -> None:
-        self.total, self.stream, self.tty = total, stream, stream.isatty()
-        self.last_decile = -1
-
-    def update(self, done: int) -> None:
-        if self.tty:
-            width = 30
-            filled = width * done // max(self.total, 1)
-            bar = "#" * filled + "." * (width - filled)
-            self.stream.write(f"\r[{bar}] {done}/{self.total}")
-            if done >= self.total:
-                self.stream.write("\n")
-            self.stream.flush()
-        elif (decile := 10 * done // max(self.total, 1)) != self.last_decile:
-            self.last_decile = decile
-            log.info("recorded %d/%d pings", done, self.total)
-
-
 def _sonar_record(args: argparse.Namespace) -> int:
     from .devices.sonar852 import Sonar852
     from .io import Writer852
 
     s = _settings(args)
-    progress = _Progress(args.count)
+    progress = Progress(args.count, "recording")
     meta = {
         "start_gain_db": s.start_gain_db,
         "train_angle_deg": s.train_deg,
@@ -151,6 +131,40 @@ def _sim_sonar(args: argparse.Namespace) -> int:
         sys.stdout.write(sim.url + "\n")
         sys.stdout.flush()
         stop.wait(args.seconds if args.seconds else None)
+    return 0
+
+
+def _survey(args: argparse.Namespace) -> int:
+    from .survey.run import run_survey, run_survey_devices
+
+    if args.port or args.nims_dir:
+        if not (args.port and args.nims_dir):
+            raise NimscoreError("a survey on real devices needs both --port and --nims-dir")
+        summary = run_survey_devices(
+            args.out,
+            port=args.port,
+            nims_dir=args.nims_dir,
+            pings=args.pings,
+            spacing_m=args.spacing or 2.0,
+            length_m=args.length,
+            scan=not args.no_scan,
+            plots=not args.no_plots,
+        )
+    else:
+        summary = run_survey(
+            args.out,
+            world=args.world,
+            speed=args.speed,
+            seed=args.seed,
+            pings=args.pings,
+            spacing_m=args.spacing,
+            scan=not args.no_scan,
+            plots=not args.no_plots,
+        )
+    from .survey.outputs import summary_text
+
+    sys.stdout.write(summary_text(summary))
+    sys.stdout.write(f"outputs in {args.out}\n")
     return 0
 
 
@@ -197,6 +211,22 @@ def build_parser() -> argparse.ArgumentParser:
     _replay_args(p)
     p.set_defaults(func=_sonar_replay)
 
+    p = sub.add_parser(
+        "survey", help="depth profile + 3-D scan + occupancy map (simulated by default)"
+    )
+    p.add_argument("--world", choices=["lake", "pool"], default="lake")
+    p.add_argument("--out", default="survey-out", help="output folder")
+    p.add_argument("--speed", type=float, default=50.0, help="simulated time per wall second")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--pings", type=int, default=5, help="pings per direction per position")
+    p.add_argument("--spacing", type=float, default=None, help="transect spacing, m")
+    p.add_argument("--length", type=float, default=70.0, help="transect length, m (devices)")
+    p.add_argument("--no-scan", action="store_true", help="depth profile only")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--port", help="real sonar: serial URL")
+    p.add_argument("--nims-dir", help="real NIMS-AQ: folder of its motion files")
+    p.set_defaults(func=_survey)
+
     sim = sub.add_parser("sim", help="simulated devices").add_subparsers(
         dest="sim_command", required=True
     )
@@ -221,6 +251,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except BrokenPipeError:  # e.g. piped into head
         return 0
+    except KeyboardInterrupt:
+        log.error("interrupted; everything written so far is kept")
+        return 130
     except (NimscoreError, OSError) as exc:
         log.error("%s", exc)
         return 2
