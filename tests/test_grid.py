@@ -39,7 +39,7 @@ def test_rust_equals_dict_reference(beams, res, max_count, use_hits, use_bounds)
     g = nimscore.OccupancyGrid(res, bounds=bounds_m, max_count=max_count)
     key_bounds = None
     if use_bounds:
-        key_bounds = tuple(tuple(math.floor(v / res) for v in b) for b in bounds_m)
+        key_bounds = tuple(tuple(math.floor(v * (1.0 / res)) for v in b) for b in bounds_m)
     d = ref.DictGrid(res, max_count=max_count, bounds=key_bounds)
     for position, angle, n, data in beams:
         echo = np.array(

@@ -3,7 +3,7 @@
 A hash map of occupied cells: echo samples above ``hit_threshold`` count a
 cell up (new cells start at 1, counts saturate at ``max_count``), samples
 below ``miss_threshold`` count an existing cell down and remove it at zero.
-Cells are ``floor(coordinate / resolution)`` on each axis.
+Cells are ``floor(coordinate * (1 / resolution))`` on each axis.
 
 Beam geometry (seed §6.1): the platform at ``(x_p, y_p, z_p)`` (z up), the
 head's train angle ``a`` in the Imagenex convention (0 deg = straight down),
@@ -89,8 +89,8 @@ class OccupancyGrid:
             except (TypeError, ValueError) as exc:
                 raise InputError("bounds", f"must be (min xyz, max xyz), got {bounds!r}") from exc
             key_bounds = (
-                tuple(math.floor(v / res) for v in lo),
-                tuple(math.floor(v / res) for v in hi),
+                tuple(math.floor(v * (1.0 / res)) for v in lo),
+                tuple(math.floor(v * (1.0 / res)) for v in hi),
             )
         offset = None if mount_offset_m is None else _vector(mount_offset_m, "mount_offset_m")
         rpy = None if mount_rpy_deg is None else _vector(mount_rpy_deg, "mount_rpy_deg")

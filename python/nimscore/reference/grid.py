@@ -19,12 +19,13 @@ def beam_keys(
     theta = math.radians(angle_deg - 90.0)
     c, s = math.cos(theta), math.sin(theta)
     step = range_m / n
+    inv = 1.0 / resolution
     x0, y0, z0 = position
     keys = []
     for i in range(n):
         r = i * step
         p = (x0, y0 + r * c, z0 + r * s)
-        keys.append(tuple(math.floor(v / resolution) for v in p))
+        keys.append(tuple(math.floor(v * inv) for v in p))
     return keys  # type: ignore[return-value]
 
 

@@ -119,13 +119,13 @@ impl OccupancyGrid {
         self.cells.get(&key).copied().unwrap_or(0)
     }
 
-    /// Cell key of a point.
+    /// Cell key of a point: `floor(coordinate * (1 / resolution))` per axis.
     #[inline]
     pub fn key(&self, p: [f64; 3]) -> Option<Key> {
-        let r = self.params.resolution;
+        let inv = 1.0 / self.params.resolution;
         let mut k = [0i32; 3];
         for a in 0..3 {
-            let v = (p[a] / r).floor();
+            let v = (p[a] * inv).floor();
             if !(v >= i32::MIN as f64 && v <= i32::MAX as f64) {
                 return None;
             }
@@ -142,24 +142,30 @@ impl OccupancyGrid {
         }
     }
 
-    /// Algorithm 4 for one sample of intensity `v` at key `k`; `may_hit`
-    /// says whether this sample may count up (the echo core kept it).
+    /// Algorithm 4 for one sample of intensity `v` on a cell whose count is
+    /// `c` (None: absent); `may_hit` says whether this sample may count up.
     #[inline]
-    fn apply(&mut self, k: Key, v: f64, may_hit: bool) {
+    fn step(&self, c: Option<u8>, v: f64, may_hit: bool) -> Option<u8> {
         if may_hit && v > self.params.hit_threshold {
-            let max = self.params.max_count;
-            self.cells
-                .entry(k)
-                .and_modify(|c| *c = c.saturating_add(1).min(max))
-                .or_insert(1);
+            Some(c.map_or(1, |c| c.saturating_add(1).min(self.params.max_count)))
         } else if v < self.params.miss_threshold {
-            if let Some(c) = self.cells.get_mut(&k) {
-                if *c <= 1 {
-                    self.cells.remove(&k);
-                } else {
-                    *c -= 1;
-                }
+            c.and_then(|c| if c <= 1 { None } else { Some(c - 1) })
+        } else {
+            c
+        }
+    }
+
+    /// Writes a cell's new count back (insert, update or remove).
+    #[inline]
+    fn store(&mut self, k: Key, before: Option<u8>, after: Option<u8>) {
+        match (before, after) {
+            (b, Some(c)) if b != Some(c) => {
+                self.cells.insert(k, c);
             }
+            (Some(_), None) => {
+                self.cells.remove(&k);
+            }
+            _ => {}
         }
     }
 
@@ -178,6 +184,11 @@ impl OccupancyGrid {
         check_beam(position, angle_deg, range_m)?;
         let geom = BeamGeometry::new(position, angle_deg, range_m, echo.len(), self.mount);
         let mut next_hit = hits.map(|h| h.iter().copied().peekable());
+        // Consecutive samples mostly fall in the same cell: look a cell up once
+        // per run of samples, apply each sample's step to its count in turn,
+        // and write it back when the beam leaves the cell -- the same
+        // sequence of updates as one lookup per sample, with fewer lookups.
+        let mut run: Option<(Key, Option<u8>, Option<u8>)> = None; // key, before, now
         for (i, &s) in echo.iter().enumerate() {
             let v: f64 = s.into();
             let may_hit = match next_hit.as_mut() {
@@ -189,17 +200,26 @@ impl OccupancyGrid {
                     it.peek() == Some(&i)
                 }
             };
-            self.samples += 1;
-            let Some(k) = self.key(geom.point(i)) else {
+            let Some(k) = self.key(geom.point(i)).filter(|k| self.in_bounds(k)) else {
                 self.out_of_bounds += 1;
                 continue;
             };
-            if !self.in_bounds(&k) {
-                self.out_of_bounds += 1;
-                continue;
-            }
-            self.apply(k, v, may_hit);
+            let (before, now) = match run {
+                Some((rk, before, now)) if rk == k => (before, now),
+                other => {
+                    if let Some((rk, before, now)) = other {
+                        self.store(rk, before, now);
+                    }
+                    let c = self.cells.get(&k).copied();
+                    (c, c)
+                }
+            };
+            run = Some((k, before, self.step(now, v, may_hit)));
         }
+        if let Some((rk, before, now)) = run {
+            self.store(rk, before, now);
+        }
+        self.samples += echo.len() as u64;
         Ok(())
     }
 
@@ -234,6 +254,8 @@ impl OccupancyGrid {
     /// Replaces the cells (used when loading a saved grid).
     pub fn set_cells(&mut self, cells: impl IntoIterator<Item = (Key, u8)>) {
         self.cells.clear();
+        let cells = cells.into_iter();
+        self.cells.reserve(cells.size_hint().0);
         for (k, c) in cells {
             if c > 0 {
                 self.cells.insert(k, c.min(self.params.max_count));
