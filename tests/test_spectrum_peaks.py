@@ -85,6 +85,13 @@ def test_nn_filter_seed_semantics():
     np.testing.assert_array_equal(nimscore.nn_filter(s, [1, 3, 6], 2.5, min_index=1), [3, 6])
 
 
+def _not_tiny(f: float) -> bool:
+    # scipy's linkage squares differences: gaps below ~1e-154 underflow to a distance
+    # of 0 there (found by hypothesis: 0 and 2.2e-311 merge at level 0 in scipy, not
+    # here). nimscore is right; the comparison is only valid for gaps that survive.
+    return f == 0.0 or f > 1e-100
+
+
 def same_partition(a: np.ndarray, b: np.ndarray) -> bool:
     pairs = {(int(x), int(y)) for x, y in zip(a, b, strict=True)}
     return len(pairs) == len(set(a.tolist())) == len(set(b.tolist()))
@@ -92,7 +99,9 @@ def same_partition(a: np.ndarray, b: np.ndarray) -> bool:
 
 @given(
     st.lists(
-        st.one_of(st.integers(0, 500).map(float), st.floats(0, 500)), min_size=2, max_size=200
+        st.one_of(st.integers(0, 500).map(float), st.floats(0, 500).filter(_not_tiny)),
+        min_size=2,
+        max_size=200,
     ),
     st.sampled_from([0.0, 1.0, 5.0, 12.5]),
 )

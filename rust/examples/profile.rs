@@ -75,4 +75,46 @@ fn main() {
         "seed pipeline: {:.2} us/ping ({acc})",
         t.elapsed().as_secs_f64() / (reps / 10) as f64 * 1e6
     );
+
+    grid(&mut state);
+}
+
+/// Grid throughput on synthetic beams: a bed return in every beam, noise elsewhere.
+fn grid(state: &mut u64) {
+    use _core::grid::{GridParams, Mount, OccupancyGrid};
+    let params = GridParams {
+        resolution: 0.05,
+        hit_threshold: 15.0,
+        miss_threshold: 10.0,
+        max_count: 127,
+        bounds: None,
+    };
+    let beams = 2000;
+    let mut echoes = vec![0u8; beams * 500];
+    for (i, v) in echoes.iter_mut().enumerate() {
+        *state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        *v = if (i % 500) > 200 && (i % 500) < 215 {
+            100
+        } else {
+            (*state >> 61) as u8
+        };
+    }
+    let t = Instant::now();
+    let mut g = OccupancyGrid::new(params, Mount::identity()).unwrap();
+    for rep in 0..5 {
+        for b in 0..beams {
+            let pos = [(b % 36) as f64 * 2.0, 0.0, -0.3];
+            let ang = -45.0 + (b % 31) as f64 * 3.0 + rep as f64 * 0.1;
+            g.update_beam(pos, ang, &echoes[b * 500..(b + 1) * 500], 10.0, None)
+                .unwrap();
+        }
+    }
+    let dt = t.elapsed().as_secs_f64();
+    println!(
+        "grid: {:.1} M samples/s ({} cells)",
+        5.0 * beams as f64 * 500.0 / dt / 1e6,
+        g.len()
+    );
 }

@@ -119,19 +119,16 @@ impl OccupancyGrid {
         self.cells.get(&key).copied().unwrap_or(0)
     }
 
-    /// Cell key of a point: `floor(coordinate * (1 / resolution))` per axis.
+    /// Cell key of a point: `floor(coordinate * (1 / resolution))` per axis
+    /// (None when that does not fit an i32).
     #[inline]
     pub fn key(&self, p: [f64; 3]) -> Option<Key> {
         let inv = 1.0 / self.params.resolution;
-        let mut k = [0i32; 3];
-        for a in 0..3 {
-            let v = (p[a] * inv).floor();
-            if !(v >= i32::MIN as f64 && v <= i32::MAX as f64) {
-                return None;
-            }
-            k[a] = v as i32;
-        }
-        Some(k)
+        Some([
+            floor_i32(p[0] * inv)?,
+            floor_i32(p[1] * inv)?,
+            floor_i32(p[2] * inv)?,
+        ])
     }
 
     #[inline]
@@ -264,6 +261,19 @@ impl OccupancyGrid {
     }
 }
 
+/// `floor(v)` as an i32, None outside the i32 range (or NaN). Exact: a
+/// truncating cast corrected by one below zero, which avoids a libm call
+/// per axis per sample on targets without a rounding instruction.
+#[inline]
+fn floor_i32(v: f64) -> Option<i32> {
+    if !(v > i32::MIN as f64 - 1.0 && v < i32::MAX as f64 + 1.0) {
+        return None;
+    }
+    let t = v as i64;
+    let f = if (t as f64) > v { t - 1 } else { t };
+    i32::try_from(f).ok()
+}
+
 fn check_beam(position: [f64; 3], angle_deg: f64, range_m: f64) -> Result<()> {
     if position.iter().any(|v| !v.is_finite()) {
         return Err(CoreError::range("position", "must be finite"));
@@ -293,6 +303,30 @@ mod tests {
             bounds: None,
         };
         OccupancyGrid::new(p, Mount::identity()).unwrap()
+    }
+
+    #[test]
+    fn floor_matches_libm() {
+        for v in [
+            -3.5,
+            -3.0,
+            -2.999_999_999,
+            -0.0,
+            0.0,
+            0.3,
+            2.0,
+            1e9,
+            -1e9,
+            2.5e9,
+            f64::NAN,
+        ] {
+            let want = if v.is_nan() || v.floor() > i32::MAX as f64 {
+                None
+            } else {
+                Some(v.floor() as i32)
+            };
+            assert_eq!(floor_i32(v), want, "{v}");
+        }
     }
 
     #[test]
