@@ -1,0 +1,202 @@
+"""Command-line pieces for the relay board (wired into ``nimscore`` by the caller).
+
+* ``nimscore relay on N --port URL`` / ``relay off N --port URL``: switch relay N (1..8);
+* ``nimscore relay pulse N --seconds S --port URL``: a water-sampler pulse;
+* ``nimscore relay test --port URL``: test communication, print the board's mode;
+* ``nimscore relay status --port URL``: print the 8 relay states;
+* ``nimscore sim relay``: start a simulated relay board and print its port.
+
+Exit codes: 0 done, 2 the board failed, timed out or answered wrongly.
+Results go to standard output, diagnostics to :mod:`logging`.
+
+Examples
+--------
+>>> import argparse
+>>> parser = argparse.ArgumentParser(prog="nimscore")
+>>> sub = parser.add_subparsers(dest="command", required=True)
+>>> add_relay_commands(sub)
+>>> parser.parse_args(["relay", "on", "3", "--port", "loop://"]).relay
+3
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from typing import Any
+
+from ...errors import NimscoreError
+from .protocol import MODES, N_RELAYS
+
+__all__ = ["add_relay_commands"]
+
+log = logging.getLogger(__name__)
+
+
+def _open(args: argparse.Namespace) -> Any:  # -> RelayBoard
+    from .driver import RelayBoard
+
+    return RelayBoard(
+        args.port, baudrate=args.baudrate, timeout=args.timeout, acks=not args.no_acks
+    )
+
+
+def _run(args: argparse.Namespace, action: Any) -> int:
+    """Open the board, run ``action(board) -> str``, write the text; 2 on device errors."""
+    try:
+        with _open(args) as board:
+            text = action(board)
+    except (NimscoreError, OSError) as exc:
+        log.error("%s", exc)
+        return 2
+    sys.stdout.write(text)
+    sys.stdout.flush()
+    return 0
+
+
+def _relay_on(args: argparse.Namespace) -> int:
+    def action(board: Any) -> str:
+        board.on(args.relay)
+        return f"relay {args.relay} on\n"
+
+    return _run(args, action)
+
+
+def _relay_off(args: argparse.Namespace) -> int:
+    def action(board: Any) -> str:
+        board.off(args.relay)
+        return f"relay {args.relay} off\n"
+
+    return _run(args, action)
+
+
+def _relay_pulse(args: argparse.Namespace) -> int:
+    from .driver import WaterSampler
+
+    def action(board: Any) -> str:
+        took = WaterSampler(board, args.relay, args.seconds).trigger()
+        return f"relay {args.relay} pulsed for {took:.3f} s\n"
+
+    return _run(args, action)
+
+
+def _relay_test(args: argparse.Namespace) -> int:
+    def action(board: Any) -> str:
+        mode = board.test()
+        return f"{mode} {MODES[mode]}\n"
+
+    return _run(args, action)
+
+
+def _relay_status(args: argparse.Namespace) -> int:
+    def action(board: Any) -> str:
+        states = board.status()
+        return "".join(f"{i} {'on' if s else 'off'}\n" for i, s in enumerate(states, 1))
+
+    return _run(args, action)
+
+
+def _sim_relay(args: argparse.Namespace) -> int:
+    from ...sim.relay import SimulatedRelayBoard
+
+    sim = SimulatedRelayBoard(
+        "tcp" if args.tcp is not None else "pty",
+        port=args.tcp or 0,
+        reporting=not args.no_reporting,
+        mode=args.mode,
+    )
+    stop = threading.Event()
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda *_: stop.set())
+    try:
+        with sim:
+            sys.stdout.write(sim.url + "\n")
+            sys.stdout.flush()
+            stop.wait(args.seconds if args.seconds else None)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return 0
+
+
+def _relay_number(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a relay number: {text!r}") from None
+    if not 1 <= n <= N_RELAYS:
+        raise argparse.ArgumentTypeError(f"relay must be 1..{N_RELAYS}, got {n}")
+    return n
+
+
+def _port_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--port", required=True, help="serial URL of the relay board")
+    p.add_argument("--baudrate", type=int, default=9600)
+    p.add_argument("--timeout", type=float, default=0.5, help="seconds per reply")
+    p.add_argument(
+        "--no-acks", action="store_true", help="the board does not answer relay commands with 85"
+    )
+
+
+def _sim_subparsers(subparsers: Any) -> Any:
+    """The sub-command action of an existing ``sim`` parser, or of a new one."""
+    sim = subparsers.choices.get("sim")
+    if sim is None:
+        return subparsers.add_parser("sim", help="simulated devices").add_subparsers(
+            dest="sim_command", required=True
+        )
+    for action in sim._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return action
+    return sim.add_subparsers(dest="sim_command", required=True)
+
+
+def add_relay_commands(subparsers: Any, sim_subparsers: Any = None) -> None:
+    """Add ``relay on|off|pulse|test|status`` and ``sim relay`` to a parser.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The top-level sub-commands (what ``parser.add_subparsers()`` returned).
+    sim_subparsers : argparse._SubParsersAction, optional
+        The sub-commands of ``sim``; default: found under an existing ``sim``
+        command, or a new ``sim`` command is added.
+
+    Notes
+    -----
+    Each command sets ``func``: ``args.func(args)`` returns the exit code.
+    """
+    relay = subparsers.add_parser("relay", help="talk to an NCD R8x Pro / ProXR relay board")
+    rsub = relay.add_subparsers(dest="relay_command", required=True)
+    for name, func, text in (
+        ("on", _relay_on, "switch relay N on"),
+        ("off", _relay_off, "switch relay N off"),
+    ):
+        p = rsub.add_parser(name, help=text)
+        p.add_argument("relay", type=_relay_number, help=f"relay 1..{N_RELAYS}")
+        _port_args(p)
+        p.set_defaults(func=func)
+    p = rsub.add_parser("pulse", help="switch relay N on for some seconds, then off")
+    p.add_argument("relay", type=_relay_number, help=f"relay 1..{N_RELAYS}")
+    p.add_argument("--seconds", type=float, default=0.5)
+    _port_args(p)
+    p.set_defaults(func=_relay_pulse)
+    p = rsub.add_parser("test", help="test communication; print the board's mode")
+    _port_args(p)
+    p.set_defaults(func=_relay_test)
+    p = rsub.add_parser("status", help="print the states of the 8 relays")
+    _port_args(p)
+    p.set_defaults(func=_relay_status)
+
+    sim = sim_subparsers if sim_subparsers is not None else _sim_subparsers(subparsers)
+    p = sim.add_parser("relay", help="start a simulated relay board and print its port")
+    p.add_argument("--tcp", type=int, nargs="?", const=0, default=None, help="serve TCP (port)")
+    p.add_argument("--no-reporting", action="store_true", help="send no 85 acknowledgements")
+    p.add_argument("--mode", type=int, default=85, help="reply to the test command (85/86/87)")
+    p.add_argument("--seconds", type=float, default=0.0, help="stop after this long (0: never)")
+    p.set_defaults(func=_sim_relay)

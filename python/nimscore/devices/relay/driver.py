@@ -1,0 +1,410 @@
+"""NCD R8x Pro / ProXR relay board driver, and the water sampler it switches.
+
+The port is opened only through :func:`serial.serial_for_url`, so a device
+path, a pty, ``socket://host:port`` and ``loop://`` all work. Command bytes
+and reply checks live in :mod:`.protocol`; this module owns timing (monotonic
+deadlines) and the water sampler's always-switch-off guarantee.
+
+The thesis's ``relay.py`` opened the port with ``xonxoff=1``; this driver
+does not, because read-all replies are binary and the patterns 17 (relays 1
+and 5) and 19 (relays 1, 2 and 5) are the XON / XOFF bytes.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from types import TracebackType
+from typing import Any
+
+import serial
+
+from ...errors import DeviceError, DeviceTimeout, InputError, NimscoreError, ProtocolError
+from .protocol import (
+    MODES,
+    check_relay,
+    decode_ack,
+    decode_pattern,
+    decode_relay,
+    decode_test,
+    encode_all_off,
+    encode_all_on,
+    encode_invert,
+    encode_off,
+    encode_on,
+    encode_read,
+    encode_read_all,
+    encode_test,
+)
+
+__all__ = ["PORT_ERRORS", "RelayBoard", "WaterSampler"]
+
+log = logging.getLogger(__name__)
+
+BAUDRATE = 9600
+
+try:  # termios errors are not OSErrors; a vanished pty raises them
+    from termios import error as _termios_error
+except ImportError:  # pragma: no cover - not POSIX
+    _termios_error = OSError  # type: ignore[misc,assignment]
+
+#: What a failing or vanished port raises inside pyserial.
+PORT_ERRORS = (serial.SerialException, OSError, _termios_error)
+
+
+class RelayBoard:
+    """An NCD R8x Pro (R810 Pro) or ProXR relay board on a serial port.
+
+    Parameters
+    ----------
+    url : str
+        Anything :func:`serial.serial_for_url` opens: ``/dev/ttyUSB0``, a pty
+        path, ``socket://127.0.0.1:4001``, ``loop://``.
+    baudrate : int
+        9600 as in the thesis (the R8x Pro's default rate is unconfirmed).
+    timeout : float
+        Seconds the board may take to answer one command.
+    acks : bool
+        True: every relay command must be answered with 85 (a ProXR in
+        reporting mode). False: for boards that do not acknowledge (possibly
+        the R8x Pro); after each relay command the driver waits
+        ``ack_grace`` seconds for an optional 85, so that a late
+        acknowledgement is never taken for the answer to a later read.
+    ack_grace : float
+        See ``acks``; at most ``timeout``.
+
+    Raises
+    ------
+    DeviceError
+        The port cannot be opened.
+
+    Notes
+    -----
+    Each method sends one command and waits for its reply under a lock, so
+    one board may be shared between threads. Failures raise:
+
+    * :class:`~nimscore.errors.DeviceTimeout` -- the board did not answer
+      within ``timeout`` (with ``acks=True`` this includes a board that does
+      not send acknowledgements);
+    * :class:`~nimscore.errors.ProtocolError` -- it answered a wrong byte;
+    * :class:`~nimscore.errors.DeviceError` -- the port failed or vanished.
+
+    Examples
+    --------
+    >>> from nimscore.sim.relay import SimulatedRelayBoard
+    >>> with SimulatedRelayBoard() as sim, RelayBoard(sim.url) as board:
+    ...     board.on(3)
+    ...     board.status()[:4], board.is_on(3), board.test()
+    ((False, False, True, False), True, 85)
+    """
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        baudrate: int = BAUDRATE,
+        timeout: float = 0.5,
+        acks: bool = True,
+        ack_grace: float = 0.05,
+    ) -> None:
+        if not (timeout > 0):
+            raise InputError("timeout", f"must be > 0, got {timeout}")
+        if not (ack_grace >= 0):
+            raise InputError("ack_grace", f"must be >= 0, got {ack_grace}")
+        self.timeout = float(timeout)
+        self.acks = bool(acks)
+        self.ack_grace = min(float(ack_grace), self.timeout)
+        self._lock = threading.Lock()
+        self._port: Any = None
+        try:
+            self._port = serial.serial_for_url(
+                url,
+                baudrate=baudrate,
+                bytesize=8,
+                parity="N",
+                stopbits=1,
+                xonxoff=False,
+                timeout=0,
+            )
+        except (*PORT_ERRORS, ValueError) as exc:
+            raise DeviceError(f"cannot open relay board port {url!r}: {exc}") from exc
+        self.url = url
+        log.info("opened relay board on %s (%d baud, acks=%s)", url, baudrate, self.acks)
+
+    # -- life cycle -------------------------------------------------------------
+    def __enter__(self) -> RelayBoard:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the port (idempotent; relays keep their state)."""
+        if self._port is not None and self._port.is_open:
+            try:
+                self._port.close()
+            except PORT_ERRORS as exc:  # a vanished port may fail to close
+                log.debug("closing %s: %s", self.url, exc)
+            log.info("closed %s", self.url)
+
+    def __repr__(self) -> str:
+        return f"RelayBoard({self.url!r}, timeout={self.timeout}, acks={self.acks})"
+
+    @property
+    def port(self) -> Any:
+        """The underlying pyserial port."""
+        return self._port
+
+    # -- bytes ------------------------------------------------------------------
+    def _failed(self, exc: BaseException) -> DeviceError:
+        return DeviceError(f"relay board port {self.url!r} failed: {exc}")
+
+    def _read(self, n: int, deadline: float) -> bytes:
+        """Up to ``n`` bytes, returning early once ``n`` have come; fewer at the deadline."""
+        port = self._port
+        buf = bytearray()
+        while len(buf) < n:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                break
+            try:
+                port.timeout = min(remaining, 0.05)
+                buf += port.read(n - len(buf))
+            except PORT_ERRORS as exc:
+                raise self._failed(exc) from exc
+        return bytes(buf)
+
+    def _exchange(self, command: bytes, n_reply: int, deadline_s: float) -> bytes:
+        """Send ``command`` and read up to ``n_reply`` bytes within ``deadline_s``."""
+        if self._port is None or not self._port.is_open:
+            raise DeviceError(f"relay board port {self.url!r} is closed")
+        try:
+            self._port.reset_input_buffer()
+            self._port.write(command)
+            self._port.flush()
+        except PORT_ERRORS as exc:
+            raise self._failed(exc) from exc
+        if n_reply == 0:
+            return b""
+        return self._read(n_reply, time.monotonic() + deadline_s)
+
+    def _ask(self, command: bytes, what: str) -> bytes:
+        """Send a command that always has a one-byte reply; DeviceTimeout without it."""
+        with self._lock:
+            reply = self._exchange(command, 1, self.timeout)
+        if not reply:
+            raise DeviceTimeout(
+                f"relay board on {self.url} did not answer {what} within {self.timeout:.3f} s"
+            )
+        return reply
+
+    def _command(self, command: bytes, what: str) -> None:
+        """Send a relay command and check its acknowledgement (see ``acks``)."""
+        with self._lock:
+            if self.acks:
+                reply = self._exchange(command, 1, self.timeout)
+                if not reply:
+                    raise DeviceTimeout(
+                        f"relay board on {self.url} did not acknowledge {what} within "
+                        f"{self.timeout:.3f} s (a board that sends no 85: acks=False)"
+                    )
+            else:
+                reply = self._exchange(command, 1, self.ack_grace)
+        decode_ack(reply, expect_ack=self.acks)
+        log.debug("%s: done", what)
+
+    # -- commands ---------------------------------------------------------------
+    def on(self, n: int) -> None:
+        """Switch relay ``n`` (1..8) on."""
+        self._command(encode_on(n), f"relay {n} on")
+
+    def off(self, n: int) -> None:
+        """Switch relay ``n`` (1..8) off."""
+        self._command(encode_off(n), f"relay {n} off")
+
+    def all_on(self) -> None:
+        """Switch all relays on."""
+        self._command(encode_all_on(), "all relays on")
+
+    def all_off(self) -> None:
+        """Switch all relays off."""
+        self._command(encode_all_off(), "all relays off")
+
+    def invert(self) -> None:
+        """Invert all relays (on <-> off; the thesis's ``toggle_all``)."""
+        self._command(encode_invert(), "invert relays")
+
+    def test(self) -> int:
+        """Test two-way communication; return the board's mode byte.
+
+        Returns
+        -------
+        int
+            85 run mode, 86 configuration mode, 87 lockdown mode.
+
+        Raises
+        ------
+        ProtocolError
+            Any other reply.
+        DeviceTimeout
+            No reply (the test command is unconfirmed for the R8x Pro).
+        """
+        mode = decode_test(self._ask(encode_test(), "the test command"))
+        log.info("relay board on %s is in %s mode (%d)", self.url, MODES[mode], mode)
+        return mode
+
+    def status(self) -> tuple[bool, ...]:
+        """States of the 8 relays (index 0 = relay 1, bit 0 of the board's pattern)."""
+        return decode_pattern(self._ask(encode_read_all(), "read all relays"))
+
+    def is_on(self, n: int) -> bool:
+        """Whether relay ``n`` (1..8) is on (reads that relay alone)."""
+        return decode_relay(self._ask(encode_read(n), f"read relay {n}"))
+
+
+class WaterSampler:
+    """A water sampler fired by a pulse of one relay.
+
+    Parameters
+    ----------
+    board : RelayBoard
+        The board (anything with ``on(n)``, ``off(n)`` and ``is_on(n)``).
+    relay : int
+        The relay, 1..8.
+    pulse_s : float
+        Default pulse length, seconds.
+    off_attempts : int
+        Attempts to switch the relay off before giving up.
+    verify : bool
+        After switching off, read the relay back and retry if still on.
+    poll_s : float
+        Granularity of the wait; ``check`` is called this often.
+
+    Notes
+    -----
+    :meth:`trigger` switches the relay off in a ``finally`` block, so it is
+    switched off after a normal pulse, after an error while switching it on
+    (the board may have switched without acknowledging), after an exception
+    raised by ``check`` and after a :class:`KeyboardInterrupt` or any other
+    exception a signal handler raises during the wait. A
+    :class:`KeyboardInterrupt` during the switch-off itself does not stop the
+    attempts; it is re-raised once the relay is off.
+    """
+
+    def __init__(
+        self,
+        board: RelayBoard,
+        relay: int = 1,
+        pulse_s: float = 0.5,
+        *,
+        off_attempts: int = 4,
+        verify: bool = True,
+        poll_s: float = 0.01,
+    ) -> None:
+        self.board = board
+        self.relay = check_relay(relay)
+        self.pulse_s = _check_pulse(pulse_s)
+        if isinstance(off_attempts, bool) or not isinstance(off_attempts, int) or off_attempts < 1:
+            raise InputError("off_attempts", f"must be an integer >= 1, got {off_attempts!r}")
+        if not (poll_s > 0):
+            raise InputError("poll_s", f"must be > 0, got {poll_s}")
+        self.off_attempts = off_attempts
+        self.verify = verify
+        self.poll_s = float(poll_s)
+
+    def __repr__(self) -> str:
+        return f"WaterSampler({self.board!r}, relay={self.relay}, pulse_s={self.pulse_s})"
+
+    def trigger(
+        self, pulse_s: float | None = None, *, check: Callable[[], None] | None = None
+    ) -> float:
+        """Switch the relay on for ``pulse_s`` seconds, then always off again.
+
+        Parameters
+        ----------
+        pulse_s : float, optional
+            Pulse length; default the sampler's.
+        check : callable, optional
+            Called about every ``poll_s`` during the pulse; an exception it
+            raises ends the pulse early (and propagates after switch-off).
+
+        Returns
+        -------
+        float
+            Seconds from sending the on command to the off command's success.
+
+        Raises
+        ------
+        DeviceError
+            The relay could not be switched off after ``off_attempts``
+            attempts: it may still be on. It replaces any exception of the
+            pulse itself, which stays its ``__context__``.
+        """
+        pulse = self.pulse_s if pulse_s is None else _check_pulse(pulse_s)
+        n = self.relay
+        t_start = time.monotonic()
+        try:
+            log.info("water sampler: relay %d on for %.3f s", n, pulse)
+            self.board.on(n)
+            deadline = t_start + pulse
+            while True:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    break
+                if check is not None:
+                    check()
+                time.sleep(min(remaining, self.poll_s))
+        finally:
+            self._switch_off()
+        duration = time.monotonic() - t_start
+        log.info("water sampler: relay %d off after %.3f s", n, duration)
+        return duration
+
+    def _switch_off(self) -> None:
+        """Switch the relay off, retrying; DeviceError if it may still be on."""
+        n = self.relay
+        interrupted: KeyboardInterrupt | None = None
+        errors: list[BaseException] = []
+        for attempt in range(self.off_attempts):
+            try:
+                if attempt:
+                    time.sleep(min(0.05 * attempt, 0.2))
+                self.board.off(n)
+                if self.verify and self.board.is_on(n):
+                    raise ProtocolError(f"relay {n} still reads on after the off command")
+            except KeyboardInterrupt as exc:  # finish switching off first
+                log.warning("interrupted while switching relay %d off; retrying first", n)
+                interrupted = exc
+                errors.append(exc)
+                continue
+            except (NimscoreError, OSError) as exc:
+                log.warning("switching relay %d off failed (attempt %d): %s", n, attempt + 1, exc)
+                errors.append(exc)
+                continue
+            if attempt:
+                log.info("relay %d off after %d attempts", n, attempt + 1)
+            if interrupted is not None:
+                raise interrupted
+            return
+        log.error("relay %d may still be ON: %d attempts to switch it off failed", n, len(errors))
+        raise DeviceError(
+            f"relay {n} may still be ON: {self.off_attempts} attempts to switch it off "
+            f"failed (last: {errors[-1]!r})"
+        ) from errors[-1]
+
+
+def _check_pulse(pulse_s: Any) -> float:
+    try:
+        p = float(pulse_s)
+    except (TypeError, ValueError):
+        raise InputError("pulse_s", f"must be a number of seconds, got {pulse_s!r}") from None
+    if not (0 < p < float("inf")):
+        raise InputError("pulse_s", f"must be > 0 and finite, got {pulse_s!r}")
+    return p
