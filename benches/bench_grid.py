@@ -97,6 +97,10 @@ def test_pyoctomap_insert_point_cloud(benchmark, scan):
     g = nimscore.OccupancyGrid(0.05)
     g.update_beams(pos, ang, echoes, 10.0)
     benchmark.extra_info["nimscore_memory_bytes"] = g.memory_bytes()
+    # The same information octomap was given: only the detected points count up.
+    h = nimscore.OccupancyGrid(0.05)
+    h.update_beams(pos, ang, echoes, 10.0, hits=batch)
+    benchmark.extra_info["nimscore_hits_memory_bytes"] = h.memory_bytes()
 
 
 @pytest.fixture(scope="module")

@@ -117,4 +117,35 @@ fn grid(state: &mut u64) {
         5.0 * beams as f64 * 500.0 / dt / 1e6,
         g.len()
     );
+
+    // A big grid for the file formats.
+    let p = GridParams {
+        resolution: 0.01,
+        ..params
+    };
+    let mut big = OccupancyGrid::new(p, Mount::identity()).unwrap();
+    let full = vec![90u8; 500];
+    for b in 0..3000 {
+        big.update_beam(
+            [b as f64 * 0.05, 0.0, 0.0],
+            (b % 120) as f64 - 60.0,
+            &full,
+            10.0,
+            None,
+        )
+        .unwrap();
+    }
+    let t = Instant::now();
+    let bytes = _core::grid::io::to_binary(&big);
+    let t_enc = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let back = _core::grid::io::from_binary(std::path::Path::new("mem"), &bytes).unwrap();
+    let t_dec = t.elapsed().as_secs_f64();
+    let mb = bytes.len() as f64 / 1e6;
+    println!(
+        "binary map: {} cells, {mb:.1} MB, encode {:.0} MB/s, decode {:.0} MB/s",
+        back.len(),
+        mb / t_enc,
+        mb / t_dec
+    );
 }
