@@ -237,6 +237,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seconds", type=float, default=0.0, help="stop after this long (0: never)")
     p.set_defaults(func=_sim_sonar)
+
+    from .devices.relay.cli import add_relay_commands
+
+    add_relay_commands(sub, sim)
     return parser
 
 
