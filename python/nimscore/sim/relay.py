@@ -15,16 +15,10 @@ vanishes (:meth:`SimulatedRelayBoard.stop`).
 
 from __future__ import annotations
 
-import errno
 import logging
-import os
-import select
-import socket
 import threading
 import time
-import tty
 from dataclasses import dataclass
-from types import TracebackType
 
 from ..devices.relay.protocol import (
     N_RELAYS,
@@ -34,6 +28,7 @@ from ..devices.relay.protocol import (
     encode_pattern,
 )
 from ..errors import InputError, ProtocolError
+from .transport import DeviceSimulator
 
 __all__ = ["RelaySimStats", "SimulatedRelayBoard"]
 
@@ -50,7 +45,7 @@ class RelaySimStats:
     replies: int = 0
 
 
-class SimulatedRelayBoard:
+class SimulatedRelayBoard(DeviceSimulator):
     """An 8-relay NCD board on a pty (default) or a loopback TCP port.
 
     Parameters
@@ -93,8 +88,7 @@ class SimulatedRelayBoard:
         latency: float = 0.0,
         port: int = 0,
     ) -> None:
-        if transport not in ("pty", "tcp"):
-            raise InputError("transport", f"must be 'pty' or 'tcp', got {transport!r}")
+        super().__init__(transport, port=port)
         for name, value in (("mode", mode), ("ack", ack)):
             if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 255:
                 raise InputError(name, f"must be a byte value 0..255, got {value!r}")
@@ -102,7 +96,6 @@ class SimulatedRelayBoard:
             raise InputError("fail_after", f"must be an integer >= 0 or None, got {fail_after!r}")
         if not (latency >= 0):
             raise InputError("latency", f"must be >= 0, got {latency}")
-        self.transport = transport
         self.reporting = reporting
         self.mode = mode
         self.fail_after = fail_after
@@ -113,62 +106,12 @@ class SimulatedRelayBoard:
         self._history: list[tuple[float, tuple[bool, ...]]] = []
         self._ignore = 0
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._master: int | None = None
-        self._slave: int | None = None
-        self._server: socket.socket | None = None
-        self._tcp_port = port
-        self.url = ""
 
-    # -- life cycle -------------------------------------------------------------
-    def start(self) -> SimulatedRelayBoard:
-        """Open the transport and start answering in a background thread."""
+    device_name = "relay board"
+
+    def _on_start(self) -> None:
         with self._lock:
             self._history.append((time.monotonic(), tuple(self._states)))
-        if self.transport == "pty":
-            self._master, self._slave = os.openpty()
-            tty.setraw(self._slave)
-            self.url = os.ttyname(self._slave)
-            target = self._serve_pty
-        else:
-            self._server = socket.create_server(("127.0.0.1", self._tcp_port))
-            self._server.settimeout(0.05)
-            self.url = f"socket://127.0.0.1:{self._server.getsockname()[1]}"
-            target = self._serve_tcp
-        self._stop.clear()
-        self._thread = threading.Thread(target=target, name="sim-relay", daemon=True)
-        self._thread.start()
-        log.info("simulated relay board on %s (reporting=%s)", self.url, self.reporting)
-        return self
-
-    def stop(self) -> None:
-        """Stop answering and close the transport (the port vanishes)."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
-        for fd in (self._master, self._slave):
-            if fd is not None:
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
-        self._master = self._slave = None
-        if self._server is not None:
-            self._server.close()
-            self._server = None
-
-    def __enter__(self) -> SimulatedRelayBoard:
-        return self.start()
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.stop()
 
     # -- inspection and faults --------------------------------------------------
     @property
@@ -278,48 +221,5 @@ class SimulatedRelayBoard:
             out.append(bytes(buf[:2]))
             del buf[:2]
 
-    def _serve_pty(self) -> None:
-        assert self._master is not None
-        master = self._master
-        buf = bytearray()
-        while not self._stop.is_set():
-            r, _, _ = select.select([master], [], [], 0.05)
-            if not r:
-                continue
-            try:
-                data = os.read(master, 4096)
-            except OSError as exc:
-                if exc.errno == errno.EIO:  # no client has the slave open
-                    time.sleep(0.01)
-                    continue
-                raise
-            buf += data
-            for cmd in self._commands(buf):
-                reply = self._answer(cmd)
-                if reply:
-                    os.write(master, reply)
-
-    def _serve_tcp(self) -> None:
-        assert self._server is not None
-        while not self._stop.is_set():
-            try:
-                conn, _ = self._server.accept()
-            except (TimeoutError, OSError):
-                continue
-            with conn:
-                conn.settimeout(0.05)
-                buf = bytearray()
-                while not self._stop.is_set():
-                    try:
-                        data = conn.recv(4096)
-                    except TimeoutError:
-                        continue
-                    except OSError:
-                        break
-                    if not data:
-                        break
-                    buf += data
-                    for cmd in self._commands(buf):
-                        reply = self._answer(cmd)
-                        if reply:
-                            conn.sendall(reply)
+    def _replies(self, buf: bytearray) -> list[bytes]:
+        return [r for r in (self._answer(cmd) for cmd in self._commands(buf)) if r]

@@ -13,17 +13,10 @@ stops answering in the middle of a frame.
 
 from __future__ import annotations
 
-import errno
 import logging
-import os
-import select
-import socket
-import threading
 import time
-import tty
 from collections.abc import Callable
 from dataclasses import dataclass
-from types import TracebackType
 
 import numpy as np
 
@@ -37,6 +30,7 @@ from ..devices.sonar852.protocol import (
     head_angle_to_position,
 )
 from ..errors import InputError, ProtocolError
+from .transport import DeviceSimulator
 
 __all__ = ["EchoSource", "SimStats", "SimulatedSonar852", "world_echo_source"]
 
@@ -87,7 +81,7 @@ class SimStats:
     garbage_bytes: int = 0
 
 
-class SimulatedSonar852:
+class SimulatedSonar852(DeviceSimulator):
     """An Imagenex 852 head on a pty (default) or a loopback TCP port.
 
     Parameters
@@ -133,11 +127,9 @@ class SimulatedSonar852:
         seed: int = 0,
         port: int = 0,
     ) -> None:
-        if transport not in ("pty", "tcp"):
-            raise InputError("transport", f"must be 'pty' or 'tcp', got {transport!r}")
+        super().__init__(transport, port=port)
         if timing < 0:
             raise InputError("timing", f"must be >= 0, got {timing}")
-        self.transport = transport
         self.echo_source = echo_source or world_echo_source(seed=seed)
         self.head_id = head_id
         self.timing = timing
@@ -145,64 +137,13 @@ class SimulatedSonar852:
         self.stop_after = stop_after
         self.stats = SimStats()
         self._rng = np.random.default_rng(seed)
-        self._stop = threading.Event()
         self._silent = False
-        self._thread: threading.Thread | None = None
-        self._master: int | None = None
-        self._slave: int | None = None
-        self._server: socket.socket | None = None
-        self._tcp_port = port
-        self.url = ""
-
-    # -- life cycle -------------------------------------------------------------
-    def start(self) -> SimulatedSonar852:
-        """Open the transport and start answering in a background thread."""
-        if self.transport == "pty":
-            self._master, self._slave = os.openpty()
-            tty.setraw(self._slave)
-            self.url = os.ttyname(self._slave)
-            target = self._serve_pty
-        else:
-            self._server = socket.create_server(("127.0.0.1", self._tcp_port))
-            self._server.settimeout(0.05)
-            self.url = f"socket://127.0.0.1:{self._server.getsockname()[1]}"
-            target = self._serve_tcp
-        self._thread = threading.Thread(target=target, name="sim-sonar852", daemon=True)
-        self._thread.start()
-        log.info("simulated Imagenex 852 (head %#04x) on %s", self.head_id, self.url)
-        return self
-
-    def stop(self) -> None:
-        """Stop answering and close the transport (the port vanishes)."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
-        for fd in (self._master, self._slave):
-            if fd is not None:
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
-        self._master = self._slave = None
-        if self._server is not None:
-            self._server.close()
-            self._server = None
-
-    def __enter__(self) -> SimulatedSonar852:
-        return self.start()
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.stop()
 
     def go_silent(self) -> None:
         """Stop answering from now on (the line stays open)."""
         self._silent = True
+
+    device_name = "Imagenex 852"
 
     # -- the head ---------------------------------------------------------------
     def _answer(self, command: bytes) -> list[bytes]:
@@ -267,46 +208,5 @@ class SimulatedSonar852:
             out.append(bytes(buf[: end + 1]))
             del buf[: end + 1]
 
-    def _serve_pty(self) -> None:
-        assert self._master is not None
-        master = self._master
-        buf = bytearray()
-        while not self._stop.is_set():
-            r, _, _ = select.select([master], [], [], 0.05)
-            if not r:
-                continue
-            try:
-                data = os.read(master, 4096)
-            except OSError as exc:
-                if exc.errno == errno.EIO:  # no client has the slave open
-                    time.sleep(0.01)
-                    continue
-                raise
-            buf += data
-            for cmd in self._commands(buf):
-                for piece in self._answer(cmd):
-                    os.write(master, piece)
-
-    def _serve_tcp(self) -> None:
-        assert self._server is not None
-        while not self._stop.is_set():
-            try:
-                conn, _ = self._server.accept()
-            except (TimeoutError, OSError):
-                continue
-            with conn:
-                conn.settimeout(0.05)
-                buf = bytearray()
-                while not self._stop.is_set():
-                    try:
-                        data = conn.recv(4096)
-                    except TimeoutError:
-                        continue
-                    except OSError:
-                        break
-                    if not data:
-                        break
-                    buf += data
-                    for cmd in self._commands(buf):
-                        for piece in self._answer(cmd):
-                            conn.sendall(piece)
+    def _replies(self, buf: bytearray) -> list[bytes]:
+        return [piece for cmd in self._commands(buf) for piece in self._answer(cmd)]
