@@ -57,9 +57,7 @@ Examples
 
 from __future__ import annotations
 
-import contextlib
 import datetime as dt
-import io
 import logging
 import math
 import numbers
@@ -67,11 +65,11 @@ import os
 import re
 from collections.abc import Iterable
 from dataclasses import dataclass
-from types import TracebackType
 
 import numpy as np
 
 from nimscore.errors import FormatError, InputError, InputTypeError, TruncatedFileError
+from nimscore.io._append import AppendOnlyFile
 from nimscore.io.sonar852 import ReplyHeader, _check_flag, _check_path, decode_reply_header
 
 __all__ = ["SeedLogRecord", "SeedLogWriter", "read_seed_log"]
@@ -365,7 +363,7 @@ def _spline_values(values: object) -> np.ndarray:
     return array
 
 
-class SeedLogWriter:
+class SeedLogWriter(AppendOnlyFile):
     """Append lines to a seed text log, each with one write and an fsync.
 
     Use it as a context manager; the format and the crash-safety rules are in the
@@ -381,37 +379,14 @@ class SeedLogWriter:
         :meth:`flush` and :meth:`close`.
     """
 
-    _path: str
-    _fsync_every: int
-    _pending: int
-    _count: int
-    _file: io.FileIO
+    record = "line"
 
     def __init__(self, path: str | os.PathLike[str], *, fsync_every: int = 1) -> None:
         _check_path(path)
-        if isinstance(fsync_every, bool) or not isinstance(fsync_every, numbers.Integral):
-            raise InputTypeError("fsync_every", f"expected int, got {type(fsync_every).__name__}")
-        if fsync_every < 0:
-            raise InputError("fsync_every", f"must be >= 0, got {fsync_every}")
-        self._path = os.fsdecode(path)
-        self._fsync_every = int(fsync_every)
-        self._pending = 0
-        self._count = 0
-        flags = os.O_WRONLY | os.O_CREAT | os.O_APPEND | getattr(os, "O_BINARY", 0)
-        fd = os.open(path, flags, 0o666)
-        try:
-            self._file = open(fd, "ab", buffering=0)  # closed in close()
-        except BaseException:
-            os.close(fd)
-            raise
-        try:
-            self._repair_tail()
-        except BaseException:
-            self._file.close()
-            raise
+        super().__init__(path, append=True, fsync_every=fsync_every)
 
-    def _repair_tail(self) -> None:
-        """Cut a last line that has no newline (a crash while writing it)."""
+    def _complete_length(self) -> tuple[int, int, str]:
+        """Bytes up to the last newline (a last line without one is partial)."""
         with open(self._path, "rb") as stream:
             total = os.fstat(stream.fileno()).st_size
             end = total
@@ -421,35 +396,14 @@ class SeedLogWriter:
                 chunk = stream.read(end - start)
                 newline = chunk.rfind(b"\n")
                 if newline >= 0:
-                    end = start + newline + 1
-                    break
+                    return start + newline + 1, total, ""
                 end = start
-        if end < total:
-            logger.warning(
-                "%s: ends in a partial line: truncating the last %d bytes (from byte offset "
-                "%d) before appending",
-                self._path,
-                total - end,
-                end,
-            )
-            fd = self._file.fileno()
-            os.ftruncate(fd, end)
-            os.fsync(fd)
-
-    @property
-    def path(self) -> str:
-        """The log file."""
-        return self._path
+        return 0, total, ""
 
     @property
     def lines_written(self) -> int:
         """Lines written by this writer so far."""
         return self._count
-
-    @property
-    def closed(self) -> bool:
-        """Whether :meth:`close` has been called."""
-        return self._file.closed
 
     def write_raw(
         self,
@@ -492,7 +446,7 @@ class SeedLogWriter:
             )
         ]
         numbers_ = " ".join(map(str, [*settings, *bytes(reply_frame)]))
-        self._append(f"{RAW}{_timestamp_token(timestamp)} {numbers_}\n")
+        self._append_line(f"{RAW}{_timestamp_token(timestamp)} {numbers_}\n")
 
     def write_spline(
         self,
@@ -522,61 +476,7 @@ class SeedLogWriter:
         lam = _finite("smoothness", smoothness)
         array = _spline_values(values)
         stamp = _timestamp_token(timestamp)
-        self._append(f"{SPLINE}{stamp} {_spline_numbers(lam, array.tolist())}\n")
+        self._append_line(f"{SPLINE}{stamp} {_spline_numbers(lam, array.tolist())}\n")
 
-    def _append(self, line: str) -> None:
-        if self._file.closed:
-            raise InputError("writer", f"{self._path}: the SeedLogWriter is closed")
-        data = line.encode("utf-8")
-        fd = self._file.fileno()
-        start = os.fstat(fd).st_size
-        try:
-            written = os.write(fd, data)
-            while written < len(data):  # a short write (disk full, signal): finish or fail
-                more = os.write(fd, memoryview(data)[written:])
-                if more <= 0:
-                    raise OSError(f"{self._path}: short write ({written} of {len(data)} bytes)")
-                written += more
-            self._file.flush()
-            self._pending += 1
-            if self._fsync_every and self._pending >= self._fsync_every:
-                os.fsync(fd)
-                self._pending = 0
-        except BaseException:
-            with contextlib.suppress(OSError):
-                os.ftruncate(fd, start)  # leave no partial line behind
-            raise
-        self._count += 1
-
-    def flush(self) -> None:
-        """Force every line written so far to disk (:func:`os.fsync`)."""
-        if self._file.closed:
-            raise InputError("writer", f"{self._path}: the SeedLogWriter is closed")
-        os.fsync(self._file.fileno())
-        self._pending = 0
-
-    def close(self) -> None:
-        """Fsync pending lines and close the file (idempotent)."""
-        if self._file.closed:
-            return
-        try:
-            if self._pending:
-                os.fsync(self._file.fileno())
-                self._pending = 0
-        finally:
-            self._file.close()
-
-    def __enter__(self) -> SeedLogWriter:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-    def __repr__(self) -> str:
-        state = "closed" if self.closed else "open"
-        return f"SeedLogWriter({self._path!r}, lines_written={self._count}, {state})"
+    def _append_line(self, line: str) -> None:
+        self._append(line.encode("utf-8"))

@@ -62,14 +62,11 @@ Examples
 
 from __future__ import annotations
 
-import contextlib
 import datetime as dt
-import io
 import logging
 import numbers
 import os
 from collections.abc import Iterable, Mapping, Sequence
-from types import TracebackType
 from typing import Any, BinaryIO
 
 import numpy as np
@@ -87,6 +84,8 @@ from nimscore.io.sonar852 import (
     _shot_prefix,
     decode_reply_header,
 )
+
+from ._append import AppendOnlyFile
 
 __all__ = ["SETTINGS_KEYS", "Writer852", "encode_shot", "record_settings", "write_852"]
 
@@ -379,24 +378,10 @@ def _complete_length(stream: BinaryIO, name: str) -> tuple[int, int, int]:
     return offset, index, total
 
 
-def _fsync_directory(path: str) -> None:
-    """Make a newly created file's directory entry durable (best effort)."""
-    try:
-        fd = os.open(os.path.dirname(os.path.abspath(path)), os.O_RDONLY)
-    except OSError:  # e.g. Windows cannot open directories
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 # --- the writer --------------------------------------------------------------------------
 
 
-class Writer852:
+class Writer852(AppendOnlyFile):
     """Append shots to a ``.852`` file, each with one write and (by default) an fsync.
 
     Use it as a context manager; see the module docstring for the layout and the
@@ -430,75 +415,23 @@ class Writer852:
     ...         w.write(frame, timestamp=when, settings={"start_gain_db": 12})
     """
 
-    _path: str
-    _fsync_every: int
-    _pending: int
-    _count: int
-    _file: io.FileIO
+    record = "shot"
 
     def __init__(
         self, path: str | os.PathLike[str], *, append: bool = True, fsync_every: int = 1
     ) -> None:
         _check_path(path)
-        if not isinstance(append, bool):
-            raise InputTypeError("append", f"expected bool, got {type(append).__name__}")
-        if isinstance(fsync_every, bool) or not isinstance(fsync_every, numbers.Integral):
-            raise InputTypeError("fsync_every", f"expected int, got {type(fsync_every).__name__}")
-        if fsync_every < 0:
-            raise InputError("fsync_every", f"must be >= 0, got {fsync_every}")
-        self._path = os.fsdecode(path)
-        self._fsync_every = int(fsync_every)
-        self._pending = 0
-        self._count = 0
-        created = not os.path.exists(path)
-        flags = os.O_WRONLY | os.O_CREAT | os.O_APPEND | getattr(os, "O_BINARY", 0)
-        if not append:
-            flags |= os.O_TRUNC
-        fd = os.open(path, flags, 0o666)
-        try:
-            self._file = open(fd, "ab", buffering=0)  # closed in close()
-        except BaseException:
-            os.close(fd)
-            raise
-        try:
-            if append:
-                self._repair_tail()
-            if created or not append:
-                _fsync_directory(self._path)
-        except BaseException:
-            self._file.close()
-            raise
+        super().__init__(path, append=append, fsync_every=fsync_every)
 
-    def _repair_tail(self) -> None:
+    def _complete_length(self) -> tuple[int, int, str]:
         with open(self._path, "rb") as stream:
             good, count, total = _complete_length(stream, self._path)
-        if good < total:
-            logger.warning(
-                "%s: ends in a partial shot: truncating the last %d bytes (from byte offset "
-                "%d, after %d complete records) before appending",
-                self._path,
-                total - good,
-                good,
-                count,
-            )
-            fd = self._file.fileno()
-            os.ftruncate(fd, good)
-            os.fsync(fd)
-
-    @property
-    def path(self) -> str:
-        """The file being written."""
-        return self._path
+        return good, total, f", after {count} complete records"
 
     @property
     def shots_written(self) -> int:
         """Shots written by this writer so far."""
         return self._count
-
-    @property
-    def closed(self) -> bool:
-        """Whether :meth:`close` has been called."""
-        return self._file.closed
 
     def write(
         self,
@@ -522,64 +455,6 @@ class Writer852:
         """
         self._check_open()
         return self._append(encode_shot(reply_frame, timestamp=timestamp, settings=settings))
-
-    def _check_open(self) -> None:
-        if self._file.closed:
-            raise InputError("writer", f"{self._path}: the Writer852 is closed")
-
-    def _append(self, shot: bytes) -> int:
-        fd = self._file.fileno()
-        start = os.fstat(fd).st_size
-        try:
-            written = os.write(fd, shot)
-            while written < len(shot):  # a short write (disk full, signal): finish or fail
-                more = os.write(fd, memoryview(shot)[written:])
-                if more <= 0:
-                    raise OSError(f"{self._path}: short write ({written} of {len(shot)} bytes)")
-                written += more
-            self._file.flush()
-            self._pending += 1
-            if self._fsync_every and self._pending >= self._fsync_every:
-                os.fsync(fd)
-                self._pending = 0
-        except BaseException:
-            with contextlib.suppress(OSError):
-                os.ftruncate(fd, start)  # leave no partial shot behind
-            raise
-        self._count += 1
-        return start
-
-    def flush(self) -> None:
-        """Force every shot written so far to disk (:func:`os.fsync`)."""
-        self._check_open()
-        os.fsync(self._file.fileno())
-        self._pending = 0
-
-    def close(self) -> None:
-        """Fsync pending shots and close the file (idempotent)."""
-        if self._file.closed:
-            return
-        try:
-            if self._pending:
-                os.fsync(self._file.fileno())
-                self._pending = 0
-        finally:
-            self._file.close()
-
-    def __enter__(self) -> Writer852:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-    def __repr__(self) -> str:
-        state = "closed" if self.closed else "open"
-        return f"Writer852({self._path!r}, shots_written={self._count}, {state})"
 
 
 def _message(exc: InputError | InputTypeError) -> str:
