@@ -30,6 +30,13 @@ from .echo import (
     spline_coefficients,
 )
 from .grid import OccupancyGrid
+from .localization import (
+    CableLayout,
+    HallDecoder,
+    fit_ticks_per_metre,
+    gray_codes,
+    sag_error_percent,
+)
 
 __version__ = "0.1.0"
 
@@ -37,7 +44,9 @@ __all__ = [
     "ROBUST_PARAMS",
     "SEED_PARAMS",
     "BatchResult",
+    "CableLayout",
     "EchoProcessor",
+    "HallDecoder",
     "OccupancyGrid",
     "PingResult",
     "RangeEstimate",
@@ -46,10 +55,13 @@ __all__ = [
     "dominant_periods",
     "er_filter",
     "errors",
+    "fit_ticks_per_metre",
+    "gray_codes",
     "local_maxima",
     "mr_filter",
     "nn_filter",
     "periodogram",
+    "sag_error_percent",
     "smooth",
     "smoothing_spline",
     "spline_coefficients",

@@ -168,6 +168,19 @@ def _survey(args: argparse.Namespace) -> int:
     return 0
 
 
+def _calibrate(args: argparse.Namespace) -> int:
+    from .localization.run import run_calibration
+    from .survey.outputs import summary_text
+
+    summary = run_calibration(
+        args.out, length_m=args.length, spacing_m=args.spacing, speed_mps=args.speed,
+        slip_m=args.slip, power_loss=not args.no_power_loss, seed=args.seed,
+    )  # fmt: skip
+    summary["world"] = f"simulated {args.length:g} m magnet-coded cable"
+    sys.stdout.write(summary_text(summary))
+    return 0
+
+
 def _settings_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--port", required=True, help="serial URL: /dev/ttyUSB0, a pty, socket://h:p")
     p.add_argument("--range", type=int, default=10, help="range setting, m")
@@ -226,6 +239,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", help="real sonar: serial URL")
     p.add_argument("--nims-dir", help="real NIMS-AQ: folder of its motion files")
     p.set_defaults(func=_survey)
+
+    p = sub.add_parser("calibrate", help="magnet-cable tick calibration on a simulated transect")
+    p.add_argument("--out", default="calibration-out", help="folder for the plot")
+    p.add_argument("--length", type=float, default=70.0, help="transect length, m")
+    p.add_argument("--spacing", type=float, default=5.0, help="marker spacing, m")
+    p.add_argument("--speed", type=float, default=0.2, help="shuttle speed, m/s")
+    p.add_argument("--slip", type=float, default=0.3, help="cable slip to inject, m (0: none)")
+    p.add_argument("--no-power-loss", action="store_true", help="no simulated power loss")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_calibrate)
 
     sim = sub.add_parser("sim", help="simulated devices").add_subparsers(
         dest="sim_command", required=True

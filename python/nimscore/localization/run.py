@@ -1,0 +1,109 @@
+"""``nimscore calibrate``: the magnet-coded cable calibration on a simulated transect.
+
+The shuttle runs the 70 m transect out and back past Gray-coded magnet
+markers; the two Hall channels (sampled at 200 Hz) are decoded into marker
+detections, joined with the motor's tick log, and fitted to ticks per metre.
+A cable slip shows as a step in the residuals; a power loss (the tick count
+restarting from zero) is recovered at the next marker.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .calibrate import fit_ticks_per_metre, recover_position
+from .hall import HallDecoder
+from .layout import CableLayout
+
+__all__ = ["run_calibration"]
+
+log = logging.getLogger(__name__)
+
+
+def run_calibration(
+    out_dir: str | Path | None = None,
+    *,
+    length_m: float = 70.0,
+    spacing_m: float = 5.0,
+    speed_mps: float = 0.2,
+    slip_m: float = 0.3,
+    power_loss: bool = True,
+    seed: int = 0,
+    chunk: int = 37,
+) -> dict[str, Any]:
+    """Simulate, decode and calibrate; returns a summary (and writes a plot if asked)."""
+    from ..sim.cable import Slip, simulate_cable
+
+    layout = CableLayout(length_m, spacing_m, code="gray")
+    out_time = length_m / speed_mps
+    run = simulate_cable(
+        layout,
+        [(length_m, speed_mps), (0.0, speed_mps)],
+        slips=[Slip(0.3 * out_time, slip_m)] if slip_m else [],
+        tick_resets=[1.6 * out_time] if power_loss else [],
+        seed=seed,
+    )
+    dec = HallDecoder(layout)
+    dets = []
+    for i in range(0, len(run.times), chunk):  # streaming, as the ADC delivers
+        s = slice(i, i + chunk)
+        dets += dec.feed(run.times[s], run.ch1[s], run.ch2[s], run.commanded_mps[s])
+    dets += dec.flush()
+    errors = [abs(d.position_m - float(np.interp(d.time, run.times, run.positions))) for d in dets]
+    before = [d for d in dets if not power_loss or d.time < 1.6 * out_time]
+    cal = fit_ticks_per_metre(before, run.tick_times, run.ticks)
+    summary: dict[str, Any] = {
+        "markers": len(layout.markers()),
+        "detections": len(dets),
+        "max_position_error_m": max(errors) if errors else math.nan,
+        "true_ticks_per_metre": run.ticks_per_metre,
+        "ticks_per_metre": cal.ticks_per_metre,
+        "error_percent": 100 * abs(cal.ticks_per_metre / run.ticks_per_metre - 1),
+        "fit_rms_ticks": float(cal.fit_rms),
+        "slips_detected": len(cal.slips),
+        "slip_times_s": [round(float(t), 1) for t in cal.slip_times],
+        "slip_ticks": [round(float(t)) for t in cal.slip_ticks],
+    }
+    if power_loss:
+        after = [d for d in dets if d.time >= 1.6 * out_time]
+        if after:
+            rec = recover_position(after[0], run.tick_times, run.ticks, cal)
+            t = after[-1].time
+            tick_now = float(np.interp(t, run.tick_times, run.ticks))
+            truth = float(np.interp(t, run.times, run.positions))
+            summary["recovered_at_s"] = round(after[0].time, 1)
+            summary["recovered_error_m"] = abs(rec.position(tick_now) - truth)
+    if out_dir is not None:
+        summary["plot"] = _plot(Path(out_dir), dets, cal, run)
+    return summary
+
+
+def _plot(out: Path, dets: list[Any], cal: Any, run: Any) -> str | None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        log.info("matplotlib not installed: no plot")
+        return None
+    out.mkdir(parents=True, exist_ok=True)
+    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    a.plot(run.times, run.positions, "k-", lw=1, label="true position")
+    a.plot([d.time for d in dets], [d.position_m for d in dets], "o", ms=4, label="decoded markers")
+    a.set_ylabel("x (m)")
+    a.legend()
+    n = min(len(cal.residuals), len(dets))
+    b.plot([d.time for d in dets[:n]], cal.residuals[:n], "o-", ms=3)
+    b.set_ylabel("residual (m)")
+    b.set_xlabel("time (s)")
+    fig.tight_layout()
+    path = out / "calibration.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)

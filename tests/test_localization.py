@@ -1,0 +1,400 @@
+"""Cable localization: codes, layouts, the streaming Hall decoder, tick calibration, sag."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from nimscore.errors import FormatError, InputError
+from nimscore.localization import (
+    CableLayout,
+    HallDecoder,
+    LookupTable,
+    SequenceTracker,
+    bits_needed,
+    debruijn,
+    fit_ticks_per_metre,
+    gray_codes,
+    read_lookup,
+    recover_position,
+    sag_error_percent,
+    strip_start_bit,
+    with_start_bit,
+    write_lookup,
+)
+from nimscore.sim.cable import Slip, simulate_cable
+
+# ----------------------------------------------------------------------------- codes
+
+
+@given(st.integers(1, 12))
+def test_gray_codes_unique_one_bit_steps(n):
+    codes = gray_codes(n)
+    assert len(codes) == 2**n
+    assert len(set(codes)) == 2**n
+    assert all(len(c) == n and set(c) <= {"0", "1"} for c in codes)
+    for a, b in itertools.pairwise(codes):
+        assert sum(x != y for x, y in zip(a, b, strict=True)) == 1
+
+
+def test_gray_codes_seed_example():
+    assert gray_codes(3) == ["000", "001", "011", "010", "110", "111", "101", "100"]
+
+
+@given(st.integers(1, 10).flatmap(lambda n: st.sampled_from(gray_codes(n))))
+def test_start_bit_round_trip(code):
+    bits = with_start_bit(code)
+    assert len(bits) == len(code) + 1 and bits[0] == "1"
+    assert strip_start_bit(bits) == code
+
+
+@given(st.floats(1.0, 500.0), st.floats(0.2, 20.0))
+def test_bits_needed_is_minimal(length, spacing):
+    markers = math.floor(length / spacing + 1e-9) + 1
+    n = bits_needed(length, spacing) - 1  # code bits
+    assert 2**n >= markers
+    assert n == 1 or 2 ** (n - 1) < markers
+
+
+def test_bits_needed_seed_example():
+    assert bits_needed(70.0, 5.0) == 5
+
+
+@given(
+    args=st.integers(1, 8).flatmap(
+        lambda n: st.tuples(st.just(n), st.integers(1, 2**n), st.floats(0.1, 10.0))
+    )
+)
+def test_lookup_file_round_trip(tmp_path_factory, args):
+    n, count, spacing = args
+    path = tmp_path_factory.mktemp("lut") / "hall_lookup.txt"
+    markers = [(i * spacing, c) for i, c in enumerate(gray_codes(n)[:count])]
+    write_lookup(path, markers)
+    table = read_lookup(path)
+    assert table.markers == [(float(p), c) for p, c in markers]
+    for i, (p, c) in enumerate(markers):
+        e = table[c]
+        assert e.position == p
+        assert e.previous == (markers[i - 1][0] if i > 0 else None)
+        assert e.next == (markers[i + 1][0] if i + 1 < count else None)
+
+
+@pytest.mark.parametrize(
+    ("text", "line"),
+    [
+        ("0\t000\n5\t001\n10 011\n", 3),
+        ("0\t000\nfive\t001\n", 2),
+        ("0\t000\n5\t0a1\n", 2),
+        ("0\t000\n5\t0011\n", 2),
+        ("0\t000\n\n# c\n5\t000\n", 4),
+        ("0\t000\n0\t001\n", 2),
+    ],
+)
+def test_lookup_file_errors_name_the_line(tmp_path, text, line):
+    path = tmp_path / "bad.txt"
+    path.write_text(text)
+    with pytest.raises(FormatError, match=f":{line}:"):
+        read_lookup(path)
+
+
+def test_lookup_reads_the_seeds_integer_positions(tmp_path):
+    path = tmp_path / "hall_lookup.txt"
+    path.write_text("0\t000\n5\t001\n10\t011\n")
+    t = read_lookup(path)
+    assert t["011"].previous == 5.0 and t["011"].next is None and len(t) == 3
+
+
+@given(st.integers(1, 12))
+def test_debruijn_windows_unique(order):
+    s = debruijn(order)
+    windows = [s[i : i + order] for i in range(len(s) - order + 1)]
+    assert len(s) == 2**order + order - 1
+    assert len(set(windows)) == len(windows) == 2**order
+
+
+@given(st.data())
+def test_tracker_survives_one_misread(data):
+    order = data.draw(st.integers(3, 8))
+    seq = debruijn(order)
+    direction = data.draw(st.sampled_from([1, -1]))
+    n_read = data.draw(st.integers(order + 2, min(len(seq), order + 30)))
+    first = data.draw(st.integers(0, len(seq) - n_read))
+    slots = list(range(first, first + n_read))
+    if direction < 0:
+        slots = slots[::-1]
+    bad = data.draw(st.integers(order, n_read - 1))  # after acquisition
+    tracker = SequenceTracker(seq, order)
+    got = []
+    for i, slot in enumerate(slots):
+        bit = seq[slot]
+        if i == bad:
+            bit = "1" if bit == "0" else "0"
+        got.append(tracker.push(bit, direction))
+    assert got[: order - 1] == [None] * (order - 1)
+    assert got[order - 1 :] == slots[order - 1 :]
+
+
+def test_tracker_reacquires_after_two_misreads():
+    order = 5
+    seq = debruijn(order)
+    tracker = SequenceTracker(seq, order)
+    got = []
+    for slot in range(30):
+        bit = seq[slot]
+        if slot in (12, 13):
+            bit = "1" if bit == "0" else "0"
+        got.append(tracker.push(bit, 1))
+    assert got[4:12] == list(range(4, 12))
+    assert got[13] != 13  # lost (or wrong) right after the second misread
+    assert got[13 + order :] == list(range(13 + order, 30))  # re-acquired from clean bits
+
+
+def test_tracker_after_reversal():
+    seq = debruijn(4)
+    tracker = SequenceTracker(seq, 4)
+    for slot in range(2, 9):
+        tracker.push(seq[slot], 1)
+    assert tracker.slot == 8
+    assert tracker.push(seq[8], -1) == 8  # the same slot, read again
+    assert tracker.push(seq[7], -1) == 7
+
+
+# ----------------------------------------------------------------------------- layout
+
+
+@pytest.mark.parametrize("code", ["gray", "debruijn"])
+def test_layout_magnets_follow_the_codes(code):
+    lay = CableLayout(40.0, 3.0, code)
+    mags = lay.magnet_positions()
+    assert np.all(np.diff(mags) > 0) and mags[0] >= 0 and mags[-1] <= 40.0
+    expected = []
+    for m in lay.markers():
+        bits = with_start_bit(m.code) if code == "gray" else "1" + m.code
+        expected += [m.position_m + j * 0.015 for j, b in enumerate(bits) if b == "1"]
+    np.testing.assert_allclose(mags, expected)
+    if code == "gray":
+        codes = [m.code for m in lay.markers()]
+        assert len(set(codes)) == len(codes)
+    else:
+        seq = lay.sequence
+        w = [seq[i : i + lay.n_bits] for i in range(len(seq) - lay.n_bits + 1)]
+        assert len(set(w)) == len(w)
+
+
+def test_layout_report_70m():
+    r = CableLayout(70.0, 5.0).report()
+    assert r["gray"]["bits_per_marker"] == 5 and r["gray"]["markers"] == 14
+    assert r["gray"]["update_distance_m"] == 5.0
+    assert r["debruijn"]["code_bits"] == 4
+    assert r["debruijn"]["fix_distance_m"] > r["gray"]["fix_distance_m"]
+    same = r["debruijn_same_magnets"]
+    assert same["magnets"] <= r["gray"]["magnets"] and same["marker_spacing_m"] < 5.0
+
+
+def test_layout_rejects_crowded_markers():
+    with pytest.raises(InputError):
+        CableLayout(70.0, 0.05)
+
+
+# ----------------------------------------------------------------------------- decoding
+
+LAYOUT = CableLayout(30.0, 2.0)
+
+
+def _feed(decoder, run, speed, seed=0, mask=None):
+    """Feed a run (the samples in ``mask``) in random chunk sizes (1..400 samples)."""
+    times, ch1, ch2 = run.times, run.ch1, run.ch2
+    if mask is not None:
+        times, ch1, ch2 = times[mask], ch1[mask], ch2[mask]
+        speed = None if speed is None else speed[mask]
+    rng = np.random.default_rng(seed)
+    out, i = [], 0
+    while i < times.size:
+        sl = slice(i, i + int(rng.integers(1, 400)))
+        sp = None if speed is None else speed[sl]
+        out += decoder.feed(times[sl], ch1[sl], ch2[sl], sp)
+        i = sl.stop
+    return out + decoder.flush()
+
+
+def _passes(layout, run):
+    """(marker position, direction) of every marker whose start bit sensor 1 crossed."""
+    out = []
+    for m in layout.markers():
+        s = run.positions >= m.position_m
+        for i in np.flatnonzero(s[1:] != s[:-1]):
+            out.append((m.position_m, int(np.sign(run.positions[i + 1] - run.positions[i]))))
+    return out
+
+
+@pytest.mark.parametrize("speed", [0.05, 0.1, 0.2, 0.3])
+def test_every_marker_pass_decoded(speed):
+    run = simulate_cable(LAYOUT, [(29.5, speed), (-0.5, speed)], start_m=-0.5, seed=7)
+    dets = _feed(HallDecoder(LAYOUT), run, run.commanded_mps, seed=int(speed * 100))
+    passes = _passes(LAYOUT, run)
+    assert len(passes) == 2 * len(LAYOUT)
+    assert sorted((d.position_m, d.direction) for d in dets) == sorted(passes)
+    for d in dets:  # the time is when sensor 1 was over the start bit
+        assert abs(run.position_at(d.time) - d.position_m) < 0.005
+        assert d.verified or d is dets[0]
+
+
+def test_streaming_matches_one_chunk():
+    run = simulate_cable(LAYOUT, [(12.5, 0.15), (3.5, 0.25)], start_m=-0.5, seed=2)
+    dec = HallDecoder(LAYOUT)
+    whole = dec.feed(run.times, run.ch1, run.ch2, run.commanded_mps) + dec.flush()
+    assert len(whole) == len(_passes(LAYOUT, run))
+    for seed in range(3):
+        assert _feed(HallDecoder(LAYOUT), run, run.commanded_mps, seed) == whole
+
+
+@pytest.mark.parametrize("speed", [0.05, 0.1, 0.2, 0.3])
+def test_speed_and_direction_estimated_from_the_sensors(speed):
+    run = simulate_cable(LAYOUT, [(29.5, speed), (-0.5, speed)], start_m=-0.5, seed=7)
+    dets = _feed(HallDecoder(LAYOUT), run, None)
+    right = [d for d in dets if abs(run.position_at(d.time) - d.position_m) < 0.01]
+    assert len(right) >= 0.7 * 2 * len(LAYOUT)
+    truth = np.sign(np.interp([d.time for d in dets], run.times, run.velocities))
+    assert np.mean(truth == [d.direction for d in dets]) > 0.9
+
+
+def test_speed_changes_and_reversals():
+    legs = [(9.0, 0.05), (20.0, 0.3), (13.0, 0.1), (25.5, 0.2), (1.0, 0.3)]
+    run = simulate_cable(LAYOUT, legs, start_m=-0.5, seed=11)
+    dets = _feed(HallDecoder(LAYOUT), run, run.commanded_mps, seed=5)
+    passes = _passes(LAYOUT, run)
+    got = [(d.position_m, d.direction) for d in dets]
+    assert len(got) >= len(passes) - 2  # markers crossed while accelerating may be lost
+    assert set(got) <= set(passes)
+
+
+def test_debruijn_keeps_position_through_a_lost_magnet():
+    lay = CableLayout(30.0, 0.5, "debruijn")
+    mags = lay.magnet_positions()
+    ones = [i for i, m in enumerate(lay.markers()) if m.code == "1" and m.position_m > 8]
+    lost_slot_pos = lay.markers()[ones[0]].position_m
+    drop = int(np.flatnonzero(np.isclose(mags, lost_slot_pos + 0.015))[0])
+    run = simulate_cable(lay, [(20.2, 0.1)], start_m=1.2, seed=4, drop_magnets=[drop])
+    dets = _feed(HallDecoder(lay), run, run.commanded_mps)
+    for d in dets:
+        assert abs(run.position_at(d.time) - d.position_m) < 0.005
+    assert any(d.corrected and d.position_m == lost_slot_pos for d in dets)
+    slots_crossed = sum(1 for m in lay.markers() if 1.2 < m.position_m < 20.2)
+    assert len(dets) == slots_crossed - (lay.n_bits - 1)
+
+
+# ----------------------------------------------------------------------------- calibration
+
+LEGS = [(29.5, 0.2), (2.0, 0.1), (20.0, 0.3), (-0.5, 0.05)]
+
+
+def test_ticks_per_metre_within_half_a_percent():
+    run = simulate_cable(LAYOUT, LEGS, start_m=-0.5, seed=3, ticks_per_metre=1234.5)
+    dets = _feed(HallDecoder(LAYOUT), run, run.commanded_mps)
+    cal = fit_ticks_per_metre(dets, run.tick_times, run.ticks)
+    assert abs(cal.ticks_per_metre / 1234.5 - 1) < 0.005
+    assert cal.slips == []
+    assert np.max(np.abs(cal.residuals)) < 0.01 * 1234.5
+    err = cal.position(run.ticks) - run.tick_positions
+    assert np.max(np.abs(err)) < 0.02
+
+
+def test_slip_shows_in_the_residuals():
+    slip = Slip(time_s=200.0, slip_m=0.3)
+    run = simulate_cable(LAYOUT, LEGS, start_m=-0.5, seed=3, slips=[slip])
+    dets = _feed(HallDecoder(LAYOUT), run, run.commanded_mps)
+    cal = fit_ticks_per_metre(dets, run.tick_times, run.ticks)
+    assert len(cal.slips) == 1
+    j = cal.slips[0]
+    assert dets[j - 1].time < 200.0 < dets[j].time + 1.0
+    assert abs(cal.slip_ticks[0] - 300.0) < 10
+    assert np.all(np.abs(cal.residuals[:j]) < 10) and np.all(np.abs(cal.residuals[j:] - 300) < 10)
+    assert abs(cal.ticks_per_metre / 1000.0 - 1) < 0.005
+    after = run.tick_times > dets[j].time
+    err = cal.position(run.ticks[after]) - run.tick_positions[after]
+    assert np.max(np.abs(err)) < 0.02
+
+
+def test_power_loss_recovered_at_the_next_marker():
+    t_loss = 150.0
+    run = simulate_cable(LAYOUT, LEGS, start_m=-0.5, seed=9, tick_resets=[t_loss])
+    before = run.times < t_loss
+    old = HallDecoder(LAYOUT).feed(
+        run.times[before], run.ch1[before], run.ch2[before], run.commanded_mps[before]
+    )
+    tb = run.tick_times < t_loss
+    cal = fit_ticks_per_metre(old, run.tick_times[tb], run.ticks[tb])
+    # power back: the decoder and the tick counter start from nothing
+    after = ~before
+    ta = ~tb
+    fresh = HallDecoder(LAYOUT)
+    dets = _feed(fresh, run, run.commanded_mps, mask=after)
+    first = dets[0]
+    assert not first.verified  # nothing to check it against, yet absolute
+    rec = recover_position(first, run.tick_times[ta], run.ticks[ta], cal)
+    later = run.tick_times[ta] >= first.time
+    err = rec.position(run.ticks[ta][later]) - run.tick_positions[ta][later]
+    assert np.max(np.abs(err)) < 0.02
+    # without recovery the counter's restart would put the shuttle near 0
+    wrong = cal.position(run.ticks[ta][later]) - run.tick_positions[ta][later]
+    assert np.max(np.abs(wrong)) > 1.0
+
+
+# ----------------------------------------------------------------------------- sag
+
+
+def test_sag_error_seed_values():
+    assert sag_error_percent(70.0, 7.0) == pytest.approx((math.sqrt(26) - 5) * 10, rel=1e-12)
+    assert sag_error_percent(70.0, 7.0) == pytest.approx(0.9902, abs=5e-5)
+    assert sag_error_percent(2.0, 0.0) == 0.0
+    # 70 m with 7 m of sag: under 70 cm at mid-transect (seed §3.1)
+    assert sag_error_percent(70.0, 7.0) / 100 * 70.0 < 0.70
+    assert sag_error_percent(10.0, 0.5) == pytest.approx((math.hypot(5, 0.5) - 5) / 10 * 100)
+
+
+@given(st.floats(2.0, 100.0), st.floats(0.0, 10.0), st.floats(0.0, 10.0))
+def test_sag_error_grows_with_sag(length, y1, y2):
+    lo, hi = sorted((y1, y2))
+    assert sag_error_percent(length, lo) <= sag_error_percent(length, hi)
+    if hi <= length / 10:
+        assert sag_error_percent(length, hi) <= 0.9902 + 1e-9
+
+
+def test_sag_error_vectorised_and_checked():
+    out = sag_error_percent(np.array([10.0, 70.0]), np.array([1.0, 7.0]))
+    np.testing.assert_allclose(out, [0.990195] * 2, atol=1e-6)
+    with pytest.raises(InputError):
+        sag_error_percent(0.0, 1.0)
+    with pytest.raises(InputError):
+        sag_error_percent(10.0, -1.0)
+
+
+def test_lookup_table_rejects_duplicates():
+    with pytest.raises(InputError):
+        LookupTable([(0.0, "00"), (5.0, "00")])
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "nimscore.localization",
+        "nimscore.localization.codes",
+        "nimscore.localization.layout",
+        "nimscore.localization.hall",
+        "nimscore.localization.calibrate",
+        "nimscore.sim.cable",
+    ],
+)
+def test_module_examples(name):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(
+        importlib.import_module(name), optionflags=doctest.NORMALIZE_WHITESPACE
+    )
+    assert result.attempted > 0 and result.failed == 0
