@@ -262,8 +262,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_sim_sonar)
 
     from .devices.relay.cli import add_relay_commands
+    from .echogram import add_echogram_command
 
     add_relay_commands(sub, sim)
+    add_echogram_command(sub)
     return parser
 
 
