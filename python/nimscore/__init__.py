@@ -37,6 +37,7 @@ from .localization import (
     gray_codes,
     sag_error_percent,
 )
+from .semantic import SedimentResult, classify_sediment, reflection_coefficient
 
 __version__ = "0.1.0"
 
@@ -50,7 +51,9 @@ __all__ = [
     "OccupancyGrid",
     "PingResult",
     "RangeEstimate",
+    "SedimentResult",
     "__version__",
+    "classify_sediment",
     "cluster_1d",
     "dominant_periods",
     "er_filter",
@@ -61,6 +64,7 @@ __all__ = [
     "mr_filter",
     "nn_filter",
     "periodogram",
+    "reflection_coefficient",
     "sag_error_percent",
     "smooth",
     "smoothing_spline",

@@ -116,6 +116,11 @@ class DepthProfiler:
         self.on_sample = on_sample
         self.pinger = Pinger(sonar)
         self._procs: dict[tuple[int, int], EchoProcessor] = {}
+        self._last: dict[int, tuple[np.ndarray, float]] = {}
+        #: Per position: the last up and down pings and their range settings,
+        #: ``{"up": (pings, range_m) or None, "down": (pings, range_m)}`` (for
+        #: the semantic characterization of the bed).
+        self.pings_at: list[dict[str, tuple[np.ndarray, float] | None]] = []
 
     def _processor(self, range_m: int) -> EchoProcessor:
         key = (range_m, self.settings.data_points)
@@ -131,7 +136,9 @@ class DepthProfiler:
         for rec in self.pinger.run(reqs):
             echoes.append(rec.reply.echo)
             t0, t1 = min(t0, rec.sent), max(t1, rec.received)
-        est = self._processor(range_m).estimate(np.stack(echoes))
+        pings = np.stack(echoes)
+        self._last[train_deg] = (pings, float(range_m))
+        est = self._processor(range_m).estimate(pings)
         return est.range_m, est.confidence, t0, t1
 
     def _payload_z(self, expected: float) -> float:
@@ -159,6 +166,9 @@ class DepthProfiler:
             else:
                 up = math.nan
         depth = (up if method == "up+down" else pos.z) + down
+        self.pings_at.append({"up": self._last.get(UP_DEG) if method == "up+down" else None,
+                              "down": self._last.get(DOWN_DEG)})  # fmt: skip
+        self._last.clear()
         after = self.nims.position()
         if abs(after.x - pos.x) > 0.05:
             log.warning("platform moved %.2f m during the pings at x=%.2f", after.x - pos.x, x)

@@ -1,0 +1,107 @@
+"""Tests of nimscore.semantic: features, classifier, reflection coefficient."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nimscore.errors import InputError, InputTypeError
+from nimscore.io import read_852
+from nimscore.semantic import (
+    FEATURE_NAMES,
+    classify_sediment,
+    echo_features,
+    reflection_coefficient,
+)
+from nimscore.semantic import classify as cls
+from nimscore.sim import EchoSynth, Pose, World
+
+REAL = {
+    "cidco": "/work/shared/data/real/cidco-2016-11-18-echosounder.852",
+    "hanse": "/work/shared/data/real/hanse2012-scanningsonar.852",
+}
+
+
+@pytest.mark.parametrize("name", sorted(REAL))
+def test_features_on_every_real_ping(name: str) -> None:
+    rec = read_852(REAL[name])
+    echoes = np.asarray(rec.echoes)
+    range_m = float(np.median(np.asarray(rec.range_m)))
+    f = echo_features(echoes, range_m)
+    assert set(f) == set(FEATURE_NAMES)
+    for key, v in f.items():
+        assert v.shape == (len(echoes),), key
+        assert not np.any(np.isinf(v)), key
+    has = np.isfinite(f["bottom_index"])
+    # NaN exactly where the echo core found no bottom, for the first-echo features
+    assert np.array_equal(np.isfinite(f["peak"]), has)
+    assert np.all(f["roughness"][np.isfinite(f["roughness"])] >= 0)
+    assert np.all(f["roughness"][np.isfinite(f["roughness"])] <= 1)
+
+
+def test_features_synthetic_geometry() -> None:
+    e = np.zeros((2, 500), np.uint8)
+    e[:, 100:108] = 120
+    e[:, 200:208] = 40
+    e[:, 300:308] = 13
+    f = echo_features(e, 5.0, bottom_index=np.array([100, -1]))
+    assert f["period_m"][0] == pytest.approx(1.0, abs=0.05)
+    assert f["roughness"][0] == pytest.approx(0.0)
+    assert f["decay"][0] == pytest.approx((13 / 40) ** 2, rel=0.05)
+    assert np.isnan(f["period_m"][1]) and np.isnan(f["peak"][1])
+
+
+def test_held_out_accuracy() -> None:
+    x, y = cls.simulate_scenes("mesocosm", n_per_class=6, n_pings=12, seed=101, depths=(0.6, 1.4))
+    labels = [cls.CLASSES[int(np.argmax(cls._posterior(v, cls.MEANS, cls.STDS)))] for v in x]
+    acc = np.mean(np.array(labels) == np.array(y))
+    assert acc >= 0.9
+
+
+def test_classify_sediment_clay_scene() -> None:
+    synth = EchoSynth(World.mesocosm("clay", depth_m=1.0), seed=77)
+    pings = np.array(
+        [synth.ping(Pose(0, 0, 0.1), train_deg=0, range_m=5.0, gain_db=12).echo for _ in range(16)]
+    )
+    res = classify_sediment(pings, 5.0)
+    assert res.label == "clay"
+    assert res.confidence >= cls.MIN_CONFIDENCE
+    assert set(res.features) >= set(cls.SCENE_FEATURES)
+
+
+def test_unknown_on_flat_noise() -> None:
+    rng = np.random.default_rng(0)
+    noise = rng.integers(0, 4, size=(16, 500)).astype(np.uint8)
+    assert classify_sediment(noise, 5.0).label == "unknown"
+    assert classify_sediment(np.full((16, 500), 60, np.uint8), 5.0).label == "unknown"
+
+
+def _up_down(sed: str) -> tuple[np.ndarray, np.ndarray]:
+    synth = EchoSynth(World.mesocosm(sed, depth_m=1.2), seed=4)
+    pose = Pose(0, 0, 0.6)
+    up = np.array([synth.ping(pose, train_deg=180, range_m=5, gain_db=0).echo for _ in range(8)])
+    dn = np.array([synth.ping(pose, train_deg=0, range_m=5, gain_db=0).echo for _ in range(8)])
+    return up, dn
+
+
+def test_reflection_coefficient_ordering() -> None:
+    r = {s: reflection_coefficient(*_up_down(s), 5.0) for s in ("sand", "clay", "mud")}
+    assert all(np.isfinite(v) and v < 0 for v in r.values())
+    assert r["clay"] > r["mud"] and r["sand"] > r["mud"]
+
+
+def test_bad_input() -> None:
+    with pytest.raises(InputError):
+        echo_features(np.zeros(500), 5.0)
+    with pytest.raises(InputError):
+        echo_features(np.zeros((2, 500)), -1.0)
+    with pytest.raises(InputError):
+        echo_features(np.full((2, 500), np.nan), 5.0)
+    with pytest.raises(InputError):
+        echo_features(np.zeros((2, 500)), 5.0, bottom_index=np.zeros(3, int))
+    with pytest.raises(InputTypeError):
+        echo_features(np.array([["a"] * 10]), 5.0)
+    with pytest.raises(InputError):
+        classify_sediment(np.zeros((0, 500), np.uint8), 5.0)
+    with pytest.raises(InputError):
+        reflection_coefficient(np.zeros((2, 500)), np.zeros((2, 500)), 0.0)
