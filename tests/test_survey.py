@@ -37,6 +37,17 @@ def test_lake_depth_within_10cm_at_98_percent(lake):
     assert json.loads((out / "summary.json").read_text())["depth"]["positions"] == 36
 
 
+def test_lake_sediment_along_the_transect(lake):
+    out, s = lake
+    sed = s["sediment"]
+    assert sed["positions"] == 36
+    rows = (out / "sediment.csv").read_text().splitlines()
+    assert rows[0] == "x_m,label,confidence,reflection_db,truth" and len(rows) == 37
+    labels = {r.split(",")[1] for r in rows[1:]}
+    assert labels <= {"sand", "clay", "mud", "rock", "unknown"}
+    assert {r.split(",")[4] for r in rows[1:]} >= {"sand", "mud"}  # the simulator's truth
+
+
 def test_lake_scan_points_grid_and_table_6_1(tmp_path):
     s = run_survey(tmp_path, spacing_m=10.0, plots=False, progress=False)
     sc = s["scan"]

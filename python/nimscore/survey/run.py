@@ -153,6 +153,7 @@ def run_survey(
             summary["depth"] = _depth_summary(samples, truth)
             summary["depth"]["simulated_time_min"] = profile_time / 60
             summary["depth"]["seed_time_min"] = SEED_SURVEY_MINUTES
+            summary["sediment"] = _sediment(out, samples, prof.pings_at, w, plots)
             depth_at = _interp([s.x_m for s in samples], [s.depth_m for s in samples])
             points = np.zeros((0, 3))
             if scan:
@@ -350,6 +351,7 @@ def run_survey_devices(
         }
         grid = OccupancyGrid(0.05)
         points = np.zeros((0, 3))
+        summary["sediment"] = _sediment(out, samples, prof.pings_at, None, plots)
         if scan:
             depth_at = _interp([s.x_m for s in samples], [s.depth_m for s in samples])
             sc = SpatialScan(nims, sonar, prof.positions, grid=grid, expected_depth=depth_at)
@@ -371,3 +373,69 @@ def run_survey_devices(
     summary["wall_time_s"] = time.monotonic() - t_wall
     write_summary(out, summary)
     return summary
+
+
+def _sediment(out: Path, samples: list[DepthSample], pings_at: list[Any], world: Any,
+              plots: bool) -> dict[str, Any]:  # fmt: skip
+    """Sediment class and reflection coefficient at every profiled position (seed §6.2)."""
+    from ..semantic import classify_sediment, reflection_coefficient
+    from .outputs import atomic_text
+
+    rows = ["x_m,label,confidence,reflection_db,truth"]
+    labels, truths, refl = [], [], []
+    for s, pa in zip(samples, pings_at, strict=True):
+        down, up = pa["down"], pa["up"]
+        res = classify_sediment(down[0], down[1])
+        rc = math.nan
+        if up is not None and up[1] == down[1]:
+            rc = reflection_coefficient(up[0], down[0], down[1])
+        truth = world.sediment(s.x_m, 0.0).name if world is not None else ""
+        labels.append(res.label)
+        truths.append(truth)
+        refl.append(rc)
+        rows.append(f"{s.x_m:.3f},{res.label},{res.confidence:.3f},{rc:.3f},{truth}")
+    atomic_text(out / "sediment.csv", "\n".join(rows) + "\n")
+    known = [t for t in truths if t]
+    result: dict[str, Any] = {
+        "positions": len(labels),
+        "counts": {k: labels.count(k) for k in sorted(set(labels))},
+        "unknown": labels.count("unknown"),
+    }
+    if known:
+        result["accuracy_vs_truth"] = float(
+            np.mean([a == b for a, b in zip(labels, truths, strict=True)])
+        )
+    if plots:
+        result["plot"] = _plot_sediment(out, [s.x_m for s in samples], labels, truths, refl)
+    return result
+
+
+def _plot_sediment(out: Path, x: list[float], labels: list[str], truths: list[str],
+                   refl: list[float]) -> str | None:  # fmt: skip
+    """Reflection coefficient along the transect, coloured by class (like the seed's Fig. 6.10)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    colours = {"sand": "gold", "clay": "tab:red", "mud": "tab:brown", "rock": "tab:gray",
+               "unknown": "black"}  # fmt: skip
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for name, c in colours.items():
+        pts = [(xi, r) for xi, r, lab in zip(x, refl, labels, strict=True) if lab == name]
+        if pts:
+            ax.scatter(*zip(*pts, strict=True), color=c, label=name, s=25)
+    for xi, t in zip(x, truths, strict=True):
+        if t in colours:
+            ax.axvspan(xi - 1, xi + 1, color=colours[t], alpha=0.12, lw=0)
+    ax.set_xlabel("transect position x (m)")
+    ax.set_ylabel("reflection coefficient (dB)")
+    ax.set_title("Bed along the transect (points: classified; bands: true sediment)")
+    ax.legend(fontsize=8, ncol=5)
+    fig.tight_layout()
+    path = out / "sediment.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name
