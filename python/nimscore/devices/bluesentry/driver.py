@@ -24,6 +24,7 @@ import numpy as np
 import serial
 
 from ...errors import DeviceError, DeviceTimeout, InputError, NimscoreError
+from .._port import PORT_ERRORS as _BASE_PORT_ERRORS
 from . import protocol
 from .protocol import AdcFrameParser, Sample
 
@@ -31,13 +32,9 @@ __all__ = ["BlueSentry", "BlueSentryStats", "Samples", "is_bluetooth_address"]
 
 log = logging.getLogger(__name__)
 
-try:  # termios errors are not OSErrors; a vanished pty raises them
-    from termios import error as _termios_error
-except ImportError:  # pragma: no cover - not POSIX
-    _termios_error = OSError  # type: ignore[misc,assignment]
 
-#: What a failing or vanished port raises inside pyserial, a socket or select.
-PORT_ERRORS = (serial.SerialException, OSError, ValueError, _termios_error)
+#: Port errors, plus ValueError (pyserial raises it for a closed port's fd).
+PORT_ERRORS = (*_BASE_PORT_ERRORS, ValueError)
 
 _BT_ADDRESS = re.compile(r"[0-9A-Fa-f]{2}(?::[0-9A-Fa-f]{2}){5}")
 _BT_LIKE = re.compile(r"[^:/]{2}(?::[^:/]{2}){5}")  # the shape, any characters

@@ -22,6 +22,7 @@ from typing import Any
 import serial
 
 from ...errors import DeviceError, DeviceTimeout, InputError, NimscoreError, ProtocolError
+from .._port import PORT_ERRORS
 from .protocol import (
     MODES,
     check_relay,
@@ -44,14 +45,6 @@ __all__ = ["PORT_ERRORS", "RelayBoard", "WaterSampler"]
 log = logging.getLogger(__name__)
 
 BAUDRATE = 9600
-
-try:  # termios errors are not OSErrors; a vanished pty raises them
-    from termios import error as _termios_error
-except ImportError:  # pragma: no cover - not POSIX
-    _termios_error = OSError  # type: ignore[misc,assignment]
-
-#: What a failing or vanished port raises inside pyserial.
-PORT_ERRORS = (serial.SerialException, OSError, _termios_error)
 
 
 class RelayBoard:

@@ -18,6 +18,7 @@ from typing import Any
 import serial
 
 from ...errors import DeviceError, DeviceTimeout, InputError
+from .._port import PORT_ERRORS
 from .protocol import (
     DEG_PER_COUNT,
     FrameParser,
@@ -32,14 +33,6 @@ __all__ = ["DriverStats", "Sonar852"]
 log = logging.getLogger(__name__)
 
 BAUDRATE = 115200
-
-try:  # termios errors are not OSErrors; a vanished pty raises them
-    from termios import error as _termios_error
-except ImportError:  # pragma: no cover - not POSIX
-    _termios_error = OSError  # type: ignore[misc,assignment]
-
-#: What a failing or vanished port raises inside pyserial.
-PORT_ERRORS = (serial.SerialException, OSError, _termios_error)
 
 
 @dataclass
