@@ -33,10 +33,8 @@ import select
 import socket
 import threading
 import time
-import tty
 from collections.abc import Callable
 from dataclasses import dataclass
-from types import TracebackType
 from typing import Protocol
 
 import numpy as np
@@ -47,6 +45,7 @@ from ..devices.bluesentry.protocol import (
     volts_to_raw,
 )
 from ..errors import InputError
+from .transport import DeviceSimulator
 
 __all__ = ["SimStats", "SimulatedBlueSentry", "VoltageSource"]
 
@@ -81,7 +80,7 @@ class SimStats:
     connections: int = 0
 
 
-class SimulatedBlueSentry:
+class SimulatedBlueSentry(DeviceSimulator):
     """A BlueSentry speaking the ASCII protocol on a pty (default) or loopback TCP.
 
     Parameters
@@ -123,8 +122,7 @@ class SimulatedBlueSentry:
         first_sequence: int = 1,
         port: int = 0,
     ) -> None:
-        if transport not in ("pty", "tcp"):
-            raise InputError("transport", f"must be 'pty' or 'tcp', got {transport!r}")
+        super().__init__(transport, port=port)
         if not (prompt_interval > 0):
             raise InputError("prompt_interval", f"must be > 0, got {prompt_interval}")
         for name, value in (("drop_every", drop_every), ("garbage_every", garbage_every)):
@@ -132,7 +130,6 @@ class SimulatedBlueSentry:
                 raise InputError(name, f"must be 0 (never) or >= 2, got {value}")
         if not 0 <= first_sequence <= 0xFFFF:
             raise InputError("first_sequence", f"must be 0..0xFFFF, got {first_sequence}")
-        self.transport = transport
         self.signal = signal
         self.noise_v = (0.002 if signal is None else 0.0) if noise_v is None else float(noise_v)
         self.drop_every = drop_every
@@ -158,71 +155,16 @@ class SimulatedBlueSentry:
         self._out = bytearray()
         self._last_out = 0.0
         self._epoch = time.monotonic()
-        self._stop = threading.Event()
-        self._close_lock = threading.Lock()
         self._kick = threading.Event()
         self._vanished = False
-        self._thread: threading.Thread | None = None
-        self._master: int | None = None
-        self._slave: int | None = None
-        self._server: socket.socket | None = None
-        self._tcp_port = port
-        self.url = ""
+
+    device_name = "BlueSentry"
 
     # -- life cycle -------------------------------------------------------------
-    def start(self) -> SimulatedBlueSentry:
-        """Open the transport and start the unit in a background thread."""
-        if self.transport == "pty":
-            self._master, self._slave = os.openpty()
-            tty.setraw(self._slave)
+    def _on_open(self) -> None:
+        if self._master is not None:
             os.set_blocking(self._master, False)
-            self.url = os.ttyname(self._slave)
-            target = self._serve_pty
-        else:
-            self._server = socket.create_server(("127.0.0.1", self._tcp_port))
-            self._server.settimeout(0.05)
-            self.url = f"socket://127.0.0.1:{self._server.getsockname()[1]}"
-            target = self._serve_tcp
         self._epoch = time.monotonic()
-        self._thread = threading.Thread(target=target, name="sim-bluesentry", daemon=True)
-        self._thread.start()
-        log.info("simulated BlueSentry on %s", self.url)
-        return self
-
-    def stop(self) -> None:
-        """Stop the unit and close the transport (the port vanishes)."""
-        self._stop.set()
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join(timeout=2.0)
-            self._thread = None
-        self._close_transport()
-
-    def _close_transport(self) -> None:
-        with self._close_lock:
-            self._close_fds()
-
-    def _close_fds(self) -> None:
-        for fd in (self._master, self._slave):
-            if fd is not None:
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
-        self._master = self._slave = None
-        if self._server is not None:
-            self._server.close()
-            self._server = None
-
-    def __enter__(self) -> SimulatedBlueSentry:
-        return self.start()
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.stop()
 
     def disconnect(self) -> None:
         """Drop the current TCP client (the server keeps listening; a reconnect works)."""

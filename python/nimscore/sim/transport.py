@@ -52,6 +52,7 @@ class DeviceSimulator:
         self._master: int | None = None
         self._slave: int | None = None
         self._server: socket.socket | None = None
+        self._close_lock = threading.Lock()
         self.url = ""
 
     # -- what a subclass provides ---------------------------------------------------
@@ -61,6 +62,9 @@ class DeviceSimulator:
 
     def _on_start(self) -> None:
         """Called by :meth:`start` before the transport opens."""
+
+    def _on_open(self) -> None:
+        """Called by :meth:`start` once the transport is open, before serving."""
 
     # -- life cycle -------------------------------------------------------------------
     def start(self: _S) -> _S:
@@ -76,6 +80,7 @@ class DeviceSimulator:
             self._server.settimeout(0.05)
             self.url = f"socket://127.0.0.1:{self._server.getsockname()[1]}"
             target = self._serve_tcp
+        self._on_open()
         self._stop.clear()
         self._thread = threading.Thread(target=target, name=f"sim-{self.device_name}", daemon=True)
         self._thread.start()
@@ -85,19 +90,24 @@ class DeviceSimulator:
     def stop(self) -> None:
         """Stop answering and close the transport (the port vanishes)."""
         self._stop.set()
-        if self._thread is not None:
+        if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
             self._thread = None
-        for fd in (self._master, self._slave):
-            if fd is not None:
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
-        self._master = self._slave = None
-        if self._server is not None:
-            self._server.close()
-            self._server = None
+        self._close_transport()
+
+    def _close_transport(self) -> None:
+        """Close the pty / server (idempotent; the serving thread may call it too)."""
+        with self._close_lock:
+            for fd in (self._master, self._slave):
+                if fd is not None:
+                    try:
+                        os.close(fd)
+                    except OSError:
+                        pass
+            self._master = self._slave = None
+            if self._server is not None:
+                self._server.close()
+                self._server = None
 
     def __enter__(self: _S) -> _S:
         return self.start()
