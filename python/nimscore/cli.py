@@ -110,10 +110,6 @@ def _sonar_record(args: argparse.Namespace) -> int:
     return 0
 
 
-def _sonar_replay(args: argparse.Namespace) -> int:
-    return _write_ranges(args.file, args.mode, args.csv, args.allow_truncated, sys.stdout)
-
-
 def _sim_sonar(args: argparse.Namespace) -> int:
     from .sim.sonar852 import SimulatedSonar852
 
@@ -222,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_sonar_record)
     p = sonar.add_parser("replay", help="a range per ping of a recording")
     _replay_args(p)
-    p.set_defaults(func=_sonar_replay)
+    p.set_defaults(func=_ranges)
 
     p = sub.add_parser(
         "survey", help="depth profile + 3-D scan + occupancy map (simulated by default)"
