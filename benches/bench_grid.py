@@ -53,6 +53,21 @@ def test_update_beams_rust(benchmark, scan):
 
 
 @pytest.mark.benchmark(group="grid: one lake scan (1116 beams x 500 samples)")
+def test_update_beams_rust_one_thread(benchmark, scan):
+    """The default mode on one thread (a single core's rate, e.g. a loaded board)."""
+    pos, ang, echoes = scan
+
+    def run():
+        g = nimscore.OccupancyGrid(0.05)
+        g.update_beams(pos, ang, echoes, 10.0, threads=1)
+        return g
+
+    g = benchmark(run)
+    _samples_per_s(benchmark, echoes.size)
+    assert len(g) > 0
+
+
+@pytest.mark.benchmark(group="grid: one lake scan (1116 beams x 500 samples)")
 def test_update_beams_dict_reference(benchmark, scan):
     pos, ang, echoes = scan
     n = 120  # a tenth of the scan: the dict is slow; rates are compared per sample

@@ -58,6 +58,50 @@ def test_rust_equals_dict_reference(beams, res, max_count, use_hits, use_bounds)
     assert len(g) == len(d.cells)
 
 
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(0, 2),  # which of three sweep positions (x), so sweeps share cells
+            st.sampled_from([0.0, -45.0, 90.0, 180.0]) | st.floats(-210, 210),
+            st.data(),
+        ),
+        min_size=1,
+        max_size=40,
+    ),
+    st.integers(1, 80),
+    st.sampled_from([0.02, 0.05, 0.3]),
+    st.sampled_from([1, 3, 127]),
+    st.booleans(),
+    st.booleans(),
+    st.sampled_from([1, 2]),
+    st.sampled_from([np.uint8, np.float64]),
+)
+def test_batches_equal_dict_reference(sweeps, n, res, max_count, use_hits, use_bounds, threads, dtype):
+    # Whole sweeps in one call take the dense per-position path (and threads):
+    # it must still be Algorithm 4, beam after beam, exactly.
+    xs = (0.0, 0.013, 1.7)
+    bounds_m = ((-2.0, -1.0, -3.0), (3.0, 1.0, 0.5)) if use_bounds else None
+    g = nimscore.OccupancyGrid(res, bounds=bounds_m, max_count=max_count)
+    key_bounds = None
+    if use_bounds:
+        key_bounds = tuple(tuple(math.floor(v * (1.0 / res)) for v in b) for b in bounds_m)
+    d = ref.DictGrid(res, max_count=max_count, bounds=key_bounds)
+    pos, ang, echoes, hits = [], [], [], []
+    for which, angle, data in sweeps:
+        pos.append((xs[which], 0.0, -0.2))
+        ang.append(angle)
+        levels = st.sampled_from([0, 5, 12, 15, 16, 90, 127])
+        echoes.append(data.draw(st.lists(levels, min_size=n, max_size=n)))
+        hits.append(sorted(data.draw(st.sets(st.integers(0, n - 1), max_size=n))))
+    e = np.array(echoes, dtype)
+    for i in range(len(pos)):
+        d.update_beam(pos[i], ang[i], e[i], 2.0, hits[i] if use_hits else None)
+    g.update_beams(pos, ang, e, 2.0, hits=hits if use_hits else None, threads=threads)
+    assert as_dict(g) == d.cells
+    assert g.out_of_bounds == d.out_of_bounds
+    assert g.samples == len(pos) * n
+
+
 def test_update_beams_equals_single_beams():
     rng = np.random.default_rng(3)
     n_beams, n = 200, 250

@@ -90,6 +90,17 @@ class OccupancyGrid:
         range_m: float,
         hits: _I64 | None = None,
         offsets: _I64 | None = None,
+        threads: int = 1,
+    ) -> None: ...
+    def update_beams_f64(
+        self,
+        positions: npt.NDArray[np.float64],
+        angles: _F64,
+        echoes: npt.NDArray[np.float64],
+        range_m: float,
+        hits: _I64 | None = None,
+        offsets: _I64 | None = None,
+        threads: int = 1,
     ) -> None: ...
     def cells(self) -> tuple[npt.NDArray[np.int32], _U8]: ...
     def get(self, key: tuple[int, int, int]) -> int: ...

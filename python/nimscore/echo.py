@@ -64,6 +64,20 @@ def _count(x: Any, name: str) -> int:
     return int(x)
 
 
+
+def _threads(threads: int | None) -> int:
+    """Worker threads: ``threads`` checked, or the CPUs this process may use."""
+    if threads is None:
+        return (
+            len(os.sched_getaffinity(0))
+            if hasattr(os, "sched_getaffinity")
+            else (os.cpu_count() or 1)
+        )
+    n = _count(threads, "threads")
+    if n < 1:
+        raise InputError("threads", f"must be >= 1, got {n}")
+    return n
+
 def spline_coefficients(x: Any, lam: float) -> np.ndarray:
     """Smoothing cubic B-spline coefficients, as ``scipy.signal.cspline1d(x, lam)``.
 
@@ -518,15 +532,7 @@ class EchoProcessor:
             raise InputTypeError("echoes", f"must have 2 dimensions, got {a.ndim}")
         if a.shape[1] != self.n_samples:
             raise InputError("echoes", f"rows must have {self.n_samples} samples, got {a.shape[1]}")
-        if threads is None:
-            threads = (
-                len(os.sched_getaffinity(0))
-                if hasattr(os, "sched_getaffinity")
-                else (os.cpu_count() or 1)
-            )
-        threads = _count(threads, "threads")
-        if threads < 1:
-            raise InputError("threads", f"must be >= 1, got {threads}")
+        threads = _threads(threads)
         if a.dtype == np.uint8:
             out = self._core.process_batch_u8(np.ascontiguousarray(a), threads)
         else:

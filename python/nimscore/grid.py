@@ -30,7 +30,7 @@ from typing import Any, cast
 import numpy as np
 
 from . import _core
-from .echo import _array, _count, _real
+from .echo import _array, _count, _real, _threads
 from .errors import InputError, InputTypeError, MapFormatError
 
 __all__ = ["OccupancyGrid"]
@@ -145,7 +145,13 @@ class OccupancyGrid:
             self._core.update_beam_f64(p, a, _array(e, "echo", np.float64), r, h)
 
     def update_beams(
-        self, positions: Any, angles: Any, echoes: Any, range_m: float, hits: Any = None
+        self,
+        positions: Any,
+        angles: Any,
+        echoes: Any,
+        range_m: float,
+        hits: Any = None,
+        threads: int | None = None,
     ) -> None:
         """Many beams in order, with the GIL released.
 
@@ -153,8 +159,24 @@ class OccupancyGrid:
         every beam is checked before any is applied, so a bad beam leaves the
         grid untouched.
 
-        ``hits`` is a :class:`nimscore.BatchResult` (its ``maxima`` and
-        ``offsets``), a ``(flat, offsets)`` pair, or a list of index arrays.
+        Parameters
+        ----------
+        positions : array_like, shape (n, 3) or (n, 2)
+            Platform positions (x, y, z) or (x, z), metres.
+        angles : array_like, shape (n,)
+            Head train angles, degrees (0 = down).
+        echoes : array_like, shape (n, samples)
+            uint8 or float echo samples.
+        range_m : float
+            Range setting, metres.
+        hits : optional
+            A :class:`nimscore.BatchResult` (its ``maxima`` and ``offsets``),
+            a ``(flat, offsets)`` pair, or a list of index arrays: only those
+            samples may count up.
+        threads : int, optional
+            Worker threads; default: the CPUs this process may use. Sweeps at
+            different positions share no cell and run on different threads;
+            the result does not depend on the number.
         """
         pos = np.asarray(positions, dtype=np.float64)
         if pos.ndim == 2 and pos.shape[1] == 2:
@@ -184,17 +206,18 @@ class OccupancyGrid:
                 flat = np.concatenate(parts) if parts else np.zeros(0, np.int64)
             flat = _array(flat, "hits", np.int64)
             offsets = _array(offsets, "hits", np.int64)
+        n_threads = _threads(threads)
+        r = _real(range_m, "range_m")
+        pos = np.ascontiguousarray(pos)
         if e.dtype == np.uint8:
             self._core.update_beams_u8(
-                np.ascontiguousarray(pos), ang, np.ascontiguousarray(e), _real(range_m, "range_m"),
-                flat, offsets,
-            )  # fmt: skip
+                pos, ang, np.ascontiguousarray(e), r, flat, offsets, n_threads
+            )
         else:
             e8 = _array(e, "echoes", np.float64, ndim=2)
-            for i in range(len(e8)):
-                # offsets is set whenever flat is
-                sub = None if flat is None or offsets is None else flat[offsets[i] : offsets[i + 1]]
-                self._core.update_beam_f64(tuple(pos[i]), float(ang[i]), e8[i], float(range_m), sub)
+            if not np.all(np.isfinite(e8)):
+                raise InputError("echoes", "must be finite")
+            self._core.update_beams_f64(pos, ang, e8, r, flat, offsets, n_threads)
 
     # -- queries ----------------------------------------------------------------
     def cells(self) -> tuple[np.ndarray, np.ndarray]:

@@ -42,6 +42,19 @@ fn main() {
         best = best.min(t.elapsed().as_secs_f64());
     }
     println!("update_beams: {:.2} ms (best of 50)", best * 1e3);
+    for threads in [1, 2] {
+        let mut best = f64::MAX;
+        for _ in 0..50 {
+            let mut g = OccupancyGrid::new(params, Mount::identity()).unwrap();
+            let t = Instant::now();
+            g.update_beams_threads(&beams, threads).unwrap();
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+        println!(
+            "update_beams_threads({threads}): {:.2} ms (best of 50)",
+            best * 1e3
+        );
+    }
     let (mut tr, mut ta) = (f64::MAX, f64::MAX);
     for _ in 0..50 {
         let mut g = OccupancyGrid::new(params, Mount::identity()).unwrap();

@@ -5,6 +5,8 @@ use super::hash::BuildKeyHasher;
 use crate::error::{CoreError, Result};
 use std::collections::HashMap;
 
+mod slices;
+
 /// Cell key: `floor(coordinate / resolution)` on each axis.
 pub type Key = [i32; 3];
 type Cells = HashMap<Key, u8, BuildKeyHasher>;
@@ -94,6 +96,21 @@ pub struct Run {
     hits: bool,
 }
 
+/// A straight beam's key geometry: sample `i` has keys
+/// `(kx, floor((o[1] + r cos) inv), floor((o[2] + r sin) inv))` with
+/// `r = i * step`, all inside `y` and `z` (inclusive ranges).
+#[derive(Debug, Clone, Copy)]
+struct LineKeys {
+    o: [f64; 3],
+    cos: f64,
+    sin: f64,
+    step: f64,
+    inv: f64,
+    kx: i32,
+    y: (i32, i32),
+    z: (i32, i32),
+}
+
 /// Walks an ascending hit list alongside ascending sample indices.
 struct HitCursor<'a> {
     hits: Option<&'a [usize]>,
@@ -175,6 +192,16 @@ impl<'a, T> Beams<'a, T> {
         for r in 0..rows {
             let p = &self.positions[3 * r..3 * r + 3];
             check_beam([p[0], p[1], p[2]], self.angles[r], self.range_m)?;
+        }
+        if let Some(h) = self.hits {
+            if let Some(r) = h.iter().position(|b| {
+                b.windows(2).any(|w| w[0] >= w[1]) || b.last().is_some_and(|&i| i >= self.n_samples)
+            }) {
+                return Err(CoreError::range(
+                    "hits",
+                    format!("beam {r}: hits must be ascending sample indices inside the echo"),
+                ));
+            }
         }
         Ok(rows)
     }
@@ -451,6 +478,45 @@ impl OccupancyGrid {
         }
     }
 
+    /// The key geometry of a straight beam (identity mount) of `n` samples
+    /// whose keys all fit comfortably in an i32 (so [`floor_small`] is
+    /// exact on them), with the box of keys its samples fall in. None when
+    /// the beam does not qualify.
+    fn line_keys(&self, geom: &BeamGeometry, n: usize) -> Option<LineKeys> {
+        const SAFE: f64 = (1u32 << 30) as f64;
+        let (o, cos, sin, step) = geom.line()?;
+        if n == 0 || n > i32::MAX as usize {
+            return None;
+        }
+        let inv = 1.0 / self.params.resolution;
+        let last = (n - 1) as f64 * step;
+        // Along a straight beam each coordinate is monotone in r (every float
+        // operation is), so the ends bound every sample. These are the same
+        // float operations as the samples' (r = i * step with i = 0, n - 1).
+        let ends = [
+            o[0] * inv,
+            (o[1] + 0.0 * cos) * inv,
+            (o[1] + last * cos) * inv,
+            (o[2] + 0.0 * sin) * inv,
+            (o[2] + last * sin) * inv,
+        ];
+        if !ends.iter().all(|v| v.abs() < SAFE) {
+            return None;
+        }
+        let kx = floor_i32(ends[0])?;
+        let [y0, y1, z0, z1] = [ends[1], ends[2], ends[3], ends[4]].map(floor_small);
+        Some(LineKeys {
+            o,
+            cos,
+            sin,
+            step,
+            inv,
+            kx,
+            y: (y0.min(y1), y0.max(y1)),
+            z: (z0.min(z1), z0.max(z1)),
+        })
+    }
+
     /// [`beam_runs`](Self::beam_runs) for a straight beam (identity mount)
     /// whose keys all fit comfortably in an i32, in passes the compiler can
     /// vectorise: the keys of every sample (the same float operations as
@@ -464,35 +530,20 @@ impl OccupancyGrid {
         scratch: &mut RunScratch,
         out: &mut BeamRuns,
     ) -> bool {
-        const SAFE: f64 = (1u32 << 30) as f64;
-        let Some((o, cos, sin, step)) = geom.line() else {
+        let Some(line) = self.line_keys(geom, echo.len()) else {
             return false;
         };
+        let LineKeys {
+            o,
+            cos,
+            sin,
+            step,
+            inv,
+            kx,
+            ..
+        } = line;
         let n = echo.len();
-        let inv = 1.0 / self.params.resolution;
-        let last = n.saturating_sub(1) as f64 * step;
-        // Along a straight beam each coordinate is monotone in r (every float
-        // operation is), so the ends bound every sample.
-        let ends = [
-            o[0] * inv,
-            (o[1] + 0.0 * cos) * inv,
-            (o[1] + last * cos) * inv,
-            (o[2] + 0.0 * sin) * inv,
-            (o[2] + last * sin) * inv,
-        ];
-        let Some(kx) = floor_i32(o[0] * inv).filter(|_| ends.iter().all(|v| v.abs() < SAFE)) else {
-            return false;
-        };
-        // Exact floor for |v| < 2^51, branch-free: adding 1.5 * 2^52 rounds
-        // to the nearest integer, whose low 32 bits are that integer.
-        const MAGIC: f64 = 6_755_399_441_055_744.0;
-        let floor = |v: f64| {
-            let t = v + MAGIC;
-            (t.to_bits() as i32) - ((t - MAGIC > v) as i32)
-        };
-        if n > i32::MAX as usize {
-            return false;
-        }
+        let floor = floor_small;
         let RunScratch {
             ky,
             kz,
@@ -654,21 +705,50 @@ impl OccupancyGrid {
 
     /// Many beams in order: the same result as [`update_beam`](Self::update_beam)
     /// on each in turn, but every beam is checked before any is applied, so
-    /// a bad beam leaves the grid untouched.
+    /// a bad beam leaves the grid untouched. On as many threads as this
+    /// process may use; see [`update_beams_threads`](Self::update_beams_threads).
+    pub fn update_beams<T: Copy + Into<f64> + Sync>(&mut self, beams: &Beams<'_, T>) -> Result<()> {
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        self.update_beams_threads(beams, threads)
+    }
+
+    /// [`update_beams`](Self::update_beams) on up to `threads` threads (the
+    /// result does not depend on it).
     ///
-    /// (Splitting beams into runs on worker threads while this thread applies
-    /// them was tried: on two cores it gained 7% on a large scan and lost at
-    /// the median on a small one -- applying, i.e. the hash map, is half the
-    /// work and stays serial -- so it is not done.)
-    pub fn update_beams<T: Copy + Into<f64>>(&mut self, beams: &Beams<'_, T>) -> Result<()> {
+    /// With the identity mount, beams of one x key (a sweep at one
+    /// position) are applied together to a dense copy of their cells, and
+    /// sweeps at different positions, which share no cell, on different
+    /// threads. Other beams take the run path one by one, in order.
+    pub fn update_beams_threads<T: Copy + Into<f64> + Sync>(
+        &mut self,
+        beams: &Beams<'_, T>,
+        threads: usize,
+    ) -> Result<()> {
+        /// Beams are taken this many samples at a time, which bounds the
+        /// dense copies' memory.
+        const CHUNK_SAMPLES: usize = 1 << 22;
         let rows = beams.check()?;
         self.ensure_blocks();
         let mut scratch = RunScratch::default();
         let mut runs = BeamRuns::default();
-        for r in 0..rows {
-            let (p, a, e, h) = beams.beam(r);
-            self.beam_runs_into(p, a, e, beams.range_m, h, &mut scratch, &mut runs)?;
-            self.apply_runs(e, h, &runs);
+        let per = (CHUNK_SAMPLES / beams.n_samples.max(1)).max(1);
+        let mut start = 0;
+        while start < rows {
+            let end = rows.min(start + per);
+            let plan = self.plan(beams, start..end);
+            let rest: Vec<usize> = match &plan {
+                Some(plan) => {
+                    self.apply_dense(beams, plan, threads);
+                    plan.rest.clone()
+                }
+                None => (start..end).collect(),
+            };
+            for r in rest {
+                let (p, a, e, h) = beams.beam(r);
+                self.beam_runs_into(p, a, e, beams.range_m, h, &mut scratch, &mut runs)?;
+                self.apply_runs(e, h, &runs);
+            }
+            start = end;
         }
         Ok(())
     }
@@ -726,6 +806,15 @@ impl OccupancyGrid {
             self.blocks = Some(blocks);
         }
     }
+}
+
+/// Exact `floor(v)` for |v| < 2^30, branch-free: adding 1.5 * 2^52 rounds
+/// to the nearest integer, whose low 32 bits are that integer.
+#[inline(always)]
+fn floor_small(v: f64) -> i32 {
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    let t = v + MAGIC;
+    (t.to_bits() as i32) - ((t - MAGIC > v) as i32)
 }
 
 /// `floor(v)` as an i32, None outside the i32 range (or NaN). Exact: a
@@ -903,5 +992,24 @@ mod tests {
         assert!(b
             .update_beam([f64::NAN, 0.0, 0.0], 0.0, &echo, 2.0, None)
             .is_err());
+    }
+
+    #[test]
+    fn bad_hit_lists_are_refused_before_any_beam() {
+        let mut g = grid();
+        let echo = vec![50u8; 40];
+        let pos = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        for bad in [vec![vec![1, 2], vec![5, 5]], vec![vec![1], vec![40]]] {
+            let beams = Beams {
+                positions: &pos,
+                angles: &[0.0, 10.0],
+                echoes: &[echo.clone(), echo.clone()].concat(),
+                n_samples: 40,
+                range_m: 4.0,
+                hits: Some(&bad),
+            };
+            assert!(g.update_beams(&beams).is_err());
+            assert!(g.is_empty() && g.samples() == 0);
+        }
     }
 }

@@ -33,19 +33,111 @@ fn not_contiguous(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(format!("array is not contiguous: {e}"))
 }
 
-fn hits_of(h: Option<&PyReadonlyArray1<'_, i64>>, n: usize) -> PyResult<Option<Vec<usize>>> {
-    let Some(h) = h else { return Ok(None) };
-    let h = h.as_slice().map_err(not_contiguous)?;
-    let mut out = Vec::with_capacity(h.len());
+/// `h` as sample indices when they ascend strictly inside an echo of `n`.
+fn ascending(h: &[i64], n: usize) -> Option<Vec<usize>> {
+    let mut out: Vec<usize> = Vec::with_capacity(h.len());
     for &v in h {
         if v < 0 || v as usize >= n || out.last().is_some_and(|&p| p >= v as usize) {
-            return Err(PyValueError::new_err(
-                "hits must be ascending sample indices inside the echo",
-            ));
+            return None;
         }
         out.push(v as usize);
     }
-    Ok(Some(out))
+    Some(out)
+}
+
+fn hits_of(h: Option<&PyReadonlyArray1<'_, i64>>, n: usize) -> PyResult<Option<Vec<usize>>> {
+    let Some(h) = h else { return Ok(None) };
+    let h = h.as_slice().map_err(not_contiguous)?;
+    ascending(h, n).map(Some).ok_or_else(|| {
+        PyValueError::new_err("hits must be ascending sample indices inside the echo")
+    })
+}
+
+/// A checked batch's positions, angles and per-beam hit lists.
+struct BeamBatch<'a> {
+    pos: &'a [f64],
+    ang: &'a [f64],
+    n: usize,
+    hits: Option<Vec<Vec<usize>>>,
+}
+
+/// Why a batch was refused.
+enum BatchError {
+    Core(CoreError),
+    Py(PyErr),
+}
+
+impl BatchError {
+    fn into_py(self, py: Python<'_>) -> PyErr {
+        match self {
+            BatchError::Core(e) => to_py(py, e),
+            BatchError::Py(e) => e,
+        }
+    }
+}
+
+impl<'a> BeamBatch<'a> {
+    /// Checks shapes and the hit lists (flat indices and `rows + 1` offsets).
+    fn new(
+        positions: &'a PyReadonlyArray2<'_, f64>,
+        angles: &'a PyReadonlyArray1<'_, f64>,
+        n: usize,
+        data_len: usize,
+        hits: Option<&PyReadonlyArray1<'_, i64>>,
+        offsets: Option<&PyReadonlyArray1<'_, i64>>,
+    ) -> Result<Self, BatchError> {
+        let pos = positions
+            .as_slice()
+            .map_err(|e| BatchError::Py(not_contiguous(e)))?;
+        let ang = angles
+            .as_slice()
+            .map_err(|e| BatchError::Py(not_contiguous(e)))?;
+        let rows = ang.len();
+        if pos.len() != rows * 3 || (n > 0 && data_len != rows * n) {
+            return Err(BatchError::Core(CoreError::Length {
+                arg: "positions",
+                expected: rows,
+                got: pos.len() / 3,
+            }));
+        }
+        let bad = |m: &str| BatchError::Py(PyValueError::new_err(m.to_string()));
+        let hits = match (hits, offsets) {
+            (Some(h), Some(o)) => {
+                let h = h
+                    .as_slice()
+                    .map_err(|e| BatchError::Py(not_contiguous(e)))?;
+                let o = o
+                    .as_slice()
+                    .map_err(|e| BatchError::Py(not_contiguous(e)))?;
+                if o.len() != rows + 1
+                    || o.windows(2).any(|w| w[0] > w[1])
+                    || o[0] < 0
+                    || o[rows] as usize > h.len()
+                {
+                    return Err(bad("offsets must be rows + 1 ascending bounds into hits"));
+                }
+                let per_beam = (0..rows)
+                    .map(|r| ascending(&h[o[r] as usize..o[r + 1] as usize], n))
+                    .collect::<Option<Vec<_>>>()
+                    .ok_or_else(|| bad("hits must be ascending sample indices inside each echo"))?;
+                Some(per_beam)
+            }
+            (None, None) => None,
+            _ => return Err(bad("hits and offsets go together")),
+        };
+        Ok(Self { pos, ang, n, hits })
+    }
+
+    fn beams<'b, T>(&'b self, echoes: &'b [T], range_m: f64) -> Beams<'b, T> {
+        Beams {
+            positions: self.pos,
+            angles: self.ang,
+            echoes,
+            n_samples: self.n,
+            range_m,
+            hits: self.hits.as_deref(),
+        }
+    }
 }
 
 /// The sparse voxel occupancy grid.
@@ -123,8 +215,9 @@ impl PyGrid {
             .map_err(|e| to_py(py, e))
     }
 
-    /// Many uint8 beams in order, GIL released. `hits` = (flat indices, offsets).
-    #[pyo3(signature = (positions, angles, echoes, range_m, hits=None, offsets=None))]
+    /// Many uint8 beams in order, GIL released, on up to `threads` threads.
+    /// `hits` = (flat indices, offsets).
+    #[pyo3(signature = (positions, angles, echoes, range_m, hits=None, offsets=None, threads=1))]
     #[allow(clippy::too_many_arguments)]
     fn update_beams_u8(
         &mut self,
@@ -135,64 +228,56 @@ impl PyGrid {
         range_m: f64,
         hits: Option<PyReadonlyArray1<'_, i64>>,
         offsets: Option<PyReadonlyArray1<'_, i64>>,
+        threads: usize,
     ) -> PyResult<()> {
-        let pos = positions.as_slice().map_err(not_contiguous)?;
-        let ang = angles.as_slice().map_err(not_contiguous)?;
-        let n = echoes.shape()[1];
         let data = echoes.as_slice().map_err(not_contiguous)?;
-        let rows = ang.len();
-        if pos.len() != rows * 3 || (n > 0 && data.len() != rows * n) {
-            return Err(to_py(
-                py,
-                CoreError::Length {
-                    arg: "positions",
-                    expected: rows,
-                    got: pos.len() / 3,
-                },
-            ));
-        }
-        let per_beam: Option<Vec<Vec<usize>>> = match (&hits, &offsets) {
-            (Some(h), Some(o)) => {
-                let h = h.as_slice().map_err(not_contiguous)?;
-                let o = o.as_slice().map_err(not_contiguous)?;
-                if o.len() != rows + 1
-                    || o.windows(2).any(|w| w[0] > w[1])
-                    || o[0] < 0
-                    || o[rows] as usize > h.len()
-                {
-                    return Err(PyValueError::new_err(
-                        "offsets must be rows + 1 ascending bounds into hits",
-                    ));
-                }
-                let mut v = Vec::with_capacity(rows);
-                for r in 0..rows {
-                    let beam = &h[o[r] as usize..o[r + 1] as usize];
-                    let mut b = Vec::with_capacity(beam.len());
-                    for &x in beam {
-                        if x < 0 || x as usize >= n || b.last().is_some_and(|&p| p >= x as usize) {
-                            return Err(PyValueError::new_err(
-                                "hits must be ascending sample indices inside each echo",
-                            ));
-                        }
-                        b.push(x as usize);
-                    }
-                    v.push(b);
-                }
-                Some(v)
-            }
-            (None, None) => None,
-            _ => return Err(PyValueError::new_err("hits and offsets go together")),
-        };
-        let beams = Beams {
-            positions: pos,
-            angles: ang,
-            echoes: data,
-            n_samples: n,
-            range_m,
-            hits: per_beam.as_deref(),
-        };
+        let n = echoes.shape()[1];
+        let batch = BeamBatch::new(
+            &positions,
+            &angles,
+            n,
+            data.len(),
+            hits.as_ref(),
+            offsets.as_ref(),
+        )
+        .map_err(|e| e.into_py(py))?;
+        let beams = batch.beams(data, range_m);
         let grid = &mut self.inner;
-        py.detach(|| grid.update_beams(&beams))
+        py.detach(|| grid.update_beams_threads(&beams, threads))
+            .map_err(|e| to_py(py, e))
+    }
+
+    /// [`update_beams_u8`] for float64 echoes (which must be finite).
+    #[pyo3(signature = (positions, angles, echoes, range_m, hits=None, offsets=None, threads=1))]
+    #[allow(clippy::too_many_arguments)]
+    fn update_beams_f64(
+        &mut self,
+        py: Python<'_>,
+        positions: PyReadonlyArray2<'_, f64>,
+        angles: PyReadonlyArray1<'_, f64>,
+        echoes: PyReadonlyArray2<'_, f64>,
+        range_m: f64,
+        hits: Option<PyReadonlyArray1<'_, i64>>,
+        offsets: Option<PyReadonlyArray1<'_, i64>>,
+        threads: usize,
+    ) -> PyResult<()> {
+        let data = echoes.as_slice().map_err(not_contiguous)?;
+        let n = echoes.shape()[1];
+        if data.iter().any(|v| !v.is_finite()) {
+            return Err(to_py(py, CoreError::range("echoes", "must be finite")));
+        }
+        let batch = BeamBatch::new(
+            &positions,
+            &angles,
+            n,
+            data.len(),
+            hits.as_ref(),
+            offsets.as_ref(),
+        )
+        .map_err(|e| e.into_py(py))?;
+        let beams = batch.beams(data, range_m);
+        let grid = &mut self.inner;
+        py.detach(|| grid.update_beams_threads(&beams, threads))
             .map_err(|e| to_py(py, e))
     }
 
