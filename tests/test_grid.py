@@ -19,6 +19,16 @@ def as_dict(g: nimscore.OccupancyGrid) -> dict:
     return {tuple(int(v) for v in k): int(c) for k, c in zip(keys, counts, strict=True)}
 
 
+def grid_and_reference(res, max_count, use_bounds):
+    """A Rust grid and the dict reference with the same constants (and bounds)."""
+    bounds_m = ((-2.0, -1.0, -3.0), (3.0, 1.0, 0.5)) if use_bounds else None
+    g = nimscore.OccupancyGrid(res, bounds=bounds_m, max_count=max_count)
+    key_bounds = None
+    if bounds_m is not None:
+        key_bounds = tuple(tuple(math.floor(v * (1.0 / res)) for v in b) for b in bounds_m)
+    return g, ref.DictGrid(res, max_count=max_count, bounds=key_bounds)
+
+
 beam = st.tuples(
     st.tuples(st.floats(-5, 5), st.floats(-2, 2), st.floats(-3, 1)),
     st.sampled_from([0.0, 3.0, -45.0, 90.0, 180.0]) | st.floats(-210, 210),
@@ -35,12 +45,7 @@ beam = st.tuples(
     st.booleans(),
 )
 def test_rust_equals_dict_reference(beams, res, max_count, use_hits, use_bounds):
-    bounds_m = ((-2.0, -1.0, -3.0), (3.0, 1.0, 0.5)) if use_bounds else None
-    g = nimscore.OccupancyGrid(res, bounds=bounds_m, max_count=max_count)
-    key_bounds = None
-    if use_bounds:
-        key_bounds = tuple(tuple(math.floor(v * (1.0 / res)) for v in b) for b in bounds_m)
-    d = ref.DictGrid(res, max_count=max_count, bounds=key_bounds)
+    g, d = grid_and_reference(res, max_count, use_bounds)
     for position, angle, n, data in beams:
         echo = np.array(
             data.draw(
@@ -76,16 +81,13 @@ def test_rust_equals_dict_reference(beams, res, max_count, use_hits, use_bounds)
     st.sampled_from([1, 2]),
     st.sampled_from([np.uint8, np.float64]),
 )
-def test_batches_equal_dict_reference(sweeps, n, res, max_count, use_hits, use_bounds, threads, dtype):
+def test_batches_equal_dict_reference(
+    sweeps, n, res, max_count, use_hits, use_bounds, threads, dtype
+):
     # Whole sweeps in one call take the dense per-position path (and threads):
     # it must still be Algorithm 4, beam after beam, exactly.
     xs = (0.0, 0.013, 1.7)
-    bounds_m = ((-2.0, -1.0, -3.0), (3.0, 1.0, 0.5)) if use_bounds else None
-    g = nimscore.OccupancyGrid(res, bounds=bounds_m, max_count=max_count)
-    key_bounds = None
-    if use_bounds:
-        key_bounds = tuple(tuple(math.floor(v * (1.0 / res)) for v in b) for b in bounds_m)
-    d = ref.DictGrid(res, max_count=max_count, bounds=key_bounds)
+    g, d = grid_and_reference(res, max_count, use_bounds)
     pos, ang, echoes, hits = [], [], [], []
     for which, angle, data in sweeps:
         pos.append((xs[which], 0.0, -0.2))

@@ -64,7 +64,6 @@ def _count(x: Any, name: str) -> int:
     return int(x)
 
 
-
 def _threads(threads: int | None) -> int:
     """Worker threads: ``threads`` checked, or the CPUs this process may use."""
     if threads is None:
@@ -77,6 +76,7 @@ def _threads(threads: int | None) -> int:
     if n < 1:
         raise InputError("threads", f"must be >= 1, got {n}")
     return n
+
 
 def spline_coefficients(x: Any, lam: float) -> np.ndarray:
     """Smoothing cubic B-spline coefficients, as ``scipy.signal.cspline1d(x, lam)``.

@@ -140,6 +140,30 @@ impl<'a> BeamBatch<'a> {
     }
 }
 
+/// The shared body of `update_beams_u8` / `_f64`: checks, then the update
+/// with the GIL released.
+#[allow(clippy::too_many_arguments)]
+fn update_batch<T: Copy + Into<f64> + Sync>(
+    py: Python<'_>,
+    grid: &mut OccupancyGrid,
+    positions: &PyReadonlyArray2<'_, f64>,
+    angles: &PyReadonlyArray1<'_, f64>,
+    data: &[T],
+    n: usize,
+    range_m: f64,
+    (hits, offsets): (
+        Option<&PyReadonlyArray1<'_, i64>>,
+        Option<&PyReadonlyArray1<'_, i64>>,
+    ),
+    threads: usize,
+) -> PyResult<()> {
+    let batch = BeamBatch::new(positions, angles, n, data.len(), hits, offsets)
+        .map_err(|e| e.into_py(py))?;
+    let beams = batch.beams(data, range_m);
+    py.detach(|| grid.update_beams_threads(&beams, threads))
+        .map_err(|e| to_py(py, e))
+}
+
 /// The sparse voxel occupancy grid.
 #[pyclass(name = "OccupancyGrid", module = "nimscore._core")]
 pub struct PyGrid {
@@ -232,19 +256,17 @@ impl PyGrid {
     ) -> PyResult<()> {
         let data = echoes.as_slice().map_err(not_contiguous)?;
         let n = echoes.shape()[1];
-        let batch = BeamBatch::new(
+        update_batch(
+            py,
+            &mut self.inner,
             &positions,
             &angles,
+            data,
             n,
-            data.len(),
-            hits.as_ref(),
-            offsets.as_ref(),
+            range_m,
+            (hits.as_ref(), offsets.as_ref()),
+            threads,
         )
-        .map_err(|e| e.into_py(py))?;
-        let beams = batch.beams(data, range_m);
-        let grid = &mut self.inner;
-        py.detach(|| grid.update_beams_threads(&beams, threads))
-            .map_err(|e| to_py(py, e))
     }
 
     /// [`update_beams_u8`] for float64 echoes (which must be finite).
@@ -266,19 +288,17 @@ impl PyGrid {
         if data.iter().any(|v| !v.is_finite()) {
             return Err(to_py(py, CoreError::range("echoes", "must be finite")));
         }
-        let batch = BeamBatch::new(
+        update_batch(
+            py,
+            &mut self.inner,
             &positions,
             &angles,
+            data,
             n,
-            data.len(),
-            hits.as_ref(),
-            offsets.as_ref(),
+            range_m,
+            (hits.as_ref(), offsets.as_ref()),
+            threads,
         )
-        .map_err(|e| e.into_py(py))?;
-        let beams = batch.beams(data, range_m);
-        let grid = &mut self.inner;
-        py.detach(|| grid.update_beams_threads(&beams, threads))
-            .map_err(|e| to_py(py, e))
     }
 
     /// `(keys int32[N, 3], counts uint8[N])`, sorted by key.
