@@ -107,6 +107,21 @@ def test_update_beams_rust_hits(benchmark, scan, detections):
     assert len(g) > 0
 
 
+@pytest.mark.benchmark(group="grid: one lake scan (1116 beams x 500 samples)")
+def test_update_beams_rust_hits_one_thread(benchmark, scan, detections):
+    """``hits=`` mode on one thread."""
+    pos, ang, echoes = scan
+
+    def run():
+        g = nimscore.OccupancyGrid(0.05)
+        g.update_beams(pos, ang, echoes, 10.0, hits=detections, threads=1)
+        return g
+
+    g = benchmark(run)
+    _samples_per_s(benchmark, echoes.size)
+    assert len(g) > 0
+
+
 def _clouds(scan, pick):
     """One cloud per position (its arc, one origin, as octomap wants) of the samples ``pick`` keeps.
 
