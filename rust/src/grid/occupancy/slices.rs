@@ -337,7 +337,14 @@ impl OccupancyGrid {
             } else {
                 std::thread::scope(|scope| {
                     for _ in 1..threads {
-                        scope.spawn(work);
+                        // A thread the system refuses is no error: this
+                        // thread takes whatever slices are left.
+                        if std::thread::Builder::new()
+                            .spawn_scoped(scope, work)
+                            .is_err()
+                        {
+                            break;
+                        }
                     }
                     work();
                 });
