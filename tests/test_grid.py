@@ -308,6 +308,18 @@ def test_corrupt_and_truncated_maps(tmp_path):
         ),
         (lambda: nimscore.OccupancyGrid(0.1).update_beam((0, 0, 0), 0, [1, 2], -5.0), "range_m"),
         (lambda: nimscore.OccupancyGrid(0.1).update_beam((0, 0, 0), 0, [1.0, np.nan], 5.0), "echo"),
+        (
+            lambda: nimscore.OccupancyGrid(0.1).update_beams(
+                [(0, 0, 0)] * 2, [0, 1], [[1.0, 2.0], [3.0, np.nan]], 5.0
+            ),
+            "echoes",
+        ),
+        (
+            lambda: nimscore.OccupancyGrid(0.1).update_beams(
+                [(0, 0, 0)], [0], [[1, 2]], 5.0, threads=0
+            ),
+            "threads",
+        ),
     ],
 )
 def test_bad_input(call, arg):

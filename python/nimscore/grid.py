@@ -215,8 +215,6 @@ class OccupancyGrid:
             )
         else:
             e8 = _array(e, "echoes", np.float64, ndim=2)
-            if not np.all(np.isfinite(e8)):
-                raise InputError("echoes", "must be finite")
             self._core.update_beams_f64(pos, ang, e8, r, flat, offsets, n_threads)
 
     # -- queries ----------------------------------------------------------------

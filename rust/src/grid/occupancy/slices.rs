@@ -251,7 +251,8 @@ impl OccupancyGrid {
             return None;
         }
         let n = beams.n_samples;
-        // x key -> (slice index, whether every beam of it is a straight line).
+        // x key -> index in `slices`, which holds each slice and whether
+        // every beam of it is a straight line with exact keys.
         let mut by_kx: HashMap<i32, usize> = HashMap::new();
         let mut slices: Vec<(Slice, bool)> = Vec::new();
         let mut plan = Plan::default();
@@ -260,8 +261,8 @@ impl OccupancyGrid {
             let (p, a, _, _) = beams.beam(r);
             let geom = BeamGeometry::new(p, a, beams.range_m, n, self.mount);
             let Some(line) = self.line_keys(&geom, n) else {
-                // Off every slice's box or beyond exact keys: the run path,
-                // which also makes its slice (if any) take the run path.
+                // No samples, or keys near the i32 limits: the run path, and
+                // so every beam of its x key too.
                 loose.push(r);
                 // Its samples are all in x key `kx` (or none is in any).
                 if let Some(kx) = super::floor_i32(p[0] * (1.0 / self.params.resolution)) {
@@ -299,7 +300,6 @@ impl OccupancyGrid {
         }
         plan.rest.extend(loose);
         plan.rest.sort_unstable();
-        plan.rest.dedup();
         Some(plan)
     }
 
@@ -374,13 +374,13 @@ impl OccupancyGrid {
         scratch: &mut Scratch,
     ) -> Changes {
         let cells = s.w * s.h;
-        // One cell past the box takes the samples outside it (out of bounds).
         let Scratch {
             idx,
             op,
             counts,
             before,
         } = scratch;
+        // One cell past the box takes the samples outside it (out of bounds).
         counts.clear();
         counts.resize(cells + 1, 0);
         self.load_slice(s, counts);
