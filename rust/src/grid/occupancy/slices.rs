@@ -688,6 +688,55 @@ mod tests {
         assert!(dense_used > 200, "{dense_used}");
     }
 
+    /// The baseline build (what an ARM board runs) and every x86 vector
+    /// width give the same indices and ops, bit for bit.
+    #[test]
+    fn every_vector_width_agrees() {
+        let mut next = rng(5);
+        for case in 0..300 {
+            let n = 1 + (next() * 700.0) as usize;
+            let echo: Vec<f64> = (0..n).map(|_| (next() * 40.0).floor()).collect();
+            let hits: Vec<usize> = (0..n).filter(|_| next() < 0.1).collect();
+            let t = (next() - 0.5) * 7.0;
+            let pass = BeamPass {
+                line: Line {
+                    oy: (next() - 0.5) * 3.0,
+                    oz: -next(),
+                    cos: t.cos(),
+                    sin: t.sin(),
+                    step: 10.0 / n as f64,
+                    inv: 1.0 / [0.01, 0.05, 0.1][case % 3],
+                    y0: -300,
+                    z0: -900,
+                    w: 600,
+                    h: 950,
+                },
+                echo: &echo,
+                hits: (case % 2 == 1).then_some(hits.as_slice()),
+                hit_t: 15.0,
+                miss_t: 10.0,
+            };
+            let run = |f: &dyn Fn(&mut [u32], &mut [u16]) -> u64| {
+                let (mut idx, mut op) = (vec![0u32; n], vec![0u16; n]);
+                let out = f(&mut idx, &mut op);
+                (idx, op, out)
+            };
+            let base = run(&|i, o| pass.run_any(i, o));
+            assert_eq!(run(&|i, o| pass.run(i, o)), base, "case {case}");
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU has AVX2, checked just above.
+                    assert_eq!(run(&|i, o| unsafe { pass.run_avx2(i, o) }), base);
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU has AVX-512F, checked just above.
+                    assert_eq!(run(&|i, o| unsafe { pass.run_avx512(i, o) }), base);
+                }
+            }
+        }
+    }
+
     #[test]
     fn step_table_is_algorithm_4() {
         for max in [1u8, 3, 127, 255] {
