@@ -120,6 +120,28 @@ def test_expected_range_filter():
     assert abs(with_window.process(e).index - 300) <= 2
 
 
+def test_batch_takes_an_expected_range_per_ping():
+    # Two equal echoes per ping (2 m and 6 m): each ping's expected range
+    # picks one, as process(echo, expected_m) does; NaN leaves the ping alone.
+    e = synthetic(multiple=False)
+    e[300:308] = 127
+    pings = np.stack([e] * 6)
+    expected = np.array([6.0, np.nan, 2.0, 6.0, np.nan, 5.9])
+    p = nimscore.EchoProcessor(10.0)
+    b = p.process_batch(pings, threads=2, expected_m=expected)
+    for i, x in enumerate(expected):
+        assert b.index[i] == p.process(e, expected_m=None if np.isnan(x) else x).index
+    assert abs(b.index[0] - 300) <= 2 and abs(b.index[1] - 200) <= 2
+    rb = ref.EchoProcessor(10.0).process_batch(pings, expected)
+    np.testing.assert_array_equal(b.index, rb[1])
+    np.testing.assert_array_equal(b.maxima, rb[3])
+    # One value for all pings, and the estimate over them.
+    np.testing.assert_array_equal(p.process_batch(pings, expected_m=6.0).index, [b.index[0]] * 6)
+    got = p.estimate(pings, expected_m=6.0)
+    want = ref.EchoProcessor(10.0).estimate(pings, 6.0)
+    assert math.isclose(got.range_m, want[0], rel_tol=1e-12) and abs(got.range_m - 6.0) < 0.05
+
+
 @pytest.mark.parametrize("mode", ["robust", "seed"])
 def test_batch_equals_single_and_reference(mode):
     rng = np.random.default_rng(5)
@@ -219,6 +241,21 @@ def test_bad_parameters(make, arg, exc):
         (lambda p: p.process_batch(np.zeros((3, 400))), "echoes", InputError),
         (lambda p: p.process_batch(np.full((3, 500), np.inf)), "echoes", InputError),
         (lambda p: p.process_batch(np.zeros((3, 500)), threads=0), "threads", InputError),
+        (
+            lambda p: p.process_batch(np.zeros((3, 500)), expected_m=[1.0, 2.0]),
+            "expected_m",
+            InputError,
+        ),
+        (
+            lambda p: p.process_batch(np.zeros((2, 500)), expected_m=[1.0, np.inf]),
+            "expected_m",
+            InputError,
+        ),
+        (
+            lambda p: p.process_batch(np.zeros((2, 500)), expected_m=["a", "b"]),
+            "expected_m",
+            InputTypeError,
+        ),
         (lambda p: p.estimate(np.zeros((0, 400))), "echoes", InputError),
     ],
 )

@@ -39,6 +39,26 @@ def test_echosounder_robust_agrees_with_device(echosounder):
     assert np.nanmean(batch.confidence[has]) > np.nanmean(batch.confidence[~has])
 
 
+def test_echosounder_with_the_devices_own_bottom_as_expected_range(echosounder):
+    # Reprocessing with a per-ping expected range (here the device's own
+    # bottom, NaN where it reports none) must not lose agreement, and each
+    # row must be what process() gives for that ping with that expectation.
+    rec = echosounder
+    proc = nimscore.EchoProcessor(float(rec.range_m[0]), rec.n_samples)
+    device = rec.profile_range_m
+    has = ~np.isnan(device)
+    tol = max(0.10, 2 * proc.resolution_m) + 1e-9
+    plain = proc.process_batch(rec.echoes)
+    guided = proc.process_batch(rec.echoes, expected_m=device)
+    ok_plain = np.abs(plain.range_m - device) <= tol
+    ok_guided = np.abs(guided.range_m - device) <= tol
+    assert ok_guided[has].sum() >= ok_plain[has].sum()
+    np.testing.assert_array_equal(guided.index[~has], plain.index[~has])
+    for i in np.linspace(0, len(rec) - 1, 25).astype(int):
+        x = None if np.isnan(device[i]) else float(device[i])
+        assert proc.process(rec.echoes[i], expected_m=x).index == guided.index[i]
+
+
 def test_echosounder_seed_figure(echosounder):
     frac, batch, _ = agreement(echosounder, "seed")
     robust, _, _ = agreement(echosounder, "robust")

@@ -514,7 +514,9 @@ class EchoProcessor:
         rng = index * self._resolution if index >= 0 else _NAN
         return PingResult(rng, index, conf, maxima)
 
-    def process_batch(self, echoes: Any, threads: int | None = None) -> BatchResult:
+    def process_batch(
+        self, echoes: Any, threads: int | None = None, expected_m: Any = None
+    ) -> BatchResult:
         """Ranges of many echoes (rows), with the GIL released.
 
         Parameters
@@ -522,6 +524,12 @@ class EchoProcessor:
         echoes : array_like, shape (n_pings, n_samples)
         threads : int, optional
             Worker threads; default: the CPUs this process may use.
+        expected_m : float or array_like, shape (n_pings,), optional
+            Expected range for the expected-range filter (robust mode), one
+            for all pings or one per ping, e.g. last survey's depth under
+            each position when reprocessing a log; NaN: none for that ping.
+            Row ``i`` gives what :meth:`process` gives for it with
+            ``expected_m[i]``.
 
         Returns
         -------
@@ -533,13 +541,25 @@ class EchoProcessor:
         if a.shape[1] != self.n_samples:
             raise InputError("echoes", f"rows must have {self.n_samples} samples, got {a.shape[1]}")
         threads = _threads(threads)
+        expected = None
+        if expected_m is not None:
+            e = np.asarray(expected_m)
+            if e.ndim == 0:
+                e = np.full(len(a), e)
+            e = _array(e, "expected_m", np.float64)
+            if len(e) != len(a):
+                raise InputError("expected_m", f"needs one value per ping ({len(a)}), got {len(e)}")
+            if np.any(np.isinf(e)):
+                raise InputError("expected_m", "must be finite (or NaN for none)")
+            expected = e * (self.n_samples / self.range_m)
         if a.dtype == np.uint8:
-            out = self._core.process_batch_u8(np.ascontiguousarray(a), threads)
+            out = self._core.process_batch_u8(np.ascontiguousarray(a), threads, expected)
         else:
-            out = self._core.process_batch_f64(_array(a, "echoes", np.float64, ndim=2), threads)
+            e8 = _array(a, "echoes", np.float64, ndim=2)
+            out = self._core.process_batch_f64(e8, threads, expected)
         return BatchResult(*out)
 
-    def estimate(self, pings: Any) -> RangeEstimate:
+    def estimate(self, pings: Any, expected_m: Any = None) -> RangeEstimate:
         """One range from several pings (the seed's ``get_range``, or robust clustering).
 
         Seed mode clusters every surviving maximum of every ping at
@@ -551,12 +571,14 @@ class EchoProcessor:
         Parameters
         ----------
         pings : array_like, shape (n_pings, n_samples)
+        expected_m : float or array_like, optional
+            As for :meth:`process_batch`.
 
         Returns
         -------
         RangeEstimate
         """
-        batch = self.process_batch(pings)
+        batch = self.process_batch(pings, expected_m=expected_m)
         rng, _index, conf, support = self._core.estimate(
             batch.index, batch.confidence, batch.maxima
         )

@@ -85,10 +85,20 @@ class EchoProcessor:
         return self._metres(r.index), r.index, r.confidence, r.maxima
 
     def process_batch(
-        self, echoes: Any
+        self, echoes: Any, expected_m: Any = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(range_m, index, confidence, maxima, offsets)`` of every row."""
-        rows = [self.process(e) for e in np.asarray(echoes)]
+        """``(range_m, index, confidence, maxima, offsets)`` of every row.
+
+        ``expected_m``: one value for all rows or one per row (NaN: none).
+        """
+        echoes = np.asarray(echoes)
+        per_row = np.broadcast_to(
+            np.nan if expected_m is None else np.asarray(expected_m, np.float64), len(echoes)
+        )
+        rows = [
+            self.process(e, None if math.isnan(x) else float(x))
+            for e, x in zip(echoes, per_row, strict=True)
+        ]
         maxima = [r[3] for r in rows]
         offsets = np.concatenate([[0], np.cumsum([len(m) for m in maxima])]).astype(np.int64)
         flat = np.concatenate(maxima).astype(np.int64) if rows else np.zeros(0, np.int64)
@@ -100,9 +110,9 @@ class EchoProcessor:
             offsets,
         )
 
-    def estimate(self, pings: Any) -> tuple[float, float, int]:
+    def estimate(self, pings: Any, expected_m: Any = None) -> tuple[float, float, int]:
         """``(range_m, confidence, support)`` over several pings."""
-        _rng, index, conf, maxima, offsets = self.process_batch(pings)
+        _rng, index, conf, maxima, offsets = self.process_batch(pings, expected_m)
         if self.mode == "seed":
             per_ping = [maxima[offsets[i] : offsets[i + 1]] for i in range(len(index))]
             idx, support = seed_get_range(per_ping, self.seed)

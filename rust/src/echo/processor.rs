@@ -273,6 +273,18 @@ impl EchoProcessor {
     /// Runs every row of the row-major `data` (`rows x n_samples`) on up to
     /// `threads` threads.
     pub fn process_batch<T: Sample>(&self, data: &[T], threads: usize) -> Result<Batch> {
+        self.process_batch_expected(data, None, threads)
+    }
+
+    /// [`process_batch`](Self::process_batch) with an expected range per row
+    /// (in samples; NaN: none for that row) for the expected-range filter of
+    /// robust mode, as [`process`](Self::process) takes for one echo.
+    pub fn process_batch_expected<T: Sample>(
+        &self,
+        data: &[T],
+        expected: Option<&[f64]>,
+        threads: usize,
+    ) -> Result<Batch> {
         let n = self.n_samples;
         if data.len() % n != 0 {
             return Err(CoreError::Length {
@@ -288,6 +300,21 @@ impl EchoProcessor {
                 format!("ping {}, sample {} is NaN or infinite", i / n, i % n),
             ));
         }
+        if let Some(e) = expected {
+            if e.len() != rows {
+                return Err(CoreError::Length {
+                    arg: "expected",
+                    expected: rows,
+                    got: e.len(),
+                });
+            }
+            if let Some(i) = e.iter().position(|v| v.is_infinite()) {
+                return Err(CoreError::range(
+                    "expected",
+                    format!("ping {i}: must be finite (or NaN for none)"),
+                ));
+            }
+        }
         let mut out = Batch {
             range_m: vec![f64::NAN; rows],
             index: vec![-1; rows],
@@ -301,20 +328,24 @@ impl EchoProcessor {
         std::thread::scope(|scope| {
             let handles: Vec<_> = data
                 .chunks(per * n)
+                .enumerate()
                 .zip(out.range_m.chunks_mut(per))
                 .zip(
                     out.index
                         .chunks_mut(per)
                         .zip(out.confidence.chunks_mut(per)),
                 )
-                .map(|((chunk, range), (index, conf))| {
+                .map(|(((c, chunk), range), (index, conf))| {
                     scope.spawn(move || {
                         let mut ws = self.workspace();
                         let mut maxima = Vec::with_capacity(chunk.len() / n * 4);
                         let mut counts = Vec::with_capacity(chunk.len() / n);
                         for (r, echo) in chunk.chunks_exact(n).enumerate() {
                             ws.load(echo);
-                            let ping = self.run_loaded(&mut ws, None);
+                            let e = expected
+                                .and_then(|e| e.get(c * per + r).copied())
+                                .filter(|v| !v.is_nan());
+                            let ping = self.run_loaded(&mut ws, e);
                             index[r] = ping.index;
                             conf[r] = ping.confidence;
                             range[r] = self.to_metres(ping.index as f64);
@@ -506,6 +537,48 @@ mod tests {
         assert!((est.range_m - 4.0).abs() < 0.1, "{est:?}");
         assert!(p.process(&[1u8; 10], &mut ws, None).is_err());
         assert!(p.process_batch(&[1u8; 501], 2).is_err());
+    }
+
+    #[test]
+    fn batch_takes_an_expected_range_per_row() {
+        let p = EchoProcessor::new(
+            Mode::Robust,
+            10.0,
+            500,
+            SeedParams::default(),
+            RobustParams::default(),
+        )
+        .unwrap();
+        // Two echoes of equal strength per ping (150 and 330): the expected
+        // range decides between them.
+        let mut data = Vec::new();
+        let ping: Vec<u8> = synthetic(500, 150)
+            .iter()
+            .zip(synthetic(500, 330))
+            .map(|(&a, b)| a.max(b))
+            .collect();
+        let expected = [150.0, 330.0, f64::NAN, 330.0, 150.0, f64::NAN, 331.0];
+        for _ in expected {
+            data.extend_from_slice(&ping);
+        }
+        let mut ws = p.workspace();
+        for threads in [1, 3] {
+            let batch = p
+                .process_batch_expected(&data, Some(&expected), threads)
+                .unwrap();
+            for (r, e) in expected.iter().enumerate() {
+                let one = p
+                    .process(&ping, &mut ws, (!e.is_nan()).then_some(*e))
+                    .unwrap();
+                assert_eq!(one.index, batch.index[r], "row {r}");
+            }
+            assert!((batch.index[0] - 150).abs() <= 2, "{:?}", batch.index);
+            assert!((batch.index[1] - 330).abs() <= 2, "{:?}", batch.index);
+        }
+        assert!(p.process_batch_expected(&data, Some(&[1.0]), 1).is_err());
+        let mut inf = expected;
+        inf[2] = f64::INFINITY;
+        assert!(p.process_batch_expected(&data, Some(&inf), 1).is_err());
     }
 
     #[test]

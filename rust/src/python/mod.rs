@@ -393,34 +393,42 @@ impl PyEchoProcessor {
         Ok(self.ping_tuple(py, out))
     }
 
-    /// Rows of a C-contiguous uint8 array, GIL released, on `threads` threads.
+    /// Rows of a C-contiguous uint8 array, GIL released, on `threads` threads;
+    /// `expected`: one expected range per row, in samples (NaN: none).
+    #[pyo3(signature = (echoes, threads, expected=None))]
     fn process_batch_u8<'py>(
         &self,
         py: Python<'py>,
         echoes: PyReadonlyArray2<'py, u8>,
         threads: usize,
+        expected: Option<PyReadonlyArray1<'py, f64>>,
     ) -> PyResult<BatchArrays<'py>> {
         let data = echoes
             .as_slice()
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let expected = expected.as_ref().map(slice).transpose()?;
         let b = py
-            .detach(|| self.inner.process_batch(data, threads))
+            .detach(|| self.inner.process_batch_expected(data, expected, threads))
             .map_err(|e| to_py(py, e))?;
         Ok(batch_arrays(py, b))
     }
 
-    /// Rows of a C-contiguous float64 array, GIL released, on `threads` threads.
+    /// Rows of a C-contiguous float64 array, GIL released, on `threads` threads;
+    /// `expected` as for `process_batch_u8`.
+    #[pyo3(signature = (echoes, threads, expected=None))]
     fn process_batch_f64<'py>(
         &self,
         py: Python<'py>,
         echoes: PyReadonlyArray2<'py, f64>,
         threads: usize,
+        expected: Option<PyReadonlyArray1<'py, f64>>,
     ) -> PyResult<BatchArrays<'py>> {
         let data = echoes
             .as_slice()
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let expected = expected.as_ref().map(slice).transpose()?;
         let b = py
-            .detach(|| self.inner.process_batch(data, threads))
+            .detach(|| self.inner.process_batch_expected(data, expected, threads))
             .map_err(|e| to_py(py, e))?;
         Ok(batch_arrays(py, b))
     }
