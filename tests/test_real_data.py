@@ -20,8 +20,8 @@ from nimscore import reference as ref
 from .conftest import ECHOSOUNDER, SCANNING
 
 
-def agreement(rec, mode):
-    proc = nimscore.EchoProcessor(float(rec.range_m[0]), rec.n_samples, mode=mode)
+def agreement(rec, mode, **params):
+    proc = nimscore.EchoProcessor(float(rec.range_m[0]), rec.n_samples, mode=mode, **params)
     batch = proc.process_batch(rec.echoes)
     device = rec.profile_range_m
     has = ~np.isnan(device)
@@ -83,13 +83,32 @@ def test_real_pings_rust_equals_reference(echosounder, scanning):
 
 def test_scanning_head_first_echo(scanning):
     # The harbour scan has no bottom: the beam sweeps walls and hulls and the head's
-    # profile range is its first strong echo. Robust mode (tuned on a downward
-    # echo sounder) finds a range on most pings but agrees with the head on only
-    # about a quarter, less than the seed's 39% (README: open work); this guards
-    # the figure against getting worse.
+    # profile range is its first strong echo. Robust mode's defaults (made for a
+    # downward echo sounder) agree with the head on about a quarter of the pings,
+    # less than the seed's 39%; SCANNING_HEAD_PARAMS (chosen on this recording,
+    # so a fit: held out, each half gets 58% / 66%) agree on 72%. The floors guard
+    # both figures against getting worse.
     frac, batch, _ = agreement(scanning, "robust")
     assert np.mean(batch.index >= 0) > 0.8
     assert frac > 0.2
+    tuned, tuned_batch, has = agreement(scanning, "robust", **nimscore.SCANNING_HEAD_PARAMS)
+    seed, _, _ = agreement(scanning, "seed")
+    assert tuned > 0.70 > seed
+    assert np.mean(tuned_batch.index[has] >= 0) > 0.99
+
+
+def test_scanning_head_params_held_out_halves(scanning):
+    # The preset's figure on each half of the recording: what choosing on the
+    # other half gave (58% / 66%) is the honest estimate; this checks the
+    # preset does not owe its 72% to one half alone.
+    proc = nimscore.EchoProcessor(30.0, 252, **nimscore.SCANNING_HEAD_PARAMS)
+    batch = proc.process_batch(scanning.echoes)
+    device = scanning.profile_range_m
+    ok = np.abs(batch.range_m - device) <= 2 * proc.resolution_m + 1e-9
+    half = np.arange(len(scanning)) < len(scanning) // 2
+    for part in (half, ~half):
+        m = part & ~np.isnan(device)
+        assert ok[m].mean() > 0.6
 
 
 @pytest.mark.parametrize("path", [ECHOSOUNDER, SCANNING])
@@ -107,6 +126,27 @@ def test_cli_prints_a_range_per_ping(path):
     rows = [line.split("\t") for line in out[1:]]
     assert len(rows) == (917 if "cidco" in path.name else 1744)
     assert sum(r[2] != "nan" for r in rows) > len(rows) // 2
+
+
+def test_cli_scanning_head_preset():
+    if not SCANNING.exists():
+        pytest.skip(f"real recording not found at {SCANNING}")
+
+    def ranges(*extra):
+        cmd = [sys.executable, "-m", "nimscore", "ranges", str(SCANNING), *extra]
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        return res.returncode, [line.split("\t") for line in res.stdout.splitlines()[1:]], res
+
+    def agree(rows):
+        both = [(float(r[2]), float(r[4])) for r in rows if r[4] != "nan"]
+        return np.mean([abs(a - b) <= 0.24 for a, b in both])
+
+    code, plain, _ = ranges()
+    code2, tuned, _ = ranges("--preset", "scanning-head")
+    assert code == code2 == 0
+    assert agree(tuned) > 0.7 > 0.3 > agree(plain)
+    code3, _, res = ranges("--preset", "scanning-head", "--mode", "seed")
+    assert code3 == 2 and "robust-mode" in res.stderr and "Traceback" not in res.stderr
 
 
 def test_cli_reports_bad_files(tmp_path):

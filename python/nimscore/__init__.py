@@ -13,6 +13,7 @@ from __future__ import annotations
 from . import errors
 from .echo import (
     ROBUST_PARAMS,
+    SCANNING_HEAD_PARAMS,
     SEED_PARAMS,
     BatchResult,
     EchoProcessor,
@@ -43,6 +44,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ROBUST_PARAMS",
+    "SCANNING_HEAD_PARAMS",
     "SEED_PARAMS",
     "BatchResult",
     "CableLayout",

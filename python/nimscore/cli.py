@@ -24,15 +24,21 @@ from .progress import Progress
 log = logging.getLogger("nimscore")
 
 
-def _write_ranges(path: str, mode: str, csv: bool, allow_truncated: bool, out: TextIO) -> int:
-    from .echo import EchoProcessor
+def _write_ranges(
+    path: str, mode: str, csv: bool, allow_truncated: bool, out: TextIO, preset: str = "default"
+) -> int:
+    from .echo import SCANNING_HEAD_PARAMS, EchoProcessor
     from .io import read_852
+
+    if preset == "scanning-head" and mode != "robust":
+        raise NimscoreError("--preset scanning-head is a set of robust-mode parameters")
+    params = SCANNING_HEAD_PARAMS if preset == "scanning-head" else {}
 
     rec = read_852(path, allow_truncated=allow_truncated)
     ranges = {float(r) for r in rec.range_m}
     if len(ranges) != 1:
         raise NimscoreError(f"{path}: range setting changes within the file ({sorted(ranges)})")
-    proc = EchoProcessor(ranges.pop(), rec.n_samples, mode=mode)
+    proc = EchoProcessor(ranges.pop(), rec.n_samples, mode=mode, **params)
     batch = proc.process_batch(rec.echoes)
     sep = "," if csv else "\t"
     out.write(sep.join(["ping", "time", "range_m", "confidence", "device_m"]) + "\n")
@@ -54,7 +60,9 @@ def _write_ranges(path: str, mode: str, csv: bool, allow_truncated: bool, out: T
 
 
 def _ranges(args: argparse.Namespace) -> int:
-    return _write_ranges(args.file, args.mode, args.csv, args.allow_truncated, sys.stdout)
+    return _write_ranges(
+        args.file, args.mode, args.csv, args.allow_truncated, sys.stdout, args.preset
+    )
 
 
 def _settings(args: argparse.Namespace):  # -> SonarSettings
@@ -191,6 +199,13 @@ def _settings_args(p: argparse.ArgumentParser) -> None:
 def _replay_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", help="the .852 file")
     p.add_argument("--mode", choices=["robust", "seed"], default="robust")
+    p.add_argument(
+        "--preset",
+        choices=["default", "scanning-head"],
+        default="default",
+        help="robust-mode parameters: default (a downward echo sounder) or scanning-head "
+        "(first strong echo of a sideways scan)",
+    )
     p.add_argument("--csv", action="store_true", help="comma-separated instead of tabs")
     p.add_argument("--allow-truncated", action="store_true", help="drop a partial last record")
 

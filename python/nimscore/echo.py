@@ -18,6 +18,7 @@ from .errors import InputError, InputTypeError
 
 __all__ = [
     "ROBUST_PARAMS",
+    "SCANNING_HEAD_PARAMS",
     "SEED_PARAMS",
     "BatchResult",
     "EchoProcessor",
@@ -389,6 +390,22 @@ ROBUST_PARAMS: dict[str, float | None] = {
     "expected_m": None,
     "er_window_m": None,
     "cluster_level": 5.0,
+}
+
+#: Robust-mode parameters for a head scanning sideways (walls, hulls, piles),
+#: where the range wanted is the first strong echo, as the head itself
+#: reports it: less smoothing, the range near the echo's peak rather than at
+#: its half-height edge, a lower threshold and a shorter ring-down limit.
+#: Chosen on the HANSE harbour recording, the only scanning-head one there
+#: is: chosen on either half of it, the other half agrees with the head on
+#: 58% and 66% of pings (the defaults: 22% and 25%); these values, chosen on
+#: the whole recording, give 72% there (README, "Results on the real
+#: recordings"). Use as ``EchoProcessor(range_m, n, **SCANNING_HEAD_PARAMS)``.
+SCANNING_HEAD_PARAMS: dict[str, float] = {
+    "lam": 0.1,
+    "edge_frac": 0.9,
+    "k_sigma": 3.0,
+    "max_blank": 0.03,
 }
 
 _NAN = float("nan")
