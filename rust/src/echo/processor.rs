@@ -472,6 +472,18 @@ impl EchoProcessor {
 mod tests {
     use super::*;
 
+    /// A 10 m, 500-sample processor with default parameters.
+    fn processor(mode: Mode) -> EchoProcessor {
+        EchoProcessor::new(
+            mode,
+            10.0,
+            500,
+            SeedParams::default(),
+            RobustParams::default(),
+        )
+        .unwrap()
+    }
+
     fn synthetic(n: usize, bottom: usize) -> Vec<u8> {
         let mut e = vec![1u8; n];
         for (i, v) in e.iter_mut().enumerate().take(20) {
@@ -488,14 +500,7 @@ mod tests {
 
     #[test]
     fn robust_finds_the_bottom_not_its_multiple() {
-        let p = EchoProcessor::new(
-            Mode::Robust,
-            10.0,
-            500,
-            SeedParams::default(),
-            RobustParams::default(),
-        )
-        .unwrap();
+        let p = processor(Mode::Robust);
         let mut ws = p.workspace();
         let out = p.process(&synthetic(500, 200), &mut ws, None).unwrap();
         assert!((out.index - 200).abs() <= 2, "{out:?}");
@@ -512,14 +517,7 @@ mod tests {
 
     #[test]
     fn batch_equals_single_and_estimate_clusters() {
-        let p = EchoProcessor::new(
-            Mode::Robust,
-            10.0,
-            500,
-            SeedParams::default(),
-            RobustParams::default(),
-        )
-        .unwrap();
+        let p = processor(Mode::Robust);
         let mut data = Vec::new();
         for b in [200, 201, 199, 300, 200] {
             data.extend(synthetic(500, b));
@@ -541,14 +539,7 @@ mod tests {
 
     #[test]
     fn batch_takes_an_expected_range_per_row() {
-        let p = EchoProcessor::new(
-            Mode::Robust,
-            10.0,
-            500,
-            SeedParams::default(),
-            RobustParams::default(),
-        )
-        .unwrap();
+        let p = processor(Mode::Robust);
         // Two echoes of equal strength per ping (150 and 330): the expected
         // range decides between them.
         let mut data = Vec::new();
@@ -583,14 +574,7 @@ mod tests {
 
     #[test]
     fn seed_mode_runs_and_estimates() {
-        let p = EchoProcessor::new(
-            Mode::Seed,
-            10.0,
-            500,
-            SeedParams::default(),
-            RobustParams::default(),
-        )
-        .unwrap();
+        let p = processor(Mode::Seed);
         let mut data = Vec::new();
         for _ in 0..10 {
             data.extend(synthetic(500, 200));
