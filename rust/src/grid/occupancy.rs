@@ -543,7 +543,6 @@ impl OccupancyGrid {
             ..
         } = line;
         let n = echo.len();
-        let floor = floor_small;
         let RunScratch {
             ky,
             kz,
@@ -558,8 +557,8 @@ impl OccupancyGrid {
         // would not: the compiler may not reassociate its sums).
         for (i, (y, z)) in ky.iter_mut().zip(kz.iter_mut()).enumerate() {
             let r = i as i32 as f64 * step;
-            *y = floor((o[1] + r * cos) * inv);
-            *z = floor((o[2] + r * sin) * inv);
+            *y = floor_small((o[1] + r * cos) * inv);
+            *z = floor_small((o[2] + r * sin) * inv);
         }
         kyz.clear();
         kyz.extend(
@@ -736,14 +735,8 @@ impl OccupancyGrid {
         while start < rows {
             let end = rows.min(start + per);
             let plan = self.plan(beams, start..end);
-            let rest: Vec<usize> = match &plan {
-                Some(plan) => {
-                    self.apply_dense(beams, plan, threads);
-                    plan.rest.clone()
-                }
-                None => (start..end).collect(),
-            };
-            for r in rest {
+            self.apply_dense(beams, &plan, threads);
+            for &r in &plan.rest {
                 let (p, a, e, h) = beams.beam(r);
                 self.beam_runs_into(p, a, e, beams.range_m, h, &mut scratch, &mut runs)?;
                 self.apply_runs(e, h, &runs);

@@ -240,15 +240,14 @@ impl<T: Copy + Into<f64>> BeamPass<'_, T> {
 }
 
 impl OccupancyGrid {
-    /// Splits beams `rows` of a checked batch into dense slices and the rest.
-    /// None when no beam can be dense (a mount other than the identity).
-    pub(super) fn plan<T>(
-        &self,
-        beams: &Beams<'_, T>,
-        rows: std::ops::Range<usize>,
-    ) -> Option<Plan> {
+    /// Splits beams `rows` of a checked batch into dense slices and the rest
+    /// (all of them with a mount other than the identity).
+    pub(super) fn plan<T>(&self, beams: &Beams<'_, T>, rows: std::ops::Range<usize>) -> Plan {
         if !self.mount.is_identity() {
-            return None;
+            return Plan {
+                rest: rows.collect(),
+                ..Plan::default()
+            };
         }
         let n = beams.n_samples;
         // x key -> index in `slices`, which holds each slice and whether
@@ -300,7 +299,7 @@ impl OccupancyGrid {
         }
         plan.rest.extend(loose);
         plan.rest.sort_unstable();
-        Some(plan)
+        plan
     }
 
     /// Applies the dense slices of `plan` (on up to `threads` threads) and
@@ -311,6 +310,11 @@ impl OccupancyGrid {
         plan: &Plan,
         threads: usize,
     ) {
+        self.out_of_bounds += plan.out_of_bounds;
+        self.samples += plan.samples;
+        if plan.dense.is_empty() {
+            return;
+        }
         let table = step_table(self.params.max_count);
         let samples: u64 = plan.dense.iter().map(|s| s.samples).sum();
         let threads = if (samples as usize) < PAR_MIN_SAMPLES {
@@ -361,8 +365,6 @@ impl OccupancyGrid {
                 self.write_back(s, d);
             }
         }
-        self.out_of_bounds += plan.out_of_bounds;
-        self.samples += plan.samples;
     }
 
     /// One slice's beams, in order, on a dense copy of its cells.
@@ -664,7 +666,7 @@ mod tests {
                 let (p, a, e, h) = beams.beam(r);
                 one.update_beam(p, a, e, range, h).unwrap();
             }
-            if g.plan(&beams, 0..rows).is_some_and(|p| !p.dense.is_empty()) {
+            if !g.plan(&beams, 0..rows).dense.is_empty() {
                 dense_used += 1;
             }
             for threads in [1, 2] {
