@@ -16,7 +16,7 @@ import os
 from types import TracebackType
 from typing import TypeVar
 
-from .._check import integer
+from ..validate import integer
 from ..errors import InputError, InputTypeError
 
 __all__ = ["AppendOnlyFile", "fsync_directory"]

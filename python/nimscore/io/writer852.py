@@ -85,7 +85,7 @@ from nimscore.io.sonar852 import (
     decode_reply_header,
 )
 
-from .._check import integer
+from ..validate import integer
 from ._append import AppendOnlyFile
 
 __all__ = ["SETTINGS_KEYS", "Writer852", "encode_shot", "record_settings", "write_852"]

@@ -62,7 +62,7 @@ from types import TracebackType
 
 import numpy as np
 
-from .._check import integer
+from ..validate import integer
 from ..devices.nims.controller import parse_position, write_atomic
 from ..errors import DeviceError, FormatError, InputError, InputTypeError
 
