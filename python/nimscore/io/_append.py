@@ -16,8 +16,8 @@ import os
 from types import TracebackType
 from typing import TypeVar
 
-from ..validate import integer
 from ..errors import InputError, InputTypeError
+from ..validate import integer
 
 __all__ = ["AppendOnlyFile", "fsync_directory"]
 

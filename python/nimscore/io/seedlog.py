@@ -68,10 +68,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nimscore.validate import integer
 from nimscore.errors import FormatError, InputError, InputTypeError, TruncatedFileError
 from nimscore.io._append import AppendOnlyFile
 from nimscore.io.sonar852 import ReplyHeader, _check_flag, _check_path, decode_reply_header
+from nimscore.validate import integer
 
 __all__ = ["SeedLogRecord", "SeedLogWriter", "read_seed_log"]
 
