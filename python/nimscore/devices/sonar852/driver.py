@@ -1,24 +1,20 @@
 """Imagenex 852 driver: moves bytes through a pyserial port, nothing else.
 
-The port is opened only through :func:`serial.serial_for_url`, so a device
-path, a pty, ``socket://host:port``, ``loop://`` and ``spy://`` all work.
-Framing lives in :mod:`.protocol`; this module owns timing (monotonic
-deadlines, bounded retries) and the seed's head-position check.
+The port is opened by :class:`~nimscore.devices.base.Device` through
+:func:`serial.serial_for_url`, so a device path, a pty, ``socket://host:port``,
+``loop://`` and ``spy://`` all work. Framing lives in :mod:`.protocol`; this
+module owns bounded retries and the seed's head-position check.
 """
 
 from __future__ import annotations
 
 import logging
-import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
-from types import TracebackType
-from typing import Any
 
-import serial
-
-from ...errors import DeviceError, DeviceTimeout, InputError
-from .._port import PORT_ERRORS
+from ... import validate
+from ...errors import DeviceTimeout, InputError
+from ..base import Deadline, Device
 from .protocol import (
     DEG_PER_COUNT,
     FrameParser,
@@ -31,9 +27,6 @@ from .protocol import (
 __all__ = ["DriverStats", "Sonar852"]
 
 log = logging.getLogger(__name__)
-
-#: What opening the port raises: port errors, and ValueError for bad settings.
-_OPEN_ERRORS: tuple[type[BaseException], ...] = (*PORT_ERRORS, ValueError)
 
 BAUDRATE = 115200
 
@@ -48,12 +41,12 @@ class DriverStats:
     position_mismatches: int = 0
 
 
-class Sonar852:
+class Sonar852(Device):
     """An Imagenex 852 head on a serial port.
 
     Parameters
     ----------
-    url : str
+    port : str
         Anything :func:`serial.serial_for_url` opens: ``/dev/ttyUSB0``, a pty
         path, ``socket://127.0.0.1:4001``, ``loop://``, ``spy://...``.
     settings : SonarSettings, optional
@@ -68,16 +61,36 @@ class Sonar852:
         Check the replied head angle against the commanded train angle (the
         seed's check). Default: only for the scanning head, sector width 0.
 
+    Raises
+    ------
+    DeviceError
+        The port cannot be opened.
+    InputError
+        ``timeout`` is not a finite number > 0, or ``retries`` < 0.
+
+    Notes
+    -----
+    :meth:`ping` holds the driver's lock from the command to the reply, so one
+    head may be shared between threads; after :meth:`close` it raises
+    :class:`~nimscore.errors.DeviceError`.
+
     Examples
     --------
-    >>> from nimscore.sim.sonar852 import SimulatedSonar852   # doctest: +SKIP
-    >>> with SimulatedSonar852() as sim, Sonar852(sim.url) as sonar:  # doctest: +SKIP
+    >>> import numpy as np
+    >>> from nimscore.sim.sonar852 import SimulatedSonar852
+    >>> def flat(settings, angle):
+    ...     return np.full(settings.data_points, 7, np.uint8), 250
+    >>> with SimulatedSonar852(echo_source=flat, timing=0) as sim, Sonar852(sim.url) as sonar:
     ...     reply = sonar.ping(train_deg=0)
+    >>> reply.head_angle_deg, reply.profile_range_cm
+    (0.0, 250)
     """
+
+    device_name = "sonar"
 
     def __init__(
         self,
-        url: str,
+        port: str,
         settings: SonarSettings | None = None,
         *,
         timeout: float = 0.5,
@@ -85,63 +98,30 @@ class Sonar852:
         head_id: int = 0x10,
         check_position: bool | None = None,
     ) -> None:
-        if not (timeout > 0):
-            raise InputError("timeout", f"must be > 0, got {timeout}")
-        if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
-            raise InputError("retries", f"must be an integer >= 0, got {retries!r}")
+        super().__init__(port)
+        self.timeout = validate.timeout("timeout", timeout)
+        self.retries = validate.integer("retries", retries, lo=0)
         self.settings = settings or SonarSettings()
-        self.timeout = float(timeout)
-        self.retries = retries
         self.head_id = head_id
         self._check_position = check_position
         self.parser = FrameParser()
         self.stats = DriverStats()
-        try:
-            self._port = serial.serial_for_url(
-                url, baudrate=BAUDRATE, bytesize=8, parity="N", stopbits=1, timeout=0
-            )
-        except _OPEN_ERRORS as exc:
-            raise DeviceError(f"cannot open sonar port {url!r}: {exc}") from exc
-        self.url = url
-        log.info("opened Imagenex 852 on %s", url)
-
-    def __enter__(self) -> Sonar852:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-    def close(self) -> None:
-        """Close the port (idempotent)."""
-        if self._port is not None and self._port.is_open:
-            self._port.close()
-            log.info("closed %s", self.url)
+        self.open_serial(baudrate=BAUDRATE, bytesize=8, parity="N", stopbits=1)
 
     def _checks_position(self, settings: SonarSettings) -> bool:
         if self._check_position is not None:
             return self._check_position
         return self.head_id == 0x10 and settings.sector_width_deg == 0
 
-    def _read_reply(self, deadline: float) -> SonarReply:
-        """Bytes from the port into the parser until one reply or the deadline."""
-        port = self._port
-        while True:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                raise DeviceTimeout(
-                    f"no complete reply from {self.url} within {self.timeout:.3f} s "
-                    f"({self.parser.pending} bytes of a frame pending)"
-                )
-            try:
-                port.timeout = min(remaining, 0.05)
-                chunk = port.read(max(1, port.in_waiting or 1))
-            except PORT_ERRORS as exc:
-                raise DeviceError(f"sonar port {self.url!r} failed: {exc}") from exc
+    def _exchange(self, command: bytes) -> SonarReply:
+        """Send ``command``; bytes into the parser until one reply or the timeout."""
+        link = self.link
+        self.parser.reset()
+        link.drain()
+        link.write(command)
+        deadline = Deadline(self.timeout)
+        while (remaining := deadline.remaining()) > 0:
+            chunk = link.read(remaining)
             if not chunk:
                 continue
             replies = self.parser.feed(chunk)
@@ -149,14 +129,10 @@ class Sonar852:
                 if len(replies) > 1:
                     log.warning("%d replies to one command; keeping the last", len(replies))
                 return replies[-1]
-
-    def _send(self, command: bytes) -> None:
-        try:
-            self._port.reset_input_buffer()
-            self._port.write(command)
-            self._port.flush()
-        except PORT_ERRORS as exc:
-            raise DeviceError(f"sonar port {self.url!r} failed: {exc}") from exc
+        raise DeviceTimeout(
+            f"no complete reply from {self.port} within {self.timeout:.3f} s "
+            f"({self.parser.pending} bytes of a frame pending)"
+        )
 
     def ping(
         self, train_deg: int | None = None, settings: SonarSettings | None = None
@@ -178,22 +154,24 @@ class Sonar852:
         HeadPositionError
             The head kept answering from another angle.
         DeviceError
-            The port failed or vanished.
+            The port failed or vanished, or the driver is closed.
         """
         s = settings or self.settings
         if train_deg is not None:
             s = s.with_(train_deg=train_deg)
         command = encode_switch(s, self.head_id)
+        with self._lock:
+            return self._ping(command, s)
+
+    def _ping(self, command: bytes, s: SonarSettings) -> SonarReply:
+        """:meth:`ping`'s attempts (lock held)."""
         last: Exception | None = None
         for attempt in range(self.retries + 1):
             if attempt:
                 self.stats.retries += 1
                 log.debug("retry %d of ping at %d deg: %s", attempt, s.train_deg, last)
-            self.parser.reset()
-            self._send(command)
-            deadline = time.monotonic() + self.timeout
             try:
-                reply = self._read_reply(deadline)
+                reply = self._exchange(command)
             except DeviceTimeout as exc:
                 self.stats.timeouts += 1
                 last = exc
@@ -231,12 +209,7 @@ class Sonar852:
         return list(self.sweep(angles, settings))
 
     def __repr__(self) -> str:
-        return f"Sonar852({self.url!r}, timeout={self.timeout}, retries={self.retries})"
-
-    @property
-    def port(self) -> Any:
-        """The underlying pyserial port."""
-        return self._port
+        return f"Sonar852({self.port!r}, timeout={self.timeout}, retries={self.retries})"
 
 
 def _same_angle(head_deg: float, train_deg: int) -> bool:
