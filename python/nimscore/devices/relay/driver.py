@@ -1,9 +1,10 @@
 """NCD R8x Pro / ProXR relay board driver, and the water sampler it switches.
 
-The port is opened only through :func:`serial.serial_for_url`, so a device
-path, a pty, ``socket://host:port`` and ``loop://`` all work. Command bytes
-and reply checks live in :mod:`.protocol`; this module owns timing (monotonic
-deadlines) and the water sampler's always-switch-off guarantee.
+The port is opened by :class:`~nimscore.devices.base.Device` through
+:func:`serial.serial_for_url`, so a device path, a pty, ``socket://host:port``
+and ``loop://`` all work. Command bytes and reply checks live in
+:mod:`.protocol`; this module owns the acknowledgement rules and the water
+sampler's always-switch-off guarantee.
 
 The thesis's ``relay.py`` opened the port with ``xonxoff=1``; this driver
 does not, because read-all replies are binary and the patterns 17 (relays 1
@@ -13,16 +14,12 @@ and 5) and 19 (relays 1, 2 and 5) are the XON / XOFF bytes.
 from __future__ import annotations
 
 import logging
-import threading
 import time
 from collections.abc import Callable
-from types import TracebackType
-from typing import Any
 
-import serial
-
-from ...errors import DeviceError, DeviceTimeout, InputError, NimscoreError, ProtocolError
-from .._port import PORT_ERRORS
+from ... import validate
+from ...errors import DeviceError, DeviceTimeout, NimscoreError, ProtocolError
+from ..base import PORT_ERRORS, Deadline, Device
 from .protocol import (
     MODES,
     check_relay,
@@ -44,18 +41,15 @@ __all__ = ["PORT_ERRORS", "RelayBoard", "WaterSampler"]
 
 log = logging.getLogger(__name__)
 
-#: What opening the port raises: port errors, and ValueError for bad settings.
-_OPEN_ERRORS: tuple[type[BaseException], ...] = (*PORT_ERRORS, ValueError)
-
 BAUDRATE = 9600
 
 
-class RelayBoard:
+class RelayBoard(Device):
     """An NCD R8x Pro (R810 Pro) or ProXR relay board on a serial port.
 
     Parameters
     ----------
-    url : str
+    port : str
         Anything :func:`serial.serial_for_url` opens: ``/dev/ttyUSB0``, a pty
         path, ``socket://127.0.0.1:4001``, ``loop://``.
     baudrate : int
@@ -75,6 +69,8 @@ class RelayBoard:
     ------
     DeviceError
         The port cannot be opened.
+    InputError
+        ``timeout`` is not a finite number > 0, or ``ack_grace`` < 0.
 
     Notes
     -----
@@ -85,7 +81,8 @@ class RelayBoard:
       within ``timeout`` (with ``acks=True`` this includes a board that does
       not send acknowledgements);
     * :class:`~nimscore.errors.ProtocolError` -- it answered a wrong byte;
-    * :class:`~nimscore.errors.DeviceError` -- the port failed or vanished.
+    * :class:`~nimscore.errors.DeviceError` -- the port failed or vanished,
+      or the board was closed.
 
     Examples
     --------
@@ -96,108 +93,49 @@ class RelayBoard:
     ((False, False, True, False), True, 85)
     """
 
+    device_name = "relay board"
+
     def __init__(
         self,
-        url: str,
+        port: str,
         *,
         baudrate: int = BAUDRATE,
         timeout: float = 0.5,
         acks: bool = True,
         ack_grace: float = 0.05,
     ) -> None:
-        if not (timeout > 0):
-            raise InputError("timeout", f"must be > 0, got {timeout}")
-        if not (ack_grace >= 0):
-            raise InputError("ack_grace", f"must be >= 0, got {ack_grace}")
-        self.timeout = float(timeout)
+        super().__init__(port)
+        self.timeout = validate.timeout("timeout", timeout)
         self.acks = bool(acks)
-        self.ack_grace = min(float(ack_grace), self.timeout)
-        self._lock = threading.Lock()
-        self._port: Any = None
-        try:
-            self._port = serial.serial_for_url(
-                url,
-                baudrate=baudrate,
-                bytesize=8,
-                parity="N",
-                stopbits=1,
-                xonxoff=False,
-                timeout=0,
-            )
-        except _OPEN_ERRORS as exc:
-            raise DeviceError(f"cannot open relay board port {url!r}: {exc}") from exc
-        self.url = url
-        log.info("opened relay board on %s (%d baud, acks=%s)", url, baudrate, self.acks)
-
-    # -- life cycle -------------------------------------------------------------
-    def __enter__(self) -> RelayBoard:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-    def close(self) -> None:
-        """Close the port (idempotent; relays keep their state)."""
-        if self._port is not None and self._port.is_open:
-            try:
-                self._port.close()
-            except PORT_ERRORS as exc:  # a vanished port may fail to close
-                log.debug("closing %s: %s", self.url, exc)
-            log.info("closed %s", self.url)
+        self.ack_grace = min(validate.nonnegative("ack_grace", ack_grace), self.timeout)
+        self.open_serial(baudrate=baudrate, bytesize=8, parity="N", stopbits=1, xonxoff=False)
+        log.debug("relay board on %s: %d baud, acks=%s", port, baudrate, self.acks)
 
     def __repr__(self) -> str:
-        return f"RelayBoard({self.url!r}, timeout={self.timeout}, acks={self.acks})"
-
-    @property
-    def port(self) -> Any:
-        """The underlying pyserial port."""
-        return self._port
+        return f"RelayBoard({self.port!r}, timeout={self.timeout}, acks={self.acks})"
 
     # -- bytes ------------------------------------------------------------------
-    def _failed(self, exc: BaseException) -> DeviceError:
-        return DeviceError(f"relay board port {self.url!r} failed: {exc}")
-
-    def _read(self, n: int, deadline: float) -> bytes:
-        """Up to ``n`` bytes, returning early once ``n`` have come; fewer at the deadline."""
-        port = self._port
-        buf = bytearray()
-        while len(buf) < n:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                break
-            try:
-                port.timeout = min(remaining, 0.05)
-                buf += port.read(n - len(buf))
-            except PORT_ERRORS as exc:
-                raise self._failed(exc) from exc
-        return bytes(buf)
-
-    def _exchange(self, command: bytes, n_reply: int, deadline_s: float) -> bytes:
-        """Send ``command`` and read up to ``n_reply`` bytes within ``deadline_s``."""
-        if self._port is None or not self._port.is_open:
-            raise DeviceError(f"relay board port {self.url!r} is closed")
-        try:
-            self._port.reset_input_buffer()
-            self._port.write(command)
-            self._port.flush()
-        except PORT_ERRORS as exc:
-            raise self._failed(exc) from exc
-        if n_reply == 0:
+    def _exchange(self, command: bytes, wait_s: float) -> bytes:
+        """Send ``command`` and wait up to ``wait_s`` for a one-byte reply (lock held)."""
+        link = self.link
+        link.drain()
+        link.write(command)
+        if wait_s <= 0:
             return b""
-        return self._read(n_reply, time.monotonic() + deadline_s)
+        deadline = Deadline(wait_s)
+        while (remaining := deadline.remaining()) > 0:
+            reply = link.read(remaining, 1)
+            if reply:
+                return reply
+        return b""
 
     def _ask(self, command: bytes, what: str) -> bytes:
         """Send a command that always has a one-byte reply; DeviceTimeout without it."""
         with self._lock:
-            reply = self._exchange(command, 1, self.timeout)
+            reply = self._exchange(command, self.timeout)
         if not reply:
             raise DeviceTimeout(
-                f"relay board on {self.url} did not answer {what} within {self.timeout:.3f} s"
+                f"relay board on {self.port} did not answer {what} within {self.timeout:.3f} s"
             )
         return reply
 
@@ -205,14 +143,14 @@ class RelayBoard:
         """Send a relay command and check its acknowledgement (see ``acks``)."""
         with self._lock:
             if self.acks:
-                reply = self._exchange(command, 1, self.timeout)
+                reply = self._exchange(command, self.timeout)
                 if not reply:
                     raise DeviceTimeout(
-                        f"relay board on {self.url} did not acknowledge {what} within "
+                        f"relay board on {self.port} did not acknowledge {what} within "
                         f"{self.timeout:.3f} s (a board that sends no 85: acks=False)"
                     )
             else:
-                reply = self._exchange(command, 1, self.ack_grace)
+                reply = self._exchange(command, self.ack_grace)
         decode_ack(reply, expect_ack=self.acks)
         log.debug("%s: done", what)
 
@@ -253,7 +191,7 @@ class RelayBoard:
             No reply (the test command is unconfirmed for the R8x Pro).
         """
         mode = decode_test(self._ask(encode_test(), "the test command"))
-        log.info("relay board on %s is in %s mode (%d)", self.url, MODES[mode], mode)
+        log.info("relay board on %s is in %s mode (%d)", self.port, MODES[mode], mode)
         return mode
 
     def status(self) -> tuple[bool, ...]:
@@ -306,14 +244,10 @@ class WaterSampler:
     ) -> None:
         self.board = board
         self.relay = check_relay(relay)
-        self.pulse_s = _check_pulse(pulse_s)
-        if isinstance(off_attempts, bool) or not isinstance(off_attempts, int) or off_attempts < 1:
-            raise InputError("off_attempts", f"must be an integer >= 1, got {off_attempts!r}")
-        if not (poll_s > 0):
-            raise InputError("poll_s", f"must be > 0, got {poll_s}")
-        self.off_attempts = off_attempts
+        self.pulse_s = validate.positive("pulse_s", pulse_s)
+        self.off_attempts = validate.integer("off_attempts", off_attempts, lo=1)
         self.verify = verify
-        self.poll_s = float(poll_s)
+        self.poll_s = validate.positive("poll_s", poll_s)
 
     def __repr__(self) -> str:
         return f"WaterSampler({self.board!r}, relay={self.relay}, pulse_s={self.pulse_s})"
@@ -343,23 +277,18 @@ class WaterSampler:
             attempts: it may still be on. It replaces any exception of the
             pulse itself, which stays its ``__context__``.
         """
-        pulse = self.pulse_s if pulse_s is None else _check_pulse(pulse_s)
+        pulse = Deadline(self.pulse_s if pulse_s is None else pulse_s, name="pulse_s")
         n = self.relay
-        t_start = time.monotonic()
         try:
-            log.info("water sampler: relay %d on for %.3f s", n, pulse)
+            log.info("water sampler: relay %d on for %.3f s", n, pulse.timeout)
             self.board.on(n)
-            deadline = t_start + pulse
-            while True:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    break
+            while (remaining := pulse.remaining()) > 0:
                 if check is not None:
                     check()
                 time.sleep(min(remaining, self.poll_s))
         finally:
             self._switch_off()
-        duration = time.monotonic() - t_start
+        duration = pulse.elapsed()
         log.info("water sampler: relay %d off after %.3f s", n, duration)
         return duration
 
@@ -394,13 +323,3 @@ class WaterSampler:
             f"relay {n} may still be ON: {self.off_attempts} attempts to switch it off "
             f"failed (last: {errors[-1]!r})"
         ) from errors[-1]
-
-
-def _check_pulse(pulse_s: Any) -> float:
-    try:
-        p = float(pulse_s)
-    except (TypeError, ValueError):
-        raise InputError("pulse_s", f"must be a number of seconds, got {pulse_s!r}") from None
-    if not (0 < p < float("inf")):
-        raise InputError("pulse_s", f"must be > 0 and finite, got {pulse_s!r}")
-    return p
