@@ -357,7 +357,7 @@ def test_bluetooth_addresses(monkeypatch):
         BlueSentry("00:A0:96:10:9E:DC")
     with pytest.raises(InputError) as info:
         BlueSentry("00:A0:96:10:9E:ZZ")
-    assert info.value.argument == "target"
+    assert info.value.argument == "port"
     with pytest.raises(DeviceError, match="cannot open"):
         BlueSentry("/dev/nonexistent-rfcomm-for-test")
     with pytest.raises(InputError):
