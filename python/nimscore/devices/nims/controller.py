@@ -50,14 +50,15 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
-import numbers
 import os
 import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ...errors import DeviceError, DeviceTimeout, FormatError, InputError, InputTypeError
+from ...errors import DeviceError, DeviceTimeout, FormatError, InputError
+from ...validate import finite, positive
+from ..base import Deadline, Device
 
 __all__ = ["NimsController", "NimsPosition", "parse_done", "parse_position", "write_atomic"]
 
@@ -280,33 +281,15 @@ def _read_small(path: Path, what: str) -> tuple[str, _Signature, float, float]:
     return text, signature, st.st_mtime, stamp
 
 
-def _check_real(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InputTypeError(name, f"expected a real number, got {type(value).__name__}")
-    return float(value)
-
-
-def _finite(name: str, value: object) -> float:
-    v = _check_real(name, value)
-    if not math.isfinite(v):
-        raise InputError(name, f"must be finite, got {v}")
-    return v
-
-
-def _positive(name: str, value: object) -> float:
-    v = _check_real(name, value)
-    if not (math.isfinite(v) and v > 0):
-        raise InputError(name, f"must be a finite number > 0, got {v}")
-    return v
-
-
-class NimsController:
+class NimsController(Device):
     """A NIMS-RD / NIMS-AQ robot in file-based mode, seen from the host.
 
     Parameters
     ----------
-    folder : str or os.PathLike
-        The folder holding the robot's files. It must exist.
+    port : str or os.PathLike
+        The folder of the robot's file interface, which must exist (the
+        driver's "port": this device has no serial line). Also :attr:`folder`,
+        as a :class:`~pathlib.Path`.
     move_file, position_file, done_file : str
         File names inside ``folder``.
     poll_s : float
@@ -315,33 +298,41 @@ class NimsController:
     Raises
     ------
     DeviceError
-        ``folder`` is not a directory.
+        The folder is not a directory.
     InputError
         ``poll_s`` is not a finite number > 0.
 
     Notes
     -----
     See the module documentation for the file formats and the rule that decides
-    when a move is finished. One controller drives one robot from one thread.
+    when a move is finished. Commands (:meth:`write_move`, :meth:`move_to`) hold
+    the driver's lock, reads do not; after :meth:`close` (which closes nothing,
+    there is no open file between calls) every call raises
+    :class:`~nimscore.errors.DeviceError`.
 
     Examples
     --------
-    >>> from nimscore.sim.nims import SimulatedNims          # doctest: +SKIP
-    >>> with SimulatedNims(folder, time_scale=20):            # doctest: +SKIP
-    ...     robot = NimsController(folder)
-    ...     robot.move_to(10.0, 1.5, velocity=0.3)
+    >>> import tempfile
+    >>> from nimscore.sim.nims import SimulatedNims
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     with SimulatedNims(folder, time_scale=50), NimsController(folder) as robot:
+    ...         pos = robot.move_to(10.0, 1.5, velocity=0.5, timeout=10.0)
+    >>> round(pos.x, 2), round(pos.z, 2)
+    (10.0, 1.5)
     """
+
+    device_name = "NIMS robot"
 
     def __init__(
         self,
-        folder: str | os.PathLike[str],
+        port: str | os.PathLike[str],
         *,
         move_file: str = "move.txt",
         position_file: str = "position.txt",
         done_file: str = "done.txt",
         poll_s: float = 0.02,
     ) -> None:
-        self.folder = Path(folder)
+        self.folder = Path(port)
         if not self.folder.is_dir():
             raise DeviceError(f"NIMS folder {self.folder} is not a directory")
         for name, value in (
@@ -351,7 +342,7 @@ class NimsController:
         ):
             if not isinstance(value, str | os.PathLike) or not os.fspath(value):
                 raise InputError(name, f"expected a non-empty file name, got {value!r}")
-        self.poll_s = _positive("poll_s", poll_s)
+        self.poll_s = positive("poll_s", poll_s)
         self.move_path = self.folder / move_file
         self.position_path = self.folder / position_file
         self.done_path = self.folder / done_file
@@ -359,6 +350,7 @@ class NimsController:
         #: was seen at 0 after the write) or ``"position"`` (the position file
         #: changed after the write); None before the first completed move.
         self.last_ack: str | None = None
+        super().__init__(port)
 
     def __repr__(self) -> str:
         return f"NimsController({str(self.folder)!r})"
@@ -366,6 +358,7 @@ class NimsController:
     # --- reading ----------------------------------------------------------------------
 
     def _read_position(self) -> tuple[NimsPosition, _Signature]:
+        self.check_open()
         text, signature, mtime, stamp = _read_small(self.position_path, "position")
         x, z, v, a = parse_position(text, source=str(self.position_path))
         return NimsPosition(x, z, v, a, timestamp=stamp, file_mtime=mtime), signature
@@ -381,7 +374,7 @@ class NimsController:
         Raises
         ------
         DeviceError
-            The file is missing or cannot be read.
+            The file is missing or cannot be read, or the controller is closed.
         FormatError
             The file is not one line of four finite numbers; the message names
             the file and shows its content.
@@ -399,10 +392,11 @@ class NimsController:
         Raises
         ------
         DeviceError
-            The file is missing or cannot be read.
+            The file is missing or cannot be read, or the controller is closed.
         FormatError
             The content is neither 0 nor 1.
         """
+        self.check_open()
         text, _, _, _ = _read_small(self.done_path, "done")
         return parse_done(text, source=str(self.done_path))
 
@@ -428,15 +422,17 @@ class NimsController:
         InputError, InputTypeError
             A value is not a finite number, or a setting is not > 0.
         DeviceError
-            The file could not be written.
+            The file could not be written, or the controller is closed.
         """
-        x = _finite("x", x)
-        z = _finite("z", z)
-        velocity = _positive("velocity", velocity)
-        acceleration = _positive("acceleration", acceleration)
-        return self._write_move(x, z, velocity, acceleration)
+        x = finite("x", x)
+        z = finite("z", z)
+        velocity = positive("velocity", velocity)
+        acceleration = positive("acceleration", acceleration)
+        with self._lock:
+            return self._write_move(x, z, velocity, acceleration)
 
     def _write_move(self, x: float, z: float, velocity: float, acceleration: float) -> str:
+        self.check_open()
         line = f"{x!r} {z!r} {velocity!r} {acceleration!r}\n"
         try:
             write_atomic(self.move_path, line)
@@ -493,7 +489,8 @@ class NimsController:
             last position, done state, acknowledgement, elapsed time).
         DeviceError, FormatError
             The position file could not be read before the move and a value had
-            to be taken from it; or the move file could not be written.
+            to be taken from it; or the move file could not be written; or the
+            controller is closed.
 
         Notes
         -----
@@ -503,15 +500,26 @@ class NimsController:
         file changed after the write). A stale ``1`` left over from the previous
         move is never taken as completion.
         """
-        start = time.monotonic()
-        timeout = _positive("timeout", timeout)
-        tolerance_m = _positive("tolerance_m", tolerance_m)
-        tx = None if x is None else _finite("x", x)
-        tz = None if z is None else _finite("z", z)
-        tv = None if velocity is None else _positive("velocity", velocity)
-        ta = None if acceleration is None else _positive("acceleration", acceleration)
-        deadline = start + timeout
+        deadline = Deadline(timeout)
+        tolerance_m = positive("tolerance_m", tolerance_m)
+        tx = None if x is None else finite("x", x)
+        tz = None if z is None else finite("z", z)
+        tv = None if velocity is None else positive("velocity", velocity)
+        ta = None if acceleration is None else positive("acceleration", acceleration)
+        self.check_open()
+        with self._lock:
+            return self._move(tx, tz, tv, ta, deadline, tolerance_m)
 
+    def _move(
+        self,
+        tx: float | None,
+        tz: float | None,
+        tv: float | None,
+        ta: float | None,
+        deadline: Deadline,
+        tolerance_m: float,
+    ) -> NimsPosition:
+        """:meth:`move_to` once its arguments are checked (lock held)."""
         before: _Signature | None
         try:
             current, before = self._read_position()
@@ -535,15 +543,14 @@ class NimsController:
                     log.warning("acceleration taken from %s is %r", self.position_path, ta)
         assert tx is not None and tz is not None and tv is not None and ta is not None
         self._write_move(tx, tz, tv, ta)
-        return self._wait_arrival(tx, tz, before, start, deadline, tolerance_m)
+        return self._wait_arrival(tx, tz, before, deadline, tolerance_m)
 
     def _wait_arrival(
         self,
         tx: float,
         tz: float,
         before: _Signature | None,
-        start: float,
-        deadline: float,
+        deadline: Deadline,
         tolerance_m: float,
     ) -> NimsPosition:
         """Poll done and position until the completion rule holds or the deadline passes."""
@@ -583,16 +590,16 @@ class NimsController:
                     "reached x=%.4f z=%.4f in %.3f s (acknowledged by %s)",
                     tx,
                     tz,
-                    time.monotonic() - start,
+                    deadline.elapsed(),
                     self.last_ack,
                 )
                 return pos
-            now = time.monotonic()
-            if now >= deadline:
+            remaining = deadline.remaining()
+            if remaining <= 0:
                 break
-            time.sleep(min(self.poll_s, deadline - now))
+            time.sleep(min(self.poll_s, remaining))
 
-        elapsed = time.monotonic() - start
+        elapsed = deadline.elapsed()
         if last_pos is None:
             where = "no readable position"
         else:
