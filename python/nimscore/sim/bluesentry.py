@@ -45,6 +45,7 @@ from ..devices.bluesentry.protocol import (
     volts_to_raw,
 )
 from ..errors import InputError
+from ..validate import integer, positive
 from .transport import DeviceSimulator
 
 __all__ = ["SimStats", "SimulatedBlueSentry", "VoltageSource"]
@@ -123,19 +124,16 @@ class SimulatedBlueSentry(DeviceSimulator):
         port: int = 0,
     ) -> None:
         super().__init__(transport, port=port)
-        if not (prompt_interval > 0):
-            raise InputError("prompt_interval", f"must be > 0, got {prompt_interval}")
+        self.prompt_interval = positive("prompt_interval", prompt_interval)
         for name, value in (("drop_every", drop_every), ("garbage_every", garbage_every)):
-            if value < 0 or value == 1:
+            if integer(name, value, lo=0) == 1:
                 raise InputError(name, f"must be 0 (never) or >= 2, got {value}")
-        if not 0 <= first_sequence <= 0xFFFF:
-            raise InputError("first_sequence", f"must be 0..0xFFFF, got {first_sequence}")
+        first_sequence = integer("first_sequence", first_sequence, lo=0, hi=0xFFFF)
         self.signal = signal
         self.noise_v = (0.002 if signal is None else 0.0) if noise_v is None else float(noise_v)
         self.drop_every = drop_every
         self.garbage_every = garbage_every
         self.stop_after = stop_after
-        self.prompt_interval = float(prompt_interval)
         self.stats = SimStats()
         self._rng = np.random.default_rng(seed)
         # Unit state (commands do not survive a power cycle; they survive a reconnect).

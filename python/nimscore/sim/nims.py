@@ -51,20 +51,19 @@ from __future__ import annotations
 
 import logging
 import math
-import numbers
 import os
 import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
 
 import numpy as np
 
-from ..validate import integer
+from ..devices.base import Closing, Deadline
 from ..devices.nims.controller import parse_position, write_atomic
 from ..errors import DeviceError, FormatError, InputError, InputTypeError
+from ..validate import finite, in_range, integer, nonnegative, positive
 
 __all__ = ["CableSlip", "SimulatedNims", "SlipEvent", "trapezoid_duration"]
 
@@ -72,22 +71,6 @@ log = logging.getLogger(__name__)
 
 #: Version of a file as the simulator sees it: device, inode, mtime (ns), size, bytes.
 _Signature = tuple[int, int, int, int, bytes]
-
-
-def _real(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InputTypeError(name, f"expected a real number, got {type(value).__name__}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise InputError(name, f"must be finite, got {v}")
-    return v
-
-
-def _positive(name: str, value: object) -> float:
-    v = _real(name, value)
-    if v <= 0:
-        raise InputError(name, f"must be > 0, got {v}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -106,11 +89,8 @@ class CableSlip:
     max_slip_m: float = 0.3
 
     def __post_init__(self) -> None:
-        p = _real("probability_per_m", self.probability_per_m)
-        if not 0 <= p < 1:
-            raise InputError("probability_per_m", f"must be in [0, 1), got {p}")
-        if _real("max_slip_m", self.max_slip_m) < 0:
-            raise InputError("max_slip_m", f"must be >= 0, got {self.max_slip_m}")
+        in_range("probability_per_m", self.probability_per_m, 0.0, 1.0, open_hi=True)
+        nonnegative("max_slip_m", self.max_slip_m)
 
     @property
     def rate_per_m(self) -> float:
@@ -162,9 +142,9 @@ def trapezoid_duration(distance: float, velocity: float, acceleration: float) ->
     >>> trapezoid_duration(1.0, 0.5, 0.25)
     4.0
     """
-    d = abs(_real("distance", distance))
-    v = _positive("velocity", velocity)
-    a = _positive("acceleration", acceleration)
+    d = abs(finite("distance", distance))
+    v = positive("velocity", velocity)
+    a = positive("acceleration", acceleration)
     if d >= v * v / a:
         return d / v + v / a
     return 2.0 * math.sqrt(d / a)
@@ -265,7 +245,7 @@ class _AxisPlan:
         return self.target, sign
 
 
-class SimulatedNims:
+class SimulatedNims(Closing):
     """A NIMS robot in file-based mode, run by a background thread.
 
     Parameters
@@ -298,10 +278,13 @@ class SimulatedNims:
 
     Examples
     --------
-    >>> from nimscore.devices.nims import NimsController       # doctest: +SKIP
-    >>> with SimulatedNims(folder, time_scale=50) as sim:        # doctest: +SKIP
-    ...     NimsController(folder).move_to(20.0, 1.0)
-    ...     sim.true_position()
+    >>> import tempfile
+    >>> from nimscore.devices.nims import NimsController
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     with SimulatedNims(folder, time_scale=50) as sim:
+    ...         _ = NimsController(folder).move_to(20.0, 1.0, timeout=10.0)
+    ...         x, z = sim.true_position()
+    >>> round(x, 2), round(z, 2)
     (20.0, 1.0)
     """
 
@@ -324,26 +307,24 @@ class SimulatedNims:
         position_file: str = "position.txt",
         done_file: str = "done.txt",
     ) -> None:
-        self.max_velocity = _positive("max_velocity", max_velocity)
-        self.max_acceleration = _positive("acceleration", acceleration)
-        self.length_m = _positive("length_m", length_m)
+        self.max_velocity = positive("max_velocity", max_velocity)
+        self.max_acceleration = positive("acceleration", acceleration)
+        self.length_m = positive("length_m", length_m)
         if len(depth_limits) != 2:
             raise InputError("depth_limits", f"expected (z_min, z_max), got {depth_limits!r}")
-        z_lo, z_hi = (_real("depth_limits", v) for v in depth_limits)
+        z_lo, z_hi = (finite("depth_limits", v) for v in depth_limits)
         if not z_lo < z_hi:
             raise InputError("depth_limits", f"need z_min < z_max, got {depth_limits!r}")
         self.depth_limits = (z_lo, z_hi)
-        x0 = _real("x0", x0)
-        z0 = _real("z0", z0)
+        x0 = finite("x0", x0)
+        z0 = finite("z0", z0)
         if not 0.0 <= x0 <= self.length_m:
             raise InputError("x0", f"must be in [0, {self.length_m}], got {x0}")
         if not z_lo <= z0 <= z_hi:
             raise InputError("z0", f"must be in [{z_lo}, {z_hi}], got {z0}")
-        self.rate_hz = _positive("rate_hz", rate_hz)
-        self.time_scale = _positive("time_scale", time_scale)
-        self.reaction_delay_s = _real("reaction_delay_s", reaction_delay_s)
-        if self.reaction_delay_s < 0:
-            raise InputError("reaction_delay_s", f"must be >= 0, got {reaction_delay_s}")
+        self.rate_hz = positive("rate_hz", rate_hz)
+        self.time_scale = positive("time_scale", time_scale)
+        self.reaction_delay_s = nonnegative("reaction_delay_s", reaction_delay_s)
         if slip is not None and not isinstance(slip, CableSlip):
             raise InputTypeError("slip", f"expected CableSlip or None, got {type(slip).__name__}")
         seed = integer("seed", seed)
@@ -448,16 +429,12 @@ class SimulatedNims:
             error, self._error = self._error, None
             raise DeviceError(f"simulated NIMS thread failed: {error}") from error
 
+    def close(self) -> None:
+        """:meth:`stop` (what ``with`` calls on the way out)."""
+        self.stop()
+
     def __enter__(self) -> SimulatedNims:
         return self.start()
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.stop()
 
     def _now(self) -> float:
         if self._thread is None:
@@ -541,13 +518,13 @@ class SimulatedNims:
         bool
             True when idle, False if the deadline passed first.
         """
-        deadline = time.monotonic() + _positive("timeout", timeout)
+        deadline = Deadline(timeout)
         while True:
             current = self._read_move()[0]
             with self._cond:
                 if self._seen == current and self._pending is None and self._done:
                     return True
-                remaining = deadline - time.monotonic()
+                remaining = deadline.remaining()
                 if remaining <= 0:
                     return False
                 self._cond.wait(min(remaining, 0.1))

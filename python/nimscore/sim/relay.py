@@ -28,6 +28,7 @@ from ..devices.relay.protocol import (
     encode_pattern,
 )
 from ..errors import InputError, ProtocolError
+from ..validate import integer, nonnegative
 from .transport import DeviceSimulator
 
 __all__ = ["RelaySimStats", "SimulatedRelayBoard"]
@@ -89,18 +90,11 @@ class SimulatedRelayBoard(DeviceSimulator):
         port: int = 0,
     ) -> None:
         super().__init__(transport, port=port)
-        for name, value in (("mode", mode), ("ack", ack)):
-            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 255:
-                raise InputError(name, f"must be a byte value 0..255, got {value!r}")
-        if fail_after is not None and (not isinstance(fail_after, int) or fail_after < 0):
-            raise InputError("fail_after", f"must be an integer >= 0 or None, got {fail_after!r}")
-        if not (latency >= 0):
-            raise InputError("latency", f"must be >= 0, got {latency}")
         self.reporting = reporting
-        self.mode = mode
-        self.fail_after = fail_after
-        self.ack = ack
-        self.latency = float(latency)
+        self.mode = integer("mode", mode, lo=0, hi=255)
+        self.fail_after = None if fail_after is None else integer("fail_after", fail_after, lo=0)
+        self.ack = integer("ack", ack, lo=0, hi=255)
+        self.latency = nonnegative("latency", latency)
         self.stats = RelaySimStats()
         self._states = [False] * N_RELAYS
         self._history: list[tuple[float, tuple[bool, ...]]] = []

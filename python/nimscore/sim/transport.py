@@ -17,9 +17,9 @@ import socket
 import threading
 import time
 import tty
-from types import TracebackType
 from typing import TypeVar
 
+from ..devices.base import Closing
 from ..errors import InputError
 
 __all__ = ["DeviceSimulator"]
@@ -29,8 +29,10 @@ log = logging.getLogger(__name__)
 _S = TypeVar("_S", bound="DeviceSimulator")
 
 
-class DeviceSimulator:
+class DeviceSimulator(Closing):
     """Base of a simulated serial device (see the module docstring).
+
+    ``with`` starts it and stops it; :meth:`close` is :meth:`stop`.
 
     Parameters
     ----------
@@ -109,16 +111,12 @@ class DeviceSimulator:
                 self._server.close()
                 self._server = None
 
+    def close(self) -> None:
+        """:meth:`stop` (what ``with`` calls on the way out)."""
+        self.stop()
+
     def __enter__(self: _S) -> _S:
         return self.start()
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.stop()
 
     # -- serving ----------------------------------------------------------------------
     def _serve_pty(self) -> None:
