@@ -25,9 +25,9 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
-from numbers import Real
 
-from ...errors import InputError, InputTypeError
+from ...errors import InputError
+from ...validate import integer, positive
 
 __all__ = [
     "CLOCK_HZ",
@@ -96,12 +96,6 @@ def comma() -> bytes:
     return b","
 
 
-def _integer(argument: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise InputTypeError(argument, f"must be an int, got {type(value).__name__}")
-    return value
-
-
 def channels(n: int) -> bytes:
     """``1``..``8``: number of channels sampled.
 
@@ -110,18 +104,12 @@ def channels(n: int) -> bytes:
     InputError
         ``n`` is not in 1..8.
     """
-    n = _integer("n", n)
-    if not 1 <= n <= MAX_CHANNELS:
-        raise InputError("n", f"must be 1..{MAX_CHANNELS}, got {n}")
-    return str(n).encode()
+    return str(integer("n", n, lo=1, hi=MAX_CHANNELS)).encode()
 
 
 def power(mask: int) -> bytes:
     """``p`` + digit: power outputs, Power1 = bit 0, Power2 = bit 1 (``p3``: both on)."""
-    mask = _integer("mask", mask)
-    if not 0 <= mask <= 3:
-        raise InputError("mask", f"must be 0..3 (bit 0 Power1, bit 1 Power2), got {mask}")
-    return b"p" + str(mask).encode()
+    return b"p" + str(integer("mask", mask, lo=0, hi=3)).encode()
 
 
 def delay_for_rate(hz: float) -> int:
@@ -135,14 +123,7 @@ def delay_for_rate(hz: float) -> int:
         ``hz`` is not finite and positive, or ``D`` falls outside 1..0xFFFF
         (rates below about 0.275 Hz or above 36 kHz).
     """
-    # Checked as an ``object``: to mypy a float is never a numbers.Real (typeshed's float does
-    # not derive from it), so it would take the rest of the function as unreachable.
-    value: object = hz
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise InputTypeError("hz", f"must be a number, got {type(value).__name__}")
-    hz = float(value)
-    if not (math.isfinite(hz) and hz > 0):
-        raise InputError("hz", f"must be finite and > 0, got {hz}")
+    hz = positive("hz", hz)
     d = round(CLOCK_HZ / hz)
     if not 1 <= d <= 0xFFFF:
         raise InputError(
@@ -155,10 +136,7 @@ def delay_for_rate(hz: float) -> int:
 
 def rate_for_delay(d: int) -> float:
     """The sample rate, Hz, that delay value ``d`` gives."""
-    d = _integer("d", d)
-    if not 1 <= d <= 0xFFFF:
-        raise InputError("d", f"must be 1..0xFFFF, got {d}")
-    return CLOCK_HZ / d
+    return CLOCK_HZ / integer("d", d, lo=1, hi=0xFFFF)
 
 
 def rate(hz: float) -> bytes:
@@ -263,9 +241,7 @@ class AdcFrameParser:
 
     def __init__(self, channels: int | None = None) -> None:
         if channels is not None:
-            channels = _integer("channels", channels)
-            if not 1 <= channels <= MAX_CHANNELS:
-                raise InputError("channels", f"must be 1..{MAX_CHANNELS}, got {channels}")
+            channels = integer("channels", channels, lo=1, hi=MAX_CHANNELS)
         self.channels = channels
         self._line = bytearray()
         self._discarding = False

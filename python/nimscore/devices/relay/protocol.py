@@ -34,7 +34,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from ...errors import InputError, InputTypeError, ProtocolError
+from ...errors import InputError, ProtocolError
+from ...validate import integer
 
 __all__ = [
     "ACK",
@@ -127,12 +128,7 @@ def check_relay(relay: Any, argument: str = "relay") -> int:
     InputError
         ``relay`` is outside 1..8.
     """
-    if isinstance(relay, bool) or not hasattr(relay, "__index__"):
-        raise InputTypeError(argument, f"must be an integer 1..{N_RELAYS}, got {relay!r}")
-    n = relay.__index__()
-    if not 1 <= n <= N_RELAYS:
-        raise InputError(argument, f"must be in 1..{N_RELAYS}, got {n}")
-    return n
+    return integer(argument, relay, lo=1, hi=N_RELAYS)
 
 
 def _cmd(byte: int) -> bytes:
