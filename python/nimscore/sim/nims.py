@@ -61,16 +61,13 @@ from pathlib import Path
 import numpy as np
 
 from ..devices.base import Closing, Deadline
-from ..devices.nims.controller import parse_position, write_atomic
+from ..devices.nims.controller import FileVersion, parse_position, read_version, write_atomic
 from ..errors import DeviceError, FormatError, InputError, InputTypeError
 from ..validate import finite, in_range, integer, nonnegative, positive
 
 __all__ = ["CableSlip", "SimulatedNims", "SlipEvent", "trapezoid_duration"]
 
 log = logging.getLogger(__name__)
-
-#: Version of a file as the simulator sees it: device, inode, mtime (ns), size, bytes.
-_Signature = tuple[int, int, int, int, bytes]
 
 
 @dataclass(frozen=True)
@@ -353,7 +350,7 @@ class SimulatedNims(Closing):
         self._done = True
         self._written_done: bool | None = None
         self._pending: tuple[tuple[float, float, float, float], float] | None = None
-        self._seen: _Signature | None = None
+        self._seen: FileVersion | None = None
         self._moves = 0
         self._last_duration = 0.0
 
@@ -531,15 +528,12 @@ class SimulatedNims(Closing):
 
     # --- the robot --------------------------------------------------------------------
 
-    def _read_move(self) -> tuple[_Signature | None, str]:
+    def _read_move(self) -> tuple[FileVersion | None, str]:
         """Current version of the move file and its text (None, "" when missing)."""
         try:
-            with open(self.move_path, "rb") as f:
-                st = os.fstat(f.fileno())
-                data = f.read(4097)
+            data, signature, _ = read_version(self.move_path)
         except FileNotFoundError:
             return None, ""
-        signature = (st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size, data)
         return signature, data.decode("ascii", errors="replace")
 
     def _tick(self, now: float) -> None:

@@ -70,7 +70,7 @@ MAX_FILE_BYTES = 4096
 _FIELDS = ("x", "z", "velocity", "acceleration")
 
 #: What identifies one version of a file: device, inode, mtime (ns), size, bytes.
-_Signature = tuple[int, int, int, int, bytes]
+FileVersion = tuple[int, int, int, int, bytes]
 
 
 @dataclass(frozen=True)
@@ -260,12 +260,28 @@ def parse_done(content: str, source: str = "done file") -> bool:
     return status == 1
 
 
-def _read_small(path: Path, what: str) -> tuple[str, _Signature, float, float]:
+def read_version(path: str | os.PathLike[str]) -> tuple[bytes, FileVersion, float]:
+    """Read a short file: its first ``MAX_FILE_BYTES + 1`` bytes, its version, its mtime.
+
+    The version (device, inode, mtime in ns, size, bytes) changes whenever the
+    file is replaced or rewritten; the robot's side and the host's side both
+    use it to see a new command or a new report.
+
+    Raises
+    ------
+    OSError
+        The file cannot be opened (:class:`FileNotFoundError` when missing).
+    """
+    with open(path, "rb") as f:
+        st = os.fstat(f.fileno())
+        data = f.read(MAX_FILE_BYTES + 1)
+    return data, (st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size, data), st.st_mtime
+
+
+def _read_small(path: Path, what: str) -> tuple[str, FileVersion, float, float]:
     """Read a short text file: content, version signature, mtime, monotonic time."""
     try:
-        with open(path, "rb") as f:
-            st = os.fstat(f.fileno())
-            data = f.read(MAX_FILE_BYTES + 1)
+        data, signature, mtime = read_version(path)
     except FileNotFoundError as exc:
         raise DeviceError(f"{what} file {path} does not exist") from exc
     except OSError as exc:
@@ -277,8 +293,7 @@ def _read_small(path: Path, what: str) -> tuple[str, _Signature, float, float]:
         text = data.decode("ascii")
     except UnicodeDecodeError:
         raise FormatError(f"{path}: {what} file is not ASCII text: {_show(data)}") from None
-    signature = (st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size, data)
-    return text, signature, st.st_mtime, stamp
+    return text, signature, mtime, stamp
 
 
 class NimsController(Device):
@@ -357,7 +372,7 @@ class NimsController(Device):
 
     # --- reading ----------------------------------------------------------------------
 
-    def _read_position(self) -> tuple[NimsPosition, _Signature]:
+    def _read_position(self) -> tuple[NimsPosition, FileVersion]:
         self.check_open()
         text, signature, mtime, stamp = _read_small(self.position_path, "position")
         x, z, v, a = parse_position(text, source=str(self.position_path))
@@ -520,7 +535,7 @@ class NimsController(Device):
         tolerance_m: float,
     ) -> NimsPosition:
         """:meth:`move_to` once its arguments are checked (lock held)."""
-        before: _Signature | None
+        before: FileVersion | None
         try:
             current, before = self._read_position()
         except (DeviceError, FormatError) as exc:
@@ -549,7 +564,7 @@ class NimsController(Device):
         self,
         tx: float,
         tz: float,
-        before: _Signature | None,
+        before: FileVersion | None,
         deadline: Deadline,
         tolerance_m: float,
     ) -> NimsPosition:
