@@ -47,7 +47,8 @@ import pytest
 
 import nimscore
 from nimscore.errors import InputError
-from nimscore.sim import ALT_BEDS, SEDIMENTS, AltEchoSynth
+from nimscore.sim import SEDIMENTS
+from tests.generators.alt_echo import ALT_BEDS, AltEchoSynth
 
 CLASSES = ("sand", "clay", "mud", "rock")
 PREDICTED = (*CLASSES, "unknown")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import doctest
 import importlib
 import math
+import pkgutil
 import time
 
 import numpy as np
@@ -406,7 +407,17 @@ def test_bad_rays_and_worlds_are_input_errors(pool):
         Box(1, 0, 0, 1, 0, 1)
 
 
-@pytest.mark.parametrize("name", ["nimscore.sim.world", "nimscore.sim.echo"])
+def _sim_modules() -> list[str]:
+    """``nimscore.sim`` and every module of its world and echo packages."""
+    names = ["nimscore.sim"]
+    for package in ("nimscore.sim.world", "nimscore.sim.echo"):
+        names.append(package)
+        path = importlib.import_module(package).__path__
+        names += [f"{package}.{m.name}" for m in pkgutil.iter_modules(path)]
+    return names
+
+
+@pytest.mark.parametrize("name", _sim_modules())
 def test_module_examples(name):
     result = doctest.testmod(
         importlib.import_module(name), optionflags=doctest.NORMALIZE_WHITESPACE

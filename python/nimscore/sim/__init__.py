@@ -6,52 +6,94 @@
   mesocosm of the seed's chapter 6;
 * :mod:`nimscore.sim.echo` -- :class:`EchoSynth`, synthetic 852 pings with
   their ground truth;
-* :mod:`nimscore.sim.alt_echo` -- :class:`AltEchoSynth`, a second, independently
-  built generator of downward pings over flat beds (its own textbook model and
-  sediment table), to test that the classifier transfers;
-* :mod:`nimscore.sim.sonar852` -- a simulated head speaking the real
-  protocol over a pty or TCP (import it from there).
+* :mod:`nimscore.sim.cable` -- the calibration cable under the Hall switches;
+* :mod:`nimscore.sim.sonar852`, :mod:`nimscore.sim.nims`, ... -- simulated
+  devices speaking the real protocols (import them from there).
+
+Importing this package imports none of them: the names below (the world's and
+the echo synthesiser's) are loaded on first use, so a user of one simulator
+(``import nimscore.sim.nims``) does not pay for the others. The second echo
+generator that the sediment classifier is checked against is test code and
+lives in ``tests/generators/``.
+
+Examples
+--------
+>>> import nimscore.sim as sim
+>>> sim.World.pool().depth(0.2, -1.0)
+1.2
 """
 
 from __future__ import annotations
 
-from .alt_echo import ALT_BEDS, AltBed, AltEchoSynth
-from .echo import EchoSynth, Pose, SimPing
-from .world import (
-    CLAY,
-    CONCRETE,
-    MUD,
-    ROCK,
-    SAND,
-    SEDIMENTS,
-    Basin,
-    Box,
-    Cylinder,
-    Fish,
-    FlatBed,
-    Hit,
-    Patch,
-    PlaneBed,
-    ProfileBed,
-    RayCast,
-    Sediment,
-    SedimentMap,
-    SuspendedLayer,
-    World,
-    rayleigh_reflection,
-    water_absorption_db_m,
-)
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .echo import EchoSynth, Pose, SimPing
+    from .world import (
+        CLAY,
+        CONCRETE,
+        MUD,
+        ROCK,
+        SAND,
+        SEDIMENTS,
+        Basin,
+        Box,
+        Cylinder,
+        Fish,
+        FlatBed,
+        Hit,
+        Patch,
+        PlaneBed,
+        ProfileBed,
+        RayCast,
+        Sediment,
+        SedimentMap,
+        SuspendedLayer,
+        World,
+        rayleigh_reflection,
+        water_absorption_db_m,
+    )
+
+#: Name -> the submodule that defines it, imported on first access.
+_LAZY = {
+    **dict.fromkeys(("EchoSynth", "Pose", "SimPing"), "echo"),
+    **dict.fromkeys(
+        (
+            "CLAY",
+            "CONCRETE",
+            "MUD",
+            "ROCK",
+            "SAND",
+            "SEDIMENTS",
+            "Basin",
+            "Box",
+            "Cylinder",
+            "Fish",
+            "FlatBed",
+            "Hit",
+            "Patch",
+            "PlaneBed",
+            "ProfileBed",
+            "RayCast",
+            "Sediment",
+            "SedimentMap",
+            "SuspendedLayer",
+            "World",
+            "rayleigh_reflection",
+            "water_absorption_db_m",
+        ),
+        "world",
+    ),
+}
 
 __all__ = [
-    "ALT_BEDS",
     "CLAY",
     "CONCRETE",
     "MUD",
     "ROCK",
     "SAND",
     "SEDIMENTS",
-    "AltBed",
-    "AltEchoSynth",
     "Basin",
     "Box",
     "Cylinder",
@@ -72,3 +114,17 @@ __all__ = [
     "rayleigh_reflection",
     "water_absorption_db_m",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """Load a name of :data:`__all__` from its submodule on first access (PEP 562)."""
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

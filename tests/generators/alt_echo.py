@@ -125,7 +125,7 @@ return -- none of which appears here -- with a Gaussian 10 deg beam at
 
 Examples
 --------
->>> from nimscore.sim import AltEchoSynth
+>>> from tests.generators.alt_echo import AltEchoSynth
 >>> pings = AltEchoSynth(seed=1).pings("clay", 2.0, 3, range_m=5.0)
 >>> pings.dtype, pings.shape
 (dtype('uint8'), (3, 500))
@@ -140,7 +140,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
+from nimscore.errors import InputError
 
 __all__ = ["ALT_BEDS", "SURFACE", "AltBed", "AltEchoSynth"]
 

@@ -91,8 +91,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
-from .world import (
+from ...errors import InputError
+from ..world import (
     KIND_BED,
     KIND_NONE,
     KIND_OBJECT,
