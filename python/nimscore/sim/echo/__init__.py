@@ -1,4 +1,20 @@
-"""Synthetic Imagenex 852 echoes (see :mod:`nimscore.sim.echo.synth`).
+"""Synthetic Imagenex 852 echoes of a :class:`~nimscore.sim.world.World`.
+
+One job per module:
+
+* :mod:`~nimscore.sim.echo.pose` -- :class:`Pose` (where the head is) and
+  :class:`SimPing` (a ping and its ground truth);
+* :mod:`~nimscore.sim.echo.beam` -- the rays of the conical beam, its pattern
+  and the incidence law;
+* :mod:`~nimscore.sim.echo.props` -- the acoustics of everything a ray hits, as arrays;
+* :mod:`~nimscore.sim.echo.canvas` -- a ping's intensities on its sample grid;
+* :mod:`~nimscore.sim.echo.receiver` -- fading, noise, ring-down, quantisation;
+* :mod:`~nimscore.sim.echo.synth` -- :class:`EchoSynth`, which puts them
+  together (its docstring describes the whole echo model).
+
+Beside :data:`__all__`, the model's constants (``A0``, ``SATURATION``,
+``NOISE_*``, ...), :func:`~nimscore.sim.echo.beam.two_way_pattern` and the world
+names this module used to import stay importable from here, as before the split.
 
 Examples
 --------
@@ -10,29 +26,29 @@ Examples
 
 from __future__ import annotations
 
-# Not public (not in __all__), importable from here as before the split: the
-# model's constants, the beam pattern and the world names this module used.
+from ..world import KIND_BED as KIND_BED
+from ..world import KIND_NONE as KIND_NONE
+from ..world import KIND_OBJECT as KIND_OBJECT
+from ..world import KIND_SURFACE as KIND_SURFACE
+from ..world import SURFACE as SURFACE
+from ..world import Hit as Hit
+from ..world import RayCast as RayCast
+from ..world import Sediment as Sediment
+from ..world import World as World
+from .beam import two_way_pattern as two_way_pattern
+from .pose import Pose, SimPing
+from .receiver import LEVEL_JITTER_DB as LEVEL_JITTER_DB
+from .receiver import NOISE_MODULATION as NOISE_MODULATION
+from .receiver import NOISE_SIGMA_12DB as NOISE_SIGMA_12DB
+from .receiver import NOISE_SIGMA_FLOOR as NOISE_SIGMA_FLOOR
+from .receiver import SATURATION as SATURATION
+
 from .synth import A0 as A0
 from .synth import BUBBLE_STRENGTH as BUBBLE_STRENGTH
 from .synth import HEAD_ABSORPTION_DB_M as HEAD_ABSORPTION_DB_M
-from .synth import KIND_BED as KIND_BED
-from .synth import KIND_NONE as KIND_NONE
-from .synth import KIND_OBJECT as KIND_OBJECT
-from .synth import KIND_SURFACE as KIND_SURFACE
-from .synth import LEVEL_JITTER_DB as LEVEL_JITTER_DB
-from .synth import NOISE_MODULATION as NOISE_MODULATION
-from .synth import NOISE_SIGMA_12DB as NOISE_SIGMA_12DB
-from .synth import NOISE_SIGMA_FLOOR as NOISE_SIGMA_FLOOR
-from .synth import SATURATION as SATURATION
 from .synth import SIDELOBE_AMP as SIDELOBE_AMP
 from .synth import SIDELOBE_SPREAD as SIDELOBE_SPREAD
-from .synth import SURFACE as SURFACE
 from .synth import TVG_MIN_RANGE as TVG_MIN_RANGE
-from .synth import EchoSynth, Pose, SimPing
-from .synth import Hit as Hit
-from .synth import RayCast as RayCast
-from .synth import Sediment as Sediment
-from .synth import World as World
-from .synth import two_way_pattern as two_way_pattern
+from .synth import EchoSynth
 
 __all__ = ["EchoSynth", "Pose", "SimPing"]

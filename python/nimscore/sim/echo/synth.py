@@ -86,23 +86,17 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ...errors import InputError
-from ..world import (
-    KIND_BED,
-    KIND_NONE,
-    KIND_OBJECT,
-    KIND_SURFACE,
-    SURFACE,
-    Hit,
-    RayCast,
-    Sediment,
-    World,
-)
+from ..world import KIND_NONE, RayCast, World
+from .beam import Beam, incidence_law, two_way_pattern
+from .canvas import Canvas, KernelCache, exp_key
+from .pose import Pose, SimPing
+from .props import Props
+from .receiver import finish
 
 __all__ = ["EchoSynth", "Pose", "SimPing"]
 
@@ -110,18 +104,10 @@ log = logging.getLogger(__name__)
 
 #: Echo amplitude (counts) of a perfect plane reflector at 0 dB gain after TVG.
 A0 = 200.0
-#: Highest echo byte of the real head.
-SATURATION = 127
 #: TVG is flat inside this range (m).
 TVG_MIN_RANGE = 0.5
 #: Default absorption the head's TVG assumes (dB/m): absorption byte 20.
 HEAD_ABSORPTION_DB_M = 0.2
-#: Receiver noise (rms amplitude, counts) at 12 dB gain, and at any gain; its
-#: slow log-normal modulation (weak volume scatter) makes the histogram of the
-#: real recording's noise: 43 % zeros, 26 % ones, 13 % twos, a tail to ~10.
-NOISE_SIGMA_12DB = 1.25
-NOISE_SIGMA_FLOOR = 0.35
-NOISE_MODULATION = 1.1
 #: Side lobes and the wide-angle backscatter behind every bed return: amplitude
 #: relative to ``R`` (for a bed as rough as sand, scaled by sqrt(lambert / 0.03))
 #: and intensity e-folding length as a fraction of the range. At 12 dB a sand
@@ -129,327 +115,9 @@ NOISE_MODULATION = 1.1
 #: ~10 at 2.6 m, as the real recording's mean bed return does.
 SIDELOBE_AMP = 0.2
 SIDELOBE_SPREAD = 0.15
-#: Ping-to-ping jitter (dB) of the steady (specular) echo level.
-LEVEL_JITTER_DB = 1.5
 #: Bubble clouds: typical amplitude relative to a perfect reflector (~16 counts at
 #: 12 dB; clouds reach 8..50 counts on average and burst higher, as in the real data).
 BUBBLE_STRENGTH = 0.02
-#: The real ring-down at 12 dB: samples 0..10 (sample 10 varies 0..8, drawn),
-#: then the bump's rise at 11, 12 and its peak at 13.
-_RING_FRONT = np.array([0, 13, 13, 13, 11, 8, 6, 6, 4, 4, 0], dtype=np.float64)
-_RING_RISE = (22.0, 24.0)
-_RING_PEAK = 27.0
-_RING_TAU_S = 130e-6
-#: Beam rings: off-axis angle / beam width, and rays per ring.
-_RINGS = ((0.0, 1), (0.25, 6), (0.5, 12), (0.75, 18))
-#: Receiver smoothing of the complex field (lag-1 correlation of the envelope ~0.4).
-_FIELD_KERNEL = np.array([0.25, 0.5, 0.25]) / math.sqrt(0.25**2 + 0.5**2 + 0.25**2)
-
-
-@dataclass(frozen=True)
-class Pose:
-    """Where the transducer is: ``(x, y, z)`` in metres, z depth below the surface.
-
-    ``heading_deg`` turns the head's scanning plane about the vertical: 0 is
-    the x-z plane (train 90 deg points along +x), 90 the y-z plane.
-    """
-
-    x: float
-    y: float = 0.0
-    z: float = 0.0
-    heading_deg: float = 0.0
-
-    @property
-    def position(self) -> np.ndarray:
-        """``(x, y, z)`` as an array."""
-        return np.array([self.x, self.y, self.z], dtype=np.float64)
-
-    def beam_axis(self, train_deg: float) -> np.ndarray:
-        """Unit beam axis for ``train_deg`` (0 down, 90 along the heading, 180 up)."""
-        t = math.radians(train_deg)
-        h = math.radians(self.heading_deg)
-        return np.array([math.sin(t) * math.cos(h), math.sin(t) * math.sin(h), math.cos(t)])
-
-
-@dataclass(frozen=True)
-class SimPing:
-    """One synthetic ping and its ground truth.
-
-    Attributes
-    ----------
-    echo : numpy.ndarray of uint8, shape (n_samples,)
-        Values 0..127, sample ``i`` at ``i * range_m / n_samples``.
-    true_range_m : float
-        Range of the first hit along the beam axis (bed, surface, object or
-        fish; not the haze): the ground truth. NaN if none within range.
-    hits : list of Hit
-        What the beam axis meets, nearest first (see
-        :meth:`~nimscore.sim.world.World.intersect`).
-    bed_range_m : float
-        Range of the bed along the axis; NaN when an object or the surface
-        comes first, or nothing is within range.
-    sediment : str or None
-        The bed's sediment where the axis meets it.
-    train_deg_actual : float
-        The train angle after sway.
-    range_m, n_samples, gain_db : float, int, float
-        The settings of the ping.
-    bubbles_m : tuple of float or None
-        ``(nearest, farthest)`` range of this ping's bubble cloud, if it had one.
-    """
-
-    echo: np.ndarray
-    true_range_m: float
-    hits: list[Hit]
-    bed_range_m: float
-    sediment: str | None
-    train_deg_actual: float
-    range_m: float
-    n_samples: int
-    gain_db: float
-    bubbles_m: tuple[float, float] | None = None
-
-    @property
-    def resolution_m(self) -> float:
-        """Metres per sample."""
-        return self.range_m / self.n_samples
-
-    @property
-    def true_index(self) -> float:
-        """:attr:`true_range_m` in samples (NaN if none)."""
-        return self.true_range_m / self.resolution_m
-
-
-@dataclass(frozen=True)
-class _Beam:
-    """Ray layout of a conical beam: unit offsets and two-way weights."""
-
-    alpha: np.ndarray  # off-axis angle (rad)
-    cos_phi: np.ndarray
-    sin_phi: np.ndarray
-    weight: np.ndarray  # sums to 1
-    width: float  # -3 dB full width (rad)
-
-    @classmethod
-    def conical(cls, width_deg: float) -> _Beam:
-        bw = math.radians(width_deg)
-        step = 0.25 * bw
-        alpha, phi, area = [], [], []
-        for k, (frac, count) in enumerate(_RINGS):
-            a = frac * bw
-            for m in range(count):
-                alpha.append(a)
-                phi.append(2 * math.pi * (m + 0.5 * (k % 2)) / count)
-                area.append(
-                    math.pi * (step / 2) ** 2 if count == 1 else 2 * math.pi * a * step / count
-                )
-        alpha_a = np.array(alpha)
-        w = two_way_pattern(alpha_a, bw) * np.array(area)
-        return cls(alpha_a, np.cos(phi), np.sin(phi), w / w.sum(), bw)
-
-    def directions(self, axis: np.ndarray) -> np.ndarray:
-        """Ray directions (n_rays, 3) around the unit ``axis``."""
-        ax, ay, az = (float(c) for c in axis)
-        if abs(az) < 0.9:  # u = axis x (0, 0, 1)
-            u = np.array([ay, -ax, 0.0])
-        else:  # u = axis x (1, 0, 0)
-            u = np.array([0.0, az, -ay])
-        u /= math.sqrt(float(u @ u))
-        v = np.array([ay * u[2] - az * u[1], az * u[0] - ax * u[2], ax * u[1] - ay * u[0]])
-        ca, sa = np.cos(self.alpha), np.sin(self.alpha)
-        return (
-            ca[:, None] * axis[None, :]
-            + (sa * self.cos_phi)[:, None] * u[None, :]
-            + (sa * self.sin_phi)[:, None] * v[None, :]
-        )
-
-
-def two_way_pattern(angle: np.ndarray, width: float) -> np.ndarray:
-    """Two-way intensity pattern of a beam of -3 dB (one-way) full width ``width`` (rad)."""
-    return np.exp(-2.0 * math.log(2.0) * (2.0 * np.asarray(angle) / width) ** 2)
-
-
-def _incidence_law(theta: np.ndarray, lobe: np.ndarray, mu: np.ndarray) -> np.ndarray:
-    """Intensity factor of a surface at incidence ``theta`` (rad)."""
-    theta = np.minimum(np.abs(theta), math.pi / 2)
-    return (1.0 - mu) * np.exp(-((theta / lobe) ** 2)) + mu * np.cos(theta) ** 2
-
-
-@dataclass(frozen=True)
-class _Props:
-    """Acoustic properties of everything a ray can hit, as arrays indexed by prop id.
-
-    Ids: the world's sediments, then the surface, then each object.
-    """
-
-    R: np.ndarray
-    tau: np.ndarray
-    lam: np.ndarray
-    lobe: np.ndarray
-    mu: np.ndarray
-    pen_m: np.ndarray
-    pen_g: np.ndarray
-    n_mult: np.ndarray
-    n_sediments: int
-
-    @classmethod
-    def of(cls, world: World) -> _Props:
-        table: list[Sediment] = list(world.sediment_table)
-        table.append(
-            Sediment(
-                "surface",
-                R=world.surface_reflection,
-                roughness_m=SURFACE.roughness_m,
-                tail_fraction=SURFACE.tail_fraction,
-                lobe_deg=SURFACE.lobe_deg,
-                lambert=SURFACE.lambert,
-                n_multiples=SURFACE.n_multiples,
-            )
-        )
-        for obj in world.objects:
-            table.append(
-                Sediment(
-                    obj.name,
-                    R=obj.R,
-                    roughness_m=0.005,
-                    tail_fraction=0.1,
-                    lobe_deg=6.0,
-                    lambert=0.01,
-                    n_multiples=3,
-                )
-            )
-
-        def arr(attr: str) -> np.ndarray:
-            return np.array([getattr(s, attr) for s in table], dtype=np.float64)
-
-        return cls(
-            R=arr("R"),
-            tau=arr("tail_fraction"),
-            lam=arr("roughness_m"),
-            lobe=np.radians(arr("lobe_deg")),
-            mu=arr("lambert"),
-            pen_m=arr("penetration_m"),
-            pen_g=arr("penetration_gain"),
-            n_mult=arr("n_multiples").astype(np.int64),
-            n_sediments=len(world.sediment_table),
-        )
-
-    def ids(self, cast: RayCast) -> np.ndarray:
-        """Prop id of each ray's hit (-1: none)."""
-        out = np.full(len(cast.kind), -1, dtype=np.int64)
-        out[cast.kind == KIND_BED] = cast.index[cast.kind == KIND_BED]
-        out[cast.kind == KIND_SURFACE] = self.n_sediments
-        is_obj = cast.kind == KIND_OBJECT
-        out[is_obj] = self.n_sediments + 1 + cast.index[is_obj]
-        return out
-
-
-class _Canvas:
-    """Accumulates one ping's intensities on its sample grid.
-
-    Pulses are added exactly (bin-averaged boxes); smeared returns are
-    deposited as energy and convolved with their kernels in one batched FFT.
-    """
-
-    def __init__(self, n: int, h: float, pulse_m: float) -> None:
-        self.n, self.h, self.w = n, h, pulse_m
-        self.nfft = 1 << (2 * n + 4 - 1).bit_length()
-        self.lo = (np.arange(n) - 0.5) * h
-        self.hi = self.lo + h
-        self.starts: list[np.ndarray] = []
-        self.coh: list[np.ndarray] = []
-        self.inc: list[np.ndarray] = []
-        self.keys: dict[tuple[str, float], int] = {}
-        self.dep_group: list[np.ndarray] = []
-        self.dep_at: list[np.ndarray] = []
-        self.dep_value: list[np.ndarray] = []
-
-    def pulses(self, start: np.ndarray, coherent: Any, incoherent: Any) -> None:
-        """Boxes ``[start, start + pulse]`` of peak intensities ``coherent`` / ``incoherent``."""
-        start = np.atleast_1d(start)
-        zeros = np.zeros(start.shape)
-        self.starts.append(start)
-        self.coh.append(zeros + coherent)
-        self.inc.append(zeros + incoherent)
-
-    def deposit(self, key: tuple[str, float], at: np.ndarray, value: Any) -> None:
-        """Add ``value`` at ranges ``at`` (split linearly between samples) to kernel ``key``."""
-        at = np.atleast_1d(at)
-        group = self.keys.setdefault(key, len(self.keys))
-        self.dep_group.append(np.full(at.shape, group))
-        self.dep_at.append(at)
-        self.dep_value.append(np.zeros(at.shape) + value)
-
-    def render(self, kernels: _KernelCache) -> tuple[np.ndarray, np.ndarray]:
-        """Coherent and incoherent intensity per sample."""
-        n = self.n
-        coh = np.zeros(n)
-        inc = np.zeros(n)
-        if self.starts:
-            s = np.concatenate(self.starts)
-            levels = np.stack([np.concatenate(self.coh), np.concatenate(self.inc)])
-            ov = np.minimum(self.hi[None, :], s[:, None] + self.w) - np.maximum(
-                self.lo[None, :], s[:, None]
-            )
-            np.maximum(ov, 0.0, out=ov)
-            both = levels @ ov / self.h
-            coh += both[0]
-            inc += both[1]
-        if self.keys:
-            p = np.concatenate(self.dep_at) / self.h
-            value = np.concatenate(self.dep_value)
-            group = np.concatenate(self.dep_group)
-            keep = (p >= 0) & (p < n + 2) & (value > 0)
-            p, value, group = p[keep], value[keep], group[keep]
-            i0 = np.floor(p).astype(np.int64)
-            frac = p - i0
-            width = n + 4
-            cells = np.concatenate([group * width + i0, group * width + i0 + 1])
-            weights = np.concatenate([value * (1 - frac), value * frac])
-            grids = np.zeros((len(self.keys), self.nfft))
-            grids[:, :width] = np.bincount(
-                cells, weights=weights, minlength=len(self.keys) * width
-            ).reshape(len(self.keys), width)
-            spec = np.fft.rfft(grids, axis=1)
-            ker = np.stack([kernels.get(key, self.nfft, n) for key in self.keys])
-            out = np.fft.irfft(spec * ker, n=self.nfft, axis=1)[:, :n]
-            inc += np.maximum(out.sum(axis=0), 0.0)
-        return coh, inc
-
-
-class _KernelCache:
-    """FFTs of the smearing kernels, by ``(kind, length in samples)``."""
-
-    def __init__(self) -> None:
-        self._cache: dict[tuple[str, float, int, int], np.ndarray] = {}
-
-    def get(self, key: tuple[str, float], nfft: int, n: int) -> np.ndarray:
-        kind, length = key
-        full = (kind, length, nfft, n)
-        hit = self._cache.get(full)
-        if hit is not None:
-            return hit
-        k = np.zeros(nfft)
-        if kind == "exp":
-            # unit-sum exponential: bin-averaged e^(-m / length) for m >= 0
-            m: np.ndarray = np.arange(n + 1, dtype=np.float64)  # float here, int for "ramp"
-            lam = max(length, 1e-3)
-            k[: n + 1] = np.exp(-np.maximum(m - 0.5, 0) / lam) - np.exp(-(m + 0.5) / lam)
-            k[: n + 1] /= k[: n + 1].sum()
-        elif kind == "ramp":
-            # peak-one rising ramp over the `length` samples before the deposit
-            t = max(length, 1.0)
-            m = np.arange(0, min(math.ceil(t), n - 1) + 1)
-            vals = ((t - m) / t) ** 2
-            k[0] = vals[0]
-            k[nfft - m[1:]] = vals[1:]
-        else:  # pragma: no cover - internal misuse
-            raise ValueError(kind)
-        spec = np.fft.rfft(k)
-        if len(self._cache) > 512:
-            self._cache.clear()
-        self._cache[full] = spec
-        return spec
 
 
 class EchoSynth:
@@ -500,17 +168,17 @@ class EchoSynth:
         self.bubble_prob = float(bubble_prob)
         self.head_sound_speed_m_s = head_sound_speed_m_s
         self._rng = np.random.default_rng(seed)
-        self._props = _Props.of(world)
-        self._beams: dict[float, _Beam] = {}
+        self._props = Props.of(world)
+        self._beams: dict[float, Beam] = {}
         self._norms: dict[float, np.ndarray] = {}
-        self._kernels = _KernelCache()
+        self._kernels = KernelCache()
 
     def __repr__(self) -> str:
         return f"EchoSynth({self.world.name}, seed={self.seed!r})"
 
     # -- helpers ------------------------------------------------------------------------------
 
-    def _beam(self, frequency_khz: float) -> tuple[_Beam, np.ndarray]:
+    def _beam(self, frequency_khz: float) -> tuple[Beam, np.ndarray]:
         width = (
             self.beam_width_deg
             if self.beam_width_deg is not None
@@ -518,10 +186,10 @@ class EchoSynth:
         )
         beam = self._beams.get(width)
         if beam is None:
-            beam = self._beams[width] = _Beam.conical(width)
+            beam = self._beams[width] = Beam.conical(width)
             pr = self._props
             # what a flat surface at normal incidence returns, per prop: the normaliser
-            f = _incidence_law(beam.alpha[None, :], pr.lobe[:, None], pr.mu[:, None])
+            f = incidence_law(beam.alpha[None, :], pr.lobe[:, None], pr.mu[:, None])
             self._norms[width] = f @ beam.weight
         return beam, self._norms[width]
 
@@ -635,7 +303,7 @@ class EchoSynth:
                 -0.2 * (alpha_true - alpha_set) * r
             )
 
-        canvas = _Canvas(n, h, w)
+        canvas = Canvas(n, h, w)
         n_rays = len(beam.weight)
         front = RayCast(*(a[:n_rays] for a in cast))
         pid = props.ids(front)
@@ -665,7 +333,7 @@ class EchoSynth:
             bubbles = (float(r_b.min()), float(r_b.max()))
 
         coh, inc = canvas.render(self._kernels)
-        echo = self._finish(coh, inc, n, range_m, gain_db, pulse_us, c_head, g)
+        echo = finish(coh, inc, n, range_m, gain_db, pulse_us, c_head, g)
 
         solid = [x for x in hits if x.kind != "suspended"]
         true_range = solid[0].range_m if solid else math.nan
@@ -696,12 +364,12 @@ class EchoSynth:
 
     def _front_echo(
         self,
-        canvas: _Canvas,
+        canvas: Canvas,
         front: RayCast,
         dirs: np.ndarray,
         pid: np.ndarray,
         ok: np.ndarray,
-        beam: _Beam,
+        beam: Beam,
         norms: np.ndarray,
         amp: float,
         q: float,
@@ -714,7 +382,7 @@ class EchoSynth:
         r = front.range_m[ok]
         cos_inc = np.clip(-np.sum(dirs[ok] * front.normal[ok], axis=1), -1.0, 1.0)
         theta = np.arccos(cos_inc)
-        f = _incidence_law(theta, pr.lobe[p], pr.mu[p]) / norms[p]
+        f = incidence_law(theta, pr.lobe[p], pr.mu[p]) / norms[p]
         level = amp**2 * pr.R[p] ** 2 * beam.weight[ok] * f * plane_gain(r)
         tau = pr.tau[p]
         start = r * q
@@ -722,11 +390,11 @@ class EchoSynth:
         for prop in np.unique(p):
             sel = p == prop
             lam = pr.lam[prop] * q / canvas.h
-            canvas.deposit(_exp_key(lam), start[sel] + w / 2, tau[sel] * level[sel] * w / canvas.h)
+            canvas.deposit(exp_key(lam), start[sel] + w / 2, tau[sel] * level[sel] * w / canvas.h)
             if pr.pen_m[prop] > 0:
                 lam_p = pr.pen_m[prop] * q / canvas.h
                 canvas.deposit(
-                    _exp_key(lam_p),
+                    exp_key(lam_p),
                     start[sel],
                     pr.pen_g[prop] ** 2 * level[sel] * pr.pen_m[prop] / canvas.h,
                 )
@@ -736,7 +404,7 @@ class EchoSynth:
         sl = SIDELOBE_AMP**2 * pr.mu[prop] / 0.03
         lam_sl = SIDELOBE_SPREAD * r[near] * q / canvas.h
         i_sl = amp**2 * pr.R[prop] ** 2 * sl * float(plane_gain(r[near]))
-        canvas.deposit(_exp_key(lam_sl), start[near : near + 1] + w, np.array([i_sl * lam_sl]))
+        canvas.deposit(exp_key(lam_sl), start[near : near + 1] + w, np.array([i_sl * lam_sl]))
         layer = self.world.suspended
         haze = front.suspended_m[ok]
         has = np.isfinite(haze)
@@ -747,13 +415,13 @@ class EchoSynth:
 
     def _multiples(
         self,
-        canvas: _Canvas,
+        canvas: Canvas,
         front: RayCast,
         back: RayCast,
         dirs: np.ndarray,
         pid: np.ndarray,
         ok: np.ndarray,
-        beam: _Beam,
+        beam: Beam,
         norms: np.ndarray,
         amp: float,
         q: float,
@@ -791,7 +459,7 @@ class EchoSynth:
             energy *= (1 - tau_f) + tau_f * (r_prev / r_k) ** 2
             r_prev = r_k
             bf = float(
-                weights @ _incidence_law(theta_j + 2 * (k - 1) * beta, pr.lobe[pf], pr.mu[pf])
+                weights @ incidence_law(theta_j + 2 * (k - 1) * beta, pr.lobe[pf], pr.mu[pf])
             ) / float(norms[pf])
             level = amp**2 * r_f ** (2 * k) * r_b ** (2 * (k - 1)) * energy * bf
             level *= float(plane_gain(np.array(r_k)))
@@ -801,24 +469,24 @@ class EchoSynth:
             start = np.array([r_k * q])
             canvas.pulses(start, (1 - tau_k) * level, 0.0)
             lam_k = k * lam_f * q / canvas.h
-            canvas.deposit(_exp_key(lam_k), start + w / 2, np.array([tau_k * level * w / canvas.h]))
+            canvas.deposit(exp_key(lam_k), start + w / 2, np.array([tau_k * level * w / canvas.h]))
             if pr.pen_m[pf] > 0:
                 lam_p = pr.pen_m[pf] * q / canvas.h
                 canvas.deposit(
-                    _exp_key(lam_p),
+                    exp_key(lam_p),
                     start,
                     np.array([pr.pen_g[pf] ** 2 * level * pr.pen_m[pf] / canvas.h]),
                 )
             lam_sl = SIDELOBE_SPREAD * r_k * q / canvas.h
             sl = SIDELOBE_AMP**2 * pr.mu[pf] / 0.03
-            canvas.deposit(_exp_key(lam_sl), start + w, np.array([level * sl * lam_sl]))
+            canvas.deposit(exp_key(lam_sl), start + w, np.array([level * sl * lam_sl]))
 
     def _fish(
         self,
-        canvas: _Canvas,
+        canvas: Canvas,
         origin: np.ndarray,
         axis: np.ndarray,
-        beam: _Beam,
+        beam: Beam,
         amp: float,
         q: float,
         range_m: float,
@@ -841,72 +509,6 @@ class EchoSynth:
         level = (amp * strength) ** 2 * two_way_pattern(gamma, beam.width)
         level = level * plane_gain(rho) / np.maximum(rho, 0.05) ** 2
         canvas.pulses(rho * q, 0.0, level)
-
-    def _finish(
-        self,
-        coh: np.ndarray,
-        inc: np.ndarray,
-        n: int,
-        range_m: float,
-        gain_db: float,
-        pulse_us: float,
-        c_head: float,
-        g: np.random.Generator,
-    ) -> np.ndarray:
-        """Fading, noise, ring-down, saturation and quantisation."""
-        gain_scale = 10.0 ** ((gain_db - 12.0) / 20.0)
-        sigma = math.hypot(NOISE_SIGMA_12DB * gain_scale, NOISE_SIGMA_FLOOR)
-        white = g.standard_normal((3, n + 2))
-        field = (
-            np.convolve(white[0], _FIELD_KERNEL, "valid")
-            + 1j * np.convolve(white[1], _FIELD_KERNEL, "valid")
-        ) / math.sqrt(2.0)
-        # unit-variance log-amplitude, correlated over ~9 samples
-        slow = np.convolve(white[2], np.ones(9) / 3.0, "same")[1:-1]
-        modulation = np.exp(NOISE_MODULATION * slow)
-        noise_var = (sigma * modulation) ** 2
-        jitter = 10.0 ** (g.normal(0.0, LEVEL_JITTER_DB) / 20.0)
-        z = np.sqrt(coh) * jitter + np.sqrt(inc + noise_var) * field
-        a2 = z.real**2 + z.imag**2
-        ring = self._ringdown(n, range_m, gain_scale, pulse_us, c_head, g)
-        a = np.sqrt(a2 + ring**2)
-        echo = np.minimum(np.floor(a), SATURATION).astype(np.uint8)
-        echo[0] = 0
-        return echo
-
-    @staticmethod
-    def _ringdown(
-        n: int,
-        range_m: float,
-        gain_scale: float,
-        pulse_us: float,
-        c_head: float,
-        g: np.random.Generator,
-    ) -> np.ndarray:
-        """The transmit ring-down of the real head (module docstring), scaled by gain."""
-        ring = np.zeros(n)
-        k = min(n, len(_RING_FRONT))
-        ring[:k] = _RING_FRONT[:k]
-        if n > 10:
-            ring[10] = g.uniform(0.0, 8.0)
-        dt = 2.0 * range_m / (c_head * n)
-        tau = _RING_TAU_S * math.sqrt(pulse_us / 100.0) / dt
-        bump = _RING_PEAK * (1.0 + 0.03 * g.standard_normal())
-        i = np.arange(13, n)
-        ring[13:] = bump * np.exp(-(i - 13) / tau)
-        for j, v in zip((11, 12), _RING_RISE, strict=True):
-            if j < n:
-                ring[j] = v * bump / _RING_PEAK
-        return ring * gain_scale
-
-
-def _exp_key(length_samples: float) -> tuple[str, float]:
-    """Cache key of an exponential kernel, rounded finer for short kernels."""
-    if length_samples < 5:
-        return ("exp", round(length_samples, 2))
-    if length_samples < 20:
-        return ("exp", round(length_samples, 1))
-    return ("exp", float(round(length_samples)))
 
 
 def _positive(x: Any, name: str) -> float:
