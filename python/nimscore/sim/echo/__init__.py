@@ -42,7 +42,6 @@ from .receiver import NOISE_MODULATION as NOISE_MODULATION
 from .receiver import NOISE_SIGMA_12DB as NOISE_SIGMA_12DB
 from .receiver import NOISE_SIGMA_FLOOR as NOISE_SIGMA_FLOOR
 from .receiver import SATURATION as SATURATION
-
 from .synth import A0 as A0
 from .synth import BUBBLE_STRENGTH as BUBBLE_STRENGTH
 from .synth import HEAD_ABSORPTION_DB_M as HEAD_ABSORPTION_DB_M
