@@ -10,13 +10,19 @@ Examples
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..world import KIND_BED, KIND_OBJECT, KIND_SURFACE, SURFACE, RayCast, Sediment, World
 
-__all__ = ["Props"]
+__all__ = ["OBJECT", "Props"]
+
+#: The acoustics of an object's surface (a plastic case, a bottle); its ``R`` and
+#: name come from the object.
+OBJECT = Sediment(
+    "object", R=1.0, roughness_m=0.005, tail_fraction=0.1, lobe_deg=6.0, lambert=0.01, n_multiples=3
+)
 
 
 @dataclass(frozen=True)
@@ -39,29 +45,8 @@ class Props:
     @classmethod
     def of(cls, world: World) -> Props:
         table: list[Sediment] = list(world.sediment_table)
-        table.append(
-            Sediment(
-                "surface",
-                R=world.surface_reflection,
-                roughness_m=SURFACE.roughness_m,
-                tail_fraction=SURFACE.tail_fraction,
-                lobe_deg=SURFACE.lobe_deg,
-                lambert=SURFACE.lambert,
-                n_multiples=SURFACE.n_multiples,
-            )
-        )
-        for obj in world.objects:
-            table.append(
-                Sediment(
-                    obj.name,
-                    R=obj.R,
-                    roughness_m=0.005,
-                    tail_fraction=0.1,
-                    lobe_deg=6.0,
-                    lambert=0.01,
-                    n_multiples=3,
-                )
-            )
+        table.append(replace(SURFACE, R=world.surface_reflection))
+        table += [replace(OBJECT, name=obj.name, R=obj.R) for obj in world.objects]
 
         def arr(attr: str) -> np.ndarray:
             return np.array([getattr(s, attr) for s in table], dtype=np.float64)

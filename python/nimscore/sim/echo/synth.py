@@ -86,6 +86,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Iterable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -118,6 +119,28 @@ SIDELOBE_SPREAD = 0.15
 #: Bubble clouds: typical amplitude relative to a perfect reflector (~16 counts at
 #: 12 dB; clouds reach 8..50 counts on average and burst higher, as in the real data).
 BUBBLE_STRENGTH = 0.02
+
+
+@dataclass(frozen=True)
+class _Shot:
+    """What every contribution to one ping shares: its canvas, beam and levels."""
+
+    canvas: Canvas
+    beam: Beam
+    norms: np.ndarray  # per prop: what a flat surface at normal incidence returns
+    amp: float  # counts of a perfect reflector at the ping's gain
+    q: float  # true range -> range on the head's sample axis
+    w: float  # pulse length (m)
+    range_m: float
+    alpha_true: float  # the water's absorption (dB/m)
+    alpha_set: float  # the absorption the TVG corrects for (dB/m)
+
+    def plane_gain(self, r: Any) -> np.ndarray:
+        """Spreading and absorption of a plane reflector at ``r`` against the TVG."""
+        r = np.maximum(np.asarray(r, dtype=np.float64), 0.05)
+        return (np.maximum(r, TVG_MIN_RANGE) / r) ** 2 * 10.0 ** (
+            -0.2 * (self.alpha_true - self.alpha_set) * r
+        )
 
 
 class EchoSynth:
@@ -297,28 +320,19 @@ class EchoSynth:
         amp = A0 * 10.0 ** (gain_db / 20.0)
         alpha_true = world.absorption_db_m(frequency_khz)
 
-        def plane_gain(r: np.ndarray) -> np.ndarray:
-            r = np.maximum(np.asarray(r, dtype=np.float64), 0.05)
-            return (np.maximum(r, TVG_MIN_RANGE) / r) ** 2 * 10.0 ** (
-                -0.2 * (alpha_true - alpha_set) * r
-            )
-
         canvas = Canvas(n, h, w)
+        shot = _Shot(canvas, beam, norms, amp, q, w, range_m, alpha_true, alpha_set)
         n_rays = len(beam.weight)
         front = RayCast(*(a[:n_rays] for a in cast))
         pid = props.ids(front)
         ok = pid >= 0
         if np.any(ok):
-            self._front_echo(
-                canvas, front, dirs[:n_rays], pid, ok, beam, norms, amp, q, w, plane_gain
-            )
+            self._front_echo(shot, front, dirs[:n_rays], pid, ok)
         back_kind = int(cast.kind[-1])
         if ok[0] and back_kind != KIND_NONE:
             back = RayCast(*(a[-1:] for a in cast))
-            self._multiples(
-                canvas, front, back, dirs, pid, ok, beam, norms, amp, q, w, range_m, plane_gain
-            )
-        self._fish(canvas, origin, axis, beam, amp, q, range_m, plane_gain)
+            self._multiples(shot, front, back, dirs, pid, ok)
+        self._fish(shot, origin, axis)
         bubbles = None
         if g.random() < self.bubble_prob:
             centre = g.uniform(0.4, 1.2)
@@ -363,20 +377,11 @@ class EchoSynth:
         )
 
     def _front_echo(
-        self,
-        canvas: Canvas,
-        front: RayCast,
-        dirs: np.ndarray,
-        pid: np.ndarray,
-        ok: np.ndarray,
-        beam: Beam,
-        norms: np.ndarray,
-        amp: float,
-        q: float,
-        w: float,
-        plane_gain: Any,
+        self, shot: _Shot, front: RayCast, dirs: np.ndarray, pid: np.ndarray, ok: np.ndarray
     ) -> None:
         """First returns of every ray: pulse, scattered tail, sub-bottom, haze."""
+        canvas, beam, norms = shot.canvas, shot.beam, shot.norms
+        amp, q, w, plane_gain = shot.amp, shot.q, shot.w, shot.plane_gain
         pr = self._props
         p = pid[ok]
         r = front.range_m[ok]
@@ -389,15 +394,7 @@ class EchoSynth:
         canvas.pulses(start, (1 - tau) * level, 0.0)
         for prop in np.unique(p):
             sel = p == prop
-            lam = pr.lam[prop] * q / canvas.h
-            canvas.deposit(exp_key(lam), start[sel] + w / 2, tau[sel] * level[sel] * w / canvas.h)
-            if pr.pen_m[prop] > 0:
-                lam_p = pr.pen_m[prop] * q / canvas.h
-                canvas.deposit(
-                    exp_key(lam_p),
-                    start[sel],
-                    pr.pen_g[prop] ** 2 * level[sel] * pr.pen_m[prop] / canvas.h,
-                )
+            self._tail_and_sub_bottom(shot, int(prop), start[sel], level[sel], tau[sel], 1)
         # side lobes / wide-angle backscatter behind the nearest return
         near = int(np.argmin(r))
         prop = int(p[near])
@@ -415,21 +412,17 @@ class EchoSynth:
 
     def _multiples(
         self,
-        canvas: Canvas,
+        shot: _Shot,
         front: RayCast,
         back: RayCast,
         dirs: np.ndarray,
         pid: np.ndarray,
         ok: np.ndarray,
-        beam: Beam,
-        norms: np.ndarray,
-        amp: float,
-        q: float,
-        w: float,
-        range_m: float,
-        plane_gain: Any,
     ) -> None:
         """Echoes bouncing between the axis' first hit and what lies behind the head."""
+        canvas, beam, norms = shot.canvas, shot.beam, shot.norms
+        amp, q, w, plane_gain = shot.amp, shot.q, shot.w, shot.plane_gain
+        range_m = shot.range_m
         pr = self._props
         pf = int(pid[0])
         pb = self._props.ids(back)[0]
@@ -449,7 +442,7 @@ class EchoSynth:
         theta_j = np.arccos(cos_j)
         weights = beam.weight[ok]
         r_f, r_b = pr.R[pf], pr.R[pb]
-        tau_f, lam_f = pr.tau[pf], pr.lam[pf]
+        tau_f = pr.tau[pf]
         energy = 1.0
         r_prev = h_f
         for k in range(2, int(pr.n_mult[pf]) + 2):
@@ -468,31 +461,29 @@ class EchoSynth:
             tau_k = 1 - (1 - tau_f) ** k
             start = np.array([r_k * q])
             canvas.pulses(start, (1 - tau_k) * level, 0.0)
-            lam_k = k * lam_f * q / canvas.h
-            canvas.deposit(exp_key(lam_k), start + w / 2, np.array([tau_k * level * w / canvas.h]))
-            if pr.pen_m[pf] > 0:
-                lam_p = pr.pen_m[pf] * q / canvas.h
-                canvas.deposit(
-                    exp_key(lam_p),
-                    start,
-                    np.array([pr.pen_g[pf] ** 2 * level * pr.pen_m[pf] / canvas.h]),
-                )
+            self._tail_and_sub_bottom(shot, pf, start, level, tau_k, k)
             lam_sl = SIDELOBE_SPREAD * r_k * q / canvas.h
             sl = SIDELOBE_AMP**2 * pr.mu[pf] / 0.03
             canvas.deposit(exp_key(lam_sl), start + w, np.array([level * sl * lam_sl]))
 
-    def _fish(
-        self,
-        canvas: Canvas,
-        origin: np.ndarray,
-        axis: np.ndarray,
-        beam: Beam,
-        amp: float,
-        q: float,
-        range_m: float,
-        plane_gain: Any,
+    def _tail_and_sub_bottom(
+        self, shot: _Shot, prop: int, start: np.ndarray, level: Any, tau: Any, smear: int
     ) -> None:
+        """Behind pulses of ``prop`` at ``start``: the scattered tail, ``smear`` x its
+        roughness long, carrying the share ``tau`` of ``level``; then the sub-bottom return."""
+        pr, canvas, q, w = self._props, shot.canvas, shot.q, shot.w
+        lam = smear * pr.lam[prop] * q / canvas.h
+        canvas.deposit(exp_key(lam), start + w / 2, tau * level * w / canvas.h)
+        if pr.pen_m[prop] > 0:
+            lam_p = pr.pen_m[prop] * q / canvas.h
+            canvas.deposit(
+                exp_key(lam_p), start, pr.pen_g[prop] ** 2 * level * pr.pen_m[prop] / canvas.h
+            )
+
+    def _fish(self, shot: _Shot, origin: np.ndarray, axis: np.ndarray) -> None:
         """Blips of the fish inside the beam."""
+        canvas, beam, amp, q, range_m = shot.canvas, shot.beam, shot.amp, shot.q, shot.range_m
+        plane_gain = shot.plane_gain
         fish = self.world.fish
         if not fish:
             return
