@@ -136,10 +136,10 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
+from nimscore import validate
 from nimscore.errors import InputError
 
 __all__ = ["ALT_BEDS", "SURFACE", "AltBed", "AltEchoSynth"]
@@ -221,16 +221,11 @@ class AltBed:
 
     def __post_init__(self) -> None:
         for name in ("density_kg_m3", "sound_speed_m_s", "rms_slope"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise InputError(name, f"must be finite and > 0, got {v}")
+            validate.positive(name, getattr(self, name))
         for name in ("rms_height_m", "attenuation_db_m_khz", "sigma2"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise InputError(name, f"must be finite and >= 0, got {v}")
-        ro = self.reflection_override
-        if ro is not None and not -1.0 <= ro <= 1.0:
-            raise InputError("reflection_override", f"must be in [-1, 1], got {ro}")
+            validate.nonnegative(name, getattr(self, name))
+        if self.reflection_override is not None:
+            validate.in_range("reflection_override", self.reflection_override, -1.0, 1.0)
 
     @property
     def reflection(self) -> float:
@@ -329,26 +324,6 @@ def _pulse(dr: float, pulse_us: float) -> tuple[np.ndarray, int]:
     return np.exp(-0.5 * ((x - x_c) / sigma) ** 2), lead
 
 
-def _check_real(value: Any, name: str) -> float:
-    if isinstance(value, (bool, str, bytes)):
-        raise InputError(name, f"must be a real number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InputError(name, f"must be a real number, got {value!r}") from exc
-    if not math.isfinite(v):
-        raise InputError(name, f"must be finite, got {v}")
-    return v
-
-
-def _check_in(value: Any, name: str, lo: float, hi: float, unit: str) -> float:
-    """``value`` as a finite float in ``lo..hi`` (inclusive), else InputError."""
-    v = _check_real(value, name)
-    if not lo <= v <= hi:
-        raise InputError(name, f"must be in {lo:g}..{hi:g} {unit}, got {v}")
-    return v
-
-
 class AltEchoSynth:
     """Downward 852 pings of flat one-sediment beds from a textbook scattering model.
 
@@ -393,16 +368,14 @@ class AltEchoSynth:
         tvg_absorption_db_m: float = 0.2,
         water_temperature_c: float = 10.0,
     ) -> None:
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise InputError("seed", f"must be an integer >= 0, got {seed!r}")
-        fk = _check_in(frequency_khz, "frequency_khz", 100.0, 1000.0, "kHz")
-        bw = _check_in(beam_width_deg, "beam_width_deg", 1.0, 60.0, "deg")
-        ped = _check_in(beam_pedestal_db, "beam_pedestal_db", -60.0, 0.0, "dB")
-        pu = _check_in(pulse_us, "pulse_us", 10.0, 1000.0, "us")
-        ti = _check_in(tilt_deg, "tilt_deg", 0.0, 20.0, "deg")
-        ta = _check_in(tvg_absorption_db_m, "tvg_absorption_db_m", 0.0, 2.0, "dB/m")
-        wt = _check_in(water_temperature_c, "water_temperature_c", 0.0, 30.0, "deg C")
-        self.seed = int(seed)
+        self.seed = validate.integer("seed", seed, lo=0)
+        fk = validate.in_range("frequency_khz", frequency_khz, 100.0, 1000.0, unit=" kHz")
+        bw = validate.in_range("beam_width_deg", beam_width_deg, 1.0, 60.0, unit=" deg")
+        ped = validate.in_range("beam_pedestal_db", beam_pedestal_db, -60.0, 0.0, unit=" dB")
+        pu = validate.in_range("pulse_us", pulse_us, 10.0, 1000.0, unit=" us")
+        ti = validate.in_range("tilt_deg", tilt_deg, 0.0, 20.0, unit=" deg")
+        ta = validate.in_range("tvg_absorption_db_m", tvg_absorption_db_m, 0.0, 2.0, unit=" dB/m")
+        wt = validate.in_range("water_temperature_c", water_temperature_c, 0.0, 30.0, unit=" deg C")
         self.frequency_khz = fk
         self.beam_width_deg = bw
         self.beam_pedestal_db = ped
@@ -543,18 +516,18 @@ class AltEchoSynth:
         if not isinstance(sediment, str) or sediment not in ALT_BEDS:
             raise InputError("sediment", f"must be one of {sorted(ALT_BEDS)}, got {sediment!r}")
         bed = ALT_BEDS[sediment]
-        if isinstance(n_pings, bool) or not isinstance(n_pings, (int, np.integer)):
+        # wrong types are InputErrors here (tests/test_semantic_transfer.py matches on them)
+        if isinstance(n_pings, (bool, float)):
             raise InputError("n_pings", f"must be an integer, got {n_pings!r}")
-        if n_pings < 1:
-            raise InputError("n_pings", f"must be >= 1, got {n_pings}")
-        rng_m = _check_real(range_m, "range_m")
-        if rng_m not in RANGES_M:
-            raise InputError("range_m", f"must be one of {RANGES_M}, got {rng_m}")
+        validate.integer("n_pings", n_pings, lo=1)
+        if isinstance(range_m, (bool, str)) or range_m not in RANGES_M:
+            raise InputError("range_m", f"must be one of {RANGES_M}, got {range_m!r}")
+        rng_m = float(range_m)
         if isinstance(n_samples, bool) or n_samples not in N_SAMPLES:
             raise InputError("n_samples", f"must be one of {N_SAMPLES}, got {n_samples!r}")
-        g_db = _check_in(gain_db, "gain_db", 0.0, 40.0, "dB")
-        z = _check_in(head_depth_m, "head_depth_m", 0.0, 10.0, "m")
-        H = _check_real(depth_m, "depth_m")
+        g_db = validate.in_range("gain_db", gain_db, 0.0, 40.0, unit=" dB")
+        z = validate.in_range("head_depth_m", head_depth_m, 0.0, 10.0, unit=" m")
+        H = validate.finite("depth_m", depth_m)
         if not z + 0.1 <= H <= 200.0:
             raise InputError(
                 "depth_m", f"must be in head_depth_m + 0.1 .. 200 m, got {H} (head at {z} m)"

@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import validate
 from ..errors import InputError, InputTypeError
 from ..localization.layout import CableLayout
 
@@ -197,8 +198,7 @@ def simulate_cable(
         ("tick_rate_hz", tick_rate_hz),
         ("reach_m", reach_m),
     ):
-        if not (math.isfinite(value) and value > 0):
-            raise InputError(name, f"must be finite and > 0, got {value!r}")
+        validate.positive(name, value)
     rng = np.random.default_rng(seed)
     dt = 1.0 / sample_rate_hz
     x, v, cmd = _motion(legs, float(start_m), accel_mps2, dt)

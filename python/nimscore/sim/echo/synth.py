@@ -91,6 +91,7 @@ from typing import Any
 
 import numpy as np
 
+from ... import validate
 from ...errors import InputError
 from ..world import KIND_NONE, RayCast, World
 from .beam import Beam, incidence_law, two_way_pattern
@@ -181,10 +182,10 @@ class EchoSynth:
     ) -> None:
         if not isinstance(world, World):
             raise InputError("world", f"must be a World, got {type(world).__name__}")
-        if beam_width_deg is not None and not (0 < beam_width_deg < 90):
-            raise InputError("beam_width_deg", f"must be in (0, 90), got {beam_width_deg}")
-        if not 0 <= bubble_prob <= 1:
-            raise InputError("bubble_prob", f"must be in [0, 1], got {bubble_prob}")
+        if beam_width_deg is not None:
+            validate.positive("beam_width_deg", beam_width_deg)
+            validate.in_range("beam_width_deg", beam_width_deg, 0.0, 90.0, open_hi=True)
+        validate.in_range("bubble_prob", bubble_prob, 0.0, 1.0)
         self.world = world
         self.seed = seed
         self.beam_width_deg = beam_width_deg
@@ -279,26 +280,22 @@ class EchoSynth:
             raise InputError("pose", f"must be a Pose, got {type(pose).__name__}")
         if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.z, pose.heading_deg)):
             raise InputError("pose", f"must be finite, got {pose}")
-        range_m = _positive(range_m, "range_m")
-        if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)):
+        range_m = validate.positive("range_m", range_m)
+        if isinstance(
+            n_samples, float
+        ):  # an InputError, as it always was, not validate's type error
             raise InputError("n_samples", f"must be an integer, got {n_samples!r}")
-        n = int(n_samples)
-        if n < 16:
-            raise InputError("n_samples", f"must be >= 16, got {n}")
-        gain_db = float(gain_db)
-        if not 0 <= gain_db <= 40:
-            raise InputError("gain_db", f"must be in 0..40 dB, got {gain_db}")
-        pulse_us = float(pulse_us)
-        if not 1 <= pulse_us <= 255:
-            raise InputError("pulse_us", f"must be in 1..255 us, got {pulse_us}")
-        frequency_khz = _positive(frequency_khz, "frequency_khz")
-        sway_deg = float(sway_deg)
-        if not (sway_deg >= 0 and math.isfinite(sway_deg)):
-            raise InputError("sway_deg", f"must be finite and >= 0, got {sway_deg}")
-        train_deg = float(train_deg)
-        if not math.isfinite(train_deg):
-            raise InputError("train_deg", f"must be finite, got {train_deg}")
-        alpha_set = HEAD_ABSORPTION_DB_M if absorption_db_m is None else float(absorption_db_m)
+        n = validate.integer("n_samples", n_samples, lo=16)
+        gain_db = validate.in_range("gain_db", gain_db, 0.0, 40.0, unit=" dB")
+        pulse_us = validate.in_range("pulse_us", pulse_us, 1.0, 255.0, unit=" us")
+        frequency_khz = validate.positive("frequency_khz", frequency_khz)
+        sway_deg = validate.nonnegative("sway_deg", sway_deg)
+        train_deg = validate.finite("train_deg", train_deg)
+        alpha_set = (
+            HEAD_ABSORPTION_DB_M
+            if absorption_db_m is None
+            else validate.finite("absorption_db_m", absorption_db_m)
+        )
         g = self._rng if rng is None else rng
         world = self.world
         props = self._props
@@ -500,13 +497,3 @@ class EchoSynth:
         level = (amp * strength) ** 2 * two_way_pattern(gamma, beam.width)
         level = level * plane_gain(rho) / np.maximum(rho, 0.05) ** 2
         canvas.pulses(rho * q, 0.0, level)
-
-
-def _positive(x: Any, name: str) -> float:
-    try:
-        v = float(x)
-    except (TypeError, ValueError) as exc:
-        raise InputError(name, f"must be a real number, got {x!r}") from exc
-    if not (math.isfinite(v) and v > 0):
-        raise InputError(name, f"must be finite and > 0, got {v}")
-    return v

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ... import validate
 from ...errors import InputError
 from .acoustics import water_absorption_db_m
 from .beds import Bathymetry
@@ -90,8 +91,8 @@ class World:
             object.__setattr__(self, "sediments", SedimentMap(self.sediments))
         object.__setattr__(self, "objects", tuple(self.objects))
         object.__setattr__(self, "fish", tuple(self.fish))
-        if not (self.sound_speed_m_s > 0 and 0 <= self.surface_reflection <= 1):
-            raise InputError("World", "needs sound_speed_m_s > 0 and 0 <= surface_reflection <= 1")
+        validate.positive("sound_speed_m_s", self.sound_speed_m_s)
+        validate.in_range("surface_reflection", self.surface_reflection, 0.0, 1.0)
 
     # -- queries --------------------------------------------------------------------------
 
@@ -212,8 +213,7 @@ class World:
         norm = float(np.linalg.norm(d))
         if not (norm > 0 and np.all(np.isfinite(d))):
             raise InputError("direction", "must be a finite, non-zero vector")
-        if not (np.isfinite(max_range) and max_range > 0):
-            raise InputError("max_range", f"must be finite and > 0, got {max_range}")
+        validate.positive("max_range", max_range)
         d = d / norm
         cast = self.cast_rays(o, d, max_range)
         return self.hits_from_cast(o[0], d[0], cast, 0, self.fish_ranges(o, d)[0], max_range)

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ... import validate
 from ...errors import InputError
 
 __all__ = ["Box", "Cylinder", "Fish", "SuspendedLayer"]
@@ -88,8 +89,8 @@ class Cylinder:
     def __post_init__(self) -> None:
         if self.axis not in ("x", "y", "z"):
             raise InputError("axis", f"must be 'x', 'y' or 'z', got {self.axis!r}")
-        if self.radius <= 0 or self.length <= 0:
-            raise InputError("Cylinder", "radius and length must be > 0")
+        validate.positive("radius", self.radius)
+        validate.positive("length", self.length)
 
     def intersect(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Entry range (inf: miss) and outward normal of rays ``o + s d``."""
@@ -175,5 +176,5 @@ class SuspendedLayer:
     strength: float = 0.015
 
     def __post_init__(self) -> None:
-        if self.thickness_m <= 0 or self.strength < 0:
-            raise InputError("SuspendedLayer", "needs thickness_m > 0 and strength >= 0")
+        validate.positive("thickness_m", self.thickness_m)
+        validate.nonnegative("strength", self.strength)

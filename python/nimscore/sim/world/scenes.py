@@ -23,6 +23,7 @@ import math
 
 import numpy as np
 
+from ... import validate
 from ...errors import InputError
 from .beds import Basin, FlatBed, ProfileBed
 from .model import World
@@ -170,8 +171,8 @@ def mesocosm(sediment: Sediment | str = SAND, depth_m: float = 0.8, width_m: flo
         if sediment not in SEDIMENTS:
             raise InputError("sediment", f"unknown {sediment!r}; known: {sorted(SEDIMENTS)}")
         sediment = SEDIMENTS[sediment]
-    if not (0 < depth_m and 0 < width_m):
-        raise InputError("depth_m", "depth_m and width_m must be > 0")
+    validate.positive("depth_m", depth_m)
+    validate.positive("width_m", width_m)
     h = width_m / 2
     return World(
         bathymetry=Basin(FlatBed(depth_m), -h, h, -h, h),

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...errors import InputError
+from ... import validate
 from .acoustics import WATER_DENSITY, rayleigh_reflection
 
 __all__ = [
@@ -85,19 +85,13 @@ class Sediment:
     sound_speed_m_s: float = math.nan
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.R <= 1.0:
-            raise InputError("R", f"must be in [0, 1], got {self.R}")
-        if not 0.0 <= self.tail_fraction <= 1.0:
-            raise InputError("tail_fraction", f"must be in [0, 1], got {self.tail_fraction}")
-        if not 0.0 <= self.lambert < 1.0:
-            raise InputError("lambert", f"must be in [0, 1), got {self.lambert}")
+        validate.in_range("R", self.R, 0.0, 1.0)
+        validate.in_range("tail_fraction", self.tail_fraction, 0.0, 1.0)
+        validate.in_range("lambert", self.lambert, 0.0, 1.0, open_hi=True)
         for name in ("roughness_m", "penetration_m", "penetration_gain"):
-            if getattr(self, name) < 0:
-                raise InputError(name, f"must be >= 0, got {getattr(self, name)}")
-        if self.lobe_deg <= 0:
-            raise InputError("lobe_deg", f"must be > 0, got {self.lobe_deg}")
-        if self.n_multiples < 0:
-            raise InputError("n_multiples", f"must be >= 0, got {self.n_multiples}")
+            validate.nonnegative(name, getattr(self, name))
+        validate.positive("lobe_deg", self.lobe_deg)
+        validate.integer("n_multiples", self.n_multiples, lo=0)
 
     @classmethod
     def from_impedance(
