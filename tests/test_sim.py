@@ -163,6 +163,66 @@ def test_bed_search_meets_the_bathymetry_to_a_millimetre(lake):
         assert abs(hits[0].range_m - first) <= MM
 
 
+# --- the frame at the simulator's boundary -------------------------------------------------
+
+
+@pytest.mark.parametrize("train", [0.0, 20.0, 45.0, 90.0, 135.0, 180.0])
+def test_the_world_meets_the_survey_frame_through_convert_frame(train):
+    """The sim's own z-down geometry, converted once, is the §6.1 z-up beam point."""
+    from nimscore.sim.world import SCAN_HEADING_DEG, convert_frame
+    from nimscore.survey.scan import beam_point
+
+    x_p, depth, r = 12.5, 0.8, 3.25
+    pose = Pose(x_p, 0.0, depth, heading_deg=SCAN_HEADING_DEG)
+    z_up = float(convert_frame(pose.position)[2])
+    world_point = pose.position + r * pose.beam_axis(train)
+    np.testing.assert_allclose(
+        convert_frame(world_point), beam_point(x_p, z_up, train, r), atol=1e-12
+    )
+
+
+def test_a_bed_hit_in_the_survey_frame_is_minus_the_depth():
+    from nimscore.sim.world import SCAN_HEADING_DEG, convert_frame
+    from nimscore.survey.scan import beam_point
+
+    world = World.mesocosm("clay", depth_m=2.0, width_m=10.0)
+    pose = Pose(0.0, 0.0, 0.3, heading_deg=SCAN_HEADING_DEG)
+    ping = EchoSynth(world).ping(pose, train_deg=30.0, range_m=5)
+    bed = convert_frame(ping.hits[-1].point)
+    assert bed[2] == pytest.approx(-2.0, abs=1 * MM)  # the bed search's tolerance
+    np.testing.assert_allclose(bed, beam_point(0.0, -0.3, 30.0, ping.true_range_m), atol=1e-9)
+    np.testing.assert_array_equal(
+        convert_frame(convert_frame(ping.hits[-1].point)), bed * [1, 1, -1]
+    )
+    with pytest.raises(nimscore.errors.InputTypeError):
+        convert_frame([1.0, 2.0])
+
+
+# --- imports: one simulator loads only itself ---------------------------------------------
+
+
+def test_importing_one_simulator_loads_no_world_and_no_echo():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, nimscore.sim.nims; "
+        "print(sorted(m for m in sys.modules if m.startswith('nimscore.sim.')))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
+    assert out.strip() == "['nimscore.sim.nims']"
+
+
+def test_nothing_shipped_imports_the_test_only_generator():
+    from pathlib import Path
+
+    package = Path(nimscore.__file__).parent
+    users = [p for p in package.rglob("*.py") if "alt_echo" in p.read_text(encoding="utf-8")]
+    assert users == []
+
+
 # --- echo format ----------------------------------------------------------------------------
 
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # what the lazy names are, for type checkers
     from .echo import EchoSynth, Pose, SimPing
     from .world import (
         CLAY,
@@ -54,38 +54,6 @@ if TYPE_CHECKING:
         rayleigh_reflection,
         water_absorption_db_m,
     )
-
-#: Name -> the submodule that defines it, imported on first access.
-_LAZY = {
-    **dict.fromkeys(("EchoSynth", "Pose", "SimPing"), "echo"),
-    **dict.fromkeys(
-        (
-            "CLAY",
-            "CONCRETE",
-            "MUD",
-            "ROCK",
-            "SAND",
-            "SEDIMENTS",
-            "Basin",
-            "Box",
-            "Cylinder",
-            "Fish",
-            "FlatBed",
-            "Hit",
-            "Patch",
-            "PlaneBed",
-            "ProfileBed",
-            "RayCast",
-            "Sediment",
-            "SedimentMap",
-            "SuspendedLayer",
-            "World",
-            "rayleigh_reflection",
-            "water_absorption_db_m",
-        ),
-        "world",
-    ),
-}
 
 __all__ = [
     "CLAY",
@@ -116,11 +84,21 @@ __all__ = [
 ]
 
 
+#: The names of :data:`__all__` that :mod:`nimscore.sim.echo` defines; the rest are the world's.
+_FROM_ECHO = frozenset({"EchoSynth", "Pose", "SimPing"})
+
+
 def __getattr__(name: str) -> Any:
-    """Load a name of :data:`__all__` from its submodule on first access (PEP 562)."""
-    module = _LAZY.get(name)
-    if module is None:
+    """Load a name of :data:`__all__` from its submodule on first access (PEP 562).
+
+    ``world`` and ``echo`` themselves load the same way, as attributes of this
+    package, as they did when it imported them eagerly.
+    """
+    if name in ("echo", "world"):
+        return importlib.import_module(f".{name}", __name__)
+    if name not in __all__:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    module = "echo" if name in _FROM_ECHO else "world"
     value = getattr(importlib.import_module(f".{module}", __name__), name)
     globals()[name] = value
     return value
