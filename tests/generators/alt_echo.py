@@ -1,5 +1,8 @@
 """A second, independently built generator of downward 852 pings over flat beds.
 
+Test code: it lives under ``tests/`` so that nothing shipped can depend on it
+(``docs/architecture.md``); the tests import it as ``tests.generators.alt_echo``.
+
 :class:`AltEchoSynth` is a *second opinion* on :class:`~nimscore.sim.EchoSynth`,
 written to test whether the sediment classifier
 (:func:`nimscore.classify_sediment`) has been tuned to one simulator (issue 6).
@@ -8,7 +11,7 @@ It shares no code and no parameter with :mod:`nimscore.sim.echo` or
 ground discrimination (a Kirchhoff facet model plus Lambert and volume
 scattering, incoherent summation of point scatterers with Rayleigh/Rician
 fading), with its own sediment table (:data:`ALT_BEDS`) taken from the
-literature rather than from ``world.py``. It only does what the classifier
+literature rather than from :mod:`nimscore.sim.world.sediments`. It only does what the classifier
 needs: a head looking straight down (up to a small random tilt) at a flat,
 infinite bed of one sediment, under a flat water surface.
 
@@ -90,8 +93,8 @@ counts), which it fits best for a rough (rock-like) bed (rms log error 0.11;
 this pedestal (the inter-echo background): see
 ``tests/test_semantic_transfer.py``.
 
-The sediment table (compare ``world.py``)
-------------------------------------------
+The sediment table (compare ``nimscore.sim.world.sediments``)
+--------------------------------------------------------------
 ======== ====== ====== ===== ======== ====== ====== ======= ========
 bed      rho    c      R     sigma_h  s      mu     alpha   sigma_2
 ======== ====== ====== ===== ======== ====== ====== ======= ========
@@ -115,7 +118,7 @@ Roughness (rms height and slope) and ``mu`` are representative values chosen
 here, not measured: ``mu`` is set for the mid-angle (30..50 deg incidence)
 backscatter of high-frequency models (sand about -20 dB there, rough rock
 about -12 dB), well above Mackenzie's -27 dB, which holds at low grazing
-angles. ``world.py`` has instead sand 2030 kg/m^3 / 1800 m/s (``R`` 0.42),
+angles. ``nimscore.sim.world`` has instead sand 2030 kg/m^3 / 1800 m/s (``R`` 0.42),
 clay 1850 / 1600 (0.33), mud 1300 / 1475 (0.13), rock 2400 / 3000 (0.66); it
 describes roughness as a scattered share with an e-folding length behind
 the edge and a Gaussian specular lobe in angle, gives mud a 30 cm
@@ -247,7 +250,7 @@ class AltBed:
         return 10.0 ** (self.lambert_db / 10.0)
 
 
-#: The beds (module table). Independent of ``world.SEDIMENTS`` on purpose.
+#: The beds (module table). Independent of ``nimscore.sim.world.SEDIMENTS`` on purpose.
 ALT_BEDS: dict[str, AltBed] = {
     b.name: b
     for b in (
