@@ -66,9 +66,9 @@ def lake(seed: int = 0) -> World:
 
     Examples
     --------
-    >>> lake = World.lake()
-    >>> round(lake.depth(0.0), 1), round(lake.depth(38.0), 1), lake.sediment(40.0).name
-    (0.5, 6.0, 'mud')
+    >>> transect = lake()
+    >>> [transect.sediment(x).name for x in (5.0, 24.0, 40.0, 60.0, 69.0)]
+    ['sand', 'clay', 'mud', 'rock', 'sand']
     """
     rng = np.random.default_rng(seed)
     xs = np.arange(-3.0, 73.0 + 1e-9, 0.05)
@@ -130,8 +130,7 @@ def pool(seed: int = 0) -> World:
 
     Examples
     --------
-    >>> pool = World.pool()
-    >>> [o.name for o in pool.objects]
+    >>> [o.name for o in pool().objects]
     ['large case', 'small case 1', 'small case 2', 'medium case', 'bottle']
     """
     rng = np.random.default_rng(seed)
@@ -164,8 +163,9 @@ def mesocosm(sediment: Sediment | str = SAND, depth_m: float = 0.8, width_m: flo
 
     Examples
     --------
-    >>> World.mesocosm("clay").sediment(0.0, 0.0).name
-    'clay'
+    >>> tank = mesocosm("clay", depth_m=0.5)
+    >>> tank.depth(0.0, 0.0), tank.depth(0.6, 0.0)  # the floor, and beyond the wall
+    (0.5, 0.0)
     """
     if isinstance(sediment, str):
         if sediment not in SEDIMENTS:
