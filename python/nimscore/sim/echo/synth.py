@@ -8,7 +8,10 @@ up): the head turns in the vertical plane of the pose's heading, and with
 heading 0 the beam axis is ``(sin t, 0, cos t)`` in ``(x, y, z-down)`` for a
 train angle ``t`` -- 0 deg straight down, 90 deg along +x, 180 deg straight up.
 A heading ``h`` turns that plane about the vertical:
-``(sin t cos h, sin t sin h, cos t)``.
+``(sin t cos h, sin t sin h, cos t)``. Everything here is in the world's
+z-down frame; :func:`nimscore.sim.world.frame.convert_frame` takes it to the
+survey's §6.1 frame (z up), whose scanning plane is heading
+:data:`~nimscore.sim.world.frame.SCAN_HEADING_DEG`.
 
 The echo model, per sample ``i`` at range ``r_i = i * range_m / n_samples``
 (the bin ``r_i +- h/2``, ``h`` the sample spacing; every contribution is
