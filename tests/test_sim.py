@@ -467,6 +467,23 @@ def test_bad_rays_and_worlds_are_input_errors(pool):
         Box(1, 0, 0, 1, 0, 1)
 
 
+@pytest.mark.parametrize(
+    ("make", "argument"),
+    [
+        (lambda: Cylinder(0, 0, 1, 0.0, 0.5), "radius"),
+        (lambda: World.mesocosm("sand", width_m=-1.0), "width_m"),
+        (lambda: World(FlatBed(1.0), surface_reflection=1.5), "surface_reflection"),
+        (lambda: World.pool().intersect((0, 0, 0.2), (0, 0, 1), math.inf), "max_range"),
+        (lambda: EchoSynth(World.pool(), bubble_prob=2.0), "bubble_prob"),
+        (lambda: EchoSynth(World.pool(), beam_width_deg=90.0), "beam_width_deg"),
+    ],
+)
+def test_bad_worlds_name_the_argument(make, argument):
+    with pytest.raises(InputError) as info:
+        make()
+    assert info.value.argument == argument
+
+
 def _sim_modules() -> list[str]:
     """``nimscore.sim`` and every module of its world and echo packages."""
     names = ["nimscore.sim"]
