@@ -6,52 +6,62 @@
   mesocosm of the seed's chapter 6;
 * :mod:`nimscore.sim.echo` -- :class:`EchoSynth`, synthetic 852 pings with
   their ground truth;
-* :mod:`nimscore.sim.alt_echo` -- :class:`AltEchoSynth`, a second, independently
-  built generator of downward pings over flat beds (its own textbook model and
-  sediment table), to test that the classifier transfers;
-* :mod:`nimscore.sim.sonar852` -- a simulated head speaking the real
-  protocol over a pty or TCP (import it from there).
+* :mod:`nimscore.sim.cable` -- the calibration cable under the Hall switches;
+* :mod:`nimscore.sim.sonar852`, :mod:`nimscore.sim.nims`, ... -- simulated
+  devices speaking the real protocols (import them from there).
+
+Importing this package imports none of them: the names below (the world's and
+the echo synthesiser's) are loaded on first use, so a user of one simulator
+(``import nimscore.sim.nims``) does not pay for the others. The second echo
+generator that the sediment classifier is checked against is test code and
+lives in ``tests/generators/``.
+
+Examples
+--------
+>>> import nimscore.sim as sim
+>>> sim.World.pool().depth(0.2, -1.0)
+1.2
 """
 
 from __future__ import annotations
 
-from .alt_echo import ALT_BEDS, AltBed, AltEchoSynth
-from .echo import EchoSynth, Pose, SimPing
-from .world import (
-    CLAY,
-    CONCRETE,
-    MUD,
-    ROCK,
-    SAND,
-    SEDIMENTS,
-    Basin,
-    Box,
-    Cylinder,
-    Fish,
-    FlatBed,
-    Hit,
-    Patch,
-    PlaneBed,
-    ProfileBed,
-    RayCast,
-    Sediment,
-    SedimentMap,
-    SuspendedLayer,
-    World,
-    rayleigh_reflection,
-    water_absorption_db_m,
-)
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # what the lazy names are, for type checkers
+    from .echo import EchoSynth, Pose, SimPing
+    from .world import (
+        CLAY,
+        CONCRETE,
+        MUD,
+        ROCK,
+        SAND,
+        SEDIMENTS,
+        Basin,
+        Box,
+        Cylinder,
+        Fish,
+        FlatBed,
+        Hit,
+        Patch,
+        PlaneBed,
+        ProfileBed,
+        RayCast,
+        Sediment,
+        SedimentMap,
+        SuspendedLayer,
+        World,
+        rayleigh_reflection,
+        water_absorption_db_m,
+    )
 
 __all__ = [
-    "ALT_BEDS",
     "CLAY",
     "CONCRETE",
     "MUD",
     "ROCK",
     "SAND",
     "SEDIMENTS",
-    "AltBed",
-    "AltEchoSynth",
     "Basin",
     "Box",
     "Cylinder",
@@ -72,3 +82,27 @@ __all__ = [
     "rayleigh_reflection",
     "water_absorption_db_m",
 ]
+
+
+#: The names of :data:`__all__` that :mod:`nimscore.sim.echo` defines; the rest are the world's.
+_FROM_ECHO = frozenset({"EchoSynth", "Pose", "SimPing"})
+
+
+def __getattr__(name: str) -> Any:
+    """Load a name of :data:`__all__` from its submodule on first access (PEP 562).
+
+    ``world`` and ``echo`` themselves load the same way, as attributes of this
+    package, as they did when it imported them eagerly.
+    """
+    if name in ("echo", "world"):
+        return importlib.import_module(f".{name}", __name__)
+    if name not in __all__:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    module = "echo" if name in _FROM_ECHO else "world"
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
