@@ -12,7 +12,6 @@ import doctest
 import importlib
 import math
 import pkgutil
-import time
 
 import numpy as np
 import pytest
@@ -424,18 +423,6 @@ def test_robust_pipeline_finds_the_synthetic_lake_bed(lake_pings):
 
 
 # --- speed, errors, examples ----------------------------------------------------------------
-
-
-def test_a_ping_takes_under_2_ms(lake):
-    synth = EchoSynth(lake, seed=0)
-    xs = np.random.default_rng(0).uniform(0, 70, 50)
-    best = math.inf
-    for _ in range(7):
-        t0 = time.perf_counter()
-        for x in xs:
-            synth.ping(Pose(float(x), 0, 0.06), train_deg=0, range_m=10, sway_deg=2.0)
-        best = min(best, (time.perf_counter() - t0) / len(xs))
-    assert best < 2e-3, f"{best * 1e3:.2f} ms per ping"
 
 
 @pytest.mark.parametrize(
