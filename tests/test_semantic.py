@@ -14,7 +14,7 @@ from nimscore.semantic import (
     reflection_coefficient,
 )
 from nimscore.semantic import classify as cls
-from nimscore.sim import EchoSynth, Pose, World
+from nimscore.sim import EchoSynth, Pose, World, training
 
 REAL = {
     "cidco": "/work/shared/data/real/cidco-2016-11-18-echosounder.852",
@@ -57,7 +57,7 @@ def test_held_out_accuracy() -> None:
     # Measured through classify_sediment, "unknown" counted wrong: tanks 0.917 (1.7 % unknown),
     # lake 0.900 (1.7 % unknown); the floors leave one scene (1/60) of slack.
     for kind, seed, floor in (("mesocosm", 202, 0.9), ("lake", 4, 0.88)):
-        scenes = cls.simulate_pings(kind, n_per_class=15, n_pings=12, seed=seed)
+        scenes = training.simulate_pings(kind, n_per_class=15, n_pings=12, seed=seed)
         right = [classify_sediment(p, r).label == c for p, r, c in scenes]
         assert np.mean(right) >= floor, (kind, np.mean(right))
 
@@ -121,3 +121,29 @@ def test_bad_input() -> None:
         classify_sediment(np.zeros((0, 500), np.uint8), 5.0)
     with pytest.raises(InputError):
         reflection_coefficient(np.zeros((2, 500)), np.zeros((2, 500)), 0.0)
+
+
+def test_lake_zones_lie_in_the_lake_sediments() -> None:
+    """The training scenes' lake zones (a copy of the layout) agree with World.lake's sediments."""
+    for seed in (0, 4, 10):
+        lake = World.lake(seed)
+        for name, zones in training.LAKE_ZONES.items():
+            for lo, hi in zones:
+                for x in np.linspace(lo, hi, 25):
+                    for y in (-1.0, 0.0, 1.0):
+                        assert lake.sediment(float(x), y).name == name, (seed, name, x, y)
+
+
+def test_payload_rule_is_the_profilers() -> None:
+    """The classifier's payload scenes and the profiler lower the head by one rule."""
+    import inspect
+
+    from nimscore.semantic import payload
+    from nimscore.survey.depth import DepthProfiler
+
+    got = [payload.payload_depth_m(d) for d in (0.5, 1.0, 1.2, 2.0, 5.0, 9.0)]
+    assert got == [0.1, 0.1, 0.6, 1.0, 2.5, 3.0]
+    defaults = inspect.signature(DepthProfiler).parameters
+    assert defaults["shallow_z_m"].default == payload.SHALLOW_Z_M
+    assert defaults["clearance_m"].default == payload.CLEARANCE_M
+    assert defaults["max_payload_z_m"].default == payload.MAX_PAYLOAD_Z_M

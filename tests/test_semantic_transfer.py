@@ -5,7 +5,7 @@ scenes. Here it is run on held-out scenes from
 :class:`~nimscore.sim.AltEchoSynth`, a generator built differently (facet,
 Lambert and volume scattering through a 30 deg piston beam at 330 kHz, a
 Gaussian pulse, its own literature sediment table), drawn like
-``simulate_scenes`` draws the mesocosm: 15 scenes a class, depths 0.5..6 m
+``nimscore.sim.training.simulate_pings`` draws the mesocosm: 15 scenes a class, depths 0.5..6 m
 (log-uniform), gains 8..16 dB, heads 0.05..0.3 m deep, 12 pings, 252 or 500
 samples, one of the two shortest 852 ranges of at least 3.5 x the depth.
 

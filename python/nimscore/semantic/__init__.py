@@ -2,12 +2,22 @@
 
 :func:`echo_features` (vectorised per-ping features), :func:`classify_sediment`
 (sand / clay / mud / rock / unknown) and :func:`reflection_coefficient` (Eq. 6.1).
+
+Modules: :mod:`~nimscore.semantic.features` (per-ping features),
+:mod:`~nimscore.semantic.scene` (the classifier's scene features),
+:mod:`~nimscore.semantic.classify` (the model and inference),
+:mod:`~nimscore.semantic.params` (its fitted constants),
+:mod:`~nimscore.semantic.fit` (fitting them), :mod:`~nimscore.semantic.payload`
+(the payload-depth rule the model assumes) and
+:mod:`~nimscore.semantic.reflection` (Eq. 6.1). The training scenes are simulated
+by :mod:`nimscore.sim.training`.
 """
 
 from __future__ import annotations
 
-from .classify import SedimentResult, classify_sediment, fit_classifier
+from .classify import SedimentResult, classify_sediment
 from .features import FEATURE_NAMES, echo_features
+from .fit import fit_classifier
 from .reflection import reflection_coefficient
 
 __all__ = [

@@ -36,7 +36,9 @@ import logging
 
 import numpy as np
 
-from ..errors import InputError, InputTypeError
+from .. import validate
+from ..echo import EchoProcessor
+from ..errors import InputError
 
 __all__ = ["FEATURE_NAMES", "echo_features"]
 
@@ -75,31 +77,39 @@ def _gather_energy(
     return (cum[rows, stop] - cum[rows, np.clip(start, 0, n_s)]).astype(np.float64)
 
 
-def _check(pings_2d: object, range_m: object, bottom_index: object) -> tuple[np.ndarray, float]:
-    if not isinstance(pings_2d, np.ndarray):
-        try:
-            pings_2d = np.asarray(pings_2d)
-        except Exception as exc:  # pragma: no cover - exotic inputs
-            raise InputTypeError("pings_2d", f"cannot be read as an array: {exc}") from exc
-    a = pings_2d
-    if a.dtype.kind not in "uif":
-        raise InputTypeError("pings_2d", f"must be numeric, got dtype {a.dtype}")
+def check_pings(
+    pings_2d: object, range_m: object, bottom_index: object = None
+) -> tuple[np.ndarray, float]:
+    """``pings_2d`` (its dtype kept) and ``range_m`` checked, as every function here takes them.
+
+    Raises
+    ------
+    InputTypeError
+        Non-numeric pings or range.
+    InputError
+        Not ``(n_pings >= 1, n_samples >= 8)``, NaN or infinite samples, a range
+        that is not finite and > 0, or a ``bottom_index`` of another length.
+    """
+    a = validate.array("pings_2d", pings_2d, _dtype_of(pings_2d), ndim=None, finite=True)
     if a.ndim != 2:
         raise InputError("pings_2d", f"must be 2-D (n_pings, n_samples), got shape {a.shape}")
     if a.shape[0] == 0 or a.shape[1] < 8:
         raise InputError("pings_2d", f"needs >= 1 ping of >= 8 samples, got shape {a.shape}")
-    if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
-        raise InputError("pings_2d", "contains NaN or infinity")
-    if isinstance(range_m, bool) or not isinstance(range_m, (int, float, np.integer, np.floating)):
-        raise InputTypeError("range_m", f"must be a real number, got {type(range_m).__name__}")
-    r = float(range_m)
-    if not (np.isfinite(r) and r > 0):
-        raise InputError("range_m", f"must be finite and > 0, got {r}")
+    r = validate.positive("range_m", range_m)
     if bottom_index is not None:
         bi = np.asarray(bottom_index)
         if bi.shape != (a.shape[0],):
             raise InputError("bottom_index", f"must have shape ({a.shape[0]},), got {bi.shape}")
     return a, r
+
+
+def _dtype_of(value: object) -> np.dtype:
+    """The dtype ``value`` has as an array, so that checking it does not convert it."""
+    try:
+        dt = np.asarray(value).dtype
+    except Exception:  # ragged lists and the like: validate.array says what is wrong
+        return np.dtype(np.float64)
+    return dt if dt.kind in "uif" else np.dtype(np.float64)
 
 
 def echo_features(
@@ -183,19 +193,16 @@ def echo_features(
     >>> round(float(f["period_m"][0]), 2), round(float(f["roughness"][0]), 2)
     (1.0, 0.0)
     """
-    a, r = _check(pings_2d, range_m, bottom_index)
+    a, r = check_pings(pings_2d, range_m, bottom_index)
     for name, v in (
         ("pulse_m", pulse_m),
         ("tail_fraction", tail_fraction),
         ("max_submergence", max_submergence),
     ):
-        if not (np.isfinite(v) and v > 0):
-            raise InputError(name, f"must be finite and > 0, got {v}")
+        validate.positive(name, v)
     n, n_s = a.shape
     h = r / n_s
     if bottom_index is None:
-        from .. import EchoProcessor
-
         proc = EchoProcessor(r, n_s)
         src = a if a.dtype == np.uint8 else np.ascontiguousarray(a, dtype=np.float64)
         bottom = np.asarray(proc.process_batch(src).index, dtype=np.int64)

@@ -31,8 +31,9 @@ import logging
 
 import numpy as np
 
-from ..errors import InputError
-from .features import _check
+from .. import validate
+from ..echo import EchoProcessor
+from .features import check_pings
 
 __all__ = ["reflection_coefficient"]
 
@@ -41,9 +42,7 @@ log = logging.getLogger(__name__)
 
 def _mean_return(pings: np.ndarray, range_m: float, pulse_m: float) -> tuple[float, float]:
     """Mean pulse-window intensity and median range of the first return."""
-    from .. import EchoProcessor
-
-    a, r = _check(pings, range_m, None)
+    a, r = check_pings(pings, range_m)
     n_s = a.shape[1]
     h = r / n_s
     src = a if a.dtype == np.uint8 else np.ascontiguousarray(a, dtype=np.float64)
@@ -93,8 +92,7 @@ def reflection_coefficient(
     InputError, InputTypeError
         Bad pings or range.
     """
-    if not (np.isfinite(pulse_m) and pulse_m > 0):
-        raise InputError("pulse_m", f"must be finite and > 0, got {pulse_m}")
+    validate.positive("pulse_m", pulse_m)
     i_up, r_up = _mean_return(up_pings, range_m, pulse_m)
     i_dn, r_dn = _mean_return(down_pings, range_m, pulse_m)
     if not (np.isfinite(i_up) and np.isfinite(i_dn)) or i_up <= 0 or i_dn <= 0:

@@ -8,7 +8,8 @@ too shallow for both ranges to clear the transmit ring-down, the payload stays
 just below the surface and depth = payload depth (vertical encoder, which the
 seed trusts: no sag or slip on the vertical axis) + range down.
 
-The payload depth follows the bed: half the expected depth, where the
+The payload depth follows the bed (:func:`~nimscore.semantic.payload.payload_depth_m`,
+the rule the sediment classifier was fitted with): half the expected depth, where the
 expected depth extrapolates the last two measured depths, so that on a slope
 the payload is never driven into the bed. A down range that ends inside the
 blanking (too close to tell) is measured again from near the surface.
@@ -27,6 +28,7 @@ from ..devices.nims import NimsController
 from ..devices.sonar852 import RANGES_M, Sonar852, SonarSettings
 from ..echo import EchoProcessor
 from ..errors import InputError
+from ..semantic.payload import CLEARANCE_M, MAX_PAYLOAD_Z_M, SHALLOW_Z_M, payload_depth_m
 from .loop import Pinger, PingRequest
 
 __all__ = ["DepthProfiler", "DepthSample", "choose_setting"]
@@ -92,9 +94,9 @@ class DepthProfiler:
         spacing_m: float = 2.0,
         pings: int = 5,
         settings: SonarSettings | None = None,
-        shallow_z_m: float = 0.1,
-        clearance_m: float = 0.4,
-        max_payload_z_m: float = 3.0,
+        shallow_z_m: float = SHALLOW_Z_M,
+        clearance_m: float = CLEARANCE_M,
+        max_payload_z_m: float = MAX_PAYLOAD_Z_M,
         first_guess_m: float = 1.0,
         on_sample: Callable[[DepthSample], None] | None = None,
     ) -> None:
@@ -142,9 +144,12 @@ class DepthProfiler:
         return est.range_m, est.confidence, t0, t1
 
     def _payload_z(self, expected: float) -> float:
-        if expected < 2 * self.clearance_m + 0.3:
-            return self.shallow_z_m
-        return min(max(expected / 2, self.clearance_m), self.max_payload_z_m)
+        return payload_depth_m(
+            expected,
+            shallow_z_m=self.shallow_z_m,
+            clearance_m=self.clearance_m,
+            max_payload_z_m=self.max_payload_z_m,
+        )
 
     def measure(self, x: float, expected: float) -> DepthSample:
         """Move to ``x`` and measure the depth there."""
