@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import validate
 from ..errors import InputError, InputTypeError
 from .hall import Detection
 
@@ -83,17 +84,10 @@ class Calibration:
 
 
 def _log_arrays(tick_times: Any, ticks: Any) -> tuple[np.ndarray, np.ndarray]:
-    try:
-        tt = np.asarray(tick_times, dtype=np.float64)
-        tk = np.asarray(ticks, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputTypeError("ticks", "tick_times and ticks must be arrays of numbers") from None
-    if tt.ndim != 1 or tk.ndim != 1:
-        raise InputTypeError("ticks", "tick_times and ticks must be one-dimensional")
+    tt = validate.array("tick_times", tick_times, np.float64, finite=True)
+    tk = validate.array("ticks", ticks, np.float64, finite=True)
     if tt.size != tk.size or tt.size < 1:
         raise InputError("ticks", f"{tk.size} ticks for {tt.size} tick times")
-    if not (np.all(np.isfinite(tt)) and np.all(np.isfinite(tk))):
-        raise InputError("ticks", "tick_times and ticks must be finite")
     if np.any(np.diff(tt) <= 0):
         raise InputError("tick_times", "must be increasing")
     return tt, tk

@@ -34,9 +34,8 @@ import os
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-import numpy as np
-
-from ..errors import FormatError, InputError, InputTypeError
+from .. import validate
+from ..errors import FormatError, InputError
 
 __all__ = [
     "LookupEntry",
@@ -57,25 +56,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 _MAX_BITS = 24
-
-
-def _int(value: object, name: str, low: int, high: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise InputTypeError(name, f"must be an int, got {type(value).__name__}")
-    value = int(value)
-    if not low <= value <= high:
-        raise InputError(name, f"must be in [{low}, {high}], got {value}")
-    return int(value)
-
-
-def _positive(value: object, name: str) -> float:
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise InputTypeError(name, f"must be a number, got {type(value).__name__}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise InputError(name, f"must be finite and > 0, got {value!r}")
-    return v
 
 
 def _is_bits(code: object) -> bool:
@@ -101,7 +81,7 @@ def gray_codes(n_bits: int) -> list[str]:
     >>> gray_codes(2)
     ['00', '01', '11', '10']
     """
-    n = _int(n_bits, "n_bits", 1, _MAX_BITS)
+    n = validate.integer("n_bits", n_bits, lo=1, hi=_MAX_BITS)
     return [format(i ^ (i >> 1), f"0{n}b") for i in range(1 << n)]
 
 
@@ -139,7 +119,7 @@ def code_bits_for(n_markers: int) -> int:
     >>> code_bits_for(14), code_bits_for(16), code_bits_for(17)
     (4, 4, 5)
     """
-    n = _int(n_markers, "n_markers", 1, 1 << _MAX_BITS)
+    n = validate.integer("n_markers", n_markers, lo=1, hi=1 << _MAX_BITS)
     return max(1, math.ceil(math.log2(n)))
 
 
@@ -167,8 +147,8 @@ def bits_needed(length_m: float, spacing_m: float) -> int:
     >>> bits_needed(70.0, 5.0), bits_needed(16.0, 1.0)
     (5, 6)
     """
-    length = _positive(length_m, "length_m")
-    spacing = _positive(spacing_m, "spacing_m")
+    length = validate.positive("length_m", length_m)
+    spacing = validate.positive("spacing_m", spacing_m)
     markers = math.floor(length / spacing + 1e-9) + 1
     return code_bits_for(markers) + 1
 
@@ -376,7 +356,7 @@ def debruijn(order: int) -> str:
     >>> debruijn(2)
     '00110'
     """
-    n = _int(order, "order", 1, 20)
+    n = validate.integer("order", order, lo=1, hi=20)
     a = [0] * (2 * n)
     out: list[int] = []
 
@@ -404,7 +384,7 @@ def debruijn_order_for(n_slots: int) -> int:
     >>> debruijn_order_for(14), debruijn_order_for(20)
     (4, 5)
     """
-    n = _int(n_slots, "n_slots", 1, 1 << 20)
+    n = validate.integer("n_slots", n_slots, lo=1, hi=1 << 20)
     order = 1
     while (1 << order) + order - 1 < n:
         order += 1
@@ -445,7 +425,7 @@ class SequenceTracker:
     def __init__(self, sequence: str, order: int) -> None:
         if not _is_bits(sequence):
             raise InputError("sequence", "must be a non-empty string of 0 and 1")
-        self.order = _int(order, "order", 1, 20)
+        self.order = validate.integer("order", order, lo=1, hi=20)
         if len(sequence) < self.order:
             raise InputError("sequence", f"is shorter than order {self.order}")
         self.sequence = sequence

@@ -73,6 +73,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import validate
 from ..errors import InputError, InputTypeError
 from .codes import SequenceTracker, hamming
 from .layout import CableLayout
@@ -133,16 +134,6 @@ def _fill_gaps(mask: np.ndarray, max_gap: int) -> np.ndarray:
     return out
 
 
-def _array(x: Any, name: str) -> np.ndarray:
-    try:
-        a = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputTypeError(name, "must be an array of numbers") from None
-    if a.ndim != 1:
-        raise InputTypeError(name, f"must be one-dimensional, got {a.ndim} dimensions")
-    return a
-
-
 class HallDecoder:
     """Decode Hall switch samples, fed in chunks of any size, into marker detections.
 
@@ -185,16 +176,16 @@ class HallDecoder:
         if not isinstance(layout, CableLayout):
             raise InputTypeError("layout", f"must be a CableLayout, got {type(layout).__name__}")
         self.layout = layout
-        self.fs = self._number(sample_rate_hz, "sample_rate_hz", positive=True)
-        self.threshold_v = self._number(threshold_v, "threshold_v")
-        self.sensor_gap_m = self._number(sensor_gap_m, "sensor_gap_m")
+        self.fs = validate.positive("sample_rate_hz", sample_rate_hz)
+        self.threshold_v = validate.finite("threshold_v", threshold_v)
+        self.sensor_gap_m = validate.finite("sensor_gap_m", sensor_gap_m)
         if self.sensor_gap_m < 0:
             raise InputError("sensor_gap_m", f"must be >= 0, got {sensor_gap_m}")
-        self.min_speed_mps = self._number(min_speed_mps, "min_speed_mps", positive=True)
-        self.max_speed_mps = self._number(max_speed_mps, "max_speed_mps", positive=True)
+        self.min_speed_mps = validate.positive("min_speed_mps", min_speed_mps)
+        self.max_speed_mps = validate.positive("max_speed_mps", max_speed_mps)
         if self.max_speed_mps <= self.min_speed_mps:
             raise InputError("max_speed_mps", "must exceed min_speed_mps")
-        self.bit_tolerance = self._number(bit_tolerance, "bit_tolerance", positive=True)
+        self.bit_tolerance = validate.positive("bit_tolerance", bit_tolerance)
         span = layout.marker_length_m + self.sensor_gap_m + layout.bit_length_m
         self.quiet_s = span / self.min_speed_mps
         self._quiet_n = max(3, math.ceil(self.quiet_s * self.fs))
@@ -208,18 +199,6 @@ class HallDecoder:
                 self.quiet_s,
             )
         self.reset()
-
-    @staticmethod
-    def _number(value: Any, name: str, positive: bool = False) -> float:
-        if isinstance(value, bool):
-            raise InputTypeError(name, "must be a number, got bool")
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            raise InputTypeError(name, f"must be a number, got {type(value).__name__}") from None
-        if not math.isfinite(v) or (positive and v <= 0):
-            raise InputError(name, f"must be finite{' and > 0' if positive else ''}, got {value!r}")
-        return v
 
     def reset(self) -> None:
         """Forget everything (as after a power loss)."""
@@ -262,15 +241,17 @@ class HallDecoder:
         -------
         list of Detection
         """
-        t = _array(times, "times")
-        c1 = _array(ch1_volts, "ch1_volts")
-        c2 = _array(ch2_volts, "ch2_volts")
+        t = validate.array("times", times, np.float64)
+        c1 = validate.array("ch1_volts", ch1_volts, np.float64)
+        c2 = validate.array("ch2_volts", ch2_volts, np.float64)
         if not (t.size == c1.size == c2.size):
             raise InputError("ch2_volts", f"lengths differ: {t.size}, {c1.size}, {c2.size}")
         if speed_mps is None:
             v = np.full(t.size, np.nan)
         else:
-            v = np.broadcast_to(_array(np.atleast_1d(speed_mps), "speed_mps"), t.shape)
+            v = np.broadcast_to(
+                validate.array("speed_mps", np.atleast_1d(speed_mps), np.float64), t.shape
+            )
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(c1)) and np.all(np.isfinite(c2))):
             raise InputError("times", "times and volts must be finite")
         if t.size > 1 and np.any(np.diff(t) <= 0):

@@ -39,7 +39,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError, InputTypeError
+from .. import validate
+from ..errors import InputError
 from .codes import (
     LookupTable,
     code_bits_for,
@@ -68,18 +69,6 @@ class Marker:
 
     position_m: float
     code: str
-
-
-def _positive(value: Any, name: str) -> float:
-    if isinstance(value, bool):
-        raise InputTypeError(name, "must be a number, got bool")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputTypeError(name, f"must be a number, got {type(value).__name__}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise InputError(name, f"must be finite and > 0, got {value!r}")
-    return v
 
 
 class CableLayout:
@@ -116,9 +105,9 @@ class CableLayout:
         code: str = "gray",
         bit_length_m: float = 0.015,
     ) -> None:
-        self.length_m = _positive(length_m, "length_m")
-        self.spacing_m = _positive(spacing_m, "spacing_m")
-        self.bit_length_m = _positive(bit_length_m, "bit_length_m")
+        self.length_m = validate.positive("length_m", length_m)
+        self.spacing_m = validate.positive("spacing_m", spacing_m)
+        self.bit_length_m = validate.positive("bit_length_m", bit_length_m)
         if code not in CODES:
             raise InputError("code", f"must be one of {CODES}, got {code!r}")
         self.code = code
