@@ -11,9 +11,9 @@ import numpy as np
 
 import nimscore
 from nimscore.devices.bluesentry import BlueSentry
-from nimscore.localization.run import run_calibration
 from nimscore.sim.bluesentry import SimulatedBlueSentry
 from nimscore.sim.cable import simulate_cable
+from nimscore.sim.calibration import run_calibration
 
 
 def test_calibration_within_half_a_percent_slip_and_power_loss(tmp_path):

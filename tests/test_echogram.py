@@ -8,7 +8,9 @@ import shutil
 import numpy as np
 import pytest
 
-from nimscore.echogram import Echogram, add_echogram_command
+from nimscore import plot
+from nimscore.cli.echogram import add_echogram_command, write_echogram
+from nimscore.echogram import Echogram
 from nimscore.errors import InputError, InputTypeError
 
 mpimg = pytest.importorskip("matplotlib.image")
@@ -39,12 +41,12 @@ def test_real_echogram_png(which, request, tmp_path):
     np.testing.assert_array_equal(eg.times, rec.timestamps)
 
     png = tmp_path / f"{which}.png"
-    eg.plot(png, title=which)
+    write_echogram(eg, png, title=which)
     assert eg.bottom_m is not None and np.sum(~np.isnan(eg.bottom_m)) > len(rec.echoes) // 2
     _check_png(png, (500, 1000))
     # without the bottom line there is no red at all (the colour really is the line's)
     bare = tmp_path / f"{which}-bare.png"
-    eg.plot(bare, show_bottom=False)
+    write_echogram(eg, bare, show_bottom=False)
     assert _red_pixels(mpimg.imread(bare)) == 0
     name = "cidco" if which == "echosounder" else "hanse"
     shutil.copyfile(png, f"/tmp/echogram_{name}.png")
@@ -76,7 +78,7 @@ def test_scanning_polar(scanning, tmp_path):
     assert img.shape == (252, 160)
     assert np.sum(np.isnan(img).all(axis=0)) < 5  # the head covered the full circle
     png = tmp_path / "ppi.png"
-    eg.plot_polar(png)
+    write_echogram(eg, png, polar=True)
     _check_png(png, (700, 700))
     shutil.copyfile(png, "/tmp/echogram_hanse_ppi.png")
     last, _ = eg.polar_image(reduce="last")
@@ -88,7 +90,7 @@ def test_scanning_polar(scanning, tmp_path):
 def test_polar_needs_scanning_head(echosounder, tmp_path):
     eg = Echogram.from_recording(echosounder)  # head angle always 0
     with pytest.raises(InputError, match="head_angle_deg"):
-        eg.plot_polar(tmp_path / "x.png")
+        write_echogram(eg, tmp_path / "x.png", polar=True)
     with pytest.raises(InputError, match="head_angle_deg"):
         Echogram(np.zeros((3, 10)), 5.0).polar_image()
 
@@ -98,8 +100,8 @@ def test_from_pings_and_axes(tmp_path):
     eg = Echogram.from_pings(pings, 5.0, positions=np.arange(6.0) * 2.0)
     np.testing.assert_array_equal(eg.to_image()[:, 3], 3)
     assert eg.n_pings == 6 and eg.n_samples == 50 and eg.resolution_m == 0.1
-    fig = eg.plot(show_bottom=False)
-    ax = fig.axes[0]
+    _, ax = plot.figure((10.0, 5.0))
+    assert plot.echogram(ax, eg, show_bottom=False) is ax
     assert ax.get_xlabel().startswith("position")
     lo, hi = ax.get_ylim()
     assert lo == 5.0 and hi == 0.0  # range increases downward
@@ -110,7 +112,7 @@ def test_from_pings_and_axes(tmp_path):
 
     eg2 = Echogram.from_pings([Reply(p) for p in pings], [5.0] * 6, bottom_m=[np.nan] * 6)
     assert eg2.range_m == 5.0 and np.all(np.isnan(eg2.bottom_m))
-    eg2.plot(tmp_path / "p.png")  # all-NaN bottom draws nothing, does not fail
+    write_echogram(eg2, tmp_path / "p.png")  # all-NaN bottom draws nothing, does not fail
 
 
 @pytest.mark.parametrize(
@@ -193,7 +195,7 @@ def test_cli_echogram_errors(echosounder, tmp_path, capsys):
     assert info.value.code == 2
 
 
-def test_no_matplotlib(monkeypatch):
+def test_no_matplotlib(monkeypatch, tmp_path):
     import sys
 
     from nimscore.errors import NimscoreError
@@ -201,6 +203,20 @@ def test_no_matplotlib(monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib.figure", None)
     eg = Echogram(np.zeros((3, 10)), 5.0, head_angle_deg=[0.0, 1.0, 2.0])
     with pytest.raises(NimscoreError, match=r"pip install 'nimscore\[plot\]'"):
-        eg.plot(show_bottom=False)
+        write_echogram(eg, tmp_path / "e.png", show_bottom=False)
     with pytest.raises(NimscoreError, match="nimscore"):
-        eg.plot_polar(show_bottom=False)
+        write_echogram(eg, tmp_path / "p.png", polar=True, show_bottom=False)
+    assert not plot.available()
+
+
+def test_synthetic_pngs_and_polar(tmp_path):
+    """Without the real recordings: both views written, at their sizes, the bottom in red."""
+    rng = np.random.default_rng(0)
+    echoes = rng.integers(0, 20, size=(120, 200)).astype(np.uint8)
+    echoes[:, 80:86] = 127
+    angles = np.arange(120) * 3.0
+    eg = Echogram(echoes, 10.0, head_angle_deg=angles)
+    png = write_echogram(eg, tmp_path / "e.png", title="synthetic")
+    assert mpimg.imread(png).shape[:2] == (500, 1000) and _red_pixels(mpimg.imread(png)) > 300
+    ppi = write_echogram(eg, tmp_path / "p.png", polar=True)
+    assert mpimg.imread(ppi).shape[:2] == (700, 700) and _red_pixels(mpimg.imread(ppi)) > 10

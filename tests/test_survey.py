@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import nimscore
-from nimscore.survey.run import run_survey
+from nimscore.cli.survey import run_survey
 
 
 @pytest.fixture(scope="module")

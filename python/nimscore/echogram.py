@@ -4,11 +4,12 @@ An echogram puts the pings side by side: time (or position along a transect) on
 the horizontal axis, range on the vertical axis increasing downward, echo
 intensity as colour, and the bottom found in each ping drawn as a line over it.
 The thesis reads sediments from it: line roughness, line thickness and multiple
-echoes (§6.2). For a scanning head (a rotating transducer), :meth:`Echogram.plot_polar`
-draws the plan-position-indicator (PPI) view instead: head angle x range.
+echoes (§6.2). For a scanning head (a rotating transducer), :meth:`Echogram.polar_image`
+bins the pings into the plan-position-indicator (PPI) view instead: head angle x range.
 
-Plotting needs matplotlib (``pip install 'nimscore[plot]'``); the rest needs
-NumPy only.
+This module is the data (NumPy only); :func:`nimscore.plot.echogram` and
+:func:`nimscore.plot.echogram_polar` draw it (matplotlib), and
+``nimscore echogram`` (:mod:`nimscore.cli.echogram`) writes the PNG.
 
 Examples
 --------
@@ -25,40 +26,19 @@ Examples
 
 from __future__ import annotations
 
-import argparse
 import logging
 import numbers
-import sys
 from collections.abc import Iterable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .errors import InputError, InputTypeError, NimscoreError
+from .echo import EchoProcessor
+from .errors import InputError, InputTypeError
 
-__all__ = ["BOTTOM_COLOR", "DEVICE_BOTTOM_COLOR", "Echogram", "add_echogram_command"]
+__all__ = ["Echogram"]
 
 log = logging.getLogger("nimscore.echogram")
-
-#: Colour of the bottom line found by the echo core (pure red: not in the colour map).
-BOTTOM_COLOR = "#ff0000"
-#: Colour of the device's own bottom (the ``.852`` profile range), dashed.
-DEVICE_BOTTOM_COLOR = "#ff00ff"
-#: Colour map of the intensities (contains neither of the two line colours).
-CMAP = "viridis"
-
-_PLOT_HINT = "plotting needs matplotlib: pip install 'nimscore[plot]'"
-
-
-def _matplotlib() -> Any:
-    """``matplotlib.figure`` and friends, or a clear error."""
-    try:
-        import matplotlib.dates as mdates
-        import matplotlib.figure as mfigure
-    except ImportError as exc:
-        raise NimscoreError(_PLOT_HINT) from exc
-    return mfigure, mdates
 
 
 def _per_ping(x: Any, name: str, n: int, *, allow_nan: bool) -> np.ndarray:
@@ -82,28 +62,6 @@ def _per_ping(x: Any, name: str, n: int, *, allow_nan: bool) -> np.ndarray:
     return a
 
 
-def _edges(x: np.ndarray) -> np.ndarray:
-    """Cell edges around centres ``x`` (monotonic): midpoints, ends extended half a step."""
-    if len(x) == 1:
-        return np.array([x[0] - 0.5, x[0] + 0.5])
-    mid = 0.5 * (x[1:] + x[:-1])
-    return np.concatenate([[2 * x[0] - mid[0]], mid, [2 * x[-1] - mid[-1]]])
-
-
-def _break_jumps(x: np.ndarray, y: np.ndarray, jump: float) -> tuple[np.ndarray, np.ndarray]:
-    """``x, y`` with a NaN point inside every step of ``y`` larger than `jump`.
-
-    So a line plot does not draw vertical walls where the bottom jumps (a lost
-    bottom, a near-field false pick); the points themselves stay.
-    """
-    y = np.asarray(y, dtype=np.float64)
-    x = np.asarray(x, dtype=np.float64)
-    idx = np.flatnonzero(np.abs(np.diff(y)) > jump) + 1
-    if idx.size == 0:
-        return x, y
-    return np.insert(x, idx, 0.5 * (x[idx - 1] + x[idx])), np.insert(y, idx, np.nan)
-
-
 class Echogram:
     """Pings of one range setting, as an echogram.
 
@@ -118,14 +76,14 @@ class Echogram:
         Time of each ping, non-decreasing.
     positions : array_like of float, optional
         Position of each ping along a transect (m), monotonic. The horizontal
-        axis of :meth:`plot` is `positions` if given, else `times`, else the ping
+        axis of :func:`nimscore.plot.echogram` is `positions` if given, else `times`, else the ping
         number.
     bottom_m : array_like of float, optional
         A bottom range per ping (NaN: none). :meth:`compute_bottom` fills it.
     device_bottom_m : array_like of float, optional
         The device's own bottom per ping (the ``.852`` profile range; NaN: none).
     head_angle_deg : array_like of float, optional
-        Head angle per ping (a scanning head), for :meth:`plot_polar`.
+        Head angle per ping (a scanning head), for :meth:`polar_image`.
 
     Attributes
     ----------
@@ -337,8 +295,6 @@ class Echogram:
         numpy.ndarray of float64, shape (n_pings,)
             Range per ping, NaN where no bottom was found (read-only).
         """
-        from .echo import EchoProcessor
-
         proc = EchoProcessor(self.range_m, self.n_samples, mode=mode, **params)
         echoes = self.echoes if self.echoes.dtype == np.uint8 else self.echoes.astype(np.float64)
         batch = proc.process_batch(echoes)
@@ -371,104 +327,6 @@ class Echogram:
             floor = float(pos.min()) if pos.size else 1.0
             img = 20.0 * np.log10(np.maximum(img, floor))
         return img
-
-    def _x(self) -> tuple[np.ndarray, str, bool]:
-        """Horizontal centres per ping, axis label, whether they are dates."""
-        if self.positions is not None:
-            return self.positions, "position along transect (m)", False
-        if self.times is not None:
-            _, mdates = _matplotlib()
-            return np.asarray(mdates.date2num(self.times)), "time", True
-        return np.arange(self.n_pings, dtype=np.float64), "ping", False
-
-    # -- plots --------------------------------------------------------------------------
-
-    def plot(
-        self,
-        path: str | Path | None = None,
-        *,
-        ax: Any = None,
-        show_bottom: bool = True,
-        title: str | None = None,
-        db: bool = False,
-        figsize: tuple[float, float] = (10.0, 5.0),
-        dpi: int = 100,
-    ) -> Any:
-        """Draw the echogram (as Figure 6.7 / 6.12 of the thesis), and save it as PNG.
-
-        Parameters
-        ----------
-        path : str or Path, optional
-            Write a PNG here (``figsize * dpi`` pixels).
-        ax : matplotlib.axes.Axes, optional
-            Draw into these axes instead of a new figure.
-        show_bottom : bool
-            Draw the bottom line (:data:`BOTTOM_COLOR`; computed with
-            :meth:`compute_bottom` if not known yet) and, if known, the device's
-            bottom (:data:`DEVICE_BOTTOM_COLOR`, dashed).
-        title : str, optional
-        db : bool
-            Colour by intensity in dB (see :meth:`to_image`).
-        figsize : (float, float)
-            Inches, for a new figure.
-        dpi : int
-            For a new figure.
-
-        Returns
-        -------
-        matplotlib.figure.Figure
-            The figure drawn into.
-
-        Raises
-        ------
-        NimscoreError
-            If matplotlib is not installed.
-        """
-        mfigure, mdates = _matplotlib()
-        fig = ax.figure if ax is not None else mfigure.Figure(figsize=figsize, dpi=dpi)
-        if ax is None:
-            ax = fig.add_subplot()
-        x, xlabel, dates = self._x()
-        xe = _edges(x)
-        ye = np.linspace(0.0, self.range_m, self.n_samples + 1)
-        img = self.to_image(db=db)
-        mesh = ax.pcolormesh(xe, ye, img, cmap=CMAP, shading="flat", rasterized=True)
-        cbar = fig.colorbar(mesh, ax=ax, pad=0.02)
-        cbar.set_label("intensity (dB)" if db else "intensity (counts)")
-        if show_bottom:
-            if self.bottom_m is None:
-                self.compute_bottom()
-            assert self.bottom_m is not None
-            if self.device_bottom_m is not None and np.any(~np.isnan(self.device_bottom_m)):
-                ax.plot(
-                    *_break_jumps(x, self.device_bottom_m, 0.05 * self.range_m),
-                    color=DEVICE_BOTTOM_COLOR,
-                    lw=1.0,
-                    ls="--",
-                    label="device bottom",
-                )
-            ax.plot(
-                *_break_jumps(x, self.bottom_m, 0.05 * self.range_m),
-                color=BOTTOM_COLOR,
-                lw=1.5,
-                marker=".",
-                ms=2.5,
-                label="bottom (echo core)",
-            )
-            ax.legend(loc="lower right", fontsize="small", framealpha=0.8)
-        ax.set_xlim(min(xe[0], xe[-1]), max(xe[0], xe[-1]))
-        ax.set_ylim(self.range_m, 0.0)  # range increases downward
-        ax.set_ylabel("range (m)")
-        ax.set_xlabel(xlabel)
-        if dates:
-            loc = mdates.AutoDateLocator()
-            ax.xaxis.set_major_locator(loc)
-            ax.xaxis.set_major_formatter(mdates.ConciseDateFormatter(loc))
-        ax.set_title(title if title is not None else f"Echogram, {self.n_pings} pings")
-        if path is not None:
-            fig.savefig(path, dpi=dpi, format="png")
-            log.info("echogram written to %s", path)
-        return fig
 
     def polar_image(self, reduce: str = "mean", db: bool = False) -> tuple[np.ndarray, float]:
         """The pings binned by head angle: the data of the PPI view.
@@ -525,144 +383,3 @@ class Echogram:
             with np.errstate(invalid="ignore", divide="ignore"):
                 out = np.where(c > 0, s / c, np.nan)
         return out, step
-
-    def plot_polar(
-        self,
-        path: str | Path | None = None,
-        *,
-        ax: Any = None,
-        show_bottom: bool = True,
-        title: str | None = None,
-        db: bool = False,
-        reduce: str = "mean",
-        size: float = 7.0,
-        dpi: int = 100,
-    ) -> Any:
-        """Draw the sector / PPI view of a scanning head (angle x range), and save it.
-
-        Angle 0 is up, angles increase clockwise, range grows from the centre.
-        Several sweeps are combined per angle bin with `reduce`.
-
-        Parameters
-        ----------
-        path : str or Path, optional
-            Write a PNG here (``size * dpi`` pixels square).
-        ax : matplotlib.projections.polar.PolarAxes, optional
-            Draw into these polar axes instead of a new figure.
-        show_bottom : bool
-            Mark each ping's bottom (first strong return) in :data:`BOTTOM_COLOR`.
-        title : str, optional
-        db : bool
-            Colour by intensity in dB.
-        reduce : {"mean", "max", "last"}
-            See :meth:`polar_image`.
-        size : float
-            Inches (square), for a new figure.
-        dpi : int
-            For a new figure.
-
-        Returns
-        -------
-        matplotlib.figure.Figure
-
-        Raises
-        ------
-        InputError
-            If there are no changing head angles.
-        NimscoreError
-            If matplotlib is not installed.
-        """
-        img, step = self.polar_image(reduce=reduce, db=db)
-        mfigure, _ = _matplotlib()
-        fig = ax.figure if ax is not None else mfigure.Figure(figsize=(size, size), dpi=dpi)
-        if ax is None:
-            ax = fig.add_subplot(projection="polar")
-        n_bins = img.shape[1]
-        te = np.deg2rad((np.arange(n_bins + 1) - 0.5) * step)
-        re = np.linspace(0.0, self.range_m, self.n_samples + 1)
-        mesh = ax.pcolormesh(
-            te, re, np.ma.masked_invalid(img), cmap=CMAP, shading="flat", rasterized=True
-        )
-        ax.set_theta_zero_location("N")
-        ax.set_theta_direction(-1)
-        ax.set_ylim(0.0, self.range_m)
-        cbar = fig.colorbar(mesh, ax=ax, pad=0.08, shrink=0.8)
-        cbar.set_label("intensity (dB)" if db else "intensity (counts)")
-        if show_bottom:
-            if self.bottom_m is None:
-                self.compute_bottom()
-            assert self.bottom_m is not None and self.head_angle_deg is not None
-            ok = ~np.isnan(self.bottom_m)
-            ax.scatter(
-                np.deg2rad(self.head_angle_deg[ok]),
-                self.bottom_m[ok],
-                s=3,
-                color=BOTTOM_COLOR,
-                linewidths=0,
-                label="bottom (echo core)",
-            )
-            ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.1), fontsize="small")
-        ax.set_title(
-            title if title is not None else f"Sector scan (PPI), {self.n_pings} pings", pad=20
-        )
-        if path is not None:
-            fig.savefig(path, dpi=dpi, format="png")
-            log.info("polar echogram written to %s", path)
-        return fig
-
-
-# -- command line -------------------------------------------------------------------------
-
-
-def _echogram_command(args: argparse.Namespace) -> int:
-    """``nimscore echogram``: write the PNG, print its path; errors -> stderr, 2."""
-    try:
-        from .io import read_852
-
-        rec = read_852(args.file, allow_truncated=args.allow_truncated)
-        eg = Echogram.from_recording(rec)
-        eg.compute_bottom(mode=args.mode)
-        out = args.out
-        if out is None:
-            out = f"{Path(args.file).stem}-{'ppi' if args.polar else 'echogram'}.png"
-        title = f"{Path(args.file).name}"
-        if args.polar:
-            eg.plot_polar(out, db=args.db, title=title)
-        else:
-            eg.plot(out, db=args.db, title=title)
-    except (NimscoreError, OSError) as exc:
-        sys.stderr.write(f"nimscore echogram: error: {exc}\n")
-        return 2
-    sys.stdout.write(f"{out}\n")
-    return 0
-
-
-def add_echogram_command(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``echogram FILE.852 [--out PNG] [--polar] [--db]`` to a CLI.
-
-    Parameters
-    ----------
-    subparsers : argparse._SubParsersAction
-        From ``parser.add_subparsers()``. The command sets ``func``: call
-        ``args.func(args)``, which returns the exit status (0, or 2 on an error,
-        whose message goes to stderr).
-
-    Returns
-    -------
-    argparse.ArgumentParser
-        The new sub-parser.
-    """
-    p = subparsers.add_parser(
-        "echogram",
-        help="an echogram PNG of an Imagenex .852 recording",
-        description="Draw the echogram of a recording (time x range, bottom line), or "
-        "with --polar the sector/PPI view of a scanning head; print the PNG's path.",
-    )
-    p.add_argument("file", help="the .852 file")
-    p.add_argument("--out", default=None, help="the PNG (default: FILE-echogram.png here)")
-    p.add_argument("--polar", action="store_true", help="sector/PPI view (scanning head)")
-    p.add_argument("--db", action="store_true", help="colour by intensity in dB")
-    p.add_argument("--mode", choices=["robust", "seed"], default="robust", help="bottom finder")
-    p.add_argument("--allow-truncated", action="store_true", help="drop a partial last record")
-    p.set_defaults(func=_echogram_command)
-    return p

@@ -1,4 +1,4 @@
-"""Survey outputs: depth profile CSV, PLY point cloud, plots, summary.
+"""Survey outputs: depth profile CSV, PLY point cloud, summary (figures: :mod:`nimscore.plot`).
 
 Every file is written atomically (temporary file, fsync, rename), so an
 interrupted survey leaves complete files only.
@@ -21,7 +21,6 @@ from .depth import DepthSample
 __all__ = [
     "DepthLog",
     "atomic_text",
-    "plot_all",
     "summary_text",
     "write_depth_csv",
     "write_ply",
@@ -135,60 +134,3 @@ def _fmt(v: Any) -> str:
     if isinstance(v, float):
         return f"{v:.4g}"
     return str(v)
-
-
-def plot_all(
-    folder: Path,
-    samples: Sequence[DepthSample],
-    truth: Sequence[float],
-    points: np.ndarray,
-    cell_points: np.ndarray,
-) -> list[str]:
-    """Depth profile, point cloud and map top view as PNGs, if matplotlib is installed."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        log.info("matplotlib not installed (pip install 'nimscore[plot]'): no plots")
-        return []
-    written = []
-    if samples:
-        fig, ax = plt.subplots(figsize=(8, 3.5))
-        x = [s.x_m for s in samples]
-        ax.plot(x, [-t for t in truth], "k-", lw=1, label="true bed")
-        ax.plot(x, [-s.depth_m for s in samples], "o", ms=4, label="sonar depth")
-        ax.set_xlabel("transect position x (m)")
-        ax.set_ylabel("z (m)")
-        ax.legend()
-        ax.set_title("Depth profile")
-        fig.tight_layout()
-        fig.savefig(folder / "depth_profile.png", dpi=110)
-        plt.close(fig)
-        written.append("depth_profile.png")
-    if len(points):
-        fig = plt.figure(figsize=(7, 5))
-        ax = fig.add_subplot(projection="3d")
-        ax.scatter(points[:, 0], points[:, 1], points[:, 2], s=2, c=points[:, 2], cmap="viridis")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ax.set_zlabel("z (m)")
-        ax.set_title("Point cloud")
-        fig.savefig(folder / "point_cloud.png", dpi=110)
-        plt.close(fig)
-        written.append("point_cloud.png")
-    if len(cell_points):
-        fig, ax = plt.subplots(figsize=(8, 3.5))
-        sc = ax.scatter(
-            cell_points[:, 0], cell_points[:, 1], c=cell_points[:, 2], s=4, cmap="viridis"
-        )
-        fig.colorbar(sc, ax=ax, label="z (m)")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ax.set_title("Occupancy map, top view")
-        fig.tight_layout()
-        fig.savefig(folder / "map_top.png", dpi=110)
-        plt.close(fig)
-        written.append("map_top.png")
-    return written

@@ -4,6 +4,9 @@ Both devices are simulators speaking the real interfaces (the file-based
 motion interface and the sonar protocol over a pty), so the survey code
 drives them exactly as it drives the robot in the field. The sonar sees the
 world from wherever the simulated platform truly is (slip included).
+
+This is the one place that wires simulators to the survey's devices; the
+survey itself (:mod:`nimscore.survey`) knows nothing of simulators.
 """
 
 from __future__ import annotations
@@ -18,9 +21,10 @@ import numpy as np
 
 from ..devices.nims import NimsController
 from ..devices.sonar852 import Sonar852, SonarSettings
-from ..sim.echo import EchoSynth, Pose
-from ..sim.nims import SimulatedNims
-from ..sim.sonar852 import SimulatedSonar852
+from ..errors import DeviceError
+from .echo import EchoSynth, Pose
+from .nims import SimulatedNims
+from .sonar852 import SimulatedSonar852
 
 __all__ = ["SimulatedRig"]
 
@@ -115,6 +119,12 @@ class SimulatedRig:
         tb: TracebackType | None,
     ) -> None:
         self.stop()
+
+    def devices(self) -> tuple[NimsController, Sonar852]:
+        """The host-side robot and sonar (set by ``start()``, which ``with`` calls)."""
+        if self.nims is None or self.sonar is None:
+            raise DeviceError("the simulated rig is not started")
+        return self.nims, self.sonar
 
     @property
     def sim_time_s(self) -> float:

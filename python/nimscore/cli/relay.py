@@ -28,8 +28,8 @@ import sys
 import threading
 from typing import Any
 
-from ...errors import NimscoreError
-from .protocol import MODES, N_RELAYS
+from ..devices.relay.protocol import MODES, N_RELAYS
+from ..errors import NimscoreError
 
 __all__ = ["add_relay_commands"]
 
@@ -37,7 +37,7 @@ log = logging.getLogger(__name__)
 
 
 def _open(args: argparse.Namespace) -> Any:  # -> RelayBoard
-    from .driver import RelayBoard
+    from ..devices.relay.driver import RelayBoard
 
     return RelayBoard(
         args.port, baudrate=args.baudrate, timeout=args.timeout, acks=not args.no_acks
@@ -74,7 +74,7 @@ def _relay_off(args: argparse.Namespace) -> int:
 
 
 def _relay_pulse(args: argparse.Namespace) -> int:
-    from .driver import WaterSampler
+    from ..devices.relay.driver import WaterSampler
 
     def action(board: Any) -> str:
         took = WaterSampler(board, args.relay, args.seconds).trigger()
@@ -100,7 +100,7 @@ def _relay_status(args: argparse.Namespace) -> int:
 
 
 def _sim_relay(args: argparse.Namespace) -> int:
-    from ...sim.relay import SimulatedRelayBoard
+    from ..sim.relay import SimulatedRelayBoard
 
     sim = SimulatedRelayBoard(
         "tcp" if args.tcp is not None else "pty",

@@ -1,4 +1,4 @@
-"""``nimscore calibrate``: the magnet-coded cable calibration on a simulated transect.
+"""The magnet-coded cable calibration on a simulated transect (``nimscore calibrate``).
 
 The shuttle runs the 70 m transect out and back past Gray-coded magnet
 markers; the two Hall channels (sampled at 200 Hz) are decoded into marker
@@ -16,9 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from .calibrate import fit_ticks_per_metre, recover_position
-from .hall import HallDecoder
-from .layout import CableLayout
+from ..localization.calibrate import fit_ticks_per_metre, recover_position
+from ..localization.hall import HallDecoder
+from ..localization.layout import CableLayout
+from .cable import Slip, simulate_cable
 
 __all__ = ["run_calibration"]
 
@@ -37,8 +38,6 @@ def run_calibration(
     chunk: int = 37,
 ) -> dict[str, Any]:
     """Simulate, decode and calibrate; returns a summary (and writes a plot if asked)."""
-    from ..sim.cable import Slip, simulate_cable
-
     layout = CableLayout(length_m, spacing_m, code="gray")
     out_time = length_m / speed_mps
     run = simulate_cable(
@@ -84,26 +83,14 @@ def run_calibration(
 
 
 def _plot(out: Path, dets: list[Any], cal: Any, run: Any) -> str | None:
-    try:
-        import matplotlib
+    """``calibration.png``: decoded markers over the true position, and the fit's residuals."""
+    from .. import plot
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    if not plot.available():
         log.info("matplotlib not installed: no plot")
         return None
     out.mkdir(parents=True, exist_ok=True)
-    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-    a.plot(run.times, run.positions, "k-", lw=1, label="true position")
-    a.plot([d.time for d in dets], [d.position_m for d in dets], "o", ms=4, label="decoded markers")
-    a.set_ylabel("x (m)")
-    a.legend()
-    n = min(len(cal.residuals), len(dets))
-    b.plot([d.time for d in dets[:n]], cal.residuals[:n], "o-", ms=3)
-    b.set_ylabel("residual (m)")
-    b.set_xlabel("time (s)")
-    fig.tight_layout()
-    path = out / "calibration.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return str(path)
+    fig, (a, b) = plot.figure((8, 5), rows=2, sharex=True)
+    plot.calibration_positions(a, run.times, run.positions, dets)
+    plot.calibration_residuals(b, dets, cal.residuals)
+    return str(plot.save(fig, out / "calibration.png", tight=True))

@@ -1,10 +1,12 @@
-"""The ``nimscore`` command line.
+"""``nimscore ranges``, ``nimscore sonar ping|record|replay`` and ``nimscore sim sonar``.
 
-* ``nimscore ranges FILE.852`` / ``nimscore sonar replay FILE.852``: a range per ping
-  of a recording, by the echo core's processor.
-* ``nimscore sonar ping --port URL [settings]``: one ping, decoded.
-* ``nimscore sonar record --port URL --out F.852 --count N``: record pings, crash-safe.
-* ``nimscore sim sonar``: start a simulated Imagenex 852 and print its port.
+Examples
+--------
+>>> import argparse
+>>> parser = argparse.ArgumentParser(prog="nimscore")
+>>> add_sonar_commands(parser.add_subparsers(dest="command", required=True))
+>>> parser.parse_args(["sonar", "ping", "--port", "loop://", "--range", "5"]).range
+5
 """
 
 from __future__ import annotations
@@ -15,11 +17,12 @@ import math
 import signal
 import sys
 import threading
-from collections.abc import Sequence
-from typing import TextIO
+from typing import Any, TextIO
 
-from .errors import NimscoreError
-from .progress import Progress
+from ..errors import NimscoreError
+from ..progress import Progress
+
+__all__ = ["add_sim_sonar_command", "add_sonar_commands"]
 
 log = logging.getLogger("nimscore")
 
@@ -27,8 +30,8 @@ log = logging.getLogger("nimscore")
 def _write_ranges(
     path: str, mode: str, csv: bool, allow_truncated: bool, out: TextIO, preset: str = "default"
 ) -> int:
-    from .echo import SCANNING_HEAD_PARAMS, EchoProcessor
-    from .io import read_852
+    from ..echo import SCANNING_HEAD_PARAMS, EchoProcessor
+    from ..io import read_852
 
     if preset == "scanning-head" and mode != "robust":
         raise NimscoreError("--preset scanning-head is a set of robust-mode parameters")
@@ -66,7 +69,7 @@ def _ranges(args: argparse.Namespace) -> int:
 
 
 def _settings(args: argparse.Namespace):  # -> SonarSettings
-    from .devices.sonar852 import SonarSettings
+    from ..devices.sonar852 import SonarSettings
 
     return SonarSettings(
         range_m=args.range,
@@ -79,8 +82,8 @@ def _settings(args: argparse.Namespace):  # -> SonarSettings
 
 
 def _sonar_ping(args: argparse.Namespace) -> int:
-    from .devices.sonar852 import Sonar852
-    from .echo import EchoProcessor
+    from ..devices.sonar852 import Sonar852
+    from ..echo import EchoProcessor
 
     s = _settings(args)
     with Sonar852(args.port, s, timeout=args.timeout) as sonar:
@@ -97,8 +100,8 @@ def _sonar_ping(args: argparse.Namespace) -> int:
 
 
 def _sonar_record(args: argparse.Namespace) -> int:
-    from .devices.sonar852 import Sonar852
-    from .io import Writer852
+    from ..devices.sonar852 import Sonar852
+    from ..io import Writer852
 
     s = _settings(args)
     progress = Progress(args.count, "recording")
@@ -119,7 +122,7 @@ def _sonar_record(args: argparse.Namespace) -> int:
 
 
 def _sim_sonar(args: argparse.Namespace) -> int:
-    from .sim.sonar852 import SimulatedSonar852
+    from ..sim.sonar852 import SimulatedSonar852
 
     sim = SimulatedSonar852(
         "tcp" if args.tcp is not None else "pty",
@@ -135,53 +138,6 @@ def _sim_sonar(args: argparse.Namespace) -> int:
         sys.stdout.write(sim.url + "\n")
         sys.stdout.flush()
         stop.wait(args.seconds if args.seconds else None)
-    return 0
-
-
-def _survey(args: argparse.Namespace) -> int:
-    from .survey.run import run_survey, run_survey_devices
-
-    if args.port or args.nims_dir:
-        if not (args.port and args.nims_dir):
-            raise NimscoreError("a survey on real devices needs both --port and --nims-dir")
-        summary = run_survey_devices(
-            args.out,
-            port=args.port,
-            nims_dir=args.nims_dir,
-            pings=args.pings,
-            spacing_m=args.spacing or 2.0,
-            length_m=args.length,
-            scan=not args.no_scan,
-            plots=not args.no_plots,
-        )
-    else:
-        summary = run_survey(
-            args.out,
-            world=args.world,
-            speed=args.speed,
-            seed=args.seed,
-            pings=args.pings,
-            spacing_m=args.spacing,
-            scan=not args.no_scan,
-            plots=not args.no_plots,
-        )
-    from .survey.outputs import summary_text
-
-    sys.stdout.write(summary_text(summary))
-    sys.stdout.write(f"outputs in {args.out}\n")
-    return 0
-
-
-def _calibrate(args: argparse.Namespace) -> int:
-    from .localization.run import run_calibration
-    from .survey.outputs import summary_text
-
-    summary = run_calibration(
-        args.out, length_m=args.length, spacing_m=args.spacing, speed_mps=args.speed,
-        slip_m=args.slip, power_loss=not args.no_power_loss, seed=args.seed,
-    )  # fmt: skip
-    summary["world"] = f"simulated {args.length:g} m magnet-coded cable"
-    sys.stdout.write(summary_text(summary))
     return 0
 
 
@@ -210,17 +166,13 @@ def _replay_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--allow-truncated", action="store_true", help="drop a partial last record")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``nimscore``."""
-    parser = argparse.ArgumentParser(prog="nimscore", description=__doc__)
-    parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
-    sub = parser.add_subparsers(dest="command", required=True)
-
-    p = sub.add_parser("ranges", help="a range per ping of an Imagenex .852 recording")
+def add_sonar_commands(subparsers: Any) -> None:
+    """Add ``ranges FILE.852`` and ``sonar ping|record|replay`` to a CLI's sub-commands."""
+    p = subparsers.add_parser("ranges", help="a range per ping of an Imagenex .852 recording")
     _replay_args(p)
     p.set_defaults(func=_ranges)
 
-    sonar = sub.add_parser("sonar", help="talk to an Imagenex 852").add_subparsers(
+    sonar = subparsers.add_parser("sonar", help="talk to an Imagenex 852").add_subparsers(
         dest="sonar_command", required=True
     )
     p = sonar.add_parser("ping", help="one ping, decoded")
@@ -235,65 +187,13 @@ def build_parser() -> argparse.ArgumentParser:
     _replay_args(p)
     p.set_defaults(func=_ranges)
 
-    p = sub.add_parser(
-        "survey", help="depth profile + 3-D scan + occupancy map (simulated by default)"
-    )
-    p.add_argument("--world", choices=["lake", "pool"], default="lake")
-    p.add_argument("--out", default="survey-out", help="output folder")
-    p.add_argument("--speed", type=float, default=50.0, help="simulated time per wall second")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--pings", type=int, default=5, help="pings per direction per position")
-    p.add_argument("--spacing", type=float, default=None, help="transect spacing, m")
-    p.add_argument("--length", type=float, default=70.0, help="transect length, m (devices)")
-    p.add_argument("--no-scan", action="store_true", help="depth profile only")
-    p.add_argument("--no-plots", action="store_true")
-    p.add_argument("--port", help="real sonar: serial URL")
-    p.add_argument("--nims-dir", help="real NIMS-AQ: folder of its motion files")
-    p.set_defaults(func=_survey)
 
-    p = sub.add_parser("calibrate", help="magnet-cable tick calibration on a simulated transect")
-    p.add_argument("--out", default="calibration-out", help="folder for the plot")
-    p.add_argument("--length", type=float, default=70.0, help="transect length, m")
-    p.add_argument("--spacing", type=float, default=5.0, help="marker spacing, m")
-    p.add_argument("--speed", type=float, default=0.2, help="shuttle speed, m/s")
-    p.add_argument("--slip", type=float, default=0.3, help="cable slip to inject, m (0: none)")
-    p.add_argument("--no-power-loss", action="store_true", help="no simulated power loss")
-    p.add_argument("--seed", type=int, default=0)
-    p.set_defaults(func=_calibrate)
-
-    sim = sub.add_parser("sim", help="simulated devices").add_subparsers(
-        dest="sim_command", required=True
-    )
-    p = sim.add_parser("sonar", help="start a simulated Imagenex 852 and print its port")
+def add_sim_sonar_command(sim_subparsers: Any) -> None:
+    """Add ``sonar`` (a simulated Imagenex 852) to the ``sim`` command's sub-commands."""
+    p = sim_subparsers.add_parser("sonar", help="start a simulated Imagenex 852 and print its port")
     p.add_argument("--tcp", type=int, nargs="?", const=0, default=None, help="serve TCP (port)")
     p.add_argument("--echo-sounder", action="store_true", help="head id 0x11 instead of 0x10")
     p.add_argument("--timing", type=float, default=1.0, help="scale of realistic delays")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seconds", type=float, default=0.0, help="stop after this long (0: never)")
     p.set_defaults(func=_sim_sonar)
-
-    from .devices.relay.cli import add_relay_commands
-    from .echogram import add_echogram_command
-
-    add_relay_commands(sub, sim)
-    add_echogram_command(sub)
-    return parser
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``nimscore`` command."""
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(
-        level=logging.INFO if args.verbose else logging.WARNING,
-        format="%(levelname)s %(name)s: %(message)s",
-    )
-    try:
-        return int(args.func(args))
-    except BrokenPipeError:  # e.g. piped into head
-        return 0
-    except KeyboardInterrupt:
-        log.error("interrupted; everything written so far is kept")
-        return 130
-    except (NimscoreError, OSError) as exc:
-        log.error("%s", exc)
-        return 2

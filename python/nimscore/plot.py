@@ -1,0 +1,358 @@
+"""Every matplotlib figure of nimscore, each drawn on an ``Axes`` it is given.
+
+Each drawing function takes the axes to draw on first and returns them, so a
+caller lays out its own figure (or draws into a notebook's). matplotlib is
+imported only inside the functions: ``import nimscore`` never imports it, and
+without matplotlib only these functions fail (:class:`~nimscore.errors.NimscoreError`
+with the install hint; :func:`available` says beforehand).
+
+:func:`figure` and :func:`save` make and write a figure without pyplot (no
+global backend, no open-figure registry), so they are safe in threads and in
+servers.
+
+Examples
+--------
+>>> import numpy as np
+>>> from nimscore import plot
+>>> fig, ax = plot.figure((4.0, 2.0))
+>>> plot.depth_profile(ax, [0.0, 1.0, 2.0], [1.0, 1.2, 1.1], [1.0, 1.25, 1.1]) is ax
+True
+>>> ax.get_xlabel()
+'transect position x (m)'
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import NimscoreError
+
+__all__ = [
+    "BOTTOM_COLOR",
+    "CMAP",
+    "DEVICE_BOTTOM_COLOR",
+    "PLOT_HINT",
+    "SEDIMENT_COLOURS",
+    "available",
+    "calibration_positions",
+    "calibration_residuals",
+    "depth_profile",
+    "echogram",
+    "echogram_polar",
+    "figure",
+    "map_top",
+    "point_cloud",
+    "save",
+    "sediment_transect",
+]
+
+log = logging.getLogger(__name__)
+
+#: Colour of the bottom line found by the echo core (pure red: not in the colour map).
+BOTTOM_COLOR = "#ff0000"
+#: Colour of the device's own bottom (the ``.852`` profile range), dashed.
+DEVICE_BOTTOM_COLOR = "#ff00ff"
+#: Colour map of the intensities (contains neither of the two line colours).
+CMAP = "viridis"
+#: Colour of each sediment class in :func:`sediment_transect`.
+SEDIMENT_COLOURS = {
+    "sand": "gold",
+    "clay": "tab:red",
+    "mud": "tab:brown",
+    "rock": "tab:gray",
+    "unknown": "black",
+}
+PLOT_HINT = "plotting needs matplotlib: pip install 'nimscore[plot]'"
+
+
+def available() -> bool:
+    """Whether matplotlib can be imported."""
+    try:
+        import matplotlib.figure  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def figure(
+    figsize: tuple[float, float] = (8.0, 3.5),
+    *,
+    dpi: int = 100,
+    projection: str | None = None,
+    rows: int = 1,
+    sharex: bool = False,
+) -> tuple[Any, Any]:
+    """A new pyplot-free ``Figure`` and its axes: one ``Axes``, or ``rows`` of them stacked.
+
+    ``projection``: ``"polar"``, ``"3d"`` or None.
+
+    Raises
+    ------
+    NimscoreError
+        If matplotlib is not installed.
+    """
+    try:
+        import matplotlib.figure as mfigure
+    except ImportError as exc:
+        raise NimscoreError(PLOT_HINT) from exc
+    fig = mfigure.Figure(figsize=figsize, dpi=dpi)
+    if rows == 1:
+        return fig, fig.add_subplot(projection=projection)
+    return fig, list(fig.subplots(rows, 1, sharex=sharex, subplot_kw={"projection": projection}))
+
+
+def save(fig: Any, path: str | Path, *, dpi: int = 110, tight: bool = False) -> Path:
+    """Write ``fig`` as a PNG (after ``tight_layout()`` if ``tight``); returns the path."""
+    if tight:
+        fig.tight_layout()
+    fig.savefig(path, dpi=dpi, format="png")
+    return Path(path)
+
+
+# -- survey -------------------------------------------------------------------------------
+
+
+def depth_profile(
+    ax: Any, x_m: Sequence[float], depth_m: Sequence[float], truth_m: Sequence[float]
+) -> Any:
+    """The measured depths (points) over the true bed (line) along a transect."""
+    ax.plot(x_m, [-t for t in truth_m], "k-", lw=1, label="true bed")
+    ax.plot(x_m, [-d for d in depth_m], "o", ms=4, label="sonar depth")
+    ax.set_xlabel("transect position x (m)")
+    ax.set_ylabel("z (m)")
+    ax.legend()
+    ax.set_title("Depth profile")
+    return ax
+
+
+def point_cloud(ax: Any, points: np.ndarray) -> Any:
+    """The scan's points, coloured by height, on 3-D axes (``projection="3d"``)."""
+    ax.scatter(points[:, 0], points[:, 1], points[:, 2], s=2, c=points[:, 2], cmap="viridis")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_title("Point cloud")
+    return ax
+
+
+def map_top(ax: Any, cell_points: np.ndarray) -> Any:
+    """The occupancy map seen from above: cell centres coloured by height, with a colour bar."""
+    sc = ax.scatter(cell_points[:, 0], cell_points[:, 1], c=cell_points[:, 2], s=4, cmap="viridis")
+    ax.figure.colorbar(sc, ax=ax, label="z (m)")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title("Occupancy map, top view")
+    return ax
+
+
+def sediment_transect(
+    ax: Any,
+    x_m: Sequence[float],
+    labels: Sequence[str],
+    truths: Sequence[str],
+    reflection_db: Sequence[float],
+) -> Any:
+    """Reflection coefficient along the transect, coloured by class (like the seed's Fig. 6.10).
+
+    Points: the classified positions; bands (2 m wide): the true sediment, where known.
+    """
+    for name, c in SEDIMENT_COLOURS.items():
+        rows = zip(x_m, reflection_db, labels, strict=True)
+        pts = [(xi, r) for xi, r, lab in rows if lab == name]
+        if pts:
+            xs, rs = zip(*pts, strict=True)
+            ax.scatter(xs, rs, color=c, label=name, s=25)
+    for xi, t in zip(x_m, truths, strict=True):
+        if t in SEDIMENT_COLOURS:
+            ax.axvspan(xi - 1, xi + 1, color=SEDIMENT_COLOURS[t], alpha=0.12, lw=0)
+    ax.set_xlabel("transect position x (m)")
+    ax.set_ylabel("reflection coefficient (dB)")
+    ax.set_title("Bed along the transect (points: classified; bands: true sediment)")
+    ax.legend(fontsize=8, ncol=5)
+    return ax
+
+
+# -- calibration --------------------------------------------------------------------------
+
+
+def calibration_positions(
+    ax: Any, times_s: Sequence[float], positions_m: Sequence[float], detections: Sequence[Any]
+) -> Any:
+    """The true position over time, and the decoded markers (``.time``, ``.position_m``)."""
+    ax.plot(times_s, positions_m, "k-", lw=1, label="true position")
+    ax.plot(
+        [d.time for d in detections],
+        [d.position_m for d in detections],
+        "o",
+        ms=4,
+        label="decoded markers",
+    )
+    ax.set_ylabel("x (m)")
+    ax.legend()
+    return ax
+
+
+def calibration_residuals(ax: Any, detections: Sequence[Any], residuals_m: Sequence[float]) -> Any:
+    """The ticks-per-metre fit's residual at each decoded marker (a slip shows as a step)."""
+    n = min(len(residuals_m), len(detections))
+    ax.plot([d.time for d in detections[:n]], residuals_m[:n], "o-", ms=3)
+    ax.set_ylabel("residual (m)")
+    ax.set_xlabel("time (s)")
+    return ax
+
+
+# -- echograms ----------------------------------------------------------------------------
+
+
+def _edges(x: np.ndarray) -> np.ndarray:
+    """Cell edges around centres ``x`` (monotonic): midpoints, ends extended half a step."""
+    if len(x) == 1:
+        return np.array([x[0] - 0.5, x[0] + 0.5])
+    mid = 0.5 * (x[1:] + x[:-1])
+    return np.concatenate([[2 * x[0] - mid[0]], mid, [2 * x[-1] - mid[-1]]])
+
+
+def _break_jumps(x: np.ndarray, y: np.ndarray, jump: float) -> tuple[np.ndarray, np.ndarray]:
+    """``x, y`` with a NaN point inside every step of ``y`` larger than `jump`.
+
+    So a line plot does not draw vertical walls where the bottom jumps (a lost
+    bottom, a near-field false pick); the points themselves stay.
+    """
+    y = np.asarray(y, dtype=np.float64)
+    x = np.asarray(x, dtype=np.float64)
+    idx = np.flatnonzero(np.abs(np.diff(y)) > jump) + 1
+    if idx.size == 0:
+        return x, y
+    return np.insert(x, idx, 0.5 * (x[idx - 1] + x[idx])), np.insert(y, idx, np.nan)
+
+
+def _echogram_x(eg: Any) -> tuple[np.ndarray, str, bool]:
+    """Horizontal centres per ping, axis label, whether they are dates."""
+    if eg.positions is not None:
+        return eg.positions, "position along transect (m)", False
+    if eg.times is not None:
+        import matplotlib.dates as mdates
+
+        return np.asarray(mdates.date2num(eg.times)), "time", True
+    return np.arange(eg.n_pings, dtype=np.float64), "ping", False
+
+
+def echogram(
+    ax: Any,
+    eg: Any,
+    *,
+    show_bottom: bool = True,
+    title: str | None = None,
+    db: bool = False,
+) -> Any:
+    """Draw an :class:`~nimscore.echogram.Echogram` (as Figure 6.7 / 6.12 of the thesis).
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    eg : nimscore.echogram.Echogram
+    show_bottom : bool
+        Draw the bottom line (:data:`BOTTOM_COLOR`; computed with
+        :meth:`~nimscore.echogram.Echogram.compute_bottom` if not known yet) and,
+        if known, the device's bottom (:data:`DEVICE_BOTTOM_COLOR`, dashed).
+    title : str, optional
+    db : bool
+        Colour by intensity in dB (see :meth:`~nimscore.echogram.Echogram.to_image`).
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        ``ax``, with a colour bar beside it.
+    """
+    import matplotlib.dates as mdates
+
+    x, xlabel, dates = _echogram_x(eg)
+    xe = _edges(x)
+    ye = np.linspace(0.0, eg.range_m, eg.n_samples + 1)
+    mesh = ax.pcolormesh(xe, ye, eg.to_image(db=db), cmap=CMAP, shading="flat", rasterized=True)
+    cbar = ax.figure.colorbar(mesh, ax=ax, pad=0.02)
+    cbar.set_label("intensity (dB)" if db else "intensity (counts)")
+    if show_bottom:
+        bottom = eg.bottom_m if eg.bottom_m is not None else eg.compute_bottom()
+        dev = eg.device_bottom_m
+        if dev is not None and np.any(~np.isnan(dev)):
+            ax.plot(
+                *_break_jumps(x, dev, 0.05 * eg.range_m),
+                color=DEVICE_BOTTOM_COLOR,
+                lw=1.0,
+                ls="--",
+                label="device bottom",
+            )
+        ax.plot(
+            *_break_jumps(x, bottom, 0.05 * eg.range_m),
+            color=BOTTOM_COLOR,
+            lw=1.5,
+            marker=".",
+            ms=2.5,
+            label="bottom (echo core)",
+        )
+        ax.legend(loc="lower right", fontsize="small", framealpha=0.8)
+    ax.set_xlim(min(xe[0], xe[-1]), max(xe[0], xe[-1]))
+    ax.set_ylim(eg.range_m, 0.0)  # range increases downward
+    ax.set_ylabel("range (m)")
+    ax.set_xlabel(xlabel)
+    if dates:
+        loc = mdates.AutoDateLocator()
+        ax.xaxis.set_major_locator(loc)
+        ax.xaxis.set_major_formatter(mdates.ConciseDateFormatter(loc))
+    ax.set_title(title if title is not None else f"Echogram, {eg.n_pings} pings")
+    return ax
+
+
+def echogram_polar(
+    ax: Any,
+    eg: Any,
+    *,
+    show_bottom: bool = True,
+    title: str | None = None,
+    db: bool = False,
+    reduce: str = "mean",
+) -> Any:
+    """Draw the sector / PPI view of a scanning head (angle x range) on polar axes.
+
+    Angle 0 is up, angles increase clockwise, range grows from the centre.
+    Several sweeps are combined per angle bin with ``reduce`` (see
+    :meth:`~nimscore.echogram.Echogram.polar_image`); ``show_bottom`` marks
+    each ping's bottom in :data:`BOTTOM_COLOR`.
+
+    Raises
+    ------
+    InputError
+        If the echogram has no changing head angles.
+    """
+    img, step = eg.polar_image(reduce=reduce, db=db)
+    n_bins = img.shape[1]
+    te = np.deg2rad((np.arange(n_bins + 1) - 0.5) * step)
+    re = np.linspace(0.0, eg.range_m, eg.n_samples + 1)
+    mesh = ax.pcolormesh(
+        te, re, np.ma.masked_invalid(img), cmap=CMAP, shading="flat", rasterized=True
+    )
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(-1)
+    ax.set_ylim(0.0, eg.range_m)
+    cbar = ax.figure.colorbar(mesh, ax=ax, pad=0.08, shrink=0.8)
+    cbar.set_label("intensity (dB)" if db else "intensity (counts)")
+    if show_bottom:
+        bottom = eg.bottom_m if eg.bottom_m is not None else eg.compute_bottom()
+        ok = ~np.isnan(bottom)
+        ax.scatter(
+            np.deg2rad(eg.head_angle_deg[ok]),
+            bottom[ok],
+            s=3,
+            color=BOTTOM_COLOR,
+            linewidths=0,
+            label="bottom (echo core)",
+        )
+        ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.1), fontsize="small")
+    ax.set_title(title if title is not None else f"Sector scan (PPI), {eg.n_pings} pings", pad=20)
+    return ax
