@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from . import validate
 from .echo import EchoProcessor
 from .errors import InputError, InputTypeError
 
@@ -42,18 +43,11 @@ log = logging.getLogger("nimscore.echogram")
 
 
 def _per_ping(x: Any, name: str, n: int, *, allow_nan: bool) -> np.ndarray:
-    """``x`` as a float64 array of length ``n``."""
-    try:
-        a = np.asarray(x)
-    except Exception as exc:  # ragged input and the like
-        raise InputTypeError(name, f"cannot be read as an array ({exc})") from exc
-    if a.dtype.kind not in "iuf":
-        raise InputTypeError(name, f"must hold real numbers, got dtype {a.dtype}")
-    if a.ndim != 1:
-        raise InputTypeError(name, f"must have 1 dimension, got {a.ndim}")
+    """``x`` as a read-only float64 array of length ``n`` (:func:`nimscore.validate.array`)."""
+    a = validate.array(name, x, np.float64)
     if len(a) != n:
         raise InputError(name, f"must have one value per ping ({n}), got {len(a)}")
-    a = a.astype(np.float64)
+    a = a.copy()  # ours to make read-only
     bad = np.isinf(a) if allow_nan else ~np.isfinite(a)
     if np.any(bad):
         what = "infinite values" if allow_nan else "NaN or infinite values"
@@ -144,9 +138,7 @@ class Echogram:
                     "make one echogram per range setting",
                 )
             r = float(ra[0])
-        if not (np.isfinite(r) and r > 0):
-            raise InputError("range_m", f"must be a positive finite number, got {r}")
-        self.range_m = r
+        self.range_m = validate.positive("range_m", r)
 
         self.times: np.ndarray | None = None
         if times is not None:
