@@ -13,6 +13,7 @@ import time
 
 import pytest
 
+from nimscore.cli.relay import add_relay_commands
 from nimscore.devices.relay import (
     RelayBoard,
     WaterSampler,
@@ -32,7 +33,6 @@ from nimscore.devices.relay import (
     encode_test,
     reply_length,
 )
-from nimscore.devices.relay.cli import add_relay_commands
 from nimscore.errors import DeviceError, DeviceTimeout, InputError, InputTypeError, ProtocolError
 from nimscore.sim.relay import SimulatedRelayBoard
 
@@ -465,7 +465,7 @@ def test_cli_sim_relay(capsys):
 @pytest.mark.parametrize(
     "name",
     ["nimscore.devices.relay.protocol", "nimscore.devices.relay.driver",
-     "nimscore.devices.relay.cli", "nimscore.sim.relay"],
+     "nimscore.cli.relay", "nimscore.sim.relay"],
 )  # fmt: skip
 def test_module_examples(name):
     result = doctest.testmod(importlib.import_module(name))

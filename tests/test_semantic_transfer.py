@@ -2,7 +2,7 @@
 
 :func:`nimscore.classify_sediment` was fitted on :class:`~nimscore.sim.EchoSynth`
 scenes. Here it is run on held-out scenes from
-:class:`~nimscore.sim.AltEchoSynth`, a generator built differently (facet,
+:class:`tests.generators.alt_echo.AltEchoSynth`, a generator built differently (facet,
 Lambert and volume scattering through a 30 deg piston beam at 330 kHz, a
 Gaussian pulse, its own literature sediment table), drawn like
 ``nimscore.sim.training.simulate_pings`` draws the mesocosm: 15 scenes a class, depths 0.5..6 m
