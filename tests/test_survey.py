@@ -61,12 +61,13 @@ def test_lake_scan_points_grid_and_table_6_1(tmp_path):
     assert ply[0] == "ply" and f"element vertex {sc['points']}" in ply
     # Bed points lie on the bed: z (up) is minus the true depth, within a beam footprint.
     from nimscore.sim import World
+    from nimscore.sim.world.frame import convert_frame
 
     w = World.lake()
     pts = np.array(
         [[float(v) for v in line.split()] for line in ply[ply.index("end_header") + 1 :]]
     )
-    bed = np.array([-w.depth(x, y) for x, y in pts[:, :2]])
+    bed = convert_frame([(x, y, w.depth(x, y)) for x, y in pts[:, :2]])[:, 2]
     assert np.median(np.abs(pts[:, 2] - bed)) < 0.1
     assert s["loop"]["processing_share_of_ping_time"] < 1.0
 

@@ -25,6 +25,7 @@ from ..errors import DeviceError
 from .echo import EchoSynth, Pose
 from .nims import SimulatedNims
 from .sonar852 import SimulatedSonar852
+from .world.frame import SCAN_HEADING_DEG
 
 __all__ = ["SimulatedRig"]
 
@@ -81,7 +82,7 @@ class SimulatedRig:
     def _echo(self, settings: SonarSettings, head_angle_deg: float) -> tuple[np.ndarray, int]:
         x, z = self.nims_sim.true_position()
         ping = self.synth.ping(
-            Pose(x, 0.0, z, heading_deg=90.0),
+            Pose(x, 0.0, z, heading_deg=SCAN_HEADING_DEG),
             train_deg=head_angle_deg,
             range_m=settings.range_m,
             n_samples=settings.data_points,
