@@ -61,7 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from ..devices.base import Closing, Deadline
-from ..devices.nims.controller import FileVersion, parse_position, read_version, write_atomic
+from ..devices.nims.protocol import FileVersion, parse_position, read_version, write_atomic
 from ..errors import DeviceError, FormatError, InputError, InputTypeError
 from ..validate import finite, in_range, integer, nonnegative, positive
 

@@ -7,6 +7,7 @@ write-to-temp-then-rename used for every file nimscore hands to another process.
 
 from __future__ import annotations
 
-from .controller import NimsController, NimsPosition, parse_done, parse_position, write_atomic
+from .controller import NimsController
+from .protocol import NimsPosition, parse_done, parse_position, write_atomic
 
 __all__ = ["NimsController", "NimsPosition", "parse_done", "parse_position", "write_atomic"]

@@ -1,0 +1,254 @@
+"""The NIMS file interface's formats: the move, position and done files, and the atomic write.
+
+The NIMS-AQ control software runs in "file-based mode" (seed §5.4): it takes
+motion commands from a file and reports through two others, all in one folder.
+The seed's ``gridmap.py`` (appendix A.5, ``move()``, ``getpos()``,
+``checkdone()``) fixes the formats:
+
+``move.txt`` (written by the host)
+    one line ``x z velocity acceleration`` -- the seed calls the second field
+    ``ypos``, its vertical axis; here it is ``z``.
+``position.txt`` (written by the robot)
+    one line ``x z velocity acceleration``, floats separated by whitespace. As in
+    the seed, the last two fields are the robot's current motion *settings*,
+    which :meth:`NimsController.move_to` reuses when a move leaves them out.
+``done.txt`` (written by the robot)
+    ``1`` when the last move is finished, ``0`` while moving.
+
+Every file the host writes goes through :func:`write_atomic` (temporary file in
+the same folder, write, flush, :func:`os.fsync`, :func:`os.replace`), so the
+robot never reads half a command.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+
+from ...errors import FormatError
+
+__all__ = [
+    "MAX_FILE_BYTES",
+    "FileVersion",
+    "NimsPosition",
+    "parse_done",
+    "parse_position",
+    "read_version",
+    "write_atomic",
+]
+
+#: The position and done files are one short line; anything longer is not theirs.
+MAX_FILE_BYTES = 4096
+
+_FIELDS = ("x", "z", "velocity", "acceleration")
+
+#: What identifies one version of a file: device, inode, mtime (ns), size, bytes.
+FileVersion = tuple[int, int, int, int, bytes]
+
+
+@dataclass(frozen=True)
+class NimsPosition:
+    """One reading of the robot's position file.
+
+    Attributes
+    ----------
+    x : float
+        Horizontal position along the transect, metres (the encoder's value).
+    z : float
+        Vertical position, metres.
+    velocity : float
+        The robot's velocity setting, m/s.
+    acceleration : float
+        The robot's acceleration setting, m/s².
+    timestamp : float
+        :func:`time.monotonic` just after the file was read.
+    file_mtime : float
+        Modification time of the file version read (``st_mtime``, wall clock,
+        seconds since the epoch).
+    """
+
+    x: float
+    z: float
+    velocity: float
+    acceleration: float
+    timestamp: float
+    file_mtime: float
+
+    def distance_to(self, x: float, z: float) -> float:
+        """Euclidean distance in the x-z plane from this position to ``(x, z)``.
+
+        Parameters
+        ----------
+        x, z : float
+            The other point, metres.
+
+        Returns
+        -------
+        float
+            Distance in metres.
+        """
+        return math.hypot(self.x - x, self.z - z)
+
+
+def write_atomic(path: str | os.PathLike[str], text: str, *, fsync: bool = True) -> None:
+    """Replace the file at ``path`` with ``text`` so that no reader sees it half-written.
+
+    The text goes to a temporary file in the same folder (same file system, so
+    the rename is atomic), is flushed and :func:`os.fsync`-ed, and then
+    :func:`os.replace` puts it in place. A reader sees either the old content or
+    the new one. The file is made readable by everyone (mode 0644), as the robot's
+    control software may run as another user.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to replace.
+    text : str
+        Its new content (ASCII).
+    fsync : bool
+        Call :func:`os.fsync` before the rename (default). Atomicity does not
+        need it; durability across a power cut does.
+
+    Raises
+    ------
+    OSError
+        The folder is missing or not writable, or the disk is full. The
+        temporary file is removed.
+    """
+    target = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(target))
+    data = text.encode("ascii")
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(target)}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            if fsync:
+                os.fsync(f.fileno())
+            with contextlib.suppress(OSError):  # not every file system has modes
+                os.fchmod(f.fileno(), 0o644)
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _show(content: str | bytes, limit: int = 120) -> str:
+    """``repr`` of file content, cut to ``limit`` characters."""
+    r = repr(content)
+    return r if len(r) <= limit else r[: limit - 3] + "..."
+
+
+def parse_position(
+    content: str, source: str = "position file"
+) -> tuple[float, float, float, float]:
+    """Parse the content of a position (or move) file: one line ``x z velocity acceleration``.
+
+    Parameters
+    ----------
+    content : str
+        The whole file content. Blank lines and surrounding whitespace are ignored.
+    source : str
+        Name used in error messages (the path, usually).
+
+    Returns
+    -------
+    tuple of float
+        ``(x, z, velocity, acceleration)``.
+
+    Raises
+    ------
+    FormatError
+        Not exactly one non-blank line, not four fields, a field that is not a
+        number, or a value that is NaN or infinite. The message names ``source``
+        and shows the content.
+
+    Examples
+    --------
+    >>> parse_position("12.5 0.75 0.5 0.25\\n")
+    (12.5, 0.75, 0.5, 0.25)
+    """
+    lines = [line for line in content.splitlines() if line.strip()]
+    if len(lines) != 1:
+        raise FormatError(
+            f"{source}: expected one line 'x z velocity acceleration', "
+            f"got {len(lines)} non-blank lines: {_show(content)}"
+        )
+    fields = lines[0].split()
+    if len(fields) != len(_FIELDS):
+        raise FormatError(
+            f"{source}: expected 4 fields 'x z velocity acceleration', "
+            f"got {len(fields)}: {_show(content)}"
+        )
+    values: list[float] = []
+    for name, field in zip(_FIELDS, fields, strict=True):
+        try:
+            value = float(field)
+        except ValueError:
+            raise FormatError(
+                f"{source}: {name} {field!r} is not a number: {_show(content)}"
+            ) from None
+        if not math.isfinite(value):
+            raise FormatError(
+                f"{source}: {name} is {field!r}, not a finite number: {_show(content)}"
+            )
+        values.append(value)
+    x, z, v, a = values
+    return x, z, v, a
+
+
+def parse_done(content: str, source: str = "done file") -> bool:
+    """Parse the content of a done file: ``1`` (finished) or ``0`` (moving).
+
+    Parameters
+    ----------
+    content : str
+        The whole file content; surrounding whitespace is ignored.
+    source : str
+        Name used in error messages.
+
+    Returns
+    -------
+    bool
+        True for ``1``, False for ``0``.
+
+    Raises
+    ------
+    FormatError
+        Anything else, an empty file included.
+
+    Examples
+    --------
+    >>> parse_done("1\\n"), parse_done("0")
+    (True, False)
+    """
+    text = content.strip()
+    try:
+        status = int(text)
+    except ValueError:
+        status = -1
+    if status not in (0, 1):
+        raise FormatError(f"{source}: expected 0 or 1, got {_show(content)}")
+    return status == 1
+
+
+def read_version(path: str | os.PathLike[str]) -> tuple[bytes, FileVersion, float]:
+    """Read a short file: its first ``MAX_FILE_BYTES + 1`` bytes, its version, its mtime.
+
+    The version (device, inode, mtime in ns, size, bytes) changes whenever the
+    file is replaced or rewritten; the robot's side and the host's side both
+    use it to see a new command or a new report.
+
+    Raises
+    ------
+    OSError
+        The file cannot be opened (:class:`FileNotFoundError` when missing).
+    """
+    with open(path, "rb") as f:
+        st = os.fstat(f.fileno())
+        data = f.read(MAX_FILE_BYTES + 1)
+    return data, (st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size, data), st.st_mtime
