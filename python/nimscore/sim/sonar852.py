@@ -21,16 +21,19 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..devices.sonar852.protocol import (
+from .. import validate
+from ..devices.sonar852.codec import (
     COMMAND_END,
     COMMAND_HEADER,
     COMMAND_LENGTH,
-    SonarSettings,
-    decode_switch,
+    SCANNING_HEAD_ID,
+    STATUS_ECHO_SOUNDER,
+    STATUS_SCANNING_HEAD,
     encode_reply,
     head_angle_to_position,
 )
-from ..errors import InputError, ProtocolError
+from ..devices.sonar852.protocol import SonarSettings, decode_switch
+from ..errors import ProtocolError
 from .transport import DeviceSimulator
 
 if TYPE_CHECKING:  # imported lazily at run time, in world_echo_source
@@ -125,7 +128,7 @@ class SimulatedSonar852(DeviceSimulator):
         transport: str = "pty",
         *,
         echo_source: EchoSource | None = None,
-        head_id: int = 0x10,
+        head_id: int = SCANNING_HEAD_ID,
         timing: float = 1.0,
         garbage_every: int = 0,
         stop_after: int | None = None,
@@ -133,11 +136,9 @@ class SimulatedSonar852(DeviceSimulator):
         port: int = 0,
     ) -> None:
         super().__init__(transport, port=port)
-        if timing < 0:
-            raise InputError("timing", f"must be >= 0, got {timing}")
         self.echo_source = echo_source or world_echo_source(seed=seed)
         self.head_id = head_id
-        self.timing = timing
+        self.timing = validate.nonnegative("timing", timing)
         self.garbage_every = garbage_every
         self.stop_after = stop_after
         self.stats = SimStats()
@@ -163,14 +164,15 @@ class SimulatedSonar852(DeviceSimulator):
         if self._silent:
             return []
         angle = 0.0
-        if self.head_id == 0x10:  # the head's positions cover -180..180 deg
+        scanning = self.head_id == SCANNING_HEAD_ID
+        if scanning:  # the head's positions cover -180..180 deg
             angle = s.train_deg - 360 if s.train_deg > 180 else s.train_deg
             angle = angle + 360 if angle < -180 else angle
         echo, profile_cm = self.echo_source(s, float(angle))
         frame = encode_reply(
             echo,
             head_id=self.head_id,
-            status=0x42 if self.head_id == 0x10 else 0x45,
+            status=STATUS_SCANNING_HEAD if scanning else STATUS_ECHO_SOUNDER,
             head_position=head_angle_to_position(angle),
             range_m=s.range_m,
             profile_range_cm=min(max(profile_cm, 0), 16383),

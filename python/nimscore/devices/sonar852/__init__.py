@@ -1,45 +1,15 @@
-"""Imagenex 852 scanning sonar / echo sounder: protocol and driver."""
+"""Imagenex 852 scanning sonar / echo sounder: wire codec, protocol and driver.
+
+:mod:`.codec` holds the wire format (constants, layouts, reply decoders),
+:mod:`.protocol` the switch command and the stream parser, :mod:`.driver` the
+serial driver; their public names are all importable from here.
+"""
 
 from __future__ import annotations
 
+from . import codec, protocol
+from .codec import *  # noqa: F403
 from .driver import Sonar852
-from .protocol import (
-    DATA_POINTS,
-    FREQUENCIES_KHZ,
-    RANGES_M,
-    BadHeaderError,
-    BadLengthError,
-    BadTerminatorError,
-    DataCountError,
-    FrameParser,
-    HeadPositionError,
-    SonarReply,
-    SonarSettings,
-    decode_reply,
-    decode_switch,
-    encode_reply,
-    encode_switch,
-    head_angle_to_position,
-    position_to_head_angle,
-)
+from .protocol import *  # noqa: F403
 
-__all__ = [
-    "DATA_POINTS",
-    "FREQUENCIES_KHZ",
-    "RANGES_M",
-    "BadHeaderError",
-    "BadLengthError",
-    "BadTerminatorError",
-    "DataCountError",
-    "FrameParser",
-    "HeadPositionError",
-    "Sonar852",
-    "SonarReply",
-    "SonarSettings",
-    "decode_reply",
-    "decode_switch",
-    "encode_reply",
-    "encode_switch",
-    "head_angle_to_position",
-    "position_to_head_angle",
-]
+__all__ = [*codec.__all__, *protocol.__all__, "Sonar852"]
