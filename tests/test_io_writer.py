@@ -29,6 +29,7 @@ from nimscore.io import (
     decode_reply_header,
     encode_shot,
     iter_852,
+    layout852,
     read_852,
     record_settings,
     sonar852,
@@ -142,7 +143,7 @@ def no_per_record_path(monkeypatch: pytest.MonkeyPatch) -> None:
     def boom(shot: bytes) -> Record852:
         raise AssertionError("per-record path used")
 
-    monkeypatch.setattr(sonar852, "_parse_shot", boom)
+    monkeypatch.setattr(sonar852, "parse_shot", boom)
 
 
 def _need(path: Path) -> Path:
@@ -188,7 +189,7 @@ def test_encode_shot_defaults_and_sizes() -> None:
         frame = make_frame(kind, head_id=0x13)
         shot = encode_shot(frame, timestamp=dt.datetime(1999, 12, 31, 23, 59, 59))
         assert len(shot) == size
-        assert shot[:8] == sonar852._shot_prefix(size)
+        assert shot[:8] == layout852.shot_prefix(size)
         assert shot[8:33] == b"31-Dec-1999\x0023:59:59\x00.00\x00"
         header = bytearray(100)
         header[40], header[42], header[43], header[88] = 70, 20, 9, 0x13
@@ -226,16 +227,16 @@ def test_timestamp_none_is_now_and_datetime64_accepted() -> None:
     before = dt.datetime.now().replace(microsecond=0)
     shot = encode_shot(make_frame())
     after = dt.datetime.now()
-    stamp = sonar852._parse_timestamp(shot)
+    stamp = layout852.parse_timestamp(shot)
     assert before <= stamp <= after
     shot = encode_shot(make_frame(), timestamp=np.datetime64("2016-11-18T19:29:10.170"))
-    assert sonar852._parse_timestamp(shot) == dt.datetime(2016, 11, 18, 19, 29, 10, 170000)
+    assert layout852.parse_timestamp(shot) == dt.datetime(2016, 11, 18, 19, 29, 10, 170000)
 
 
 @pytest.mark.parametrize(
     ("settings", "error", "match"),
     [
-        ({"start_gain_db": 256}, InputError, r"start_gain_db.*0\.\.255, got 256"),
+        ({"start_gain_db": 256}, InputError, r"start_gain_db.*\[0, 255\], got 256"),
         ({"start_gain_db": -1}, InputError, r"start_gain_db"),
         ({"start_gain_db": 12.0}, InputTypeError, r"start_gain_db.*expected int"),
         ({"start_gain_db": True}, InputTypeError, r"start_gain_db"),

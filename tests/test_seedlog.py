@@ -157,7 +157,7 @@ def test_bad_timestamp_strings(tmp_path: Path, bad: str) -> None:
 @pytest.mark.parametrize(
     ("change", "error", "match"),
     [
-        ({"range_m": 256}, InputError, r"range_m: must be in 0\.\.255, got 256"),
+        ({"range_m": 256}, InputError, r"range_m: must be in \[0, 255\], got 256"),
         ({"gain_db": -1}, InputError, r"gain_db"),
         ({"train_code": 70.0}, InputTypeError, r"train_code: expected int"),
         ({"pulse_us": True}, InputTypeError, r"pulse_us"),

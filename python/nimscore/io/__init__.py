@@ -1,8 +1,10 @@
 """Readers and writers for recorded data.
 
-* :mod:`nimscore.io.sonar852`: the Imagenex 852 ``.852`` file format and its reply
-  frames (reading).
-* :mod:`nimscore.io.writer852`: writing ``.852`` files, one crash-safe shot at a time.
+* :mod:`nimscore.io.sonar852`: reading Imagenex 852 ``.852`` recordings (shot by shot,
+  or a whole file into arrays); :mod:`nimscore.io.layout852` is the shot layout and
+  :mod:`nimscore.io.recording852` the :class:`Recording852` container.
+* :mod:`nimscore.io.writer852`: writing ``.852`` files, one crash-safe shot at a time
+  (each shot encoded by :mod:`nimscore.io.encode852`).
 * :mod:`nimscore.io.seedlog`: the seed thesis's text logs of raw replies and splines.
 """
 

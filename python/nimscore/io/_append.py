@@ -16,8 +16,8 @@ import os
 from types import TracebackType
 from typing import TypeVar
 
-from ..validate import integer
-from ..errors import InputError, InputTypeError
+from .. import validate
+from ..errors import InputError
 
 __all__ = ["AppendOnlyFile", "fsync_directory"]
 
@@ -51,11 +51,8 @@ class AppendOnlyFile:
     def __init__(
         self, path: str | os.PathLike[str], *, append: bool = True, fsync_every: int = 1
     ) -> None:
-        if not isinstance(append, bool):
-            raise InputTypeError("append", f"expected bool, got {type(append).__name__}")
-        fsync = integer("fsync_every", fsync_every)
-        if fsync < 0:
-            raise InputError("fsync_every", f"must be >= 0, got {fsync_every}")
+        validate.flag("append", append)
+        fsync = validate.integer("fsync_every", fsync_every, lo=0)
         self._path = os.fsdecode(path)
         self._fsync_every = fsync
         self._pending = 0

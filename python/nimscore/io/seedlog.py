@@ -60,7 +60,6 @@ from __future__ import annotations
 import datetime as dt
 import logging
 import math
-import numbers
 import os
 import re
 from collections.abc import Iterable
@@ -68,10 +67,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nimscore.validate import integer
+from nimscore import validate
 from nimscore.errors import FormatError, InputError, InputTypeError, TruncatedFileError
 from nimscore.io._append import AppendOnlyFile
-from nimscore.io.sonar852 import ReplyHeader, _check_flag, _check_path, decode_reply_header
+from nimscore.io._files import check_path
+from nimscore.io.layout852 import ReplyHeader, decode_reply_header
 
 __all__ = ["SeedLogRecord", "SeedLogWriter", "read_seed_log"]
 
@@ -292,8 +292,8 @@ def read_seed_log(
     TruncatedFileError
         If the last line has no ``'\\n'`` and `allow_truncated` is ``False``.
     """
-    _check_path(path)
-    _check_flag(allow_truncated)
+    check_path("path", path)
+    validate.flag("allow_truncated", allow_truncated)
     name = os.fsdecode(path)
     with open(path, "rb") as stream:
         data = stream.read()
@@ -332,21 +332,6 @@ def _timestamp_token(timestamp: object) -> str:
     return when.replace(tzinfo=None).isoformat(timespec="microseconds") + "Z"
 
 
-def _byte_setting(name: str, value: object) -> int:
-    number = integer(name, value)
-    if not 0 <= number <= 255:
-        raise InputError(name, f"must be in 0..255, got {number}")
-    return number
-
-
-def _finite(name: str, value: object) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise InputTypeError(name, f"expected a number, got {type(value).__name__}")
-    if not math.isfinite(value):
-        raise InputError(name, f"must be finite, got {value!r}")
-    return float(value)
-
-
 def _spline_values(values: object) -> np.ndarray:
     try:
         array = np.asarray(values)
@@ -381,7 +366,7 @@ class SeedLogWriter(AppendOnlyFile):
     record = "line"
 
     def __init__(self, path: str | os.PathLike[str], *, fsync_every: int = 1) -> None:
-        _check_path(path)
+        check_path("path", path)
         super().__init__(path, append=True, fsync_every=fsync_every)
 
     def _complete_length(self) -> tuple[int, int, str]:
@@ -439,7 +424,7 @@ class SeedLogWriter(AppendOnlyFile):
         """
         decode_reply_header(reply_frame)  # FormatError / InputTypeError if not a reply
         settings = [
-            _byte_setting(name, value)
+            validate.integer(name, value, lo=0, hi=255)
             for name, value in zip(
                 _SETTING_NAMES, (range_m, gain_db, train_code, pulse_us, freq_code), strict=True
             )
@@ -472,7 +457,7 @@ class SeedLogWriter(AppendOnlyFile):
         OSError
             If writing fails (the partial line is then removed again).
         """
-        lam = _finite("smoothness", smoothness)
+        lam = validate.finite("smoothness", smoothness)
         array = _spline_values(values)
         stamp = _timestamp_token(timestamp)
         self._append_line(f"{SPLINE}{stamp} {_spline_numbers(lam, array.tolist())}\n")

@@ -64,252 +64,23 @@ from __future__ import annotations
 
 import datetime as dt
 import logging
-import numbers
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, BinaryIO
 
 import numpy as np
 
-from nimscore.errors import FormatError, InputError, InputTypeError
-from nimscore.io.sonar852 import (
-    _REPLY_OFFSET,
-    _SHOT_PREFIX_LEN,
-    _SHOT_SIZES,
-    Record852,
-    _check_path,
-    _check_shot_prefix,
-    _read_up_to,
-    _readinto_full,
-    _shot_prefix,
-    decode_reply_header,
-)
-
-from ..validate import integer
+from ..errors import FormatError, InputError, InputTypeError
 from ._append import AppendOnlyFile
+from ._files import check_path, read_up_to, readinto_full
+from .encode852 import SETTINGS_KEYS, encode_shot, record_settings
+from .layout852 import PREFIX_LENGTH, SHOT_SIZES, check_shot_prefix, shot_prefix
 
 __all__ = ["SETTINGS_KEYS", "Writer852", "encode_shot", "record_settings", "write_852"]
 
 logger = logging.getLogger(__name__)
 
-_SIZE_OF_KIND = {"IPX": 128, "IMX": 384, "IGX": 640}
-_MONTH_NAMES = ("Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec")
-_FREQUENCY_CODES = {675: 0, 850: 1}
-_USER_TEXT_MAX = 31  # 32-byte field, NUL-terminated
 _SCAN_CHUNK_BYTES = 1 << 20
-
-#: The keys a ``settings`` mapping may hold (all optional; ``None`` means the default).
-SETTINGS_KEYS = (
-    "start_gain_db",
-    "sector_width_deg",
-    "train_angle_deg",
-    "pulse_length_us",
-    "profile_mode",
-    "sound_velocity_m_s",
-    "user_text",
-    "frequency_khz",
-    "step_fast",
-    "transducer_up",
-    "clockwise",
-)
-
-
-# --- one shot ---------------------------------------------------------------------------
-
-
-def _integer(settings: Mapping[str, Any], key: str, default: int, lo: int, hi: int) -> int:
-    value = settings.get(key)
-    if value is None:
-        return default
-    value = integer(f"settings[{key!r}]", value)
-    if not lo <= value <= hi:
-        raise InputError(f"settings[{key!r}]", f"must be in {lo}..{hi}, got {value}")
-    return value
-
-
-def _multiple_of_3(settings: Mapping[str, Any], key: str, lo: int, hi: int) -> int:
-    value = _integer(settings, key, 0, lo, hi)
-    if value % 3:
-        raise InputError(f"settings[{key!r}]", f"must be a multiple of 3 degrees, got {value}")
-    return value
-
-
-def _flag(settings: Mapping[str, Any], key: str) -> bool:
-    value = settings.get(key)
-    if value is None:
-        return False
-    if not isinstance(value, (bool, np.bool_)):
-        raise InputTypeError(f"settings[{key!r}]", f"expected bool, got {type(value).__name__}")
-    return bool(value)
-
-
-def _sound_velocity_bytes(settings: Mapping[str, Any]) -> bytes:
-    value = settings.get("sound_velocity_m_s")
-    if value is None:
-        return b"\0\0"
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise InputTypeError(
-            "settings['sound_velocity_m_s']", f"expected a number, got {type(value).__name__}"
-        )
-    tenths = float(value) * 10
-    if not 0 < tenths <= 0x7FFF or round(tenths) == 0:  # False for NaN too
-        raise InputError(
-            "settings['sound_velocity_m_s']", f"must be in 0.1..3276.7 m/s, got {value!r}"
-        )
-    return (0x8000 | round(tenths)).to_bytes(2, "big")
-
-
-def _user_text_bytes(settings: Mapping[str, Any]) -> bytes:
-    value = settings.get("user_text")
-    if value is None:
-        return b""
-    if not isinstance(value, str):
-        raise InputTypeError("settings['user_text']", f"expected str, got {type(value).__name__}")
-    try:
-        raw = value.encode("latin-1")
-    except UnicodeEncodeError as exc:
-        raise InputError("settings['user_text']", f"not Latin-1 text: {exc.reason}") from exc
-    if b"\0" in raw or len(raw) > _USER_TEXT_MAX:
-        raise InputError(
-            "settings['user_text']",
-            f"must be at most {_USER_TEXT_MAX} characters without NUL, got {value!r}",
-        )
-    return raw
-
-
-def _frequency_code(value: object) -> int:
-    """Byte 87 for ``frequency_khz`` (``None`` = 675 kHz)."""
-    if value is None:
-        return 0
-    if (
-        isinstance(value, (bool, np.bool_))
-        or not isinstance(value, numbers.Real)
-        or float(value) not in _FREQUENCY_CODES
-    ):
-        raise InputError("settings['frequency_khz']", f"must be 675 or 850, got {value!r}")
-    return _FREQUENCY_CODES[int(float(value))]
-
-
-def _wall_clock(timestamp: object) -> dt.datetime:
-    """The naive local date and time to write (``None`` = now)."""
-    if timestamp is None:
-        return dt.datetime.now()
-    if isinstance(timestamp, np.datetime64):
-        value = timestamp.astype("datetime64[us]").item()
-        if not isinstance(value, dt.datetime):
-            raise InputError("timestamp", f"{timestamp!r} is not a date and time")
-        return value
-    if not isinstance(timestamp, dt.datetime):
-        raise InputTypeError(
-            "timestamp", f"expected datetime.datetime, got {type(timestamp).__name__}"
-        )
-    if timestamp.utcoffset() is not None:
-        return timestamp.astimezone().replace(tzinfo=None)
-    return timestamp
-
-
-def encode_shot(
-    reply_frame: bytes | bytearray | memoryview,
-    *,
-    timestamp: dt.datetime | np.datetime64 | None = None,
-    settings: Mapping[str, Any] | None = None,
-) -> bytes:
-    """Build one ``.852`` shot (128, 384 or 640 bytes) around a reply frame.
-
-    Parameters
-    ----------
-    reply_frame : bytes-like
-        The whole reply as received from the head (13, 265 or 513 bytes ending in
-        ``0xFC``); it is checked with :func:`~nimscore.io.decode_reply_header` and stored
-        unchanged from byte 100.
-    timestamp : datetime.datetime or numpy.datetime64, optional
-        When the shot was taken; ``None`` means now. The file holds naive local time
-        to 1/100 s: naive values are written as they are, aware ones are converted to
-        the system's local time first, and microseconds are truncated to hundredths.
-    settings : mapping, optional
-        Any of :data:`SETTINGS_KEYS` (table in the module docstring); a missing key or
-        ``None`` gives 0 / ``False`` / 675 kHz / 0 degrees train / no sound velocity.
-        ``start_gain_db`` and ``pulse_length_us`` are 0..255, ``profile_mode`` 0..4,
-        ``sector_width_deg`` a multiple of 3 in 0..360, ``train_angle_deg`` a multiple
-        of 3 in -210..210, ``frequency_khz`` 675 or 850.
-
-    Returns
-    -------
-    bytes
-        The shot.
-
-    Raises
-    ------
-    FormatError
-        If the reply frame is not a valid 852 reply.
-    InputTypeError, InputError
-        If the frame is not bytes-like, `timestamp` is not a datetime, or a setting
-        has the wrong type, an unknown key or a value out of range.
-    """
-    header = decode_reply_header(reply_frame)
-    frame = bytes(reply_frame)
-    if settings is None:
-        settings = {}
-    elif not isinstance(settings, Mapping):
-        raise InputTypeError("settings", f"expected a mapping, got {type(settings).__name__}")
-    unknown = sorted(set(settings) - set(SETTINGS_KEYS), key=str)
-    if unknown:
-        raise InputError("settings", f"unknown keys {unknown}; known: {', '.join(SETTINGS_KEYS)}")
-    when = _wall_clock(timestamp)
-    frequency_code = _frequency_code(settings.get("frequency_khz"))
-    flags = (
-        _flag(settings, "step_fast") * 0x01
-        | _flag(settings, "transducer_up") * 0x40
-        | _flag(settings, "clockwise") * 0x80
-    )
-    text = _user_text_bytes(settings)
-
-    size = _SIZE_OF_KIND[header.kind]
-    shot = bytearray(size)
-    shot[0:8] = _shot_prefix(size)
-    shot[8:20] = f"{when.day:02d}-{_MONTH_NAMES[when.month - 1]}-{when.year:04d}\0".encode()
-    shot[20:29] = f"{when.hour:02d}:{when.minute:02d}:{when.second:02d}\0".encode()
-    shot[29:33] = f".{when.microsecond // 10_000:02d}\0".encode()
-    shot[37] = flags
-    shot[38] = _integer(settings, "start_gain_db", 0, 0, 255)
-    shot[39] = _multiple_of_3(settings, "sector_width_deg", 0, 360) // 3
-    shot[40] = _multiple_of_3(settings, "train_angle_deg", -210, 210) // 3 + 70
-    shot[42], shot[43] = 20, 9
-    shot[44] = _integer(settings, "pulse_length_us", 0, 0, 255)
-    shot[45] = _integer(settings, "profile_mode", 0, 0, 4)
-    shot[46:48] = _sound_velocity_bytes(settings)
-    shot[48 : 48 + len(text)] = text
-    shot[87] = frequency_code
-    shot[88] = header.head_id
-    shot[_REPLY_OFFSET : _REPLY_OFFSET + len(frame)] = frame
-    return bytes(shot)
-
-
-def record_settings(record: Record852) -> dict[str, Any]:
-    """The ``settings`` mapping that writes `record`'s file-header fields back.
-
-    Examples
-    --------
-    >>> from nimscore.io import iter_852
-    >>> r = next(iter_852("cidco-2016-11-18-echosounder.852"))  # doctest: +SKIP
-    >>> record_settings(r)["sound_velocity_m_s"]  # doctest: +SKIP
-    1460.0
-    """
-    if not isinstance(record, Record852):
-        raise InputTypeError("record", f"expected Record852, got {type(record).__name__}")
-    return {
-        "start_gain_db": record.start_gain_db,
-        "sector_width_deg": record.sector_width_deg,
-        "train_angle_deg": record.train_angle_deg,
-        "pulse_length_us": record.pulse_length_us,
-        "profile_mode": record.profile_mode,
-        "sound_velocity_m_s": record.sound_velocity_m_s,
-        "user_text": record.user_text,
-        "frequency_khz": record.frequency_khz,
-        "step_fast": record.step_fast,
-        "transducer_up": record.transducer_up,
-        "clockwise": record.clockwise_flag,
-    }
 
 
 # --- an existing file's complete length -----------------------------------------------
@@ -317,15 +88,15 @@ def record_settings(record: Record852) -> dict[str, Any]:
 
 def _run_of_shots(stream: BinaryIO, offset: int, size: int, total: int) -> int:
     """How many complete shots with the same bytes 0-7 follow each other from `offset`."""
-    expected = np.frombuffer(_shot_prefix(size), dtype=np.uint8)
+    expected = np.frombuffer(shot_prefix(size), dtype=np.uint8)
     per_chunk = max(1, _SCAN_CHUNK_BYTES // size)
     count = 0
     stream.seek(offset)
     while (available := (total - offset) // size - count) > 0:
         k = min(per_chunk, available)
         chunk = np.empty(k * size, dtype=np.uint8)
-        got = _readinto_full(stream, chunk) // size
-        rows = chunk[: got * size].reshape(got, size)[:, :_SHOT_PREFIX_LEN]
+        got = readinto_full(stream, chunk) // size
+        rows = chunk[: got * size].reshape(got, size)[:, :PREFIX_LENGTH]
         good = np.all(rows == expected, axis=1)
         if not good.all():
             return count + int(np.argmin(good))
@@ -337,7 +108,7 @@ def _run_of_shots(stream: BinaryIO, offset: int, size: int, total: int) -> int:
 
 def _starts_a_shot(fragment: bytes) -> bool:
     """Whether `fragment` (under 8 bytes) is the beginning of some valid shot."""
-    return any(_shot_prefix(size).startswith(fragment) for size in _SHOT_SIZES)
+    return any(shot_prefix(size).startswith(fragment) for size in SHOT_SIZES)
 
 
 def _complete_length(stream: BinaryIO, name: str) -> tuple[int, int, int]:
@@ -350,11 +121,11 @@ def _complete_length(stream: BinaryIO, name: str) -> tuple[int, int, int]:
     """
     total = os.fstat(stream.fileno()).st_size
     offset = index = 0
-    while total - offset >= _SHOT_PREFIX_LEN:
+    while total - offset >= PREFIX_LENGTH:
         stream.seek(offset)
-        prefix = _read_up_to(stream, _SHOT_PREFIX_LEN)
+        prefix = read_up_to(stream, PREFIX_LENGTH)
         try:
-            size = _check_shot_prefix(prefix)
+            size = check_shot_prefix(prefix)
         except FormatError as exc:
             raise FormatError(
                 f"{name}: record {index} at byte offset {offset}: {exc}; "
@@ -366,9 +137,9 @@ def _complete_length(stream: BinaryIO, name: str) -> tuple[int, int, int]:
         offset += run * size
         index += run
     rest = total - offset
-    if 0 < rest < _SHOT_PREFIX_LEN:
+    if 0 < rest < PREFIX_LENGTH:
         stream.seek(offset)
-        fragment = _read_up_to(stream, rest)
+        fragment = read_up_to(stream, rest)
         if not _starts_a_shot(fragment):
             raise FormatError(
                 f"{name}: the last {rest} bytes (from byte offset {offset}, after record "
@@ -409,9 +180,18 @@ class Writer852(AppendOnlyFile):
 
     Examples
     --------
-    >>> with Writer852("log.852") as w:  # doctest: +SKIP
-    ...     for frame, when in sonar_replies():
-    ...         w.write(frame, timestamp=when, settings={"start_gain_db": 12})
+    >>> import os, tempfile
+    >>> import numpy as np
+    >>> from nimscore.devices.sonar852 import encode_reply
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> path = os.path.join(tmp.name, "log.852")
+    >>> with Writer852(path) as w:
+    ...     for position in (1400, 1385):
+    ...         frame = encode_reply(np.zeros(252, np.uint8), head_position=position)
+    ...         offset = w.write(frame, settings={"start_gain_db": 12})
+    >>> offset, w.shots_written, os.path.getsize(path)
+    (384, 2, 768)
+    >>> tmp.cleanup()
     """
 
     record = "shot"
@@ -419,7 +199,7 @@ class Writer852(AppendOnlyFile):
     def __init__(
         self, path: str | os.PathLike[str], *, append: bool = True, fsync_every: int = 1
     ) -> None:
-        _check_path(path)
+        check_path("path", path)
         super().__init__(path, append=append, fsync_every=fsync_every)
 
     def _complete_length(self) -> tuple[int, int, str]:

@@ -1,0 +1,230 @@
+"""The recording container: every record of a ``.852`` file with one sample count.
+
+:class:`Recording852` holds the records and their column arrays (echoes, range,
+profile range, head angle, gain, timestamps). :func:`~nimscore.io.read_852` builds
+one from arrays straight away and its records on first use; ``Recording852(records)``
+builds one from records (for example those of :func:`~nimscore.io.iter_852`).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import threading
+from collections.abc import Iterable
+from dataclasses import FrozenInstanceError
+from typing import Any
+
+import numpy as np
+
+from ..errors import FormatError, InputTypeError
+from .layout852 import LazyRecords, Record852
+
+__all__ = ["Recording852"]
+
+
+def _readonly(values: Iterable[object], dtype: str | type) -> np.ndarray:
+    array = np.array(list(values), dtype=dtype)
+    array.setflags(write=False)
+    return array
+
+
+def _check_records(records: tuple[Record852, ...]) -> None:
+    """A recording needs at least one record, all with the same sample count."""
+    for i, record in enumerate(records):
+        if not isinstance(record, Record852):
+            raise InputTypeError(
+                "records", f"item {i} is a {type(record).__name__}, not a Record852"
+            )
+    if not records:
+        raise FormatError("no records")
+    counts: dict[tuple[str, int], int] = {}
+    for record in records:
+        key = (record.header.kind, record.header.data_bytes)
+        counts[key] = counts.get(key, 0) + 1
+    if len({samples for _, samples in counts}) > 1:
+        found = ", ".join(
+            f"{n} {kind} records with {samples} samples" for (kind, samples), n in counts.items()
+        )
+        raise FormatError(
+            f"records have different sample counts ({found}); a Recording852 needs one "
+            "count, use iter_852 to read such files record by record"
+        )
+
+
+_COLUMNS = ("echoes", "range_m", "profile_range_m", "head_angle_deg", "start_gain_db", "timestamps")
+
+
+class Recording852:
+    """All records of a ``.852`` file with one sample count, plus column arrays.
+
+    Build it with :func:`read_852`, or from records: ``Recording852(records)``. Every
+    array is read-only and has one entry (row) per record. Instances are immutable
+    (assigning an attribute raises :class:`dataclasses.FrozenInstanceError`) and compare
+    by identity.
+
+    Parameters
+    ----------
+    records : iterable of Record852
+        At least one record; all must have the same number of echo samples.
+
+    Attributes
+    ----------
+    records : tuple of Record852
+        The records in file order. A recording from the fast path of :func:`read_852`
+        builds this tuple the first time it is used (then keeps it), so reading only
+        the arrays never pays for one Python object per ping.
+    echoes : numpy.ndarray
+        ``uint8`` array of shape ``(n_pings, n_samples)``, C-contiguous.
+    range_m : numpy.ndarray
+        ``float64`` range setting per ping, in metres.
+    profile_range_m : numpy.ndarray
+        ``float64`` profile range in metres (``profile_range_cm / 100``), NaN where the
+        device reported 0.
+    head_angle_deg : numpy.ndarray
+        ``float64`` head angle per ping.
+    start_gain_db : numpy.ndarray
+        ``float64`` start gain per ping.
+    timestamps : numpy.ndarray
+        ``datetime64[ms]`` naive timestamps per ping.
+
+    Raises
+    ------
+    FormatError
+        If there are no records, or their sample counts differ (the message names the
+        counts found and points to :func:`iter_852`).
+    InputTypeError
+        If an item of `records` is not a :class:`Record852`.
+    """
+
+    __slots__ = (
+        "_kinds",
+        "_lazy",
+        "_lock",
+        "_n",
+        "_records",
+        "echoes",
+        "head_angle_deg",
+        "profile_range_m",
+        "range_m",
+        "start_gain_db",
+        "timestamps",
+    )
+
+    echoes: np.ndarray
+    range_m: np.ndarray
+    profile_range_m: np.ndarray
+    head_angle_deg: np.ndarray
+    start_gain_db: np.ndarray
+    timestamps: np.ndarray
+    _records: tuple[Record852, ...] | None
+    _lazy: LazyRecords | None
+    _lock: threading.Lock
+    _kinds: str
+    _n: int
+
+    def __init__(self, records: Iterable[Record852]) -> None:
+        records = tuple(records)
+        _check_records(records)
+        headers = [r.header for r in records]
+        echoes = np.stack([r.echo for r in records])
+        echoes.setflags(write=False)
+        profile = np.array([h.profile_range_cm for h in headers], dtype=np.float64) / 100
+        profile[profile == 0] = np.nan
+        profile.setflags(write=False)
+        self._init(
+            records=records,
+            lazy=None,
+            kinds="/".join(sorted({h.kind for h in headers})),
+            echoes=echoes,
+            range_m=_readonly((h.range_m for h in headers), np.float64),
+            profile_range_m=profile,
+            head_angle_deg=_readonly((h.head_angle_deg for h in headers), np.float64),
+            start_gain_db=_readonly((r.start_gain_db for r in records), np.float64),
+            timestamps=_readonly((r.timestamp for r in records), "datetime64[ms]"),
+        )
+
+    def _init(
+        self,
+        *,
+        records: tuple[Record852, ...] | None,
+        lazy: LazyRecords | None,
+        kinds: str,
+        **columns: np.ndarray,
+    ) -> None:
+        set_ = object.__setattr__
+        set_(self, "_records", records)
+        set_(self, "_lazy", lazy)
+        set_(self, "_lock", threading.Lock())
+        set_(self, "_kinds", kinds)
+        set_(self, "_n", len(columns["echoes"]))
+        for name in _COLUMNS:
+            set_(self, name, columns[name])
+
+    @classmethod
+    def _from_columns(cls, lazy: LazyRecords, kind: str, **columns: np.ndarray) -> Recording852:
+        """A recording whose records are built from ``lazy`` when first needed."""
+        self = cls.__new__(cls)
+        self._init(records=None, lazy=lazy, kinds=kind, **columns)
+        return self
+
+    @property
+    def records(self) -> tuple[Record852, ...]:
+        """The records in file order (built on first use after the fast path)."""
+        records = self._records
+        if records is None:
+            with self._lock:
+                records = self._records
+                if records is None:
+                    assert self._lazy is not None
+                    records = self._lazy.build(self.echoes, self.timestamps)
+                    object.__setattr__(self, "_records", records)
+                    object.__setattr__(self, "_lazy", None)
+        return records
+
+    @property
+    def n_samples(self) -> int:
+        """Number of echo samples per ping (252, 500, or 0 for IPX-only files)."""
+        return int(self.echoes.shape[1])
+
+    def __len__(self) -> int:
+        """Number of pings (records)."""
+        return self._n
+
+    def _first_last(self) -> tuple[dt.datetime, dt.datetime]:
+        records = self._records
+        if records is not None:
+            return records[0].timestamp, records[-1].timestamp
+        # fast path: the stamps are whole hundredths, so datetime64[ms] holds them exactly
+        first, last = self.timestamps[[0, -1]].astype("datetime64[us]").tolist()
+        return first, last
+
+    def __repr__(self) -> str:
+        first, last = self._first_last()
+        return (
+            f"Recording852(n_pings={len(self)}, n_samples={self.n_samples}, "
+            f"kind={self._kinds}, first={first.isoformat()}, last={last.isoformat()})"
+        )
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise FrozenInstanceError(f"cannot assign to field {name!r}")
+
+    def __delattr__(self, name: str) -> None:
+        raise FrozenInstanceError(f"cannot delete field {name!r}")
+
+    def __getstate__(self) -> dict[str, Any]:
+        with self._lock:  # _records and _lazy change together
+            names = (*_COLUMNS, "_kinds", "_n", "_records", "_lazy")
+            return {name: getattr(self, name) for name in names}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        for name, value in state.items():
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "_lock", threading.Lock())
+        # pickle restores arrays writeable: make them read-only again
+        arrays = [getattr(self, name) for name in _COLUMNS]
+        if self._lazy is not None:
+            arrays.append(self._lazy.head)
+        if self._records is not None:
+            arrays.extend(record.echo for record in self._records)
+        for array in arrays:
+            array.setflags(write=False)
