@@ -1,15 +1,16 @@
-"""Small file helpers of the readers and writers: the path check and full reads."""
+"""Small file helpers of the readers and writers: the path check, full reads, a cut file."""
 
 from __future__ import annotations
 
+import logging
 import os
 from typing import BinaryIO
 
 import numpy as np
 
-from ..errors import InputTypeError
+from ..errors import InputTypeError, TruncatedFileError
 
-__all__ = ["check_path", "read_up_to", "readinto_full"]
+__all__ = ["check_path", "read_up_to", "readinto_full", "truncated"]
 
 
 def check_path(name: str, value: object) -> None:
@@ -40,3 +41,10 @@ def readinto_full(stream: BinaryIO, buffer: np.ndarray) -> int:
             break
         got += n
     return got
+
+
+def truncated(message: str, allow: bool, log: logging.Logger, dropping: str) -> None:
+    """A file ends inside a record: raise, or (if allowed) log ``message; dropping``."""
+    if not allow:
+        raise TruncatedFileError(message)
+    log.warning("%s; %s", message, dropping)

@@ -68,9 +68,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from nimscore import validate
-from nimscore.errors import FormatError, InputError, InputTypeError, TruncatedFileError
+from nimscore.errors import FormatError, InputError, InputTypeError
 from nimscore.io._append import AppendOnlyFile
-from nimscore.io._files import check_path
+from nimscore.io._files import check_path, truncated
 from nimscore.io.layout852 import ReplyHeader, decode_reply_header
 
 __all__ = ["SeedLogRecord", "SeedLogWriter", "read_seed_log"]
@@ -305,9 +305,7 @@ def read_seed_log(
             f"{name}: line {len(lines) + 1} (byte offset {len(data) - len(partial)}) has no "
             f"final newline: the file ends inside a line ({len(partial)} bytes)"
         )
-        if not allow_truncated:
-            raise TruncatedFileError(message)
-        logger.warning("%s; ignoring the partial line", message)
+        truncated(message, allow_truncated, logger, "ignoring the partial line")
     return records
 
 

@@ -36,6 +36,7 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import io
 import logging
 import os
@@ -46,8 +47,8 @@ import numpy as np
 
 from .. import validate
 from ..devices.sonar852.codec import decode_headers, position_to_head_angle, replies_valid
-from ..errors import FormatError, TruncatedFileError
-from ._files import check_path, read_up_to, readinto_full
+from ..errors import FormatError
+from ._files import check_path, read_up_to, readinto_full, truncated
 from .layout852 import (
     FREQUENCY,
     FREQUENCY_LUT,
@@ -93,9 +94,16 @@ def _truncated(name: str, index: int, start: int, got: int, need: int, allow: bo
         f"{name}: file ends at byte offset {start + got}, inside record {index} "
         f"(starts at byte offset {start}, {got} of {need} bytes present)"
     )
-    if not allow:
-        raise TruncatedFileError(message)
-    logger.warning("%s; dropping the partial record", message)
+    truncated(message, allow, logger, "dropping the partial record")
+
+
+@contextlib.contextmanager
+def _at(name: str, index: int, offset: int) -> Iterator[None]:
+    """Prefix a format error with the file, the record and its byte offset."""
+    try:
+        yield
+    except FormatError as exc:
+        raise FormatError(f"{name}: record {index} at byte offset {offset}: {exc}") from exc
 
 
 def _iter_stream(stream: BinaryIO, name: str, allow_truncated: bool) -> Iterator[Record852]:
@@ -105,18 +113,14 @@ def _iter_stream(stream: BinaryIO, name: str, allow_truncated: bool) -> Iterator
         if len(prefix) < PREFIX_LENGTH:
             _truncated(name, index, offset, len(prefix), PREFIX_LENGTH, allow_truncated)
             return
-        try:
+        with _at(name, index, offset):
             size = check_shot_prefix(prefix)
-        except FormatError as exc:
-            raise FormatError(f"{name}: record {index} at byte offset {offset}: {exc}") from exc
         shot = prefix + read_up_to(stream, size - PREFIX_LENGTH)
         if len(shot) < size:
             _truncated(name, index, offset, len(shot), size, allow_truncated)
             return
-        try:
+        with _at(name, index, offset):
             record = parse_shot(shot)
-        except FormatError as exc:
-            raise FormatError(f"{name}: record {index} at byte offset {offset}: {exc}") from exc
         yield record
         index += 1
         offset += size
