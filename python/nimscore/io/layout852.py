@@ -21,7 +21,9 @@ Examples
 from __future__ import annotations
 
 import datetime as dt
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -232,29 +234,40 @@ def _frequency_khz(code: int) -> int:
         raise FormatError(f"unknown frequency code {code} in byte 87, expected 0 or 1") from None
 
 
+def _byte_fields(byte: Callable[[int], Any]) -> dict[str, Any]:
+    """The :class:`Record852` fields that are plain bytes or bits of the file header.
+
+    ``byte(offset)`` gives an ``int`` (one shot) or an ``int64`` column (many shots):
+    :func:`parse_shot` and :meth:`LazyRecords.build` share this one function.
+    """
+    flags = byte(FLAGS)
+    return {
+        "start_gain_db": byte(GAIN),
+        "sector_width_deg": byte(SECTOR) * 3,
+        "train_angle_deg": (byte(TRAIN) - TRAIN_ZERO) * 3,
+        "pulse_length_us": byte(PULSE),
+        "profile_mode": byte(PROFILE_MODE),
+        "file_head_id": byte(HEAD_ID),
+        "step_fast": (flags & STEP_FAST) != 0,
+        "transducer_up": (flags & TRANSDUCER_UP) != 0,
+        "clockwise_flag": (flags & CLOCKWISE) != 0,
+    }
+
+
 def parse_shot(shot: bytes) -> Record852:
     """Decode one complete, prefix-checked shot."""
     n_to_read = int.from_bytes(shot[6:8], "big")
     reply = shot[REPLY_OFFSET : REPLY_OFFSET + n_to_read]
     header = decode_reply_header(reply)
     echo = np.frombuffer(reply[HEADER_LENGTH:-1], dtype=np.uint8)  # bytes: read-only
-    flags = shot[FLAGS]
     return Record852(
         timestamp=parse_timestamp(shot),
         header=header,
-        start_gain_db=shot[GAIN],
-        sector_width_deg=shot[SECTOR] * 3,
-        train_angle_deg=(shot[TRAIN] - TRAIN_ZERO) * 3,
-        pulse_length_us=shot[PULSE],
-        profile_mode=shot[PROFILE_MODE],
         sound_velocity_m_s=_sound_velocity(shot[VELOCITY], shot[VELOCITY + 1]),
         user_text=cstring(shot[USER_TEXT]),
         frequency_khz=_frequency_khz(shot[FREQUENCY]),
-        file_head_id=shot[HEAD_ID],
-        step_fast=bool(flags & STEP_FAST),
-        transducer_up=bool(flags & TRANSDUCER_UP),
-        clockwise_flag=bool(flags & CLOCKWISE),
         echo=echo,
+        **_byte_fields(shot.__getitem__),
     )
 
 
@@ -332,32 +345,22 @@ class LazyRecords:
         velocity = np.where(
             b46 & 0x80, ((b46 & 0x7F) << 8 | head[:, VELOCITY + 1]) / 10, DEFAULT_SOUND_VELOCITY
         )
-        flags = head[:, FLAGS]
         text_bytes = np.ascontiguousarray(head[:, USER_TEXT]).tobytes()
         text_length = USER_TEXT.stop - USER_TEXT.start
         texts: dict[bytes, str] = {}
         reply = decode_headers(head[:, REPLY_OFFSET:])
-        names = list(reply)
-        headers = zip(*(reply[name].tolist() for name in names), strict=True)
+        fields = _byte_fields(lambda offset: head[:, offset].astype(np.int64))
+        names = list(fields)
         columns = zip(
             timestamps.astype("datetime64[us]").tolist(),
-            headers,
-            head[:, GAIN].tolist(),
-            (head[:, SECTOR].astype(np.int64) * 3).tolist(),
-            ((head[:, TRAIN].astype(np.int64) - TRAIN_ZERO) * 3).tolist(),
-            head[:, PULSE].tolist(),
-            head[:, PROFILE_MODE].tolist(),
+            zip(*(column.tolist() for column in reply.values()), strict=True),
             velocity.tolist(),
             FREQUENCY_LUT[head[:, FREQUENCY]].tolist(),
-            head[:, HEAD_ID].tolist(),
-            (flags & STEP_FAST != 0).tolist(),
-            (flags & TRANSDUCER_UP != 0).tolist(),
-            (flags & CLOCKWISE != 0).tolist(),
+            zip(*(fields[name].tolist() for name in names), strict=True),
             strict=True,
         )
         records = []
-        for i, (stamp, values, gain, sector, train, pulse, mode, sv, *rest) in enumerate(columns):
-            khz, fhid, fast, up, cwf = rest
+        for i, (stamp, header, sv, khz, values) in enumerate(columns):
             raw_text = text_bytes[text_length * i : text_length * (i + 1)]
             text = texts.get(raw_text)
             if text is None:
@@ -365,20 +368,12 @@ class LazyRecords:
             records.append(
                 Record852(
                     timestamp=stamp,
-                    header=ReplyHeader(self.kind, **dict(zip(names, values, strict=True))),
-                    start_gain_db=gain,
-                    sector_width_deg=sector,
-                    train_angle_deg=train,
-                    pulse_length_us=pulse,
-                    profile_mode=mode,
+                    header=ReplyHeader(self.kind, *header),  # REPLY_FIELDS order
                     sound_velocity_m_s=sv,
                     user_text=text,
                     frequency_khz=khz,
-                    file_head_id=fhid,
-                    step_fast=fast,
-                    transducer_up=up,
-                    clockwise_flag=cwf,
                     echo=echoes[i],
+                    **dict(zip(names, values, strict=True)),
                 )
             )
         return tuple(records)
