@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import doctest
-import importlib
 import math
 import os
 import socket
@@ -189,19 +187,3 @@ def test_closing_is_the_context_manager_of_close():
     with pytest.raises(KeyError), Thing():
         raise KeyError("x")
     assert Thing.closes == 1
-
-
-# -- examples ---------------------------------------------------------------------------
-@pytest.mark.parametrize(
-    "name",
-    [
-        "nimscore.devices.base",
-        "nimscore.devices.sonar852.driver",
-        "nimscore.devices.bluesentry.driver",
-        "nimscore.devices.bluesentry.protocol",
-        "nimscore.sim.bluesentry",
-    ],
-)
-def test_module_examples(name):
-    result = doctest.testmod(importlib.import_module(name))
-    assert result.attempted > 0 and result.failed == 0

@@ -377,24 +377,3 @@ def test_sag_error_vectorised_and_checked():
 def test_lookup_table_rejects_duplicates():
     with pytest.raises(InputError):
         LookupTable([(0.0, "00"), (5.0, "00")])
-
-
-@pytest.mark.parametrize(
-    "name",
-    [
-        "nimscore.localization",
-        "nimscore.localization.codes",
-        "nimscore.localization.layout",
-        "nimscore.localization.hall",
-        "nimscore.localization.calibrate",
-        "nimscore.sim.cable",
-    ],
-)
-def test_module_examples(name):
-    import doctest
-    import importlib
-
-    result = doctest.testmod(
-        importlib.import_module(name), optionflags=doctest.NORMALIZE_WHITESPACE
-    )
-    assert result.attempted > 0 and result.failed == 0

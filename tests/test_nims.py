@@ -9,8 +9,6 @@ reported one reproducibly, and out-of-range targets are clamped with a warning.
 
 from __future__ import annotations
 
-import doctest
-import importlib
 import logging
 import math
 import os
@@ -586,9 +584,3 @@ def test_parsers():
     assert parse_done("1") and not parse_done("0\n")
     with pytest.raises(FormatError, match="velocity 'x'"):
         parse_position("1 2 x 4", source="here")
-
-
-@pytest.mark.parametrize("name", ["nimscore.devices.nims.controller", "nimscore.sim.nims"])
-def test_module_examples(name):
-    result = doctest.testmod(importlib.import_module(name))
-    assert result.attempted > 0 and result.failed == 0

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import _thread
 import argparse
-import doctest
-import importlib
 import signal
 import threading
 import time
@@ -460,13 +458,3 @@ def test_cli_sim_relay(capsys):
         assert signal.getsignal(signal.SIGINT) is before
         assert capsys.readouterr().out.startswith("socket://127.0.0.1:")
     assert _parser(True).parse_args(["sim", "sonar"]).sim_command == "sonar"
-
-
-@pytest.mark.parametrize(
-    "name",
-    ["nimscore.devices.relay.protocol", "nimscore.devices.relay.driver",
-     "nimscore.cli.relay", "nimscore.sim.relay"],
-)  # fmt: skip
-def test_module_examples(name):
-    result = doctest.testmod(importlib.import_module(name))
-    assert result.attempted > 0 and result.failed == 0

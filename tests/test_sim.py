@@ -8,10 +8,7 @@ one (>= 95 % within max(10 cm, 2 samples)), and the seed's pipeline does not.
 
 from __future__ import annotations
 
-import doctest
-import importlib
 import math
-import pkgutil
 
 import numpy as np
 import pytest
@@ -469,21 +466,3 @@ def test_bad_worlds_name_the_argument(make, argument):
     with pytest.raises(InputError) as info:
         make()
     assert info.value.argument == argument
-
-
-def _sim_modules() -> list[str]:
-    """``nimscore.sim`` and every module of its world and echo packages."""
-    names = ["nimscore.sim"]
-    for package in ("nimscore.sim.world", "nimscore.sim.echo"):
-        names.append(package)
-        path = importlib.import_module(package).__path__
-        names += [f"{package}.{m.name}" for m in pkgutil.iter_modules(path)]
-    return names
-
-
-@pytest.mark.parametrize("name", _sim_modules())
-def test_module_examples(name):
-    result = doctest.testmod(
-        importlib.import_module(name), optionflags=doctest.NORMALIZE_WHITESPACE
-    )
-    assert result.failed == 0 and result.attempted > 0

@@ -272,10 +272,10 @@ def write_lookup(path: str | os.PathLike[str], markers: Iterable[tuple[float, st
 
     Examples
     --------
-    >>> import tempfile, os
+    >>> import os, pathlib, tempfile
     >>> p = os.path.join(tempfile.mkdtemp(), 'hall_lookup.txt')
     >>> write_lookup(p, [(0.0, '000'), (5.0, '001')])
-    >>> open(p).read()
+    >>> pathlib.Path(p).read_text()
     '0.0\\t000\\n5.0\\t001\\n'
     >>> read_lookup(p)['001'].previous
     0.0
