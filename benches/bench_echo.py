@@ -15,7 +15,7 @@ from scipy.signal import cspline1d, cspline1d_eval
 import nimscore
 from nimscore import reference as ref
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+REAL = Path(__file__).resolve().parents[1] / "tests" / "data" / "real"
 CIDCO = REAL / "cidco-2016-11-18-echosounder.852"
 
 

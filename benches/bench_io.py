@@ -15,7 +15,7 @@ import pytest
 
 from nimscore.io import read_852
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+REAL = Path(__file__).resolve().parents[1] / "tests" / "data" / "real"
 CIDCO = REAL / "cidco-2016-11-18-echosounder.852"
 TARGET_BYTES = 100_000_000
 

@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
 from nimscore.io import read_852
 from nimscore.semantic import echo_features
 
-CIDCO = "/work/shared/data/real/cidco-2016-11-18-echosounder.852"
+CIDCO = (
+    Path(__file__).resolve().parents[1]
+    / "tests"
+    / "data"
+    / "real"
+    / "cidco-2016-11-18-echosounder.852"
+)
 N_PINGS = 100_000
 
 

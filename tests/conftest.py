@@ -1,4 +1,4 @@
-"""Shared fixtures: the real Imagenex recordings in ../shared/data/real."""
+"""Shared fixtures: the real Imagenex recordings in tests/data/real (licences beside them)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ settings.register_profile("ci", max_examples=60, deadline=None, derandomize=True
 settings.register_profile("dev", max_examples=200, deadline=None)
 settings.load_profile("ci")
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+REAL = Path(__file__).resolve().parent / "data" / "real"
 ECHOSOUNDER = REAL / "cidco-2016-11-18-echosounder.852"
 SCANNING = REAL / "hanse2012-scanningsonar.852"
 
@@ -19,8 +19,6 @@ SCANNING = REAL / "hanse2012-scanningsonar.852"
 @pytest.fixture(scope="session")
 def echosounder():
     """The CIDCO echo-sounder recording (917 pings of 500 samples, 10 m)."""
-    if not ECHOSOUNDER.exists():
-        pytest.skip(f"real recording not found at {ECHOSOUNDER}")
     from nimscore.io import read_852
 
     return read_852(ECHOSOUNDER)
@@ -29,8 +27,6 @@ def echosounder():
 @pytest.fixture(scope="session")
 def scanning():
     """The HANSE scanning-head recording (1744 pings of 252 samples, 30 m)."""
-    if not SCANNING.exists():
-        pytest.skip(f"real recording not found at {SCANNING}")
     from nimscore.io import read_852
 
     return read_852(SCANNING)

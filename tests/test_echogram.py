@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import shutil
 
+import matplotlib.image as mpimg  # the test extra installs matplotlib
 import numpy as np
 import pytest
 
@@ -12,8 +13,6 @@ from nimscore import plot
 from nimscore.cli.echogram import add_echogram_command, write_echogram
 from nimscore.echogram import Echogram
 from nimscore.errors import InputError, InputTypeError
-
-mpimg = pytest.importorskip("matplotlib.image")
 
 
 def _red_pixels(img: np.ndarray) -> int:

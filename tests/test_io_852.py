@@ -1,4 +1,4 @@
-"""Tests of the .852 reader against the two real recordings in shared/data/real.
+"""Tests of the .852 reader against the two real recordings vendored in tests/data/real.
 
 HANSE2012 ``scanningsonar.852``: 852 scanning head (0x10), 1744 IMX shots of 384 bytes.
 CIDCO ``19_26_51-2016_11_18-sonar.852``: 852 echo sounder (0x11), 917 IGX shots of 640 bytes.
@@ -18,7 +18,7 @@ import pytest
 from nimscore.errors import FormatError, InputTypeError, TruncatedFileError
 from nimscore.io import Record852, Recording852, decode_reply_header, iter_852, read_852
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+DATA = Path(__file__).resolve().parent / "data" / "real"
 HANSE = DATA / "hanse2012-scanningsonar.852"
 CIDCO = DATA / "cidco-2016-11-18-echosounder.852"
 IMX_SHOT, IGX_SHOT, IPX_SHOT = 384, 640, 128
@@ -27,7 +27,7 @@ REPLY = 100  # offset of the raw reply inside a shot
 
 def _need(path: Path) -> Path:
     if not path.is_file():
-        pytest.skip(f"real recording {path} not present (shared/data/real is not checked out)")
+        pytest.fail(f"real recording {path} missing from tests/data/real")
     return path
 
 

@@ -1,6 +1,6 @@
 """Tests of Writer852 / write_852 / encode_shot and of read_852's vectorised fast path.
 
-Real files: shared/data/real (HANSE2012 scanning head, CIDCO echo sounder). The
+Real files: tests/data/real (HANSE2012 scanning head, CIDCO echo sounder). The
 crash-safety tests cut written files at every byte offset of their last two shots and
 at a sample of the others; the fast-path tests compare read_852 with the per-record
 path (Recording852(iter_852(...))) field by field.
@@ -36,7 +36,7 @@ from nimscore.io import (
     write_852,
 )
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+DATA = Path(__file__).resolve().parent / "data" / "real"
 HANSE = DATA / "hanse2012-scanningsonar.852"
 CIDCO = DATA / "cidco-2016-11-18-echosounder.852"
 REPLY = 100
@@ -148,7 +148,7 @@ def no_per_record_path(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def _need(path: Path) -> Path:
     if not path.is_file():
-        pytest.skip(f"real recording {path} not present")
+        pytest.fail(f"real recording {path} not present")
     return path
 
 

@@ -1,4 +1,4 @@
-"""Acceptance on the real recordings in ../shared/data/real.
+"""Acceptance on the real recordings vendored in tests/data/real.
 
 The CIDCO echo sounder reports its own bottom (reply bytes 8-9, cm) on 452 of
 917 pings. Robust mode must agree within max(10 cm, 2 samples) on >= 95% of
@@ -114,7 +114,7 @@ def test_scanning_head_params_held_out_halves(scanning):
 @pytest.mark.parametrize("path", [ECHOSOUNDER, SCANNING])
 def test_cli_prints_a_range_per_ping(path):
     if not path.exists():
-        pytest.skip(f"real recording not found at {path}")
+        pytest.fail(f"real recording not found at {path}")
     out = subprocess.run(
         [sys.executable, "-m", "nimscore", "ranges", str(path)],
         capture_output=True,
@@ -130,7 +130,7 @@ def test_cli_prints_a_range_per_ping(path):
 
 def test_cli_scanning_head_preset():
     if not SCANNING.exists():
-        pytest.skip(f"real recording not found at {SCANNING}")
+        pytest.fail(f"real recording not found at {SCANNING}")
 
     def ranges(*extra):
         cmd = [sys.executable, "-m", "nimscore", "ranges", str(SCANNING), *extra]

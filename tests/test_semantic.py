@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -16,9 +18,10 @@ from nimscore.semantic import (
 from nimscore.semantic import classify as cls
 from nimscore.sim import EchoSynth, Pose, World, training
 
+REAL_DIR = Path(__file__).resolve().parent / "data" / "real"
 REAL = {
-    "cidco": "/work/shared/data/real/cidco-2016-11-18-echosounder.852",
-    "hanse": "/work/shared/data/real/hanse2012-scanningsonar.852",
+    "cidco": REAL_DIR / "cidco-2016-11-18-echosounder.852",
+    "hanse": REAL_DIR / "hanse2012-scanningsonar.852",
 }
 
 

@@ -29,7 +29,7 @@ from .conftest import ECHOSOUNDER, SCANNING
 def real_frames(path: Path) -> list[bytes]:
     """Every raw head reply stored in a .852 file (bytes 100.. of each shot)."""
     if not path.exists():
-        pytest.skip(f"real recording not found at {path}")
+        pytest.fail(f"real recording not found at {path}")
     data = path.read_bytes()
     frames = []
     pos = 0
