@@ -1,7 +1,7 @@
 """Occupancy grid: Rust vs the dict reference vs pyoctomap, on the same beams.
 
 Run for numbers: python -m pytest benches/bench_grid.py --benchmark-only --benchmark-group-by=group
-pyoctomap is a bench extra (pip install 'nimscore[bench]'); without it that row is skipped.
+pyoctomap is in the test extra where it has a wheel (x86-64 Linux); elsewhere that row is skipped.
 """
 
 from __future__ import annotations
@@ -147,7 +147,9 @@ def _clouds(scan, pick):
 
 
 def _octomap_run(benchmark, clouds, rounds):
-    octomap = pytest.importorskip("pyoctomap")
+    octomap = pytest.importorskip(
+        "pyoctomap", reason="pyoctomap has no wheel for this platform (x86-64 Linux only)"
+    )
 
     def run():
         tree = octomap.OcTree(0.05)
