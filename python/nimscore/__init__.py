@@ -11,6 +11,7 @@ Imagenex ``.852`` recordings. Every deliberate error is a
 from __future__ import annotations
 
 from . import errors
+from ._core import __version__  # from rust/Cargo.toml, the one version
 from .echo import (
     ROBUST_PARAMS,
     SCANNING_HEAD_PARAMS,
@@ -39,8 +40,6 @@ from .localization import (
     sag_error_percent,
 )
 from .semantic import SedimentResult, classify_sediment, reflection_coefficient
-
-__version__ = "0.1.0"
 
 __all__ = [
     "ROBUST_PARAMS",

@@ -1,4 +1,7 @@
-"""Typed stubs of the Rust extension (inputs already normalised by nimscore.echo)."""
+"""Typed stubs of the Rust extension (inputs already normalised by nimscore.echo / .grid).
+
+Echo arguments take uint8 (as the head sends them) or float64 arrays.
+"""
 
 from typing import Any, final
 
@@ -8,6 +11,8 @@ import numpy.typing as npt
 __all__ = [
     "EchoProcessor",
     "OccupancyGrid",
+    "__version__",
+    "beam_points",
     "cluster_1d",
     "dominant_periods",
     "er_filter",
@@ -15,6 +20,8 @@ __all__ = [
     "mr_filter",
     "nn_filter",
     "periodogram",
+    "robust_defaults",
+    "seed_defaults",
     "smooth",
     "smoothing_spline",
     "spline_coefficients",
@@ -23,6 +30,9 @@ __all__ = [
 _F64 = npt.NDArray[np.float64]
 _I64 = npt.NDArray[np.int64]
 _U8 = npt.NDArray[np.uint8]
+_Echo = npt.NDArray[np.uint8] | npt.NDArray[np.float64]
+
+__version__: str
 
 def spline_coefficients(x: _F64, lam: float) -> _F64: ...
 def smooth(x: _F64, lam: float) -> _F64: ...
@@ -34,19 +44,18 @@ def nn_filter(signal: _F64, maxima: _I64, window: float, min_index: int) -> _I64
 def mr_filter(maxima: _I64, periods: _F64, window: float) -> _I64: ...
 def er_filter(maxima: _I64, expected: float, window: float) -> _I64: ...
 def cluster_1d(values: _F64, level: float) -> _I64: ...
+def seed_defaults() -> dict[str, float]: ...
+def robust_defaults() -> dict[str, float | None]: ...
+def beam_points(x_p: _F64, y_p: _F64, z_p: _F64, train_deg: _F64, r: _F64) -> _F64: ...
 
 @final
 class EchoProcessor:
     def __new__(
         cls, mode: str, range_m: float, n_samples: int, params: dict[str, Any]
     ) -> EchoProcessor: ...
-    def process_f64(self, echo: _F64, expected: float | None = None) -> tuple[int, float, _I64]: ...
-    def process_u8(self, echo: _U8, expected: float | None = None) -> tuple[int, float, _I64]: ...
-    def process_batch_u8(
-        self, echoes: npt.NDArray[np.uint8], threads: int, expected: _F64 | None = None
-    ) -> tuple[_F64, _I64, _F64, _I64, _I64]: ...
-    def process_batch_f64(
-        self, echoes: npt.NDArray[np.float64], threads: int, expected: _F64 | None = None
+    def process(self, echo: _Echo, expected: float | None = None) -> tuple[int, float, _I64]: ...
+    def process_batch(
+        self, echoes: _Echo, threads: int, expected: _F64 | None = None
     ) -> tuple[_F64, _I64, _F64, _I64, _I64]: ...
     def estimate(
         self, index: _I64, confidence: _F64, maxima: _I64
@@ -66,37 +75,19 @@ class OccupancyGrid:
         mount_offset: tuple[float, float, float] | None = None,
         mount_rpy_deg: tuple[float, float, float] | None = None,
     ) -> OccupancyGrid: ...
-    def update_beam_u8(
+    def update_beam(
         self,
         position: tuple[float, float, float],
         angle_deg: float,
-        echo: _U8,
+        echo: _Echo,
         range_m: float,
         hits: _I64 | None = None,
     ) -> None: ...
-    def update_beam_f64(
-        self,
-        position: tuple[float, float, float],
-        angle_deg: float,
-        echo: _F64,
-        range_m: float,
-        hits: _I64 | None = None,
-    ) -> None: ...
-    def update_beams_u8(
+    def update_beams(
         self,
         positions: npt.NDArray[np.float64],
         angles: _F64,
-        echoes: npt.NDArray[np.uint8],
-        range_m: float,
-        hits: _I64 | None = None,
-        offsets: _I64 | None = None,
-        threads: int = 1,
-    ) -> None: ...
-    def update_beams_f64(
-        self,
-        positions: npt.NDArray[np.float64],
-        angles: _F64,
-        echoes: npt.NDArray[np.float64],
+        echoes: _Echo,
         range_m: float,
         hits: _I64 | None = None,
         offsets: _I64 | None = None,

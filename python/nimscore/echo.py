@@ -7,14 +7,12 @@ come back as :class:`nimscore.errors.InputError` naming the argument.
 
 from __future__ import annotations
 
-import numbers
-import os
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from . import _core
-from .errors import InputError, InputTypeError
+from . import _core, validate
+from .errors import InputError
 
 __all__ = [
     "ROBUST_PARAMS",
@@ -37,46 +35,9 @@ __all__ = [
 ]
 
 
-def _array(x: Any, name: str, dtype: type, ndim: int = 1) -> np.ndarray:
-    """``x`` as a C-contiguous array of ``dtype`` with ``ndim`` dimensions."""
-    try:
-        a = np.asarray(x)
-    except Exception as exc:  # ragged lists and the like
-        raise InputTypeError(name, f"cannot be read as an array ({exc})") from exc
-    if a.dtype.kind not in "iuf":
-        raise InputTypeError(name, f"must hold real numbers, got dtype {a.dtype}")
-    if a.ndim != ndim:
-        raise InputTypeError(name, f"must have {ndim} dimension(s), got {a.ndim}")
-    if dtype is np.int64 and a.dtype.kind == "f":
-        if not np.all(np.isfinite(a)) or np.any(a != np.round(a)):
-            raise InputError(name, "must hold whole numbers")
-    return np.ascontiguousarray(a, dtype=dtype)
-
-
-def _real(x: Any, name: str) -> float:
-    if isinstance(x, bool) or not isinstance(x, numbers.Real):
-        raise InputTypeError(name, f"must be a real number, got {type(x).__name__}")
-    return float(x)
-
-
-def _count(x: Any, name: str) -> int:
-    if isinstance(x, bool) or not isinstance(x, numbers.Integral):
-        raise InputTypeError(name, f"must be an integer, got {type(x).__name__}")
-    return int(x)
-
-
-def _threads(threads: int | None) -> int:
-    """Worker threads: ``threads`` checked, or the CPUs this process may use."""
-    if threads is None:
-        return (
-            len(os.sched_getaffinity(0))
-            if hasattr(os, "sched_getaffinity")
-            else (os.cpu_count() or 1)
-        )
-    n = _count(threads, "threads")
-    if n < 1:
-        raise InputError("threads", f"must be >= 1, got {n}")
-    return n
+def _x(x: Any) -> np.ndarray:
+    """The signal argument ``x`` of the functions below, as float64."""
+    return validate.array("x", x, np.float64)
 
 
 def spline_coefficients(x: Any, lam: float) -> np.ndarray:
@@ -106,7 +67,7 @@ def spline_coefficients(x: Any, lam: float) -> np.ndarray:
     >>> nimscore.spline_coefficients(np.arange(1.0, 6.0), 20.0).round(4)
     array([2.4851, 2.734 , 3.0671, 3.4155, 3.7072])
     """
-    return _core.spline_coefficients(_array(x, "x", np.float64), _real(lam, "lam"))
+    return _core.spline_coefficients(_x(x), validate.real("lam", lam))
 
 
 def smooth(x: Any, lam: float) -> np.ndarray:
@@ -129,7 +90,7 @@ def smooth(x: Any, lam: float) -> np.ndarray:
     >>> round(float(y[30]), 1), round(float(y[5]), 1)
     (10.0, 0.0)
     """
-    return _core.smooth(_array(x, "x", np.float64), _real(lam, "lam"))
+    return _core.smooth(_x(x), validate.real("lam", lam))
 
 
 def smoothing_spline(x: Any, lam: float, weights: Any = None) -> np.ndarray:
@@ -159,8 +120,8 @@ def smoothing_spline(x: Any, lam: float, weights: Any = None) -> np.ndarray:
     >>> nimscore.smoothing_spline(np.arange(6.0), 1e3).round(6)
     array([0., 1., 2., 3., 4., 5.])
     """
-    w = None if weights is None else _array(weights, "weights", np.float64)
-    return _core.smoothing_spline(_array(x, "x", np.float64), _real(lam, "lam"), w)
+    w = None if weights is None else validate.array("weights", weights, np.float64)
+    return _core.smoothing_spline(_x(x), validate.real("lam", lam), w)
 
 
 def local_maxima(x: Any) -> np.ndarray:
@@ -172,7 +133,7 @@ def local_maxima(x: Any) -> np.ndarray:
     >>> nimscore.local_maxima([0, 2, 2, 1, 3, 1])
     array([1, 4])
     """
-    return _core.local_maxima(_array(x, "x", np.float64))
+    return _core.local_maxima(_x(x))
 
 
 def periodogram(x: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -190,7 +151,7 @@ def periodogram(x: Any) -> tuple[np.ndarray, np.ndarray]:
     >>> float(f[p.argmax()])
     0.25
     """
-    return _core.periodogram(_array(x, "x", np.float64))
+    return _core.periodogram(_x(x))
 
 
 def dominant_periods(x: Any, k: int = 4, rel: float = 0.25) -> np.ndarray:
@@ -208,10 +169,8 @@ def dominant_periods(x: Any, k: int = 4, rel: float = 0.25) -> np.ndarray:
     >>> float(nimscore.dominant_periods(train)[0])
     12.5
     """
-    k = _count(k, "k")
-    if k < 0:
-        raise InputError("k", f"must be >= 0, got {k}")
-    return _core.dominant_periods(_array(x, "x", np.float64), k, _real(rel, "rel"))
+    k = validate.integer("k", k, lo=0)
+    return _core.dominant_periods(_x(x), k, validate.real("rel", rel))
 
 
 def nn_filter(signal: Any, maxima: Any, window: float, min_index: int = 0) -> np.ndarray:
@@ -229,10 +188,10 @@ def nn_filter(signal: Any, maxima: Any, window: float, min_index: int = 0) -> np
     array([ 3, 13])
     """
     return _core.nn_filter(
-        _array(signal, "signal", np.float64),
-        _array(maxima, "maxima", np.int64),
-        _real(window, "window"),
-        _count(min_index, "min_index"),
+        validate.array("signal", signal, np.float64),
+        validate.array("maxima", maxima, np.int64),
+        validate.real("window", window),
+        validate.integer("min_index", min_index),
     )
 
 
@@ -249,9 +208,9 @@ def mr_filter(maxima: Any, periods: Any, window: float) -> np.ndarray:
     array([10, 61])
     """
     return _core.mr_filter(
-        _array(maxima, "maxima", np.int64),
-        _array(periods, "periods", np.float64),
-        _real(window, "window"),
+        validate.array("maxima", maxima, np.int64),
+        validate.array("periods", periods, np.float64),
+        validate.real("window", window),
     )
 
 
@@ -265,7 +224,9 @@ def er_filter(maxima: Any, expected: float, window: float) -> np.ndarray:
     array([30])
     """
     return _core.er_filter(
-        _array(maxima, "maxima", np.int64), _real(expected, "expected"), _real(window, "window")
+        validate.array("maxima", maxima, np.int64),
+        validate.real("expected", expected),
+        validate.real("window", window),
     )
 
 
@@ -282,7 +243,9 @@ def cluster_1d(values: Any, level: float) -> np.ndarray:
     >>> nimscore.cluster_1d([0.0, 5.0, 11.0, 10.9], 5.0)
     array([1, 1, 2, 2])
     """
-    return _core.cluster_1d(_array(values, "values", np.float64), _real(level, "level"))
+    return _core.cluster_1d(
+        validate.array("values", values, np.float64), validate.real("level", level)
+    )
 
 
 class PingResult(NamedTuple):
@@ -353,43 +316,38 @@ class RangeEstimate(NamedTuple):
     support: int
 
 
-#: Parameters of ``mode="seed"`` and their defaults (lengths in samples).
-SEED_PARAMS: dict[str, float] = {
-    "lam": 20.0,
-    "min_index": 10,
-    "nn_window": 10.0,
-    "far_gap": 100,
-    "far_ratio": 2.0,
-    "mr_window": 20.0,
-    "n_periods": 4,
-    "period_rel": 0.25,
-    "cluster_level": 5.0,
-    "min_support": 0.4,
-}
+# Parameters and their defaults are defined once, in the Rust core
+# (rust/src/echo/seed.rs, robust.rs), and read from it here. Units:
+#
+# ================  =======================================================
+# unit              parameters
+# ================  =======================================================
+# samples           min_index, nn_window, far_gap, mr_window, cluster_level,
+#                   gap, edge_window
+# metres            expected_m, er_window_m (robust; converted to samples
+#                   with the processor's n_samples / range_m)
+# echo units        min_sigma, min_excess, ring_min_excess
+# noise spreads     k_sigma, ring_k_sigma, snr_full
+# fractions         period_rel, min_support, max_blank, mr_rel, first_rel,
+#                   edge_frac, peak_rel, far_ratio (a ratio of coefficients)
+# counts            n_periods, max_multiple
+# none              lam (smoothing parameter)
+# ================  =======================================================
 
-#: Parameters of ``mode="robust"`` and their defaults (lengths in samples,
-#: except ``expected_m`` and ``er_window_m``, in metres).
+#: Parameters of ``mode="seed"`` and their defaults (``_core.seed_defaults()``;
+#: lengths in samples).
+SEED_PARAMS: dict[str, float] = _core.seed_defaults()
+
+#: Robust parameters the Python face takes in metres, and the core's
+#: samples-valued parameter each one sets.
+_METRES = {"expected": "expected_m", "er_window": "er_window_m"}
+
+#: Parameters of ``mode="robust"`` and their defaults (``_core.robust_defaults()``;
+#: lengths in samples, except ``expected_m`` and ``er_window_m``, in metres:
+#: ``expected_m=None`` is no expected range, ``er_window_m=None`` the core's
+#: ``er_window`` of ``_core.robust_defaults()["er_window"]`` samples).
 ROBUST_PARAMS: dict[str, float | None] = {
-    "lam": 3.0,
-    "k_sigma": 6.0,
-    "min_sigma": 1.0,
-    "min_excess": 8.0,
-    "ring_k_sigma": 3.0,
-    "ring_min_excess": 4.0,
-    "gap": 8,
-    "max_blank": 0.06,
-    "nn_window": 10.0,
-    "mr_window": 6.0,
-    "mr_rel": 0.5,
-    "max_multiple": 4,
-    "first_rel": 0.5,
-    "edge_window": 20,
-    "edge_frac": 0.5,
-    "snr_full": 30.0,
-    "peak_rel": 0.3,
-    "expected_m": None,
-    "er_window_m": None,
-    "cluster_level": 5.0,
+    _METRES.get(k, k): None if k in _METRES else v for k, v in _core.robust_defaults().items()
 }
 
 #: Robust-mode parameters for a head scanning sideways (walls, hulls, piles),
@@ -409,7 +367,11 @@ SCANNING_HEAD_PARAMS: dict[str, float] = {
 }
 
 _NAN = float("nan")
-_INTEGER_PARAMS = {"min_index", "far_gap", "n_periods", "gap", "max_multiple", "edge_window"}
+
+
+def _echo_dtype(echo: Any) -> type:
+    """uint8 arrays (as the head sends them) stay bytes; anything else is float64."""
+    return np.uint8 if getattr(echo, "dtype", None) == np.uint8 else np.float64
 
 
 class EchoProcessor:
@@ -445,12 +407,8 @@ class EchoProcessor:
     ) -> None:
         if mode not in ("robust", "seed"):
             raise InputError("mode", f"must be 'robust' or 'seed', got {mode!r}")
-        self.range_m = _real(range_m, "range_m")
-        self.n_samples = _count(n_samples, "n_samples")
-        if not (np.isfinite(self.range_m) and self.range_m > 0):
-            raise InputError("range_m", f"must be finite and > 0, got {self.range_m}")
-        if self.n_samples < 1:
-            raise InputError("n_samples", f"must be >= 1, got {self.n_samples}")
+        self.range_m = validate.positive("range_m", range_m)
+        self.n_samples = validate.integer("n_samples", n_samples, lo=1)
         self.mode = mode
         allowed = SEED_PARAMS if mode == "seed" else ROBUST_PARAMS
         core_params: dict[str, Any] = {}
@@ -461,18 +419,14 @@ class EchoProcessor:
                 )
             if value is None:
                 continue
-            if key in _INTEGER_PARAMS:
-                value = _count(value, key)
-                if value < 0:
-                    raise InputError(key, f"must be >= 0, got {value}")
+            if isinstance(allowed[key], int):  # the default's type is the parameter's
+                core_params[key] = validate.integer(key, value, lo=0)
             else:
-                value = _real(value, key)
-            core_params[key] = value
+                core_params[key] = validate.real(key, value)
         per_m = self.n_samples / self.range_m
-        if "expected_m" in core_params:
-            core_params["expected"] = core_params.pop("expected_m") * per_m
-        if "er_window_m" in core_params:
-            core_params["er_window"] = core_params.pop("er_window_m") * per_m
+        for core_key, key in _METRES.items():
+            if key in core_params:
+                core_params[core_key] = core_params.pop(key) * per_m
         self.params = dict(params)
         self._core = _core.EchoProcessor(mode, self.range_m, self.n_samples, core_params)
         self._resolution = self.range_m / self.n_samples
@@ -490,10 +444,7 @@ class EchoProcessor:
         )
 
     def _echo(self, echo: Any) -> np.ndarray:
-        a = np.asarray(echo)
-        if a.dtype == np.uint8 and a.ndim == 1:
-            return np.ascontiguousarray(a)
-        return _array(a, "echo", np.float64)
+        return validate.array("echo", echo, _echo_dtype(echo))
 
     def process(self, echo: Any, expected_m: float | None = None) -> PingResult:
         """Range of one echo.
@@ -511,23 +462,15 @@ class EchoProcessor:
         """
         expected = None
         if expected_m is not None:
-            expected_m = _real(expected_m, "expected_m")
-            if not np.isfinite(expected_m):
-                raise InputError("expected_m", f"must be finite, got {expected_m}")
-            expected = expected_m * self.n_samples / self.range_m
-        if (
+            expected = validate.finite("expected_m", expected_m) * self.n_samples / self.range_m
+        if not (
             type(echo) is np.ndarray
             and echo.dtype == np.uint8
             and echo.ndim == 1
             and echo.flags.c_contiguous
-        ):
-            index, conf, maxima = self._core.process_u8(echo, expected)  # the hot path
-        else:
-            e = self._echo(echo)
-            if e.dtype == np.uint8:
-                index, conf, maxima = self._core.process_u8(e, expected)
-            else:
-                index, conf, maxima = self._core.process_f64(e, expected)
+        ):  # else the hot path: as it is
+            echo = self._echo(echo)
+        index, conf, maxima = self._core.process(echo, expected)
         rng = index * self._resolution if index >= 0 else _NAN
         return PingResult(rng, index, conf, maxima)
 
@@ -552,29 +495,22 @@ class EchoProcessor:
         -------
         BatchResult
         """
-        a = np.asarray(echoes)
-        if a.ndim != 2:
-            raise InputTypeError("echoes", f"must have 2 dimensions, got {a.ndim}")
+        a = validate.array("echoes", echoes, _echo_dtype(echoes), ndim=2)
         if a.shape[1] != self.n_samples:
             raise InputError("echoes", f"rows must have {self.n_samples} samples, got {a.shape[1]}")
-        threads = _threads(threads)
+        threads = validate.threads("threads", threads)
         expected = None
         if expected_m is not None:
             e = np.asarray(expected_m)
             if e.ndim == 0:
                 e = np.full(len(a), e)
-            e = _array(e, "expected_m", np.float64)
+            e = validate.array("expected_m", e, np.float64)
             if len(e) != len(a):
                 raise InputError("expected_m", f"needs one value per ping ({len(a)}), got {len(e)}")
             if np.any(np.isinf(e)):
                 raise InputError("expected_m", "must be finite (or NaN for none)")
             expected = e * (self.n_samples / self.range_m)
-        if a.dtype == np.uint8:
-            out = self._core.process_batch_u8(np.ascontiguousarray(a), threads, expected)
-        else:
-            e8 = _array(a, "echoes", np.float64, ndim=2)
-            out = self._core.process_batch_f64(e8, threads, expected)
-        return BatchResult(*out)
+        return BatchResult(*self._core.process_batch(a, threads, expected))
 
     def estimate(self, pings: Any, expected_m: Any = None) -> RangeEstimate:
         """One range from several pings (the seed's ``get_range``, or robust clustering).

@@ -29,16 +29,65 @@ from typing import Any, cast
 
 import numpy as np
 
-from . import _core
-from .echo import _array, _count, _real, _threads
+from . import _core, validate
 from .errors import InputError, InputTypeError, MapFormatError
 
-__all__ = ["OccupancyGrid"]
+__all__ = ["OccupancyGrid", "beam_points"]
 
 _MAGIC = b"NIMSGRID"
 
 
 _Key = tuple[int, int, int]
+
+
+def _echo_dtype(echo: Any) -> type:
+    """uint8 arrays (as the head sends them) stay bytes; anything else is float64."""
+    return np.uint8 if getattr(echo, "dtype", None) == np.uint8 else np.float64
+
+
+def beam_points(x_p: Any, z_up: Any, train_deg: Any, r: Any) -> np.ndarray:
+    """Where range ``r`` of a head at ``train_deg`` lies (seed §6.1), in the Rust core.
+
+    The platform is at ``x = x_p`` in the plane ``y = 0``, ``z_up`` metres up
+    (minus the payload's depth); the head's train angle is in the Imagenex
+    convention (0 deg = straight down) and ``theta = radians(train_deg - 90)``:
+    ``x = x_p``, ``y = r cos(theta)``, ``z = z_up + r sin(theta)``. The same
+    transform as :meth:`OccupancyGrid.update_beam` applies to every sample
+    (identity mount).
+
+    Parameters
+    ----------
+    x_p, z_up : float or array_like
+        Platform position, metres.
+    train_deg : float or array_like
+        Head train angle, degrees.
+    r : float or array_like
+        Range along the beam, metres.
+
+    The four broadcast against each other (NumPy rules); all must be finite.
+
+    Returns
+    -------
+    numpy.ndarray of float64, shape (n, 3)
+        One row ``(x, y, z)`` per element of the broadcast shape, in C order
+        (``n = 1`` for four scalars).
+
+    Examples
+    --------
+    >>> import nimscore.grid
+    >>> nimscore.grid.beam_points(2.0, -1.0, [0.0, 90.0], 3.0).round(6).tolist()
+    [[2.0, 0.0, -4.0], [2.0, 3.0, -1.0]]
+    """
+    args = {"x_p": x_p, "z_up": z_up, "train_deg": train_deg, "r": r}
+    arrays = {k: validate.array(k, v, np.float64, ndim=None, finite=True) for k, v in args.items()}
+    shape: tuple[int, ...] = ()
+    for name, a in arrays.items():
+        try:
+            shape = np.broadcast_shapes(shape, a.shape)
+        except ValueError:
+            raise InputError(name, f"shape {a.shape} does not broadcast with {shape}") from None
+    x, z, t, rr = (np.ascontiguousarray(np.broadcast_to(a, shape).ravel()) for a in arrays.values())
+    return _core.beam_points(x, np.zeros(1), z, t, rr)
 
 
 def _vector(v: Any, name: str) -> tuple[float, float, float]:
@@ -79,12 +128,8 @@ class OccupancyGrid:
         mount_offset_m: Any = None,
         mount_rpy_deg: Any = None,
     ) -> None:
-        res = _real(resolution_m, "resolution_m")
-        if not (math.isfinite(res) and res > 0):
-            raise InputError("resolution_m", f"must be finite and > 0, got {res}")
-        max_count = _count(max_count, "max_count")
-        if not 1 <= max_count <= 255:
-            raise InputError("max_count", f"must be 1..255, got {max_count}")
+        res = validate.positive("resolution_m", resolution_m)
+        max_count = validate.integer("max_count", max_count, lo=1, hi=255)
         key_bounds: tuple[_Key, _Key] | None = None
         if bounds is not None:
             try:
@@ -99,8 +144,8 @@ class OccupancyGrid:
         rpy = None if mount_rpy_deg is None else _vector(mount_rpy_deg, "mount_rpy_deg")
         self._core = _core.OccupancyGrid(
             res,
-            _real(hit_threshold, "hit_threshold"),
-            _real(miss_threshold, "miss_threshold"),
+            validate.real("hit_threshold", hit_threshold),
+            validate.real("miss_threshold", miss_threshold),
             max_count,
             key_bounds,
             offset,
@@ -135,14 +180,11 @@ class OccupancyGrid:
             ``hit_threshold``.
         """
         p = _vector(position, "position")
-        a = _real(angle_deg, "angle_deg")
-        r = _real(range_m, "range_m")
-        h = None if hits is None else _array(hits, "hits", np.int64)
-        e = np.asarray(echo)
-        if e.dtype == np.uint8 and e.ndim == 1:
-            self._core.update_beam_u8(p, a, np.ascontiguousarray(e), r, h)
-        else:
-            self._core.update_beam_f64(p, a, _array(e, "echo", np.float64), r, h)
+        a = validate.real("angle_deg", angle_deg)
+        r = validate.real("range_m", range_m)
+        h = None if hits is None else validate.array("hits", hits, np.int64)
+        e = validate.array("echo", echo, _echo_dtype(echo))
+        self._core.update_beam(p, a, e, r, h)
 
     def update_beams(
         self,
@@ -185,10 +227,8 @@ class OccupancyGrid:
             raise InputTypeError("positions", f"must have shape (n, 3) or (n, 2), got {pos.shape}")
         if not np.all(np.isfinite(pos)):
             raise InputError("positions", "must be finite")
-        ang = _array(angles, "angles", np.float64)
-        e = np.asarray(echoes)
-        if e.ndim != 2:
-            raise InputTypeError("echoes", f"must have 2 dimensions, got {e.ndim}")
+        ang = validate.array("angles", angles, np.float64)
+        e = validate.array("echoes", echoes, _echo_dtype(echoes), ndim=2)
         if not (len(pos) == len(ang) == len(e)):
             raise InputError("angles", f"positions, angles and echoes differ in length: "
                              f"{len(pos)}, {len(ang)}, {len(e)}")  # fmt: skip
@@ -204,18 +244,12 @@ class OccupancyGrid:
                 parts = [np.asarray(h, dtype=np.int64) for h in hits]
                 offsets = np.concatenate([[0], np.cumsum([len(p) for p in parts])])
                 flat = np.concatenate(parts) if parts else np.zeros(0, np.int64)
-            flat = _array(flat, "hits", np.int64)
-            offsets = _array(offsets, "hits", np.int64)
-        n_threads = _threads(threads)
-        r = _real(range_m, "range_m")
+            flat = validate.array("hits", flat, np.int64)
+            offsets = validate.array("hits", offsets, np.int64)
+        n_threads = validate.threads("threads", threads)
+        r = validate.real("range_m", range_m)
         pos = np.ascontiguousarray(pos)
-        if e.dtype == np.uint8:
-            self._core.update_beams_u8(
-                pos, ang, np.ascontiguousarray(e), r, flat, offsets, n_threads
-            )
-        else:
-            e8 = _array(e, "echoes", np.float64, ndim=2)
-            self._core.update_beams_f64(pos, ang, e8, r, flat, offsets, n_threads)
+        self._core.update_beams(pos, ang, e, r, flat, offsets, n_threads)
 
     # -- queries ----------------------------------------------------------------
     def cells(self) -> tuple[np.ndarray, np.ndarray]:
@@ -225,7 +259,7 @@ class OccupancyGrid:
     def occupied(self, min_count: int = 1) -> np.ndarray:
         """Keys of the cells whose count is at least ``min_count``."""
         keys, counts = self.cells()
-        return keys[counts >= _count(min_count, "min_count")]
+        return keys[counts >= validate.integer("min_count", min_count)]
 
     def points(self, min_count: int = 1) -> np.ndarray:
         """Centres (metres) of the cells whose count is at least ``min_count``."""

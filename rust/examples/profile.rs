@@ -3,9 +3,8 @@
 
 use std::time::Instant;
 
-use _core::echo::processor::{EchoProcessor, Mode};
-use _core::echo::robust::{noise_floor, RobustParams};
-use _core::echo::seed::SeedParams;
+use _core::echo::processor::{EchoProcessor, Mode, Params};
+use _core::echo::robust::noise_floor;
 use _core::echo::spline::SmoothingFilter;
 
 fn main() {
@@ -19,14 +18,7 @@ fn main() {
         *v = ((state >> 60) as u8) + if (200..230).contains(&i) { 100 } else { 0 };
     }
     let reps = 200_000;
-    let p = EchoProcessor::new(
-        Mode::Robust,
-        10.0,
-        n,
-        SeedParams::default(),
-        RobustParams::default(),
-    )
-    .unwrap();
+    let p = EchoProcessor::new(Params::defaults(Mode::Robust), 10.0, n).unwrap();
     let mut ws = p.workspace();
     let t = Instant::now();
     let mut acc = 0i64;
@@ -59,14 +51,7 @@ fn main() {
         "noise floor: {:.2} us ({s})",
         t.elapsed().as_secs_f64() / reps as f64 * 1e6
     );
-    let p = EchoProcessor::new(
-        Mode::Seed,
-        10.0,
-        n,
-        SeedParams::default(),
-        RobustParams::default(),
-    )
-    .unwrap();
+    let p = EchoProcessor::new(Params::defaults(Mode::Seed), 10.0, n).unwrap();
     let t = Instant::now();
     for _ in 0..reps / 10 {
         acc += p.process(&echo, &mut ws, None).unwrap().index;

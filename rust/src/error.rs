@@ -1,4 +1,5 @@
-//! The one error type of the core. No pyo3 here: the binding maps it.
+//! The one error type of the core (arguments, the solver, map files). No
+//! pyo3 here: the binding maps it, in one place.
 
 use std::fmt;
 
@@ -23,6 +24,22 @@ pub enum CoreError {
     },
     /// The linear solver failed (the system was not positive definite).
     Solver { message: String },
+    /// A map file is not a grid, is corrupt or is cut short.
+    MapFormat(String),
+    /// The operating system refused a file operation.
+    Io {
+        kind: std::io::ErrorKind,
+        message: String,
+    },
+}
+
+impl From<std::io::Error> for CoreError {
+    fn from(e: std::io::Error) -> Self {
+        CoreError::Io {
+            kind: e.kind(),
+            message: e.to_string(),
+        }
+    }
 }
 
 impl CoreError {
@@ -33,7 +50,25 @@ impl CoreError {
             | CoreError::NonFinite { arg, .. }
             | CoreError::OutOfRange { arg, .. }
             | CoreError::Length { arg, .. } => Some(arg),
-            CoreError::Solver { .. } => None,
+            CoreError::Solver { .. } | CoreError::MapFormat(_) | CoreError::Io { .. } => None,
+        }
+    }
+
+    /// What is wrong, without the argument's name.
+    pub fn message(&self) -> String {
+        match self {
+            CoreError::TooShort { min, got, .. } => {
+                format!("needs at least {min} value(s), got {got}")
+            }
+            CoreError::NonFinite { index, .. } => {
+                format!("value at index {index} is NaN or infinite")
+            }
+            CoreError::OutOfRange { message, .. } => message.clone(),
+            CoreError::Length { expected, got, .. } => {
+                format!("expected length {expected}, got {got}")
+            }
+            CoreError::Solver { message } => format!("solver failed: {message}"),
+            CoreError::MapFormat(message) | CoreError::Io { message, .. } => message.clone(),
         }
     }
 
@@ -48,18 +83,9 @@ impl CoreError {
 
 impl fmt::Display for CoreError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            CoreError::TooShort { arg, min, got } => {
-                write!(f, "{arg}: needs at least {min} value(s), got {got}")
-            }
-            CoreError::NonFinite { arg, index } => {
-                write!(f, "{arg}: value at index {index} is NaN or infinite")
-            }
-            CoreError::OutOfRange { arg, message } => write!(f, "{arg}: {message}"),
-            CoreError::Length { arg, expected, got } => {
-                write!(f, "{arg}: expected length {expected}, got {got}")
-            }
-            CoreError::Solver { message } => write!(f, "solver failed: {message}"),
+        match self.argument() {
+            Some(arg) => write!(f, "{arg}: {}", self.message()),
+            None => write!(f, "{}", self.message()),
         }
     }
 }
@@ -95,5 +121,44 @@ pub fn check_non_negative(arg: &'static str, v: f64) -> Result<()> {
             arg,
             format!("must be finite and >= 0, got {v}"),
         ))
+    }
+}
+
+/// Fails unless the scalar is finite and `> 0`.
+pub fn check_positive(arg: &'static str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(CoreError::range(
+            arg,
+            format!("must be finite and > 0, got {v}"),
+        ))
+    }
+}
+
+/// Fails unless the scalar is finite.
+pub fn check_finite_scalar(arg: &'static str, v: f64) -> Result<()> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(CoreError::range(arg, format!("must be finite, got {v}")))
+    }
+}
+
+/// Fails unless the scalar is in `(0, 1]`.
+pub fn check_fraction(arg: &'static str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 && v <= 1.0 {
+        Ok(())
+    } else {
+        Err(CoreError::range(arg, format!("must be in (0, 1], got {v}")))
+    }
+}
+
+/// Fails unless the scalar is in `[0, 1]`.
+pub fn check_unit(arg: &'static str, v: f64) -> Result<()> {
+    if v.is_finite() && (0.0..=1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(CoreError::range(arg, format!("must be in [0, 1], got {v}")))
     }
 }

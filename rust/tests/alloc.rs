@@ -5,9 +5,7 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use _core::echo::processor::{EchoProcessor, Mode};
-use _core::echo::robust::RobustParams;
-use _core::echo::seed::SeedParams;
+use _core::echo::processor::{EchoProcessor, Mode, Params};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
@@ -54,14 +52,7 @@ fn count(p: &EchoProcessor, data: &[u8]) -> usize {
 #[test]
 fn batch_allocations_do_not_grow_with_pings() {
     for mode in [Mode::Robust, Mode::Seed] {
-        let p = EchoProcessor::new(
-            mode,
-            10.0,
-            500,
-            SeedParams::default(),
-            RobustParams::default(),
-        )
-        .unwrap();
+        let p = EchoProcessor::new(Params::defaults(mode), 10.0, 500).unwrap();
         let small = count(&p, &pings(200));
         let large = count(&p, &pings(2000));
         // Output vectors grow by doubling: a handful more reallocations, not 1800.

@@ -2,6 +2,7 @@
 //! clustering, and the two pipelines (seed-faithful and robust).
 
 pub mod cluster;
+pub mod params;
 pub mod peaks;
 pub mod processor;
 pub mod robust;

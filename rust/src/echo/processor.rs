@@ -1,11 +1,66 @@
 //! The per-ping pipeline, its batch form and the estimate over pings.
+//!
+//! This file only dispatches: each mode's parameters, their check, its
+//! per-ping step and its estimate over pings live in [`super::seed`] and
+//! [`super::robust`]; here are the shapes, the threads and the units.
 
-use super::cluster::sorted_runs;
-use super::robust::{robust_process, RobustParams};
-use super::seed::{seed_process, SeedParams};
+use super::robust::{robust_estimate, robust_ping, RobustParams};
+use super::seed::{seed_get_range, seed_ping, SeedParams};
 use super::spline::SmoothingFilter;
 use super::workspace::{Sample, Workspace};
-use crate::error::{CoreError, Result};
+use crate::error::{check_finite_scalar, check_positive, CoreError, Result};
+
+/// A pipeline with its parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Params {
+    /// The seed's `process()` / `get_range()`, quirks included.
+    Seed(SeedParams),
+    /// The robust pipeline.
+    Robust(RobustParams),
+}
+
+impl Params {
+    /// The default parameters of `mode`.
+    pub fn defaults(mode: Mode) -> Self {
+        match mode {
+            Mode::Seed => Params::Seed(SeedParams::default()),
+            Mode::Robust => Params::Robust(RobustParams::default()),
+        }
+    }
+
+    /// The mode.
+    pub fn mode(&self) -> Mode {
+        match self {
+            Params::Seed(_) => Mode::Seed,
+            Params::Robust(_) => Mode::Robust,
+        }
+    }
+
+    /// Sets the parameter called `key` of this mode (see
+    /// [`SeedParams::set`], [`RobustParams::set`]).
+    pub fn set(&mut self, key: &str, value: super::params::Value) -> Result<()> {
+        match self {
+            Params::Seed(p) => p.set(key, value),
+            Params::Robust(p) => p.set(key, value),
+        }
+    }
+
+    /// Checks every constant of the mode.
+    pub fn validate(&self) -> Result<()> {
+        match self {
+            Params::Seed(p) => p.validate(),
+            Params::Robust(p) => p.validate(),
+        }
+    }
+
+    /// The smoothing parameter.
+    fn lam(&self) -> f64 {
+        match self {
+            Params::Seed(p) => p.lam,
+            Params::Robust(p) => p.lam,
+        }
+    }
+}
 
 /// Which pipeline runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -56,129 +111,32 @@ pub struct Estimate {
 /// A configured pipeline for echoes of `n_samples` over `range_m` metres.
 #[derive(Debug, Clone)]
 pub struct EchoProcessor {
-    mode: Mode,
+    params: Params,
     range_m: f64,
     n_samples: usize,
-    seed: SeedParams,
-    robust: RobustParams,
     filter: SmoothingFilter,
 }
 
-fn positive(arg: &'static str, v: f64) -> Result<()> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(CoreError::range(
-            arg,
-            format!("must be finite and > 0, got {v}"),
-        ))
-    }
-}
-
-fn fraction(arg: &'static str, v: f64) -> Result<()> {
-    if v.is_finite() && v > 0.0 && v <= 1.0 {
-        Ok(())
-    } else {
-        Err(CoreError::range(arg, format!("must be in (0, 1], got {v}")))
-    }
-}
-
-fn non_negative(arg: &'static str, v: f64) -> Result<()> {
-    crate::error::check_non_negative(arg, v)
-}
-
-impl SeedParams {
-    /// Checks every constant.
-    pub fn validate(&self) -> Result<()> {
-        positive("lam", self.lam)?;
-        non_negative("nn_window", self.nn_window)?;
-        non_negative("mr_window", self.mr_window)?;
-        non_negative("far_ratio", self.far_ratio)?;
-        non_negative("period_rel", self.period_rel)?;
-        non_negative("cluster_level", self.cluster_level)?;
-        non_negative("min_support", self.min_support)?;
-        if self.min_index < 0 || self.far_gap < 0 {
-            return Err(CoreError::range("min_index/far_gap", "must be >= 0"));
-        }
-        Ok(())
-    }
-}
-
-impl RobustParams {
-    /// Checks every constant.
-    pub fn validate(&self) -> Result<()> {
-        positive("lam", self.lam)?;
-        non_negative("k_sigma", self.k_sigma)?;
-        positive("min_sigma", self.min_sigma)?;
-        non_negative("min_excess", self.min_excess)?;
-        non_negative("ring_k_sigma", self.ring_k_sigma)?;
-        non_negative("ring_min_excess", self.ring_min_excess)?;
-        if self.gap == 0 {
-            return Err(CoreError::range("gap", "must be >= 1"));
-        }
-        if !(self.max_blank.is_finite() && (0.0..=1.0).contains(&self.max_blank)) {
-            return Err(CoreError::range(
-                "max_blank",
-                format!("must be in [0, 1], got {}", self.max_blank),
-            ));
-        }
-        non_negative("nn_window", self.nn_window)?;
-        non_negative("mr_window", self.mr_window)?;
-        non_negative("mr_rel", self.mr_rel)?;
-        fraction("first_rel", self.first_rel)?;
-        fraction("edge_frac", self.edge_frac)?;
-        positive("snr_full", self.snr_full)?;
-        if !(self.peak_rel.is_finite() && (0.0..=1.0).contains(&self.peak_rel)) {
-            return Err(CoreError::range(
-                "peak_rel",
-                format!("must be in [0, 1], got {}", self.peak_rel),
-            ));
-        }
-        if let Some(e) = self.expected {
-            if !e.is_finite() {
-                return Err(CoreError::range(
-                    "expected",
-                    format!("must be finite, got {e}"),
-                ));
-            }
-        }
-        non_negative("er_window", self.er_window)?;
-        non_negative("cluster_level", self.cluster_level)
-    }
-}
-
 impl EchoProcessor {
-    /// A pipeline in `mode` for echoes of `n_samples` covering `range_m` metres.
-    pub fn new(
-        mode: Mode,
-        range_m: f64,
-        n_samples: usize,
-        seed: SeedParams,
-        robust: RobustParams,
-    ) -> Result<Self> {
-        positive("range_m", range_m)?;
+    /// The pipeline of `params` for echoes of `n_samples` covering `range_m` metres.
+    pub fn new(params: Params, range_m: f64, n_samples: usize) -> Result<Self> {
+        check_positive("range_m", range_m)?;
         if n_samples == 0 {
             return Err(CoreError::range("n_samples", "must be >= 1"));
         }
-        let lam = match mode {
-            Mode::Seed => {
-                seed.validate()?;
-                seed.lam
-            }
-            Mode::Robust => {
-                robust.validate()?;
-                robust.lam
-            }
-        };
-        let filter = SmoothingFilter::new(lam, n_samples)?;
+        params.validate()?;
+        let filter = SmoothingFilter::new(params.lam(), n_samples)?;
         Ok(Self {
-            mode,
+            params,
             range_m,
             n_samples,
-            seed,
-            robust,
             filter,
         })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &Params {
+        &self.params
     }
 
     /// Samples per echo.
@@ -193,7 +151,7 @@ impl EchoProcessor {
 
     /// The mode.
     pub fn mode(&self) -> Mode {
-        self.mode
+        self.params.mode()
     }
 
     /// Fresh scratch for this pipeline.
@@ -215,29 +173,11 @@ impl EchoProcessor {
 
     /// Runs one ping already loaded into `ws.x`; survivors left in `ws.keep`.
     pub fn run_loaded(&self, ws: &mut Workspace, expected: Option<f64>) -> PingOut {
-        match self.mode {
-            Mode::Seed => {
-                seed_process(ws, &self.seed, &self.filter);
-                let index = ws.keep.first().map_or(-1, |&m| m as i64);
-                let confidence = if ws.keep.is_empty() {
-                    0.0
-                } else {
-                    1.0 / ws.keep.len() as f64
-                };
-                PingOut { index, confidence }
-            }
-            Mode::Robust => {
-                let mut p = self.robust;
-                if expected.is_some() {
-                    p.expected = expected;
-                }
-                let r = robust_process(ws, &p, &self.filter);
-                PingOut {
-                    index: r.index,
-                    confidence: r.confidence,
-                }
-            }
-        }
+        let (index, confidence) = match &self.params {
+            Params::Seed(p) => seed_ping(ws, p, &self.filter),
+            Params::Robust(p) => robust_ping(ws, p, &self.filter, expected),
+        };
+        PingOut { index, confidence }
     }
 
     /// Range in metres of a sample index (NaN for -1).
@@ -260,12 +200,7 @@ impl EchoProcessor {
         ws.load(echo);
         crate::error::check_finite("echo", &ws.x)?;
         if let Some(e) = expected {
-            if !e.is_finite() {
-                return Err(CoreError::range(
-                    "expected",
-                    format!("must be finite, got {e}"),
-                ));
-            }
+            check_finite_scalar("expected", e)?;
         }
         Ok(self.run_loaded(ws, expected))
     }
@@ -375,95 +310,30 @@ impl EchoProcessor {
     /// robust clustering of leading edges weighted by confidence).
     pub fn estimate(&self, batch: &Batch) -> Estimate {
         let pings = batch.index.len();
-        let none = Estimate {
-            range_m: f64::NAN,
-            index: f64::NAN,
-            confidence: 0.0,
-            support: 0,
-        };
-        let mut runs = Vec::new();
-        match self.mode {
-            Mode::Seed => {
-                let mut values: Vec<f64> = batch.maxima.iter().map(|&m| m as f64).collect();
-                sorted_runs(&mut values, self.seed.cluster_level, &mut runs);
-                // The seed's removal loop: pop a small cluster, then advance anyway.
-                let mut i = 0;
-                while i < runs.len() {
-                    let (a, b) = runs[i];
-                    if ((b - a) as f64) < self.seed.min_support * pings as f64 {
-                        runs.remove(i);
-                    } else {
-                        break;
-                    }
-                    i += 1;
-                }
-                let Some(&(a, b)) = runs.first() else {
-                    return none;
-                };
-                let cluster = &values[a..b];
-                let (mut best, mut best_count, mut k) = (cluster[0], 0usize, 0usize);
-                while k < cluster.len() {
-                    let mut e = k;
-                    while e < cluster.len() && cluster[e] == cluster[k] {
-                        e += 1;
-                    }
-                    if e - k > best_count {
-                        best = cluster[k];
-                        best_count = e - k;
-                    }
-                    k = e;
-                }
-                let support = b - a;
-                Estimate {
-                    range_m: self.to_metres(best),
-                    index: best,
-                    confidence: if pings == 0 {
-                        0.0
-                    } else {
-                        (support as f64 / pings as f64).min(1.0)
-                    },
-                    support,
-                }
-            }
-            Mode::Robust => {
-                let mut pairs: Vec<(f64, f64)> = batch
-                    .index
-                    .iter()
-                    .zip(&batch.confidence)
-                    .filter(|(&i, _)| i >= 0)
-                    .map(|(&i, &c)| (i as f64, c))
-                    .collect();
-                if pairs.is_empty() {
-                    return none;
-                }
-                pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
-                let mut values: Vec<f64> = pairs.iter().map(|p| p.0).collect();
-                sorted_runs(&mut values, self.robust.cluster_level, &mut runs);
-                let score = |&(a, b): &(usize, usize)| pairs[a..b].iter().map(|p| p.1).sum::<f64>();
-                let mut chosen = runs[0];
-                let mut chosen_score = score(&chosen);
-                for r in &runs[1..] {
-                    let s = score(r);
-                    if s > chosen_score {
-                        chosen = *r;
-                        chosen_score = s;
-                    }
-                }
-                let (a, b) = chosen;
-                let c = &values[a..b];
-                let m = c.len();
-                let median = if m % 2 == 1 {
-                    c[m / 2]
+        let found = match &self.params {
+            Params::Seed(p) => seed_get_range(&batch.maxima, pings, p).map(|(index, support)| {
+                let confidence = if pings == 0 {
+                    0.0
                 } else {
-                    (c[m / 2 - 1] + c[m / 2]) / 2.0
+                    (support as f64 / pings as f64).min(1.0)
                 };
-                Estimate {
-                    range_m: self.to_metres(median),
-                    index: median,
-                    confidence: (chosen_score / pings as f64).clamp(0.0, 1.0),
-                    support: m,
-                }
-            }
+                (index, confidence, support)
+            }),
+            Params::Robust(p) => robust_estimate(&batch.index, &batch.confidence, p.cluster_level),
+        };
+        match found {
+            Some((index, confidence, support)) => Estimate {
+                range_m: self.to_metres(index),
+                index,
+                confidence,
+                support,
+            },
+            None => Estimate {
+                range_m: f64::NAN,
+                index: f64::NAN,
+                confidence: 0.0,
+                support: 0,
+            },
         }
     }
 }
@@ -474,14 +344,7 @@ mod tests {
 
     /// A 10 m, 500-sample processor with default parameters.
     fn processor(mode: Mode) -> EchoProcessor {
-        EchoProcessor::new(
-            mode,
-            10.0,
-            500,
-            SeedParams::default(),
-            RobustParams::default(),
-        )
-        .unwrap()
+        EchoProcessor::new(Params::defaults(mode), 10.0, 500).unwrap()
     }
 
     fn synthetic(n: usize, bottom: usize) -> Vec<u8> {
@@ -592,14 +455,15 @@ mod tests {
             first_rel: 1.5,
             ..RobustParams::default()
         };
-        assert!(EchoProcessor::new(Mode::Robust, 10.0, 500, SeedParams::default(), bad).is_err());
-        assert!(EchoProcessor::new(
-            Mode::Robust,
-            -1.0,
-            500,
-            SeedParams::default(),
-            RobustParams::default()
-        )
-        .is_err());
+        let err = EchoProcessor::new(Params::Robust(bad), 10.0, 500).unwrap_err();
+        assert_eq!(err.argument(), Some("first_rel"));
+        assert!(EchoProcessor::new(Params::defaults(Mode::Robust), -1.0, 500).is_err());
+        let mut p = Params::defaults(Mode::Seed);
+        p.set("min_index", super::super::params::Value::Int(-1))
+            .unwrap();
+        assert_eq!(p.validate().unwrap_err().argument(), Some("min_index"));
+        assert!(p
+            .set("k_sigma", super::super::params::Value::Real(1.0))
+            .is_err());
     }
 }

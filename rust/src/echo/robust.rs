@@ -4,79 +4,89 @@
 //! docstring is the specification); the two agree bit for bit on the
 //! integer outputs.
 
-use super::peaks::{er_filter_into, local_maxima_open_end_into, nn_filter_into};
+use super::cluster::sorted_runs;
+use super::params::param_table;
+use super::peaks::{
+    er_filter_into, local_maxima_open_end_into, multiple_filter_into, nn_filter_into,
+};
 use super::spline::SmoothingFilter;
 use super::workspace::Workspace;
+use crate::error::{
+    check_finite_scalar, check_fraction, check_non_negative, check_positive, check_unit, CoreError,
+    Result,
+};
 
-/// Tuning of the robust pipeline (lengths in samples).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RobustParams {
-    /// Smoothing parameter of the smoothing spline.
-    pub lam: f64,
-    /// Threshold, in noise spreads above the floor.
-    pub k_sigma: f64,
-    /// Smallest noise spread.
-    pub min_sigma: f64,
-    /// Smallest threshold above the floor, in echo units.
-    pub min_excess: f64,
-    /// The ring-down is what stays above this many spreads over the floor...
-    pub ring_k_sigma: f64,
-    /// ... and at least this far above it.
-    pub ring_min_excess: f64,
-    /// A quiet run this long ends the ring-down.
-    pub gap: usize,
-    /// The ring-down ends by this fraction of the ping at the latest.
-    pub max_blank: f64,
-    /// Nearest-neighbour window.
-    pub nn_window: f64,
-    /// Multiple-reflection tolerance around q x an earlier maximum.
-    pub mr_window: f64,
-    /// A primary must be this strong relative to its multiple.
-    pub mr_rel: f64,
-    /// Highest multiple order tested.
-    pub max_multiple: usize,
-    /// The bottom is the first candidate this strong relative to the best.
-    pub first_rel: f64,
-    /// The leading edge is sought this far before the chosen maximum.
-    pub edge_window: usize,
-    /// Leading-edge level, as a fraction of the peak above the floor.
-    pub edge_frac: f64,
-    /// Spreads above the floor that give full SNR confidence.
-    pub snr_full: f64,
-    /// Candidates must reach this fraction of the strongest one.
-    pub peak_rel: f64,
-    /// Expected range (samples), if known.
-    pub expected: Option<f64>,
-    /// Expected-range window (samples).
-    pub er_window: f64,
-    /// Clustering level over pings (samples).
-    pub cluster_level: f64,
+param_table! {
+    /// Tuning of the robust pipeline (lengths in samples, levels in echo units).
+    pub struct RobustParams {
+        /// Smoothing parameter of the smoothing spline.
+        lam: f64 = 3.0,
+        /// Threshold, in noise spreads above the floor.
+        k_sigma: f64 = 6.0,
+        /// Smallest noise spread, echo units.
+        min_sigma: f64 = 1.0,
+        /// Smallest threshold above the floor, echo units.
+        min_excess: f64 = 8.0,
+        /// The ring-down is what stays above this many spreads over the floor...
+        ring_k_sigma: f64 = 3.0,
+        /// ... and at least this far above it, echo units.
+        ring_min_excess: f64 = 4.0,
+        /// A quiet run this long (samples) ends the ring-down.
+        gap: usize = 8,
+        /// The ring-down ends by this fraction of the ping at the latest.
+        max_blank: f64 = 0.06,
+        /// Nearest-neighbour window, samples.
+        nn_window: f64 = 10.0,
+        /// Multiple-reflection tolerance around q x an earlier maximum, samples.
+        mr_window: f64 = 6.0,
+        /// A primary must be this strong relative to its multiple.
+        mr_rel: f64 = 0.5,
+        /// Highest multiple order tested.
+        max_multiple: usize = 4,
+        /// The bottom is the first candidate this strong relative to the best.
+        first_rel: f64 = 0.5,
+        /// The leading edge is sought this far (samples) before the chosen maximum.
+        edge_window: usize = 20,
+        /// Leading-edge level, as a fraction of the peak above the floor.
+        edge_frac: f64 = 0.5,
+        /// Spreads above the floor that give full SNR confidence.
+        snr_full: f64 = 30.0,
+        /// Candidates must reach this fraction of the strongest one.
+        peak_rel: f64 = 0.3,
+        /// Expected range, samples, if known.
+        expected: Option<f64> = None,
+        /// Expected-range window, samples.
+        er_window: f64 = 25.0,
+        /// Clustering level over pings, samples.
+        cluster_level: f64 = 5.0,
+    }
 }
 
-impl Default for RobustParams {
-    fn default() -> Self {
-        Self {
-            lam: 3.0,
-            k_sigma: 6.0,
-            min_sigma: 1.0,
-            min_excess: 8.0,
-            ring_k_sigma: 3.0,
-            ring_min_excess: 4.0,
-            gap: 8,
-            max_blank: 0.06,
-            nn_window: 10.0,
-            mr_window: 6.0,
-            mr_rel: 0.5,
-            max_multiple: 4,
-            first_rel: 0.5,
-            edge_window: 20,
-            edge_frac: 0.5,
-            snr_full: 30.0,
-            peak_rel: 0.3,
-            expected: None,
-            er_window: 25.0,
-            cluster_level: 5.0,
+impl RobustParams {
+    /// Checks every constant.
+    pub fn validate(&self) -> Result<()> {
+        check_positive("lam", self.lam)?;
+        check_non_negative("k_sigma", self.k_sigma)?;
+        check_positive("min_sigma", self.min_sigma)?;
+        check_non_negative("min_excess", self.min_excess)?;
+        check_non_negative("ring_k_sigma", self.ring_k_sigma)?;
+        check_non_negative("ring_min_excess", self.ring_min_excess)?;
+        if self.gap == 0 {
+            return Err(CoreError::range("gap", "must be >= 1"));
         }
+        check_unit("max_blank", self.max_blank)?;
+        check_non_negative("nn_window", self.nn_window)?;
+        check_non_negative("mr_window", self.mr_window)?;
+        check_non_negative("mr_rel", self.mr_rel)?;
+        check_fraction("first_rel", self.first_rel)?;
+        check_fraction("edge_frac", self.edge_frac)?;
+        check_positive("snr_full", self.snr_full)?;
+        check_unit("peak_rel", self.peak_rel)?;
+        if let Some(e) = self.expected {
+            check_finite_scalar("expected", e)?;
+        }
+        check_non_negative("er_window", self.er_window)?;
+        check_non_negative("cluster_level", self.cluster_level)
     }
 }
 
@@ -209,19 +219,13 @@ pub fn robust_process(
 
     // Multiple reflections: drop m_j near q * m_i of an earlier survivor strong
     // enough to have made it (higher multiples are weaker).
-    ws.keep.clear();
-    for &j in &ws.maxima {
-        let sj = s[j] - floor;
-        let multiple = ws.keep.iter().any(|&i| {
-            (2..=p.max_multiple).any(|q| {
-                ((j as f64) - (q * i) as f64).abs() <= p.mr_window
-                    && s[i] - floor >= p.mr_rel * (q - 1) as f64 * sj
-            })
-        });
-        if !multiple {
-            ws.keep.push(j);
-        }
-    }
+    multiple_filter_into(
+        s,
+        floor,
+        &ws.maxima,
+        (p.mr_window, p.mr_rel, p.max_multiple),
+        &mut ws.keep,
+    );
     if let Some(expected) = p.expected {
         std::mem::swap(&mut ws.keep, &mut ws.maxima);
         er_filter_into(&ws.maxima, expected, p.er_window, &mut ws.keep);
@@ -282,4 +286,61 @@ pub fn robust_process(
         sigma,
         blank,
     }
+}
+
+/// One ping in robust mode, with `expected` (samples) in place of the
+/// parameters' own when given: `(leading edge or -1, confidence)`.
+pub fn robust_ping(
+    ws: &mut Workspace,
+    p: &RobustParams,
+    filter: &SmoothingFilter,
+    expected: Option<f64>,
+) -> (i64, f64) {
+    let r = if expected.is_some() {
+        let p = RobustParams { expected, ..*p };
+        robust_process(ws, &p, filter)
+    } else {
+        robust_process(ws, p, filter)
+    };
+    (r.index, r.confidence)
+}
+
+/// The range over pings: the found leading edges (`index >= 0`) clustered
+/// at `level`, the cluster with the most total confidence chosen (ties to
+/// the nearer one); `(median index, total confidence / pings, support)`,
+/// None when no ping found anything.
+pub fn robust_estimate(index: &[i64], confidence: &[f64], level: f64) -> Option<(f64, f64, usize)> {
+    let pings = index.len();
+    let mut pairs: Vec<(f64, f64)> = index
+        .iter()
+        .zip(confidence)
+        .filter(|(&i, _)| i >= 0)
+        .map(|(&i, &c)| (i as f64, c))
+        .collect();
+    if pairs.is_empty() {
+        return None;
+    }
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut values: Vec<f64> = pairs.iter().map(|p| p.0).collect();
+    let mut runs = Vec::new();
+    sorted_runs(&mut values, level, &mut runs);
+    let score = |&(a, b): &(usize, usize)| pairs[a..b].iter().map(|p| p.1).sum::<f64>();
+    let mut chosen = runs[0];
+    let mut chosen_score = score(&chosen);
+    for r in &runs[1..] {
+        let s = score(r);
+        if s > chosen_score {
+            chosen = *r;
+            chosen_score = s;
+        }
+    }
+    let (a, b) = chosen;
+    let c = &values[a..b];
+    let m = c.len();
+    let median = if m % 2 == 1 {
+        c[m / 2]
+    } else {
+        (c[m / 2 - 1] + c[m / 2]) / 2.0
+    };
+    Some((median, (chosen_score / pings as f64).clamp(0.0, 1.0), m))
 }

@@ -9,6 +9,66 @@
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
+use crate::error::{check_finite, CoreError, Result};
+
+/// The seed's beam angle of a head train angle: `theta = a - 90 deg`, radians.
+#[inline]
+pub fn theta(train_deg: f64) -> f64 {
+    (train_deg - 90.0).to_radians()
+}
+
+/// Seed §6.1's cylindrical to Cartesian transform, the one place it is
+/// written: the point at range `r` along a beam of direction `(cos theta,
+/// sin theta)` from `origin` is `origin + (0, r cos theta, r sin theta)`.
+#[inline(always)]
+pub fn cylindrical(origin: [f64; 3], cos: f64, sin: f64, r: f64) -> [f64; 3] {
+    [origin[0], origin[1] + r * cos, origin[2] + r * sin]
+}
+
+/// [`cylindrical`] over arrays of equal length `n`, each input given as a
+/// slice of `n` values or of one (broadcast): the world position of range
+/// `r` of a head at `train_deg` on a platform at `(x_p, y_p, z_p)`, as `n`
+/// rows of `(x, y, z)` in `out` (replaced). Inputs must be finite.
+pub fn beam_points(
+    [x_p, y_p, z_p]: [&[f64]; 3],
+    train_deg: &[f64],
+    r: &[f64],
+    out: &mut Vec<f64>,
+) -> Result<()> {
+    let args = [
+        ("x_p", x_p),
+        ("y_p", y_p),
+        ("z_p", z_p),
+        ("train_deg", train_deg),
+        ("r", r),
+    ];
+    let n = args.iter().map(|(_, a)| a.len()).max().unwrap_or(0);
+    for (arg, a) in args {
+        if a.len() != n && a.len() != 1 {
+            return Err(CoreError::Length {
+                arg,
+                expected: n,
+                got: a.len(),
+            });
+        }
+        check_finite(arg, a)?;
+    }
+    let at = |a: &[f64], i: usize| if a.len() == 1 { a[0] } else { a[i] };
+    out.clear();
+    out.reserve(3 * n);
+    for i in 0..n {
+        let t = theta(at(train_deg, i));
+        let p = cylindrical(
+            [at(x_p, i), at(y_p, i), at(z_p, i)],
+            t.cos(),
+            t.sin(),
+            at(r, i),
+        );
+        out.extend_from_slice(&p);
+    }
+    Ok(())
+}
+
 /// The sonar's pose on the platform: an offset and an orientation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Mount {
@@ -65,7 +125,7 @@ impl BeamGeometry {
         n_samples: usize,
         mount: Mount,
     ) -> Self {
-        let theta = (angle_deg - 90.0).to_radians();
+        let theta = theta(angle_deg);
         Self {
             origin: position,
             cos: theta.cos(),
@@ -75,9 +135,10 @@ impl BeamGeometry {
         }
     }
 
-    /// With an identity mount, `(origin, cos, sin, step)`: sample `i` is at
-    /// `origin + (0, r cos, r sin)` with `r = i * step`, exactly as
-    /// [`point`](Self::point) computes it.
+    /// With an identity mount, `(origin, cos, sin, step)`: sample `i` is
+    /// [`cylindrical`]`(origin, cos, sin, i * step)`, exactly as
+    /// [`point`](Self::point) computes it (the grid's vectorised key passes
+    /// repeat those float operations, and are tested to give the same keys).
     pub fn line(&self) -> Option<([f64; 3], f64, f64, f64)> {
         self.mount
             .is_identity()
@@ -88,13 +149,32 @@ impl BeamGeometry {
     #[inline]
     pub fn point(&self, i: usize) -> [f64; 3] {
         let r = i as f64 * self.step;
-        let (y, z) = (r * self.cos, r * self.sin);
         match self.mount.iso {
-            None => [self.origin[0], self.origin[1] + y, self.origin[2] + z],
+            None => cylindrical(self.origin, self.cos, self.sin, r),
             Some(iso) => {
+                let [_, y, z] = cylindrical([0.0; 3], self.cos, self.sin, r);
                 let p = iso * Point3::new(0.0, y, z) + Vector3::from(self.origin);
                 [p.x, p.y, p.z]
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn points_broadcast_and_match_the_beam() {
+        let mut out = Vec::new();
+        beam_points([&[1.0], &[0.0], &[-2.0]], &[0.0, 90.0], &[3.0], &mut out).unwrap();
+        let g = BeamGeometry::new([1.0, 0.0, -2.0], 0.0, 3.0, 1, Mount::identity());
+        assert_eq!(&out[..3], &g.point(1));
+        assert!((out[1] - 0.0).abs() < 1e-12 && (out[2] + 5.0).abs() < 1e-12);
+        assert!((out[4] - 3.0).abs() < 1e-12 && (out[5] + 2.0).abs() < 1e-12);
+        let err = beam_points([&[1.0, 2.0], &[0.0], &[0.0]], &[0.0; 3], &[1.0], &mut out);
+        assert_eq!(err.unwrap_err().argument(), Some("x_p"));
+        let err = beam_points([&[1.0], &[0.0], &[0.0]], &[f64::NAN], &[1.0], &mut out);
+        assert_eq!(err.unwrap_err().argument(), Some("train_deg"));
     }
 }

@@ -4,6 +4,8 @@
 //! count`; both are read). Binary (`.nimsgrid`): magic `NIMSGRID`, version,
 //! the grid's constants, the cell count, the cells sorted by key as
 //! little-endian `i32 i32 i32 u8`, and a CRC-32 of everything before it.
+//! A file that is not a grid is a [`CoreError::MapFormat`], a refusal of
+//! the operating system a [`CoreError::Io`].
 //! Saves are atomic: a temporary file in the same folder, fsync, rename,
 //! fsync of the folder -- a crash leaves the old file or the new one.
 
@@ -13,6 +15,7 @@ use std::path::Path;
 
 use super::beam::Mount;
 use super::occupancy::{GridParams, Key, OccupancyGrid};
+use crate::error::{CoreError, Result};
 
 /// Magic bytes of the binary format.
 pub const MAGIC: &[u8; 8] = b"NIMSGRID";
@@ -21,38 +24,12 @@ pub const VERSION: u32 = 1;
 const CELL: usize = 13;
 const HEADER: usize = 8 + 4 + 8 + 8 + 8 + 1 + 1 + 24 + 8;
 
-/// Why a map file could not be read or written.
-#[derive(Debug)]
-pub enum MapError {
-    /// The file is not a grid, is corrupt or is cut short.
-    Format(String),
-    /// The operating system refused.
-    Io(std::io::Error),
-}
-
-impl std::fmt::Display for MapError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            MapError::Format(m) => write!(f, "{m}"),
-            MapError::Io(e) => write!(f, "{e}"),
-        }
-    }
-}
-
-impl std::error::Error for MapError {}
-
-impl From<std::io::Error> for MapError {
-    fn from(e: std::io::Error) -> Self {
-        MapError::Io(e)
-    }
-}
-
-fn format_err(path: &Path, what: impl std::fmt::Display) -> MapError {
-    MapError::Format(format!("{}: {what}", path.display()))
+fn format_err(path: &Path, what: impl std::fmt::Display) -> CoreError {
+    CoreError::MapFormat(format!("{}: {what}", path.display()))
 }
 
 /// Writes `bytes` to `path` atomically (temp file, fsync, rename, fsync dir).
-pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), MapError> {
+pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
@@ -115,7 +92,7 @@ fn take<const N: usize>(b: &[u8], at: &mut usize) -> [u8; N] {
 }
 
 /// A grid from its binary image.
-pub fn from_binary(path: &Path, b: &[u8]) -> Result<OccupancyGrid, MapError> {
+pub fn from_binary(path: &Path, b: &[u8]) -> Result<OccupancyGrid> {
     if b.len() < HEADER + 4 || &b[..8] != MAGIC {
         return Err(format_err(
             path,
@@ -191,7 +168,7 @@ pub fn to_text(grid: &OccupancyGrid) -> Vec<u8> {
 }
 
 /// Cells from a text map (spaces or the seed's commas between fields).
-pub fn cells_from_text(path: &Path, reader: impl Read) -> Result<Vec<(Key, u8)>, MapError> {
+pub fn cells_from_text(path: &Path, reader: impl Read) -> Result<Vec<(Key, u8)>> {
     let mut cells = Vec::new();
     for (n, line) in BufReader::new(reader).lines().enumerate() {
         let line = line?;
@@ -263,15 +240,15 @@ mod tests {
         let mut bad = b.clone();
         bad[HEADER + 5] ^= 1;
         assert!(
-            matches!(from_binary(path, &bad), Err(MapError::Format(m)) if m.contains("checksum"))
+            matches!(from_binary(path, &bad), Err(CoreError::MapFormat(m)) if m.contains("checksum"))
         );
         assert!(matches!(
             from_binary(path, &b[..b.len() - 3]),
-            Err(MapError::Format(_))
+            Err(CoreError::MapFormat(_))
         ));
         assert!(matches!(
             from_binary(path, b"hello"),
-            Err(MapError::Format(_))
+            Err(CoreError::MapFormat(_))
         ));
     }
 

@@ -11,4 +11,6 @@ pub mod io;
 pub mod occupancy;
 
 pub use beam::{BeamGeometry, Mount};
-pub use occupancy::{BeamRuns, Beams, GridParams, OccupancyGrid, RunScratch};
+pub use occupancy::{
+    check_hits, hit_list, hit_lists, BeamRuns, Beams, GridParams, OccupancyGrid, RunScratch,
+};

@@ -82,6 +82,37 @@ fn block_of(k: &Key) -> Key {
     [k[0] >> 3, k[1] >> 3, k[2] >> 3]
 }
 
+/// What a sample does to its cell under Algorithm 4: one of these op codes.
+/// [`UP`] and [`DOWN`] are single bits, so the passes over a beam can OR
+/// (any sample counts up) and shift (count the misses) them.
+pub(super) const NEITHER: u8 = 0;
+/// The sample counts its cell up.
+pub(super) const UP: u8 = 1;
+/// The sample counts its cell down.
+pub(super) const DOWN: u8 = 2;
+
+/// Algorithm 4's rule, part 1: a sample that may count up (`may_hit`: no
+/// hit list, or listed in it) and lies above the hit threshold counts up;
+/// any other sample below the miss threshold counts down. Branch-free, so
+/// the passes over whole beams vectorise.
+#[inline(always)]
+fn sample_op(v: f64, may_hit: bool, hit_t: f64, miss_t: f64) -> u8 {
+    let up = may_hit & (v > hit_t);
+    NEITHER | (UP * u8::from(up)) | (DOWN * u8::from(!up & (v < miss_t)))
+}
+
+/// Algorithm 4's rule, part 2: the count after one sample of kind `op` on a
+/// cell of count `c` (0 = absent): up starts a new cell at 1 and saturates
+/// at `max`, down removes the cell at zero.
+#[inline(always)]
+fn count_after(op: u8, c: u8, max: u8) -> u8 {
+    match op {
+        UP => c.saturating_add(1).min(max),
+        DOWN => c.saturating_sub(1),
+        _ => c,
+    }
+}
+
 /// What one run of consecutive samples of a beam in one cell can do to it
 /// (runs that can do nothing are not kept).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -176,7 +207,7 @@ pub struct Beams<'a, T> {
     pub hits: Option<&'a [Vec<usize>]>,
 }
 
-impl<'a, T> Beams<'a, T> {
+impl<T: Copy + Into<f64>> Beams<'_, T> {
     /// Checks shapes and every beam; returns the number of beams.
     fn check(&self) -> Result<usize> {
         let rows = self.angles.len();
@@ -193,19 +224,18 @@ impl<'a, T> Beams<'a, T> {
             let p = &self.positions[3 * r..3 * r + 3];
             check_beam([p[0], p[1], p[2]], self.angles[r], self.range_m)?;
         }
+        check_samples("echoes", self.echoes)?;
         if let Some(h) = self.hits {
-            if let Some(r) = h.iter().position(|b| {
-                b.windows(2).any(|w| w[0] >= w[1]) || b.last().is_some_and(|&i| i >= self.n_samples)
-            }) {
-                return Err(CoreError::range(
-                    "hits",
-                    format!("beam {r}: hits must be ascending sample indices inside the echo"),
-                ));
+            for (r, b) in h.iter().enumerate() {
+                check_hits(b, self.n_samples)
+                    .map_err(|e| CoreError::range("hits", format!("beam {r}: {}", e.message())))?;
             }
         }
         Ok(rows)
     }
+}
 
+impl<'a, T> Beams<'a, T> {
     /// Beam `r`: position, angle, echo, hits.
     fn beam(&self, r: usize) -> ([f64; 3], f64, &'a [T], Option<&'a [usize]>) {
         let p = &self.positions[3 * r..3 * r + 3];
@@ -296,13 +326,10 @@ impl OccupancyGrid {
     /// `c` (None: absent); `may_hit` says whether this sample may count up.
     #[inline]
     fn step(&self, c: Option<u8>, v: f64, may_hit: bool) -> Option<u8> {
-        if may_hit && v > self.params.hit_threshold {
-            Some(c.map_or(1, |c| c.saturating_add(1).min(self.params.max_count)))
-        } else if v < self.params.miss_threshold {
-            c.and_then(|c| if c <= 1 { None } else { Some(c - 1) })
-        } else {
-            c
-        }
+        let p = &self.params;
+        let op = sample_op(v, may_hit, p.hit_threshold, p.miss_threshold);
+        let after = count_after(op, c.unwrap_or(0), p.max_count);
+        (after > 0).then_some(after)
     }
 
     /// Writes a cell's new count back (insert, update or remove).
@@ -419,6 +446,10 @@ impl OccupancyGrid {
         out: &mut BeamRuns,
     ) -> Result<()> {
         check_beam(position, angle_deg, range_m)?;
+        check_samples("echo", echo)?;
+        if let Some(h) = hits {
+            check_hits(h, echo.len())?;
+        }
         let geom = BeamGeometry::new(position, angle_deg, range_m, echo.len(), self.mount);
         out.runs.clear();
         out.out_of_bounds = 0;
@@ -449,8 +480,8 @@ impl OccupancyGrid {
                 out.out_of_bounds += 1;
                 continue;
             };
-            let hit = may_hit && v > hit_t;
-            let miss = !hit && v < miss_t;
+            let op = sample_op(v, may_hit, hit_t, miss_t);
+            let (hit, miss) = (op == UP, op == DOWN);
             match cur.as_mut() {
                 Some(r) if r.key == k => {
                     r.end = i as u32 + 1;
@@ -573,22 +604,19 @@ impl OccupancyGrid {
                 .map(|(&y, &z)| u64::from((y >> 3) as u32) << 32 | u64::from((z >> 3) as u32)),
         );
         let (hit_t, miss_t) = (self.params.hit_threshold, self.params.miss_threshold);
-        // Per sample: 1 = counts up, 2 = counts down, 0 = neither -- as
-        // `hit = may_hit && v > hit_t`, `miss = !hit && v < miss_t`.
+        // Per sample: its op code (UP, DOWN or NEITHER).
         class.clear();
-        class.extend(echo.iter().map(|&s| {
-            let v: f64 = s.into();
-            let hit = v > hit_t;
-            hit as u8 | ((!hit & (v < miss_t)) as u8) << 1
-        }));
+        class.extend(
+            echo.iter()
+                .map(|&s| sample_op(s.into(), true, hit_t, miss_t)),
+        );
         if hits.is_some() {
             // Samples above the hit threshold that are not listed cannot
             // count up: they are misses if below the miss threshold too.
             let mut may = HitCursor::new(hits);
             for (i, (c, &s)) in class.iter_mut().zip(echo).enumerate() {
-                if *c == 1 && !may.at(i) {
-                    let v: f64 = s.into();
-                    *c = ((v < miss_t) as u8) << 1;
+                if *c == UP && !may.at(i) {
+                    *c = sample_op(s.into(), false, hit_t, miss_t);
                 }
             }
         }
@@ -604,7 +632,7 @@ impl OccupancyGrid {
             let b = kb[seg];
             let (mut seg_end, mut any_hit) = (seg, 0u8);
             while seg_end < n && kb[seg_end] == b {
-                any_hit |= class[seg_end] & 1;
+                any_hit |= class[seg_end] & UP;
                 seg_end += 1;
             }
             let block = [bx, (b >> 32) as u32 as i32, b as u32 as i32];
@@ -618,8 +646,8 @@ impl OccupancyGrid {
                 let (mut end, mut misses, mut hit) = (start, 0u32, 0u8);
                 loop {
                     let c = class[end];
-                    misses += u32::from(c >> 1);
-                    hit |= c & 1;
+                    misses += u32::from(c / DOWN);
+                    hit |= c & UP;
                     end += 1;
                     if end >= seg_end || kyz[end] != k {
                         break;
@@ -821,6 +849,58 @@ fn floor_i32(v: f64) -> Option<i32> {
     let t = v as i64;
     let f = if (t as f64) > v { t - 1 } else { t };
     i32::try_from(f).ok()
+}
+
+/// Fails unless every echo sample is finite.
+fn check_samples<T: Copy + Into<f64>>(arg: &'static str, echo: &[T]) -> Result<()> {
+    match echo.iter().position(|&v| !v.into().is_finite()) {
+        Some(i) => Err(CoreError::range(
+            arg,
+            format!("sample {i} is NaN or infinite"),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// Fails unless `hits` are ascending sample indices inside an echo of `n`
+/// samples: the one check of a hit list.
+pub fn check_hits(hits: &[usize], n: usize) -> Result<()> {
+    if hits.windows(2).any(|w| w[0] >= w[1]) || hits.last().is_some_and(|&i| i >= n) {
+        return Err(CoreError::range(
+            "hits",
+            "must be ascending sample indices inside the echo",
+        ));
+    }
+    Ok(())
+}
+
+/// A hit list given as signed indices (as NumPy holds them). A negative
+/// index wraps to one far past any echo, which [`check_hits`] then refuses.
+pub fn hit_list(hits: &[i64]) -> Vec<usize> {
+    hits.iter().map(|&i| i as usize).collect()
+}
+
+/// Per-beam hit lists of `rows` beams from flat indices and `rows + 1`
+/// ascending offsets into them (beam `r`'s are `flat[offsets[r]..offsets[r + 1]]`),
+/// each as [`hit_list`] gives it; the lists themselves are checked when the
+/// beams are.
+pub fn hit_lists(flat: &[i64], offsets: &[i64], rows: usize) -> Result<Vec<Vec<usize>>> {
+    if offsets.len() != rows + 1
+        || offsets.windows(2).any(|w| w[0] > w[1])
+        || offsets.first().is_some_and(|&o| o < 0)
+        || offsets
+            .last()
+            .is_some_and(|&o| o as u64 > flat.len() as u64)
+    {
+        return Err(CoreError::range(
+            "hits",
+            "offsets must be rows + 1 ascending bounds into the flat hit indices",
+        ));
+    }
+    Ok(offsets
+        .windows(2)
+        .map(|w| hit_list(&flat[w[0] as usize..w[1] as usize]))
+        .collect())
 }
 
 fn check_beam(position: [f64; 3], angle_deg: f64, range_m: f64) -> Result<()> {

@@ -12,7 +12,7 @@
 //! several threads. A slice whose box is large for its samples (a beam or
 //! two far from the others) takes the run path instead.
 
-use super::{floor_small, Beams, Key, LineKeys, OccupancyGrid};
+use super::{count_after, floor_small, sample_op, Beams, Key, LineKeys, OccupancyGrid};
 use crate::grid::beam::BeamGeometry;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -26,11 +26,6 @@ const CELLS_PER_SAMPLE: u64 = 8;
 const MAX_CELLS: u64 = 1 << 24;
 /// Below this many samples in dense slices, one thread does it all.
 const PAR_MIN_SAMPLES: usize = 1 << 16;
-
-/// Ops of the step table: the row of [`step_table`] a sample selects.
-const NEITHER: u8 = 0;
-const UP: u8 = 1;
-const DOWN: u8 = 2;
 
 /// The beams of one call that fall in one x key, and the box they cover.
 #[derive(Debug)]
@@ -100,17 +95,14 @@ struct Scratch {
     before: Vec<u8>,
 }
 
-/// Algorithm 4's step as a table: entry `op << 8 | count` is the count after
-/// one sample of kind `op` ([`NEITHER`], [`UP`], [`DOWN`]; 3 = neither) on a
-/// cell of `count` (0 = absent): up saturates at `max`, down stops at 0.
+/// Algorithm 4's step as a table, generated from its rule
+/// ([`count_after`]): entry `op << 8 | count` is the count after one sample
+/// of kind `op` (an op code of [`sample_op`]; 3 = neither) on a cell of
+/// `count` (0 = absent).
 fn step_table(max: u8) -> Box<[u8; 1024]> {
     let mut t = Box::new([0u8; 1024]);
-    for c in 0..256usize {
-        let c8 = c as u8;
-        t[usize::from(NEITHER) << 8 | c] = c8;
-        t[usize::from(UP) << 8 | c] = c8.saturating_add(1).min(max);
-        t[usize::from(DOWN) << 8 | c] = c8.saturating_sub(1);
-        t[3 << 8 | c] = c8;
+    for (i, v) in t.iter_mut().enumerate() {
+        *v = count_after((i >> 8) as u8, i as u8, max);
     }
     t
 }
@@ -203,35 +195,22 @@ impl<T: Copy + Into<f64>> BeamPass<'_, T> {
     #[inline(always)]
     fn ops(&self, op: &mut [u16]) {
         let (echo, hit_t, miss_t) = (self.echo, self.hit_t, self.miss_t);
-        const UP8: u16 = (UP as u16) << 8;
-        const DOWN8: u16 = (DOWN as u16) << 8;
+        let row = |v: f64, may_hit: bool| u16::from(sample_op(v, may_hit, hit_t, miss_t)) << 8;
         match self.hits {
             None => {
                 for (o, &v) in op.iter_mut().zip(echo) {
-                    let v: f64 = v.into();
-                    let up = v > hit_t;
-                    *o = if up {
-                        UP8
-                    } else if v < miss_t {
-                        DOWN8
-                    } else {
-                        0
-                    };
+                    *o = row(v.into(), true);
                 }
             }
             Some(list) => {
-                // Only listed samples may count up; any other sample below the
-                // miss threshold counts down (a listed one above the hit
-                // threshold cannot be below the miss threshold too).
+                // Only listed samples may count up: every sample as unlisted
+                // first, then the listed ones again.
                 for (o, &v) in op.iter_mut().zip(echo) {
-                    let v: f64 = v.into();
-                    *o = if v < miss_t { DOWN8 } else { 0 };
+                    *o = row(v.into(), false);
                 }
                 for &i in list {
                     if let (Some(&v), Some(o)) = (echo.get(i), op.get_mut(i)) {
-                        if v.into() > hit_t {
-                            *o = UP8;
-                        }
+                        *o = row(v.into(), true);
                     }
                 }
             }
@@ -741,15 +720,37 @@ mod tests {
 
     #[test]
     fn step_table_is_algorithm_4() {
+        use crate::grid::occupancy::{DOWN, NEITHER, UP};
+        use crate::grid::{GridParams, Mount};
         for max in [1u8, 3, 127, 255] {
             let t = step_table(max);
             for c in 0..=max {
+                // The rule as the seed states it ...
                 assert_eq!(t[usize::from(NEITHER) << 8 | c as usize], c);
-                assert_eq!(
-                    t[usize::from(UP) << 8 | c as usize],
-                    (c + u8::from(c < max))
-                );
+                assert_eq!(t[usize::from(UP) << 8 | c as usize], c + u8::from(c < max));
                 assert_eq!(t[usize::from(DOWN) << 8 | c as usize], c.saturating_sub(1));
+            }
+            // ... and as the grid's own step applies it, sample by sample.
+            let params = GridParams {
+                resolution: 0.1,
+                hit_threshold: 15.0,
+                miss_threshold: 10.0,
+                max_count: max,
+                bounds: None,
+            };
+            let g = OccupancyGrid::new(params, Mount::identity()).unwrap();
+            for v in [0.0, 10.0, 12.0, 15.0, 90.0] {
+                for may_hit in [false, true] {
+                    let op = sample_op(v, may_hit, 15.0, 10.0);
+                    for c in 0..=max {
+                        let want = g.step((c > 0).then_some(c), v, may_hit).unwrap_or(0);
+                        assert_eq!(
+                            t[usize::from(op) << 8 | c as usize],
+                            want,
+                            "{v} {may_hit} {c}"
+                        );
+                    }
+                }
             }
         }
     }
