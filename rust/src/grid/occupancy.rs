@@ -450,6 +450,23 @@ impl OccupancyGrid {
         if let Some(h) = hits {
             check_hits(h, echo.len())?;
         }
+        self.checked_beam_runs_into(position, angle_deg, echo, range_m, hits, scratch, out);
+        Ok(())
+    }
+
+    /// [`beam_runs_into`](Self::beam_runs_into) on a beam already checked
+    /// (one of a batch that [`Beams::check`] passed).
+    #[allow(clippy::too_many_arguments)]
+    fn checked_beam_runs_into<T: Copy + Into<f64>>(
+        &self,
+        position: [f64; 3],
+        angle_deg: f64,
+        echo: &[T],
+        range_m: f64,
+        hits: Option<&[usize]>,
+        scratch: &mut RunScratch,
+        out: &mut BeamRuns,
+    ) {
         let geom = BeamGeometry::new(position, angle_deg, range_m, echo.len(), self.mount);
         out.runs.clear();
         out.out_of_bounds = 0;
@@ -459,7 +476,6 @@ impl OccupancyGrid {
             out.out_of_bounds = 0;
             self.sample_runs(&geom, echo, hits, out);
         }
-        Ok(())
     }
 
     /// [`beam_runs`](Self::beam_runs) one sample at a time: any mount.
@@ -766,7 +782,7 @@ impl OccupancyGrid {
             self.apply_dense(beams, &plan, threads);
             for &r in &plan.rest {
                 let (p, a, e, h) = beams.beam(r);
-                self.beam_runs_into(p, a, e, beams.range_m, h, &mut scratch, &mut runs)?;
+                self.checked_beam_runs_into(p, a, e, beams.range_m, h, &mut scratch, &mut runs);
                 self.apply_runs(e, h, &runs);
             }
             start = end;
