@@ -52,7 +52,11 @@ __all__ = ["RobustParams", "RobustPing", "noise_floor", "ringdown_end", "robust_
 
 @dataclass(frozen=True)
 class RobustParams:
-    """Tuning of the robust pipeline (all lengths in samples)."""
+    """Tuning of the robust pipeline (all lengths in samples).
+
+    The defaults are those of the Rust core (``nimscore._core.robust_defaults()``);
+    ``tests/test_params.py`` checks that they agree, without this module calling Rust.
+    """
 
     lam: float = 3.0
     k_sigma: float = 6.0

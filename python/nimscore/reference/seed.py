@@ -40,7 +40,11 @@ __all__ = ["SeedParams", "seed_get_range", "seed_process"]
 
 @dataclass(frozen=True)
 class SeedParams:
-    """The seed's constants, named."""
+    """The seed's constants, named (lengths in samples).
+
+    The defaults are those of the Rust core (``nimscore._core.seed_defaults()``);
+    ``tests/test_params.py`` checks that they agree, without this module calling Rust.
+    """
 
     lam: float = 20.0
     min_index: int = 10
