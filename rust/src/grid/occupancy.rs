@@ -93,12 +93,17 @@ pub(super) const DOWN: u8 = 2;
 
 /// Algorithm 4's rule, part 1: a sample that may count up (`may_hit`: no
 /// hit list, or listed in it) and lies above the hit threshold counts up;
-/// any other sample below the miss threshold counts down. Branch-free, so
-/// the passes over whole beams vectorise.
+/// any other sample below the miss threshold counts down. Two selects on
+/// compares, so the passes over whole beams vectorise.
 #[inline(always)]
 fn sample_op(v: f64, may_hit: bool, hit_t: f64, miss_t: f64) -> u8 {
-    let up = may_hit & (v > hit_t);
-    NEITHER | (UP * u8::from(up)) | (DOWN * u8::from(!up & (v < miss_t)))
+    if may_hit && v > hit_t {
+        UP
+    } else if v < miss_t {
+        DOWN
+    } else {
+        NEITHER
+    }
 }
 
 /// Algorithm 4's rule, part 2: the count after one sample of kind `op` on a
