@@ -75,7 +75,7 @@ def test_errors_come_from_the_one_tree(tmp_path):
 
 
 def scan_beam_point(x_p, z_up, train_deg, r):
-    """``nimscore.survey.scan.beam_point`` as it stands, the formula of seed §6.1."""
+    """Seed §6.1 written out here, so the test does not lean on the code it checks."""
     t = math.radians(train_deg - 90.0)
     return x_p, r * math.cos(t), z_up + r * math.sin(t)
 

@@ -165,28 +165,28 @@ def test_bed_search_meets_the_bathymetry_to_a_millimetre(lake):
 @pytest.mark.parametrize("train", [0.0, 20.0, 45.0, 90.0, 135.0, 180.0])
 def test_the_world_meets_the_survey_frame_through_convert_frame(train):
     """The sim's own z-down geometry, converted once, is the §6.1 z-up beam point."""
+    from nimscore.grid import beam_points
     from nimscore.sim.world import SCAN_HEADING_DEG, convert_frame
-    from nimscore.survey.scan import beam_point
 
     x_p, depth, r = 12.5, 0.8, 3.25
     pose = Pose(x_p, 0.0, depth, heading_deg=SCAN_HEADING_DEG)
     z_up = float(convert_frame(pose.position)[2])
     world_point = pose.position + r * pose.beam_axis(train)
     np.testing.assert_allclose(
-        convert_frame(world_point), beam_point(x_p, z_up, train, r), atol=1e-12
+        convert_frame(world_point), beam_points(x_p, z_up, train, r)[0], atol=1e-12
     )
 
 
 def test_a_bed_hit_in_the_survey_frame_is_minus_the_depth():
+    from nimscore.grid import beam_points
     from nimscore.sim.world import SCAN_HEADING_DEG, convert_frame
-    from nimscore.survey.scan import beam_point
 
     world = World.mesocosm("clay", depth_m=2.0, width_m=10.0)
     pose = Pose(0.0, 0.0, 0.3, heading_deg=SCAN_HEADING_DEG)
     ping = EchoSynth(world).ping(pose, train_deg=30.0, range_m=5)
     bed = convert_frame(ping.hits[-1].point)
     assert bed[2] == pytest.approx(-2.0, abs=1 * MM)  # the bed search's tolerance
-    np.testing.assert_allclose(bed, beam_point(0.0, -0.3, 30.0, ping.true_range_m), atol=1e-9)
+    np.testing.assert_allclose(bed, beam_points(0.0, -0.3, 30.0, ping.true_range_m)[0], atol=1e-9)
     np.testing.assert_array_equal(
         convert_frame(convert_frame(ping.hits[-1].point)), bed * [1, 1, -1]
     )

@@ -27,21 +27,14 @@ from ..echo import (
     nn_filter,
     spline_coefficients,
 )
-from ..grid import OccupancyGrid
+from ..grid import OccupancyGrid, beam_points
 from .loop import Pinger, PingRequest
 
-__all__ = ["FilterStats", "ScanResult", "SpatialScan", "beam_point"]
+__all__ = ["FilterStats", "ScanResult", "SpatialScan"]
 
 log = logging.getLogger(__name__)
 
 COMBOS = ("none", "NN", "MR", "ER", "NN+MR", "NN+ER", "NN+MR+ER")
-
-
-def beam_point(x_p: float, z_up: float, train_deg: float, r: float) -> tuple[float, float, float]:
-    """Seed §6.1: ``x = x_p, y = r cos(theta), z = r sin(theta) + z_p`` with
-    ``theta = train - 90 deg`` and z up (``z_up`` = minus the payload depth)."""
-    t = math.radians(train_deg - 90.0)
-    return x_p, r * math.cos(t), z_up + r * math.sin(t)
 
 
 @dataclass
@@ -152,7 +145,7 @@ class SpatialScan:
         s = self.settings
         per_sample = s.range_m / s.data_points
         stats = FilterStats()
-        points: list[tuple[float, float, float]] = []
+        detections: list[tuple[float, float, float, float]] = []  # x_p, z_up, train, range
         pings = 0
         for k, x in enumerate(self.positions):
             pos = self.nims.move_to(x, self.payload_z_m)
@@ -170,11 +163,12 @@ class SpatialScan:
                 hits = ping.maxima if self.hits_only else None
                 self.grid.update_beam((pos.x, 0.0, z_up), a, echo, s.range_m, hits=hits)
                 if ping.index >= 0:
-                    points.append(beam_point(pos.x, z_up, a, ping.range_m))
+                    detections.append((pos.x, z_up, a, ping.range_m))
                 expected = None if expected_m is None else expected_m / per_sample
                 stats.add(echo, expected, self.er_window_m / per_sample)
                 pings += 1
             if self.on_position is not None:
                 self.on_position(k, x)
-        pts = np.array(points, dtype=np.float64).reshape(-1, 3)
+        d = np.array(detections, dtype=np.float64).reshape(-1, 4)
+        pts = beam_points(d[:, 0], d[:, 1], d[:, 2], d[:, 3]) if len(d) else np.zeros((0, 3))
         return ScanResult(points=pts, grid=self.grid, stats=stats, pings=pings)

@@ -4,7 +4,7 @@ The world, and every simulator built on it, measures ``z`` **positive down**:
 the water surface is ``z = 0``, the bed ``z = depth(x, y)``, a
 :class:`~nimscore.sim.echo.Pose`'s ``z`` is the transducer's depth, and
 :attr:`~nimscore.sim.world.Hit.point` is in that frame. The package's §6.1
-convention (:func:`nimscore.survey.scan.beam_point`, :mod:`nimscore.grid`) has
+convention (:func:`nimscore.grid.beam_points`, the grid and the survey) has
 ``z`` **positive up**: ``x = x_p, y = r cos(train - 90 deg), z = z_up + r
 sin(train - 90 deg)`` with ``z_up`` minus the payload's depth; its scanning
 plane is the world's y-z plane, a pose heading of :data:`SCAN_HEADING_DEG`.
