@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from nimscore.localization import CableLayout, HallDecoder
 from tests.generators.hall_pulses import chunk_slices, seed_pass
@@ -32,13 +34,44 @@ def decode(decoder, pulses, rng=None, max_chunk=400):
 SPEEDS = [0.05, 0.1, 0.2, 0.3, -0.05, -0.1, -0.2, -0.3]
 
 
-@pytest.mark.xfail(
-    reason="measures the default housing: sensor_gap_m=0.04 finds 2-6 of 14 markers per pass",
-    strict=True,
-)
 @pytest.mark.parametrize("speed", SPEEDS)
 def test_default_decoder_finds_every_marker_of_a_seed_pass(speed):
+    # failed before issue 12 (default sensor_gap_m=0.04): 2-6 of 14 markers per pass
     rng = np.random.default_rng([12, round(speed * 100) + 100])
     pulses = seed_pass(SEED_CABLE, speed, rng)
     dets = decode(HallDecoder(SEED_CABLE), pulses, rng)
     assert [(d.position_m, d.direction) for d in dets] == pulses.truth
+    assert all(d.verified for d in dets[1:])
+
+
+def test_offset_decoder_loses_the_seed_housings_markers():
+    # why the default changed: the 4 cm offset shifts sensor 2's magnets off the slot grid
+    rng = np.random.default_rng(3)
+    pulses = seed_pass(SEED_CABLE, 0.2, rng)
+    dets = decode(HallDecoder(SEED_CABLE, sensor_gap_m=0.04), pulses, rng)
+    found = {(d.position_m, d.direction) for d in dets} & set(pulses.truth)
+    assert len(found) <= 10
+
+
+# ----------------------------------------------------------------------------- properties
+
+CABLE = CableLayout(30.0, 2.0)  # 15 markers of 4 code bits, 2 m apart
+
+
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    speed=st.floats(0.05, 0.3),
+    up=st.booleans(),
+    first=st.integers(0, len(CABLE) - 1),
+    span=st.integers(0, 3),
+    max_chunk=st.integers(5, 1000),
+)
+def test_every_marker_found_nothing_false(seed, speed, up, first, span, max_chunk):
+    last = min(first + span, len(CABLE) - 1)
+    rng = np.random.default_rng(seed)
+    pulses = seed_pass(CABLE, speed if up else -speed, rng, first=first, last=last)
+    dets = decode(HallDecoder(CABLE), pulses, rng, max_chunk)
+    assert [(d.position_m, d.direction) for d in dets] == pulses.truth
+    for d in dets:  # timed when the housing was over the start bit
+        assert abs(np.interp(d.time, pulses.times, pulses.positions) - d.position_m) < 0.01
+    assert decode(HallDecoder(CABLE), pulses) == dets  # one call, same result

@@ -204,6 +204,8 @@ def test_layout_rejects_crowded_markers():
 # ----------------------------------------------------------------------------- decoding
 
 LAYOUT = CableLayout(30.0, 2.0)
+OFFSET = 0.04  # the offset housing: sensor 2 4 cm up the cable from sensor 1
+HOUSINGS = pytest.mark.parametrize("gap", [0.0, OFFSET], ids=["seed-housing", "offset-housing"])
 
 
 def _feed(decoder, run, speed, seed=0, mask=None):
@@ -232,10 +234,13 @@ def _passes(layout, run):
     return out
 
 
+@HOUSINGS
 @pytest.mark.parametrize("speed", [0.05, 0.1, 0.2, 0.3])
-def test_every_marker_pass_decoded(speed):
-    run = simulate_cable(LAYOUT, [(29.5, speed), (-0.5, speed)], start_m=-0.5, seed=7)
-    dets = _feed(HallDecoder(LAYOUT), run, run.commanded_mps, seed=int(speed * 100))
+def test_every_marker_pass_decoded(speed, gap):
+    legs = [(29.5, speed), (-0.5, speed)]
+    run = simulate_cable(LAYOUT, legs, start_m=-0.5, seed=7, sensor_gap_m=gap)
+    dec = HallDecoder(LAYOUT, sensor_gap_m=gap)
+    dets = _feed(dec, run, run.commanded_mps, seed=int(speed * 100))
     passes = _passes(LAYOUT, run)
     assert len(passes) == 2 * len(LAYOUT)
     assert sorted((d.position_m, d.direction) for d in dets) == sorted(passes)
@@ -244,29 +249,41 @@ def test_every_marker_pass_decoded(speed):
         assert d.verified or d is dets[0]
 
 
-def test_streaming_matches_one_chunk():
-    run = simulate_cable(LAYOUT, [(12.5, 0.15), (3.5, 0.25)], start_m=-0.5, seed=2)
-    dec = HallDecoder(LAYOUT)
+@HOUSINGS
+def test_streaming_matches_one_chunk(gap):
+    legs = [(12.5, 0.15), (3.5, 0.25)]
+    run = simulate_cable(LAYOUT, legs, start_m=-0.5, seed=2, sensor_gap_m=gap)
+    dec = HallDecoder(LAYOUT, sensor_gap_m=gap)
     whole = dec.feed(run.times, run.ch1, run.ch2, run.commanded_mps) + dec.flush()
     assert len(whole) == len(_passes(LAYOUT, run))
     for seed in range(3):
-        assert _feed(HallDecoder(LAYOUT), run, run.commanded_mps, seed) == whole
+        assert _feed(HallDecoder(LAYOUT, sensor_gap_m=gap), run, run.commanded_mps, seed) == whole
 
 
 @pytest.mark.parametrize("speed", [0.05, 0.1, 0.2, 0.3])
 def test_speed_and_direction_estimated_from_the_sensors(speed):
-    run = simulate_cable(LAYOUT, [(29.5, speed), (-0.5, speed)], start_m=-0.5, seed=7)
-    dets = _feed(HallDecoder(LAYOUT), run, None)
+    # only the offset housing can: its two sensors see each magnet in turn
+    legs = [(29.5, speed), (-0.5, speed)]
+    run = simulate_cable(LAYOUT, legs, start_m=-0.5, seed=7, sensor_gap_m=OFFSET)
+    dets = _feed(HallDecoder(LAYOUT, sensor_gap_m=OFFSET), run, None)
     right = [d for d in dets if abs(run.position_at(d.time) - d.position_m) < 0.01]
     assert len(right) >= 0.7 * 2 * len(LAYOUT)
     truth = np.sign(np.interp([d.time for d in dets], run.times, run.velocities))
     assert np.mean(truth == [d.direction for d in dets]) > 0.9
 
 
-def test_speed_changes_and_reversals():
+def test_seed_housing_needs_the_commanded_speed():
+    run = simulate_cable(LAYOUT, [(3.0, 0.2)], start_m=1.5, seed=1)
+    with pytest.raises(InputError, match="speed_mps"):
+        HallDecoder(LAYOUT).feed(run.times, run.ch1, run.ch2)
+    assert HallDecoder(LAYOUT).sensor_gap_m == 0.0
+
+
+@HOUSINGS
+def test_speed_changes_and_reversals(gap):
     legs = [(9.0, 0.05), (20.0, 0.3), (13.0, 0.1), (25.5, 0.2), (1.0, 0.3)]
-    run = simulate_cable(LAYOUT, legs, start_m=-0.5, seed=11)
-    dets = _feed(HallDecoder(LAYOUT), run, run.commanded_mps, seed=5)
+    run = simulate_cable(LAYOUT, legs, start_m=-0.5, seed=11, sensor_gap_m=gap)
+    dets = _feed(HallDecoder(LAYOUT, sensor_gap_m=gap), run, run.commanded_mps, seed=5)
     passes = _passes(LAYOUT, run)
     got = [(d.position_m, d.direction) for d in dets]
     assert len(got) >= len(passes) - 2  # markers crossed while accelerating may be lost

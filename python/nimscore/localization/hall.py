@@ -2,8 +2,28 @@
 
 The seed's ``hall.py`` waited for a voltage below the threshold, grabbed a
 buffer, and squeezed the samples into bits. :class:`HallDecoder` does the same
-on a stream that may be cut anywhere, keeping its state between calls:
+on a stream that may be cut anywhere, keeping its state between calls.
 
+Housings
+--------
+**The seed's housing (the default, ``sensor_gap_m=0``).** "Two Hall sensors are
+directed at opposing sides of the cable" (§3.4): both switches sit at one
+position along the cable, one each side, because the cable twists and a magnet
+may face either sensor or lie between them and be seen by both. Their inverted
+outputs are OR-ed as they come (the seed's logical OR). Two sensors at one
+position cannot tell which way the cable runs, so the direction, and the speed
+that sets the bit length in samples, come from the **signed speed the
+controller commands**, ``speed_mps`` of :meth:`HallDecoder.feed`: **positive up
+the cable** (towards larger positions, the direction the markers' start bits
+lead), negative down. It is required in this housing.
+
+**The offset housing (``sensor_gap_m > 0``)**, for teams that build one: sensor 2
+sits ``sensor_gap_m`` up the cable from sensor 1, so without a commanded speed
+the order in which the two see a magnet gives the direction and the lag the
+speed (step 3).
+
+Steps
+-----
 1. **Threshold and invert** each channel: a Hall switch pulls its output low
    near a magnet, so ``volts < threshold_v`` is a ``1``.
 2. **Bursts.** A marker is a burst of activity on either channel, closed by
@@ -13,7 +33,7 @@ on a stream that may be cut anywhere, keeping its state between calls:
    motor controller commands it; the seed hard-wired ``velocity`` and
    ``direction``) the median over the burst is used (a burst over which it
    changes sign or is zero is dropped: the shuttle stopped or turned on the
-   marker). Without it, both come from
+   marker). Without it (offset housing only), both come from
    the **order of the two sensors**: sensor 2 sits ``sensor_gap_m`` up the cable
    from sensor 1, so moving up it sees each magnet ``sensor_gap_m / v`` earlier,
    moving down as much later. The lag is the peak of the cross-correlation of the
@@ -22,13 +42,14 @@ on a stream that may be cut anywhere, keeping its state between calls:
    a pulse depends on which side of the twisted cable the magnet faces, a factor
    of two or more.) A burst where the two channels share no magnet reuses the
    last estimate.
-4. **OR of the aligned channels.** Channel 2 is shifted by the lag onto
-   channel 1's time line and OR-ed with it (the seed's logical OR of the two
-   inverted channels, which the seed could do unshifted as its sensors faced
-   each other).
-5. **Gap filling.** A magnet's flux is weakest at its centre; holes of up to
-   ``max(2, 0.3 * samples_per_bit)`` samples (the seed's ``0.3 * samplesperbit``)
-   inside a pulse are filled.
+4. **OR of the channels.** In the seed's housing the two inverted channels are
+   OR-ed sample by sample (the seed's logical OR); in the offset housing channel
+   2 is first shifted by the lag onto channel 1's time line.
+5. **Debouncing.** A magnet's flux is weakest at its centre (§3.3: "the
+   resulting signals often contain gaps"), and a switch near its threshold
+   chatters, so one magnet may give two or more pulses; holes of up to
+   ``max(2, 0.3 * samples_per_bit)`` samples (the seed's ``0.3 *
+   samplesperbit``) inside a pulse are filled.
 6. **Run lengths to bits.** ``samples_per_bit = bit_length_m * rate / speed``
    (the seed's equation). A magnet's pulse is shorter than its slot, so the
    slot of each pulse is the run length from the first pulse's centre to its
@@ -47,15 +68,18 @@ on a stream that may be cut anywhere, keeping its state between calls:
    For a De Bruijn cable each burst is one slot's bit, fed to a
    :class:`~nimscore.localization.codes.SequenceTracker`.
 
-A detection's ``time`` is when sensor 1 was over the start bit (or the slot's
-clock magnet): the instant to correlate with the motor ticks.
+A detection's ``time`` is when sensor 1 (in the seed's housing: the housing)
+was over the start bit (or the slot's clock magnet): the instant to correlate
+with the motor ticks.
 
 Examples
 --------
+The seed's housing, moving up the cable at a commanded +0.1 m/s:
+
 >>> import numpy as np
 >>> from nimscore.localization import CableLayout
 >>> lay = CableLayout(20.0, 5.0)
->>> dec = HallDecoder(lay, sensor_gap_m=0.0)
+>>> dec = HallDecoder(lay)
 >>> t = np.arange(0, 70, 0.005)
 >>> x = 4.0 + 0.1 * t                        # sensor position, 0.1 m/s up the cable
 >>> near = np.min(np.abs(x[:, None] - lay.magnet_positions()), axis=1) < 0.003
@@ -137,6 +161,10 @@ def _fill_gaps(mask: np.ndarray, max_gap: int) -> np.ndarray:
 class HallDecoder:
     """Decode Hall switch samples, fed in chunks of any size, into marker detections.
 
+    Speeds are signed: **+ is up the cable** (increasing position), - down, as
+    the motor controller commands them; a detection's ``direction`` is +1 / -1
+    likewise. See the module docstring for the two housings.
+
     Parameters
     ----------
     layout : CableLayout
@@ -147,7 +175,11 @@ class HallDecoder:
         Below this a channel reads a magnet. The seed's code used 1.0 V, its text
         4 V; the default is mid-rail for switches pulling 5 V to about 0.2 V.
     sensor_gap_m : float
-        How far up the cable sensor 2 sits from sensor 1 (0 = facing each other).
+        How far up the cable sensor 2 sits from sensor 1. The default 0 is the
+        seed's housing, the two switches facing each other across the cable at
+        one position; it needs the commanded ``speed_mps`` in :meth:`feed`. A
+        positive gap (e.g. 0.04 for sensors 4 cm apart) is the offset housing,
+        which can also estimate speed and direction from the two sensors.
     min_speed_mps, max_speed_mps : float
         Speeds the shuttle may pass a marker at; they set the burst timeout and
         the lags searched when the speed is not given.
@@ -168,7 +200,7 @@ class HallDecoder:
         sample_rate_hz: float = 200.0,
         threshold_v: float = 2.5,
         *,
-        sensor_gap_m: float = 0.04,
+        sensor_gap_m: float = 0.0,
         min_speed_mps: float = 0.03,
         max_speed_mps: float = 0.5,
         bit_tolerance: float = 0.35,
@@ -234,8 +266,11 @@ class HallDecoder:
         ch1_volts, ch2_volts : array_like
             The two sensors' outputs, volts, as long as ``times``.
         speed_mps : float or array_like, optional
-            Signed shuttle speed (+ up the cable), one value or one per sample.
-            Without it speed and direction are estimated (see the module docstring).
+            The speed the controller commands, m/s, signed: **+ up the cable**
+            (increasing position), - down; one value or one per sample (NaN:
+            unknown). Required with ``sensor_gap_m=0`` (the seed's housing);
+            with an offset housing, speed and direction are estimated from the
+            two sensors where it is missing (see the module docstring).
 
         Returns
         -------
@@ -247,11 +282,23 @@ class HallDecoder:
         if not (t.size == c1.size == c2.size):
             raise InputError("ch2_volts", f"lengths differ: {t.size}, {c1.size}, {c2.size}")
         if speed_mps is None:
+            if self.sensor_gap_m == 0:
+                raise InputError(
+                    "speed_mps",
+                    "is required with sensor_gap_m=0: two sensors at one position "
+                    "cannot tell the direction (pass the commanded signed speed, + up the cable)",
+                )
             v = np.full(t.size, np.nan)
         else:
-            v = np.broadcast_to(
-                validate.array("speed_mps", np.atleast_1d(speed_mps), np.float64), t.shape
-            )
+            sp = validate.array("speed_mps", speed_mps, np.float64, ndim=None)
+            if sp.ndim > 1:
+                raise InputTypeError("speed_mps", f"must be a number or 1-D, got {sp.ndim}-D")
+            sp = sp.ravel()
+            if sp.size not in (1, t.size):
+                raise InputError(
+                    "speed_mps", f"must be one value or one per sample ({t.size}), got {sp.size}"
+                )
+            v = np.broadcast_to(sp, t.shape)
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(c1)) and np.all(np.isfinite(c2))):
             raise InputError("times", "times and volts must be finite")
         if t.size > 1 and np.any(np.diff(t) <= 0):

@@ -8,7 +8,9 @@ Model
   else to the next leg's speed, so speed changes on the way happen at speed.
   ``positions`` is where sensor 1 is.
 * **Hall switches.** Sensor 1 at the shuttle's position, sensor 2
-  ``sensor_gap_m`` further up the cable, on opposite sides of it. Each magnet is
+  ``sensor_gap_m`` further up the cable, on opposite sides of it. The default
+  ``sensor_gap_m=0`` is the seed's housing (the two switches facing each other
+  across the cable); a positive gap models an offset housing. Each magnet is
   glued at a random azimuth round the cable; a sensor's field strength
   ``s = 0.75 + 0.25 cos(azimuth - sensor azimuth)`` sets how far along the cable
   it switches on, ``reach_m * (s - 0.5) / 0.5`` either side of the magnet's
@@ -153,7 +155,7 @@ def simulate_cable(
     start_m: float = 0.0,
     sample_rate_hz: float = 200.0,
     accel_mps2: float = 0.2,
-    sensor_gap_m: float = 0.04,
+    sensor_gap_m: float = 0.0,
     reach_m: float = 0.004,
     centre_gap_m: float = 0.0006,
     noise_v: float = 0.1,
@@ -175,6 +177,9 @@ def simulate_cable(
         Moves in order; speeds > 0 (0.05-0.3 m/s for the NIMS shuttle).
     start_m : float
         Starting position (at rest).
+    sensor_gap_m : float
+        How far up the cable sensor 2 sits from sensor 1: 0 (the default) for
+        the seed's housing, e.g. 0.04 for an offset housing.
     drop_magnets : sequence of int
         Indices into ``layout.magnet_positions()`` of magnets that fell off.
     seed : int
@@ -199,6 +204,7 @@ def simulate_cable(
         ("reach_m", reach_m),
     ):
         validate.positive(name, value)
+    validate.nonnegative("sensor_gap_m", sensor_gap_m)
     rng = np.random.default_rng(seed)
     dt = 1.0 / sample_rate_hz
     x, v, cmd = _motion(legs, float(start_m), accel_mps2, dt)

@@ -1,7 +1,8 @@
 """The magnet-coded cable calibration on a simulated transect (``nimscore calibrate``).
 
 The shuttle runs the 70 m transect out and back past Gray-coded magnet
-markers; the two Hall channels (sampled at 200 Hz) are decoded into marker
+markers; the two Hall channels (sampled at 200 Hz, by default from the
+seed's housing: two switches facing each other at one position) are decoded into marker
 detections, joined with the motor's tick log, and fitted to ticks per metre.
 A cable slip shows as a step in the residuals; a power loss (the tick count
 restarting from zero) is recovered at the next marker.
@@ -36,8 +37,15 @@ def run_calibration(
     power_loss: bool = True,
     seed: int = 0,
     chunk: int = 37,
+    sensor_gap_m: float = 0.0,
 ) -> dict[str, Any]:
-    """Simulate, decode and calibrate; returns a summary (and writes a plot if asked)."""
+    """Simulate, decode and calibrate; returns a summary (and writes a plot if asked).
+
+    ``sensor_gap_m`` is the Hall housing, simulated and decoded alike: 0 (the
+    default) for the seed's two switches facing each other across the cable,
+    > 0 for an offset housing with sensor 2 that far up the cable. The decoder
+    gets the controller's commanded signed speed either way.
+    """
     layout = CableLayout(length_m, spacing_m, code="gray")
     out_time = length_m / speed_mps
     run = simulate_cable(
@@ -45,9 +53,10 @@ def run_calibration(
         [(length_m, speed_mps), (0.0, speed_mps)],
         slips=[Slip(0.3 * out_time, slip_m)] if slip_m else [],
         tick_resets=[1.6 * out_time] if power_loss else [],
+        sensor_gap_m=sensor_gap_m,
         seed=seed,
     )
-    dec = HallDecoder(layout)
+    dec = HallDecoder(layout, sensor_gap_m=sensor_gap_m)
     dets = []
     for i in range(0, len(run.times), chunk):  # streaming, as the ADC delivers
         s = slice(i, i + chunk)
