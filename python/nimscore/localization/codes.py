@@ -30,12 +30,15 @@ from __future__ import annotations
 
 import logging
 import math
+import numbers
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass
 
+import numpy as np
+
 from .. import validate
-from ..errors import FormatError, InputError
+from ..errors import FormatError, InputError, InputTypeError
 
 __all__ = [
     "LookupEntry",
@@ -60,6 +63,13 @@ _MAX_BITS = 24
 
 def _is_bits(code: object) -> bool:
     return isinstance(code, str) and len(code) > 0 and set(code) <= {"0", "1"}
+
+
+def _path(name: str, value: object) -> str | os.PathLike[str]:
+    """A file name (``str`` or path-like); an ``int`` would be taken as a file descriptor."""
+    if isinstance(value, (str, os.PathLike)):
+        return value
+    raise InputTypeError(name, f"must be a file name (str or PathLike), not {type(value).__name__}")
 
 
 def gray_codes(n_bits: int) -> list[str]:
@@ -161,6 +171,9 @@ def hamming(a: str, b: str) -> int:
     >>> hamming('0110', '0100')
     1
     """
+    for name, value in (("a", a), ("b", b)):
+        if not isinstance(value, str):
+            raise InputTypeError(name, f"must be a bit string, got {type(value).__name__}")
     if len(a) != len(b):
         raise InputError("b", f"length {len(b)} differs from {len(a)}")
     return sum(x != y for x, y in zip(a, b, strict=True))
@@ -211,7 +224,7 @@ class LookupTable:
     """
 
     def __init__(self, markers: Iterable[tuple[float, str]]) -> None:
-        items = sorted(((float(p), str(c)) for p, c in markers), key=lambda pc: pc[0])
+        items = sorted(_marker_items(markers), key=lambda pc: pc[0])
         if not items:
             raise InputError("markers", "is empty")
         width = len(items[0][1])
@@ -240,29 +253,61 @@ class LookupTable:
         return len(self.markers)
 
     def __contains__(self, code: object) -> bool:
-        return code in self._entries
+        return isinstance(code, str) and code in self._entries
 
     def __getitem__(self, code: str) -> LookupEntry:
+        if not isinstance(code, str):
+            raise InputTypeError("code", f"must be a bit string, got {type(code).__name__}")
         try:
             return self._entries[code]
         except KeyError:
             raise InputError("code", f"{code!r} is not in the lookup table") from None
 
     def get(self, code: str) -> LookupEntry | None:
-        """The entry of ``code``, or None."""
-        return self._entries.get(code)
+        """The entry of ``code``, or None (also for a ``code`` that is not a string)."""
+        return self._entries.get(code) if isinstance(code, str) else None
 
     def code_at(self, position: float) -> str | None:
         """The code of the marker at ``position`` (exactly), or None."""
-        return self._by_position.get(float(position))
+        return self._by_position.get(validate.real("position", position))
 
     def neighbour(self, position: float, direction: int) -> float | None:
         """Position of the next marker from ``position`` in ``direction`` (+1 / -1)."""
+        direction = _direction(direction)
         code = self.code_at(position)
         if code is None:
             return None
         e = self._entries[code]
         return e.next if direction > 0 else e.previous
+
+
+def _direction(value: object) -> int:
+    """``value`` as +1 or -1 (an int or a float equal to one), else InputError."""
+    if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
+        if value == 1:
+            return 1
+        if value == -1:
+            return -1
+    raise InputError("direction", f"must be +1 or -1, got {value!r}")
+
+
+def _marker_items(markers: Iterable[tuple[float, str]]) -> list[tuple[float, str]]:
+    """``(position, code)`` pairs checked: a real position and a string code each."""
+    try:
+        rows = list(markers)
+    except TypeError:
+        raise InputTypeError(
+            "markers", f"must be an iterable of (position, code), got {type(markers).__name__}"
+        ) from None
+    out = []
+    for row in rows:
+        if not (isinstance(row, (tuple, list)) and len(row) == 2):
+            raise InputTypeError("markers", f"each marker must be (position, code), got {row!r}")
+        p, c = row
+        if not isinstance(c, str):
+            raise InputTypeError("markers", f"code {c!r} is not a string")
+        out.append((validate.real("markers", p), c))
+    return out
 
 
 def write_lookup(path: str | os.PathLike[str], markers: Iterable[tuple[float, str]]) -> None:
@@ -280,6 +325,7 @@ def write_lookup(path: str | os.PathLike[str], markers: Iterable[tuple[float, st
     >>> read_lookup(p)['001'].previous
     0.0
     """
+    path = _path("path", path)
     table = markers if isinstance(markers, LookupTable) else LookupTable(markers)
     with open(path, "w", encoding="ascii", newline="\n") as f:
         for p, c in table.markers:
@@ -298,6 +344,7 @@ def read_lookup(path: str | os.PathLike[str]) -> LookupTable:
         On a line that is not ``position<TAB>code``, a code of another length,
         or a repeated code or position; the message names the line number.
     """
+    path = _path("path", path)
     markers: list[tuple[float, str]] = []
     seen_codes: dict[str, int] = {}
     seen_pos: dict[float, int] = {}
@@ -464,10 +511,9 @@ class SequenceTracker:
         int or None
             The slot index just read, or None while the position is unknown.
         """
-        if bit not in ("0", "1"):
+        if not (isinstance(bit, str) and bit in ("0", "1")):
             raise InputError("bit", f"must be '0' or '1', got {bit!r}")
-        if direction not in (1, -1):
-            raise InputError("direction", f"must be +1 or -1, got {direction!r}")
+        direction = _direction(direction)
         reversed_ = self.direction != 0 and direction != self.direction
         if reversed_:
             # the slot read last is read again first; windows restart in the new direction

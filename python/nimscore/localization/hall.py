@@ -106,6 +106,9 @@ __all__ = ["Detection", "HallDecoder"]
 
 log = logging.getLogger(__name__)
 
+#: Longest burst timeout, in samples (10 min at 200 Hz); the buffer holds up to 20.
+_MAX_QUIET_SAMPLES = 120_000
+
 
 @dataclass(frozen=True)
 class Detection:
@@ -181,7 +184,8 @@ class HallDecoder:
         positive gap (e.g. 0.04 for sensors 4 cm apart) is the offset housing,
         which can also estimate speed and direction from the two sensors.
     min_speed_mps, max_speed_mps : float
-        Speeds the shuttle may pass a marker at; they set the burst timeout and
+        Speeds the shuttle may pass a marker at; they set the burst timeout
+        (a marker's length over ``min_speed_mps``, at most 120 000 samples) and
         the lags searched when the speed is not given.
     bit_tolerance : float
         Largest distance, in slots, of a pulse from the slot grid.
@@ -220,6 +224,13 @@ class HallDecoder:
         self.bit_tolerance = validate.positive("bit_tolerance", bit_tolerance)
         span = layout.marker_length_m + self.sensor_gap_m + layout.bit_length_m
         self.quiet_s = span / self.min_speed_mps
+        if not self.quiet_s * self.fs <= _MAX_QUIET_SAMPLES:
+            # the buffer holds up to 20 burst timeouts: bound it before allocating
+            raise InputError(
+                "min_speed_mps",
+                f"{min_speed_mps} m/s at {sample_rate_hz} Hz: a marker {span:.3g} m long "
+                f"would need a burst timeout over {_MAX_QUIET_SAMPLES} samples",
+            )
         self._quiet_n = max(3, math.ceil(self.quiet_s * self.fs))
         self._max_n = 20 * self._quiet_n
         if self.quiet_s >= layout.spacing_m / self.max_speed_mps:

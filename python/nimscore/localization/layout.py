@@ -50,9 +50,12 @@ from .codes import (
     with_start_bit,
 )
 
-__all__ = ["CODES", "CableLayout", "Marker"]
+__all__ = ["CODES", "MAX_MARKERS", "CableLayout", "Marker"]
 
 CODES = ("gray", "debruijn")
+
+#: Most markers (Gray) or slots (De Bruijn) a layout may have.
+MAX_MARKERS = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -80,7 +83,8 @@ class CableLayout:
         Cable (transect) length, metres.
     spacing_m : float
         Distance between markers (Gray) or slots (De Bruijn), metres; must
-        exceed the marker's own length plus one bit slot.
+        exceed the marker's own length plus one bit slot, and give at most
+        :data:`MAX_MARKERS` markers.
     code : {"gray", "debruijn"}
         The coding scheme; see the module docstring for the physical layout.
     bit_length_m : float
@@ -112,6 +116,13 @@ class CableLayout:
             raise InputError("code", f"must be one of {CODES}, got {code!r}")
         self.code = code
         count0 = math.floor(self.length_m / self.spacing_m + 1e-9) + 1
+        if count0 > MAX_MARKERS:
+            # the tables are built in memory: refuse before allocating millions of codes
+            raise InputError(
+                "spacing_m",
+                f"{self.spacing_m} m over {self.length_m} m gives {count0} markers, "
+                f"more than {MAX_MARKERS}",
+            )
         if code == "gray":
             self.n_bits = code_bits_for(count0)
             self.marker_length_m = self.n_bits * self.bit_length_m
