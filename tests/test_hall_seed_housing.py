@@ -16,7 +16,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from nimscore.localization import CableLayout, HallDecoder
-from tests.generators.hall_pulses import chunk_slices, seed_pass
+from tests.generators.hall_pulses import chunk_slices, seed_pass, seed_trip
 
 SEED_CABLE = CableLayout(70.0, 5.0)  # the seed's transect: 14 markers
 
@@ -60,18 +60,21 @@ CABLE = CableLayout(30.0, 2.0)  # 15 markers of 4 code bits, 2 m apart
 
 @given(
     seed=st.integers(0, 2**32 - 1),
-    speed=st.floats(0.05, 0.3),
+    speeds=st.lists(st.floats(0.05, 0.3), min_size=1, max_size=3),
     up=st.booleans(),
     first=st.integers(0, len(CABLE) - 1),
     span=st.integers(0, 3),
     max_chunk=st.integers(5, 1000),
 )
-def test_every_marker_found_nothing_false(seed, speed, up, first, span, max_chunk):
+def test_every_marker_found_nothing_false(seed, speeds, up, first, span, max_chunk):
+    # out and back (and out again): each leg at its own speed, the signs alternating
+    legs = [v if (i % 2 == 0) == up else -v for i, v in enumerate(speeds)]
     last = min(first + span, len(CABLE) - 1)
     rng = np.random.default_rng(seed)
-    pulses = seed_pass(CABLE, speed if up else -speed, rng, first=first, last=last)
+    pulses = seed_trip(CABLE, legs, rng, first=first, last=last)
     dets = decode(HallDecoder(CABLE), pulses, rng, max_chunk)
     assert [(d.position_m, d.direction) for d in dets] == pulses.truth
+    assert all(d.verified for d in dets[1:])  # each the neighbour of the one before
     for d in dets:  # timed when the housing was over the start bit
         assert abs(np.interp(d.time, pulses.times, pulses.positions) - d.position_m) < 0.01
     assert decode(HallDecoder(CABLE), pulses) == dets  # one call, same result

@@ -27,7 +27,7 @@ The hardware (seed §3.2-3.4)
 * **Switch and ADC.** Flux noise (``flux_noise``, relative to the threshold) makes a
   switch chatter at its edges; the output is ``low_v`` on and ``high_v`` off plus
   Gaussian ``noise_v``, sampled at ``sample_rate_hz`` (the seed's 200 Hz).
-* **Motion.** One pass over the markers in one direction: the controller commands
+* **Motion.** Passes over the markers, one per leg: the controller commands
   a signed speed (+ up the cable, towards larger positions) for the whole move;
   the shuttle accelerates at ``accel_mps2`` from rest, runs at the commanded speed
   give or take a slow wobble (``wobble_frac``: sag, wind, the drive cable), brakes
@@ -45,14 +45,22 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from nimscore.localization import CableLayout
 
-__all__ = ["VISIBILITY", "HallPulses", "chunk_slices", "magnet_positions", "seed_pass"]
+__all__ = [
+    "VISIBILITY",
+    "HallPulses",
+    "chunk_slices",
+    "magnet_positions",
+    "seed_pass",
+    "seed_trip",
+]
 
 #: Which sensors a magnet faces: sensor 1, sensor 2, or both.
 VISIBILITY = ("1", "2", "both")
@@ -60,7 +68,7 @@ VISIBILITY = ("1", "2", "both")
 
 @dataclass(frozen=True)
 class HallPulses:
-    """One simulated pass: the samples a decoder gets, and the truth.
+    """Simulated passes: the samples a decoder gets, and the truth.
 
     Attributes
     ----------
@@ -73,8 +81,8 @@ class HallPulses:
     visible : list of str
         Per magnet, which sensors it faces (:data:`VISIBILITY`).
     truth : list of (float, int)
-        ``(marker position, direction)`` of every marker the pass crossed whole,
-        in the order crossed.
+        ``(marker position, direction)`` of every marker crossed whole, in the
+        order crossed.
     """
 
     times: np.ndarray
@@ -127,8 +135,15 @@ def _motion(
 
 
 def seed_pass(
+    layout: CableLayout, speed_mps: float, rng: np.random.Generator, **kwargs: Any
+) -> HallPulses:
+    """One pass at signed ``speed_mps``: :func:`seed_trip` with one leg."""
+    return seed_trip(layout, [speed_mps], rng, **kwargs)
+
+
+def seed_trip(
     layout: CableLayout,
-    speed_mps: float,
+    speeds_mps: Sequence[float],
     rng: np.random.Generator,
     *,
     first: int = 0,
@@ -147,26 +162,40 @@ def seed_pass(
     low_v: float = 0.2,
     high_v: float = 4.8,
 ) -> HallPulses:
-    """One pass over markers ``first..last`` (indices, inclusive) at signed ``speed_mps``.
+    """Passes over markers ``first..last`` (indices, inclusive), one per signed speed.
 
-    Moving up (``speed_mps > 0``) the housing starts ``run_up_m`` below marker
-    ``first`` and stops ``run_up_m`` past marker ``last``'s last slot; moving down
-    the other way round.
+    The housing starts ``run_up_m`` below marker ``first`` (above marker
+    ``last``'s last slot if the first speed is negative); a leg at a positive
+    speed runs to ``run_up_m`` past marker ``last``, a negative one to the start
+    below marker ``first``, stopping and standing ``rest_s`` at the end of each.
+    A leg towards the end the housing is already at is skipped.
     """
     marks = layout.markers()
     last = len(marks) - 1 if last is None else last
     lo = marks[first].position_m - run_up_m
     hi = marks[last].position_m + layout.marker_length_m + run_up_m
-    x0, x1 = (lo, hi) if speed_mps > 0 else (hi, lo)
-    x, cmd = _motion(x0, x1, abs(speed_mps), accel_mps2, sample_rate_hz, wobble_frac, rest_s, rng)
+    here = lo if speeds_mps[0] > 0 else hi
+    xs, cmds = [np.array([here])], [np.array([0.0])]
+    truth: list[tuple[float, int]] = []
+    for v in speeds_mps:
+        target = hi if v > 0 else lo
+        if target == here:
+            continue
+        x, cmd = _motion(here, target, abs(v), accel_mps2, sample_rate_hz, wobble_frac, rest_s, rng)
+        xs.append(x[1:])
+        cmds.append(cmd[1:])
+        order = range(first, last + 1) if v > 0 else range(last, first - 1, -1)
+        truth += [(marks[i].position_m, 1 if v > 0 else -1) for i in order]
+        here = target
+    x, cmd = np.concatenate(xs), np.concatenate(cmds)
     t = np.arange(x.size) / sample_rate_hz
 
     mags = magnet_positions(layout)
     visible = [VISIBILITY[k] for k in rng.integers(0, 3, mags.size)]
     amp = np.empty((2, mags.size))
-    for i, v in enumerate(visible):
+    for i, vis in enumerate(visible):
         for s, name in enumerate(("1", "2")):
-            faces = v in (name, "both")
+            faces = vis in (name, "both")
             amp[s, i] = rng.uniform(*(facing_flux if faces else away_flux))
 
     j = np.clip(np.searchsorted(mags, x), 1, max(mags.size - 1, 1))
@@ -181,12 +210,8 @@ def seed_pass(
             )
             flux = np.maximum(flux, amp[s, cand] * lobes)
         on = flux + rng.normal(0.0, flux_noise, x.size) > 1.0
-        v = np.where(on, low_v, high_v) + rng.normal(0.0, noise_v, x.size)
-        volts.append(np.clip(v, 0.0, 5.0))
-
-    direction = 1 if speed_mps > 0 else -1
-    order = range(first, last + 1) if direction > 0 else range(last, first - 1, -1)
-    truth = [(marks[i].position_m, direction) for i in order]
+        volts_s = np.where(on, low_v, high_v) + rng.normal(0.0, noise_v, x.size)
+        volts.append(np.clip(volts_s, 0.0, 5.0))
     return HallPulses(t, volts[0], volts[1], cmd, x, mags, visible, truth)
 
 
