@@ -78,3 +78,14 @@ def test_every_marker_found_nothing_false(seed, speeds, up, first, span, max_chu
     for d in dets:  # timed when the housing was over the start bit
         assert abs(np.interp(d.time, pulses.times, pulses.positions) - d.position_m) < 0.01
     assert decode(HallDecoder(CABLE), pulses) == dets  # one call, same result
+
+
+@pytest.mark.parametrize("speed", [0.05, 0.12, -0.2, -0.3])
+def test_noise_spikes_are_not_magnets(speed):
+    # 0.6 V RMS on the 4.6 V swing: single-sample spikes through the threshold. Before
+    # the decoder dropped pulses under 0.15 slot, they read as markers (code 0000) or
+    # spoiled the burst they fell into: 17 of 180 markers missed, 30 false, 60 trips.
+    rng = np.random.default_rng([6, round(speed * 100) + 100])
+    pulses = seed_trip(CABLE, [speed, -speed], rng, first=4, last=8, noise_v=0.6)
+    dets = decode(HallDecoder(CABLE), pulses, rng)
+    assert [(d.position_m, d.direction) for d in dets] == pulses.truth

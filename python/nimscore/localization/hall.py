@@ -49,7 +49,8 @@ Steps
    resulting signals often contain gaps"), and a switch near its threshold
    chatters, so one magnet may give two or more pulses; holes of up to
    ``max(2, 0.3 * samples_per_bit)`` samples (the seed's ``0.3 *
-   samplesperbit``) inside a pulse are filled.
+   samplesperbit``) inside a pulse are filled; what is then shorter than 0.15
+   of a slot (a noise spike; 1 sample at 0.3 m/s, 8 at 0.05 m/s) is dropped.
 6. **Run lengths to bits.** ``samples_per_bit = bit_length_m * rate / speed``
    (the seed's equation). A magnet's pulse is shorter than its slot, so the
    slot of each pulse is the run length from the first pulse's centre to its
@@ -106,6 +107,9 @@ __all__ = ["Detection", "HallDecoder"]
 
 log = logging.getLogger(__name__)
 
+#: Shortest pulse kept, in bit slots (after hole filling): 2.25 mm of 15 mm slots.
+_MIN_PULSE_SLOTS = 0.15
+
 #: Longest burst timeout, in samples (10 min at 200 Hz); the buffer holds up to 20.
 _MAX_QUIET_SAMPLES = 120_000
 
@@ -159,6 +163,19 @@ def _fill_gaps(mask: np.ndarray, max_gap: int) -> np.ndarray:
         for s, e in zip(ends[:-1][gap <= max_gap], starts[1:][gap <= max_gap], strict=True):
             out[s:e] = True
     return out
+
+
+def _pulses(mask: np.ndarray, spb: float) -> tuple[np.ndarray, np.ndarray]:
+    """Starts and ends of the magnets' pulses in ``mask``, ``spb`` samples per bit slot.
+
+    Holes of up to ``max(2, 0.3 * spb)`` samples are filled (the magnet's
+    low-flux centre, a switch chattering at its threshold), then runs shorter
+    than ``_MIN_PULSE_SLOTS * spb`` are dropped: a magnet holds a switch on for
+    a good part of a slot, a noise spike for a sample.
+    """
+    starts, ends = _runs(_fill_gaps(mask, max(2, int(0.3 * spb))))
+    keep = ends - starts >= _MIN_PULSE_SLOTS * spb
+    return starts[keep], ends[keep]
 
 
 class HallDecoder:
@@ -442,17 +459,20 @@ class HallDecoder:
         comb = np.zeros(hi - lo, bool)
         comb[-lo : n - lo] |= a1
         comb[shift - lo : shift - lo + n] |= a2
-        comb = _fill_gaps(comb, max(2, int(0.3 * spb)))
-        starts, ends = _runs(comb)
+        starts, ends = _pulses(comb, spb)
+        if starts.size == 0:
+            return None
         centres = (starts + ends - 1) / 2.0 + lo  # ch1 sample index
         u = (centres - centres[0]) / spb
         k = np.round(u)
         # misfit from each channel's own pulses: an OR hides a misaligned channel
         each = []
         for a, off in ((a1, 0.0), (a2, direction * self.sensor_gap_m * self.fs / speed)):
-            s1, e1 = _runs(_fill_gaps(a, max(2, int(0.3 * spb))))
+            s1, e1 = _pulses(a, spb)
             each.append((s1 + e1 - 1) / 2.0 + off)
         w = (np.concatenate(each) - centres[0]) / spb
+        if w.size == 0:  # only the OR of the two makes pulses long enough: judge those
+            w = u
         misfit = float(np.sqrt(np.mean((w - np.round(w)) ** 2)))
         if k[-1] >= 1:
             spb_fit = float(np.sum((centres - centres[0]) * k) / np.sum(k * k))
