@@ -5,7 +5,9 @@
 * :mod:`~nimscore.localization.layout` -- :class:`CableLayout`, where the
   magnets sit, and the comparison of the two codes on one cable;
 * :mod:`~nimscore.localization.hall` -- :class:`HallDecoder`, the streaming
-  decoder of the two Hall switches;
+  decoder of the two Hall switches (by default the seed's housing: both at one
+  position, facing each other across the cable, direction from the commanded
+  signed speed, + up the cable);
 * :mod:`~nimscore.localization.calibrate` -- ticks per metre, slips, recovery
   after a power loss, and the sag error bound.
 

@@ -50,7 +50,8 @@ Steps
    chatters, so one magnet may give two or more pulses; holes of up to
    ``max(2, 0.3 * samples_per_bit)`` samples (the seed's ``0.3 *
    samplesperbit``) inside a pulse are filled; what is then shorter than 0.15
-   of a slot (a noise spike; 1 sample at 0.3 m/s, 8 at 0.05 m/s) is dropped.
+   of a slot (a noise spike: runs of up to 1 sample at 0.3 m/s, 8 at 0.05 m/s)
+   is dropped.
 6. **Run lengths to bits.** ``samples_per_bit = bit_length_m * rate / speed``
    (the seed's equation). A magnet's pulse is shorter than its slot, so the
    slot of each pulse is the run length from the first pulse's centre to its
