@@ -329,8 +329,16 @@ def test_inconsistent_shot_sizes(tmp_path: Path, hanse_bytes: bytes) -> None:
 def test_bad_date(tmp_path: Path, hanse_bytes: bytes) -> None:
     shot = _shot(hanse_bytes, 0, IMX_SHOT)
     shot[11:14] = b"XYZ"
+    path = _write(tmp_path, "date.852", shot)
     with pytest.raises(FormatError, match=r"bad date/time '02-XYZ-2011'"):
-        read_852(_write(tmp_path, "date.852", shot))
+        read_852(path, strict=True)
+    rec = read_852(path)  # the default keeps the record, its time NaT
+    assert rec.n_bad_times == 1 and np.isnat(rec.timestamps[0])
+    assert rec.records[0].timestamp is None and rec.records[0].header.data_bytes == 252
+    with pytest.raises(InputTypeError, match="strict"):
+        read_852(path, strict="yes")  # type: ignore[arg-type]
+    with pytest.raises(InputTypeError, match="strict"):
+        iter_852(path, strict=1)  # type: ignore[arg-type]
 
 
 def test_empty_file(tmp_path: Path) -> None:

@@ -126,7 +126,8 @@ def assert_same_recordings(fast: Recording852, slow: Recording852) -> None:
         assert np.array_equal(x, y, equal_nan=True), name
         assert not x.flags.writeable, name
     assert fast.timestamps.dtype == slow.timestamps.dtype
-    assert np.array_equal(fast.timestamps, slow.timestamps)
+    assert np.array_equal(fast.timestamps.view(np.int64), slow.timestamps.view(np.int64))  # NaT too
+    assert fast.n_bad_times == slow.n_bad_times
     assert fast.echoes.flags.c_contiguous
     for x, y in zip(fast.records, slow.records, strict=True):
         assert_same_records(x, y)
@@ -728,10 +729,15 @@ def test_fast_path_falls_back_with_precise_errors(
     path = _corrupt(tmp_path, 13, offset, value)
     where = "record 13 at byte offset 8320"
     with pytest.raises(FormatError, match=rf"{where}: ({match})") as fast:
-        read_852(path)
+        read_852(path, strict=True)
     with pytest.raises(FormatError) as slow:
-        list(iter_852(path))
+        list(iter_852(path, strict=True))
     assert str(fast.value) == str(slow.value)
+    if "date/time" in match:  # by default such a record is kept, its time NaT
+        fast_rec, slow_rec = read_852(path), read_slow(path)
+        assert_same_recordings(fast_rec, slow_rec)
+        assert fast_rec.n_bad_times == slow_rec.n_bad_times == 1
+        assert np.flatnonzero(np.isnat(fast_rec.timestamps)).tolist() == [13]
 
 
 @pytest.mark.parametrize(

@@ -143,8 +143,10 @@ class Record852:
 
     Attributes
     ----------
-    timestamp : datetime.datetime
-        Naive local time of the shot, from the date, time and hundredths strings.
+    timestamp : datetime.datetime or None
+        Naive local time of the shot, from the date, time and hundredths strings;
+        ``None`` where they do not parse (read with ``strict=False``, the default;
+        :attr:`Recording852.timestamps` then holds ``NaT``).
     header : ReplyHeader
         The decoded reply header (byte 100 on).
     start_gain_db : int
@@ -175,7 +177,7 @@ class Record852:
         Read-only ``uint8`` array of ``header.data_bytes`` echo samples, bin 0 first.
     """
 
-    timestamp: dt.datetime
+    timestamp: dt.datetime | None
     header: ReplyHeader
     start_gain_db: int
     sector_width_deg: int
@@ -197,15 +199,26 @@ def cstring(raw: bytes) -> str:
     return raw.split(b"\0", 1)[0].decode("latin-1")
 
 
-def parse_timestamp(shot: bytes) -> dt.datetime:
-    """Timestamp from the ``DD-MMM-YYYY``, ``HH:MM:SS`` and ``.hh`` strings (bytes 8-32)."""
-    date, clock, fraction = cstring(shot[DATE]), cstring(shot[TIME]), cstring(shot[HUNDREDTHS])
+def timestamp_strings(shot: bytes) -> tuple[str, str, str]:
+    """The date, time and hundredths strings of a shot (bytes 8-19, 20-28, 29-32)."""
+    return cstring(shot[DATE]), cstring(shot[TIME]), cstring(shot[HUNDREDTHS])
+
+
+def try_timestamp(shot: bytes) -> dt.datetime | None:
+    """Timestamp from the ``DD-MMM-YYYY``, ``HH:MM:SS`` and ``.hh`` strings, ``None`` if bad.
+
+    ``None`` when any of the three strings does not parse or names no real date and
+    time (what some loggers write: a valid date, then non-digit bytes where
+    ``HH:MM:SS`` belongs).
+    """
+    date, clock, fraction = timestamp_strings(shot)
     try:
         day, month, year = date.split("-")
         hour, minute, second = clock.split(":")
         digits = fraction.removeprefix(".")
-        if not digits.isdigit():
-            raise ValueError("no digits")
+        numbers = (year, day, hour, minute, second, digits)
+        if not all(text.isascii() and text.strip().isdigit() for text in numbers):
+            return None
         return dt.datetime(
             int(year),
             _MONTH_NUMBER[month.upper()],
@@ -213,10 +226,19 @@ def parse_timestamp(shot: bytes) -> dt.datetime:
             int(hour),
             int(minute),
             int(second),
-            int(digits.ljust(6, "0")[:6]),
+            int(digits.strip().ljust(6, "0")[:6]),
         )
-    except (ValueError, KeyError) as exc:
-        raise FormatError(f"bad date/time {date!r} {clock!r} {fraction!r}") from exc
+    except (ValueError, KeyError, OverflowError):
+        return None
+
+
+def parse_timestamp(shot: bytes) -> dt.datetime:
+    """As :func:`try_timestamp`, but a bad date/time raises :class:`FormatError`."""
+    stamp = try_timestamp(shot)
+    if stamp is None:
+        date, clock, fraction = timestamp_strings(shot)
+        raise FormatError(f"bad date/time {date!r} {clock!r} {fraction!r}")
+    return stamp
 
 
 def _sound_velocity(b46: int, b47: int) -> float:
@@ -254,14 +276,18 @@ def _byte_fields(byte: Callable[[int], Any]) -> dict[str, Any]:
     }
 
 
-def parse_shot(shot: bytes) -> Record852:
-    """Decode one complete, prefix-checked shot."""
+def parse_shot(shot: bytes, *, strict: bool = True) -> Record852:
+    """Decode one complete, prefix-checked shot.
+
+    A date/time that does not parse raises :class:`FormatError` if `strict`, else the
+    record's ``timestamp`` is ``None`` (everything else is decoded as usual).
+    """
     n_to_read = int.from_bytes(shot[6:8], "big")
     reply = shot[REPLY_OFFSET : REPLY_OFFSET + n_to_read]
     header = decode_reply_header(reply)
     echo = np.frombuffer(reply[HEADER_LENGTH:-1], dtype=np.uint8)  # bytes: read-only
     return Record852(
-        timestamp=parse_timestamp(shot),
+        timestamp=parse_timestamp(shot) if strict else try_timestamp(shot),
         header=header,
         sound_velocity_m_s=_sound_velocity(shot[VELOCITY], shot[VELOCITY + 1]),
         user_text=cstring(shot[USER_TEXT]),
@@ -290,44 +316,42 @@ FREQUENCY_LUT = np.zeros(256, dtype=np.int64)
 FREQUENCY_LUT[list(FREQUENCIES_KHZ)] = list(FREQUENCIES_KHZ.values())
 
 
-def timestamps_array(shots: np.ndarray) -> np.ndarray | None:
-    """``datetime64[ms]`` stamps of all shots, or ``None`` if any string is not canonical.
+def timestamps_array(shots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``datetime64[ms]`` stamps of all shots, and which rows were canonical.
 
-    Accepts exactly ``DD-MMM-YYYY\\0HH:MM:SS\\0.hh\\0`` with ASCII digits, a month name
-    in any letter case, and a valid calendar date and time; for such strings the result
-    is what :func:`parse_timestamp` gives. Anything else goes to the per-record path,
-    which then reports (or accepts) it.
+    Row ``i`` is canonical when its bytes 8-32 are exactly
+    ``DD-MMM-YYYY\\0HH:MM:SS\\0.hh\\0`` with ASCII digits, a month name in any letter
+    case, and a valid calendar date and time; its stamp is then what
+    :func:`parse_timestamp` gives. Every other row's stamp is ``NaT`` and its mask
+    entry ``False``: the caller decides (with :func:`try_timestamp`) what it is.
     """
     raw = np.ascontiguousarray(shots[:, _STAMP_START:_STAMP_END])
     fixed_at = list(_STAMP_FIXED)
     fixed = np.frombuffer(b"".join(_STAMP_FIXED.values()), dtype=np.uint8)
-    if not np.array_equal(raw[:, fixed_at], np.broadcast_to(fixed, (len(raw), len(fixed)))):
-        return None
+    ok = np.all(raw[:, fixed_at] == fixed, axis=1)
     digits = raw[:, list(_STAMP_DIGITS)] - np.uint8(ord("0"))  # wraps below '0'
-    if digits.max(initial=0) > 9:
-        return None
-    d = digits.astype(np.int64)
+    ok &= np.all(digits <= 9, axis=1)
+    d = np.where(ok[:, None], digits, 1).astype(np.int64)  # bad rows: a harmless 1111-11-11
     day = d[:, 0] * 10 + d[:, 1]
     year = d[:, 2] * 1000 + d[:, 3] * 100 + d[:, 4] * 10 + d[:, 5]
     hour, minute, second = d[:, 6] * 10 + d[:, 7], d[:, 8] * 10 + d[:, 9], d[:, 10] * 10 + d[:, 11]
     hundredths = d[:, 12] * 10 + d[:, 13]
     letters = raw[:, 3:6].astype(np.int64)
     upper = letters & 0xDF  # ASCII upper case; stays outside 'A'..'Z' for non-letters
-    is_letter = (upper >= ord("A")) & (upper <= ord("Z"))
+    is_letter = np.all((upper >= ord("A")) & (upper <= ord("Z")), axis=1)
     key = (upper[:, 0] << 16) | (upper[:, 1] << 8) | upper[:, 2]
     slot = np.minimum(np.searchsorted(_MONTH_KEYS, key), len(_MONTH_KEYS) - 1)
-    if not (is_letter.all() and np.array_equal(_MONTH_KEYS[slot], key)):
-        return None
-    month = _MONTH_NUMBERS[slot]
-    if year.min() < dt.MINYEAR or hour.max() > 23 or minute.max() > 59 or second.max() > 59:
-        return None
+    ok &= is_letter & (_MONTH_KEYS[slot] == key)
+    month = np.where(ok, _MONTH_NUMBERS[slot], 1)
+    ok &= (year >= dt.MINYEAR) & (hour <= 23) & (minute <= 59) & (second <= 59)
     months = ((year - 1970) * 12 + (month - 1)).astype("datetime64[M]")
     first_day = months.astype("datetime64[D]")
     days_in_month = ((months + 1).astype("datetime64[D]") - first_day).astype(np.int64)
-    if day.min() < 1 or np.any(day > days_in_month):
-        return None
+    ok &= (day >= 1) & (day <= days_in_month)
     offset_ms = (((day - 1) * 24 + hour) * 60 + minute) * 60_000 + second * 1000 + hundredths * 10
-    return first_day.astype("datetime64[ms]") + offset_ms.astype("timedelta64[ms]")
+    stamps = first_day.astype("datetime64[ms]") + offset_ms.astype("timedelta64[ms]")
+    stamps[~ok] = np.datetime64("NaT")
+    return stamps, ok
 
 
 @dataclass(frozen=True, slots=True, eq=False)

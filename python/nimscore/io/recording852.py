@@ -85,7 +85,13 @@ class Recording852:
     start_gain_db : numpy.ndarray
         ``float64`` start gain per ping.
     timestamps : numpy.ndarray
-        ``datetime64[ms]`` naive timestamps per ping.
+        ``datetime64[ms]`` naive timestamps per ping, as recorded: never sorted (real
+        loggers step backwards, e.g. ``.95 -> .81 -> .20`` within a second), ``NaT``
+        where the record's date/time strings do not parse.
+    n_bad_times : int
+        How many records have such an unparseable date/time (``NaT`` in
+        :attr:`timestamps`, ``None`` in ``Record852.timestamp``); their echoes and
+        replies are kept.
 
     Raises
     ------
@@ -104,6 +110,7 @@ class Recording852:
         "_records",
         "echoes",
         "head_angle_deg",
+        "n_bad_times",
         "profile_range_m",
         "range_m",
         "start_gain_db",
@@ -116,6 +123,7 @@ class Recording852:
     head_angle_deg: np.ndarray
     start_gain_db: np.ndarray
     timestamps: np.ndarray
+    n_bad_times: int
     _records: tuple[Record852, ...] | None
     _lazy: LazyRecords | None
     _lock: threading.Lock
@@ -135,6 +143,7 @@ class Recording852:
             records=records,
             lazy=None,
             kinds="/".join(sorted({h.kind for h in headers})),
+            n_bad_times=sum(r.timestamp is None for r in records),
             echoes=echoes,
             range_m=_readonly((h.range_m for h in headers), np.float64),
             profile_range_m=profile,
@@ -149,9 +158,11 @@ class Recording852:
         records: tuple[Record852, ...] | None,
         lazy: LazyRecords | None,
         kinds: str,
+        n_bad_times: int,
         **columns: np.ndarray,
     ) -> None:
         set_ = object.__setattr__
+        set_(self, "n_bad_times", n_bad_times)
         set_(self, "_records", records)
         set_(self, "_lazy", lazy)
         set_(self, "_lock", threading.Lock())
@@ -161,10 +172,12 @@ class Recording852:
             set_(self, name, columns[name])
 
     @classmethod
-    def _from_columns(cls, lazy: LazyRecords, kind: str, **columns: np.ndarray) -> Recording852:
+    def _from_columns(
+        cls, lazy: LazyRecords, kind: str, *, n_bad_times: int, **columns: np.ndarray
+    ) -> Recording852:
         """A recording whose records are built from ``lazy`` when first needed."""
         self = cls.__new__(cls)
-        self._init(records=None, lazy=lazy, kinds=kind, **columns)
+        self._init(records=None, lazy=lazy, kinds=kind, n_bad_times=n_bad_times, **columns)
         return self
 
     @property
@@ -190,19 +203,20 @@ class Recording852:
         """Number of pings (records)."""
         return self._n
 
-    def _first_last(self) -> tuple[dt.datetime, dt.datetime]:
+    def _first_last(self) -> tuple[dt.datetime | None, dt.datetime | None]:
         records = self._records
         if records is not None:
             return records[0].timestamp, records[-1].timestamp
-        # fast path: the stamps are whole hundredths, so datetime64[ms] holds them exactly
+        # fast path: the stamps are whole milliseconds, so datetime64[ms] holds them exactly
         first, last = self.timestamps[[0, -1]].astype("datetime64[us]").tolist()
         return first, last
 
     def __repr__(self) -> str:
-        first, last = self._first_last()
+        first, last = ("NaT" if t is None else t.isoformat() for t in self._first_last())
+        bad = f", n_bad_times={self.n_bad_times}" if self.n_bad_times else ""
         return (
             f"Recording852(n_pings={len(self)}, n_samples={self.n_samples}, "
-            f"kind={self._kinds}, first={first.isoformat()}, last={last.isoformat()})"
+            f"kind={self._kinds}, first={first}, last={last}{bad})"
         )
 
     def __setattr__(self, name: str, value: object) -> None:
@@ -213,7 +227,7 @@ class Recording852:
 
     def __getstate__(self) -> dict[str, Any]:
         with self._lock:  # _records and _lazy change together
-            names = (*_COLUMNS, "_kinds", "_n", "_records", "_lazy")
+            names = (*_COLUMNS, "_kinds", "_n", "n_bad_times", "_records", "_lazy")
             return {name: getattr(self, name) for name in names}
 
     def __setstate__(self, state: dict[str, Any]) -> None:

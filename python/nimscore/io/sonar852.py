@@ -65,7 +65,9 @@ from .layout852 import (
     decode_reply_header,
     parse_shot,
     shot_prefix,
+    timestamp_strings,
     timestamps_array,
+    try_timestamp,
 )
 from .recording852 import Recording852
 
@@ -83,9 +85,20 @@ logger = logging.getLogger(__name__)
 _CHUNK_BYTES = 1 << 20  # read size of the fast path (whole shots, about 1 MiB)
 
 
-def _check_arguments(path: object, allow_truncated: object) -> None:
+def _check_arguments(path: object, allow_truncated: object, strict: object) -> None:
     check_path("path", path)
     validate.flag("allow_truncated", allow_truncated)
+    validate.flag("strict", strict)
+
+
+def _log_bad_times(name: str, n_bad: int, n: int, first: int, strings: tuple[str, ...]) -> None:
+    """The one warning of a file whose records include unparseable dates/times."""
+    date, clock, fraction = strings
+    logger.warning(
+        "%s: %d of %d records have a date/time that does not parse (first: record %d, "
+        "%r %r %r); their times are NaT, their echoes are kept (strict=True refuses such files)",
+        name, n_bad, n, first, date, clock, fraction,
+    )  # fmt: skip
 
 
 def _truncated(name: str, index: int, start: int, got: int, need: int, allow: bool) -> None:
@@ -106,33 +119,52 @@ def _at(name: str, index: int, offset: int) -> Iterator[None]:
         raise FormatError(f"{name}: record {index} at byte offset {offset}: {exc}") from exc
 
 
-def _iter_stream(stream: BinaryIO, name: str, allow_truncated: bool) -> Iterator[Record852]:
-    """Decode the shots of an open binary stream one at a time (``name`` for messages)."""
-    index = offset = 0
-    while prefix := read_up_to(stream, PREFIX_LENGTH):
-        if len(prefix) < PREFIX_LENGTH:
-            _truncated(name, index, offset, len(prefix), PREFIX_LENGTH, allow_truncated)
-            return
-        with _at(name, index, offset):
-            size = check_shot_prefix(prefix)
-        shot = prefix + read_up_to(stream, size - PREFIX_LENGTH)
-        if len(shot) < size:
-            _truncated(name, index, offset, len(shot), size, allow_truncated)
-            return
-        with _at(name, index, offset):
-            record = parse_shot(shot)
-        yield record
-        index += 1
-        offset += size
+def _iter_stream(
+    stream: BinaryIO, name: str, allow_truncated: bool, strict: bool
+) -> Iterator[Record852]:
+    """Decode the shots of an open binary stream one at a time (``name`` for messages).
+
+    Unless `strict`, records whose date/time does not parse are yielded with
+    ``timestamp=None``, and one warning counts them when the iteration ends.
+    """
+    index = offset = n_bad = 0
+    first_bad: tuple[int, tuple[str, str, str]] | None = None
+    try:
+        while prefix := read_up_to(stream, PREFIX_LENGTH):
+            if len(prefix) < PREFIX_LENGTH:
+                _truncated(name, index, offset, len(prefix), PREFIX_LENGTH, allow_truncated)
+                return
+            with _at(name, index, offset):
+                size = check_shot_prefix(prefix)
+            shot = prefix + read_up_to(stream, size - PREFIX_LENGTH)
+            if len(shot) < size:
+                _truncated(name, index, offset, len(shot), size, allow_truncated)
+                return
+            with _at(name, index, offset):
+                record = parse_shot(shot, strict=strict)
+            if record.timestamp is None:
+                n_bad += 1
+                if first_bad is None:
+                    first_bad = (index, timestamp_strings(shot))
+            index += 1
+            offset += size
+            yield record
+    finally:
+        if first_bad is not None:
+            _log_bad_times(name, n_bad, index, *first_bad)
 
 
-def _iter_shots(path: str | os.PathLike[str], allow_truncated: bool) -> Iterator[Record852]:
+def _iter_shots(
+    path: str | os.PathLike[str], allow_truncated: bool, strict: bool
+) -> Iterator[Record852]:
     """The generator behind :func:`iter_852`."""
     with open(path, "rb") as stream:
-        yield from _iter_stream(stream, os.fsdecode(path), allow_truncated)
+        yield from _iter_stream(stream, os.fsdecode(path), allow_truncated, strict)
 
 
-def iter_852(path: str | os.PathLike[str], *, allow_truncated: bool = False) -> Iterator[Record852]:
+def iter_852(
+    path: str | os.PathLike[str], *, allow_truncated: bool = False, strict: bool = False
+) -> Iterator[Record852]:
     """Yield the records of a ``.852`` file one at a time, reading one shot at a time.
 
     Each shot's size comes from its own bytes 4-5, so files that mix IMX, IGX and IPX
@@ -146,11 +178,17 @@ def iter_852(path: str | os.PathLike[str], *, allow_truncated: bool = False) -> 
     allow_truncated : bool, optional
         If ``True``, a file that ends inside a shot yields every complete record and
         drops the partial one with a logged warning, instead of raising.
+    strict : bool, optional
+        If ``True``, a shot whose date/time strings do not parse raises
+        :class:`~nimscore.errors.FormatError` (the behaviour before issue 12). By
+        default such a record is kept, echo and reply, with ``timestamp=None``, and
+        when the iteration ends one logged warning counts them and names the first.
 
     Yields
     ------
     Record852
-        One record per shot, in file order.
+        One record per shot, in file order (nothing is sorted: times may step
+        backwards, as real loggers write them).
 
     Raises
     ------
@@ -163,9 +201,9 @@ def iter_852(path: str | os.PathLike[str], *, allow_truncated: bool = False) -> 
         gives the record number and byte offsets.
     FormatError
         If a shot breaks the format (magic ``852``, shot size 128/384/640 consistent
-        with bytes 3 and 6-7, reply frame checks of :func:`decode_reply_header`, date
-        and time strings, frequency byte); the message gives the record number, its
-        byte offset and the failed check.
+        with bytes 3 and 6-7, reply frame checks of :func:`decode_reply_header`,
+        frequency byte, and with `strict` the date and time strings); the message gives
+        the record number, its byte offset and the failed check.
 
     See Also
     --------
@@ -188,11 +226,13 @@ def iter_852(path: str | os.PathLike[str], *, allow_truncated: bool = False) -> 
     2016-11-18 19:29:10.170000 IPX 0
     >>> tmp.cleanup()
     """
-    _check_arguments(path, allow_truncated)
-    return _iter_shots(path, allow_truncated)
+    _check_arguments(path, allow_truncated, strict)
+    return _iter_shots(path, allow_truncated, strict)
 
 
-def _read_fast(stream: BinaryIO, name: str, allow_truncated: bool) -> Recording852 | None:
+def _read_fast(
+    stream: BinaryIO, name: str, allow_truncated: bool, strict: bool
+) -> Recording852 | None:
     """Decode a whole file of equal-size shots at once; ``None`` if it is not one.
 
     The file is read in chunks of whole shots straight into the final arrays (the echo
@@ -200,9 +240,10 @@ def _read_fast(stream: BinaryIO, name: str, allow_truncated: bool) -> Recording8
     about one copy of the echoes, not two copies of the file. ``None`` means "use the
     per-record path" (the stream is then at its start or untouched): the file is empty
     or not a regular file, its first shot size is not 128/384/640, some complete shot
-    fails a check (prefix, reply header, terminator, data-byte count, date/time strings,
-    frequency byte), or the bytes after the last complete shot are not the start of a
-    shot of the same size. A partial last shot of the same size is handled here, with
+    fails a check (prefix, reply header, terminator, data-byte count, frequency byte,
+    with `strict` the date/time strings), a date/time that is not in the canonical form
+    parses to a time finer than 1 ms, or the bytes after the last complete shot are not
+    the start of a shot of the same size. A partial last shot of the same size is handled here, with
     the per-record path's message.
     """
     try:
@@ -254,9 +295,19 @@ def _read_fast(stream: BinaryIO, name: str, allow_truncated: bool) -> Recording8
         and np.all(FREQUENCY_LUT[head[:, FREQUENCY]] != 0)
     ):
         return None
-    timestamps = timestamps_array(head)
-    if timestamps is None:
-        return None
+    timestamps, canonical = timestamps_array(head)
+    n_bad, first_bad = 0, -1
+    for i in np.flatnonzero(~canonical).tolist():  # the scalar parser decides
+        stamp = try_timestamp(head[i].tobytes())
+        if stamp is None:
+            if strict:
+                return None  # the per-record path raises, naming the record
+            n_bad += 1
+            first_bad = i if first_bad < 0 else first_bad
+        elif stamp.microsecond % 1000:
+            return None  # not exact in datetime64[ms]: the records keep the microseconds
+        else:
+            timestamps[i] = np.datetime64(stamp, "ms")
     if tail:  # every complete shot is good: the per-record path would stop right here
         need = size if tail >= PREFIX_LENGTH else PREFIX_LENGTH
         _truncated(name, n, n * size, tail, need, allow_truncated)
@@ -274,10 +325,16 @@ def _read_fast(stream: BinaryIO, name: str, allow_truncated: bool) -> Recording8
     for column in columns.values():
         column.setflags(write=False)
     head.setflags(write=False)
-    return Recording852._from_columns(LazyRecords(kind, data_bytes, head), kind, **columns)
+    if n_bad:
+        _log_bad_times(name, n_bad, n, first_bad, timestamp_strings(head[first_bad].tobytes()))
+    return Recording852._from_columns(
+        LazyRecords(kind, data_bytes, head), kind, n_bad_times=n_bad, **columns
+    )
 
 
-def read_852(path: str | os.PathLike[str], *, allow_truncated: bool = False) -> Recording852:
+def read_852(
+    path: str | os.PathLike[str], *, allow_truncated: bool = False, strict: bool = False
+) -> Recording852:
     """Read a whole ``.852`` file whose records all have one sample count.
 
     When all shots have the size given by bytes 4-5 of the first one and every check
@@ -293,11 +350,20 @@ def read_852(path: str | os.PathLike[str], *, allow_truncated: bool = False) -> 
     allow_truncated : bool, optional
         If ``True``, a partial last shot is dropped with a logged warning instead of
         raising :class:`~nimscore.errors.TruncatedFileError`.
+    strict : bool, optional
+        If ``True``, a record whose date/time strings do not parse makes the file
+        unreadable (:class:`~nimscore.errors.FormatError`), as before issue 12. By
+        default the record keeps its echo and reply, its time is ``NaT`` in
+        :attr:`Recording852.timestamps` (``None`` in ``Record852.timestamp``),
+        :attr:`Recording852.n_bad_times` counts such records and one warning is
+        logged (naming the first).
 
     Returns
     -------
     Recording852
-        The records and their column arrays (``echoes`` is ``(n_pings, n_samples)``).
+        The records and their column arrays (``echoes`` is ``(n_pings, n_samples)``),
+        in file order: times are kept as recorded, never sorted, and may step
+        backwards.
 
     Raises
     ------
@@ -327,13 +393,13 @@ def read_852(path: str | os.PathLike[str], *, allow_truncated: bool = False) -> 
     (4, 500, 1460.0)
     >>> tmp.cleanup()
     """
-    _check_arguments(path, allow_truncated)
+    _check_arguments(path, allow_truncated, strict)
     name = os.fsdecode(path)
     with open(path, "rb") as stream:
-        recording = _read_fast(stream, name, allow_truncated)
+        recording = _read_fast(stream, name, allow_truncated, strict)
         if recording is not None:
             return recording
-        records = tuple(_iter_stream(stream, name, allow_truncated))
+        records = tuple(_iter_stream(stream, name, allow_truncated, strict))
     try:
         return Recording852(records)
     except FormatError as exc:
