@@ -21,6 +21,22 @@ def _red_pixels(img: np.ndarray) -> int:
     return int(np.sum((r > 0.85) & (g < 0.2) & (b < 0.2)))
 
 
+def _reddish_pixels(img: np.ndarray) -> int:
+    """Pixels of the bottom line's colour, opaque or not (viridis is never this red)."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(np.sum((r > g + 0.3) & (r > b + 0.15)))
+
+
+def _magenta_pixels(img: np.ndarray) -> int:
+    """Pixels of the device bottom's colour (#ff00ff, also part-covering red; not in viridis)."""
+    return int(np.sum(_magenta(img)))
+
+
+def _magenta(img: np.ndarray) -> np.ndarray:
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return (r > 0.85) & (g < 0.2) & (b > 0.6)
+
+
 def _check_png(path, shape) -> np.ndarray:
     assert path.exists() and path.stat().st_size > 10_000
     img = mpimg.imread(path)
@@ -128,7 +144,12 @@ def test_from_pings_and_axes(tmp_path):
         ({"range_m": [10.0, 10.0]}, InputError, "range_m"),
         ({"times": np.arange(2).astype("datetime64[s]")}, InputError, "times"),
         ({"times": [1.0, 2.0, 3.0]}, InputTypeError, "times"),
-        ({"times": np.array([2, 1, 3]).astype("datetime64[s]")}, InputError, "times"),
+        ({"bottom_confidence": [0.5, 0.5, 0.5]}, InputError, "bottom_confidence"),
+        (
+            {"bottom_m": [1.0, 1.0, 1.0], "bottom_confidence": [0.5, 1.5, 0.5]},
+            InputError,
+            "bottom_confidence",
+        ),
         ({"positions": [0.0, np.nan, 2.0]}, InputError, "positions"),
         ({"positions": [0.0, 2.0, 1.0]}, InputError, "positions"),
         ({"bottom_m": [1.0, 2.0]}, InputError, "bottom_m"),
@@ -218,4 +239,113 @@ def test_synthetic_pngs_and_polar(tmp_path):
     png = write_echogram(eg, tmp_path / "e.png", title="synthetic")
     assert mpimg.imread(png).shape[:2] == (500, 1000) and _red_pixels(mpimg.imread(png)) > 300
     ppi = write_echogram(eg, tmp_path / "p.png", polar=True)
-    assert mpimg.imread(ppi).shape[:2] == (700, 700) and _red_pixels(mpimg.imread(ppi)) > 10
+    # the bottoms are of middling confidence here: drawn part-transparent, still reddish
+    assert mpimg.imread(ppi).shape[:2] == (700, 700) and _reddish_pixels(mpimg.imread(ppi)) > 10
+
+
+# --- issue 12: every recording draws; lines, confidence, units, presets -------------------
+
+
+def _flat_echogram(n: int = 200, **kwargs) -> Echogram:
+    echoes = np.zeros((n, 100), dtype=np.uint8)
+    echoes[:, 50:55] = 60
+    return Echogram(echoes, 10.0, **kwargs)
+
+
+def _axes_box(fig, ax, img) -> tuple[int, int, int, int]:
+    """The PNG's pixel columns of the axes' left and right edges, rows of top and bottom."""
+    fig.canvas.draw()
+    box = ax.get_window_extent()
+    scale = img.shape[1] / fig.bbox.width
+    height = img.shape[0]
+    return (
+        round(box.x0 * scale),
+        round(box.x1 * scale),
+        height - round(box.y1 * scale),
+        height - round(box.y0 * scale),
+    )
+
+
+def test_device_bottom_stays_visible_over_the_core_line(tmp_path):
+    same = np.full(200, 5.0)  # the device and the echo core agree everywhere
+    eg = _flat_echogram(bottom_m=same, device_bottom_m=same)
+    png = write_echogram(eg, tmp_path / "agree.png")
+    img = mpimg.imread(png)
+    assert _magenta_pixels(img) > 400  # the device's dashes are on top
+    assert _red_pixels(img) > 200  # and the core's line shows between them
+    red = (img[..., 0] > 0.85) & (img[..., 1] < 0.2) & (img[..., 2] < 0.2)
+    rows_m, rows_r = np.flatnonzero(_magenta(img).any(axis=1)), np.flatnonzero(red.any(axis=1))
+    assert set(rows_m) & set(rows_r)  # in the same image rows: the same place
+
+
+def test_low_confidence_bottoms_are_fainter(tmp_path):
+    n = 200
+    confidence = np.where(np.arange(n) < n // 2, 1.0, 0.05)
+    eg = _flat_echogram(n, bottom_m=np.full(n, 5.0), bottom_confidence=confidence)
+    fig, ax = plot.figure((10.0, 5.0), dpi=100)
+    plot.echogram(ax, eg, x="ping")
+    png = plot.save(fig, tmp_path / "confidence.png", dpi=100)
+    img = mpimg.imread(png)[..., :3]
+    left, right, top, bottom = _axes_box(fig, ax, img)
+    mid, line = (left + right) // 2, (top + bottom) // 2  # the bottom is at half the range
+    redness = img[..., 0] - np.maximum(img[..., 1], img[..., 2])
+    band = redness[line - 6 : line + 6]  # away from the legend
+    strong = band[:, left + 20 : mid - 20].max()
+    faint = band[:, mid + 20 : right - 20].max()
+    assert strong > 0.8  # opaque red over the dark echo
+    assert 0.05 < faint < 0.5  # still visible, but faint
+    assert plot.FAINTEST_ALPHA < 0.5
+
+
+def test_compute_bottom_keeps_confidence(echosounder):
+    eg = Echogram.from_recording(echosounder)
+    assert eg.bottom_confidence is None
+    eg.compute_bottom()
+    c = eg.bottom_confidence
+    assert c is not None and c.shape == (917,) and not c.flags.writeable
+    assert np.all((c >= 0) & (c <= 1)) and c.min() < 0.5 < c.max()
+
+
+def test_polar_rings_carry_units():
+    eg = _flat_echogram(120, head_angle_deg=np.arange(120) * 3.0)
+    fig, ax = plot.figure((7.0, 7.0), projection="polar")
+    plot.echogram_polar(ax, eg, show_bottom=False)
+    fig.canvas.draw()
+    labels = [t.get_text() for t in ax.get_yticklabels() if t.get_text()]
+    assert labels and all(label.endswith(" m") for label in labels), labels
+    assert "10 m" in labels or "8 m" in labels
+
+
+def test_times_are_kept_as_recorded():
+    times = np.array(["2011-02-02T14:00:00.95", "2011-02-02T14:00:00.81", "NaT"], "datetime64[ms]")
+    eg = Echogram(np.zeros((3, 10), dtype=np.uint8), 5.0, times=times)
+    assert np.array_equal(eg.times.view(np.int64), times.view(np.int64))  # not sorted, NaT kept
+    with pytest.raises(InputError) as info:
+        plot.echogram(plot.figure()[1], eg, x="depth")
+    assert info.value.argument == "x"
+
+
+def test_cli_preset_scanning_head(tmp_path, capsys):
+    import nimscore
+    from nimscore.cli.echogram import load_echogram
+
+    from .conftest import SCANNING
+
+    eg = load_echogram(SCANNING, preset="scanning-head")
+    rec = nimscore.io.read_852(SCANNING)
+    proc = nimscore.EchoProcessor(30.0, 252, **nimscore.SCANNING_HEAD_PARAMS)
+    expected = proc.process_batch(rec.echoes).range_m
+    np.testing.assert_array_equal(eg.bottom_m, expected)
+    assert not np.array_equal(load_echogram(SCANNING).bottom_m, expected, equal_nan=True)
+    for x in ("time", "ping"):
+        out = tmp_path / f"preset-{x}.png"
+        argv = ["echogram", str(SCANNING), "--preset", "scanning-head", "--x", x]
+        args = _parser().parse_args([*argv, "--out", str(out)])
+        assert args.func(args) == 0
+        img = _check_png(out, (500, 1000))
+        assert _magenta_pixels(img) > 300  # the head's own line is drawn too
+    args = _parser().parse_args(
+        ["echogram", str(SCANNING), "--preset", "scanning-head", "--mode", "seed"]
+    )
+    assert args.func(args) == 2
+    assert "robust-mode" in capsys.readouterr().err

@@ -67,13 +67,19 @@ class Echogram:
     range_m : float or array_like
         The range setting in metres, or one per ping (all equal).
     times : array_like of datetime64, optional
-        Time of each ping, non-decreasing.
+        Time of each ping, as recorded: neither sorted nor required to be monotonic
+        (real loggers step backwards), ``NaT`` where unknown (a ``.852`` record whose
+        date/time did not parse).
     positions : array_like of float, optional
         Position of each ping along a transect (m), monotonic. The horizontal
         axis of :func:`nimscore.plot.echogram` is `positions` if given, else `times`, else the ping
         number.
     bottom_m : array_like of float, optional
         A bottom range per ping (NaN: none). :meth:`compute_bottom` fills it.
+    bottom_confidence : array_like of float, optional
+        The confidence of each bottom in [0, 1] (:meth:`compute_bottom` fills it from
+        the echo core); :func:`nimscore.plot.echogram` draws low-confidence bottoms
+        fainter. Needs `bottom_m`.
     device_bottom_m : array_like of float, optional
         The device's own bottom per ping (the ``.852`` profile range; NaN: none).
     head_angle_deg : array_like of float, optional
@@ -84,7 +90,8 @@ class Echogram:
     echoes : numpy.ndarray
         Read-only, shape ``(n_pings, n_samples)``, the dtype given.
     range_m : float
-    times, positions, bottom_m, device_bottom_m, head_angle_deg : numpy.ndarray or None
+    times, positions, bottom_m, bottom_confidence, device_bottom_m, head_angle_deg : \
+numpy.ndarray or None
         Read-only, one entry per ping.
 
     Raises
@@ -93,8 +100,8 @@ class Echogram:
         Wrong type, dtype or number of dimensions.
     InputError
         Empty echoes, NaN where not allowed, lengths that do not match the pings,
-        a range that is not positive or changes from ping to ping, unordered
-        times or positions.
+        a range that is not positive or changes from ping to ping, positions that are
+        not monotonic, a confidence outside [0, 1] or without a bottom.
     """
 
     def __init__(
@@ -105,6 +112,7 @@ class Echogram:
         times: Any = None,
         positions: Any = None,
         bottom_m: Any = None,
+        bottom_confidence: Any = None,
         device_bottom_m: Any = None,
         head_angle_deg: Any = None,
     ) -> None:
@@ -149,11 +157,7 @@ class Echogram:
                 raise InputTypeError("times", f"must have 1 dimension, got {t.ndim}")
             if len(t) != n:
                 raise InputError("times", f"must have one value per ping ({n}), got {len(t)}")
-            if np.any(np.isnat(t)):
-                raise InputError("times", "holds NaT")
-            if np.any(np.diff(t.astype("datetime64[ms]").astype(np.int64)) < 0):
-                raise InputError("times", "must be non-decreasing")
-            self.times = t.astype("datetime64[ms]")
+            self.times = t.astype("datetime64[ms]")  # as recorded: NaT kept, nothing sorted
             self.times.setflags(write=False)
 
         self.positions: np.ndarray | None = None
@@ -167,6 +171,14 @@ class Echogram:
         self.bottom_m = (
             None if bottom_m is None else _per_ping(bottom_m, "bottom_m", n, allow_nan=True)
         )
+        self.bottom_confidence: np.ndarray | None = None
+        if bottom_confidence is not None:
+            if self.bottom_m is None:
+                raise InputError("bottom_confidence", "needs bottom_m")
+            c = _per_ping(bottom_confidence, "bottom_confidence", n, allow_nan=True)
+            if np.any((c < 0) | (c > 1)):
+                raise InputError("bottom_confidence", "must be in [0, 1]")
+            self.bottom_confidence = c
         self.device_bottom_m = (
             None
             if device_bottom_m is None
@@ -275,12 +287,15 @@ class Echogram:
     def compute_bottom(self, mode: str = "robust", **params: Any) -> np.ndarray:
         """Find the bottom of every ping with the echo core; store it as :attr:`bottom_m`.
 
+        The confidence of each range goes to :attr:`bottom_confidence`.
+
         Parameters
         ----------
         mode : {"robust", "seed"}
             Mode of :class:`nimscore.EchoProcessor`.
         **params
-            Its constants (see :data:`nimscore.ROBUST_PARAMS`).
+            Its constants (see :data:`nimscore.ROBUST_PARAMS`;
+            :data:`nimscore.SCANNING_HEAD_PARAMS` for a head scanning sideways).
 
         Returns
         -------
@@ -292,7 +307,10 @@ class Echogram:
         batch = proc.process_batch(echoes)
         bottom = np.array(batch.range_m, dtype=np.float64)
         bottom.setflags(write=False)
+        confidence = np.clip(np.array(batch.confidence, dtype=np.float64), 0.0, 1.0)
+        confidence.setflags(write=False)
         self.bottom_m = bottom
+        self.bottom_confidence = confidence
         log.info(
             "bottom (%s mode): %d of %d pings", mode, int(np.sum(~np.isnan(bottom))), len(bottom)
         )

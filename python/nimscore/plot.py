@@ -30,12 +30,14 @@ from typing import Any
 
 import numpy as np
 
-from .errors import NimscoreError
+from .errors import InputError, NimscoreError
 
 __all__ = [
     "BOTTOM_COLOR",
     "CMAP",
     "DEVICE_BOTTOM_COLOR",
+    "ECHOGRAM_X",
+    "FAINTEST_ALPHA",
     "PLOT_HINT",
     "SEDIMENT_COLOURS",
     "available",
@@ -231,15 +233,83 @@ def _break_jumps(x: np.ndarray, y: np.ndarray, jump: float) -> tuple[np.ndarray,
     return np.insert(x, idx, 0.5 * (x[idx - 1] + x[idx])), np.insert(y, idx, np.nan)
 
 
-def _echogram_x(eg: Any) -> tuple[np.ndarray, str, bool]:
-    """Horizontal centres per ping, axis label, whether they are dates."""
-    if eg.positions is not None:
-        return eg.positions, "position along transect (m)", False
-    if eg.times is not None:
-        import matplotlib.dates as mdates
+#: Opacity of the echo core's bottom at confidence 0 (1 at confidence 1, linear between).
+FAINTEST_ALPHA = 0.2
+#: Horizontal axes of :func:`echogram`.
+ECHOGRAM_X = ("auto", "time", "ping", "position")
 
-        return np.asarray(mdates.date2num(eg.times)), "time", True
-    return np.arange(eg.n_pings, dtype=np.float64), "ping", False
+
+def _echogram_x(eg: Any, x: str) -> tuple[np.ndarray, str, bool]:
+    """Horizontal centres per ping, axis label, whether they are dates.
+
+    ``"auto"``: positions if known, else times, else the ping index. Times are used as
+    recorded (backward steps included); if some are ``NaT`` the pings are drawn
+    against their index instead, with a logged note, since an unknown time has no
+    place on a time axis.
+    """
+    if x not in ECHOGRAM_X:
+        raise InputError("x", f"must be one of {', '.join(ECHOGRAM_X)}, got {x!r}")
+    ping = np.arange(eg.n_pings, dtype=np.float64)
+    if x == "position" or (x == "auto" and eg.positions is not None):
+        if eg.positions is None:
+            raise InputError("x", "'position' needs the echogram's positions")
+        return eg.positions, "position along transect (m)", False
+    if x == "ping" or (x == "auto" and eg.times is None):
+        return ping, "ping", False
+    if eg.times is None:
+        log.warning("echogram: no times known; drawing against ping index")
+        return ping, "ping (no times)", False
+    nat = np.isnat(eg.times)
+    if np.any(nat):
+        log.warning(
+            "echogram: %d of %d pings have no time (NaT: their date/time did not parse); "
+            "drawing against ping index instead of time (--x ping to ask for it)",
+            int(nat.sum()), eg.n_pings,
+        )  # fmt: skip
+        return ping, f"ping ({int(nat.sum())} pings without a time)", False
+    import matplotlib.dates as mdates
+
+    return np.asarray(mdates.date2num(eg.times)), "time", True
+
+
+def _alphas(eg: Any) -> np.ndarray:
+    """Opacity per ping of the echo core's bottom: fainter where its confidence is lower."""
+    c = getattr(eg, "bottom_confidence", None)
+    if c is None:
+        return np.ones(eg.n_pings)
+    c = np.nan_to_num(np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0), nan=0.0)
+    return FAINTEST_ALPHA + (1.0 - FAINTEST_ALPHA) * c
+
+
+def _rgba(color: str, alpha: np.ndarray) -> np.ndarray:
+    import matplotlib.colors as mcolors
+
+    rgba = np.tile(mcolors.to_rgba(color), (len(alpha), 1))
+    rgba[:, 3] = alpha
+    return rgba
+
+
+def _core_bottom(
+    ax: Any, x: np.ndarray, bottom: np.ndarray, alpha: np.ndarray, jump: float
+) -> None:
+    """The echo core's bottom: segments and points, each as opaque as it is confident."""
+    from matplotlib.collections import LineCollection
+
+    ok = np.isfinite(bottom)
+    i = np.flatnonzero(ok[:-1] & ok[1:] & (np.abs(np.diff(np.nan_to_num(bottom))) <= jump))
+    if i.size:
+        segments = np.stack(
+            [np.column_stack([x[i], bottom[i]]), np.column_stack([x[i + 1], bottom[i + 1]])], axis=1
+        )
+        seg_alpha = np.minimum(alpha[i], alpha[i + 1])
+        ax.add_collection(
+            LineCollection(
+                list(segments), colors=_rgba(BOTTOM_COLOR, seg_alpha), linewidths=1.5, zorder=3
+            )
+        )
+    ax.scatter(x[ok], bottom[ok], s=5, c=_rgba(BOTTOM_COLOR, alpha[ok]), linewidths=0, zorder=3)
+    # the legend's entry (the collections above carry no label)
+    ax.plot([], [], color=BOTTOM_COLOR, lw=1.5, marker=".", label="bottom (echo core)")
 
 
 def echogram(
@@ -249,6 +319,7 @@ def echogram(
     show_bottom: bool = True,
     title: str | None = None,
     db: bool = False,
+    x: str = "auto",
 ) -> Any:
     """Draw an :class:`~nimscore.echogram.Echogram` (as Figure 6.7 / 6.12 of the thesis).
 
@@ -257,47 +328,56 @@ def echogram(
     ax : matplotlib.axes.Axes
     eg : nimscore.echogram.Echogram
     show_bottom : bool
-        Draw the bottom line (:data:`BOTTOM_COLOR`; computed with
-        :meth:`~nimscore.echogram.Echogram.compute_bottom` if not known yet) and,
-        if known, the device's bottom (:data:`DEVICE_BOTTOM_COLOR`, dashed).
+        Draw the bottom found by the echo core (:data:`BOTTOM_COLOR`; computed with
+        :meth:`~nimscore.echogram.Echogram.compute_bottom` if not known yet), each
+        segment and point as opaque as its confidence (from :data:`FAINTEST_ALPHA` at
+        0 to opaque at 1), and, if known, the device's bottom
+        (:data:`DEVICE_BOTTOM_COLOR`, dashed) over it, so that it stays visible where
+        the two agree.
     title : str, optional
     db : bool
         Colour by intensity in dB (see :meth:`~nimscore.echogram.Echogram.to_image`).
+    x : {"auto", "time", "ping", "position"}
+        The horizontal axis. ``"time"`` draws the pings at their times as recorded
+        (nothing is sorted: a backward step draws that ping's column back over its
+        neighbours'); if any time is ``NaT`` it draws against the ping index instead
+        and logs a warning saying so (the axis label says so too). ``"auto"``:
+        positions if known, else times, else the ping index.
 
     Returns
     -------
     matplotlib.axes.Axes
         ``ax``, with a colour bar beside it.
+
+    Raises
+    ------
+    InputError
+        An unknown `x`, or ``"position"`` without positions.
     """
     import matplotlib.dates as mdates
 
-    x, xlabel, dates = _echogram_x(eg)
-    xe = _edges(x)
+    xc, xlabel, dates = _echogram_x(eg, x)
+    xe = _edges(xc)
     ye = np.linspace(0.0, eg.range_m, eg.n_samples + 1)
     mesh = ax.pcolormesh(xe, ye, eg.to_image(db=db), cmap=CMAP, shading="flat", rasterized=True)
     cbar = ax.figure.colorbar(mesh, ax=ax, pad=0.02)
     cbar.set_label("intensity (dB)" if db else "intensity (counts)")
     if show_bottom:
         bottom = eg.bottom_m if eg.bottom_m is not None else eg.compute_bottom()
+        jump = 0.05 * eg.range_m
+        _core_bottom(ax, xc, np.asarray(bottom, dtype=np.float64), _alphas(eg), jump)
         dev = eg.device_bottom_m
         if dev is not None and np.any(~np.isnan(dev)):
             ax.plot(
-                *_break_jumps(x, dev, 0.05 * eg.range_m),
+                *_break_jumps(xc, dev, jump),
                 color=DEVICE_BOTTOM_COLOR,
-                lw=1.0,
-                ls="--",
+                lw=1.2,
+                ls=(0, (4, 2)),
+                zorder=4,  # over the echo core's line
                 label="device bottom",
             )
-        ax.plot(
-            *_break_jumps(x, bottom, 0.05 * eg.range_m),
-            color=BOTTOM_COLOR,
-            lw=1.5,
-            marker=".",
-            ms=2.5,
-            label="bottom (echo core)",
-        )
         ax.legend(loc="lower right", fontsize="small", framealpha=0.8)
-    ax.set_xlim(min(xe[0], xe[-1]), max(xe[0], xe[-1]))
+    ax.set_xlim(float(np.min(xe)), float(np.max(xe)))
     ax.set_ylim(eg.range_m, 0.0)  # range increases downward
     ax.set_ylabel("range (m)")
     ax.set_xlabel(xlabel)
@@ -307,6 +387,11 @@ def echogram(
         ax.xaxis.set_major_formatter(mdates.ConciseDateFormatter(loc))
     ax.set_title(title if title is not None else f"Echogram, {eg.n_pings} pings")
     return ax
+
+
+def _metres(value: float, _position: object = None) -> str:
+    """A range ring's label: ``'5 m'``."""
+    return f"{value:g} m"
 
 
 def echogram_polar(
@@ -320,16 +405,19 @@ def echogram_polar(
 ) -> Any:
     """Draw the sector / PPI view of a scanning head (angle x range) on polar axes.
 
-    Angle 0 is up, angles increase clockwise, range grows from the centre.
-    Several sweeps are combined per angle bin with ``reduce`` (see
-    :meth:`~nimscore.echogram.Echogram.polar_image`); ``show_bottom`` marks
-    each ping's bottom in :data:`BOTTOM_COLOR`.
+    Angle 0 is up, angles increase clockwise, range grows from the centre; the
+    range rings are labelled in metres. Several sweeps are combined per angle bin
+    with ``reduce`` (see :meth:`~nimscore.echogram.Echogram.polar_image`);
+    ``show_bottom`` marks each ping's bottom in :data:`BOTTOM_COLOR`, fainter where
+    its confidence is lower (as in :func:`echogram`).
 
     Raises
     ------
     InputError
         If the echogram has no changing head angles.
     """
+    from matplotlib.ticker import FuncFormatter
+
     img, step = eg.polar_image(reduce=reduce, db=db)
     n_bins = img.shape[1]
     te = np.deg2rad((np.arange(n_bins + 1) - 0.5) * step)
@@ -340,6 +428,8 @@ def echogram_polar(
     ax.set_theta_zero_location("N")
     ax.set_theta_direction(-1)
     ax.set_ylim(0.0, eg.range_m)
+    ax.yaxis.set_major_formatter(FuncFormatter(_metres))  # the range rings carry units
+    ax.set_rlabel_position(22.5)
     cbar = ax.figure.colorbar(mesh, ax=ax, pad=0.08, shrink=0.8)
     cbar.set_label("intensity (dB)" if db else "intensity (counts)")
     if show_bottom:
@@ -349,7 +439,7 @@ def echogram_polar(
             np.deg2rad(eg.head_angle_deg[ok]),
             bottom[ok],
             s=3,
-            color=BOTTOM_COLOR,
+            c=_rgba(BOTTOM_COLOR, _alphas(eg)[ok]),
             linewidths=0,
             label="bottom (echo core)",
         )

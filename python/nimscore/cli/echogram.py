@@ -1,28 +1,37 @@
-"""``nimscore echogram FILE.852 [--out PNG] [--polar] [--db]``: an echogram PNG of a recording.
+"""``nimscore echogram FILE.852 [--preset P] [--x time|ping] [--polar] [--db]``: a PNG.
+
+Every recording draws: times are used as recorded (backward steps included, nothing
+sorted), and a file with records whose date/time did not parse (``NaT``) draws
+against the ping index with a logged note (``--x ping`` asks for that axis outright).
 
 Examples
 --------
 >>> import argparse
 >>> parser = argparse.ArgumentParser(prog="nimscore")
 >>> _ = add_echogram_command(parser.add_subparsers(dest="command", required=True))
->>> parser.parse_args(["echogram", "x.852", "--polar"]).polar
-True
+>>> args = parser.parse_args(["echogram", "x.852", "--polar", "--preset", "scanning-head"])
+>>> args.polar, args.preset, args.x
+(True, 'scanning-head', 'time')
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
 from ..echogram import Echogram
-from ..errors import NimscoreError
+from ..errors import InputError, NimscoreError
 
-__all__ = ["add_echogram_command", "write_echogram"]
+__all__ = ["PRESETS", "add_echogram_command", "load_echogram", "write_echogram"]
 
 log = logging.getLogger("nimscore.echogram")
+
+#: ``--preset`` names: the echo core's parameters for the bottom line.
+PRESETS = ("default", "scanning-head")
 
 
 def write_echogram(
@@ -34,15 +43,17 @@ def write_echogram(
     title: str | None = None,
     show_bottom: bool = True,
     dpi: int = 100,
+    x: str = "auto",
 ) -> Path:
-    """Draw ``eg`` (time x range, or the PPI view if ``polar``) and write it as a PNG.
+    """Draw ``eg`` (x by range, or the PPI view if ``polar``) and write it as a PNG.
 
-    The echogram is 10 x 5 inches, the PPI view 7 x 7, at ``dpi``.
+    The echogram is 10 x 5 inches, the PPI view 7 x 7, at ``dpi``; ``x`` is the
+    horizontal axis of :func:`nimscore.plot.echogram`.
 
     Raises
     ------
     InputError
-        ``polar`` without changing head angles.
+        ``polar`` without changing head angles, or a bad ``x``.
     NimscoreError
         If matplotlib is not installed.
     """
@@ -54,24 +65,58 @@ def write_echogram(
         plot.echogram_polar(ax, eg, db=db, title=title, show_bottom=show_bottom)
     else:
         fig, ax = plot.figure((10.0, 5.0), dpi=dpi)
-        plot.echogram(ax, eg, db=db, title=title, show_bottom=show_bottom)
+        plot.echogram(ax, eg, db=db, title=title, show_bottom=show_bottom, x=x)
     out = plot.save(fig, path, dpi=dpi)
     log.info("%s written to %s", "polar echogram" if polar else "echogram", out)
     return out
 
 
+def load_echogram(
+    path: str | os.PathLike[str],
+    *,
+    mode: str = "robust",
+    preset: str = "default",
+    allow_truncated: bool = False,
+) -> Echogram:
+    """The echogram of a ``.852`` file, with the echo core's bottom computed.
+
+    ``preset="scanning-head"`` finds the bottom with
+    :data:`nimscore.SCANNING_HEAD_PARAMS` (robust mode only), as ``nimscore ranges
+    --preset scanning-head`` does.
+
+    Raises
+    ------
+    InputError
+        An unknown preset, or ``scanning-head`` with ``mode="seed"``.
+    FormatError, OSError
+        As :func:`nimscore.io.read_852`.
+    """
+    from ..echo import SCANNING_HEAD_PARAMS
+    from ..io import read_852
+
+    if preset not in PRESETS:
+        raise InputError("preset", f"must be one of {', '.join(PRESETS)}, got {preset!r}")
+    if preset == "scanning-head" and mode != "robust":
+        raise InputError("preset", "scanning-head is a set of robust-mode parameters")
+    params = SCANNING_HEAD_PARAMS if preset == "scanning-head" else {}
+    rec = read_852(path, allow_truncated=allow_truncated)
+    eg = Echogram.from_recording(rec)
+    eg.compute_bottom(mode=mode, **params)
+    return eg
+
+
 def _echogram_command(args: argparse.Namespace) -> int:
     """``nimscore echogram``: write the PNG, print its path; errors -> stderr, 2."""
     try:
-        from ..io import read_852
-
-        rec = read_852(args.file, allow_truncated=args.allow_truncated)
-        eg = Echogram.from_recording(rec)
-        eg.compute_bottom(mode=args.mode)
+        eg = load_echogram(
+            args.file, mode=args.mode, preset=args.preset, allow_truncated=args.allow_truncated
+        )
         out = args.out
         if out is None:
             out = f"{Path(args.file).stem}-{'ppi' if args.polar else 'echogram'}.png"
-        write_echogram(eg, out, polar=args.polar, db=args.db, title=f"{Path(args.file).name}")
+        write_echogram(
+            eg, out, polar=args.polar, db=args.db, title=f"{Path(args.file).name}", x=args.x
+        )
     except (NimscoreError, OSError) as exc:
         sys.stderr.write(f"nimscore echogram: error: {exc}\n")
         return 2
@@ -80,7 +125,7 @@ def _echogram_command(args: argparse.Namespace) -> int:
 
 
 def add_echogram_command(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``echogram FILE.852 [--out PNG] [--polar] [--db]`` to a CLI.
+    """Add ``echogram FILE.852 [--out PNG] [--preset P] [--x X] [--polar] [--db]`` to a CLI.
 
     Parameters
     ----------
@@ -97,14 +142,30 @@ def add_echogram_command(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "echogram",
         help="an echogram PNG of an Imagenex .852 recording",
-        description="Draw the echogram of a recording (time x range, bottom line), or "
-        "with --polar the sector/PPI view of a scanning head; print the PNG's path.",
+        description="Draw the echogram of a recording (time or ping x range, the echo "
+        "core's bottom line, fainter where less confident, and the device's own bottom "
+        "over it), or with --polar the sector/PPI view of a scanning head; print the "
+        "PNG's path.",
     )
     p.add_argument("file", help="the .852 file")
     p.add_argument("--out", default=None, help="the PNG (default: FILE-echogram.png here)")
     p.add_argument("--polar", action="store_true", help="sector/PPI view (scanning head)")
     p.add_argument("--db", action="store_true", help="colour by intensity in dB")
     p.add_argument("--mode", choices=["robust", "seed"], default="robust", help="bottom finder")
+    p.add_argument(
+        "--preset",
+        choices=PRESETS,
+        default="default",
+        help="robust-mode parameters of the bottom line: default (a downward echo sounder) "
+        "or scanning-head (nimscore.SCANNING_HEAD_PARAMS: first strong echo of a sideways scan)",
+    )
+    p.add_argument(
+        "--x",
+        choices=["time", "ping"],
+        default="time",
+        help="horizontal axis: time as recorded (default; the ping index, with a note, if "
+        "some times are unknown) or ping index",
+    )
     p.add_argument("--allow-truncated", action="store_true", help="drop a partial last record")
     p.set_defaults(func=_echogram_command)
     return p
