@@ -480,10 +480,14 @@ def test_reopen_after_random_cut(
         f.truncate(cut)
     new = data.draw(st.sampled_from(["IMX", "IGX", "IPX"]))
     with Writer852(path) as w:
-        w.write(make_frame(new), timestamp=T0)
+        if new == "IGX":
+            w.write(make_frame(new), timestamp=T0)
+        else:  # another sample count than the file's IGX shots: refused (issue 12)
+            with pytest.raises(FormatError, match="refusing to append"):
+                w.write(make_frame(new), timestamp=T0)
     records = list(iter_852(path))
-    assert len(records) == n + 1
-    assert records[-1].header.kind == new
+    assert len(records) == n + (new == "IGX")
+    assert records[-1].header.kind == "IGX"
     assert frames_of(path.read_bytes())[:n] == frames[:n]
 
 
@@ -803,3 +807,66 @@ def test_recording_records_are_lazy_cached_and_frozen(tmp_path: Path) -> None:
     built = Recording852(first)  # the public constructor still takes records
     assert_same_recordings(built, rec)
     assert repr(read_852(path)) == repr(built)
+
+
+# --- issue 12: appending refuses shots of another size or head ------------------------------
+
+
+def test_append_refuses_another_sample_count_or_head(tmp_path: Path) -> None:
+    path = tmp_path / "resumed.852"
+    write_852(path, random_frames(3, "IGX"), stamps(3))  # 500 samples, echo sounder 0x11
+    before = path.read_bytes()
+    with Writer852(path) as w:
+        with pytest.raises(FormatError) as info:
+            w.write(make_frame("IMX"), timestamp=T0)  # 252 samples
+        message = str(info.value)
+        assert str(path) in message
+        assert "384-byte IMX shots (252 samples) from the echo sounder 0x11" in message
+        assert "3 640-byte IGX shots (500 samples) from the echo sounder 0x11" in message
+        with pytest.raises(
+            FormatError, match=r"IGX shots \(500 samples\) from the scanning head 0x10"
+        ):
+            w.write(make_frame("IGX", head_id=0x10, status=0x42), timestamp=T0)  # another head
+        assert path.read_bytes() == before  # nothing was written
+        w.write(make_frame("IGX"), timestamp=T0)  # the same kind still appends
+    assert len(read_852(path)) == 4
+    with pytest.raises(FormatError, match="refusing to append"):
+        write_852(path, [make_frame("IPX")], append=True)
+    assert len(read_852(path)) == 4
+    # a new or emptied file takes any shots (iter_852 reads mixed files)
+    write_852(path, [make_frame("IMX"), make_frame("IPX")], append=False)
+    assert [r.header.kind for r in iter_852(path)] == ["IMX", "IPX"]
+    with Writer852(path) as w:  # a file that already mixes: either kind fits
+        w.write(make_frame("IPX"), timestamp=T0)
+        w.write(make_frame("IMX"), timestamp=T0)
+        with pytest.raises(FormatError, match="IGX"):
+            w.write(make_frame("IGX"), timestamp=T0)
+
+
+def test_append_after_a_cut_checks_the_complete_shots(tmp_path: Path) -> None:
+    path = tmp_path / "cut.852"
+    data = b"".join(encode_shot(f, timestamp=T0) for f in random_frames(4, "IMX"))
+    path.write_bytes(data[: 3 * 384 + 100])  # a partial fourth shot
+    with Writer852(path) as w:
+        with pytest.raises(FormatError, match=r"384-byte IMX shots \(252 samples\)"):
+            w.write(make_frame("IGX"), timestamp=T0)
+    assert os.path.getsize(path) == 3 * 384  # the cut shot was repaired, nothing added
+
+
+def test_sonar_record_refuses_to_resume_with_other_points(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """``nimscore sonar record`` into an existing file of another sample count: exit 2."""
+    from nimscore.cli import main
+    from nimscore.sim.sonar852 import SimulatedSonar852
+
+    path = tmp_path / "rec.852"
+    with SimulatedSonar852(timing=0, seed=1) as sim:
+        argv = ["sonar", "record", "--port", sim.url, "--out", str(path), "--count", "3"]
+        assert main(argv) == 0
+        size = os.path.getsize(path)
+        with caplog.at_level(logging.ERROR, logger="nimscore"):
+            assert main([*argv, "--points", "252"]) == 2
+    assert "384-byte IMX shots (252 samples)" in caplog.text
+    assert "3 640-byte IGX shots (500 samples)" in caplog.text
+    assert os.path.getsize(path) == size and len(read_852(path)) == 3

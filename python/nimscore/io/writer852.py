@@ -70,11 +70,19 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
+from ..devices.sonar852.codec import SCANNING_HEAD_ID
 from ..errors import FormatError, InputError, InputTypeError
 from ._append import AppendOnlyFile
 from ._files import check_path, read_up_to, readinto_full
 from .encode852 import SETTINGS_KEYS, encode_shot, record_settings
-from .layout852 import PREFIX_LENGTH, SHOT_SIZES, check_shot_prefix, shot_prefix
+from .layout852 import (
+    PREFIX_LENGTH,
+    REPLY_OFFSET,
+    SHOT_KINDS,
+    SHOT_SIZES,
+    check_shot_prefix,
+    shot_prefix,
+)
 
 __all__ = ["SETTINGS_KEYS", "Writer852", "encode_shot", "record_settings", "write_852"]
 
@@ -86,8 +94,31 @@ _SCAN_CHUNK_BYTES = 1 << 20
 # --- an existing file's complete length -----------------------------------------------
 
 
-def _run_of_shots(stream: BinaryIO, offset: int, size: int, total: int) -> int:
-    """How many complete shots with the same bytes 0-7 follow each other from `offset`."""
+#: Where a shot holds the reply's head ID (byte 3 of the reply frame).
+_HEAD_ID_AT = REPLY_OFFSET + 3
+
+
+def _head_name(head_id: int) -> str:
+    """``'scanning head 0x10'``, ``'echo sounder 0x11'`` or ``'head 0x42'``."""
+    if head_id == SCANNING_HEAD_ID:
+        return f"scanning head {head_id:#04x}"
+    if 0x11 <= head_id <= 0x15:
+        return f"echo sounder {head_id:#04x}"
+    return f"head {head_id:#04x}"
+
+
+def _describe(size: int, head_id: int) -> str:
+    kind, _, samples = SHOT_KINDS[size]
+    return f"{size}-byte {kind} shots ({samples} samples) from the {_head_name(head_id)}"
+
+
+def _run_of_shots(
+    stream: BinaryIO, offset: int, size: int, total: int, kinds: dict[tuple[int, int], int]
+) -> int:
+    """How many complete shots with the same bytes 0-7 follow each other from `offset`.
+
+    Counts the run's shots per ``(size, head ID)`` into `kinds`.
+    """
     expected = np.frombuffer(shot_prefix(size), dtype=np.uint8)
     per_chunk = max(1, _SCAN_CHUNK_BYTES // size)
     count = 0
@@ -96,12 +127,14 @@ def _run_of_shots(stream: BinaryIO, offset: int, size: int, total: int) -> int:
         k = min(per_chunk, available)
         chunk = np.empty(k * size, dtype=np.uint8)
         got = readinto_full(stream, chunk) // size
-        rows = chunk[: got * size].reshape(got, size)[:, :PREFIX_LENGTH]
-        good = np.all(rows == expected, axis=1)
-        if not good.all():
-            return count + int(np.argmin(good))
-        count += got
-        if got < k:  # the file shrank while we read it
+        shots = chunk[: got * size].reshape(got, size)
+        good = np.all(shots[:, :PREFIX_LENGTH] == expected, axis=1)
+        n_good = got if good.all() else int(np.argmin(good))
+        heads, counts = np.unique(shots[:n_good, _HEAD_ID_AT], return_counts=True)
+        for head, n in zip(heads.tolist(), counts.tolist(), strict=True):
+            kinds[(size, head)] = kinds.get((size, head), 0) + n
+        count += n_good
+        if n_good < got or got < k:  # a shot of another size, or the file shrank
             break
     return count
 
@@ -111,13 +144,16 @@ def _starts_a_shot(fragment: bytes) -> bool:
     return any(shot_prefix(size).startswith(fragment) for size in SHOT_SIZES)
 
 
-def _complete_length(stream: BinaryIO, name: str) -> tuple[int, int, int]:
+def _complete_length(
+    stream: BinaryIO, name: str, kinds: dict[tuple[int, int], int]
+) -> tuple[int, int, int]:
     """``(length of the complete shots, their number, file size)`` of an existing file.
 
     Walks the shot prefixes (bytes 0-7: magic and sizes), runs of equal-size shots a
-    chunk at a time. Raises :class:`FormatError` if a prefix is bad or the bytes after
-    the last complete shot cannot be the start of a shot: such a file was not cut
-    while being written, and is left alone.
+    chunk at a time, counting the complete shots per ``(size, head ID)`` into `kinds`.
+    Raises :class:`FormatError` if a prefix is bad or the bytes after the last complete
+    shot cannot be the start of a shot: such a file was not cut while being written,
+    and is left alone.
     """
     total = os.fstat(stream.fileno()).st_size
     offset = index = 0
@@ -131,7 +167,7 @@ def _complete_length(stream: BinaryIO, name: str) -> tuple[int, int, int]:
                 f"{name}: record {index} at byte offset {offset}: {exc}; "
                 "not a .852 recording, refusing to append to it"
             ) from exc
-        run = _run_of_shots(stream, offset, size, total)
+        run = _run_of_shots(stream, offset, size, total, kinds)
         if run == 0:  # a partial shot with a good prefix
             break
         offset += run * size
@@ -157,6 +193,12 @@ class Writer852(AppendOnlyFile):
     Use it as a context manager; see the module docstring for the layout and the
     crash-safety rules.
 
+    Appending to a file that already holds shots, every new shot must be of a size
+    (IPX / IMX / IGX) and from a head (the reply's head ID) the file already holds:
+    a shot of another sample count or head type would make the file unreadable as
+    one recording, so :meth:`write` refuses it, naming both (resuming ``sonar record``
+    with other ``--points`` into an old file). A new or emptied file takes any shots.
+
     Parameters
     ----------
     path : str or os.PathLike
@@ -175,6 +217,7 @@ class Writer852(AppendOnlyFile):
     FormatError
         If ``append`` is true and the existing file is not a ``.852`` recording (a bad
         shot prefix, or trailing bytes that cannot start a shot). The file is untouched.
+        From :meth:`write`, a shot whose size or head does not match the existing file.
     OSError
         If the file cannot be opened.
 
@@ -200,12 +243,29 @@ class Writer852(AppendOnlyFile):
         self, path: str | os.PathLike[str], *, append: bool = True, fsync_every: int = 1
     ) -> None:
         check_path("path", path)
+        #: (shot size, head ID) -> number of shots, of what the file held when opened.
+        self._existing: dict[tuple[int, int], int] = {}
         super().__init__(path, append=append, fsync_every=fsync_every)
 
     def _complete_length(self) -> tuple[int, int, str]:
+        kinds: dict[tuple[int, int], int] = {}
         with open(self._path, "rb") as stream:
-            good, count, total = _complete_length(stream, self._path)
+            good, count, total = _complete_length(stream, self._path, kinds)
+        self._existing = kinds
         return good, total, f", after {count} complete records"
+
+    def _append_shot(self, shot: bytes) -> int:
+        """Append one encoded shot, if it fits the shots the file already holds."""
+        self._check_open()
+        key = (len(shot), shot[_HEAD_ID_AT])
+        if self._existing and key not in self._existing:
+            held = "; ".join(f"{n} {_describe(*k)}" for k, n in sorted(self._existing.items()))
+            raise FormatError(
+                f"{self._path}: refusing to append one of the {_describe(*key)}: the file "
+                f"holds {held}; a .852 recording keeps one sample count and head, write "
+                "the new shots to another file"
+            )
+        return self._append(shot)
 
     @property
     def shots_written(self) -> int:
@@ -229,11 +289,14 @@ class Writer852(AppendOnlyFile):
         ------
         FormatError, InputTypeError, InputError
             As :func:`encode_shot` (nothing is written), or if the writer is closed.
+        FormatError
+            If the file held shots when opened and this one has another size or head
+            ID (the message names both; nothing is written).
         OSError
             If writing fails.
         """
         self._check_open()
-        return self._append(encode_shot(reply_frame, timestamp=timestamp, settings=settings))
+        return self._append_shot(encode_shot(reply_frame, timestamp=timestamp, settings=settings))
 
 
 def _message(exc: InputError | InputTypeError) -> str:
@@ -274,7 +337,9 @@ def write_852(
     Raises
     ------
     FormatError, InputTypeError, InputError
-        As :func:`encode_shot`, naming the item, or if the lengths differ.
+        As :func:`encode_shot`, naming the item, or if the lengths differ; with
+        `append`, as :meth:`Writer852.write` for a shot that does not fit the file (the
+        shots before it are written).
     """
     if isinstance(frames, (bytes, bytearray, memoryview)):
         raise InputTypeError("frames", "expected an iterable of reply frames, got one bytes object")
@@ -299,5 +364,5 @@ def write_852(
             raise type(exc)(exc.argument, f"{_message(exc)} (item {i})") from exc
     with Writer852(path, append=append, fsync_every=fsync_every) as writer:
         for shot in shots:
-            writer._append(shot)
+            writer._append_shot(shot)
     return n
