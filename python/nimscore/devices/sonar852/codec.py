@@ -33,7 +33,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ... import validate
-from ...errors import InputError, ProtocolError
+from ...errors import InputError, InputTypeError, ProtocolError
 
 __all__ = [
     "COMMAND_END",
@@ -256,6 +256,40 @@ class SonarReply(ReplyHeader):
     raw: bytes = field(repr=False)
 
 
+def as_bytes(name: str, value: object) -> bytes:
+    """`value` as ``bytes``: bytes-like objects, or a sequence of ints 0..255.
+
+    Raises :class:`~nimscore.errors.InputTypeError` for anything else (an ``int``
+    would otherwise become that many zero bytes) and
+    :class:`~nimscore.errors.InputError` for integers outside 0..255.
+    """
+    if isinstance(value, (bytes, bytearray, memoryview)):
+        return bytes(value)
+    if value is None or isinstance(value, (int, float, str, np.integer, np.floating)):
+        raise InputTypeError(name, f"expected bytes, got {type(value).__name__}")
+    try:
+        return bytes(value)  # type: ignore[call-overload]
+    except TypeError as exc:
+        raise InputTypeError(name, f"expected bytes, got {type(value).__name__}") from exc
+    except ValueError as exc:
+        raise InputError(name, f"holds a value outside 0..255 ({exc})") from exc
+
+
+def _header_array(headers: object) -> np.ndarray:
+    """`headers` as a 2-D array of byte values with at least 12 columns, or an input error."""
+    h = np.asarray(headers)
+    if h.ndim != 2:
+        raise InputTypeError("headers", f"must have 2 dimensions (frames x bytes), got {h.ndim}")
+    if h.shape[1] < HEADER_LENGTH:
+        raise InputError("headers", f"needs >= {HEADER_LENGTH} bytes per frame, got {h.shape[1]}")
+    if h.dtype != np.uint8:
+        if h.dtype.kind not in "iu":
+            raise InputTypeError("headers", f"must hold bytes (uint8), got dtype {h.dtype}")
+        if h.size and (h.min() < 0 or h.max() > 255):
+            raise InputError("headers", "holds values outside 0..255")
+    return h
+
+
 def _check_frame(f: bytes) -> tuple[str, int]:
     """Every check of a whole frame; its kind and echo sample count."""
     kind = f[:3]
@@ -279,7 +313,7 @@ def decode_header(frame: bytes | bytearray | memoryview) -> ReplyHeader:
 
     Raises the errors of :func:`decode_reply`.
     """
-    f = bytes(frame)
+    f = as_bytes("frame", frame)
     kind, _ = _check_frame(f)
     return ReplyHeader(kind, **_decode_fields(f.__getitem__))
 
@@ -291,6 +325,8 @@ def decode_reply(frame: bytes | bytearray | memoryview) -> SonarReply:
     ------
     BadHeaderError, BadLengthError, BadTerminatorError, DataCountError
         All :class:`~nimscore.errors.ProtocolError`.
+    InputTypeError, InputError
+        If `frame` is not bytes-like (nor a sequence of ints 0..255).
 
     Examples
     --------
@@ -299,7 +335,7 @@ def decode_reply(frame: bytes | bytearray | memoryview) -> SonarReply:
     >>> r.kind, r.head_position, r.head_angle_deg, r.range_m, r.profile_range_cm, r.data_bytes
     ('IMX', 1445, 6.75, 30, 214, 252)
     """
-    f = bytes(frame)
+    f = as_bytes("frame", frame)
     kind, n_samples = _check_frame(f)
     echo = np.frombuffer(f, dtype=np.uint8, count=n_samples, offset=HEADER_LENGTH)
     return SonarReply(kind, **_decode_fields(f.__getitem__), echo=echo, raw=f)
@@ -312,7 +348,9 @@ def decode_headers(headers: np.ndarray) -> dict[str, np.ndarray]:
     ----------
     headers : numpy.ndarray
         ``uint8`` array ``(n, k)``, one frame per row, ``k >= 12`` (whole frames, or
-        only their headers). Nothing is checked: see :func:`replies_valid`.
+        only their headers). Only the shape and the values' range are checked (an
+        :class:`~nimscore.errors.InputTypeError` / :class:`~nimscore.errors.InputError`
+        naming ``headers``); the frames themselves are not: see :func:`replies_valid`.
 
     Returns
     -------
@@ -320,7 +358,7 @@ def decode_headers(headers: np.ndarray) -> dict[str, np.ndarray]:
         One ``(n,)`` column per field name of :data:`REPLY_FIELDS`, ``int64`` (``bool``
         for ``clockwise``): entry ``i`` is what :func:`decode_reply` gives for row ``i``.
     """
-    columns = np.asarray(headers)[:, :HEADER_LENGTH].astype(np.int64).T
+    columns = _header_array(headers)[:, :HEADER_LENGTH].astype(np.int64).T
     return _decode_fields(columns.__getitem__)
 
 
@@ -330,10 +368,16 @@ def replies_valid(headers: np.ndarray, terminators: np.ndarray, kind: str) -> np
     ``headers`` holds the first 12 (or more) bytes of each frame, ``terminators``
     the last byte of each (the caller's slicing gives the length). A row is valid
     when its bytes 0-2 spell ``kind``, its data-byte count fits and its last byte
-    is 0xFC.
+    is 0xFC. Arguments of the wrong shape, dtype or kind raise
+    :class:`~nimscore.errors.InputTypeError` / :class:`~nimscore.errors.InputError`.
     """
-    h = np.asarray(headers)
-    k = kind.encode()
+    h = _header_array(headers)
+    t = np.asarray(terminators)
+    if t.shape != (len(h),):
+        raise InputError("terminators", f"must have shape ({len(h)},), got {t.shape}")
+    k = kind.encode() if isinstance(kind, str) else b""
+    if k not in KINDS:
+        raise InputError("kind", f"must be 'IMX', 'IGX' or 'IPX', got {kind!r}")
     n_samples, _ = KINDS[k]
     magic = np.frombuffer(k, dtype=np.uint8)
     count = REPLY_FIELDS["data_bytes"]
@@ -341,9 +385,7 @@ def replies_valid(headers: np.ndarray, terminators: np.ndarray, kind: str) -> np
         h[:, count.offset].astype(np.int64), h[:, count.offset + 1].astype(np.int64), count.mask
     )
     ok: np.ndarray = (
-        np.all(h[:, :3] == magic, axis=1)
-        & (data_bytes == n_samples)
-        & (np.asarray(terminators) == REPLY_END)
+        np.all(h[:, :3] == magic, axis=1) & (data_bytes == n_samples) & (t == REPLY_END)
     )
     return ok
 

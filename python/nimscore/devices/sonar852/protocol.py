@@ -41,6 +41,7 @@ from .codec import (
     BadLengthError,
     BadTerminatorError,
     SonarReply,
+    as_bytes,
     decode_reply,
     join14,
 )
@@ -187,8 +188,10 @@ def decode_switch(command: bytes) -> SonarSettings:
     ProtocolError
         ``BadHeaderError``, ``BadLengthError`` or ``BadTerminatorError``, or a
         plain ``ProtocolError`` for a field the head would not accept.
+    InputTypeError, InputError
+        If `command` is not bytes-like (nor a sequence of ints 0..255).
     """
-    c = bytes(command)
+    c = as_bytes("command", command)
     if len(c) != COMMAND_LENGTH:
         raise BadLengthError(f"switch command must be {COMMAND_LENGTH} bytes, got {len(c)}")
     if c[:2] != COMMAND_HEADER:
