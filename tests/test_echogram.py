@@ -349,3 +349,19 @@ def test_cli_preset_scanning_head(tmp_path, capsys):
     )
     assert args.func(args) == 2
     assert "robust-mode" in capsys.readouterr().err
+
+
+def test_repeated_and_single_times_draw_every_ping(tmp_path):
+    """Loggers with 1 s clocks repeat times; each ping still gets its own column."""
+    echoes = np.zeros((6, 50), dtype=np.uint8)
+    echoes[np.arange(6), np.arange(6) * 8] = 127  # ping i bright at sample 8 i
+    times = np.array(["2020-01-01T00:00:00"] * 3 + ["2020-01-01T00:00:01"] * 3, "datetime64[ms]")
+    eg = Echogram(echoes, 5.0, times=times)
+    _, ax = plot.figure((10.0, 5.0))
+    plot.echogram(ax, eg, x="time", show_bottom=False)  # no singular-limit warning either
+    mesh = ax.collections[0]
+    assert mesh.get_array().shape == (50, 11)  # 6 pings, 5 masked gaps between them
+    assert int(np.ma.count(mesh.get_array()[:, 1::2])) == 0
+    assert np.ma.max(mesh.get_array()[:, ::2], axis=0).tolist() == [127.0] * 6
+    one = Echogram(echoes[:1], 5.0, times=times[:1])
+    assert mpimg.imread(write_echogram(one, tmp_path / "one.png")).shape[:2] == (500, 1000)

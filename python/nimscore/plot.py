@@ -219,6 +219,25 @@ def _edges(x: np.ndarray) -> np.ndarray:
     return np.concatenate([[2 * x[0] - mid[0]], mid, [2 * x[-1] - mid[-1]]])
 
 
+def _cells(x: np.ndarray, image: np.ndarray, unit: float) -> tuple[np.ndarray, Any]:
+    """Column edges and the image to draw for pings at centres `x`, in the order given.
+
+    Strictly monotonic centres tile the axis (:func:`_edges`). Otherwise (times that
+    step backwards or repeat, as loggers write them) every ping gets its own column of
+    the typical step's width (`unit` if there is none) at its own centre, with masked
+    gaps between: nothing is sorted, and no ping collapses to zero width.
+    """
+    d = np.diff(x)
+    if np.all(d > 0) or np.all(d < 0):
+        return _edges(x), image
+    steps = np.abs(d[d != 0])
+    half = 0.5 * (float(np.median(steps)) if steps.size else unit)
+    edges = np.column_stack([x - half, x + half]).ravel()
+    columns = np.full((image.shape[0], 2 * len(x) - 1), np.nan)
+    columns[:, ::2] = image
+    return edges, np.ma.masked_invalid(columns)
+
+
 def _break_jumps(x: np.ndarray, y: np.ndarray, jump: float) -> tuple[np.ndarray, np.ndarray]:
     """``x, y`` with a NaN point inside every step of ``y`` larger than `jump`.
 
@@ -339,10 +358,11 @@ def echogram(
         Colour by intensity in dB (see :meth:`~nimscore.echogram.Echogram.to_image`).
     x : {"auto", "time", "ping", "position"}
         The horizontal axis. ``"time"`` draws the pings at their times as recorded
-        (nothing is sorted: a backward step draws that ping's column back over its
-        neighbours'); if any time is ``NaT`` it draws against the ping index instead
-        and logs a warning saying so (the axis label says so too). ``"auto"``:
-        positions if known, else times, else the ping index.
+        (nothing is sorted: where times step backwards or repeat, each ping is a column
+        of the typical step's width at its own time, drawn in file order); if any
+        time is ``NaT`` it draws against the ping index instead and logs a warning
+        saying so (the axis label says so too). ``"auto"``: positions if known, else
+        times, else the ping index.
 
     Returns
     -------
@@ -357,9 +377,9 @@ def echogram(
     import matplotlib.dates as mdates
 
     xc, xlabel, dates = _echogram_x(eg, x)
-    xe = _edges(xc)
+    xe, image = _cells(xc, eg.to_image(db=db), 1.0 / 86400 if dates else 1.0)
     ye = np.linspace(0.0, eg.range_m, eg.n_samples + 1)
-    mesh = ax.pcolormesh(xe, ye, eg.to_image(db=db), cmap=CMAP, shading="flat", rasterized=True)
+    mesh = ax.pcolormesh(xe, ye, image, cmap=CMAP, shading="flat", rasterized=True)
     cbar = ax.figure.colorbar(mesh, ax=ax, pad=0.02)
     cbar.set_label("intensity (dB)" if db else "intensity (counts)")
     if show_bottom:
