@@ -228,9 +228,10 @@ _ANY_INPUT = st.one_of(
 @example(frame=2**70)
 @example(frame=-1)
 def test_frame_decoders_on_anything(frame: Any) -> None:
-    COUNTS["decode_reply/decode_header/decode_reply_header/decode_switch"] += 1
+    COUNTS["decode_reply/decode_header/decode_reply_header/decode_switch/feed any type"] += 1
     for decode in (decode_reply, decode_header, decode_reply_header, decode_switch):
         _outcome(decode, frame)
+    _outcome(FrameParser().feed, frame)
 
 
 @fuzz

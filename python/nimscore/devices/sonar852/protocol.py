@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from ... import validate
-from ...errors import InputError, ProtocolError
+from ...errors import InputError, InputTypeError, ProtocolError
 from .codec import (
     COMMAND_END,
     COMMAND_FIELDS,
@@ -261,7 +261,12 @@ class FrameParser:
         self.dropped_bytes += n
 
     def feed(self, data: bytes) -> list[SonarReply]:
-        """Add bytes; return the replies they complete, in order."""
+        """Add bytes; return the replies they complete, in order.
+
+        Raises :class:`~nimscore.errors.InputTypeError` if `data` is not bytes-like.
+        """
+        if not isinstance(data, (bytes, bytearray, memoryview)):
+            raise InputTypeError("data", f"expected bytes, got {type(data).__name__}")
         buf = self._buf
         buf += data
         out: list[SonarReply] = []
