@@ -297,13 +297,15 @@ def mutated_log(draw: st.DrawFn, valid: bytes) -> bytes:
 @fuzz
 @given(data=st.data(), allow_truncated=st.booleans())
 @example(data=None, allow_truncated=False)  # a 5000-digit reply byte
+@example(data=None, allow_truncated=True)  # 5000 zeros (found by a 2000-example run)
 def test_seed_log_reader_on_random_and_mutated_logs(
     workdir: Path, data: st.DataObject | None, allow_truncated: bool
 ) -> None:
     COUNTS["read_seed_log"] += 1
     valid = _valid_log(workdir)
     if data is None:
-        text = valid.replace(b" 252\n", b" " + b"9" * 5000 + b"\n", 1)
+        digit = b"0" if allow_truncated else b"9"
+        text = valid.replace(b" 252\n", b" " + digit * 5000 + b"\n", 1)
     else:
         text = data.draw(st.one_of(st.binary(max_size=2000), mutated_log(valid)))
     path = workdir / "seed.txt"

@@ -202,10 +202,11 @@ def _parse_raw(tokens: list[bytes], name: str, number: int) -> tuple[int, ...]:
     values = []
     for i, token in enumerate(tokens):
         what = _SETTING_NAMES[i] if i < _N_SETTINGS else f"reply byte {i - _N_SETTINGS}"
-        # at most 3 digits after leading zeros: int() of a huge token would raise
-        if not _INT.fullmatch(token) or len(token.lstrip(b"0")) > 3 or int(token) > 255:
-            raise _bad(name, number, f"{what} is {token.decode('latin-1')!r}, expected 0..255")
-        values.append(int(token))
+        # leading zeros dropped, at most 3 digits: int() of a huge token would raise
+        digits = token.lstrip(b"0") or b"0"
+        if not _INT.fullmatch(token) or len(digits) > 3 or int(digits) > 255:
+            raise _bad(name, number, f"{what} is {token[:20].decode('latin-1')!r}, expected 0..255")
+        values.append(int(digits))
     try:
         decode_reply_header(bytes(values[_N_SETTINGS:]))
     except FormatError as exc:
