@@ -2,9 +2,13 @@
 
 * :mod:`nimscore.io.sonar852`: reading Imagenex 852 ``.852`` recordings (shot by shot,
   or a whole file into arrays); :mod:`nimscore.io.layout852` is the shot layout and
-  :mod:`nimscore.io.recording852` the :class:`Recording852` container.
+  :mod:`nimscore.io.recording852` the :class:`Recording852` container. Bad metadata
+  never drops an echo: a record whose date/time does not parse is kept with its time
+  ``NaT`` (counted in :attr:`Recording852.n_bad_times`, logged; ``strict=True``
+  refuses such files), and times are kept as recorded, never sorted.
 * :mod:`nimscore.io.writer852`: writing ``.852`` files, one crash-safe shot at a time
-  (each shot encoded by :mod:`nimscore.io.encode852`).
+  (each shot encoded by :mod:`nimscore.io.encode852`); appending refuses shots of
+  another sample count or head than the file holds.
 * :mod:`nimscore.io.seedlog`: the seed thesis's text logs of raw replies and splines.
 """
 
