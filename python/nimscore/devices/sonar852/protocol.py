@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from ... import validate
-from ...errors import InputError, ProtocolError
+from ...errors import InputError, InputTypeError, ProtocolError
 from .codec import (
     COMMAND_END,
     COMMAND_FIELDS,
@@ -41,6 +41,7 @@ from .codec import (
     BadLengthError,
     BadTerminatorError,
     SonarReply,
+    as_bytes,
     decode_reply,
     join14,
 )
@@ -187,8 +188,10 @@ def decode_switch(command: bytes) -> SonarSettings:
     ProtocolError
         ``BadHeaderError``, ``BadLengthError`` or ``BadTerminatorError``, or a
         plain ``ProtocolError`` for a field the head would not accept.
+    InputTypeError, InputError
+        If `command` is not bytes-like (nor a sequence of ints 0..255).
     """
-    c = bytes(command)
+    c = as_bytes("command", command)
     if len(c) != COMMAND_LENGTH:
         raise BadLengthError(f"switch command must be {COMMAND_LENGTH} bytes, got {len(c)}")
     if c[:2] != COMMAND_HEADER:
@@ -258,7 +261,12 @@ class FrameParser:
         self.dropped_bytes += n
 
     def feed(self, data: bytes) -> list[SonarReply]:
-        """Add bytes; return the replies they complete, in order."""
+        """Add bytes; return the replies they complete, in order.
+
+        Raises :class:`~nimscore.errors.InputTypeError` if `data` is not bytes-like.
+        """
+        if not isinstance(data, (bytes, bytearray, memoryview)):
+            raise InputTypeError("data", f"expected bytes, got {type(data).__name__}")
         buf = self._buf
         buf += data
         out: list[SonarReply] = []
