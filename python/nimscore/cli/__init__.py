@@ -5,6 +5,11 @@
 * ``nimscore sonar ping --port URL [settings]``: one ping, decoded.
 * ``nimscore sonar record --port URL --out F.852 --count N``: record pings, crash-safe.
 * ``nimscore sim sonar``: start a simulated Imagenex 852 and print its port.
+
+The long-running commands (``relay pulse``, ``relay on``, ``sonar record``,
+``survey``, the simulators) treat SIGTERM and SIGHUP like SIGINT
+(:mod:`nimscore.cli._signals`): they stop through their normal clean-up and
+exit 130 (SIGINT), 143 (SIGTERM) or 129 (SIGHUP); a simulator exits 0.
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ import logging
 from collections.abc import Sequence
 
 from ..errors import NimscoreError
+from ._signals import exit_code, long_running
 from .echogram import add_echogram_command
 from .relay import add_relay_commands
 from .sonar import add_sim_sonar_command, add_sonar_commands
@@ -21,6 +27,7 @@ from .sonar import add_sim_sonar_command, add_sonar_commands
 log = logging.getLogger("nimscore")
 
 
+@long_running
 def _survey(args: argparse.Namespace) -> int:
     from .survey import survey_command  # the simulators, only when asked for
 
@@ -87,9 +94,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except BrokenPipeError:  # e.g. piped into head
         return 0
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         log.error("interrupted; everything written so far is kept")
-        return 130
+        return exit_code(exc)
     except (NimscoreError, OSError) as exc:
         log.error("%s", exc)
         return 2

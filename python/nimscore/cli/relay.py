@@ -6,8 +6,14 @@
 * ``nimscore relay status --port URL``: print the 8 relay states;
 * ``nimscore sim relay``: start a simulated relay board and print its port.
 
-Exit codes: 0 done, 2 the board failed, timed out or answered wrongly.
-Results go to standard output, diagnostics to :mod:`logging`.
+Exit codes: 0 done, 2 the board failed, timed out or answered wrongly,
+130 / 143 / 129 stopped by SIGINT / SIGTERM / SIGHUP (:mod:`._signals`; the
+simulator exits 0). Results go to standard output, diagnostics to :mod:`logging`.
+
+A stopped ``relay pulse`` switches the relay off before it exits, whatever
+signal stopped it and even if a second one arrives during the switch-off. A
+stopped ``relay on`` that has not yet printed ``relay N on`` switches the
+relay off again: the relay is on only when the command said so.
 
 Examples
 --------
@@ -23,13 +29,12 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
-import threading
 from typing import Any
 
 from ..devices.relay.protocol import MODES, N_RELAYS
 from ..errors import NimscoreError
+from ._signals import long_running, until_stopped
 
 __all__ = ["add_relay_commands"]
 
@@ -57,10 +62,24 @@ def _run(args: argparse.Namespace, action: Any) -> int:
     return 0
 
 
+@long_running
 def _relay_on(args: argparse.Namespace) -> int:
+    from ..devices.base import shielded
+    from ..devices.relay.driver import switch_off
+
     def action(board: Any) -> str:
-        board.on(args.relay)
-        return f"relay {args.relay} on\n"
+        said = False
+        try:
+            board.on(args.relay)
+            with shielded():  # the relay is on: say so before a signal can stop us
+                sys.stdout.write(f"relay {args.relay} on\n")
+                sys.stdout.flush()
+                said = True
+        except BaseException:  # stopped or failed before saying "on": leave it off
+            if not said:
+                switch_off(board, args.relay)
+            raise
+        return ""
 
     return _run(args, action)
 
@@ -73,6 +92,7 @@ def _relay_off(args: argparse.Namespace) -> int:
     return _run(args, action)
 
 
+@long_running
 def _relay_pulse(args: argparse.Namespace) -> int:
     from ..devices.relay.driver import WaterSampler
 
@@ -108,19 +128,10 @@ def _sim_relay(args: argparse.Namespace) -> int:
         reporting=not args.no_reporting,
         mode=args.mode,
     )
-    stop = threading.Event()
-    previous = {}
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, lambda *_: stop.set())
-    try:
-        with sim:
-            sys.stdout.write(sim.url + "\n")
-            sys.stdout.flush()
-            stop.wait(args.seconds if args.seconds else None)
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    with sim:
+        sys.stdout.write(sim.url + "\n")
+        sys.stdout.flush()
+        until_stopped(args.seconds if args.seconds else None)
     return 0
 
 

@@ -14,13 +14,13 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import signal
 import sys
-import threading
 from typing import Any, TextIO
 
+from ..devices.base import shielded
 from ..errors import NimscoreError
 from ..progress import Progress
+from ._signals import long_running, until_stopped
 
 __all__ = ["add_sim_sonar_command", "add_sonar_commands"]
 
@@ -99,7 +99,9 @@ def _sonar_ping(args: argparse.Namespace) -> int:
     return 0
 
 
+@long_running
 def _sonar_record(args: argparse.Namespace) -> int:
+    """Record ``--count`` pings; a stop signal ends it with every complete ping kept."""
     from ..devices.sonar852 import Sonar852
     from ..io import Writer852
 
@@ -115,7 +117,8 @@ def _sonar_record(args: argparse.Namespace) -> int:
     with Sonar852(args.port, s, timeout=args.timeout) as sonar, Writer852(args.out) as w:
         for i in range(args.count):
             reply = sonar.ping()
-            w.write(reply.raw, settings=meta)
+            with shielded():  # a stop signal waits for the record to be written
+                w.write(reply.raw, settings=meta)
             progress.update(i + 1)
     log.info("wrote %d pings to %s", args.count, args.out)
     return 0
@@ -131,13 +134,10 @@ def _sim_sonar(args: argparse.Namespace) -> int:
         timing=args.timing,
         seed=args.seed,
     )
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
     with sim:
         sys.stdout.write(sim.url + "\n")
         sys.stdout.flush()
-        stop.wait(args.seconds if args.seconds else None)
+        until_stopped(args.seconds if args.seconds else None)
     return 0
 
 

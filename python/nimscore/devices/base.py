@@ -8,6 +8,9 @@
 * :class:`Device` -- the base of the drivers: the ``port`` it was opened on,
   a lock, a closed check, an idempotent :meth:`~Device.close` and the context
   manager.
+* :func:`shielded` / :func:`defer_interrupt` -- a block that a cooperative
+  signal handler does not interrupt: the exception it would raise is held
+  until the block ends (the relay's switch-off runs in one).
 
 A driver's first argument is always ``port``: a serial device path or any
 pyserial URL, a Bluetooth address where the device speaks RFCOMM, or the
@@ -61,8 +64,10 @@ __all__ = [
     "Link",
     "RfcommLink",
     "SerialLink",
+    "defer_interrupt",
     "is_bluetooth_address",
     "open_link",
+    "shielded",
 ]
 
 log = logging.getLogger(__name__)
@@ -84,6 +89,10 @@ _BT_ADDRESS = re.compile(r"[0-9A-Fa-f]{2}(?::[0-9A-Fa-f]{2}){5}")
 POLL_S = 0.02
 
 _C = TypeVar("_C", bound="Closing")
+
+#: Per thread: how deep inside :func:`shielded` blocks it is, and the first
+#: interruption deferred meanwhile.
+_shield = threading.local()
 
 
 def is_bluetooth_address(port: str) -> bool:
@@ -141,6 +150,76 @@ class Deadline:
 
     def __repr__(self) -> str:
         return f"Deadline({self.timeout}, remaining={self.remaining():.3f})"
+
+
+# -- shielded blocks --------------------------------------------------------------------
+def defer_interrupt(exc: BaseException) -> bool:
+    """Hold ``exc`` until the current :func:`shielded` block ends, if there is one.
+
+    A signal handler calls this with the exception it is about to raise (the
+    command line's handlers for SIGINT, SIGTERM and SIGHUP do): True means the
+    calling thread is inside a :func:`shielded` block, the exception is kept
+    (only the first one) and the handler should return instead of raising.
+    Python runs signal handlers in the main thread, so this is about the main
+    thread's blocks.
+
+    Examples
+    --------
+    >>> defer_interrupt(KeyboardInterrupt())
+    False
+    """
+    if getattr(_shield, "depth", 0) <= 0:
+        return False
+    if getattr(_shield, "pending", None) is None:
+        _shield.pending = exc
+    return True
+
+
+class shielded:  # noqa: N801 - used like a function: ``with shielded():``
+    """A block that cooperative signal handlers do not interrupt.
+
+    Inside it, a handler that asks :func:`defer_interrupt` first does not
+    raise; the first such exception is raised when the outermost block ends
+    normally. If the block ends with an exception of its own, that one
+    propagates and the deferred interruption is logged and dropped (it was a
+    request to stop, and the program is stopping anyway). Blocks nest; they
+    are per thread.
+
+    Handlers that do not cooperate (Python's default SIGINT handler raises
+    :class:`KeyboardInterrupt` at once) are not held back: code that must
+    finish also retries (see :class:`~nimscore.devices.relay.WaterSampler`).
+
+    Examples
+    --------
+    >>> try:
+    ...     with shielded():
+    ...         held = defer_interrupt(KeyboardInterrupt("later"))
+    ...         print("held:", held, "- the block finishes first")
+    ... except KeyboardInterrupt as exc:
+    ...     print("then raised:", exc)
+    held: True - the block finishes first
+    then raised: later
+    """
+
+    def __enter__(self) -> shielded:
+        _shield.depth = getattr(_shield, "depth", 0) + 1
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        _shield.depth -= 1
+        if _shield.depth > 0:
+            return
+        pending, _shield.pending = getattr(_shield, "pending", None), None
+        if pending is None:
+            return
+        if exc_type is None:
+            raise pending
+        log.warning("%r arrived while a shielded block failed with %r", pending, exc)
 
 
 # -- links ------------------------------------------------------------------------------

@@ -18,8 +18,8 @@ import time
 from collections.abc import Callable
 
 from ... import validate
-from ...errors import DeviceError, DeviceTimeout, NimscoreError, ProtocolError
-from ..base import PORT_ERRORS, Deadline, Device
+from ...errors import DeviceError, DeviceTimeout, ProtocolError
+from ..base import PORT_ERRORS, Deadline, Device, shielded
 from .protocol import (
     MODES,
     check_relay,
@@ -37,7 +37,7 @@ from .protocol import (
     encode_test,
 )
 
-__all__ = ["PORT_ERRORS", "RelayBoard", "WaterSampler"]
+__all__ = ["PORT_ERRORS", "RelayBoard", "WaterSampler", "switch_off"]
 
 log = logging.getLogger(__name__)
 
@@ -226,10 +226,12 @@ class WaterSampler:
     :meth:`trigger` switches the relay off in a ``finally`` block, so it is
     switched off after a normal pulse, after an error while switching it on
     (the board may have switched without acknowledging), after an exception
-    raised by ``check`` and after a :class:`KeyboardInterrupt` or any other
-    exception a signal handler raises during the wait. A
-    :class:`KeyboardInterrupt` during the switch-off itself does not stop the
-    attempts; it is re-raised once the relay is off.
+    raised by ``check`` and after any :class:`BaseException` --
+    :class:`KeyboardInterrupt`, :class:`SystemExit`, :class:`GeneratorExit`,
+    whatever a signal handler raises -- during the wait. The switch-off is
+    :func:`switch_off`: shielded from cooperative signal handlers, and an
+    exception of any kind during it does not stop the attempts; it is
+    re-raised once the relay is off.
     """
 
     def __init__(
@@ -294,32 +296,103 @@ class WaterSampler:
 
     def _switch_off(self) -> None:
         """Switch the relay off, retrying; DeviceError if it may still be on."""
-        n = self.relay
-        interrupted: KeyboardInterrupt | None = None
-        errors: list[BaseException] = []
-        for attempt in range(self.off_attempts):
-            try:
-                if attempt:
-                    time.sleep(min(0.05 * attempt, 0.2))
-                self.board.off(n)
-                if self.verify and self.board.is_on(n):
-                    raise ProtocolError(f"relay {n} still reads on after the off command")
-            except KeyboardInterrupt as exc:  # finish switching off first
-                log.warning("interrupted while switching relay %d off; retrying first", n)
+        switch_off(self.board, self.relay, attempts=self.off_attempts, verify=self.verify)
+
+
+#: How many times :func:`switch_off` starts over when an exception raised by a
+#: signal handler lands before its shielded block has begun.
+_OFF_WINDOWS = 3
+
+
+def switch_off(board: RelayBoard, n: int, *, attempts: int = 4, verify: bool = True) -> None:
+    """Switch relay ``n`` off whatever happens meanwhile; DeviceError if it may still be on.
+
+    The attempts run in a :class:`~nimscore.devices.base.shielded` block, so a
+    cooperative signal handler (the command line's, for SIGINT, SIGTERM and
+    SIGHUP) does not interrupt them. Any exception that is not an error of the
+    board -- a :class:`KeyboardInterrupt` from Python's own SIGINT handler, a
+    :class:`SystemExit`, a :class:`GeneratorExit` -- raised during an attempt,
+    or before the shield took hold, does not stop the switch-off either: the
+    command is sent again, and the first such exception is re-raised once the
+    relay is off.
+
+    Parameters
+    ----------
+    board : RelayBoard
+        Anything with ``off(n)`` and ``is_on(n)``.
+    n : int
+        The relay, 1..8.
+    attempts : int
+        Off commands to try (each read back with ``verify``).
+    verify : bool
+        Read the relay back after the off command and retry if it still reads on.
+
+    Raises
+    ------
+    DeviceError
+        Every attempt failed: the relay may still be ON. It takes precedence
+        over an interruption, which is logged.
+    """
+    n = check_relay(n)
+    attempts = validate.integer("attempts", attempts, lo=1)
+    interrupted: BaseException | None = None
+    outcome: tuple[bool, BaseException | None, list[BaseException]] | None = None
+    for _window in range(_OFF_WINDOWS):
+        try:
+            with shielded():
+                outcome = _off_attempts(board, n, attempts, verify)
+        except BaseException as exc:  # a handler raised outside the attempts
+            if interrupted is None:
                 interrupted = exc
-                errors.append(exc)
-                continue
-            except (NimscoreError, OSError) as exc:
-                log.warning("switching relay %d off failed (attempt %d): %s", n, attempt + 1, exc)
-                errors.append(exc)
-                continue
-            if attempt:
-                log.info("relay %d off after %d attempts", n, attempt + 1)
-            if interrupted is not None:
-                raise interrupted
-            return
-        log.error("relay %d may still be ON: %d attempts to switch it off failed", n, len(errors))
+            if outcome is not None:  # the shield re-raised a deferred interruption
+                break
+            log.warning("%r before switching relay %d off; switching it off first", exc, n)
+            continue
+        break
+    if outcome is None:
         raise DeviceError(
-            f"relay {n} may still be ON: {self.off_attempts} attempts to switch it off "
+            f"relay {n} may still be ON: interrupted {_OFF_WINDOWS} times before the off "
+            "command could be sent"
+        ) from interrupted
+    ok, caught, errors = outcome
+    if not ok:
+        log.error("relay %d may still be ON: %d attempts to switch it off failed", n, len(errors))
+        if interrupted is not None or caught is not None:
+            log.error("(an interruption arrived meanwhile: %r)", interrupted or caught)
+        raise DeviceError(
+            f"relay {n} may still be ON: {attempts} attempts to switch it off "
             f"failed (last: {errors[-1]!r})"
         ) from errors[-1]
+    if interrupted is None:
+        interrupted = caught
+    if interrupted is not None:
+        raise interrupted
+
+
+def _off_attempts(
+    board: RelayBoard, n: int, attempts: int, verify: bool
+) -> tuple[bool, BaseException | None, list[BaseException]]:
+    """Up to ``attempts`` off commands: (relay off, first interruption, failures)."""
+    caught: BaseException | None = None
+    errors: list[BaseException] = []
+    for attempt in range(attempts):
+        try:
+            if attempt:
+                time.sleep(min(0.05 * attempt, 0.2))
+            board.off(n)
+            if verify and board.is_on(n):
+                raise ProtocolError(f"relay {n} still reads on after the off command")
+        except Exception as exc:  # any failure: try again
+            log.warning("switching relay %d off failed (attempt %d): %s", n, attempt + 1, exc)
+            errors.append(exc)
+            continue
+        except BaseException as exc:  # KeyboardInterrupt, SystemExit, ...: finish first
+            log.warning("%r while switching relay %d off; retrying first", exc, n)
+            if caught is None:
+                caught = exc
+            errors.append(exc)
+            continue
+        if attempt:
+            log.info("relay %d off after %d attempts", n, attempt + 1)
+        return True, caught, errors
+    return False, caught, errors
