@@ -61,7 +61,13 @@ from pathlib import Path
 import numpy as np
 
 from ..devices.base import Closing, Deadline
-from ..devices.nims.protocol import FileVersion, parse_position, read_version, write_atomic
+from ..devices.nims.protocol import (
+    FileVersion,
+    interface_path,
+    parse_position,
+    read_version,
+    write_atomic,
+)
 from ..errors import DeviceError, FormatError, InputError, InputTypeError
 from ..validate import finite, in_range, integer, nonnegative, positive
 
@@ -329,9 +335,9 @@ class SimulatedNims(Closing):
         self.seed = seed
 
         self.folder = Path(folder)
-        self.move_path = self.folder / move_file
-        self.position_path = self.folder / position_file
-        self.done_path = self.folder / done_file
+        self.move_path = interface_path(self.folder, move_file, "move_file")
+        self.position_path = interface_path(self.folder, position_file, "position_file")
+        self.done_path = interface_path(self.folder, done_file, "done_file")
 
         self._cond = threading.Condition()
         self._thread: threading.Thread | None = None
@@ -531,8 +537,11 @@ class SimulatedNims(Closing):
     def _read_move(self) -> tuple[FileVersion | None, str]:
         """Current version of the move file and its text (None, "" when missing)."""
         try:
-            data, signature, _ = read_version(self.move_path)
+            data, signature, _ = read_version(self.move_path, folder=self.folder)
         except FileNotFoundError:
+            return None, ""
+        except DeviceError as exc:  # not a regular file: as if no command were there
+            log.debug("simulated NIMS ignores the move file: %s", exc)
             return None, ""
         return signature, data.decode("ascii", errors="replace")
 

@@ -32,17 +32,20 @@ from __future__ import annotations
 
 import logging
 import os
+import stat
 import time
 from pathlib import Path
 
-from ...errors import DeviceError, DeviceTimeout, FormatError, InputError
+from ...errors import DeviceError, DeviceTimeout, FormatError
 from ...validate import finite, positive
 from ..base import Deadline, Device
 from .protocol import (
     MAX_FILE_BYTES,
     FileVersion,
     NimsPosition,
+    _kind,
     _show,
+    interface_path,
     parse_done,
     parse_position,
     read_version,
@@ -54,12 +57,17 @@ __all__ = ["NimsController"]
 log = logging.getLogger(__name__)
 
 
-def _read_small(path: Path, what: str) -> tuple[str, FileVersion, float, float]:
-    """Read a short text file: content, version signature, mtime, monotonic time."""
+def _read_small(path: Path, what: str, folder: Path) -> tuple[str, FileVersion, float, float]:
+    """Read a short text file: content, version signature, mtime, monotonic time.
+
+    Non-blocking, and only a regular file inside ``folder`` (:func:`read_version`).
+    """
     try:
-        data, signature, mtime = read_version(path)
+        data, signature, mtime = read_version(path, folder=folder)
     except FileNotFoundError as exc:
         raise DeviceError(f"{what} file {path} does not exist") from exc
+    except DeviceError as exc:
+        raise DeviceError(f"cannot read {what} file: {exc}") from exc
     except OSError as exc:
         raise DeviceError(f"cannot read {what} file {path}: {exc}") from exc
     stamp = time.monotonic()
@@ -72,6 +80,18 @@ def _read_small(path: Path, what: str) -> tuple[str, FileVersion, float, float]:
     return text, signature, mtime, stamp
 
 
+def _check_regular(path: Path) -> None:
+    """DeviceError if ``path`` exists and is not a regular file (a missing one may come)."""
+    try:
+        st = os.stat(path)  # does not open: a FIFO does not block here
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise DeviceError(f"cannot inspect NIMS file {path}: {exc}") from exc
+    if not stat.S_ISREG(st.st_mode):
+        raise DeviceError(f"NIMS file {path} is not a regular file ({_kind(st.st_mode)})")
+
+
 class NimsController(Device):
     """A NIMS-RD / NIMS-AQ robot in file-based mode, seen from the host.
 
@@ -82,16 +102,21 @@ class NimsController(Device):
         driver's "port": this device has no serial line). Also :attr:`folder`,
         as a :class:`~pathlib.Path`.
     move_file, position_file, done_file : str
-        File names inside ``folder``.
+        File names inside ``folder``: relative, without ``..``. The files
+        must be regular files (a FIFO, a device or a link out of the folder
+        is refused, when found here or at any later read); they are opened
+        non-blocking, so no read waits longer than it takes.
     poll_s : float
         Seconds between polls while waiting for a move to finish.
 
     Raises
     ------
     DeviceError
-        The folder is not a directory.
+        The folder is not a directory, or one of the files exists and is not
+        a regular file.
     InputError
-        ``poll_s`` is not a finite number > 0.
+        ``poll_s`` is not a finite number > 0; a file name is empty, absolute
+        or contains ``..`` (``.argument`` names it).
 
     Notes
     -----
@@ -126,17 +151,12 @@ class NimsController(Device):
         self.folder = Path(port)
         if not self.folder.is_dir():
             raise DeviceError(f"NIMS folder {self.folder} is not a directory")
-        for name, value in (
-            ("move_file", move_file),
-            ("position_file", position_file),
-            ("done_file", done_file),
-        ):
-            if not isinstance(value, str | os.PathLike) or not os.fspath(value):
-                raise InputError(name, f"expected a non-empty file name, got {value!r}")
+        self.move_path = interface_path(self.folder, move_file, "move_file")
+        self.position_path = interface_path(self.folder, position_file, "position_file")
+        self.done_path = interface_path(self.folder, done_file, "done_file")
         self.poll_s = positive("poll_s", poll_s)
-        self.move_path = self.folder / move_file
-        self.position_path = self.folder / position_file
-        self.done_path = self.folder / done_file
+        for path in (self.move_path, self.position_path, self.done_path):
+            _check_regular(path)
         #: How the last :meth:`move_to` was acknowledged: ``"done"`` (the done file
         #: was seen at 0 after the write) or ``"position"`` (the position file
         #: changed after the write); None before the first completed move.
@@ -150,7 +170,7 @@ class NimsController(Device):
 
     def _read_position(self) -> tuple[NimsPosition, FileVersion]:
         self.check_open()
-        text, signature, mtime, stamp = _read_small(self.position_path, "position")
+        text, signature, mtime, stamp = _read_small(self.position_path, "position", self.folder)
         x, z, v, a = parse_position(text, source=str(self.position_path))
         return NimsPosition(x, z, v, a, timestamp=stamp, file_mtime=mtime), signature
 
@@ -188,7 +208,7 @@ class NimsController(Device):
             The content is neither 0 nor 1.
         """
         self.check_open()
-        text, _, _, _ = _read_small(self.done_path, "done")
+        text, _, _, _ = _read_small(self.done_path, "done", self.folder)
         return parse_done(text, source=str(self.done_path))
 
     # --- writing ----------------------------------------------------------------------

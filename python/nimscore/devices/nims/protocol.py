@@ -18,6 +18,13 @@ The seed's ``gridmap.py`` (appendix A.5, ``move()``, ``getpos()``,
 Every file the host writes goes through :func:`write_atomic` (temporary file in
 the same folder, write, flush, :func:`os.fsync`, :func:`os.replace`), so the
 robot never reads half a command.
+
+The three files are *regular files inside the folder*: :func:`interface_path`
+refuses names that are absolute or climb out with ``..``, and
+:func:`read_version` opens without blocking (``O_NONBLOCK``) and refuses a
+FIFO, a device, a socket or a symbolic link that leads out of the folder --
+a FIFO opened the ordinary way blocks until someone writes to it, and no
+timeout would ever fire.
 """
 
 from __future__ import annotations
@@ -25,15 +32,18 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import stat
 import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 
-from ...errors import FormatError
+from ...errors import DeviceError, FormatError, InputError, InputTypeError
 
 __all__ = [
     "MAX_FILE_BYTES",
     "FileVersion",
     "NimsPosition",
+    "interface_path",
     "parse_done",
     "parse_position",
     "read_version",
@@ -236,19 +246,114 @@ def parse_done(content: str, source: str = "done file") -> bool:
     return status == 1
 
 
-def read_version(path: str | os.PathLike[str]) -> tuple[bytes, FileVersion, float]:
+def interface_path(folder: str | os.PathLike[str], name: object, argument: str) -> Path:
+    """``folder / name`` for one of the interface's file names, which must stay inside it.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The interface folder.
+    name : object
+        The file name as the caller gave it: a non-empty relative path with
+        no ``..`` component (``"position.txt"``, ``"robot/position.txt"``).
+    argument : str
+        The argument's name, for the error.
+
+    Raises
+    ------
+    InputTypeError
+        ``name`` is not a ``str`` or path.
+    InputError
+        ``name`` is empty, absolute, names the folder itself or contains ``..``.
+
+    Examples
+    --------
+    >>> interface_path("nims", "done.txt", "done_file").as_posix()
+    'nims/done.txt'
+    >>> try:
+    ...     interface_path("nims", "../done.txt", "done_file")
+    ... except InputError as exc:
+    ...     print(exc)
+    done_file: must be a file name inside the folder (no '..'), got '../done.txt'
+    """
+    if not isinstance(name, str | os.PathLike):
+        raise InputTypeError(argument, f"expected a file name (str), got {type(name).__name__}")
+    text = os.fspath(name)
+    if not isinstance(text, str):
+        raise InputTypeError(argument, f"expected a file name (str), got {type(text).__name__}")
+    if not text or "\0" in text:
+        raise InputError(argument, f"expected a non-empty file name, got {text!r}")
+    rel = Path(text)
+    if rel.is_absolute() or rel.anchor:
+        raise InputError(argument, f"must be a file name inside the folder, not absolute: {text!r}")
+    if ".." in rel.parts:
+        raise InputError(argument, f"must be a file name inside the folder (no '..'), got {text!r}")
+    if not rel.parts:  # "." or "./"
+        raise InputError(argument, f"must name a file, not the folder itself: {text!r}")
+    return Path(folder) / rel
+
+
+def read_version(
+    path: str | os.PathLike[str], *, folder: str | os.PathLike[str] | None = None
+) -> tuple[bytes, FileVersion, float]:
     """Read a short file: its first ``MAX_FILE_BYTES + 1`` bytes, its version, its mtime.
 
     The version (device, inode, mtime in ns, size, bytes) changes whenever the
     file is replaced or rewritten; the robot's side and the host's side both
     use it to see a new command or a new report.
 
+    The file is opened non-blocking and must be a regular file; with
+    ``folder``, its real path (symbolic links resolved) must lie inside the
+    folder's. So a FIFO, a device or a link out of the folder fails at once
+    instead of blocking or reading what is not the robot's.
+
     Raises
     ------
     OSError
         The file cannot be opened (:class:`FileNotFoundError` when missing).
+    DeviceError
+        It is not a regular file, or it lies outside ``folder`` (a
+        :class:`~nimscore.errors.DeviceError` is an :class:`OSError`).
     """
-    with open(path, "rb") as f:
-        st = os.fstat(f.fileno())
-        data = f.read(MAX_FILE_BYTES + 1)
+    if folder is not None:
+        real_folder = os.path.realpath(folder)
+        real = os.path.realpath(path)
+        if os.path.commonpath([real_folder, real]) != real_folder:
+            raise DeviceError(
+                f"{os.fspath(path)} leads out of the folder {os.fspath(folder)} to {real}"
+            )
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
+    fd = os.open(path, flags | getattr(os, "O_CLOEXEC", 0))
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise DeviceError(f"{os.fspath(path)} is not a regular file ({_kind(st.st_mode)})")
+        chunks: list[bytes] = []
+        size = 0
+        while size <= MAX_FILE_BYTES:
+            try:
+                chunk = os.read(fd, MAX_FILE_BYTES + 1 - size)
+            except BlockingIOError:  # pragma: no cover - not for a regular file
+                break
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        data = b"".join(chunks)
+    finally:
+        os.close(fd)
     return data, (st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size, data), st.st_mtime
+
+
+def _kind(mode: int) -> str:
+    """What a non-regular file is, in words."""
+    for test, word in (
+        (stat.S_ISFIFO, "a FIFO"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISDIR, "a directory"),
+    ):
+        if test(mode):
+            return word
+    return f"mode {mode:o}"
