@@ -140,11 +140,16 @@ def test_names_in_a_sub_folder_work(tmp_path):
 
 
 def test_the_simulator_ignores_a_fifo_move_file(tmp_path):
-    os.mkfifo(tmp_path / "move.txt")
-    with SimulatedNims(tmp_path, time_scale=50) as sim:
-        time.sleep(0.1)  # it polls the move file; a blocking open would hang its thread
-        assert sim.running
-    # stop() returned: the thread was not stuck in open()
+    fifo = tmp_path / "move.txt"
+    os.mkfifo(fifo)
+
+    def run():
+        with SimulatedNims(tmp_path, time_scale=50) as sim:
+            time.sleep(0.1)  # it polls the move file; a blocking open hangs its thread
+            return sim.running
+
+    result, _ = _bounded(run, 10.0, fifo)
+    assert result is True, result  # and stop() returned: the thread was not stuck in open()
 
 
 # -- timeouts: finite and positive, everywhere ---------------------------------------------

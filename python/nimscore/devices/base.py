@@ -64,6 +64,7 @@ __all__ = [
     "Link",
     "RfcommLink",
     "SerialLink",
+    "check_port",
     "defer_interrupt",
     "is_bluetooth_address",
     "open_link",
@@ -425,6 +426,28 @@ def open_link(
     return SerialLink(port, device=device, **settings)
 
 
+def check_port(port: object, argument: str = "port") -> str | os.PathLike[str]:
+    """``port`` if it is a ``str`` or a path (of ``str``); InputTypeError otherwise.
+
+    Examples
+    --------
+    >>> check_port("loop://")
+    'loop://'
+    >>> try:
+    ...     check_port(None)
+    ... except validate.InputTypeError as exc:
+    ...     print(exc)
+    port: expected a port (str or path), got NoneType
+    """
+    if isinstance(port, str):
+        return port
+    if isinstance(port, os.PathLike) and isinstance(os.fspath(port), str):
+        return port
+    raise validate.InputTypeError(
+        argument, f"expected a port (str or path), got {type(port).__name__}"
+    )
+
+
 # -- the device -------------------------------------------------------------------------
 class Closing:
     """The context manager of anything with a :meth:`close`: ``with`` closes it.
@@ -471,7 +494,7 @@ class Device(Closing):
     device_name: ClassVar[str] = "device"
 
     def __init__(self, port: str | os.PathLike[str]) -> None:
-        self.port = port
+        self.port = check_port(port)
         self._lock = threading.RLock()
         self._link: Link | None = None
         self._closed = False

@@ -30,6 +30,10 @@ __all__ = ["BlueSentry", "BlueSentryStats", "Samples", "is_bluetooth_address"]
 
 log = logging.getLogger(__name__)
 
+#: Largest ring buffer, samples: the buffer is allocated at once (8 channels:
+#: 80 bytes a sample), and this is over 80 minutes at 200 Hz.
+MAX_CAPACITY = 1_000_000
+
 
 _BT_LIKE = re.compile(r"[^:/]{2}(?::[^:/]{2}){5}")  # the shape, any characters
 POLL_S = 0.02  # one blocking read of the streaming thread
@@ -124,7 +128,8 @@ class BlueSentry(Device):
     timeout : float
         Seconds allowed for opening, one :meth:`single`, and :meth:`stop`.
     capacity : int
-        Samples the ring buffer holds; when full the oldest are overwritten.
+        Samples the ring buffer holds (1..``MAX_CAPACITY``, allocated at
+        once); when full the oldest are overwritten.
     reconnect : bool
         On link loss while streaming, reopen the link (``reconnect_attempts``
         times, ``reconnect_delay`` seconds apart), reconfigure and resume.
@@ -172,7 +177,7 @@ class BlueSentry(Device):
         if not isinstance(port, str) or not port:
             raise InputError("port", f"must be a non-empty string, got {port!r}")
         self.timeout = validate.timeout("timeout", timeout)
-        capacity = validate.integer("capacity", capacity, lo=1)
+        capacity = validate.integer("capacity", capacity, lo=1, hi=MAX_CAPACITY)
         self.reconnect_attempts = validate.integer("reconnect_attempts", reconnect_attempts, lo=0)
         self.reconnect_delay = validate.nonnegative("reconnect_delay", reconnect_delay)
         self.rfcomm_channel = validate.integer("rfcomm_channel", rfcomm_channel, lo=1, hi=30)

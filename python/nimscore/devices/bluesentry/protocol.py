@@ -26,7 +26,7 @@ import math
 import re
 from dataclasses import dataclass
 
-from ...errors import InputError
+from ...errors import InputError, InputTypeError
 from ...validate import integer, positive
 
 __all__ = [
@@ -199,12 +199,12 @@ def encode_frame(
     sequence: int, values: tuple[int, ...] | list[int], *, sep: bytes = b" ", end: bytes = b"\n\r"
 ) -> bytes:
     """A Full ASCII frame, ``-SSSS 1111 2222 \\n\\r`` (the inverse of the parser)."""
-    if not 0 <= sequence <= 0xFFFF:
-        raise InputError("sequence", f"must be 0..0xFFFF, got {sequence}")
+    sequence = integer("sequence", sequence, lo=0, hi=0xFFFF)
+    if not isinstance(values, tuple | list):
+        raise InputTypeError("values", f"expected a tuple or list, got {type(values).__name__}")
     if not 1 <= len(values) <= MAX_CHANNELS:
         raise InputError("values", f"must hold 1..{MAX_CHANNELS} values, got {len(values)}")
-    if any(not 0 <= v <= FULL_SCALE for v in values):
-        raise InputError("values", "must be 0..0xFFFF")
+    values = [integer("values", v, lo=0, hi=FULL_SCALE) for v in values]
     body = sep.join(b"%04X" % v for v in values)
     return b"-%04X" % sequence + sep + body + sep + end
 
@@ -265,6 +265,8 @@ class AdcFrameParser:
     def feed(self, data: bytes) -> list[Sample]:
         """Add bytes; return the samples whose lines they complete, in order."""
         out: list[Sample] = []
+        if not isinstance(data, bytes | bytearray | memoryview):
+            raise InputTypeError("data", f"expected bytes, got {type(data).__name__}")
         data = bytes(data)
         start, n = 0, len(data)
         while start < n:

@@ -38,7 +38,7 @@ from pathlib import Path
 
 from ...errors import DeviceError, DeviceTimeout, FormatError
 from ...validate import finite, positive
-from ..base import Deadline, Device
+from ..base import Deadline, Device, check_port
 from .protocol import (
     MAX_FILE_BYTES,
     FileVersion,
@@ -148,7 +148,7 @@ class NimsController(Device):
         done_file: str = "done.txt",
         poll_s: float = 0.02,
     ) -> None:
-        self.folder = Path(port)
+        self.folder = Path(check_port(port))
         if not self.folder.is_dir():
             raise DeviceError(f"NIMS folder {self.folder} is not a directory")
         self.move_path = interface_path(self.folder, move_file, "move_file")

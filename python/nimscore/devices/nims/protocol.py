@@ -147,6 +147,13 @@ def write_atomic(path: str | os.PathLike[str], text: str, *, fsync: bool = True)
         raise
 
 
+def _text(content: object) -> str:
+    """``content`` if it is a ``str``; InputTypeError otherwise (bytes are not decoded here)."""
+    if not isinstance(content, str):
+        raise InputTypeError("content", f"expected str, got {type(content).__name__}")
+    return content
+
+
 def _show(content: str | bytes, limit: int = 120) -> str:
     """``repr`` of file content, cut to ``limit`` characters."""
     r = repr(content)
@@ -182,6 +189,7 @@ def parse_position(
     >>> parse_position("12.5 0.75 0.5 0.25\\n")
     (12.5, 0.75, 0.5, 0.25)
     """
+    _text(content)
     lines = [line for line in content.splitlines() if line.strip()]
     if len(lines) != 1:
         raise FormatError(
@@ -236,7 +244,7 @@ def parse_done(content: str, source: str = "done file") -> bool:
     >>> parse_done("1\\n"), parse_done("0")
     (True, False)
     """
-    text = content.strip()
+    text = _text(content).strip()
     try:
         status = int(text)
     except ValueError:

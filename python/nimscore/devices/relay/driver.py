@@ -43,6 +43,10 @@ log = logging.getLogger(__name__)
 
 BAUDRATE = 9600
 
+#: Fastest serial rate accepted (pyserial and the OS refuse more; a bound
+#: keeps a wild integer from reaching them).
+MAX_BAUDRATE = 4_000_000
+
 
 class RelayBoard(Device):
     """An NCD R8x Pro (R810 Pro) or ProXR relay board on a serial port.
@@ -105,6 +109,7 @@ class RelayBoard(Device):
         ack_grace: float = 0.05,
     ) -> None:
         super().__init__(port)
+        baudrate = validate.integer("baudrate", baudrate, lo=1, hi=MAX_BAUDRATE)
         self.timeout = validate.timeout("timeout", timeout)
         self.acks = bool(acks)
         self.ack_grace = min(validate.nonnegative("ack_grace", ack_grace), self.timeout)

@@ -34,8 +34,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from ...errors import InputError, ProtocolError
-from ...validate import integer
+from ...errors import InputError, InputTypeError, ProtocolError
+from ...validate import flag, integer
 
 __all__ = [
     "ACK",
@@ -131,6 +131,13 @@ def check_relay(relay: Any, argument: str = "relay") -> int:
     return integer(argument, relay, lo=1, hi=N_RELAYS)
 
 
+def _bytes(data: object, argument: str = "data") -> bytes:
+    """``data`` as ``bytes``; only bytes, bytearray and memoryview are bytes here."""
+    if not isinstance(data, bytes | bytearray | memoryview):
+        raise InputTypeError(argument, f"expected bytes, got {type(data).__name__}")
+    return bytes(data)
+
+
 def _cmd(byte: int) -> bytes:
     return bytes((PREFIX, byte))
 
@@ -183,8 +190,9 @@ def decode_command(data: bytes) -> RelayCommand:
     ProtocolError
         Not two bytes, no 254 prefix, or a command byte outside this set.
     """
+    data = _bytes(data)
     if len(data) != 2:
-        raise ProtocolError(f"a relay command is 2 bytes, got {len(data)}: {bytes(data).hex()}")
+        raise ProtocolError(f"a relay command is 2 bytes, got {len(data)}: {data.hex()}")
     if data[0] != PREFIX:
         raise ProtocolError(f"a relay command starts with 254, got {data[0]}")
     c = data[1]
@@ -208,10 +216,12 @@ def reply_length(command: bytes, *, expect_ack: bool = True) -> int:
     Reads and the test always answer one byte; relay commands answer one
     acknowledgement byte only if ``expect_ack``.
     """
-    return 1 if (expect_ack or not decode_command(command).acked) else 0
+    expect_ack = flag("expect_ack", expect_ack)
+    return 1 if (expect_ack or not decode_command(_bytes(command, "command")).acked) else 0
 
 
 def _one(data: bytes, what: str) -> int:
+    data = _bytes(data)
     if len(data) != 1:
         raise ProtocolError(f"{what}: expected 1 byte, got {len(data)}: {bytes(data).hex()}")
     return data[0]
@@ -232,7 +242,8 @@ def decode_ack(data: bytes, *, expect_ack: bool = True) -> None:
     ProtocolError
         Anything else.
     """
-    if not expect_ack and not data:
+    expect_ack = flag("expect_ack", expect_ack)
+    if not expect_ack and not _bytes(data):
         return
     b = _one(data, "acknowledgement")
     if b != ACK:
@@ -267,7 +278,10 @@ def decode_pattern(data: bytes) -> tuple[bool, ...]:
 
 def encode_pattern(states: Any) -> bytes:
     """The read-all reply for 8 states (inverse of :func:`decode_pattern`)."""
-    s = tuple(states)
+    try:
+        s = tuple(states)
+    except TypeError:
+        raise InputTypeError("states", f"expected 8 states, got {type(states).__name__}") from None
     if len(s) != N_RELAYS:
         raise InputError("states", f"must have {N_RELAYS} entries, got {len(s)}")
     return bytes((sum(1 << i for i, on in enumerate(s) if on),))

@@ -13,7 +13,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
 from ... import validate
-from ...errors import DeviceTimeout, InputError
+from ...errors import DeviceTimeout, InputError, InputTypeError
 from ..base import Deadline, Device
 from .protocol import (
     DEG_PER_COUNT,
@@ -29,6 +29,10 @@ __all__ = ["DriverStats", "Sonar852"]
 log = logging.getLogger(__name__)
 
 BAUDRATE = 115200
+
+#: Most further attempts per ping (each up to ``timeout``): a bound keeps the
+#: worst case of one ping finite in practice, not just in principle.
+MAX_RETRIES = 100
 
 
 @dataclass
@@ -54,7 +58,8 @@ class Sonar852(Device):
     timeout : float
         Seconds one attempt may take, from sending the command to the last byte.
     retries : int
-        Further attempts after a timeout or a head-position mismatch.
+        Further attempts after a timeout or a head-position mismatch
+        (0..``MAX_RETRIES``).
     head_id : int
         0x10 for the scanning head, 0x11.. for echo sounders.
     check_position : bool, optional
@@ -100,9 +105,15 @@ class Sonar852(Device):
     ) -> None:
         super().__init__(port)
         self.timeout = validate.timeout("timeout", timeout)
-        self.retries = validate.integer("retries", retries, lo=0)
+        self.retries = validate.integer("retries", retries, lo=0, hi=MAX_RETRIES)
+        if settings is not None and not isinstance(settings, SonarSettings):
+            raise InputTypeError(
+                "settings", f"expected SonarSettings or None, got {type(settings).__name__}"
+            )
         self.settings = settings or SonarSettings()
-        self.head_id = head_id
+        self.head_id = validate.integer("head_id", head_id, lo=0, hi=0xFF)
+        if check_position is not None:
+            check_position = validate.flag("check_position", check_position)
         self._check_position = check_position
         self.parser = FrameParser()
         self.stats = DriverStats()
