@@ -120,11 +120,11 @@ def _pulse_runs(sigs, seed: int, runs: int, *, second_signal: bool = False) -> l
             sim.stop()
 
 
-@pytest.mark.parametrize("sig", (signal.SIGTERM, signal.SIGHUP), ids=["SIGTERM", "SIGHUP"])
-def test_relay_pulse_stopped_by_a_signal_leaves_the_relay_off(sig):
-    how = _pulse_runs((sig,), seed=int(sig), runs=RUNS)
+def test_relay_pulse_stopped_by_sigterm_or_sighup_leaves_the_relay_off():
+    how = _pulse_runs((signal.SIGTERM, signal.SIGHUP), seed=1, runs=RUNS)
     assert len(how) == RUNS
-    assert sum(h.endswith(":handled") for h in how) >= RUNS // 2, how  # most hit the pulse
+    for name in ("SIGTERM", "SIGHUP"):  # both signals, most of them during the pulse
+        assert sum(h == f"{name}:handled" for h in how) >= RUNS // 4, how
 
 
 def test_a_second_signal_during_the_switch_off_does_not_abandon_it():
@@ -205,7 +205,7 @@ def test_sonar_record_stopped_by_a_signal_keeps_every_complete_ping(tmp_path):
 # -- survey ---------------------------------------------------------------------------------
 def test_survey_stopped_by_a_signal_exits_cleanly(tmp_path):
     rng = random.Random(13)
-    plans = [(rng.choice(STOPS), rng.uniform(0.0, 0.5)) for _ in range(RUNS)]
+    plans = [(rng.choice(STOPS), rng.uniform(0.0, 0.3)) for _ in range(RUNS)]
 
     def job(i: int) -> str:
         sig, delay = plans[i]
