@@ -292,3 +292,31 @@ def test_switch_off_is_public_and_checks_its_arguments():
         with pytest.raises(InputError) as info:
             switch_off(board, 2, attempts=0)
         assert info.value.argument == "attempts"
+
+
+def test_stop_signal_handlers_are_restored_and_codes_follow_the_shell():
+    from nimscore.cli._signals import STOP_SIGNALS, Interrupted, exit_code, long_running
+
+    before = {sig: signal.getsignal(sig) for sig in STOP_SIGNALS}
+
+    @long_running
+    def command() -> int:
+        assert all(signal.getsignal(sig) is not before[sig] for sig in STOP_SIGNALS)
+        os.kill(os.getpid(), signal.SIGHUP)
+        time.sleep(1.0)  # the handler raises here
+        return 0
+
+    assert command() == 129
+    assert {sig: signal.getsignal(sig) for sig in STOP_SIGNALS} == before
+    assert [exit_code(Interrupted(s)) for s in STOP_SIGNALS] == [130, 143, 129]
+    assert exit_code(KeyboardInterrupt()) == 130
+
+
+def test_simulated_nims_stop_timeout_is_checked(tmp_path):
+    from nimscore.errors import InputError
+    from nimscore.sim.nims import SimulatedNims
+
+    with SimulatedNims(tmp_path, time_scale=50) as sim:
+        with pytest.raises(InputError) as info:
+            sim.stop(timeout=float("inf"))
+        assert info.value.argument == "timeout"

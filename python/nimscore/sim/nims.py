@@ -417,7 +417,10 @@ class SimulatedNims(Closing):
         ------
         DeviceError
             The thread had failed (the cause is chained), or did not stop in time.
+        InputError
+            ``timeout`` is not a finite number > 0.
         """
+        timeout = positive("timeout", timeout)
         thread = self._thread
         if thread is None:
             return
