@@ -551,9 +551,9 @@ def test_simulated_clock_stops_while_stopped(tmp_path):
     acc=st.floats(0.05, 1.0),
 )
 def test_profile_is_continuous_bounded_and_ends_at_rest_on_target(p, target, v0, v_max, acc):
-    from nimscore.sim.nims import _AxisPlan
+    from nimscore.sim.motion import AxisPlan
 
-    plan = _AxisPlan(10.0, p, v0, target, v_max, acc)
+    plan = AxisPlan(10.0, p, v0, target, v_max, acc)
     assert plan.state(plan.t_end + 1.0) == (target, 0.0)
     t_prev, (p_prev, v_prev) = 10.0, plan.state(10.0)
     assert p_prev == pytest.approx(p) and v_prev == pytest.approx(v0)
