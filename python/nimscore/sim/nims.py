@@ -69,7 +69,7 @@ from ..devices.nims.protocol import (
 )
 from ..errors import DeviceError, FormatError, InputError, InputTypeError
 from ..validate import finite, integer, nonnegative, positive
-from .motion import CableSlip, SlipEvent, AxisPlan, trapezoid_duration
+from .motion import AxisPlan, CableSlip, SlipEvent, trapezoid_duration
 
 __all__ = ["CableSlip", "SimulatedNims", "SlipEvent", "trapezoid_duration"]
 
