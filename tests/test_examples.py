@@ -43,6 +43,7 @@ DOCUMENTED = [
     "nimscore.sim.nims",
     "nimscore.sim.cable",
     "nimscore.sim.world.frame",
+    "nimscore.sim.motion",
 ]
 
 
