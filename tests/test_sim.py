@@ -208,7 +208,7 @@ def test_importing_one_simulator_loads_no_world_and_no_echo():
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     ).stdout
-    assert out.strip() == "['nimscore.sim.nims']"
+    assert out.strip() == "['nimscore.sim.motion', 'nimscore.sim.nims']"
 
 
 def test_nothing_shipped_imports_the_test_only_generator():
