@@ -22,16 +22,18 @@ from pathlib import Path
 
 import pytest
 
+import nimscore
 from nimscore.devices.relay import RelayBoard, WaterSampler, switch_off
 from nimscore.io import read_852
 from nimscore.sim.relay import SimulatedRelayBoard
 from nimscore.sim.sonar852 import SimulatedSonar852
 
-ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "nimscore"]
+# The child imports the very package this process imported (installed or not).
+PACKAGE_ROOT = Path(nimscore.__file__).resolve().parents[1]
 ENV = {
     **os.environ,
-    "PYTHONPATH": os.pathsep.join([str(ROOT / "python"), os.environ.get("PYTHONPATH", "")]),
+    "PYTHONPATH": os.pathsep.join([str(PACKAGE_ROOT), os.environ.get("PYTHONPATH", "")]),
 }
 OFF8 = (False,) * 8
 RUNS = 20
