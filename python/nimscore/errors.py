@@ -23,6 +23,7 @@ __all__ = [
     "FormatError",
     "InputError",
     "InputTypeError",
+    "InternalError",
     "MapFormatError",
     "NimscoreError",
     "ProtocolError",
@@ -80,3 +81,7 @@ class DeviceTimeout(DeviceError, TimeoutError):
 
 class MapFormatError(FormatError):
     """A saved occupancy map is corrupt, truncated or of an unknown version."""
+
+
+class InternalError(NimscoreError, RuntimeError):
+    """A bug inside nimscore (a Rust panic caught at the binding); please report it."""

@@ -70,6 +70,13 @@ pub fn nn_filter_into(
 
 /// Multiple-reflection filter (seed Algorithm 2): removes every maximum one
 /// period (within `window`) after some earlier maximum, removed or not.
+///
+/// Whether `m_b` goes does not depend on what else went, so each maximum is
+/// judged on its own: for each period `t` the gaps `m_b - m_a` fall as `a`
+/// rises, and only the two gaps either side of `t` can be the closest to
+/// it (the rounded `gap - t` is monotone in the gap), found by binary
+/// search. O(n P log n) for n maxima and P periods, where the seed's double
+/// loop (kept as the test oracle) was O(n^2 P).
 pub fn mr_filter_into(
     maxima: &[usize],
     periods: &[f64],
@@ -79,6 +86,24 @@ pub fn mr_filter_into(
 ) {
     removed.clear();
     removed.resize(maxima.len(), false);
+    let near = |gap: usize, t: f64| ((gap as f64) - t).abs() < window;
+    for b in 1..maxima.len() {
+        let mb = maxima[b];
+        let before = &maxima[..b];
+        removed[b] = periods.iter().any(|&t| {
+            // First `a` whose gap lies below `t`; gaps before it are >= t.
+            let s = before.partition_point(|&ma| (mb - ma) as f64 - t >= 0.0);
+            (s > 0 && near(mb - before[s - 1], t)) || (s < b && near(mb - before[s], t))
+        });
+    }
+    collect_kept(maxima, removed, out);
+}
+
+/// The seed's Algorithm 2 as its double loop runs it: the oracle that
+/// [`mr_filter_into`] is tested against.
+#[cfg(test)]
+pub(crate) fn mr_filter_quadratic(maxima: &[usize], periods: &[f64], window: f64) -> Vec<usize> {
+    let mut removed = vec![false; maxima.len()];
     for a in 0..maxima.len() {
         for b in a + 1..maxima.len() {
             if removed[b] {
@@ -90,7 +115,9 @@ pub fn mr_filter_into(
             }
         }
     }
-    collect_kept(maxima, removed, out);
+    let mut out = Vec::new();
+    collect_kept(maxima, &removed, &mut out);
+    out
 }
 
 /// The seed's own nearest-neighbour pass (its `process()` as printed), the
@@ -116,6 +143,96 @@ pub fn seed_nn_filter_into(
     let m = maxima;
     removed.clear();
     removed.resize(m.len(), false);
+    // The window rule: the pairs closer than `window` follow each maximum
+    // in one run (ascending maxima), so the seed's visit of every later
+    // maximum finds nothing past the first gap >= window.
+    for k in 0..m.len().saturating_sub(1) {
+        if m[k] as i64 > min_index {
+            for j in k + 1..m.len() {
+                if ((m[j] - m[k]) as f64) >= window {
+                    break;
+                }
+                if coef[m[k]] > coef[m[j]] || signal[m[k]] > signal[m[j]] {
+                    removed[j] = true;
+                } else {
+                    removed[k] = true;
+                }
+            }
+        } else {
+            removed[k] = true;
+        }
+    }
+    // The far-maximum rule: `m_j` goes if `coef[m_j] / coef[m_k] < far_ratio`
+    // for some `m_k > min_index` more than `far_gap` before it. Those `k`
+    // form a run that only grows with `j`; for a fixed numerator the
+    // quotient is monotone in the denominator on each side of zero, so the
+    // extremes of the run's coefficients decide it exactly.
+    let mut ext = Extremes::default();
+    let mut next = m.partition_point(|&v| v as i64 <= min_index);
+    for j in 0..m.len() {
+        while next < j && (m[j] - m[next]) as i64 > far_gap {
+            ext.add(coef[m[next]]);
+            next += 1;
+        }
+        if ext.any_quotient_below(coef[m[j]], far_ratio) {
+            removed[j] = true;
+        }
+    }
+    collect_kept(maxima, removed, out);
+}
+
+/// The extremes of a set of denominators on each side of zero, enough to
+/// tell whether `c / d < r` for some `d` in the set.
+#[derive(Debug, Default)]
+struct Extremes {
+    pos: Option<(f64, f64)>,
+    neg: Option<(f64, f64)>,
+    pos_zero: bool,
+    neg_zero: bool,
+}
+
+impl Extremes {
+    fn add(&mut self, d: f64) {
+        let widen = |e: &mut Option<(f64, f64)>| {
+            *e = Some(match *e {
+                None => (d, d),
+                Some((lo, hi)) => (lo.min(d), hi.max(d)),
+            })
+        };
+        if d > 0.0 {
+            widen(&mut self.pos);
+        } else if d < 0.0 {
+            widen(&mut self.neg);
+        } else if d == 0.0 {
+            if d.is_sign_negative() {
+                self.neg_zero = true;
+            } else {
+                self.pos_zero = true;
+            }
+        } // NaN: every quotient is NaN, never below
+    }
+
+    fn any_quotient_below(&self, c: f64, r: f64) -> bool {
+        let below = |d: f64| c / d < r;
+        self.pos.is_some_and(|(lo, hi)| below(lo) || below(hi))
+            || self.neg.is_some_and(|(lo, hi)| below(lo) || below(hi))
+            || (self.pos_zero && below(0.0))
+            || (self.neg_zero && below(-0.0))
+    }
+}
+
+/// The seed's nearest-neighbour pass as printed (every pair visited): the
+/// oracle that [`seed_nn_filter_into`] is tested against.
+#[cfg(test)]
+pub(crate) fn seed_nn_quadratic(
+    coef: &[f64],
+    signal: &[f64],
+    m: &[usize],
+    window: f64,
+    min_index: i64,
+    (far_gap, far_ratio): (i64, f64),
+) -> Vec<usize> {
+    let mut removed = vec![false; m.len()];
     for k in 0..m.len().saturating_sub(1) {
         if m[k] as i64 > min_index {
             for j in k + 1..m.len() {
@@ -134,7 +251,9 @@ pub fn seed_nn_filter_into(
             removed[k] = true;
         }
     }
-    collect_kept(maxima, removed, out);
+    let mut out = Vec::new();
+    collect_kept(m, &removed, &mut out);
+    out
 }
 
 /// The robust pipeline's multiple-reflection filter, the variant of
@@ -281,5 +400,94 @@ mod tests {
         assert_eq!(out, vec![10, 61]);
         er_filter_into(&[10, 30, 50], 32.0, 2.0, &mut out);
         assert_eq!(out, vec![30]);
+    }
+
+    /// A small deterministic generator (xorshift), so the tests need no crate.
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            self.0
+        }
+        fn below(&mut self, n: u64) -> u64 {
+            self.next() % n.max(1)
+        }
+        fn real(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * (self.next() >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    fn random_maxima(rng: &mut Rng, n: usize, step: u64) -> Vec<usize> {
+        let mut v = Vec::with_capacity(n);
+        let mut at = rng.below(5) as usize;
+        for _ in 0..n {
+            v.push(at);
+            at += 1 + rng.below(step) as usize;
+        }
+        v
+    }
+
+    #[test]
+    fn fast_mr_filter_equals_the_double_loop() {
+        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+        for case in 0..3000 {
+            let n = rng.below(60) as usize;
+            let step = 1 + rng.below(30);
+            let m = random_maxima(&mut rng, n, step);
+            let periods: Vec<f64> = (0..rng.below(5))
+                .map(|_| match rng.below(4) {
+                    0 => rng.below(40) as f64, // whole periods: gaps hit them exactly
+                    1 => -rng.real(0.0, 10.0),
+                    _ => rng.real(0.0, 80.0),
+                })
+                .collect();
+            let window = match rng.below(3) {
+                0 => rng.below(4) as f64, // exact ties at the window's edge
+                _ => rng.real(0.0, 25.0),
+            };
+            let (mut r, mut out) = (Vec::new(), Vec::new());
+            mr_filter_into(&m, &periods, window, &mut r, &mut out);
+            assert_eq!(
+                out,
+                mr_filter_quadratic(&m, &periods, window),
+                "case {case}: {m:?} {periods:?} {window}"
+            );
+        }
+    }
+
+    #[test]
+    fn fast_seed_nn_equals_the_double_loop() {
+        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        for case in 0..3000 {
+            let n = rng.below(50) as usize;
+            let step = 1 + rng.below(40);
+            let m = random_maxima(&mut rng, n, step);
+            let len = m.last().map_or(1, |&v| v + 1);
+            let mut coef: Vec<f64> = (0..len)
+                .map(|_| match rng.below(10) {
+                    0 => 0.0,
+                    1 => -0.0,
+                    2 => rng.below(4) as f64, // ties
+                    3 => -rng.real(0.0, 5.0),
+                    _ => rng.real(0.0, 5.0),
+                })
+                .collect();
+            if rng.below(20) == 0 && len > 0 {
+                coef[rng.below(len as u64) as usize] = f64::INFINITY;
+            }
+            let signal: Vec<f64> = (0..len).map(|_| rng.below(6) as f64).collect();
+            let window = rng.below(15) as f64 + if rng.below(2) == 0 { 0.5 } else { 0.0 };
+            let min_index = rng.below(30) as i64 - 5;
+            let far = (rng.below(120) as i64, rng.real(0.0, 3.0));
+            let (mut r, mut out) = (Vec::new(), Vec::new());
+            seed_nn_filter_into(&coef, &signal, &m, window, min_index, far, &mut r, &mut out);
+            assert_eq!(
+                out,
+                seed_nn_quadratic(&coef, &signal, &m, window, min_index, far),
+                "case {case}"
+            );
+        }
     }
 }

@@ -108,6 +108,10 @@ pub struct Estimate {
     pub support: usize,
 }
 
+/// Longest echo a pipeline accepts, in samples (2**24: 16.8 M samples, a
+/// workspace of about 700 MB; the heads in use send at most a few thousand).
+pub const MAX_SAMPLES: usize = 1 << 24;
+
 /// A configured pipeline for echoes of `n_samples` over `range_m` metres.
 #[derive(Debug, Clone)]
 pub struct EchoProcessor {
@@ -121,8 +125,11 @@ impl EchoProcessor {
     /// The pipeline of `params` for echoes of `n_samples` covering `range_m` metres.
     pub fn new(params: Params, range_m: f64, n_samples: usize) -> Result<Self> {
         check_positive("range_m", range_m)?;
-        if n_samples == 0 {
-            return Err(CoreError::range("n_samples", "must be >= 1"));
+        if n_samples == 0 || n_samples > MAX_SAMPLES {
+            return Err(CoreError::range(
+                "n_samples",
+                format!("must be in [1, {MAX_SAMPLES}], got {n_samples}"),
+            ));
         }
         params.validate()?;
         let filter = SmoothingFilter::new(params.lam(), n_samples)?;
@@ -196,8 +203,22 @@ impl EchoProcessor {
         ws: &mut Workspace,
         expected: Option<f64>,
     ) -> Result<PingOut> {
+        self.load(echo, ws)?;
+        self.run_checked(ws, expected)
+    }
+
+    /// Checks the length of one echo and copies it into `ws.x` (the first
+    /// half of [`process`](Self::process), the half that reads the caller's
+    /// memory).
+    pub fn load<T: Sample>(&self, echo: &[T], ws: &mut Workspace) -> Result<()> {
         self.check_len(echo.len())?;
         ws.load(echo);
+        Ok(())
+    }
+
+    /// Checks and runs the echo [`load`](Self::load) left in `ws.x` (the
+    /// second half of [`process`](Self::process), on the workspace only).
+    pub fn run_checked(&self, ws: &mut Workspace, expected: Option<f64>) -> Result<PingOut> {
         crate::error::check_finite("echo", &ws.x)?;
         if let Some(e) = expected {
             check_finite_scalar("expected", e)?;

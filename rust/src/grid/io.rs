@@ -146,16 +146,80 @@ pub fn from_binary(path: &Path, b: &[u8]) -> Result<OccupancyGrid> {
     };
     let mut grid =
         OccupancyGrid::new(params, Mount::identity()).map_err(|e| format_err(path, e))?;
-    let cells = (0..n).map(|_| {
+    // A CRC only says the bytes are those written; the cells must also be
+    // what a grid writes: sorted unique keys, inside its bounds, counts in
+    // 1..=max_count.
+    let mut cells = Vec::new();
+    cells
+        .try_reserve_exact(n)
+        .map_err(|_| format_err(path, format!("{n} cells do not fit in memory")))?;
+    let mut prev: Option<Key> = None;
+    for i in 0..n {
         let key: Key = [
             i32::from_le_bytes(take(b, &mut at)),
             i32::from_le_bytes(take(b, &mut at)),
             i32::from_le_bytes(take(b, &mut at)),
         ];
-        (key, take::<1>(b, &mut at)[0])
-    });
+        let count = take::<1>(b, &mut at)[0];
+        if prev.is_some_and(|p| p >= key) {
+            return Err(format_err(
+                path,
+                format!("cell {i}: keys not strictly ascending"),
+            ));
+        }
+        if let Some(m) = out_of_bounds(&key, bounds) {
+            return Err(format_err(path, format!("cell {i}: {m}")));
+        }
+        if count == 0 || count > max_count {
+            return Err(format_err(
+                path,
+                format!("cell {i}: count {count} outside 1..={max_count}"),
+            ));
+        }
+        prev = Some(key);
+        cells.push((key, count));
+    }
     grid.set_cells(cells);
     Ok(grid)
+}
+
+/// Why `key` lies outside `bounds`, if it does.
+fn out_of_bounds(key: &Key, bounds: Option<(Key, Key)>) -> Option<String> {
+    let (lo, hi) = bounds?;
+    if (0..3).all(|a| lo[a] <= key[a] && key[a] <= hi[a]) {
+        None
+    } else {
+        Some(format!(
+            "key {key:?} outside the declared bounds {lo:?}..={hi:?}"
+        ))
+    }
+}
+
+/// An operating-system error of reading `path`, with the path in its message.
+fn io_err(path: &Path, e: std::io::Error) -> CoreError {
+    CoreError::Io {
+        kind: e.kind(),
+        message: format!("{}: {e}", path.display()),
+    }
+}
+
+/// Reads and checks a binary map file.
+pub fn load_binary(path: &Path) -> Result<OccupancyGrid> {
+    let bytes = fs::read(path).map_err(|e| io_err(path, e))?;
+    from_binary(path, &bytes)
+}
+
+/// Reads and checks a text map file; with `bounds`, every cell must lie
+/// inside them.
+pub fn load_text_cells(path: &Path, bounds: Option<(Key, Key)>) -> Result<Vec<(Key, u8)>> {
+    let file = File::open(path).map_err(|e| io_err(path, e))?;
+    let cells = cells_from_text(path, file)?;
+    for (i, (k, _)) in cells.iter().enumerate() {
+        if let Some(m) = out_of_bounds(k, bounds) {
+            return Err(format_err(path, format!("cell {i}: {m}")));
+        }
+    }
+    Ok(cells)
 }
 
 /// The seed's text image: `xi yi zi count` lines, sorted by key.
@@ -170,8 +234,10 @@ pub fn to_text(grid: &OccupancyGrid) -> Vec<u8> {
 /// Cells from a text map (spaces or the seed's commas between fields).
 pub fn cells_from_text(path: &Path, reader: impl Read) -> Result<Vec<(Key, u8)>> {
     let mut cells = Vec::new();
-    for (n, line) in BufReader::new(reader).lines().enumerate() {
-        let line = line?;
+    for (n, line) in BufReader::new(reader).split(b'\n').enumerate() {
+        let line = line.map_err(|e| io_err(path, e))?;
+        let line = std::str::from_utf8(&line)
+            .map_err(|e| format_err(path, format!("line {}: not UTF-8 text ({e})", n + 1)))?;
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
             continue;

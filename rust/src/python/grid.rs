@@ -9,8 +9,8 @@ use pyo3::prelude::*;
 
 use crate::grid::{beam, hit_list, hit_lists, io, Beams, GridParams, Mount, OccupancyGrid};
 
-use super::errors::detach;
-use super::{dispatch, slice, Echo, Echoes};
+use super::errors::{bounded_int, detach, guard, InputTypeError};
+use super::{aligned, dispatch, slice, Echo, Echoes, MAX_THREADS};
 
 type F64s<'py> = PyReadonlyArray1<'py, f64>;
 
@@ -29,19 +29,44 @@ pub(super) fn beam_points<'py>(
     train_deg: F64s<'py>,
     r: F64s<'py>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let mut out = Vec::new();
-    beam::beam_points(
-        [
-            slice("x_p", x_p.as_slice())?,
-            slice("y_p", y_p.as_slice())?,
-            slice("z_p", z_p.as_slice())?,
-        ],
-        slice("train_deg", train_deg.as_slice())?,
-        slice("r", r.as_slice())?,
-        &mut out,
-    )?;
-    let n = out.len() / 3;
-    out.into_pyarray(py).reshape([n, 3])
+    guard(|| {
+        let mut out = Vec::new();
+        let xs = [f64s("x_p", &x_p)?, f64s("y_p", &y_p)?, f64s("z_p", &z_p)?];
+        let (t, r) = (f64s("train_deg", &train_deg)?, f64s("r", &r)?);
+        detach(py, || beam::beam_points(xs, t, r, &mut out))?;
+        let n = out.len() / 3;
+        out.into_pyarray(py).reshape([n, 3])
+    })
+}
+
+fn f64s<'a>(arg: &'static str, a: &'a F64s<'_>) -> PyResult<&'a [f64]> {
+    aligned(arg, a)?;
+    slice(arg, a.as_slice())
+}
+
+fn i64s<'a>(arg: &'static str, a: &'a PyReadonlyArray1<'_, i64>) -> PyResult<&'a [i64]> {
+    aligned(arg, a)?;
+    slice(arg, a.as_slice())
+}
+
+/// Three Python integers as a cell key, each within i32, or an
+/// `InputTypeError` / `InputError` naming `arg`.
+fn key3(arg: &'static str, v: &Bound<'_, PyAny>) -> PyResult<[i32; 3]> {
+    let items: Vec<Bound<'_, PyAny>> = v
+        .try_iter()
+        .and_then(|it| it.collect::<PyResult<Vec<_>>>())
+        .map_err(|_| InputTypeError::new_err((arg, "must be three integers")))?;
+    if items.len() != 3 {
+        return Err(InputTypeError::new_err((
+            arg,
+            format!("must be three integers, got {}", items.len()),
+        )));
+    }
+    let mut k = [0i32; 3];
+    for (d, item) in k.iter_mut().zip(&items) {
+        *d = bounded_int(arg, item, i32::MIN as i64, i32::MAX as i64)? as i32;
+    }
+    Ok(k)
 }
 
 /// The sparse voxel occupancy grid.
@@ -58,24 +83,21 @@ impl PyGrid {
         resolution: f64,
         hit_threshold: f64,
         miss_threshold: f64,
-        max_count: u8,
-        bounds: Option<([i32; 3], [i32; 3])>,
+        max_count: &Bound<'_, PyAny>,
+        bounds: Option<(Bound<'_, PyAny>, Bound<'_, PyAny>)>,
         mount_offset: Option<[f64; 3]>,
         mount_rpy_deg: Option<[f64; 3]>,
     ) -> PyResult<Self> {
-        let params = GridParams {
-            resolution,
-            hit_threshold,
-            miss_threshold,
-            max_count,
-            bounds,
-        };
-        let mount = Mount::new(
-            mount_offset.unwrap_or([0.0; 3]),
-            mount_rpy_deg.unwrap_or([0.0; 3]),
-        );
-        Ok(Self {
-            inner: OccupancyGrid::new(params, mount)?,
+        guard(|| {
+            Self::build(
+                resolution,
+                hit_threshold,
+                miss_threshold,
+                max_count,
+                bounds,
+                mount_offset,
+                mount_rpy_deg,
+            )
         })
     }
 
@@ -84,30 +106,31 @@ impl PyGrid {
     #[pyo3(signature = (position, angle_deg, echo, range_m, hits=None))]
     fn update_beam(
         &mut self,
+        py: Python<'_>,
         position: [f64; 3],
         angle_deg: f64,
         echo: Echo<'_>,
         range_m: f64,
         hits: Option<PyReadonlyArray1<'_, i64>>,
     ) -> PyResult<()> {
-        let h = match &hits {
-            Some(h) => Some(hit_list(slice("hits", h.as_slice())?)),
-            None => None,
-        };
-        let grid = &mut self.inner;
-        dispatch!(&echo, "echo", |e| grid.update_beam(
-            position,
-            angle_deg,
-            e,
-            range_m,
-            h.as_deref()
-        ))?;
-        Ok(())
+        guard(|| {
+            let h = match &hits {
+                Some(h) => Some(hit_list(i64s("hits", h)?)),
+                None => None,
+            };
+            let grid = &mut self.inner;
+            dispatch!(&echo, "echo", |e| if e.len() >= 4096 {
+                detach(py, || {
+                    grid.update_beam(position, angle_deg, e, range_m, h.as_deref())
+                })
+            } else {
+                Ok(grid.update_beam(position, angle_deg, e, range_m, h.as_deref())?)
+            })
+        })
     }
-
     /// Many uint8 or float64 beams in order, GIL released, on up to
     /// `threads` threads; beam `r`'s hits are `hits[offsets[r]:offsets[r + 1]]`.
-    #[pyo3(signature = (positions, angles, echoes, range_m, hits=None, offsets=None, threads=1))]
+    #[pyo3(signature = (positions, angles, echoes, range_m, hits=None, offsets=None, threads=None))]
     #[allow(clippy::too_many_arguments)]
     fn update_beams(
         &mut self,
@@ -118,48 +141,60 @@ impl PyGrid {
         range_m: f64,
         hits: Option<PyReadonlyArray1<'_, i64>>,
         offsets: Option<PyReadonlyArray1<'_, i64>>,
-        threads: usize,
+        threads: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
-        let positions = slice("positions", positions.as_slice())?;
-        let angles = slice("angles", angles.as_slice())?;
-        let hits = match (&hits, &offsets) {
-            (Some(h), Some(o)) => Some(hit_lists(
-                slice("hits", h.as_slice())?,
-                slice("hits", o.as_slice())?,
-                angles.len(),
-            )?),
-            _ => None,
-        };
-        let grid = &mut self.inner;
-        dispatch!(rows & echoes, "echoes", |data, n| {
-            let beams = Beams {
-                positions,
-                angles,
-                echoes: data,
-                n_samples: n,
-                range_m,
-                hits: hits.as_deref(),
+        guard(|| {
+            let threads = match threads {
+                Some(t) => bounded_int("threads", t, 1, MAX_THREADS)? as usize,
+                None => 1,
             };
-            detach(py, || grid.update_beams_threads(&beams, threads))
+            aligned("positions", &positions)?;
+            let positions = slice("positions", positions.as_slice())?;
+            let angles = f64s("angles", &angles)?;
+            let hits = match (&hits, &offsets) {
+                (Some(h), Some(o)) => {
+                    Some(hit_lists(i64s("hits", h)?, i64s("hits", o)?, angles.len())?)
+                }
+                _ => None,
+            };
+            let grid = &mut self.inner;
+            dispatch!(rows & echoes, "echoes", |data, n| {
+                let beams = Beams {
+                    positions,
+                    angles,
+                    echoes: data,
+                    n_samples: n,
+                    range_m,
+                    hits: hits.as_deref(),
+                };
+                detach(py, || grid.update_beams_threads(&beams, threads))
+            })
         })
     }
 
     /// `(keys int32[N, 3], counts uint8[N])`, sorted by key.
     fn cells<'py>(&self, py: Python<'py>) -> PyResult<Cells<'py>> {
-        let cells = self.inner.cells_sorted();
-        let mut keys = Vec::with_capacity(cells.len() * 3);
-        let mut counts = Vec::with_capacity(cells.len());
-        for (k, c) in &cells {
-            keys.extend_from_slice(k);
-            counts.push(*c);
-        }
-        let keys = keys.into_pyarray(py).reshape([cells.len(), 3])?;
-        Ok((keys, counts.into_pyarray(py)))
+        guard(|| {
+            let grid = &self.inner;
+            let (keys, counts) = py.detach(|| {
+                let cells = grid.cells_sorted();
+                let mut keys = Vec::with_capacity(cells.len() * 3);
+                let mut counts = Vec::with_capacity(cells.len());
+                for (k, c) in &cells {
+                    keys.extend_from_slice(k);
+                    counts.push(*c);
+                }
+                (keys, counts)
+            });
+            let n = counts.len();
+            let keys = keys.into_pyarray(py).reshape([n, 3])?;
+            Ok((keys, counts.into_pyarray(py)))
+        })
     }
 
-    /// Count of the cell holding key `(xi, yi, zi)`.
-    fn get(&self, key: [i32; 3]) -> u8 {
-        self.inner.get(key)
+    /// Count of the cell holding key `(xi, yi, zi)` (each within i32).
+    fn get(&self, key: &Bound<'_, PyAny>) -> PyResult<u8> {
+        guard(|| Ok(self.inner.get(key3("key", key)?)))
     }
 
     fn __len__(&self) -> usize {
@@ -183,35 +218,60 @@ impl PyGrid {
         self.inner.samples()
     }
 
-    /// Adds another grid's counts (saturating).
-    fn merge(&mut self, other: PyRef<'_, PyGrid>) -> PyResult<()> {
-        Ok(self.inner.merge(&other.inner)?)
+    /// Adds another grid's counts (saturating). A grid merged with itself
+    /// adds a copy of its own counts (each doubles, up to `max_count`)
+    /// instead of failing on the double borrow.
+    fn merge(slf: &Bound<'_, Self>, other: &Bound<'_, PyGrid>) -> PyResult<()> {
+        guard(|| {
+            let py = slf.py();
+            if slf.is(other) {
+                let copy = slf.borrow().inner.clone();
+                let mut me = slf.borrow_mut();
+                let inner = &mut me.inner;
+                detach(py, || inner.merge(&copy))
+            } else {
+                let theirs = other.borrow();
+                let mut me = slf.borrow_mut();
+                let inner = &mut me.inner;
+                let o = &theirs.inner;
+                detach(py, || inner.merge(o))
+            }
+        })
     }
 
     /// Atomic save: `binary` (CRC-checked) or the seed's text lines.
     fn save(&self, py: Python<'_>, path: std::path::PathBuf, binary: bool) -> PyResult<()> {
-        let bytes = if binary {
-            io::to_binary(&self.inner)
-        } else {
-            io::to_text(&self.inner)
-        };
-        detach(py, || io::atomic_write(&path, &bytes))
+        guard(|| {
+            let grid = &self.inner;
+            detach(py, || {
+                let bytes = if binary {
+                    io::to_binary(grid)
+                } else {
+                    io::to_text(grid)
+                };
+                io::atomic_write(&path, &bytes)
+            })
+        })
     }
 
     /// A grid from a binary file.
     #[staticmethod]
     fn load_binary(py: Python<'_>, path: std::path::PathBuf) -> PyResult<Self> {
-        let inner = detach(py, || io::from_binary(&path, &std::fs::read(&path)?))?;
-        Ok(Self { inner })
+        guard(|| {
+            let inner = detach(py, || io::load_binary(&path))?;
+            Ok(Self { inner })
+        })
     }
 
-    /// Replaces the cells with those of a text map file.
+    /// Replaces the cells with those of a text map file (each inside the
+    /// grid's bounds, if it has any).
     fn load_text_cells(&mut self, py: Python<'_>, path: std::path::PathBuf) -> PyResult<()> {
-        let cells = detach(py, || {
-            io::cells_from_text(&path, std::fs::File::open(&path)?)
-        })?;
-        self.inner.set_cells(cells);
-        Ok(())
+        guard(|| {
+            let bounds = self.inner.params().bounds;
+            let cells = detach(py, || io::load_text_cells(&path, bounds))?;
+            self.inner.set_cells(cells);
+            Ok(())
+        })
     }
 
     /// Metres per cell.
@@ -231,5 +291,38 @@ impl PyGrid {
     #[getter]
     fn bounds(&self) -> Option<([i32; 3], [i32; 3])> {
         self.inner.params().bounds
+    }
+}
+
+impl PyGrid {
+    #[allow(clippy::too_many_arguments)]
+    fn build(
+        resolution: f64,
+        hit_threshold: f64,
+        miss_threshold: f64,
+        max_count: &Bound<'_, PyAny>,
+        bounds: Option<(Bound<'_, PyAny>, Bound<'_, PyAny>)>,
+        mount_offset: Option<[f64; 3]>,
+        mount_rpy_deg: Option<[f64; 3]>,
+    ) -> PyResult<Self> {
+        let max_count = bounded_int("max_count", max_count, 1, 255)? as u8;
+        let bounds = match bounds {
+            Some((lo, hi)) => Some((key3("bounds", &lo)?, key3("bounds", &hi)?)),
+            None => None,
+        };
+        let params = GridParams {
+            resolution,
+            hit_threshold,
+            miss_threshold,
+            max_count,
+            bounds,
+        };
+        let mount = Mount::new(
+            mount_offset.unwrap_or([0.0; 3]),
+            mount_rpy_deg.unwrap_or([0.0; 3]),
+        );
+        Ok(Self {
+            inner: OccupancyGrid::new(params, mount)?,
+        })
     }
 }

@@ -22,7 +22,7 @@ use crate::echo::params::Value;
 use crate::echo::processor::{self, Mode, Params};
 use crate::echo::{cluster, peaks, robust, seed, spectrum, spline};
 use crate::error::CoreError;
-use errors::{detach, InputTypeError};
+use errors::{bounded_int, detach, guard, InputError, InputTypeError};
 
 /// One echo, uint8 or float64 (one dimension).
 #[derive(FromPyObject)]
@@ -57,11 +57,13 @@ macro_rules! dispatch {
         match $echoes {
             Echoes::U8(a) => {
                 let $n = a.shape()[1];
+                $crate::python::aligned($arg, a)?;
                 let $s = slice($arg, a.as_slice())?;
                 $body
             }
             Echoes::F64(a) => {
                 let $n = a.shape()[1];
+                $crate::python::aligned($arg, a)?;
                 let $s = slice($arg, a.as_slice())?;
                 $body
             }
@@ -75,12 +77,27 @@ pub(crate) fn slice<'a, T, E>(arg: &'static str, s: Result<&'a [T], E>) -> PyRes
     s.map_err(|_| CoreError::range(arg, "must be a C-contiguous array").into())
 }
 
+/// Refuses an array whose data is not aligned for its element type (a
+/// view into a byte buffer at an odd offset): a slice over it would be
+/// undefined behaviour. The Python faces copy such views first.
+pub(crate) fn aligned<T: numpy::Element, D: numpy::ndarray::Dimension>(
+    arg: &'static str,
+    a: &Bound<'_, numpy::PyArray<T, D>>,
+) -> PyResult<()> {
+    if (a.data() as usize) % std::mem::align_of::<T>() == 0 {
+        Ok(())
+    } else {
+        Err(CoreError::range(arg, "must be an aligned array (copy the view first)").into())
+    }
+}
+
 /// The samples of a contiguous array without rust-numpy's borrow registry,
 /// which costs more than one ping's pipeline.
 pub(crate) fn unsafe_slice<'a, T: numpy::Element>(
     arg: &'static str,
     a: &'a Bound<'_, PyArray1<T>>,
 ) -> PyResult<&'a [T]> {
+    aligned(arg, a)?;
     // SAFETY: the GIL is held for the whole call and the slice does not
     // outlive it (no `detach`); nothing else can write the array meanwhile.
     slice(arg, unsafe { a.as_slice() })
@@ -88,11 +105,13 @@ pub(crate) fn unsafe_slice<'a, T: numpy::Element>(
 
 /// A float64 vector's samples.
 fn f64s<'a>(arg: &'static str, a: &'a PyReadonlyArray1<'_, f64>) -> PyResult<&'a [f64]> {
+    aligned(arg, a)?;
     slice(arg, a.as_slice())
 }
 
 /// An int64 vector's samples.
 fn i64s<'a>(arg: &'static str, a: &'a PyReadonlyArray1<'_, i64>) -> PyResult<&'a [i64]> {
+    aligned(arg, a)?;
     slice(arg, a.as_slice())
 }
 
@@ -108,8 +127,10 @@ fn spline_coefficients<'py>(
     x: PyReadonlyArray1<'py, f64>,
     lam: f64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let x = f64s("x", &x)?;
-    Ok(detach(py, || spline::spline_coefficients(x, lam))?.into_pyarray(py))
+    guard(|| {
+        let x = f64s("x", &x)?;
+        Ok(detach(py, || spline::spline_coefficients(x, lam))?.into_pyarray(py))
+    })
 }
 
 #[pyfunction]
@@ -118,8 +139,10 @@ fn smooth<'py>(
     x: PyReadonlyArray1<'py, f64>,
     lam: f64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let x = f64s("x", &x)?;
-    Ok(detach(py, || spline::smooth(x, lam))?.into_pyarray(py))
+    guard(|| {
+        let x = f64s("x", &x)?;
+        Ok(detach(py, || spline::smooth(x, lam))?.into_pyarray(py))
+    })
 }
 
 #[pyfunction]
@@ -130,9 +153,11 @@ fn smoothing_spline<'py>(
     lam: f64,
     weights: Option<PyReadonlyArray1<'py, f64>>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let x = f64s("x", &x)?;
-    let w = weights.as_ref().map(|w| f64s("weights", w)).transpose()?;
-    Ok(detach(py, || spline::smoothing_spline(x, lam, w))?.into_pyarray(py))
+    guard(|| {
+        let x = f64s("x", &x)?;
+        let w = weights.as_ref().map(|w| f64s("weights", w)).transpose()?;
+        Ok(detach(py, || spline::smoothing_spline(x, lam, w))?.into_pyarray(py))
+    })
 }
 
 #[pyfunction]
@@ -140,25 +165,33 @@ fn local_maxima<'py>(
     py: Python<'py>,
     x: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray1<i64>>> {
-    Ok(indices(py, peaks::local_maxima(f64s("x", &x)?)?))
+    guard(|| {
+        let x = f64s("x", &x)?;
+        Ok(indices(py, detach(py, || peaks::local_maxima(x))?))
+    })
 }
 
 #[pyfunction]
 fn periodogram<'py>(py: Python<'py>, x: PyReadonlyArray1<'py, f64>) -> PyResult<ArrayPair<'py>> {
-    let x = f64s("x", &x)?;
-    let (f, p) = detach(py, || spectrum::periodogram(x))?;
-    Ok((f.into_pyarray(py), p.into_pyarray(py)))
+    guard(|| {
+        let x = f64s("x", &x)?;
+        let (f, p) = detach(py, || spectrum::periodogram(x))?;
+        Ok((f.into_pyarray(py), p.into_pyarray(py)))
+    })
 }
 
 #[pyfunction]
 fn dominant_periods<'py>(
     py: Python<'py>,
     x: PyReadonlyArray1<'py, f64>,
-    k: usize,
+    k: &Bound<'py, PyAny>,
     rel: f64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let x = f64s("x", &x)?;
-    Ok(spectrum::dominant_periods(x, k, rel)?.into_pyarray(py))
+    guard(|| {
+        let k = bounded_int("k", k, 0, i64::MAX)? as usize;
+        let x = f64s("x", &x)?;
+        Ok(detach(py, || spectrum::dominant_periods(x, k, rel))?.into_pyarray(py))
+    })
 }
 
 #[pyfunction]
@@ -167,11 +200,17 @@ fn nn_filter<'py>(
     signal: PyReadonlyArray1<'py, f64>,
     maxima: PyReadonlyArray1<'py, i64>,
     window: f64,
-    min_index: i64,
+    min_index: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray1<i64>>> {
-    let s = f64s("signal", &signal)?;
-    let m = i64s("maxima", &maxima)?;
-    Ok(indices(py, peaks::nn_filter(s, m, window, min_index)?))
+    guard(|| {
+        let min_index = bounded_int("min_index", min_index, i64::MIN, i64::MAX)?;
+        let s = f64s("signal", &signal)?;
+        let m = i64s("maxima", &maxima)?;
+        Ok(indices(
+            py,
+            detach(py, || peaks::nn_filter(s, m, window, min_index))?,
+        ))
+    })
 }
 
 #[pyfunction]
@@ -181,9 +220,11 @@ fn mr_filter<'py>(
     periods: PyReadonlyArray1<'py, f64>,
     window: f64,
 ) -> PyResult<Bound<'py, PyArray1<i64>>> {
-    let m = i64s("maxima", &maxima)?;
-    let t = f64s("periods", &periods)?;
-    Ok(indices(py, peaks::mr_filter(m, t, window)?))
+    guard(|| {
+        let m = i64s("maxima", &maxima)?;
+        let t = f64s("periods", &periods)?;
+        Ok(indices(py, detach(py, || peaks::mr_filter(m, t, window))?))
+    })
 }
 
 #[pyfunction]
@@ -193,8 +234,13 @@ fn er_filter<'py>(
     expected: f64,
     window: f64,
 ) -> PyResult<Bound<'py, PyArray1<i64>>> {
-    let m = i64s("maxima", &maxima)?;
-    Ok(indices(py, peaks::er_filter(m, expected, window)?))
+    guard(|| {
+        let m = i64s("maxima", &maxima)?;
+        Ok(indices(
+            py,
+            detach(py, || peaks::er_filter(m, expected, window))?,
+        ))
+    })
 }
 
 #[pyfunction]
@@ -203,8 +249,27 @@ fn cluster_1d<'py>(
     values: PyReadonlyArray1<'py, f64>,
     level: f64,
 ) -> PyResult<Bound<'py, PyArray1<i64>>> {
-    let v = f64s("values", &values)?;
-    Ok(detach(py, || cluster::cluster_1d(v, level))?.into_pyarray(py))
+    guard(|| {
+        let v = f64s("values", &values)?;
+        Ok(detach(py, || cluster::cluster_1d(v, level))?.into_pyarray(py))
+    })
+}
+
+/// Test-only: panics inside the guard, so the suite can check that a Rust
+/// panic reaches Python as `nimscore.errors.InternalError`, also from a
+/// call that released the GIL (`detached=True`).
+#[pyfunction]
+#[pyo3(signature = (detached=false))]
+fn _panic_for_tests(py: Python<'_>, detached: bool) -> PyResult<()> {
+    guard(|| {
+        if detached {
+            detach(py, || -> crate::error::Result<()> {
+                panic!("deliberate panic for the tests (GIL released)")
+            })
+        } else {
+            panic!("deliberate panic for the tests")
+        }
+    })
 }
 
 /// A parameter table's values as a dict (None for an unset option).
@@ -245,7 +310,13 @@ fn value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<Value> {
             "must be a number, got bool",
         )))
     } else if v.is_instance_of::<PyInt>() {
-        Ok(Value::Int(v.extract()?))
+        match v.extract::<i64>() {
+            Ok(i) => Ok(Value::Int(i)),
+            Err(_) => Err(InputError::new_err((
+                key.to_string(),
+                format!("must fit a signed 64-bit integer, got {v}"),
+            ))),
+        }
     } else if v.is_instance_of::<PyFloat>() {
         Ok(Value::Real(v.extract()?))
     } else {
@@ -274,6 +345,11 @@ type BatchArrays<'py> = (
     Bound<'py, PyArray1<i64>>,
 );
 
+/// Echoes at least this long are processed with the GIL released (the
+/// per-call cost of releasing it is nothing next to their pipeline); shorter
+/// ones keep it, as the per-ping benchmark wants.
+const DETACH_SAMPLES: usize = 4096;
+
 #[pymethods]
 impl PyEchoProcessor {
     /// `mode` is "seed" or "robust"; `params` holds the named constants
@@ -282,32 +358,39 @@ impl PyEchoProcessor {
     fn new(
         mode: &str,
         range_m: f64,
-        n_samples: usize,
+        n_samples: &Bound<'_, PyAny>,
         params: &Bound<'_, PyDict>,
     ) -> PyResult<Self> {
-        let mode = match mode {
-            "seed" => Mode::Seed,
-            "robust" => Mode::Robust,
-            other => {
-                return Err(CoreError::range(
-                    "mode",
-                    format!("must be 'seed' or 'robust', got {other:?}"),
-                )
-                .into())
+        guard(|| {
+            let n_samples =
+                bounded_int("n_samples", n_samples, 1, processor::MAX_SAMPLES as i64)? as usize;
+            let mode = match mode {
+                "seed" => Mode::Seed,
+                "robust" => Mode::Robust,
+                other => {
+                    return Err(CoreError::range(
+                        "mode",
+                        format!("must be 'seed' or 'robust', got {other:?}"),
+                    )
+                    .into())
+                }
+            };
+            let mut p = Params::defaults(mode);
+            for (k, v) in params.iter() {
+                let key: String = k.extract().map_err(|_| {
+                    InputTypeError::new_err(("params", "parameter names must be str"))
+                })?;
+                p.set(&key, value(&key, &v)?)?;
             }
-        };
-        let mut p = Params::defaults(mode);
-        for (k, v) in params.iter() {
-            let key: String = k.extract()?;
-            p.set(&key, value(&key, &v)?)?;
-        }
-        let inner = processor::EchoProcessor::new(p, range_m, n_samples)?;
-        let ws = inner.workspace();
-        Ok(Self { inner, ws })
+            let inner = processor::EchoProcessor::new(p, range_m, n_samples)?;
+            let ws = inner.workspace();
+            Ok(Self { inner, ws })
+        })
     }
 
     /// One echo (uint8 or float64) -> (index, confidence, maxima);
-    /// `expected`: expected range in samples.
+    /// `expected`: expected range in samples. Long echoes run with the GIL
+    /// released (the echo is copied into the workspace first).
     #[pyo3(signature = (echo, expected=None))]
     fn process<'py>(
         &mut self,
@@ -315,13 +398,17 @@ impl PyEchoProcessor {
         echo: Echo<'py>,
         expected: Option<f64>,
     ) -> PyResult<PingTuple<'py>> {
-        let out = dispatch!(&echo, "echo", |e| self.inner.process(
-            e,
-            &mut self.ws,
-            expected
-        ))?;
-        let maxima = PyArray1::from_iter(py, self.ws.keep.iter().map(|&m| m as i64));
-        Ok((out.index, out.confidence, maxima))
+        guard(|| {
+            let Self { inner, ws } = self;
+            dispatch!(&echo, "echo", |e| inner.load(e, ws))?;
+            let out = if inner.n_samples() >= DETACH_SAMPLES {
+                detach(py, || inner.run_checked(ws, expected))?
+            } else {
+                inner.run_checked(ws, expected)?
+            };
+            let maxima = PyArray1::from_iter(py, ws.keep.iter().map(|&m| m as i64));
+            Ok((out.index, out.confidence, maxima))
+        })
     }
 
     /// Rows of a C-contiguous uint8 or float64 array, GIL released, on
@@ -332,20 +419,23 @@ impl PyEchoProcessor {
         &self,
         py: Python<'py>,
         echoes: Echoes<'py>,
-        threads: usize,
+        threads: &Bound<'py, PyAny>,
         expected: Option<PyReadonlyArray1<'py, f64>>,
     ) -> PyResult<BatchArrays<'py>> {
-        let expected = expected.as_ref().map(|e| f64s("expected", e)).transpose()?;
-        let inner = &self.inner;
-        let b = dispatch!(rows & echoes, "echoes", |data, _n| detach(py, || inner
-            .process_batch_expected(data, expected, threads)))?;
-        Ok((
-            b.range_m.into_pyarray(py),
-            b.index.into_pyarray(py),
-            b.confidence.into_pyarray(py),
-            b.maxima.into_pyarray(py),
-            b.offsets.into_pyarray(py),
-        ))
+        guard(|| {
+            let threads = bounded_int("threads", threads, 1, MAX_THREADS)? as usize;
+            let expected = expected.as_ref().map(|e| f64s("expected", e)).transpose()?;
+            let inner = &self.inner;
+            let b = dispatch!(rows & echoes, "echoes", |data, _n| detach(py, || inner
+                .process_batch_expected(data, expected, threads)))?;
+            Ok((
+                b.range_m.into_pyarray(py),
+                b.index.into_pyarray(py),
+                b.confidence.into_pyarray(py),
+                b.maxima.into_pyarray(py),
+                b.offsets.into_pyarray(py),
+            ))
+        })
     }
 
     /// (range_m, index, confidence, support) over the pings of a batch.
@@ -356,15 +446,24 @@ impl PyEchoProcessor {
         confidence: PyReadonlyArray1<'_, f64>,
         maxima: PyReadonlyArray1<'_, i64>,
     ) -> PyResult<(f64, f64, f64, usize)> {
-        let b = processor::Batch {
-            range_m: Vec::new(),
-            index: i64s("index", &index)?.to_vec(),
-            confidence: f64s("confidence", &confidence)?.to_vec(),
-            maxima: i64s("maxima", &maxima)?.to_vec(),
-            offsets: Vec::new(),
-        };
-        let e = py.detach(|| self.inner.estimate(&b));
-        Ok((e.range_m, e.index, e.confidence, e.support))
+        guard(|| {
+            let (index, confidence, maxima) = (
+                i64s("index", &index)?,
+                f64s("confidence", &confidence)?,
+                i64s("maxima", &maxima)?,
+            );
+            let e = py.detach(|| {
+                let b = processor::Batch {
+                    range_m: Vec::new(),
+                    index: index.to_vec(),
+                    confidence: confidence.to_vec(),
+                    maxima: maxima.to_vec(),
+                    offsets: Vec::new(),
+                };
+                self.inner.estimate(&b)
+            });
+            Ok((e.range_m, e.index, e.confidence, e.support))
+        })
     }
 
     /// Metres per sample.
@@ -374,9 +473,16 @@ impl PyEchoProcessor {
     }
 }
 
+/// Most worker threads a batch call starts (more is refused, not clamped,
+/// so a typo does not pass silently).
+pub(crate) const MAX_THREADS: i64 = 1024;
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("MAX_SAMPLES", processor::MAX_SAMPLES)?;
+    m.add("MAX_THREADS", MAX_THREADS)?;
+    m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     m.add_function(wrap_pyfunction!(spline_coefficients, m)?)?;
     m.add_function(wrap_pyfunction!(smooth, m)?)?;
     m.add_function(wrap_pyfunction!(smoothing_spline, m)?)?;
