@@ -35,9 +35,44 @@ __all__ = [
 ]
 
 
+_I64_MAX = 2**63 - 1
+
+
+def _array(name: str, value: Any, dtype: Any, **kwargs: Any) -> np.ndarray:
+    """:func:`validate.array`, then what the binding needs beyond it.
+
+    Integer arrays must fit int64 (NumPy's cast would wrap a uint64 above
+    ``2**63 - 1`` or a float beyond it silently), and the buffer must be
+    aligned (a view into bytes at an odd offset is copied; the binding refuses
+    unaligned memory rather than read it).
+    """
+    if np.dtype(dtype) == np.int64:
+        try:
+            src = np.asarray(value)
+        except Exception:  # validate.array says what is wrong with it
+            src = None
+        if src is not None and src.size and src.dtype.kind in "uf":
+            if src.dtype.kind == "u" and int(src.max()) > _I64_MAX:
+                raise InputError(name, "values must fit a signed 64-bit integer")
+            if src.dtype.kind == "f" and np.any(np.abs(src) >= 2.0**63):
+                raise InputError(name, "values must fit a signed 64-bit integer")
+    a = validate.array(name, value, dtype, **kwargs)
+    if not a.flags.aligned:
+        a = a.copy()
+    return a
+
+
+def _threads(threads: object) -> int:
+    """Worker threads: :func:`validate.threads`, at most ``_core.MAX_THREADS``."""
+    n = validate.threads("threads", threads)
+    if n > _core.MAX_THREADS:
+        raise InputError("threads", f"must be <= {_core.MAX_THREADS}, got {n}")
+    return n
+
+
 def _x(x: Any) -> np.ndarray:
     """The signal argument ``x`` of the functions below, as float64."""
-    return validate.array("x", x, np.float64)
+    return _array("x", x, np.float64)
 
 
 def spline_coefficients(x: Any, lam: float) -> np.ndarray:
@@ -120,7 +155,7 @@ def smoothing_spline(x: Any, lam: float, weights: Any = None) -> np.ndarray:
     >>> nimscore.smoothing_spline(np.arange(6.0), 1e3).round(6)
     array([0., 1., 2., 3., 4., 5.])
     """
-    w = None if weights is None else validate.array("weights", weights, np.float64)
+    w = None if weights is None else _array("weights", weights, np.float64)
     return _core.smoothing_spline(_x(x), validate.real("lam", lam), w)
 
 
@@ -169,7 +204,7 @@ def dominant_periods(x: Any, k: int = 4, rel: float = 0.25) -> np.ndarray:
     >>> float(nimscore.dominant_periods(train)[0])
     12.5
     """
-    k = validate.integer("k", k, lo=0)
+    k = validate.integer("k", k, lo=0, hi=_I64_MAX)
     return _core.dominant_periods(_x(x), k, validate.real("rel", rel))
 
 
@@ -188,10 +223,10 @@ def nn_filter(signal: Any, maxima: Any, window: float, min_index: int = 0) -> np
     array([ 3, 13])
     """
     return _core.nn_filter(
-        validate.array("signal", signal, np.float64),
-        validate.array("maxima", maxima, np.int64),
+        _array("signal", signal, np.float64),
+        _array("maxima", maxima, np.int64),
         validate.real("window", window),
-        validate.integer("min_index", min_index),
+        validate.integer("min_index", min_index, lo=-_I64_MAX - 1, hi=_I64_MAX),
     )
 
 
@@ -208,8 +243,8 @@ def mr_filter(maxima: Any, periods: Any, window: float) -> np.ndarray:
     array([10, 61])
     """
     return _core.mr_filter(
-        validate.array("maxima", maxima, np.int64),
-        validate.array("periods", periods, np.float64),
+        _array("maxima", maxima, np.int64),
+        _array("periods", periods, np.float64),
         validate.real("window", window),
     )
 
@@ -224,7 +259,7 @@ def er_filter(maxima: Any, expected: float, window: float) -> np.ndarray:
     array([30])
     """
     return _core.er_filter(
-        validate.array("maxima", maxima, np.int64),
+        _array("maxima", maxima, np.int64),
         validate.real("expected", expected),
         validate.real("window", window),
     )
@@ -244,7 +279,7 @@ def cluster_1d(values: Any, level: float) -> np.ndarray:
     array([1, 1, 2, 2])
     """
     return _core.cluster_1d(
-        validate.array("values", values, np.float64), validate.real("level", level)
+        _array("values", values, np.float64), validate.real("level", level)
     )
 
 
@@ -408,7 +443,7 @@ class EchoProcessor:
         if mode not in ("robust", "seed"):
             raise InputError("mode", f"must be 'robust' or 'seed', got {mode!r}")
         self.range_m = validate.positive("range_m", range_m)
-        self.n_samples = validate.integer("n_samples", n_samples, lo=1)
+        self.n_samples = validate.integer("n_samples", n_samples, lo=1, hi=_core.MAX_SAMPLES)
         self.mode = mode
         allowed = SEED_PARAMS if mode == "seed" else ROBUST_PARAMS
         core_params: dict[str, Any] = {}
@@ -420,7 +455,7 @@ class EchoProcessor:
             if value is None:
                 continue
             if isinstance(allowed[key], int):  # the default's type is the parameter's
-                core_params[key] = validate.integer(key, value, lo=0)
+                core_params[key] = validate.integer(key, value, lo=0, hi=_I64_MAX)
             else:
                 core_params[key] = validate.real(key, value)
         per_m = self.n_samples / self.range_m
@@ -444,7 +479,7 @@ class EchoProcessor:
         )
 
     def _echo(self, echo: Any) -> np.ndarray:
-        return validate.array("echo", echo, _echo_dtype(echo))
+        return _array("echo", echo, _echo_dtype(echo))
 
     def process(self, echo: Any, expected_m: float | None = None) -> PingResult:
         """Range of one echo.
@@ -495,16 +530,16 @@ class EchoProcessor:
         -------
         BatchResult
         """
-        a = validate.array("echoes", echoes, _echo_dtype(echoes), ndim=2)
+        a = _array("echoes", echoes, _echo_dtype(echoes), ndim=2)
         if a.shape[1] != self.n_samples:
             raise InputError("echoes", f"rows must have {self.n_samples} samples, got {a.shape[1]}")
-        threads = validate.threads("threads", threads)
+        threads = _threads(threads)
         expected = None
         if expected_m is not None:
             e = np.asarray(expected_m)
             if e.ndim == 0:
                 e = np.full(len(a), e)
-            e = validate.array("expected_m", e, np.float64)
+            e = _array("expected_m", e, np.float64)
             if len(e) != len(a):
                 raise InputError("expected_m", f"needs one value per ping ({len(a)}), got {len(e)}")
             if np.any(np.isinf(e)):

@@ -30,6 +30,7 @@ from typing import Any, cast
 import numpy as np
 
 from . import _core, validate
+from .echo import _array, _threads
 from .errors import InputError, InputTypeError, MapFormatError
 
 __all__ = ["OccupancyGrid", "beam_points"]
@@ -79,7 +80,7 @@ def beam_points(x_p: Any, z_up: Any, train_deg: Any, r: Any) -> np.ndarray:
     [[2.0, 0.0, -4.0], [2.0, 3.0, -1.0]]
     """
     args = {"x_p": x_p, "z_up": z_up, "train_deg": train_deg, "r": r}
-    arrays = {k: validate.array(k, v, np.float64, ndim=None, finite=True) for k, v in args.items()}
+    arrays = {k: _array(k, v, np.float64, ndim=None, finite=True) for k, v in args.items()}
     shape: tuple[int, ...] = ()
     for name, a in arrays.items():
         try:
@@ -91,7 +92,10 @@ def beam_points(x_p: Any, z_up: Any, train_deg: Any, r: Any) -> np.ndarray:
 
 
 def _vector(v: Any, name: str) -> tuple[float, float, float]:
-    a = np.asarray(v, dtype=np.float64).ravel()
+    try:
+        a = np.asarray(v, dtype=np.float64).ravel()
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputTypeError(name, f"must be 3 (or x, z) numbers, got {v!r}") from exc
     if a.size == 2:  # the seed's (x_p, z_p)
         a = np.array([a[0], 0.0, a[1]])
     if a.size != 3 or not np.all(np.isfinite(a)):
@@ -136,9 +140,12 @@ class OccupancyGrid:
                 lo, hi = (_vector(b, "bounds") for b in bounds)
             except (TypeError, ValueError) as exc:
                 raise InputError("bounds", f"must be (min xyz, max xyz), got {bounds!r}") from exc
+            scaled = [v * (1.0 / res) for v in (*lo, *hi)]
+            if not all(math.isfinite(v) and abs(v) < 2.0**31 for v in scaled):
+                raise InputError("bounds", "must lie within 2**31 cells of the origin")
             key_bounds = (
-                cast(_Key, tuple(math.floor(v * (1.0 / res)) for v in lo)),  # 3 from _vector
-                cast(_Key, tuple(math.floor(v * (1.0 / res)) for v in hi)),
+                cast(_Key, tuple(math.floor(v) for v in scaled[:3])),  # 3 from _vector
+                cast(_Key, tuple(math.floor(v) for v in scaled[3:])),
             )
         offset = None if mount_offset_m is None else _vector(mount_offset_m, "mount_offset_m")
         rpy = None if mount_rpy_deg is None else _vector(mount_rpy_deg, "mount_rpy_deg")
@@ -182,8 +189,8 @@ class OccupancyGrid:
         p = _vector(position, "position")
         a = validate.real("angle_deg", angle_deg)
         r = validate.real("range_m", range_m)
-        h = None if hits is None else validate.array("hits", hits, np.int64)
-        e = validate.array("echo", echo, _echo_dtype(echo))
+        h = None if hits is None else _array("hits", hits, np.int64)
+        e = _array("echo", echo, _echo_dtype(echo))
         self._core.update_beam(p, a, e, r, h)
 
     def update_beams(
@@ -227,8 +234,8 @@ class OccupancyGrid:
             raise InputTypeError("positions", f"must have shape (n, 3) or (n, 2), got {pos.shape}")
         if not np.all(np.isfinite(pos)):
             raise InputError("positions", "must be finite")
-        ang = validate.array("angles", angles, np.float64)
-        e = validate.array("echoes", echoes, _echo_dtype(echoes), ndim=2)
+        ang = _array("angles", angles, np.float64)
+        e = _array("echoes", echoes, _echo_dtype(echoes), ndim=2)
         if not (len(pos) == len(ang) == len(e)):
             raise InputError("angles", f"positions, angles and echoes differ in length: "
                              f"{len(pos)}, {len(ang)}, {len(e)}")  # fmt: skip
@@ -241,12 +248,16 @@ class OccupancyGrid:
             elif isinstance(hits, tuple) and len(hits) == 2:
                 flat, offsets = hits
             else:
-                parts = [np.asarray(h, dtype=np.int64) for h in hits]
+                try:
+                    items = list(hits)
+                except TypeError as exc:
+                    raise InputTypeError("hits", "must be index arrays or (flat, offsets)") from exc
+                parts = [_array("hits", h, np.int64) for h in items]
                 offsets = np.concatenate([[0], np.cumsum([len(p) for p in parts])])
                 flat = np.concatenate(parts) if parts else np.zeros(0, np.int64)
-            flat = validate.array("hits", flat, np.int64)
-            offsets = validate.array("hits", offsets, np.int64)
-        n_threads = validate.threads("threads", threads)
+            flat = _array("hits", flat, np.int64)
+            offsets = _array("hits", offsets, np.int64)
+        n_threads = _threads(threads)
         r = validate.real("range_m", range_m)
         pos = np.ascontiguousarray(pos)
         self._core.update_beams(pos, ang, e, r, flat, offsets, n_threads)
@@ -267,8 +278,12 @@ class OccupancyGrid:
 
     def count(self, key: Any) -> int:
         """Count of the cell with key ``(xi, yi, zi)`` (0 if absent)."""
-        k = tuple(int(v) for v in key)
-        return int(self._core.get(cast(_Key, k)))  # the core checks the length
+        try:
+            items = list(key)
+        except TypeError as exc:
+            raise InputTypeError("key", f"must be three integers, got {key!r}") from exc
+        k = tuple(validate.integer("key", v) for v in items)
+        return int(self._core.get(cast(_Key, k)))  # the core checks the length and i32 range
 
     def __len__(self) -> int:
         return len(self._core)

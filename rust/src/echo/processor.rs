@@ -6,7 +6,7 @@
 
 use super::robust::{robust_estimate, robust_ping, RobustParams};
 use super::seed::{seed_get_range, seed_ping, SeedParams};
-use super::spline::SmoothingFilter;
+use super::spline::{SmoothingFilter, SCALE_ABOVE};
 use super::workspace::{Sample, Workspace};
 use crate::error::{check_finite_scalar, check_positive, CoreError, Result};
 
@@ -106,6 +106,21 @@ pub struct Estimate {
     pub confidence: f64,
     /// Number of values in the chosen cluster.
     pub support: usize,
+}
+
+/// Fails on a NaN, an infinity or a sample whose magnitude is beyond
+/// [`SCALE_ABOVE`] (one pass): the recursive smoother would overflow to NaN,
+/// and the pipeline's thresholds are not scale-free, so such an echo is
+/// refused rather than rescaled.
+fn check_magnitude(arg: &'static str, x: &[f64]) -> Result<()> {
+    match x.iter().position(|v| !(v.abs() <= SCALE_ABOVE)) {
+        Some(index) if !x[index].is_finite() => Err(CoreError::NonFinite { arg, index }),
+        Some(i) => Err(CoreError::range(
+            arg,
+            format!("sample {i} is beyond ±{SCALE_ABOVE:e}; the smoother would overflow"),
+        )),
+        None => Ok(()),
+    }
 }
 
 /// Longest echo a pipeline accepts, in samples (2**24: 16.8 M samples, a
@@ -219,7 +234,7 @@ impl EchoProcessor {
     /// Checks and runs the echo [`load`](Self::load) left in `ws.x` (the
     /// second half of [`process`](Self::process), on the workspace only).
     pub fn run_checked(&self, ws: &mut Workspace, expected: Option<f64>) -> Result<PingOut> {
-        crate::error::check_finite("echo", &ws.x)?;
+        check_magnitude("echo", &ws.x)?;
         if let Some(e) = expected {
             check_finite_scalar("expected", e)?;
         }
@@ -250,10 +265,21 @@ impl EchoProcessor {
             });
         }
         let rows = data.len() / n;
-        if let Some(i) = data.iter().position(|&v| !Into::<f64>::into(v).is_finite()) {
+        let bad = |v: f64| !(v.abs() <= SCALE_ABOVE);
+        if let Some(i) = data.iter().position(|&v| bad(v.into())) {
+            if !Into::<f64>::into(data[i]).is_finite() {
+                return Err(CoreError::range(
+                    "echoes",
+                    format!("ping {}, sample {} is NaN or infinite", i / n, i % n),
+                ));
+            }
             return Err(CoreError::range(
                 "echoes",
-                format!("ping {}, sample {} is NaN or infinite", i / n, i % n),
+                format!(
+                    "ping {}, sample {}: beyond ±{SCALE_ABOVE:e}, the smoother would overflow",
+                    i / n,
+                    i % n
+                ),
             ));
         }
         if let Some(e) = expected {

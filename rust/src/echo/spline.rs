@@ -239,8 +239,42 @@ pub fn cached_filter(lam: f64) -> Result<std::rc::Rc<SmoothingFilter>> {
     })
 }
 
+/// Signals whose largest magnitude exceeds this (2**960, about 1e289) are
+/// smoothed scaled down by [`SCALE`]: the filters' sums of near-`f64::MAX`
+/// values would overflow to infinity and then NaN. Smoothing is linear, and
+/// scaling by a power of two is exact, so the result is the same numbers.
+pub const SCALE_ABOVE: f64 = 9.7453140114e288; // 2**960
+/// 2**-64.
+const SCALE: f64 = 5.421010862427522e-20;
+
+/// `f(x)`, computed as `f(x * SCALE) / SCALE` when `x` holds values beyond
+/// [`SCALE_ABOVE`]; a result that does not fit f64 even so is refused.
+fn scaled(x: &[f64], f: impl FnOnce(&[f64]) -> Result<Vec<f64>>) -> Result<Vec<f64>> {
+    let big = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !(big > SCALE_ABOVE && big.is_finite()) {
+        return f(x);
+    }
+    let xs: Vec<f64> = x.iter().map(|v| v * SCALE).collect();
+    let mut y = f(&xs)?;
+    for v in &mut y {
+        *v /= SCALE;
+    }
+    if let Some(i) = y.iter().position(|v| !v.is_finite()) {
+        return Err(CoreError::range(
+            "x",
+            format!("the smoothed value at index {i} exceeds the float64 range"),
+        ));
+    }
+    Ok(y)
+}
+
 /// Checked one-shot [`SmoothingFilter::coefficients_into`].
 pub fn spline_coefficients(x: &[f64], lam: f64) -> Result<Vec<f64>> {
+    check_finite("x", x)?;
+    scaled(x, |x| spline_coefficients_unscaled(x, lam))
+}
+
+fn spline_coefficients_unscaled(x: &[f64], lam: f64) -> Result<Vec<f64>> {
     check_len("x", x.len(), 1)?;
     check_finite("x", x)?;
     let filter = cached_filter(lam)?;
@@ -252,10 +286,13 @@ pub fn spline_coefficients(x: &[f64], lam: f64) -> Result<Vec<f64>> {
 
 /// Checked one-shot smoothing: `cspline1d_eval(cspline1d(x, lam), arange(n))`.
 pub fn smooth(x: &[f64], lam: f64) -> Result<Vec<f64>> {
-    let coef = spline_coefficients(x, lam)?;
-    let mut out = vec![0.0; x.len()];
-    evaluate_into(&coef, &mut out);
-    Ok(out)
+    check_finite("x", x)?;
+    scaled(x, |x| {
+        let coef = spline_coefficients_unscaled(x, lam)?;
+        let mut out = vec![0.0; x.len()];
+        evaluate_into(&coef, &mut out);
+        Ok(out)
+    })
 }
 
 /// Values at the samples of the natural cubic spline `g` minimising
@@ -266,6 +303,12 @@ pub fn smooth(x: &[f64], lam: f64) -> Result<Vec<f64>> {
 /// factored by faer's sparse Cholesky. One or two samples give the straight
 /// line through them.
 pub fn smoothing_spline(x: &[f64], lam: f64, weights: Option<&[f64]>) -> Result<Vec<f64>> {
+    check_len("x", x.len(), 1)?;
+    check_finite("x", x)?;
+    scaled(x, |x| smoothing_spline_unscaled(x, lam, weights))
+}
+
+fn smoothing_spline_unscaled(x: &[f64], lam: f64, weights: Option<&[f64]>) -> Result<Vec<f64>> {
     use faer::linalg::solvers::Solve;
     use faer::sparse::{SparseColMat, Triplet};
 

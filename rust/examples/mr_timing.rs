@@ -1,0 +1,84 @@
+//! Times the multiple-reflection filter and the seed pipeline on long
+//! inputs, against the seed's double loop (copied here as it was):
+//! `cargo run --release --example mr_timing`.
+use std::time::Instant;
+
+use _core::echo::peaks::mr_filter;
+use _core::echo::processor::{EchoProcessor, Mode, Params};
+
+/// The seed's Algorithm 2 double loop, as `peaks::mr_filter_into` was.
+fn mr_quadratic(maxima: &[usize], periods: &[f64], window: f64) -> Vec<usize> {
+    let mut removed = vec![false; maxima.len()];
+    for a in 0..maxima.len() {
+        for b in a + 1..maxima.len() {
+            if removed[b] {
+                continue;
+            }
+            let gap = (maxima[b] - maxima[a]) as f64;
+            if periods.iter().any(|&t| (gap - t).abs() < window) {
+                removed[b] = true;
+            }
+        }
+    }
+    maxima
+        .iter()
+        .zip(&removed)
+        .filter(|(_, &r)| !r)
+        .map(|(&m, _)| m)
+        .collect()
+}
+
+fn maxima(n: usize) -> Vec<i64> {
+    let mut s = 0x9e37_79b9_7f4a_7c15u64;
+    let mut at = 0i64;
+    (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            at += 2 + (s % 7) as i64;
+            at
+        })
+        .collect()
+}
+
+fn main() {
+    let periods = [37.3, 74.6, 120.1, 251.0];
+    let window = 20.0;
+    for n in [40_000usize, 1_400_000] {
+        let m = maxima(n);
+        let t = Instant::now();
+        let fast = mr_filter(&m, &periods, window).expect("valid");
+        let dt = t.elapsed().as_secs_f64();
+        println!("mr_filter {n} maxima: {dt:.4} s ({} kept)", fast.len());
+        if n <= 40_000 {
+            let mu: Vec<usize> = m.iter().map(|&v| v as usize).collect();
+            let t = Instant::now();
+            let slow = mr_quadratic(&mu, &periods, window);
+            let dt = t.elapsed().as_secs_f64();
+            assert_eq!(slow, fast);
+            println!("  double loop (before): {dt:.4} s, same output");
+        }
+    }
+    // Seed-mode process on long echoes (noise: many maxima).
+    for n in [40_000usize, 1_000_000] {
+        let mut s = 12345u64;
+        let echo: Vec<u8> = (0..n)
+            .map(|_| {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                (s % 256) as u8
+            })
+            .collect();
+        let p = EchoProcessor::new(Params::defaults(Mode::Seed), 10.0, n).expect("valid");
+        let mut ws = p.workspace();
+        let t = Instant::now();
+        let out = p.process(&echo, &mut ws, None).expect("valid");
+        println!(
+            "seed process, {n} samples: {:.4} s (index {})",
+            t.elapsed().as_secs_f64(),
+            out.index
+        );
+    }
+}
