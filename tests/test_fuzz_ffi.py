@@ -141,27 +141,52 @@ def test_fuzz_filters(signal, maxima, window, min_index, periods):
 
 @relaxed
 @given(
-    range_m=numbers,
-    n=st.one_of(st.integers(1, 80), numbers),
-    mode=st.sampled_from(["seed", "robust", "other"]),
-    params=st.dictionaries(
+    range_m=st.one_of(st.floats(0.1, 100.0), st.floats(0.1, 100.0), numbers),
+    n=st.one_of(st.integers(1, 80), st.integers(1, 80), numbers),
+    mode=st.sampled_from(["seed", "robust", "seed", "robust", "other"]),
+    params=st.none()
+    | st.dictionaries(
         st.sampled_from(["lam", "min_index", "nn_window", "far_gap", "mr_window", "n_periods",
                          "cluster_level", "min_support", "er_window", "nope"]),  # fmt: skip
         numbers,
         max_size=3,
     ),
-    echo=st.one_of(echo_values, arrays()),
+    echo=st.one_of(echo_values, echo_values, arrays()),
     expected=st.one_of(st.none(), numbers),
     threads=st.one_of(st.none(), st.integers(1, 3), numbers),
 )
 def test_fuzz_echo_processor(range_m, n, mode, params, echo, expected, threads):
-    p = _call("EchoProcessor", nimscore.EchoProcessor, range_m, n, mode=mode, **params)
+    p = _call("EchoProcessor", nimscore.EchoProcessor, range_m, n, mode=mode, **(params or {}))
     if p is None:
         return
+    if isinstance(echo, np.ndarray) and echo.ndim == 1 and echo.size and draw_fit(echo, n):
+        echo = np.resize(echo, p.n_samples)  # the right length, so the pipeline runs
     _call("EchoProcessor.process", p.process, echo, expected)
     rows = np.asarray(echo) if isinstance(echo, np.ndarray) else echo
     if isinstance(rows, np.ndarray) and rows.ndim == 1:
         rows = np.stack([rows, rows])
+    _call("EchoProcessor.process_batch", p.process_batch, rows, threads, expected)
+    _call("EchoProcessor.estimate", p.estimate, rows, expected)
+
+
+@relaxed
+@given(
+    mode=st.sampled_from(["seed", "robust"]),
+    n=st.sampled_from([1, 2, 3, 4, 17, 64]),
+    echo=st.one_of(echo_values, arrays()),
+    expected=st.one_of(st.none(), numbers),
+    threads=st.one_of(st.none(), st.integers(1, 3), numbers),
+    fit=st.booleans(),
+)
+def test_fuzz_echo_pipeline(mode, n, echo, expected, threads, fit):
+    """A valid processor, hostile echoes: the inside of each pipeline is reached."""
+    p = nimscore.EchoProcessor(10.0, n, mode=mode)
+    if fit and isinstance(echo, np.ndarray) and echo.ndim == 1 and echo.size:
+        echo = np.resize(echo, n)
+    _call("EchoProcessor.process", p.process, echo, expected)
+    rows = echo
+    if isinstance(echo, np.ndarray) and echo.ndim <= 1:
+        rows = np.stack([echo, echo[::-1]]) if echo.ndim == 1 else echo
     _call("EchoProcessor.process_batch", p.process_batch, rows, threads, expected)
     _call("EchoProcessor.estimate", p.estimate, rows, expected)
 
@@ -228,6 +253,11 @@ def test_fuzz_map_loading(tmp_path_factory, data, text, header):
               bounds=((-1, -1, -1), (1, 1, 1)))  # fmt: skip
     else:
         _call("OccupancyGrid.load(binary)", OccupancyGrid.load, path)
+
+
+def draw_fit(echo: np.ndarray, n: Any) -> bool:
+    """Mostly resize echoes to the processor's length (a deterministic coin)."""
+    return bool(echo.size % 4)
 
 
 def test_zz_report_counts(capsys):

@@ -54,7 +54,7 @@ def _array(name: str, value: Any, dtype: Any, **kwargs: Any) -> np.ndarray:
         if src is not None and src.size and src.dtype.kind in "uf":
             if src.dtype.kind == "u" and int(src.max()) > _I64_MAX:
                 raise InputError(name, "values must fit a signed 64-bit integer")
-            if src.dtype.kind == "f" and np.any(np.abs(src) >= 2.0**63):
+            if src.dtype.kind == "f" and np.any(np.abs(src.astype(np.float64)) >= 2.0**63):
                 raise InputError(name, "values must fit a signed 64-bit integer")
     a = validate.array(name, value, dtype, **kwargs)
     if not a.flags.aligned:

@@ -93,9 +93,12 @@ def beam_points(x_p: Any, z_up: Any, train_deg: Any, r: Any) -> np.ndarray:
 
 def _vector(v: Any, name: str) -> tuple[float, float, float]:
     try:
-        a = np.asarray(v, dtype=np.float64).ravel()
+        a = np.asarray(v)
     except (TypeError, ValueError, OverflowError) as exc:
         raise InputTypeError(name, f"must be 3 (or x, z) numbers, got {v!r}") from exc
+    if a.dtype.kind not in "biuf" or a.dtype.kind == "b":
+        raise InputTypeError(name, f"must be 3 (or x, z) real numbers, got dtype {a.dtype}")
+    a = a.astype(np.float64).ravel()
     if a.size == 2:  # the seed's (x_p, z_p)
         a = np.array([a[0], 0.0, a[1]])
     if a.size != 3 or not np.all(np.isfinite(a)):
