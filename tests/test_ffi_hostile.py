@@ -203,8 +203,9 @@ HOSTILE = [
 ]
 
 
-@pytest.mark.parametrize(("argument", "call"), HOSTILE, ids=[f"{a}-{i}" for i, (a, _) in
-                                                              enumerate(HOSTILE)])  # fmt: skip
+@pytest.mark.parametrize(
+    ("argument", "call"), HOSTILE, ids=[f"{a}-{i}" for i, (a, _) in enumerate(HOSTILE)]
+)
 def test_hostile_argument_names_itself(argument, call):
     with pytest.raises((InputError, InputTypeError)) as exc:
         call()

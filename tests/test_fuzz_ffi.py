@@ -146,8 +146,20 @@ def test_fuzz_filters(signal, maxima, window, min_index, periods):
     mode=st.sampled_from(["seed", "robust", "seed", "robust", "other"]),
     params=st.none()
     | st.dictionaries(
-        st.sampled_from(["lam", "min_index", "nn_window", "far_gap", "mr_window", "n_periods",
-                         "cluster_level", "min_support", "er_window", "nope"]),  # fmt: skip
+        st.sampled_from(
+            [
+                "lam",
+                "min_index",
+                "nn_window",
+                "far_gap",
+                "mr_window",
+                "n_periods",
+                "cluster_level",
+                "min_support",
+                "er_window",
+                "nope",
+            ]
+        ),
         numbers,
         max_size=3,
     ),
@@ -196,9 +208,7 @@ def test_fuzz_echo_pipeline(mode, n, echo, expected, threads, fit):
     res=st.one_of(st.floats(0.01, 1.0), numbers),
     bounds=st.one_of(
         st.none(),
-        st.tuples(
-            st.tuples(numbers, numbers, numbers), st.tuples(numbers, numbers, numbers)
-        ),
+        st.tuples(st.tuples(numbers, numbers, numbers), st.tuples(numbers, numbers, numbers)),
         numbers,
     ),
     hit=numbers,

@@ -9,9 +9,12 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "MAX_SAMPLES",
+    "MAX_THREADS",
     "EchoProcessor",
     "OccupancyGrid",
     "__version__",
+    "_panic_for_tests",
     "beam_points",
     "cluster_1d",
     "dominant_periods",
@@ -33,6 +36,13 @@ _U8 = npt.NDArray[np.uint8]
 _Echo = npt.NDArray[np.uint8] | npt.NDArray[np.float64]
 
 __version__: str
+#: Longest echo an EchoProcessor accepts (2**24 samples).
+MAX_SAMPLES: int
+#: Most worker threads a batch call accepts.
+MAX_THREADS: int
+
+def _panic_for_tests(detached: bool = False) -> None:
+    """Test-only: panics in Rust; raises nimscore.errors.InternalError."""
 
 def spline_coefficients(x: _F64, lam: float) -> _F64: ...
 def smooth(x: _F64, lam: float) -> _F64: ...
@@ -91,7 +101,7 @@ class OccupancyGrid:
         range_m: float,
         hits: _I64 | None = None,
         offsets: _I64 | None = None,
-        threads: int = 1,
+        threads: int | None = None,
     ) -> None: ...
     def cells(self) -> tuple[npt.NDArray[np.int32], _U8]: ...
     def get(self, key: tuple[int, int, int]) -> int: ...

@@ -278,9 +278,7 @@ def cluster_1d(values: Any, level: float) -> np.ndarray:
     >>> nimscore.cluster_1d([0.0, 5.0, 11.0, 10.9], 5.0)
     array([1, 1, 2, 2])
     """
-    return _core.cluster_1d(
-        _array("values", values, np.float64), validate.real("level", level)
-    )
+    return _core.cluster_1d(_array("values", values, np.float64), validate.real("level", level))
 
 
 class PingResult(NamedTuple):

@@ -113,7 +113,7 @@ pub struct Estimate {
 /// and the pipeline's thresholds are not scale-free, so such an echo is
 /// refused rather than rescaled.
 fn check_magnitude(arg: &'static str, x: &[f64]) -> Result<()> {
-    match x.iter().position(|v| !(v.abs() <= SCALE_ABOVE)) {
+    match x.iter().position(|v| v.is_nan() || v.abs() > SCALE_ABOVE) {
         Some(index) if !x[index].is_finite() => Err(CoreError::NonFinite { arg, index }),
         Some(i) => Err(CoreError::range(
             arg,
@@ -265,7 +265,7 @@ impl EchoProcessor {
             });
         }
         let rows = data.len() / n;
-        let bad = |v: f64| !(v.abs() <= SCALE_ABOVE);
+        let bad = |v: f64| v.is_nan() || v.abs() > SCALE_ABOVE;
         if let Some(i) = data.iter().position(|&v| bad(v.into())) {
             if !Into::<f64>::into(data[i]).is_finite() {
                 return Err(CoreError::range(
