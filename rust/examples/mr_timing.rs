@@ -36,16 +36,20 @@ fn maxima(n: usize) -> Vec<i64> {
             s ^= s << 13;
             s ^= s >> 7;
             s ^= s << 17;
-            at += 2 + (s % 7) as i64;
+            at += 2 + (s % 39) as i64;
             at
         })
         .collect()
 }
 
 fn main() {
-    let periods = [37.3, 74.6, 120.1, 251.0];
-    let window = 20.0;
-    for n in [40_000usize, 1_400_000] {
+    // `-- N`: only inputs up to N (the old double loops do not finish on 1.4 M).
+    let limit: usize = std::env::args()
+        .nth(1)
+        .map_or(usize::MAX, |a| a.parse().expect("a size"));
+    let periods = [401.7, 803.4, 1205.1];
+    let window = 0.4;
+    for n in [40_000usize, 1_400_000].into_iter().filter(|&n| n <= limit) {
         let m = maxima(n);
         let t = Instant::now();
         let fast = mr_filter(&m, &periods, window).expect("valid");
@@ -61,7 +65,7 @@ fn main() {
         }
     }
     // Seed-mode process on long echoes (noise: many maxima).
-    for n in [40_000usize, 1_000_000] {
+    for n in [40_000usize, 1_000_000].into_iter().filter(|&n| n <= limit) {
         let mut s = 12345u64;
         let echo: Vec<u8> = (0..n)
             .map(|_| {

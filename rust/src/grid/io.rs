@@ -328,6 +328,31 @@ mod tests {
         assert_eq!(seed, vec![([1, 2, -3], 4)]);
         assert!(cells_from_text(Path::new("m.txt"), &b"1 2 3\n"[..]).is_err());
         assert!(cells_from_text(Path::new("m.txt"), &b"1 2 3 300\n"[..]).is_err());
+        let e = cells_from_text(Path::new("m.txt"), &b"1 2 3 4\n1 \xff 3 4\n"[..]).unwrap_err();
+        assert!(
+            matches!(&e, CoreError::MapFormat(m) if m.contains("m.txt") && m.contains("line 2"))
+        );
+    }
+
+    #[test]
+    fn crc_valid_cells_outside_the_bounds_are_refused() {
+        let mut g = sample();
+        let keys: Vec<Key> = g.cells_sorted().iter().map(|c| c.0).collect();
+        let (lo, hi) = (keys[0], keys[keys.len() - 1]);
+        let all = |k: &[Key], a: usize| k.iter().map(|k| k[a]).collect::<Vec<_>>();
+        let min = |a| *all(&keys, a).iter().min().unwrap();
+        let max = |a| *all(&keys, a).iter().max().unwrap();
+        let mut p = *g.params();
+        p.bounds = Some(([min(0), min(1), min(2)], [max(0), max(1), max(2) - 1]));
+        let cells = g.cells_sorted();
+        g = OccupancyGrid::new(p, Mount::identity()).unwrap();
+        g.set_cells(cells); // as a bug or a hand edit could leave it
+        let path = Path::new("m.nimsgrid");
+        let e = from_binary(path, &to_binary(&g)).unwrap_err();
+        assert!(
+            matches!(&e, CoreError::MapFormat(m) if m.contains("outside the declared bounds")),
+            "{e} {lo:?} {hi:?}"
+        );
     }
 
     #[test]
