@@ -250,7 +250,10 @@ const SCALE: f64 = 5.421010862427522e-20;
 /// `f(x)`, computed as `f(x * SCALE) / SCALE` when `x` holds values beyond
 /// [`SCALE_ABOVE`]; a result that does not fit f64 even so is refused.
 fn scaled(x: &[f64], f: impl FnOnce(&[f64]) -> Result<Vec<f64>>) -> Result<Vec<f64>> {
-    let big = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    // NaN and infinities are left to `f`'s own check (one pass here, one there).
+    let big = x
+        .iter()
+        .fold(0.0f64, |m, v| if v.abs() > m { v.abs() } else { m });
     if !(big > SCALE_ABOVE && big.is_finite()) {
         return f(x);
     }
@@ -270,7 +273,6 @@ fn scaled(x: &[f64], f: impl FnOnce(&[f64]) -> Result<Vec<f64>>) -> Result<Vec<f
 
 /// Checked one-shot [`SmoothingFilter::coefficients_into`].
 pub fn spline_coefficients(x: &[f64], lam: f64) -> Result<Vec<f64>> {
-    check_finite("x", x)?;
     scaled(x, |x| spline_coefficients_unscaled(x, lam))
 }
 
@@ -286,7 +288,6 @@ fn spline_coefficients_unscaled(x: &[f64], lam: f64) -> Result<Vec<f64>> {
 
 /// Checked one-shot smoothing: `cspline1d_eval(cspline1d(x, lam), arange(n))`.
 pub fn smooth(x: &[f64], lam: f64) -> Result<Vec<f64>> {
-    check_finite("x", x)?;
     scaled(x, |x| {
         let coef = spline_coefficients_unscaled(x, lam)?;
         let mut out = vec![0.0; x.len()];
@@ -303,8 +304,6 @@ pub fn smooth(x: &[f64], lam: f64) -> Result<Vec<f64>> {
 /// factored by faer's sparse Cholesky. One or two samples give the straight
 /// line through them.
 pub fn smoothing_spline(x: &[f64], lam: f64, weights: Option<&[f64]>) -> Result<Vec<f64>> {
-    check_len("x", x.len(), 1)?;
-    check_finite("x", x)?;
     scaled(x, |x| smoothing_spline_unscaled(x, lam, weights))
 }
 
