@@ -6,7 +6,7 @@
 
 use super::robust::{robust_estimate, robust_ping, RobustParams};
 use super::seed::{seed_get_range, seed_ping, SeedParams};
-use super::spline::SmoothingFilter;
+use super::spline::{SmoothingFilter, SCALE_ABOVE};
 use super::workspace::{Sample, Workspace};
 use crate::error::{check_finite_scalar, check_positive, CoreError, Result};
 
@@ -108,6 +108,25 @@ pub struct Estimate {
     pub support: usize,
 }
 
+/// Fails on a NaN, an infinity or a sample whose magnitude is beyond
+/// [`SCALE_ABOVE`] (one pass): the recursive smoother would overflow to NaN,
+/// and the pipeline's thresholds are not scale-free, so such an echo is
+/// refused rather than rescaled.
+fn check_magnitude(arg: &'static str, x: &[f64]) -> Result<()> {
+    match x.iter().position(|v| v.is_nan() || v.abs() > SCALE_ABOVE) {
+        Some(index) if !x[index].is_finite() => Err(CoreError::NonFinite { arg, index }),
+        Some(i) => Err(CoreError::range(
+            arg,
+            format!("sample {i} is beyond ±{SCALE_ABOVE:e}; the smoother would overflow"),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// Longest echo a pipeline accepts, in samples (2**24: 16.8 M samples, a
+/// workspace of about 700 MB; the heads in use send at most a few thousand).
+pub const MAX_SAMPLES: usize = 1 << 24;
+
 /// A configured pipeline for echoes of `n_samples` over `range_m` metres.
 #[derive(Debug, Clone)]
 pub struct EchoProcessor {
@@ -121,8 +140,11 @@ impl EchoProcessor {
     /// The pipeline of `params` for echoes of `n_samples` covering `range_m` metres.
     pub fn new(params: Params, range_m: f64, n_samples: usize) -> Result<Self> {
         check_positive("range_m", range_m)?;
-        if n_samples == 0 {
-            return Err(CoreError::range("n_samples", "must be >= 1"));
+        if n_samples == 0 || n_samples > MAX_SAMPLES {
+            return Err(CoreError::range(
+                "n_samples",
+                format!("must be in [1, {MAX_SAMPLES}], got {n_samples}"),
+            ));
         }
         params.validate()?;
         let filter = SmoothingFilter::new(params.lam(), n_samples)?;
@@ -196,9 +218,23 @@ impl EchoProcessor {
         ws: &mut Workspace,
         expected: Option<f64>,
     ) -> Result<PingOut> {
+        self.load(echo, ws)?;
+        self.run_checked(ws, expected)
+    }
+
+    /// Checks the length of one echo and copies it into `ws.x` (the first
+    /// half of [`process`](Self::process), the half that reads the caller's
+    /// memory).
+    pub fn load<T: Sample>(&self, echo: &[T], ws: &mut Workspace) -> Result<()> {
         self.check_len(echo.len())?;
         ws.load(echo);
-        crate::error::check_finite("echo", &ws.x)?;
+        Ok(())
+    }
+
+    /// Checks and runs the echo [`load`](Self::load) left in `ws.x` (the
+    /// second half of [`process`](Self::process), on the workspace only).
+    pub fn run_checked(&self, ws: &mut Workspace, expected: Option<f64>) -> Result<PingOut> {
+        check_magnitude("echo", &ws.x)?;
         if let Some(e) = expected {
             check_finite_scalar("expected", e)?;
         }
@@ -229,10 +265,21 @@ impl EchoProcessor {
             });
         }
         let rows = data.len() / n;
-        if let Some(i) = data.iter().position(|&v| !Into::<f64>::into(v).is_finite()) {
+        let bad = |v: f64| v.is_nan() || v.abs() > SCALE_ABOVE;
+        if let Some(i) = data.iter().position(|&v| bad(v.into())) {
+            if !Into::<f64>::into(data[i]).is_finite() {
+                return Err(CoreError::range(
+                    "echoes",
+                    format!("ping {}, sample {} is NaN or infinite", i / n, i % n),
+                ));
+            }
             return Err(CoreError::range(
                 "echoes",
-                format!("ping {}, sample {} is NaN or infinite", i / n, i % n),
+                format!(
+                    "ping {}, sample {}: beyond ±{SCALE_ABOVE:e}, the smoother would overflow",
+                    i / n,
+                    i % n
+                ),
             ));
         }
         if let Some(e) = expected {
