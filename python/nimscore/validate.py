@@ -102,7 +102,10 @@ def real(name: str, value: object) -> float:
     """
     if _is_bool(value) or not isinstance(value, numbers.Real):
         raise InputTypeError(name, f"expected a real number, got {type(value).__name__}")
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:  # an int beyond the float range, e.g. 10**400
+        raise InputError(name, "is beyond the float64 range") from None
 
 
 def finite(name: str, value: object) -> float:
