@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import shutil
 
 import matplotlib.image as mpimg  # the test extra installs matplotlib
 import numpy as np
@@ -63,8 +62,6 @@ def test_real_echogram_png(which, request, tmp_path):
     bare = tmp_path / f"{which}-bare.png"
     write_echogram(eg, bare, show_bottom=False)
     assert _red_pixels(mpimg.imread(bare)) == 0
-    name = "cidco" if which == "echosounder" else "hanse"
-    shutil.copyfile(png, f"/tmp/echogram_{name}.png")
 
 
 def test_echosounder_bottom_in_image(echosounder):
@@ -95,7 +92,6 @@ def test_scanning_polar(scanning, tmp_path):
     png = tmp_path / "ppi.png"
     write_echogram(eg, png, polar=True)
     _check_png(png, (700, 700))
-    shutil.copyfile(png, "/tmp/echogram_hanse_ppi.png")
     last, _ = eg.polar_image(reduce="last")
     mx, _ = eg.polar_image(reduce="max")
     ok = ~np.isnan(img)

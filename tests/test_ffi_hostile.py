@@ -81,11 +81,9 @@ def test_a_panic_becomes_internal_error(detached):
 
 
 # -- 3. long calls release the GIL ------------------------------------------------------
-def test_another_thread_runs_during_a_long_batch():
-    rng = np.random.default_rng(0)
-    echoes = rng.integers(0, 255, (1500, 4096)).astype(np.uint8)
-    p = nimscore.EchoProcessor(10.0, 4096, mode="seed")
-    ticks = []
+def _ticks_during(call) -> tuple[float, int]:
+    """Run ``call`` while another thread ticks every millisecond: (seconds, ticks during)."""
+    ticks: list[float] = []
     done = threading.Event()
 
     def tick():
@@ -98,39 +96,29 @@ def test_another_thread_runs_during_a_long_batch():
     try:
         time.sleep(0.01)
         start = time.perf_counter()
-        p.process_batch(echoes, threads=1)
+        call()
         end = time.perf_counter()
     finally:
         done.set()
         t.join()
-    during = [x for x in ticks if start < x < end]
-    assert end - start > 0.05  # long enough to tell
-    assert len(during) >= 5, (end - start, len(during))
+    return end - start, len([x for x in ticks if start < x < end])
+
+
+def test_another_thread_runs_during_a_long_batch():
+    rng = np.random.default_rng(0)
+    echoes = rng.integers(0, 255, (1500, 4096)).astype(np.uint8)
+    p = nimscore.EchoProcessor(10.0, 4096, mode="seed")
+    seconds, during = _ticks_during(lambda: p.process_batch(echoes, threads=1))
+    assert seconds > 0.05  # long enough to tell
+    assert during >= 5, (seconds, during)
 
 
 def test_another_thread_runs_during_one_long_ping():
     rng = np.random.default_rng(1)
     echo = rng.integers(0, 255, 2**20).astype(np.uint8)
     p = nimscore.EchoProcessor(10.0, echo.size, mode="seed")
-    ticks = []
-    done = threading.Event()
-
-    def tick():
-        while not done.is_set():
-            ticks.append(time.perf_counter())
-            time.sleep(0.001)
-
-    t = threading.Thread(target=tick)
-    t.start()
-    try:
-        time.sleep(0.01)
-        start = time.perf_counter()
-        p.process(echo)
-        end = time.perf_counter()
-    finally:
-        done.set()
-        t.join()
-    assert len([x for x in ticks if start < x < end]) >= 3, end - start
+    seconds, during = _ticks_during(lambda: p.process(echo))
+    assert during >= 3, seconds
 
 
 # -- 4. argument errors name the argument ----------------------------------------------
