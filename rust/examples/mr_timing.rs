@@ -1,32 +1,10 @@
 //! Times the multiple-reflection filter and the seed pipeline on long
-//! inputs, against the seed's double loop (copied here as it was):
+//! inputs, against the seed's double loop (`peaks::mr_filter_quadratic`):
 //! `cargo run --release --example mr_timing`.
 use std::time::Instant;
 
-use _core::echo::peaks::mr_filter;
+use _core::echo::peaks::{mr_filter, mr_filter_quadratic};
 use _core::echo::processor::{EchoProcessor, Mode, Params};
-
-/// The seed's Algorithm 2 double loop, as `peaks::mr_filter_into` was.
-fn mr_quadratic(maxima: &[usize], periods: &[f64], window: f64) -> Vec<usize> {
-    let mut removed = vec![false; maxima.len()];
-    for a in 0..maxima.len() {
-        for b in a + 1..maxima.len() {
-            if removed[b] {
-                continue;
-            }
-            let gap = (maxima[b] - maxima[a]) as f64;
-            if periods.iter().any(|&t| (gap - t).abs() < window) {
-                removed[b] = true;
-            }
-        }
-    }
-    maxima
-        .iter()
-        .zip(&removed)
-        .filter(|(_, &r)| !r)
-        .map(|(&m, _)| m)
-        .collect()
-}
 
 fn maxima(n: usize) -> Vec<i64> {
     let mut s = 0x9e37_79b9_7f4a_7c15u64;
@@ -58,7 +36,7 @@ fn main() {
         if n <= 40_000 {
             let mu: Vec<usize> = m.iter().map(|&v| v as usize).collect();
             let t = Instant::now();
-            let slow = mr_quadratic(&mu, &periods, window);
+            let slow = mr_filter_quadratic(&mu, &periods, window);
             let dt = t.elapsed().as_secs_f64();
             assert_eq!(slow, fast);
             println!("  double loop (before): {dt:.4} s, same output");

@@ -100,9 +100,10 @@ pub fn mr_filter_into(
 }
 
 /// The seed's Algorithm 2 as its double loop runs it: the oracle that
-/// [`mr_filter_into`] is tested against.
-#[cfg(test)]
-pub(crate) fn mr_filter_quadratic(maxima: &[usize], periods: &[f64], window: f64) -> Vec<usize> {
+/// [`mr_filter_into`] is tested against, and the baseline of
+/// `examples/mr_timing.rs`. Not for use: it is quadratic in the maxima.
+#[doc(hidden)]
+pub fn mr_filter_quadratic(maxima: &[usize], periods: &[f64], window: f64) -> Vec<usize> {
     let mut removed = vec![false; maxima.len()];
     for a in 0..maxima.len() {
         for b in a + 1..maxima.len() {

@@ -89,15 +89,25 @@ impl PyGrid {
         mount_rpy_deg: Option<[f64; 3]>,
     ) -> PyResult<Self> {
         guard(|| {
-            Self::build(
+            let max_count = bounded_int("max_count", max_count, 1, 255)? as u8;
+            let bounds = match bounds {
+                Some((lo, hi)) => Some((key3("bounds", &lo)?, key3("bounds", &hi)?)),
+                None => None,
+            };
+            let params = GridParams {
                 resolution,
                 hit_threshold,
                 miss_threshold,
                 max_count,
                 bounds,
-                mount_offset,
-                mount_rpy_deg,
-            )
+            };
+            let mount = Mount::new(
+                mount_offset.unwrap_or([0.0; 3]),
+                mount_rpy_deg.unwrap_or([0.0; 3]),
+            );
+            Ok(Self {
+                inner: OccupancyGrid::new(params, mount)?,
+            })
         })
     }
 
@@ -291,38 +301,5 @@ impl PyGrid {
     #[getter]
     fn bounds(&self) -> Option<([i32; 3], [i32; 3])> {
         self.inner.params().bounds
-    }
-}
-
-impl PyGrid {
-    #[allow(clippy::too_many_arguments)]
-    fn build(
-        resolution: f64,
-        hit_threshold: f64,
-        miss_threshold: f64,
-        max_count: &Bound<'_, PyAny>,
-        bounds: Option<(Bound<'_, PyAny>, Bound<'_, PyAny>)>,
-        mount_offset: Option<[f64; 3]>,
-        mount_rpy_deg: Option<[f64; 3]>,
-    ) -> PyResult<Self> {
-        let max_count = bounded_int("max_count", max_count, 1, 255)? as u8;
-        let bounds = match bounds {
-            Some((lo, hi)) => Some((key3("bounds", &lo)?, key3("bounds", &hi)?)),
-            None => None,
-        };
-        let params = GridParams {
-            resolution,
-            hit_threshold,
-            miss_threshold,
-            max_count,
-            bounds,
-        };
-        let mount = Mount::new(
-            mount_offset.unwrap_or([0.0; 3]),
-            mount_rpy_deg.unwrap_or([0.0; 3]),
-        );
-        Ok(Self {
-            inner: OccupancyGrid::new(params, mount)?,
-        })
     }
 }
