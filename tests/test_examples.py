@@ -25,6 +25,7 @@ DOCUMENTED = [
     "nimscore.errors",
     "nimscore.validate",
     "nimscore.echo",
+    "nimscore.sound",
     "nimscore.io.sonar852",
     "nimscore.devices.base",
     "nimscore.devices.sonar852.driver",
