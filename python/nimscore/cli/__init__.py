@@ -22,6 +22,7 @@ from ..errors import NimscoreError
 from ._signals import exit_code, long_running
 from .echogram import add_echogram_command
 from .relay import add_relay_commands
+from .sim_rig import add_sim_rig_command
 from .sonar import add_sim_sonar_command, add_sonar_commands
 
 log = logging.getLogger("nimscore")
@@ -78,6 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
         dest="sim_command", required=True
     )
     add_sim_sonar_command(sim)
+    add_sim_rig_command(sim)
     add_relay_commands(sub, sim)
     add_echogram_command(sub)
     return parser

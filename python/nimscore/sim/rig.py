@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,9 +30,10 @@ from typing import Any
 
 import numpy as np
 
+from .. import validate
 from ..devices.nims import NimsController
 from ..devices.sonar852 import Sonar852, SonarSettings
-from ..errors import DeviceError
+from ..errors import DeviceError, InputError
 from ..sound import NOMINAL_SOUND_SPEED
 from .echo import EchoSynth, Pose
 from .nims import SimulatedNims
@@ -39,9 +41,24 @@ from .sonar852 import SCANNING_HEAD_ID, SimulatedSonar852
 from .world import World
 from .world.frame import SCAN_HEADING_DEG
 
-__all__ = ["SimulatedRig", "WorldTruth"]
+__all__ = ["WORLDS", "SimulatedRig", "WorldTruth"]
 
 log = logging.getLogger(__name__)
+
+#: The named worlds of a rig and their platform limits: ``name -> (length_m, max_depth_m)``
+#: (the lake's 70 m transect down to 6 m; the pool's 5 m down to its 1.2 m floor).
+WORLDS: dict[str, tuple[float, float]] = {"lake": (70.0, 6.0), "pool": (5.0, 1.2)}
+
+
+def _plain(obj: Any) -> dict[str, Any]:
+    """A world object's name, type and scalar parameters, for JSON."""
+    out: dict[str, Any] = {"type": type(obj).__name__}
+    if dataclasses.is_dataclass(obj):
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if isinstance(v, (int, float, str, bool)):
+                out[f.name] = v
+    return out
 
 
 class WorldTruth:
@@ -145,6 +162,94 @@ class SimulatedRig:
         self.nims: NimsController | None = None
         self.sonar: Sonar852 | None = None
 
+    @classmethod
+    def for_world(cls, name: str, *, seed: int = 0, **kwargs: Any) -> SimulatedRig:
+        """A rig over a named world (:data:`WORLDS`) with that world's platform limits.
+
+        Parameters
+        ----------
+        name : {"lake", "pool"}
+            ``World.lake(seed)`` with a 70 m transect down to 6 m, or
+            ``World.pool(seed)`` with 5 m down to 1.2 m.
+        seed : int
+            Seed of the world and of the rig.
+        **kwargs
+            Other constructor arguments; ``length_m`` and ``max_depth_m`` override
+            the world's limits.
+
+        Raises
+        ------
+        InputError
+            An unknown world name.
+
+        Examples
+        --------
+        >>> rig = SimulatedRig.for_world("pool", host_devices=False)
+        >>> rig.length_m, rig.max_depth_m, rig.description
+        (5.0, 1.2, 'simulated pool(seed=0)')
+        >>> rig.stop()
+        """
+        if name not in WORLDS:
+            raise InputError("world", f"must be one of {', '.join(WORLDS)}, got {name!r}")
+        length_m, max_depth_m = WORLDS[name]
+        kwargs.setdefault("length_m", length_m)
+        kwargs.setdefault("max_depth_m", max_depth_m)
+        world = World.lake(seed=seed) if name == "lake" else World.pool(seed=seed)
+        return cls(world, seed=seed, **kwargs)
+
+    @property
+    def length_m(self) -> float:
+        """The platform's travel along the transect, m."""
+        return float(self.nims_sim.length_m)
+
+    @property
+    def max_depth_m(self) -> float:
+        """The platform's deepest payload depth, m."""
+        return float(self.nims_sim.depth_limits[1])
+
+    def truth_table(self, x_step_m: float = 0.1) -> dict[str, Any]:
+        """The world's truth along the transect, as plain data (the ``--truth-out`` JSON).
+
+        Parameters
+        ----------
+        x_step_m : float
+            Spacing of the x grid, from 0 to :attr:`length_m` inclusive.
+
+        Returns
+        -------
+        dict
+            ``world`` (the world's name), ``sound_speed_m_s`` (the water's true
+            speed), ``head_sound_speed_m_s`` (1500, what the head assumes),
+            ``head_id``, ``length_m``, ``max_depth_m``, ``x_step_m``, and one
+            entry per grid point in ``x_m``, ``depth_m`` (true bed depth below
+            the surface at y = 0) and ``sediment``; ``objects``: name and
+            parameters of every object on the bed (scan 0).
+
+        Examples
+        --------
+        >>> rig = SimulatedRig.for_world("pool", host_devices=False)
+        >>> t = rig.truth_table(0.5)
+        >>> t["x_m"][:3], t["depth_m"][:3], t["sediment"][0], t["sound_speed_m_s"]
+        ([0.0, 0.5, 1.0], [1.2, 1.2, 1.2], 'concrete', 1500.0)
+        >>> rig.stop()
+        """
+        step = validate.positive("x_step_m", x_step_m)
+        n = math.floor(self.length_m / step + 1e-9) + 1
+        xs = [round(i * step, 9) for i in range(n)]
+        return {
+            "world": self.world.name,
+            "sound_speed_m_s": float(self.world.sound_speed_m_s),
+            "head_sound_speed_m_s": NOMINAL_SOUND_SPEED,
+            "head_id": int(self.head_id),
+            "length_m": self.length_m,
+            "max_depth_m": self.max_depth_m,
+            "x_step_m": step,
+            "x_m": xs,
+            "depth_m": [round(self.truth.depth_at(x), 6) for x in xs],
+            "sediment": [self.truth.sediment_at(x) for x in xs],
+            "objects": [_plain(o) for o in self.truth.objects(0)],
+        }
+
     @staticmethod
     def _synth(world: World, seed: int) -> EchoSynth:
         return EchoSynth(world, seed=seed, head_sound_speed_m_s=NOMINAL_SOUND_SPEED)
@@ -162,7 +267,8 @@ class SimulatedRig:
             sway_deg=self.sway_deg,
         )
         self.pings += 1
-        r = ping.true_range_m
+        # the head's own bottom is timed for 1500 m/s too: long in slower water
+        r = ping.true_range_m * NOMINAL_SOUND_SPEED / self.world.sound_speed_m_s
         return ping.echo, 0 if not np.isfinite(r) else round(r * 100)
 
     @property
