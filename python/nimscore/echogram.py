@@ -22,6 +22,13 @@ Examples
 (100, 4)
 >>> eg.n_pings, eg.n_samples, eg.range_m
 (4, 100, 10.0)
+
+The head times its samples for 1500 m/s; in slower water its ranges are long,
+and ``sound_speed_m_s`` puts the range axis (and every bottom) in true metres:
+
+>>> slow = Echogram(echoes, 10.0, sound_speed_m_s=1440.0)
+>>> slow.range_m, slow.range_setting_m, round(float(slow.compute_bottom()[0]), 2)
+(9.6, 10.0, 3.84)
 """
 
 from __future__ import annotations
@@ -36,6 +43,7 @@ import numpy as np
 from . import validate
 from .echo import EchoProcessor
 from .errors import InputError, InputTypeError
+from .sound import NOMINAL_SOUND_SPEED, range_scale
 
 __all__ = ["Echogram"]
 
@@ -63,9 +71,11 @@ class Echogram:
     ----------
     echoes_2d : array_like, shape (n_pings, n_samples)
         One echo per row (``uint8`` as read from a ``.852`` file, or real numbers;
-        finite). Sample ``i`` covers ranges ``[i, i + 1) * range_m / n_samples``.
+        finite). Sample ``i`` covers ranges ``[i, i + 1) * range_m / n_samples``
+        (:attr:`range_m`, the range axis in metres).
     range_m : float or array_like
-        The range setting in metres, or one per ping (all equal).
+        The head's range setting in metres, or one per ping (all equal). Like
+        every range given here it is as the head reports it, timed for 1500 m/s.
     times : array_like of datetime64, optional
         Time of each ping, as recorded: neither sorted nor required to be monotonic
         (real loggers step backwards), ``NaT`` where unknown (a ``.852`` record whose
@@ -84,15 +94,29 @@ class Echogram:
         The device's own bottom per ping (the ``.852`` profile range; NaN: none).
     head_angle_deg : array_like of float, optional
         Head angle per ping (a scanning head), for :meth:`polar_image`.
+    sound_speed_m_s : float, optional
+        The water's sound speed (1300-1700 m/s), default 1500 m/s, what the head
+        assumes: the range axis and the bottoms are then the head's ranges as
+        they are. At another speed ``c`` every range of the head (the range
+        setting, `bottom_m`, `device_bottom_m`, :meth:`compute_bottom`'s) is
+        scaled by ``c / 1500`` (:func:`nimscore.sound.range_scale`) into metres;
+        :func:`nimscore.sound.resolve_sound_speed` chooses ``c``.
 
     Attributes
     ----------
     echoes : numpy.ndarray
         Read-only, shape ``(n_pings, n_samples)``, the dtype given.
     range_m : float
+        The range axis in metres: the range setting times :attr:`range_scale`.
+    range_setting_m : float
+        The head's range setting, as given.
+    sound_speed_m_s : float
+    range_scale : float
+        ``sound_speed_m_s / 1500``, the factor from the head's ranges to metres.
     times, positions, bottom_m, bottom_confidence, device_bottom_m, head_angle_deg : \
 numpy.ndarray or None
-        Read-only, one entry per ping.
+        Read-only, one entry per ping; `bottom_m` and `device_bottom_m` in metres
+        (scaled by :attr:`range_scale`).
 
     Raises
     ------
@@ -101,7 +125,8 @@ numpy.ndarray or None
     InputError
         Empty echoes, NaN where not allowed, lengths that do not match the pings,
         a range that is not positive or changes from ping to ping, positions that are
-        not monotonic, a confidence outside [0, 1] or without a bottom.
+        not monotonic, a confidence outside [0, 1] or without a bottom, a sound
+        speed outside 1300-1700 m/s.
     """
 
     def __init__(
@@ -115,7 +140,10 @@ numpy.ndarray or None
         bottom_confidence: Any = None,
         device_bottom_m: Any = None,
         head_angle_deg: Any = None,
+        sound_speed_m_s: float = NOMINAL_SOUND_SPEED,
     ) -> None:
+        self.range_scale = range_scale(sound_speed_m_s)
+        self.sound_speed_m_s = float(sound_speed_m_s)
         try:
             e = np.asarray(echoes_2d)
         except Exception as exc:
@@ -146,7 +174,8 @@ numpy.ndarray or None
                     "make one echogram per range setting",
                 )
             r = float(ra[0])
-        self.range_m = validate.positive("range_m", r)
+        self.range_setting_m = validate.positive("range_m", r)
+        self.range_m = self.range_setting_m * self.range_scale
 
         self.times: np.ndarray | None = None
         if times is not None:
@@ -169,7 +198,9 @@ numpy.ndarray or None
             self.positions = p
 
         self.bottom_m = (
-            None if bottom_m is None else _per_ping(bottom_m, "bottom_m", n, allow_nan=True)
+            None
+            if bottom_m is None
+            else self._scaled(_per_ping(bottom_m, "bottom_m", n, allow_nan=True))
         )
         self.bottom_confidence: np.ndarray | None = None
         if bottom_confidence is not None:
@@ -182,13 +213,21 @@ numpy.ndarray or None
         self.device_bottom_m = (
             None
             if device_bottom_m is None
-            else _per_ping(device_bottom_m, "device_bottom_m", n, allow_nan=True)
+            else self._scaled(_per_ping(device_bottom_m, "device_bottom_m", n, allow_nan=True))
         )
         self.head_angle_deg = (
             None
             if head_angle_deg is None
             else _per_ping(head_angle_deg, "head_angle_deg", n, allow_nan=False)
         )
+
+    def _scaled(self, ranges: np.ndarray) -> np.ndarray:
+        """The head's ``ranges`` in metres (read-only; the same array at 1500 m/s)."""
+        if self.range_scale == 1.0:
+            return ranges
+        out = ranges * self.range_scale
+        out.setflags(write=False)
+        return out
 
     # -- construction -------------------------------------------------------------------
 
@@ -202,7 +241,9 @@ numpy.ndarray or None
             Its echoes, range setting, timestamps, profile range (as the device
             bottom) and head angles are used.
         **kwargs
-            Override or add constructor arguments (e.g. ``positions``).
+            Override or add constructor arguments (e.g. ``positions``, or
+            ``sound_speed_m_s``: the recording's header value is not used unless
+            given, see :func:`nimscore.sound.resolve_sound_speed`).
 
         Returns
         -------
@@ -281,7 +322,9 @@ numpy.ndarray or None
     def __repr__(self) -> str:
         return (
             f"Echogram({self.n_pings} pings x {self.n_samples} samples, "
-            f"range_m={self.range_m:g}, bottom={'yes' if self.bottom_m is not None else 'no'})"
+            f"range_m={self.range_m:g}, bottom={'yes' if self.bottom_m is not None else 'no'}"
+            + ("" if self.range_scale == 1.0 else f", sound_speed_m_s={self.sound_speed_m_s:g}")
+            + ")"
         )
 
     def compute_bottom(self, mode: str = "robust", **params: Any) -> np.ndarray:
@@ -300,12 +343,13 @@ numpy.ndarray or None
         Returns
         -------
         numpy.ndarray of float64, shape (n_pings,)
-            Range per ping, NaN where no bottom was found (read-only).
+            Range per ping in metres (the echo core's range on the head's axis
+            times :attr:`range_scale`), NaN where no bottom was found (read-only).
         """
-        proc = EchoProcessor(self.range_m, self.n_samples, mode=mode, **params)
+        proc = EchoProcessor(self.range_setting_m, self.n_samples, mode=mode, **params)
         echoes = self.echoes if self.echoes.dtype == np.uint8 else self.echoes.astype(np.float64)
         batch = proc.process_batch(echoes)
-        bottom = np.array(batch.range_m, dtype=np.float64)
+        bottom = np.array(batch.range_m, dtype=np.float64) * self.range_scale
         bottom.setflags(write=False)
         confidence = np.clip(np.array(batch.confidence, dtype=np.float64), 0.0, 1.0)
         confidence.setflags(write=False)

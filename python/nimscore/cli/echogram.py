@@ -1,5 +1,10 @@
 """``nimscore echogram FILE.852 [--preset P] [--x time|ping] [--polar] [--db]``: a PNG.
 
+The range axis and the bottom lines are in metres at the water's sound speed
+``c`` (the head's ranges times ``c / 1500``): ``--sound-speed``, else
+``--water-temp``, else the recording's header value, else 1500 m/s with a
+warning, as ``nimscore ranges`` (:func:`nimscore.sound.resolve_sound_speed`).
+
 Every recording draws: times are used as recorded (backward steps included, nothing
 sorted), and a file with records whose date/time did not parse (``NaT``) draws
 against the ping index with a logged note (``--x ping`` asks for that axis outright).
@@ -25,6 +30,7 @@ from typing import Any
 
 from ..echogram import Echogram
 from ..errors import InputError, NimscoreError
+from .sonar import add_sound_speed_args, recording_sound_speed, sound_speed_note
 
 __all__ = ["PRESETS", "add_echogram_command", "load_echogram", "write_echogram"]
 
@@ -77,20 +83,45 @@ def load_echogram(
     mode: str = "robust",
     preset: str = "default",
     allow_truncated: bool = False,
+    sound_speed_m_s: float | None = None,
+    water_temp_c: float | None = None,
 ) -> Echogram:
     """The echogram of a ``.852`` file, with the echo core's bottom computed.
 
     ``preset="scanning-head"`` finds the bottom with
     :data:`nimscore.SCANNING_HEAD_PARAMS` (robust mode only), as ``nimscore ranges
-    --preset scanning-head`` does.
+    --preset scanning-head`` does. The range axis and the bottoms are in metres at
+    ``sound_speed_m_s``, else the fresh-water speed at ``water_temp_c``, else the
+    recording's header value, else 1500 m/s (with a logged warning).
 
     Raises
     ------
     InputError
-        An unknown preset, or ``scanning-head`` with ``mode="seed"``.
+        An unknown preset, ``scanning-head`` with ``mode="seed"``, a sound speed
+        outside 1300-1700 m/s or a temperature outside 0-95 degC.
     FormatError, OSError
         As :func:`nimscore.io.read_852`.
     """
+    return _load(
+        path,
+        mode=mode,
+        preset=preset,
+        allow_truncated=allow_truncated,
+        sound_speed_m_s=sound_speed_m_s,
+        water_temp_c=water_temp_c,
+    )[0]
+
+
+def _load(
+    path: str | os.PathLike[str],
+    *,
+    mode: str,
+    preset: str,
+    allow_truncated: bool,
+    sound_speed_m_s: float | None,
+    water_temp_c: float | None,
+) -> tuple[Echogram, str]:
+    """:func:`load_echogram`, and where its sound speed came from."""
     from ..echo import SCANNING_HEAD_PARAMS
     from ..io import read_852
 
@@ -100,17 +131,25 @@ def load_echogram(
         raise InputError("preset", "scanning-head is a set of robust-mode parameters")
     params = SCANNING_HEAD_PARAMS if preset == "scanning-head" else {}
     rec = read_852(path, allow_truncated=allow_truncated)
-    eg = Echogram.from_recording(rec)
+    c, source = recording_sound_speed(rec, sound_speed_m_s, water_temp_c)
+    log.info("%s: sound speed %.2f m/s (%s)", path, c, source)
+    eg = Echogram.from_recording(rec, sound_speed_m_s=c)
     eg.compute_bottom(mode=mode, **params)
-    return eg
+    return eg, source
 
 
 def _echogram_command(args: argparse.Namespace) -> int:
     """``nimscore echogram``: write the PNG, print its path; errors -> stderr, 2."""
     try:
-        eg = load_echogram(
-            args.file, mode=args.mode, preset=args.preset, allow_truncated=args.allow_truncated
+        eg, source = _load(
+            args.file,
+            mode=args.mode,
+            preset=args.preset,
+            allow_truncated=args.allow_truncated,
+            sound_speed_m_s=args.sound_speed,
+            water_temp_c=args.water_temp,
         )
+        sys.stderr.write(sound_speed_note("nimscore echogram", eg.sound_speed_m_s, source))
         out = args.out
         if out is None:
             out = f"{Path(args.file).stem}-{'ppi' if args.polar else 'echogram'}.png"
@@ -167,5 +206,6 @@ def add_echogram_command(subparsers: Any) -> argparse.ArgumentParser:
         "some times are unknown) or ping index",
     )
     p.add_argument("--allow-truncated", action="store_true", help="drop a partial last record")
+    add_sound_speed_args(p)
     p.set_defaults(func=_echogram_command)
     return p

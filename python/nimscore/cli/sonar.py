@@ -1,5 +1,12 @@
 """``nimscore ranges``, ``nimscore sonar ping|record|replay`` and ``nimscore sim sonar``.
 
+``ranges`` / ``sonar replay`` report ranges in metres at the water's sound speed
+``c``: the head's ranges (timed for 1500 m/s) times ``c / 1500``, with ``c``
+from ``--sound-speed``, else ``--water-temp`` (Marczak 1997), else the
+recording's own header value, else 1500 m/s with a warning
+(:func:`nimscore.sound.resolve_sound_speed`). Which ``c`` and why goes to
+stderr; stdout keeps its table.
+
 Examples
 --------
 >>> import argparse
@@ -22,16 +29,123 @@ from ..errors import NimscoreError
 from ..progress import Progress
 from ._signals import long_running, until_stopped
 
-__all__ = ["add_sim_sonar_command", "add_sonar_commands"]
+__all__ = [
+    "add_sim_sonar_command",
+    "add_sonar_commands",
+    "add_sound_speed_args",
+    "header_sound_speed",
+    "recording_sound_speed",
+    "sound_speed_note",
+]
 
 log = logging.getLogger("nimscore")
 
 
+def header_sound_speed(rec: Any) -> float | None:
+    """The sound speed a recording's headers give, m/s, or None (not recorded).
+
+    The first record's value that is set (> 0) and plausible (1300-1700 m/s;
+    others are logged and skipped); a header that changes within the file is
+    logged and its first value used.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace as R
+    >>> header_sound_speed(R(records=[R(sound_velocity_m_s=0.0), R(sound_velocity_m_s=1460.0)]))
+    1460.0
+    >>> header_sound_speed(R(records=[R(sound_velocity_m_s=0.0)])) is None
+    True
+    """
+    values = [float(getattr(r, "sound_velocity_m_s", 0.0) or 0.0) for r in rec.records]
+    set_values = [v for v in values if v > 0]
+    ok = [v for v in set_values if 1300.0 <= v <= 1700.0]
+    if len(ok) < len(set_values):
+        log.warning(
+            "%d record(s) give an implausible sound speed (not 1300-1700 m/s); ignored",
+            len(set_values) - len(ok),
+        )
+    if not ok:
+        return None
+    if max(ok) - min(ok) > 0.05:
+        log.warning(
+            "the recording's sound speed changes from %g to %g m/s; using the first, %g m/s",
+            min(ok),
+            max(ok),
+            ok[0],
+        )
+    return ok[0]
+
+
+def recording_sound_speed(
+    rec: Any,
+    sound_speed_m_s: float | None = None,
+    water_temp_c: float | None = None,
+) -> tuple[float, str]:
+    """The sound speed for a recording's ranges, m/s, and where it came from.
+
+    In the order :func:`nimscore.sound.resolve_sound_speed` takes: the given
+    speed, the water temperature, the recording's header
+    (:func:`header_sound_speed`), else 1500 m/s with a logged warning.
+
+    Raises
+    ------
+    InputError
+        A speed outside 1300-1700 m/s or a temperature outside 0-95 degC.
+    """
+    from ..sound import resolve_sound_speed
+
+    return resolve_sound_speed(
+        sound_speed_m_s=sound_speed_m_s,
+        water_temp_c=water_temp_c,
+        header_m_s=header_sound_speed(rec),
+    )
+
+
+def sound_speed_note(what: str, c: float, source: str) -> str:
+    """The stderr line that says which sound speed a command used.
+
+    Examples
+    --------
+    >>> sound_speed_note("nimscore ranges", 1440.0, "given")
+    'nimscore ranges: sound speed 1440.00 m/s (given); ranges scaled by 0.960000\\n'
+    """
+    return f"{what}: sound speed {c:.2f} m/s ({source}); ranges scaled by {c / 1500.0:.6f}\n"
+
+
+def add_sound_speed_args(p: argparse.ArgumentParser) -> None:
+    """Add ``--sound-speed M/S`` and ``--water-temp C`` to a command that reads a recording."""
+    p.add_argument(
+        "--sound-speed",
+        type=float,
+        default=None,
+        metavar="M/S",
+        help="the water's sound speed (1300-1700 m/s); ranges are scaled by it / 1500",
+    )
+    p.add_argument(
+        "--water-temp",
+        type=float,
+        default=None,
+        metavar="C",
+        help="water temperature, degC: the sound speed of fresh water at it (Marczak 1997); "
+        "without either flag, the recording's header value, else 1500 m/s",
+    )
+
+
 def _write_ranges(
-    path: str, mode: str, csv: bool, allow_truncated: bool, out: TextIO, preset: str = "default"
+    path: str,
+    mode: str,
+    csv: bool,
+    allow_truncated: bool,
+    out: TextIO,
+    preset: str = "default",
+    *,
+    sound_speed_m_s: float | None = None,
+    water_temp_c: float | None = None,
 ) -> int:
+    """The range table of a recording: ``range_m`` and ``device_m`` in metres at ``c``."""
     from ..echo import SCANNING_HEAD_PARAMS, EchoProcessor
     from ..io import read_852
+    from ..sound import range_scale
 
     if preset == "scanning-head" and mode != "robust":
         raise NimscoreError("--preset scanning-head is a set of robust-mode parameters")
@@ -41,14 +155,17 @@ def _write_ranges(
     ranges = {float(r) for r in rec.range_m}
     if len(ranges) != 1:
         raise NimscoreError(f"{path}: range setting changes within the file ({sorted(ranges)})")
+    c, source = recording_sound_speed(rec, sound_speed_m_s, water_temp_c)
+    sys.stderr.write(sound_speed_note(f"nimscore ranges: {path}", c, source))
+    scale = range_scale(c)
     proc = EchoProcessor(ranges.pop(), rec.n_samples, mode=mode, **params)
     batch = proc.process_batch(rec.echoes)
     sep = "," if csv else "\t"
     out.write(sep.join(["ping", "time", "range_m", "confidence", "device_m"]) + "\n")
     found = 0
     for i in range(batch.n_pings):
-        r = float(batch.range_m[i])
-        dev = float(rec.profile_range_m[i])
+        r = float(batch.range_m[i]) * scale
+        dev = float(rec.profile_range_m[i]) * scale
         found += not math.isnan(r)
         row = [
             str(i),
@@ -58,13 +175,22 @@ def _write_ranges(
             "nan" if math.isnan(dev) else f"{dev:.3f}",
         ]
         out.write(sep.join(row) + "\n")
-    log.info("%s: %d pings, %d with a range (%s mode)", path, batch.n_pings, found, mode)
+    log.info(
+        "%s: %d pings, %d with a range (%s mode, %.2f m/s)", path, batch.n_pings, found, mode, c
+    )
     return 0
 
 
 def _ranges(args: argparse.Namespace) -> int:
     return _write_ranges(
-        args.file, args.mode, args.csv, args.allow_truncated, sys.stdout, args.preset
+        args.file,
+        args.mode,
+        args.csv,
+        args.allow_truncated,
+        sys.stdout,
+        args.preset,
+        sound_speed_m_s=args.sound_speed,
+        water_temp_c=args.water_temp,
     )
 
 
@@ -164,6 +290,7 @@ def _replay_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--csv", action="store_true", help="comma-separated instead of tabs")
     p.add_argument("--allow-truncated", action="store_true", help="drop a partial last record")
+    add_sound_speed_args(p)
 
 
 def add_sonar_commands(subparsers: Any) -> None:
