@@ -2,17 +2,30 @@
 
 from __future__ import annotations
 
+import os
+import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import nimscore
 from nimscore.devices.sonar852 import Sonar852, SonarSettings
 from nimscore.io import read_852
 from nimscore.sim.sonar852 import SimulatedSonar852
 
 CLI = [sys.executable, "-m", "nimscore"]
+# The child imports the very package this process imported (installed or not).
+PACKAGE_ROOT = Path(nimscore.__file__).resolve().parents[1]
+ENV = {
+    **os.environ,
+    "PYTHONPATH": os.pathsep.join([str(PACKAGE_ROOT), os.environ.get("PYTHONPATH", "")]),
+}
+REAL = Path(__file__).resolve().parent / "data" / "real"
+CIDCO = REAL / "cidco-2016-11-18-echosounder.852"  # its headers say 1460 m/s
+HANSE = REAL / "hanse2012-scanningsonar.852"  # its headers give no sound speed
 
 
 @pytest.fixture(params=["pty", "tcp"])
@@ -20,7 +33,9 @@ def sim_url(request):
     args = [*CLI, "sim", "sonar", "--timing", "0", "--seconds", "60"]
     if request.param == "tcp":
         args.append("--tcp")
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV
+    )
     try:
         url = proc.stdout.readline().strip()
         assert url.startswith("/dev/pts/" if request.param == "pty" else "socket://127.0.0.1:")
@@ -31,7 +46,9 @@ def sim_url(request):
 
 
 def run(*args, check=True):
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=120, check=check)
+    return subprocess.run(
+        [*CLI, *args], capture_output=True, text=True, timeout=120, check=check, env=ENV
+    )
 
 
 def test_ping_record_replay(sim_url, tmp_path):
@@ -70,3 +87,69 @@ def test_world_echoes_over_the_real_protocol():
             r = sonar.ping(0, SonarSettings(range_m=10))
             got.append(proc.process(r.echo).range_m - r.profile_range_m)
         assert np.nanmedian(np.abs(got)) < 0.1
+
+
+def _table(res) -> tuple[np.ndarray, np.ndarray]:
+    """The range_m and device_m columns of a ``ranges`` table (NaN kept)."""
+    lines = res.stdout.splitlines()
+    assert lines[0].split("\t") == ["ping", "time", "range_m", "confidence", "device_m"]
+    rows = [line.split("\t") for line in lines[1:]]
+    return (
+        np.array([float(r[2]) for r in rows]),
+        np.array([float(r[4]) for r in rows]),
+    )
+
+
+def _speed_used(res) -> float:
+    m = re.search(r"sound speed ([0-9.]+) m/s", res.stderr)
+    assert m, res.stderr
+    return float(m.group(1))
+
+
+def _assert_scaled(got, ref, factor):
+    """``got == factor * ref`` to the table's 3 decimals, NaN where ``ref`` is NaN."""
+    assert len(got) == len(ref)
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))
+    ok = ~np.isnan(ref)
+    assert ok.sum() > 100
+    assert np.max(np.abs(got[ok] - factor * ref[ok])) <= 0.0011
+
+
+def test_ranges_scale_by_the_given_sound_speed():
+    r1500 = run("ranges", str(CIDCO), "--sound-speed", "1500")
+    r1440 = run("ranges", str(CIDCO), "--sound-speed", "1440")
+    assert _speed_used(r1440) == 1440.0 and "(given)" in r1440.stderr
+    assert "0.960000" in r1440.stderr
+    for got, ref in zip(_table(r1440), _table(r1500), strict=True):
+        _assert_scaled(got, ref, 0.96)
+    # replay is the same code
+    assert run("sonar", "replay", str(CIDCO), "--sound-speed", "1440").stdout == r1440.stdout
+    # the flag wins over the temperature
+    both = run("ranges", str(CIDCO), "--sound-speed", "1440", "--water-temp", "25")
+    assert both.stdout == r1440.stdout
+
+
+def test_ranges_fall_back_to_the_header_then_to_1500():
+    r1500 = _table(run("ranges", str(CIDCO), "--sound-speed", "1500"))
+    plain = run("ranges", str(CIDCO))
+    assert _speed_used(plain) == 1460.0 and "header" in plain.stderr
+    assert "assuming" not in plain.stderr  # no warning: the file says
+    for got, ref in zip(_table(plain), r1500, strict=True):
+        _assert_scaled(got, ref, 1460.0 / 1500.0)
+    # the temperature wins over the header: fresh water at 10 degC is ~1447.3 m/s
+    warm = run("ranges", str(CIDCO), "--water-temp", "10", "--csv")
+    assert abs(_speed_used(warm) - 1447.3) < 0.5 and "temperature" in warm.stderr
+    # a header without a sound speed: 1500 m/s, with the warning
+    bare = run("ranges", str(HANSE))
+    assert _speed_used(bare) == 1500.0
+    assert "WARNING" in bare.stderr and "assuming 1500 m/s" in bare.stderr
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "name"),
+    [("--sound-speed", "1000", "sound_speed_m_s"), ("--water-temp", "120", "water_temp_c")],
+)
+def test_ranges_refuse_implausible_sound_speeds(flag, value, name):
+    res = run("ranges", str(CIDCO), flag, value, check=False)
+    assert res.returncode == 2 and name in res.stderr and "Traceback" not in res.stderr
+    assert res.stdout == ""

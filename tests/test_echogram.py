@@ -361,3 +361,65 @@ def test_repeated_and_single_times_draw_every_ping(tmp_path):
     assert np.ma.max(mesh.get_array()[:, ::2], axis=0).tolist() == [127.0] * 6
     one = Echogram(echoes[:1], 5.0, times=times[:1])
     assert mpimg.imread(write_echogram(one, tmp_path / "one.png")).shape[:2] == (500, 1000)
+
+
+def test_sound_speed_scales_the_range_axis_and_bottoms(echosounder):
+    nominal = Echogram.from_recording(echosounder)  # 1500 m/s: the head's ranges as they are
+    slow = Echogram.from_recording(echosounder, sound_speed_m_s=1440.0)
+    assert nominal.range_m == nominal.range_setting_m == 10.0 and nominal.range_scale == 1.0
+    assert slow.range_m == pytest.approx(0.96 * nominal.range_m, abs=1e-12)
+    assert slow.range_setting_m == 10.0 and slow.sound_speed_m_s == 1440.0
+    assert slow.resolution_m == pytest.approx(0.96 * nominal.resolution_m, abs=1e-12)
+    np.testing.assert_array_equal(slow.to_image(), nominal.to_image())  # same samples
+    b1500, b1440 = nominal.compute_bottom(), slow.compute_bottom()
+    np.testing.assert_array_equal(np.isnan(b1440), np.isnan(b1500))
+    assert np.sum(~np.isnan(b1500)) > 400
+    np.testing.assert_allclose(b1440, 0.96 * b1500, rtol=1e-12, equal_nan=True)
+    np.testing.assert_array_equal(slow.bottom_confidence, nominal.bottom_confidence)
+    np.testing.assert_allclose(
+        slow.device_bottom_m, 0.96 * echosounder.profile_range_m, rtol=1e-12, equal_nan=True
+    )
+    # a bottom given as the head reports it is scaled the same way
+    given = Echogram(
+        echosounder.echoes[:3], 10.0, bottom_m=[5.0, np.nan, 2.5], sound_speed_m_s=1440
+    )
+    np.testing.assert_allclose(given.bottom_m, [4.8, np.nan, 2.4])
+    assert "sound_speed_m_s=1440" in repr(given) and "sound_speed" not in repr(nominal)
+    # the drawn axis follows
+    _, ax = plot.figure((10.0, 5.0))
+    plot.echogram(ax, slow, show_bottom=True)
+    assert ax.get_ylim() == pytest.approx((9.6, 0.0))
+
+
+@pytest.mark.parametrize("c", [1299.0, 1701.0, float("nan")])
+def test_implausible_sound_speed_refused(echosounder, c):
+    with pytest.raises(InputError) as info:
+        Echogram(echosounder.echoes[:2], 10.0, sound_speed_m_s=c)
+    assert info.value.argument == "sound_speed_m_s"
+
+
+def test_load_echogram_sound_speed_precedence(tmp_path, capsys, caplog):
+    from nimscore.cli.echogram import load_echogram
+
+    from .conftest import ECHOSOUNDER, SCANNING
+
+    header = load_echogram(ECHOSOUNDER)  # the CIDCO headers say 1460 m/s
+    assert header.sound_speed_m_s == 1460.0
+    assert header.range_m == pytest.approx(10.0 * 1460 / 1500)
+    assert load_echogram(ECHOSOUNDER, sound_speed_m_s=1440.0).range_m == pytest.approx(9.6)
+    warm = load_echogram(ECHOSOUNDER, water_temp_c=20.0)
+    assert abs(warm.sound_speed_m_s - 1482.3) < 0.5  # fresh water at 20 degC
+    with caplog.at_level("WARNING"):
+        bare = load_echogram(SCANNING)  # no sound speed in its headers
+    assert bare.sound_speed_m_s == 1500.0 and bare.range_m == 30.0
+    assert any("assuming 1500 m/s" in r.getMessage() for r in caplog.records)
+    out = tmp_path / "slow.png"
+    argv = ["echogram", str(ECHOSOUNDER), "--sound-speed", "1440", "--out", str(out)]
+    args = _parser().parse_args(argv)
+    assert args.func(args) == 0
+    got = capsys.readouterr()
+    assert got.out.strip() == str(out)
+    assert "sound speed 1440.00 m/s (given)" in got.err
+    args = _parser().parse_args(["echogram", str(ECHOSOUNDER), "--water-temp", "-5"])
+    assert args.func(args) == 2
+    assert "water_temp_c" in capsys.readouterr().err
