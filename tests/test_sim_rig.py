@@ -11,6 +11,7 @@ internals are not imported).
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import signal
@@ -204,3 +205,25 @@ def test_bad_arguments_exit_2_with_a_message(tmp_path, args, message):
     assert message in res.stderr and "Traceback" not in res.stderr
     assert res.stdout == ""
     assert not (tmp_path / "d").exists()
+
+
+def test_the_field_survey_command_runs_against_it(tmp_path):
+    # the rehearsal the rig is for: `nimscore survey --port URL --nims-dir DIR`, no hardware
+    with running_rig(tmp_path) as rig:
+        out = tmp_path / "survey"
+        devices = ["--port", rig.url, "--nims-dir", str(rig.folder)]
+        plan = ["--no-scan", "--no-plots", "--spacing", "10", "--pings", "3"]
+        res = subprocess.run(
+            [*CLI, "survey", *devices, "--out", str(out), *plan],
+            capture_output=True,
+            text=True,
+            env=ENV,
+            timeout=300,
+        )
+        assert res.returncode == 0, res.stderr
+        assert rig.proc.poll() is None  # the rig outlives its client
+    rows = list(csv.DictReader((out / "depth_profile.csv").read_text().splitlines()))
+    assert [float(r["x_m"]) for r in rows] == [10.0 * k for k in range(8)]
+    for r in rows:
+        x, depth = float(r["x_m"]), float(r["depth_m"])
+        assert abs(depth - rig.depth_at(x)) < 0.05, (x, depth, rig.depth_at(x))
