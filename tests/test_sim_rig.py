@@ -190,6 +190,8 @@ def test_seconds_ends_it_with_exit_0(tmp_path):
         (["--nims-dir", "{tmp}/d", "--world-sound-speed", "1000"], "--world-sound-speed"),
         (["--nims-dir", "{tmp}/d", "--world", "sea"], "--world"),
         (["--nims-dir", "{tmp}/d", "--tcp", "70000"], "--tcp"),
+        (["--nims-dir", "{tmp}/d", "--seed", "-1"], "--seed"),
+        (["--nims-dir", "{tmp}/d", "--seconds", "-1"], "--seconds"),
     ],
 )
 def test_bad_arguments_exit_2_with_a_message(tmp_path, args, message):

@@ -88,6 +88,17 @@ def _sound_speed(text: str) -> float:
     return v
 
 
+def _seed(text: str) -> int:
+    """An argparse type: a seed, an integer >= 0."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
+
+
 def _port(text: str) -> int:
     """An argparse type: a TCP port, 0 (any free port) to 65535."""
     try:
@@ -194,7 +205,7 @@ def add_sim_rig_command(sim_subparsers: Any) -> None:
     p.add_argument(
         "--speed", type=_positive, default=20.0, help="simulated seconds per wall second"
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the world and the echo noise")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the world and the echo noise")
     p.add_argument(
         "--seconds", type=_nonnegative, default=0.0, help="stop after this long (0: never)"
     )
