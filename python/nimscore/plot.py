@@ -199,11 +199,15 @@ def calibration_positions(
     return ax
 
 
-def calibration_residuals(ax: Any, detections: Sequence[Any], residuals_m: Sequence[float]) -> Any:
-    """The ticks-per-metre fit's residual at each decoded marker (a slip shows as a step)."""
-    n = min(len(residuals_m), len(detections))
-    ax.plot([d.time for d in detections[:n]], residuals_m[:n], "o-", ms=3)
-    ax.set_ylabel("residual (m)")
+def calibration_residuals(
+    ax: Any, detections: Sequence[Any], residuals_ticks: Sequence[float]
+) -> Any:
+    """The ticks-per-metre fit's residual at each decoded marker, in motor ticks
+    (:attr:`~nimscore.localization.calibrate.Calibration.residuals`: measured ticks
+    minus the fit's); a slip shows as a step of its size in ticks."""
+    n = min(len(residuals_ticks), len(detections))
+    ax.plot([d.time for d in detections[:n]], residuals_ticks[:n], "o-", ms=3)
+    ax.set_ylabel("residual (ticks)")
     ax.set_xlabel("time (s)")
     return ax
 

@@ -5,6 +5,12 @@
 * ``nimscore sonar ping --port URL [settings]``: one ping, decoded.
 * ``nimscore sonar record --port URL --out F.852 --count N``: record pings, crash-safe.
 * ``nimscore sim sonar``: start a simulated Imagenex 852 and print its port.
+* ``nimscore survey [--config field.toml] [plan flags]``: the survey (docs/field-config.md).
+* ``nimscore calibrate``: the magnet-cable tick calibration, simulated.
+
+Every command takes ``-v`` (INFO log lines on stderr) and ``--log-file PATH``
+(the log, with ISO 8601 UTC timestamps, appended to PATH), before or after its
+name; ``nimscore --version`` prints the version.
 
 The long-running commands (``relay pulse``, ``relay on``, ``sonar record``,
 ``survey``, the simulators) treat SIGTERM and SIGHUP like SIGINT
@@ -15,12 +21,15 @@ exit 130 (SIGINT), 143 (SIGTERM) or 129 (SIGHUP); a simulator exits 0.
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import logging
 from collections.abc import Sequence
 
 from ..errors import NimscoreError
+from ._common import IsoUtcFormatter, add_common_options
 from ._signals import exit_code, long_running
 from .echogram import add_echogram_command
+from .plan_args import add_plan_arguments
 from .relay import add_relay_commands
 from .sonar import add_sim_sonar_command, add_sonar_commands
 
@@ -34,8 +43,18 @@ def _survey(args: argparse.Namespace) -> int:
     return survey_command(args)
 
 
+def version() -> str:
+    """The installed distribution's version, else the extension's (``rust/Cargo.toml``)."""
+    try:
+        return importlib.metadata.version("nimscore")
+    except importlib.metadata.PackageNotFoundError:
+        from .._core import __version__
+
+        return str(__version__)
+
+
 def _calibrate(args: argparse.Namespace) -> int:
-    from .survey import calibrate_command
+    from .calibrate import calibrate_command
 
     return calibrate_command(args)
 
@@ -43,7 +62,8 @@ def _calibrate(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``nimscore``."""
     parser = argparse.ArgumentParser(prog="nimscore", description=__doc__)
-    parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    parser.add_argument("--version", action="version", version=f"nimscore {version()}")
+    add_common_options(parser, top=True)
     sub = parser.add_subparsers(dest="command", required=True)
 
     add_sonar_commands(sub)
@@ -55,13 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="survey-out", help="output folder")
     p.add_argument("--speed", type=float, default=50.0, help="simulated time per wall second")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--pings", type=int, default=5, help="pings per direction per position")
-    p.add_argument("--spacing", type=float, default=None, help="transect spacing, m")
-    p.add_argument("--length", type=float, default=70.0, help="transect length, m (devices)")
-    p.add_argument("--no-scan", action="store_true", help="depth profile only")
     p.add_argument("--no-plots", action="store_true")
-    p.add_argument("--port", help="real sonar: serial URL")
-    p.add_argument("--nims-dir", help="real NIMS-AQ: folder of its motion files")
+    add_plan_arguments(p)  # --config, the transect, --pings, --no-scan, --port, --nims-dir...
     p.set_defaults(func=_survey)
 
     p = sub.add_parser("calibrate", help="magnet-cable tick calibration on a simulated transect")
@@ -80,16 +95,28 @@ def build_parser() -> argparse.ArgumentParser:
     add_sim_sonar_command(sim)
     add_relay_commands(sub, sim)
     add_echogram_command(sub)
+    add_common_options(parser)  # -v, --log-file and defaults in --help, on every sub-command
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``nimscore`` command."""
     args = build_parser().parse_args(argv)
-    logging.basicConfig(
-        level=logging.INFO if args.verbose else logging.WARNING,
-        format="%(levelname)s %(name)s: %(message)s",
-    )
+    level = logging.INFO if args.verbose else logging.WARNING
+    stderr = logging.StreamHandler()
+    stderr.setLevel(level)
+    stderr.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    logging.basicConfig(level=logging.INFO if args.log_file else level, handlers=[stderr])
+    to_file = None
+    if args.log_file:
+        try:
+            to_file = logging.FileHandler(args.log_file, encoding="utf-8")
+        except OSError as exc:
+            log.error("--log-file %s: %s", args.log_file, exc.strerror or exc)
+            return 2
+        to_file.setLevel(logging.INFO)
+        to_file.setFormatter(IsoUtcFormatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+        logging.getLogger().addHandler(to_file)
     try:
         return int(args.func(args))
     except BrokenPipeError:  # e.g. piped into head
@@ -100,3 +127,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (NimscoreError, OSError) as exc:
         log.error("%s", exc)
         return 2
+    finally:
+        if to_file is not None:
+            logging.getLogger().removeHandler(to_file)
+            to_file.close()

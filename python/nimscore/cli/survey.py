@@ -1,4 +1,4 @@
-"""``nimscore survey`` and ``nimscore calibrate``: the jobs, on simulators or on real devices.
+"""``nimscore survey``: the job, on simulators or on real devices.
 
 The simulated survey (:func:`run_survey`) puts a simulated world and rig
 (:mod:`nimscore.sim.rig`) together with the survey (:mod:`nimscore.survey`):
@@ -285,17 +285,23 @@ def _pool(
 
 def survey_command(args: argparse.Namespace) -> int:
     """``nimscore survey``: simulated, or real devices with ``--port`` and ``--nims-dir``."""
-    if args.port or args.nims_dir:
-        if not (args.port and args.nims_dir):
+    from ..survey.config import DEFAULT_PLAN
+    from .plan_args import plan_from_args
+
+    plan = plan_from_args(args, DEFAULT_PLAN)  # checks --config and the flags first
+    p = plan.positions_m
+    spacing = round(p[1] - p[0], 9) if len(p) > 1 else None
+    if plan.port or plan.nims_dir:
+        if not (plan.port and plan.nims_dir):
             raise NimscoreError("a survey on real devices needs both --port and --nims-dir")
         summary = run_survey_devices(
             args.out,
-            port=args.port,
-            nims_dir=args.nims_dir,
-            pings=args.pings,
-            spacing_m=args.spacing or 2.0,
-            length_m=args.length,
-            scan=not args.no_scan,
+            port=plan.port,
+            nims_dir=plan.nims_dir,
+            pings=plan.pings,
+            spacing_m=spacing or 2.0,
+            length_m=p[-1],
+            scan=plan.scan,
             draw_survey=None if args.no_plots else survey_figures,
             draw_sediment=None if args.no_plots else sediment_figure,
         )
@@ -305,24 +311,11 @@ def survey_command(args: argparse.Namespace) -> int:
             world=args.world,
             speed=args.speed,
             seed=args.seed,
-            pings=args.pings,
+            pings=plan.pings,
             spacing_m=args.spacing,
-            scan=not args.no_scan,
+            scan=plan.scan,
             plots=not args.no_plots,
         )
     sys.stdout.write(summary_text(summary))
     sys.stdout.write(f"outputs in {args.out}\n")
-    return 0
-
-
-def calibrate_command(args: argparse.Namespace) -> int:
-    """``nimscore calibrate``: the magnet-cable calibration on a simulated transect."""
-    from ..sim.calibration import run_calibration
-
-    summary = run_calibration(
-        args.out, length_m=args.length, spacing_m=args.spacing, speed_mps=args.speed,
-        slip_m=args.slip, power_loss=not args.no_power_loss, seed=args.seed,
-    )  # fmt: skip
-    summary["world"] = f"simulated {args.length:g} m magnet-coded cable"
-    sys.stdout.write(summary_text(summary))
     return 0

@@ -92,7 +92,8 @@ def run_calibration(
 
 
 def _plot(out: Path, dets: list[Any], cal: Any, run: Any) -> str | None:
-    """``calibration.png``: decoded markers over the true position, and the fit's residuals."""
+    """``calibration.png``: decoded markers over the true position, and the fit's
+    residuals (``cal.residuals``, in ticks: a slip is a step of ``slip_ticks``)."""
     from .. import plot
 
     if not plot.available():

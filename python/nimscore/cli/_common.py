@@ -1,0 +1,103 @@
+"""What every ``nimscore`` command shares: ``-v``, ``--log-file``, defaults in ``--help``.
+
+:func:`add_common_options` walks a built parser's sub-commands (however deep) and
+gives each the shared options and the :class:`DefaultsFormatter`, so the modules
+that create the sub-commands need not know about them. The sub-commands' copies
+default to :data:`argparse.SUPPRESS`: left out after the sub-command, they do not
+clobber what was given before it (``nimscore -v survey`` and ``nimscore survey -v``
+are the same).
+
+Examples
+--------
+>>> p = argparse.ArgumentParser(prog="demo")
+>>> add_common_options(p, top=True)
+>>> sub = p.add_subparsers(dest="command")
+>>> _ = sub.add_parser("run").add_argument("--n", type=int, default=3, help="count")
+>>> add_common_options(p)
+>>> p.parse_args(["run", "-v"]).verbose, p.parse_args(["-v", "run"]).verbose
+(True, True)
+>>> p.parse_args(["run"]).verbose, p.parse_args(["run"]).log_file
+(False, None)
+>>> "(default: 3)" in sub.choices["run"].format_help()
+True
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import logging
+from collections.abc import Iterator
+
+__all__ = ["DefaultsFormatter", "IsoUtcFormatter", "add_common_options", "subparsers"]
+
+
+def _shown(default: object) -> bool:
+    """Whether ``(default: X)`` says anything: not for None, False (a flag) or SUPPRESS."""
+    return default is not None and default is not False and default != argparse.SUPPRESS
+
+
+class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """``(default: X)`` after each option's help, unless the default is None or False
+    (a flag left out; such help texts state their own default) or the help already
+    says ``default``."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if not _shown(action.default) or "default" in (action.help or "").lower():
+            return action.help
+        return super()._get_help_string(action)
+
+
+class IsoUtcFormatter(logging.Formatter):
+    """Log lines stamped with ISO 8601 UTC time to the millisecond."""
+
+    def formatTime(self, record: logging.LogRecord, datefmt: str | None = None) -> str:  # noqa: N802
+        t = datetime.datetime.fromtimestamp(record.created, tz=datetime.timezone.utc)
+        return t.isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def subparsers(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentParser]:
+    """Every sub-command parser under ``parser``, depth first, each once."""
+    seen: set[int] = set()
+
+    def walk(p: argparse.ArgumentParser) -> Iterator[argparse.ArgumentParser]:
+        for action in p._actions:  # argparse keeps its sub-commands only here
+            if isinstance(action, argparse._SubParsersAction):
+                for child in action.choices.values():
+                    if id(child) not in seen:  # aliases share a parser
+                        seen.add(id(child))
+                        yield child
+                        yield from walk(child)
+
+    return walk(parser)
+
+
+def _add(p: argparse.ArgumentParser, default_verbose: object, default_log: object) -> None:
+    if "--verbose" not in p._option_string_actions:
+        p.add_argument(
+            "-v", "--verbose", action="store_true", default=default_verbose,
+            help="log progress (INFO) to stderr",
+        )  # fmt: skip
+    if "--log-file" not in p._option_string_actions:
+        p.add_argument(
+            "--log-file", metavar="PATH", default=default_log,
+            help="also log to this file, with ISO 8601 UTC timestamps (appended)",
+        )  # fmt: skip
+
+
+def add_common_options(parser: argparse.ArgumentParser, *, top: bool = False) -> None:
+    """``top``: add ``-v``/``--log-file`` to ``parser`` itself (call before adding the
+    sub-commands). Otherwise: add them (suppressed defaults) and the defaults
+    formatter to every sub-command already added (call after)."""
+    parser.formatter_class = DefaultsFormatter
+    if top:
+        _add(parser, False, None)
+        return
+    for p in [parser, *subparsers(parser)]:
+        p.formatter_class = DefaultsFormatter
+        if p is not parser:
+            _add(p, argparse.SUPPRESS, argparse.SUPPRESS)
+        for action in p._actions:  # an option without help shows its default too
+            d = action.default
+            if action.help is None and action.option_strings and _shown(d):
+                action.help = "default: %(default)s"
