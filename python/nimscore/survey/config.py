@@ -39,7 +39,7 @@ command-line flags override the file). The complete example is ``docs/field.toml
     yaw_deg = 0.0
 
     [payload]
-    shallow_z_m = 0.3
+    shallow_z_m = 0.1
     clearance_m = 0.4
     max_z_m = 3.0
 
@@ -546,9 +546,13 @@ def config_text(plan: SurveyPlan) -> str:
         "# nimscore field configuration: the effective survey plan (docs/field-config.md)",
         f"version = {SCHEMA_VERSION}",
     ]
+    empty = {
+        "water": "# no sound speed or temperature: 1500 m/s assumed, with a warning",
+        "devices": "# no port or NIMS folder: the simulators",
+    }
     for table, body in plan_tables(plan).items():
         lines += ["", f"[{table}]"]
-        lines += [f"{k} = {_toml_value(v)}" for k, v in body.items()]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in body.items()] or [empty[table]]
     return "\n".join(lines) + "\n"
 
 
