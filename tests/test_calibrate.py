@@ -8,11 +8,12 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
 import nimscore
 from nimscore.devices.bluesentry import BlueSentry
 from nimscore.sim.bluesentry import SimulatedBlueSentry
-from nimscore.sim.cable import simulate_cable
+from nimscore.sim.cable import Slip, simulate_cable
 from nimscore.sim.calibration import run_calibration
 
 
@@ -71,3 +72,36 @@ def test_hall_channels_through_the_bluesentry_protocol():
     speed = np.interp(t, run.times, run.commanded_mps)
     dets = dec.feed(t, got.volts[:, 0], got.volts[:, 1], speed) + dec.flush()
     assert [round(d.position_m, 2) for d in dets] == [round(first, 2)]
+
+
+def test_cli_calibrate_is_labelled_calibration(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "nimscore", "calibrate", "--out", str(tmp_path), "--slip", "0"],
+        capture_output=True, text=True, timeout=120, check=True,
+    )  # fmt: skip
+    assert r.stdout.startswith("nimscore calibration: simulated 70 m magnet-coded cable\n")
+    assert "survey" not in r.stdout
+
+
+def test_residual_axis_is_in_ticks_like_the_residuals(tmp_path):
+    # The fit's residuals are ticks (measured minus fitted): a slip steps them by its ticks.
+    pytest.importorskip("matplotlib")
+    from nimscore import plot  # plot.figure: a pyplot-free Figure on the Agg canvas
+    from nimscore.localization.calibrate import fit_ticks_per_metre
+    from nimscore.localization.hall import HallDecoder
+    from nimscore.localization.layout import CableLayout
+
+    layout = CableLayout(70.0, 5.0, code="gray")
+    run = simulate_cable(layout, [(70.0, 0.2)], slips=[Slip(100.0, 0.3)], seed=0)
+    dec = HallDecoder(layout)
+    dets = dec.feed(run.times, run.ch1, run.ch2, run.commanded_mps) + dec.flush()
+    cal = fit_ticks_per_metre(dets, run.tick_times, run.ticks)
+    step = float(np.ptp(cal.residuals))
+    slipped = sum(cal.slip_ticks)  # ticks (the slip may show across two markers)
+    assert abs(step - slipped) < 0.1 * slipped
+    assert step > 0.5 * 0.3 * run.ticks_per_metre  # 0.3 m of slip, in ticks
+    fig, ax = plot.figure((4, 3))
+    plot.calibration_residuals(ax, dets, cal.residuals)
+    assert ax.get_ylabel() == "residual (ticks)"
+    assert not ax.get_ylabel().endswith("(m)")
+    fig.clf()
