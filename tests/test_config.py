@@ -418,3 +418,20 @@ def test_survey_refuses_a_bad_config_before_anything_moves(tmp_path, text, key):
     assert key in r.stderr
     assert not (out / "raw.852").exists() and not (out / "depth_profile.csv").exists()
     assert not out.exists()  # nothing written at all
+
+
+def test_schema_covers_every_plan_field():
+    # A field added to SurveyPlan (or SonarSettings / Mount) needs a key here too.
+    import dataclasses
+
+    from nimscore.survey.config import SCHEMA
+
+    changes = {change for keys in SCHEMA.values() for _, change in keys.values()}
+    plan_fields = {f.name for f in dataclasses.fields(SurveyPlan)} - {"settings", "mount"}
+    assert plan_fields <= changes | {"positions_m"}
+    per_ping = {"range_m", "train_deg", "sector_width_deg", "step_code"}  # set by the survey
+    for cls, prefix in ((SonarSettings, "settings."), (Mount, "mount.")):
+        names = {f.name for f in dataclasses.fields(cls)} - (
+            per_ping if cls is SonarSettings else set()
+        )
+        assert {prefix + n for n in names} <= changes, cls
