@@ -435,3 +435,14 @@ def test_schema_covers_every_plan_field():
             per_ping if cls is SonarSettings else set()
         )
         assert {prefix + n for n in names} <= changes, cls
+
+
+def test_water_in_the_file_replaces_the_base_water(tmp_path):
+    base = DEFAULT_PLAN.with_(water_temp_c=10.0)
+    plan = load_config({"water": {"sound_speed_m_s": 1490.0}}, base)
+    assert (plan.sound_speed_m_s, plan.water_temp_c) == (1490.0, None)
+    plan = load_config({"water": {"temperature_c": 4.0}}, base.with_(sound_speed_m_s=1490.0))
+    assert (plan.sound_speed_m_s, plan.water_temp_c) == (None, 4.0)
+    both = DEFAULT_PLAN.with_(sound_speed_m_s=1490.0, water_temp_c=4.0)
+    again = load_config(write_config(tmp_path / "c.toml", both))
+    assert (again.sound_speed_m_s, again.water_temp_c) == (1490.0, None)  # the speed is used

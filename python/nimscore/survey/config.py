@@ -333,6 +333,10 @@ def changes_from_mapping(doc: Mapping[str, Any]) -> dict[str, Any]:
     water = doc.get("water", {})
     if "sound_speed_m_s" in water and "temperature_c" in water:
         raise InputError("water.temperature_c", "give sound_speed_m_s or temperature_c, not both")
+    if "sound_speed_m_s" in changes:  # the file's one replaces the base's other
+        changes["water_temp_c"] = None
+    elif "water_temp_c" in changes:
+        changes["sound_speed_m_s"] = None
     return changes
 
 
@@ -496,7 +500,7 @@ def plan_tables(plan: SurveyPlan) -> dict[str, dict[str, Any]]:
     water: dict[str, Any] = {}
     if plan.sound_speed_m_s is not None:
         water["sound_speed_m_s"] = float(plan.sound_speed_m_s)
-    if plan.water_temp_c is not None:
+    elif plan.water_temp_c is not None:  # (a given sound speed wins over a temperature)
         water["temperature_c"] = float(plan.water_temp_c)
     devices = {k: v for k, v in (("port", plan.port), ("nims_dir", plan.nims_dir)) if v}
     return {
@@ -560,7 +564,8 @@ def write_config(path: str | os.PathLike[str], plan: SurveyPlan) -> Path:
     """Write ``plan`` as a TOML configuration file (``load_config`` gives it back).
 
     The SonarSettings fields a survey sets per ping (its range, train, sector and
-    step) are not written. Returns the path.
+    step) are not written, nor a water temperature beside a given sound speed (the
+    speed is what the survey uses). Returns the path.
     """
     p = Path(path)
     tmp = p.with_name(p.name + ".tmp")
