@@ -19,6 +19,8 @@ Examples
 array([[ 2. ,  0.5, -1.2]])
 >>> convert_frame(convert_frame((2.0, 0.5, 1.2)))
 array([2. , 0.5, 1.2])
+>>> [c.tolist() for c in box_to_survey((1.0, 0.3, 0.95), (1.6, 0.75, 1.2))]  # a case 25 cm high
+[[1.0, 0.3, -1.2], [1.6, 0.75, -0.95]]
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import numpy as np
 
 from ... import validate
 
-__all__ = ["SCAN_HEADING_DEG", "convert_frame"]
+__all__ = ["SCAN_HEADING_DEG", "box_to_survey", "convert_frame"]
 
 #: Pose heading (deg) that puts the head's scanning plane where §6.1 has it: the
 #: y-z plane, across the transect (train 90 deg points along +y).
@@ -47,3 +49,17 @@ def convert_frame(points: Any) -> np.ndarray:
         raise validate.InputTypeError("points", f"must have shape (..., 3), got {p.shape}")
     p[..., 2] = -p[..., 2]
     return p
+
+
+def box_to_survey(lo: Any, hi: Any) -> tuple[np.ndarray, np.ndarray]:
+    """An axis-aligned box from the world's frame to §6.1's: its (min, max) corners there.
+
+    ``lo`` and ``hi`` are opposite corners in the world's frame (z down);
+    the result's ``lo`` has the smallest x, y and z (z up) and ``hi`` the
+    largest, so a box's top (its smallest world z) is ``hi[2]``. Object
+    outlines and upper surfaces (:meth:`~nimscore.sim.world.objects.Box.outline`,
+    :meth:`~nimscore.sim.world.objects.Cylinder.upper_surface`) go through here
+    and :func:`convert_frame`.
+    """
+    corners = convert_frame(np.array([lo, hi], dtype=np.float64))
+    return corners.min(axis=0), corners.max(axis=0)

@@ -11,6 +11,15 @@ Examples
 >>> s, n = Box(0, 1, 0, 1, 2, 3).intersect(np.array([[0.5, 0.5, 0.0]]), np.array([[0, 0, 1.0]]))
 >>> float(s[0]), n[0].tolist()
 (2.0, [0.0, 0.0, -1.0])
+
+Their geometry in the survey's frame (z up), for the map's checks and figures
+(:class:`nimscore.survey.metrics.MapObject`):
+
+>>> Box(0, 1, 0, 1, 2, 3).upper_surface(0.5).tolist()
+[[0.25, 0.25, -2.0], [0.25, 0.75, -2.0], [0.75, 0.25, -2.0], [0.75, 0.75, -2.0]]
+>>> side = Cylinder(2.0, 0.5, 1.06, 0.14, 0.5, "y").outline().side  # lying: a circle
+>>> side.kind, [round(v, 3) for v in (side.u0, side.u1, side.v0, side.v1)]
+('circle', [1.86, 2.14, -1.2, -0.92])
 """
 
 from __future__ import annotations
@@ -21,8 +30,16 @@ import numpy as np
 
 from ... import validate
 from ...errors import InputError
+from ...survey.metrics import Outline, Shape
+from .frame import box_to_survey, convert_frame
 
 __all__ = ["Box", "Cylinder", "Fish", "SuspendedLayer"]
+
+
+def _lattice(lo: float, hi: float, step: float) -> np.ndarray:
+    """Points ``step`` apart inside ``lo..hi``, the first half a step in (at least the middle)."""
+    pts = np.arange(lo + step / 2, hi, step)
+    return pts if len(pts) else np.array([(lo + hi) / 2])
 
 
 @dataclass(frozen=True)
@@ -67,6 +84,28 @@ class Box:
         rows = np.arange(len(d))
         normal[rows, axis] = -np.sign(d[rows, axis])
         return s, normal
+
+    def upper_surface(self, res: float) -> np.ndarray:
+        """Points ``res`` apart on the top face, in the survey's frame (z up), ``(N, 3)``."""
+        res = validate.positive("res", res)
+        xs, ys = np.meshgrid(
+            _lattice(self.x0, self.x1, res), _lattice(self.y0, self.y1, res), indexing="ij"
+        )
+        pts = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, self.z_top)])
+        return convert_frame(pts)
+
+    def outline(self) -> Outline:
+        """Footprint and profile in the survey's frame (rectangles)."""
+        lo, hi = box_to_survey((self.x0, self.y0, self.z_top), (self.x1, self.y1, self.z_bottom))
+        return Outline(
+            self.name,
+            top=Shape("rect", lo[0], hi[0], lo[1], hi[1]),
+            side=Shape("rect", lo[0], hi[0], lo[2], hi[2]),
+        )
+
+    def volume(self) -> float:
+        """Cubic metres."""
+        return (self.x1 - self.x0) * (self.y1 - self.y0) * (self.z_bottom - self.z_top)
 
 
 @dataclass(frozen=True)
@@ -134,6 +173,53 @@ class Cylinder:
         normal[use_cap] = 0.0
         normal[use_cap, k] = cap_sign[use_cap]
         return s_hit, normal
+
+    def upper_surface(self, res: float) -> np.ndarray:
+        """Points ``res`` apart on the surface seen from above, in the survey's frame (z up).
+
+        Lying (axis x or y): the upper half of the side, at ``z - sqrt(r^2 - d^2)``
+        (world frame, z down) ``d`` off the axis; standing (axis z): the top
+        disc at ``z - length / 2``.
+        """
+        res = validate.positive("res", res)
+        r, half = self.radius, self.length / 2
+        if self.axis == "z":
+            xs, ys = np.meshgrid(
+                _lattice(self.x - r, self.x + r, res), _lattice(self.y - r, self.y + r, res)
+            )
+            inside = (xs - self.x) ** 2 + (ys - self.y) ** 2 <= r**2
+            xs, ys = xs[inside], ys[inside]
+            zs = np.full(xs.size, self.z - half)
+        else:
+            along_x = self.axis == "x"
+            ax0, across0 = (self.x, self.y) if along_x else (self.y, self.x)
+            a, c = np.meshgrid(
+                _lattice(ax0 - half, ax0 + half, res),
+                _lattice(across0 - r, across0 + r, res),
+                indexing="ij",
+            )
+            zs = self.z - np.sqrt(np.maximum(r**2 - (c - across0) ** 2, 0.0))
+            xs, ys = (a, c) if along_x else (c, a)
+            xs, ys, zs = xs.ravel(), ys.ravel(), zs.ravel()
+        return convert_frame(np.column_stack([xs, ys, zs]))
+
+    def outline(self) -> Outline:
+        """Footprint (rectangle, or a circle standing) and profile (circle lying along y)."""
+        r, half = self.radius, self.length / 2
+        ext = {k: (half if k == self.axis else r) for k in "xyz"}
+        lo, hi = box_to_survey(
+            (self.x - ext["x"], self.y - ext["y"], self.z - ext["z"]),
+            (self.x + ext["x"], self.y + ext["y"], self.z + ext["z"]),
+        )
+        return Outline(
+            self.name,
+            top=Shape("circle" if self.axis == "z" else "rect", lo[0], hi[0], lo[1], hi[1]),
+            side=Shape("circle" if self.axis == "y" else "rect", lo[0], hi[0], lo[2], hi[2]),
+        )
+
+    def volume(self) -> float:
+        """Cubic metres."""
+        return float(np.pi * self.radius**2 * self.length)
 
 
 @dataclass(frozen=True)
