@@ -34,19 +34,26 @@ from .errors import InputError, NimscoreError
 
 __all__ = [
     "BOTTOM_COLOR",
+    "CHANGE_COLOURS",
     "CMAP",
     "DEVICE_BOTTOM_COLOR",
     "ECHOGRAM_X",
     "FAINTEST_ALPHA",
+    "MAX_MAP_PIXELS",
+    "OUTLINE_COLOR",
     "PLOT_HINT",
     "SEDIMENT_COLOURS",
     "available",
     "calibration_positions",
     "calibration_residuals",
+    "change_columns",
     "depth_profile",
+    "draw_outlines",
     "echogram",
     "echogram_polar",
     "figure",
+    "map_change",
+    "map_side",
     "map_top",
     "point_cloud",
     "save",
@@ -120,10 +127,18 @@ def save(fig: Any, path: str | Path, *, dpi: int = 110, tight: bool = False) -> 
 
 
 def depth_profile(
-    ax: Any, x_m: Sequence[float], depth_m: Sequence[float], truth_m: Sequence[float]
+    ax: Any,
+    x_m: Sequence[float],
+    depth_m: Sequence[float],
+    truth_m: Sequence[float] | None = None,
 ) -> Any:
-    """The measured depths (points) over the true bed (line) along a transect."""
-    ax.plot(x_m, [-t for t in truth_m], "k-", lw=1, label="true bed")
+    """The measured depths (points) along a transect, over the true bed (line) if there is one.
+
+    ``truth_m`` None (or all NaN, as in the field) draws no true bed and no legend entry for it.
+    """
+    truth = None if truth_m is None else np.asarray(truth_m, dtype=np.float64)
+    if truth is not None and len(truth) and np.any(np.isfinite(truth)):
+        ax.plot(x_m, -truth, "k-", lw=1, label="true bed")
     ax.plot(x_m, [-d for d in depth_m], "o", ms=4, label="sonar depth")
     ax.set_xlabel("transect position x (m)")
     ax.set_ylabel("z (m)")
@@ -142,13 +157,238 @@ def point_cloud(ax: Any, points: np.ndarray) -> Any:
     return ax
 
 
-def map_top(ax: Any, cell_points: np.ndarray) -> Any:
-    """The occupancy map seen from above: cell centres coloured by height, with a colour bar."""
-    sc = ax.scatter(cell_points[:, 0], cell_points[:, 1], c=cell_points[:, 2], s=4, cmap="viridis")
-    ax.figure.colorbar(sc, ax=ax, label="z (m)")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title("Occupancy map, top view")
+#: Colour of the simulated objects' outlines on the map figures.
+OUTLINE_COLOR = "#e41a1c"
+#: Colours of :func:`map_change`'s classes.
+CHANGE_COLOURS = {"unchanged": "#bdbdbd", "appeared": "#2166ac", "disappeared": "#d6604d"}
+#: Largest map image drawn (cells); a larger extent is drawn with coarser cells.
+MAX_MAP_PIXELS = 4_000_000
+
+
+def _cell_size(points: np.ndarray, res: float | None) -> float:
+    """``res``, or the map's cell size guessed from its cell centres (0.05 m if it cannot be)."""
+    if res is not None:
+        if not (np.isfinite(res) and res > 0):
+            raise InputError("res", f"must be a positive cell size in metres, got {res!r}")
+        return float(res)
+    steps = [np.diff(np.unique(points[:, i])) for i in range(3)] if len(points) else []
+    steps = [d[d > 1e-9] for d in steps]
+    found = [float(d.min()) for d in steps if d.size]
+    return min(found) if found else 0.05
+
+
+def _points(cell_points: Any, name: str = "cell_points") -> np.ndarray:
+    p = np.asarray(cell_points, dtype=np.float64)
+    if p.size == 0:
+        return p.reshape(0, 3)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise InputError(name, f"must have shape (N, 3), got {p.shape}")
+    return p
+
+
+def _raster(
+    u: np.ndarray, v: np.ndarray, values: np.ndarray, res: float, reduce: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Edges along u and v and the image (NaN: empty) of ``values`` binned into ``res`` squares.
+
+    ``reduce``: ``"max"`` (the highest value in a square) or ``"count"`` (how many fall in it).
+    """
+    iu = np.floor(u / res).astype(np.int64)
+    iv = np.floor(v / res).astype(np.int64)
+    nu, nv = int(iu.max() - iu.min() + 1), int(iv.max() - iv.min() + 1)
+    if nu * nv > MAX_MAP_PIXELS:
+        factor = int(np.ceil(np.sqrt(nu * nv / MAX_MAP_PIXELS)))
+        log.info("map figure: %d x %d cells; drawn with %g m squares", nu, nv, res * factor)
+        return _raster(u, v, values, res * factor, reduce)
+    iu -= iu.min()
+    iv -= iv.min()
+    image = np.full((nv, nu), np.nan)
+    if reduce == "max":
+        order = np.argsort(values)  # later (higher) values overwrite earlier ones
+        image[iv[order], iu[order]] = values[order]
+    else:
+        image = np.zeros((nv, nu))
+        np.add.at(image, (iv, iu), 1.0)
+        image[image == 0] = np.nan
+    u0 = np.floor(u.min() / res) * res
+    v0 = np.floor(v.min() / res) * res
+    return u0 + res * np.arange(nu + 1), v0 + res * np.arange(nv + 1), image
+
+
+def _map_title(view: str, level: int | None, res: float, title: str | None) -> str:
+    if title is not None:
+        return title
+    above = f"cells with count >= {level}" if level is not None else "occupied cells"
+    return f"Occupancy map, {view}: {above}, {res * 100:g} cm cells"
+
+
+def draw_outlines(ax: Any, outlines: Sequence[Any], view: str = "top", **style: Any) -> list[Any]:
+    """Each object's footprint (``view="top"``) or profile (``"side"``), with its name beside it.
+
+    ``outlines``: :class:`nimscore.survey.metrics.Outline` (survey frame, z up). Every patch
+    has the gid ``"outline"``; returns the patches.
+    """
+    from matplotlib.patches import Circle, Rectangle
+
+    if view not in ("top", "side"):
+        raise InputError("view", f"must be 'top' or 'side', got {view!r}")
+    kw = {"fill": False, "edgecolor": OUTLINE_COLOR, "linewidth": 1.5, "zorder": 4, **style}
+    patches = []
+    for o in outlines:
+        sh = o.top if view == "top" else o.side
+        patch: Any
+        if sh.kind == "circle":
+            r = (sh.u1 - sh.u0) / 2
+            patch = Circle(((sh.u0 + sh.u1) / 2, (sh.v0 + sh.v1) / 2), r, **kw)
+        else:
+            patch = Rectangle((sh.u0, sh.v0), sh.u1 - sh.u0, sh.v1 - sh.v0, **kw)
+        patch.set_gid("outline")
+        ax.add_patch(patch)
+        ax.annotate(
+            o.name,
+            (sh.u0, sh.v1),
+            xytext=(0, 3),
+            textcoords="offset points",
+            fontsize=7,
+            color=kw["edgecolor"],
+            zorder=5,
+        )
+        patches.append(patch)
+    return patches
+
+
+def _empty(ax: Any, level: int | None) -> None:
+    above = f" with count >= {level}" if level is not None else ""
+    ax.text(0.5, 0.5, f"no cells{above}", transform=ax.transAxes, ha="center", va="center")
+
+
+def map_top(
+    ax: Any,
+    cell_points: Any,
+    res: float | None = None,
+    *,
+    outlines: Sequence[Any] = (),
+    level: int | None = None,
+    title: str | None = None,
+    zlim: tuple[float, float] | None = None,
+) -> Any:
+    """The occupancy map seen from above: the highest cell of every (x, y) column, by height.
+
+    ``cell_points`` are the centres (survey frame, z up) of the cells to draw (those at or
+    above the count ``level``, which the title states with the cell size ``res``, guessed
+    from the centres if not given). ``outlines`` (:func:`draw_outlines`): the true objects.
+    A colour bar gives the height in metres (over ``zlim`` if given: the same scale for
+    two maps drawn side by side).
+    """
+    p = _points(cell_points)
+    res = _cell_size(p, res)
+    if len(p):
+        ue, ve, image = _raster(p[:, 0], p[:, 1], p[:, 2], res, "max")
+        lo, hi = zlim if zlim is not None else (None, None)
+        mesh = ax.pcolormesh(
+            ue, ve, np.ma.masked_invalid(image), cmap=CMAP, vmin=lo, vmax=hi, rasterized=True
+        )
+        ax.figure.colorbar(mesh, ax=ax, label="height of the highest cell, z (m)")
+    else:
+        _empty(ax, level)
+    draw_outlines(ax, outlines, "top")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x along the transect (m)")
+    ax.set_ylabel("y across (m)")
+    ax.set_title(_map_title("top view", level, res, title), fontsize=10)
+    return ax
+
+
+def map_side(
+    ax: Any,
+    cell_points: Any,
+    res: float | None = None,
+    *,
+    outlines: Sequence[Any] = (),
+    level: int | None = None,
+    title: str | None = None,
+) -> Any:
+    """The occupancy map seen from the side (x-z): how many cells across y are occupied.
+
+    As :func:`map_top`, with the objects' profiles; the colour bar counts the occupied
+    cells in each (x, z) row across the swath.
+    """
+    p = _points(cell_points)
+    res = _cell_size(p, res)
+    if len(p):
+        ue, ve, image = _raster(p[:, 0], p[:, 2], p[:, 1], res, "count")
+        mesh = ax.pcolormesh(ue, ve, np.ma.masked_invalid(image), cmap="magma_r", rasterized=True)
+        ax.figure.colorbar(mesh, ax=ax, label="occupied cells across y")
+    else:
+        _empty(ax, level)
+    draw_outlines(ax, outlines, "side")
+    ax.set_xlabel("x along the transect (m)")
+    ax.set_ylabel("height z (m)")
+    ax.set_title(_map_title("side view", level, res, title), fontsize=10)
+    return ax
+
+
+def change_columns(
+    before: Any, after: Any, res: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per (x, y) column of two maps' cell centres: 1 unchanged, 2 appeared, 3 disappeared.
+
+    A column is "disappeared" if any of its cells is in ``before`` only, else "appeared"
+    if any is in ``after`` only, else "unchanged" (NaN: empty in both). Returns the x and
+    y edges and the image, as the top view draws it.
+    """
+    b, a = _points(before, "before"), _points(after, "after")
+    kb = {tuple(k) for k in np.floor(b / res).astype(np.int64).tolist()}
+    ka = {tuple(k) for k in np.floor(a / res).astype(np.int64).tolist()}
+    classes = [(kb & ka, 1.0), (ka - kb, 2.0), (kb - ka, 3.0)]
+    keys = np.array([k for s, _ in classes for k in s], dtype=np.float64).reshape(-1, 3)
+    cls = np.concatenate([np.full(len(s), c) for s, c in classes])
+    centres = (keys + 0.5) * res
+    if not len(centres):
+        return np.array([0.0, res]), np.array([0.0, res]), np.full((1, 1), np.nan)
+    return _raster(centres[:, 0], centres[:, 1], cls, res, "max")
+
+
+def map_change(
+    ax: Any,
+    before_points: Any,
+    after_points: Any,
+    res: float | None = None,
+    *,
+    outlines: Sequence[Any] = (),
+    removed: Sequence[str] = (),
+    level: int | None = None,
+    title: str | None = None,
+) -> Any:
+    """What changed between two scans, from above (the seed's Table 6.2, drawn).
+
+    ``before_points`` and ``after_points``: the centres of each map's cells at or above
+    the count ``level``. Columns where a cell fell below the level are "disappeared",
+    where one rose to it "appeared" (:func:`change_columns`); a legend names the classes.
+    ``outlines`` are drawn as in :func:`map_top`, those named in ``removed`` dashed.
+    """
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    b, a = _points(before_points, "before_points"), _points(after_points, "after_points")
+    res = _cell_size(np.concatenate([b, a]), res)
+    ue, ve, image = change_columns(b, a, res)
+    colours = ListedColormap([CHANGE_COLOURS[k] for k in ("unchanged", "appeared", "disappeared")])
+    ax.pcolormesh(
+        ue, ve, np.ma.masked_invalid(image), cmap=colours, vmin=0.5, vmax=3.5, rasterized=True
+    )
+    kept = [o for o in outlines if o.name not in set(removed)]
+    gone = [o for o in outlines if o.name in set(removed)]
+    draw_outlines(ax, kept, "top")
+    draw_outlines(ax, gone, "top", linestyle="--")
+    handles = [Patch(color=c, label=k) for k, c in CHANGE_COLOURS.items()]
+    if gone:
+        handles.append(Patch(fill=False, edgecolor=OUTLINE_COLOR, ls="--", label="removed object"))
+    ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.85)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x along the transect (m)")
+    ax.set_ylabel("y across (m)")
+    ax.set_title(_map_title("change", level, res, title), fontsize=10)
     return ax
 
 
@@ -156,12 +396,13 @@ def sediment_transect(
     ax: Any,
     x_m: Sequence[float],
     labels: Sequence[str],
-    truths: Sequence[str],
+    truths: Sequence[str] | None,
     reflection_db: Sequence[float],
 ) -> Any:
     """Reflection coefficient along the transect, coloured by class (like the seed's Fig. 6.10).
 
-    Points: the classified positions; bands (2 m wide): the true sediment, where known.
+    Points: the classified positions; bands (2 m wide): the true sediment, where known
+    (``truths`` None or all empty, as in the field: no bands, and the title says so).
     """
     for name, c in SEDIMENT_COLOURS.items():
         rows = zip(x_m, reflection_db, labels, strict=True)
@@ -169,12 +410,18 @@ def sediment_transect(
         if pts:
             xs, rs = zip(*pts, strict=True)
             ax.scatter(xs, rs, color=c, label=name, s=25)
-    for xi, t in zip(x_m, truths, strict=True):
-        if t in SEDIMENT_COLOURS:
-            ax.axvspan(xi - 1, xi + 1, color=SEDIMENT_COLOURS[t], alpha=0.12, lw=0)
+    known = truths is not None and any(t in SEDIMENT_COLOURS for t in truths)
+    if truths is not None and known:
+        for xi, t in zip(x_m, truths, strict=True):
+            if t in SEDIMENT_COLOURS:
+                ax.axvspan(xi - 1, xi + 1, color=SEDIMENT_COLOURS[t], alpha=0.12, lw=0)
     ax.set_xlabel("transect position x (m)")
     ax.set_ylabel("reflection coefficient (dB)")
-    ax.set_title("Bed along the transect (points: classified; bands: true sediment)")
+    ax.set_title(
+        "Bed along the transect (points: classified; bands: true sediment)"
+        if known
+        else "Bed along the transect (classified)"
+    )
     ax.legend(fontsize=8, ncol=5)
     return ax
 
