@@ -39,6 +39,7 @@ __all__ = [
     "DEVICE_BOTTOM_COLOR",
     "ECHOGRAM_X",
     "FAINTEST_ALPHA",
+    "HEIGHT_PERCENTILES",
     "MAX_MAP_PIXELS",
     "OUTLINE_COLOR",
     "PLOT_HINT",
@@ -52,12 +53,14 @@ __all__ = [
     "echogram",
     "echogram_polar",
     "figure",
+    "height_range",
     "map_change",
     "map_side",
     "map_top",
     "point_cloud",
     "save",
     "sediment_transect",
+    "top_heights",
 ]
 
 log = logging.getLogger(__name__)
@@ -95,8 +98,12 @@ def figure(
     projection: str | None = None,
     rows: int = 1,
     sharex: bool = False,
+    cols: int = 1,
 ) -> tuple[Any, Any]:
-    """A new pyplot-free ``Figure`` and its axes: one ``Axes``, or ``rows`` of them stacked.
+    """A new pyplot-free ``Figure`` and its axes: one ``Axes``, or a list of ``rows`` x ``cols``.
+
+    The list runs along each row, then down (``rows`` alone: stacked; ``cols`` alone: side
+    by side).
 
     ``projection``: ``"polar"``, ``"3d"`` or None.
 
@@ -110,9 +117,12 @@ def figure(
     except ImportError as exc:
         raise NimscoreError(PLOT_HINT) from exc
     fig = mfigure.Figure(figsize=figsize, dpi=dpi)
-    if rows == 1:
+    if rows == 1 and cols == 1:
         return fig, fig.add_subplot(projection=projection)
-    return fig, list(fig.subplots(rows, 1, sharex=sharex, subplot_kw={"projection": projection}))
+    axes = fig.subplots(
+        rows, cols, sharex=sharex, squeeze=False, subplot_kw={"projection": projection}
+    )
+    return fig, list(axes.ravel())
 
 
 def save(fig: Any, path: str | Path, *, dpi: int = 110, tight: bool = False) -> Path:
@@ -215,6 +225,34 @@ def _raster(
     return u0 + res * np.arange(nu + 1), v0 + res * np.arange(nv + 1), image
 
 
+#: Percentiles of the column heights that bound :func:`map_top`'s colour scale at most.
+HEIGHT_PERCENTILES = (5.0, 99.5)
+
+
+def height_range(*images: np.ndarray) -> tuple[float, float]:
+    """Colour range of top views (height images, NaN empty) that shows what stands on the bed.
+
+    Centred on the median column height (the bed, where it covers most of the map): from
+    ``median - (top - median)`` to ``top``, ``top`` the upper of :data:`HEIGHT_PERCENTILES`,
+    never below the lower one (a sloping bed keeps its whole range). Stray cells far below
+    the bed get the lowest colour instead of spreading the scale.
+    """
+    z = np.concatenate([im[np.isfinite(im)] for im in images]) if images else np.zeros(0)
+    if not z.size:
+        return (0.0, 1.0)
+    p_lo, med, hi = np.percentile(z, [HEIGHT_PERCENTILES[0], 50.0, HEIGHT_PERCENTILES[1]])
+    lo = max(float(p_lo), float(med - (hi - med)))
+    return (lo, float(hi)) if hi > lo else (lo - 0.05, float(hi) + 0.05)
+
+
+def top_heights(cell_points: Any, res: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """x edges, y edges and the image of the highest cell of every ``res`` column (NaN: empty)."""
+    p = _points(cell_points)
+    if not len(p):
+        return np.array([0.0, res]), np.array([0.0, res]), np.full((1, 1), np.nan)
+    return _raster(p[:, 0], p[:, 1], p[:, 2], res, "max")
+
+
 def _map_title(view: str, level: int | None, res: float, title: str | None) -> str:
     if title is not None:
         return title
@@ -246,11 +284,14 @@ def draw_outlines(ax: Any, outlines: Sequence[Any], view: str = "top", **style: 
         ax.add_patch(patch)
         ax.annotate(
             o.name,
-            (sh.u0, sh.v1),
+            ((sh.u0 + sh.u1) / 2, sh.v1),
             xytext=(0, 3),
             textcoords="offset points",
+            ha="center",
+            va="bottom",
             fontsize=7,
             color=kw["edgecolor"],
+            bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.7},
             zorder=5,
         )
         patches.append(patch)
@@ -277,22 +318,27 @@ def map_top(
     ``cell_points`` are the centres (survey frame, z up) of the cells to draw (those at or
     above the count ``level``, which the title states with the cell size ``res``, guessed
     from the centres if not given). ``outlines`` (:func:`draw_outlines`): the true objects.
-    A colour bar gives the height in metres (over ``zlim`` if given: the same scale for
-    two maps drawn side by side).
+    A colour bar gives the height in metres, over :func:`height_range` (stray cells far
+    below the bed get the lowest colour; an arrow on the bar says so), or over ``zlim``
+    if given (the same scale for two maps drawn side by side).
     """
     p = _points(cell_points)
     res = _cell_size(p, res)
     if len(p):
-        ue, ve, image = _raster(p[:, 0], p[:, 1], p[:, 2], res, "max")
-        lo, hi = zlim if zlim is not None else (None, None)
+        ue, ve, image = top_heights(p, res)
+        lo, hi = zlim if zlim is not None else height_range(image)
         mesh = ax.pcolormesh(
             ue, ve, np.ma.masked_invalid(image), cmap=CMAP, vmin=lo, vmax=hi, rasterized=True
         )
-        ax.figure.colorbar(mesh, ax=ax, label="height of the highest cell, z (m)")
+        below, above = np.nanmin(image) < lo, np.nanmax(image) > hi
+        extend = {(True, True): "both", (True, False): "min", (False, True): "max"}.get(
+            (bool(below), bool(above)), "neither"
+        )
+        ax.figure.colorbar(mesh, ax=ax, label="height of the highest cell, z (m)", extend=extend)
     else:
         _empty(ax, level)
     draw_outlines(ax, outlines, "top")
-    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x along the transect (m)")
     ax.set_ylabel("y across (m)")
     ax.set_title(_map_title("top view", level, res, title), fontsize=10)
@@ -328,25 +374,45 @@ def map_side(
     return ax
 
 
+def _column_tops(points: np.ndarray, res: float) -> dict[tuple[int, int], int]:
+    """The highest cell (z key) of every (x, y) column of cell centres ``points``."""
+    keys = np.floor(points / res).astype(np.int64)
+    tops: dict[tuple[int, int], int] = {}
+    for ix, iy, iz in keys.tolist():
+        if tops.get((ix, iy), iz - 1) < iz:
+            tops[(ix, iy)] = iz
+    return tops
+
+
 def change_columns(
     before: Any, after: Any, res: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per (x, y) column of two maps' cell centres: 1 unchanged, 2 appeared, 3 disappeared.
+    """Per (x, y) column of two maps: 1 unchanged, 2 appeared, 3 disappeared (NaN: empty).
 
-    A column is "disappeared" if any of its cells is in ``before`` only, else "appeared"
-    if any is in ``after`` only, else "unchanged" (NaN: empty in both). Returns the x and
-    y edges and the image, as the top view draws it.
+    What is seen from above is compared: the highest cell of the column in each map
+    (``before`` and ``after``: the centres of the cells at or above the count level).
+    "Disappeared": the top cell of ``before`` fell below the level and what is left is
+    lower (or nothing) -- a removed object; "appeared": the top of ``after`` is higher
+    than anything before. Tops within one cell of each other are "unchanged". Returns the
+    x and y edges and the image, as :func:`map_top` draws it.
     """
     b, a = _points(before, "before"), _points(after, "after")
-    kb = {tuple(k) for k in np.floor(b / res).astype(np.int64).tolist()}
-    ka = {tuple(k) for k in np.floor(a / res).astype(np.int64).tolist()}
-    classes = [(kb & ka, 1.0), (ka - kb, 2.0), (kb - ka, 3.0)]
-    keys = np.array([k for s, _ in classes for k in s], dtype=np.float64).reshape(-1, 3)
-    cls = np.concatenate([np.full(len(s), c) for s, c in classes])
-    centres = (keys + 0.5) * res
-    if not len(centres):
+    tb, ta = _column_tops(b, res), _column_tops(a, res)
+    cols, cls = [], []
+    for col in tb.keys() | ta.keys():
+        zb, za = tb.get(col), ta.get(col)
+        if zb is not None and (za is None or za < zb - 1):
+            c = 3.0
+        elif za is not None and (zb is None or za > zb + 1):
+            c = 2.0
+        else:
+            c = 1.0
+        cols.append(col)
+        cls.append(c)
+    if not cols:
         return np.array([0.0, res]), np.array([0.0, res]), np.full((1, 1), np.nan)
-    return _raster(centres[:, 0], centres[:, 1], cls, res, "max")
+    centres = (np.array(cols, dtype=np.float64) + 0.5) * res
+    return _raster(centres[:, 0], centres[:, 1], np.array(cls), res, "max")
 
 
 def map_change(
@@ -381,11 +447,11 @@ def map_change(
     gone = [o for o in outlines if o.name in set(removed)]
     draw_outlines(ax, kept, "top")
     draw_outlines(ax, gone, "top", linestyle="--")
+    ax.set_aspect("equal", adjustable="box")
     handles = [Patch(color=c, label=k) for k, c in CHANGE_COLOURS.items()]
     if gone:
         handles.append(Patch(fill=False, edgecolor=OUTLINE_COLOR, ls="--", label="removed object"))
     ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.85)
-    ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x along the transect (m)")
     ax.set_ylabel("y across (m)")
     ax.set_title(_map_title("change", level, res, title), fontsize=10)

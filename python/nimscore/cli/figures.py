@@ -68,6 +68,15 @@ def _per_scan(objects: Any, n: int) -> list[list[Any]]:
     return [objs for _ in range(n)]
 
 
+def _top_width(points: np.ndarray, height: float = 4.5) -> float:
+    """Figure width (inches) for a top view of ``points`` ``height`` tall, colour bar included."""
+    if not len(points):
+        return 8.0
+    dx = float(np.ptp(points[:, 0])) or 1.0
+    dy = float(np.ptp(points[:, 1])) or 1.0
+    return float(np.clip((height - 1.0) * dx / dy + 2.5, 5.0, 14.0))
+
+
 def map_figures(
     folder: str | Path,
     grids: OccupancyGrid | Sequence[OccupancyGrid],
@@ -111,7 +120,7 @@ def map_figures(
     last = gs[-1].points(level)
     shapes = outlines(scans[-1])
     written = []
-    fig, ax = plot.figure((8, 4.5))
+    fig, ax = plot.figure((_top_width(last), 4.5))
     plot.map_top(ax, last, res, outlines=shapes, level=level)
     plot.save(fig, folder / "map_top.png", tight=True)
     written.append("map_top.png")
@@ -123,9 +132,8 @@ def map_figures(
         first = gs[0].points(level)
         before = outlines(scans[0])
         removed = sorted({o.name for o in before} - {o.name for o in shapes})
-        both = np.concatenate([first, last])
-        zlim = (float(both[:, 2].min()), float(both[:, 2].max())) if len(both) else None
-        fig, axes = plot.figure((8, 12), rows=3)
+        zlim = plot.height_range(plot.top_heights(first, res)[2], plot.top_heights(last, res)[2])
+        fig, axes = plot.figure((15, 5.5), cols=3)
         plot.map_top(
             axes[0], first, res, outlines=before, level=level, zlim=zlim,
             title=f"Before (scan 1): cells with count >= {level}, {res * 100:g} cm cells",
