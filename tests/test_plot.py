@@ -5,6 +5,7 @@ from __future__ import annotations
 import pkgutil
 import subprocess
 import sys
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -59,3 +60,138 @@ def test_every_drawing_returns_its_axes() -> None:
     _, (a, b) = plot.figure((8, 5), rows=2, sharex=True)
     assert plot.calibration_positions(a, [0.0, 3.0], [0.0, 6.0], dets) is a
     assert plot.calibration_residuals(b, dets, [0.01, -0.01]) is b
+
+
+# -- maps ---------------------------------------------------------------------------------
+
+
+def _pool_cells() -> tuple[np.ndarray, list[object]]:
+    """Cell centres of a flat floor at z = -1.2 with a case standing on it, and the truth."""
+    from nimscore.sim.world.objects import Box, Cylinder
+
+    res = 0.05
+    xs, ys = np.meshgrid(np.arange(0.0, 2.0, res) + res / 2, np.arange(-1.0, 1.0, res) + res / 2)
+    floor = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, -1.175)])
+    case = Box(0.5, 1.0, 0.0, 0.4, 0.95, 1.2, name="case")
+    bottle = Cylinder(1.5, -0.5, 1.06, 0.14, 0.5, "y", name="bottle")
+    on_case = (floor[:, 0] > 0.5) & (floor[:, 0] < 1.0) & (floor[:, 1] > 0.0) & (floor[:, 1] < 0.4)
+    cells = floor.copy()
+    cells[on_case, 2] = -0.975
+    return cells, [case, bottle]
+
+
+def _outline_patches(ax: object) -> list[object]:
+    return [p for p in ax.patches if p.get_gid() == "outline"]  # type: ignore[attr-defined]
+
+
+def test_map_views_outline_every_object_and_state_level_and_cell_size() -> None:
+    pytest.importorskip("matplotlib")
+    from nimscore import plot
+    from nimscore.survey.metrics import outlines
+
+    cells, objects = _pool_cells()
+    shapes = outlines(objects)
+    fig, ax = plot.figure()
+    assert plot.map_top(ax, cells, 0.05, outlines=shapes, level=2) is ax
+    assert len(_outline_patches(ax)) == len(objects)
+    assert {t.get_text() for t in ax.texts} >= {"case", "bottle"}
+    assert "count >= 2" in ax.get_title() and "5 cm cells" in ax.get_title()
+    colourbar = fig.axes[-1]
+    assert colourbar is not ax and "(m)" in colourbar.get_ylabel()
+    image = ax.collections[0].get_array()
+    assert np.isclose(image.max(), -0.975) and np.isclose(image.min(), -1.175)  # highest per column
+    _, ax = plot.figure()
+    assert plot.map_side(ax, cells, 0.05, outlines=shapes, level=2) is ax
+    kinds = sorted(type(p).__name__ for p in _outline_patches(ax))
+    assert kinds == ["Circle", "Rectangle"]  # the lying bottle's profile is a circle
+    assert "side view" in ax.get_title() and ax.get_ylabel() == "height z (m)"
+
+
+def test_map_without_truth_has_no_outlines() -> None:
+    pytest.importorskip("matplotlib")
+    from nimscore import plot
+
+    cells, _ = _pool_cells()
+    for draw in (plot.map_top, plot.map_side):
+        _, ax = plot.figure()
+        draw(ax, cells, level=1)
+        assert _outline_patches(ax) == [] and len(ax.texts) == 0
+        assert "5 cm cells" in ax.get_title()  # the cell size guessed from the centres
+    _, ax = plot.figure()
+    plot.map_top(ax, np.zeros((0, 3)), 0.05, level=3)
+    assert "no cells with count >= 3" in ax.texts[0].get_text()
+
+
+def test_map_change_shows_what_disappeared_and_appeared() -> None:
+    pytest.importorskip("matplotlib")
+    from nimscore import plot
+    from nimscore.survey.metrics import outlines
+
+    before, objects = _pool_cells()
+    after = before.copy()
+    after[:, 2] = -1.175  # the case removed: its columns drop to the floor
+    after = np.vstack([after, [[1.825, 0.825, -0.925]]])  # and something new
+    _, ax = plot.figure()
+    plot.map_change(ax, before, after, 0.05, outlines=outlines(objects), removed=["case"], level=2)
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert {"appeared", "disappeared", "unchanged", "removed object"} <= set(labels)
+    dashed = [p for p in _outline_patches(ax) if p.get_linestyle() == "--"]
+    assert len(dashed) == 1 and len(_outline_patches(ax)) == 2
+    _, _, image = plot.change_columns(before, after, 0.05)
+    values, counts = np.unique(image[np.isfinite(image)], return_counts=True)
+    assert dict(zip(values.tolist(), counts.tolist(), strict=True)) == {1.0: 1519, 2.0: 1, 3.0: 80}
+    _, _, image = plot.change_columns(before, np.vstack([before, [[5.025, 0.025, -1.0]]]), 0.05)
+    assert np.nanmax(image) == 2.0  # a new column: appeared
+
+
+def test_map_figures_write_pngs(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    from nimscore.cli.figures import map_figures
+    from nimscore.grid import OccupancyGrid
+
+    _, objects = _pool_cells()
+    grid = OccupancyGrid(0.05)
+    echo = np.zeros(100, np.uint8)
+    echo[45] = 90
+    for x in np.arange(0.0, 2.0, 0.05):
+        for a in range(-30, 31, 3):
+            grid.update_beam((x, 0.0, 0.0), a, echo, 2.5)
+    assert map_figures(tmp_path, grid, 1, objects=objects) == ["map_top.png", "map_side.png"]
+    later = OccupancyGrid(0.05)
+    written = map_figures(tmp_path, [grid, later], 1, objects=[objects, objects[1:]])
+    assert written == ["map_top.png", "map_side.png", "map_change.png"]
+    for name in written:
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert map_figures(tmp_path / "field", grid, 1) == ["map_top.png", "map_side.png"]
+
+
+def test_depth_and_sediment_without_truth(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    from nimscore import plot
+    from nimscore.cli.figures import depth_figure, point_cloud_figure, sediment_figure
+
+    x = [0.0, 2.0, 4.0]
+    _, ax = plot.figure()
+    plot.depth_profile(ax, x, [1.0, 1.5, 2.0])
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["sonar depth"]
+    _, ax = plot.figure()
+    plot.depth_profile(ax, x, [1.0, 1.5, 2.0], [np.nan] * 3)  # the field writes NaN truths
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["sonar depth"]
+    _, ax = plot.figure()
+    plot.depth_profile(ax, x, [1.0, 1.5, 2.0], [1.0, 1.4, 2.1])
+    assert "true bed" in [t.get_text() for t in ax.get_legend().get_texts()]
+    _, ax = plot.figure()
+    plot.sediment_transect(ax, x, ["sand", "mud", "unknown"], None, [-10.0, -20.0, np.nan])
+    assert "true" not in ax.get_title() and not ax.patches
+    _, ax = plot.figure()
+    plot.sediment_transect(ax, x, ["sand", "mud", "mud"], ["sand", "mud", "clay"], [-10, -20, -15])
+    assert "true sediment" in ax.get_title() and len(ax.patches) == 3
+    assert depth_figure(tmp_path, x, [1.0, 1.5, 2.0]) == "depth_profile.png"
+    assert (
+        sediment_figure(tmp_path, x, ["sand", "mud", "mud"], None, [-10, -20, -15])
+        == "sediment.png"
+    )
+    assert point_cloud_figure(tmp_path, np.array([[0.0, 0.0, -1.0], [1.0, 1.0, -1.1]]))
+    assert point_cloud_figure(tmp_path, np.zeros((0, 3))) is None
+    for name in ("depth_profile.png", "sediment.png", "point_cloud.png"):
+        assert (tmp_path / name).stat().st_size > 1000

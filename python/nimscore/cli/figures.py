@@ -112,6 +112,7 @@ def map_figures(
     if plot is None:
         return []
     folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
     gs = [grids] if isinstance(grids, OccupancyGrid) else list(grids)
     if not gs:
         raise ValueError("grids: at least one map")
@@ -158,6 +159,7 @@ def depth_figure(
     plot = _plot()
     if plot is None or not len(x_m):
         return None
+    Path(folder).mkdir(parents=True, exist_ok=True)
     fig, ax = plot.figure((8, 3.5))
     plot.depth_profile(ax, x_m, depth_m, truth_m)
     return str(plot.save(fig, Path(folder) / "depth_profile.png", tight=True).name)
@@ -177,6 +179,7 @@ def sediment_figure(
     plot = _plot()
     if plot is None:
         return None
+    Path(folder).mkdir(parents=True, exist_ok=True)
     fig, ax = plot.figure((8, 3.5))
     plot.sediment_transect(ax, x_m, labels, truths, refl_db)
     return str(plot.save(fig, Path(folder) / "sediment.png", tight=True).name)
@@ -187,6 +190,7 @@ def point_cloud_figure(folder: str | Path, points: np.ndarray) -> str | None:
     plot = _plot()
     if plot is None or not len(points):
         return None
+    Path(folder).mkdir(parents=True, exist_ok=True)
     fig, ax = plot.figure((7, 5), projection="3d")
     plot.point_cloud(ax, np.asarray(points))
     return str(plot.save(fig, Path(folder) / "point_cloud.png").name)

@@ -211,7 +211,7 @@ def object_recall(
             raise InputError(f"objects[{i}]", f"a second object named {o.name!r}")
         want = _surface_keys(grid, o, swath, x_range)
         if not len(want):
-            log.warning("recall: %r is outside the scanned area", o.name)
+            log.info("recall: %r is outside the scanned area (recall NaN)", o.name)
             out[o.name] = math.nan
             continue
         out[o.name] = float(np.mean(_near_counts(grid, want, min_count) > 0))
