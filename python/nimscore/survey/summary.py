@@ -72,7 +72,7 @@ def _length(v: Any) -> str:
     f = _num(v)
     if f is None or not math.isfinite(f):
         return "n/a"
-    return f"{f * 100:.3g} cm" if abs(f) < 1 else f"{f:.3g} m"
+    return f"{f * 100:.1f} cm" if abs(f) < 1 else f"{f:.2f} m"
 
 
 def _share(part: Any, whole: Any) -> str:
@@ -232,12 +232,16 @@ def _depth(t: _Text, d: dict[str, Any]) -> None:
     elif ed is not None:
         t.add(f"depth by encoder+down at {ed} positions")
     if "depths_m" in d:
-        ds = np.array([x for x in d.pop("depths_m") if _num(x) is not None], dtype=np.float64)
-        ds = ds[np.isfinite(ds)]
-        if ds.size:
-            t.add(f"depths: {ds.min():.2f} to {ds.max():.2f} m (mean {ds.mean():.2f} m)")
+        given = d.pop("depths_m")
+        ds = np.array([x if _num(x) is not None else np.nan for x in given], dtype=np.float64)
+        ok = ds[np.isfinite(ds)]
+        if ok.size:
+            line = f"depths: {ok.min():.2f} to {ok.max():.2f} m (mean {ok.mean():.2f} m)"
+            if ok.size < ds.size:
+                line += f", measured at {ok.size}/{ds.size} positions"
+            t.add(line)
         else:
-            t.add("depths: none measured")
+            t.add(f"depths: none measured ({ds.size} positions)")
     if "simulated_time_min" in d:
         line = f"time: {_g(d.pop('simulated_time_min'))} min (simulated)"
         if "seed_time_min" in d:
@@ -285,7 +289,7 @@ def _scan(t: _Text, d: dict[str, Any]) -> None:
 
 def _loop(t: _Text, d: dict[str, Any]) -> None:
     if "pings" in d:
-        line = f"ping loop: {d.pop('pings')} pings"
+        line = f"{d.pop('pings')} pings"
         if "pings_per_s" in d:
             line += f" at {_g(d.pop('pings_per_s'))} pings/s"
         t.add(line)
