@@ -169,3 +169,21 @@ def test_recall_table_and_change(pool: World, bottle_grid: OccupancyGrid) -> Non
     assert len(gone) == 0 and len(new) == len(bottle_grid.occupied(2))
     with pytest.raises(InputError):
         change_cells(empty, OccupancyGrid(0.1), 1)
+
+
+def test_a_real_scan_over_the_bottle_finds_it(pool: World) -> None:
+    """Through the devices (simulated head and platform) and the echo core's maxima."""
+    from nimscore.sim.rig import SimulatedRig
+    from nimscore.survey.scan import SpatialScan
+
+    xs = np.arange(1.9, 2.1 + 1e-9, 0.05)
+    grid = OccupancyGrid(0.05)
+    with SimulatedRig(pool, speed=50, seed=0, length_m=5.0, max_depth_m=1.2) as rig:
+        nims, sonar = rig.devices()
+        SpatialScan(
+            nims, sonar, xs, angles=range(-45, 46, 3), payload_z_m=0.1, range_m=5,
+            grid=grid, hits_only=True, pings_per_angle=3,
+        ).run()  # fmt: skip
+    rows = recall_table(grid, pool.objects, (1, 2), swath=SWATH, x_range=(1.9, 2.1))
+    bottle = next(r for r in rows if r["object"] == "bottle")
+    assert bottle["count >= 1"] > 0.5 and bottle["count >= 2"] > 0.3, rows
