@@ -295,6 +295,8 @@ def draw_outlines(ax: Any, outlines: Sequence[Any], view: str = "top", **style: 
             zorder=5,
         )
         patches.append(patch)
+    if patches:
+        ax.autoscale_view()  # an empty map still shows where the objects are
     return patches
 
 
@@ -440,9 +442,12 @@ def map_change(
     res = _cell_size(np.concatenate([b, a]), res)
     ue, ve, image = change_columns(b, a, res)
     colours = ListedColormap([CHANGE_COLOURS[k] for k in ("unchanged", "appeared", "disappeared")])
-    ax.pcolormesh(
-        ue, ve, np.ma.masked_invalid(image), cmap=colours, vmin=0.5, vmax=3.5, rasterized=True
-    )
+    if np.any(np.isfinite(image)):
+        ax.pcolormesh(
+            ue, ve, np.ma.masked_invalid(image), cmap=colours, vmin=0.5, vmax=3.5, rasterized=True
+        )
+    else:
+        _empty(ax, level)
     kept = [o for o in outlines if o.name not in set(removed)]
     gone = [o for o in outlines if o.name in set(removed)]
     draw_outlines(ax, kept, "top")
@@ -451,7 +456,7 @@ def map_change(
     handles = [Patch(color=c, label=k) for k, c in CHANGE_COLOURS.items()]
     if gone:
         handles.append(Patch(fill=False, edgecolor=OUTLINE_COLOR, ls="--", label="removed object"))
-    ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.85)
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
     ax.set_xlabel("x along the transect (m)")
     ax.set_ylabel("y across (m)")
     ax.set_title(_map_title("change", level, res, title), fontsize=10)

@@ -137,11 +137,11 @@ def map_figures(
         fig, axes = plot.figure((15, 5.5), cols=3)
         plot.map_top(
             axes[0], first, res, outlines=before, level=level, zlim=zlim,
-            title=f"Before (scan 1): cells with count >= {level}, {res * 100:g} cm cells",
+            title=f"Before (scan 1): count >= {level}, {res * 100:g} cm cells",
         )  # fmt: skip
         plot.map_top(
             axes[1], last, res, outlines=shapes, level=level, zlim=zlim,
-            title=f"After (scan {len(gs)}): cells with count >= {level}, {res * 100:g} cm cells",
+            title=f"After (scan {len(gs)}): count >= {level}, {res * 100:g} cm cells",
         )  # fmt: skip
         plot.map_change(axes[2], first, last, res, outlines=before, removed=removed, level=level)
         plot.save(fig, folder / "map_change.png", tight=True)
