@@ -25,13 +25,16 @@ Their geometry in the survey's frame (z up), for the map's checks and figures
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ... import validate
 from ...errors import InputError
-from ...survey.metrics import Outline, Shape
 from .frame import box_to_survey, convert_frame
+
+if TYPE_CHECKING:
+    from ...survey.metrics import Outline
 
 __all__ = ["Box", "Cylinder", "Fish", "SuspendedLayer"]
 
@@ -96,6 +99,8 @@ class Box:
 
     def outline(self) -> Outline:
         """Footprint and profile in the survey's frame (rectangles)."""
+        from ...survey.metrics import Outline, Shape  # the world stays free of the survey
+
         lo, hi = box_to_survey((self.x0, self.y0, self.z_top), (self.x1, self.y1, self.z_bottom))
         return Outline(
             self.name,
@@ -205,6 +210,8 @@ class Cylinder:
 
     def outline(self) -> Outline:
         """Footprint (rectangle, or a circle standing) and profile (circle lying along y)."""
+        from ...survey.metrics import Outline, Shape
+
         r, half = self.radius, self.length / 2
         ext = {k: (half if k == self.axis else r) for k in "xyz"}
         lo, hi = box_to_survey(
