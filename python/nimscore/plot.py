@@ -40,7 +40,8 @@ __all__ = [
     "ECHOGRAM_X",
     "FAINTEST_ALPHA",
     "HEIGHT_PERCENTILES",
-    "MAX_MAP_PIXELS",
+    "MAX_MAP_BINS",
+    "MAX_PLAN_RATIO",
     "OUTLINE_COLOR",
     "PLOT_HINT",
     "SEDIMENT_COLOURS",
@@ -171,8 +172,10 @@ def point_cloud(ax: Any, points: np.ndarray) -> Any:
 OUTLINE_COLOR = "#e41a1c"
 #: Colours of :func:`map_change`'s classes.
 CHANGE_COLOURS = {"unchanged": "#bdbdbd", "appeared": "#2166ac", "disappeared": "#d6604d"}
-#: Largest map image drawn (cells); a larger extent is drawn with coarser cells.
-MAX_MAP_PIXELS = 4_000_000
+#: Most squares a map figure draws along either axis: a longer map is drawn with coarser
+#: squares (each the highest, or the number, of the cells in it), so that no column of
+#: cells is lost between the pixels of the image (the title says so).
+MAX_MAP_BINS = 500
 
 
 def _cell_size(points: np.ndarray, res: float | None) -> float:
@@ -206,9 +209,9 @@ def _raster(
     iu = np.floor(u / res).astype(np.int64)
     iv = np.floor(v / res).astype(np.int64)
     nu, nv = int(iu.max() - iu.min() + 1), int(iv.max() - iv.min() + 1)
-    if nu * nv > MAX_MAP_PIXELS:
-        factor = int(np.ceil(np.sqrt(nu * nv / MAX_MAP_PIXELS)))
-        log.info("map figure: %d x %d cells; drawn with %g m squares", nu, nv, res * factor)
+    if max(nu, nv) > MAX_MAP_BINS:
+        factor = int(np.ceil(max(nu, nv) / MAX_MAP_BINS))
+        log.info("map figure: %d x %d cells; drawn as %g m squares", nu, nv, res * factor)
         return _raster(u, v, values, res * factor, reduce)
     iu -= iu.min()
     iv -= iv.min()
@@ -253,11 +256,18 @@ def top_heights(cell_points: Any, res: float) -> tuple[np.ndarray, np.ndarray, n
     return _raster(p[:, 0], p[:, 1], p[:, 2], res, "max")
 
 
-def _map_title(view: str, level: int | None, res: float, title: str | None) -> str:
+def _map_title(
+    view: str, level: int | None, res: float, title: str | None, edges: Any = None
+) -> str:
+    """The title: the view, the count level and the cell size (and the drawn squares'
+    size if coarser)."""
     if title is not None:
         return title
     above = f"cells with count >= {level}" if level is not None else "occupied cells"
-    return f"Occupancy map, {view}: {above}, {res * 100:g} cm cells"
+    text = f"Occupancy map, {view}: {above}, {res * 100:g} cm cells"
+    if edges is not None and len(edges) > 1 and edges[1] - edges[0] > res * 1.001:
+        text += f" (drawn as {(edges[1] - edges[0]) * 100:.3g} cm squares)"
+    return text
 
 
 def draw_outlines(ax: Any, outlines: Sequence[Any], view: str = "top", **style: Any) -> list[Any]:
@@ -300,6 +310,20 @@ def draw_outlines(ax: Any, outlines: Sequence[Any], view: str = "top", **style: 
     return patches
 
 
+#: Longest extent ratio (along / across) drawn to scale in a top view; a longer map
+#: (a 70 m transect, a few metres wide) is stretched across so that it can be read.
+MAX_PLAN_RATIO = 6.0
+
+
+def _plan_aspect(ax: Any, points: np.ndarray) -> None:
+    """Equal scales in x and y unless the map is much longer than wide."""
+    if len(points):
+        dx, dy = float(np.ptp(points[:, 0])), float(np.ptp(points[:, 1]))
+        if dy > 0 and dx / dy > MAX_PLAN_RATIO:
+            return
+    ax.set_aspect("equal", adjustable="box")
+
+
 def _empty(ax: Any, level: int | None) -> None:
     above = f" with count >= {level}" if level is not None else ""
     ax.text(0.5, 0.5, f"no cells{above}", transform=ax.transAxes, ha="center", va="center")
@@ -326,6 +350,7 @@ def map_top(
     """
     p = _points(cell_points)
     res = _cell_size(p, res)
+    ue = None
     if len(p):
         ue, ve, image = top_heights(p, res)
         lo, hi = zlim if zlim is not None else height_range(image)
@@ -340,10 +365,10 @@ def map_top(
     else:
         _empty(ax, level)
     draw_outlines(ax, outlines, "top")
-    ax.set_aspect("equal", adjustable="box")
+    _plan_aspect(ax, p)
     ax.set_xlabel("x along the transect (m)")
     ax.set_ylabel("y across (m)")
-    ax.set_title(_map_title("top view", level, res, title), fontsize=10)
+    ax.set_title(_map_title("top view", level, res, title, ue), fontsize=10)
     return ax
 
 
@@ -363,16 +388,17 @@ def map_side(
     """
     p = _points(cell_points)
     res = _cell_size(p, res)
+    ue = None
     if len(p):
         ue, ve, image = _raster(p[:, 0], p[:, 2], p[:, 1], res, "count")
         mesh = ax.pcolormesh(ue, ve, np.ma.masked_invalid(image), cmap="magma_r", rasterized=True)
-        ax.figure.colorbar(mesh, ax=ax, label="occupied cells across y")
+        ax.figure.colorbar(mesh, ax=ax, label="occupied cells across y (per square)")
     else:
         _empty(ax, level)
     draw_outlines(ax, outlines, "side")
     ax.set_xlabel("x along the transect (m)")
     ax.set_ylabel("height z (m)")
-    ax.set_title(_map_title("side view", level, res, title), fontsize=10)
+    ax.set_title(_map_title("side view", level, res, title, ue), fontsize=10)
     return ax
 
 
@@ -452,14 +478,14 @@ def map_change(
     gone = [o for o in outlines if o.name in set(removed)]
     draw_outlines(ax, kept, "top")
     draw_outlines(ax, gone, "top", linestyle="--")
-    ax.set_aspect("equal", adjustable="box")
+    _plan_aspect(ax, np.concatenate([b, a]))
     handles = [Patch(color=c, label=k) for k, c in CHANGE_COLOURS.items()]
     if gone:
         handles.append(Patch(fill=False, edgecolor=OUTLINE_COLOR, ls="--", label="removed object"))
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
     ax.set_xlabel("x along the transect (m)")
     ax.set_ylabel("y across (m)")
-    ax.set_title(_map_title("change", level, res, title), fontsize=10)
+    ax.set_title(_map_title("change", level, res, title, ue), fontsize=10)
     return ax
 
 
