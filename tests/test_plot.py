@@ -195,3 +195,18 @@ def test_depth_and_sediment_without_truth(tmp_path: Path) -> None:
     assert point_cloud_figure(tmp_path, np.zeros((0, 3))) is None
     for name in ("depth_profile.png", "sediment.png", "point_cloud.png"):
         assert (tmp_path / name).stat().st_size > 1000
+
+
+def test_long_maps_are_drawn_with_coarser_squares_and_say_so() -> None:
+    pytest.importorskip("matplotlib")
+    from nimscore import plot
+
+    x = np.arange(0.0, 70.0, 2.0) + 0.025  # a scan line every 2 m of a 70 m transect
+    cells = np.column_stack([x, np.zeros_like(x) + 0.025, -np.linspace(1, 6, len(x))])
+    for draw in (plot.map_top, plot.map_side):
+        _, ax = plot.figure()
+        draw(ax, cells, 0.05, level=2)
+        assert "5 cm cells (drawn as 15 cm squares)" in ax.get_title()
+        image = ax.collections[0].get_array()
+        assert image.shape[1] <= plot.MAX_MAP_BINS
+        assert np.ma.count(image) == len(x)  # every scan line kept
