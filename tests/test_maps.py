@@ -21,6 +21,7 @@ from nimscore.survey.metrics import (
     object_recall,
     outlines,
     recall_table,
+    snapshot,
     top_face,
     volume,
 )
@@ -187,3 +188,16 @@ def test_a_real_scan_over_the_bottle_finds_it(pool: World) -> None:
     rows = recall_table(grid, pool.objects, (1, 2), swath=SWATH, x_range=(1.9, 2.1))
     bottle = next(r for r in rows if r["object"] == "bottle")
     assert bottle["count >= 1"] > 0.5 and bottle["count >= 2"] > 0.3, rows
+
+
+def test_snapshot_keeps_the_cells_as_they_were(bottle_grid: OccupancyGrid) -> None:
+    before = snapshot(bottle_grid)
+    keys, counts = bottle_grid.cells()
+    k2, c2 = before.cells()
+    np.testing.assert_array_equal(keys, k2)
+    np.testing.assert_array_equal(counts, c2)
+    later = snapshot(bottle_grid)
+    echo = np.zeros(100, np.uint8)
+    echo[50] = 90
+    later.update_beam((10.0, 0.0, 0.0), 0.0, echo, 5.0)
+    assert len(later) == len(before) + 1 and len(snapshot(before)) == len(before)

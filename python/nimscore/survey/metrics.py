@@ -39,6 +39,7 @@ __all__ = [
     "object_recall",
     "outlines",
     "recall_table",
+    "snapshot",
     "top_face",
     "volume",
 ]
@@ -262,6 +263,17 @@ def max_count_on(grid: OccupancyGrid, obj: Any) -> int:
     """Highest count of the cells within one cell of the upper surface of ``obj`` (0: none)."""
     want = _surface_keys(grid, obj)
     return int(_near_counts(grid, want, 1).max()) if len(want) else 0
+
+
+def snapshot(grid: OccupancyGrid) -> OccupancyGrid:
+    """A copy of the map's cells and counts as they are now (the "before" of a repeated scan).
+
+    Only the cells and counts are copied (what recall, change and the figures read); the
+    copy is not meant to be updated further.
+    """
+    copy = OccupancyGrid(grid.resolution_m, max_count=255)
+    copy.merge(grid)
+    return copy
 
 
 def change_cells(
