@@ -34,23 +34,34 @@ from .errors import InputError, NimscoreError
 
 __all__ = [
     "BOTTOM_COLOR",
+    "CHANGE_COLOURS",
     "CMAP",
     "DEVICE_BOTTOM_COLOR",
     "ECHOGRAM_X",
     "FAINTEST_ALPHA",
+    "HEIGHT_PERCENTILES",
+    "MAX_MAP_BINS",
+    "MAX_PLAN_RATIO",
+    "OUTLINE_COLOR",
     "PLOT_HINT",
     "SEDIMENT_COLOURS",
     "available",
     "calibration_positions",
     "calibration_residuals",
+    "change_columns",
     "depth_profile",
+    "draw_outlines",
     "echogram",
     "echogram_polar",
     "figure",
+    "height_range",
+    "map_change",
+    "map_side",
     "map_top",
     "point_cloud",
     "save",
     "sediment_transect",
+    "top_heights",
 ]
 
 log = logging.getLogger(__name__)
@@ -88,8 +99,12 @@ def figure(
     projection: str | None = None,
     rows: int = 1,
     sharex: bool = False,
+    cols: int = 1,
 ) -> tuple[Any, Any]:
-    """A new pyplot-free ``Figure`` and its axes: one ``Axes``, or ``rows`` of them stacked.
+    """A new pyplot-free ``Figure`` and its axes: one ``Axes``, or a list of ``rows`` x ``cols``.
+
+    The list runs along each row, then down (``rows`` alone: stacked; ``cols`` alone: side
+    by side).
 
     ``projection``: ``"polar"``, ``"3d"`` or None.
 
@@ -103,9 +118,12 @@ def figure(
     except ImportError as exc:
         raise NimscoreError(PLOT_HINT) from exc
     fig = mfigure.Figure(figsize=figsize, dpi=dpi)
-    if rows == 1:
+    if rows == 1 and cols == 1:
         return fig, fig.add_subplot(projection=projection)
-    return fig, list(fig.subplots(rows, 1, sharex=sharex, subplot_kw={"projection": projection}))
+    axes = fig.subplots(
+        rows, cols, sharex=sharex, squeeze=False, subplot_kw={"projection": projection}
+    )
+    return fig, list(axes.ravel())
 
 
 def save(fig: Any, path: str | Path, *, dpi: int = 110, tight: bool = False) -> Path:
@@ -120,10 +138,18 @@ def save(fig: Any, path: str | Path, *, dpi: int = 110, tight: bool = False) -> 
 
 
 def depth_profile(
-    ax: Any, x_m: Sequence[float], depth_m: Sequence[float], truth_m: Sequence[float]
+    ax: Any,
+    x_m: Sequence[float],
+    depth_m: Sequence[float],
+    truth_m: Sequence[float] | None = None,
 ) -> Any:
-    """The measured depths (points) over the true bed (line) along a transect."""
-    ax.plot(x_m, [-t for t in truth_m], "k-", lw=1, label="true bed")
+    """The measured depths (points) along a transect, over the true bed (line) if there is one.
+
+    ``truth_m`` None (or all NaN, as in the field) draws no true bed and no legend entry for it.
+    """
+    truth = None if truth_m is None else np.asarray(truth_m, dtype=np.float64)
+    if truth is not None and len(truth) and np.any(np.isfinite(truth)):
+        ax.plot(x_m, -truth, "k-", lw=1, label="true bed")
     ax.plot(x_m, [-d for d in depth_m], "o", ms=4, label="sonar depth")
     ax.set_xlabel("transect position x (m)")
     ax.set_ylabel("z (m)")
@@ -142,13 +168,324 @@ def point_cloud(ax: Any, points: np.ndarray) -> Any:
     return ax
 
 
-def map_top(ax: Any, cell_points: np.ndarray) -> Any:
-    """The occupancy map seen from above: cell centres coloured by height, with a colour bar."""
-    sc = ax.scatter(cell_points[:, 0], cell_points[:, 1], c=cell_points[:, 2], s=4, cmap="viridis")
-    ax.figure.colorbar(sc, ax=ax, label="z (m)")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title("Occupancy map, top view")
+#: Colour of the simulated objects' outlines on the map figures.
+OUTLINE_COLOR = "#e41a1c"
+#: Colours of :func:`map_change`'s classes.
+CHANGE_COLOURS = {"unchanged": "#bdbdbd", "appeared": "#2166ac", "disappeared": "#d6604d"}
+#: Most squares a map figure draws along either axis: a longer map is drawn with coarser
+#: squares (each the highest, or the number, of the cells in it), so that no column of
+#: cells is lost between the pixels of the image (the title says so).
+MAX_MAP_BINS = 500
+
+
+def _cell_size(points: np.ndarray, res: float | None) -> float:
+    """``res``, or the map's cell size guessed from its cell centres (0.05 m if it cannot be)."""
+    if res is not None:
+        if not (np.isfinite(res) and res > 0):
+            raise InputError("res", f"must be a positive cell size in metres, got {res!r}")
+        return float(res)
+    steps = [np.diff(np.unique(points[:, i])) for i in range(3)] if len(points) else []
+    steps = [d[d > 1e-9] for d in steps]
+    found = [float(d.min()) for d in steps if d.size]
+    return min(found) if found else 0.05
+
+
+def _points(cell_points: Any, name: str = "cell_points") -> np.ndarray:
+    p = np.asarray(cell_points, dtype=np.float64)
+    if p.size == 0:
+        return p.reshape(0, 3)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise InputError(name, f"must have shape (N, 3), got {p.shape}")
+    return p
+
+
+def _raster(
+    u: np.ndarray, v: np.ndarray, values: np.ndarray, res: float, reduce: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Edges along u and v and the image (NaN: empty) of ``values`` binned into ``res`` squares.
+
+    ``reduce``: ``"max"`` (the highest value in a square) or ``"count"`` (how many fall in it).
+    """
+    iu = np.floor(u / res).astype(np.int64)
+    iv = np.floor(v / res).astype(np.int64)
+    nu, nv = int(iu.max() - iu.min() + 1), int(iv.max() - iv.min() + 1)
+    if max(nu, nv) > MAX_MAP_BINS:
+        factor = int(np.ceil(max(nu, nv) / MAX_MAP_BINS))
+        log.info("map figure: %d x %d cells; drawn as %g m squares", nu, nv, res * factor)
+        return _raster(u, v, values, res * factor, reduce)
+    iu -= iu.min()
+    iv -= iv.min()
+    image = np.full((nv, nu), np.nan)
+    if reduce == "max":
+        order = np.argsort(values)  # later (higher) values overwrite earlier ones
+        image[iv[order], iu[order]] = values[order]
+    else:
+        image = np.zeros((nv, nu))
+        np.add.at(image, (iv, iu), 1.0)
+        image[image == 0] = np.nan
+    u0 = np.floor(u.min() / res) * res
+    v0 = np.floor(v.min() / res) * res
+    return u0 + res * np.arange(nu + 1), v0 + res * np.arange(nv + 1), image
+
+
+#: Percentiles of the column heights that bound :func:`map_top`'s colour scale at most.
+HEIGHT_PERCENTILES = (5.0, 99.5)
+
+
+def height_range(*images: np.ndarray) -> tuple[float, float]:
+    """Colour range of top views (height images, NaN empty) that shows what stands on the bed.
+
+    Centred on the median column height (the bed, where it covers most of the map): from
+    ``median - (top - median)`` to ``top``, ``top`` the upper of :data:`HEIGHT_PERCENTILES`,
+    never below the lower one (a sloping bed keeps its whole range). Stray cells far below
+    the bed get the lowest colour instead of spreading the scale.
+    """
+    z = np.concatenate([im[np.isfinite(im)] for im in images]) if images else np.zeros(0)
+    if not z.size:
+        return (0.0, 1.0)
+    p_lo, med, hi = np.percentile(z, [HEIGHT_PERCENTILES[0], 50.0, HEIGHT_PERCENTILES[1]])
+    lo = max(float(p_lo), float(med - (hi - med)))
+    return (lo, float(hi)) if hi > lo else (lo - 0.05, float(hi) + 0.05)
+
+
+def top_heights(cell_points: Any, res: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """x edges, y edges and the image of the highest cell of every ``res`` column (NaN: empty)."""
+    p = _points(cell_points)
+    if not len(p):
+        return np.array([0.0, res]), np.array([0.0, res]), np.full((1, 1), np.nan)
+    return _raster(p[:, 0], p[:, 1], p[:, 2], res, "max")
+
+
+def _map_title(
+    view: str, level: int | None, res: float, title: str | None, edges: Any = None
+) -> str:
+    """The title: the view, the count level and the cell size (and the drawn squares'
+    size if coarser)."""
+    if title is not None:
+        return title
+    above = f"cells with count >= {level}" if level is not None else "occupied cells"
+    text = f"Occupancy map, {view}: {above}, {res * 100:g} cm cells"
+    if edges is not None and len(edges) > 1 and edges[1] - edges[0] > res * 1.001:
+        text += f" (drawn as {(edges[1] - edges[0]) * 100:.3g} cm squares)"
+    return text
+
+
+def draw_outlines(ax: Any, outlines: Sequence[Any], view: str = "top", **style: Any) -> list[Any]:
+    """Each object's footprint (``view="top"``) or profile (``"side"``), with its name beside it.
+
+    ``outlines``: :class:`nimscore.survey.metrics.Outline` (survey frame, z up). Every patch
+    has the gid ``"outline"``; returns the patches.
+    """
+    from matplotlib.patches import Circle, Rectangle
+
+    if view not in ("top", "side"):
+        raise InputError("view", f"must be 'top' or 'side', got {view!r}")
+    kw = {"fill": False, "edgecolor": OUTLINE_COLOR, "linewidth": 1.5, "zorder": 4, **style}
+    patches = []
+    for o in outlines:
+        sh = o.top if view == "top" else o.side
+        patch: Any
+        if sh.kind == "circle":
+            r = (sh.u1 - sh.u0) / 2
+            patch = Circle(((sh.u0 + sh.u1) / 2, (sh.v0 + sh.v1) / 2), r, **kw)
+        else:
+            patch = Rectangle((sh.u0, sh.v0), sh.u1 - sh.u0, sh.v1 - sh.v0, **kw)
+        patch.set_gid("outline")
+        ax.add_patch(patch)
+        ax.annotate(
+            o.name,
+            ((sh.u0 + sh.u1) / 2, sh.v1),
+            xytext=(0, 3),
+            textcoords="offset points",
+            ha="center",
+            va="bottom",
+            fontsize=7,
+            color=kw["edgecolor"],
+            bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.7},
+            zorder=5,
+        )
+        patches.append(patch)
+    if patches:
+        ax.autoscale_view()  # an empty map still shows where the objects are
+    return patches
+
+
+#: Longest extent ratio (along / across) drawn to scale in a top view; a longer map
+#: (a 70 m transect, a few metres wide) is stretched across so that it can be read.
+MAX_PLAN_RATIO = 6.0
+
+
+def _plan_aspect(ax: Any, points: np.ndarray) -> None:
+    """Equal scales in x and y unless the map is much longer than wide."""
+    if len(points):
+        dx, dy = float(np.ptp(points[:, 0])), float(np.ptp(points[:, 1]))
+        if dy > 0 and dx / dy > MAX_PLAN_RATIO:
+            return
+    ax.set_aspect("equal", adjustable="box")
+
+
+def _empty(ax: Any, level: int | None) -> None:
+    above = f" with count >= {level}" if level is not None else ""
+    ax.text(0.5, 0.5, f"no cells{above}", transform=ax.transAxes, ha="center", va="center")
+
+
+def map_top(
+    ax: Any,
+    cell_points: Any,
+    res: float | None = None,
+    *,
+    outlines: Sequence[Any] = (),
+    level: int | None = None,
+    title: str | None = None,
+    zlim: tuple[float, float] | None = None,
+) -> Any:
+    """The occupancy map seen from above: the highest cell of every (x, y) column, by height.
+
+    ``cell_points`` are the centres (survey frame, z up) of the cells to draw (those at or
+    above the count ``level``, which the title states with the cell size ``res``, guessed
+    from the centres if not given). ``outlines`` (:func:`draw_outlines`): the true objects.
+    A colour bar gives the height in metres, over :func:`height_range` (stray cells far
+    below the bed get the lowest colour; an arrow on the bar says so), or over ``zlim``
+    if given (the same scale for two maps drawn side by side).
+    """
+    p = _points(cell_points)
+    res = _cell_size(p, res)
+    ue = None
+    if len(p):
+        ue, ve, image = top_heights(p, res)
+        lo, hi = zlim if zlim is not None else height_range(image)
+        mesh = ax.pcolormesh(
+            ue, ve, np.ma.masked_invalid(image), cmap=CMAP, vmin=lo, vmax=hi, rasterized=True
+        )
+        below, above = np.nanmin(image) < lo, np.nanmax(image) > hi
+        extend = {(True, True): "both", (True, False): "min", (False, True): "max"}.get(
+            (bool(below), bool(above)), "neither"
+        )
+        ax.figure.colorbar(mesh, ax=ax, label="height of the highest cell, z (m)", extend=extend)
+    else:
+        _empty(ax, level)
+    draw_outlines(ax, outlines, "top")
+    _plan_aspect(ax, p)
+    ax.set_xlabel("x along the transect (m)")
+    ax.set_ylabel("y across (m)")
+    ax.set_title(_map_title("top view", level, res, title, ue), fontsize=10)
+    return ax
+
+
+def map_side(
+    ax: Any,
+    cell_points: Any,
+    res: float | None = None,
+    *,
+    outlines: Sequence[Any] = (),
+    level: int | None = None,
+    title: str | None = None,
+) -> Any:
+    """The occupancy map seen from the side (x-z): how many cells across y are occupied.
+
+    As :func:`map_top`, with the objects' profiles; the colour bar counts the occupied
+    cells in each (x, z) row across the swath.
+    """
+    p = _points(cell_points)
+    res = _cell_size(p, res)
+    ue = None
+    if len(p):
+        ue, ve, image = _raster(p[:, 0], p[:, 2], p[:, 1], res, "count")
+        mesh = ax.pcolormesh(ue, ve, np.ma.masked_invalid(image), cmap="magma_r", rasterized=True)
+        ax.figure.colorbar(mesh, ax=ax, label="occupied cells across y (per square)")
+    else:
+        _empty(ax, level)
+    draw_outlines(ax, outlines, "side")
+    ax.set_xlabel("x along the transect (m)")
+    ax.set_ylabel("height z (m)")
+    ax.set_title(_map_title("side view", level, res, title, ue), fontsize=10)
+    return ax
+
+
+def _column_tops(points: np.ndarray, res: float) -> dict[tuple[int, int], int]:
+    """The highest cell (z key) of every (x, y) column of cell centres ``points``."""
+    keys = np.floor(points / res).astype(np.int64)
+    tops: dict[tuple[int, int], int] = {}
+    for ix, iy, iz in keys.tolist():
+        if tops.get((ix, iy), iz - 1) < iz:
+            tops[(ix, iy)] = iz
+    return tops
+
+
+def change_columns(
+    before: Any, after: Any, res: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per (x, y) column of two maps: 1 unchanged, 2 appeared, 3 disappeared (NaN: empty).
+
+    What is seen from above is compared: the highest cell of the column in each map
+    (``before`` and ``after``: the centres of the cells at or above the count level).
+    "Disappeared": the top cell of ``before`` fell below the level and what is left is
+    lower (or nothing) -- a removed object; "appeared": the top of ``after`` is higher
+    than anything before. Tops within one cell of each other are "unchanged". Returns the
+    x and y edges and the image, as :func:`map_top` draws it.
+    """
+    b, a = _points(before, "before"), _points(after, "after")
+    tb, ta = _column_tops(b, res), _column_tops(a, res)
+    cols, cls = [], []
+    for col in tb.keys() | ta.keys():
+        zb, za = tb.get(col), ta.get(col)
+        if zb is not None and (za is None or za < zb - 1):
+            c = 3.0
+        elif za is not None and (zb is None or za > zb + 1):
+            c = 2.0
+        else:
+            c = 1.0
+        cols.append(col)
+        cls.append(c)
+    if not cols:
+        return np.array([0.0, res]), np.array([0.0, res]), np.full((1, 1), np.nan)
+    centres = (np.array(cols, dtype=np.float64) + 0.5) * res
+    return _raster(centres[:, 0], centres[:, 1], np.array(cls), res, "max")
+
+
+def map_change(
+    ax: Any,
+    before_points: Any,
+    after_points: Any,
+    res: float | None = None,
+    *,
+    outlines: Sequence[Any] = (),
+    removed: Sequence[str] = (),
+    level: int | None = None,
+    title: str | None = None,
+) -> Any:
+    """What changed between two scans, from above (the seed's Table 6.2, drawn).
+
+    ``before_points`` and ``after_points``: the centres of each map's cells at or above
+    the count ``level``. Columns where a cell fell below the level are "disappeared",
+    where one rose to it "appeared" (:func:`change_columns`); a legend names the classes.
+    ``outlines`` are drawn as in :func:`map_top`, those named in ``removed`` dashed.
+    """
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    b, a = _points(before_points, "before_points"), _points(after_points, "after_points")
+    res = _cell_size(np.concatenate([b, a]), res)
+    ue, ve, image = change_columns(b, a, res)
+    colours = ListedColormap([CHANGE_COLOURS[k] for k in ("unchanged", "appeared", "disappeared")])
+    if np.any(np.isfinite(image)):
+        ax.pcolormesh(
+            ue, ve, np.ma.masked_invalid(image), cmap=colours, vmin=0.5, vmax=3.5, rasterized=True
+        )
+    else:
+        _empty(ax, level)
+    kept = [o for o in outlines if o.name not in set(removed)]
+    gone = [o for o in outlines if o.name in set(removed)]
+    draw_outlines(ax, kept, "top")
+    draw_outlines(ax, gone, "top", linestyle="--")
+    _plan_aspect(ax, np.concatenate([b, a]))
+    handles = [Patch(color=c, label=k) for k, c in CHANGE_COLOURS.items()]
+    if gone:
+        handles.append(Patch(fill=False, edgecolor=OUTLINE_COLOR, ls="--", label="removed object"))
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
+    ax.set_xlabel("x along the transect (m)")
+    ax.set_ylabel("y across (m)")
+    ax.set_title(_map_title("change", level, res, title, ue), fontsize=10)
     return ax
 
 
@@ -156,12 +493,13 @@ def sediment_transect(
     ax: Any,
     x_m: Sequence[float],
     labels: Sequence[str],
-    truths: Sequence[str],
+    truths: Sequence[str] | None,
     reflection_db: Sequence[float],
 ) -> Any:
     """Reflection coefficient along the transect, coloured by class (like the seed's Fig. 6.10).
 
-    Points: the classified positions; bands (2 m wide): the true sediment, where known.
+    Points: the classified positions; bands (2 m wide): the true sediment, where known
+    (``truths`` None or all empty, as in the field: no bands, and the title says so).
     """
     for name, c in SEDIMENT_COLOURS.items():
         rows = zip(x_m, reflection_db, labels, strict=True)
@@ -169,12 +507,18 @@ def sediment_transect(
         if pts:
             xs, rs = zip(*pts, strict=True)
             ax.scatter(xs, rs, color=c, label=name, s=25)
-    for xi, t in zip(x_m, truths, strict=True):
-        if t in SEDIMENT_COLOURS:
-            ax.axvspan(xi - 1, xi + 1, color=SEDIMENT_COLOURS[t], alpha=0.12, lw=0)
+    known = truths is not None and any(t in SEDIMENT_COLOURS for t in truths)
+    if truths is not None and known:
+        for xi, t in zip(x_m, truths, strict=True):
+            if t in SEDIMENT_COLOURS:
+                ax.axvspan(xi - 1, xi + 1, color=SEDIMENT_COLOURS[t], alpha=0.12, lw=0)
     ax.set_xlabel("transect position x (m)")
     ax.set_ylabel("reflection coefficient (dB)")
-    ax.set_title("Bed along the transect (points: classified; bands: true sediment)")
+    ax.set_title(
+        "Bed along the transect (points: classified; bands: true sediment)"
+        if known
+        else "Bed along the transect (classified)"
+    )
     ax.legend(fontsize=8, ncol=5)
     return ax
 
