@@ -19,19 +19,13 @@ import logging
 from collections.abc import Sequence
 
 from ..errors import NimscoreError
-from ._signals import exit_code, long_running
+from ._signals import exit_code
 from .echogram import add_echogram_command
 from .relay import add_relay_commands
 from .sonar import add_sim_sonar_command, add_sonar_commands
+from .survey_args import add_survey_commands
 
 log = logging.getLogger("nimscore")
-
-
-@long_running
-def _survey(args: argparse.Namespace) -> int:
-    from .survey import survey_command  # the simulators, only when asked for
-
-    return survey_command(args)
 
 
 def _calibrate(args: argparse.Namespace) -> int:
@@ -48,21 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sonar_commands(sub)
 
-    p = sub.add_parser(
-        "survey", help="depth profile + 3-D scan + occupancy map (simulated by default)"
-    )
-    p.add_argument("--world", choices=["lake", "pool"], default="lake")
-    p.add_argument("--out", default="survey-out", help="output folder")
-    p.add_argument("--speed", type=float, default=50.0, help="simulated time per wall second")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--pings", type=int, default=5, help="pings per direction per position")
-    p.add_argument("--spacing", type=float, default=None, help="transect spacing, m")
-    p.add_argument("--length", type=float, default=70.0, help="transect length, m (devices)")
-    p.add_argument("--no-scan", action="store_true", help="depth profile only")
-    p.add_argument("--no-plots", action="store_true")
-    p.add_argument("--port", help="real sonar: serial URL")
-    p.add_argument("--nims-dir", help="real NIMS-AQ: folder of its motion files")
-    p.set_defaults(func=_survey)
+    add_survey_commands(sub)
 
     p = sub.add_parser("calibrate", help="magnet-cable tick calibration on a simulated transect")
     p.add_argument("--out", default="calibration-out", help="folder for the plot")

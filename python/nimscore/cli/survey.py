@@ -1,9 +1,11 @@
-"""``nimscore survey`` and ``nimscore calibrate``: the jobs, on simulators or on real devices.
+"""``nimscore survey``, ``nimscore reprocess`` and ``nimscore calibrate``: the jobs.
 
-The simulated survey (:func:`run_survey`) puts a simulated world and rig
-(:mod:`nimscore.sim.rig`) together with the survey (:mod:`nimscore.survey`):
-only the command line does that. :func:`survey_figures` and
-:func:`sediment_figure` draw the survey's figures with :mod:`nimscore.plot`.
+One survey pipeline (:class:`nimscore.survey.pipeline.Survey`) runs everywhere;
+this module only picks its rig: a simulated lake or pool
+(:class:`nimscore.sim.rig.SimulatedRig`, the only place a simulator meets the
+survey) or, when the plan names a port and a NIMS folder (flags or
+``--config``), the field rig (:class:`nimscore.survey.rig.DeviceRig`).
+:func:`draw_figures` draws the figures with :mod:`nimscore.plot`.
 """
 
 from __future__ import annotations
@@ -11,49 +13,45 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
-import math
 import sys
-import time
-from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..errors import NimscoreError
-from ..grid import OccupancyGrid
-from ..progress import Progress
-from ..sim.rig import SimulatedRig
-from ..sim.world import World
-from ..survey.depth import DepthProfiler, DepthSample
-from ..survey.metrics import (
-    depth_interpolator,
-    depth_summary,
-    loop_stats,
-    max_count_on,
-    object_recall,
-    volume,
-)
-from ..survey.outputs import DepthLog, summary_text, write_ply, write_summary
-from ..survey.run import run_survey_devices, sediment_summary
-from ..survey.scan import SpatialScan
+from ..errors import InputError
+from ..survey.depth import DepthSample
+from ..survey.metrics import volume
+from ..survey.outputs import summary_text
+from ..survey.pipeline import Survey, SurveyResult, load_plan
+from ..survey.plan import SurveyPlan
+from ..survey.rig import DeviceRig, Rig
+from .plan_args import plan_from_args
 
-__all__ = ["run_survey", "sediment_figure", "survey_figures"]
+__all__ = [
+    "draw_figures",
+    "lake_plan",
+    "pool_plan",
+    "reprocess_command",
+    "run_survey",
+    "sediment_figure",
+    "simulated_rig",
+    "survey_command",
+    "survey_figures",
+]
 
 log = logging.getLogger(__name__)
-
-SEED_SURVEY_MINUTES = 5.0  # the seed's depth profile of the 70 m transect (ch. 5)
 
 
 def survey_figures(
     folder: Path,
-    samples: Sequence[DepthSample],
-    truth: Sequence[float],
+    samples: list[DepthSample],
+    truth: list[float],
     points: np.ndarray,
     cell_points: np.ndarray,
 ) -> list[str]:
-    """``depth_profile.png``, ``point_cloud.png``, ``map_top.png`` (those with data; a
-    :data:`~nimscore.survey.run.DrawSurvey`); none without matplotlib."""
+    """``depth_profile.png``, ``point_cloud.png``, ``map_top.png`` (those with data);
+    none without matplotlib."""
     from .. import plot
 
     if not plot.available():
@@ -81,8 +79,7 @@ def survey_figures(
 def sediment_figure(
     folder: Path, x_m: list[float], labels: list[str], truths: list[str], refl_db: list[float]
 ) -> str | None:
-    """``sediment.png``, the bed along the transect (a :data:`~nimscore.survey.run.DrawSediment`);
-    None without matplotlib."""
+    """``sediment.png``, the bed along the transect; None without matplotlib."""
     from .. import plot
 
     if not plot.available():
@@ -90,6 +87,64 @@ def sediment_figure(
     fig, ax = plot.figure((8, 3.5))
     plot.sediment_transect(ax, x_m, labels, truths, refl_db)
     return plot.save(fig, folder / "sediment.png", tight=True).name
+
+
+def draw_figures(folder: Path, result: SurveyResult) -> list[str]:
+    """The survey's figures (a :data:`~nimscore.survey.pipeline.DrawSurvey`)."""
+    n = len(result.samples)
+    truth = result.truth_m if result.truth_m is not None else [float("nan")] * n
+    written = survey_figures(folder, result.samples, truth, result.points, result.cell_points)
+    sed = result.sediment
+    if sed.x_m:
+        truths = sed.truths if sed.truths is not None else [""] * len(sed.x_m)
+        name = sediment_figure(folder, sed.x_m, sed.labels, truths, sed.reflection_db)
+        if name:
+            written.append(name)
+    return written
+
+
+def lake_plan(spacing_m: float = 2.0, **changes: Any) -> SurveyPlan:
+    """The seed's UC Merced experiment: 0-70 m every ``spacing_m``, profile + one scan."""
+    return SurveyPlan.transect(0.0, 70.0, spacing_m, **changes)
+
+
+def pool_plan(pool_x: tuple[float, float] = (0.5, 4.0), spacing_m: float = 0.05,
+              **changes: Any) -> SurveyPlan:  # fmt: skip
+    """The seed's §6.1 pool: no profile, two scans (Table 6.2), 5 m range, 3 pings per angle."""
+    base: dict[str, Any] = {
+        "profile": False, "scans": 2, "scan_payload_z_m": 0.1, "scan_range_m": 5,
+        "pings_per_angle": 3,
+    }  # fmt: skip
+    return SurveyPlan.transect(pool_x[0], pool_x[1], spacing_m, **{**base, **changes})
+
+
+def simulated_rig(
+    world: str = "lake",
+    *,
+    speed: float = 50.0,
+    seed: int = 0,
+    world_sound_speed_m_s: float = 1500.0,
+    **kwargs: Any,
+) -> Rig:
+    """The simulated rig of ``world`` (``"lake"``, or ``"pool"`` with its largest
+    case removed before the second scan)."""
+    from ..sim.rig import SimulatedRig
+    from ..sim.world import World
+
+    if world == "lake":
+        w = World.lake(seed=seed)
+        return SimulatedRig(
+            w, speed=speed, seed=seed, world_sound_speed_m_s=world_sound_speed_m_s, **kwargs
+        )
+    if world == "pool":
+        w = World.pool(seed=seed)
+        largest = max(w.objects, key=volume)
+        second = dataclasses.replace(w, objects=tuple(o for o in w.objects if o is not largest))
+        return SimulatedRig(
+            w, speed=speed, seed=seed, length_m=5.0, max_depth_m=1.2,
+            world_sound_speed_m_s=world_sound_speed_m_s, scan_worlds=(w, second), **kwargs,
+        )  # fmt: skip
+    raise InputError("world", f"must be 'lake' or 'pool', got {world!r}")
 
 
 def run_survey(
@@ -104,8 +159,11 @@ def run_survey(
     plots: bool = True,
     progress: bool = True,
     pool_x: tuple[float, float] = (0.5, 4.0),
+    world_sound_speed_m_s: float = 1500.0,
+    sound_speed_m_s: float | None = None,
+    water_temp_c: float | None = None,
 ) -> dict[str, Any]:
-    """Run the whole survey on a simulated world and write its outputs.
+    """The whole survey on a simulated world (a thin wrapper of :class:`Survey`).
 
     ``world="lake"``: the seed's UC Merced experiment -- depth profile of a
     70 m transect at ``spacing_m`` (2 m), then a 90 deg arc (3 deg steps) at
@@ -116,202 +174,53 @@ def run_survey(
 
     Returns the summary (also written as ``summary.json`` / ``summary.txt``).
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    t_wall = time.monotonic()
-    draw_survey, draw_sediment = (survey_figures, sediment_figure) if plots else (None, None)
-    summary: dict[str, Any] = {"world": world, "seed": seed, "speed": speed}
-    if world == "lake":
-        w = World.lake(seed=seed)
-        spacing = spacing_m or 2.0
-        with SimulatedRig(w, speed=speed, seed=seed) as rig:
-            nims, sonar = rig.devices()
-            positions = np.arange(0.0, 70.0 + 1e-9, spacing)
-            bar = Progress(len(positions) * (2 if scan else 1), "survey") if progress else None
-            done = [0]
-            log_csv = DepthLog(out / "depth_profile.csv")
-            grid = OccupancyGrid(0.05)
-
-            def tick(*_: Any) -> None:
-                done[0] += 1
-                if bar is not None:
-                    bar.update(done[0])
-
-            def sample(s: DepthSample) -> None:
-                log_csv.add(s, float(w.depth(s.x_m, 0.0)))
-                tick()
-
-            def position(k: int, _x: float) -> None:
-                if k % 5 == 4:  # keep the map on disk as it grows (atomic replace)
-                    grid.save(out / "map.nimsgrid")
-                tick()
-
-            try:
-                prof = DepthProfiler(nims, sonar, spacing_m=spacing, pings=pings, on_sample=sample)
-                samples = prof.run()
-            finally:
-                log_csv.close()
-            profile_time = rig.sim_time_s
-            truth = [float(w.depth(s.x_m, 0.0)) for s in samples]
-            summary["depth"] = depth_summary(samples, truth)
-            summary["depth"]["simulated_time_min"] = profile_time / 60
-            summary["depth"]["seed_time_min"] = SEED_SURVEY_MINUTES
-            summary["sediment"] = sediment_summary(
-                out, samples, prof.pings_at, lambda x: w.sediment(x, 0.0).name, draw_sediment
-            )
-            depth_at = depth_interpolator([s.x_m for s in samples], [s.depth_m for s in samples])
-            points = np.zeros((0, 3))
-            if scan:
-                sc = SpatialScan(
-                    nims,
-                    sonar,
-                    positions,
-                    payload_z_m=0.3,
-                    range_m=10,
-                    grid=grid,
-                    expected_depth=depth_at,
-                    on_position=position,
-                )
-                try:
-                    result = sc.run()
-                except KeyboardInterrupt:
-                    grid.save(out / "map.nimsgrid")
-                    summary["interrupted"] = True
-                    write_summary(out, summary)
-                    raise
-                points = result.points
-                summary["scan"] = {
-                    "pings": result.pings,
-                    "points": len(points),
-                    "cells": len(grid),
-                    "grid_memory_bytes": grid.memory_bytes(),
-                    "points_after_filters": dict(result.stats.counts),
-                    "percent_reduction": result.stats.reductions(),
-                }
-                summary["loop"] = loop_stats(sc.pinger.stats)
-            summary["simulated_time_min"] = rig.sim_time_s / 60
-    elif world == "pool":
-        summary.update(
-            _pool(
-                out,
-                seed=seed,
-                speed=speed,
-                spacing_m=spacing_m or 0.05,
-                progress=progress,
-                x_range=pool_x,
-            )
-        )
-        samples, truth, points, grid = (
-            [],
-            [],
-            np.zeros((0, 3)),
-            OccupancyGrid.load(out / "map.nimsgrid"),
-        )
+    c = {"sound_speed_m_s": sound_speed_m_s, "water_temp_c": water_temp_c, "scan": scan}
+    if world == "pool":
+        plan = pool_plan(pool_x, spacing_m or 0.05, **c)
     else:
-        raise ValueError(f"unknown world {world!r}: 'lake' or 'pool'")
-    if world == "lake":
-        grid.save(out / "map.nimsgrid")
-        grid.save(out / "map.txt")
-        write_ply(out / "point_cloud.ply", points)
-    keys, counts = grid.cells()
-    cell_points = (keys + 0.5) * grid.resolution_m
-    write_ply(out / "map_cells.ply", cell_points, counts)
-    if draw_survey is not None:
-        summary["plots"] = draw_survey(out, samples, truth, points, cell_points)
-    summary["wall_time_s"] = time.monotonic() - t_wall
-    write_summary(out, summary)
-    return summary
-
-
-def _bar_updater(bar: Progress) -> Callable[[int, float], None]:
-    """An ``on_position`` callback that shows position ``i`` done on ``bar``."""
-    return lambda i, _x: bar.update(i + 1)
-
-
-def _pool(
-    out: Path,
-    *,
-    seed: int,
-    speed: float,
-    spacing_m: float,
-    progress: bool,
-    x_range: tuple[float, float],
-) -> dict[str, Any]:
-    w = World.pool(seed=seed)
-    positions = np.arange(x_range[0], x_range[1] + 1e-9, spacing_m)
-    angles = range(-45, 46, 3)
-    grid = OccupancyGrid(0.05)
-    largest = max(w.objects, key=volume)
-    second = dataclasses.replace(w, objects=tuple(o for o in w.objects if o is not largest))
-    result: dict[str, Any] = {
-        "objects": [getattr(o, "name", "?") for o in w.objects],
-        "removed": getattr(largest, "name", "?"),
-    }
-    swath = (-1.1 * math.tan(math.radians(45)), 1.1 * math.tan(math.radians(45)))
-    x_range = (float(positions[0]), float(positions[-1]))
-    with SimulatedRig(w, speed=speed, seed=seed, length_m=5.0, max_depth_m=1.2) as rig:
-        nims, sonar = rig.devices()
-        for k, label in ((1, "first"), (2, "second")):
-            if k == 2:
-                rig.synth = type(rig.synth)(second, seed=seed + 1)
-            bar = Progress(len(positions), f"pool scan {k}") if progress else None
-            sc = SpatialScan(
-                nims,
-                sonar,
-                positions,
-                angles=angles,
-                payload_z_m=0.1,
-                range_m=5,
-                grid=grid,
-                hits_only=True,
-                pings_per_angle=3,
-                on_position=_bar_updater(bar) if bar else None,
-            )
-            sc.run()
-            objs = w.objects if k == 1 else second.objects
-            result[f"{label}_scan"] = {
-                "cells": len(grid),
-                **{
-                    f"recall_count_ge_{m}": object_recall(grid, objs, m, swath, x_range)
-                    for m in (1, 2, 3)
-                },
-                "removed_object_max_count": max_count_on(grid, largest),
-            }
-        result["simulated_time_min"] = rig.sim_time_s / 60
-    grid.save(out / "map.nimsgrid")
-    grid.save(out / "map.txt")
-    return {"pool": result}
+        plan = lake_plan(spacing_m or 2.0, pings=pings, **c)
+    rig = simulated_rig(world, speed=speed, seed=seed, world_sound_speed_m_s=world_sound_speed_m_s)
+    return Survey(plan, rig).run(out_dir, progress=progress, draw=draw_figures if plots else None)
 
 
 def survey_command(args: argparse.Namespace) -> int:
-    """``nimscore survey``: simulated, or real devices with ``--port`` and ``--nims-dir``."""
-    if args.port or args.nims_dir:
-        if not (args.port and args.nims_dir):
-            raise NimscoreError("a survey on real devices needs both --port and --nims-dir")
-        summary = run_survey_devices(
-            args.out,
-            port=args.port,
-            nims_dir=args.nims_dir,
-            pings=args.pings,
-            spacing_m=args.spacing or 2.0,
-            length_m=args.length,
-            scan=not args.no_scan,
-            draw_survey=None if args.no_plots else survey_figures,
-            draw_sediment=None if args.no_plots else sediment_figure,
-        )
+    """``nimscore survey``: on the simulated lake / pool, or (the plan names a port
+    and a NIMS folder) on the robot; ``--resume OUT`` continues an interrupted one."""
+    out = Path(args.resume or args.out)
+    if args.resume:
+        base, _ = load_plan(out)
+    elif args.world == "pool":
+        base = pool_plan()
     else:
-        summary = run_survey(
-            args.out,
-            world=args.world,
-            speed=args.speed,
-            seed=args.seed,
-            pings=args.pings,
-            spacing_m=args.spacing,
-            scan=not args.no_scan,
-            plots=not args.no_plots,
-        )
+        base = lake_plan()
+    plan = plan_from_args(args, base)
+    if plan.port or plan.nims_dir:
+        if not (plan.port and plan.nims_dir):
+            raise InputError("port", "a survey on real devices needs both --port and --nims-dir")
+        rig: Rig = DeviceRig(plan.port, plan.nims_dir)
+    else:
+        rig = simulated_rig(
+            args.world, speed=args.speed, seed=args.seed,
+            world_sound_speed_m_s=args.world_sound_speed,
+        )  # fmt: skip
+    summary = Survey(plan, rig, argv=sys.argv).run(
+        out, resume=bool(args.resume), draw=None if args.no_plots else draw_figures
+    )
     sys.stdout.write(summary_text(summary))
-    sys.stdout.write(f"outputs in {args.out}\n")
+    sys.stdout.write(f"outputs in {out}\n")
+    return 0
+
+
+def reprocess_command(args: argparse.Namespace) -> int:
+    """``nimscore reprocess OUT``: the outputs again from raw.852 + pings.csv."""
+    from ..survey.reprocess import reprocess
+
+    summary = reprocess(
+        args.folder, args.out, sound_speed_m_s=args.sound_speed, water_temp_c=args.water_temp,
+        draw=None if args.no_plots else draw_figures, argv=sys.argv,
+    )  # fmt: skip
+    sys.stdout.write(summary_text(summary))
+    sys.stdout.write(f"outputs in {args.out or Path(args.folder) / 'reprocessed'}\n")
     return 0
 
 

@@ -33,6 +33,7 @@ from ..devices.nims import NimsController
 from ..devices.sonar852 import Sonar852, SonarSettings
 from ..errors import DeviceError
 from ..sound import NOMINAL_SOUND_SPEED
+from ..survey.rig import Truth
 from .echo import EchoSynth, Pose
 from .nims import SimulatedNims
 from .sonar852 import SCANNING_HEAD_ID, SimulatedSonar852
@@ -115,7 +116,7 @@ class SimulatedRig:
         c = float(world_sound_speed_m_s)
         self.world = dataclasses.replace(world, sound_speed_m_s=c)
         self.scan_worlds = tuple(dataclasses.replace(w, sound_speed_m_s=c) for w in scan_worlds)
-        self.truth = WorldTruth(self.world, self.scan_worlds)
+        self.truth: Truth | None = WorldTruth(self.world, self.scan_worlds)
         self.description = f"simulated {world.name}"
         self.seed = seed
         self._tmp = tempfile.TemporaryDirectory(prefix="nims-") if folder is None else None

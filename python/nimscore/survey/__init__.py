@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from .depth import DepthProfiler, DepthSample, choose_setting
+from .depth import DepthProfiler, DepthSample, PositionPings, choose_setting, depth_from_pings
 from .loop import Pinger, PingRequest, PingResultRecord
-from .scan import FilterStats, ScanResult, SpatialScan
+from .scan import FilterStats, ScanMapper, ScanResult, SpatialScan
 
 __all__ = [
     "DepthProfiler",
@@ -13,7 +13,10 @@ __all__ = [
     "PingRequest",
     "PingResultRecord",
     "Pinger",
+    "PositionPings",
+    "ScanMapper",
     "ScanResult",
     "SpatialScan",
     "choose_setting",
+    "depth_from_pings",
 ]

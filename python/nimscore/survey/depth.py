@@ -13,10 +13,31 @@ the rule the sediment classifier was fitted with): half the expected depth, wher
 expected depth extrapolates the last two measured depths, so that on a slope
 the payload is never driven into the bed. A down range that ends inside the
 blanking (too close to tell) is measured again from near the surface.
+
+The depth itself is a pure function of the pings, :func:`depth_from_pings`: the
+live survey and ``nimscore reprocess`` call it on the same pings (the live ones,
+or the ones read back from ``raw.852``) and get the same numbers. Ranges are
+scaled by ``c / 1500`` (:func:`nimscore.sound.range_scale`) and measured from the
+transducer, which sits ``mount.offset_m`` from the payload's reference point and
+may be tilted (only the vertical component of a tilted beam counts).
+
+On an echo sounder (head ID 0x11..) there is no up ping: depth = encoder + down
+at every position.
+
+Examples
+--------
+>>> import numpy as np
+>>> echo = np.zeros((3, 500), np.uint8)
+>>> echo[:, 150:153] = 200  # a bed 3 m (of a 10 m range setting) below the head
+>>> s = depth_from_pings(x_m=1.0, payload_z_m=0.5, down=(echo, 10))
+>>> s.method, round(s.down_m, 1), round(s.depth_m, 1)
+('encoder+down', 3.0, 3.5)
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import logging
 import math
 from collections.abc import Callable
@@ -29,14 +50,25 @@ from ..devices.sonar852 import RANGES_M, Sonar852, SonarSettings
 from ..echo import EchoProcessor
 from ..errors import InputError
 from ..semantic.payload import CLEARANCE_M, MAX_PAYLOAD_Z_M, SHALLOW_Z_M, payload_depth_m
-from .loop import Pinger, PingRequest
+from .loop import Pinger, PingRequest, PingResultRecord
+from .plan import Mount
 
-__all__ = ["DepthProfiler", "DepthSample", "choose_setting"]
+__all__ = [
+    "DepthProfiler",
+    "DepthSample",
+    "PositionPings",
+    "choose_setting",
+    "depth_from_pings",
+    "mount_rotation",
+]
 
 log = logging.getLogger(__name__)
 
 DOWN_DEG = 0
 UP_DEG = 180
+
+#: ``(record, purpose, x_m, payload_z_m)`` for every ping the profiler takes.
+OnPing = Callable[[PingResultRecord, str, float, float], None]
 
 
 def choose_setting(expected_m: float) -> int:
@@ -45,20 +77,112 @@ def choose_setting(expected_m: float) -> int:
     return next((r for r in RANGES_M if r >= need), RANGES_M[-1])
 
 
+def mount_rotation(mount: Mount) -> np.ndarray:
+    """The head's rotation on the payload, ``Rz(yaw) @ Ry(pitch) @ Rx(roll)`` (3x3).
+
+    The same as the occupancy grid's mount (nalgebra's ``from_euler_angles``).
+    """
+    r, p, y = (math.radians(v) for v in (mount.roll_deg, mount.pitch_deg, mount.yaw_deg))
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def _vertical(mount: Mount, train_deg: int) -> float:
+    """|z| of the unit beam at ``train_deg`` after the mount's rotation (1: identity)."""
+    if not (mount.roll_deg or mount.pitch_deg or mount.yaw_deg):
+        return 1.0
+    t = math.radians(train_deg - 90)
+    return float(abs((mount_rotation(mount) @ np.array([0.0, math.cos(t), math.sin(t)]))[2]))
+
+
 @dataclass(frozen=True)
 class DepthSample:
     """The depth at one transect position, with how it was found."""
 
-    x_m: float  # the platform's reported x during the pings
+    x_m: float  # the transducer's x during the pings (platform x + mount offset)
     payload_z_m: float  # payload depth below the surface (vertical encoder)
-    up_m: float  # range to the surface, NaN if not measured
-    down_m: float  # range to the bed
+    up_m: float  # range to the surface (scaled by c/1500), NaN if not measured
+    down_m: float  # range to the bed (scaled by c/1500)
     depth_m: float
     confidence: float
     method: str  # "up+down" or "encoder+down"
     pings: int
-    t_start: float  # monotonic time of the first ping
-    t_end: float  # monotonic time of the last reply
+    t_start: float = math.nan  # monotonic time of the first ping (live only)
+    t_end: float = math.nan  # monotonic time of the last reply (live only)
+    time_utc: str = ""  # UTC ISO-8601 time of the position's first ping
+
+
+@dataclass(frozen=True)
+class PositionPings:
+    """The pings one depth is computed from: ``(pings (n, samples) uint8, range setting)``."""
+
+    down: tuple[np.ndarray, int]
+    up: tuple[np.ndarray, int] | None = None
+
+
+@functools.lru_cache(maxsize=64)
+def _processor(range_m: int, n: int) -> EchoProcessor:
+    return EchoProcessor(float(range_m), n)
+
+
+def estimate(pings: np.ndarray, range_m: int) -> tuple[float, float]:
+    """(range as the head reports it, confidence) of a set of pings at one setting."""
+    est = _processor(int(range_m), int(pings.shape[1])).estimate(pings)
+    return float(est.range_m), float(est.confidence)
+
+
+def depth_from_pings(
+    *,
+    x_m: float,
+    payload_z_m: float,
+    down: tuple[np.ndarray, int],
+    up: tuple[np.ndarray, int] | None = None,
+    scale: float = 1.0,
+    mount: Mount | None = None,
+    clearance_m: float = CLEARANCE_M,
+    time_utc: str = "",
+) -> DepthSample:
+    """The depth at one position from its down (and up) pings and the recorded pose.
+
+    ``x_m``, ``payload_z_m``: the platform's reported position; ``down``/``up``:
+    ``(pings, range setting)``; ``scale``: c / 1500. Up + down when the up range
+    is clear of the ring-down and within 0.5 m of the transducer's encoder depth,
+    else encoder + down. A pure function: live and reprocessed surveys share it.
+    """
+    m = mount or Mount()
+    ox, _, oz = m.offset_m
+    head_z = payload_z_m - oz  # the transducer's depth below the surface
+    d_raw, conf = estimate(np.asarray(down[0]), down[1])
+    down_m = d_raw * scale * _vertical(m, DOWN_DEG)
+    up_m, method = math.nan, "encoder+down"
+    n = len(down[0])
+    if up is not None:
+        u_raw, u_conf = estimate(np.asarray(up[0]), up[1])
+        u = u_raw * scale * _vertical(m, UP_DEG)
+        if math.isfinite(u) and u >= clearance_m and abs(u - head_z) < 0.5:
+            up_m, method, conf = u, "up+down", min(conf, u_conf)
+    depth = (up_m if method == "up+down" else head_z) + down_m
+    return DepthSample(
+        x_m=x_m + ox,
+        payload_z_m=payload_z_m,
+        up_m=up_m,
+        down_m=down_m,
+        depth_m=depth,
+        confidence=conf,
+        method=method,
+        pings=n,
+        time_utc=time_utc,
+    )
 
 
 class DepthProfiler:
@@ -82,6 +206,16 @@ class DepthProfiler:
         Deepest the payload goes.
     on_sample : callable, optional
         Called with each :class:`DepthSample` as it is measured.
+    scale : float
+        c / 1500, the sound-speed correction of every range.
+    mount : Mount, optional
+        The head's offset and orientation on the payload.
+    up_pings : bool
+        Ping up too (False on an echo sounder: encoder + down everywhere).
+    on_ping : callable, optional
+        ``(record, purpose, x_m, payload_z_m)`` for every ping (the raw log).
+    range_m : int, optional
+        Fixed range setting of every ping (None: chosen from the expected range).
     """
 
     def __init__(
@@ -99,6 +233,12 @@ class DepthProfiler:
         max_payload_z_m: float = MAX_PAYLOAD_Z_M,
         first_guess_m: float = 1.0,
         on_sample: Callable[[DepthSample], None] | None = None,
+        scale: float = 1.0,
+        mount: Mount | None = None,
+        up_pings: bool = True,
+        on_ping: OnPing | None = None,
+        range_m: int | None = None,
+        pinger: Pinger | None = None,
     ) -> None:
         if not (spacing_m > 0 and math.isfinite(spacing_m)):
             raise InputError("spacing_m", f"must be > 0, got {spacing_m}")
@@ -116,32 +256,33 @@ class DepthProfiler:
         self.max_payload_z_m = max_payload_z_m
         self.first_guess_m = first_guess_m
         self.on_sample = on_sample
-        self.pinger = Pinger(sonar)
-        self._procs: dict[tuple[int, int], EchoProcessor] = {}
-        self._last: dict[int, tuple[np.ndarray, float]] = {}
-        #: Per position: the last up and down pings and their range settings,
-        #: ``{"up": (pings, range_m) or None, "down": (pings, range_m)}`` (for
-        #: the semantic characterization of the bed).
-        self.pings_at: list[dict[str, tuple[np.ndarray, float] | None]] = []
+        self.scale = float(scale)
+        self.mount = mount or Mount()
+        self.up_pings = up_pings
+        self.on_ping = on_ping
+        self.range_m = range_m
+        self.pinger = pinger or Pinger(sonar)
+        #: Per position: the (last) down and the up pings it took.
+        self.pings_at: list[PositionPings] = []
+        #: The platform's reported (x, z) during the last position's pings.
+        self.last_pose = (math.nan, math.nan)
 
-    def _processor(self, range_m: int) -> EchoProcessor:
-        key = (range_m, self.settings.data_points)
-        if key not in self._procs:
-            self._procs[key] = EchoProcessor(float(range_m), self.settings.data_points)
-        return self._procs[key]
+    def _setting(self, metres: float) -> int:
+        """The range setting for a true range of ``metres`` (the head's range: / scale)."""
+        return self.range_m or choose_setting(metres / self.scale)
 
-    def _range(self, train_deg: int, range_m: int) -> tuple[float, float, float, float]:
-        """(range, confidence, first sent, last received) of ``pings`` pings."""
+    def _pings(
+        self, train_deg: int, range_m: int, purpose: str, x: float, z: float
+    ) -> tuple[tuple[np.ndarray, int], float, float]:
         s = self.settings.with_(range_m=range_m)
         reqs = [PingRequest(train_deg, s) for _ in range(self.pings)]
         echoes, t0, t1 = [], math.inf, -math.inf
         for rec in self.pinger.run(reqs):
+            if self.on_ping is not None:
+                self.on_ping(rec, purpose, x, z)
             echoes.append(rec.reply.echo)
             t0, t1 = min(t0, rec.sent), max(t1, rec.received)
-        pings = np.stack(echoes)
-        self._last[train_deg] = (pings, float(range_m))
-        est = self._processor(range_m).estimate(pings)
-        return est.range_m, est.confidence, t0, t1
+        return (np.stack(echoes), int(range_m)), t0, t1
 
     def _payload_z(self, expected: float) -> float:
         return payload_depth_m(
@@ -153,55 +294,49 @@ class DepthProfiler:
 
     def measure(self, x: float, expected: float) -> DepthSample:
         """Move to ``x`` and measure the depth there."""
+        oz = self.mount.offset_m[2]
         z = self._payload_z(expected)
         pos = self.nims.move_to(x, z)
-        up = math.nan
-        method = "encoder+down"
-        down, conf, t0, t1 = self._range(DOWN_DEG, choose_setting(expected - z))
-        if z > self.shallow_z_m and (not math.isfinite(down) or down < self.clearance_m):
+        down, t0, t1 = self._pings(DOWN_DEG, self._setting(expected - z + oz), "down", pos.x, pos.z)
+        d = estimate(down[0], down[1])[0] * self.scale
+        if z > self.shallow_z_m and (not math.isfinite(d) or d < self.clearance_m):
             log.info("x=%.2f: bed too close below the payload; measuring from the surface", x)
             z = self.shallow_z_m
             pos = self.nims.move_to(x, z)
-            down, conf, t0, t1 = self._range(DOWN_DEG, choose_setting(expected))
-        if z > self.shallow_z_m:
-            up, up_conf, _, t1 = self._range(UP_DEG, choose_setting(z))
-            if math.isfinite(up) and up >= self.clearance_m and abs(up - pos.z) < 0.5:
-                method = "up+down"
-                conf = min(conf, up_conf)
-            else:
-                up = math.nan
-        depth = (up if method == "up+down" else pos.z) + down
-        self.pings_at.append({"up": self._last.get(UP_DEG) if method == "up+down" else None,
-                              "down": self._last.get(DOWN_DEG)})  # fmt: skip
-        self._last.clear()
+            down, t0, t1 = self._pings(DOWN_DEG, self._setting(expected + oz), "down", pos.x, pos.z)
+        up = None
+        if self.up_pings and z > self.shallow_z_m:
+            up, _, t1 = self._pings(UP_DEG, self._setting(z - oz), "up", pos.x, pos.z)
+        s = depth_from_pings(
+            x_m=pos.x,
+            payload_z_m=pos.z,
+            down=down,
+            up=up,
+            scale=self.scale,
+            mount=self.mount,
+            clearance_m=self.clearance_m,
+        )
+        self.pings_at.append(PositionPings(down=down, up=up))
+        self.last_pose = (pos.x, pos.z)
         after = self.nims.position()
         if abs(after.x - pos.x) > 0.05:
             log.warning("platform moved %.2f m during the pings at x=%.2f", after.x - pos.x, x)
-        return DepthSample(
-            x_m=pos.x,
-            payload_z_m=pos.z,
-            up_m=up,
-            down_m=down,
-            depth_m=depth,
-            confidence=conf,
-            method=method,
-            pings=self.pings,
-            t_start=t0,
-            t_end=t1,
-        )
+        return dataclasses.replace(s, t_start=t0, t_end=t1)
+
+    def expected_at(self, known: list[float]) -> float:
+        """The depth expected at the next position from the depths measured so far."""
+        if len(known) >= 2:
+            return max(known[-1] + (known[-1] - known[-2]), 0.2)
+        if known:
+            return known[-1]
+        return self.first_guess_m
 
     def run(self) -> list[DepthSample]:
         """Profile every position in order."""
         samples: list[DepthSample] = []
         known: list[float] = []
         for x in self.positions:
-            if len(known) >= 2:
-                expected = max(known[-1] + (known[-1] - known[-2]), 0.2)
-            elif known:
-                expected = known[-1]
-            else:
-                expected = self.first_guess_m
-            s = self.measure(float(x), expected)
+            s = self.measure(float(x), self.expected_at(known))
             samples.append(s)
             if math.isfinite(s.depth_m):
                 known.append(s.depth_m)

@@ -9,6 +9,7 @@ caller's processing took against the time between pings (the budget).
 
 from __future__ import annotations
 
+import datetime as dt
 import logging
 import queue
 import threading
@@ -40,6 +41,8 @@ class PingResultRecord:
     reply: SonarReply
     sent: float
     received: float
+    #: UTC time the reply arrived.
+    utc: dt.datetime = dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)
 
 
 @dataclass
@@ -88,7 +91,8 @@ class Pinger:
                         break
                     sent = time.monotonic()
                     reply = self.sonar.ping(r.train_deg, r.settings)
-                    q.put(PingResultRecord(r, reply, sent, time.monotonic()))
+                    now = dt.datetime.now(dt.timezone.utc)
+                    q.put(PingResultRecord(r, reply, sent, time.monotonic(), now))
             except BaseException as exc:  # handed to the consumer
                 q.put(exc)
             finally:

@@ -5,6 +5,12 @@ Each echo is reduced by the echo core; the surviving maxima become points
 (Algorithm 4, only kept maxima may count up). Alongside, the seed's filters
 are applied to the same echoes in every combination, for its Table 6.1: the
 number of points left after no filter, NN, MR, ER and their combinations.
+
+The mapping of one ping is :meth:`ScanMapper.add`, a function of the ping and
+the recorded pose only: the live scan and ``nimscore reprocess`` (which reads
+the pings back from ``raw.852``) build the same map cell for cell. Ranges are
+scaled by ``c / 1500``; the head's offset and orientation (:class:`~nimscore.survey.plan.Mount`)
+move and turn every beam, in the map (the grid's own mount) and in the points.
 """
 
 from __future__ import annotations
@@ -28,9 +34,11 @@ from ..echo import (
     spline_coefficients,
 )
 from ..grid import OccupancyGrid, beam_points
-from .loop import Pinger, PingRequest
+from .depth import mount_rotation
+from .loop import Pinger, PingRequest, PingResultRecord
+from .plan import Mount
 
-__all__ = ["FilterStats", "ScanResult", "SpatialScan"]
+__all__ = ["FilterStats", "ScanMapper", "ScanResult", "SpatialScan", "mount_points"]
 
 log = logging.getLogger(__name__)
 
@@ -80,6 +88,111 @@ class ScanResult:
     pings: int
 
 
+def new_grid(mount: Mount | None = None, resolution_m: float = 0.05) -> OccupancyGrid:
+    """An empty map whose beams go through ``mount`` (the survey's 5 cm cells)."""
+    m = mount or Mount()
+    if m.is_identity:
+        return OccupancyGrid(resolution_m)
+    return OccupancyGrid(
+        resolution_m,
+        mount_offset_m=m.offset_m,
+        mount_rpy_deg=(m.roll_deg, m.pitch_deg, m.yaw_deg),
+    )
+
+
+def mount_points(
+    x_p: np.ndarray, z_up: np.ndarray, train_deg: np.ndarray, r: np.ndarray, mount: Mount
+) -> np.ndarray:
+    """World points of ranges ``r`` along beams of a head on ``mount`` (identity:
+    :func:`nimscore.grid.beam_points` exactly): ``R @ beam(train, r) + offset + platform``."""
+    if mount.is_identity:
+        return beam_points(x_p, z_up, train_deg, r)
+    local = beam_points(0.0, 0.0, train_deg, r)
+    rot = local @ mount_rotation(mount).T + np.asarray(mount.offset_m)
+    n = len(rot)
+    return rot + np.column_stack([np.broadcast_to(x_p, n), np.zeros(n), np.broadcast_to(z_up, n)])
+
+
+class ScanMapper:
+    """Maps scan pings one at a time: the grid, the detections and Table 6.1's counts.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+        The map to update (built with the mount: :func:`new_grid`).
+    scale : float
+        c / 1500.
+    mount : Mount
+        The head's offset and orientation (for the points; the grid has its own).
+    expected_depth : callable, optional
+        ``x -> depth`` for the ER filter (None: no expectation).
+    er_window_m : float
+        The ER filter's window, metres of head range.
+    hits_only : bool
+        Only the maxima the echo core kept may count cells up.
+    """
+
+    def __init__(
+        self,
+        grid: OccupancyGrid,
+        *,
+        scale: float = 1.0,
+        mount: Mount | None = None,
+        expected_depth: Callable[[float], float] | None = None,
+        er_window_m: float = 0.3,
+        hits_only: bool = True,
+    ) -> None:
+        self.grid = grid
+        self.scale = float(scale)
+        self.mount = mount or Mount()
+        self.expected_depth = expected_depth
+        self.er_window_m = er_window_m
+        self.hits_only = hits_only
+        self.stats = FilterStats()
+        self.pings = 0
+        self._procs: dict[tuple[int, int], EchoProcessor] = {}
+        self._detections: list[tuple[float, float, float, float]] = []
+
+    def _processor(self, range_m: int, n: int) -> EchoProcessor:
+        key = (range_m, n)
+        if key not in self._procs:
+            self._procs[key] = EchoProcessor(float(range_m), n, er_window_m=self.er_window_m)
+        return self._procs[key]
+
+    def add(self, x_p: float, payload_z_m: float, train_deg: int, echo: np.ndarray,
+            range_m: int) -> None:  # fmt: skip
+        """Map one ping of a head at ``train_deg`` on a platform at ``(x_p, payload_z_m)``."""
+        echo = np.asarray(echo)
+        n = len(echo)
+        per_sample = range_m / n
+        head_z = payload_z_m - self.mount.offset_m[2]
+        expected_m = None
+        if self.expected_depth is not None:
+            # the ER filter: the bed's range along this beam, in the head's (1500 m/s) metres
+            c = math.cos(math.radians(train_deg))
+            expected_m = (self.expected_depth(x_p) - head_z) / max(c, 0.2) / self.scale
+        ping = self._processor(range_m, n).process(echo, expected_m=expected_m)
+        hits = ping.maxima if self.hits_only else None
+        self.grid.update_beam(
+            (x_p, 0.0, -payload_z_m), train_deg, echo, range_m * self.scale, hits=hits
+        )
+        if ping.index >= 0:
+            self._detections.append((x_p, -payload_z_m, train_deg, ping.range_m * self.scale))
+        expected = None if expected_m is None else expected_m / per_sample
+        self.stats.add(echo, expected, self.er_window_m / per_sample)
+        self.pings += 1
+
+    def points(self) -> np.ndarray:
+        """The detections so far as points (x, y, z up)."""
+        d = np.array(self._detections, dtype=np.float64).reshape(-1, 4)
+        if not len(d):
+            return np.zeros((0, 3))
+        return mount_points(d[:, 0], d[:, 1], d[:, 2], d[:, 3], self.mount)
+
+    def result(self) -> ScanResult:
+        return ScanResult(points=self.points(), grid=self.grid, stats=self.stats, pings=self.pings)
+
+
 class SpatialScan:
     """Arcs of pings along the transect, mapped into an occupancy grid.
 
@@ -96,7 +209,7 @@ class SpatialScan:
     range_m : int
         Sonar range setting.
     grid : OccupancyGrid, optional
-        Grid to update (default: 5 cm cells).
+        Grid to update (default: 5 cm cells, through ``mount``).
     expected_depth : callable, optional
         ``x -> depth`` (e.g. from a depth profile) for the ER filter's statistics.
     pings_per_angle : int
@@ -105,6 +218,14 @@ class SpatialScan:
         Only the maxima the echo core kept may count cells up (the seed's
         gridmap); False: every sample above the hit threshold (Algorithm 4 as
         printed).
+    scale : float
+        c / 1500.
+    mount : Mount, optional
+        The head's offset and orientation.
+    on_ping : callable, optional
+        ``(record, k, x_m, payload_z_m)`` for every ping (the raw log).
+    mapper : ScanMapper, optional
+        Map into this mapper (continuing a map); default a new one.
     """
 
     def __init__(
@@ -123,52 +244,49 @@ class SpatialScan:
         on_position: Callable[[int, float], None] | None = None,
         hits_only: bool = True,
         pings_per_angle: int = 1,
+        scale: float = 1.0,
+        mount: Mount | None = None,
+        on_ping: Callable[[PingResultRecord, int, float, float], None] | None = None,
+        mapper: ScanMapper | None = None,
+        pinger: Pinger | None = None,
     ) -> None:
         self.nims, self.sonar = nims, sonar
         self.positions = [float(x) for x in positions]
         self.angles = [int(a) for a in angles]
         self.payload_z_m = payload_z_m
         self.settings = (settings or SonarSettings()).with_(range_m=range_m)
-        self.processor = EchoProcessor(
-            float(range_m), self.settings.data_points, er_window_m=er_window_m
+        self.mount = mount or Mount()
+        self.mapper = mapper or ScanMapper(
+            grid if grid is not None else new_grid(self.mount),
+            scale=scale,
+            mount=self.mount,
+            expected_depth=expected_depth,
+            er_window_m=er_window_m,
+            hits_only=hits_only,
         )
-        self.grid = grid if grid is not None else OccupancyGrid(0.05)
-        self.expected_depth = expected_depth
-        self.er_window_m = er_window_m
+        self.grid = self.mapper.grid
         self.on_position = on_position
-        self.hits_only = hits_only
+        self.on_ping = on_ping
         self.pings_per_angle = int(pings_per_angle)
-        self.pinger = Pinger(sonar)
+        self.pinger = pinger or Pinger(sonar)
 
-    def run(self) -> ScanResult:
-        """Scan every position; returns the points, the grid and Table 6.1's counts."""
+    def scan_position(self, k: int, x: float) -> None:
+        """The arc at position ``k`` (transect ``x``)."""
         s = self.settings
-        per_sample = s.range_m / s.data_points
-        stats = FilterStats()
-        detections: list[tuple[float, float, float, float]] = []  # x_p, z_up, train, range
-        pings = 0
+        pos = self.nims.move_to(x, self.payload_z_m)
+        reqs = [PingRequest(a, s) for a in self.angles for _ in range(self.pings_per_angle)]
+        for rec in self.pinger.run(reqs):
+            if self.on_ping is not None:
+                self.on_ping(rec, k, pos.x, pos.z)
+            self.mapper.add(pos.x, pos.z, rec.request.train_deg, rec.reply.echo, s.range_m)
+
+    def run(self, skip: Callable[[int], bool] | None = None) -> ScanResult:
+        """Scan every position (but those ``skip(k)`` says are done); the points,
+        the grid and Table 6.1's counts."""
         for k, x in enumerate(self.positions):
-            pos = self.nims.move_to(x, self.payload_z_m)
-            z_up = -pos.z
-            reqs = [PingRequest(a, s) for a in self.angles for _ in range(self.pings_per_angle)]
-            for rec in self.pinger.run(reqs):
-                a = rec.request.train_deg
-                echo = rec.reply.echo
-                expected_m = None
-                if self.expected_depth is not None:
-                    # the ER filter: the bed's range along this beam, from the depth profile
-                    c = math.cos(math.radians(a))
-                    expected_m = (self.expected_depth(pos.x) - pos.z) / max(c, 0.2)
-                ping = self.processor.process(echo, expected_m=expected_m)
-                hits = ping.maxima if self.hits_only else None
-                self.grid.update_beam((pos.x, 0.0, z_up), a, echo, s.range_m, hits=hits)
-                if ping.index >= 0:
-                    detections.append((pos.x, z_up, a, ping.range_m))
-                expected = None if expected_m is None else expected_m / per_sample
-                stats.add(echo, expected, self.er_window_m / per_sample)
-                pings += 1
+            if skip is not None and skip(k):
+                continue
+            self.scan_position(k, x)
             if self.on_position is not None:
                 self.on_position(k, x)
-        d = np.array(detections, dtype=np.float64).reshape(-1, 4)
-        pts = beam_points(d[:, 0], d[:, 1], d[:, 2], d[:, 3]) if len(d) else np.zeros((0, 3))
-        return ScanResult(points=pts, grid=self.grid, stats=stats, pings=pings)
+        return self.mapper.result()

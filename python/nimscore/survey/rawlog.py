@@ -1,0 +1,253 @@
+"""The survey's raw log: every ping in ``raw.852``, and what it was for in ``pings.csv``.
+
+:class:`RawLog` appends each reply to ``OUT/raw.852`` with the crash-safe
+:class:`~nimscore.io.Writer852` (one fsync'd write per shot, the ping's settings,
+sound speed and UTC time in the shot header), then one fsync'd row to
+``OUT/pings.csv``:
+
+=========  ==========================================================
+column     meaning
+=========  ==========================================================
+index      the ping's record number in raw.852 (0-based)
+time_utc   UTC time of the reply, ISO 8601
+position   transect position index (-1: the head-type probe)
+x_m        the platform's reported x, metres (full precision)
+z_m        the payload's reported depth below the surface, metres
+train_deg  commanded train angle, degrees (0 down, 180 up)
+purpose    ``probe``, ``down``, ``up`` or ``scan``
+scan       scan number (1, 2, ...; 0 for the profile and the probe)
+range_m    the ping's range setting, metres (as the head counts them)
+=========  ==========================================================
+
+:func:`read_rawlog` pairs the rows with the records again (a last row or record
+lost to a crash is dropped) so ``nimscore reprocess`` and ``--resume`` see every
+ping as the live survey saw it.
+
+Examples
+--------
+>>> import tempfile, numpy as np
+>>> from pathlib import Path
+>>> from nimscore.devices.sonar852 import encode_reply
+>>> tmp = tempfile.TemporaryDirectory()
+>>> frame = encode_reply(np.zeros(500, np.uint8))
+>>> with RawLog(Path(tmp.name), sound_speed_m_s=1480.0) as raw:
+...     raw.add(frame, purpose="probe", position=-1, x_m=0.0, z_m=0.1, train_deg=0,
+...             range_m=10, settings=None)
+0
+>>> [(p.index, p.purpose, p.position, p.echo.shape) for p in read_rawlog(Path(tmp.name))]
+[(0, 'probe', -1, (500,))]
+>>> tmp.cleanup()
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+
+from ..devices.sonar852 import SonarSettings
+from ..errors import FormatError
+from ..io import Writer852, read_852
+
+__all__ = ["PINGS_HEADER", "LoggedPing", "RawLog", "read_rawlog", "truncate_rawlog"]
+
+log = logging.getLogger(__name__)
+
+RAW_NAME = "raw.852"
+PINGS_NAME = "pings.csv"
+PINGS_HEADER = "index,time_utc,position,x_m,z_m,train_deg,purpose,scan,range_m"
+
+
+@dataclass(frozen=True)
+class LoggedPing:
+    """One ping of the raw log: its pings.csv row and its raw.852 echo."""
+
+    index: int
+    time_utc: str
+    position: int
+    x_m: float
+    z_m: float
+    train_deg: int
+    purpose: str
+    scan: int
+    range_m: int
+    echo: np.ndarray
+    head_id: int
+    sound_velocity_m_s: float
+
+
+def utc_iso(t: dt.datetime) -> str:
+    """``t`` as UTC ISO 8601 with microseconds (``2026-12-17T16:01:24.123456+00:00``)."""
+    return t.astimezone(dt.timezone.utc).isoformat(timespec="microseconds")
+
+
+class RawLog:
+    """Appends pings to ``folder/raw.852`` and ``folder/pings.csv``.
+
+    Parameters
+    ----------
+    folder : Path
+        The survey folder.
+    sound_speed_m_s : float
+        The sound speed the survey uses (written in every shot header).
+    append : bool
+        Continue existing files (resume); False starts them afresh.
+    """
+
+    def __init__(self, folder: Path, *, sound_speed_m_s: float, append: bool = False) -> None:
+        folder.mkdir(parents=True, exist_ok=True)
+        self.sound_speed_m_s = float(sound_speed_m_s)
+        self._raw = Writer852(folder / RAW_NAME, append=append, fsync_every=1)
+        path = folder / PINGS_NAME
+        existing = append and path.exists() and path.stat().st_size > 0
+        flags = os.O_WRONLY | os.O_CREAT | (os.O_APPEND if append else os.O_TRUNC)
+        self._fd = os.open(path, flags, 0o666)
+        self.count = len(read_852(folder / RAW_NAME, allow_truncated=True)) if append else 0
+        if not existing:
+            self._line(PINGS_HEADER)
+
+    def _line(self, line: str) -> None:
+        os.write(self._fd, (line + "\n").encode())
+        os.fsync(self._fd)
+
+    def add(
+        self,
+        frame: bytes,
+        *,
+        purpose: str,
+        position: int,
+        x_m: float,
+        z_m: float,
+        train_deg: int,
+        range_m: int,
+        settings: SonarSettings | None,
+        scan: int = 0,
+        utc: dt.datetime | None = None,
+    ) -> int:
+        """Log one reply frame; returns its index in raw.852."""
+        t = utc or dt.datetime.now(dt.timezone.utc)
+        s = settings or SonarSettings()
+        self._raw.write(
+            frame,
+            timestamp=t.astimezone(dt.timezone.utc).replace(tzinfo=None),
+            settings={
+                "start_gain_db": s.start_gain_db,
+                "train_angle_deg": int(train_deg),
+                "pulse_length_us": s.pulse_us,
+                "sound_velocity_m_s": self.sound_speed_m_s,
+                "frequency_khz": s.frequency_khz,
+                "transducer_up": int(train_deg) == 180,
+                "user_text": f"{purpose} {position} {scan}",
+            },
+        )
+        index = self.count
+        self.count += 1
+        self._line(
+            f"{index},{utc_iso(t)},{position},{float(x_m)!r},{float(z_m)!r},{int(train_deg)},"
+            f"{purpose},{scan},{int(range_m)}"
+        )
+        return index
+
+    def close(self) -> None:
+        self._raw.close()
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+    def __enter__(self) -> RawLog:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+def _rows(path: Path) -> list[list[str]]:
+    if not path.exists():
+        raise FormatError(f"{path}: missing (not a survey folder?)")
+    lines = path.read_text(encoding="utf-8").split("\n")
+    if not lines or lines[0] != PINGS_HEADER:
+        raise FormatError(f"{path}: not a survey pings.csv (header {lines[0][:80]!r})")
+    rows = []
+    body = lines[1:]
+    for i, line in enumerate(body):
+        if not line:
+            continue
+        f = line.split(",")
+        if len(f) != 9:
+            if i >= len(body) - 2:  # a last row cut short by a crash
+                log.warning("%s: dropping a partial last row", path)
+                break
+            raise FormatError(f"{path}: row {i + 1} has {len(f)} fields, not 9")
+        rows.append(f)
+    return rows
+
+
+def read_rawlog(folder: Path) -> list[LoggedPing]:
+    """The pings of a survey folder, each pings.csv row with its raw.852 record.
+
+    A last row without its record, or a last record without its row (a crash
+    between the two writes), is dropped. Raises :class:`~nimscore.errors.FormatError`
+    if the files do not belong together.
+    """
+    rows = _rows(folder / PINGS_NAME)
+    raw = folder / RAW_NAME
+    if not raw.exists():
+        raise FormatError(f"{raw}: missing (not a survey folder?)")
+    rec = read_852(raw, allow_truncated=True).records
+    n = min(len(rows), len(rec))
+    if abs(len(rows) - len(rec)) > 1:
+        raise FormatError(
+            f"{folder}: pings.csv has {len(rows)} rows but raw.852 {len(rec)} records"
+        )
+    out = []
+    for i in range(n):
+        f, r = rows[i], rec[i]
+        if int(f[0]) != i:
+            raise FormatError(f"{folder / PINGS_NAME}: row {i + 1} is ping {f[0]}, not {i}")
+        out.append(
+            LoggedPing(
+                index=i,
+                time_utc=f[1],
+                position=int(f[2]),
+                x_m=float(f[3]),
+                z_m=float(f[4]),
+                train_deg=int(f[5]),
+                purpose=f[6],
+                scan=int(f[7]),
+                range_m=int(f[8]),
+                echo=np.asarray(r.echo),
+                head_id=int(r.header.head_id),
+                sound_velocity_m_s=float(r.sound_velocity_m_s),
+            )
+        )
+    return out
+
+
+def truncate_rawlog(folder: Path, keep: int) -> None:
+    """Cut ``raw.852`` and ``pings.csv`` back to their first ``keep`` pings (resume:
+    the pings of a position that was not completed go, so it is measured once)."""
+    raw = folder / RAW_NAME
+    data = raw.read_bytes()[:6] if raw.exists() else b""
+    if keep and len(data) >= 6:
+        size = int.from_bytes(data[4:6], "big")
+        with open(raw, "r+b") as f:
+            f.truncate(keep * size)
+            os.fsync(f.fileno())
+    elif raw.exists():
+        with open(raw, "r+b") as f:
+            f.truncate(0)
+    path = folder / PINGS_NAME
+    lines = path.read_text(encoding="utf-8").split("\n")[: keep + 1]
+    from .outputs import atomic_text
+
+    atomic_text(path, "\n".join(lines) + "\n")
