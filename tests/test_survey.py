@@ -28,12 +28,15 @@ def test_lake_depth_within_10cm_at_98_percent(lake):
     assert d["positions"] == 36
     assert d["within_10cm"] >= 0.98, d
     assert d["rms_error_m"] < 0.05
+    assert d["within_10cm_share"] == d["within_10cm"]
     rows = (out / "depth_profile.csv").read_text().splitlines()
-    assert rows[0].startswith("x_m,depth_m,up_m,down_m")
+    assert rows[0].startswith("time_utc,x_m,depth_m,up_m,down_m")
+    assert rows[0].endswith(",truth_m,error_m")
     errors = np.array([float(r.split(",")[-1]) for r in rows[1:]])
     assert len(errors) == 36 and np.mean(np.abs(errors) <= 0.1) >= 0.98
     # The simulated survey time is that of the seed's "about five minutes" (ch. 5).
-    assert 2.0 < d["simulated_time_min"] < 10.0
+    assert 2.0 < d["time_min"] < 10.0
+    assert s["head"] == "scanning head" and s["sound_speed_m_s"] == 1500.0
     assert json.loads((out / "summary.json").read_text())["depth"]["positions"] == 36
 
 
@@ -42,10 +45,10 @@ def test_lake_sediment_along_the_transect(lake):
     sed = s["sediment"]
     assert sed["positions"] == 36
     rows = (out / "sediment.csv").read_text().splitlines()
-    assert rows[0] == "x_m,label,confidence,reflection_db,truth" and len(rows) == 37
-    labels = {r.split(",")[1] for r in rows[1:]}
+    assert rows[0] == "time_utc,x_m,label,confidence,reflection_db,truth" and len(rows) == 37
+    labels = {r.split(",")[2] for r in rows[1:]}
     assert labels <= {"sand", "clay", "mud", "rock", "unknown"}
-    assert {r.split(",")[4] for r in rows[1:]} >= {"sand", "mud"}  # the simulator's truth
+    assert {r.split(",")[5] for r in rows[1:]} >= {"sand", "mud"}  # the simulator's truth
 
 
 def test_lake_scan_points_grid_and_table_6_1(tmp_path):
@@ -74,9 +77,9 @@ def test_lake_scan_points_grid_and_table_6_1(tmp_path):
 
 def test_pool_change_detection(tmp_path):
     s = run_survey(tmp_path, world="pool", plots=False, progress=False, pool_x=(0.9, 1.7))
-    p = s["pool"]
-    assert p["removed"] == "large case"
-    first, second = p["first_scan"], p["second_scan"]
+    assert s["removed_objects"] == ["large case"]
+    assert "depth" not in s  # the pool has no depth profile
+    first, second = s["scans"]
     assert first["recall_count_ge_2"]["large case"] >= 0.9
     assert first["recall_count_ge_2"]["small case 1"] >= 0.9
     assert second["recall_count_ge_2"]["small case 1"] >= 0.9
@@ -112,4 +115,6 @@ def test_cli_survey_and_interrupt(tmp_path):
     assert proc.returncode == 130, err
     rows = csv.read_text().splitlines()
     assert len(rows) >= 4
-    assert all(len(r.split(",")) == 9 for r in rows)  # no half-written row
+    assert all(len(r.split(",")) == 10 for r in rows)  # no half-written row
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] is True

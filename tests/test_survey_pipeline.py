@@ -1,0 +1,309 @@
+"""One survey pipeline: the field path, interrupt + resume, reprocess, both head types, mount."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nimscore.cli.survey import lake_plan, simulated_rig
+from nimscore.grid import OccupancyGrid, beam_points
+from nimscore.io import read_852
+from nimscore.sim.rig import SimulatedRig
+from nimscore.sim.world import World
+from nimscore.survey.depth import depth_from_pings
+from nimscore.survey.pipeline import ResumeError, Survey
+from nimscore.survey.plan import Mount
+from nimscore.survey.rawlog import read_rawlog
+from nimscore.survey.reprocess import reprocess
+from nimscore.survey.rig import DeviceRig
+from nimscore.survey.scan import ScanMapper, new_grid
+
+SPEED = 100.0
+
+
+def lake10(**changes):
+    return lake_plan(10.0, sound_speed_m_s=1500.0, **changes)
+
+
+@pytest.fixture(scope="module")
+def sim_lake(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sim_lake")
+    summary = Survey(lake10(), simulated_rig("lake", speed=SPEED)).run(out, progress=False)
+    return out, summary
+
+
+def _rows(path: Path) -> list[list[str]]:
+    return [r.split(",") for r in path.read_text().splitlines()]
+
+
+def _cells(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    return OccupancyGrid.load(path).cells()
+
+
+def test_field_path_writes_the_simulated_file_set_without_truth(sim_lake, tmp_path):
+    sim_out, sim_summary = sim_lake
+    with SimulatedRig(World.lake(), speed=SPEED, host_devices=False) as sims:
+        rig = DeviceRig(sims.sonar_url, sims.folder)
+        summary = Survey(lake10(), rig, argv=["nimscore", "survey"]).run(tmp_path, progress=False)
+    names = {p.name for p in tmp_path.iterdir()}
+    assert names == {p.name for p in sim_out.iterdir()}
+    assert {"raw.852", "pings.csv", "plan.json", "files.json", "map.nimsgrid"} <= names
+    depth = _rows(tmp_path / "depth_profile.csv")
+    assert depth[0] == "time_utc,x_m,depth_m,up_m,down_m,payload_z_m,method,confidence".split(",")
+    assert _rows(sim_out / "depth_profile.csv")[0][-2:] == ["truth_m", "error_m"]
+    assert _rows(tmp_path / "sediment.csv")[0][-1] == "reflection_db"
+    assert "rms_error_m" not in summary["depth"] and "rms_error_m" in sim_summary["depth"]
+    assert summary["depth"]["positions"] == 8 and summary["head"] == "scanning head"
+    assert summary["scan"]["cells"] > 0 and summary["world"].startswith("devices")
+    # same survey, same positions: the depths agree with the simulated path's
+    a = np.array([float(r[2]) for r in depth[1:]])
+    b = np.array([float(r[2]) for r in _rows(sim_out / "depth_profile.csv")[1:]])
+    assert np.max(np.abs(a - b)) < 0.1
+    meta = json.loads((tmp_path / "files.json").read_text())
+    assert meta["command_line"] == ["nimscore", "survey"] and meta["head"] == "scanning head"
+    assert meta["sound_speed_m_s"] == 1500.0 and meta["nimscore_version"]
+    cols = [c["name"] for c in meta["csv_columns"]["depth_profile.csv"]]
+    assert cols == depth[0] and all(c["unit"] for c in meta["csv_columns"]["pings.csv"][3:5])
+    mask = os.umask(0)
+    os.umask(mask)
+    assert (tmp_path / "summary.json").stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+def test_raw_log_holds_every_ping(sim_lake):
+    out, summary = sim_lake
+    pings = read_rawlog(out)
+    raw = read_852(out / "raw.852", strict=True)
+    assert len(raw) == len(pings) == len(_rows(out / "pings.csv")) - 1
+    purposes = Counter(p.purpose for p in pings)
+    assert purposes["probe"] == 1 and purposes["scan"] == summary["scan"]["pings"] == 8 * 31
+    assert purposes["down"] >= 8 * 5 and purposes["up"] % 5 == 0
+    assert {r.sound_velocity_m_s for r in raw.records} == {1500.0}
+    assert all(p.time_utc.endswith("+00:00") for p in pings)
+    up = [r for r, p in zip(raw.records, pings, strict=True) if p.purpose == "up"]
+    assert up and all(r.train_angle_deg == 180 and r.transducer_up for r in up)
+
+
+def test_reprocess_reproduces_depths_and_map(sim_lake, tmp_path):
+    out, _ = sim_lake
+    summary = reprocess(out, tmp_path)
+    live, again = _rows(out / "depth_profile.csv"), _rows(tmp_path / "depth_profile.csv")
+    assert len(live) == len(again) == 9
+    assert [r[:8] for r in live] == again  # the same numbers, no truth columns
+    k1, c1 = _cells(out / "map.nimsgrid")
+    k2, c2 = _cells(tmp_path / "map.nimsgrid")
+    assert np.array_equal(k1, k2) and np.array_equal(c1, c2)
+    assert [r[:5] for r in _rows(out / "sediment.csv")] == _rows(tmp_path / "sediment.csv")
+    assert summary["sound_speed_m_s"] == 1500.0 and "recorded" in summary["sound_speed_source"]
+    # another sound speed scales every range
+    slow = reprocess(out, tmp_path / "slow", sound_speed_m_s=1440.0)
+    assert slow["sound_speed_source"] == "given"
+    d0 = np.array([float(r[4]) for r in again[1:]])
+    d1 = np.array([float(r[4]) for r in _rows(tmp_path / "slow" / "depth_profile.csv")[1:]])
+    assert np.allclose(d1, d0 * 0.96, atol=1e-3)
+
+
+class _Stop(KeyboardInterrupt):
+    pass
+
+
+def _stop_at(phase: str, k: int):
+    def cb(p: str, i: int) -> None:
+        if (p, i) == (phase, k):
+            raise _Stop(f"{p} {i}")
+
+    return cb
+
+
+def _assert_once(out: Path, plan) -> None:
+    pings = read_rawlog(out)
+    assert len(read_852(out / "raw.852", strict=True)) == len(pings)
+    depth = _rows(out / "depth_profile.csv")[1:]
+    assert [float(r[1]) for r in depth] == list(plan.positions_m)
+    units: list[tuple[int, int]] = []
+    for p in pings:  # runs of pings of one position (a probe between two runs splits them)
+        if not units or units[-1] != (p.scan, p.position):
+            units.append((p.scan, p.position))
+    n = len(plan.positions_m)
+    want = [(0, i) for i in range(n)] + [(1, i) for i in range(n)] * plan.scan
+    assert [u for u in units if u[1] >= 0] == want  # every position exactly once, in order
+    per_unit = Counter((p.scan, p.position) for p in pings if p.position >= 0)
+    assert all(v % plan.pings == 0 for (k, _), v in per_unit.items() if k == 0)  # whole sets
+    assert all(v == len(plan.scan_angles_deg) for (k, _), v in per_unit.items() if k)
+
+
+def test_interrupt_in_the_scan_then_resume(sim_lake, tmp_path):
+    _, ref = sim_lake
+    plan = lake10()
+    with pytest.raises(_Stop):
+        Survey(plan, simulated_rig("lake", speed=SPEED), on_position=_stop_at("scan 1", 3)).run(
+            tmp_path, progress=False
+        )
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["interrupted"] is True and s["depth"]["positions"] == 8
+    assert OccupancyGrid.load(tmp_path / "map.nimsgrid").cells()[0].size
+    summary = Survey(plan, simulated_rig("lake", speed=SPEED)).run(
+        tmp_path, resume=True, progress=False
+    )
+    assert summary["interrupted"] is False and summary["resumed"] is True
+    _assert_once(tmp_path, plan)
+    # the profile was not measured again: its rows are those before the interrupt
+    assert summary["depth"]["depths_m"] == s["depth"]["depths_m"]
+    assert summary["scan"]["pings"] == ref["scan"]["pings"]
+    assert abs(summary["scan"]["cells"] - ref["scan"]["cells"]) < 0.2 * ref["scan"]["cells"]
+    # the map is that of the whole raw log
+    again = tmp_path / "again"
+    reprocess(tmp_path, again)
+    for a, b in zip(_cells(tmp_path / "map.nimsgrid"), _cells(again / "map.nimsgrid"), strict=True):
+        assert np.array_equal(a, b)
+
+
+class _FlakySonar:
+    """The rig's sonar, stopped by a signal after ``n`` pings (mid-position)."""
+
+    def __init__(self, sonar, n: int) -> None:
+        self._sonar, self._n = sonar, n
+
+    def __getattr__(self, name):
+        return getattr(self._sonar, name)
+
+    def __setattr__(self, name, value):
+        if name.startswith("_"):
+            object.__setattr__(self, name, value)
+        else:
+            setattr(self._sonar, name, value)
+
+    def ping(self, *a, **kw):
+        self._n -= 1
+        if self._n < 0:
+            raise _Stop("power cut")
+        return self._sonar.ping(*a, **kw)
+
+
+class _StoppingRig:
+    def __init__(self, rig, n: int) -> None:
+        self.rig, self.n = rig, n
+        self.description, self.truth = rig.description, rig.truth
+
+    def devices(self):
+        nims, sonar = self.rig.devices()
+        return nims, _FlakySonar(sonar, self.n)
+
+    def before_scan(self, k):
+        self.rig.before_scan(k)
+
+    def elapsed_s(self):
+        return self.rig.elapsed_s()
+
+    def __enter__(self):
+        self.rig.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        self.rig.__exit__(*exc)
+
+
+def test_interrupt_mid_position_then_resume_drops_the_partial_position(tmp_path):
+    plan = lake10(scan=False)
+    with pytest.raises(_Stop):
+        Survey(plan, _StoppingRig(simulated_rig("lake", speed=SPEED), 1 + 3 * 10 + 7)).run(
+            tmp_path, progress=False
+        )
+    done = len(_rows(tmp_path / "depth_profile.csv")) - 1
+    partial = [p for p in read_rawlog(tmp_path) if p.position == done]
+    assert done < 8 and 0 < len(partial)  # pings of a position not completed
+    summary = Survey(plan, simulated_rig("lake", speed=SPEED)).run(
+        tmp_path, resume=True, progress=False
+    )
+    _assert_once(tmp_path, plan)
+    assert summary["depth"]["within_10cm"] >= 0.85
+
+
+def test_resume_refuses_another_plan_or_folder(sim_lake, tmp_path):
+    out, _ = sim_lake
+    with pytest.raises(ResumeError, match="positions_m"):
+        Survey(lake_plan(5.0), simulated_rig("lake")).run(out, resume=True, progress=False)
+    with pytest.raises(ResumeError, match="not a survey folder"):
+        Survey(lake10(), simulated_rig("lake")).run(tmp_path, resume=True, progress=False)
+
+
+def test_echo_sounder_profiles_by_encoder_and_skips_the_scan(tmp_path):
+    rig = simulated_rig("lake", speed=SPEED, head_id=0x11)
+    summary = Survey(lake10(), rig).run(tmp_path, progress=False)
+    assert summary["head"] == "echo sounder" and summary["head_id"] == 0x11
+    assert summary["depth_method"] == "encoder+down"
+    assert "scan_skipped" in summary and "scan" not in summary
+    assert summary["depth"]["encoder+down positions"] == 8
+    assert summary["depth"]["within_10cm"] >= 0.85
+    assert {p.purpose for p in read_rawlog(tmp_path)} == {"probe", "down"}
+    assert "echo sounder" in (tmp_path / "summary.txt").read_text()
+
+
+def test_cli_sigterm_then_resume(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "nimscore", "survey", "--no-plots", "--speed", "50"]
+    cmd_new = [*cmd, "--out", str(out), "--spacing", "10", "--no-scan", "--sound-speed", "1500"]
+    proc = subprocess.Popen(cmd_new, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    csv = out / "depth_profile.csv"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if csv.exists() and len(csv.read_text().splitlines()) >= 3:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert json.loads((out / "summary.json").read_text())["interrupted"] is True
+    done = subprocess.run([*cmd, "--resume", str(out)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    _assert_once(out, lake10(scan=False))
+
+
+def test_mount_yaw_and_offset_move_the_mapped_points():
+    echo = np.zeros(500, np.uint8)
+    echo[200:203] = 220  # an echo 4 m down a 10 m beam
+    mount = Mount(offset_m=(0.2, -0.1, 0.05), yaw_deg=90.0, roll_deg=10.0)
+    plain = ScanMapper(new_grid())
+    turned = ScanMapper(new_grid(mount), mount=mount)
+    for m in (plain, turned):
+        m.add(3.0, 0.5, 30, echo, 10)
+    p0, p1 = plain.points(), turned.points()
+    assert len(p0) == len(p1) == 1
+    r = float(np.linalg.norm(p0[0] - (3.0, 0.0, -0.5)))
+    assert abs(r - 4.0) < 0.05
+    a, b = math.radians(10.0), math.radians(90.0)
+    rx = np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+    rz = np.array([[math.cos(b), -math.sin(b), 0], [math.sin(b), math.cos(b), 0], [0, 0, 1]])
+    local = beam_points(0.0, 0.0, 30.0, r)[0]
+    want = rz @ rx @ local + np.array(mount.offset_m) + (3.0, 0.0, -0.5)
+    assert np.allclose(p1[0], want, atol=1e-9)
+    # yaw 90: the across-track reach of the beam now lies along x
+    assert abs(p1[0][0] - 3.2) > 1.0 and abs(p0[0][0] - 3.0) < 1e-9
+    # the map's cells moved with the points
+    for m, p in ((plain, p0[0]), (turned, p1[0])):
+        keys = m.grid.occupied(1)
+        centres = (keys + 0.5) * m.grid.resolution_m
+        assert np.min(np.linalg.norm(centres - p, axis=1)) < 0.1
+
+
+def test_mount_offset_changes_the_encoder_depth():
+    echo = np.zeros((3, 500), np.uint8)
+    echo[:, 150:153] = 200
+    plain = depth_from_pings(x_m=1.0, payload_z_m=0.5, down=(echo, 10))
+    raised = depth_from_pings(
+        x_m=1.0, payload_z_m=0.5, down=(echo, 10), mount=Mount(offset_m=(0.3, 0.0, 0.1))
+    )
+    assert plain.method == raised.method == "encoder+down"
+    assert raised.depth_m == pytest.approx(plain.depth_m - 0.1)
+    assert raised.x_m == pytest.approx(1.3)
+    slow = depth_from_pings(x_m=1.0, payload_z_m=0.5, down=(echo, 10), scale=0.96)
+    assert slow.down_m == pytest.approx(plain.down_m * 0.96)
