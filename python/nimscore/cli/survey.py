@@ -187,12 +187,20 @@ def survey_command(args: argparse.Namespace) -> int:
     """``nimscore survey``: on the simulated lake / pool, or (the plan names a port
     and a NIMS folder) on the robot; ``--resume OUT`` continues an interrupted one."""
     out = Path(args.resume or args.out)
+    saved: dict[str, Any] = {}
     if args.resume:
-        base, _ = load_plan(out)
-    elif args.world == "pool":
-        base = pool_plan()
-    else:
-        base = lake_plan()
+        base, doc = load_plan(out)
+        saved = doc.get("run") or {}
+    world = args.world or saved.get("world", "lake")
+    sim = {
+        "world": world,
+        "seed": args.seed if args.seed is not None else saved.get("seed", 0),
+        "world_sound_speed_m_s": args.world_sound_speed
+        if args.world_sound_speed is not None
+        else saved.get("world_sound_speed_m_s", 1500.0),
+    }
+    if not args.resume:
+        base = pool_plan() if world == "pool" else lake_plan()
     plan = plan_from_args(args, base)
     if plan.port or plan.nims_dir:
         if not (plan.port and plan.nims_dir):
@@ -200,10 +208,11 @@ def survey_command(args: argparse.Namespace) -> int:
         rig: Rig = DeviceRig(plan.port, plan.nims_dir)
     else:
         rig = simulated_rig(
-            args.world, speed=args.speed, seed=args.seed,
-            world_sound_speed_m_s=args.world_sound_speed,
+            world, speed=args.speed, seed=sim["seed"],
+            world_sound_speed_m_s=sim["world_sound_speed_m_s"],
         )  # fmt: skip
-    summary = Survey(plan, rig, argv=sys.argv).run(
+    run_info = sim if rig.truth is not None else {}
+    summary = Survey(plan, rig, argv=sys.argv, run_info=run_info).run(
         out, resume=bool(args.resume), draw=None if args.no_plots else draw_figures
     )
     sys.stdout.write(summary_text(summary))

@@ -37,15 +37,18 @@ def add_survey_commands(sub: Any) -> None:
         help="depth profile + 3-D scan + occupancy map (simulated lake by default; "
         "the robot with --port and --nims-dir)",
     )
-    p.add_argument("--world", choices=["lake", "pool"], default="lake", help="simulated world")
+    p.add_argument(
+        "--world",
+        choices=["lake", "pool"],
+        help="simulated world (default lake; on --resume: the survey's)",
+    )
     p.add_argument("--out", default="survey-out", help="output folder")
     p.add_argument("--speed", type=float, default=50.0, help="simulated time per wall second")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated world's noise")
+    p.add_argument("--seed", type=int, help="seed of the simulated world's noise (default 0)")
     p.add_argument(
         "--world-sound-speed",
         type=float,
-        default=1500.0,
-        help="the simulated water's true sound speed, m/s",
+        help="the simulated water's true sound speed, m/s (default 1500)",
     )
     p.add_argument("--resume", metavar="OUT", help="continue the interrupted survey in OUT")
     p.add_argument("--no-plots", action="store_true", help="no figures")

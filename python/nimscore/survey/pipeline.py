@@ -162,13 +162,16 @@ def load_plan(folder: Path) -> tuple[SurveyPlan, dict[str, Any]]:
         raise ResumeError(f"{path}: not a survey plan ({exc})") from exc
 
 
-def _save_plan(folder: Path, plan: SurveyPlan, c: float, source: str, rig: str) -> None:
+def _save_plan(
+    folder: Path, plan: SurveyPlan, c: float, source: str, rig: str, run: dict[str, Any]
+) -> None:
     doc = {
         "format": "nimscore survey plan",
         "plan": plan.as_dict(),
         "sound_speed_m_s": c,
         "sound_speed_source": source,
         "rig": rig,
+        "run": run,
     }
     atomic_text(folder / PLAN_NAME, json.dumps(doc, indent=2) + "\n")
     try:  # the field configuration file, where that module exists
@@ -458,6 +461,9 @@ class Survey:
         Entered by :meth:`run` (``with rig``).
     argv : sequence of str, optional
         The command line, recorded in ``files.json``.
+    run_info : dict, optional
+        Recorded as ``run`` in ``plan.json`` (the command line keeps the simulated
+        world's name, seed and sound speed there, for ``--resume``).
     on_position : callable, optional
         ``(phase, k)`` after each completed position (phase ``"depth"`` or
         ``"scan N"``). A :class:`KeyboardInterrupt` raised from it stops the
@@ -471,8 +477,10 @@ class Survey:
         *,
         argv: Sequence[str] | None = None,
         on_position: Callable[[str, int], None] | None = None,
+        run_info: dict[str, Any] | None = None,
     ) -> None:
         self.plan = plan
+        self.run_info = dict(run_info or {})
         self.rig = rig
         self.argv = list(argv) if argv is not None else None
         self.on_position = on_position
@@ -519,7 +527,7 @@ class Survey:
                 raise ResumeError(f"{out}: the raw log cannot be read ({exc})") from exc
         else:
             out.mkdir(parents=True, exist_ok=True)
-            _save_plan(out, plan, self.c, self.c_source, rig.description)
+            _save_plan(out, plan, self.c, self.c_source, rig.description, self.run_info)
         truth = rig.truth
         work = _Work(plan, self.scale, truth)
         if resume:
