@@ -180,7 +180,10 @@ def run_survey(
     else:
         plan = lake_plan(spacing_m or 2.0, pings=pings, **c)
     rig = simulated_rig(world, speed=speed, seed=seed, world_sound_speed_m_s=world_sound_speed_m_s)
-    return Survey(plan, rig).run(out_dir, progress=progress, draw=draw_figures if plots else None)
+    run_info = {"world": world, "seed": seed, "world_sound_speed_m_s": world_sound_speed_m_s}
+    return Survey(plan, rig, run_info=run_info).run(
+        out_dir, progress=progress, draw=draw_figures if plots else None
+    )
 
 
 def survey_command(args: argparse.Namespace) -> int:
