@@ -221,6 +221,7 @@ def test_interrupt_mid_position_then_resume_drops_the_partial_position(tmp_path)
     done = len(_rows(tmp_path / "depth_profile.csv")) - 1
     partial = [p for p in read_rawlog(tmp_path) if p.position == done]
     assert done < 8 and 0 < len(partial)  # pings of a position not completed
+    assert reprocess(tmp_path, tmp_path / "re")["positions_profiled"] == done
     summary = Survey(plan, simulated_rig("lake", speed=SPEED)).run(
         tmp_path, resume=True, progress=False
     )

@@ -566,23 +566,23 @@ class Survey:
 
                     return add
 
-                # the head type, from a reply
-                probe = plan.settings.with_(range_m=plan.range_m or 10, train_deg=0)
-                pos = nims.position()
-                for rec in pinger.run([PingRequest(0, probe)]):
-                    logger("probe", -1)(rec, pos.x, pos.z)
-                    work.head_id = rec.reply.head_id
-                sonar.head_id = work.head_id
-                head = head_name(work.head_id)
-                log.info("head: %s (ID 0x%02X)", head, work.head_id)
-                summary["head"] = head
-                summary["head_id"] = work.head_id
-                summary["depth_method"] = (
-                    "up+down (encoder+down where too shallow)"
-                    if work.head_id == SCANNING_HEAD
-                    else "encoder+down"
-                )
                 try:
+                    # the head type, from a reply
+                    probe = plan.settings.with_(range_m=plan.range_m or 10, train_deg=0)
+                    pos = nims.position()
+                    for rec in pinger.run([PingRequest(0, probe)]):
+                        logger("probe", -1)(rec, pos.x, pos.z)
+                        work.head_id = rec.reply.head_id
+                    sonar.head_id = work.head_id
+                    head = head_name(work.head_id)
+                    log.info("head: %s (ID 0x%02X)", head, work.head_id)
+                    summary["head"] = head
+                    summary["head_id"] = work.head_id
+                    summary["depth_method"] = (
+                        "up+down (encoder+down where too shallow)"
+                        if work.head_id == SCANNING_HEAD
+                        else "encoder+down"
+                    )
                     self._survey(work, nims, sonar, pinger, out, logger, first_utc, progress,
                                  summary)  # fmt: skip
                 except KeyboardInterrupt:

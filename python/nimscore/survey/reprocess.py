@@ -17,7 +17,16 @@ from pathlib import Path
 from typing import Any
 
 from ..sound import range_scale, resolve_sound_speed
-from .pipeline import DrawSurvey, _Work, finish, head_name, load_plan, replay
+from .pipeline import (
+    DrawSurvey,
+    ResumeError,
+    _depth_rows,
+    _Work,
+    finish,
+    head_name,
+    load_plan,
+    replay,
+)
 from .rawlog import read_rawlog
 
 __all__ = ["reprocess"]
@@ -55,7 +64,14 @@ def reprocess(
         source = f"recorded by the survey ({doc.get('sound_speed_source', 'raw.852 header')})"
     dst.mkdir(parents=True, exist_ok=True)
     work = _Work(plan, range_scale(c), None)
-    used = replay(work, pings)
+    # a position not completed (no row in depth_profile.csv: a crash mid-position) is left out
+    profile_done = None
+    if (src / "depth_profile.csv").exists():
+        try:
+            profile_done = _depth_rows(src / "depth_profile.csv")
+        except ResumeError:
+            profile_done = None
+    used = replay(work, pings, profile_done=profile_done)
     if used < len(pings):
         log.warning("%s: the last %d pings belong to a position not completed", src,
                     len(pings) - used)  # fmt: skip
@@ -71,6 +87,6 @@ def reprocess(
         "head_id": work.head_id,
         "pings_in_log": len(pings),
     }
-    finish(dst, work, summary, draw=draw, argv=argv)
     summary["wall_time_s"] = time.monotonic() - t_wall
+    finish(dst, work, summary, draw=draw, argv=argv)
     return summary
