@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from .depth import DepthProfiler, DepthSample, PositionPings, choose_setting, depth_from_pings
 from .loop import Pinger, PingRequest, PingResultRecord
+from .pipeline import Survey, SurveyResult
 from .scan import FilterStats, ScanMapper, ScanResult, SpatialScan
 
 __all__ = [
@@ -17,6 +18,8 @@ __all__ = [
     "ScanMapper",
     "ScanResult",
     "SpatialScan",
+    "Survey",
+    "SurveyResult",
     "choose_setting",
     "depth_from_pings",
 ]
