@@ -194,7 +194,7 @@ def write_files_json(
         columns[name] = keep
     doc = {
         "csv_columns": columns,
-        "files": sorted(files),
+        "files": sorted(set(files)),
         "instrument_settings": settings,
         "head": head,
         "sound_speed_m_s": sound_speed_m_s,

@@ -411,17 +411,6 @@ def finish(
                 for o in truth.objects(0)
                 if getattr(o, "name", "?") not in last
             ]
-    files = sorted(p.name for p in out.iterdir() if p.is_file() and not p.name.startswith("."))
-    write_files_json(
-        out,
-        truth=truth is not None,
-        settings=dataclasses.asdict(plan.settings),
-        head=summary.get("head", head_name(work.head_id)),
-        sound_speed_m_s=summary.get("sound_speed_m_s", math.nan),
-        sound_speed_source=summary.get("sound_speed_source", ""),
-        argv=argv,
-        files=[*files, "files.json", "summary.json", "summary.txt"],
-    )
     res = SurveyResult(
         samples=list(samples),
         truth_m=truth_m,
@@ -433,6 +422,17 @@ def finish(
     )
     if draw is not None and not summary.get("interrupted"):
         summary["plots"] = draw(out, res)
+    files = sorted(p.name for p in out.iterdir() if p.is_file() and not p.name.startswith("."))
+    write_files_json(
+        out,
+        truth=truth is not None,
+        settings=dataclasses.asdict(plan.settings),
+        head=summary.get("head", head_name(work.head_id)),
+        sound_speed_m_s=summary.get("sound_speed_m_s", math.nan),
+        sound_speed_source=summary.get("sound_speed_source", ""),
+        argv=argv,
+        files=[*files, "files.json", "summary.json", "summary.txt"],
+    )
     write_summary(out, summary)
     return res
 
