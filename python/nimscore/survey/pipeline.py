@@ -527,6 +527,8 @@ class Survey:
                 raise ResumeError(f"{out}: the raw log cannot be read ({exc})") from exc
         else:
             out.mkdir(parents=True, exist_ok=True)
+            if (out / "raw.852").exists():
+                log.warning("%s holds a survey: starting afresh (--resume continues it)", out)
             _save_plan(out, plan, self.c, self.c_source, rig.description, self.run_info)
         truth = rig.truth
         work = _Work(plan, self.scale, truth)
@@ -579,7 +581,9 @@ class Survey:
                     summary["head"] = head
                     summary["head_id"] = work.head_id
                     summary["depth_method"] = (
-                        "up+down (encoder+down where too shallow)"
+                        "none (no depth profile)"
+                        if not plan.profile
+                        else "up+down (encoder+down where too shallow)"
                         if work.head_id == SCANNING_HEAD
                         else "encoder+down"
                     )
