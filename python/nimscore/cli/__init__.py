@@ -27,21 +27,14 @@ from collections.abc import Sequence
 
 from ..errors import NimscoreError
 from ._common import IsoUtcFormatter, add_common_options
-from ._signals import exit_code, long_running
+from ._signals import exit_code
 from .echogram import add_echogram_command
-from .plan_args import add_plan_arguments
 from .relay import add_relay_commands
 from .sim_rig import add_sim_rig_command
 from .sonar import add_sim_sonar_command, add_sonar_commands
+from .survey_args import add_survey_commands
 
 log = logging.getLogger("nimscore")
-
-
-@long_running
-def _survey(args: argparse.Namespace) -> int:
-    from .survey import survey_command  # the simulators, only when asked for
-
-    return survey_command(args)
 
 
 def version() -> str:
@@ -69,16 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sonar_commands(sub)
 
-    p = sub.add_parser(
-        "survey", help="depth profile + 3-D scan + occupancy map (simulated by default)"
-    )
-    p.add_argument("--world", choices=["lake", "pool"], default="lake")
-    p.add_argument("--out", default="survey-out", help="output folder")
-    p.add_argument("--speed", type=float, default=50.0, help="simulated time per wall second")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-plots", action="store_true")
-    add_plan_arguments(p)  # --config, the transect, --pings, --no-scan, --port, --nims-dir...
-    p.set_defaults(func=_survey)
+    add_survey_commands(sub)
 
     p = sub.add_parser("calibrate", help="magnet-cable tick calibration on a simulated transect")
     p.add_argument("--out", default="calibration-out", help="folder for the plot")

@@ -35,6 +35,7 @@ from ..devices.nims import NimsController
 from ..devices.sonar852 import Sonar852, SonarSettings
 from ..errors import DeviceError, InputError
 from ..sound import NOMINAL_SOUND_SPEED
+from ..survey.rig import Truth
 from .echo import EchoSynth, Pose
 from .nims import SimulatedNims
 from .sonar852 import SCANNING_HEAD_ID, SimulatedSonar852
@@ -132,7 +133,8 @@ class SimulatedRig:
         c = float(world_sound_speed_m_s)
         self.world = dataclasses.replace(world, sound_speed_m_s=c)
         self.scan_worlds = tuple(dataclasses.replace(w, sound_speed_m_s=c) for w in scan_worlds)
-        self.truth = WorldTruth(self.world, self.scan_worlds)
+        self.world_truth = WorldTruth(self.world, self.scan_worlds)
+        self.truth: Truth | None = self.world_truth
         self.description = f"simulated {world.name}"
         self.seed = seed
         self._tmp = tempfile.TemporaryDirectory(prefix="nims-") if folder is None else None
@@ -245,9 +247,9 @@ class SimulatedRig:
             "max_depth_m": self.max_depth_m,
             "x_step_m": step,
             "x_m": xs,
-            "depth_m": [round(self.truth.depth_at(x), 6) for x in xs],
-            "sediment": [self.truth.sediment_at(x) for x in xs],
-            "objects": [_plain(o) for o in self.truth.objects(0)],
+            "depth_m": [round(self.world_truth.depth_at(x), 6) for x in xs],
+            "sediment": [self.world_truth.sediment_at(x) for x in xs],
+            "objects": [_plain(o) for o in self.world_truth.objects(0)],
         }
 
     @staticmethod
