@@ -25,7 +25,7 @@ ENV = {
 }
 REAL = Path(__file__).resolve().parent / "data" / "real"
 CIDCO = REAL / "cidco-2016-11-18-echosounder.852"  # its headers say 1460 m/s
-HANSE = REAL / "hanse2012-scanningsonar.852"  # its headers give no sound speed
+HANSE = REAL / "hanse2012-scanningsonar.852"  # its headers give 1500 m/s
 
 
 @pytest.fixture(params=["pty", "tcp"])
@@ -129,7 +129,7 @@ def test_ranges_scale_by_the_given_sound_speed():
     assert both.stdout == r1440.stdout
 
 
-def test_ranges_fall_back_to_the_header_then_to_1500():
+def test_ranges_fall_back_to_the_header_then_to_1500(tmp_path):
     r1500 = _table(run("ranges", str(CIDCO), "--sound-speed", "1500"))
     plain = run("ranges", str(CIDCO))
     assert _speed_used(plain) == 1460.0 and "header" in plain.stderr
@@ -139,10 +139,23 @@ def test_ranges_fall_back_to_the_header_then_to_1500():
     # the temperature wins over the header: fresh water at 10 degC is ~1447.3 m/s
     warm = run("ranges", str(CIDCO), "--water-temp", "10", "--csv")
     assert abs(_speed_used(warm) - 1447.3) < 0.5 and "temperature" in warm.stderr
-    # a header without a sound speed: 1500 m/s, with the warning
-    bare = run("ranges", str(HANSE))
+    # HANSE's headers give 1500 m/s (bit 15 set): the header's value, no warning
+    given = run("ranges", str(HANSE))
+    assert _speed_used(given) == 1500.0 and "header" in given.stderr
+    assert "assuming" not in given.stderr
+    # the same file with bytes 46-47 cleared in every shot: 1500 m/s, with the warning
+    data = bytearray(HANSE.read_bytes())
+    size = len(data) // len(read_852(HANSE))
+    for start in range(0, len(data), size):
+        data[start + 46 : start + 48] = b"\0\0"
+    bare_path = tmp_path / "bare.852"
+    bare_path.write_bytes(bytes(data))
+    assert not any(r.sound_velocity_set for r in read_852(bare_path).records)
+    bare = run("ranges", str(bare_path))
     assert _speed_used(bare) == 1500.0
     assert "WARNING" in bare.stderr and "assuming 1500 m/s" in bare.stderr
+    for got, ref in zip(_table(bare), _table(given), strict=True):
+        np.testing.assert_array_equal(got, ref)
 
 
 @pytest.mark.parametrize(

@@ -410,9 +410,9 @@ def test_load_echogram_sound_speed_precedence(tmp_path, capsys, caplog):
     warm = load_echogram(ECHOSOUNDER, water_temp_c=20.0)
     assert abs(warm.sound_speed_m_s - 1482.3) < 0.5  # fresh water at 20 degC
     with caplog.at_level("WARNING"):
-        bare = load_echogram(SCANNING)  # no sound speed in its headers
-    assert bare.sound_speed_m_s == 1500.0 and bare.range_m == 30.0
-    assert any("assuming 1500 m/s" in r.getMessage() for r in caplog.records)
+        given = load_echogram(SCANNING)  # the HANSE headers say 1500 m/s (bit 15 set)
+    assert given.sound_speed_m_s == 1500.0 and given.range_m == 30.0
+    assert not any("assuming 1500 m/s" in r.getMessage() for r in caplog.records)
     out = tmp_path / "slow.png"
     argv = ["echogram", str(ECHOSOUNDER), "--sound-speed", "1440", "--out", str(out)]
     args = _parser().parse_args(argv)

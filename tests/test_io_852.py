@@ -233,6 +233,7 @@ def test_sound_velocity(hanse: Recording852, cidco: Recording852, cidco_bytes: b
     assert cidco_bytes[46:48] == b"\xb9\x08"
     assert {r.sound_velocity_m_s for r in cidco.records} == {1460.0}
     assert hanse.records[0].sound_velocity_m_s == 1500.0  # 0xBA98: bit 15 set, 15000 / 10
+    assert all(r.sound_velocity_set for r in cidco.records + hanse.records)
 
 
 def test_sound_velocity_default_when_bit15_clear(tmp_path: Path, cidco_bytes: bytes) -> None:
@@ -240,6 +241,9 @@ def test_sound_velocity_default_when_bit15_clear(tmp_path: Path, cidco_bytes: by
     shot[46:48] = b"\x39\x08"  # same value, bit 15 clear: not valid -> 1500
     (record,) = iter_852(_write(tmp_path, "sv.852", shot))
     assert record.sound_velocity_m_s == 1500.0
+    assert not record.sound_velocity_set  # a default, not a measurement
+    (fast,) = read_852(tmp_path / "sv.852").records  # the vectorised path says the same
+    assert (fast.sound_velocity_m_s, fast.sound_velocity_set) == (1500.0, False)
 
 
 def test_timestamps(hanse: Recording852, cidco: Recording852) -> None:

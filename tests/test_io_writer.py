@@ -654,11 +654,11 @@ def test_random_frames_round_trip(tmp_path: Path, shots: list) -> None:
         assert record.file_head_id == frame[3]
         for name, value in _expected_fields(s).items():
             assert getattr(record, name) == value, name
+        assert record.sound_velocity_set == (s.get("sound_velocity_m_s") is not None)
         # and the record's own settings write the same shot again (a missing sound
-        # velocity reads as the 1500 m/s default, which is then written explicitly)
+        # velocity reads as the 1500 m/s default, flagged as not set, and stays unset)
         again = encode_shot(frame, timestamp=record.timestamp, settings=record_settings(record))
-        explicit = {"sound_velocity_m_s": 1500.0, **s}
-        assert again == encode_shot(frame, timestamp=when, settings=explicit)
+        assert again == encode_shot(frame, timestamp=when, settings=s)
     if len({frame[1] for frame, _, _ in shots}) == 1:
         assert_same_recordings(read_852(path), Recording852(records))
     else:

@@ -44,24 +44,22 @@ log = logging.getLogger("nimscore")
 def header_sound_speed(rec: Any) -> float | None:
     """The sound speed a recording's headers give, m/s, or None (not recorded).
 
-    The first record's value that is set and plausible (1300-1700 m/s; others
-    are logged and skipped); a header that changes within the file is logged and
-    its first value used. Exactly 1500 m/s counts as not set: it is what
-    :func:`nimscore.io.read_852` reports for a record whose header does not give
-    the speed (bit 15 of bytes 46-47 clear), and the head's own assumption.
+    The first record's value that is set (bit 15 of bytes 46-47,
+    ``Record852.sound_velocity_set``) and plausible (1300-1700 m/s; others are
+    logged and skipped); a header that changes within the file is logged and its
+    first value used.
 
     Examples
     --------
     >>> from types import SimpleNamespace as R
-    >>> header_sound_speed(R(records=[R(sound_velocity_m_s=1500.0), R(sound_velocity_m_s=1460.0)]))
+    >>> unset, given = R(sound_velocity_m_s=1500.0, sound_velocity_set=False), R(
+    ...     sound_velocity_m_s=1460.0, sound_velocity_set=True)
+    >>> header_sound_speed(R(records=[unset, given]))
     1460.0
-    >>> header_sound_speed(R(records=[R(sound_velocity_m_s=1500.0)])) is None
+    >>> header_sound_speed(R(records=[unset])) is None
     True
     """
-    from ..sound import NOMINAL_SOUND_SPEED
-
-    values = [float(getattr(r, "sound_velocity_m_s", 0.0) or 0.0) for r in rec.records]
-    set_values = [v for v in values if v > 0 and v != NOMINAL_SOUND_SPEED]
+    set_values = [float(r.sound_velocity_m_s) for r in rec.records if r.sound_velocity_set]
     ok = [v for v in set_values if 1300.0 <= v <= 1700.0]
     if len(ok) < len(set_values):
         log.warning(

@@ -245,7 +245,7 @@ def record_settings(record: Record852) -> dict[str, Any]:
     >>> shot = encode_shot(encode_reply(np.zeros(500, np.uint8)), settings={"user_text": "pool"})
     >>> settings = record_settings(parse_shot(shot))
     >>> settings["user_text"], settings["sound_velocity_m_s"], settings["frequency_khz"]
-    ('pool', 1500.0, 675)
+    ('pool', None, 675)
     """
     if not isinstance(record, Record852):
         raise InputTypeError("record", f"expected Record852, got {type(record).__name__}")
@@ -255,7 +255,7 @@ def record_settings(record: Record852) -> dict[str, Any]:
         "train_angle_deg": record.train_angle_deg,
         "pulse_length_us": record.pulse_length_us,
         "profile_mode": record.profile_mode,
-        "sound_velocity_m_s": record.sound_velocity_m_s,
+        "sound_velocity_m_s": record.sound_velocity_m_s if record.sound_velocity_set else None,
         "user_text": record.user_text,
         "frequency_khz": record.frequency_khz,
         "step_fast": record.step_fast,

@@ -160,7 +160,11 @@ class Record852:
     profile_mode : int
         Byte 45: 0 off, 1 points only, 2-4 low/medium/high mix.
     sound_velocity_m_s : float
-        Bytes 46-47 (big-endian) / 10 when bit 15 is set, else 1500.0.
+        Bytes 46-47 (big-endian) / 10 when bit 15 is set, else 1500.0 (the
+        head's own assumption).
+    sound_velocity_set : bool
+        Bit 15 of bytes 46-47: the logger recorded a sound speed. False: the
+        1500.0 above is a default, not a measurement.
     user_text : str
         Bytes 48-79 up to the first NUL, decoded as Latin-1.
     frequency_khz : int
@@ -185,6 +189,7 @@ class Record852:
     pulse_length_us: int
     profile_mode: int
     sound_velocity_m_s: float
+    sound_velocity_set: bool
     user_text: str
     frequency_khz: int
     file_head_id: int
@@ -290,6 +295,7 @@ def parse_shot(shot: bytes, *, strict: bool = True) -> Record852:
         timestamp=parse_timestamp(shot) if strict else try_timestamp(shot),
         header=header,
         sound_velocity_m_s=_sound_velocity(shot[VELOCITY], shot[VELOCITY + 1]),
+        sound_velocity_set=bool(shot[VELOCITY] & 0x80),
         user_text=cstring(shot[USER_TEXT]),
         frequency_khz=_frequency_khz(shot[FREQUENCY]),
         echo=echo,
@@ -366,6 +372,7 @@ class LazyRecords:
         """The records, field for field what :func:`parse_shot` makes of each shot."""
         head = self.head
         b46 = head[:, VELOCITY].astype(np.int64)
+        velocity_set = ((b46 & 0x80) != 0).tolist()
         velocity = np.where(
             b46 & 0x80, ((b46 & 0x7F) << 8 | head[:, VELOCITY + 1]) / 10, DEFAULT_SOUND_VELOCITY
         )
@@ -394,6 +401,7 @@ class LazyRecords:
                     timestamp=stamp,
                     header=ReplyHeader(self.kind, *header),  # REPLY_FIELDS order
                     sound_velocity_m_s=sv,
+                    sound_velocity_set=velocity_set[i],
                     user_text=text,
                     frequency_khz=khz,
                     echo=echoes[i],
