@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..survey.outputs import summary_text
+from ..survey.summary import summary_text
 
 __all__ = ["calibrate_command", "calibration_text"]
 
@@ -17,8 +17,7 @@ def calibration_text(summary: dict[str, object], title: str) -> str:
     nimscore calibration: simulated 70 m cable
     markers: 15
     """
-    body = summary_text(dict(summary)).split("\n", 1)[1]  # below the survey's header
-    return f"nimscore calibration: {title}\n{body}"
+    return summary_text(dict(summary), title=f"nimscore calibration: {title}")
 
 
 def calibrate_command(args: argparse.Namespace) -> int:

@@ -5,7 +5,7 @@ this module only picks its rig: a simulated lake or pool
 (:class:`nimscore.sim.rig.SimulatedRig`, the only place a simulator meets the
 survey) or, when the plan names a port and a NIMS folder (flags or
 ``--config``), the field rig (:class:`nimscore.survey.rig.DeviceRig`).
-:func:`draw_figures` draws the figures with :mod:`nimscore.plot`.
+:func:`draw_figures` draws the figures with :mod:`nimscore.cli.figures`.
 """
 
 from __future__ import annotations
@@ -17,15 +17,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ..errors import InputError
-from ..survey.depth import DepthSample
 from ..survey.metrics import volume
-from ..survey.outputs import summary_text
 from ..survey.pipeline import Survey, SurveyResult, load_plan
 from ..survey.plan import SurveyPlan
 from ..survey.rig import DeviceRig, Rig
+from ..survey.summary import summary_text
+from .figures import depth_figure, map_figures, point_cloud_figure, sediment_figure
 from .plan_args import plan_from_args
 
 __all__ = [
@@ -34,72 +32,39 @@ __all__ = [
     "pool_plan",
     "reprocess_command",
     "run_survey",
-    "sediment_figure",
     "simulated_rig",
     "survey_command",
-    "survey_figures",
 ]
 
 log = logging.getLogger(__name__)
 
 
-def survey_figures(
-    folder: Path,
-    samples: list[DepthSample],
-    truth: list[float],
-    points: np.ndarray,
-    cell_points: np.ndarray,
-) -> list[str]:
-    """``depth_profile.png``, ``point_cloud.png``, ``map_top.png`` (those with data);
-    none without matplotlib."""
-    from .. import plot
-
-    if not plot.available():
-        log.info("matplotlib not installed (pip install 'nimscore[plot]'): no plots")
-        return []
-    written = []
-    if samples:
-        fig, ax = plot.figure((8, 3.5))
-        plot.depth_profile(ax, [s.x_m for s in samples], [s.depth_m for s in samples], truth)
-        plot.save(fig, folder / "depth_profile.png", tight=True)
-        written.append("depth_profile.png")
-    if len(points):
-        fig, ax = plot.figure((7, 5), projection="3d")
-        plot.point_cloud(ax, points)
-        plot.save(fig, folder / "point_cloud.png")
-        written.append("point_cloud.png")
-    if len(cell_points):
-        fig, ax = plot.figure((8, 3.5))
-        plot.map_top(ax, cell_points)
-        plot.save(fig, folder / "map_top.png", tight=True)
-        written.append("map_top.png")
-    return written
-
-
-def sediment_figure(
-    folder: Path, x_m: list[float], labels: list[str], truths: list[str], refl_db: list[float]
-) -> str | None:
-    """``sediment.png``, the bed along the transect; None without matplotlib."""
-    from .. import plot
-
-    if not plot.available():
-        return None
-    fig, ax = plot.figure((8, 3.5))
-    plot.sediment_transect(ax, x_m, labels, truths, refl_db)
-    return plot.save(fig, folder / "sediment.png", tight=True).name
-
-
 def draw_figures(folder: Path, result: SurveyResult) -> list[str]:
-    """The survey's figures (a :data:`~nimscore.survey.pipeline.DrawSurvey`)."""
-    n = len(result.samples)
-    truth = result.truth_m if result.truth_m is not None else [float("nan")] * n
-    written = survey_figures(folder, result.samples, truth, result.points, result.cell_points)
-    sed = result.sediment
-    if sed.x_m:
-        truths = sed.truths if sed.truths is not None else [""] * len(sed.x_m)
-        name = sediment_figure(folder, sed.x_m, sed.labels, truths, sed.reflection_db)
+    """The survey's figures (a :data:`~nimscore.survey.pipeline.DrawSurvey`), all by
+    :mod:`nimscore.cli.figures`: the depth profile and the sediment along the transect
+    (the true bed and true sediment only where there is a truth), the point cloud, and
+    the map at count >= ``result.map_level`` from above and the side, the true objects
+    outlined; for a repeated scan also the map before, after and what changed.
+    None without matplotlib."""
+    written: list[str] = []
+    samples = result.samples
+    if samples:
+        name = depth_figure(
+            folder, [s.x_m for s in samples], [s.depth_m for s in samples], result.truth_m
+        )
         if name:
             written.append(name)
+    sed = result.sediment
+    if sed.x_m:
+        name = sediment_figure(folder, sed.x_m, sed.labels, sed.truths, sed.reflection_db)
+        if name:
+            written.append(name)
+    name = point_cloud_figure(folder, result.points)
+    if name:
+        written.append(name)
+    if len(result.grid):
+        grids = result.grids or [result.grid]
+        written += map_figures(folder, grids, result.map_level, objects=result.objects)
     return written
 
 

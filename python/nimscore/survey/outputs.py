@@ -1,13 +1,17 @@
-"""Survey outputs: depth profile and sediment CSVs, PLY point cloud, summary, ``files.json``.
+"""Survey outputs: depth profile and sediment CSVs, PLY header comments, ``files.json``.
 
-Every file is written atomically (temporary file, fsync, rename), so an
-interrupted survey leaves complete files only; files get the usual permissions
-(``0666`` less the umask). Every CSV row carries its UTC time (ISO 8601); the
-truth columns (``truth_m``, ``error_m``, sediment ``truth``) appear only when
-the survey has a ground truth (a simulated world). ``files.json`` describes
-every CSV's columns (name, unit, description) and the run (instrument
-settings, head, sound speed and its source, nimscore version, command line).
-Figures: :mod:`nimscore.plot`, drawn by the command line.
+Every file is written atomically by :func:`write_atomic` (temporary file,
+fsync, rename; the one writer the CSVs, JSON, PLY point clouds
+(:mod:`nimscore.survey.ply`) and summary (:mod:`nimscore.survey.summary`)
+share), so an interrupted survey leaves complete files only; files get the
+usual permissions (``0666`` less the umask). Every CSV row carries its UTC
+time (ISO 8601); the truth columns (``truth_m``, ``error_m``, sediment
+``truth``) appear only when the survey has a ground truth (a simulated
+world). ``files.json`` describes every file of the folder, every CSV's
+columns and every PLY's per-point properties (name, unit, description), and
+the run (instrument settings, head, sound speed and its source, nimscore
+version, command line). Figures: :mod:`nimscore.cli.figures`, drawn by the
+command line.
 """
 
 from __future__ import annotations
@@ -15,52 +19,67 @@ from __future__ import annotations
 import json
 import logging
 import os
-import tempfile
+import secrets
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from .depth import DepthSample
 
 __all__ = [
     "COLUMNS",
+    "FILES",
+    "PLY_FRAME",
+    "PLY_PROPERTIES",
     "DepthLog",
     "atomic_text",
     "depth_header",
     "nimscore_version",
-    "summary_text",
+    "ply_comments",
+    "write_atomic",
     "write_depth_csv",
     "write_files_json",
-    "write_ply",
-    "write_summary",
 ]
 
 log = logging.getLogger(__name__)
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+def write_atomic(path: str | os.PathLike[str], data: bytes | str) -> Path:
+    """Write ``data`` (text is UTF-8) to ``path`` atomically: a temporary file beside
+    it, fsync, rename.
 
-
-def atomic_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (mode ``0666 & ~umask``)."""
+    The one atomic writer of the survey's files (CSV, JSON, PLY, summary). The
+    file gets the permissions of any new file (``0666 & ~umask``: the temporary
+    file is created with mode ``0666`` and the umask applies); a reader sees the
+    old file or the new one, never a part; on any error the temporary file is
+    removed and ``path`` is untouched.
+    """
+    path = Path(path)
+    raw = data.encode("utf-8") if isinstance(data, str) else bytes(data)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
+    while True:
+        tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp"
+        try:
+            fd = os.open(tmp, flags, 0o666)  # the umask applies, as for open(path, "w")
+            break
+        except FileExistsError:  # pragma: no cover - 32 random bits taken
+            continue
     try:
-        os.fchmod(fd, 0o666 & ~_umask())
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
+        with os.fdopen(fd, "wb") as f:
+            f.write(raw)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        tmp.unlink(missing_ok=True)
         raise
+    return path
+
+
+def atomic_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (:func:`write_atomic`)."""
+    write_atomic(path, text)
 
 
 DEPTH_COLUMNS = "time_utc,x_m,depth_m,up_m,down_m,payload_z_m,method,confidence"
@@ -157,6 +176,62 @@ COLUMNS: dict[str, list[dict[str, str]]] = {
 }
 
 
+#: The frame of every point of a survey (the PLY files, the map).
+PLY_FRAME = "x along the transect, y across, z up; origin at the surface above x=0"
+
+#: Per-point properties of the PLY files: ``file -> [(name, unit, description)]``.
+PLY_PROPERTIES: dict[str, list[dict[str, str]]] = {
+    "point_cloud.ply": [
+        _col("x", "m", "along the transect (float32)"),
+        _col("y", "m", "across the transect (float32)"),
+        _col("z", "m", "up, 0 at the surface (float32)"),
+        _col("ping_index", "", "record number in raw.852 of the ping the point comes from"),
+        _col("train_deg", "deg", "train angle of that ping (0 down)"),
+        _col("confidence", "0..1", "the echo core's confidence in that ping's range"),
+        _col("scan", "", "scan number (1, 2, ...)"),
+    ],
+    "map_cells.ply": [
+        _col("x", "m", "cell centre along the transect (float32)"),
+        _col("y", "m", "cell centre across the transect (float32)"),
+        _col("z", "m", "cell centre, up, 0 at the surface (float32)"),
+        _col("count", "", "the cell's occupancy count (pings that put a hit in it, capped)"),
+    ],
+}
+
+#: What each file of a survey folder holds.
+FILES: dict[str, str] = {
+    "raw.852": "every reply of the sonar as received (Imagenex .852 records), in order",
+    "pings.csv": "one row per record of raw.852: time, position, pose, train angle, purpose",
+    "plan.json": "the survey plan, sound speed and rig (what --resume and reprocess read)",
+    "config.toml": "the plan as a field configuration file (nimscore survey --config)",
+    "depth_profile.csv": "the depth at every profiled position",
+    "sediment.csv": "sediment class and reflection coefficient at every profiled position",
+    "map.nimsgrid": "the occupancy map (nimscore.OccupancyGrid.load)",
+    "map.txt": "the occupancy map as text: one cell per line",
+    "point_cloud.ply": "the scan's detections, binary little-endian PLY (see ply_properties)",
+    "map_cells.ply": "the centres of the map's cells, binary little-endian PLY",
+    "files.json": "this description",
+    "summary.json": "the summary (strict JSON: NaN as null)",
+    "summary.txt": "the summary for people",
+    "depth_profile.png": "figure: the depth profile (over the true bed in a simulation)",
+    "sediment.png": "figure: reflection coefficient and sediment class along the transect",
+    "point_cloud.png": "figure: the scan's detections in 3-D",
+    "map_top.png": "figure: the map from above, cells at the summary's map level",
+    "map_side.png": "figure: the map from the side, cells at the summary's map level",
+    "map_change.png": "figure: the map after the first and the last scan, and the change",
+}
+
+
+def ply_comments(sound_speed_m_s: float, cell_m: float | None = None) -> list[str]:
+    """The header comments of a survey's PLY file: units, frame, cell size, sound speed
+    (the nimscore version is :func:`nimscore.survey.ply.write_ply`'s first comment)."""
+    out = ["units: m (coordinates)", f"frame: {PLY_FRAME}"]
+    if cell_m is not None:
+        out.append(f"cell size: {cell_m:g} m (points are cell centres)")
+    out.append(f"sound speed used: {sound_speed_m_s:.6g} m/s")
+    return out
+
+
 def nimscore_version() -> str:
     """The installed nimscore's version (the Rust core's, else the package metadata's)."""
     try:
@@ -186,15 +261,20 @@ def write_files_json(
     argv: Sequence[str] | None,
     files: Sequence[str] = (),
 ) -> None:
-    """``files.json``: every CSV's columns, the instrument settings, head, sound speed,
-    nimscore version and command line."""
+    """``files.json``: what every file is, every CSV's columns and PLY's properties
+    (name, unit, description), the instrument settings, head, sound speed, nimscore
+    version and command line."""
     columns = {}
     for name, cols in COLUMNS.items():
         keep = [c for c in cols if truth or c["name"] not in ("truth_m", "error_m", "truth")]
         columns[name] = keep
+    names = sorted(set(files))
     doc = {
         "csv_columns": columns,
-        "files": sorted(set(files)),
+        "ply_properties": {k: v for k, v in PLY_PROPERTIES.items() if k in names},
+        "frame": PLY_FRAME,
+        "files": names,
+        "file_descriptions": {n: FILES[n] for n in names if n in FILES},
         "instrument_settings": settings,
         "head": head,
         "sound_speed_m_s": sound_speed_m_s,
@@ -203,56 +283,3 @@ def write_files_json(
         "command_line": list(argv) if argv is not None else None,
     }
     atomic_text(folder / "files.json", json.dumps(doc, indent=2) + "\n")
-
-
-def write_ply(path: Path, points: np.ndarray, values: np.ndarray | None = None) -> None:
-    """An ASCII PLY point cloud (x, y, z up; optional per-point ``count``)."""
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    head = [
-        "ply",
-        "format ascii 1.0",
-        f"element vertex {len(pts)}",
-        "property float x",
-        "property float y",
-        "property float z",
-    ]
-    if values is not None:
-        head.append("property uchar count")
-    head.append("end_header")
-    rows = []
-    for i, p in enumerate(pts):
-        row = f"{p[0]:.4f} {p[1]:.4f} {p[2]:.4f}"
-        if values is not None:
-            row += f" {int(values[i])}"
-        rows.append(row)
-    atomic_text(path, "\n".join(head + rows) + "\n")
-
-
-def write_summary(folder: Path, summary: dict[str, Any]) -> str:
-    """``summary.json`` and a readable ``summary.txt``; returns the text."""
-    atomic_text(folder / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
-    text = summary_text(summary)
-    atomic_text(folder / "summary.txt", text)
-    return text
-
-
-def summary_text(summary: dict[str, Any]) -> str:
-    """The summary as indented ``key: value`` lines."""
-    lines = [f"nimscore survey: {summary.get('world', '?')}"]
-
-    def add(d: dict[str, Any], indent: str) -> None:
-        for k, v in d.items():
-            if isinstance(v, dict):
-                lines.append(f"{indent}{k}:")
-                add(v, indent + "  ")
-            else:
-                lines.append(f"{indent}{k}: {_fmt(v)}")
-
-    add(summary, "")
-    return "\n".join(lines) + "\n"
-
-
-def _fmt(v: Any) -> str:
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)

@@ -50,19 +50,21 @@ from ..progress import Progress
 from ..sound import range_scale, resolve_sound_speed
 from .depth import DepthProfiler, DepthSample, PositionPings, depth_from_pings
 from .loop import Pinger, PingRequest, PingResultRecord
-from .metrics import depth_interpolator, depth_summary, loop_stats, max_count_on, object_recall
-from .outputs import (
-    DepthLog,
-    atomic_text,
-    write_depth_csv,
-    write_files_json,
-    write_ply,
-    write_summary,
+from .metrics import (
+    depth_interpolator,
+    depth_summary,
+    loop_stats,
+    max_count_on,
+    recall_table,
+    snapshot,
 )
+from .outputs import DepthLog, atomic_text, ply_comments, write_depth_csv, write_files_json
 from .plan import Mount, SurveyPlan
+from .ply import write_ply
 from .rawlog import LoggedPing, RawLog, read_rawlog, truncate_rawlog, utc_iso
 from .rig import Rig, Truth
 from .scan import ScanMapper, SpatialScan, new_grid
+from .summary import write_summary
 
 __all__ = [
     "DrawSurvey",
@@ -80,6 +82,10 @@ log = logging.getLogger(__name__)
 
 SCANNING_HEAD = 0x10
 SEED_SURVEY_MINUTES = 5.0  # the seed's depth profile of the 70 m transect (ch. 5)
+#: Count level of the map figures: cells with at least this count (the pool's recall level).
+MAP_LEVEL = 2
+#: Count levels of the recall table.
+RECALL_LEVELS = (1, 2, 3)
 PLAN_NAME = "plan.json"
 #: Plan fields a resumed survey must share with the one it continues.
 RESUME_KEYS = (
@@ -113,10 +119,20 @@ class SurveyResult:
     samples: list[DepthSample]
     truth_m: list[float] | None  # true depth per sample (simulated only)
     points: np.ndarray  # scan detections (x, y, z up)
-    grid: OccupancyGrid
+    grid: OccupancyGrid  # the final map
     sediment: SedimentResult
     head: str
     summary: dict[str, Any] = field(default_factory=dict)
+    #: The map after each scan (copies; the last is :attr:`grid` itself); ``[grid]``
+    #: without a scan. Rebuilt from the raw log on reprocess (scan numbers in pings.csv).
+    grids: list[OccupancyGrid] = field(default_factory=list)
+    #: The true objects on the bed during each scan (one list per entry of
+    #: :attr:`grids`); None without a truth (the field, reprocess).
+    objects: list[list[Any]] | None = None
+    #: Per point of :attr:`points`: ``ping_index``, ``train_deg``, ``confidence``, ``scan``.
+    point_attributes: dict[str, np.ndarray] = field(default_factory=dict)
+    #: Count level of the map figures (cells with at least this count).
+    map_level: int = MAP_LEVEL
 
     @property
     def cell_points(self) -> np.ndarray:
@@ -199,6 +215,7 @@ class _Work:
         self.mapper: ScanMapper | None = None
         self.scans_done: dict[int, set[int]] = {}
         self.scan_reports: dict[int, dict[str, Any]] = {}
+        self.snapshots: dict[int, OccupancyGrid] = {}  # the map after scan k (not the last)
         self.head_id = SCANNING_HEAD
 
     def add_position(self, pp: PositionPings, x: float, z: float, utc: str) -> DepthSample:
@@ -229,24 +246,33 @@ class _Work:
         return self.mapper
 
     def end_scan(self, k: int) -> None:
-        """The report of scan ``k`` (0-based), with the map as it is at its end."""
+        """The report of scan ``k`` (0-based), with the map as it is at its end; the map
+        itself kept (:func:`~nimscore.survey.metrics.snapshot`) if another scan follows."""
         plan, grid = self.plan, self.grid
+        if k < plan.scans - 1:
+            self.snapshots[k] = snapshot(grid)
         rep: dict[str, Any] = {"scan": k + 1, "cells": len(grid)}
         if self.truth is not None:
-            objs = list(self.truth.objects(k))
             last = {getattr(o, "name", "?") for o in self.truth.objects(plan.scans - 1)}
             removed = [o for o in self.truth.objects(0) if getattr(o, "name", "?") not in last]
-            if objs or removed:
-                mid = plan.positions_m[len(plan.positions_m) // 2]
-                half = (self.truth.depth_at(mid) - plan.scan_payload_z_m) * math.tan(
-                    math.radians(max(abs(a) for a in plan.scan_angles_deg))
-                )
-                xr = (plan.positions_m[0], plan.positions_m[-1])
-                for m in (1, 2, 3):
-                    rep[f"recall_count_ge_{m}"] = object_recall(grid, objs, m, (-half, half), xr)
             if removed:
                 rep["removed_object_max_count"] = max(max_count_on(grid, o) for o in removed)
         self.scan_reports[k] = rep
+
+    def grids(self) -> list[OccupancyGrid]:
+        """The map after each scan so far (the last: the map itself, as it is now)."""
+        return [self.snapshots[k] for k in sorted(self.snapshots)] + [self.grid]
+
+    def recall_area(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The scanned area, ``(swath, x_range)`` metres: the transect along, and across
+        the arc's reach on the true bed at mid-transect (needs a truth)."""
+        plan, truth = self.plan, self.truth
+        assert truth is not None
+        mid = plan.positions_m[len(plan.positions_m) // 2]
+        half = (truth.depth_at(mid) - plan.scan_payload_z_m) * math.tan(
+            math.radians(max(abs(a) for a in plan.scan_angles_deg))
+        )
+        return (-half, half), (plan.positions_m[0], plan.positions_m[-1])
 
 
 def _position_pings(rows: Sequence[LoggedPing]) -> tuple[PositionPings, float, float]:
@@ -302,7 +328,8 @@ def replay(work: _Work, pings: Sequence[LoggedPing], *, profile_done: int | None
                 break  # an arc cut short
             mapper = work.scan_mapper()
             for r in rows:
-                mapper.add(r.x_m, r.z_m, r.train_deg, r.echo, r.range_m)
+                mapper.add(r.x_m, r.z_m, r.train_deg, r.echo, r.range_m, ping_index=r.index,
+                           scan=scan)  # fmt: skip
             done = work.scans_done.setdefault(scan - 1, set())
             done.add(position)
             if len(done) == len(plan.positions_m):
@@ -387,12 +414,22 @@ def finish(
         summary["sediment"] = sed_summary
     result = work.mapper.result() if work.mapper is not None else None
     points = result.points if result is not None else np.zeros((0, 3))
+    attrs = result.attributes if result is not None else ScanMapper(work.grid).attributes()
     grid = work.grid
     grid.save(out / "map.nimsgrid")
     grid.save(out / "map.txt")
-    write_ply(out / "point_cloud.ply", points)
+    c = float(summary.get("sound_speed_m_s", 1500.0 * work.scale))
+    write_ply(out / "point_cloud.ply", points, attrs, comments=ply_comments(c))
     keys, counts = grid.cells()
-    write_ply(out / "map_cells.ply", (keys + 0.5) * grid.resolution_m, counts)
+    write_ply(
+        out / "map_cells.ply", (keys + 0.5) * grid.resolution_m,
+        {"count": np.asarray(counts, dtype=np.uint8)},
+        comments=ply_comments(c, grid.resolution_m),
+    )  # fmt: skip
+    grids = work.grids()
+    objects = None
+    if truth is not None:
+        objects = [list(truth.objects(k)) for k in range(len(grids))]
     if result is not None:
         summary["scan"] = {
             **summary.get("scan", {}),
@@ -402,8 +439,20 @@ def finish(
             "grid_memory_bytes": grid.memory_bytes(),
             "points_after_filters": dict(result.stats.counts),
             "percent_reduction": result.stats.reductions(),
+            "map_figure_min_count": MAP_LEVEL,
         }
         summary["scans"] = [work.scan_reports[k] for k in sorted(work.scan_reports)]
+        if truth is not None and objects is not None and any(objects):
+            # every object on the bed in any scan (the bottle too), in every map after a scan
+            every: dict[str, Any] = {}
+            for objs in objects:
+                for o in objs:
+                    every.setdefault(getattr(o, "name", "?"), o)
+            swath, x_range = work.recall_area()
+            summary["recall"] = recall_table(
+                grids, list(every.values()), RECALL_LEVELS, swath=swath, x_range=x_range,
+                present=[[getattr(o, "name", "?") for o in objs] for objs in objects],
+            )  # fmt: skip
         if truth is not None and plan.scans > 1:
             last = {getattr(o, "name", "?") for o in truth.objects(plan.scans - 1)}
             summary["removed_objects"] = [
@@ -419,6 +468,9 @@ def finish(
         sediment=sed,
         head=head_name(work.head_id),
         summary=summary,
+        grids=grids,
+        objects=objects,
+        point_attributes=attrs,
     )
     if draw is not None and not summary.get("interrupted"):
         summary["plots"] = draw(out, res)
@@ -558,9 +610,9 @@ class Survey:
                 }
 
                 def logger(purpose: str, position: int, scan: int = 0) -> Any:
-                    def add(rec: PingResultRecord, x: float, z: float) -> None:
+                    def add(rec: PingResultRecord, x: float, z: float) -> int:
                         first_utc.setdefault((scan, position), utc_iso(rec.utc))
-                        raw.add(
+                        return raw.add(
                             rec.reply.raw, purpose=purpose, position=position, x_m=x, z_m=z,
                             train_deg=rec.request.train_deg, range_m=rec.request.settings.range_m,
                             settings=rec.request.settings, scan=scan, utc=rec.utc,
@@ -604,9 +656,9 @@ class Survey:
     @staticmethod
     def _scan_logger(
         logger: Callable[..., Any], scan: int
-    ) -> Callable[[PingResultRecord, int, float, float], None]:
-        def add(rec: PingResultRecord, j: int, x: float, z: float) -> None:
-            logger("scan", j, scan)(rec, x, z)
+    ) -> Callable[[PingResultRecord, int, float, float], int]:
+        def add(rec: PingResultRecord, j: int, x: float, z: float) -> int:
+            return int(logger("scan", j, scan)(rec, x, z))
 
         return add
 
@@ -671,6 +723,7 @@ class Survey:
             if len(done) == len(positions):
                 continue
             rig.before_scan(k)
+            mapper.scan = k + 1
             label = f"scan {k + 1}"
             bar = Progress(len(positions), label) if progress else None
             sc = SpatialScan(

@@ -29,7 +29,6 @@ Examples
 from __future__ import annotations
 
 import os
-import secrets
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -38,8 +37,9 @@ import numpy as np
 
 from .._core import __version__
 from ..errors import FormatError, InputError, InputTypeError, TruncatedFileError
+from .outputs import write_atomic
 
-__all__ = ["PLY_TYPES", "read_ply", "write_atomic", "write_ply"]
+__all__ = ["PLY_TYPES", "read_ply", "write_ply"]
 
 #: PLY scalar type -> NumPy dtype (the PLY 1.0 names and their sized aliases).
 PLY_TYPES: dict[str, np.dtype[Any]] = {
@@ -73,35 +73,6 @@ MAX_HEADER_BYTES = 1 << 20
 
 
 # -- writing ------------------------------------------------------------------------------
-
-
-def write_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically: a temporary file beside it, fsync, rename.
-
-    The file gets the permissions of any new file (``0666 & ~umask``); a reader
-    sees the old file or the new one, never a part; on any error the temporary
-    file is removed and ``path`` is untouched.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
-    while True:
-        tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp"
-        try:
-            fd = os.open(tmp, flags, 0o666)  # the umask applies, as for open(path, "w")
-            break
-        except FileExistsError:  # pragma: no cover - 32 random bits taken
-            continue
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
 
 
 def _attribute(name: str, values: Any, n: int) -> np.ndarray:
@@ -156,7 +127,7 @@ def write_ply(
     Parameters
     ----------
     path : path
-        Written atomically (:func:`write_atomic`).
+        Written atomically (:func:`nimscore.survey.outputs.write_atomic`).
     points : array_like, shape (N, 3)
         Finite coordinates, written as ``float`` (float32) ``x, y, z``.
     attributes : mapping name -> array_like of N, optional

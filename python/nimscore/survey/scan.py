@@ -80,12 +80,18 @@ class FilterStats:
 
 @dataclass
 class ScanResult:
-    """Points (x, y, z up), the occupancy grid and the filter statistics of a scan."""
+    """Points (x, y, z up), the occupancy grid and the filter statistics of a scan.
+
+    ``attributes``: per point, ``ping_index`` (the ping's record in ``raw.852``;
+    -1 when no raw log numbered it), ``train_deg``, ``confidence`` (the echo
+    core's, of that ping) and ``scan`` (1, 2, ...; 0 when not said).
+    """
 
     points: np.ndarray
     grid: OccupancyGrid
     stats: FilterStats
     pings: int
+    attributes: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def new_grid(mount: Mount | None = None, resolution_m: float = 0.05) -> OccupancyGrid:
@@ -152,6 +158,9 @@ class ScanMapper:
         self.pings = 0
         self._procs: dict[tuple[int, int], EchoProcessor] = {}
         self._detections: list[tuple[float, float, float, float]] = []
+        self._meta: list[tuple[int, int, float, int]] = []  # ping index, train, confidence, scan
+        #: Scan number recorded with each detection (1, 2, ...; set by the survey).
+        self.scan = 0
 
     def _processor(self, range_m: int, n: int) -> EchoProcessor:
         key = (range_m, n)
@@ -160,8 +169,12 @@ class ScanMapper:
         return self._procs[key]
 
     def add(self, x_p: float, payload_z_m: float, train_deg: int, echo: np.ndarray,
-            range_m: int) -> None:  # fmt: skip
-        """Map one ping of a head at ``train_deg`` on a platform at ``(x_p, payload_z_m)``."""
+            range_m: int, *, ping_index: int = -1, scan: int | None = None) -> None:  # fmt: skip
+        """Map one ping of a head at ``train_deg`` on a platform at ``(x_p, payload_z_m)``.
+
+        ``ping_index`` (its record in ``raw.852``) and ``scan`` (default
+        :attr:`scan`) are kept beside the ping's detection.
+        """
         echo = np.asarray(echo)
         n = len(echo)
         per_sample = range_m / n
@@ -178,6 +191,10 @@ class ScanMapper:
         )
         if ping.index >= 0:
             self._detections.append((x_p, -payload_z_m, train_deg, ping.range_m * self.scale))
+            self._meta.append((
+                int(ping_index), int(train_deg), float(ping.confidence),
+                int(self.scan if scan is None else scan),
+            ))  # fmt: skip
         expected = None if expected_m is None else expected_m / per_sample
         self.stats.add(echo, expected, self.er_window_m / per_sample)
         self.pings += 1
@@ -189,8 +206,22 @@ class ScanMapper:
             return np.zeros((0, 3))
         return mount_points(d[:, 0], d[:, 1], d[:, 2], d[:, 3], self.mount)
 
+    def attributes(self) -> dict[str, np.ndarray]:
+        """Per detection: ``ping_index`` (int32), ``train_deg`` (int16), ``confidence``
+        (float32) and ``scan`` (uint8), in the order of :meth:`points`."""
+        m = self._meta
+        return {
+            "ping_index": np.array([r[0] for r in m], dtype=np.int32),
+            "train_deg": np.array([r[1] for r in m], dtype=np.int16),
+            "confidence": np.array([r[2] for r in m], dtype=np.float32),
+            "scan": np.array([r[3] for r in m], dtype=np.uint8),
+        }
+
     def result(self) -> ScanResult:
-        return ScanResult(points=self.points(), grid=self.grid, stats=self.stats, pings=self.pings)
+        return ScanResult(
+            points=self.points(), grid=self.grid, stats=self.stats, pings=self.pings,
+            attributes=self.attributes(),
+        )  # fmt: skip
 
 
 class SpatialScan:
@@ -223,7 +254,8 @@ class SpatialScan:
     mount : Mount, optional
         The head's offset and orientation.
     on_ping : callable, optional
-        ``(record, k, x_m, payload_z_m)`` for every ping (the raw log).
+        ``(record, k, x_m, payload_z_m)`` for every ping (the raw log); an int it
+        returns (the ping's record in ``raw.852``) is kept beside the detection.
     mapper : ScanMapper, optional
         Map into this mapper (continuing a map); default a new one.
     """
@@ -246,7 +278,7 @@ class SpatialScan:
         pings_per_angle: int = 1,
         scale: float = 1.0,
         mount: Mount | None = None,
-        on_ping: Callable[[PingResultRecord, int, float, float], None] | None = None,
+        on_ping: Callable[[PingResultRecord, int, float, float], object] | None = None,
         mapper: ScanMapper | None = None,
         pinger: Pinger | None = None,
     ) -> None:
@@ -276,9 +308,11 @@ class SpatialScan:
         pos = self.nims.move_to(x, self.payload_z_m)
         reqs = [PingRequest(a, s) for a in self.angles for _ in range(self.pings_per_angle)]
         for rec in self.pinger.run(reqs):
-            if self.on_ping is not None:
-                self.on_ping(rec, k, pos.x, pos.z)
-            self.mapper.add(pos.x, pos.z, rec.request.train_deg, rec.reply.echo, s.range_m)
+            index = self.on_ping(rec, k, pos.x, pos.z) if self.on_ping is not None else None
+            self.mapper.add(
+                pos.x, pos.z, rec.request.train_deg, rec.reply.echo, s.range_m,
+                ping_index=index if isinstance(index, int) else -1,
+            )  # fmt: skip
 
     def run(self, skip: Callable[[int], bool] | None = None) -> ScanResult:
         """Scan every position (but those ``skip(k)`` says are done); the points,

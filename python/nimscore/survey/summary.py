@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from .ply import write_atomic
+from .outputs import write_atomic
 
 __all__ = ["json_safe", "summary_text", "write_summary"]
 
@@ -196,8 +196,7 @@ def _title(summary: Mapping[str, Any]) -> str:
     world = str(summary.get("world", "?"))
     if world in ("lake", "pool"):
         world = f"simulated {world}"
-    kind = "calibration" if "markers" in summary and "depth" not in summary else "survey"
-    return f"nimscore {kind}: {world}"
+    return f"nimscore survey: {world}"
 
 
 def _head(v: Any) -> str:
@@ -215,6 +214,9 @@ def _depth(t: _Text, d: dict[str, Any]) -> None:
     n = d.pop("positions", None)
     if n is not None:
         t.add(f"positions: {n}")
+    share = d.pop("within_10cm_share", None)  # the pipeline's name for the same share
+    if "within_10cm" not in d and share is not None:
+        d["within_10cm"] = share
     if "within_10cm" in d:
         frac = _num(d.pop("within_10cm"))
         if frac is not None and math.isfinite(frac) and n:
@@ -242,11 +244,14 @@ def _depth(t: _Text, d: dict[str, Any]) -> None:
             t.add(line)
         else:
             t.add(f"depths: none measured ({ds.size} positions)")
-    if "simulated_time_min" in d:
-        line = f"time: {_g(d.pop('simulated_time_min'))} min (simulated)"
-        if "seed_time_min" in d:
-            line += f"; the thesis took {_g(d.pop('seed_time_min'))} min"
-        t.add(line)
+    if "min_depth_m" in d and "max_depth_m" in d:
+        t.add(f"depth range: {_length(d.pop('min_depth_m'))} to {_length(d.pop('max_depth_m'))}")
+    for key, how in (("simulated_time_min", " (simulated)"), ("time_min", "")):
+        if key in d:
+            line = f"time: {_g(d.pop(key))} min{how}"
+            if "seed_time_min" in d:
+                line += f"; the thesis took {_g(d.pop('seed_time_min'))} min"
+            t.add(line)
     t.rest(d)
 
 
@@ -284,7 +289,25 @@ def _scan(t: _Text, d: dict[str, Any]) -> None:
     if isinstance(red, Mapping) and red:
         items = [(k, v) for k, v in red.items() if k != "none"]
         t.add("reduction by the filters: " + ", ".join(f"{k} {_g(v)}%" for k, v in items))
+    if "map_figure_min_count" in d:
+        t.add(f"map figures: cells with count >= {d.pop('map_figure_min_count')}")
     t.rest(d)
+
+
+def _scans(t: _Text, scans: Sequence[Mapping[str, Any]], removed: Any) -> None:
+    """The pipeline's ``scans`` (one report per scan) and ``removed_objects``."""
+    if removed is not None:
+        t.add(f"removed between the scans: {_value(removed)}")
+    for i, rep in enumerate(scans):
+        r = dict(rep)
+        line = f"scan {r.pop('scan', i + 1)}"
+        if "cells" in r:
+            line += f": {r.pop('cells')} cells in the map at its end"
+        if "removed_object_max_count" in r:
+            line += f"; highest count on the removed objects: {r.pop('removed_object_max_count')}"
+        t.add(line)
+        if r:
+            t.rest(r, 2)
 
 
 def _loop(t: _Text, d: dict[str, Any]) -> None:
@@ -355,25 +378,37 @@ _SECTIONS: list[tuple[str, str, Callable[[_Text, dict[str, Any]], None]]] = [
 ]
 
 
-def summary_text(summary: Mapping[str, Any]) -> str:
+def summary_text(summary: Mapping[str, Any], title: str | None = None) -> str:
     """The summary as text for people: a title, sections with units, then the rest.
 
-    Knows the keys of :func:`nimscore.cli.survey.run_survey` and of the survey
-    pipeline (``head``, ``sound_speed_m_s``, ``sound_speed_source``,
+    Knows the keys of the survey pipeline (:mod:`nimscore.survey.pipeline`:
+    ``head``/``head_id``, ``depth_method``, ``sound_speed_m_s``/``_source``,
+    ``range_scale``, ``positions``, ``positions_profiled``, ``pings_in_log``,
+    ``elapsed_min``, ``scan_skipped``, ``scans``, ``removed_objects``,
     ``interrupted``, ``resumed``, ``recall`` rows from
     :func:`nimscore.survey.metrics.recall_table`); a missing section is simply
     not shown (no truth: no truth lines), and any other key is shown under
-    "other".
+    "other". ``title``: the first line (default ``nimscore survey: WORLD``).
+
+    >>> print(summary_text({"markers": 15}, title="nimscore calibration: a cable"), end="")
+    nimscore calibration: a cable
+    markers: 15
     """
     d = dict(summary)
     t = _Text()
-    t.lines.append(_title(d))
+    t.lines.append(title if title is not None else _title(d))
     d.pop("world", None)
     head: list[str] = []
     if "description" in d:
         head.append(f"rig: {d.pop('description')}")
     if "head" in d:
-        head.append(f"head: {_head(d.pop('head'))}")
+        line = f"head: {_head(d.pop('head'))}"
+        hid = d.pop("head_id", None)
+        if isinstance(hid, (int, np.integer)) and not isinstance(hid, bool):
+            line += f" (ID 0x{int(hid):02X})"
+        head.append(line)
+    if "depth_method" in d:
+        head.append(f"depth method: {d.pop('depth_method')}")
     if "sound_speed_m_s" in d:
         line = f"sound speed: {_g(d.pop('sound_speed_m_s'), 4)} m/s"
         if "sound_speed_source" in d:
@@ -381,6 +416,17 @@ def summary_text(summary: Mapping[str, Any]) -> str:
         head.append(line)
     elif "sound_speed_source" in d:
         head.append(f"sound speed: {d.pop('sound_speed_source')}")
+    if "range_scale" in d and _num(d["range_scale"]) is not None:
+        head.append(f"range scale (c / 1500 m/s): {float(d.pop('range_scale')):.4f}")
+    counts = []
+    if "positions" in d and _num(d["positions"]) is not None:
+        counts.append(f"transect positions: {d.pop('positions')}")
+    if "positions_profiled" in d:
+        counts.append(f"positions profiled: {d.pop('positions_profiled')}")
+    if "pings_in_log" in d:
+        counts.append(f"pings in the raw log: {d.pop('pings_in_log')}")
+    if counts:
+        head.append(", ".join(counts))
     sim = [f"seed {d.pop('seed')}" if "seed" in d else ""]
     if "speed" in d:
         sim.append(f"{_g(d.pop('speed'))}x real time")
@@ -395,6 +441,14 @@ def summary_text(summary: Mapping[str, Any]) -> str:
             survey = True
             t.section(title)
             fmt(t, dict(d.pop(key)))
+    scans = d.pop("scans", None) if _is_table(d.get("scans")) else None
+    removed = d.pop("removed_objects", None)
+    if scans is not None or removed is not None:
+        survey = True
+        t.section("scans")
+        _scans(t, scans or [], removed)
+    if "scan_skipped" in d:
+        t.section(f"scan skipped: {d.pop('scan_skipped')}")
     if "recall" in d and _is_table(d["recall"]):
         t.section("recall (share of each object's upper surface in the map)")
         t.table(d.pop("recall"), share=True)
@@ -404,6 +458,8 @@ def summary_text(summary: Mapping[str, Any]) -> str:
         tail.append(f"figures: {_value(plots)}")
     if "simulated_time_min" in d:
         tail.append(f"simulated time: {_g(d.pop('simulated_time_min'))} min")
+    if "elapsed_min" in d:
+        tail.append(f"survey time (rig clock): {_g(d.pop('elapsed_min'))} min")
     if "wall_time_s" in d:
         tail.append(f"wall time: {_g(d.pop('wall_time_s'))} s")
     if "interrupted" in d or survey:
@@ -450,7 +506,7 @@ def write_summary(folder: str | os.PathLike[str], summary: Mapping[str, Any]) ->
     """
     folder = Path(folder)
     body = json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n"
-    write_atomic(folder / "summary.json", body.encode("utf-8"))
+    write_atomic(folder / "summary.json", body)
     text = summary_text(summary)
-    write_atomic(folder / "summary.txt", text.encode("utf-8"))
+    write_atomic(folder / "summary.txt", text)
     return text
