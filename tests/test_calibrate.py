@@ -31,7 +31,7 @@ def test_cli_calibrate(tmp_path):
         [sys.executable, "-m", "nimscore", "calibrate", "--out", str(tmp_path), "--slip", "0"],
         capture_output=True, text=True, timeout=120, check=True,
     ).stdout  # fmt: skip
-    assert "ticks_per_metre:" in out and "slips_detected: 0" in out
+    assert "ticks per metre: 999." in out and "slips detected: 0" in out  # summary_text
 
 
 class CableSignal:

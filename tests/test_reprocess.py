@@ -60,3 +60,34 @@ def test_reprocess_refuses_a_folder_without_a_raw_log(survey, tmp_path):
     (tmp_path / "plan.json").write_text((survey / "plan.json").read_text())
     with pytest.raises(FormatError, match="missing"):
         reprocess(tmp_path, tmp_path / "out")
+
+
+def test_reprocess_rebuilds_the_map_after_each_scan(tmp_path):
+    # the pool's two scans: reprocess cuts the log at the scan numbers of pings.csv, so its
+    # "before" and "after" maps (the map figures) are the live survey's, cell for cell
+    from nimscore.cli.survey import pool_plan
+
+    seen = {}
+
+    def keep(name):
+        def draw(folder, result):
+            seen[name] = result
+            return []
+
+        return draw
+
+    plan = pool_plan((1.0, 1.4), 0.1, sound_speed_m_s=1500.0)
+    Survey(plan, simulated_rig("pool", speed=100.0)).run(tmp_path, progress=False,
+                                                        draw=keep("live"))  # fmt: skip
+    summary = reprocess(tmp_path, tmp_path / "again", draw=keep("again"))
+    live, again = seen["live"], seen["again"]
+    assert len(live.grids) == len(again.grids) == 2 and live.grids[-1] is live.grid
+    for a, b in zip(live.grids, again.grids, strict=True):
+        (k1, c1), (k2, c2) = a.cells(), b.cells()
+        assert np.array_equal(k1, k2) and np.array_equal(c1, c2)
+    assert live.objects is not None and len(live.objects) == 2 and again.objects is None
+    assert {o.name for o in live.objects[0]} - {o.name for o in live.objects[1]} == {"large case"}
+    assert "recall" not in summary  # no truth on reprocess
+    for k in live.point_attributes:
+        assert np.array_equal(live.point_attributes[k], again.point_attributes[k])
+    assert set(live.point_attributes["scan"].tolist()) == {1, 2}

@@ -23,6 +23,7 @@ from nimscore.sim.world import World
 from nimscore.survey.depth import depth_from_pings
 from nimscore.survey.pipeline import ResumeError, Survey
 from nimscore.survey.plan import Mount
+from nimscore.survey.ply import read_ply
 from nimscore.survey.rawlog import read_rawlog
 from nimscore.survey.reprocess import reprocess
 from nimscore.survey.rig import DeviceRig
@@ -93,6 +94,29 @@ def test_raw_log_holds_every_ping(sim_lake):
     assert up and all(r.train_angle_deg == 180 and r.transducer_up for r in up)
 
 
+def test_point_cloud_ping_index_names_the_scan_ping_of_each_point(sim_lake):
+    out, summary = sim_lake
+    pts, attrs, _ = read_ply(out / "point_cloud.ply")
+    assert len(pts) == summary["scan"]["points"] > 0
+    raw = read_852(out / "raw.852", strict=True)
+    rows = _rows(out / "pings.csv")
+    header, rows = rows[0], rows[1:]
+    col = {name: i for i, name in enumerate(header)}
+    for k, t, s in zip(attrs["ping_index"], attrs["train_deg"], attrs["scan"], strict=True):
+        row = rows[int(k)]
+        assert int(row[col["index"]]) == k and row[col["purpose"]] == "scan"
+        assert int(row[col["train_deg"]]) == t and int(row[col["scan"]]) == s == 1
+        assert raw.records[int(k)].train_angle_deg % 360 == int(t) % 360
+    assert len(set(attrs["ping_index"].tolist())) == len(pts)  # one detection per ping
+    meta = json.loads((out / "files.json").read_text())
+    props = [p["name"] for p in meta["ply_properties"]["point_cloud.ply"]]
+    assert props == ["x", "y", "z", "ping_index", "train_deg", "confidence", "scan"]
+    assert [p["name"] for p in meta["ply_properties"]["map_cells.ply"]][-1] == "count"
+    for name in ("point_cloud.ply", "map_cells.ply", "summary.txt", "summary.json",
+                 "config.toml", "plan.json", "raw.852", "pings.csv"):  # fmt: skip
+        assert name in meta["files"] and meta["file_descriptions"][name], name
+
+
 def test_reprocess_reproduces_depths_and_map(sim_lake, tmp_path):
     out, _ = sim_lake
     summary = reprocess(out, tmp_path)
@@ -103,6 +127,11 @@ def test_reprocess_reproduces_depths_and_map(sim_lake, tmp_path):
     k2, c2 = _cells(tmp_path / "map.nimsgrid")
     assert np.array_equal(k1, k2) and np.array_equal(c1, c2)
     assert [r[:5] for r in _rows(out / "sediment.csv")] == _rows(tmp_path / "sediment.csv")
+    # the same point cloud, attribute for attribute
+    p1, a1, _ = read_ply(out / "point_cloud.ply")
+    p2, a2, _ = read_ply(tmp_path / "point_cloud.ply")
+    assert np.array_equal(p1, p2) and list(a1) == list(a2)
+    assert all(np.array_equal(a1[k], a2[k]) for k in a1)
     assert summary["sound_speed_m_s"] == 1500.0 and "recorded" in summary["sound_speed_source"]
     # another sound speed scales every range
     slow = reprocess(out, tmp_path / "slow", sound_speed_m_s=1440.0)

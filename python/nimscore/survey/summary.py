@@ -64,7 +64,10 @@ def _g(v: Any, digits: int = 3) -> str:
         return "n/a"
     if isinstance(v, (int, np.integer)):
         return str(int(v))
-    return f"{f:.{digits}g}"
+    text = f"{f:.{digits}g}"
+    if "e" in text and abs(f) >= 1:  # 999.97 as 999.97, not 1e+03
+        text = f"{f:.2f}".rstrip("0").rstrip(".")
+    return text
 
 
 def _length(v: Any) -> str:
@@ -123,6 +126,13 @@ def _generic(key: str, v: Any) -> tuple[str, str]:
     for suffix, fmt in _SUFFIXES:
         if key.endswith(suffix) and _num(v) is not None:
             return key[: -len(suffix)].replace("_", " "), fmt(v)
+        if (
+            key.endswith(suffix)
+            and isinstance(v, (list, tuple))
+            and all(_num(x) is not None for x in v)
+            and len(v) <= 8
+        ):
+            return key[: -len(suffix)].replace("_", " "), ", ".join(fmt(x) for x in v) or "none"
     return key.replace("_", " "), _value(v)
 
 
