@@ -84,6 +84,15 @@ SCANNING_HEAD = 0x10
 SEED_SURVEY_MINUTES = 5.0  # the seed's depth profile of the 70 m transect (ch. 5)
 #: Count level of the map figures: cells with at least this count (the pool's recall level).
 MAP_LEVEL = 2
+
+
+def map_level(plan: SurveyPlan) -> int:
+    """The map figures' count level: :data:`MAP_LEVEL` where a cell can be counted that
+    often by the pings of one angle (``pings_per_angle >= 2``: the pool), else 1 (the
+    lake's one ping per angle seldom counts a cell twice: at 2 its map would be empty)."""
+    return MAP_LEVEL if plan.pings_per_angle >= MAP_LEVEL else 1
+
+
 #: Count levels of the recall table.
 RECALL_LEVELS = (1, 2, 3)
 PLAN_NAME = "plan.json"
@@ -439,7 +448,7 @@ def finish(
             "grid_memory_bytes": grid.memory_bytes(),
             "points_after_filters": dict(result.stats.counts),
             "percent_reduction": result.stats.reductions(),
-            "map_figure_min_count": MAP_LEVEL,
+            "map_figure_min_count": map_level(plan),
         }
         summary["scans"] = [work.scan_reports[k] for k in sorted(work.scan_reports)]
         if truth is not None and objects is not None and any(objects):
@@ -471,6 +480,7 @@ def finish(
         grids=grids,
         objects=objects,
         point_attributes=attrs,
+        map_level=map_level(plan),
     )
     if draw is not None and not summary.get("interrupted"):
         summary["plots"] = draw(out, res)
