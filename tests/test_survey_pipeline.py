@@ -77,7 +77,8 @@ def test_field_path_writes_the_simulated_file_set_without_truth(sim_lake, tmp_pa
     assert cols == depth[0] and all(c["unit"] for c in meta["csv_columns"]["pings.csv"][3:5])
     mask = os.umask(0)
     os.umask(mask)
-    assert (tmp_path / "summary.json").stat().st_mode & 0o777 == 0o666 & ~mask
+    for name in ("summary.json", "summary.txt", "point_cloud.ply", "map_cells.ply", "files.json"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o666 & ~mask, name
 
 
 def test_raw_log_holds_every_ping(sim_lake):
