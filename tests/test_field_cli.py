@@ -150,9 +150,12 @@ def within_share(rig: Rig, rows: list[dict[str, str]]) -> tuple[float, float, li
 
 
 def assert_log_consistent(folder: Path) -> tuple[list[dict[str, str]], Any]:
-    """raw.852 reads back strictly and pings.csv has one row per record, in order."""
-    rec = read_852(folder / "raw.852", strict=True)
+    """raw.852 reads back strictly and pings.csv has one row per record, in order
+    (a survey stopped before its first reply: both empty)."""
     _, pings = read_rows(folder / "pings.csv")
+    if not pings and (folder / "raw.852").stat().st_size == 0:
+        return pings, None  # read_852 refuses a file of no records
+    rec = read_852(folder / "raw.852", strict=True)
     assert len(pings) == len(rec), (len(pings), len(rec))
     assert [int(p["index"]) for p in pings] == list(range(len(rec)))
     assert [int(p["range_m"]) for p in pings] == [int(v) for v in rec.range_m]
@@ -214,21 +217,20 @@ def test_field_survey_has_the_simulated_outputs_and_measures_the_truth(
 # --- 2. SIGTERM at a random moment, then --resume --------------------------------------
 
 
-def test_sigterm_at_a_random_moment_then_resume(lake_rig, field_survey, tmp_path):
-    seed = int(os.environ.get("NIMSCORE_SIGTERM_SEED", random.SystemRandom().randrange(2**32)))
-    duration = float(summary(field_survey)["wall_time_s"])
-    delay = random.Random(seed).uniform(0.0, 0.8 * duration)
-    why = f"seed {seed} (NIMSCORE_SIGTERM_SEED), SIGTERM {delay:.2f} s after raw.852 appeared"
-    out = tmp_path / "F"
-    args = ["survey", *lake_rig.devices(), "--out", str(out), "--no-plots", *SHORT]
-    with open(tmp_path / "run.err", "w") as err:
+def interrupt_and_resume(rig: Rig, tmp: Path, delay: float, why: str) -> None:
+    """A field survey SIGTERMed ``delay`` s after raw.852 appears (0: at once), checked;
+    then resumed to the end, checked."""
+    out = tmp / "F"
+    args = ["survey", *rig.devices(), "--out", str(out), "--no-plots", *SHORT]
+    with open(tmp / "run.err", "w") as err:
         proc = subprocess.Popen([*CLI, *args], stdout=subprocess.DEVNULL, stderr=err, env=ENV)
     try:
         t0 = time.monotonic()
         while not (out / "raw.852").exists():
-            assert proc.poll() is None, f"{why}: ended early\n{(tmp_path / 'run.err').read_text()}"
+            assert proc.poll() is None, f"{why}: ended early\n{(tmp / 'run.err').read_text()}"
             assert time.monotonic() - t0 < 30, f"{why}: no raw.852 after 30 s"
-            time.sleep(0.01)
+            if delay:
+                time.sleep(0.01)
         time.sleep(delay)
         proc.send_signal(signal.SIGTERM)
         code = proc.wait(timeout=60)
@@ -236,38 +238,52 @@ def test_sigterm_at_a_random_moment_then_resume(lake_rig, field_survey, tmp_path
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    err_text = (tmp_path / "run.err").read_text()
+    err_text = (tmp / "run.err").read_text()
     assert code == 143, f"{why}: exit {code}\n{err_text[-3000:]}"
+    assert (out / "summary.json").exists(), f"{why}: no summary.json: {sorted(files_of(out))}"
     s = summary(out)
     assert s["interrupted"] is True, why
     pings, _ = assert_log_consistent(out)
     rows = depth_rows(out)
     xs = [float(r["x_m"]) for r in rows]
     assert xs == SHORT_X[: len(xs)], f"{why}: {xs}"  # in order, no duplicate, no half row
-    scanned = any(p["purpose"] == "scan" for p in pings)
-    # finish() writes the map whenever the survey is interrupted in the probe or later
-    assert (out / "map.nimsgrid").exists(), why
+    # finish() writes the map whenever the survey is interrupted, scan or not
     grid = OccupancyGrid.load(out / "map.nimsgrid")
-    if not scanned:
+    if not any(p["purpose"] == "scan" for p in pings):
         assert len(grid) == 0, why
 
-    resumed = nimscore_cli("survey", *lake_rig.devices(), "--resume", str(out), "--no-plots")
+    resumed = nimscore_cli("survey", *rig.devices(), "--resume", str(out), "--no-plots")
     assert resumed.returncode == 0, f"{why}: resume exit {resumed.returncode}\n{resumed.stderr}"
     s = summary(out)
     assert s["interrupted"] is False and s["resumed"] is True, why
     rows = depth_rows(out)
     assert [float(r["x_m"]) for r in rows] == SHORT_X, why
     pings, _ = assert_log_consistent(out)
-    keys = units(pings)
-    assert len(keys) == len(set(keys)), f"{why}: a position measured twice in the log: {keys}"
-    assert keys == [(0, -1), *((0, i) for i in range(8)), *((1, i) for i in range(8))], (why, keys)
+    # the resumed survey probes the head again (docs/field-survey.md): one probe a run
+    keys = [k for k in units(pings) if k != (0, -1)]
+    probes = [p for p in pings if p["purpose"] == "probe"]
+    assert 1 <= len(probes) <= 2 and all(p["position"] == "-1" for p in probes), why
+    assert pings[0]["purpose"] == "probe", why
+    assert keys == [*((0, i) for i in range(8)), *((1, i) for i in range(8))], (why, keys)
     per_arc = len(range(-45, 46, 3))
     for i in range(8):
         n = sum(1 for p in pings if (p["scan"], p["position"]) == ("1", str(i)))
         assert n == per_arc, f"{why}: scan position {i} has {n} pings, not {per_arc}"
-    share, rms, misses = within_share(lake_rig, rows)
+    share, rms, misses = within_share(rig, rows)
     assert share >= 0.98, f"{why}: {share:.0%} within 10 cm (RMS {rms:.3f}), misses {misses}"
-    OccupancyGrid.load(out / "map.nimsgrid")
+    assert len(OccupancyGrid.load(out / "map.nimsgrid")) > 0, why
+
+
+def test_sigterm_at_a_random_moment_then_resume(lake_rig, field_survey, tmp_path):
+    seed = int(os.environ.get("NIMSCORE_SIGTERM_SEED", random.SystemRandom().randrange(2**32)))
+    duration = float(summary(field_survey)["wall_time_s"])
+    delay = random.Random(seed).uniform(0.0, 0.8 * duration)
+    why = f"seed {seed} (NIMSCORE_SIGTERM_SEED), SIGTERM {delay:.2f} s after raw.852 appeared"
+    interrupt_and_resume(lake_rig, tmp_path, delay, why)
+
+
+def test_sigterm_as_soon_as_the_raw_log_appears_then_resume(lake_rig, tmp_path):
+    interrupt_and_resume(lake_rig, tmp_path, 0.0, "SIGTERM as soon as raw.852 appeared")
 
 
 # --- 3. reprocess ----------------------------------------------------------------------

@@ -47,9 +47,11 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 import numpy as np
 
+from ..devices.base import shielded
 from ..devices.sonar852 import SonarSettings
 from ..errors import FormatError
 from ..io import Writer852, read_852
@@ -102,14 +104,23 @@ class RawLog:
     def __init__(self, folder: Path, *, sound_speed_m_s: float, append: bool = False) -> None:
         folder.mkdir(parents=True, exist_ok=True)
         self.sound_speed_m_s = float(sound_speed_m_s)
-        self._raw = Writer852(folder / RAW_NAME, append=append, fsync_every=1)
-        path = folder / PINGS_NAME
-        existing = append and path.exists() and path.stat().st_size > 0
-        flags = os.O_WRONLY | os.O_CREAT | (os.O_APPEND if append else os.O_TRUNC)
-        self._fd = os.open(path, flags, 0o666)
-        self.count = len(read_852(folder / RAW_NAME, allow_truncated=True)) if append else 0
-        if not existing:
-            self._line(PINGS_HEADER)
+        self._fd = -1
+        # a stop signal waits until both files exist and pings.csv has its header:
+        # a survey stopped this early can be resumed
+        self._raw: Writer852 | None = None
+        try:
+            with shielded():
+                self._raw = Writer852(folder / RAW_NAME, append=append, fsync_every=1)
+                path = folder / PINGS_NAME
+                existing = append and path.exists() and path.stat().st_size > 0
+                flags = os.O_WRONLY | os.O_CREAT | (os.O_APPEND if append else os.O_TRUNC)
+                self._fd = os.open(path, flags, 0o666)
+                self.count = len(_records(folder / RAW_NAME)) if append else 0
+                if not existing:
+                    self._line(PINGS_HEADER)
+        except BaseException:
+            self.close()
+            raise
 
     def _line(self, line: str) -> None:
         os.write(self._fd, (line + "\n").encode())
@@ -132,6 +143,23 @@ class RawLog:
         """Log one reply frame; returns its index in raw.852."""
         t = utc or dt.datetime.now(dt.timezone.utc)
         s = settings or SonarSettings()
+        with shielded():  # the record and its row, or neither (a stop signal waits)
+            return self._add(frame, purpose, position, x_m, z_m, train_deg, range_m, s, scan, t)
+
+    def _add(
+        self,
+        frame: bytes,
+        purpose: str,
+        position: int,
+        x_m: float,
+        z_m: float,
+        train_deg: int,
+        range_m: int,
+        s: SonarSettings,
+        scan: int,
+        t: dt.datetime,
+    ) -> int:
+        assert self._raw is not None
         self._raw.write(
             frame,
             timestamp=t.astimezone(dt.timezone.utc).replace(tzinfo=None),
@@ -154,7 +182,8 @@ class RawLog:
         return index
 
     def close(self) -> None:
-        self._raw.close()
+        if self._raw is not None:
+            self._raw.close()
         if self._fd >= 0:
             os.close(self._fd)
             self._fd = -1
@@ -171,8 +200,22 @@ class RawLog:
         self.close()
 
 
-def _rows(path: Path) -> list[list[str]]:
-    if not path.exists():
+def _records(raw: Path) -> tuple[Any, ...]:
+    """The complete records of ``raw.852``: none if it is empty or holds less than
+    one shot (a survey stopped before its first reply), else those :func:`read_852`
+    reads (a partial last shot dropped)."""
+    with open(raw, "rb") as f:
+        head = f.read(6)
+        size = os.fstat(f.fileno()).st_size
+    if len(head) < 6 or size < int.from_bytes(head[4:6], "big"):
+        return ()
+    return read_852(raw, allow_truncated=True).records
+
+
+def _rows(path: Path, *, may_be_missing: bool = False) -> list[list[str]]:
+    if not path.exists() or path.stat().st_size == 0:
+        if may_be_missing:
+            return []
         raise FormatError(f"{path}: missing (not a survey folder?)")
     lines = path.read_text(encoding="utf-8").split("\n")
     if not lines or lines[0] != PINGS_HEADER:
@@ -196,14 +239,17 @@ def read_rawlog(folder: Path) -> list[LoggedPing]:
     """The pings of a survey folder, each pings.csv row with its raw.852 record.
 
     A last row without its record, or a last record without its row (a crash
-    between the two writes), is dropped. Raises :class:`~nimscore.errors.FormatError`
-    if the files do not belong together.
+    between the two writes), is dropped. A survey stopped before its first reply
+    has no pings: an empty raw.852 (or less than one shot), and pings.csv empty,
+    header only or missing. Raises :class:`~nimscore.errors.FormatError` if raw.852
+    is missing or the files do not belong together.
     """
-    rows = _rows(folder / PINGS_NAME)
     raw = folder / RAW_NAME
     if not raw.exists():
         raise FormatError(f"{raw}: missing (not a survey folder?)")
-    rec = read_852(raw, allow_truncated=True).records
+    rec = _records(raw)
+    # no record yet (stopped before the first reply): pings.csv may not be there
+    rows = _rows(folder / PINGS_NAME, may_be_missing=not rec)
     n = min(len(rows), len(rec))
     if abs(len(rows) - len(rec)) > 1:
         raise FormatError(
@@ -247,7 +293,9 @@ def truncate_rawlog(folder: Path, keep: int) -> None:
         with open(raw, "r+b") as f:
             f.truncate(0)
     path = folder / PINGS_NAME
-    lines = path.read_text(encoding="utf-8").split("\n")[: keep + 1]
+    lines = path.read_text(encoding="utf-8").split("\n") if path.exists() else []
+    if not lines or lines[0] != PINGS_HEADER:  # none, or cut before its header was out
+        lines = [PINGS_HEADER]
     from .outputs import atomic_text
 
-    atomic_text(path, "\n".join(lines) + "\n")
+    atomic_text(path, "\n".join(lines[: keep + 1]) + "\n")
