@@ -44,8 +44,12 @@ ENV = {
 }
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 SPEED = "100"  # simulated seconds per wall second, rig and simulated survey alike
-SHORT = ["--spacing", "10", "--pings", "3"]  # 0, 10, ..., 70 m: 8 positions
-SHORT_X = [float(x) for x in range(0, 71, 10)]
+# 0, 10, ..., 60 m: 7 positions. Not on to 70 m: from 60 m the profiler extrapolates
+# the slope to 2.5 m where the bed is at 0.6 m and lowers the payload below the bed
+# (test_a_steep_rise_does_not_send_the_payload_below_the_bed).
+SHORT = ["--spacing", "10", "--stop", "60", "--pings", "3"]
+SHORT_X = [float(x) for x in range(0, 61, 10)]
+N_SHORT = len(SHORT_X)
 #: Files only a simulated survey writes (the truth lives in columns, not in files).
 TRUTH_ONLY: set[str] = set()
 TRUTH_COLUMNS = ("truth_m", "error_m")
@@ -208,6 +212,7 @@ def test_field_survey_has_the_simulated_outputs_and_measures_the_truth(
     assert [float(r["x_m"]) for r in sim_rows] == SHORT_X
     share, rms, misses = within_share(lake_rig, rows)
     assert share >= 0.98, f"{share:.0%} within 10 cm (RMS {rms:.3f} m), misses {misses}"
+    assert {r["method"] for r in rows} == {"up+down", "encoder+down"}
     s = summary(field_survey)
     assert s["interrupted"] is False and s["head_id"] == 0x10
     assert "rms_error_m" not in s["depth"] and "within_10cm" not in s["depth"]
@@ -264,9 +269,12 @@ def interrupt_and_resume(rig: Rig, tmp: Path, delay: float, why: str) -> None:
     probes = [p for p in pings if p["purpose"] == "probe"]
     assert 1 <= len(probes) <= 2 and all(p["position"] == "-1" for p in probes), why
     assert pings[0]["purpose"] == "probe", why
-    assert keys == [*((0, i) for i in range(8)), *((1, i) for i in range(8))], (why, keys)
+    assert keys == [*((0, i) for i in range(N_SHORT)), *((1, i) for i in range(N_SHORT))], (
+        why,
+        keys,
+    )
     per_arc = len(range(-45, 46, 3))
-    for i in range(8):
+    for i in range(N_SHORT):
         n = sum(1 for p in pings if (p["scan"], p["position"]) == ("1", str(i)))
         assert n == per_arc, f"{why}: scan position {i} has {n} pings, not {per_arc}"
     share, rms, misses = within_share(rig, rows)
@@ -344,6 +352,34 @@ def test_slow_water_needs_the_sound_speed(tmp_path):
     assert share_b < share or rms_b >= 3 * rms, (share, rms, share_b, rms_b)
     assert summary(tmp_path / "told")["sound_speed_m_s"] == 1440.0
     assert summary(tmp_path / "blind")["sound_speed_m_s"] == 1500.0
+
+
+# --- the depth profile where the bed changes fast -------------------------------------
+
+
+def test_a_steep_rise_does_not_send_the_payload_below_the_bed(lake_rig, tmp_path):
+    """0..70 m every 10 m: from 50 m (5.4 m) and 60 m (3.9 m) the next depth is
+    extrapolated to 2.5 m, but the bed at 70 m is at 0.6 m."""
+    out = tmp_path / "F"
+    ok(nimscore_cli("survey", *lake_rig.devices(), "--out", str(out), "--no-plots",
+                    "--spacing", "10", "--pings", "3", "--no-scan"))  # fmt: skip
+    _, pings = read_rows(out / "pings.csv")
+    buried = sorted({(float(p["x_m"]), round(float(p["z_m"]), 2), round(
+        lake_rig.depth_at(float(p["x_m"])), 2)) for p in pings
+        if float(p["z_m"]) > lake_rig.depth_at(float(p["x_m"]))})  # fmt: skip
+    assert not buried, f"pings from below the bed (x, payload z, bed depth): {buried}"
+    share, rms, misses = within_share(lake_rig, depth_rows(out))
+    assert share >= 0.98, f"{share:.0%} within 10 cm (RMS {rms:.3f}), misses {misses}"
+
+
+def test_a_transect_starting_in_deep_water_finds_the_bed(lake_rig, tmp_path):
+    """The first guess (1 m) is far off at 50 m (5.4 m deep): the auto range (5 m)
+    does not hold the bed, and the depth must not be what the noise says."""
+    out = tmp_path / "F"
+    ok(nimscore_cli("survey", *lake_rig.devices(), "--out", str(out), "--no-plots",
+                    "--positions", "50,60", "--pings", "3", "--no-scan"))  # fmt: skip
+    share, rms, misses = within_share(lake_rig, depth_rows(out))
+    assert share >= 0.98, f"{share:.0%} within 10 cm (RMS {rms:.3f}), misses {misses}"
 
 
 # --- 6. the configuration file ---------------------------------------------------------
