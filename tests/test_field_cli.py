@@ -418,19 +418,22 @@ def folder_state(folder: Path) -> dict[str, Any]:
         ({"gain_db": "gain = 12"}, "sonar.gain"),
         ({"spacing_m": "spacing_m = -2.0"}, "transect.spacing_m"),
         ({"port": 'port = "nosuchscheme://x"'}, "devices.port"),
+        ({"port": 'port = "socket://127.0.0.1"'}, "devices.port: unknown port"),
+        ({"port": 'port = "socket://127.0.0.1:99999"'}, "port number 1..65535"),
     ],
-    ids=["unknown-key", "negative-spacing", "unknown-port"],
+    ids=["unknown-key", "negative-spacing", "unknown-port", "no-port-number", "port-too-big"],
 )
 def test_a_bad_config_is_refused_before_anything_moves(lake_rig, tmp_path, change, key):
     config = tmp_path / "field.toml"
     config.write_text(field_toml(lake_rig, **change))
     out = tmp_path / "F"
     before = folder_state(lake_rig.folder)
-    assert "move.txt" in before  # the rig has been moved by the surveys before
+    # (move.txt is there when a survey before this one moved the rig; absent, it must stay so)
     run = nimscore_cli("survey", "--config", str(config), "--out", str(out), "--no-plots")
     assert run.returncode == 2, f"exit {run.returncode}\n{run.stderr}"
     assert key in run.stderr, run.stderr
     assert "Traceback" not in run.stderr
+    assert "NoneType" not in run.stderr and "debug|info" not in run.stderr  # pyserial's own
     assert not (out / "raw.852").exists() and not (out / "depth_profile.csv").exists()
     time.sleep(0.2)  # a move written late would show
     assert folder_state(lake_rig.folder) == before

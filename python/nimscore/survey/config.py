@@ -193,6 +193,28 @@ def config_key(argument: str) -> str:
 # -- checking ----------------------------------------------------------------------------
 
 
+#: pyserial's network handlers: their address is ``host:port``.
+_NETWORK_SCHEMES = ("socket", "rfc2217")
+
+
+def _check_host_port(name: str, value: str, scheme: str) -> None:
+    """A ``socket://``/``rfc2217://`` URL names a host and a port number 1..65535
+    (pyserial's own check fails with a TypeError or a KeyError that say nothing)."""
+    import urllib.parse
+
+    url = urllib.parse.urlsplit(value)
+    try:
+        number = url.port
+    except ValueError:  # not a number, or out of range
+        number = None
+    if not url.hostname or number is None or not 1 <= number <= 65535:
+        raise InputError(
+            name,
+            f"unknown port {value!r}: {scheme}:// needs host:port with a port number "
+            "1..65535 (socket://robot:4001)",
+        )
+
+
 def check_port(name: str, value: object) -> str:
     """``value`` if it names a serial port: a device path, or a URL pyserial knows.
 
@@ -222,6 +244,8 @@ def check_port(name: str, value: object) -> str:
     import serial
 
     scheme = value.split("://", 1)[0].lower()
+    if scheme in _NETWORK_SCHEMES:
+        _check_host_port(name, value, scheme)
     try:
         port = serial.serial_for_url(value, do_not_open=True)
     except ValueError:
