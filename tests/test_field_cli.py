@@ -208,6 +208,12 @@ def test_field_survey_has_the_simulated_outputs_and_measures_the_truth(
         assert col not in field_header and col in sim_header, (col, field_header, sim_header)
     assert field_header == [c for c in sim_header if c not in TRUTH_COLUMNS]
     assert "truth" not in read_rows(field_survey / "sediment.csv")[0]
+    for folder in (field_survey, sim):  # files.json describes the columns each CSV has
+        doc = json.loads((folder / "files.json").read_text())
+        assert set(doc["files"]) == files_of(folder), folder.name
+        for name, columns in doc["csv_columns"].items():
+            header = read_rows(folder / name)[0]
+            assert [c["name"] for c in columns] == header, (folder.name, name)
     assert [float(r["x_m"]) for r in rows] == SHORT_X
     assert [float(r["x_m"]) for r in sim_rows] == SHORT_X
     share, rms, misses = within_share(lake_rig, rows)
