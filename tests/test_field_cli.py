@@ -208,6 +208,9 @@ def test_field_survey_has_the_simulated_outputs_and_measures_the_truth(
         assert col not in field_header and col in sim_header, (col, field_header, sim_header)
     assert field_header == [c for c in sim_header if c not in TRUTH_COLUMNS]
     assert "truth" not in read_rows(field_survey / "sediment.csv")[0]
+    field_plan = json.loads((field_survey / "plan.json").read_text())
+    assert field_plan["run"] == {} and field_plan["rig"].startswith("devices")  # no world
+    assert "world_sound_speed_m_s" in json.loads((sim / "plan.json").read_text())["run"]
     for folder in (field_survey, sim):  # files.json describes the columns each CSV has
         doc = json.loads((folder / "files.json").read_text())
         assert set(doc["files"]) == files_of(folder), folder.name
