@@ -414,10 +414,12 @@ def field_toml(rig: Rig, **replace: str) -> str:
 
 def folder_state(folder: Path) -> dict[str, Any]:
     """Names, mtimes and contents of the NIMS folder; position.txt (the NIMS-AQ's
-    own report, rewritten by it all the time) by name only."""
+    own report, rewritten by it all the time) by name only, and not its temporary
+    file (``.position.txt.*.tmp``, there while the NIMS-AQ replaces it)."""
     return {
         p.name: None if p.name == "position.txt" else (p.stat().st_mtime_ns, p.read_bytes())
         for p in sorted(folder.iterdir())
+        if not p.name.startswith(".position.txt.")
     }
 
 
