@@ -458,7 +458,7 @@ def test_a_good_config_runs_and_its_copy_gives_the_same_plan(lake_rig, tmp_path)
     assert (first / "config.toml").is_file()
     assert [float(r["x_m"]) for r in depth_rows(first)] == [0.0, 10.0, 20.0]
     plan = json.loads((first / "plan.json").read_text())
-    assert plan["sound_speed_source"] != "default (not measured)"  # temperature_c = 14
+    assert plan["sound_speed_source"] != "default, not measured"  # temperature_c = 14
     ok(nimscore_cli("survey", "--config", str(first / "config.toml"), "--out", str(second),
                     "--no-plots"))  # fmt: skip
     again = json.loads((second / "plan.json").read_text())

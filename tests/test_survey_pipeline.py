@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from nimscore.cli.survey import lake_plan, simulated_rig
+from nimscore.errors import InputError
 from nimscore.grid import OccupancyGrid, beam_points
 from nimscore.io import read_852
 from nimscore.sim.rig import SimulatedRig
@@ -79,6 +80,11 @@ def test_field_path_writes_the_simulated_file_set_without_truth(sim_lake, tmp_pa
     os.umask(mask)
     for name in ("summary.json", "summary.txt", "point_cloud.ply", "map_cells.ply", "files.json"):
         assert (tmp_path / name).stat().st_mode & 0o777 == 0o666 & ~mask, name
+    # a second field survey into the same folder is refused: the raw log is kept
+    before = (tmp_path / "raw.852").read_bytes()
+    with pytest.raises(InputError, match="--resume") as info:
+        Survey(lake10(), DeviceRig("loop://", tmp_path)).run(tmp_path, progress=False)
+    assert info.value.argument == "out" and (tmp_path / "raw.852").read_bytes() == before
 
 
 def test_raw_log_holds_every_ping(sim_lake):

@@ -84,6 +84,6 @@ def resolve_sound_speed(
             "up to 5%% long in cold water (give --sound-speed or --water-temp)",
             NOMINAL_SOUND_SPEED,
         )
-        c, source = NOMINAL_SOUND_SPEED, "default (not measured)"
+        c, source = NOMINAL_SOUND_SPEED, "default, not measured"
     range_scale(c)  # the bounds check, naming sound_speed_m_s
     return c, source

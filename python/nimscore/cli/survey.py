@@ -172,7 +172,7 @@ def survey_command(args: argparse.Namespace) -> int:
     plan = plan_from_args(args, base)
     if plan.port or plan.nims_dir:
         if not (plan.port and plan.nims_dir):
-            raise InputError("port", "a survey on real devices needs both --port and --nims-dir")
+            raise InputError("--port", "a survey on real devices needs both --port and --nims-dir")
         rig: Rig = DeviceRig(plan.port, plan.nims_dir)
     else:
         rig = simulated_rig(

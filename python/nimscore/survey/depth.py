@@ -67,6 +67,14 @@ log = logging.getLogger(__name__)
 DOWN_DEG = 0
 UP_DEG = 180
 
+#: A down range below this confidence is no bed: the echo core found no clear return
+#: (on the simulated lake a bed's is >= 0.43; noise, the payload at or below the bed,
+#: or the bed out of range give 0.1-0.25).
+MIN_BED_CONFIDENCE = 0.3
+#: A down range in the last tenth of the range setting may be a bed cut off: ping again
+#: at the next setting.
+NEAR_END_SHARE = 0.9
+
 #: ``(record, purpose, x_m, payload_z_m)`` for every ping the profiler takes.
 OnPing = Callable[[PingResultRecord, str, float, float], None]
 
@@ -292,18 +300,36 @@ class DepthProfiler:
             max_payload_z_m=self.max_payload_z_m,
         )
 
+    def _no_bed(self, down: tuple[np.ndarray, int]) -> bool:
+        """True if ``down`` shows no clear bed within its range setting."""
+        d, conf = estimate(down[0], down[1])
+        return not math.isfinite(d) or conf < MIN_BED_CONFIDENCE or d > NEAR_END_SHARE * down[1]
+
     def measure(self, x: float, expected: float) -> DepthSample:
-        """Move to ``x`` and measure the depth there."""
+        """Move to ``x`` and measure the depth there.
+
+        The payload goes to half the expected depth. If the bed is then too close
+        below it, or no clear bed is seen (the expectation was wrong: a steep rise
+        can put the payload at or below the bed), the payload goes up to
+        ``shallow_z_m`` and pings again; if the bed is still not seen within the
+        range setting, the next setting is tried, up to 50 m.
+        """
         oz = self.mount.offset_m[2]
         z = self._payload_z(expected)
         pos = self.nims.move_to(x, z)
         down, t0, t1 = self._pings(DOWN_DEG, self._setting(expected - z + oz), "down", pos.x, pos.z)
         d = estimate(down[0], down[1])[0] * self.scale
-        if z > self.shallow_z_m and (not math.isfinite(d) or d < self.clearance_m):
-            log.info("x=%.2f: bed too close below the payload; measuring from the surface", x)
+        if z > self.shallow_z_m and (
+            not math.isfinite(d) or d < self.clearance_m or self._no_bed(down)
+        ):
+            log.info("x=%.2f: no clear bed below the payload; measuring from the surface", x)
             z = self.shallow_z_m
             pos = self.nims.move_to(x, z)
             down, t0, t1 = self._pings(DOWN_DEG, self._setting(expected + oz), "down", pos.x, pos.z)
+        while self.range_m is None and self._no_bed(down) and down[1] < RANGES_M[-1]:
+            wider = next(r for r in RANGES_M if r > down[1])
+            log.info("x=%.2f: no bed within %d m; pinging again at %d m", x, down[1], wider)
+            down, t0, t1 = self._pings(DOWN_DEG, wider, "down", pos.x, pos.z)
         up = None
         if self.up_pings and z > self.shallow_z_m:
             up, _, t1 = self._pings(UP_DEG, self._setting(z - oz), "up", pos.x, pos.z)
@@ -326,7 +352,11 @@ class DepthProfiler:
     def expected_at(self, known: list[float]) -> float:
         """The depth expected at the next position from the depths measured so far."""
         if len(known) >= 2:
-            return max(known[-1] + (known[-1] - known[-2]), 0.2)
+            step = known[-1] - known[-2]
+            # a rising bed may rise faster still: allow for twice the last rise, so a
+            # steep bank does not put the payload at or below the bed (the robot's
+            # payload would hit it); a falling bed, the last fall
+            return max(known[-1] + (2 * step if step < 0 else step), 0.2)
         if known:
             return known[-1]
         return self.first_guess_m

@@ -61,7 +61,7 @@ from .metrics import (
 from .outputs import DepthLog, atomic_text, ply_comments, write_depth_csv, write_files_json
 from .plan import Mount, SurveyPlan
 from .ply import write_ply
-from .rawlog import LoggedPing, RawLog, read_rawlog, truncate_rawlog, utc_iso
+from .rawlog import RAW_NAME, LoggedPing, RawLog, read_rawlog, truncate_rawlog, utc_iso
 from .rig import Rig, Truth
 from .scan import ScanMapper, SpatialScan, new_grid
 from .summary import write_summary
@@ -588,8 +588,15 @@ class Survey:
             except FormatError as exc:
                 raise ResumeError(f"{out}: the raw log cannot be read ({exc})") from exc
         else:
+            if (out / RAW_NAME).exists() and rig.truth is None:
+                # a field day's raw log is the one copy of its pings: never overwrite it
+                raise InputError(
+                    "out",
+                    f"{out} already holds a survey's raw log ({RAW_NAME}): continue it with "
+                    "--resume, or give another output folder",
+                )
             out.mkdir(parents=True, exist_ok=True)
-            if (out / "raw.852").exists():
+            if (out / RAW_NAME).exists():
                 log.warning("%s holds a survey: starting afresh (--resume continues it)", out)
             _save_plan(out, plan, self.c, self.c_source, rig.description, self.run_info)
         truth = rig.truth
@@ -611,26 +618,35 @@ class Survey:
             "interrupted": False,
             "resumed": resume,
         }
-        with rig:
-            nims, sonar = rig.devices()
-            pinger = Pinger(sonar)
-            with RawLog(out, sound_speed_m_s=self.c, append=resume) as raw:
-                first_utc: dict[tuple[int, int], str] = {
-                    (p.scan, p.position): p.time_utc for p in reversed(kept)
-                }
+        # a stop signal anywhere from connecting on (opening the devices, the raw log,
+        # the probe, a ping) ends the survey the same way: what was measured is written
+        try:
+            with rig:
+                nims, sonar = rig.devices()
+                pinger = Pinger(sonar)
+                with RawLog(out, sound_speed_m_s=self.c, append=resume) as raw:
+                    first_utc: dict[tuple[int, int], str] = {
+                        (p.scan, p.position): p.time_utc for p in reversed(kept)
+                    }
 
-                def logger(purpose: str, position: int, scan: int = 0) -> Any:
-                    def add(rec: PingResultRecord, x: float, z: float) -> int:
-                        first_utc.setdefault((scan, position), utc_iso(rec.utc))
-                        return raw.add(
-                            rec.reply.raw, purpose=purpose, position=position, x_m=x, z_m=z,
-                            train_deg=rec.request.train_deg, range_m=rec.request.settings.range_m,
-                            settings=rec.request.settings, scan=scan, utc=rec.utc,
-                        )  # fmt: skip
+                    def logger(purpose: str, position: int, scan: int = 0) -> Any:
+                        def add(rec: PingResultRecord, x: float, z: float) -> int:
+                            first_utc.setdefault((scan, position), utc_iso(rec.utc))
+                            return raw.add(
+                                rec.reply.raw,
+                                purpose=purpose,
+                                position=position,
+                                x_m=x,
+                                z_m=z,
+                                train_deg=rec.request.train_deg,
+                                range_m=rec.request.settings.range_m,
+                                settings=rec.request.settings,
+                                scan=scan,
+                                utc=rec.utc,
+                            )
 
-                    return add
+                        return add
 
-                try:
                     # the head type, from a reply
                     probe = plan.settings.with_(range_m=plan.range_m or 10, train_deg=0)
                     pos = nims.position()
@@ -651,14 +667,14 @@ class Survey:
                     )
                     self._survey(work, nims, sonar, pinger, out, logger, first_utc, progress,
                                  summary)  # fmt: skip
-                except KeyboardInterrupt:
-                    summary["interrupted"] = True
-                    log.warning("survey interrupted; writing what was measured so far")
-                    summary["wall_time_s"] = time.monotonic() - t_wall
-                    finish(out, work, summary, argv=self.argv)
-                    raise
-                summary["loop"] = loop_stats(pinger.stats)
-            summary["elapsed_min"] = rig.elapsed_s() / 60
+                    summary["loop"] = loop_stats(pinger.stats)
+                summary["elapsed_min"] = rig.elapsed_s() / 60
+        except KeyboardInterrupt:
+            summary["interrupted"] = True
+            log.warning("survey interrupted; writing what was measured so far")
+            summary["wall_time_s"] = time.monotonic() - t_wall
+            finish(out, work, summary, argv=self.argv)
+            raise
         summary["wall_time_s"] = time.monotonic() - t_wall
         finish(out, work, summary, draw=draw, argv=self.argv)
         return summary

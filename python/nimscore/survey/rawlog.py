@@ -80,7 +80,7 @@ class LoggedPing:
     range_m: int
     echo: np.ndarray
     head_id: int
-    sound_velocity_m_s: float
+    sound_velocity_m_s: float | None  # None: the shot's header recorded no sound speed
 
 
 def utc_iso(t: dt.datetime) -> str:
@@ -273,7 +273,7 @@ def read_rawlog(folder: Path) -> list[LoggedPing]:
                 range_m=int(f[8]),
                 echo=np.asarray(r.echo),
                 head_id=int(r.header.head_id),
-                sound_velocity_m_s=float(r.sound_velocity_m_s),
+                sound_velocity_m_s=float(r.sound_velocity_m_s) if r.sound_velocity_set else None,
             )
         )
     return out

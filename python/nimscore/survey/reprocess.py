@@ -56,7 +56,7 @@ def reprocess(
     pings = read_rawlog(src)
     recorded = doc.get("sound_speed_m_s")
     if recorded is None and pings:
-        recorded = pings[0].sound_velocity_m_s or None
+        recorded = pings[0].sound_velocity_m_s
     c, source = resolve_sound_speed(
         sound_speed_m_s=sound_speed_m_s, water_temp_c=water_temp_c, header_m_s=recorded
     )
