@@ -1,11 +1,18 @@
 """The ``nimscore`` command line.
 
 * ``nimscore ranges FILE.852`` / ``nimscore sonar replay FILE.852``: a range per ping
-  of a recording, by the echo core's processor.
+  of a recording, by the echo core's processor, scaled by c / 1500 (``--sound-speed``,
+  ``--water-temp``, else the recording's header).
 * ``nimscore sonar ping --port URL [settings]``: one ping, decoded.
 * ``nimscore sonar record --port URL --out F.852 --count N``: record pings, crash-safe.
 * ``nimscore sim sonar``: start a simulated Imagenex 852 and print its port.
-* ``nimscore survey [--config field.toml] [plan flags]``: the survey (docs/field-config.md).
+* ``nimscore sim rig --nims-dir DIR``: a simulated NIMS-AQ + 852 over one world, for
+  rehearsing the field survey; prints the sonar's URL.
+* ``nimscore survey [--config field.toml] [plan flags]``: the survey, simulated or (with
+  ``--port`` and ``--nims-dir``) on the robot; ``--resume OUT`` continues one
+  (docs/field-survey.md, docs/field-config.md).
+* ``nimscore reprocess OUT``: a survey's outputs again from its raw log, no hardware.
+* ``nimscore echogram FILE.852``: the echogram of a recording.
 * ``nimscore calibrate``: the magnet-cable tick calibration, simulated.
 
 Every command takes ``-v`` (INFO log lines on stderr) and ``--log-file PATH``

@@ -35,12 +35,13 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import sys
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from .. import validate
 from ..devices.base import shielded
 from ..devices.nims.protocol import write_atomic
 from ..errors import InputError
@@ -56,58 +57,35 @@ _WORLDS = ("lake", "pool")
 log = logging.getLogger("nimscore")
 
 
-def _positive(text: str) -> float:
-    """An argparse type: a finite number > 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
-    return v
+def _arg(
+    convert: Callable[[str], Any], check: Callable[[str, Any], Any], what: str
+) -> Callable[[str], Any]:
+    """An argparse type: ``convert(text)`` checked by ``check`` (a :mod:`nimscore.validate`
+    function or one like it), its error as argparse's."""
+
+    def parse(text: str) -> Any:
+        try:
+            value = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not {what}: {text!r}") from None
+        try:
+            return check(what, value)
+        except InputError as exc:  # "what: must be ...": argparse names the option
+            raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{what}: ")) from None
+
+    return parse
 
 
-def _nonnegative(text: str) -> float:
-    """An argparse type: a finite number >= 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
-    return v
+def _speed_of_sound(name: str, value: float) -> float:
+    range_scale(validate.positive(name, value))  # 1300..1700 m/s
+    return value
 
 
-def _sound_speed(text: str) -> float:
-    """An argparse type: a sound speed in 1300-1700 m/s."""
-    v = _positive(text)
-    try:
-        range_scale(v)
-    except InputError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return v
-
-
-def _seed(text: str) -> int:
-    """An argparse type: a seed, an integer >= 0."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
-    return v
-
-
-def _port(text: str) -> int:
-    """An argparse type: a TCP port, 0 (any free port) to 65535."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
-    if not 0 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"must be 0..65535, got {v}")
-    return v
+_positive = _arg(float, validate.positive, "a number")
+_nonnegative = _arg(float, validate.nonnegative, "a number")
+_sound_speed = _arg(float, _speed_of_sound, "a sound speed")
+_seed = _arg(int, lambda n, v: validate.integer(n, v, lo=0), "an integer")
+_port = _arg(int, lambda n, v: validate.integer(n, v, lo=0, hi=65535), "a port number")
 
 
 def _check_folder(path: str) -> Path:

@@ -46,12 +46,11 @@ import logging
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 import numpy as np
 
-from ..devices.base import shielded
+from ..devices.base import Closing, shielded
 from ..devices.sonar852 import SonarSettings
 from ..errors import FormatError
 from ..io import Writer852, read_852
@@ -88,7 +87,7 @@ def utc_iso(t: dt.datetime) -> str:
     return t.astimezone(dt.timezone.utc).isoformat(timespec="microseconds")
 
 
-class RawLog:
+class RawLog(Closing):
     """Appends pings to ``folder/raw.852`` and ``folder/pings.csv``.
 
     Parameters
@@ -143,42 +142,27 @@ class RawLog:
         """Log one reply frame; returns its index in raw.852."""
         t = utc or dt.datetime.now(dt.timezone.utc)
         s = settings or SonarSettings()
-        with shielded():  # the record and its row, or neither (a stop signal waits)
-            return self._add(frame, purpose, position, x_m, z_m, train_deg, range_m, s, scan, t)
-
-    def _add(
-        self,
-        frame: bytes,
-        purpose: str,
-        position: int,
-        x_m: float,
-        z_m: float,
-        train_deg: int,
-        range_m: int,
-        s: SonarSettings,
-        scan: int,
-        t: dt.datetime,
-    ) -> int:
         assert self._raw is not None
-        self._raw.write(
-            frame,
-            timestamp=t.astimezone(dt.timezone.utc).replace(tzinfo=None),
-            settings={
-                "start_gain_db": s.start_gain_db,
-                "train_angle_deg": int(train_deg),
-                "pulse_length_us": s.pulse_us,
-                "sound_velocity_m_s": self.sound_speed_m_s,
-                "frequency_khz": s.frequency_khz,
-                "transducer_up": int(train_deg) == 180,
-                "user_text": f"{purpose} {position} {scan}",
-            },
-        )
-        index = self.count
-        self.count += 1
-        self._line(
-            f"{index},{utc_iso(t)},{position},{float(x_m)!r},{float(z_m)!r},{int(train_deg)},"
-            f"{purpose},{scan},{int(range_m)}"
-        )
+        with shielded():  # the record and its row, or neither (a stop signal waits)
+            self._raw.write(
+                frame,
+                timestamp=t.astimezone(dt.timezone.utc).replace(tzinfo=None),
+                settings={
+                    "start_gain_db": s.start_gain_db,
+                    "train_angle_deg": int(train_deg),
+                    "pulse_length_us": s.pulse_us,
+                    "sound_velocity_m_s": self.sound_speed_m_s,
+                    "frequency_khz": s.frequency_khz,
+                    "transducer_up": int(train_deg) == 180,
+                    "user_text": f"{purpose} {position} {scan}",
+                },
+            )
+            index = self.count
+            self.count += 1
+            self._line(
+                f"{index},{utc_iso(t)},{position},{float(x_m)!r},{float(z_m)!r},{int(train_deg)},"
+                f"{purpose},{scan},{int(range_m)}"
+            )
         return index
 
     def close(self) -> None:
@@ -187,17 +171,6 @@ class RawLog:
         if self._fd >= 0:
             os.close(self._fd)
             self._fd = -1
-
-    def __enter__(self) -> RawLog:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 def _records(raw: Path) -> tuple[Any, ...]:
