@@ -5,7 +5,10 @@ echo's dtype, errors from the one tree with the argument named, and the
 from __future__ import annotations
 
 import math
+import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -120,3 +123,30 @@ def test_beam_points_agree_with_the_grid():
     g.update_beam((2.0, 0.0, -1.0), 30.0, echo, 10.0)
     (x, y, z) = beam_points(2.0, -1.0, 30.0, 50 * 10.0 / 100)[0]
     assert g.occupied().tolist() == [[math.floor(v * (1 / 0.1)) for v in (x, y, z)]]
+
+
+def test_numpy_api_is_loaded_at_import_not_at_the_first_array_call():
+    """rust-numpy loads NumPy's C API on first use, running Python code (NumPy's version
+    check); a stop signal raised in that code made it panic in the middle of a survey
+    ("Failed to access NumPy array API capsule"). The extension loads it at import, so
+    the first call with an array runs no Python code of NumPy's."""
+    code = (
+        "import sys\n"
+        "import numpy as np\n"
+        "import nimscore._core as core\n"
+        "x = np.zeros(8)\n"
+        "seen = []\n"
+        "sys.setprofile(lambda f, e, a: seen.append(f.f_code.co_filename) if e == 'call' "
+        "else None)\n"
+        "core.local_maxima(x)\n"
+        "sys.setprofile(None)\n"
+        "print('\\n'.join(seen))\n"
+    )
+    parent = str(Path(nimscore.__file__).resolve().parent.parent)
+    env = {**os.environ, "PYTHONPATH": parent}
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60
+    )
+    assert out.returncode == 0, out.stderr
+    ran = [f for f in out.stdout.splitlines() if f]
+    assert not [f for f in ran if "numpy" in f], ran
