@@ -50,7 +50,9 @@ def test_beds_and_classes():
     for r_db, cls in expect.items():
         assert g.physical_class(r_db) == cls
     t = g.truth(g.random_scene(np.random.default_rng(0), relation="JR"))
-    assert {"r_db", "bed", "class", "E1", "E2", "F1", "F2", "source"} <= set(t)
+    assert {"r_db", "bed", "class", "E1", "E2", "F1", "F2", "source", "eq61_db"} <= set(t)
+    eq61 = t["r_db"] + 10 * math.log10(t["F1"]) - t["rs_db"]
+    assert abs(t["eq61_db"] - eq61) < 1e-9
 
 
 @pytest.mark.parametrize(
@@ -103,10 +105,9 @@ def test_multiple_brackets_r_noise_free(beam, width, s):
         e1 = _window_energy(prof, r, d - 0.1, d + p - 0.1, h, lp)
         e2 = _window_energy(prof, r, d + p - 0.1, d + 2 * p - 0.1, h, lp)
         meas = 10 * math.log10(float(e2) / float(e1))
-        # The tail under a wide beam over a rough bed leaks past the window (and the TVG
-        # weighs it by sec^2): allow 0.3 dB beyond the physics, 0.6 for the roughest case.
-        tol = 0.3 if s < 0.3 else 0.6
-        assert abs(meas - (m_db + shift)) <= tol, (tvg, meas, m_db + shift)
+        # Binning, the tail past the window and the TVG's sec^2 weighting of the tail
+        # (measured: -0.05..-0.02 dB) stay within 0.2 dB.
+        assert abs(meas - (m_db + shift)) <= 0.2, (tvg, meas, m_db + shift)
     prof = g.expected_profile(sc, range_m, n, tvg="ideal")
     i1 = int(np.argmax(np.where(r < d + p / 2, prof, 0)))
     i2 = int(np.argmax(np.where(r > d + p / 2, prof, 0)))
@@ -167,6 +168,10 @@ def test_fading_spread_of_single_looks():
     e = _window_energy(p**2, r, d - 0.05, d + 0.2, h, inst.pulse_range_m)
     spread = float(np.std(10 * np.log10(e)))
     assert 5.0 <= spread <= 6.1, spread
+    # End to end: the mean over looks is E1 after the instrument's TVG, in counts^2.
+    t = g.truth(sc)
+    tvg = d**2 * 10 ** (2 * g.TVG_ALPHA_DB_M * d / 10)
+    assert abs(10 * math.log10(e.mean() / (inst.sensitivity**2 * t["E1"] * tvg))) <= 0.3
     assert (p == 127).mean() < 1e-3
 
 

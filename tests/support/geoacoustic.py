@@ -432,7 +432,9 @@ def truth(scene: Scene) -> dict[str, object]:
     (the multiple's period, = depth), ``F1``, ``F2`` and the noise-free expected energies
     ``E1 = R^2 F1 A(D) / D^2`` and ``E2 = R^4 Rs^2 F2 A(D + P) / (D + P)^2`` (down, before
     gain and TVG, A the true absorption, re a perfect mirror at 1 m; E1 without the
-    sub-bottom tail, which is ``E1_volume``)."""
+    sub-bottom tail, which is ``E1_volume``); ``Es = Rs^2 A(h) / h^2``, the up ping's surface
+    echo, and ``eq61_db`` = 20 log R + 10 log F1 - 20 log Rs, the Eq. 6.1 reading (bed echo
+    over surface echo, r^2 and absorption corrected) that §2 says is not R."""
     a = arrivals(scene)
     d, p = scene.bed_range_m, scene.depth_m
     alpha = scene.instrument.alpha_db_m
@@ -442,9 +444,13 @@ def truth(scene: Scene) -> dict[str, object]:
     if scene.subbottom_db is not None:
         vol = (1 - scene.bed.r**2) ** 2 * 10 ** (scene.subbottom_db / 10) / d**2
         vol *= float(_absorb(d, alpha))
+    h = scene.head_depth_m
+    es = scene.surface_r**2 * float(_absorb(h, alpha)) / h**2
     return {
         "E1": e1,
         "E2": e2,
+        "Es": es,
+        "eq61_db": 10.0 * math.log10(e1 * d**2 / (es * h**2)) + 2.0 * alpha * (d - h),
         "bed": scene.bed.name,
         "class": physical_class(scene.bed.r_db),
         "r_db": scene.bed.r_db,
