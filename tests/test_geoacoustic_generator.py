@@ -225,3 +225,32 @@ def test_generator_imports_nothing_from_the_package_simulators():
     semantic = ROOT / "python" / "nimscore" / "semantic"
     for path in semantic.rglob("*.py"):
         assert "tests.support" not in path.read_text(encoding="utf-8"), path
+
+
+@pytest.mark.parametrize("beam", ["gaussian", "piston"])
+@pytest.mark.parametrize("width", [8.0, 20.0, 35.0])
+def test_beam_width_is_the_one_way_half_power_width(beam, width):
+    half = np.array([math.radians(width) / 2])
+    assert abs(g.beam_pattern_two_way(beam, width, half)[0] - 0.25) < 1e-3
+    assert g.beam_pattern_two_way(beam, width, np.array([0.0]))[0] == pytest.approx(1.0)
+
+
+def test_noisy_pings_average_to_the_noise_free_multiple_ratio():
+    """With noise, ring-down, fading and quantisation, the ratio of the mean window energies
+    over 300 unclipped pings stays within 1 dB of the noise-free one (instrument TVG)."""
+    rng = np.random.default_rng(7)
+    inst = g.Instrument(beam="piston", beam_width_deg=25.0, gain_db=6.0, sensitivity=70.0)
+    sc = g.Scene(inst, g.BEDS_APL[1], 0.15, head_depth_m=0.3, depth_m=3.5, surface_r=0.98)
+    n, range_m = 500, 10.0
+    h = range_m / n
+    r = (np.arange(n) + 0.5) * h
+    d, p = sc.bed_range_m, sc.depth_m
+    lp = inst.pulse_range_m
+    pk = g.pings(sc, 300, range_m, n, rng).astype(float)
+    assert (pk == 127).mean() < 0.01
+    e1 = _window_energy(pk**2, r, d - 0.1, d + 1.0, h, lp).mean()
+    e2 = _window_energy(pk**2, r, d + p - 0.1, d + p + 1.0, h, lp).mean()
+    prof = g.expected_profile(sc, range_m, n)
+    f1 = float(_window_energy(prof, r, d - 0.1, d + 1.0, h, lp))
+    f2 = float(_window_energy(prof, r, d + p - 0.1, d + p + 1.0, h, lp))
+    assert abs(10 * math.log10(e2 / e1) - 10 * math.log10(f2 / f1)) <= 1.0
