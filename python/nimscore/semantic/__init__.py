@@ -1,20 +1,23 @@
 """Semantic characterisation of the bed from echo line shape (seed §6.2).
 
 :func:`echo_features` (vectorised per-ping features), :func:`classify_sediment`
-(sand / clay / mud / rock / unknown) and :func:`reflection_coefficient` (Eq. 6.1).
+(sand / clay / mud / rock / unknown), :func:`reflection_coefficient` (Eq. 6.1) and
+:func:`bed_reflectivity` (the bed's reflection coefficient from its multiple, issue 14).
 
 Modules: :mod:`~nimscore.semantic.features` (per-ping features),
 :mod:`~nimscore.semantic.scene` (the classifier's scene features),
 :mod:`~nimscore.semantic.classify` (the model and inference),
 :mod:`~nimscore.semantic.params` (its fitted constants),
 :mod:`~nimscore.semantic.fit` (fitting them), :mod:`~nimscore.semantic.payload`
-(the payload-depth rule the model assumes) and
-:mod:`~nimscore.semantic.reflection` (Eq. 6.1). The training scenes are simulated
+(the payload-depth rule the model assumes),
+:mod:`~nimscore.semantic.reflection` (Eq. 6.1) and :mod:`~nimscore.semantic.bed`
+(the physical reading of the bed). The training scenes are simulated
 by :mod:`nimscore.sim.training`.
 """
 
 from __future__ import annotations
 
+from .bed import BedEstimate, bed_reflectivity
 from .classify import SedimentResult, classify_sediment
 from .features import FEATURE_NAMES, echo_features
 from .fit import fit_classifier
@@ -22,7 +25,9 @@ from .reflection import reflection_coefficient
 
 __all__ = [
     "FEATURE_NAMES",
+    "BedEstimate",
     "SedimentResult",
+    "bed_reflectivity",
     "classify_sediment",
     "echo_features",
     "fit_classifier",

@@ -1,0 +1,488 @@
+"""The physical reading of the bed: its reflection coefficient from the multiple (issue 14).
+
+:func:`bed_reflectivity` reads one position's down pings (and optionally up
+pings) and returns a :class:`BedEstimate`. The physics is
+``/work/shared/docs/sediment.md`` (sections 2-5); the method is below.
+
+Geometry (head at depth ``h`` below a flat surface, trained down, bed at range
+``D`` below the head; water depth ``D + h``):
+
+* first echo: head -> bed -> head, path ``2 D``, reported at range ``D``;
+* bed-surface-bed multiple: head -> bed (``D``) -> surface (``D + h``) ->
+  bed (``D + h``) -> head (``D``), path ``4 D + 2 h``, reported at range
+  ``2 D + h = D + P`` with the period ``P = D + h`` (the water depth);
+* not used: the bed -> head frame -> bed "head multiple" at ``2 D`` (it merges
+  with the surface multiple when ``h`` is below a pulse length) and the back
+  lobe's surface ghost at ``D + h`` (negligible for a forward-looking beam).
+
+Windows (samples of true length ``dx = range_m * (c / 1500) / n_samples``):
+the pulse ``L = ceil(c_nominal * tau / 2 / dx_nominal)`` samples (0.075 m for
+100 us), a margin ``m = max(2, L // 2)`` samples for the receiver's rise; first
+echo: front ``[b - m, b + L + m)`` and tail ``[b + L + m, b + L + m + T1)``,
+``T1 = max(L, round(0.25 D / dx))``; second echo: ``[b2 - m, b2 + L + m + T2)``
+with ``T2 = max(L, round(0.25 (2 D + h) / dx))`` (the multiple's footprint is
+seen from its image range, so its tail is longer). ``b`` is the first sample, after the
+ring-down, where the pings' median intensity reaches a quarter of its largest
+value (half the amplitude of the strongest echo, which is the first bed echo as
+``|R Rs| < 1``); ``b2 = b + P / dx``, ``P = D + h`` when
+``head_depth_m`` is given, else the pulse-long window of most energy with
+``P`` in ``[D, D + max(0.6 m, D / 2)]``.
+
+Energies are integrated intensities above the noise floor,
+``E = sum((a**2 - N0) * dx)`` in counts^2 m, where ``N0`` (counts^2) is the
+quietest mean square among the water column between the two echoes, before the
+bed (its second half) and after the multiple. Pings are averaged in energy,
+never in dB. With a ``20 log r`` TVG the spreading of the multiple's longer
+path is cancelled and its ratio needs no ``20 log((D + P) / D)`` spreading
+term (sediment.md section 3). Within the pulse-long front windows, where the
+return is specular, the TVG's rise across the pulse is undone: each sample's
+intensity is scaled by ``(r_0 / r_i)**2``, ``r_0`` the echo's start (the
+window's energy centroid less half the pulse); tail samples are scattered from
+the range they arrive from and stay as they are.
+
+Reading: ``M = E2 / E1`` (whole second echo over whole first echo) gives
+``20 log |R| in [10 log M, 10 log M + 3 dB] - 20 log |Rs|`` with ``|Rs| = 1``
+assumed (a calm surface, 0.9994). The bracket is widened on both sides by
+twice the jackknife standard error of ``10 log M`` over pings (with fewer than
+3 pings, by the one-look Rayleigh fading spread, 5.6 dB for each echo, over
+the square root of the number of pings), by the absorption uncertainty, and by
+the bytes' rounding (a half count per sample, ``|(a +- 1/2)^2 - a^2| <= a +
+1/4``, shrinking as ``1 / sqrt(n_pings)`` for noise-dithered pings). A
+clipped first echo makes ``E1`` a lower bound, so ``r_db_lo = -inf``; a
+clipped or truncated multiple makes ``E2`` one, so ``r_db_hi = +inf``. A
+multiple in range but under three standard errors of the noise energy in its
+window (with a floor of one count rms) gives ``r_db_lo = -inf`` and
+``r_db_hi`` from ``E2 <= max(E2, 0) + 3 sigma``.
+
+Absorption: the TVG makes up ``2 alpha_tvg r`` dB at range ``r``, the water
+takes ``2 alpha_w r``. The ratio is corrected by ``+2 (alpha_w - alpha_tvg)
+(D + h)`` dB when ``settings`` give the TVG's ``absorption_db_m`` and either
+the ``frequency_khz`` (fresh water: 0.02-0.03 dB/m at 330 kHz, 0.10-0.14 at
+675, 0.16-0.22 at 850 scaled as f^2; the middle is used and the half-range
+widens the bracket) or ``water_absorption_db_m``. Without ``settings`` nothing
+is corrected (about 1 dB at 5 m for a 0.2 dB/m TVG in 675 kHz fresh water).
+
+With up pings (head trained at the surface), Eq. 6.1 is read from whole-echo
+energies, ``U = E_bed / E_surface`` (TVG: no ``r**2`` term; absorption
+corrected over ``D - h_surface`` like the multiple), and with ``M`` as well the
+roughness ``x = 16 ln2 s^2 / Theta^2`` follows from ``U / M = (1 + 2x) / (1 +
+x)^2``, i.e. ``x = ((1 - g) + sqrt(1 - g)) / g`` for ``g = U / M < 1`` (0 for
+``g >= 1``), and ``R^2 = M (1 + 2x) / (1 + x)``. Without up pings the best
+estimate ``r_db`` is the specular reading ``10 log M`` (exact for a mirror, up
+to 3 dB low for a rough bed: the bracket says how much).
+
+The TVG law and the byte scale (linear amplitude, ``20 log r``) are assumed,
+not known (sediment.md section 5): every estimate carries ``"tvg_assumed"``.
+Speckle frozen at one raster point is not averaged out by its pings; pool
+neighbouring positions for that.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .. import validate
+from ..devices.sonar852.protocol import SonarSettings
+from ..errors import InputError, InputTypeError
+from ..sound import NOMINAL_SOUND_SPEED, range_scale
+
+__all__ = ["BedEstimate", "bed_reflectivity"]
+
+log = logging.getLogger(__name__)
+
+#: The 852's 7-bit ceiling.
+CEILING = 127
+#: Fresh-water absorption, dB/m, (low, high) per frequency in kHz (sediment.md §4).
+WATER_ABSORPTION_DB_M: dict[int, tuple[float, float]] = {
+    330: (0.02, 0.03),
+    675: (0.10, 0.14),
+    850: (0.10 * (850 / 675) ** 2, 0.14 * (850 / 675) ** 2),
+}
+#: One-look spread of 10 log E under Rayleigh fading (sediment.md §4), dB.
+FADING_DB = 5.6
+_TAIL_FRACTION = 0.25
+_NAN = float("nan")
+
+
+@dataclass(frozen=True)
+class BedEstimate:
+    """The bed's reflectivity at one position (see :mod:`nimscore.semantic.bed`).
+
+    Attributes
+    ----------
+    r_db : float
+        Best estimate of ``20 log10 |R|`` (dB); NaN when there is none.
+    r_db_lo, r_db_hi : float
+        The bracket of ``20 log10 |R|``, widened by the ping-to-ping spread.
+        ``-inf`` / ``+inf`` on a side that is not bounded (a multiple below the
+        noise; a clipped echo); NaN when there is no bracket.
+    eq61_db : float
+        Eq. 6.1's reading ``10 log10(E_bed / E_surface)`` from whole-echo
+        energies (NaN without up pings): instrument-dependent, ``20 log R + 10
+        log F1``.
+    roughness : float
+        ``x = 16 ln2 s^2 / Theta^2`` (slopes of rms ``s`` relative to the beam
+        width ``Theta``), solved from Eq. 6.1 and the multiple; NaN when not
+        both are available.
+    e1 : float
+        RoxAnn E1: ``10 log10`` of the first echo's tail energy (the window
+        after the pulse), dB re 1 count^2 m, averaged over pings in energy;
+        ``-inf`` when nothing is above the noise.
+    e2 : float
+        RoxAnn E2: ``10 log10`` of the whole second (bed-surface-bed) echo's
+        energy, dB re 1 count^2 m; NaN when out of range, ``-inf`` when
+        nothing is above the noise.
+    line_thickness_m : float
+        Equivalent width of the first echo, its energy over its mean squared
+        peak (m); NaN without a bed.
+    n_pings : int
+        Down pings used.
+    flags : frozenset of str
+        ``"saturated"`` (a window touches 127: the values are bounds),
+        ``"no_multiple"`` (the second echo is out of range or below noise),
+        ``"no_bed"`` (no first echo), ``"multiple_truncated"`` (the
+        second echo's tail runs past the last sample: its energy is a lower
+        bound), ``"few_pings"`` (< 3 pings: the spread is the fading prior),
+        ``"tvg_assumed"`` (always).
+    """
+
+    r_db: float
+    r_db_lo: float
+    r_db_hi: float
+    eq61_db: float
+    roughness: float
+    e1: float
+    e2: float
+    line_thickness_m: float
+    n_pings: int
+    flags: frozenset[str]
+
+
+def _pings(name: str, value: object) -> np.ndarray:
+    if not isinstance(value, np.ndarray):
+        raise InputTypeError(name, f"must be a numpy.ndarray of uint8, got {type(value).__name__}")
+    if value.dtype != np.uint8:
+        raise InputTypeError(name, f"must have dtype uint8 (the 852's bytes), got {value.dtype}")
+    if value.ndim != 2:
+        raise InputError(name, f"must be 2-D (n_pings, n_samples), got shape {value.shape}")
+    if value.shape[0] == 0 or value.shape[1] < 16:
+        raise InputError(name, f"needs >= 1 ping of >= 16 samples, got shape {value.shape}")
+    return np.ascontiguousarray(value)
+
+
+def _setting(settings: object, key: str) -> Any:
+    if isinstance(settings, SonarSettings):
+        return getattr(settings, key, None)
+    assert isinstance(settings, Mapping)
+    return settings.get(key)
+
+
+def _absorption(settings: object) -> tuple[float, float]:
+    """``(alpha_w - alpha_tvg, half-uncertainty)`` in dB/m; (0, 0) when unknown."""
+    if settings is None:
+        return 0.0, 0.0
+    tvg = _setting(settings, "absorption_db_m")
+    water = _setting(settings, "water_absorption_db_m")
+    freq = _setting(settings, "frequency_khz")
+    if tvg is None:
+        return 0.0, 0.0
+    a_tvg = validate.nonnegative("settings['absorption_db_m']", tvg)
+    if water is not None:
+        return validate.nonnegative("settings['water_absorption_db_m']", water) - a_tvg, 0.0
+    if freq is None:
+        return 0.0, 0.0
+    if int(freq) not in WATER_ABSORPTION_DB_M:
+        raise InputError(
+            "settings['frequency_khz']", f"must be one of {sorted(WATER_ABSORPTION_DB_M)}"
+        )
+    lo, hi = WATER_ABSORPTION_DB_M[int(freq)]
+    return 0.5 * (lo + hi) - a_tvg, 0.5 * (hi - lo)
+
+
+def _pulse_samples(settings: object, range_m: float, n_s: int) -> float:
+    """The transmit pulse's length in samples (not rounded)."""
+    pulse_us = 100.0 if settings is None else _setting(settings, "pulse_us")
+    tau = validate.positive("settings['pulse_us']", 100.0 if pulse_us is None else pulse_us)
+    return NOMINAL_SOUND_SPEED * tau * 1e-6 / 2 / (range_m / n_s)
+
+
+class _Echoes:
+    """Squared samples of one set of pings, with window sums."""
+
+    def __init__(self, a: np.ndarray, dx: float) -> None:
+        self.a = a
+        self.n, self.n_s = a.shape
+        self.sq = a.astype(np.float64) ** 2
+        self.dx = dx
+
+    def window(self, start: int, stop: int, pulse: float | None = None) -> np.ndarray:
+        """Per-ping sum of ``a**2`` over ``[start, stop)`` (clipped to the ping), times dx.
+
+        With ``pulse`` (its length in samples) the window holds a specular echo: the
+        TVG's rise across it is undone relative to the echo's start, the energy
+        centroid of the window (mean over pings) less half the pulse.
+        """
+        lo, hi = max(0, start), min(self.n_s, stop)
+        if hi <= lo:
+            return np.zeros(self.n)
+        seg = self.sq[:, lo:hi]
+        if pulse is not None:
+            r = np.arange(lo, hi, dtype=np.float64) + 0.5
+            w = seg.mean(axis=0)
+            if float(w.sum()) > 0:
+                ref = max(float(np.dot(w, r) / w.sum()) - pulse / 2, 0.5)
+                seg = seg * (ref / r) ** 2
+        return seg.sum(axis=1) * self.dx
+
+    def resolution(self, start: int, stop: int) -> float:
+        """Relative bound of the bytes' rounding on the window's mean energy.
+
+        ``|(a +- 1/2)^2 - a^2| <= a + 1/4`` per sample; pings dithered by their
+        noise round independently, so the bound shrinks as ``1 / sqrt(n)``.
+        """
+        lo, hi = max(0, start), min(self.n_s, stop)
+        e = float(self.sq[:, lo:hi].sum())
+        if hi <= lo or e <= 0:
+            return math.inf
+        q = float((self.a[:, lo:hi].astype(np.float64) + 0.25).sum())
+        return q / e / math.sqrt(self.n)
+
+    def noise(self, spans: list[tuple[int, int]]) -> float:
+        """Quietest mean square (counts^2) over the spans of >= 4 samples."""
+        vals = [
+            float(self.sq[:, max(0, lo) : min(self.n_s, hi)].mean())
+            for lo, hi in spans
+            if min(self.n_s, hi) - max(0, lo) >= 4
+        ]
+        return min(vals) if vals else 0.0
+
+    def clipped(self, start: int, stop: int) -> bool:
+        lo, hi = max(0, start), min(self.n_s, stop)
+        return hi > lo and bool(np.any(self.a[:, lo:hi] >= CEILING))
+
+
+def _edge(a: np.ndarray) -> int:
+    """Leading edge of the first strong echo in the pings' median intensity (-1: none).
+
+    The ring-down is skipped (when the mean square first rises above 4 noise
+    floors within the first 5 % of the ping, up to the first 4 samples in a row
+    back within them; the floor is the median mean square, at least a quarter count^2); the
+    edge is the first sample after it whose mean square reaches a quarter of the
+    largest one (half its amplitude), which must stand 10 floors above the floor and
+    reach 10 counts. The median over pings keeps one ping's spike from making a bed.
+    """
+    mean_sq = np.median(a.astype(np.float64) ** 2, axis=0)
+    n_s = len(mean_sq)
+    floor = max(float(np.median(mean_sq)), 0.25)
+    loud = np.flatnonzero(mean_sq > 4 * floor)
+    start = 0
+    if loud.size and loud[0] < max(8, n_s // 20):
+        q = (mean_sq[loud[0] :] <= 4 * floor).astype(np.int64)
+        run = np.convolve(q, np.ones(4, np.int64), mode="valid")  # 4 quiet samples in a row
+        quiet = np.flatnonzero(run == 4)
+        if quiet.size == 0:
+            return -1
+        start = int(loud[0] + quiet[0])
+    rest = mean_sq[start:]
+    top = float(rest.max())
+    if top < max(10 * floor, 100.0):
+        return -1
+    return start + int(np.flatnonzero(rest >= 0.25 * top)[0])
+
+
+def _jackknife_db(num: np.ndarray, den: np.ndarray) -> float:
+    """Jackknife standard error of ``10 log10(sum num / sum den)``; inf if undefined."""
+    n = len(num)
+    sn, sd = float(num.sum()), float(den.sum())
+    rest_n, rest_d = sn - num, sd - den
+    if n < 2 or np.any(rest_n <= 0) or np.any(rest_d <= 0):
+        return math.inf
+    vals = 10 * np.log10(rest_n / rest_d)
+    return float(math.sqrt((n - 1) / n * float(np.sum((vals - vals.mean()) ** 2))))
+
+
+def _db(e: float) -> float:
+    return 10 * math.log10(e) if e > 0 else -math.inf
+
+
+def bed_reflectivity(
+    down: np.ndarray,
+    range_m: float,
+    *,
+    up: np.ndarray | None = None,
+    head_depth_m: float | None = None,
+    sound_speed_m_s: float = 1500.0,
+    settings: SonarSettings | Mapping[str, Any] | None = None,
+) -> BedEstimate:
+    """The bed's reflection coefficient at one position, from its multiple (module docstring).
+
+    Parameters
+    ----------
+    down : numpy.ndarray of uint8, shape (n_pings, n_samples)
+        Pings with the head trained down at the bed (linear amplitude bytes,
+        20 log r TVG assumed).
+    range_m : float
+        Range setting: sample ``i`` is at ``i * range_m / n_samples`` nominal metres.
+    up : numpy.ndarray of uint8, shape (n_up, n_samples), optional
+        Pings trained up at the surface: enables Eq. 6.1 and the roughness.
+    head_depth_m : float, optional
+        Head depth below the surface (m): places the multiple at ``2 D + h``;
+        default: searched for.
+    sound_speed_m_s : float
+        True sound speed; ranges scale by ``c / 1500``.
+    settings : SonarSettings or mapping, optional
+        ``absorption_db_m`` (the TVG's), ``frequency_khz`` or
+        ``water_absorption_db_m``, ``pulse_us`` (default 100), and for the
+        out-of-range case a known ``roughness`` (x).
+
+    Returns
+    -------
+    BedEstimate
+
+    Raises
+    ------
+    InputTypeError
+        Pings that are not uint8 arrays.
+    InputError
+        Pings not 2-D or empty, up/down of different sample counts, a range,
+        depth or sound speed out of bounds.
+
+    Examples
+    --------
+    A mirror bed at 2 m with R = 0.5 and the head at the surface:
+
+    >>> import numpy as np
+    >>> down = np.zeros((4, 500), np.uint8)
+    >>> down[:, 100:104] = 100; down[:, 200:204] = 50  # 100 us: 3.75 samples
+    >>> est = bed_reflectivity(down, 10.0, head_depth_m=0.0)
+    >>> round(est.r_db), round(est.r_db_hi - est.r_db_lo), sorted(est.flags)
+    (-6, 3, ['tvg_assumed'])
+    """
+    a = _pings("down", down)
+    r_set = validate.positive("range_m", range_m)
+    if not math.isfinite(r_set):
+        raise InputError("range_m", f"must be finite, got {range_m!r}")
+    scale = range_scale(sound_speed_m_s)
+    n, n_s = a.shape
+    a_up = None
+    if up is not None:
+        a_up = _pings("up", up)
+        if a_up.shape[1] != n_s:
+            raise InputError("up", f"rows must have {n_s} samples like down, got {a_up.shape[1]}")
+    depth = None if head_depth_m is None else validate.nonnegative("head_depth_m", head_depth_m)
+    if settings is not None and not isinstance(settings, (SonarSettings, Mapping)):
+        raise InputTypeError("settings", f"must be SonarSettings or a mapping, got {settings!r}")
+    d_alpha, alpha_unc = _absorption(settings)
+    known_x = None if settings is None else _setting(settings, "roughness")
+    dx = r_set * scale / n_s
+    pulse_exact = _pulse_samples(settings, r_set, n_s)
+    big_l = max(1, math.ceil(pulse_exact - 1e-9))
+    m = max(2, big_l // 2)
+    flags = {"tvg_assumed"}
+    if n < 3:
+        flags.add("few_pings")
+    nan_est = dict(
+        r_db=_NAN, r_db_lo=_NAN, r_db_hi=_NAN, eq61_db=_NAN, roughness=_NAN,
+        e1=_NAN, e2=_NAN, line_thickness_m=_NAN, n_pings=n,
+    )  # fmt: skip
+    b = _edge(a)
+    if b < 0 or b + big_l + m > n_s:
+        flags |= {"no_bed", "no_multiple"}
+        return BedEstimate(**nan_est, flags=frozenset(flags))  # type: ignore[arg-type]
+    ech = _Echoes(a, dx)
+    d_m = b * dx
+    t1 = max(big_l, round(_TAIL_FRACTION * d_m / dx))
+    f0, f1, f2 = b - m, b + big_l + m, b + big_l + m + t1
+    front = ech.window(f0, f1, pulse=pulse_exact)
+    tail = ech.window(f1, f2)
+    # the multiple
+    if depth is not None:
+        b2 = b + round((d_m + depth) / dx)
+    else:  # the pulse-long window of most mean energy, P in [D, D + max(0.6 m, D / 2)]
+        run = np.convolve(ech.sq.mean(axis=0), np.ones(big_l), mode="valid")
+        k_lo, k_hi = 2 * b, min(n_s - big_l - m, 2 * b + round(max(0.6, 0.5 * d_m) / dx))
+        b2 = k_lo + int(np.argmax(run[k_lo : k_hi + 1])) if k_hi >= k_lo else 2 * b
+    h_est = depth if depth is not None else max(0.0, (b2 - b) * dx - d_m)
+    t2 = max(big_l, round(_TAIL_FRACTION * (2 * d_m + h_est) / dx))
+    s0, s1, s2 = b2 - m, b2 + big_l + m, b2 + big_l + m + t2
+    in_range = s1 <= n_s
+    n0 = ech.noise([(f2, s0), (b // 2, f0), (s2, n_s)] if in_range else [(f2, n_s), (b // 2, f0)])
+    w1 = f2 - f0
+    first = front + tail - n0 * w1 * dx
+    tail_e = tail - n0 * t1 * dx
+    peak = a[:, max(0, f0) : f1].max(axis=1).astype(np.float64)
+    e_first = float(first.mean())
+    thickness = e_first / float(np.mean(peak**2)) if np.any(peak > 0) else _NAN
+    sat1 = ech.clipped(f0, f2)
+    e1 = _db(float(tail_e.mean()))
+    spread_prior = FADING_DB * math.sqrt(2) / math.sqrt(n)
+    out = dict(nan_est, e1=e1, line_thickness_m=thickness)
+    if sat1:
+        flags.add("saturated")
+    # Eq. 6.1
+    u_db = _NAN
+    if a_up is not None:
+        bu = _edge(a_up)
+        if bu >= 0:
+            eu = _Echoes(a_up, dx)
+            tu = max(big_l, round(_TAIL_FRACTION * bu))
+            g0, g1, g2 = bu - m, bu + big_l + m, bu + big_l + m + tu
+            nu = eu.noise([(g2, g2 + 4 * (g2 - g0)), (g2, n_s)])
+            surf = eu.window(g0, g1, pulse=pulse_exact) + eu.window(g1, g2) - nu * (g2 - g0) * dx
+            if float(surf.mean()) > 0 and e_first > 0:
+                u_db = _db(e_first / float(surf.mean())) + 2 * d_alpha * (d_m - bu * dx)
+                out["eq61_db"] = u_db
+                if eu.clipped(g0, g2):
+                    flags.add("saturated")
+    if not in_range or e_first <= 0:
+        flags.add("no_multiple")
+        if known_x is not None and math.isfinite(u_db):
+            x = validate.nonnegative("settings['roughness']", known_x)
+            r_db = u_db + _db(1 + x)
+            wid = spread_prior if n < 3 else 2.0
+            out.update(r_db=r_db, r_db_lo=r_db - wid, r_db_hi=r_db + wid, roughness=x)
+        log.debug("bed_reflectivity: multiple out of range (b=%d, b2=%d, n_s=%d)", b, b2, n_s)
+        return BedEstimate(**out, flags=frozenset(flags))  # type: ignore[arg-type]
+    whole2 = ech.window(s0, s1, pulse=pulse_exact) + ech.window(s1, s2)
+    w2 = s2 - s0
+    second = whole2 - n0 * min(w2, n_s - s0) * dx
+    e2_mean = float(second.mean())
+    out["e2"] = _db(e2_mean)
+    sat2 = ech.clipped(s0, s2)
+    absorb = 2 * d_alpha * (d_m + h_est)
+    absorb_unc = 2 * alpha_unc * (d_m + h_est)
+    # detection: above three noise standard errors (a floor of one count rms)
+    sigma_e = max(n0, 1.0) * math.sqrt(w2) * dx / math.sqrt(n)
+    if e2_mean <= 3 * sigma_e:
+        flags.add("no_multiple")
+        bound = _db((max(e2_mean, 0.0) + 3 * sigma_e) / e_first) + absorb
+        hi = bound + 3.0 + absorb_unc
+        out.update(r_db_lo=-math.inf, r_db_hi=math.inf if sat1 else hi)
+        return BedEstimate(**out, flags=frozenset(flags))  # type: ignore[arg-type]
+    if sat2:
+        flags.add("saturated")
+    m_db = _db(e2_mean / e_first) + absorb
+    se = spread_prior if n < 3 else min(_jackknife_db(second, first), spread_prior)
+    quant = _db(1 + ech.resolution(f0, f2)) + _db(1 + ech.resolution(s0, s2))
+    wid = 2 * se + absorb_unc + quant
+    lo, hi = m_db - wid, m_db + 3.0 + wid
+    if sat1:  # E1 a lower bound: M an upper bound
+        lo = -math.inf
+    if s2 > n_s:  # the multiple's tail runs past the ping: E2 a lower bound
+        flags.add("multiple_truncated")
+    if sat2 or s2 > n_s:  # E2 a lower bound: M a lower bound
+        hi = math.inf
+    r_db = m_db
+    if math.isfinite(u_db):
+        g = 10 ** ((u_db - m_db) / 10)
+        x = 0.0 if g >= 1 else ((1 - g) + math.sqrt(1 - g)) / g
+        out["roughness"] = x
+        r_db = m_db + _db((1 + 2 * x) / (1 + x))
+    out.update(r_db=r_db, r_db_lo=lo, r_db_hi=hi)
+    return BedEstimate(**out, flags=frozenset(flags))  # type: ignore[arg-type]

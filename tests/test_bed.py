@@ -1,0 +1,261 @@
+"""bed_reflectivity (issue 14, item 1): analytic mirror echoes, bounds, bad inputs, CIDCO."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nimscore.errors import InputError, InputTypeError
+from nimscore.io import read_852
+from nimscore.semantic.bed import BedEstimate, bed_reflectivity
+
+CIDCO = Path(__file__).parent / "data" / "real" / "cidco-2016-11-18-echosounder.852"
+PULSE_M = 0.075  # 100 us at 1500 m/s
+
+
+def _pulse_energy(r0: float, edges: np.ndarray, pulse_m: float) -> np.ndarray:
+    """Bin integrals of a raised-cosine intensity pulse of length pulse_m starting at r0."""
+
+    def cum(r: np.ndarray) -> np.ndarray:  # integral of sin^2(pi u / T) from 0 to clip(u)
+        u = np.clip(r - r0, 0.0, pulse_m)
+        return u / 2 - pulse_m / (4 * np.pi) * np.sin(2 * np.pi * u / pulse_m)
+
+    return np.diff(cum(edges))
+
+
+def mirror_pings(
+    depth_m: float,
+    r_bed: float,
+    *,
+    gain_db: float = 0.0,
+    head_m: float = 0.2,
+    range_m: float = 30.0,
+    n_s: int = 500,
+    n_pings: int = 10,
+    rs: float = 1.0,
+    base: float = 18.0,
+    noise: float = 1.0,
+    seed: int = 0,
+    surface: bool = False,
+    pulse_us: float = 100.0,
+) -> np.ndarray:
+    """Analytic mirror echoes under a 20 log r TVG.
+
+    A flat mirror bed at range ``depth_m`` below the head, the head ``head_m``
+    below the surface. The pressure of the first echo at the head is
+    ``K R / (2 D)`` (image source), of the bed-surface-bed multiple
+    ``K R^2 Rs / (4 D + 2 h)``; the TVG multiplies each sample by its range
+    ``r_i`` (20 log r), the gain by ``10^(gain/20)``. A sample is the rms of the
+    envelope over its bin (an integrating receiver), plus complex Gaussian
+    noise of rms ``noise`` counts, as an envelope byte, clipped at 127. With
+    ``surface`` the head looks up: one echo from the surface at ``head_m``, of
+    pressure ``K Rs / (2 h)``.
+    """
+    rng = np.random.default_rng(seed)
+    dx = range_m / n_s
+    edges = np.arange(n_s + 1) * dx
+    r_mid = edges[:-1] + dx / 2
+    intensity = np.zeros(n_s)
+    k = base  # peak amplitude of a unit reflector after TVG at 0 dB gain, counts
+    if surface:
+        echoes = [(head_m, rs, 2 * head_m)]
+    else:
+        echoes = [(depth_m, r_bed, 2 * depth_m), (2 * depth_m + head_m, r_bed**2 * rs,
+                                                  4 * depth_m + 2 * head_m)]  # fmt: skip
+    for r0, coef, path in echoes:
+        # pressure K coef / path at the head, times the TVG 2 r_i (so that a unit
+        # reflector reads K after TVG at its leading edge): intensity per bin
+        e = (
+            _pulse_energy(r0, edges, 1500 * pulse_us * 1e-6 / 2) / dx * 2
+        )  # 2 sin^2: a mean of 1 over the pulse
+        intensity += e * (k * coef / path * 2 * r_mid) ** 2
+    amp = np.sqrt(intensity) * 10 ** (gain_db / 20)
+    z = amp[None, :] + noise / math.sqrt(2) * (
+        rng.standard_normal((n_pings, n_s)) + 1j * rng.standard_normal((n_pings, n_s))
+    )
+    # a ring-down at the start, as the head makes
+    out = np.abs(z)
+    out[:, :8] += 40
+    return np.clip(np.rint(out), 0, 127).astype(np.uint8)
+
+
+def _range_for(depth: float, head: float) -> float:
+    need = 1.35 * (2 * depth + head) + 0.3
+    return next(r for r in (5.0, 10.0, 20.0, 30.0, 40.0, 50.0) if r >= need)
+
+
+R_TRUE = (0.4, 0.55, 0.7)
+
+
+def mirror_grid(pulse_us: float, gains: tuple[float, ...], r_true: tuple[float, ...]) -> float:
+    """Largest |r_db - 20 log R| over depths 1-10 m, ``gains`` and ``r_true``."""
+    errs = []
+    for depth in (1.0, 2.0, 3.0, 5.0, 7.0, 10.0):
+        for gain in gains:
+            for r in r_true:
+                rng_m = _range_for(depth, 0.2)
+                # the first echo peaks at ~112 counts at 16 dB: 7 bits hold the whole grid
+                k = 112 / (10 ** (16 / 20) * math.sqrt(2) * r)
+                p = mirror_pings(
+                    depth, r, gain_db=gain, range_m=rng_m, base=k, noise=0.7, n_pings=30,
+                    seed=int(depth * 7 + gain), pulse_us=pulse_us,
+                )  # fmt: skip
+                est = bed_reflectivity(p, rng_m, head_depth_m=0.2, settings={"pulse_us": pulse_us})
+                assert "saturated" not in est.flags and "no_multiple" not in est.flags
+                truth = 20 * math.log10(r)
+                errs.append(abs(est.r_db - truth))
+                assert est.r_db_lo <= truth <= est.r_db_hi
+    return max(errs)
+
+
+def test_mirror_recovers_r_within_0p2_db() -> None:
+    # 250 us pulse: 3 samples at 30 m range; 30 dithered pings
+    assert mirror_grid(250.0, (0.0, 4.0, 8.0, 12.0, 16.0), R_TRUE) < 0.2
+
+
+def test_mirror_short_pulse_from_8_db() -> None:
+    # 100 us pulse (1.25 samples at 30 m): the 7-bit bytes of a weak multiple limit it
+    assert mirror_grid(100.0, (8.0, 12.0, 16.0), R_TRUE) < 0.2
+
+
+def test_mirror_without_head_depth_finds_the_multiple() -> None:
+    p = mirror_pings(3.0, 0.5, gain_db=8.0, range_m=10.0, head_m=0.3)
+    est = bed_reflectivity(p, 10.0)
+    assert abs(est.r_db - 20 * math.log10(0.5)) < 0.2
+    assert est.n_pings == 10 and "tvg_assumed" in est.flags
+    assert est.line_thickness_m > 0
+
+
+def test_sound_speed_scales_ranges() -> None:
+    # the echoes are where a 1450 m/s sound puts them; the head says 1500
+    c = 1450.0
+    p = mirror_pings(
+        3.0 * 1500 / c, 0.5, gain_db=12.0, range_m=10.0, head_m=0.2 * 1500 / c, base=25.0,
+        noise=0.7, n_pings=30,
+    )  # fmt: skip
+    est = bed_reflectivity(p, 10.0, head_depth_m=0.2, sound_speed_m_s=c)
+    assert abs(est.r_db - 20 * math.log10(0.5)) < 0.2
+
+
+def test_saturated_first_echo_gives_an_upper_bound() -> None:
+    p = mirror_pings(3.0, 0.4, gain_db=30.0, range_m=10.0)
+    est = bed_reflectivity(p, 10.0, head_depth_m=0.2)
+    truth = 20 * math.log10(0.4)
+    assert "saturated" in est.flags
+    assert est.r_db_lo == -math.inf
+    assert truth <= est.r_db_hi
+
+
+def test_soft_bed_one_sided_bracket() -> None:
+    r = 0.04  # -28 dB: the multiple (R^2 against R) is lost in the noise
+    k = 100 / (10 ** (16 / 20) * math.sqrt(2) * r)  # the first echo peaks at ~100 counts
+    p = mirror_pings(3.0, r, gain_db=16.0, range_m=10.0, base=k, noise=3.0)
+    est = bed_reflectivity(p, 10.0, head_depth_m=0.2)
+    assert "no_multiple" in est.flags
+    assert est.r_db_lo == -math.inf
+    assert math.isfinite(est.r_db_hi) and est.r_db_hi >= 20 * math.log10(r)
+    assert math.isnan(est.r_db)
+
+
+def test_multiple_out_of_range() -> None:
+    p = mirror_pings(4.0, 0.5, gain_db=8.0, range_m=5.0)
+    est = bed_reflectivity(p, 5.0, head_depth_m=0.2)
+    assert "no_multiple" in est.flags
+    assert math.isnan(est.r_db) and math.isnan(est.r_db_lo) and math.isnan(est.r_db_hi)
+    assert math.isnan(est.e2) and math.isfinite(est.line_thickness_m)
+
+
+def _rough_pings(depth: float, r: float, x: float, gain: float, seed: int) -> tuple:
+    """Down and up pings whose energies carry F1 = 1/(1+x), F2 = 1/(1+2x)."""
+    f1, f2 = 1 / (1 + x), 1 / (1 + 2 * x)
+    # an effective reflector: first echo R sqrt(F1), multiple R^2 sqrt(F2)
+    down = mirror_pings(depth, 1.0, gain_db=gain, range_m=10.0, seed=seed, base=18.0)
+    # build directly: scale the two echoes by their own factors
+    d1 = mirror_pings(depth, r * math.sqrt(f1), gain_db=gain, range_m=10.0, seed=seed, noise=0.0)
+    d2 = mirror_pings(depth, r, gain_db=gain, range_m=10.0, seed=seed, noise=0.0)
+    cut = int((1.5 * depth + 0.1) / (10.0 / 500))
+    down = d1.astype(np.float64)
+    # the multiple of d2 scaled to R^2 F2^(1/2) in amplitude
+    down[:, cut:] = d2[:, cut:] * math.sqrt(f2)
+    rng = np.random.default_rng(seed + 1)
+    down = np.abs(
+        down + 0.7 * (rng.standard_normal(down.shape) + 1j * rng.standard_normal(down.shape))
+    )
+    down = np.clip(np.rint(down), 0, 127).astype(np.uint8)
+    up = mirror_pings(depth, 1.0, gain_db=gain, range_m=10.0, seed=seed + 2, surface=True,
+                      head_m=1.0)  # fmt: skip
+    return down, up
+
+
+def test_up_pings_solve_roughness() -> None:
+    for x in (0.0, 0.5, 2.0):
+        down, up = _rough_pings(3.0, 0.6, x, 8.0, seed=3)
+        est = bed_reflectivity(down, 10.0, up=up, head_depth_m=0.2)
+        truth = 20 * math.log10(0.6)
+        f1_db = -10 * math.log10(1 + x)
+        assert abs(est.eq61_db - (truth + f1_db)) < 0.3, (x, est)
+        assert abs(est.roughness - x) < 0.15 * (1 + x), (x, est.roughness)
+        assert abs(est.r_db - truth) < 0.3, (x, est.r_db)
+        assert est.r_db_lo <= truth <= est.r_db_hi
+
+
+def test_absorption_settings_correct_the_extra_path() -> None:
+    p = mirror_pings(3.0, 0.5, gain_db=8.0, range_m=10.0)
+    base = bed_reflectivity(p, 10.0, head_depth_m=0.2)
+    est = bed_reflectivity(
+        p, 10.0, head_depth_m=0.2, settings={"absorption_db_m": 0.2, "water_absorption_db_m": 0.1}
+    )
+    assert est.r_db == pytest.approx(base.r_db - 2 * 0.1 * 3.2, abs=0.01)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "exc", "name"),
+    [
+        ({"down": np.zeros((3, 100), np.float64)}, InputTypeError, "down"),
+        ({"down": [[1, 2, 3]]}, InputTypeError, "down"),
+        ({"down": np.zeros(100, np.uint8)}, InputError, "down"),
+        ({"down": np.zeros((0, 100), np.uint8)}, InputError, "down"),
+        ({"up": np.zeros((3, 90), np.uint8)}, InputError, "up"),
+        ({"up": np.zeros((3, 100), np.int16)}, InputTypeError, "up"),
+        ({"range_m": 0.0}, InputError, "range_m"),
+        ({"range_m": -5.0}, InputError, "range_m"),
+        ({"range_m": float("nan")}, InputError, "range_m"),
+        ({"head_depth_m": -1.0}, InputError, "head_depth_m"),
+        ({"sound_speed_m_s": 10.0}, InputError, "sound_speed_m_s"),
+        ({"settings": 3}, InputTypeError, "settings"),
+    ],
+)
+def test_bad_inputs(kwargs: dict, exc: type, name: str) -> None:
+    args = {"down": np.zeros((3, 100), np.uint8), "range_m": 10.0} | kwargs
+    with pytest.raises(exc) as info:
+        bed_reflectivity(args.pop("down"), args.pop("range_m"), **args)
+    assert info.value.argument == name
+
+
+def test_silent_pings_no_bed() -> None:
+    est = bed_reflectivity(np.zeros((3, 100), np.uint8), 10.0)
+    assert isinstance(est, BedEstimate)
+    assert "no_bed" in est.flags and math.isnan(est.r_db)
+
+
+def test_cidco_recording_groups() -> None:
+    rec = read_852(CIDCO)
+    echoes = rec.echoes
+    assert float(rec.range_m[0]) == 10.0
+    results = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for s in range(0, len(echoes) - 9, 10):
+            results.append(bed_reflectivity(echoes[s : s + 10], 10.0))
+    assert len(results) >= 90
+    beds = [e for e in results if "no_bed" not in e.flags]
+    assert len(beds) >= 30
+    sat = np.mean(["saturated" in e.flags for e in beds])
+    assert sat > 0.8  # sediment.md §4: 94 % of first bed echoes clip at 12 dB
+    for e in results:
+        if "saturated" in e.flags and "no_bed" not in e.flags:
+            assert e.r_db_lo == -math.inf or e.r_db_hi == math.inf or math.isnan(e.r_db_lo)
