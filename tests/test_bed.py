@@ -172,9 +172,7 @@ def test_multiple_out_of_range() -> None:
 def _rough_pings(depth: float, r: float, x: float, gain: float, seed: int) -> tuple:
     """Down and up pings whose energies carry F1 = 1/(1+x), F2 = 1/(1+2x)."""
     f1, f2 = 1 / (1 + x), 1 / (1 + 2 * x)
-    # an effective reflector: first echo R sqrt(F1), multiple R^2 sqrt(F2)
-    down = mirror_pings(depth, 1.0, gain_db=gain, range_m=10.0, seed=seed, base=18.0)
-    # build directly: scale the two echoes by their own factors
+    # an effective reflector: first echo R sqrt(F1), multiple R^2 sqrt(F2), in amplitude
     d1 = mirror_pings(depth, r * math.sqrt(f1), gain_db=gain, range_m=10.0, seed=seed, noise=0.0)
     d2 = mirror_pings(depth, r, gain_db=gain, range_m=10.0, seed=seed, noise=0.0)
     cut = int((1.5 * depth + 0.1) / (10.0 / 500))
@@ -203,6 +201,19 @@ def test_up_pings_solve_roughness() -> None:
         assert est.r_db_lo <= truth <= est.r_db_hi
 
 
+def test_out_of_range_with_up_pings_and_known_roughness() -> None:
+    down, up = _rough_pings(3.0, 0.6, 1.0, 8.0, seed=5)
+    short = down[:, :300]  # 6 m of 10: the multiple at 6.2 m is cut off
+    est = bed_reflectivity(
+        short, 6.0, up=up[:, :300], head_depth_m=0.2, settings={"roughness": 1.0}
+    )
+    truth = 20 * math.log10(0.6)
+    assert "no_multiple" in est.flags
+    assert abs(est.r_db - truth) < 0.3 and est.r_db_lo <= truth <= est.r_db_hi
+    bare = bed_reflectivity(short, 6.0, up=up[:, :300], head_depth_m=0.2)
+    assert math.isnan(bare.r_db_lo) and math.isfinite(bare.eq61_db)
+
+
 def test_absorption_settings_correct_the_extra_path() -> None:
     p = mirror_pings(3.0, 0.5, gain_db=8.0, range_m=10.0)
     base = bed_reflectivity(p, 10.0, head_depth_m=0.2)
@@ -210,6 +221,18 @@ def test_absorption_settings_correct_the_extra_path() -> None:
         p, 10.0, head_depth_m=0.2, settings={"absorption_db_m": 0.2, "water_absorption_db_m": 0.1}
     )
     assert est.r_db == pytest.approx(base.r_db - 2 * 0.1 * 3.2, abs=0.01)
+
+
+def test_sonar_settings_absorption() -> None:
+    from nimscore.devices.sonar852.protocol import SonarSettings
+
+    p = mirror_pings(3.0, 0.5, gain_db=8.0, range_m=10.0)
+    base = bed_reflectivity(p, 10.0, head_depth_m=0.2)
+    est = bed_reflectivity(p, 10.0, head_depth_m=0.2, settings=SonarSettings())
+    # 675 kHz fresh water 0.12 +- 0.02 dB/m against the TVG's 0.2, over 2 (D + h)
+    assert est.r_db == pytest.approx(base.r_db - 2 * 0.08 * 3.2, abs=0.01)
+    widen = (est.r_db_hi - est.r_db_lo) - (base.r_db_hi - base.r_db_lo)
+    assert widen == pytest.approx(2 * 2 * 0.02 * 3.2, abs=0.01)
 
 
 @pytest.mark.parametrize(

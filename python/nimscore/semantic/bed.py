@@ -117,7 +117,8 @@ class BedEstimate:
     Attributes
     ----------
     r_db : float
-        Best estimate of ``20 log10 |R|`` (dB); NaN when there is none.
+        Best estimate of ``20 log10 |R|`` (dB); NaN when there is none. With
+        ``"saturated"`` it is a bound, on the side the bracket leaves finite.
     r_db_lo, r_db_hi : float
         The bracket of ``20 log10 |R|``, widened by the ping-to-ping spread.
         ``-inf`` / ``+inf`` on a side that is not bounded (a multiple below the
@@ -463,7 +464,7 @@ def bed_reflectivity(
         flags.add("no_multiple")
         bound = _db((max(e2_mean, 0.0) + 3 * sigma_e) / e_first) + absorb
         hi = bound + 3.0 + absorb_unc
-        out.update(r_db_lo=-math.inf, r_db_hi=math.inf if sat1 else hi)
+        out.update(r_db_lo=-math.inf, r_db_hi=hi)  # a clipped E1 only lowers the true M
         return BedEstimate(**out, flags=frozenset(flags))  # type: ignore[arg-type]
     if sat2:
         flags.add("saturated")
