@@ -28,6 +28,11 @@ value (half the amplitude of the strongest echo, which is the first bed echo as
 ``head_depth_m`` is given, else the pulse-long window of most energy with
 ``P`` in ``[D, D + max(0.6 m, D / 2)]``.
 
+When the multiple is out of range, a ``roughness`` x given in ``settings``
+turns Eq. 6.1 into ``R^2 = U (1 + x)``, bracketed by twice the standard error
+of ``10 log U`` over the two sets of pings, the absorption uncertainty and the
+bytes' rounding (below).
+
 Energies are integrated intensities above the noise floor,
 ``E = sum((a**2 - N0) * dx)`` in counts^2 m, where ``N0`` (counts^2) is the
 quietest mean square among the water column between the two echoes, before the
@@ -308,6 +313,22 @@ def _jackknife_db(num: np.ndarray, den: np.ndarray) -> float:
     return float(math.sqrt((n - 1) / n * float(np.sum((vals - vals.mean()) ** 2))))
 
 
+def _ratio_se_db(num: np.ndarray, den: np.ndarray) -> float:
+    """Standard error of ``10 log10(mean num / mean den)`` for independent sets of pings.
+
+    Fewer than 3 pings in either set: the one-look fading spread (sediment.md §4).
+    """
+    if len(num) < 3 or len(den) < 3:
+        return FADING_DB * math.sqrt(1 / len(num) + 1 / len(den))
+    cv2 = 0.0
+    for e in (num, den):
+        mean = float(e.mean())
+        if mean <= 0:
+            return math.inf
+        cv2 += float(e.var(ddof=1)) / mean**2 / len(e)
+    return 10 / math.log(10) * math.sqrt(cv2)
+
+
 def _db(e: float) -> float:
     return 10 * math.log10(e) if e > 0 else -math.inf
 
@@ -428,6 +449,7 @@ def bed_reflectivity(
         flags.add("saturated")
     # Eq. 6.1
     u_db = _NAN
+    spread_u, h_u, quant_u = math.inf, 0.0, 0.0
     if a_up is not None:
         bu = _edge(a_up)
         if bu >= 0:
@@ -439,6 +461,9 @@ def bed_reflectivity(
             if float(surf.mean()) > 0 and e_first > 0:
                 u_db = _db(e_first / float(surf.mean())) + 2 * d_alpha * (d_m - bu * dx)
                 out["eq61_db"] = u_db
+                h_u = bu * dx
+                spread_u = _ratio_se_db(first, surf)
+                quant_u = _db(1 + ech.resolution(f0, f2)) + _db(1 + eu.resolution(g0, g2))
                 if eu.clipped(g0, g2):
                     flags.add("saturated")
     if not in_range or e_first <= 0:
@@ -446,7 +471,7 @@ def bed_reflectivity(
         if known_x is not None and math.isfinite(u_db):
             x = validate.nonnegative("settings['roughness']", known_x)
             r_db = u_db + _db(1 + x)
-            wid = spread_prior if n < 3 else 2.0
+            wid = 2 * spread_u + 2 * alpha_unc * abs(d_m - h_u) + quant_u
             out.update(r_db=r_db, r_db_lo=r_db - wid, r_db_hi=r_db + wid, roughness=x)
         log.debug("bed_reflectivity: multiple out of range (b=%d, b2=%d, n_s=%d)", b, b2, n_s)
         return BedEstimate(**out, flags=frozenset(flags))  # type: ignore[arg-type]
@@ -464,6 +489,9 @@ def bed_reflectivity(
         flags.add("no_multiple")
         bound = _db((max(e2_mean, 0.0) + 3 * sigma_e) / e_first) + absorb
         hi = bound + 3.0 + absorb_unc
+        if s2 > n_s:  # energy past the last sample is not bounded
+            flags.add("multiple_truncated")
+            hi = math.inf
         out.update(r_db_lo=-math.inf, r_db_hi=hi)  # a clipped E1 only lowers the true M
         return BedEstimate(**out, flags=frozenset(flags))  # type: ignore[arg-type]
     if sat2:
