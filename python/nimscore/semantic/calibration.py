@@ -7,8 +7,12 @@ rocks", "medium sand"), taken with one instrument setting.
 Features of an estimate: ``r`` (dB), ``e1`` (dB) and ``line_thickness_m``.
 ``r`` is ``r_db`` when the roughness was solved (up pings), else the middle of
 a finite bracket (``10 log M + 1.5 dB``: the bracket's centre), else ``r_db``
-(NaN or a bound); its measurement spread ``sigma_m`` is a quarter of a finite
-bracket's width (the bracket as about +-2 sigma), else :data:`R_SPREAD_DB`.
+(a bound when clipped), else the upper bound of an "at most" bracket (a
+multiple under the noise), else NaN. Its measurement spread ``sigma_m`` is a
+quarter of a finite bracket's width (the bracket as about +-2 sigma), else
+:data:`R_SPREAD_DB`; an "at most" bound takes no part in the offset but does in
+the centres (a site's soft beds read as their noise bound, consistently for one
+setting). Missing features are left out of the fit and of distances.
 
 The instrument offset. A mis-known TVG law, absorption or beam makes the reading
 ``r`` off by a constant ``delta`` dB for a given setting (gain and a 20 log r TVG
@@ -20,7 +24,10 @@ values and half their spread plus 1 dB; the class names ``hard``, ``sand``,
 ``soft`` (and ``mud``, ``gravel``) the centre and ``width / sqrt(12)`` of their
 interval. ``delta`` is the weighted mean of ``r_i - mu_i`` with weights ``1 /
 (sigma_p^2 + sigma_m^2)``, with a zero-mean prior of :data:`OFFSET_PRIOR_DB`
-(one pseudo-observation). Labels with unknown names contribute nothing to
+(one pseudo-observation), made robust by Huber weights (a core more than
+:data:`HUBER_K` standard deviations from the fit counts as at that distance;
+iterated from 0): a reading far from its name's prior, such as a soft bed whose
+multiple reads high, pulls the offset less. Labels with unknown names contribute nothing to
 ``delta``: fitted jointly with free per-label centres, their residuals are
 absorbed by their centres, so the joint least-squares offset is the one from the
 known names alone. Without any known name the offset is 0 (not identifiable).
@@ -34,7 +41,7 @@ over its finite features and a posterior ``softmax(-d^2 / 2)`` over the labels
 (equal priors).
 
 Leave-one-out: each core is labelled by a calibration fitted without it
-(``loo_correct`` of ``loo_total`` cores with a finite ``r``).
+(``loo_correct`` of ``loo_total`` cores with any finite feature).
 
 The JSON (``save``/``load``) holds the settings it was fitted for:
 ``frequency_khz``, ``pulse_us``, ``range_m``, ``start_gain_db``. Applying it
@@ -78,6 +85,9 @@ SETTING_KEYS: tuple[str, ...] = ("frequency_khz", "pulse_us", "range_m", "start_
 R_SPREAD_DB = 3.0
 #: Prior standard deviation of the instrument offset (dB).
 OFFSET_PRIOR_DB = 10.0
+#: Huber's k (in standard deviations) and iterations of the offset's robust mean.
+HUBER_K = 1.5
+HUBER_ITERATIONS = 10
 #: Floors of the within-label spread per feature (r dB, e1 dB, thickness m).
 FEATURE_FLOORS: tuple[float, float, float] = (1.5, 2.0, 0.01)
 _FORMAT = "nimscore.sediment_calibration/1"
@@ -131,18 +141,26 @@ def _settings_dict(settings: object) -> dict[str, float]:
 
 def _features(est: BedEstimate) -> tuple[np.ndarray, float]:
     """``([r, e1, thickness], sigma_m of r)``; NaN where a feature is missing."""
-    lo, hi = float(est.r_db_lo), float(est.r_db_hi)
+    lo, hi, r_db = float(est.r_db_lo), float(est.r_db_hi), float(est.r_db)
     bracket = math.isfinite(lo) and math.isfinite(hi)
-    if math.isfinite(float(est.roughness)) and math.isfinite(float(est.r_db)):
-        r = float(est.r_db)
+    sig = 0.25 * (hi - lo) if bracket else R_SPREAD_DB
+    if math.isfinite(float(est.roughness)) and math.isfinite(r_db):
+        r = r_db
     elif bracket:
         r = 0.5 * (lo + hi)
+    elif math.isfinite(r_db):
+        r = r_db
+    elif math.isfinite(hi):  # "at most": the bound, no part in the offset
+        r, sig = hi, math.inf
     else:
-        r = float(est.r_db) if math.isfinite(float(est.r_db)) else math.nan
-    sig = 0.25 * (hi - lo) if bracket else R_SPREAD_DB
+        r = math.nan
     e1 = float(est.e1) if math.isfinite(float(est.e1)) else math.nan
     t = float(est.line_thickness_m)
     return np.array([r, e1, t if math.isfinite(t) else math.nan]), max(sig, 0.1)
+
+
+def _sig_centre(sig: np.ndarray) -> np.ndarray:
+    return np.where(np.isfinite(sig), sig, R_SPREAD_DB)
 
 
 def _prior(label: str) -> tuple[float, float] | None:
@@ -167,7 +185,7 @@ class SedimentCalibration:
         The pooled within-label spread per feature, used to standardise distances.
     loo_correct, loo_total : int
         Leave-one-out: cores labelled right by a calibration fitted without them,
-        of those with a finite ``r``.
+        of those with any finite feature.
     """
 
     settings: dict[str, float]
@@ -194,7 +212,7 @@ class SedimentCalibration:
         estimates : sequence of BedEstimate
             One per position.
         cores : sequence of (int, str)
-            ``(position index, label)``; at least one with a finite ``r``.
+            ``(position index, label)``; at least one with a finite feature.
         settings : SonarSettings or mapping
             The settings of all the pings (:data:`SETTING_KEYS`).
 
@@ -204,7 +222,7 @@ class SedimentCalibration:
             Estimates not BedEstimates, cores not (int, str) pairs.
         InputError
             No cores, an index out of range, an empty label, no core with a finite
-            ``r``, settings missing a key.
+            feature, settings missing a key.
 
         Examples
         --------
@@ -227,9 +245,9 @@ class SedimentCalibration:
         cfg = _settings_dict(settings)
         pairs = _check_cores(cores, len(est_list))
         feats = [_features(est_list[i]) for i, _ in pairs]
-        use = [k for k, (f, _) in enumerate(feats) if math.isfinite(f[0])]
+        use = [k for k, (f, _) in enumerate(feats) if np.any(np.isfinite(f))]
         if not use:
-            raise InputError("cores", "no core position has a finite reflectivity reading")
+            raise InputError("cores", "no core position has a finite reading")
         cal = _fit(cfg, [pairs[k][1] for k in use], [feats[k] for k in use])
         correct = 0
         for j in range(len(use)):
@@ -279,7 +297,7 @@ class SedimentCalibration:
             c = np.asarray(self.centres[lab], dtype=np.float64)
             ok = np.isfinite(x) & np.isfinite(c)
             d2[lab] = float(np.sum(((x[ok] - c[ok]) / np.asarray(self.scales)[ok]) ** 2))
-            if not ok[0]:  # r is the reading that matters: without it, no label
+            if not np.any(ok):
                 d2[lab] = math.nan
         if any(math.isnan(v) for v in d2.values()):
             return SedimentLabel("unknown", dict.fromkeys(self.labels, math.nan))
@@ -367,18 +385,30 @@ def _check_cores(cores: object, n: int) -> list[tuple[int, str]]:
     return out
 
 
+def _offset(labels: list[str], feats: list[tuple[np.ndarray, float]]) -> float:
+    """Huber-weighted mean of ``r - mu`` over known names, with the zero-mean prior."""
+    dev, sd = [], []
+    for lab, (f, sig) in zip(labels, feats, strict=True):
+        pr = _prior(lab)
+        if pr is not None and math.isfinite(sig) and math.isfinite(f[0]):
+            dev.append(f[0] - pr[0])
+            sd.append(math.hypot(pr[1], sig))
+    if not dev:
+        return 0.0
+    d, s = np.asarray(dev), np.asarray(sd)
+    offset = 0.0
+    for _ in range(HUBER_ITERATIONS):
+        z = np.abs(d - offset) / s
+        w = np.minimum(1.0, HUBER_K / np.maximum(z, 1e-12)) / s**2
+        offset = float(np.sum(w * d) / (np.sum(w) + 1.0 / OFFSET_PRIOR_DB**2))
+    return offset
+
+
 def _fit(
     cfg: dict[str, float], labels: list[str], feats: list[tuple[np.ndarray, float]]
 ) -> SedimentCalibration:
     """The offset and centres (no LOO) from cores with a finite r."""
-    num, den = 0.0, 1.0 / OFFSET_PRIOR_DB**2
-    for lab, (f, sig) in zip(labels, feats, strict=True):
-        pr = _prior(lab)
-        if pr is not None:
-            w = 1.0 / (pr[1] ** 2 + sig**2)
-            num += w * (f[0] - pr[0])
-            den += w
-    offset = num / den
+    offset = _offset(labels, feats)
     order = list(dict.fromkeys(labels))
     x = np.array([f for f, _ in feats], dtype=np.float64)
     x[:, 0] -= offset
@@ -401,7 +431,7 @@ def _fit(
             resid[j].extend((col - mean).tolist())
             pr = _prior(lab)
             if j == 0 and pr is not None:
-                s2 = float(np.mean(sig_m[lab_arr == lab] ** 2)) / col.size
+                s2 = float(np.mean(_sig_centre(sig_m[lab_arr == lab]) ** 2)) / col.size
                 w_d, w_p = 1.0 / s2, 1.0 / pr[1] ** 2
                 c.append((w_d * mean + w_p * pr[0]) / (w_d + w_p))
             elif j > 0 and math.isfinite(grand[j]):
