@@ -2,7 +2,9 @@
 
 :func:`echo_features` (vectorised per-ping features), :func:`classify_sediment`
 (sand / clay / mud / rock / unknown), :func:`reflection_coefficient` (Eq. 6.1) and
-:func:`bed_reflectivity` (the bed's reflection coefficient from its multiple, issue 14).
+:func:`bed_reflectivity` (the bed's reflection coefficient from its multiple, issue 14),
+:func:`label_sediment` (hard / sand / soft from it, or the user's core labels with a
+:class:`SedimentCalibration`).
 
 Modules: :mod:`~nimscore.semantic.features` (per-ping features),
 :mod:`~nimscore.semantic.scene` (the classifier's scene features),
@@ -11,25 +13,32 @@ Modules: :mod:`~nimscore.semantic.features` (per-ping features),
 :mod:`~nimscore.semantic.fit` (fitting them), :mod:`~nimscore.semantic.payload`
 (the payload-depth rule the model assumes),
 :mod:`~nimscore.semantic.reflection` (Eq. 6.1) and :mod:`~nimscore.semantic.bed`
-(the physical reading of the bed). The training scenes are simulated
+(the physical reading of the bed), :mod:`~nimscore.semantic.label` (its physical
+label) and :mod:`~nimscore.semantic.calibration` (site calibration from cores).
+The training scenes are simulated
 by :mod:`nimscore.sim.training`.
 """
 
 from __future__ import annotations
 
 from .bed import BedEstimate, bed_reflectivity
+from .calibration import SedimentCalibration
 from .classify import SedimentResult, classify_sediment
 from .features import FEATURE_NAMES, echo_features
 from .fit import fit_classifier
+from .label import SedimentLabel, label_sediment
 from .reflection import reflection_coefficient
 
 __all__ = [
     "FEATURE_NAMES",
     "BedEstimate",
+    "SedimentCalibration",
+    "SedimentLabel",
     "SedimentResult",
     "bed_reflectivity",
     "classify_sediment",
     "echo_features",
     "fit_classifier",
+    "label_sediment",
     "reflection_coefficient",
 ]

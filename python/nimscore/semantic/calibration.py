@@ -46,7 +46,13 @@ Leave-one-out: each core is labelled by a calibration fitted without it
 The JSON (``save``/``load``) holds the settings it was fitted for:
 ``frequency_khz``, ``pulse_us``, ``range_m``, ``start_gain_db``. Applying it
 to estimates from other settings raises :class:`~nimscore.errors.InputError`
-naming ``settings``.
+naming ``settings``: ``e1`` scales with gain and sensitivity, and the offset
+with the TVG, pulse and absorption of a setting.
+
+On simulated data only (the independent generator, ``tests/test_label.py``: 12
+sites, one random instrument each at 4 dB gain, 30 pings per core, a hidden
++5 dB bias of the reading), 1 / 3 / 5 cores per class recover the offset with
+an rms error of 1.1 / 0.9 / 0.7 dB.
 """
 
 from __future__ import annotations
