@@ -165,3 +165,20 @@ def test_bad_inputs() -> None:
         acoustic_classes(ests, [0.0, 1.0, 2.0], cores=[(True, "sand")])
     with pytest.raises(InputTypeError, match="estimates"):
         acoustic_classes([-4.0, -5.0], [0.0, 1.0])  # type: ignore[list-item]
+
+
+def test_mostly_clipped_transect_uses_the_bounds() -> None:
+    # Two thirds of the positions clipped (upper bounds with a reading), the rest two-sided:
+    # the readings are clustered, bounds included.
+    hard = [est(-4.0, -math.inf, -1.0), est(-4.4, -math.inf, -1.4), est(-3.9)] * 2
+    sand = [est(-9.0, -math.inf, -6.0), est(-8.7, -math.inf, -5.7), est(-9.2)] * 2
+    both = BedEstimate(
+        -4.2, -math.inf, math.inf, math.nan, math.nan, 0.0, 0.0, 0.07, 8, frozenset({"saturated"})
+    )
+    out = acoustic_classes([*hard, both, *sand], np.arange(13.0))
+    assert out.k == 2 and "".join(out.labels) == "AAAAAAA" + "BBBBBB"
+    # Full range open on both sides; the interval (quartiles) only on the bounds' side.
+    assert (out.classes[0].r_db_min, out.classes[0].r_db_max) == (-math.inf, math.inf)
+    assert out.classes[0].r_db_interval[0] == -math.inf
+    assert math.isfinite(out.classes[0].r_db_interval[1])
+    assert out.classes[1].r_db_interval[0] == -math.inf

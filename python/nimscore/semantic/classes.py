@@ -18,7 +18,8 @@ Method
    ``r_db_lo = -inf`` (a multiple under the noise, a clipped first echo) its
    value is an upper bound, ``r_db`` if finite, else ``r_db_hi``; with
    ``r_db_hi = +inf`` (a clipped or truncated multiple) a lower bound, ``r_db``
-   if finite, else ``r_db_lo``. A position with neither a value nor a finite
+   if finite, else ``r_db_lo``; with both sides open (both echoes clipped) a
+   finite ``r_db`` is a reading of unknown side. A position with neither a value nor a finite
    bound (no bed, multiple out of range) is unusable: its label is ``""``.
 2. **Features** of the positions with a two-sided bracket (when these are
    fewer than half the usable positions, a mostly clipped transect: of every
@@ -170,7 +171,8 @@ class AcousticClasses:
 
 
 def _value(e: BedEstimate) -> tuple[float, int]:
-    """(value, censoring): 0 two-sided, +1 upper bound, -1 lower bound; NaN if unusable."""
+    """(value, censoring): 0 two-sided, +1 upper bound, -1 lower bound, 2 a reading with
+    both sides open (both echoes clipped); NaN if unusable."""
     r, lo, hi = float(e.r_db), float(e.r_db_lo), float(e.r_db_hi)
     if math.isfinite(lo) and math.isfinite(hi):
         return (r if math.isfinite(r) else 0.5 * (lo + hi)), 0
@@ -178,6 +180,8 @@ def _value(e: BedEstimate) -> tuple[float, int]:
         return (r if math.isfinite(r) else hi), 1
     if hi == math.inf and math.isfinite(lo):
         return (r if math.isfinite(r) else lo), -1
+    if math.isfinite(r) and lo == -math.inf and hi == math.inf:
+        return r, 2
     if math.isfinite(r) and not (math.isnan(lo) and math.isnan(hi)):
         return r, 0
     return math.nan, 0
@@ -202,7 +206,7 @@ def _kmeans(z: np.ndarray, k: int) -> tuple[np.ndarray, float]:
     groups = np.array_split(order, k)
     centres = np.array([z[g].mean(axis=0) for g in groups])
     lab = np.zeros(len(z), dtype=int)
-    for _ in range(100):
+    for it in range(100):
         d2 = ((z[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
         new = np.argmin(d2, axis=1)
         used = np.unique(new)
@@ -210,7 +214,7 @@ def _kmeans(z: np.ndarray, k: int) -> tuple[np.ndarray, float]:
             remap = {int(u): i for i, u in enumerate(used)}
             new = np.array([remap[int(v)] for v in new])
             centres = centres[used]
-        if np.array_equal(new, lab) and _ > 0:
+        if np.array_equal(new, lab) and it > 0:
             break
         lab = new
         centres = np.array([z[lab == c].mean(axis=0) for c in range(len(centres))])
@@ -346,7 +350,10 @@ def acoustic_classes(
     med = _medians(values[base], lab_all[base], k)
     for i in np.setdiff1d(usable, base):  # censored: bound-consistent class
         u = values[i]
-        ok = med <= u + min_sep if cens[i] > 0 else med >= u - min_sep
+        if cens[i] == 2:
+            ok = np.ones(k, dtype=bool)
+        else:
+            ok = med <= u + min_sep if cens[i] > 0 else med >= u - min_sep
         cand = np.flatnonzero(ok) if ok.any() else np.arange(k)
         lab_all[i] = int(cand[np.argmin(np.abs(med[cand] - u))])
 
@@ -363,8 +370,13 @@ def acoustic_classes(
         ex = idx[read[idx]] if base is exact else idx
         if ex.size:
             mz = z[ex].mean(axis=0)
-            cz = {cc: z[base][lab_all[base] == cc].mean(axis=0) for cc in nbrs}
-            best = min(nbrs, key=lambda cc: (float(((cz[cc] - mz) ** 2).sum()), cc))
+            dist = {}
+            for cc in nbrs:
+                members = z[base][lab_all[base] == cc]
+                dist[cc] = (
+                    float(((members.mean(axis=0) - mz) ** 2).sum()) if len(members) else math.inf
+                )
+            best = min(nbrs, key=lambda cc: (dist[cc], cc))
         else:
             mv = float(np.median(values[idx]))
             best = min(nbrs, key=lambda cc: (abs(med[cc] - mv), cc))
@@ -398,11 +410,11 @@ def acoustic_classes(
         idx = usable[seq == c]
         v, cs = values[idx], cens[idx]
         lo = -math.inf if np.any(cs > 0) else float(v.min())
-        hi = math.inf if np.any(cs < 0) else float(v.max())
+        hi = math.inf if np.any((cs < 0) | (cs == 2)) else float(v.max())
         # The candidate interval: the reading's own bracket [10 log M, 10 log M + 3 dB]
         # (sediment.md section 3), the open side of a bound unbounded, over the middle half.
         low_side = np.where(cs > 0, -math.inf, v)
-        high_side = np.where(cs < 0, math.inf, np.where(cs > 0, v, v + BRACKET_DB))
+        high_side = np.where((cs < 0) | (cs == 2), math.inf, np.where(cs > 0, v, v + BRACKET_DB))
         q_lo = float(np.quantile(low_side, 0.25, method="lower"))
         q_hi = float(np.quantile(high_side, 0.75, method="higher"))
         cands = tuple(
