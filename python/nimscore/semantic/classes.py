@@ -61,6 +61,16 @@ Cores are ``(position, label)`` pairs: an ``int`` position is an index, a
 transect's extent padded by its largest spacing). A core on an unusable
 position joins the stretch around it, if any.
 
+Measured (simulated data only: ``tests/support/geoacoustic.py`` pings read by
+``bed_reflectivity``; rock 0-20 m, medium sand 20-45 m, silt 45-70 m at 2 m,
+8 pings per position, one instrument per transect, 30 transects): with a
+quiet receiver at 10 dB gain, ``k = 3`` on 23 and both boundaries within 2
+positions on 20; at 16 dB (most echoes clipped) 24 and 18. Uniform rock and
+sand transects gave ``k = 1`` on 20 of 20, silt on 14 of 20. With a random
+instrument per transect only 5 of 30 came out right, because the silt
+readings themselves were wrong (between -11 and +6 dB, truth -24), or absent
+(no bed found): no segmentation of the readings can recover that.
+
 Examples
 --------
 >>> from nimscore.semantic.bed import BedEstimate
