@@ -9,8 +9,8 @@ everything is ready it prints the sonar's URL as the first line of stdout
 line on stderr, and runs until SIGINT, SIGTERM or SIGHUP (exit 0) or
 ``--seconds``. The field command then runs against it with no hardware::
 
-    nimscore sim rig --nims-dir /tmp/nims --tcp > url.txt &
-    nimscore survey --port "$(head -1 url.txt)" --nims-dir /tmp/nims
+    nimscore sim rig --nims-dir nims-folder --tcp > url.txt &
+    nimscore survey --port "$(head -1 url.txt)" --nims-dir nims-folder
 
 ``--truth-out FILE`` writes the world's truth as JSON before the URL is
 printed (:meth:`nimscore.sim.rig.SimulatedRig.truth_table`): the true bed

@@ -2,7 +2,8 @@
 
 :func:`bed_reflectivity` reads one position's down pings (and optionally up
 pings) and returns a :class:`BedEstimate`. The physics is
-``/work/shared/docs/sediment.md`` (sections 2-5); the method is below.
+the project notes ``docs/sediment.md`` (sections 2-5, shared beside the
+repository); the method is below.
 
 Geometry (head at depth ``h`` below a flat surface, trained down, bed at range
 ``D`` below the head; water depth ``D + h``):

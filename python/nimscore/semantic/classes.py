@@ -4,7 +4,7 @@
 :func:`~nimscore.semantic.bed.bed_reflectivity`, into contiguous stretches and
 at most ``k_max`` classes, named ``"A"``, ``"B"``, ... by falling reflection
 coefficient (``A`` the hardest). Like RoxAnn boxes or QTC / PyHum clusters
-(``/work/shared/docs/sediment.md`` section 6) the classes are unlabelled: each
+(the shared project notes ``docs/sediment.md`` section 6) the classes are unlabelled: each
 carries its *physical candidates*, the classes of sediment.md section 1 whose
 ``20 log R`` interval its own R interval (``r_db_interval``) overlaps (hard ``> -6.5`` dB, sand
 ``-17 ... -5.5`` dB, soft ``<= -10`` dB), and the labels of any cores taken

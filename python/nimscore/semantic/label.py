@@ -2,7 +2,7 @@
 
 :func:`label_sediment` turns a :class:`~nimscore.semantic.bed.BedEstimate` into
 a :class:`SedimentLabel`. Without a calibration the label is physical, from the
-class intervals of ``/work/shared/docs/sediment.md`` section 1, which follow
+class intervals of the shared project notes ``docs/sediment.md`` section 1, which follow
 from the published geoacoustic tables (APL-UW TR 9407, 1994, section IV,
 Table 2; Jackson & Richardson, "High-Frequency Seafloor Acoustics", 2007,
 Table 5.4), never from a simulator:
