@@ -26,6 +26,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Protocol, runtime_checkable
 
+from ..devices.base import Closing
 from ..devices.nims import NimsController
 from ..devices.sonar852 import Sonar852
 from ..errors import DeviceError
@@ -83,7 +84,7 @@ class Rig(Protocol):
     ) -> None: ...
 
 
-class DeviceRig:
+class DeviceRig(Closing):
     """The field rig: an Imagenex 852 on ``port`` and a NIMS-AQ's motion files in ``nims_dir``.
 
     Parameters
@@ -118,12 +119,8 @@ class DeviceRig:
         self._t0 = time.monotonic()
         return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def close(self) -> None:
+        """Close the sonar's port (idempotent; ``with`` calls it on the way out)."""
         if self._sonar is not None:
             self._sonar.close()
         self._sonar = self._nims = None
