@@ -114,9 +114,13 @@ def test_bound_only_positions_join_the_soft_class() -> None:
     rs = [-4.0, -4.5, -3.8, -4.2, -9.0, -8.6, -9.3, -8.8]
     ests = [est(r) for r in rs] + [est(math.nan, -math.inf, -14.0)] * 4
     out = acoustic_classes(ests, np.arange(12.0))
-    assert "".join(out.labels) == "AAAABBBB" + "BBBB"
-    # No class median is <= -14 + 3 dB: the bound joins the nearest class (B). With a soft
-    # class (-20 dB) present, the bound is consistent with it and joins it.
+    # No class median is <= -14 + 3 dB: four such bounds (>= min_run) make their own class.
+    assert "".join(out.labels) == "AAAABBBB" + "CCCC"
+    assert out.classes[2].r_db_interval[0] == -math.inf
+    # Two such bounds are too few for a class: they join the nearest class (B).
+    out = acoustic_classes(ests[:10], np.arange(10.0))
+    assert "".join(out.labels) == "AAAABBBB" + "BB"
+    # With a soft class (-20 dB) present, the bound is consistent with it and joins it.
     soft = [est(-20.0), est(-19.5), est(-20.5)]
     out = acoustic_classes(ests[:8] + soft + ests[8:], np.arange(15.0))
     assert "".join(out.labels) == "AAAABBBBCCCCCCC"

@@ -112,6 +112,19 @@ WATER_ABSORPTION_DB_M: dict[int, tuple[float, float]] = {
 }
 #: One-look spread of 10 log E under Rayleigh fading (sediment.md §4), dB.
 FADING_DB = 5.6
+#: Share of the pings that may clip at a sample for it to be reconstructed.
+MAX_CLIPPED_SHARE = 0.7
+#: Samples per chunk of the noise fit.
+NOISE_CHUNK = 8
+#: The noise model's relative error, added to a window's noise deviation.
+NOISE_MODEL_SHARE = 0.05
+#: A first echo must stand this many noise powers above the noise (median of >= 5 pings).
+DETECT_SNR = 8.0
+#: ... reach this many counts above it, and stand as many times above the median of
+#: the water before it (from 3 to 1 times this many samples before it: the water
+#: column's own scatter is not a bed).
+MIN_ECHO_COUNTS = 6.0
+BACKGROUND_HALF_WIDTH = 10
 _TAIL_FRACTION = 0.25
 _NAN = float("nan")
 
@@ -212,6 +225,19 @@ def _absorption(settings: object) -> tuple[float, float]:
     return 0.5 * (lo + hi) - a_tvg, 0.5 * (hi - lo)
 
 
+def _tvg_alpha(settings: object) -> float:
+    """The TVG's absorption (dB/m) from ``settings``; 0 when not given."""
+    if settings is None:
+        return 0.0
+    tvg = _setting(settings, "absorption_db_m")
+    return 0.0 if tvg is None else validate.nonnegative("settings['absorption_db_m']", tvg)
+
+
+def _tail(range_m: float, dx: float, pulse: int) -> int:
+    """Samples of an echo's tail seen from ``range_m``: a quarter of the range, >= a pulse."""
+    return max(pulse, round(_TAIL_FRACTION * range_m / dx))
+
+
 def _pulse_samples(settings: object, range_m: float, n_s: int) -> float:
     """The transmit pulse's length in samples (not rounded)."""
     pulse_us = 100.0 if settings is None else _setting(settings, "pulse_us")
@@ -222,14 +248,71 @@ def _pulse_samples(settings: object, range_m: float, n_s: int) -> float:
 class _Echoes:
     """Squared samples of one set of pings, with window sums."""
 
-    def __init__(self, a: np.ndarray, dx: float) -> None:
+    def __init__(self, a: np.ndarray, dx: float, noise: np.ndarray | None = None) -> None:
         self.a = a
         self.n, self.n_s = a.shape
-        self.sq = a.astype(np.float64) ** 2
+        self.sq, self.censored_var, self.all_clipped = _uncensor(a)
         self.dx = dx
+        self.noise_sq = np.zeros(self.n_s)
+        self.ex = self.sq
+        if noise is not None:
+            self.set_noise(noise)
+
+    def set_noise(self, noise: np.ndarray) -> None:
+        """Set the noise power per sample; windows then sum the excess over it."""
+        self.noise_sq = noise
+        self.ex = self.sq - noise
+
+    def noise_energy(self, start: int, stop: int) -> tuple[float, float]:
+        """Expected noise energy in ``[start, stop)`` and its per-ping standard deviation.
+
+        The deviation adds the one-look spread of each sample's noise power (its mean) and
+        :data:`NOISE_MODEL_SHARE` of the expected energy for the noise model's error.
+        """
+        lo, hi = max(0, start), min(self.n_s, stop)
+        if hi <= lo:
+            return 0.0, 0.0
+        nz = self.noise_sq[lo:hi]
+        e = float(nz.sum()) * self.dx
+        sd = math.sqrt(float(np.sum(nz**2))) * self.dx
+        return e, sd
+
+    def extent(self, start: int, longest: int, block: int) -> int:
+        """Samples after ``start`` that an echo's tail stands above the noise (<= ``longest``).
+
+        Blocks of ``block`` samples from ``start``; the tail ends before the first two
+        blocks in a row whose mean excess is under twice its noise deviation (that of
+        :meth:`noise_energy`, over the pings, plus the model's share).
+        """
+        quiet_run, end, k = 0, 0, 0
+        while k * block < longest and quiet_run < 2:
+            lo = start + k * block
+            hi = min(lo + block, start + longest, self.n_s)
+            if hi <= lo:
+                break
+            excess = float(self.ex[:, lo:hi].mean(axis=0).sum()) * self.dx
+            e_n, sd_n = self.noise_energy(lo, hi)
+            if excess > 2 * (sd_n / math.sqrt(self.n) + NOISE_MODEL_SHARE * e_n):
+                end, quiet_run = hi - start, 0
+            else:
+                quiet_run += 1
+            k += 1
+        return end
+
+    def censored_se(self, start: int, stop: int) -> float:
+        """Standard error (counts^2 m) of the window's reconstructed clipped energy."""
+        lo, hi = max(0, start), min(self.n_s, stop)
+        if hi <= lo:
+            return 0.0
+        return math.sqrt(float(self.censored_var[lo:hi].sum())) * self.dx
+
+    def bounded(self, start: int, stop: int) -> bool:
+        """Whether a sample of the window clips on too many pings to be reconstructed."""
+        lo, hi = max(0, start), min(self.n_s, stop)
+        return hi > lo and bool(np.any(self.all_clipped[lo:hi]))
 
     def window(self, start: int, stop: int, pulse: float | None = None) -> np.ndarray:
-        """Per-ping sum of ``a**2`` over ``[start, stop)`` (clipped to the ping), times dx.
+        """Per-ping sum of ``a**2`` less the noise over ``[start, stop)`` (in the ping), times dx.
 
         With ``pulse`` (its length in samples) the window holds a specular echo: the
         TVG's rise across it is undone relative to the echo's start, the energy
@@ -238,7 +321,7 @@ class _Echoes:
         lo, hi = max(0, start), min(self.n_s, stop)
         if hi <= lo:
             return np.zeros(self.n)
-        seg = self.sq[:, lo:hi]
+        seg = self.ex[:, lo:hi]
         if pulse is not None:
             r = np.arange(lo, hi, dtype=np.float64) + 0.5
             w = seg.mean(axis=0)
@@ -260,47 +343,149 @@ class _Echoes:
         q = float((self.a[:, lo:hi].astype(np.float64) + 0.25).sum())
         return q / e / math.sqrt(self.n)
 
-    def noise(self, spans: list[tuple[int, int]]) -> float:
-        """Quietest mean square (counts^2) over the spans of >= 4 samples."""
-        vals = [
-            float(self.sq[:, max(0, lo) : min(self.n_s, hi)].mean())
-            for lo, hi in spans
-            if min(self.n_s, hi) - max(0, lo) >= 4
-        ]
-        return min(vals) if vals else 0.0
-
     def clipped(self, start: int, stop: int) -> bool:
         lo, hi = max(0, start), min(self.n_s, stop)
         return hi > lo and bool(np.any(self.a[:, lo:hi] >= CEILING))
 
 
-def _edge(a: np.ndarray) -> int:
-    """Leading edge of the first strong echo in the pings' median intensity (-1: none).
+def _uncensor(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Squared samples with clipped ones reconstructed under Rayleigh fading.
 
-    The ring-down is skipped (when the mean square first rises above 4 noise
-    floors within the first 5 % of the ping, up to the first 4 samples in a row
-    back within them; the floor is the median mean square, at least a quarter count^2); the
-    edge is the first sample after it whose mean square reaches a quarter of the
-    largest one (half its amplitude), which must stand 10 floors above the floor and
-    reach 10 counts. The median over pings keeps one ping's spike from making a bed.
+    A sample's intensity over independent pings is exponential (Rayleigh
+    fading), so with ``k`` of ``n`` pings at the ceiling ``c`` its mean is the
+    censored maximum-likelihood ``I = (sum of the others' a^2 + k c^2) / (n - k)``,
+    and a clipped ping's value is its conditional mean ``c^2 + I`` (the
+    exponential forgets). That needs at most :data:`MAX_CLIPPED_SHARE` of the pings
+    clipped and two that are not; otherwise the sample is a bound (third array).
+    Second array: the variance of each sample's reconstructed part, summed over the
+    clipped pings and divided by ``n^2`` (the MLE's ``I^2 / (n - k)`` per sample,
+    as a share of the mean over pings).
     """
-    mean_sq = np.median(a.astype(np.float64) ** 2, axis=0)
+    sq = a.astype(np.float64) ** 2
+    n, n_s = a.shape
+    clip = a >= CEILING
+    k = clip.sum(axis=0)
+    var = np.zeros(n_s)
+    bound = np.zeros(n_s, dtype=bool)
+    cols = np.flatnonzero(k)
+    if cols.size == 0:
+        return sq, var, bound
+    kk = k[cols].astype(np.float64)
+    ok = (kk <= MAX_CLIPPED_SHARE * n) & (n - kk >= 2)
+    bound[cols[~ok]] = True
+    c2 = float(CEILING) ** 2
+    for j, kj in zip(cols[ok], kk[ok], strict=True):
+        free = sq[~clip[:, j], j]
+        mean = (float(free.sum()) + kj * c2) / (n - kj)
+        sq[clip[:, j], j] = c2 + mean
+        var[j] = (kj / n) ** 2 * mean**2 / (n - kj)
+    return sq, var, bound
+
+
+def _tvg_gain(n_s: int, dx: float, alpha_tvg: float) -> np.ndarray:
+    """The assumed TVG's energy gain per sample: ``20 log r + 2 alpha r`` (r >= 0.1 m)."""
+    r = np.maximum((np.arange(n_s) + 0.5) * dx, 0.1)
+    return r**2 * 10 ** (2 * alpha_tvg * r / 10)
+
+
+def _noise_profile(sq: np.ndarray, gain: np.ndarray, quiet: np.ndarray) -> np.ndarray:
+    """Mean noise power per sample, ``a + b g(r)``: a floor after the TVG plus receiver
+    noise before it (raised by the TVG's gain ``g``).
+
+    Fitted to the mean over pings of chunks of :data:`NOISE_CHUNK` samples where
+    ``quiet`` holds, in relative error (weights ``1 / model^2``), with ``a, b >= 0``;
+    chunks more than 3 times the model (echoes) are dropped and the fit repeated.
+    """
+    mean_sq = sq.mean(axis=0)
+    idx = np.flatnonzero(quiet)
+    n_c = idx.size // NOISE_CHUNK
+    if n_c == 0:
+        lvl = float(np.median(mean_sq)) if mean_sq.size else 0.0
+        return np.full(sq.shape[1], max(lvl, 0.0))
+    idx = idx[: n_c * NOISE_CHUNK].reshape(n_c, NOISE_CHUNK)
+    y = mean_sq[idx].mean(axis=1)
+    g = gain[idx].mean(axis=1)
+    keep = np.ones(n_c, dtype=bool)
+    model = np.full(n_c, max(float(np.median(y)), 1e-3))
+    a_fit, b_fit = float(model[0]), 0.0
+    for _ in range(5):
+        w = 1.0 / np.maximum(model, 1e-3) ** 2
+        a_fit, b_fit = _nonneg_line(g[keep], y[keep], w[keep])
+        model = a_fit + b_fit * g
+        new_keep = y <= 3 * np.maximum(model, 1e-3)
+        if new_keep.sum() < 2 or np.array_equal(new_keep, keep):
+            break
+        keep = new_keep
+    return a_fit + b_fit * gain
+
+
+def _nonneg_line(g: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, float]:
+    """Weighted least squares ``y ~ a + b g`` with ``a, b >= 0``."""
+    sw, sg, sy = float(w.sum()), float(w @ g), float(w @ y)
+    sgg, sgy = float(w @ (g * g)), float(w @ (g * y))
+    det = sw * sgg - sg * sg
+    if det > 0:
+        a = (sgg * sy - sg * sgy) / det
+        b = (sw * sgy - sg * sy) / det
+        if a >= 0 and b >= 0:
+            return a, b
+    cands = [(max(sy / sw, 0.0), 0.0)]
+    if sgg > 0:
+        cands.append((0.0, max(sgy / sgg, 0.0)))
+    return min(cands, key=lambda ab: float(w @ (y - ab[0] - ab[1] * g) ** 2))
+
+
+def _ringdown_end(mean_sq: np.ndarray) -> int:
+    """First sample after the transmit ring-down (0 if there is none, -1 if it never ends).
+
+    The ring-down is a rise above 4 floors (the median mean square, at least a quarter
+    count^2) within the first 5 % of the ping; it ends at the first 4 samples in a row
+    back within them.
+    """
     n_s = len(mean_sq)
     floor = max(float(np.median(mean_sq)), 0.25)
     loud = np.flatnonzero(mean_sq > 4 * floor)
-    start = 0
-    if loud.size and loud[0] < max(8, n_s // 20):
-        q = (mean_sq[loud[0] :] <= 4 * floor).astype(np.int64)
-        run = np.convolve(q, np.ones(4, np.int64), mode="valid")  # 4 quiet samples in a row
-        quiet = np.flatnonzero(run == 4)
-        if quiet.size == 0:
-            return -1
-        start = int(loud[0] + quiet[0])
-    rest = mean_sq[start:]
-    top = float(rest.max())
-    if top < max(10 * floor, 100.0):
+    if not (loud.size and loud[0] < max(8, n_s // 20)):
+        return 0
+    q = (mean_sq[loud[0] :] <= 4 * floor).astype(np.int64)
+    run = np.convolve(q, np.ones(4, np.int64), mode="valid")  # 4 quiet samples in a row
+    quiet = np.flatnonzero(run == 4)
+    return -1 if quiet.size == 0 else int(loud[0] + quiet[0])
+
+
+def _edge(a: np.ndarray, start: int, noise: np.ndarray) -> int:
+    """Leading edge of the first strong echo (-1: none).
+
+    On the pings' median intensity less the noise model: echoes are the samples
+    standing :data:`DETECT_SNR` noise powers above the noise (more with fewer than 5
+    pings) and :data:`MIN_ECHO_COUNTS` counts above it; the strongest of them that also
+    stands :data:`DETECT_SNR` times above the median of the water before it
+    (:data:`BACKGROUND_HALF_WIDTH`) is the bed's (the water column's own scatter is
+    not a bed); the edge is the first sample after the
+    ring-down (``start``) that reaches a quarter of the largest of them (half the
+    amplitude of the strongest echo, which is the first bed echo as ``|R Rs| < 1``)
+    and twice the noise. The median over pings keeps one ping's spike from making a
+    bed.
+    """
+    if start < 0:
         return -1
-    return start + int(np.flatnonzero(rest >= 0.25 * top)[0])
+    med = np.median(a.astype(np.float64) ** 2, axis=0)
+    excess = med[start:] - noise[start:]
+    level = np.maximum(noise[start:], 0.25)
+    snr = DETECT_SNR if a.shape[0] >= 5 else 1.5 * DETECT_SNR
+    strong = (excess >= snr * level) & (excess >= MIN_ECHO_COUNTS**2)
+    if not np.any(strong):
+        return -1
+    w = BACKGROUND_HALF_WIDTH
+    top = -1.0
+    for i in np.flatnonzero(strong)[np.argsort(-excess[strong], kind="stable")][:8]:
+        before = med[start + max(0, i - 3 * w) : start + max(0, i - w)]  # the water above it
+        if before.size == 0 or med[start + i] >= snr * max(float(np.median(before)), 0.25):
+            top = float(excess[i])
+            break
+    if top < 0:
+        return -1
+    return start + int(np.flatnonzero((excess >= 0.25 * top) & (excess >= 2 * level))[0])
 
 
 def _jackknife_db(num: np.ndarray, den: np.ndarray) -> float:
@@ -414,35 +599,44 @@ def bed_reflectivity(
         r_db=_NAN, r_db_lo=_NAN, r_db_hi=_NAN, eq61_db=_NAN, roughness=_NAN,
         e1=_NAN, e2=_NAN, line_thickness_m=_NAN, n_pings=n,
     )  # fmt: skip
-    b = _edge(a)
+    ech = _Echoes(a, dx)
+    gain = _tvg_gain(n_s, dx, _tvg_alpha(settings))
+    begin = _ringdown_end(np.median(a.astype(np.float64) ** 2, axis=0))
+    quiet = np.zeros(n_s, dtype=bool)
+    quiet[max(begin, 0) :] = True
+    ech.set_noise(_noise_profile(ech.sq, gain, quiet))
+    b = _edge(a, begin, ech.noise_sq)
     if b < 0 or b + big_l + m > n_s:
         flags |= {"no_bed", "no_multiple"}
         return BedEstimate(**nan_est, flags=frozenset(flags))  # type: ignore[arg-type]
-    ech = _Echoes(a, dx)
     d_m = b * dx
-    t1 = max(big_l, round(_TAIL_FRACTION * d_m / dx))
-    f0, f1, f2 = b - m, b + big_l + m, b + big_l + m + t1
-    front = ech.window(f0, f1, pulse=pulse_exact)
-    tail = ech.window(f1, f2)
     # the multiple
     if depth is not None:
         b2 = b + round((d_m + depth) / dx)
     else:  # the pulse-long window of most mean energy, P in [D, D + max(0.6 m, D / 2)]
-        run = np.convolve(ech.sq.mean(axis=0), np.ones(big_l), mode="valid")
+        run = np.convolve(ech.ex.mean(axis=0), np.ones(big_l), mode="valid")
         k_lo, k_hi = 2 * b, min(n_s - big_l - m, 2 * b + round(max(0.6, 0.5 * d_m) / dx))
         b2 = k_lo + int(np.argmax(run[k_lo : k_hi + 1])) if k_hi >= k_lo else 2 * b
     h_est = depth if depth is not None else max(0.0, (b2 - b) * dx - d_m)
-    t2 = max(big_l, round(_TAIL_FRACTION * (2 * d_m + h_est) / dx))
-    s0, s1, s2 = b2 - m, b2 + big_l + m, b2 + big_l + m + t2
-    in_range = s1 <= n_s
-    n0 = ech.noise([(f2, s0), (b // 2, f0), (s2, n_s)] if in_range else [(f2, n_s), (b // 2, f0)])
-    w1 = f2 - f0
-    first = front + tail - n0 * w1 * dx
-    tail_e = tail - n0 * t1 * dx
+    # refit the noise away from every echo (bed, multiples) in the ping
+    period = max(b2 - b, 1)
+    k = 0
+    while b + k * period - m < n_s:
+        lo_k, top_k = b + k * period - m, b + k * period + big_l + m
+        quiet[max(lo_k, 0) : top_k + _tail(d_m + k * period * dx, dx, big_l)] = False
+        k += 1
+    quiet[: max(b - m, 0)] &= np.arange(max(b - m, 0)) >= b // 2
+    ech.set_noise(_noise_profile(ech.sq, gain, quiet))
+    t_max = _tail(d_m, dx, big_l)
+    t1 = max(big_l, ech.extent(b + big_l + m, t_max, max(2, big_l)))
+    f0, f1, f2 = b - m, b + big_l + m, b + big_l + m + t1
+    first = ech.window(f0, f1, pulse=pulse_exact) + ech.window(f1, f2)
+    tail_e = ech.window(f1, f2)
     peak = a[:, max(0, f0) : f1].max(axis=1).astype(np.float64)
     e_first = float(first.mean())
     thickness = e_first / float(np.mean(peak**2)) if np.any(peak > 0) else _NAN
     sat1 = ech.clipped(f0, f2)
+    bound1 = ech.bounded(f0, f2)
     e1 = _db(float(tail_e.mean()))
     spread_prior = FADING_DB * math.sqrt(2) / math.sqrt(n)
     out = dict(nan_est, e1=e1, line_thickness_m=thickness)
@@ -452,13 +646,18 @@ def bed_reflectivity(
     u_db = _NAN
     spread_u, h_u, quant_u = math.inf, 0.0, 0.0
     if a_up is not None:
-        bu = _edge(a_up)
+        eu = _Echoes(a_up, dx)
+        begin_u = _ringdown_end(np.median(a_up.astype(np.float64) ** 2, axis=0))
+        quiet_u = np.zeros(n_s, dtype=bool)
+        quiet_u[max(begin_u, 0) :] = True
+        eu.set_noise(_noise_profile(eu.sq, gain, quiet_u))
+        bu = _edge(a_up, begin_u, eu.noise_sq)
         if bu >= 0:
-            eu = _Echoes(a_up, dx)
-            tu = max(big_l, round(_TAIL_FRACTION * bu))
+            tu = _tail(bu * dx, dx, big_l)
             g0, g1, g2 = bu - m, bu + big_l + m, bu + big_l + m + tu
-            nu = eu.noise([(g2, g2 + 4 * (g2 - g0)), (g2, n_s)])
-            surf = eu.window(g0, g1, pulse=pulse_exact) + eu.window(g1, g2) - nu * (g2 - g0) * dx
+            quiet_u[max(g0, 0) : g2] = False
+            eu.set_noise(_noise_profile(eu.sq, gain, quiet_u))
+            surf = eu.window(g0, g1, pulse=pulse_exact) + eu.window(g1, g2)
             if float(surf.mean()) > 0 and e_first > 0:
                 u_db = _db(e_first / float(surf.mean())) + 2 * d_alpha * (d_m - bu * dx)
                 out["eq61_db"] = u_db
@@ -467,6 +666,13 @@ def bed_reflectivity(
                 quant_u = _db(1 + ech.resolution(f0, f2)) + _db(1 + eu.resolution(g0, g2))
                 if eu.clipped(g0, g2):
                     flags.add("saturated")
+    # the multiple's tail: seen from its image range 2D + h, with slopes of twice the variance
+    t2 = min(
+        _tail(2 * d_m + h_est, dx, big_l), math.ceil(2 * t1 * (2 * d_m + h_est) / max(d_m, dx))
+    )
+    t2 = max(big_l, t2)
+    s0, s1, s2 = b2 - m, b2 + big_l + m, b2 + big_l + m + t2
+    in_range = s1 <= n_s
     if not in_range or e_first <= 0:
         flags.add("no_multiple")
         if known_x is not None and math.isfinite(u_db):
@@ -476,16 +682,16 @@ def bed_reflectivity(
             out.update(r_db=r_db, r_db_lo=r_db - wid, r_db_hi=r_db + wid, roughness=x)
         log.debug("bed_reflectivity: multiple out of range (b=%d, b2=%d, n_s=%d)", b, b2, n_s)
         return BedEstimate(**out, flags=frozenset(flags))  # type: ignore[arg-type]
-    whole2 = ech.window(s0, s1, pulse=pulse_exact) + ech.window(s1, s2)
-    w2 = s2 - s0
-    second = whole2 - n0 * min(w2, n_s - s0) * dx
+    second = ech.window(s0, s1, pulse=pulse_exact) + ech.window(s1, s2)
     e2_mean = float(second.mean())
     out["e2"] = _db(e2_mean)
     sat2 = ech.clipped(s0, s2)
     absorb = 2 * d_alpha * (d_m + h_est)
     absorb_unc = 2 * alpha_unc * (d_m + h_est)
-    # detection: above three noise standard errors (a floor of one count rms)
-    sigma_e = max(n0, 1.0) * math.sqrt(w2) * dx / math.sqrt(n)
+    # detection: above three standard errors of the noise energy (its model's error too)
+    e_noise, sd_noise = ech.noise_energy(s0, s2)
+    sigma_e = sd_noise / math.sqrt(n) + NOISE_MODEL_SHARE * e_noise
+    sigma_e = max(sigma_e, math.sqrt(min(s2, n_s) - s0) * dx / math.sqrt(n))  # 1 count rms
     if e2_mean <= 3 * sigma_e:
         flags.add("no_multiple")
         bound = _db((max(e2_mean, 0.0) + 3 * sigma_e) / e_first) + absorb
@@ -500,13 +706,14 @@ def bed_reflectivity(
     m_db = _db(e2_mean / e_first) + absorb
     se = spread_prior if n < 3 else min(_jackknife_db(second, first), spread_prior)
     quant = _db(1 + ech.resolution(f0, f2)) + _db(1 + ech.resolution(s0, s2))
-    wid = 2 * se + absorb_unc + quant
+    cens = _db(1 + ech.censored_se(f0, f2) / e_first) + _db(1 + ech.censored_se(s0, s2) / e2_mean)
+    wid = 2 * se + absorb_unc + quant + 2 * cens
     lo, hi = m_db - wid, m_db + 3.0 + wid
-    if sat1:  # E1 a lower bound: M an upper bound
+    if bound1:  # E1 a lower bound: M an upper bound
         lo = -math.inf
     if s2 > n_s:  # the multiple's tail runs past the ping: E2 a lower bound
         flags.add("multiple_truncated")
-    if sat2 or s2 > n_s:  # E2 a lower bound: M a lower bound
+    if ech.bounded(s0, s2) or s2 > n_s:  # E2 a lower bound: M a lower bound
         hi = math.inf
     r_db = m_db
     if math.isfinite(u_db):

@@ -44,8 +44,13 @@ Method
    under the noise) join the class whose median is consistent with the
    bound (for an upper bound ``u``: median ``<= u + min_separation_db``; for a
    lower bound the mirror), the one nearest the bound among those, or the
-   nearest class when none is consistent. With no reading at all, the bounds
-   are clustered as if they were values.
+   nearest class when none is consistent. But when at least ``min_run`` bounds
+   of one side are consistent with no class (a soft bed beside harder ones: its
+   multiple under the noise, every reading above its bound) and ``k_max``
+   allows, the bounds of that side make a class of their own, and every bound of
+   that side joins it (a bed that shows no multiple is likelier that bed than
+   one that does; a stray one is merged back by contiguity). With no reading at
+   all, the bounds are clustered as if they were values.
 5. **Contiguity.** Along the usable positions, in order of ``x_m``, runs of
    one class shorter than ``min_run`` positions are merged, shortest first,
    into the neighbouring run whose class centre is nearest the run's mean
@@ -358,14 +363,30 @@ def acoustic_classes(
     lab_all[base] = _cluster(z[base], values[base], k_max, min_sep)
     k = int(lab_all[base].max()) + 1
     med = _medians(values[base], lab_all[base], k)
-    for i in np.setdiff1d(usable, base):  # censored: bound-consistent class
+    censored = np.setdiff1d(usable, base)
+
+    def consistent(i: int, medians: np.ndarray) -> np.ndarray:
         u = values[i]
         if cens[i] == 2:
-            ok = np.ones(k, dtype=bool)
-        else:
-            ok = med <= u + min_sep if cens[i] > 0 else med >= u - min_sep
+            return np.ones(medians.size, dtype=bool)
+        return medians <= u + min_sep if cens[i] > 0 else medians >= u - min_sep
+
+    # bounds consistent with no class: a class of their own per side (min_run of them)
+    beyond: dict[int, int] = {}
+    for side in (1, -1):
+        lone = [i for i in censored if cens[i] == side and not consistent(i, med).any()]
+        if len(lone) >= min_run and k + len(beyond) < k_max:
+            beyond[side] = k + len(beyond)
+    for i in censored:
+        if int(cens[i]) in beyond:  # a bound-only class takes every bound of its side
+            lab_all[i] = beyond[int(cens[i])]
+            continue
+        ok = consistent(i, med)
         cand = np.flatnonzero(ok) if ok.any() else np.arange(k)
-        lab_all[i] = int(cand[np.argmin(np.abs(med[cand] - u))])
+        lab_all[i] = int(cand[np.argmin(np.abs(med[cand] - values[i]))])
+    if beyond:
+        k += len(beyond)
+        med = np.append(med, [np.median(values[lab_all == c]) for c in sorted(beyond.values())])
 
     seq = lab_all[usable].copy()  # contiguity along the usable positions
     while True:

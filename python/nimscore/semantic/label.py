@@ -19,13 +19,15 @@ The rule. The estimate's interval is its bracket ``[r_db_lo, r_db_hi]``
 (``-inf`` below means "at most ``r_db_hi``", ``+inf`` above "at least
 ``r_db_lo``"), intersected with the plausible range ``[-40, 0]`` dB
 (:data:`PLAUSIBLE_DB`). On that range hard is extended up to 0 dB (nothing but
-hard reflects above -1.5 dB) and soft down to -40 dB. The label names the
-classes whose interval meets the estimate's interval (a positive-length
-intersection; for a zero-width interval, the classes containing the point):
-one class, or two neighbours (``"hard|sand"``, ``"sand|soft"``). It is
-``"unknown"`` when the interval meets all three classes, when it is NaN, or
-when nothing of it lies in the plausible range. Without a bracket but with a
-finite ``r_db``, the point ``r_db`` is the interval.
+hard reflects above -1.5 dB) and soft down to -40 dB. The label is the
+narrowest answer that contains the interval: the one class whose interval
+contains it; the overlap (``"hard|sand"``, ``"sand|soft"``) when it lies where
+two classes overlap; else the two neighbouring classes whose intervals together
+contain it; else ``"unknown"`` (the interval reaches from soft-only to
+hard-only, is NaN, or lies outside the plausible range). Because the classes
+overlap, a label is right exactly when the true R lies in its classes'
+intervals: a bracket that contains the true R gives a right label. Without a
+bracket but with a finite ``r_db``, the point ``r_db`` is the interval.
 
 The posterior. A uniform density over the (clipped) interval; each class gets
 the share of the interval in which it is the only class, plus half the share
@@ -152,11 +154,15 @@ def _physical(est: BedEstimate) -> SedimentLabel:
         return SedimentLabel("unknown", dict.fromkeys(CLASSES, math.nan))
     lo, hi = iv
     ext = _extended()
-    if hi > lo:
-        met = [c for c in CLASSES if min(hi, ext[c][1]) - max(lo, ext[c][0]) > 0]
+    inside = [c for c in CLASSES if ext[c][0] <= lo and hi <= ext[c][1]]
+    if len(inside) == 1:
+        label = inside[0]
+    elif len(inside) == 2:  # within an overlap
+        label = "|".join(inside)
     else:
-        met = [c for c in CLASSES if ext[c][0] <= lo <= ext[c][1]]
-    label = "|".join(met) if 1 <= len(met) <= 2 else "unknown"
+        pairs = [(a, b) for a, b in zip(CLASSES, CLASSES[1:], strict=False)]
+        cover = [f"{a}|{b}" for a, b in pairs if ext[b][0] <= lo and hi <= ext[a][1]]
+        label = cover[0] if len(cover) == 1 else "unknown"
     return SedimentLabel(label, class_posterior(lo, hi))
 
 
