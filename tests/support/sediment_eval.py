@@ -87,6 +87,7 @@ __all__ = [
     "physical_classes",
     "range_setting",
     "score",
+    "spread_points",
 ]
 
 #: The 852's range settings (m).
@@ -179,12 +180,20 @@ def _draw_geometry(rng: np.random.Generator) -> tuple[float, float]:
     return depth, head
 
 
-def geoacoustic_positions(n: int, seed: int = 0, relation: str = "APL") -> list[Position]:
-    """``n`` positions of the independent generator (``relation`` "APL" or "JR")."""
+def geoacoustic_positions(
+    n: int, seed: int = 0, relation: str = "APL", gain_db: float | None = None
+) -> list[Position]:
+    """``n`` positions of the independent generator (``relation`` "APL" or "JR").
+
+    ``gain_db`` fixes the start gain (default: the random instrument's, 0..16 dB).
+    """
     rng = np.random.default_rng([seed, 0 if relation == "APL" else 1])
     out = []
     for _ in range(n):
-        sc = geoacoustic.random_scene(rng, relation=relation, depth_m=DEPTH_M)
+        inst = None
+        if gain_db is not None:
+            inst = dataclasses.replace(geoacoustic.random_instrument(rng), gain_db=float(gain_db))
+        sc = geoacoustic.random_scene(rng, relation=relation, depth_m=DEPTH_M, instrument=inst)
         inst = sc.instrument
         r_m = range_setting(sc.depth_m, sc.head_depth_m)
         down = geoacoustic.pings(sc, N_PINGS, r_m, N_SAMPLES, rng)
@@ -201,8 +210,11 @@ def geoacoustic_positions(n: int, seed: int = 0, relation: str = "APL") -> list[
     return out
 
 
-def echosynth_positions(n: int, seed: int = 0) -> list[Position]:
-    """``n`` positions of :class:`nimscore.sim.EchoSynth` over flat beds (module docstring)."""
+def echosynth_positions(n: int, seed: int = 0, gain_db: float | None = None) -> list[Position]:
+    """``n`` positions of :class:`nimscore.sim.EchoSynth` over flat beds (module docstring).
+
+    ``gain_db`` fixes the start gain (default: 0..16 dB).
+    """
     from nimscore.sim import SEDIMENTS, EchoSynth, FlatBed, Pose, World
 
     rng = np.random.default_rng([seed, 2])
@@ -215,6 +227,7 @@ def echosynth_positions(n: int, seed: int = 0) -> list[Position]:
         freq = float(rng.choice([675.0, 850.0]))
         pulse = float(rng.choice(PULSES_US))
         gain = float(rng.integers(GAIN_DB[0], GAIN_DB[1] + 1))
+        gain = gain if gain_db is None else float(gain_db)
         width = float(rng.uniform(8.0, 30.0))
         sway = float(rng.uniform(0.0, 2.0))
         world = World(FlatBed(depth), sediments=sed, name=f"flat {name} {depth:.2f} m")
@@ -241,8 +254,11 @@ def echosynth_positions(n: int, seed: int = 0) -> list[Position]:
     return out
 
 
-def altecho_positions(n: int, seed: int = 0) -> list[Position]:
-    """``n`` positions of :class:`tests.generators.alt_echo.AltEchoSynth` (module docstring)."""
+def altecho_positions(n: int, seed: int = 0, gain_db: float | None = None) -> list[Position]:
+    """``n`` positions of :class:`tests.generators.alt_echo.AltEchoSynth` (module docstring).
+
+    ``gain_db`` fixes the start gain (default: 0..16 dB).
+    """
     from tests.generators.alt_echo import ALT_BEDS, AltEchoSynth
     from tests.generators.alt_echo import RANGES_M as ALT_RANGES
 
@@ -255,6 +271,7 @@ def altecho_positions(n: int, seed: int = 0) -> list[Position]:
         freq = float(rng.choice([330.0, 675.0]))
         pulse = float(rng.choice(PULSES_US))
         gain = float(rng.integers(GAIN_DB[0], GAIN_DB[1] + 1))
+        gain = gain if gain_db is None else float(gain_db)
         synth = AltEchoSynth(
             seed=int(rng.integers(2**31)),
             frequency_khz=freq,
@@ -279,10 +296,12 @@ def altecho_positions(n: int, seed: int = 0) -> list[Position]:
     return out
 
 
-#: Generator name -> ``positions(n, seed)``.
-GENERATORS: dict[str, Callable[[int, int], list[Position]]] = {
-    "geoacoustic-APL": lambda n, seed=0: geoacoustic_positions(n, seed, "APL"),
-    "geoacoustic-JR": lambda n, seed=0: geoacoustic_positions(n, seed, "JR"),
+#: Generator name -> ``positions(n, seed, gain_db=None)``.
+GENERATORS: dict[str, Callable[..., list[Position]]] = {
+    "geoacoustic-APL": lambda n, seed=0, gain_db=None: geoacoustic_positions(
+        n, seed, "APL", gain_db
+    ),
+    "geoacoustic-JR": lambda n, seed=0, gain_db=None: geoacoustic_positions(n, seed, "JR", gain_db),
     "EchoSynth": echosynth_positions,
     "AltEchoSynth": altecho_positions,
 }
@@ -453,20 +472,31 @@ def _table(name: str, s: dict[str, object]) -> str:
     return "\n".join(lines)
 
 
-def main(n: int = 200, seed: int = 0) -> None:
+#: The source of the cross-generator spread: the new generator's two worlds pooled.
+_NEW = ("geoacoustic-APL", "geoacoustic-JR")
+
+
+def spread_points(scores: dict[str, dict[str, object]]) -> float:
+    """Max - min correct share (points) over the three generators, the new one's worlds pooled."""
+    new = float(np.mean([float(scores[k]["correct_share"]) for k in _NEW]))  # type: ignore[arg-type]
+    shares = [new, *(float(scores[k]["correct_share"]) for k in ("EchoSynth", "AltEchoSynth"))]  # type: ignore[arg-type]
+    return 100 * (max(shares) - min(shares))
+
+
+def main(n: int = 150, seed: int = 0) -> None:
     """Print the per-generator tables and the calibration learning curve (simulated data)."""
     t0 = time.perf_counter()
     print(f"issue 14 acceptance harness (simulated data only), {n} positions per generator,")
-    print(f"seed {seed}, {N_PINGS} pings x {N_SAMPLES} samples, water 1-10 m, gain 0-16 dB")
-    shares = {}
-    for name, make in GENERATORS.items():
-        s = score(make(n, seed))
-        shares[name] = float(s["correct_share"])  # type: ignore[arg-type]
-        print(_table(name, s))
-    three = [shares["geoacoustic-APL"], shares["EchoSynth"], shares["AltEchoSynth"]]
-    print(f"correct share spread (geoacoustic-APL, EchoSynth, AltEchoSynth): "
-          f"{100 * (max(three) - min(three)):.1f} points")  # fmt: skip
-    print(f"calibration (geoacoustic, {N_SITES} sites, one random instrument each at 4 dB, "
+    print(f"seed {seed}, {N_PINGS} pings x {N_SAMPLES} samples, water 1-10 m")
+    for gain, what in ((None, "random start gain 0-16 dB"), (4.0, "start gain 4 dB")):
+        print(f"--- {what}")
+        scores = {}
+        for name, make in GENERATORS.items():
+            scores[name] = score(make(n, seed, gain_db=gain))
+            print(_table(name, scores[name]))
+        print(f"correct share spread (geoacoustic APL+JR pooled, EchoSynth, AltEchoSynth): "
+              f"{spread_points(scores):.1f} points")  # fmt: skip
+    print(f"--- calibration (geoacoustic, {N_SITES} sites, one random instrument each at 4 dB, "
           f"{CAL_PINGS} pings per core, hidden +{OFFSET_DB:g} dB offset):")  # fmt: skip
     print("  cores/class   rms dB   max dB   median dB   within 1 dB   LOO (words)")
     for k, v in learning_curve().items():
