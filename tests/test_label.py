@@ -13,25 +13,27 @@ beds give no first echo that bed_reflectivity accepts).
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 
-import numpy as np
 import pytest
 
 from nimscore.devices.sonar852.protocol import SonarSettings
 from nimscore.errors import InputError, InputTypeError
-from nimscore.semantic.bed import BedEstimate, bed_reflectivity
+from nimscore.semantic.bed import BedEstimate
 from nimscore.semantic.calibration import SedimentCalibration
 from nimscore.semantic.label import CLASSES, label_sediment
-from tests.support.geoacoustic import BEDS_APL, pings, random_instrument, random_scene
+from tests.support.sediment_eval import (
+    CAL_SETTINGS,
+    OFFSET_DB,
+    USER_WORD,
+    calibration_site,
+    learning_curve,
+)
 
 NAN = math.nan
 INF = math.inf
-SETTINGS = {"frequency_khz": 675, "pulse_us": 100, "range_m": 10, "start_gain_db": 4}
-OFFSET_DB = 5.0
-N_PINGS = 30  # pings per position: the boat dwells over each core
+SETTINGS = CAL_SETTINGS
 
 
 def est(r: float, lo: float, hi: float, *, e1: float = 20.0, t: float = 0.1) -> BedEstimate:
@@ -102,66 +104,10 @@ def test_rule_bad_input() -> None:
 
 
 # --- calibration on the independent generator ------------------------------------------
+# The sites and the learning curve are tests.support.sediment_eval's (shared with its report
+# and with tests/test_sediment_transfer.py, which holds the issue's 3-cores-per-class test).
 
-BEDS = {b.name: b for b in BEDS_APL}
-PER_CLASS = {
-    "hard": ("rock", "cobble", "sandy gravel"),
-    "sand": ("coarse sand", "medium sand", "fine sand"),
-    "soft": ("coarse silt", "silt", "clay"),
-}
-USER_WORD = {"hard": "rock", "sand": "sand", "soft": "mud"}
-
-
-def site(
-    seed: int, n_per_class: int, offset_db: float = OFFSET_DB
-) -> tuple[list[BedEstimate], list[tuple[int, str]], list[str]]:
-    """Scenes drawn per class under one hidden instrument; returns estimates, cores
-    labelled with the bed's table name, and the physical class per position."""
-    rng = np.random.default_rng(seed)
-    inst = dataclasses.replace(random_instrument(rng), gain_db=4.0)
-    ests, cores, classes = [], [], []
-    for cls, names in PER_CLASS.items():
-        for _ in range(n_per_class):
-            name = names[int(rng.integers(len(names)))]
-            sc = random_scene(rng, bed=BEDS[name], instrument=inst, depth_m=(1.5, 4.0))
-            e = bed_reflectivity(
-                pings(sc, N_PINGS, 10.0, 500, rng), 10.0, head_depth_m=sc.head_depth_m
-            )
-            e = dataclasses.replace(
-                e, r_db=e.r_db + offset_db, r_db_lo=e.r_db_lo + offset_db,
-                r_db_hi=e.r_db_hi + offset_db,
-            )  # fmt: skip
-            cores.append((len(ests), name))
-            ests.append(e)
-            classes.append(cls)
-    return ests, cores, classes
-
-
-N_SITES = 12
-
-
-def learning_curve() -> dict[int, dict[str, float]]:
-    """The learning curve: offset error and LOO over N_SITES sites per cores-per-class."""
-    out = {}
-    for n in (1, 3, 5):
-        errs, loo_c, loo_t = [], 0, 0
-        for seed in range(N_SITES):
-            ests, cores, classes = site(seed, n)
-            cal = SedimentCalibration.fit(ests, cores, settings=SETTINGS)
-            errs.append(cal.offset_db - OFFSET_DB)
-            words = [(i, USER_WORD[classes[i]]) for i, _ in cores]
-            cw = SedimentCalibration.fit(ests, words, settings=SETTINGS)
-            loo_c += cw.loo_correct
-            loo_t += cw.loo_total
-        a = np.abs(errs)
-        out[n] = {
-            "rms": float(np.sqrt(np.mean(np.square(errs)))),
-            "median_abs": float(np.median(a)),
-            "within_1db": float(np.mean(a <= 1.0)),
-            "loo": loo_c / max(loo_t, 1),
-            "loo_total": float(loo_t),
-        }
-    return out
+site = calibration_site
 
 
 @pytest.fixture(scope="module")
@@ -169,10 +115,10 @@ def curve() -> dict[int, dict[str, float]]:
     return learning_curve()
 
 
-def test_offset_recovered_with_three_cores_per_class(curve: dict[int, dict[str, float]]) -> None:
-    # measured (seeds 0-11, 30 pings per core): rms 0.83 dB, median |error| 0.52 dB,
-    # 10 of 12 sites within 1 dB; the rest is the readings' own spread (2-3 dB per core)
-    assert curve[3]["rms"] <= 1.0
+def test_offset_spread_with_three_cores_per_class(curve: dict[int, dict[str, float]]) -> None:
+    # The issue's criterion (rms <= 1 dB) is tests/test_sediment_transfer.py's; this keeps
+    # the spread: measured (seeds 0-11, 30 pings per core) median |error| 0.52 dB, 10 of 12
+    # sites within 1 dB; the rest is the readings' own spread (2-3 dB per core)
     assert curve[3]["median_abs"] <= 1.0
     assert curve[3]["within_1db"] >= 0.75
 
