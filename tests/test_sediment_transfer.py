@@ -171,3 +171,12 @@ def test_calibration_refused_on_another_setting() -> None:
         label_sediment(se.estimate(other), cal, settings=setting)
     with pytest.raises(InputError, match="settings"):
         label_sediment(se.estimate(other), cal)
+
+
+def test_package_does_not_import_the_harness() -> None:
+    from pathlib import Path
+
+    package = Path(se.__file__).resolve().parents[2] / "python" / "nimscore"
+    for path in package.rglob("*.py"):
+        text = path.read_text(encoding="utf-8")
+        assert "sediment_eval" not in text and "tests.support" not in text, path

@@ -338,13 +338,22 @@ def score(
         others) and ``bracket_share`` (share of them whose bracket holds the true
         ``20 log R``; NaN brackets are misses); ``correct_share`` and ``unknown_share``
         over all ``n``; ``no_multiple_share`` and ``no_bed_share`` (flags); ``confusion``,
-        true physical class -> label -> count.
+        true physical class -> label -> count; ``by_bed``, the generator's bed name ->
+        ``(positions, saturated, median of r_db - true 20 log R in dB over the unsaturated
+        positions with a finite r_db, NaN if none)``: where the reading is biased.
     """
     n = len(positions)
     sat = inside = non_sat = correct = unknown = no_mult = no_bed = 0
     tally = _Tally()
+    beds: dict[str, list[int]] = {}
+    errors: dict[str, list[float]] = {}
     for pos in positions:
         est = estimator(pos)
+        bed = beds.setdefault(pos.bed, [0, 0])
+        bed[0] += 1
+        bed[1] += "saturated" in est.flags
+        if "saturated" not in est.flags and math.isfinite(est.r_db):
+            errors.setdefault(pos.bed, []).append(est.r_db - pos.r_db)
         lab = label_sediment(est).label
         flags = est.flags
         no_mult += "no_multiple" in flags
@@ -370,6 +379,10 @@ def score(
         "no_multiple_share": no_mult / n if n else nan,
         "no_bed_share": no_bed / n if n else nan,
         "confusion": tally.confusion,
+        "by_bed": {
+            b: (k, ks, float(np.median(errors[b])) if b in errors else nan)
+            for b, (k, ks) in sorted(beds.items())
+        },
     }
 
 
@@ -469,6 +482,12 @@ def _table(name: str, s: dict[str, object]) -> str:
         row = conf[t]
         if sum(row.values()):
             lines.append(f"  {t:<12} " + "".join(f"{row[lab]:>10}" for lab in LABELS))
+    by_bed = s["by_bed"]
+    assert isinstance(by_bed, dict)
+    lines.append(
+        "  bed (positions/saturated, median r_db - true dB): "
+        + "; ".join(f"{b} {k}/{ks} {e:+.1f}" for b, (k, ks, e) in by_bed.items())
+    )
     return "\n".join(lines)
 
 
