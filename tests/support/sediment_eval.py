@@ -28,9 +28,15 @@ stiff clay that reflects like sand is "sand".
   bed-surface-bed multiples (``_multiples``: at ``k (D + h) - h`` from the head's depth
   and the surface behind it). Drawn here: beam width 8..30 deg, 675 or 850 kHz, pulse
   50..200 us, gain 0..16 dB, sway 0..2 deg; bubbles and noise are the simulator's own.
-  Truth: the sediment's ``R``. Note that EchoSynth takes a share ``tail_fraction`` of
-  each bounce as scattered with point-like spreading, so its multiple is weaker than
-  ``R^2`` by up to 3-4 dB for sand: that is this simulator's physics, not the bed's R.
+  Truth: the sediment's ``R``. Two properties of this simulator, not of the beds: (1) it
+  gives the scattered share ``tail_fraction`` of each bounce point-like spreading, so
+  the multiple's energy is ``(1 - tau) + tau (D / (2 D + h))^2`` of ``R^4 Rs^2``, about
+  -3.2 dB for sand, -2.0 rock, -1.1 mud, -0.3 clay (the bracket ``[10 log M, 10 log M
+  + 3 dB]`` allows 3 dB of rough-bed loss, so sand's true R lies 0.2 dB above it before
+  the ping spread widens it); (2) a perfect reflector reads
+  ``A0`` = 200 counts at 0 dB gain, so rock (R 0.66) and concrete (0.68) clip at every
+  852 gain (all 39 rock and concrete positions of 100 at 0 dB, seed 3, saturated): its hard
+  beds only ever give bounds.
 * ``"AltEchoSynth"``: :class:`tests.generators.alt_echo.AltEchoSynth` (facet, Lambert and
   volume scattering, piston beam with a pedestal) over its four beds (sand, clay, mud,
   rock); it renders the multiples at ``D + (k - 1) H``. Drawn here: two-way beam width
