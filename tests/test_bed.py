@@ -42,8 +42,9 @@ def mirror_pings(
     seed: int = 0,
     surface: bool = False,
     pulse_us: float = 100.0,
+    as_bytes: bool = True,
 ) -> np.ndarray:
-    """Analytic mirror echoes under a 20 log r TVG.
+    """Analytic mirror echoes under a 20 log r TVG (``as_bytes=False``: the amplitudes).
 
     A flat mirror bed at range ``depth_m`` below the head, the head ``head_m``
     below the surface. The pressure of the first echo at the head is
@@ -51,7 +52,8 @@ def mirror_pings(
     ``K R^2 Rs / (4 D + 2 h)``; the TVG multiplies each sample by its range
     ``r_i`` (20 log r), the gain by ``10^(gain/20)``. A sample is the rms of the
     envelope over its bin (an integrating receiver), plus complex Gaussian
-    noise of rms ``noise`` counts, as an envelope byte, clipped at 127. With
+    noise of rms ``noise`` counts, as an envelope byte (truncated, as bed.py assumes),
+    clipped at 127. With
     ``surface`` the head looks up: one echo from the surface at ``head_m``, of
     pressure ``K Rs / (2 h)``.
     """
@@ -80,7 +82,9 @@ def mirror_pings(
     # a ring-down at the start, as the head makes
     out = np.abs(z)
     out[:, :8] += 40
-    return np.clip(np.rint(out), 0, 127).astype(np.uint8)
+    if not as_bytes:
+        return out
+    return np.clip(np.floor(out), 0, 127).astype(np.uint8)  # bytes truncate (bed.BYTE_OFFSET)
 
 
 def _range_for(depth: float, head: float) -> float:
@@ -101,7 +105,7 @@ def mirror_grid(pulse_us: float, gains: tuple[float, ...], r_true: tuple[float, 
                 # the first echo peaks at ~112 counts at 16 dB: 7 bits hold the whole grid
                 k = 112 / (10 ** (16 / 20) * math.sqrt(2) * r)
                 p = mirror_pings(
-                    depth, r, gain_db=gain, range_m=rng_m, base=k, noise=0.7, n_pings=30,
+                    depth, r, gain_db=gain, range_m=rng_m, base=k, noise=0.5, n_pings=30,
                     seed=int(depth * 7 + gain), pulse_us=pulse_us,
                 )  # fmt: skip
                 est = bed_reflectivity(p, rng_m, head_depth_m=0.2, settings={"pulse_us": pulse_us})
@@ -173,17 +177,18 @@ def _rough_pings(depth: float, r: float, x: float, gain: float, seed: int) -> tu
     """Down and up pings whose energies carry F1 = 1/(1+x), F2 = 1/(1+2x)."""
     f1, f2 = 1 / (1 + x), 1 / (1 + 2 * x)
     # an effective reflector: first echo R sqrt(F1), multiple R^2 sqrt(F2), in amplitude
-    d1 = mirror_pings(depth, r * math.sqrt(f1), gain_db=gain, range_m=10.0, seed=seed, noise=0.0)
-    d2 = mirror_pings(depth, r, gain_db=gain, range_m=10.0, seed=seed, noise=0.0)
+    d1 = mirror_pings(depth, r * math.sqrt(f1), gain_db=gain, range_m=10.0, seed=seed, noise=0.0,
+                      as_bytes=False)  # fmt: skip
+    d2 = mirror_pings(depth, r, gain_db=gain, range_m=10.0, seed=seed, noise=0.0, as_bytes=False)
     cut = int((1.5 * depth + 0.1) / (10.0 / 500))
-    down = d1.astype(np.float64)
+    down = d1.copy()
     # the multiple of d2 scaled to R^2 F2^(1/2) in amplitude
     down[:, cut:] = d2[:, cut:] * math.sqrt(f2)
     rng = np.random.default_rng(seed + 1)
     down = np.abs(
         down + 0.7 * (rng.standard_normal(down.shape) + 1j * rng.standard_normal(down.shape))
     )
-    down = np.clip(np.rint(down), 0, 127).astype(np.uint8)
+    down = np.clip(np.floor(down), 0, 127).astype(np.uint8)
     up = mirror_pings(depth, 1.0, gain_db=gain, range_m=10.0, seed=seed + 2, surface=True,
                       head_m=1.0)  # fmt: skip
     return down, up

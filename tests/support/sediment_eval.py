@@ -74,6 +74,7 @@ import numpy as np
 from nimscore.semantic.bed import BedEstimate, bed_reflectivity
 from nimscore.semantic.calibration import SedimentCalibration
 from nimscore.semantic.label import label_sediment
+from nimscore.semantic.protocol import retake_gain, sediment_range_m
 from tests.support import geoacoustic
 
 __all__ = [
@@ -88,6 +89,7 @@ __all__ = [
     "calibration_site",
     "echosynth_positions",
     "estimate",
+    "estimate_once",
     "geoacoustic_positions",
     "learning_curve",
     "physical_classes",
@@ -97,7 +99,7 @@ __all__ = [
 ]
 
 #: The 852's range settings (m).
-RANGES_M: tuple[float, ...] = (5.0, 10.0, 20.0, 30.0, 40.0, 50.0)
+RANGES_M: tuple[int, ...] = (5, 10, 20, 30, 40, 50)
 #: Pings per position and samples per ping.
 N_PINGS = 10
 N_SAMPLES = 500
@@ -141,6 +143,9 @@ class Position:
     bed : str
         The generator's own bed name (not the truth).
     generator : str
+    reping : callable, optional
+        ``reping(gain_db)`` takes the position's pings again at another start gain (the
+        survey's retake rule, :func:`nimscore.semantic.protocol.retake_gain`).
     """
 
     down: np.ndarray
@@ -154,6 +159,7 @@ class Position:
     true_classes: frozenset[str]
     bed: str
     generator: str
+    reping: Callable[[float], np.ndarray] | None = field(default=None, compare=False)
 
 
 def physical_classes(r_db: float) -> frozenset[str]:
@@ -165,19 +171,15 @@ def physical_classes(r_db: float) -> frozenset[str]:
     return frozenset(geoacoustic.physical_class(r_db).split("|"))
 
 
-def range_setting(depth_m: float, head_depth_m: float, ranges: Sequence[float] = RANGES_M) -> float:
-    """The smallest range holding the multiple at ``2 D + h`` and its tail.
-
-    ``bed_reflectivity`` reads the multiple over ``[2 D + h, 1.25 (2 D + h) + pulse]``;
-    the margin ``1.35 (2 D + h) + 0.3 m`` (as in ``tests/test_bed.py``) covers it. The
-    largest range when none does.
+def range_setting(depth_m: float, head_depth_m: float, ranges: Sequence[int] = RANGES_M) -> float:
+    """The survey's range for sediment pings: :func:`nimscore.semantic.protocol.sediment_range_m`
+    (the smallest range holding the echo at ``3 D + 2 h`` with its tail, else the multiple
+    at ``2 D + h``).
 
     >>> range_setting(3.0, 0.2), range_setting(10.0, 0.3)
-    (10.0, 30.0)
+    (20.0, 40.0)
     """
-    d = depth_m - head_depth_m
-    need = 1.35 * (2 * d + head_depth_m) + 0.3
-    return next((r for r in ranges if r >= need), ranges[-1])
+    return float(sediment_range_m(depth_m, head_depth_m, ranges))
 
 
 def _draw_geometry(rng: np.random.Generator) -> tuple[float, float]:
@@ -203,6 +205,11 @@ def geoacoustic_positions(
         inst = sc.instrument
         r_m = range_setting(sc.depth_m, sc.head_depth_m)
         down = geoacoustic.pings(sc, N_PINGS, r_m, N_SAMPLES, rng)
+
+        def reping(g: float, sc: geoacoustic.Scene = sc, r_m: float = r_m) -> np.ndarray:
+            at = dataclasses.replace(sc, instrument=dataclasses.replace(sc.instrument, gain_db=g))
+            return geoacoustic.pings(at, N_PINGS, r_m, N_SAMPLES, rng)
+
         settings = {
             "pulse_us": inst.pulse_us,
             "frequency_khz": inst.frequency_khz,
@@ -211,7 +218,8 @@ def geoacoustic_positions(
         r_db = float(geoacoustic.truth(sc)["r_db"])  # type: ignore[arg-type]
         out.append(
             Position(down, r_m, sc.head_depth_m, sc.depth_m, 1500.0, settings, inst.gain_db,
-                     r_db, physical_classes(r_db), sc.bed.name, f"geoacoustic-{relation}")
+                     r_db, physical_classes(r_db), sc.bed.name, f"geoacoustic-{relation}",
+                     reping)
         )  # fmt: skip
     return out
 
@@ -240,13 +248,18 @@ def echosynth_positions(n: int, seed: int = 0, gain_db: float | None = None) -> 
         synth = EchoSynth(world, seed=int(rng.integers(2**31)), beam_width_deg=width)
         r_m = range_setting(depth, head)
         pose = Pose(0.0, 0.0, head)
-        down = np.array(
-            [
-                synth.ping(pose, train_deg=0.0, range_m=r_m, n_samples=N_SAMPLES, gain_db=gain,
-                           pulse_us=pulse, frequency_khz=freq, sway_deg=sway).echo
-                for _ in range(N_PINGS)
-            ]
-        )  # fmt: skip
+
+        def es_ping(g: float, synth=synth, pose=pose, r_m=r_m, pulse=pulse, freq=freq,
+                    sway=sway) -> np.ndarray:  # fmt: skip
+            return np.array(
+                [
+                    synth.ping(pose, train_deg=0.0, range_m=r_m, n_samples=N_SAMPLES, gain_db=g,
+                               pulse_us=pulse, frequency_khz=freq, sway_deg=sway).echo
+                    for _ in range(N_PINGS)
+                ]
+            )  # fmt: skip
+
+        down = es_ping(gain)
         settings = {
             "pulse_us": pulse,
             "frequency_khz": freq,
@@ -255,7 +268,7 @@ def echosynth_positions(n: int, seed: int = 0, gain_db: float | None = None) -> 
         r_db = 20 * math.log10(sed.R)
         out.append(
             Position(down, r_m, head, depth, 1500.0, settings, gain, r_db,
-                     physical_classes(r_db), name, "EchoSynth")
+                     physical_classes(r_db), name, "EchoSynth", es_ping)
         )  # fmt: skip
     return out
 
@@ -288,7 +301,12 @@ def altecho_positions(n: int, seed: int = 0, gain_db: float | None = None) -> li
             tvg_absorption_db_m=TVG_ABSORPTION_DB_M,
         )
         r_m = range_setting(depth, head, ALT_RANGES)
-        down = synth.pings(name, depth, N_PINGS, r_m, N_SAMPLES, gain, head)
+
+        def alt_ping(g: float, synth=synth, name=name, depth=depth, r_m=r_m,
+                     head=head) -> np.ndarray:  # fmt: skip
+            return synth.pings(name, depth, N_PINGS, r_m, N_SAMPLES, g, head)
+
+        down = alt_ping(gain)
         settings = {
             "pulse_us": pulse,
             "frequency_khz": freq,
@@ -297,7 +315,7 @@ def altecho_positions(n: int, seed: int = 0, gain_db: float | None = None) -> li
         r_db = 20 * math.log10(abs(ALT_BEDS[name].reflection))
         out.append(
             Position(down, r_m, head, depth, 1500.0, settings, gain, r_db,
-                     physical_classes(r_db), name, "AltEchoSynth")
+                     physical_classes(r_db), name, "AltEchoSynth", alt_ping)
         )  # fmt: skip
     return out
 
@@ -313,15 +331,29 @@ GENERATORS: dict[str, Callable[..., list[Position]]] = {
 }
 
 
-def estimate(pos: Position) -> BedEstimate:
-    """The package's reading of one position: ``bed_reflectivity`` with what the survey knows."""
+def _read(pos: Position, down: np.ndarray) -> BedEstimate:
     return bed_reflectivity(
-        pos.down,
+        down,
         pos.range_m,
         head_depth_m=pos.head_depth_m,
         sound_speed_m_s=pos.sound_speed_m_s,
         settings=pos.settings,
     )
+
+
+def estimate(pos: Position) -> BedEstimate:
+    """The package's reading of one position: ``bed_reflectivity`` with what the survey
+    knows, after the survey's retake rule (:func:`~nimscore.semantic.protocol.retake_gain`:
+    pings clipped at the first echo are taken again 6 dB lower, down to 0 dB)."""
+    est, gain = _read(pos, pos.down), pos.gain_db
+    while pos.reping is not None and (lower := retake_gain(est, gain)) is not None:
+        est, gain = _read(pos, pos.reping(lower)), lower
+    return est
+
+
+def estimate_once(pos: Position) -> BedEstimate:
+    """The reading of the position's first pings, without the retake rule."""
+    return _read(pos, pos.down)
 
 
 @dataclass
@@ -343,7 +375,9 @@ def score(
         ``n`` positions; ``n_saturated`` (flagged ``"saturated"``); ``bracket_n`` (the
         others) and ``bracket_share`` (share of them whose bracket holds the true
         ``20 log R``; NaN brackets are misses); ``correct_share`` and ``unknown_share``
-        over all ``n``; ``no_multiple_share`` and ``no_bed_share`` (flags); ``confusion``,
+        over all ``n``; ``labelled_correct_share`` over the positions not ``"unknown"``
+        (the issue's "correct at >= 90 % of positions with <= 25 % unknown");
+        ``no_multiple_share`` and ``no_bed_share`` (flags); ``confusion``,
         true physical class -> label -> count; ``by_bed``, the generator's bed name ->
         ``(positions, saturated, median of r_db - true 20 log R in dB over the unsaturated
         positions with a finite r_db, NaN if none)``: where the reading is biased.
@@ -381,6 +415,7 @@ def score(
         "bracket_n": non_sat,
         "bracket_share": inside / non_sat if non_sat else nan,
         "correct_share": correct / n if n else nan,
+        "labelled_correct_share": correct / (n - unknown) if n > unknown else nan,
         "unknown_share": unknown / n if n else nan,
         "no_multiple_share": no_mult / n if n else nan,
         "no_bed_share": no_bed / n if n else nan,
@@ -420,15 +455,24 @@ def calibration_site(
     name, and the class per position. Simulated data (the geoacoustic generator).
     """
     rng = np.random.default_rng(seed)
-    inst = dataclasses.replace(geoacoustic.random_instrument(rng), gain_db=4.0)
+    inst = dataclasses.replace(
+        geoacoustic.random_instrument(rng),
+        alpha_db_m=float(rng.uniform(0.10, 0.14)),  # 675 kHz fresh water (sediment.md §4)
+        gain_db=float(CAL_SETTINGS["start_gain_db"]),
+        pulse_us=float(CAL_SETTINGS["pulse_us"]),
+        frequency_khz=float(CAL_SETTINGS["frequency_khz"]),
+    )
+    settings = {**CAL_SETTINGS, "absorption_db_m": inst.tvg_alpha_db_m}
     ests, cores, classes = [], [], []
     for cls, names in PER_CLASS.items():
         for _ in range(n_per_class):
             name = names[int(rng.integers(len(names)))]
             sc = geoacoustic.random_scene(rng, bed=_BEDS[name], instrument=inst, depth_m=(1.5, 4.0))
+            r_m = float(CAL_SETTINGS["range_m"])
             e = bed_reflectivity(
-                geoacoustic.pings(sc, CAL_PINGS, 10.0, 500, rng), 10.0, head_depth_m=sc.head_depth_m
-            )
+                geoacoustic.pings(sc, CAL_PINGS, r_m, N_SAMPLES, rng), r_m,
+                head_depth_m=sc.head_depth_m, settings=settings,
+            )  # fmt: skip
             e = dataclasses.replace(
                 e, r_db=e.r_db + offset_db, r_db_lo=e.r_db_lo + offset_db,
                 r_db_hi=e.r_db_hi + offset_db,
@@ -478,7 +522,7 @@ def _table(name: str, s: dict[str, object]) -> str:
     lines = [
         f"{name}: n={s['n']}  bracket holds true R {s['bracket_share']:.3f} "
         f"(of {s['bracket_n']} not saturated; {s['n_saturated']} saturated)  "
-        f"correct {s['correct_share']:.3f}  unknown {s['unknown_share']:.3f}  "
+        f"correct {s['labelled_correct_share']:.3f} of labelled  unknown {s['unknown_share']:.3f}  "
         f"no_multiple {s['no_multiple_share']:.3f}  no_bed {s['no_bed_share']:.3f}",
         "  true \\ label " + "".join(f"{lab:>10}" for lab in LABELS),
     ]
@@ -501,10 +545,12 @@ def _table(name: str, s: dict[str, object]) -> str:
 _NEW = ("geoacoustic-APL", "geoacoustic-JR")
 
 
-def spread_points(scores: dict[str, dict[str, object]]) -> float:
-    """Max - min correct share (points) over the three generators, the new one's worlds pooled."""
-    new = float(np.mean([float(scores[k]["correct_share"]) for k in _NEW]))  # type: ignore[arg-type]
-    shares = [new, *(float(scores[k]["correct_share"]) for k in ("EchoSynth", "AltEchoSynth"))]  # type: ignore[arg-type]
+def spread_points(
+    scores: dict[str, dict[str, object]], key: str = "labelled_correct_share"
+) -> float:
+    """Max - min of ``key`` (points) over the three generators, the new one's worlds pooled."""
+    new = float(np.mean([float(scores[k][key]) for k in _NEW]))  # type: ignore[arg-type]
+    shares = [new, *(float(scores[k][key]) for k in ("EchoSynth", "AltEchoSynth"))]  # type: ignore[arg-type]
     return 100 * (max(shares) - min(shares))
 
 
@@ -513,14 +559,18 @@ def main(n: int = 150, seed: int = 0) -> None:
     t0 = time.perf_counter()
     print(f"issue 14 acceptance harness (simulated data only), {n} positions per generator,")
     print(f"seed {seed}, {N_PINGS} pings x {N_SAMPLES} samples, water 1-10 m")
-    for gain, what in ((None, "random start gain 0-16 dB"), (4.0, "start gain 4 dB")):
-        print(f"--- {what}")
+    for estimator, what in (
+        (estimate, "with the retake rule"),
+        (estimate_once, "pings as first taken"),
+    ):
+        print(f"--- random start gain 0-16 dB, {what}")
         scores = {}
         for name, make in GENERATORS.items():
-            scores[name] = score(make(n, seed, gain_db=gain))
+            scores[name] = score(make(n, seed), estimator)
             print(_table(name, scores[name]))
-        print(f"correct share spread (geoacoustic APL+JR pooled, EchoSynth, AltEchoSynth): "
-              f"{spread_points(scores):.1f} points")  # fmt: skip
+        print(f"spread over the generators (geoacoustic APL+JR pooled, EchoSynth, AltEchoSynth): "
+              f"correct of labelled {spread_points(scores):.1f} points, unknown "
+              f"{spread_points(scores, 'unknown_share'):.1f} points")  # fmt: skip
     print(f"--- calibration (geoacoustic, {N_SITES} sites, one random instrument each at 4 dB, "
           f"{CAL_PINGS} pings per core, hidden +{OFFSET_DB:g} dB offset):")  # fmt: skip
     print("  cores/class   rms dB   max dB   median dB   within 1 dB   LOO (words)")

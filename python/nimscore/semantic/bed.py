@@ -110,10 +110,18 @@ WATER_ABSORPTION_DB_M: dict[int, tuple[float, float]] = {
     675: (0.10, 0.14),
     850: (0.10 * (850 / 675) ** 2, 0.14 * (850 / 675) ** 2),
 }
+#: Width of the bracket above 10 log(E3 / E2): F3 / F2 >= 2 / 3 for Gaussian slopes (dB).
+THIRD_BRACKET_DB = 10 * math.log10(1.5)
 #: One-look spread of 10 log E under Rayleigh fading (sediment.md §4), dB.
 FADING_DB = 5.6
 #: Share of the pings that may clip at a sample for it to be reconstructed.
 MAX_CLIPPED_SHARE = 0.7
+#: A byte ``k`` stands for the amplitude ``k + BYTE_OFFSET``: the middle of the interval
+#: a truncating converter maps to ``k`` (assumed, like the TVG law: sediment.md section 5).
+#: With Rayleigh fading most samples of a weak echo are a few counts, where reading ``k``
+#: from truncated bytes would lose up to 1 dB; from rounded bytes this reads up to 0.3 dB
+#: high (a quiet mirror at 20 counts).
+BYTE_OFFSET = 0.5
 #: Samples per chunk of the noise fit.
 NOISE_CHUNK = 8
 #: The noise model's relative error, added to a window's noise deviation.
@@ -348,8 +356,10 @@ class _Echoes:
         return hi > lo and bool(np.any(self.a[:, lo:hi] >= CEILING))
 
 
-def _uncensor(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _uncensor(a: np.ndarray, offset: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Squared samples with clipped ones reconstructed under Rayleigh fading.
+
+    A byte ``k`` is read as the amplitude ``k +`` :data:`BYTE_OFFSET`.
 
     A sample's intensity over independent pings is exponential (Rayleigh
     fading), so with ``k`` of ``n`` pings at the ceiling ``c`` its mean is the
@@ -361,7 +371,7 @@ def _uncensor(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     clipped pings and divided by ``n^2`` (the MLE's ``I^2 / (n - k)`` per sample,
     as a share of the mean over pings).
     """
-    sq = a.astype(np.float64) ** 2
+    sq = (a.astype(np.float64) + BYTE_OFFSET) ** 2  # a byte k: the amplitude k + 1/2
     n, n_s = a.shape
     clip = a >= CEILING
     k = clip.sum(axis=0)
@@ -715,9 +725,36 @@ def bed_reflectivity(
         flags.add("multiple_truncated")
     if ech.bounded(s0, s2) or s2 > n_s:  # E2 a lower bound: M a lower bound
         hi = math.inf
+    pair = 1
+    if lo == -math.inf and math.isfinite(hi):  # E1 clipped: try the next pair, E3 / E2
+        b3 = 2 * b2 - b
+        r3 = 3 * d_m + 2 * h_est
+        t3 = max(big_l, min(_tail(r3, dx, big_l), math.ceil(3 * t1 * r3 / max(d_m, dx))))
+        u0, u1, u2 = b3 - m, b3 + big_l + m, b3 + big_l + m + t3
+        if u2 <= n_s and not ech.bounded(u0, u2):
+            third = ech.window(u0, u1, pulse=pulse_exact) + ech.window(u1, u2)
+            e3_mean = float(third.mean())
+            e_n3, sd_n3 = ech.noise_energy(u0, u2)
+            sigma3 = max(
+                sd_n3 / math.sqrt(n) + NOISE_MODEL_SHARE * e_n3,
+                math.sqrt(u2 - u0) * dx / math.sqrt(n),
+            )
+            if e3_mean > 3 * sigma3:
+                m_db = _db(e3_mean / e2_mean) + absorb
+                se3 = spread_prior if n < 3 else min(_jackknife_db(third, second), spread_prior)
+                quant3 = _db(1 + ech.resolution(s0, s2)) + _db(1 + ech.resolution(u0, u2))
+                cens3 = _db(1 + ech.censored_se(s0, s2) / e2_mean) + _db(
+                    1 + ech.censored_se(u0, u2) / e3_mean
+                )
+                wid = 2 * se3 + absorb_unc + quant3 + 2 * cens3
+                lo, hi = m_db - wid, m_db + THIRD_BRACKET_DB + wid
+                flags.add("third_echo")
+                pair = 2
     r_db = m_db
-    if math.isfinite(u_db):
-        g = 10 ** ((u_db - m_db) / 10)
+    if math.isfinite(u_db) and pair == 1:
+        # U / M; within one standard error of 1 it is a smooth bed (the root is steep there)
+        se_g = math.sqrt(spread_u**2 + se**2) if math.isfinite(spread_u) else 0.0
+        g = 1.0 if u_db - m_db >= -se_g else 10 ** ((u_db - m_db) / 10)
         x = 0.0 if g >= 1 else ((1 - g) + math.sqrt(1 - g)) / g
         out["roughness"] = x
         r_db = m_db + _db((1 + 2 * x) / (1 + x))

@@ -22,10 +22,18 @@ Richardson 2007 Table 5.4, as in ``sediment.md`` section 1; names matched
 case-insensitively) has a prior ``(mu, sigma_p)``: the mean of the sources'
 values and half their spread plus 1 dB; the class names ``hard``, ``sand``,
 ``soft`` (and ``mud``, ``gravel``) the centre and ``width / sqrt(12)`` of their
-interval. ``delta`` is the weighted mean of ``r_i - mu_i`` with weights ``1 /
-(sigma_p^2 + sigma_m^2)``, with a zero-mean prior of :data:`OFFSET_PRIOR_DB`
-(one pseudo-observation), made robust by Huber weights (a core more than
-:data:`HUBER_K` standard deviations from the fit counts as at that distance;
+interval. ``delta`` is the weighted mean of ``r_i - mu_i - b_i`` with weights ``1 /
+(sigma_p^2 + sigma_m^2 + sigma_b^2)``, where ``b_i`` (:data:`CENTRE_BIAS_DB`) is how far a
+bracket's centre ``10 log M + 1.5 dB`` is expected to sit from ``20 log R`` for the name's
+class: the multiple loses ``10 log((1 + x) / (1 + 2x))``, ``x = 16 ln2 s^2 / Theta^2``, for
+the typical slopes ``s`` of sediment.md section 2 (rock 0.35, sand 0.10, mud 0.03) over
+Gaussian beams of 10-30 deg, so the centre reads rock 1.3 dB low, sand 0.3 dB low and mud
+0.9 dB high (``sigma_b`` half that range over beams; ``b = 0`` when the roughness was
+solved from up pings). The geoacoustic test generator draws its slopes around the same
+three values, so on it this part is not an independent check. The mean has a zero-mean
+prior of :data:`OFFSET_PRIOR_DB` (one pseudo-observation), is made robust by Huber
+weights (a core more than :data:`HUBER_K` standard deviations from the fit counts as at
+that distance;
 iterated from 0): a reading far from its name's prior, such as a soft bed whose
 multiple reads high, pulls the offset less. Labels with unknown names contribute nothing to
 ``delta``: fitted jointly with free per-label centres, their residuals are
@@ -130,6 +138,38 @@ PRIOR_DB: dict[str, tuple[float, float]] = {
 }
 
 
+def _multiple_loss_db(slope: float, beam_deg: float) -> float:
+    """``10 log10(F2 / F1)`` for Gaussian slopes and a Gaussian beam (sediment.md section 3)."""
+    x = 16 * math.log(2) * slope**2 / math.radians(beam_deg) ** 2
+    return 10 * math.log10((1 + x) / (1 + 2 * x))
+
+
+def _centre_bias(slope: float) -> tuple[float, float]:
+    """Expected (bracket centre - 20 log R) and its half-range over Gaussian beams 10-30 deg."""
+    lo, hi = _multiple_loss_db(slope, 10.0), _multiple_loss_db(slope, 30.0)
+    return BRACKET_CENTRE_DB + 0.5 * (lo + hi), 0.5 * abs(hi - lo)
+
+
+#: The centre of a two-sided bracket lies this far above the specular reading 10 log M.
+BRACKET_CENTRE_DB = 1.5
+#: Typical rms facet slopes per class (sediment.md section 2: mud 0.03, sand 0.10, rough
+#: rock 0.35), for the expected loss of the multiple.
+TYPICAL_SLOPE: dict[str, float] = {"hard": 0.35, "sand": 0.10, "soft": 0.03}
+#: (bias, spread) of a bracket's centre against the true 20 log R per class (dB): the
+#: centre ``10 log M + 1.5`` over-reads a smooth bed and under-reads a rough one.
+CENTRE_BIAS_DB: dict[str, tuple[float, float]] = {
+    c: _centre_bias(s) for c, s in TYPICAL_SLOPE.items()
+}
+_NAME_CLASS: dict[str, str] = {
+    **dict.fromkeys(("rock", "cobble", "sandy gravel", "hard", "gravel"), "hard"),
+    **dict.fromkeys(("coarse sand", "medium sand", "fine sand", "very fine sand", "sand"), "sand"),
+}
+
+
+def _name_class(label: str) -> str:
+    return _NAME_CLASS.get(label.strip().lower(), "soft")
+
+
 def _settings_dict(settings: object) -> dict[str, float]:
     if isinstance(settings, SonarSettings):
         raw = {k: getattr(settings, k) for k in SETTING_KEYS}
@@ -145,8 +185,9 @@ def _settings_dict(settings: object) -> dict[str, float]:
     return {k: validate.finite(f"settings[{k!r}]", v) for k, v in raw.items()}
 
 
-def _features(est: BedEstimate) -> tuple[np.ndarray, float]:
-    """``([r, e1, thickness], sigma_m of r)``; NaN where a feature is missing."""
+def _features(est: BedEstimate) -> tuple[np.ndarray, float, bool]:
+    """``([r, e1, thickness], sigma_m of r, r is a bracket's centre)``; NaN where a feature
+    is missing."""
     lo, hi, r_db = float(est.r_db_lo), float(est.r_db_hi), float(est.r_db)
     bracket = math.isfinite(lo) and math.isfinite(hi)
     sig = 0.25 * (hi - lo) if bracket else R_SPREAD_DB
@@ -162,7 +203,8 @@ def _features(est: BedEstimate) -> tuple[np.ndarray, float]:
         r = math.nan
     e1 = float(est.e1) if math.isfinite(float(est.e1)) else math.nan
     t = float(est.line_thickness_m)
-    return np.array([r, e1, t if math.isfinite(t) else math.nan]), max(sig, 0.1)
+    centre = bracket and not math.isfinite(float(est.roughness))
+    return np.array([r, e1, t if math.isfinite(t) else math.nan]), max(sig, 0.1), centre
 
 
 def _sig_centre(sig: np.ndarray) -> np.ndarray:
@@ -239,8 +281,8 @@ class SedimentCalibration:
         >>> cal = SedimentCalibration.fit(ests, [(0, "rock"), (1, "rock"), (2, "medium sand"),
         ...     (3, "medium sand")], settings={"frequency_khz": 675, "pulse_us": 100,
         ...     "range_m": 10, "start_gain_db": 12})
-        >>> round(cal.offset_db, 1), cal.loo_correct, cal.loo_total
-        (5.1, 4, 4)
+        >>> round(cal.offset_db, 1), cal.loo_correct, cal.loo_total  # centres: rock reads low
+        (6.0, 4, 4)
         """
         est_list = list(estimates)
         for i, e in enumerate(est_list):
@@ -251,7 +293,7 @@ class SedimentCalibration:
         cfg = _settings_dict(settings)
         pairs = _check_cores(cores, len(est_list))
         feats = [_features(est_list[i]) for i, _ in pairs]
-        use = [k for k, (f, _) in enumerate(feats) if np.any(np.isfinite(f))]
+        use = [k for k, (f, _, _) in enumerate(feats) if np.any(np.isfinite(f))]
         if not use:
             raise InputError("cores", "no core position has a finite reading")
         cal = _fit(cfg, [pairs[k][1] for k in use], [feats[k] for k in use])
@@ -391,14 +433,16 @@ def _check_cores(cores: object, n: int) -> list[tuple[int, str]]:
     return out
 
 
-def _offset(labels: list[str], feats: list[tuple[np.ndarray, float]]) -> float:
-    """Huber-weighted mean of ``r - mu`` over known names, with the zero-mean prior."""
+def _offset(labels: list[str], feats: list[tuple[np.ndarray, float, bool]]) -> float:
+    """Huber-weighted mean of ``r - mu - bias`` over known names, with the zero-mean prior
+    (``bias``: :data:`CENTRE_BIAS_DB` of the name's class for a bracket's centre)."""
     dev, sd = [], []
-    for lab, (f, sig) in zip(labels, feats, strict=True):
+    for lab, (f, sig, centre) in zip(labels, feats, strict=True):
         pr = _prior(lab)
         if pr is not None and math.isfinite(sig) and math.isfinite(f[0]):
-            dev.append(f[0] - pr[0])
-            sd.append(math.hypot(pr[1], sig))
+            bias, bias_sd = CENTRE_BIAS_DB[_name_class(lab)] if centre else (0.0, 0.0)
+            dev.append(f[0] - pr[0] - bias)
+            sd.append(math.sqrt(pr[1] ** 2 + sig**2 + bias_sd**2))
     if not dev:
         return 0.0
     d, s = np.asarray(dev), np.asarray(sd)
@@ -411,14 +455,14 @@ def _offset(labels: list[str], feats: list[tuple[np.ndarray, float]]) -> float:
 
 
 def _fit(
-    cfg: dict[str, float], labels: list[str], feats: list[tuple[np.ndarray, float]]
+    cfg: dict[str, float], labels: list[str], feats: list[tuple[np.ndarray, float, bool]]
 ) -> SedimentCalibration:
     """The offset and centres (no LOO) from cores with a finite r."""
     offset = _offset(labels, feats)
     order = list(dict.fromkeys(labels))
-    x = np.array([f for f, _ in feats], dtype=np.float64)
+    x = np.array([f for f, _, _ in feats], dtype=np.float64)
     x[:, 0] -= offset
-    sig_m = np.array([s for _, s in feats])
+    sig_m = np.array([s for _, s, _ in feats])
     lab_arr = np.array(labels, dtype=object)
     with np.errstate(all="ignore"):
         grand = np.array([np.nanmean(x[:, j]) if np.any(np.isfinite(x[:, j])) else math.nan

@@ -42,6 +42,7 @@ then be given, and must match those the calibration was fitted for.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -160,7 +161,7 @@ def _physical(est: BedEstimate) -> SedimentLabel:
     elif len(inside) == 2:  # within an overlap
         label = "|".join(inside)
     else:
-        pairs = [(a, b) for a, b in zip(CLASSES, CLASSES[1:], strict=False)]
+        pairs = list(itertools.pairwise(CLASSES))
         cover = [f"{a}|{b}" for a, b in pairs if ext[b][0] <= lo and hi <= ext[a][1]]
         label = cover[0] if len(cover) == 1 else "unknown"
     return SedimentLabel(label, class_posterior(lo, hi))
