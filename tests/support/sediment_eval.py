@@ -344,10 +344,13 @@ def _read(pos: Position, down: np.ndarray) -> BedEstimate:
 def estimate(pos: Position) -> BedEstimate:
     """The package's reading of one position: ``bed_reflectivity`` with what the survey
     knows, after the survey's retake rule (:func:`~nimscore.semantic.protocol.retake_gain`:
-    pings clipped at the first echo are taken again 6 dB lower, down to 0 dB)."""
+    pings clipped at the first echo are taken again 6 dB lower, down to 0 dB; pings with
+    no bed 6 dB higher, up to 24 dB)."""
     est, gain = _read(pos, pos.down), pos.gain_db
-    while pos.reping is not None and (lower := retake_gain(est, gain)) is not None:
-        est, gain = _read(pos, pos.reping(lower)), lower
+    tried = [gain]
+    while pos.reping is not None and (nxt := retake_gain(est, gain, tried)) is not None:
+        est, gain = _read(pos, pos.reping(nxt)), nxt
+        tried.append(gain)
     return est
 
 

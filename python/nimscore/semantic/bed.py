@@ -445,19 +445,24 @@ def _nonneg_line(g: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, fl
     return min(cands, key=lambda ab: float(w @ (y - ab[0] - ab[1] * g) ** 2))
 
 
-def _ringdown_end(mean_sq: np.ndarray) -> int:
+def _ringdown_end(mean_sq: np.ndarray, noise: np.ndarray | None = None) -> int:
     """First sample after the transmit ring-down (0 if there is none, -1 if it never ends).
 
-    The ring-down is a rise above 4 floors (the median mean square, at least a quarter
-    count^2) within the first 5 % of the ping; it ends at the first 4 samples in a row
-    back within them.
+    The ring-down is a rise above 4 floors within the first 5 % of the ping; it ends at
+    the first 4 samples in a row back within them. The floor is the noise model when
+    given (at least a quarter count^2), else the median mean square: under a TVG the
+    noise at long range can be so high that the median floor ends the ring-down early.
     """
     n_s = len(mean_sq)
-    floor = max(float(np.median(mean_sq)), 0.25)
+    if noise is None:
+        floor: float | np.ndarray = max(float(np.median(mean_sq)), 0.25)
+    else:
+        floor = np.maximum(noise, 0.25)
     loud = np.flatnonzero(mean_sq > 4 * floor)
     if not (loud.size and loud[0] < max(8, n_s // 20)):
         return 0
-    q = (mean_sq[loud[0] :] <= 4 * floor).astype(np.int64)
+    above = mean_sq > 4 * floor
+    q = (~above[loud[0] :]).astype(np.int64)
     run = np.convolve(q, np.ones(4, np.int64), mode="valid")  # 4 quiet samples in a row
     quiet = np.flatnonzero(run == 4)
     return -1 if quiet.size == 0 else int(loud[0] + quiet[0])
@@ -615,6 +620,8 @@ def bed_reflectivity(
     quiet = np.zeros(n_s, dtype=bool)
     quiet[max(begin, 0) :] = True
     ech.set_noise(_noise_profile(ech.sq, gain, quiet))
+    if begin >= 0:  # the ring-down's end again, against the noise model
+        begin = max(begin, _ringdown_end(np.median(ech.sq, axis=0), ech.noise_sq))
     b = _edge(a, begin, ech.noise_sq)
     if b < 0 or b + big_l + m > n_s:
         flags |= {"no_bed", "no_multiple"}

@@ -9,10 +9,12 @@ project notes), not from any simulator:
   pulse: :func:`sediment_range_m` is the smallest 852 range that holds
   :data:`RANGE_MARGIN` times ``3 D + 2 h`` plus :data:`RANGE_PAD_M`, else the one that
   holds the first multiple that way, else the longest.
-* **Gain.** A clipped echo is a bound, not a reading. While the first bed echo clips
-  (``"saturated"``, without a reading from the next pair of echoes), :func:`retake_gain`
-  asks for the pings again :data:`GAIN_STEP_DB` lower (the multiple's ratio does not
-  depend on the gain), down to 0 dB.
+* **Gain.** A clipped echo is a bound, not a reading, and a bed too weak to find is no
+  reading at all; the multiple's ratio does not depend on the gain. While the first bed
+  echo clips (``"saturated"``, without a reading from the next pair of echoes),
+  :func:`retake_gain` asks for the pings again :data:`GAIN_STEP_DB` lower, down to 0 dB;
+  while no bed is found, that much higher, up to :data:`MAX_GAIN_DB`; never at a gain
+  already tried.
 
 Examples
 --------
@@ -24,20 +26,30 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Collection, Sequence
 
 from .. import validate
 from ..devices.sonar852.codec import RANGES_M
 from .bed import BedEstimate
 
-__all__ = ["GAIN_STEP_DB", "RANGE_MARGIN", "RANGE_PAD_M", "retake_gain", "sediment_range_m"]
+__all__ = [
+    "GAIN_STEP_DB",
+    "MAX_GAIN_DB",
+    "RANGE_MARGIN",
+    "RANGE_PAD_M",
+    "retake_gain",
+    "sediment_range_m",
+]
 
 #: Range needed per metre of the last echo's range (its tail: a quarter; and slack).
 RANGE_MARGIN = 1.3
 #: ... plus this much (m): the pulse and the margins of the windows.
 RANGE_PAD_M = 0.3
-#: Gain step (dB) between retakes of clipped pings.
+#: Gain step (dB) between retakes.
 GAIN_STEP_DB = 6.0
+#: Highest start gain a retake asks for (dB; the 852 takes 0..40).
+MAX_GAIN_DB = 24.0
 
 
 def sediment_range_m(
@@ -75,7 +87,9 @@ def sediment_range_m(
     return int(max(ranges))
 
 
-def retake_gain(estimate: BedEstimate, gain_db: float) -> float | None:
+def retake_gain(
+    estimate: BedEstimate, gain_db: float, tried: Collection[float] = ()
+) -> float | None:
     """The start gain to take the pings again at, or None when they will do.
 
     Parameters
@@ -84,12 +98,16 @@ def retake_gain(estimate: BedEstimate, gain_db: float) -> float | None:
         The reading of the pings taken at ``gain_db``.
     gain_db : float
         Their start gain (dB).
+    tried : collection of float
+        Gains already tried at this position (never asked for again).
 
     Returns
     -------
     float or None
-        ``gain_db - GAIN_STEP_DB`` (at least 0) while the first echo clipped and no
-        later pair of echoes gave a reading; None otherwise, or at 0 dB already.
+        ``gain_db - GAIN_STEP_DB`` (at least 0) while the first echo clipped and no later
+        pair of echoes gave a reading; ``gain_db + GAIN_STEP_DB`` (at most
+        :data:`MAX_GAIN_DB`) while no bed was found; None otherwise, or when that gain
+        was tried or is no change.
 
     Examples
     --------
@@ -98,8 +116,18 @@ def retake_gain(estimate: BedEstimate, gain_db: float) -> float | None:
     ...                       frozenset({"saturated", "tvg_assumed"}))
     >>> retake_gain(clipped, 10.0), retake_gain(clipped, 4.0), retake_gain(clipped, 0.0)
     (4.0, 0.0, None)
+    >>> none = BedEstimate(nan, nan, nan, nan, nan, nan, nan, nan, 10,
+    ...                    frozenset({"no_bed", "no_multiple", "tvg_assumed"}))
+    >>> retake_gain(none, 4.0), retake_gain(none, 4.0, tried=(10.0,)), retake_gain(none, 24.0)
+    (10.0, None, None)
     """
-    gain = validate.nonnegative("gain_db", gain_db)
-    if "saturated" not in estimate.flags or "third_echo" in estimate.flags or gain <= 0:
+    gain = validate.in_range("gain_db", gain_db, 0.0, 40.0)
+    if "saturated" in estimate.flags and "third_echo" not in estimate.flags:
+        nxt = max(0.0, gain - GAIN_STEP_DB)
+    elif "no_bed" in estimate.flags:
+        nxt = min(MAX_GAIN_DB, gain + GAIN_STEP_DB)
+    else:
         return None
-    return max(0.0, gain - GAIN_STEP_DB)
+    if nxt == gain or any(math.isclose(nxt, float(t)) for t in tried):
+        return None
+    return nxt
