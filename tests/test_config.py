@@ -154,6 +154,9 @@ def test_example_file_loads():
             clearance_m=0.6,
             max_payload_z_m=4.0,
             first_guess_m=3.0,
+            sediment_pings=8,
+            sediment_range_m=20,
+            sediment_gain_db=4,
             checkpoint_every=2,
             port="socket://robot.local:4001",
             nims_dir='C:\\NIMS "field"\\motion',
@@ -168,6 +171,15 @@ def test_round_trip(tmp_path, plan):
     assert path == tmp_path / "config.toml"
     assert load_config(path) == plan
     assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_sediment_table_sets_the_extra_pings():
+    plan = load_config({"sediment": {"pings": 0, "range_m": "auto", "gain_db": "sonar"}})
+    assert (plan.sediment_pings, plan.sediment_range_m, plan.sediment_gain_db) == (0, None, None)
+    plan = load_config({"sediment": {"pings": 3, "range_m": 30, "gain_db": 0}})
+    assert (plan.sediment_pings, plan.sediment_range_m, plan.sediment_gain_db) == (3, 30, 0)
+    assert plan.sediment_settings(30).start_gain_db == 0
+    assert plan.sediment_settings(30).range_m == 30
 
 
 def test_written_explicit_positions_stay_explicit(tmp_path):
@@ -224,6 +236,10 @@ def test_unknown_nested_key_in_a_file(tmp_path):
         ({"scan": {"range_m": 7}}, "scan.range_m"),
         ({"scan": {"repeats": 0}}, "scan.repeats"),
         ({"scan": {"checkpoint_every": 0}}, "scan.checkpoint_every"),
+        ({"sediment": {"pings": -1}}, "sediment.pings"),
+        ({"sediment": {"range_m": 7}}, "sediment.range_m"),
+        ({"sediment": {"gain_db": 41}}, "sediment.gain_db"),
+        ({"sediment": {"gain_db": "auto"}}, "sediment.gain_db"),
         ({"profile": {"pings": 0}}, "profile.pings"),
         ({"devices": {"nims_dir": " "}}, "devices.nims_dir"),
         ({"version": 2}, "version"),

@@ -74,6 +74,9 @@ FLAG_OF = {
     "pings_per_angle": "--pings-per-angle",
     "scans": "--scans",
     "checkpoint_every": "--checkpoint-every",
+    "sediment_pings": "--sediment-pings",
+    "sediment_range_m": "--sediment-range",
+    "sediment_gain_db": "--sediment-gain",
 }
 
 
@@ -229,6 +232,24 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
         type=int,
         help=f"save the map every N scan positions (default {d.checkpoint_every})",
     )
+    g = p.add_argument_group("sediment")
+    g.add_argument(
+        "--sediment-pings",
+        type=int,
+        help="extra down pings per position for the bed's reflection coefficient "
+        f"(0: none; default {d.sediment_pings})",
+    )
+    g.add_argument(
+        "--sediment-range",
+        type=_range,
+        help="range setting of those pings, m, or auto (default auto: the smallest "
+        "holding the bed-surface-bed multiple)",
+    )
+    g.add_argument(
+        "--sediment-gain",
+        type=int,
+        help="start gain of those pings, dB 0..40 (default: the sonar's --gain)",
+    )
     g = p.add_argument_group("devices (both: a field run; neither: the simulators)")
     g.add_argument("--port", help="real sonar: serial device or URL (default: simulated)")
     g.add_argument("--nims-dir", help="real NIMS-AQ: folder of its motion files")
@@ -260,12 +281,16 @@ def _flag_changes(args: argparse.Namespace) -> dict[str, Any]:
         "pings_per_angle": get("pings_per_angle"),
         "scans": get("scans"),
         "checkpoint_every": get("checkpoint_every"),
+        "sediment_pings": get("sediment_pings"),
+        "sediment_gain_db": get("sediment_gain"),
         "port": get("port"),
         "nims_dir": get("nims_dir"),
     }
     changes = {k: v for k, v in changes.items() if v is not None}
     if (r := get("range")) is not None:
         changes["range_m"] = None if r == "auto" else r
+    if (r := get("sediment_range")) is not None:
+        changes["sediment_range_m"] = None if r == "auto" else r
     if (offset := get("mount_offset")) is not None:
         changes["mount.offset_m"] = tuple(offset)
     if (rpy := get("mount_rpy")) is not None:

@@ -52,6 +52,11 @@ command-line flags override the file). The complete example is ``docs/field.toml
     repeats = 1
     checkpoint_every = 5
 
+    [sediment]                  # extra down pings for the bed's reflection coefficient
+    pings = 5                   # per position (0: none)
+    range_m = "auto"            # or 5, 10, 20, 30, 40, 50 (fix it for a site calibration)
+    gain_db = "sonar"           # or 0..40 (the sonar's gain_db when "sonar")
+
     [devices]                   # both left out: the simulators
     port = "/dev/ttyUSB0"       # a device path or a pyserial URL (socket://host:port)
     nims_dir = "/mnt/nims"
@@ -107,7 +112,7 @@ SCHEMA_VERSION = 1
 DEFAULT_PLAN = SurveyPlan.transect(0.0, 70.0, 2.0)
 
 # Kinds of value a key takes.
-_FLOAT, _INT, _BOOL, _STR, _FLOATS, _INTS, _RANGE = (
+_FLOAT, _INT, _BOOL, _STR, _FLOATS, _INTS, _RANGE, _GAIN = (
     "a number",
     "an integer",
     "true or false",
@@ -115,6 +120,7 @@ _FLOAT, _INT, _BOOL, _STR, _FLOATS, _INTS, _RANGE = (
     "a list of numbers",
     "a list of integers",
     '"auto" or an integer',
+    '"sonar" or an integer',
 )
 
 #: Table -> key -> (kind of value, the change it makes: a plan field, ``settings.X``
@@ -164,6 +170,11 @@ SCHEMA: dict[str, dict[str, tuple[str, str]]] = {
         "pings_per_angle": (_INT, "pings_per_angle"),
         "repeats": (_INT, "scans"),
         "checkpoint_every": (_INT, "checkpoint_every"),
+    },
+    "sediment": {
+        "pings": (_INT, "sediment_pings"),
+        "range_m": (_RANGE, "sediment_range_m"),
+        "gain_db": (_GAIN, "sediment_gain_db"),
     },
     "devices": {
         "port": (_STR, "port"),
@@ -293,6 +304,12 @@ def _typed(key: str, value: object, kind: str) -> Any:
         return value
     if kind == _RANGE:
         if value == "auto":
+            return None
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise wrong()
+        return value
+    if kind == _GAIN:
+        if value == "sonar":
             return None
         if not isinstance(value, int) or isinstance(value, bool):
             raise wrong()
@@ -563,6 +580,11 @@ def plan_tables(plan: SurveyPlan) -> dict[str, dict[str, Any]]:
             "pings_per_angle": plan.pings_per_angle,
             "repeats": plan.scans,
             "checkpoint_every": plan.checkpoint_every,
+        },
+        "sediment": {
+            "pings": plan.sediment_pings,
+            "range_m": "auto" if plan.sediment_range_m is None else plan.sediment_range_m,
+            "gain_db": "sonar" if plan.sediment_gain_db is None else plan.sediment_gain_db,
         },
         "devices": devices,
     }

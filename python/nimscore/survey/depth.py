@@ -24,6 +24,12 @@ may be tilted (only the vertical component of a tilted beam counts).
 On an echo sounder (head ID 0x11..) there is no up ping: depth = encoder + down
 at every position.
 
+For the bed's reflection coefficient (:func:`nimscore.semantic.bed_reflectivity`)
+the bed-surface-bed multiple, at range ``2 D + h`` (``D`` the range to the bed,
+``h`` the head's depth), must be in the pings. Where the profile's down range
+does not hold it (:func:`sediment_setting`), the profiler takes ``sediment_pings``
+more down pings at a setting that does (purpose ``sediment``), after the depth.
+
 Examples
 --------
 >>> import numpy as np
@@ -60,6 +66,7 @@ __all__ = [
     "choose_setting",
     "depth_from_pings",
     "mount_rotation",
+    "sediment_setting",
 ]
 
 log = logging.getLogger(__name__)
@@ -83,6 +90,29 @@ def choose_setting(expected_m: float) -> int:
     """Smallest range setting that holds ``expected_m`` with a 25% + 0.5 m margin."""
     need = 1.25 * max(expected_m, 0.0) + 0.5
     return next((r for r in RANGES_M if r >= need), RANGES_M[-1])
+
+
+def sediment_setting(
+    down_m: float, head_depth_m: float, *, scale: float = 1.0, fixed: int | None = None
+) -> int | None:
+    """The range setting for pings that hold the bed-surface-bed multiple.
+
+    ``down_m``: the true range to the bed, ``head_depth_m``: the head's depth below
+    the surface (metres); the multiple is at ``2 D + h`` and its tail runs on about a
+    quarter of that, which :func:`choose_setting`'s 25% + 0.5 m margin holds. ``scale``:
+    c / 1500 (the head counts ranges at 1500 m/s). ``fixed``: the plan's setting, used
+    as it is. None when the bed's range is not known (no multiple to aim at).
+
+    >>> sediment_setting(3.0, 3.0), sediment_setting(1.0, 0.5)
+    (20, 5)
+    >>> sediment_setting(1.0, 0.5, fixed=20), sediment_setting(float("nan"), 0.5)
+    (20, None)
+    """
+    if fixed is not None:
+        return int(fixed)
+    if not (math.isfinite(down_m) and math.isfinite(head_depth_m)) or down_m <= 0:
+        return None
+    return choose_setting((2 * down_m + max(head_depth_m, 0.0)) / scale)
 
 
 def mount_rotation(mount: Mount) -> np.ndarray:
@@ -132,10 +162,12 @@ class DepthSample:
 
 @dataclass(frozen=True)
 class PositionPings:
-    """The pings one depth is computed from: ``(pings (n, samples) uint8, range setting)``."""
+    """The pings one depth is computed from: ``(pings (n, samples) uint8, range setting)``;
+    ``sediment``: the extra down pings for the bed's reflection coefficient, if any."""
 
     down: tuple[np.ndarray, int]
     up: tuple[np.ndarray, int] | None = None
+    sediment: tuple[np.ndarray, int] | None = None
 
 
 @functools.lru_cache(maxsize=64)
@@ -224,6 +256,14 @@ class DepthProfiler:
         ``(record, purpose, x_m, payload_z_m)`` for every ping (the raw log).
     range_m : int, optional
         Fixed range setting of every ping (None: chosen from the expected range).
+    sediment_pings : int
+        Extra down pings per position for the bed's reflection coefficient (0: none),
+        taken when the down range does not hold the multiple (:func:`sediment_setting`).
+    sediment_range_m : int, optional
+        Fixed range setting of those (None: :func:`sediment_setting`'s choice).
+    sediment_gain_db : int, optional
+        Start gain of those (None: ``settings``'); given, they are taken at every
+        position.
     """
 
     def __init__(
@@ -247,6 +287,9 @@ class DepthProfiler:
         on_ping: OnPing | None = None,
         range_m: int | None = None,
         pinger: Pinger | None = None,
+        sediment_pings: int = 0,
+        sediment_range_m: int | None = None,
+        sediment_gain_db: int | None = None,
     ) -> None:
         if not (spacing_m > 0 and math.isfinite(spacing_m)):
             raise InputError("spacing_m", f"must be > 0, got {spacing_m}")
@@ -270,6 +313,9 @@ class DepthProfiler:
         self.on_ping = on_ping
         self.range_m = range_m
         self.pinger = pinger or Pinger(sonar)
+        self.sediment_pings = int(sediment_pings)
+        self.sediment_range_m = sediment_range_m
+        self.sediment_gain_db = sediment_gain_db
         #: Per position: the (last) down and the up pings it took.
         self.pings_at: list[PositionPings] = []
         #: The platform's reported (x, z) during the last position's pings.
@@ -280,10 +326,11 @@ class DepthProfiler:
         return self.range_m or choose_setting(metres / self.scale)
 
     def _pings(
-        self, train_deg: int, range_m: int, purpose: str, x: float, z: float
-    ) -> tuple[tuple[np.ndarray, int], float, float]:
-        s = self.settings.with_(range_m=range_m)
-        reqs = [PingRequest(train_deg, s) for _ in range(self.pings)]
+        self, train_deg: int, range_m: int, purpose: str, x: float, z: float,
+        count: int | None = None, settings: SonarSettings | None = None,
+    ) -> tuple[tuple[np.ndarray, int], float, float]:  # fmt: skip
+        s = (settings or self.settings).with_(range_m=range_m)
+        reqs = [PingRequest(train_deg, s) for _ in range(count or self.pings)]
         echoes, t0, t1 = [], math.inf, -math.inf
         for rec in self.pinger.run(reqs):
             if self.on_ping is not None:
@@ -342,7 +389,21 @@ class DepthProfiler:
             mount=self.mount,
             clearance_m=self.clearance_m,
         )
-        self.pings_at.append(PositionPings(down=down, up=up))
+        sed = None
+        if self.sediment_pings > 0:
+            r = sediment_setting(
+                s.down_m, pos.z - oz, scale=self.scale, fixed=self.sediment_range_m
+            )
+            # auto: the down pings do when they reach as far; a fixed setting or gain is kept
+            gain = self.sediment_gain_db
+            if r is not None and (
+                gain is not None or (r != down[1] if self.sediment_range_m else r > down[1])
+            ):
+                st = self.settings if gain is None else self.settings.with_(start_gain_db=gain)
+                sed, _, t1 = self._pings(
+                    DOWN_DEG, r, "sediment", pos.x, pos.z, count=self.sediment_pings, settings=st
+                )
+        self.pings_at.append(PositionPings(down=down, up=up, sediment=sed))
         self.last_pose = (pos.x, pos.z)
         after = self.nims.position()
         if abs(after.x - pos.x) > 0.05:

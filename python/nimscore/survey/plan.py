@@ -106,6 +106,16 @@ class SurveyPlan:
         deepest the payload goes.
     first_guess_m : float
         Expected depth at the first position.
+    sediment_pings : int
+        Extra down pings per profiled position for the bed's reflection coefficient
+        (purpose ``sediment`` in the raw log), taken at ``sediment_range_m`` when the
+        profile's down range does not reach the bed-surface-bed multiple at ``2 D + h``
+        (``D`` the range to the bed, ``h`` the head's depth); 0: none (the sediment is
+        then read from the down pings, whose multiple is often out of range).
+    sediment_range_m : int or None
+        Range setting of those pings; None ("auto"): at each position the smallest
+        setting holding ``2 D + h`` with a 25% + 0.5 m margin. A site calibration
+        (``nimscore sediment --cores``) is tied to one setting: fix it there.
     checkpoint_every : int
         Save the map every this many scan positions.
     port, nims_dir : str or None
@@ -130,6 +140,9 @@ class SurveyPlan:
     clearance_m: float = CLEARANCE_M
     max_payload_z_m: float = MAX_PAYLOAD_Z_M
     first_guess_m: float = 1.0
+    sediment_pings: int = 5
+    sediment_range_m: int | None = None
+    sediment_gain_db: int | None = None
     checkpoint_every: int = 5
     port: str | None = None
     nims_dir: str | None = None
@@ -172,7 +185,20 @@ class SurveyPlan:
         if self.max_payload_z_m < self.shallow_z_m:
             raise InputError("max_payload_z_m", f"must be >= shallow_z_m ({self.shallow_z_m})")
         validate.positive("first_guess_m", self.first_guess_m)
+        validate.integer("sediment_pings", self.sediment_pings, lo=0, hi=1000)
+        if self.sediment_range_m is not None and self.sediment_range_m not in RANGES_M:
+            raise InputError(
+                "sediment_range_m",
+                f"must be one of {RANGES_M} or None (auto), got {self.sediment_range_m}",
+            )
+        if self.sediment_gain_db is not None:
+            validate.integer("sediment_gain_db", self.sediment_gain_db, lo=0, hi=40)
         validate.integer("checkpoint_every", self.checkpoint_every, lo=1, hi=10_000)
+
+    def sediment_settings(self, range_m: int) -> SonarSettings:
+        """The settings of the extra sediment pings at range setting ``range_m``."""
+        s = self.settings.with_(range_m=range_m)
+        return s if self.sediment_gain_db is None else s.with_(start_gain_db=self.sediment_gain_db)
 
     @classmethod
     def transect(cls, start_m: float, stop_m: float, spacing_m: float, **kwargs: Any) -> SurveyPlan:
