@@ -207,7 +207,8 @@ def test_field_survey_has_the_simulated_outputs_and_measures_the_truth(
     for col in TRUTH_COLUMNS:
         assert col not in field_header and col in sim_header, (col, field_header, sim_header)
     assert field_header == [c for c in sim_header if c not in TRUTH_COLUMNS]
-    assert "truth" not in read_rows(field_survey / "sediment.csv")[0]
+    sed_header = read_rows(field_survey / "sediment.csv")[0]
+    assert not {"true_sediment", "true_r_db", "true_class"} & set(sed_header)
     field_plan = json.loads((field_survey / "plan.json").read_text())
     assert field_plan["run"] == {} and field_plan["rig"].startswith("devices")  # no world
     assert "world_sound_speed_m_s" in json.loads((sim / "plan.json").read_text())["run"]
@@ -337,7 +338,9 @@ def test_echo_sounder_rig_profiles_by_encoder_and_skips_the_scan(tmp_path):
         assert s["head"] == "echo sounder" and s["head_id"] == 0x11
         assert "scan_skipped" in s and "scan" in run.stderr.lower()
         pings, _ = assert_log_consistent(out)
-        assert {p["purpose"] for p in pings} == {"probe", "down"}
+        # no up pings; the bed's multiple from extra down pings where the profile's miss it
+        assert {p["purpose"] for p in pings} <= {"probe", "down", "sediment"}
+        assert "up" not in {p["purpose"] for p in pings}
         share, rms, misses = within_share(rig, rows)
         assert share >= 0.98, f"{share:.0%} within 10 cm (RMS {rms:.3f}), misses {misses}"
 

@@ -35,9 +35,22 @@ def lake() -> dict[str, Any]:
         },
         "sediment": {
             "positions": 36,
-            "counts": {"clay": 4, "mud": 20, "rock": 6, "sand": 6},
-            "unknown": 0,
-            "accuracy_vs_truth": 0.833,
+            "counts": {"hard": 4, "sand": 12, "sand|soft": 14, "soft": 4, "unknown": 2},
+            "unknown": 2,
+            "unknown_share": 2 / 36,
+            "ranges_m": {"10": 20, "20": 16},
+            "flags": {"no_multiple": 3, "saturated": 5, "tvg_assumed": 36},
+            "acoustic_classes": [
+                {"class": "A", "positions": 6, "r_db_median": -4.2, "candidates": "hard"},
+                {"class": "B", "positions": 28, "r_db_median": -15.1, "candidates": "sand|soft"},
+            ],
+            "stretches": [
+                {"class": "B", "from_x_m": 0.0, "to_x_m": 58.0, "positions": 30},
+                {"class": "A", "from_x_m": 60.0, "to_x_m": 70.0, "positions": 6},
+            ],
+            "true_class_counts": {"hard": 5, "sand": 13, "soft": 18},
+            "agreement_with_true_class": 0.833,
+            "agreement_where_labelled": 0.882,
             "plot": "sediment.png",
         },
         "scan": {
@@ -65,7 +78,7 @@ def field() -> dict[str, Any]:
     return {
         "world": "devices (sonar /dev/ttyUSB0, NIMS-AQ /data/nims)",
         "depth": {"positions": 4, "depths_m": [1.2, math.nan, 3.4, 2.0]},
-        "sediment": {"positions": 4, "counts": {"mud": 3, "unknown": 1}, "unknown": 1},
+        "sediment": {"positions": 4, "counts": {"soft": 3, "unknown": 1}, "unknown": 1},
         "scan": {"pings": 124, "points": 80, "cells": 700, "percent_reduction": {"none": 0.0}},
         "wall_time_s": 300.0,
     }
@@ -110,8 +123,13 @@ def test_lake_with_truth_reads_as_sentences_with_units() -> None:
         "  RMS depth error: 1.1 cm",
         "  largest depth error: 3.4 cm",
         "  depth by up+down at 34/36 positions, by encoder+down at 2",
-        "  positions classified: 36 (clay 4, mud 20, rock 6, sand 6)",
-        "  agreement with the true sediment: 83%",
+        "  positions read: 36 (physical labels: hard 4, sand 12, sand|soft 14, soft 4, unknown 2)",
+        "  not labelled (unknown): 2 (6%)",
+        "  flags: no multiple 3, saturated 5, tvg assumed 36",
+        "    A: 6 positions, median R -4.2 dB, physically hard",
+        "  stretches: B 0-58 m, A 60-70 m",
+        "  agreement with the physical class of the true R: 83% of all positions, 88% of "
+        "those labelled",
         "  scan: 1116 pings, 900 points, 5123 cells",
         "  map memory: 412.3 kB",
         "  processing used 45% of the ping time",

@@ -47,10 +47,18 @@ def test_lake_sediment_along_the_transect(lake):
     sed = s["sediment"]
     assert sed["positions"] == 36
     rows = (out / "sediment.csv").read_text().splitlines()
-    assert rows[0] == "time_utc,x_m,label,confidence,reflection_db,truth" and len(rows) == 37
-    labels = {r.split(",")[2] for r in rows[1:]}
-    assert labels <= {"sand", "clay", "mud", "rock", "unknown"}
-    assert {r.split(",")[5] for r in rows[1:]} >= {"sand", "mud"}  # the simulator's truth
+    head = rows[0].split(",")
+    assert head[:5] == ["time_utc", "x_m", "range_m", "n_pings", "r_db"] and len(rows) == 37
+    assert head[-3:] == ["true_sediment", "true_r_db", "true_class"]
+    col = {name: i for i, name in enumerate(head)}
+    cells = [r.split(",") for r in rows[1:]]
+    labels = {c[col["label"]] for c in cells}
+    assert labels <= {"hard", "sand", "soft", "hard|sand", "sand|soft", "unknown"}
+    # the truth is the physical class of the simulator's R (its "clay", -9.5 dB, is sand)
+    assert {c[col["true_class"]] for c in cells} == {"hard", "sand", "soft"}
+    assert {c[col["true_sediment"]] for c in cells} >= {"sand", "mud", "rock"}
+    assert 0.0 <= sed["agreement_with_true_class"] <= 1.0
+    assert 0.0 <= sed["unknown_share"] <= 1.0 and sed["acoustic_classes"]
 
 
 def test_lake_scan_points_grid_and_table_6_1(tmp_path):

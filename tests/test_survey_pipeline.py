@@ -63,7 +63,8 @@ def test_field_path_writes_the_simulated_file_set_without_truth(sim_lake, tmp_pa
     depth = _rows(tmp_path / "depth_profile.csv")
     assert depth[0] == "time_utc,x_m,depth_m,up_m,down_m,payload_z_m,method,confidence".split(",")
     assert _rows(sim_out / "depth_profile.csv")[0][-2:] == ["truth_m", "error_m"]
-    assert _rows(tmp_path / "sediment.csv")[0][-1] == "reflection_db"
+    assert _rows(tmp_path / "sediment.csv")[0][-1] == "acoustic_class"  # no truth columns
+    assert _rows(sim_out / "sediment.csv")[0][-3:] == ["true_sediment", "true_r_db", "true_class"]
     assert "rms_error_m" not in summary["depth"] and "rms_error_m" in sim_summary["depth"]
     assert summary["depth"]["positions"] == 8 and summary["head"] == "scanning head"
     assert summary["scan"]["cells"] > 0 and summary["world"].startswith("devices")
@@ -133,7 +134,10 @@ def test_reprocess_reproduces_depths_and_map(sim_lake, tmp_path):
     k1, c1 = _cells(out / "map.nimsgrid")
     k2, c2 = _cells(tmp_path / "map.nimsgrid")
     assert np.array_equal(k1, k2) and np.array_equal(c1, c2)
-    assert [r[:5] for r in _rows(out / "sediment.csv")] == _rows(tmp_path / "sediment.csv")
+    n = len(_rows(tmp_path / "sediment.csv")[0])
+    assert n == 18 and [r[:n] for r in _rows(out / "sediment.csv")] == _rows(
+        tmp_path / "sediment.csv"
+    )
     # the same point cloud, attribute for attribute
     p1, a1, _ = read_ply(out / "point_cloud.ply")
     p2, a2, _ = read_ply(tmp_path / "point_cloud.ply")
@@ -281,7 +285,8 @@ def test_echo_sounder_profiles_by_encoder_and_skips_the_scan(tmp_path):
     assert "scan_skipped" in summary and "scan" not in summary
     assert summary["depth"]["encoder+down positions"] == 8
     assert summary["depth"]["within_10cm"] >= 0.85
-    assert {p.purpose for p in read_rawlog(tmp_path)} == {"probe", "down"}
+    # the bed's multiple is read from extra down pings where the profile's do not reach it
+    assert {p.purpose for p in read_rawlog(tmp_path)} == {"probe", "down", "sediment"}
     assert "echo sounder" in (tmp_path / "summary.txt").read_text()
 
 

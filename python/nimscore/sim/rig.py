@@ -78,6 +78,10 @@ class WorldTruth:
     def sediment_at(self, x_m: float) -> str:
         return str(self.world.sediment(x_m, 0.0).name)
 
+    def reflection_db_at(self, x_m: float) -> float:
+        r = float(self.world.sediment(x_m, 0.0).R)
+        return 20.0 * math.log10(r) if r > 0 else -math.inf
+
     def objects(self, scan: int) -> Sequence[Any]:
         return tuple(self.scan_worlds[min(scan, len(self.scan_worlds) - 1)].objects)
 
@@ -224,7 +228,8 @@ class SimulatedRig:
             speed), ``head_sound_speed_m_s`` (1500, what the head assumes),
             ``head_id``, ``length_m``, ``max_depth_m``, ``x_step_m``, and one
             entry per grid point in ``x_m``, ``depth_m`` (true bed depth below
-            the surface at y = 0) and ``sediment``; ``objects``: name and
+            the surface at y = 0), ``sediment`` (the generator's name) and
+            ``reflection_db`` (its true 20 log10 R, dB); ``objects``: name and
             parameters of every object on the bed (scan 0).
 
         Examples
@@ -249,6 +254,7 @@ class SimulatedRig:
             "x_m": xs,
             "depth_m": [round(self.world_truth.depth_at(x), 6) for x in xs],
             "sediment": [self.world_truth.sediment_at(x) for x in xs],
+            "reflection_db": [round(self.world_truth.reflection_db_at(x), 3) for x in xs],
             "objects": [_plain(o) for o in self.world_truth.objects(0)],
         }
 

@@ -6,8 +6,8 @@ fsync, rename; the one writer the CSVs, JSON, PLY point clouds
 share), so an interrupted survey leaves complete files only; files get the
 usual permissions (``0666`` less the umask). Every CSV row carries its UTC
 time (ISO 8601); the truth columns (``truth_m``, ``error_m``, sediment
-``truth``) appear only when the survey has a ground truth (a simulated
-world). ``files.json`` describes every file of the folder, every CSV's
+``true_sediment``, ``true_r_db``, ``true_class``) appear only when the survey has
+a ground truth (a simulated world). ``files.json`` describes every file of the folder, every CSV's
 columns and every PLY's per-point properties (name, unit, description), and
 the run (instrument settings, head, sound speed and its source, nimscore
 version, command line). Figures: :mod:`nimscore.cli.figures`, drawn by the
@@ -157,10 +157,71 @@ COLUMNS: dict[str, list[dict[str, str]]] = {
     "sediment.csv": [
         _col("time_utc", "ISO 8601 UTC", "time of the position's first ping"),
         _col("x_m", "m", "transducer position along the transect"),
-        _col("label", "", "sediment class: sand, clay, mud, rock or unknown"),
-        _col("confidence", "0..1", "the classifier's confidence"),
-        _col("reflection_db", "dB", "bed reflection coefficient (NaN: no up ping)"),
-        _col("truth", "", "true sediment (simulated surveys only)"),
+        _col("range_m", "m", "range setting of the pings read (as the head counts, 1500 m/s)"),
+        _col("n_pings", "", "down pings read"),
+        _col(
+            "r_db",
+            "dB",
+            "best estimate of 20 log10 |R|, the bed's reflection coefficient "
+            "(NaN: none; with the saturated flag a bound)",
+        ),
+        _col("r_db_lo", "dB", "lower end of the bracket of 20 log10 |R| (-inf: unbounded)"),
+        _col("r_db_hi", "dB", "upper end of the bracket of 20 log10 |R| (inf: unbounded)"),
+        _col(
+            "eq61_db",
+            "dB",
+            "Eq. 6.1, 10 log10(E_bed / E_surface) (NaN: no up pings at the same range)",
+        ),
+        _col("e1", "dB re 1 count^2 m", "RoxAnn E1: the first echo's tail energy"),
+        _col(
+            "e2",
+            "dB re 1 count^2 m",
+            "RoxAnn E2: the bed-surface-bed multiple's energy "
+            "(NaN: out of range; -inf: below the noise)",
+        ),
+        _col("line_thickness_m", "m", "equivalent width of the first echo"),
+        _col(
+            "roughness",
+            "",
+            "x = 16 ln2 s^2 / Theta^2, from Eq. 6.1 and the multiple (NaN: no up pings)",
+        ),
+        _col(
+            "flags",
+            "",
+            "';'-joined: saturated, no_multiple, no_bed, multiple_truncated, "
+            "few_pings, tvg_assumed",
+        ),
+        _col(
+            "label",
+            "",
+            "physical class of the bracket: hard, sand, soft, hard|sand, sand|soft or unknown",
+        ),
+        _col("p_hard", "0..1", "share of the bracket in the hard class"),
+        _col("p_sand", "0..1", "share of the bracket in the sand class"),
+        _col("p_soft", "0..1", "share of the bracket in the soft class"),
+        _col(
+            "acoustic_class",
+            "",
+            "acoustic class along the transect: A (highest R), B, ...; empty: unusable",
+        ),
+        _col(
+            "site_label",
+            "",
+            "the site calibration's core label (nimscore sediment --cores/--calibration only)",
+        ),
+        _col("site_posterior", "0..1", "posterior of site_label (with a calibration only)"),
+        _col(
+            "true_sediment",
+            "",
+            "the simulator's name of the sediment (simulated surveys "
+            "only; a name, not the physical class)",
+        ),
+        _col("true_r_db", "dB", "true 20 log10 R of the bed (simulated surveys only)"),
+        _col(
+            "true_class",
+            "",
+            "physical class(es) whose interval holds true_r_db (simulated surveys only)",
+        ),
     ],
     "pings.csv": [
         _col("index", "", "record number of the ping in raw.852 (0-based)"),
@@ -169,12 +230,15 @@ COLUMNS: dict[str, list[dict[str, str]]] = {
         _col("x_m", "m", "platform x reported by the NIMS-AQ"),
         _col("z_m", "m", "payload depth reported by the vertical encoder"),
         _col("train_deg", "deg", "commanded train angle (0 down, 180 up)"),
-        _col("purpose", "", "probe, down, up or scan"),
+        _col("purpose", "", "probe, down, up, sediment (extra down pings for the bed) or scan"),
         _col("scan", "", "scan number (1, 2, ...; 0: profile or probe)"),
         _col("range_m", "m", "range setting (as the head counts, 1500 m/s)"),
     ],
 }
 
+
+#: Columns only a survey with a truth (a simulated world) has.
+TRUTH_ONLY = ("truth_m", "error_m", "true_sediment", "true_r_db", "true_class")
 
 #: The frame of every point of a survey (the PLY files, the map).
 PLY_FRAME = "x along the transect, y across, z up; origin at the surface above x=0"
@@ -205,7 +269,9 @@ FILES: dict[str, str] = {
     "plan.json": "the survey plan, sound speed and rig (what --resume and reprocess read)",
     "config.toml": "the plan as a field configuration file (nimscore survey --config)",
     "depth_profile.csv": "the depth at every profiled position",
-    "sediment.csv": "sediment class and reflection coefficient at every profiled position",
+    "sediment.csv": "the bed's reflection coefficient, physical label and acoustic class at "
+    "every profiled position",
+    "calibration.json": "the site's sediment calibration from cores (nimscore sediment --cores)",
     "map.nimsgrid": "the occupancy map (nimscore.OccupancyGrid.load)",
     "map.txt": "the occupancy map as text: one cell per line",
     "point_cloud.ply": "the scan's detections, binary little-endian PLY (see ply_properties)",
@@ -214,7 +280,9 @@ FILES: dict[str, str] = {
     "summary.json": "the summary (strict JSON: NaN as null)",
     "summary.txt": "the summary for people",
     "depth_profile.png": "figure: the depth profile (over the true bed in a simulation)",
-    "sediment.png": "figure: reflection coefficient and sediment class along the transect",
+    "sediment.png": "figure: the bed's reflection coefficient and its bracket along the "
+    "transect, acoustic classes and physical class intervals",
+    "sediment_e1e2.png": "figure: RoxAnn E1 against E2, coloured by acoustic class",
     "point_cloud.png": "figure: the scan's detections in 3-D",
     "map_top.png": "figure: the map from above, cells at the summary's map level",
     "map_side.png": "figure: the map from the side, cells at the summary's map level",
@@ -260,13 +328,17 @@ def write_files_json(
     sound_speed_source: str,
     argv: Sequence[str] | None,
     files: Sequence[str] = (),
+    site: bool = False,
 ) -> None:
     """``files.json``: what every file is, every CSV's columns and PLY's properties
     (name, unit, description), the instrument settings, head, sound speed, nimscore
-    version and command line."""
+    version and command line. ``site``: ``sediment.csv`` has the site calibration's
+    columns."""
     columns = {}
     for name, cols in COLUMNS.items():
-        keep = [c for c in cols if truth or c["name"] not in ("truth_m", "error_m", "truth")]
+        keep = [c for c in cols if truth or c["name"] not in TRUTH_ONLY]
+        if name == "sediment.csv" and not site:
+            keep = [c for c in keep if not c["name"].startswith("site_")]
         columns[name] = keep
     names = sorted(set(files))
     doc = {

@@ -64,6 +64,7 @@ from .ply import write_ply
 from .rawlog import RAW_NAME, LoggedPing, RawLog, read_rawlog, truncate_rawlog, utc_iso
 from .rig import Rig, Truth
 from .scan import ScanMapper, SpatialScan, new_grid
+from .sediment import SedimentResult, sediment_result, sediment_summary, write_sediment_csv
 from .summary import write_summary
 
 __all__ = [
@@ -100,6 +101,7 @@ PLAN_NAME = "plan.json"
 RESUME_KEYS = (
     "positions_m", "pings", "settings", "range_m", "profile", "scan", "scans",
     "scan_angles_deg", "scan_payload_z_m", "scan_range_m", "pings_per_angle", "mount",
+    "sediment_pings", "sediment_range_m", "sediment_gain_db",
 )  # fmt: skip
 
 
@@ -108,17 +110,6 @@ class ResumeError(InputError):
 
     def __init__(self, message: str) -> None:
         super().__init__("resume", message)
-
-
-@dataclass
-class SedimentResult:
-    """The bed at every profiled position."""
-
-    x_m: list[float]
-    labels: list[str]
-    confidences: list[float]
-    reflection_db: list[float]
-    truths: list[str] | None
 
 
 @dataclass
@@ -142,6 +133,8 @@ class SurveyResult:
     point_attributes: dict[str, np.ndarray] = field(default_factory=dict)
     #: Count level of the map figures (cells with at least this count).
     map_level: int = MAP_LEVEL
+    #: Whether the pings came from a simulator (the figures' titles say so).
+    simulated: bool = False
 
     @property
     def cell_points(self) -> np.ndarray:
@@ -239,7 +232,9 @@ class _Work:
             time_utc=utc,
         )
         self.samples.append(s)
-        self.pings_at.append(PositionPings(pp.down, pp.up if s.method == "up+down" else None))
+        self.pings_at.append(
+            PositionPings(pp.down, pp.up if s.method == "up+down" else None, pp.sediment)
+        )
         return s
 
     def scan_mapper(self) -> ScanMapper:
@@ -286,7 +281,8 @@ class _Work:
 
 def _position_pings(rows: Sequence[LoggedPing]) -> tuple[PositionPings, float, float]:
     """The pings one depth comes from: the last down set (a retry from the surface
-    replaces the first), and the up set; with the pose they were taken at."""
+    replaces the first), and the up set; with the pose they were taken at. Also the
+    ``sediment`` set (extra down pings for the bed's reflection coefficient), if any."""
     downs = [r for r in rows if r.purpose == "down"]
     if not downs:
         raise FormatError(f"position {rows[0].position}: no down pings in the log")
@@ -295,7 +291,9 @@ def _position_pings(rows: Sequence[LoggedPing]) -> tuple[PositionPings, float, f
     ups = [r for r in rows if r.purpose == "up"]
     down = (np.stack([r.echo for r in run]), last.range_m)
     up = (np.stack([r.echo for r in ups]), ups[-1].range_m) if ups else None
-    return PositionPings(down, up), last.x_m, last.z_m
+    seds = [r for r in rows if r.purpose == "sediment"]
+    sed = (np.stack([r.echo for r in seds]), seds[-1].range_m) if seds else None
+    return PositionPings(down, up, sed), last.x_m, last.z_m
 
 
 def _units(pings: Sequence[LoggedPing]) -> list[tuple[tuple[int, int], list[LoggedPing]]]:
@@ -351,43 +349,12 @@ def replay(work: _Work, pings: Sequence[LoggedPing], *, profile_done: int | None
 
 
 def sediment(work: _Work, out: Path) -> tuple[SedimentResult, dict[str, Any]]:
-    """Sediment class and reflection coefficient at every profiled position (seed §6.2);
+    """The bed at every profiled position (:mod:`nimscore.survey.sediment`: the
+    reflection coefficient from the multiple, physical labels, acoustic classes);
     writes ``sediment.csv``."""
-    from ..semantic.classify import classify_sediment
-    from ..semantic.reflection import reflection_coefficient
-
-    truth = work.truth
-    header = "time_utc,x_m,label,confidence,reflection_db" + (",truth" if truth else "")
-    rows = [header]
-    res = SedimentResult([], [], [], [], [] if truth else None)
-    for s, pa in zip(work.samples, work.pings_at, strict=True):
-        down, up = pa.down, pa.up
-        c = classify_sediment(down[0], float(down[1]))
-        rc = math.nan
-        if up is not None and up[1] == down[1]:
-            rc = reflection_coefficient(up[0], down[0], float(down[1]))
-        row = f"{s.time_utc},{s.x_m:.3f},{c.label},{c.confidence:.3f},{rc:.3f}"
-        res.x_m.append(s.x_m)
-        res.labels.append(c.label)
-        res.confidences.append(c.confidence)
-        res.reflection_db.append(rc)
-        if truth is not None and res.truths is not None:
-            t = truth.sediment_at(s.x_m)
-            res.truths.append(t)
-            row += f",{t}"
-        rows.append(row)
-    atomic_text(out / "sediment.csv", "\n".join(rows) + "\n")
-    labels = res.labels
-    summary: dict[str, Any] = {
-        "positions": len(labels),
-        "counts": {k: labels.count(k) for k in sorted(set(labels))},
-        "unknown": labels.count("unknown"),
-    }
-    if res.truths:
-        summary["accuracy_vs_truth"] = float(
-            np.mean([a == b for a, b in zip(labels, res.truths, strict=True)])
-        )
-    return res, summary
+    res = sediment_result(work.samples, work.pings_at, work.plan, work.scale, truth=work.truth)
+    write_sediment_csv(out / "sediment.csv", res)
+    return res, sediment_summary(res)
 
 
 def finish(
@@ -397,9 +364,11 @@ def finish(
     *,
     draw: DrawSurvey | None = None,
     argv: Sequence[str] | None = None,
+    simulated: bool | None = None,
 ) -> SurveyResult:
     """Write every output of ``work`` into ``out`` and return the result (``summary``
-    completed and written)."""
+    completed and written); ``simulated``: whether the pings came from a simulator
+    (default: whether there is a truth)."""
     plan, samples, truth = work.plan, work.samples, work.truth
     truth_m = [truth.depth_at(s.x_m) for s in samples] if truth is not None else None
     write_depth_csv(out / "depth_profile.csv", samples, truth_m)
@@ -481,6 +450,7 @@ def finish(
         objects=objects,
         point_attributes=attrs,
         map_level=map_level(plan),
+        simulated=truth is not None if simulated is None else simulated,
     )
     if draw is not None and not summary.get("interrupted"):
         summary["plots"] = draw(out, res)
@@ -714,6 +684,8 @@ class Survey:
                     max_payload_z_m=plan.max_payload_z_m, first_guess_m=plan.first_guess_m,
                     scale=self.scale, mount=plan.mount, up_pings=not sounder,
                     range_m=plan.range_m, pinger=pinger,
+                    sediment_pings=plan.sediment_pings, sediment_range_m=plan.sediment_range_m,
+                    sediment_gain_db=plan.sediment_gain_db,
                 )  # fmt: skip
                 bar = Progress(len(positions), "depth") if progress else None
                 known = [s.depth_m for s in work.samples if math.isfinite(s.depth_m)]

@@ -45,7 +45,12 @@ class Truth(Protocol):
         ...
 
     def sediment_at(self, x_m: float) -> str:
-        """Name of the true sediment at ``x_m`` (``"sand"``, ``"clay"``, ...)."""
+        """The generator's name of the sediment at ``x_m`` (``"sand"``, ``"clay"``, ...):
+        a name, not the physical class of its reflection coefficient."""
+        ...
+
+    def reflection_db_at(self, x_m: float) -> float:
+        """The bed's true normal-incidence reflection coefficient at ``x_m``: 20 log10 R, dB."""
         ...
 
     def objects(self, scan: int) -> Sequence[Any]:

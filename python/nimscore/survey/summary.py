@@ -265,20 +265,62 @@ def _depth(t: _Text, d: dict[str, Any]) -> None:
     t.rest(d)
 
 
+def _pairs(counts: Any) -> str:
+    return ", ".join(f"{k} {v}" for k, v in counts.items())
+
+
 def _sediment(t: _Text, d: dict[str, Any]) -> None:
     n = d.pop("positions", None)
     counts = d.pop("counts", None)
     if n is not None:
-        line = f"positions classified: {n}"
+        line = f"positions read: {n}"
         if isinstance(counts, Mapping) and counts:
-            line += " (" + ", ".join(f"{k} {v}" for k, v in counts.items()) + ")"
+            line += " (physical labels: " + _pairs(counts) + ")"
         t.add(line)
     elif isinstance(counts, Mapping):
-        t.add("classes: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+        t.add("physical labels: " + _pairs(counts))
     if "unknown" in d:
-        t.add(f"not classified (unknown): {d.pop('unknown')}")
-    if "accuracy_vs_truth" in d:
-        t.add(f"agreement with the true sediment: {_percent(d.pop('accuracy_vs_truth'))}")
+        line = f"not labelled (unknown): {d.pop('unknown')}"
+        if "unknown_share" in d:
+            line += f" ({_percent(d.pop('unknown_share'))})"
+        t.add(line)
+    site = d.pop("site_counts", None)
+    if isinstance(site, Mapping) and site:
+        t.add("site labels (calibration): " + _pairs(site))
+    ranges = d.pop("ranges_m", None)
+    if isinstance(ranges, Mapping) and ranges:
+        t.add("range settings read: " + ", ".join(f"{k} m at {v}" for k, v in ranges.items()))
+    flags = d.pop("flags", None)
+    if isinstance(flags, Mapping) and flags:
+        t.add("flags: " + _pairs({str(k).replace("_", " "): v for k, v in flags.items()}))
+    classes = d.pop("acoustic_classes", None)
+    if _is_table(classes):
+        t.add("acoustic classes (A: highest reflection coefficient):")
+        for c in classes:
+            t.add(
+                f"{c.get('class')}: {c.get('positions')} positions, median R "
+                f"{_g(c.get('r_db_median'))} dB, physically {c.get('candidates') or 'n/a'}",
+                2,
+            )
+    stretches = d.pop("stretches", None)
+    if _is_table(stretches):
+        t.add(
+            "stretches: "
+            + ", ".join(
+                f"{s.get('class')} {_g(s.get('from_x_m'))}-{_g(s.get('to_x_m'))} m"
+                for s in stretches
+            )
+        )
+    true_counts = d.pop("true_class_counts", None)
+    if isinstance(true_counts, Mapping) and true_counts:
+        t.add("physical class of the true R (simulated): " + _pairs(true_counts))
+    if "agreement_with_true_class" in d:
+        line = "agreement with the physical class of the true R: "
+        line += _percent(d.pop("agreement_with_true_class"))
+        if "agreement_where_labelled" in d:
+            line += f" of all positions, {_percent(d.pop('agreement_where_labelled'))} of "
+            line += "those labelled"
+        t.add(line)
     if "plot" in d:
         plot = d.pop("plot")
         if plot:
@@ -381,7 +423,7 @@ def _pool(t: _Text, d: dict[str, Any]) -> None:
 
 _SECTIONS: list[tuple[str, str, Callable[[_Text, dict[str, Any]], None]]] = [
     ("depth", "depth profile", _depth),
-    ("sediment", "bed (sediment classes, reflection coefficient)", _sediment),
+    ("sediment", "bed (reflection coefficient, physical labels, acoustic classes)", _sediment),
     ("scan", "spatial scan", _scan),
     ("loop", "ping loop", _loop),
     ("pool", "pool scans (change detection)", _pool),
