@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 
 import nimscore
+from nimscore.semantic.bed import BedEstimate
+from nimscore.survey.sediment import SedimentResult
 
 # Every module but the plotting one (and the entry point, which runs the CLI).
 MODULES = sorted(
@@ -49,8 +51,10 @@ def test_every_drawing_returns_its_axes() -> None:
     _, ax = plot.figure()
     assert plot.depth_profile(ax, x, [1.0, 1.5, 2.0], [1.0, 1.4, 2.1]) is ax
     _, ax = plot.figure()
-    labels, truths = ["sand", "mud", "unknown"], ["sand", "mud", ""]
-    assert plot.sediment_transect(ax, x, labels, truths, [-10.0, -20.0, np.nan]) is ax
+    r, lo, hi = [-10.0, -20.0, np.nan], [-12.0, -np.inf, np.nan], [-8.0, -18.0, np.nan]
+    assert plot.sediment_transect(ax, x, r, lo, hi, acoustic=["A", "B", ""]) is ax
+    _, ax = plot.figure()
+    assert plot.sediment_e1e2(ax, [20.0, 25.0, np.nan], [10.0, -np.inf, 5.0], ["A", "B", ""]) is ax
     pts = np.array([[0.0, 0.0, -1.0], [1.0, 0.5, -1.2]])
     _, ax = plot.figure((7, 5), projection="3d")
     assert plot.point_cloud(ax, pts) is ax
@@ -165,6 +169,18 @@ def test_map_figures_write_pngs(tmp_path: Path) -> None:
     assert map_figures(tmp_path / "field", grid, 1) == ["map_top.png", "map_side.png"]
 
 
+def sediment_result_of(x: list[float], ests: list[BedEstimate]) -> SedimentResult:
+    """A survey's bed result from estimates (physical labels, acoustic classes)."""
+    from nimscore.devices.sonar852 import SonarSettings
+    from nimscore.semantic.classes import acoustic_classes
+    from nimscore.semantic.label import label_sediment
+
+    return SedimentResult(
+        x_m=x, time_utc=[""] * len(x), estimates=ests, settings=[SonarSettings()] * len(x),
+        labels=[label_sediment(e) for e in ests], classes=acoustic_classes(ests, x),
+    )  # fmt: skip
+
+
 def test_depth_and_sediment_without_truth(tmp_path: Path) -> None:
     pytest.importorskip("matplotlib")
     from nimscore import plot
@@ -180,20 +196,26 @@ def test_depth_and_sediment_without_truth(tmp_path: Path) -> None:
     _, ax = plot.figure()
     plot.depth_profile(ax, x, [1.0, 1.5, 2.0], [1.0, 1.4, 2.1])
     assert "true bed" in [t.get_text() for t in ax.get_legend().get_texts()]
+    r, lo, hi = [-4.0, np.nan, -15.0], [-6.0, -np.inf, -17.0], [np.inf, -22.0, -12.0]
     _, ax = plot.figure()
-    plot.sediment_transect(ax, x, ["sand", "mud", "unknown"], None, [-10.0, -20.0, np.nan])
-    assert "true" not in ax.get_title() and not ax.patches
+    plot.sediment_transect(ax, x, r, lo, hi, acoustic=["A", "B", "B"])
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "simulated" not in ax.get_title() and not any("true" in t for t in legend)
+    assert {"R at most", "R at least", "R and its bracket", "class A", "class B"} <= set(legend)
+    assert {"hard interval", "sand interval", "soft interval"} <= set(legend)
     _, ax = plot.figure()
-    plot.sediment_transect(ax, x, ["sand", "mud", "mud"], ["sand", "mud", "clay"], [-10, -20, -15])
-    assert "true sediment" in ax.get_title() and len(ax.patches) == 3
+    plot.sediment_transect(ax, x, r, lo, hi, true_r_db=[-3.6, -17.8, -17.8], simulated=True)
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "simulated" in ax.get_title() and "true R (simulated)" in legend
     assert depth_figure(tmp_path, x, [1.0, 1.5, 2.0]) == "depth_profile.png"
-    assert (
-        sediment_figure(tmp_path, x, ["sand", "mud", "mud"], None, [-10, -20, -15])
-        == "sediment.png"
-    )
+    nan, fs = float("nan"), frozenset({"tvg_assumed"})
+    ests = [BedEstimate(v, a, b, nan, nan, 20.0 + i, 10.0 - i, 0.1, 5, fs)
+            for i, (v, a, b) in enumerate(zip(r, lo, hi, strict=True))]  # fmt: skip
+    sed = sediment_result_of(x, ests)
+    assert sediment_figure(tmp_path, sed) == ["sediment.png", "sediment_e1e2.png"]
     assert point_cloud_figure(tmp_path, np.array([[0.0, 0.0, -1.0], [1.0, 1.0, -1.1]]))
     assert point_cloud_figure(tmp_path, np.zeros((0, 3))) is None
-    for name in ("depth_profile.png", "sediment.png", "point_cloud.png"):
+    for name in ("depth_profile.png", "sediment.png", "sediment_e1e2.png", "point_cloud.png"):
         assert (tmp_path / name).stat().st_size > 1000
 
 

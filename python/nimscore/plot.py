@@ -33,6 +33,7 @@ import numpy as np
 from .errors import InputError, NimscoreError
 
 __all__ = [
+    "ACOUSTIC_COLOURS",
     "BOTTOM_COLOR",
     "CHANGE_COLOURS",
     "CMAP",
@@ -45,6 +46,7 @@ __all__ = [
     "OUTLINE_COLOR",
     "PLOT_HINT",
     "SEDIMENT_COLOURS",
+    "SEDIMENT_DB_RANGE",
     "available",
     "calibration_positions",
     "calibration_residuals",
@@ -60,6 +62,7 @@ __all__ = [
     "map_top",
     "point_cloud",
     "save",
+    "sediment_e1e2",
     "sediment_transect",
     "top_heights",
 ]
@@ -72,14 +75,16 @@ BOTTOM_COLOR = "#ff0000"
 DEVICE_BOTTOM_COLOR = "#ff00ff"
 #: Colour map of the intensities (contains neither of the two line colours).
 CMAP = "viridis"
-#: Colour of each sediment class in :func:`sediment_transect`.
+#: Colour of each physical sediment class's zone in :func:`sediment_transect`.
 SEDIMENT_COLOURS = {
+    "hard": "tab:gray",
     "sand": "gold",
-    "clay": "tab:red",
-    "mud": "tab:brown",
-    "rock": "tab:gray",
-    "unknown": "black",
+    "soft": "tab:brown",
 }
+#: Colours of the acoustic classes A, B, ... (bands and E1-E2 points), in turn.
+ACOUSTIC_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:cyan", "tab:pink")
+#: The 20 log R range :func:`sediment_transect` shows (dB): the labels' plausible range.
+SEDIMENT_DB_RANGE = (-40.0, 0.0)
 PLOT_HINT = "plotting needs matplotlib: pip install 'nimscore[plot]'"
 
 
@@ -489,37 +494,126 @@ def map_change(
     return ax
 
 
+def _acoustic_colour(name: str) -> str:
+    """The colour of acoustic class ``name`` (``"A"``, ``"B"``, ...)."""
+    k = ord(name[0]) - ord("A") if name else 0
+    return ACOUSTIC_COLOURS[k % len(ACOUSTIC_COLOURS)]
+
+
 def sediment_transect(
     ax: Any,
     x_m: Sequence[float],
-    labels: Sequence[str],
-    truths: Sequence[str] | None,
-    reflection_db: Sequence[float],
+    r_db: Sequence[float],
+    r_db_lo: Sequence[float],
+    r_db_hi: Sequence[float],
+    *,
+    acoustic: Sequence[str] | None = None,
+    true_r_db: Sequence[float] | None = None,
+    simulated: bool = False,
+    intervals: dict[str, tuple[float, float]] | None = None,
 ) -> Any:
-    """Reflection coefficient along the transect, coloured by class (like the seed's Fig. 6.10).
+    """The bed's reflection coefficient along the transect (like the seed's Fig. 6.10).
 
-    Points: the classified positions; bands (2 m wide): the true sediment, where known
-    (``truths`` None or all empty, as in the field: no bands, and the title says so).
+    Points: ``r_db`` with its bracket ``[r_db_lo, r_db_hi]`` as error bars; a
+    one-sided bracket (``-inf`` below: "at most"; ``+inf`` above: "at least") as a
+    triangle at its finite end pointing the open way; NaN skipped. Background bands:
+    the acoustic classes (``acoustic``: one name per position, ``""`` unusable);
+    horizontal zones: the physical classes' intervals (``intervals``, default
+    :data:`nimscore.semantic.label.CLASS_INTERVALS_DB`; hard open above, soft below);
+    a line: the true R (``true_r_db``, simulated surveys only). ``simulated``: the
+    title says so.
     """
-    for name, c in SEDIMENT_COLOURS.items():
-        rows = zip(x_m, reflection_db, labels, strict=True)
-        pts = [(xi, r) for xi, r, lab in rows if lab == name]
-        if pts:
-            xs, rs = zip(*pts, strict=True)
-            ax.scatter(xs, rs, color=c, label=name, s=25)
-    known = truths is not None and any(t in SEDIMENT_COLOURS for t in truths)
-    if truths is not None and known:
-        for xi, t in zip(x_m, truths, strict=True):
-            if t in SEDIMENT_COLOURS:
-                ax.axvspan(xi - 1, xi + 1, color=SEDIMENT_COLOURS[t], alpha=0.12, lw=0)
+    from matplotlib.patches import Patch
+
+    if intervals is None:
+        from .semantic.label import CLASS_INTERVALS_DB
+
+        intervals = CLASS_INTERVALS_DB
+    x = np.asarray(x_m, dtype=float)
+    r = np.asarray(r_db, dtype=float)
+    lo = np.asarray(r_db_lo, dtype=float)
+    hi = np.asarray(r_db_hi, dtype=float)
+    if not (x.shape == r.shape == lo.shape == hi.shape):
+        raise InputError("r_db", "x_m, r_db, r_db_lo and r_db_hi need one value per position")
+    y0, y1 = SEDIMENT_DB_RANGE
+    handles: list[Any] = []
+    for name, (a, b) in intervals.items():
+        c = SEDIMENT_COLOURS.get(name, "0.8")
+        ax.axhspan(max(a, y0), min(b if name != "hard" else y1, y1), color=c, alpha=0.15, lw=0)
+        handles.append(Patch(color=c, alpha=0.3, label=f"{name} interval"))
+    if acoustic is not None and len(x):
+        if len(acoustic) != len(x):
+            raise InputError("acoustic", "needs one class name per position")
+        edges = _edges(x)
+        seen: set[str] = set()
+        for i, name in enumerate(acoustic):
+            if not name:
+                continue
+            ax.axvspan(edges[i], edges[i + 1], color=_acoustic_colour(name), alpha=0.12, lw=0)
+            if name not in seen:
+                seen.add(name)
+        handles += [Patch(color=_acoustic_colour(n), alpha=0.3, label=f"class {n}")
+                    for n in sorted(seen)]  # fmt: skip
+    both = np.isfinite(lo) & np.isfinite(hi)
+    with np.errstate(invalid="ignore"):
+        mid = np.where(np.isfinite(r), r, 0.5 * (lo + hi))
+    if np.any(both):
+        yerr = np.vstack([mid[both] - lo[both], hi[both] - mid[both]]).clip(min=0)
+        h = ax.errorbar(x[both], mid[both], yerr=yerr, fmt="o", color="k", ms=4, capsize=2,
+                        lw=1, label="R and its bracket")  # fmt: skip
+        handles.append(h)
+    at_most = (lo == -np.inf) & np.isfinite(hi)
+    if np.any(at_most):
+        handles.append(ax.scatter(x[at_most], hi[at_most], marker="v", color="tab:blue", s=30,
+                                  label="R at most"))  # fmt: skip
+    at_least = (hi == np.inf) & np.isfinite(lo)
+    if np.any(at_least):
+        handles.append(ax.scatter(x[at_least], lo[at_least], marker="^", color="tab:red", s=30,
+                                  label="R at least"))  # fmt: skip
+    other = ~both & ~at_most & ~at_least & np.isfinite(r)
+    if np.any(other):
+        handles.append(ax.scatter(x[other], r[other], marker="x", color="k", s=25,
+                                  label="R, bracket open both ways"))  # fmt: skip
+    if true_r_db is not None:
+        t = np.asarray(true_r_db, dtype=float)
+        (line,) = ax.plot(x, np.clip(t, y0, y1), "-", color="tab:red", lw=1.5,
+                          drawstyle="steps-mid", label="true R (simulated)")  # fmt: skip
+        handles.append(line)
+    ax.set_ylim(y0, y1 + 2)
     ax.set_xlabel("transect position x (m)")
-    ax.set_ylabel("reflection coefficient (dB)")
-    ax.set_title(
-        "Bed along the transect (points: classified; bands: true sediment)"
-        if known
-        else "Bed along the transect (classified)"
-    )
-    ax.legend(fontsize=8, ncol=5)
+    ax.set_ylabel("20 log10 |R| (dB)")
+    title = "Bed reflection coefficient along the transect"
+    ax.set_title(title + (" (simulated)" if simulated else ""), fontsize=10)
+    ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return ax
+
+
+def sediment_e1e2(
+    ax: Any,
+    e1: Sequence[float],
+    e2: Sequence[float],
+    acoustic: Sequence[str],
+    *,
+    simulated: bool = False,
+) -> Any:
+    """RoxAnn E1 (the first echo's tail) against E2 (the multiple), one point per
+    position coloured by acoustic class; non-finite values skipped."""
+    a = np.asarray(e1, dtype=float)
+    b = np.asarray(e2, dtype=float)
+    if not (a.shape == b.shape and len(acoustic) == a.size):
+        raise InputError("e1", "e1, e2 and acoustic need one value per position")
+    ok = np.isfinite(a) & np.isfinite(b)
+    names = sorted({n for n, k in zip(acoustic, ok, strict=True) if k})
+    for n in names:
+        m = ok & np.array([c == n for c in acoustic])
+        ax.scatter(a[m], b[m], color=_acoustic_colour(n) if n else "0.5", s=25,
+                   label=f"class {n}" if n else "unclassified")  # fmt: skip
+    ax.set_xlabel("E1, first echo's tail (dB re 1 count² m)")
+    ax.set_ylabel("E2, bed-surface-bed multiple (dB re 1 count² m)")
+    title = f"E1-E2 by acoustic class ({int(ok.sum())} of {a.size} positions)"
+    ax.set_title(title + (", simulated" if simulated else ""), fontsize=10)
+    if names:
+        ax.legend(fontsize=8)
     return ax
 
 

@@ -9,7 +9,7 @@ figures then draw no true bed, no true sediment and no object outlines.
   occupancy map at a count level, the simulated objects outlined; for a
   repeated scan also ``map_change.png`` (before, after, change);
 * :func:`depth_figure` -- ``depth_profile.png``;
-* :func:`sediment_figure` -- ``sediment.png``;
+* :func:`sediment_figure` -- ``sediment.png`` and ``sediment_e1e2.png``;
 * :func:`point_cloud_figure` -- ``point_cloud.png``.
 
 Examples
@@ -40,6 +40,7 @@ import numpy as np
 
 from ..grid import OccupancyGrid
 from ..survey.metrics import MapObject, outlines
+from ..survey.sediment import SedimentResult
 
 __all__ = ["depth_figure", "map_figures", "point_cloud_figure", "sediment_figure"]
 
@@ -166,23 +167,31 @@ def depth_figure(
 
 
 def sediment_figure(
-    folder: str | Path,
-    x_m: Sequence[float],
-    labels: Sequence[str],
-    truths: Sequence[str] | None,
-    refl_db: Sequence[float],
-) -> str | None:
-    """``sediment.png``, the bed along the transect (true sediment bands only with a truth).
-
-    The argument order is that of :data:`nimscore.survey.run.DrawSediment`.
-    """
+    folder: str | Path, sed: SedimentResult, *, simulated: bool = False
+) -> list[str]:
+    """``sediment.png`` (R and its bracket along the transect, acoustic classes as bands,
+    the physical classes' intervals as zones, the true R only with a truth) and
+    ``sediment_e1e2.png`` (E1 against E2 by acoustic class); the titles say
+    "simulated" when ``simulated``. None without matplotlib or positions."""
     plot = _plot()
-    if plot is None:
-        return None
-    Path(folder).mkdir(parents=True, exist_ok=True)
-    fig, ax = plot.figure((8, 3.5))
-    plot.sediment_transect(ax, x_m, labels, truths, refl_db)
-    return str(plot.save(fig, Path(folder) / "sediment.png", tight=True).name)
+    if plot is None or not sed.x_m:
+        return []
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    ests = sed.estimates
+    acoustic = list(sed.classes.labels) or [""] * len(ests)
+    fig, ax = plot.figure((10, 4.0))
+    plot.sediment_transect(
+        ax, sed.x_m, [e.r_db for e in ests], [e.r_db_lo for e in ests],
+        [e.r_db_hi for e in ests], acoustic=acoustic, true_r_db=sed.true_r_db,
+        simulated=simulated,
+    )  # fmt: skip
+    written = [str(plot.save(fig, folder / "sediment.png", tight=True).name)]
+    fig, ax = plot.figure((6, 4.5))
+    plot.sediment_e1e2(ax, [e.e1 for e in ests], [e.e2 for e in ests], acoustic,
+                       simulated=simulated)  # fmt: skip
+    written.append(str(plot.save(fig, folder / "sediment_e1e2.png", tight=True).name))
+    return written
 
 
 def point_cloud_figure(folder: str | Path, points: np.ndarray) -> str | None:

@@ -41,8 +41,9 @@ log = logging.getLogger(__name__)
 
 def draw_figures(folder: Path, result: SurveyResult) -> list[str]:
     """The survey's figures (a :data:`~nimscore.survey.pipeline.DrawSurvey`), all by
-    :mod:`nimscore.cli.figures`: the depth profile and the sediment along the transect
-    (the true bed and true sediment only where there is a truth), the point cloud, and
+    :mod:`nimscore.cli.figures`: the depth profile and the bed's reflection coefficient
+    along the transect with its E1-E2 plot (the true bed and true R only where there is
+    a truth; "simulated" in the titles of a simulated survey), the point cloud, and
     the map at count >= ``result.map_level`` from above and the side, the true objects
     outlined; for a repeated scan also the map before, after and what changed.
     None without matplotlib."""
@@ -54,11 +55,7 @@ def draw_figures(folder: Path, result: SurveyResult) -> list[str]:
         )
         if name:
             written.append(name)
-    sed = result.sediment
-    if sed.x_m:
-        name = sediment_figure(folder, sed.x_m, sed.labels, sed.truths, sed.reflection_db)
-        if name:
-            written.append(name)
+    written += sediment_figure(folder, result.sediment, simulated=result.simulated)
     name = point_cloud_figure(folder, result.points)
     if name:
         written.append(name)
