@@ -12,6 +12,8 @@
   ``--port`` and ``--nims-dir``) on the robot; ``--resume OUT`` continues one
   (docs/field-survey.md, docs/field-config.md).
 * ``nimscore reprocess OUT``: a survey's outputs again from its raw log, no hardware.
+* ``nimscore sediment OUT [--cores CSV | --calibration JSON]``: a survey's bed labelled
+  again, physically or with a site calibration from cores.
 * ``nimscore echogram FILE.852``: the echogram of a recording.
 * ``nimscore calibrate``: the magnet-cable tick calibration, simulated.
 
@@ -37,6 +39,7 @@ from ._common import IsoUtcFormatter, add_common_options
 from ._signals import exit_code
 from .echogram import add_echogram_command
 from .relay import add_relay_commands
+from .sediment import add_sediment_command
 from .sim_rig import add_sim_rig_command
 from .sonar import add_sim_sonar_command, add_sonar_commands
 from .survey_args import add_survey_commands
@@ -70,6 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_sonar_commands(sub)
 
     add_survey_commands(sub)
+    add_sediment_command(sub)
 
     p = sub.add_parser("calibrate", help="magnet-cable tick calibration on a simulated transect")
     p.add_argument("--out", default="calibration-out", help="folder for the plot")
