@@ -269,6 +269,30 @@ def test_interrupt_mid_position_then_resume_drops_the_partial_position(tmp_path)
     assert summary["depth"]["within_10cm"] >= 0.85
 
 
+def test_interrupt_in_the_sediment_pings_then_resume(sim_lake, tmp_path):
+    """A stop between a position's sediment pings drops that position; resumed, every
+    position has one whole set, and the sediment is what reprocess computes."""
+    ref, _ = sim_lake
+    plan = lake10(scan=False)
+    sed = [p for p in read_rawlog(ref) if p.purpose == "sediment"]
+    assert sed and len(sed) % plan.sediment_pings == 0
+    cut = sed[plan.sediment_pings + 2]  # the third ping of the second position's set
+    with pytest.raises(_Stop):
+        Survey(plan, _StoppingRig(simulated_rig("lake", speed=SPEED), cut.index)).run(
+            tmp_path, progress=False
+        )
+    assert len(_rows(tmp_path / "depth_profile.csv")) - 1 == cut.position
+    Survey(plan, simulated_rig("lake", speed=SPEED)).run(tmp_path, resume=True, progress=False)
+    _assert_once(tmp_path, plan)
+    per = Counter(p.position for p in read_rawlog(tmp_path) if p.purpose == "sediment")
+    assert set(per.values()) == {plan.sediment_pings}
+    again = reprocess(tmp_path, tmp_path / "re")
+    assert again["sediment"]["positions"] == 8
+    n = len(_rows(tmp_path / "re" / "sediment.csv")[0])
+    live = [r[:n] for r in _rows(tmp_path / "sediment.csv")]
+    assert live == _rows(tmp_path / "re" / "sediment.csv")
+
+
 def test_resume_refuses_another_plan_or_folder(sim_lake, tmp_path):
     out, _ = sim_lake
     with pytest.raises(ResumeError, match="positions_m"):
