@@ -8,11 +8,11 @@ too shallow for both ranges to clear the transmit ring-down, the payload stays
 just below the surface and depth = payload depth (vertical encoder, which the
 seed trusts: no sag or slip on the vertical axis) + range down.
 
-The payload depth follows the bed (:func:`~nimscore.semantic.payload.payload_depth_m`,
-the rule the sediment classifier was fitted with): half the expected depth, where the
-expected depth extrapolates the last two measured depths, so that on a slope
-the payload is never driven into the bed. A down range that ends inside the
-blanking (too close to tell) is measured again from near the surface.
+The payload depth follows the bed (:func:`~nimscore.semantic.payload.payload_depth_m`):
+half the expected depth, where the expected depth extrapolates the last two
+measured depths, so that on a slope the payload is never driven into the bed.
+A down range that ends inside the blanking (too close to tell) is measured again
+from near the surface.
 
 The depth itself is a pure function of the pings, :func:`depth_from_pings`: the
 live survey and ``nimscore reprocess`` call it on the same pings (the live ones,

@@ -10,12 +10,15 @@ by the command line). Step by step:
    position only on the scanning head).
 2. The depth profile (``plan.profile``): at each position up + down pings
    (scanning head) or encoder + down (echo sounder); one fsync'd row per
-   position in ``depth_profile.csv``.
+   position in ``depth_profile.csv``. Where the down range does not reach the
+   bed-surface-bed multiple, ``plan.sediment_pings`` more down pings (purpose
+   ``sediment``) for the bed's reflection coefficient, before the row.
 3. The scan (``plan.scan``, ``plan.scans`` times; scanning head only): an arc of
    train angles at each position into the occupancy map, saved every
    ``plan.checkpoint_every`` positions.
-4. The outputs (:func:`finish`): CSVs, map, point clouds, ``files.json``,
-   ``summary.json``/``.txt`` and (through ``draw``) the figures.
+4. The outputs (:func:`finish`): CSVs (the bed: :mod:`nimscore.survey.sediment`),
+   map, point clouds, ``files.json``, ``summary.json``/``.txt`` and (through
+   ``draw``) the figures.
 
 Every ping goes to ``raw.852`` + ``pings.csv`` (:mod:`nimscore.survey.rawlog`)
 as it arrives, and every number of the outputs is a function of that log

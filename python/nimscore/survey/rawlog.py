@@ -14,7 +14,7 @@ position   transect position index (-1: the head-type probe)
 x_m        the platform's reported x, metres (full precision)
 z_m        the payload's reported depth below the surface, metres
 train_deg  commanded train angle, degrees (0 down, 180 up)
-purpose    ``probe``, ``down``, ``up`` or ``scan``
+purpose    ``probe``, ``down``, ``up``, ``sediment`` or ``scan``
 scan       scan number (1, 2, ...; 0 for the profile and the probe)
 range_m    the ping's range setting, metres (as the head counts them)
 =========  ==========================================================
