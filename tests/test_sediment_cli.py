@@ -104,9 +104,9 @@ def test_cores_calibration_and_a_refused_one(survey: Path, tmp_path: Path) -> No
     truth = rows(survey / "sediment.csv")
     words = {"mud": "soft mud", "clay": "clay, sticky", "sand": "sand", "rock": "rock"}
     cores = tmp_path / "cores.csv"
-    with cores.open("w", encoding="utf-8", newline="") as fh:
+    with cores.open("w", encoding="utf-8-sig", newline="") as fh:  # as a spreadsheet saves it
         w = csv.writer(fh)
-        w.writerow(["x_m", "label"])
+        w.writerow(["x_m", "Label"])
         for r in truth:
             w.writerow([r["x_m"], words[r["true_sediment"]]])
     fitted = tmp_path / "fitted"

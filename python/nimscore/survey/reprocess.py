@@ -132,10 +132,13 @@ def read_cores(path: str | Path, x_m: Sequence[float]) -> list[tuple[int, str]]:
     """
     p = Path(path)
     try:
-        with p.open(encoding="utf-8", newline="") as fh:
-            rows = list(csv.DictReader(fh))
-    except OSError as exc:
-        raise InputError("cores", f"{p}: {exc.strerror or exc}") from exc
+        with p.open(encoding="utf-8-sig", newline="") as fh:  # a spreadsheet's BOM too
+            rows = [
+                {(k or "").strip().lower(): (v or "") for k, v in r.items()}
+                for r in csv.DictReader(fh)
+            ]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError("cores", f"{p}: {getattr(exc, 'strerror', None) or exc}") from exc
     if not rows:
         raise InputError("cores", f"{p}: no cores (a header with label and x_m, then rows)")
     cols = set(rows[0])
@@ -151,7 +154,7 @@ def read_cores(path: str | Path, x_m: Sequence[float]) -> list[tuple[int, str]]:
         if not label:
             raise InputError("cores", f"{p} line {k}: empty label")
         try:
-            if row.get("x_m", "").strip():
+            if str(row.get("x_m", "")).strip():
                 x = float(row["x_m"])
                 i = min(range(len(xs)), key=lambda j: abs(xs[j] - x))
                 if not math.isfinite(x) or abs(xs[i] - x) > pad:
