@@ -271,12 +271,13 @@ def test_interrupt_mid_position_then_resume_drops_the_partial_position(tmp_path)
 
 def test_interrupt_in_the_sediment_pings_then_resume(sim_lake, tmp_path):
     """A stop between a position's sediment pings drops that position; resumed, every
-    position has one whole set, and the sediment is what reprocess computes."""
+    position has whole sets (one, or more when retaken at another gain: the last one is
+    read), and the sediment is what reprocess computes."""
     ref, _ = sim_lake
     plan = lake10(scan=False)
     sed = [p for p in read_rawlog(ref) if p.purpose == "sediment"]
     assert sed and len(sed) % plan.sediment_pings == 0
-    cut = sed[plan.sediment_pings + 2]  # the third ping of the second position's set
+    cut = [p for p in sed if p.position == 1][2]  # the third ping of the second position's
     with pytest.raises(_Stop):
         Survey(plan, _StoppingRig(simulated_rig("lake", speed=SPEED), cut.index)).run(
             tmp_path, progress=False
@@ -285,7 +286,8 @@ def test_interrupt_in_the_sediment_pings_then_resume(sim_lake, tmp_path):
     Survey(plan, simulated_rig("lake", speed=SPEED)).run(tmp_path, resume=True, progress=False)
     _assert_once(tmp_path, plan)
     per = Counter(p.position for p in read_rawlog(tmp_path) if p.purpose == "sediment")
-    assert set(per.values()) == {plan.sediment_pings}
+    assert len(per) == 8
+    assert all(v % plan.sediment_pings == 0 and v <= 4 * plan.sediment_pings for v in per.values())
     again = reprocess(tmp_path, tmp_path / "re")
     assert again["sediment"]["positions"] == 8
     n = len(_rows(tmp_path / "re" / "sediment.csv")[0])

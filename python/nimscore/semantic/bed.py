@@ -412,9 +412,9 @@ def _noise_profile(sq: np.ndarray, gain: np.ndarray, quiet: np.ndarray) -> np.nd
     if n_c == 0:
         lvl = float(np.median(mean_sq)) if mean_sq.size else 0.0
         return np.full(sq.shape[1], max(lvl, 0.0))
-    idx = idx[: n_c * NOISE_CHUNK].reshape(n_c, NOISE_CHUNK)
-    y = mean_sq[idx].mean(axis=1)
-    g = gain[idx].mean(axis=1)
+    chunks = idx[: n_c * NOISE_CHUNK].reshape(n_c, NOISE_CHUNK)
+    y = mean_sq[chunks].mean(axis=1)
+    g = gain[chunks].mean(axis=1)
     keep = np.ones(n_c, dtype=bool)
     model = np.full(n_c, max(float(np.median(y)), 1e-3))
     a_fit, b_fit = float(model[0]), 0.0

@@ -56,6 +56,8 @@ from ..devices.sonar852 import RANGES_M, Sonar852, SonarSettings
 from ..echo import EchoProcessor
 from ..errors import InputError
 from ..semantic.payload import CLEARANCE_M, MAX_PAYLOAD_Z_M, SHALLOW_Z_M, payload_depth_m
+from ..semantic.protocol import retake_gain, sediment_range_m
+from .bedread import read_bed
 from .loop import Pinger, PingRequest, PingResultRecord
 from .plan import Mount
 
@@ -81,6 +83,8 @@ MIN_BED_CONFIDENCE = 0.3
 #: A down range in the last tenth of the range setting may be a bed cut off: ping again
 #: at the next setting.
 NEAR_END_SHARE = 0.9
+#: Most retakes of a position's sediment pings at another gain.
+MAX_RETAKES = 3
 
 #: ``(record, purpose, x_m, payload_z_m)`` for every ping the profiler takes.
 OnPing = Callable[[PingResultRecord, str, float, float], None]
@@ -95,16 +99,17 @@ def choose_setting(expected_m: float) -> int:
 def sediment_setting(
     down_m: float, head_depth_m: float, *, scale: float = 1.0, fixed: int | None = None
 ) -> int | None:
-    """The range setting for pings that hold the bed-surface-bed multiple.
+    """The range setting for the sediment pings at a position.
 
     ``down_m``: the true range to the bed, ``head_depth_m``: the head's depth below
-    the surface (metres); the multiple is at ``2 D + h`` and its tail runs on about a
-    quarter of that, which :func:`choose_setting`'s 25% + 0.5 m margin holds. ``scale``:
-    c / 1500 (the head counts ranges at 1500 m/s). ``fixed``: the plan's setting, used
-    as it is. None when the bed's range is not known (no multiple to aim at).
+    the surface (metres); :func:`nimscore.semantic.protocol.sediment_range_m` picks the
+    setting that holds the echo at ``3 D + 2 h`` (else the multiple at ``2 D + h``) with
+    their tails. ``scale``: c / 1500 (the head counts ranges at 1500 m/s). ``fixed``: the
+    plan's setting, used as it is. None when the bed's range is not known (no multiple
+    to aim at).
 
     >>> sediment_setting(3.0, 3.0), sediment_setting(1.0, 0.5)
-    (20, 5)
+    (20, 10)
     >>> sediment_setting(1.0, 0.5, fixed=20), sediment_setting(float("nan"), 0.5)
     (20, None)
     """
@@ -112,7 +117,8 @@ def sediment_setting(
         return int(fixed)
     if not (math.isfinite(down_m) and math.isfinite(head_depth_m)) or down_m <= 0:
         return None
-    return choose_setting((2 * down_m + max(head_depth_m, 0.0)) / scale)
+    h = max(head_depth_m, 0.0)
+    return sediment_range_m((down_m + h) / scale, h / scale)
 
 
 def mount_rotation(mount: Mount) -> np.ndarray:
@@ -163,11 +169,13 @@ class DepthSample:
 @dataclass(frozen=True)
 class PositionPings:
     """The pings one depth is computed from: ``(pings (n, samples) uint8, range setting)``;
-    ``sediment``: the extra down pings for the bed's reflection coefficient, if any."""
+    ``sediment``: the extra down pings for the bed's reflection coefficient, if any, and
+    ``sediment_gain_db`` their start gain."""
 
     down: tuple[np.ndarray, int]
     up: tuple[np.ndarray, int] | None = None
     sediment: tuple[np.ndarray, int] | None = None
+    sediment_gain_db: int | None = None  # the start gain of the sediment pings
 
 
 @functools.lru_cache(maxsize=64)
@@ -339,6 +347,34 @@ class DepthProfiler:
             t0, t1 = min(t0, rec.sent), max(t1, rec.received)
         return (np.stack(echoes), int(range_m)), t0, t1
 
+    def _sediment_pings(
+        self, range_m: int, head_m: float, x: float, z: float, t1: float
+    ) -> tuple[tuple[np.ndarray, int], int, float]:
+        """The sediment pings at ``range_m``, retaken at another gain while they clip or
+        show no bed (:func:`nimscore.semantic.protocol.retake_gain`, at most
+        :data:`MAX_RETAKES` times); returns the last set, its gain and the last reply's
+        time."""
+        gain = int(self.settings.start_gain_db if self.sediment_gain_db is None
+                   else self.sediment_gain_db)  # fmt: skip
+        tried: list[float] = []
+        while True:
+            st = self.settings.with_(start_gain_db=gain)
+            sed, _, t1 = self._pings(
+                DOWN_DEG, range_m, "sediment", x, z, count=self.sediment_pings, settings=st
+            )
+            tried.append(gain)
+            if len(tried) > MAX_RETAKES:
+                return sed, gain, t1
+            est = read_bed(
+                sed[0], range_m, head_m, scale=self.scale, settings=st.with_(range_m=range_m)
+            )
+            nxt = retake_gain(est, gain, tried)
+            if nxt is None:
+                return sed, gain, t1
+            why = "clipped" if "saturated" in est.flags else "show no bed"
+            log.info("x=%.2f: sediment pings %s at %d dB; again at %d dB", x, why, gain, nxt)
+            gain = int(nxt)
+
     def _payload_z(self, expected: float) -> float:
         return payload_depth_m(
             expected,
@@ -389,21 +425,15 @@ class DepthProfiler:
             mount=self.mount,
             clearance_m=self.clearance_m,
         )
-        sed = None
+        sed, sed_gain = None, None
         if self.sediment_pings > 0:
-            r = sediment_setting(
-                s.down_m, pos.z - oz, scale=self.scale, fixed=self.sediment_range_m
-            )
-            # auto: the down pings do when they reach as far; a fixed setting or gain is kept
-            gain = self.sediment_gain_db
-            if r is not None and (
-                gain is not None or (r != down[1] if self.sediment_range_m else r > down[1])
-            ):
-                st = self.settings if gain is None else self.settings.with_(start_gain_db=gain)
-                sed, _, t1 = self._pings(
-                    DOWN_DEG, r, "sediment", pos.x, pos.z, count=self.sediment_pings, settings=st
-                )
-        self.pings_at.append(PositionPings(down=down, up=up, sediment=sed))
+            h = pos.z - oz
+            r = sediment_setting(s.down_m, h, scale=self.scale, fixed=self.sediment_range_m)
+            if r is not None:
+                sed, sed_gain, t1 = self._sediment_pings(r, h, pos.x, pos.z, t1)
+        self.pings_at.append(
+            PositionPings(down=down, up=up, sediment=sed, sediment_gain_db=sed_gain)
+        )
         self.last_pose = (pos.x, pos.z)
         after = self.nims.position()
         if abs(after.x - pos.x) > 0.05:

@@ -285,7 +285,8 @@ class _Work:
 def _position_pings(rows: Sequence[LoggedPing]) -> tuple[PositionPings, float, float]:
     """The pings one depth comes from: the last down set (a retry from the surface
     replaces the first), and the up set; with the pose they were taken at. Also the
-    ``sediment`` set (extra down pings for the bed's reflection coefficient), if any."""
+    ``sediment`` set (extra down pings for the bed's reflection coefficient; the last
+    set of one range and gain, after any retakes), if any."""
     downs = [r for r in rows if r.purpose == "down"]
     if not downs:
         raise FormatError(f"position {rows[0].position}: no down pings in the log")
@@ -295,8 +296,14 @@ def _position_pings(rows: Sequence[LoggedPing]) -> tuple[PositionPings, float, f
     down = (np.stack([r.echo for r in run]), last.range_m)
     up = (np.stack([r.echo for r in ups]), ups[-1].range_m) if ups else None
     seds = [r for r in rows if r.purpose == "sediment"]
-    sed = (np.stack([r.echo for r in seds]), seds[-1].range_m) if seds else None
-    return PositionPings(down, up, sed), last.x_m, last.z_m
+    sed, sed_gain = None, None
+    if seds:  # the last set: a retake at another gain replaces the ones before it
+        key = (seds[-1].range_m, seds[-1].start_gain_db)
+        k = len(seds)
+        while k > 0 and (seds[k - 1].range_m, seds[k - 1].start_gain_db) == key:
+            k -= 1
+        sed, sed_gain = (np.stack([r.echo for r in seds[k:]]), key[0]), key[1]
+    return PositionPings(down, up, sed, sed_gain), last.x_m, last.z_m
 
 
 def _units(pings: Sequence[LoggedPing]) -> list[tuple[tuple[int, int], list[LoggedPing]]]:

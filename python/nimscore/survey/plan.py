@@ -108,13 +108,16 @@ class SurveyPlan:
         Expected depth at the first position.
     sediment_pings : int
         Extra down pings per profiled position for the bed's reflection coefficient
-        (purpose ``sediment`` in the raw log), taken at ``sediment_range_m`` when the
-        profile's down range does not reach the bed-surface-bed multiple at ``2 D + h``
-        (``D`` the range to the bed, ``h`` the head's depth); 0: none (the sediment is
-        then read from the down pings, whose multiple is often out of range).
+        (purpose ``sediment`` in the raw log), taken at ``sediment_range_m``, and taken
+        again up to 3 times at another gain while the first bed echo clips (6 dB lower)
+        or no bed is seen (6 dB higher): :mod:`nimscore.semantic.protocol`; 0: none (the
+        sediment is then read from the down pings, whose multiple is often out of
+        range).
     sediment_range_m : int or None
         Range setting of those pings; None ("auto"): at each position the smallest
-        setting holding ``2 D + h`` with a 25% + 0.5 m margin. A site calibration
+        setting holding the echo at ``3 D + 2 h`` (``D`` the range to the bed, ``h`` the
+        head's depth), else the multiple at ``2 D + h``, with their tails
+        (:func:`nimscore.semantic.protocol.sediment_range_m`). A site calibration
         (``nimscore sediment --cores``) is tied to one setting: fix it there.
     checkpoint_every : int
         Save the map every this many scan positions.
@@ -140,7 +143,7 @@ class SurveyPlan:
     clearance_m: float = CLEARANCE_M
     max_payload_z_m: float = MAX_PAYLOAD_Z_M
     first_guess_m: float = 1.0
-    sediment_pings: int = 5
+    sediment_pings: int = 10
     sediment_range_m: int | None = None
     sediment_gain_db: int | None = None
     checkpoint_every: int = 5

@@ -80,6 +80,7 @@ class LoggedPing:
     echo: np.ndarray
     head_id: int
     sound_velocity_m_s: float | None  # None: the shot's header recorded no sound speed
+    start_gain_db: int = 0  # the shot's start gain (dB)
 
 
 def utc_iso(t: dt.datetime) -> str:
@@ -247,6 +248,7 @@ def read_rawlog(folder: Path) -> list[LoggedPing]:
                 echo=np.asarray(r.echo),
                 head_id=int(r.header.head_id),
                 sound_velocity_m_s=float(r.sound_velocity_m_s) if r.sound_velocity_set else None,
+                start_gain_db=int(r.start_gain_db),
             )
         )
     return out

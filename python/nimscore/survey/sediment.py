@@ -46,15 +46,16 @@ import numpy as np
 
 from ..devices.sonar852 import SonarSettings
 from ..errors import InputError
-from ..semantic.bed import BedEstimate, bed_reflectivity
+from ..semantic.bed import BedEstimate
 from ..semantic.classes import AcousticClasses, acoustic_classes
 from ..semantic.label import CLASS_INTERVALS_DB, CLASSES, SedimentLabel, label_sediment
-from .depth import DepthSample, PositionPings
+from .bedread import read_bed
 from .outputs import atomic_text
 from .plan import SurveyPlan
 
 if TYPE_CHECKING:
     from ..semantic.calibration import SedimentCalibration
+    from .depth import DepthSample, PositionPings
 
 __all__ = [
     "SEDIMENT_HEADER",
@@ -157,26 +158,22 @@ def _read(
 ) -> tuple[BedEstimate, SonarSettings]:
     down = pa.sediment if pa.sediment is not None else pa.down
     pings, rng = np.asarray(down[0]), int(down[1])
+    if pa.sediment is not None:
+        settings = plan.sediment_settings(rng)
+        if pa.sediment_gain_db is not None:
+            settings = settings.with_(start_gain_db=int(pa.sediment_gain_db))
+    else:
+        settings = plan.settings.with_(range_m=rng)
     up = None
-    same_gain = pa.sediment is None or plan.sediment_gain_db is None
     if (
         pa.up is not None
-        and same_gain
+        and settings.start_gain_db == plan.settings.start_gain_db
         and int(pa.up[1]) == rng
         and pa.up[0].shape[1] == pings.shape[1]
     ):
         up = np.asarray(pa.up[0])
-    if pa.sediment is not None:
-        settings = plan.sediment_settings(rng)
-    else:
-        settings = plan.settings.with_(range_m=rng)
     h = s.payload_z_m - plan.mount.offset_m[2]
-    est = bed_reflectivity(
-        pings, float(rng), up=up,
-        head_depth_m=max(h, 0.0) if math.isfinite(h) else None,
-        sound_speed_m_s=1500.0 * scale, settings=settings,
-    )  # fmt: skip
-    return est, settings
+    return read_bed(pings, rng, h, scale=scale, settings=settings, up=up), settings
 
 
 def bed_along(
