@@ -1,4 +1,11 @@
-"""Throughput of nimscore.semantic.echo_features on 100 000 real 500-sample pings."""
+"""Throughput of nimscore.semantic.bed_reflectivity on real 852 pings.
+
+The CIDCO echo-sounder recording (917 pings of 500 samples, 10 m range) is cut
+into positions of 12 consecutive pings, as a survey reads one position, and
+every position is read once per round. About half of them have no bed that
+the edge finder accepts (``no_bed``: an early return), so the figure is for this
+recording's mix; ``extra_info`` records it.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from nimscore.io import read_852
-from nimscore.semantic import echo_features
+from nimscore.semantic import BedEstimate, bed_reflectivity
 
 CIDCO = (
     Path(__file__).resolve().parents[1]
@@ -17,20 +24,30 @@ CIDCO = (
     / "real"
     / "cidco-2016-11-18-echosounder.852"
 )
-N_PINGS = 100_000
+PINGS_PER_POSITION = 12
 
 
-def test_echo_features_throughput(benchmark) -> None:
-    echoes = np.asarray(read_852(CIDCO).echoes)
-    pings = np.ascontiguousarray(np.tile(echoes, (N_PINGS // len(echoes) + 1, 1))[:N_PINGS])
+def test_bed_reflectivity_throughput(benchmark) -> None:
+    rec = read_852(CIDCO)
+    echoes = np.asarray(rec.echoes)
+    range_m = float(np.median(np.asarray(rec.range_m)))
+    n_pos = len(echoes) // PINGS_PER_POSITION
+    positions = [
+        np.ascontiguousarray(echoes[i * PINGS_PER_POSITION : (i + 1) * PINGS_PER_POSITION])
+        for i in range(n_pos)
+    ]
     times: list[float] = []
 
-    def run() -> dict[str, np.ndarray]:
+    def run() -> list[BedEstimate]:
         t = time.perf_counter()
-        out = echo_features(pings, 10.0)
+        out = [bed_reflectivity(p, range_m) for p in positions]
         times.append(time.perf_counter() - t)
         return out
 
     out = benchmark(run)
-    assert len(out["peak"]) == N_PINGS
-    benchmark.extra_info["pings_per_s"] = N_PINGS / min(times)
+    assert len(out) == n_pos and all(e.n_pings == PINGS_PER_POSITION for e in out)
+    with_bed = sum("no_bed" not in e.flags for e in out)
+    assert with_bed > 0
+    benchmark.extra_info["positions"] = n_pos
+    benchmark.extra_info["positions_with_bed"] = with_bed
+    benchmark.extra_info["positions_per_s"] = n_pos / min(times)

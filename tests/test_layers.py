@@ -132,3 +132,28 @@ def test_the_checker_sees_lazy_and_relative_imports(tmp_path: Path) -> None:
     assert (2, "nimscore.sim.world") in imports_of(probe, "nimscore.semantic.probe")
     layers = declared_layers()
     assert layer_of("nimscore.sim.world", layers) > layer_of("nimscore.semantic.probe", layers)
+
+
+def test_semantic_imports_no_simulator_and_no_survey() -> None:
+    """Issue 14: the bed's reading imports nothing from ``nimscore.sim`` or ``nimscore.survey``.
+
+    The layer order implies it (semantic sits below both); this says it outright,
+    so that moving a layer in the doc cannot quietly allow it.
+    """
+    semantic = [p for p in modules() if module_name(p).startswith("nimscore.semantic")]
+    assert len(semantic) >= 5, semantic
+    banned = ("nimscore.sim", "nimscore.survey")
+    found = [
+        f"{module_name(p)} line {line}: {target}"
+        for p in semantic
+        for line, target in imports_of(p)
+        if any(target == b or target.startswith(b + ".") for b in banned)
+    ]
+    assert not found, found
+
+
+def test_the_semantic_check_sees_a_lazy_simulator_import(tmp_path: Path) -> None:
+    """The check above would catch ``from ..survey import depth`` inside a function."""
+    probe = tmp_path / "probe.py"
+    probe.write_text("def f():\n    from ..survey import depth\n    return depth\n", "utf-8")
+    assert (2, "nimscore.survey.depth") in imports_of(probe, "nimscore.semantic.probe")

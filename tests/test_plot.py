@@ -31,7 +31,7 @@ def test_import_nimscore_does_not_import_matplotlib() -> None:
 
 
 def test_no_module_but_plot_imports_matplotlib() -> None:
-    assert "nimscore.cli.survey" in MODULES and "nimscore.sim.training" in MODULES
+    assert "nimscore.cli.survey" in MODULES and "nimscore.sim.rig" in MODULES
     _no_matplotlib_after(
         "import importlib\n" + "\n".join(f"importlib.import_module({m!r})" for m in MODULES)
     )

@@ -1,4 +1,8 @@
-"""Tests of nimscore.semantic: features, classifier, reflection coefficient."""
+"""Tests of nimscore.semantic's Eq. 6.1 reading and the payload-depth rule.
+
+The bed's reflection coefficient, its labels, calibration and acoustic classes
+are tested in ``test_bed.py``, ``test_label.py`` and ``test_acoustic_classes.py``.
+"""
 
 from __future__ import annotations
 
@@ -7,92 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import nimscore
 from nimscore.errors import InputError, InputTypeError
 from nimscore.io import read_852
-from nimscore.semantic import (
-    FEATURE_NAMES,
-    classify_sediment,
-    echo_features,
-    reflection_coefficient,
-)
-from nimscore.semantic import classify as cls
-from nimscore.sim import EchoSynth, Pose, World, training
+from nimscore.semantic import reflection_coefficient
+from nimscore.sim import EchoSynth, Pose, World
 
-REAL_DIR = Path(__file__).resolve().parent / "data" / "real"
-REAL = {
-    "cidco": REAL_DIR / "cidco-2016-11-18-echosounder.852",
-    "hanse": REAL_DIR / "hanse2012-scanningsonar.852",
-}
-
-
-@pytest.mark.parametrize("name", sorted(REAL))
-def test_features_on_every_real_ping(name: str) -> None:
-    rec = read_852(REAL[name])
-    echoes = np.asarray(rec.echoes)
-    range_m = float(np.median(np.asarray(rec.range_m)))
-    f = echo_features(echoes, range_m)
-    assert set(f) == set(FEATURE_NAMES)
-    for key, v in f.items():
-        assert v.shape == (len(echoes),), key
-        assert not np.any(np.isinf(v)), key
-    has = np.isfinite(f["bottom_index"])
-    # NaN exactly where the echo core found no bottom, for the first-echo features
-    assert np.array_equal(np.isfinite(f["peak"]), has)
-    assert np.all(f["roughness"][np.isfinite(f["roughness"])] >= 0)
-    assert np.all(f["roughness"][np.isfinite(f["roughness"])] <= 1)
-
-
-def test_features_synthetic_geometry() -> None:
-    e = np.zeros((2, 500), np.uint8)
-    e[:, 100:108] = 120
-    e[:, 200:208] = 40
-    e[:, 300:308] = 13
-    f = echo_features(e, 5.0, bottom_index=np.array([100, -1]))
-    assert f["period_m"][0] == pytest.approx(1.0, abs=0.05)
-    assert f["roughness"][0] == pytest.approx(0.0)
-    assert f["decay"][0] == pytest.approx((13 / 40) ** 2, rel=0.05)
-    assert np.isnan(f["period_m"][1]) and np.isnan(f["peak"][1])
-
-
-def test_held_out_accuracy() -> None:
-    # held out: tanks seed 202 and World.lake(4), 15 scenes a class of 12 pings (training:
-    # tanks seeds 1..3, lakes 10..19; choices made on tanks 7, 8, 9, 11 and lakes 5..9).
-    # Measured through classify_sediment, "unknown" counted wrong: tanks 0.917 (1.7 % unknown),
-    # lake 0.900 (1.7 % unknown); the floors leave one scene (1/60) of slack.
-    for kind, seed, floor in (("mesocosm", 202, 0.9), ("lake", 4, 0.88)):
-        scenes = training.simulate_pings(kind, n_per_class=15, n_pings=12, seed=seed)
-        right = [classify_sediment(p, r).label == c for p, r, c in scenes]
-        assert np.mean(right) >= floor, (kind, np.mean(right))
-
-
-@pytest.mark.parametrize("name", sorted(REAL))
-def test_classify_real_scenes(name: str) -> None:
-    rec = read_852(REAL[name])
-    echoes = np.asarray(rec.echoes)
-    range_m = float(np.median(np.asarray(rec.range_m)))
-    for i in range(0, len(echoes) - 12, 120):
-        res = classify_sediment(echoes[i : i + 12], range_m)
-        assert res.label in (*cls.CLASSES, "unknown")
-        assert 0.0 <= res.confidence <= 1.0
-        assert set(res.features) >= set(cls.SCENE_FEATURES)
-
-
-def test_classify_sediment_clay_scene() -> None:
-    synth = EchoSynth(World.mesocosm("clay", depth_m=1.0), seed=77)
-    pings = np.array(
-        [synth.ping(Pose(0, 0, 0.1), train_deg=0, range_m=5.0, gain_db=12).echo for _ in range(16)]
-    )
-    res = classify_sediment(pings, 5.0)
-    assert res.label == "clay"
-    assert res.confidence >= cls.MIN_CONFIDENCE
-    assert set(res.features) >= set(cls.SCENE_FEATURES)
-
-
-def test_unknown_on_flat_noise() -> None:
-    rng = np.random.default_rng(0)
-    noise = rng.integers(0, 4, size=(16, 500)).astype(np.uint8)
-    assert classify_sediment(noise, 5.0).label == "unknown"
-    assert classify_sediment(np.full((16, 500), 60, np.uint8), 5.0).label == "unknown"
+CIDCO = Path(__file__).resolve().parent / "data" / "real" / "cidco-2016-11-18-echosounder.852"
 
 
 def _up_down(sed: str) -> tuple[np.ndarray, np.ndarray]:
@@ -104,41 +29,72 @@ def _up_down(sed: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_reflection_coefficient_ordering() -> None:
+    """On one simulator, beam and gain fixed, the Eq. 6.1 reading orders the beds."""
     r = {s: reflection_coefficient(*_up_down(s), 5.0) for s in ("sand", "clay", "mud")}
     assert all(np.isfinite(v) and v < 0 for v in r.values())
     assert r["clay"] > r["mud"] and r["sand"] > r["mud"]
 
 
+def test_reflection_coefficient_tvg_factor() -> None:
+    """``tvg_corrected=False`` adds Eq. 6.1's r^2 term, ``20 log(r_bed / r_surface)``."""
+    up = np.zeros((4, 500), np.uint8)
+    dn = np.zeros((4, 500), np.uint8)
+    up[:, 50:58] = 100  # surface echo at 0.5 m
+    dn[:, 200:208] = 50  # bed echo at 2 m
+    with_tvg = reflection_coefficient(up, dn, 5.0)
+    without = reflection_coefficient(up, dn, 5.0, tvg_corrected=False)
+    assert with_tvg == pytest.approx(20 * np.log10(50 / 100), abs=0.01)
+    r_up, r_dn = (
+        np.asarray(nimscore.EchoProcessor(5.0, 500).process_batch(p).index) for p in (up, dn)
+    )
+    spread = 20 * np.log10(np.median(r_dn) / np.median(r_up))
+    assert without - with_tvg == pytest.approx(spread, abs=1e-9)
+
+
+def test_reflection_coefficient_on_real_pings() -> None:
+    """Real 852 pings (the CIDCO recording in both roles) give a number, not an error."""
+    echoes = np.asarray(read_852(CIDCO).echoes)
+    v = reflection_coefficient(echoes[:10], echoes[10:20], 10.0)
+    assert isinstance(v, float) and not np.isinf(v)
+    silent = np.zeros((4, 500), np.uint8)
+    assert np.isnan(reflection_coefficient(silent, echoes[:10], 10.0))
+
+
 def test_bad_input() -> None:
+    good = np.zeros((2, 500))
     with pytest.raises(InputError):
-        echo_features(np.zeros(500), 5.0)
+        reflection_coefficient(good, good, 0.0)
     with pytest.raises(InputError):
-        echo_features(np.zeros((2, 500)), -1.0)
+        reflection_coefficient(np.zeros(500), good, 5.0)
     with pytest.raises(InputError):
-        echo_features(np.full((2, 500), np.nan), 5.0)
+        reflection_coefficient(good, np.full((2, 500), np.nan), 5.0)
     with pytest.raises(InputError):
-        echo_features(np.zeros((2, 500)), 5.0, bottom_index=np.zeros(3, int))
+        reflection_coefficient(np.zeros((0, 500)), good, 5.0)
+    with pytest.raises(InputError):
+        reflection_coefficient(good, good, 5.0, pulse_m=-1.0)
     with pytest.raises(InputTypeError):
-        echo_features(np.array([["a"] * 10]), 5.0)
-    with pytest.raises(InputError):
-        classify_sediment(np.zeros((0, 500), np.uint8), 5.0)
-    with pytest.raises(InputError):
-        reflection_coefficient(np.zeros((2, 500)), np.zeros((2, 500)), 0.0)
+        reflection_coefficient(np.array([["a"] * 10]), good, 5.0)
 
 
-def test_lake_zones_lie_in_the_lake_sediments() -> None:
-    """The training scenes' lake zones (a copy of the layout) agree with World.lake's sediments."""
-    for seed in (0, 4, 10):
-        lake = World.lake(seed)
-        for name, zones in training.LAKE_ZONES.items():
-            for lo, hi in zones:
-                for x in np.linspace(lo, hi, 25):
-                    for y in (-1.0, 0.0, 1.0):
-                        assert lake.sediment(float(x), y).name == name, (seed, name, x, y)
+def test_the_classifier_is_gone() -> None:
+    """Issue 14: the discriminant fitted to nimscore's own simulator is not offered."""
+    import importlib.util
+
+    import nimscore.semantic
+
+    for name in ("classify_sediment", "SedimentResult"):
+        assert not hasattr(nimscore, name), name
+        assert not hasattr(nimscore.semantic, name), name
+        assert name not in nimscore.__all__
+    for mod in ("classify", "params", "fit", "scene", "features"):
+        assert importlib.util.find_spec(f"nimscore.semantic.{mod}") is None, mod
+    assert importlib.util.find_spec("nimscore.sim.training") is None
+    for name in ("bed_reflectivity", "label_sediment", "reflection_coefficient"):
+        assert callable(getattr(nimscore, name)), name
 
 
 def test_payload_rule_is_the_profilers() -> None:
-    """The classifier's payload scenes and the profiler lower the head by one rule."""
+    """The profiler lowers the head by the one payload-depth rule."""
     import inspect
 
     from nimscore.semantic import payload

@@ -4,8 +4,12 @@ The echo pipeline (smoothing spline, local maxima, the nearest-neighbour,
 multiple-reflection and expected-range filters, clustering over pings) runs
 in Rust (:mod:`nimscore._core`); :mod:`nimscore.reference` is the same in
 plain NumPy, the executable specification. :mod:`nimscore.io` reads
-Imagenex ``.852`` recordings. Every deliberate error is a
-:class:`nimscore.errors.NimscoreError`.
+Imagenex ``.852`` recordings. :mod:`nimscore.semantic` reads the bed: its
+reflection coefficient from the multiple (:func:`bed_reflectivity`), a
+physical or core-calibrated label (:func:`label_sediment`), acoustic classes
+along a transect (:func:`acoustic_classes`) and the thesis's Eq. 6.1
+(:func:`reflection_coefficient`, an instrument-dependent reading, not R).
+Every deliberate error is a :class:`nimscore.errors.NimscoreError`.
 """
 
 from __future__ import annotations
@@ -39,28 +43,42 @@ from .localization import (
     gray_codes,
     sag_error_percent,
 )
-from .semantic import SedimentResult, classify_sediment, reflection_coefficient
+from .semantic import (
+    AcousticClasses,
+    BedEstimate,
+    SedimentCalibration,
+    SedimentLabel,
+    acoustic_classes,
+    bed_reflectivity,
+    label_sediment,
+    reflection_coefficient,
+)
 
 __all__ = [
     "ROBUST_PARAMS",
     "SCANNING_HEAD_PARAMS",
     "SEED_PARAMS",
+    "AcousticClasses",
     "BatchResult",
+    "BedEstimate",
     "CableLayout",
     "EchoProcessor",
     "HallDecoder",
     "OccupancyGrid",
     "PingResult",
     "RangeEstimate",
-    "SedimentResult",
+    "SedimentCalibration",
+    "SedimentLabel",
     "__version__",
-    "classify_sediment",
+    "acoustic_classes",
+    "bed_reflectivity",
     "cluster_1d",
     "dominant_periods",
     "er_filter",
     "errors",
     "fit_ticks_per_metre",
     "gray_codes",
+    "label_sediment",
     "local_maxima",
     "mr_filter",
     "nn_filter",

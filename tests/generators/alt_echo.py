@@ -4,15 +4,17 @@ Test code: it lives under ``tests/`` so that nothing shipped can depend on it
 (``docs/architecture.md``); the tests import it as ``tests.generators.alt_echo``.
 
 :class:`AltEchoSynth` is a *second opinion* on :class:`~nimscore.sim.EchoSynth`,
-written to test whether the sediment classifier
-(:func:`nimscore.classify_sediment`) has been tuned to one simulator (issue 6).
-It shares no code and no parameter with :mod:`nimscore.sim.echo` or
+written to test whether the sediment classifier fitted on EchoSynth scenes
+(issue 6; the classifier was removed in issue 14) had been tuned to one
+simulator, and kept to test the physical reading of the bed
+(:func:`nimscore.semantic.bed.bed_reflectivity`) against a beam and a bed
+table it was not written for. It shares no code and no parameter with :mod:`nimscore.sim.echo` or
 :mod:`nimscore.sim.world`: it is built from the textbook picture of acoustic
 ground discrimination (a Kirchhoff facet model plus Lambert and volume
 scattering, incoherent summation of point scatterers with Rayleigh/Rician
 fading), with its own sediment table (:data:`ALT_BEDS`) taken from the
-literature rather than from :mod:`nimscore.sim.world.sediments`. It only does what the classifier
-needs: a head looking straight down (up to a small random tilt) at a flat,
+literature rather than from :mod:`nimscore.sim.world.sediments`. It only
+does what those readings need: a head looking straight down (up to a small random tilt) at a flat,
 infinite bed of one sediment, under a flat water surface.
 
 The model
@@ -83,15 +85,14 @@ returned by each cell, in units in which a perfect flat mirror returns 1:
 
 Instrument constants were set by hand on the real CIDCO recording (10 m,
 500 samples, 12 dB, beds at 3..9 m), never on :class:`~nimscore.sim.EchoSynth`
-or on the classifier: the ring-down and the noise histogram before the bed;
-:data:`A_REF` from the second echo (~50 counts) and the share of saturated
+or on the removed classifier: the ring-down and the noise histogram before
+the bed; :data:`A_REF` from the second echo (~50 counts) and the share of saturated
 bed peaks (~95 %) for a sand bed at ~4.9 m; the pedestal from the tail
 behind the bed (0.2..3 m behind a 3.0..4.6 m bed: 107, 70, 33, 21, 18, 12, 6
 counts), which it fits best for a rough (rock-like) bed (rms log error 0.11;
 -8 dB fits worse, and a bare piston gives 20..30 dB too little beyond
-~40 deg). The classifier's sand / rock / clay decisions are sensitive to
-this pedestal (the inter-echo background): see
-``tests/test_semantic_transfer.py``.
+~40 deg). The removed classifier's sand / rock / clay decisions were sensitive
+to this pedestal (the inter-echo background), an instrument property.
 
 The sediment table (compare ``nimscore.sim.world.sediments``)
 --------------------------------------------------------------

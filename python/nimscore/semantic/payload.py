@@ -1,10 +1,16 @@
 """The payload-depth rule: where the profiler lowers the head over a bed.
 
-One home for the rule, below both of its users: the depth profiler
-(:class:`~nimscore.survey.depth.DepthProfiler`) lowers the head by it, and the
-sediment classifier's ``"payload"`` environment
-(:mod:`nimscore.semantic.classify`) was fitted on scenes seen from where it
-puts the head (:func:`nimscore.sim.training.simulate_pings`).
+The rule lives here, below the survey layer, in one place: the depth profiler
+(:class:`~nimscore.survey.depth.DepthProfiler`) lowers the head by it and the
+survey plan (:mod:`nimscore.survey.plan`) takes its defaults from it.
+
+It is a safety rule, not a fit: its three constants were set by hand when the
+profiler was written (the head just below the surface where the water is too
+shallow for an up range, both ranges clear of the transmit ring-down, a
+deepest payload depth), not fitted to recorded data or to a simulator's
+output. The simulated lake and pool were the only bench they ran on when they
+were chosen; :data:`CLEARANCE_M` and the 0.3 m margin of the shallow-water
+test in particular are still to be checked against a real head's ring-down.
 
 Examples
 --------

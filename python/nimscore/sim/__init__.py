@@ -13,8 +13,8 @@
 Importing this package imports none of them: the names below (the world's and
 the echo synthesiser's) are loaded on first use, so a user of one simulator
 (``import nimscore.sim.nims``) does not pay for the others. The second echo
-generator that the sediment classifier is checked against is test code and
-lives in ``tests/generators/``.
+generator that the bed's reading is checked against is test code and lives in
+``tests/generators/``.
 
 Examples
 --------
