@@ -152,7 +152,7 @@ def test_semantic_imports_no_simulator_and_no_survey() -> None:
     assert not found, found
 
 
-def test_the_semantic_check_sees_a_lazy_simulator_import(tmp_path: Path) -> None:
+def test_the_semantic_check_sees_a_lazy_survey_import(tmp_path: Path) -> None:
     """The check above would catch ``from ..survey import depth`` inside a function."""
     probe = tmp_path / "probe.py"
     probe.write_text("def f():\n    from ..survey import depth\n    return depth\n", "utf-8")
