@@ -110,6 +110,13 @@ WATER_ABSORPTION_DB_M: dict[int, tuple[float, float]] = {
     675: (0.10, 0.14),
     850: (0.10 * (850 / 675) ** 2, 0.14 * (850 / 675) ** 2),
 }
+#: Bed slope (deg) above which the multiple cannot bound R from above: over a bed tilted by
+#: ``beta`` the bed-surface-bed echo returns ``2 beta`` off the axis, the first echo
+#: ``beta``; under a Gaussian beam of width ``Theta`` the multiple loses ``72 beta^2 /
+#: Theta^2`` dB more (two-way ``exp(-8 ln2 psi^2 / Theta^2)`` at ``2 beta`` over ``beta``),
+#: which for a 10 deg beam reaches the 3 dB the bracket allows near 2 deg; the beam is
+#: not known, so nothing bounds the loss further out.
+MAX_SLOPE_DEG = 2.0
 #: Width of the bracket above 10 log(E3 / E2): F3 / F2 >= 2 / 3 for Gaussian slopes (dB).
 THIRD_BRACKET_DB = 10 * math.log10(1.5)
 #: One-look spread of 10 log E under Rayleigh fading (sediment.md §4), dB.
@@ -174,7 +181,10 @@ class BedEstimate:
     flags : frozenset of str
         ``"saturated"`` (a window touches 127: the values are bounds),
         ``"no_multiple"`` (the second echo is out of range or below noise),
-        ``"no_bed"`` (no first echo), ``"multiple_truncated"`` (the
+        ``"no_bed"`` (no first echo), ``"third_echo"`` (the first echo clipped:
+        read from the next pair, ``E3 / E2``), ``"sloped"`` (the bed's slope, given in
+        ``settings``, exceeds :data:`MAX_SLOPE_DEG`: a lower bound only),
+        ``"multiple_truncated"`` (the
         second echo's tail runs past the last sample: its energy is a lower
         bound), ``"few_pings"`` (< 3 pings: the spread is the fading prior),
         ``"tvg_assumed"`` (always).
@@ -561,8 +571,10 @@ def bed_reflectivity(
         True sound speed; ranges scale by ``c / 1500``.
     settings : SonarSettings or mapping, optional
         ``absorption_db_m`` (the TVG's), ``frequency_khz`` or
-        ``water_absorption_db_m``, ``pulse_us`` (default 100), and for the
-        out-of-range case a known ``roughness`` (x).
+        ``water_absorption_db_m``, ``pulse_us`` (default 100), for the
+        out-of-range case a known ``roughness`` (x), and the bed's slope along the
+        transect ``bed_slope_deg`` (above :data:`MAX_SLOPE_DEG` the reading is
+        flagged ``"sloped"`` and bounds R from below only).
 
     Returns
     -------
@@ -603,11 +615,17 @@ def bed_reflectivity(
         raise InputTypeError("settings", f"must be SonarSettings or a mapping, got {settings!r}")
     d_alpha, alpha_unc = _absorption(settings)
     known_x = None if settings is None else _setting(settings, "roughness")
+    slope = None if settings is None else _setting(settings, "bed_slope_deg")
+    sloped = slope is not None and abs(validate.finite("settings['bed_slope_deg']", slope)) > (
+        MAX_SLOPE_DEG
+    )
     dx = r_set * scale / n_s
     pulse_exact = _pulse_samples(settings, r_set, n_s)
     big_l = max(1, math.ceil(pulse_exact - 1e-9))
     m = max(2, big_l // 2)
     flags = {"tvg_assumed"}
+    if sloped:
+        flags.add("sloped")
     if n < 3:
         flags.add("few_pings")
     nan_est = dict(
@@ -716,6 +734,8 @@ def bed_reflectivity(
         if s2 > n_s:  # energy past the last sample is not bounded
             flags.add("multiple_truncated")
             hi = math.inf
+        if sloped:  # the multiple may have left the beam rather than be weak
+            hi = math.inf
         out.update(r_db_lo=-math.inf, r_db_hi=hi)  # a clipped E1 only lowers the true M
         return BedEstimate(**out, flags=frozenset(flags))  # type: ignore[arg-type]
     if sat2:
@@ -730,7 +750,7 @@ def bed_reflectivity(
         lo = -math.inf
     if s2 > n_s:  # the multiple's tail runs past the ping: E2 a lower bound
         flags.add("multiple_truncated")
-    if ech.bounded(s0, s2) or s2 > n_s:  # E2 a lower bound: M a lower bound
+    if ech.bounded(s0, s2) or s2 > n_s or sloped:  # E2 a lower bound: M a lower bound
         hi = math.inf
     pair = 1
     if lo == -math.inf and math.isfinite(hi):  # E1 clipped: try the next pair, E3 / E2

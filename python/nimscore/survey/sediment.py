@@ -49,7 +49,7 @@ from ..errors import InputError
 from ..semantic.bed import BedEstimate
 from ..semantic.classes import AcousticClasses, acoustic_classes
 from ..semantic.label import CLASS_INTERVALS_DB, CLASSES, SedimentLabel, label_sediment
-from .bedread import read_bed
+from .bedread import bed_slopes, read_bed
 from .outputs import atomic_text
 from .plan import SurveyPlan
 
@@ -154,7 +154,7 @@ class SedimentResult:
 
 
 def _read(
-    s: DepthSample, pa: PositionPings, plan: SurveyPlan, scale: float
+    s: DepthSample, pa: PositionPings, plan: SurveyPlan, scale: float, slope_deg: float
 ) -> tuple[BedEstimate, SonarSettings]:
     down = pa.sediment if pa.sediment is not None else pa.down
     pings, rng = np.asarray(down[0]), int(down[1])
@@ -173,7 +173,8 @@ def _read(
     ):
         up = np.asarray(pa.up[0])
     h = s.payload_z_m - plan.mount.offset_m[2]
-    return read_bed(pings, rng, h, scale=scale, settings=settings, up=up), settings
+    est = read_bed(pings, rng, h, scale=scale, settings=settings, up=up, slope_deg=slope_deg)
+    return est, settings
 
 
 def bed_along(
@@ -182,10 +183,13 @@ def bed_along(
     plan: SurveyPlan,
     scale: float,
 ) -> tuple[list[BedEstimate], list[SonarSettings]]:
-    """The bed estimate at every position, and the settings of the pings it came from."""
+    """The bed estimate at every position, and the settings of the pings it came from; the
+    bed's slope from the depth profile (:func:`~nimscore.survey.bedread.bed_slopes`) flags
+    the positions where the multiple cannot bound R from above."""
     ests, sets = [], []
-    for s, pa in zip(samples, pings_at, strict=True):
-        e, st = _read(s, pa, plan, scale)
+    slopes = bed_slopes([s.x_m for s in samples], [s.depth_m for s in samples])
+    for s, pa, slope in zip(samples, pings_at, slopes, strict=True):
+        e, st = _read(s, pa, plan, scale, slope)
         ests.append(e)
         sets.append(st)
     return ests, sets
