@@ -120,10 +120,11 @@ def test_bound_only_positions_join_the_soft_class() -> None:
     # Two such bounds are too few for a class: they join the nearest class (B).
     out = acoustic_classes(ests[:10], np.arange(10.0))
     assert "".join(out.labels) == "AAAABBBB" + "BB"
-    # With a soft class (-20 dB) present, the bound is consistent with it and joins it.
+    # With a soft class (-20 dB) read beside them, the four bounds (consistent with it)
+    # still make their own class: a bed that shows no multiple is likelier another bed.
     soft = [est(-20.0), est(-19.5), est(-20.5)]
     out = acoustic_classes(ests[:8] + soft + ests[8:], np.arange(15.0))
-    assert "".join(out.labels) == "AAAABBBBCCCCCCC"
+    assert "".join(out.labels) == "AAAABBBBDDDCCCC"
     assert out.classes[2].r_db_interval[0] == -math.inf
     assert "soft" in out.classes[2].candidates
 
@@ -186,3 +187,44 @@ def test_mostly_clipped_transect_uses_the_bounds() -> None:
     assert out.classes[0].r_db_interval[0] == -math.inf
     assert math.isfinite(out.classes[0].r_db_interval[1])
     assert out.classes[1].r_db_interval[0] == -math.inf
+
+
+def _protocol_transect(seed: int) -> tuple[np.ndarray, list[BedEstimate]]:
+    """The three-bed transect under a random instrument, pinged as the survey pings:
+    the protocol's range, 10 pings, retaken at another gain while they clip or show no bed."""
+    import dataclasses
+
+    from nimscore.semantic.protocol import retake_gain, sediment_range_m
+    from tests.support.geoacoustic import random_instrument
+
+    rng = np.random.default_rng(1000 + seed)
+    inst = random_instrument(rng)
+    settings = {"pulse_us": inst.pulse_us, "frequency_khz": inst.frequency_khz,
+                "absorption_db_m": inst.tvg_alpha_db_m}  # fmt: skip
+    ests = []
+    for xi in X:
+        name = next(n for lim, n in LAYOUT if xi < lim)
+        scene = random_scene(rng, bed=BEDS[name], instrument=inst, depth_m=(4.0, 6.0))
+        r_m = sediment_range_m(scene.depth_m, scene.head_depth_m)
+        gain, tried = inst.gain_db, [inst.gain_db]
+        while True:
+            at = dataclasses.replace(scene, instrument=dataclasses.replace(inst, gain_db=gain))
+            e = bed_reflectivity(pings(at, 10, r_m, 500, rng), r_m,
+                                 head_depth_m=scene.head_depth_m, settings=settings)  # fmt: skip
+            nxt = retake_gain(e, gain, tried)
+            if nxt is None:
+                break
+            gain = nxt
+            tried.append(gain)
+        ests.append(e)
+    return X, ests
+
+
+def test_three_beds_under_random_instruments() -> None:
+    # Measured on 30 seeds: k = 3 on 29, both boundaries within 2 positions on 28.
+    errors = []
+    for seed in range(6):
+        x, ests = _protocol_transect(seed)
+        errors.append(boundary_error(acoustic_classes(ests, x)))
+    good = [e for e in errors if e is not None and e <= 2]
+    assert len(good) >= 4, errors

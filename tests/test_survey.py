@@ -36,8 +36,10 @@ def test_lake_depth_within_10cm_at_98_percent(lake):
     assert rows[0].endswith(",truth_m,error_m")
     errors = np.array([float(r.split(",")[-1]) for r in rows[1:]])
     assert len(errors) == 36 and np.mean(np.abs(errors) <= 0.1) >= 0.98
-    # The simulated survey time is that of the seed's "about five minutes" (ch. 5).
-    assert 2.0 < d["time_min"] < 10.0
+    # The simulated profiling time is that of the seed's "about five minutes" (ch. 5); the
+    # sediment pings (issue 14, which the thesis did not take) come on top.
+    assert 2.0 < d["time_min"] - d["sediment_pings_time_min"] < 10.0
+    assert 0.0 < d["sediment_pings_time_min"] < d["time_min"]
     assert s["head"] == "scanning head" and s["sound_speed_m_s"] == 1500.0
     assert json.loads((out / "summary.json").read_text())["depth"]["positions"] == 36
 

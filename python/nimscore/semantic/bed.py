@@ -1,86 +1,81 @@
 """The physical reading of the bed: its reflection coefficient from the multiple (issue 14).
 
 :func:`bed_reflectivity` reads one position's down pings (and optionally up
-pings) and returns a :class:`BedEstimate`. The physics is
-the project notes ``docs/sediment.md`` (sections 2-5, shared beside the
-repository); the method is below.
+pings) and returns a :class:`BedEstimate`. The physics is in the project notes
+``docs/sediment.md`` (sections 2-5, shared beside the repository); the method is below.
 
 Geometry (head at depth ``h`` below a flat surface, trained down, bed at range
-``D`` below the head; water depth ``D + h``):
+``D`` below the head; water depth ``P = D + h``): the first echo at range ``D``;
+the bed-surface-bed multiple at ``2 D + h = D + P``; the next one at ``3 D + 2 h``.
+Not used: the bed -> head frame -> bed "head multiple" at ``2 D`` and the back
+lobe's surface ghost at ``D + h``.
 
-* first echo: head -> bed -> head, path ``2 D``, reported at range ``D``;
-* bed-surface-bed multiple: head -> bed (``D``) -> surface (``D + h``) ->
-  bed (``D + h``) -> head (``D``), path ``4 D + 2 h``, reported at range
-  ``2 D + h = D + P`` with the period ``P = D + h`` (the water depth);
-* not used: the bed -> head frame -> bed "head multiple" at ``2 D`` (it merges
-  with the surface multiple when ``h`` is below a pulse length) and the back
-  lobe's surface ghost at ``D + h`` (negligible for a forward-looking beam).
+Bytes. A byte ``k`` is read as the amplitude ``k + 1/2`` (:data:`BYTE_OFFSET`: the
+852's converter is assumed to truncate); intensities are squared amplitudes, pings
+are averaged in energy, never in dB. A sample at the 852's ceiling (127) on some
+pings is reconstructed under Rayleigh fading, the censored exponential maximum
+likelihood of its mean (:func:`_uncensor`; at most :data:`MAX_CLIPPED_SHARE` of the
+pings clipped, else the sample stays a bound); either way ``"saturated"`` is set.
 
-Windows (samples of true length ``dx = range_m * (c / 1500) / n_samples``):
-the pulse ``L = ceil(c_nominal * tau / 2 / dx_nominal)`` samples (0.075 m for
-100 us), a margin ``m = max(2, L // 2)`` samples for the receiver's rise; first
-echo: front ``[b - m, b + L + m)`` and tail ``[b + L + m, b + L + m + T1)``,
-``T1 = max(L, round(0.25 D / dx))``; second echo: ``[b2 - m, b2 + L + m + T2)``
-with ``T2 = max(L, round(0.25 (2 D + h) / dx))`` (the multiple's footprint is
-seen from its image range, so its tail is longer). ``b`` is the first sample, after the
-ring-down, where the pings' median intensity reaches a quarter of its largest
-value (half the amplitude of the strongest echo, which is the first bed echo as
-``|R Rs| < 1``); ``b2 = b + P / dx``, ``P = D + h`` when
-``head_depth_m`` is given, else the pulse-long window of most energy with
-``P`` in ``[D, D + max(0.6 m, D / 2)]``.
+Noise. Under a 20 log r TVG the receiver's own noise rises with range, so the noise
+power is modelled per sample as ``a + b g(r)``, a floor after the TVG plus noise
+before it raised by the TVG's gain ``g(r) = r^2 10^(2 alpha_tvg r / 10)`` (``alpha_tvg``
+the settings' ``absorption_db_m``), fitted in chunks of the quiet samples, away from
+the ring-down and from every echo window of the ping (:func:`_noise_profile`). Each
+window's energy is the excess over that model, ``E = sum((a^2 - N(r)) dx)``
+(counts^2 m).
 
-When the multiple is out of range, a ``roughness`` x given in ``settings``
-turns Eq. 6.1 into ``R^2 = U (1 + x)``, bracketed by twice the standard error
-of ``10 log U`` over the two sets of pings, the absorption uncertainty and the
-bytes' rounding (below).
+Echoes. The ring-down ends where the median intensity falls back within 4 noise
+powers. The bed is the strongest echo standing :data:`DETECT_SNR` noise powers
+above the noise, :data:`MIN_ECHO_COUNTS` counts, and as many times above the water
+before it (suspended matter is not a bed); its edge ``b`` the first sample reaching a
+quarter of it (:func:`_edge`). Windows (samples of ``dx = range_m (c / 1500) /
+n_samples``; pulse ``L`` samples, margin ``m = max(2, L // 2)``): first echo ``[b -
+m, b + L + m + T1)``, its tail ``T1`` as long as it stands twice its noise deviation
+above the noise (at most a quarter of ``D``); the multiple ``[b2 - m, b2 + L + m +
+T2)`` at ``b2 = b + P / dx`` (``P`` from ``head_depth_m``, else the pulse-long window
+of most energy within ``[D, D + max(0.6 m, D / 2)]``), ``T2 = 2 T1 (2 D + h) / D``
+(seen from its image range, slopes of twice the variance; at most a quarter of ``2 D
++ h``); the next echo likewise. In the front (pulse-long) windows the TVG's rise
+across the pulse is undone.
 
-Energies are integrated intensities above the noise floor,
-``E = sum((a**2 - N0) * dx)`` in counts^2 m, where ``N0`` (counts^2) is the
-quietest mean square among the water column between the two echoes, before the
-bed (its second half) and after the multiple. Pings are averaged in energy,
-never in dB. With a ``20 log r`` TVG the spreading of the multiple's longer
-path is cancelled and its ratio needs no ``20 log((D + P) / D)`` spreading
-term (sediment.md section 3). Within the pulse-long front windows, where the
-return is specular, the TVG's rise across the pulse is undone: each sample's
-intensity is scaled by ``(r_0 / r_i)**2``, ``r_0`` the echo's start (the
-window's energy centroid less half the pulse); tail samples are scattered from
-the range they arrive from and stay as they are.
+Reading: ``M = E2 / E1`` gives ``20 log |R| in [10 log M, 10 log M + 3 dB] - 20 log
+|Rs|`` (sediment.md section 3, ``|Rs| = 1`` assumed: calm water). The bracket is
+widened on both sides by twice the jackknife standard error of ``10 log M`` over pings
+(fewer than 3 pings: the one-look Rayleigh spread, 5.6 dB per echo, over the root of
+the number of pings), by the absorption uncertainty, the bytes' rounding and the
+reconstruction's standard error. ``r_db`` is ``10 log M`` (exact for a mirror, up to
+3 dB low for a rough bed: the bracket says how much). With up pings the Eq. 6.1
+reading ``U`` (whole-echo energies) solves the roughness ``x = 16 ln2 s^2 /
+Theta^2`` from ``U / M = (1 + 2x) / (1 + x)^2`` (``x = 0`` within one standard error
+of ``U = M``, where the root is steep) and ``r_db = 10 log M + 10 log((1 + 2x) / (1 +
+x))``.
 
-Reading: ``M = E2 / E1`` (whole second echo over whole first echo) gives
-``20 log |R| in [10 log M, 10 log M + 3 dB] - 20 log |Rs|`` with ``|Rs| = 1``
-assumed (a calm surface, 0.9994). The bracket is widened on both sides by
-twice the jackknife standard error of ``10 log M`` over pings (with fewer than
-3 pings, by the one-look Rayleigh fading spread, 5.6 dB for each echo, over
-the square root of the number of pings), by the absorption uncertainty, and by
-the bytes' rounding (a half count per sample, ``|(a +- 1/2)^2 - a^2| <= a +
-1/4``, shrinking as ``1 / sqrt(n_pings)`` for noise-dithered pings). A
-clipped first echo makes ``E1`` a lower bound, so ``r_db_lo = -inf``; a
-clipped or truncated multiple makes ``E2`` one, so ``r_db_hi = +inf``. A
-multiple in range but under three standard errors of the noise energy in its
-window (with a floor of one count rms) gives ``r_db_lo = -inf`` and
-``r_db_hi`` from ``E2 <= max(E2, 0) + 3 sigma``.
+Bounds. A first echo clipped beyond reconstruction makes ``E1`` a lower bound
+(``r_db_lo = -inf``); then the next pair, ``E3 / E2``, is read when it is in range
+and above the noise (bracket ``[10 log(E3/E2), + 1.76 dB]``: ``F3 / F2 >= 2/3`` for
+Gaussian slopes; flag ``"third_echo"``). A clipped or truncated multiple makes ``E2``
+a lower bound (``r_db_hi = +inf``). A multiple in range but under three standard
+errors of its window's noise energy (and :data:`NOISE_MODEL_SHARE` of it for the
+model's error) gives ``r_db_lo = -inf`` and ``r_db_hi`` from ``E2 <= max(E2, 0) + 3
+sigma``: a soft bed is recognised by the multiple it does not make. Over a bed
+sloped more than :data:`MAX_SLOPE_DEG` (``settings['bed_slope_deg']``) the multiple
+returns off the axis by twice the slope: ``r_db_hi = +inf`` (flag ``"sloped"``).
 
-Absorption: the TVG makes up ``2 alpha_tvg r`` dB at range ``r``, the water
-takes ``2 alpha_w r``. The ratio is corrected by ``+2 (alpha_w - alpha_tvg)
-(D + h)`` dB when ``settings`` give the TVG's ``absorption_db_m`` and either
-the ``frequency_khz`` (fresh water: 0.02-0.03 dB/m at 330 kHz, 0.10-0.14 at
-675, 0.16-0.22 at 850 scaled as f^2; the middle is used and the half-range
-widens the bracket) or ``water_absorption_db_m``. Without ``settings`` nothing
-is corrected (about 1 dB at 5 m for a 0.2 dB/m TVG in 675 kHz fresh water).
+Absorption: the TVG makes up ``2 alpha_tvg r`` dB at range ``r``, the water takes
+``2 alpha_w r``; the ratio is corrected by ``+2 (alpha_w - alpha_tvg) P`` dB when
+``settings`` give the TVG's ``absorption_db_m`` and either the ``frequency_khz``
+(fresh water: 0.02-0.03 dB/m at 330 kHz, 0.10-0.14 at 675, 0.16-0.22 at 850; the
+middle is used and the half-range widens the bracket) or ``water_absorption_db_m``.
 
-With up pings (head trained at the surface), Eq. 6.1 is read from whole-echo
-energies, ``U = E_bed / E_surface`` (TVG: no ``r**2`` term; absorption
-corrected over ``D - h_surface`` like the multiple), and with ``M`` as well the
-roughness ``x = 16 ln2 s^2 / Theta^2`` follows from ``U / M = (1 + 2x) / (1 +
-x)^2``, i.e. ``x = ((1 - g) + sqrt(1 - g)) / g`` for ``g = U / M < 1`` (0 for
-``g >= 1``), and ``R^2 = M (1 + 2x) / (1 + x)``. Without up pings the best
-estimate ``r_db`` is the specular reading ``10 log M`` (exact for a mirror, up
-to 3 dB low for a rough bed: the bracket says how much).
+When the multiple is out of range, a ``roughness`` x given in ``settings`` turns
+Eq. 6.1 into ``R^2 = U (1 + x)``.
 
-The TVG law and the byte scale (linear amplitude, ``20 log r``) are assumed,
-not known (sediment.md section 5): every estimate carries ``"tvg_assumed"``.
-Speckle frozen at one raster point is not averaged out by its pings; pool
-neighbouring positions for that.
+The TVG law and the byte scale (linear amplitude, ``20 log r``, truncated) are
+assumed, not known (sediment.md section 5): every estimate carries
+``"tvg_assumed"``. Speckle frozen at one raster point is not averaged out by its
+pings; pool neighbouring positions for that. How the pings should be taken (range,
+gain retakes) is :mod:`nimscore.semantic.protocol`.
 """
 
 from __future__ import annotations

@@ -44,12 +44,11 @@ Method
    under the noise) join the class whose median is consistent with the
    bound (for an upper bound ``u``: median ``<= u + min_separation_db``; for a
    lower bound the mirror), the one nearest the bound among those, or the
-   nearest class when none is consistent. But when at least ``min_run`` bounds
-   of one side are consistent with no class (a soft bed beside harder ones: its
-   multiple under the noise, every reading above its bound) and ``k_max``
-   allows, the bounds of that side make a class of their own, and every bound of
-   that side joins it (a bed that shows no multiple is likelier that bed than
-   one that does; a stray one is merged back by contiguity). With no reading at
+   nearest class when none is consistent. But when ``min_run`` bounds of one side
+   follow each other along the transect and ``k_max`` allows, the bounds of that
+   side make a class of their own, and every bound of that side joins it (a bed
+   that shows no multiple is likelier another bed than one that does: silt beside
+   sand; a stray one is merged back by contiguity). With no reading at
    all, the bounds are clustered as if they were values.
 5. **Contiguity.** Along the usable positions, in order of ``x_m``, runs of
    one class shorter than ``min_run`` positions are merged, shortest first,
@@ -67,14 +66,13 @@ transect's extent padded by its largest spacing). A core on an unusable
 position joins the stretch around it, if any.
 
 Measured (simulated data only: ``tests/support/geoacoustic.py`` pings read by
-``bed_reflectivity``; rock 0-20 m, medium sand 20-45 m, silt 45-70 m at 2 m,
-8 pings per position, one instrument per transect, 30 transects): with a
-quiet receiver at 10 dB gain, ``k = 3`` on 23 and both boundaries within 2
-positions on 20; at 16 dB (most echoes clipped) 24 and 18. Uniform rock and
-sand transects gave ``k = 1`` on 20 of 20, silt on 14 of 20. With a random
-instrument per transect only 5 of 30 came out right, because the silt
-readings themselves were wrong (between -11 and +6 dB, truth -24), or absent
-(no bed found): no segmentation of the readings can recover that.
+``bed_reflectivity``; rock 0-20 m, medium sand 20-45 m, silt 45-70 m at 2 m, one
+instrument per transect, 30 transects): with a quiet receiver at 10 dB gain (8 pings
+at 15 m), ``k = 3`` on 29 and both boundaries within 2 positions on 29; with a random
+instrument per transect and the pings taken as :mod:`nimscore.semantic.protocol` says
+(10 pings at its range, retaken at another gain while they clip), 29 and 28. The silt
+is read by the multiple it does not make (bounds), which step 4 keeps apart from the
+sand. Uniform rock and sand transects gave ``k = 1`` on 20 of 20, silt on 18 of 20.
 
 Examples
 --------
@@ -371,11 +369,13 @@ def acoustic_classes(
             return np.ones(medians.size, dtype=bool)
         return medians <= u + min_sep if cens[i] > 0 else medians >= u - min_sep
 
-    # bounds consistent with no class: a class of their own per side (min_run of them)
+    # min_run bounds of one side: a class of their own (a bed that shows no multiple is
+    # likelier another bed than one that does; strays are merged back by contiguity)
     beyond: dict[int, int] = {}
+    bound_only = set(censored.tolist())
     for side in (1, -1):
-        lone = [i for i in censored if cens[i] == side and not consistent(i, med).any()]
-        if len(lone) >= min_run and k + len(beyond) < k_max:
+        run = _longest_run([bool(cens[i] == side) and i in bound_only for i in usable])
+        if run >= min_run and k + len(beyond) < k_max:
             beyond[side] = k + len(beyond)
     for i in censored:
         if int(cens[i]) in beyond:  # a bound-only class takes every bound of its side
@@ -464,6 +464,15 @@ def acoustic_classes(
             )
         )
     return AcousticClasses(tuple(labels), stretches, tuple(classes), len(classes))
+
+
+def _longest_run(flags: Sequence[bool]) -> int:
+    """Length of the longest run of True."""
+    best = cur = 0
+    for f in flags:
+        cur = cur + 1 if f else 0
+        best = max(best, cur)
+    return best
 
 
 def _running_median(f: np.ndarray, width: int) -> np.ndarray:

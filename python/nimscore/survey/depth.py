@@ -270,8 +270,11 @@ class DepthProfiler:
     sediment_range_m : int, optional
         Fixed range setting of those (None: :func:`sediment_setting`'s choice).
     sediment_gain_db : int, optional
-        Start gain of those (None: ``settings``'); given, they are taken at every
-        position.
+        Start gain of those (None: ``settings``', with retakes); given, they are taken
+        at every position at that gain.
+    clock : callable, optional
+        The survey's clock (seconds): :attr:`sediment_s` sums the time the sediment
+        pings took on it.
     """
 
     def __init__(
@@ -298,6 +301,7 @@ class DepthProfiler:
         sediment_pings: int = 0,
         sediment_range_m: int | None = None,
         sediment_gain_db: int | None = None,
+        clock: Callable[[], float] | None = None,
     ) -> None:
         if not (spacing_m > 0 and math.isfinite(spacing_m)):
             raise InputError("spacing_m", f"must be > 0, got {spacing_m}")
@@ -324,6 +328,9 @@ class DepthProfiler:
         self.sediment_pings = int(sediment_pings)
         self.sediment_range_m = sediment_range_m
         self.sediment_gain_db = sediment_gain_db
+        self._clock = clock
+        #: Survey-clock seconds the sediment pings (retakes included) took.
+        self.sediment_s = 0.0
         #: Per position: the (last) down and the up pings it took.
         self.pings_at: list[PositionPings] = []
         #: The platform's reported (x, z) during the last position's pings.
@@ -352,8 +359,8 @@ class DepthProfiler:
     ) -> tuple[tuple[np.ndarray, int], int, float]:
         """The sediment pings at ``range_m``, retaken at another gain while they clip or
         show no bed (:func:`nimscore.semantic.protocol.retake_gain`, at most
-        :data:`MAX_RETAKES` times); returns the last set, its gain and the last reply's
-        time."""
+        :data:`MAX_RETAKES` times; never with a fixed ``sediment_gain_db``); returns the
+        last set, its gain and the last reply's time."""
         gain = int(self.settings.start_gain_db if self.sediment_gain_db is None
                    else self.sediment_gain_db)  # fmt: skip
         tried: list[float] = []
@@ -363,8 +370,8 @@ class DepthProfiler:
                 DOWN_DEG, range_m, "sediment", x, z, count=self.sediment_pings, settings=st
             )
             tried.append(gain)
-            if len(tried) > MAX_RETAKES:
-                return sed, gain, t1
+            if self.sediment_gain_db is not None or len(tried) > MAX_RETAKES:
+                return sed, gain, t1  # a fixed gain is kept (a calibrated site)
             est = read_bed(
                 sed[0], range_m, head_m, scale=self.scale, settings=st.with_(range_m=range_m)
             )
@@ -430,7 +437,10 @@ class DepthProfiler:
             h = pos.z - oz
             r = sediment_setting(s.down_m, h, scale=self.scale, fixed=self.sediment_range_m)
             if r is not None:
+                c0 = self._clock() if self._clock is not None else 0.0
                 sed, sed_gain, t1 = self._sediment_pings(r, h, pos.x, pos.z, t1)
+                if self._clock is not None:
+                    self.sediment_s += self._clock() - c0
         self.pings_at.append(
             PositionPings(down=down, up=up, sediment=sed, sediment_gain_db=sed_gain)
         )

@@ -695,7 +695,7 @@ class Survey:
                     scale=self.scale, mount=plan.mount, up_pings=not sounder,
                     range_m=plan.range_m, pinger=pinger,
                     sediment_pings=plan.sediment_pings, sediment_range_m=plan.sediment_range_m,
-                    sediment_gain_db=plan.sediment_gain_db,
+                    sediment_gain_db=plan.sediment_gain_db, clock=rig.elapsed_s,
                 )  # fmt: skip
                 bar = Progress(len(positions), "depth") if progress else None
                 known = [s.depth_m for s in work.samples if math.isfinite(s.depth_m)]
@@ -716,6 +716,7 @@ class Survey:
             finally:
                 depth_log.close()
             summary.setdefault("depth", {})["time_min"] = rig.elapsed_s() / 60
+            summary["depth"]["sediment_pings_time_min"] = prof.sediment_s / 60
             summary["depth"]["seed_time_min"] = SEED_SURVEY_MINUTES
         if not plan.scan:
             return

@@ -108,9 +108,10 @@ class SurveyPlan:
         Expected depth at the first position.
     sediment_pings : int
         Extra down pings per profiled position for the bed's reflection coefficient
-        (purpose ``sediment`` in the raw log), taken at ``sediment_range_m``, and taken
-        again up to 3 times at another gain while the first bed echo clips (6 dB lower)
-        or no bed is seen (6 dB higher): :mod:`nimscore.semantic.protocol`; 0: none (the
+        (purpose ``sediment`` in the raw log), taken at ``sediment_range_m``, and unless
+        ``sediment_gain_db`` is fixed taken again up to 3 times at another gain while
+        the first bed echo clips (6 dB lower) or no bed is seen (6 dB higher):
+        :mod:`nimscore.semantic.protocol`; 0: none (the
         sediment is then read from the down pings, whose multiple is often out of
         range).
     sediment_range_m : int or None

@@ -259,6 +259,8 @@ def _depth(t: _Text, d: dict[str, Any]) -> None:
     for key, how in (("simulated_time_min", " (simulated)"), ("time_min", "")):
         if key in d:
             line = f"time: {_g(d.pop(key))} min{how}"
+            if "sediment_pings_time_min" in d:
+                line += f", of which the sediment pings {_g(d.pop('sediment_pings_time_min'))}"
             if "seed_time_min" in d:
                 line += f"; the thesis took {_g(d.pop('seed_time_min'))} min"
             t.add(line)
