@@ -20,9 +20,10 @@ Modules: :mod:`~nimscore.semantic.bed` (the physical reading of the bed),
 :mod:`~nimscore.semantic.label` (its physical label),
 :mod:`~nimscore.semantic.calibration` (site calibration from cores),
 :mod:`~nimscore.semantic.classes` (unsupervised acoustic classes),
-:mod:`~nimscore.semantic.reflection` (Eq. 6.1) and
-:mod:`~nimscore.semantic.payload` (the payload-depth rule the depth profiler
-follows).
+:mod:`~nimscore.semantic.reflection` (Eq. 6.1),
+:mod:`~nimscore.semantic.protocol` (how to take the pings the reading needs: the
+range, gain retakes) and :mod:`~nimscore.semantic.payload` (the payload-depth rule
+the depth profiler follows).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from .bed import BedEstimate, bed_reflectivity
 from .calibration import SedimentCalibration
 from .classes import AcousticClass, AcousticClasses, acoustic_classes
 from .label import SedimentLabel, label_sediment
+from .protocol import retake_gain, sediment_range_m
 from .reflection import reflection_coefficient
 
 __all__ = [
@@ -43,4 +45,6 @@ __all__ = [
     "bed_reflectivity",
     "label_sediment",
     "reflection_coefficient",
+    "retake_gain",
+    "sediment_range_m",
 ]

@@ -189,12 +189,13 @@ COLUMNS: dict[str, list[dict[str, str]]] = {
             "flags",
             "",
             "';'-joined: saturated, no_multiple, no_bed, multiple_truncated, "
-            "few_pings, tvg_assumed",
+            "third_echo, sloped, few_pings, tvg_assumed",
         ),
         _col(
             "label",
             "",
-            "physical class of the bracket: hard, sand, soft, hard|sand, sand|soft or unknown",
+            "the narrowest physical class(es) holding the bracket: hard, sand, soft, "
+            "hard|sand, sand|soft or unknown",
         ),
         _col("p_hard", "0..1", "share of the bracket in the hard class"),
         _col("p_sand", "0..1", "share of the bracket in the sand class"),

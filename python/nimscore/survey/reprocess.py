@@ -58,6 +58,17 @@ DrawSediment = Callable[[Path, SedimentResult, bool], list[str]]
 log = logging.getLogger(__name__)
 
 
+def _completed_positions(src: Path) -> int | None:
+    """Rows of ``src/depth_profile.csv`` (positions completed), None when it cannot say:
+    a position without its row (a crash mid-position) is left out of a reading."""
+    if not (src / "depth_profile.csv").exists():
+        return None
+    try:
+        return _depth_rows(src / "depth_profile.csv")
+    except ResumeError:
+        return None
+
+
 def reprocess(
     folder: str | Path,
     out: str | Path | None = None,
@@ -88,13 +99,7 @@ def reprocess(
         source = f"recorded by the survey ({doc.get('sound_speed_source', 'raw.852 header')})"
     dst.mkdir(parents=True, exist_ok=True)
     work = _Work(plan, range_scale(c), None)
-    # a position not completed (no row in depth_profile.csv: a crash mid-position) is left out
-    profile_done = None
-    if (src / "depth_profile.csv").exists():
-        try:
-            profile_done = _depth_rows(src / "depth_profile.csv")
-        except ResumeError:
-            profile_done = None
+    profile_done = _completed_positions(src)
     used = replay(work, pings, profile_done=profile_done)
     if used < len(pings):
         log.warning("%s: the last %d pings belong to a position not completed", src,
@@ -250,12 +255,7 @@ def sediment_again(
         c = pings[0].sound_velocity_m_s
     scale = range_scale(float(c) if c is not None else 1500.0)
     work = _Work(plan, scale, None)
-    profile_done = None
-    if (src / "depth_profile.csv").exists():
-        try:
-            profile_done = _depth_rows(src / "depth_profile.csv")
-        except ResumeError:
-            profile_done = None
+    profile_done = _completed_positions(src)
     replay(work, pings, profile_done=profile_done)
     if not work.samples:
         raise InputError("folder", f"{src} has no profiled positions (no depth profile)")
