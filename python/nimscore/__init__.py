@@ -14,6 +14,8 @@ Every deliberate error is a :class:`nimscore.errors.NimscoreError`.
 
 from __future__ import annotations
 
+import numpy as _numpy  # noqa: F401  # before _core: a signal here is a plain KeyboardInterrupt
+
 from . import errors
 from ._core import __version__  # from rust/Cargo.toml, the one version
 from .echo import (

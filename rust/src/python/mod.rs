@@ -482,7 +482,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     // Load NumPy's C API now, at import: loaded lazily, the first call with an array
     // runs Python code (NumPy's version check), and a stop signal raised there made
     // rust-numpy panic ("Failed to access NumPy array API capsule") in the middle of a
-    // survey. At import, an interruption is an ordinary failed import.
+    // survey. NumPy itself is imported first, fallibly: a signal during that import is
+    // an ordinary failed import (KeyboardInterrupt), not a panic in rust-numpy's
+    // capsule lookup, which then finds the module already loaded.
+    m.py().import("numpy")?;
     let _ = numpy::PyArray1::<f64>::zeros(m.py(), 0, false);
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MAX_SAMPLES", processor::MAX_SAMPLES)?;
