@@ -25,6 +25,7 @@ __all__ = [
     "InputTypeError",
     "InternalError",
     "MapFormatError",
+    "MissingDependencyError",
     "NimscoreError",
     "ProtocolError",
     "TruncatedFileError",
@@ -81,6 +82,34 @@ class DeviceTimeout(DeviceError, TimeoutError):
 
 class MapFormatError(FormatError):
     """A saved occupancy map is corrupt, truncated or of an unknown version."""
+
+
+class MissingDependencyError(NimscoreError, ImportError):
+    """An optional extra that a feature needs is not installed.
+
+    Parameters
+    ----------
+    package : str
+        The package that failed to import (``"xarray"``).
+    extra : str
+        The nimscore extra that installs it (``"xarray"``); the message names
+        ``pip install "nimscore[EXTRA]"``.
+    what : str
+        The feature that needs it, for the message.
+
+    Examples
+    --------
+    >>> print(MissingDependencyError("xarray", "xarray", "to_xarray"))
+    to_xarray needs xarray, an optional extra: pip install "nimscore[xarray]"
+    """
+
+    def __init__(self, package: str, extra: str, what: str) -> None:
+        self.package = package
+        self.extra = extra
+        super().__init__(
+            f'{what} needs {package}, an optional extra: pip install "nimscore[{extra}]"',
+            name=package,
+        )
 
 
 class InternalError(NimscoreError, RuntimeError):

@@ -9,15 +9,19 @@ builds one from records (for example those of :func:`~nimscore.io.iter_852`).
 from __future__ import annotations
 
 import datetime as dt
+import os
 import threading
 from collections.abc import Iterable
 from dataclasses import FrozenInstanceError
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import FormatError, InputTypeError
 from .layout852 import LazyRecords, Record852
+
+if TYPE_CHECKING:
+    import xarray
 
 __all__ = ["Recording852"]
 
@@ -193,6 +197,48 @@ class Recording852:
                     object.__setattr__(self, "_records", records)
                     object.__setattr__(self, "_lazy", None)
         return records
+
+    def to_xarray(
+        self,
+        *,
+        source: str | os.PathLike[str] | None = None,
+        sound_speed_m_s: float | None = None,
+        sound_speed_source: str | None = None,
+        utc_offset_h: float | None = None,
+    ) -> xarray.Dataset:
+        """This recording as an :class:`xarray.Dataset` (needs the ``[xarray]`` extra).
+
+        Dimensions ``ping_time`` x ``range_sample``: the echo bytes as ``backscatter_r``
+        (uint8 counts, uncalibrated: not Sv), ``echo_range`` in metres at the stated sound
+        speed, the device's own bottom and every ping's settings. The arguments and the
+        variables are those of :func:`nimscore.io.xarray852.to_xarray`, which does the
+        work; :func:`nimscore.io.xarray852.write_dataset` writes the result as NetCDF or
+        Zarr.
+
+        Raises
+        ------
+        MissingDependencyError
+            If xarray is not installed (``pip install "nimscore[xarray]"``).
+
+        Examples
+        --------
+        >>> import datetime as dt
+        >>> import numpy as np
+        >>> from nimscore.devices.sonar852 import encode_reply
+        >>> from nimscore.io import encode_shot
+        >>> from nimscore.io.layout852 import parse_shot
+        >>> frame = encode_reply(np.zeros(252, np.uint8))
+        >>> shot = encode_shot(frame, timestamp=dt.datetime(2026, 1, 2))
+        >>> ds = Recording852([parse_shot(shot)]).to_xarray()
+        >>> dict(ds.sizes), float(ds.sound_speed)
+        ({'ping_time': 1, 'range_sample': 252}, 1500.0)
+        """
+        from .xarray852 import to_xarray
+
+        return to_xarray(
+            self, source=source, sound_speed_m_s=sound_speed_m_s,
+            sound_speed_source=sound_speed_source, utc_offset_h=utc_offset_h,
+        )  # fmt: skip
 
     @property
     def n_samples(self) -> int:
