@@ -15,6 +15,8 @@
 * ``nimscore sediment OUT [--cores CSV | --calibration JSON]``: a survey's bed labelled
   again, physically or with a site calibration from cores.
 * ``nimscore echogram FILE.852``: the echogram of a recording.
+* ``nimscore convert F.852... --to nc|zarr [--out DIR]``: recordings as NetCDF / Zarr
+  datasets (the ``[xarray]`` extra; docs/interchange.md).
 * ``nimscore calibrate``: the magnet-cable tick calibration, simulated.
 
 Every command takes ``-v`` (INFO log lines on stderr) and ``--log-file PATH``
@@ -37,6 +39,7 @@ from collections.abc import Sequence
 from ..errors import NimscoreError
 from ._common import IsoUtcFormatter, add_common_options
 from ._signals import exit_code
+from .convert import add_convert_command
 from .echogram import add_echogram_command
 from .relay import add_relay_commands
 from .sediment import add_sediment_command
@@ -92,6 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_sim_rig_command(sim)
     add_relay_commands(sub, sim)
     add_echogram_command(sub)
+    add_convert_command(sub)
     add_common_options(parser)  # -v, --log-file and defaults in --help, on every sub-command
     return parser
 
