@@ -8,9 +8,13 @@ import sys
 import pytest
 
 EXTRAS = ["matplotlib", "scipy", "hypothesis", "pytest", "pyoctomap", "xarray", "dask"]
+EXTRAS += ["zarr", "h5netcdf", "h5py", "pandas"]  # the [xarray] extra and what it pulls in
 
 
-@pytest.mark.parametrize("module", ["nimscore", "nimscore.io", "nimscore.devices", "nimscore.cli"])
+@pytest.mark.parametrize(
+    "module",
+    ["nimscore", "nimscore.io", "nimscore.devices", "nimscore.cli", "nimscore.io.xarray852"],
+)
 def test_importing_loads_no_extra(module: str) -> None:
     code = (
         "import sys\n"
