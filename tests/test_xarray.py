@@ -1,0 +1,255 @@
+"""Recording852.to_xarray, write_dataset and ``nimscore convert`` (issue 15, item 1).
+
+Round trips through real files: the two real recordings and copies of them whose
+times do not parse (:mod:`tests.generators.foreign852`) are converted, written as
+NetCDF (h5netcdf) and Zarr (v3), opened with ``xr.open_dataset`` / ``xr.open_zarr``
+and compared with :func:`read_852`: echoes, times (NaT where unparseable), the
+device's ranges, angles and settings, and the attributes. The CLI runs as a real
+subprocess.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import nimscore
+from nimscore.cli import main
+from nimscore.devices.sonar852 import encode_reply
+from nimscore.errors import InputError, MissingDependencyError, NimscoreError
+from nimscore.io import read_852, write_852
+from nimscore.io.xarray852 import read_852_dataset, to_xarray, write_dataset
+
+from .generators import foreign852 as gen
+
+REAL = {"scanning": gen.SCANNING, "echosounder": gen.ECHOSOUNDER}
+
+
+@pytest.fixture(scope="module")
+def sources(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The real recordings and two with unparseable times (every 3rd / 4th ping)."""
+    folder = tmp_path_factory.mktemp("foreign")
+    scanning, _ = gen.garbage_times(gen.SCANNING, n=120, every=3)
+    sounder, _ = gen.garbage_times(gen.ECHOSOUNDER, n=80, every=4, hundredths=True)
+    return {
+        **REAL,
+        "scanning-bad-times": gen.write(folder / "scanning-bad-times.852", scanning),
+        "echosounder-bad-times": gen.write(folder / "echosounder-bad-times.852", sounder),
+    }
+
+
+@pytest.fixture(scope="module")
+def written(sources, tmp_path_factory) -> dict[str, tuple[Path, Path, Path]]:
+    """Each source converted and written once: (source, .nc, .zarr)."""
+    out = tmp_path_factory.mktemp("datasets")
+    result = {}
+    for name, path in sources.items():
+        ds = read_852_dataset(path)
+        result[name] = (
+            path,
+            write_dataset(ds, out / f"{name}.nc"),
+            write_dataset(ds, out / f"{name}.zarr"),
+        )
+    return result
+
+
+def _open(path: Path) -> xr.Dataset:
+    if path.suffix == ".nc":
+        return xr.open_dataset(path, engine="h5netcdf")
+    return xr.open_zarr(path)
+
+
+@pytest.mark.parametrize("fmt", ["nc", "zarr"])
+@pytest.mark.parametrize(
+    "name", ["scanning", "echosounder", "scanning-bad-times", "echosounder-bad-times"]
+)
+def test_round_trip_matches_read_852(written, name: str, fmt: str) -> None:
+    source, nc, zarr = written[name]
+    rec = read_852(source)
+    with _open(nc if fmt == "nc" else zarr) as ds:
+        assert ds.backscatter_r.dims == ("ping_time", "range_sample")
+        assert ds.backscatter_r.dtype == np.uint8
+        np.testing.assert_array_equal(ds.backscatter_r.values, rec.echoes)
+        times = ds.ping_time.values
+        assert times.dtype == np.dtype("datetime64[ns]")
+        np.testing.assert_array_equal(np.isnat(times), np.isnat(rec.timestamps))
+        np.testing.assert_array_equal(times, rec.timestamps.astype("datetime64[ns]"))
+        scale = float(ds.sound_speed) / 1500.0
+        np.testing.assert_allclose(ds.profile_range.values, rec.profile_range_m * scale)
+        assert np.array_equal(np.isnan(ds.profile_range.values), np.isnan(rec.profile_range_m))
+        np.testing.assert_array_equal(ds.head_angle.values, rec.head_angle_deg)
+        np.testing.assert_array_equal(ds.range_setting.values, rec.range_m)
+        np.testing.assert_array_equal(ds.start_gain.values, rec.start_gain_db)
+        records = rec.records
+        np.testing.assert_array_equal(
+            ds.transmit_duration_nominal.values, [r.pulse_length_us * 1e-6 for r in records]
+        )
+        np.testing.assert_array_equal(
+            ds.frequency_nominal.values, [r.frequency_khz * 1e3 for r in records]
+        )
+        np.testing.assert_array_equal(ds.train_angle.values, [r.train_angle_deg for r in records])
+        np.testing.assert_array_equal(ds.head_id.values, [r.header.head_id for r in records])
+        n = rec.n_samples
+        expected_range = rec.range_m[:, None] * scale * np.arange(n)[None, :] / n
+        np.testing.assert_allclose(ds.echo_range.values, expected_range)
+        assert ds.attrs["n_bad_times"] == rec.n_bad_times == int(np.isnat(times).sum())
+        if "bad-times" in name:
+            assert rec.n_bad_times > 0
+
+
+def test_attributes_say_what_is_known(written) -> None:
+    source, nc, _ = written["echosounder"]
+    with _open(nc) as ds:
+        attrs = ds.attrs
+        assert attrs["source_file"] == source.name
+        assert attrs["source_sha256"] == hashlib.sha256(source.read_bytes()).hexdigest()
+        assert attrs["source_size_bytes"] == source.stat().st_size
+        assert attrs["nimscore_version"] == nimscore.__version__
+        assert attrs["sound_speed"] == 1460.0 == float(ds.sound_speed)  # the CIDCO header
+        assert attrs["sound_speed_source"] == "the recording's header"
+        assert "echo sounder" in attrs["sonar_model"] and attrs["record_kind"] == "IGX"
+        assert "echopype" in attrs["conventions_note"] and "not Sv" in attrs["conventions_note"]
+        assert "UTC assumed" in attrs["time_zone"]
+        echo = ds.backscatter_r.attrs
+        assert echo["units"] == "count" and echo["calibrated"] == "no"
+        assert "NOT Sv" in echo["comment"] and "0..127" in echo["comment"]
+        assert "assumption" in echo["amplitude_assumed"] and "20 log r" in echo["tvg_assumed"]
+        assert echo["observed_max"] == 127
+        assert ds.echo_range.attrs["units"] == "m" and ds.ping_time.attrs["standard_name"] == "time"
+        assert ds.transmit_duration_nominal.attrs["units"] == "s"
+
+
+def test_sound_speed_given_header_or_nominal(tmp_path, echosounder) -> None:
+    given = to_xarray(echosounder, sound_speed_m_s=1440.0)
+    assert float(given.sound_speed) == 1440.0 and given.attrs["sound_speed_source"] == "given"
+    last = float(given.echo_range[0, -1])
+    assert last == pytest.approx(10.0 * 499 / 500 * 1440 / 1500)
+    with pytest.raises(InputError, match="sound_speed_m_s"):
+        to_xarray(echosounder, sound_speed_m_s=2000.0)
+    path = tmp_path / "plain.852"  # no sound velocity in the header
+    write_852(path, [encode_reply(np.zeros(252, np.uint8), range_m=5)] * 2)
+    ds = read_852(path).to_xarray()
+    assert float(ds.sound_speed) == 1500.0 and ds.attrs["sound_speed_source"].startswith("nominal")
+    assert np.isnan(ds.header_sound_speed.values).all()
+    assert "source_file" not in ds.attrs  # no file given to the method
+
+
+def test_utc_offset_shifts_the_clock(echosounder) -> None:
+    ds = to_xarray(echosounder, utc_offset_h=2.0)
+    first = echosounder.timestamps[0].astype("datetime64[ns]")
+    assert ds.ping_time.values[0] == first - np.timedelta64(2, "h")
+    assert ds.attrs["time_zone"].startswith("UTC: the recorded clock minus")
+    with pytest.raises(InputError, match="utc_offset_h"):
+        to_xarray(echosounder, utc_offset_h=30.0)
+
+
+def test_missing_xarray_names_the_extra(monkeypatch, echosounder, caplog) -> None:
+    monkeypatch.setitem(sys.modules, "xarray", None)  # import xarray now raises ImportError
+    with pytest.raises(MissingDependencyError) as info:
+        echosounder.to_xarray()
+    assert isinstance(info.value, ImportError) and isinstance(info.value, NimscoreError)
+    assert 'pip install "nimscore[xarray]"' in str(info.value)
+    assert info.value.package == "xarray" and info.value.extra == "xarray"
+    with caplog.at_level(logging.ERROR, logger="nimscore"):
+        code = main(["convert", str(gen.ECHOSOUNDER), "--to", "nc", "--out", "unused"])
+    assert code == 2
+    assert any('pip install "nimscore[xarray]"' in r.getMessage() for r in caplog.records)
+
+
+def test_write_is_atomic_and_refuses_to_clobber(tmp_path, echosounder, monkeypatch) -> None:
+    ds = to_xarray(echosounder)
+    store = write_dataset(ds, tmp_path / "a.zarr")
+    nc = write_dataset(ds, tmp_path / "a.nc")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.nc", "a.zarr"]  # no temp left
+    for path in (store, nc):
+        with pytest.raises(FileExistsError, match="overwrite"):
+            write_dataset(ds, path)
+    with pytest.raises(InputError, match="fmt"):
+        write_dataset(ds, tmp_path / "a.csv")
+
+    def crash(self, target, *args, **kwargs):  # half a store, then the process "dies"
+        (Path(target) / "half").write_text("partial")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(xr.Dataset, "to_zarr", crash)
+    with pytest.raises(OSError, match="disk full"):
+        write_dataset(ds.isel(ping_time=slice(0, 5)), store, overwrite=True)
+    with pytest.raises(OSError, match="disk full"):
+        write_dataset(ds, tmp_path / "b.zarr")
+    monkeypatch.undo()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.nc", "a.zarr"]
+    with xr.open_zarr(store) as back:  # the previous complete store is untouched
+        assert back.sizes["ping_time"] == len(echosounder)
+    write_dataset(ds.isel(ping_time=slice(0, 5)), nc, overwrite=True)
+    with xr.open_dataset(nc, engine="h5netcdf") as back:
+        assert back.sizes["ping_time"] == 5
+
+
+def _cli(*argv: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "nimscore", *argv], capture_output=True, text=True, timeout=120
+    )
+
+
+def test_cli_converts_the_good_files_and_reports_the_bad(tmp_path, sources) -> None:
+    corrupt = tmp_path / "corrupt.852"
+    corrupt.write_bytes(b"not an 852 file at all" * 20)
+    truncated = tmp_path / "truncated.852"
+    truncated.write_bytes(gen.ECHOSOUNDER.read_bytes()[: 640 * 3 + 100])
+    good = [gen.SCANNING, corrupt, sources["scanning-bad-times"], truncated, gen.ECHOSOUNDER]
+    out = tmp_path / "out"
+    run = _cli("convert", *map(str, good), "--to", "nc", "--out", str(out))
+    assert run.returncode == 2, run.stderr
+    assert f"FAILED {corrupt}" in run.stderr and f"FAILED {truncated}" in run.stderr
+    assert "3 of 5 files converted; 2 failed" in run.stderr
+    assert "sound speed 1460.00 m/s (the recording's header)" in run.stderr
+    names = sorted(p.name for p in out.iterdir())
+    assert names == [
+        "cidco-2016-11-18-echosounder.nc",
+        "hanse2012-scanningsonar.nc",
+        "scanning-bad-times.nc",
+    ]
+    with xr.open_dataset(out / "scanning-bad-times.nc", engine="h5netcdf") as ds:
+        rec = read_852(sources["scanning-bad-times"])
+        np.testing.assert_array_equal(ds.backscatter_r.values, rec.echoes)
+        assert int(np.isnat(ds.ping_time.values).sum()) == rec.n_bad_times == 40
+    assert "(917 pings)" in run.stdout and "(1744 pings)" in run.stdout
+
+
+def test_cli_refuses_an_existing_output_unless_overwrite(tmp_path, capsys) -> None:
+    out = tmp_path / "out"
+    argv = ["convert", str(gen.ECHOSOUNDER), "--to", "zarr", "--out", str(out)]
+    assert main([*argv, "--sound-speed", "1450"]) == 0
+    assert main(argv) == 2 and "exists" in capsys.readouterr().err
+    assert main([*argv, "--overwrite", "--utc-offset", "-5"]) == 0
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temp names left
+    with xr.open_zarr(out / "cidco-2016-11-18-echosounder.zarr") as ds:
+        assert float(ds.sound_speed) == 1460.0  # the header's, now that none is given
+        assert ds.ping_time.values[0] == np.datetime64("2016-11-19T00:29:10.170")
+
+
+def test_cli_checks_to(tmp_path) -> None:
+    bad = _cli("convert", str(gen.ECHOSOUNDER), "--to", "csv")
+    assert bad.returncode == 2 and "invalid choice: 'csv'" in bad.stderr
+    missing = _cli("convert", str(gen.ECHOSOUNDER))
+    assert missing.returncode == 2 and "--to" in missing.stderr
+
+
+def test_cli_refuses_two_inputs_into_one_output(tmp_path, capsys) -> None:
+    other = tmp_path / "b"
+    other.mkdir()
+    twin = other / gen.ECHOSOUNDER.name
+    twin.write_bytes(gen.ECHOSOUNDER.read_bytes())
+    out = tmp_path / "out"
+    code = main(["convert", str(gen.ECHOSOUNDER), str(twin), "--to", "nc", "--out", str(out)])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert f"FAILED {twin}" in err and "also the output of" in err
+    assert [p.name for p in out.iterdir()] == ["cidco-2016-11-18-echosounder.nc"]
