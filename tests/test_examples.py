@@ -27,6 +27,7 @@ DOCUMENTED = [
     "nimscore.echo",
     "nimscore.sound",
     "nimscore.io.sonar852",
+    "nimscore.io.xarray852",
     "nimscore.devices.base",
     "nimscore.devices.sonar852.driver",
     "nimscore.devices.bluesentry.driver",
