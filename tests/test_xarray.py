@@ -126,6 +126,20 @@ def test_attributes_say_what_is_known(written) -> None:
         assert ds.transmit_duration_nominal.attrs["units"] == "s"
 
 
+@pytest.mark.parametrize("fmt", ["nc", "zarr"])
+def test_nat_is_a_declared_fill_value_on_disk(written, fmt: str) -> None:
+    _, nc, zarr = written["scanning-bad-times"]
+    path = nc if fmt == "nc" else zarr
+    opener = xr.open_dataset if fmt == "nc" else xr.open_zarr
+    kwargs = {"engine": "h5netcdf"} if fmt == "nc" else {}
+    with opener(path, decode_times=False, **kwargs) as raw:
+        stored = raw.ping_time
+        fill = np.iinfo(np.int64).min
+        assert stored.attrs.get("_FillValue", stored.encoding.get("_FillValue")) == fill
+        assert stored.attrs["units"].startswith("milliseconds since 1970-01-01")
+        assert int(np.isnan(stored.values).sum()) == 40  # the 40 NaT, masked as missing
+
+
 def test_sound_speed_given_header_or_nominal(tmp_path, echosounder) -> None:
     given = to_xarray(echosounder, sound_speed_m_s=1440.0)
     assert float(given.sound_speed) == 1440.0 and given.attrs["sound_speed_source"] == "given"

@@ -92,6 +92,13 @@ __all__ = ["FORMATS", "file_sha256", "read_852_dataset", "to_xarray", "write_dat
 FORMATS = {"nc": ".nc", "zarr": ".zarr"}
 #: Pings per chunk of the 2-D variables (about 1 MB of echo bytes at 252 samples).
 CHUNK_PINGS = 4096
+#: How ``ping_time`` is stored: exact for 1/100 s stamps, NaT as a declared fill value.
+TIME_ENCODING = {
+    "units": "milliseconds since 1970-01-01T00:00:00",
+    "calendar": "proleptic_gregorian",
+    "dtype": "int64",
+    "_FillValue": np.iinfo(np.int64).min,
+}
 NOMINAL_SOUND_SPEED = 1500.0  # the 852 spaces its samples for this speed
 _PLAUSIBLE = (1300.0, 1700.0)
 
@@ -371,8 +378,13 @@ def read_852_dataset(
 
 
 def _encoding(ds: xarray.Dataset, fmt: str) -> dict[str, dict[str, Any]]:
-    """Chunks (and, for NetCDF, gzip) for the 2-D variables; Zarr v3 compresses by default."""
-    out: dict[str, dict[str, Any]] = {}
+    """Chunks (and, for NetCDF, gzip) for the 2-D variables; Zarr v3 compresses by default.
+
+    ``ping_time`` is stored as int64 milliseconds since 1970 (exact for the 1/100 s
+    stamps) with the CF ``_FillValue`` int64 minimum for NaT, so readers other than
+    xarray see a declared fill value rather than a huge negative time.
+    """
+    out: dict[str, dict[str, Any]] = {"ping_time": TIME_ENCODING}
     n_pings, n_samples = ds.sizes["ping_time"], ds.sizes["range_sample"]
     if n_pings == 0 or n_samples == 0:
         return out
