@@ -20,22 +20,14 @@ convention where the meaning matches; where it does not, the name is nimscore's 
 calibrated backscatter: ``backscatter_r`` has units ``count``, as echopype's raw AZFP
 counts do, and there is no ``Sv``.
 
-========================== ====================== =============================================
-variable                   dims                   meaning
-========================== ====================== =============================================
-``backscatter_r``          ping_time, range_sample the echo bytes as the head sent them (uint8)
-``echo_range``             ping_time, range_sample start of each sample, m, at ``sound_speed``
-``ping_time``              ping_time              recorded clock, datetime64[ns]; NaT kept
-``range_sample``           range_sample           sample index 0 .. n-1
-``head_angle``             ping_time              head angle from the reply, degrees
-``train_angle``            ping_time              train angle setting (file byte 40), degrees
-``profile_range``          ping_time              the device's own bottom, m, at ``sound_speed``
-``range_setting``          ping_time              range setting, m (as commanded; 1500 m/s)
-``start_gain``             ping_time              start gain, dB
-``transmit_duration_nominal`` ping_time           pulse length, s
-``frequency_nominal``      ping_time              operating frequency from file byte 87, Hz
-``sound_speed``            (scalar)               the sound speed of ``echo_range``, m/s
-========================== ====================== =============================================
+* ``backscatter_r`` (ping_time, range_sample): the echo bytes as the head sent them
+  (uint8 counts);
+* ``echo_range`` (ping_time, range_sample): start of each sample, m, at ``sound_speed``;
+* ``ping_time``: the recorded clock, datetime64[ns], NaT kept; ``range_sample``: 0 .. n-1;
+* ``head_angle`` (from the reply) and ``train_angle`` (the setting, file byte 40), degrees;
+* ``profile_range``: the device's own bottom, m, at ``sound_speed``;
+* ``range_setting`` (m, for 1500 m/s), ``start_gain`` (dB), ``transmit_duration_nominal``
+  (s), ``frequency_nominal`` (Hz), per ping; ``sound_speed`` (scalar, m/s);
 
 plus ``header_sound_speed``, ``head_id``, ``serial_status``, ``sector_width``,
 ``profile_mode``, ``clockwise``, ``transducer_up`` and ``step_fast`` per ping.
