@@ -10,6 +10,9 @@
   (each shot encoded by :mod:`nimscore.io.encode852`); appending refuses shots of
   another sample count or head than the file holds.
 * :mod:`nimscore.io.seedlog`: the seed thesis's text logs of raw replies and splines.
+* :mod:`nimscore.io.xarray852` (optional ``[xarray]`` extra, imported only when used):
+  :meth:`Recording852.to_xarray`, a self-describing xarray Dataset, and atomic NetCDF /
+  Zarr writing (``docs/interchange.md``).
 """
 
 from __future__ import annotations
