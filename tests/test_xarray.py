@@ -256,6 +256,15 @@ def test_cli_checks_to(tmp_path) -> None:
     assert missing.returncode == 2 and "--to" in missing.stderr
 
 
+def test_cli_checks_options_once(tmp_path, caplog) -> None:
+    for option, value in (("--utc-offset", "30"), ("--sound-speed", "2000")):
+        with caplog.at_level(logging.ERROR, logger="nimscore"):
+            code = main(["convert", str(gen.ECHOSOUNDER), "--to", "nc", option, value])
+        assert code == 2
+        assert any(r.getMessage().startswith(option) for r in caplog.records)
+    assert not list(gen.REAL.glob("*.nc"))  # nothing was written beside the input
+
+
 def test_cli_refuses_two_inputs_into_one_output(tmp_path, capsys) -> None:
     other = tmp_path / "b"
     other.mkdir()

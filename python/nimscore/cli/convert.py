@@ -30,6 +30,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .. import validate
 from ..errors import NimscoreError
 from .sonar import add_sound_speed_args, recording_sound_speed, sound_speed_note
 
@@ -74,6 +75,10 @@ def convert_command(args: argparse.Namespace) -> int:
     from ..io.xarray852 import _xarray
 
     _xarray()  # a missing extra is one message, not one per file
+    if args.utc_offset is not None:  # a bad option is one message too
+        validate.in_range("--utc-offset", args.utc_offset, -14.0, 14.0)
+    if args.sound_speed is not None:
+        validate.in_range("--sound-speed", args.sound_speed, 1300.0, 1700.0)
     if args.out is not None:
         Path(args.out).mkdir(parents=True, exist_ok=True)
     failed: list[tuple[str, str]] = []
