@@ -24,7 +24,7 @@ import nimscore
 from nimscore.cli import main
 from nimscore.devices.sonar852 import encode_reply
 from nimscore.errors import InputError, MissingDependencyError, NimscoreError
-from nimscore.io import read_852, write_852
+from nimscore.io import Recording852, read_852, write_852
 from nimscore.io.xarray852 import read_852_dataset, to_xarray, write_dataset
 
 from .generators import foreign852 as gen
@@ -98,7 +98,8 @@ def test_round_trip_matches_read_852(written, name: str, fmt: str) -> None:
         np.testing.assert_array_equal(ds.head_id.values, [r.header.head_id for r in records])
         n = rec.n_samples
         expected_range = rec.range_m[:, None] * scale * np.arange(n)[None, :] / n
-        np.testing.assert_allclose(ds.echo_range.values, expected_range)
+        assert ds.echo_range.dtype == np.float32  # 4 um steps at 50 m, half of float64's memory
+        np.testing.assert_allclose(ds.echo_range.values, expected_range, rtol=1e-6, atol=1e-6)
         assert ds.attrs["n_bad_times"] == rec.n_bad_times == int(np.isnat(times).sum())
         if "bad-times" in name:
             assert rec.n_bad_times > 0
@@ -124,6 +125,17 @@ def test_attributes_say_what_is_known(written) -> None:
         assert echo["observed_max"] == 127
         assert ds.echo_range.attrs["units"] == "m" and ds.ping_time.attrs["standard_name"] == "time"
         assert ds.transmit_duration_nominal.attrs["units"] == "s"
+
+
+@pytest.mark.parametrize("name", ["scanning", "echosounder-bad-times"])
+def test_fast_path_and_records_give_the_same_dataset(sources, name: str) -> None:
+    fast = read_852(sources[name])  # columns and kept headers, records not built
+    assert fast._lazy is not None
+    slow = Recording852(fast.records)  # the same pings from Record852 objects
+    a, b = to_xarray(fast), to_xarray(slow)
+    a.attrs.pop("date_created"), b.attrs.pop("date_created")
+    b.attrs["record_kind"] = a.attrs["record_kind"]
+    xr.testing.assert_identical(a, b)
 
 
 @pytest.mark.parametrize("fmt", ["nc", "zarr"])

@@ -73,6 +73,7 @@ import numpy as np
 
 from .. import validate
 from ..errors import InputError, MissingDependencyError
+from .layout852 import Record852
 from .recording852 import Recording852
 
 if TYPE_CHECKING:
@@ -128,16 +129,15 @@ def file_sha256(path: str | os.PathLike[str]) -> str:
     return digest.hexdigest()
 
 
-def _sound_speed(rec: Recording852, given: float | None, source: str | None) -> tuple[float, str]:
+def _sound_speed(
+    header_c: np.ndarray, given: float | None, source: str | None
+) -> tuple[float, str]:
     """``(c, source)``: the given speed, else the header's first plausible set value, else 1500."""
     if given is not None:
         c = validate.in_range("sound_speed_m_s", given, *_PLAUSIBLE)
         return c, source or "given"
-    values = [
-        float(r.sound_velocity_m_s)
-        for r in rec.records
-        if r.sound_velocity_set and _PLAUSIBLE[0] <= r.sound_velocity_m_s <= _PLAUSIBLE[1]
-    ]
+    ok = header_c[(header_c >= _PLAUSIBLE[0]) & (header_c <= _PLAUSIBLE[1])]  # NaN: unset
+    values = ok.tolist()
     if values:
         note = "" if max(values) - min(values) <= 0.05 else " (its first value; it changes)"
         return values[0], f"the recording's header{note}"
@@ -158,6 +158,66 @@ def _ping_times(rec: Recording852, utc_offset_h: float | None) -> tuple[np.ndarr
 
 def _per_ping(records: Sequence[Any], get: Any, dtype: Any) -> np.ndarray:
     return np.fromiter((get(r) for r in records), dtype=dtype, count=len(records))
+
+
+def _settings_from_records(records: Sequence[Record852]) -> dict[str, Any]:
+    heads = [r.header for r in records]
+    return {
+        "train_angle": _per_ping(records, lambda r: r.train_angle_deg, np.float64),
+        "pulse_us": _per_ping(records, lambda r: r.pulse_length_us, np.float64),
+        "frequency_khz": _per_ping(records, lambda r: r.frequency_khz, np.float64),
+        "header_c": _per_ping(
+            records, lambda r: r.sound_velocity_m_s if r.sound_velocity_set else np.nan, np.float64
+        ),
+        "head_id": _per_ping(heads, lambda h: h.head_id, np.uint8),
+        "status": _per_ping(heads, lambda h: h.status, np.uint8),
+        "sector_width": _per_ping(records, lambda r: r.sector_width_deg, np.float64),
+        "profile_mode": _per_ping(records, lambda r: r.profile_mode, np.uint8),
+        "clockwise": _per_ping(heads, lambda h: h.clockwise, np.bool_),
+        "transducer_up": _per_ping(records, lambda r: r.transducer_up, np.bool_),
+        "step_fast": _per_ping(records, lambda r: r.step_fast, np.bool_),
+        "texts": sorted({r.user_text for r in records}),
+    }
+
+
+def _settings_from_head(head: np.ndarray) -> dict[str, Any]:
+    """The same columns straight from the kept shot headers (no Python object per ping)."""
+    from ..devices.sonar852.codec import decode_headers
+    from . import layout852 as lay
+
+    def byte(offset: int) -> np.ndarray:
+        return head[:, offset].astype(np.int64)
+
+    b46 = byte(lay.VELOCITY)
+    velocity = ((b46 & 0x7F) << 8 | byte(lay.VELOCITY + 1)) / 10
+    flags = byte(lay.FLAGS)
+    reply = decode_headers(head[:, lay.REPLY_OFFSET :])
+    text = np.ascontiguousarray(head[:, lay.USER_TEXT]).tobytes()  # 32 bytes a ping
+    width = lay.USER_TEXT.stop - lay.USER_TEXT.start
+    raw_texts = {text[i : i + width] for i in range(0, len(text), width)}  # np.unique sorts
+    return {
+        "train_angle": ((byte(lay.TRAIN) - lay.TRAIN_ZERO) * 3).astype(np.float64),
+        "pulse_us": byte(lay.PULSE).astype(np.float64),
+        "frequency_khz": lay.FREQUENCY_LUT[head[:, lay.FREQUENCY]].astype(np.float64),
+        "header_c": np.where(b46 & 0x80, velocity, np.nan),
+        "head_id": np.asarray(reply["head_id"], np.uint8),
+        "status": np.asarray(reply["status"], np.uint8),
+        "sector_width": (byte(lay.SECTOR) * 3).astype(np.float64),
+        "profile_mode": head[:, lay.PROFILE_MODE].astype(np.uint8),
+        "clockwise": np.asarray(reply["clockwise"], np.bool_),
+        "transducer_up": (flags & lay.TRANSDUCER_UP) != 0,
+        "step_fast": (flags & lay.STEP_FAST) != 0,
+        "texts": sorted({lay.cstring(raw) for raw in raw_texts}),
+    }
+
+
+def _settings(rec: Recording852) -> dict[str, Any]:
+    """Every ping's settings as columns: from the fast path's headers while the records
+    are not built (a 100 000-ping file in milliseconds, not seconds), else from them."""
+    lazy = rec._lazy
+    if lazy is not None:
+        return _settings_from_head(lazy.head)
+    return _settings_from_records(rec.records)
 
 
 def _flag(values: np.ndarray, meaning: str) -> tuple[str, np.ndarray, dict[str, Any]]:
@@ -230,21 +290,19 @@ def to_xarray(
     if not isinstance(rec, Recording852):
         raise InputTypeError("rec", f"expected a Recording852, got {type(rec).__name__}")
     xr = _xarray()
-    c, c_source = _sound_speed(rec, sound_speed_m_s, sound_speed_source)
+    settings = _settings(rec)
+    c, c_source = _sound_speed(settings["header_c"], sound_speed_m_s, sound_speed_source)
     scale = c / NOMINAL_SOUND_SPEED
     times, zone = _ping_times(rec, utc_offset_h)
-    records = rec.records
     n = rec.n_samples
-    heads = [r.header for r in records]
-    sample = np.arange(n, dtype=np.float64)
-    echo_range = rec.range_m[:, None] * scale * sample[None, :] / max(n, 1)
-    header_c = np.array(
-        [r.sound_velocity_m_s if r.sound_velocity_set else np.nan for r in records], np.float64
-    )
-    head_ids = sorted({h.head_id for h in heads})
+    spacing = rec.range_m * scale / max(n, 1)  # metres per sample, per ping
+    # float32: 4 um steps at 50 m, and half the memory of float64 (echo_range is the
+    # largest array: 4 bytes per sample against the echo's 1)
+    echo_range = spacing.astype(np.float32)[:, None] * np.arange(n, dtype=np.float32)[None, :]
+    head_ids = sorted(set(settings["head_id"].tolist()))
     model = {0x10: "852 scanning sonar head"}
     models = ", ".join(model.get(i, "852 echo sounder") + f" (head ID 0x{i:02X})" for i in head_ids)
-    texts = sorted({r.user_text for r in records} - {""})
+    texts = [text for text in settings["texts"] if text]
 
     coords: dict[str, Any] = {
         "ping_time": ("ping_time", times, {
@@ -260,7 +318,7 @@ def to_xarray(
         "head_angle": ("ping_time", np.asarray(rec.head_angle_deg, np.float64), {
             "long_name": "Head (train) angle the head reported: 0.15 deg * (position - 1400)",
             "units": "degree"}),
-        "train_angle": ("ping_time", _per_ping(records, lambda r: r.train_angle_deg, np.float64), {
+        "train_angle": ("ping_time", settings["train_angle"], {
             "long_name": "Train angle setting recorded in the file header (byte 40)",
             "units": "degree"}),
     }  # fmt: skip
@@ -285,33 +343,33 @@ def to_xarray(
             "long_name": "Start gain of the head's receiver (file byte 38)", "units": "dB",
             "comment": "a receiver setting, not a calibration gain (not gain_correction)"}),
         "transmit_duration_nominal": (
-            "ping_time", _per_ping(records, lambda r: r.pulse_length_us, np.float64) * 1e-6, {
+            "ping_time", settings["pulse_us"] * 1e-6, {
                 "long_name": "Nominal duration of transmitted pulse (file byte 44)",
                 "units": "s"}),
         "frequency_nominal": (
-            "ping_time", _per_ping(records, lambda r: r.frequency_khz, np.float64) * 1e3, {
+            "ping_time", settings["frequency_khz"] * 1e3, {
                 "long_name": "Operating frequency recorded in the file header (byte 87)",
                 "units": "Hz", "standard_name": "sound_frequency",
                 "comment": "byte 87: 0 = 675 kHz, 1 or 135 = 850 kHz; for the echo sounder "
                 "the code's meaning is not documented (a data sheet gives 330 kHz)"}),
-        "header_sound_speed": ("ping_time", header_c, {
+        "header_sound_speed": ("ping_time", settings["header_c"], {
             "long_name": "Sound speed recorded in the file header (bytes 46-47)",
             "units": "m s-1", "comment": "NaN where the header flags it as not recorded"}),
-        "head_id": ("ping_time", _per_ping(heads, lambda h: h.head_id, np.uint8), {
+        "head_id": ("ping_time", settings["head_id"], {
             "long_name": "Head ID (reply byte 3): 0x10 scanning head, 0x11-0x15 echo sounder"}),
-        "serial_status": ("ping_time", _per_ping(heads, lambda h: h.status, np.uint8), {
+        "serial_status": ("ping_time", settings["status"], {
             "long_name": "Serial status byte of the reply (byte 4)"}),
         "sector_width": (
-            "ping_time", _per_ping(records, lambda r: r.sector_width_deg, np.float64), {
+            "ping_time", settings["sector_width"], {
                 "long_name": "Sector width setting (file byte 39)", "units": "degree"}),
-        "profile_mode": ("ping_time", _per_ping(records, lambda r: r.profile_mode, np.uint8), {
+        "profile_mode": ("ping_time", settings["profile_mode"], {
             "long_name": "Profile mode (file byte 45): 0 off, 1 points only, "
             "2-4 low/medium/high mix"}),
-        "clockwise": _flag(_per_ping(heads, lambda h: h.clockwise, np.bool_),
+        "clockwise": _flag(settings["clockwise"],
                            "Step direction from the reply (byte 6 bit 6)"),
-        "transducer_up": _flag(_per_ping(records, lambda r: r.transducer_up, np.bool_),
+        "transducer_up": _flag(settings["transducer_up"],
                                "Transducer up (file byte 37 bit 6)"),
-        "step_fast": _flag(_per_ping(records, lambda r: r.step_fast, np.bool_),
+        "step_fast": _flag(settings["step_fast"],
                            "Fast (4.5 deg) steps, else slow (2.25 deg) (file byte 37 bit 0)"),
         "sound_speed": ((), c, {
             "long_name": "Sound speed used for echo_range and profile_range",
