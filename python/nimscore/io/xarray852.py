@@ -447,6 +447,15 @@ def _encoding(ds: xarray.Dataset, fmt: str) -> dict[str, dict[str, Any]]:
     return out
 
 
+def _zarr_format() -> dict[str, Any]:
+    """``zarr_format=3`` with zarr-python 3; zarr-python 2 (the extra allows >= 2.16) knows
+    only format 2 and xarray of its time has no such argument."""
+    import zarr
+
+    major = int(str(zarr.__version__).split(".", 1)[0])
+    return {"zarr_format": 3} if major >= 3 else {}
+
+
 def _fsync_dir(folder: Path) -> None:
     with contextlib.suppress(OSError):  # not every file system lets a folder be opened
         fd = os.open(folder, os.O_RDONLY)
@@ -559,7 +568,7 @@ def write_dataset(
         old: Path | None = None
         try:
             with _quiet_consolidated():
-                ds.to_zarr(tmp, mode="w", zarr_format=3, consolidated=True, encoding=encoding)
+                ds.to_zarr(tmp, mode="w", consolidated=True, encoding=encoding, **_zarr_format())
             _fsync_tree(tmp)
             if final.exists():
                 old = _temporary(final, "old")
