@@ -280,9 +280,27 @@ def to_xarray(
 
     Notes
     -----
+    Names against echopype (``Sonar/Beam_group1``) and SONAR-netCDF4: ``ping_time``,
+    ``range_sample``, ``echo_range``, ``transmit_duration_nominal`` and
+    ``frequency_nominal`` mean what they mean there (here per ping, without a
+    ``channel`` dimension). ``backscatter_r`` is echopype's name for raw samples, but
+    these are 852 bytes of unknown scale, not power in dB nor anything an Sv
+    calibration accepts. ``start_gain`` is a receiver setting, not echopype's
+    ``gain_correction``; ``head_angle`` is not a SONAR-netCDF4 beam direction (the 852
+    defines no frame); ``profile_range``, ``range_setting`` and the flags have no
+    counterpart. ``sound_speed`` is echopype's name; SONAR-netCDF4's Environment
+    group has ``sound_speed_indicative``.
+
     The absorption setting is not in the ``.852`` file (file byte 42 is documented only
     as "always 20"), so the Dataset has none. ``range_setting`` is the range byte as
     the head reports it, not rescaled.
+
+    Examples
+    --------
+    >>> to_xarray(object())  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    nimscore.errors.InputTypeError: rec: expected a Recording852, got object
     """
     from .._core import __version__
     from ..errors import InputTypeError
