@@ -14,6 +14,7 @@ import hashlib
 import logging
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -150,6 +151,15 @@ def test_nat_is_a_declared_fill_value_on_disk(written, fmt: str) -> None:
         assert stored.attrs.get("_FillValue", stored.encoding.get("_FillValue")) == fill
         assert stored.attrs["units"].startswith("milliseconds since 1970-01-01")
         assert int(np.isnan(stored.values).sum()) == 40  # the 40 NaT, masked as missing
+
+
+def test_zarr_writes_and_opens_without_a_warning(tmp_path, echosounder) -> None:
+    ds = to_xarray(echosounder)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # consolidated metadata: silenced on purpose, once
+        store = write_dataset(ds, tmp_path / "quiet.zarr")
+        with xr.open_zarr(store) as back:  # consolidated: no fallback warning
+            assert back.sizes == ds.sizes
 
 
 def test_sound_speed_given_header_or_nominal(tmp_path, echosounder) -> None:
