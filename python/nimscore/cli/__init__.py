@@ -16,13 +16,15 @@
   again, physically or with a site calibration from cores.
 * ``nimscore echogram FILE.852``: the echogram of a recording.
 * ``nimscore calibrate``: the magnet-cable tick calibration, simulated.
+* ``nimscore archive 'GLOB' --out STORE.zarr``: every ping of many recordings ranged
+  on Dask into one Zarr store (docs/archive.md).
 
 Every command takes ``-v`` (INFO log lines on stderr) and ``--log-file PATH``
 (the log, with ISO 8601 UTC timestamps, appended to PATH), before or after its
 name; ``nimscore --version`` prints the version.
 
 The long-running commands (``relay pulse``, ``relay on``, ``sonar record``,
-``survey``, the simulators) treat SIGTERM and SIGHUP like SIGINT
+``survey``, ``archive``, the simulators) treat SIGTERM and SIGHUP like SIGINT
 (:mod:`nimscore.cli._signals`): they stop through their normal clean-up and
 exit 130 (SIGINT), 143 (SIGTERM) or 129 (SIGHUP); a simulator exits 0.
 """
@@ -37,6 +39,7 @@ from collections.abc import Sequence
 from ..errors import NimscoreError
 from ._common import IsoUtcFormatter, add_common_options
 from ._signals import exit_code
+from .archive import add_archive_command
 from .echogram import add_echogram_command
 from .relay import add_relay_commands
 from .sediment import add_sediment_command
@@ -92,6 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_sim_rig_command(sim)
     add_relay_commands(sub, sim)
     add_echogram_command(sub)
+    add_archive_command(sub)
     add_common_options(parser)  # -v, --log-file and defaults in --help, on every sub-command
     return parser
 

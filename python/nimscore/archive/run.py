@@ -1,0 +1,302 @@
+"""``process_archive``: every ``.852`` file one Dask task, results into one Zarr store.
+
+The calling process plans (which files are new), submits one :func:`process_file`
+task per new file to a Dask ``distributed`` cluster, gathers the results as they
+complete and is the store's only writer: results are buffered and appended in
+completion order, a few seconds' worth at a time, each append committed only once
+all its data is written (:meth:`ArchiveStore.append`). At most a few tasks per
+worker are in flight, so memory stays bounded however many files there are.
+
+Dask is imported inside :func:`process_archive` only: ``import nimscore`` (and
+``import nimscore.archive``) never loads it.
+"""
+
+from __future__ import annotations
+
+import glob
+import logging
+import os
+import time
+from collections.abc import Iterable
+from typing import Any
+
+from ..errors import InputError
+from .store import ArchiveStore, failures_csv_path
+from .tasks import FileFailure, FileResult, TaskSettings, file_checksum, process_file
+
+__all__ = ["expand_paths", "process_archive"]
+
+log = logging.getLogger(__name__)
+
+#: Append buffered results at least this often (seconds) and at this many pings.
+FLUSH_SECONDS = 2.0
+FLUSH_PINGS = 200_000
+#: Tasks in flight per worker thread (keeps workers busy, bounds memory).
+IN_FLIGHT_PER_THREAD = 4
+
+_GLOB_CHARS = frozenset("*?[")
+
+
+def expand_paths(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]) -> list[str]:
+    """Absolute, de-duplicated paths, in the order given (a glob pattern: sorted matches).
+
+    A string with ``*``, ``?`` or ``[`` is a glob pattern (``**`` recursive); any
+    other string or path is one file.
+
+    Examples
+    --------
+    >>> paths = expand_paths(["b.852", "a.852", "b.852"])
+    >>> paths == [os.path.abspath("b.852"), os.path.abspath("a.852")]
+    True
+    """
+    items = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
+    out: dict[str, None] = {}
+    for item in items:
+        name = os.fspath(item)
+        if _GLOB_CHARS & set(name):
+            for match in sorted(glob.glob(name, recursive=True)):
+                if os.path.isfile(match):
+                    out.setdefault(os.path.abspath(match), None)
+        else:
+            out.setdefault(os.path.abspath(name), None)
+    return list(out)
+
+
+def _plan(
+    paths: list[str], store: ArchiveStore, retry_failed: bool
+) -> tuple[list[str], int, list[FileFailure]]:
+    """The files to process, how many are skipped, and files that cannot even be stat-ed.
+
+    A file is skipped when the store knows its checksum as done (or as failed, unless
+    `retry_failed`): first by path, size and modification time (no reading), else,
+    if the store holds any file at all, by hashing it here.
+    """
+    todo: list[str] = []
+    skipped = 0
+    missing: list[FileFailure] = []
+    skip = {"done"} if retry_failed else {"done", "failed"}
+    for path in paths:
+        try:
+            st = os.stat(path)
+        except OSError as exc:
+            missing.append(FileFailure(path, f"{type(exc).__name__}: {exc}"))
+            continue
+        checksum = store.checksum_of_stat(path, st.st_size, st.st_mtime_ns)
+        if checksum is None and store.n_files:
+            try:
+                checksum = file_checksum(path)
+            except OSError:
+                checksum = None  # the task reports it
+        if checksum is not None and store.status_of_checksum(checksum) in skip:
+            skipped += 1
+            continue
+        todo.append(path)
+    return todo, skipped, missing
+
+
+def _connect(client: Any, workers: int | None, scheduler: str | None) -> tuple[Any, list[Any]]:
+    """The client to use and what to close afterwards (what this call created)."""
+    from dask.distributed import Client, LocalCluster
+
+    if client is not None:
+        return client, []
+    if scheduler is not None:
+        c = Client(scheduler)
+        return c, [c]
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    cluster = LocalCluster(
+        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None
+    )
+    c = Client(cluster)
+    return c, [c, cluster]
+
+
+def process_archive(
+    paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]],
+    store: str | os.PathLike[str],
+    *,
+    client: Any = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    sound_speed_m_s: float | None = None,
+    preset: str = "robust",
+    echoes: bool = False,
+    progress: bool = True,
+    retry_failed: bool = False,
+) -> dict[str, Any]:
+    """Range every ping of many ``.852`` files on Dask, into one Zarr store.
+
+    Parameters
+    ----------
+    paths : str, os.PathLike or iterable of them
+        Files, or glob patterns (``"logs/**/*.852"``); see :func:`expand_paths`.
+        Workers must see the same paths (a shared file system on a cluster).
+    store : str or os.PathLike
+        The store's folder; created, or continued if it exists (same settings).
+    client : dask.distributed.Client, optional
+        Run on this client's cluster (left open afterwards).
+    workers : int, optional
+        Without `client` or `scheduler`: a LocalCluster of this many worker
+        processes, one thread each (default: the CPU count).
+    scheduler : str, optional
+        Address of a running scheduler (``tcp://host:8786``) to connect to.
+    sound_speed_m_s : float, optional
+        The water's sound speed for every file (1300-1700 m/s); default each file's
+        header value, else 1500 m/s (recorded per file in ``sound_speed_source``).
+    preset : {"robust", "seed", "scanning-head"}
+        The echo core's mode and parameters.
+    echoes : bool
+        Also store the echo amplitudes (about 500 bytes per ping).
+    progress : bool
+        Show nimscore's progress bar (a bar on a terminal, log lines otherwise).
+    retry_failed : bool
+        Process again files that failed in an earlier run (default: skip them, the
+        same bytes fail the same way).
+
+    Returns
+    -------
+    dict
+        ``files`` (paths given), ``skipped`` (already in the store), ``processed``
+        (stored by this run), ``duplicates`` (same bytes as a stored file),
+        ``failed`` (this run's failures, listed in ``failures_csv``), ``pings``
+        (stored by this run), ``bytes`` (of the files processed), ``seconds``
+        (monotonic), ``store`` and ``failures_csv`` paths.
+
+    Raises
+    ------
+    InputError
+        For a bad argument (both `client` and `scheduler`, a sound speed outside
+        1300-1700 m/s, ``workers < 1``, an unknown preset).
+    StoreError
+        If the store was made with other settings, or is being written by another
+        process.
+    KeyboardInterrupt
+        On Ctrl-C (or the CLI's SIGTERM): pending tasks are cancelled, every result
+        already received is stored, then the interruption propagates.
+
+    Notes
+    -----
+    A file that cannot be read, is corrupt or truncated, or whose task raises, is
+    listed in the failure list beside the store (``STORE.zarr.failures.csv``:
+    ``file,error,checksum``) and never stops the run.
+    """
+    t0 = time.monotonic()
+    if client is not None and scheduler is not None:
+        raise InputError("scheduler", "give a client or a scheduler address, not both")
+    if workers is not None and (not isinstance(workers, int) or workers < 1):
+        raise InputError("workers", f"must be a whole number >= 1, got {workers!r}")
+    if sound_speed_m_s is not None:
+        from ..sound import range_scale
+
+        range_scale(sound_speed_m_s)  # the bounds check
+    files = expand_paths(paths)
+    settings = TaskSettings(preset=preset, sound_speed_m_s=sound_speed_m_s, echoes=echoes)
+    summary: dict[str, Any] = {
+        "files": len(files), "skipped": 0, "processed": 0, "duplicates": 0, "failed": 0,
+        "pings": 0, "bytes": 0, "seconds": 0.0, "store": os.fspath(store),
+        "failures_csv": failures_csv_path(store),
+    }  # fmt: skip
+    with ArchiveStore(
+        store, preset=preset, sound_speed_m_s=sound_speed_m_s, echoes=echoes
+    ) as archive:
+        todo, summary["skipped"], missing = _plan(files, archive, retry_failed)
+        if missing:
+            archive.append([], missing)
+            summary["failed"] += len(missing)
+        log.info(
+            "%s: %d files, %d already in the store, %d to process",
+            archive.path, len(files), summary["skipped"], len(todo),
+        )  # fmt: skip
+        if todo:
+            _run(todo, archive, settings, client, workers, scheduler, progress, summary)
+        summary["failures_csv"] = archive.write_failures_csv()
+    summary["seconds"] = time.monotonic() - t0
+    return summary
+
+
+def _run(
+    todo: list[str],
+    archive: ArchiveStore,
+    settings: TaskSettings,
+    client: Any,
+    workers: int | None,
+    scheduler: str | None,
+    progress: bool,
+    summary: dict[str, Any],
+) -> None:
+    """Submit, gather and store; on any exit, store what arrived and cancel the rest."""
+    from dask.distributed import as_completed
+
+    from ..progress import Progress
+
+    c, to_close = _connect(client, workers, scheduler)
+    bar = Progress(len(todo), "archive") if progress else None
+    results: list[FileResult] = []
+    failures: list[FileFailure] = []
+    buffered = 0
+    last_flush = time.monotonic()
+    done = 0
+
+    def flush() -> None:
+        nonlocal results, failures, buffered, last_flush
+        before = archive.n_files
+        archive.append(results, failures)
+        stored = archive.n_files - before - len(failures)
+        summary["processed"] += stored
+        summary["duplicates"] += len(results) - stored
+        summary["failed"] += len(failures)
+        results, failures, buffered = [], [], 0
+        last_flush = time.monotonic()
+
+    pending: set[Any] = set()
+    try:
+        threads = sum(c.nthreads().values()) or 1
+        limit = max(2, IN_FLIGHT_PER_THREAD * threads)
+        queue = iter(todo)
+
+        def submit(path: str) -> Any:
+            future = c.submit(process_file, path, settings, pure=False)
+            future.nimscore_path = path  # type: ignore[attr-defined]
+            pending.add(future)
+            return future
+
+        first = [submit(p) for _, p in zip(range(limit), queue, strict=False)]
+        finished = as_completed(first)
+        for future in finished:
+            pending.discard(future)
+            path = future.nimscore_path
+            try:
+                outcome = future.result()
+            except Exception as exc:  # the worker died, the result could not travel, ...
+                outcome = FileFailure(path, f"{type(exc).__name__}: {exc}")
+            future.release()
+            if isinstance(outcome, FileResult):
+                results.append(outcome)
+                buffered += outcome.n_pings
+                summary["pings"] += outcome.n_pings
+                summary["bytes"] += outcome.size_bytes
+            else:
+                log.warning("%s: %s", outcome.path, outcome.error)
+                failures.append(outcome)
+            nxt = next(queue, None)
+            if nxt is not None:
+                finished.add(submit(nxt))
+            done += 1
+            if bar is not None:
+                bar.update(done)
+            if buffered >= FLUSH_PINGS or time.monotonic() - last_flush >= FLUSH_SECONDS:
+                flush()
+    finally:
+        if pending:
+            c.cancel(list(pending))
+        try:
+            if results or failures:
+                flush()
+        finally:
+            for obj in to_close:
+                obj.close()
+    stored_pings = summary["pings"]
+    log.info(
+        "%s: %d files stored (%d pings), %d failed",
+        archive.path, summary["processed"], stored_pings, summary["failed"],
+    )  # fmt: skip

@@ -1,0 +1,525 @@
+"""The Zarr store of an archive run: per-ping results, a file index, a commit point.
+
+Layout (zarr format 3, one group; ``docs/archive.md`` has the full table):
+
+* dimension ``ping``: one entry per ping of every file done, each file's pings
+  contiguous and in file order: ``file`` (the file's row in the files table),
+  ``ping_in_file``, ``ping_time``, ``range_m``, ``range_index``, ``confidence``,
+  ``device_range_m``, ``start_gain_db``, ``range_setting_m``, ``head_angle_deg``,
+  and with ``echoes=True`` ``echoes`` (``ping`` x ``range_sample``).
+* dimension ``files``: the file index, append-only: ``path``, ``checksum``
+  (SHA-256), ``status`` (``done`` or ``failed``), ``error``, ``n_pings``,
+  ``first_ping``, ``size_bytes``, ``mtime_ns``, ``n_samples``, ``n_bad_times``,
+  ``sound_speed_m_s``, ``sound_speed_source``.
+* the root group's attribute ``nimscore_archive`` holds the run settings and the
+  committed lengths ``n_pings`` and ``n_files``.
+
+Crash safety: :meth:`ArchiveStore.append` writes the pings first, then the file
+rows, then the committed lengths (one atomic metadata write). Only that last write
+makes a file done; whatever an interruption left beyond the committed lengths is
+cut away when the store is next opened for writing, and :func:`open_archive`
+never shows it. The failure list (a CSV) names the files whose last
+row is ``failed`` (``file,error,checksum``); it lies beside the store
+(``STORE.zarr.failures.csv``, :func:`failures_csv_path`).
+
+Examples
+--------
+>>> import tempfile, numpy as np
+>>> from nimscore.archive.tasks import FileFailure
+>>> tmp = tempfile.TemporaryDirectory()
+>>> store = ArchiveStore(tmp.name + "/a.zarr", preset="robust")
+>>> store.append([], [FileFailure("bad.852", "FormatError: no records", "ab" * 32)])
+>>> store.n_files, store.status_of_checksum("ab" * 32)
+(1, 'failed')
+>>> store.close()
+>>> with open(tmp.name + "/a.zarr.failures.csv") as stream:
+...     stream.read().splitlines()[1]
+'bad.852,FormatError: no records,abababababababababababababababababababababababababababababababab'
+>>> tmp.cleanup()
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import logging
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError, NimscoreError
+from .tasks import PRESETS, FileFailure, FileResult
+
+__all__ = [
+    "FILE_COLUMNS",
+    "PING_COLUMNS",
+    "ArchiveStore",
+    "StoreError",
+    "failures_csv_path",
+    "open_archive",
+]
+
+log = logging.getLogger(__name__)
+
+#: Version of the layout, in the root attribute ``nimscore_archive["format"]``.
+FORMAT = 1
+ATTR = "nimscore_archive"
+#: Samples per ping of the ``echoes`` array (the 852's most; 252-sample pings are
+#: padded with 0, ``files.n_samples`` says how many are real).
+N_RANGE_SAMPLES = 500
+
+
+def failures_csv_path(store: str | os.PathLike[str]) -> str:
+    """Where a store's failure list is: beside it, ``STORE.zarr`` -> ``STORE.zarr.failures.csv``.
+
+    Beside, not inside: Zarr readers warn about every object in a store they do not know.
+
+    Examples
+    --------
+    >>> failures_csv_path("runs/archive.zarr/")
+    'runs/archive.zarr.failures.csv'
+    """
+    return os.fspath(store).rstrip("/" + os.sep) + ".failures.csv"
+
+
+_NAT = np.iinfo(np.int64).min
+_TIME_ATTRS = {
+    "units": "milliseconds since 1970-01-01T00:00:00",
+    "calendar": "proleptic_gregorian",
+    "long_name": "ping time as the logger recorded it, taken as UTC (the .852 format "
+    "stores no time zone); NaT where the record's date/time does not parse",
+}
+
+#: Per-ping variables: name -> (dtype, fill value, attributes).
+PING_COLUMNS: dict[str, tuple[str, Any, dict[str, str]]] = {
+    "file": ("int32", -1, {"long_name": "row of the ping's file in the files table"}),
+    "ping_in_file": ("int32", -1, {"long_name": "index of the ping in its file"}),
+    "ping_time": ("int64", _NAT, _TIME_ATTRS),
+    "range_m": ("float64", np.nan, {
+        "units": "m", "long_name": "range of the echo core (preset), at the file's sound "
+        "speed; NaN where nothing was found"}),
+    "range_index": ("int32", -1, {"long_name": "sample index of the range, -1: none"}),
+    "confidence": ("float64", np.nan, {"long_name": "confidence of the range, 0..1"}),
+    "device_range_m": ("float64", np.nan, {
+        "units": "m", "long_name": "the device's own profile (bottom) range at the file's "
+        "sound speed; NaN where it reported 0"}),
+    "start_gain_db": ("float32", np.nan, {"units": "dB", "long_name": "start gain"}),
+    "range_setting_m": ("float32", np.nan, {
+        "units": "m", "long_name": "range setting of the ping (at 1500 m/s)"}),
+    "head_angle_deg": ("float64", np.nan, {"units": "degree", "long_name": "head angle"}),
+}  # fmt: skip
+
+#: Files-table variables: name -> (dtype, fill value, attributes); ``str`` is text.
+FILE_COLUMNS: dict[str, tuple[str, Any, dict[str, str]]] = {
+    "path": ("str", "", {"long_name": "the file's path as the run was given it"}),
+    "checksum": ("str", "", {"long_name": "SHA-256 of the file's bytes, hex; '' unread"}),
+    "status": ("str", "", {"long_name": "done, or failed (see error)"}),
+    "error": ("str", "", {"long_name": "why the file failed; '' when done"}),
+    "n_pings": ("int64", 0, {"long_name": "pings of the file in the ping dimension"}),
+    "first_ping": ("int64", -1, {"long_name": "index of its first ping, -1 when failed"}),
+    "size_bytes": ("int64", -1, {"units": "byte"}),
+    "mtime_ns": ("int64", -1, {"long_name": "modification time, ns since the epoch"}),
+    "n_samples": ("int32", -1, {"long_name": "echo samples per ping (252, 500 or 0)"}),
+    "n_bad_times": ("int64", -1, {"long_name": "pings whose time does not parse (NaT)"}),
+    "sound_speed_m_s": ("float64", np.nan, {"units": "m s-1"}),
+    "sound_speed_source": ("str", "", {"long_name": "given, header, or default"}),
+}
+
+_PING_CHUNK = 65536
+_ECHO_CHUNK = 4096
+_FILE_CHUNK = 4096
+
+
+class StoreError(NimscoreError, ValueError):
+    """A store that is not an archive store, or was made with other settings."""
+
+
+def _zarr() -> Any:
+    try:
+        import zarr
+    except ImportError as exc:  # pragma: no cover - the [dask] extra is missing
+        raise NimscoreError("nimscore.archive needs zarr (pip install 'nimscore[dask]')") from exc
+    return zarr
+
+
+@contextlib.contextmanager
+def _shield() -> Any:
+    """A block that nimscore's stop-signal handlers let finish (see ``cli._signals``)."""
+    from ..devices.base import shielded
+
+    with shielded():
+        yield
+
+
+class ArchiveStore:
+    """An archive's Zarr store, open for appending by this process (one writer).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The store's folder (a local or shared file system); created if missing.
+    preset : str
+        Echo-core preset of the run (:data:`nimscore.archive.tasks.PRESETS`).
+    sound_speed_m_s : float, optional
+        The sound speed of every file, or None (each file's header, else 1500 m/s).
+    echoes : bool
+        Whether the store keeps the echo amplitudes.
+
+    Raises
+    ------
+    StoreError
+        If `path` holds something that is not an archive store, or one made with
+        another preset, sound speed or echoes setting (a store never mixes them),
+        or another process has it open for writing.
+    InputError
+        For an unknown preset.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        preset: str = "robust",
+        sound_speed_m_s: float | None = None,
+        echoes: bool = False,
+    ) -> None:
+        if preset not in PRESETS:
+            raise InputError("preset", f"must be one of {', '.join(PRESETS)}, got {preset!r}")
+        zarr = _zarr()
+        self.path = os.fspath(path)
+        self.settings = {
+            "preset": preset,
+            "sound_speed_m_s": None if sound_speed_m_s is None else float(sound_speed_m_s),
+            "echoes": bool(echoes),
+        }
+        exists = os.path.exists(os.path.join(self.path, "zarr.json"))
+        if os.path.exists(self.path) and not exists and os.listdir(self.path):
+            raise StoreError(f"{self.path}: exists and is not a Zarr store")
+        os.makedirs(self.path, exist_ok=True)
+        self._lock = _lock(self.path)
+        try:
+            if exists:
+                self._group = zarr.open_group(self.path, mode="r+")
+                self._check_and_repair()
+            else:
+                self._group = zarr.open_group(self.path, mode="w", zarr_format=3)
+                self._create()
+            self._load_index()
+        except BaseException:
+            self._unlock()
+            raise
+
+    # -- creation and checks -------------------------------------------------------
+    def _create(self) -> None:
+        from .. import __version__
+
+        g = self._group
+        for name, (dtype, fill, attrs) in PING_COLUMNS.items():
+            g.create_array(
+                name, shape=(0,), chunks=(_PING_CHUNK,), dtype=dtype, fill_value=fill,
+                dimension_names=["ping"], attributes=attrs,
+            )  # fmt: skip
+        if self.settings["echoes"]:
+            g.create_array(
+                "echoes", shape=(0, N_RANGE_SAMPLES), chunks=(_ECHO_CHUNK, N_RANGE_SAMPLES),
+                dtype="uint8", fill_value=0, dimension_names=["ping", "range_sample"],
+                attributes={"long_name": "echo amplitude as the head sent it (0..127 on a "
+                            "real head, uncalibrated, no units); samples beyond the file's "
+                            "n_samples are 0 fill"},
+            )  # fmt: skip
+        for name, (dtype, fill, attrs) in FILE_COLUMNS.items():
+            g.create_array(
+                name, shape=(0,), chunks=(_FILE_CHUNK,), dtype=str if dtype == "str" else dtype,
+                fill_value=fill, dimension_names=["files"], attributes=attrs,
+            )  # fmt: skip
+        g.attrs.update(
+            {
+                ATTR: {
+                    "format": FORMAT,
+                    **self.settings,
+                    "n_range_samples": N_RANGE_SAMPLES,
+                    "nimscore_version": str(__version__),
+                    "n_pings": 0,
+                    "n_files": 0,
+                }
+            }
+        )
+
+    def _check_and_repair(self) -> None:
+        meta = self._group.attrs.get(ATTR)
+        if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+            raise StoreError(f"{self.path}: not a nimscore archive store (format {FORMAT})")
+        for key, value in self.settings.items():
+            if meta.get(key) != value:
+                raise StoreError(
+                    f"{self.path}: made with {key}={meta.get(key)!r}, this run has "
+                    f"{key}={value!r}; a store never mixes settings, use another --out"
+                )
+        n_pings, n_files = int(meta["n_pings"]), int(meta["n_files"])
+        cut = False
+        for name in self._ping_names():
+            array = self._group[name]
+            if array.shape[0] != n_pings:
+                array.resize((n_pings, *array.shape[1:]))
+                cut = True
+        for name in FILE_COLUMNS:
+            array = self._group[name]
+            if array.shape[0] != n_files:
+                array.resize((n_files,))
+                cut = True
+        if cut:
+            log.warning(
+                "%s: an interrupted write left data beyond the last committed file; "
+                "cut back to %d files, %d pings (those files are redone)",
+                self.path, n_files, n_pings,
+            )  # fmt: skip
+
+    def _ping_names(self) -> list[str]:
+        return [*PING_COLUMNS, *(["echoes"] if self.settings["echoes"] else [])]
+
+    def _load_index(self) -> None:
+        meta = self._group.attrs[ATTR]
+        self.n_pings = int(meta["n_pings"])
+        self.n_files = int(meta["n_files"])
+        rows = self.n_files
+        table = {
+            name: (self._group[name][:rows] if rows else np.zeros(0))
+            for name in ("path", "checksum", "status", "size_bytes", "mtime_ns")
+        }
+        #: checksum -> status of its last row; (path, size, mtime_ns) -> checksum.
+        self._by_checksum: dict[str, str] = {}
+        self._by_stat: dict[tuple[str, int, int], str] = {}
+        #: path -> (status, error, checksum) of its last row (for failures.csv).
+        self._last: dict[str, tuple[str, str, str]] = {}
+        errors = self._group["error"][:rows] if rows else np.zeros(0)
+        for i in range(rows):
+            path, checksum, status = (
+                str(table["path"][i]),
+                str(table["checksum"][i]),
+                str(table["status"][i]),
+            )
+            self._remember(
+                path, checksum, status, str(errors[i]),
+                int(table["size_bytes"][i]), int(table["mtime_ns"][i]),
+            )  # fmt: skip
+
+    def _remember(
+        self, path: str, checksum: str, status: str, error: str, size: int, mtime_ns: int
+    ) -> None:
+        if checksum:
+            if self._by_checksum.get(checksum) != "done":  # done stays done
+                self._by_checksum[checksum] = status
+            self._by_stat[(path, size, mtime_ns)] = checksum
+        self._last[path] = (status, error, checksum)
+
+    # -- queries ---------------------------------------------------------------------
+    def status_of_checksum(self, checksum: str) -> str | None:
+        """``"done"``, ``"failed"`` or None (never seen) for a file's SHA-256."""
+        return self._by_checksum.get(checksum)
+
+    def checksum_of_stat(self, path: str, size: int, mtime_ns: int) -> str | None:
+        """The checksum recorded for this path, size and modification time, if any."""
+        return self._by_stat.get((path, size, mtime_ns))
+
+    # -- writing ---------------------------------------------------------------------
+    def append(self, results: Sequence[FileResult], failures: Sequence[FileFailure]) -> None:
+        """Write files' pings and rows, then commit them (one atomic metadata write).
+
+        A result whose checksum is already done is dropped (a duplicate file). The
+        block is shielded from nimscore's stop signals; if it is interrupted anyway
+        (a hard kill), nothing of it is committed and the next open cuts it away.
+        """
+        fresh: list[FileResult] = []
+        seen: set[str] = set()
+        for result in results:
+            if self._by_checksum.get(result.checksum) == "done" or result.checksum in seen:
+                log.info("%s: same bytes as a file already done; not stored twice", result.path)
+                continue
+            seen.add(result.checksum)
+            fresh.append(result)
+        if not fresh and not failures:
+            return
+        with _shield():
+            self._write(fresh, failures)
+        if failures:
+            self.write_failures_csv()
+
+    def _write(self, results: list[FileResult], failures: Sequence[FileFailure]) -> None:
+        g = self._group
+        p0, f0 = self.n_pings, self.n_files
+        n_new = sum(r.n_pings for r in results)
+        if n_new:
+            columns = _ping_columns(results, f0)
+            p1 = p0 + n_new
+            for name, values in columns.items():
+                array = g[name]
+                array.resize((p1,))
+                array[p0:p1] = values
+            if self.settings["echoes"]:
+                echoes = np.zeros((n_new, N_RANGE_SAMPLES), np.uint8)
+                at = 0
+                for r in results:
+                    assert r.echoes is not None, "the tasks ran without echoes=True"
+                    echoes[at : at + r.n_pings, : r.echoes.shape[1]] = r.echoes
+                    at += r.n_pings
+                array = g["echoes"]
+                array.resize((p1, N_RANGE_SAMPLES))
+                array[p0:p1] = echoes
+        rows = _file_rows(results, failures, p0)
+        f1 = f0 + len(rows["path"])
+        for name, (dtype, _, _) in FILE_COLUMNS.items():
+            array = g[name]
+            array.resize((f1,))
+            array[f0:f1] = np.asarray(rows[name], dtype=object if dtype == "str" else dtype)
+        meta = dict(g.attrs[ATTR])
+        meta.update(n_pings=p0 + n_new, n_files=f1)
+        g.attrs.update({ATTR: meta})  # the commit point
+        self.n_pings, self.n_files = p0 + n_new, f1
+        for i in range(len(rows["path"])):
+            self._remember(
+                rows["path"][i], rows["checksum"][i], rows["status"][i], rows["error"][i],
+                rows["size_bytes"][i], rows["mtime_ns"][i],
+            )  # fmt: skip
+
+    def failures(self) -> list[tuple[str, str, str]]:
+        """``(file, error, checksum)`` of every file whose last row is ``failed``."""
+        return [
+            (path, error, checksum)
+            for path, (status, error, checksum) in self._last.items()
+            if status == "failed"
+        ]
+
+    def write_failures_csv(self) -> str:
+        """Rewrite the failure list beside the store (atomically); return its path."""
+        out = failures_csv_path(self.path)
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        writer.writerow(["file", "error", "checksum"])
+        writer.writerows(self.failures())
+        tmp = out + ".tmp"
+        with open(tmp, "w", encoding="utf-8", newline="") as stream:
+            stream.write(buffer.getvalue())
+        os.replace(tmp, out)
+        return out
+
+    def close(self) -> None:
+        """Write the failure list and release the store."""
+        if self._lock is None:
+            return
+        try:
+            self.write_failures_csv()
+        finally:
+            self._unlock()
+
+    def _unlock(self) -> None:
+        lock, self._lock = self._lock, None
+        if lock is not None:
+            lock.close()
+
+    def __enter__(self) -> ArchiveStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"ArchiveStore({self.path!r}, n_files={self.n_files}, n_pings={self.n_pings})"
+
+
+def _lock(path: str) -> Any:
+    """An exclusive lock on the store's folder, released when the process ends (POSIX).
+
+    ``flock`` on the folder itself: no lock file inside the store (Zarr would warn
+    about an object it does not know) and none left behind by a crash.
+    """
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: one writer by convention
+        return _Fd(fd)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as exc:
+        os.close(fd)
+        raise StoreError(f"{path}: another process is writing this store") from exc
+    return _Fd(fd)
+
+
+class _Fd:
+    """An open file descriptor with ``close()``."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+
+    def close(self) -> None:
+        os.close(self.fd)
+
+
+def _ping_columns(results: list[FileResult], first_file: int) -> dict[str, np.ndarray]:
+    """The per-ping arrays of ``results``, concatenated, with their file rows."""
+    cat = np.concatenate
+    return {
+        "file": cat([np.full(r.n_pings, first_file + i, np.int32) for i, r in enumerate(results)]),
+        "ping_in_file": cat([np.arange(r.n_pings, dtype=np.int32) for r in results]),
+        "ping_time": cat([r.ping_time.astype("datetime64[ms]").view(np.int64) for r in results]),
+        "range_m": cat([r.range_m for r in results]),
+        "range_index": cat([r.range_index for r in results]).astype(np.int32),
+        "confidence": cat([r.confidence for r in results]),
+        "device_range_m": cat([r.device_range_m for r in results]),
+        "start_gain_db": cat([r.start_gain_db for r in results]).astype(np.float32),
+        "range_setting_m": cat([r.range_setting_m for r in results]).astype(np.float32),
+        "head_angle_deg": cat([r.head_angle_deg for r in results]),
+    }
+
+
+def _file_rows(
+    results: list[FileResult], failures: Sequence[FileFailure], first_ping: int
+) -> dict[str, list[Any]]:
+    rows: dict[str, list[Any]] = {name: [] for name in FILE_COLUMNS}
+    at = first_ping
+    for r in results:
+        values = {
+            "path": r.path, "checksum": r.checksum, "status": "done", "error": "",
+            "n_pings": r.n_pings, "first_ping": at, "size_bytes": r.size_bytes,
+            "mtime_ns": r.mtime_ns, "n_samples": r.n_samples, "n_bad_times": r.n_bad_times,
+            "sound_speed_m_s": r.sound_speed_m_s, "sound_speed_source": r.sound_speed_source,
+        }  # fmt: skip
+        at += r.n_pings
+        for name, value in values.items():
+            rows[name].append(value)
+    for f in failures:
+        values = {
+            "path": f.path, "checksum": f.checksum, "status": "failed", "error": f.error,
+            "n_pings": 0, "first_ping": -1, "size_bytes": f.size_bytes, "mtime_ns": f.mtime_ns,
+            "n_samples": -1, "n_bad_times": -1, "sound_speed_m_s": np.nan,
+            "sound_speed_source": "",
+        }  # fmt: skip
+        for name, value in values.items():
+            rows[name].append(value)
+    return rows
+
+
+def open_archive(path: str | os.PathLike[str]) -> Any:
+    """The store as an :class:`xarray.Dataset` (lazy, Dask-backed), committed data only.
+
+    ``xarray.open_zarr(path, consolidated=False)`` reads it too; this also cuts
+    away anything an interrupted write left beyond the committed lengths, and puts
+    the run's settings in ``attrs``.
+
+    Raises
+    ------
+    StoreError
+        If `path` is not an archive store.
+    """
+    import xarray as xr
+
+    zarr = _zarr()
+    meta = zarr.open_group(os.fspath(path), mode="r").attrs.get(ATTR)
+    if not isinstance(meta, dict):
+        raise StoreError(f"{os.fspath(path)}: not a nimscore archive store")
+    ds = xr.open_zarr(os.fspath(path), consolidated=False)
+    ds = ds.isel(ping=slice(0, int(meta["n_pings"])), files=slice(0, int(meta["n_files"])))
+    return ds

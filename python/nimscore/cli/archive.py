@@ -1,0 +1,116 @@
+"""``nimscore archive 'GLOB' --out STORE.zarr``: reprocess many ``.852`` files on Dask.
+
+Every matched file becomes one task on Dask ``distributed`` (a local cluster of
+``--workers`` processes, or the scheduler at ``--scheduler``); the ranges, the
+device's bottom, times and settings of every ping go into one Zarr store with a
+file index (``docs/archive.md``). Re-running skips files already in the store;
+files that fail are listed in ``STORE.zarr.failures.csv`` and never stop the run.
+
+Exit codes: 0 when the run completes, even if some files failed (the summary line
+on stdout says how many, and where they are listed); 2 for a usage error (no file
+matches, a bad option, a store made with other settings, the ``[dask]`` extra
+missing); 130 / 143 after SIGINT / SIGTERM, with every file completed so far kept.
+
+Examples
+--------
+>>> import argparse
+>>> parser = argparse.ArgumentParser(prog="nimscore")
+>>> add_archive_command(parser.add_subparsers(dest="command", required=True))
+>>> args = parser.parse_args(["archive", "logs/*.852", "--out", "a.zarr", "--workers", "2"])
+>>> args.paths, args.out, args.workers, args.scheduler, args.preset
+(['logs/*.852'], 'a.zarr', 2, None, 'robust')
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from typing import Any
+
+from ..errors import NimscoreError
+from ._signals import long_running
+
+__all__ = ["add_archive_command"]
+
+log = logging.getLogger("nimscore")
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+@long_running
+def _archive(args: argparse.Namespace) -> int:
+    try:
+        import dask.distributed  # noqa: F401
+        import zarr  # noqa: F401
+    except ImportError as exc:
+        raise NimscoreError(
+            f"nimscore archive needs the [dask] extra (pip install 'nimscore[dask]'): {exc}"
+        ) from exc
+    from ..archive import process_archive
+    from ..archive.run import expand_paths
+
+    if not expand_paths(args.paths):
+        raise NimscoreError(f"no file matches {' '.join(args.paths)}")
+    summary = process_archive(
+        args.paths,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        sound_speed_m_s=args.sound_speed,
+        preset=args.preset,
+        echoes=args.echoes,
+        progress=not args.no_progress,
+        retry_failed=args.retry_failed,
+    )
+    out = sys.stdout
+    out.write(
+        f"nimscore archive: {summary['files']} files: {summary['processed']} stored "
+        f"({summary['pings']} pings), {summary['skipped']} already in the store, "
+        f"{summary['duplicates']} duplicates, {summary['failed']} failed in "
+        f"{summary['seconds']:.1f} s -> {summary['store']}\n"
+    )
+    if summary["failed"]:
+        out.write(f"nimscore archive: the failed files are listed in {summary['failures_csv']}\n")
+    return 0
+
+
+def add_archive_command(subparsers: Any) -> None:
+    """Add ``archive GLOB... --out STORE.zarr`` to a CLI's sub-commands."""
+    p = subparsers.add_parser(
+        "archive",
+        help="range every ping of many .852 files on Dask, into one Zarr store",
+        description=__doc__.split("\n\nExamples")[0] if __doc__ else None,
+    )
+    p.add_argument("paths", nargs="+", metavar="GLOB", help="files or quoted glob patterns")
+    p.add_argument("--out", required=True, metavar="STORE.zarr", help="the Zarr store")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers", type=_positive_int, default=None, metavar="N",
+        help="a local cluster of N worker processes (default: one per CPU)",
+    )  # fmt: skip
+    where.add_argument(
+        "--scheduler", default=None, metavar="tcp://HOST:PORT",
+        help="run on the Dask cluster of this scheduler instead",
+    )  # fmt: skip
+    p.add_argument(
+        "--sound-speed", type=float, default=None, metavar="M/S",
+        help="the water's sound speed for every file (1300-1700 m/s); default each "
+        "file's header value, else 1500 m/s",
+    )  # fmt: skip
+    p.add_argument(
+        "--preset", choices=["robust", "seed", "scanning-head"], default="robust",
+        help="echo-core mode and parameters",
+    )  # fmt: skip
+    p.add_argument("--echoes", action="store_true", help="also store the echo amplitudes")
+    p.add_argument(
+        "--retry-failed", action="store_true",
+        help="process again files that failed in an earlier run (default: skip them)",
+    )  # fmt: skip
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_archive)
