@@ -205,7 +205,6 @@ class ArchiveStore:
                 self._group = zarr.open_group(self.path, mode="r+")
                 self._check_and_repair()
             else:
-                self._group = zarr.open_group(self.path, mode="w", zarr_format=3)
                 self._create()
             self._load_index()
         except BaseException:
@@ -214,15 +213,32 @@ class ArchiveStore:
 
     # -- creation and checks -------------------------------------------------------
     def _create(self) -> None:
+        """The root group with the settings first (one write), then the arrays."""
         from .. import __version__
 
+        meta = {
+            "format": FORMAT,
+            **self.settings,
+            "n_range_samples": N_RANGE_SAMPLES,
+            "nimscore_version": str(__version__),
+            "n_pings": 0,
+            "n_files": 0,
+        }
+        zarr = _zarr()
+        self._group = zarr.create_group(self.path, zarr_format=3, attributes={ATTR: meta})
+        self._create_arrays()
+
+    def _create_arrays(self) -> None:
+        """Create the arrays the store lacks (all of them, unless a creation was cut)."""
         g = self._group
+        have = set(g.array_keys())
         for name, (dtype, fill, attrs) in PING_COLUMNS.items():
-            g.create_array(
-                name, shape=(0,), chunks=(_PING_CHUNK,), dtype=dtype, fill_value=fill,
-                dimension_names=["ping"], attributes=attrs,
-            )  # fmt: skip
-        if self.settings["echoes"]:
+            if name not in have:
+                g.create_array(
+                    name, shape=(0,), chunks=(_PING_CHUNK,), dtype=dtype, fill_value=fill,
+                    dimension_names=["ping"], attributes=attrs,
+                )  # fmt: skip
+        if self.settings["echoes"] and "echoes" not in have:
             g.create_array(
                 "echoes", shape=(0, N_RANGE_SAMPLES), chunks=(_ECHO_CHUNK, N_RANGE_SAMPLES),
                 dtype="uint8", fill_value=0, dimension_names=["ping", "range_sample"],
@@ -231,22 +247,12 @@ class ArchiveStore:
                             "n_samples are 0 fill"},
             )  # fmt: skip
         for name, (dtype, fill, attrs) in FILE_COLUMNS.items():
-            g.create_array(
-                name, shape=(0,), chunks=(_FILE_CHUNK,), dtype=str if dtype == "str" else dtype,
-                fill_value=fill, dimension_names=["files"], attributes=attrs,
-            )  # fmt: skip
-        g.attrs.update(
-            {
-                ATTR: {
-                    "format": FORMAT,
-                    **self.settings,
-                    "n_range_samples": N_RANGE_SAMPLES,
-                    "nimscore_version": str(__version__),
-                    "n_pings": 0,
-                    "n_files": 0,
-                }
-            }
-        )
+            if name not in have:
+                g.create_array(
+                    name, shape=(0,), chunks=(_FILE_CHUNK,),
+                    dtype=str if dtype == "str" else dtype, fill_value=fill,
+                    dimension_names=["files"], attributes=attrs,
+                )  # fmt: skip
 
     def _check_and_repair(self) -> None:
         meta = self._group.attrs.get(ATTR)
@@ -259,6 +265,12 @@ class ArchiveStore:
                     f"{key}={value!r}; a store never mixes settings, use another --out"
                 )
         n_pings, n_files = int(meta["n_pings"]), int(meta["n_files"])
+        missing = set(self._ping_names()) | set(FILE_COLUMNS)
+        missing -= set(self._group.array_keys())
+        if missing and (n_pings or n_files):
+            raise StoreError(f"{self.path}: arrays {sorted(missing)} are missing")
+        if missing:  # an interrupted creation: nothing was committed yet
+            self._create_arrays()
         cut = False
         for name in self._ping_names():
             array = self._group[name]

@@ -1,0 +1,451 @@
+"""nimscore.archive: the per-file task, the Zarr store, and whole runs on a LocalCluster.
+
+The runs use real Dask ``distributed`` clusters of 2 worker processes and real files:
+~200 simulated recordings (tests/generators/sim852.py), the two real recordings, one
+with unparseable times, one corrupt and one truncated file. The interruption test
+stops a real ``nimscore archive`` process with a real SIGTERM and resumes its store.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nimscore.archive import ArchiveStore, FileFailure, FileResult, TaskSettings, process_file
+from nimscore.archive.store import StoreError, failures_csv_path
+from nimscore.archive.tasks import header_sound_speed_of, processor_settings
+from nimscore.cli.sonar import header_sound_speed
+from nimscore.echo import EchoProcessor
+from nimscore.io import read_852
+from nimscore.sound import range_scale
+from tests.generators import foreign852
+from tests.generators.sim852 import corrupt, truncated, write_sim_files
+
+from .conftest import ECHOSOUNDER, SCANNING
+
+zarr = pytest.importorskip("zarr")
+distributed = pytest.importorskip("distributed")
+
+N_SIM = 200
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def archive_dir(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+    """One folder of .852 files: good ones (simulated, real, bad times) and two bad ones."""
+    folder = tmp_path_factory.mktemp("archive") / "logs"
+    sims = write_sim_files(folder, N_SIM)
+    real = [Path(shutil.copy(p, folder / p.name)) for p in (ECHOSOUNDER, SCANNING)]
+    bad_times = folder / "garbage-times.852"
+    bad_times.write_bytes(foreign852.garbage_times(every=4, n=120)[0])
+    bad = [corrupt(ECHOSOUNDER, folder / "corrupt.852"), truncated(sims[0], folder / "cut.852")]
+    return {"folder": folder, "good": [*sims, *real, bad_times], "bad": bad}
+
+
+def _expected(path: Path, sound_speed: float | None = None) -> dict[str, np.ndarray]:
+    """What the store must hold for a file: process_batch on the whole file, scaled."""
+    rec = read_852(path)
+    (setting,) = set(rec.range_m.tolist())
+    batch = EchoProcessor(setting, rec.n_samples).process_batch(rec.echoes)
+    if sound_speed is None:
+        speeds = [r.sound_velocity_m_s for r in rec.records if r.sound_velocity_set]
+        sound_speed = speeds[0] if speeds else 1500.0
+    scale = range_scale(sound_speed)
+    return {
+        "range_m": batch.range_m * scale,
+        "confidence": batch.confidence,
+        "range_index": batch.index.astype(np.int32),
+        "device_range_m": rec.profile_range_m * scale,
+        "ping_time": rec.timestamps.astype("datetime64[ms]"),
+        "start_gain_db": rec.start_gain_db.astype(np.float32),
+        "range_setting_m": rec.range_m.astype(np.float32),
+        "head_angle_deg": rec.head_angle_deg,
+        "echoes": rec.echoes,
+    }
+
+
+def read_store(path: Path) -> dict[str, dict[str, object]]:
+    """The store's done files by path, each with its row and its pings (zarr only)."""
+    g = zarr.open_group(str(path), mode="r")
+    meta = g.attrs["nimscore_archive"]
+    n_files, n_pings = meta["n_files"], meta["n_pings"]
+    table = {name: g[name][:n_files] for name in ("path", "status", "checksum", "n_pings")}
+    first = g["first_ping"][:n_files]
+    pings = {
+        name: g[name][:n_pings]
+        for name in (
+            "file", "ping_in_file", "ping_time", "range_m", "range_index", "confidence",
+            "device_range_m", "start_gain_db", "range_setting_m", "head_angle_deg",
+        )
+    }  # fmt: skip
+    if "echoes" in g:
+        pings["echoes"] = g["echoes"][:n_pings]
+    out: dict[str, dict[str, object]] = {}
+    for i in range(n_files):
+        if table["status"][i] != "done":
+            continue
+        lo, hi = int(first[i]), int(first[i]) + int(table["n_pings"][i])
+        assert np.all(pings["file"][lo:hi] == i)
+        entry: dict[str, object] = {"checksum": str(table["checksum"][i])}
+        for name, values in pings.items():
+            if name != "file":
+                entry[name] = values[lo:hi]
+        entry["ping_time"] = pings["ping_time"][lo:hi].view("datetime64[ms]")
+        out[str(table["path"][i])] = entry
+    assert int(sum(int(table["n_pings"][i]) for i in range(n_files))) == n_pings
+    return out
+
+
+def _failures(store: Path) -> dict[str, str]:
+    import csv
+
+    with open(failures_csv_path(store), newline="", encoding="utf-8") as stream:
+        return {row["file"]: row["error"] for row in csv.DictReader(stream)}
+
+
+def assert_same_store(a: dict[str, dict[str, object]], b: dict[str, dict[str, object]]) -> None:
+    assert sorted(a) == sorted(b)
+    for path, entry in a.items():
+        for name, values in entry.items():
+            np.testing.assert_array_equal(values, b[path][name], err_msg=f"{path} {name}")
+
+
+# -- the task, without Dask ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize("source", [ECHOSOUNDER, SCANNING])
+def test_task_gives_process_batch_ranges_of_the_real_recordings(source: Path) -> None:
+    result = process_file(source, TaskSettings(sound_speed_m_s=1440.0))
+    assert isinstance(result, FileResult)
+    want = _expected(source, 1440.0)
+    for name in ("range_m", "confidence", "range_index", "device_range_m", "ping_time"):
+        np.testing.assert_array_equal(getattr(result, name), want[name], err_msg=name)
+    assert result.echoes is None and result.sound_speed_source == "given"
+    assert np.isfinite(result.range_m).mean() > 0.5  # the core finds most bottoms
+
+
+def test_task_keeps_unparseable_times_and_reads_header_sound_speed(tmp_path: Path) -> None:
+    path = tmp_path / "bad-times.852"
+    data, bad = foreign852.garbage_times(every=3, n=30)
+    path.write_bytes(data)
+    result = process_file(path, TaskSettings(echoes=True))
+    assert isinstance(result, FileResult)
+    assert np.flatnonzero(np.isnat(result.ping_time)).tolist() == bad
+    assert result.n_bad_times == len(bad) and result.echoes is not None
+    assert result.echoes.shape == (30, 252)
+    (sim,) = write_sim_files(tmp_path / "sim", 1)  # file 0 records 1460 m/s
+    result = process_file(sim, TaskSettings())
+    assert isinstance(result, FileResult)
+    assert (result.sound_speed_m_s, result.sound_speed_source) == (1460.0, "the recording's header")
+    np.testing.assert_array_equal(result.range_m, _expected(sim)["range_m"])
+    for source, size in ((ECHOSOUNDER, 640), (SCANNING, 384)):  # as `nimscore ranges` reads it
+        rec = read_852(source)
+        want = header_sound_speed(rec)
+        assert header_sound_speed_of(source.read_bytes(), len(rec), size) == want
+
+
+def test_task_turns_every_error_into_a_failure(tmp_path: Path) -> None:
+    bad = corrupt(ECHOSOUNDER, tmp_path / "corrupt.852")
+    cut = truncated(ECHOSOUNDER, tmp_path / "cut.852")
+    for path, kind in ((bad, "FormatError"), (cut, "TruncatedFileError")):
+        failure = process_file(path, TaskSettings())
+        assert isinstance(failure, FileFailure) and failure.error.startswith(kind + ": ")
+        assert len(failure.checksum) == 64 and failure.size_bytes == path.stat().st_size
+    missing = process_file(tmp_path / "none.852", TaskSettings())
+    assert isinstance(missing, FileFailure) and missing.error.startswith("FileNotFoundError")
+    assert missing.checksum == ""
+    unknown = process_file(ECHOSOUNDER, TaskSettings(preset="fast"))
+    assert isinstance(unknown, FileFailure) and "preset" in unknown.error
+
+
+def test_presets() -> None:
+    assert processor_settings("seed") == ("seed", {})
+    mode, params = processor_settings("scanning-head")
+    assert mode == "robust" and params["lam"] == 0.1
+
+
+# -- the store, without Dask ----------------------------------------------------------
+
+
+def _results(paths: list[Path], echoes: bool = False) -> list[FileResult]:
+    out = [process_file(p, TaskSettings(echoes=echoes)) for p in paths]
+    assert all(isinstance(r, FileResult) for r in out)
+    return out  # type: ignore[return-value]
+
+
+def test_store_append_reopen_and_refuse_other_settings(tmp_path: Path) -> None:
+    sims = write_sim_files(tmp_path / "in", 4)
+    store = tmp_path / "s.zarr"
+    results = _results(sims)
+    with ArchiveStore(store) as s:
+        s.append(results[:2], [FileFailure("x.852", "OSError: gone")])
+        s.append(results[1:3], [])  # results[1] again: same bytes, not stored twice
+        assert (s.n_files, s.status_of_checksum(results[2].checksum)) == (4, "done")
+    with pytest.raises(StoreError, match="preset"):
+        ArchiveStore(store, preset="seed")
+    with pytest.raises(StoreError, match="echoes"):
+        ArchiveStore(store, echoes=True)
+    with ArchiveStore(store) as s:
+        with pytest.raises(StoreError, match="another process"):
+            ArchiveStore(store)
+        p = str(sims[0])
+        assert s.checksum_of_stat(p, sims[0].stat().st_size, sims[0].stat().st_mtime_ns)
+    stored = read_store(store)
+    assert sorted(stored) == sorted(str(p) for p in sims[:3])
+    for r in results[:3]:
+        np.testing.assert_array_equal(stored[r.path]["range_m"], r.range_m)
+    assert _failures(store) == {"x.852": "OSError: gone"}
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "a.txt").write_text("x")
+    with pytest.raises(StoreError, match="not a Zarr store"):
+        ArchiveStore(tmp_path / "junk")
+
+
+def test_store_cuts_an_uncommitted_write(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    sims = write_sim_files(tmp_path / "in", 3)
+    store = tmp_path / "s.zarr"
+    results = _results(sims, echoes=True)
+    with ArchiveStore(store, echoes=True) as s:
+        s.append(results[:1], [])
+    one = read_store(store)
+    s = ArchiveStore(store, echoes=True)
+    attrs = type(s._group.attrs)
+
+    def killed(self: object, *args: object) -> None:  # the process dies before the commit
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(attrs, "update", killed)
+    with pytest.raises(KeyboardInterrupt):
+        s.append(results[1:], [])
+    monkeypatch.undo()
+    s.close()
+    g = zarr.open_group(str(store), mode="r")
+    assert g["range_m"].shape[0] > g.attrs["nimscore_archive"]["n_pings"]  # written, not committed
+    assert_same_store(read_store(store), one)
+    with ArchiveStore(store, echoes=True) as s:  # reopening cuts the rest away
+        assert s.n_files == 1 and g["range_m"].shape[0] == results[0].n_pings
+        s.append(results[1:], [])
+    stored = read_store(store)
+    assert len(stored) == 3
+    for r in results:
+        assert r.echoes is not None
+        np.testing.assert_array_equal(stored[r.path]["echoes"][:, : r.n_samples], r.echoes)
+        np.testing.assert_array_equal(stored[r.path]["range_m"], r.range_m)
+
+
+# -- whole runs on LocalClusters of 2 worker processes ---------------------------------
+
+
+@pytest.fixture(scope="module")
+def client():
+    from dask.distributed import Client, LocalCluster
+
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as c,
+    ):
+        yield c
+
+
+@pytest.fixture(scope="module")
+def one_shot(archive_dir: dict[str, object], tmp_path_factory: pytest.TempPathFactory):
+    """One uninterrupted run over the whole folder on its own LocalCluster (workers=2)."""
+    from nimscore.archive import process_archive
+
+    store = tmp_path_factory.mktemp("one-shot") / "archive.zarr"
+    t0 = time.monotonic()
+    summary = process_archive(
+        str(archive_dir["folder"]) + "/*.852", store, workers=2, progress=False
+    )
+    summary["wall"] = time.monotonic() - t0
+    return store, summary
+
+
+def test_every_good_ping_is_stored_with_the_process_batch_range(
+    archive_dir: dict[str, object], one_shot: tuple[Path, dict[str, object]]
+) -> None:
+    store, summary = one_shot
+    good: list[Path] = archive_dir["good"]  # type: ignore[assignment]
+    bad: list[Path] = archive_dir["bad"]  # type: ignore[assignment]
+    assert summary["files"] == len(good) + len(bad) == N_SIM + 5
+    assert (summary["processed"], summary["failed"], summary["skipped"]) == (len(good), 2, 0)
+    stored = read_store(store)
+    assert sorted(stored) == sorted(str(p) for p in good)
+    n = 0
+    for path in good:
+        want = _expected(path)
+        got = stored[str(path)]
+        for name in ("range_m", "confidence", "range_index", "device_range_m", "ping_time",
+                     "start_gain_db", "range_setting_m", "head_angle_deg"):  # fmt: skip
+            np.testing.assert_array_equal(got[name], want[name], err_msg=f"{path.name} {name}")
+        np.testing.assert_array_equal(got["ping_in_file"], np.arange(len(want["range_m"])))
+        n += len(want["range_m"])
+    assert summary["pings"] == n
+    assert (
+        np.isnat(stored[str(archive_dir["folder"]) + "/garbage-times.852"]["ping_time"]).sum() == 30
+    )
+    failures = _failures(store)
+    assert sorted(failures) == sorted(str(p) for p in bad)
+    assert failures[str(bad[0])].startswith("FormatError: ")
+    assert failures[str(bad[1])].startswith("TruncatedFileError: ")
+
+
+def test_store_reads_with_xarray(one_shot: tuple[Path, dict[str, object]]) -> None:
+    xr = pytest.importorskip("xarray")
+    from nimscore.archive import open_archive
+
+    store, summary = one_shot
+    ds = xr.open_zarr(store, consolidated=False)
+    assert ds.sizes["ping"] == summary["pings"] and ds.sizes["files"] == N_SIM + 5
+    assert ds["ping_time"].dtype.kind == "M" and ds["range_m"].attrs["units"] == "m"
+    done = ds["status"].values == "done"
+    assert int(ds["n_pings"].values[done].sum()) == summary["pings"]
+    opened = open_archive(store)
+    assert opened.attrs["nimscore_archive"]["preset"] == "robust"
+    np.testing.assert_array_equal(opened["range_m"].values, ds["range_m"].values)
+
+
+def test_a_second_run_processes_nothing_new(one_shot, archive_dir, client) -> None:
+    from nimscore.archive import process_archive
+
+    store, _ = one_shot
+    before = read_store(store)
+    summary = process_archive(
+        str(archive_dir["folder"]) + "/*.852", store, client=client, progress=False
+    )
+    assert (summary["processed"], summary["failed"], summary["skipped"]) == (0, 0, N_SIM + 5)
+    assert_same_store(read_store(store), before)
+    assert len(_failures(store)) == 2
+
+
+def test_sigterm_keeps_completed_files_and_the_resumed_run_equals_one_shot(
+    one_shot, archive_dir, client, tmp_path: Path
+) -> None:
+    """A real `nimscore archive` process, slowed to ~20 files/s, stopped by SIGTERM."""
+    from nimscore.archive import process_archive
+
+    store = tmp_path / "interrupted.zarr"
+    pattern = str(archive_dir["folder"]) + "/*.852"
+    script = (
+        "import sys, time\n"
+        "import nimscore.archive.run as run\n"
+        "from nimscore.archive.tasks import process_file\n"
+        "def slow(path, settings):\n"
+        "    time.sleep(0.1)\n"
+        "    return process_file(path, settings)\n"
+        "run.process_file = slow\n"
+        "run.FLUSH_SECONDS = 0.0\n"
+        "from nimscore.cli import main\n"
+        "if __name__ == '__main__':\n"
+        "    sys.exit(main(sys.argv[1:]))\n"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script, "archive", pattern, "--out", str(store),
+         "--workers", "2", "--no-progress"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
+    )  # fmt: skip
+    meta = store / "zarr.json"
+    deadline = time.monotonic() + 60
+    committed = 0
+    while time.monotonic() < deadline and proc.poll() is None:
+        if meta.exists():
+            attrs = json.loads(meta.read_text())["attributes"]
+            committed = attrs.get("nimscore_archive", {}).get("n_files", 0)
+            if committed >= 20:
+                break
+        time.sleep(0.05)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "everything written so far is kept" in err
+    partial = read_store(store)
+    assert committed - 2 <= len(partial) < N_SIM + 3  # the committed rows include 2 failures
+    full = read_store(one_shot[0])
+    for path, entry in partial.items():  # every file kept is complete and right
+        for name, values in entry.items():
+            np.testing.assert_array_equal(values, full[path][name], err_msg=f"{path} {name}")
+    summary = process_archive(pattern, store, client=client, progress=False)
+    assert summary["skipped"] >= len(partial)
+    assert summary["processed"] == N_SIM + 3 - len(partial)
+    assert_same_store(read_store(store), full)
+    assert sorted(_failures(store)) == sorted(str(p) for p in archive_dir["bad"])
+
+
+def test_echoes_are_stored_padded_to_500_samples(archive_dir, client, tmp_path: Path) -> None:
+    from nimscore.archive import process_archive
+
+    good: list[Path] = archive_dir["good"]  # type: ignore[assignment]
+    picked = [*good[:6], good[-1]]  # 500- and 252-sample files, bad times
+    store = tmp_path / "echoes.zarr"
+    summary = process_archive(
+        picked, store, client=client, echoes=True, sound_speed_m_s=1450.0, progress=False
+    )
+    assert summary["processed"] == len(picked)
+    stored = read_store(store)
+    for path in picked:
+        want = _expected(path, 1450.0)
+        got = stored[str(path)]
+        n = want["echoes"].shape[1]
+        np.testing.assert_array_equal(got["echoes"][:, :n], want["echoes"])
+        assert not got["echoes"][:, n:].any()
+        np.testing.assert_array_equal(got["range_m"], want["range_m"])
+
+
+# -- the command line and the imports ---------------------------------------------------
+
+
+def test_cli_usage_errors_exit_2(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    from nimscore.cli import main
+
+    assert main(["archive", str(tmp_path / "*.852"), "--out", str(tmp_path / "s.zarr")]) == 2
+    assert "no file matches" in caplog.text
+    with pytest.raises(SystemExit) as exc:
+        main(["archive", "x.852", "--out", "s.zarr", "--workers", "2", "--scheduler", "tcp://h:1"])
+    assert exc.value.code == 2
+    with pytest.raises(SystemExit) as exc:
+        main(["archive", "x.852", "--out", "s.zarr", "--preset", "fast"])
+    assert exc.value.code == 2
+
+
+def test_cli_completes_with_failures_listed_and_exit_0(archive_dir, tmp_path: Path) -> None:
+    folder: Path = archive_dir["folder"]  # type: ignore[assignment]
+    files = [*sorted(folder.glob("sim-000*.852")), *archive_dir["bad"]]  # type: ignore[misc]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    store = tmp_path / "cli.zarr"
+    run = subprocess.run(
+        [sys.executable, "-m", "nimscore", "archive", *map(str, files), "--out", str(store),
+         "--workers", "2", "--sound-speed", "1480"],
+        capture_output=True, text=True, env=env, timeout=120,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert "10 stored" in run.stdout and "2 failed" in run.stdout
+    assert failures_csv_path(store) in run.stdout
+    stored = read_store(store)
+    np.testing.assert_array_equal(
+        stored[str(files[0])]["range_m"], _expected(files[0], 1480.0)["range_m"]
+    )
+
+
+def test_importing_nimscore_loads_no_dask_zarr_or_xarray() -> None:
+    code = (
+        "import sys\n"
+        "import nimscore, nimscore.archive, nimscore.cli, nimscore.archive.store\n"
+        "extras = ('dask', 'distributed', 'zarr', 'xarray')\n"
+        "loaded = sorted(m for m in extras if m in sys.modules)\n"
+        "assert not loaded, loaded\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
