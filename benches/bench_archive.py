@@ -1,0 +1,138 @@
+"""Archive throughput: Dask with 1 and 2 workers vs a plain loop vs raw read_852 (same run).
+
+Run for numbers:   python -m pytest benches/bench_archive.py --benchmark-enable -s
+With --benchmark-disable (CI) it runs once on a few small files, so it never rots.
+
+The files are the two real recordings' shots, rotated by a different offset per
+file (so every file has its own checksum) and repeated: ``N_FILES`` files of
+about 1.3-1.8 MB (2751 or 3488 pings), realistic logging sessions. Measured, all
+on warm page cache and the monotonic clock, each into a fresh store:
+
+* ``read``: :func:`read_852` over every file (the I/O and decoding bound);
+* ``loop``: the archive without Dask, one process: :func:`process_file` per file,
+  :meth:`ArchiveStore.append` per 200 000 pings (as :func:`process_archive` buffers);
+* ``dask1`` / ``dask2``: :func:`process_archive` on an already started LocalCluster
+  of 1 / 2 worker processes (its start-up is reported apart, ``cluster_start_s``).
+
+Reported in ``extra_info`` (and printed with ``-s``): MB/s of .852 and pings/s of
+each, the ratios ``dask2 / dask1`` (goal >= 1.7 on 2 cores) and ``dask1 / loop``,
+and the per-file Dask overhead ``(t_dask1 - t_loop) / N_FILES``. Not a timed
+assertion: only the results' consistency is checked.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+
+REAL = Path(__file__).resolve().parents[1] / "tests" / "data" / "real"
+SOURCES = (REAL / "cidco-2016-11-18-echosounder.852", REAL / "hanse2012-scanningsonar.852")
+N_FILES = 80
+REPEAT = {640: 3, 384: 2}  # copies of the recording per file, by shot size
+
+
+def _write_files(folder: Path, n: int, repeat: dict[int, int]) -> list[Path]:
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for k in range(n):
+        data = SOURCES[k % 2].read_bytes()
+        size = int.from_bytes(data[4:6], "big")
+        n_shots = len(data) // size
+        cut = (7 * k + 1) % n_shots * size
+        path = folder / f"log-{k:04d}.852"
+        path.write_bytes((data[cut:] + data[:cut]) * repeat[size])
+        paths.append(path)
+    return paths
+
+
+def _timed(func):  # type: ignore[no-untyped-def]
+    t0 = time.monotonic()
+    out = func()
+    return out, time.monotonic() - t0
+
+
+@pytest.mark.benchmark(group="archive")
+def test_archive_throughput(benchmark, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    pytest.importorskip("distributed")
+    pytest.importorskip("zarr")
+    if not all(p.is_file() for p in SOURCES):
+        pytest.skip("real recordings not found")
+    from dask.distributed import Client, LocalCluster
+
+    from nimscore.archive import (
+        ArchiveStore,
+        FileResult,
+        TaskSettings,
+        process_archive,
+        process_file,
+    )
+    from nimscore.io import read_852
+
+    full = not benchmark.disabled
+    n = N_FILES if full else 4
+    paths = _write_files(tmp_path / "logs", n, REPEAT if full else {640: 1, 384: 1})
+    total_mb = sum(p.stat().st_size for p in paths) / 1e6
+    for p in paths:  # warm the page cache
+        p.read_bytes()
+
+    recs, t_read = _timed(lambda: [len(read_852(p)) for p in paths])
+    n_pings = sum(recs)
+
+    def loop() -> int:
+        with ArchiveStore(tmp_path / "loop.zarr") as store:
+            results = []
+            for p in paths:
+                result = process_file(p, TaskSettings())
+                assert isinstance(result, FileResult)
+                results.append(result)
+                if sum(r.n_pings for r in results) >= 200_000:  # as process_archive buffers
+                    store.append(results, [])
+                    results = []
+            store.append(results, [])
+            return store.n_pings
+
+    stored, t_loop = _timed(loop)
+    assert stored == n_pings
+
+    info = benchmark.extra_info
+    times: dict[int, float] = {}
+    for workers in (1, 2):
+        (cluster, t_start) = _timed(
+            lambda w=workers: LocalCluster(
+                n_workers=w, threads_per_worker=1, processes=True, dashboard_address=None
+            )
+        )
+        with cluster, Client(cluster) as client:
+            client.submit(sum, [1]).result()  # workers up and answering
+            store = tmp_path / f"dask{workers}.zarr"
+
+            def run(store: Path = store, client: Client = client) -> dict:  # type: ignore[type-arg]
+                return process_archive(paths, store, client=client, progress=False)
+
+            if workers == 2:
+                summary, times[2] = _timed(lambda: benchmark.pedantic(run, rounds=1, iterations=1))
+            else:
+                summary, times[1] = _timed(run)
+            assert summary["processed"] == n and summary["pings"] == n_pings
+        info[f"cluster_start_s_{workers}w"] = round(t_start, 2)
+
+    def rates(name: str, seconds: float) -> None:
+        info[f"{name}_MB_per_s"] = round(total_mb / seconds, 1)
+        info[f"{name}_pings_per_s"] = round(n_pings / seconds)
+
+    rates("read_852", t_read)
+    rates("loop", t_loop)
+    rates("dask1", times[1])
+    rates("dask2", times[2])
+    info.update(
+        files=n,
+        MB=round(total_mb, 1),
+        pings=n_pings,
+        speedup_2w_over_1w=round(times[1] / times[2], 2),
+        dask1_over_loop=round(t_loop / times[1], 2),
+        dask_overhead_ms_per_file=round(1e3 * (times[1] - t_loop) / n, 2),
+        loop_ms_per_file=round(1e3 * t_loop / n, 2),
+    )
+    print("\narchive benchmark:", {k: info[k] for k in sorted(info)})
