@@ -14,6 +14,10 @@ on warm page cache and the monotonic clock, each into a fresh store:
 * ``dask1`` / ``dask2``: :func:`process_archive` on an already started LocalCluster
   of 1 / 2 worker processes (its start-up is reported apart, ``cluster_start_s``).
 
+* ``pool``: the same tasks on a :class:`concurrent.futures.ProcessPoolExecutor` of
+  1 and 2 processes, no store: the machine's own 2-process ceiling in this run
+  (``pool_speedup_2_over_1``), against which ``speedup_2w_over_1w`` is to be read.
+
 Reported in ``extra_info`` (and printed with ``-s``): MB/s of .852 and pings/s of
 each, the ratios ``dask2 / dask1`` (goal >= 1.7 on 2 cores) and ``dask1 / loop``,
 and the per-file Dask overhead ``(t_dask1 - t_loop) / N_FILES``. Not a timed
@@ -22,6 +26,7 @@ assertion: only the results' consistency is checked.
 
 from __future__ import annotations
 
+import concurrent.futures
 import time
 from pathlib import Path
 
@@ -96,6 +101,15 @@ def test_archive_throughput(benchmark, tmp_path: Path) -> None:  # type: ignore[
     stored, t_loop = _timed(loop)
     assert stored == n_pings
 
+    # The machine's own ceiling: the same tasks on a plain process pool of 2, no store.
+    # If this is well under 2x the loop, the two cores are not both free (other load).
+    with concurrent.futures.ProcessPoolExecutor(2) as pool:
+        list(pool.map(process_file, paths[:2], [TaskSettings()] * 2))  # start both
+        _, t_pool2 = _timed(lambda: list(pool.map(process_file, paths, [TaskSettings()] * n)))
+    with concurrent.futures.ProcessPoolExecutor(1) as pool:
+        list(pool.map(process_file, paths[:1], [TaskSettings()]))
+        _, t_pool1 = _timed(lambda: list(pool.map(process_file, paths, [TaskSettings()] * n)))
+
     info = benchmark.extra_info
     times: dict[int, float] = {}
     for workers in (1, 2):
@@ -131,6 +145,7 @@ def test_archive_throughput(benchmark, tmp_path: Path) -> None:  # type: ignore[
         MB=round(total_mb, 1),
         pings=n_pings,
         speedup_2w_over_1w=round(times[1] / times[2], 2),
+        pool_speedup_2_over_1=round(t_pool1 / t_pool2, 2),
         dask1_over_loop=round(t_loop / times[1], 2),
         dask_overhead_ms_per_file=round(1e3 * (times[1] - t_loop) / n, 2),
         loop_ms_per_file=round(1e3 * t_loop / n, 2),

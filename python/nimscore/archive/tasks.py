@@ -151,8 +151,10 @@ def file_checksum(path: str | os.PathLike[str]) -> str:
     return digest.hexdigest()
 
 
-def header_sound_speed_of(data: bytes, n_shots: int, shot_size: int) -> float | None:
+def header_sound_speed_of(data: Any, n_shots: int, shot_size: int) -> float | None:
     """The first set and plausible header sound speed of ``n_shots`` equal shots, or None.
+
+    `data` is any buffer (bytes, a memory map) holding the shots from its start.
 
     Bytes 46-47 of a shot hold the sound velocity times 10, bit 15 set when given
     (the rule of :func:`nimscore.cli.sonar.header_sound_speed`, read straight from
@@ -209,18 +211,15 @@ def _process(path: str, settings: TaskSettings) -> FileResult | FileFailure:
 
     t0 = time.monotonic()
     st = os.stat(path)
-    with open(path, "rb") as stream:
-        data = stream.read()
-    checksum = hashlib.sha256(data).hexdigest()
+    checksum = file_checksum(path)  # in 1 MiB chunks: a file is never held twice
     try:
         rec = read_852(path)
     except Exception as exc:  # unreadable, corrupt or truncated: a failure, never a stop
         return FileFailure(path, _describe(exc), checksum, st.st_size, st.st_mtime_ns)
-    shot_size = int.from_bytes(data[4:6], "big")
     if settings.sound_speed_m_s is not None:
         c, source = float(settings.sound_speed_m_s), "given"
     else:
-        header = header_sound_speed_of(data, len(rec), shot_size)
+        header = _mapped_header_sound_speed(path, len(rec))
         if header is not None:
             c, source = header, "the recording's header"
         else:
@@ -248,6 +247,16 @@ def _process(path: str, settings: TaskSettings) -> FileResult | FileFailure:
         echoes=np.array(rec.echoes) if settings.echoes else None,
         seconds=time.monotonic() - t0,
     )
+
+
+def _mapped_header_sound_speed(path: str, n_shots: int) -> float | None:
+    """:func:`header_sound_speed_of` on the file memory-mapped (only its pages touched)."""
+    import mmap
+
+    with open(path, "rb") as stream, mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ) as m:
+        shot_size = int.from_bytes(m[4:6], "big")
+        value = header_sound_speed_of(m, n_shots, shot_size)  # its views are gone on return
+    return value
 
 
 def _describe(exc: BaseException) -> str:
