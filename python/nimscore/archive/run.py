@@ -4,8 +4,8 @@ The calling process plans (which files are new), submits one :func:`process_file
 task per new file to a Dask ``distributed`` cluster, gathers the results as they
 complete and is the store's only writer: results are buffered and appended in
 completion order, a few seconds' worth at a time, each append committed only once
-all its data is written (:meth:`ArchiveStore.append`). At most a few tasks per
-worker are in flight, so memory stays bounded however many files there are.
+all its data is written (:meth:`ArchiveStore.append`). At most eight tasks per
+worker thread are in flight, so memory stays bounded however many files there are.
 
 Dask is imported inside :func:`process_archive` only: ``import nimscore`` (and
 ``import nimscore.archive``) never loads it.
@@ -32,7 +32,7 @@ log = logging.getLogger(__name__)
 FLUSH_SECONDS = 2.0
 FLUSH_PINGS = 200_000
 #: Tasks in flight per worker thread (keeps workers busy, bounds memory).
-IN_FLIGHT_PER_THREAD = 4
+IN_FLIGHT_PER_THREAD = 8
 
 _GLOB_CHARS = frozenset("*?[")
 
@@ -261,14 +261,16 @@ def _run(
             return future
 
         first = [submit(p) for _, p in zip(range(limit), queue, strict=False)]
-        finished = as_completed(first)
-        for future in finished:
+        # with_results: results are fetched in batches in the background, not one
+        # round trip per file; raise_errors=False: a failed task yields its exception.
+        finished = as_completed(first, with_results=True, raise_errors=False)
+        for future, outcome in finished:
             pending.discard(future)
             path = future.nimscore_path
-            try:
-                outcome = future.result()
-            except Exception as exc:  # the worker died, the result could not travel, ...
-                outcome = FileFailure(path, f"{type(exc).__name__}: {exc}")
+            if isinstance(outcome, BaseException):  # the worker died, the result could not travel
+                if not isinstance(outcome, Exception):
+                    raise outcome
+                outcome = FileFailure(path, f"{type(outcome).__name__}: {outcome}")
             future.release()
             if isinstance(outcome, FileResult):
                 results.append(outcome)

@@ -234,9 +234,9 @@ class ArchiveStore:
         have = set(g.array_keys())
         for name, (dtype, fill, attrs) in PING_COLUMNS.items():
             if name not in have:
-                g.create_array(
+                g.create_array(  # uncompressed: the single writer's time is the ceiling
                     name, shape=(0,), chunks=(_PING_CHUNK,), dtype=dtype, fill_value=fill,
-                    dimension_names=["ping"], attributes=attrs,
+                    dimension_names=["ping"], attributes=attrs, compressors=None,
                 )  # fmt: skip
         if self.settings["echoes"] and "echoes" not in have:
             g.create_array(
