@@ -407,6 +407,22 @@ def test_echoes_are_stored_padded_to_500_samples(archive_dir, client, tmp_path: 
 # -- the command line and the imports ---------------------------------------------------
 
 
+def test_api_refuses_conflicting_arguments(tmp_path: Path) -> None:
+    from nimscore.archive import process_archive
+    from nimscore.errors import InputError
+
+    store = tmp_path / "s.zarr"
+    with pytest.raises(InputError, match="scheduler"):
+        process_archive([], store, client=object(), scheduler="tcp://h:1")
+    with pytest.raises(InputError, match="workers"):
+        process_archive([], store, workers=2, scheduler="tcp://h:1")
+    with pytest.raises(InputError, match="workers"):
+        process_archive([], store, workers=0)
+    with pytest.raises(InputError, match="sound_speed"):
+        process_archive([], store, sound_speed_m_s=900.0)
+    assert not store.exists()
+
+
 def test_cli_usage_errors_exit_2(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     from nimscore.cli import main
 

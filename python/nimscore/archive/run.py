@@ -165,7 +165,7 @@ def process_archive(
     Raises
     ------
     InputError
-        For a bad argument (both `client` and `scheduler`, a sound speed outside
+        For a bad argument (two of `client`, `scheduler`, `workers`, a sound speed outside
         1300-1700 m/s, ``workers < 1``, an unknown preset).
     StoreError
         If the store was made with other settings, or is being written by another
@@ -183,6 +183,8 @@ def process_archive(
     t0 = time.monotonic()
     if client is not None and scheduler is not None:
         raise InputError("scheduler", "give a client or a scheduler address, not both")
+    if workers is not None and (client is not None or scheduler is not None):
+        raise InputError("workers", "sets up a local cluster: not with a client or scheduler")
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise InputError("workers", f"must be a whole number >= 1, got {workers!r}")
     if sound_speed_m_s is not None:
