@@ -18,13 +18,15 @@
 * ``nimscore convert F.852... --to nc|zarr [--out DIR]``: recordings as NetCDF / Zarr
   datasets (the ``[xarray]`` extra; docs/interchange.md).
 * ``nimscore calibrate``: the magnet-cable tick calibration, simulated.
+* ``nimscore archive 'GLOB' --out STORE.zarr``: every ping of many recordings ranged
+  on Dask into one Zarr store (docs/archive.md).
 
 Every command takes ``-v`` (INFO log lines on stderr) and ``--log-file PATH``
 (the log, with ISO 8601 UTC timestamps, appended to PATH), before or after its
 name; ``nimscore --version`` prints the version.
 
 The long-running commands (``relay pulse``, ``relay on``, ``sonar record``,
-``survey``, the simulators) treat SIGTERM and SIGHUP like SIGINT
+``survey``, ``archive``, the simulators) treat SIGTERM and SIGHUP like SIGINT
 (:mod:`nimscore.cli._signals`): they stop through their normal clean-up and
 exit 130 (SIGINT), 143 (SIGTERM) or 129 (SIGHUP); a simulator exits 0.
 """
@@ -39,6 +41,7 @@ from collections.abc import Sequence
 from ..errors import NimscoreError
 from ._common import IsoUtcFormatter, add_common_options
 from ._signals import exit_code
+from .archive import add_archive_command
 from .convert import add_convert_command
 from .echogram import add_echogram_command
 from .relay import add_relay_commands
@@ -95,6 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_sim_rig_command(sim)
     add_relay_commands(sub, sim)
     add_echogram_command(sub)
+    add_archive_command(sub)
     add_convert_command(sub)
     add_common_options(parser)  # -v, --log-file and defaults in --help, on every sub-command
     return parser
