@@ -214,7 +214,7 @@ class ArchiveStore:
     # -- creation and checks -------------------------------------------------------
     def _create(self) -> None:
         """The root group with the settings first (one write), then the arrays."""
-        from .. import __version__
+        from .._core import __version__
 
         meta = {
             "format": FORMAT,
