@@ -1,7 +1,8 @@
-"""``process_archive``: every ``.852`` file one Dask task, results into one Zarr store.
+"""``process_archive``: the ``.852`` files as Dask tasks, results into one Zarr store.
 
-The calling process plans (which files are new), submits one :func:`process_file`
-task per new file to a Dask ``distributed`` cluster, gathers the results as they
+The calling process plans (which files are new), submits :func:`process_files` tasks
+of a few new files each (about :data:`TASK_BYTES`, so Dask's cost per task is shared)
+to a Dask ``distributed`` cluster, gathers the results as they
 complete and is the store's only writer: results are buffered and appended in
 completion order, a few seconds' worth at a time, each append committed only once
 all its data is written (:meth:`ArchiveStore.append`). At most eight tasks per
@@ -22,7 +23,14 @@ from typing import Any
 
 from ..errors import InputError
 from .store import ArchiveStore, failures_csv_path
-from .tasks import FileFailure, FileResult, TaskSettings, file_checksum, process_file
+from .tasks import (
+    FileFailure,
+    FileResult,
+    TaskSettings,
+    file_checksum,
+    group_by_size,
+    process_files,
+)
 
 __all__ = ["expand_paths", "process_archive"]
 
@@ -33,6 +41,10 @@ FLUSH_SECONDS = 2.0
 FLUSH_PINGS = 200_000
 #: Tasks in flight per worker thread (keeps workers busy, bounds memory).
 IN_FLIGHT_PER_THREAD = 8
+#: A task takes files until they hold this many bytes (or :data:`TASK_MAX_FILES` files):
+#: Dask's cost per task (about 15 ms here) is then small next to the task's work.
+TASK_BYTES = 8_000_000
+TASK_MAX_FILES = 16
 
 _GLOB_CHARS = frozenset("*?[")
 
@@ -254,38 +266,40 @@ def _run(
     try:
         threads = sum(c.nthreads().values()) or 1
         limit = max(2, IN_FLIGHT_PER_THREAD * threads)
-        queue = iter(todo)
+        queue = iter(group_by_size(todo, TASK_BYTES, TASK_MAX_FILES))
 
-        def submit(path: str) -> Any:
-            future = c.submit(process_file, path, settings, pure=False)
-            future.nimscore_path = path  # type: ignore[attr-defined]
+        def submit(group: list[str]) -> Any:
+            future = c.submit(process_files, group, settings, pure=False)
+            future.nimscore_paths = group  # type: ignore[attr-defined]
             pending.add(future)
             return future
 
-        first = [submit(p) for _, p in zip(range(limit), queue, strict=False)]
+        first = [submit(g) for _, g in zip(range(limit), queue, strict=False)]
         # with_results: results are fetched in batches in the background, not one
-        # round trip per file; raise_errors=False: a failed task yields its exception.
+        # round trip per task; raise_errors=False: a failed task yields its exception.
         finished = as_completed(first, with_results=True, raise_errors=False)
-        for future, outcome in finished:
+        for future, outcomes in finished:
             pending.discard(future)
-            path = future.nimscore_path
-            if isinstance(outcome, BaseException):  # the worker died, the result could not travel
-                if not isinstance(outcome, Exception):
-                    raise outcome
-                outcome = FileFailure(path, f"{type(outcome).__name__}: {outcome}")
+            paths = future.nimscore_paths
+            if isinstance(outcomes, BaseException):  # the worker died, the result could not travel
+                if not isinstance(outcomes, Exception):
+                    raise outcomes
+                why = f"{type(outcomes).__name__}: {outcomes}"
+                outcomes = [FileFailure(p, why) for p in paths]
             future.release()
-            if isinstance(outcome, FileResult):
-                results.append(outcome)
-                buffered += outcome.n_pings
-                summary["pings"] += outcome.n_pings
-                summary["bytes"] += outcome.size_bytes
-            else:
-                log.warning("%s: %s", outcome.path, outcome.error)
-                failures.append(outcome)
+            for outcome in outcomes:
+                if isinstance(outcome, FileResult):
+                    results.append(outcome)
+                    buffered += outcome.n_pings
+                    summary["pings"] += outcome.n_pings
+                    summary["bytes"] += outcome.size_bytes
+                else:
+                    log.warning("%s: %s", outcome.path, outcome.error)
+                    failures.append(outcome)
+                done += 1
             nxt = next(queue, None)
             if nxt is not None:
                 finished.add(submit(nxt))
-            done += 1
             if bar is not None:
                 bar.update(done)
             if buffered >= FLUSH_PINGS or time.monotonic() - last_flush >= FLUSH_SECONDS:

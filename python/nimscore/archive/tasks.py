@@ -43,6 +43,7 @@ __all__ = [
     "file_checksum",
     "header_sound_speed_of",
     "process_file",
+    "process_files",
     "processor_settings",
 ]
 
@@ -286,3 +287,34 @@ def process_file(path: str | os.PathLike[str], settings: TaskSettings) -> FileRe
         return _process(name, settings)
     except Exception as exc:
         return FileFailure(name, _describe(exc))
+
+
+def process_files(paths: list[str], settings: TaskSettings) -> list[FileResult | FileFailure]:
+    """:func:`process_file` of each of ``paths``, in order: one task for several small
+    files, so the scheduler's per-task cost is shared (see :func:`group_by_size`)."""
+    return [process_file(p, settings) for p in paths]
+
+
+def group_by_size(paths: list[str], target_bytes: int, max_files: int) -> list[list[str]]:
+    """``paths`` cut, in order, into groups of about ``target_bytes`` (by file size; a
+    file that cannot be stat-ed counts as empty) and at most ``max_files`` files.
+
+    >>> group_by_size(["a", "b", "c"], 1, 2)
+    [['a', 'b'], ['c']]
+    """
+    groups: list[list[str]] = []
+    cur: list[str] = []
+    size = 0
+    for p in paths:
+        try:
+            n = os.stat(p).st_size
+        except OSError:
+            n = 0
+        cur.append(p)
+        size += n
+        if size >= target_bytes or len(cur) >= max_files:
+            groups.append(cur)
+            cur, size = [], 0
+    if cur:
+        groups.append(cur)
+    return groups
