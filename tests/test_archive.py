@@ -101,7 +101,12 @@ def read_store(path: Path) -> dict[str, dict[str, object]]:
                 entry[name] = values[lo:hi]
         entry["ping_time"] = pings["ping_time"][lo:hi].view("datetime64[ms]")
         out[str(table["path"][i])] = entry
-    assert int(sum(int(table["n_pings"][i]) for i in range(n_files))) == n_pings
+    done = [i for i in range(n_files) if table["status"][i] == "done"]
+    stored = int(sum(int(table["n_pings"][i]) for i in done))
+    # Every slot is a done file's ping or empty (file -1: a failed or duplicate file's).
+    assert stored + meta.get("n_empty", 0) == n_pings
+    assert int(np.sum(pings["file"] >= 0)) == stored
+    assert np.all(pings["range_index"][pings["file"] < 0] == -1)
     return out
 
 
@@ -227,7 +232,7 @@ def test_store_cuts_an_uncommitted_write(tmp_path: Path, monkeypatch: pytest.Mon
     with pytest.raises(KeyboardInterrupt):
         s.append(results[1:], [])
     monkeypatch.undo()
-    s.close()
+    s._unlock()  # the process is gone: no close (which trims), its lock died with it
     g = zarr.open_group(str(store), mode="r")
     assert g["range_m"].shape[0] > g.attrs["nimscore_archive"]["n_pings"]  # written, not committed
     assert_same_store(read_store(store), one)
@@ -240,6 +245,37 @@ def test_store_cuts_an_uncommitted_write(tmp_path: Path, monkeypatch: pytest.Mon
         assert r.echoes is not None
         np.testing.assert_array_equal(stored[r.path]["echoes"][:, : r.n_samples], r.echoes)
         np.testing.assert_array_equal(stored[r.path]["range_m"], r.range_m)
+
+
+def test_predicted_pings_are_those_read_852_reads(archive_dir, tmp_path: Path) -> None:
+    from nimscore.archive.regions import predict_pings
+
+    good: list[Path] = archive_dir["good"]  # type: ignore[assignment]
+    for path in [*good[:5], *good[-3:]]:
+        assert predict_pings(path) == len(read_852(path)), path.name
+    cut = archive_dir["bad"][1]  # type: ignore[index]
+    (tmp_path / "junk.852").write_bytes(b"852\x00" + bytes(700))
+    for path in (cut, tmp_path / "junk.852", tmp_path / "missing.852"):
+        assert predict_pings(path) == 0, path
+
+
+def test_a_file_that_changed_under_the_run_fails_without_a_checksum(tmp_path: Path) -> None:
+    from nimscore.archive.regions import StoredFile, process_region
+    from nimscore.archive.store import N_RANGE_SAMPLES, PING_CHUNK
+
+    sims = write_sim_files(tmp_path / "in", 2)
+    n = [len(read_852(p)) for p in sims]
+    with ArchiveStore(tmp_path / "s.zarr") as s:
+        region = s.reserve([str(p) for p in sims], [n[0] + 3, n[1]])  # file 0 "grew"
+        out = process_region(region, TaskSettings(), s.path, N_RANGE_SAMPLES, PING_CHUNK)
+        assert isinstance(out[0], FileFailure) and out[0].checksum == ""
+        assert out[0].error.startswith("ChangedFileError: ")
+        assert isinstance(out[1], StoredFile) and out[1].first_ping == n[0] + 3
+        assert s.commit([(region, out)]) == 1
+        assert s.status_of_checksum(out[1].checksum) == "done"
+    stored = read_store(tmp_path / "s.zarr")  # its slots are empty, file 1 is whole
+    assert sorted(stored) == [str(sims[1])]
+    np.testing.assert_array_equal(stored[str(sims[1])]["range_m"], _expected(sims[1])["range_m"])
 
 
 # -- whole runs on LocalClusters of 2 worker processes ---------------------------------
@@ -307,13 +343,18 @@ def test_store_reads_with_xarray(one_shot: tuple[Path, dict[str, object]]) -> No
 
     store, summary = one_shot
     ds = xr.open_zarr(store, consolidated=False)
-    assert ds.sizes["ping"] == summary["pings"] and ds.sizes["files"] == N_SIM + 5
+    n_empty = ds.attrs["nimscore_archive"]["n_empty"]
+    assert n_empty > 0  # the corrupt file's slots: its first shot looked right
+    assert ds.sizes["ping"] == summary["pings"] + n_empty and ds.sizes["files"] == N_SIM + 5
+    assert int((ds["file"] >= 0).sum()) == summary["pings"]
     assert ds["ping_time"].dtype.kind == "M" and ds["range_m"].attrs["units"] == "m"
     done = ds["status"].values == "done"
     assert int(ds["n_pings"].values[done].sum()) == summary["pings"]
-    opened = open_archive(store)
+    opened = open_archive(store)  # the pings only, without empty slots
     assert opened.attrs["nimscore_archive"]["preset"] == "robust"
-    np.testing.assert_array_equal(opened["range_m"].values, ds["range_m"].values)
+    assert opened.sizes["ping"] == summary["pings"]
+    full = ds["file"].values >= 0
+    np.testing.assert_array_equal(opened["range_m"].values, ds["range_m"].values[full])
 
 
 def test_a_second_run_processes_nothing_new(one_shot, archive_dir, client) -> None:
@@ -340,11 +381,12 @@ def test_sigterm_keeps_completed_files_and_the_resumed_run_equals_one_shot(
     script = (
         "import sys, time\n"
         "import nimscore.archive.run as run\n"
-        "from nimscore.archive.tasks import process_file\n"
-        "def slow(path, settings):\n"
-        "    time.sleep(0.1)\n"
-        "    return process_file(path, settings)\n"
-        "run.process_file = slow\n"
+        "from nimscore.archive.regions import process_region\n"
+        "def slow(region, *args):\n"  # defined in __main__: shipped to the workers by value
+        "    time.sleep(0.1 * len(region.paths))\n"
+        "    return process_region(region, *args)\n"
+        "run.process_region = slow\n"
+        "run.TASK_MAX_FILES = 2\n"
         "run.FLUSH_SECONDS = 0.0\n"
         "from nimscore.cli import main\n"
         "if __name__ == '__main__':\n"
@@ -402,6 +444,54 @@ def test_echoes_are_stored_padded_to_500_samples(archive_dir, client, tmp_path: 
         np.testing.assert_array_equal(got["echoes"][:, :n], want["echoes"])
         assert not got["echoes"][:, n:].any()
         np.testing.assert_array_equal(got["range_m"], want["range_m"])
+
+
+def test_workers_writing_regions_that_share_chunks_lose_nothing(
+    archive_dir, client, tmp_path: Path
+) -> None:
+    """60 one-file regions, all in the first chunk, written by 2 workers at once."""
+    from nimscore.archive.regions import predict_pings, process_region
+    from nimscore.archive.store import N_RANGE_SAMPLES, PING_CHUNK
+
+    good: list[Path] = archive_dir["good"]  # type: ignore[assignment]
+    sims = good[:60]
+    path = tmp_path / "shared.zarr"
+    with ArchiveStore(path) as s:
+        regions = [s.reserve([str(p)], [predict_pings(p)]) for p in sims]
+        assert regions[-1].ping_stop <= PING_CHUNK  # every region shares chunk 0
+        futures = [
+            client.submit(
+                process_region, r, TaskSettings(), os.path.abspath(s.path), N_RANGE_SAMPLES,
+                PING_CHUNK, pure=False,
+            )
+            for r in regions
+        ]  # fmt: skip
+        outcomes = client.gather(futures)
+        assert s.commit(list(zip(regions, outcomes, strict=True))) == len(sims)
+    stored = read_store(path)
+    for p in sims:
+        want = _expected(p)
+        for name in ("range_m", "range_index", "device_range_m", "ping_time"):
+            np.testing.assert_array_equal(stored[str(p)][name], want[name], err_msg=p.name)
+
+
+def test_the_same_bytes_twice_get_one_copy_of_pings_and_a_duplicate_row(
+    archive_dir, client, tmp_path: Path
+) -> None:
+    from nimscore.archive import open_archive, process_archive
+
+    good: list[Path] = archive_dir["good"]  # type: ignore[assignment]
+    twin = Path(shutil.copy(good[3], tmp_path / "twin.852"))
+    store = tmp_path / "dup.zarr"
+    summary = process_archive([good[3], twin, good[4]], store, client=client, progress=False)
+    assert (summary["processed"], summary["duplicates"], summary["failed"]) == (2, 1, 0)
+    ds = open_archive(store)
+    assert list(ds["status"].values) == ["done", "duplicate", "done"]
+    assert ds["error"].values[1] == f"same bytes as {good[3]}"
+    want = [_expected(good[3])["range_m"], _expected(good[4])["range_m"]]
+    np.testing.assert_array_equal(ds["range_m"].values, np.concatenate(want))
+    again = process_archive([good[3], twin, good[4]], store, client=client, progress=False)
+    assert (again["processed"], again["skipped"]) == (0, 3)
 
 
 # -- the command line and the imports ---------------------------------------------------

@@ -1,12 +1,19 @@
 """``process_archive``: the ``.852`` files as Dask tasks, results into one Zarr store.
 
-The calling process plans (which files are new), submits :func:`process_files` tasks
-of a few new files each (about :data:`TASK_BYTES`, so Dask's cost per task is shared)
-to a Dask ``distributed`` cluster, gathers the results as they
-complete and is the store's only writer: results are buffered and appended in
-completion order, a few seconds' worth at a time, each append committed only once
-all its data is written (:meth:`ArchiveStore.append`). At most eight tasks per
-worker thread are in flight, so memory stays bounded however many files there are.
+The calling process plans (which files are new) and cuts the new files, in order,
+into tasks of a few files each (about :data:`TASK_BYTES`, so Dask's cost per task is
+shared). For each task it reserves a region of the store
+(:meth:`ArchiveStore.reserve`: the rows its files' pings will fill, known from the
+files' sizes, :mod:`nimscore.archive.regions`) and submits
+:func:`~nimscore.archive.regions.process_region` to a Dask ``distributed`` cluster:
+the worker reads and ranges the files and writes their pings into the store itself,
+so the writing is spread over the workers like the rest of the work. Only the files'
+rows come back; the calling process commits regions in the order reserved, a few
+seconds' worth at a time (:meth:`ArchiveStore.commit`: the file rows, then the
+committed lengths, one atomic metadata write). At most eight tasks per worker
+thread are in flight, so memory stays bounded however many files there are. On a
+stop, tasks not started are cancelled and those running are waited for (they would
+otherwise go on writing rows a next run may reserve again).
 
 Dask is imported inside :func:`process_archive` only: ``import nimscore`` (and
 ``import nimscore.archive``) never loads it.
@@ -22,23 +29,18 @@ from collections.abc import Iterable
 from typing import Any
 
 from ..errors import InputError
-from .store import ArchiveStore, failures_csv_path
-from .tasks import (
-    FileFailure,
-    FileResult,
-    TaskSettings,
-    file_checksum,
-    group_by_size,
-    process_files,
-)
+from .regions import Region, predict_pings, process_region
+from .store import N_RANGE_SAMPLES, PING_CHUNK, ArchiveStore, failures_csv_path
+from .tasks import FileFailure, TaskSettings, file_checksum, group_by_size
 
 __all__ = ["expand_paths", "process_archive"]
 
 log = logging.getLogger(__name__)
 
-#: Append buffered results at least this often (seconds) and at this many pings.
+#: Commit the regions written so far at most this often (seconds).
 FLUSH_SECONDS = 2.0
-FLUSH_PINGS = 200_000
+#: Longest wait, after a stop, for tasks already running to finish (seconds).
+DRAIN_SECONDS = 60.0
 #: Tasks in flight per worker thread (keeps workers busy, bounds memory).
 IN_FLIGHT_PER_THREAD = 8
 #: A task takes files until they hold this many bytes (or :data:`TASK_MAX_FILES` files):
@@ -238,40 +240,61 @@ def _run(
     progress: bool,
     summary: dict[str, Any],
 ) -> None:
-    """Submit, gather and store; on any exit, store what arrived and cancel the rest."""
+    """Reserve, submit, commit in order; on any exit, commit what is written and drain."""
     from dask.distributed import as_completed
 
     from ..progress import Progress
 
     c, to_close = _connect(client, workers, scheduler)
     bar = Progress(len(todo), "archive") if progress else None
-    results: list[FileResult] = []
-    failures: list[FileFailure] = []
-    buffered = 0
-    last_flush = time.monotonic()
+    store = os.path.abspath(archive.path)
+    #: Regions submitted and not yet committed, in reservation order, with their
+    #: outcomes once their task has returned.
+    waiting: dict[int, tuple[Region, list[Any] | None]] = {}
+    order: list[int] = []
     done = 0
+    last_commit = time.monotonic()
+    pending: dict[Any, Region] = {}
 
-    def flush() -> None:
-        nonlocal results, failures, buffered, last_flush
-        before = archive.n_files
-        archive.append(results, failures)
-        stored = archive.n_files - before - len(failures)
+    def commit(force: bool) -> None:
+        nonlocal last_commit, order
+        while order and waiting[order[0]][0].row_start < archive.n_files:  # committed
+            del waiting[order.pop(0)]  # (a stop came between the store's commit and here)
+        ready: list[tuple[Region, list[Any]]] = []
+        for start in order:
+            region, outcomes = waiting[start]
+            if outcomes is None:
+                break
+            ready.append((region, outcomes))
+        if not ready:
+            return
+        if not force and time.monotonic() - last_commit < FLUSH_SECONDS:
+            return
+        stored = archive.commit(ready)
+        n_files = sum(len(r.paths) for r, _ in ready)
+        failed = sum(isinstance(o, FileFailure) for _, outs in ready for o in outs)
         summary["processed"] += stored
-        summary["duplicates"] += len(results) - stored
-        summary["failed"] += len(failures)
-        results, failures, buffered = [], [], 0
-        last_flush = time.monotonic()
+        summary["failed"] += failed
+        summary["duplicates"] += n_files - stored - failed
+        for region, _ in ready:
+            del waiting[region.row_start]
+        order = order[len(ready) :]
+        last_commit = time.monotonic()
 
-    pending: set[Any] = set()
     try:
         threads = sum(c.nthreads().values()) or 1
         limit = max(2, IN_FLIGHT_PER_THREAD * threads)
         queue = iter(group_by_size(todo, TASK_BYTES, TASK_MAX_FILES))
 
         def submit(group: list[str]) -> Any:
-            future = c.submit(process_files, group, settings, pure=False)
-            future.nimscore_paths = group  # type: ignore[attr-defined]
-            pending.add(future)
+            region = archive.reserve(group, [predict_pings(p) for p in group])
+            future = c.submit(
+                process_region, region, settings, store, N_RANGE_SAMPLES, PING_CHUNK,
+                pure=False,
+            )  # fmt: skip
+            pending[future] = region
+            waiting[region.row_start] = (region, None)
+            order.append(region.row_start)
             return future
 
         first = [submit(g) for _, g in zip(range(limit), queue, strict=False)]
@@ -279,42 +302,68 @@ def _run(
         # round trip per task; raise_errors=False: a failed task yields its exception.
         finished = as_completed(first, with_results=True, raise_errors=False)
         for future, outcomes in finished:
-            pending.discard(future)
-            paths = future.nimscore_paths
-            if isinstance(outcomes, BaseException):  # the worker died, the result could not travel
+            region = pending.pop(future)
+            if isinstance(outcomes, BaseException):  # the worker died, or the task raised
                 if not isinstance(outcomes, Exception):
                     raise outcomes
                 why = f"{type(outcomes).__name__}: {outcomes}"
-                outcomes = [FileFailure(p, why) for p in paths]
+                outcomes = [FileFailure(p, why) for p in region.paths]
             future.release()
             for outcome in outcomes:
-                if isinstance(outcome, FileResult):
-                    results.append(outcome)
-                    buffered += outcome.n_pings
+                if isinstance(outcome, FileFailure):
+                    log.warning("%s: %s", outcome.path, outcome.error)
+                else:
                     summary["pings"] += outcome.n_pings
                     summary["bytes"] += outcome.size_bytes
-                else:
-                    log.warning("%s: %s", outcome.path, outcome.error)
-                    failures.append(outcome)
                 done += 1
+            waiting[region.row_start] = (region, outcomes)
             nxt = next(queue, None)
             if nxt is not None:
                 finished.add(submit(nxt))
             if bar is not None:
                 bar.update(done)
-            if buffered >= FLUSH_PINGS or time.monotonic() - last_flush >= FLUSH_SECONDS:
-                flush()
+            commit(force=False)
     finally:
-        if pending:
-            c.cancel(list(pending))
         try:
-            if results or failures:
-                flush()
+            if pending:
+                c.cancel(list(pending))
+                _drain(c, [f.key for f in pending])
         finally:
-            for obj in to_close:
-                obj.close()
-    stored_pings = summary["pings"]
+            try:
+                commit(force=True)
+            finally:
+                for obj in to_close:
+                    obj.close()
     log.info(
         "%s: %d files stored (%d pings), %d failed",
-        archive.path, summary["processed"], stored_pings, summary["failed"],
+        archive.path, summary["processed"], summary["pings"], summary["failed"],
+    )  # fmt: skip
+
+
+def _running(keys: set[str], dask_worker: Any = None) -> list[str]:
+    """On a worker: which of `keys` it is still executing (cancelled tasks included)."""
+    state = dask_worker.state
+    return [str(ts.key) for ts in (state.executing | state.long_running) if str(ts.key) in keys]
+
+
+def _drain(c: Any, keys: list[Any]) -> None:
+    """Wait (at most :data:`DRAIN_SECONDS`) until no worker still runs one of `keys`.
+
+    Cancelling a running task does not stop it: it would go on writing its region
+    after this run ends, where the next run may have reserved the same rows.
+    """
+    names = {str(k) for k in keys}
+    deadline = time.monotonic() + DRAIN_SECONDS
+    while time.monotonic() < deadline:
+        try:
+            busy = c.run(_running, names)
+        except Exception as exc:  # the cluster is gone: nothing runs there any more
+            log.debug("drain: %s", exc)
+            return
+        if not any(busy.values()):
+            return
+        time.sleep(0.05)
+    log.warning(
+        "tasks still running %.0f s after the run stopped; do not restart this store "
+        "until the cluster is idle", DRAIN_SECONDS,
     )  # fmt: skip

@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError, NimscoreError
+from .regions import Region, StoredFile, chunk_locks, region_columns, write_region
 from .tasks import PRESETS, FileFailure, FileResult
 
 __all__ = [
@@ -128,7 +129,8 @@ FILE_COLUMNS: dict[str, tuple[str, Any, dict[str, str]]] = {
     "sound_speed_source": ("str", "", {"long_name": "given, header, or default"}),
 }
 
-_PING_CHUNK = 65536
+#: Pings per chunk of the per-ping arrays (``echoes``: 4096, a divisor of it).
+PING_CHUNK = 65536
 _ECHO_CHUNK = 4096
 _FILE_CHUNK = 4096
 
@@ -223,6 +225,7 @@ class ArchiveStore:
             "nimscore_version": str(__version__),
             "n_pings": 0,
             "n_files": 0,
+            "n_empty": 0,
         }
         zarr = _zarr()
         self._group = zarr.create_group(self.path, zarr_format=3, attributes={ATTR: meta})
@@ -235,7 +238,7 @@ class ArchiveStore:
         for name, (dtype, fill, attrs) in PING_COLUMNS.items():
             if name not in have:
                 g.create_array(  # uncompressed: the single writer's time is the ceiling
-                    name, shape=(0,), chunks=(_PING_CHUNK,), dtype=dtype, fill_value=fill,
+                    name, shape=(0,), chunks=(PING_CHUNK,), dtype=dtype, fill_value=fill,
                     dimension_names=["ping"], attributes=attrs, compressors=None,
                 )  # fmt: skip
         if self.settings["echoes"] and "echoes" not in have:
@@ -294,8 +297,13 @@ class ArchiveStore:
 
     def _load_index(self) -> None:
         meta = self._group.attrs[ATTR]
+        self._meta = dict(meta)
+        #: The open arrays (opening one reads its metadata: once, not per append).
+        self._arrays = {name: self._group[name] for name in (*self._ping_names(), *FILE_COLUMNS)}
         self.n_pings = int(meta["n_pings"])
         self.n_files = int(meta["n_files"])
+        #: Ends of the regions reserved so far (:meth:`reserve`), committed or not.
+        self._reserved_pings, self._reserved_rows = self.n_pings, self.n_files
         rows = self.n_files
         table = {
             name: (self._group[name][:rows] if rows else np.zeros(0))
@@ -338,12 +346,21 @@ class ArchiveStore:
 
     # -- writing ---------------------------------------------------------------------
     def append(self, results: Sequence[FileResult], failures: Sequence[FileFailure]) -> None:
-        """Write files' pings and rows, then commit them (one atomic metadata write).
+        """Write files' pings and rows here, then commit them (one atomic metadata write).
 
-        A result whose checksum is already done is dropped (a duplicate file). The
-        block is shielded from nimscore's stop signals; if it is interrupted anyway
-        (a hard kill), nothing of it is committed and the next open cuts it away.
+        The single-process way in (the Dask run reserves regions for its workers
+        instead, :meth:`reserve`). A result whose checksum is already done is dropped
+        (a duplicate file). The block is shielded from nimscore's stop signals; if it
+        is interrupted anyway (a hard kill), nothing of it is committed and the next
+        open cuts it away.
+
+        Raises
+        ------
+        StoreError
+            If regions are reserved and not yet committed (a run is writing).
         """
+        if self._reserved_pings != self.n_pings or self._reserved_rows != self.n_files:
+            raise StoreError(f"{self.path}: regions are reserved for a run; append after it")
         fresh: list[FileResult] = []
         seen: set[str] = set()
         for result in results:
@@ -355,46 +372,126 @@ class ArchiveStore:
         if not fresh and not failures:
             return
         with _shield():
-            self._write(fresh, failures)
-        if failures:
-            self.write_failures_csv()
-
-    def _write(self, results: list[FileResult], failures: Sequence[FileFailure]) -> None:
-        g = self._group
-        p0, f0 = self.n_pings, self.n_files
-        n_new = sum(r.n_pings for r in results)
-        if n_new:
-            columns = _ping_columns(results, f0)
-            p1 = p0 + n_new
-            for name, values in columns.items():
-                array = g[name]
-                array.resize((p1,))
-                array[p0:p1] = values
-            if self.settings["echoes"]:
-                echoes = np.zeros((n_new, N_RANGE_SAMPLES), np.uint8)
-                at = 0
-                for r in results:
-                    assert r.echoes is not None, "the tasks ran without echoes=True"
-                    echoes[at : at + r.n_pings, : r.echoes.shape[1]] = r.echoes
-                    at += r.n_pings
-                array = g["echoes"]
-                array.resize((p1, N_RANGE_SAMPLES))
-                array[p0:p1] = echoes
-        rows = _file_rows(results, failures, p0)
-        f1 = f0 + len(rows["path"])
-        for name, (dtype, _, _) in FILE_COLUMNS.items():
-            array = g[name]
-            array.resize((f1,))
-            array[f0:f1] = np.asarray(rows[name], dtype=object if dtype == "str" else dtype)
-        meta = dict(g.attrs[ATTR])
-        meta.update(n_pings=p0 + n_new, n_files=f1)
-        g.attrs.update({ATTR: meta})  # the commit point
-        self.n_pings, self.n_files = p0 + n_new, f1
-        for i in range(len(rows["path"])):
-            self._remember(
-                rows["path"][i], rows["checksum"][i], rows["status"][i], rows["error"][i],
-                rows["size_bytes"][i], rows["mtime_ns"][i],
+            region = self.reserve(
+                [r.path for r in fresh] + [f.path for f in failures],
+                [r.n_pings for r in fresh] + [0] * len(failures),
+            )
+            columns = region_columns(
+                region, [*fresh, *[None] * len(failures)], bool(self.settings["echoes"]),
+                N_RANGE_SAMPLES,
             )  # fmt: skip
+            write_region(self.path, region, columns, PING_CHUNK)
+            stored = [StoredFile.of(r, at) for r, at in zip(fresh, region.offsets(), strict=False)]
+            self.commit([(region, [*stored, *failures])])
+
+    def reserve(self, paths: Sequence[str], slots: Sequence[int]) -> Region:
+        """The next region: `slots` ping rows per file of `paths`, and a row each.
+
+        The ping arrays are grown (geometrically, in whole chunks) to hold it before
+        this returns, so a worker can write its region at once; :meth:`close` trims
+        them to the committed length. Regions are committed in the order reserved.
+        """
+        region = Region(self._reserved_pings, self._reserved_rows, tuple(paths), tuple(slots))
+        stop = region.ping_stop
+        for name in self._ping_names():
+            array = self._arrays[name]
+            if stop > array.shape[0]:
+                chunk = array.chunks[0]
+                grown = max(stop, 2 * array.shape[0], PING_CHUNK)
+                array.resize((-(-grown // chunk) * chunk, *array.shape[1:]))
+        self._reserved_pings, self._reserved_rows = stop, region.row_start + len(paths)
+        return region
+
+    def commit(self, done: Sequence[tuple[Region, Sequence[StoredFile | FileFailure]]]) -> int:
+        """Commit regions whose pings are written: their file rows, then the lengths.
+
+        `done` holds the next regions in reservation order, each with its files'
+        outcomes in order. A stored file whose checksum is already done (the same
+        bytes under another name, or twice in one run) gets a ``duplicate`` row and
+        its slots are emptied (``file`` = -1), so no ping is stored twice. Returns
+        the number of files newly stored.
+        """
+        if not done:
+            return 0
+        p0, f0 = self.n_pings, self.n_files
+        if done[0][0].ping_start != p0 or done[0][0].row_start != f0:
+            raise StoreError(f"{self.path}: regions must be committed in the order reserved")
+        outcomes: list[StoredFile | FileFailure] = []
+        statuses: list[str] = []
+        errors: list[str] = []
+        empty = 0
+        blank: list[tuple[int, int]] = []
+        seen: dict[str, str] = {}
+        at_ping, at_row = p0, f0
+        for region, files in done:
+            if region.ping_start != at_ping or region.row_start != at_row:
+                raise StoreError(f"{self.path}: committed regions must be contiguous")
+            if len(files) != len(region.paths):
+                raise StoreError(f"{self.path}: a region's outcomes do not match its files")
+            for outcome, slots in zip(files, region.slots, strict=True):
+                outcomes.append(outcome)
+                if isinstance(outcome, FileFailure):
+                    statuses.append("failed")
+                    errors.append(outcome.error)
+                    empty += slots
+                    continue
+                first = seen.get(outcome.checksum)
+                if first is None and self._by_checksum.get(outcome.checksum) == "done":
+                    first = "a file stored by an earlier run"
+                if first is not None:
+                    log.info("%s: same bytes as %s; not stored twice", outcome.path, first)
+                    statuses.append("duplicate")
+                    errors.append(f"same bytes as {first}")
+                    blank.append((outcome.first_ping, outcome.n_pings))
+                    empty += slots
+                    continue
+                seen[outcome.checksum] = outcome.path
+                statuses.append("done")
+                errors.append("")
+                empty += slots - outcome.n_pings
+            at_ping, at_row = region.ping_stop, region.row_start + len(region.paths)
+        rows = _file_rows(outcomes, statuses, errors)
+        with _shield():
+            if blank:
+                self._blank(blank)
+            f1 = f0 + len(outcomes)
+            for name, (dtype, _, _) in FILE_COLUMNS.items():
+                values = np.asarray(rows[name], dtype=object if dtype == "str" else dtype)
+                self._put_rows(name, f0, values)
+            meta = dict(self._meta)
+            meta.update(n_pings=at_ping, n_files=f1, n_empty=int(meta.get("n_empty", 0)) + empty)
+            self._group.attrs.update({ATTR: meta})  # the commit point
+            # What this process knows follows the store in the same shielded block.
+            self._meta = meta
+            self.n_pings, self.n_files = at_ping, f1
+            self._reserved_pings = max(self._reserved_pings, at_ping)
+            self._reserved_rows = max(self._reserved_rows, f1)
+            for i in range(len(outcomes)):
+                self._remember(
+                    rows["path"][i], rows["checksum"][i], rows["status"][i], rows["error"][i],
+                    rows["size_bytes"][i], rows["mtime_ns"][i],
+                )  # fmt: skip
+        if "failed" in statuses:
+            self.write_failures_csv()
+        return statuses.count("done")
+
+    def _blank(self, spans: list[tuple[int, int]]) -> None:
+        """Empty the slots of duplicates (``file`` = -1), under the chunk locks of a run."""
+        array = self._arrays["file"]
+        for start, n in spans:
+            region = Region(start, 0, ("",), (n,))
+            with chunk_locks(self.path, region, PING_CHUNK):
+                array[start : start + n] = np.full(n, -1, np.int32)
+
+    def _put_rows(self, name: str, start: int, values: np.ndarray) -> None:
+        """Write rows of the files table at `start`, growing it by whole chunks if needed."""
+        array = self._arrays[name]
+        stop = start + len(values)
+        if stop > array.shape[0]:
+            chunk = array.chunks[0]
+            grown = max(stop, 2 * array.shape[0], chunk)
+            array.resize((-(-grown // chunk) * chunk,))
+        array[start:stop] = values
 
     def failures(self) -> list[tuple[str, str, str]]:
         """``(file, error, checksum)`` of every file whose last row is ``failed``."""
@@ -418,13 +515,23 @@ class ArchiveStore:
         return out
 
     def close(self) -> None:
-        """Write the failure list and release the store."""
+        """Trim the arrays to the committed lengths, write the failure list, release."""
         if self._lock is None:
             return
         try:
+            with _shield():
+                self._trim()
             self.write_failures_csv()
         finally:
             self._unlock()
+
+    def _trim(self) -> None:
+        """Give every array its committed length (they grow ahead of it while writing)."""
+        for names, length in ((self._ping_names(), self.n_pings), (FILE_COLUMNS, self.n_files)):
+            for name in names:
+                array = self._arrays[name]
+                if array.shape[0] != length:
+                    array.resize((length, *array.shape[1:]))
 
     def _unlock(self) -> None:
         lock, self._lock = self._lock, None
@@ -470,45 +577,29 @@ class _Fd:
         os.close(self.fd)
 
 
-def _ping_columns(results: list[FileResult], first_file: int) -> dict[str, np.ndarray]:
-    """The per-ping arrays of ``results``, concatenated, with their file rows."""
-    cat = np.concatenate
-    return {
-        "file": cat([np.full(r.n_pings, first_file + i, np.int32) for i, r in enumerate(results)]),
-        "ping_in_file": cat([np.arange(r.n_pings, dtype=np.int32) for r in results]),
-        "ping_time": cat([r.ping_time.astype("datetime64[ms]").view(np.int64) for r in results]),
-        "range_m": cat([r.range_m for r in results]),
-        "range_index": cat([r.range_index for r in results]).astype(np.int32),
-        "confidence": cat([r.confidence for r in results]),
-        "device_range_m": cat([r.device_range_m for r in results]),
-        "start_gain_db": cat([r.start_gain_db for r in results]).astype(np.float32),
-        "range_setting_m": cat([r.range_setting_m for r in results]).astype(np.float32),
-        "head_angle_deg": cat([r.head_angle_deg for r in results]),
-    }
-
-
 def _file_rows(
-    results: list[FileResult], failures: Sequence[FileFailure], first_ping: int
+    outcomes: Sequence[StoredFile | FileFailure], statuses: list[str], errors: list[str]
 ) -> dict[str, list[Any]]:
     rows: dict[str, list[Any]] = {name: [] for name in FILE_COLUMNS}
-    at = first_ping
-    for r in results:
-        values = {
-            "path": r.path, "checksum": r.checksum, "status": "done", "error": "",
-            "n_pings": r.n_pings, "first_ping": at, "size_bytes": r.size_bytes,
-            "mtime_ns": r.mtime_ns, "n_samples": r.n_samples, "n_bad_times": r.n_bad_times,
-            "sound_speed_m_s": r.sound_speed_m_s, "sound_speed_source": r.sound_speed_source,
-        }  # fmt: skip
-        at += r.n_pings
-        for name, value in values.items():
-            rows[name].append(value)
-    for f in failures:
-        values = {
-            "path": f.path, "checksum": f.checksum, "status": "failed", "error": f.error,
-            "n_pings": 0, "first_ping": -1, "size_bytes": f.size_bytes, "mtime_ns": f.mtime_ns,
-            "n_samples": -1, "n_bad_times": -1, "sound_speed_m_s": np.nan,
-            "sound_speed_source": "",
-        }  # fmt: skip
+    for outcome, status, error in zip(outcomes, statuses, errors, strict=True):
+        if status == "done":
+            assert isinstance(outcome, StoredFile)
+            values = {
+                "path": outcome.path, "checksum": outcome.checksum, "status": status,
+                "error": "", "n_pings": outcome.n_pings, "first_ping": outcome.first_ping,
+                "size_bytes": outcome.size_bytes, "mtime_ns": outcome.mtime_ns,
+                "n_samples": outcome.n_samples, "n_bad_times": outcome.n_bad_times,
+                "sound_speed_m_s": outcome.sound_speed_m_s,
+                "sound_speed_source": outcome.sound_speed_source,
+            }  # fmt: skip
+        else:
+            values = {
+                "path": outcome.path, "checksum": outcome.checksum, "status": status,
+                "error": error, "n_pings": 0, "first_ping": -1,
+                "size_bytes": outcome.size_bytes, "mtime_ns": outcome.mtime_ns,
+                "n_samples": -1, "n_bad_times": -1, "sound_speed_m_s": np.nan,
+                "sound_speed_source": "",
+            }  # fmt: skip
         for name, value in values.items():
             rows[name].append(value)
     return rows
@@ -534,4 +625,6 @@ def open_archive(path: str | os.PathLike[str]) -> Any:
         raise StoreError(f"{os.fspath(path)}: not a nimscore archive store")
     ds = xr.open_zarr(os.fspath(path), consolidated=False)
     ds = ds.isel(ping=slice(0, int(meta["n_pings"])), files=slice(0, int(meta["n_files"])))
+    if int(meta.get("n_empty", 0)):  # the slots of failed and duplicate files
+        ds = ds.isel(ping=np.flatnonzero(ds["file"].values >= 0))
     return ds

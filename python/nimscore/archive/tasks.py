@@ -163,10 +163,13 @@ def header_sound_speed_of(data: Any, n_shots: int, shot_size: int) -> float | No
     """
     if n_shots <= 0:
         return None
-    shots = np.frombuffer(data, dtype=np.uint8, count=n_shots * shot_size)
-    shots = shots.reshape(n_shots, shot_size)
-    hi = shots[:, VELOCITY].astype(np.int64)
-    lo = shots[:, VELOCITY + 1].astype(np.int64)
+    # Strided slices copy the two bytes of each shot: no NumPy view exports the
+    # buffer, so a memory map can be closed at once (BufferError otherwise).
+    end = n_shots * shot_size
+    hi = np.frombuffer(bytes(data[VELOCITY:end:shot_size]), dtype=np.uint8).astype(np.int64)
+    lo = np.frombuffer(bytes(data[VELOCITY + 1 : end : shot_size]), dtype=np.uint8)
+    k = min(len(hi), len(lo))
+    hi, lo = hi[:k], lo[:k].astype(np.int64)
     values = ((hi & 0x7F) << 8 | lo) / 10.0
     ok = (hi & 0x80 != 0) & (values >= _PLAUSIBLE[0]) & (values <= _PLAUSIBLE[1])
     if not ok.any():
@@ -256,7 +259,7 @@ def _mapped_header_sound_speed(path: str, n_shots: int) -> float | None:
 
     with open(path, "rb") as stream, mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ) as m:
         shot_size = int.from_bytes(m[4:6], "big")
-        value = header_sound_speed_of(m, n_shots, shot_size)  # its views are gone on return
+        value = header_sound_speed_of(m, n_shots, shot_size)  # copies, no view of m
     return value
 
 
