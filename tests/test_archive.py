@@ -510,7 +510,29 @@ def test_api_refuses_conflicting_arguments(tmp_path: Path) -> None:
         process_archive([], store, workers=0)
     with pytest.raises(InputError, match="sound_speed"):
         process_archive([], store, sound_speed_m_s=900.0)
+    with pytest.raises(InputError, match="water_temp"):
+        process_archive([], store, sound_speed_m_s=1450.0, water_temp_c=10.0)
+    with pytest.raises(InputError, match="water_temp"):
+        process_archive([], store, water_temp_c=120.0)
     assert not store.exists()
+
+
+def test_water_temperature_and_names_that_look_like_patterns(
+    archive_dir, client, tmp_path: Path
+) -> None:
+    from nimscore.archive import open_archive, process_archive
+    from nimscore.sound import fresh_water_sound_speed
+
+    good: list[Path] = archive_dir["good"]  # type: ignore[assignment]
+    odd = Path(shutil.copy(good[0], tmp_path / "lake[1].852"))  # a glob would miss it
+    summary = process_archive([odd], tmp_path / "t.zarr", client=client, water_temp_c=8.0)
+    assert summary["processed"] == 1
+    ds = open_archive(tmp_path / "t.zarr")
+    c = fresh_water_sound_speed(8.0)
+    assert ds["path"].values[0] == str(odd)
+    assert ds["sound_speed_source"].values[0] == "water temperature 8 degC (Marczak 1997)"
+    assert ds["sound_speed_m_s"].values[0] == c
+    np.testing.assert_array_equal(ds["range_m"].values, _expected(good[0], c)["range_m"])
 
 
 def test_cli_usage_errors_exit_2(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
@@ -523,6 +545,9 @@ def test_cli_usage_errors_exit_2(tmp_path: Path, caplog: pytest.LogCaptureFixtur
     assert exc.value.code == 2
     with pytest.raises(SystemExit) as exc:
         main(["archive", "x.852", "--out", "s.zarr", "--preset", "fast"])
+    assert exc.value.code == 2
+    with pytest.raises(SystemExit) as exc:
+        main(["archive", "x.852", "--out", "s.zarr", "--sound-speed", "1450", "--water-temp", "9"])
     assert exc.value.code == 2
 
 

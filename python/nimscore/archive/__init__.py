@@ -1,8 +1,9 @@
 """Reprocessing whole archives of ``.852`` recordings on Dask, into one Zarr store.
 
-* :func:`process_archive` (:mod:`nimscore.archive.run`): one task per file on a Dask
-  ``distributed`` cluster (a local one by default), results written by the calling
-  process into one store; resumable and idempotent, failures listed, never fatal.
+* :func:`process_archive` (:mod:`nimscore.archive.run`): tasks of a few files each on
+  a Dask ``distributed`` cluster (a local one by default); each task writes its files'
+  pings into its own region of one store (:mod:`nimscore.archive.regions`), the
+  calling process commits; resumable and idempotent, failures listed, never fatal.
 * :class:`ArchiveStore` (:mod:`nimscore.archive.store`): the Zarr store, its layout
   and file index (``docs/archive.md``).
 * :func:`process_file` (:mod:`nimscore.archive.tasks`): the per-file task, a pure

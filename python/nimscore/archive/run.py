@@ -54,20 +54,22 @@ _GLOB_CHARS = frozenset("*?[")
 def expand_paths(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]) -> list[str]:
     """Absolute, de-duplicated paths, in the order given (a glob pattern: sorted matches).
 
-    A string with ``*``, ``?`` or ``[`` is a glob pattern (``**`` recursive); any
-    other string or path is one file.
+    A ``str`` with ``*``, ``?`` or ``[`` is a glob pattern (``**`` recursive); any
+    other string, and any :class:`os.PathLike` (a :class:`pathlib.Path`), is one file,
+    whatever characters its name holds.
 
     Examples
     --------
-    >>> paths = expand_paths(["b.852", "a.852", "b.852"])
-    >>> paths == [os.path.abspath("b.852"), os.path.abspath("a.852")]
+    >>> from pathlib import Path
+    >>> paths = expand_paths(["b.852", "a.852", "b.852", Path("c[1].852")])
+    >>> paths == [os.path.abspath(p) for p in ("b.852", "a.852", "c[1].852")]
     True
     """
     items = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
     out: dict[str, None] = {}
     for item in items:
         name = os.fspath(item)
-        if _GLOB_CHARS & set(name):
+        if isinstance(item, str) and _GLOB_CHARS & set(name):
             for match in sorted(glob.glob(name, recursive=True)):
                 if os.path.isfile(match):
                     out.setdefault(os.path.abspath(match), None)
@@ -133,6 +135,7 @@ def process_archive(
     workers: int | None = None,
     scheduler: str | None = None,
     sound_speed_m_s: float | None = None,
+    water_temp_c: float | None = None,
     preset: str = "robust",
     echoes: bool = False,
     progress: bool = True,
@@ -157,6 +160,9 @@ def process_archive(
     sound_speed_m_s : float, optional
         The water's sound speed for every file (1300-1700 m/s); default each file's
         header value, else 1500 m/s (recorded per file in ``sound_speed_source``).
+    water_temp_c : float, optional
+        Instead of `sound_speed_m_s`: the water temperature (0-95 degC), whose
+        fresh-water sound speed (Marczak 1997) is used for every file.
     preset : {"robust", "seed", "scanning-head"}
         The echo core's mode and parameters.
     echoes : bool
@@ -180,7 +186,8 @@ def process_archive(
     ------
     InputError
         For a bad argument (two of `client`, `scheduler`, `workers`, a sound speed outside
-        1300-1700 m/s, ``workers < 1``, an unknown preset).
+        1300-1700 m/s, both a sound speed and a water temperature, ``workers < 1``, an
+        unknown preset).
     StoreError
         If the store was made with other settings, or is being written by another
         process.
@@ -201,12 +208,22 @@ def process_archive(
         raise InputError("workers", "sets up a local cluster: not with a client or scheduler")
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise InputError("workers", f"must be a whole number >= 1, got {workers!r}")
+    if sound_speed_m_s is not None and water_temp_c is not None:
+        raise InputError("water_temp_c", "give a sound speed or a water temperature, not both")
+    source = "given"
+    if water_temp_c is not None:
+        from ..sound import fresh_water_sound_speed
+
+        sound_speed_m_s = fresh_water_sound_speed(water_temp_c)
+        source = f"water temperature {float(water_temp_c):g} degC (Marczak 1997)"
     if sound_speed_m_s is not None:
         from ..sound import range_scale
 
         range_scale(sound_speed_m_s)  # the bounds check
     files = expand_paths(paths)
-    settings = TaskSettings(preset=preset, sound_speed_m_s=sound_speed_m_s, echoes=echoes)
+    settings = TaskSettings(
+        preset=preset, sound_speed_m_s=sound_speed_m_s, echoes=echoes, sound_speed_source=source
+    )
     summary: dict[str, Any] = {
         "files": len(files), "skipped": 0, "processed": 0, "duplicates": 0, "failed": 0,
         "pings": 0, "bytes": 0, "seconds": 0.0, "store": os.fspath(store),

@@ -2,20 +2,24 @@
 
 Layout (zarr format 3, one group; ``docs/archive.md`` has the full table):
 
-* dimension ``ping``: one entry per ping of every file done, each file's pings
-  contiguous and in file order: ``file`` (the file's row in the files table),
-  ``ping_in_file``, ``ping_time``, ``range_m``, ``range_index``, ``confidence``,
-  ``device_range_m``, ``start_gain_db``, ``range_setting_m``, ``head_angle_deg``,
-  and with ``echoes=True`` ``echoes`` (``ping`` x ``range_sample``).
+* dimension ``ping``: one slot per ping of every file done, each file's pings
+  contiguous and in file order: ``file`` (the file's row in the files table, -1 in
+  an empty slot: see :mod:`nimscore.archive.regions`), ``ping_in_file``,
+  ``ping_time``, ``range_m``, ``range_index``, ``confidence``, ``device_range_m``,
+  ``start_gain_db``, ``range_setting_m``, ``head_angle_deg``, and with
+  ``echoes=True`` ``echoes`` (``ping`` x ``range_sample``).
 * dimension ``files``: the file index, append-only: ``path``, ``checksum``
-  (SHA-256), ``status`` (``done`` or ``failed``), ``error``, ``n_pings``,
-  ``first_ping``, ``size_bytes``, ``mtime_ns``, ``n_samples``, ``n_bad_times``,
-  ``sound_speed_m_s``, ``sound_speed_source``.
-* the root group's attribute ``nimscore_archive`` holds the run settings and the
-  committed lengths ``n_pings`` and ``n_files``.
+  (SHA-256), ``status`` (``done``, ``failed`` or ``duplicate``), ``error``,
+  ``n_pings``, ``first_ping``, ``size_bytes``, ``mtime_ns``, ``n_samples``,
+  ``n_bad_times``, ``sound_speed_m_s``, ``sound_speed_source``.
+* the root group's attribute ``nimscore_archive`` holds the run settings, the
+  committed lengths ``n_pings`` and ``n_files``, and ``n_empty`` (empty slots).
 
-Crash safety: :meth:`ArchiveStore.append` writes the pings first, then the file
-rows, then the committed lengths (one atomic metadata write). Only that last write
+Writing: :meth:`ArchiveStore.reserve` hands out regions (rows of both dimensions)
+in order, growing the ping arrays ahead; whoever holds a region writes its pings
+(a Dask worker, or :meth:`ArchiveStore.append` in this process);
+:meth:`ArchiveStore.commit` then writes the regions' file rows and the committed
+lengths (one atomic metadata write), in reservation order. Only that last write
 makes a file done; whatever an interruption left beyond the committed lengths is
 cut away when the store is next opened for writing, and :func:`open_archive`
 never shows it. The failure list (a CSV) names the files whose last
@@ -66,7 +70,7 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 #: Version of the layout, in the root attribute ``nimscore_archive["format"]``.
-FORMAT = 1
+FORMAT = 2
 ATTR = "nimscore_archive"
 #: Samples per ping of the ``echoes`` array (the 852's most; 252-sample pings are
 #: padded with 0, ``files.n_samples`` says how many are real).

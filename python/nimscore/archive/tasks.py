@@ -91,11 +91,15 @@ class TaskSettings:
         else 1500 m/s (the source is recorded per file).
     echoes : bool
         Return the echo amplitudes too.
+    sound_speed_source : str
+        Where `sound_speed_m_s` came from, as each file's ``sound_speed_source``
+        records it (``"given"``, or the water temperature it was computed from).
     """
 
     preset: str = "robust"
     sound_speed_m_s: float | None = None
     echoes: bool = False
+    sound_speed_source: str = "given"
 
 
 @dataclass
@@ -221,7 +225,7 @@ def _process(path: str, settings: TaskSettings) -> FileResult | FileFailure:
     except Exception as exc:  # unreadable, corrupt or truncated: a failure, never a stop
         return FileFailure(path, _describe(exc), checksum, st.st_size, st.st_mtime_ns)
     if settings.sound_speed_m_s is not None:
-        c, source = float(settings.sound_speed_m_s), "given"
+        c, source = float(settings.sound_speed_m_s), settings.sound_speed_source
     else:
         header = _mapped_header_sound_speed(path, len(rec))
         if header is not None:

@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from pathlib import Path
 from typing import Any
 
 from ..errors import NimscoreError
@@ -55,14 +56,16 @@ def _archive(args: argparse.Namespace) -> int:
     from ..archive import process_archive
     from ..archive.run import expand_paths
 
-    if not expand_paths(args.paths):
+    paths = expand_paths(args.paths)  # once: the run gets them as files, never patterns
+    if not paths:
         raise NimscoreError(f"no file matches {' '.join(args.paths)}")
     summary = process_archive(
-        args.paths,
+        [Path(p) for p in paths],
         args.out,
         workers=args.workers,
         scheduler=args.scheduler,
         sound_speed_m_s=args.sound_speed,
+        water_temp_c=args.water_temp,
         preset=args.preset,
         echoes=args.echoes,
         progress=not args.no_progress,
@@ -98,10 +101,16 @@ def add_archive_command(subparsers: Any) -> None:
         "--scheduler", default=None, metavar="tcp://HOST:PORT",
         help="run on the Dask cluster of this scheduler instead",
     )  # fmt: skip
-    p.add_argument(
+    speed = p.add_mutually_exclusive_group()
+    speed.add_argument(
         "--sound-speed", type=float, default=None, metavar="M/S",
         help="the water's sound speed for every file (1300-1700 m/s); default each "
         "file's header value, else 1500 m/s",
+    )  # fmt: skip
+    speed.add_argument(
+        "--water-temp", type=float, default=None, metavar="C",
+        help="water temperature, degC: every file at the sound speed of fresh water at "
+        "it (Marczak 1997)",
     )  # fmt: skip
     p.add_argument(
         "--preset", choices=["robust", "seed", "scanning-head"], default="robust",
