@@ -4,11 +4,21 @@ The CIDCO echo-sounder recording (917 pings of 500 samples, 10 m range) is cut
 into positions of 12 consecutive pings, as a survey reads one position, and
 every position is read once per round. About half of them have no bed that
 the edge finder accepts (``no_bed``: an early return), so the figure is for this
-recording's mix; ``extra_info`` records it.
+recording's mix; ``extra_info`` records it. NumPy only (no Rust twin, no
+baseline), 1 thread.
+
+Run for numbers:
+    python -m pytest benches/bench_semantic.py --benchmark-enable -s -p no:cacheprovider
+
+The result is checked: every position's estimate equals the one computed again
+untimed on the same pings (nothing carries over between calls), with
+``no_bed`` the bed values are NaN, otherwise the estimate lies in its bracket,
+and some positions have a bed.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
@@ -16,6 +26,8 @@ import numpy as np
 
 from nimscore.io import read_852
 from nimscore.semantic import BedEstimate, bed_reflectivity
+
+from . import record
 
 CIDCO = (
     Path(__file__).resolve().parents[1]
@@ -45,9 +57,18 @@ def test_bed_reflectivity_throughput(benchmark) -> None:
         return out
 
     out = benchmark(run)
+    record(benchmark, "bed", "numpy", "nimscore.semantic.bed_reflectivity (NumPy)", 1)
     assert len(out) == n_pos and all(e.n_pings == PINGS_PER_POSITION for e in out)
+    again = [bed_reflectivity(p, range_m) for p in positions]
+    assert repr(out) == repr(again)  # NaN-aware, field by field
+    for e in out:
+        assert "tvg_assumed" in e.flags
+        if "no_bed" in e.flags:
+            assert math.isnan(e.r_db) and math.isnan(e.line_thickness_m)
+        elif not math.isnan(e.r_db):
+            assert e.r_db_lo <= e.r_db <= e.r_db_hi
     with_bed = sum("no_bed" not in e.flags for e in out)
-    assert with_bed > 0
+    assert 0 < with_bed < n_pos
     benchmark.extra_info["positions"] = n_pos
     benchmark.extra_info["positions_with_bed"] = with_bed
     benchmark.extra_info["positions_per_s"] = n_pos / min(times)
