@@ -5,9 +5,9 @@ In CI they run once each with --benchmark-disable, so they never rot; every row
 checks what it returned against the other side of its comparison (see
 docs/benchmarks.md). The baselines: ``nimscore.reference`` (NumPy with Python
 loops: per ping, per sample in the spline's recursion, per value in cluster_1d),
-scipy's compiled ``cspline1d`` for the smoother, and a vectorised NumPy
-``cluster_1d``. Rust rows that compare with a baseline run on 1 thread; the 2
-thread rows are the Rust batch's own scaling.
+scipy's ``cspline1d`` (vectorised NumPy around a compiled sosfilt) for the
+smoother, and a vectorised NumPy ``cluster_1d``. Rust rows that compare with a
+baseline run on 1 thread; the 2 thread rows are the Rust batch's own scaling.
 """
 
 from __future__ import annotations
@@ -63,9 +63,13 @@ def assert_ping_equal(rust: nimscore.PingResult, want: tuple) -> None:
 # -- one ping ------------------------------------------------------------------------------
 
 
+def ping_group(mode: str) -> str:
+    return f"one ping, {mode} mode (500 real samples), 1 thread"
+
+
 @pytest.mark.parametrize("mode", ["robust", "seed"])
-@pytest.mark.benchmark(group="one ping (500 real samples), 1 thread")
 def test_ping_rust(benchmark, echo, mode):
+    benchmark.group = ping_group(mode)
     r = benchmark(nimscore.EchoProcessor(10.0, mode=mode).process, echo)
     record(benchmark, f"ping {mode}", "rust", "rust (through Python)", 1)
     assert_ping_equal(r, ref.EchoProcessor(10.0, mode=mode).process(echo))
@@ -73,8 +77,8 @@ def test_ping_rust(benchmark, echo, mode):
 
 
 @pytest.mark.parametrize("mode", ["robust", "seed"])
-@pytest.mark.benchmark(group="one ping (500 real samples), 1 thread")
 def test_ping_reference(benchmark, echo, mode):
+    benchmark.group = ping_group(mode)
     r = benchmark(ref.EchoProcessor(10.0, mode=mode).process, echo)
     record(benchmark, f"ping {mode}", "reference", REF_LOOP, 1, against=("rust",))
     assert_ping_equal(nimscore.EchoProcessor(10.0, mode=mode).process(echo), r)
@@ -176,7 +180,7 @@ def test_smooth_scipy(benchmark, smooth_input):
         benchmark,
         "smooth",
         "scipy",
-        "scipy.signal.cspline1d + cspline1d_eval (compiled C)",
+        "scipy.signal.cspline1d + cspline1d_eval (vectorised NumPy + compiled sosfilt)",
         1,
         against=("rust",),
     )
