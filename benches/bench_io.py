@@ -51,7 +51,7 @@ def test_read_852_100mb(benchmark, big_852: tuple[Path, int]) -> None:
         rec.echoes.reshape(copies, n, 500), np.broadcast_to(one.echoes, (copies, n, 500))
     )
     np.testing.assert_array_equal(np.asarray(rec.range_m)[-n:], np.asarray(one.range_m))
-    record(benchmark, "read_852", "read", "nimscore.io.read_852", 1)
+    record(benchmark, "read_852", "read", "nimscore.io.read_852 (Python + NumPy)", 1)
     benchmark.extra_info["file_MB"] = round(size / 1e6, 1)
     if benchmark.stats is not None:  # None under --benchmark-disable
         stats = benchmark.stats.stats
