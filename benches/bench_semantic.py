@@ -37,6 +37,17 @@ CIDCO = (
     / "cidco-2016-11-18-echosounder.852"
 )
 PINGS_PER_POSITION = 12
+#: BedEstimate's float fields (NaN where there is no value).
+NUMBER_FIELDS = (
+    "r_db",
+    "r_db_lo",
+    "r_db_hi",
+    "eq61_db",
+    "roughness",
+    "e1",
+    "e2",
+    "line_thickness_m",
+)
 
 
 def test_bed_reflectivity_throughput(benchmark) -> None:
@@ -60,7 +71,10 @@ def test_bed_reflectivity_throughput(benchmark) -> None:
     record(benchmark, "bed", "numpy", "nimscore.semantic.bed_reflectivity (NumPy)", 1)
     assert len(out) == n_pos and all(e.n_pings == PINGS_PER_POSITION for e in out)
     again = [bed_reflectivity(p, range_m) for p in positions]
-    assert repr(out) == repr(again)  # NaN-aware, field by field
+    for e, f in zip(out, again, strict=True):
+        assert e.flags == f.flags and e.n_pings == f.n_pings
+        numbers = [(getattr(e, k), getattr(f, k)) for k in NUMBER_FIELDS]
+        assert all(a == b or (math.isnan(a) and math.isnan(b)) for a, b in numbers)
     for e in out:
         assert "tvg_assumed" in e.flags
         if "no_bed" in e.flags:
