@@ -120,7 +120,7 @@ def test_batch_rust(benchmark, pings, batch_ref, threads):
 
 
 @pytest.mark.benchmark(group="batch: 200 real pings")
-def test_batch_reference(benchmark, pings, batch_ref):
+def test_batch_reference(benchmark, pings):
     p = ref.EchoProcessor(10.0)
     out = benchmark.pedantic(p.process_batch, args=(pings[:N_BATCH],), rounds=3, iterations=1)
     record(
