@@ -10,7 +10,7 @@ on warm page cache and the monotonic clock, each into a fresh store:
 
 * ``read``: :func:`read_852` over every file (the I/O and decoding bound);
 * ``loop``: the archive without Dask, one process: :func:`process_file` per file,
-  :meth:`ArchiveStore.append` per 200 000 pings (as :func:`process_archive` buffers);
+  :meth:`ArchiveStore.append` per 200 000 pings (the store written by this process);
 * ``dask1`` / ``dask2``: :func:`process_archive` on an already started LocalCluster
   of 1 / 2 worker processes (its start-up is reported apart, ``cluster_start_s``).
 
@@ -20,8 +20,10 @@ on warm page cache and the monotonic clock, each into a fresh store:
 
 Reported in ``extra_info`` (and printed with ``-s``): MB/s of .852 and pings/s of
 each, the ratios ``dask2 / dask1`` (goal >= 1.7 on 2 cores) and ``dask1 / loop``,
-and the per-file Dask overhead ``(t_dask1 - t_loop) / N_FILES``. Not a timed
-assertion: only the results' consistency is checked.
+and the per-file Dask overhead ``(t_dask1 - t_loop) / N_FILES`` (with Dask the workers
+write their own pings, so ``dask1`` does the loop's work plus Dask's). Not a timed
+assertion: the stores' contents are checked (every ping of both Dask runs equals the
+loop's).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ import pytest
 
 REAL = Path(__file__).resolve().parents[1] / "tests" / "data" / "real"
 SOURCES = (REAL / "cidco-2016-11-18-echosounder.852", REAL / "hanse2012-scanningsonar.852")
-N_FILES = 80
+N_FILES = 160
 REPEAT = {640: 3, 384: 2}  # copies of the recording per file, by shot size
 
 
@@ -92,7 +94,7 @@ def test_archive_throughput(benchmark, tmp_path: Path) -> None:  # type: ignore[
                 result = process_file(p, TaskSettings())
                 assert isinstance(result, FileResult)
                 results.append(result)
-                if sum(r.n_pings for r in results) >= 200_000:  # as process_archive buffers
+                if sum(r.n_pings for r in results) >= 200_000:  # a bounded buffer
                     store.append(results, [])
                     results = []
             store.append(results, [])
@@ -131,6 +133,16 @@ def test_archive_throughput(benchmark, tmp_path: Path) -> None:  # type: ignore[
                 summary, times[1] = _timed(run)
             assert summary["processed"] == n and summary["pings"] == n_pings
         info[f"cluster_start_s_{workers}w"] = round(t_start, 2)
+    # What was timed is right: both Dask stores hold the loop's pings, in the same order.
+    import numpy as np
+
+    from nimscore.archive import open_archive
+
+    want = open_archive(tmp_path / "loop.zarr")
+    for workers in (1, 2):
+        got = open_archive(tmp_path / f"dask{workers}.zarr")
+        for name in ("range_m", "range_index", "device_range_m", "ping_time"):
+            np.testing.assert_array_equal(got[name].values, want[name].values, err_msg=name)
 
     def rates(name: str, seconds: float) -> None:
         info[f"{name}_MB_per_s"] = round(total_mb / seconds, 1)
