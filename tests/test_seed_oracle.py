@@ -98,7 +98,7 @@ def _sim_sets() -> list[PingSet]:
 
 @pytest.fixture(scope="module")
 def ping_sets(echosounder, scanning) -> list[PingSet]:
-    """300 echo-sounder pings (down), 150 scanning-head pings (side), 140 simulated."""
+    """300 echo-sounder pings (down), 150 scanning-head pings (side), 120 simulated."""
     real = [
         PingSet(
             "cidco-echosounder", "down", float(echosounder.range_m[0]), echosounder.echoes[:300]
@@ -207,8 +207,8 @@ def test_cspline1d_port_matches_scipy(echosounder):
 def test_oracle_agrees_with_seed_mode(ping_sets):
     """Thesis constants: all >= 300 real and simulated pings agree exactly, and every range.
 
-    590 pings (450 real: 300 echo-sounder, 150 scanning-head; 140 simulated)
-    and their 59 groups of 10, every mount: no tolerance but the metres
+    570 pings (450 real: 300 echo-sounder, 150 scanning-head; 120 simulated)
+    and their 57 groups of 10, every mount: no tolerance but the metres
     conversion of the range (see :func:`_same_range`).
     """
     total = Tally()
@@ -221,7 +221,7 @@ def test_oracle_agrees_with_seed_mode(ping_sets):
         total.pings += t.pings
         total.groups += t.groups
     assert real >= 300 and total.pings - real >= 100
-    assert total.groups >= 50
+    assert total.groups >= 50 and total.pings >= 560
 
 
 def test_depth_is_up_plus_down(ping_sets):
@@ -292,12 +292,14 @@ def test_oracle_agrees_at_drawn_parameters(ping_sets, params, which):
         assert mine == core, (s.name, start)
     assert [m[0] if m else -1 for m in mine] == index.tolist()
     if sum(len(m) for m in mine) <= MAX_CLUSTERED:
+        event("range over the pings compared")
         got = _oracle_range(mine, c, remove_by_value=False)
         assert _same_range(got, proc.estimate(pings), proc.resolution_m), (s.name, start, got)
 
 
 @pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,
     reason="the thesis's cspline1d got an int array and (scipy of 2008) returned truncated "
     "integer coefficients; nimscore's seed mode computes them in float64",
 )
@@ -313,6 +315,7 @@ def test_integer_spline_as_the_thesis_ran_it(ping_sets):
 
 @pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,
     reason="python-cluster removes merged entries by value and loses or doubles equal values "
     "(exhuma/python-cluster#11); nimscore's get_range clusters by plain single linkage",
 )
