@@ -3,9 +3,13 @@
 What the seed's code does and this copy keeps:
 
 * "the spline" is the B-spline *coefficient* array of ``cspline1d``, not the
-  smoothed signal (the seed also doubles the echo before smoothing; the
-  smoother is linear and doubling is exact in floating point, so that changes
-  nothing and is left out);
+  smoothed signal, computed in float64 (the seed also doubles the echo before
+  smoothing; this smoother is linear and doubling is exact in floating point, so
+  that changes nothing and is left out). The thesis's own run differed: its echo
+  was an integer array and the scipy of 2008 returned ``cspline1d`` in the
+  input's dtype, so its coefficients were truncated to integers at every step
+  (there doubling did matter). nimscore keeps the float coefficients the method
+  means; ``tests/test_seed_oracle.py`` runs the literal port both ways;
 * maxima are the seed's local maxima of those coefficients;
 * nearest-neighbour pass: for ``k`` over all maxima but the last, a maximum at
   or below ``min_index`` is removed (the last one is never checked); of a pair
