@@ -5,10 +5,21 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from hypothesis import settings
+from hypothesis import HealthCheck, settings
 
+# "ci" (loaded by default, what CI runs): few examples, the same ones every run.
+# "long" (pytest --hypothesis-profile=long, docs/testing.md): a random search of
+# 5000 examples per test, new ones each run; a failure prints its seed and blob.
 settings.register_profile("ci", max_examples=60, deadline=None, derandomize=True)
 settings.register_profile("dev", max_examples=200, deadline=None)
+settings.register_profile(
+    "long",
+    max_examples=5000,
+    deadline=None,
+    derandomize=False,
+    print_blob=True,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
 settings.load_profile("ci")
 
 REAL = Path(__file__).resolve().parent / "data" / "real"
