@@ -179,6 +179,7 @@ def mutated(draw: st.DrawFn, sources: list[bytes], shots: bool = False) -> bytes
 # --- .852 files: read_852 and iter_852 ---------------------------------------------------
 
 SHOT_SIZE = {0: 128, 252: 384, 500: 640}  # echo samples -> bytes per shot
+RANGE_AT = 107  # the reply header's range byte (0..255, passed through as recorded)
 
 
 def _write(path: Path, frames: list[bytes], seconds: int) -> bytes:
@@ -218,6 +219,21 @@ def _check_record_bytes(data: bytes, offset: int, n_samples: int, echo: np.ndarr
     return offset + size
 
 
+def check_tail(data: bytes, offset: int, allow_truncated: bool) -> None:
+    """Bytes left after the last record read: only a shot cut short, with `allow_truncated`.
+
+    The partial shot may be of any size (a splice can end in a larger one):
+    its own prefix, when in, is ``852`` and gives a size longer than what is left.
+    """
+    tail = len(data) - offset
+    assert tail >= 0
+    if tail:
+        assert allow_truncated
+        if tail >= 8:
+            assert data[offset : offset + 3] == b"852"
+            assert int.from_bytes(data[offset + 4 : offset + 6], "big") > tail
+
+
 def check_recording(data: bytes, rec: Any, allow_truncated: bool, strict: bool) -> None:
     """What read_852 returned is the file's content, not silent garbage."""
     n, n_samples = rec.echoes.shape
@@ -226,12 +242,11 @@ def check_recording(data: bytes, rec: Any, allow_truncated: bool, strict: bool) 
     assert not rec.echoes.flags.writeable
     offset = 0
     for i in range(n):
+        assert rec.range_m[i] == data[offset + RANGE_AT]  # the header byte, as recorded
         offset = _check_record_bytes(data, offset, n_samples, rec.echoes[i])
-    tail = len(data) - offset
-    assert tail == 0 or (allow_truncated and 0 < tail < SHOT_SIZE[n_samples])
+    check_tail(data, offset, allow_truncated)
     for name in ("range_m", "profile_range_m", "head_angle_deg", "start_gain_db", "timestamps"):
         assert len(getattr(rec, name)) == n, name
-    assert np.all((rec.range_m >= 0) & (rec.range_m <= 127))
     assert np.all(np.isfinite(rec.head_angle_deg)) and np.all(np.isfinite(rec.start_gain_db))
     assert rec.n_bad_times == int(np.sum(np.isnat(rec.timestamps)))
     assert not strict or rec.n_bad_times == 0
@@ -243,8 +258,9 @@ def check_records(data: bytes, records: list[Any], allow_truncated: bool) -> Non
     for r in records:
         n_samples = r.header.data_bytes
         assert KINDS[r.header.kind.encode()][0] == n_samples
+        assert r.header.range_m == data[offset + RANGE_AT]
         offset = _check_record_bytes(data, offset, n_samples, r.echo)
-    assert offset == len(data) or (allow_truncated and offset < len(data))
+    check_tail(data, offset, allow_truncated)
 
 
 @relaxed
