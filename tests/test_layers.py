@@ -95,6 +95,7 @@ def test_the_doc_declares_an_order() -> None:
     assert len(set(layers.values())) >= 6, layers
     assert layers["nimscore.errors"] < layers["nimscore.echo"] < layers["nimscore.devices"]
     assert layers["nimscore.survey"] < layers["nimscore.sim"] < layers["nimscore.cli"]
+    assert layers["nimscore.evidence"] == layers["nimscore.cli"]  # the report sits at the top
 
 
 def test_every_module_has_a_layer() -> None:

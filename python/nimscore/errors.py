@@ -28,6 +28,7 @@ __all__ = [
     "MissingDependencyError",
     "NimscoreError",
     "ProtocolError",
+    "SourceCheckoutError",
     "TruncatedFileError",
 ]
 
@@ -109,6 +110,27 @@ class MissingDependencyError(NimscoreError, ImportError):
         super().__init__(
             f'{what} needs {package}, an optional extra: pip install "nimscore[{extra}]"',
             name=package,
+        )
+
+
+class SourceCheckoutError(NimscoreError, FileNotFoundError):
+    """A feature needs the source checkout (tests/, its data) and this is an installed copy.
+
+    ``nimscore evidence`` scores the package on the real recordings vendored in
+    ``tests/data/real`` and on the test-side generators; an installed wheel has neither.
+
+    Examples
+    --------
+    >>> print(SourceCheckoutError("real figures", "/opt/x"))
+    real figures: need a source checkout of nimscore (tests/ beside python/); /opt/x is not one
+    """
+
+    def __init__(self, what: str, where: str) -> None:
+        self.what = what
+        self.where = where
+        super().__init__(
+            f"{what}: need a source checkout of nimscore (tests/ beside python/); "
+            f"{where} is not one"
         )
 
 

@@ -20,6 +20,8 @@
 * ``nimscore calibrate``: the magnet-cable tick calibration, simulated.
 * ``nimscore archive 'GLOB' --out STORE.zarr``: every ping of many recordings ranged
   on Dask into one Zarr store (docs/archive.md).
+* ``nimscore evidence [--json F] [--markdown F] [--write-readme README.md]``: every
+  accuracy figure the README quotes, recomputed (a source checkout; docs/evidence.md).
 
 Every command takes ``-v`` (INFO log lines on stderr) and ``--log-file PATH``
 (the log, with ISO 8601 UTC timestamps, appended to PATH), before or after its
@@ -44,6 +46,7 @@ from ._signals import exit_code
 from .archive import add_archive_command
 from .convert import add_convert_command
 from .echogram import add_echogram_command
+from .evidence import add_evidence_command
 from .relay import add_relay_commands
 from .sediment import add_sediment_command
 from .sim_rig import add_sim_rig_command
@@ -100,6 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_echogram_command(sub)
     add_archive_command(sub)
     add_convert_command(sub)
+    add_evidence_command(sub)
     add_common_options(parser)  # -v, --log-file and defaults in --help, on every sub-command
     return parser
 
