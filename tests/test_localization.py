@@ -204,6 +204,17 @@ def test_layout_rejects_crowded_markers():
 # ----------------------------------------------------------------------------- decoding
 
 LAYOUT = CableLayout(30.0, 2.0)
+#: The shuttle speeds the decoder is checked at (m/s).
+SPEEDS = (0.05, 0.1, 0.2, 0.3)
+#: The simulated runs' seeds: every figure is asserted on each (or pooled over them).
+SEEDS = (7, 8, 9, 10, 11)
+#: Share of marker passes placed within 1 cm with the speed estimated from the two
+#: sensors' lag (no controller speed), pooled over SEEDS, at every speed. Without the
+#: controller a marker fix is a bonus on top of the ticks: 6 of 10 still bound the tick
+#: drift between fixes. (The former floor, 70% on seed 7 alone, was that seed's result:
+#: pooled over SEEDS the measured share is about 70% at 0.1 and 0.3 m/s, and single seeds
+#: go down to 47%; python -m nimscore.evidence --only localization.)
+ESTIMATED_SPEED_MIN = 0.6
 OFFSET = 0.04  # the offset housing: sensor 2 4 cm up the cable from sensor 1
 HOUSINGS = pytest.mark.parametrize("gap", [0.0, OFFSET], ids=["seed-housing", "offset-housing"])
 
@@ -235,10 +246,13 @@ def _passes(layout, run):
 
 
 @HOUSINGS
-@pytest.mark.parametrize("speed", [0.05, 0.1, 0.2, 0.3])
-def test_every_marker_pass_decoded(speed, gap):
+@pytest.mark.parametrize("speed", SPEEDS)
+@pytest.mark.parametrize("seed", SEEDS)
+def test_every_marker_pass_decoded(speed, gap, seed):
+    # With the controller's speed every pass must be decoded: a missed or wrong
+    # marker is a position error of metres, so the requirement is all of them.
     legs = [(29.5, speed), (-0.5, speed)]
-    run = simulate_cable(LAYOUT, legs, start_m=-0.5, seed=7, sensor_gap_m=gap)
+    run = simulate_cable(LAYOUT, legs, start_m=-0.5, seed=seed, sensor_gap_m=gap)
     dec = HallDecoder(LAYOUT, sensor_gap_m=gap)
     dets = _feed(dec, run, run.commanded_mps, seed=int(speed * 100))
     passes = _passes(LAYOUT, run)
@@ -260,16 +274,20 @@ def test_streaming_matches_one_chunk(gap):
         assert _feed(HallDecoder(LAYOUT, sensor_gap_m=gap), run, run.commanded_mps, seed) == whole
 
 
-@pytest.mark.parametrize("speed", [0.05, 0.1, 0.2, 0.3])
+@pytest.mark.parametrize("speed", SPEEDS)
 def test_speed_and_direction_estimated_from_the_sensors(speed):
     # only the offset housing can: its two sensors see each magnet in turn
     legs = [(29.5, speed), (-0.5, speed)]
-    run = simulate_cable(LAYOUT, legs, start_m=-0.5, seed=7, sensor_gap_m=OFFSET)
-    dets = _feed(HallDecoder(LAYOUT, sensor_gap_m=OFFSET), run, None)
-    right = [d for d in dets if abs(run.position_at(d.time) - d.position_m) < 0.01]
-    assert len(right) >= 0.7 * 2 * len(LAYOUT)
-    truth = np.sign(np.interp([d.time for d in dets], run.times, run.velocities))
-    assert np.mean(truth == [d.direction for d in dets]) > 0.9
+    right = direction = total = 0
+    for seed in SEEDS:
+        run = simulate_cable(LAYOUT, legs, start_m=-0.5, seed=seed, sensor_gap_m=OFFSET)
+        dets = _feed(HallDecoder(LAYOUT, sensor_gap_m=OFFSET), run, None)
+        right += sum(abs(run.position_at(d.time) - d.position_m) < 0.01 for d in dets)
+        truth = np.sign(np.interp([d.time for d in dets], run.times, run.velocities))
+        direction += int(np.sum(truth == [d.direction for d in dets]))
+        total += len(dets)
+    assert right >= ESTIMATED_SPEED_MIN * 2 * len(LAYOUT) * len(SEEDS)
+    assert direction > 0.9 * total
 
 
 def test_seed_housing_needs_the_commanded_speed():

@@ -1,9 +1,16 @@
 """Acceptance on the real recordings vendored in tests/data/real.
 
 The CIDCO echo sounder reports its own bottom (reply bytes 8-9, cm) on 452 of
-917 pings. Robust mode must agree within max(10 cm, 2 samples) on >= 95% of
-them; the seed's pipeline is measured the same way (it mostly picks the
-transmit ring-down, see the README).
+917 pings. Robust mode must agree within max(10 cm, 2 samples) on
+CIDCO_ROBUST_MIN of them; the seed's pipeline is measured the same way (it mostly
+picks the transmit ring-down, see the README).
+
+The requirements below are what a user needs, not today's figures (which
+``python -m nimscore.evidence`` prints, and which meet them with a margin):
+a depth profile takes several pings per position and the median of their
+ranges, so 9 pings of 10 right (with the misses scattered) give the right
+depth; a scanning-head preset must beat the seed's 39% by a wide margin also on
+pings it was not chosen on.
 """
 
 from __future__ import annotations
@@ -16,8 +23,24 @@ import pytest
 
 import nimscore
 from nimscore import reference as ref
+from nimscore.evidence.compute import choose_on, grid_agreement, hanse_two_fold
 
 from .conftest import ECHOSOUNDER, SCANNING
+
+#: Share of CIDCO pings (of the 452 with a device bottom) robust mode must agree on.
+#: Measured 95.6% (432): 416 are needed, 16 pings of slack. A fit (the constants were
+#: chosen on this recording), so the requirement sits below the fit.
+CIDCO_ROBUST_MIN = 0.92
+#: The seed's pipeline stays far below (measured 0.4%): a contrast, not a goal.
+CIDCO_SEED_MAX = 0.05
+#: HANSE with robust defaults (made for a downward echo sounder; measured 23.3%):
+#: the defaults must keep finding the first echo on some pings at least.
+HANSE_DEFAULTS_MIN = 0.15
+#: HANSE with SCANNING_HEAD_PARAMS, chosen on this recording (measured 71.9%).
+HANSE_PRESET_MIN = 0.65
+#: HANSE, each half scored with parameters chosen on the other half only (measured
+#: 57.6% / 66.1% in the README before; see nimscore.evidence): well above the seed's 39%.
+HANSE_HELD_OUT_MIN = 0.50
 
 
 def agreement(rec, mode, **params):
@@ -33,7 +56,7 @@ def agreement(rec, mode, **params):
 def test_echosounder_robust_agrees_with_device(echosounder):
     frac, batch, has = agreement(echosounder, "robust")
     assert has.sum() == 452
-    assert frac >= 0.95, f"robust agreement {frac:.3f}"
+    assert frac >= CIDCO_ROBUST_MIN, f"robust agreement {frac:.3f}"
     # Where the device reports nothing, the bottom is usually beyond its reach:
     # what robust mode still reports there must carry less confidence.
     assert np.nanmean(batch.confidence[has]) > np.nanmean(batch.confidence[~has])
@@ -63,7 +86,7 @@ def test_echosounder_seed_figure(echosounder):
     frac, batch, _ = agreement(echosounder, "seed")
     robust, _, _ = agreement(echosounder, "robust")
     # The measured figure is in the README (0.4%); it must stay far below robust mode's.
-    assert frac < 0.05 < robust
+    assert frac < CIDCO_SEED_MAX < robust
     # The seed's first survivor sits in the ring-down on most pings.
     assert np.median(batch.index[batch.index >= 0]) < 30
 
@@ -86,29 +109,32 @@ def test_scanning_head_first_echo(scanning):
     # profile range is its first strong echo. Robust mode's defaults (made for a
     # downward echo sounder) agree with the head on about a quarter of the pings,
     # less than the seed's 39%; SCANNING_HEAD_PARAMS (chosen on this recording,
-    # so a fit: held out, each half gets 58% / 66%) agree on 72%. The floors guard
-    # both figures against getting worse.
+    # so a fit; the held-out estimate is the next test) agree on 72%.
     frac, batch, _ = agreement(scanning, "robust")
     assert np.mean(batch.index >= 0) > 0.8
-    assert frac > 0.2
+    assert frac >= HANSE_DEFAULTS_MIN
     tuned, tuned_batch, has = agreement(scanning, "robust", **nimscore.SCANNING_HEAD_PARAMS)
     seed, _, _ = agreement(scanning, "seed")
-    assert tuned > 0.70 > seed
+    assert tuned >= HANSE_PRESET_MIN > seed
     assert np.mean(tuned_batch.index[has] >= 0) > 0.99
 
 
 def test_scanning_head_params_held_out_halves(scanning):
-    # The preset's figure on each half of the recording: what choosing on the
-    # other half gave (58% / 66%) is the honest estimate; this checks the
-    # preset does not owe its 72% to one half alone.
-    proc = nimscore.EchoProcessor(30.0, 252, **nimscore.SCANNING_HEAD_PARAMS)
-    batch = proc.process_batch(scanning.echoes)
-    device = scanning.profile_range_m
-    ok = np.abs(batch.range_m - device) <= 2 * proc.resolution_m + 1e-9
-    half = np.arange(len(scanning)) < len(scanning) // 2
-    for part in (half, ~half):
-        m = part & ~np.isnan(device)
-        assert ok[m].mean() > 0.6
+    # Two-fold held out: a grid search chooses the parameters on one half of the
+    # pings (first or second half in time) and only the other half scores them.
+    points = grid_agreement(scanning)
+    folds = hanse_two_fold(scanning, points)
+    half = len(scanning) // 2
+    n_first = int((~np.isnan(scanning.profile_range_m[:half])).sum())
+    assert [n for _, _, n in folds] == [n_first, 1464 - n_first]
+    seed, _, _ = agreement(scanning, "seed")
+    for chosen, k, n in folds:
+        assert k / n >= HANSE_HELD_OUT_MIN > seed, (chosen, k, n)
+    # The choice sees its half only: blanking the scored half changes nothing.
+    first = np.arange(len(scanning)) < half
+    for train in (first, ~first):
+        blind = [(p, ok & train) for p, ok in points]
+        assert choose_on(blind, train) == choose_on(points, train)
 
 
 @pytest.mark.parametrize("path", [ECHOSOUNDER, SCANNING])

@@ -185,6 +185,11 @@ def test_package_does_not_import_the_harness() -> None:
     from pathlib import Path
 
     package = Path(se.__file__).resolve().parents[2] / "python" / "nimscore"
+    # nimscore.evidence is the one exception: it reports the harness's figures, runs only
+    # in a source checkout and raises SourceCheckoutError elsewhere (tests/test_evidence.py).
+    evidence = package / "evidence"
     for path in package.rglob("*.py"):
+        if evidence in path.parents:
+            continue
         text = path.read_text(encoding="utf-8")
         assert "sediment_eval" not in text and "tests.support" not in text, path

@@ -3,7 +3,8 @@
 Ground truth (ray casting), the echo format, the ring-down, the sediment
 signatures of seed §6.2, determinism, speed, and the integration check: the
 robust echo pipeline finds the synthetic lake bed as well as it finds the real
-one (>= 95 % within max(10 cm, 2 samples)), and the seed's pipeline does not.
+one (LAKE_ROBUST_MIN_MEAN within max(10 cm, 2 samples) over several seeds, and
+no seed below LAKE_ROBUST_MIN_PER_SEED), and the seed's pipeline does not.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from hypothesis import strategies as st
 
 import nimscore
 from nimscore.errors import InputError
+from nimscore.evidence.compute import LAKE_SEEDS, lake_agreement, lake_pings
 from nimscore.sim import (
     CLAY,
     MUD,
@@ -390,33 +392,38 @@ def test_multiples_sit_at_k_depth_minus_z():
 # --- the integration check ------------------------------------------------------------------
 
 
+#: Mean agreement with the simulator's truth over LAKE_SEEDS that robust mode must reach,
+#: and what no single seed may fall below. A user needs the bed on 9 pings of 10 (the
+#: profile takes a median of several); the simulator is tuned to look like CIDCO, where
+#: the requirement is 92%. Measured (python -m nimscore.evidence --only lake): see
+#: docs/evidence.md.
+LAKE_ROBUST_MIN_MEAN = 0.93
+LAKE_ROBUST_MIN_PER_SEED = 0.90
+
+
 @pytest.fixture(scope="module")
-def lake_pings(lake):
-    """200 pings at random places along the transect: train 0, 10 m, sway 2 deg, z = 6 cm.
+def lake_agreements():
+    """Per seed of LAKE_SEEDS: (robust k, seed-mode k, n) on 200 random lake pings.
 
-    The head 6 cm below the surface, as the seed mounted it on NIMS-AQ (§5.3).
+    Each seed is its own lake (World.lake(seed)), noise and places; train 0, 10 m,
+    sway 2 deg, the head 6 cm below the surface, as the seed mounted it on NIMS-AQ (§5.3).
     """
-    synth = EchoSynth(lake, seed=0)
-    xs = np.random.default_rng(123).uniform(0.0, 70.0, 200)
-    return [
-        synth.ping(Pose(float(x), 0.0, 0.06), train_deg=0, range_m=10, sway_deg=2.0) for x in xs
-    ]
+    out = []
+    for s in LAKE_SEEDS:
+        pings = lake_pings(s)
+        (k, n), (ks, _) = lake_agreement(pings), lake_agreement(pings, "seed")
+        out.append((k, ks, n))
+    return out
 
 
-def _agreement(pings, mode):
-    proc = nimscore.EchoProcessor(10.0, 500, mode=mode)
-    got = proc.process_batch(np.array([p.echo for p in pings])).range_m
-    truth = np.array([p.true_range_m for p in pings])
-    tol = max(0.10, 2 * proc.resolution_m) + 1e-9
-    return float(np.mean(np.abs(got - truth) <= tol))
-
-
-def test_robust_pipeline_finds_the_synthetic_lake_bed(lake_pings):
-    robust = _agreement(lake_pings, "robust")
-    seed = _agreement(lake_pings, "seed")
-    print(f"lake pings within max(10 cm, 2 samples): robust {robust:.1%}, seed {seed:.1%}")
-    assert robust >= 0.95
-    assert seed < robust - 0.5  # the seed's pipeline mostly picks the ring-down
+def test_robust_pipeline_finds_the_synthetic_lake_bed(lake_agreements):
+    robust = [k / n for k, _, n in lake_agreements]
+    seed = [ks / n for _, ks, n in lake_agreements]
+    assert len(robust) >= 3
+    assert np.mean(robust) >= LAKE_ROBUST_MIN_MEAN, robust
+    assert min(robust) >= LAKE_ROBUST_MIN_PER_SEED, robust
+    for r, s in zip(robust, seed, strict=True):
+        assert s < r - 0.5  # the seed's pipeline mostly picks the ring-down
 
 
 # --- speed, errors, examples ----------------------------------------------------------------
