@@ -13,6 +13,7 @@ package.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Sequence
@@ -57,7 +58,7 @@ def compute(only: Sequence[str] | None = None) -> tuple[list[Figure], list[Timin
     timings: list[Timing] = []
     for name in names:
         t0 = time.perf_counter()
-        figures += GROUPS[name](timings)
+        figures += [dataclasses.replace(f, group=name) for f in GROUPS[name](timings)]
         timings.append(Timing(f"group {name}", time.perf_counter() - t0))
         log.info("%s: %.1f s", name, timings[-1].seconds)
     return figures, timings

@@ -87,7 +87,7 @@ def cidco(timings: list[Timing]) -> list[Figure]:
     out = [
         _rate(
             "cidco.robust",
-            "CIDCO, robust mode vs the device's bottom",
+            "CIDCO, robust mode vs the device's bottom (within max(10 cm, 2 samples))",
             int(ok[has].sum()),
             n,
             "fitted on the same data",
@@ -153,10 +153,11 @@ def cidco(timings: list[Timing]) -> list[Figure]:
         )
     )
     for name, m in (("without_device", none), ("with_device", has)):
+        what = name.replace("_", " a ")
         out.append(
             Figure(
                 f"cidco.confidence_{name}",
-                f"CIDCO, mean robust confidence, pings {name}",
+                f"CIDCO, mean robust confidence, pings {what} bottom",
                 float(np.nanmean(batch.confidence[m])),
                 "",
                 "real",
@@ -417,7 +418,11 @@ def survey(timings: list[Timing]) -> list[Figure]:
             labelled += lab
             agree += round(sed["agreement_where_labelled"] * lab) if lab else 0
         t0 = time.perf_counter()
-        pool = run_survey(Path(tmp) / "pool", world="pool", plots=False, progress=False)
+        # The pool at 1000x simulated speed: the same figures as at 50x (the survey's
+        # default), in a third less time.
+        pool = run_survey(
+            Path(tmp) / "pool", world="pool", speed=1000.0, plots=False, progress=False
+        )
         timings.append(Timing("survey pool", time.perf_counter() - t0))
     seed_list = ", ".join(map(str, seeds))
     data = f"simulated: nimscore survey on the lake, seeds {seed_list}, 36 positions each"
@@ -654,9 +659,10 @@ def sediment(timings: list[Timing]) -> list[Figure]:
     tr = test_module("test_sediment_transfer")
     src = "tests/test_sediment_transfer.py"
     out = []
+    scores = {}
     for name in se.GENERATORS:
         t0 = time.perf_counter()
-        s = se.score(se.GENERATORS[name](tr.N_POSITIONS, tr.SEED))
+        s = scores[name] = se.score(se.GENERATORS[name](tr.N_POSITIONS, tr.SEED))
         timings.append(Timing(f"sediment {name}", time.perf_counter() - t0))
         data = (
             f"simulated: {name}, {tr.N_POSITIONS} positions, seed {tr.SEED}, random "
@@ -703,6 +709,23 @@ def sediment(timings: list[Timing]) -> list[Figure]:
                 data,
             ),
         ]
+    sdata = (
+        f"simulated: the three generators (the new one's APL and J&R worlds pooled), "
+        f"{tr.N_POSITIONS} positions each, seed {tr.SEED}"
+    )
+    for key, what in (("labelled_correct_share", "labels right"), ("unknown_share", "unknown")):
+        out.append(
+            Figure(
+                f"sediment.spread.{key}",
+                f"spread over the generators (max - min), {what}",
+                float(se.spread_points(scores, key)),
+                "points",
+                "simulated",
+                requirement=f"<= {tr.SPREAD_MAX_POINTS:g} points",
+                source=src,
+                data=sdata,
+            )
+        )
     t0 = time.perf_counter()
     curve = se.learning_curve()
     timings.append(Timing("sediment calibration curve", time.perf_counter() - t0))
@@ -725,6 +748,18 @@ def sediment(timings: list[Timing]) -> list[Figure]:
                 src,
                 data,
                 {"digits": 2},
+            )
+        )
+        out.append(
+            Figure(
+                f"calibration_offset.{cores}_cores.max_db",
+                f"site calibration, {cores} cores per class: largest offset error",
+                v["max_abs"],
+                "dB",
+                "simulated",
+                source=src,
+                data=data,
+                extra={"digits": 2},
             )
         )
         out.append(

@@ -48,6 +48,10 @@ class Figure:
         The test that asserts the requirement, or the code that computes the figure.
     data : str
         The data, in words (what "held out" means for it, where it is).
+    extra : dict
+        Details: ``digits`` to render, a held-out fold's ``chosen`` parameters.
+    group : str
+        The group (:data:`nimscore.evidence.compute.GROUPS`) that computed it.
 
     Examples
     --------
@@ -67,6 +71,7 @@ class Figure:
     source: str = ""
     data: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    group: str = ""
 
     def __post_init__(self) -> None:
         if self.label not in LABELS:

@@ -159,16 +159,14 @@ def render_markdown(figures: Sequence[Figure], timings: Sequence[Timing]) -> str
     out = [_INTRO]
     groups: dict[str, list[Figure]] = {}
     for f in figures:
-        groups.setdefault(f.name.split(".")[0], []).append(f)
+        groups.setdefault(f.group or f.name.split(".")[0], []).append(f)
     for group, figs in groups.items():
         out += [f"## {group}", "", *_table(figs), ""]
-        seen: set[str] = set()
+        notes: dict[str, list[str]] = {}
         for f in figs:
             note = f"{f.data} (source: `{f.source}`)" if f.source else f.data
-            if note not in seen:
-                seen.add(note)
-                names = ", ".join(f"`{g.name}`" for g in figs if g.data == f.data)
-                out.append(f"- {names}: {note}")
+            notes.setdefault(note, []).append(f"`{f.name}`")
+        out += [f"- {', '.join(names)}: {note}" for note, names in notes.items()]
         out.append("")
     out += ["## timings (not compared)", "", "| step | seconds |", "|---|---|"]
     out += [f"| {t.name} | {t.seconds:.1f} |" for t in timings]
