@@ -1,10 +1,11 @@
 """The README's evidence block and docs/evidence.md are what ``nimscore.evidence`` computes.
 
-The figures of the README block (``README_GROUPS``: the real recordings and the
-simulated lake, about 10 s) are computed once per session; the slower groups (the
-survey, localization, sediment: minutes) are not recomputed here, their requirements
-are asserted by their own tests (tests/test_survey.py, test_localization.py,
-test_sediment_transfer.py) from the same constants docs/evidence.md shows.
+The figures of the README block (``README_GROUPS``: the real recordings, the
+simulated lake's pings and the simulated survey's depth profile, about a minute) are
+computed once per session; the slower groups (the pool, localization, sediment:
+minutes) are not recomputed here, their requirements are asserted by their own tests
+(tests/test_survey.py, test_localization.py, test_sediment_transfer.py) from the same
+constants docs/evidence.md shows.
 """
 
 from __future__ import annotations

@@ -389,12 +389,11 @@ def lake(timings: list[Timing]) -> list[Figure]:
 
 
 def survey(timings: list[Timing]) -> list[Figure]:
-    """The simulated survey: lake depth profile over seeds, pool recall (one seed)."""
+    """The simulated survey: the lake's depth profile and sediment labels over seeds."""
     from ..cli.survey import run_survey
 
     seeds = tuple(int(s) for s in requirement_seq("test_survey", "SURVEY_SEEDS"))
     within_min = requirement("test_survey", "DEPTH_WITHIN_10CM_MIN")
-    recall_min = requirement("test_survey", "POOL_RECALL_MIN")
     src = "tests/test_survey.py"
     out = []
     k = n = 0
@@ -417,13 +416,6 @@ def survey(timings: list[Timing]) -> list[Figure]:
             lab = sed["positions"] - sed["unknown"]
             labelled += lab
             agree += round(sed["agreement_where_labelled"] * lab) if lab else 0
-        t0 = time.perf_counter()
-        # The pool at 1000x simulated speed: the same figures as at 50x (the survey's
-        # default), in a third less time.
-        pool = run_survey(
-            Path(tmp) / "pool", world="pool", speed=1000.0, plots=False, progress=False
-        )
-        timings.append(Timing("survey pool", time.perf_counter() - t0))
     seed_list = ", ".join(map(str, seeds))
     data = f"simulated: nimscore survey on the lake, seeds {seed_list}, 36 positions each"
     out += [
@@ -489,6 +481,24 @@ def survey(timings: list[Timing]) -> list[Figure]:
             data=data,
         ),
     ]
+    return out
+
+
+def pool(timings: list[Timing]) -> list[Figure]:
+    """The simulated pool survey's map: recall of each object, the removed case (one seed)."""
+    from ..cli.survey import run_survey
+
+    recall_min = requirement("test_survey", "POOL_RECALL_MIN")
+    src = "tests/test_survey.py"
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        # The pool at 1000x simulated speed: the same figures as at 50x (the survey's
+        # default), in a third less time.
+        pool = run_survey(
+            Path(tmp) / "pool", world="pool", speed=1000.0, plots=False, progress=False
+        )
+        timings.append(Timing("survey pool", time.perf_counter() - t0))
     pdata = (
         "simulated: nimscore survey --world pool (seed 0, x 0.5-4 m), first scan, cells "
         "with count >= 2 (tests/test_survey.py asserts the requirement on a shorter run, "
@@ -782,6 +792,7 @@ GROUPS: dict[str, Group] = {
     "hanse": hanse,
     "lake": lake,
     "survey": survey,
+    "pool": pool,
     "localization": localization,
     "sediment": sediment,
 }

@@ -40,6 +40,8 @@ README_FIGURES = (
     "lake.robust_min",
     "lake.robust_max",
     "lake.seed",
+    "survey.depth_within_10cm",
+    "survey.depth_rms_cm",
 )
 
 #: The groups of :data:`README_FIGURES` (what tests/test_evidence.py computes).
