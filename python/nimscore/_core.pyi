@@ -11,6 +11,7 @@ import numpy.typing as npt
 __all__ = [
     "MAX_SAMPLES",
     "MAX_THREADS",
+    "NO_BOTTOM_REASONS",
     "EchoProcessor",
     "OccupancyGrid",
     "__version__",
@@ -40,6 +41,8 @@ __version__: str
 MAX_SAMPLES: int
 #: Most worker threads a batch call accepts.
 MAX_THREADS: int
+#: Names of the no-bottom reason codes 1, 2, ... (code 0: a bed is reported).
+NO_BOTTOM_REASONS: list[str]
 
 def _panic_for_tests(detached: bool = False) -> None:
     """Test-only: panics in Rust; raises nimscore.errors.InternalError."""
@@ -63,10 +66,14 @@ class EchoProcessor:
     def __new__(
         cls, mode: str, range_m: float, n_samples: int, params: dict[str, Any]
     ) -> EchoProcessor: ...
-    def process(self, echo: _Echo, expected: float | None = None) -> tuple[int, float, _I64]: ...
+    def process(
+        self, echo: _Echo, expected: float | None = None
+    ) -> tuple[int, float, _I64, int, int]:
+        """(index, confidence, maxima, rejected leading edge or -1, reason code)."""
     def process_batch(
         self, echoes: _Echo, threads: int, expected: _F64 | None = None
-    ) -> tuple[_F64, _I64, _F64, _I64, _I64]: ...
+    ) -> tuple[_F64, _I64, _F64, _I64, _I64, _F64, _U8]:
+        """(range_m, index, confidence, maxima, offsets, rejected_m, reason codes)."""
     def estimate(
         self, index: _I64, confidence: _F64, maxima: _I64
     ) -> tuple[float, float, float, int]: ...

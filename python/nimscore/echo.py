@@ -15,6 +15,7 @@ from . import _core, validate
 from .errors import InputError
 
 __all__ = [
+    "NO_BOTTOM_REASONS",
     "ROBUST_PARAMS",
     "SCANNING_HEAD_PARAMS",
     "SEED_PARAMS",
@@ -281,6 +282,19 @@ def cluster_1d(values: Any, level: float) -> np.ndarray:
     return _core.cluster_1d(_array("values", values, np.float64), validate.real("level", level))
 
 
+#: Why a ping reports no bottom: ``PingResult.reason`` is ``""`` (a bed is
+#: reported) or one of these; ``BatchResult.reason`` holds the code, 0 for a
+#: bed and ``i + 1`` for ``NO_BOTTOM_REASONS[i]``. ``"no-echo"``: no candidate
+#: stands above the threshold past the ring-down (or every one was a multiple
+#: or outside the expected range); ``"weak"``: every candidate is weaker than
+#: ``bed_ring_rel`` times the ping's own transmit ring-down (near-field
+#: clutter or volume reverberation over a bed beyond reach). Seed mode only
+#: ever says ``"no-echo"``. See docs/no-bottom.md.
+NO_BOTTOM_REASONS: tuple[str, ...] = tuple(_core.NO_BOTTOM_REASONS)
+
+_REASON_NAMES: tuple[str, ...] = ("", *NO_BOTTOM_REASONS)
+
+
 class PingResult(NamedTuple):
     """One ping's range.
 
@@ -295,18 +309,28 @@ class PingResult(NamedTuple):
         In [0, 1] (seed mode: 1 / number of survivors).
     maxima : numpy.ndarray of int64
         Surviving maxima, ascending.
+    rejected_range_m : float
+        Range in metres (leading edge) of the candidate rejected as no
+        bottom, NaN when none was (a bed is reported, or nothing stood out).
+    reason : str
+        ``""`` when a bed is reported, else one of :data:`NO_BOTTOM_REASONS`.
     """
 
     range_m: float
     index: int  # type: ignore[assignment]  # public field name shadows tuple.index
     confidence: float
     maxima: np.ndarray
+    rejected_range_m: float = float("nan")
+    reason: str = ""
 
 
 class BatchResult(NamedTuple):
     """Many pings' ranges, as arrays.
 
     Ping ``i``'s maxima are ``maxima[offsets[i]:offsets[i + 1]]``.
+    ``rejected_range_m`` (float64, NaN where none) and ``reason`` (uint8
+    codes: 0 a bed, ``i + 1`` for ``NO_BOTTOM_REASONS[i]``; :attr:`reasons`
+    gives the strings) are those of :class:`PingResult`, one per ping.
     """
 
     range_m: np.ndarray
@@ -314,6 +338,13 @@ class BatchResult(NamedTuple):
     confidence: np.ndarray
     maxima: np.ndarray
     offsets: np.ndarray
+    rejected_range_m: np.ndarray
+    reason: np.ndarray
+
+    @property
+    def reasons(self) -> np.ndarray:
+        """The reason of each ping as a string (``""``: a bed), an object array."""
+        return np.asarray(_REASON_NAMES, dtype=object)[self.reason]
 
     @property
     def n_pings(self) -> int:
@@ -328,6 +359,8 @@ class BatchResult(NamedTuple):
             int(self.index[i]),
             float(self.confidence[i]),
             self.maxima[lo:hi],
+            float(self.rejected_range_m[i]),
+            _REASON_NAMES[int(self.reason[i])],
         )
 
 
@@ -364,6 +397,8 @@ class RangeEstimate(NamedTuple):
 # fractions         period_rel, min_support, max_blank, mr_rel, first_rel,
 #                   edge_frac, peak_rel, far_ratio (a ratio of coefficients)
 # counts            n_periods, max_multiple
+# ratios            bed_ring_rel (a bed's strength over the ring-down's,
+#                   both above the floor; 0: the no-bottom rule is off)
 # none              lam (smoothing parameter)
 # ================  =======================================================
 
@@ -503,9 +538,10 @@ class EchoProcessor:
             and echo.flags.c_contiguous
         ):  # else the hot path: as it is
             echo = self._echo(echo)
-        index, conf, maxima = self._core.process(echo, expected)
+        index, conf, maxima, rejected, reason = self._core.process(echo, expected)
         rng = index * self._resolution if index >= 0 else _NAN
-        return PingResult(rng, index, conf, maxima)
+        rej = rejected * self._resolution if rejected >= 0 else _NAN
+        return PingResult(rng, index, conf, maxima, rej, _REASON_NAMES[reason])
 
     def process_batch(
         self, echoes: Any, threads: int | None = None, expected_m: Any = None

@@ -35,6 +35,24 @@ Per ping (``echo`` of n samples, values 0..255):
    rises linearly from 0 at the threshold to 1 at ``snr_full`` spreads above
    the floor, and the uniqueness term is ``1 - 0.5 r`` with r the strength of
    the strongest rival candidate relative to the chosen one (capped at 1).
+
+No bottom (the decision between steps 6 and 7; ``reason`` names it, one of
+:data:`NO_BOTTOM_REASONS`, ``""`` when a bed is reported):
+
+- ``"no-echo"``: no candidate is left after step 6 (nothing stands above the
+  threshold past the ring-down, or everything was a multiple or outside the
+  expected range); ``rejected`` is -1.
+- ``"weak"``: the ring-down's strength is ``ring = max(smoothed[:blank]) -
+  floor`` (0 when ``blank == 0``: no ring-down, nothing to compare with). A
+  candidate is a bed only if its strength is at least ``bed_ring_rel x ring``:
+  the transmit's own ring-down is the ping's reference level (same gain, same
+  transducer), and near-field bubble clouds and volume reverberation over a
+  bed beyond reach stay at or below it, while a bed within reach stands above
+  it. Steps 7-8 then choose among the candidates that pass (a weak clutter
+  maximum ahead of the bed does not hide the bed). When none passes, there is
+  no bottom: ``rejected`` is the leading edge (steps 7-8 over all
+  candidates) of what would have been chosen, and ``index``, ``peak`` are
+  -1 and ``confidence`` 0. ``bed_ring_rel = 0`` turns the rule off.
 """
 
 from __future__ import annotations
@@ -47,7 +65,9 @@ import numpy as np
 from .peaks import er_filter, local_maxima, nn_filter
 from .spline import smooth
 
-__all__ = ["RobustParams", "RobustPing", "noise_floor", "ringdown_end", "robust_process"]
+__all__ = [
+    "NO_BOTTOM_REASONS",
+    "RobustParams", "RobustPing", "noise_floor", "ringdown_end", "robust_process"]
 
 
 @dataclass(frozen=True)
@@ -78,6 +98,12 @@ class RobustParams:
     expected: float | None = None
     er_window: float = 25.0
     cluster_level: float = 5.0
+    bed_ring_rel: float = 1.5
+
+
+#: Why a ping reports no bottom, in the order of their codes 1, 2, ... (code 0,
+#: reason ``""``: a bed is reported). See the module docstring.
+NO_BOTTOM_REASONS: tuple[str, ...] = ("no-echo", "weak")
 
 
 @dataclass(frozen=True)
@@ -91,6 +117,8 @@ class RobustPing:
     floor: float
     sigma: float
     blank: int
+    rejected: int = -1  # leading edge of the rejected candidate, -1 when none
+    reason: str = ""  # "" (a bed), or one of NO_BOTTOM_REASONS
 
 
 def noise_floor(echo: np.ndarray, min_sigma: float) -> tuple[float, float, float]:
@@ -163,15 +191,15 @@ def robust_process(echo: np.ndarray, p: RobustParams = RobustParams()) -> Robust
         maxima = er_filter(maxima, p.expected, p.er_window)
 
     if len(maxima) == 0:
-        return RobustPing(-1, -1, 0.0, maxima, floor, sigma, blank)
-    best = float(np.max(strength[maxima]))
-    peak = int(next(m for m in maxima if strength[m] >= p.first_rel * best))
-
-    lo = max(blank, peak - p.edge_window)
-    level = floor + p.edge_frac * strength[peak]
-    edge = peak
-    while edge > lo and s[edge - 1] >= level:
-        edge -= 1
+        return RobustPing(-1, -1, 0.0, maxima, floor, sigma, blank, -1, "no-echo")
+    ring = float(np.max(s[:blank]) - floor) if blank > 0 else 0.0
+    passing = maxima[strength[maxima] >= p.bed_ring_rel * ring]
+    if len(passing) == 0:
+        peak = _choose(strength, maxima, p.first_rel)
+        edge = _edge(s, floor, strength, peak, blank, p)
+        return RobustPing(-1, -1, 0.0, maxima, floor, sigma, blank, edge, "weak")
+    peak = _choose(strength, passing, p.first_rel)
+    edge = _edge(s, floor, strength, peak, blank, p)
 
     snr = strength[peak] / sigma
     k_eff = (threshold - floor) / sigma
@@ -182,3 +210,21 @@ def robust_process(echo: np.ndarray, p: RobustParams = RobustParams()) -> Robust
     if math.isnan(confidence):
         confidence = 0.0
     return RobustPing(edge, peak, confidence, maxima, floor, sigma, blank)
+
+
+def _choose(strength: np.ndarray, maxima: np.ndarray, first_rel: float) -> int:
+    """Step 7: the first of ``maxima`` at least ``first_rel`` times the strongest."""
+    best = float(np.max(strength[maxima]))
+    return int(next(m for m in maxima if strength[m] >= first_rel * best))
+
+
+def _edge(
+    s: np.ndarray, floor: float, strength: np.ndarray, peak: int, blank: int, p: RobustParams
+) -> int:
+    """Step 8: the leading edge of the maximum at ``peak``."""
+    lo = max(blank, peak - p.edge_window)
+    level = floor + p.edge_frac * strength[peak]
+    edge = peak
+    while edge > lo and s[edge - 1] >= level:
+        edge -= 1
+    return edge

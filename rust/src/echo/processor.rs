@@ -4,7 +4,7 @@
 //! per-ping step and its estimate over pings live in [`super::seed`] and
 //! [`super::robust`]; here are the shapes, the threads and the units.
 
-use super::robust::{robust_estimate, robust_ping, RobustParams};
+use super::robust::{robust_estimate, robust_ping, NoBottom, RobustParams};
 use super::seed::{seed_get_range, seed_ping, SeedParams};
 use super::spline::{SmoothingFilter, SCALE_ABOVE};
 use super::workspace::{Sample, Workspace};
@@ -78,6 +78,11 @@ pub struct PingOut {
     pub index: i64,
     /// Confidence in [0, 1].
     pub confidence: f64,
+    /// Leading edge of a candidate rejected as no bottom (robust), -1 if none.
+    pub rejected: i64,
+    /// Why no bottom is reported ([`NoBottom::None`] when one is; seed mode:
+    /// [`NoBottom::NoEcho`] when nothing survives).
+    pub reason: NoBottom,
 }
 
 /// The results of many pings, as flat arrays.
@@ -93,6 +98,10 @@ pub struct Batch {
     pub maxima: Vec<i64>,
     /// Ping `i`'s maxima are `maxima[offsets[i]..offsets[i + 1]]`.
     pub offsets: Vec<i64>,
+    /// Range in metres of the candidate rejected as no bottom (NaN if none).
+    pub rejected_m: Vec<f64>,
+    /// [`NoBottom`] code of each ping (0: a bed is reported).
+    pub reason: Vec<u8>,
 }
 
 /// A range over several pings.
@@ -195,11 +204,31 @@ impl EchoProcessor {
 
     /// Runs one ping already loaded into `ws.x`; survivors left in `ws.keep`.
     pub fn run_loaded(&self, ws: &mut Workspace, expected: Option<f64>) -> PingOut {
-        let (index, confidence) = match &self.params {
-            Params::Seed(p) => seed_ping(ws, p, &self.filter),
-            Params::Robust(p) => robust_ping(ws, p, &self.filter, expected),
-        };
-        PingOut { index, confidence }
+        match &self.params {
+            Params::Seed(p) => {
+                let (index, confidence) = seed_ping(ws, p, &self.filter);
+                let reason = if index < 0 {
+                    NoBottom::NoEcho
+                } else {
+                    NoBottom::None
+                };
+                PingOut {
+                    index,
+                    confidence,
+                    rejected: -1,
+                    reason,
+                }
+            }
+            Params::Robust(p) => {
+                let r = robust_ping(ws, p, &self.filter, expected);
+                PingOut {
+                    index: r.index,
+                    confidence: r.confidence,
+                    rejected: r.rejected,
+                    reason: r.reason,
+                }
+            }
+        }
     }
 
     /// Range in metres of a sample index (NaN for -1).
@@ -303,6 +332,8 @@ impl EchoProcessor {
             confidence: vec![0.0; rows],
             maxima: Vec::new(),
             offsets: Vec::with_capacity(rows + 1),
+            rejected_m: vec![f64::NAN; rows],
+            reason: vec![0; rows],
         };
         let threads = threads.clamp(1, rows.max(1)).min(rows.div_ceil(256).max(1));
         let per = rows.div_ceil(threads).max(1);
@@ -317,7 +348,12 @@ impl EchoProcessor {
                         .chunks_mut(per)
                         .zip(out.confidence.chunks_mut(per)),
                 )
-                .map(|(((c, chunk), range), (index, conf))| {
+                .zip(
+                    out.rejected_m
+                        .chunks_mut(per)
+                        .zip(out.reason.chunks_mut(per)),
+                )
+                .map(|((((c, chunk), range), (index, conf)), (rejected, reason))| {
                     scope.spawn(move || {
                         let mut ws = self.workspace();
                         let mut maxima = Vec::with_capacity(chunk.len() / n * 4);
@@ -331,6 +367,8 @@ impl EchoProcessor {
                             index[r] = ping.index;
                             conf[r] = ping.confidence;
                             range[r] = self.to_metres(ping.index as f64);
+                            rejected[r] = self.to_metres(ping.rejected as f64);
+                            reason[r] = ping.reason as u8;
                             maxima.extend(ws.keep.iter().map(|&m| m as i64));
                             counts.push(ws.keep.len() as i64);
                         }

@@ -59,6 +59,9 @@ param_table! {
         er_window: f64 = 25.0,
         /// Clustering level over pings, samples.
         cluster_level: f64 = 5.0,
+        /// A bed must be this strong relative to the ping's transmit
+        /// ring-down (both above the floor); 0 turns the no-bottom rule off.
+        bed_ring_rel: f64 = 1.5,
     }
 }
 
@@ -86,7 +89,37 @@ impl RobustParams {
             check_finite_scalar("expected", e)?;
         }
         check_non_negative("er_window", self.er_window)?;
-        check_non_negative("cluster_level", self.cluster_level)
+        check_non_negative("cluster_level", self.cluster_level)?;
+        check_non_negative("bed_ring_rel", self.bed_ring_rel)
+    }
+}
+
+/// Why a ping reports no bottom (`None`: a bed is reported); the code is the
+/// position in [`NO_BOTTOM_REASONS`] plus one, 0 for a bed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u8)]
+pub enum NoBottom {
+    /// A bed is reported.
+    #[default]
+    None = 0,
+    /// No candidate is left (nothing above the threshold past the ring-down,
+    /// or everything a multiple or outside the expected range).
+    NoEcho = 1,
+    /// Every candidate is weaker than `bed_ring_rel` x the ring-down.
+    Weak = 2,
+}
+
+/// The reasons' names, code 1, 2, ... (code 0, `""`: a bed).
+pub const NO_BOTTOM_REASONS: [&str; 2] = ["no-echo", "weak"];
+
+impl NoBottom {
+    /// The reason's name (`""` for a bed).
+    pub fn name(self) -> &'static str {
+        match self {
+            NoBottom::None => "",
+            NoBottom::NoEcho => NO_BOTTOM_REASONS[0],
+            NoBottom::Weak => NO_BOTTOM_REASONS[1],
+        }
     }
 }
 
@@ -105,6 +138,10 @@ pub struct RobustPing {
     pub sigma: f64,
     /// End of the ring-down.
     pub blank: usize,
+    /// Leading edge of the candidate rejected as no bottom, -1 when none.
+    pub rejected: i64,
+    /// Why no bottom is reported ([`NoBottom::None`] when one is).
+    pub reason: NoBottom,
 }
 
 /// Lower quartile, spread `(median - lower quartile) / 0.6745` and
@@ -230,38 +267,36 @@ pub fn robust_process(
         std::mem::swap(&mut ws.keep, &mut ws.maxima);
         er_filter_into(&ws.maxima, expected, p.er_window, &mut ws.keep);
     }
-    let none = RobustPing {
+    let mut none = RobustPing {
         index: -1,
         peak: -1,
         confidence: 0.0,
         floor,
         sigma,
         blank,
+        rejected: -1,
+        reason: NoBottom::NoEcho,
     };
     if ws.keep.is_empty() {
         return none;
     }
     let strength = |m: usize| s[m] - floor;
-    let best = ws
-        .keep
-        .iter()
-        .map(|&m| strength(m))
-        .fold(f64::NEG_INFINITY, f64::max);
-    let peak = match ws
-        .keep
-        .iter()
-        .copied()
-        .find(|&m| strength(m) >= p.first_rel * best)
-    {
-        Some(m) => m,
-        None => return none,
+    // No bottom: a bed stands above the ping's own transmit ring-down.
+    let ring = if blank > 0 {
+        s[..blank].iter().copied().fold(f64::NEG_INFINITY, f64::max) - floor
+    } else {
+        0.0
     };
-    let lo = blank.max(peak.saturating_sub(p.edge_window));
-    let level = floor + p.edge_frac * strength(peak);
-    let mut edge = peak;
-    while edge > lo && s[edge - 1] >= level {
-        edge -= 1;
-    }
+    let bed_level = p.bed_ring_rel * ring;
+    let passes = |m: usize| strength(m) >= bed_level;
+    let Some(peak) = choose(&ws.keep, &strength, p.first_rel, passes) else {
+        if let Some(peak) = choose(&ws.keep, &strength, p.first_rel, |_| true) {
+            none.rejected = leading_edge(s, floor, peak, blank, p) as i64;
+            none.reason = NoBottom::Weak;
+        }
+        return none;
+    };
+    let edge = leading_edge(s, floor, peak, blank, p);
     let snr = strength(peak) / sigma;
     let k_eff = (threshold - floor) / sigma;
     let c_snr = ((snr - k_eff) / (p.snr_full - k_eff).max(1e-12)).clamp(0.0, 1.0);
@@ -285,24 +320,54 @@ pub fn robust_process(
         floor,
         sigma,
         blank,
+        rejected: -1,
+        reason: NoBottom::None,
     }
 }
 
+/// Step 7 over the candidates of `keep` that pass `eligible`: the first at
+/// least `first_rel` times as strong as the strongest of them.
+fn choose(
+    keep: &[usize],
+    strength: &impl Fn(usize) -> f64,
+    first_rel: f64,
+    eligible: impl Fn(usize) -> bool,
+) -> Option<usize> {
+    let best = keep
+        .iter()
+        .filter(|&&m| eligible(m))
+        .map(|&m| strength(m))
+        .fold(f64::NEG_INFINITY, f64::max);
+    keep.iter()
+        .copied()
+        .find(|&m| eligible(m) && strength(m) >= first_rel * best)
+}
+
+/// Step 8: the leading edge of the maximum at `peak`.
+fn leading_edge(s: &[f64], floor: f64, peak: usize, blank: usize, p: &RobustParams) -> usize {
+    let lo = blank.max(peak.saturating_sub(p.edge_window));
+    let level = floor + p.edge_frac * (s[peak] - floor);
+    let mut edge = peak;
+    while edge > lo && s[edge - 1] >= level {
+        edge -= 1;
+    }
+    edge
+}
+
 /// One ping in robust mode, with `expected` (samples) in place of the
-/// parameters' own when given: `(leading edge or -1, confidence)`.
+/// parameters' own when given.
 pub fn robust_ping(
     ws: &mut Workspace,
     p: &RobustParams,
     filter: &SmoothingFilter,
     expected: Option<f64>,
-) -> (i64, f64) {
-    let r = if expected.is_some() {
+) -> RobustPing {
+    if expected.is_some() {
         let p = RobustParams { expected, ..*p };
         robust_process(ws, &p, filter)
     } else {
         robust_process(ws, p, filter)
-    };
-    (r.index, r.confidence)
+    }
 }
 
 /// The range over pings: the found leading edges (`index >= 0`) clustered
@@ -343,4 +408,105 @@ pub fn robust_estimate(index: &[i64], confidence: &[f64], level: f64) -> Option<
         (c[m / 2 - 1] + c[m / 2]) / 2.0
     };
     Some((median, (chosen_score / pings as f64).clamp(0.0, 1.0), m))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 500-sample ping: a ring-down of height `ring` over the first 20
+    /// samples, an 8-sample echo of height `echo` at `at` (none when 0), the
+    /// floor at 1.
+    fn ping(ring: f64, echo: f64, at: usize) -> Vec<f64> {
+        let mut x = vec![1.0; 500];
+        for (i, v) in x.iter_mut().enumerate().take(20) {
+            *v = ring * (1.0 - i as f64 / 40.0);
+        }
+        if at > 0 {
+            for v in &mut x[at..at + 8] {
+                *v = echo;
+            }
+        }
+        x
+    }
+
+    fn run(x: &[f64], p: &RobustParams) -> RobustPing {
+        let filter = SmoothingFilter::new(p.lam, x.len()).unwrap();
+        let mut ws = Workspace::new(x.len());
+        ws.load(x);
+        robust_process(&mut ws, p, &filter)
+    }
+
+    #[test]
+    fn a_bed_above_the_ring_down_is_reported() {
+        let r = run(&ping(40.0, 120.0, 200), &RobustParams::default());
+        assert_eq!(r.reason, NoBottom::None);
+        assert_eq!(r.rejected, -1);
+        assert!((r.index - 200).abs() <= 2, "{r:?}");
+        assert!(r.confidence > 0.0);
+    }
+
+    #[test]
+    fn an_echo_weaker_than_the_ring_down_is_no_bottom() {
+        // 50 above a 60-high ring-down: weaker than 1.5 x the ring-down.
+        let r = run(&ping(60.0, 50.0, 200), &RobustParams::default());
+        assert_eq!(r.reason, NoBottom::Weak, "{r:?}");
+        assert_eq!((r.index, r.peak), (-1, -1));
+        assert_eq!(r.confidence, 0.0);
+        assert!((r.rejected - 200).abs() <= 2, "{r:?}");
+        assert_eq!(r.reason.name(), "weak");
+        // The rule off: the same echo is the bed.
+        let off = RobustParams {
+            bed_ring_rel: 0.0,
+            ..RobustParams::default()
+        };
+        let r = run(&ping(60.0, 50.0, 200), &off);
+        assert_eq!(r.reason, NoBottom::None);
+        assert!((r.index - 200).abs() <= 2, "{r:?}");
+    }
+
+    #[test]
+    fn weak_clutter_ahead_of_the_bed_does_not_hide_it() {
+        // Clutter at 60 (weaker than the ring-down) ahead of a bed at 300:
+        // the bed is chosen, the clutter stays a rival.
+        let mut x = ping(60.0, 110.0, 300);
+        for v in &mut x[60..66] {
+            *v = 70.0;
+        }
+        let r = run(&x, &RobustParams::default());
+        assert_eq!(r.reason, NoBottom::None, "{r:?}");
+        assert!((r.index - 300).abs() <= 2, "{r:?}");
+        // Without the rule, first_rel picks the clutter.
+        let off = RobustParams {
+            bed_ring_rel: 0.0,
+            ..RobustParams::default()
+        };
+        assert!(run(&x, &off).index < 100);
+    }
+
+    #[test]
+    fn nothing_above_the_threshold_is_no_echo() {
+        let r = run(&ping(40.0, 0.0, 0), &RobustParams::default());
+        assert_eq!(r.reason, NoBottom::NoEcho);
+        assert_eq!((r.index, r.rejected), (-1, -1));
+        assert_eq!(NoBottom::NoEcho.name(), "no-echo");
+        assert_eq!(NoBottom::None.name(), "");
+        assert_eq!(NoBottom::Weak as u8, 2);
+    }
+
+    #[test]
+    fn without_a_ring_down_the_rule_has_nothing_to_compare() {
+        let r = run(&ping(0.0, 30.0, 200), &RobustParams::default());
+        assert_eq!(r.blank, 0);
+        assert_eq!(r.reason, NoBottom::None, "{r:?}");
+    }
+
+    #[test]
+    fn a_negative_ratio_is_refused() {
+        let p = RobustParams {
+            bed_ring_rel: -1.0,
+            ..RobustParams::default()
+        };
+        assert_eq!(p.validate().unwrap_err().argument(), Some("bed_ring_rel"));
+    }
 }

@@ -335,7 +335,7 @@ struct PyEchoProcessor {
     ws: crate::echo::workspace::Workspace,
 }
 
-type PingTuple<'py> = (i64, f64, Bound<'py, PyArray1<i64>>);
+type PingTuple<'py> = (i64, f64, Bound<'py, PyArray1<i64>>, i64, u8);
 
 type BatchArrays<'py> = (
     Bound<'py, PyArray1<f64>>,
@@ -343,6 +343,8 @@ type BatchArrays<'py> = (
     Bound<'py, PyArray1<f64>>,
     Bound<'py, PyArray1<i64>>,
     Bound<'py, PyArray1<i64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<u8>>,
 );
 
 /// Echoes at least this long are processed with the GIL released (the
@@ -388,7 +390,8 @@ impl PyEchoProcessor {
         })
     }
 
-    /// One echo (uint8 or float64) -> (index, confidence, maxima);
+    /// One echo (uint8 or float64) -> (index, confidence, maxima, rejected
+    /// leading edge or -1, no-bottom reason code);
     /// `expected`: expected range in samples. Long echoes run with the GIL
     /// released (the echo is copied into the workspace first).
     #[pyo3(signature = (echo, expected=None))]
@@ -407,7 +410,13 @@ impl PyEchoProcessor {
                 inner.run_checked(ws, expected)?
             };
             let maxima = PyArray1::from_iter(py, ws.keep.iter().map(|&m| m as i64));
-            Ok((out.index, out.confidence, maxima))
+            Ok((
+                out.index,
+                out.confidence,
+                maxima,
+                out.rejected,
+                out.reason as u8,
+            ))
         })
     }
 
@@ -434,6 +443,8 @@ impl PyEchoProcessor {
                 b.confidence.into_pyarray(py),
                 b.maxima.into_pyarray(py),
                 b.offsets.into_pyarray(py),
+                b.rejected_m.into_pyarray(py),
+                b.reason.into_pyarray(py),
             ))
         })
     }
@@ -459,6 +470,8 @@ impl PyEchoProcessor {
                     confidence: confidence.to_vec(),
                     maxima: maxima.to_vec(),
                     offsets: Vec::new(),
+                    rejected_m: Vec::new(),
+                    reason: Vec::new(),
                 };
                 self.inner.estimate(&b)
             });
@@ -490,6 +503,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MAX_SAMPLES", processor::MAX_SAMPLES)?;
     m.add("MAX_THREADS", MAX_THREADS)?;
+    m.add("NO_BOTTOM_REASONS", crate::echo::robust::NO_BOTTOM_REASONS.to_vec())?;
     m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     m.add_function(wrap_pyfunction!(spline_coefficients, m)?)?;
     m.add_function(wrap_pyfunction!(smooth, m)?)?;

@@ -1,0 +1,179 @@
+"""Robust mode's no-bottom decision (docs/no-bottom.md): rules, parity, real-data acceptance.
+
+A candidate is the bed only if it stands at least ``bed_ring_rel`` times as
+strong as the ping's own transmit ring-down; otherwise the ping reports no
+bottom with reason ``"weak"`` and keeps the rejected candidate's range.
+Nothing above the threshold is ``"no-echo"``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import nimscore
+from nimscore import reference as ref
+from nimscore.echo import NO_BOTTOM_REASONS
+from nimscore.reference.robust import NO_BOTTOM_REASONS as REF_REASONS
+from nimscore.reference.robust import RobustParams, robust_process
+
+
+def ping(ring: float, echo: float, at: int, n: int = 500) -> np.ndarray:
+    """A ring-down of height ``ring`` over 20 samples, an 8-sample echo at ``at``."""
+    x = np.ones(n)
+    x[:20] = ring * (1.0 - np.arange(20) / 40.0)
+    if at:
+        x[at : at + 8] = echo
+    return x
+
+
+def both(x: np.ndarray, **params):
+    """The Rust result and the reference's for one echo."""
+    got = nimscore.EchoProcessor(10.0, len(x), **params).process(x)
+    want = robust_process(x, RobustParams(**params))
+    return got, want
+
+
+def test_reasons_are_a_closed_set_shared_with_the_reference():
+    assert NO_BOTTOM_REASONS == REF_REASONS == ("no-echo", "weak")
+    assert nimscore.ROBUST_PARAMS["bed_ring_rel"] == RobustParams().bed_ring_rel > 0
+
+
+def test_a_bed_above_the_ring_down_is_reported():
+    got, want = both(ping(40.0, 120.0, 200))
+    assert got.reason == want.reason == ""
+    assert abs(got.index - 200) <= 2 and got.index == want.index
+    assert math.isnan(got.rejected_range_m) and want.rejected == -1
+
+
+def test_an_echo_weaker_than_the_ring_down_is_no_bottom():
+    got, want = both(ping(60.0, 50.0, 200))
+    assert got.reason == want.reason == "weak"
+    assert got.index == want.index == -1 and math.isnan(got.range_m)
+    assert got.confidence == 0.0
+    assert want.rejected == round(got.rejected_range_m / 0.02)
+    assert abs(got.rejected_range_m - 4.0) <= 0.04
+    # Turned off, the same echo is the bed.
+    off, off_ref = both(ping(60.0, 50.0, 200), bed_ring_rel=0.0)
+    assert off.reason == off_ref.reason == "" and abs(off.index - 200) <= 2
+
+
+def test_weak_clutter_ahead_of_the_bed_does_not_hide_it():
+    x = ping(60.0, 110.0, 300)
+    x[60:66] = 70.0
+    got, want = both(x)
+    assert got.reason == want.reason == ""
+    assert abs(got.index - 300) <= 2 and got.index == want.index
+    off, _ = both(x, bed_ring_rel=0.0)
+    assert off.index < 100  # first_rel alone takes the clutter
+
+
+def test_nothing_above_the_threshold_is_no_echo():
+    got, want = both(ping(40.0, 0.0, 0))
+    assert got.reason == want.reason == "no-echo"
+    assert math.isnan(got.rejected_range_m) and want.rejected == -1
+
+
+def test_no_ring_down_leaves_nothing_to_compare_with():
+    got, want = both(ping(0.0, 30.0, 200))
+    assert want.blank == 0 and got.reason == want.reason == ""
+
+
+@given(
+    ring=st.floats(0.0, 127.0),
+    echo=st.floats(0.0, 127.0),
+    at=st.integers(25, 480),
+    rel=st.sampled_from([0.0, 0.5, 1.5, 3.0]),
+)
+def test_rust_equals_reference_on_hand_built_pings(ring, echo, at, rel):
+    got, want = both(np.round(ping(ring, echo, at)), bed_ring_rel=rel)
+    assert (got.index, got.reason) == (want.index, want.reason)
+    assert (-1 if math.isnan(got.rejected_range_m) else round(got.rejected_range_m / 0.02)) == (
+        want.rejected
+    )
+    assert got.confidence == pytest.approx(want.confidence, rel=1e-9, abs=1e-12)
+
+
+def test_batch_fills_the_same_fields_as_process(echosounder):
+    rec = echosounder
+    proc = nimscore.EchoProcessor(float(rec.range_m[0]), rec.n_samples)
+    picks = np.linspace(0, len(rec) - 1, 60).astype(int)
+    batch = proc.process_batch(rec.echoes[picks], threads=2)
+    assert batch.rejected_range_m.dtype == np.float64 and batch.reason.dtype == np.uint8
+    assert set(batch.reasons) <= {"", *NO_BOTTOM_REASONS}
+    assert {"", "weak", "no-echo"} <= set(batch.reasons)  # every outcome occurs here
+    for k, i in enumerate(picks):
+        one = proc.process(rec.echoes[i])
+        row = batch.ping(k)
+        assert (row.index, row.reason) == (one.index, one.reason)
+        np.testing.assert_equal(row.rejected_range_m, one.rejected_range_m)
+        want = robust_process(rec.echoes[i].astype(np.float64))
+        assert (one.index, one.reason) == (want.index, want.reason)
+        assert (-1 if math.isnan(one.rejected_range_m) else round(one.rejected_range_m / 0.02)) == (
+            want.rejected
+        )
+    # Rejected only where no bed is reported, and always with a reason.
+    assert np.all(np.isnan(batch.range_m[batch.reason > 0]))
+    assert np.all(np.isnan(batch.rejected_range_m[batch.reason != 2]))
+    assert np.all(~np.isnan(batch.rejected_range_m[batch.reason == 2]))
+
+
+def test_estimate_ignores_no_bottom_pings():
+    # Ten pings whose only echo is weaker than the ring-down: no range.
+    proc = nimscore.EchoProcessor(10.0, 500)
+    weak = np.tile(np.round(ping(60.0, 50.0, 200)), (10, 1))
+    assert np.all(proc.process_batch(weak).reasons == "weak")
+    est = proc.estimate(weak)
+    assert math.isnan(est.range_m) and est.support == 0
+    # With the rule off the same pings give a range at 4 m.
+    off = nimscore.EchoProcessor(10.0, 500, bed_ring_rel=0.0).estimate(weak)
+    assert abs(off.range_m - 4.0) < 0.1 and off.support == 10
+
+
+def test_seed_mode_only_says_no_echo(echosounder):
+    rec = echosounder
+    seed = nimscore.EchoProcessor(float(rec.range_m[0]), rec.n_samples, mode="seed")
+    batch = seed.process_batch(rec.echoes[:100])
+    np.testing.assert_array_equal(batch.reason, np.where(batch.index < 0, 1, 0))
+    assert np.all(np.isnan(batch.rejected_range_m))
+    want = ref.EchoProcessor(float(rec.range_m[0]), rec.n_samples, mode="seed")
+    np.testing.assert_array_equal(batch.index, want.process_batch(rec.echoes[:100])[1])
+
+
+def scores(rec, tol, **params):
+    """(agreement where the device reports a range, share of its no-range pings given one)."""
+    proc = nimscore.EchoProcessor(float(rec.range_m[0]), rec.n_samples, **params)
+    batch = proc.process_batch(rec.echoes)
+    device = rec.profile_range_m
+    has = ~np.isnan(device)
+    ok = np.abs(batch.range_m - device) <= tol(proc.resolution_m) + 1e-9
+    return ok[has].mean(), (batch.index[~has] >= 0).mean(), batch, has
+
+
+def test_cidco_acceptance(echosounder):
+    # Requirements of issue 17, with the defaults, in one run: agreement with
+    # the device's own bottom within max(10 cm, 2 samples) on >= 95% of its
+    # pings with a bottom, and a bottom on <= 10% of its 465 pings without.
+    # Achieved: 95.4% and 6.0% (without the rule: 95.6% and 34.8%).
+    agree, false, batch, has = scores(echosounder, lambda r: max(0.10, 2 * r))
+    assert (~has).sum() == 465
+    assert agree >= 0.95, f"agreement {agree:.3f}"
+    assert false <= 0.10, f"false bottoms {false:.3f}"
+    # What is rejected over the device's no-bottom pings is mostly "weak".
+    assert np.mean(batch.reasons[~has] == "weak") > 0.2
+
+
+def test_hanse_scanning_head_no_worse(scanning):
+    # With SCANNING_HEAD_PARAMS, agreement with the head's profile range stays
+    # at today's 71.9% (1052 of 1464 pings); where the head reports no target,
+    # the rule rejects only a few (before 100%, after 98.9%, see docs/no-bottom.md).
+    agree, false, _, _ = scores(scanning, lambda r: 2 * r, **nimscore.SCANNING_HEAD_PARAMS)
+    before, false_before, _, _ = scores(
+        scanning, lambda r: 2 * r, **nimscore.SCANNING_HEAD_PARAMS, bed_ring_rel=0.0
+    )
+    assert agree >= before >= 0.7185
+    assert false <= false_before
