@@ -67,7 +67,12 @@ from .spline import smooth
 
 __all__ = [
     "NO_BOTTOM_REASONS",
-    "RobustParams", "RobustPing", "noise_floor", "ringdown_end", "robust_process"]
+    "RobustParams",
+    "RobustPing",
+    "noise_floor",
+    "ringdown_end",
+    "robust_process",
+]
 
 
 @dataclass(frozen=True)

@@ -353,28 +353,30 @@ impl EchoProcessor {
                         .chunks_mut(per)
                         .zip(out.reason.chunks_mut(per)),
                 )
-                .map(|((((c, chunk), range), (index, conf)), (rejected, reason))| {
-                    scope.spawn(move || {
-                        let mut ws = self.workspace();
-                        let mut maxima = Vec::with_capacity(chunk.len() / n * 4);
-                        let mut counts = Vec::with_capacity(chunk.len() / n);
-                        for (r, echo) in chunk.chunks_exact(n).enumerate() {
-                            ws.load(echo);
-                            let e = expected
-                                .and_then(|e| e.get(c * per + r).copied())
-                                .filter(|v| !v.is_nan());
-                            let ping = self.run_loaded(&mut ws, e);
-                            index[r] = ping.index;
-                            conf[r] = ping.confidence;
-                            range[r] = self.to_metres(ping.index as f64);
-                            rejected[r] = self.to_metres(ping.rejected as f64);
-                            reason[r] = ping.reason as u8;
-                            maxima.extend(ws.keep.iter().map(|&m| m as i64));
-                            counts.push(ws.keep.len() as i64);
-                        }
-                        (maxima, counts)
-                    })
-                })
+                .map(
+                    |((((c, chunk), range), (index, conf)), (rejected, reason))| {
+                        scope.spawn(move || {
+                            let mut ws = self.workspace();
+                            let mut maxima = Vec::with_capacity(chunk.len() / n * 4);
+                            let mut counts = Vec::with_capacity(chunk.len() / n);
+                            for (r, echo) in chunk.chunks_exact(n).enumerate() {
+                                ws.load(echo);
+                                let e = expected
+                                    .and_then(|e| e.get(c * per + r).copied())
+                                    .filter(|v| !v.is_nan());
+                                let ping = self.run_loaded(&mut ws, e);
+                                index[r] = ping.index;
+                                conf[r] = ping.confidence;
+                                range[r] = self.to_metres(ping.index as f64);
+                                rejected[r] = self.to_metres(ping.rejected as f64);
+                                reason[r] = ping.reason as u8;
+                                maxima.extend(ws.keep.iter().map(|&m| m as i64));
+                                counts.push(ws.keep.len() as i64);
+                            }
+                            (maxima, counts)
+                        })
+                    },
+                )
                 .collect();
             for h in handles {
                 pieces.push(h.join().expect("pipeline threads do not panic"));

@@ -503,7 +503,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MAX_SAMPLES", processor::MAX_SAMPLES)?;
     m.add("MAX_THREADS", MAX_THREADS)?;
-    m.add("NO_BOTTOM_REASONS", crate::echo::robust::NO_BOTTOM_REASONS.to_vec())?;
+    m.add(
+        "NO_BOTTOM_REASONS",
+        crate::echo::robust::NO_BOTTOM_REASONS.to_vec(),
+    )?;
     m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     m.add_function(wrap_pyfunction!(spline_coefficients, m)?)?;
     m.add_function(wrap_pyfunction!(smooth, m)?)?;
