@@ -105,7 +105,8 @@ def test_peer_echopype_basic(path) -> None:
     params = nimscore.SCANNING_HEAD_PARAMS if path == SCANNING else {}
     proc = nimscore.EchoProcessor(float(rec.range_m[0]), rec.n_samples, **params)
     ours = score(rec, proc.process_batch(rec.echoes).range_m)
-    off = nimscore.EchoProcessor(float(rec.range_m[0]), rec.n_samples, **params, bed_ring_rel=0.0)
+    rule_off = {**params, "bed_ring_rel": 0.0, "bed_min_excess": 0.0}
+    off = nimscore.EchoProcessor(float(rec.range_m[0]), rec.n_samples, **rule_off)
     ours_off = score(rec, off.process_batch(rec.echoes).range_m)
     peer = score(rec, echopype_basic(rec))
     print(

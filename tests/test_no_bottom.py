@@ -1,9 +1,11 @@
 """Robust mode's no-bottom decision (docs/no-bottom.md): rules, parity, real-data acceptance.
 
 A candidate is the bed only if it stands at least ``bed_ring_rel`` times as
-strong as the ping's own transmit ring-down; otherwise the ping reports no
-bottom with reason ``"weak"`` and keeps the rejected candidate's range.
-Nothing above the threshold is ``"no-echo"``.
+strong as the ping's own transmit ring-down (or reaches ``bed_top_rel`` of
+the ping's maximum when the ring-down leaves no headroom), and at least
+``bed_min_excess`` above the floor; otherwise the ping reports no bottom with
+reason ``"weak"`` and keeps the rejected candidate's range. Nothing above
+the threshold is ``"no-echo"``.
 """
 
 from __future__ import annotations
@@ -72,6 +74,24 @@ def test_weak_clutter_ahead_of_the_bed_does_not_hide_it():
     assert off.index < 100  # first_rel alone takes the clutter
 
 
+def test_a_saturated_ring_down_is_matched_by_a_bed_at_full_scale():
+    x = np.minimum(ping(127.0 / 0.9, 127.0, 200), 127.0)
+    got, want = both(x)
+    assert got.reason == want.reason == "" and abs(got.index - 200) <= 2
+    # Without the headroom clause (bed_top_rel 1) a bed at 100 under a
+    # saturated ring-down is weak; with it (0.95 of 127) too: 100 < 120.
+    y = np.minimum(ping(127.0 / 0.9, 100.0, 200), 127.0)
+    for rel in (1.0, 0.95):
+        got, want = both(y, bed_top_rel=rel)
+        assert got.reason == want.reason == "weak"
+
+
+def test_bed_min_excess_is_an_absolute_floor():
+    for echo, reason in ((50.0, "weak"), (80.0, "")):
+        got, want = both(ping(0.0, echo, 200), bed_min_excess=60.0)
+        assert got.reason == want.reason == reason
+
+
 def test_nothing_above_the_threshold_is_no_echo():
     got, want = both(ping(40.0, 0.0, 0))
     assert got.reason == want.reason == "no-echo"
@@ -88,9 +108,12 @@ def test_no_ring_down_leaves_nothing_to_compare_with():
     echo=st.floats(0.0, 127.0),
     at=st.integers(25, 480),
     rel=st.sampled_from([0.0, 0.5, 1.5, 3.0]),
+    top=st.sampled_from([0.5, 0.95, 1.0]),
+    least=st.sampled_from([0.0, 30.0, 60.0]),
 )
-def test_rust_equals_reference_on_hand_built_pings(ring, echo, at, rel):
-    got, want = both(np.round(ping(ring, echo, at)), bed_ring_rel=rel)
+def test_rust_equals_reference_on_hand_built_pings(ring, echo, at, rel, top, least):
+    x = np.minimum(np.round(ping(ring, echo, at)), 127.0)
+    got, want = both(x, bed_ring_rel=rel, bed_top_rel=top, bed_min_excess=least)
     assert (got.index, got.reason) == (want.index, want.reason)
     assert (-1 if math.isnan(got.rejected_range_m) else round(got.rejected_range_m / 0.02)) == (
         want.rejected
@@ -168,12 +191,15 @@ def test_cidco_acceptance(echosounder):
 
 
 def test_hanse_scanning_head_no_worse(scanning):
-    # With SCANNING_HEAD_PARAMS, agreement with the head's profile range stays
-    # at today's 71.9% (1052 of 1464 pings); where the head reports no target,
-    # the rule rejects only a few (before 100%, after 98.9%, see docs/no-bottom.md).
-    agree, false, _, _ = scores(scanning, lambda r: 2 * r, **nimscore.SCANNING_HEAD_PARAMS)
-    before, false_before, _, _ = scores(
-        scanning, lambda r: 2 * r, **nimscore.SCANNING_HEAD_PARAMS, bed_ring_rel=0.0
-    )
-    assert agree >= before >= 0.7185
-    assert false <= false_before
+    # With SCANNING_HEAD_PARAMS, agreement with the head's profile range must
+    # be no worse than before the rule (71.9%, 1052 of 1464 pings), and a scan
+    # line where the head reports no target must mostly say so (requirement:
+    # a target on at most a quarter of those 280 pings). Achieved: 75.5% and
+    # 12.1%; before the rule (both parts off) 71.9% and 100%.
+    agree, false, batch, has = scores(scanning, lambda r: 2 * r, **nimscore.SCANNING_HEAD_PARAMS)
+    off = {**nimscore.SCANNING_HEAD_PARAMS, "bed_ring_rel": 0.0, "bed_min_excess": 0.0}
+    before, false_before, _, _ = scores(scanning, lambda r: 2 * r, **off)
+    assert before >= 0.7185
+    assert agree >= before
+    assert false <= 0.25 < false_before
+    assert np.all(batch.reasons[~has][batch.index[~has] < 0] != "")

@@ -288,7 +288,8 @@ def cluster_1d(values: Any, level: float) -> np.ndarray:
 #: stands above the threshold past the ring-down (or every one was a multiple
 #: or outside the expected range); ``"weak"``: every candidate is weaker than
 #: ``bed_ring_rel`` times the ping's own transmit ring-down (near-field
-#: clutter or volume reverberation over a bed beyond reach). Seed mode only
+#: clutter or volume reverberation over a bed beyond reach) and than
+#: ``bed_top_rel`` times the ping's maximum, or than ``bed_min_excess``. Seed mode only
 #: ever says ``"no-echo"``. See docs/no-bottom.md.
 NO_BOTTOM_REASONS: tuple[str, ...] = tuple(_core.NO_BOTTOM_REASONS)
 
@@ -392,13 +393,13 @@ class RangeEstimate(NamedTuple):
 #                   gap, edge_window
 # metres            expected_m, er_window_m (robust; converted to samples
 #                   with the processor's n_samples / range_m)
-# echo units        min_sigma, min_excess, ring_min_excess
+# echo units        min_sigma, min_excess, ring_min_excess, bed_min_excess
 # noise spreads     k_sigma, ring_k_sigma, snr_full
-# fractions         period_rel, min_support, max_blank, mr_rel, first_rel,
+# fractions         period_rel, min_support, max_blank, mr_rel, first_rel, bed_top_rel,
 #                   edge_frac, peak_rel, far_ratio (a ratio of coefficients)
 # counts            n_periods, max_multiple
 # ratios            bed_ring_rel (a bed's strength over the ring-down's,
-#                   both above the floor; 0: the no-bottom rule is off)
+#                   both above the floor)
 # none              lam (smoothing parameter)
 # ================  =======================================================
 
@@ -427,11 +428,19 @@ ROBUST_PARAMS: dict[str, float | None] = {
 #: 58% and 66% of pings (the defaults: 22% and 25%); these values, chosen on
 #: the whole recording, give 72% there (README, "Results on the real
 #: recordings"). Use as ``EchoProcessor(range_m, n, **SCANNING_HEAD_PARAMS)``.
+#: ``bed_min_excess``: the head reports a target only above a fixed level, so
+#: a scan line whose candidates all stay within 60 echo units of the floor
+#: reports none (reason ``"weak"``); 60 is the largest level that loses no
+#: agreement on either half of the recording taken alone (chosen on one half,
+#: the other gets 79% / 70% agreement and 12% / 19% targets where the head
+#: reports none; on the whole recording 75.5% and 12%, from 71.9% and 99%:
+#: docs/no-bottom.md).
 SCANNING_HEAD_PARAMS: dict[str, float] = {
     "lam": 0.1,
     "edge_frac": 0.9,
     "k_sigma": 3.0,
     "max_blank": 0.03,
+    "bed_min_excess": 60.0,
 }
 
 _NAN = float("nan")

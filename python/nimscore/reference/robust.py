@@ -43,16 +43,23 @@ No bottom (the decision between steps 6 and 7; ``reason`` names it, one of
   threshold past the ring-down, or everything was a multiple or outside the
   expected range); ``rejected`` is -1.
 - ``"weak"``: the ring-down's strength is ``ring = max(smoothed[:blank]) -
-  floor`` (0 when ``blank == 0``: no ring-down, nothing to compare with). A
-  candidate is a bed only if its strength is at least ``bed_ring_rel x ring``:
-  the transmit's own ring-down is the ping's reference level (same gain, same
-  transducer), and near-field bubble clouds and volume reverberation over a
-  bed beyond reach stay at or below it, while a bed within reach stands above
-  it. Steps 7-8 then choose among the candidates that pass (a weak clutter
-  maximum ahead of the bed does not hide the bed). When none passes, there is
-  no bottom: ``rejected`` is the leading edge (steps 7-8 over all
-  candidates) of what would have been chosen, and ``index``, ``peak`` are
-  -1 and ``confidence`` 0. ``bed_ring_rel = 0`` turns the rule off.
+  floor`` (0 when ``blank == 0``: no ring-down, nothing to compare with) and
+  the ping's top is ``top = max(echo) - floor``. A candidate is a bed only if
+  its strength is at least ``max(min(bed_ring_rel x ring, bed_top_rel x top),
+  bed_min_excess)``: the transmit's own ring-down is the ping's reference
+  level (same gain, same transducer), and near-field bubble clouds and volume
+  reverberation over a bed beyond reach stay at or below it, while a bed
+  within reach stands above it -- unless the ring-down is saturated, when
+  nothing can stand ``bed_ring_rel`` times above it and reaching
+  ``bed_top_rel`` of the ping's own maximum (full scale, then) suffices.
+  ``bed_min_excess`` (echo units, 0: off) is an absolute floor for heads that
+  report a target only above a fixed level (``SCANNING_HEAD_PARAMS``). Steps
+  7-8 then choose among the candidates that pass (a weak clutter maximum
+  ahead of the bed does not hide the bed). When none passes, there is no
+  bottom: ``rejected`` is the leading edge (steps 7-8 over all candidates) of
+  what would have been chosen, and ``index``, ``peak`` are -1 and
+  ``confidence`` 0. ``bed_ring_rel = 0`` and ``bed_min_excess = 0`` turn the
+  rule off.
 """
 
 from __future__ import annotations
@@ -104,6 +111,8 @@ class RobustParams:
     er_window: float = 25.0
     cluster_level: float = 5.0
     bed_ring_rel: float = 1.5
+    bed_top_rel: float = 0.95
+    bed_min_excess: float = 0.0
 
 
 #: Why a ping reports no bottom, in the order of their codes 1, 2, ... (code 0,
@@ -198,7 +207,9 @@ def robust_process(echo: np.ndarray, p: RobustParams = RobustParams()) -> Robust
     if len(maxima) == 0:
         return RobustPing(-1, -1, 0.0, maxima, floor, sigma, blank, -1, "no-echo")
     ring = float(np.max(s[:blank]) - floor) if blank > 0 else 0.0
-    passing = maxima[strength[maxima] >= p.bed_ring_rel * ring]
+    top = float(np.max(raw)) - floor
+    bed_level = max(min(p.bed_ring_rel * ring, p.bed_top_rel * top), p.bed_min_excess)
+    passing = maxima[strength[maxima] >= bed_level]
     if len(passing) == 0:
         peak = _choose(strength, maxima, p.first_rel)
         edge = _edge(s, floor, strength, peak, blank, p)

@@ -62,6 +62,11 @@ param_table! {
         /// A bed must be this strong relative to the ping's transmit
         /// ring-down (both above the floor); 0 turns the no-bottom rule off.
         bed_ring_rel: f64 = 1.5,
+        /// ... or reach this fraction of the ping's maximum (both above the
+        /// floor): a saturated ring-down leaves no headroom above it.
+        bed_top_rel: f64 = 0.95,
+        /// A bed must stand this far above the floor, echo units (0: off).
+        bed_min_excess: f64 = 0.0,
     }
 }
 
@@ -90,7 +95,9 @@ impl RobustParams {
         }
         check_non_negative("er_window", self.er_window)?;
         check_non_negative("cluster_level", self.cluster_level)?;
-        check_non_negative("bed_ring_rel", self.bed_ring_rel)
+        check_non_negative("bed_ring_rel", self.bed_ring_rel)?;
+        check_unit("bed_top_rel", self.bed_top_rel)?;
+        check_non_negative("bed_min_excess", self.bed_min_excess)
     }
 }
 
@@ -105,7 +112,9 @@ pub enum NoBottom {
     /// No candidate is left (nothing above the threshold past the ring-down,
     /// or everything a multiple or outside the expected range).
     NoEcho = 1,
-    /// Every candidate is weaker than `bed_ring_rel` x the ring-down.
+    /// Every candidate is weaker than the bed level (`bed_ring_rel` x the
+    /// ring-down or `bed_top_rel` x the ping's maximum, whichever is lower,
+    /// and at least `bed_min_excess`).
     Weak = 2,
 }
 
@@ -287,7 +296,10 @@ pub fn robust_process(
     } else {
         0.0
     };
-    let bed_level = p.bed_ring_rel * ring;
+    let top = ws.x.iter().copied().fold(f64::NEG_INFINITY, f64::max) - floor;
+    let bed_level = (p.bed_ring_rel * ring)
+        .min(p.bed_top_rel * top)
+        .max(p.bed_min_excess);
     let passes = |m: usize| strength(m) >= bed_level;
     let Some(peak) = choose(&ws.keep, &strength, p.first_rel, passes) else {
         if let Some(peak) = choose(&ws.keep, &strength, p.first_rel, |_| true) {
@@ -502,11 +514,69 @@ mod tests {
     }
 
     #[test]
+    fn a_saturated_ring_down_is_matched_by_a_bed_at_full_scale() {
+        // Ring-down and bed both at 127: 1.5 x the ring-down is out of reach,
+        // reaching the ping's own maximum suffices.
+        let r = run(
+            &ping(127.0 / 0.9, 127.0, 200).map_min(127.0),
+            &RobustParams::default(),
+        );
+        assert_eq!(r.reason, NoBottom::None, "{r:?}");
+        assert!((r.index - 200).abs() <= 2, "{r:?}");
+        let strict = RobustParams {
+            bed_top_rel: 1.0,
+            ..RobustParams::default()
+        };
+        assert_eq!(
+            run(&ping(127.0 / 0.9, 100.0, 200).map_min(127.0), &strict).reason,
+            NoBottom::Weak
+        );
+    }
+
+    #[test]
+    fn bed_min_excess_is_an_absolute_floor() {
+        let p = RobustParams {
+            bed_min_excess: 60.0,
+            ..RobustParams::default()
+        };
+        assert_eq!(run(&ping(0.0, 50.0, 200), &p).reason, NoBottom::Weak);
+        assert_eq!(run(&ping(0.0, 80.0, 200), &p).reason, NoBottom::None);
+    }
+
+    trait MapMin {
+        fn map_min(self, cap: f64) -> Vec<f64>;
+    }
+
+    impl MapMin for Vec<f64> {
+        fn map_min(self, cap: f64) -> Vec<f64> {
+            self.into_iter().map(|v| v.min(cap)).collect()
+        }
+    }
+
+    #[test]
     fn a_negative_ratio_is_refused() {
         let p = RobustParams {
             bed_ring_rel: -1.0,
             ..RobustParams::default()
         };
         assert_eq!(p.validate().unwrap_err().argument(), Some("bed_ring_rel"));
+        for (bad, name) in [
+            (
+                RobustParams {
+                    bed_top_rel: 1.5,
+                    ..RobustParams::default()
+                },
+                "bed_top_rel",
+            ),
+            (
+                RobustParams {
+                    bed_min_excess: -1.0,
+                    ..RobustParams::default()
+                },
+                "bed_min_excess",
+            ),
+        ] {
+            assert_eq!(bad.validate().unwrap_err().argument(), Some(name));
+        }
     }
 }
