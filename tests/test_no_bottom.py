@@ -92,6 +92,16 @@ def test_bed_min_excess_is_an_absolute_floor():
         assert got.reason == want.reason == reason
 
 
+def test_an_expected_range_confirms_a_weak_echo():
+    x = ping(60.0, 50.0, 200)
+    got = nimscore.EchoProcessor(10.0, 500).process(x, expected_m=4.0)
+    want = robust_process(x, RobustParams(expected=200.0))
+    assert got.reason == want.reason == "" and abs(got.index - 200) <= 2
+    assert got.index == want.index
+    # Away from the expected range nothing is left: no echo.
+    assert nimscore.EchoProcessor(10.0, 500).process(x, expected_m=8.0).reason == "no-echo"
+
+
 def test_nothing_above_the_threshold_is_no_echo():
     got, want = both(ping(40.0, 0.0, 0))
     assert got.reason == want.reason == "no-echo"

@@ -289,7 +289,8 @@ def cluster_1d(values: Any, level: float) -> np.ndarray:
 #: or outside the expected range); ``"weak"``: every candidate is weaker than
 #: ``bed_ring_rel`` times the ping's own transmit ring-down (near-field
 #: clutter or volume reverberation over a bed beyond reach) and than
-#: ``bed_top_rel`` times the ping's maximum, or than ``bed_min_excess``. Seed mode only
+#: ``bed_top_rel`` times the ping's maximum, or than ``bed_min_excess`` (not
+#: applied with an expected range: what it confirms is the bed). Seed mode only
 #: ever says ``"no-echo"``. See docs/no-bottom.md.
 NO_BOTTOM_REASONS: tuple[str, ...] = tuple(_core.NO_BOTTOM_REASONS)
 

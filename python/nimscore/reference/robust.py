@@ -59,7 +59,11 @@ No bottom (the decision between steps 6 and 7; ``reason`` names it, one of
   bottom: ``rejected`` is the leading edge (steps 7-8 over all candidates) of
   what would have been chosen, and ``index``, ``peak`` are -1 and
   ``confidence`` 0. ``bed_ring_rel = 0`` and ``bed_min_excess = 0`` turn the
-  rule off.
+  rule off. With an expected range the rule does not apply: the candidates
+  left by step 6 lie within ``er_window`` of it, and that independent
+  evidence (the last survey's depth, the neighbouring pings) is what the
+  strength rule stands in for without it -- an oblique bed return of a
+  scanning head is often weaker than the ring-down and still the bed.
 """
 
 from __future__ import annotations
@@ -209,6 +213,8 @@ def robust_process(echo: np.ndarray, p: RobustParams = RobustParams()) -> Robust
     ring = float(np.max(s[:blank]) - floor) if blank > 0 else 0.0
     top = float(np.max(raw)) - floor
     bed_level = max(min(p.bed_ring_rel * ring, p.bed_top_rel * top), p.bed_min_excess)
+    if p.expected is not None:  # step 6 kept only what the expected range confirms
+        bed_level = -math.inf
     passing = maxima[strength[maxima] >= bed_level]
     if len(passing) == 0:
         peak = _choose(strength, maxima, p.first_rel)

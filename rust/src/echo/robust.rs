@@ -297,9 +297,14 @@ pub fn robust_process(
         0.0
     };
     let top = ws.x.iter().copied().fold(f64::NEG_INFINITY, f64::max) - floor;
-    let bed_level = (p.bed_ring_rel * ring)
-        .min(p.bed_top_rel * top)
-        .max(p.bed_min_excess);
+    // With an expected range, what is left is what it confirms: no rule.
+    let bed_level = if p.expected.is_some() {
+        f64::NEG_INFINITY
+    } else {
+        (p.bed_ring_rel * ring)
+            .min(p.bed_top_rel * top)
+            .max(p.bed_min_excess)
+    };
     let passes = |m: usize| strength(m) >= bed_level;
     let Some(peak) = choose(&ws.keep, &strength, p.first_rel, passes) else {
         if let Some(peak) = choose(&ws.keep, &strength, p.first_rel, |_| true) {
@@ -494,6 +499,17 @@ mod tests {
             ..RobustParams::default()
         };
         assert!(run(&x, &off).index < 100);
+    }
+
+    #[test]
+    fn an_expected_range_confirms_a_weak_echo() {
+        let p = RobustParams {
+            expected: Some(200.0),
+            ..RobustParams::default()
+        };
+        let r = run(&ping(60.0, 50.0, 200), &p);
+        assert_eq!(r.reason, NoBottom::None, "{r:?}");
+        assert!((r.index - 200).abs() <= 2, "{r:?}");
     }
 
     #[test]
