@@ -41,8 +41,12 @@ def test_cli_reprocess_with_another_water_temperature(survey, tmp_path):
     assert summary["positions_profiled"] == 5
     live = json.loads((survey / "summary.json").read_text())
     assert live["sound_speed_source"].startswith("water temperature 20")
-    # colder water, slower sound: every range shorter
-    assert np.all(_depths(out / "depth_profile.csv") < _depths(survey / "depth_profile.csv"))
+    # colder water, slower sound: every range shorter (a position with no bottom, as the
+    # last one, whose bed lies inside the ring-down, has none either way)
+    again, before = _depths(out / "depth_profile.csv"), _depths(survey / "depth_profile.csv")
+    np.testing.assert_array_equal(np.isnan(again), np.isnan(before))
+    assert np.isfinite(before).sum() >= 4
+    assert np.all(again[np.isfinite(before)] < before[np.isfinite(before)])
     meta = json.loads((out / "files.json").read_text())
     assert "reprocess" in meta["command_line"]
 
@@ -52,7 +56,9 @@ def test_reprocess_keeps_the_recorded_sound_speed(survey, tmp_path):
     live = json.loads((survey / "summary.json").read_text())
     assert s["sound_speed_m_s"] == live["sound_speed_m_s"]
     assert np.array_equal(
-        _depths(tmp_path / "depth_profile.csv"), _depths(survey / "depth_profile.csv")
+        _depths(tmp_path / "depth_profile.csv"),
+        _depths(survey / "depth_profile.csv"),
+        equal_nan=True,
     )
 
 
