@@ -50,8 +50,14 @@ from nimscore.io import read_852
 if sys.version_info < (3, 11):  # echopype 0.11 needs Python >= 3.11
     pytest.skip("echopype needs Python >= 3.11", allow_module_level=True)
 
-import echopype.mask
-import xarray as xr
+try:
+    import echopype.mask
+    import xarray as xr
+except ImportError as exc:  # a failure, not a skip: the [test] extra brings echopype
+    pytest.fail(
+        f"the peer benchmark needs echopype ({exc}): pip install -e '.[test]' (or '.[compare]')",
+        pytrace=False,
+    )
 
 FULL_SCALE_COUNTS = 127
 THRESHOLD_DB = 20 * np.log10(FULL_SCALE_COUNTS) - 6.0
