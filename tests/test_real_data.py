@@ -86,8 +86,9 @@ def test_scanning_head_first_echo(scanning):
     # profile range is its first strong echo. Robust mode's defaults (made for a
     # downward echo sounder) agree with the head on about a quarter of the pings,
     # less than the seed's 39%; SCANNING_HEAD_PARAMS (chosen on this recording,
-    # so a fit: held out, each half gets 58% / 66%) agree on 72%. The floors guard
-    # both figures against getting worse.
+    # so a fit: held out, each half gets 58% / 66%) agree on 72% (75.5% since the
+    # no-bottom rule's bed_min_excess joined the preset, tests/test_no_bottom.py).
+    # The floors guard both figures against getting worse.
     frac, batch, _ = agreement(scanning, "robust")
     assert np.mean(batch.index >= 0) > 0.8
     assert frac > 0.2

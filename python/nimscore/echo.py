@@ -428,7 +428,8 @@ ROBUST_PARAMS: dict[str, float | None] = {
 #: is: chosen on either half of it, the other half agrees with the head on
 #: 58% and 66% of pings (the defaults: 22% and 25%); these values, chosen on
 #: the whole recording, give 72% there (README, "Results on the real
-#: recordings"). Use as ``EchoProcessor(range_m, n, **SCANNING_HEAD_PARAMS)``.
+#: recordings"; 75.5% with ``bed_min_excess`` below). Use as
+#: ``EchoProcessor(range_m, n, **SCANNING_HEAD_PARAMS)``.
 #: ``bed_min_excess``: the head reports a target only above a fixed level, so
 #: a scan line whose candidates all stay within 60 echo units of the floor
 #: reports none (reason ``"weak"``); 60 is the largest level that loses no
