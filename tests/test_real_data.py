@@ -109,7 +109,8 @@ def test_scanning_head_first_echo(scanning):
     # profile range is its first strong echo. Robust mode's defaults (made for a
     # downward echo sounder) agree with the head on about a quarter of the pings,
     # less than the seed's 39%; SCANNING_HEAD_PARAMS (chosen on this recording,
-    # so a fit; the held-out estimate is the next test) agree on 72%.
+    # so a fit; the held-out estimate is the next test) agree on 72% (75.5% since the
+    # no-bottom rule's bed_min_excess joined the preset, tests/test_no_bottom.py).
     frac, batch, _ = agreement(scanning, "robust")
     assert np.mean(batch.index >= 0) > 0.8
     assert frac >= HANSE_DEFAULTS_MIN
