@@ -19,6 +19,7 @@ import numpy as _numpy  # noqa: F401  # before _core: a signal here is a plain K
 from . import errors
 from ._core import __version__  # from rust/Cargo.toml, the one version
 from .echo import (
+    NO_BOTTOM_REASONS,
     ROBUST_PARAMS,
     SCANNING_HEAD_PARAMS,
     SEED_PARAMS,
@@ -57,6 +58,7 @@ from .semantic import (
 )
 
 __all__ = [
+    "NO_BOTTOM_REASONS",
     "ROBUST_PARAMS",
     "SCANNING_HEAD_PARAMS",
     "SEED_PARAMS",
