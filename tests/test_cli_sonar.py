@@ -92,7 +92,7 @@ def test_world_echoes_over_the_real_protocol():
 def _table(res) -> tuple[np.ndarray, np.ndarray]:
     """The range_m and device_m columns of a ``ranges`` table (NaN kept)."""
     lines = res.stdout.splitlines()
-    assert lines[0].split("\t") == ["ping", "time", "range_m", "confidence", "device_m"]
+    assert lines[0].split("\t")[:5] == ["ping", "time", "range_m", "confidence", "device_m"]
     rows = [line.split("\t") for line in lines[1:]]
     return (
         np.array([float(r[2]) for r in rows]),
@@ -166,3 +166,43 @@ def test_ranges_refuse_implausible_sound_speeds(flag, value, name):
     res = run("ranges", str(CIDCO), flag, value, check=False)
     assert res.returncode == 2 and name in res.stderr and "Traceback" not in res.stderr
     assert res.stdout == ""
+
+
+def test_ranges_report_no_bottom_with_its_reason(echosounder, capsys):
+    """Issue 17: a no-bottom ping prints range nan, its reason and the rejected candidate."""
+    from nimscore.cli import main
+    from nimscore.echo import NO_BOTTOM_REASONS, EchoProcessor
+
+    assert main(["ranges", str(CIDCO), "--csv", "--sound-speed", "1500"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    head = lines[0].split(",")
+    assert head == ["ping", "time", "range_m", "confidence", "device_m", "reason", "rejected_m"]
+    rows = [dict(zip(head, line.split(","), strict=True)) for line in lines[1:]]
+    batch = EchoProcessor(10.0, echosounder.n_samples).process_batch(echosounder.echoes)
+    assert len(rows) == batch.n_pings == len(echosounder)
+    # every row's reason is the core's, code for code (0: a bed, i + 1: NO_BOTTOM_REASONS[i])
+    names = ("", *NO_BOTTOM_REASONS)
+    assert [r["reason"] for r in rows] == [names[int(k)] for k in batch.reason]
+    for name in NO_BOTTOM_REASONS:
+        code = names.index(name)
+        assert sum(r["reason"] == name for r in rows) == int((batch.reason == code).sum())
+    # a no-bottom row has range nan; a bed row has a range and no rejected candidate
+    for r in rows:
+        assert (r["range_m"] == "nan") == (r["reason"] != "")
+        if not r["reason"]:
+            assert r["rejected_m"] == "nan"
+    # rejected_m is the core's rejected candidate, to the table's 3 decimals
+    got = np.array([float(r["rejected_m"]) for r in rows])
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(batch.rejected_range_m))
+    ok = ~np.isnan(got)
+    assert ok.sum() > 0 and np.max(np.abs(got[ok] - batch.rejected_range_m[ok])) <= 5e-4
+    # where the device reports no bottom, most pings print nan with a reason
+    device_none = [r for r in rows if r["device_m"] == "nan"]
+    assert len(device_none) == int(np.isnan(echosounder.profile_range_m).sum()) > 400
+    told = sum(r["range_m"] == "nan" and r["reason"] in NO_BOTTOM_REASONS for r in device_none)
+    assert told / len(device_none) > 0.9
+    # the text table has the same columns, tab-separated
+    assert main(["ranges", str(CIDCO), "--sound-speed", "1500"]) == 0
+    text = [line.split("\t") for line in capsys.readouterr().out.splitlines()]
+    assert text[0] == head
+    assert [t[5] for t in text[1:]] == [r["reason"] for r in rows]

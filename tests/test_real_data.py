@@ -149,7 +149,8 @@ def test_cli_prints_a_range_per_ping(path):
         check=True,
         timeout=120,
     ).stdout.splitlines()
-    assert out[0].split("\t") == ["ping", "time", "range_m", "confidence", "device_m"]
+    assert out[0].split("\t")[:5] == ["ping", "time", "range_m", "confidence", "device_m"]
+    assert out[0].split("\t")[5:] == ["reason", "rejected_m"]  # appended, issue 17
     rows = [line.split("\t") for line in out[1:]]
     assert len(rows) == (917 if "cidco" in path.name else 1744)
     assert sum(r[2] != "nan" for r in rows) > len(rows) // 2

@@ -144,7 +144,14 @@ def _write_ranges(
     sound_speed_m_s: float | None = None,
     water_temp_c: float | None = None,
 ) -> int:
-    """The range table of a recording: ``range_m`` and ``device_m`` in metres at ``c``."""
+    """The range table of a recording: ``range_m`` and ``device_m`` in metres at ``c``.
+
+    Columns ``ping, time, range_m, confidence, device_m, reason, rejected_m``.
+    A ping with no bottom (:attr:`nimscore.echo.PingResult.reason` not empty,
+    one of :data:`nimscore.echo.NO_BOTTOM_REASONS`) has ``range_m`` nan and its
+    reason; ``rejected_m`` is the candidate it rejected (metres at ``c``, nan
+    when none). A ping with a bed has an empty reason.
+    """
     from ..echo import SCANNING_HEAD_PARAMS, EchoProcessor
     from ..io import read_852
     from ..sound import range_scale
@@ -163,22 +170,36 @@ def _write_ranges(
     proc = EchoProcessor(ranges.pop(), rec.n_samples, mode=mode, **params)
     batch = proc.process_batch(rec.echoes)
     sep = "," if csv else "\t"
-    out.write(sep.join(["ping", "time", "range_m", "confidence", "device_m"]) + "\n")
+    header = ["ping", "time", "range_m", "confidence", "device_m", "reason", "rejected_m"]
+    out.write(sep.join(header) + "\n")
     found = 0
+    why: dict[str, int] = {}
     for i in range(batch.n_pings):
         r = float(batch.range_m[i]) * scale
         dev = float(rec.profile_range_m[i]) * scale
+        rej = float(batch.rejected_range_m[i]) * scale
+        reason = str(batch.reasons[i])
         found += not math.isnan(r)
+        if reason:
+            why[reason] = why.get(reason, 0) + 1
         row = [
             str(i),
             str(rec.timestamps[i]),
             "nan" if math.isnan(r) else f"{r:.3f}",
             f"{batch.confidence[i]:.2f}",
             "nan" if math.isnan(dev) else f"{dev:.3f}",
+            reason,
+            "nan" if math.isnan(rej) else f"{rej:.3f}",
         ]
         out.write(sep.join(row) + "\n")
     log.info(
-        "%s: %d pings, %d with a range (%s mode, %.2f m/s)", path, batch.n_pings, found, mode, c
+        "%s: %d pings, %d with a range (%s mode, %.2f m/s); no bottom: %s",
+        path,
+        batch.n_pings,
+        found,
+        mode,
+        c,
+        ", ".join(f"{n} {k}" for k, n in sorted(why.items())) or "none",
     )
     return 0
 
@@ -223,6 +244,8 @@ def _sonar_ping(args: argparse.Namespace) -> int:
     out.write(f"profile={r.profile_range_m:.2f} m samples={r.data_bytes}")
     if rng is not None:
         out.write(f" bottom={rng.range_m:.3f} m confidence={rng.confidence:.2f}")
+        if rng.reason:  # no bottom: why, and the candidate it rejected
+            out.write(f" no-bottom={rng.reason} rejected={rng.rejected_range_m:.3f} m")
     out.write("\n")
     return 0
 
