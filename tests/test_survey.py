@@ -168,6 +168,6 @@ def test_cli_survey_and_interrupt(tmp_path):
     assert proc.returncode == 130, err
     rows = csv.read_text().splitlines()
     assert len(rows) >= 4
-    assert all(len(r.split(",")) == 10 for r in rows)  # no half-written row
+    assert all(len(r.split(",")) == 11 for r in rows)  # no half-written row (no_bottom added)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted"] is True

@@ -61,7 +61,8 @@ def test_field_path_writes_the_simulated_file_set_without_truth(sim_lake, tmp_pa
     assert names == {p.name for p in sim_out.iterdir()}
     assert {"raw.852", "pings.csv", "plan.json", "files.json", "map.nimsgrid"} <= names
     depth = _rows(tmp_path / "depth_profile.csv")
-    assert depth[0] == "time_utc,x_m,depth_m,up_m,down_m,payload_z_m,method,confidence".split(",")
+    first = "time_utc,x_m,depth_m,up_m,down_m,payload_z_m,method,confidence".split(",")
+    assert depth[0] == [*first, "no_bottom"]  # no_bottom appended (issue 17); no truth here
     assert _rows(sim_out / "depth_profile.csv")[0][-2:] == ["truth_m", "error_m"]
     assert _rows(tmp_path / "sediment.csv")[0][-1] == "acoustic_class"  # no truth columns
     assert _rows(sim_out / "sediment.csv")[0][-3:] == ["true_sediment", "true_r_db", "true_class"]
@@ -130,7 +131,7 @@ def test_reprocess_reproduces_depths_and_map(sim_lake, tmp_path):
     summary = reprocess(out, tmp_path)
     live, again = _rows(out / "depth_profile.csv"), _rows(tmp_path / "depth_profile.csv")
     assert len(live) == len(again) == 9
-    assert [r[:8] for r in live] == again  # the same numbers, no truth columns
+    assert [r[:9] for r in live] == again  # the same numbers, no truth columns
     k1, c1 = _cells(out / "map.nimsgrid")
     k2, c2 = _cells(tmp_path / "map.nimsgrid")
     assert np.array_equal(k1, k2) and np.array_equal(c1, c2)

@@ -53,7 +53,7 @@ import numpy as np
 
 from ..devices.nims import NimsController
 from ..devices.sonar852 import RANGES_M, Sonar852, SonarSettings
-from ..echo import EchoProcessor
+from ..echo import NO_BOTTOM_REASONS, EchoProcessor
 from ..errors import InputError
 from ..semantic.payload import CLEARANCE_M, MAX_PAYLOAD_Z_M, SHALLOW_Z_M, payload_depth_m
 from ..semantic.protocol import retake_gain, sediment_range_m
@@ -68,6 +68,9 @@ __all__ = [
     "choose_setting",
     "depth_from_pings",
     "mount_rotation",
+    "no_bottom_counts",
+    "no_bottom_reason",
+    "no_bottom_summary",
     "sediment_setting",
 ]
 
@@ -164,6 +167,10 @@ class DepthSample:
     t_start: float = math.nan  # monotonic time of the first ping (live only)
     t_end: float = math.nan  # monotonic time of the last reply (live only)
     time_utc: str = ""  # UTC ISO-8601 time of the position's first ping
+    #: Why the position was given up: "" when a bed was found, else the commonest
+    #: no-bottom reason (:data:`nimscore.echo.NO_BOTTOM_REASONS`) of its last down
+    #: pings, every one of which said no bottom (depth NaN).
+    no_bottom: str = ""
 
 
 @dataclass(frozen=True)
@@ -176,11 +183,89 @@ class PositionPings:
     up: tuple[np.ndarray, int] | None = None
     sediment: tuple[np.ndarray, int] | None = None
     sediment_gain_db: int | None = None  # the start gain of the sediment pings
+    #: The down sets taken at the position before ``down`` (a retry from the surface,
+    #: shorter range settings), oldest first.
+    earlier_down: tuple[tuple[np.ndarray, int], ...] = ()
+    #: The range setting the last down pings' depth started at, when no bottom there
+    #: made the profiler ping again at longer settings (None: it did not).
+    widened_from: int | None = None
 
 
 @functools.lru_cache(maxsize=64)
 def _processor(range_m: int, n: int) -> EchoProcessor:
     return EchoProcessor(float(range_m), n)
+
+
+def no_bottom_counts(pings: np.ndarray, range_m: int) -> dict[str, int]:
+    """How many of ``pings`` (one setting) say no bottom, by reason (every reason, 0 too).
+
+    >>> no_bottom_counts(np.zeros((2, 500), np.uint8), 10)
+    {'no-echo': 2, 'weak': 0}
+    """
+    p = np.asarray(pings)
+    codes = _processor(int(range_m), int(p.shape[1])).process_batch(p).reason
+    return {name: int(np.sum(codes == i + 1)) for i, name in enumerate(NO_BOTTOM_REASONS)}
+
+
+def no_bottom_reason(pings: np.ndarray, range_m: int) -> str:
+    """An empty string unless every one of ``pings`` says no bottom; then their commonest reason
+    (a tie: the first in :data:`nimscore.echo.NO_BOTTOM_REASONS`).
+
+    >>> echo = np.zeros((3, 500), np.uint8)
+    >>> no_bottom_reason(echo, 10)
+    'no-echo'
+    >>> echo[:, 150:153] = 200
+    >>> no_bottom_reason(echo, 10)
+    ''
+    """
+    counts = no_bottom_counts(pings, range_m)
+    if len(pings) == 0 or sum(counts.values()) < len(pings):
+        return ""
+    return max(counts, key=lambda k: counts[k])  # max keeps the first of equals
+
+
+def no_bottom_summary(
+    samples: list[DepthSample], pings_at: list[PositionPings]
+) -> dict[str, object]:
+    """What the profile's no-bottom pings did, for ``summary["depth"]``.
+
+    ``longer_range_positions``: positions where no bottom at the first setting made
+    the profiler ping again at longer ones, and ``longer_range`` those by ``from_m``
+    -> ``to_m`` (the first and the last setting); ``given_up_no_bottom``: positions
+    whose last down pings all said no bottom (depth NaN), at ``given_up_x_m``;
+    ``down_pings``: every down ping of the profile (every set, every setting), and
+    ``no_bottom_pings`` those that said no bottom, by reason. The live survey and
+    ``nimscore reprocess`` compute it from the same pings.
+
+    >>> echo = np.zeros((3, 500), np.uint8)
+    >>> pp = PositionPings(down=(echo, 20), earlier_down=((echo, 10),), widened_from=10)
+    >>> s = depth_from_pings(x_m=1.0, payload_z_m=0.5, down=pp.down)
+    >>> d = no_bottom_summary([s], [pp])
+    >>> d["longer_range"], d["given_up_no_bottom"], d["no_bottom_pings"]
+    ([{'from_m': 10, 'to_m': 20, 'positions': 1}], 1, {'no-echo': 6, 'weak': 0})
+    """
+    widened: dict[tuple[int, int], int] = {}
+    counts = dict.fromkeys(NO_BOTTOM_REASONS, 0)
+    total = 0
+    for pp in pings_at:
+        if pp.widened_from is not None:
+            key = (int(pp.widened_from), int(pp.down[1]))
+            widened[key] = widened.get(key, 0) + 1
+        for pings, setting in (*pp.earlier_down, pp.down):
+            total += len(pings)
+            for k, n in no_bottom_counts(pings, setting).items():
+                counts[k] = counts.get(k, 0) + n
+    given_up = [s for s in samples if s.no_bottom]
+    return {
+        "longer_range_positions": sum(widened.values()),
+        "longer_range": [
+            {"from_m": a, "to_m": b, "positions": n} for (a, b), n in sorted(widened.items())
+        ],
+        "given_up_no_bottom": len(given_up),
+        "given_up_x_m": [round(s.x_m, 3) for s in given_up],
+        "down_pings": total,
+        "no_bottom_pings": counts,
+    }
 
 
 def estimate(pings: np.ndarray, range_m: int) -> tuple[float, float]:
@@ -206,11 +291,16 @@ def depth_from_pings(
     ``(pings, range setting)``; ``scale``: c / 1500. Up + down when the up range
     is clear of the ring-down and within 0.5 m of the transducer's encoder depth,
     else encoder + down. A pure function: live and reprocessed surveys share it.
+    Where every down ping says no bottom the position is given up: depth NaN and
+    ``no_bottom`` the reason (:func:`no_bottom_reason`).
     """
     m = mount or Mount()
     ox, _, oz = m.offset_m
     head_z = payload_z_m - oz  # the transducer's depth below the surface
     d_raw, conf = estimate(np.asarray(down[0]), down[1])
+    why = no_bottom_reason(np.asarray(down[0]), down[1])
+    if why:  # estimate ignores no-bottom pings: with none left there is no range
+        d_raw, conf = math.nan, 0.0
     down_m = d_raw * scale * _vertical(m, DOWN_DEG)
     up_m, method = math.nan, "encoder+down"
     n = len(down[0])
@@ -230,6 +320,7 @@ def depth_from_pings(
         method=method,
         pings=n,
         time_utc=time_utc,
+        no_bottom=why,
     )
 
 
@@ -391,7 +482,11 @@ class DepthProfiler:
         )
 
     def _no_bed(self, down: tuple[np.ndarray, int]) -> bool:
-        """True if ``down`` shows no clear bed within its range setting."""
+        """True if ``down`` shows no clear bed within its range setting: every ping says
+        no bottom (:func:`no_bottom_reason`), or their range is unclear (confidence
+        below :data:`MIN_BED_CONFIDENCE`) or in the setting's last tenth."""
+        if no_bottom_reason(down[0], down[1]):
+            return True
         d, conf = estimate(down[0], down[1])
         return not math.isfinite(d) or conf < MIN_BED_CONFIDENCE or d > NEAR_END_SHARE * down[1]
 
@@ -402,12 +497,16 @@ class DepthProfiler:
         below it, or no clear bed is seen (the expectation was wrong: a steep rise
         can put the payload at or below the bed), the payload goes up to
         ``shallow_z_m`` and pings again; if the bed is still not seen within the
-        range setting, the next setting is tried, up to 50 m.
+        range setting (:meth:`_no_bed`: above all, every down ping says no bottom),
+        the next setting is tried, up to 50 m (not with a fixed ``range_m``). Where the
+        last setting's pings all say no bottom the position is given up
+        (:attr:`DepthSample.no_bottom`).
         """
         oz = self.mount.offset_m[2]
         z = self._payload_z(expected)
         pos = self.nims.move_to(x, z)
         down, t0, t1 = self._pings(DOWN_DEG, self._setting(expected - z + oz), "down", pos.x, pos.z)
+        earlier: list[tuple[np.ndarray, int]] = []
         d = estimate(down[0], down[1])[0] * self.scale
         if z > self.shallow_z_m and (
             not math.isfinite(d) or d < self.clearance_m or self._no_bed(down)
@@ -415,11 +514,19 @@ class DepthProfiler:
             log.info("x=%.2f: no clear bed below the payload; measuring from the surface", x)
             z = self.shallow_z_m
             pos = self.nims.move_to(x, z)
+            earlier.append(down)
             down, t0, t1 = self._pings(DOWN_DEG, self._setting(expected + oz), "down", pos.x, pos.z)
+        started = down[1]
         while self.range_m is None and self._no_bed(down) and down[1] < RANGES_M[-1]:
             wider = next(r for r in RANGES_M if r > down[1])
-            log.info("x=%.2f: no bed within %d m; pinging again at %d m", x, down[1], wider)
+            why = no_bottom_reason(down[0], down[1]) or "unclear"
+            log.info("x=%.2f: no bed within %d m (%s); pinging again at %d m", x, down[1], why,
+                     wider)  # fmt: skip
+            earlier.append(down)
             down, t0, t1 = self._pings(DOWN_DEG, wider, "down", pos.x, pos.z)
+        if no_bottom_reason(down[0], down[1]):
+            log.warning("x=%.2f: no bottom within %d m (the last setting tried); given up",
+                        x, down[1])  # fmt: skip
         up = None
         if self.up_pings and z > self.shallow_z_m:
             up, _, t1 = self._pings(UP_DEG, self._setting(z - oz), "up", pos.x, pos.z)
@@ -442,7 +549,14 @@ class DepthProfiler:
                 if self._clock is not None:
                     self.sediment_s += self._clock() - c0
         self.pings_at.append(
-            PositionPings(down=down, up=up, sediment=sed, sediment_gain_db=sed_gain)
+            PositionPings(
+                down=down,
+                up=up,
+                sediment=sed,
+                sediment_gain_db=sed_gain,
+                earlier_down=tuple(earlier),
+                widened_from=started if down[1] != started else None,
+            )
         )
         self.last_pose = (pos.x, pos.z)
         after = self.nims.position()

@@ -82,7 +82,9 @@ def atomic_text(path: Path, text: str) -> None:
     write_atomic(path, text)
 
 
-DEPTH_COLUMNS = "time_utc,x_m,depth_m,up_m,down_m,payload_z_m,method,confidence"
+#: ``no_bottom`` (issue 17) is appended after the first eight, which keep their places;
+#: the truth columns stay last.
+DEPTH_COLUMNS = "time_utc,x_m,depth_m,up_m,down_m,payload_z_m,method,confidence,no_bottom"
 TRUTH_COLUMNS = ",truth_m,error_m"
 #: The depth profile's header with truth columns (a simulated survey).
 CSV_HEADER = DEPTH_COLUMNS + TRUTH_COLUMNS
@@ -96,7 +98,7 @@ def depth_header(truth: bool) -> str:
 def _csv_row(s: DepthSample, t: float | None) -> str:
     row = (
         f"{s.time_utc},{s.x_m:.3f},{s.depth_m:.4f},{s.up_m:.4f},{s.down_m:.4f},"
-        f"{s.payload_z_m:.3f},{s.method},{s.confidence:.3f}"
+        f"{s.payload_z_m:.3f},{s.method},{s.confidence:.3f},{s.no_bottom}"
     )
     if t is not None:
         row += f",{t:.4f},{s.depth_m - t:.4f}"
@@ -151,6 +153,14 @@ COLUMNS: dict[str, list[dict[str, str]]] = {
         _col("payload_z_m", "m", "payload depth below the surface (vertical encoder)"),
         _col("method", "", "up+down, or encoder+down (payload depth + down range)"),
         _col("confidence", "0..1", "the echo core's confidence in the ranges"),
+        _col(
+            "no_bottom",
+            "",
+            "empty where a bed was found; else why the position was given up (depth NaN): "
+            "every down ping at the last range setting tried said no bottom, and this is "
+            "their commonest reason (no-echo: nothing past the ring-down; weak: every "
+            "candidate weaker than the bed level)",
+        ),
         _col("truth_m", "m", "true depth (simulated surveys only)"),
         _col("error_m", "m", "depth_m - truth_m (simulated surveys only)"),
     ],

@@ -51,7 +51,13 @@ from ..errors import FormatError, InputError
 from ..grid import OccupancyGrid
 from ..progress import Progress
 from ..sound import range_scale, resolve_sound_speed
-from .depth import DepthProfiler, DepthSample, PositionPings, depth_from_pings
+from .depth import (
+    DepthProfiler,
+    DepthSample,
+    PositionPings,
+    depth_from_pings,
+    no_bottom_summary,
+)
 from .loop import Pinger, PingRequest, PingResultRecord
 from .metrics import (
     depth_interpolator,
@@ -236,7 +242,13 @@ class _Work:
         )
         self.samples.append(s)
         self.pings_at.append(
-            PositionPings(pp.down, pp.up if s.method == "up+down" else None, pp.sediment)
+            PositionPings(
+                pp.down,
+                pp.up if s.method == "up+down" else None,
+                pp.sediment,
+                earlier_down=pp.earlier_down,
+                widened_from=pp.widened_from,
+            )
         )
         return s
 
@@ -294,6 +306,16 @@ def _position_pings(rows: Sequence[LoggedPing]) -> tuple[PositionPings, float, f
     run = [r for r in downs if (r.z_m, r.range_m) == (last.z_m, last.range_m)]
     ups = [r for r in rows if r.purpose == "up"]
     down = (np.stack([r.echo for r in run]), last.range_m)
+    # the sets before it (a set: consecutive pings at one pose and setting)
+    sets: list[list[LoggedPing]] = []
+    for r in downs[: len(downs) - len(run)]:
+        if sets and (sets[-1][-1].z_m, sets[-1][-1].range_m) == (r.z_m, r.range_m):
+            sets[-1].append(r)
+        else:
+            sets.append([r])
+    earlier = tuple((np.stack([r.echo for r in g]), g[0].range_m) for g in sets)
+    # no bottom at the first setting tried from this pose: the profiler widened the range
+    started = next(r.range_m for r in downs if r.z_m == last.z_m)
     up = (np.stack([r.echo for r in ups]), ups[-1].range_m) if ups else None
     seds = [r for r in rows if r.purpose == "sediment"]
     sed, sed_gain = None, None
@@ -303,7 +325,11 @@ def _position_pings(rows: Sequence[LoggedPing]) -> tuple[PositionPings, float, f
         while k > 0 and (seds[k - 1].range_m, seds[k - 1].start_gain_db) == key:
             k -= 1
         sed, sed_gain = (np.stack([r.echo for r in seds[k:]]), key[0]), key[1]
-    return PositionPings(down, up, sed, sed_gain), last.x_m, last.z_m
+    pp = PositionPings(
+        down, up, sed, sed_gain, earlier_down=earlier,
+        widened_from=started if started != last.range_m else None,
+    )  # fmt: skip
+    return pp, last.x_m, last.z_m
 
 
 def _units(pings: Sequence[LoggedPing]) -> list[tuple[tuple[int, int], list[LoggedPing]]]:
@@ -396,6 +422,7 @@ def finish(
                 "encoder+down positions": sum(s.method == "encoder+down" for s in samples),
             }
         d["depths_m"] = [round(s.depth_m, 4) for s in samples]
+        d.update(no_bottom_summary(samples, work.pings_at))
         summary["depth"] = {**summary.get("depth", {}), **d}
     sed, sed_summary = sediment(work, out)
     if plan.profile:

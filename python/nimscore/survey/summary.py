@@ -254,6 +254,7 @@ def _depth(t: _Text, d: dict[str, Any]) -> None:
             t.add(line)
         else:
             t.add(f"depths: none measured ({ds.size} positions)")
+    _no_bottom(t, d)
     if "min_depth_m" in d and "max_depth_m" in d:
         t.add(f"depth range: {_length(d.pop('min_depth_m'))} to {_length(d.pop('max_depth_m'))}")
     for key, how in (("simulated_time_min", " (simulated)"), ("time_min", "")):
@@ -265,6 +266,54 @@ def _depth(t: _Text, d: dict[str, Any]) -> None:
                 line += f"; the thesis took {_g(d.pop('seed_time_min'))} min"
             t.add(line)
     t.rest(d)
+
+
+def _no_bottom(t: _Text, d: dict[str, Any]) -> None:
+    """The profile's no-bottom lines (:func:`nimscore.survey.depth.no_bottom_summary`).
+
+    >>> t = _Text()
+    >>> _no_bottom(t, {"longer_range_positions": 2, "longer_range": [
+    ...     {"from_m": 5, "to_m": 10, "positions": 2}],
+    ...     "given_up_no_bottom": 1, "given_up_x_m": [4.0], "down_pings": 20,
+    ...     "no_bottom_pings": {"no-echo": 7, "weak": 1}})
+    >>> for line in t.lines:
+    ...     print(line)
+      longer range needed (no bottom at the first setting): 2 positions (5 -> 10 m at 2)
+      given up with no bottom at the last setting: 1 position (x = 4 m)
+      down pings with no bottom: 8/20 (40%): no-echo 7, weak 1
+    """
+    if "longer_range_positions" in d:
+        n = d.pop("longer_range_positions")
+        rows = d.pop("longer_range", None) or []
+        line = f"longer range needed (no bottom at the first setting): {n} position" + (
+            "" if n == 1 else "s"
+        )
+        if rows:
+            line += (
+                " ("
+                + ", ".join(
+                    f"{r.get('from_m')} -> {r.get('to_m')} m at {r.get('positions')}" for r in rows
+                )
+                + ")"
+            )
+        t.add(line)
+    if "given_up_no_bottom" in d:
+        n = d.pop("given_up_no_bottom")
+        xs = d.pop("given_up_x_m", None) or []
+        line = f"given up with no bottom at the last setting: {n} position" + (
+            "" if n == 1 else "s"
+        )
+        if xs:
+            line += " (x = " + ", ".join(f"{_g(x)}" for x in xs[:10])
+            line += ", ..." if len(xs) > 10 else ""
+            line += " m)"
+        t.add(line)
+    counts = d.pop("no_bottom_pings", None)
+    total = d.pop("down_pings", None)
+    if isinstance(counts, Mapping):
+        k = sum(int(v) for v in counts.values())
+        t.add(f"down pings with no bottom: {_share(k, total) if total else k}"
+              + (f": {_pairs(counts)}" if counts else ""))  # fmt: skip
 
 
 def _pairs(counts: Any) -> str:
