@@ -28,9 +28,11 @@ Per ping (``echo`` of n samples, values 0..255):
 6. an optional expected range keeps candidates within ``er_window`` of it;
 7. the bottom is the first candidate at least ``first_rel`` times as strong as
    the strongest one left;
-8. the range is the echo's leading edge: the first raw sample, within
-   ``edge_window`` samples before the chosen maximum, that reaches
-   floor + ``edge_frac`` x (peak - floor), where peak is the raw maximum there;
+8. the range is the echo's leading edge: walking back on the smoothed signal
+   from the chosen maximum, the first sample of the run that stays at or above
+   floor + ``edge_frac`` x (smoothed strength of that maximum above the floor),
+   never before the ring-down end nor more than ``edge_window`` samples before
+   the maximum;
 9. confidence in [0, 1] = SNR term x uniqueness term, where the SNR term
    rises linearly from 0 at the threshold to 1 at ``snr_full`` spreads above
    the floor, and the uniqueness term is ``1 - 0.5 r`` with r the strength of

@@ -1,0 +1,129 @@
+"""Robust mode's no-bottom decision on the simulated lake (issue 17, docs/no-bottom.md).
+
+The scenario is a depth survey's down pings over the whole lake, taken with
+the 852's own defaults, so that many beds lie beyond the range setting and
+many pings carry a near-field bubble cloud; it is scored against the
+simulator's truth (``SimPing.true_range_m`` is NaN when no bed is in reach).
+Its parameters were fixed before any score was looked at:
+
+* range settings 5 and 10 m: the 852's two shortest (``RANGES_M``), the ones
+  :func:`nimscore.survey.depth.choose_setting` picks over a 0.4-6 m lake; at
+  5 m roughly half of the lake's beds (4.9-6 m) are beyond reach, which is what
+  happens when a survey keeps the setting of the shallow part as it moves on;
+* gain 12 dB and pulse 100 us: the head's defaults (``SonarSettings``), which
+  the survey's down pings use;
+* head 6 cm under the surface, train 0 with 2 deg of sway: as the lake
+  figures of tests/test_sim.py (``nimscore.evidence.compute.lake_pings``);
+* ``bubble_prob = 0.25``: five times the simulator's default, so that every
+  seed has about a hundred clouds (0.4-1.2 m from the head) over its 400 pings;
+* seeds 0-3, 200 random positions each, every position pinged at both settings.
+
+Agreement counts pings whose bed is in reach (true range finite and inside
+97% of the setting, so a bed cut off by the end of the ping is neither); false
+bottoms count pings whose bed is beyond reach (true range NaN) on which robust
+mode reports one. Runtime ~5 s (the synthesis).
+
+The acceptance is not met yet (issue 17 open): it is marked ``xfail(strict=True)``,
+so it fails the suite as soon as the decision passes it and the mark must go.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nimscore.echo import EchoProcessor
+from nimscore.sim import EchoSynth, Pose, World
+
+#: The scenario (see the module docstring for why).
+SEEDS = (0, 1, 2, 3)
+POSITIONS = 200
+RANGES = (5, 10)
+GAIN_DB = 12.0
+PULSE_US = 100.0
+BUBBLE_PROB = 0.25
+HEAD_Z_M = 0.06
+SWAY_DEG = 2.0
+#: Requirements of issue 17, pooled over the seeds.
+MIN_AGREEMENT = 0.95
+MAX_FALSE = 0.10
+#: No seed far off: each seed alone.
+MIN_AGREEMENT_PER_SEED = 0.92
+MAX_FALSE_PER_SEED = 0.15
+#: At least this many clouds per seed, or the scenario does not test them.
+MIN_CLOUDS_PER_SEED = 40
+
+
+def scenario(seed: int) -> list[tuple[int, list]]:
+    """``(range setting, pings)`` of one seed."""
+    synth = EchoSynth(World.lake(seed=seed), seed=seed, bubble_prob=BUBBLE_PROB)
+    xs = np.random.default_rng(700 + seed).uniform(0.0, 70.0, POSITIONS)
+    return [
+        (
+            rs,
+            [
+                synth.ping(
+                    Pose(float(x), 0.0, HEAD_Z_M),
+                    train_deg=0,
+                    range_m=rs,
+                    gain_db=GAIN_DB,
+                    pulse_us=PULSE_US,
+                    sway_deg=SWAY_DEG,
+                )
+                for x in xs
+            ],
+        )
+        for rs in RANGES
+    ]
+
+
+def score(runs: list[tuple[int, list]], **params) -> dict[str, int]:
+    """Counts: in reach / agreeing, beyond reach / false bottoms, clouds."""
+    out = dict(inreach=0, agree=0, beyond=0, false=0, clouds=0)
+    for rs, pings in runs:
+        proc = EchoProcessor(float(rs), pings[0].n_samples, **params)
+        got = proc.process_batch(np.array([p.echo for p in pings])).range_m
+        truth = np.array([p.true_range_m for p in pings])
+        tol = max(0.10, 2 * proc.resolution_m) + 1e-9
+        inreach = np.isfinite(truth) & (truth < 0.97 * rs)
+        beyond = np.isnan(truth)
+        out["inreach"] += int(inreach.sum())
+        out["agree"] += int(np.sum(inreach & (np.abs(got - truth) <= tol)))
+        out["beyond"] += int(beyond.sum())
+        out["false"] += int(np.sum(beyond & np.isfinite(got)))
+        out["clouds"] += sum(p.bubbles_m is not None for p in pings)
+    return out
+
+
+@pytest.fixture(scope="module")
+def lake_runs() -> dict[int, list[tuple[int, list]]]:
+    return {s: scenario(s) for s in SEEDS}
+
+
+def test_the_scenario_has_clouds_and_beds_beyond_reach(lake_runs):
+    for seed, runs in lake_runs.items():
+        c = score(runs)
+        assert c["clouds"] >= MIN_CLOUDS_PER_SEED, (seed, c)
+        # a good share of the pings has its bed beyond reach, and most the rest in reach
+        assert c["beyond"] >= 0.15 * POSITIONS * len(RANGES), (seed, c)
+        assert c["inreach"] >= 0.6 * POSITIONS * len(RANGES), (seed, c)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=AssertionError,
+    reason=(
+        "issue 17 open: robust defaults reach 93.6% agreement / 21.0% false bottoms here "
+        "(near-field clouds pass the bed level); see docs/no-bottom.md"
+    ),
+)
+def test_simulated_lake_acceptance(lake_runs):
+    per_seed = {s: score(r) for s, r in lake_runs.items()}
+    pooled = {k: sum(c[k] for c in per_seed.values()) for k in next(iter(per_seed.values()))}
+    agree = pooled["agree"] / pooled["inreach"]
+    false = pooled["false"] / pooled["beyond"]
+    assert agree >= MIN_AGREEMENT, f"agreement {agree:.3f}"
+    assert false <= MAX_FALSE, f"false bottoms {false:.3f}"
+    for seed, c in per_seed.items():
+        assert c["agree"] / c["inreach"] >= MIN_AGREEMENT_PER_SEED, (seed, c)
+        assert c["false"] / c["beyond"] <= MAX_FALSE_PER_SEED, (seed, c)
