@@ -4,8 +4,9 @@ A candidate is the bed only if it stands at least ``bed_ring_rel`` times as
 strong as the ping's own transmit ring-down (or reaches ``bed_top_rel`` of
 the ping's maximum when the ring-down leaves no headroom), and at least
 ``bed_min_excess`` above the floor; otherwise the ping reports no bottom with
-reason ``"weak"`` and keeps the rejected candidate's range. Nothing above
-the threshold is ``"no-echo"``.
+reason ``"weak"`` and keeps the rejected candidate's range; a candidate
+without a bed's tail (``bed_tail_rel``: a fish, a spike, a lone scatterer),
+weaker than the ping's strongest, is no bed either. Nothing above the threshold is ``"no-echo"``.
 """
 
 from __future__ import annotations
@@ -24,12 +25,15 @@ from nimscore.reference.robust import NO_BOTTOM_REASONS as REF_REASONS
 from nimscore.reference.robust import RobustParams, robust_process
 
 
-def ping(ring: float, echo: float, at: int, n: int = 500) -> np.ndarray:
-    """A ring-down of height ``ring`` over 20 samples, an 8-sample echo at ``at``."""
+def ping(ring: float, echo: float, at: int, n: int = 500, tail: float = 0.3) -> np.ndarray:
+    """A ring-down of height ``ring`` over 20 samples, an 8-sample echo at ``at``
+    and behind it the bed's tail: ``tail`` x the echo, decaying over 15 samples."""
     x = np.ones(n)
     x[:20] = ring * (1.0 - np.arange(20) / 40.0)
     if at:
         x[at : at + 8] = echo
+        k = np.arange(len(x[at + 8 : at + 48]))
+        x[at + 8 : at + 48] = np.maximum(tail * echo * np.exp(-k / 15.0), 1.0)
     return x
 
 
@@ -67,6 +71,7 @@ def test_an_echo_weaker_than_the_ring_down_is_no_bottom():
 def test_weak_clutter_ahead_of_the_bed_does_not_hide_it():
     x = ping(60.0, 110.0, 300)
     x[60:66] = 70.0
+    x[66:90] = 14.0  # the clutter with a tail: only the bed level rejects it
     got, want = both(x)
     assert got.reason == want.reason == ""
     assert abs(got.index - 300) <= 2 and got.index == want.index
@@ -113,17 +118,73 @@ def test_no_ring_down_leaves_nothing_to_compare_with():
     assert want.blank == 0 and got.reason == want.reason == ""
 
 
+def test_a_tailless_echo_ahead_of_the_bed_is_no_bed():
+    # A fish or a lone scatterer ahead of the bed: strong enough for step 7
+    # (100 >= 0.5 x 110), gone within the pulse. Mean over 3..23 samples past
+    # its maximum: well under 0.08 of it; the bed's tail (0.3 of it, decaying
+    # over 15 samples) is far above.
+    x = ping(20.0, 110.0, 300)
+    x[120:126] = 100.0
+    got, want = both(x)
+    assert got.reason == want.reason == ""
+    assert abs(got.index - 300) <= 2 and got.index == want.index
+    # Turned off, the fish is taken; with a tail of its own it is taken too.
+    off, off_ref = both(x, bed_tail_rel=0.0)
+    assert abs(off.index - 120) <= 2 and off.index == off_ref.index
+    x[126:150] = 30.0
+    tailed, tailed_ref = both(x)
+    assert abs(tailed.index - 120) <= 2 and tailed.index == tailed_ref.index
+
+
+def test_the_strongest_echo_needs_no_tail():
+    # Alone (or the strongest), a tailless echo is the bed: the tail rule only
+    # decides between candidates, it never leaves a ping without its strongest.
+    got, want = both(ping(20.0, 110.0, 200, tail=0.0))
+    assert got.reason == want.reason == "" and abs(got.index - 200) <= 2
+    x = ping(20.0, 0.0, 0)
+    x[200:206] = 100.0  # tailless, weaker than the echo at the ping's end
+    x[496:] = 120.0  # its window is past the end
+    got, want = both(x)
+    assert got.reason == want.reason == "" and got.index == want.index >= 490
+
+
+def test_an_expected_range_confirms_a_tailless_echo():
+    x = ping(20.0, 110.0, 300)
+    x[200:206] = 100.0
+    got = nimscore.EchoProcessor(10.0, 500).process(x, expected_m=4.0)
+    want = robust_process(x, RobustParams(expected=200.0))
+    assert got.reason == want.reason == "" and got.index == want.index
+    assert abs(got.index - 200) <= 2
+
+
+def test_tail_parameters_are_validated():
+    with pytest.raises(nimscore.errors.InputError, match="bed_tail_rel"):
+        nimscore.EchoProcessor(10.0, 500, bed_tail_rel=-0.1)
+
+
 @given(
     ring=st.floats(0.0, 127.0),
     echo=st.floats(0.0, 127.0),
-    at=st.integers(25, 480),
+    at=st.integers(25, 498),
     rel=st.sampled_from([0.0, 0.5, 1.5, 3.0]),
     top=st.sampled_from([0.5, 0.95, 1.0]),
     least=st.sampled_from([0.0, 30.0, 60.0]),
+    tail=st.sampled_from([0.0, 0.05, 0.3]),
+    tail_rel=st.sampled_from([0.0, 0.08, 0.3]),
+    tail_len=st.sampled_from([0, 5, 20]),
 )
-def test_rust_equals_reference_on_hand_built_pings(ring, echo, at, rel, top, least):
-    x = np.minimum(np.round(ping(ring, echo, at)), 127.0)
-    got, want = both(x, bed_ring_rel=rel, bed_top_rel=top, bed_min_excess=least)
+def test_rust_equals_reference_on_hand_built_pings(
+    ring, echo, at, rel, top, least, tail, tail_rel, tail_len
+):
+    x = np.minimum(np.round(ping(ring, echo, at, tail=tail)), 127.0)
+    got, want = both(
+        x,
+        bed_ring_rel=rel,
+        bed_top_rel=top,
+        bed_min_excess=least,
+        bed_tail_rel=tail_rel,
+        bed_tail_len=tail_len,
+    )
     assert (got.index, got.reason) == (want.index, want.reason)
     assert (-1 if math.isnan(got.rejected_range_m) else round(got.rejected_range_m / 0.02)) == (
         want.rejected

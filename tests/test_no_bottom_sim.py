@@ -23,8 +23,9 @@ Agreement counts pings whose bed is in reach (true range finite and inside
 bottoms count pings whose bed is beyond reach (true range NaN) on which robust
 mode reports one. Runtime ~5 s (the synthesis).
 
-The acceptance is not met yet (issue 17 open): it is marked ``xfail(strict=True)``,
-so it fails the suite as soon as the decision passes it and the mark must go.
+The agreement requirement is met; the false-bottom one is not yet (issue 17
+open): it is marked ``xfail(strict=True)``, so it fails the suite as soon as the
+decision passes it and the mark must go.
 """
 
 from __future__ import annotations
@@ -109,21 +110,32 @@ def test_the_scenario_has_clouds_and_beds_beyond_reach(lake_runs):
         assert c["inreach"] >= 0.6 * POSITIONS * len(RANGES), (seed, c)
 
 
+def pooled(lake_runs) -> tuple[dict[str, int], dict[int, dict[str, int]]]:
+    per_seed = {s: score(r) for s, r in lake_runs.items()}
+    total = {k: sum(c[k] for c in per_seed.values()) for k in next(iter(per_seed.values()))}
+    return total, per_seed
+
+
+def test_simulated_lake_agreement(lake_runs):
+    # Achieved 95.7% (seeds 94.0-98.0%); 93.6% before the tail rule.
+    total, per_seed = pooled(lake_runs)
+    agree = total["agree"] / total["inreach"]
+    assert agree >= MIN_AGREEMENT, f"agreement {agree:.3f}"
+    for seed, c in per_seed.items():
+        assert c["agree"] / c["inreach"] >= MIN_AGREEMENT_PER_SEED, (seed, c)
+
+
 @pytest.mark.xfail(
     strict=True,
     raises=AssertionError,
     reason=(
-        "issue 17 open: robust defaults reach 93.6% agreement / 21.0% false bottoms here "
-        "(near-field clouds pass the bed level); see docs/no-bottom.md"
+        "issue 17 open: 21.0% false bottoms over beds beyond reach (near-field clouds "
+        "as strong as CIDCO's shallow beds pass the bed level); see docs/no-bottom.md"
     ),
 )
-def test_simulated_lake_acceptance(lake_runs):
-    per_seed = {s: score(r) for s, r in lake_runs.items()}
-    pooled = {k: sum(c[k] for c in per_seed.values()) for k in next(iter(per_seed.values()))}
-    agree = pooled["agree"] / pooled["inreach"]
-    false = pooled["false"] / pooled["beyond"]
-    assert agree >= MIN_AGREEMENT, f"agreement {agree:.3f}"
+def test_simulated_lake_false_bottoms(lake_runs):
+    total, per_seed = pooled(lake_runs)
+    false = total["false"] / total["beyond"]
     assert false <= MAX_FALSE, f"false bottoms {false:.3f}"
     for seed, c in per_seed.items():
-        assert c["agree"] / c["inreach"] >= MIN_AGREEMENT_PER_SEED, (seed, c)
         assert c["false"] / c["beyond"] <= MAX_FALSE_PER_SEED, (seed, c)

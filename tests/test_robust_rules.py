@@ -25,6 +25,10 @@ from nimscore import reference as ref
 N = 500
 RANGE_M = 10.0
 FLOOR = 10.0
+#: The ring-down tests judge which maxima are candidates and which one steps 7-8
+#: take; the no-bottom decision (bed level, tail: tests/test_no_bottom.py) would
+#: call these ring-down-sized echoes weak and tailless, so they turn it off.
+NO_DECISION = {"bed_ring_rel": 0.0, "bed_tail_rel": 0.0}
 
 
 def bumps(*peaks: tuple[float, float, float], background: np.ndarray | None = None) -> np.ndarray:
@@ -133,11 +137,11 @@ def test_ringdown_is_blanked():
     candidates and the bed at 200 (excess 40) is the only one.
     """
     echo = bumps(*ringdown(80, 50), (200, 40, 5))
-    core, mine = run(echo)
+    core, mine = run(echo, **NO_DECISION)
     assert 20 <= mine.blank <= 30
     assert core.maxima.tolist() == [200] and 190 <= core.index <= 200
     # Without the blanking the ring-down's first bump would be the bottom:
-    core0, _ = run(echo, max_blank=0.0)
+    core0, _ = run(echo, max_blank=0.0, **NO_DECISION)
     assert core0.maxima[0] < 10 and core0.index < 10
 
 
@@ -154,9 +158,9 @@ def test_ringdown_dips_shorter_than_gap_do_not_end_it():
     quiet = np.flatnonzero(smoothed(echo)[:30] < 14)
     dip = quiet[(quiet > 4) & (quiet < 20)]
     assert 2 <= len(dip) < 8 and np.all(np.diff(dip) == 1)
-    core, _ = run(echo, gap=8)
+    core, _ = run(echo, gap=8, **NO_DECISION)
     assert core.maxima.tolist() == [300]
-    core2, _ = run(echo, gap=2)
+    core2, _ = run(echo, gap=2, **NO_DECISION)
     assert core2.maxima.tolist() == [20, 300] and 15 <= core2.index <= 20
 
 
@@ -171,10 +175,10 @@ def test_ringdown_longer_than_max_blank_is_cut():
     (52 + 3 widths, about 60) and only the bed at 300 is left.
     """
     echo = bumps(*ringdown(80, 70, 60, 50, 40), (300, 60, 5))
-    core, mine = run(echo, max_blank=0.06)
+    core, mine = run(echo, max_blank=0.06, **NO_DECISION)
     assert mine.blank == 30
     assert core.maxima.tolist()[:2] == [40, 52] and 30 <= core.index <= 40
-    core2, mine2 = run(echo, max_blank=0.2)
+    core2, mine2 = run(echo, max_blank=0.2, **NO_DECISION)
     assert 55 <= mine2.blank < 100 and core2.maxima.tolist() == [300]
 
 

@@ -391,13 +391,13 @@ class RangeEstimate(NamedTuple):
 # unit              parameters
 # ================  =======================================================
 # samples           min_index, nn_window, far_gap, mr_window, cluster_level,
-#                   gap, edge_window
+#                   gap, edge_window, bed_tail_start, bed_tail_len
 # metres            expected_m, er_window_m (robust; converted to samples
 #                   with the processor's n_samples / range_m)
 # echo units        min_sigma, min_excess, ring_min_excess, bed_min_excess
 # noise spreads     k_sigma, ring_k_sigma, snr_full
 # fractions         period_rel, min_support, max_blank, mr_rel, first_rel, bed_top_rel,
-#                   edge_frac, peak_rel, far_ratio (a ratio of coefficients)
+#                   edge_frac, peak_rel, bed_tail_rel, far_ratio (a ratio of coefficients)
 # counts            n_periods, max_multiple
 # ratios            bed_ring_rel (a bed's strength over the ring-down's,
 #                   both above the floor)
@@ -436,13 +436,16 @@ ROBUST_PARAMS: dict[str, float | None] = {
 #: agreement on either half of the recording taken alone (chosen on one half,
 #: the other gets 79% / 70% agreement and 12% / 19% targets where the head
 #: reports none; on the whole recording 75.5% and 12%, from 71.9% and 99%:
-#: docs/no-bottom.md).
+#: docs/no-bottom.md). ``bed_tail_rel`` 0: the tail rule is off, a scanning
+#: head's targets (a wall, a pile) are sharp and tailless (with it, the
+#: preset's agreement falls from 75.5% to 63.8%).
 SCANNING_HEAD_PARAMS: dict[str, float] = {
     "lam": 0.1,
     "edge_frac": 0.9,
     "k_sigma": 3.0,
     "max_blank": 0.03,
     "bed_min_excess": 60.0,
+    "bed_tail_rel": 0.0,
 }
 
 _NAN = float("nan")

@@ -61,10 +61,21 @@ No bottom (the decision between steps 6 and 7; ``reason`` names it, one of
   bottom: ``rejected`` is the leading edge (steps 7-8 over all candidates) of
   what would have been chosen, and ``index``, ``peak`` are -1 and
   ``confidence`` 0. ``bed_ring_rel = 0`` and ``bed_min_excess = 0`` turn the
-  rule off. With an expected range the rule does not apply: the candidates
-  left by step 6 lie within ``er_window`` of it, and that independent
-  evidence (the last survey's depth, the neighbouring pings) is what the
-  strength rule stands in for without it -- an oblique bed return of a
+  rule off. The tail rule: of the candidates at the bed level, one weaker
+  than the strongest of them passes only if it has a bed's tail, the mean of
+  ``smoothed - floor`` over samples ``m + bed_tail_start`` .. ``m +
+  bed_tail_start + bed_tail_len`` (cut at the ping's end; when nothing is
+  left, it passes) at least ``bed_tail_rel`` x its strength: a bed's return
+  decays over tens of samples, while a fish, a noise spike or a single
+  scatterer of a bubble cloud ahead of the bed is gone within a pulse length.
+  The strongest candidate needs no tail (the rule decides between
+  candidates, it never leaves a ping without its strongest one: a scanning
+  head's wall is sharp). ``bed_tail_rel = 0`` turns it off
+  (``SCANNING_HEAD_PARAMS`` does). With an expected range
+  neither rule applies: the candidates left by step 6 lie within
+  ``er_window`` of it, and that independent evidence (the last survey's
+  depth, the neighbouring pings) is what the strength and tail rules stand
+  in for without it -- an oblique bed return of a
   scanning head is often weaker than the ring-down and still the bed.
 """
 
@@ -119,6 +130,9 @@ class RobustParams:
     bed_ring_rel: float = 1.5
     bed_top_rel: float = 0.95
     bed_min_excess: float = 0.0
+    bed_tail_rel: float = 0.08
+    bed_tail_start: int = 3
+    bed_tail_len: int = 20
 
 
 #: Why a ping reports no bottom, in the order of their codes 1, 2, ... (code 0,
@@ -217,7 +231,16 @@ def robust_process(echo: np.ndarray, p: RobustParams = RobustParams()) -> Robust
     bed_level = max(min(p.bed_ring_rel * ring, p.bed_top_rel * top), p.bed_min_excess)
     if p.expected is not None:  # step 6 kept only what the expected range confirms
         bed_level = -math.inf
-    passing = maxima[strength[maxima] >= bed_level]
+    strong = maxima[strength[maxima] >= bed_level]
+    best = float(np.max(strength[strong])) if len(strong) else math.inf
+    passing = np.asarray(
+        [
+            m
+            for m in strong
+            if p.expected is not None or strength[m] >= best or _tailed(s, floor, int(m), p)
+        ],
+        dtype=np.int64,
+    )
     if len(passing) == 0:
         peak = _choose(strength, maxima, p.first_rel)
         edge = _edge(s, floor, strength, peak, blank, p)
@@ -234,6 +257,22 @@ def robust_process(echo: np.ndarray, p: RobustParams = RobustParams()) -> Robust
     if math.isnan(confidence):
         confidence = 0.0
     return RobustPing(edge, peak, confidence, maxima, floor, sigma, blank)
+
+
+def _tailed(s: np.ndarray, floor: float, peak: int, p: RobustParams) -> bool:
+    """The tail rule: mean strength over ``bed_tail_len`` samples from ``bed_tail_start``
+    past ``peak`` (cut at the ping's end; nothing left passes) >= ``bed_tail_rel`` x its
+    strength. Summed in order, as the Rust core does, so both agree to the last bit."""
+    if p.bed_tail_rel <= 0.0:
+        return True
+    lo = peak + p.bed_tail_start
+    hi = min(lo + p.bed_tail_len, len(s))
+    if hi <= lo:
+        return True
+    total = 0.0
+    for v in s[lo:hi]:
+        total += float(v) - floor
+    return total / (hi - lo) >= p.bed_tail_rel * (float(s[peak]) - floor)
 
 
 def _choose(strength: np.ndarray, maxima: np.ndarray, first_rel: float) -> int:

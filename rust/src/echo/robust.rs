@@ -67,6 +67,15 @@ param_table! {
         bed_top_rel: f64 = 0.95,
         /// A bed must stand this far above the floor, echo units (0: off).
         bed_min_excess: f64 = 0.0,
+        /// A candidate weaker than the strongest at the bed level must have a
+        /// bed's tail: its mean strength over `bed_tail_len` samples from
+        /// `bed_tail_start` past the maximum at least this fraction of the
+        /// maximum's (both above the floor); 0 turns the tail rule off.
+        bed_tail_rel: f64 = 0.08,
+        /// Where the tail starts, samples past the maximum.
+        bed_tail_start: usize = 3,
+        /// How long the tail is, samples (cut at the ping's end).
+        bed_tail_len: usize = 20,
     }
 }
 
@@ -97,7 +106,8 @@ impl RobustParams {
         check_non_negative("cluster_level", self.cluster_level)?;
         check_non_negative("bed_ring_rel", self.bed_ring_rel)?;
         check_unit("bed_top_rel", self.bed_top_rel)?;
-        check_non_negative("bed_min_excess", self.bed_min_excess)
+        check_non_negative("bed_min_excess", self.bed_min_excess)?;
+        check_non_negative("bed_tail_rel", self.bed_tail_rel)
     }
 }
 
@@ -305,7 +315,18 @@ pub fn robust_process(
             .min(p.bed_top_rel * top)
             .max(p.bed_min_excess)
     };
-    let passes = |m: usize| strength(m) >= bed_level;
+    // The tail rule judges only candidates weaker than the strongest one at
+    // the bed level: a lone target (a wall, a bed) is never left without one.
+    let best = ws
+        .keep
+        .iter()
+        .map(|&m| strength(m))
+        .filter(|&v| v >= bed_level)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let passes = |m: usize| {
+        strength(m) >= bed_level
+            && (p.expected.is_some() || strength(m) >= best || has_tail(s, floor, m, p))
+    };
     let Some(peak) = choose(&ws.keep, &strength, p.first_rel, passes) else {
         if let Some(peak) = choose(&ws.keep, &strength, p.first_rel, |_| true) {
             none.rejected = leading_edge(s, floor, peak, blank, p) as i64;
@@ -358,6 +379,25 @@ fn choose(
     keep.iter()
         .copied()
         .find(|&m| eligible(m) && strength(m) >= first_rel * best)
+}
+
+/// The tail rule: the mean strength over `bed_tail_len` samples from
+/// `bed_tail_start` past `peak` (cut at the ping's end; nothing left: passes)
+/// is at least `bed_tail_rel` x the strength at `peak`.
+fn has_tail(s: &[f64], floor: f64, peak: usize, p: &RobustParams) -> bool {
+    if p.bed_tail_rel <= 0.0 {
+        return true;
+    }
+    let lo = peak.saturating_add(p.bed_tail_start);
+    let hi = lo.saturating_add(p.bed_tail_len).min(s.len());
+    if hi <= lo {
+        return true;
+    }
+    let mut sum = 0.0;
+    for &v in &s[lo..hi] {
+        sum += v - floor;
+    }
+    sum / (hi - lo) as f64 >= p.bed_tail_rel * (s[peak] - floor)
 }
 
 /// Step 8: the leading edge of the maximum at `peak`.
