@@ -530,6 +530,10 @@ mod tests {
         for v in &mut x[60..66] {
             *v = 70.0;
         }
+        // the clutter has a tail: only the bed level rejects it
+        for v in &mut x[66..90] {
+            *v = 14.0;
+        }
         let r = run(&x, &RobustParams::default());
         assert_eq!(r.reason, NoBottom::None, "{r:?}");
         assert!((r.index - 300).abs() <= 2, "{r:?}");
@@ -539,6 +543,29 @@ mod tests {
             ..RobustParams::default()
         };
         assert!(run(&x, &off).index < 100);
+    }
+
+    #[test]
+    fn a_tailless_echo_ahead_of_the_strongest_is_no_bed() {
+        // A sharp echo (a fish) strong enough for first_rel ahead of a bed
+        // with a tail: the tail rule takes the bed; off, the fish is taken.
+        let mut x = ping(20.0, 110.0, 300);
+        for (k, v) in x[308..348].iter_mut().enumerate() {
+            *v = (33.0 * (-(k as f64) / 15.0).exp()).max(1.0);
+        }
+        for v in &mut x[120..126] {
+            *v = 100.0;
+        }
+        let r = run(&x, &RobustParams::default());
+        assert!((r.index - 300).abs() <= 2, "{r:?}");
+        let off = RobustParams {
+            bed_tail_rel: 0.0,
+            ..RobustParams::default()
+        };
+        assert!((run(&x, &off).index - 120).abs() <= 2);
+        // Alone, the tailless echo is the strongest and needs no tail.
+        let lone = run(&ping(20.0, 110.0, 200), &RobustParams::default());
+        assert!((lone.index - 200).abs() <= 2, "{lone:?}");
     }
 
     #[test]
@@ -630,6 +657,13 @@ mod tests {
                     ..RobustParams::default()
                 },
                 "bed_min_excess",
+            ),
+            (
+                RobustParams {
+                    bed_tail_rel: -0.1,
+                    ..RobustParams::default()
+                },
+                "bed_tail_rel",
             ),
         ] {
             assert_eq!(bad.validate().unwrap_err().argument(), Some(name));
