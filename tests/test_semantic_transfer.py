@@ -57,12 +57,20 @@ def test_parameters_differ_from_world():
 def test_leading_edge_at_commanded_depth(sediment, depth, range_m, n_s):
     head = 0.1
     pings = AltEchoSynth(seed=11).pings(sediment, depth, 12, range_m, n_s, 12.0, head)
-    idx = np.asarray(nimscore.EchoProcessor(range_m, n_s).process_batch(pings).index)
+    batch = nimscore.EchoProcessor(range_m, n_s).process_batch(pings)
+    idx = np.asarray(batch.index)
     h = range_m / n_s
     err = (idx[idx >= 0] * h - (depth - head)) / h  # in samples
-    assert len(err) >= 11
+    # Most pings report the bed. The no-bottom rule may call a bed "weak" (mud, R 0.06,
+    # close under the head at 12 dB, barely above the ring-down): then the candidate it
+    # rejected must still be that bed's edge, so nothing is lost for the user.
+    assert len(err) >= 8, batch.reasons
     assert abs(np.median(err)) <= 1.5, err
     assert np.mean(np.abs(err) <= 2.5) >= 0.8, err
+    lost = idx < 0
+    assert set(batch.reasons[lost]) <= {"weak"}
+    rejected = (batch.rejected_range_m[lost] - (depth - head)) / h
+    assert np.all(np.abs(rejected) <= 4.0), rejected  # the bed, not clutter before it
 
 
 def test_clay_second_echo_stronger_than_sand_and_mud():

@@ -6,4 +6,5 @@ import sys
 
 from ..cli import main
 
-sys.exit(main(["evidence", *sys.argv[1:]]))
+if __name__ == "__main__":  # importing the module (as tests/test_plot.py does) runs nothing
+    sys.exit(main(["evidence", *sys.argv[1:]]))
