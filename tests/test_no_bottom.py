@@ -248,15 +248,21 @@ def scores(rec, tol, **params):
     return ok[has].mean(), (batch.index[~has] >= 0).mean(), batch, has
 
 
+#: Requirements of issue 17 on CIDCO, with the defaults, in one run: agreement with
+#: the device's own bottom within max(10 cm, 2 samples) on at least this share of its
+#: pings with a bottom (the robust mode's figure before the rule: 95.6%) ...
+CIDCO_AGREEMENT_MIN = 0.95
+#: ... and a bottom reported on at most this share of its 465 pings without one
+#: (echopype's basic detector with parameters chosen beforehand: 10.3%).
+CIDCO_FALSE_BOTTOMS_MAX = 0.10
+
+
 def test_cidco_acceptance(echosounder):
-    # Requirements of issue 17, with the defaults, in one run: agreement with
-    # the device's own bottom within max(10 cm, 2 samples) on >= 95% of its
-    # pings with a bottom, and a bottom on <= 10% of its 465 pings without.
-    # Achieved: 95.4% and 6.0% (without the rule: 95.6% and 34.8%).
+    # Achieved: 95.4% and 6.0% (without the rule: 95.6% and 34.8%); docs/evidence.md.
     agree, false, batch, has = scores(echosounder, lambda r: max(0.10, 2 * r))
     assert (~has).sum() == 465
-    assert agree >= 0.95, f"agreement {agree:.3f}"
-    assert false <= 0.10, f"false bottoms {false:.3f}"
+    assert agree >= CIDCO_AGREEMENT_MIN, f"agreement {agree:.3f}"
+    assert false <= CIDCO_FALSE_BOTTOMS_MAX, f"false bottoms {false:.3f}"
     # What is rejected over the device's no-bottom pings is mostly "weak".
     assert np.mean(batch.reasons[~has] == "weak") > 0.2
 

@@ -144,12 +144,13 @@ def cidco(timings: list[Timing]) -> list[Figure]:
     out.append(
         _rate(
             "cidco.reports_where_device_does_not",
-            "CIDCO, pings without a device bottom where robust mode reports a range",
+            "CIDCO, pings without a device bottom where robust mode reports one (false bottoms)",
             int(reports.sum()),
             int(none.sum()),
-            "real",
-            source="nimscore.evidence",
-            data=data,
+            "fitted on the same data",
+            f"<= {100 * requirement('test_no_bottom', 'CIDCO_FALSE_BOTTOMS_MAX'):g}%",
+            source="tests/test_no_bottom.py",
+            data=data + "; bed_ring_rel was chosen on this recording",
         )
     )
     for name, m in (("without_device", none), ("with_device", has)):

@@ -30,6 +30,7 @@ END = "<!-- evidence:end -->"
 #: The figures the README's evidence block shows (the rest are in docs/evidence.md).
 README_FIGURES = (
     "cidco.robust",
+    "cidco.reports_where_device_does_not",
     "cidco.seed",
     "hanse.defaults",
     "hanse.seed",
