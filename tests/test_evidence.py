@@ -109,6 +109,21 @@ def test_outside_a_checkout_it_says_so(tmp_path):
     )  # fmt: skip
     assert res.returncode == 2, res.stderr
     assert "need a source checkout" in res.stderr and "Traceback" not in res.stderr
+    # The same installed copy, run from a checkout (as CI runs an installed wheel), or
+    # pointed at one, finds it; pointed elsewhere, it says so.
+    code = "from nimscore.evidence.figures import checkout_root; print(checkout_root())"
+    for cwd, extra in ((ROOT / "docs", {}), (tmp_path, {"NIMSCORE_CHECKOUT": str(ROOT)})):
+        res = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True,
+            env={**env, **extra}, cwd=cwd, timeout=60,
+        )  # fmt: skip
+        assert res.returncode == 0 and Path(res.stdout.strip()) == ROOT.resolve(), res.stderr
+    res = subprocess.run(
+        [sys.executable, "-m", "nimscore", "evidence", "--only", "cidco"],
+        capture_output=True, text=True, env={**env, "NIMSCORE_CHECKOUT": str(tmp_path)},
+        cwd=ROOT, timeout=120,
+    )  # fmt: skip
+    assert res.returncode == 2 and "need a source checkout" in res.stderr, res.stderr
 
 
 def test_unknown_group_is_an_input_error():

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import os
 import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -108,18 +109,42 @@ class Timing:
     seconds: float
 
 
+def _is_checkout(root: Path) -> bool:
+    """Whether `root` is a nimscore source checkout with its real recordings."""
+    try:
+        project = (root / "pyproject.toml").read_text(encoding="utf-8")
+    except OSError:
+        return False
+    return (
+        'name = "nimscore"' in project
+        and (root / "tests" / "data" / "real").is_dir()
+        and (root / "python" / "nimscore").is_dir()
+    )
+
+
 def checkout_root() -> Path:
-    """The source checkout this package sits in (``python/nimscore`` under it).
+    """The nimscore source checkout to compute from.
+
+    In order: the folder named by the environment variable ``NIMSCORE_CHECKOUT``; the
+    checkout this package sits in (an editable install, ``python/nimscore`` under it);
+    the current directory or one of its parents (an installed package run from a
+    checkout, as CI does).
 
     Raises
     ------
     SourceCheckoutError
-        If the package is not inside a checkout with ``tests/data/real`` beside it.
+        If none of them is a checkout with ``tests/data/real``.
     """
-    root = Path(__file__).resolve().parents[3]
-    if not (root / "tests" / "data" / "real").is_dir() or not (root / "python").is_dir():
-        raise SourceCheckoutError("the real-recording and test-generator figures", str(root))
-    return root
+    named = os.environ.get("NIMSCORE_CHECKOUT")
+    if named:
+        candidates = [Path(named).resolve()]
+    else:
+        here = Path.cwd().resolve()
+        candidates = [Path(__file__).resolve().parents[3], here, *here.parents]
+    for root in candidates:
+        if _is_checkout(root):
+            return root
+    raise SourceCheckoutError("the real-recording and test-generator figures", str(candidates[0]))
 
 
 def test_module(name: str) -> Any:
