@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+import nimscore
 from nimscore.evidence import LABELS, compute, readme_block, render_markdown, replace_block
 from nimscore.evidence.compute import GROUPS
 from nimscore.evidence.render import (
@@ -31,6 +32,9 @@ from nimscore.evidence.render import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The nimscore under test, with its extension: the checkout's python/nimscore in an
+#: editable install, site-packages when CI installs the wheel (python/ has no _core).
+PACKAGE = Path(nimscore.__file__).resolve().parent
 README = ROOT / "README.md"
 DOC = ROOT / "docs" / "evidence.md"
 
@@ -78,7 +82,7 @@ def test_write_readme_rewrites_only_the_block(tmp_path, computed):
         text += f"\n{BEGIN}\nold\n{END}\n"
     copy = tmp_path / "README.md"
     copy.write_text(replace_block(text, "stale\n"), encoding="utf-8")
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "python")}
+    env = {**os.environ, "PYTHONPATH": str(PACKAGE.parent)}
     cmd = [sys.executable, "-m", "nimscore.evidence", "--only", *README_GROUPS]
     cmd += ["--no-markdown", "--write-readme", str(copy), "--json", str(tmp_path / "e.json")]
     res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
@@ -93,7 +97,7 @@ def test_write_readme_rewrites_only_the_block(tmp_path, computed):
 
 def test_import_nimscore_does_not_load_evidence():
     code = "import sys, nimscore; print('nimscore.evidence' in sys.modules)"
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "python")}
+    env = {**os.environ, "PYTHONPATH": str(PACKAGE.parent)}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert out.stdout.strip() == "False", out.stderr
 
@@ -101,7 +105,7 @@ def test_import_nimscore_does_not_load_evidence():
 def test_outside_a_checkout_it_says_so(tmp_path):
     # An installed copy: the package without the checkout's tests/ beside it.
     site = tmp_path / "site" / "lib" / "x"
-    shutil.copytree(ROOT / "python" / "nimscore", site / "nimscore")
+    shutil.copytree(PACKAGE, site / "nimscore")
     env = {**os.environ, "PYTHONPATH": str(site)}
     res = subprocess.run(
         [sys.executable, "-m", "nimscore", "evidence", "--only", "cidco"],
