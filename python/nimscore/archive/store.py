@@ -241,7 +241,7 @@ class ArchiveStore:
         have = set(g.array_keys())
         for name, (dtype, fill, attrs) in PING_COLUMNS.items():
             if name not in have:
-                g.create_array(  # uncompressed: the single writer's time is the ceiling
+                g.create_array(  # uncompressed: compressing costs the writer more than it saves
                     name, shape=(0,), chunks=(PING_CHUNK,), dtype=dtype, fill_value=fill,
                     dimension_names=["ping"], attributes=attrs, compressors=None,
                 )  # fmt: skip
