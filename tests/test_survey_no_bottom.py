@@ -189,11 +189,17 @@ def test_no_bottom_pings_change_neither_a_depth_nor_the_map(fixed):
     no_bottom = np.stack([p.echo for p in downs[none]])
     x, z = float(rows[bed]["x_m"]), float(rows[bed]["payload_z_m"])
     alone = depth_from_pings(x_m=x, payload_z_m=z, down=(with_bed, FIXED_M))
-    # the per-position clustering ignores no-bottom pings: mixed in, the same depth
-    mixed = np.concatenate([no_bottom, with_bed, no_bottom])
+    # the per-position clustering ignores no-bottom pings: mixed in (fewer than the
+    # pings with a bed), the same depth
+    k = len(with_bed) - 1
+    mixed = np.concatenate([no_bottom[: k // 2], with_bed, no_bottom[k // 2 : k]])
     both = depth_from_pings(x_m=x, payload_z_m=z, down=(mixed, FIXED_M))
     assert both.no_bottom == "" and both.down_m == alone.down_m
     assert both.depth_m == alone.depth_m
+    # a bed only a minority of the pings report is no bed (NO_BOTTOM_SHARE)
+    most = np.concatenate([no_bottom, no_bottom, with_bed])
+    lost = depth_from_pings(x_m=x, payload_z_m=z, down=(most, FIXED_M))
+    assert lost.no_bottom and np.isnan(lost.depth_m)
     # a no-bottom ping of a scan is no map point; a ping with a bed is
     mapper = ScanMapper(new_grid())
     for echo in no_bottom:

@@ -83,6 +83,8 @@ UP_DEG = 180
 #: (on the simulated lake a bed's is >= 0.43; noise, the payload at or below the bed,
 #: or the bed out of range give 0.1-0.25).
 MIN_BED_CONFIDENCE = 0.3
+#: A position has no bottom when more than this share of its pings say so.
+NO_BOTTOM_SHARE = 0.5
 #: A down range in the last tenth of the range setting may be a bed cut off: ping again
 #: at the next setting.
 NEAR_END_SHARE = 0.9
@@ -208,8 +210,11 @@ def no_bottom_counts(pings: np.ndarray, range_m: int) -> dict[str, int]:
 
 
 def no_bottom_reason(pings: np.ndarray, range_m: int) -> str:
-    """An empty string unless every one of ``pings`` says no bottom; then their commonest reason
-    (a tie: the first in :data:`nimscore.echo.NO_BOTTOM_REASONS`).
+    """An empty string unless more than :data:`NO_BOTTOM_SHARE` of ``pings`` say no
+    bottom; then their commonest reason (a tie: the first in
+    :data:`nimscore.echo.NO_BOTTOM_REASONS`). A bed that only a minority of a
+    position's pings report is taken for clutter (a bubble cloud comes and goes, a
+    bed stays), so such a position is widened, or given up, like one with none.
 
     >>> echo = np.zeros((3, 500), np.uint8)
     >>> no_bottom_reason(echo, 10)
@@ -219,7 +224,7 @@ def no_bottom_reason(pings: np.ndarray, range_m: int) -> str:
     ''
     """
     counts = no_bottom_counts(pings, range_m)
-    if len(pings) == 0 or sum(counts.values()) < len(pings):
+    if len(pings) == 0 or sum(counts.values()) <= NO_BOTTOM_SHARE * len(pings):
         return ""
     return max(counts, key=lambda k: counts[k])  # max keeps the first of equals
 
@@ -232,7 +237,7 @@ def no_bottom_summary(
     ``longer_range_positions``: positions where no bottom at the first setting made
     the profiler ping again at longer ones, and ``longer_range`` those by ``from_m``
     -> ``to_m`` (the first and the last setting); ``given_up_no_bottom``: positions
-    whose last down pings all said no bottom (depth NaN), at ``given_up_x_m``;
+    whose last down pings mostly said no bottom (depth NaN), at ``given_up_x_m``;
     ``down_pings``: every down ping of the profile (every set, every setting), and
     ``no_bottom_pings`` those that said no bottom, by reason. The live survey and
     ``nimscore reprocess`` compute it from the same pings.
@@ -291,7 +296,7 @@ def depth_from_pings(
     ``(pings, range setting)``; ``scale``: c / 1500. Up + down when the up range
     is clear of the ring-down and within 0.5 m of the transducer's encoder depth,
     else encoder + down. A pure function: live and reprocessed surveys share it.
-    Where every down ping says no bottom the position is given up: depth NaN and
+    Where most down pings say no bottom the position is given up: depth NaN and
     ``no_bottom`` the reason (:func:`no_bottom_reason`).
     """
     m = mount or Mount()
@@ -497,9 +502,9 @@ class DepthProfiler:
         below it, or no clear bed is seen (the expectation was wrong: a steep rise
         can put the payload at or below the bed), the payload goes up to
         ``shallow_z_m`` and pings again; if the bed is still not seen within the
-        range setting (:meth:`_no_bed`: above all, every down ping says no bottom),
+        range setting (:meth:`_no_bed`: above all, most down pings say no bottom),
         the next setting is tried, up to 50 m (not with a fixed ``range_m``). Where the
-        last setting's pings all say no bottom the position is given up
+        last setting's pings mostly say no bottom the position is given up
         (:attr:`DepthSample.no_bottom`).
         """
         oz = self.mount.offset_m[2]
