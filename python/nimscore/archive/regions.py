@@ -266,12 +266,25 @@ def chunk_locks(store: str, region: Region, chunk: int) -> Iterator[None]:
             lock.release()
 
 
-def write_region(store: str, region: Region, columns: dict[str, np.ndarray], chunk: int) -> None:
-    """Write `columns` (from :func:`region_columns`) into `region` of the store at `store`."""
+def write_region(
+    store: str,
+    region: Region,
+    columns: dict[str, np.ndarray],
+    chunk: int,
+    arrays: dict[str, Any] | None = None,
+) -> None:
+    """Write `columns` (from :func:`region_columns`) into `region` of the store at `store`.
+
+    `arrays`: the store's arrays already open in this process (the
+    :class:`~nimscore.archive.store.ArchiveStore` writing itself); without them, a
+    worker opens its own (kept open per process, reopened when a region lies beyond
+    the shape they were opened with).
+    """
     if region.n_slots == 0:
         return
     lo, hi = region.ping_start, region.ping_stop
-    arrays = {name: _array(store, name, hi) for name in columns}
+    if arrays is None:
+        arrays = {name: _array(store, name, hi) for name in columns}
     with chunk_locks(store, region, chunk):
         for name, values in columns.items():
             arrays[name][lo:hi] = values

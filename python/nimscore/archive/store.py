@@ -384,7 +384,7 @@ class ArchiveStore:
                 region, [*fresh, *[None] * len(failures)], bool(self.settings["echoes"]),
                 N_RANGE_SAMPLES,
             )  # fmt: skip
-            write_region(self.path, region, columns, PING_CHUNK)
+            write_region(self.path, region, columns, PING_CHUNK, self._arrays)
             stored = [StoredFile.of(r, at) for r, at in zip(fresh, region.offsets(), strict=False)]
             self.commit([(region, [*stored, *failures])])
 
@@ -398,11 +398,7 @@ class ArchiveStore:
         region = Region(self._reserved_pings, self._reserved_rows, tuple(paths), tuple(slots))
         stop = region.ping_stop
         for name in self._ping_names():
-            array = self._arrays[name]
-            if stop > array.shape[0]:
-                chunk = array.chunks[0]
-                grown = max(stop, 2 * array.shape[0], PING_CHUNK)
-                array.resize((-(-grown // chunk) * chunk, *array.shape[1:]))
+            _grow(self._arrays[name], stop, PING_CHUNK)
         self._reserved_pings, self._reserved_rows = stop, region.row_start + len(paths)
         return region
 
@@ -491,10 +487,7 @@ class ArchiveStore:
         """Write rows of the files table at `start`, growing it by whole chunks if needed."""
         array = self._arrays[name]
         stop = start + len(values)
-        if stop > array.shape[0]:
-            chunk = array.chunks[0]
-            grown = max(stop, 2 * array.shape[0], chunk)
-            array.resize((-(-grown // chunk) * chunk,))
+        _grow(array, stop, array.chunks[0])
         array[start:stop] = values
 
     def failures(self) -> list[tuple[str, str, str]]:
@@ -550,6 +543,15 @@ class ArchiveStore:
 
     def __repr__(self) -> str:
         return f"ArchiveStore({self.path!r}, n_files={self.n_files}, n_pings={self.n_pings})"
+
+
+def _grow(array: Any, stop: int, at_least: int) -> None:
+    """Give `array` at least `stop` rows: at least doubled, at least `at_least`, in
+    whole chunks (so a run resizes each array a few times, not at every write)."""
+    if stop > array.shape[0]:
+        chunk = array.chunks[0]
+        grown = max(stop, 2 * array.shape[0], at_least)
+        array.resize((-(-grown // chunk) * chunk, *array.shape[1:]))
 
 
 def _lock(path: str) -> Any:
