@@ -580,3 +580,54 @@ def test_importing_nimscore_loads_no_dask_zarr_or_xarray() -> None:
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert run.returncode == 0, run.stderr
+
+
+def test_a_run_on_a_client_that_is_not_the_default_one(
+    archive_dir, client, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A notebook with two clients: the run uses the one it is given, for its results
+    (as_completed on that client's loop) and for the chunk locks of the calling process."""
+    import threading
+
+    from dask.distributed import Client, LocalCluster, default_client
+
+    from nimscore.archive import process_archive
+    from nimscore.archive import run as archive_run
+    from nimscore.archive.regions import Region, chunk_locks, lock_name
+
+    monkeypatch.setattr(archive_run, "TASK_MAX_FILES", 1)  # a task per file: many results
+    good: list[Path] = archive_dir["good"]  # type: ignore[assignment]
+    picked = good[:24]
+    store = tmp_path / "other.zarr"
+    with (
+        LocalCluster(n_workers=1, processes=True, dashboard_address=None) as other_cluster,
+        Client(other_cluster) as other,
+    ):
+        assert default_client() is other and other.loop is not client.loop
+        out: dict[str, object] = {}
+
+        def run() -> None:
+            try:
+                out["summary"] = process_archive(picked, store, client=client, progress=False)
+            except BaseException as exc:  # reported below
+                out["error"] = exc
+
+        thread = threading.Thread(target=run, daemon=True)
+        thread.start()
+        thread.join(120.0)
+        assert not thread.is_alive(), "the run hung on the default client's loop"
+        assert "error" not in out, out
+        assert out["summary"]["processed"] == len(picked)  # type: ignore[index]
+        stored = read_store(store)
+        for path in picked:
+            np.testing.assert_array_equal(stored[str(path)]["range_m"], _expected(path)["range_m"])
+
+        # The calling process's chunk locks are on the given client's scheduler.
+        def held(dask_scheduler) -> list[str]:  # type: ignore[no-untyped-def]
+            ext = dask_scheduler.extensions["semaphores"]
+            return [name for name, leases in ext.leases.items() if leases]
+
+        region = Region(0, 0, ("x",), (10,))
+        with chunk_locks(str(store), region, 65536, client):
+            assert lock_name(str(store), 0) in client.run_on_scheduler(held)
+            assert lock_name(str(store), 0) not in other.run_on_scheduler(held)

@@ -241,13 +241,16 @@ def _on_dask() -> bool:
 
 
 @contextlib.contextmanager
-def chunk_locks(store: str, region: Region, chunk: int) -> Iterator[None]:
+def chunk_locks(store: str, region: Region, chunk: int, client: Any = None) -> Iterator[None]:
     """Hold the locks of the chunks at `region`'s two ends while writing them.
 
-    Without Dask around (no worker, no client) the caller is the store's only writer
-    and no lock is taken.
+    The locks live on the scheduler of `client` when one is given (the calling
+    process of a run: its client need not be the default one, and a lock taken on
+    another scheduler would exclude nobody), else on that of this process's Dask
+    client (a worker's own). Without Dask around (no worker, no client) the caller is
+    the store's only writer and no lock is taken.
     """
-    if not _on_dask():
+    if client is None and not _on_dask():
         yield
         return
     from distributed import Lock
@@ -256,7 +259,11 @@ def chunk_locks(store: str, region: Region, chunk: int) -> Iterator[None]:
     held = []
     try:
         for k in sorted({e % N_LOCKS for e in ends}):
-            lock = Lock(lock_name(store, k))
+            lock = (
+                Lock(lock_name(store, k))
+                if client is None
+                else Lock(lock_name(store, k), scheduler_rpc=client.scheduler, loop=client.loop)
+            )
             if not lock.acquire(timeout=LOCK_TIMEOUT_S):
                 raise TimeoutError(f"chunk lock {k} of {store} not free in {LOCK_TIMEOUT_S} s")
             held.append(lock)
@@ -272,20 +279,22 @@ def write_region(
     columns: dict[str, np.ndarray],
     chunk: int,
     arrays: dict[str, Any] | None = None,
+    client: Any = None,
 ) -> None:
     """Write `columns` (from :func:`region_columns`) into `region` of the store at `store`.
 
     `arrays`: the store's arrays already open in this process (the
     :class:`~nimscore.archive.store.ArchiveStore` writing itself); without them, a
     worker opens its own (kept open per process, reopened when a region lies beyond
-    the shape they were opened with).
+    the shape they were opened with). `client`: the Dask client whose scheduler holds
+    the chunk locks (see :func:`chunk_locks`).
     """
     if region.n_slots == 0:
         return
     lo, hi = region.ping_start, region.ping_stop
     if arrays is None:
         arrays = {name: _array(store, name, hi) for name in columns}
-    with chunk_locks(store, region, chunk):
+    with chunk_locks(store, region, chunk, client):
         for name, values in columns.items():
             arrays[name][lo:hi] = values
 

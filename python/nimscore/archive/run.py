@@ -263,6 +263,7 @@ def _run(
     from ..progress import Progress
 
     c, to_close = _connect(client, workers, scheduler)
+    archive.dask_client = c  # the chunk locks this process takes are on c's scheduler
     bar = Progress(len(todo), "archive") if progress else None
     store = os.path.abspath(archive.path)
     #: Regions submitted and not yet committed, in reservation order, with their
@@ -302,9 +303,11 @@ def _run(
         threads = sum(c.nthreads().values()) or 1
         limit = max(2, IN_FLIGHT_PER_THREAD * threads)
         queue = iter(group_by_size(todo, TASK_BYTES, TASK_MAX_FILES))
+        slots = {path: predict_pings(path) for path in todo}
+        archive.reserve_ahead(sum(slots.values()))  # one resize: workers open arrays once
 
         def submit(group: list[str]) -> Any:
-            region = archive.reserve(group, [predict_pings(p) for p in group])
+            region = archive.reserve(group, [slots[p] for p in group])
             future = c.submit(
                 process_region, region, settings, store, N_RANGE_SAMPLES, PING_CHUNK,
                 pure=False,
@@ -317,7 +320,9 @@ def _run(
         first = [submit(g) for _, g in zip(range(limit), queue, strict=False)]
         # with_results: results are fetched in batches in the background, not one
         # round trip per task; raise_errors=False: a failed task yields its exception.
-        finished = as_completed(first, with_results=True, raise_errors=False)
+        # loop=c.loop: c's own, not the default client's (a notebook may hold several;
+        # on another's loop the results never arrive).
+        finished = as_completed(first, with_results=True, raise_errors=False, loop=c.loop)
         for future, outcomes in finished:
             region = pending.pop(future)
             if isinstance(outcomes, BaseException):  # the worker died, or the task raised
@@ -349,6 +354,7 @@ def _run(
             try:
                 commit(force=True)
             finally:
+                archive.dask_client = None
                 for obj in to_close:
                     obj.close()
     log.info(

@@ -302,6 +302,10 @@ class ArchiveStore:
     def _load_index(self) -> None:
         meta = self._group.attrs[ATTR]
         self._meta = dict(meta)
+        #: The Dask client of the run writing this store with workers (set by
+        #: :func:`~nimscore.archive.process_archive`): its scheduler holds the chunk
+        #: locks this process takes too. None: no Dask, or this process's default.
+        self.dask_client: Any = None
         #: The open arrays (opening one reads its metadata: once, not per append).
         self._arrays = {name: self._group[name] for name in (*self._ping_names(), *FILE_COLUMNS)}
         self.n_pings = int(meta["n_pings"])
@@ -384,7 +388,7 @@ class ArchiveStore:
                 region, [*fresh, *[None] * len(failures)], bool(self.settings["echoes"]),
                 N_RANGE_SAMPLES,
             )  # fmt: skip
-            write_region(self.path, region, columns, PING_CHUNK, self._arrays)
+            write_region(self.path, region, columns, PING_CHUNK, self._arrays, self.dask_client)
             stored = [StoredFile.of(r, at) for r, at in zip(fresh, region.offsets(), strict=False)]
             self.commit([(region, [*stored, *failures])])
 
@@ -401,6 +405,17 @@ class ArchiveStore:
             _grow(self._arrays[name], stop, PING_CHUNK)
         self._reserved_pings, self._reserved_rows = stop, region.row_start + len(paths)
         return region
+
+    def reserve_ahead(self, n_slots: int) -> None:
+        """Grow the ping arrays now to hold `n_slots` slots past those reserved.
+
+        A run that knows its files' slots up front grows the arrays once, so the
+        workers open them once: an array opened before a resize must be opened again
+        to write past its old end. :meth:`close` trims what was not committed.
+        """
+        stop = self._reserved_pings + max(int(n_slots), 0)
+        for name in self._ping_names():
+            _grow(self._arrays[name], stop, PING_CHUNK)
 
     def commit(self, done: Sequence[tuple[Region, Sequence[StoredFile | FileFailure]]]) -> int:
         """Commit regions whose pings are written: their file rows, then the lengths.
@@ -480,7 +495,7 @@ class ArchiveStore:
         array = self._arrays["file"]
         for start, n in spans:
             region = Region(start, 0, ("",), (n,))
-            with chunk_locks(self.path, region, PING_CHUNK):
+            with chunk_locks(self.path, region, PING_CHUNK, self.dask_client):
                 array[start : start + n] = np.full(n, -1, np.int32)
 
     def _put_rows(self, name: str, start: int, values: np.ndarray) -> None:
