@@ -139,3 +139,14 @@ def test_simulated_lake_false_bottoms(lake_runs):
     assert false <= MAX_FALSE, f"false bottoms {false:.3f}"
     for seed, c in per_seed.items():
         assert c["false"] / c["beyond"] <= MAX_FALSE_PER_SEED, (seed, c)
+
+
+def test_the_breakdown_harness_scores_the_defaults_as_this_test_does(lake_runs):
+    # tests/support/no_bottom_breakdown.py (docs/no-bottom.md) prototypes rules on the
+    # reference; with its rules off it must count what this module counts with Rust.
+    from tests.support import no_bottom_breakdown as nb
+
+    c = score(lake_runs[0])
+    assert sum(nb.causes((0,)).values()) == c["false"]
+    sim = nb.prototype(nb._rows((0,)), 0.0, 0.0, 0.0)["sim"]
+    assert sim == (c["agree"] / c["inreach"], c["false"] / c["beyond"])

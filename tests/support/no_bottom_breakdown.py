@@ -1,0 +1,140 @@
+"""Issue 17's open part: what the simulated lake's false bottoms are, and a prototype.
+
+Test support, simulated data plus the CIDCO recording. Nothing under ``python/nimscore``
+imports this module. Run ``python -m tests.support.no_bottom_breakdown [SEEDS]``
+(default ``0,1,2,3``, the acceptance seeds of ``tests/test_no_bottom_sim.py``; ``4,5,6,7``
+are seeds no rule was chosen on). About a minute.
+
+It prints:
+
+* the false bottoms of the robust defaults (Rust) on the scenario of
+  ``tests/test_no_bottom_sim.py``, by cause: inside the ping's bubble cloud (its
+  scatterers' span +- 0.1 m), near the end of the range setting (past 80% of it: the
+  sloping bed seen by the side of the beam), or elsewhere (tail-less blips: the
+  simulator's rare noise patches and spikes, fish);
+* the scores of two shape rules, prototyped here as a filter on the reference's chosen
+  candidate (a rejected ping is counted as "no bottom"; the real rule would go on to the
+  next candidate): the short tail (mean strength over samples ``peak + 3 .. peak + 23``
+  >= ``t1`` x the peak's) for every candidate, the strongest too, and a sustained tail
+  (samples ``peak + 20 .. peak + 100`` >= ``t2`` x) for a candidate weaker than ``k`` x
+  the ping's ring-down. A window cut by the ping's end to under half its length passes.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import Counter
+
+import numpy as np
+
+import nimscore
+from nimscore.io import read_852
+from nimscore.reference.robust import RobustParams, robust_process
+from nimscore.reference.spline import smooth
+from tests.conftest import ECHOSOUNDER
+from tests.test_no_bottom_sim import SEEDS, scenario
+
+#: The prototype's settings printed by default (chosen on seeds 0-3 and CIDCO).
+PROTOTYPE = ((0.0, 0.0, 0.0), (0.06, 2.5, 0.08), (0.08, 2.5, 0.06), (0.06, 2.0, 0.08))
+
+
+def causes(seeds: tuple[int, ...]) -> Counter[str]:
+    """False bottoms of the robust defaults on the scenario, by cause."""
+    out: Counter[str] = Counter()
+    for seed in seeds:
+        for rs, pings in scenario(seed):
+            batch = nimscore.EchoProcessor(float(rs), pings[0].n_samples).process_batch(
+                np.array([p.echo for p in pings])
+            )
+            for p, got in zip(pings, batch.range_m, strict=True):
+                if not (np.isnan(p.true_range_m) and np.isfinite(got)):
+                    continue
+                cloud = p.bubbles_m
+                if cloud is not None and cloud[0] - 0.1 <= got <= cloud[1] + 0.1:
+                    out[f"in the cloud ({rs} m)"] += 1
+                elif got > 0.8 * rs:
+                    out[f"near the end ({rs} m)"] += 1
+                else:
+                    out[f"elsewhere ({rs} m)"] += 1
+    return out
+
+
+def _features(echo: np.ndarray) -> tuple[float, float, float, float] | None:
+    """(strength, ring-down, short tail, sustained tail) of the reference's choice."""
+    r = robust_process(echo, RobustParams())
+    if r.index < 0:
+        return None
+    s = smooth(np.asarray(echo, float), RobustParams().lam)
+    strength = float(s[r.peak] - r.floor)
+    ring = float(np.max(s[: r.blank]) - r.floor) if r.blank > 0 else 0.0
+
+    def tail(start: int, length: int) -> float:
+        lo, hi = r.peak + start, min(r.peak + start + length, len(s))
+        return np.nan if hi - lo < length // 2 else float(np.mean(s[lo:hi] - r.floor) / strength)
+
+    return strength, ring, tail(3, 20), tail(20, 80)
+
+
+def _rows(seeds: tuple[int, ...]) -> list[tuple[str, bool, bool, bool, tuple | None]]:
+    """Per ping: (data, bed in reach, bed beyond reach, reference agrees, features)."""
+    rows = []
+    for seed in seeds:
+        for rs, pings in scenario(seed):
+            res = rs / pings[0].n_samples
+            tol = max(0.10, 2 * res) + 1e-9
+            for p in pings:
+                t = p.true_range_m
+                f = _features(p.echo)
+                agrees = f is not None and abs(robust_process(p.echo).index * res - t) <= tol
+                rows.append(("sim", bool(t < 0.97 * rs), bool(np.isnan(t)), agrees, f))
+    rec = read_852(ECHOSOUNDER)
+    res = float(rec.range_m[0]) / rec.n_samples
+    for echo, d in zip(rec.echoes, rec.profile_range_m, strict=True):
+        f = _features(echo)
+        agrees = (
+            f is not None and abs(robust_process(echo).index * res - d) <= max(0.1, 2 * res) + 1e-9
+        )
+        rows.append(("cidco", bool(np.isfinite(d)), bool(np.isnan(d)), agrees, f))
+    return rows
+
+
+def prototype(rows: list, t1: float, k: float, t2: float) -> dict[str, tuple[float, float]]:
+    """(agreement, false bottoms) per data set with the two shape rules as a filter."""
+    out = {}
+    for data in ("sim", "cidco"):
+        inreach = agree = beyond = false = 0
+        for name, inr, bey, ok, f in rows:
+            if name != data:
+                continue
+            kept = f is not None
+            if kept:
+                strength, ring, short, sustained = f
+                if not (np.isnan(short) or short >= t1):
+                    kept = False
+                if strength < k * ring and not (np.isnan(sustained) or sustained >= t2):
+                    kept = False
+            inreach += inr
+            beyond += bey
+            agree += inr and ok and kept
+            false += bey and kept
+        out[data] = (agree / inreach, false / beyond)
+    return out
+
+
+def main(argv: list[str]) -> None:
+    seeds = tuple(int(s) for s in argv[0].split(",")) if argv else SEEDS
+    found = causes(seeds)
+    print(f"false bottoms of the robust defaults, seeds {seeds}: {sum(found.values())}")
+    for cause, n in found.most_common():
+        print(f"  {n:4d}  {cause}")
+    rows = _rows(seeds)
+    for t1, k, t2 in PROTOTYPE:
+        o = prototype(rows, t1, k, t2)
+        print(
+            f"t1 {t1:.2f} k {k:.1f} t2 {t2:.2f}: simulated {o['sim'][0]:.1%} / {o['sim'][1]:.1%}"
+            f", CIDCO {o['cidco'][0]:.1%} / {o['cidco'][1]:.1%} (agreement / false bottoms)"
+        )
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
