@@ -187,22 +187,23 @@ def test_archive_throughput(benchmark, tmp_path: Path) -> None:  # type: ignore[
         run(1, ROUNDS - 1)
         benchmark.pedantic(run, args=(2, ROUNDS - 1), rounds=1, iterations=1)
     finally:
-        for workers in (1, 2):
+        # Last made, first closed: each client on closing restores the Dask config it
+        # found, so closing them in the order made would leave the config's scheduler
+        # on a closed client (and break any later dask or xarray computation here).
+        for workers in (2, 1):
             clients[workers].close()
             clusters[workers].close()
     times = {w: min(wall for wall, _ in computing[w]) for w in (1, 2)}
     # What was timed is right: both Dask stores hold the loop's pings, in the same order.
-    import dask
     import numpy as np
 
     from nimscore.archive import open_archive
 
-    with dask.config.set(scheduler="synchronous"):  # the clients are closed
-        want = open_archive(tmp_path / f"loop-{ROUNDS - 1}.zarr")
-        for workers in (1, 2):
-            got = open_archive(tmp_path / f"dask{workers}-{ROUNDS - 1}.zarr")
-            for name in ("range_m", "range_index", "device_range_m", "ping_time"):
-                np.testing.assert_array_equal(got[name].values, want[name].values, err_msg=name)
+    want = open_archive(tmp_path / f"loop-{ROUNDS - 1}.zarr")
+    for workers in (1, 2):
+        got = open_archive(tmp_path / f"dask{workers}-{ROUNDS - 1}.zarr")
+        for name in ("range_m", "range_index", "device_range_m", "ping_time"):
+            np.testing.assert_array_equal(got[name].values, want[name].values, err_msg=name)
 
     def rates(name: str, seconds: float) -> None:
         info[f"{name}_MB_per_s"] = round(total_mb / seconds, 1)

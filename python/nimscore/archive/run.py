@@ -116,14 +116,16 @@ def _connect(client: Any, workers: int | None, scheduler: str | None) -> tuple[A
 
     if client is not None:
         return client, []
+    # set_as_default=False: a client this call makes is its own, and never becomes
+    # (or, closed, stops being) the caller's default client.
     if scheduler is not None:
-        c = Client(scheduler)
+        c = Client(scheduler, set_as_default=False)
         return c, [c]
     n = workers if workers is not None else (os.cpu_count() or 1)
     cluster = LocalCluster(
         n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None
     )
-    c = Client(cluster)
+    c = Client(cluster, set_as_default=False)
     return c, [c, cluster]
 
 
