@@ -259,10 +259,11 @@ def chunk_locks(store: str, region: Region, chunk: int, client: Any = None) -> I
     held = []
     try:
         for k in sorted({e % N_LOCKS for e in ends}):
+            name = lock_name(store, k)
             lock = (
-                Lock(lock_name(store, k))
+                Lock(name)
                 if client is None
-                else Lock(lock_name(store, k), scheduler_rpc=client.scheduler, loop=client.loop)
+                else Lock(name, scheduler_rpc=client.scheduler, loop=client.loop)
             )
             if not lock.acquire(timeout=LOCK_TIMEOUT_S):
                 raise TimeoutError(f"chunk lock {k} of {store} not free in {LOCK_TIMEOUT_S} s")

@@ -196,6 +196,10 @@ class ArchiveStore:
             raise InputError("preset", f"must be one of {', '.join(PRESETS)}, got {preset!r}")
         zarr = _zarr()
         self.path = os.fspath(path)
+        #: The Dask client of the run writing this store with workers (set by
+        #: :func:`~nimscore.archive.process_archive`): its scheduler holds the chunk
+        #: locks this process takes too. None: no Dask, or this process's default.
+        self.dask_client: Any = None
         self.settings = {
             "preset": preset,
             "sound_speed_m_s": None if sound_speed_m_s is None else float(sound_speed_m_s),
@@ -302,10 +306,6 @@ class ArchiveStore:
     def _load_index(self) -> None:
         meta = self._group.attrs[ATTR]
         self._meta = dict(meta)
-        #: The Dask client of the run writing this store with workers (set by
-        #: :func:`~nimscore.archive.process_archive`): its scheduler holds the chunk
-        #: locks this process takes too. None: no Dask, or this process's default.
-        self.dask_client: Any = None
         #: The open arrays (opening one reads its metadata: once, not per append).
         self._arrays = {name: self._group[name] for name in (*self._ping_names(), *FILE_COLUMNS)}
         self.n_pings = int(meta["n_pings"])
