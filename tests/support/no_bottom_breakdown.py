@@ -59,11 +59,14 @@ def causes(seeds: tuple[int, ...]) -> Counter[str]:
     return out
 
 
-def _features(echo: np.ndarray) -> tuple[float, float, float, float] | None:
-    """(strength, ring-down, short tail, sustained tail) of the reference's choice."""
+def _row(data: str, echo: np.ndarray, truth: float, in_reach: bool, res: float) -> tuple:
+    """(data, bed in reach, bed beyond reach, reference agrees, features) of one ping;
+    features: (strength, ring-down, short tail, sustained tail) of the reference's
+    choice, None when it chose nothing."""
     r = robust_process(echo, RobustParams())
+    beyond = bool(np.isnan(truth))
     if r.index < 0:
-        return None
+        return data, in_reach, beyond, False, None
     s = smooth(np.asarray(echo, float), RobustParams().lam)
     strength = float(s[r.peak] - r.floor)
     ring = float(np.max(s[: r.blank]) - r.floor) if r.blank > 0 else 0.0
@@ -72,29 +75,23 @@ def _features(echo: np.ndarray) -> tuple[float, float, float, float] | None:
         lo, hi = r.peak + start, min(r.peak + start + length, len(s))
         return np.nan if hi - lo < length // 2 else float(np.mean(s[lo:hi] - r.floor) / strength)
 
-    return strength, ring, tail(3, 20), tail(20, 80)
+    agrees = bool(abs(r.index * res - truth) <= max(0.10, 2 * res) + 1e-9)
+    return data, in_reach, beyond, agrees, (strength, ring, tail(3, 20), tail(20, 80))
 
 
-def _rows(seeds: tuple[int, ...]) -> list[tuple[str, bool, bool, bool, tuple | None]]:
-    """Per ping: (data, bed in reach, bed beyond reach, reference agrees, features)."""
+def _rows(seeds: tuple[int, ...]) -> list[tuple]:
+    """:func:`_row` of every ping of the scenario's `seeds` and of the CIDCO recording."""
     rows = []
     for seed in seeds:
         for rs, pings in scenario(seed):
             res = rs / pings[0].n_samples
-            tol = max(0.10, 2 * res) + 1e-9
             for p in pings:
                 t = p.true_range_m
-                f = _features(p.echo)
-                agrees = f is not None and abs(robust_process(p.echo).index * res - t) <= tol
-                rows.append(("sim", bool(t < 0.97 * rs), bool(np.isnan(t)), agrees, f))
+                rows.append(_row("sim", p.echo, t, bool(t < 0.97 * rs), res))
     rec = read_852(ECHOSOUNDER)
     res = float(rec.range_m[0]) / rec.n_samples
     for echo, d in zip(rec.echoes, rec.profile_range_m, strict=True):
-        f = _features(echo)
-        agrees = (
-            f is not None and abs(robust_process(echo).index * res - d) <= max(0.1, 2 * res) + 1e-9
-        )
-        rows.append(("cidco", bool(np.isfinite(d)), bool(np.isnan(d)), agrees, f))
+        rows.append(_row("cidco", echo, float(d), bool(np.isfinite(d)), res))
     return rows
 
 
