@@ -55,10 +55,15 @@ MAX_FALSE_PER_SEED = 0.15
 MIN_CLOUDS_PER_SEED = 40
 
 
+def positions(seed: int) -> np.ndarray:
+    """The seed's ``POSITIONS`` random positions along the lake (m), in the order pinged."""
+    return np.random.default_rng(700 + seed).uniform(0.0, 70.0, POSITIONS)
+
+
 def scenario(seed: int) -> list[tuple[int, list]]:
     """``(range setting, pings)`` of one seed."""
     synth = EchoSynth(World.lake(seed=seed), seed=seed, bubble_prob=BUBBLE_PROB)
-    xs = np.random.default_rng(700 + seed).uniform(0.0, 70.0, POSITIONS)
+    xs = positions(seed)
     return [
         (
             rs,
@@ -150,3 +155,5 @@ def test_the_breakdown_harness_scores_the_defaults_as_this_test_does(lake_runs):
     assert sum(nb.causes((0,)).values()) == c["false"]
     sim = nb.prototype(nb._rows((0,)), 0.0, 0.0, 0.0)["sim"]
     assert sim == (c["agree"] / c["inreach"], c["false"] / c["beyond"])
+    # its consistency prototype, off, sees the same pings in survey order
+    assert nb.consistency(nb._sequences((0,)), 0.0, 0, 0)["sim"] == sim

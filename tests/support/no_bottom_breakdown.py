@@ -12,12 +12,18 @@ It prints:
   scatterers' span +- 0.1 m), near the end of the range setting (past 80% of it: the
   sloping bed seen by the side of the beam), or elsewhere (tail-less blips: the
   simulator's rare noise patches and spikes, fish);
-* the scores of two shape rules, prototyped here as a filter on the reference's chosen
+* the scores of two shape rules (on the scenario, CIDCO and the physical generator of
+  ``tests/test_no_bottom_physical.py``), prototyped here as a filter on the reference's chosen
   candidate (a rejected ping is counted as "no bottom"; the real rule would go on to the
   next candidate): the short tail (mean strength over samples ``peak + 3 .. peak + 23``
   >= ``t1`` x the peak's) for every candidate, the strongest too, and a sustained tail
   (samples ``peak + 20 .. peak + 100`` >= ``t2`` x) for a candidate weaker than ``k`` x
-  the ping's ring-down. A window cut by the ping's end to under half its length passes.
+  the ping's ring-down. A window cut by the ping's end to under half its length passes;
+* the scores of a consistency rule over pings in the order a survey takes them (the
+  scenario's positions sorted along the lake, CIDCO as recorded), prototyped on the
+  reference's choices: a reported bed weaker than ``ck`` x the ring-down is kept only if
+  one of the ``k`` pings before or after it reports a bed within ``win`` samples of it.
+  A cloud comes and goes from ping to ping, a bed stays.
 """
 
 from __future__ import annotations
@@ -31,11 +37,14 @@ import nimscore
 from nimscore.io import read_852
 from nimscore.reference.robust import RobustParams, robust_process
 from nimscore.reference.spline import smooth
+from tests import test_no_bottom_physical as physical
 from tests.conftest import ECHOSOUNDER
-from tests.test_no_bottom_sim import SEEDS, scenario
+from tests.test_no_bottom_sim import SEEDS, positions, scenario
 
 #: The prototype's settings printed by default (chosen on seeds 0-3 and CIDCO).
 PROTOTYPE = ((0.0, 0.0, 0.0), (0.06, 2.5, 0.08), (0.08, 2.5, 0.06), (0.06, 2.0, 0.08))
+#: The consistency prototype's settings printed by default, ``(ck, k, win)``.
+CONSISTENCY = ((0.0, 0, 0), (3.0, 3, 20), (3.0, 1, 20), (2.5, 1, 20))
 
 
 def causes(seeds: tuple[int, ...]) -> Counter[str]:
@@ -80,7 +89,8 @@ def _row(data: str, echo: np.ndarray, truth: float, in_reach: bool, res: float) 
 
 
 def _rows(seeds: tuple[int, ...]) -> list[tuple]:
-    """:func:`_row` of every ping of the scenario's `seeds` and of the CIDCO recording."""
+    """:func:`_row` of every ping of the scenario's `seeds`, of the CIDCO recording and of
+    the physical generator's scenes (``tests/test_no_bottom_physical.py``)."""
     rows = []
     for seed in seeds:
         for rs, pings in scenario(seed):
@@ -92,13 +102,17 @@ def _rows(seeds: tuple[int, ...]) -> list[tuple]:
     res = float(rec.range_m[0]) / rec.n_samples
     for echo, d in zip(rec.echoes, rec.profile_range_m, strict=True):
         rows.append(_row("cidco", echo, float(d), bool(np.isfinite(d)), res))
+    for rs, bed, pings in physical.scenes():
+        t = bed if bed <= rs else np.nan
+        for echo in pings:
+            rows.append(_row("physical", echo, t, bool(bed < 0.97 * rs), rs / len(echo)))
     return rows
 
 
 def prototype(rows: list, t1: float, k: float, t2: float) -> dict[str, tuple[float, float]]:
     """(agreement, false bottoms) per data set with the two shape rules as a filter."""
     out = {}
-    for data in ("sim", "cidco"):
+    for data in ("sim", "cidco", "physical"):
         inreach = agree = beyond = false = 0
         for name, inr, bey, ok, f in rows:
             if name != data:
@@ -118,6 +132,57 @@ def prototype(rows: list, t1: float, k: float, t2: float) -> dict[str, tuple[flo
     return out
 
 
+def _sequences(seeds: tuple[int, ...]) -> list[tuple[str, list[tuple]]]:
+    """``(data, [(in reach, beyond reach, truth, resolution, reference's ping), ...])`` in
+    the order a survey takes them: each seed and setting along the lake, CIDCO as recorded."""
+    out = []
+    for seed in seeds:
+        order = np.argsort(positions(seed), kind="stable")
+        for rs, pings in scenario(seed):
+            res = rs / pings[0].n_samples
+            seq = []
+            for j in order:
+                t = pings[j].true_range_m
+                seq.append((bool(t < 0.97 * rs), bool(np.isnan(t)), t, res, pings[j].echo))
+            out.append(("sim", seq))
+    rec = read_852(ECHOSOUNDER)
+    res = float(rec.range_m[0]) / rec.n_samples
+    seq = [
+        (bool(np.isfinite(d)), bool(np.isnan(d)), float(d), res, echo)
+        for echo, d in zip(rec.echoes, rec.profile_range_m, strict=True)
+    ]
+    out.append(("cidco", seq))
+    p = RobustParams()
+    return [
+        (data, [(*row[:4], robust_process(row[4], p), row[4]) for row in seq]) for data, seq in out
+    ]
+
+
+def consistency(sequences: list, ck: float, k: int, win: int) -> dict[str, tuple[float, float]]:
+    """(agreement, false bottoms) per data set with the consistency rule (module docstring)."""
+    counts = {d: [0, 0, 0, 0] for d in ("sim", "cidco")}
+    lam = RobustParams().lam
+    for data, seq in sequences:
+        c = counts[data]
+        for n, (inr, bey, truth, res, r, echo) in enumerate(seq):
+            kept = r.index >= 0
+            if kept and k > 0:
+                s = smooth(np.asarray(echo, float), lam)
+                ring = float(np.max(s[: r.blank]) - r.floor) if r.blank > 0 else 0.0
+                if s[r.peak] - r.floor < ck * ring:
+                    near = [
+                        seq[j][4].index
+                        for j in range(max(0, n - k), n + k + 1)
+                        if j != n and j < len(seq)
+                    ]
+                    kept = any(i >= 0 and abs(i - r.index) <= win for i in near)
+            c[0] += inr
+            c[2] += bey
+            c[1] += inr and kept and abs(r.index * res - truth) <= max(0.10, 2 * res) + 1e-9
+            c[3] += bey and kept
+    return {d: (c[1] / c[0], c[3] / c[2]) for d, c in counts.items()}
+
+
 def main(argv: list[str]) -> None:
     seeds = tuple(int(s) for s in argv[0].split(",")) if argv else SEEDS
     found = causes(seeds)
@@ -129,7 +194,15 @@ def main(argv: list[str]) -> None:
         o = prototype(rows, t1, k, t2)
         print(
             f"t1 {t1:.2f} k {k:.1f} t2 {t2:.2f}: simulated {o['sim'][0]:.1%} / {o['sim'][1]:.1%}"
-            f", CIDCO {o['cidco'][0]:.1%} / {o['cidco'][1]:.1%} (agreement / false bottoms)"
+            f", CIDCO {o['cidco'][0]:.1%} / {o['cidco'][1]:.1%}, physical generator "
+            f"{o['physical'][0]:.1%} / {o['physical'][1]:.1%} (agreement / false bottoms)"
+        )
+    sequences = _sequences(seeds)
+    for ck, k, win in CONSISTENCY:
+        o = consistency(sequences, ck, k, win)
+        print(
+            f"consistency ck {ck:.1f} k {k} win {win}: simulated {o['sim'][0]:.1%} / "
+            f"{o['sim'][1]:.1%}, CIDCO {o['cidco'][0]:.1%} / {o['cidco'][1]:.1%}"
         )
 
 
