@@ -45,7 +45,7 @@ def both(x: np.ndarray, **params):
 
 
 def test_reasons_are_a_closed_set_shared_with_the_reference():
-    assert NO_BOTTOM_REASONS == REF_REASONS == ("no-echo", "weak")
+    assert NO_BOTTOM_REASONS == REF_REASONS == ("no-echo", "weak", "isolated")
     assert nimscore.ROBUST_PARAMS["bed_ring_rel"] == RobustParams().bed_ring_rel > 0
 
 
@@ -203,6 +203,10 @@ def test_batch_fills_the_same_fields_as_process(echosounder):
     for k, i in enumerate(picks):
         one = proc.process(rec.echoes[i])
         row = batch.ping(k)
+        if row.reason == "isolated":  # the support rule: a weak bed no neighbour row has
+            assert one.reason == "" and row.index == -1
+            assert row.rejected_range_m == one.range_m
+            continue
         assert (row.index, row.reason) == (one.index, one.reason)
         np.testing.assert_equal(row.rejected_range_m, one.rejected_range_m)
         want = robust_process(rec.echoes[i].astype(np.float64))
@@ -212,8 +216,8 @@ def test_batch_fills_the_same_fields_as_process(echosounder):
         )
     # Rejected only where no bed is reported, and always with a reason.
     assert np.all(np.isnan(batch.range_m[batch.reason > 0]))
-    assert np.all(np.isnan(batch.rejected_range_m[batch.reason != 2]))
-    assert np.all(~np.isnan(batch.rejected_range_m[batch.reason == 2]))
+    assert np.all(np.isnan(batch.rejected_range_m[batch.reason < 2]))
+    assert np.all(~np.isnan(batch.rejected_range_m[batch.reason >= 2]))
 
 
 def test_estimate_ignores_no_bottom_pings():
@@ -274,7 +278,12 @@ def test_hanse_scanning_head_no_worse(scanning):
     # a target on at most a quarter of those 280 pings). Achieved: 75.5% and
     # 12.1%; before the rule (both parts off) 71.9% and 100%.
     agree, false, batch, has = scores(scanning, lambda r: 2 * r, **nimscore.SCANNING_HEAD_PARAMS)
-    off = {**nimscore.SCANNING_HEAD_PARAMS, "bed_ring_rel": 0.0, "bed_min_excess": 0.0}
+    off = {
+        **nimscore.SCANNING_HEAD_PARAMS,
+        "bed_ring_rel": 0.0,
+        "bed_min_excess": 0.0,
+        "bed_support_rel": 0.0,
+    }
     before, false_before, _, _ = scores(scanning, lambda r: 2 * r, **off)
     assert before >= 0.7185
     assert agree >= before

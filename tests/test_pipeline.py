@@ -154,7 +154,10 @@ def test_batch_equals_single_and_reference(mode):
     for i in range(40):
         single = p.process(pings[i])
         got = b.ping(i)
-        assert got.index == single.index
+        if got.reason == "isolated":  # the batch's support rule (docs/no-bottom.md)
+            assert got.rejected_range_m == single.range_m
+        else:
+            assert got.index == single.index
         np.testing.assert_array_equal(got.maxima, single.maxima)
     rb = ref.EchoProcessor(10.0, mode=mode).process_batch(pings)
     np.testing.assert_array_equal(b.index, rb[1])

@@ -391,16 +391,17 @@ class RangeEstimate(NamedTuple):
 # unit              parameters
 # ================  =======================================================
 # samples           min_index, nn_window, far_gap, mr_window, cluster_level,
-#                   gap, edge_window, bed_tail_start, bed_tail_len
+#                   gap, edge_window, bed_tail_start, bed_tail_len,
+#                   bed_support_window
 # metres            expected_m, er_window_m (robust; converted to samples
 #                   with the processor's n_samples / range_m)
 # echo units        min_sigma, min_excess, ring_min_excess, bed_min_excess
 # noise spreads     k_sigma, ring_k_sigma, snr_full
 # fractions         period_rel, min_support, max_blank, mr_rel, first_rel, bed_top_rel,
 #                   edge_frac, peak_rel, bed_tail_rel, far_ratio (a ratio of coefficients)
-# counts            n_periods, max_multiple
-# ratios            bed_ring_rel (a bed's strength over the ring-down's,
-#                   both above the floor)
+# counts            n_periods, max_multiple, bed_support_pings (pings on each side)
+# ratios            bed_ring_rel, bed_support_rel (a bed's strength over the
+#                   ring-down's, both above the floor)
 # none              lam (smoothing parameter)
 # ================  =======================================================
 
@@ -438,7 +439,10 @@ ROBUST_PARAMS: dict[str, float | None] = {
 #: reports none; on the whole recording 75.5% and 12%, from 71.9% and 99%:
 #: docs/no-bottom.md). ``bed_tail_rel`` 0: the tail rule is off, a scanning
 #: head's targets (a wall, a pile) are sharp and tailless (with it, the
-#: preset's agreement falls from 75.5% to 63.8%).
+#: preset's agreement falls from 75.5% to 63.8%). ``bed_support_rel`` 0: the
+#: support rule is off; on HANSE it removed no target where the head reports none
+#: and made 2 scan lines "isolated" where it reports one, one of them right (1106 to
+#: 1105 agreeing).
 SCANNING_HEAD_PARAMS: dict[str, float] = {
     "lam": 0.1,
     "edge_frac": 0.9,
@@ -446,6 +450,7 @@ SCANNING_HEAD_PARAMS: dict[str, float] = {
     "max_blank": 0.03,
     "bed_min_excess": 60.0,
     "bed_tail_rel": 0.0,
+    "bed_support_rel": 0.0,
 }
 
 _NAN = float("nan")
@@ -562,6 +567,13 @@ class EchoProcessor:
     ) -> BatchResult:
         """Ranges of many echoes (rows), with the GIL released.
 
+        The rows are pings in the order taken (a recording, a position's pings). In
+        robust mode a bed weaker than ``bed_support_rel`` x its ring-down is kept
+        only if a neighbouring row reports a bed near it (the support rule,
+        docs/no-bottom.md); otherwise that row says no bottom with reason
+        ``"isolated"``, so a row can differ from :meth:`process` of it alone.
+        ``bed_support_rel=0`` turns the rule off.
+
         Parameters
         ----------
         echoes : array_like, shape (n_pings, n_samples)
@@ -572,7 +584,7 @@ class EchoProcessor:
             for all pings or one per ping, e.g. last survey's depth under
             each position when reprocessing a log; NaN: none for that ping.
             Row ``i`` gives what :meth:`process` gives for it with
-            ``expected_m[i]``.
+            ``expected_m[i]`` (a ping with an expected range needs no support).
 
         Returns
         -------

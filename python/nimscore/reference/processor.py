@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from .cluster import cluster_1d
-from .robust import RobustParams, robust_process
+from .robust import RobustParams, robust_batch, robust_process
 from .seed import SeedParams, seed_get_range, seed_process
 
 __all__ = ["EchoProcessor", "robust_estimate"]
@@ -95,10 +95,16 @@ class EchoProcessor:
         per_row = np.broadcast_to(
             np.nan if expected_m is None else np.asarray(expected_m, np.float64), len(echoes)
         )
-        rows = [
-            self.process(e, None if math.isnan(x) else float(x))
-            for e, x in zip(echoes, per_row, strict=True)
-        ]
+        if self.mode == "seed":
+            rows = [
+                self.process(e, None if math.isnan(x) else float(x))
+                for e, x in zip(echoes, per_row, strict=True)
+            ]
+        else:  # with the support rule over the rows
+            pings = robust_batch(
+                echoes.astype(np.float64), self.robust, per_row * self.n_samples / self.range_m
+            )
+            rows = [(self._metres(r.index), r.index, r.confidence, r.maxima) for r in pings]
         maxima = [r[3] for r in rows]
         offsets = np.concatenate([[0], np.cumsum([len(m) for m in maxima])]).astype(np.int64)
         flat = np.concatenate(maxima).astype(np.int64) if rows else np.zeros(0, np.int64)

@@ -77,12 +77,22 @@ No bottom (the decision between steps 6 and 7; ``reason`` names it, one of
   depth, the neighbouring pings) is what the strength and tail rules stand
   in for without it -- an oblique bed return of a
   scanning head is often weaker than the ring-down and still the bed.
+- ``"isolated"`` (a batch only, :func:`robust_batch`: pings in the order
+  taken): a reported bed weaker than ``bed_support_rel`` x the ring-down
+  (``needs_support``; never with an expected range) stands only if one of the
+  ``bed_support_pings`` pings before or after it reports a bed whose leading
+  edge is within ``bed_support_window`` samples of its own (:func:`isolated`;
+  the neighbours' results before this rule). A bubble cloud or a spike comes
+  and goes from ping to ping, a bed stays; a strong bed needs no neighbour. A
+  batch of one ping has none to judge by, and :func:`robust_process` of one
+  ping does not apply the rule. ``rejected`` is the bed's own leading edge.
+  ``bed_support_rel = 0`` turns it off.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -93,8 +103,10 @@ __all__ = [
     "NO_BOTTOM_REASONS",
     "RobustParams",
     "RobustPing",
+    "isolated",
     "noise_floor",
     "ringdown_end",
+    "robust_batch",
     "robust_process",
 ]
 
@@ -133,11 +145,14 @@ class RobustParams:
     bed_tail_rel: float = 0.08
     bed_tail_start: int = 3
     bed_tail_len: int = 20
+    bed_support_rel: float = 3.0
+    bed_support_pings: int = 3
+    bed_support_window: float = 20.0
 
 
 #: Why a ping reports no bottom, in the order of their codes 1, 2, ... (code 0,
 #: reason ``""``: a bed is reported). See the module docstring.
-NO_BOTTOM_REASONS: tuple[str, ...] = ("no-echo", "weak")
+NO_BOTTOM_REASONS: tuple[str, ...] = ("no-echo", "weak", "isolated")
 
 
 @dataclass(frozen=True)
@@ -153,6 +168,7 @@ class RobustPing:
     blank: int
     rejected: int = -1  # leading edge of the rejected candidate, -1 when none
     reason: str = ""  # "" (a bed), or one of NO_BOTTOM_REASONS
+    needs_support: bool = False  # a batch needs a neighbour's support for this bed
 
 
 def noise_floor(echo: np.ndarray, min_sigma: float) -> tuple[float, float, float]:
@@ -256,7 +272,58 @@ def robust_process(echo: np.ndarray, p: RobustParams = RobustParams()) -> Robust
     confidence = c_snr * (1.0 - 0.5 * rival)
     if math.isnan(confidence):
         confidence = 0.0
-    return RobustPing(edge, peak, confidence, maxima, floor, sigma, blank)
+    needs = p.expected is None and bool(strength[peak] < p.bed_support_rel * ring)
+    return RobustPing(edge, peak, confidence, maxima, floor, sigma, blank, -1, "", needs)
+
+
+def isolated(index: np.ndarray, needs: np.ndarray, pings: int, window: float) -> np.ndarray:
+    """The support rule (module docstring): which pings' beds no neighbour supports.
+
+    Ping ``i`` is isolated when ``needs[i]``, ``index[i] >= 0`` and none of the ``pings``
+    pings before or after it has ``index[j] >= 0`` within ``window`` samples of
+    ``index[i]``. Nothing is isolated in a batch of one ping or with ``pings == 0``.
+    """
+    index = np.asarray(index, dtype=np.int64)
+    n = len(index)
+    out = np.zeros(n, dtype=bool)
+    if n < 2 or pings == 0:
+        return out
+    for i in range(n):
+        if not needs[i] or index[i] < 0:
+            continue
+        near = [
+            j
+            for j in range(max(0, i - pings), min(n, i + pings + 1))
+            if j != i and index[j] >= 0 and abs(int(index[j]) - int(index[i])) <= window
+        ]
+        out[i] = not near
+    return out
+
+
+def robust_batch(
+    echoes: np.ndarray, p: RobustParams = RobustParams(), expected: np.ndarray | None = None
+) -> list[RobustPing]:
+    """:func:`robust_process` of every row (pings in the order taken), then the support
+    rule over them; ``expected`` (samples, NaN: none) one per row."""
+    rows = []
+    for i, echo in enumerate(np.asarray(echoes)):
+        e = None if expected is None or math.isnan(expected[i]) else float(expected[i])
+        q = p if e is None else replace(p, expected=e)
+        rows.append(robust_process(echo, q))
+    if p.bed_support_rel <= 0.0:
+        return rows
+    lone = isolated(
+        np.array([r.index for r in rows], dtype=np.int64),
+        np.array([r.needs_support for r in rows], dtype=bool),
+        p.bed_support_pings,
+        p.bed_support_window,
+    )
+    return [
+        RobustPing(-1, -1, 0.0, r.maxima, r.floor, r.sigma, r.blank, r.index, "isolated", True)
+        if lone[i]
+        else r
+        for i, r in enumerate(rows)
+    ]
 
 
 def _tailed(s: np.ndarray, floor: float, peak: int, p: RobustParams) -> bool:

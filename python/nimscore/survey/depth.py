@@ -202,7 +202,7 @@ def no_bottom_counts(pings: np.ndarray, range_m: int) -> dict[str, int]:
     """How many of ``pings`` (one setting) say no bottom, by reason (every reason, 0 too).
 
     >>> no_bottom_counts(np.zeros((2, 500), np.uint8), 10)
-    {'no-echo': 2, 'weak': 0}
+    {'no-echo': 2, 'weak': 0, 'isolated': 0}
     """
     p = np.asarray(pings)
     codes = _processor(int(range_m), int(p.shape[1])).process_batch(p).reason
@@ -247,7 +247,7 @@ def no_bottom_summary(
     >>> s = depth_from_pings(x_m=1.0, payload_z_m=0.5, down=pp.down)
     >>> d = no_bottom_summary([s], [pp])
     >>> d["longer_range"], d["given_up_no_bottom"], d["no_bottom_pings"]
-    ([{'from_m': 10, 'to_m': 20, 'positions': 1}], 1, {'no-echo': 6, 'weak': 0})
+    ([{'from_m': 10, 'to_m': 20, 'positions': 1}], 1, {'no-echo': 6, 'weak': 0, 'isolated': 0})
     """
     widened: dict[tuple[int, int], int] = {}
     counts = dict.fromkeys(NO_BOTTOM_REASONS, 0)

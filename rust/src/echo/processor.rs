@@ -4,7 +4,7 @@
 //! per-ping step and its estimate over pings live in [`super::seed`] and
 //! [`super::robust`]; here are the shapes, the threads and the units.
 
-use super::robust::{robust_estimate, robust_ping, NoBottom, RobustParams};
+use super::robust::{isolated, robust_estimate, robust_ping, NoBottom, RobustParams};
 use super::seed::{seed_get_range, seed_ping, SeedParams};
 use super::spline::{SmoothingFilter, SCALE_ABOVE};
 use super::workspace::{Sample, Workspace};
@@ -83,6 +83,9 @@ pub struct PingOut {
     /// Why no bottom is reported ([`NoBottom::None`] when one is; seed mode:
     /// [`NoBottom::NoEcho`] when nothing survives).
     pub reason: NoBottom,
+    /// Robust: the bed needs a neighbour's support in a batch
+    /// ([`super::robust::isolated`]); seed: false.
+    pub needs_support: bool,
 }
 
 /// The results of many pings, as flat arrays.
@@ -217,6 +220,7 @@ impl EchoProcessor {
                     confidence,
                     rejected: -1,
                     reason,
+                    needs_support: false,
                 }
             }
             Params::Robust(p) => {
@@ -226,6 +230,7 @@ impl EchoProcessor {
                     confidence: r.confidence,
                     rejected: r.rejected,
                     reason: r.reason,
+                    needs_support: r.needs_support,
                 }
             }
         }
@@ -271,7 +276,10 @@ impl EchoProcessor {
     }
 
     /// Runs every row of the row-major `data` (`rows x n_samples`) on up to
-    /// `threads` threads.
+    /// `threads` threads. The rows are pings in the order taken: robust mode's
+    /// support rule ([`super::robust::isolated`]) judges each weak bed by its
+    /// neighbouring rows, so a row can differ from [`process`](Self::process)
+    /// of it alone (reason [`NoBottom::Isolated`]).
     pub fn process_batch<T: Sample>(&self, data: &[T], threads: usize) -> Result<Batch> {
         self.process_batch_expected(data, None, threads)
     }
@@ -337,6 +345,7 @@ impl EchoProcessor {
         };
         let threads = threads.clamp(1, rows.max(1)).min(rows.div_ceil(256).max(1));
         let per = rows.div_ceil(threads).max(1);
+        let mut needs = vec![false; rows];
         let mut pieces: Vec<(Vec<i64>, Vec<i64>)> = Vec::with_capacity(threads);
         std::thread::scope(|scope| {
             let handles: Vec<_> = data
@@ -353,8 +362,9 @@ impl EchoProcessor {
                         .chunks_mut(per)
                         .zip(out.reason.chunks_mut(per)),
                 )
+                .zip(needs.chunks_mut(per))
                 .map(
-                    |((((c, chunk), range), (index, conf)), (rejected, reason))| {
+                    |(((((c, chunk), range), (index, conf)), (rejected, reason)), need)| {
                         scope.spawn(move || {
                             let mut ws = self.workspace();
                             let mut maxima = Vec::with_capacity(chunk.len() / n * 4);
@@ -370,6 +380,7 @@ impl EchoProcessor {
                                 range[r] = self.to_metres(ping.index as f64);
                                 rejected[r] = self.to_metres(ping.rejected as f64);
                                 reason[r] = ping.reason as u8;
+                                need[r] = ping.needs_support;
                                 maxima.extend(ws.keep.iter().map(|&m| m as i64));
                                 counts.push(ws.keep.len() as i64);
                             }
@@ -382,6 +393,25 @@ impl EchoProcessor {
                 pieces.push(h.join().expect("pipeline threads do not panic"));
             }
         });
+        if let Params::Robust(p) = &self.params {
+            if p.bed_support_rel > 0.0 {
+                let mut lone = Vec::new();
+                isolated(
+                    &out.index,
+                    &needs,
+                    p.bed_support_pings,
+                    p.bed_support_window,
+                    &mut lone,
+                );
+                for (i, _) in lone.iter().enumerate().filter(|(_, &l)| l) {
+                    out.rejected_m[i] = out.range_m[i];
+                    out.range_m[i] = f64::NAN;
+                    out.index[i] = -1;
+                    out.confidence[i] = 0.0;
+                    out.reason[i] = NoBottom::Isolated as u8;
+                }
+            }
+        }
         out.offsets.push(0);
         for (maxima, counts) in pieces {
             out.maxima.extend_from_slice(&maxima);

@@ -76,6 +76,15 @@ param_table! {
         bed_tail_start: usize = 3,
         /// How long the tail is, samples (cut at the ping's end).
         bed_tail_len: usize = 20,
+        /// In a batch, a reported bed weaker than this x the ring-down (both
+        /// above the floor) must be supported by a neighbouring ping: one of
+        /// the `bed_support_pings` before or after it reporting a bed within
+        /// `bed_support_window` samples; 0 turns the support rule off.
+        bed_support_rel: f64 = 3.0,
+        /// Neighbouring pings looked at on each side.
+        bed_support_pings: usize = 3,
+        /// A neighbour's bed supports one within this many samples of it.
+        bed_support_window: f64 = 20.0,
     }
 }
 
@@ -107,7 +116,9 @@ impl RobustParams {
         check_non_negative("bed_ring_rel", self.bed_ring_rel)?;
         check_unit("bed_top_rel", self.bed_top_rel)?;
         check_non_negative("bed_min_excess", self.bed_min_excess)?;
-        check_non_negative("bed_tail_rel", self.bed_tail_rel)
+        check_non_negative("bed_tail_rel", self.bed_tail_rel)?;
+        check_non_negative("bed_support_rel", self.bed_support_rel)?;
+        check_non_negative("bed_support_window", self.bed_support_window)
     }
 }
 
@@ -126,10 +137,13 @@ pub enum NoBottom {
     /// ring-down or `bed_top_rel` x the ping's maximum, whichever is lower,
     /// and at least `bed_min_excess`).
     Weak = 2,
+    /// In a batch: the bed was weaker than `bed_support_rel` x the
+    /// ring-down and no neighbouring ping supported it (see [`isolated`]).
+    Isolated = 3,
 }
 
 /// The reasons' names, code 1, 2, ... (code 0, `""`: a bed).
-pub const NO_BOTTOM_REASONS: [&str; 2] = ["no-echo", "weak"];
+pub const NO_BOTTOM_REASONS: [&str; 3] = ["no-echo", "weak", "isolated"];
 
 impl NoBottom {
     /// The reason's name (`""` for a bed).
@@ -138,6 +152,7 @@ impl NoBottom {
             NoBottom::None => "",
             NoBottom::NoEcho => NO_BOTTOM_REASONS[0],
             NoBottom::Weak => NO_BOTTOM_REASONS[1],
+            NoBottom::Isolated => NO_BOTTOM_REASONS[2],
         }
     }
 }
@@ -161,6 +176,10 @@ pub struct RobustPing {
     pub rejected: i64,
     /// Why no bottom is reported ([`NoBottom::None`] when one is).
     pub reason: NoBottom,
+    /// The reported bed is weaker than `bed_support_rel` x the ring-down and
+    /// no expected range confirms it: in a batch it needs a neighbour's
+    /// support ([`isolated`]).
+    pub needs_support: bool,
 }
 
 /// Lower quartile, spread `(median - lower quartile) / 0.6745` and
@@ -295,6 +314,7 @@ pub fn robust_process(
         blank,
         rejected: -1,
         reason: NoBottom::NoEcho,
+        needs_support: false,
     };
     if ws.keep.is_empty() {
         return none;
@@ -360,6 +380,7 @@ pub fn robust_process(
         blank,
         rejected: -1,
         reason: NoBottom::None,
+        needs_support: p.expected.is_none() && strength(peak) < p.bed_support_rel * ring,
     }
 }
 
@@ -424,6 +445,33 @@ pub fn robust_ping(
         robust_process(ws, &p, filter)
     } else {
         robust_process(ws, p, filter)
+    }
+}
+
+/// The support rule over a batch, pings in the order taken: ping `i` is
+/// isolated when it needs support (`needs[i]`, a reported bed weaker than
+/// `bed_support_rel` x its ring-down) and none of the `pings` pings before or
+/// after it reports a bed (`index >= 0`) within `window` samples of its own
+/// `index[i]`. The neighbours' results are those before this rule, so the
+/// answer does not depend on the order the rule visits them in. A batch of one
+/// ping, or `pings == 0`, has no neighbour to judge by: nothing is isolated.
+/// Writes one flag per ping into `out`.
+pub fn isolated(index: &[i64], needs: &[bool], pings: usize, window: f64, out: &mut Vec<bool>) {
+    let n = index.len();
+    out.clear();
+    out.resize(n, false);
+    if n < 2 || pings == 0 {
+        return;
+    }
+    for i in 0..n {
+        if !needs[i] || index[i] < 0 {
+            continue;
+        }
+        let lo = i.saturating_sub(pings);
+        let hi = i.saturating_add(pings).min(n - 1);
+        let supported = (lo..=hi)
+            .any(|j| j != i && index[j] >= 0 && ((index[j] - index[i]).abs() as f64) <= window);
+        out[i] = !supported;
     }
 }
 
@@ -637,6 +685,55 @@ mod tests {
     }
 
     #[test]
+    fn a_weak_bed_needs_support_a_strong_one_does_not() {
+        // 50 over a 20 ring-down: above 1.5 x, below 3 x: reported, needs support.
+        let weak = run(&ping(20.0, 50.0, 200), &RobustParams::default());
+        assert_eq!(weak.reason, NoBottom::None, "{weak:?}");
+        assert!(weak.needs_support);
+        let strong = run(&ping(20.0, 120.0, 200), &RobustParams::default());
+        assert!(!strong.needs_support, "{strong:?}");
+        let off = RobustParams {
+            bed_support_rel: 0.0,
+            ..RobustParams::default()
+        };
+        assert!(!run(&ping(20.0, 50.0, 200), &off).needs_support);
+        let expected = RobustParams {
+            expected: Some(200.0),
+            ..RobustParams::default()
+        };
+        assert!(!run(&ping(20.0, 50.0, 200), &expected).needs_support);
+        assert_eq!(NoBottom::Isolated.name(), "isolated");
+        assert_eq!(NoBottom::Isolated as u8, 3);
+    }
+
+    #[test]
+    fn a_bed_is_isolated_only_without_a_neighbour_near_it() {
+        let mut out = Vec::new();
+        // ping 2 needs support; its neighbours within 3 pings: 0, 1, 3, 4, 5
+        let needs = [false, false, true, false, false, false, false];
+        // a neighbour 20 samples off supports, 21 does not (window 20)
+        isolated(&[-1, -1, 100, 120, -1, -1, -1], &needs, 3, 20.0, &mut out);
+        assert_eq!(out, [false; 7]);
+        isolated(&[-1, -1, 100, 121, -1, -1, -1], &needs, 3, 20.0, &mut out);
+        assert_eq!(out, [false, false, true, false, false, false, false]);
+        // the third ping after it counts, the fourth does not
+        isolated(&[-1, -1, 100, -1, -1, 100, -1], &needs, 3, 20.0, &mut out);
+        assert!(!out[2]);
+        isolated(&[-1, -1, 100, -1, -1, -1, 100], &needs, 3, 20.0, &mut out);
+        assert!(out[2]);
+        // a no-bottom ping never needs support; one ping alone is never isolated
+        isolated(&[-1, -1, -1, -1, -1, -1, -1], &needs, 3, 20.0, &mut out);
+        assert_eq!(out, [false; 7]);
+        isolated(&[100], &[true], 3, 20.0, &mut out);
+        assert_eq!(out, [false]);
+        isolated(&[100, -1], &[true, false], 0, 20.0, &mut out);
+        assert_eq!(out, [false, false]);
+        // two weak beds next to each other support each other
+        isolated(&[100, 105], &[true, true], 1, 20.0, &mut out);
+        assert_eq!(out, [false, false]);
+    }
+
+    #[test]
     fn a_negative_ratio_is_refused() {
         let p = RobustParams {
             bed_ring_rel: -1.0,
@@ -664,6 +761,20 @@ mod tests {
                     ..RobustParams::default()
                 },
                 "bed_tail_rel",
+            ),
+            (
+                RobustParams {
+                    bed_support_rel: -1.0,
+                    ..RobustParams::default()
+                },
+                "bed_support_rel",
+            ),
+            (
+                RobustParams {
+                    bed_support_window: f64::NAN,
+                    ..RobustParams::default()
+                },
+                "bed_support_window",
             ),
         ] {
             assert_eq!(bad.validate().unwrap_err().argument(), Some(name));
