@@ -21,11 +21,17 @@ Its parameters were fixed before any score was looked at:
 Agreement counts pings whose bed is in reach (true range finite and inside
 97% of the setting, so a bed cut off by the end of the ping is neither); false
 bottoms count pings whose bed is beyond reach (true range NaN) on which robust
-mode reports one. Runtime ~5 s (the synthesis).
+mode reports one. Runtime ~10 s (the synthesis).
 
-The agreement requirement is met; the false-bottom one is not yet (issue 17
-open): it is marked ``xfail(strict=True)``, so it fails the suite as soon as the
-decision passes it and the mark must go.
+Each setting's pings form one batch, **in the order a survey takes them**: the
+positions sorted along the lake (``positions`` draws them, ``scenario`` sorts
+them). The order matters since the support rule (docs/no-bottom.md) judges a weak
+bed by its neighbouring pings; until it came the pings were scored in the order
+drawn. Scored one at a time (``EchoProcessor.process``, no neighbours), the same
+pings still have 21.0% false bottoms: the support rule, not a per-ping rule, meets
+the requirement. Seeds 4-7 are more seeds, with the per-seed floors; they are no
+held-out estimate: their scores were printed beside those of seeds 0-3 and CIDCO
+while the support rule's parameters were chosen.
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ from nimscore.sim import EchoSynth, Pose, World
 
 #: The scenario (see the module docstring for why).
 SEEDS = (0, 1, 2, 3)
+MORE_SEEDS = (4, 5, 6, 7)
 POSITIONS = 200
 RANGES = (5, 10)
 GAIN_DB = 12.0
@@ -53,6 +60,9 @@ MIN_AGREEMENT_PER_SEED = 0.92
 MAX_FALSE_PER_SEED = 0.15
 #: At least this many clouds per seed, or the scenario does not test them.
 MIN_CLOUDS_PER_SEED = 40
+#: Seeds 4-7, pooled: agreement is 94.3% with and without the support rule (the
+#: per-ping rules alone give the same), so the pooled floor there is lower.
+MIN_AGREEMENT_MORE_SEEDS = 0.93
 
 
 def positions(seed: int) -> np.ndarray:
@@ -61,10 +71,12 @@ def positions(seed: int) -> np.ndarray:
 
 
 def scenario(seed: int) -> list[tuple[int, list]]:
-    """``(range setting, pings)`` of one seed."""
+    """``(range setting, pings)`` of one seed: synthesised in the order the positions
+    were drawn, each setting's pings returned along the lake (by position)."""
     synth = EchoSynth(World.lake(seed=seed), seed=seed, bubble_prob=BUBBLE_PROB)
     xs = positions(seed)
-    return [
+    order = np.argsort(xs, kind="stable")
+    runs = [
         (
             rs,
             [
@@ -81,6 +93,7 @@ def scenario(seed: int) -> list[tuple[int, list]]:
         )
         for rs in RANGES
     ]
+    return [(rs, [pings[i] for i in order]) for rs, pings in runs]
 
 
 def score(runs: list[tuple[int, list]], **params) -> dict[str, int]:
@@ -106,6 +119,11 @@ def lake_runs() -> dict[int, list[tuple[int, list]]]:
     return {s: scenario(s) for s in SEEDS}
 
 
+@pytest.fixture(scope="module")
+def more_runs() -> dict[int, list[tuple[int, list]]]:
+    return {s: scenario(s) for s in MORE_SEEDS}
+
+
 def test_the_scenario_has_clouds_and_beds_beyond_reach(lake_runs):
     for seed, runs in lake_runs.items():
         c = score(runs)
@@ -122,7 +140,8 @@ def pooled(lake_runs) -> tuple[dict[str, int], dict[int, dict[str, int]]]:
 
 
 def test_simulated_lake_agreement(lake_runs):
-    # Achieved 95.7% (seeds 94.0-98.0%); 93.6% before the tail rule.
+    # Achieved 95.7% (seeds 94.0-98.0%), with or without the support rule; 93.6%
+    # before the tail rule.
     total, per_seed = pooled(lake_runs)
     agree = total["agree"] / total["inreach"]
     assert agree >= MIN_AGREEMENT, f"agreement {agree:.3f}"
@@ -130,19 +149,37 @@ def test_simulated_lake_agreement(lake_runs):
         assert c["agree"] / c["inreach"] >= MIN_AGREEMENT_PER_SEED, (seed, c)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason=(
-        "issue 17 open: 21.0% false bottoms over beds beyond reach (near-field clouds "
-        "as strong as CIDCO's shallow beds pass the bed level); see docs/no-bottom.md"
-    ),
-)
 def test_simulated_lake_false_bottoms(lake_runs):
+    # Achieved 8.2% (seeds 8.2, 13.5, 6.4, 4.7%); 21.0% without the support rule.
     total, per_seed = pooled(lake_runs)
     false = total["false"] / total["beyond"]
     assert false <= MAX_FALSE, f"false bottoms {false:.3f}"
     for seed, c in per_seed.items():
+        assert c["false"] / c["beyond"] <= MAX_FALSE_PER_SEED, (seed, c)
+
+
+def test_the_support_rule_is_what_removes_them(lake_runs):
+    # Without it the scenario's clouds and spikes come back (21.0%): the scenario
+    # tests the rule, and its order (along the lake) is what the rule relies on.
+    total = pooled(lake_runs)[0]
+    off = {k: 0 for k in total}
+    for runs in lake_runs.values():
+        c = score(runs, bed_support_rel=0.0)
+        off = {k: off[k] + c[k] for k in off}
+    assert off["false"] / off["beyond"] > 2 * MAX_FALSE >= 2 * total["false"] / total["beyond"]
+    assert off["agree"] / off["inreach"] == pytest.approx(
+        total["agree"] / total["inreach"], abs=0.005
+    )
+
+
+def test_more_seeds(more_runs):
+    # Achieved 94.3% / 7.8% (seeds 4.5, 13.3, 5.1, 7.8% false); 94.3% / 18.4% without
+    # the support rule.
+    total, per_seed = pooled(more_runs)
+    assert total["agree"] / total["inreach"] >= MIN_AGREEMENT_MORE_SEEDS, total
+    assert total["false"] / total["beyond"] <= MAX_FALSE, total
+    for seed, c in per_seed.items():
+        assert c["agree"] / c["inreach"] >= MIN_AGREEMENT_PER_SEED, (seed, c)
         assert c["false"] / c["beyond"] <= MAX_FALSE_PER_SEED, (seed, c)
 
 
@@ -151,9 +188,16 @@ def test_the_breakdown_harness_scores_the_defaults_as_this_test_does(lake_runs):
     # reference; with its rules off it must count what this module counts with Rust.
     from tests.support import no_bottom_breakdown as nb
 
-    c = score(lake_runs[0])
+    c = score(lake_runs[0], bed_support_rel=0.0)  # the per-ping rules
     assert sum(nb.causes((0,)).values()) == c["false"]
     sim = nb.prototype(nb._rows((0,)), 0.0, 0.0, 0.0)["sim"]
     assert sim == (c["agree"] / c["inreach"], c["false"] / c["beyond"])
-    # its consistency prototype, off, sees the same pings in survey order
-    assert nb.consistency(nb._sequences((0,)), 0.0, 0, 0)["sim"] == sim
+    # its consistency prototype, off, sees the same pings in survey order, and with
+    # the support rule's defaults it counts what Rust counts with them
+    sequences = nb._sequences((0,))
+    assert nb.consistency(sequences, 0.0, 0, 0)["sim"] == sim
+    d = score(lake_runs[0])
+    assert nb.consistency(sequences, 3.0, 3, 20)["sim"] == (
+        d["agree"] / d["inreach"],
+        d["false"] / d["beyond"],
+    )

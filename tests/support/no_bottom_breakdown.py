@@ -7,7 +7,8 @@ are seeds no rule was chosen on). About a minute.
 
 It prints:
 
-* the false bottoms of the robust defaults (Rust) on the scenario of
+* the false bottoms of the robust defaults' per-ping rules (Rust, the support rule
+  off: what the prototypes below start from) on the scenario of
   ``tests/test_no_bottom_sim.py``, by cause: inside the ping's bubble cloud (its
   scatterers' span +- 0.1 m), near the end of the range setting (past 80% of it: the
   sloping bed seen by the side of the beam), or elsewhere (tail-less blips: the
@@ -39,22 +40,22 @@ from nimscore.reference.robust import RobustParams, robust_process
 from nimscore.reference.spline import smooth
 from tests import test_no_bottom_physical as physical
 from tests.conftest import ECHOSOUNDER
-from tests.test_no_bottom_sim import SEEDS, positions, scenario
+from tests.test_no_bottom_sim import SEEDS, scenario
 
 #: The prototype's settings printed by default (chosen on seeds 0-3 and CIDCO).
 PROTOTYPE = ((0.0, 0.0, 0.0), (0.06, 2.5, 0.08), (0.08, 2.5, 0.06), (0.06, 2.0, 0.08))
-#: The consistency prototype's settings printed by default, ``(ck, k, win)``.
+#: The consistency prototype's settings printed by default, ``(ck, k, win)``; the second
+#: is the support rule as built (``bed_support_rel``, ``_pings``, ``_window``).
 CONSISTENCY = ((0.0, 0, 0), (3.0, 3, 20), (3.0, 1, 20), (2.5, 1, 20))
 
 
 def causes(seeds: tuple[int, ...]) -> Counter[str]:
-    """False bottoms of the robust defaults on the scenario, by cause."""
+    """False bottoms of the robust defaults' per-ping rules (support rule off), by cause."""
     out: Counter[str] = Counter()
     for seed in seeds:
         for rs, pings in scenario(seed):
-            batch = nimscore.EchoProcessor(float(rs), pings[0].n_samples).process_batch(
-                np.array([p.echo for p in pings])
-            )
+            proc = nimscore.EchoProcessor(float(rs), pings[0].n_samples, bed_support_rel=0.0)
+            batch = proc.process_batch(np.array([p.echo for p in pings]))
             for p, got in zip(pings, batch.range_m, strict=True):
                 if not (np.isnan(p.true_range_m) and np.isfinite(got)):
                     continue
@@ -137,13 +138,12 @@ def _sequences(seeds: tuple[int, ...]) -> list[tuple[str, list[tuple]]]:
     the order a survey takes them: each seed and setting along the lake, CIDCO as recorded."""
     out = []
     for seed in seeds:
-        order = np.argsort(positions(seed), kind="stable")
-        for rs, pings in scenario(seed):
+        for rs, pings in scenario(seed):  # along the lake
             res = rs / pings[0].n_samples
             seq = []
-            for j in order:
-                t = pings[j].true_range_m
-                seq.append((bool(t < 0.97 * rs), bool(np.isnan(t)), t, res, pings[j].echo))
+            for p in pings:
+                t = p.true_range_m
+                seq.append((bool(t < 0.97 * rs), bool(np.isnan(t)), t, res, p.echo))
             out.append(("sim", seq))
     rec = read_852(ECHOSOUNDER)
     res = float(rec.range_m[0]) / rec.n_samples
@@ -186,7 +186,7 @@ def consistency(sequences: list, ck: float, k: int, win: int) -> dict[str, tuple
 def main(argv: list[str]) -> None:
     seeds = tuple(int(s) for s in argv[0].split(",")) if argv else SEEDS
     found = causes(seeds)
-    print(f"false bottoms of the robust defaults, seeds {seeds}: {sum(found.values())}")
+    print(f"false bottoms of the per-ping rules, seeds {seeds}: {sum(found.values())}")
     for cause, n in found.most_common():
         print(f"  {n:4d}  {cause}")
     rows = _rows(seeds)

@@ -302,14 +302,20 @@ LAKE_SEEDS = tuple(range(6))
 
 
 def lake_pings(seed: int, n: int = 200) -> list[Any]:
-    """``n`` pings at random places along the lake: train 0, 10 m, sway 2 deg, z = 6 cm."""
+    """``n`` pings at random places along the lake: train 0, 10 m, sway 2 deg, z = 6 cm.
+
+    Synthesised in the order the places were drawn, returned in the order a survey along
+    the lake takes them (by place): a batch's rows are pings in the order taken, which
+    robust mode's support rule relies on (docs/no-bottom.md).
+    """
     from ..sim import EchoSynth, Pose, World
 
     synth = EchoSynth(World.lake(seed=seed), seed=seed)
     xs = np.random.default_rng(123 + seed).uniform(0.0, 70.0, n)
-    return [
+    pings = [
         synth.ping(Pose(float(x), 0.0, 0.06), train_deg=0, range_m=10, sway_deg=2.0) for x in xs
     ]
+    return [pings[i] for i in np.argsort(xs, kind="stable")]
 
 
 def lake_agreement(pings: Sequence[Any], mode: str = "robust") -> tuple[int, int]:
@@ -332,7 +338,7 @@ def lake(timings: list[Timing]) -> list[Figure]:
     src = "tests/test_sim.py"
     data = (
         f"simulated: nimscore.sim lake, seeds {LAKE_SEEDS[0]}-{LAKE_SEEDS[-1]}, 200 random "
-        "pings each, against the simulator's true range"
+        "pings each, one batch along the lake, against the simulator's true range"
     )
     per = requirement("test_sim", "LAKE_ROBUST_MIN_PER_SEED")
     mean = requirement("test_sim", "LAKE_ROBUST_MIN_MEAN")
@@ -661,6 +667,85 @@ def localization(timings: list[Timing]) -> list[Figure]:
     return out
 
 
+# --- no bottom ----------------------------------------------------------------------------
+
+
+def nobottom(timings: list[Timing]) -> list[Figure]:
+    """The no-bottom decision on the simulated lake and on the physical generator."""
+    sim = test_module("test_no_bottom_sim")
+    phys = test_module("test_no_bottom_physical")
+    out = []
+    for seeds, label, req_agree in (
+        (sim.SEEDS, "seeds 0-3", _ge(sim.MIN_AGREEMENT)),
+        (sim.MORE_SEEDS, "seeds 4-7", _ge(sim.MIN_AGREEMENT_MORE_SEEDS)),
+    ):
+        t0 = time.perf_counter()
+        c: Counter[str] = Counter()
+        for s in seeds:
+            c.update(sim.score(sim.scenario(s)))
+        timings.append(Timing(f"no-bottom simulated lake, {label}", time.perf_counter() - t0))
+        data = (
+            f"simulated: nimscore.sim lake, {label}, {sim.POSITIONS} random positions each "
+            f"at {' and '.join(map(str, sim.RANGES))} m, bubble_prob {sim.BUBBLE_PROB}, each "
+            "setting's pings one batch along the lake; the support rule's parameters were "
+            "chosen with seeds 0-7 in view"
+        )
+        key = label.replace(" ", "").replace("-", "_")
+        out += [
+            _rate(
+                f"nobottom.lake_{key}_agreement",
+                f"simulated lake ({label}), beds in reach found within max(10 cm, 2 samples)",
+                c["agree"],
+                c["inreach"],
+                "simulated",
+                req_agree,
+                source="tests/test_no_bottom_sim.py",
+                data=data,
+            ),
+            _rate(
+                f"nobottom.lake_{key}_false",
+                f"simulated lake ({label}), beds beyond reach where a bed is reported",
+                c["false"],
+                c["beyond"],
+                "simulated",
+                f"<= {100 * sim.MAX_FALSE:g}%",
+                source="tests/test_no_bottom_sim.py",
+                data=data,
+            ),
+        ]
+    t0 = time.perf_counter()
+    c = Counter(phys.score(phys.scenes()))
+    timings.append(Timing("no-bottom physical generator", time.perf_counter() - t0))
+    data = (
+        f"simulated, independent generator (tests/support/geoacoustic.py): {phys.SCENES} "
+        f"scenes, {phys.PINGS} pings each, ring-down at the real head's level; not used to "
+        "choose the per-ping rules, in view when the support rule was chosen"
+    )
+    out += [
+        _rate(
+            "nobottom.physical_agreement",
+            "physical generator, beds in reach found within max(10 cm, 2 samples)",
+            c["agree"],
+            c["inreach"],
+            "simulated",
+            _ge(phys.MIN_AGREEMENT),
+            source="tests/test_no_bottom_physical.py",
+            data=data,
+        ),
+        _rate(
+            "nobottom.physical_false",
+            "physical generator, beds beyond reach where a bed is reported",
+            c["false"],
+            c["beyond"],
+            "simulated",
+            f"<= {100 * phys.MAX_FALSE:g}%",
+            source="tests/test_no_bottom_physical.py",
+            data=data,
+        ),
+    ]
+    return out
+
+
 # --- sediment -----------------------------------------------------------------------------
 
 
@@ -793,6 +878,7 @@ GROUPS: dict[str, Group] = {
     "hanse": hanse,
     "lake": lake,
     "survey": survey,
+    "nobottom": nobottom,
     "pool": pool,
     "localization": localization,
     "sediment": sediment,

@@ -43,6 +43,10 @@ README_FIGURES = (
     "lake.seed",
     "survey.depth_within_10cm",
     "survey.depth_rms_cm",
+    "nobottom.lake_seeds0_3_agreement",
+    "nobottom.lake_seeds0_3_false",
+    "nobottom.lake_seeds4_7_false",
+    "nobottom.physical_agreement",
 )
 
 #: The groups of :data:`README_FIGURES` (what tests/test_evidence.py computes).
