@@ -190,8 +190,14 @@ def test_the_breakdown_harness_scores_the_defaults_as_this_test_does(lake_runs):
 
     c = score(lake_runs[0], bed_support_rel=0.0)  # the per-ping rules
     assert sum(nb.causes((0,)).values()) == c["false"]
-    sim = nb.prototype(nb._rows((0,)), 0.0, 0.0, 0.0)["sim"]
+    off = nb.prototype(nb._rows((0,)), 0.0, 0.0, 0.0)
+    sim = off["sim"]
     assert sim == (c["agree"] / c["inreach"], c["false"] / c["beyond"])
+    # ... and on the physical generator's scenes what Rust counts with the per-ping rules
+    from tests import test_no_bottom_physical as physical
+
+    p = physical.score(physical.scenes(), bed_support_rel=0.0)
+    assert off["physical"] == (p["agree"] / p["inreach"], p["false"] / p["beyond"])
     # its consistency prototype, off, sees the same pings in survey order, and with
     # the support rule's defaults it counts what Rust counts with them
     sequences = nb._sequences((0,))

@@ -121,9 +121,9 @@ def prototype(rows: list, t1: float, k: float, t2: float) -> dict[str, tuple[flo
             kept = f is not None
             if kept:
                 strength, ring, short, sustained = f
-                if not (np.isnan(short) or short >= t1):
+                if t1 > 0 and not (np.isnan(short) or short >= t1):
                     kept = False
-                if strength < k * ring and not (np.isnan(sustained) or sustained >= t2):
+                if k > 0 and strength < k * ring and not (np.isnan(sustained) or sustained >= t2):
                     kept = False
             inreach += inr
             beyond += bey
