@@ -133,8 +133,9 @@ def test_the_scenario_has_clouds_and_beds_beyond_reach(lake_runs):
         assert c["inreach"] >= 0.6 * POSITIONS * len(RANGES), (seed, c)
 
 
-def pooled(lake_runs) -> tuple[dict[str, int], dict[int, dict[str, int]]]:
-    per_seed = {s: score(r) for s, r in lake_runs.items()}
+def pooled(lake_runs, **params) -> tuple[dict[str, int], dict[int, dict[str, int]]]:
+    """Counts over all seeds, and each seed's (:func:`score` with ``params``)."""
+    per_seed = {s: score(r, **params) for s, r in lake_runs.items()}
     total = {k: sum(c[k] for c in per_seed.values()) for k in next(iter(per_seed.values()))}
     return total, per_seed
 
@@ -162,10 +163,7 @@ def test_the_support_rule_is_what_removes_them(lake_runs):
     # Without it the scenario's clouds and spikes come back (21.0%): the scenario
     # tests the rule, and its order (along the lake) is what the rule relies on.
     total = pooled(lake_runs)[0]
-    off = {k: 0 for k in total}
-    for runs in lake_runs.values():
-        c = score(runs, bed_support_rel=0.0)
-        off = {k: off[k] + c[k] for k in off}
+    off = pooled(lake_runs, bed_support_rel=0.0)[0]
     assert off["false"] / off["beyond"] > 2 * MAX_FALSE >= 2 * total["false"] / total["beyond"]
     assert off["agree"] / off["inreach"] == pytest.approx(
         total["agree"] / total["inreach"], abs=0.005
@@ -188,9 +186,11 @@ def test_the_breakdown_harness_scores_the_defaults_as_this_test_does(lake_runs):
     # reference; with its rules off it must count what this module counts with Rust.
     from tests.support import no_bottom_breakdown as nb
 
+    runs = {0: lake_runs[0]}
     c = score(lake_runs[0], bed_support_rel=0.0)  # the per-ping rules
-    assert sum(nb.causes((0,)).values()) == c["false"]
-    off = nb.prototype(nb._rows((0,)), 0.0, 0.0, 0.0)
+    assert sum(nb.causes(runs).values()) == c["false"]
+    rows = nb._rows(runs)
+    off = nb.prototype(rows, 0.0, 0.0, 0.0)
     sim = off["sim"]
     assert sim == (c["agree"] / c["inreach"], c["false"] / c["beyond"])
     # ... and on the physical generator's scenes what Rust counts with the per-ping rules
@@ -200,10 +200,9 @@ def test_the_breakdown_harness_scores_the_defaults_as_this_test_does(lake_runs):
     assert off["physical"] == (p["agree"] / p["inreach"], p["false"] / p["beyond"])
     # its consistency prototype, off, sees the same pings in survey order, and with
     # the support rule's defaults it counts what Rust counts with them
-    sequences = nb._sequences((0,))
-    assert nb.consistency(sequences, 0.0, 0, 0)["sim"] == sim
+    assert nb.consistency(rows, 0.0, 0, 0)["sim"] == sim
     d = score(lake_runs[0])
-    assert nb.consistency(sequences, 3.0, 3, 20)["sim"] == (
+    assert nb.consistency(rows, 3.0, 3, 20)["sim"] == (
         d["agree"] / d["inreach"],
         d["false"] / d["beyond"],
     )

@@ -3,7 +3,7 @@
 Test support, simulated data plus the CIDCO recording. Nothing under ``python/nimscore``
 imports this module. Run ``python -m tests.support.no_bottom_breakdown [SEEDS]``
 (default ``0,1,2,3``, the acceptance seeds of ``tests/test_no_bottom_sim.py``; ``4,5,6,7``
-are seeds no rule was chosen on). About a minute.
+are more seeds). About 10 s.
 
 It prints:
 
@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import sys
 from collections import Counter
+from typing import NamedTuple
 
 import numpy as np
 
@@ -49,11 +50,35 @@ PROTOTYPE = ((0.0, 0.0, 0.0), (0.06, 2.5, 0.08), (0.08, 2.5, 0.06), (0.06, 2.0, 
 CONSISTENCY = ((0.0, 0, 0), (3.0, 3, 20), (3.0, 1, 20), (2.5, 1, 20))
 
 
-def causes(seeds: tuple[int, ...]) -> Counter[str]:
+#: One scenario per seed, ``{seed: scenario(seed)}`` (synthesised once, then shared).
+Runs = dict[int, list[tuple[int, list]]]
+
+
+class Row(NamedTuple):
+    """One ping as the prototypes see it: its data set and batch (rows of one batch are
+    consecutive, in the order taken), whether its bed is in or beyond reach, whether the
+    reference's range agrees, the reference's leading edge (-1: none) and the features
+    (strength, ring-down, short tail, sustained tail) of its choice (None: none)."""
+
+    data: str
+    batch: int
+    in_reach: bool
+    beyond: bool
+    agrees: bool
+    index: int
+    features: tuple[float, float, float, float] | None
+
+
+def runs_of(seeds: tuple[int, ...]) -> Runs:
+    """The scenario of each seed."""
+    return {seed: scenario(seed) for seed in seeds}
+
+
+def causes(runs: Runs) -> Counter[str]:
     """False bottoms of the robust defaults' per-ping rules (support rule off), by cause."""
     out: Counter[str] = Counter()
-    for seed in seeds:
-        for rs, pings in scenario(seed):
+    for seed_runs in runs.values():
+        for rs, pings in seed_runs:
             proc = nimscore.EchoProcessor(float(rs), pings[0].n_samples, bed_support_rel=0.0)
             batch = proc.process_batch(np.array([p.echo for p in pings]))
             for p, got in zip(pings, batch.range_m, strict=True):
@@ -69,14 +94,12 @@ def causes(seeds: tuple[int, ...]) -> Counter[str]:
     return out
 
 
-def _row(data: str, echo: np.ndarray, truth: float, in_reach: bool, res: float) -> tuple:
-    """(data, bed in reach, bed beyond reach, reference agrees, features) of one ping;
-    features: (strength, ring-down, short tail, sustained tail) of the reference's
-    choice, None when it chose nothing."""
+def _row(data: str, batch: int, echo: np.ndarray, truth: float, in_reach: bool, res: float) -> Row:
+    """The :class:`Row` of one ping (the reference run once on it)."""
     r = robust_process(echo, RobustParams())
     beyond = bool(np.isnan(truth))
     if r.index < 0:
-        return data, in_reach, beyond, False, None
+        return Row(data, batch, in_reach, beyond, False, -1, None)
     s = smooth(np.asarray(echo, float), RobustParams().lam)
     strength = float(s[r.peak] - r.floor)
     ring = float(np.max(s[: r.blank]) - r.floor) if r.blank > 0 else 0.0
@@ -86,124 +109,101 @@ def _row(data: str, echo: np.ndarray, truth: float, in_reach: bool, res: float) 
         return np.nan if hi - lo < length // 2 else float(np.mean(s[lo:hi] - r.floor) / strength)
 
     agrees = bool(abs(r.index * res - truth) <= max(0.10, 2 * res) + 1e-9)
-    return data, in_reach, beyond, agrees, (strength, ring, tail(3, 20), tail(20, 80))
+    features = (strength, ring, tail(3, 20), tail(20, 80))
+    return Row(data, batch, in_reach, beyond, agrees, r.index, features)
 
 
-def _rows(seeds: tuple[int, ...]) -> list[tuple]:
-    """:func:`_row` of every ping of the scenario's `seeds`, of the CIDCO recording and of
-    the physical generator's scenes (``tests/test_no_bottom_physical.py``)."""
-    rows = []
-    for seed in seeds:
-        for rs, pings in scenario(seed):
+def _rows(runs: Runs) -> list[Row]:
+    """:func:`_row` of every ping of the scenario's ``runs`` (each seed and setting one
+    batch, along the lake), of the CIDCO recording (one batch, as recorded) and of the
+    physical generator's scenes (``tests/test_no_bottom_physical.py``, a batch a scene)."""
+    rows: list[Row] = []
+    batch = 0
+    for seed_runs in runs.values():
+        for rs, pings in seed_runs:
             res = rs / pings[0].n_samples
             for p in pings:
                 t = p.true_range_m
-                rows.append(_row("sim", p.echo, t, bool(t < 0.97 * rs), res))
+                rows.append(_row("sim", batch, p.echo, t, bool(t < 0.97 * rs), res))
+            batch += 1
     rec = read_852(ECHOSOUNDER)
     res = float(rec.range_m[0]) / rec.n_samples
     for echo, d in zip(rec.echoes, rec.profile_range_m, strict=True):
-        rows.append(_row("cidco", echo, float(d), bool(np.isfinite(d)), res))
+        rows.append(_row("cidco", batch, echo, float(d), bool(np.isfinite(d)), res))
     for rs, bed, pings in physical.scenes():
+        batch += 1
         t = bed if bed <= rs else np.nan
         for echo in pings:
-            rows.append(_row("physical", echo, t, bool(bed < 0.97 * rs), rs / len(echo)))
+            rows.append(_row("physical", batch, echo, t, bool(bed < 0.97 * rs), rs / len(echo)))
     return rows
 
 
-def prototype(rows: list, t1: float, k: float, t2: float) -> dict[str, tuple[float, float]]:
-    """(agreement, false bottoms) per data set with the two shape rules as a filter."""
-    out = {}
-    for data in ("sim", "cidco", "physical"):
-        inreach = agree = beyond = false = 0
-        for name, inr, bey, ok, f in rows:
-            if name != data:
-                continue
-            kept = f is not None
-            if kept:
-                strength, ring, short, sustained = f
-                if t1 > 0 and not (np.isnan(short) or short >= t1):
-                    kept = False
-                if k > 0 and strength < k * ring and not (np.isnan(sustained) or sustained >= t2):
-                    kept = False
-            inreach += inr
-            beyond += bey
-            agree += inr and ok and kept
-            false += bey and kept
-        out[data] = (agree / inreach, false / beyond)
-    return out
-
-
-def _sequences(seeds: tuple[int, ...]) -> list[tuple[str, list[tuple]]]:
-    """``(data, [(in reach, beyond reach, truth, resolution, reference's ping), ...])`` in
-    the order a survey takes them: each seed and setting along the lake, CIDCO as recorded."""
-    out = []
-    for seed in seeds:
-        for rs, pings in scenario(seed):  # along the lake
-            res = rs / pings[0].n_samples
-            seq = []
-            for p in pings:
-                t = p.true_range_m
-                seq.append((bool(t < 0.97 * rs), bool(np.isnan(t)), t, res, p.echo))
-            out.append(("sim", seq))
-    rec = read_852(ECHOSOUNDER)
-    res = float(rec.range_m[0]) / rec.n_samples
-    seq = [
-        (bool(np.isfinite(d)), bool(np.isnan(d)), float(d), res, echo)
-        for echo, d in zip(rec.echoes, rec.profile_range_m, strict=True)
-    ]
-    out.append(("cidco", seq))
-    p = RobustParams()
-    return [
-        (data, [(*row[:4], robust_process(row[4], p), row[4]) for row in seq]) for data, seq in out
-    ]
-
-
-def consistency(sequences: list, ck: float, k: int, win: int) -> dict[str, tuple[float, float]]:
-    """(agreement, false bottoms) per data set with the consistency rule (module docstring)."""
-    counts = {d: [0, 0, 0, 0] for d in ("sim", "cidco")}
-    lam = RobustParams().lam
-    for data, seq in sequences:
-        c = counts[data]
-        for n, (inr, bey, truth, res, r, echo) in enumerate(seq):
-            kept = r.index >= 0
-            if kept and k > 0:
-                s = smooth(np.asarray(echo, float), lam)
-                ring = float(np.max(s[: r.blank]) - r.floor) if r.blank > 0 else 0.0
-                if s[r.peak] - r.floor < ck * ring:
-                    near = [
-                        seq[j][4].index
-                        for j in range(max(0, n - k), n + k + 1)
-                        if j != n and j < len(seq)
-                    ]
-                    kept = any(i >= 0 and abs(i - r.index) <= win for i in near)
-            c[0] += inr
-            c[2] += bey
-            c[1] += inr and kept and abs(r.index * res - truth) <= max(0.10, 2 * res) + 1e-9
-            c[3] += bey and kept
+def _rates(counts: dict[str, list[int]]) -> dict[str, tuple[float, float]]:
+    """(agreement, false bottoms) per data set from ``[in reach, agree, beyond, false]``."""
     return {d: (c[1] / c[0], c[3] / c[2]) for d, c in counts.items()}
+
+
+def prototype(rows: list[Row], t1: float, k: float, t2: float) -> dict[str, tuple[float, float]]:
+    """(agreement, false bottoms) per data set with the two shape rules as a filter."""
+    counts = {d: [0, 0, 0, 0] for d in ("sim", "cidco", "physical")}
+    for row in rows:
+        kept = row.features is not None
+        if row.features is not None:
+            strength, ring, short, sustained = row.features
+            if t1 > 0 and not (np.isnan(short) or short >= t1):
+                kept = False
+            if k > 0 and strength < k * ring and not (np.isnan(sustained) or sustained >= t2):
+                kept = False
+        c = counts[row.data]
+        c[0] += row.in_reach
+        c[1] += row.in_reach and row.agrees and kept
+        c[2] += row.beyond
+        c[3] += row.beyond and kept
+    return _rates(counts)
+
+
+def consistency(rows: list[Row], ck: float, k: int, win: int) -> dict[str, tuple[float, float]]:
+    """(agreement, false bottoms) of the scenario and CIDCO with the consistency rule
+    (module docstring) over each batch of ``rows``."""
+    counts = {d: [0, 0, 0, 0] for d in ("sim", "cidco")}
+    for n, row in enumerate(rows):
+        if row.data not in counts:
+            continue
+        kept = row.index >= 0
+        if row.features is not None and k > 0 and row.features[0] < ck * row.features[1]:
+            near = [
+                rows[j].index
+                for j in range(max(0, n - k), min(len(rows), n + k + 1))
+                if j != n and rows[j].batch == row.batch
+            ]
+            kept = any(i >= 0 and abs(i - row.index) <= win for i in near)
+        c = counts[row.data]
+        c[0] += row.in_reach
+        c[1] += row.in_reach and row.agrees and kept
+        c[2] += row.beyond
+        c[3] += row.beyond and kept
+    return _rates(counts)
+
+
+def _line(o: dict[str, tuple[float, float]]) -> str:
+    """Each data set's ``agreement / false bottoms``."""
+    names = {"sim": "simulated", "cidco": "CIDCO", "physical": "physical generator"}
+    return ", ".join(f"{names[d]} {a:.1%} / {f:.1%}" for d, (a, f) in o.items())
 
 
 def main(argv: list[str]) -> None:
     seeds = tuple(int(s) for s in argv[0].split(",")) if argv else SEEDS
-    found = causes(seeds)
+    runs = runs_of(seeds)
+    found = causes(runs)
     print(f"false bottoms of the per-ping rules, seeds {seeds}: {sum(found.values())}")
     for cause, n in found.most_common():
         print(f"  {n:4d}  {cause}")
-    rows = _rows(seeds)
+    rows = _rows(runs)
     for t1, k, t2 in PROTOTYPE:
         o = prototype(rows, t1, k, t2)
-        print(
-            f"t1 {t1:.2f} k {k:.1f} t2 {t2:.2f}: simulated {o['sim'][0]:.1%} / {o['sim'][1]:.1%}"
-            f", CIDCO {o['cidco'][0]:.1%} / {o['cidco'][1]:.1%}, physical generator "
-            f"{o['physical'][0]:.1%} / {o['physical'][1]:.1%} (agreement / false bottoms)"
-        )
-    sequences = _sequences(seeds)
+        print(f"t1 {t1:.2f} k {k:.1f} t2 {t2:.2f}: {_line(o)} (agreement / false bottoms)")
     for ck, k, win in CONSISTENCY:
-        o = consistency(sequences, ck, k, win)
-        print(
-            f"consistency ck {ck:.1f} k {k} win {win}: simulated {o['sim'][0]:.1%} / "
-            f"{o['sim'][1]:.1%}, CIDCO {o['cidco'][0]:.1%} / {o['cidco'][1]:.1%}"
-        )
+        print(f"consistency ck {ck:.1f} k {k} win {win}: {_line(consistency(rows, ck, k, win))}")
 
 
 if __name__ == "__main__":
