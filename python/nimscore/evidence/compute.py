@@ -670,12 +670,46 @@ def localization(timings: list[Timing]) -> list[Figure]:
 # --- no bottom ----------------------------------------------------------------------------
 
 
+def _bed_rates(
+    key: str,
+    what: str,
+    c: Mapping[str, int],
+    req_found: str,
+    req_false: str,
+    source: str,
+    data: str,
+) -> list[Figure]:
+    """Beds in reach found, and beds reported beyond reach, of one no-bottom scenario."""
+    return [
+        _rate(
+            f"nobottom.{key}_agreement",
+            f"{what}, beds in reach found within max(10 cm, 2 samples)",
+            c["agree"],
+            c["inreach"],
+            "simulated",
+            req_found,
+            source=source,
+            data=data,
+        ),
+        _rate(
+            f"nobottom.{key}_false",
+            f"{what}, beds beyond reach where a bed is reported",
+            c["false"],
+            c["beyond"],
+            "simulated",
+            req_false,
+            source=source,
+            data=data,
+        ),
+    ]
+
+
 def nobottom(timings: list[Timing]) -> list[Figure]:
     """The no-bottom decision on the simulated lake and on the physical generator."""
     sim = test_module("test_no_bottom_sim")
     phys = test_module("test_no_bottom_physical")
     out = []
-    for seeds, label, req_agree in (
+    for seeds, label, req_found in (
         (sim.SEEDS, "seeds 0-3", _ge(sim.MIN_AGREEMENT)),
         (sim.MORE_SEEDS, "seeds 4-7", _ge(sim.MIN_AGREEMENT_MORE_SEEDS)),
     ):
@@ -690,59 +724,33 @@ def nobottom(timings: list[Timing]) -> list[Figure]:
             "setting's pings one batch along the lake; the support rule's parameters were "
             "chosen with seeds 0-7 in view"
         )
-        key = label.replace(" ", "").replace("-", "_")
-        out += [
-            _rate(
-                f"nobottom.lake_{key}_agreement",
-                f"simulated lake ({label}), beds in reach found within max(10 cm, 2 samples)",
-                c["agree"],
-                c["inreach"],
-                "simulated",
-                req_agree,
-                source="tests/test_no_bottom_sim.py",
-                data=data,
-            ),
-            _rate(
-                f"nobottom.lake_{key}_false",
-                f"simulated lake ({label}), beds beyond reach where a bed is reported",
-                c["false"],
-                c["beyond"],
-                "simulated",
-                f"<= {100 * sim.MAX_FALSE:g}%",
-                source="tests/test_no_bottom_sim.py",
-                data=data,
-            ),
-        ]
+        key = "lake_" + label.replace(" ", "").replace("-", "_")
+        out += _bed_rates(
+            key,
+            f"simulated lake ({label})",
+            c,
+            req_found,
+            f"<= {100 * sim.MAX_FALSE:g}%",
+            "tests/test_no_bottom_sim.py",
+            data,
+        )
     t0 = time.perf_counter()
-    c = Counter(phys.score(phys.scenes()))
+    counts = phys.score(phys.scenes())
     timings.append(Timing("no-bottom physical generator", time.perf_counter() - t0))
     data = (
         f"simulated, independent generator (tests/support/geoacoustic.py): {phys.SCENES} "
         f"scenes, {phys.PINGS} pings each, ring-down at the real head's level; not used to "
         "choose the per-ping rules, in view when the support rule was chosen"
     )
-    out += [
-        _rate(
-            "nobottom.physical_agreement",
-            "physical generator, beds in reach found within max(10 cm, 2 samples)",
-            c["agree"],
-            c["inreach"],
-            "simulated",
-            _ge(phys.MIN_AGREEMENT),
-            source="tests/test_no_bottom_physical.py",
-            data=data,
-        ),
-        _rate(
-            "nobottom.physical_false",
-            "physical generator, beds beyond reach where a bed is reported",
-            c["false"],
-            c["beyond"],
-            "simulated",
-            f"<= {100 * phys.MAX_FALSE:g}%",
-            source="tests/test_no_bottom_physical.py",
-            data=data,
-        ),
-    ]
+    out += _bed_rates(
+        "physical",
+        "physical generator",
+        counts,
+        _ge(phys.MIN_AGREEMENT),
+        f"<= {100 * phys.MAX_FALSE:g}%",
+        "tests/test_no_bottom_physical.py",
+        data,
+    )
     return out
 
 
