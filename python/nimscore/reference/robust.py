@@ -319,7 +319,7 @@ def robust_batch(
         p.bed_support_window,
     )
     return [
-        RobustPing(-1, -1, 0.0, r.maxima, r.floor, r.sigma, r.blank, r.index, "isolated", True)
+        replace(r, index=-1, peak=-1, confidence=0.0, rejected=r.index, reason="isolated")
         if lone[i]
         else r
         for i, r in enumerate(rows)
