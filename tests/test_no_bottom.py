@@ -83,11 +83,21 @@ def test_a_saturated_ring_down_is_matched_by_a_bed_at_full_scale():
     x = np.minimum(ping(127.0 / 0.9, 127.0, 200), 127.0)
     got, want = both(x)
     assert got.reason == want.reason == "" and abs(got.index - 200) <= 2
-    # Without the headroom clause (bed_top_rel 1) a bed at 100 under a
-    # saturated ring-down is weak; with it (0.95 of 127) too: 100 < 120.
+
+
+def test_a_clipped_ring_down_is_no_yardstick():
+    # A ring-down the head clipped (127) has no known strength, as at high gain:
+    # a bed at 100 after it is a bed, whatever bed_top_rel says.
     y = np.minimum(ping(127.0 / 0.9, 100.0, 200), 127.0)
     for rel in (1.0, 0.95):
         got, want = both(y, bed_top_rel=rel)
+        assert got.reason == want.reason == "" and abs(got.index - 200) <= 2
+        assert got.index == want.index
+    # One count under full scale, the ring-down is measured and is the yardstick:
+    # 100 is weaker than 1.5 x it and than 0.95 of the ping's top.
+    z = np.minimum(ping(126.0 / 0.9, 100.0, 200), 126.0)
+    for rel in (1.0, 0.95):
+        got, want = both(z, bed_top_rel=rel)
         assert got.reason == want.reason == "weak"
 
 

@@ -67,11 +67,15 @@ class EchoProcessor:
         cls, mode: str, range_m: float, n_samples: int, params: dict[str, Any]
     ) -> EchoProcessor: ...
     def process(
-        self, echo: _Echo, expected: float | None = None
+        self, echo: _Echo, expected: float | None = None, gain_db: float | None = None
     ) -> tuple[int, float, _I64, int, int]:
         """(index, confidence, maxima, rejected leading edge or -1, reason code)."""
     def process_batch(
-        self, echoes: _Echo, threads: int, expected: _F64 | None = None
+        self,
+        echoes: _Echo,
+        threads: int,
+        expected: _F64 | None = None,
+        gain_db: _F64 | None = None,
     ) -> tuple[_F64, _I64, _F64, _I64, _I64, _F64, _U8]:
         """(range_m, index, confidence, maxima, offsets, rejected_m, reason codes)."""
     def estimate(

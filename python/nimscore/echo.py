@@ -395,7 +395,9 @@ class RangeEstimate(NamedTuple):
 #                   bed_support_window
 # metres            expected_m, er_window_m (robust; converted to samples
 #                   with the processor's n_samples / range_m)
-# echo units        min_sigma, min_excess, ring_min_excess, bed_min_excess
+# echo units        min_sigma, min_excess, ring_min_excess, bed_min_excess (at
+#                   the reference gain), full_scale, first_level (as digitised)
+# dB                ref_gain_db (the start gain the levels are stated at)
 # noise spreads     k_sigma, ring_k_sigma, snr_full
 # fractions         period_rel, min_support, max_blank, mr_rel, first_rel, bed_top_rel,
 #                   edge_frac, peak_rel, bed_tail_rel, far_ratio (a ratio of coefficients)
@@ -533,7 +535,9 @@ class EchoProcessor:
     def _echo(self, echo: Any) -> np.ndarray:
         return _array("echo", echo, _echo_dtype(echo))
 
-    def process(self, echo: Any, expected_m: float | None = None) -> PingResult:
+    def process(
+        self, echo: Any, expected_m: float | None = None, gain_db: float | None = None
+    ) -> PingResult:
         """Range of one echo.
 
         Parameters
@@ -542,14 +546,32 @@ class EchoProcessor:
             Echo amplitudes (uint8 as the head sends them, or any real dtype).
         expected_m : float, optional
             Expected range for the expected-range filter (robust mode).
+        gain_db : float, optional
+            The start gain the ping was taken at (robust mode; the reply's or
+            the recording's ``start_gain_db``). The ping is scaled to the
+            reference gain ``ref_gain_db`` (12 dB) before the rules, a clipped
+            sample never below full scale, so a decision holds when the gain
+            changes; None: taken as the reference gain. Seed mode ignores it.
 
         Returns
         -------
         PingResult
+
+        Examples
+        --------
+        The same bed recorded 6 dB hotter, told so, gives the same range:
+
+        >>> import numpy as np, nimscore
+        >>> echo = np.zeros(500); echo[:15] = 30; echo[200:208] = 60
+        >>> p = nimscore.EchoProcessor(10.0)
+        >>> p.process(echo, gain_db=12).index, p.process(2 * echo, gain_db=18).index
+        (200, 200)
         """
         expected = None
         if expected_m is not None:
             expected = validate.finite("expected_m", expected_m) * self.n_samples / self.range_m
+        if gain_db is not None:
+            gain_db = validate.finite("gain_db", gain_db)
         if not (
             type(echo) is np.ndarray
             and echo.dtype == np.uint8
@@ -557,13 +579,17 @@ class EchoProcessor:
             and echo.flags.c_contiguous
         ):  # else the hot path: as it is
             echo = self._echo(echo)
-        index, conf, maxima, rejected, reason = self._core.process(echo, expected)
+        index, conf, maxima, rejected, reason = self._core.process(echo, expected, gain_db)
         rng = index * self._resolution if index >= 0 else _NAN
         rej = rejected * self._resolution if rejected >= 0 else _NAN
         return PingResult(rng, index, conf, maxima, rej, _REASON_NAMES[reason])
 
     def process_batch(
-        self, echoes: Any, threads: int | None = None, expected_m: Any = None
+        self,
+        echoes: Any,
+        threads: int | None = None,
+        expected_m: Any = None,
+        gain_db: Any = None,
     ) -> BatchResult:
         """Ranges of many echoes (rows), with the GIL released.
 
@@ -585,6 +611,9 @@ class EchoProcessor:
             each position when reprocessing a log; NaN: none for that ping.
             Row ``i`` gives what :meth:`process` gives for it with
             ``expected_m[i]`` (a ping with an expected range needs no support).
+        gain_db : float or array_like, shape (n_pings,), optional
+            Start gain of the pings (robust mode), one for all or one per ping
+            (``Recording852.start_gain_db``), as :meth:`process` takes it.
 
         Returns
         -------
@@ -605,9 +634,19 @@ class EchoProcessor:
             if np.any(np.isinf(e)):
                 raise InputError("expected_m", "must be finite (or NaN for none)")
             expected = e * (self.n_samples / self.range_m)
-        return BatchResult(*self._core.process_batch(a, threads, expected))
+        gains = None
+        if gain_db is not None:
+            g = np.asarray(gain_db)
+            if g.ndim == 0:
+                g = np.full(len(a), g)
+            gains = _array("gain_db", g, np.float64)
+            if len(gains) != len(a):
+                raise InputError(
+                    "gain_db", f"needs one value per ping ({len(a)}), got {len(gains)}"
+                )
+        return BatchResult(*self._core.process_batch(a, threads, expected, gains))
 
-    def estimate(self, pings: Any, expected_m: Any = None) -> RangeEstimate:
+    def estimate(self, pings: Any, expected_m: Any = None, gain_db: Any = None) -> RangeEstimate:
         """One range from several pings (the seed's ``get_range``, or robust clustering).
 
         Seed mode clusters every surviving maximum of every ping at
@@ -619,14 +658,14 @@ class EchoProcessor:
         Parameters
         ----------
         pings : array_like, shape (n_pings, n_samples)
-        expected_m : float or array_like, optional
+        expected_m, gain_db : float or array_like, optional
             As for :meth:`process_batch`.
 
         Returns
         -------
         RangeEstimate
         """
-        batch = self.process_batch(pings, expected_m=expected_m)
+        batch = self.process_batch(pings, expected_m=expected_m, gain_db=gain_db)
         rng, _index, conf, support = self._core.estimate(
             batch.index, batch.confidence, batch.maxima
         )

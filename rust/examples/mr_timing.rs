@@ -56,7 +56,9 @@ fn main() {
         let p = EchoProcessor::new(Params::defaults(Mode::Seed), 10.0, n).expect("valid");
         let mut ws = p.workspace();
         let t = Instant::now();
-        let out = p.process(&echo, &mut ws, None).expect("valid");
+        let out = p
+            .process(&echo, &mut ws, Default::default())
+            .expect("valid");
         println!(
             "seed process, {n} samples: {:.4} s (index {})",
             t.elapsed().as_secs_f64(),

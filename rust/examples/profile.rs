@@ -23,7 +23,7 @@ fn main() {
     let t = Instant::now();
     let mut acc = 0i64;
     for _ in 0..reps {
-        acc += p.process(&echo, &mut ws, None).unwrap().index;
+        acc += p.process(&echo, &mut ws, Default::default()).unwrap().index;
     }
     println!(
         "robust pipeline: {:.2} us/ping ({acc})",
@@ -54,7 +54,7 @@ fn main() {
     let p = EchoProcessor::new(Params::defaults(Mode::Seed), 10.0, n).unwrap();
     let t = Instant::now();
     for _ in 0..reps / 10 {
-        acc += p.process(&echo, &mut ws, None).unwrap().index;
+        acc += p.process(&echo, &mut ws, Default::default()).unwrap().index;
     }
     println!(
         "seed pipeline: {:.2} us/ping ({acc})",

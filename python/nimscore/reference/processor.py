@@ -69,7 +69,7 @@ class EchoProcessor:
         return index * self.range_m / self.n_samples if index >= 0 else math.nan
 
     def process(
-        self, echo: Any, expected_m: float | None = None
+        self, echo: Any, expected_m: float | None = None, gain_db: float | None = None
     ) -> tuple[float, int, float, np.ndarray]:
         """``(range_m, index, confidence, maxima)`` of one echo."""
         echo = np.asarray(echo, dtype=np.float64)
@@ -81,15 +81,16 @@ class EchoProcessor:
         p = self.robust
         if expected_m is not None:
             p = replace(p, expected=expected_m * self.n_samples / self.range_m)
-        r = robust_process(echo, p)
+        r = robust_process(echo, p, gain_db)
         return self._metres(r.index), r.index, r.confidence, r.maxima
 
     def process_batch(
-        self, echoes: Any, expected_m: Any = None
+        self, echoes: Any, expected_m: Any = None, gain_db: Any = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(range_m, index, confidence, maxima, offsets)`` of every row.
 
-        ``expected_m``: one value for all rows or one per row (NaN: none).
+        ``expected_m``: one value for all rows or one per row (NaN: none);
+        ``gain_db``: one start gain for all rows or one per row (robust mode).
         """
         echoes = np.asarray(echoes)
         per_row = np.broadcast_to(
@@ -101,8 +102,16 @@ class EchoProcessor:
                 for e, x in zip(echoes, per_row, strict=True)
             ]
         else:  # with the support rule over the rows
+            gains = (
+                None
+                if gain_db is None
+                else np.broadcast_to(np.asarray(gain_db, float), len(echoes))
+            )
             pings = robust_batch(
-                echoes.astype(np.float64), self.robust, per_row * self.n_samples / self.range_m
+                echoes.astype(np.float64),
+                self.robust,
+                per_row * self.n_samples / self.range_m,
+                gains,
             )
             rows = [(self._metres(r.index), r.index, r.confidence, r.maxima) for r in pings]
         maxima = [r[3] for r in rows]

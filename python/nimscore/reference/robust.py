@@ -1,7 +1,17 @@
 """The robust range pipeline, in plain NumPy: what the seed lacks.
 
-Per ping (``echo`` of n samples, values 0..255):
+Per ping (``echo`` of n samples, values 0..255, taken at start gain ``gain_db``):
 
+0. gain: when the ping's start gain is known, every sample is scaled to the
+   reference gain, times ``10 ** ((ref_gain_db - gain_db) / 20)``, and a sample
+   the head clipped (at or above ``full_scale``) is never left below
+   ``full_scale``: a plateau at full scale is an echo at least that strong at
+   the reference gain, not a weak one (:func:`normalize_gain`). The levels in
+   echo units below are then those of the reference gain, so a decision made
+   at one gain holds at another until the head clips. With ``first_level >
+   0`` the ping is the head's own target instead (:func:`first_target`: the
+   first sample at or above ``first_level`` as the head digitised it, the rule
+   of the 852's profile point), and none of the steps below apply;
 1. smooth with the real smoothing spline (:func:`~.spline.smooth`, not its
    coefficients);
 2. noise floor = lower quartile of the raw echo, noise spread = (median -
@@ -45,7 +55,9 @@ No bottom (the decision between steps 6 and 7; ``reason`` names it, one of
   threshold past the ring-down, or everything was a multiple or outside the
   expected range); ``rejected`` is -1.
 - ``"weak"``: the ring-down's strength is ``ring = max(smoothed[:blank]) -
-  floor`` (0 when ``blank == 0``: no ring-down, nothing to compare with) and
+  floor`` (0 when ``blank == 0``: no ring-down, nothing to compare with; 0
+  too when the head clipped a sample before ``blank``: a clipped ring-down's
+  strength is unknown, so it is no yardstick, as at high gain) and
   the ping's top is ``top = max(echo) - floor``. A candidate is a bed only if
   its strength is at least ``max(min(bed_ring_rel x ring, bed_top_rel x top),
   bed_min_excess)``: the transmit's own ring-down is the ping's reference
@@ -103,8 +115,10 @@ __all__ = [
     "NO_BOTTOM_REASONS",
     "RobustParams",
     "RobustPing",
+    "first_target",
     "isolated",
     "noise_floor",
+    "normalize_gain",
     "ringdown_end",
     "robust_batch",
     "robust_process",
@@ -148,6 +162,9 @@ class RobustParams:
     bed_support_rel: float = 3.0
     bed_support_pings: int = 3
     bed_support_window: float = 20.0
+    ref_gain_db: float = 12.0
+    full_scale: float = 127.0
+    first_level: float = 0.0
 
 
 #: Why a ping reports no bottom, in the order of their codes 1, 2, ... (code 0,
@@ -201,9 +218,57 @@ def ringdown_end(smoothed: np.ndarray, threshold: float, gap: int, limit: int) -
     return min(len(smoothed), limit)
 
 
-def robust_process(echo: np.ndarray, p: RobustParams = RobustParams()) -> RobustPing:
-    """Run the robust pipeline on one echo (see the module docstring)."""
+def normalize_gain(echo: np.ndarray, gain_db: float, p: RobustParams) -> np.ndarray:
+    """Step 0: ``echo`` taken at ``gain_db`` scaled to ``p.ref_gain_db``, a clipped
+    sample (``>= p.full_scale``) never below ``p.full_scale``."""
     raw = np.asarray(echo, dtype=np.float64)
+    k = 10.0 ** ((p.ref_gain_db - gain_db) / 20.0)
+    if k == 1.0:
+        return raw
+    return np.where(raw >= p.full_scale, np.maximum(raw * k, p.full_scale), raw * k)
+
+
+def first_target(echo: np.ndarray, p: RobustParams) -> RobustPing:
+    """The head's own target (``p.first_level > 0``): the first sample at or above
+    ``first_level`` (within ``er_window`` of ``expected`` when given); the chosen maximum
+    is the highest sample of the run that follows while the level holds (the first of
+    equals); confidence rises from 0 at ``first_level`` to 1 at ``snr_full`` noise
+    spreads above the floor. Nothing at the level: ``"no-echo"``."""
+    x = np.asarray(echo, dtype=np.float64)
+    floor, sigma, _ = noise_floor(x, p.min_sigma)
+    hits = [
+        i
+        for i in range(len(x))
+        if (p.expected is None or abs(i - p.expected) <= p.er_window) and x[i] >= p.first_level
+    ]
+    if not hits:
+        return RobustPing(-1, -1, 0.0, np.zeros(0, np.int64), floor, sigma, 0, -1, "no-echo")
+    index = hits[0]
+    peak = index
+    for i in range(index + 1, len(x)):
+        if x[i] < p.first_level:
+            break
+        if x[i] > x[peak]:
+            peak = i
+    k_eff = (p.first_level - floor) / sigma
+    snr = (x[peak] - floor) / sigma
+    c = min(max((snr - k_eff) / max(p.snr_full - k_eff, 1e-12), 0.0), 1.0)
+    c = 0.0 if math.isnan(c) else c
+    return RobustPing(index, peak, c, np.array([peak], np.int64), floor, sigma, 0)
+
+
+def robust_process(
+    echo: np.ndarray, p: RobustParams = RobustParams(), gain_db: float | None = None
+) -> RobustPing:
+    """Run the robust pipeline on one echo taken at ``gain_db`` (None: the reference
+    gain; see the module docstring)."""
+    if p.first_level > 0.0:
+        return first_target(echo, p)
+    raw = np.asarray(echo, dtype=np.float64)
+    clipped = np.flatnonzero(raw >= p.full_scale)
+    first_clip = int(clipped[0]) if len(clipped) else len(raw)
+    if gain_db is not None:
+        raw = normalize_gain(raw, gain_db, p)
     n = len(raw)
     s = smooth(raw, p.lam) if n > 1 else raw.copy()
     floor, sigma, sigma_low = noise_floor(raw, p.min_sigma)
@@ -242,7 +307,7 @@ def robust_process(echo: np.ndarray, p: RobustParams = RobustParams()) -> Robust
 
     if len(maxima) == 0:
         return RobustPing(-1, -1, 0.0, maxima, floor, sigma, blank, -1, "no-echo")
-    ring = float(np.max(s[:blank]) - floor) if blank > 0 else 0.0
+    ring = float(np.max(s[:blank]) - floor) if 0 < blank <= first_clip else 0.0
     top = float(np.max(raw)) - floor
     bed_level = max(min(p.bed_ring_rel * ring, p.bed_top_rel * top), p.bed_min_excess)
     if p.expected is not None:  # step 6 kept only what the expected range confirms
@@ -301,15 +366,18 @@ def isolated(index: np.ndarray, needs: np.ndarray, pings: int, window: float) ->
 
 
 def robust_batch(
-    echoes: np.ndarray, p: RobustParams = RobustParams(), expected: np.ndarray | None = None
+    echoes: np.ndarray,
+    p: RobustParams = RobustParams(),
+    expected: np.ndarray | None = None,
+    gain_db: np.ndarray | None = None,
 ) -> list[RobustPing]:
     """:func:`robust_process` of every row (pings in the order taken), then the support
-    rule over them; ``expected`` (samples, NaN: none) one per row."""
+    rule over them; ``expected`` (samples, NaN: none) and ``gain_db`` one per row."""
     rows = []
     for i, echo in enumerate(np.asarray(echoes)):
         e = None if expected is None or math.isnan(expected[i]) else float(expected[i])
         q = p if e is None else replace(p, expected=e)
-        rows.append(robust_process(echo, q))
+        rows.append(robust_process(echo, q, None if gain_db is None else float(gain_db[i])))
     if p.bed_support_rel <= 0.0:
         return rows
     lone = isolated(

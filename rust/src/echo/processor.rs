@@ -4,7 +4,7 @@
 //! per-ping step and its estimate over pings live in [`super::seed`] and
 //! [`super::robust`]; here are the shapes, the threads and the units.
 
-use super::robust::{isolated, robust_estimate, robust_ping, NoBottom, RobustParams};
+use super::robust::{isolated, robust_estimate, robust_ping, NoBottom, PingInputs, RobustParams};
 use super::seed::{seed_get_range, seed_ping, SeedParams};
 use super::spline::{SmoothingFilter, SCALE_ABOVE};
 use super::workspace::{Sample, Workspace};
@@ -139,6 +139,77 @@ fn check_magnitude(arg: &'static str, x: &[f64]) -> Result<()> {
 /// workspace of about 700 MB; the heads in use send at most a few thousand).
 pub const MAX_SAMPLES: usize = 1 << 24;
 
+/// The largest start-gain magnitude taken, dB (the 852 offers 0..40 dB;
+/// more than this is a unit mistake, not a gain).
+pub const MAX_GAIN_DB: f64 = 200.0;
+
+/// Refuses a gain that is not finite or beyond ±[`MAX_GAIN_DB`].
+fn check_gain(arg: &'static str, g: f64) -> Result<()> {
+    if g.is_finite() && g.abs() <= MAX_GAIN_DB {
+        Ok(())
+    } else {
+        Err(CoreError::range(
+            arg,
+            format!("must be a finite gain within ±{MAX_GAIN_DB} dB, got {g}"),
+        ))
+    }
+}
+
+/// Per-row inputs of a batch, each absent or one value per row.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RowInputs<'a> {
+    /// Expected range per row, samples (NaN: none for that row).
+    pub expected: Option<&'a [f64]>,
+    /// Start gain per row, dB.
+    pub gain_db: Option<&'a [f64]>,
+}
+
+impl RowInputs<'_> {
+    /// Checks one value per row of `rows`, expected ranges finite or NaN,
+    /// gains finite and within ±[`MAX_GAIN_DB`].
+    fn check(&self, rows: usize) -> Result<()> {
+        for (arg, v) in [("expected", self.expected), ("gain_db", self.gain_db)] {
+            if let Some(v) = v {
+                if v.len() != rows {
+                    return Err(CoreError::Length {
+                        arg,
+                        expected: rows,
+                        got: v.len(),
+                    });
+                }
+            }
+        }
+        if let Some(i) = self
+            .expected
+            .and_then(|e| e.iter().position(|v| v.is_infinite()))
+        {
+            return Err(CoreError::range(
+                "expected",
+                format!("ping {i}: must be finite (or NaN for none)"),
+            ));
+        }
+        if let Some(g) = self.gain_db {
+            for (i, &v) in g.iter().enumerate() {
+                check_gain("gain_db", v).map_err(|e| {
+                    CoreError::range("gain_db", format!("ping {i}: {}", e.message()))
+                })?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Row `r`'s inputs (a NaN expected range is none).
+    fn row(&self, r: usize) -> PingInputs {
+        PingInputs {
+            expected: self
+                .expected
+                .and_then(|e| e.get(r).copied())
+                .filter(|v| !v.is_nan()),
+            gain_db: self.gain_db.and_then(|g| g.get(r).copied()),
+        }
+    }
+}
+
 /// A configured pipeline for echoes of `n_samples` over `range_m` metres.
 #[derive(Debug, Clone)]
 pub struct EchoProcessor {
@@ -206,7 +277,9 @@ impl EchoProcessor {
     }
 
     /// Runs one ping already loaded into `ws.x`; survivors left in `ws.keep`.
-    pub fn run_loaded(&self, ws: &mut Workspace, expected: Option<f64>) -> PingOut {
+    /// Seed mode takes neither input (the seed has no expected range in its
+    /// `process()`, and no gain).
+    pub fn run_loaded(&self, ws: &mut Workspace, inputs: PingInputs) -> PingOut {
         match &self.params {
             Params::Seed(p) => {
                 let (index, confidence) = seed_ping(ws, p, &self.filter);
@@ -224,7 +297,7 @@ impl EchoProcessor {
                 }
             }
             Params::Robust(p) => {
-                let r = robust_ping(ws, p, &self.filter, expected);
+                let r = robust_ping(ws, p, &self.filter, inputs);
                 PingOut {
                     index: r.index,
                     confidence: r.confidence,
@@ -250,10 +323,10 @@ impl EchoProcessor {
         &self,
         echo: &[T],
         ws: &mut Workspace,
-        expected: Option<f64>,
+        inputs: PingInputs,
     ) -> Result<PingOut> {
         self.load(echo, ws)?;
-        self.run_checked(ws, expected)
+        self.run_checked(ws, inputs)
     }
 
     /// Checks the length of one echo and copies it into `ws.x` (the first
@@ -267,12 +340,15 @@ impl EchoProcessor {
 
     /// Checks and runs the echo [`load`](Self::load) left in `ws.x` (the
     /// second half of [`process`](Self::process), on the workspace only).
-    pub fn run_checked(&self, ws: &mut Workspace, expected: Option<f64>) -> Result<PingOut> {
+    pub fn run_checked(&self, ws: &mut Workspace, inputs: PingInputs) -> Result<PingOut> {
         check_magnitude("echo", &ws.x)?;
-        if let Some(e) = expected {
+        if let Some(e) = inputs.expected {
             check_finite_scalar("expected", e)?;
         }
-        Ok(self.run_loaded(ws, expected))
+        if let Some(g) = inputs.gain_db {
+            check_gain("gain_db", g)?;
+        }
+        Ok(self.run_loaded(ws, inputs))
     }
 
     /// Runs every row of the row-major `data` (`rows x n_samples`) on up to
@@ -281,16 +357,17 @@ impl EchoProcessor {
     /// neighbouring rows, so a row can differ from [`process`](Self::process)
     /// of it alone (reason [`NoBottom::Isolated`]).
     pub fn process_batch<T: Sample>(&self, data: &[T], threads: usize) -> Result<Batch> {
-        self.process_batch_expected(data, None, threads)
+        self.process_batch_with(data, RowInputs::default(), threads)
     }
 
-    /// [`process_batch`](Self::process_batch) with an expected range per row
-    /// (in samples; NaN: none for that row) for the expected-range filter of
-    /// robust mode, as [`process`](Self::process) takes for one echo.
-    pub fn process_batch_expected<T: Sample>(
+    /// [`process_batch`](Self::process_batch) with inputs per row: an
+    /// expected range (samples; NaN: none for that row) for the
+    /// expected-range filter and the start gain (dB) of robust mode, as
+    /// [`process`](Self::process) takes them for one echo.
+    pub fn process_batch_with<T: Sample>(
         &self,
         data: &[T],
-        expected: Option<&[f64]>,
+        inputs: RowInputs<'_>,
         threads: usize,
     ) -> Result<Batch> {
         let n = self.n_samples;
@@ -319,80 +396,61 @@ impl EchoProcessor {
                 ),
             ));
         }
-        if let Some(e) = expected {
-            if e.len() != rows {
-                return Err(CoreError::Length {
-                    arg: "expected",
-                    expected: rows,
-                    got: e.len(),
-                });
-            }
-            if let Some(i) = e.iter().position(|v| v.is_infinite()) {
-                return Err(CoreError::range(
-                    "expected",
-                    format!("ping {i}: must be finite (or NaN for none)"),
-                ));
-            }
-        }
-        let mut out = Batch {
-            range_m: vec![f64::NAN; rows],
-            index: vec![-1; rows],
-            confidence: vec![0.0; rows],
-            maxima: Vec::new(),
-            offsets: Vec::with_capacity(rows + 1),
-            rejected_m: vec![f64::NAN; rows],
-            reason: vec![0; rows],
-        };
+        inputs.check(rows)?;
         let threads = threads.clamp(1, rows.max(1)).min(rows.div_ceil(256).max(1));
         let per = rows.div_ceil(threads).max(1);
-        let mut needs = vec![false; rows];
-        let mut pieces: Vec<(Vec<i64>, Vec<i64>)> = Vec::with_capacity(threads);
+        let mut pieces: Vec<(Vec<PingOut>, Vec<i64>, Vec<i64>)> = Vec::with_capacity(threads);
         std::thread::scope(|scope| {
             let handles: Vec<_> = data
                 .chunks(per * n)
                 .enumerate()
-                .zip(out.range_m.chunks_mut(per))
-                .zip(
-                    out.index
-                        .chunks_mut(per)
-                        .zip(out.confidence.chunks_mut(per)),
-                )
-                .zip(
-                    out.rejected_m
-                        .chunks_mut(per)
-                        .zip(out.reason.chunks_mut(per)),
-                )
-                .zip(needs.chunks_mut(per))
-                .map(
-                    |(((((c, chunk), range), (index, conf)), (rejected, reason)), need)| {
-                        scope.spawn(move || {
-                            let mut ws = self.workspace();
-                            let mut maxima = Vec::with_capacity(chunk.len() / n * 4);
-                            let mut counts = Vec::with_capacity(chunk.len() / n);
-                            for (r, echo) in chunk.chunks_exact(n).enumerate() {
-                                ws.load(echo);
-                                let e = expected
-                                    .and_then(|e| e.get(c * per + r).copied())
-                                    .filter(|v| !v.is_nan());
-                                let ping = self.run_loaded(&mut ws, e);
-                                index[r] = ping.index;
-                                conf[r] = ping.confidence;
-                                range[r] = self.to_metres(ping.index as f64);
-                                rejected[r] = self.to_metres(ping.rejected as f64);
-                                reason[r] = ping.reason as u8;
-                                need[r] = ping.needs_support;
-                                maxima.extend(ws.keep.iter().map(|&m| m as i64));
-                                counts.push(ws.keep.len() as i64);
-                            }
-                            (maxima, counts)
-                        })
-                    },
-                )
+                .map(|(c, chunk)| {
+                    scope.spawn(move || {
+                        let mut ws = self.workspace();
+                        let m = chunk.len() / n;
+                        let mut pings = Vec::with_capacity(m);
+                        let mut maxima = Vec::with_capacity(m * 4);
+                        let mut counts = Vec::with_capacity(m);
+                        for (r, echo) in chunk.chunks_exact(n).enumerate() {
+                            ws.load(echo);
+                            pings.push(self.run_loaded(&mut ws, inputs.row(c * per + r)));
+                            maxima.extend(ws.keep.iter().map(|&m| m as i64));
+                            counts.push(ws.keep.len() as i64);
+                        }
+                        (pings, maxima, counts)
+                    })
+                })
                 .collect();
             for h in handles {
                 pieces.push(h.join().expect("pipeline threads do not panic"));
             }
         });
+        let mut out = Batch {
+            range_m: Vec::with_capacity(rows),
+            index: Vec::with_capacity(rows),
+            confidence: Vec::with_capacity(rows),
+            maxima: Vec::new(),
+            offsets: Vec::with_capacity(rows + 1),
+            rejected_m: Vec::with_capacity(rows),
+            reason: Vec::with_capacity(rows),
+        };
+        let mut needs = Vec::with_capacity(rows);
+        out.offsets.push(0);
+        for (pings, maxima, counts) in pieces {
+            for ping in pings {
+                out.index.push(ping.index);
+                out.confidence.push(ping.confidence);
+                out.range_m.push(self.to_metres(ping.index as f64));
+                out.rejected_m.push(self.to_metres(ping.rejected as f64));
+                out.reason.push(ping.reason as u8);
+                needs.push(ping.needs_support);
+            }
+            out.maxima.extend_from_slice(&maxima);
+            for c in counts {
+                let last = *out.offsets.last().expect("starts with 0");
+                out.offsets.push(last + c);
+            }
+        }
         if let Params::Robust(p) = &self.params {
             if p.bed_support_rel > 0.0 {
                 let mut lone = Vec::new();
@@ -410,14 +468,6 @@ impl EchoProcessor {
                     out.confidence[i] = 0.0;
                     out.reason[i] = NoBottom::Isolated as u8;
                 }
-            }
-        }
-        out.offsets.push(0);
-        for (maxima, counts) in pieces {
-            out.maxima.extend_from_slice(&maxima);
-            for c in counts {
-                let last = *out.offsets.last().expect("starts with 0");
-                out.offsets.push(last + c);
             }
         }
         Ok(out)
@@ -482,7 +532,9 @@ mod tests {
     fn robust_finds_the_bottom_not_its_multiple() {
         let p = processor(Mode::Robust);
         let mut ws = p.workspace();
-        let out = p.process(&synthetic(500, 200), &mut ws, None).unwrap();
+        let out = p
+            .process(&synthetic(500, 200), &mut ws, PingInputs::default())
+            .unwrap();
         assert!((out.index - 200).abs() <= 2, "{out:?}");
         assert!(out.confidence > 0.5);
         assert_eq!(
@@ -492,7 +544,12 @@ mod tests {
             ws.keep
         );
         let flat = vec![3u8; 500];
-        assert_eq!(p.process(&flat, &mut ws, None).unwrap().index, -1);
+        assert_eq!(
+            p.process(&flat, &mut ws, PingInputs::default())
+                .unwrap()
+                .index,
+            -1
+        );
     }
 
     #[test]
@@ -506,14 +563,18 @@ mod tests {
         let mut ws = p.workspace();
         for (r, echo) in data.chunks(500).enumerate() {
             assert_eq!(
-                p.process(echo, &mut ws, None).unwrap().index,
+                p.process(echo, &mut ws, PingInputs::default())
+                    .unwrap()
+                    .index,
                 batch.index[r]
             );
         }
         let est = p.estimate(&batch);
         assert_eq!(est.support, 4);
         assert!((est.range_m - 4.0).abs() < 0.1, "{est:?}");
-        assert!(p.process(&[1u8; 10], &mut ws, None).is_err());
+        assert!(p
+            .process(&[1u8; 10], &mut ws, PingInputs::default())
+            .is_err());
         assert!(p.process_batch(&[1u8; 501], 2).is_err());
     }
 
@@ -533,23 +594,70 @@ mod tests {
             data.extend_from_slice(&ping);
         }
         let mut ws = p.workspace();
+        fn rows(expected: &[f64]) -> RowInputs<'_> {
+            RowInputs {
+                expected: Some(expected),
+                gain_db: None,
+            }
+        }
         for threads in [1, 3] {
             let batch = p
-                .process_batch_expected(&data, Some(&expected), threads)
+                .process_batch_with(&data, rows(&expected), threads)
                 .unwrap();
             for (r, e) in expected.iter().enumerate() {
-                let one = p
-                    .process(&ping, &mut ws, (!e.is_nan()).then_some(*e))
-                    .unwrap();
+                let inputs = PingInputs {
+                    expected: (!e.is_nan()).then_some(*e),
+                    gain_db: None,
+                };
+                let one = p.process(&ping, &mut ws, inputs).unwrap();
                 assert_eq!(one.index, batch.index[r], "row {r}");
             }
             assert!((batch.index[0] - 150).abs() <= 2, "{:?}", batch.index);
             assert!((batch.index[1] - 330).abs() <= 2, "{:?}", batch.index);
         }
-        assert!(p.process_batch_expected(&data, Some(&[1.0]), 1).is_err());
+        assert!(p.process_batch_with(&data, rows(&[1.0]), 1).is_err());
         let mut inf = expected;
         inf[2] = f64::INFINITY;
-        assert!(p.process_batch_expected(&data, Some(&inf), 1).is_err());
+        assert!(p.process_batch_with(&data, rows(&inf), 1).is_err());
+    }
+
+    #[test]
+    fn batch_takes_a_gain_per_row_and_refuses_a_bad_one() {
+        let p = processor(Mode::Robust);
+        let ping = synthetic(500, 200);
+        let data: Vec<u8> = [ping.clone(), ping.clone(), ping.clone()].concat();
+        let gains = [12.0, 18.0, 6.0];
+        fn with(g: &[f64]) -> RowInputs<'_> {
+            RowInputs {
+                expected: None,
+                gain_db: Some(g),
+            }
+        }
+        let batch = p.process_batch_with(&data, with(&gains), 2).unwrap();
+        let mut ws = p.workspace();
+        for (r, &g) in gains.iter().enumerate() {
+            let inputs = PingInputs {
+                expected: None,
+                gain_db: Some(g),
+            };
+            let one = p.process(&ping, &mut ws, inputs).unwrap();
+            assert_eq!(one.index, batch.index[r], "row {r}");
+        }
+        // at the reference gain the gain changes nothing
+        let plain = p.process_batch(&data, 1).unwrap();
+        assert_eq!(plain.index[0], batch.index[0]);
+        for bad in [f64::NAN, f64::INFINITY, 200.5, -201.0] {
+            let err = p
+                .process_batch_with(&data, with(&[12.0, bad, 12.0]), 1)
+                .unwrap_err();
+            assert_eq!(err.argument(), Some("gain_db"), "{bad}");
+            let inputs = PingInputs {
+                expected: None,
+                gain_db: Some(bad),
+            };
+            assert!(p.process(&ping, &mut ws, inputs).is_err());
+        }
+        assert!(p.process_batch_with(&data, with(&[12.0]), 1).is_err());
     }
 
     #[test]

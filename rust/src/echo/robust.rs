@@ -85,6 +85,21 @@ param_table! {
         bed_support_pings: usize = 3,
         /// A neighbour's bed supports one within this many samples of it.
         bed_support_window: f64 = 20.0,
+        /// The start gain (dB) the levels in echo units are stated at: a
+        /// ping taken at start gain `g` is scaled by `10^((ref_gain_db - g) /
+        /// 20)` before the rules (when its gain is given), so a decision made
+        /// at one gain holds at another. 12 dB is the 852's default start gain.
+        ref_gain_db: f64 = 12.0,
+        /// The head's full scale, echo units: a sample at or above it is
+        /// clipped, a censored value (at least this strong, how much more is
+        /// unknown). The 852 sends 0..127.
+        full_scale: f64 = 127.0,
+        /// A head's own target, when > 0: the range is the first sample at or
+        /// above this many echo units as the head digitised them (at its own
+        /// gain, not scaled), the rule of the 852's profile point ("first
+        /// digitized range value above threshold"); none of the bed rules
+        /// apply. 0 turns it off (the bed of an echo sounder).
+        first_level: f64 = 0.0,
     }
 }
 
@@ -118,7 +133,10 @@ impl RobustParams {
         check_non_negative("bed_min_excess", self.bed_min_excess)?;
         check_non_negative("bed_tail_rel", self.bed_tail_rel)?;
         check_non_negative("bed_support_rel", self.bed_support_rel)?;
-        check_non_negative("bed_support_window", self.bed_support_window)
+        check_non_negative("bed_support_window", self.bed_support_window)?;
+        check_finite_scalar("ref_gain_db", self.ref_gain_db)?;
+        check_positive("full_scale", self.full_scale)?;
+        check_non_negative("first_level", self.first_level)
     }
 }
 
@@ -255,11 +273,15 @@ pub fn ringdown_end(s: &[f64], threshold: f64, gap: usize, limit: usize) -> usiz
     end
 }
 
-/// Runs the robust pipeline on the echo in `ws.x`.
+/// Runs the robust pipeline on the echo in `ws.x` (already scaled to the
+/// reference gain, [`normalize_gain`]); `first_clip` is the first sample the
+/// head clipped (`ws.x.len()` when none): a ring-down that holds a clipped
+/// sample has no known strength, so it is no yardstick for a bed.
 pub fn robust_process(
     ws: &mut Workspace,
     p: &RobustParams,
     filter: &SmoothingFilter,
+    first_clip: usize,
 ) -> RobustPing {
     let n = ws.x.len();
     if n > 1 {
@@ -321,7 +343,7 @@ pub fn robust_process(
     }
     let strength = |m: usize| s[m] - floor;
     // No bottom: a bed stands above the ping's own transmit ring-down.
-    let ring = if blank > 0 {
+    let ring = if blank > 0 && first_clip >= blank {
         s[..blank].iter().copied().fold(f64::NEG_INFINITY, f64::max) - floor
     } else {
         0.0
@@ -432,20 +454,115 @@ fn leading_edge(s: &[f64], floor: f64, peak: usize, blank: usize, p: &RobustPara
     edge
 }
 
-/// One ping in robust mode, with `expected` (samples) in place of the
-/// parameters' own when given.
+/// What a ping brings besides its samples.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PingInputs {
+    /// Expected range, samples, in place of the parameters' own, if known.
+    pub expected: Option<f64>,
+    /// The start gain the ping was taken at, dB, if known.
+    pub gain_db: Option<f64>,
+}
+
+/// The first sample at or above `full_scale` (`x.len()` when none).
+pub fn first_clipped(x: &[f64], full_scale: f64) -> usize {
+    x.iter().position(|&v| v >= full_scale).unwrap_or(x.len())
+}
+
+/// Scales a ping taken at `gain_db` to the reference gain: every sample times
+/// `10^((ref_gain_db - gain_db) / 20)`, a clipped one (at or above
+/// `full_scale`) never below `full_scale` -- a plateau at full scale is an
+/// echo at least that strong at the reference gain, not a weak one.
+pub fn normalize_gain(ws: &mut Workspace, gain_db: f64, p: &RobustParams) {
+    let k = 10f64.powf((p.ref_gain_db - gain_db) / 20.0);
+    if k == 1.0 {
+        return;
+    }
+    for v in &mut ws.x {
+        let clipped = *v >= p.full_scale;
+        *v *= k;
+        if clipped && *v < p.full_scale {
+            *v = p.full_scale;
+        }
+    }
+    ws.bytes = false;
+}
+
+/// One ping in robust mode: the head's own target when `first_level > 0`
+/// ([`first_target`], on the samples as the head digitised them), else the
+/// ping scaled to the reference gain ([`normalize_gain`]) through
+/// [`robust_process`].
 pub fn robust_ping(
     ws: &mut Workspace,
     p: &RobustParams,
     filter: &SmoothingFilter,
-    expected: Option<f64>,
+    inputs: PingInputs,
 ) -> RobustPing {
-    if expected.is_some() {
-        let p = RobustParams { expected, ..*p };
-        robust_process(ws, &p, filter)
+    let q;
+    let p = if inputs.expected.is_some() {
+        q = RobustParams {
+            expected: inputs.expected,
+            ..*p
+        };
+        &q
     } else {
-        robust_process(ws, p, filter)
+        p
+    };
+    if p.first_level > 0.0 {
+        return first_target(ws, p);
     }
+    let first_clip = first_clipped(&ws.x, p.full_scale);
+    if let Some(g) = inputs.gain_db {
+        normalize_gain(ws, g, p);
+    }
+    robust_process(ws, p, filter, first_clip)
+}
+
+/// A head's own target: the first sample at or above `first_level` (within
+/// `er_window` of `expected` when given), the range of the 852's profile
+/// point. The chosen maximum is the highest sample of the run that follows
+/// while the level holds; confidence rises from 0 at `first_level` to 1 at
+/// `snr_full` noise spreads above the floor. Nothing at the level: no bottom,
+/// `"no-echo"`.
+pub fn first_target(ws: &mut Workspace, p: &RobustParams) -> RobustPing {
+    let (floor, sigma, _) = noise_floor(&ws.x, &mut ws.sorted, p.min_sigma, ws.bytes);
+    let x = &ws.x;
+    let within = |i: usize| {
+        p.expected
+            .is_none_or(|e| (i as f64 - e).abs() <= p.er_window)
+    };
+    ws.keep.clear();
+    let mut out = RobustPing {
+        index: -1,
+        peak: -1,
+        confidence: 0.0,
+        floor,
+        sigma,
+        blank: 0,
+        rejected: -1,
+        reason: NoBottom::NoEcho,
+        needs_support: false,
+    };
+    let Some(index) = (0..x.len()).find(|&i| within(i) && x[i] >= p.first_level) else {
+        return out;
+    };
+    let mut peak = index;
+    for (i, &v) in x.iter().enumerate().skip(index + 1) {
+        if v < p.first_level {
+            break;
+        }
+        if v > x[peak] {
+            peak = i;
+        }
+    }
+    ws.keep.push(peak);
+    let k_eff = (p.first_level - floor) / sigma;
+    let snr = (x[peak] - floor) / sigma;
+    let c = ((snr - k_eff) / (p.snr_full - k_eff).max(1e-12)).clamp(0.0, 1.0);
+    out.index = index as i64;
+    out.peak = peak as i64;
+    out.confidence = if c.is_nan() { 0.0 } else { c };
+    out.reason = NoBottom::None;
+    out
 }
 
 /// The support rule over a batch, pings in the order taken: ping `i` is
@@ -539,7 +656,7 @@ mod tests {
         let filter = SmoothingFilter::new(p.lam, x.len()).unwrap();
         let mut ws = Workspace::new(x.len());
         ws.load(x);
-        robust_process(&mut ws, p, &filter)
+        robust_ping(&mut ws, p, &filter, PingInputs::default())
     }
 
     #[test]
@@ -645,23 +762,35 @@ mod tests {
     }
 
     #[test]
-    fn a_saturated_ring_down_is_matched_by_a_bed_at_full_scale() {
-        // Ring-down and bed both at 127: 1.5 x the ring-down is out of reach,
-        // reaching the ping's own maximum suffices.
+    fn a_clipped_ring_down_is_no_yardstick() {
+        // A ring-down clipped at full scale (127) has no known strength: a bed
+        // below full scale after it is still a bed (at high gain every
+        // ring-down clips), even with bed_top_rel at 1.
+        let clipped = ping(127.0 / 0.9, 100.0, 200).map_min(127.0);
+        for p in [
+            RobustParams::default(),
+            RobustParams {
+                bed_top_rel: 1.0,
+                ..RobustParams::default()
+            },
+        ] {
+            let r = run(&clipped, &p);
+            assert_eq!(r.reason, NoBottom::None, "{r:?}");
+            assert!((r.index - 200).abs() <= 2, "{r:?}");
+        }
+        // The same ring-down one count under full scale is a yardstick: the
+        // bed is weaker than 1.5 x it, and short of the ping's top.
+        let unclipped = ping(126.0 / 0.9, 100.0, 200).map_min(126.0);
+        assert_eq!(
+            run(&unclipped, &RobustParams::default()).reason,
+            NoBottom::Weak
+        );
+        // A bed at full scale after an unclipped ring-down reaches the top.
         let r = run(
-            &ping(127.0 / 0.9, 127.0, 200).map_min(127.0),
+            &ping(126.0 / 0.9, 127.0, 200).map_min(127.0),
             &RobustParams::default(),
         );
         assert_eq!(r.reason, NoBottom::None, "{r:?}");
-        assert!((r.index - 200).abs() <= 2, "{r:?}");
-        let strict = RobustParams {
-            bed_top_rel: 1.0,
-            ..RobustParams::default()
-        };
-        assert_eq!(
-            run(&ping(127.0 / 0.9, 100.0, 200).map_min(127.0), &strict).reason,
-            NoBottom::Weak
-        );
     }
 
     #[test]

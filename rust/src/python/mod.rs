@@ -19,7 +19,8 @@ mod errors;
 mod grid;
 
 use crate::echo::params::Value;
-use crate::echo::processor::{self, Mode, Params};
+use crate::echo::processor::{self, Mode, Params, RowInputs};
+use crate::echo::robust::PingInputs;
 use crate::echo::{cluster, peaks, robust, seed, spectrum, spline};
 use crate::error::CoreError;
 use errors::{bounded_int, detach, guard, InputError, InputTypeError};
@@ -392,22 +393,25 @@ impl PyEchoProcessor {
 
     /// One echo (uint8 or float64) -> (index, confidence, maxima, rejected
     /// leading edge or -1, no-bottom reason code);
-    /// `expected`: expected range in samples. Long echoes run with the GIL
-    /// released (the echo is copied into the workspace first).
-    #[pyo3(signature = (echo, expected=None))]
+    /// `expected`: expected range in samples; `gain_db`: the ping's start
+    /// gain. Long echoes run with the GIL released (the echo is copied into
+    /// the workspace first).
+    #[pyo3(signature = (echo, expected=None, gain_db=None))]
     fn process<'py>(
         &mut self,
         py: Python<'py>,
         echo: Echo<'py>,
         expected: Option<f64>,
+        gain_db: Option<f64>,
     ) -> PyResult<PingTuple<'py>> {
         guard(|| {
             let Self { inner, ws } = self;
+            let inputs = PingInputs { expected, gain_db };
             dispatch!(&echo, "echo", |e| inner.load(e, ws))?;
             let out = if inner.n_samples() >= DETACH_SAMPLES {
-                detach(py, || inner.run_checked(ws, expected))?
+                detach(py, || inner.run_checked(ws, inputs))?
             } else {
-                inner.run_checked(ws, expected)?
+                inner.run_checked(ws, inputs)?
             };
             let maxima = PyArray1::from_iter(py, ws.keep.iter().map(|&m| m as i64));
             Ok((
@@ -422,21 +426,25 @@ impl PyEchoProcessor {
 
     /// Rows of a C-contiguous uint8 or float64 array, GIL released, on
     /// `threads` threads; `expected`: one expected range per row, in
-    /// samples (NaN: none).
-    #[pyo3(signature = (echoes, threads, expected=None))]
+    /// samples (NaN: none); `gain_db`: one start gain per row.
+    #[pyo3(signature = (echoes, threads, expected=None, gain_db=None))]
     fn process_batch<'py>(
         &self,
         py: Python<'py>,
         echoes: Echoes<'py>,
         threads: &Bound<'py, PyAny>,
         expected: Option<PyReadonlyArray1<'py, f64>>,
+        gain_db: Option<PyReadonlyArray1<'py, f64>>,
     ) -> PyResult<BatchArrays<'py>> {
         guard(|| {
             let threads = bounded_int("threads", threads, 1, MAX_THREADS)? as usize;
-            let expected = expected.as_ref().map(|e| f64s("expected", e)).transpose()?;
+            let rows = RowInputs {
+                expected: expected.as_ref().map(|e| f64s("expected", e)).transpose()?,
+                gain_db: gain_db.as_ref().map(|g| f64s("gain_db", g)).transpose()?,
+            };
             let inner = &self.inner;
             let b = dispatch!(rows & echoes, "echoes", |data, _n| detach(py, || inner
-                .process_batch_expected(data, expected, threads)))?;
+                .process_batch_with(data, rows, threads)))?;
             Ok((
                 b.range_m.into_pyarray(py),
                 b.index.into_pyarray(py),
