@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..echo import SCANNING_HEAD_PARAMS, EchoProcessor
+from .bottom import bottom
 from .figures import Figure, Timing, checkout_root, requirement, test_module
 
 __all__ = [
@@ -887,6 +888,7 @@ GROUPS: dict[str, Group] = {
     "lake": lake,
     "survey": survey,
     "nobottom": nobottom,
+    "bottom": bottom,
     "pool": pool,
     "localization": localization,
     "sediment": sediment,
