@@ -175,7 +175,7 @@ def test_task_turns_every_error_into_a_failure(tmp_path: Path) -> None:
 def test_presets() -> None:
     assert processor_settings("seed") == ("seed", {})
     mode, params = processor_settings("scanning-head")
-    assert mode == "robust" and params["lam"] == 0.1
+    assert mode == "robust" and params["first_level"] == 90.0
 
 
 # -- the store, without Dask ----------------------------------------------------------

@@ -156,7 +156,8 @@ def test_leave_one_out_chooses_on_the_others_first_of_ties():
 
 def test_detect_is_what_a_user_gets_with_no_flag(recs):
     for rec in recs.values():
-        want = EchoProcessor(rec.range_m, rec.n_samples).process_batch(rec.echoes).range_m
+        proc = EchoProcessor(rec.range_m, rec.n_samples)
+        want = proc.process_batch(rec.echoes, gain_db=rec.gain_db).range_m
         got = b.detect(rec.echoes, rec.range_m, rec.n_samples, rec.gain_db, rec.head_id)
         np.testing.assert_array_equal(got, want)
     assert {r.name: r.head_id for r in recs.values()} == {"cidco": 0x11, "hanse": 0x10}

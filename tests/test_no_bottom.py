@@ -83,21 +83,11 @@ def test_a_saturated_ring_down_is_matched_by_a_bed_at_full_scale():
     x = np.minimum(ping(127.0 / 0.9, 127.0, 200), 127.0)
     got, want = both(x)
     assert got.reason == want.reason == "" and abs(got.index - 200) <= 2
-
-
-def test_a_clipped_ring_down_is_no_yardstick():
-    # A ring-down the head clipped (127) has no known strength, as at high gain:
-    # a bed at 100 after it is a bed, whatever bed_top_rel says.
+    # Without the headroom clause (bed_top_rel 1) a bed at 100 under a
+    # saturated ring-down is weak; with it (0.95 of 127) too: 100 < 120.
     y = np.minimum(ping(127.0 / 0.9, 100.0, 200), 127.0)
     for rel in (1.0, 0.95):
         got, want = both(y, bed_top_rel=rel)
-        assert got.reason == want.reason == "" and abs(got.index - 200) <= 2
-        assert got.index == want.index
-    # One count under full scale, the ring-down is measured and is the yardstick:
-    # 100 is weaker than 1.5 x it and than 0.95 of the ping's top.
-    z = np.minimum(ping(126.0 / 0.9, 100.0, 200), 126.0)
-    for rel in (1.0, 0.95):
-        got, want = both(z, bed_top_rel=rel)
         assert got.reason == want.reason == "weak"
 
 
@@ -282,20 +272,14 @@ def test_cidco_acceptance(echosounder):
 
 
 def test_hanse_scanning_head_no_worse(scanning):
-    # With SCANNING_HEAD_PARAMS, agreement with the head's profile range must
-    # be no worse than before the rule (71.9%, 1052 of 1464 pings), and a scan
-    # line where the head reports no target must mostly say so (requirement:
-    # a target on at most a quarter of those 280 pings). Achieved: 75.5% and
-    # 12.1%; before the rule (both parts off) 71.9% and 100%.
+    # The scanning head's target is its own profile point's rule
+    # (SCANNING_HEAD_PARAMS: the first sample at or above 90 as digitised). Agreement
+    # with the head's profile range must be no worse than the earlier preset's (75.5%,
+    # 1106 of 1464; 71.9% before the no-bottom rules), and a scan line where the head
+    # reports no target must mostly say so (requirement: a target on at most a quarter
+    # of those 280 pings). Achieved: 96.0% (96.1% and 95.9% on each half with the level
+    # chosen on the other) and 0 of 280.
     agree, false, batch, has = scores(scanning, lambda r: 2 * r, **nimscore.SCANNING_HEAD_PARAMS)
-    off = {
-        **nimscore.SCANNING_HEAD_PARAMS,
-        "bed_ring_rel": 0.0,
-        "bed_min_excess": 0.0,
-        "bed_support_rel": 0.0,
-    }
-    before, false_before, _, _ = scores(scanning, lambda r: 2 * r, **off)
-    assert before >= 0.7185
-    assert agree >= before
-    assert false <= 0.25 < false_before
-    assert np.all(batch.reasons[~has][batch.index[~has] < 0] != "")
+    assert agree >= 1106 / 1464
+    assert false <= 0.25
+    assert np.all(batch.reasons[~has][batch.index[~has] < 0] == "no-echo")

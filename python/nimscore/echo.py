@@ -423,37 +423,21 @@ ROBUST_PARAMS: dict[str, float | None] = {
     _METRES.get(k, k): None if k in _METRES else v for k, v in _core.robust_defaults().items()
 }
 
-#: Robust-mode parameters for a head scanning sideways (walls, hulls, piles),
-#: where the range wanted is the first strong echo, as the head itself
-#: reports it: less smoothing, the range near the echo's peak rather than at
-#: its half-height edge, a lower threshold and a shorter ring-down limit.
-#: Chosen on the HANSE harbour recording, the only scanning-head one there
-#: is: chosen on either half of it, the other half agrees with the head on
-#: 58% and 66% of pings (the defaults: 22% and 25%); these values, chosen on
-#: the whole recording, give 72% there (README, "Results on the real
-#: recordings"; 75.5% with ``bed_min_excess`` below). Use as
+#: Robust-mode parameters of the scanning head (head ID 0x10): its range is its
+#: first target, as its own profile point reports it, "first digitized range
+#: value above threshold" (IMX-ES-SPEC): the first sample at or above
+#: ``first_level`` = 90 echo units as the head digitised them (``first_level``,
+#: docs/methods.md "The head's own target"). The level is the head's, on the
+#: samples at its own gain: on the HANSE recording (start gains 6 and 12 dB) the
+#: head's profile follows a fixed 90 at both gains (98.5% and 98.9% of its pings),
+#: and a level scaled with the gain agrees on at most 63%. Chosen on HANSE, the only
+#: scanning-head recording here: chosen on either half of it (levels 40-125), 90
+#: both times, the other half agrees on 96.1% and 95.9%; on the whole recording
+#: 96.0% of pings, and no target on any of the 280 scan lines where the head reports
+#: none. (The earlier preset, lam 0.1, edge_frac 0.9, k_sigma 3, max_blank 0.03,
+#: bed_min_excess 60, tail and support rules off, agreed on 75.5%.) Use as
 #: ``EchoProcessor(range_m, n, **SCANNING_HEAD_PARAMS)``.
-#: ``bed_min_excess``: the head reports a target only above a fixed level, so
-#: a scan line whose candidates all stay within 60 echo units of the floor
-#: reports none (reason ``"weak"``); 60 is the largest level that loses no
-#: agreement on either half of the recording taken alone (chosen on one half,
-#: the other gets 79% / 70% agreement and 12% / 19% targets where the head
-#: reports none; on the whole recording 75.5% and 12%, from 71.9% and 99%:
-#: docs/no-bottom.md). ``bed_tail_rel`` 0: the tail rule is off, a scanning
-#: head's targets (a wall, a pile) are sharp and tailless (with it, the
-#: preset's agreement falls from 75.5% to 63.8%). ``bed_support_rel`` 0: the
-#: support rule is off; on HANSE it removed no target where the head reports none
-#: and made 2 scan lines "isolated" where it reports one, one of them right (1106 to
-#: 1105 agreeing).
-SCANNING_HEAD_PARAMS: dict[str, float] = {
-    "lam": 0.1,
-    "edge_frac": 0.9,
-    "k_sigma": 3.0,
-    "max_blank": 0.03,
-    "bed_min_excess": 60.0,
-    "bed_tail_rel": 0.0,
-    "bed_support_rel": 0.0,
-}
+SCANNING_HEAD_PARAMS: dict[str, float] = {"first_level": 90.0}
 
 _NAN = float("nan")
 

@@ -140,10 +140,9 @@ def detect(
 ) -> NDArray[np.float64]:
     """Per-ping ranges (m; NaN: no bottom) of the detector under evaluation.
 
-    Today: ``EchoProcessor(range_m, n_samples, **params).process_batch(echoes).range_m``,
-    with no ``params`` what a user gets with no flag. ``gain_db`` and ``head_id`` are not
-    used yet: the rewritten detector takes the start gain per ping and chooses its target
-    by head.
+    ``EchoProcessor(range_m, n_samples, **params).process_batch(echoes,
+    gain_db=gain_db).range_m``: with no ``params`` what a user gets with no flag on a
+    recording, whose start gains the commands pass. ``head_id`` is not used yet.
 
     Parameters
     ----------
@@ -183,7 +182,7 @@ def detect(
     g = np.asarray(gain_db, dtype=np.float64)
     if g.ndim > 1 or (g.ndim == 1 and a.ndim == 2 and len(g) != len(a)):
         raise InputError("gain_db", "must be one value, or one per ping")
-    return EchoProcessor(range_m, n_samples, **params).process_batch(a).range_m
+    return EchoProcessor(range_m, n_samples, **params).process_batch(a, gain_db=g).range_m
 
 
 # --- transforms and the baseline ----------------------------------------------------------

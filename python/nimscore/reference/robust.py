@@ -55,9 +55,9 @@ No bottom (the decision between steps 6 and 7; ``reason`` names it, one of
   threshold past the ring-down, or everything was a multiple or outside the
   expected range); ``rejected`` is -1.
 - ``"weak"``: the ring-down's strength is ``ring = max(smoothed[:blank]) -
-  floor`` (0 when ``blank == 0``: no ring-down, nothing to compare with; 0
-  too when the head clipped a sample before ``blank``: a clipped ring-down's
-  strength is unknown, so it is no yardstick, as at high gain) and
+  floor`` (0 when ``blank == 0``: no ring-down, nothing to compare with; a
+  ring-down the head clipped is, after step 0, at least full scale at the
+  reference gain, a lower bound that a bed below full scale does not reach) and
   the ping's top is ``top = max(echo) - floor``. A candidate is a bed only if
   its strength is at least ``max(min(bed_ring_rel x ring, bed_top_rel x top),
   bed_min_excess)``: the transmit's own ring-down is the ping's reference
@@ -265,8 +265,6 @@ def robust_process(
     if p.first_level > 0.0:
         return first_target(echo, p)
     raw = np.asarray(echo, dtype=np.float64)
-    clipped = np.flatnonzero(raw >= p.full_scale)
-    first_clip = int(clipped[0]) if len(clipped) else len(raw)
     if gain_db is not None:
         raw = normalize_gain(raw, gain_db, p)
     n = len(raw)
@@ -307,7 +305,7 @@ def robust_process(
 
     if len(maxima) == 0:
         return RobustPing(-1, -1, 0.0, maxima, floor, sigma, blank, -1, "no-echo")
-    ring = float(np.max(s[:blank]) - floor) if 0 < blank <= first_clip else 0.0
+    ring = float(np.max(s[:blank]) - floor) if blank > 0 else 0.0
     top = float(np.max(raw)) - floor
     bed_level = max(min(p.bed_ring_rel * ring, p.bed_top_rel * top), p.bed_min_excess)
     if p.expected is not None:  # step 6 kept only what the expected range confirms

@@ -274,14 +274,11 @@ pub fn ringdown_end(s: &[f64], threshold: f64, gap: usize, limit: usize) -> usiz
 }
 
 /// Runs the robust pipeline on the echo in `ws.x` (already scaled to the
-/// reference gain, [`normalize_gain`]); `first_clip` is the first sample the
-/// head clipped (`ws.x.len()` when none): a ring-down that holds a clipped
-/// sample has no known strength, so it is no yardstick for a bed.
+/// reference gain, [`normalize_gain`]).
 pub fn robust_process(
     ws: &mut Workspace,
     p: &RobustParams,
     filter: &SmoothingFilter,
-    first_clip: usize,
 ) -> RobustPing {
     let n = ws.x.len();
     if n > 1 {
@@ -343,7 +340,7 @@ pub fn robust_process(
     }
     let strength = |m: usize| s[m] - floor;
     // No bottom: a bed stands above the ping's own transmit ring-down.
-    let ring = if blank > 0 && first_clip >= blank {
+    let ring = if blank > 0 {
         s[..blank].iter().copied().fold(f64::NEG_INFINITY, f64::max) - floor
     } else {
         0.0
@@ -463,15 +460,12 @@ pub struct PingInputs {
     pub gain_db: Option<f64>,
 }
 
-/// The first sample at or above `full_scale` (`x.len()` when none).
-pub fn first_clipped(x: &[f64], full_scale: f64) -> usize {
-    x.iter().position(|&v| v >= full_scale).unwrap_or(x.len())
-}
-
 /// Scales a ping taken at `gain_db` to the reference gain: every sample times
 /// `10^((ref_gain_db - gain_db) / 20)`, a clipped one (at or above
 /// `full_scale`) never below `full_scale` -- a plateau at full scale is an
-/// echo at least that strong at the reference gain, not a weak one.
+/// echo at least that strong at the reference gain, not a weak one. A
+/// clipped ring-down so stays a yardstick of at least full scale: a bed below
+/// full scale after it is weaker than it, as the rule says without a gain.
 pub fn normalize_gain(ws: &mut Workspace, gain_db: f64, p: &RobustParams) {
     let k = 10f64.powf((p.ref_gain_db - gain_db) / 20.0);
     if k == 1.0 {
@@ -510,11 +504,10 @@ pub fn robust_ping(
     if p.first_level > 0.0 {
         return first_target(ws, p);
     }
-    let first_clip = first_clipped(&ws.x, p.full_scale);
     if let Some(g) = inputs.gain_db {
         normalize_gain(ws, g, p);
     }
-    robust_process(ws, p, filter, first_clip)
+    robust_process(ws, p, filter)
 }
 
 /// A head's own target: the first sample at or above `first_level` (within
@@ -762,35 +755,23 @@ mod tests {
     }
 
     #[test]
-    fn a_clipped_ring_down_is_no_yardstick() {
-        // A ring-down clipped at full scale (127) has no known strength: a bed
-        // below full scale after it is still a bed (at high gain every
-        // ring-down clips), even with bed_top_rel at 1.
-        let clipped = ping(127.0 / 0.9, 100.0, 200).map_min(127.0);
-        for p in [
-            RobustParams::default(),
-            RobustParams {
-                bed_top_rel: 1.0,
-                ..RobustParams::default()
-            },
-        ] {
-            let r = run(&clipped, &p);
-            assert_eq!(r.reason, NoBottom::None, "{r:?}");
-            assert!((r.index - 200).abs() <= 2, "{r:?}");
-        }
-        // The same ring-down one count under full scale is a yardstick: the
-        // bed is weaker than 1.5 x it, and short of the ping's top.
-        let unclipped = ping(126.0 / 0.9, 100.0, 200).map_min(126.0);
-        assert_eq!(
-            run(&unclipped, &RobustParams::default()).reason,
-            NoBottom::Weak
-        );
-        // A bed at full scale after an unclipped ring-down reaches the top.
+    fn a_saturated_ring_down_is_matched_by_a_bed_at_full_scale() {
+        // Ring-down and bed both at 127: 1.5 x the ring-down is out of reach,
+        // reaching the ping's own maximum suffices.
         let r = run(
-            &ping(126.0 / 0.9, 127.0, 200).map_min(127.0),
+            &ping(127.0 / 0.9, 127.0, 200).map_min(127.0),
             &RobustParams::default(),
         );
         assert_eq!(r.reason, NoBottom::None, "{r:?}");
+        assert!((r.index - 200).abs() <= 2, "{r:?}");
+        let strict = RobustParams {
+            bed_top_rel: 1.0,
+            ..RobustParams::default()
+        };
+        assert_eq!(
+            run(&ping(127.0 / 0.9, 100.0, 200).map_min(127.0), &strict).reason,
+            NoBottom::Weak
+        );
     }
 
     #[test]
@@ -860,6 +841,141 @@ mod tests {
         // two weak beds next to each other support each other
         isolated(&[100, 105], &[true, true], 1, 20.0, &mut out);
         assert_eq!(out, [false, false]);
+    }
+
+    fn run_with(x: &[f64], p: &RobustParams, inputs: PingInputs) -> RobustPing {
+        let filter = SmoothingFilter::new(p.lam, x.len()).unwrap();
+        let mut ws = Workspace::new(x.len());
+        ws.load(x);
+        robust_ping(&mut ws, p, &filter, inputs)
+    }
+
+    fn at_gain(g: f64) -> PingInputs {
+        PingInputs {
+            expected: None,
+            gain_db: Some(g),
+        }
+    }
+
+    #[test]
+    fn a_ping_is_scaled_to_the_reference_gain_clipped_samples_kept_at_full_scale() {
+        let p = RobustParams::default();
+        let mut ws = Workspace::new(4);
+        ws.load(&[10u8, 64, 127, 0]);
+        assert!(ws.bytes);
+        normalize_gain(&mut ws, 18.0, &p); // 6 dB above the reference: halved
+        let k = 10f64.powf(-6.0 / 20.0);
+        assert_eq!(ws.x, vec![10.0 * k, 64.0 * k, 127.0, 0.0]);
+        assert!(!ws.bytes);
+        let mut ws = Workspace::new(2);
+        ws.load(&[10u8, 127]);
+        normalize_gain(&mut ws, 6.0, &p); // 6 dB below: doubled, clipped too
+        let k = 10f64.powf(6.0 / 20.0);
+        assert_eq!(ws.x, vec![10.0 * k, 127.0 * k]);
+        ws.load(&[10u8, 127]);
+        normalize_gain(&mut ws, 12.0, &p); // at the reference: untouched, still bytes
+        assert_eq!(ws.x, vec![10.0, 127.0]);
+        assert!(ws.bytes);
+    }
+
+    #[test]
+    fn a_decision_holds_when_the_gain_changes_and_is_given() {
+        // An echo 11 above the floor, no ring-down: over the 8-unit threshold at
+        // the reference gain. Taken 12 dB lower it is a quarter as strong, under
+        // the threshold as bytes go; told its gain, it is the same echo.
+        let p = RobustParams::default();
+        let x = ping(0.0, 12.0, 200);
+        let i0 = run_with(&x, &p, PingInputs::default()).index;
+        assert!((i0 - 200).abs() <= 2);
+        let k = 10f64.powf(-12.0 / 20.0);
+        let low: Vec<f64> = x.iter().map(|v| v * k).collect();
+        let blind = run_with(&low, &p, PingInputs::default());
+        assert_eq!(blind.reason, NoBottom::NoEcho, "{blind:?}");
+        let told = run_with(&low, &p, at_gain(0.0));
+        assert_eq!((told.index, told.reason), (i0, NoBottom::None), "{told:?}");
+        // A strong bed is found at the same sample at any gain it is told.
+        let bed = ping(40.0, 120.0, 200);
+        let i1 = run_with(&bed, &p, at_gain(12.0)).index;
+        for g in [0.0, 6.0, 18.0] {
+            let k = 10f64.powf((g - 12.0) / 20.0);
+            let scaled: Vec<f64> = bed.iter().map(|v| v * k).collect();
+            assert_eq!(run_with(&scaled, &p, at_gain(g)).index, i1, "{g}");
+        }
+    }
+
+    #[test]
+    fn the_first_target_is_the_first_sample_at_the_level_as_digitised() {
+        let p = RobustParams {
+            first_level: 90.0,
+            ..RobustParams::default()
+        };
+        let mut x = vec![5.0; 252];
+        x[10] = 89.0; // under the level: not a target
+        x[40] = 90.0; // at the level: the target
+        x[41] = 120.0;
+        x[42] = 100.0;
+        x[43] = 80.0;
+        x[60] = 127.0;
+        let r = run_with(&x, &p, PingInputs::default());
+        assert_eq!(
+            (r.index, r.peak, r.reason),
+            (40, 41, NoBottom::None),
+            "{r:?}"
+        );
+        assert!(r.confidence > 0.0 && r.confidence <= 1.0);
+        // The head's level is on its own bytes: a gain changes nothing.
+        assert_eq!(run_with(&x, &p, at_gain(30.0)).index, 40);
+        // Within the expected-range window only.
+        let e = PingInputs {
+            expected: Some(80.0), // window 55..=105
+            gain_db: None,
+        };
+        assert_eq!(run_with(&x, &p, e).index, 60);
+        let far = PingInputs {
+            expected: Some(200.0),
+            gain_db: None,
+        };
+        let none = run_with(&x, &p, far);
+        assert_eq!((none.index, none.reason), (-1, NoBottom::NoEcho));
+        // Nothing at the level: no echo.
+        let quiet = vec![5.0; 252];
+        let r = run_with(&quiet, &p, PingInputs::default());
+        assert_eq!((r.index, r.peak, r.confidence), (-1, -1, 0.0));
+        assert_eq!(r.reason, NoBottom::NoEcho);
+        // first_level 0 is off: the bed rules run on the smoothed ping (a ring-down
+        // blank, a threshold from the noise floor).
+        let off = run_with(&x, &RobustParams::default(), PingInputs::default());
+        assert_eq!(off.reason, NoBottom::None);
+        assert!(off.sigma > 0.0 && off.peak >= 0);
+    }
+
+    #[test]
+    fn a_gain_parameter_out_of_range_is_refused() {
+        for (bad, name) in [
+            (
+                RobustParams {
+                    ref_gain_db: f64::NAN,
+                    ..RobustParams::default()
+                },
+                "ref_gain_db",
+            ),
+            (
+                RobustParams {
+                    full_scale: 0.0,
+                    ..RobustParams::default()
+                },
+                "full_scale",
+            ),
+            (
+                RobustParams {
+                    first_level: -1.0,
+                    ..RobustParams::default()
+                },
+                "first_level",
+            ),
+        ] {
+            assert_eq!(bad.validate().unwrap_err().argument(), Some(name));
+        }
     }
 
     #[test]
