@@ -1,5 +1,6 @@
 //! Echo processing: smoothing, spectrum, peaks, the seed's filters,
-//! clustering, and the two pipelines (seed-faithful and robust).
+//! clustering, the two pipelines (seed-faithful and robust), and the bottom
+//! tracked across pings.
 
 pub mod cluster;
 pub mod params;
@@ -9,4 +10,5 @@ pub mod robust;
 pub mod seed;
 pub mod spectrum;
 pub mod spline;
+pub mod track;
 pub mod workspace;
