@@ -29,6 +29,7 @@ __all__ = [
     "smooth",
     "smoothing_spline",
     "spline_coefficients",
+    "track",
 ]
 
 _F64 = npt.NDArray[np.float64]
@@ -60,6 +61,16 @@ def cluster_1d(values: _F64, level: float) -> _I64: ...
 def seed_defaults() -> dict[str, float]: ...
 def robust_defaults() -> dict[str, float | None]: ...
 def beam_points(x_p: _F64, y_p: _F64, z_p: _F64, train_deg: _F64, r: _F64) -> _F64: ...
+def track(
+    offsets: _I64,
+    position_m: _F64,
+    cost: _F64,
+    no_bottom_cost: _F64,
+    jump_db_per_m: float,
+    switch_db: float,
+    lag: int | None = None,
+) -> _I64:
+    """One candidate index per ping (-1: no bottom), the Viterbi path of rust/src/echo/track.rs."""
 
 @final
 class EchoProcessor:

@@ -17,6 +17,7 @@ use pyo3::types::{PyBool, PyDict, PyFloat, PyInt};
 
 mod errors;
 mod grid;
+mod track;
 
 use crate::echo::params::Value;
 use crate::echo::processor::{self, Mode, Params};
@@ -521,6 +522,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(seed_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(robust_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(grid::beam_points, m)?)?;
+    m.add_function(wrap_pyfunction!(track::track, m)?)?;
     m.add_class::<PyEchoProcessor>()?;
     m.add_class::<grid::PyGrid>()?;
     Ok(())
