@@ -15,6 +15,7 @@ from .robust import RobustParams, RobustPing, robust_process
 from .seed import SeedParams, seed_get_range, seed_process
 from .spectrum import dominant_periods, periodogram
 from .spline import smooth, smoothing_spline, spline_coefficients
+from .track import track
 
 __all__ = [
     "DictGrid",
@@ -37,4 +38,5 @@ __all__ = [
     "smooth",
     "smoothing_spline",
     "spline_coefficients",
+    "track",
 ]
