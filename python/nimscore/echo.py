@@ -33,6 +33,7 @@ __all__ = [
     "smooth",
     "smoothing_spline",
     "spline_coefficients",
+    "track_bottom",
 ]
 
 
@@ -280,6 +281,79 @@ def cluster_1d(values: Any, level: float) -> np.ndarray:
     array([1, 1, 2, 2])
     """
     return _core.cluster_1d(_array("values", values, np.float64), validate.real("level", level))
+
+
+def track_bottom(
+    offsets: Any,
+    position_m: Any,
+    cost: Any,
+    no_bottom_cost: Any,
+    jump_db_per_m: float,
+    switch_db: float,
+    lag: int | None = None,
+) -> np.ndarray:
+    """The bottom tracked across a batch of pings: the least-cost (Viterbi) path.
+
+    Each ping has its candidates and a "no bottom" state. A path pays each
+    state's emission cost, ``jump_db_per_m`` per metre between candidates of
+    consecutive pings (at most ``2 * switch_db``) and ``switch_db`` to enter or
+    leave no bottom. So an echo that comes and goes for one ping must beat the
+    alternative by two jumps or two switches to be taken, while a step that
+    persists (a wall, a drop-off) pays one capped jump once and is followed.
+    The model, the tie rule and the recursion are in
+    :mod:`nimscore.reference.track`.
+
+    Parameters
+    ----------
+    offsets : array_like of int, shape (n + 1,)
+        Non-decreasing, from 0 to ``len(position_m)``: ping ``i``'s candidates
+        are ``position_m[offsets[i]:offsets[i + 1]]`` (possibly none), pings in
+        the order taken.
+    position_m : array_like, shape (m,)
+        Candidate positions, metres.
+    cost : array_like, shape (m,)
+        Each candidate's emission cost (any sign; negative is better than no
+        bottom).
+    no_bottom_cost : array_like, shape (n,)
+        Each ping's emission cost of no bottom.
+    jump_db_per_m : float
+        Cost per metre between candidates of consecutive pings, >= 0.
+    switch_db : float
+        Cost of entering or leaving no bottom, >= 0.
+    lag : int, optional
+        None: decide on the whole batch (files). ``L >= 0``: decide ping ``i``
+        on pings ``0 .. i + L`` only (the live loop, ``L`` pings late); 0 is a
+        causal filter, ``L >= n - 1`` the whole batch.
+
+    Returns
+    -------
+    numpy.ndarray of int64, shape (n,)
+        Each ping's chosen candidate, as an index within the ping (0 is
+        ``position_m[offsets[i]]``), -1 for no bottom.
+
+    Examples
+    --------
+    A bed at 10 m in five pings, and in ping 2 a cloud at 3 m listed first,
+    stronger than the bed there: the track stays on the bed.
+
+    >>> import nimscore
+    >>> offsets = [0, 1, 2, 4, 5, 6]
+    >>> position_m = [10.0, 10.0, 3.0, 10.0, 10.0, 10.0]
+    >>> cost = [-5.0, -5.0, -8.0, -5.0, -5.0, -5.0]
+    >>> nimscore.echo.track_bottom(offsets, position_m, cost, [0.0] * 5, 1.0, 4.0)
+    array([0, 0, 1, 0, 0])
+    """
+    if lag is not None:  # any lag from n - 1 up is the whole batch: int64 holds them all
+        lag = min(validate.integer("lag", lag, lo=0), _I64_MAX)
+    return _core.track(
+        _array("offsets", offsets, np.int64),
+        _array("position_m", position_m, np.float64),
+        _array("cost", cost, np.float64),
+        _array("no_bottom_cost", no_bottom_cost, np.float64),
+        validate.real("jump_db_per_m", jump_db_per_m),
+        validate.real("switch_db", switch_db),
+        lag,
+    )
 
 
 #: Why a ping reports no bottom: ``PingResult.reason`` is ``""`` (a bed is
