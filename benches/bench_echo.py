@@ -120,22 +120,21 @@ def test_batch_rust(benchmark, pings, batch_ref, threads):
 
 
 @pytest.mark.benchmark(group="batch: 200 real pings")
-def test_batch_rust_support_rule_off(benchmark, pings):
-    # The same batch without the support rule (bed_support_rel=0): what the rule's
-    # pass over the batch costs, ratio_vs_rust1 = this row / the rule on.
-    p = nimscore.EchoProcessor(10.0, bed_support_rel=0.0)
+def test_batch_rust_batch_rules_off(benchmark, pings):
+    # The same batch without the batch rules (tracking and support rule off): what
+    # their passes over the batch cost, ratio_vs_rust1 = this row / the rules on.
+    off = {"bed_support_rel": 0.0, "track_switch_db": 0.0}
+    p = nimscore.EchoProcessor(10.0, **off)
     b = benchmark(p.process_batch, pings[:N_BATCH], threads=1)
     record(
         benchmark,
         "batch 200",
-        "rust1_support_off",
-        "rust process_batch, 1 thread, bed_support_rel=0",
+        "rust1_batch_rules_off",
+        "rust process_batch, 1 thread, tracking and support rule off",
         1,
         against=("rust1",),
     )
-    assert_batch_equal(
-        b, ref.EchoProcessor(10.0, bed_support_rel=0.0).process_batch(pings[:N_BATCH])
-    )
+    assert_batch_equal(b, ref.EchoProcessor(10.0, **off).process_batch(pings[:N_BATCH]))
 
 
 @pytest.mark.benchmark(group="batch: 200 real pings")

@@ -87,11 +87,13 @@ def test_a_clipped_bed_is_a_bed_at_any_gain():
 
 def test_batch_gains_one_or_one_per_ping_equal_single_pings():
     # The support rule off, so that a row is what the row alone gives.
-    proc = nimscore.EchoProcessor(10.0, bed_support_rel=0.0)
+    proc = nimscore.EchoProcessor(10.0, track_switch_db=0.0, bed_support_rel=0.0)
     rows = np.stack([ping(30.0, e, at) for e, at in ((60.0, 150), (20.0, 300), (9.0, 250))])
     gains = np.array([6.0, 12.0, 24.0])
     batch = proc.process_batch(rows, gain_db=gains, threads=2)
-    want = robust_batch(rows, RobustParams(bed_support_rel=0.0), None, gains)
+    want = robust_batch(
+        rows, 0.02, RobustParams(track_switch_db=0.0, bed_support_rel=0.0), None, gains
+    )
     for i in range(len(rows)):
         same(batch.ping(i), want[i])
         one = proc.process(rows[i], gain_db=float(gains[i]))
@@ -141,7 +143,7 @@ def test_rust_equals_the_reference_on_drawn_pings(rows, gain, level):
     params = {"first_level": level, "bed_support_rel": 0.0}
     proc = nimscore.EchoProcessor(10.0, N, **params)
     got = proc.process_batch(a, gain_db=gain)
-    want = robust_batch(a, RobustParams(**params), None, np.full(len(a), gain))
+    want = robust_batch(a, 0.02, RobustParams(**params), None, np.full(len(a), gain))
     for i in range(len(a)):
         same(got.ping(i), want[i])
 
@@ -153,7 +155,7 @@ def test_rust_equals_the_reference_on_re_gained_real_pings(echosounder, gain):
     a = np.clip(np.round(echosounder.echoes[:60].astype(float) * k), 0, 127)
     proc = nimscore.EchoProcessor(10.0, 500)
     got = proc.process_batch(a, gain_db=gain)
-    want = robust_batch(a, RobustParams(), None, np.full(len(a), gain))
+    want = robust_batch(a, 0.02, RobustParams(), None, np.full(len(a), gain))
     for i in range(len(a)):
         same(got.ping(i), want[i])
 
@@ -169,6 +171,6 @@ def test_the_scanning_head_target_on_its_recording(scanning):
     assert ok[has].mean() >= 0.95
     assert np.isnan(batch.range_m[~has]).mean() >= 0.95
     want = robust_batch(
-        scanning.echoes[:80].astype(float), RobustParams(first_level=90.0), None, None
+        scanning.echoes[:80].astype(float), 30.0 / 252, RobustParams(first_level=90.0)
     )
     np.testing.assert_array_equal(batch.index[:80], [w.index for w in want])

@@ -61,7 +61,12 @@ RING_SPAN = (0.5, 2.0)
 MIN_AGREEMENT = 0.82
 MAX_COST = 0.08
 MAX_FALSE = 0.02
-RULES_OFF = {"bed_ring_rel": 0.0, "bed_tail_rel": 0.0, "bed_support_rel": 0.0}
+RULES_OFF = {
+    "bed_ring_rel": 0.0,
+    "bed_tail_rel": 0.0,
+    "bed_support_rel": 0.0,
+    "track_switch_db": 0.0,
+}
 
 
 def scenes(own_ring: bool = False) -> list[tuple[float, float, np.ndarray]]:

@@ -141,8 +141,8 @@ def pooled(lake_runs, **params) -> tuple[dict[str, int], dict[int, dict[str, int
 
 
 def test_simulated_lake_agreement(lake_runs):
-    # Achieved 95.7% (seeds 94.0-98.0%), with or without the support rule; 93.6%
-    # before the tail rule.
+    # Achieved 97.2% with the tracking, 95.7% without it (seeds 94.0-98.0%), with or
+    # without the support rule; 93.6% before the tail rule.
     total, per_seed = pooled(lake_runs)
     agree = total["agree"] / total["inreach"]
     assert agree >= MIN_AGREEMENT, f"agreement {agree:.3f}"
@@ -187,7 +187,7 @@ def test_the_breakdown_harness_scores_the_defaults_as_this_test_does(lake_runs):
     from tests.support import no_bottom_breakdown as nb
 
     runs = {0: lake_runs[0]}
-    c = score(lake_runs[0], bed_support_rel=0.0)  # the per-ping rules
+    c = score(lake_runs[0], bed_support_rel=0.0, track_switch_db=0.0)  # the per-ping rules
     assert sum(nb.causes(runs).values()) == c["false"]
     rows = nb._rows(runs)
     off = nb.prototype(rows, 0.0, 0.0, 0.0)
@@ -196,12 +196,13 @@ def test_the_breakdown_harness_scores_the_defaults_as_this_test_does(lake_runs):
     # ... and on the physical generator's scenes what Rust counts with the per-ping rules
     from tests import test_no_bottom_physical as physical
 
-    p = physical.score(physical.scenes(), bed_support_rel=0.0)
+    p = physical.score(physical.scenes(), bed_support_rel=0.0, track_switch_db=0.0)
     assert off["physical"] == (p["agree"] / p["inreach"], p["false"] / p["beyond"])
     # its consistency prototype, off, sees the same pings in survey order, and with
-    # the support rule's defaults it counts what Rust counts with them
+    # the support rule's defaults it counts what Rust counts with them (the tracking,
+    # which came after the prototype, off)
     assert nb.consistency(rows, 0.0, 0, 0)["sim"] == sim
-    d = score(lake_runs[0])
+    d = score(lake_runs[0], track_switch_db=0.0)
     assert nb.consistency(rows, 3.0, 3, 20)["sim"] == (
         d["agree"] / d["inreach"],
         d["false"] / d["beyond"],

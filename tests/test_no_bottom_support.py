@@ -54,7 +54,7 @@ def both(rows: list[np.ndarray], threads: int = 1, **params):
     """Rust's batch and the reference's over the same rows."""
     a = np.stack(rows)
     got = nimscore.EchoProcessor(10.0, N, **params).process_batch(a, threads=threads)
-    want = robust_batch(a, RobustParams(**params))
+    want = robust_batch(a, RES, RobustParams(**params))
     return got, want
 
 
@@ -120,7 +120,7 @@ def test_an_expected_range_needs_no_support():
     p = nimscore.EchoProcessor(10.0, N)
     b = p.process_batch(a, expected_m=np.array([np.nan, 4.0, np.nan]))
     assert b.reasons[1] == "" and abs(b.index[1] - 200) <= 2
-    want = robust_batch(a, RobustParams(), np.array([np.nan, 200.0, np.nan]))
+    want = robust_batch(a, RES, RobustParams(), np.array([np.nan, 200.0, np.nan]))
     assert [w.index for w in want] == list(b.index)
 
 

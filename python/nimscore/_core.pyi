@@ -87,6 +87,7 @@ class EchoProcessor:
         threads: int,
         expected: _F64 | None = None,
         gain_db: _F64 | None = None,
+        lag: int | None = None,
     ) -> tuple[_F64, _I64, _F64, _I64, _I64, _F64, _U8]:
         """(range_m, index, confidence, maxima, offsets, rejected_m, reason codes)."""
     def estimate(

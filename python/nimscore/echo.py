@@ -465,19 +465,20 @@ class RangeEstimate(NamedTuple):
 # unit              parameters
 # ================  =======================================================
 # samples           min_index, nn_window, far_gap, mr_window, cluster_level,
-#                   gap, edge_window, bed_tail_start, bed_tail_len,
-#                   bed_support_window
+#                   gap, edge_window, bed_tail_start, bed_tail_len
 # metres            expected_m, er_window_m (robust; converted to samples
 #                   with the processor's n_samples / range_m)
 # echo units        min_sigma, min_excess, ring_min_excess, bed_min_excess (at
 #                   the reference gain), full_scale, first_level (as digitised)
-# dB                ref_gain_db (the start gain the levels are stated at)
+# dB                ref_gain_db (the start gain the levels are stated at),
+#                   track_switch_db, track_alt_db, track_cap_db (tracking costs)
+# dB per metre      track_jump_db_per_m
 # noise spreads     k_sigma, ring_k_sigma, snr_full
 # fractions         period_rel, min_support, max_blank, mr_rel, first_rel, bed_top_rel,
 #                   edge_frac, peak_rel, bed_tail_rel, far_ratio (a ratio of coefficients)
-# counts            n_periods, max_multiple, bed_support_pings (pings on each side)
-# ratios            bed_ring_rel, bed_support_rel (a bed's strength over the
-#                   ring-down's, both above the floor)
+# counts            n_periods, max_multiple
+# ratios            bed_ring_rel (a bed's strength over the ring-down's, both
+#                   above the floor)
 # none              lam (smoothing parameter)
 # ================  =======================================================
 
@@ -648,15 +649,17 @@ class EchoProcessor:
         threads: int | None = None,
         expected_m: Any = None,
         gain_db: Any = None,
+        lag: int | None = None,
     ) -> BatchResult:
         """Ranges of many echoes (rows), with the GIL released.
 
         The rows are pings in the order taken (a recording, a position's pings). In
-        robust mode a bed weaker than ``bed_support_rel`` x its ring-down is kept
-        only if a neighbouring row reports a bed near it (the support rule,
-        docs/no-bottom.md); otherwise that row says no bottom with reason
-        ``"isolated"``, so a row can differ from :meth:`process` of it alone.
-        ``bed_support_rel=0`` turns the rule off.
+        robust mode the bed is tracked across them (docs/methods.md, "Tracking the
+        bed"): each row takes the candidate on the least-cost path through every
+        row's candidates and "no bottom", so a cloud that comes and goes loses to
+        a bed that stays, and a row can differ from :meth:`process` of it alone
+        (another of its candidates, or no bottom with reason ``"isolated"``).
+        ``track_switch_db=0`` turns the tracking off.
 
         Parameters
         ----------
@@ -672,6 +675,10 @@ class EchoProcessor:
         gain_db : float or array_like, shape (n_pings,), optional
             Start gain of the pings (robust mode), one for all or one per ping
             (``Recording852.start_gain_db``), as :meth:`process` takes it.
+        lag : int, optional
+            The tracking's lag: row ``i`` is decided on rows ``0 .. i + lag`` only
+            (a live loop that reports each ping ``lag`` pings late); None (the
+            default): on the whole batch (a file).
 
         Returns
         -------
@@ -702,7 +709,9 @@ class EchoProcessor:
                 raise InputError(
                     "gain_db", f"needs one value per ping ({len(a)}), got {len(gains)}"
                 )
-        return BatchResult(*self._core.process_batch(a, threads, expected, gains))
+        if lag is not None:
+            lag = validate.integer("lag", lag, lo=0, hi=_I64_MAX)
+        return BatchResult(*self._core.process_batch(a, threads, expected, gains, lag))
 
     def estimate(self, pings: Any, expected_m: Any = None, gain_db: Any = None) -> RangeEstimate:
         """One range from several pings (the seed's ``get_range``, or robust clustering).

@@ -79,7 +79,9 @@ def causes(runs: Runs) -> Counter[str]:
     out: Counter[str] = Counter()
     for seed_runs in runs.values():
         for rs, pings in seed_runs:
-            proc = nimscore.EchoProcessor(float(rs), pings[0].n_samples, bed_support_rel=0.0)
+            proc = nimscore.EchoProcessor(
+                float(rs), pings[0].n_samples, bed_support_rel=0.0, track_switch_db=0.0
+            )
             batch = proc.process_batch(np.array([p.echo for p in pings]))
             for p, got in zip(pings, batch.range_m, strict=True):
                 if not (np.isnan(p.true_range_m) and np.isfinite(got)):

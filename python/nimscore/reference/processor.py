@@ -101,7 +101,7 @@ class EchoProcessor:
                 self.process(e, None if math.isnan(x) else float(x))
                 for e, x in zip(echoes, per_row, strict=True)
             ]
-        else:  # with the support rule over the rows
+        else:  # with the bed tracked over the rows
             gains = (
                 None
                 if gain_db is None
@@ -109,6 +109,7 @@ class EchoProcessor:
             )
             pings = robust_batch(
                 echoes.astype(np.float64),
+                self.range_m / self.n_samples,
                 self.robust,
                 per_row * self.n_samples / self.range_m,
                 gains,

@@ -98,7 +98,26 @@ No bottom (the decision between steps 6 and 7; ``reason`` names it, one of
   and goes from ping to ping, a bed stays; a strong bed needs no neighbour. A
   batch of one ping has none to judge by, and :func:`robust_process` of one
   ping does not apply the rule. ``rejected`` is the bed's own leading edge.
-  ``bed_support_rel = 0`` turns it off.
+  ``bed_support_rel = 0`` turns it off. It judges the beds the tracking left.
+
+Tracking over a batch, before the support rule (``track_switch_db > 0``, at least
+two rows, never with ``first_level``): every survivor of step 6 of every row is
+a candidate at its leading edge (step 8), with an emission cost in dB,
+:func:`shortfall_db`: ``20 log10(bed_level / strength)`` within ``+/-
+track_cap_db`` (its shortfall below the bed level; ``-track_cap_db`` with no
+bed level), ``-track_cap_db`` for a censored one (a sample within 3 of its
+maximum at or above ``full_scale`` after step 0: at least full scale at the
+reference gain), plus ``track_alt_db`` unless it is the row's own choice (step
+7). "No bottom" costs 0, and ``track_keep_db`` on a row that alone reports a
+bed (None: :data:`KEEP_DB`, so the track never takes a row's own bed away).
+The least-cost path (:func:`nimscore.reference.track.track`: switching in or
+out of no bottom at ``track_switch_db``, moving at ``track_jump_db_per_m`` per
+metre, capped at two switches) gives each row its candidate (its leading edge,
+its confidence, step 9 with it as the chosen one, and its need of support) or
+no bottom. So a row's bed can move to another of its candidates that lies on
+the bed the neighbours see (a cloud ahead of the bed that comes and goes loses
+to the bed that stays). Rows with an expected range keep their own
+result and offer the path only that result (at ``-track_cap_db``).
 """
 
 from __future__ import annotations
@@ -110,8 +129,10 @@ import numpy as np
 
 from .peaks import er_filter, local_maxima, nn_filter
 from .spline import smooth
+from .track import track
 
 __all__ = [
+    "KEEP_DB",
     "NO_BOTTOM_REASONS",
     "RobustParams",
     "RobustPing",
@@ -122,6 +143,8 @@ __all__ = [
     "ringdown_end",
     "robust_batch",
     "robust_process",
+    "shortfall_db",
+    "track_batch",
 ]
 
 
@@ -162,6 +185,11 @@ class RobustParams:
     bed_support_rel: float = 3.0
     bed_support_pings: int = 3
     bed_support_window: float = 20.0
+    track_switch_db: float = 3.0
+    track_jump_db_per_m: float = 10.0
+    track_alt_db: float = 12.0
+    track_cap_db: float = 12.0
+    track_keep_db: float | None = None
     ref_gain_db: float = 12.0
     full_scale: float = 127.0
     first_level: float = 0.0
@@ -186,6 +214,8 @@ class RobustPing:
     rejected: int = -1  # leading edge of the rejected candidate, -1 when none
     reason: str = ""  # "" (a bed), or one of NO_BOTTOM_REASONS
     needs_support: bool = False  # a batch needs a neighbour's support for this bed
+    #: every survivor as a tracking candidate: (leading edge, cost dB, confidence, needs)
+    candidates: tuple[tuple[int, float, float, bool], ...] = ()
 
 
 def noise_floor(echo: np.ndarray, min_sigma: float) -> tuple[float, float, float]:
@@ -320,23 +350,103 @@ def robust_process(
         ],
         dtype=np.int64,
     )
-    if len(passing) == 0:
+    chosen = _choose(strength, passing, p.first_rel) if len(passing) else -1
+    k_eff = (threshold - floor) / sigma
+
+    def confidence_of(m: int) -> float:
+        snr = strength[m] / sigma
+        c_snr = min(max((snr - k_eff) / max(p.snr_full - k_eff, 1e-12), 0.0), 1.0)
+        rivals = [strength[o] for o in maxima if o != m]
+        rival = min(max(rivals) / strength[m], 1.0) if rivals else 0.0
+        c = c_snr * (1.0 - 0.5 * rival)
+        return 0.0 if math.isnan(c) else float(c)
+
+    def needs(m: int) -> bool:
+        return p.expected is None and bool(strength[m] < p.bed_support_rel * ring)
+
+    cands = []
+    for m in (int(v) for v in maxima):
+        censored = bool(np.any(raw[max(0, m - 3) : min(m + 4, n)] >= p.full_scale))
+        cost = (
+            -p.track_cap_db
+            if censored
+            else shortfall_db(bed_level, float(strength[m]), p.track_cap_db)
+        )
+        alt = 0.0 if m == chosen else p.track_alt_db
+        edge = _edge(s, floor, strength, m, blank, p)
+        cands.append((edge, cost + alt, confidence_of(m), needs(m)))
+    found = tuple(cands)
+    if chosen < 0:
         peak = _choose(strength, maxima, p.first_rel)
         edge = _edge(s, floor, strength, peak, blank, p)
-        return RobustPing(-1, -1, 0.0, maxima, floor, sigma, blank, edge, "weak")
-    peak = _choose(strength, passing, p.first_rel)
-    edge = _edge(s, floor, strength, peak, blank, p)
+        return RobustPing(-1, -1, 0.0, maxima, floor, sigma, blank, edge, "weak", False, found)
+    edge = _edge(s, floor, strength, chosen, blank, p)
+    conf = confidence_of(chosen)
+    return RobustPing(edge, chosen, conf, maxima, floor, sigma, blank, -1, "", needs(chosen), found)
 
-    snr = strength[peak] / sigma
-    k_eff = (threshold - floor) / sigma
-    c_snr = min(max((snr - k_eff) / max(p.snr_full - k_eff, 1e-12), 0.0), 1.0)
-    rivals = [strength[m] for m in maxima if m != peak]
-    rival = min(max(rivals) / strength[peak], 1.0) if rivals else 0.0
-    confidence = c_snr * (1.0 - 0.5 * rival)
-    if math.isnan(confidence):
-        confidence = 0.0
-    needs = p.expected is None and bool(strength[peak] < p.bed_support_rel * ring)
-    return RobustPing(edge, peak, confidence, maxima, floor, sigma, blank, -1, "", needs)
+
+def shortfall_db(bed_level: float, strength: float, cap: float) -> float:
+    """A candidate's tracking cost: ``20 log10(bed_level / strength)`` within ``+/- cap``;
+    ``-cap`` with no bed level (``<= 0``), ``cap`` for a strength ``<= 0``."""
+    if bed_level <= 0.0:
+        return -cap
+    if strength <= 0.0:
+        return cap
+    return min(max(20.0 * math.log10(bed_level / strength), -cap), cap)
+
+
+#: "No bottom" on a row that alone reports a bed when ``track_keep_db`` is None: dearer
+#: than any path of candidates could cost.
+KEEP_DB = 1e12
+
+
+def track_batch(
+    rows: list[RobustPing],
+    fixed: np.ndarray,
+    resolution: float,
+    p: RobustParams,
+    lag: int | None = None,
+) -> list[RobustPing]:
+    """Tracking over a batch (module docstring): each row's candidate on the least-cost
+    path, or no bottom (``"isolated"`` where the row alone reported a bed); ``fixed``
+    rows (an expected range) keep their own result and offer only it."""
+    offsets, pos, cost = [0], [], []
+    for r, f in zip(rows, fixed, strict=True):
+        if f:
+            if r.index >= 0:
+                pos.append(r.index * resolution)
+                cost.append(-p.track_cap_db)
+        else:
+            for edge, c, _, _ in r.candidates:
+                pos.append(edge * resolution)
+                cost.append(c)
+        offsets.append(len(pos))
+    keep = KEEP_DB if p.track_keep_db is None else p.track_keep_db
+    path = track(
+        np.asarray(offsets, np.int64),
+        np.asarray(pos, np.float64),
+        np.asarray(cost, np.float64),
+        np.asarray([keep if r.index >= 0 else 0.0 for r in rows], np.float64),
+        p.track_jump_db_per_m,
+        p.track_switch_db,
+        lag,
+    )
+    out = []
+    for r, f, k in zip(rows, fixed, path, strict=True):
+        if f:
+            out.append(r)
+        elif k >= 0:
+            edge, _, conf, need = r.candidates[int(k)]
+            out.append(
+                replace(r, index=edge, confidence=conf, rejected=-1, reason="", needs_support=need)
+            )
+        elif r.index >= 0:
+            out.append(
+                replace(r, index=-1, peak=-1, confidence=0.0, rejected=r.index, reason="isolated")
+            )
+        else:
+            out.append(r)
+    return out
 
 
 def isolated(index: np.ndarray, needs: np.ndarray, pings: int, window: float) -> np.ndarray:
@@ -365,17 +475,24 @@ def isolated(index: np.ndarray, needs: np.ndarray, pings: int, window: float) ->
 
 def robust_batch(
     echoes: np.ndarray,
+    resolution: float,
     p: RobustParams = RobustParams(),
     expected: np.ndarray | None = None,
     gain_db: np.ndarray | None = None,
+    lag: int | None = None,
 ) -> list[RobustPing]:
-    """:func:`robust_process` of every row (pings in the order taken), then the support
-    rule over them; ``expected`` (samples, NaN: none) and ``gain_db`` one per row."""
+    """:func:`robust_process` of every row (pings in the order taken, ``resolution``
+    metres per sample), the tracking over them (:func:`track_batch`), then the support
+    rule; ``expected`` (samples, NaN: none) and ``gain_db`` one per row."""
     rows = []
+    fixed = []
     for i, echo in enumerate(np.asarray(echoes)):
         e = None if expected is None or math.isnan(expected[i]) else float(expected[i])
         q = p if e is None else replace(p, expected=e)
         rows.append(robust_process(echo, q, None if gain_db is None else float(gain_db[i])))
+        fixed.append(e is not None)
+    if p.track_switch_db > 0.0 and p.first_level <= 0.0 and len(rows) > 1:
+        rows = track_batch(rows, np.asarray(fixed), resolution, p, lag)
     if p.bed_support_rel <= 0.0:
         return rows
     lone = isolated(

@@ -4,13 +4,19 @@
 //! per-ping step and its estimate over pings live in [`super::seed`] and
 //! [`super::robust`]; here are the shapes, the threads and the units.
 
-use super::robust::{isolated, robust_estimate, robust_ping, NoBottom, PingInputs, RobustParams};
+use super::robust::{
+    isolated, robust_estimate, robust_ping, track_path, NoBottom, PingInputs, RobustParams,
+};
 use super::seed::{seed_get_range, seed_ping, SeedParams};
 use super::spline::{SmoothingFilter, SCALE_ABOVE};
+use super::workspace::Candidate;
 use super::workspace::{Sample, Workspace};
 use crate::error::{check_finite_scalar, check_positive, CoreError, Result};
 
 /// A pipeline with its parameters.
+// Made once per processor and read by reference: the robust table's size
+// (larger than the seed's) costs nothing worth a box.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Params {
     /// The seed's `process()` / `get_range()`, quirks included.
@@ -155,13 +161,17 @@ fn check_gain(arg: &'static str, g: f64) -> Result<()> {
     }
 }
 
-/// Per-row inputs of a batch, each absent or one value per row.
+/// Per-row inputs of a batch, each absent or one value per row, and how the
+/// bed is tracked across the rows.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct RowInputs<'a> {
     /// Expected range per row, samples (NaN: none for that row).
     pub expected: Option<&'a [f64]>,
     /// Start gain per row, dB.
     pub gain_db: Option<&'a [f64]>,
+    /// Robust mode's tracking: `None` decides every row on the whole batch
+    /// (a file), `Some(L)` row `i` on rows `0..=i + L` only (the live loop).
+    pub lag: Option<usize>,
 }
 
 impl RowInputs<'_> {
@@ -207,6 +217,13 @@ impl RowInputs<'_> {
                 .filter(|v| !v.is_nan()),
             gain_db: self.gain_db.and_then(|g| g.get(r).copied()),
         }
+    }
+
+    /// Whether row `r` has an expected range.
+    fn has_expected(&self, r: usize) -> bool {
+        self.expected
+            .and_then(|e| e.get(r))
+            .is_some_and(|v| !v.is_nan())
     }
 }
 
@@ -352,10 +369,12 @@ impl EchoProcessor {
     }
 
     /// Runs every row of the row-major `data` (`rows x n_samples`) on up to
-    /// `threads` threads. The rows are pings in the order taken: robust mode's
-    /// support rule ([`super::robust::isolated`]) judges each weak bed by its
-    /// neighbouring rows, so a row can differ from [`process`](Self::process)
-    /// of it alone (reason [`NoBottom::Isolated`]).
+    /// `threads` threads. The rows are pings in the order taken: robust mode
+    /// tracks the bed across them ([`super::robust::track_path`]) and then
+    /// judges each weak bed by its neighbouring rows (the support rule,
+    /// [`super::robust::isolated`]), so a row can differ from
+    /// [`process`](Self::process) of it alone (another candidate, a bed where
+    /// it alone has none, or no bottom with reason [`NoBottom::Isolated`]).
     pub fn process_batch<T: Sample>(&self, data: &[T], threads: usize) -> Result<Batch> {
         self.process_batch_with(data, RowInputs::default(), threads)
     }
@@ -399,7 +418,8 @@ impl EchoProcessor {
         inputs.check(rows)?;
         let threads = threads.clamp(1, rows.max(1)).min(rows.div_ceil(256).max(1));
         let per = rows.div_ceil(threads).max(1);
-        let mut pieces: Vec<(Vec<PingOut>, Vec<i64>, Vec<i64>)> = Vec::with_capacity(threads);
+        type Piece = (Vec<PingOut>, Vec<i64>, Vec<i64>, Vec<Candidate>);
+        let mut pieces: Vec<Piece> = Vec::with_capacity(threads);
         std::thread::scope(|scope| {
             let handles: Vec<_> = data
                 .chunks(per * n)
@@ -411,13 +431,15 @@ impl EchoProcessor {
                         let mut pings = Vec::with_capacity(m);
                         let mut maxima = Vec::with_capacity(m * 4);
                         let mut counts = Vec::with_capacity(m);
+                        let mut cands = Vec::with_capacity(m * 4);
                         for (r, echo) in chunk.chunks_exact(n).enumerate() {
                             ws.load(echo);
                             pings.push(self.run_loaded(&mut ws, inputs.row(c * per + r)));
                             maxima.extend(ws.keep.iter().map(|&m| m as i64));
                             counts.push(ws.keep.len() as i64);
+                            cands.extend_from_slice(&ws.cands);
                         }
-                        (pings, maxima, counts)
+                        (pings, maxima, counts, cands)
                     })
                 })
                 .collect();
@@ -434,9 +456,10 @@ impl EchoProcessor {
             rejected_m: Vec::with_capacity(rows),
             reason: Vec::with_capacity(rows),
         };
+        let mut cands = Vec::new();
         let mut needs = Vec::with_capacity(rows);
         out.offsets.push(0);
-        for (pings, maxima, counts) in pieces {
+        for (pings, maxima, counts, c) in pieces {
             for ping in pings {
                 out.index.push(ping.index);
                 out.confidence.push(ping.confidence);
@@ -450,8 +473,12 @@ impl EchoProcessor {
                 let last = *out.offsets.last().expect("starts with 0");
                 out.offsets.push(last + c);
             }
+            cands.extend(c);
         }
         if let Params::Robust(p) = &self.params {
+            if p.track_switch_db > 0.0 && p.first_level <= 0.0 && rows > 1 {
+                self.track(&mut out, &mut needs, &cands, inputs, p)?;
+            }
             if p.bed_support_rel > 0.0 {
                 let mut lone = Vec::new();
                 isolated(
@@ -471,6 +498,53 @@ impl EchoProcessor {
             }
         }
         Ok(out)
+    }
+
+    /// Robust mode's tracking over a batch: each row takes the candidate on
+    /// the path (its leading edge, confidence and need of support), or says
+    /// no bottom (reason [`NoBottom::Isolated`], its own bed kept as
+    /// rejected; only with `track_keep_db` set); rows with an expected range
+    /// keep their own result.
+    fn track(
+        &self,
+        out: &mut Batch,
+        needs: &mut [bool],
+        cands: &[Candidate],
+        inputs: RowInputs<'_>,
+        p: &RobustParams,
+    ) -> Result<()> {
+        let rows = out.index.len();
+        let fixed: Vec<bool> = (0..rows).map(|r| inputs.has_expected(r)).collect();
+        let offsets: Vec<usize> = out.offsets.iter().map(|&o| o as usize).collect();
+        let mut path = Vec::with_capacity(rows);
+        track_path(
+            &out.index,
+            &fixed,
+            cands,
+            &offsets,
+            self.resolution(),
+            p,
+            inputs.lag,
+            &mut path,
+        )?;
+        for r in (0..rows).filter(|&r| !fixed[r]) {
+            if path[r] >= 0 {
+                let c = cands[offsets[r] + path[r] as usize];
+                out.index[r] = c.edge;
+                out.confidence[r] = c.confidence;
+                out.range_m[r] = self.to_metres(c.edge as f64);
+                out.rejected_m[r] = f64::NAN;
+                out.reason[r] = NoBottom::None as u8;
+                needs[r] = c.needs_support;
+            } else if out.index[r] >= 0 {
+                out.rejected_m[r] = out.range_m[r];
+                out.range_m[r] = f64::NAN;
+                out.index[r] = -1;
+                out.confidence[r] = 0.0;
+                out.reason[r] = NoBottom::Isolated as u8;
+            }
+        }
+        Ok(())
     }
 
     /// A range over the pings of `batch` (the seed's `get_range`, or the
@@ -580,7 +654,12 @@ mod tests {
 
     #[test]
     fn batch_takes_an_expected_range_per_row() {
-        let p = processor(Mode::Robust);
+        // Tracking off: each row is what the row alone gives.
+        let untracked = RobustParams {
+            track_switch_db: 0.0,
+            ..RobustParams::default()
+        };
+        let p = EchoProcessor::new(Params::Robust(untracked), 10.0, 500).unwrap();
         // Two echoes of equal strength per ping (150 and 330): the expected
         // range decides between them.
         let mut data = Vec::new();
@@ -597,7 +676,7 @@ mod tests {
         fn rows(expected: &[f64]) -> RowInputs<'_> {
             RowInputs {
                 expected: Some(expected),
-                gain_db: None,
+                ..RowInputs::default()
             }
         }
         for threads in [1, 3] {
@@ -622,6 +701,65 @@ mod tests {
     }
 
     #[test]
+    fn a_batch_tracks_the_bed_across_rows() {
+        // Two equal echoes (150 and 330) in every row, and rows that hold only
+        // the one at 330 on both sides: alone, a two-echo row takes the first
+        // (150); tracked, the bed that stays (330). An expected range still
+        // decides its own row.
+        let p = processor(Mode::Robust);
+        let two: Vec<u8> = synthetic(500, 150)
+            .iter()
+            .zip(synthetic(500, 330))
+            .map(|(&a, b)| a.max(b))
+            .collect();
+        let one = synthetic(500, 330);
+        let data: Vec<u8> = [&one[..], &one, &two, &one, &one].concat();
+        let mut ws = p.workspace();
+        let alone = p.process(&two, &mut ws, PingInputs::default()).unwrap();
+        assert!((alone.index - 150).abs() <= 2, "{alone:?}");
+        for threads in [1, 2] {
+            let batch = p.process_batch(&data, threads).unwrap();
+            assert!((batch.index[2] - 330).abs() <= 2, "{:?}", batch.index);
+            assert_eq!(batch.reason[2], NoBottom::None as u8);
+        }
+        // Off, the row is its own.
+        let off = RobustParams {
+            track_switch_db: 0.0,
+            ..RobustParams::default()
+        };
+        let q = EchoProcessor::new(Params::Robust(off), 10.0, 500).unwrap();
+        assert_eq!(q.process_batch(&data, 1).unwrap().index[2], alone.index);
+        // An expected range at 150 keeps the row at 150.
+        let expected = [f64::NAN, f64::NAN, 150.0, f64::NAN, f64::NAN];
+        let inputs = RowInputs {
+            expected: Some(&expected),
+            ..RowInputs::default()
+        };
+        let batch = p.process_batch_with(&data, inputs, 1).unwrap();
+        assert!((batch.index[2] - 150).abs() <= 2, "{:?}", batch.index);
+        // A lone echo among rows without one, no stronger than the bed level
+        // by two switches, is no bottom ("isolated"), its bed kept as rejected.
+        let mut quiet = vec![1u8; 500];
+        for (i, v) in quiet.iter_mut().enumerate().take(20) {
+            *v = 30u8.saturating_sub(i as u8);
+        }
+        let mut weak = quiet.clone();
+        weak[250..258].fill(60);
+        let data: Vec<u8> = [&quiet[..], &quiet, &weak, &quiet, &quiet].concat();
+        let single = p.process(&weak, &mut ws, PingInputs::default()).unwrap();
+        assert!((single.index - 250).abs() <= 2, "{single:?}");
+        let batch = p.process_batch(&data, 1).unwrap();
+        assert_eq!(batch.index[2], -1);
+        assert_eq!(batch.reason[2], NoBottom::Isolated as u8);
+        assert!((batch.rejected_m[2] - p.to_metres(single.index as f64)).abs() < 1e-12);
+        // A strong one (120, clipped nowhere) stands alone.
+        let mut strong = quiet.clone();
+        strong[250..258].fill(120);
+        let data: Vec<u8> = [&quiet[..], &quiet, &strong, &quiet, &quiet].concat();
+        assert!((p.process_batch(&data, 1).unwrap().index[2] - 250).abs() <= 2);
+    }
+
+    #[test]
     fn batch_takes_a_gain_per_row_and_refuses_a_bad_one() {
         let p = processor(Mode::Robust);
         let ping = synthetic(500, 200);
@@ -629,8 +767,8 @@ mod tests {
         let gains = [12.0, 18.0, 6.0];
         fn with(g: &[f64]) -> RowInputs<'_> {
             RowInputs {
-                expected: None,
                 gain_db: Some(g),
+                ..RowInputs::default()
             }
         }
         let batch = p.process_batch_with(&data, with(&gains), 2).unwrap();

@@ -10,7 +10,8 @@ use super::peaks::{
     er_filter_into, local_maxima_open_end_into, multiple_filter_into, nn_filter_into,
 };
 use super::spline::SmoothingFilter;
-use super::workspace::Workspace;
+use super::track::track;
+use super::workspace::{Candidate, Workspace};
 use crate::error::{
     check_finite_scalar, check_fraction, check_non_negative, check_positive, check_unit, CoreError,
     Result,
@@ -85,6 +86,24 @@ param_table! {
         bed_support_pings: usize = 3,
         /// A neighbour's bed supports one within this many samples of it.
         bed_support_window: f64 = 20.0,
+        /// In a batch, the bed is tracked across pings before the support
+        /// rule ([`track_path`]): entering or leaving "no bottom" costs this
+        /// many dB; 0 turns the tracking off (each ping alone).
+        track_switch_db: f64 = 3.0,
+        /// Moving the bed between consecutive pings costs this many dB per
+        /// metre (at most two switches).
+        track_jump_db_per_m: f64 = 10.0,
+        /// A candidate other than the ping's own choice costs this many dB more.
+        track_alt_db: f64 = 12.0,
+        /// A candidate's cost is its shortfall below the bed level in dB,
+        /// within +/- this many dB; a clipped one (at full scale at the
+        /// reference gain) is worth the full `-track_cap_db`.
+        track_cap_db: f64 = 12.0,
+        /// What "no bottom" costs on a ping that alone reports a bed, dB;
+        /// None: the track never takes a ping's own bed away (it may move it
+        /// to another candidate; the support rule judges what is left), 0: as
+        /// on any other ping.
+        track_keep_db: Option<f64> = None,
         /// The start gain (dB) the levels in echo units are stated at: a
         /// ping taken at start gain `g` is scaled by `10^((ref_gain_db - g) /
         /// 20)` before the rules (when its gain is given), so a decision made
@@ -134,6 +153,13 @@ impl RobustParams {
         check_non_negative("bed_tail_rel", self.bed_tail_rel)?;
         check_non_negative("bed_support_rel", self.bed_support_rel)?;
         check_non_negative("bed_support_window", self.bed_support_window)?;
+        check_non_negative("track_switch_db", self.track_switch_db)?;
+        check_non_negative("track_jump_db_per_m", self.track_jump_db_per_m)?;
+        check_non_negative("track_alt_db", self.track_alt_db)?;
+        check_non_negative("track_cap_db", self.track_cap_db)?;
+        if let Some(k) = self.track_keep_db {
+            check_non_negative("track_keep_db", k)?;
+        }
         check_finite_scalar("ref_gain_db", self.ref_gain_db)?;
         check_positive("full_scale", self.full_scale)?;
         check_non_negative("first_level", self.first_level)
@@ -156,7 +182,8 @@ pub enum NoBottom {
     /// and at least `bed_min_excess`).
     Weak = 2,
     /// In a batch: the bed was weaker than `bed_support_rel` x the
-    /// ring-down and no neighbouring ping supported it (see [`isolated`]).
+    /// ring-down and no neighbouring ping supported it (see [`isolated`]),
+    /// or the bed tracked across the batch left it (`track_keep_db`).
     Isolated = 3,
 }
 
@@ -281,6 +308,7 @@ pub fn robust_process(
     filter: &SmoothingFilter,
 ) -> RobustPing {
     let n = ws.x.len();
+    ws.cands.clear();
     if n > 1 {
         filter.smooth_into(&ws.x, &mut ws.work, &mut ws.coef, &mut ws.smooth);
     } else {
@@ -366,40 +394,80 @@ pub fn robust_process(
         strength(m) >= bed_level
             && (p.expected.is_some() || strength(m) >= best || has_tail(s, floor, m, p))
     };
-    let Some(peak) = choose(&ws.keep, &strength, p.first_rel, passes) else {
+    let chosen = choose(&ws.keep, &strength, p.first_rel, passes);
+    let k_eff = (threshold - floor) / sigma;
+    let confidence_of = |m: usize| {
+        let snr = strength(m) / sigma;
+        let c_snr = ((snr - k_eff) / (p.snr_full - k_eff).max(1e-12)).clamp(0.0, 1.0);
+        let rival = ws
+            .keep
+            .iter()
+            .filter(|&&o| o != m)
+            .map(|&o| strength(o))
+            .fold(None, |acc: Option<f64>, v| {
+                Some(acc.map_or(v, |a| a.max(v)))
+            });
+        let rival = rival.map_or(0.0, |r| (r / strength(m)).min(1.0));
+        let c = c_snr * (1.0 - 0.5 * rival);
+        if c.is_nan() {
+            0.0
+        } else {
+            c
+        }
+    };
+    let needs = |m: usize| p.expected.is_none() && strength(m) < p.bed_support_rel * ring;
+    for &m in &ws.keep {
+        let censored = ws.x[m.saturating_sub(3)..(m + 4).min(n)]
+            .iter()
+            .any(|&v| v >= p.full_scale);
+        let cost = if censored {
+            -p.track_cap_db
+        } else {
+            shortfall_db(bed_level, strength(m), p.track_cap_db)
+        };
+        ws.cands.push(Candidate {
+            edge: leading_edge(s, floor, m, blank, p) as i64,
+            cost_db: cost
+                + if Some(m) == chosen {
+                    0.0
+                } else {
+                    p.track_alt_db
+                },
+            confidence: confidence_of(m),
+            needs_support: needs(m),
+        });
+    }
+    let Some(peak) = chosen else {
         if let Some(peak) = choose(&ws.keep, &strength, p.first_rel, |_| true) {
             none.rejected = leading_edge(s, floor, peak, blank, p) as i64;
             none.reason = NoBottom::Weak;
         }
         return none;
     };
-    let edge = leading_edge(s, floor, peak, blank, p);
-    let snr = strength(peak) / sigma;
-    let k_eff = (threshold - floor) / sigma;
-    let c_snr = ((snr - k_eff) / (p.snr_full - k_eff).max(1e-12)).clamp(0.0, 1.0);
-    let rival = ws
-        .keep
-        .iter()
-        .filter(|&&m| m != peak)
-        .map(|&m| strength(m))
-        .fold(None, |acc: Option<f64>, v| {
-            Some(acc.map_or(v, |a| a.max(v)))
-        });
-    let rival = rival.map_or(0.0, |r| (r / strength(peak)).min(1.0));
-    let mut confidence = c_snr * (1.0 - 0.5 * rival);
-    if confidence.is_nan() {
-        confidence = 0.0;
-    }
     RobustPing {
-        index: edge as i64,
+        index: leading_edge(s, floor, peak, blank, p) as i64,
         peak: peak as i64,
-        confidence,
+        confidence: confidence_of(peak),
         floor,
         sigma,
         blank,
         rejected: -1,
         reason: NoBottom::None,
-        needs_support: p.expected.is_none() && strength(peak) < p.bed_support_rel * ring,
+        needs_support: needs(peak),
+    }
+}
+
+/// A candidate's tracking cost from its strength: `20 log10(bed_level /
+/// strength)` dB (its shortfall below the bed level; negative above it),
+/// within `+/- cap`; with no bed level (0 or less) `-cap`, a strength of 0 or
+/// less `+cap`.
+pub fn shortfall_db(bed_level: f64, strength: f64, cap: f64) -> f64 {
+    if bed_level <= 0.0 {
+        -cap
+    } else if strength <= 0.0 {
+        cap
+    } else {
+        (20.0 * (bed_level / strength).log10()).clamp(-cap, cap)
     }
 }
 
@@ -535,6 +603,7 @@ pub fn first_target(ws: &mut Workspace, p: &RobustParams) -> RobustPing {
         reason: NoBottom::NoEcho,
         needs_support: false,
     };
+    ws.cands.clear();
     let Some(index) = (0..x.len()).find(|&i| within(i) && x[i] >= p.first_level) else {
         return out;
     };
@@ -583,6 +652,68 @@ pub fn isolated(index: &[i64], needs: &[bool], pings: usize, window: f64, out: &
             .any(|j| j != i && index[j] >= 0 && ((index[j] - index[i]).abs() as f64) <= window);
         out[i] = !supported;
     }
+}
+
+/// "No bottom" on a row that alone reports a bed, when `track_keep_db` is
+/// None: dearer than any path of candidates could cost (a batch of a million
+/// rows at `track_cap_db` plus two switches a row stays far below it).
+pub const KEEP_DB: f64 = 1e12;
+
+/// The bed tracked across a batch (rows in the order taken): the least-cost
+/// path ([`track`]) through every row's candidates (`cands[offsets[i]..
+/// offsets[i + 1]]`, edges in samples, `resolution_m` metres each) and "no
+/// bottom", switching in or out at `track_switch_db`, moving at
+/// `track_jump_db_per_m`; "no bottom" costs `track_keep_db` on a row that
+/// alone reports a bed (`index[i] >= 0`; None: [`KEEP_DB`], never taken), 0
+/// on the others. A `fixed` row (one with an expected range: what it
+/// confirms stands) offers only its own decision `index[i]` (or none) at
+/// `-track_cap_db`, so its neighbours see it. Writes each row's candidate on
+/// the path (-1: no bottom) into `path`.
+#[allow(clippy::too_many_arguments)]
+pub fn track_path(
+    index: &[i64],
+    fixed: &[bool],
+    cands: &[Candidate],
+    offsets: &[usize],
+    resolution_m: f64,
+    p: &RobustParams,
+    lag: Option<usize>,
+    path: &mut Vec<i64>,
+) -> Result<()> {
+    let rows = index.len();
+    let mut offs = Vec::with_capacity(rows + 1);
+    let mut pos = Vec::with_capacity(cands.len());
+    let mut cost = Vec::with_capacity(cands.len());
+    offs.push(0);
+    for i in 0..rows {
+        if fixed[i] {
+            if index[i] >= 0 {
+                pos.push(index[i] as f64 * resolution_m);
+                cost.push(-p.track_cap_db);
+            }
+        } else {
+            for c in &cands[offsets[i]..offsets[i + 1]] {
+                pos.push(c.edge as f64 * resolution_m);
+                cost.push(c.cost_db);
+            }
+        }
+        offs.push(pos.len());
+    }
+    let keep = p.track_keep_db.unwrap_or(KEEP_DB);
+    let none: Vec<f64> = index
+        .iter()
+        .map(|&i| if i >= 0 { keep } else { 0.0 })
+        .collect();
+    track(
+        &offs,
+        &pos,
+        &cost,
+        &none,
+        p.track_jump_db_per_m,
+        p.track_switch_db,
+        lag,
+        path,
+    )
 }
 
 /// The range over pings: the found leading edges (`index >= 0`) clustered
@@ -979,6 +1110,47 @@ mod tests {
     }
 
     #[test]
+    fn a_candidate_costs_its_shortfall_below_the_bed_level() {
+        assert_eq!(shortfall_db(50.0, 50.0, 12.0), 0.0);
+        assert!((shortfall_db(50.0, 100.0, 12.0) + 20.0 * 2f64.log10()).abs() < 1e-12);
+        assert_eq!(shortfall_db(50.0, 5000.0, 12.0), -12.0);
+        assert_eq!(shortfall_db(50.0, 0.5, 12.0), 12.0);
+        assert_eq!(shortfall_db(0.0, 10.0, 12.0), -12.0);
+        assert_eq!(shortfall_db(50.0, 0.0, 12.0), 12.0);
+    }
+
+    #[test]
+    fn every_survivor_is_a_candidate_the_choice_cheapest() {
+        // A bed at 300 (chosen) and clutter at 60 weaker than the bed level.
+        let mut x = ping(60.0, 110.0, 300);
+        for v in &mut x[60..66] {
+            *v = 70.0;
+        }
+        for v in &mut x[66..90] {
+            *v = 14.0;
+        }
+        let p = RobustParams::default();
+        let filter = SmoothingFilter::new(p.lam, x.len()).unwrap();
+        let mut ws = Workspace::new(x.len());
+        ws.load(&x);
+        let r = robust_ping(&mut ws, &p, &filter, PingInputs::default());
+        assert_eq!(ws.cands.len(), ws.keep.len());
+        let chosen = ws.cands.iter().find(|c| c.edge == r.index).unwrap();
+        let other = ws.cands.iter().find(|c| c.edge != r.index).unwrap();
+        assert!(chosen.cost_db < 0.0, "{chosen:?}");
+        assert!(
+            other.cost_db > chosen.cost_db + p.track_alt_db - 1e-9,
+            "{other:?}"
+        );
+        assert_eq!(chosen.confidence, r.confidence);
+        assert_eq!(chosen.needs_support, r.needs_support);
+        // A ping with no survivor leaves no candidate behind from the last one.
+        ws.load(&vec![1.0; 500]);
+        robust_ping(&mut ws, &p, &filter, PingInputs::default());
+        assert!(ws.cands.is_empty());
+    }
+
+    #[test]
     fn a_negative_ratio_is_refused() {
         let p = RobustParams {
             bed_ring_rel: -1.0,
@@ -1020,6 +1192,27 @@ mod tests {
                     ..RobustParams::default()
                 },
                 "bed_support_window",
+            ),
+            (
+                RobustParams {
+                    track_switch_db: -1.0,
+                    ..RobustParams::default()
+                },
+                "track_switch_db",
+            ),
+            (
+                RobustParams {
+                    track_jump_db_per_m: f64::NAN,
+                    ..RobustParams::default()
+                },
+                "track_jump_db_per_m",
+            ),
+            (
+                RobustParams {
+                    track_keep_db: Some(-1.0),
+                    ..RobustParams::default()
+                },
+                "track_keep_db",
             ),
         ] {
             assert_eq!(bad.validate().unwrap_err().argument(), Some(name));

@@ -2,6 +2,20 @@
 
 use super::spectrum::Spectrum;
 
+/// A candidate of robust mode's batch tracking: one surviving maximum.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    /// Its leading edge, samples.
+    pub edge: i64,
+    /// Its emission cost, dB (negative: better than no bottom).
+    pub cost_db: f64,
+    /// Its confidence in [0, 1], were it the range.
+    pub confidence: f64,
+    /// Were it the range, it would need a neighbour's support (the support
+    /// rule).
+    pub needs_support: bool,
+}
+
 /// Everything one ping's processing writes, sized once for `n` samples, so
 /// the per-ping path allocates nothing after the first few pings.
 #[derive(Debug, Clone)]
@@ -30,6 +44,8 @@ pub struct Workspace {
     pub spectrum: Spectrum,
     /// True when every value of `x` is a whole number in 0..=255.
     pub bytes: bool,
+    /// Robust mode: every survivor of `keep` as a tracking candidate.
+    pub cands: Vec<Candidate>,
 }
 
 impl Workspace {
@@ -48,6 +64,7 @@ impl Workspace {
             periods: Vec::with_capacity(8),
             spectrum: Spectrum::new(n.max(1)),
             bytes: false,
+            cands: Vec::with_capacity(n / 2),
         }
     }
 

@@ -427,8 +427,10 @@ impl PyEchoProcessor {
 
     /// Rows of a C-contiguous uint8 or float64 array, GIL released, on
     /// `threads` threads; `expected`: one expected range per row, in
-    /// samples (NaN: none); `gain_db`: one start gain per row.
-    #[pyo3(signature = (echoes, threads, expected=None, gain_db=None))]
+    /// samples (NaN: none); `gain_db`: one start gain per row; `lag`: the
+    /// tracking's lag in rows (None: the whole batch).
+    #[pyo3(signature = (echoes, threads, expected=None, gain_db=None, lag=None))]
+    #[allow(clippy::too_many_arguments)]
     fn process_batch<'py>(
         &self,
         py: Python<'py>,
@@ -436,12 +438,17 @@ impl PyEchoProcessor {
         threads: &Bound<'py, PyAny>,
         expected: Option<PyReadonlyArray1<'py, f64>>,
         gain_db: Option<PyReadonlyArray1<'py, f64>>,
+        lag: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<BatchArrays<'py>> {
         guard(|| {
             let threads = bounded_int("threads", threads, 1, MAX_THREADS)? as usize;
+            let lag = lag
+                .map(|l| bounded_int("lag", l, 0, i64::MAX).map(|v| v as usize))
+                .transpose()?;
             let rows = RowInputs {
                 expected: expected.as_ref().map(|e| f64s("expected", e)).transpose()?,
                 gain_db: gain_db.as_ref().map(|g| f64s("gain_db", g)).transpose()?,
+                lag,
             };
             let inner = &self.inner;
             let b = dispatch!(rows & echoes, "echoes", |data, _n| detach(py, || inner
