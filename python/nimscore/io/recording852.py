@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import FormatError, InputTypeError
-from .layout852 import LazyRecords, Record852
+from .layout852 import REPLY_OFFSET, LazyRecords, Record852
 
 if TYPE_CHECKING:
     import xarray
@@ -86,6 +86,9 @@ class Recording852:
         device reported 0.
     head_angle_deg : numpy.ndarray
         ``float64`` head angle per ping.
+    head_id : numpy.ndarray
+        ``uint8`` head ID per ping (0x10 the scanning head, 0x11.. an echo sounder), a
+        property decoded on use.
     start_gain_db : numpy.ndarray
         ``float64`` start gain per ping.
     timestamps : numpy.ndarray
@@ -239,6 +242,35 @@ class Recording852:
             self, source=source, sound_speed_m_s=sound_speed_m_s,
             sound_speed_source=sound_speed_source, utc_offset_h=utc_offset_h,
         )  # fmt: skip
+
+    @property
+    def head_id(self) -> np.ndarray:
+        """``uint8`` head ID per ping (reply byte 3: 0x10 the scanning head, 0x11.. an
+        echo sounder), read-only.
+
+        Decoded from the kept headers on the fast path of :func:`read_852` (no Python
+        object per ping), else from :attr:`records`.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from nimscore.devices.sonar852 import encode_reply
+        >>> from nimscore.io.layout852 import parse_shot
+        >>> from nimscore.io import encode_shot
+        >>> echo = np.zeros(252, np.uint8)
+        >>> shots = [encode_shot(encode_reply(echo, head_id=h)) for h in (0x10, 0x11)]
+        >>> Recording852([parse_shot(s) for s in shots]).head_id.tolist()
+        [16, 17]
+        """
+        lazy = self._lazy
+        if lazy is not None:
+            from ..devices.sonar852.codec import decode_headers
+
+            ids = np.asarray(decode_headers(lazy.head[:, REPLY_OFFSET:])["head_id"], np.uint8)
+        else:
+            ids = np.array([r.header.head_id for r in self.records], dtype=np.uint8)
+        ids.setflags(write=False)
+        return ids
 
     @property
     def n_samples(self) -> int:
