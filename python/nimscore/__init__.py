@@ -19,6 +19,7 @@ import numpy as _numpy  # noqa: F401  # before _core: a signal here is a plain K
 from . import errors
 from ._core import __version__  # from rust/Cargo.toml, the one version
 from .echo import (
+    HEAD_PARAMS,
     NO_BOTTOM_REASONS,
     ROBUST_PARAMS,
     SCANNING_HEAD_PARAMS,
@@ -30,6 +31,7 @@ from .echo import (
     cluster_1d,
     dominant_periods,
     er_filter,
+    head_params,
     local_maxima,
     mr_filter,
     nn_filter,
@@ -58,6 +60,7 @@ from .semantic import (
 )
 
 __all__ = [
+    "HEAD_PARAMS",
     "NO_BOTTOM_REASONS",
     "ROBUST_PARAMS",
     "SCANNING_HEAD_PARAMS",
@@ -82,6 +85,7 @@ __all__ = [
     "errors",
     "fit_ticks_per_metre",
     "gray_codes",
+    "head_params",
     "label_sediment",
     "local_maxima",
     "mr_filter",

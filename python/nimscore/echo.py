@@ -12,9 +12,10 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from . import _core, validate
-from .errors import InputError
+from .errors import InputError, InputTypeError
 
 __all__ = [
+    "HEAD_PARAMS",
     "NO_BOTTOM_REASONS",
     "ROBUST_PARAMS",
     "SCANNING_HEAD_PARAMS",
@@ -26,6 +27,7 @@ __all__ = [
     "cluster_1d",
     "dominant_periods",
     "er_filter",
+    "head_params",
     "local_maxima",
     "mr_filter",
     "nn_filter",
@@ -461,6 +463,72 @@ def _echo_dtype(echo: Any) -> type:
     return np.uint8 if getattr(echo, "dtype", None) == np.uint8 else np.float64
 
 
+#: Robust-mode parameters of each Imagenex 852 head, by head ID (reply byte 3): what
+#: the head's range is. 0x10, the scanning head: the first target, as the head's own
+#: profile reports it (:data:`SCANNING_HEAD_PARAMS`, the same dict); 0x11, the echo
+#: sounder: the bed (``{}``: the defaults, :data:`ROBUST_PARAMS`). Other IDs are
+#: echo sounders too (:func:`head_params`).
+#: (The IDs are those of ``nimscore.devices.sonar852.codec``, a layer up: a test
+#: checks them against it.)
+HEAD_PARAMS: dict[int, dict[str, float]] = {
+    0x10: SCANNING_HEAD_PARAMS,
+    0x11: {},
+}
+
+_ECHO_SOUNDER_ID = 0x11
+
+
+def head_params(head_id: int) -> dict[str, float]:
+    """The robust-mode parameters of an 852 head's definition of its range (a copy).
+
+    Parameters
+    ----------
+    head_id : int
+        The head ID of the head's replies, 0..255 (``Record852.header.head_id``,
+        ``Recording852.head_id``). docs/devices-852.md and docs/field-survey.md give
+        0x10 for the scanning head and "0x11.." for an echo sounder: every ID but 0x10
+        is taken as an echo sounder (as ``nimscore.survey.pipeline.head_name`` does),
+        whose range is the bed.
+
+    Returns
+    -------
+    dict
+        ``HEAD_PARAMS[0x10]`` for the scanning head, else ``HEAD_PARAMS[0x11]`` (empty:
+        the defaults); a new dict each call.
+
+    Raises
+    ------
+    InputTypeError, InputError
+        A head ID that is not an integer in 0..255.
+
+    Examples
+    --------
+    >>> import nimscore
+    >>> nimscore.head_params(0x10) == nimscore.SCANNING_HEAD_PARAMS
+    True
+    >>> nimscore.head_params(0x11), nimscore.head_params(0x13)
+    ({}, {})
+    """
+    hid = validate.integer("head_id", head_id, lo=0, hi=0xFF)
+    return dict(HEAD_PARAMS.get(hid, HEAD_PARAMS[_ECHO_SOUNDER_ID]))
+
+
+def _one_value(rec: Any, column: str, what: str) -> Any:
+    """The one value of a recording's per-ping ``column``; refuses one that changes."""
+    try:
+        values = np.unique(np.asarray(getattr(rec, column)))
+    except AttributeError as exc:
+        raise InputTypeError("rec", f"is not a Recording852 ({exc})") from exc
+    if len(values) != 1:
+        shown = ", ".join(f"{v:g}" if column == "range_m" else f"0x{int(v):02X}" for v in values)
+        raise InputError(
+            "rec",
+            f"the {what} changes within the recording ({shown}); one EchoProcessor has one: "
+            "process each part with its own (EchoProcessor.for_head)",
+        )
+    return values[0]
+
+
 class EchoProcessor:
     """The range pipeline for one sonar setting.
 
@@ -517,6 +585,120 @@ class EchoProcessor:
         self.params = dict(params)
         self._core = _core.EchoProcessor(mode, self.range_m, self.n_samples, core_params)
         self._resolution = self.range_m / self.n_samples
+
+    @classmethod
+    def for_head(
+        cls,
+        head_id: int,
+        range_m: float,
+        n_samples: int = 500,
+        mode: str = "robust",
+        **params: Any,
+    ) -> EchoProcessor:
+        """The range pipeline with the head's definition of its range.
+
+        Robust mode starts from :func:`head_params` of `head_id` (the scanning head,
+        0x10: the first target, :data:`SCANNING_HEAD_PARAMS`; an echo sounder, any
+        other ID: the bed, the defaults); keyword arguments override it. Seed mode has
+        parameters of its own and ignores the head.
+
+        Parameters
+        ----------
+        head_id : int
+            The head ID of the head's replies (0..255).
+        range_m, n_samples, mode
+            As for :class:`EchoProcessor`.
+        **params
+            Parameters of the mode, over the head's.
+
+        Returns
+        -------
+        EchoProcessor
+
+        Raises
+        ------
+        InputTypeError, InputError
+            A bad head ID, or any argument :class:`EchoProcessor` refuses.
+
+        Examples
+        --------
+        >>> import nimscore
+        >>> nimscore.EchoProcessor.for_head(0x10, 30.0, 252).params["lam"]
+        0.1
+        >>> nimscore.EchoProcessor.for_head(0x10, 30.0, 252, lam=2.0).params["lam"]
+        2.0
+        >>> nimscore.EchoProcessor.for_head(0x11, 10.0)
+        EchoProcessor(10.0, n_samples=500, mode='robust')
+        >>> nimscore.EchoProcessor.for_head(0x10, 10.0, mode="seed")
+        EchoProcessor(10.0, n_samples=500, mode='seed')
+        """
+        base = head_params(head_id)  # checked in either mode
+        if mode != "robust":  # seed mode's parameters are its own
+            base = {}
+        return cls(range_m, n_samples, mode, **{**base, **params})
+
+    @classmethod
+    def for_recording(cls, rec: Any, mode: str = "robust", **params: Any) -> EchoProcessor:
+        """The range pipeline of a recording: its range setting, sample count and head.
+
+        :meth:`for_head` with the recording's head, range setting and samples per
+        ping: a scanning-head recording's ranges are the first targets, an echo
+        sounder's the bed; keyword arguments override the head's parameters.
+
+        Parameters
+        ----------
+        rec : nimscore.io.Recording852
+            Its ``range_m``, ``n_samples`` and ``head_id``.
+        mode : {"robust", "seed"}
+            Seed mode ignores the head (a recording that changes head is accepted).
+        **params
+            Parameters of the mode, over the head's.
+
+        Returns
+        -------
+        EchoProcessor
+
+        Raises
+        ------
+        InputError
+            The range setting changes within the recording, or (robust mode) the head
+            does: one processor has one of each (group the pings and use
+            :meth:`for_head` for each group); or any argument :class:`EchoProcessor`
+            refuses.
+        InputTypeError
+            `rec` is not a recording.
+
+        Examples
+        --------
+        >>> import numpy as np, nimscore
+        >>> from nimscore.devices.sonar852 import encode_reply
+        >>> from nimscore.io import Recording852, encode_shot
+        >>> from nimscore.io.layout852 import parse_shot
+        >>> def recording(*heads):
+        ...     frames = [encode_reply(np.zeros(252, np.uint8), head_id=h, range_m=30)
+        ...               for h in heads]
+        ...     return Recording852([parse_shot(encode_shot(f)) for f in frames])
+        >>> scanning = nimscore.EchoProcessor.for_recording(recording(0x10, 0x10))
+        >>> scanning.range_m, scanning.n_samples, scanning.params == nimscore.SCANNING_HEAD_PARAMS
+        (30.0, 252, True)
+        >>> nimscore.EchoProcessor.for_recording(recording(0x11), k_sigma=4.0)
+        EchoProcessor(30.0, n_samples=252, mode='robust', k_sigma=4.0)
+        >>> nimscore.EchoProcessor.for_recording(recording(0x10, 0x11))  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        nimscore.errors.InputError: rec: the head changes within the recording (0x10, 0x11); ...
+        >>> nimscore.EchoProcessor.for_recording(recording(0x10, 0x11), mode="seed")
+        EchoProcessor(30.0, n_samples=252, mode='seed')
+        """
+        range_m = float(_one_value(rec, "range_m", "range setting"))
+        try:
+            n_samples = int(rec.n_samples)
+        except AttributeError as exc:
+            raise InputTypeError("rec", f"is not a Recording852 ({exc})") from exc
+        if mode != "robust":  # seed mode (or a bad mode, which the constructor names)
+            return cls(range_m, n_samples, mode, **params)
+        head = int(_one_value(rec, "head_id", "head"))
+        return cls.for_head(head, range_m, n_samples, mode, **params)
 
     @property
     def resolution_m(self) -> float:

@@ -1,0 +1,120 @@
+"""The head chooses the target: a scanning head's range is the first target, an echo
+sounder's the bed.
+
+Every 852 reply names its head (0x10 the scanning head, 0x11.. an echo sounder); with
+no ``--preset`` (``auto``) the commands range a recording with its head's definition
+(``nimscore.HEAD_PARAMS``). On the real recordings: the HANSE scanning head with no
+flag gives what ``--preset scanning-head`` gives, the CIDCO echo sounder what
+``--preset default`` gives.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import nimscore
+from nimscore.devices.sonar852 import encode_reply
+from nimscore.devices.sonar852.codec import SCANNING_HEAD_ID
+from nimscore.errors import InputError, InputTypeError, NimscoreError
+from nimscore.io import Recording852, encode_shot
+from nimscore.io.layout852 import parse_shot
+
+
+def _shots(heads, ranges=None, n=252):
+    """``.852`` shots, one per head ID (a bed echo at 40% of the range)."""
+    ranges = ranges or [30] * len(heads)
+    echo = np.zeros(n, np.uint8)
+    echo[:8] = 40
+    echo[int(0.4 * n) : int(0.4 * n) + 4] = 110
+    return [
+        encode_shot(encode_reply(echo, head_id=h, range_m=r))
+        for h, r in zip(heads, ranges, strict=True)
+    ]
+
+
+def _recording(heads, ranges=None, n=252):
+    """A recording of :func:`_shots`."""
+    return Recording852([parse_shot(s) for s in _shots(heads, ranges, n)])
+
+
+# --- the head's parameters ---------------------------------------------------------------
+
+
+def test_head_params_by_head_id():
+    assert set(nimscore.HEAD_PARAMS) == {SCANNING_HEAD_ID, 0x11}
+    assert nimscore.HEAD_PARAMS[SCANNING_HEAD_ID] is nimscore.SCANNING_HEAD_PARAMS
+    assert nimscore.head_params(0x10) == nimscore.SCANNING_HEAD_PARAMS
+    assert nimscore.head_params(0x11) == {}
+    # docs/devices-852.md: 0x11.. are echo sounders; any ID but 0x10 is one
+    for hid in (0x00, 0x12, 0x15, 0xFF):
+        assert nimscore.head_params(hid) == {}
+    # a copy: changing it changes no table
+    p = nimscore.head_params(0x10)
+    p["lam"] = 99.0
+    assert nimscore.SCANNING_HEAD_PARAMS["lam"] != 99.0
+    with pytest.raises(InputError, match="head_id"):
+        nimscore.head_params(0x100)
+    with pytest.raises(InputTypeError, match="head_id"):
+        nimscore.head_params(16.0)
+
+
+def test_for_head_gives_the_heads_parameters_and_keywords_override():
+    scanning = nimscore.EchoProcessor.for_head(0x10, 30.0, 252)
+    assert scanning.params == nimscore.SCANNING_HEAD_PARAMS
+    assert (scanning.range_m, scanning.n_samples, scanning.mode) == (30.0, 252, "robust")
+    over = nimscore.EchoProcessor.for_head(0x10, 30.0, 252, lam=2.0, k_sigma=5.0)
+    assert over.params == {**nimscore.SCANNING_HEAD_PARAMS, "lam": 2.0, "k_sigma": 5.0}
+    assert nimscore.EchoProcessor.for_head(0x11, 10.0).params == {}
+    assert nimscore.EchoProcessor.for_head(0x11, 10.0, k_sigma=4.0).params == {"k_sigma": 4.0}
+    # seed mode ignores the head (its parameters are its own) but still checks the ID
+    assert nimscore.EchoProcessor.for_head(0x10, 10.0, mode="seed").params == {}
+    with pytest.raises(InputError, match="head_id"):
+        nimscore.EchoProcessor.for_head(-1, 10.0, mode="seed")
+    # the same ranges as the constructor with the head's parameters
+    rec = _recording([0x10] * 3)
+    want = nimscore.EchoProcessor(30.0, 252, **nimscore.SCANNING_HEAD_PARAMS)
+    np.testing.assert_array_equal(
+        scanning.process_batch(rec.echoes).range_m, want.process_batch(rec.echoes).range_m
+    )
+
+
+def test_for_recording_reads_range_samples_and_head(scanning, echosounder):
+    hanse = nimscore.EchoProcessor.for_recording(scanning)
+    assert (hanse.range_m, hanse.n_samples) == (30.0, 252)
+    assert hanse.params == nimscore.SCANNING_HEAD_PARAMS
+    cidco = nimscore.EchoProcessor.for_recording(echosounder)
+    assert (cidco.range_m, cidco.n_samples, cidco.params) == (10.0, 500, {})
+    over = nimscore.EchoProcessor.for_recording(scanning, bed_min_excess=0.0)
+    assert over.params == {**nimscore.SCANNING_HEAD_PARAMS, "bed_min_excess": 0.0}
+    assert nimscore.EchoProcessor.for_recording(scanning, mode="seed").params == {}
+
+
+def test_a_recording_that_mixes_heads_or_ranges_is_refused():
+    mixed = _recording([0x10, 0x11, 0x10])
+    with pytest.raises(InputError, match=r"head changes within the recording \(0x10, 0x11\)"):
+        nimscore.EchoProcessor.for_recording(mixed)
+    with pytest.raises(NimscoreError):  # the tree's root catches it too
+        nimscore.EchoProcessor.for_recording(mixed, lam=1.0)
+    # seed mode ignores the head, so the head may change
+    assert nimscore.EchoProcessor.for_recording(mixed, mode="seed").mode == "seed"
+    ranges = _recording([0x11, 0x11], ranges=[10, 20])
+    with pytest.raises(InputError, match=r"range setting changes within the recording \(10, 20\)"):
+        nimscore.EchoProcessor.for_recording(ranges)
+    with pytest.raises(InputTypeError, match="rec"):
+        nimscore.EchoProcessor.for_recording(object())
+
+
+def test_recording_head_id_column(scanning, echosounder, tmp_path):
+    from nimscore.io import read_852
+
+    assert set(scanning.head_id.tolist()) == {0x10} and len(scanning.head_id) == len(scanning)
+    assert set(echosounder.head_id.tolist()) == {0x11}
+    assert not scanning.head_id.flags.writeable
+    # the fast path's column and the records' own head IDs are the same
+    rec = _recording([0x10, 0x11, 0x13])
+    path = tmp_path / "mixed.852"  # shots of three heads, as no nimscore writer makes
+    path.write_bytes(b"".join(_shots([0x10, 0x11, 0x13])))
+    fast = read_852(path)
+    assert fast.head_id.tolist() == [0x10, 0x11, 0x13] == rec.head_id.tolist()
+    assert fast.head_id.tolist() == [r.header.head_id for r in fast.records]
