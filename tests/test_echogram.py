@@ -332,7 +332,8 @@ def test_cli_preset_scanning_head(tmp_path, capsys):
     proc = nimscore.EchoProcessor(30.0, 252, **nimscore.SCANNING_HEAD_PARAMS)
     expected = proc.process_batch(rec.echoes).range_m
     np.testing.assert_array_equal(eg.bottom_m, expected)
-    assert not np.array_equal(load_echogram(SCANNING).bottom_m, expected, equal_nan=True)
+    default = load_echogram(SCANNING, preset="default").bottom_m  # the bed's definition
+    assert not np.array_equal(default, expected, equal_nan=True)
     for x in ("time", "ping"):
         out = tmp_path / f"preset-{x}.png"
         argv = ["echogram", str(SCANNING), "--preset", "scanning-head", "--x", x]

@@ -10,6 +10,11 @@ flag gives what ``--preset scanning-head`` gives, the CIDCO echo sounder what
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -19,6 +24,8 @@ from nimscore.devices.sonar852.codec import SCANNING_HEAD_ID
 from nimscore.errors import InputError, InputTypeError, NimscoreError
 from nimscore.io import Recording852, encode_shot
 from nimscore.io.layout852 import parse_shot
+
+from .conftest import ECHOSOUNDER, SCANNING
 
 
 def _shots(heads, ranges=None, n=252):
@@ -118,3 +125,73 @@ def test_recording_head_id_column(scanning, echosounder, tmp_path):
     fast = read_852(path)
     assert fast.head_id.tolist() == [0x10, 0x11, 0x13] == rec.head_id.tolist()
     assert fast.head_id.tolist() == [r.header.head_id for r in fast.records]
+
+
+# --- the commands: no flag is the head's definition ----------------------------------------
+
+CLI = [sys.executable, "-m", "nimscore"]
+# The child imports the very package this process imported (installed or not).
+ENV = {
+    **os.environ,
+    "PYTHONPATH": os.pathsep.join(
+        [str(Path(nimscore.__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")]
+    ),
+}
+
+
+def run(*args, check=True):
+    return subprocess.run(
+        [*CLI, *args], capture_output=True, text=True, timeout=120, check=check, env=ENV
+    )
+
+
+def _ranges(path, *flags):
+    """The ``range_m`` column of ``nimscore ranges`` (as printed)."""
+    res = run("ranges", str(path), *flags)
+    return [line.split("\t")[2] for line in res.stdout.splitlines()[1:]]
+
+
+def test_ranges_with_no_flag_use_the_heads_definition():
+    hanse = _ranges(SCANNING)
+    assert len(hanse) == 1744
+    assert hanse == _ranges(SCANNING, "--preset", "auto")
+    assert hanse == _ranges(SCANNING, "--preset", "scanning-head")
+    assert hanse != _ranges(SCANNING, "--preset", "default")
+    cidco = _ranges(ECHOSOUNDER)
+    assert len(cidco) == 917
+    assert cidco == _ranges(ECHOSOUNDER, "--preset", "default")
+    assert cidco != _ranges(ECHOSOUNDER, "--preset", "scanning-head")
+    # sonar replay is the same command; seed mode ignores the head
+    assert run("sonar", "replay", str(SCANNING)).stdout == run("ranges", str(SCANNING)).stdout
+    seed = run("ranges", str(SCANNING), "--mode", "seed")
+    assert (
+        seed.stdout == run("ranges", str(SCANNING), "--mode", "seed", "--preset", "default").stdout
+    )
+    # -v says which definition was used
+    verbose = run("-v", "ranges", str(SCANNING)).stderr
+    assert "head 0x10 (scanning head): the first target" in verbose
+
+
+def test_ranges_refuse_a_file_that_mixes_heads_unless_a_preset_is_given(tmp_path):
+    path = tmp_path / "mixed.852"
+    path.write_bytes(b"".join(_shots([0x10, 0x11, 0x10])))
+    res = run("ranges", str(path), check=False)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "mixed.852: the head changes within the file (0x10, 0x11)" in res.stderr
+    assert "--preset default" in res.stderr
+    for preset in ("default", "scanning-head"):
+        assert len(run("ranges", str(path), "--preset", preset).stdout.splitlines()) == 4
+
+
+def test_echogram_with_no_flag_uses_the_heads_definition(scanning, echosounder):
+    from nimscore.cli.echogram import load_echogram
+
+    want = nimscore.EchoProcessor.for_recording(scanning).process_batch(scanning.echoes)
+    np.testing.assert_array_equal(load_echogram(SCANNING).bottom_m, want.range_m)
+    np.testing.assert_array_equal(
+        load_echogram(SCANNING).bottom_m, load_echogram(SCANNING, preset="scanning-head").bottom_m
+    )
+    np.testing.assert_array_equal(
+        load_echogram(ECHOSOUNDER, sound_speed_m_s=1500.0).bottom_m,
+        nimscore.EchoProcessor(10.0).process_batch(echosounder.echoes).range_m,
+    )

@@ -169,7 +169,7 @@ def test_cli_scanning_head_preset():
         both = [(float(r[2]), float(r[4])) for r in rows if r[4] != "nan"]
         return np.mean([abs(a - b) <= 0.24 for a, b in both])
 
-    code, plain, _ = ranges()
+    code, plain, _ = ranges("--preset", "default")  # the echo sounder's definition
     code2, tuned, _ = ranges("--preset", "scanning-head")
     assert code == code2 == 0
     assert agree(tuned) > 0.7 > 0.3 > agree(plain)

@@ -5,6 +5,11 @@ The range axis and the bottom lines are in metres at the water's sound speed
 ``--water-temp``, else the recording's header value, else 1500 m/s with a
 warning, as ``nimscore ranges`` (:func:`nimscore.sound.resolve_sound_speed`).
 
+The bottom line is the echo core's range with the recording's head's definition
+unless ``--preset`` says otherwise (``auto``, the default: a scanning head's first
+target, an echo sounder's bed; ``default``: the bed on any recording; ``scanning-head``:
+:data:`nimscore.SCANNING_HEAD_PARAMS` on any recording), as ``nimscore ranges``.
+
 Every recording draws: times are used as recorded (backward steps included, nothing
 sorted), and a file with records whose date/time did not parse (``NaT``) draws
 against the ping index with a logged note (``--x ping`` asks for that axis outright).
@@ -30,14 +35,18 @@ from typing import Any
 
 from ..echogram import Echogram
 from ..errors import InputError, NimscoreError
-from .sonar import add_sound_speed_args, recording_sound_speed, sound_speed_note
+from .sonar import (
+    PRESET_HELP,
+    PRESETS,
+    add_sound_speed_args,
+    preset_params,
+    recording_sound_speed,
+    sound_speed_note,
+)
 
 __all__ = ["PRESETS", "add_echogram_command", "load_echogram", "write_echogram"]
 
 log = logging.getLogger("nimscore.echogram")
-
-#: ``--preset`` names: the echo core's parameters for the bottom line.
-PRESETS = ("default", "scanning-head")
 
 
 def write_echogram(
@@ -81,24 +90,29 @@ def load_echogram(
     path: str | os.PathLike[str],
     *,
     mode: str = "robust",
-    preset: str = "default",
+    preset: str = "auto",
     allow_truncated: bool = False,
     sound_speed_m_s: float | None = None,
     water_temp_c: float | None = None,
 ) -> Echogram:
     """The echogram of a ``.852`` file, with the echo core's bottom computed.
 
-    ``preset="scanning-head"`` finds the bottom with
-    :data:`nimscore.SCANNING_HEAD_PARAMS` (robust mode only), as ``nimscore ranges
-    --preset scanning-head`` does. The range axis and the bottoms are in metres at
-    ``sound_speed_m_s``, else the fresh-water speed at ``water_temp_c``, else the
-    recording's header value, else 1500 m/s (with a logged warning).
+    ``preset="auto"`` finds the bottom with the recording's head's definition
+    (:func:`nimscore.echo.head_params`: a scanning head's first target, an echo
+    sounder's bed), ``"default"`` with the robust defaults (the bed) and
+    ``"scanning-head"`` with :data:`nimscore.SCANNING_HEAD_PARAMS` (robust mode only),
+    as ``nimscore ranges --preset`` does (:data:`nimscore.cli.sonar.PRESETS`). The
+    range axis and the bottoms are in metres at ``sound_speed_m_s``, else the
+    fresh-water speed at ``water_temp_c``, else the recording's header value, else
+    1500 m/s (with a logged warning).
 
     Raises
     ------
     InputError
         An unknown preset, ``scanning-head`` with ``mode="seed"``, a sound speed
         outside 1300-1700 m/s or a temperature outside 0-95 degC.
+    NimscoreError
+        ``preset="auto"`` (robust mode) on a recording whose head changes.
     FormatError, OSError
         As :func:`nimscore.io.read_852`.
     """
@@ -122,19 +136,17 @@ def _load(
     water_temp_c: float | None,
 ) -> tuple[Echogram, str]:
     """:func:`load_echogram`, and where its sound speed came from."""
-    from ..echo import SCANNING_HEAD_PARAMS
     from ..io import read_852
 
     if preset not in PRESETS:
         raise InputError("preset", f"must be one of {', '.join(PRESETS)}, got {preset!r}")
     if preset == "scanning-head" and mode != "robust":
         raise InputError("preset", "scanning-head is a set of robust-mode parameters")
-    params = SCANNING_HEAD_PARAMS if preset == "scanning-head" else {}
     rec = read_852(path, allow_truncated=allow_truncated)
     c, source = recording_sound_speed(rec, sound_speed_m_s, water_temp_c)
     log.info("%s: sound speed %.2f m/s (%s)", path, c, source)
     eg = Echogram.from_recording(rec, sound_speed_m_s=c)
-    eg.compute_bottom(mode=mode, **params)
+    eg.compute_bottom(mode=mode, **preset_params(rec, preset, mode, path))
     return eg, source
 
 
@@ -192,11 +204,7 @@ def add_echogram_command(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--db", action="store_true", help="colour by intensity in dB")
     p.add_argument("--mode", choices=["robust", "seed"], default="robust", help="bottom finder")
     p.add_argument(
-        "--preset",
-        choices=PRESETS,
-        default="default",
-        help="robust-mode parameters of the bottom line: default (a downward echo sounder) "
-        "or scanning-head (nimscore.SCANNING_HEAD_PARAMS: first strong echo of a sideways scan)",
+        "--preset", choices=PRESETS, default="auto", help=f"the bottom line's {PRESET_HELP}"
     )
     p.add_argument(
         "--x",

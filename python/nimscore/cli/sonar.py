@@ -1,6 +1,11 @@
 """``nimscore ranges``, ``nimscore sonar ping|record|replay`` and ``nimscore sim sonar``.
 
-``ranges`` / ``sonar replay`` report ranges in metres at the water's sound speed
+``ranges`` / ``sonar replay`` range each ping with the recording's head's definition
+of its range unless ``--preset`` says otherwise (:data:`PRESETS`): a scanning head's
+range is the first target, what its own profile reports
+(:data:`nimscore.SCANNING_HEAD_PARAMS`), an echo sounder's the bed (the robust
+defaults); ``sonar ping`` ranges the reply with its head's. They report ranges in
+metres at the water's sound speed
 ``c``: the head's ranges (timed for 1500 m/s) times ``c / 1500``, with ``c``
 from ``--sound-speed``, else ``--water-temp`` (Marczak 1997), else the
 recording's own header value, else 1500 m/s with a warning
@@ -30,15 +35,91 @@ from ..progress import Progress
 from ._signals import long_running, until_stopped
 
 __all__ = [
+    "PRESETS",
     "add_sim_sonar_command",
     "add_sonar_commands",
     "add_sound_speed_args",
     "header_sound_speed",
+    "preset_params",
     "recording_sound_speed",
     "sound_speed_note",
 ]
 
 log = logging.getLogger("nimscore")
+
+#: ``--preset`` of the commands that range a recording (``ranges``, ``sonar replay``,
+#: ``echogram``): ``auto`` (the default), the definition of the head that recorded it
+#: (:func:`nimscore.echo.head_params`: 0x10, the scanning head, the first target; an
+#: echo sounder, the bed); ``default``, the echo sounder's (the robust defaults) on any
+#: recording; ``scanning-head``, :data:`nimscore.SCANNING_HEAD_PARAMS` on any recording.
+PRESETS = ("auto", "default", "scanning-head")
+
+#: The ``--preset`` help text of those commands.
+PRESET_HELP = (
+    "robust-mode parameters: auto (default: the recording's head decides; a scanning "
+    "head's range is the first target, as its own profile reports it, an echo "
+    "sounder's the bed), default (an echo sounder's, on any recording) or scanning-head "
+    "(nimscore.SCANNING_HEAD_PARAMS: the first strong echo, on any recording)"
+)
+
+
+def preset_params(rec: Any, preset: str, mode: str, path: Any) -> dict[str, float]:
+    """The robust-mode parameters that ``--preset`` gives a recording's pings.
+
+    ``auto``: :func:`nimscore.echo.head_params` of the recording's one head ID (none
+    in seed mode, whose parameters are its own); ``scanning-head``:
+    :data:`nimscore.SCANNING_HEAD_PARAMS`; ``default``: none (the robust defaults).
+    The commands refuse ``scanning-head`` with seed mode themselves, each in its words.
+
+    Raises
+    ------
+    InputError
+        An unknown preset.
+    NimscoreError
+        ``auto`` in robust mode on a recording whose head changes within the file
+        (the message names the file, the heads and the presets that take it).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from types import SimpleNamespace as R
+    >>> preset_params(R(head_id=np.array([0x11, 0x11])), "auto", "robust", "a.852")
+    {}
+    >>> preset_params(R(head_id=np.array([0x10])), "auto", "robust", "b.852")["lam"]
+    0.1
+    >>> preset_params(R(head_id=np.array([0x10, 0x11])), "auto", "robust", "c.852")
+    ... # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    nimscore.errors.NimscoreError: c.852: the head changes within the file (0x10, 0x11): ...
+    """
+    from ..devices.sonar852.codec import SCANNING_HEAD_ID
+    from ..echo import SCANNING_HEAD_PARAMS, head_params
+    from ..errors import InputError
+
+    if preset not in PRESETS:
+        raise InputError("preset", f"must be one of {', '.join(PRESETS)}, got {preset!r}")
+    if preset == "scanning-head":
+        return dict(SCANNING_HEAD_PARAMS)
+    if preset == "default" or mode != "robust":
+        return {}
+    heads = sorted({int(h) for h in rec.head_id})
+    if len(heads) != 1:
+        raise NimscoreError(
+            f"{path}: the head changes within the file "
+            f"({', '.join(f'0x{h:02X}' for h in heads)}): --preset auto has no one "
+            "definition of the range for it; give --preset default (the bed) or "
+            "scanning-head (the first target)"
+        )
+    scanning = heads[0] == SCANNING_HEAD_ID
+    log.info(
+        "%s: head 0x%02X (%s): %s (--preset auto)",
+        path,
+        heads[0],
+        "scanning head" if scanning else "echo sounder",
+        "the first target, nimscore.SCANNING_HEAD_PARAMS" if scanning else "the bed",
+    )
+    return head_params(heads[0])
 
 
 def header_sound_speed(rec: Any) -> float | None:
@@ -139,12 +220,15 @@ def _write_ranges(
     csv: bool,
     allow_truncated: bool,
     out: TextIO,
-    preset: str = "default",
+    preset: str = "auto",
     *,
     sound_speed_m_s: float | None = None,
     water_temp_c: float | None = None,
 ) -> int:
     """The range table of a recording: ``range_m`` and ``device_m`` in metres at ``c``.
+
+    The robust-mode parameters are :func:`preset_params`' (``auto``: the recording's
+    head's definition).
 
     Columns ``ping, time, range_m, confidence, device_m, reason, rejected_m``.
     A ping with no bottom (:attr:`nimscore.echo.PingResult.reason` not empty,
@@ -152,18 +236,18 @@ def _write_ranges(
     reason; ``rejected_m`` is the candidate it rejected (metres at ``c``, nan
     when none). A ping with a bed has an empty reason.
     """
-    from ..echo import SCANNING_HEAD_PARAMS, EchoProcessor
+    from ..echo import EchoProcessor
     from ..io import read_852
     from ..sound import range_scale
 
     if preset == "scanning-head" and mode != "robust":
         raise NimscoreError("--preset scanning-head is a set of robust-mode parameters")
-    params = SCANNING_HEAD_PARAMS if preset == "scanning-head" else {}
 
     rec = read_852(path, allow_truncated=allow_truncated)
     ranges = {float(r) for r in rec.range_m}
     if len(ranges) != 1:
         raise NimscoreError(f"{path}: range setting changes within the file ({sorted(ranges)})")
+    params = preset_params(rec, preset, mode, path)
     c, source = recording_sound_speed(rec, sound_speed_m_s, water_temp_c)
     sys.stderr.write(sound_speed_note(f"nimscore ranges: {path}", c, source))
     scale = range_scale(c)
@@ -237,7 +321,9 @@ def _sonar_ping(args: argparse.Namespace) -> int:
     s = _settings(args)
     with Sonar852(args.port, s, timeout=args.timeout) as sonar:
         r = sonar.ping()
-    rng = EchoProcessor(float(s.range_m), len(r.echo)).process(r.echo) if len(r.echo) else None
+    rng = None
+    if len(r.echo):  # the range as the head that replied defines it
+        rng = EchoProcessor.for_head(r.head_id, float(s.range_m), len(r.echo)).process(r.echo)
     out = sys.stdout
     out.write(f"{r.kind} head={r.head_id:#04x} status={r.status:#04x} ")
     out.write(f"angle={r.head_angle_deg:.2f} range={r.range_m} m ")
@@ -306,13 +392,7 @@ def _settings_args(p: argparse.ArgumentParser) -> None:
 def _replay_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", help="the .852 file")
     p.add_argument("--mode", choices=["robust", "seed"], default="robust")
-    p.add_argument(
-        "--preset",
-        choices=["default", "scanning-head"],
-        default="default",
-        help="robust-mode parameters: default (a downward echo sounder) or scanning-head "
-        "(first strong echo of a sideways scan)",
-    )
+    p.add_argument("--preset", choices=PRESETS, default="auto", help=PRESET_HELP)
     p.add_argument("--csv", action="store_true", help="comma-separated instead of tabs")
     p.add_argument("--allow-truncated", action="store_true", help="drop a partial last record")
     add_sound_speed_args(p)
@@ -327,7 +407,7 @@ def add_sonar_commands(subparsers: Any) -> None:
     sonar = subparsers.add_parser("sonar", help="talk to an Imagenex 852").add_subparsers(
         dest="sonar_command", required=True
     )
-    p = sonar.add_parser("ping", help="one ping, decoded")
+    p = sonar.add_parser("ping", help="one ping, decoded, ranged as its head defines it")
     _settings_args(p)
     p.set_defaults(func=_sonar_ping)
     p = sonar.add_parser("record", help="record pings to a .852 file")
