@@ -52,10 +52,10 @@ def archive_dir(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
 
 
 def _expected(path: Path, sound_speed: float | None = None) -> dict[str, np.ndarray]:
-    """What the store must hold for a file: process_batch on the whole file, scaled."""
+    """What the store must hold for a file: process_batch on the whole file with its
+    head's definition (the default preset, auto), scaled."""
     rec = read_852(path)
-    (setting,) = set(rec.range_m.tolist())
-    batch = EchoProcessor(setting, rec.n_samples).process_batch(rec.echoes)
+    batch = EchoProcessor.for_recording(rec).process_batch(rec.echoes)
     if sound_speed is None:
         speeds = [r.sound_velocity_m_s for r in rec.records if r.sound_velocity_set]
         sound_speed = speeds[0] if speeds else 1500.0
@@ -176,6 +176,8 @@ def test_presets() -> None:
     assert processor_settings("seed") == ("seed", {})
     mode, params = processor_settings("scanning-head")
     assert mode == "robust" and params["lam"] == 0.1
+    assert processor_settings("auto", 0x10) == processor_settings("scanning-head")
+    assert processor_settings("auto", 0x11) == processor_settings("robust") == ("robust", {})
 
 
 # -- the store, without Dask ----------------------------------------------------------
@@ -351,7 +353,7 @@ def test_store_reads_with_xarray(one_shot: tuple[Path, dict[str, object]]) -> No
     done = ds["status"].values == "done"
     assert int(ds["n_pings"].values[done].sum()) == summary["pings"]
     opened = open_archive(store)  # the pings only, without empty slots
-    assert opened.attrs["nimscore_archive"]["preset"] == "robust"
+    assert opened.attrs["nimscore_archive"]["preset"] == "auto"
     assert opened.sizes["ping"] == summary["pings"]
     full = ds["file"].values >= 0
     np.testing.assert_array_equal(opened["range_m"].values, ds["range_m"].values[full])

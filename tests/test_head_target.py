@@ -195,3 +195,31 @@ def test_echogram_with_no_flag_uses_the_heads_definition(scanning, echosounder):
         load_echogram(ECHOSOUNDER, sound_speed_m_s=1500.0).bottom_m,
         nimscore.EchoProcessor(10.0).process_batch(echosounder.echoes).range_m,
     )
+
+
+def test_archive_task_uses_each_files_head_by_default(tmp_path):
+    from nimscore.archive import FileResult, TaskSettings, process_file
+
+    for path, params in ((SCANNING, nimscore.SCANNING_HEAD_PARAMS), (ECHOSOUNDER, {})):
+        rec = nimscore.io.read_852(path)
+        want = nimscore.EchoProcessor(float(rec.range_m[0]), rec.n_samples, **params)
+        want_m = want.process_batch(rec.echoes).range_m
+        got = process_file(path, TaskSettings(sound_speed_m_s=1500.0))
+        assert isinstance(got, FileResult) and TaskSettings().preset == "auto"
+        np.testing.assert_array_equal(got.range_m, want_m, err_msg=path.name)
+    # robust keeps meaning the echo sounder's parameters on any file
+    robust = process_file(SCANNING, TaskSettings(preset="robust", sound_speed_m_s=1500.0))
+    plain = nimscore.EchoProcessor(30.0, 252).process_batch(nimscore.io.read_852(SCANNING).echoes)
+    np.testing.assert_array_equal(robust.range_m, plain.range_m)
+    # a file whose head changes: each ping is ranged with its own head's definition
+    path = tmp_path / "mixed.852"
+    heads = [0x10, 0x11, 0x10, 0x11, 0x11]
+    path.write_bytes(b"".join(_shots(heads)))
+    got = process_file(path, TaskSettings(sound_speed_m_s=1500.0))
+    assert isinstance(got, FileResult)
+    rec = nimscore.io.read_852(path)
+    for head in (0x10, 0x11):
+        rows = np.flatnonzero(np.array(heads) == head)
+        want = nimscore.EchoProcessor.for_head(head, 30.0, 252).process_batch(rec.echoes[rows])
+        np.testing.assert_array_equal(got.range_m[rows], want.range_m)
+    assert got.range_m[0] != got.range_m[1]  # the same echo, two definitions of its range

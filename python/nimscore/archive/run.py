@@ -138,7 +138,7 @@ def process_archive(
     scheduler: str | None = None,
     sound_speed_m_s: float | None = None,
     water_temp_c: float | None = None,
-    preset: str = "robust",
+    preset: str = "auto",
     echoes: bool = False,
     progress: bool = True,
     retry_failed: bool = False,
@@ -165,8 +165,13 @@ def process_archive(
     water_temp_c : float, optional
         Instead of `sound_speed_m_s`: the water temperature (0-95 degC), whose
         fresh-water sound speed (Marczak 1997) is used for every file.
-    preset : {"robust", "seed", "scanning-head"}
-        The echo core's mode and parameters.
+    preset : {"auto", "robust", "seed", "scanning-head"}
+        The echo core's mode and parameters (:data:`nimscore.archive.tasks.PRESETS`):
+        ``auto`` (the default), robust mode with each ping's head's definition of the
+        range, read from the file's records (a scanning head's first target, an echo
+        sounder's bed); ``robust``, the robust defaults (an echo sounder's) on every
+        file; ``seed``; ``scanning-head``, :data:`nimscore.SCANNING_HEAD_PARAMS` on
+        every file. A store keeps the preset it was made with.
     echoes : bool
         Also store the echo amplitudes (about 500 bytes per ping).
     progress : bool

@@ -168,7 +168,8 @@ class ArchiveStore:
     path : str or os.PathLike
         The store's folder (a local or shared file system); created if missing.
     preset : str
-        Echo-core preset of the run (:data:`nimscore.archive.tasks.PRESETS`).
+        Echo-core preset of the run (:data:`nimscore.archive.tasks.PRESETS`; default
+        ``auto``, each ping's head's definition).
     sound_speed_m_s : float, optional
         The sound speed of every file, or None (each file's header, else 1500 m/s).
     echoes : bool
@@ -188,7 +189,7 @@ class ArchiveStore:
         self,
         path: str | os.PathLike[str],
         *,
-        preset: str = "robust",
+        preset: str = "auto",
         sound_speed_m_s: float | None = None,
         echoes: bool = False,
     ) -> None:

@@ -1,5 +1,10 @@
 """The per-file task of an archive run: read one ``.852`` file, range every ping.
 
+With the default preset, ``auto``, each ping is ranged with its head's definition of
+the range (:func:`nimscore.echo.head_params`, read from the file's records: a
+scanning head's first target, an echo sounder's bed), as ``nimscore ranges`` does with
+no ``--preset``.
+
 :func:`process_file` is a pure function of a path and a :class:`TaskSettings`; it
 imports nothing beyond nimscore and NumPy, so a Dask worker (or any process pool)
 can run it, and its results pickle cheaply (a few NumPy arrays per file). It never
@@ -47,10 +52,13 @@ __all__ = [
     "processor_settings",
 ]
 
-#: Preset name -> (echo-core mode, extra parameters). ``robust`` and ``seed`` are the
-#: two modes with their defaults, ``scanning-head`` is robust mode with
-#: :data:`nimscore.echo.SCANNING_HEAD_PARAMS` (as ``nimscore ranges --preset``).
-PRESETS = ("robust", "seed", "scanning-head")
+#: Preset names (:func:`processor_settings`). ``auto`` (the default) is robust mode
+#: with each ping's head's definition (:func:`nimscore.echo.head_params`, from the
+#: file's records); ``robust`` and ``seed`` are the two modes with their defaults
+#: (``robust``: an echo sounder's, the bed, on any file); ``scanning-head`` is robust
+#: mode with :data:`nimscore.echo.SCANNING_HEAD_PARAMS` on any file (as ``nimscore
+#: ranges --preset``).
+PRESETS = ("auto", "robust", "seed", "scanning-head")
 
 #: Plausible header sound speeds, m/s (as ``nimscore ranges`` accepts them).
 _PLAUSIBLE = (1300.0, 1700.0)
@@ -58,17 +66,31 @@ _PLAUSIBLE = (1300.0, 1700.0)
 _HASH_CHUNK = 1 << 20
 
 
-def processor_settings(preset: str) -> tuple[str, dict[str, float]]:
+def processor_settings(preset: str, head_id: int | None = None) -> tuple[str, dict[str, float]]:
     """The echo-core mode and parameters of a preset name (see :data:`PRESETS`).
+
+    ``auto`` needs the pings' `head_id`: robust mode with
+    :func:`nimscore.echo.head_params` of it. The other presets ignore `head_id`.
 
     Raises
     ------
     InputError
-        For an unknown preset.
+        For an unknown preset, or ``auto`` without a head ID.
+
+    Examples
+    --------
+    >>> processor_settings("auto", 0x11), processor_settings("robust", 0x10)
+    (('robust', {}), ('robust', {}))
+    >>> processor_settings("auto", 0x10)[1]["lam"]
+    0.1
     """
-    from ..echo import SCANNING_HEAD_PARAMS
+    from ..echo import SCANNING_HEAD_PARAMS, head_params
     from ..errors import InputError
 
+    if preset == "auto":
+        if head_id is None:
+            raise InputError("head_id", "preset 'auto' takes the pings' head ID")
+        return "robust", head_params(head_id)
     if preset == "robust":
         return "robust", {}
     if preset == "seed":
@@ -85,7 +107,7 @@ class TaskSettings:
     Attributes
     ----------
     preset : str
-        One of :data:`PRESETS`.
+        One of :data:`PRESETS` (default ``auto``: each ping's head's definition).
     sound_speed_m_s : float or None
         The water's sound speed for every file; None: each file's own header value,
         else 1500 m/s (the source is recorded per file).
@@ -96,7 +118,7 @@ class TaskSettings:
         records it (``"given"``, or the water temperature it was computed from).
     """
 
-    preset: str = "robust"
+    preset: str = "auto"
     sound_speed_m_s: float | None = None
     echoes: bool = False
     sound_speed_source: str = "given"
@@ -182,26 +204,30 @@ def header_sound_speed_of(data: Any, n_shots: int, shot_size: int) -> float | No
 
 
 def _ranges(
-    echoes: np.ndarray, range_setting: np.ndarray, preset: str
+    echoes: np.ndarray, range_setting: np.ndarray, preset: str, head_id: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Range (at 1500 m/s), sample index and confidence of every ping, one thread.
 
-    Pings are grouped by range setting (one processor per setting); a ping without
-    samples or with a range setting of 0 has no range.
+    Pings are grouped by range setting and, with preset ``auto``, by head ID (one
+    processor per group: each ping gets its head's definition, as
+    :func:`processor_settings` gives it); a ping without samples or with a range
+    setting of 0 has no range.
     """
     from ..echo import EchoProcessor
 
-    mode, params = processor_settings(preset)
+    processor_settings(preset, 0x11)  # an unknown preset fails before any work
     n = len(echoes)
     rng = np.full(n, np.nan)
     index = np.full(n, -1, dtype=np.int32)
     confidence = np.zeros(n)
     if echoes.shape[1] == 0:
         return rng, index, confidence
-    for setting in np.unique(range_setting):
+    heads = np.asarray(head_id, np.float64) if preset == "auto" else np.zeros(n)
+    for setting, head in np.unique(np.column_stack([range_setting, heads]), axis=0):
         if not setting > 0:
             continue
-        rows = np.flatnonzero(range_setting == setting)
+        rows = np.flatnonzero((range_setting == setting) & (heads == head))
+        mode, params = processor_settings(preset, int(head))
         proc = EchoProcessor(float(setting), echoes.shape[1], mode=mode, **params)
         part = echoes if len(rows) == n else echoes[rows]
         batch = proc.process_batch(part, threads=1)
@@ -234,7 +260,7 @@ def _process(path: str, settings: TaskSettings) -> FileResult | FileFailure:
             c, source = 1500.0, "default, not measured"
     scale = range_scale(c)
     range_setting = np.asarray(rec.range_m, dtype=np.float64)
-    rng, index, confidence = _ranges(rec.echoes, range_setting, settings.preset)
+    rng, index, confidence = _ranges(rec.echoes, range_setting, settings.preset, rec.head_id)
     return FileResult(
         path=path,
         checksum=checksum,

@@ -5,6 +5,8 @@ Every matched file becomes one task on Dask ``distributed`` (a local cluster of
 device's bottom, times and settings of every ping go into one Zarr store with a
 file index (``docs/archive.md``). Re-running skips files already in the store;
 files that fail are listed in ``STORE.zarr.failures.csv`` and never stop the run.
+With no ``--preset`` (``auto``) each ping is ranged with its head's definition, read
+from the file: a scanning head's range is the first target, an echo sounder's the bed.
 
 Exit codes: 0 when the run completes, even if some files failed (the summary line
 on stdout says how many, and where they are listed); 2 for a usage error (no file
@@ -18,7 +20,7 @@ Examples
 >>> add_archive_command(parser.add_subparsers(dest="command", required=True))
 >>> args = parser.parse_args(["archive", "logs/*.852", "--out", "a.zarr", "--workers", "2"])
 >>> args.paths, args.out, args.workers, args.scheduler, args.preset
-(['logs/*.852'], 'a.zarr', 2, None, 'robust')
+(['logs/*.852'], 'a.zarr', 2, None, 'auto')
 """
 
 from __future__ import annotations
@@ -113,8 +115,12 @@ def add_archive_command(subparsers: Any) -> None:
         "it (Marczak 1997)",
     )  # fmt: skip
     p.add_argument(
-        "--preset", choices=["robust", "seed", "scanning-head"], default="robust",
-        help="echo-core mode and parameters",
+        "--preset", choices=["auto", "robust", "seed", "scanning-head"], default="auto",
+        help="echo-core mode and parameters: auto (default: each file's head decides; a "
+        "scanning head's range is the first target, an echo sounder's the bed), robust "
+        "(an echo sounder's, on every file), seed (the thesis's pipeline) or "
+        "scanning-head (nimscore.SCANNING_HEAD_PARAMS on every file); a store keeps the "
+        "preset it was made with",
     )  # fmt: skip
     p.add_argument("--echoes", action="store_true", help="also store the echo amplitudes")
     p.add_argument(
