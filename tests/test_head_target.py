@@ -223,3 +223,46 @@ def test_archive_task_uses_each_files_head_by_default(tmp_path):
         want = nimscore.EchoProcessor.for_head(head, 30.0, 252).process_batch(rec.echoes[rows])
         np.testing.assert_array_equal(got.range_m[rows], want.range_m)
     assert got.range_m[0] != got.range_m[1]  # the same echo, two definitions of its range
+
+
+# --- the survey: the head and where it points ------------------------------------------------
+
+
+def test_survey_pings_pointed_at_the_bed_or_surface_use_the_beds_definition():
+    from nimscore.survey.depth import DOWN_DEG, UP_DEG, ping_params
+    from nimscore.survey.plan import Mount, SurveyPlan
+
+    for head in (0x10, 0x11):
+        assert ping_params(head, DOWN_DEG) == ping_params(head, UP_DEG) == {}
+        for angle in SurveyPlan(
+            positions_m=(0.0,)
+        ).scan_angles_deg:  # the default arc, +-45 deg about down
+            assert ping_params(head, angle) == {}, angle
+        # a small tilt of the mount changes nothing
+        assert ping_params(head, DOWN_DEG, Mount(roll_deg=10.0, pitch_deg=-5.0)) == {}
+    # a scanning head pointed sideways looks for the first target; an echo sounder never
+    for angle in (-90, 63, 90, 117):
+        assert ping_params(0x10, angle) == nimscore.SCANNING_HEAD_PARAMS, angle
+        assert ping_params(0x11, angle) == {}
+    # the mount's rotation counts: "down" on a head rolled 80 deg points sideways
+    assert ping_params(0x10, DOWN_DEG, Mount(roll_deg=80.0)) == nimscore.SCANNING_HEAD_PARAMS
+
+
+def test_scan_mapper_ranges_each_beam_as_ping_params_says():
+    from nimscore.survey.scan import ScanMapper, new_grid
+
+    echo = _recording([0x10]).echoes[0]
+    for head in (0x10, 0x11):
+        for train in (0, 90):
+            mapper = ScanMapper(new_grid(), head_id=head)
+            mapper.add(1.0, 0.5, train, echo, 30)
+            (ping,) = mapper.points()
+            r = float(np.linalg.norm(ping - (1.0, 0.0, -0.5)))
+            sideways_scanning = head == 0x10 and train == 90
+            params = nimscore.SCANNING_HEAD_PARAMS if sideways_scanning else {}
+            want = nimscore.EchoProcessor(30.0, 252, er_window_m=0.3, **params).process(echo)
+            assert r == pytest.approx(want.range_m, abs=1e-9), (head, train)
+    # the same echo, two ranges: the test tells the definitions apart
+    bed = nimscore.EchoProcessor(30.0, 252).process(echo).range_m
+    first = nimscore.EchoProcessor.for_head(0x10, 30.0, 252).process(echo).range_m
+    assert bed != first

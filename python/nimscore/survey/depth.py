@@ -24,6 +24,12 @@ may be tilted (only the vertical component of a tilted beam counts).
 On an echo sounder (head ID 0x11..) there is no up ping: depth = encoder + down
 at every position.
 
+Every range here is the bed's (or, up, the surface's): :func:`ping_params` gives a
+ping the echo core's parameters from its head and where the beam points, and a beam
+pointed down or up looks for the bed or the surface whatever the head, so the
+scanning head's definition of its range (the first target,
+:data:`nimscore.SCANNING_HEAD_PARAMS`) is kept for beams pointed sideways.
+
 For the bed's reflection coefficient (:func:`nimscore.semantic.bed_reflectivity`)
 the bed-surface-bed multiple, at range ``2 D + h`` (``D`` the range to the bed,
 ``h`` the head's depth), must be in the pings. Where the profile's down range
@@ -46,14 +52,16 @@ import dataclasses
 import functools
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ..devices.nims import NimsController
 from ..devices.sonar852 import RANGES_M, Sonar852, SonarSettings
-from ..echo import NO_BOTTOM_REASONS, EchoProcessor
+from ..devices.sonar852.codec import SCANNING_HEAD_ID
+from ..echo import NO_BOTTOM_REASONS, EchoProcessor, head_params
 from ..errors import InputError
 from ..semantic.payload import CLEARANCE_M, MAX_PAYLOAD_Z_M, SHALLOW_Z_M, payload_depth_m
 from ..semantic.protocol import retake_gain, sediment_range_m
@@ -71,6 +79,7 @@ __all__ = [
     "no_bottom_counts",
     "no_bottom_reason",
     "no_bottom_summary",
+    "ping_params",
     "sediment_setting",
 ]
 
@@ -147,11 +156,64 @@ def mount_rotation(mount: Mount) -> np.ndarray:
 
 
 def _vertical(mount: Mount, train_deg: int) -> float:
-    """|z| of the unit beam at ``train_deg`` after the mount's rotation (1: identity)."""
-    if not (mount.roll_deg or mount.pitch_deg or mount.yaw_deg):
-        return 1.0
+    """|z| of the unit beam at ``train_deg`` after the mount's rotation: ``|cos(train)|``
+    on an identity mount (exactly 1 at train 0, down, and 180, up)."""
     t = math.radians(train_deg - 90)
-    return float(abs((mount_rotation(mount) @ np.array([0.0, math.cos(t), math.sin(t)]))[2]))
+    beam = np.array([0.0, math.cos(t), math.sin(t)])
+    if mount.roll_deg or mount.pitch_deg or mount.yaw_deg:
+        beam = mount_rotation(mount) @ beam
+    return float(abs(beam[2]))
+
+
+#: A beam at least this vertical (the world z of its unit vector: cos 60 deg) points at
+#: the bed or the surface, and :func:`ping_params` ranges it for them.
+BED_BEAM_MIN_VERTICAL = 0.5
+
+
+def ping_params(head_id: int, train_deg: int, mount: Mount | None = None) -> dict[str, float]:
+    """The echo core's robust-mode parameters of a survey ping: from its head and pointing.
+
+    An echo sounder's range is the bed, a scanning head's the first target
+    (:func:`nimscore.echo.head_params`). But a beam pointed at the bed or the surface
+    (within 60 deg of vertical, :data:`BED_BEAM_MIN_VERTICAL`, after the mount's
+    rotation) is looking for them: its first target is the bed (or the surface), and
+    the bed's definition (the echo sounder's, the robust defaults) ranges it, whatever
+    the head. A scanning head pointed further sideways (a wall, a pile) keeps its own,
+    :data:`nimscore.SCANNING_HEAD_PARAMS`.
+
+    Measured on the simulated lake and pool (docs/field-survey.md, "Which head"): with
+    the scanning head's definition the lake's down and up pings gave depths 5 cm RMS
+    from the truth instead of 1.3 cm (106 of 108 positions within 10 cm instead of
+    108), and the pool's +-45 deg arc mapped 65% of a small case instead of all of it.
+    The 60 deg limit keeps the survey's arcs (+-45 deg by default) on the bed's
+    definition; nothing was measured between 45 and 90 deg.
+
+    Parameters
+    ----------
+    head_id : int
+        The head ID of the replies (0x10 the scanning head, 0x11.. an echo sounder).
+    train_deg : int
+        The ping's train angle (0 down, 180 up, +-90 sideways, on an identity mount).
+    mount : Mount, optional
+        The head's orientation on the payload (default: none).
+
+    Returns
+    -------
+    dict
+        Keyword arguments of :class:`nimscore.EchoProcessor` (empty: the defaults).
+
+    Examples
+    --------
+    >>> ping_params(0x10, 0), ping_params(0x10, 180), ping_params(0x10, 45)
+    ({}, {}, {})
+    >>> ping_params(0x10, 90)["lam"], ping_params(0x11, 90)
+    (0.1, {})
+    >>> ping_params(0x10, 0, Mount(roll_deg=80.0))["lam"]  # down, tilted to the side
+    0.1
+    """
+    if _vertical(mount or Mount(), train_deg) >= BED_BEAM_MIN_VERTICAL - 1e-9:
+        return head_params(0x11)  # the echo sounder's: the bed
+    return head_params(head_id)
 
 
 @dataclass(frozen=True)
@@ -194,27 +256,40 @@ class PositionPings:
 
 
 @functools.lru_cache(maxsize=64)
-def _processor(range_m: int, n: int) -> EchoProcessor:
-    return EchoProcessor(float(range_m), n)
+def _cached_processor(range_m: int, n: int, params: tuple[tuple[str, float], ...]) -> EchoProcessor:
+    kwargs: dict[str, Any] = dict(params)
+    return EchoProcessor(float(range_m), n, **kwargs)
 
 
-def no_bottom_counts(pings: np.ndarray, range_m: int) -> dict[str, int]:
+def _processor(range_m: int, n: int, params: Mapping[str, float] | None = None) -> EchoProcessor:
+    """The echo core for one setting and :func:`ping_params` (None: the bed's, the defaults)."""
+    return _cached_processor(range_m, n, tuple(sorted((params or {}).items())))
+
+
+def no_bottom_counts(
+    pings: np.ndarray, range_m: int, params: Mapping[str, float] | None = None
+) -> dict[str, int]:
     """How many of ``pings`` (one setting) say no bottom, by reason (every reason, 0 too).
+
+    ``params``: the pings' :func:`ping_params` (default: the bed's definition).
 
     >>> no_bottom_counts(np.zeros((2, 500), np.uint8), 10)
     {'no-echo': 2, 'weak': 0, 'isolated': 0}
     """
     p = np.asarray(pings)
-    codes = _processor(int(range_m), int(p.shape[1])).process_batch(p).reason
+    codes = _processor(int(range_m), int(p.shape[1]), params).process_batch(p).reason
     return {name: int(np.sum(codes == i + 1)) for i, name in enumerate(NO_BOTTOM_REASONS)}
 
 
-def no_bottom_reason(pings: np.ndarray, range_m: int) -> str:
+def no_bottom_reason(
+    pings: np.ndarray, range_m: int, params: Mapping[str, float] | None = None
+) -> str:
     """An empty string unless more than :data:`NO_BOTTOM_SHARE` of ``pings`` say no
     bottom; then their commonest reason (a tie: the first in
     :data:`nimscore.echo.NO_BOTTOM_REASONS`). A bed that only a minority of a
     position's pings report is taken for clutter (a bubble cloud comes and goes, a
     bed stays), so such a position is widened, or given up, like one with none.
+    ``params``: the pings' :func:`ping_params` (default: the bed's definition).
 
     >>> echo = np.zeros((3, 500), np.uint8)
     >>> no_bottom_reason(echo, 10)
@@ -223,14 +298,18 @@ def no_bottom_reason(pings: np.ndarray, range_m: int) -> str:
     >>> no_bottom_reason(echo, 10)
     ''
     """
-    counts = no_bottom_counts(pings, range_m)
+    counts = no_bottom_counts(pings, range_m, params)
     if len(pings) == 0 or sum(counts.values()) <= NO_BOTTOM_SHARE * len(pings):
         return ""
     return max(counts, key=lambda k: counts[k])  # max keeps the first of equals
 
 
 def no_bottom_summary(
-    samples: list[DepthSample], pings_at: list[PositionPings]
+    samples: list[DepthSample],
+    pings_at: list[PositionPings],
+    *,
+    head_id: int = SCANNING_HEAD_ID,
+    mount: Mount | None = None,
 ) -> dict[str, object]:
     """What the profile's no-bottom pings did, for ``summary["depth"]``.
 
@@ -240,7 +319,8 @@ def no_bottom_summary(
     whose last down pings mostly said no bottom (depth NaN), at ``given_up_x_m``;
     ``down_pings``: every down ping of the profile (every set, every setting), and
     ``no_bottom_pings`` those that said no bottom, by reason. The live survey and
-    ``nimscore reprocess`` compute it from the same pings.
+    ``nimscore reprocess`` compute it from the same pings, with the down pings'
+    :func:`ping_params` (from ``head_id`` and ``mount``).
 
     >>> echo = np.zeros((3, 500), np.uint8)
     >>> pp = PositionPings(down=(echo, 20), earlier_down=((echo, 10),), widened_from=10)
@@ -252,13 +332,14 @@ def no_bottom_summary(
     widened: dict[tuple[int, int], int] = {}
     counts = dict.fromkeys(NO_BOTTOM_REASONS, 0)
     total = 0
+    down = ping_params(head_id, DOWN_DEG, mount)
     for pp in pings_at:
         if pp.widened_from is not None:
             key = (int(pp.widened_from), int(pp.down[1]))
             widened[key] = widened.get(key, 0) + 1
         for pings, setting in (*pp.earlier_down, pp.down):
             total += len(pings)
-            for k, n in no_bottom_counts(pings, setting).items():
+            for k, n in no_bottom_counts(pings, setting, down).items():
                 counts[k] = counts.get(k, 0) + n
     given_up = [s for s in samples if s.no_bottom]
     return {
@@ -273,9 +354,12 @@ def no_bottom_summary(
     }
 
 
-def estimate(pings: np.ndarray, range_m: int) -> tuple[float, float]:
-    """(range as the head reports it, confidence) of a set of pings at one setting."""
-    est = _processor(int(range_m), int(pings.shape[1])).estimate(pings)
+def estimate(
+    pings: np.ndarray, range_m: int, params: Mapping[str, float] | None = None
+) -> tuple[float, float]:
+    """(range as the head reports it, confidence) of a set of pings at one setting,
+    with their :func:`ping_params` (default: the bed's definition)."""
+    est = _processor(int(range_m), int(pings.shape[1]), params).estimate(pings)
     return float(est.range_m), float(est.confidence)
 
 
@@ -289,6 +373,7 @@ def depth_from_pings(
     mount: Mount | None = None,
     clearance_m: float = CLEARANCE_M,
     time_utc: str = "",
+    head_id: int = SCANNING_HEAD_ID,
 ) -> DepthSample:
     """The depth at one position from its down (and up) pings and the recorded pose.
 
@@ -297,20 +382,23 @@ def depth_from_pings(
     is clear of the ring-down and within 0.5 m of the transducer's encoder depth,
     else encoder + down. A pure function: live and reprocessed surveys share it.
     Where most down pings say no bottom the position is given up: depth NaN and
-    ``no_bottom`` the reason (:func:`no_bottom_reason`).
+    ``no_bottom`` the reason (:func:`no_bottom_reason`). ``head_id``: the head that
+    took the pings; each direction is ranged with :func:`ping_params` (down and up:
+    the bed's and the surface's definition, on any head and any mount within 60 deg).
     """
     m = mount or Mount()
     ox, _, oz = m.offset_m
     head_z = payload_z_m - oz  # the transducer's depth below the surface
-    d_raw, conf = estimate(np.asarray(down[0]), down[1])
-    why = no_bottom_reason(np.asarray(down[0]), down[1])
+    p_down = ping_params(head_id, DOWN_DEG, m)
+    d_raw, conf = estimate(np.asarray(down[0]), down[1], p_down)
+    why = no_bottom_reason(np.asarray(down[0]), down[1], p_down)
     if why:  # estimate ignores no-bottom pings: with none left there is no range
         d_raw, conf = math.nan, 0.0
     down_m = d_raw * scale * _vertical(m, DOWN_DEG)
     up_m, method = math.nan, "encoder+down"
     n = len(down[0])
     if up is not None:
-        u_raw, u_conf = estimate(np.asarray(up[0]), up[1])
+        u_raw, u_conf = estimate(np.asarray(up[0]), up[1], ping_params(head_id, UP_DEG, m))
         u = u_raw * scale * _vertical(m, UP_DEG)
         if math.isfinite(u) and u >= clearance_m and abs(u - head_z) < 0.5:
             up_m, method, conf = u, "up+down", min(conf, u_conf)
@@ -371,6 +459,9 @@ class DepthProfiler:
     clock : callable, optional
         The survey's clock (seconds): :attr:`sediment_s` sums the time the sediment
         pings took on it.
+    head_id : int
+        The head's ID (from the probe's reply): the down pings are ranged with
+        :func:`ping_params` of it (the bed's definition on any head pointed down).
     """
 
     def __init__(
@@ -398,6 +489,7 @@ class DepthProfiler:
         sediment_range_m: int | None = None,
         sediment_gain_db: int | None = None,
         clock: Callable[[], float] | None = None,
+        head_id: int = SCANNING_HEAD_ID,
     ) -> None:
         if not (spacing_m > 0 and math.isfinite(spacing_m)):
             raise InputError("spacing_m", f"must be > 0, got {spacing_m}")
@@ -425,6 +517,9 @@ class DepthProfiler:
         self.sediment_range_m = sediment_range_m
         self.sediment_gain_db = sediment_gain_db
         self._clock = clock
+        self.head_id = int(head_id)
+        #: The echo core's parameters of the down pings (:func:`ping_params`).
+        self.down_params = ping_params(self.head_id, DOWN_DEG, self.mount)
         #: Survey-clock seconds the sediment pings (retakes included) took.
         self.sediment_s = 0.0
         #: Per position: the (last) down and the up pings it took.
@@ -490,9 +585,9 @@ class DepthProfiler:
         """True if ``down`` shows no clear bed within its range setting: every ping says
         no bottom (:func:`no_bottom_reason`), or their range is unclear (confidence
         below :data:`MIN_BED_CONFIDENCE`) or in the setting's last tenth."""
-        if no_bottom_reason(down[0], down[1]):
+        if no_bottom_reason(down[0], down[1], self.down_params):
             return True
-        d, conf = estimate(down[0], down[1])
+        d, conf = estimate(down[0], down[1], self.down_params)
         return not math.isfinite(d) or conf < MIN_BED_CONFIDENCE or d > NEAR_END_SHARE * down[1]
 
     def measure(self, x: float, expected: float) -> DepthSample:
@@ -512,7 +607,7 @@ class DepthProfiler:
         pos = self.nims.move_to(x, z)
         down, t0, t1 = self._pings(DOWN_DEG, self._setting(expected - z + oz), "down", pos.x, pos.z)
         earlier: list[tuple[np.ndarray, int]] = []
-        d = estimate(down[0], down[1])[0] * self.scale
+        d = estimate(down[0], down[1], self.down_params)[0] * self.scale
         if z > self.shallow_z_m and (
             not math.isfinite(d) or d < self.clearance_m or self._no_bed(down)
         ):
@@ -524,12 +619,12 @@ class DepthProfiler:
         started = down[1]
         while self.range_m is None and self._no_bed(down) and down[1] < RANGES_M[-1]:
             wider = next(r for r in RANGES_M if r > down[1])
-            why = no_bottom_reason(down[0], down[1]) or "unclear"
+            why = no_bottom_reason(down[0], down[1], self.down_params) or "unclear"
             log.info("x=%.2f: no bed within %d m (%s); pinging again at %d m", x, down[1], why,
                      wider)  # fmt: skip
             earlier.append(down)
             down, t0, t1 = self._pings(DOWN_DEG, wider, "down", pos.x, pos.z)
-        if no_bottom_reason(down[0], down[1]):
+        if no_bottom_reason(down[0], down[1], self.down_params):
             log.warning("x=%.2f: no bottom within %d m (the last setting tried); given up",
                         x, down[1])  # fmt: skip
         up = None
@@ -543,6 +638,7 @@ class DepthProfiler:
             scale=self.scale,
             mount=self.mount,
             clearance_m=self.clearance_m,
+            head_id=self.head_id,
         )
         sed, sed_gain = None, None
         if self.sediment_pings > 0:

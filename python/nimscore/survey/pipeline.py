@@ -10,9 +10,13 @@ by the command line). Step by step:
    position only on the scanning head).
 2. The depth profile (``plan.profile``): at each position up + down pings
    (scanning head) or encoder + down (echo sounder); one fsync'd row per
-   position in ``depth_profile.csv``. Where the down range does not reach the
-   bed-surface-bed multiple, ``plan.sediment_pings`` more down pings (purpose
-   ``sediment``) for the bed's reflection coefficient, before the row.
+   position in ``depth_profile.csv``. Every ping is ranged with the parameters
+   :func:`nimscore.survey.depth.ping_params` picks from the head and the beam's
+   pointing: down and up (and the scan's arc at the bed) the bed's definition, on
+   either head; a scanning head pointed sideways its own, the first target. Where
+   the down range does not reach the bed-surface-bed multiple,
+   ``plan.sediment_pings`` more down pings (purpose ``sediment``) for the bed's
+   reflection coefficient, before the row.
 3. The scan (``plan.scan``, ``plan.scans`` times; scanning head only): an arc of
    train angles at each position into the occupancy map, saved every
    ``plan.checkpoint_every`` positions.
@@ -239,6 +243,7 @@ class _Work:
             mount=self.plan.mount,
             clearance_m=self.plan.clearance_m,
             time_utc=utc,
+            head_id=self.head_id,
         )
         self.samples.append(s)
         self.pings_at.append(
@@ -260,8 +265,9 @@ class _Work:
                     [s.x_m for s in self.samples], [s.depth_m for s in self.samples]
                 )
             self.mapper = ScanMapper(
-                self.grid, scale=self.scale, mount=self.plan.mount, expected_depth=expected
-            )
+                self.grid, scale=self.scale, mount=self.plan.mount, expected_depth=expected,
+                head_id=self.head_id,
+            )  # fmt: skip
         return self.mapper
 
     def end_scan(self, k: int) -> None:
@@ -422,7 +428,7 @@ def finish(
                 "encoder+down positions": sum(s.method == "encoder+down" for s in samples),
             }
         d["depths_m"] = [round(s.depth_m, 4) for s in samples]
-        d.update(no_bottom_summary(samples, work.pings_at))
+        d.update(no_bottom_summary(samples, work.pings_at, head_id=work.head_id, mount=plan.mount))
         summary["depth"] = {**summary.get("depth", {}), **d}
     sed, sed_summary = sediment(work, out)
     if plan.profile:
@@ -723,6 +729,7 @@ class Survey:
                     range_m=plan.range_m, pinger=pinger,
                     sediment_pings=plan.sediment_pings, sediment_range_m=plan.sediment_range_m,
                     sediment_gain_db=plan.sediment_gain_db, clock=rig.elapsed_s,
+                    head_id=work.head_id,
                 )  # fmt: skip
                 bar = Progress(len(positions), "depth") if progress else None
                 known = [s.depth_m for s in work.samples if math.isfinite(s.depth_m)]

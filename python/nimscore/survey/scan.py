@@ -11,6 +11,11 @@ the recorded pose only: the live scan and ``nimscore reprocess`` (which reads
 the pings back from ``raw.852``) build the same map cell for cell. Ranges are
 scaled by ``c / 1500``; the head's offset and orientation (:class:`~nimscore.survey.plan.Mount`)
 move and turn every beam, in the map (the grid's own mount) and in the points.
+
+Each ping is ranged with :func:`nimscore.survey.depth.ping_params` of the head and
+the beam's pointing: an arc aimed at the bed (within 60 deg of vertical, the default
++-45 deg arc) with the bed's definition, a scanning head's beam further sideways with
+its own, the first target.
 """
 
 from __future__ import annotations
@@ -19,11 +24,13 @@ import logging
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from ..devices.nims import NimsController
 from ..devices.sonar852 import Sonar852, SonarSettings
+from ..devices.sonar852.codec import SCANNING_HEAD_ID
 from ..echo import (
     EchoProcessor,
     dominant_periods,
@@ -34,7 +41,7 @@ from ..echo import (
     spline_coefficients,
 )
 from ..grid import OccupancyGrid, beam_points
-from .depth import mount_rotation
+from .depth import mount_rotation, ping_params
 from .loop import Pinger, PingRequest, PingResultRecord
 from .plan import Mount
 
@@ -136,6 +143,9 @@ class ScanMapper:
         The ER filter's window, metres of head range.
     hits_only : bool
         Only the maxima the echo core kept may count cells up.
+    head_id : int
+        The head's ID (from the probe's reply): each ping is ranged with
+        :func:`~nimscore.survey.depth.ping_params` of it and the ping's train angle.
     """
 
     def __init__(
@@ -147,6 +157,7 @@ class ScanMapper:
         expected_depth: Callable[[float], float] | None = None,
         er_window_m: float = 0.3,
         hits_only: bool = True,
+        head_id: int = SCANNING_HEAD_ID,
     ) -> None:
         self.grid = grid
         self.scale = float(scale)
@@ -154,18 +165,26 @@ class ScanMapper:
         self.expected_depth = expected_depth
         self.er_window_m = er_window_m
         self.hits_only = hits_only
+        self.head_id = int(head_id)
         self.stats = FilterStats()
         self.pings = 0
-        self._procs: dict[tuple[int, int], EchoProcessor] = {}
+        self._params: dict[int, tuple[tuple[str, float], ...]] = {}  # by train angle
+        self._procs: dict[tuple[int, int, tuple[tuple[str, float], ...]], EchoProcessor] = {}
         self._detections: list[tuple[float, float, float, float]] = []
         self._meta: list[tuple[int, int, float, int]] = []  # ping index, train, confidence, scan
         #: Scan number recorded with each detection (1, 2, ...; set by the survey).
         self.scan = 0
 
-    def _processor(self, range_m: int, n: int) -> EchoProcessor:
-        key = (range_m, n)
+    def _processor(self, range_m: int, n: int, train_deg: int) -> EchoProcessor:
+        """The echo core for a setting and the beam's :func:`ping_params`."""
+        params = self._params.get(train_deg)
+        if params is None:
+            found = ping_params(self.head_id, train_deg, self.mount)
+            params = self._params[train_deg] = tuple(sorted(found.items()))
+        key = (range_m, n, params)
         if key not in self._procs:
-            self._procs[key] = EchoProcessor(float(range_m), n, er_window_m=self.er_window_m)
+            kwargs: dict[str, Any] = {"er_window_m": self.er_window_m, **dict(params)}
+            self._procs[key] = EchoProcessor(float(range_m), n, **kwargs)
         return self._procs[key]
 
     def add(self, x_p: float, payload_z_m: float, train_deg: int, echo: np.ndarray,
@@ -184,7 +203,7 @@ class ScanMapper:
             # the ER filter: the bed's range along this beam, in the head's (1500 m/s) metres
             c = math.cos(math.radians(train_deg))
             expected_m = (self.expected_depth(x_p) - head_z) / max(c, 0.2) / self.scale
-        ping = self._processor(range_m, n).process(echo, expected_m=expected_m)
+        ping = self._processor(range_m, n, int(train_deg)).process(echo, expected_m=expected_m)
         hits = ping.maxima if self.hits_only else None
         self.grid.update_beam(
             (x_p, 0.0, -payload_z_m), train_deg, echo, range_m * self.scale, hits=hits
