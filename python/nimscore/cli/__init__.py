@@ -2,8 +2,11 @@
 
 * ``nimscore ranges FILE.852`` / ``nimscore sonar replay FILE.852``: a range per ping
   of a recording, by the echo core's processor, scaled by c / 1500 (``--sound-speed``,
-  ``--water-temp``, else the recording's header).
-* ``nimscore sonar ping --port URL [settings]``: one ping, decoded.
+  ``--water-temp``, else the recording's header). With no ``--preset`` the head that
+  recorded it defines the range: a scanning head's is the first target, an echo
+  sounder's the bed (``nimscore.HEAD_PARAMS``); so do ``echogram`` and ``archive``.
+* ``nimscore sonar ping --port URL [settings]``: one ping, decoded, ranged as its head
+  defines it.
 * ``nimscore sonar record --port URL --out F.852 --count N``: record pings, crash-safe.
 * ``nimscore sim sonar``: start a simulated Imagenex 852 and print its port.
 * ``nimscore sim rig --nims-dir DIR``: a simulated NIMS-AQ + 852 over one world, for
@@ -12,6 +15,9 @@
   ``--port`` and ``--nims-dir``) on the robot; ``--resume OUT`` continues one
   (docs/field-survey.md, docs/field-config.md).
 * ``nimscore reprocess OUT``: a survey's outputs again from its raw log, no hardware.
+  The survey and reprocess range each ping with the parameters
+  :func:`nimscore.survey.depth.ping_params` picks from the head and the beam's
+  pointing (down, up and the arc at the bed: the bed's, on either head).
 * ``nimscore sediment OUT [--cores CSV | --calibration JSON]``: a survey's bed labelled
   again, physically or with a site calibration from cores.
 * ``nimscore echogram FILE.852``: the echogram of a recording.

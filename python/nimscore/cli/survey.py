@@ -6,6 +6,13 @@ this module only picks its rig: a simulated lake or pool
 survey) or, when the plan names a port and a NIMS folder (flags or
 ``--config``), the field rig (:class:`nimscore.survey.rig.DeviceRig`).
 :func:`draw_figures` draws the figures with :mod:`nimscore.cli.figures`.
+
+Both commands range every ping with the parameters
+:func:`nimscore.survey.depth.ping_params` picks from the head (the probe's reply,
+read back from ``raw.852`` on reprocess) and where the beam points: a beam at the bed
+or the surface (the down and up pings, the default +-45 deg arc) with the bed's
+definition on either head, a scanning head's beam further sideways with its own, the
+first target (docs/field-survey.md, "Which head").
 """
 
 from __future__ import annotations

@@ -36,6 +36,11 @@ def add_survey_commands(sub: Any) -> None:
         "survey",
         help="depth profile + 3-D scan + occupancy map (simulated lake by default; "
         "the robot with --port and --nims-dir)",
+        description="Probe the head, profile the depth (up + down, or encoder + down on an "
+        "echo sounder), scan arcs into the occupancy map, write the outputs. Each ping is "
+        "ranged from the head and where it points: beams at the bed or the surface (down, "
+        "up, the default arc) with the bed's definition on either head, a scanning head's "
+        "sideways beams with the first target's (docs/field-survey.md, 'Which head').",
     )
     p.add_argument(
         "--world",
@@ -55,7 +60,14 @@ def add_survey_commands(sub: Any) -> None:
     add_plan_arguments(p)
     p.set_defaults(func=_survey)
 
-    p = sub.add_parser("reprocess", help="a survey's outputs again from its raw.852 + pings.csv")
+    p = sub.add_parser(
+        "reprocess",
+        help="a survey's outputs again from its raw.852 + pings.csv",
+        description="Recompute a survey's outputs from its raw log, with no hardware: the "
+        "same functions on the same pings, each ranged as the live survey ranged it "
+        "(the head from the log's probe ping; beams at the bed or the surface with the "
+        "bed's definition, a scanning head's sideways beams with the first target's).",
+    )
     p.add_argument("folder", metavar="OUT", help="the survey folder")
     p.add_argument("--out", help="output folder (default OUT/reprocessed)")
     p.add_argument("--sound-speed", type=float, help="water sound speed, m/s (default: recorded)")
