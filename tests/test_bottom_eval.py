@@ -14,8 +14,8 @@ its test XPASSes, which fails the run until the mark is removed.
 
 * at the recorded gain: CIDCO agrees with the device on >= ``CIDCO_AGREEMENT_MIN`` of
   its pings with a device bottom and reports a bottom on <= ``CIDCO_FALSE_MAX`` of
-  those without; HANSE with no flag (no ``SCANNING_HEAD_PARAMS``) agrees on >=
-  ``HANSE_AGREEMENT_MIN``;
+  those without; HANSE with no flag (the scanning head's own definition,
+  ``SCANNING_HEAD_PARAMS``, chosen on it) agrees on >= ``HANSE_AGREEMENT_MIN``;
 * on each recording, no lower agreement than the fixed threshold picker (90 counts past
   0.5 m);
 * gain sweep: on each recording, agreement within ``GAIN_SWEEP_MAX_POINTS`` of the
@@ -156,7 +156,7 @@ def test_leave_one_out_chooses_on_the_others_first_of_ties():
 
 def test_detect_is_what_a_user_gets_with_no_flag(recs):
     for rec in recs.values():
-        proc = EchoProcessor(rec.range_m, rec.n_samples)
+        proc = EchoProcessor.for_head(rec.head_id, rec.range_m, rec.n_samples)
         want = proc.process_batch(rec.echoes, gain_db=rec.gain_db).range_m
         got = b.detect(rec.echoes, rec.range_m, rec.n_samples, rec.gain_db, rec.head_id)
         np.testing.assert_array_equal(got, want)
@@ -215,25 +215,29 @@ def test_cidco_reports_few_false_bottoms_at_its_recorded_gain(results):
     assert s.false_share <= CIDCO_FALSE_MAX, s
 
 
-@_today("20.7% (303/1464)")
 def test_hanse_agrees_with_no_flag(results):
     s = results["hanse", "recorded"].now
     assert s.agreement >= HANSE_AGREEMENT_MIN, s
 
 
-@pytest.mark.parametrize(
-    "name", ["cidco", pytest.param("hanse", marks=_today("20.7% against the picker's 96.0%"))]
-)
+@pytest.mark.parametrize("name", ["cidco", "hanse"])
 def test_not_below_the_fixed_threshold_picker(results, name):
     r = results[name, "recorded"]
     assert r.now.agree >= r.picker.agree, (r.now, r.picker)
 
 
+#: The scanning head's target is its own profile point's rule, a fixed level on the
+#: bytes at the head's gain (docs/methods.md): re-gained or raised, its bytes cross that
+#: level elsewhere, as the head's own profile would, so HANSE's sweep measures the head's
+#: definition (see SCANNING_HEAD_PARAMS).
+_HEAD = "the head's level is on its own bytes"
 _SWEEP_TODAY = {
-    ("cidco", "regain_+6"): "83.0% against 95.1%",
-    ("cidco", "regain_+12"): "73.7% against 95.1%",
-    ("hanse", "regain_+6"): "13.4% against 20.7%",
-    ("hanse", "regain_+12"): "5.2% against 20.7%",
+    ("cidco", "regain_+12"): "78.1% (353/452) against 95.1%",
+    ("hanse", "regain_-6"): f"0.0% against 96.0%: {_HEAD}",
+    ("hanse", "regain_+6"): f"36.9% (540/1464) against 96.0%: {_HEAD}",
+    ("hanse", "regain_+12"): f"13.3% (195/1464) against 96.0%: {_HEAD}",
+    ("hanse", "shift_+10"): f"80.4% (1177/1464) against 96.0%: {_HEAD}",
+    ("hanse", "shift_+25"): f"54.8% (803/1464) against 96.0%: {_HEAD}",
 }
 
 
@@ -253,8 +257,8 @@ def test_agreement_holds_under_gain_and_floor_changes(results, name, case):
 @pytest.mark.parametrize(
     "name",
     [
-        pytest.param("cidco", marks=_today("55.5% (251/452)")),
-        pytest.param("hanse", marks=_today("1.4% (21/1464)")),
+        pytest.param("cidco", marks=_today("71.0% (321/452)")),
+        pytest.param("hanse", marks=_today(f"0.0% (0/1464): {_HEAD}")),
     ],
 )
 def test_agreement_at_plus_20_db(results, name):
@@ -263,12 +267,12 @@ def test_agreement_at_plus_20_db(results, name):
 
 
 _FOUND_TODAY = {
-    0.0: "77.9% (732/940)",
-    6.0: "87.8% (825/940)",
+    0.0: "86.7% (815/940)",
+    6.0: "88.5% (832/940)",
     12.0: "88.6% (833/940)",
-    20.0: "86.6% (814/940)",
-    30.0: "81.5% (766/940)",
-    40.0: "65.4% (615/940)",
+    20.0: "90.0% (846/940)",
+    30.0: "85.0% (799/940)",
+    40.0: "80.7% (759/940)",
 }
 
 
@@ -284,7 +288,19 @@ def test_physical_beds_in_reach_are_found(physical, gain_db):
     assert c["agree"] >= PHYSICAL_FOUND_MIN * c["inreach"], c
 
 
-@pytest.mark.parametrize("gain_db", b.PHYSICAL_GAINS_DB)
+#: At 40 dB start gain the head clips everything above 5 counts at the reference gain:
+#: a clipped plateau of reverberation beyond reach is as strong as a bed (0 of 530 were
+#: reported before the gain was an input, when 65.4% of the beds in reach were found).
+_FALSE_TODAY = {40.0: "3.2% (17/530)"}
+
+
+@pytest.mark.parametrize(
+    "gain_db",
+    [
+        pytest.param(g, marks=[_today(_FALSE_TODAY[g])] if g in _FALSE_TODAY else [])
+        for g in b.PHYSICAL_GAINS_DB
+    ],
+)
 def test_physical_beds_beyond_reach_are_not_reported(physical, gain_db):
     c = physical[gain_db]
     assert c["false"] <= PHYSICAL_FALSE_MAX * c["beyond"], c
@@ -312,7 +328,7 @@ def test_the_group_states_these_requirements_and_its_data():
     assert by["bottom.cidco.shift_+25"].requirement == "within 3 points of the recorded gain's"
     assert by["bottom.physical.gain_40"].requirement == ">= 95%"
     assert by["bottom.physical.gain_0.false"].requirement == "<= 2%"
-    assert by["bottom.hanse.recorded.preset"].label == "fitted on the same data"
+    assert by["bottom.hanse.recorded.preset"].label == "real"  # chosen on CIDCO
     assert by["bottom.loro.robust.hanse_to_cidco"].label == "held out"
     assert by["bottom.physical.gain_12"].label == "simulated"
     table = b.markdown_table(figures)

@@ -29,10 +29,12 @@ from .conftest import ECHOSOUNDER, SCANNING
 
 
 def _shots(heads, ranges=None, n=252):
-    """``.852`` shots, one per head ID (a bed echo at 40% of the range)."""
+    """``.852`` shots, one per head ID (a bed echo at 40% of the range, and a one-sample
+    spike at the scanning head's level at 20%: its first target, not a bed)."""
     ranges = ranges or [30] * len(heads)
     echo = np.zeros(n, np.uint8)
     echo[:8] = 40
+    echo[int(0.2 * n)] = 95
     echo[int(0.4 * n) : int(0.4 * n) + 4] = 110
     return [
         encode_shot(encode_reply(echo, head_id=h, range_m=r))
@@ -58,8 +60,8 @@ def test_head_params_by_head_id():
         assert nimscore.head_params(hid) == {}
     # a copy: changing it changes no table
     p = nimscore.head_params(0x10)
-    p["lam"] = 99.0
-    assert nimscore.SCANNING_HEAD_PARAMS["lam"] != 99.0
+    p["first_level"] = 99.0
+    assert nimscore.SCANNING_HEAD_PARAMS["first_level"] != 99.0
     with pytest.raises(InputError, match="head_id"):
         nimscore.head_params(0x100)
     with pytest.raises(InputTypeError, match="head_id"):
@@ -203,13 +205,16 @@ def test_archive_task_uses_each_files_head_by_default(tmp_path):
     for path, params in ((SCANNING, nimscore.SCANNING_HEAD_PARAMS), (ECHOSOUNDER, {})):
         rec = nimscore.io.read_852(path)
         want = nimscore.EchoProcessor(float(rec.range_m[0]), rec.n_samples, **params)
-        want_m = want.process_batch(rec.echoes).range_m
+        want_m = want.process_batch(rec.echoes, gain_db=rec.start_gain_db).range_m
         got = process_file(path, TaskSettings(sound_speed_m_s=1500.0))
         assert isinstance(got, FileResult) and TaskSettings().preset == "auto"
         np.testing.assert_array_equal(got.range_m, want_m, err_msg=path.name)
     # robust keeps meaning the echo sounder's parameters on any file
     robust = process_file(SCANNING, TaskSettings(preset="robust", sound_speed_m_s=1500.0))
-    plain = nimscore.EchoProcessor(30.0, 252).process_batch(nimscore.io.read_852(SCANNING).echoes)
+    hanse = nimscore.io.read_852(SCANNING)
+    plain = nimscore.EchoProcessor(30.0, 252).process_batch(
+        hanse.echoes, gain_db=hanse.start_gain_db
+    )
     np.testing.assert_array_equal(robust.range_m, plain.range_m)
     # a file whose head changes: each ping is ranged with its own head's definition
     path = tmp_path / "mixed.852"
@@ -251,7 +256,18 @@ def test_survey_pings_pointed_at_the_bed_or_surface_use_the_beds_definition():
 def test_scan_mapper_ranges_each_beam_as_ping_params_says():
     from nimscore.survey.scan import ScanMapper, new_grid
 
-    echo = _recording([0x10]).echoes[0]
+    # a scan line of HANSE whose bed and first target differ: the test tells the two
+    # definitions apart
+    pings = nimscore.io.read_852(SCANNING).echoes
+    bed_of = nimscore.EchoProcessor(30.0, 252, er_window_m=0.3)
+    first_of = nimscore.EchoProcessor.for_head(0x10, 30.0, 252)
+    echo = next(
+        e
+        for e in pings
+        if np.isfinite(bed_of.process(e).range_m)
+        and np.isfinite(first_of.process(e).range_m)
+        and abs(bed_of.process(e).range_m - first_of.process(e).range_m) > 0.5
+    )
     for head in (0x10, 0x11):
         for train in (0, 90):
             mapper = ScanMapper(new_grid(), head_id=head)

@@ -204,9 +204,14 @@ def header_sound_speed_of(data: Any, n_shots: int, shot_size: int) -> float | No
 
 
 def _ranges(
-    echoes: np.ndarray, range_setting: np.ndarray, preset: str, head_id: np.ndarray
+    echoes: np.ndarray,
+    range_setting: np.ndarray,
+    preset: str,
+    head_id: np.ndarray,
+    gain_db: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Range (at 1500 m/s), sample index and confidence of every ping, one thread.
+    """Range (at 1500 m/s), sample index and confidence of every ping, one thread,
+    each ping at its start gain ``gain_db`` (robust mode; None: the reference gain).
 
     Pings are grouped by range setting and, with preset ``auto``, by head ID (one
     processor per group: each ping gets its head's definition, as
@@ -230,7 +235,8 @@ def _ranges(
         mode, params = processor_settings(preset, int(head))
         proc = EchoProcessor(float(setting), echoes.shape[1], mode=mode, **params)
         part = echoes if len(rows) == n else echoes[rows]
-        batch = proc.process_batch(part, threads=1)
+        gains = None if gain_db is None else np.asarray(gain_db, np.float64)[rows]
+        batch = proc.process_batch(part, threads=1, gain_db=gains if mode == "robust" else None)
         rng[rows] = batch.range_m
         index[rows] = batch.index
         confidence[rows] = batch.confidence
@@ -260,7 +266,9 @@ def _process(path: str, settings: TaskSettings) -> FileResult | FileFailure:
             c, source = 1500.0, "default, not measured"
     scale = range_scale(c)
     range_setting = np.asarray(rec.range_m, dtype=np.float64)
-    rng, index, confidence = _ranges(rec.echoes, range_setting, settings.preset, rec.head_id)
+    rng, index, confidence = _ranges(
+        rec.echoes, range_setting, settings.preset, rec.head_id, rec.start_gain_db
+    )
     return FileResult(
         path=path,
         checksum=checksum,

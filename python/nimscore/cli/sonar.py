@@ -252,7 +252,7 @@ def _write_ranges(
     sys.stderr.write(sound_speed_note(f"nimscore ranges: {path}", c, source))
     scale = range_scale(c)
     proc = EchoProcessor(ranges.pop(), rec.n_samples, mode=mode, **params)
-    batch = proc.process_batch(rec.echoes)
+    batch = proc.process_batch(rec.echoes, gain_db=rec.start_gain_db)
     sep = "," if csv else "\t"
     header = ["ping", "time", "range_m", "confidence", "device_m", "reason", "rejected_m"]
     out.write(sep.join(header) + "\n")
@@ -323,7 +323,8 @@ def _sonar_ping(args: argparse.Namespace) -> int:
         r = sonar.ping()
     rng = None
     if len(r.echo):  # the range as the head that replied defines it
-        rng = EchoProcessor.for_head(r.head_id, float(s.range_m), len(r.echo)).process(r.echo)
+        proc = EchoProcessor.for_head(r.head_id, float(s.range_m), len(r.echo))
+        rng = proc.process(r.echo, gain_db=float(s.start_gain_db))
     out = sys.stdout
     out.write(f"{r.kind} head={r.head_id:#04x} status={r.status:#04x} ")
     out.write(f"angle={r.head_angle_deg:.2f} range={r.range_m} m ")

@@ -41,7 +41,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..echo import SCANNING_HEAD_PARAMS, EchoProcessor
+from ..echo import EchoProcessor
 from ..errors import InputError
 from .figures import Figure, Timing, checkout_root, requirement
 from .figures import test_module as _test_module  # not collected as a test
@@ -114,9 +114,10 @@ def product(grid: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
 PICKER_GRID: list[dict[str, Any]] = product(
     {"level": tuple(range(40, 121, 10)), "min_range_m": (0.2, 0.4, 0.6, 0.8, 1.0)}
 )
-#: A small grid of robust-mode parameters (today's defaults and SCANNING_HEAD_PARAMS'
-#: values among them): the noise threshold, the bed's level over the ring-down, the
-#: first candidate's share of the strongest, the leading edge's height.
+#: A small grid of robust-mode parameters of the echo sounder's definition (today's
+#: defaults and the earlier scanning-head preset's values among them): the noise
+#: threshold, the bed's level over the ring-down, the first candidate's share of the
+#: strongest, the leading edge's height.
 ROBUST_GRID: list[dict[str, Any]] = product(
     {
         "k_sigma": (3.0, 4.5, 6.0),
@@ -140,9 +141,10 @@ def detect(
 ) -> NDArray[np.float64]:
     """Per-ping ranges (m; NaN: no bottom) of the detector under evaluation.
 
-    ``EchoProcessor(range_m, n_samples, **params).process_batch(echoes,
-    gain_db=gain_db).range_m``: with no ``params`` what a user gets with no flag on a
-    recording, whose start gains the commands pass. ``head_id`` is not used yet.
+    ``EchoProcessor.for_head(head_id, range_m, n_samples, **params).process_batch(echoes,
+    gain_db=gain_db).range_m``: with no ``params`` what a user gets with no flag
+    (``nimscore ranges``): the head's definition of its target, each ping at its start
+    gain.
 
     Parameters
     ----------
@@ -182,7 +184,8 @@ def detect(
     g = np.asarray(gain_db, dtype=np.float64)
     if g.ndim > 1 or (g.ndim == 1 and a.ndim == 2 and len(g) != len(a)):
         raise InputError("gain_db", "must be one value, or one per ping")
-    return EchoProcessor(range_m, n_samples, **params).process_batch(a, gain_db=g).range_m
+    proc = EchoProcessor.for_head(head_id, range_m, n_samples, **params)
+    return proc.process_batch(a, gain_db=g).range_m
 
 
 # --- transforms and the baseline ----------------------------------------------------------
@@ -482,7 +485,8 @@ class CaseResult:
 def evaluate_recordings(recs: Mapping[str, Recording]) -> dict[tuple[str, str], CaseResult]:
     """Every case (:func:`cases`) of every recording: ``(recording, case)`` -> result.
 
-    The preset (``SCANNING_HEAD_PARAMS``) is scored on the scanning head's recordings;
+    On the scanning head's recordings the echo sounder's definition (``--preset
+    default``, what no flag gave before the head chose the target) is scored too;
     the picker is tuned on :data:`PICKER_GRID` by agreement on the case scored.
     """
     out = {}
@@ -492,7 +496,8 @@ def evaluate_recordings(recs: Mapping[str, Recording]) -> dict[tuple[str, str], 
             best = _best([s.agree for s in picks])
             preset = None
             if rec.head_id == SCANNING_HEAD:
-                preset = _detect(rec, echoes, gain, **SCANNING_HEAD_PARAMS)
+                g = np.asarray(gain, dtype=np.float64)
+                preset = rec.score(detect(echoes, rec.range_m, rec.n_samples, g, ECHO_SOUNDER))
             out[name, case] = CaseResult(
                 _detect(rec, echoes, gain),
                 preset,
@@ -591,7 +596,7 @@ _TITLE = {"cidco": "CIDCO", "hanse": "HANSE"}
 #: tuned picker on the very case it is scored on, the fixed picker on neither.
 _COLUMNS: dict[str, tuple[str, frozenset[str]]] = {
     "": ("robust mode, no flag", frozenset({"cidco"})),
-    "preset": ("SCANNING_HEAD_PARAMS", frozenset({"hanse"})),
+    "preset": ("the echo sounder's definition (--preset default)", frozenset({"cidco"})),
     "picker": ("threshold picker (90 counts, 0.5 m)", frozenset()),
     "picker_tuned": ("threshold picker tuned on this file", frozenset(RECORDINGS)),
 }
@@ -606,7 +611,7 @@ def _data(rec: Recording, case: str, column: str) -> str:
     if column == "" and rec.name == "cidco":
         what += "; the robust constants were chosen on this recording (at its recorded gain)"
     if column == "preset":
-        what += "; SCANNING_HEAD_PARAMS were chosen on this recording (at its recorded gain)"
+        what += "; the echo sounder's definition (constants chosen on CIDCO) on a scanning head"
     if column == "picker_tuned":
         what += "; level and first range chosen on this recording, in this case"
     return what
@@ -798,8 +803,14 @@ def bottom(timings: list[Timing]) -> list[Figure]:
     out += _loro_figures(
         "picker", "threshold picker (level, first range)", folds, scores, len(PICKER_GRID)
     )
+    # The bed rules' constants, on both recordings with the echo sounder's definition
+    # (the scanning head's own target takes none of them).
     folds, scores = _loro(
-        recs, ROBUST_GRID, lambda rec, p: _detect(rec, rec.echoes, rec.gain_db, **p)
+        recs,
+        ROBUST_GRID,
+        lambda rec, p: rec.score(
+            detect(rec.echoes, rec.range_m, rec.n_samples, rec.gain_db, ECHO_SOUNDER, **p)
+        ),
     )
     out += _loro_figures(
         "robust",
@@ -865,7 +876,7 @@ def markdown_table(figures: Sequence[Figure]) -> str:
             lines.append(f"| {text} | {_TITLE[name]} | {' | '.join(cells)} |")
             if f"{base}.preset" in by:
                 lines.append(
-                    f"| {text} | {_TITLE[name]}, SCANNING_HEAD_PARAMS | "
+                    f"| {text} | {_TITLE[name]}, --preset default | "
                     f"{_cell(by, base + '.preset')} | — | — |"
                 )
     lines += [
