@@ -55,7 +55,7 @@ def _expected(path: Path, sound_speed: float | None = None) -> dict[str, np.ndar
     """What the store must hold for a file: process_batch on the whole file with its
     head's definition (the default preset, auto), scaled."""
     rec = read_852(path)
-    batch = EchoProcessor.for_recording(rec).process_batch(rec.echoes)
+    batch = EchoProcessor.for_recording(rec).process_batch(rec.echoes, gain_db=rec.start_gain_db)
     if sound_speed is None:
         speeds = [r.sound_velocity_m_s for r in rec.records if r.sound_velocity_set]
         sound_speed = speeds[0] if speeds else 1500.0

@@ -72,7 +72,8 @@ def test_every_figure_says_its_data_and_rates_their_counts(computed):
         if "chosen on this recording" in f.data:
             assert f.label == "fitted on the same data", f
     held = [f for f in figures if f.label == "held out"]
-    assert len(held) == 2 and sum(f.n for f in held if f.n) == 1464  # the two halves
+    # two grids (the bed rules' constants, the scanning head's level), two halves each
+    assert len(held) == 4 and sum(f.n for f in held if f.n) == 2 * 1464
 
 
 def test_write_readme_rewrites_only_the_block(tmp_path, computed):

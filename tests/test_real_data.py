@@ -23,7 +23,7 @@ import pytest
 
 import nimscore
 from nimscore import reference as ref
-from nimscore.evidence.compute import choose_on, grid_agreement, hanse_two_fold
+from nimscore.evidence.compute import HEAD_LEVEL_GRID, choose_on, grid_agreement, hanse_two_fold
 
 from .conftest import ECHOSOUNDER, SCANNING
 
@@ -36,11 +36,15 @@ CIDCO_SEED_MAX = 0.05
 #: HANSE with robust defaults (made for a downward echo sounder; measured 23.3%):
 #: the defaults must keep finding the first echo on some pings at least.
 HANSE_DEFAULTS_MIN = 0.15
-#: HANSE with SCANNING_HEAD_PARAMS, chosen on this recording (measured 71.9%).
+#: HANSE with SCANNING_HEAD_PARAMS, chosen on this recording (measured 71.9% with the
+#: earlier preset, 96.0% with the head's own level).
 HANSE_PRESET_MIN = 0.65
 #: HANSE, each half scored with parameters chosen on the other half only (measured
 #: 57.6% / 66.1% in the README before; see nimscore.evidence): well above the seed's 39%.
 HANSE_HELD_OUT_MIN = 0.50
+#: HANSE, the scanning head's own level (SCANNING_HEAD_PARAMS' first_level) chosen on
+#: one half and scored on the other (measured 96.1% and 95.9%): the issue's 95%.
+HANSE_LEVEL_HELD_OUT_MIN = 0.95
 
 
 def agreement(rec, mode, **params):
@@ -108,9 +112,9 @@ def test_scanning_head_first_echo(scanning):
     # The harbour scan has no bottom: the beam sweeps walls and hulls and the head's
     # profile range is its first strong echo. Robust mode's defaults (made for a
     # downward echo sounder) agree with the head on about a quarter of the pings,
-    # less than the seed's 39%; SCANNING_HEAD_PARAMS (chosen on this recording,
-    # so a fit; the held-out estimate is the next test) agree on 72% (75.5% since the
-    # no-bottom rule's bed_min_excess joined the preset, tests/test_no_bottom.py).
+    # less than the seed's 39%; SCANNING_HEAD_PARAMS (the head's own level, chosen on
+    # this recording, so a fit; the held-out estimates are the next tests) agree on 96.0%
+    # (the earlier preset of smoothing and no-bottom constants: 75.5%).
     frac, batch, _ = agreement(scanning, "robust")
     assert np.mean(batch.index >= 0) > 0.8
     assert frac >= HANSE_DEFAULTS_MIN
@@ -118,6 +122,15 @@ def test_scanning_head_first_echo(scanning):
     seed, _, _ = agreement(scanning, "seed")
     assert tuned >= HANSE_PRESET_MIN > seed
     assert np.mean(tuned_batch.index[has] >= 0) > 0.99
+
+
+def test_the_heads_level_held_out_halves(scanning):
+    # SCANNING_HEAD_PARAMS' first_level, chosen on one half of the pings, scored on the
+    # other: the head's own profile rule is a constant of the head, not of the file.
+    folds = hanse_two_fold(scanning, grid_agreement(scanning, HEAD_LEVEL_GRID))
+    for chosen, k, n in folds:
+        assert k / n >= HANSE_LEVEL_HELD_OUT_MIN, (chosen, k, n)
+        assert chosen == {"first_level": nimscore.SCANNING_HEAD_PARAMS["first_level"]}
 
 
 def test_scanning_head_params_held_out_halves(scanning):

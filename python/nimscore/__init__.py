@@ -39,6 +39,7 @@ from .echo import (
     smooth,
     smoothing_spline,
     spline_coefficients,
+    track_bottom,
 )
 from .grid import OccupancyGrid
 from .localization import (
@@ -96,4 +97,5 @@ __all__ = [
     "smooth",
     "smoothing_spline",
     "spline_coefficients",
+    "track_bottom",
 ]

@@ -684,10 +684,10 @@ class EchoProcessor:
         Examples
         --------
         >>> import nimscore
-        >>> nimscore.EchoProcessor.for_head(0x10, 30.0, 252).params["lam"]
-        0.1
-        >>> nimscore.EchoProcessor.for_head(0x10, 30.0, 252, lam=2.0).params["lam"]
-        2.0
+        >>> nimscore.EchoProcessor.for_head(0x10, 30.0, 252).params["first_level"]
+        90.0
+        >>> nimscore.EchoProcessor.for_head(0x10, 30.0, 252, first_level=80.0).params
+        {'first_level': 80.0}
         >>> nimscore.EchoProcessor.for_head(0x11, 10.0)
         EchoProcessor(10.0, n_samples=500, mode='robust')
         >>> nimscore.EchoProcessor.for_head(0x10, 10.0, mode="seed")

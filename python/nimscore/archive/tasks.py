@@ -81,8 +81,8 @@ def processor_settings(preset: str, head_id: int | None = None) -> tuple[str, di
     --------
     >>> processor_settings("auto", 0x11), processor_settings("robust", 0x10)
     (('robust', {}), ('robust', {}))
-    >>> processor_settings("auto", 0x10)[1]["lam"]
-    0.1
+    >>> processor_settings("auto", 0x10)[1]["first_level"]
+    90.0
     """
     from ..echo import SCANNING_HEAD_PARAMS, head_params
     from ..errors import InputError

@@ -85,8 +85,8 @@ def preset_params(rec: Any, preset: str, mode: str, path: Any) -> dict[str, floa
     >>> from types import SimpleNamespace as R
     >>> preset_params(R(head_id=np.array([0x11, 0x11])), "auto", "robust", "a.852")
     {}
-    >>> preset_params(R(head_id=np.array([0x10])), "auto", "robust", "b.852")["lam"]
-    0.1
+    >>> preset_params(R(head_id=np.array([0x10])), "auto", "robust", "b.852")["first_level"]
+    90.0
     >>> preset_params(R(head_id=np.array([0x10, 0x11])), "auto", "robust", "c.852")
     ... # doctest: +ELLIPSIS
     Traceback (most recent call last):

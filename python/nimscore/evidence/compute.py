@@ -182,6 +182,13 @@ HANSE_GRID: dict[str, tuple[float, ...]] = {
 }
 
 
+#: The scanning head's own level (``first_level``, SCANNING_HEAD_PARAMS' value among
+#: them), chosen on one half of HANSE and scored on the other.
+HEAD_LEVEL_GRID: dict[str, tuple[float, ...]] = {
+    "first_level": tuple(float(v) for v in sorted({*range(40, 126, 5), 88, 89, 91, 92})),
+}
+
+
 def _grid(grid: Mapping[str, Sequence[float]]) -> list[dict[str, float]]:
     return [dict(zip(grid, vals, strict=True)) for vals in itertools.product(*grid.values())]
 
@@ -246,7 +253,7 @@ def hanse(timings: list[Timing]) -> list[Figure]:
         ("hanse.seed", "HANSE, the seed's pipeline, within 2 samples", "seed", {}, "real", None),
         (
             "hanse.preset",
-            "HANSE, robust with SCANNING_HEAD_PARAMS, within 2 samples",
+            "HANSE, the head's own target (SCANNING_HEAD_PARAMS, no flag), within 2 samples",
             "robust",
             SCANNING_HEAD_PARAMS,
             "fitted on the same data",
@@ -268,30 +275,34 @@ def hanse(timings: list[Timing]) -> list[Figure]:
                 data=data + extra,
             )
         )
-    t0 = time.perf_counter()
-    folds = hanse_two_fold(rec)
-    timings.append(Timing("hanse.two_fold grid search", time.perf_counter() - t0))
-    req = _ge(requirement("test_real_data", "HANSE_HELD_OUT_MIN"))
-    for i, (chosen, k, n) in enumerate(folds):
-        which = ("first", "second")[i]
-        other = ("second", "first")[i]
-        out.append(
-            _rate(
-                f"hanse.held_out_{which}_half",
-                f"HANSE, parameters chosen on the {other} half, scored on the {which}",
-                k,
-                n,
-                "held out",
-                req,
-                source=src,
-                data=(
-                    f"real: {HANSE}; a grid search over {len(_grid(HANSE_GRID))} parameter "
-                    f"sets on the {other} half of the pings (in time) chose {chosen}; "
-                    f"scored on the {which} half, which the choice never saw"
-                ),
-                extra={"chosen": chosen},
+    for key, grid, what, const in (
+        ("", HANSE_GRID, "parameters", "HANSE_HELD_OUT_MIN"),
+        ("level_", HEAD_LEVEL_GRID, "the head's level", "HANSE_LEVEL_HELD_OUT_MIN"),
+    ):
+        t0 = time.perf_counter()
+        folds = hanse_two_fold(rec, grid_agreement(rec, grid))
+        timings.append(Timing(f"hanse.two_fold {what}", time.perf_counter() - t0))
+        req = _ge(requirement("test_real_data", const))
+        for i, (chosen, k, n) in enumerate(folds):
+            which = ("first", "second")[i]
+            other = ("second", "first")[i]
+            out.append(
+                _rate(
+                    f"hanse.held_out_{key}{which}_half",
+                    f"HANSE, {what} chosen on the {other} half, scored on the {which}",
+                    k,
+                    n,
+                    "held out",
+                    req,
+                    source=src,
+                    data=(
+                        f"real: {HANSE}; a grid search over {len(_grid(grid))} parameter "
+                        f"sets on the {other} half of the pings (in time) chose {chosen}; "
+                        f"scored on the {which} half, which the choice never saw"
+                    ),
+                    extra={"chosen": chosen},
+                )
             )
-        )
     return out
 
 

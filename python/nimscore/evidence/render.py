@@ -37,6 +37,8 @@ README_FIGURES = (
     "hanse.preset",
     "hanse.held_out_first_half",
     "hanse.held_out_second_half",
+    "hanse.held_out_level_first_half",
+    "hanse.held_out_level_second_half",
     "lake.robust_mean",
     "lake.robust_min",
     "lake.robust_max",
@@ -148,7 +150,8 @@ Each figure says what data it comes from:
   measured on (the robust constants on CIDCO, `SCANNING_HEAD_PARAMS` on HANSE), so the
   figure is a fit and overstates what a new recording would give.
 - **held out**: parameters chosen on one part of the data and scored on another that the
-  choice never saw. For HANSE: a grid search (`nimscore.evidence.compute.HANSE_GRID`) picks
+  choice never saw. For HANSE: a grid search (`nimscore.evidence.compute.HANSE_GRID` for
+  the bed rules' constants, `HEAD_LEVEL_GRID` for the scanning head's own level) picks
   the parameters that agree best on one half of the pings (the recording's first or second
   half in time), and the figure is their agreement on the other half.
 - **simulated**: `nimscore.sim` or the test-side generators (`tests/support`,

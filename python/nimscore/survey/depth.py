@@ -206,10 +206,10 @@ def ping_params(head_id: int, train_deg: int, mount: Mount | None = None) -> dic
     --------
     >>> ping_params(0x10, 0), ping_params(0x10, 180), ping_params(0x10, 45)
     ({}, {}, {})
-    >>> ping_params(0x10, 90)["lam"], ping_params(0x11, 90)
-    (0.1, {})
-    >>> ping_params(0x10, 0, Mount(roll_deg=80.0))["lam"]  # down, tilted to the side
-    0.1
+    >>> ping_params(0x10, 90)["first_level"], ping_params(0x11, 90)
+    (90.0, {})
+    >>> ping_params(0x10, 0, Mount(roll_deg=80.0))["first_level"]  # down, tilted to the side
+    90.0
     """
     if _vertical(mount or Mount(), train_deg) >= BED_BEAM_MIN_VERTICAL - 1e-9:
         return head_params(0x11)  # the echo sounder's: the bed
