@@ -32,35 +32,10 @@ import nimscore
 from nimscore import reference as ref
 from nimscore.reference.robust import RobustParams, robust_batch, shortfall_db
 
-N = 500
-RES = 10.0 / N
-
-
-def ping(ring: float, echo: float, at: int) -> np.ndarray:
-    """A 20-sample ring-down of height ``ring``, an 8-sample echo of ``echo`` at ``at``
-    (none when 0) with a bed's tail behind it, the floor at 1 (as tests/test_no_bottom.py)."""
-    x = np.ones(N)
-    x[:20] = ring * (1.0 - np.arange(20) / 40.0)
-    if at:
-        x[at : at + 8] = echo
-        k = np.arange(len(x[at + 8 : at + 48]))
-        x[at + 8 : at + 48] = np.maximum(0.3 * echo * np.exp(-k / 15.0), 1.0)
-    return np.round(x)
-
-
-#: A weak bed (2 x a 20 ring-down: above the bed level of 1.5 x, by 2.5 dB), a strong
-#: one (6 x: by 12 dB, the cap), none.
-def weak(at: int) -> np.ndarray:
-    return ping(20.0, 40.0, at)
-
-
-def strong(at: int) -> np.ndarray:
-    return ping(20.0, 120.0, at)
-
-
-def nothing() -> np.ndarray:
-    return ping(20.0, 0.0, 0)
-
+#: The hand-made pings of the support rule's tests (a weak bed 2 x a 20 ring-down, 3.23 dB
+#: above the bed level of 1.5 x; a strong one 6 x, at the 12 dB cap; none) and their
+#: comparison of Rust with the reference.
+from tests.test_no_bottom_support import RES, N, nothing, ping, same, strong, weak
 
 #: The full tracker: "no bottom" costs nothing more on a ping with its own bed, and
 #: the support rule is off, so the track alone decides.
@@ -74,14 +49,6 @@ def both(rows: list[np.ndarray], threads: int = 1, lag: int | None = None, **par
     got = proc.process_batch(a, threads=threads, lag=lag)
     want = robust_batch(a, RES, RobustParams(**params), None, None, lag)
     return got, want
-
-
-def same(got, want) -> None:
-    np.testing.assert_array_equal(got.index, [w.index for w in want])
-    assert list(got.reasons) == [w.reason for w in want]
-    rej = np.where(np.isnan(got.rejected_range_m), -1, np.round(got.rejected_range_m / RES))
-    np.testing.assert_array_equal(rej, [w.rejected for w in want])
-    np.testing.assert_allclose(got.confidence, [w.confidence for w in want], rtol=1e-9)
 
 
 def test_the_cost_is_the_shortfall_below_the_bed_level_in_db():
