@@ -106,7 +106,7 @@ def _ticks_during(call) -> tuple[float, int]:
 
 def test_another_thread_runs_during_a_long_batch():
     rng = np.random.default_rng(0)
-    echoes = rng.integers(0, 255, (1500, 4096)).astype(np.uint8)
+    echoes = rng.integers(0, 255, (4000, 4096)).astype(np.uint8)  # about 0.15 s
     p = nimscore.EchoProcessor(10.0, 4096, mode="seed")
     seconds, during = _ticks_during(lambda: p.process_batch(echoes, threads=1))
     assert seconds > 0.05  # long enough to tell
