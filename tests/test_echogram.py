@@ -334,6 +334,12 @@ def test_cli_preset_scanning_head(tmp_path, capsys):
     np.testing.assert_array_equal(eg.bottom_m, expected)
     default = load_echogram(SCANNING, preset="default").bottom_m  # the bed's definition
     assert not np.array_equal(default, expected, equal_nan=True)
+    # ... judged at each ping's start gain (HANSE's are 6-12 dB), as nimscore ranges does
+    bed = nimscore.EchoProcessor(30.0, 252).process_batch(rec.echoes, gain_db=rec.start_gain_db)
+    np.testing.assert_array_equal(default, bed.range_m)
+    assert not np.array_equal(
+        default, nimscore.EchoProcessor(30.0, 252).process_batch(rec.echoes).range_m, equal_nan=True
+    )
     for x in ("time", "ping"):
         out = tmp_path / f"preset-{x}.png"
         argv = ["echogram", str(SCANNING), "--preset", "scanning-head", "--x", x]
@@ -424,3 +430,17 @@ def test_load_echogram_sound_speed_precedence(tmp_path, capsys, caplog):
     args = _parser().parse_args(["echogram", str(ECHOSOUNDER), "--water-temp", "-5"])
     assert args.func(args) == 2
     assert "water_temp_c" in capsys.readouterr().err
+
+
+def test_start_gains_are_one_finite_value_per_ping():
+    from nimscore.echogram import Echogram
+    from nimscore.errors import InputError
+
+    echoes = np.zeros((3, 50), np.uint8)
+    eg = Echogram(echoes, 10.0, start_gain_db=[6.0, 12.0, 18.0])
+    np.testing.assert_array_equal(eg.start_gain_db, [6.0, 12.0, 18.0])
+    assert not eg.start_gain_db.flags.writeable
+    for bad in ([6.0, np.nan, 12.0], [6.0, 12.0]):
+        with pytest.raises(InputError) as info:
+            Echogram(echoes, 10.0, start_gain_db=bad)
+        assert info.value.argument == "start_gain_db"

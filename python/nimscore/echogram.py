@@ -94,6 +94,9 @@ class Echogram:
         The device's own bottom per ping (the ``.852`` profile range; NaN: none).
     head_angle_deg : array_like of float, optional
         Head angle per ping (a scanning head), for :meth:`polar_image`.
+    start_gain_db : array_like of float, optional
+        The start gain of each ping (dB, finite), which :meth:`compute_bottom` hands
+        the echo core (robust mode: each ping is judged at its own gain).
     sound_speed_m_s : float, optional
         The water's sound speed (1300-1700 m/s), default 1500 m/s, what the head
         assumes: the range axis and the bottoms are then the head's ranges as
@@ -113,8 +116,8 @@ class Echogram:
     sound_speed_m_s : float
     range_scale : float
         ``sound_speed_m_s / 1500``, the factor from the head's ranges to metres.
-    times, positions, bottom_m, bottom_confidence, device_bottom_m, head_angle_deg : \
-numpy.ndarray or None
+    times, positions, bottom_m, bottom_confidence, device_bottom_m, head_angle_deg, \
+start_gain_db : numpy.ndarray or None
         Read-only, one entry per ping; `bottom_m` and `device_bottom_m` in metres
         (scaled by :attr:`range_scale`).
 
@@ -140,6 +143,7 @@ numpy.ndarray or None
         bottom_confidence: Any = None,
         device_bottom_m: Any = None,
         head_angle_deg: Any = None,
+        start_gain_db: Any = None,
         sound_speed_m_s: float = NOMINAL_SOUND_SPEED,
     ) -> None:
         self.range_scale = range_scale(sound_speed_m_s)
@@ -220,6 +224,11 @@ numpy.ndarray or None
             if head_angle_deg is None
             else _per_ping(head_angle_deg, "head_angle_deg", n, allow_nan=False)
         )
+        self.start_gain_db = (
+            None
+            if start_gain_db is None
+            else _per_ping(start_gain_db, "start_gain_db", n, allow_nan=False)
+        )
 
     def _scaled(self, ranges: np.ndarray) -> np.ndarray:
         """The head's ``ranges`` in metres (read-only; the same array at 1500 m/s)."""
@@ -239,7 +248,7 @@ numpy.ndarray or None
         ----------
         rec : Recording852
             Its echoes, range setting, timestamps, profile range (as the device
-            bottom) and head angles are used.
+            bottom), head angles and start gains are used.
         **kwargs
             Override or add constructor arguments (e.g. ``positions``, or
             ``sound_speed_m_s``: the recording's header value is not used unless
@@ -261,6 +270,7 @@ numpy.ndarray or None
                 "times": rec.timestamps,
                 "device_bottom_m": rec.profile_range_m,
                 "head_angle_deg": rec.head_angle_deg,
+                "start_gain_db": rec.start_gain_db,
             }
             echoes, range_m = rec.echoes, rec.range_m
         except AttributeError as exc:
@@ -330,7 +340,8 @@ numpy.ndarray or None
     def compute_bottom(self, mode: str = "robust", **params: Any) -> np.ndarray:
         """Find the bottom of every ping with the echo core; store it as :attr:`bottom_m`.
 
-        The confidence of each range goes to :attr:`bottom_confidence`.
+        The confidence of each range goes to :attr:`bottom_confidence`; in robust
+        mode each ping is judged at its :attr:`start_gain_db` when known.
 
         Parameters
         ----------
@@ -348,7 +359,8 @@ numpy.ndarray or None
         """
         proc = EchoProcessor(self.range_setting_m, self.n_samples, mode=mode, **params)
         echoes = self.echoes if self.echoes.dtype == np.uint8 else self.echoes.astype(np.float64)
-        batch = proc.process_batch(echoes)
+        gains = self.start_gain_db if mode == "robust" else None
+        batch = proc.process_batch(echoes, gain_db=gains)
         bottom = np.array(batch.range_m, dtype=np.float64) * self.range_scale
         bottom.setflags(write=False)
         confidence = np.clip(np.array(batch.confidence, dtype=np.float64), 0.0, 1.0)
