@@ -66,6 +66,15 @@ def _array(name: str, value: Any, dtype: Any, **kwargs: Any) -> np.ndarray:
     return a
 
 
+def _per_row(name: str, value: Any, rows: int) -> np.ndarray:
+    """One float64 per row of a batch: a scalar repeated, or an array of ``rows`` values."""
+    v = np.asarray(value)
+    a = _array(name, np.full(rows, v) if v.ndim == 0 else v, np.float64)
+    if len(a) != rows:
+        raise InputError(name, f"needs one value per ping ({rows}), got {len(a)}")
+    return a
+
+
 def _threads(threads: object) -> int:
     """Worker threads: :func:`validate.threads`, at most ``_core.MAX_THREADS``."""
     n = validate.threads("threads", threads)
@@ -872,25 +881,11 @@ class EchoProcessor:
         threads = _threads(threads)
         expected = None
         if expected_m is not None:
-            e = np.asarray(expected_m)
-            if e.ndim == 0:
-                e = np.full(len(a), e)
-            e = _array("expected_m", e, np.float64)
-            if len(e) != len(a):
-                raise InputError("expected_m", f"needs one value per ping ({len(a)}), got {len(e)}")
+            e = _per_row("expected_m", expected_m, len(a))
             if np.any(np.isinf(e)):
                 raise InputError("expected_m", "must be finite (or NaN for none)")
             expected = e * (self.n_samples / self.range_m)
-        gains = None
-        if gain_db is not None:
-            g = np.asarray(gain_db)
-            if g.ndim == 0:
-                g = np.full(len(a), g)
-            gains = _array("gain_db", g, np.float64)
-            if len(gains) != len(a):
-                raise InputError(
-                    "gain_db", f"needs one value per ping ({len(a)}), got {len(gains)}"
-                )
+        gains = None if gain_db is None else _per_row("gain_db", gain_db, len(a))
         if lag is not None:
             lag = validate.integer("lag", lag, lo=0, hi=_I64_MAX)
         return BatchResult(*self._core.process_batch(a, threads, expected, gains, lag))
