@@ -280,9 +280,7 @@ def first_target(echo: np.ndarray, p: RobustParams) -> RobustPing:
             break
         if x[i] > x[peak]:
             peak = i
-    k_eff = (p.first_level - floor) / sigma
-    snr = (x[peak] - floor) / sigma
-    c = min(max((snr - k_eff) / max(p.snr_full - k_eff, 1e-12), 0.0), 1.0)
+    c = _snr_term((x[peak] - floor) / sigma, (p.first_level - floor) / sigma, p.snr_full)
     c = 0.0 if math.isnan(c) else c
     return RobustPing(index, peak, c, np.array([peak], np.int64), floor, sigma, 0)
 
@@ -354,8 +352,7 @@ def robust_process(
     k_eff = (threshold - floor) / sigma
 
     def confidence_of(m: int) -> float:
-        snr = strength[m] / sigma
-        c_snr = min(max((snr - k_eff) / max(p.snr_full - k_eff, 1e-12), 0.0), 1.0)
+        c_snr = _snr_term(strength[m] / sigma, k_eff, p.snr_full)
         rivals = [strength[o] for o in maxima if o != m]
         rival = min(max(rivals) / strength[m], 1.0) if rivals else 0.0
         c = c_snr * (1.0 - 0.5 * rival)
@@ -364,8 +361,8 @@ def robust_process(
     def needs(m: int) -> bool:
         return p.expected is None and bool(strength[m] < p.bed_support_rel * ring)
 
-    cands = []
-    for m in (int(v) for v in maxima):
+    cands = []  # only where a batch tracks them (a single ping never does)
+    for m in (int(v) for v in maxima if p.track_switch_db > 0.0):
         censored = bool(np.any(raw[max(0, m - 3) : min(m + 4, n)] >= p.full_scale))
         cost = (
             -p.track_cap_db
@@ -383,6 +380,11 @@ def robust_process(
     edge = _edge(s, floor, strength, chosen, blank, p)
     conf = confidence_of(chosen)
     return RobustPing(edge, chosen, conf, maxima, floor, sigma, blank, -1, "", needs(chosen), found)
+
+
+def _snr_term(snr: float, k_eff: float, snr_full: float) -> float:
+    """Step 9's SNR term: 0 at ``k_eff`` spreads above the floor, 1 at ``snr_full``."""
+    return min(max((snr - k_eff) / max(snr_full - k_eff, 1e-12), 0.0), 1.0)
 
 
 def shortfall_db(bed_level: float, strength: float, cap: float) -> float:
@@ -441,9 +443,7 @@ def track_batch(
                 replace(r, index=edge, confidence=conf, rejected=-1, reason="", needs_support=need)
             )
         elif r.index >= 0:
-            out.append(
-                replace(r, index=-1, peak=-1, confidence=0.0, rejected=r.index, reason="isolated")
-            )
+            out.append(_isolate(r))
         else:
             out.append(r)
     return out
@@ -501,12 +501,13 @@ def robust_batch(
         p.bed_support_pings,
         p.bed_support_window,
     )
-    return [
-        replace(r, index=-1, peak=-1, confidence=0.0, rejected=r.index, reason="isolated")
-        if lone[i]
-        else r
-        for i, r in enumerate(rows)
-    ]
+    return [_isolate(r) if lone[i] else r for i, r in enumerate(rows)]
+
+
+def _isolate(r: RobustPing) -> RobustPing:
+    """``r`` saying no bottom (``"isolated"``), its bed kept as the rejected candidate: the
+    support rule's and the tracking's verdict."""
+    return replace(r, index=-1, peak=-1, confidence=0.0, rejected=r.index, reason="isolated")
 
 
 def _tailed(s: np.ndarray, floor: float, peak: int, p: RobustParams) -> bool:

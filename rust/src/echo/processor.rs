@@ -9,8 +9,7 @@ use super::robust::{
 };
 use super::seed::{seed_get_range, seed_ping, SeedParams};
 use super::spline::{SmoothingFilter, SCALE_ABOVE};
-use super::workspace::Candidate;
-use super::workspace::{Sample, Workspace};
+use super::workspace::{Candidate, Sample, Workspace};
 use crate::error::{check_finite_scalar, check_positive, CoreError, Result};
 
 /// A pipeline with its parameters.
@@ -111,6 +110,18 @@ pub struct Batch {
     pub rejected_m: Vec<f64>,
     /// [`NoBottom`] code of each ping (0: a bed is reported).
     pub reason: Vec<u8>,
+}
+
+impl Batch {
+    /// Ping `i` says no bottom, reason [`NoBottom::Isolated`], its bed kept
+    /// as the rejected range (the support rule's and the tracking's verdict).
+    fn isolate(&mut self, i: usize) {
+        self.rejected_m[i] = self.range_m[i];
+        self.range_m[i] = f64::NAN;
+        self.index[i] = -1;
+        self.confidence[i] = 0.0;
+        self.reason[i] = NoBottom::Isolated as u8;
+    }
 }
 
 /// A range over several pings.
@@ -217,13 +228,6 @@ impl RowInputs<'_> {
                 .filter(|v| !v.is_nan()),
             gain_db: self.gain_db.and_then(|g| g.get(r).copied()),
         }
-    }
-
-    /// Whether row `r` has an expected range.
-    fn has_expected(&self, r: usize) -> bool {
-        self.expected
-            .and_then(|e| e.get(r))
-            .is_some_and(|v| !v.is_nan())
     }
 }
 
@@ -489,11 +493,7 @@ impl EchoProcessor {
                     &mut lone,
                 );
                 for (i, _) in lone.iter().enumerate().filter(|(_, &l)| l) {
-                    out.rejected_m[i] = out.range_m[i];
-                    out.range_m[i] = f64::NAN;
-                    out.index[i] = -1;
-                    out.confidence[i] = 0.0;
-                    out.reason[i] = NoBottom::Isolated as u8;
+                    out.isolate(i);
                 }
             }
         }
@@ -514,7 +514,9 @@ impl EchoProcessor {
         p: &RobustParams,
     ) -> Result<()> {
         let rows = out.index.len();
-        let fixed: Vec<bool> = (0..rows).map(|r| inputs.has_expected(r)).collect();
+        let fixed: Vec<bool> = (0..rows)
+            .map(|r| inputs.row(r).expected.is_some())
+            .collect();
         let offsets: Vec<usize> = out.offsets.iter().map(|&o| o as usize).collect();
         let mut path = Vec::with_capacity(rows);
         track_path(
@@ -537,11 +539,7 @@ impl EchoProcessor {
                 out.reason[r] = NoBottom::None as u8;
                 needs[r] = c.needs_support;
             } else if out.index[r] >= 0 {
-                out.rejected_m[r] = out.range_m[r];
-                out.range_m[r] = f64::NAN;
-                out.index[r] = -1;
-                out.confidence[r] = 0.0;
-                out.reason[r] = NoBottom::Isolated as u8;
+                out.isolate(r);
             }
         }
         Ok(())

@@ -397,8 +397,7 @@ pub fn robust_process(
     let chosen = choose(&ws.keep, &strength, p.first_rel, passes);
     let k_eff = (threshold - floor) / sigma;
     let confidence_of = |m: usize| {
-        let snr = strength(m) / sigma;
-        let c_snr = ((snr - k_eff) / (p.snr_full - k_eff).max(1e-12)).clamp(0.0, 1.0);
+        let c_snr = snr_term(strength(m) / sigma, k_eff, p.snr_full);
         let rival = ws
             .keep
             .iter()
@@ -416,7 +415,8 @@ pub fn robust_process(
         }
     };
     let needs = |m: usize| p.expected.is_none() && strength(m) < p.bed_support_rel * ring;
-    for &m in &ws.keep {
+    // Candidates only where a batch tracks them (a single ping never does).
+    for &m in ws.keep.iter().filter(|_| p.track_switch_db > 0.0) {
         let censored = ws.x[m.saturating_sub(3)..(m + 4).min(n)]
             .iter()
             .any(|&v| v >= p.full_scale);
@@ -455,6 +455,12 @@ pub fn robust_process(
         reason: NoBottom::None,
         needs_support: needs(peak),
     }
+}
+
+/// Step 9's SNR term: 0 at `k_eff` noise spreads above the floor, rising
+/// linearly to 1 at `snr_full` (NaN stays NaN: the caller reads it as 0).
+fn snr_term(snr: f64, k_eff: f64, snr_full: f64) -> f64 {
+    ((snr - k_eff) / (snr_full - k_eff).max(1e-12)).clamp(0.0, 1.0)
 }
 
 /// A candidate's tracking cost from its strength: `20 log10(bed_level /
@@ -618,8 +624,7 @@ pub fn first_target(ws: &mut Workspace, p: &RobustParams) -> RobustPing {
     }
     ws.keep.push(peak);
     let k_eff = (p.first_level - floor) / sigma;
-    let snr = (x[peak] - floor) / sigma;
-    let c = ((snr - k_eff) / (p.snr_full - k_eff).max(1e-12)).clamp(0.0, 1.0);
+    let c = snr_term((x[peak] - floor) / sigma, k_eff, p.snr_full);
     out.index = index as i64;
     out.peak = peak as i64;
     out.confidence = if c.is_nan() { 0.0 } else { c };
