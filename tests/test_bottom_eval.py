@@ -26,7 +26,14 @@ its test XPASSes, which fails the run until the mark is removed.
   in reach found within max(10 cm, 2 samples), <= ``PHYSICAL_FALSE_MAX`` of the beds
   beyond reach reported.
 
-Runtime about 15 s (the physical generator's pings at six gains).
+Beside the issue's, one of this project's: the simulated lake's no-bottom scenario
+(``tests/test_no_bottom_sim.py``, seeds 0-7) synthesised 6 and 12 dB above the head's
+default, judged told its gain, holds its 12 dB figures within ``GAIN_SWEEP_MAX_POINTS``
+(the issue's criterion for a gain change), beds found and beds beyond reach reported
+alike. It is what the survey waits on before it passes the reply's start gain to the
+echo core (docs/methods.md, "Gain, the head's target, tracking the bed").
+
+Runtime about 25 s (the physical generator's pings at six gains, the lake at four).
 """
 
 from __future__ import annotations
@@ -69,6 +76,14 @@ def recs():
 @pytest.fixture(scope="module")
 def results(recs):
     return b.evaluate_recordings(recs)
+
+
+@pytest.fixture(scope="module")
+def lake():
+    from tests import test_no_bottom_sim as sim
+
+    seeds = (*sim.SEEDS, *sim.MORE_SEEDS)
+    return {g: b.lake_gain_counts(sim.scenario, seeds, g) for g in b.LAKE_GAINS_DB}
 
 
 @pytest.fixture(scope="module")
@@ -202,6 +217,29 @@ def test_start_gain_scales_echo_and_ring_down_before_the_clip():
     assert 8 <= np.median(first[12]) <= 42
 
 
+def test_the_lake_at_its_reference_gain_is_the_same_told_or_not(lake):
+    assert lake[12.0][True] == lake[12.0][False]
+    for g in b.LAKE_GAINS_DB:  # every gain scores the same pings: the same counts of each
+        for told in (True, False):
+            c = lake[g][told]
+            assert (c["inreach"], c["beyond"]) == (lake[12.0][True]["inreach"],
+                                                   lake[12.0][True]["beyond"])  # fmt: skip
+            assert c["inreach"] > 2000 and c["beyond"] > 500, c
+    # told or not, the 24 dB judgement differs: the gain reaches the echo core
+    assert lake[24.0][True] != lake[24.0][False]
+
+
+def test_the_lake_scenario_clips_more_at_a_higher_gain():
+    from tests import test_no_bottom_sim as sim
+
+    def clipped(g):
+        return np.mean([np.mean(np.asarray(p.echo) >= 127) for _, ps in sim.scenario(0, g)
+                        for p in ps])  # fmt: skip
+
+    lo, hi = clipped(12.0), clipped(24.0)
+    assert hi > 2 * lo and hi > 0.01, (lo, hi)
+
+
 # --- (b) the issue's acceptance -----------------------------------------------------------
 
 
@@ -306,10 +344,36 @@ def test_physical_beds_beyond_reach_are_not_reported(physical, gain_db):
     assert c["false"] <= PHYSICAL_FALSE_MAX * c["beyond"], c
 
 
+#: Told its gain, the lake at 18 and 24 dB against 12 dB's 96.8% (2339/2416) and 8.0%
+#: (57/714): a clipped cloud is "at least full scale" at the reference gain, as strong
+#: as a bed. Not told (12 dB assumed): 90.9% / 6.4% and 83.9% / 3.6%.
+_LAKE_TODAY = {
+    ("found", 24.0): "87.1% (2105/2416)",
+    ("false", 18.0): "11.2% (80/714)",
+    ("false", 24.0): "29.8% (213/714)",
+}
+
+
+@pytest.mark.parametrize(
+    ("what", "gain_db"),
+    [
+        pytest.param(w, g, marks=[_today(_LAKE_TODAY[w, g])] if (w, g) in _LAKE_TODAY else [])
+        for w in ("found", "false")
+        for g in (18.0, 24.0)
+    ],
+)
+def test_told_its_gain_the_lake_holds_its_figures(lake, what, gain_db):
+    def share(c):
+        return c["agree"] / c["inreach"] if what == "found" else c["false"] / c["beyond"]
+
+    ref, got = share(lake[12.0][True]), share(lake[gain_db][True])
+    assert abs(got - ref) <= GAIN_SWEEP_MAX_POINTS + 1e-12, (got, ref)
+
+
 # --- the evidence group -------------------------------------------------------------------
 
 
-def test_the_group_states_these_requirements_and_its_data():
+def test_the_group_states_these_requirements_and_its_data(lake):
     from nimscore.evidence import LABELS, compute
 
     figures, _ = compute(["bottom"])
@@ -333,6 +397,9 @@ def test_the_group_states_these_requirements_and_its_data():
     assert by["bottom.physical.gain_12"].label == "simulated"
     table = b.markdown_table(figures)
     rows = [line for line in table.splitlines() if line.startswith("| ")]
-    assert len(rows) == 3 + 7 * 3 + 4 + 6  # the headers; cases x rows, folds, gains
+    assert len(rows) == 4 + 7 * 3 + 4 + 6 + 4  # the headers; cases x rows, folds, gains
+    assert by["bottom.lake.gain_24"].label == "simulated"
+    assert by["bottom.lake.gain_24.untold.false"].k == lake[24.0][False]["false"]
+    assert by["bottom.lake.gain_18"].k == lake[18.0][True]["agree"]
     now, false = by["bottom.cidco.recorded"], by["bottom.cidco.recorded.false"]
     assert f"| at its recorded gain | CIDCO | {now.text()} ({false.text()}) |" in table

@@ -70,9 +70,11 @@ def positions(seed: int) -> np.ndarray:
     return np.random.default_rng(700 + seed).uniform(0.0, 70.0, POSITIONS)
 
 
-def scenario(seed: int) -> list[tuple[int, list]]:
+def scenario(seed: int, gain_db: float = GAIN_DB) -> list[tuple[int, list]]:
     """``(range setting, pings)`` of one seed: synthesised in the order the positions
-    were drawn, each setting's pings returned along the lake (by position)."""
+    were drawn, each setting's pings returned along the lake (by position); at start gain
+    ``gain_db`` (default the head's 12 dB; the simulator scales every echo by it before
+    the clip)."""
     synth = EchoSynth(World.lake(seed=seed), seed=seed, bubble_prob=BUBBLE_PROB)
     xs = positions(seed)
     order = np.argsort(xs, kind="stable")
@@ -84,7 +86,7 @@ def scenario(seed: int) -> list[tuple[int, list]]:
                     Pose(float(x), 0.0, HEAD_Z_M),
                     train_deg=0,
                     range_m=rs,
-                    gain_db=GAIN_DB,
+                    gain_db=gain_db,
                     pulse_us=PULSE_US,
                     sway_deg=SWAY_DEG,
                 )

@@ -18,7 +18,13 @@ nothing was chosen:
   small grid of robust-mode parameters (:data:`ROBUST_GRID`);
 * **the physical generator** (``tests/support/geoacoustic.py`` through
   ``tests/support/bottom_physical.py``) at start gains 0-40 dB: beds in reach found,
-  beds beyond reach reported.
+  beds beyond reach reported;
+* **the simulated lake at other gains** (:func:`lake_gain_counts`): the no-bottom
+  scenario of ``tests/test_no_bottom_sim.py`` (seeds 0-7) synthesised at start gains
+  12-30 dB (:data:`LAKE_GAINS_DB`), each setting's pings judged told their gain (what a
+  survey that passes the reply's settings would do) and not told (12 dB assumed: what
+  the survey does today). The survey does not pass the gain until told-the-gain holds
+  its 12 dB figures (``tests/test_bottom_eval.py``): today it does not.
 
 Every detector call goes through :func:`detect`, the one place a rewritten detector is
 plugged in. Agreement is ``|range - device| <= tol`` over the pings where the device
@@ -49,6 +55,7 @@ from .figures import test_module as _test_module  # not collected as a test
 __all__ = [
     "ECHO_MAX",
     "ECHO_SOUNDER",
+    "LAKE_GAINS_DB",
     "PHYSICAL_GAINS_DB",
     "PICKER_GRID",
     "RECORDINGS",
@@ -64,6 +71,7 @@ __all__ = [
     "cases",
     "detect",
     "evaluate_recordings",
+    "lake_gain_counts",
     "leave_one_out",
     "load",
     "markdown_table",
@@ -95,6 +103,8 @@ REGAINS_DB: tuple[float, ...] = (-6.0, 6.0, 12.0, 20.0)
 SHIFTS: tuple[int, ...] = (10, 25)
 #: The physical generator's start gains (dB).
 PHYSICAL_GAINS_DB: tuple[float, ...] = (0.0, 6.0, 12.0, 20.0, 30.0, 40.0)
+#: The simulated lake's start gains (dB): the head's default, and +6, +12, +18 dB.
+LAKE_GAINS_DB: tuple[float, ...] = (12.0, 18.0, 24.0, 30.0)
 
 _TESTS = "test_bottom_eval"
 
@@ -568,6 +578,45 @@ def physical_counts(
     return out
 
 
+def lake_gain_counts(
+    scenario: Callable[[int, float], Sequence[tuple[int, Sequence[Any]]]],
+    seeds: Sequence[int],
+    gain_db: float,
+) -> dict[bool, Counter[str]]:
+    """The simulated lake's beds found and beds beyond reach reported at one start gain.
+
+    ``scenario(seed, gain_db)`` gives ``(range setting, pings)`` runs (the pings carry
+    ``echo``, ``n_samples`` and ``true_range_m``, NaN beyond reach), as
+    ``tests/test_no_bottom_sim.py``'s does. Each run is one batch of robust mode with no
+    flag (the echo sounder's definition), judged told the gain (key True:
+    ``process_batch(..., gain_db=gain_db)``) and not told (False: 12 dB assumed). A bed
+    is in reach inside 97% of the setting, found within max(10 cm, 2 samples).
+
+    Returns
+    -------
+    dict
+        ``{True: counts, False: counts}``, each a Counter of ``inreach``, ``agree``,
+        ``beyond``, ``false``.
+    """
+    out = {told: Counter(inreach=0, agree=0, beyond=0, false=0) for told in (True, False)}
+    for seed in seeds:
+        for rs, pings in scenario(seed, gain_db):
+            n = int(pings[0].n_samples)
+            proc = EchoProcessor(float(rs), n)
+            echoes = np.array([p.echo for p in pings])
+            truth = np.array([p.true_range_m for p in pings], dtype=np.float64)
+            tol = max(0.10, 2 * proc.resolution_m) + 1e-9
+            inreach = np.isfinite(truth) & (truth < 0.97 * rs)
+            beyond = np.isnan(truth)
+            for told, c in out.items():
+                got = proc.process_batch(echoes, gain_db=gain_db if told else None).range_m
+                c["inreach"] += int(inreach.sum())
+                c["agree"] += int(np.sum(inreach & (np.abs(got - truth) <= tol)))
+                c["beyond"] += int(beyond.sum())
+                c["false"] += int(np.sum(beyond & np.isfinite(got)))
+    return out
+
+
 def _picker_fixed(
     echoes: ArrayLike, range_m: float, n_samples: int, gain_db: ArrayLike, head_id: int
 ) -> NDArray[np.float64]:
@@ -790,6 +839,31 @@ def _physical_figures(
     return out
 
 
+def _lake_figures(counts: Mapping[tuple[bool, float], Counter[str]], data: str) -> list[Figure]:
+    out = []
+    for (told, g), c in counts.items():
+        key = f"bottom.lake.gain_{g:g}" + ("" if told else ".untold")
+        what = "told the gain" if told else "not told the gain (12 dB assumed)"
+        src = "tests/test_bottom_eval.py" if told else "nimscore.evidence.bottom"
+        for suffix, k, n, title in (
+            ("", "agree", "inreach", "beds in reach found"),
+            (".false", "false", "beyond", "beds beyond reach reported"),
+        ):
+            out.append(
+                _rate(
+                    key + suffix,
+                    f"simulated lake at {g:g} dB, {what}: {title}",
+                    c[k],
+                    c[n],
+                    "simulated",
+                    None,
+                    source=src,
+                    data=f"{data}, start gain {g:g} dB",
+                )
+            )
+    return out
+
+
 def bottom(timings: list[Timing]) -> list[Figure]:
     """The ``bottom`` group: the recordings' cases, leave-one-out, the physical generator."""
     req = _requirements()
@@ -837,6 +911,21 @@ def bottom(timings: list[Timing]) -> list[Figure]:
         "in view)"
     )
     out += _physical_figures(counts, req, scenes)
+    t0 = time.perf_counter()
+    sim = _test_module("test_no_bottom_sim")
+    seeds = (*sim.SEEDS, *sim.MORE_SEEDS)
+    lake: dict[tuple[bool, float], Counter[str]] = {}
+    for g in LAKE_GAINS_DB:
+        for told, c in lake_gain_counts(sim.scenario, seeds, g).items():
+            lake[told, g] = c
+    lake = {k: lake[k] for k in sorted(lake, key=lambda k: (not k[0], k[1]))}
+    timings.append(Timing("bottom: simulated lake at other gains", time.perf_counter() - t0))
+    data = (
+        f"simulated: nimscore.sim lake, the no-bottom scenario of tests/test_no_bottom_sim.py, "
+        f"seeds {seeds[0]}-{seeds[-1]}; the support rule was chosen on it at 12 dB, nothing "
+        "at the other gains"
+    )
+    out += _lake_figures(lake, data)
     return out
 
 
@@ -851,8 +940,8 @@ def _cell(by: Mapping[str, Figure], key: str) -> str:
 
 
 def markdown_table(figures: Sequence[Figure]) -> str:
-    """The group's figures as three Markdown tables: the recordings' cases, leave one
-    recording out, the physical generator.
+    """The group's figures as four Markdown tables: the recordings' cases, leave one
+    recording out, the physical generator, the simulated lake at other gains.
 
     The first: rows case x recording (HANSE twice: no flag, and with
     ``SCANNING_HEAD_PARAMS``), columns robust mode now, the picker fixed, the picker tuned
@@ -912,4 +1001,14 @@ def markdown_table(figures: Sequence[Figure]) -> str:
         key = f"bottom.physical.gain_{g:g}"
         if key in by:
             lines.append(f"| {g:g} dB | {_cell(by, key)} | {_cell(by, key + '.picker')} |")
+    lines += [
+        "",
+        "| simulated lake, start gain | told the gain: beds found (beyond reach reported) "
+        "| not told (12 dB assumed) |",
+        "|---|---|---|",
+    ]
+    for g in LAKE_GAINS_DB:
+        key = f"bottom.lake.gain_{g:g}"
+        if key in by:
+            lines.append(f"| {g:g} dB | {_cell(by, key)} | {_cell(by, key + '.untold')} |")
     return "\n".join(lines) + "\n"
