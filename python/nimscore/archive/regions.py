@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 
 from ..io.layout852 import MAGIC, SHOT_SIZES
-from .tasks import FileFailure, FileResult, TaskSettings, process_file
+from .tasks import FileFailure, FileResult, TaskSettings, open_regular, process_file
 
 __all__ = [
     "N_LOCKS",
@@ -72,13 +72,13 @@ LOCK_TIMEOUT_S = 120.0
 def predict_pings(path: str | os.PathLike[str]) -> int:
     """Pings a good ``.852`` file holds, from its size and first shot's size; 0 if none.
 
-    0 for a file that cannot be opened, does not start with a shot prefix of a known
-    size, or does not hold a whole number of such shots: :func:`nimscore.io.read_852`
-    would refuse it anyway (it reads files whose shots all have one size, and an
-    archive run never drops a partial last shot).
+    0 for a file that cannot be opened or is not a regular file (a FIFO), does not
+    start with a shot prefix of a known size, or does not hold a whole number of such
+    shots: :func:`nimscore.io.read_852` would refuse it anyway (it reads files whose
+    shots all have one size, and an archive run never drops a partial last shot).
     """
     try:
-        with open(path, "rb") as stream:
+        with open_regular(path) as stream:
             head = stream.read(8)
             size = os.fstat(stream.fileno()).st_size
     except OSError:
@@ -218,7 +218,7 @@ def _array(store: str, name: str, stop: int) -> Any:
 
 def lock_name(store: str, k: int) -> str:
     """Name of lock ``k`` of a store (the same for every process that writes it)."""
-    token = hashlib.sha1(os.path.abspath(store).encode()).hexdigest()[:16]
+    token = hashlib.sha1(os.fsencode(os.path.abspath(store))).hexdigest()[:16]
     return f"nimscore-archive-{token}-{k}"
 
 

@@ -24,11 +24,15 @@ from __future__ import annotations
 import glob
 import logging
 import os
+import stat
 import time
 from collections.abc import Iterable
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, TypeAlias
 
 from ..errors import InputError
+from .cluster import connect_scheduler, load_security, local_cluster
+from .names import display, name_text
 from .regions import Region, predict_pings, process_region
 from .store import N_RANGE_SAMPLES, PING_CHUNK, ArchiveStore, failures_csv_path
 from .tasks import FileFailure, TaskSettings, file_checksum, group_by_size
@@ -50,13 +54,19 @@ TASK_MAX_FILES = 16
 
 _GLOB_CHARS = frozenset("*?[")
 
+#: One path or pattern: text, bytes (any file name, UTF-8 or not) or a path object.
+PathArg: TypeAlias = str | bytes | os.PathLike[str] | os.PathLike[bytes]
 
-def expand_paths(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]) -> list[str]:
+
+def expand_paths(paths: PathArg | Iterable[PathArg]) -> list[str]:
     """Absolute, de-duplicated paths, in the order given (a glob pattern: sorted matches).
 
     A ``str`` with ``*``, ``?`` or ``[`` is a glob pattern (``**`` recursive); any
-    other string, and any :class:`os.PathLike` (a :class:`pathlib.Path`), is one file,
-    whatever characters its name holds.
+    other string, any ``bytes`` and any :class:`os.PathLike` (a :class:`pathlib.Path`)
+    is one file, whatever characters its name holds. Names come back as ``str``, a
+    name that is not UTF-8 with lone surrogates (``os.fsdecode``), which every ``os``
+    call takes back as the same bytes. A pattern matches files and other non-folders
+    (a FIFO, a device: the run refuses those, with a reason, instead of opening them).
 
     Examples
     --------
@@ -65,13 +75,13 @@ def expand_paths(paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]
     >>> paths == [os.path.abspath(p) for p in ("b.852", "a.852", "c[1].852")]
     True
     """
-    items = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
+    items = [paths] if isinstance(paths, (str, bytes, os.PathLike)) else list(paths)
     out: dict[str, None] = {}
     for item in items:
-        name = os.fspath(item)
+        name = os.fsdecode(item)
         if isinstance(item, str) and _GLOB_CHARS & set(name):
             for match in sorted(glob.glob(name, recursive=True)):
-                if os.path.isfile(match):
+                if os.path.lexists(match) and not os.path.isdir(match):
                     out.setdefault(os.path.abspath(match), None)
         else:
             out.setdefault(os.path.abspath(name), None)
@@ -95,7 +105,10 @@ def _plan(
         try:
             st = os.stat(path)
         except OSError as exc:
-            missing.append(FileFailure(path, f"{type(exc).__name__}: {exc}"))
+            missing.append(FileFailure(path, display(f"{type(exc).__name__}: {exc}")))
+            continue
+        if not stat.S_ISREG(st.st_mode):  # a FIFO would block the first open() forever
+            missing.append(FileFailure(path, not_regular(st.st_mode)))
             continue
         checksum = store.checksum_of_stat(path, st.st_size, st.st_mtime_ns)
         if checksum is None and store.n_files:
@@ -110,32 +123,59 @@ def _plan(
     return todo, skipped, missing
 
 
-def _connect(client: Any, workers: int | None, scheduler: str | None) -> tuple[Any, list[Any]]:
+def not_regular(mode: int) -> str:
+    """Why a path that is not a regular file is refused (its kind named).
+
+    >>> not_regular(stat.S_IFIFO | 0o644)
+    'NotARegularFileError: a FIFO (named pipe), not a regular file; not opened'
+    """
+    kinds = (
+        (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+        (stat.S_ISDIR, "a folder"),
+    )  # fmt: skip
+    kind = next((name for test, name in kinds if test(mode)), "not a file")
+    return f"NotARegularFileError: {kind}, not a regular file; not opened"
+
+
+def _connect(
+    client: Any,
+    workers: int | None,
+    scheduler: str | None,
+    security: Any = None,
+    dashboard: str | None = None,
+) -> tuple[Any, list[Any]]:
     """The client to use and what to close afterwards (what this call created)."""
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
 
     if client is not None:
         return client, []
     # set_as_default=False: a client this call makes is its own, and never becomes
     # (or, closed, stops being) the caller's default client.
     if scheduler is not None:
-        c = Client(scheduler, set_as_default=False)
+        if isinstance(security, (str, os.PathLike)):
+            security = load_security(security)
+        c = connect_scheduler(scheduler, security)
         return c, [c]
     n = workers if workers is not None else (os.cpu_count() or 1)
-    cluster = LocalCluster(
-        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None
-    )
-    c = Client(cluster, set_as_default=False)
+    cluster = local_cluster(n, dashboard)
+    try:
+        c = Client(cluster, set_as_default=False)
+    except BaseException:
+        cluster.close()
+        raise
     return c, [c, cluster]
 
 
 def process_archive(
-    paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]],
+    paths: PathArg | Iterable[PathArg],
     store: str | os.PathLike[str],
     *,
     client: Any = None,
     workers: int | None = None,
     scheduler: str | None = None,
+    security: Any = None,
+    dashboard: str | None = None,
     sound_speed_m_s: float | None = None,
     water_temp_c: float | None = None,
     preset: str = "auto",
@@ -158,7 +198,16 @@ def process_archive(
         Without `client` or `scheduler`: a LocalCluster of this many worker
         processes, one thread each (default: the CPU count).
     scheduler : str, optional
-        Address of a running scheduler (``tcp://host:8786``) to connect to.
+        Address of a running scheduler (``tls://host:8786``, ``tcp://host:8786``) to
+        connect to, within :data:`~nimscore.archive.cluster.CONNECT_TIMEOUT_S`.
+    security : str, os.PathLike or distributed.Security, optional
+        With `scheduler`: its TLS files, as a Dask security file
+        (:func:`~nimscore.archive.cluster.load_security`) or a ``Security``.
+    dashboard : str, optional
+        With a local cluster: serve Dask's dashboard at this address
+        (``"127.0.0.1:8787"``). By default there is none, and the local cluster
+        speaks TLS with a temporary certificate only this process holds
+        (:func:`~nimscore.archive.cluster.local_cluster`).
     sound_speed_m_s : float, optional
         The water's sound speed for every file (1300-1700 m/s); default each file's
         header value, else 1500 m/s (recorded per file in ``sound_speed_source``).
@@ -186,7 +235,8 @@ def process_archive(
         ``files`` (paths given), ``skipped`` (already in the store), ``processed``
         (stored by this run), ``duplicates`` (same bytes as a stored file),
         ``failed`` (this run's failures, listed in ``failures_csv``), ``pings``
-        (stored by this run), ``bytes`` (of the files processed), ``seconds``
+        (of the files stored by this run: a duplicate's are not counted again),
+        ``bytes`` (of the files read), ``seconds``
         (monotonic), ``store`` and ``failures_csv`` paths.
 
     Raises
@@ -194,7 +244,9 @@ def process_archive(
     InputError
         For a bad argument (two of `client`, `scheduler`, `workers`, a sound speed outside
         1300-1700 m/s, both a sound speed and a water temperature, ``workers < 1``, an
-        unknown preset).
+        unknown preset, `security` without `scheduler`, a bad security file).
+    ClusterError
+        If the scheduler cannot be reached in time, or refuses this client.
     StoreError
         If the store was made with other settings, or is being written by another
         process.
@@ -204,15 +256,24 @@ def process_archive(
 
     Notes
     -----
-    A file that cannot be read, is corrupt or truncated, or whose task raises, is
-    listed in the failure list beside the store (``STORE.zarr.failures.csv``:
-    ``file,error,checksum``) and never stops the run.
+    A file that cannot be read, is corrupt or truncated, is not a regular file (a
+    FIFO: refused before anything opens it), or whose task fails in any way (any
+    exception on the worker, a full disk, a ``MemoryError``, the worker's death) is
+    recorded as ``failed`` in the store's files table with the error, listed in the
+    failure list beside the store (``STORE.zarr.failures.csv``:
+    ``file,error,checksum``), and never stops the run. File names are kept as
+    bytes-safe ``str`` (``os.fsdecode``) and stored as
+    :func:`~nimscore.archive.names.name_text` (any bytes, unambiguously).
     """
     t0 = time.monotonic()
     if client is not None and scheduler is not None:
         raise InputError("scheduler", "give a client or a scheduler address, not both")
     if workers is not None and (client is not None or scheduler is not None):
         raise InputError("workers", "sets up a local cluster: not with a client or scheduler")
+    if security is not None and scheduler is None:
+        raise InputError("security", "is for a remote scheduler: give scheduler too")
+    if dashboard is not None and (client is not None or scheduler is not None):
+        raise InputError("dashboard", "is for a local cluster: not with a client or scheduler")
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise InputError("workers", f"must be a whole number >= 1, got {workers!r}")
     if sound_speed_m_s is not None and water_temp_c is not None:
@@ -248,19 +309,52 @@ def process_archive(
             archive.path, len(files), summary["skipped"], len(todo),
         )  # fmt: skip
         if todo:
-            _run(todo, archive, settings, client, workers, scheduler, progress, summary)
+            where = _Where(client, workers, scheduler, security, dashboard)
+            _run(todo, archive, settings, where, progress, summary)
         summary["failures_csv"] = archive.write_failures_csv()
     summary["seconds"] = time.monotonic() - t0
     return summary
+
+
+@dataclass(frozen=True)
+class _Where:
+    """Where a run's tasks go (the arguments of :func:`_connect`)."""
+
+    client: Any
+    workers: int | None
+    scheduler: str | None
+    security: Any
+    dashboard: str | None
+
+
+def task_error(future: Any, result: Any) -> BaseException | None:
+    """The error of a finished task, or None if it returned its outcomes.
+
+    What ``as_completed(..., with_results=True, raise_errors=False)`` yields for a
+    task that raised is ``(type, exception, traceback)`` in this Dask (an exception,
+    or a ``CancelledError``, in others): any of those, and anything that is not a
+    list of outcomes, is an error here.
+    """
+    if future.status == "finished" and isinstance(result, list):
+        return None
+    if isinstance(result, tuple) and len(result) == 3 and isinstance(result[1], BaseException):
+        return result[1]
+    if isinstance(result, BaseException):
+        return result
+    return TypeError(f"task {future.key} returned {type(result).__name__}, not a list")
+
+
+def task_failures(region: Region, error: BaseException) -> list[FileFailure]:
+    """Every file of `region` failed by its task's `error` (no checksum: retried later)."""
+    why = display(f"TaskError: {type(error).__name__}: {error}")
+    return [FileFailure(p, why) for p in region.paths]
 
 
 def _run(
     todo: list[str],
     archive: ArchiveStore,
     settings: TaskSettings,
-    client: Any,
-    workers: int | None,
-    scheduler: str | None,
+    where: _Where,
     progress: bool,
     summary: dict[str, Any],
 ) -> None:
@@ -269,7 +363,10 @@ def _run(
 
     from ..progress import Progress
 
-    c, to_close = _connect(client, workers, scheduler)
+    c, to_close = _connect(
+        where.client, where.workers, where.scheduler, where.security, where.dashboard
+    )
+    pings_before = archive.pings_stored
     archive.dask_client = c  # the chunk locks this process takes are on c's scheduler
     bar = Progress(len(todo), "archive") if progress else None
     store = os.path.abspath(archive.path)
@@ -299,6 +396,7 @@ def _run(
         n_files = sum(len(r.paths) for r, _ in ready)
         failed = sum(isinstance(o, FileFailure) for _, outs in ready for o in outs)
         summary["processed"] += stored
+        summary["pings"] = archive.pings_stored - pings_before  # each recording once
         summary["failed"] += failed
         summary["duplicates"] += n_files - stored - failed
         for region, _ in ready:
@@ -330,19 +428,19 @@ def _run(
         # loop=c.loop: c's own, not the default client's (a notebook may hold several;
         # on another's loop the results never arrive).
         finished = as_completed(first, with_results=True, raise_errors=False, loop=c.loop)
-        for future, outcomes in finished:
+        for future, result in finished:
             region = pending.pop(future)
-            if isinstance(outcomes, BaseException):  # the worker died, or the task raised
-                if not isinstance(outcomes, Exception):
-                    raise outcomes
-                why = f"{type(outcomes).__name__}: {outcomes}"
-                outcomes = [FileFailure(p, why) for p in region.paths]
+            error = task_error(future, result)
             future.release()
+            if error is not None:  # the task raised, its worker died, it ran out of memory
+                outcomes = task_failures(region, error)
+                archive.blank(region)  # whatever it wrote of its pings is no one's
+            else:
+                outcomes = result
             for outcome in outcomes:
                 if isinstance(outcome, FileFailure):
-                    log.warning("%s: %s", outcome.path, outcome.error)
+                    log.warning("%s: %s", name_text(outcome.path), outcome.error)
                 else:
-                    summary["pings"] += outcome.n_pings
                     summary["bytes"] += outcome.size_bytes
                 done += 1
             waiting[region.row_start] = (region, outcomes)

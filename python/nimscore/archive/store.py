@@ -8,7 +8,9 @@ Layout (zarr format 3, one group; ``docs/archive.md`` has the full table):
   ``ping_time``, ``range_m``, ``range_index``, ``confidence``, ``device_range_m``,
   ``start_gain_db``, ``range_setting_m``, ``head_angle_deg``, and with
   ``echoes=True`` ``echoes`` (``ping`` x ``range_sample``).
-* dimension ``files``: the file index, append-only: ``path``, ``checksum``
+* dimension ``files``: the file index, append-only: ``path`` (the name as
+  :func:`~nimscore.archive.names.name_text`: any bytes, ``\\`` doubled and bytes
+  that are not UTF-8 as ``\\xHH``), ``checksum``
   (SHA-256), ``status`` (``done``, ``failed`` or ``duplicate``), ``error``,
   ``n_pings``, ``first_ping``, ``size_bytes``, ``mtime_ns``, ``n_samples``,
   ``n_bad_times``, ``sound_speed_m_s``, ``sound_speed_source``.
@@ -55,6 +57,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError, NimscoreError
+from .names import display, name_text
 from .regions import Region, StoredFile, chunk_locks, region_columns, write_region
 from .tasks import PRESETS, FileFailure, FileResult
 
@@ -119,7 +122,14 @@ PING_COLUMNS: dict[str, tuple[str, Any, dict[str, str]]] = {
 
 #: Files-table variables: name -> (dtype, fill value, attributes); ``str`` is text.
 FILE_COLUMNS: dict[str, tuple[str, Any, dict[str, str]]] = {
-    "path": ("str", "", {"long_name": "the file's path as the run was given it"}),
+    "path": (
+        "str",
+        "",
+        {
+            "long_name": "the file's absolute path; backslashes doubled, "
+            "bytes that are not UTF-8 written \\xHH (nimscore.archive.names)"
+        },
+    ),
     "checksum": ("str", "", {"long_name": "SHA-256 of the file's bytes, hex; '' unread"}),
     "status": ("str", "", {"long_name": "done, or failed (see error)"}),
     "error": ("str", "", {"long_name": "why the file failed; '' when done"}),
@@ -311,6 +321,8 @@ class ArchiveStore:
         self._arrays = {name: self._group[name] for name in (*self._ping_names(), *FILE_COLUMNS)}
         self.n_pings = int(meta["n_pings"])
         self.n_files = int(meta["n_files"])
+        #: Pings of the files this object committed as done (duplicates not counted).
+        self.pings_stored = 0
         #: Ends of the regions reserved so far (:meth:`reserve`), committed or not.
         self._reserved_pings, self._reserved_rows = self.n_pings, self.n_files
         rows = self.n_files
@@ -350,8 +362,11 @@ class ArchiveStore:
         return self._by_checksum.get(checksum)
 
     def checksum_of_stat(self, path: str, size: int, mtime_ns: int) -> str | None:
-        """The checksum recorded for this path, size and modification time, if any."""
-        return self._by_stat.get((path, size, mtime_ns))
+        """The checksum recorded for this path, size and modification time, if any.
+
+        `path` as the file system names it (any bytes, :func:`os.fsdecode`).
+        """
+        return self._by_stat.get((name_text(path), size, mtime_ns))
 
     # -- writing ---------------------------------------------------------------------
     def append(self, results: Sequence[FileResult], failures: Sequence[FileFailure]) -> None:
@@ -374,7 +389,10 @@ class ArchiveStore:
         seen: set[str] = set()
         for result in results:
             if self._by_checksum.get(result.checksum) == "done" or result.checksum in seen:
-                log.info("%s: same bytes as a file already done; not stored twice", result.path)
+                log.info(
+                    "%s: same bytes as a file already done; not stored twice",
+                    name_text(result.path),
+                )
                 continue
             seen.add(result.checksum)
             fresh.append(result)
@@ -435,7 +453,7 @@ class ArchiveStore:
         outcomes: list[StoredFile | FileFailure] = []
         statuses: list[str] = []
         errors: list[str] = []
-        empty = 0
+        empty = stored_pings = 0
         blank: list[tuple[int, int]] = []
         seen: dict[str, str] = {}
         at_ping, at_row = p0, f0
@@ -455,16 +473,19 @@ class ArchiveStore:
                 if first is None and self._by_checksum.get(outcome.checksum) == "done":
                     first = "a file stored by an earlier run"
                 if first is not None:
-                    log.info("%s: same bytes as %s; not stored twice", outcome.path, first)
+                    log.info(
+                        "%s: same bytes as %s; not stored twice", name_text(outcome.path), first
+                    )
                     statuses.append("duplicate")
                     errors.append(f"same bytes as {first}")
                     blank.append((outcome.first_ping, outcome.n_pings))
                     empty += slots
                     continue
-                seen[outcome.checksum] = outcome.path
+                seen[outcome.checksum] = name_text(outcome.path)
                 statuses.append("done")
                 errors.append("")
                 empty += slots - outcome.n_pings
+                stored_pings += outcome.n_pings
             at_ping, at_row = region.ping_stop, region.row_start + len(region.paths)
         rows = _file_rows(outcomes, statuses, errors)
         with _shield():
@@ -480,6 +501,7 @@ class ArchiveStore:
             # What this process knows follows the store in the same shielded block.
             self._meta = meta
             self.n_pings, self.n_files = at_ping, f1
+            self.pings_stored += stored_pings
             self._reserved_pings = max(self._reserved_pings, at_ping)
             self._reserved_rows = max(self._reserved_rows, f1)
             for i in range(len(outcomes)):
@@ -490,6 +512,26 @@ class ArchiveStore:
         if "failed" in statuses:
             self.write_failures_csv()
         return statuses.count("done")
+
+    def blank(self, region: Region) -> bool:
+        """Empty every slot of `region` (``file`` = -1), as far as the disk lets it.
+
+        For a region whose task failed after writing some of its pings: its files are
+        recorded as failed, and no slot may name them. Returns whether it worked; if
+        not (the disk is full, say), a warning is logged and :func:`open_archive`
+        still shows none of those pings (it keeps only slots of done files).
+        """
+        if region.n_slots == 0:
+            return True
+        try:
+            self._blank([(region.ping_start, region.n_slots)])
+        except Exception as exc:
+            log.warning(
+                "%s: could not empty the slots %d-%d of a failed task (%s)",
+                self.path, region.ping_start, region.ping_stop - 1, display(str(exc)),
+            )  # fmt: skip
+            return False
+        return True
 
     def _blank(self, spans: list[tuple[int, int]]) -> None:
         """Empty the slots of duplicates (``file`` = -1), under the chunk locks of a run."""
@@ -607,7 +649,7 @@ def _file_rows(
         if status == "done":
             assert isinstance(outcome, StoredFile)
             values = {
-                "path": outcome.path, "checksum": outcome.checksum, "status": status,
+                "path": name_text(outcome.path), "checksum": outcome.checksum, "status": status,
                 "error": "", "n_pings": outcome.n_pings, "first_ping": outcome.first_ping,
                 "size_bytes": outcome.size_bytes, "mtime_ns": outcome.mtime_ns,
                 "n_samples": outcome.n_samples, "n_bad_times": outcome.n_bad_times,
@@ -616,8 +658,8 @@ def _file_rows(
             }  # fmt: skip
         else:
             values = {
-                "path": outcome.path, "checksum": outcome.checksum, "status": status,
-                "error": error, "n_pings": 0, "first_ping": -1,
+                "path": name_text(outcome.path), "checksum": outcome.checksum, "status": status,
+                "error": display(error), "n_pings": 0, "first_ping": -1,
                 "size_bytes": outcome.size_bytes, "mtime_ns": outcome.mtime_ns,
                 "n_samples": -1, "n_bad_times": -1, "sound_speed_m_s": np.nan,
                 "sound_speed_source": "",
@@ -648,5 +690,11 @@ def open_archive(path: str | os.PathLike[str]) -> Any:
     ds = xr.open_zarr(os.fspath(path), consolidated=False)
     ds = ds.isel(ping=slice(0, int(meta["n_pings"])), files=slice(0, int(meta["n_files"])))
     if int(meta.get("n_empty", 0)):  # the slots of failed and duplicate files
-        ds = ds.isel(ping=np.flatnonzero(ds["file"].values >= 0))
+        ds = ds.isel(ping=np.flatnonzero(_done_slots(ds["file"].values, ds["status"].values)))
     return ds
+
+
+def _done_slots(file: np.ndarray, status: np.ndarray) -> np.ndarray:
+    """Which slots hold a done file's ping (not empty, not a failed task's leftovers)."""
+    done = np.append(status == "done", False)  # file -1 indexes the appended False
+    return np.asarray(done[np.where((file >= 0) & (file < len(status)), file, -1)])

@@ -44,9 +44,11 @@ __all__ = [
     "PRESETS",
     "FileFailure",
     "FileResult",
+    "NotARegularFileError",
     "TaskSettings",
     "file_checksum",
     "header_sound_speed_of",
+    "open_regular",
     "process_file",
     "process_files",
     "processor_settings",
@@ -169,10 +171,42 @@ class FileFailure:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
+class NotARegularFileError(OSError):
+    """A path names a FIFO, socket, device or folder: never opened for reading."""
+
+
+def open_regular(path: str | os.PathLike[str]) -> Any:
+    """`path` opened for reading in binary, if it is a regular file.
+
+    Opened without blocking (``O_NONBLOCK``: opening a FIFO with no writer would
+    wait forever) and checked on the open descriptor, so a file swapped for a FIFO
+    after a check is refused too.
+
+    Raises
+    ------
+    NotARegularFileError
+        If `path` is not a regular file.
+    OSError
+        If it cannot be opened.
+    """
+    import stat
+
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise NotARegularFileError(f"{os.fsdecode(path)!r} is not a regular file")
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
 def file_checksum(path: str | os.PathLike[str]) -> str:
-    """SHA-256 of a file's bytes, as 64 hex digits (read in 1 MiB chunks)."""
+    """SHA-256 of a regular file's bytes, as 64 hex digits (read in 1 MiB chunks)."""
     digest = hashlib.sha256()
-    with open(path, "rb") as stream:
+    with open_regular(path) as stream:
         while chunk := stream.read(_HASH_CHUNK):
             digest.update(chunk)
     return digest.hexdigest()
@@ -251,7 +285,9 @@ def _process(path: str, settings: TaskSettings) -> FileResult | FileFailure:
 
     t0 = time.monotonic()
     st = os.stat(path)
-    checksum = file_checksum(path)  # in 1 MiB chunks: a file is never held twice
+    # In 1 MiB chunks (a file is never held twice); a FIFO is refused here, before
+    # read_852 could block on it.
+    checksum = file_checksum(path)
     try:
         rec = read_852(path)
     except Exception as exc:  # unreadable, corrupt or truncated: a failure, never a stop

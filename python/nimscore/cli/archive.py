@@ -8,10 +8,15 @@ files that fail are listed in ``STORE.zarr.failures.csv`` and never stop the run
 With no ``--preset`` (``auto``) each ping is ranged with its head's definition, read
 from the file: a scanning head's range is the first target, an echo sounder's the bed.
 
+The local cluster speaks TLS with a temporary certificate only this process holds
+(no other user can connect to it) and serves no dashboard unless ``--dashboard``;
+a remote ``--scheduler`` is reached within 5 s, with the TLS files of ``--security``.
+
 Exit codes: 0 when the run completes, even if some files failed (the summary line
 on stdout says how many, and where they are listed); 2 for a usage error (no file
 matches, a bad option, a store made with other settings, the ``[dask]`` extra
-missing); 130 / 143 after SIGINT / SIGTERM, with every file completed so far kept.
+missing, a scheduler that cannot be reached); 130 / 143 after SIGINT / SIGTERM, with
+every file completed so far kept.
 
 Examples
 --------
@@ -61,11 +66,17 @@ def _archive(args: argparse.Namespace) -> int:
     paths = expand_paths(args.paths)  # once: the run gets them as files, never patterns
     if not paths:
         raise NimscoreError(f"no file matches {' '.join(args.paths)}")
+    if args.security is not None and args.scheduler is None:
+        raise NimscoreError("--security is for a remote --scheduler")
+    if args.dashboard is not None and args.scheduler is not None:
+        raise NimscoreError("--dashboard is for the local cluster, not with --scheduler")
     summary = process_archive(
         [Path(p) for p in paths],
         args.out,
         workers=args.workers,
         scheduler=args.scheduler,
+        security=args.security,
+        dashboard=args.dashboard,
         sound_speed_m_s=args.sound_speed,
         water_temp_c=args.water_temp,
         preset=args.preset,
@@ -100,8 +111,17 @@ def add_archive_command(subparsers: Any) -> None:
         help="a local cluster of N worker processes (default: one per CPU)",
     )  # fmt: skip
     where.add_argument(
-        "--scheduler", default=None, metavar="tcp://HOST:PORT",
-        help="run on the Dask cluster of this scheduler instead",
+        "--scheduler", default=None, metavar="tls://HOST:PORT",
+        help="run on the Dask cluster of this scheduler instead (reached within 5 s)",
+    )  # fmt: skip
+    p.add_argument(
+        "--security", default=None, metavar="FILE",
+        help="with --scheduler: a Dask security file (YAML with distributed.comm.tls's "
+        "ca-file, client.cert and client.key; docs/archive.md)",
+    )  # fmt: skip
+    p.add_argument(
+        "--dashboard", default=None, metavar="HOST:PORT",
+        help="serve the local cluster's Dask dashboard here (default: no dashboard)",
     )  # fmt: skip
     speed = p.add_mutually_exclusive_group()
     speed.add_argument(
