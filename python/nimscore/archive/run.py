@@ -153,8 +153,6 @@ def _connect(
     # set_as_default=False: a client this call makes is its own, and never becomes
     # (or, closed, stops being) the caller's default client.
     if scheduler is not None:
-        if isinstance(security, (str, os.PathLike)):
-            security = load_security(security)
         c = connect_scheduler(scheduler, security)
         return c, [c]
     n = workers if workers is not None else (os.cpu_count() or 1)
@@ -276,6 +274,8 @@ def process_archive(
         raise InputError("dashboard", "is for a local cluster: not with a client or scheduler")
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise InputError("workers", f"must be a whole number >= 1, got {workers!r}")
+    if isinstance(security, (str, os.PathLike)):
+        security = load_security(security)  # a bad file fails before the store is touched
     if sound_speed_m_s is not None and water_temp_c is not None:
         raise InputError("water_temp_c", "give a sound speed or a water temperature, not both")
     source = "given"
