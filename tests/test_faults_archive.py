@@ -331,3 +331,27 @@ def test_fifos_among_the_inputs_are_refused_not_opened(tmp_path: Path) -> None:
     assert all("FIFO" in why and "not a regular file" in why for why in failures.values())
     again = archive(str(logs / "*.852"), tmp_path / "named.852", "--out", store, timeout=60)
     assert again.returncode == 0 and "1 already in the store" in again.stdout, again.stdout
+
+
+def test_out_of_memory_and_a_dead_worker_are_task_errors(private_cluster) -> None:
+    """What a real cluster reports for a task that hits MemoryError, or kills its worker
+    (last here: it restarts the shared cluster's worker), is an error the run records."""
+    from dask.distributed import as_completed
+
+    from nimscore.archive.regions import Region
+    from nimscore.archive.run import task_error, task_failures
+
+    client, _, _ = private_cluster
+    futures = [
+        client.submit(bytearray, 1 << 62, pure=False),  # a real MemoryError on the worker
+        client.submit(list, "ab", pure=False),  # a task that returns a list: no error
+        client.submit(os._exit, 1, pure=False),  # the worker dies (each time it is retried)
+    ]
+    errors = {}
+    finished = as_completed(futures, with_results=True, raise_errors=False, loop=client.loop)
+    for future, result in finished:
+        errors[future.key] = task_error(future, result)
+    kinds = [type(errors[f.key]).__name__ for f in futures]
+    assert kinds == ["MemoryError", "NoneType", "KilledWorker"], errors
+    (failure,) = task_failures(Region(0, 0, ("a.852",), (3,)), errors[futures[0].key])
+    assert failure.error.startswith("TaskError: MemoryError") and failure.checksum == ""
