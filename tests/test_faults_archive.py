@@ -147,9 +147,12 @@ def test_names_that_are_not_utf8_are_stored_escaped_and_skipped_on_rerun(tmp_pat
         stream.write(b"852 garbage, not a shot")
     store = tmp_path / "archive.zarr"
     pattern = os.path.join(os.fsdecode(logs), "*.852")
-    run = archive(pattern, "--out", store)
+    log_file = tmp_path / "run.log"
+    run = archive(pattern, "--out", store, "--log-file", log_file)
     assert run.returncode == 0, run.stderr
     no_traceback(run)
+    assert "Logging error" not in run.stderr, run.stderr
+    assert name_text(bad) in log_file.read_text(encoding="utf-8")  # the log is UTF-8 too
     assert "2 stored" in run.stdout and "1 failed" in run.stdout, run.stdout
     table = files_table(store)
     assert table[name_text(odd)]["status"] == "done"

@@ -439,7 +439,7 @@ def _run(
                 outcomes = result
             for outcome in outcomes:
                 if isinstance(outcome, FileFailure):
-                    log.warning("%s: %s", name_text(outcome.path), outcome.error)
+                    log.warning("%s: %s", name_text(outcome.path), display(outcome.error))
                 else:
                     summary["bytes"] += outcome.size_bytes
                 done += 1
