@@ -47,7 +47,8 @@ import logging
 from collections.abc import Sequence
 
 from ..errors import NimscoreError
-from ._common import IsoUtcFormatter, add_common_options
+from ._common import IsoUtcFormatter, OneLineParser, add_common_options
+from ._numbers import SEED, Number
 from ._signals import exit_code
 from .archive import add_archive_command
 from .convert import add_convert_command
@@ -80,7 +81,7 @@ def _calibrate(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``nimscore``."""
-    parser = argparse.ArgumentParser(prog="nimscore", description=__doc__)
+    parser = OneLineParser(prog="nimscore", description=__doc__)
     parser.add_argument("--version", action="version", version=f"nimscore {version()}")
     add_common_options(parser, top=True)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -92,12 +93,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("calibrate", help="magnet-cable tick calibration on a simulated transect")
     p.add_argument("--out", default="calibration-out", help="folder for the plot")
-    p.add_argument("--length", type=float, default=70.0, help="transect length, m")
-    p.add_argument("--spacing", type=float, default=5.0, help="marker spacing, m")
-    p.add_argument("--speed", type=float, default=0.2, help="shuttle speed, m/s")
-    p.add_argument("--slip", type=float, default=0.3, help="cable slip to inject, m (0: none)")
+    p.add_argument("--length", type=Number(float, 1, 1000, unit="m"), default=70.0,
+                   help="transect length, m")  # fmt: skip
+    p.add_argument("--spacing", type=Number(float, 0.1, 100, unit="m"), default=5.0,
+                   help="marker spacing, m")  # fmt: skip
+    p.add_argument("--speed", type=Number(float, 0.05, 0.5, unit="m/s"), default=0.2,
+                   help="shuttle speed, m/s")  # fmt: skip
+    p.add_argument("--slip", type=Number(float, 0, 10, unit="m"), default=0.3,
+                   help="cable slip to inject, m (0: none)")  # fmt: skip
     p.add_argument("--no-power-loss", action="store_true", help="no simulated power loss")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the simulated cable's noise")
     p.set_defaults(func=_calibrate)
 
     sim = sub.add_parser("sim", help="simulated devices").add_subparsers(

@@ -28,8 +28,17 @@ import argparse
 import datetime
 import logging
 from collections.abc import Iterator
+from typing import NoReturn
 
-__all__ = ["DefaultsFormatter", "IsoUtcFormatter", "add_common_options", "subparsers"]
+from ._numbers import ValueRule
+
+__all__ = [
+    "DefaultsFormatter",
+    "IsoUtcFormatter",
+    "OneLineParser",
+    "add_common_options",
+    "subparsers",
+]
 
 
 def _shown(default: object) -> bool:
@@ -44,8 +53,43 @@ class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         if not _shown(action.default) or "default" in (action.help or "").lower():
-            return action.help
-        return super()._get_help_string(action)
+            text = action.help
+        else:
+            text = super()._get_help_string(action)
+        if isinstance(action.type, ValueRule) and text != argparse.SUPPRESS:
+            rule = action.type.describe().replace("%", "%%")
+            text = f"{text} [{rule}]" if text else f"[{rule}]"
+        return text
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An :class:`argparse.ArgumentParser` whose usage errors are one line on stderr,
+    ``nimscore CMD: error: MESSAGE (see nimscore CMD --help)``, exit 2 (the usage
+    block argparse prints first is left out: ``--help`` shows it).
+
+    Its sub-command parsers are of this class too (``add_subparsers`` makes them of
+    the class of the parser).
+
+    Examples
+    --------
+    >>> import contextlib, io
+    >>> p = OneLineParser(prog="demo")
+    >>> _ = p.add_argument("--n", type=int)
+    >>> err = io.StringIO()
+    >>> with contextlib.redirect_stderr(err):
+    ...     try:
+    ...         p.parse_args(["--n", "x"])
+    ...     except SystemExit as exc:
+    ...         print(exc.code)
+    2
+    >>> err.getvalue()
+    "demo: error: argument --n: invalid int value: 'x' (see demo --help)\\n"
+    """
+
+    def error(self, message: str) -> NoReturn:
+        """Write ``PROG: error: MESSAGE`` as one line and exit 2."""
+        text = " ".join(str(message).split())
+        self.exit(2, f"{self.prog}: error: {text} (see {self.prog} --help)\n")
 
 
 class IsoUtcFormatter(logging.Formatter):

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import NimscoreError
+from ._numbers import SOUND_SPEED, WATER_TEMP, Number
 from ._signals import long_running
 
 __all__ = ["add_archive_command"]
@@ -39,11 +40,8 @@ __all__ = ["add_archive_command"]
 log = logging.getLogger("nimscore")
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
+#: ``--workers``: worker processes of the local cluster, 1..1024.
+WORKERS = Number(int, 1, 1024)
 
 
 @long_running
@@ -96,7 +94,7 @@ def add_archive_command(subparsers: Any) -> None:
     p.add_argument("--out", required=True, metavar="STORE.zarr", help="the Zarr store")
     where = p.add_mutually_exclusive_group()
     where.add_argument(
-        "--workers", type=_positive_int, default=None, metavar="N",
+        "--workers", type=WORKERS, default=None, metavar="N",
         help="a local cluster of N worker processes (default: one per CPU)",
     )  # fmt: skip
     where.add_argument(
@@ -105,12 +103,12 @@ def add_archive_command(subparsers: Any) -> None:
     )  # fmt: skip
     speed = p.add_mutually_exclusive_group()
     speed.add_argument(
-        "--sound-speed", type=float, default=None, metavar="M/S",
+        "--sound-speed", type=SOUND_SPEED, default=None, metavar="M/S",
         help="the water's sound speed for every file (1300-1700 m/s); default each "
         "file's header value, else 1500 m/s",
     )  # fmt: skip
     speed.add_argument(
-        "--water-temp", type=float, default=None, metavar="C",
+        "--water-temp", type=WATER_TEMP, default=None, metavar="C",
         help="water temperature, degC: every file at the sound speed of fresh water at "
         "it (Marczak 1997)",
     )  # fmt: skip

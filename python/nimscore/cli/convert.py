@@ -32,11 +32,16 @@ from typing import Any
 
 from .. import validate
 from ..errors import NimscoreError
+from ._numbers import Number
 from .sonar import add_sound_speed_args, recording_sound_speed, sound_speed_note
 
 __all__ = ["add_convert_command", "convert_command", "output_path"]
 
 log = logging.getLogger("nimscore")
+
+
+#: ``--utc-offset``: the logger clock's offset from UTC, hours (the world's zones: -14..14).
+UTC_OFFSET = Number(float, -14.0, 14.0, unit="h")
 
 
 def output_path(source: str | Path, to: str, out: str | Path | None) -> Path:
@@ -127,7 +132,7 @@ def add_convert_command(sub: Any) -> None:
         help="drop a partial last shot (logged) instead of failing the file",
     )  # fmt: skip
     p.add_argument(
-        "--utc-offset", type=float, default=None, metavar="HOURS",
+        "--utc-offset", type=UTC_OFFSET, default=None, metavar="HOURS",
         help="the logger clock's offset from UTC (+2 for UTC+2); default: the recorded "
         "clock is taken as UTC (the .852 stores no time zone)",
     )  # fmt: skip

@@ -35,6 +35,16 @@ from ..devices.sonar852.codec import DATA_POINTS, FREQUENCIES_KHZ, RANGES_M
 from ..errors import InputError
 from ..survey.config import DEFAULT_PLAN, apply_changes, arc, config_key, load_config
 from ..survey.plan import SurveyPlan
+from ._numbers import (
+    GAIN,
+    PULSE,
+    SOUND_SPEED,
+    WATER_TEMP,
+    AutoOr,
+    Number,
+    NumberList,
+    settings_check,
+)
 
 __all__ = ["add_plan_arguments", "plan_from_args"]
 
@@ -80,27 +90,25 @@ FLAG_OF = {
 }
 
 
-def _positions(text: str) -> tuple[float, ...]:
-    """``--positions 0,2,4.5``."""
-    try:
-        return tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected comma-separated numbers, got {text!r}"
-        ) from None
-
-
-def _range(text: str) -> int | str:
-    """``--range auto`` or a setting."""
-    if text == "auto":
-        return text
-    try:
-        v = int(text)
-    except ValueError:
-        v = -1
-    if v not in RANGES_M:
-        raise argparse.ArgumentTypeError(f"expected auto or one of {RANGES_M}, got {text!r}")
-    return v
+#: ``--start``, ``--stop`` and each of ``--positions``: a position along the cable, m.
+POSITION = Number(float, -10_000.0, 10_000.0, unit="m")
+#: ``--spacing``: > 0, at most 10 km.
+SPACING = Number(float, 0.0, 10_000.0, lo_open=True, unit="m")
+#: ``--range`` and ``--sediment-range``: ``auto`` or a range setting.
+RANGE = AutoOr(Number(int, choices=RANGES_M, unit="m"))
+#: ``--absorption``: sent as hundredths of a dB/m; 2.53 would send the terminator byte.
+ABSORPTION = Number(float, 0.0, 2.55, unit="dB/m", note="steps of 0.01, not 2.53",
+                    check=settings_check("absorption_db_m"))  # fmt: skip
+#: ``--mount-offset``: each of x, y, z, m (:class:`~nimscore.survey.plan.Mount`'s range).
+OFFSET = Number(float, -5.0, 5.0, unit="m")
+#: ``--mount-rpy``: each of roll, pitch, yaw, deg.
+ANGLE = Number(float, -180.0, 180.0, unit="deg")
+#: ``--shallow-z``, ``--clearance``, ``--max-payload-z``: > 0, at most 100 m.
+DEPTH = Number(float, 0.0, 100.0, lo_open=True, unit="m")
+#: ``--scan-z``: the payload's depth during the scan (the plan's 0..100 m).
+SCAN_Z = Number(float, 0.0, 100.0, unit="m")
+#: ``--scan-angles``: each of start, stop, step (the 852's train angles).
+TRAIN = Number(int, -210, 210, unit="deg")
 
 
 def add_plan_arguments(p: argparse.ArgumentParser) -> None:
@@ -113,40 +121,44 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
         help="field configuration file (TOML, docs/field-config.md); the flags given override it",
     )
     g = p.add_argument_group("transect (flags override the --config file)")
-    g.add_argument("--start", type=float, help=f"first position, m (default {d.positions_m[0]:g})")
+    g.add_argument(
+        "--start", type=POSITION, help=f"first position, m (default {d.positions_m[0]:g})"
+    )
     g.add_argument(
         "--stop",
         "--length",
         dest="stop",
-        type=float,
+        type=POSITION,
         help=f"last position, m (default {d.positions_m[-1]:g})",
     )
     g.add_argument(
         "--spacing",
-        type=float,
+        type=SPACING,
         help=f"spacing, m (default {d.positions_m[1] - d.positions_m[0]:g})",
     )
     g.add_argument(
         "--positions",
-        type=_positions,
+        type=NumberList(POSITION),
         metavar="X,X,...",
         help="explicit positions, m, e.g. 0,2,4.5 (instead of start/stop/spacing)",
     )
     g = p.add_argument_group("sonar")
     g.add_argument(
-        "--pings", type=int, help=f"pings per direction per position (default {d.pings})"
+        "--pings",
+        type=Number(int, 1, 1000),
+        help=f"pings per direction per position (default {d.pings})",
     )
     g.add_argument(
         "--range",
-        type=_range,
+        type=RANGE,
         metavar="auto|" + "|".join(map(str, RANGES_M)),
         help="range setting of the depth profile, m (default auto: the smallest "
         "that holds the expected range)",
     )
-    g.add_argument("--gain", type=int, help=f"start gain, dB, 0..40 (default {s.start_gain_db})")
-    g.add_argument("--pulse", type=int, help=f"pulse length, us, 1..255 (default {s.pulse_us})")
+    g.add_argument("--gain", type=GAIN, help=f"start gain, dB, 0..40 (default {s.start_gain_db})")
+    g.add_argument("--pulse", type=PULSE, help=f"pulse length, us, 1..255 (default {s.pulse_us})")
     g.add_argument(
-        "--absorption", type=float, help=f"absorption, dB/m (default {s.absorption_db_m:g})"
+        "--absorption", type=ABSORPTION, help=f"absorption, dB/m (default {s.absorption_db_m:g})"
     )
     g.add_argument(
         "--points",
@@ -163,14 +175,14 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("water (give one)")
     g.add_argument(
         "--sound-speed",
-        type=float,
+        type=SOUND_SPEED,
         help="water sound speed, m/s (default: from --water-temp, else 1500 with a warning)",
     )
-    g.add_argument("--water-temp", type=float, help="water temperature, degC (fresh water)")
+    g.add_argument("--water-temp", type=WATER_TEMP, help="water temperature, degC (fresh water)")
     g = p.add_argument_group("mount and head depth")
     g.add_argument(
         "--mount-offset",
-        type=float,
+        type=OFFSET,
         nargs=3,
         metavar=("X", "Y", "Z"),
         help="sonar head offset from the payload's reference, m (default "
@@ -178,7 +190,7 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--mount-rpy",
-        type=float,
+        type=ANGLE,
         nargs=3,
         metavar=("ROLL", "PITCH", "YAW"),
         help=f"sonar head roll, pitch, yaw, deg (default {m.roll_deg:g} "
@@ -186,17 +198,17 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--shallow-z",
-        type=float,
+        type=DEPTH,
         help=f"payload depth too shallow for an up range, m (default {d.shallow_z_m:g})",
     )
     g.add_argument(
         "--clearance",
-        type=float,
+        type=DEPTH,
         help=f"least range clear of the ring-down, m (default {d.clearance_m:g})",
     )
     g.add_argument(
         "--max-payload-z",
-        type=float,
+        type=DEPTH,
         help=f"deepest payload depth, m (default {d.max_payload_z_m:g})",
     )
     g = p.add_argument_group("scan")
@@ -205,7 +217,7 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--scan-angles",
-        type=int,
+        type=TRAIN,
         nargs=3,
         metavar=("START", "STOP", "STEP"),
         help=f"train angles, deg, multiples of 3 (default {a[0]} {a[-1]} {a[1] - a[0]})",
@@ -218,36 +230,38 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--scan-z",
-        type=float,
+        type=SCAN_Z,
         help=f"payload depth during the scan, m (default {d.scan_payload_z_m:g})",
     )
     g.add_argument(
         "--pings-per-angle",
-        type=int,
+        type=Number(int, 1, 100),
         help=f"pings at each scan angle (default {d.pings_per_angle})",
     )
-    g.add_argument("--scans", type=int, help=f"times the scan is repeated (default {d.scans})")
+    g.add_argument(
+        "--scans", type=Number(int, 1, 100), help=f"times the scan is repeated (default {d.scans})"
+    )
     g.add_argument(
         "--checkpoint-every",
-        type=int,
+        type=Number(int, 1, 10_000),
         help=f"save the map every N scan positions (default {d.checkpoint_every})",
     )
     g = p.add_argument_group("sediment")
     g.add_argument(
         "--sediment-pings",
-        type=int,
+        type=Number(int, 0, 1000),
         help="extra down pings per position for the bed's reflection coefficient "
         f"(0: none; default {d.sediment_pings})",
     )
     g.add_argument(
         "--sediment-range",
-        type=_range,
+        type=RANGE,
         help="range setting of those pings, m, or auto (default auto: the smallest "
         "holding the bed-surface-bed multiple)",
     )
     g.add_argument(
         "--sediment-gain",
-        type=int,
+        type=GAIN,
         help="start gain of those pings, dB 0..40 (default: the sonar's --gain)",
     )
     g = p.add_argument_group("devices (both: a field run; neither: the simulators)")

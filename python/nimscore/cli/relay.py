@@ -32,8 +32,10 @@ import logging
 import sys
 from typing import Any
 
+from ..devices.relay.driver import MAX_BAUDRATE
 from ..devices.relay.protocol import MODES, N_RELAYS
 from ..errors import NimscoreError
+from ._numbers import RUN_SECONDS, TCP_PORT, TIMEOUT, Number
 from ._signals import long_running, until_stopped
 
 __all__ = ["add_relay_commands"]
@@ -135,20 +137,21 @@ def _sim_relay(args: argparse.Namespace) -> int:
     return 0
 
 
-def _relay_number(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a relay number: {text!r}") from None
-    if not 1 <= n <= N_RELAYS:
-        raise argparse.ArgumentTypeError(f"relay must be 1..{N_RELAYS}, got {n}")
-    return n
+#: The relay number ``N``: 1..8.
+RELAY = Number(int, 1, N_RELAYS)
+#: ``--baudrate``: what the driver takes (:data:`~nimscore.devices.relay.driver.MAX_BAUDRATE`).
+BAUDRATE = Number(int, 1, MAX_BAUDRATE, unit="baud")
+#: ``relay pulse --seconds``: the pulse, s, > 0 and at most an hour.
+PULSE_SECONDS = Number(float, 0.0, 3600.0, lo_open=True, unit="s")
+#: ``sim relay --mode``: the byte the simulated board answers the test command with
+#: (85 run, 86 configuration, 87 lockdown; any other byte simulates a wrong answer).
+MODE = Number(int, 0, 255)
 
 
 def _port_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--port", required=True, help="serial URL of the relay board")
-    p.add_argument("--baudrate", type=int, default=9600)
-    p.add_argument("--timeout", type=float, default=0.5, help="seconds per reply")
+    p.add_argument("--baudrate", type=BAUDRATE, default=9600, help="the board's baud rate")
+    p.add_argument("--timeout", type=TIMEOUT, default=0.5, help="seconds per reply")
     p.add_argument(
         "--no-acks", action="store_true", help="the board does not answer relay commands with 85"
     )
@@ -189,12 +192,12 @@ def add_relay_commands(subparsers: Any, sim_subparsers: Any = None) -> None:
         ("off", _relay_off, "switch relay N off"),
     ):
         p = rsub.add_parser(name, help=text)
-        p.add_argument("relay", type=_relay_number, help=f"relay 1..{N_RELAYS}")
+        p.add_argument("relay", type=RELAY, help=f"relay 1..{N_RELAYS}")
         _port_args(p)
         p.set_defaults(func=func)
     p = rsub.add_parser("pulse", help="switch relay N on for some seconds, then off")
-    p.add_argument("relay", type=_relay_number, help=f"relay 1..{N_RELAYS}")
-    p.add_argument("--seconds", type=float, default=0.5)
+    p.add_argument("relay", type=RELAY, help=f"relay 1..{N_RELAYS}")
+    p.add_argument("--seconds", type=PULSE_SECONDS, default=0.5, help="pulse length, s")
     _port_args(p)
     p.set_defaults(func=_relay_pulse)
     p = rsub.add_parser("test", help="test communication; print the board's mode")
@@ -206,8 +209,12 @@ def add_relay_commands(subparsers: Any, sim_subparsers: Any = None) -> None:
 
     sim = sim_subparsers if sim_subparsers is not None else _sim_subparsers(subparsers)
     p = sim.add_parser("relay", help="start a simulated relay board and print its port")
-    p.add_argument("--tcp", type=int, nargs="?", const=0, default=None, help="serve TCP (port)")
+    p.add_argument(
+        "--tcp", type=TCP_PORT, nargs="?", const=0, default=None, help="serve TCP (port)"
+    )
     p.add_argument("--no-reporting", action="store_true", help="send no 85 acknowledgements")
-    p.add_argument("--mode", type=int, default=85, help="reply to the test command (85/86/87)")
-    p.add_argument("--seconds", type=float, default=0.0, help="stop after this long (0: never)")
+    p.add_argument("--mode", type=MODE, default=85, help="reply to the test command (85/86/87)")
+    p.add_argument(
+        "--seconds", type=RUN_SECONDS, default=0.0, help="stop after this long (0: never)"
+    )
     p.set_defaults(func=_sim_relay)

@@ -37,15 +37,14 @@ import json
 import logging
 import sys
 import threading
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .. import validate
 from ..devices.base import shielded
 from ..devices.nims.protocol import write_atomic
 from ..errors import InputError
-from ..sound import NOMINAL_SOUND_SPEED, range_scale
+from ..sound import NOMINAL_SOUND_SPEED
+from ._numbers import RUN_SECONDS, SEED, SIM_SPEED, SOUND_SPEED, TCP_PORT
 from ._signals import stop_signals
 
 __all__ = ["add_sim_rig_command"]
@@ -55,37 +54,6 @@ __all__ = ["add_sim_rig_command"]
 _WORLDS = ("lake", "pool")
 
 log = logging.getLogger("nimscore")
-
-
-def _arg(
-    convert: Callable[[str], Any], check: Callable[[str, Any], Any], what: str
-) -> Callable[[str], Any]:
-    """An argparse type: ``convert(text)`` checked by ``check`` (a :mod:`nimscore.validate`
-    function or one like it), its error as argparse's."""
-
-    def parse(text: str) -> Any:
-        try:
-            value = convert(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not {what}: {text!r}") from None
-        try:
-            return check(what, value)
-        except InputError as exc:  # "what: must be ...": argparse names the option
-            raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{what}: ")) from None
-
-    return parse
-
-
-def _speed_of_sound(name: str, value: float) -> float:
-    range_scale(validate.positive(name, value))  # 1300..1700 m/s
-    return value
-
-
-_positive = _arg(float, validate.positive, "a number")
-_nonnegative = _arg(float, validate.nonnegative, "a number")
-_sound_speed = _arg(float, _speed_of_sound, "a sound speed")
-_seed = _arg(int, lambda n, v: validate.integer(n, v, lo=0), "an integer")
-_port = _arg(int, lambda n, v: validate.integer(n, v, lo=0, hi=65535), "a port number")
 
 
 def _check_folder(path: str) -> Path:
@@ -160,7 +128,7 @@ def add_sim_rig_command(sim_subparsers: Any) -> None:
     p.add_argument("--nims-dir", required=True, help="folder of the motion files (created)")
     p.add_argument(
         "--tcp",
-        type=_port,
+        type=TCP_PORT,
         nargs="?",
         const=0,
         default=None,
@@ -175,17 +143,17 @@ def add_sim_rig_command(sim_subparsers: Any) -> None:
     )
     p.add_argument(
         "--world-sound-speed",
-        type=_sound_speed,
+        type=SOUND_SPEED,
         default=NOMINAL_SOUND_SPEED,
         metavar="C",
         help="the water's true sound speed, m/s (the head assumes 1500)",
     )
     p.add_argument(
-        "--speed", type=_positive, default=20.0, help="simulated seconds per wall second"
+        "--speed", type=SIM_SPEED, default=20.0, help="simulated seconds per wall second"
     )
-    p.add_argument("--seed", type=_seed, default=0, help="seed of the world and the echo noise")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the world and the echo noise")
     p.add_argument(
-        "--seconds", type=_nonnegative, default=0.0, help="stop after this long (0: never)"
+        "--seconds", type=RUN_SECONDS, default=0.0, help="stop after this long (0: never)"
     )
     p.add_argument(
         "--truth-out",

@@ -32,6 +32,19 @@ from typing import Any, TextIO
 from ..devices.base import shielded
 from ..errors import NimscoreError
 from ..progress import Progress
+from ._numbers import (
+    GAIN,
+    PULSE,
+    RANGE_SETTING,
+    RUN_SECONDS,
+    SEED,
+    SOUND_SPEED,
+    TCP_PORT,
+    TIMEOUT,
+    WATER_TEMP,
+    Number,
+    settings_check,
+)
 from ._signals import long_running, until_stopped
 
 __all__ = [
@@ -199,14 +212,14 @@ def add_sound_speed_args(p: argparse.ArgumentParser) -> None:
     """Add ``--sound-speed M/S`` and ``--water-temp C`` to a command that reads a recording."""
     p.add_argument(
         "--sound-speed",
-        type=float,
+        type=SOUND_SPEED,
         default=None,
         metavar="M/S",
         help="the water's sound speed (1300-1700 m/s); ranges are scaled by it / 1500",
     )
     p.add_argument(
         "--water-temp",
-        type=float,
+        type=WATER_TEMP,
         default=None,
         metavar="C",
         help="water temperature, degC: the sound speed of fresh water at it (Marczak 1997); "
@@ -379,15 +392,23 @@ def _sim_sonar(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``--train``: the train angle, deg, a multiple of 3.
+TRAIN = Number(int, -210, 210, unit="deg", multiple_of=3, check=settings_check("train_deg"))
+#: ``--count`` of ``sonar record``: pings, at least one (10**7: 11 days at 10 pings/s).
+COUNT = Number(int, 1, 10**7)
+#: ``--timing`` of ``sim sonar``: the scale of the realistic delays (0: none).
+TIMING = Number(float, 0.0, 100.0)
+
+
 def _settings_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--port", required=True, help="serial URL: /dev/ttyUSB0, a pty, socket://h:p")
-    p.add_argument("--range", type=int, default=10, help="range setting, m")
-    p.add_argument("--gain", type=int, default=12, help="start gain, dB")
-    p.add_argument("--train", type=int, default=0, help="train angle, deg (multiple of 3)")
-    p.add_argument("--pulse", type=int, default=100, help="pulse length, us")
+    p.add_argument("--range", type=RANGE_SETTING, default=10, help="range setting, m")
+    p.add_argument("--gain", type=GAIN, default=12, help="start gain, dB")
+    p.add_argument("--train", type=TRAIN, default=0, help="train angle, deg (multiple of 3)")
+    p.add_argument("--pulse", type=PULSE, default=100, help="pulse length, us")
     p.add_argument("--points", type=int, default=500, choices=[252, 500])
     p.add_argument("--frequency", type=int, default=675, choices=[675, 850])
-    p.add_argument("--timeout", type=float, default=0.5, help="seconds per attempt")
+    p.add_argument("--timeout", type=TIMEOUT, default=0.5, help="seconds per attempt")
 
 
 def _replay_args(p: argparse.ArgumentParser) -> None:
@@ -414,7 +435,7 @@ def add_sonar_commands(subparsers: Any) -> None:
     p = sonar.add_parser("record", help="record pings to a .852 file")
     _settings_args(p)
     p.add_argument("--out", required=True, help="the .852 file (appended to)")
-    p.add_argument("--count", type=int, required=True, help="number of pings")
+    p.add_argument("--count", type=COUNT, required=True, help="number of pings")
     p.set_defaults(func=_sonar_record)
     p = sonar.add_parser("replay", help="a range per ping of a recording")
     _replay_args(p)
@@ -424,9 +445,13 @@ def add_sonar_commands(subparsers: Any) -> None:
 def add_sim_sonar_command(sim_subparsers: Any) -> None:
     """Add ``sonar`` (a simulated Imagenex 852) to the ``sim`` command's sub-commands."""
     p = sim_subparsers.add_parser("sonar", help="start a simulated Imagenex 852 and print its port")
-    p.add_argument("--tcp", type=int, nargs="?", const=0, default=None, help="serve TCP (port)")
+    p.add_argument(
+        "--tcp", type=TCP_PORT, nargs="?", const=0, default=None, help="serve TCP (port)"
+    )
     p.add_argument("--echo-sounder", action="store_true", help="head id 0x11 instead of 0x10")
-    p.add_argument("--timing", type=float, default=1.0, help="scale of realistic delays")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--seconds", type=float, default=0.0, help="stop after this long (0: never)")
+    p.add_argument("--timing", type=TIMING, default=1.0, help="scale of realistic delays")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the simulated echoes")
+    p.add_argument(
+        "--seconds", type=RUN_SECONDS, default=0.0, help="stop after this long (0: never)"
+    )
     p.set_defaults(func=_sim_sonar)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from ._numbers import SEED, SIM_SPEED, SOUND_SPEED, WATER_TEMP
 from ._signals import long_running
 from .plan_args import add_plan_arguments
 
@@ -48,11 +49,11 @@ def add_survey_commands(sub: Any) -> None:
         help="simulated world (default lake; on --resume: the survey's)",
     )
     p.add_argument("--out", default="survey-out", help="output folder")
-    p.add_argument("--speed", type=float, default=50.0, help="simulated time per wall second")
-    p.add_argument("--seed", type=int, help="seed of the simulated world's noise (default 0)")
+    p.add_argument("--speed", type=SIM_SPEED, default=50.0, help="simulated time per wall second")
+    p.add_argument("--seed", type=SEED, help="seed of the simulated world's noise (default 0)")
     p.add_argument(
         "--world-sound-speed",
-        type=float,
+        type=SOUND_SPEED,
         help="the simulated water's true sound speed, m/s (default 1500)",
     )
     p.add_argument("--resume", metavar="OUT", help="continue the interrupted survey in OUT")
@@ -70,7 +71,9 @@ def add_survey_commands(sub: Any) -> None:
     )
     p.add_argument("folder", metavar="OUT", help="the survey folder")
     p.add_argument("--out", help="output folder (default OUT/reprocessed)")
-    p.add_argument("--sound-speed", type=float, help="water sound speed, m/s (default: recorded)")
-    p.add_argument("--water-temp", type=float, help="water temperature, degC (fresh water)")
+    p.add_argument(
+        "--sound-speed", type=SOUND_SPEED, help="water sound speed, m/s (default: recorded)"
+    )
+    p.add_argument("--water-temp", type=WATER_TEMP, help="water temperature, degC (fresh water)")
     p.add_argument("--no-plots", action="store_true", help="no figures")
     p.set_defaults(func=_reprocess)
