@@ -90,6 +90,7 @@ REFUSED = [
     ["survey", "--start=-1e308", "--stop", "1e308"],
     ["survey", "--spacing", "0"],
     ["survey", "--spacing", "1e-400"],  # 0.0 once parsed
+    ["survey", "--spacing", "5e-324"],  # 20 km / 5e-324 overflowed the plan's count
     ["survey", "--positions", "0,nan,4"],
     ["survey", "--pings", "0"],
     ["survey", "--pulse", "253"],
@@ -229,6 +230,19 @@ def _kept(action: argparse.Action, value: Any) -> bool:
         if isinstance(v, float) and not math.isfinite(v):
             return False
     return True
+
+
+def test_the_docs_table_states_every_rule():
+    rows = {}
+    for line in (ROOT / "docs" / "cli-numbers.md").read_text(encoding="utf-8").splitlines():
+        if line.startswith("| `"):
+            name, rule = line.strip("| ").split(" | ")
+            rows[name.split("`")[1]] = rule
+    for (_, a), name in zip(NUMERIC, IDS, strict=True):
+        rule = a.type.describe() if isinstance(a.type, ValueRule) else None
+        rule = rule or "one of " + ", ".join(map(str, a.choices or ()))
+        assert rows.pop(name, None) == rule, name
+    assert rows == {}  # no option the parser no longer has
 
 
 # -- the fuzz: parse only -----------------------------------------------------------------
@@ -379,6 +393,13 @@ def test_main_refuses_in_process_with_exit_2(capsys):
     with pytest.raises(SystemExit) as info:
         main(["ranges", str(RECORDING), "--sound-speed", "nan"])
     _one_line_refusal(info.value.code, capsys.readouterr().err)
+
+
+def test_the_longest_finest_transect_is_refused_by_the_plan_not_a_traceback(tmp_path, caplog):
+    argv = ["survey", "--start=-10000", "--stop", "10000", "--spacing", "0.001"]
+    assert main([*argv, "--out", str(tmp_path / "s"), "--no-plots"]) == 2
+    assert "at most 100000" in caplog.text
+    assert not (tmp_path / "s").exists()
 
 
 def test_calibrate_at_edge_values(tmp_path, capsys):

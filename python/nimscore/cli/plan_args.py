@@ -92,8 +92,9 @@ FLAG_OF = {
 
 #: ``--start``, ``--stop`` and each of ``--positions``: a position along the cable, m.
 POSITION = Number(float, -10_000.0, 10_000.0, unit="m")
-#: ``--spacing``: > 0, at most 10 km.
-SPACING = Number(float, 0.0, 10_000.0, lo_open=True, unit="m")
+#: ``--spacing``: 1 mm to 10 km (finer, 20 km / spacing overflows before the plan
+#: can refuse more than 100000 positions).
+SPACING = Number(float, 0.001, 10_000.0, unit="m")
 #: ``--range`` and ``--sediment-range``: ``auto`` or a range setting.
 RANGE = AutoOr(Number(int, choices=RANGES_M, unit="m"))
 #: ``--absorption``: sent as hundredths of a dB/m; 2.53 would send the terminator byte.
