@@ -85,6 +85,7 @@ REFUSED = [
     ["survey", "--world-sound-speed", "1e308"],
     ["survey", "--speed", "0"],
     ["survey", "--speed", "inf"],
+    ["survey", "--speed", "1e-300"],  # the simulated 852's sleep overflowed in its thread
     ["survey", "--seed", "-1"],
     ["survey", "--seed", str(2**64)],
     ["survey", "--start=-1e308", "--stop", "1e308"],

@@ -294,8 +294,9 @@ TCP_PORT = Number(int, 0, 65535, note="0: any free port")
 TIMEOUT = Number(float, 0.0, 3600.0, lo_open=True, unit="s")
 #: How long a simulator runs, s (0: until stopped), at most a week.
 RUN_SECONDS = Number(float, 0.0, 7 * 86400.0, unit="s", note="0: until stopped")
-#: How fast a simulation runs: simulated seconds per wall second, > 0, at most 10000.
-SIM_SPEED = Number(float, 0.0, 10000.0, lo_open=True)
+#: How fast a simulation runs: simulated seconds per wall second, 0.1..10000 (slower,
+#: the simulated 852's delays, 1 / speed each, overflow ``time.sleep``: 1e-300 did).
+SIM_SPEED = Number(float, 0.1, 10000.0)
 #: A range setting of the 852, m (the 852's own check,
 #: :class:`~nimscore.devices.sonar852.SonarSettings`).
 RANGE_SETTING = Number(int, choices=RANGES_M, unit="m", check=settings_check("range_m"))

@@ -17,8 +17,9 @@ printed (:meth:`nimscore.sim.rig.SimulatedRig.truth_table`): the true bed
 depth and sediment every 0.1 m along the transect and the water's true sound
 speed, so a test can compare a survey's output with the world.
 
-Bad arguments (a speed that is not > 0, a sound speed outside 1300-1700 m/s,
-a ``--nims-dir`` that is not a folder) exit 2 with a one-line message.
+Bad arguments (a speed outside 0.1..10000, a sound speed outside 1300-1700 m/s, a
+port outside 0..65535, a ``--nims-dir`` that is not a folder) exit 2 with a one-line
+message (``docs/cli-numbers.md``).
 
 Examples
 --------
