@@ -402,9 +402,15 @@ def test_flags_override_the_file(tmp_path):
         (["--checkpoint-every", "0"], "--checkpoint-every"),
     ],
 )
-def test_bad_flags_are_named(argv, key):
+def test_bad_flags_are_named(argv, key, capsys):
+    try:
+        args = parse(*argv)
+    except SystemExit as exc:  # out of the flag's range: refused when parsed, named
+        assert exc.code == 2
+        assert f"argument {key}: " in capsys.readouterr().err
+        return
     with pytest.raises(InputError) as info:
-        plan_from_args(parse(*argv), DEFAULT_PLAN)
+        plan_from_args(args, DEFAULT_PLAN)
     assert info.value.argument == key, str(info.value)
 
 

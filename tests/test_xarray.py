@@ -278,12 +278,13 @@ def test_cli_checks_to(tmp_path) -> None:
     assert missing.returncode == 2 and "--to" in missing.stderr
 
 
-def test_cli_checks_options_once(tmp_path, caplog) -> None:
+def test_cli_checks_options_once(tmp_path, capsys) -> None:
     for option, value in (("--utc-offset", "30"), ("--sound-speed", "2000")):
-        with caplog.at_level(logging.ERROR, logger="nimscore"):
-            code = main(["convert", str(gen.ECHOSOUNDER), "--to", "nc", option, value])
-        assert code == 2
-        assert any(r.getMessage().startswith(option) for r in caplog.records)
+        with pytest.raises(SystemExit) as exc:  # refused when parsed (docs/cli-numbers.md)
+            main(["convert", str(gen.ECHOSOUNDER), "--to", "nc", option, value])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert len(err.splitlines()) == 1 and f"argument {option}:" in err
     assert not list(gen.REAL.glob("*.nc"))  # nothing was written beside the input
 
 

@@ -7,9 +7,12 @@ before: the base plan, then the ``--config`` file (:mod:`nimscore.survey.config`
 then the flags given. The help text of each flag states the default it falls back
 to (the base plan's, :data:`~nimscore.survey.config.DEFAULT_PLAN`).
 
-An error names what was given: the flag (``--spacing``) or the file's key path
-(``transect.spacing_m``), as an :class:`~nimscore.errors.InputError`, before
-anything is opened.
+An error names what was given, before anything is opened: a flag's value outside
+its range is refused when parsed (``argument --spacing: must be ...``, each flag's
+rule in :mod:`nimscore.cli._numbers` terms, ``docs/cli-numbers.md``); what only the
+plan can judge (positions not increasing, a step not a multiple of 3, the file's
+values) is an :class:`~nimscore.errors.InputError` naming the flag (``--positions``)
+or the file's key path (``transect.spacing_m``).
 
 Examples
 --------
