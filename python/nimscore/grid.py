@@ -32,8 +32,9 @@ import numpy as np
 from . import _core, validate
 from .echo import _array, _threads
 from .errors import InputError, InputTypeError, MapFormatError
+from .io._files import check_destination, display_name, open_regular
 
-__all__ = ["OccupancyGrid", "beam_points"]
+__all__ = ["MAX_MAP_BYTES", "MAX_TEXT_LINE_BYTES", "OccupancyGrid", "beam_points"]
 
 _MAGIC = b"NIMSGRID"
 
@@ -326,32 +327,101 @@ class OccupancyGrid:
         ``format`` is ``"binary"`` (header, version, CRC-32) or ``"text"``
         (the seed's ``xi yi zi count`` lines); default by suffix: ``.txt`` is
         text, anything else binary.
+
+        Raises
+        ------
+        InputError
+            ``path`` exists and is a symbolic link or not a regular file (a device
+            node such as ``/dev/full``, a FIFO, a directory): the rename would
+            replace it, so nothing is written.
         """
         fmt = format or ("text" if os.fspath(path).endswith(".txt") else "binary")
         if fmt not in ("binary", "text"):
             raise InputError("format", f"must be 'binary' or 'text', got {format!r}")
+        check_destination(path)
         self._core.save(os.fspath(path), fmt == "binary")
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], **params: Any) -> OccupancyGrid:
         """Load a saved grid; a text map needs the grid's parameters (``resolution_m`` ...).
 
+        Only a regular file is read: a FIFO, a device (``/dev/zero`` never ends) or a
+        directory is refused before any byte is read. The file may be at most
+        :data:`MAX_MAP_BYTES` long and a text map's lines at most
+        :data:`MAX_TEXT_LINE_BYTES` each (a cell line is about 20 bytes), so a
+        hostile or mistaken input fails at once with a clear error instead of
+        exhausting memory.
+
         Raises
         ------
         MapFormatError
-            Corrupt, truncated or unknown files.
+            Corrupt, truncated or unknown files; a file over :data:`MAX_MAP_BYTES`; a
+            text line over :data:`MAX_TEXT_LINE_BYTES`.
+        InputError
+            ``path`` is not a regular file (argument ``path``).
         """
         p = os.fspath(path)
-        with open(p, "rb") as f:
+        with open_regular(p) as f:
+            # the checked descriptor is what the core reads (no window for a swap)
+            fd_path = f"/proc/self/fd/{f.fileno()}"
+            read_path = fd_path if os.path.exists(fd_path) else p
+            size = os.fstat(f.fileno()).st_size
+            if size > MAX_MAP_BYTES:
+                raise MapFormatError(
+                    f"{display_name(p)}: {size} bytes, more than a map may be "
+                    f"({MAX_MAP_BYTES} bytes, nimscore.grid.MAX_MAP_BYTES)"
+                )
             head = f.read(len(_MAGIC))
-        if head == _MAGIC:
-            if params:
-                raise InputError(next(iter(params)), "a binary map carries its own parameters")
-            return cls._wrap(_core.OccupancyGrid.load_binary(p))
-        if "resolution_m" not in params:
+            if head == _MAGIC:
+                if params:
+                    raise InputError(next(iter(params)), "a binary map carries its own parameters")
+                return cls._wrap(_core.OccupancyGrid.load_binary(read_path))
+            if "resolution_m" not in params:
+                raise MapFormatError(
+                    f"{display_name(p)}: not a binary nimscore map; a text map needs "
+                    "resolution_m=..."
+                )
+            f.seek(0)
+            _check_lines(f, display_name(p))
+            g = cls(**params)
+            g._core.load_text_cells(read_path)
+            return g
+
+
+#: Largest map file :meth:`OccupancyGrid.load` reads (binary or text): 2 GiB, about
+#: 160 million binary cells or 100 million text lines, far beyond any survey's grid.
+MAX_MAP_BYTES = 2 << 30
+#: Longest line of a text map (``xi yi zi count``: four numbers, about 20 bytes).
+MAX_TEXT_LINE_BYTES = 4096
+
+
+def _check_lines(f: Any, name: str) -> None:
+    """Raise MapFormatError at the first line longer than MAX_TEXT_LINE_BYTES
+    (read in 1 MiB blocks, at most MAX_MAP_BYTES in all)."""
+    line_start = 0  # offset of the current line's first byte
+    offset = 0
+    while block := f.read(1 << 20):
+        ends = np.flatnonzero(np.frombuffer(block, np.uint8) == 10) + offset
+        starts = np.concatenate(([line_start], ends[:-1] + 1))
+        too_long = np.flatnonzero(ends - starts > MAX_TEXT_LINE_BYTES)
+        if too_long.size:
+            n = int(too_long[0])
             raise MapFormatError(
-                f"{p}: not a binary nimscore map; a text map needs resolution_m=..."
+                f"{name}: a line longer than {MAX_TEXT_LINE_BYTES} bytes "
+                f"(from byte offset {int(starts[n])}; "
+                "nimscore.grid.MAX_TEXT_LINE_BYTES)"
             )
-        g = cls(**params)
-        g._core.load_text_cells(p)
-        return g
+        if ends.size:
+            line_start = int(ends[-1]) + 1
+        offset += len(block)
+        if offset - line_start > MAX_TEXT_LINE_BYTES:
+            raise MapFormatError(
+                f"{name}: a line longer than {MAX_TEXT_LINE_BYTES} bytes "
+                f"(from byte offset {line_start}; "
+                "nimscore.grid.MAX_TEXT_LINE_BYTES)"
+            )
+        if offset > MAX_MAP_BYTES:
+            raise MapFormatError(
+                f"{name}: more than {MAX_MAP_BYTES} bytes (nimscore.grid.MAX_MAP_BYTES)"
+            )
+    f.seek(0)

@@ -47,7 +47,8 @@ import logging
 from collections.abc import Sequence
 
 from ..errors import NimscoreError
-from ._common import IsoUtcFormatter, add_common_options
+from ..io._files import display_name
+from ._common import IsoUtcFormatter, LogFileHandler, add_common_options
 from ._signals import exit_code
 from .archive import add_archive_command
 from .convert import add_convert_command
@@ -125,24 +126,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     to_file = None
     if args.log_file:
         try:
-            to_file = logging.FileHandler(args.log_file, encoding="utf-8")
+            to_file = LogFileHandler(args.log_file)
         except OSError as exc:
-            log.error("--log-file %s: %s", args.log_file, exc.strerror or exc)
+            log.error("--log-file %s: %s", display_name(args.log_file), exc.strerror or exc)
             return 2
         to_file.setLevel(logging.INFO)
         to_file.setFormatter(IsoUtcFormatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
         logging.getLogger().addHandler(to_file)
     try:
-        return int(args.func(args))
+        rc = int(args.func(args))
     except BrokenPipeError:  # e.g. piped into head
-        return 0
+        rc = 0
     except KeyboardInterrupt as exc:
         log.error("interrupted; everything written so far is kept")
-        return exit_code(exc)
+        rc = exit_code(exc)
     except (NimscoreError, OSError) as exc:
-        log.error("%s", exc)
-        return 2
+        log.error("%s", display_name(str(exc)))
+        rc = 2
     finally:
         if to_file is not None:
             logging.getLogger().removeHandler(to_file)
             to_file.close()
+    if to_file is not None and to_file.error is not None:  # one line, once
+        log.error("--log-file %s: %s", display_name(args.log_file), to_file.error)
+        return max(rc, 2)
+    return rc

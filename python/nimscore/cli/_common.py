@@ -29,7 +29,13 @@ import datetime
 import logging
 from collections.abc import Iterator
 
-__all__ = ["DefaultsFormatter", "IsoUtcFormatter", "add_common_options", "subparsers"]
+__all__ = [
+    "DefaultsFormatter",
+    "IsoUtcFormatter",
+    "LogFileHandler",
+    "add_common_options",
+    "subparsers",
+]
 
 
 def _shown(default: object) -> bool:
@@ -54,6 +60,52 @@ class IsoUtcFormatter(logging.Formatter):
     def formatTime(self, record: logging.LogRecord, datefmt: str | None = None) -> str:  # noqa: N802
         t = datetime.datetime.fromtimestamp(record.created, tz=datetime.timezone.utc)
         return t.isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+class LogFileHandler(logging.FileHandler):
+    """The ``--log-file`` handler: a file that fails to take a line (a full disk,
+    ``/dev/full``) stops being written and is remembered, instead of logging's
+    traceback on stderr for every line.
+
+    :attr:`error` holds the first failure's message (``None`` while all is well);
+    the command line reports it once, as one line, and exits 2.
+    """
+
+    def __init__(self, filename: str) -> None:
+        super().__init__(filename, encoding="utf-8")
+        self.error: str | None = None
+
+    def handleError(self, record: logging.LogRecord) -> None:  # noqa: N802
+        """Remember the first failure and stop writing to the file."""
+        import sys
+
+        exc = sys.exc_info()[1]
+        if self.error is None:
+            self.error = str(exc.strerror if isinstance(exc, OSError) and exc.strerror else exc)
+        self._drop_stream()
+
+    def _drop_stream(self) -> None:
+        stream, self.stream = self.stream, None  # type: ignore[assignment]
+        if stream is not None:
+            try:
+                stream.close()
+            except (OSError, ValueError):
+                pass
+
+    def emit(self, record: logging.LogRecord) -> None:
+        """Write ``record`` unless the file has already failed."""
+        if self.error is None:
+            super().emit(record)
+
+    def close(self) -> None:
+        """Flush and close; a failure of the last flush is remembered, not raised."""
+        try:
+            super().close()
+        except OSError as exc:
+            if self.error is None:
+                self.error = exc.strerror or str(exc)
+            self._drop_stream()
+            logging.Handler.close(self)
 
 
 def subparsers(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentParser]:

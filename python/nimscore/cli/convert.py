@@ -6,8 +6,10 @@ directory store), in ``--out`` or else beside the input, holding the Dataset of
 written under a temporary name and renamed when complete, so an interrupted run
 leaves no half file. An existing output is refused unless ``--overwrite``.
 
-A file that cannot be read or written is reported on stderr (``FAILED F: reason``)
-and the others are still converted; the command then exits 2 and its last line
+A file that cannot be read or written (a full disk, an input that is a FIFO or a
+device, an output that is a symlink) is reported on stderr (``FAILED F: reason``,
+one line; names that are not UTF-8 shown with ``\\xNN`` escapes) and the others are
+still converted; the command then exits 2 and its last line
 counts the failures. The sound speed is chosen as for ``nimscore ranges``
 (``--sound-speed``, ``--water-temp``, else the recording's header, else 1500 m/s)
 and stated on stderr and in the output's attributes. Needs the ``[xarray]`` extra.
@@ -32,6 +34,7 @@ from typing import Any
 
 from .. import validate
 from ..errors import NimscoreError
+from ..io._files import display_name
 from .sonar import add_sound_speed_args, recording_sound_speed, sound_speed_note
 
 __all__ = ["add_convert_command", "convert_command", "output_path"]
@@ -61,7 +64,7 @@ def _convert_one(path: str, target: Path, args: argparse.Namespace) -> int:
 
     rec = read_852(path, allow_truncated=args.allow_truncated)
     c, source = recording_sound_speed(rec, args.sound_speed, args.water_temp)
-    sys.stderr.write(sound_speed_note(f"nimscore convert: {path}", c, source))
+    sys.stderr.write(sound_speed_note(f"nimscore convert: {display_name(path)}", c, source))
     ds = to_xarray(
         rec, source=path, sound_speed_m_s=c, sound_speed_source=source,
         utc_offset_h=args.utc_offset,
@@ -85,21 +88,25 @@ def convert_command(args: argparse.Namespace) -> int:
     claimed: dict[Path, str] = {}
     for path in args.files:
         target = output_path(path, args.to, args.out)
+        name = display_name(path)  # a name's bytes need not be UTF-8
         try:
             if target.resolve() in claimed:  # two inputs with one stem into one folder
-                raise NimscoreError(f"{target} is also the output of {claimed[target.resolve()]}")
+                raise NimscoreError(
+                    f"{display_name(target)} is also the output of "
+                    f"{display_name(claimed[target.resolve()])}"
+                )
             claimed[target.resolve()] = path
             n = _convert_one(path, target, args)
         except (NimscoreError, OSError) as exc:
-            message = str(exc)
-            failed.append((path, message))
-            where = "" if message.startswith(path) else f"{path}: "  # read errors name it
+            message = display_name(str(exc))
+            failed.append((name, message))
+            where = "" if message.startswith(name) else f"{name}: "  # read errors name it
             sys.stderr.write(f"FAILED {where}{message}\n")
             continue
-        sys.stdout.write(f"{path} -> {target} ({n} pings)\n")
+        sys.stdout.write(f"{name} -> {display_name(target)} ({n} pings)\n")
     done = len(args.files) - len(failed)
     if failed:
-        names = ", ".join(path for path, _ in failed)
+        names = ", ".join(name for name, _ in failed)
         sys.stderr.write(
             f"nimscore convert: {done} of {len(args.files)} files converted; "
             f"{len(failed)} failed: {names}\n"

@@ -35,6 +35,7 @@ from typing import Any
 
 from ..echogram import Echogram
 from ..errors import InputError, NimscoreError
+from ..io._files import display_name
 from .sonar import (
     PRESET_HELP,
     PRESETS,
@@ -144,7 +145,7 @@ def _load(
         raise InputError("preset", "scanning-head is a set of robust-mode parameters")
     rec = read_852(path, allow_truncated=allow_truncated)
     c, source = recording_sound_speed(rec, sound_speed_m_s, water_temp_c)
-    log.info("%s: sound speed %.2f m/s (%s)", path, c, source)
+    log.info("%s: sound speed %.2f m/s (%s)", display_name(path), c, source)
     eg = Echogram.from_recording(rec, sound_speed_m_s=c)
     eg.compute_bottom(mode=mode, **preset_params(rec, preset, mode, path))
     return eg, source
@@ -165,13 +166,12 @@ def _echogram_command(args: argparse.Namespace) -> int:
         out = args.out
         if out is None:
             out = f"{Path(args.file).stem}-{'ppi' if args.polar else 'echogram'}.png"
-        write_echogram(
-            eg, out, polar=args.polar, db=args.db, title=f"{Path(args.file).name}", x=args.x
-        )
+        title = display_name(Path(args.file).name)  # the name's bytes need not be UTF-8
+        write_echogram(eg, out, polar=args.polar, db=args.db, title=title, x=args.x)
     except (NimscoreError, OSError) as exc:
-        sys.stderr.write(f"nimscore echogram: error: {exc}\n")
+        sys.stderr.write(f"nimscore echogram: error: {display_name(str(exc))}\n")
         return 2
-    sys.stdout.write(f"{out}\n")
+    sys.stdout.write(f"{display_name(out)}\n")
     return 0
 
 

@@ -44,6 +44,7 @@ def evidence_command(args: argparse.Namespace) -> int:
         render_markdown,
         replace_block,
     )
+    from ..io._files import write_atomic
 
     figures, timings = compute(args.only)
     if args.json:
@@ -53,10 +54,10 @@ def evidence_command(args: argparse.Namespace) -> int:
             log.warning("--only: docs/evidence.md left alone (give --markdown PATH to write)")
         else:
             md = args.markdown or checkout_root() / "docs" / "evidence.md"
-            md.write_text(render_markdown(figures, timings), encoding="utf-8")
+            write_atomic(md, render_markdown(figures, timings).encode("utf-8"))
     if args.write_readme:
         text = args.write_readme.read_text(encoding="utf-8")
-        args.write_readme.write_text(replace_block(text, readme_block(figures)), encoding="utf-8")
+        write_atomic(args.write_readme, replace_block(text, readme_block(figures)).encode("utf-8"))
     for f in figures:
         sys.stdout.write(f"{f.name}\t{f.text()}\t{f.count()}\t{f.requirement or ''}\t{f.label}\n")
     for t in timings:

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import FormatError
+from ..io._files import write_atomic
 from .figures import Figure, Timing
 
 __all__ = [
@@ -132,7 +133,8 @@ def render_json(figures: Sequence[Figure], timings: Sequence[Timing], path: Path
         "figures": [f.as_dict() for f in figures],
         "timings_s": {t.name: round(t.seconds, 2) for t in timings},
     }
-    path.write_text(json.dumps(doc, indent=2, default=float) + "\n", encoding="utf-8")
+    text = json.dumps(doc, indent=2, default=float) + "\n"
+    write_atomic(path, text.encode("utf-8"))  # refuses a symlink or device at path
 
 
 _INTRO = """\

@@ -4,7 +4,9 @@ Each record goes to the file with one :func:`os.write` (finished or undone on
 a short write), then :func:`os.fsync` every ``fsync_every`` records; a failed
 write truncates the file back to where the record started. Opening for
 append first cuts off a partial last record (a crash while writing it), so
-nothing is ever appended after garbage.
+nothing is ever appended after garbage. The file is opened in place with
+``O_NOFOLLOW``: a destination that is a symbolic link or not a regular file (a
+device, a FIFO) raises :class:`~nimscore.errors.InputError` naming it.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from typing import TypeVar
 
 from .. import validate
 from ..errors import InputError
+from ._files import open_append
 
 __all__ = ["AppendOnlyFile", "fsync_directory"]
 
@@ -61,7 +64,7 @@ class AppendOnlyFile:
         flags = os.O_WRONLY | os.O_CREAT | os.O_APPEND | getattr(os, "O_BINARY", 0)
         if not append:
             flags |= os.O_TRUNC
-        fd = os.open(path, flags, 0o666)
+        fd = open_append(path, flags)  # no symlink, only a regular file
         try:
             self._file: io.FileIO = open(fd, "ab", buffering=0)  # closed in close()
         except BaseException:

@@ -48,7 +48,7 @@ import numpy as np
 from .. import validate
 from ..devices.sonar852.codec import decode_headers, position_to_head_angle, replies_valid
 from ..errors import FormatError
-from ._files import check_path, read_up_to, readinto_full, truncated
+from ._files import check_path, display_name, open_regular, read_up_to, readinto_full, truncated
 from .layout852 import (
     FREQUENCY,
     FREQUENCY_LUT,
@@ -158,8 +158,8 @@ def _iter_shots(
     path: str | os.PathLike[str], allow_truncated: bool, strict: bool
 ) -> Iterator[Record852]:
     """The generator behind :func:`iter_852`."""
-    with open(path, "rb") as stream:
-        yield from _iter_stream(stream, os.fsdecode(path), allow_truncated, strict)
+    with open_regular(path) as stream:  # a FIFO or device is refused, not waited on
+        yield from _iter_stream(stream, display_name(path), allow_truncated, strict)
 
 
 def iter_852(
@@ -196,6 +196,9 @@ def iter_852(
         At call time, if `path` or `allow_truncated` has the wrong type.
     FileNotFoundError, OSError
         When iteration starts, if the file cannot be opened.
+    InputError
+        When iteration starts, if `path` is a FIFO, a device or a directory (refused
+        before a byte is read: a FIFO would block, ``/dev/zero`` never ends).
     TruncatedFileError
         If the file ends inside a shot and `allow_truncated` is ``False``; the message
         gives the record number and byte offsets.
@@ -369,6 +372,8 @@ def read_852(
     ------
     FileNotFoundError, OSError
         If the file cannot be opened.
+    InputError
+        If `path` is a FIFO, a device or a directory (refused before a byte is read).
     InputTypeError
         If `path` or `allow_truncated` has the wrong type.
     TruncatedFileError
@@ -394,8 +399,8 @@ def read_852(
     >>> tmp.cleanup()
     """
     _check_arguments(path, allow_truncated, strict)
-    name = os.fsdecode(path)
-    with open(path, "rb") as stream:
+    name = display_name(path)
+    with open_regular(path) as stream:  # a FIFO or device is refused, not waited on
         recording = _read_fast(stream, name, allow_truncated, strict)
         if recording is not None:
             return recording

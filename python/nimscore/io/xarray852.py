@@ -73,6 +73,7 @@ import numpy as np
 
 from .. import validate
 from ..errors import InputError, MissingDependencyError
+from ._files import check_destination, display_name, write_atomic
 from .layout852 import Record852
 from .recording852 import Recording852
 
@@ -416,7 +417,7 @@ def to_xarray(
         ),
     }
     if source is not None:
-        attrs["source_file"] = os.path.basename(os.fsdecode(source))
+        attrs["source_file"] = display_name(os.path.basename(os.fsdecode(source)))
         attrs["source_size_bytes"] = os.path.getsize(source)
         attrs["source_sha256"] = file_sha256(source)
     return xr.Dataset(data, coords=coords, attrs=attrs)
@@ -525,8 +526,13 @@ def write_dataset(
     The data go to a temporary name in the destination folder (``.NAME.tmp-XXXX``),
     are flushed to disk, then renamed to `path`: a crash leaves the final name either
     absent, or (with `overwrite`) holding the previous complete output, never half a
-    file. A Zarr store is a directory: it is written whole under the temporary name and
-    renamed; an old store being overwritten is moved aside first and deleted after.
+    file. A NetCDF file is built in memory by h5netcdf/h5py and written with plain
+    :func:`os.write` calls (:func:`nimscore.io._files.write_atomic`): a full disk is an
+    :class:`OSError` and the temporary file is removed (h5py writing to a full disk
+    itself could crash the process). A `path` that is a symbolic link or not a
+    regular file (or a real directory, for a Zarr store) is refused. A Zarr store is a
+    directory: it is written whole under the temporary name and renamed; an old store
+    being overwritten is moved aside first and deleted after.
 
     Parameters
     ----------
@@ -543,7 +549,8 @@ def write_dataset(
     Raises
     ------
     InputError
-        If `fmt` is not ``"nc"`` or ``"zarr"`` (or cannot be told from the suffix).
+        If `fmt` is not ``"nc"`` or ``"zarr"`` (or cannot be told from the suffix), or
+        if `path` is a symbolic link, a device, a FIFO (argument ``path``).
     FileExistsError
         If `path` exists and `overwrite` is ``False``.
     MissingDependencyError
@@ -557,6 +564,7 @@ def write_dataset(
     if fmt not in FORMATS:
         raise InputError("fmt", f"expected one of {sorted(FORMATS)}, got {fmt!r}")
     overwrite = validate.flag("overwrite", overwrite)
+    check_destination(final, "path", directory=fmt == "zarr")
     if final.exists() and not overwrite:
         raise FileExistsError(f"{final} exists (overwrite it with overwrite=True / --overwrite)")
     package = "h5netcdf" if fmt == "nc" else "zarr"
@@ -571,15 +579,12 @@ def write_dataset(
     folder = final.parent
     encoding = _encoding(ds, fmt)
     if fmt == "nc":
-        tmp = _temporary(final, "tmp")
-        try:
-            ds.to_netcdf(tmp, engine="h5netcdf", encoding=encoding)
-            with open(tmp, "rb+") as f:
-                os.fsync(f.fileno())
-            os.replace(tmp, final)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
+        # h5py never touches the disk: it builds the file in memory (about the size of
+        # the compressed output, less than the Dataset itself), and plain os.write calls
+        # put it down. h5py writing to a full disk segfaulted the process (issue 26);
+        # here a full disk is an OSError (ENOSPC) like any other.
+        image = ds.to_netcdf(None, engine="h5netcdf", encoding=encoding)
+        write_atomic(final, image)
     else:
         tmp = _temporary(final, "tmp")
         os.mkdir(tmp)  # the usual permissions (0777 less the umask), unlike mkdtemp

@@ -39,6 +39,7 @@ import numpy as np
 
 from .. import validate
 from ..errors import FormatError, InputError, InputTypeError
+from ..io._files import write_atomic
 
 __all__ = [
     "LookupEntry",
@@ -327,9 +328,8 @@ def write_lookup(path: str | os.PathLike[str], markers: Iterable[tuple[float, st
     """
     path = _path("path", path)
     table = markers if isinstance(markers, LookupTable) else LookupTable(markers)
-    with open(path, "w", encoding="ascii", newline="\n") as f:
-        for p, c in table.markers:
-            f.write(f"{p!r}\t{c}\n")
+    text = "".join(f"{p!r}\t{c}\n" for p, c in table.markers)
+    write_atomic(path, text.encode("ascii"))  # atomic; refuses a symlink or device
 
 
 def read_lookup(path: str | os.PathLike[str]) -> LookupTable:

@@ -69,7 +69,6 @@ import json
 import logging
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,6 +79,7 @@ import numpy as np
 from .. import validate
 from ..devices.sonar852.protocol import SonarSettings
 from ..errors import InputError, InputTypeError
+from ..io._files import write_atomic
 from .bed import BedEstimate
 from .label import SedimentLabel
 
@@ -369,16 +369,8 @@ class SedimentCalibration:
             "loo_total": self.loo_total,
             "n_cores": self.n_cores,
         }
-        fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp", dir=target.parent)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                json.dump(doc, fh, indent=1, sort_keys=True)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        text = json.dumps(doc, indent=1, sort_keys=True)
+        write_atomic(target, text.encode("utf-8"))  # refuses a symlink or device
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> SedimentCalibration:

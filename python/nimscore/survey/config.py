@@ -94,6 +94,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import FormatError, InputError, InputTypeError, NimscoreError
+from ..io._files import display_name, open_regular, write_atomic
 from .plan import SurveyPlan
 
 __all__ = [
@@ -453,24 +454,37 @@ def _toml_loads(text: str) -> dict[str, Any]:
         raise FormatError(f"not TOML: {exc}") from None
 
 
+#: Largest configuration file :func:`read_config` reads (1 MiB; a real one is ~2 kB).
+MAX_CONFIG_BYTES = 1 << 20
+
+
 def read_config(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The parsed TOML of ``path``: a missing or unreadable file is an InputError
-    (argument ``config``), bad TOML a FormatError naming the file and the line."""
+    """The parsed TOML of ``path``: a missing or unreadable file, or one that is not a
+    regular file (a FIFO, a device: refused before any read), is an InputError
+    (argument ``config``); bad TOML, or more than :data:`MAX_CONFIG_BYTES`, a
+    FormatError naming the file (and the line)."""
     p = Path(path)
+    name = display_name(p)
     try:
-        data = p.read_bytes()
+        with open_regular(p, "config") as f:  # a FIFO or device: refused, not waited on
+            data = f.read(MAX_CONFIG_BYTES + 1)
     except FileNotFoundError:
-        raise InputError("config", f"{p}: no such file") from None
+        raise InputError("config", f"{name}: no such file") from None
     except OSError as exc:
-        raise InputError("config", f"{p}: cannot read ({exc.strerror or exc})") from None
+        raise InputError("config", f"{name}: cannot read ({exc.strerror or exc})") from None
+    if len(data) > MAX_CONFIG_BYTES:
+        raise FormatError(
+            f"{name}: larger than {MAX_CONFIG_BYTES} bytes "
+            "(nimscore.survey.config.MAX_CONFIG_BYTES); not a configuration file"
+        )
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise FormatError(f"{p}: not UTF-8 text (byte {exc.start})") from None
+        raise FormatError(f"{name}: not UTF-8 text (byte {exc.start})") from None
     try:
         return _toml_loads(text)
     except FormatError as exc:
-        raise FormatError(f"{p}: {exc}") from None
+        raise FormatError(f"{name}: {exc}") from None
 
 
 def load_config(
@@ -614,7 +628,5 @@ def write_config(path: str | os.PathLike[str], plan: SurveyPlan) -> Path:
     speed is what the survey uses). Returns the path.
     """
     p = Path(path)
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(config_text(plan), encoding="utf-8")
-    os.replace(tmp, p)
+    write_atomic(p, config_text(plan).encode("utf-8"))  # refuses a symlink or device
     return p

@@ -19,11 +19,12 @@ from __future__ import annotations
 import json
 import logging
 import os
-import secrets
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ..io._files import check_destination, open_append
+from ..io._files import write_atomic as _write_atomic
 from .depth import DepthSample
 
 __all__ = [
@@ -53,27 +54,26 @@ def write_atomic(path: str | os.PathLike[str], data: bytes | str) -> Path:
     file is created with mode ``0666`` and the umask applies); a reader sees the
     old file or the new one, never a part; on any error the temporary file is
     removed and ``path`` is untouched.
+
+    A destination that exists and is a symbolic link or not a regular file (a
+    device node, a FIFO, a directory) is refused before anything is written and
+    checked again (:func:`os.lstat`) just before the rename: the rename would
+    replace the link or the device node itself. The work is done by
+    :func:`nimscore.io._files.write_atomic`, which the grid, NetCDF and figure
+    writers share.
+
+    Raises
+    ------
+    InputError
+        ``path`` is a symlink or not a regular file (argument ``path``).
+    OSError
+        The folder cannot be written (full disk, no permission).
     """
     path = Path(path)
     raw = data.encode("utf-8") if isinstance(data, str) else bytes(data)
+    check_destination(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
-    while True:
-        tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp"
-        try:
-            fd = os.open(tmp, flags, 0o666)  # the umask applies, as for open(path, "w")
-            break
-        except FileExistsError:  # pragma: no cover - 32 random bits taken
-            continue
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(raw)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    _write_atomic(path, raw)
     return path
 
 
@@ -117,11 +117,16 @@ def write_depth_csv(
 
 class DepthLog:
     """The depth profile CSV, one fsync'd row per position as it is measured,
-    so an interrupted survey keeps every position measured so far."""
+    so an interrupted survey keeps every position measured so far.
+
+    The file is opened in place without following a symlink (``O_NOFOLLOW``);
+    a destination that is a link or not a regular file raises
+    :class:`~nimscore.errors.InputError`.
+    """
 
     def __init__(self, path: Path, truth: bool = True) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        self._fd = open_append(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
         self._write(depth_header(truth))
 
     def _write(self, line: str) -> None:

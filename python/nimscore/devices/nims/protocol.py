@@ -38,6 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ...errors import DeviceError, FormatError, InputError, InputTypeError
+from ...io._files import check_destination
 
 __all__ = [
     "MAX_FILE_BYTES",
@@ -124,11 +125,14 @@ def write_atomic(path: str | os.PathLike[str], text: str, *, fsync: bool = True)
 
     Raises
     ------
+    InputError
+        ``path`` is a symbolic link or not a regular file (nothing is written).
     OSError
         The folder is missing or not writable, or the disk is full. The
         temporary file is removed.
     """
     target = os.fspath(path)
+    check_destination(target)  # a symlink or device node there is never replaced
     folder = os.path.dirname(os.path.abspath(target))
     data = text.encode("ascii")
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(target)}.", suffix=".tmp")
@@ -140,6 +144,7 @@ def write_atomic(path: str | os.PathLike[str], text: str, *, fsync: bool = True)
                 os.fsync(f.fileno())
             with contextlib.suppress(OSError):  # not every file system has modes
                 os.fchmod(f.fileno(), 0o644)
+        check_destination(target)
         os.replace(tmp, target)
     except BaseException:
         with contextlib.suppress(OSError):
