@@ -213,16 +213,16 @@ def test_figure_on_a_full_disk_leaves_no_png(tmp_path: Path) -> None:
 
 
 def test_non_utf8_file_names(tmp_path: Path) -> None:
-    """Before: ``lac_\\xe9t\\xe9.852`` crashed echogram (the plot title) and convert
-    --to nc (the NetCDF attribute; later files skipped). Now both work; the name is
-    shown and stored with the raw bytes escaped."""
+    """Before: ``lac_\\xe9t\\xe9.852`` crashed echogram (the plot title), convert
+    --to nc (the NetCDF attribute; later files skipped) and reprocess of a folder so
+    named (its summary). Now all work; the name is shown and stored with the raw
+    bytes escaped."""
     import xarray as xr
 
     raw_name = b"lac_\xe9t\xe9.852"
     name = os.fsdecode(raw_name)
     (tmp_path / name).write_bytes(RECORDINGS[0].read_bytes())
     shown = "lac_\\xe9t\\xe9"
-    assert nimscore.io._files.display_name(raw_name) == shown + ".852"
 
     eg = _run("echogram", name, "--out", "eg.png", cwd=tmp_path)
     assert eg.returncode == 0, eg.stderr[-2000:]
@@ -238,6 +238,21 @@ def test_non_utf8_file_names(tmp_path: Path) -> None:
     with xr.open_dataset(tmp_path / os.fsdecode(b"lac_\xe9t\xe9.nc"), engine="h5netcdf") as ds:
         assert ds.attrs["source_file"] == shown + ".852"
     assert (tmp_path / "later.nc").exists()  # the later file too
+    from nimscore.cli.survey import lake_plan, simulated_rig
+    from nimscore.survey.pipeline import Survey
+
+    folder = tmp_path / os.fsdecode(b"survey_\xe9")
+    plan = lake_plan(17.5, scan=False, water_temp_c=20.0)
+    Survey(plan, simulated_rig("lake", speed=100.0)).run(folder, progress=False)
+    again = _run("reprocess", folder.name, "--out", "again", "--no-plots", cwd=tmp_path)
+    assert again.returncode == 0, again.stderr[-2000:]
+    _no_traceback(again)
+    assert "survey_\\xe9" in (tmp_path / "again" / "summary.txt").read_text(encoding="utf-8")
+
+    from nimscore.io._files import display_name
+
+    assert display_name(raw_name) == display_name(name) == shown + ".852"
+    assert display_name("été.852") == "été.852"  # a UTF-8 name is unchanged
 
 
 # -- item 11: FIFO inputs; --log-file /dev/full ------------------------------------------

@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ..io._files import check_destination, open_append
+from ..io._files import check_destination, display_name, open_append
 from ..io._files import write_atomic as _write_atomic
 from .depth import DepthSample
 
@@ -49,7 +49,9 @@ def write_atomic(path: str | os.PathLike[str], data: bytes | str) -> Path:
     """Write ``data`` (text is UTF-8) to ``path`` atomically: a temporary file beside
     it, fsync, rename.
 
-    The one atomic writer of the survey's files (CSV, JSON, PLY, summary). The
+    The one atomic writer of the survey's files (CSV, JSON, PLY, summary). Text is
+    UTF-8, with any file name bytes that are not UTF-8 as ``\\xNN`` escapes
+    (:func:`nimscore.io._files.display_name`). The
     file gets the permissions of any new file (``0666 & ~umask``: the temporary
     file is created with mode ``0666`` and the umask applies); a reader sees the
     old file or the new one, never a part; on any error the temporary file is
@@ -70,11 +72,20 @@ def write_atomic(path: str | os.PathLike[str], data: bytes | str) -> Path:
         The folder cannot be written (full disk, no permission).
     """
     path = Path(path)
-    raw = data.encode("utf-8") if isinstance(data, str) else bytes(data)
+    raw = _utf8(data) if isinstance(data, str) else bytes(data)
     check_destination(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     _write_atomic(path, raw)
     return path
+
+
+def _utf8(text: str) -> bytes:
+    """``text`` as UTF-8; a file name's bytes that are not UTF-8 (Python's lone
+    surrogates, e.g. a folder name in the summary) written as ``\\xNN`` escapes."""
+    try:
+        return text.encode("utf-8")
+    except UnicodeEncodeError:
+        return display_name(text).encode("utf-8")
 
 
 def atomic_text(path: Path, text: str) -> None:

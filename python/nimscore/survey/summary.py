@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from ..io._files import display_name
 from .outputs import write_atomic
 
 __all__ = ["json_safe", "summary_text", "write_summary"]
@@ -594,10 +595,10 @@ def json_safe(v: Any) -> Any:
         return int(v)
     if isinstance(v, (float, np.floating)):
         return float(v) if math.isfinite(v) else None
-    if isinstance(v, (str, type(None))):
+    if v is None:
         return v
-    if isinstance(v, os.PathLike):
-        return os.fspath(v)
+    if isinstance(v, (str, os.PathLike)):  # a name's non-UTF-8 bytes as \xNN escapes
+        return display_name(v)
     return str(v)
 
 
