@@ -99,16 +99,30 @@ _LOAD = """
 import sys, resource
 resource.setrlimit(resource.RLIMIT_AS, (1 << 30, 1 << 30))
 import nimscore
-try:
-    nimscore.OccupancyGrid.load(sys.argv[1], resolution_m=0.1)
-except nimscore.errors.InputError as exc:
-    print("InputError", exc)
+from nimscore.io import read_852
+from nimscore.io.seedlog import read_seed_log
+from nimscore.localization.codes import read_lookup
+from nimscore.semantic.calibration import SedimentCalibration
+from nimscore.survey.config import read_config
+from nimscore.survey.ply import read_ply
+readers = {
+    "OccupancyGrid.load": lambda p: nimscore.OccupancyGrid.load(p, resolution_m=0.1),
+    "read_852": read_852, "read_seed_log": read_seed_log, "read_lookup": read_lookup,
+    "SedimentCalibration.load": SedimentCalibration.load, "read_config": read_config,
+    "read_ply": read_ply,
+}
+for what, read in readers.items():
+    try:
+        read(sys.argv[1])
+    except nimscore.errors.InputError as exc:
+        print(what, "InputError", exc, flush=True)
 """
 
 
 def test_grid_load_refuses_endless_and_non_regular_inputs(tmp_path: Path) -> None:
     """Before: /dev/zero grew without bound (abort), a FIFO hung.
-    Now: both refused up front with an InputError; long lines and huge files are a
+    Now: both (and a directory) refused up front with an InputError, by the grid and
+    by every other reader of a whole file; a map's long lines and huge files are a
     MapFormatError before any parse."""
     fifo = tmp_path / "map.fifo"
     os.mkfifo(fifo)
@@ -120,9 +134,10 @@ def test_grid_load_refuses_endless_and_non_regular_inputs(tmp_path: Path) -> Non
             )  # fmt: skip
         except subprocess.TimeoutExpired:
             pytest.fail(f"OccupancyGrid.load({source!r}) hung")
-        assert out.returncode == 0, (source, out.returncode, out.stderr[-1000:])
-        assert out.stdout.startswith("InputError"), (source, out.stdout)
-        assert "not a regular file" in out.stdout
+        assert out.returncode == 0, (source, out.returncode, out.stdout, out.stderr[-1000:])
+        lines = out.stdout.splitlines()
+        assert len(lines) == 7, (source, out.stdout)  # every reader refused it
+        assert all(" InputError " in ln and "not a regular file" in ln for ln in lines), lines
     long_line = tmp_path / "long.txt"
     long_line.write_bytes(b"1 2 3 4\n" + b"7" * (nimscore.grid.MAX_TEXT_LINE_BYTES + 1) + b"\n")
     with pytest.raises(MapFormatError, match="line longer than"):

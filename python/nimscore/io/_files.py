@@ -5,6 +5,7 @@ r"""Small file helpers of the readers and writers.
 * :func:`open_regular`: open an input for reading, refusing FIFOs, devices and
   directories up front (a FIFO would block the reader forever, ``/dev/zero`` never
   ends);
+* :func:`read_regular`: all of a regular file, with an optional size cap;
 * :func:`check_destination`: refuse an output path that is a symlink or not a
   regular file, before a writer renames over it or opens it;
 * :func:`open_append`: open an append-only output in place, without following a
@@ -31,7 +32,7 @@ from typing import BinaryIO
 
 import numpy as np
 
-from ..errors import InputError, InputTypeError, TruncatedFileError
+from ..errors import FormatError, InputError, InputTypeError, TruncatedFileError
 
 __all__ = [
     "check_destination",
@@ -40,6 +41,7 @@ __all__ = [
     "file_kind",
     "open_append",
     "open_regular",
+    "read_regular",
     "read_up_to",
     "readinto_full",
     "truncated",
@@ -117,6 +119,30 @@ def open_regular(
     except BaseException:
         os.close(fd)
         raise
+
+
+def read_regular(
+    path: str | bytes | os.PathLike[str] | os.PathLike[bytes],
+    argument: str = "path",
+    *,
+    limit: int | None = None,
+) -> bytes:
+    """The whole of a regular file (:func:`open_regular`), at most ``limit`` bytes.
+
+    Raises
+    ------
+    InputError
+        ``argument``: not a regular file.
+    FormatError
+        The file is longer than ``limit`` (a text file that size is not one of ours).
+    OSError
+        The file cannot be opened or read.
+    """
+    with open_regular(path, argument) as f:
+        data = f.read() if limit is None else f.read(limit + 1)
+    if limit is not None and len(data) > limit:
+        raise FormatError(f"{display_name(path)}: more than {limit} bytes; not a file of this kind")
+    return data
 
 
 def check_destination(

@@ -70,7 +70,7 @@ import numpy as np
 from nimscore import validate
 from nimscore.errors import FormatError, InputError, InputTypeError
 from nimscore.io._append import AppendOnlyFile
-from nimscore.io._files import check_path, truncated
+from nimscore.io._files import check_path, display_name, read_regular, truncated
 from nimscore.io.layout852 import ReplyHeader, decode_reply_header
 
 __all__ = ["SeedLogRecord", "SeedLogWriter", "read_seed_log"]
@@ -296,9 +296,8 @@ def read_seed_log(
     """
     check_path("path", path)
     validate.flag("allow_truncated", allow_truncated)
-    name = os.fsdecode(path)
-    with open(path, "rb") as stream:
-        data = stream.read()
+    name = display_name(path)
+    data = read_regular(path)  # a FIFO or device is refused, not waited on
     lines = data.split(b"\n")
     partial = lines.pop()  # b"" when the file ends with a newline (or is empty)
     records = [_parse_line(line, name, number) for number, line in enumerate(lines, start=1)]

@@ -28,6 +28,7 @@ Examples
 
 from __future__ import annotations
 
+import io
 import logging
 import math
 import numbers
@@ -39,7 +40,10 @@ import numpy as np
 
 from .. import validate
 from ..errors import FormatError, InputError, InputTypeError
-from ..io._files import write_atomic
+from ..io._files import read_regular, write_atomic
+
+#: Largest Hall lookup file :func:`read_lookup` reads (a real one is a few kB).
+MAX_LOOKUP_BYTES = 16 << 20
 
 __all__ = [
     "LookupEntry",
@@ -349,34 +353,34 @@ def read_lookup(path: str | os.PathLike[str]) -> LookupTable:
     seen_codes: dict[str, int] = {}
     seen_pos: dict[float, int] = {}
     width: int | None = None
-    with open(path, encoding="ascii", errors="replace") as f:
-        for lineno, raw in enumerate(f, 1):
-            line = raw.strip()
-            if not line or line.startswith("#"):
-                continue
-            fields = line.split("\t")
-            if len(fields) != 2:
-                raise FormatError(f"{path}:{lineno}: expected 'position<TAB>code', got {line!r}")
-            pos_s, code = fields[0].strip(), fields[1].strip()
-            try:
-                pos = float(pos_s)
-            except ValueError:
-                raise FormatError(f"{path}:{lineno}: bad position {pos_s!r}") from None
-            if not math.isfinite(pos):
-                raise FormatError(f"{path}:{lineno}: position {pos_s!r} is not finite")
-            if not _is_bits(code):
-                raise FormatError(f"{path}:{lineno}: code {code!r} is not a string of 0 and 1")
-            if width is None:
-                width = len(code)
-            elif len(code) != width:
-                raise FormatError(f"{path}:{lineno}: code {code!r} is not {width} bits long")
-            if code in seen_codes:
-                raise FormatError(f"{path}:{lineno}: code {code} repeats line {seen_codes[code]}")
-            if pos in seen_pos:
-                raise FormatError(f"{path}:{lineno}: position {pos_s} repeats line {seen_pos[pos]}")
-            seen_codes[code] = lineno
-            seen_pos[pos] = lineno
-            markers.append((pos, code))
+    text = read_regular(path, limit=MAX_LOOKUP_BYTES).decode("ascii", errors="replace")
+    for lineno, raw in enumerate(io.StringIO(text, newline=None), 1):  # as a text file reads
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        fields = line.split("\t")
+        if len(fields) != 2:
+            raise FormatError(f"{path}:{lineno}: expected 'position<TAB>code', got {line!r}")
+        pos_s, code = fields[0].strip(), fields[1].strip()
+        try:
+            pos = float(pos_s)
+        except ValueError:
+            raise FormatError(f"{path}:{lineno}: bad position {pos_s!r}") from None
+        if not math.isfinite(pos):
+            raise FormatError(f"{path}:{lineno}: position {pos_s!r} is not finite")
+        if not _is_bits(code):
+            raise FormatError(f"{path}:{lineno}: code {code!r} is not a string of 0 and 1")
+        if width is None:
+            width = len(code)
+        elif len(code) != width:
+            raise FormatError(f"{path}:{lineno}: code {code!r} is not {width} bits long")
+        if code in seen_codes:
+            raise FormatError(f"{path}:{lineno}: code {code} repeats line {seen_codes[code]}")
+        if pos in seen_pos:
+            raise FormatError(f"{path}:{lineno}: position {pos_s} repeats line {seen_pos[pos]}")
+        seen_codes[code] = lineno
+        seen_pos[pos] = lineno
+        markers.append((pos, code))
     if not markers:
         raise FormatError(f"{path}: no markers")
     return LookupTable(markers)

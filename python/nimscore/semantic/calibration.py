@@ -79,7 +79,7 @@ import numpy as np
 from .. import validate
 from ..devices.sonar852.protocol import SonarSettings
 from ..errors import InputError, InputTypeError
-from ..io._files import write_atomic
+from ..io._files import read_regular, write_atomic
 from .bed import BedEstimate
 from .label import SedimentLabel
 
@@ -105,6 +105,7 @@ HUBER_ITERATIONS = 10
 #: Floors of the within-label spread per feature (r dB, e1 dB, thickness m).
 FEATURE_FLOORS: tuple[float, float, float] = (1.5, 2.0, 0.01)
 _FORMAT = "nimscore.sediment_calibration/1"
+_MAX_BYTES = 16 << 20  # a calibration file is a few kB
 
 
 def _table_prior(*values: float) -> tuple[float, float]:
@@ -382,7 +383,7 @@ class SedimentCalibration:
             Not a calibration file (``path``).
         """
         try:
-            doc = json.loads(Path(path).read_text(encoding="utf-8"))
+            doc = json.loads(read_regular(path, limit=_MAX_BYTES).decode("utf-8"))
             if doc.get("format") != _FORMAT:
                 raise ValueError(f"format {doc.get('format')!r}")
             labels = tuple(str(k) for k in doc["labels"])

@@ -37,6 +37,7 @@ import numpy as np
 
 from .._core import __version__
 from ..errors import FormatError, InputError, InputTypeError, TruncatedFileError
+from ..io._files import read_regular
 from .outputs import write_atomic
 
 __all__ = ["PLY_TYPES", "read_ply", "write_ply"]
@@ -375,7 +376,7 @@ def read_ply(path: str | os.PathLike[str]) -> tuple[np.ndarray, dict[str, np.nda
         when it is short).
     """
     where = os.fspath(path)
-    data = Path(path).read_bytes()
+    data = read_regular(path)  # a FIFO or device is refused, not waited on
     order, elements, comments, offset = _header(data, where)
     if order is None:
         rec = _read_ascii(data, elements, offset, where)
