@@ -23,8 +23,12 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import shutil
+import tempfile
+from collections.abc import Iterator
 from typing import Any, cast
 
 import numpy as np
@@ -32,7 +36,7 @@ import numpy as np
 from . import _core, validate
 from .echo import _array, _threads
 from .errors import InputError, InputTypeError, MapFormatError
-from .io._files import check_destination, display_name, open_regular
+from .io._files import check_destination, display_name, fsync_folder, open_regular
 
 __all__ = ["MAX_MAP_BYTES", "MAX_TEXT_LINE_BYTES", "OccupancyGrid", "beam_points"]
 
@@ -338,8 +342,21 @@ class OccupancyGrid:
         fmt = format or ("text" if os.fspath(path).endswith(".txt") else "binary")
         if fmt not in ("binary", "text"):
             raise InputError("format", f"must be 'binary' or 'text', got {format!r}")
-        check_destination(path)
-        self._core.save(os.fspath(path), fmt == "binary")
+        target = os.fspath(path)
+        check_destination(target)
+        folder, name = os.path.split(target)
+        # the core writes (temp file, fsync, rename) inside a private folder beside the
+        # target, so its temporary name cannot be a planted symlink; the file is then
+        # renamed into place here, after the destination is checked once more
+        private = tempfile.mkdtemp(prefix=f".{name}.", suffix=".save", dir=folder or ".")
+        try:
+            inside = os.path.join(private, name)
+            self._core.save(inside, fmt == "binary")
+            check_destination(target)
+            os.replace(inside, target)
+        finally:
+            shutil.rmtree(private, ignore_errors=True)
+        fsync_folder(folder)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], **params: Any) -> OccupancyGrid:
@@ -375,7 +392,8 @@ class OccupancyGrid:
             if head == _MAGIC:
                 if params:
                     raise InputError(next(iter(params)), "a binary map carries its own parameters")
-                return cls._wrap(_core.OccupancyGrid.load_binary(read_path))
+                with _named(read_path, p):
+                    return cls._wrap(_core.OccupancyGrid.load_binary(read_path))
             if "resolution_m" not in params:
                 raise MapFormatError(
                     f"{display_name(p)}: not a binary nimscore map; a text map needs "
@@ -384,8 +402,21 @@ class OccupancyGrid:
             f.seek(0)
             _check_lines(f, display_name(p))
             g = cls(**params)
-            g._core.load_text_cells(read_path)
+            with _named(read_path, p):
+                g._core.load_text_cells(read_path)
             return g
+
+
+@contextlib.contextmanager
+def _named(read_path: str, path: str) -> Iterator[None]:
+    """The core's errors name the path it read (``/proc/self/fd/N``): name the file."""
+    try:
+        yield
+    except MapFormatError as exc:
+        message = str(exc)
+        if read_path == path or not message.startswith(read_path):
+            raise
+        raise MapFormatError(display_name(path) + message[len(read_path) :]) from None
 
 
 #: Largest map file :meth:`OccupancyGrid.load` reads (binary or text): 2 GiB, about

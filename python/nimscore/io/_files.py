@@ -39,6 +39,7 @@ __all__ = [
     "check_path",
     "display_name",
     "file_kind",
+    "fsync_folder",
     "open_append",
     "open_regular",
     "read_regular",
@@ -252,7 +253,7 @@ def truncated(message: str, allow: bool, log: logging.Logger, dropping: str) -> 
     log.warning("%s; %s", message, dropping)
 
 
-def _fsync_folder(folder: str) -> None:
+def fsync_folder(folder: str) -> None:
     """Make a rename in ``folder`` durable (best effort: not every system opens folders)."""
     try:
         fd = os.open(folder or ".", os.O_RDONLY)
@@ -320,4 +321,4 @@ def write_atomic(
         except OSError:
             pass
         raise
-    _fsync_folder(folder)
+    fsync_folder(folder)
