@@ -69,7 +69,6 @@ import json
 import logging
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,6 +79,7 @@ import numpy as np
 from .. import validate
 from ..devices.sonar852.protocol import SonarSettings
 from ..errors import InputError, InputTypeError
+from ..io._files import read_regular, write_atomic
 from .bed import BedEstimate
 from .label import SedimentLabel
 
@@ -105,6 +105,7 @@ HUBER_ITERATIONS = 10
 #: Floors of the within-label spread per feature (r dB, e1 dB, thickness m).
 FEATURE_FLOORS: tuple[float, float, float] = (1.5, 2.0, 0.01)
 _FORMAT = "nimscore.sediment_calibration/1"
+_MAX_BYTES = 16 << 20  # a calibration file is a few kB
 
 
 def _table_prior(*values: float) -> tuple[float, float]:
@@ -369,16 +370,8 @@ class SedimentCalibration:
             "loo_total": self.loo_total,
             "n_cores": self.n_cores,
         }
-        fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp", dir=target.parent)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                json.dump(doc, fh, indent=1, sort_keys=True)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        text = json.dumps(doc, indent=1, sort_keys=True)
+        write_atomic(target, text.encode("utf-8"))  # refuses a symlink or device
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> SedimentCalibration:
@@ -390,7 +383,7 @@ class SedimentCalibration:
             Not a calibration file (``path``).
         """
         try:
-            doc = json.loads(Path(path).read_text(encoding="utf-8"))
+            doc = json.loads(read_regular(path, limit=_MAX_BYTES).decode("utf-8"))
             if doc.get("format") != _FORMAT:
                 raise ValueError(f"format {doc.get('format')!r}")
             labels = tuple(str(k) for k in doc["labels"])
