@@ -185,8 +185,9 @@ def survey_command(args: argparse.Namespace) -> int:
         )  # fmt: skip
     run_info = sim if rig.truth is not None else {}
     summary = Survey(plan, rig, argv=sys.argv, run_info=run_info).run(
-        out, resume=bool(args.resume), draw=None if args.no_plots else draw_figures
-    )
+        out, resume=bool(args.resume), draw=None if args.no_plots else draw_figures,
+        overwrite=bool(getattr(args, "overwrite", False)),
+    )  # fmt: skip
     sys.stdout.write(summary_text(summary))
     sys.stdout.write(f"outputs in {out}\n")
     return 0

@@ -56,6 +56,12 @@ def add_survey_commands(sub: Any) -> None:
         help="the simulated water's true sound speed, m/s (default 1500)",
     )
     p.add_argument("--resume", metavar="OUT", help="continue the interrupted survey in OUT")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="start afresh in an --out that already holds a survey's raw log (raw.852, "
+        "pings.csv), replacing it; without it such a folder is refused (exit 2)",
+    )
     p.add_argument("--no-plots", action="store_true", help="no figures")
     add_plan_arguments(p)
     p.set_defaults(func=_survey)

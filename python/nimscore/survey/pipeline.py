@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from ..devices.base import shielded
 from ..devices.sonar852 import SonarSettings
 from ..errors import FormatError, InputError
 from ..grid import OccupancyGrid
@@ -62,6 +63,7 @@ from .depth import (
     depth_from_pings,
     no_bottom_summary,
 )
+from .folder import lock_folder
 from .loop import Pinger, PingRequest, PingResultRecord
 from .metrics import (
     depth_interpolator,
@@ -74,7 +76,15 @@ from .metrics import (
 from .outputs import DepthLog, atomic_text, ply_comments, write_depth_csv, write_files_json
 from .plan import Mount, SurveyPlan
 from .ply import write_ply
-from .rawlog import RAW_NAME, LoggedPing, RawLog, read_rawlog, truncate_rawlog, utc_iso
+from .rawlog import (
+    PINGS_NAME,
+    RAW_NAME,
+    LoggedPing,
+    RawLog,
+    read_rawlog,
+    truncate_rawlog,
+    utc_iso,
+)
 from .rig import Rig, Truth
 from .scan import ScanMapper, SpatialScan, new_grid
 from .sediment import SedimentResult, sediment_result, sediment_summary, write_sediment_csv
@@ -188,9 +198,18 @@ def load_plan(folder: Path) -> tuple[SurveyPlan, dict[str, Any]]:
         raise ResumeError(f"{folder} is not a survey folder (no {PLAN_NAME})")
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise FormatError(f"{path} line {exc.lineno}: not JSON ({exc.msg})") from None
+    except UnicodeDecodeError as exc:
+        line = path.read_bytes()[: exc.start].count(b"\n") + 1
+        raise FormatError(f"{path} line {line}: not UTF-8 text ({exc.reason})") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("plan"), dict):
+        raise FormatError(f"{path}: not a survey plan (no 'plan' table)")
+    try:
         return plan_from_dict(doc["plan"]), doc
-    except (ValueError, KeyError, TypeError) as exc:
-        raise ResumeError(f"{path}: not a survey plan ({exc})") from exc
+    except (ValueError, KeyError, TypeError, AttributeError, IndexError) as exc:
+        what = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise FormatError(f"{path}: not a survey plan ({what})") from None
 
 
 def _save_plan(
@@ -519,9 +538,13 @@ def _depth_rows(path: Path) -> int:
     """Complete rows of a ``depth_profile.csv`` (0 if there is none)."""
     if not path.exists():
         return 0
-    lines = path.read_text(encoding="utf-8").split("\n")
+    try:
+        lines = path.read_text(encoding="utf-8").split("\n")
+    except UnicodeDecodeError as exc:
+        line = path.read_bytes()[: exc.start].count(b"\n") + 1
+        raise ResumeError(f"{path} line {line}: not UTF-8 text ({exc.reason})") from None
     if not lines[0].startswith("time_utc,x_m,depth_m"):
-        raise ResumeError(f"{path}: not a survey depth profile")
+        raise ResumeError(f"{path} line 1: not a survey depth profile")
     n = len(lines[0].split(","))
     return sum(1 for line in lines[1:] if line and len(line.split(",")) == n)
 
@@ -587,10 +610,38 @@ class Survey:
         resume: bool = False,
         progress: bool = True,
         draw: DrawSurvey | None = None,
+        overwrite: bool = False,
     ) -> dict[str, Any]:
         """Run (or, ``resume=True``, continue) the survey into folder ``out``; returns
-        the summary (also ``summary.json``/``summary.txt``)."""
+        the summary (also ``summary.json``/``summary.txt``).
+
+        The folder is this run's alone while it runs (:func:`~nimscore.survey.folder.
+        lock_folder`: another run into it is refused). A folder that holds a raw log
+        (``raw.852`` or ``pings.csv``) is refused unless ``resume`` (continue it) or
+        ``overwrite`` (start it afresh: its raw log is replaced). Every output step
+        (the plan, each depth row, the map checkpoints, the outputs of
+        :func:`finish`) runs shielded: a stop signal waits until it is done.
+
+        Raises
+        ------
+        InputError
+            ``out`` holds a raw log and neither ``resume`` nor ``overwrite`` is given.
+        FolderLockedError
+            Another process is writing ``out``.
+        ResumeError
+            ``resume`` and ``out`` is not a survey folder or holds another plan.
+        """
         out = Path(out)
+        if resume and not out.is_dir():
+            raise ResumeError(f"{out} is not a survey folder (no such folder)")
+        with lock_folder(out, what="resume" if resume else "survey"):
+            return self._run(out, resume=resume, progress=progress, draw=draw,
+                             overwrite=overwrite)  # fmt: skip
+
+    def _run(
+        self, out: Path, *, resume: bool, progress: bool, draw: DrawSurvey | None,
+        overwrite: bool,
+    ) -> dict[str, Any]:  # fmt: skip
         plan, rig = self.plan, self.rig
         t_wall = time.monotonic()
         kept: list[LoggedPing] = []
@@ -601,23 +652,26 @@ class Survey:
             except FormatError as exc:
                 raise ResumeError(f"{out}: the raw log cannot be read ({exc})") from exc
         else:
-            if (out / RAW_NAME).exists() and rig.truth is None:
-                # a field day's raw log is the one copy of its pings: never overwrite it
+            held = [n for n in (RAW_NAME, PINGS_NAME) if (out / n).exists()]
+            if held and not overwrite:
+                # a raw log may be a field day's one copy of its pings: never overwrite it
+                # unasked (simulated or field, whichever this run is)
                 raise InputError(
                     "out",
-                    f"{out} already holds a survey's raw log ({RAW_NAME}): continue it with "
-                    "--resume, or give another output folder",
+                    f"{out} already holds a survey's raw log ({held[0]}): continue it with "
+                    f"--resume {out}, replace it with --overwrite, or give another folder",
                 )
-            out.mkdir(parents=True, exist_ok=True)
-            if (out / RAW_NAME).exists():
-                log.warning("%s holds a survey: starting afresh (--resume continues it)", out)
-            _save_plan(out, plan, self.c, self.c_source, rig.description, self.run_info)
+            if held:
+                log.warning("%s: --overwrite: its raw log is replaced by this survey's", out)
+            with shielded():  # the plan whole (a stop signal waits)
+                _save_plan(out, plan, self.c, self.c_source, rig.description, self.run_info)
         truth = rig.truth
         work = _Work(plan, self.scale, truth)
         if resume:
             used = replay(work, logged, profile_done=_depth_rows(out / "depth_profile.csv"))
             kept = logged[:used]
-            truncate_rawlog(out, used)
+            with shielded():  # the cut part is kept first (raw.852.cut-N, pings.csv.cut-N)
+                truncate_rawlog(out, used)
             log.info(
                 "resuming %s: %d positions profiled, %d pings kept of %d",
                 out, len(work.samples), used, len(logged),
@@ -686,10 +740,14 @@ class Survey:
             summary["interrupted"] = True
             log.warning("survey interrupted; writing what was measured so far")
             summary["wall_time_s"] = time.monotonic() - t_wall
-            finish(out, work, summary, argv=self.argv)
+            with shielded():  # a second signal waits for the outputs too
+                finish(out, work, summary, argv=self.argv)
             raise
         summary["wall_time_s"] = time.monotonic() - t_wall
-        finish(out, work, summary, draw=draw, argv=self.argv)
+        # a stop signal during the outputs waits for them (a whole folder, files.json
+        # naming only files that exist, the summary written), then stops the command
+        with shielded():
+            finish(out, work, summary, draw=draw, argv=self.argv)
         return summary
 
     @staticmethod
@@ -742,7 +800,8 @@ class Survey:
                     if math.isfinite(s.depth_m):
                         known.append(s.depth_m)
                     log.info("x=%6.2f m depth %.3f m (%s)", s.x_m, s.depth_m, s.method)
-                    depth_log.add(s, truth.depth_at(s.x_m) if truth else None)
+                    with shielded():  # the row whole
+                        depth_log.add(s, truth.depth_at(s.x_m) if truth else None)
                     if bar is not None:
                         bar.update(i + 1)
                     if self.on_position is not None:
@@ -782,12 +841,14 @@ class Survey:
                 try:
                     sc.scan_position(j, x)
                 except KeyboardInterrupt:
-                    work.grid.save(out / "map.nimsgrid")
+                    with shielded():
+                        work.grid.save(out / "map.nimsgrid")
                     raise
                 done.add(j)
                 since += 1
                 if since % plan.checkpoint_every == 0:
-                    work.grid.save(out / "map.nimsgrid")  # atomic replace
+                    with shielded():
+                        work.grid.save(out / "map.nimsgrid")  # atomic replace
                 if bar is not None:
                     bar.update(j + 1)
                 if self.on_position is not None:

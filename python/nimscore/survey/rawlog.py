@@ -186,14 +186,19 @@ def _records(raw: Path) -> tuple[Any, ...]:
     return read_852(raw, allow_truncated=True).records
 
 
-def _rows(path: Path, *, may_be_missing: bool = False) -> list[list[str]]:
+def _rows(path: Path, *, may_be_missing: bool = False) -> list[tuple[int, list[str]]]:
+    """The rows of ``pings.csv``, each with its line number (the header is line 1)."""
     if not path.exists() or path.stat().st_size == 0:
         if may_be_missing:
             return []
         raise FormatError(f"{path}: missing (not a survey folder?)")
-    lines = path.read_text(encoding="utf-8").split("\n")
+    try:
+        lines = path.read_text(encoding="utf-8").split("\n")
+    except UnicodeDecodeError as exc:
+        at = path.read_bytes()[: exc.start].count(b"\n") + 1
+        raise FormatError(f"{path} line {at}: not UTF-8 text ({exc.reason})") from None
     if not lines or lines[0] != PINGS_HEADER:
-        raise FormatError(f"{path}: not a survey pings.csv (header {lines[0][:80]!r})")
+        raise FormatError(f"{path} line 1: not a survey pings.csv (header {lines[0][:80]!r})")
     rows = []
     body = lines[1:]
     for i, line in enumerate(body):
@@ -204,9 +209,58 @@ def _rows(path: Path, *, may_be_missing: bool = False) -> list[list[str]]:
             if i >= len(body) - 2:  # a last row cut short by a crash
                 log.warning("%s: dropping a partial last row", path)
                 break
-            raise FormatError(f"{path}: row {i + 1} has {len(f)} fields, not 9")
-        rows.append(f)
+            raise FormatError(f"{path} line {i + 2}: {len(f)} fields, not 9")
+        rows.append((i + 2, f))
     return rows
+
+
+#: The columns of a ``pings.csv`` row and how each is read.
+_COLUMNS: tuple[tuple[str, Any], ...] = (
+    ("index", int), ("time_utc", dt.datetime.fromisoformat), ("position", int),
+    ("x_m", float), ("z_m", float), ("train_deg", int), ("purpose", str), ("scan", int),
+    ("range_m", int),
+)  # fmt: skip
+PURPOSES = ("probe", "down", "up", "sediment", "scan")
+
+
+def _parse(path: Path, line: int, f: list[str]) -> list[Any]:
+    """The cells of one row, read; a cell that does not read names the file and line."""
+    out: list[Any] = []
+    for (name, read), cell in zip(_COLUMNS, f, strict=True):
+        try:
+            value = read(cell)
+            if isinstance(value, float) and not np.isfinite(value):
+                raise ValueError("not finite")
+        except (ValueError, OverflowError):
+            raise FormatError(f"{path} line {line}: {name} {cell[:40]!r} does not read") from None
+        out.append(value)
+    if out[6] not in PURPOSES:
+        raise FormatError(f"{path} line {line}: purpose {f[6][:40]!r} is none of {PURPOSES}")
+    if out[1].utcoffset() is None:
+        raise FormatError(f"{path} line {line}: time_utc {f[1][:40]!r} has no UTC offset")
+    return out
+
+
+def _contradiction(values: list[Any], record: Any) -> str | None:
+    """What the row ``values`` says that its raw.852 ``record`` contradicts (None: nothing).
+
+    The record holds the ping's time (to the hundredth of a second, naive UTC), its
+    train angle and, in its user text, ``"purpose position scan"``.
+    """
+    t: dt.datetime = values[1].astimezone(dt.timezone.utc).replace(tzinfo=None)
+    t = t.replace(microsecond=t.microsecond // 10_000 * 10_000)
+    if record.timestamp != t:
+        return f"time_utc {values[1].isoformat()} but the record's time is {record.timestamp}"
+    if int(record.train_angle_deg) != values[5]:
+        return f"train_deg {values[5]} but the record's is {record.train_angle_deg}"
+    said = str(record.user_text).split()
+    if len(said) == 3:  # what RawLog writes; another writer's text is not checked
+        row = [values[6], str(values[2]), str(values[7])]
+        if said != row:
+            return (
+                f"purpose, position, scan {' '.join(row)!r} but the record's are {' '.join(said)!r}"
+            )
+    return None
 
 
 def read_rawlog(folder: Path) -> list[LoggedPing]:
@@ -215,15 +269,19 @@ def read_rawlog(folder: Path) -> list[LoggedPing]:
     A last row without its record, or a last record without its row (a crash
     between the two writes), is dropped. A survey stopped before its first reply
     has no pings: an empty raw.852 (or less than one shot), and pings.csv empty,
-    header only or missing. Raises :class:`~nimscore.errors.FormatError` if raw.852
-    is missing or the files do not belong together.
+    header only or missing. Every row is checked against its record (the time,
+    the train angle, and the purpose, position and scan the record's user text
+    names). Raises :class:`~nimscore.errors.FormatError` (naming the file and the
+    first bad line) if raw.852 is missing, a row does not read, or the files do
+    not belong together.
     """
     raw = folder / RAW_NAME
     if not raw.exists():
         raise FormatError(f"{raw}: missing (not a survey folder?)")
     rec = _records(raw)
     # no record yet (stopped before the first reply): pings.csv may not be there
-    rows = _rows(folder / PINGS_NAME, may_be_missing=not rec)
+    path = folder / PINGS_NAME
+    rows = _rows(path, may_be_missing=not rec)
     n = min(len(rows), len(rec))
     if abs(len(rows) - len(rec)) > 1:
         raise FormatError(
@@ -231,20 +289,24 @@ def read_rawlog(folder: Path) -> list[LoggedPing]:
         )
     out = []
     for i in range(n):
-        f, r = rows[i], rec[i]
-        if int(f[0]) != i:
-            raise FormatError(f"{folder / PINGS_NAME}: row {i + 1} is ping {f[0]}, not {i}")
+        (line, f), r = rows[i], rec[i]
+        v = _parse(path, line, f)
+        if v[0] != i:
+            raise FormatError(f"{path} line {line}: row of ping {f[0]}, not of ping {i}")
+        why = _contradiction(v, r)
+        if why is not None:
+            raise FormatError(f"{path} line {line}: {why} (raw.852 record {i})")
         out.append(
             LoggedPing(
                 index=i,
                 time_utc=f[1],
-                position=int(f[2]),
-                x_m=float(f[3]),
-                z_m=float(f[4]),
-                train_deg=int(f[5]),
-                purpose=f[6],
-                scan=int(f[7]),
-                range_m=int(f[8]),
+                position=v[2],
+                x_m=v[3],
+                z_m=v[4],
+                train_deg=v[5],
+                purpose=v[6],
+                scan=v[7],
+                range_m=v[8],
                 echo=np.asarray(r.echo),
                 head_id=int(r.header.head_id),
                 sound_velocity_m_s=float(r.sound_velocity_m_s) if r.sound_velocity_set else None,
@@ -254,23 +316,43 @@ def read_rawlog(folder: Path) -> list[LoggedPing]:
     return out
 
 
-def truncate_rawlog(folder: Path, keep: int) -> None:
+def truncate_rawlog(folder: Path, keep: int) -> list[Path]:
     """Cut ``raw.852`` and ``pings.csv`` back to their first ``keep`` pings (resume:
-    the pings of a position that was not completed go, so it is measured once)."""
-    raw = folder / RAW_NAME
-    data = raw.read_bytes()[:6] if raw.exists() else b""
-    if keep and len(data) >= 6:
-        size = int.from_bytes(data[4:6], "big")
-        with open(raw, "r+b") as f:
-            f.truncate(keep * size)
-            os.fsync(f.fileno())
-    elif raw.exists():
-        with open(raw, "r+b") as f:
-            f.truncate(0)
-    path = folder / PINGS_NAME
+    the pings of a position that was not completed go, so it is measured once).
+
+    Nothing is lost: the cut records go to ``raw.852.cut-N`` and the cut rows (under
+    the header) to ``pings.csv.cut-N``, N the first number free for both. Returns
+    the files written (none when nothing was cut).
+    """
+    from .outputs import atomic_text
+
+    raw, path = folder / RAW_NAME, folder / PINGS_NAME
+    data = raw.read_bytes() if raw.exists() else b""
+    size = int.from_bytes(data[4:6], "big") if len(data) >= 6 else 0
+    cut_at = keep * size if keep and size else 0
     lines = path.read_text(encoding="utf-8").split("\n") if path.exists() else []
     if not lines or lines[0] != PINGS_HEADER:  # none, or cut before its header was out
         lines = [PINGS_HEADER]
-    from .outputs import atomic_text
-
-    atomic_text(path, "\n".join(lines[: keep + 1]) + "\n")
+    body = [ln for ln in lines[1:] if ln]
+    cut_raw, cut_rows = data[cut_at:], body[keep:]
+    kept: list[Path] = []
+    if cut_raw or cut_rows:
+        n = 1
+        while any(p.with_name(f"{p.name}.cut-{n}").exists() for p in (raw, path)):
+            n += 1
+        kept = [raw.with_name(f"{RAW_NAME}.cut-{n}"), path.with_name(f"{PINGS_NAME}.cut-{n}")]
+        with open(kept[0], "wb") as f:
+            f.write(cut_raw)
+            os.fsync(f.fileno())
+        atomic_text(kept[1], "\n".join([PINGS_HEADER, *cut_rows]) + "\n")
+        log.warning(
+            "%s: %d records and %d rows not used go to %s and %s",
+            folder, len(cut_raw) // size if size else 0, len(cut_rows), kept[0].name,
+            kept[1].name,
+        )  # fmt: skip
+    if raw.exists():
+        with open(raw, "r+b") as f:
+            f.truncate(cut_at)
+            os.fsync(f.fileno())
+    atomic_text(path, "\n".join([PINGS_HEADER, *body[:keep]]) + "\n")
+    return kept
