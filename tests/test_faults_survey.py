@@ -109,7 +109,8 @@ def test_4_a_raw_log_is_never_overwritten_without_overwrite(reference, tmp_path)
 
 def test_5_one_run_owns_the_survey_folder(reference, tmp_path):
     """Item 5. Main: a second survey and a --resume into a running survey's folder both
-    ran (exit 0), raw.852 holding up to twice the records of pings.csv."""
+    ran (exit 0), raw.852 holding up to twice the records of pings.csv; nimscore
+    sediment rewrote the running survey's summary and files.json."""
     out = tmp_path / "run"
     slow = [*SURVEY[:5], "10", *PLAN, "--no-plots", "--out", str(out)]  # --speed 10
     first = subprocess.Popen(slow, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -119,6 +120,7 @@ def test_5_one_run_owns_the_survey_folder(reference, tmp_path):
             [*SURVEY, "--no-plots", "--out", str(out)],
             [*SURVEY, "--no-plots", "--overwrite", "--out", str(out)],
             [sys.executable, "-m", "nimscore", "survey", "--no-plots", "--resume", str(out)],
+            [sys.executable, "-m", "nimscore", "sediment", str(out), "--no-plots"],
         ):
             refused = _run(*second)
             assert refused.returncode == 2, refused.stderr

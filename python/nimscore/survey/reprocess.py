@@ -26,9 +26,11 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from ..devices.base import shielded
 from ..errors import InputError
 from ..semantic.calibration import SedimentCalibration
 from ..sound import range_scale, resolve_sound_speed
+from .folder import lock_folder
 from .outputs import COLUMNS, FILES, TRUTH_ONLY, atomic_text, write_files_json
 from .pipeline import (
     DrawSurvey,
@@ -40,7 +42,8 @@ from .pipeline import (
     load_plan,
     replay,
 )
-from .rawlog import read_rawlog
+from .plan import SurveyPlan
+from .rawlog import LoggedPing, read_rawlog
 from .sediment import (
     SedimentResult,
     label_positions,
@@ -97,7 +100,22 @@ def reprocess(
     )
     if sound_speed_m_s is None and water_temp_c is None and recorded is not None:
         source = f"recorded by the survey ({doc.get('sound_speed_source', 'raw.852 header')})"
-    dst.mkdir(parents=True, exist_ok=True)
+    with lock_folder(dst, what="reprocess"):  # one run writes the output folder
+        return _reprocess(src, dst, plan, doc, pings, c, source, t_wall, draw, argv)
+
+
+def _reprocess(
+    src: Path,
+    dst: Path,
+    plan: SurveyPlan,
+    doc: dict[str, Any],
+    pings: list[LoggedPing],
+    c: float,
+    source: str,
+    t_wall: float,
+    draw: DrawSurvey | None,
+    argv: Sequence[str] | None,
+) -> dict[str, Any]:
     work = _Work(plan, range_scale(c), None)
     profile_done = _completed_positions(src)
     used = replay(work, pings, profile_done=profile_done)
@@ -118,7 +136,8 @@ def reprocess(
     }
     summary["wall_time_s"] = time.monotonic() - t_wall
     simulated = str(doc.get("rig", "")).startswith("simulated")
-    finish(dst, work, summary, draw=draw, argv=argv, simulated=simulated)
+    with shielded():  # a stop signal waits for a whole output folder
+        finish(dst, work, summary, draw=draw, argv=argv, simulated=simulated)
     return summary
 
 
@@ -248,6 +267,23 @@ def sediment_again(
         raise InputError("calibration", "give cores or a calibration, not both")
     src = Path(folder)
     dst = Path(out) if out is not None else src
+    load_plan(src)  # not a survey folder: refused before any folder is made
+    # the output folder is this run's alone (it is the survey's own by default: a
+    # survey still writing it is not written over)
+    with lock_folder(dst, what="sediment run"):
+        return _sediment_again(src, dst, cores=cores, calibration=calibration, draw=draw,
+                               argv=argv)  # fmt: skip
+
+
+def _sediment_again(
+    src: Path,
+    dst: Path,
+    *,
+    cores: str | Path | None,
+    calibration: str | Path | None,
+    draw: DrawSediment | None,
+    argv: Sequence[str] | None,
+) -> tuple[SedimentResult, dict[str, Any], SedimentCalibration | None]:
     plan, doc = load_plan(src)
     pings = read_rawlog(src)
     c = doc.get("sound_speed_m_s")
