@@ -122,7 +122,8 @@ def ok(proc: subprocess.CompletedProcess[str]) -> subprocess.CompletedProcess[st
 
 
 def files_of(folder: Path) -> set[str]:
-    return {p.name for p in folder.iterdir() if p.is_file()}
+    """The folder's files; not its lock (``.nimscore.lock``, not an output)."""
+    return {p.name for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")}
 
 
 def read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
