@@ -246,7 +246,9 @@ def tiny(reference) -> Path:
     return reference
 
 
-def _one_line_or_none(caplog, rc: int) -> None:
+def _one_line_or_none(caplog, rc: int, folder: Path) -> None:
+    """Exit 0 without an error, or exit 2 with one one-line ``nimscore`` error naming
+    the survey folder (its file)."""
     errors = [r for r in caplog.records if r.levelno >= logging.ERROR]
     if rc == 0:
         assert not errors
@@ -255,6 +257,7 @@ def _one_line_or_none(caplog, rc: int) -> None:
     assert len(errors) == 1, [r.getMessage() for r in errors]
     msg = errors[0].getMessage()
     assert errors[0].name.startswith("nimscore") and msg and "\n" not in msg, msg
+    assert str(folder) in msg, msg
 
 
 _HOW = st.sampled_from(["bytes", "line", "drop", "double", "cut"])
@@ -264,7 +267,7 @@ _JUNK = st.binary(min_size=1, max_size=12) | st.sampled_from(
 _CORRUPTION = st.tuples(st.sampled_from(FOLDER_FILES[:4]), _HOW, st.floats(0.0, 1.0), _JUNK)
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow,
           HealthCheck.function_scoped_fixture])  # fmt: skip
 @given(corruption=_CORRUPTION)
 def test_fuzz_corrupt_folder_files_reprocess_and_sediment(tiny, caplog, corruption):
@@ -283,10 +286,10 @@ def test_fuzz_corrupt_folder_files_reprocess_and_sediment(tiny, caplog, corrupti
             caplog.clear()
             with caplog.at_level(logging.WARNING):
                 rc = main(argv)
-            _one_line_or_none(caplog, rc)
+            _one_line_or_none(caplog, rc, folder)
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow,
           HealthCheck.function_scoped_fixture])  # fmt: skip
 @given(corruption=st.tuples(st.sampled_from(FOLDER_FILES), _HOW, st.floats(0.0, 1.0), _JUNK))
 def test_fuzz_corrupt_folder_files_resume(tiny, caplog, corruption):
@@ -305,7 +308,7 @@ def test_fuzz_corrupt_folder_files_resume(tiny, caplog, corruption):
         caplog.clear()
         with caplog.at_level(logging.WARNING):
             rc = main(argv)
-        _one_line_or_none(caplog, rc)
+        _one_line_or_none(caplog, rc, folder)
         if rc == 2:
             assert {n: _sha(folder / n) for n in before} == before
 

@@ -99,6 +99,7 @@ from .plan import SurveyPlan
 __all__ = [
     "DEFAULT_PLAN",
     "SCHEMA",
+    "ConfigFileError",
     "apply_changes",
     "check_port",
     "config_text",
@@ -381,6 +382,23 @@ def changes_from_mapping(doc: Mapping[str, Any]) -> dict[str, Any]:
     return changes
 
 
+class ConfigFileError(InputError):
+    """A key of a configuration file has a bad value; the message names the file.
+
+    ``argument`` is the key path (``sonar.gain_db``), ``path`` the file.
+
+    Examples
+    --------
+    >>> print(ConfigFileError("day1/config.toml", "sonar.gain_db", "must be 0..40, got 99"))
+    day1/config.toml: sonar.gain_db: must be 0..40, got 99
+    """
+
+    def __init__(self, path: str, argument: str, message: str) -> None:
+        self.path = path
+        self.argument = argument
+        super(InputError, self).__init__(f"{path}: {argument}: {message}")
+
+
 def _message(exc: NimscoreError) -> str:
     text = str(exc)
     prefix = f"{getattr(exc, 'argument', '')}: "
@@ -482,8 +500,13 @@ def load_config(
     Raises InputError naming the key path for an unknown key or a bad value, and
     FormatError for a file that is not TOML; nothing is opened but the file.
     """
-    doc = source if isinstance(source, Mapping) else read_config(source)
-    return apply_changes(base or DEFAULT_PLAN, changes_from_mapping(doc))
+    if isinstance(source, Mapping):
+        return apply_changes(base or DEFAULT_PLAN, changes_from_mapping(source))
+    doc = read_config(source)
+    try:
+        return apply_changes(base or DEFAULT_PLAN, changes_from_mapping(doc))
+    except InputError as exc:  # the file first: a folder's config.toml, or the one given
+        raise ConfigFileError(os.fspath(source), exc.argument, _message(exc)) from None
 
 
 # -- writing -----------------------------------------------------------------------------

@@ -775,10 +775,17 @@ class Survey:
         positions = plan.positions_m
         sounder = work.head_id != SCANNING_HEAD
         if plan.profile:
-            depth_log = DepthLog(out / "depth_profile.csv", truth=truth is not None)
+            # the file rewritten with the rows of the positions done before a resume, whole
+            # (a stop signal waits: else those positions would be measured again)
+            with shielded():
+                depth_log = DepthLog(out / "depth_profile.csv", truth=truth is not None)
+                try:
+                    for s in work.samples:
+                        depth_log.add(s, truth.depth_at(s.x_m) if truth else None)
+                except BaseException:
+                    depth_log.close()
+                    raise
             try:
-                for s in work.samples:  # positions done before a resume
-                    depth_log.add(s, truth.depth_at(s.x_m) if truth else None)
                 prof = DepthProfiler(
                     nims, sonar, pings=plan.pings, settings=plan.settings,
                     shallow_z_m=plan.shallow_z_m, clearance_m=plan.clearance_m,
