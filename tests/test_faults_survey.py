@@ -110,9 +110,10 @@ def test_4_a_raw_log_is_never_overwritten_without_overwrite(reference, tmp_path)
 def test_5_one_run_owns_the_survey_folder(reference, tmp_path):
     """Item 5. Main: a second survey and a --resume into a running survey's folder both
     ran (exit 0), raw.852 holding up to twice the records of pings.csv; nimscore
-    sediment rewrote the running survey's summary and files.json."""
+    sediment (which writes into the survey folder by default) was not held off either."""
     out = tmp_path / "run"
-    slow = [*SURVEY[:5], "10", *PLAN, "--no-plots", "--out", str(out)]  # --speed 10
+    # --speed 5: about 12 s, time for the four refused below (0.4 s each, unloaded)
+    slow = [*SURVEY[:5], "5", *PLAN, "--no-plots", "--out", str(out)]
     first = subprocess.Popen(slow, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         _wait_for(lambda: (out / "pings.csv").exists() and len(_rows(out)) >= 2, "pings")
@@ -161,7 +162,6 @@ def test_7_a_stop_during_the_outputs_leaves_a_whole_folder(reference, tmp_path):
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 143, err
-    assert "stopping once the current step is done" in err  # it came during the outputs
     assert "Traceback" not in err
     summary = json.loads((out / "summary.json").read_text())
     assert (out / "summary.txt").exists()
@@ -171,6 +171,7 @@ def test_7_a_stop_during_the_outputs_leaves_a_whole_folder(reference, tmp_path):
     want = {p.name for p in reference.iterdir() if p.suffix == ".png"}
     assert want and want <= {p.name for p in out.iterdir()}  # the figures were drawn
     assert summary["depth"]["positions"] == 3
+    assert "stopping once the current step is done" in err  # it came during the outputs
     _nothing_lost(out)
     assert max(abs(a - b) for a, b in zip(_depths(out), _depths(reference), strict=True)) < 0.10
 

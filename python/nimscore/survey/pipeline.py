@@ -369,13 +369,32 @@ def _units(pings: Sequence[LoggedPing]) -> list[tuple[tuple[int, int], list[Logg
     return units
 
 
-def replay(work: _Work, pings: Sequence[LoggedPing], *, profile_done: int | None = None) -> int:
+def replay(
+    work: _Work,
+    pings: Sequence[LoggedPing],
+    *,
+    profile_done: int | None = None,
+    folder: Path | None = None,
+) -> int:
     """Feed logged pings into ``work`` as the live survey fed them; returns how many
     pings were used (the rest: a position not completed, dropped on resume).
 
     ``profile_done``: how many profile positions are complete (the rows of
-    ``depth_profile.csv``); None: all logged ones.
+    ``depth_profile.csv``); None: all logged ones. ``folder``: the survey folder the
+    pings come from; a log that does not replay (a position out of order, a value
+    the survey cannot have logged) is then a :class:`~nimscore.errors.FormatError`
+    naming its ``pings.csv``.
     """
+    if folder is None:
+        return _replay(work, pings, profile_done)
+    try:
+        return _replay(work, pings, profile_done)
+    except (InputError, FormatError) as exc:
+        why = f"the logged pings do not replay ({exc})"
+        raise FormatError(f"{folder / PINGS_NAME}: {why}") from None
+
+
+def _replay(work: _Work, pings: Sequence[LoggedPing], profile_done: int | None) -> int:
     plan = work.plan
     per_arc = len(plan.scan_angles_deg) * plan.pings_per_angle
     used = 0
@@ -668,7 +687,8 @@ class Survey:
         truth = rig.truth
         work = _Work(plan, self.scale, truth)
         if resume:
-            used = replay(work, logged, profile_done=_depth_rows(out / "depth_profile.csv"))
+            done = _depth_rows(out / "depth_profile.csv")
+            used = replay(work, logged, profile_done=done, folder=out)
             kept = logged[:used]
             with shielded():  # the cut part is kept first (raw.852.cut-N, pings.csv.cut-N)
                 truncate_rawlog(out, used)

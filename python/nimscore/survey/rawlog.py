@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 
 from ..devices.base import Closing, shielded
-from ..devices.sonar852 import SonarSettings
+from ..devices.sonar852 import RANGES_M, SonarSettings
 from ..errors import FormatError
 from ..io import Writer852, read_852
 
@@ -234,6 +234,10 @@ def _parse(path: Path, line: int, f: list[str]) -> list[Any]:
         except (ValueError, OverflowError):
             raise FormatError(f"{path} line {line}: {name} {cell[:40]!r} does not read") from None
         out.append(value)
+    if out[8] not in RANGES_M:
+        raise FormatError(f"{path} line {line}: range_m {out[8]} is none of the head's {RANGES_M}")
+    if out[2] < -1 or out[7] < 0:
+        raise FormatError(f"{path} line {line}: position {out[2]} or scan {out[7]} below its least")
     if out[6] not in PURPOSES:
         raise FormatError(f"{path} line {line}: purpose {f[6][:40]!r} is none of {PURPOSES}")
     if out[1].utcoffset() is None:

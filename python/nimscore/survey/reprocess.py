@@ -118,7 +118,7 @@ def _reprocess(
 ) -> dict[str, Any]:
     work = _Work(plan, range_scale(c), None)
     profile_done = _completed_positions(src)
-    used = replay(work, pings, profile_done=profile_done)
+    used = replay(work, pings, profile_done=profile_done, folder=src)
     if used < len(pings):
         log.warning("%s: the last %d pings belong to a position not completed", src,
                     len(pings) - used)  # fmt: skip
@@ -292,7 +292,7 @@ def _sediment_again(
     scale = range_scale(float(c) if c is not None else 1500.0)
     work = _Work(plan, scale, None)
     profile_done = _completed_positions(src)
-    replay(work, pings, profile_done=profile_done)
+    replay(work, pings, profile_done=profile_done, folder=src)
     if not work.samples:
         raise InputError("folder", f"{src} has no profiled positions (no depth profile)")
     res = sediment_result(work.samples, work.pings_at, plan, scale)
