@@ -30,6 +30,13 @@ as it arrives, and every number of the outputs is a function of that log
 recomputes them without hardware, and ``--resume`` rebuilds the state of an
 interrupted survey from it and continues at the first position not completed.
 
+The folder is one run's (:func:`~nimscore.survey.folder.lock_folder`); a folder
+holding a raw log is started afresh only with ``overwrite``; every output step runs
+shielded from stop signals (:class:`~nimscore.devices.base.shielded`), as each
+ping's record does; ``--resume`` checks pings.csv against raw.852
+(:func:`~nimscore.survey.rawlog.read_rawlog`) and keeps what it cuts
+(:func:`~nimscore.survey.rawlog.truncate_rawlog`).
+
 Truth-dependent outputs (``truth_m``/``error_m``, sediment accuracy, object
 recall) appear only when ``rig.truth`` is not None. Every range becomes metres
 through ``c / 1500`` (``c`` from :func:`nimscore.sound.resolve_sound_speed`).
