@@ -301,3 +301,19 @@ def test_fifo_inputs_are_refused_and_a_failing_log_file_is_one_line(tmp_path: Pa
     errors = [line for line in logged.stderr.splitlines() if "--log-file" in line]
     assert errors == ["ERROR nimscore: --log-file /dev/full: No space left on device"]
     assert logged.stdout  # the command's own output is still there
+
+
+def test_the_survey_raw_log_refuses_a_symlinked_pings_csv(tmp_path: Path) -> None:
+    """Before: ``OUT/pings.csv -> elsewhere`` was written through (the file outside OUT
+    truncated to the log's header). Now: the raw log refuses it, naming the path, and
+    the link's target is untouched."""
+    from nimscore.survey.rawlog import PINGS_NAME, RawLog
+
+    victim = tmp_path / "victim.csv"
+    victim.write_bytes(b"precious\n")
+    out = tmp_path / "OUT"
+    out.mkdir()
+    (out / PINGS_NAME).symlink_to(victim)
+    with pytest.raises(InputError, match=r"pings\.csv.*symbolic link"):
+        RawLog(out, sound_speed_m_s=1500.0).close()
+    assert victim.read_bytes() == b"precious\n"

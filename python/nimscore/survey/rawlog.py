@@ -54,6 +54,7 @@ from ..devices.base import Closing, shielded
 from ..devices.sonar852 import RANGES_M, SonarSettings
 from ..errors import FormatError
 from ..io import Writer852, read_852
+from ..io._files import open_append
 
 __all__ = ["PINGS_HEADER", "LoggedPing", "RawLog", "read_rawlog", "truncate_rawlog"]
 
@@ -114,7 +115,7 @@ class RawLog(Closing):
                 path = folder / PINGS_NAME
                 existing = append and path.exists() and path.stat().st_size > 0
                 flags = os.O_WRONLY | os.O_CREAT | (os.O_APPEND if append else os.O_TRUNC)
-                self._fd = os.open(path, flags, 0o666)
+                self._fd = open_append(path, flags, "out")  # never through a symlink
                 self.count = len(_records(folder / RAW_NAME)) if append else 0
                 if not existing:
                     self._line(PINGS_HEADER)

@@ -28,6 +28,7 @@ from typing import Any
 
 from ..devices.base import shielded
 from ..errors import InputError
+from ..io._files import display_name
 from ..semantic.calibration import SedimentCalibration
 from ..sound import range_scale, resolve_sound_speed
 from .folder import lock_folder
@@ -123,7 +124,7 @@ def _reprocess(
         log.warning("%s: the last %d pings belong to a position not completed", src,
                     len(pings) - used)  # fmt: skip
     summary: dict[str, Any] = {
-        "world": f"reprocessed {src}",
+        "world": f"reprocessed {display_name(src)}",
         "sound_speed_m_s": c,
         "sound_speed_source": source,
         "range_scale": range_scale(c),
