@@ -20,7 +20,7 @@ from typing import TypeVar
 
 from .. import validate
 from ..errors import InputError
-from ._files import open_append
+from ._files import fsync_folder, open_append
 
 __all__ = ["AppendOnlyFile", "fsync_directory"]
 
@@ -28,17 +28,9 @@ _A = TypeVar("_A", bound="AppendOnlyFile")
 
 
 def fsync_directory(path: str) -> None:
-    """Make a newly created file's directory entry durable (best effort)."""
-    try:
-        fd = os.open(os.path.dirname(os.path.abspath(path)), os.O_RDONLY)
-    except OSError:  # e.g. Windows cannot open directories
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+    """Make a newly created file's directory entry durable (best effort:
+    :func:`~nimscore.io._files.fsync_folder` of its folder)."""
+    fsync_folder(os.path.dirname(os.path.abspath(path)))
 
 
 class AppendOnlyFile:
