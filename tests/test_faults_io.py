@@ -317,3 +317,38 @@ def test_the_survey_raw_log_refuses_a_symlinked_pings_csv(tmp_path: Path) -> Non
     with pytest.raises(InputError, match=r"pings\.csv.*symbolic link"):
         RawLog(out, sound_speed_m_s=1500.0).close()
     assert victim.read_bytes() == b"precious\n"
+
+
+def test_a_log_file_fifo_without_a_reader_is_refused_not_waited_on(tmp_path: Path) -> None:
+    """Before: ``--log-file FIFO`` blocked in open() until a reader came (forever).
+    Now: one line naming it, exit 2; a device such as /dev/null still takes the log."""
+    fifo = tmp_path / "log.fifo"
+    os.mkfifo(fifo)
+    r = _run("ranges", "--log-file", fifo, RECORDINGS[0], cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.splitlines()[-1] == (
+        f"ERROR nimscore: --log-file: {fifo}: a FIFO (named pipe) with no reader"
+    )
+    ok = _run("ranges", "--log-file", "/dev/null", RECORDINGS[0], cwd=tmp_path)
+    assert ok.returncode == 0 and "Traceback" not in ok.stderr, ok.stderr
+    assert len(ok.stdout.splitlines()) > 100
+
+
+def test_library_values_that_overflow_are_typed_errors(tmp_path: Path) -> None:
+    """Before: ``SonarSettings(absorption_db_m=nan)`` raised a bare ValueError, and a
+    config file's ``start_m = -1e308, stop_m = 1e308`` an OverflowError traceback in
+    SurveyPlan.transect. Now: InputError naming the field, a one-line exit 2."""
+    from nimscore.devices.sonar852 import SonarSettings
+    from nimscore.survey.plan import SurveyPlan
+
+    for bad in (float("nan"), float("inf")):
+        with pytest.raises(InputError, match="absorption_db_m"):
+            SonarSettings(absorption_db_m=bad)
+    with pytest.raises(InputError, match="spacing_m"):
+        SurveyPlan.transect(-1e308, 1e308, 1.0)
+    config = tmp_path / "huge.toml"
+    config.write_text("[transect]\nstart_m = -1e308\nstop_m = 1e308\n", encoding="utf-8")
+    r = _run("survey", "--config", config, "--out", tmp_path / "out", cwd=tmp_path)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "positions" in r.stderr, r.stderr  # refused by the transect, not the file's form

@@ -46,7 +46,7 @@ import importlib.metadata
 import logging
 from collections.abc import Sequence
 
-from ..errors import NimscoreError
+from ..errors import InputError, NimscoreError
 from ..io._files import display_name
 from ._common import IsoUtcFormatter, LogFileHandler, OneLineParser, add_common_options
 from ._numbers import SEED, Number
@@ -132,6 +132,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.log_file:
         try:
             to_file = LogFileHandler(args.log_file)
+        except InputError as exc:  # a FIFO, a device, a symlink: the message names it
+            log.error("%s", exc)
+            return 2
         except OSError as exc:
             log.error("--log-file %s: %s", display_name(args.log_file), exc.strerror or exc)
             return 2

@@ -26,7 +26,9 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import errno
 import logging
+import os
 from collections.abc import Iterator
 from typing import NoReturn
 
@@ -111,6 +113,21 @@ class LogFileHandler(logging.FileHandler):
     """
 
     def __init__(self, filename: str) -> None:
+        # A FIFO with no reader would block the open until one comes: opened
+        # non-blocking first, it fails at once (ENXIO) and is refused. Devices
+        # (/dev/null, /dev/stderr) stay allowed: a log may go anywhere that takes it.
+        flags = os.O_WRONLY | os.O_CREAT | os.O_APPEND | os.O_NONBLOCK | os.O_CLOEXEC
+        try:
+            os.close(os.open(filename, flags, 0o666))
+        except OSError as exc:
+            if exc.errno == errno.ENXIO:
+                from ..errors import InputError
+                from ..io._files import display_name
+
+                raise InputError(
+                    "--log-file", f"{display_name(filename)}: a FIFO (named pipe) with no reader"
+                ) from exc
+            raise
         super().__init__(filename, encoding="utf-8")
         self.error: str | None = None
 

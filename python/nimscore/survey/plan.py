@@ -212,7 +212,10 @@ class SurveyPlan:
         validate.positive("spacing_m", spacing_m)
         if stop_m < start_m:
             raise InputError("stop_m", f"must be >= start_m ({start_m}), got {stop_m}")
-        n = math.floor((stop_m - start_m) / spacing_m + 1e-9) + 1
+        span = (stop_m - start_m) / spacing_m  # inf for -1e308 .. 1e308: floor() overflows
+        if not span <= 100_000:
+            raise InputError("spacing_m", f"gives more than 100000 positions ({span:g})")
+        n = math.floor(span + 1e-9) + 1
         if n > 100_000:
             raise InputError("spacing_m", f"gives {n} positions (at most 100000)")
         positions = tuple(round(float(v), 9) for v in start_m + spacing_m * np.arange(n))

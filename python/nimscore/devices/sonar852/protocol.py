@@ -109,7 +109,8 @@ class SonarSettings:
     def __post_init__(self) -> None:
         _in("range_m", self.range_m, RANGES_M)
         validate.integer("start_gain_db", self.start_gain_db, lo=0, hi=40)
-        absorption = round(float(self.absorption_db_m) * 100)
+        # finite first: round(nan) and round(inf) raise bare ValueError / OverflowError
+        absorption = round(validate.finite("absorption_db_m", self.absorption_db_m) * 100)
         if not (0 <= absorption <= 255) or abs(absorption - self.absorption_db_m * 100) > 1e-6:
             raise InputError(
                 "absorption_db_m", f"must be 0..2.55 in steps of 0.01, got {self.absorption_db_m}"
