@@ -352,3 +352,21 @@ def test_library_values_that_overflow_are_typed_errors(tmp_path: Path) -> None:
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "positions" in r.stderr, r.stderr  # refused by the transect, not the file's form
+
+
+def test_the_cores_own_grid_writer_refuses_a_symlink(tmp_path: Path) -> None:
+    """``OccupancyGrid.save`` checks its destination in Python; the Rust writer under it
+    (``_core.OccupancyGrid.save``, for any other caller) now does too. Before: it
+    followed the link and wrote the victim."""
+    from nimscore import _core
+
+    victim = tmp_path / "victim.txt"
+    victim.write_bytes(b"precious")
+    link = tmp_path / "g.nimsgrid"
+    link.symlink_to(victim)
+    grid = _core.OccupancyGrid(0.1, 15.0, 10.0, 127)
+    for binary in (True, False):
+        with pytest.raises(InputError, match="symbolic link"):
+            grid.save(str(link), binary)
+    assert victim.read_bytes() == b"precious"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["g.nimsgrid", "victim.txt"]

@@ -28,8 +28,38 @@ fn format_err(path: &Path, what: impl std::fmt::Display) -> CoreError {
     CoreError::MapFormat(format!("{}: {what}", path.display()))
 }
 
+/// Refuses a destination that is a symbolic link or anything but a regular
+/// file (a device node, a FIFO, a folder): the rename would replace it, or a
+/// link lead the write outside the folder asked for. Nothing there is fine.
+fn check_destination(path: &Path) -> Result<()> {
+    match fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => Err(CoreError::OutOfRange {
+            arg: "path",
+            message: format!(
+                "{}: is a symbolic link; refusing to write there",
+                path.display()
+            ),
+        }),
+        Ok(m) if !m.is_file() => Err(CoreError::OutOfRange {
+            arg: "path",
+            message: format!(
+                "{}: not a regular file; refusing to write there",
+                path.display()
+            ),
+        }),
+        _ => Ok(()),
+    }
+}
+
 /// Writes `bytes` to `path` atomically (temp file, fsync, rename, fsync dir).
+///
+/// The destination must be a regular file or nothing ([`check_destination`],
+/// checked before the write and again before the rename). The temporary file
+/// `.NAME.tmpPID-N` is created new (`create_new`: never an existing file or a
+/// link planted at that name), and removed on any error.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static SERIAL: AtomicU64 = AtomicU64::new(0);
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
@@ -37,19 +67,36 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
     let name = path
         .file_name()
         .ok_or_else(|| format_err(path, "not a file path"))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    {
-        let mut f = File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-    }
-    fs::rename(&tmp, path).inspect_err(|_| {
+    check_destination(path)?;
+    let (tmp, mut f) = loop {
+        let tmp = dir.join(format!(
+            ".{}.tmp{}-{}",
+            name.to_string_lossy(),
+            std::process::id(),
+            SERIAL.fetch_add(1, Ordering::Relaxed)
+        ));
+        match fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)
+        {
+            Ok(f) => break (tmp, f),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e.into()),
+        }
+    };
+    let written = f
+        .write_all(bytes)
+        .and_then(|()| f.sync_all())
+        .map_err(CoreError::from);
+    drop(f);
+    let renamed = written
+        .and_then(|()| check_destination(path))
+        .and_then(|()| fs::rename(&tmp, path).map_err(CoreError::from));
+    if renamed.is_err() {
         let _ = fs::remove_file(&tmp);
-    })?;
+    }
+    renamed?;
     if let Ok(d) = File::open(dir) {
         let _ = d.sync_all();
     }
@@ -366,6 +413,38 @@ mod tests {
         assert_eq!(
             fs::read_dir(&dir).unwrap().count(),
             1,
+            "no temp file left behind"
+        );
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn atomic_write_refuses_a_symlink_or_a_folder_and_leaves_their_targets() {
+        let dir = std::env::temp_dir().join(format!("nimsgrid-link-{}", std::process::id()));
+        fs::create_dir_all(dir.join("sub")).unwrap();
+        let victim = dir.join("victim.txt");
+        fs::write(&victim, b"precious").unwrap();
+        let link = dir.join("g.nimsgrid");
+        std::os::unix::fs::symlink(&victim, &link).unwrap();
+        let dangling = dir.join("d.nimsgrid");
+        std::os::unix::fs::symlink(dir.join("nowhere"), &dangling).unwrap();
+        for target in [&link, &dangling, &dir.join("sub")] {
+            let err = atomic_write(target, b"x").unwrap_err();
+            assert!(
+                matches!(err, CoreError::OutOfRange { arg: "path", .. }),
+                "{err}"
+            );
+        }
+        assert_eq!(fs::read(&victim).unwrap(), b"precious");
+        assert!(!dir.join("nowhere").exists());
+        assert!(fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(
+            fs::read_dir(&dir).unwrap().count(),
+            4,
             "no temp file left behind"
         );
         fs::remove_dir_all(&dir).unwrap();
