@@ -100,10 +100,18 @@ def test_4_a_raw_log_is_never_overwritten_without_overwrite(reference, tmp_path)
     (out / "raw.852").rename(tmp_path / "raw.852")
     assert _run(*SURVEY, "--no-plots", "--out", str(out)).returncode == 2
     (tmp_path / "raw.852").rename(out / "raw.852")
-    # asked for: replaced, and whole
+    # asked for: replaced, and whole; the earlier survey's outputs (a figure this run
+    # does not draw, the cut parts of its resumes) go, the user's own files stay
+    (out / "depth_profile.png").write_bytes(b"the earlier survey's figure")
+    (out / "raw.852.cut-1").write_bytes(b"the earlier survey's cut pings")
+    (out / "notes.txt").write_text("the field team's notes\n")
     fresh = _run(*SURVEY, "--no-plots", "--overwrite", "--out", str(out))
     assert fresh.returncode == 0, fresh.stderr
     _nothing_lost(out)
+    assert not (out / "depth_profile.png").exists() and not (out / "raw.852.cut-1").exists()
+    assert (out / "notes.txt").read_text() == "the field team's notes\n"
+    listed = json.loads((out / "files.json").read_text())["files"]
+    assert "depth_profile.png" not in listed and all((out / n).is_file() for n in listed)
     assert max(abs(a - b) for a, b in zip(_depths(out), _depths(reference), strict=True)) < 0.10
 
 

@@ -80,7 +80,14 @@ from .metrics import (
     recall_table,
     snapshot,
 )
-from .outputs import DepthLog, atomic_text, ply_comments, write_depth_csv, write_files_json
+from .outputs import (
+    FILES,
+    DepthLog,
+    atomic_text,
+    ply_comments,
+    write_depth_csv,
+    write_files_json,
+)
 from .plan import Mount, SurveyPlan
 from .ply import write_ply
 from .rawlog import (
@@ -324,6 +331,28 @@ class _Work:
             math.radians(max(abs(a) for a in plan.scan_angles_deg))
         )
         return (-half, half), (plan.positions_m[0], plan.positions_m[-1])
+
+
+#: What ``--overwrite`` keeps of an earlier survey in the folder: the site's sediment
+#: calibration from cores is the site's, not that survey's.
+KEPT_ON_OVERWRITE = frozenset({"calibration.json"})
+
+
+def _clear_earlier_survey(out: Path) -> None:
+    """``--overwrite``: remove the earlier survey's outputs from ``out`` (every name of
+    :data:`~nimscore.survey.outputs.FILES` but :data:`KEPT_ON_OVERWRITE`, and the cut
+    parts ``raw.852.cut-N``, ``pings.csv.cut-N`` of its resumes), so that the folder,
+    and the ``files.json`` this survey writes, hold this survey's files only; anything
+    else in the folder is left alone."""
+    names = [n for n in FILES if n not in KEPT_ON_OVERWRITE]
+    gone = [p for p in (out / n for n in names) if p.is_file() or p.is_symlink()]
+    gone += [p for pat in (f"{RAW_NAME}.cut-*", f"{PINGS_NAME}.cut-*") for p in out.glob(pat)]
+    for p in gone:
+        p.unlink()
+    log.warning(
+        "%s: --overwrite: the earlier survey's %d files removed (%s)",
+        out, len(gone), ", ".join(sorted(p.name for p in gone)),
+    )  # fmt: skip
 
 
 def _position_pings(rows: Sequence[LoggedPing]) -> tuple[PositionPings, float, float]:
@@ -687,9 +716,9 @@ class Survey:
                     f"{out} already holds a survey's raw log ({held[0]}): continue it with "
                     f"--resume {out}, replace it with --overwrite, or give another folder",
                 )
-            if held:
-                log.warning("%s: --overwrite: its raw log is replaced by this survey's", out)
-            with shielded():  # the plan whole (a stop signal waits)
+            with shielded():  # the earlier survey's outputs go whole, then the plan
+                if held:
+                    _clear_earlier_survey(out)
                 _save_plan(out, plan, self.c, self.c_source, rig.description, self.run_info)
         truth = rig.truth
         work = _Work(plan, self.scale, truth)
