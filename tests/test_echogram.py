@@ -427,8 +427,10 @@ def test_load_echogram_sound_speed_precedence(tmp_path, capsys, caplog):
     got = capsys.readouterr()
     assert got.out.strip() == str(out)
     assert "sound speed 1440.00 m/s (given)" in got.err
-    args = _parser().parse_args(["echogram", str(ECHOSOUNDER), "--water-temp", "-5"])
-    assert args.func(args) == 2
+    # out of the library's range: refused when parsed (exit 2, the library's own words)
+    with pytest.raises(SystemExit) as stop:
+        _parser().parse_args(["echogram", str(ECHOSOUNDER), "--water-temp", "-5"])
+    assert stop.value.code == 2
     assert "water_temp_c" in capsys.readouterr().err
 
 

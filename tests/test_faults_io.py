@@ -264,7 +264,7 @@ def test_non_utf8_file_names(tmp_path: Path) -> None:
     _no_traceback(again)
     assert "survey_\\xe9" in (tmp_path / "again" / "summary.txt").read_text(encoding="utf-8")
 
-    from nimscore.io._files import display_name
+    from nimscore._files import display_name
 
     assert display_name(raw_name) == display_name(name) == shown + ".852"
     assert display_name("été.852") == "été.852"  # a UTF-8 name is unchanged

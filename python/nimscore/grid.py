@@ -34,9 +34,9 @@ from typing import Any, cast
 import numpy as np
 
 from . import _core, validate
+from ._files import check_destination, display_name, fsync_folder, open_regular
 from .echo import _array, _threads
 from .errors import InputError, InputTypeError, MapFormatError
-from .io._files import check_destination, display_name, fsync_folder, open_regular
 
 __all__ = ["MAX_MAP_BYTES", "MAX_TEXT_LINE_BYTES", "OccupancyGrid", "beam_points"]
 

@@ -135,14 +135,14 @@ def save(fig: Any, path: str | Path, *, dpi: int = 110, tight: bool = False) -> 
     """Write ``fig`` as a PNG (after ``tight_layout()`` if ``tight``); returns the path.
 
     Atomic, as every nimscore writer: the PNG is rendered to memory, then written to a
-    temporary file beside ``path`` and renamed (:func:`nimscore.io._files.write_atomic`).
+    temporary file beside ``path`` and renamed (:func:`nimscore._files.write_atomic`).
     A full disk leaves no 0-byte or half PNG (an :class:`OSError`, the old file kept);
     a ``path`` that is a symbolic link or not a regular file raises
     :class:`~nimscore.errors.InputError` and nothing is written.
     """
     import io
 
-    from .io._files import check_destination, write_atomic
+    from ._files import check_destination, write_atomic
 
     check_destination(path)  # before the rendering's cost
     if tight:

@@ -46,8 +46,8 @@ import importlib.metadata
 import logging
 from collections.abc import Sequence
 
+from .._files import display_name
 from ..errors import InputError, NimscoreError
-from ..io._files import display_name
 from ._common import IsoUtcFormatter, LogFileHandler, OneLineParser, add_common_options
 from ._numbers import SEED, Number
 from ._signals import exit_code

@@ -121,8 +121,8 @@ class LogFileHandler(logging.FileHandler):
             os.close(os.open(filename, flags, 0o666))
         except OSError as exc:
             if exc.errno == errno.ENXIO:
+                from .._files import display_name
                 from ..errors import InputError
-                from ..io._files import display_name
 
                 raise InputError(
                     "--log-file", f"{display_name(filename)}: a FIFO (named pipe) with no reader"

@@ -33,8 +33,8 @@ from pathlib import Path
 from typing import Any
 
 from .. import validate
+from .._files import display_name
 from ..errors import NimscoreError
-from ..io._files import display_name
 from ._numbers import Number
 from .sonar import add_sound_speed_args, recording_sound_speed, sound_speed_note
 

@@ -33,9 +33,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .._files import display_name
 from ..echogram import Echogram
 from ..errors import InputError, NimscoreError
-from ..io._files import display_name
 from .sonar import (
     PRESET_HELP,
     PRESETS,

@@ -36,6 +36,7 @@ def evidence_command(args: argparse.Namespace) -> int:
     """Compute, then write what was asked; the README block is printed to stdout."""
     import sys
 
+    from .._files import write_atomic
     from ..evidence import (
         checkout_root,
         compute,
@@ -44,7 +45,6 @@ def evidence_command(args: argparse.Namespace) -> int:
         render_markdown,
         replace_block,
     )
-    from ..io._files import write_atomic
 
     figures, timings = compute(args.only)
     if args.json:

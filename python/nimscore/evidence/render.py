@@ -8,8 +8,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from .._files import write_atomic
 from ..errors import FormatError
-from ..io._files import write_atomic
 from .figures import Figure, Timing
 
 __all__ = [

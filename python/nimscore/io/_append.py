@@ -19,8 +19,8 @@ from types import TracebackType
 from typing import TypeVar
 
 from .. import validate
+from .._files import fsync_folder, open_append
 from ..errors import InputError
-from ._files import fsync_folder, open_append
 
 __all__ = ["AppendOnlyFile", "fsync_directory"]
 
@@ -29,7 +29,7 @@ _A = TypeVar("_A", bound="AppendOnlyFile")
 
 def fsync_directory(path: str) -> None:
     """Make a newly created file's directory entry durable (best effort:
-    :func:`~nimscore.io._files.fsync_folder` of its folder)."""
+    :func:`~nimscore._files.fsync_folder` of its folder)."""
     fsync_folder(os.path.dirname(os.path.abspath(path)))
 
 

@@ -70,8 +70,9 @@ import numpy as np
 from nimscore import validate
 from nimscore.errors import FormatError, InputError, InputTypeError
 from nimscore.io._append import AppendOnlyFile
-from nimscore.io._files import check_path, display_name, read_regular, truncated
 from nimscore.io.layout852 import ReplyHeader, decode_reply_header
+
+from .._files import check_path, display_name, read_regular, truncated
 
 __all__ = ["SeedLogRecord", "SeedLogWriter", "read_seed_log"]
 

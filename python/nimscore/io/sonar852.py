@@ -46,9 +46,9 @@ from typing import BinaryIO
 import numpy as np
 
 from .. import validate
+from .._files import check_path, display_name, open_regular, read_up_to, readinto_full, truncated
 from ..devices.sonar852.codec import decode_headers, position_to_head_angle, replies_valid
 from ..errors import FormatError
-from ._files import check_path, display_name, open_regular, read_up_to, readinto_full, truncated
 from .layout852 import (
     FREQUENCY,
     FREQUENCY_LUT,

@@ -70,10 +70,10 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
+from .._files import check_path, read_up_to, readinto_full
 from ..devices.sonar852.codec import SCANNING_HEAD_ID
 from ..errors import FormatError, InputError, InputTypeError
 from ._append import AppendOnlyFile
-from ._files import check_path, read_up_to, readinto_full
 from .encode852 import SETTINGS_KEYS, encode_shot, record_settings
 from .layout852 import (
     PREFIX_LENGTH,

@@ -72,8 +72,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .. import validate
+from .._files import check_destination, display_name, write_atomic
 from ..errors import InputError, MissingDependencyError
-from ._files import check_destination, display_name, write_atomic
 from .layout852 import Record852
 from .recording852 import Recording852
 
@@ -527,7 +527,7 @@ def write_dataset(
     are flushed to disk, then renamed to `path`: a crash leaves the final name either
     absent, or (with `overwrite`) holding the previous complete output, never half a
     file. A NetCDF file is built in memory by h5netcdf/h5py and written with plain
-    :func:`os.write` calls (:func:`nimscore.io._files.write_atomic`): a full disk is an
+    :func:`os.write` calls (:func:`nimscore._files.write_atomic`): a full disk is an
     :class:`OSError` and the temporary file is removed (h5py writing to a full disk
     itself could crash the process). A `path` that is a symbolic link or not a
     regular file (or a real directory, for a Zarr store) is refused. A Zarr store is a

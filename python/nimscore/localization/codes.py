@@ -39,8 +39,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import validate
+from .._files import read_regular, write_atomic
 from ..errors import FormatError, InputError, InputTypeError
-from ..io._files import read_regular, write_atomic
 
 #: Largest Hall lookup file :func:`read_lookup` reads (a real one is a few kB).
 MAX_LOOKUP_BYTES = 16 << 20

@@ -77,9 +77,9 @@ from typing import Any
 import numpy as np
 
 from .. import validate
+from .._files import read_regular, write_atomic
 from ..devices.sonar852.protocol import SonarSettings
 from ..errors import InputError, InputTypeError
-from ..io._files import read_regular, write_atomic
 from .bed import BedEstimate
 from .label import SedimentLabel
 

@@ -93,8 +93,8 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from .._files import display_name, open_regular, write_atomic
 from ..errors import FormatError, InputError, InputTypeError, NimscoreError
-from ..io._files import display_name, open_regular, write_atomic
 from .plan import SurveyPlan
 
 __all__ = [

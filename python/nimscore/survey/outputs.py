@@ -23,8 +23,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ..io._files import check_destination, display_name, open_append
-from ..io._files import write_atomic as _write_atomic
+from .._files import check_destination, display_name, open_append
+from .._files import write_atomic as _write_atomic
 from .depth import DepthSample
 
 __all__ = [
@@ -51,7 +51,7 @@ def write_atomic(path: str | os.PathLike[str], data: bytes | str) -> Path:
 
     The one atomic writer of the survey's files (CSV, JSON, PLY, summary). Text is
     UTF-8, with any file name bytes that are not UTF-8 as ``\\xNN`` escapes
-    (:func:`nimscore.io._files.display_name`). The
+    (:func:`nimscore._files.display_name`). The
     file gets the permissions of any new file (``0666 & ~umask``: the temporary
     file is created with mode ``0666`` and the umask applies); a reader sees the
     old file or the new one, never a part; on any error the temporary file is
@@ -61,7 +61,7 @@ def write_atomic(path: str | os.PathLike[str], data: bytes | str) -> Path:
     device node, a FIFO, a directory) is refused before anything is written and
     checked again (:func:`os.lstat`) just before the rename: the rename would
     replace the link or the device node itself. The work is done by
-    :func:`nimscore.io._files.write_atomic`, which the grid, NetCDF and figure
+    :func:`nimscore._files.write_atomic`, which the grid, NetCDF and figure
     writers share.
 
     Raises

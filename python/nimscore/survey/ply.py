@@ -36,8 +36,8 @@ from typing import Any
 import numpy as np
 
 from .._core import __version__
+from .._files import read_regular
 from ..errors import FormatError, InputError, InputTypeError, TruncatedFileError
-from ..io._files import read_regular
 from .outputs import write_atomic
 
 __all__ = ["PLY_TYPES", "read_ply", "write_ply"]

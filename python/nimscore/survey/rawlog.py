@@ -50,11 +50,11 @@ from typing import Any
 
 import numpy as np
 
+from .._files import open_append
 from ..devices.base import Closing, shielded
 from ..devices.sonar852 import RANGES_M, SonarSettings
 from ..errors import FormatError
 from ..io import Writer852, read_852
-from ..io._files import open_append
 
 __all__ = ["PINGS_HEADER", "LoggedPing", "RawLog", "read_rawlog", "truncate_rawlog"]
 

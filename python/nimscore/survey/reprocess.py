@@ -26,9 +26,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from .._files import display_name
 from ..devices.base import shielded
 from ..errors import InputError
-from ..io._files import display_name
 from ..semantic.calibration import SedimentCalibration
 from ..sound import range_scale, resolve_sound_speed
 from .folder import lock_folder

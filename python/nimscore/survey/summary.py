@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from ..io._files import display_name
+from .._files import display_name
 from .outputs import write_atomic
 
 __all__ = ["json_safe", "summary_text", "write_summary"]

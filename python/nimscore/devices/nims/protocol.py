@@ -37,8 +37,8 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..._files import check_destination
 from ...errors import DeviceError, FormatError, InputError, InputTypeError
-from ...io._files import check_destination
 
 __all__ = [
     "MAX_FILE_BYTES",

@@ -32,7 +32,7 @@ from typing import BinaryIO
 
 import numpy as np
 
-from ..errors import FormatError, InputError, InputTypeError, TruncatedFileError
+from .errors import FormatError, InputError, InputTypeError, TruncatedFileError
 
 __all__ = [
     "check_destination",
