@@ -22,7 +22,7 @@ import pytest
 import nimscore
 from nimscore import reference as ref
 from nimscore.devices.sonar852 import FrameParser, encode_reply
-from nimscore.errors import InputError
+from nimscore.errors import FormatError, InputError
 
 from .conftest import SCANNING
 
@@ -412,3 +412,225 @@ def test_cluster_cut_level(impl: str, gap: float, labels: list[int]) -> None:
     assert got.tolist() == labels
     got_reversed = fn(np.asarray([5.0 + gap, 5.0]), 2.0)
     assert got_reversed.tolist() == labels[::-1]
+
+
+# -- issue 27: the sampled mutations that survived ---------------------------------
+# Each expected value below is worked out by hand from the rule (comment), not read
+# off the code.
+
+
+@pytest.mark.parametrize(
+    ("point", "want"),
+    [
+        # -10 dB ends sand|soft (-17..-10) and starts sand-only (-10..-6.5): the point
+        # takes both segments, sand|soft's share split evenly: sand 1/2 + 1, soft 1/2,
+        # out of 2: sand 0.75, soft 0.25
+        (-10.0, {"hard": 0.0, "sand": 0.75, "soft": 0.25}),
+        # -6.5 dB ends sand-only (-10..-6.5) and starts hard|sand (-6.5..-5.5):
+        # sand 1 + 1/2, hard 1/2, out of 2
+        (-6.5, {"hard": 0.25, "sand": 0.75, "soft": 0.0}),
+    ],
+)
+def test_zero_width_bracket_on_a_class_boundary_takes_both_segments(
+    point: float, want: dict[str, float]
+) -> None:
+    """Rule: a zero-width interval takes every segment whose closed range holds its point."""
+    from nimscore.semantic.label import class_posterior
+
+    assert class_posterior(point, point) == pytest.approx(want, abs=1e-12)
+
+
+def test_one_marker_code_has_one_bit() -> None:
+    """Rule: code_bits_for gives at least 1 bit (log2(1) = 0 would make a code of no bits)."""
+    from nimscore.localization.codes import code_bits_for
+
+    assert code_bits_for(1) == 1  # max(1, ceil(log2 1) = 0)
+    assert code_bits_for(2) == 1  # ceil(log2 2) = 1
+
+
+def test_bits_needed_counts_a_length_rounded_just_below_a_whole_number_of_spacings() -> None:
+    """Rule: markers at 0, x, 2x, ... up to L; L / x a hair under a whole number counts it.
+
+    0.1 + 0.7 is 0.7999999999999999 in floats, and that over 0.1 is 7.999999999999999:
+    the cable of 0.8 m holds markers at 0, 0.1, ..., 0.8, that is 9 markers, which need
+    ceil(log2 9) = 4 Gray bits, plus the start bit: 5 (8 markers would give 3 + 1 = 4).
+    """
+    from nimscore.localization.codes import bits_needed
+
+    assert (0.1 + 0.7) / 0.1 < 8  # the float case the rule guards against
+    assert bits_needed(0.1 + 0.7, 0.1) == 5
+    assert bits_needed(0.7, 0.1) == 4  # 7.000000000000001: 8 markers, 3 bits + 1
+
+
+def test_choose_setting_takes_a_setting_exactly_at_the_needed_range() -> None:
+    """Rule: the smallest setting r with r >= 1.25 * expected + 0.5.
+
+    3.6 m needs 1.25 * 3.6 + 0.5 = 5.0 m: the 5 m setting holds it exactly; 3.61 m
+    needs 5.0125 m, more than 5: the 10 m setting.
+    """
+    from nimscore.survey.depth import choose_setting
+
+    assert choose_setting(3.6) == 5
+    assert choose_setting(3.61) == 10
+
+
+def _echo_pings(with_bed: int, without: int) -> np.ndarray:
+    """Pings at the 10 m setting: `with_bed` with a strong return at samples 150-152
+    (the module's own doctest bed), `without` all zero (no echo at all)."""
+    echo = np.zeros((with_bed + without, 500), np.uint8)
+    echo[:with_bed, 150:153] = 200
+    return echo
+
+
+def test_no_bottom_needs_more_than_half_of_the_pings() -> None:
+    """Rule: a position has no bottom when MORE than NO_BOTTOM_SHARE (0.5) of its pings say so.
+
+    2 of 4 pings without a bottom is exactly half: a bottom (''); 3 of 4 is more: no
+    bottom, the reason the zero pings give ('no-echo'); 1 of 4: a bottom.
+    """
+    from nimscore.survey.depth import no_bottom_reason
+
+    assert no_bottom_reason(_echo_pings(2, 2), 10) == ""
+    assert no_bottom_reason(_echo_pings(1, 3), 10) == "no-echo"
+    assert no_bottom_reason(_echo_pings(3, 1), 10) == ""
+
+
+def test_up_range_below_the_clearance_is_not_used_even_near_the_encoder_depth() -> None:
+    """Rule: up + down only when the up range is >= clearance_m AND within 0.5 m of the
+    transducer's encoder depth; else encoder + down.
+
+    The up pings' return at samples 30-32 of 500 at 5 m is about 0.3 m (5 m / 500 *
+    30); the payload at 0.3 m (no mount offset) puts the encoder depth there too.
+    With a clearance of 0.05 m the up range is used; with 1.0 m (above 0.3 m) it is
+    not, though it is still within 0.5 m of the encoder depth.
+    """
+    from nimscore.survey.depth import depth_from_pings
+
+    down = (_echo_pings(3, 0), 10)
+    up_echo = np.zeros((3, 500), np.uint8)
+    up_echo[:, 30:33] = 200
+    kw: dict[str, Any] = {"x_m": 1.0, "payload_z_m": 0.3, "down": down, "up": (up_echo, 5)}
+    used = depth_from_pings(clearance_m=0.05, **kw)
+    assert used.method == "up+down"
+    assert 0.05 < used.up_m < 1.0 and abs(used.up_m - 0.3) < 0.5
+    clear = depth_from_pings(clearance_m=1.0, **kw)
+    assert clear.method == "encoder+down" and math.isnan(clear.up_m)
+    assert clear.depth_m == pytest.approx(0.3 + clear.down_m)
+
+
+# The Hall decoder on a hand-made burst: the seed's housing (both switches at one
+# position), 200 Hz, the 5 m marker of CableLayout(15, 5), code '01', that is bits
+# '101' (start bit, 0, 1) in slots 0.015 m apart. At 0.5 m/s a slot is 0.015 * 200 /
+# 0.5 = 6 samples: pulses (5 samples each) at samples 100-104 and 112-116, centres
+# 102 and 114, two slots apart; the detection's time is the start bit's centre,
+# sample 102, 0.51 s.
+HALL_LAYOUT_ARGS = (15.0, 5.0)
+HALL_SPEED = 0.5
+
+
+def hall_burst(pulses: list[tuple[int, int]], n: int = 400) -> tuple[np.ndarray, np.ndarray]:
+    """Times and volts of one channel: 0.2 V (a magnet) in `pulses` (start, end), else 4.8 V."""
+    on = np.zeros(n, bool)
+    for start, end in pulses:
+        on[start:end] = True
+    return np.arange(n) / 200.0, np.where(on, 0.2, 4.8)
+
+
+def hall_decode(pulses: list[tuple[int, int]], speed: Any = HALL_SPEED) -> tuple[list[Any], int]:
+    from nimscore.localization import CableLayout, HallDecoder
+
+    dec = HallDecoder(CableLayout(*HALL_LAYOUT_ARGS))
+    t, volts = hall_burst(pulses)
+    dets = dec.feed(t, volts, volts, speed) + dec.flush()
+    return [(d.position_m, d.direction, d.code, d.time) for d in dets], dec.rejected
+
+
+WHOLE_MARKER = [(100, 105), (112, 117)]
+MARKER_5M = (5.0, 1, "01", pytest.approx(0.51))
+
+
+def test_hall_burst_where_the_speed_touches_zero_is_dropped() -> None:
+    """Rule: a burst over which the commanded speed changes sign OR IS ZERO is dropped
+    (the shuttle stopped on the marker: its bits are scrambled).
+
+    The same burst decodes at 0.5 m/s throughout; with the speed exactly 0 at one
+    sample inside it (sample 108, between the two pulses) it is rejected.
+    """
+    assert hall_decode(WHOLE_MARKER) == ([MARKER_5M], 0)
+    stopped = np.full(400, HALL_SPEED)
+    stopped[108] = 0.0
+    assert hall_decode(WHOLE_MARKER, stopped) == ([], 1)
+
+
+def test_hall_two_sample_dropout_inside_a_pulse_is_filled_at_few_samples_per_bit() -> None:
+    """Rule: holes of up to max(2, int(0.3 * samples_per_bit)) samples inside a pulse are filled.
+
+    At 6 samples per bit 0.3 * 6 = 1.8 gives 1, so the floor of 2 decides: the start
+    bit's pulse 100-104 with samples 101-102 lost (on 100, off 101-102, on 103-104)
+    is still one pulse centred on 102, and the marker decodes as without the hole.
+    """
+    holed = [(100, 101), (103, 105), (112, 117)]
+    assert hall_decode(holed) == ([MARKER_5M], 0)
+
+
+# -- the survey's raw log: pings.csv rows against raw.852 records --------------------
+
+
+def rawlog_folder(tmp_path: Any, n: int) -> Any:
+    """A survey folder of `n` logged pings (one a second from 2026-01-01 12:00 UTC)."""
+    import datetime as dt
+
+    from nimscore.devices.sonar852 import encode_reply
+    from nimscore.survey.rawlog import RawLog
+
+    t0 = dt.datetime(2026, 1, 1, 12, 0, tzinfo=dt.timezone.utc)
+    frame = encode_reply(np.zeros(500, np.uint8))
+    with RawLog(tmp_path, sound_speed_m_s=1480.0) as raw:
+        for i in range(n):
+            raw.add(
+                frame, purpose="down", position=i, x_m=float(i), z_m=0.5, train_deg=0,
+                range_m=10, settings=None, utc=t0 + dt.timedelta(seconds=i),
+            )  # fmt: skip
+    return tmp_path
+
+
+def test_short_row_followed_by_a_full_row_is_refused(tmp_path: Any) -> None:
+    """Rule: only the LAST row of pings.csv may be cut short (a crash mid-write); a short
+    row with a full row after it is a damaged file, refused naming its line.
+
+    3 pings; row 1 (line 3, the header is line 1) cut to its first 5 fields, row 2
+    whole after it: FormatError at line 3. The same cut on the last row (line 4, no
+    newline after it: a torn write) drops that row and its record is the one extra.
+    """
+    from nimscore.survey.rawlog import PINGS_NAME, read_rawlog
+
+    folder = rawlog_folder(tmp_path, 3)
+    path = folder / PINGS_NAME
+    header, r0, r1, r2, end = path.read_text().split("\n")
+    assert end == ""
+    short = ",".join(r1.split(",")[:5])
+    path.write_text("\n".join([header, r0, short, r2, ""]))
+    with pytest.raises(FormatError, match=r"line 3: 5 fields, not 9"):
+        read_rawlog(folder)
+    path.write_text("\n".join([header, r0, r1, ",".join(r2.split(",")[:5])]))
+    assert [p.index for p in read_rawlog(folder)] == [0, 1]
+
+
+@pytest.mark.parametrize(("rows", "ok"), [(3, True), (2, True), (1, False)])
+def test_rows_and_records_may_differ_by_one_not_two(tmp_path: Any, rows: int, ok: bool) -> None:
+    """Rule: a crash between the two writes leaves ONE row or record unpaired; more
+    than one between pings.csv and raw.852 means they do not belong together.
+
+    3 records; 3 rows pair up, 2 rows drop the last record, 1 row (two apart) is refused.
+    """
+    from nimscore.survey.rawlog import PINGS_NAME, read_rawlog
+
+    folder = rawlog_folder(tmp_path, 3)
+    path = folder / PINGS_NAME
+    lines = path.read_text().split("\n")
+    path.write_text("\n".join([*lines[: 1 + rows], ""]))
+    if ok:
+        assert [p.index for p in read_rawlog(folder)] == list(range(rows))
+    else:
+        with pytest.raises(FormatError, match=r"pings\.csv has 1 rows but raw\.852 3 records"):
+            read_rawlog(folder)
