@@ -401,3 +401,82 @@ def test_echo_arrays_are_read_only(hanse: Recording852) -> None:
         hanse.records[0].echo[0] = 1
     with pytest.raises(ValueError):
         hanse.profile_range_m[0] = 0.0
+
+
+# --- the per-shot header parse, on hand-built bytes ---------------------------------------
+
+
+def _hand_shot(flags: int, train: int, velocity: bytes, frequency: int) -> bytes:
+    """An IMX shot whose file header is built byte by byte from the layout in
+    ``nimscore.io.layout852`` (not by nimscore's writer): bytes 0-7 magic '852',
+    nToReadIndex 2, shot size 384, nToRead 265; 8-19 'DD-MMM-YYYY\\0', 20-28
+    'HH:MM:SS\\0', 29-32 '.hh\\0'; 37 flags (bit 0 step fast, bit 6 transducer up,
+    bit 7 clockwise); 38 start gain; 39 sector / 3; 40 train, 70 = 0 deg, 3 deg a
+    count; 44 pulse (us); 45 profile mode; 46-47 sound velocity * 10, big-endian,
+    bit 15 = recorded; 48-79 user text; 87 frequency code; 88 head id; the reply
+    (the codec's doctest frame) from byte 100."""
+    shot = bytearray(IMX_SHOT)
+    shot[0:8] = b"852" + bytes([2]) + (384).to_bytes(2, "big") + (265).to_bytes(2, "big")
+    shot[8:20] = b"24-DEC-2026\0"
+    shot[20:29] = b"17:15:49\0"
+    shot[29:33] = b".25\0"
+    shot[37] = flags
+    shot[38] = 21  # start gain, dB
+    shot[39] = 40  # sector: 40 * 3 = 120 deg
+    shot[40] = train
+    shot[44] = 107  # pulse, us
+    shot[45] = 1  # profile mode: points only
+    shot[46:48] = velocity
+    shot[48:57] = b"down 3 0\0"
+    shot[87] = frequency
+    shot[88] = 0x10
+    reply = bytes.fromhex("49 4D 58 10 42 25 0B 1E 56 01 7C 01") + bytes(252) + b"\xfc"
+    shot[REPLY : REPLY + len(reply)] = reply
+    return bytes(shot)
+
+
+def test_per_shot_header_parse_reads_every_field_bit_by_bit(tmp_path: Path) -> None:
+    """Rule: the file-header bytes and bits of a shot, as the layout documents them.
+
+    Shot A: flags 0x41 (step fast and transducer up, not clockwise), train byte 100
+    ((100 - 70) * 3 = 90 deg), velocity bytes B9 D0 (bit 15 set; 0x39D0 = 14800,
+    / 10 = 1480.0 m/s), frequency code 1 (850 kHz). Shot B: flags 0x80 (only
+    clockwise), train byte 10 ((10 - 70) * 3 = -180 deg), velocity bytes 39 D0 (bit 15
+    clear: not recorded, the default 1500 m/s), frequency code 0 (675 kHz). Shot C:
+    every bit set, flags 0xFF (all three flags), velocity bytes FF FF (0x7FFF = 32767,
+    / 10 = 3276.7 m/s: every one of the 15 value bits counts), train byte 100, code 1.
+    Read one shot at a time (iter_852, parse_shot); the vectorised read_852 must agree.
+    """
+    from nimscore.io.layout852 import parse_shot
+
+    a = _hand_shot(0x41, 100, b"\xb9\xd0", 1)
+    b = _hand_shot(0x80, 10, b"\x39\xd0", 0)
+    c = _hand_shot(0xFF, 100, b"\xff\xff", 1)
+    common = {
+        "timestamp": dt.datetime(2026, 12, 24, 17, 15, 49, 250000),
+        "start_gain_db": 21,
+        "sector_width_deg": 120,
+        "pulse_length_us": 107,
+        "profile_mode": 1,
+        "user_text": "down 3 0",
+        "file_head_id": 16,
+    }
+    want = [
+        {**common, "step_fast": True, "transducer_up": True, "clockwise_flag": False,
+         "train_angle_deg": 90, "sound_velocity_m_s": 1480.0, "sound_velocity_set": True,
+         "frequency_khz": 850},
+        {**common, "step_fast": False, "transducer_up": False, "clockwise_flag": True,
+         "train_angle_deg": -180, "sound_velocity_m_s": 1500.0, "sound_velocity_set": False,
+         "frequency_khz": 675},
+        {**common, "step_fast": True, "transducer_up": True, "clockwise_flag": True,
+         "train_angle_deg": 90, "sound_velocity_m_s": 3276.7, "sound_velocity_set": True,
+         "frequency_khz": 850},
+    ]  # fmt: skip
+    path = _write(tmp_path, "hand.852", a + b + c)
+    per_shot = [parse_shot(a), parse_shot(b), parse_shot(c)]
+    for records in (per_shot, list(iter_852(path)), list(read_852(path).records)):
+        got = [{k: getattr(r, k) for k in want[0]} for r in records]
+        assert got == want
+        for r in records:
+            assert r.header.kind == "IMX" and r.header.data_bytes == 252
+            assert r.echo.shape == (252,) and not r.echo.any()
