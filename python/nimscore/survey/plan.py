@@ -214,7 +214,8 @@ class SurveyPlan:
             raise InputError("stop_m", f"must be >= start_m ({start_m}), got {stop_m}")
         span = (stop_m - start_m) / spacing_m  # inf for -1e308 .. 1e308: floor() overflows
         if not span <= 100_000:
-            raise InputError("spacing_m", f"gives more than 100000 positions ({span:g})")
+            many = f"{math.floor(span) + 1}" if math.isfinite(span) else "unboundedly many"
+            raise InputError("spacing_m", f"gives {many} positions (at most 100000)")
         n = math.floor(span + 1e-9) + 1
         if n > 100_000:
             raise InputError("spacing_m", f"gives {n} positions (at most 100000)")
