@@ -1,0 +1,763 @@
+"""The mutation job (issue 27): mutate the code, run the tests that exercise it, report.
+
+Python files are mutated by a small line mutator of this file (see ``python_mutants``):
+one mutant at a time is written over the real file, the module's tests run with a
+timeout, and the file is restored (try/finally, and the job checks at the end that the
+files it mutated are byte for byte what they were). Rust files go to ``cargo mutants``,
+whose ``outcomes.json`` is read into the same table. The map of modules, files and tests is
+``tools/mutation_scope.toml``; reviewed equivalent mutants are in
+``tools/mutation_equivalents.toml``. The report is written to ``docs/mutation.md`` (or
+``--out``) by the job itself.
+
+Run it through ``tools/mutants.sh``; ``docs/testing.md`` tells how.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import concurrent.futures
+import dataclasses
+import datetime as dt
+import hashlib
+import io
+import json
+import os
+import re
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import tokenize
+from collections.abc import Iterable
+from pathlib import Path
+
+import tomllib
+
+ROOT = Path(__file__).resolve().parent.parent
+SCOPE = ROOT / "tools" / "mutation_scope.toml"
+EQUIVALENTS = ROOT / "tools" / "mutation_equivalents.toml"
+
+KILLED, SURVIVED, TIMEOUT, EQUIVALENT, UNVIABLE = (
+    "killed",
+    "survived",
+    "timeout",
+    "equivalent",
+    "unviable",
+)
+OUTCOMES = (KILLED, SURVIVED, TIMEOUT, EQUIVALENT, UNVIABLE)
+
+# Token-level operators: (token type, text) -> replacement.
+_OP_SWAPS = {
+    "<": "<=",
+    "<=": "<",
+    ">": ">=",
+    ">=": ">",
+    "==": "!=",
+    "!=": "==",
+    "+": "-",
+    "-": "+",
+}
+_NAME_SWAPS = {
+    "and": "or",
+    "or": "and",
+    "max": "min",
+    "min": "max",
+    "True": "False",
+    "False": "True",
+}
+NO_MUTATE = "pragma: no mutate"
+
+
+@dataclasses.dataclass(frozen=True)
+class Mutant:
+    """One mutation of one file: ``text`` is the whole mutated file (Python)."""
+
+    file: str  # from the repository root
+    line: int  # 1-based
+    source_line: str  # the original line, stripped
+    mutation: str  # e.g. "`<` -> `<=`"
+    text: str = ""
+
+
+@dataclasses.dataclass
+class Result:
+    module: str
+    tool: str  # "python" or "rust"
+    mutant: Mutant
+    outcome: str
+    seconds: float = 0.0
+
+
+# --------------------------------------------------------------------------- diffs
+
+
+_HUNK = re.compile(r"^@@ -\d+(?:,\d+)? \+(\d+)(?:,(\d+))? @@")
+
+
+def changed_lines(diff_text: str) -> dict[str, set[int]]:
+    """Map each file of a ``git diff -U0`` to the lines (of the new file) it added or changed.
+
+    A hunk ``@@ -a,b +c,d @@`` touches the new lines c .. c+d-1 (d defaults to 1; d = 0 is a
+    pure deletion, which touches no line of the new file). A deleted file has no lines.
+    """
+    out: dict[str, set[int]] = {}
+    current: str | None = None
+    for raw in diff_text.splitlines():
+        if raw.startswith("+++ "):
+            name = raw[4:].strip()
+            if name == "/dev/null":
+                current = None
+            else:
+                current = name[2:] if name.startswith("b/") else name
+                out.setdefault(current, set())
+            continue
+        m = _HUNK.match(raw)
+        if m and current is not None:
+            start = int(m.group(1))
+            count = 1 if m.group(2) is None else int(m.group(2))
+            out[current].update(range(start, start + count))
+    return out
+
+
+def git_diff(ref: str, files: Iterable[str], context: int = 0) -> str:
+    files = list(files)
+    if not files:
+        return ""
+    cmd = ["git", "diff", f"-U{context}", ref, "--", *files]
+    return subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, text=True).stdout
+
+
+# --------------------------------------------------------------------------- equivalents
+
+
+def load_equivalents(path: Path = EQUIVALENTS) -> list[dict[str, str]]:
+    if not path.exists():
+        return []
+    with path.open("rb") as f:
+        data = tomllib.load(f)
+    entries = data.get("equivalent", [])
+    for e in entries:
+        for key in ("file", "line", "mutation", "reason"):
+            if not str(e.get(key, "")).strip():
+                raise SystemExit(f"{path}: an [[equivalent]] entry has no {key!r}: {e}")
+    return entries
+
+
+def is_equivalent(m: Mutant, equivalents: list[dict[str, str]]) -> bool:
+    return any(
+        e["file"] == m.file and e["line"].strip() == m.source_line and e["mutation"] == m.mutation
+        for e in equivalents
+    )
+
+
+# --------------------------------------------------------------------------- Python mutants
+
+
+def _line_offsets(text: str) -> list[int]:
+    offsets = [0]
+    for line in text.splitlines(keepends=True):
+        offsets.append(offsets[-1] + len(line))
+    return offsets
+
+
+def _bump(number: str) -> str | None:
+    """``number`` + 1 as a literal, or None for literals left alone (complex, huge)."""
+    try:
+        value = ast.literal_eval(number)
+    except (ValueError, SyntaxError):
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    if isinstance(value, float) and (value != value or abs(value) > 1e300):
+        return None
+    return repr(value + 1)
+
+
+def _skipped_lines(tree: ast.AST, lines: list[str]) -> set[int]:
+    """Lines never mutated: docstrings, ``__all__``, ``if TYPE_CHECKING:`` blocks, the
+    ``pragma: no mutate`` lines, and annotations (they do nothing at run time)."""
+    skip: set[int] = set()
+    for i, line in enumerate(lines, start=1):
+        if NO_MUTATE in line:
+            skip.add(i)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If):
+            test = node.test
+            name = getattr(test, "id", None) or getattr(test, "attr", None)
+            if name == "TYPE_CHECKING":
+                skip.update(range(node.lineno, (node.end_lineno or node.lineno) + 1))
+        if isinstance(node, ast.Assign | ast.AnnAssign):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            if any(getattr(t, "id", None) == "__all__" for t in targets):
+                skip.update(range(node.lineno, (node.end_lineno or node.lineno) + 1))
+    return skip
+
+
+def _annotation_spans(tree: ast.AST) -> list[tuple[int, int, int, int]]:
+    spans = []
+    for node in ast.walk(tree):
+        ann = []
+        if isinstance(node, ast.arg) and node.annotation is not None:
+            ann.append(node.annotation)
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and node.returns:
+            ann.append(node.returns)
+        if isinstance(node, ast.AnnAssign):
+            ann.append(node.annotation)
+        for a in ann:
+            spans.append((a.lineno, a.col_offset, a.end_lineno or a.lineno, a.end_col_offset or 0))
+    return spans
+
+
+def _inside(pos: tuple[int, int], spans: list[tuple[int, int, int, int]]) -> bool:
+    return any((l0, c0) <= pos < (l1, c1) for l0, c0, l1, c1 in spans)
+
+
+def python_mutants(path: Path, only_lines: set[int] | None = None) -> list[Mutant]:
+    """The mutants of one Python file, in order of position.
+
+    Operators: comparison flips (``<``/``<=``, ``>``/``>=``, ``==``/``!=``), ``+``/``-``,
+    ``and``/``or``, ``max``/``min``, ``True``/``False``, a number constant + 1, and dropping
+    a ``+ c`` / ``- c`` term whose ``c`` is a number. Strings, comments, docstrings and
+    annotations are not mutated; a mutant that does not compile is dropped.
+    """
+    try:
+        rel = str(path.resolve().relative_to(ROOT))
+    except ValueError:  # a file outside the repository (the tool's own tests)
+        rel = str(path)
+    text = path.read_text(encoding="utf-8")
+    lines = text.splitlines()
+    offsets = _line_offsets(text)
+    tree = ast.parse(text)
+    skip = _skipped_lines(tree, lines)
+    annotations = _annotation_spans(tree)
+
+    edits: list[tuple[int, int, int, str, str]] = []  # line, start, end, new, label
+
+    def want(line: int) -> bool:
+        return line not in skip and (only_lines is None or line in only_lines)
+
+    for tok in tokenize.generate_tokens(io.StringIO(text).readline):
+        (line, col), (eline, ecol) = tok.start, tok.end
+        if not want(line) or _inside(tok.start, annotations):
+            continue
+        start, end = offsets[line - 1] + col, offsets[eline - 1] + ecol
+        new = None
+        if tok.type == tokenize.OP and tok.string in _OP_SWAPS:
+            new = _OP_SWAPS[tok.string]
+        elif tok.type == tokenize.NAME and tok.string in _NAME_SWAPS:
+            new = _NAME_SWAPS[tok.string]
+        elif tok.type == tokenize.NUMBER:
+            new = _bump(tok.string)
+        if new is not None:
+            edits.append((line, start, end, new, f"`{tok.string}` -> `{new}`"))
+
+    for node in ast.walk(tree):
+        if (
+            isinstance(node, ast.BinOp)
+            and isinstance(node.op, ast.Add | ast.Sub)
+            and isinstance(node.right, ast.Constant)
+            and isinstance(node.right.value, int | float)
+            and not isinstance(node.right.value, bool)
+            and want(node.lineno)
+        ):
+            seg = ast.get_source_segment(text, node)
+            left = ast.get_source_segment(text, node.left)
+            if seg is None or left is None:
+                continue
+            start = offsets[node.lineno - 1] + node.col_offset
+            end = offsets[(node.end_lineno or node.lineno) - 1] + (node.end_col_offset or 0)
+            sign = "+" if isinstance(node.op, ast.Add) else "-"
+            term = f"{sign} {ast.get_source_segment(text, node.right)}"
+            edits.append((node.lineno, start, end, left, f"drop `{term}`"))
+
+    mutants = []
+    seen = set()
+    for line, start, end, new, label in sorted(edits, key=lambda e: (e[1], e[4])):
+        mutated = text[:start] + new + text[end:]
+        if mutated in seen:
+            continue
+        seen.add(mutated)
+        try:
+            compile(mutated, rel, "exec")
+        except SyntaxError:
+            continue
+        mutants.append(Mutant(rel, line, lines[line - 1].strip(), label, mutated))
+    return mutants
+
+
+def _journal_dir() -> Path:
+    key = hashlib.sha256(str(ROOT).encode()).hexdigest()[:12]
+    d = Path(tempfile.gettempdir()) / f"nimscore-mutants-journal-{key}"
+    d.mkdir(exist_ok=True)
+    return d
+
+
+def _journal(rel: str) -> Path:
+    """Where the original of a file under mutation is kept until it is restored."""
+    return _journal_dir() / rel.replace("/", "__")
+
+
+def restore_from_journal() -> list[str]:
+    """Put back the files an earlier run left mutated (it was killed: SIGKILL, power)."""
+    restored = []
+    for saved in sorted(_journal_dir().iterdir()):
+        rel = saved.name.replace("__", "/")
+        target = ROOT / rel
+        if target.exists() and target.read_bytes() != saved.read_bytes():
+            target.write_bytes(saved.read_bytes())
+            restored.append(rel)
+        saved.unlink()
+    return restored
+
+
+def _pytest_cmd(tests: list[str], source: str) -> list[str]:
+    return [
+        sys.executable,
+        "-m",
+        "pytest",
+        "-x",
+        "-q",
+        "--no-header",
+        "-p",
+        "no:cacheprovider",
+        *tests,
+        "--doctest-modules",
+        source,
+    ]
+
+
+def _test_env(pycache: str) -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT / "python") + os.pathsep + env.get("PYTHONPATH", "")
+    # Never read or write a .pyc: a mutant of the same size written within the same
+    # second as the original would otherwise be served the original's bytecode.
+    env["PYTHONDONTWRITEBYTECODE"] = "1"
+    env["PYTHONPYCACHEPREFIX"] = pycache
+    return env
+
+
+def _run_tests(cmd: list[str], env: dict[str, str], timeout: float) -> tuple[int | None, float]:
+    t0 = time.monotonic()
+    try:
+        proc = subprocess.run(
+            cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            timeout=timeout,
+        )  # fmt: skip
+    except subprocess.TimeoutExpired:
+        return None, time.monotonic() - t0
+    return proc.returncode, time.monotonic() - t0
+
+
+def run_python(
+    module: str,
+    files: list[str],
+    tests: list[str],
+    only: dict[str, set[int]] | None,
+    timeout_factor: float,
+    equivalents: list[dict[str, str]],
+    tests_by_file: dict[str, list[str]] | None = None,
+) -> list[Result]:
+    tests_by_file = tests_by_file or {}
+    results: list[Result] = []
+    pycache = tempfile.mkdtemp(prefix="nimscore-mutants-pyc-")
+    env = _test_env(pycache)
+    try:
+        for rel in files:
+            file_tests = tests_by_file.get(rel, tests)
+            path = ROOT / rel
+            wanted = None if only is None else only.get(rel, set())
+            if wanted is not None and not wanted:
+                continue
+            mutants = python_mutants(path, wanted)
+            say(f"[{module}] {rel}: {len(mutants)} mutants")
+            if not mutants:
+                continue
+            cmd = _pytest_cmd(file_tests, rel)
+            rc, base = _run_tests(cmd, env, timeout=3600)
+            if rc != 0:
+                raise SystemExit(
+                    f"{rel}: the unmutated tests do not pass (exit {rc}): {shlex.join(cmd)}"
+                )
+            timeout = max(10.0, timeout_factor * base + 5.0)
+            say(f"[{module}] baseline {base:.1f} s, timeout {timeout:.0f} s")
+            original = path.read_bytes()
+            journal = _journal(rel)
+            journal.write_bytes(original)
+            try:
+                for i, m in enumerate(mutants, 1):
+                    if is_equivalent(m, equivalents):
+                        results.append(Result(module, "python", m, EQUIVALENT))
+                        continue
+                    path.write_text(m.text, encoding="utf-8")
+                    rc, secs = _run_tests(cmd, env, timeout)
+                    path.write_bytes(original)
+                    outcome = TIMEOUT if rc is None else SURVIVED if rc == 0 else KILLED
+                    results.append(Result(module, "python", m, outcome, secs))
+                    say(
+                        f"  {i}/{len(mutants)} {rel}:{m.line} {m.mutation}: {outcome}"
+                        f" ({secs:.1f} s)"
+                    )
+            finally:
+                path.write_bytes(original)
+            if path.read_bytes() != original:
+                raise SystemExit(f"{rel} was not restored")
+            journal.unlink()
+    finally:
+        shutil.rmtree(pycache, ignore_errors=True)
+    return results
+
+
+# --------------------------------------------------------------------------- Rust mutants
+
+
+_RUST_OUTCOME = {
+    "CaughtMutant": KILLED,
+    "MissedMutant": SURVIVED,
+    "Timeout": TIMEOUT,
+    "Unviable": UNVIABLE,
+}
+
+
+def parse_cargo_mutants(
+    outcomes: dict,
+    module: str,
+    equivalents: list[dict[str, str]],
+    only_files: set[str] | None = None,
+) -> list[Result]:
+    """Read cargo-mutants' ``outcomes.json`` into results (the baseline is left out)."""
+    results = []
+    for o in outcomes.get("outcomes", []):
+        scenario = o.get("scenario")
+        if not isinstance(scenario, dict) or "Mutant" not in scenario:
+            continue
+        mut = scenario["Mutant"]
+        file = mut.get("file", "?")
+        if only_files is not None and file not in only_files:
+            continue
+        span = mut.get("span") or {}
+        line = int((span.get("start") or {}).get("line", 0))
+        name = mut.get("name") or _describe_rust(mut)
+        # cargo-mutants' name starts with "file:line:col: "; the table keeps the mutation.
+        mutation = re.sub(r"^\S+:\d+:\d+:\s*", "", name)
+        source_line = ""
+        path = ROOT / file
+        if line and path.exists():
+            src = path.read_text(encoding="utf-8").splitlines()
+            if line <= len(src):
+                source_line = src[line - 1].strip()
+        m = Mutant(file, line, source_line, mutation)
+        outcome = _RUST_OUTCOME.get(o.get("summary", ""), o.get("summary", "?"))
+        if outcome == SURVIVED and is_equivalent(m, equivalents):
+            outcome = EQUIVALENT
+        secs = sum(float(p.get("duration", 0) or 0) for p in o.get("phase_results", []))
+        results.append(Result(module, "rust", m, outcome, secs))
+    return results
+
+
+def _describe_rust(mut: dict) -> str:
+    fn = (mut.get("function") or {}).get("function_name", "?")
+    genre = mut.get("genre", "")
+    return f"{genre} {mut.get('replacement', '?')} in {fn}".strip()
+
+
+def run_rust(
+    module: str,
+    files: list[str],
+    test_args: list[str],
+    since: str | None,
+    timeout_factor: float,
+    equivalents: list[dict[str, str]],
+) -> list[Result]:
+    if not files:
+        return []
+    if (
+        shutil.which("cargo-mutants") is None
+        and not (Path.home() / ".cargo" / "bin" / "cargo-mutants").exists()
+    ):
+        raise SystemExit("cargo-mutants is not installed: cargo install --locked cargo-mutants")
+    out_dir = Path(tempfile.mkdtemp(prefix="nimscore-cargo-mutants-"))
+    try:
+        cmd = ["cargo", "mutants", "-j", "1", "--no-shuffle", "--timeout-multiplier",
+               str(timeout_factor), "-o", str(out_dir)]  # fmt: skip
+        for f in files:
+            cmd += ["--file", f]
+        if since is not None:
+            diff = git_diff(since, files, context=3)
+            if not diff.strip():
+                say(f"[{module}] no Rust line changed since {since}")
+                return []
+            diff_file = out_dir / "since.diff"
+            diff_file.write_text(diff, encoding="utf-8")
+            cmd += ["--in-diff", str(diff_file)]
+        if test_args:
+            cmd += ["--", *test_args]
+        say(f"[{module}] {shlex.join(cmd)}")
+        proc = subprocess.run(cmd, cwd=ROOT, check=False)
+        # 0: all caught; 2: some missed; 3: some timed out. Others: the run itself failed.
+        if proc.returncode not in (0, 2, 3):
+            raise SystemExit(f"cargo mutants failed (exit {proc.returncode})")
+        outcomes_path = out_dir / "mutants.out" / "outcomes.json"
+        if not outcomes_path.exists():  # no mutant matched (e.g. --in-diff on comments only)
+            return []
+        outcomes = json.loads(outcomes_path.read_text(encoding="utf-8"))
+        return parse_cargo_mutants(outcomes, module, equivalents)
+    finally:
+        shutil.rmtree(out_dir, ignore_errors=True)
+
+
+# --------------------------------------------------------------------------- report
+
+
+def _counts(results: list[Result]) -> dict[str, int]:
+    c = dict.fromkeys(OUTCOMES, 0)
+    for r in results:
+        c[r.outcome] = c.get(r.outcome, 0) + 1
+    return c
+
+
+def _score(c: dict[str, int]) -> str:
+    denom = c[KILLED] + c[SURVIVED]
+    return "n/a" if denom == 0 else f"{100.0 * c[KILLED] / denom:.1f} %"
+
+
+def render(
+    results: list[Result],
+    command: str,
+    started: dt.datetime,
+    seconds: float,
+    modules_run: list[str],
+    all_modules: list[str],
+    since: str | None,
+    scope_note: str,
+) -> str:
+    out = ["# Mutation testing: the last run", ""]
+    out.append(
+        "Written by `tools/mutants.sh` (do not edit by hand: rerun it). How to run it and "
+        "how to mark a mutant equivalent: [testing.md](testing.md#mutation-job)."
+    )
+    out.append("")
+    out.append(f"* command: `{command}`")
+    out.append(f"* date: {started.strftime('%Y-%m-%d %H:%M UTC')}")
+    out.append(f"* run time: {seconds / 60:.1f} min ({seconds:.0f} s)")
+    partial = modules_run != all_modules or since is not None or scope_note
+    if partial:
+        skipped = [m for m in all_modules if m not in modules_run]
+        out.append(
+            "* **partial run**: modules run: "
+            + (", ".join(modules_run) or "none")
+            + (f"; not run: {', '.join(skipped)}" if skipped else "")
+            + (f"; only lines changed since `{since}`" if since else "")
+            + (f"; {scope_note}" if scope_note else "")
+        )
+    else:
+        out.append("* full run: every module of `tools/mutation_scope.toml`")
+    out.append("")
+    out.append("score = killed / (killed + survived); a timeout counts as neither.")
+    out.append("")
+    out.append(
+        "| module | tool | file | mutants | killed | survived | timeout | equivalent "
+        "| unviable | score |"
+    )
+    out.append("|---|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    for module in modules_run:
+        mres = [r for r in results if r.module == module]
+        groups: dict[tuple[str, str], list[Result]] = {}
+        for r in mres:
+            groups.setdefault((r.tool, r.mutant.file), []).append(r)
+        for (tool, file), rs in sorted(groups.items()):
+            c = _counts(rs)
+            out.append(
+                f"| {module} | {tool} | `{file}` | {len(rs)} | {c[KILLED]} | {c[SURVIVED]} | "
+                f"{c[TIMEOUT]} | {c[EQUIVALENT]} | {c[UNVIABLE]} | {_score(c)} |"
+            )
+        c = _counts(mres)
+        out.append(
+            f"| **{module}** | | **all** | **{len(mres)}** | **{c[KILLED]}** | "
+            f"**{c[SURVIVED]}** | **{c[TIMEOUT]}** | **{c[EQUIVALENT]}** | "
+            f"**{c[UNVIABLE]}** | **{_score(c)}** |"
+        )
+    out.append("")
+    out.append("## Survivors")
+    out.append("")
+    out.append(
+        "Each is a change no test noticed: write the test that fails on it, or, when the "
+        "change does not change what the code does, add it to "
+        "`tools/mutation_equivalents.toml` with the reason."
+    )
+    for module in modules_run:
+        surv = [r for r in results if r.module == module and r.outcome in (SURVIVED, TIMEOUT)]
+        out.append("")
+        out.append(f"### {module}")
+        out.append("")
+        if not surv:
+            out.append("None.")
+            continue
+        for r in sorted(surv, key=lambda r: (r.mutant.file, r.mutant.line)):
+            tag = "" if r.outcome == SURVIVED else " (timeout)"
+            line = r.mutant.source_line.replace("`", "'")
+            out.append(f"* `{r.mutant.file}:{r.mutant.line}` {r.mutant.mutation}{tag}: `{line}`")
+    eq = [r for r in results if r.outcome == EQUIVALENT]
+    if eq:
+        out.append("")
+        out.append("## Equivalent (reviewed, `tools/mutation_equivalents.toml`)")
+        out.append("")
+        for r in eq:
+            out.append(f"* `{r.mutant.file}:{r.mutant.line}` {r.mutant.mutation}")
+    out.append("")
+    return "\n".join(out)
+
+
+# --------------------------------------------------------------------------- main
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
+def say(msg: str) -> None:
+    print(msg, flush=True)  # noqa: T201
+
+
+def load_scope(path: Path = SCOPE) -> dict[str, dict]:
+    with path.open("rb") as f:
+        return tomllib.load(f)["modules"]
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="tools/mutants.sh", description=__doc__.split("\n")[0])
+    p.add_argument("--module", action="append", default=[], help="a module of the map (repeatable)")
+    p.add_argument("--file", action="append", default=[], help="only this file of the modules")
+    p.add_argument("--since", metavar="REF", help="only mutants on lines changed since REF")
+    lang = p.add_mutually_exclusive_group()
+    lang.add_argument("--python-only", action="store_true")
+    lang.add_argument("--rust-only", action="store_true")
+    p.add_argument("--timeout-factor", type=float, default=3.0, help="timeout = factor x baseline")
+    p.add_argument("--out", default="docs/mutation.md", help="the report (Markdown)")
+    p.add_argument("--serial", action="store_true", help="run the Rust half after the Python one")
+    p.add_argument(
+        "--rust-outcomes", metavar="JSON",
+        help="read the Rust results from this cargo-mutants outcomes.json instead of running it",
+    )  # fmt: skip
+    p.add_argument("--list", action="store_true", help="list the Python mutants, run nothing")
+    p.add_argument(
+        "--fail-on-survivor", action="store_true",
+        help="exit 1 when a mutant survives (for CI's --since run)",
+    )  # fmt: skip
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    scope = load_scope()
+    all_modules = list(scope)
+    modules = args.module or all_modules
+    for m in modules:
+        if m not in scope:
+            raise SystemExit(f"unknown module {m!r}: one of {', '.join(all_modules)}")
+    equivalents = load_equivalents()
+    for rel in restore_from_journal():
+        say(f"restored {rel}, which an earlier run left mutated")
+    only_files = set(args.file)
+    for f in only_files:
+        if not any(f in scope[m].get("python", []) + scope[m].get("rust", []) for m in modules):
+            raise SystemExit(f"--file {f}: not a file of the modules {', '.join(modules)}")
+
+    def pick(files: list[str]) -> list[str]:
+        return [f for f in files if not only_files or f in only_files]
+
+    only: dict[str, set[int]] | None = None
+    if args.since:
+        py_files = [f for m in modules for f in scope[m].get("python", [])]
+        only = changed_lines(git_diff(args.since, py_files))
+
+    if args.list:
+        for m in modules:
+            for rel in pick(scope[m].get("python", [])):
+                wanted = None if only is None else only.get(rel, set())
+                for mut in python_mutants(ROOT / rel, wanted):
+                    say(f"{m}\t{rel}:{mut.line}\t{mut.mutation}\t{mut.source_line}")
+        return 0
+
+    started = dt.datetime.now(dt.timezone.utc)
+    t0 = time.monotonic()
+
+    def python_half() -> list[Result]:
+        res: list[Result] = []
+        for m in modules if not args.rust_only else []:
+            cfg = scope[m]
+            res += run_python(
+                m, pick(cfg.get("python", [])), cfg.get("tests", []), only,
+                args.timeout_factor, equivalents, cfg.get("tests_by_file", {}),
+            )  # fmt: skip
+        return res
+
+    def rust_half() -> list[Result]:
+        res: list[Result] = []
+        for m in modules if not args.python_only else []:
+            cfg = scope[m]
+            res += run_rust(
+                m, pick(cfg.get("rust", [])), cfg.get("rust_test_args", []), args.since,
+                args.timeout_factor, equivalents,
+            )  # fmt: skip
+        return res
+
+    # The two halves run side by side, one process each (pytest; cargo mutants -j 1): the
+    # 2 cores are used and neither half waits for the other. cargo mutants builds in a copy
+    # of the tree, so the Python half's edits of the real files do not reach it.
+    # The Python half runs in the main thread, where SIGTERM / SIGINT arrive as SystemExit /
+    # KeyboardInterrupt, so that its finally restores the file under mutation.
+    signal.signal(signal.SIGTERM, _terminate)
+    if args.rust_outcomes:
+        results = python_half()
+        outcomes = json.loads(Path(args.rust_outcomes).read_text(encoding="utf-8"))
+        for m in modules if not args.python_only else []:
+            files = set(pick(scope[m].get("rust", [])))
+            results += parse_cargo_mutants(outcomes, m, equivalents, only_files=files)
+    elif args.serial:
+        results = python_half() + rust_half()
+    else:
+        with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
+            rust_future = pool.submit(rust_half)
+            results = python_half()
+            results += rust_future.result()
+    seconds = time.monotonic() - t0
+
+    notes = []
+    if args.python_only:
+        notes.append("Python only")
+    if args.rust_only:
+        notes.append("Rust only")
+    if args.rust_outcomes:
+        o = json.loads(Path(args.rust_outcomes).read_text(encoding="utf-8"))
+        notes.append(
+            f"Rust results read from an earlier `cargo mutants` run (cargo-mutants "
+            f"{o.get('cargo_mutants_version', '?')}, {o.get('start_time', '?')[:19]} to "
+            f"{(o.get('end_time') or 'not finished')[:19]} UTC), not included in the run time"
+        )
+    if only_files:
+        notes.append("only " + ", ".join(f"`{f}`" for f in sorted(only_files)))
+    command = "tools/mutants.sh " + shlex.join(argv if argv is not None else sys.argv[1:])
+    report = render(
+        results, command.strip(), started, seconds, modules, all_modules, args.since,
+        "; ".join(notes),
+    )  # fmt: skip
+    out = ROOT / args.out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(report, encoding="utf-8")
+    c = _counts(results)
+    say(
+        f"{len(results)} mutants: {c[KILLED]} killed, {c[SURVIVED]} survived, "
+        f"{c[TIMEOUT]} timeout, {c[EQUIVALENT]} equivalent, {c[UNVIABLE]} unviable "
+        f"in {seconds:.0f} s; report: {args.out}"
+    )
+    if args.fail_on_survivor and c[SURVIVED] + c[TIMEOUT]:
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
