@@ -496,7 +496,14 @@ def run_rust(
         if test_args:
             cmd += ["--", *test_args]
         say(f"[{module}] {shlex.join(cmd)}")
-        proc = subprocess.run(cmd, cwd=ROOT, check=False)
+        proc = subprocess.Popen(cmd, cwd=ROOT)
+        _CHILDREN.append(proc)
+        try:
+            proc.wait()
+        finally:
+            if proc.poll() is None:  # the job was stopped: stop cargo mutants too
+                proc.terminate()
+                proc.wait(timeout=60)
         # 0: all caught; 2: some missed; 3: some timed out. Others: the run itself failed.
         if proc.returncode not in (0, 2, 3):
             raise SystemExit(f"cargo mutants failed (exit {proc.returncode})")
@@ -614,6 +621,15 @@ def render(
 # --------------------------------------------------------------------------- main
 
 
+_CHILDREN: list[subprocess.Popen] = []
+
+
+def _stop_children() -> None:
+    for child in _CHILDREN:
+        if child.poll() is None:
+            child.terminate()
+
+
 def _terminate(signum: int, frame: object) -> None:
     raise SystemExit(128 + signum)
 
@@ -722,7 +738,11 @@ def main(argv: list[str] | None = None) -> int:
     else:
         with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
             rust_future = pool.submit(rust_half)
-            results = python_half()
+            try:
+                results = python_half()
+            except BaseException:
+                _stop_children()
+                raise
             results += rust_future.result()
     seconds = time.monotonic() - t0
 
