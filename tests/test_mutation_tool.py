@@ -160,3 +160,16 @@ def test_cargo_mutants_outcomes_become_the_same_table(mutants):
     assert row in report
     assert "`rust/src/echo/cluster.rs:19` replace > with >=" in report
     assert "`rust/src/echo/cluster.rs:20` replace += with *= (timeout)" in report
+
+
+def test_a_file_left_mutated_by_a_killed_run_is_restored(mutants, tmp_path, monkeypatch):
+    monkeypatch.setattr(mutants, "ROOT", tmp_path)
+    monkeypatch.setattr(mutants.tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    target = tmp_path / "pkg" / "m.py"
+    target.parent.mkdir()
+    target.write_text("x = 2\n")  # the mutant a SIGKILL left behind
+    mutants._journal("pkg/m.py").write_text("x = 1\n")
+    assert mutants.restore_from_journal() == ["pkg/m.py"]
+    assert target.read_text() == "x = 1\n"
+    assert list(mutants._journal_dir().iterdir()) == []

@@ -340,15 +340,18 @@ def _test_env(pycache: str) -> dict[str, str]:
     return env
 
 
-def _run_tests(cmd: list[str], env: dict[str, str], timeout: float) -> tuple[int | None, float]:
+def _run_tests(
+    cmd: list[str], env: dict[str, str], timeout: float, log: Path | None = None
+) -> tuple[int | None, float]:
     t0 = time.monotonic()
-    try:
-        proc = subprocess.run(
-            cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            timeout=timeout,
-        )  # fmt: skip
-    except subprocess.TimeoutExpired:
-        return None, time.monotonic() - t0
+    with open(log if log is not None else os.devnull, "wb") as out:
+        try:
+            proc = subprocess.run(
+                cmd, cwd=ROOT, env=env, stdin=subprocess.DEVNULL, stdout=out,
+                stderr=subprocess.STDOUT, timeout=timeout,
+            )  # fmt: skip
+        except subprocess.TimeoutExpired:
+            return None, time.monotonic() - t0
     return proc.returncode, time.monotonic() - t0
 
 
@@ -377,10 +380,12 @@ def run_python(
             if not mutants:
                 continue
             cmd = _pytest_cmd(file_tests, rel)
-            rc, base = _run_tests(cmd, env, timeout=3600)
+            base_log = Path(pycache) / "baseline.log"
+            rc, base = _run_tests(cmd, env, timeout=3600, log=base_log)
             if rc != 0:
+                tail = base_log.read_text(encoding="utf-8", errors="replace")[-3000:]
                 raise SystemExit(
-                    f"{rel}: the unmutated tests do not pass (exit {rc}): {shlex.join(cmd)}"
+                    f"{tail}\n{rel}: the unmutated tests do not pass (exit {rc}): {shlex.join(cmd)}"
                 )
             timeout = max(10.0, timeout_factor * base + 5.0)
             say(f"[{module}] baseline {base:.1f} s, timeout {timeout:.0f} s")
@@ -727,6 +732,9 @@ def main(argv: list[str] | None = None) -> int:
     # The Python half runs in the main thread, where SIGTERM / SIGINT arrive as SystemExit /
     # KeyboardInterrupt, so that its finally restores the file under mutation.
     signal.signal(signal.SIGTERM, _terminate)
+    # A job started in the background (nohup, &) inherits SIGINT ignored, and so would the
+    # tests, where _thread.interrupt_main() then does nothing (tests/test_relay.py uses it).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     if args.rust_outcomes:
         results = python_half()
         outcomes = json.loads(Path(args.rust_outcomes).read_text(encoding="utf-8"))
