@@ -19,6 +19,7 @@ import ast
 import concurrent.futures
 import dataclasses
 import datetime as dt
+import fcntl
 import hashlib
 import io
 import json
@@ -301,6 +302,16 @@ def _journal(rel: str) -> Path:
     return _journal_dir() / rel.replace("/", "__")
 
 
+def take_lock() -> object:
+    """One mutating run at a time per tree: the lock is held until the process ends."""
+    lock = open(_journal_dir().with_suffix(".lock"), "w")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise SystemExit("another tools/mutants.sh run is mutating this tree") from None
+    return lock
+
+
 def restore_from_journal() -> list[str]:
     """Put back the files an earlier run left mutated (it was killed: SIGKILL, power)."""
     restored = []
@@ -410,7 +421,7 @@ def run_python(
                 path.write_bytes(original)
             if path.read_bytes() != original:
                 raise SystemExit(f"{rel} was not restored")
-            journal.unlink()
+            journal.unlink(missing_ok=True)
     finally:
         shutil.rmtree(pycache, ignore_errors=True)
     return results
@@ -680,8 +691,6 @@ def main(argv: list[str] | None = None) -> int:
         if m not in scope:
             raise SystemExit(f"unknown module {m!r}: one of {', '.join(all_modules)}")
     equivalents = load_equivalents()
-    for rel in restore_from_journal():
-        say(f"restored {rel}, which an earlier run left mutated")
     only_files = set(args.file)
     for f in only_files:
         if not any(f in scope[m].get("python", []) + scope[m].get("rust", []) for m in modules):
@@ -703,6 +712,9 @@ def main(argv: list[str] | None = None) -> int:
                     say(f"{m}\t{rel}:{mut.line}\t{mut.mutation}\t{mut.source_line}")
         return 0
 
+    _lock = take_lock()  # held until the process ends
+    for rel in restore_from_journal():
+        say(f"restored {rel}, which an earlier run left mutated")
     started = dt.datetime.now(dt.timezone.utc)
     t0 = time.monotonic()
 
