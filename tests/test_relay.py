@@ -458,3 +458,17 @@ def test_cli_sim_relay(capsys):
         assert signal.getsignal(signal.SIGINT) is before
         assert capsys.readouterr().out.startswith("socket://127.0.0.1:")
     assert _parser(True).parse_args(["sim", "sonar"]).sim_command == "sonar"
+
+
+def test_a_decoded_command_is_a_value():
+    """The mutation job's survivor (``frozen=True`` dropped): a decoded command cannot
+    be changed after decoding, and equal commands hash alike (a set of them, a dict key)."""
+    import dataclasses
+
+    from nimscore.devices.relay.protocol import decode_command, encode_on
+
+    cmd = decode_command(encode_on(3))
+    assert (cmd.op, cmd.relay) == ("on", 3)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cmd.relay = 4  # type: ignore[misc]
+    assert {cmd, decode_command(encode_on(3))} == {cmd}

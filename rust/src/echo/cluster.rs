@@ -58,4 +58,16 @@ mod tests {
         sorted_runs(&mut v, 5.0, &mut runs);
         assert_eq!(runs, vec![(0, 2), (2, 3), (3, 4)]);
     }
+
+    /// The mutation job's survivor: `sorted_runs` at a gap exactly equal to
+    /// `level` joins, as `cluster_1d` does (single linkage: "at most level").
+    #[test]
+    fn sorted_runs_join_a_gap_exactly_at_the_level() {
+        let mut v = vec![10.0, 0.0, 5.0, 10.5];
+        let mut runs = Vec::new();
+        sorted_runs(&mut v, 5.0, &mut runs); // gaps 5, 5, 0.5: one run
+        assert_eq!(runs, vec![(0, 4)]);
+        sorted_runs(&mut v, 4.999, &mut runs); // gaps 5, 5 now exceed it
+        assert_eq!(runs, vec![(0, 1), (1, 2), (2, 4)]);
+    }
 }
