@@ -68,6 +68,13 @@ def _today(figure: str) -> pytest.MarkDecorator:
     )
 
 
+def _param(*values, today):
+    """``pytest.param(*values)``, a strict xfail with ``today[key]`` where the key (the
+    values, or the one value) has today's figure."""
+    key = values if len(values) > 1 else values[0]
+    return pytest.param(*values, marks=[_today(today[key])] if key in today else [])
+
+
 @pytest.fixture(scope="module")
 def recs():
     return {name: b.load(name) for name in b.RECORDINGS}
@@ -281,11 +288,7 @@ _SWEEP_TODAY = {
 
 @pytest.mark.parametrize(
     ("name", "case"),
-    [
-        pytest.param(n, c, marks=[_today(_SWEEP_TODAY[n, c])] if (n, c) in _SWEEP_TODAY else [])
-        for n in ("cidco", "hanse")
-        for c in SWEPT
-    ],
+    [_param(n, c, today=_SWEEP_TODAY) for n in ("cidco", "hanse") for c in SWEPT],
 )
 def test_agreement_holds_under_gain_and_floor_changes(results, name, case):
     rec, got = results[name, "recorded"].now, results[name, case].now
@@ -316,10 +319,7 @@ _FOUND_TODAY = {
 
 @pytest.mark.parametrize(
     "gain_db",
-    [
-        pytest.param(g, marks=[_today(_FOUND_TODAY[g])] if g in _FOUND_TODAY else [])
-        for g in b.PHYSICAL_GAINS_DB
-    ],
+    [_param(g, today=_FOUND_TODAY) for g in b.PHYSICAL_GAINS_DB],
 )
 def test_physical_beds_in_reach_are_found(physical, gain_db):
     c = physical[gain_db]
@@ -334,10 +334,7 @@ _FALSE_TODAY = {40.0: "3.2% (17/530)"}
 
 @pytest.mark.parametrize(
     "gain_db",
-    [
-        pytest.param(g, marks=[_today(_FALSE_TODAY[g])] if g in _FALSE_TODAY else [])
-        for g in b.PHYSICAL_GAINS_DB
-    ],
+    [_param(g, today=_FALSE_TODAY) for g in b.PHYSICAL_GAINS_DB],
 )
 def test_physical_beds_beyond_reach_are_not_reported(physical, gain_db):
     c = physical[gain_db]
@@ -356,11 +353,7 @@ _LAKE_TODAY = {
 
 @pytest.mark.parametrize(
     ("what", "gain_db"),
-    [
-        pytest.param(w, g, marks=[_today(_LAKE_TODAY[w, g])] if (w, g) in _LAKE_TODAY else [])
-        for w in ("found", "false")
-        for g in (18.0, 24.0)
-    ],
+    [_param(w, g, today=_LAKE_TODAY) for w in ("found", "false") for g in (18.0, 24.0)],
 )
 def test_told_its_gain_the_lake_holds_its_figures(lake, what, gain_db):
     def share(c):

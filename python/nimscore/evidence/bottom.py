@@ -570,12 +570,24 @@ def physical_counts(
         got = pick(echoes, rs, n, np.full(len(echoes), float(gain_db)), ECHO_SOUNDER)
         truth = np.concatenate([np.full(len(p), d) for d, p in sel])
         tol = max(0.10, 2 * rs / n) + 1e-9
-        inreach, beyond = truth < 0.97 * rs, truth > rs
-        out["inreach"] += int(inreach.sum())
-        out["agree"] += int(np.sum(inreach & (np.abs(got - truth) <= tol)))
-        out["beyond"] += int(beyond.sum())
-        out["false"] += int(np.sum(beyond & np.isfinite(got)))
+        _tally(out, got, truth, truth < 0.97 * rs, truth > rs, tol)
     return out
+
+
+def _tally(
+    out: Counter[str],
+    got: NDArray[np.float64],
+    truth: NDArray[np.float64],
+    inreach: NDArray[np.bool_],
+    beyond: NDArray[np.bool_],
+    tol: float,
+) -> None:
+    """Add one batch's beds in reach, those found within ``tol`` (m), beds beyond reach
+    and those reported (``got`` finite) to ``out``."""
+    out["inreach"] += int(inreach.sum())
+    out["agree"] += int(np.sum(inreach & (np.abs(got - truth) <= tol)))
+    out["beyond"] += int(beyond.sum())
+    out["false"] += int(np.sum(beyond & np.isfinite(got)))
 
 
 def lake_gain_counts(
@@ -610,10 +622,7 @@ def lake_gain_counts(
             beyond = np.isnan(truth)
             for told, c in out.items():
                 got = proc.process_batch(echoes, gain_db=gain_db if told else None).range_m
-                c["inreach"] += int(inreach.sum())
-                c["agree"] += int(np.sum(inreach & (np.abs(got - truth) <= tol)))
-                c["beyond"] += int(beyond.sum())
-                c["false"] += int(np.sum(beyond & np.isfinite(got)))
+                _tally(c, got, truth, inreach, beyond, tol)
     return out
 
 
