@@ -255,6 +255,18 @@ def tiny(reference) -> Path:
     return reference
 
 
+def _corrupted_copy(
+    tiny: Path, tmp: Path, name: str, how: str, at: float, junk: bytes
+) -> tuple[Path, Path]:
+    """A copy of the finished folder ``tiny`` in ``tmp`` (figures left out) whose file
+    ``name`` is corrupted by :func:`_corrupt`; returns the folder and that file."""
+    folder = tmp / "survey"
+    shutil.copytree(tiny, folder, ignore=shutil.ignore_patterns("*.png"))
+    path = folder / name
+    path.write_bytes(_corrupt(path.read_bytes(), how, at, junk))
+    return folder, path
+
+
 def _one_line_or_none(caplog, rc: int, folder: Path) -> None:
     """Exit 0 without an error, or exit 2 with one one-line ``nimscore`` error naming
     the survey folder (its file)."""
@@ -284,10 +296,7 @@ def test_fuzz_corrupt_folder_files_reprocess_and_sediment(tiny, caplog, corrupti
     work or say what is wrong in one ``nimscore`` line and exit 2; never a traceback."""
     name, how, at, junk = corruption
     with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp) / "survey"
-        shutil.copytree(tiny, folder, ignore=shutil.ignore_patterns("*.png"))
-        path = folder / name
-        path.write_bytes(_corrupt(path.read_bytes(), how, at, junk))
+        folder, _ = _corrupted_copy(tiny, Path(tmp), name, how, at, junk)
         for argv in (
             ["reprocess", str(folder), "--out", str(Path(tmp) / "re"), "--no-plots"],
             ["sediment", str(folder), "--out", str(Path(tmp) / "sed"), "--no-plots"],
@@ -306,10 +315,7 @@ def test_fuzz_corrupt_folder_files_resume(tiny, caplog, corruption):
     a folder refused is left as it was."""
     name, how, at, junk = corruption
     with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp) / "survey"
-        shutil.copytree(tiny, folder, ignore=shutil.ignore_patterns("*.png"))
-        path = folder / name
-        path.write_bytes(_corrupt(path.read_bytes(), how, at, junk))
+        folder, path = _corrupted_copy(tiny, Path(tmp), name, how, at, junk)
         before = {n: _sha(folder / n) for n in ("raw.852", "pings.csv")}
         argv = ["survey", "--no-plots", "--speed", "100", "--resume", str(folder)]
         if name == "config.toml":
