@@ -213,12 +213,10 @@ class SurveyPlan:
         if stop_m < start_m:
             raise InputError("stop_m", f"must be >= start_m ({start_m}), got {stop_m}")
         span = (stop_m - start_m) / spacing_m  # inf for -1e308 .. 1e308: floor() overflows
-        if not span <= 100_000:
-            many = f"{math.floor(span) + 1}" if math.isfinite(span) else "unboundedly many"
+        n = math.floor(span + 1e-9) + 1 if math.isfinite(span) else None
+        if n is None or n > 100_000:
+            many = "unboundedly many" if n is None else str(n)
             raise InputError("spacing_m", f"gives {many} positions (at most 100000)")
-        n = math.floor(span + 1e-9) + 1
-        if n > 100_000:
-            raise InputError("spacing_m", f"gives {n} positions (at most 100000)")
         positions = tuple(round(float(v), 9) for v in start_m + spacing_m * np.arange(n))
         return cls(positions_m=positions, **kwargs)
 
