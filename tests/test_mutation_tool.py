@@ -1,11 +1,15 @@
-"""The mutation job's own logic (tools/mutants.py), on synthetic inputs: the ``--since``
-diff parser, the Python line mutator, the equivalents list, cargo-mutants' outcomes and the
-report. Nothing here runs mutmut, cargo-mutants or a mutant's tests."""
+"""The mutation job's own logic (tools/mutants.py, tools/mutants_fork.py), on synthetic
+inputs: the ``--since`` diff parser, the Python line mutator, the equivalents list,
+cargo-mutants' outcomes, the report, and the fork plugin run for real (a pytest subprocess)
+over a small package made here. Nothing here runs cargo-mutants or mutates nimscore."""
 
 from __future__ import annotations
 
 import datetime as dt
 import importlib.util
+import json
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -156,7 +160,7 @@ def test_cargo_mutants_outcomes_become_the_same_table(mutants):
         90.0, ["echo"], ["echo", "grid"], None, "",
     )  # fmt: skip
     assert "**partial run**" in report and "not run: grid" in report
-    row = "| echo | rust | `rust/src/echo/cluster.rs` | 4 | 1 | 1 | 1 | 0 | 1 | 50.0 % |"
+    row = "| echo | rust | `rust/src/echo/cluster.rs` | 4 | 1 | 1 | 1 | 0 | 1 | 0 | 50.0 % |"
     assert row in report
     assert "`rust/src/echo/cluster.rs:19` replace > with >=" in report
     assert "`rust/src/echo/cluster.rs:20` replace += with *= (timeout)" in report
@@ -173,3 +177,107 @@ def test_a_file_left_mutated_by_a_killed_run_is_restored(mutants, tmp_path, monk
     assert mutants.restore_from_journal() == ["pkg/m.py"]
     assert target.read_text() == "x = 1\n"
     assert list(mutants._journal_dir().iterdir()) == []
+
+
+_TOOLS = _PATH.parent
+
+CALC = """\
+LIMIT = 10
+
+
+class Box:
+    size = 3
+
+
+def clamp(x):
+    if x > LIMIT:
+        return LIMIT
+    return x
+
+
+def spin(n):
+    i = 0
+    while i < n:
+        i += 1
+    return i
+
+
+def unused(x):
+    return x + 1
+"""
+
+CALC_TESTS = """\
+from pkg.calc import Box, clamp, spin
+
+
+def test_clamp():
+    assert clamp(11) == 10 and clamp(10) == 10 and clamp(3) == 3
+
+
+def test_spin():
+    assert spin(5) == 5
+
+
+def test_box():
+    assert Box.size == 3
+"""
+
+
+def _mutate(text, old, new):
+    assert text.count(old) == 1
+    return text.replace(old, new)
+
+
+def test_fork_plugin_judges_each_kind_of_mutant_and_restores_the_file(tmp_path):
+    """One pytest process, one collection: a function-body mutant (forked, only the test
+    that ran the line), a module constant (patched into the live module), a class body
+    (a fresh interpreter), a loop that no longer ends (timeout), a line no test runs
+    (survives without a test), and a mutant with the original's bytecode (equivalent)."""
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    calc = pkg / "calc.py"
+    calc.write_text(CALC)
+    (tmp_path / "test_calc.py").write_text(CALC_TESTS)
+    cases = [
+        ("if x > LIMIT:", "if x < LIMIT:", "killed", "fork"),
+        ("LIMIT = 10", "LIMIT = 11", "killed", "fork, module value"),
+        ("size = 3", "size = 4", "killed", "fresh (class body)"),
+        ("i += 1", "i -= 1", "timeout", "fork"),
+        ("return x + 1", "return x - 1", "survived", "fork"),
+        ("return x + 1", "return x +  1", "equivalent", "same bytecode"),
+    ]
+    lines = CALC.splitlines()
+    job = {
+        "source": str(calc),
+        "root": str(tmp_path),
+        "results": str(tmp_path / "results.jsonl"),
+        "workdir": str(tmp_path),
+        "timeout_factor": 2.0,
+        "timeout_floor": 1.0,
+        "fresh_cmd": [sys.executable, "-m", "pytest", "-x", "-q", "test_calc.py"],
+        "mutants": [
+            {"line": next(i for i, ln in enumerate(lines, 1) if old in ln), "text": text}
+            for (old, new, _, _), text in zip(
+                cases, [_mutate(CALC, old, new) for old, new, _, _ in cases], strict=True
+            )
+        ],
+    }
+    (tmp_path / "job.json").write_text(json.dumps(job))
+    env = dict(os.environ)
+    env["NIMSCORE_MUTANTS_JOB"] = str(tmp_path / "job.json")
+    env["PYTHONPATH"] = os.pathsep.join([str(_TOOLS), str(tmp_path)])
+    env["PYTHONDONTWRITEBYTECODE"] = "1"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "mutants_fork",
+         "test_calc.py"],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    records = [json.loads(ln) for ln in (tmp_path / "results.jsonl").read_text().splitlines()]
+    base, *rest = records
+    assert base["tests"] == 3 and base["spawning"] == 0
+    assert [(r["outcome"], r["mode"]) for r in rest] == [(o, m) for _, _, o, m in cases]
+    assert rest[0]["tests"] == 1  # only test_clamp runs clamp's line
+    assert rest[4]["tests"] == 0  # no test runs unused()
+    assert calc.read_text() == CALC  # put back after every mutant

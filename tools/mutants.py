@@ -42,14 +42,19 @@ ROOT = Path(__file__).resolve().parent.parent
 SCOPE = ROOT / "tools" / "mutation_scope.toml"
 EQUIVALENTS = ROOT / "tools" / "mutation_equivalents.toml"
 
-KILLED, SURVIVED, TIMEOUT, EQUIVALENT, UNVIABLE = (
+KILLED, SURVIVED, TIMEOUT, EQUIVALENT, UNVIABLE, NOT_RUN = (
     "killed",
     "survived",
     "timeout",
     "equivalent",
     "unviable",
+    "not run",
 )
-OUTCOMES = (KILLED, SURVIVED, TIMEOUT, EQUIVALENT, UNVIABLE)
+OUTCOMES = (KILLED, SURVIVED, TIMEOUT, EQUIVALENT, UNVIABLE, NOT_RUN)
+
+# --budget: a time.monotonic() after which no new mutant starts (CLOCK_MONOTONIC is one
+# clock for every process of the machine, so the pytest workers read the same deadline).
+DEADLINE: float | None = None
 
 # Token-level operators: (token type, text) -> replacement.
 _OP_SWAPS = {
@@ -366,63 +371,166 @@ def _run_tests(
     return proc.returncode, time.monotonic() - t0
 
 
-def run_python(
+def _fork_cmd(tests: list[str], source: str) -> list[str]:
+    """pytest with the fork plugin (tools/mutants_fork.py): collect once, fork per mutant."""
+    return [
+        sys.executable, "-m", "pytest", "-q", "--no-header", "-p", "no:cacheprovider",
+        "-p", "mutants_fork", *tests, "--doctest-modules", source,
+    ]  # fmt: skip
+
+
+def run_python_file(
     module: str,
-    files: list[str],
+    rel: str,
     tests: list[str],
+    mutants: list[Mutant],
+    timeout_factor: float,
+    equivalents: list[dict[str, str]],
+    env: dict[str, str],
+) -> list[Result]:
+    """One file's mutants through one pytest process with the fork plugin.
+
+    The plugin rewrites the file for each mutant and puts it back; the journal keeps the
+    original in case this process is killed, and the file is checked byte for byte after.
+    """
+    results: list[Result] = []
+    todo: list[Mutant] = []
+    for m in mutants:
+        if is_equivalent(m, equivalents):
+            results.append(Result(module, "python", m, EQUIVALENT))
+        else:
+            todo.append(m)
+    if not todo:
+        return results
+    if DEADLINE is not None and time.monotonic() > DEADLINE:
+        return results + [Result(module, "python", m, NOT_RUN) for m in todo]
+    path = ROOT / rel
+    original = path.read_bytes()
+    journal = _journal(rel)
+    journal.write_bytes(original)
+    work = Path(tempfile.mkdtemp(prefix="nimscore-mutants-"))
+    job = {
+        "source": str(path),
+        "root": str(ROOT),
+        "results": str(work / "results.jsonl"),
+        "workdir": str(work),
+        "timeout_factor": timeout_factor,
+        "fresh_cmd": _pytest_cmd(tests, rel),
+        "deadline": DEADLINE,
+        "mutants": [{"line": m.line, "text": m.text} for m in todo],
+    }
+    (work / "job.json").write_text(json.dumps(job), encoding="utf-8")
+    wenv = dict(env)
+    wenv["NIMSCORE_MUTANTS_JOB"] = str(work / "job.json")
+    wenv["PYTHONPATH"] = str(ROOT / "tools") + os.pathsep + wenv.get("PYTHONPATH", "")
+    cmd = _fork_cmd(tests, rel)
+    done = 0
+    t0 = time.monotonic()
+    proc: subprocess.Popen | None = None
+    try:
+        with (work / "worker.log").open("wb") as out:
+            proc = subprocess.Popen(
+                cmd, cwd=ROOT, env=wenv, stdin=subprocess.DEVNULL, stdout=out,
+                stderr=subprocess.STDOUT, start_new_session=True,
+            )  # fmt: skip
+            _CHILDREN.append(proc)
+            records: list[dict] = []
+            while True:
+                finished = proc.poll() is not None
+                records = _read_records(work / "results.jsonl")
+                for r in records[done:]:
+                    done += 1
+                    if "error" in r:
+                        raise SystemExit(
+                            f"{r.get('log', '')}\n{rel}: {r['error']}: {shlex.join(cmd)}"
+                        )
+                    if "baseline" in r:
+                        say(
+                            f"[{module}] {rel}: baseline {r['baseline']:.1f} s over "
+                            f"{r['tests']} tests ({r['spawning']} start a process)"
+                        )
+                        continue
+                    m = todo[r["index"]]
+                    results.append(Result(module, "python", m, r["outcome"], r["seconds"]))
+                    say(
+                        f"  {r['index'] + 1}/{len(todo)} {rel}:{m.line} {m.mutation}: "
+                        f"{r['outcome']} ({r['seconds']:.1f} s, {r['mode']}, "
+                        f"{r['tests'] if r['tests'] >= 0 else 'all'} tests)"
+                    )
+                if finished:
+                    break
+                time.sleep(0.2)
+        if proc.returncode != 0 or len(results) < len(mutants):
+            tail = (work / "worker.log").read_text(encoding="utf-8", errors="replace")[-3000:]
+            raise SystemExit(
+                f"{tail}\n{rel}: the mutation worker stopped (exit {proc.returncode}) after "
+                f"{len(results)} of {len(mutants)} mutants: {shlex.join(cmd)}"
+            )
+    finally:
+        if proc is not None and proc.poll() is None:  # stopped: the worker kills its fork
+            proc.terminate()
+            proc.wait(timeout=60)
+        if path.read_bytes() != original:
+            path.write_bytes(original)
+        journal.unlink(missing_ok=True)
+        shutil.rmtree(work, ignore_errors=True)
+    say(f"[{module}] {rel}: {len(todo)} mutants in {time.monotonic() - t0:.0f} s")
+    return results
+
+
+def _read_records(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    lines = path.read_text(encoding="utf-8").splitlines()
+    out = []
+    for line in lines:
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:  # a line being written
+            break
+    return out
+
+
+def run_python(
+    work: list[tuple[str, str, list[str]]],
     only: dict[str, set[int]] | None,
     timeout_factor: float,
     equivalents: list[dict[str, str]],
-    tests_by_file: dict[str, list[str]] | None = None,
+    jobs: int = 1,
 ) -> list[Result]:
-    tests_by_file = tests_by_file or {}
-    results: list[Result] = []
+    """Every (module, file, tests) of ``work``, ``jobs`` files at a time (one pytest each)."""
     pycache = tempfile.mkdtemp(prefix="nimscore-mutants-pyc-")
     env = _test_env(pycache)
+    todo: list[tuple[str, str, list[str], list[Mutant]]] = []
+    for module, rel, tests in work:
+        wanted = None if only is None else only.get(rel, set())
+        if wanted is not None and not wanted:
+            continue
+        mutants = python_mutants(ROOT / rel, wanted)
+        say(f"[{module}] {rel}: {len(mutants)} mutants")
+        if mutants:
+            todo.append((module, rel, tests, mutants))
+    # The biggest files first, so that the last one to finish is a small one.
+    todo.sort(key=lambda t: -len(t[3]))
+    results: list[Result] = []
+    # Not a `with` block: its exit would wait for the running files before a SIGTERM's
+    # SystemExit could stop their workers.
+    pool = concurrent.futures.ThreadPoolExecutor(max_workers=max(1, jobs))
     try:
-        for rel in files:
-            file_tests = tests_by_file.get(rel, tests)
-            path = ROOT / rel
-            wanted = None if only is None else only.get(rel, set())
-            if wanted is not None and not wanted:
-                continue
-            mutants = python_mutants(path, wanted)
-            say(f"[{module}] {rel}: {len(mutants)} mutants")
-            if not mutants:
-                continue
-            cmd = _pytest_cmd(file_tests, rel)
-            base_log = Path(pycache) / "baseline.log"
-            rc, base = _run_tests(cmd, env, timeout=3600, log=base_log)
-            if rc != 0:
-                tail = base_log.read_text(encoding="utf-8", errors="replace")[-3000:]
-                raise SystemExit(
-                    f"{tail}\n{rel}: the unmutated tests do not pass (exit {rc}): {shlex.join(cmd)}"
-                )
-            timeout = max(10.0, timeout_factor * base + 5.0)
-            say(f"[{module}] baseline {base:.1f} s, timeout {timeout:.0f} s")
-            original = path.read_bytes()
-            journal = _journal(rel)
-            journal.write_bytes(original)
-            try:
-                for i, m in enumerate(mutants, 1):
-                    if is_equivalent(m, equivalents):
-                        results.append(Result(module, "python", m, EQUIVALENT))
-                        continue
-                    path.write_text(m.text, encoding="utf-8")
-                    rc, secs = _run_tests(cmd, env, timeout)
-                    path.write_bytes(original)
-                    outcome = TIMEOUT if rc is None else SURVIVED if rc == 0 else KILLED
-                    results.append(Result(module, "python", m, outcome, secs))
-                    say(
-                        f"  {i}/{len(mutants)} {rel}:{m.line} {m.mutation}: {outcome}"
-                        f" ({secs:.1f} s)"
-                    )
-            finally:
-                path.write_bytes(original)
-            if path.read_bytes() != original:
-                raise SystemExit(f"{rel} was not restored")
-            journal.unlink(missing_ok=True)
+        futures = [
+            pool.submit(
+                run_python_file, module, rel, tests, mutants, timeout_factor, equivalents, env
+            )
+            for module, rel, tests, mutants in todo
+        ]
+        for f in futures:
+            results += f.result()
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        _stop_children()
+        raise
     finally:
+        pool.shutdown(wait=True)
         shutil.rmtree(pycache, ignore_errors=True)
     return results
 
@@ -487,6 +595,7 @@ def run_rust(
     since: str | None,
     timeout_factor: float,
     equivalents: list[dict[str, str]],
+    in_place: bool = False,
 ) -> list[Result]:
     if not files:
         return []
@@ -509,25 +618,46 @@ def run_rust(
             diff_file = out_dir / "since.diff"
             diff_file.write_text(diff, encoding="utf-8")
             cmd += ["--in-diff", str(diff_file)]
+        if in_place:  # CI's clean clone: build in the tree's own target/, already built
+            cmd += ["--in-place"]
         if test_args:
             cmd += ["--", *test_args]
-        say(f"[{module}] {shlex.join(cmd)}")
+        listed = subprocess.run(
+            [*cmd[:2], "--list", *[a for a in cmd[2:] if a not in ("--no-shuffle",)]],
+            cwd=ROOT, capture_output=True, text=True,
+        )  # fmt: skip
+        planned = [ln for ln in listed.stdout.splitlines() if ln.strip()]
+        say(f"[{module}] {shlex.join(cmd)}: {len(planned)} mutants")
+        if not planned:
+            return []
         proc = subprocess.Popen(cmd, cwd=ROOT)
         _CHILDREN.append(proc)
+        stopped = False
         try:
-            proc.wait()
+            while proc.poll() is None:
+                if DEADLINE is not None and time.monotonic() > DEADLINE:
+                    say(f"[{module}] --budget spent: stopping cargo mutants")
+                    stopped = True
+                    proc.terminate()
+                    proc.wait(timeout=120)
+                    break
+                time.sleep(0.5)
         finally:
             if proc.poll() is None:  # the job was stopped: stop cargo mutants too
                 proc.terminate()
                 proc.wait(timeout=60)
         # 0: all caught; 2: some missed; 3: some timed out. Others: the run itself failed.
-        if proc.returncode not in (0, 2, 3):
+        if not stopped and proc.returncode not in (0, 2, 3):
             raise SystemExit(f"cargo mutants failed (exit {proc.returncode})")
         outcomes_path = out_dir / "mutants.out" / "outcomes.json"
-        if not outcomes_path.exists():  # no mutant matched (e.g. --in-diff on comments only)
-            return []
-        outcomes = json.loads(outcomes_path.read_text(encoding="utf-8"))
-        return parse_cargo_mutants(outcomes, module, equivalents)
+        outcomes = (
+            json.loads(outcomes_path.read_text(encoding="utf-8")) if outcomes_path.exists() else {}
+        )
+        results = parse_cargo_mutants(outcomes, module, equivalents)
+        unreached = Mutant(files[0], 0, "", "(not reached)")
+        for _ in range(max(0, len(planned) - len(results))):
+            results.append(Result(module, "rust", unreached, NOT_RUN))
+        return results
     finally:
         shutil.rmtree(out_dir, ignore_errors=True)
 
@@ -583,9 +713,9 @@ def render(
     out.append("")
     out.append(
         "| module | tool | file | mutants | killed | survived | timeout | equivalent "
-        "| unviable | score |"
+        "| unviable | not run | score |"
     )
-    out.append("|---|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    out.append("|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for module in modules_run:
         mres = [r for r in results if r.module == module]
         groups: dict[tuple[str, str], list[Result]] = {}
@@ -595,13 +725,13 @@ def render(
             c = _counts(rs)
             out.append(
                 f"| {module} | {tool} | `{file}` | {len(rs)} | {c[KILLED]} | {c[SURVIVED]} | "
-                f"{c[TIMEOUT]} | {c[EQUIVALENT]} | {c[UNVIABLE]} | {_score(c)} |"
+                f"{c[TIMEOUT]} | {c[EQUIVALENT]} | {c[UNVIABLE]} | {c[NOT_RUN]} | {_score(c)} |"
             )
         c = _counts(mres)
         out.append(
             f"| **{module}** | | **all** | **{len(mres)}** | **{c[KILLED]}** | "
             f"**{c[SURVIVED]}** | **{c[TIMEOUT]}** | **{c[EQUIVALENT]}** | "
-            f"**{c[UNVIABLE]}** | **{_score(c)}** |"
+            f"**{c[UNVIABLE]}** | **{c[NOT_RUN]}** | **{_score(c)}** |"
         )
     out.append("")
     out.append("## Survivors")
@@ -667,12 +797,24 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     lang = p.add_mutually_exclusive_group()
     lang.add_argument("--python-only", action="store_true")
     lang.add_argument("--rust-only", action="store_true")
+    p.add_argument(
+        "--python-jobs", type=int, default=None, metavar="N",
+        help="Python files run side by side (default: 1 beside the Rust half, 2 without it)",
+    )  # fmt: skip
     p.add_argument("--timeout-factor", type=float, default=3.0, help="timeout = factor x baseline")
     p.add_argument("--out", default="docs/mutation.md", help="the report (Markdown)")
     p.add_argument("--serial", action="store_true", help="run the Rust half after the Python one")
     p.add_argument(
         "--rust-outcomes", metavar="JSON",
         help="read the Rust results from this cargo-mutants outcomes.json instead of running it",
+    )  # fmt: skip
+    p.add_argument(
+        "--budget", type=float, metavar="SECONDS",
+        help="start no mutant after this long; the rest are reported as not run",
+    )  # fmt: skip
+    p.add_argument(
+        "--rust-in-place", action="store_true",
+        help="cargo mutants --in-place: mutate and build in this tree (CI's clean clone)",
     )  # fmt: skip
     p.add_argument("--list", action="store_true", help="list the Python mutants, run nothing")
     p.add_argument(
@@ -717,16 +859,18 @@ def main(argv: list[str] | None = None) -> int:
         say(f"restored {rel}, which an earlier run left mutated")
     started = dt.datetime.now(dt.timezone.utc)
     t0 = time.monotonic()
+    global DEADLINE
+    DEADLINE = None if args.budget is None else t0 + args.budget
+
+    py_jobs = args.python_jobs or (2 if args.python_only or args.rust_outcomes else 1)
 
     def python_half() -> list[Result]:
-        res: list[Result] = []
-        for m in modules if not args.rust_only else []:
-            cfg = scope[m]
-            res += run_python(
-                m, pick(cfg.get("python", [])), cfg.get("tests", []), only,
-                args.timeout_factor, equivalents, cfg.get("tests_by_file", {}),
-            )  # fmt: skip
-        return res
+        work = [
+            (m, rel, scope[m].get("tests_by_file", {}).get(rel, scope[m].get("tests", [])))
+            for m in (modules if not args.rust_only else [])
+            for rel in pick(scope[m].get("python", []))
+        ]
+        return run_python(work, only, args.timeout_factor, equivalents, py_jobs)
 
     def rust_half() -> list[Result]:
         res: list[Result] = []
@@ -734,7 +878,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg = scope[m]
             res += run_rust(
                 m, pick(cfg.get("rust", [])), cfg.get("rust_test_args", []), args.since,
-                args.timeout_factor, equivalents,
+                args.timeout_factor, equivalents, args.rust_in_place,
             )  # fmt: skip
         return res
 
@@ -747,23 +891,31 @@ def main(argv: list[str] | None = None) -> int:
     # A job started in the background (nohup, &) inherits SIGINT ignored, and so would the
     # tests, where _thread.interrupt_main() then does nothing (tests/test_relay.py uses it).
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    if args.rust_outcomes:
-        results = python_half()
-        outcomes = json.loads(Path(args.rust_outcomes).read_text(encoding="utf-8"))
-        for m in modules if not args.python_only else []:
-            files = set(pick(scope[m].get("rust", [])))
-            results += parse_cargo_mutants(outcomes, m, equivalents, only_files=files)
-    elif args.serial:
-        results = python_half() + rust_half()
-    else:
-        with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
-            rust_future = pool.submit(rust_half)
+    try:
+        if args.rust_outcomes:
+            results = python_half()
+            outcomes = json.loads(Path(args.rust_outcomes).read_text(encoding="utf-8"))
+            for m in modules if not args.python_only else []:
+                files = set(pick(scope[m].get("rust", [])))
+                results += parse_cargo_mutants(outcomes, m, equivalents, only_files=files)
+        elif args.serial:
+            results = python_half() + rust_half()
+        else:
+            pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
             try:
+                rust_future = pool.submit(rust_half)
                 results = python_half()
+                results += rust_future.result()
             except BaseException:
                 _stop_children()
                 raise
-            results += rust_future.result()
+            finally:
+                pool.shutdown(wait=True)
+    except BaseException:
+        # Stopped (SIGTERM, ^C) or failed: end the workers, whose own handlers put the file
+        # under mutation back, so that the threads waiting on them can finish.
+        _stop_children()
+        raise
     seconds = time.monotonic() - t0
 
     notes = []
@@ -794,7 +946,15 @@ def main(argv: list[str] | None = None) -> int:
         f"{c[TIMEOUT]} timeout, {c[EQUIVALENT]} equivalent, {c[UNVIABLE]} unviable "
         f"in {seconds:.0f} s; report: {args.out}"
     )
-    if args.fail_on_survivor and c[SURVIVED] + c[TIMEOUT]:
+    for r in results:
+        if r.outcome == SURVIVED:
+            m = r.mutant
+            say(f"SURVIVED {m.file}:{m.line} {m.mutation}: {m.source_line}")
+    if c[NOT_RUN]:
+        say(f"warning: {c[NOT_RUN]} mutants not run: --budget spent")
+    # A timeout is a mutant the tests did not let finish (a loop that no longer ends): the
+    # table lists it, but only a survivor fails the run.
+    if args.fail_on_survivor and c[SURVIVED]:
         return 1
     return 0
 

@@ -1,0 +1,790 @@
+"""pytest plugin of the mutation job (tools/mutants.py): collect once, run each mutant in a fork.
+
+A fresh pytest per mutant pays the interpreter, numpy, nimscore and the collection of every
+test file each time (2-4 s), and runs every test of the module until one fails. This plugin
+does the expensive part once per source file:
+
+1. pytest collects the module's tests as usual, in this process (the *parent*).
+2. A forked child runs every collected test once, unmutated, with a line tracer on the file
+   under mutation: which test (and which wider-scoped fixture) runs which line of it, how
+   long each test takes, and which tests start a process (their lines cannot be traced).
+   A test that fails unmutated stops the file: its mutants cannot be judged.
+3. For each mutant, a forked child swaps the mutated functions' code objects into the
+   already imported module (``function.__code__``; every reference to the function sees
+   it) and runs, in collection order and stopping at the first failure, only the tests
+   that ran the mutated statement plus the tests that start a process. The mutated text is
+   also on disk for those processes. A test that did not run the statement unmutated cannot
+   see the mutation, so leaving it out changes no outcome.
+4. A mutant the swap cannot express (a module-level statement, a class body, a default
+   value, or a line that ran while the tests were being collected) runs the old way: a
+   fresh pytest over all of the file's tests with the mutated file on disk.
+
+The parent reads the job from the JSON file named by ``NIMSCORE_MUTANTS_JOB`` and appends
+one JSON line per mutant to its ``results`` file. It never runs a test itself, so its
+exit status is that of the collection.
+"""
+
+from __future__ import annotations
+
+import ast
+import gc
+import json
+import multiprocessing.process
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+import traceback
+import types
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+_JOB = os.environ.get("NIMSCORE_MUTANTS_JOB")
+
+
+# --------------------------------------------------------------------------- code objects
+
+
+# Every compile() here passes dont_inherit=True: without it the code would take this file's
+# own `from __future__ import annotations`, and differ in its flags from the module's.
+
+
+def _code_paths(code: types.CodeType, path: tuple = ()) -> dict[tuple, types.CodeType]:
+    """Every code object under ``code`` keyed by its position: (name, how many code objects
+    of that name come before it in the parent's consts). Not the const's index: a mutated
+    number adds a const and would shift it."""
+    out = {path: code}
+    seen: dict[str, int] = {}
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            k = seen.get(const.co_name, 0)
+            seen[const.co_name] = k + 1
+            out.update(_code_paths(const, (*path, (const.co_name, k))))
+    return out
+
+
+def _own_shape(code: types.CodeType) -> tuple:
+    """What a code object does itself, its nested code objects left out (and its positions:
+    a mutation moves columns, not behaviour)."""
+    consts = tuple(
+        ("<code>", c.co_name) if isinstance(c, types.CodeType) else (type(c).__name__, repr(c))
+        for c in code.co_consts
+    )
+    return (
+        code.co_code,
+        consts,
+        code.co_names,
+        code.co_varnames,
+        code.co_freevars,
+        code.co_cellvars,
+        code.co_argcount,
+        code.co_kwonlyargcount,
+        code.co_flags,
+        code.co_exceptiontable,
+    )
+
+
+class Unswappable(Exception):
+    """The mutation is not inside a function body: it needs a fresh interpreter."""
+
+
+class SameCode(Exception):
+    """The mutant compiles to the very bytecode of the original: equivalent by construction."""
+
+
+MODULE = ()  # the position of the module's own code in a plan
+
+
+def plan_swap(original: str, mutated: str, filename: str) -> dict[tuple, types.CodeType]:
+    """The code objects to put in place of the live ones: position -> mutated code.
+
+    A mutation of the module's own statements (a constant, a table) comes back as the
+    module's code at position ``MODULE``: ``patch_module`` applies it. Raises
+    ``Unswappable`` for a class body (class attributes, dataclass defaults run once).
+    """
+    old = _code_paths(compile(original, filename, "exec", dont_inherit=True))
+    new = _code_paths(compile(mutated, filename, "exec", dont_inherit=True))
+    if old.keys() != new.keys():
+        raise Unswappable("the mutation changed which functions exist")
+    changed = [p for p in old if _own_shape(old[p]) != _own_shape(new[p])]
+    if not changed:
+        raise SameCode(filename)
+    swaps: dict[tuple, types.CodeType] = {}
+    for p in changed:
+        if p == MODULE:
+            swaps[MODULE] = new[MODULE]
+            continue
+        if not _is_function(old[p]):
+            raise Unswappable("class body")
+        # Every enclosing function up to the outermost changes too (its consts hold the
+        # mutated child): a function created later from any of them gets the mutated code.
+        for k in range(1, len(p) + 1):
+            q = p[:k]
+            if _is_function(old[q]):
+                swaps[q] = new[q]
+    if MODULE in swaps and len(swaps) > 1:
+        raise Unswappable("a module-level statement and a function both changed")
+    return swaps
+
+
+def _is_data(v: Any) -> bool:
+    if v is None or isinstance(v, bool | int | float | complex | str | bytes):
+        return True
+    if isinstance(v, tuple | list | set | frozenset):
+        return all(_is_data(x) for x in v)
+    if isinstance(v, dict):
+        return all(_is_data(k) and _is_data(x) for k, x in v.items())
+    np = sys.modules.get("numpy")
+    return np is not None and isinstance(v, np.ndarray | np.generic)
+
+
+def _same(a: Any, b: Any) -> bool:
+    if type(a) is not type(b):
+        return False
+    np = sys.modules.get("numpy")
+    if np is not None and isinstance(a, np.ndarray):
+        return bool(
+            a.shape == b.shape and a.dtype == b.dtype
+            and np.array_equal(a, b, equal_nan=a.dtype.kind in "fc")
+        )  # fmt: skip
+    if isinstance(a, float):
+        return a == b or (a != a and b != b)
+    if isinstance(a, tuple | list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    return bool(a == b)
+
+
+def patch_module(filename: str, mutated: types.CodeType) -> int:
+    """Run the mutated module code in a fresh namespace and put every value it changed
+    into the live module: its data names (also where another module imported them by the
+    same name), the defaults of its functions, the data attributes of its classes and
+    their methods' defaults (a dataclass field's default is its ``__init__``'s). The
+    number of values changed; 0 when the change reached nothing this can patch."""
+    mod = next(
+        (m for m in list(sys.modules.values()) if getattr(m, "__file__", None) == filename),
+        None,
+    )
+    if mod is None:
+        return 0
+    ns: dict[str, Any] = {
+        "__name__": mod.__name__, "__file__": filename, "__package__": mod.__package__,
+        "__spec__": mod.__spec__, "__builtins__": __builtins__,
+    }  # fmt: skip
+    exec(mutated, ns)  # the mutant's own module code
+    n = 0
+    live = vars(mod)
+    for name, old in list(live.items()):
+        if name.startswith("__") or name not in ns:
+            continue
+        new = ns[name]
+        if _is_data(old):
+            if not _same(old, new):
+                live[name] = new
+                for other in list(sys.modules.values()):
+                    d = getattr(other, "__dict__", None)
+                    if isinstance(d, dict) and d is not live and d.get(name) is old:
+                        d[name] = new
+                n += 1
+        elif isinstance(old, types.FunctionType) and isinstance(new, types.FunctionType):
+            n += _patch_defaults(old, new)
+        elif isinstance(old, type) and isinstance(new, type):
+            for attr, value in list(vars(old).items()):
+                other = vars(new).get(attr)
+                if _is_data(value) and not attr.startswith("__"):
+                    if other is not None and not _same(value, other):
+                        setattr(old, attr, other)
+                        n += 1
+                elif isinstance(value, types.FunctionType):
+                    if isinstance(other, types.FunctionType):
+                        n += _patch_defaults(value, other)
+    return n
+
+
+def _patch_defaults(old: types.FunctionType, new: types.FunctionType) -> int:
+    n = 0
+    if not _same(old.__defaults__, new.__defaults__):
+        old.__defaults__ = new.__defaults__
+        n += 1
+    if not _same(old.__kwdefaults__, new.__kwdefaults__):
+        old.__kwdefaults__ = new.__kwdefaults__
+        n += 1
+    return n
+
+
+def _is_function(code: types.CodeType) -> bool:
+    # CO_OPTIMIZED (0x0001): functions, lambdas, comprehensions; not class bodies or modules.
+    return bool(code.co_flags & 0x0001)
+
+
+def live_functions(filename: str) -> list[types.FunctionType]:
+    """Every function object alive in this process whose code comes from ``filename``."""
+    return [
+        o
+        for o in gc.get_objects()
+        if isinstance(o, types.FunctionType) and o.__code__.co_filename == filename
+    ]
+
+
+def apply_swap(
+    functions: list[types.FunctionType],
+    original: str,
+    filename: str,
+    swaps: dict[tuple, types.CodeType],
+) -> int:
+    """Put the mutated code into the live functions; the number of functions changed."""
+    if MODULE in swaps:
+        return patch_module(filename, swaps[MODULE])
+    old = _code_paths(compile(original, filename, "exec", dont_inherit=True))
+    # Keyed by name and first line, and checked by what the code does.
+    by_place = {(code.co_qualname, code.co_firstlineno): p for p, code in old.items()}
+    n = 0
+    for f in functions:
+        p = by_place.get((f.__code__.co_qualname, f.__code__.co_firstlineno))
+        if p is not None and p in swaps and _own_shape(f.__code__) == _own_shape(old[p]):
+            f.__code__ = swaps[p]
+            n += 1
+    return n
+
+
+# --------------------------------------------------------------------------- module values
+
+
+def _bound(stmt: ast.stmt) -> set[str] | None:
+    """The names a module-level statement binds; None when it is not a plain binding."""
+    if isinstance(stmt, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+        return {stmt.name}
+    targets: list[ast.expr]
+    if isinstance(stmt, ast.Assign):
+        targets = list(stmt.targets)
+    elif isinstance(stmt, ast.AnnAssign | ast.AugAssign):
+        targets = [stmt.target]
+    else:
+        return None
+    names: set[str] = set()
+    for t in targets:
+        for node in ast.walk(t):
+            if isinstance(node, ast.Name):
+                names.add(node.id)
+    return names or None
+
+
+def _read_outside_functions(stmt: ast.stmt) -> set[str]:
+    """Names a statement reads when it runs at import: not inside a function's body."""
+    out: set[str] = set()
+    todo: list[ast.AST] = [stmt]
+    while todo:
+        node = todo.pop()
+        if isinstance(node, ast.Name):
+            out.add(node.id)
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            todo += [*node.decorator_list, node.args]
+            if node.returns is not None:
+                todo.append(node.returns)
+            continue
+        if isinstance(node, ast.Lambda):
+            todo.append(node.args)
+            continue
+        todo += list(ast.iter_child_nodes(node))
+    return out
+
+
+def module_value_names(text: str, line: int) -> set[str] | None:
+    """What a mutation of the module-level statement at ``line`` can change: the names it
+    binds and every later module-level name computed from them. None: anything."""
+    body = ast.parse(text).body
+    at = [i for i, st in enumerate(body) if st.lineno <= line <= (st.end_lineno or st.lineno)]
+    if not at:
+        return None
+    first = _bound(body[at[0]])
+    if first is None:
+        return None
+    names = set(first)
+    for st in body[at[0] + 1 :]:
+        bound = _bound(st)
+        if bound and _read_outside_functions(st) & names:
+            names |= bound
+    return names
+
+
+def _code_lines(code: types.CodeType) -> set[int]:
+    lines = {ln for _, _, ln in code.co_lines() if ln is not None}
+    for c in code.co_consts:
+        if isinstance(c, types.CodeType):
+            lines |= _code_lines(c)
+    return lines
+
+
+def _code_names(code: types.CodeType) -> set[str]:
+    names = set(code.co_names)
+    for c in code.co_consts:
+        if isinstance(c, types.CodeType):
+            names |= _code_names(c)
+    return names
+
+
+def readers(functions: list[types.FunctionType], names: set[str]) -> set[int]:
+    """Lines of the functions that read one of ``names`` (a global, an attribute) or are
+    methods of a class named there."""
+    lines: set[int] = set()
+    for f in functions:
+        owner = f.__qualname__.split(".")[0]
+        if _code_names(f.__code__) & names or owner in names:
+            lines |= _code_lines(f.__code__)
+    return lines
+
+
+def _is_test_module(name: str) -> bool:
+    parts = name.split(".")
+    return parts[0] in ("tests", "conftest") or parts[-1].startswith("test_")
+
+
+def imported_elsewhere(filename: str, names: set[str]) -> bool:
+    """Whether a module other than the file's own and the tests' binds one of ``names``
+    to the very object the file does (``from .bed import CEILING``): its lines are not
+    traced, so the mutant must run against every test."""
+    mod = next(
+        (m for m in list(sys.modules.values()) if getattr(m, "__file__", None) == filename),
+        None,
+    )
+    if mod is None:
+        return True
+    own = vars(mod)
+    for other in list(sys.modules.values()):
+        d = getattr(other, "__dict__", None)
+        name = getattr(other, "__name__", "") or ""
+        if not isinstance(d, dict) or d is own or _is_test_module(name):
+            continue
+        if any(n in own and n in d and d[n] is own[n] for n in names):
+            return True
+    return False
+
+
+# --------------------------------------------------------------------------- statements
+
+
+def statement_spans(text: str) -> list[tuple[int, int]]:
+    """For each line, the span of lines of the innermost statement holding it (the header
+    of a compound statement: ``if a <\\n b:`` is one span)."""
+    spans: list[tuple[int, int]] = []
+    for node in ast.walk(ast.parse(text)):
+        if not isinstance(node, ast.stmt):
+            continue
+        end = node.end_lineno or node.lineno
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.stmt):
+            end = max(node.lineno, body[0].lineno - 1)
+        spans.append((node.lineno, end))
+    return spans
+
+
+def span_of(line: int, spans: list[tuple[int, int]]) -> tuple[int, int]:
+    best = (line, line)
+    for lo, hi in spans:
+        if lo <= line <= hi and (best == (line, line) or hi - lo < best[1] - best[0]):
+            best = (lo, hi)
+    return best
+
+
+# --------------------------------------------------------------------------- tracing
+
+
+class Tracer:
+    """Lines of one file run while each test (and each wider fixture) is set up or runs."""
+
+    def __init__(self, filename: str) -> None:
+        self.filename = filename
+        self.sinks: list[set[int]] = []
+        self.collection: set[int] = set()
+
+    def _local(self, frame: types.FrameType, event: str, arg: Any) -> Any:
+        if event == "line":
+            for sink in self.sinks:
+                sink.add(frame.f_lineno)
+        return self._local
+
+    def _global(self, frame: types.FrameType, event: str, arg: Any) -> Any:
+        if frame.f_code.co_filename == self.filename:
+            for sink in self.sinks:
+                sink.add(frame.f_lineno)
+            return self._local
+        return None
+
+    def start(self) -> None:
+        sys.settrace(self._global)
+        threading.settrace(self._global)
+
+    def stop(self) -> None:
+        sys.settrace(None)
+        threading.settrace(None)  # type: ignore[arg-type]
+
+
+class _Spawns:
+    """Marks the running test when it starts a process (subprocess, fork, multiprocessing)."""
+
+    def __init__(self) -> None:
+        self.current: str | None = None
+        self.tests: set[str] = set()
+
+    def install(self) -> None:
+        def wrap(fn: Any) -> Any:
+            def wrapper(*a: Any, **k: Any) -> Any:
+                if self.current is not None:
+                    self.tests.add(self.current)
+                return fn(*a, **k)
+
+            return wrapper
+
+        subprocess.Popen.__init__ = wrap(subprocess.Popen.__init__)  # type: ignore[method-assign]
+        multiprocessing.process.BaseProcess.start = wrap(  # type: ignore[method-assign]
+            multiprocessing.process.BaseProcess.start
+        )
+        os.fork = wrap(os.fork)
+        os.system = wrap(os.system)
+        if hasattr(os, "posix_spawn"):
+            os.posix_spawn = wrap(os.posix_spawn)
+
+
+# --------------------------------------------------------------------------- running
+
+
+def _run_items(session: pytest.Session, items: list[pytest.Item]) -> bool:
+    """Run ``items`` in order, stopping at the first failure; True when one failed."""
+    for i, item in enumerate(items):
+        nextitem = items[i + 1] if i + 1 < len(items) else None
+        item.config.hook.pytest_runtest_protocol(item=item, nextitem=nextitem)
+        if session.testsfailed:
+            return True
+    return False
+
+
+def _to_log(path: str) -> None:
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.close(fd)
+
+
+_CHILD: list[int] = []  # the fork running now, killed with its group when the job is stopped
+
+
+def _stop(signum: int, frame: Any) -> None:
+    for pid in _CHILD:
+        try:
+            os.killpg(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    raise SystemExit(128 + signum)
+
+
+def _wait(pid: int, timeout: float) -> int | None:
+    """The child's exit code (a signal counts as a failure: 1), or None after ``timeout``."""
+    deadline = time.monotonic() + timeout
+    _CHILD[:] = [pid]
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            _CHILD.clear()
+            # A group member the tests started may outlive the child: end it too.
+            try:
+                os.killpg(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            return os.waitstatus_to_exitcode(status) if os.WIFEXITED(status) else 1
+        if time.monotonic() > deadline:
+            try:
+                os.killpg(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            os.waitpid(pid, 0)
+            _CHILD.clear()
+            return None
+        time.sleep(0.01)
+
+
+class MutantJob:
+    def __init__(self, job: dict[str, Any]) -> None:
+        self.job = job
+        self.source = Path(job["source"]).resolve()
+        self.filename = str(self.source)
+        self.original = self.source.read_text(encoding="utf-8")
+        self.tracer = Tracer(self.filename)
+        self.results = Path(job["results"])
+        self.workdir = Path(job["workdir"])
+        self.collect_seconds = 0.0
+        self._texts: dict[str, str] = {}
+        self.fresh_timeout = 600.0
+
+    # The collection runs traced: a line run while collecting (a parametrize list built
+    # with the code under test) is fixed before any fork, so its mutants run fresh.
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_collection(self, session: pytest.Session) -> Any:
+        self.tracer.sinks = [self.tracer.collection]
+        t0 = time.monotonic()
+        self.tracer.start()
+        try:
+            yield
+        finally:
+            self.tracer.stop()
+            self.tracer.sinks = []
+            self.collect_seconds = time.monotonic() - t0
+
+    def _emit(self, record: dict[str, Any]) -> None:
+        with self.results.open("a", encoding="utf-8") as f:
+            f.write(json.dumps(record) + "\n")
+
+    def _baseline(self, session: pytest.Session) -> dict[str, Any] | None:
+        out = self.workdir / "baseline.json"
+        log = self.workdir / "baseline.log"
+        items = list(session.items)
+        pid = os.fork()
+        if pid == 0:  # child
+            code = 3
+            try:
+                os.setpgid(0, 0)
+                _to_log(str(log))
+                code = self._baseline_child(session, items, out)
+            except BaseException:
+                traceback.print_exc()
+            finally:
+                os._exit(code)
+        rc = _wait(pid, float(self.job.get("baseline_timeout", 3600)))
+        if rc != 0:
+            tail = log.read_text(encoding="utf-8", errors="replace")[-4000:]
+            self._emit({"error": f"the unmutated tests do not pass (exit {rc})", "log": tail})
+            return None
+        data: dict[str, Any] = json.loads(out.read_text(encoding="utf-8"))
+        return data
+
+    def _baseline_child(self, session: pytest.Session, items: list[pytest.Item], out: Path) -> int:
+        spawns = _Spawns()
+        spawns.install()
+        per_test: dict[str, set[int]] = {}
+        per_fixture: dict[int, set[int]] = {}
+        seconds: dict[str, float] = {}
+        tracer = self.tracer
+        job = self
+
+        class Hooks:
+            @pytest.hookimpl(hookwrapper=True)
+            def pytest_runtest_protocol(self, item: pytest.Item, nextitem: Any) -> Any:
+                lines = per_test.setdefault(item.nodeid, set())
+                tracer.sinks = [lines]
+                spawns.current = item.nodeid
+                t0 = time.monotonic()
+                yield
+                seconds[item.nodeid] = time.monotonic() - t0
+                tracer.sinks = []
+                spawns.current = None
+
+            @pytest.hookimpl(hookwrapper=True)
+            def pytest_fixture_setup(self, fixturedef: Any, request: Any) -> Any:
+                if fixturedef.scope == "function":
+                    yield
+                    return
+                sink = per_fixture.setdefault(id(fixturedef), set())
+                tracer.sinks.append(sink)
+                try:
+                    yield
+                finally:
+                    if sink in tracer.sinks:
+                        tracer.sinks.remove(sink)
+
+        session.config.pluginmanager.register(Hooks(), "nimscore-mutants-baseline")
+        tracer.start()
+        failed = _run_items(session, items)
+        tracer.stop()
+        del job
+        covered: dict[str, list[int]] = {}
+        for item in items:
+            lines = set(per_test.get(item.nodeid, set()))
+            info = getattr(item, "_fixtureinfo", None)
+            for defs in getattr(info, "name2fixturedefs", {}).values():
+                for d in defs:
+                    lines |= per_fixture.get(id(d), set())
+            covered[item.nodeid] = sorted(lines)
+        out.write_text(
+            json.dumps(
+                {
+                    "covered": covered,
+                    "seconds": seconds,
+                    "spawns": sorted(spawns.tests),
+                    "collection": sorted(self.tracer.collection),
+                    "failed": failed,
+                }
+            ),
+            encoding="utf-8",
+        )
+        return 1 if failed else 0
+
+    @pytest.hookimpl(tryfirst=True)
+    def pytest_runtestloop(self, session: pytest.Session) -> bool:
+        if session.config.option.collectonly:
+            return False
+        items = list(session.items)
+        base = self._baseline(session)
+        if base is None:
+            return True
+        covered = {k: set(v) for k, v in base["covered"].items()}
+        seconds: dict[str, float] = base["seconds"]
+        spawns = set(base["spawns"])
+        at_collection = set(base["collection"])
+        spans = statement_spans(self.original)
+        functions = live_functions(self.filename)
+        factor = float(self.job["timeout_factor"])
+        floor = float(self.job.get("timeout_floor", 10.0))  # a fork's own start, at most
+        self.fresh_timeout = factor * (sum(seconds.values()) + self.collect_seconds + 5.0) + 30.0
+        self._emit(
+            {
+                "baseline": sum(seconds.values()),
+                "tests": len(items),
+                "spawning": len(spawns),
+            }
+        )
+        deadline = self.job.get("deadline")
+        for index, m in enumerate(self.job["mutants"]):
+            if deadline is not None and time.monotonic() > deadline:  # --budget spent
+                self._emit(
+                    {"index": index, "outcome": "not run", "seconds": 0.0,
+                     "mode": "budget spent", "tests": 0}
+                )  # fmt: skip
+                continue
+            lo, hi = span_of(int(m["line"]), spans)
+            stmt = set(range(lo, hi + 1))
+            t0 = time.monotonic()
+            mode = "fork"
+            try:
+                try:
+                    swaps = plan_swap(self.original, m["text"], self.filename)
+                except SameCode:
+                    self._emit(
+                        {"index": index, "outcome": "equivalent", "seconds": 0.0,
+                         "mode": "same bytecode", "tests": 0}
+                    )  # fmt: skip
+                    continue
+                if MODULE not in swaps and stmt & at_collection:
+                    raise Unswappable("the line runs while the tests are collected")
+            except Unswappable as why:
+                mode = f"fresh ({why})"
+                outcome = self._fresh(m, index)
+                tests = -1
+            else:
+                if MODULE in swaps:  # a module value: the tests that run a reader of it
+                    mode = "fork, module value"
+                    names = module_value_names(self.original, int(m["line"]))
+                    if names is None or imported_elsewhere(self.filename, names):
+                        chosen = items
+                    else:
+                        lines = readers(functions, names)
+                        chosen = [
+                            it for it in items
+                            if covered.get(it.nodeid, set()) & lines or it.nodeid in spawns
+                            or self._mentions(it, names)
+                        ]  # fmt: skip
+                else:
+                    chosen = [
+                        it for it in items
+                        if covered.get(it.nodeid, set()) & stmt or it.nodeid in spawns
+                    ]  # fmt: skip
+                tests = len(chosen)
+                if not chosen:
+                    outcome = "survived"
+                else:
+                    budget = sum(seconds.get(it.nodeid, 1.0) for it in chosen)
+                    timeout = factor * budget + floor
+                    outcome, mode = self._forked(
+                        session, functions, swaps, m, chosen, timeout, index, mode
+                    )
+            self._emit(
+                {
+                    "index": index,
+                    "outcome": outcome,
+                    "seconds": time.monotonic() - t0,
+                    "mode": mode,
+                    "tests": tests,
+                }
+            )
+        return True
+
+    def _mentions(self, item: pytest.Item, names: set[str]) -> bool:
+        """Whether the test's own file names one of ``names`` (it imports or reads it)."""
+        path = str(getattr(item, "path", ""))
+        if path not in self._texts:
+            try:
+                self._texts[path] = Path(path).read_text(encoding="utf-8")
+            except OSError:
+                self._texts[path] = ""
+        text = self._texts[path]
+        return any(re.search(rf"\b{re.escape(n)}\b", text) for n in names)
+
+    def _forked(
+        self,
+        session: pytest.Session,
+        functions: list[types.FunctionType],
+        swaps: dict[tuple, types.CodeType],
+        m: dict[str, Any],
+        chosen: list[pytest.Item],
+        timeout: float,
+        index: int,
+        mode: str,
+    ) -> tuple[str, str]:
+        """The outcome of one mutant run in a fork, and how it was run."""
+        log = self.workdir / f"mutant-{index}.log"
+        self.source.write_text(m["text"], encoding="utf-8")  # for the tests' own processes
+        try:
+            pid = os.fork()
+            if pid == 0:  # child
+                code = 3
+                try:
+                    os.setpgid(0, 0)
+                    _to_log(str(log))
+                    if not apply_swap(functions, self.original, self.filename, swaps):
+                        os.write(2, b"mutants_fork: no live function holds the mutated code\n")
+                        os._exit(4)
+                    code = 1 if _run_items(session, chosen) else 0
+                except BaseException:
+                    traceback.print_exc()
+                finally:
+                    os._exit(code)
+            rc = _wait(pid, timeout)
+        finally:
+            self.source.write_text(self.original, encoding="utf-8")
+        if rc in (3, 4):  # no live function holds the code (never imported), or the swap
+            # itself failed: judge it in a fresh interpreter
+            return self._fresh(m, index), "fresh (the fork could not apply it)"
+        if rc is None:
+            return "timeout", mode
+        if rc != 0:
+            log.unlink(missing_ok=True)
+        return ("survived" if rc == 0 else "killed"), mode
+
+    def _fresh(self, m: dict[str, Any], index: int) -> str:
+        cmd = self.job["fresh_cmd"]
+        log = self.workdir / f"mutant-{index}.fresh.log"
+        self.source.write_text(m["text"], encoding="utf-8")
+        try:
+            with log.open("wb") as out:
+                try:
+                    proc = subprocess.run(
+                        cmd, cwd=self.job["root"], stdin=subprocess.DEVNULL, stdout=out,
+                        stderr=subprocess.STDOUT, timeout=self.fresh_timeout,
+                        start_new_session=True,
+                    )  # fmt: skip
+                except subprocess.TimeoutExpired:
+                    return "timeout"
+        finally:
+            self.source.write_text(self.original, encoding="utf-8")
+        return "survived" if proc.returncode == 0 else "killed"
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    if _JOB:
+        job = json.loads(Path(_JOB).read_text(encoding="utf-8"))
+        config.pluginmanager.register(MutantJob(job), "nimscore-mutants-job")
+        signal.signal(signal.SIGTERM, _stop)
