@@ -204,10 +204,25 @@ def spin(n):
 
 def unused(x):
     return x + 1
+
+
+def double(x):
+    return 2 * x
 """
 
 CALC_TESTS = """\
-from pkg.calc import Box, clamp, spin
+import pytest
+
+from pkg.calc import Box, clamp, double, spin
+
+
+@pytest.fixture(scope="session")
+def doubled():
+    return double(21)
+
+
+def test_doubled(doubled):
+    assert doubled == 42
 
 
 def test_clamp():
@@ -232,7 +247,8 @@ def test_fork_plugin_judges_each_kind_of_mutant_and_restores_the_file(tmp_path):
     """One pytest process, one collection: a function-body mutant (forked, only the test
     that ran the line), a module constant (patched into the live module), a class body
     (a fresh interpreter), a loop that no longer ends (timeout), a line no test runs
-    (survives without a test), and a mutant with the original's bytecode (equivalent)."""
+    (survives without a test), a mutant with the original's bytecode (equivalent), and a
+    function only a cached session fixture runs (the fixture is set up again)."""
     pkg = tmp_path / "pkg"
     pkg.mkdir()
     (pkg / "__init__.py").write_text("")
@@ -246,6 +262,7 @@ def test_fork_plugin_judges_each_kind_of_mutant_and_restores_the_file(tmp_path):
         ("i += 1", "i -= 1", "timeout", "fork"),
         ("return x + 1", "return x - 1", "survived", "fork"),
         ("return x + 1", "return x +  1", "equivalent", "same bytecode"),
+        ("return 2 * x", "return 3 * x", "killed", "fork"),
     ]
     lines = CALC.splitlines()
     job = {
@@ -276,8 +293,11 @@ def test_fork_plugin_judges_each_kind_of_mutant_and_restores_the_file(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     records = [json.loads(ln) for ln in (tmp_path / "results.jsonl").read_text().splitlines()]
     base, *rest = records
-    assert base["tests"] == 3 and base["spawning"] == 0
+    assert base["tests"] == 4 and base["spawning"] == 0
     assert [(r["outcome"], r["mode"]) for r in rest] == [(o, m) for _, _, o, m in cases]
     assert rest[0]["tests"] == 1  # only test_clamp runs clamp's line
     assert rest[4]["tests"] == 0  # no test runs unused()
+    # double() runs only in a session fixture, set up once, unmutated, before the forks:
+    # the fork that mutates it sets the fixture up again.
+    assert rest[6]["tests"] == 1
     assert calc.read_text() == CALC  # put back after every mutant

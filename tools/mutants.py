@@ -55,6 +55,9 @@ OUTCOMES = (KILLED, SURVIVED, TIMEOUT, EQUIVALENT, UNVIABLE, NOT_RUN)
 # --budget: a time.monotonic() after which no new mutant starts (CLOCK_MONOTONIC is one
 # clock for every process of the machine, so the pytest workers read the same deadline).
 DEADLINE: float | None = None
+# --fresh: every Python mutant in a fresh pytest over all of its file's tests (slow; to check
+# that the fork's test selection decides as the old way does).
+FRESH = False
 
 # Token-level operators: (token type, text) -> replacement.
 _OP_SWAPS = {
@@ -417,6 +420,7 @@ def run_python_file(
         "timeout_factor": timeout_factor,
         "fresh_cmd": _pytest_cmd(tests, rel),
         "deadline": DEADLINE,
+        "fresh": FRESH,
         "mutants": [{"line": m.line, "text": m.text} for m in todo],
     }
     (work / "job.json").write_text(json.dumps(job), encoding="utf-8")
@@ -813,6 +817,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         help="start no mutant after this long; the rest are reported as not run",
     )  # fmt: skip
     p.add_argument(
+        "--fresh", action="store_true",
+        help="no fork: a fresh pytest over all of a file's tests per mutant (to compare)",
+    )  # fmt: skip
+    p.add_argument(
         "--rust-in-place", action="store_true",
         help="cargo mutants --in-place: mutate and build in this tree (CI's clean clone)",
     )  # fmt: skip
@@ -859,8 +867,9 @@ def main(argv: list[str] | None = None) -> int:
         say(f"restored {rel}, which an earlier run left mutated")
     started = dt.datetime.now(dt.timezone.utc)
     t0 = time.monotonic()
-    global DEADLINE
+    global DEADLINE, FRESH
     DEADLINE = None if args.budget is None else t0 + args.budget
+    FRESH = args.fresh
 
     py_jobs = args.python_jobs or (2 if args.python_only or args.rust_outcomes else 1)
 

@@ -27,6 +27,7 @@ exit status is that of the collection.
 from __future__ import annotations
 
 import ast
+import dis
 import gc
 import json
 import multiprocessing.process
@@ -321,22 +322,31 @@ def _code_lines(code: types.CodeType) -> set[int]:
     return lines
 
 
-def _code_names(code: types.CodeType) -> set[str]:
-    names = set(code.co_names)
+_READS = {"LOAD_GLOBAL", "LOAD_NAME", "LOAD_ATTR", "LOAD_METHOD", "LOAD_FROM_DICT_OR_GLOBALS"}
+
+
+def _reading_lines(code: types.CodeType, names: set[str]) -> set[int]:
+    """The lines where ``code`` (or a code nested in it) loads one of ``names``."""
+    lines: set[int] = set()
+    for ins in dis.get_instructions(code):
+        if ins.opname in _READS and ins.argval in names and ins.positions is not None:
+            if ins.positions.lineno is not None:
+                lines.add(ins.positions.lineno)
     for c in code.co_consts:
         if isinstance(c, types.CodeType):
-            names |= _code_names(c)
-    return names
+            lines |= _reading_lines(c, names)
+    return lines
 
 
 def readers(functions: list[types.FunctionType], names: set[str]) -> set[int]:
-    """Lines of the functions that read one of ``names`` (a global, an attribute) or are
-    methods of a class named there."""
+    """The lines that read one of ``names`` (a global, an attribute of that name), and
+    every line of the methods of a class named there."""
     lines: set[int] = set()
     for f in functions:
-        owner = f.__qualname__.split(".")[0]
-        if _code_names(f.__code__) & names or owner in names:
+        if f.__qualname__.split(".")[0] in names:
             lines |= _code_lines(f.__code__)
+        else:
+            lines |= _reading_lines(f.__code__, names)
     return lines
 
 
@@ -519,6 +529,8 @@ class MutantJob:
         self.workdir = Path(job["workdir"])
         self.collect_seconds = 0.0
         self._texts: dict[str, str] = {}
+        # id(fixturedef) -> [fixturedef, lines its setup ran, seconds]: wider-scoped ones
+        self.wide: dict[int, list[Any]] = {}
         self.fresh_timeout = 600.0
 
     # The collection runs traced: a line run while collecting (a parametrize list built
@@ -540,36 +552,16 @@ class MutantJob:
             f.write(json.dumps(record) + "\n")
 
     def _baseline(self, session: pytest.Session) -> dict[str, Any] | None:
-        out = self.workdir / "baseline.json"
-        log = self.workdir / "baseline.log"
+        """Run every test once, unmutated and traced, in this process: the session-scoped
+        fixtures it sets up stay cached, so that each mutant's fork starts with them (a
+        fork whose mutant reaches a fixture's lines sets that fixture up again)."""
         items = list(session.items)
-        pid = os.fork()
-        if pid == 0:  # child
-            code = 3
-            try:
-                os.setpgid(0, 0)
-                _to_log(str(log))
-                code = self._baseline_child(session, items, out)
-            except BaseException:
-                traceback.print_exc()
-            finally:
-                os._exit(code)
-        rc = _wait(pid, float(self.job.get("baseline_timeout", 3600)))
-        if rc != 0:
-            tail = log.read_text(encoding="utf-8", errors="replace")[-4000:]
-            self._emit({"error": f"the unmutated tests do not pass (exit {rc})", "log": tail})
-            return None
-        data: dict[str, Any] = json.loads(out.read_text(encoding="utf-8"))
-        return data
-
-    def _baseline_child(self, session: pytest.Session, items: list[pytest.Item], out: Path) -> int:
         spawns = _Spawns()
         spawns.install()
         per_test: dict[str, set[int]] = {}
-        per_fixture: dict[int, set[int]] = {}
         seconds: dict[str, float] = {}
         tracer = self.tracer
-        job = self
+        wide = self.wide
 
         class Hooks:
             @pytest.hookimpl(hookwrapper=True)
@@ -588,40 +580,82 @@ class MutantJob:
                 if fixturedef.scope == "function":
                     yield
                     return
-                sink = per_fixture.setdefault(id(fixturedef), set())
+                entry = wide.setdefault(id(fixturedef), [fixturedef, set(), 0.0])
+                sink = entry[1]
                 tracer.sinks.append(sink)
+                t0 = time.monotonic()
                 try:
                     yield
                 finally:
+                    entry[2] += time.monotonic() - t0
                     if sink in tracer.sinks:
                         tracer.sinks.remove(sink)
 
-        session.config.pluginmanager.register(Hooks(), "nimscore-mutants-baseline")
+        hooks = Hooks()
+        session.config.pluginmanager.register(hooks, "nimscore-mutants-baseline")
         tracer.start()
-        failed = _run_items(session, items)
-        tracer.stop()
-        del job
+        try:
+            for i, item in enumerate(items):
+                # The last test hands over to the first, not to None: what it tears down
+                # stops at the session, whose fixtures stay set up for the forks.
+                nextitem = items[i + 1] if i + 1 < len(items) else items[0]
+                item.config.hook.pytest_runtest_protocol(item=item, nextitem=nextitem)
+                if session.testsfailed:
+                    break
+        finally:
+            tracer.stop()
+            session.config.pluginmanager.unregister(hooks)
+            spawns.current = None
+        if session.testsfailed:
+            self._emit({"error": "the unmutated tests do not pass", "log": ""})
+            return None
         covered: dict[str, list[int]] = {}
+        cost: dict[str, float] = {}
         for item in items:
             lines = set(per_test.get(item.nodeid, set()))
-            info = getattr(item, "_fixtureinfo", None)
-            for defs in getattr(info, "name2fixturedefs", {}).values():
-                for d in defs:
-                    lines |= per_fixture.get(id(d), set())
+            extra = 0.0
+            for d in self._wide_of(item):
+                entry = wide.get(id(d))
+                if entry is not None:
+                    lines |= entry[1]
+                    if d.scope != "session":  # set up again in a fork that needs it
+                        extra += entry[2]
             covered[item.nodeid] = sorted(lines)
-        out.write_text(
-            json.dumps(
-                {
-                    "covered": covered,
-                    "seconds": seconds,
-                    "spawns": sorted(spawns.tests),
-                    "collection": sorted(self.tracer.collection),
-                    "failed": failed,
-                }
-            ),
-            encoding="utf-8",
-        )
-        return 1 if failed else 0
+            cost[item.nodeid] = seconds.get(item.nodeid, 1.0) + extra
+        return {
+            "covered": covered,
+            "seconds": seconds,
+            "cost": cost,
+            "spawns": sorted(spawns.tests),
+            "collection": sorted(self.tracer.collection),
+        }
+
+    @staticmethod
+    def _wide_of(item: pytest.Item) -> list[Any]:
+        info = getattr(item, "_fixtureinfo", None)
+        return [
+            d
+            for defs in getattr(info, "name2fixturedefs", {}).values()
+            for d in defs
+            if d.scope != "function"
+        ]
+
+    def _invalidate(self, lines: set[int]) -> None:
+        """In a fork: forget every cached wider fixture whose setup ran one of ``lines``
+        (or that uses one forgotten), so that the tests set it up again, mutated."""
+        stale = {k for k, (d, ls, _) in self.wide.items() if ls & lines}
+        changed = True
+        while changed:
+            changed = False
+            names = {self.wide[k][0].argname for k in stale}
+            for k, (d, _, _) in self.wide.items():
+                if k not in stale and set(getattr(d, "argnames", ())) & names:
+                    stale.add(k)
+                    changed = True
+        for k in stale:
+            d = self.wide[k][0]
+            d._finalizers.clear()
+            d.cached_result = None
 
     @pytest.hookimpl(tryfirst=True)
     def pytest_runtestloop(self, session: pytest.Session) -> bool:
@@ -633,6 +667,7 @@ class MutantJob:
             return True
         covered = {k: set(v) for k, v in base["covered"].items()}
         seconds: dict[str, float] = base["seconds"]
+        cost: dict[str, float] = base["cost"]
         spawns = set(base["spawns"])
         at_collection = set(base["collection"])
         spans = statement_spans(self.original)
@@ -653,6 +688,14 @@ class MutantJob:
                 self._emit(
                     {"index": index, "outcome": "not run", "seconds": 0.0,
                      "mode": "budget spent", "tests": 0}
+                )  # fmt: skip
+                continue
+            if self.job.get("fresh"):  # --fresh: the old way for every mutant, to compare
+                t0 = time.monotonic()
+                outcome = self._fresh(m, index)
+                self._emit(
+                    {"index": index, "outcome": outcome, "seconds": time.monotonic() - t0,
+                     "mode": "fresh (--fresh)", "tests": -1}
                 )  # fmt: skip
                 continue
             lo, hi = span_of(int(m["line"]), spans)
@@ -680,26 +723,32 @@ class MutantJob:
                     names = module_value_names(self.original, int(m["line"]))
                     if names is None or imported_elsewhere(self.filename, names):
                         chosen = items
+                        reach = set(range(1, len(self.original.splitlines()) + 1))
                     else:
-                        lines = readers(functions, names)
+                        lines = reach = readers(functions, names)
                         chosen = [
                             it for it in items
                             if covered.get(it.nodeid, set()) & lines or it.nodeid in spawns
                             or self._mentions(it, names)
                         ]  # fmt: skip
                 else:
+                    reach = stmt
                     chosen = [
                         it for it in items
                         if covered.get(it.nodeid, set()) & stmt or it.nodeid in spawns
                     ]  # fmt: skip
+                # The cheapest first (a test's own time and its module fixtures'), so that
+                # a killed mutant is found by the first test that can.
+                chosen.sort(key=lambda it: cost.get(it.nodeid, 1.0))
                 tests = len(chosen)
                 if not chosen:
                     outcome = "survived"
                 else:
-                    budget = sum(seconds.get(it.nodeid, 1.0) for it in chosen)
+                    budget = sum(cost.get(it.nodeid, 1.0) for it in chosen)
+                    budget += sum(e[2] for e in self.wide.values() if e[1] & reach)
                     timeout = factor * budget + floor
                     outcome, mode = self._forked(
-                        session, functions, swaps, m, chosen, timeout, index, mode
+                        session, functions, swaps, m, chosen, reach, timeout, index, mode
                     )
             self._emit(
                 {
@@ -730,6 +779,7 @@ class MutantJob:
         swaps: dict[tuple, types.CodeType],
         m: dict[str, Any],
         chosen: list[pytest.Item],
+        reach: set[int],
         timeout: float,
         index: int,
         mode: str,
@@ -747,6 +797,10 @@ class MutantJob:
                     if not apply_swap(functions, self.original, self.filename, swaps):
                         os.write(2, b"mutants_fork: no live function holds the mutated code\n")
                         os._exit(4)
+                    # From where the baseline left the setup (the first test's module) to
+                    # the first chosen test; then the fixtures the mutant reaches go.
+                    session._setupstate.teardown_exact(chosen[0])
+                    self._invalidate(reach)
                     code = 1 if _run_items(session, chosen) else 0
                 except BaseException:
                     traceback.print_exc()
