@@ -552,70 +552,49 @@ class MutantJob:
             f.write(json.dumps(record) + "\n")
 
     def _baseline(self, session: pytest.Session) -> dict[str, Any] | None:
-        """Run every test once, unmutated and traced, in this process: the session-scoped
-        fixtures it sets up stay cached, so that each mutant's fork starts with them (a
-        fork whose mutant reaches a fixture's lines sets that fixture up again)."""
+        """Run every test unmutated twice: traced in a fork (which test, and which wider
+        fixture, runs which line), then untraced here, where it must pass and where the
+        session-scoped fixtures it sets up stay cached for every mutant's fork (a fork
+        whose mutant reaches a fixture's lines sets that fixture up again). Tracing slows
+        the tests several times; a test that fails only traced (it measures its own wall
+        time) has no coverage to go by and runs against every mutant."""
         items = list(session.items)
-        spawns = _Spawns()
-        spawns.install()
-        per_test: dict[str, set[int]] = {}
-        seconds: dict[str, float] = {}
-        tracer = self.tracer
-        wide = self.wide
-
-        class Hooks:
-            @pytest.hookimpl(hookwrapper=True)
-            def pytest_runtest_protocol(self, item: pytest.Item, nextitem: Any) -> Any:
-                lines = per_test.setdefault(item.nodeid, set())
-                tracer.sinks = [lines]
-                spawns.current = item.nodeid
-                t0 = time.monotonic()
-                yield
-                seconds[item.nodeid] = time.monotonic() - t0
-                tracer.sinks = []
-                spawns.current = None
-
-            @pytest.hookimpl(hookwrapper=True)
-            def pytest_fixture_setup(self, fixturedef: Any, request: Any) -> Any:
-                if fixturedef.scope == "function":
-                    yield
-                    return
-                entry = wide.setdefault(id(fixturedef), [fixturedef, set(), 0.0])
-                sink = entry[1]
-                tracer.sinks.append(sink)
-                t0 = time.monotonic()
-                try:
-                    yield
-                finally:
-                    entry[2] += time.monotonic() - t0
-                    if sink in tracer.sinks:
-                        tracer.sinks.remove(sink)
-
-        hooks = Hooks()
-        session.config.pluginmanager.register(hooks, "nimscore-mutants-baseline")
-        tracer.start()
-        try:
-            for i, item in enumerate(items):
-                # The last test hands over to the first, not to None: what it tears down
-                # stops at the session, whose fixtures stay set up for the forks.
-                nextitem = items[i + 1] if i + 1 < len(items) else items[0]
-                item.config.hook.pytest_runtest_protocol(item=item, nextitem=nextitem)
-                if session.testsfailed:
-                    break
-        finally:
-            tracer.stop()
-            session.config.pluginmanager.unregister(hooks)
-            spawns.current = None
+        out = self.workdir / "baseline.json"
+        log = self.workdir / "baseline.log"
+        pid = os.fork()
+        if pid == 0:  # child: traced
+            code = 3
+            try:
+                os.setpgid(0, 0)
+                _to_log(str(log))
+                self._traced(session, items, out)
+                code = 0
+            except BaseException:
+                traceback.print_exc()
+            finally:
+                os._exit(code)
+        rc = _wait(pid, float(self.job.get("baseline_timeout", 7200)))
+        if rc != 0:
+            tail = log.read_text(encoding="utf-8", errors="replace")[-4000:]
+            self._emit({"error": f"the traced baseline stopped (exit {rc})", "log": tail})
+            return None
+        traced: dict[str, Any] = json.loads(out.read_text(encoding="utf-8"))
+        seconds, fixture_seconds = self._timed(session, items)
         if session.testsfailed:
             self._emit({"error": "the unmutated tests do not pass", "log": ""})
             return None
+        by_id = {id(d): d for item in items for d in self._wide_of(item)}
+        for k, lines in traced["fixtures"].items():
+            d = by_id.get(int(k))
+            if d is not None:
+                self.wide[int(k)] = [d, set(lines), fixture_seconds.get(int(k), 0.0)]
         covered: dict[str, list[int]] = {}
         cost: dict[str, float] = {}
         for item in items:
-            lines = set(per_test.get(item.nodeid, set()))
+            lines = set(traced["tests"].get(item.nodeid, []))
             extra = 0.0
             for d in self._wide_of(item):
-                entry = wide.get(id(d))
+                entry = self.wide.get(id(d))
                 if entry is not None:
                     lines |= entry[1]
                     if d.scope != "session":  # set up again in a fork that needs it
@@ -626,9 +605,97 @@ class MutantJob:
             "covered": covered,
             "seconds": seconds,
             "cost": cost,
-            "spawns": sorted(spawns.tests),
+            "spawns": sorted(set(traced["spawns"]) | set(traced["failed"])),
             "collection": sorted(self.tracer.collection),
         }
+
+    def _traced(self, session: pytest.Session, items: list[pytest.Item], out: Path) -> None:
+        spawns = _Spawns()
+        spawns.install()
+        per_test: dict[str, set[int]] = {}
+        per_fixture: dict[int, set[int]] = {}
+        failed: list[str] = []
+        tracer = self.tracer
+
+        class Hooks:
+            @pytest.hookimpl(hookwrapper=True)
+            def pytest_runtest_protocol(self, item: pytest.Item, nextitem: Any) -> Any:
+                lines = per_test.setdefault(item.nodeid, set())
+                tracer.sinks = [lines]
+                spawns.current = item.nodeid
+                before = session.testsfailed
+                yield
+                if session.testsfailed != before:
+                    failed.append(item.nodeid)
+                tracer.sinks = []
+                spawns.current = None
+
+            @pytest.hookimpl(hookwrapper=True)
+            def pytest_fixture_setup(self, fixturedef: Any, request: Any) -> Any:
+                if fixturedef.scope == "function":
+                    yield
+                    return
+                sink = per_fixture.setdefault(id(fixturedef), set())
+                tracer.sinks.append(sink)
+                try:
+                    yield
+                finally:
+                    if sink in tracer.sinks:
+                        tracer.sinks.remove(sink)
+
+        session.config.pluginmanager.register(Hooks(), "nimscore-mutants-traced")
+        tracer.start()
+        for i, item in enumerate(items):  # every test, past a failure too
+            nextitem = items[i + 1] if i + 1 < len(items) else None
+            item.config.hook.pytest_runtest_protocol(item=item, nextitem=nextitem)
+        tracer.stop()
+        out.write_text(
+            json.dumps(
+                {
+                    "tests": {k: sorted(v) for k, v in per_test.items()},
+                    "fixtures": {str(k): sorted(v) for k, v in per_fixture.items()},
+                    "spawns": sorted(spawns.tests),
+                    "failed": failed,
+                }
+            ),
+            encoding="utf-8",
+        )
+
+    def _timed(
+        self, session: pytest.Session, items: list[pytest.Item]
+    ) -> tuple[dict[str, float], dict[int, float]]:
+        """The untraced run: each test's time and each wider fixture's setup time."""
+        seconds: dict[str, float] = {}
+        fixture_seconds: dict[int, float] = {}
+
+        class Hooks:
+            @pytest.hookimpl(hookwrapper=True)
+            def pytest_runtest_protocol(self, item: pytest.Item, nextitem: Any) -> Any:
+                t0 = time.monotonic()
+                yield
+                seconds[item.nodeid] = time.monotonic() - t0
+
+            @pytest.hookimpl(hookwrapper=True)
+            def pytest_fixture_setup(self, fixturedef: Any, request: Any) -> Any:
+                t0 = time.monotonic()
+                yield
+                if fixturedef.scope != "function":
+                    k = id(fixturedef)
+                    fixture_seconds[k] = fixture_seconds.get(k, 0.0) + time.monotonic() - t0
+
+        hooks = Hooks()
+        session.config.pluginmanager.register(hooks, "nimscore-mutants-timed")
+        try:
+            for i, item in enumerate(items):
+                # The last test hands over to the first, not to None: what it tears down
+                # stops at the session, whose fixtures stay set up for the forks.
+                nextitem = items[i + 1] if i + 1 < len(items) else items[0]
+                item.config.hook.pytest_runtest_protocol(item=item, nextitem=nextitem)
+                if session.testsfailed:
+                    break
+        finally:
+            session.config.pluginmanager.unregister(hooks)
+        return seconds, fixture_seconds
 
     @staticmethod
     def _wide_of(item: pytest.Item) -> list[Any]:
