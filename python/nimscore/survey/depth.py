@@ -105,7 +105,12 @@ OnPing = Callable[[PingResultRecord, str, float, float], None]
 
 
 def choose_setting(expected_m: float) -> int:
-    """Smallest range setting that holds ``expected_m`` with a 25% + 0.5 m margin."""
+    """Smallest range setting that holds ``expected_m`` with a 25% + 0.5 m margin.
+
+    A depth not known (NaN) or beyond every setting takes the longest range.
+    """
+    if math.isnan(expected_m):
+        return RANGES_M[-1]
     need = 1.25 * max(expected_m, 0.0) + 0.5
     return next((r for r in RANGES_M if r >= need), RANGES_M[-1])
 
