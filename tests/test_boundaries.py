@@ -474,6 +474,19 @@ def test_choose_setting_takes_a_setting_exactly_at_the_needed_range() -> None:
     assert choose_setting(3.61) == 10
 
 
+def test_choose_setting_takes_the_longest_range_for_a_depth_not_known() -> None:
+    """Rule: NaN (no depth known yet) and a depth beyond every setting take the 852's
+    longest range, 50 m (devices.md: 5, 10, 20, 30, 40, 50 m); a negative one counts as 0,
+    which needs 0.5 m: the 5 m setting. 39.6 m needs 50 m exactly; 39.61 m needs more."""
+    from nimscore.survey.depth import choose_setting
+
+    assert choose_setting(float("nan")) == 50
+    assert choose_setting(float("inf")) == 50
+    assert choose_setting(39.6) == 50
+    assert choose_setting(1e6) == 50
+    assert choose_setting(-3.0) == 5
+
+
 def _echo_pings(with_bed: int, without: int) -> np.ndarray:
     """Pings at the 10 m setting: `with_bed` with a strong return at samples 150-152
     (the module's own doctest bed), `without` all zero (no echo at all)."""
