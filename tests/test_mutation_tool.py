@@ -238,6 +238,10 @@ def test_box():
 """
 
 
+OTHER = "def triple(x):\n    return 3 * x\n"
+OTHER_TESTS = "from pkg.other import triple\n\n\ndef test_triple():\n    assert triple(2) == 6\n"
+
+
 def _mutate(text, old, new):
     assert text.count(old) == 1
     return text.replace(old, new)
@@ -266,12 +270,15 @@ def test_fork_plugin_judges_each_kind_of_mutant_and_restores_the_file(tmp_path):
     ]
     lines = CALC.splitlines()
     job = {
-        "source": str(calc),
         "root": str(tmp_path),
         "results": str(tmp_path / "results.jsonl"),
         "workdir": str(tmp_path),
         "timeout_factor": 2.0,
         "timeout_floor": 1.0,
+        "sources": [],
+    }
+    source = {
+        "source": str(calc),
         "fresh_cmd": [sys.executable, "-m", "pytest", "-x", "-q", "test_calc.py"],
         "mutants": [
             {"line": next(i for i, ln in enumerate(lines, 1) if old in ln), "text": text}
@@ -280,6 +287,18 @@ def test_fork_plugin_judges_each_kind_of_mutant_and_restores_the_file(tmp_path):
             )
         ],
     }
+    # A second file with its own test: one worker, one collection and one baseline for both.
+    other = pkg / "other.py"
+    other.write_text(OTHER)
+    (tmp_path / "test_other.py").write_text(OTHER_TESTS)
+    job["sources"] = [
+        source,
+        {
+            "source": str(other),
+            "fresh_cmd": [sys.executable, "-m", "pytest", "-x", "-q", "test_other.py"],
+            "mutants": [{"line": 2, "text": _mutate(OTHER, "3 * x", "4 * x")}],
+        },
+    ]
     (tmp_path / "job.json").write_text(json.dumps(job))
     env = dict(os.environ)
     env["NIMSCORE_MUTANTS_JOB"] = str(tmp_path / "job.json")
@@ -287,13 +306,16 @@ def test_fork_plugin_judges_each_kind_of_mutant_and_restores_the_file(tmp_path):
     env["PYTHONDONTWRITEBYTECODE"] = "1"
     proc = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "mutants_fork",
-         "test_calc.py"],
+         "test_calc.py", "test_other.py"],
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout + proc.stderr
     records = [json.loads(ln) for ln in (tmp_path / "results.jsonl").read_text().splitlines()]
-    base, *rest = records
-    assert base["tests"] == 4 and base["spawning"] == 0
+    base, *rest, last = records
+    assert base["tests"] == 5 and base["spawning"] == 0
+    assert [r["file"] for r in rest] == [0] * len(cases)
+    assert (last["file"], last["outcome"], last["tests"]) == (1, "killed", 1)
+    assert other.read_text() == OTHER
     assert [(r["outcome"], r["mode"]) for r in rest] == [(o, m) for _, _, o, m in cases]
     assert rest[0]["tests"] == 1  # only test_clamp runs clamp's line
     assert rest[4]["tests"] == 0  # no test runs unused()

@@ -374,60 +374,71 @@ def _run_tests(
     return proc.returncode, time.monotonic() - t0
 
 
-def _fork_cmd(tests: list[str], source: str) -> list[str]:
+def _fork_cmd(tests: list[str], sources: list[str]) -> list[str]:
     """pytest with the fork plugin (tools/mutants_fork.py): collect once, fork per mutant."""
     return [
         sys.executable, "-m", "pytest", "-q", "--no-header", "-p", "no:cacheprovider",
-        "-p", "mutants_fork", *tests, "--doctest-modules", source,
+        "-p", "mutants_fork", *tests, "--doctest-modules", *sources,
     ]  # fmt: skip
 
 
-def run_python_file(
+def run_python_group(
     module: str,
-    rel: str,
+    files: list[tuple[str, list[Mutant]]],
     tests: list[str],
-    mutants: list[Mutant],
     timeout_factor: float,
     equivalents: list[dict[str, str]],
     env: dict[str, str],
 ) -> list[Result]:
-    """One file's mutants through one pytest process with the fork plugin.
+    """The mutants of files that share a test list, through one pytest process with the
+    fork plugin: one collection and one unmutated baseline for all of them.
 
-    The plugin rewrites the file for each mutant and puts it back; the journal keeps the
-    original in case this process is killed, and the file is checked byte for byte after.
+    The plugin rewrites a file for each of its mutants and puts it back; the journal keeps
+    the originals in case this process is killed, and each file is checked byte for byte
+    after.
     """
     results: list[Result] = []
-    todo: list[Mutant] = []
-    for m in mutants:
-        if is_equivalent(m, equivalents):
-            results.append(Result(module, "python", m, EQUIVALENT))
-        else:
-            todo.append(m)
+    todo: list[tuple[str, list[Mutant]]] = []
+    for rel, mutants in files:
+        mine = []
+        for m in mutants:
+            if is_equivalent(m, equivalents):
+                results.append(Result(module, "python", m, EQUIVALENT))
+            else:
+                mine.append(m)
+        if mine:
+            todo.append((rel, mine))
     if not todo:
         return results
     if DEADLINE is not None and time.monotonic() > DEADLINE:
-        return results + [Result(module, "python", m, NOT_RUN) for m in todo]
-    path = ROOT / rel
-    original = path.read_bytes()
-    journal = _journal(rel)
-    journal.write_bytes(original)
+        return results + [Result(module, "python", m, NOT_RUN) for _, ms in todo for m in ms]
+    originals = {rel: (ROOT / rel).read_bytes() for rel, _ in todo}
+    for rel, data in originals.items():
+        _journal(rel).write_bytes(data)
     work = Path(tempfile.mkdtemp(prefix="nimscore-mutants-"))
     job = {
-        "source": str(path),
         "root": str(ROOT),
         "results": str(work / "results.jsonl"),
         "workdir": str(work),
         "timeout_factor": timeout_factor,
-        "fresh_cmd": _pytest_cmd(tests, rel),
         "deadline": DEADLINE,
         "fresh": FRESH,
-        "mutants": [{"line": m.line, "text": m.text} for m in todo],
+        "sources": [
+            {
+                "source": str(ROOT / rel),
+                "fresh_cmd": _pytest_cmd(tests, rel),
+                "mutants": [{"line": m.line, "text": m.text} for m in ms],
+            }
+            for rel, ms in todo
+        ],
     }
     (work / "job.json").write_text(json.dumps(job), encoding="utf-8")
     wenv = dict(env)
     wenv["NIMSCORE_MUTANTS_JOB"] = str(work / "job.json")
     wenv["PYTHONPATH"] = str(ROOT / "tools") + os.pathsep + wenv.get("PYTHONPATH", "")
-    cmd = _fork_cmd(tests, rel)
+    cmd = _fork_cmd(tests, [rel for rel, _ in todo])
+    total = sum(len(ms) for _, ms in todo)
+    names = ", ".join(rel for rel, _ in todo)
     done = 0
     t0 = time.monotonic()
     proc: subprocess.Popen | None = None
@@ -438,7 +449,6 @@ def run_python_file(
                 stderr=subprocess.STDOUT, start_new_session=True,
             )  # fmt: skip
             _CHILDREN.append(proc)
-            records: list[dict] = []
             while True:
                 finished = proc.poll() is not None
                 records = _read_records(work / "results.jsonl")
@@ -446,39 +456,43 @@ def run_python_file(
                     done += 1
                     if "error" in r:
                         raise SystemExit(
-                            f"{r.get('log', '')}\n{rel}: {r['error']}: {shlex.join(cmd)}"
+                            f"{r.get('log', '')}\n{names}: {r['error']}: {shlex.join(cmd)}"
                         )
                     if "baseline" in r:
                         say(
-                            f"[{module}] {rel}: baseline {r['baseline']:.1f} s over "
+                            f"[{module}] {names}: baseline {r['baseline']:.1f} s over "
                             f"{r['tests']} tests ({r['spawning']} start a process)"
                         )
                         continue
-                    m = todo[r["index"]]
+                    rel, ms = todo[r["file"]]
+                    m = ms[r["index"]]
                     results.append(Result(module, "python", m, r["outcome"], r["seconds"]))
                     say(
-                        f"  {r['index'] + 1}/{len(todo)} {rel}:{m.line} {m.mutation}: "
+                        f"  {r['index'] + 1}/{len(ms)} {rel}:{m.line} {m.mutation}: "
                         f"{r['outcome']} ({r['seconds']:.1f} s, {r['mode']}, "
                         f"{r['tests'] if r['tests'] >= 0 else 'all'} tests)"
                     )
                 if finished:
                     break
                 time.sleep(0.2)
-        if proc.returncode != 0 or len(results) < len(mutants):
+        got = done - 1  # the first record is the baseline's
+        if proc.returncode != 0 or got < total:
             tail = (work / "worker.log").read_text(encoding="utf-8", errors="replace")[-3000:]
             raise SystemExit(
-                f"{tail}\n{rel}: the mutation worker stopped (exit {proc.returncode}) after "
-                f"{len(results)} of {len(mutants)} mutants: {shlex.join(cmd)}"
+                f"{tail}\n{names}: the mutation worker stopped (exit {proc.returncode}) "
+                f"after {got} of {total} mutants: {shlex.join(cmd)}"
             )
     finally:
         if proc is not None and proc.poll() is None:  # stopped: the worker kills its fork
             proc.terminate()
             proc.wait(timeout=60)
-        if path.read_bytes() != original:
-            path.write_bytes(original)
-        journal.unlink(missing_ok=True)
+        for rel, data in originals.items():
+            path = ROOT / rel
+            if path.read_bytes() != data:
+                path.write_bytes(data)
+            _journal(rel).unlink(missing_ok=True)
         shutil.rmtree(work, ignore_errors=True)
-    say(f"[{module}] {rel}: {len(todo)} mutants in {time.monotonic() - t0:.0f} s")
+    say(f"[{module}] {names}: {total} mutants in {time.monotonic() - t0:.0f} s")
     return results
 
 
@@ -514,8 +528,16 @@ def run_python(
         say(f"[{module}] {rel}: {len(mutants)} mutants")
         if mutants:
             todo.append((module, rel, tests, mutants))
-    # The biggest files first, so that the last one to finish is a small one.
-    todo.sort(key=lambda t: -len(t[3]))
+    # Files with the same tests share one worker (one collection, one baseline).
+    groups: dict[tuple[str, tuple[str, ...]], list[tuple[str, list[Mutant]]]] = {}
+    for module, rel, tests, mutants in todo:
+        groups.setdefault((module, tuple(tests)), []).append((rel, mutants))
+    # The biggest groups first, so that the last one to finish is a small one; under a
+    # --budget the smallest first, so that as many as can be are run to the end.
+    order = sorted(
+        groups.items(),
+        key=lambda g: (1 if DEADLINE is not None else -1) * sum(len(ms) for _, ms in g[1]),
+    )
     results: list[Result] = []
     # Not a `with` block: its exit would wait for the running files before a SIGTERM's
     # SystemExit could stop their workers.
@@ -523,9 +545,9 @@ def run_python(
     try:
         futures = [
             pool.submit(
-                run_python_file, module, rel, tests, mutants, timeout_factor, equivalents, env
+                run_python_group, module, files, list(tests), timeout_factor, equivalents, env
             )
-            for module, rel, tests, mutants in todo
+            for (module, tests), files in order
         ]
         for f in futures:
             results += f.result()

@@ -405,26 +405,37 @@ def span_of(line: int, spans: list[tuple[int, int]]) -> tuple[int, int]:
 # --------------------------------------------------------------------------- tracing
 
 
-class Tracer:
-    """Lines of one file run while each test (and each wider fixture) is set up or runs."""
+# A traced line is kept as one int: the file's index in the job times LINE_BASE, plus the
+# line number.
+LINE_BASE = 1_000_000
 
-    def __init__(self, filename: str) -> None:
-        self.filename = filename
+
+class Tracer:
+    """Lines of the job's files run while each test (and each wider fixture) is set up or
+    runs, each as ``index * LINE_BASE + line``."""
+
+    def __init__(self, filenames: list[str]) -> None:
+        self.index = {f: i for i, f in enumerate(filenames)}
         self.sinks: list[set[int]] = []
         self.collection: set[int] = set()
+        self._locals = [self._make_local(i * LINE_BASE) for i in range(len(filenames))]
 
-    def _local(self, frame: types.FrameType, event: str, arg: Any) -> Any:
-        if event == "line":
-            for sink in self.sinks:
-                sink.add(frame.f_lineno)
-        return self._local
+    def _make_local(self, offset: int) -> Any:
+        def local(frame: types.FrameType, event: str, arg: Any) -> Any:
+            if event == "line":
+                for sink in self.sinks:
+                    sink.add(offset + frame.f_lineno)
+            return local
+
+        return local
 
     def _global(self, frame: types.FrameType, event: str, arg: Any) -> Any:
-        if frame.f_code.co_filename == self.filename:
-            for sink in self.sinks:
-                sink.add(frame.f_lineno)
-            return self._local
-        return None
+        i = self.index.get(frame.f_code.co_filename)
+        if i is None:
+            return None
+        for sink in self.sinks:
+            sink.add(i * LINE_BASE + frame.f_lineno)
+        return self._locals[i]
 
     def start(self) -> None:
         sys.settrace(self._global)
@@ -521,10 +532,11 @@ def _wait(pid: int, timeout: float) -> int | None:
 class MutantJob:
     def __init__(self, job: dict[str, Any]) -> None:
         self.job = job
-        self.source = Path(job["source"]).resolve()
-        self.filename = str(self.source)
-        self.original = self.source.read_text(encoding="utf-8")
-        self.tracer = Tracer(self.filename)
+        self.sources: list[dict[str, Any]] = job["sources"]
+        self.filenames = [str(Path(src["source"]).resolve()) for src in self.sources]
+        self.originals = [Path(f).read_text(encoding="utf-8") for f in self.filenames]
+        self.tracer = Tracer(self.filenames)
+        self._use(0)
         self.results = Path(job["results"])
         self.workdir = Path(job["workdir"])
         self.collect_seconds = 0.0
@@ -532,6 +544,19 @@ class MutantJob:
         # id(fixturedef) -> [fixturedef, lines its setup ran, seconds]: wider-scoped ones
         self.wide: dict[int, list[Any]] = {}
         self.fresh_timeout = 600.0
+
+    def _use(self, k: int) -> None:
+        """Make the job's ``k``-th file the one under mutation."""
+        self.k = k
+        self.offset = k * LINE_BASE
+        self.source = Path(self.filenames[k])
+        self.filename = self.filenames[k]
+        self.original = self.originals[k]
+        self.fresh_cmd: list[str] = self.sources[k]["fresh_cmd"]
+
+    def _mine(self, lines: set[int]) -> set[int]:
+        """The lines of ``lines`` in the file under mutation, as its own line numbers."""
+        return {x - self.offset for x in lines if self.offset <= x < self.offset + LINE_BASE}
 
     # The collection runs traced: a line run while collecting (a parametrize list built
     # with the code under test) is fixed before any fork, so its mutants run fresh.
@@ -548,6 +573,8 @@ class MutantJob:
             self.collect_seconds = time.monotonic() - t0
 
     def _emit(self, record: dict[str, Any]) -> None:
+        if "index" in record:
+            record["file"] = self.k
         with self.results.open("a", encoding="utf-8") as f:
             f.write(json.dumps(record) + "\n")
 
@@ -732,25 +759,33 @@ class MutantJob:
         base = self._baseline(session)
         if base is None:
             return True
-        covered = {k: set(v) for k, v in base["covered"].items()}
         seconds: dict[str, float] = base["seconds"]
-        cost: dict[str, float] = base["cost"]
-        spawns = set(base["spawns"])
-        at_collection = set(base["collection"])
-        spans = statement_spans(self.original)
-        functions = live_functions(self.filename)
         factor = float(self.job["timeout_factor"])
-        floor = float(self.job.get("timeout_floor", 10.0))  # a fork's own start, at most
         self.fresh_timeout = factor * (sum(seconds.values()) + self.collect_seconds + 5.0) + 30.0
         self._emit(
             {
                 "baseline": sum(seconds.values()),
                 "tests": len(items),
-                "spawning": len(spawns),
+                "spawning": len(base["spawns"]),
             }
         )
+        for k in range(len(self.sources)):
+            self._use(k)
+            self._run_file(session, items, base)
+        return True
+
+    def _run_file(self, session: pytest.Session, items: list[pytest.Item], base: dict) -> None:
+        """Every mutant of the file under mutation (``_use``)."""
+        covered = {t: self._mine(set(v)) for t, v in base["covered"].items()}
+        cost: dict[str, float] = base["cost"]
+        spawns = set(base["spawns"])
+        at_collection = self._mine(set(base["collection"]))
+        spans = statement_spans(self.original)
+        functions = live_functions(self.filename)
+        factor = float(self.job["timeout_factor"])
+        floor = float(self.job.get("timeout_floor", 10.0))  # a fork's own start, at most
         deadline = self.job.get("deadline")
-        for index, m in enumerate(self.job["mutants"]):
+        for index, m in enumerate(self.sources[self.k]["mutants"]):
             if deadline is not None and time.monotonic() > deadline:  # --budget spent
                 self._emit(
                     {"index": index, "outcome": "not run", "seconds": 0.0,
@@ -812,6 +847,7 @@ class MutantJob:
                     outcome = "survived"
                 else:
                     budget = sum(cost.get(it.nodeid, 1.0) for it in chosen)
+                    reach = {self.offset + x for x in reach}
                     budget += sum(e[2] for e in self.wide.values() if e[1] & reach)
                     timeout = factor * budget + floor
                     outcome, mode = self._forked(
@@ -826,7 +862,6 @@ class MutantJob:
                     "tests": tests,
                 }
             )
-        return True
 
     def _mentions(self, item: pytest.Item, names: set[str]) -> bool:
         """Whether the test's own file names one of ``names`` (it imports or reads it)."""
@@ -886,7 +921,7 @@ class MutantJob:
         return ("survived" if rc == 0 else "killed"), mode
 
     def _fresh(self, m: dict[str, Any], index: int) -> str:
-        cmd = self.job["fresh_cmd"]
+        cmd = self.fresh_cmd
         log = self.workdir / f"mutant-{index}.fresh.log"
         self.source.write_text(m["text"], encoding="utf-8")
         try:
