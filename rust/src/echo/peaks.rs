@@ -403,6 +403,169 @@ mod tests {
         assert_eq!(out, vec![30]);
     }
 
+    #[test]
+    fn a_rising_or_falling_slope_is_not_a_maximum() {
+        let mut out = Vec::new();
+        // Each sample of a slope is above one neighbour and below the other.
+        local_maxima_into(&[0.0, 1.0, 2.0, 3.0, 1.0], &mut out);
+        assert_eq!(out, vec![3]);
+        local_maxima_into(&[3.0, 2.0, 1.0, 0.0, 1.0, 0.5], &mut out);
+        assert_eq!(out, vec![4]);
+    }
+
+    #[test]
+    fn three_samples_are_enough_for_a_maximum_and_fewer_give_none() {
+        let mut out = vec![99];
+        local_maxima_into(&[0.0, 1.0, 0.0], &mut out);
+        assert_eq!(out, vec![1]);
+        for x in [&[][..], &[1.0], &[0.0, 1.0]] {
+            local_maxima_into(x, &mut out);
+            assert!(out.is_empty(), "{x:?}");
+        }
+    }
+
+    #[test]
+    fn an_open_end_counts_only_a_strict_rise_into_the_last_sample() {
+        let mut out = Vec::new();
+        // One sample: no left neighbour, no maximum.
+        local_maxima_open_end_into(&[5.0], &mut out);
+        assert!(out.is_empty());
+        local_maxima_open_end_into(&[], &mut out);
+        assert!(out.is_empty());
+        // A flat end is not a rise.
+        local_maxima_open_end_into(&[0.0, 2.0, 1.0, 1.0], &mut out);
+        assert_eq!(out, vec![1]);
+        // The last sample is judged against its own left neighbour (3), not
+        // against the higher sample in the middle (5).
+        local_maxima_open_end_into(&[0.0, 1.0, 5.0, 3.0, 4.0], &mut out);
+        assert_eq!(out, vec![2, 4]);
+        local_maxima_open_end_into(&[0.0, 1.0], &mut out);
+        assert_eq!(out, vec![1]);
+    }
+
+    #[test]
+    fn nn_pairs_exactly_the_window_apart_are_both_kept() {
+        let s = [0.0, 5.0, 0.0, 0.0, 0.0, 0.0, 7.0, 0.0];
+        let (mut r, mut out) = (Vec::new(), Vec::new());
+        nn_filter_into(&s, &[1, 6], 5.0, 0, &mut r, &mut out);
+        assert_eq!(out, vec![1, 6]); // 6 - 1 = 5 is not closer than 5
+        nn_filter_into(&s, &[1, 6], 5.5, 0, &mut r, &mut out);
+        assert_eq!(out, vec![6]);
+    }
+
+    #[test]
+    fn nn_judges_the_gap_between_maxima_not_their_sum_or_ratio() {
+        let mut s = vec![0.0; 40];
+        s[10] = 3.0;
+        s[12] = 2.0;
+        s[30] = 1.0;
+        let (mut r, mut out) = (Vec::new(), Vec::new());
+        // 12 - 10 = 2 < 5: the weaker 12 goes (10 + 12 = 22 would not be close).
+        nn_filter_into(&s, &[10, 12], 5.0, 0, &mut r, &mut out);
+        assert_eq!(out, vec![10]);
+        // 30 - 10 = 20 >= 5: both stay (30 / 10 = 3 would be close).
+        nn_filter_into(&s, &[10, 30], 5.0, 0, &mut r, &mut out);
+        assert_eq!(out, vec![10, 30]);
+    }
+
+    #[test]
+    fn nn_keeps_the_stronger_of_a_close_pair_and_the_later_of_a_tie() {
+        let (mut r, mut out) = (Vec::new(), Vec::new());
+        // Earlier stronger: the later goes.
+        nn_filter_into(&[0.0, 7.0, 0.0, 5.0], &[1, 3], 5.0, 0, &mut r, &mut out);
+        assert_eq!(out, vec![1]);
+        // Later stronger: the earlier goes.
+        nn_filter_into(&[0.0, 5.0, 0.0, 7.0], &[1, 3], 5.0, 0, &mut r, &mut out);
+        assert_eq!(out, vec![3]);
+        // A tie: `signal[a] > signal[b]` fails, so the earlier goes.
+        nn_filter_into(&[0.0, 5.0, 0.0, 5.0], &[1, 3], 5.0, 0, &mut r, &mut out);
+        assert_eq!(out, vec![3]);
+    }
+
+    #[test]
+    fn multiple_filter_removes_a_weaker_maximum_at_twice_a_survivor() {
+        // floor 2, window 1, rel 2, multiples up to 2. Maximum 10 stands 6
+        // above the floor; 20 = 2 * 10 stands 3 above it, and 6 >= 2 * (2 - 1)
+        // * 3 (exactly), so 20 goes.
+        let mut s = vec![2.0; 40];
+        s[10] = 8.0;
+        s[20] = 5.0;
+        let mut out = vec![99];
+        multiple_filter_into(&s, 2.0, &[10, 20], (1.0, 2.0, 2), &mut out);
+        assert_eq!(out, vec![10]);
+        // 12 is 8 from 2 * 10, farther than the window: kept however weak.
+        s[12] = 3.0;
+        multiple_filter_into(&s, 2.0, &[10, 12], (1.0, 2.0, 2), &mut out);
+        assert_eq!(out, vec![10, 12]);
+        // A lone maximum is kept.
+        multiple_filter_into(&s, 2.0, &[20], (1.0, 2.0, 2), &mut out);
+        assert_eq!(out, vec![20]);
+    }
+
+    #[test]
+    fn multiple_filter_asks_more_of_the_survivor_at_higher_multiples() {
+        // floor 4, window 1, rel 2, multiples up to 3. 30 = 3 * 10; 10 stands
+        // 6 above the floor, 30 stands 2 above it, and q = 3 needs
+        // 6 >= 2 * (3 - 1) * 2 = 8: not met, so 30 is kept.
+        let mut s = vec![4.0; 40];
+        s[10] = 10.0;
+        s[30] = 6.0;
+        let mut out = Vec::new();
+        multiple_filter_into(&s, 4.0, &[10, 30], (1.0, 2.0, 3), &mut out);
+        assert_eq!(out, vec![10, 30]);
+        // At 1.5 above the floor, 6 >= 2 * 2 * 1.5 = 6 holds: 30 goes.
+        s[30] = 5.5;
+        multiple_filter_into(&s, 4.0, &[10, 30], (1.0, 2.0, 3), &mut out);
+        assert_eq!(out, vec![10]);
+        // With multiples only up to 2, 30 is no multiple of 10.
+        multiple_filter_into(&s, 4.0, &[10, 30], (1.0, 2.0, 2), &mut out);
+        assert_eq!(out, vec![10, 30]);
+    }
+
+    #[test]
+    fn user_maxima_must_be_in_the_signal_and_strictly_ascending() {
+        assert_eq!(
+            check_maxima("m", &[0, 3, 7], Some(8)).unwrap(),
+            vec![0, 3, 7]
+        );
+        assert_eq!(check_maxima("m", &[2, 5], None).unwrap(), vec![2, 5]);
+        assert!(check_maxima("m", &[], Some(0)).unwrap().is_empty());
+        for (bad, len) in [
+            (&[-1][..], None),
+            (&[-1], Some(8)),
+            (&[0, 8], Some(8)), // 8 is one past the end
+            (&[3, 3], None),
+            (&[4, 3], Some(8)),
+        ] {
+            assert!(
+                matches!(
+                    check_maxima("m", bad, len),
+                    Err(CoreError::OutOfRange { arg: "m", .. })
+                ),
+                "{bad:?} {len:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn checked_filters_give_the_filters_results() {
+        let s = [
+            0.0, 5.0, 0.0, 7.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 4.0, 0.0,
+        ];
+        assert_eq!(local_maxima(&s).unwrap(), vec![1, 3, 13]);
+        assert_eq!(nn_filter(&s, &[1, 3, 13], 5.0, 0).unwrap(), vec![3, 13]);
+        assert_eq!(
+            mr_filter(&[10, 30, 50, 61], &[20.0], 1.5).unwrap(),
+            vec![10, 61]
+        );
+        assert_eq!(er_filter(&[10, 30, 50], 32.0, 2.0).unwrap(), vec![30]);
+        assert!(local_maxima(&[0.0, f64::NAN, 0.0]).is_err());
+        assert!(nn_filter(&s, &[1, 15], 5.0, 0).is_err()); // 15 is past the end
+        assert!(nn_filter(&s, &[1, 3], -1.0, 0).is_err());
+        assert!(mr_filter(&[3, 1], &[20.0], 1.5).is_err());
+        assert!(er_filter(&[10], f64::INFINITY, 2.0).is_err());
+    }
+
     /// A small deterministic generator (xorshift), so the tests need no crate.
     struct Rng(u64);
     impl Rng {
