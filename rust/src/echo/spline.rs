@@ -412,6 +412,284 @@ mod tests {
         }
     }
 
+    /// The test signal of the reference comparisons: `i * 7 % 11 - 0.3 i`.
+    fn zigzag(n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|i| (i * 7 % 11) as f64 - 0.3 * i as f64)
+            .collect()
+    }
+
+    fn assert_close(got: &[f64], want: &[f64], what: &str) {
+        assert_eq!(got.len(), want.len(), "{what}");
+        for (i, (a, b)) in got.iter().zip(want).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-12 * b.abs().max(1.0),
+                "{what}[{i}]: {a} vs {b}"
+            );
+        }
+    }
+
+    #[test]
+    fn coefficients_match_the_reference_at_every_short_length() {
+        // nimscore.reference.spline.spline_coefficients(zigzag(n), 20.0): lengths
+        // 2 to 8 take both parities of the two-samples-a-step passes and both
+        // of their odd-sample tails.
+        let want: [&[f64]; 7] = [
+            &[1.847132716079805, 2.1991146897077933],
+            &[2.167742549640101, 2.38478767146679, 2.6348752914975218],
+            &[
+                3.73303529845191,
+                4.115472377935966,
+                4.509828021828227,
+                5.019662962964311,
+            ],
+            &[
+                4.113656986823306,
+                4.452375245820971,
+                4.780757143098908,
+                5.147825671721826,
+                5.483243579004941,
+            ],
+            &[
+                4.080300645135716,
+                4.251669694863464,
+                4.323483353837199,
+                4.335941669362814,
+                4.2335651489164094,
+                4.200034173472377,
+            ],
+            &[
+                4.220966808769399,
+                4.480987652004189,
+                4.701708436557938,
+                4.89661604489739,
+                4.964327047463177,
+                5.014687184165845,
+                5.149470433091639,
+            ],
+            &[
+                4.221335678211281,
+                4.446778889756497,
+                4.614716113552052,
+                4.729404910446874,
+                4.684810772503132,
+                4.594756304050969,
+                4.579202406882944,
+                4.552751329495031,
+            ],
+        ];
+        for (k, want) in want.iter().enumerate() {
+            let n = k + 2;
+            let x = zigzag(n);
+            assert_close(
+                &spline_coefficients(&x, 20.0).unwrap(),
+                want,
+                &format!("n={n}"),
+            );
+            // A filter tabulated for exactly n samples (table cut at n + 3) agrees.
+            let f = SmoothingFilter::new(20.0, n).unwrap();
+            let (mut work, mut out) = (vec![0.0; n], vec![0.0; n]);
+            f.coefficients_into(&x, &mut work, &mut out);
+            assert_close(&out, want, &format!("table for n={n}"));
+        }
+        assert_eq!(spline_coefficients(&[3.5], 20.0).unwrap(), vec![3.5]);
+    }
+
+    #[test]
+    fn a_signal_longer_than_the_filter_table_matches_the_reference() {
+        // lam = 0.05 has rho = 0.228, so its table stops at 48 terms: 60 samples
+        // run past it in the start sums and the end sums. Reference values
+        // (nimscore.reference.spline) at samples 0, 1, 2, 30, 57, 58, 59.
+        let x = zigzag(60);
+        let at = [0, 1, 2, 30, 57, 58, 59];
+        let coef = [
+            -0.4780480123306386,
+            -0.2030844991369099,
+            2.5858289704924147,
+            -8.194447936324568,
+            -13.723350223486467,
+            -7.400882495879884,
+            -11.668376193458228,
+        ];
+        let smoothed = [
+            -0.43222076013168376,
+            0.21590716026902276,
+            3.30068048690205,
+            -6.263639443854107,
+            -12.078332758997663,
+            -9.165876066744039,
+            -10.957127243861837,
+        ];
+        let c = spline_coefficients(&x, 0.05).unwrap();
+        let y = smooth(&x, 0.05).unwrap();
+        let f = cached_filter(0.05).unwrap();
+        let (mut work, mut coef2, mut y2) = (vec![0.0; 60], vec![0.0; 60], vec![0.0; 60]);
+        f.smooth_into(&x, &mut work, &mut coef2, &mut y2);
+        let pick = |v: &[f64]| at.iter().map(|&i| v[i]).collect::<Vec<_>>();
+        assert_close(&pick(&c), &coef, "coefficients");
+        assert_close(&pick(&y), &smoothed, "smooth");
+        assert_close(&pick(&coef2), &coef, "smooth_into's coefficients");
+        assert_close(&pick(&y2), &smoothed, "smooth_into");
+    }
+
+    #[test]
+    fn smooth_matches_the_reference() {
+        // nimscore.reference.spline.smooth(zigzag(5), 20.0).
+        let want = [
+            4.1701100299895835,
+            4.450652518867683,
+            4.787204914989738,
+            5.142550568165192,
+            5.427340594457755,
+        ];
+        assert_close(&smooth(&zigzag(5), 20.0).unwrap(), &want, "smooth");
+    }
+
+    #[test]
+    fn evaluation_weighs_neighbours_one_four_one_with_clipped_ends() {
+        // (c[i-1] + 4 c[i] + c[i+1]) / 6, the ends repeating their own coefficient.
+        let mut out = vec![0.0; 4];
+        evaluate_into(&[1.0, 2.0, 4.0, 8.0], &mut out);
+        let want = [7.0 / 6.0, 13.0 / 6.0, 26.0 / 6.0, 44.0 / 6.0];
+        assert_close(&out, &want, "evaluate");
+        let mut none: [f64; 0] = [];
+        evaluate_into(&[], &mut none);
+    }
+
+    #[test]
+    fn a_filter_reports_its_lam_and_refuses_lam_at_or_below_one_24th() {
+        assert_eq!(SmoothingFilter::new(3.5, 10).unwrap().lam(), 3.5);
+        assert_eq!(cached_filter(7.25).unwrap().lam(), 7.25);
+        for lam in [1.0 / 24.0, 0.04, f64::INFINITY, f64::NAN] {
+            match SmoothingFilter::new(lam, 10) {
+                Err(CoreError::OutOfRange {
+                    arg: "lam",
+                    message,
+                }) => {
+                    assert!(message.contains("> 1/24"), "{lam}: {message}")
+                }
+                other => panic!("{lam}: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn the_filter_cache_gives_each_lam_its_own_filter() {
+        // More lams than the cache holds, then the first ones again.
+        for round in 0..2 {
+            for k in 0..10 {
+                let lam = 1.0 + k as f64;
+                assert_eq!(cached_filter(lam).unwrap().lam(), lam, "round {round}");
+            }
+        }
+    }
+
+    #[test]
+    fn huge_and_tiny_signals_smooth_as_their_scaled_copies() {
+        // Scaling by a power of two is exact, and smoothing is linear: a signal
+        // times 2**k smooths to the smoothed signal times 2**k, bit for bit, as
+        // long as nothing overflows or underflows on the way.
+        let down = 2f64.powi(-64);
+        // 0.9 * f64::MAX, constant: at lam = 20 the filter's sums overflow
+        // unscaled but not scaled (so the reference finds, run on x and on
+        // x * 2**-64): the result must be the scaled copy's, finite.
+        let huge = vec![0.9 * f64::MAX; 12];
+        let huge_down: Vec<f64> = huge.iter().map(|v| v * down).collect();
+        // Values near 1e-295: scaling them down by 2**-64 would leave the
+        // normal range and lose bits, so they must be smoothed as they are.
+        let x: Vec<f64> = zigzag(12).iter().map(|v| v * 1.0e17).collect();
+        let tiny_by = 2f64.powi(-1040);
+        let tiny: Vec<f64> = x.iter().map(|v| v * tiny_by).collect();
+        for f in [
+            smooth as fn(&[f64], f64) -> Result<Vec<f64>>,
+            spline_coefficients,
+        ] {
+            let yh = f(&huge, 20.0).unwrap();
+            let yh_down = f(&huge_down, 20.0).unwrap();
+            let y = f(&x, 20.0).unwrap();
+            let yt = f(&tiny, 20.0).unwrap();
+            for i in 0..12 {
+                assert!(yh[i].is_finite(), "huge {i}");
+                assert_eq!(yh[i], yh_down[i] / down, "huge {i}");
+                assert_eq!(yt[i], y[i] * tiny_by, "tiny {i}");
+            }
+        }
+        let big = 2f64.powi(1019);
+        let z: Vec<f64> = zigzag(12).iter().map(|v| v * big).collect();
+        let g = smoothing_spline(&zigzag(12), 2.0, None).unwrap();
+        let gz = smoothing_spline(&z, 2.0, None).unwrap();
+        for i in 0..12 {
+            assert_eq!(gz[i], g[i] * big, "smoothing_spline huge {i}");
+        }
+        // f64::MAX itself overflows even scaled (the reference gives infinities):
+        // refused, not returned infinite.
+        assert!(matches!(
+            smooth(&[f64::MAX; 12], 20.0),
+            Err(CoreError::OutOfRange { arg: "x", .. })
+        ));
+    }
+
+    #[test]
+    fn smoothing_spline_matches_the_reference_with_weights() {
+        // nimscore.reference.spline.smoothing_spline(zigzag(n), 2.0, w[:n]) with
+        // w = [1, 2, 0.5, 3, 1.5, 0.8] (a dense solve there, sparse Cholesky here).
+        let w = [1.0, 2.0, 0.5, 3.0, 1.5, 0.8];
+        let want: [&[f64]; 3] = [
+            &[2.0625, 4.6375, 6.525],
+            &[
+                1.8915425681371172,
+                4.715734756954201,
+                6.924866535543693,
+                9.038184883394212,
+            ],
+            &[
+                2.595085861887527,
+                5.382011484696562,
+                7.091058929112409,
+                7.327548238231145,
+                5.577733993289584,
+                2.807644999419162,
+            ],
+        ];
+        for (n, want) in [3, 4, 6].into_iter().zip(want) {
+            let g = smoothing_spline(&zigzag(n), 2.0, Some(&w[..n])).unwrap();
+            assert_close(&g, want, &format!("n={n}"));
+        }
+        // One or two samples are their own line.
+        assert_eq!(smoothing_spline(&[4.0], 2.0, None).unwrap(), vec![4.0]);
+        assert_eq!(
+            smoothing_spline(&[4.0, 6.7], 2.0, Some(&[1.0, 3.0])).unwrap(),
+            vec![4.0, 6.7]
+        );
+    }
+
+    #[test]
+    fn smoothing_spline_refuses_bad_lam_and_weights() {
+        let x = zigzag(5);
+        for lam in [0.0, -1.0, f64::INFINITY, f64::NAN] {
+            assert!(
+                matches!(
+                    smoothing_spline(&x, lam, None),
+                    Err(CoreError::OutOfRange { arg: "lam", .. })
+                ),
+                "{lam}"
+            );
+        }
+        assert!(matches!(
+            smoothing_spline(&x, 1.0, Some(&[1.0, 1.0, 0.0, 1.0, 1.0])),
+            Err(CoreError::OutOfRange { arg: "weights", .. })
+        ));
+        assert!(matches!(
+            smoothing_spline(&x, 1.0, Some(&[1.0; 4])),
+            Err(CoreError::Length { arg: "weights", .. })
+        ));
+        assert!(smoothing_spline(&x, 1.0, Some(&[1.0; 5])).is_ok());
+        assert!(matches!(
+            smoothing_spline(&[], 1.0, None),
+            Err(CoreError::TooShort { .. })
+        ));
+    }
+
     #[test]
     fn rejects_bad_lam_and_input() {
         assert!(matches!(
