@@ -1223,4 +1223,90 @@ mod tests {
             assert_eq!(bad.validate().unwrap_err().argument(), Some(name));
         }
     }
+
+    #[test]
+    fn the_noise_floor_is_the_lower_quartile_with_two_spreads() {
+        // 21 samples: order statistics 1 (5th percentile), 5 (lower quartile)
+        // and 10 (median). A permutation of 0..=20 has them at 1, 5 and 10.
+        let x: Vec<f64> = (0..21).map(|i| (i * 8 % 21) as f64).collect();
+        let mut sorted = vec![0.0; 21];
+        let want = (5.0, 5.0 / 0.6745, 4.0 / 0.9709);
+        assert_eq!(noise_floor(&x, &mut sorted, 0.5, true), want);
+        assert_eq!(noise_floor(&x, &mut sorted, 0.5, false), want);
+        let halves: Vec<f64> = x.iter().map(|v| v * 0.5).collect();
+        let want = (2.5, 2.5 / 0.6745, 2.0 / 0.9709);
+        assert_eq!(noise_floor(&halves, &mut sorted, 0.5, false), want);
+        // Both spreads are at least min_sigma.
+        assert_eq!(noise_floor(&x, &mut sorted, 10.0, true), (5.0, 10.0, 10.0));
+    }
+
+    #[test]
+    fn the_byte_histogram_finds_order_statistics_at_a_count_boundary() {
+        // One 0, four 2s, five 5s, eleven 9s: sorted, positions 1-4 are 2,
+        // 5-9 are 5, 10-20 are 9, so each statistic is the first value of
+        // its run (the count up to the value before it equals its index).
+        let mut x = vec![0.0];
+        x.extend([2.0; 4]);
+        x.extend([5.0; 5]);
+        x.extend([9.0; 11]);
+        x.reverse();
+        let mut sorted = vec![0.0; 21];
+        let want = (5.0, 4.0 / 0.6745, 3.0 / 0.9709);
+        assert_eq!(noise_floor(&x, &mut sorted, 0.1, true), want);
+        assert_eq!(noise_floor(&x, &mut sorted, 0.1, false), want);
+    }
+
+    #[test]
+    fn the_noise_floor_of_a_few_samples_shares_its_order_statistics() {
+        let mut sorted = vec![0.0; 3];
+        // n = 3: the 5th percentile and the quartile are both sample 0.
+        assert_eq!(
+            noise_floor(&[3.0, 1.0, 2.0], &mut sorted, 0.25, false),
+            (1.0, 1.0 / 0.6745, 0.25)
+        );
+        // n = 2: all three are sample 0.
+        assert_eq!(
+            noise_floor(&[5.0, 1.0], &mut sorted[..2], 0.25, false),
+            (1.0, 0.25, 0.25)
+        );
+        assert_eq!(
+            noise_floor(&[4.0], &mut sorted[..1], 0.25, true),
+            (4.0, 0.25, 0.25)
+        );
+    }
+
+    #[test]
+    fn the_ring_down_ends_at_the_first_quiet_run_of_gap_samples() {
+        let s = [9.0, 9.0, 1.0, 9.0, 1.0, 1.0, 1.0, 9.0];
+        // The run at 2 is one sample long; the one at 4 is the first of two.
+        assert_eq!(ringdown_end(&s, 5.0, 2, 100), 4);
+        assert_eq!(ringdown_end(&s, 5.0, 3, 100), 4);
+        assert_eq!(ringdown_end(&s, 5.0, 1, 100), 2);
+        // No run of four: the end of the signal; the search stops at `limit`.
+        assert_eq!(ringdown_end(&s, 5.0, 4, 100), 8);
+        assert_eq!(ringdown_end(&s, 5.0, 2, 5), 5);
+        // A sample at the threshold is not quiet.
+        assert_eq!(ringdown_end(&[9.0, 5.0, 5.0, 1.0, 1.0], 5.0, 2, 100), 3);
+    }
+
+    #[test]
+    fn the_range_over_pings_is_the_median_of_the_most_confident_cluster() {
+        // Found edges 100, 102, 101, 104 (confidence 1.7 in all) and 300, 301
+        // (1.6) at level 5; two pings found nothing. 8 pings in all.
+        let index = [-1, 100, 102, 101, 300, 301, -1, 104];
+        let conf = [0.9, 0.5, 0.5, 0.5, 0.8, 0.8, 0.9, 0.2];
+        let (median, c, support) = robust_estimate(&index, &conf, 5.0).unwrap();
+        assert_eq!((median, support), (101.5, 4)); // (101 + 102) / 2
+        assert!((c - 1.7 / 8.0).abs() < 1e-12, "{c}");
+        // The other cluster wins on confidence; its odd count has a middle one.
+        let index = [100, 300, 301, 305, -1];
+        let conf = [0.5, 0.25, 0.25, 0.25, 0.0];
+        assert_eq!(robust_estimate(&index, &conf, 5.0), Some((301.0, 0.15, 3)));
+        // Equal totals: the nearer cluster.
+        let (median, c, support) =
+            robust_estimate(&[300, 100, 301, 102], &[0.25, 0.5, 0.75, 0.5], 5.0).unwrap();
+        assert_eq!((median, c, support), (101.0, 0.25, 2));
+        // Nothing found: no estimate.
+        assert_eq!(robust_estimate(&[-1, -1], &[1.0, 1.0], 5.0), None);
+    }
 }

@@ -630,6 +630,23 @@ mod tests {
     }
 
     #[test]
+    fn a_signal_peaking_at_exactly_the_scaling_threshold_is_not_scaled() {
+        // Only magnitudes beyond 2**960 are scaled. One sample at exactly 2**960
+        // and the rest at 1e-300: unscaled, the small samples stay in the
+        // normal range and, 1100 samples on (where the spike's response has
+        // long underflowed), smooth to 1e-300 as the reference gives
+        // (9.999999999999997e-301); scaled by 2**-64 they would turn subnormal
+        // and come back as 1.0000685e-300.
+        let mut x = vec![1e-300; 1200];
+        x[0] = SCALE_ABOVE;
+        assert_eq!(SCALE_ABOVE, 2f64.powi(960));
+        let y = smooth(&x, 0.05).unwrap();
+        for &v in &y[1100..] {
+            assert!((v / 1e-300 - 1.0).abs() < 1e-12, "{v}");
+        }
+    }
+
+    #[test]
     fn smoothing_spline_matches_the_reference_with_weights() {
         // nimscore.reference.spline.smoothing_spline(zigzag(n), 2.0, w[:n]) with
         // w = [1, 2, 0.5, 3, 1.5, 0.8] (a dense solve there, sparse Cholesky here).
