@@ -533,6 +533,29 @@ mod tests {
     }
 
     #[test]
+    fn the_end_sums_reach_the_last_term_of_the_filter_table() {
+        // lam = 0.05: the symmetric response has 48 terms, hs[0..=47]. The
+        // anti-causal pass starts from end sums over the last samples; a lone
+        // 1 at sample 11 of 60 (48 from the end) reaches only the second one,
+        // through hs[47] (= 2.1233296614182435e-31): the reference's
+        // coefficient 58 is that term, 59 is 0, and 57 (from the causal pass
+        // as well) is 2.863528313041734e-30.
+        let mut x = vec![0.0; 60];
+        x[11] = 1.0;
+        let c = spline_coefficients(&x, 0.05).unwrap();
+        let want = [
+            (0, -5.585604562253642e-08),
+            (11, 1.0422178854243762),
+            (57, 2.863528313041734e-30),
+            (58, 2.1233296614182435e-31),
+        ];
+        for (i, w) in want {
+            assert!((c[i] / w - 1.0).abs() < 1e-9, "{i}: {} vs {w}", c[i]);
+        }
+        assert_eq!(c[59], 0.0);
+    }
+
+    #[test]
     fn smooth_matches_the_reference() {
         // nimscore.reference.spline.smooth(zigzag(5), 20.0).
         let want = [
