@@ -566,6 +566,74 @@ mod tests {
         assert!(er_filter(&[10], f64::INFINITY, 2.0).is_err());
     }
 
+    #[test]
+    fn the_far_rule_never_judges_a_maximum_against_itself() {
+        // far_gap = -1: every earlier maximum is "far" (even at gap 0), but a
+        // maximum is not earlier than itself, so a lone one stays although
+        // its quotient with itself (1) is under far_ratio (1.5).
+        let coef = vec![2.0; 11];
+        let (mut r, mut out) = (Vec::new(), Vec::new());
+        seed_nn_filter_into(&coef, &coef, &[10], 1.0, 0, (-1, 1.5), &mut r, &mut out);
+        assert_eq!(out, vec![10]);
+        assert_eq!(
+            seed_nn_quadratic(&coef, &coef, &[10], 1.0, 0, (-1, 1.5)),
+            vec![10]
+        );
+        // Two equal maxima far apart: the later one's quotient 1 < 1.5, it goes.
+        let mut coef = vec![0.0; 41];
+        coef[10] = 2.0;
+        coef[40] = 2.0;
+        seed_nn_filter_into(&coef, &coef, &[10, 40], 1.0, 0, (-1, 1.5), &mut r, &mut out);
+        assert_eq!(out, vec![10]);
+    }
+
+    #[test]
+    fn the_far_rule_keeps_a_quotient_exactly_at_the_ratio() {
+        // coef 1 at 200 over coef 2 at 10, 190 samples on (more than far_gap
+        // 50): 1 / 2 = 0.5 is not under far_ratio 0.5, so 200 stays; it goes
+        // once the ratio is just above 0.5.
+        let mut coef = vec![0.0; 201];
+        coef[10] = 2.0;
+        coef[200] = 1.0;
+        let (mut r, mut out) = (Vec::new(), Vec::new());
+        seed_nn_filter_into(
+            &coef,
+            &coef,
+            &[10, 200],
+            1.0,
+            0,
+            (50, 0.5),
+            &mut r,
+            &mut out,
+        );
+        assert_eq!(out, vec![10, 200]);
+        seed_nn_filter_into(
+            &coef,
+            &coef,
+            &[10, 200],
+            1.0,
+            0,
+            (50, 0.5001),
+            &mut r,
+            &mut out,
+        );
+        assert_eq!(out, vec![10]);
+        // Negative denominators too: -1 / -2 = 0.5.
+        coef[10] = -2.0;
+        coef[200] = -1.0;
+        seed_nn_filter_into(
+            &coef,
+            &coef,
+            &[10, 200],
+            1.0,
+            0,
+            (50, 0.5),
+            &mut r,
+            &mut out,
+        );
+        assert_eq!(out, vec![10, 200]);
+    }
+
     /// A small deterministic generator (xorshift), so the tests need no crate.
     struct Rng(u64);
     impl Rng {
