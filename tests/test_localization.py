@@ -412,3 +412,89 @@ def test_sag_error_vectorised_and_checked():
 def test_lookup_table_rejects_duplicates():
     with pytest.raises(InputError):
         LookupTable([(0.0, "00"), (5.0, "00")])
+
+
+# ----------------------------------------------------------------------------- decoder rules
+# One rule of hall.py per test, each pinned where a mutation of it survived the module's
+# other tests (notes/survivors-hall-run2.txt). The signals are built by hand: sensor
+# positions x(t), a magnet read within a few mm of the sensor, 0.2 V on, 4.8 V off.
+
+#: The module docstring's example cable: markers 0, 5, 10, 15, 20 m, codes 000, 001, 011,
+#: 010, 110 (3 code bits, 4 slots of 15 mm: 45 mm from start bit to last slot).
+DOC_LAYOUT = CableLayout(20.0, 5.0)
+
+
+def _volts(x, magnets, half_width_m=0.003, on_v=0.2):
+    """A switch's output along the sensor positions ``x``: ``on_v`` near a magnet, else 4.8 V."""
+    near = np.min(np.abs(np.asarray(x)[:, None] - np.asarray(magnets)), axis=1) < half_width_m
+    return np.where(near, on_v, 4.8)
+
+
+def _doc_run():
+    """The module docstring's run: 70 s at 200 Hz from 4 m up at 0.1 m/s (passes 5 and 10 m)."""
+    t = np.arange(0, 70, 0.005)
+    return t, 4.0 + 0.1 * t
+
+
+def test_a_detection_is_frozen_and_hashable():
+    """A Detection is a value: its fields cannot be reassigned, and it can key a dict/set.
+
+    Kills ``@dataclass(frozen=True)`` -> ``frozen=False`` (a non-frozen dataclass with
+    ``eq`` gets ``__hash__ = None``): two detections with equal fields hash alike.
+    """
+    from dataclasses import FrozenInstanceError
+
+    from nimscore.localization.hall import Detection
+
+    d = Detection(12.5, 5.0, 1, "001", True, False, 0.1)
+    with pytest.raises(FrozenInstanceError):
+        d.position_m = 10.0  # type: ignore[misc]
+    assert d.position_m == 5.0
+    same = Detection(12.5, 5.0, 1, "001", True, False, 0.1)
+    assert hash(d) == hash(same) and len({d, same}) == 1
+
+
+def test_a_detection_is_neither_verified_nor_corrected_unless_told():
+    """Detection(time, position, direction, code) defaults to verified=False, corrected=False.
+
+    A detection is only ``verified`` when the decoder checked it against the previous one,
+    and only ``corrected`` when it changed a bit: neither may be claimed by default.
+    The unknown speed defaults to NaN.
+    """
+    from nimscore.localization.hall import Detection
+
+    d = Detection(12.5, 5.0, 1, "001")
+    assert d.verified is False
+    assert d.corrected is False
+    assert math.isnan(d.speed_mps)
+
+
+def test_pulse_holes_of_two_samples_are_filled_at_any_speed_but_not_three():
+    """Holes of up to ``max(2, 0.3 * samples_per_bit)`` samples inside a pulse are filled.
+
+    At 0.5 m/s and 200 Hz a 15 mm slot is 6 samples, 0.3 of it 1.8 -> 1 sample: the floor
+    of 2 applies, so a 2-sample hole is filled (one pulse) and a 3-sample one is not (two
+    pulses). Every run is kept: the shortest pulse is 0.15 * 6 = 0.9 samples.
+    """
+    from nimscore.localization.hall import _pulses
+
+    on, hole2, hole3 = [True] * 3, [False] * 2, [False] * 3
+    starts, ends = _pulses(np.array(on + hole2 + on), 6.0)
+    assert starts.tolist() == [0] and ends.tolist() == [8]
+    starts, ends = _pulses(np.array(on + hole3 + on), 6.0)
+    assert starts.tolist() == [0, 6] and ends.tolist() == [3, 9]
+
+
+def test_a_pulse_exactly_at_the_minimum_width_is_kept():
+    """Runs shorter than 0.15 slot are dropped; a run of exactly 0.15 slot is kept.
+
+    At 20 samples per slot the minimum is 0.15 * 20 = 3 samples: a 3-sample run is a
+    pulse, a 2-sample run noise. (The runs are 10 samples apart: no hole is filled, the
+    filling reaches 0.3 * 20 = 6 samples.)
+    """
+    from nimscore.localization.hall import _pulses
+
+    gap = [False] * 10
+    mask = np.array([True] * 3 + gap + [True] * 2 + gap)
+    starts, ends = _pulses(mask, 20.0)
+    assert starts.tolist() == [0] and ends.tolist() == [3]
