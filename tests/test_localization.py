@@ -498,3 +498,70 @@ def test_a_pulse_exactly_at_the_minimum_width_is_kept():
     mask = np.array([True] * 3 + gap + [True] * 2 + gap)
     starts, ends = _pulses(mask, 20.0)
     assert starts.tolist() == [0] and ends.tolist() == [3]
+
+
+def test_the_decoders_defaults_are_the_documented_ones():
+    """HallDecoder(layout) reads at the seed's 200 Hz, for shuttles up to 0.5 m/s.
+
+    200 Hz is the seed's ADC rate (the class docstring); 0.05..0.5 m/s is the shuttle
+    speed range of docs/cli-numbers.md, whose top the decoder's ``max_speed_mps`` is; the
+    threshold is mid-rail of a 5 V switch (2.5 V); the default housing is the seed's
+    (sensor gap 0).
+    """
+    dec = HallDecoder(DOC_LAYOUT)
+    assert dec.fs == 200.0
+    assert dec.max_speed_mps == 0.5
+    assert dec.threshold_v == 2.5
+    assert dec.sensor_gap_m == 0.0
+
+
+def test_a_pulse_over_the_default_tolerance_off_the_slot_grid_rejects_the_burst():
+    """A pulse more than ``bit_tolerance`` (default 0.35) slot off the grid rejects the burst.
+
+    The 50 m marker of a 70 m cable at 5 m is code 1111: pulses in slots 0..4. Moving the
+    slot-2 magnet 0.45 slot up the cable puts the centres at 0, 1, 2.45, 3, 4 slots (1 kHz
+    and 0.1 m/s: 150 samples a slot, so sampling moves them by under 0.01 slot). They
+    round to 0..4; the least-squares pitch is (1 + 2 * 2.45 + 9 + 16) / 30 = 1.03 slot, on
+    which the moved pulse sits at 2.45 / 1.03 = 2.379: 0.379 slot off, over 0.35, so the
+    burst is rejected; moved 0.2 slot it sits at 2.2 / 1.0133 = 2.171, 0.171 off, and the
+    marker is read.
+    """
+    lay = CableLayout(70.0, 5.0)
+    assert lay.table is not None and lay.table["1111"].position == 50.0
+    t = np.arange(0, 3, 0.001)
+    x = 49.9 + 0.1 * t
+    got = {}
+    for moved in (0.45, 0.2):
+        mags = lay.magnet_positions()
+        mags[np.isclose(mags, 50.03)] += moved * lay.bit_length_m
+        volts = _volts(x, mags, half_width_m=0.0015)
+        dec = HallDecoder(lay, 1000.0)
+        dets = dec.feed(t, volts, volts, 0.1) + dec.flush()
+        got[moved] = ([(d.position_m, d.code) for d in dets], dec.rejected)
+    assert got[0.45] == ([], 1)
+    assert got[0.2] == ([(50.0, "1111")], 0)
+
+
+def test_max_speed_equal_to_min_speed_is_refused():
+    """``max_speed_mps`` must exceed ``min_speed_mps``: equal speeds are refused.
+
+    The two bound the lags searched and the slot pitch; a range of one speed is not a
+    range (and the docstring says "must exceed").
+    """
+    with pytest.raises(InputError, match="max_speed_mps"):
+        HallDecoder(DOC_LAYOUT, min_speed_mps=0.1, max_speed_mps=0.1)
+    assert HallDecoder(DOC_LAYOUT, min_speed_mps=0.1, max_speed_mps=0.11).max_speed_mps == 0.11
+
+
+def test_a_burst_timeout_of_exactly_120000_samples_is_allowed():
+    """The burst timeout may be up to 120 000 samples (10 min at 200 Hz); beyond, refused.
+
+    A marker of the 20 m / 5 m cable spans 3 code slots after the start bit plus one slot
+    of margin: 4 * 15 mm = 60 mm. At a minimum speed of 0.1 mm/s that takes 600 s, at
+    200 Hz 120 000 samples: exactly the limit, allowed. At 0.099 mm/s it is 121 212
+    samples: refused.
+    """
+    dec = HallDecoder(DOC_LAYOUT, min_speed_mps=0.0001)
+    assert dec.quiet_s == 600.0
+    with pytest.raises(InputError, match="min_speed_mps"):
+        HallDecoder(DOC_LAYOUT, min_speed_mps=0.000099)
