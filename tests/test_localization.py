@@ -565,3 +565,53 @@ def test_a_burst_timeout_of_exactly_120000_samples_is_allowed():
     assert dec.quiet_s == 600.0
     with pytest.raises(InputError, match="min_speed_mps"):
         HallDecoder(DOC_LAYOUT, min_speed_mps=0.000099)
+
+
+def test_a_burst_closes_after_at_least_three_quiet_samples():
+    """A burst closes after ``max(3, ceil(quiet_s * rate))`` quiet samples: never under 3.
+
+    At 10 Hz with speeds 0.4..0.5 m/s the 60 mm marker span of the 20 m / 5 m cable passes
+    in 0.06 / 0.4 = 0.15 s = 1.5 samples, rounded up 2: the floor of 3 applies. One sample
+    on the start bit of the 0 m marker (code 000: its only magnet) is decoded when the
+    third quiet sample after it arrives, not at the second.
+    """
+    dec = HallDecoder(DOC_LAYOUT, 10.0, min_speed_mps=0.4, max_speed_mps=0.5)
+    t = np.array([0.0, 0.1, 0.2, 0.3])
+    volts = np.array([0.2, 4.8, 4.8, 4.8])
+    assert dec.feed(t[:3], volts[:3], volts[:3], 0.45) == []
+    assert dec.rejected == 0
+    dets = dec.feed(t[3:], volts[3:], volts[3:], 0.45)
+    assert [(d.position_m, d.code, d.time) for d in dets] == [(0.0, "000", 0.0)]
+
+
+def test_a_burst_longer_than_twenty_timeouts_is_dropped():
+    """Activity that does not end within 20 burst timeouts is dropped (a parked shuttle).
+
+    At 0.07 m/s the 60 mm marker span of the 20 m / 5 m cable takes 0.857 s, 171.4 samples
+    at 200 Hz: a timeout of 172 samples, 20 of them 3440. A switch held on for 3440
+    samples is still a burst being read; at the 3441st it is dropped and counted rejected.
+    """
+    dec = HallDecoder(DOC_LAYOUT, min_speed_mps=0.07)
+    t = np.arange(3441) * 0.005
+    on = np.full(t.size, 0.2)
+    assert dec.feed(t[:3440], on[:3440], on[:3440], 0.1) == []
+    assert dec.rejected == 0
+    assert dec.feed(t[3440:], on[3440:], on[3440:], 0.1) == []
+    assert dec.rejected == 1
+
+
+def test_a_timeout_as_long_as_the_marker_interval_at_top_speed_warns(caplog):
+    """The decoder warns when markers may pass within one burst timeout (they would merge).
+
+    The 20 m / 5 m cable's 60 mm marker span at a minimum 0.006 m/s is a 10 s timeout;
+    5 m at 0.5 m/s also takes 10 s: equal, so the quiet between two markers (less than
+    10 s, the marker's own length is in it) is under the timeout: warned. At a top speed of
+    0.49 m/s the markers are 10.2 s apart: no warning.
+    """
+    with caplog.at_level("WARNING", logger="nimscore.localization.hall"):
+        HallDecoder(DOC_LAYOUT, min_speed_mps=0.006, max_speed_mps=0.5)
+    assert any("burst timeout" in r.getMessage() for r in caplog.records)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="nimscore.localization.hall"):
+        HallDecoder(DOC_LAYOUT, min_speed_mps=0.006, max_speed_mps=0.49)
+    assert caplog.records == []
