@@ -615,3 +615,45 @@ def test_a_timeout_as_long_as_the_marker_interval_at_top_speed_warns(caplog):
     with caplog.at_level("WARNING", logger="nimscore.localization.hall"):
         HallDecoder(DOC_LAYOUT, min_speed_mps=0.006, max_speed_mps=0.49)
     assert caplog.records == []
+
+
+def test_each_commanded_speed_belongs_to_its_own_sample():
+    """A per-sample ``speed_mps`` is aligned with the samples: value i is sample i's speed.
+
+    The docstring example's run, but the controller reports the shuttle stopped (0 m/s)
+    up to the last sample before the 5 m marker's first magnet is seen, and 0.1 m/s from
+    that sample on. The burst's speeds are then all 0.1 m/s and both markers are read, as
+    in the example: a speed read one sample late would put the stop in the 5 m burst,
+    which is then dropped as "stopped over the marker".
+    """
+    t, x = _doc_run()
+    volts = _volts(x, DOC_LAYOUT.magnet_positions())
+    first = int(np.flatnonzero(volts < 2.5)[0])
+    assert first > 0
+    speed = np.where(np.arange(t.size) < first, 0.0, 0.1)
+    dec = HallDecoder(DOC_LAYOUT)
+    dets = dec.feed(t, volts, volts, speed) + dec.flush()
+    assert [(d.position_m, d.code, d.direction) for d in dets] == [
+        (5.0, "001", 1),
+        (10.0, "011", 1),
+    ]
+    assert dec.rejected == 0
+
+
+def test_rejected_counts_undecoded_bursts_from_zero():
+    """``rejected`` starts at 0 and counts each burst not decoded; reset() zeroes it again.
+
+    The docstring example's run, with the controller reporting the shuttle stopped (0 m/s)
+    over the 10 m marker (x from 9.99 to 10.06 m): that burst is dropped ("stopped over
+    the marker"), the 5 m one read, so exactly one burst is rejected.
+    """
+    dec = HallDecoder(DOC_LAYOUT)
+    assert dec.rejected == 0
+    t, x = _doc_run()
+    volts = _volts(x, DOC_LAYOUT.magnet_positions())
+    speed = np.where((x > 9.99) & (x < 10.06), 0.0, 0.1)
+    dets = dec.feed(t, volts, volts, speed) + dec.flush()
+    assert [d.position_m for d in dets] == [5.0]
+    assert dec.rejected == 1
+    dec.reset()
+    assert dec.rejected == 0
