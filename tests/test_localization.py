@@ -657,3 +657,86 @@ def test_rejected_counts_undecoded_bursts_from_zero():
     assert dec.rejected == 1
     dec.reset()
     assert dec.rejected == 0
+
+
+def test_a_two_dimensional_speed_is_refused():
+    """``speed_mps`` is one number or one per sample (1-D): a 2-D array is a type error.
+
+    A (1, n) array holds as many values as samples, but is not the documented shape.
+    """
+    from nimscore.errors import InputTypeError
+
+    t = np.arange(4) * 0.005
+    volts = np.full(4, 4.8)
+    with pytest.raises(InputTypeError, match="speed_mps"):
+        HallDecoder(DOC_LAYOUT).feed(t, volts, volts, np.full((1, 4), 0.1))
+
+
+def test_one_speed_serves_every_sample_but_two_for_three_samples_are_refused():
+    """``speed_mps`` is one value (for every sample) or one per sample; any other count is refused.
+
+    A scalar and a 1-element array are both one value; 2 values for 3 samples are neither.
+    """
+    t = np.arange(3) * 0.005
+    volts = np.full(3, 4.8)
+    assert HallDecoder(DOC_LAYOUT).feed(t, volts, volts, 0.1) == []
+    assert HallDecoder(DOC_LAYOUT).feed(t, volts, volts, [0.1]) == []
+    assert HallDecoder(DOC_LAYOUT).feed(t, volts, volts, [0.1, 0.1, 0.1]) == []
+    with pytest.raises(InputError, match="speed_mps"):
+        HallDecoder(DOC_LAYOUT).feed(t, volts, volts, [0.1, 0.1])
+
+
+@pytest.mark.parametrize("bad", ["times", "ch1", "ch2"])
+@pytest.mark.parametrize("value", [math.nan, math.inf])
+def test_a_non_finite_time_or_voltage_is_refused(bad, value):
+    """Times and both channels' volts must all be finite: one NaN or inf anywhere is refused.
+
+    (A NaN volt compares False with the threshold and would silently read as no magnet.)
+    """
+    cols = {"times": np.arange(3) * 0.005, "ch1": np.full(3, 4.8), "ch2": np.full(3, 4.8)}
+    cols[bad][1] = value
+    with pytest.raises(InputError, match="finite"):
+        HallDecoder(DOC_LAYOUT).feed(cols["times"], cols["ch1"], cols["ch2"], 0.1)
+
+
+@pytest.mark.parametrize("times", [[0.0, 0.0], [0.0, 0.005, 0.005], [0.0, 0.01, 0.005]])
+def test_repeated_or_decreasing_times_are_refused(times):
+    """Times must be strictly increasing: two samples at one instant are refused, from 2 on."""
+    volts = np.full(len(times), 4.8)
+    with pytest.raises(InputError, match="increasing"):
+        HallDecoder(DOC_LAYOUT).feed(times, volts, volts, 0.1)
+
+
+def test_a_chunk_must_start_after_the_buffered_samples():
+    """A call's first time must be later than the last sample still buffered (an open burst).
+
+    The first call ends on a magnet (its burst is open and kept); a second call starting at
+    that call's last time repeats an instant: refused. Starting one sample later is fine.
+    """
+    dec = HallDecoder(DOC_LAYOUT)
+    t = np.array([0.0, 0.005, 0.010])
+    assert dec.feed(t, [4.8, 0.2, 0.2], [4.8] * 3, 0.1) == []
+    with pytest.raises(InputError, match="continue"):
+        dec.feed([0.010, 0.015], [0.2, 0.2], [4.8] * 2, 0.1)
+    assert dec.feed([0.015, 0.020], [0.2, 0.2], [4.8] * 2, 0.1) == []
+
+
+@pytest.mark.parametrize("channel", [1, 2])
+def test_a_voltage_exactly_at_the_threshold_is_not_a_magnet(channel):
+    """A channel reads a magnet when ``volts < threshold_v``: exactly at it is no magnet.
+
+    The docstring example's run with the magnets seen on one channel only, at exactly
+    2.5 V (the default threshold): nothing is read, nothing rejected. Just below, at
+    2.49 V, the example's two markers are read.
+    """
+    t, x = _doc_run()
+    high = np.full(t.size, 4.8)
+    got = {}
+    for on_v in (2.5, 2.49):
+        volts = _volts(x, DOC_LAYOUT.magnet_positions(), on_v=on_v)
+        ch1, ch2 = (volts, high) if channel == 1 else (high, volts)
+        dec = HallDecoder(DOC_LAYOUT)
+        dets = dec.feed(t, ch1, ch2, 0.1) + dec.flush()
+        got[on_v] = ([d.position_m for d in dets], dec.rejected)
+    assert got[2.5] == ([], 0)
+    assert got[2.49] == ([5.0, 10.0], 0)
