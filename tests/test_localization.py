@@ -740,3 +740,24 @@ def test_a_voltage_exactly_at_the_threshold_is_not_a_magnet(channel):
         got[on_v] = ([d.position_m for d in dets], dec.rejected)
     assert got[2.5] == ([], 0)
     assert got[2.49] == ([5.0, 10.0], 0)
+
+
+def test_a_chunk_must_start_after_the_previous_one_even_with_nothing_buffered():
+    """Each call's times must follow the previous call's, also when no burst is open.
+
+    A first call of quiet samples (0 to 10 ms) leaves nothing buffered; a second call
+    starting again at 0 (a chunk delivered twice, a logger's clock restarted) would give
+    detections going back in time, so it is refused. After reset() the stream may start
+    anew.
+    """
+    dec = HallDecoder(DOC_LAYOUT)
+    t = np.array([0.0, 0.005, 0.010])
+    quiet = np.full(3, 4.8)
+    assert dec.feed(t, quiet, quiet, 0.1) == []
+    with pytest.raises(InputError, match="continue"):
+        dec.feed(t, quiet, quiet, 0.1)
+    with pytest.raises(InputError, match="continue"):
+        dec.feed(t + 0.010, quiet, quiet, 0.1)
+    assert dec.feed(t + 0.015, quiet, quiet, 0.1) == []
+    dec.reset()
+    assert dec.feed(t, quiet, quiet, 0.1) == []

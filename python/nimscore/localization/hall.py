@@ -264,6 +264,7 @@ class HallDecoder:
     def reset(self) -> None:
         """Forget everything (as after a power loss)."""
         self._t = np.empty(0)
+        self._t_last = -math.inf  # the last sample time fed
         self._a1 = np.empty(0, bool)
         self._a2 = np.empty(0, bool)
         self._v = np.empty(0)
@@ -332,8 +333,11 @@ class HallDecoder:
             raise InputError("times", "times and volts must be finite")
         if t.size > 1 and np.any(np.diff(t) <= 0):
             raise InputError("times", "must be increasing")
-        if self._t.size and t.size and t[0] <= self._t[-1]:
+        if t.size and t[0] <= self._t_last:
+            # the last time fed, not the buffer's: the buffer is empty between bursts
             raise InputError("times", "must continue after the previous call's")
+        if t.size:
+            self._t_last = float(t[-1])
         self._t = np.concatenate((self._t, t))
         self._a1 = np.concatenate((self._a1, c1 < self.threshold_v))
         self._a2 = np.concatenate((self._a2, c2 < self.threshold_v))
