@@ -412,3 +412,352 @@ def test_sag_error_vectorised_and_checked():
 def test_lookup_table_rejects_duplicates():
     with pytest.raises(InputError):
         LookupTable([(0.0, "00"), (5.0, "00")])
+
+
+# ----------------------------------------------------------------------------- decoder rules
+# One rule of hall.py per test, each pinned where a mutation of it survived the module's
+# other tests (notes/survivors-hall-run2.txt). The signals are built by hand: sensor
+# positions x(t), a magnet read within a few mm of the sensor, 0.2 V on, 4.8 V off.
+
+#: The module docstring's example cable: markers 0, 5, 10, 15, 20 m, codes 000, 001, 011,
+#: 010, 110 (3 code bits, 4 slots of 15 mm: 45 mm from start bit to last slot).
+DOC_LAYOUT = CableLayout(20.0, 5.0)
+
+
+def _volts(x, magnets, half_width_m=0.003, on_v=0.2):
+    """A switch's output along the sensor positions ``x``: ``on_v`` near a magnet, else 4.8 V."""
+    near = np.min(np.abs(np.asarray(x)[:, None] - np.asarray(magnets)), axis=1) < half_width_m
+    return np.where(near, on_v, 4.8)
+
+
+def _doc_run():
+    """The module docstring's run: 70 s at 200 Hz from 4 m up at 0.1 m/s (passes 5 and 10 m)."""
+    t = np.arange(0, 70, 0.005)
+    return t, 4.0 + 0.1 * t
+
+
+def test_a_detection_is_frozen_and_hashable():
+    """A Detection is a value: its fields cannot be reassigned, and it can key a dict/set.
+
+    Kills ``@dataclass(frozen=True)`` -> ``frozen=False`` (a non-frozen dataclass with
+    ``eq`` gets ``__hash__ = None``): two detections with equal fields hash alike.
+    """
+    from dataclasses import FrozenInstanceError
+
+    from nimscore.localization.hall import Detection
+
+    d = Detection(12.5, 5.0, 1, "001", True, False, 0.1)
+    with pytest.raises(FrozenInstanceError):
+        d.position_m = 10.0  # type: ignore[misc]
+    assert d.position_m == 5.0
+    same = Detection(12.5, 5.0, 1, "001", True, False, 0.1)
+    assert hash(d) == hash(same) and len({d, same}) == 1
+
+
+def test_a_detection_is_neither_verified_nor_corrected_unless_told():
+    """Detection(time, position, direction, code) defaults to verified=False, corrected=False.
+
+    A detection is only ``verified`` when the decoder checked it against the previous one,
+    and only ``corrected`` when it changed a bit: neither may be claimed by default.
+    The unknown speed defaults to NaN.
+    """
+    from nimscore.localization.hall import Detection
+
+    d = Detection(12.5, 5.0, 1, "001")
+    assert d.verified is False
+    assert d.corrected is False
+    assert math.isnan(d.speed_mps)
+
+
+def test_pulse_holes_of_two_samples_are_filled_at_any_speed_but_not_three():
+    """Holes of up to ``max(2, 0.3 * samples_per_bit)`` samples inside a pulse are filled.
+
+    At 0.5 m/s and 200 Hz a 15 mm slot is 6 samples, 0.3 of it 1.8 -> 1 sample: the floor
+    of 2 applies, so a 2-sample hole is filled (one pulse) and a 3-sample one is not (two
+    pulses). Every run is kept: the shortest pulse is 0.15 * 6 = 0.9 samples.
+    """
+    from nimscore.localization.hall import _pulses
+
+    on, hole2, hole3 = [True] * 3, [False] * 2, [False] * 3
+    starts, ends = _pulses(np.array(on + hole2 + on), 6.0)
+    assert starts.tolist() == [0] and ends.tolist() == [8]
+    starts, ends = _pulses(np.array(on + hole3 + on), 6.0)
+    assert starts.tolist() == [0, 6] and ends.tolist() == [3, 9]
+
+
+def test_a_pulse_exactly_at_the_minimum_width_is_kept():
+    """Runs shorter than 0.15 slot are dropped; a run of exactly 0.15 slot is kept.
+
+    At 20 samples per slot the minimum is 0.15 * 20 = 3 samples: a 3-sample run is a
+    pulse, a 2-sample run noise. (The runs are 10 samples apart: no hole is filled, the
+    filling reaches 0.3 * 20 = 6 samples.)
+    """
+    from nimscore.localization.hall import _pulses
+
+    gap = [False] * 10
+    mask = np.array([True] * 3 + gap + [True] * 2 + gap)
+    starts, ends = _pulses(mask, 20.0)
+    assert starts.tolist() == [0] and ends.tolist() == [3]
+
+
+def test_the_decoders_defaults_are_the_documented_ones():
+    """HallDecoder(layout) reads at the seed's 200 Hz, for shuttles up to 0.5 m/s.
+
+    200 Hz is the seed's ADC rate (the class docstring); 0.05..0.5 m/s is the shuttle
+    speed range of docs/cli-numbers.md, whose top the decoder's ``max_speed_mps`` is; the
+    threshold is mid-rail of a 5 V switch (2.5 V); the default housing is the seed's
+    (sensor gap 0).
+    """
+    dec = HallDecoder(DOC_LAYOUT)
+    assert dec.fs == 200.0
+    assert dec.max_speed_mps == 0.5
+    assert dec.threshold_v == 2.5
+    assert dec.sensor_gap_m == 0.0
+
+
+def test_a_pulse_over_the_default_tolerance_off_the_slot_grid_rejects_the_burst():
+    """A pulse more than ``bit_tolerance`` (default 0.35) slot off the grid rejects the burst.
+
+    The 50 m marker of a 70 m cable at 5 m is code 1111: pulses in slots 0..4. Moving the
+    slot-2 magnet 0.45 slot up the cable puts the centres at 0, 1, 2.45, 3, 4 slots (1 kHz
+    and 0.1 m/s: 150 samples a slot, so sampling moves them by under 0.01 slot). They
+    round to 0..4; the least-squares pitch is (1 + 2 * 2.45 + 9 + 16) / 30 = 1.03 slot, on
+    which the moved pulse sits at 2.45 / 1.03 = 2.379: 0.379 slot off, over 0.35, so the
+    burst is rejected; moved 0.2 slot it sits at 2.2 / 1.0133 = 2.171, 0.171 off, and the
+    marker is read.
+    """
+    lay = CableLayout(70.0, 5.0)
+    assert lay.table is not None and lay.table["1111"].position == 50.0
+    t = np.arange(0, 3, 0.001)
+    x = 49.9 + 0.1 * t
+    got = {}
+    for moved in (0.45, 0.2):
+        mags = lay.magnet_positions()
+        mags[np.isclose(mags, 50.03)] += moved * lay.bit_length_m
+        volts = _volts(x, mags, half_width_m=0.0015)
+        dec = HallDecoder(lay, 1000.0)
+        dets = dec.feed(t, volts, volts, 0.1) + dec.flush()
+        got[moved] = ([(d.position_m, d.code) for d in dets], dec.rejected)
+    assert got[0.45] == ([], 1)
+    assert got[0.2] == ([(50.0, "1111")], 0)
+
+
+def test_max_speed_equal_to_min_speed_is_refused():
+    """``max_speed_mps`` must exceed ``min_speed_mps``: equal speeds are refused.
+
+    The two bound the lags searched and the slot pitch; a range of one speed is not a
+    range (and the docstring says "must exceed").
+    """
+    with pytest.raises(InputError, match="max_speed_mps"):
+        HallDecoder(DOC_LAYOUT, min_speed_mps=0.1, max_speed_mps=0.1)
+    assert HallDecoder(DOC_LAYOUT, min_speed_mps=0.1, max_speed_mps=0.11).max_speed_mps == 0.11
+
+
+def test_a_burst_timeout_of_exactly_120000_samples_is_allowed():
+    """The burst timeout may be up to 120 000 samples (10 min at 200 Hz); beyond, refused.
+
+    A marker of the 20 m / 5 m cable spans 3 code slots after the start bit plus one slot
+    of margin: 4 * 15 mm = 60 mm. At a minimum speed of 0.1 mm/s that takes 600 s, at
+    200 Hz 120 000 samples: exactly the limit, allowed. At 0.099 mm/s it is 121 212
+    samples: refused.
+    """
+    dec = HallDecoder(DOC_LAYOUT, min_speed_mps=0.0001)
+    assert dec.quiet_s == 600.0
+    with pytest.raises(InputError, match="min_speed_mps"):
+        HallDecoder(DOC_LAYOUT, min_speed_mps=0.000099)
+
+
+def test_a_burst_closes_after_at_least_three_quiet_samples():
+    """A burst closes after ``max(3, ceil(quiet_s * rate))`` quiet samples: never under 3.
+
+    At 10 Hz with speeds 0.4..0.5 m/s the 60 mm marker span of the 20 m / 5 m cable passes
+    in 0.06 / 0.4 = 0.15 s = 1.5 samples, rounded up 2: the floor of 3 applies. One sample
+    on the start bit of the 0 m marker (code 000: its only magnet) is decoded when the
+    third quiet sample after it arrives, not at the second.
+    """
+    dec = HallDecoder(DOC_LAYOUT, 10.0, min_speed_mps=0.4, max_speed_mps=0.5)
+    t = np.array([0.0, 0.1, 0.2, 0.3])
+    volts = np.array([0.2, 4.8, 4.8, 4.8])
+    assert dec.feed(t[:3], volts[:3], volts[:3], 0.45) == []
+    assert dec.rejected == 0
+    dets = dec.feed(t[3:], volts[3:], volts[3:], 0.45)
+    assert [(d.position_m, d.code, d.time) for d in dets] == [(0.0, "000", 0.0)]
+
+
+def test_a_burst_longer_than_twenty_timeouts_is_dropped():
+    """Activity that does not end within 20 burst timeouts is dropped (a parked shuttle).
+
+    At 0.07 m/s the 60 mm marker span of the 20 m / 5 m cable takes 0.857 s, 171.4 samples
+    at 200 Hz: a timeout of 172 samples, 20 of them 3440. A switch held on for 3440
+    samples is still a burst being read; at the 3441st it is dropped and counted rejected.
+    """
+    dec = HallDecoder(DOC_LAYOUT, min_speed_mps=0.07)
+    t = np.arange(3441) * 0.005
+    on = np.full(t.size, 0.2)
+    assert dec.feed(t[:3440], on[:3440], on[:3440], 0.1) == []
+    assert dec.rejected == 0
+    assert dec.feed(t[3440:], on[3440:], on[3440:], 0.1) == []
+    assert dec.rejected == 1
+
+
+def test_a_timeout_as_long_as_the_marker_interval_at_top_speed_warns(caplog):
+    """The decoder warns when markers may pass within one burst timeout (they would merge).
+
+    The 20 m / 5 m cable's 60 mm marker span at a minimum 0.006 m/s is a 10 s timeout;
+    5 m at 0.5 m/s also takes 10 s: equal, so the quiet between two markers (less than
+    10 s, the marker's own length is in it) is under the timeout: warned. At a top speed of
+    0.49 m/s the markers are 10.2 s apart: no warning.
+    """
+    with caplog.at_level("WARNING", logger="nimscore.localization.hall"):
+        HallDecoder(DOC_LAYOUT, min_speed_mps=0.006, max_speed_mps=0.5)
+    assert any("burst timeout" in r.getMessage() for r in caplog.records)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="nimscore.localization.hall"):
+        HallDecoder(DOC_LAYOUT, min_speed_mps=0.006, max_speed_mps=0.49)
+    assert caplog.records == []
+
+
+def test_each_commanded_speed_belongs_to_its_own_sample():
+    """A per-sample ``speed_mps`` is aligned with the samples: value i is sample i's speed.
+
+    The docstring example's run, but the controller reports the shuttle stopped (0 m/s)
+    up to the last sample before the 5 m marker's first magnet is seen, and 0.1 m/s from
+    that sample on. The burst's speeds are then all 0.1 m/s and both markers are read, as
+    in the example: a speed read one sample late would put the stop in the 5 m burst,
+    which is then dropped as "stopped over the marker".
+    """
+    t, x = _doc_run()
+    volts = _volts(x, DOC_LAYOUT.magnet_positions())
+    first = int(np.flatnonzero(volts < 2.5)[0])
+    assert first > 0
+    speed = np.where(np.arange(t.size) < first, 0.0, 0.1)
+    dec = HallDecoder(DOC_LAYOUT)
+    dets = dec.feed(t, volts, volts, speed) + dec.flush()
+    assert [(d.position_m, d.code, d.direction) for d in dets] == [
+        (5.0, "001", 1),
+        (10.0, "011", 1),
+    ]
+    assert dec.rejected == 0
+
+
+def test_rejected_counts_undecoded_bursts_from_zero():
+    """``rejected`` starts at 0 and counts each burst not decoded; reset() zeroes it again.
+
+    The docstring example's run, with the controller reporting the shuttle stopped (0 m/s)
+    over the 10 m marker (x from 9.99 to 10.06 m): that burst is dropped ("stopped over
+    the marker"), the 5 m one read, so exactly one burst is rejected.
+    """
+    dec = HallDecoder(DOC_LAYOUT)
+    assert dec.rejected == 0
+    t, x = _doc_run()
+    volts = _volts(x, DOC_LAYOUT.magnet_positions())
+    speed = np.where((x > 9.99) & (x < 10.06), 0.0, 0.1)
+    dets = dec.feed(t, volts, volts, speed) + dec.flush()
+    assert [d.position_m for d in dets] == [5.0]
+    assert dec.rejected == 1
+    dec.reset()
+    assert dec.rejected == 0
+
+
+def test_a_two_dimensional_speed_is_refused():
+    """``speed_mps`` is one number or one per sample (1-D): a 2-D array is a type error.
+
+    A (1, n) array holds as many values as samples, but is not the documented shape.
+    """
+    from nimscore.errors import InputTypeError
+
+    t = np.arange(4) * 0.005
+    volts = np.full(4, 4.8)
+    with pytest.raises(InputTypeError, match="speed_mps"):
+        HallDecoder(DOC_LAYOUT).feed(t, volts, volts, np.full((1, 4), 0.1))
+
+
+def test_one_speed_serves_every_sample_but_two_for_three_samples_are_refused():
+    """``speed_mps`` is one value (for every sample) or one per sample; any other count is refused.
+
+    A scalar and a 1-element array are both one value; 2 values for 3 samples are neither.
+    """
+    t = np.arange(3) * 0.005
+    volts = np.full(3, 4.8)
+    assert HallDecoder(DOC_LAYOUT).feed(t, volts, volts, 0.1) == []
+    assert HallDecoder(DOC_LAYOUT).feed(t, volts, volts, [0.1]) == []
+    assert HallDecoder(DOC_LAYOUT).feed(t, volts, volts, [0.1, 0.1, 0.1]) == []
+    with pytest.raises(InputError, match="speed_mps"):
+        HallDecoder(DOC_LAYOUT).feed(t, volts, volts, [0.1, 0.1])
+
+
+@pytest.mark.parametrize("bad", ["times", "ch1", "ch2"])
+@pytest.mark.parametrize("value", [math.nan, math.inf])
+def test_a_non_finite_time_or_voltage_is_refused(bad, value):
+    """Times and both channels' volts must all be finite: one NaN or inf anywhere is refused.
+
+    (A NaN volt compares False with the threshold and would silently read as no magnet.)
+    """
+    cols = {"times": np.arange(3) * 0.005, "ch1": np.full(3, 4.8), "ch2": np.full(3, 4.8)}
+    cols[bad][1] = value
+    with pytest.raises(InputError, match="finite"):
+        HallDecoder(DOC_LAYOUT).feed(cols["times"], cols["ch1"], cols["ch2"], 0.1)
+
+
+@pytest.mark.parametrize("times", [[0.0, 0.0], [0.0, 0.005, 0.005], [0.0, 0.01, 0.005]])
+def test_repeated_or_decreasing_times_are_refused(times):
+    """Times must be strictly increasing: two samples at one instant are refused, from 2 on."""
+    volts = np.full(len(times), 4.8)
+    with pytest.raises(InputError, match="increasing"):
+        HallDecoder(DOC_LAYOUT).feed(times, volts, volts, 0.1)
+
+
+def test_a_chunk_must_start_after_the_buffered_samples():
+    """A call's first time must be later than the last sample still buffered (an open burst).
+
+    The first call ends on a magnet (its burst is open and kept); a second call starting at
+    that call's last time repeats an instant: refused. Starting one sample later is fine.
+    """
+    dec = HallDecoder(DOC_LAYOUT)
+    t = np.array([0.0, 0.005, 0.010])
+    assert dec.feed(t, [4.8, 0.2, 0.2], [4.8] * 3, 0.1) == []
+    with pytest.raises(InputError, match="continue"):
+        dec.feed([0.010, 0.015], [0.2, 0.2], [4.8] * 2, 0.1)
+    assert dec.feed([0.015, 0.020], [0.2, 0.2], [4.8] * 2, 0.1) == []
+
+
+@pytest.mark.parametrize("channel", [1, 2])
+def test_a_voltage_exactly_at_the_threshold_is_not_a_magnet(channel):
+    """A channel reads a magnet when ``volts < threshold_v``: exactly at it is no magnet.
+
+    The docstring example's run with the magnets seen on one channel only, at exactly
+    2.5 V (the default threshold): nothing is read, nothing rejected. Just below, at
+    2.49 V, the example's two markers are read.
+    """
+    t, x = _doc_run()
+    high = np.full(t.size, 4.8)
+    got = {}
+    for on_v in (2.5, 2.49):
+        volts = _volts(x, DOC_LAYOUT.magnet_positions(), on_v=on_v)
+        ch1, ch2 = (volts, high) if channel == 1 else (high, volts)
+        dec = HallDecoder(DOC_LAYOUT)
+        dets = dec.feed(t, ch1, ch2, 0.1) + dec.flush()
+        got[on_v] = ([d.position_m for d in dets], dec.rejected)
+    assert got[2.5] == ([], 0)
+    assert got[2.49] == ([5.0, 10.0], 0)
+
+
+def test_a_chunk_must_start_after_the_previous_one_even_with_nothing_buffered():
+    """Each call's times must follow the previous call's, also when no burst is open.
+
+    A first call of quiet samples (0 to 10 ms) leaves nothing buffered; a second call
+    starting again at 0 (a chunk delivered twice, a logger's clock restarted) would give
+    detections going back in time, so it is refused. After reset() the stream may start
+    anew.
+    """
+    dec = HallDecoder(DOC_LAYOUT)
+    t = np.array([0.0, 0.005, 0.010])
+    quiet = np.full(3, 4.8)
+    assert dec.feed(t, quiet, quiet, 0.1) == []
+    with pytest.raises(InputError, match="continue"):
+        dec.feed(t, quiet, quiet, 0.1)
+    with pytest.raises(InputError, match="continue"):
+        dec.feed(t + 0.010, quiet, quiet, 0.1)
+    assert dec.feed(t + 0.015, quiet, quiet, 0.1) == []
+    dec.reset()
+    assert dec.feed(t, quiet, quiet, 0.1) == []
