@@ -11,7 +11,7 @@ import pytest
 
 from nimscore.errors import InputError, InputTypeError
 from nimscore.io import read_852
-from nimscore.semantic.bed import BedEstimate, bed_reflectivity
+from nimscore.semantic.bed import BedEstimate, _Echoes, bed_reflectivity
 
 CIDCO = Path(__file__).parent / "data" / "real" / "cidco-2016-11-18-echosounder.852"
 PULSE_M = 0.075  # 100 us at 1500 m/s
@@ -287,3 +287,63 @@ def test_cidco_recording_groups() -> None:
     for e in results:
         if "saturated" in e.flags and "no_bed" not in e.flags:
             assert e.r_db_lo == -math.inf or e.r_db_hi == math.inf or math.isnan(e.r_db_lo)
+
+
+# --------------------------------------------------------------------------- the parts
+# Hand-built inputs for the pieces of bed.py, each against the rule its docstring states.
+
+
+def _echoes(rows: list[list[int]], noise: list[float] | None = None, dx: float = 1.0) -> _Echoes:
+    a = np.array(rows, dtype=np.uint8)
+    return _Echoes(a, dx, None if noise is None else np.array(noise, dtype=np.float64))
+
+
+def test_noise_energy_sums_the_window_and_its_one_look_spread() -> None:
+    """Expected noise energy of ``[start, stop)`` is ``sum(N) dx``, clipped to the ping; the
+    per-ping deviation ``sqrt(sum(N^2)) dx`` (each sample's noise power is exponential: its
+    deviation is its mean). Noise 1, 2, 3, 4 on dx = 0.5: e = 10 x 0.5, sd = sqrt(30) x 0.5;
+    from start -3 the window starts at sample 0; an empty window has neither."""
+    ech = _echoes([[0, 0, 0, 0]], noise=[1.0, 2.0, 3.0, 4.0], dx=0.5)
+    assert ech.noise_energy(0, 4) == pytest.approx((5.0, math.sqrt(30) * 0.5), rel=1e-12)
+    assert ech.noise_energy(-3, 2) == pytest.approx((1.5, math.sqrt(5) * 0.5), rel=1e-12)
+    assert ech.noise_energy(2, 9) == pytest.approx((3.5, 2.5), rel=1e-12)
+    assert ech.noise_energy(3, 3) == (0.0, 0.0)
+    assert ech.noise_energy(7, 9) == (0.0, 0.0)
+
+
+# Bytes of the tail tests: a loud block (20: 420.25 counts^2 against a noise of 1) and a
+# quiet one (0: 0.25 counts^2, an excess of -0.75).
+_L, _Q = 20, 0
+
+
+def _tail_extent(blocks: list[int], noise: list[float] | None = None) -> int:
+    """extent() over one-sample blocks of 4 identical pings, dx = 1, noise 1 by default."""
+    ech = _echoes([blocks] * 4, noise=noise or [1.0] * len(blocks))
+    return ech.extent(0, len(blocks), 1)
+
+
+def test_extent_ends_before_two_quiet_blocks_in_a_row() -> None:
+    """The tail runs over the blocks from ``start`` and ends before the first two quiet
+    blocks in a row: a single quiet block between loud ones does not end it, and nothing
+    after the two quiet blocks counts. Counted by hand per block (L loud, Q quiet):
+    L Q L Q Q L L -> 3 (the last loud before Q Q); L Q Q L -> 1; Q L Q Q -> 2 (a quiet
+    first block is one of two); Q Q L -> 0 (no tail)."""
+    L, Q = _L, _Q
+    assert _tail_extent([L, Q, L, Q, Q, L, L]) == 3
+    assert _tail_extent([L, Q, Q, L]) == 1
+    assert _tail_extent([Q, L, Q, Q]) == 2
+    assert _tail_extent([Q, Q, L]) == 0
+    assert _tail_extent([L, L, L]) == 3  # loud to the end: the whole longest
+
+
+def test_extent_block_is_loud_above_twice_its_noise_deviation() -> None:
+    """A block stands when its mean excess over the pings (``sum(mean_ping(a^2) - N) dx``)
+    exceeds twice (its noise deviation over the root of the pings + 5 % of its noise
+    energy). One-sample blocks, 4 pings, dx = 1, noise N: the bar is
+    2 (N / 2 + 0.05 N) = 1.1 N. Byte 9 reads 9.5^2 = 90.25 counts^2:
+    N = 40: excess 50.25 > 44 -> loud (under 3 x 22 = 66: a factor 3 would miss it);
+    N = 45: excess 45.25 < 49.5 -> quiet (above 2 (22.5 - 2.25) = 40.5: subtracting the
+    model's share would keep it; above 49.5 / 4: a sum over the pings would keep it)."""
+    Q = _Q
+    assert _tail_extent([9, Q, Q], noise=[40.0, 1.0, 1.0]) == 1
+    assert _tail_extent([9, Q, Q], noise=[45.0, 1.0, 1.0]) == 0
