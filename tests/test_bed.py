@@ -11,7 +11,7 @@ import pytest
 
 from nimscore.errors import InputError, InputTypeError
 from nimscore.io import read_852
-from nimscore.semantic.bed import BedEstimate, _Echoes, bed_reflectivity
+from nimscore.semantic.bed import BedEstimate, _Echoes, _uncensor, bed_reflectivity
 
 CIDCO = Path(__file__).parent / "data" / "real" / "cidco-2016-11-18-echosounder.852"
 PULSE_M = 0.075  # 100 us at 1500 m/s
@@ -347,3 +347,89 @@ def test_extent_block_is_loud_above_twice_its_noise_deviation() -> None:
     Q = _Q
     assert _tail_extent([9, Q, Q], noise=[40.0, 1.0, 1.0]) == 1
     assert _tail_extent([9, Q, Q], noise=[45.0, 1.0, 1.0]) == 0
+
+
+C2 = 127.0**2  # the 852's ceiling, squared
+
+
+def test_uncensor_reconstructs_a_clipped_sample_under_rayleigh_fading() -> None:
+    """Two of four pings at the ceiling c = 127, two at byte 9 (9.5^2): the censored
+    exponential MLE of the mean is I = (2 x 9.5^2 + 2 c^2) / (4 - 2) (docstring), a clipped
+    ping reads c^2 + I, the others keep 9.5^2; the variance of the reconstruction is
+    (k / n)^2 I^2 / (n - k) = I^2 / 8. An unclipped column is untouched, and none is a bound
+    (k <= 0.7 n, two pings free)."""
+    a = np.array([[127, 3], [127, 3], [9, 3], [9, 3]], dtype=np.uint8)
+    sq, var, bound = _uncensor(a)
+    mean = (2 * 9.5**2 + 2 * C2) / 2
+    assert sq[:, 0] == pytest.approx([C2 + mean, C2 + mean, 9.5**2, 9.5**2], rel=1e-12)
+    assert sq[:, 1] == pytest.approx([3.5**2] * 4, rel=1e-12)
+    assert var == pytest.approx([mean**2 / 8, 0.0], rel=1e-12)
+    assert not bound.any()
+
+
+def test_uncensor_bounds_a_sample_clipped_on_too_many_pings() -> None:
+    """A sample is reconstructed when at most MAX_CLIPPED_SHARE = 0.7 of its pings clip and
+    at least two do not; else it stays a bound. 7 of 10 clipped (exactly 0.7): reconstructed;
+    2 of 3 (one free ping): a bound; 2 of 4 (two free): reconstructed."""
+    seven = np.array([[127]] * 7 + [[9]] * 3, dtype=np.uint8)
+    assert not _uncensor(seven)[2].any()
+    assert _uncensor(np.array([[127], [127], [9]], dtype=np.uint8))[2].all()
+    assert not _uncensor(np.array([[127], [127], [9], [9]], dtype=np.uint8))[2].any()
+
+
+def test_clipped_bounded_and_censored_se_read_their_window() -> None:
+    """Each looks at the samples of ``[start, stop)`` inside the ping, and an empty window
+    has none. Pings A: columns 0 and 5 clip on 2 of 4 pings (reconstructed, variance
+    I^2 / 8 each, I as in the reconstruction test); pings B: columns 0 and 5 clip on 4 and 3
+    of 4 pings (bounds). dx = 0.5: censored_se is sqrt(sum of the variances) x dx."""
+    col = [127, 127, 9, 9]
+    a = np.zeros((4, 10), dtype=np.uint8)
+    a[:, 0] = a[:, 5] = col
+    ech = _Echoes(a, 0.5)
+    var = ((2 * 9.5**2 + 2 * C2) / 2) ** 2 / 8
+    assert ech.clipped(0, 1) and not ech.clipped(1, 5) and ech.clipped(-3, 1)
+    assert ech.censored_se(0, 1) == pytest.approx(math.sqrt(var) * 0.5, rel=1e-12)
+    assert ech.censored_se(0, 10) == pytest.approx(math.sqrt(2 * var) * 0.5, rel=1e-12)
+    assert ech.censored_se(1, 5) == 0.0
+    assert ech.censored_se(4, 4) == 0.0
+    b = np.zeros((4, 10), dtype=np.uint8)
+    b[:, 0] = 127
+    b[:3, 5] = 127
+    bnd = _Echoes(b, 0.5)
+    assert bnd.bounded(0, 1) and bnd.bounded(4, 6) and bnd.bounded(-2, 1)
+    assert not bnd.bounded(1, 5) and not bnd.bounded(6, 10)
+
+
+def test_window_sums_the_excess_and_undoes_the_tvg_across_the_pulse() -> None:
+    """``window`` sums a^2 - N over the window, times dx. With a pulse of L samples the
+    samples (centres at i + 0.5) are scaled by (ref / r)^2, ref the window's energy centroid
+    less L / 2 (never before the first sample's centre 0.5). Bytes 0 (0.25 counts^2) on no
+    noise, dx = 0.5: [0, 2) sums 2 x 0.25 x 0.5; [10, 12) with L = 2: centroid 11, ref 10,
+    0.25 x ((10 / 10.5)^2 + (10 / 11.5)^2) x 0.5 (an energy of 0.5 counts^2 in the window
+    is still corrected); [0, 2) with L = 2: ref max(1 - 1, 0.5) = 0.5,
+    0.25 x (1 + (0.5 / 1.5)^2) x 0.5."""
+    ech = _echoes([[0] * 16] * 2, noise=[0.0] * 16, dx=0.5)
+    assert ech.window(0, 2) == pytest.approx([0.25, 0.25], rel=1e-12)
+    mid = 0.25 * ((10 / 10.5) ** 2 + (10 / 11.5) ** 2) * 0.5
+    assert ech.window(10, 12, pulse=2.0) == pytest.approx([mid, mid], rel=1e-12)
+    near = 0.25 * (1 + (0.5 / 1.5) ** 2) * 0.5
+    assert ech.window(0, 2, pulse=2.0) == pytest.approx([near, near], rel=1e-12)
+
+
+def test_window_of_no_excess_is_zero_with_a_pulse() -> None:
+    """No energy above the noise: nothing to correct, the window is 0 (no centroid of a
+    zero weight)."""
+    ech = _echoes([[0] * 8] * 2, noise=[0.25] * 8)
+    assert list(ech.window(3, 5, pulse=2.0)) == [0.0, 0.0]
+
+
+def test_resolution_bounds_the_rounding_of_the_window() -> None:
+    """A byte k stands for amplitudes in [k, k + 1): reading (k + 1/2)^2 is off by at most
+    k + 1/4; over n pings the relative bound is sum(k + 1/4) / sum((k + 1/2)^2) / sqrt(n).
+    Four pings of bytes 1, 3, 0, 2, 5, 5: [0, 2) -> 4.5 / 14.5 / 2; [1, 3) -> 3.5 / 12.5 / 2;
+    [2, 3) (energy 4 x 0.25 = 1) -> 1 / 1 / 2; an empty window -> inf."""
+    ech = _echoes([[1, 3, 0, 2, 5, 5]] * 4)
+    assert ech.resolution(0, 2) == pytest.approx(4.5 / 14.5 / 2, rel=1e-12)
+    assert ech.resolution(1, 3) == pytest.approx(3.5 / 12.5 / 2, rel=1e-12)
+    assert ech.resolution(2, 3) == pytest.approx(0.5, rel=1e-12)
+    assert ech.resolution(3, 3) == math.inf
