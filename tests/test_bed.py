@@ -11,7 +11,17 @@ import pytest
 
 from nimscore.errors import InputError, InputTypeError
 from nimscore.io import read_852
-from nimscore.semantic.bed import BedEstimate, _Echoes, _uncensor, bed_reflectivity
+from nimscore.semantic.bed import (
+    BedEstimate,
+    _Echoes,
+    _edge,
+    _noise_profile,
+    _nonneg_line,
+    _ringdown_end,
+    _tvg_gain,
+    _uncensor,
+    bed_reflectivity,
+)
 
 CIDCO = Path(__file__).parent / "data" / "real" / "cidco-2016-11-18-echosounder.852"
 PULSE_M = 0.075  # 100 us at 1500 m/s
@@ -433,3 +443,180 @@ def test_resolution_bounds_the_rounding_of_the_window() -> None:
     assert ech.resolution(1, 3) == pytest.approx(3.5 / 12.5 / 2, rel=1e-12)
     assert ech.resolution(2, 3) == pytest.approx(0.5, rel=1e-12)
     assert ech.resolution(3, 3) == math.inf
+
+
+def test_tvg_gain_is_20_log_r_plus_twice_the_absorption() -> None:
+    """The TVG's energy gain is 10^((20 log r + 2 alpha r) / 10) = r^2 10^(2 alpha r / 10),
+    r the sample's centre (i + 1/2) dx, at least 0.1 m. dx = 1, alpha = 0.5 dB/m:
+    r = 0.5, 1.5, 2.5, 3.5, gain r^2 10^(r / 10); dx = 0.05: r = 0.025, 0.075 -> 0.1, and
+    0.125 (gains 0.01, 0.01, 0.015625)."""
+    r = np.array([0.5, 1.5, 2.5, 3.5])
+    assert _tvg_gain(4, 1.0, 0.5) == pytest.approx(r**2 * 10 ** (r / 10), rel=1e-12)
+    assert _tvg_gain(3, 0.05, 0.0) == pytest.approx([0.01, 0.01, 0.015625], rel=1e-12)
+
+
+def test_nonneg_line_keeps_both_coefficients_nonnegative() -> None:
+    """Weighted least squares y ~ a + b g with a, b >= 0: the free fit when both come out
+    >= 0, else the better (least weighted squared residual) of (weighted mean, 0) and
+    (0, sum(w g y) / sum(w g^2)). Worked by hand:
+    g = 0 (no slope to fit), w = 1, 1, 2, y = 1, 2, 6 -> (15 / 4, 0);
+    g = 1, 2, 3, y = 2, 3, 4 -> the free fit (1, 1);
+    g = 0.1, 0.2, 0.3, y = 0.01, 0.03, 0.05 (free fit a = -0.01) -> (0, 0.022 / 0.14);
+    g = 1, 2, 3, y = 3, 2, 1 (free b = -1): (2, 0) leaves 2, (0, 10/14) 6.86 -> (2, 0);
+    g = 1, 2, 3, y = 0, 2, 2 (free a = -2/3): (4/3, 0) leaves 8/3, (0, 10/14) 6/7 ->
+    (0, 5/7)."""
+    g3 = np.array([1.0, 2.0, 3.0])
+    ones = np.ones(3)
+    a, b = _nonneg_line(np.zeros(3), np.array([1.0, 2.0, 6.0]), np.array([1.0, 1.0, 2.0]))
+    assert (a, b) == pytest.approx((3.75, 0.0), abs=1e-12)
+    assert _nonneg_line(g3, np.array([2.0, 3.0, 4.0]), ones) == pytest.approx((1.0, 1.0))
+    small = _nonneg_line(g3 / 10, np.array([0.01, 0.03, 0.05]), ones)
+    assert small == pytest.approx((0.0, 0.022 / 0.14), rel=1e-9, abs=1e-15)
+    assert _nonneg_line(g3, np.array([3.0, 2.0, 1.0]), ones) == pytest.approx((2.0, 0.0))
+    assert _nonneg_line(g3, np.array([0.0, 2.0, 2.0]), ones) == pytest.approx((0.0, 5 / 7))
+
+
+def _chunks(means: list[float]) -> np.ndarray:
+    """One ping whose samples hold ``means`` chunk by chunk (NOISE_CHUNK = 8 samples each)."""
+    return np.repeat(np.array(means, dtype=np.float64), 8)[None, :]
+
+
+def test_noise_profile_drops_chunks_above_three_times_the_model() -> None:
+    """With no TVG gain (g = 0) the model a + b g is the mean of the kept chunks; a chunk
+    more than 3 times the model is dropped and the fit repeated. Chunks 1, 1, 1, 9: the
+    mean is 3 and 9 is not more than 3 x 3, so it stays (3). Chunks 1, 1, 1, 20: 20 is over
+    3 x 5.75, dropped: 1 (4 times would keep it). Chunks 0.1, 0.1, 0.1, 2: over
+    3 x 0.575, dropped: 0.1 (the model's floor of 1e-3 counts^2 is far below)."""
+    for means, want in (([1, 1, 1, 9], 3.0), ([1, 1, 1, 20], 1.0), ([0.1, 0.1, 0.1, 2], 0.1)):
+        sq = _chunks(means)
+        prof = _noise_profile(sq, np.zeros(sq.shape[1]), np.ones(sq.shape[1], dtype=bool))
+        assert prof == pytest.approx(np.full(sq.shape[1], want), rel=1e-12), means
+
+
+def test_noise_profile_of_one_chunk_and_of_none() -> None:
+    """One quiet chunk (samples 8-15, mean 6.25) fits the model alone: 6.25 everywhere,
+    not the median of the ping (3.25). Fewer quiet samples than a chunk: the median mean
+    square of the whole ping, here 0.5."""
+    sq = np.concatenate([np.full(8, 0.25), np.full(8, 6.25)])[None, :]
+    quiet = np.arange(16) >= 8
+    assert _noise_profile(sq, np.zeros(16), quiet) == pytest.approx(np.full(16, 6.25))
+    few = np.full((2, 16), 0.5)
+    assert _noise_profile(few, np.zeros(16), np.arange(16) >= 9) == pytest.approx(np.full(16, 0.5))
+
+
+def test_noise_profile_refits_at_most_five_times() -> None:
+    """The drop-and-refit loop runs at most 5 fits (its bound: a pathological ping cannot
+    stall it). With g = 0 the fit is the mean of the kept chunks; ten chunks of 1 and
+    outliers 9, 7, 6, 5, 4 are dropped one per fit (9 > 3 x 41/15, 7 > 3 x 32/14,
+    6 > 3 x 25/13, 5 > 3 x 19/12, 4 > 3 x 14/11, each next one under its bar), so the
+    fifth fit, the mean with 4 still in, 14 / 11, is the model."""
+    sq = _chunks([1.0] * 10 + [9.0, 7.0, 6.0, 5.0, 4.0])
+    prof = _noise_profile(sq, np.zeros(sq.shape[1]), np.ones(sq.shape[1], dtype=bool))
+    assert prof == pytest.approx(np.full(sq.shape[1], 14 / 11), rel=1e-12)
+
+
+def _ring(values: list[float], n_s: int, noise: float | None = None) -> int:
+    """_ringdown_end of a ping of mean squares 0.1 with ``values`` at its start."""
+    ms = np.full(n_s, 0.1)
+    ms[: len(values)] = values
+    return _ringdown_end(ms, None if noise is None else np.full(n_s, noise))
+
+
+def test_ringdown_ends_at_four_samples_back_within_four_floors() -> None:
+    """The ring-down is a rise above 4 floors (floor: the median mean square or the noise,
+    at least 1/4 count^2) and ends at the first 4 samples in a row back within them; 0 when
+    there is none, -1 when it never ends. Floor 1/4 (a median of 0.1), bar 1:
+    5, 5, 5 -> 3; 5, 5, 5, 1 (1 is not above the bar) -> 3; 1, 0.1 x 3, 5, 5 -> 6 (the
+    rise is at 4); 1.125 (4.5 floors) x 3 -> 3; one 1 alone -> 0 (not above 4 floors); 5 at
+    0 and at 50 -> 1; the ping 5, 5, 5 + four quiet samples, no more -> 3; loud every 4th
+    sample -> -1; a zero noise model (floor 1/4) under 2, 2, 2 -> 3."""
+    assert _ring([5, 5, 5], 100) == 3
+    assert _ring([5, 5, 5, 1.0], 100) == 3
+    assert _ring([1.0, 0.1, 0.1, 0.1, 5, 5], 100) == 6
+    assert _ring([1.125] * 3, 100) == 3
+    assert _ring([1.0], 100) == 0
+    assert _ring([5] + [0.1] * 49 + [5], 100) == 1
+    assert _ringdown_end(np.array([5, 5, 5, 0.1, 0.1, 0.1, 0.1])) == 3
+    assert _ring([5, 0.1, 0.1, 0.1] * 25, 100, noise=0.25) == -1
+    assert _ring([2.0] * 3, 100, noise=0.0) == 3
+
+
+def test_ringdown_starts_within_the_first_5_percent() -> None:
+    """Only a rise within the first 5 % of the ping (its first n_s // 20 samples, and at
+    least its first 8) is a ring-down. 400 samples: a rise at 19 ends at 22, one at 20 is
+    not a ring-down (0); 100 samples: a rise at 7 ends at 10, one at 8 is none."""
+    assert _ring([0.1] * 19 + [5, 5, 5], 400) == 22
+    assert _ring([0.1] * 20 + [5, 5, 5], 400) == 0
+    assert _ring([0.1] * 7 + [5, 5, 5], 100) == 10
+    assert _ring([0.1] * 8 + [5, 5, 5], 100) == 0
+
+
+def _edge_of(
+    values: dict[int, int], n_s: int = 200, *, start: int = 0, n: int = 5, noise: object = 0.0
+) -> int:
+    """_edge of ``n`` identical pings of zeros with bytes ``values`` ({sample: byte})."""
+    a = np.zeros((n, n_s), dtype=np.uint8)
+    for i, v in values.items():
+        a[:, i] = v
+    return _edge(a, start, np.broadcast_to(np.asarray(noise, np.float64), (n_s,)).copy())
+
+
+def test_edge_needs_an_echo_standing_above_the_noise() -> None:
+    """A bed echo stands DETECT_SNR = 8 noise powers above the noise (12 with fewer than 5
+    pings) and reaches MIN_ECHO_COUNTS^2 = 36 counts^2 above it (median intensity a^2 less
+    the noise). Byte 7 (49) on a noise of 5: 44 >= 8 x 5 but < 12 x 5: a bed on 5 pings,
+    none on 3. Byte 9 (81) on 5: 76 >= 12 x 5: a bed on 3 pings too. Exactly at the bars:
+    81 on a noise of 9 (72 = 8 x 9), byte 6 on no noise (36): beds. Before the ring-down
+    ends (start -1) or with no echo: -1. Start 0 is a ping with no ring-down."""
+    assert _edge_of({50: 7}, noise=5.0) == 50
+    assert _edge_of({50: 7}, noise=5.0, n=3) == -1
+    assert _edge_of({50: 9}, noise=5.0, n=3) == 50
+    assert _edge_of({50: 9}, noise=9.0) == 50
+    assert _edge_of({50: 6}) == 50
+    assert _edge_of({50: 6}, start=-1) == -1
+    assert _edge_of({}) == -1
+
+
+def test_edge_is_the_first_sample_reaching_a_quarter_of_the_echo() -> None:
+    """The edge is the first sample from ``start`` whose excess reaches a quarter of the
+    bed echo's and twice the noise. Echo 14 (196 counts^2): a 7 (49 = 196 / 4) before it is
+    the edge, a 6 (36) is not; a 9 (81) on a noise of 27 (excess 54 = 2 x 27 >= 49) is the
+    edge. On a noise of 4 an echo 10 (excess 96) has its edge at the 6 before it (excess 32
+    >= 24), not at the 5 (21); from start 30 an earlier 7 does not count."""
+    assert _edge_of({48: 7, 50: 14}) == 48
+    assert _edge_of({48: 6, 50: 14}) == 50
+    noise = np.zeros(200)
+    noise[48] = 27.0
+    assert _edge_of({48: 9, 50: 14}, noise=noise) == 48
+    assert _edge_of({48: 5, 49: 6, 50: 10}, noise=4.0) == 49
+    assert _edge_of({20: 7, 50: 14}, start=30) == 50
+
+
+def test_edge_refuses_an_echo_not_standing_above_the_water_before_it() -> None:
+    """The bed echo must also stand DETECT_SNR times above the median of the water from
+    30 to 10 samples before it (none there: no test). Echo 14 (196) at 63, start 3:
+    water 5 (25) over 33-52 -> 196 < 8 x 25: no bed; water 5 over 23-42 and 53-72, none
+    over 43-52 -> the median of 33-52 is 12.5, 196 >= 100: the bed at 63 (its edge; the
+    water is under a quarter of it). Water of median exactly 24.5 (ten 0, ten 7 on a noise
+    of 14, excess 35: no echo of their own): 196 = 8 x 24.5 stands. Echo at 25, water
+    5 over 0-7 and 16-24: the window 0-14 holds 8 of 15 loud (median 25): no bed. Echo at
+    5: no water before it; a 5 at 0 is not in a window."""
+    water = {k: 5 for k in range(33, 53)}
+    assert _edge_of(water | {63: 14}, start=3) == -1
+    split = {k: 5 for k in [*range(23, 43), *range(53, 63), *range(64, 73)]}
+    assert _edge_of(split | {63: 14}, start=3) == 63
+    tie = {k: 7 for k in range(43, 53)}
+    noise = np.zeros(200)
+    noise[43:53] = 14.0
+    assert _edge_of(tie | {63: 14}, start=3, noise=noise) == 63
+    near = {k: 5 for k in [*range(0, 8), *range(16, 25)]}
+    assert _edge_of(near | {25: 14}) == -1
+    assert _edge_of({0: 5, 5: 14}) == 5
+
+
+def test_edge_tries_the_eight_strongest_echoes() -> None:
+    """Only the 8 strongest echoes are tried against the water (the bound of the search).
+    Water 5 (25) over 10-59, eight echoes 14 (196 < 8 x 25) at 70-77, and a weaker 7 (49) at
+    150 in clear water: the ninth is not tried, no bed."""
+    values = {k: 5 for k in range(10, 60)} | {k: 14 for k in range(70, 78)} | {150: 7}
+    assert _edge_of(values) == -1
