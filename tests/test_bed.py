@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from pathlib import Path
@@ -13,11 +14,14 @@ from nimscore.errors import InputError, InputTypeError
 from nimscore.io import read_852
 from nimscore.semantic.bed import (
     BedEstimate,
+    _absorption,
     _Echoes,
     _edge,
     _noise_profile,
     _nonneg_line,
+    _pulse_samples,
     _ringdown_end,
+    _tvg_alpha,
     _tvg_gain,
     _uncensor,
     bed_reflectivity,
@@ -620,3 +624,42 @@ def test_edge_tries_the_eight_strongest_echoes() -> None:
     150 in clear water: the ninth is not tried, no bed."""
     values = {k: 5 for k in range(10, 60)} | {k: 14 for k in range(70, 78)} | {150: 7}
     assert _edge_of(values) == -1
+
+
+def test_bed_estimate_is_immutable() -> None:
+    """A BedEstimate is a frozen record: a reading cannot be edited after the fact."""
+    est = bed_reflectivity(np.zeros((3, 100), np.uint8), 10.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        est.r_db = 0.0  # type: ignore[misc]
+
+
+def test_pings_of_16_samples_are_enough() -> None:
+    """Pings need >= 16 samples: 16 are read (silent: no bed), 15 refused."""
+    assert "no_bed" in bed_reflectivity(np.zeros((2, 16), np.uint8), 10.0).flags
+    with pytest.raises(InputError):
+        bed_reflectivity(np.zeros((2, 15), np.uint8), 10.0)
+
+
+def test_absorption_correction_needs_the_tvg_and_the_water() -> None:
+    """(alpha_w - alpha_tvg, half-range) in dB/m, (0, 0) when either side is unknown: no
+    TVG absorption (frequency alone) -> (0, 0); the TVG's without a frequency or water
+    value -> (0, 0); a given water absorption is exact: 0.1 - 0.2 -> (-0.1, 0); a frequency
+    takes the table's middle and half-range: 330 kHz, 0.02-0.03 against 0.01 ->
+    (0.015, 0.005). The TVG's alone is the TVG's alpha (0 when not given)."""
+    assert _absorption({"frequency_khz": 675}) == (0.0, 0.0)
+    assert _absorption({"absorption_db_m": 0.2}) == (0.0, 0.0)
+    both = _absorption({"absorption_db_m": 0.2, "water_absorption_db_m": 0.1})
+    assert both == pytest.approx((-0.1, 0.0), abs=1e-15)
+    freq = _absorption({"absorption_db_m": 0.01, "frequency_khz": 330})
+    assert freq == pytest.approx((0.015, 0.005), rel=1e-9)
+    assert _tvg_alpha({"frequency_khz": 675}) == 0.0
+    assert _tvg_alpha({"absorption_db_m": 0.3}) == 0.3
+
+
+def test_pulse_defaults_to_100_us() -> None:
+    """The pulse in samples is c tau / 2 / (range / n_samples): 100 us (the default, with
+    no settings or settings without pulse_us) at 30 m over 500 samples is
+    1500 x 1e-4 / 2 / 0.06 = 1.25; 200 us at 10 m over 500 is 0.15 / 0.02 = 7.5."""
+    assert _pulse_samples(None, 30.0, 500) == pytest.approx(1.25, rel=1e-12)
+    assert _pulse_samples({}, 30.0, 500) == pytest.approx(1.25, rel=1e-12)
+    assert _pulse_samples({"pulse_us": 200.0}, 10.0, 500) == pytest.approx(7.5, rel=1e-12)
