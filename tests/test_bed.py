@@ -663,3 +663,16 @@ def test_pulse_defaults_to_100_us() -> None:
     assert _pulse_samples(None, 30.0, 500) == pytest.approx(1.25, rel=1e-12)
     assert _pulse_samples({}, 30.0, 500) == pytest.approx(1.25, rel=1e-12)
     assert _pulse_samples({"pulse_us": 200.0}, 10.0, 500) == pytest.approx(7.5, rel=1e-12)
+
+
+def test_noise_profile_fits_in_relative_error_without_an_echo_to_drop() -> None:
+    """The noise model a + b g is fitted in relative error (weights 1 / model^2), also when
+    no chunk is dropped. Four chunks of 1 at g = 0 and two at g = 1000 and 2000 reading
+    1 + g within 10 % (1101.1, 1800.9): a floor outside 0.9-1.1 costs the four chunks at
+    least 4 (0.1 / 1.1)^2 = 0.033 in squared relative error, more than the 0.020 that the
+    floor 1 with the best slope (about 1.01) leaves in all, so the relative fit's floor is
+    within 10 % of 1. An unweighted fit, led by the far chunks' counts, puts it near 20."""
+    sq = _chunks([1.0, 1.0, 1.0, 1.0, 1101.1, 1800.9])
+    gain = np.repeat([0.0, 0.0, 0.0, 0.0, 1000.0, 2000.0], 8)
+    prof = _noise_profile(sq, gain, np.ones(sq.shape[1], dtype=bool))
+    assert prof[0] == pytest.approx(1.0, rel=0.1)

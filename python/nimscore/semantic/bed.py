@@ -423,12 +423,13 @@ def _noise_profile(sq: np.ndarray, gain: np.ndarray, quiet: np.ndarray) -> np.nd
     keep = np.ones(n_c, dtype=bool)
     model = np.full(n_c, max(float(np.median(y)), 1e-3))
     a_fit, b_fit = float(model[0]), 0.0
-    for _ in range(5):
+    for i in range(5):
         w = 1.0 / np.maximum(model, 1e-3) ** 2
         a_fit, b_fit = _nonneg_line(g[keep], y[keep], w[keep])
         model = a_fit + b_fit * g
         new_keep = y <= 3 * np.maximum(model, 1e-3)
-        if new_keep.sum() < 2 or np.array_equal(new_keep, keep):
+        # the first fit's weights are uniform (no model yet): refit at least once
+        if new_keep.sum() < 2 or (i > 0 and np.array_equal(new_keep, keep)):
             break
         keep = new_keep
     return a_fit + b_fit * gain
