@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from pathlib import Path
@@ -11,7 +12,20 @@ import pytest
 
 from nimscore.errors import InputError, InputTypeError
 from nimscore.io import read_852
-from nimscore.semantic.bed import BedEstimate, bed_reflectivity
+from nimscore.semantic.bed import (
+    BedEstimate,
+    _absorption,
+    _Echoes,
+    _edge,
+    _noise_profile,
+    _nonneg_line,
+    _pulse_samples,
+    _ringdown_end,
+    _tvg_alpha,
+    _tvg_gain,
+    _uncensor,
+    bed_reflectivity,
+)
 
 CIDCO = Path(__file__).parent / "data" / "real" / "cidco-2016-11-18-echosounder.852"
 PULSE_M = 0.075  # 100 us at 1500 m/s
@@ -287,3 +301,378 @@ def test_cidco_recording_groups() -> None:
     for e in results:
         if "saturated" in e.flags and "no_bed" not in e.flags:
             assert e.r_db_lo == -math.inf or e.r_db_hi == math.inf or math.isnan(e.r_db_lo)
+
+
+# --------------------------------------------------------------------------- the parts
+# Hand-built inputs for the pieces of bed.py, each against the rule its docstring states.
+
+
+def _echoes(rows: list[list[int]], noise: list[float] | None = None, dx: float = 1.0) -> _Echoes:
+    a = np.array(rows, dtype=np.uint8)
+    return _Echoes(a, dx, None if noise is None else np.array(noise, dtype=np.float64))
+
+
+def test_noise_energy_sums_the_window_and_its_one_look_spread() -> None:
+    """Expected noise energy of ``[start, stop)`` is ``sum(N) dx``, clipped to the ping; the
+    per-ping deviation ``sqrt(sum(N^2)) dx`` (each sample's noise power is exponential: its
+    deviation is its mean). Noise 1, 2, 3, 4 on dx = 0.5: e = 10 x 0.5, sd = sqrt(30) x 0.5;
+    from start -3 the window starts at sample 0; an empty window has neither."""
+    ech = _echoes([[0, 0, 0, 0]], noise=[1.0, 2.0, 3.0, 4.0], dx=0.5)
+    assert ech.noise_energy(0, 4) == pytest.approx((5.0, math.sqrt(30) * 0.5), rel=1e-12)
+    assert ech.noise_energy(-3, 2) == pytest.approx((1.5, math.sqrt(5) * 0.5), rel=1e-12)
+    assert ech.noise_energy(2, 9) == pytest.approx((3.5, 2.5), rel=1e-12)
+    assert ech.noise_energy(3, 3) == (0.0, 0.0)
+    assert ech.noise_energy(7, 9) == (0.0, 0.0)
+
+
+# Bytes of the tail tests: a loud block (20: 420.25 counts^2 against a noise of 1) and a
+# quiet one (0: 0.25 counts^2, an excess of -0.75).
+_L, _Q = 20, 0
+
+
+def _tail_extent(blocks: list[int], noise: list[float] | None = None) -> int:
+    """extent() over one-sample blocks of 4 identical pings, dx = 1, noise 1 by default."""
+    ech = _echoes([blocks] * 4, noise=noise or [1.0] * len(blocks))
+    return ech.extent(0, len(blocks), 1)
+
+
+def test_extent_ends_before_two_quiet_blocks_in_a_row() -> None:
+    """The tail runs over the blocks from ``start`` and ends before the first two quiet
+    blocks in a row: a single quiet block between loud ones does not end it, and nothing
+    after the two quiet blocks counts. Counted by hand per block (L loud, Q quiet):
+    L Q L Q Q L L -> 3 (the last loud before Q Q); L Q Q L -> 1; Q L Q Q -> 2 (a quiet
+    first block is one of two); Q Q L -> 0 (no tail)."""
+    L, Q = _L, _Q
+    assert _tail_extent([L, Q, L, Q, Q, L, L]) == 3
+    assert _tail_extent([L, Q, Q, L]) == 1
+    assert _tail_extent([Q, L, Q, Q]) == 2
+    assert _tail_extent([Q, Q, L]) == 0
+    assert _tail_extent([L, L, L]) == 3  # loud to the end: the whole longest
+
+
+def test_extent_block_is_loud_above_twice_its_noise_deviation() -> None:
+    """A block stands when its mean excess over the pings (``sum(mean_ping(a^2) - N) dx``)
+    exceeds twice (its noise deviation over the root of the pings + 5 % of its noise
+    energy). One-sample blocks, 4 pings, dx = 1, noise N: the bar is
+    2 (N / 2 + 0.05 N) = 1.1 N. Byte 9 reads 9.5^2 = 90.25 counts^2:
+    N = 40: excess 50.25 > 44 -> loud (under 3 x 22 = 66: a factor 3 would miss it);
+    N = 45: excess 45.25 < 49.5 -> quiet (above 2 (22.5 - 2.25) = 40.5: subtracting the
+    model's share would keep it; above 49.5 / 4: a sum over the pings would keep it)."""
+    Q = _Q
+    assert _tail_extent([9, Q, Q], noise=[40.0, 1.0, 1.0]) == 1
+    assert _tail_extent([9, Q, Q], noise=[45.0, 1.0, 1.0]) == 0
+
+
+C2 = 127.0**2  # the 852's ceiling, squared
+
+
+def test_uncensor_reconstructs_a_clipped_sample_under_rayleigh_fading() -> None:
+    """Two of four pings at the ceiling c = 127, two at byte 9 (9.5^2): the censored
+    exponential MLE of the mean is I = (2 x 9.5^2 + 2 c^2) / (4 - 2) (docstring), a clipped
+    ping reads c^2 + I, the others keep 9.5^2; the variance of the reconstruction is
+    (k / n)^2 I^2 / (n - k) = I^2 / 8. An unclipped column is untouched, and none is a bound
+    (k <= 0.7 n, two pings free)."""
+    a = np.array([[127, 3], [127, 3], [9, 3], [9, 3]], dtype=np.uint8)
+    sq, var, bound = _uncensor(a)
+    mean = (2 * 9.5**2 + 2 * C2) / 2
+    assert sq[:, 0] == pytest.approx([C2 + mean, C2 + mean, 9.5**2, 9.5**2], rel=1e-12)
+    assert sq[:, 1] == pytest.approx([3.5**2] * 4, rel=1e-12)
+    assert var == pytest.approx([mean**2 / 8, 0.0], rel=1e-12)
+    assert not bound.any()
+
+
+def test_uncensor_bounds_a_sample_clipped_on_too_many_pings() -> None:
+    """A sample is reconstructed when at most MAX_CLIPPED_SHARE = 0.7 of its pings clip and
+    at least two do not; else it stays a bound. 7 of 10 clipped (exactly 0.7): reconstructed;
+    2 of 3 (one free ping): a bound; 2 of 4 (two free): reconstructed."""
+    seven = np.array([[127]] * 7 + [[9]] * 3, dtype=np.uint8)
+    assert not _uncensor(seven)[2].any()
+    assert _uncensor(np.array([[127], [127], [9]], dtype=np.uint8))[2].all()
+    assert not _uncensor(np.array([[127], [127], [9], [9]], dtype=np.uint8))[2].any()
+
+
+def test_clipped_bounded_and_censored_se_read_their_window() -> None:
+    """Each looks at the samples of ``[start, stop)`` inside the ping, and an empty window
+    has none. Pings A: columns 0 and 5 clip on 2 of 4 pings (reconstructed, variance
+    I^2 / 8 each, I as in the reconstruction test); pings B: columns 0 and 5 clip on 4 and 3
+    of 4 pings (bounds). dx = 0.5: censored_se is sqrt(sum of the variances) x dx."""
+    col = [127, 127, 9, 9]
+    a = np.zeros((4, 10), dtype=np.uint8)
+    a[:, 0] = a[:, 5] = col
+    ech = _Echoes(a, 0.5)
+    var = ((2 * 9.5**2 + 2 * C2) / 2) ** 2 / 8
+    assert ech.clipped(0, 1) and not ech.clipped(1, 5) and ech.clipped(-3, 1)
+    assert ech.censored_se(0, 1) == pytest.approx(math.sqrt(var) * 0.5, rel=1e-12)
+    assert ech.censored_se(0, 10) == pytest.approx(math.sqrt(2 * var) * 0.5, rel=1e-12)
+    assert ech.censored_se(1, 5) == 0.0
+    assert ech.censored_se(4, 4) == 0.0
+    b = np.zeros((4, 10), dtype=np.uint8)
+    b[:, 0] = 127
+    b[:3, 5] = 127
+    bnd = _Echoes(b, 0.5)
+    assert bnd.bounded(0, 1) and bnd.bounded(4, 6) and bnd.bounded(-2, 1)
+    assert not bnd.bounded(1, 5) and not bnd.bounded(6, 10)
+
+
+def test_window_sums_the_excess_and_undoes_the_tvg_across_the_pulse() -> None:
+    """``window`` sums a^2 - N over the window, times dx. With a pulse of L samples the
+    samples (centres at i + 0.5) are scaled by (ref / r)^2, ref the window's energy centroid
+    less L / 2 (never before the first sample's centre 0.5). Bytes 0 (0.25 counts^2) on no
+    noise, dx = 0.5: [0, 2) sums 2 x 0.25 x 0.5; [10, 12) with L = 2: centroid 11, ref 10,
+    0.25 x ((10 / 10.5)^2 + (10 / 11.5)^2) x 0.5 (an energy of 0.5 counts^2 in the window
+    is still corrected); [0, 2) with L = 2: ref max(1 - 1, 0.5) = 0.5,
+    0.25 x (1 + (0.5 / 1.5)^2) x 0.5."""
+    ech = _echoes([[0] * 16] * 2, noise=[0.0] * 16, dx=0.5)
+    assert ech.window(0, 2) == pytest.approx([0.25, 0.25], rel=1e-12)
+    mid = 0.25 * ((10 / 10.5) ** 2 + (10 / 11.5) ** 2) * 0.5
+    assert ech.window(10, 12, pulse=2.0) == pytest.approx([mid, mid], rel=1e-12)
+    near = 0.25 * (1 + (0.5 / 1.5) ** 2) * 0.5
+    assert ech.window(0, 2, pulse=2.0) == pytest.approx([near, near], rel=1e-12)
+
+
+def test_window_of_no_excess_is_zero_with_a_pulse() -> None:
+    """No energy above the noise: nothing to correct, the window is 0 (no centroid of a
+    zero weight)."""
+    ech = _echoes([[0] * 8] * 2, noise=[0.25] * 8)
+    assert list(ech.window(3, 5, pulse=2.0)) == [0.0, 0.0]
+
+
+def test_resolution_bounds_the_rounding_of_the_window() -> None:
+    """A byte k stands for amplitudes in [k, k + 1): reading (k + 1/2)^2 is off by at most
+    k + 1/4; over n pings the relative bound is sum(k + 1/4) / sum((k + 1/2)^2) / sqrt(n).
+    Four pings of bytes 1, 3, 0, 2, 5, 5: [0, 2) -> 4.5 / 14.5 / 2; [1, 3) -> 3.5 / 12.5 / 2;
+    [2, 3) (energy 4 x 0.25 = 1) -> 1 / 1 / 2; an empty window -> inf."""
+    ech = _echoes([[1, 3, 0, 2, 5, 5]] * 4)
+    assert ech.resolution(0, 2) == pytest.approx(4.5 / 14.5 / 2, rel=1e-12)
+    assert ech.resolution(1, 3) == pytest.approx(3.5 / 12.5 / 2, rel=1e-12)
+    assert ech.resolution(2, 3) == pytest.approx(0.5, rel=1e-12)
+    assert ech.resolution(3, 3) == math.inf
+
+
+def test_tvg_gain_is_20_log_r_plus_twice_the_absorption() -> None:
+    """The TVG's energy gain is 10^((20 log r + 2 alpha r) / 10) = r^2 10^(2 alpha r / 10),
+    r the sample's centre (i + 1/2) dx, at least 0.1 m. dx = 1, alpha = 0.5 dB/m:
+    r = 0.5, 1.5, 2.5, 3.5, gain r^2 10^(r / 10); dx = 0.05: r = 0.025, 0.075 -> 0.1, and
+    0.125 (gains 0.01, 0.01, 0.015625)."""
+    r = np.array([0.5, 1.5, 2.5, 3.5])
+    assert _tvg_gain(4, 1.0, 0.5) == pytest.approx(r**2 * 10 ** (r / 10), rel=1e-12)
+    assert _tvg_gain(3, 0.05, 0.0) == pytest.approx([0.01, 0.01, 0.015625], rel=1e-12)
+
+
+def test_nonneg_line_keeps_both_coefficients_nonnegative() -> None:
+    """Weighted least squares y ~ a + b g with a, b >= 0: the free fit when both come out
+    >= 0, else the better (least weighted squared residual) of (weighted mean, 0) and
+    (0, sum(w g y) / sum(w g^2)). Worked by hand:
+    g = 0 (no slope to fit), w = 1, 1, 2, y = 1, 2, 6 -> (15 / 4, 0);
+    g = 1, 2, 3, y = 2, 3, 4 -> the free fit (1, 1);
+    g = 0.1, 0.2, 0.3, y = 0.01, 0.03, 0.05 (free fit a = -0.01) -> (0, 0.022 / 0.14);
+    g = 1, 2, 3, y = 3, 2, 1 (free b = -1): (2, 0) leaves 2, (0, 10/14) 6.86 -> (2, 0);
+    g = 1, 2, 3, y = 0, 2, 2 (free a = -2/3): (4/3, 0) leaves 8/3, (0, 10/14) 6/7 ->
+    (0, 5/7)."""
+    g3 = np.array([1.0, 2.0, 3.0])
+    ones = np.ones(3)
+    a, b = _nonneg_line(np.zeros(3), np.array([1.0, 2.0, 6.0]), np.array([1.0, 1.0, 2.0]))
+    assert (a, b) == pytest.approx((3.75, 0.0), abs=1e-12)
+    assert _nonneg_line(g3, np.array([2.0, 3.0, 4.0]), ones) == pytest.approx((1.0, 1.0))
+    small = _nonneg_line(g3 / 10, np.array([0.01, 0.03, 0.05]), ones)
+    assert small == pytest.approx((0.0, 0.022 / 0.14), rel=1e-9, abs=1e-15)
+    assert _nonneg_line(g3, np.array([3.0, 2.0, 1.0]), ones) == pytest.approx((2.0, 0.0))
+    assert _nonneg_line(g3, np.array([0.0, 2.0, 2.0]), ones) == pytest.approx((0.0, 5 / 7))
+
+
+def _chunks(means: list[float]) -> np.ndarray:
+    """One ping whose samples hold ``means`` chunk by chunk (NOISE_CHUNK = 8 samples each)."""
+    return np.repeat(np.array(means, dtype=np.float64), 8)[None, :]
+
+
+def test_noise_profile_drops_chunks_above_three_times_the_model() -> None:
+    """With no TVG gain (g = 0) the model a + b g is the mean of the kept chunks; a chunk
+    more than 3 times the model is dropped and the fit repeated. Chunks 1, 1, 1, 9: the
+    mean is 3 and 9 is not more than 3 x 3, so it stays (3). Chunks 1, 1, 1, 20: 20 is over
+    3 x 5.75, dropped: 1 (4 times would keep it). Chunks 0.1, 0.1, 0.1, 2: over
+    3 x 0.575, dropped: 0.1 (the model's floor of 1e-3 counts^2 is far below)."""
+    for means, want in (([1, 1, 1, 9], 3.0), ([1, 1, 1, 20], 1.0), ([0.1, 0.1, 0.1, 2], 0.1)):
+        sq = _chunks(means)
+        prof = _noise_profile(sq, np.zeros(sq.shape[1]), np.ones(sq.shape[1], dtype=bool))
+        assert prof == pytest.approx(np.full(sq.shape[1], want), rel=1e-12), means
+
+
+def test_noise_profile_of_one_chunk_and_of_none() -> None:
+    """One quiet chunk (samples 8-15, mean 6.25) fits the model alone: 6.25 everywhere,
+    not the median of the ping (3.25). Fewer quiet samples than a chunk: the median mean
+    square of the whole ping, here 0.5."""
+    sq = np.concatenate([np.full(8, 0.25), np.full(8, 6.25)])[None, :]
+    quiet = np.arange(16) >= 8
+    assert _noise_profile(sq, np.zeros(16), quiet) == pytest.approx(np.full(16, 6.25))
+    few = np.full((2, 16), 0.5)
+    assert _noise_profile(few, np.zeros(16), np.arange(16) >= 9) == pytest.approx(np.full(16, 0.5))
+
+
+def test_noise_profile_refits_at_most_five_times() -> None:
+    """The drop-and-refit loop runs at most 5 fits (its bound: a pathological ping cannot
+    stall it). With g = 0 the fit is the mean of the kept chunks; ten chunks of 1 and
+    outliers 9, 7, 6, 5, 4 are dropped one per fit (9 > 3 x 41/15, 7 > 3 x 32/14,
+    6 > 3 x 25/13, 5 > 3 x 19/12, 4 > 3 x 14/11, each next one under its bar), so the
+    fifth fit, the mean with 4 still in, 14 / 11, is the model."""
+    sq = _chunks([1.0] * 10 + [9.0, 7.0, 6.0, 5.0, 4.0])
+    prof = _noise_profile(sq, np.zeros(sq.shape[1]), np.ones(sq.shape[1], dtype=bool))
+    assert prof == pytest.approx(np.full(sq.shape[1], 14 / 11), rel=1e-12)
+
+
+def _ring(values: list[float], n_s: int, noise: float | None = None) -> int:
+    """_ringdown_end of a ping of mean squares 0.1 with ``values`` at its start."""
+    ms = np.full(n_s, 0.1)
+    ms[: len(values)] = values
+    return _ringdown_end(ms, None if noise is None else np.full(n_s, noise))
+
+
+def test_ringdown_ends_at_four_samples_back_within_four_floors() -> None:
+    """The ring-down is a rise above 4 floors (floor: the median mean square or the noise,
+    at least 1/4 count^2) and ends at the first 4 samples in a row back within them; 0 when
+    there is none, -1 when it never ends. Floor 1/4 (a median of 0.1), bar 1:
+    5, 5, 5 -> 3; 5, 5, 5, 1 (1 is not above the bar) -> 3; 1, 0.1 x 3, 5, 5 -> 6 (the
+    rise is at 4); 1.125 (4.5 floors) x 3 -> 3; one 1 alone -> 0 (not above 4 floors); 5 at
+    0 and at 50 -> 1; the ping 5, 5, 5 + four quiet samples, no more -> 3; loud every 4th
+    sample -> -1; a zero noise model (floor 1/4) under 2, 2, 2 -> 3."""
+    assert _ring([5, 5, 5], 100) == 3
+    assert _ring([5, 5, 5, 1.0], 100) == 3
+    assert _ring([1.0, 0.1, 0.1, 0.1, 5, 5], 100) == 6
+    assert _ring([1.125] * 3, 100) == 3
+    assert _ring([1.0], 100) == 0
+    assert _ring([5] + [0.1] * 49 + [5], 100) == 1
+    assert _ringdown_end(np.array([5, 5, 5, 0.1, 0.1, 0.1, 0.1])) == 3
+    assert _ring([5, 0.1, 0.1, 0.1] * 25, 100, noise=0.25) == -1
+    assert _ring([2.0] * 3, 100, noise=0.0) == 3
+
+
+def test_ringdown_starts_within_the_first_5_percent() -> None:
+    """Only a rise within the first 5 % of the ping (its first n_s // 20 samples, and at
+    least its first 8) is a ring-down. 400 samples: a rise at 19 ends at 22, one at 20 is
+    not a ring-down (0); 100 samples: a rise at 7 ends at 10, one at 8 is none."""
+    assert _ring([0.1] * 19 + [5, 5, 5], 400) == 22
+    assert _ring([0.1] * 20 + [5, 5, 5], 400) == 0
+    assert _ring([0.1] * 7 + [5, 5, 5], 100) == 10
+    assert _ring([0.1] * 8 + [5, 5, 5], 100) == 0
+
+
+def _edge_of(
+    values: dict[int, int], n_s: int = 200, *, start: int = 0, n: int = 5, noise: object = 0.0
+) -> int:
+    """_edge of ``n`` identical pings of zeros with bytes ``values`` ({sample: byte})."""
+    a = np.zeros((n, n_s), dtype=np.uint8)
+    for i, v in values.items():
+        a[:, i] = v
+    return _edge(a, start, np.broadcast_to(np.asarray(noise, np.float64), (n_s,)).copy())
+
+
+def test_edge_needs_an_echo_standing_above_the_noise() -> None:
+    """A bed echo stands DETECT_SNR = 8 noise powers above the noise (12 with fewer than 5
+    pings) and reaches MIN_ECHO_COUNTS^2 = 36 counts^2 above it (median intensity a^2 less
+    the noise). Byte 7 (49) on a noise of 5: 44 >= 8 x 5 but < 12 x 5: a bed on 5 pings,
+    none on 3. Byte 9 (81) on 5: 76 >= 12 x 5: a bed on 3 pings too. Exactly at the bars:
+    81 on a noise of 9 (72 = 8 x 9), byte 6 on no noise (36): beds. Before the ring-down
+    ends (start -1) or with no echo: -1. Start 0 is a ping with no ring-down."""
+    assert _edge_of({50: 7}, noise=5.0) == 50
+    assert _edge_of({50: 7}, noise=5.0, n=3) == -1
+    assert _edge_of({50: 9}, noise=5.0, n=3) == 50
+    assert _edge_of({50: 9}, noise=9.0) == 50
+    assert _edge_of({50: 6}) == 50
+    assert _edge_of({50: 6}, start=-1) == -1
+    assert _edge_of({}) == -1
+
+
+def test_edge_is_the_first_sample_reaching_a_quarter_of_the_echo() -> None:
+    """The edge is the first sample from ``start`` whose excess reaches a quarter of the
+    bed echo's and twice the noise. Echo 14 (196 counts^2): a 7 (49 = 196 / 4) before it is
+    the edge, a 6 (36) is not; a 9 (81) on a noise of 27 (excess 54 = 2 x 27 >= 49) is the
+    edge. On a noise of 4 an echo 10 (excess 96) has its edge at the 6 before it (excess 32
+    >= 24), not at the 5 (21); from start 30 an earlier 7 does not count."""
+    assert _edge_of({48: 7, 50: 14}) == 48
+    assert _edge_of({48: 6, 50: 14}) == 50
+    noise = np.zeros(200)
+    noise[48] = 27.0
+    assert _edge_of({48: 9, 50: 14}, noise=noise) == 48
+    assert _edge_of({48: 5, 49: 6, 50: 10}, noise=4.0) == 49
+    assert _edge_of({20: 7, 50: 14}, start=30) == 50
+
+
+def test_edge_refuses_an_echo_not_standing_above_the_water_before_it() -> None:
+    """The bed echo must also stand DETECT_SNR times above the median of the water from
+    30 to 10 samples before it (none there: no test). Echo 14 (196) at 63, start 3:
+    water 5 (25) over 33-52 -> 196 < 8 x 25: no bed; water 5 over 23-42 and 53-72, none
+    over 43-52 -> the median of 33-52 is 12.5, 196 >= 100: the bed at 63 (its edge; the
+    water is under a quarter of it). Water of median exactly 24.5 (ten 0, ten 7 on a noise
+    of 14, excess 35: no echo of their own): 196 = 8 x 24.5 stands. Echo at 25, water
+    5 over 0-7 and 16-24: the window 0-14 holds 8 of 15 loud (median 25): no bed. Echo at
+    5: no water before it; a 5 at 0 is not in a window."""
+    water = {k: 5 for k in range(33, 53)}
+    assert _edge_of(water | {63: 14}, start=3) == -1
+    split = {k: 5 for k in [*range(23, 43), *range(53, 63), *range(64, 73)]}
+    assert _edge_of(split | {63: 14}, start=3) == 63
+    tie = {k: 7 for k in range(43, 53)}
+    noise = np.zeros(200)
+    noise[43:53] = 14.0
+    assert _edge_of(tie | {63: 14}, start=3, noise=noise) == 63
+    near = {k: 5 for k in [*range(0, 8), *range(16, 25)]}
+    assert _edge_of(near | {25: 14}) == -1
+    assert _edge_of({0: 5, 5: 14}) == 5
+
+
+def test_edge_tries_the_eight_strongest_echoes() -> None:
+    """Only the 8 strongest echoes are tried against the water (the bound of the search).
+    Water 5 (25) over 10-59, eight echoes 14 (196 < 8 x 25) at 70-77, and a weaker 7 (49) at
+    150 in clear water: the ninth is not tried, no bed."""
+    values = {k: 5 for k in range(10, 60)} | {k: 14 for k in range(70, 78)} | {150: 7}
+    assert _edge_of(values) == -1
+
+
+def test_bed_estimate_is_immutable() -> None:
+    """A BedEstimate is a frozen record: a reading cannot be edited after the fact."""
+    est = bed_reflectivity(np.zeros((3, 100), np.uint8), 10.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        est.r_db = 0.0  # type: ignore[misc]
+
+
+def test_pings_of_16_samples_are_enough() -> None:
+    """Pings need >= 16 samples: 16 are read (silent: no bed), 15 refused."""
+    assert "no_bed" in bed_reflectivity(np.zeros((2, 16), np.uint8), 10.0).flags
+    with pytest.raises(InputError):
+        bed_reflectivity(np.zeros((2, 15), np.uint8), 10.0)
+
+
+def test_absorption_correction_needs_the_tvg_and_the_water() -> None:
+    """(alpha_w - alpha_tvg, half-range) in dB/m, (0, 0) when either side is unknown: no
+    TVG absorption (frequency alone) -> (0, 0); the TVG's without a frequency or water
+    value -> (0, 0); a given water absorption is exact: 0.1 - 0.2 -> (-0.1, 0); a frequency
+    takes the table's middle and half-range: 330 kHz, 0.02-0.03 against 0.01 ->
+    (0.015, 0.005). The TVG's alone is the TVG's alpha (0 when not given)."""
+    assert _absorption({"frequency_khz": 675}) == (0.0, 0.0)
+    assert _absorption({"absorption_db_m": 0.2}) == (0.0, 0.0)
+    both = _absorption({"absorption_db_m": 0.2, "water_absorption_db_m": 0.1})
+    assert both == pytest.approx((-0.1, 0.0), abs=1e-15)
+    freq = _absorption({"absorption_db_m": 0.01, "frequency_khz": 330})
+    assert freq == pytest.approx((0.015, 0.005), rel=1e-9)
+    assert _tvg_alpha({"frequency_khz": 675}) == 0.0
+    assert _tvg_alpha({"absorption_db_m": 0.3}) == 0.3
+
+
+def test_pulse_defaults_to_100_us() -> None:
+    """The pulse in samples is c tau / 2 / (range / n_samples): 100 us (the default, with
+    no settings or settings without pulse_us) at 30 m over 500 samples is
+    1500 x 1e-4 / 2 / 0.06 = 1.25; 200 us at 10 m over 500 is 0.15 / 0.02 = 7.5."""
+    assert _pulse_samples(None, 30.0, 500) == pytest.approx(1.25, rel=1e-12)
+    assert _pulse_samples({}, 30.0, 500) == pytest.approx(1.25, rel=1e-12)
+    assert _pulse_samples({"pulse_us": 200.0}, 10.0, 500) == pytest.approx(7.5, rel=1e-12)
+
+
+def test_noise_profile_fits_in_relative_error_without_an_echo_to_drop() -> None:
+    """The noise model a + b g is fitted in relative error (weights 1 / model^2), also when
+    no chunk is dropped. Four chunks of 1 at g = 0 and two at g = 1000 and 2000 reading
+    1 + g within 10 % (1101.1, 1800.9): a floor outside 0.9-1.1 costs the four chunks at
+    least 4 (0.1 / 1.1)^2 = 0.033 in squared relative error, more than the 0.020 that the
+    floor 1 with the best slope (about 1.01) leaves in all, so the relative fit's floor is
+    within 10 % of 1. An unweighted fit, led by the far chunks' counts, puts it near 20."""
+    sq = _chunks([1.0, 1.0, 1.0, 1.0, 1101.1, 1800.9])
+    gain = np.repeat([0.0, 0.0, 0.0, 0.0, 1000.0, 2000.0], 8)
+    prof = _noise_profile(sq, gain, np.ones(sq.shape[1], dtype=bool))
+    assert prof[0] == pytest.approx(1.0, rel=0.1)
