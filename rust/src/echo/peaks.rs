@@ -482,44 +482,44 @@ mod tests {
         assert_eq!(out, vec![3]);
     }
 
+    /// What the multiple filter keeps of `maxima` on a flat signal at `floor` with
+    /// `peaks` (index, value) raised above it; window 1, rel 2, multiples up to `q`.
+    fn multiple_kept(floor: f64, peaks: &[(usize, f64)], maxima: &[usize], q: usize) -> Vec<usize> {
+        let mut s = vec![floor; 40];
+        for &(i, v) in peaks {
+            s[i] = v;
+        }
+        let mut out = vec![99];
+        multiple_filter_into(&s, floor, maxima, (1.0, 2.0, q), &mut out);
+        out
+    }
+
     #[test]
     fn multiple_filter_removes_a_weaker_maximum_at_twice_a_survivor() {
-        // floor 2, window 1, rel 2, multiples up to 2. Maximum 10 stands 6
-        // above the floor; 20 = 2 * 10 stands 3 above it, and 6 >= 2 * (2 - 1)
-        // * 3 (exactly), so 20 goes.
-        let mut s = vec![2.0; 40];
-        s[10] = 8.0;
-        s[20] = 5.0;
-        let mut out = vec![99];
-        multiple_filter_into(&s, 2.0, &[10, 20], (1.0, 2.0, 2), &mut out);
-        assert_eq!(out, vec![10]);
+        // Floor 2. Maximum 10 stands 6 above the floor; 20 = 2 * 10 stands 3
+        // above it, and 6 >= 2 * (2 - 1) * 3 (exactly), so 20 goes.
+        let two = [(10, 8.0), (20, 5.0)];
+        assert_eq!(multiple_kept(2.0, &two, &[10, 20], 2), vec![10]);
         // 12 is 8 from 2 * 10, farther than the window: kept however weak.
-        s[12] = 3.0;
-        multiple_filter_into(&s, 2.0, &[10, 12], (1.0, 2.0, 2), &mut out);
-        assert_eq!(out, vec![10, 12]);
+        let near = [(10, 8.0), (12, 3.0), (20, 5.0)];
+        assert_eq!(multiple_kept(2.0, &near, &[10, 12], 2), vec![10, 12]);
         // A lone maximum is kept.
-        multiple_filter_into(&s, 2.0, &[20], (1.0, 2.0, 2), &mut out);
-        assert_eq!(out, vec![20]);
+        assert_eq!(multiple_kept(2.0, &near, &[20], 2), vec![20]);
     }
 
     #[test]
     fn multiple_filter_asks_more_of_the_survivor_at_higher_multiples() {
-        // floor 4, window 1, rel 2, multiples up to 3. 30 = 3 * 10; 10 stands
-        // 6 above the floor, 30 stands 2 above it, and q = 3 needs
-        // 6 >= 2 * (3 - 1) * 2 = 8: not met, so 30 is kept.
-        let mut s = vec![4.0; 40];
-        s[10] = 10.0;
-        s[30] = 6.0;
-        let mut out = Vec::new();
-        multiple_filter_into(&s, 4.0, &[10, 30], (1.0, 2.0, 3), &mut out);
-        assert_eq!(out, vec![10, 30]);
+        // Floor 4. 30 = 3 * 10; 10 stands 6 above the floor, 30 stands 2 above
+        // it, and q = 3 needs 6 >= 2 * (3 - 1) * 2 = 8: not met, so 30 is kept.
+        assert_eq!(
+            multiple_kept(4.0, &[(10, 10.0), (30, 6.0)], &[10, 30], 3),
+            vec![10, 30]
+        );
         // At 1.5 above the floor, 6 >= 2 * 2 * 1.5 = 6 holds: 30 goes.
-        s[30] = 5.5;
-        multiple_filter_into(&s, 4.0, &[10, 30], (1.0, 2.0, 3), &mut out);
-        assert_eq!(out, vec![10]);
+        let weak = [(10, 10.0), (30, 5.5)];
+        assert_eq!(multiple_kept(4.0, &weak, &[10, 30], 3), vec![10]);
         // With multiples only up to 2, 30 is no multiple of 10.
-        multiple_filter_into(&s, 4.0, &[10, 30], (1.0, 2.0, 2), &mut out);
-        assert_eq!(out, vec![10, 30]);
+        assert_eq!(multiple_kept(4.0, &weak, &[10, 30], 2), vec![10, 30]);
     }
 
     #[test]
