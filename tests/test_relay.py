@@ -308,6 +308,9 @@ def test_keyboard_interrupt_from_a_signal_switches_relay_off(transport):
 
 
 def test_keyboard_interrupt_from_another_thread_switches_relay_off():
+    # A suite started in the background (`cmd &`, nohup) inherits SIGINT ignored, and then
+    # interrupt_main() does nothing: the test puts Python's own handler in place for itself.
+    old_handler = signal.signal(signal.SIGINT, signal.default_int_handler)
     with SimulatedRelayBoard() as sim, RelayBoard(sim.url) as board:
         timer = threading.Timer(0.1, _thread.interrupt_main)
         timer.start()
@@ -316,6 +319,7 @@ def test_keyboard_interrupt_from_another_thread_switches_relay_off():
                 WaterSampler(board, relay=1, pulse_s=3.0).trigger()
         finally:
             timer.cancel()
+            signal.signal(signal.SIGINT, old_handler)
         assert sim.states == OFF8
         (pulse,) = sim.pulse_durations(1)
         assert 0.08 < pulse < 0.4
