@@ -359,21 +359,6 @@ def _test_env(pycache: str) -> dict[str, str]:
     return env
 
 
-def _run_tests(
-    cmd: list[str], env: dict[str, str], timeout: float, log: Path | None = None
-) -> tuple[int | None, float]:
-    t0 = time.monotonic()
-    with open(log if log is not None else os.devnull, "wb") as out:
-        try:
-            proc = subprocess.run(
-                cmd, cwd=ROOT, env=env, stdin=subprocess.DEVNULL, stdout=out,
-                stderr=subprocess.STDOUT, timeout=timeout,
-            )  # fmt: skip
-        except subprocess.TimeoutExpired:
-            return None, time.monotonic() - t0
-    return proc.returncode, time.monotonic() - t0
-
-
 def _fork_cmd(tests: list[str], sources: list[str]) -> list[str]:
     """pytest with the fork plugin (tools/mutants_fork.py): collect once, fork per mutant."""
     return [

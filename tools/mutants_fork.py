@@ -40,6 +40,7 @@ import threading
 import time
 import traceback
 import types
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -504,6 +505,23 @@ def _stop(signum: int, frame: Any) -> None:
     raise SystemExit(128 + signum)
 
 
+def _fork(log: Path, body: Callable[[], int]) -> int:
+    """Run ``body`` in a forked child, in a process group of its own, its output to
+    ``log``; the child's exit code is what ``body`` returns (3 when it raises). The pid."""
+    pid = os.fork()
+    if pid == 0:  # child
+        code = 3
+        try:
+            os.setpgid(0, 0)
+            _to_log(str(log))
+            code = body()
+        except BaseException:
+            traceback.print_exc()
+        finally:
+            os._exit(code)
+    return pid
+
+
 def _wait(pid: int, timeout: float) -> int | None:
     """The child's exit code (a signal counts as a failure: 1), or None after ``timeout``."""
     deadline = time.monotonic() + timeout
@@ -588,18 +606,12 @@ class MutantJob:
         items = list(session.items)
         out = self.workdir / "baseline.json"
         log = self.workdir / "baseline.log"
-        pid = os.fork()
-        if pid == 0:  # child: traced
-            code = 3
-            try:
-                os.setpgid(0, 0)
-                _to_log(str(log))
-                self._traced(session, items, out)
-                code = 0
-            except BaseException:
-                traceback.print_exc()
-            finally:
-                os._exit(code)
+
+        def traced() -> int:
+            self._traced(session, items, out)
+            return 0
+
+        pid = _fork(log, traced)
         rc = _wait(pid, float(self.job.get("baseline_timeout", 7200)))
         if rc != 0:
             tail = log.read_text(encoding="utf-8", errors="replace")[-4000:]
@@ -889,26 +901,19 @@ class MutantJob:
         """The outcome of one mutant run in a fork, and how it was run."""
         log = self.workdir / f"mutant-{index}.log"
         self.source.write_text(m["text"], encoding="utf-8")  # for the tests' own processes
+
+        def mutant() -> int:
+            if not apply_swap(functions, self.original, self.filename, swaps):
+                os.write(2, b"mutants_fork: no live function holds the mutated code\n")
+                return 4
+            # From where the baseline left the setup (the first test's module) to the
+            # first chosen test; then the fixtures the mutant reaches go.
+            session._setupstate.teardown_exact(chosen[0])
+            self._invalidate(reach)
+            return 1 if _run_items(session, chosen) else 0
+
         try:
-            pid = os.fork()
-            if pid == 0:  # child
-                code = 3
-                try:
-                    os.setpgid(0, 0)
-                    _to_log(str(log))
-                    if not apply_swap(functions, self.original, self.filename, swaps):
-                        os.write(2, b"mutants_fork: no live function holds the mutated code\n")
-                        os._exit(4)
-                    # From where the baseline left the setup (the first test's module) to
-                    # the first chosen test; then the fixtures the mutant reaches go.
-                    session._setupstate.teardown_exact(chosen[0])
-                    self._invalidate(reach)
-                    code = 1 if _run_items(session, chosen) else 0
-                except BaseException:
-                    traceback.print_exc()
-                finally:
-                    os._exit(code)
-            rc = _wait(pid, timeout)
+            rc = _wait(_fork(log, mutant), timeout)
         finally:
             self.source.write_text(self.original, encoding="utf-8")
         if rc in (3, 4):  # no live function holds the code (never imported), or the swap
