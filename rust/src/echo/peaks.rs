@@ -595,43 +595,27 @@ mod tests {
         let mut coef = vec![0.0; 201];
         coef[10] = 2.0;
         coef[200] = 1.0;
-        let (mut r, mut out) = (Vec::new(), Vec::new());
-        seed_nn_filter_into(
-            &coef,
-            &coef,
-            &[10, 200],
-            1.0,
-            0,
-            (50, 0.5),
-            &mut r,
-            &mut out,
-        );
-        assert_eq!(out, vec![10, 200]);
-        seed_nn_filter_into(
-            &coef,
-            &coef,
-            &[10, 200],
-            1.0,
-            0,
-            (50, 0.5001),
-            &mut r,
-            &mut out,
-        );
-        assert_eq!(out, vec![10]);
+        // What the pass keeps of 10 and 200 (NN window 1, far_gap 50) at `ratio`.
+        let kept = |coef: &[f64], ratio: f64| {
+            let (mut r, mut out) = (Vec::new(), Vec::new());
+            seed_nn_filter_into(
+                coef,
+                coef,
+                &[10, 200],
+                1.0,
+                0,
+                (50, ratio),
+                &mut r,
+                &mut out,
+            );
+            out
+        };
+        assert_eq!(kept(&coef, 0.5), vec![10, 200]);
+        assert_eq!(kept(&coef, 0.5001), vec![10]);
         // Negative denominators too: -1 / -2 = 0.5.
         coef[10] = -2.0;
         coef[200] = -1.0;
-        seed_nn_filter_into(
-            &coef,
-            &coef,
-            &[10, 200],
-            1.0,
-            0,
-            (50, 0.5),
-            &mut r,
-            &mut out,
-        );
-        assert_eq!(out, vec![10, 200]);
+        assert_eq!(kept(&coef, 0.5), vec![10, 200]);
     }
 
     /// A small deterministic generator (xorshift), so the tests need no crate.
