@@ -607,6 +607,8 @@ def run_rust(
     timeout_factor: float,
     equivalents: list[dict[str, str]],
     in_place: bool = False,
+    cargo_test_args: list[str] | None = None,
+    jobs: int = 1,
 ) -> list[Result]:
     if not files:
         return []
@@ -617,8 +619,10 @@ def run_rust(
         raise SystemExit("cargo-mutants is not installed: cargo install --locked cargo-mutants")
     out_dir = Path(tempfile.mkdtemp(prefix="nimscore-cargo-mutants-"))
     try:
-        cmd = ["cargo", "mutants", "-j", "1", "--no-shuffle", "--timeout-multiplier",
+        cmd = ["cargo", "mutants", "-j", str(jobs), "--no-shuffle", "--timeout-multiplier",
                str(timeout_factor), "-o", str(out_dir)]  # fmt: skip
+        for a in cargo_test_args or []:  # e.g. --lib: build and run only the crate's own tests
+            cmd += [f"--cargo-test-arg={a}"]
         for f in files:
             cmd += ["--file", f]
         if since is not None:
@@ -641,7 +645,12 @@ def run_rust(
         say(f"[{module}] {shlex.join(cmd)}: {len(planned)} mutants")
         if not planned:
             return []
-        proc = subprocess.Popen(cmd, cwd=ROOT)
+        env = dict(os.environ)
+        if not in_place:
+            # A copy builds its own target/: without debug info each mutant links ~10% faster.
+            # (In place, the tree's target/ is built with it: changing it would rebuild all.)
+            env.setdefault("CARGO_PROFILE_DEV_DEBUG", "0")
+        proc = subprocess.Popen(cmd, cwd=ROOT, env=env)
         _CHILDREN.append(proc)
         stopped = False
         try:
@@ -812,6 +821,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         "--python-jobs", type=int, default=None, metavar="N",
         help="Python files run side by side (default: 1 beside the Rust half, 2 without it)",
     )  # fmt: skip
+    p.add_argument(
+        "--rust-jobs", type=int, default=1, metavar="N",
+        help="cargo mutants -j N: Rust mutants built and tested side by side (default 1)",
+    )  # fmt: skip
     p.add_argument("--timeout-factor", type=float, default=3.0, help="timeout = factor x baseline")
     p.add_argument("--out", default="docs/mutation.md", help="the report (Markdown)")
     p.add_argument("--serial", action="store_true", help="run the Rust half after the Python one")
@@ -895,6 +908,7 @@ def main(argv: list[str] | None = None) -> int:
             res += run_rust(
                 m, pick(cfg.get("rust", [])), cfg.get("rust_test_args", []), args.since,
                 args.timeout_factor, equivalents, args.rust_in_place,
+                cfg.get("rust_cargo_test_args", []), args.rust_jobs,
             )  # fmt: skip
         return res
 
