@@ -323,3 +323,99 @@ def test_fork_plugin_judges_each_kind_of_mutant_and_restores_the_file(tmp_path):
     # the fork that mutates it sets the fixture up again.
     assert rest[6]["tests"] == 1
     assert calc.read_text() == CALC  # put back after every mutant
+
+
+SERVED = "def answer():\n    return 41 + 1\n\n\ndef sizes():\n    return [1, 2]\n"
+
+SERVED_TESTS = """\
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.fixture(scope="module")
+def server():
+    # A module-scoped fixture that starts a process, as the archive's Dask cluster does:
+    # the process imports pkg.served from disk.
+    code = "import sys; from pkg.served import answer; sys.stdin.readline(); print(answer())"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    yield proc
+    proc.kill()
+    proc.wait()
+
+
+def test_first(server):
+    assert server.poll() is None
+
+
+def test_served(server):
+    out, _ = server.communicate("go\\n", timeout=30)
+    assert out.strip() == "42"
+"""
+
+PARAM_TESTS = """\
+import pytest
+
+from pkg.served import sizes
+
+
+@pytest.mark.parametrize("n", sizes())
+def test_sizes(n):
+    assert n in (1, 2)
+"""
+
+
+def test_fork_plugin_restarts_a_fixture_that_spawns_and_narrows_a_collected_line(tmp_path):
+    """A module-scoped fixture whose setup started a process is not reused by the forks
+    (its process holds the unmutated code, and answers once): each fork sets it up again,
+    and the process it starts imports the mutated file. A line run while the tests are
+    collected (a parametrize list) is judged by a fresh pytest over only the test file
+    that collects it (and the tests that run it): test_served.py is not in that run."""
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    served = pkg / "served.py"
+    served.write_text(SERVED)
+    (tmp_path / "test_served.py").write_text(SERVED_TESTS)
+    (tmp_path / "test_param.py").write_text(PARAM_TESTS)
+    tests = ["test_served.py", "test_param.py"]
+    job = {
+        "root": str(tmp_path),
+        "results": str(tmp_path / "results.jsonl"),
+        "workdir": str(tmp_path),
+        "timeout_factor": 3.0,
+        "timeout_floor": 20.0,
+        "sources": [
+            {
+                "source": str(served),
+                "fresh_cmd": [sys.executable, "-m", "pytest", "-x", "-q", *tests],
+                "fresh_base": [sys.executable, "-m", "pytest", "-x", "-q"],
+                "mutants": [
+                    {"line": 2, "text": _mutate(SERVED, "41 + 1", "41 + 2")},
+                    {"line": 6, "text": _mutate(SERVED, "[1, 2]", "[1, 3]")},
+                ],
+            }
+        ],
+    }
+    (tmp_path / "job.json").write_text(json.dumps(job))
+    env = dict(os.environ)
+    env["NIMSCORE_MUTANTS_JOB"] = str(tmp_path / "job.json")
+    env["PYTHONPATH"] = os.pathsep.join([str(_TOOLS), str(tmp_path)])
+    env["PYTHONDONTWRITEBYTECODE"] = "1"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "mutants_fork",
+         *tests],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    base, *rest = [json.loads(ln) for ln in (tmp_path / "results.jsonl").read_text().splitlines()]
+    # Both tests that use the fixture count as starting a process.
+    assert base["tests"] == 4 and base["spawning"] == 2
+    assert [(r["outcome"], r["mode"]) for r in rest] == [
+        ("killed", "fork"),  # the fixture's new process imported 41 + 2
+        ("killed", "fresh, the test files that collect it and the tests that run it"),
+    ]
+    assert served.read_text() == SERVED

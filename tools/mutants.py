@@ -412,6 +412,7 @@ def run_python_group(
             {
                 "source": str(ROOT / rel),
                 "fresh_cmd": _pytest_cmd(tests, rel),
+                "fresh_base": _pytest_cmd([], rel)[:-2],  # without tests and doctests
                 "mutants": [{"line": m.line, "text": m.text} for m in ms],
             }
             for rel, ms in todo

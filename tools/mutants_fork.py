@@ -447,18 +447,30 @@ class Tracer:
         threading.settrace(None)  # type: ignore[arg-type]
 
 
+def _drop(sinks: list[set[int]], sink: set[int]) -> None:
+    """Take ``sink`` itself out of ``sinks`` (by identity: list.remove compares sets by
+    value, and would take out an equal one, say another empty set)."""
+    for i, s in enumerate(sinks):
+        if s is sink:
+            del sinks[i]
+            return
+
+
 class _Spawns:
     """Marks the running test when it starts a process (subprocess, fork, multiprocessing)."""
 
     def __init__(self) -> None:
         self.current: str | None = None
         self.tests: set[str] = set()
+        self.active: list[int] = []  # the wider fixtures being set up (ids of fixturedefs)
+        self.fixtures: set[int] = set()  # those that started a process (a Dask cluster)
 
     def install(self) -> None:
         def wrap(fn: Any) -> Any:
             def wrapper(*a: Any, **k: Any) -> Any:
                 if self.current is not None:
                     self.tests.add(self.current)
+                self.fixtures.update(self.active)
                 return fn(*a, **k)
 
             return wrapper
@@ -558,6 +570,7 @@ class MutantJob:
         self.results = Path(job["results"])
         self.workdir = Path(job["workdir"])
         self.collect_seconds = 0.0
+        self.collected_by: dict[str, set[int]] = {}  # test file -> lines its collection ran
         self._texts: dict[str, str] = {}
         # id(fixturedef) -> [fixturedef, lines its setup ran, seconds]: wider-scoped ones
         self.wide: dict[int, list[Any]] = {}
@@ -589,6 +602,21 @@ class MutantJob:
             self.tracer.stop()
             self.tracer.sinks = []
             self.collect_seconds = time.monotonic() - t0
+
+    # Which test file's collection ran which line: a line run while collecting one test
+    # file (its parametrize lists) needs a fresh run of that file, not of all of them.
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_make_collect_report(self, collector: pytest.Collector) -> Any:
+        path = getattr(collector, "path", None)
+        if not isinstance(collector, (pytest.Module, pytest.Class)) or path is None:
+            yield
+            return
+        sink = self.collected_by.setdefault(str(path), set())
+        self.tracer.sinks.append(sink)
+        try:
+            yield
+        finally:
+            _drop(self.tracer.sinks, sink)
 
     def _emit(self, record: dict[str, Any]) -> None:
         if "index" in record:
@@ -627,16 +655,26 @@ class MutantJob:
             d = by_id.get(int(k))
             if d is not None:
                 self.wide[int(k)] = [d, set(lines), fixture_seconds.get(int(k), 0.0)]
+        # A wider fixture that started processes (a Dask LocalCluster and its workers) is
+        # not kept for the forks: its workers imported the unmutated code, and a fork would
+        # share the parent's sockets to them. It is torn down here, so that each fork that
+        # needs it starts its own, whose processes import the mutated file from disk, and
+        # every test that uses it runs against every mutant, as a test that spawns does.
+        spawning = {k for k in traced.get("spawning_fixtures", []) if k in by_id}
+        self._teardown([by_id[k] for k in spawning])
+        spawns = set(traced["spawns"]) | set(traced["failed"])
         covered: dict[str, list[int]] = {}
         cost: dict[str, float] = {}
         for item in items:
             lines = set(traced["tests"].get(item.nodeid, []))
             extra = 0.0
             for d in self._wide_of(item):
+                if id(d) in spawning:
+                    spawns.add(item.nodeid)
                 entry = self.wide.get(id(d))
                 if entry is not None:
                     lines |= entry[1]
-                    if d.scope != "session":  # set up again in a fork that needs it
+                    if d.scope != "session" or id(d) in spawning:  # set up again in a fork
                         extra += entry[2]
             covered[item.nodeid] = sorted(lines)
             cost[item.nodeid] = seconds.get(item.nodeid, 1.0) + extra
@@ -644,7 +682,7 @@ class MutantJob:
             "covered": covered,
             "seconds": seconds,
             "cost": cost,
-            "spawns": sorted(set(traced["spawns"]) | set(traced["failed"])),
+            "spawns": sorted(spawns),
             "collection": sorted(self.tracer.collection),
         }
 
@@ -676,11 +714,12 @@ class MutantJob:
                     return
                 sink = per_fixture.setdefault(id(fixturedef), set())
                 tracer.sinks.append(sink)
+                spawns.active.append(id(fixturedef))
                 try:
                     yield
                 finally:
-                    if sink in tracer.sinks:
-                        tracer.sinks.remove(sink)
+                    spawns.active.remove(id(fixturedef))
+                    _drop(tracer.sinks, sink)
 
         session.config.pluginmanager.register(Hooks(), "nimscore-mutants-traced")
         tracer.start()
@@ -694,6 +733,7 @@ class MutantJob:
                     "tests": {k: sorted(v) for k, v in per_test.items()},
                     "fixtures": {str(k): sorted(v) for k, v in per_fixture.items()},
                     "spawns": sorted(spawns.tests),
+                    "spawning_fixtures": sorted(spawns.fixtures),
                     "failed": failed,
                 }
             ),
@@ -745,6 +785,20 @@ class MutantJob:
             for d in defs
             if d.scope != "function"
         ]
+
+    @staticmethod
+    def _teardown(defs: list[Any]) -> None:
+        """Tear down the cached wider fixtures ``defs`` now, dependants first (pytest keeps
+        a dependant's teardown among its dependency's finalizers)."""
+        for d in defs:
+            if d.cached_result is None:
+                continue
+            while d._finalizers:
+                try:
+                    d._finalizers.pop()()
+                except BaseException as exc:  # a teardown error ends nothing
+                    os.write(2, f"mutants_fork: teardown of {d.argname}: {exc!r}\n".encode())
+            d.cached_result = None
 
     def _invalidate(self, lines: set[int]) -> None:
         """In a fork: forget every cached wider fixture whose setup ran one of ``lines``
@@ -816,6 +870,7 @@ class MutantJob:
             stmt = set(range(lo, hi + 1))
             t0 = time.monotonic()
             mode = "fork"
+            collected = False  # the statement runs while the tests are collected
             try:
                 try:
                     swaps = plan_swap(self.original, m["text"], self.filename)
@@ -826,10 +881,16 @@ class MutantJob:
                     )  # fmt: skip
                     continue
                 if MODULE not in swaps and stmt & at_collection:
+                    collected = True
                     raise Unswappable("the line runs while the tests are collected")
             except Unswappable as why:
                 mode = f"fresh ({why})"
-                outcome = self._fresh(m, index)
+                cmd = None
+                if collected:
+                    cmd = self._narrow_fresh(stmt & at_collection, stmt, covered, spawns, items)
+                    if cmd is not None:
+                        mode = "fresh, the test files that collect it and the tests that run it"
+                outcome = self._fresh(m, index, cmd)
                 tests = -1
             else:
                 if MODULE in swaps:  # a module value: the tests that run a reader of it
@@ -925,8 +986,41 @@ class MutantJob:
             log.unlink(missing_ok=True)
         return ("survived" if rc == 0 else "killed"), mode
 
-    def _fresh(self, m: dict[str, Any], index: int) -> str:
-        cmd = self.fresh_cmd
+    def _narrow_fresh(
+        self,
+        at_collection: set[int],
+        stmt: set[int],
+        covered: dict[str, set[int]],
+        spawns: set[str],
+        items: list[pytest.Item],
+    ) -> list[str] | None:
+        """A fresh pytest over only the test files whose collection ran ``at_collection``
+        (their tests may be parametrized by it) and the other tests that ran ``stmt`` or
+        start a process; None when some of those lines ran outside any test file's
+        collection (a conftest, an import of the package): then every test runs."""
+        files = []
+        explained: set[int] = set()
+        for path, lines in self.collected_by.items():
+            mine = self._mine(lines) & at_collection
+            if mine:
+                files.append(path)
+                explained |= mine
+        if explained != at_collection:
+            return None
+        in_files = {str(Path(f).relative_to(self.job["root"])) for f in files}
+        ids = [
+            it.nodeid
+            for it in items
+            if it.nodeid.split("::", 1)[0] not in in_files
+            and (covered.get(it.nodeid, set()) & stmt or it.nodeid in spawns)
+        ]
+        base = self.sources[self.k].get("fresh_base") or [sys.executable, "-m", "pytest", "-x"]
+        rel = str(self.source.relative_to(self.job["root"]))
+        doctests = ["--doctest-modules"] if any(i.startswith(rel + "::") for i in ids) else []
+        return [*base, *doctests, *sorted(in_files), *ids]
+
+    def _fresh(self, m: dict[str, Any], index: int, cmd: list[str] | None = None) -> str:
+        cmd = cmd or self.fresh_cmd
         log = self.workdir / f"mutant-{index}.fresh.log"
         self.source.write_text(m["text"], encoding="utf-8")
         try:
