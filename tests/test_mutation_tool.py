@@ -357,6 +357,9 @@ def test_served(server):
 """
 
 PARAM_TESTS = """\
+import sys
+import time
+
 import pytest
 
 from pkg.served import sizes
@@ -365,6 +368,11 @@ from pkg.served import sizes
 @pytest.mark.parametrize("n", sizes())
 def test_sizes(n):
     assert n in (1, 2)
+
+
+def test_hangs_when_traced():
+    if sys.gettrace() is not None:
+        time.sleep(60)
 """
 
 
@@ -373,7 +381,8 @@ def test_fork_plugin_restarts_a_fixture_that_spawns_and_narrows_a_collected_line
     (its process holds the unmutated code, and answers once): each fork sets it up again,
     and the process it starts imports the mutated file. A line run while the tests are
     collected (a parametrize list) is judged by a fresh pytest over only the test file
-    that collects it (and the tests that run it): test_served.py is not in that run."""
+    that collects it (and the tests that run it): test_served.py is not in that run. A
+    test that hangs under the tracer is interrupted, and counted as one to always run."""
     pkg = tmp_path / "pkg"
     pkg.mkdir()
     (pkg / "__init__.py").write_text("")
@@ -388,6 +397,7 @@ def test_fork_plugin_restarts_a_fixture_that_spawns_and_narrows_a_collected_line
         "workdir": str(tmp_path),
         "timeout_factor": 3.0,
         "timeout_floor": 20.0,
+        "traced_test_timeout": 2.0,
         "sources": [
             {
                 "source": str(served),
@@ -412,8 +422,9 @@ def test_fork_plugin_restarts_a_fixture_that_spawns_and_narrows_a_collected_line
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout + proc.stderr
     base, *rest = [json.loads(ln) for ln in (tmp_path / "results.jsonl").read_text().splitlines()]
-    # Both tests that use the fixture count as starting a process.
-    assert base["tests"] == 4 and base["spawning"] == 2
+    # Both tests that use the fixture count as starting a process, and the test that
+    # hangs traced (interrupted after 2 s) runs against every mutant too.
+    assert base["tests"] == 5 and base["spawning"] == 3
     assert [(r["outcome"], r["mode"]) for r in rest] == [
         ("killed", "fork"),  # the fixture's new process imported 41 + 2
         ("killed", "fresh, the test files that collect it and the tests that run it"),

@@ -456,6 +456,10 @@ def _drop(sinks: list[set[int]], sink: set[int]) -> None:
             return
 
 
+class TracedTimeout(Exception):
+    """A test phase ran longer than the traced baseline allows."""
+
+
 class _Spawns:
     """Marks the running test when it starts a process (subprocess, fork, multiprocessing)."""
 
@@ -693,6 +697,15 @@ class MutantJob:
         per_fixture: dict[int, set[int]] = {}
         failed: list[str] = []
         tracer = self.tracer
+        # A test may hang traced that passes untraced (a Dask cluster whose nanny misses its
+        # heartbeats while every thread is traced): each phase of a test is given this long,
+        # then interrupted; the test fails traced, and so runs against every mutant.
+        limit = float(self.job.get("traced_test_timeout", 180.0))
+
+        def interrupt(signum: int, frame: Any) -> None:
+            raise TracedTimeout(f"over {limit:.0f} s traced")
+
+        signal.signal(signal.SIGALRM, interrupt)
 
         class Hooks:
             @pytest.hookimpl(hookwrapper=True)
@@ -706,6 +719,18 @@ class MutantJob:
                     failed.append(item.nodeid)
                 tracer.sinks = []
                 spawns.current = None
+
+            @pytest.hookimpl(hookwrapper=True)
+            def pytest_runtest_makereport(self, item: pytest.Item, call: Any) -> Any:
+                signal.setitimer(signal.ITIMER_REAL, 0)  # a phase ended: the next one's clock
+                yield
+                if call.when != "teardown":
+                    signal.setitimer(signal.ITIMER_REAL, limit)
+
+            @pytest.hookimpl(hookwrapper=True)
+            def pytest_runtest_logstart(self, nodeid: str, location: Any) -> Any:
+                yield
+                signal.setitimer(signal.ITIMER_REAL, limit)  # the setup phase's clock
 
             @pytest.hookimpl(hookwrapper=True)
             def pytest_fixture_setup(self, fixturedef: Any, request: Any) -> Any:
@@ -727,6 +752,7 @@ class MutantJob:
             nextitem = items[i + 1] if i + 1 < len(items) else None
             item.config.hook.pytest_runtest_protocol(item=item, nextitem=nextitem)
         tracer.stop()
+        signal.setitimer(signal.ITIMER_REAL, 0)
         out.write_text(
             json.dumps(
                 {
