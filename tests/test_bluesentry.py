@@ -51,6 +51,28 @@ def test_rates_outside_the_delay_range_are_refused(hz):
     assert info.value.argument == "hz"
 
 
+@pytest.mark.parametrize(
+    ("volts", "raw"),
+    [
+        (0.0, 0),
+        (0.4, 5243),  # 5242.8
+        (1.0, 13107),  # 65535 / 5
+        (5.0, 0xFFFF),
+        (-0.5, 0),  # clipped to the A/D range
+        (5.5, 0xFFFF),
+        (-1e308, 0),  # too large to scale: clipped all the same
+        (1e308, 0xFFFF),
+        (-math.inf, 0),
+        (math.inf, 0xFFFF),
+        (math.nan, 0),
+    ],
+)
+def test_volts_to_raw_is_the_nearest_raw_value_in_the_a_d_range(volts, raw):
+    assert protocol.volts_to_raw(volts) == raw
+    if 0.0 <= volts <= 5.0:
+        assert abs(protocol.raw_to_volts(raw) - volts) <= LSB / 2
+
+
 def test_bad_command_arguments():
     for bad in (0, 9):
         with pytest.raises(InputError):

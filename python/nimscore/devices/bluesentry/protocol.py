@@ -166,9 +166,11 @@ def raw_to_volts(raw: int) -> float:
 
 def volts_to_raw(volts: float) -> int:
     """The nearest raw value of ``volts``, clipped to 0..0xFFFF (NaN reads as 0)."""
-    if not math.isfinite(volts):
-        return FULL_SCALE if volts > 0 else 0
-    return min(max(round(volts / VREF * FULL_SCALE), 0), FULL_SCALE)
+    if math.isnan(volts):
+        return 0
+    # Clipped to 0..VREF before scaling: a huge value (1e308 V) scaled first would overflow
+    # to infinity, which round() refuses.
+    return round(min(max(volts, 0.0), VREF) / VREF * FULL_SCALE)
 
 
 @dataclass(frozen=True)
