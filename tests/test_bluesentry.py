@@ -137,6 +137,10 @@ def test_garbage_wrong_channel_counts_and_cut_frames_are_bad_lines():
         ([0xFFFD, 2], 4, 0),  # FFFE FFFF 0000 0001 missing
         ([0xFFF0, 0x0010], 0x1F, 0),
         ([100, 5, 6], 0, 1),  # backwards: a restart, not 65 000 lost samples
+        ([5, 1], 0, 1),  # back to 1 from anywhere but 0xFFFF: a restart
+        ([0, 0x7FFF], 0x7FFE, 0),  # a jump just under half the range: samples lost
+        ([0, 0x8000], 0, 1),  # a jump of half the range: a restart
+        ([0x9000, 0x1000], 0, 1),  # the same across the roll-over
         ([7, 7], 0, 1),  # a repeated frame
     ],
 )

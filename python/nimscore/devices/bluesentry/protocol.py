@@ -311,13 +311,13 @@ class AdcFrameParser:
             return
         seq = int(m.group(1), 16)
         if self._last is not None:
-            gap = (seq - self._last - 1) % SEQUENCE_MODULO
+            jump = (seq - self._last) % SEQUENCE_MODULO
             if self._last == 0xFFFF and seq == 1:
-                gap = 0
-            if gap >= SEQUENCE_MODULO // 2:
+                jump = 1
+            if 0 < jump < SEQUENCE_MODULO // 2:
+                self.lost_samples += jump - 1
+            else:  # a repeated frame (0) or half the range or more: a restart, not lost data
                 self.resyncs += 1
-            else:
-                self.lost_samples += gap
         self._last = seq
         self.samples += 1
         out.append(Sample.from_values(seq, values))
