@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import socket
@@ -25,6 +26,7 @@ LSB = 5.0 / 65535
 # -- commands -----------------------------------------------------------------------------
 def test_thesis_init_string_and_commands():
     assert protocol.init_string(1.0) == b"!p3ad4650\n"
+    assert protocol.init_string() == b"!p3ad4650\n"  # the thesis's 1 Hz is the default
     assert protocol.init_string(200, 4) == b"!p3a4d005A\n"
     assert protocol.rate(200) == b"d005A"  # BS-UM p.9's own example
     assert protocol.rate(1) == b"d4650"
@@ -49,6 +51,25 @@ def test_rates_outside_the_delay_range_are_refused(hz):
     with pytest.raises(InputError) as info:
         protocol.rate(hz)
     assert info.value.argument == "hz"
+
+
+@pytest.mark.parametrize("d", [1, 2, 0x5A, 0xFFFE, 0xFFFF])
+def test_every_four_hex_digit_delay_from_1_is_a_rate(d):
+    # D goes out as 4 hex digits (BS-UM p.9) and the rate is 18000 / D: 1..0xFFFF
+    assert protocol.rate_for_delay(d) == 18000 / d
+    assert protocol.delay_for_rate(18000 / d) == d
+    assert protocol.rate(18000 / d) == b"d%04X" % d
+
+
+@pytest.mark.parametrize("d", [0, -1, 0x10000])
+def test_a_delay_without_four_hex_digits_is_refused(d):
+    with pytest.raises(InputError) as info:
+        protocol.rate_for_delay(d)
+    assert info.value.argument == "d"
+    if d > 0:  # the rate that needs it: 18000 / 0x10000 Hz would need a fifth digit
+        with pytest.raises(InputError) as info:
+            protocol.rate(18000 / d)
+        assert info.value.argument == "hz"
 
 
 @pytest.mark.parametrize(
@@ -109,6 +130,27 @@ def test_line_ends_separators_and_prompts(eol, sep):
     assert (p.bad_lines, p.lost_samples) == (0, 0)
 
 
+@pytest.mark.parametrize(
+    ("sequence", "frame"), [(0, b"-0000 0001 \n\r"), (0xFFFF, b"-FFFF 0001 \n\r")]
+)
+def test_a_frame_carries_a_16_bit_sequence_number(sequence, frame):
+    assert encode_frame(sequence, [1]) == frame
+
+
+@pytest.mark.parametrize("sequence", [-1, 0x10000])
+def test_a_sequence_number_outside_16_bits_is_refused(sequence):
+    with pytest.raises(InputError) as info:
+        encode_frame(sequence, [1])
+    assert info.value.argument == "sequence"
+
+
+def test_a_sample_cannot_be_changed_and_can_be_a_key():
+    s = Sample.from_values(3, (1, 2))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.sequence = 4  # type: ignore[misc]
+    assert {s: "kept"}[Sample.from_values(3, (1, 2))] == "kept"
+
+
 def test_garbage_wrong_channel_counts_and_cut_frames_are_bad_lines():
     p = AdcFrameParser(channels=2)
     data = (
@@ -125,6 +167,45 @@ def test_garbage_wrong_channel_counts_and_cut_frames_are_bad_lines():
     assert [s.sequence for s in got] == [1, 6, 8]
     assert p.bad_lines == 6
     assert p.lost_samples == 4 + 1  # 2..5 and 7 missing
+
+
+@pytest.mark.parametrize("junk", [b"x", b"#!", b"-00", b"-0004 00 12"])
+def test_junk_before_a_frame_on_its_line_is_one_bad_line_and_the_frame_counts(junk):
+    p = AdcFrameParser()
+    got = p.feed(junk + encode_frame(7, [1, 2]))
+    assert [(s.sequence, s.values) for s in got] == [(7, (1, 2))]
+    assert p.bad_lines == 1
+
+
+LINE_LIMIT = 128  # MAX_LINE, written out: the test pins the documented limit itself
+
+
+def _frame_of_length(n: int) -> bytes:
+    """A one-value frame of ``n`` bytes: blanks between the sequence number and the value."""
+    return b"-0001" + b" " * (n - 9) + b"1234"
+
+
+@pytest.mark.parametrize("bytewise", [False, True])
+@pytest.mark.parametrize(
+    ("length", "kept"), [(LINE_LIMIT, True), (LINE_LIMIT + 1, False), (3 * LINE_LIMIT, False)]
+)
+def test_a_line_of_up_to_128_bytes_is_parsed_and_a_longer_one_dropped_to_its_end(
+    length, kept, bytewise
+):
+    data = _frame_of_length(length) + b"\r" + encode_frame(2, [5])
+    p = AdcFrameParser()
+    chunks = [data[i : i + 1] for i in range(len(data))] if bytewise else [data]
+    got = [s for chunk in chunks for s in p.feed(chunk)]
+    assert [s.sequence for s in got] == ([1, 2] if kept else [2])
+    assert p.bad_lines == (0 if kept else 1)  # counted once, however it was fed
+
+
+def test_a_frame_at_the_end_of_an_over_long_line_is_dropped_with_it():
+    p = AdcFrameParser()
+    assert p.feed(b"x" * 200) == []
+    assert p.pending == 0  # nothing of it is held
+    assert p.feed(encode_frame(5, [1]) + encode_frame(6, [1])) == [Sample.from_values(6, (1,))]
+    assert p.bad_lines == 1
 
 
 @pytest.mark.parametrize(
