@@ -27,6 +27,7 @@ from nimscore.devices.nims import (
     parse_position,
     write_atomic,
 )
+from nimscore.devices.nims.protocol import MAX_FILE_BYTES, read_version
 from nimscore.errors import DeviceError, DeviceTimeout, FormatError, InputError, InputTypeError
 from nimscore.sim.nims import CableSlip, SimulatedNims, trapezoid_duration
 
@@ -584,3 +585,41 @@ def test_parsers():
     assert parse_done("1") and not parse_done("0\n")
     with pytest.raises(FormatError, match="velocity 'x'"):
         parse_position("1 2 x 4", source="here")
+
+
+# --- reading the robot's files -------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "size", [0, 1, MAX_FILE_BYTES, MAX_FILE_BYTES + 1, MAX_FILE_BYTES + 2, 3 * MAX_FILE_BYTES]
+)
+def test_read_version_reads_up_to_one_byte_past_the_limit(tmp_path, size):
+    # one byte past MAX_FILE_BYTES, so that the caller can tell a file that is too long
+    content = bytes(i % 251 for i in range(size))  # where a cut falls shows in the bytes
+    path = tmp_path / "position.txt"
+    path.write_bytes(content)
+    data, version, mtime = read_version(path, folder=tmp_path)
+    assert data == content[: MAX_FILE_BYTES + 1]
+    st = os.stat(path)
+    assert version == (st.st_dev, st.st_ino, st.st_mtime_ns, size, data)
+    assert mtime == st.st_mtime
+
+
+@pytest.mark.parametrize(("size", "too_long"), [(4096, False), (4097, True), (9000, True)])
+def test_a_position_file_longer_than_4096_bytes_is_refused(tmp_path, size, too_long):
+    line = "5.0 1.0 0.5 0.25\n"
+    robot_files(tmp_path, position=line + " " * (size - len(line)))  # blanks after the line
+    robot = controller(tmp_path)
+    if too_long:
+        with pytest.raises(FormatError, match="longer than 4096 bytes"):
+            robot.position()
+    else:
+        assert robot.position().x == 5.0
+
+
+def test_read_version_opens_read_only_where_the_os_lacks_the_optional_flags(tmp_path, monkeypatch):
+    # Windows' os has no O_NONBLOCK, O_NOCTTY or O_CLOEXEC: the open is still read-only
+    write_atomic(tmp_path / "done.txt", "1\n")
+    for name in ("O_NONBLOCK", "O_NOCTTY", "O_CLOEXEC"):
+        monkeypatch.delattr(os, name)
+    assert read_version(tmp_path / "done.txt", folder=tmp_path)[0] == b"1\n"

@@ -341,18 +341,11 @@ def read_version(
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
             raise DeviceError(f"{os.fspath(path)} is not a regular file ({_kind(st.st_mode)})")
-        chunks: list[bytes] = []
-        size = 0
-        while size <= MAX_FILE_BYTES:
-            try:
-                chunk = os.read(fd, MAX_FILE_BYTES + 1 - size)
-            except BlockingIOError:  # pragma: no cover - not for a regular file
-                break
-            if not chunk:
-                break
-            chunks.append(chunk)
-            size += len(chunk)
-        data = b"".join(chunks)
+        # A buffered read reads again after a short read, up to the count or the end of the
+        # file (O_NONBLOCK never makes a regular file's read wait). closefd=False: the
+        # finally below closes fd.
+        with open(fd, "rb", closefd=False) as f:
+            data = f.read(MAX_FILE_BYTES + 1)
     finally:
         os.close(fd)
     return data, (st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size, data), st.st_mtime
