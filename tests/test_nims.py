@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import stat
 import threading
 import time
 from pathlib import Path
@@ -27,7 +28,7 @@ from nimscore.devices.nims import (
     parse_position,
     write_atomic,
 )
-from nimscore.devices.nims.protocol import MAX_FILE_BYTES, read_version
+from nimscore.devices.nims.protocol import MAX_FILE_BYTES, interface_path, read_version
 from nimscore.errors import DeviceError, DeviceTimeout, FormatError, InputError, InputTypeError
 from nimscore.sim.nims import CableSlip, SimulatedNims, trapezoid_duration
 
@@ -395,6 +396,16 @@ def test_move_file_is_written_through_a_synced_temp_file(tmp_path, monkeypatch):
     assert os.listdir(tmp_path) == ["move.txt"]  # no temporary left behind
 
 
+def test_a_written_file_is_readable_by_everyone(tmp_path):
+    # the robot's control software may run as another user (mode 0644, write_atomic's doc)
+    path = tmp_path / "move.txt"
+    path.write_text("old\n")
+    path.chmod(0o600)
+    write_atomic(path, "1.0 2.0 0.5 0.25\n")
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644
+    assert path.read_text() == "1.0 2.0 0.5 0.25\n"
+
+
 def test_a_failed_write_leaves_no_temporary(tmp_path, monkeypatch):
     def replace(src, dst):
         raise OSError(28, "No space left on device")
@@ -585,6 +596,29 @@ def test_parsers():
     assert parse_done("1") and not parse_done("0\n")
     with pytest.raises(FormatError, match="velocity 'x'"):
         parse_position("1 2 x 4", source="here")
+
+
+@pytest.mark.parametrize(
+    ("n", "shown"),
+    [
+        (1, "'x'"),
+        (118, "'" + "x" * 118 + "'"),  # a repr of 120 characters is shown whole
+        (119, "'" + "x" * 116 + "..."),  # 121: cut to 120, the "..." included
+        (5000, "'" + "x" * 116 + "..."),
+    ],
+)
+def test_an_error_shows_the_content_cut_to_120_characters(n, shown):
+    with pytest.raises(FormatError) as info:
+        parse_done("x" * n)
+    assert str(info.value).endswith("got " + shown)
+
+
+@pytest.mark.parametrize("name", ["", "\0", "done\0.txt", "robot/\0"])
+def test_an_empty_file_name_or_one_holding_a_nul_is_refused(name):
+    # no file name can hold a NUL: refused here, not as a ValueError from the open later
+    with pytest.raises(InputError) as info:
+        interface_path("nims", name, "done_file")
+    assert info.value.argument == "done_file"
 
 
 # --- reading the robot's files -------------------------------------------------------------
