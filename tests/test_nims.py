@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import stat
 import threading
 import time
 from pathlib import Path
@@ -27,6 +28,7 @@ from nimscore.devices.nims import (
     parse_position,
     write_atomic,
 )
+from nimscore.devices.nims.protocol import MAX_FILE_BYTES, interface_path, read_version
 from nimscore.errors import DeviceError, DeviceTimeout, FormatError, InputError, InputTypeError
 from nimscore.sim.nims import CableSlip, SimulatedNims, trapezoid_duration
 
@@ -394,6 +396,16 @@ def test_move_file_is_written_through_a_synced_temp_file(tmp_path, monkeypatch):
     assert os.listdir(tmp_path) == ["move.txt"]  # no temporary left behind
 
 
+def test_a_written_file_is_readable_by_everyone(tmp_path):
+    # the robot's control software may run as another user (mode 0644, write_atomic's doc)
+    path = tmp_path / "move.txt"
+    path.write_text("old\n")
+    path.chmod(0o600)
+    write_atomic(path, "1.0 2.0 0.5 0.25\n")
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644
+    assert path.read_text() == "1.0 2.0 0.5 0.25\n"
+
+
 def test_a_failed_write_leaves_no_temporary(tmp_path, monkeypatch):
     def replace(src, dst):
         raise OSError(28, "No space left on device")
@@ -584,3 +596,64 @@ def test_parsers():
     assert parse_done("1") and not parse_done("0\n")
     with pytest.raises(FormatError, match="velocity 'x'"):
         parse_position("1 2 x 4", source="here")
+
+
+@pytest.mark.parametrize(
+    ("n", "shown"),
+    [
+        (1, "'x'"),
+        (118, "'" + "x" * 118 + "'"),  # a repr of 120 characters is shown whole
+        (119, "'" + "x" * 116 + "..."),  # 121: cut to 120, the "..." included
+        (5000, "'" + "x" * 116 + "..."),
+    ],
+)
+def test_an_error_shows_the_content_cut_to_120_characters(n, shown):
+    with pytest.raises(FormatError) as info:
+        parse_done("x" * n)
+    assert str(info.value).endswith("got " + shown)
+
+
+@pytest.mark.parametrize("name", ["", "\0", "done\0.txt", "robot/\0"])
+def test_an_empty_file_name_or_one_holding_a_nul_is_refused(name):
+    # no file name can hold a NUL: refused here, not as a ValueError from the open later
+    with pytest.raises(InputError) as info:
+        interface_path("nims", name, "done_file")
+    assert info.value.argument == "done_file"
+
+
+# --- reading the robot's files -------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "size", [0, 1, MAX_FILE_BYTES, MAX_FILE_BYTES + 1, MAX_FILE_BYTES + 2, 3 * MAX_FILE_BYTES]
+)
+def test_read_version_reads_up_to_one_byte_past_the_limit(tmp_path, size):
+    # one byte past MAX_FILE_BYTES, so that the caller can tell a file that is too long
+    content = bytes(i % 251 for i in range(size))  # where a cut falls shows in the bytes
+    path = tmp_path / "position.txt"
+    path.write_bytes(content)
+    data, version, mtime = read_version(path, folder=tmp_path)
+    assert data == content[: MAX_FILE_BYTES + 1]
+    st = os.stat(path)
+    assert version == (st.st_dev, st.st_ino, st.st_mtime_ns, size, data)
+    assert mtime == st.st_mtime
+
+
+@pytest.mark.parametrize(("size", "too_long"), [(4096, False), (4097, True), (9000, True)])
+def test_a_position_file_longer_than_4096_bytes_is_refused(tmp_path, size, too_long):
+    line = "5.0 1.0 0.5 0.25\n"
+    robot_files(tmp_path, position=line + " " * (size - len(line)))  # blanks after the line
+    robot = controller(tmp_path)
+    if too_long:
+        with pytest.raises(FormatError, match="longer than 4096 bytes"):
+            robot.position()
+    else:
+        assert robot.position().x == 5.0
+
+
+def test_read_version_opens_read_only_where_the_os_lacks_the_optional_flags(tmp_path, monkeypatch):
+    # Windows' os has no O_NONBLOCK, O_NOCTTY or O_CLOEXEC: the open is still read-only
+    write_atomic(tmp_path / "done.txt", "1\n")
+    for name in ("O_NONBLOCK", "O_NOCTTY", "O_CLOEXEC"):
+        monkeypatch.delattr(os, name)
+    assert read_version(tmp_path / "done.txt", folder=tmp_path)[0] == b"1\n"

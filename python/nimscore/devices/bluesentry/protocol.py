@@ -166,9 +166,11 @@ def raw_to_volts(raw: int) -> float:
 
 def volts_to_raw(volts: float) -> int:
     """The nearest raw value of ``volts``, clipped to 0..0xFFFF (NaN reads as 0)."""
-    if not math.isfinite(volts):
-        return FULL_SCALE if volts > 0 else 0
-    return min(max(round(volts / VREF * FULL_SCALE), 0), FULL_SCALE)
+    if math.isnan(volts):
+        return 0
+    # Clipped to 0..VREF before scaling: a huge value (1e308 V) scaled first would overflow
+    # to infinity, which round() refuses.
+    return round(min(max(volts, 0.0), VREF) / VREF * FULL_SCALE)
 
 
 @dataclass(frozen=True)
@@ -309,13 +311,13 @@ class AdcFrameParser:
             return
         seq = int(m.group(1), 16)
         if self._last is not None:
-            gap = (seq - self._last - 1) % SEQUENCE_MODULO
+            jump = (seq - self._last) % SEQUENCE_MODULO
             if self._last == 0xFFFF and seq == 1:
-                gap = 0
-            if gap >= SEQUENCE_MODULO // 2:
+                jump = 1
+            if 0 < jump < SEQUENCE_MODULO // 2:
+                self.lost_samples += jump - 1
+            else:  # a repeated frame (0) or half the range or more: a restart, not lost data
                 self.resyncs += 1
-            else:
-                self.lost_samples += gap
         self._last = seq
         self.samples += 1
         out.append(Sample.from_values(seq, values))
