@@ -19,10 +19,11 @@ from nimscore.devices.sonar852.codec import (
     decode_headers,
     decode_reply,
     encode_reply,
+    head_angle_to_position,
     position_to_head_angle,
     replies_valid,
 )
-from nimscore.errors import ProtocolError
+from nimscore.errors import InputError, InputTypeError, ProtocolError
 
 
 @st.composite
@@ -129,3 +130,204 @@ def test_replies_valid_per_row(kind: bytes) -> None:
     rows[1, 0] = ord("J")
     rows[2, -1] = 0
     assert replies_valid(rows, rows[:, -1], kind.decode()).tolist() == [True, False, False]
+
+
+# --- the head position and the status bits (devices.md §1.4) -------------------------------
+
+
+@pytest.mark.parametrize(
+    ("angle", "position"),
+    # 0.15 deg per count, 1400 = 0 deg, -180..180 -> 200..2600; 6.75 deg is HANSE record 0.
+    [(0.0, 1400), (6.75, 1445), (-2.25, 1385), (-180.0, 200), (180.0, 2600)],
+)
+def test_head_angle_to_position_counts_from_the_centre(angle: float, position: int) -> None:
+    assert head_angle_to_position(angle) == position
+    assert position_to_head_angle(position) == pytest.approx(angle)
+
+
+@pytest.mark.parametrize(
+    ("status", "accepted", "overrun"),
+    [
+        (0x42, True, False),  # what real scanning heads send
+        (0x45, True, False),  # what real echo sounders send
+        (0x01, False, False),  # bit 0 alone ("echo sounder") is neither flag
+        (0x3F, False, False),  # every bit below 6
+        (0x40, True, False),
+        (0x80, False, True),
+        (0xC0, True, True),
+    ],
+)
+def test_status_flags_are_bits_6_and_7(status: int, accepted: bool, overrun: bool) -> None:
+    r = decode_reply(encode_reply(np.zeros(252, np.uint8), status=status))
+    assert (r.status, r.switches_accepted, r.overrun) == (status, accepted, overrun)
+
+
+@pytest.mark.parametrize(("cm", "m"), [(214, 2.14), (1, 0.01), (16383, 163.83)])
+def test_profile_range_in_metres_is_centimetres_over_100(cm: int, m: float) -> None:
+    r = decode_reply(encode_reply(np.zeros(252, np.uint8), profile_range_cm=cm))
+    assert (r.profile_range_cm, r.profile_range_m) == (cm, m)
+
+
+def test_no_profile_range_is_nan_metres() -> None:
+    r = decode_reply(encode_reply(np.zeros(252, np.uint8), profile_range_cm=0))
+    assert r.profile_range_cm == 0 and np.isnan(r.profile_range_m)
+
+
+def test_reply_repr_leaves_out_the_echo_and_the_raw_bytes() -> None:
+    r = decode_reply(encode_reply(np.zeros(500, np.uint8), head_position=1445))
+    text = repr(r)
+    assert text.startswith("SonarReply(kind='IGX'") and "head_position=1445" in text
+    assert "echo=" not in text and "raw=" not in text
+
+
+# --- what the decoders take ------------------------------------------------------------------
+
+
+def test_frames_may_be_any_bytes_like_or_a_list_of_byte_values() -> None:
+    frame = encode_reply(np.zeros(252, np.uint8), head_position=1445)
+    for same in (bytearray(frame), memoryview(frame), list(frame)):
+        assert decode_header(same) == decode_header(frame)
+        assert decode_reply(same).raw == frame
+
+
+@pytest.mark.parametrize(
+    "value",
+    # an int would otherwise be that many zero bytes (bytes(265))
+    [265, np.int64(265), 265.0, "IMX", None, object()],
+    ids=["int", "np.int64", "float", "str", "None", "object"],
+)
+@pytest.mark.parametrize("decode", [decode_reply, decode_header])
+def test_a_frame_that_is_not_bytes_is_a_type_error(decode, value) -> None:
+    with pytest.raises(InputTypeError) as info:
+        decode(value)
+    assert info.value.argument == "frame"
+
+
+def test_a_list_with_a_value_outside_a_byte_is_an_input_error() -> None:
+    frame = list(encode_reply(np.zeros(252, np.uint8)))
+    frame[20] = 256
+    with pytest.raises(InputError) as info:
+        decode_reply(frame)
+    assert info.value.argument == "frame"
+
+
+def _header_rows(**fields: int) -> np.ndarray:
+    """Three frames' first 12 bytes, as uint8 rows."""
+    frame = encode_reply(np.zeros(252, np.uint8), **fields)[: codec.HEADER_LENGTH]
+    return np.frombuffer(frame * 3, np.uint8).reshape(3, -1)
+
+
+def test_headers_of_exactly_12_bytes_are_enough() -> None:
+    whole = np.frombuffer(encode_reply(np.zeros(252, np.uint8), head_position=1445), np.uint8)
+    rows = _header_rows(head_position=1445)
+    assert rows.shape == (3, codec.HEADER_LENGTH)
+    assert decode_headers(rows)["head_position"].tolist() == [1445] * 3
+    assert replies_valid(rows, np.full(3, codec.REPLY_END), "IMX").tolist() == [True] * 3
+    assert {k: v.tolist() for k, v in decode_headers(whole[None, :]).items()} == {
+        k: v[:1].tolist() for k, v in decode_headers(rows).items()
+    }
+    with pytest.raises(InputError) as info:
+        decode_headers(rows[:, :-1])
+    assert info.value.argument == "headers"
+
+
+@pytest.mark.parametrize("dtype", [np.int64, np.int16, np.uint16])
+@pytest.mark.parametrize("status", [0, 255])  # the ends of a byte (the rows hold 0s too)
+def test_integer_headers_holding_byte_values_decode_as_uint8(dtype, status: int) -> None:
+    rows = _header_rows(status=status)
+    assert (rows == 0).any() and (rows == status).all(axis=0).any()
+    want = {k: v.tolist() for k, v in decode_headers(rows).items()}
+    assert want["status"] == [status] * 3
+    assert {k: v.tolist() for k, v in decode_headers(rows.astype(dtype)).items()} == want
+    terminators = np.full(3, codec.REPLY_END)
+    assert replies_valid(rows.astype(dtype), terminators, "IMX").tolist() == [True] * 3
+
+
+@pytest.mark.parametrize("value", [-1, 256, -300, 1000])
+@pytest.mark.parametrize("check", ["decode_headers", "replies_valid"])
+def test_integer_headers_outside_a_byte_are_refused(check: str, value: int) -> None:
+    # One bad cell among ordinary byte values is enough.
+    rows = _header_rows().astype(np.int64)
+    rows[1, 4] = value
+    with pytest.raises(InputError) as info:
+        if check == "decode_headers":
+            decode_headers(rows)
+        else:
+            replies_valid(rows, np.full(3, codec.REPLY_END), "IMX")
+    assert info.value.argument == "headers"
+
+
+def test_no_integer_headers_at_all_are_no_columns() -> None:
+    columns = decode_headers(np.zeros((0, codec.HEADER_LENGTH), np.int64))
+    assert set(columns) == set(REPLY_FIELDS) and all(len(v) == 0 for v in columns.values())
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32, np.bool_, np.complex128])
+def test_headers_that_are_not_integers_are_a_type_error(dtype) -> None:
+    with pytest.raises(InputTypeError) as info:
+        decode_headers(_header_rows().astype(dtype))
+    assert info.value.argument == "headers"
+
+
+# --- what the encoder takes --------------------------------------------------------------
+
+
+def test_echo_must_be_one_dimensional() -> None:
+    with pytest.raises(InputError) as info:
+        encode_reply(np.zeros((2, 126), np.uint8))
+    assert info.value.argument == "echo"
+
+
+@pytest.mark.parametrize("kind", [None, "IMX"])
+@pytest.mark.parametrize("value", [-1, 256])
+def test_echo_values_outside_a_byte_are_refused(kind: str | None, value: int) -> None:
+    echo = np.zeros(252, np.int64)
+    echo[100] = value
+    with pytest.raises(InputError) as info:
+        encode_reply(echo, kind=kind)
+    assert info.value.argument == "echo"
+
+
+def test_echo_values_up_to_255_are_sent_when_the_kind_is_given() -> None:
+    echo = np.zeros(252, np.int64)
+    echo[100] = 255
+    assert decode_reply(encode_reply(echo, kind="IMX")).echo.tolist() == echo.tolist()
+
+
+@pytest.mark.parametrize(("value", "ok"), [(127, True), (128, False), (255, False)])
+def test_echo_values_above_127_need_the_kind_given(value: int, ok: bool) -> None:
+    # Real heads send 0..127 (devices.md §1.4), so without a kind nothing above is sent.
+    echo = np.zeros(500, np.int64)
+    echo[7] = value
+    if ok:
+        assert decode_reply(encode_reply(echo)).echo.tolist() == echo.tolist()
+    else:
+        with pytest.raises(InputError) as info:
+            encode_reply(echo)
+        assert info.value.argument == "echo"
+
+
+@pytest.mark.parametrize(
+    ("kind", "n_samples"),
+    [("IMX", 500), ("IGX", 252), ("IPX", 252), ("IMX", 0), ("IQX", 252), ("imx", 252)],
+)
+def test_a_given_kind_must_fit_the_echo(kind: str, n_samples: int) -> None:
+    with pytest.raises(InputError) as info:
+        encode_reply(np.zeros(n_samples, np.uint8), kind=kind)
+    assert info.value.argument == "kind"
+
+
+@pytest.mark.parametrize(
+    ("field", "top"),
+    # The head position's high byte keeps 5 bits (mask 0x3E): 13 bits in all; the
+    # profile range is a full 14-bit pair (mask 0x7E); the range byte stays 7-bit.
+    [("head_position", 8191), ("profile_range_cm", 16383), ("range_m", 127)],
+)
+def test_header_values_up_to_what_their_bits_hold_round_trip(field: str, top: int) -> None:
+    for value in (0, top):
+        r = decode_reply(encode_reply(np.zeros(252, np.uint8), **{field: value}))
+        assert getattr(r, field) == value
+    for value in (-1, top + 1):  # top + 1 would wrap to 0 in the field's bits
+        with pytest.raises(InputError) as info:
+            encode_reply(np.zeros(252, np.uint8), **{field: value})
+        assert info.value.argument == field
