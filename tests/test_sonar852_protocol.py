@@ -257,3 +257,19 @@ def test_fuzz_truncations_and_bit_flips(data):
     out = p.feed(g)
     assert len(out) <= 1
     assert p.pending <= len(g)
+
+
+# --- the switch command ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("at", "code", "name"),
+    # Byte 19 takes 25 or 50, byte 25 0 or 135 (UFMIL's 1 for 850 kHz is not taken, §1.3).
+    [(19, 0, "data_points"), (19, 30, "data_points"), (25, 1, "frequency"), (25, 136, "frequency")],
+)
+def test_an_unknown_code_byte_is_a_protocol_error_naming_it(at: int, code: int, name: str) -> None:
+    cmd = bytearray(encode_switch(SonarSettings()))
+    cmd[at] = code
+    with pytest.raises(ProtocolError) as info:
+        decode_switch(bytes(cmd))
+    assert f"{name} code {code} " in str(info.value)

@@ -202,6 +202,12 @@ def decode_switch(command: bytes) -> SonarSettings:
     b = {name: c[offset] for name, offset in COMMAND_FIELDS.items()}
     points = {v: k for k, v in DATA_POINTS.items()}
     freqs = {v: k for k, v in FREQUENCIES_KHZ.items()}
+    for name, codes in (("data_points", points), ("frequency", freqs)):
+        if b[name] not in codes:  # name the byte sent, not a stand-in value
+            raise ProtocolError(
+                f"switch command has a bad field: {name} code {b[name]} is not one of "
+                f"{sorted(codes)}"
+            )
     try:
         return SonarSettings(
             range_m=b["range_m"],
@@ -211,9 +217,9 @@ def decode_switch(command: bytes) -> SonarSettings:
             sector_width_deg=b["sector"] * 3,
             step_code=b["step_code"],
             pulse_us=b["pulse_us"],
-            data_points=points.get(b["data_points"], -1),
+            data_points=points[b["data_points"]],
             switch_delay_ms=b["switch_delay"] * 2,
-            frequency_khz=freqs.get(b["frequency"], -1),
+            frequency_khz=freqs[b["frequency"]],
         )
     except InputError as exc:
         raise ProtocolError(f"switch command has a bad field: {exc}") from exc
