@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -259,7 +260,123 @@ def test_fuzz_truncations_and_bit_flips(data):
     assert p.pending <= len(g)
 
 
+# --- the settings ------------------------------------------------------------------------
+
+
+def test_settings_are_frozen_so_they_stay_validated() -> None:
+    s = SonarSettings()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.pulse_us = 253  # type: ignore[misc]
+    assert s.pulse_us == 100
+    assert hash(s) == hash(SonarSettings()) and {s, SonarSettings()} == {s}
+    with pytest.raises(InputError):
+        s.with_(pulse_us=253)  # a changed copy is validated again
+
+
+def test_default_settings_are_the_documented_ones() -> None:
+    # docs/no-bottom.md: the 852's default gain and pulse are 12 dB and 100 us; the class
+    # docstring: absorption 0.2 dB/m is the usual value (HANSE sends 20 fixed).
+    s = SonarSettings()
+    assert (s.start_gain_db, s.pulse_us, s.absorption_db_m) == (12, 100, 0.2)
+    cmd = encode_switch(s)
+    assert (cmd[8], cmd[10], cmd[14]) == (12, 20, 100)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    # The ends of every documented range (SonarSettings' docstring, devices.md §1.3).
+    [
+        ("start_gain_db", 0), ("start_gain_db", 40), ("absorption_db_m", 0.0),
+        ("absorption_db_m", 2.55), ("train_deg", -210), ("train_deg", 210),
+        ("sector_width_deg", 0), ("sector_width_deg", 360), ("pulse_us", 1),
+        ("pulse_us", 255), ("switch_delay_ms", 0), ("switch_delay_ms", 510),
+    ],
+)  # fmt: skip
+def test_the_ends_of_each_range_are_accepted_and_round_trip(field, value) -> None:
+    s = SonarSettings(**{field: value})
+    assert decode_switch(encode_switch(s)) == s
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "bounds"),
+    # Just past each end; where that value also breaks a step rule (train 211, sector 361,
+    # delay 511), the error still says the range, which is what is wrong first.
+    [
+        ("start_gain_db", 41, "[0, 40]"), ("train_deg", -211, "[-210, 210]"),
+        ("train_deg", 211, "[-210, 210]"), ("train_deg", -213, "[-210, 210]"),
+        ("sector_width_deg", 361, "[0, 360]"), ("sector_width_deg", 363, "[0, 360]"),
+        ("pulse_us", 0, "[1, 255]"), ("pulse_us", 256, "[1, 255]"),
+        ("switch_delay_ms", 511, "[0, 510]"), ("switch_delay_ms", 512, "[0, 510]"),
+    ],
+)  # fmt: skip
+def test_values_past_a_range_end_are_refused_with_the_range(field, value, bounds) -> None:
+    with pytest.raises(InputError) as info:
+        SonarSettings(**{field: value})
+    assert info.value.argument == field
+    assert f"must be in {bounds}" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("value", "byte"),
+    [
+        (0.2 + 1e-9, 20),  # float noise around a step is that step
+        (1e-8, 0),  # 1e-6 hundredths off, the tolerance itself (exactly, as floats): kept
+        (2.55, 255),
+    ],
+)
+def test_absorption_within_a_millionth_of_a_step_is_that_step(value: float, byte: int) -> None:
+    assert value * 100 - byte <= 1e-6
+    assert encode_switch(SonarSettings(absorption_db_m=value))[10] == byte
+
+
+@pytest.mark.parametrize("value", [0.2000001, 0.20000001, 2.56, -0.01, 3.0])
+def test_absorption_off_the_steps_or_past_2_55_is_refused(value: float) -> None:
+    with pytest.raises(InputError) as info:
+        SonarSettings(absorption_db_m=value)
+    assert info.value.argument == "absorption_db_m"
+
+
 # --- the switch command ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("head_id", [0, 0x10, 0x11, 0xFC, 0xFE, 255])
+def test_any_head_id_byte_but_the_terminator_is_sent(head_id: int) -> None:
+    assert encode_switch(SonarSettings(), head_id=head_id)[2] == head_id
+
+
+@pytest.mark.parametrize("head_id", [-1, 0xFD, 256])
+def test_head_ids_outside_a_byte_or_the_terminator_are_refused(head_id: int) -> None:
+    with pytest.raises(InputError) as info:
+        encode_switch(SonarSettings(), head_id=head_id)
+    assert info.value.argument == "head_id"
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    # Each would put 0xFD at its byte (10, 14, 24); set behind the validation's back.
+    [("absorption_db_m", 2.53), ("pulse_us", 253), ("switch_delay_ms", 506)],
+)
+def test_the_encoder_never_sends_fd_before_the_terminator(field: str, value) -> None:
+    s = SonarSettings()
+    object.__setattr__(s, field, value)
+    with pytest.raises(AssertionError):
+        encode_switch(s)
+
+
+@pytest.mark.parametrize("at", range(2, 26))
+def test_a_command_with_fd_before_its_end_is_a_terminator_error(at: int) -> None:
+    cmd = bytearray(encode_switch(SonarSettings()))
+    cmd[at] = 0xFD
+    with pytest.raises(BadTerminatorError):
+        decode_switch(bytes(cmd))
+
+
+@pytest.mark.parametrize("last", [0x00, 0xFC, 0xFE])
+def test_a_command_not_ending_with_fd_is_a_terminator_error(last: int) -> None:
+    cmd = bytearray(encode_switch(SonarSettings()))
+    cmd[-1] = last
+    with pytest.raises(BadTerminatorError):
+        decode_switch(bytes(cmd))
 
 
 @pytest.mark.parametrize(
