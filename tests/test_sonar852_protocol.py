@@ -390,3 +390,40 @@ def test_an_unknown_code_byte_is_a_protocol_error_naming_it(at: int, code: int, 
     with pytest.raises(ProtocolError) as info:
         decode_switch(bytes(cmd))
     assert f"{name} code {code} " in str(info.value)
+
+
+# --- the stream parser -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("data", "pending"),
+    # A tail that may start a header ('I', 'IM', 'IG', 'IP') is kept; nothing else is.
+    [
+        (b"xyz", 0), (b"xIX", 0), (b"IMI", 1), (b"xyI", 1), (b"xyIM", 2), (b"IG", 2),
+        (b"xIP", 2), (b"IMZ", 0),
+    ],
+)  # fmt: skip
+def test_the_parser_keeps_only_a_tail_that_may_start_a_header(data: bytes, pending: int) -> None:
+    p = FrameParser()
+    assert p.feed(data) == []
+    assert (p.pending, p.dropped_bytes, p.bad_frames) == (pending, len(data) - pending, 0)
+
+
+def test_a_bad_data_count_is_judged_once_the_12_header_bytes_are_in() -> None:
+    igx = encode_reply(np.zeros(500, np.uint8))[:12]
+    assert igx[:3] == b"IGX"
+    p = FrameParser()
+    assert p.feed(igx) == [] and (p.bad_frames, p.pending) == (0, 12)  # a good header waits
+    p = FrameParser()
+    assert p.feed(b"IMX" + igx[3:]) == []  # 500 data bytes in an 'IMX' header
+    assert p.bad_frames == 1 and p.pending + p.dropped_bytes == 12
+
+
+def test_a_bad_terminator_is_one_bad_frame_and_the_next_frame_still_comes() -> None:
+    good = encode_reply(np.zeros(252, np.uint8), head_position=1445)
+    bad = good[:-1] + b"\x00"
+    p = FrameParser()
+    assert p.feed(bad) == []
+    assert (p.frames, p.bad_frames, p.dropped_bytes, p.pending) == (0, 1, len(bad), 0)
+    assert [r.raw for r in p.feed(good)] == [good]
+    assert (p.frames, p.bad_frames) == (1, 1)
