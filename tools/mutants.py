@@ -610,6 +610,7 @@ def run_rust(
     in_place: bool = False,
     cargo_test_args: list[str] | None = None,
     jobs: int = 1,
+    keep: Path | None = None,
 ) -> list[Result]:
     if not files:
         return []
@@ -671,6 +672,9 @@ def run_rust(
         if not stopped and proc.returncode not in (0, 2, 3):
             raise SystemExit(f"cargo mutants failed (exit {proc.returncode})")
         outcomes_path = out_dir / "mutants.out" / "outcomes.json"
+        if keep is not None and outcomes_path.exists():
+            keep.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(outcomes_path, keep / f"{module}.json")
         outcomes = (
             json.loads(outcomes_path.read_text(encoding="utf-8")) if outcomes_path.exists() else {}
         )
@@ -830,8 +834,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--out", default="docs/mutation.md", help="the report (Markdown)")
     p.add_argument("--serial", action="store_true", help="run the Rust half after the Python one")
     p.add_argument(
-        "--rust-outcomes", metavar="JSON",
-        help="read the Rust results from this cargo-mutants outcomes.json instead of running it",
+        "--rust-outcomes", metavar="JSON", action="append", default=[],
+        help="read the Rust results from this cargo-mutants outcomes.json instead of running "
+        "it (repeatable: one per module, as --keep-rust-outcomes saves them)",
+    )  # fmt: skip
+    p.add_argument(
+        "--keep-rust-outcomes", metavar="DIR",
+        help="save each module's cargo-mutants outcomes.json as DIR/MODULE.json",
     )  # fmt: skip
     p.add_argument(
         "--budget", type=float, metavar="SECONDS",
@@ -910,6 +919,7 @@ def main(argv: list[str] | None = None) -> int:
                 m, pick(cfg.get("rust", [])), cfg.get("rust_test_args", []), args.since,
                 args.timeout_factor, equivalents, args.rust_in_place,
                 cfg.get("rust_cargo_test_args", []), args.rust_jobs,
+                Path(args.keep_rust_outcomes) if args.keep_rust_outcomes else None,
             )  # fmt: skip
         return res
 
@@ -925,10 +935,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.rust_outcomes:
             results = python_half()
-            outcomes = json.loads(Path(args.rust_outcomes).read_text(encoding="utf-8"))
-            for m in modules if not args.python_only else []:
-                files = set(pick(scope[m].get("rust", [])))
-                results += parse_cargo_mutants(outcomes, m, equivalents, only_files=files)
+            for path in args.rust_outcomes:
+                outcomes = json.loads(Path(path).read_text(encoding="utf-8"))
+                for m in modules if not args.python_only else []:
+                    files = set(pick(scope[m].get("rust", [])))
+                    results += parse_cargo_mutants(outcomes, m, equivalents, only_files=files)
         elif args.serial:
             results = python_half() + rust_half()
         else:
@@ -954,8 +965,8 @@ def main(argv: list[str] | None = None) -> int:
         notes.append("Python only")
     if args.rust_only:
         notes.append("Rust only")
-    if args.rust_outcomes:
-        o = json.loads(Path(args.rust_outcomes).read_text(encoding="utf-8"))
+    for path in args.rust_outcomes:
+        o = json.loads(Path(path).read_text(encoding="utf-8"))
         notes.append(
             f"Rust results read from an earlier `cargo mutants` run (cargo-mutants "
             f"{o.get('cargo_mutants_version', '?')}, {o.get('start_time', '?')[:19]} to "
