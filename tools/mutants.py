@@ -441,9 +441,13 @@ def run_python_group(
                 for r in records[done:]:
                     done += 1
                     if "error" in r:
-                        raise SystemExit(
-                            f"{r.get('log', '')}\n{names}: {r['error']}: {shlex.join(cmd)}"
+                        log = (
+                            r.get("log")
+                            or (work / "worker.log").read_text(encoding="utf-8", errors="replace")[
+                                -3000:
+                            ]
                         )
+                        raise SystemExit(f"{log}\n{names}: {r['error']}: {shlex.join(cmd)}")
                     if "baseline" in r:
                         say(
                             f"[{module}] {names}: baseline {r['baseline']:.1f} s over "

@@ -579,6 +579,7 @@ class MutantJob:
         # id(fixturedef) -> [fixturedef, lines its setup ran, seconds]: wider-scoped ones
         self.wide: dict[int, list[Any]] = {}
         self.fresh_timeout = 600.0
+        self.first_failed = ""
 
     def _use(self, k: int) -> None:
         """Make the job's ``k``-th file the one under mutation."""
@@ -652,7 +653,10 @@ class MutantJob:
         traced: dict[str, Any] = json.loads(out.read_text(encoding="utf-8"))
         seconds, fixture_seconds = self._timed(session, items)
         if session.testsfailed:
-            self._emit({"error": "the unmutated tests do not pass", "log": ""})
+            self._emit(
+                {"error": f"the unmutated tests do not pass ({self.first_failed} failed, its "
+                 "report is in the run's output)", "log": ""}
+            )  # fmt: skip
             return None
         by_id = {id(d): d for item in items for d in self._wide_of(item)}
         for k, lines in traced["fixtures"].items():
@@ -797,6 +801,7 @@ class MutantJob:
                 nextitem = items[i + 1] if i + 1 < len(items) else items[0]
                 item.config.hook.pytest_runtest_protocol(item=item, nextitem=nextitem)
                 if session.testsfailed:
+                    self.first_failed = item.nodeid
                     break
         finally:
             session.config.pluginmanager.unregister(hooks)
