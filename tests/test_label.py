@@ -13,6 +13,7 @@ beds give no first echo that bed_reflectivity accepts).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -90,6 +91,13 @@ def test_posterior_shares() -> None:
     assert p == {"hard": 0.0, "sand": 0.0, "soft": 1.0}
     p = label_sediment(est(-13.5, -17.0, -10.0)).posterior  # all overlap
     assert p["sand"] == pytest.approx(0.5) and p["soft"] == pytest.approx(0.5)
+
+
+def test_sediment_label_is_immutable() -> None:
+    """Rule: a SedimentLabel is a frozen value (it is shared, e.g. as a dict value or key)."""
+    got = label_sediment(est(-3.0, -4.0, -2.0))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        got.label = "sand"  # type: ignore[misc]
 
 
 def test_point_without_bracket() -> None:
