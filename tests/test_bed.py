@@ -20,6 +20,7 @@ from nimscore.semantic.bed import (
     _noise_profile,
     _nonneg_line,
     _pulse_samples,
+    _ratio_se_db,
     _ringdown_end,
     _tvg_alpha,
     _tvg_gain,
@@ -676,3 +677,217 @@ def test_noise_profile_fits_in_relative_error_without_an_echo_to_drop() -> None:
     gain = np.repeat([0.0, 0.0, 0.0, 0.0, 1000.0, 2000.0], 8)
     prof = _noise_profile(sq, gain, np.ones(sq.shape[1], dtype=bool))
     assert prof[0] == pytest.approx(1.0, rel=0.1)
+
+
+def test_ratio_se_is_the_delta_method_over_two_independent_sets() -> None:
+    """Standard error of 10 log10(mean num / mean den), independent sets of pings:
+    (10 / ln 10) sqrt(cv_num^2 / n_num + cv_den^2 / n_den), cv^2 the sample variance
+    (ddof 1) over the squared mean. num 1, 2, 3: mean 2, variance 1 -> 1 / 4 / 3 = 1/12;
+    den 2, 4, 6, 8: mean 5, variance 20/3 -> 20/3 / 25 / 4 = 1/15; 1/12 + 1/15 = 0.15.
+    Scaling a set changes nothing (0.25, 0.5, 0.75 is num / 4, of mean 0.5). Three pings
+    are enough in either set; with fewer in one, the one-look fading spread
+    5.6 sqrt(1/n + 1/m) dB; a set of mean <= 0 has no ratio: inf."""
+    want = 10 / math.log(10) * math.sqrt(0.15)
+    num, den = np.array([1.0, 2.0, 3.0]), np.array([2.0, 4.0, 6.0, 8.0])
+    assert _ratio_se_db(num, den) == pytest.approx(want, rel=1e-12)
+    assert _ratio_se_db(num / 4, den) == pytest.approx(want, rel=1e-12)
+    back = 10 / math.log(10) * math.sqrt(1 / 15 + 1 / 12)  # den's cv^2 over num's sizes
+    assert _ratio_se_db(den, num) == pytest.approx(back, rel=1e-12)
+    five, two = np.ones(5), np.array([1.0, 3.0])
+    assert _ratio_se_db(two, five) == pytest.approx(5.6 * math.sqrt(1 / 2 + 1 / 5), rel=1e-12)
+    assert _ratio_se_db(five, two) == pytest.approx(5.6 * math.sqrt(1 / 5 + 1 / 2), rel=1e-12)
+    assert _ratio_se_db(np.zeros(3), den) == math.inf
+    assert _ratio_se_db(num, -den) == math.inf
+
+
+def _blocks(blocks: list[tuple[int, int, int]], n_pings: int = 4, n_s: int = 500) -> np.ndarray:
+    """Silent pings (byte 0) holding the given ``(start, stop, byte)`` blocks."""
+    p = np.zeros((n_pings, n_s), np.uint8)
+    for start, stop, byte in blocks:
+        p[:, start:stop] = byte
+    return p
+
+
+@pytest.mark.parametrize(
+    ("bed", "multiple", "head_m", "past"),
+    [
+        # D = 1 m (sample 50 of 0.02 m): the search reaches max(0.6, 0.5) = 0.6 m, 30
+        # samples past 2 b = 100, to 130; the head 0.1 m puts the multiple at 105
+        (50, 105, 0.1, 131),
+        # D = 3 m: D / 2 = 1.5 m, 75 samples past 2 b = 300, to 375; the head 0.2 m: 310
+        (150, 310, 0.2, 376),
+    ],
+)
+def test_multiple_search_spans_d_to_d_plus_max_of_0p6_m_and_half_d(
+    bed: int, multiple: int, head_m: float, past: int
+) -> None:
+    """Without head_depth_m the multiple is the pulse-long window (4 samples: 100 us at
+    10 m over 500) of most energy with P in [D, D + max(0.6 m, D / 2)]. A stronger echo
+    (55 against the multiple's 50) starting one sample past the search is not taken:
+    the reading is the one with the head's depth given. One sample earlier it is inside
+    the search and taken (the reading moves up)."""
+    echoes = [(bed, bed + 4, 100), (multiple, multiple + 4, 50)]
+    given = bed_reflectivity(_blocks(echoes), 10.0, head_depth_m=head_m)
+    outside = bed_reflectivity(_blocks([*echoes, (past, past + 4, 55)]), 10.0)
+    assert math.isfinite(given.r_db) and math.isfinite(given.r_db_hi)
+    assert (outside.r_db, outside.r_db_lo, outside.r_db_hi) == pytest.approx(
+        (given.r_db, given.r_db_lo, given.r_db_hi), abs=1e-9
+    )
+    inside = bed_reflectivity(_blocks([*echoes, (past - 1, past + 3, 55)]), 10.0)
+    assert inside.r_db > given.r_db + 0.5
+
+
+def test_multiple_search_keeps_the_window_inside_the_ping() -> None:
+    """The search keeps the multiple's front window (pulse + margin) inside the ping: a
+    multiple in the last 5 samples (D = 4 m, the search would reach 6 m, past the ping's
+    10 m) is read from the last window that fits, as a truncated multiple, E2 a lower
+    bound: r_db_hi = +inf, r_db_lo finite (not "no multiple")."""
+    est = bed_reflectivity(_blocks([(200, 204, 100), (495, 500, 50)]), 10.0)
+    assert "multiple_truncated" in est.flags and "no_multiple" not in est.flags
+    assert est.r_db_hi == math.inf and math.isfinite(est.r_db_lo)
+
+
+def test_noise_fit_leaves_out_where_a_multiple_past_the_ping_would_start() -> None:
+    """When the multiple's window cannot fit (D = 4.96 m: 2 D past the last window, 494 of
+    500 samples) it is taken at 2 D and its start is still kept out of the noise refit:
+    what the last samples hold (a multiple's first 4 samples, or noise) does not change
+    the first echo's tail energy E1. A noise of bytes 0-2, the bed 8 samples of 100."""
+    rng = np.random.default_rng(1)
+    pings = np.maximum(_blocks([(248, 256, 100)]), rng.integers(0, 3, (4, 500)).astype(np.uint8))
+    cut = pings.copy()
+    cut[:, 496:] = 50
+    quiet, loud = bed_reflectivity(pings, 10.0), bed_reflectivity(cut, 10.0)
+    assert "no_multiple" in loud.flags and math.isfinite(loud.e1)
+    assert loud.e1 == quiet.e1
+
+
+@pytest.mark.parametrize(
+    ("settings", "absorb_unc"),
+    [
+        (None, 0.0),
+        # 675 kHz: 0.12 +- 0.02 dB/m against the TVG's 0.12: no correction, but the
+        # half-range widens the bound by 2 x 0.02 x (D + h) = 0.048 dB
+        ({"absorption_db_m": 0.12, "frequency_khz": 675}, 0.048),
+    ],
+)
+def test_multiple_below_the_noise_bounds_r_from_above(
+    settings: dict | None, absorb_unc: float
+) -> None:
+    """No multiple above the noise: r_db_lo = -inf and r_db_hi from E2 <= max(E2, 0) + 3
+    sigma, r_db_hi = 10 log10(3 sigma / E1) + 3 dB (+ the absorption's half-range).
+    D = 1 m (sample 50 of 0.02 m), h = 0.2 m: the multiple at b2 = 110; the bed a 4-sample
+    block, so T1 is a pulse (4) and T2 = min(ceil(2 T1 (2 D + h) / D), (2 D + h) / 4 / dx)
+    = min(18, 28) = 18; the window [108, 134) holds 26 samples. Silent pings: E2 = 0, and
+    sigma is the 1-count floor sqrt(26) dx / sqrt(4 pings). E1 is the line thickness times
+    the peak (100) squared. The ping ends at sample 134, where the window does: a whole
+    multiple (one sample less and it is truncated, unbounded)."""
+    pings = _blocks([(50, 54, 100)], n_s=134)
+    est = bed_reflectivity(pings, 134 * 0.02, head_depth_m=0.2, settings=settings)
+    e1 = est.line_thickness_m * 100**2
+    want = 10 * math.log10(3 * math.sqrt(26) * 0.02 / 2 / e1) + 3.0 + absorb_unc
+    assert "no_multiple" in est.flags and "multiple_truncated" not in est.flags
+    assert est.r_db_lo == -math.inf
+    assert est.r_db_hi == pytest.approx(want, abs=1e-9)
+    short = bed_reflectivity(pings[:, :133], 133 * 0.02, head_depth_m=0.2, settings=settings)
+    assert "multiple_truncated" in short.flags and short.r_db_hi == math.inf
+
+
+def _echo_energy(start: int, stop: int, byte: int, front_stop: int) -> float:
+    """Energy of a block of ``byte`` on ``[start, stop)`` over a noise of 1/4 (silent bytes):
+    each sample's excess (byte + 1/2)^2 - 1/4, times dx = 0.02; in the front window (up to
+    ``front_stop``) the TVG's 20 log r rise across the pulse (3.75 samples) is undone
+    relative to the echo's start, the centroid of the front samples less half the pulse."""
+    r = np.arange(start, stop) + 0.5
+    front = r < front_stop
+    ref = r[front].mean() - 3.75 / 2
+    gain = np.where(front, (ref / r) ** 2, 1.0)
+    return float(np.sum(((byte + 0.5) ** 2 - 0.25) * gain)) * 0.02
+
+
+def _rounding(bytes_: list[int], width: int, n_pings: int = 4) -> float:
+    """The bytes' rounding bound sum(a + 1/4) / sum((a + 1/2)^2) / sqrt(n) of a window of
+    ``width`` samples holding ``bytes_`` (the rest 0)."""
+    q = sum(b + 0.25 for b in bytes_) + (width - len(bytes_)) * 0.25
+    e = sum((b + 0.5) ** 2 for b in bytes_) + (width - len(bytes_)) * 0.25
+    return q / e / math.sqrt(n_pings)
+
+
+@pytest.mark.parametrize(
+    ("n_pings", "settings", "absorb", "absorb_unc"),
+    [
+        (4, None, 0.0, 0.0),
+        (3, None, 0.0, 0.0),  # 3 pings have a spread of their own (none: identical pings)
+        # water 0.1 dB/m against the TVG's 0.2: + 2 (0.1 - 0.2) (D + h) = -0.24 dB
+        (4, {"absorption_db_m": 0.2, "water_absorption_db_m": 0.1}, -0.24, 0.0),
+        # 675 kHz, 0.12 +- 0.02 against the TVG's 0.12: widened by 2 x 0.02 x 1.2 = 0.048
+        (4, {"absorption_db_m": 0.12, "frequency_khz": 675}, 0.0, 0.048),
+    ],
+)
+def test_clipped_first_echo_is_read_from_the_next_pair(
+    n_pings: int, settings: dict | None, absorb: float, absorb_unc: float
+) -> None:
+    """A first echo clipped on every ping is a bound: the next pair E3 / E2 is read, with
+    the bracket [10 log(E3 / E2), + 10 log 1.5] (+ the absorption correction) widened by
+    the rounding of both windows and the absorption's half-range (identical pings: no
+    spread; nothing else clipped), flag "third_echo". D = 1 m (sample 50 of 0.02 m), h =
+    0.2 m: the multiple at 2 D + h (110), the next echo at b3 = 2 b2 - b = 170 (3 D + 2 h).
+    T1 is a pulse (4): T2 = min(ceil(2 T1 (2 D + h) / D), (2 D + h) / 4 / dx) = 18, the
+    window [108, 134) of 26 samples; T3 = min(ceil(3 T1 (3 D + 2 h) / D), (3 D + 2 h) / 4 /
+    dx) = min(41, 42.5) = 41, [168, 217) of 49, its front window (pulse + margins) [168,
+    176): the next echo's last 2 samples (of 8) are in its tail."""
+    pings = _blocks([(50, 54, 127), (110, 114, 60), (170, 178, 30)], n_pings=n_pings)
+    est = bed_reflectivity(pings, 10.0, head_depth_m=0.2, settings=settings)
+    e2 = _echo_energy(110, 114, 60, 116)
+    e3 = _echo_energy(170, 178, 30, 176)
+    m_db = 10 * math.log10(e3 / e2) + absorb
+    wid = absorb_unc + sum(
+        10 * math.log10(1 + _rounding(b, w, n_pings)) for b, w in (([60] * 4, 26), ([30] * 8, 49))
+    )
+    assert {"third_echo", "saturated"} <= est.flags
+    assert (est.r_db, est.r_db_lo, est.r_db_hi) == pytest.approx(
+        (m_db, m_db - wid, m_db + 10 * math.log10(1.5) + wid), abs=1e-9
+    )
+
+
+@pytest.mark.parametrize(
+    ("n_s", "third"),
+    [
+        (217, True),  # the next echo's window [168, 217) ends at the last sample: read
+        (216, False),  # one sample short: not read
+    ],
+)
+def test_next_pair_is_read_only_when_its_window_is_in_the_ping(n_s: int, third: bool) -> None:
+    """The next echo (E3) is read only when its whole window (49 samples from 168, see
+    above) is inside the ping; else the clipped first echo leaves r_db_lo = -inf."""
+    pings = _blocks([(50, 54, 127), (110, 114, 60), (170, 174, 30)], n_s=n_s)
+    est = bed_reflectivity(pings, n_s * 0.02, head_depth_m=0.2)
+    assert ("third_echo" in est.flags) is third
+    assert math.isfinite(est.r_db_lo) is third
+    assert math.isfinite(est.r_db_hi)
+
+
+@pytest.mark.parametrize(
+    ("background", "third", "read"),
+    [
+        # silent pings (noise 1/4 counts^2): sigma3 is the 1-count floor sqrt(49) dx / sqrt(4)
+        # = 0.07 (the model's deviation, 0.25 x 7 x 0.02 / 2 + 5 % of 0.245, is 0.030):
+        # 3 sigma3 = 0.21
+        # (E3: the excess per sample x dx, times the pulse's TVG undone, 0.98 on average)
+        (0, (170, 172, 2), True),  # 2 samples of 6.25 - 0.25: E3 = 0.235
+        (0, (170, 174, 1), False),  # 4 samples of 2.25 - 0.25: E3 = 0.157
+        # bytes 2 everywhere (noise 6.25): the model's deviation 6.25 x 7 x 0.02 / 2 + 5 % of
+        # 6.25 x 49 x 0.02 = 0.744 is over the floor: 3 sigma3 = 2.23
+        (2, (170, 174, 3), False),  # 4 samples of 12.25 - 6.25: E3 = 0.47
+        (2, (170, 174, 6), True),  # 4 samples of 42.25 - 6.25: E3 = 2.82
+    ],
+)
+def test_next_echo_must_stand_three_sigma_above_the_noise(
+    background: int, third: tuple[int, int, int], read: bool
+) -> None:
+    """E3 is read when it exceeds 3 sigma3, sigma3 the larger of the window's noise deviation
+    over the pings plus NOISE_MODEL_SHARE of its noise energy and 1 count rms over the
+    window (49 samples from 168: see the test above)."""
+    pings = _blocks([(50, 54, 127), (110, 114, 60), third])
+    pings[pings == 0] = background
+    est = bed_reflectivity(pings, 10.0, head_depth_m=0.2)
+    assert ("third_echo" in est.flags) is read
