@@ -762,29 +762,32 @@ def test_noise_fit_leaves_out_where_a_multiple_past_the_ping_would_start() -> No
 
 
 @pytest.mark.parametrize(
-    ("settings", "absorb_unc"),
+    ("settings", "absorb_unc", "weak"),
     [
-        (None, 0.0),
+        (None, 0.0, False),
         # 675 kHz: 0.12 +- 0.02 dB/m against the TVG's 0.12: no correction, but the
         # half-range widens the bound by 2 x 0.02 x (D + h) = 0.048 dB
-        ({"absorption_db_m": 0.12, "frequency_khz": 675}, 0.048),
+        ({"absorption_db_m": 0.12, "frequency_khz": 675}, 0.048, False),
+        # a multiple of one sample of 2 (E2 = 0.116 > 0, under 3 sigma = 0.153)
+        (None, 0.0, True),
     ],
 )
 def test_multiple_below_the_noise_bounds_r_from_above(
-    settings: dict | None, absorb_unc: float
+    settings: dict | None, absorb_unc: float, weak: bool
 ) -> None:
     """No multiple above the noise: r_db_lo = -inf and r_db_hi from E2 <= max(E2, 0) + 3
-    sigma, r_db_hi = 10 log10(3 sigma / E1) + 3 dB (+ the absorption's half-range).
-    D = 1 m (sample 50 of 0.02 m), h = 0.2 m: the multiple at b2 = 110; the bed a 4-sample
-    block, so T1 is a pulse (4) and T2 = min(ceil(2 T1 (2 D + h) / D), (2 D + h) / 4 / dx)
-    = min(18, 28) = 18; the window [108, 134) holds 26 samples. Silent pings: E2 = 0, and
-    sigma is the 1-count floor sqrt(26) dx / sqrt(4 pings). E1 is the line thickness times
-    the peak (100) squared. The ping ends at sample 134, where the window does: a whole
-    multiple (one sample less and it is truncated, unbounded)."""
-    pings = _blocks([(50, 54, 100)], n_s=134)
+    sigma, r_db_hi = 10 log10((max(E2, 0) + 3 sigma) / E1) + 3 dB (+ the absorption's
+    half-range). D = 1 m (sample 50 of 0.02 m), h = 0.2 m: the multiple at b2 = 110; the
+    bed a 4-sample block, so T1 is a pulse (4) and T2 = min(ceil(2 T1 (2 D + h) / D), (2 D
+    + h) / 4 / dx) = min(18, 28) = 18; the window [108, 134) holds 26 samples. Silent
+    pings: sigma is the 1-count floor sqrt(26) dx / sqrt(4 pings). E1 is the line thickness
+    times the peak (100) squared. The ping ends at sample 134, where the window does: a
+    whole multiple (one sample less and it is truncated, unbounded)."""
+    pings = _blocks([(50, 54, 100), (110, 111, 2 if weak else 0)], n_s=134)
     est = bed_reflectivity(pings, 134 * 0.02, head_depth_m=0.2, settings=settings)
     e1 = est.line_thickness_m * 100**2
-    want = 10 * math.log10(3 * math.sqrt(26) * 0.02 / 2 / e1) + 3.0 + absorb_unc
+    e2 = _echo_energy(110, 111, 2, 116) if weak else 0.0
+    want = 10 * math.log10((e2 + 3 * math.sqrt(26) * 0.02 / 2) / e1) + 3.0 + absorb_unc
     assert "no_multiple" in est.flags and "multiple_truncated" not in est.flags
     assert est.r_db_lo == -math.inf
     assert est.r_db_hi == pytest.approx(want, abs=1e-9)
@@ -792,16 +795,19 @@ def test_multiple_below_the_noise_bounds_r_from_above(
     assert "multiple_truncated" in short.flags and short.r_db_hi == math.inf
 
 
-def _echo_energy(start: int, stop: int, byte: int, front_stop: int) -> float:
+def _echo_energy(
+    start: int, stop: int, byte: int, front_stop: int, dx: float = 0.02, pulse: float = 3.75
+) -> float:
     """Energy of a block of ``byte`` on ``[start, stop)`` over a noise of 1/4 (silent bytes):
-    each sample's excess (byte + 1/2)^2 - 1/4, times dx = 0.02; in the front window (up to
-    ``front_stop``) the TVG's 20 log r rise across the pulse (3.75 samples) is undone
-    relative to the echo's start, the centroid of the front samples less half the pulse."""
+    each sample's excess (byte + 1/2)^2 - 1/4, times dx; in the front window (up to
+    ``front_stop``) the TVG's 20 log r rise across the pulse (in samples: 100 us at 0.02 m
+    is 3.75) is undone relative to the echo's start, the centroid of the front samples less
+    half the pulse."""
     r = np.arange(start, stop) + 0.5
     front = r < front_stop
-    ref = r[front].mean() - 3.75 / 2
+    ref = r[front].mean() - pulse / 2
     gain = np.where(front, (ref / r) ** 2, 1.0)
-    return float(np.sum(((byte + 0.5) ** 2 - 0.25) * gain)) * 0.02
+    return float(np.sum(((byte + 0.5) ** 2 - 0.25) * gain)) * dx
 
 
 def _rounding(bytes_: list[int], width: int, n_pings: int = 4) -> float:
@@ -891,3 +897,94 @@ def test_next_echo_must_stand_three_sigma_above_the_noise(
     pings[pings == 0] = background
     est = bed_reflectivity(pings, 10.0, head_depth_m=0.2)
     assert ("third_echo" in est.flags) is read
+
+
+@pytest.mark.parametrize(
+    ("settings", "absorb", "absorb_unc"),
+    [
+        ({}, 0.0, 0.0),
+        # water 0.1 dB/m against the TVG's 0.2 over the two paths' difference, D - h_up =
+        # 1.0 - 0.64 m: U + 2 (0.1 - 0.2) 0.36 = U - 0.072 dB
+        ({"absorption_db_m": 0.2, "water_absorption_db_m": 0.1}, -0.072, 0.0),
+        # 675 kHz, 0.12 +- 0.02 against the TVG's 0.12: widened by 2 x 0.02 x 0.36 dB
+        ({"absorption_db_m": 0.12, "frequency_khz": 675}, 0.0, 0.0144),
+    ],
+)
+def test_eq61_with_a_known_roughness_reads_r_without_the_multiple(
+    settings: dict, absorb: float, absorb_unc: float
+) -> None:
+    """Eq. 6.1: U = 10 log10(E_bed / E_surface) from whole-echo energies (+ 2 (alpha_w -
+    alpha_tvg) (D - h)), and with the multiple out of range a known roughness x gives
+    R^2 = U (1 + x), widened by twice the ratio's standard error (2 + 2 pings: the one-look
+    spread 5.6 sqrt(1/2 + 1/2)), the absorption's half-range over D - h and both windows'
+    rounding. D = 1 m (sample 50 of 0.02 m), 120 samples: the multiple at 2 D + h is past
+    the ping. The surface 0.64 m above the head (sample 32, 8 samples of 60): its window
+    [30, 46), the front (pulse + margins) [30, 38), the tail a quarter of 0.64 m (8); the
+    bed's [48, 60) (a 4-sample echo: the tail is a pulse)."""
+    down = _blocks([(50, 54, 100)], n_pings=2, n_s=120)
+    up = _blocks([(32, 40, 60)], n_pings=2, n_s=120)
+    est = bed_reflectivity(
+        down, 2.4, up=up, head_depth_m=0.64, settings={"roughness": 1.0, **settings}
+    )
+    u_db = 10 * math.log10(_echo_energy(50, 54, 100, 56) / _echo_energy(32, 40, 60, 38))
+    u_db += absorb
+    quant = 10 * math.log10(1 + _rounding([100] * 4, 12, 2)) + 10 * math.log10(
+        1 + _rounding([60] * 8, 16, 2)
+    )
+    wid = 2 * 5.6 + absorb_unc + quant
+    r_db = u_db + 10 * math.log10(2.0)
+    assert {"no_multiple", "few_pings"} <= est.flags
+    assert est.eq61_db == pytest.approx(u_db, abs=1e-9)
+    assert est.roughness == 1.0
+    assert (est.r_db, est.r_db_lo, est.r_db_hi) == pytest.approx(
+        (r_db, r_db - wid, r_db + wid), abs=1e-9
+    )
+
+
+@pytest.mark.parametrize(
+    ("bed", "multiple", "surface", "smooth"),
+    [
+        (20, 10, 126, False),  # U - M = -13 dB: beyond one standard error, a rough bed
+        (40, 20, 80, True),  # U - M = -3 dB: within one standard error, x = 0
+    ],
+)
+def test_roughness_from_eq61_and_the_multiple(
+    bed: int, multiple: int, surface: int, smooth: bool
+) -> None:
+    """With up pings and the multiple, U / M = (1 + 2x) / (1 + x)^2 gives the roughness x
+    and r_db = 10 log M + 10 log((1 + 2x) / (1 + x)); x = 0 where U is within one standard
+    error of M, sqrt(se_U^2 + se_M^2): with 2 + 2 pings both are the one-look spread,
+    5.6 sqrt(1/2 + 1/2) and 5.6 sqrt(2) / sqrt(2): 5.6 sqrt(2) = 7.9 dB. M is the reading
+    without up pings, U the Eq. 6.1 reading (see the test above). D = 1 m, h = 0.64 m."""
+    down = _blocks([(50, 54, bed), (132, 136, multiple)], n_pings=2)
+    up = _blocks([(32, 40, surface)], n_pings=2)
+    est = bed_reflectivity(down, 10.0, up=up, head_depth_m=0.64)
+    m_db = bed_reflectivity(down, 10.0, head_depth_m=0.64).r_db
+    gap = est.eq61_db - m_db
+    assert (gap >= -5.6 * math.sqrt(2)) is smooth
+    if smooth:
+        assert est.roughness == 0.0 and est.r_db == pytest.approx(m_db, abs=1e-12)
+        return
+    g = 10 ** (gap / 10)  # g x^2 + 2 (g - 1) x + (g - 1) = 0, the positive root
+    x = max(np.roots([g, 2 * (g - 1), g - 1]).real)
+    assert est.roughness == pytest.approx(x, rel=1e-9)
+    assert est.r_db == pytest.approx(m_db + 10 * math.log10((1 + 2 * x) / (1 + x)), abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("bed", "surface"),
+    [((100, 101, 7), (60, 64, 100)), ((100, 104, 100), (60, 61, 7))],
+)
+def test_eq61_reads_any_positive_energies(
+    bed: tuple[int, int, int], surface: tuple[int, int, int]
+) -> None:
+    """Eq. 6.1 needs both whole-echo energies positive, however small: a one-sample echo of
+    7 (excess 56, above 36 counts^2 and 8 noise powers) at 0.01 m (5 m over 500) has 0.55
+    counts^2 m, as bed or as surface. 100 us is 7.5 samples: the front windows are the
+    pulse (8) and 4 samples each side: [96, 112) for the bed, [56, 72) for the surface."""
+    down, up = _blocks([bed]), _blocks([surface])
+    est = bed_reflectivity(down, 5.0, up=up)
+    e_bed = _echo_energy(*bed, front_stop=112, dx=0.01, pulse=7.5)
+    e_surface = _echo_energy(*surface, front_stop=72, dx=0.01, pulse=7.5)
+    assert min(e_bed, e_surface) < 1.0
+    assert est.eq61_db == pytest.approx(10 * math.log10(e_bed / e_surface), abs=1e-9)
