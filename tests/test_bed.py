@@ -796,18 +796,24 @@ def test_multiple_below_the_noise_bounds_r_from_above(
 
 
 def _echo_energy(
-    start: int, stop: int, byte: int, front_stop: int, dx: float = 0.02, pulse: float = 3.75
+    start: int,
+    stop: int,
+    byte: int,
+    front_stop: int,
+    dx: float = 0.02,
+    pulse: float = 3.75,
+    noise: float = 0.25,
 ) -> float:
-    """Energy of a block of ``byte`` on ``[start, stop)`` over a noise of 1/4 (silent bytes):
-    each sample's excess (byte + 1/2)^2 - 1/4, times dx; in the front window (up to
-    ``front_stop``) the TVG's 20 log r rise across the pulse (in samples: 100 us at 0.02 m
-    is 3.75) is undone relative to the echo's start, the centroid of the front samples less
-    half the pulse."""
+    """Energy of a block of ``byte`` on ``[start, stop)`` over a noise of 1/4 (silent bytes;
+    ``noise`` else): each sample's excess (byte + 1/2)^2 - noise, times dx; in the front
+    window (up to ``front_stop``) the TVG's 20 log r rise across the pulse (in samples:
+    100 us at 0.02 m is 3.75) is undone relative to the echo's start, the centroid of the
+    front samples less half the pulse."""
     r = np.arange(start, stop) + 0.5
     front = r < front_stop
     ref = r[front].mean() - pulse / 2
     gain = np.where(front, (ref / r) ** 2, 1.0)
-    return float(np.sum(((byte + 0.5) ** 2 - 0.25) * gain)) * dx
+    return float(np.sum(((byte + 0.5) ** 2 - noise) * gain)) * dx
 
 
 def _rounding(bytes_: list[int], width: int, n_pings: int = 4) -> float:
@@ -988,3 +994,64 @@ def test_eq61_reads_any_positive_energies(
     e_surface = _echo_energy(*surface, front_stop=72, dx=0.01, pulse=7.5)
     assert min(e_bed, e_surface) < 1.0
     assert est.eq61_db == pytest.approx(10 * math.log10(e_bed / e_surface), abs=1e-9)
+
+
+def test_next_pair_bracket_widens_by_spread_rounding_and_reconstruction() -> None:
+    """The E3 / E2 bracket [m - w, m + 10 log 1.5 + w], w = 2 se + rounding + 2 cens: se the
+    jackknife standard error of 10 log(sum E3 / sum E2) over the pings (at most the
+    one-look prior 5.6 sqrt(2) / sqrt(n)), the rounding bound sum(a + 1/4) / sum(a^2) /
+    sqrt(n) of each window, cens = 10 log(1 + se_c / E) of each window's reconstructed
+    clipped energy. Geometry of the tests above (D = 1 m, h = 0.2 m: windows [108, 134) and
+    [168, 217)); the next echo reads 28, 30, 32, 34 on the four pings; one ping clips (127)
+    at 117, in the multiple's tail, and one at 180, in the next echo's: each reconstructed
+    under Rayleigh fading, I = (sum of the others' a^2 + k c^2) / (n - k), the clipped ping
+    c^2 + I, the variance (k / n)^2 I^2 / (n - k)."""
+    n, dx, c2 = 4, 0.02, 127.0**2  # the ceiling: a clipped amplitude is at least 127
+    pings = _blocks([(50, 54, 127), (110, 114, 60)])
+    for i, byte in enumerate((28, 30, 32, 34)):
+        pings[i, 170:178] = byte
+    pings[0, 117] = pings[1, 180] = 127
+    est = bed_reflectivity(pings, 10.0, head_depth_m=0.2)
+
+    sq = (pings.astype(np.float64) + 0.5) ** 2
+    var = np.zeros(500)
+    for j in (117, 180):  # one clipped ping of four, the others silent (1/4 each)
+        mean = (3 * 0.25 + 1 * c2) / 3
+        sq[pings[:, j] == 127, j] = c2 + mean
+        var[j] = (1 / n) ** 2 * mean**2 / 3
+    # per ping: the front echo with the pulse's TVG undone, the clipped tail sample's excess
+    e2 = _echo_energy(110, 114, 60, 116) + (sq[:, 117] - 0.25) * dx
+    e3 = np.array([_echo_energy(170, 178, b, 176) for b in (28, 30, 32, 34)])
+    e3 += (sq[:, 180] - 0.25) * dx
+    m_db = 10 * math.log10(e3.mean() / e2.mean())
+    rest = 10 * np.log10((e3.sum() - e3) / (e2.sum() - e2))
+    se = min(math.sqrt((n - 1) / n * np.sum((rest - rest.mean()) ** 2)), 5.6 * math.sqrt(2) / 2)
+
+    def rounding(lo: int, hi: int) -> float:
+        return float((pings[:, lo:hi] + 0.25).sum() / sq[:, lo:hi].sum()) / math.sqrt(n)
+
+    def cens(lo: int, hi: int, energy: float) -> float:
+        return 10 * math.log10(1 + math.sqrt(var[lo:hi].sum()) * dx / energy)
+
+    quant = 10 * math.log10(1 + rounding(108, 134)) + 10 * math.log10(1 + rounding(168, 217))
+    wid = 2 * se + quant + 2 * (cens(108, 134, e2.mean()) + cens(168, 217, e3.mean()))
+    assert se > 0.1 and "third_echo" in est.flags
+    assert (est.r_db, est.r_db_lo, est.r_db_hi) == pytest.approx(
+        (m_db, m_db - wid, m_db + 10 * math.log10(1.5) + wid), abs=1e-9
+    )
+
+
+def test_up_pings_ring_down_ends_on_the_squared_bytes() -> None:
+    """The up pings' ring-down ends at the first 4 samples back within 4 floors of their
+    median squared byte: over a floor of bytes 1 (1 count^2), bytes 2 (4 counts^2) are back
+    within it, so a ring-down (40 at 0-5) that trails off in 2s (6-11) has ended at 6, and
+    the surface echo at 14 (0.28 m; 8 samples of 100) is read: its window [12, 24) (the
+    front [12, 20), a quarter of 0.28 m but at least a pulse (4) of tail) over the noise of
+    the bytes 1, (1 + 1/2)^2 = 2.25."""
+    down = _blocks([(50, 54, 100), (110, 114, 50)])
+    up = _blocks([(0, 6, 40), (6, 12, 2), (14, 22, 100)])
+    up[up == 0] = 1
+    est = bed_reflectivity(down, 10.0, up=up, head_depth_m=0.2)
+    e_surface = _echo_energy(14, 22, 100, 20, noise=2.25)
+    want = 10 * math.log10(_echo_energy(50, 54, 100, 56) / e_surface)
+    assert est.eq61_db == pytest.approx(want, abs=0.01)
