@@ -20,6 +20,7 @@ from nimscore.semantic.bed import (
     _noise_profile,
     _nonneg_line,
     _pulse_samples,
+    _ratio_se_db,
     _ringdown_end,
     _tvg_alpha,
     _tvg_gain,
@@ -676,3 +677,381 @@ def test_noise_profile_fits_in_relative_error_without_an_echo_to_drop() -> None:
     gain = np.repeat([0.0, 0.0, 0.0, 0.0, 1000.0, 2000.0], 8)
     prof = _noise_profile(sq, gain, np.ones(sq.shape[1], dtype=bool))
     assert prof[0] == pytest.approx(1.0, rel=0.1)
+
+
+def test_ratio_se_is_the_delta_method_over_two_independent_sets() -> None:
+    """Standard error of 10 log10(mean num / mean den), independent sets of pings:
+    (10 / ln 10) sqrt(cv_num^2 / n_num + cv_den^2 / n_den), cv^2 the sample variance
+    (ddof 1) over the squared mean. num 1, 2, 3: mean 2, variance 1 -> 1 / 4 / 3 = 1/12;
+    den 2, 4, 6, 8: mean 5, variance 20/3 -> 20/3 / 25 / 4 = 1/15; 1/12 + 1/15 = 0.15.
+    Scaling a set changes nothing (0.25, 0.5, 0.75 is num / 4, of mean 0.5). Three pings
+    are enough in either set; with fewer in one, the one-look fading spread
+    5.6 sqrt(1/n + 1/m) dB; a set of mean <= 0 has no ratio: inf."""
+    want = 10 / math.log(10) * math.sqrt(0.15)
+    num, den = np.array([1.0, 2.0, 3.0]), np.array([2.0, 4.0, 6.0, 8.0])
+    assert _ratio_se_db(num, den) == pytest.approx(want, rel=1e-12)
+    assert _ratio_se_db(num / 4, den) == pytest.approx(want, rel=1e-12)
+    back = 10 / math.log(10) * math.sqrt(1 / 15 + 1 / 12)  # den's cv^2 over num's sizes
+    assert _ratio_se_db(den, num) == pytest.approx(back, rel=1e-12)
+    five, two = np.ones(5), np.array([1.0, 3.0])
+    assert _ratio_se_db(two, five) == pytest.approx(5.6 * math.sqrt(1 / 2 + 1 / 5), rel=1e-12)
+    assert _ratio_se_db(five, two) == pytest.approx(5.6 * math.sqrt(1 / 5 + 1 / 2), rel=1e-12)
+    assert _ratio_se_db(np.zeros(3), den) == math.inf
+    assert _ratio_se_db(num, -den) == math.inf
+
+
+def _blocks(blocks: list[tuple[int, int, int]], n_pings: int = 4, n_s: int = 500) -> np.ndarray:
+    """Silent pings (byte 0) holding the given ``(start, stop, byte)`` blocks."""
+    p = np.zeros((n_pings, n_s), np.uint8)
+    for start, stop, byte in blocks:
+        p[:, start:stop] = byte
+    return p
+
+
+@pytest.mark.parametrize(
+    ("bed", "multiple", "head_m", "past"),
+    [
+        # D = 1 m (sample 50 of 0.02 m): the search reaches max(0.6, 0.5) = 0.6 m, 30
+        # samples past 2 b = 100, to 130; the head 0.1 m puts the multiple at 105
+        (50, 105, 0.1, 131),
+        # D = 3 m: D / 2 = 1.5 m, 75 samples past 2 b = 300, to 375; the head 0.2 m: 310
+        (150, 310, 0.2, 376),
+    ],
+)
+def test_multiple_search_spans_d_to_d_plus_max_of_0p6_m_and_half_d(
+    bed: int, multiple: int, head_m: float, past: int
+) -> None:
+    """Without head_depth_m the multiple is the pulse-long window (4 samples: 100 us at
+    10 m over 500) of most energy with P in [D, D + max(0.6 m, D / 2)]. A stronger echo
+    (55 against the multiple's 50) starting one sample past the search is not taken:
+    the reading is the one with the head's depth given. One sample earlier it is inside
+    the search and taken (the reading moves up)."""
+    echoes = [(bed, bed + 4, 100), (multiple, multiple + 4, 50)]
+    given = bed_reflectivity(_blocks(echoes), 10.0, head_depth_m=head_m)
+    outside = bed_reflectivity(_blocks([*echoes, (past, past + 4, 55)]), 10.0)
+    assert math.isfinite(given.r_db) and math.isfinite(given.r_db_hi)
+    assert (outside.r_db, outside.r_db_lo, outside.r_db_hi) == pytest.approx(
+        (given.r_db, given.r_db_lo, given.r_db_hi), abs=1e-9
+    )
+    inside = bed_reflectivity(_blocks([*echoes, (past - 1, past + 3, 55)]), 10.0)
+    assert inside.r_db > given.r_db + 0.5
+
+
+def test_multiple_search_keeps_the_window_inside_the_ping() -> None:
+    """The search keeps the multiple's front window (pulse + margin) inside the ping: a
+    multiple in the last 5 samples (D = 4 m, the search would reach 6 m, past the ping's
+    10 m) is read from the last window that fits, as a truncated multiple, E2 a lower
+    bound: r_db_hi = +inf, r_db_lo finite (not "no multiple")."""
+    est = bed_reflectivity(_blocks([(200, 204, 100), (495, 500, 50)]), 10.0)
+    assert "multiple_truncated" in est.flags and "no_multiple" not in est.flags
+    assert est.r_db_hi == math.inf and math.isfinite(est.r_db_lo)
+
+
+def test_noise_fit_leaves_out_where_a_multiple_past_the_ping_would_start() -> None:
+    """When the multiple's window cannot fit (D = 4.96 m: 2 D past the last window, 494 of
+    500 samples) it is taken at 2 D and its start is still kept out of the noise refit:
+    what the last samples hold (a multiple's first 4 samples, or noise) does not change
+    the first echo's tail energy E1. A noise of bytes 0-2, the bed 8 samples of 100."""
+    rng = np.random.default_rng(1)
+    pings = np.maximum(_blocks([(248, 256, 100)]), rng.integers(0, 3, (4, 500)).astype(np.uint8))
+    cut = pings.copy()
+    cut[:, 496:] = 50
+    quiet, loud = bed_reflectivity(pings, 10.0), bed_reflectivity(cut, 10.0)
+    assert "no_multiple" in loud.flags and math.isfinite(loud.e1)
+    assert loud.e1 == quiet.e1
+
+
+@pytest.mark.parametrize(
+    ("settings", "absorb_unc", "weak"),
+    [
+        (None, 0.0, False),
+        # 675 kHz: 0.12 +- 0.02 dB/m against the TVG's 0.12: no correction, but the
+        # half-range widens the bound by 2 x 0.02 x (D + h) = 0.048 dB
+        ({"absorption_db_m": 0.12, "frequency_khz": 675}, 0.048, False),
+        # a multiple of one sample of 2 (E2 = 0.116 > 0, under 3 sigma = 0.153)
+        (None, 0.0, True),
+    ],
+)
+def test_multiple_below_the_noise_bounds_r_from_above(
+    settings: dict | None, absorb_unc: float, weak: bool
+) -> None:
+    """No multiple above the noise: r_db_lo = -inf and r_db_hi from E2 <= max(E2, 0) + 3
+    sigma, r_db_hi = 10 log10((max(E2, 0) + 3 sigma) / E1) + 3 dB (+ the absorption's
+    half-range). D = 1 m (sample 50 of 0.02 m), h = 0.2 m: the multiple at b2 = 110; the
+    bed a 4-sample block, so T1 is a pulse (4) and T2 = min(ceil(2 T1 (2 D + h) / D), (2 D
+    + h) / 4 / dx) = min(18, 28) = 18; the window [108, 134) holds 26 samples. Silent
+    pings: sigma is the 1-count floor sqrt(26) dx / sqrt(4 pings). E1 is the line thickness
+    times the peak (100) squared. The ping ends at sample 134, where the window does: a
+    whole multiple (one sample less and it is truncated, unbounded)."""
+    pings = _blocks([(50, 54, 100), (110, 111, 2 if weak else 0)], n_s=134)
+    est = bed_reflectivity(pings, 134 * 0.02, head_depth_m=0.2, settings=settings)
+    e1 = est.line_thickness_m * 100**2
+    e2 = _echo_energy(110, 111, 2, 116) if weak else 0.0
+    want = 10 * math.log10((e2 + 3 * math.sqrt(26) * 0.02 / 2) / e1) + 3.0 + absorb_unc
+    assert "no_multiple" in est.flags and "multiple_truncated" not in est.flags
+    assert est.r_db_lo == -math.inf
+    assert est.r_db_hi == pytest.approx(want, abs=1e-9)
+    short = bed_reflectivity(pings[:, :133], 133 * 0.02, head_depth_m=0.2, settings=settings)
+    assert "multiple_truncated" in short.flags and short.r_db_hi == math.inf
+
+
+def _echo_energy(
+    start: int,
+    stop: int,
+    byte: int,
+    front_stop: int,
+    dx: float = 0.02,
+    pulse: float = 3.75,
+    noise: float = 0.25,
+) -> float:
+    """Energy of a block of ``byte`` on ``[start, stop)`` over a noise of 1/4 (silent bytes;
+    ``noise`` else): each sample's excess (byte + 1/2)^2 - noise, times dx; in the front
+    window (up to ``front_stop``) the TVG's 20 log r rise across the pulse (in samples:
+    100 us at 0.02 m is 3.75) is undone relative to the echo's start, the centroid of the
+    front samples less half the pulse."""
+    r = np.arange(start, stop) + 0.5
+    front = r < front_stop
+    ref = r[front].mean() - pulse / 2
+    gain = np.where(front, (ref / r) ** 2, 1.0)
+    return float(np.sum(((byte + 0.5) ** 2 - noise) * gain)) * dx
+
+
+def _rounding(bytes_: list[int], width: int, n_pings: int = 4) -> float:
+    """The bytes' rounding bound sum(a + 1/4) / sum((a + 1/2)^2) / sqrt(n) of a window of
+    ``width`` samples holding ``bytes_`` (the rest 0)."""
+    q = sum(b + 0.25 for b in bytes_) + (width - len(bytes_)) * 0.25
+    e = sum((b + 0.5) ** 2 for b in bytes_) + (width - len(bytes_)) * 0.25
+    return q / e / math.sqrt(n_pings)
+
+
+@pytest.mark.parametrize(
+    ("n_pings", "settings", "absorb", "absorb_unc"),
+    [
+        (4, None, 0.0, 0.0),
+        (3, None, 0.0, 0.0),  # 3 pings have a spread of their own (none: identical pings)
+        # water 0.1 dB/m against the TVG's 0.2: + 2 (0.1 - 0.2) (D + h) = -0.24 dB
+        (4, {"absorption_db_m": 0.2, "water_absorption_db_m": 0.1}, -0.24, 0.0),
+        # 675 kHz, 0.12 +- 0.02 against the TVG's 0.12: widened by 2 x 0.02 x 1.2 = 0.048
+        (4, {"absorption_db_m": 0.12, "frequency_khz": 675}, 0.0, 0.048),
+    ],
+)
+def test_clipped_first_echo_is_read_from_the_next_pair(
+    n_pings: int, settings: dict | None, absorb: float, absorb_unc: float
+) -> None:
+    """A first echo clipped on every ping is a bound: the next pair E3 / E2 is read, with
+    the bracket [10 log(E3 / E2), + 10 log 1.5] (+ the absorption correction) widened by
+    the rounding of both windows and the absorption's half-range (identical pings: no
+    spread; nothing else clipped), flag "third_echo". D = 1 m (sample 50 of 0.02 m), h =
+    0.2 m: the multiple at 2 D + h (110), the next echo at b3 = 2 b2 - b = 170 (3 D + 2 h).
+    T1 is a pulse (4): T2 = min(ceil(2 T1 (2 D + h) / D), (2 D + h) / 4 / dx) = 18, the
+    window [108, 134) of 26 samples; T3 = min(ceil(3 T1 (3 D + 2 h) / D), (3 D + 2 h) / 4 /
+    dx) = min(41, 42.5) = 41, [168, 217) of 49, its front window (pulse + margins) [168,
+    176): the next echo's last 2 samples (of 8) are in its tail."""
+    pings = _blocks([(50, 54, 127), (110, 114, 60), (170, 178, 30)], n_pings=n_pings)
+    est = bed_reflectivity(pings, 10.0, head_depth_m=0.2, settings=settings)
+    e2 = _echo_energy(110, 114, 60, 116)
+    e3 = _echo_energy(170, 178, 30, 176)
+    m_db = 10 * math.log10(e3 / e2) + absorb
+    wid = absorb_unc + sum(
+        10 * math.log10(1 + _rounding(b, w, n_pings)) for b, w in (([60] * 4, 26), ([30] * 8, 49))
+    )
+    assert {"third_echo", "saturated"} <= est.flags
+    assert (est.r_db, est.r_db_lo, est.r_db_hi) == pytest.approx(
+        (m_db, m_db - wid, m_db + 10 * math.log10(1.5) + wid), abs=1e-9
+    )
+
+
+@pytest.mark.parametrize(
+    ("n_s", "third"),
+    [
+        (217, True),  # the next echo's window [168, 217) ends at the last sample: read
+        (216, False),  # one sample short: not read
+    ],
+)
+def test_next_pair_is_read_only_when_its_window_is_in_the_ping(n_s: int, third: bool) -> None:
+    """The next echo (E3) is read only when its whole window (49 samples from 168, see
+    above) is inside the ping; else the clipped first echo leaves r_db_lo = -inf."""
+    pings = _blocks([(50, 54, 127), (110, 114, 60), (170, 174, 30)], n_s=n_s)
+    est = bed_reflectivity(pings, n_s * 0.02, head_depth_m=0.2)
+    assert ("third_echo" in est.flags) is third
+    assert math.isfinite(est.r_db_lo) is third
+    assert math.isfinite(est.r_db_hi)
+
+
+@pytest.mark.parametrize(
+    ("background", "third", "read"),
+    [
+        # silent pings (noise 1/4 counts^2): sigma3 is the 1-count floor sqrt(49) dx / sqrt(4)
+        # = 0.07 (the model's deviation, 0.25 x 7 x 0.02 / 2 + 5 % of 0.245, is 0.030):
+        # 3 sigma3 = 0.21
+        # (E3: the excess per sample x dx, times the pulse's TVG undone, 0.98 on average)
+        (0, (170, 172, 2), True),  # 2 samples of 6.25 - 0.25: E3 = 0.235
+        (0, (170, 174, 1), False),  # 4 samples of 2.25 - 0.25: E3 = 0.157
+        # bytes 2 everywhere (noise 6.25): the model's deviation 6.25 x 7 x 0.02 / 2 + 5 % of
+        # 6.25 x 49 x 0.02 = 0.744 is over the floor: 3 sigma3 = 2.23
+        (2, (170, 174, 3), False),  # 4 samples of 12.25 - 6.25: E3 = 0.47
+        (2, (170, 174, 6), True),  # 4 samples of 42.25 - 6.25: E3 = 2.82
+    ],
+)
+def test_next_echo_must_stand_three_sigma_above_the_noise(
+    background: int, third: tuple[int, int, int], read: bool
+) -> None:
+    """E3 is read when it exceeds 3 sigma3, sigma3 the larger of the window's noise deviation
+    over the pings plus NOISE_MODEL_SHARE of its noise energy and 1 count rms over the
+    window (49 samples from 168: see the test above)."""
+    pings = _blocks([(50, 54, 127), (110, 114, 60), third])
+    pings[pings == 0] = background
+    est = bed_reflectivity(pings, 10.0, head_depth_m=0.2)
+    assert ("third_echo" in est.flags) is read
+
+
+@pytest.mark.parametrize(
+    ("settings", "absorb", "absorb_unc"),
+    [
+        ({}, 0.0, 0.0),
+        # water 0.1 dB/m against the TVG's 0.2 over the two paths' difference, D - h_up =
+        # 1.0 - 0.64 m: U + 2 (0.1 - 0.2) 0.36 = U - 0.072 dB
+        ({"absorption_db_m": 0.2, "water_absorption_db_m": 0.1}, -0.072, 0.0),
+        # 675 kHz, 0.12 +- 0.02 against the TVG's 0.12: widened by 2 x 0.02 x 0.36 dB
+        ({"absorption_db_m": 0.12, "frequency_khz": 675}, 0.0, 0.0144),
+    ],
+)
+def test_eq61_with_a_known_roughness_reads_r_without_the_multiple(
+    settings: dict, absorb: float, absorb_unc: float
+) -> None:
+    """Eq. 6.1: U = 10 log10(E_bed / E_surface) from whole-echo energies (+ 2 (alpha_w -
+    alpha_tvg) (D - h)), and with the multiple out of range a known roughness x gives
+    R^2 = U (1 + x), widened by twice the ratio's standard error (2 + 2 pings: the one-look
+    spread 5.6 sqrt(1/2 + 1/2)), the absorption's half-range over D - h and both windows'
+    rounding. D = 1 m (sample 50 of 0.02 m), 120 samples: the multiple at 2 D + h is past
+    the ping. The surface 0.64 m above the head (sample 32, 8 samples of 60): its window
+    [30, 46), the front (pulse + margins) [30, 38), the tail a quarter of 0.64 m (8); the
+    bed's [48, 60) (a 4-sample echo: the tail is a pulse)."""
+    down = _blocks([(50, 54, 100)], n_pings=2, n_s=120)
+    up = _blocks([(32, 40, 60)], n_pings=2, n_s=120)
+    est = bed_reflectivity(
+        down, 2.4, up=up, head_depth_m=0.64, settings={"roughness": 1.0, **settings}
+    )
+    u_db = 10 * math.log10(_echo_energy(50, 54, 100, 56) / _echo_energy(32, 40, 60, 38))
+    u_db += absorb
+    quant = 10 * math.log10(1 + _rounding([100] * 4, 12, 2)) + 10 * math.log10(
+        1 + _rounding([60] * 8, 16, 2)
+    )
+    wid = 2 * 5.6 + absorb_unc + quant
+    r_db = u_db + 10 * math.log10(2.0)
+    assert {"no_multiple", "few_pings"} <= est.flags
+    assert est.eq61_db == pytest.approx(u_db, abs=1e-9)
+    assert est.roughness == 1.0
+    assert (est.r_db, est.r_db_lo, est.r_db_hi) == pytest.approx(
+        (r_db, r_db - wid, r_db + wid), abs=1e-9
+    )
+
+
+@pytest.mark.parametrize(
+    ("bed", "multiple", "surface", "smooth"),
+    [
+        (20, 10, 126, False),  # U - M = -13 dB: beyond one standard error, a rough bed
+        (40, 20, 80, True),  # U - M = -3 dB: within one standard error, x = 0
+    ],
+)
+def test_roughness_from_eq61_and_the_multiple(
+    bed: int, multiple: int, surface: int, smooth: bool
+) -> None:
+    """With up pings and the multiple, U / M = (1 + 2x) / (1 + x)^2 gives the roughness x
+    and r_db = 10 log M + 10 log((1 + 2x) / (1 + x)); x = 0 where U is within one standard
+    error of M, sqrt(se_U^2 + se_M^2): with 2 + 2 pings both are the one-look spread,
+    5.6 sqrt(1/2 + 1/2) and 5.6 sqrt(2) / sqrt(2): 5.6 sqrt(2) = 7.9 dB. M is the reading
+    without up pings, U the Eq. 6.1 reading (see the test above). D = 1 m, h = 0.64 m."""
+    down = _blocks([(50, 54, bed), (132, 136, multiple)], n_pings=2)
+    up = _blocks([(32, 40, surface)], n_pings=2)
+    est = bed_reflectivity(down, 10.0, up=up, head_depth_m=0.64)
+    m_db = bed_reflectivity(down, 10.0, head_depth_m=0.64).r_db
+    gap = est.eq61_db - m_db
+    assert (gap >= -5.6 * math.sqrt(2)) is smooth
+    if smooth:
+        assert est.roughness == 0.0 and est.r_db == pytest.approx(m_db, abs=1e-12)
+        return
+    g = 10 ** (gap / 10)  # g x^2 + 2 (g - 1) x + (g - 1) = 0, the positive root
+    x = max(np.roots([g, 2 * (g - 1), g - 1]).real)
+    assert est.roughness == pytest.approx(x, rel=1e-9)
+    assert est.r_db == pytest.approx(m_db + 10 * math.log10((1 + 2 * x) / (1 + x)), abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("bed", "surface"),
+    [((100, 101, 7), (60, 64, 100)), ((100, 104, 100), (60, 61, 7))],
+)
+def test_eq61_reads_any_positive_energies(
+    bed: tuple[int, int, int], surface: tuple[int, int, int]
+) -> None:
+    """Eq. 6.1 needs both whole-echo energies positive, however small: a one-sample echo of
+    7 (excess 56, above 36 counts^2 and 8 noise powers) at 0.01 m (5 m over 500) has 0.55
+    counts^2 m, as bed or as surface. 100 us is 7.5 samples: the front windows are the
+    pulse (8) and 4 samples each side: [96, 112) for the bed, [56, 72) for the surface."""
+    down, up = _blocks([bed]), _blocks([surface])
+    est = bed_reflectivity(down, 5.0, up=up)
+    e_bed = _echo_energy(*bed, front_stop=112, dx=0.01, pulse=7.5)
+    e_surface = _echo_energy(*surface, front_stop=72, dx=0.01, pulse=7.5)
+    assert min(e_bed, e_surface) < 1.0
+    assert est.eq61_db == pytest.approx(10 * math.log10(e_bed / e_surface), abs=1e-9)
+
+
+def test_next_pair_bracket_widens_by_spread_rounding_and_reconstruction() -> None:
+    """The E3 / E2 bracket [m - w, m + 10 log 1.5 + w], w = 2 se + rounding + 2 cens: se the
+    jackknife standard error of 10 log(sum E3 / sum E2) over the pings (at most the
+    one-look prior 5.6 sqrt(2) / sqrt(n)), the rounding bound sum(a + 1/4) / sum(a^2) /
+    sqrt(n) of each window, cens = 10 log(1 + se_c / E) of each window's reconstructed
+    clipped energy. Geometry of the tests above (D = 1 m, h = 0.2 m: windows [108, 134) and
+    [168, 217)); the next echo reads 28, 30, 32, 34 on the four pings; one ping clips (127)
+    at 117, in the multiple's tail, and one at 180, in the next echo's: each reconstructed
+    under Rayleigh fading, I = (sum of the others' a^2 + k c^2) / (n - k), the clipped ping
+    c^2 + I, the variance (k / n)^2 I^2 / (n - k)."""
+    n, dx, c2 = 4, 0.02, 127.0**2  # the ceiling: a clipped amplitude is at least 127
+    pings = _blocks([(50, 54, 127), (110, 114, 60)])
+    for i, byte in enumerate((28, 30, 32, 34)):
+        pings[i, 170:178] = byte
+    pings[0, 117] = pings[1, 180] = 127
+    est = bed_reflectivity(pings, 10.0, head_depth_m=0.2)
+
+    sq = (pings.astype(np.float64) + 0.5) ** 2
+    var = np.zeros(500)
+    for j in (117, 180):  # one clipped ping of four, the others silent (1/4 each)
+        mean = (3 * 0.25 + 1 * c2) / 3
+        sq[pings[:, j] == 127, j] = c2 + mean
+        var[j] = (1 / n) ** 2 * mean**2 / 3
+    # per ping: the front echo with the pulse's TVG undone, the clipped tail sample's excess
+    e2 = _echo_energy(110, 114, 60, 116) + (sq[:, 117] - 0.25) * dx
+    e3 = np.array([_echo_energy(170, 178, b, 176) for b in (28, 30, 32, 34)])
+    e3 += (sq[:, 180] - 0.25) * dx
+    m_db = 10 * math.log10(e3.mean() / e2.mean())
+    rest = 10 * np.log10((e3.sum() - e3) / (e2.sum() - e2))
+    se = min(math.sqrt((n - 1) / n * np.sum((rest - rest.mean()) ** 2)), 5.6 * math.sqrt(2) / 2)
+
+    def rounding(lo: int, hi: int) -> float:
+        return float((pings[:, lo:hi] + 0.25).sum() / sq[:, lo:hi].sum()) / math.sqrt(n)
+
+    def cens(lo: int, hi: int, energy: float) -> float:
+        return 10 * math.log10(1 + math.sqrt(var[lo:hi].sum()) * dx / energy)
+
+    quant = 10 * math.log10(1 + rounding(108, 134)) + 10 * math.log10(1 + rounding(168, 217))
+    wid = 2 * se + quant + 2 * (cens(108, 134, e2.mean()) + cens(168, 217, e3.mean()))
+    assert se > 0.1 and "third_echo" in est.flags
+    assert (est.r_db, est.r_db_lo, est.r_db_hi) == pytest.approx(
+        (m_db, m_db - wid, m_db + 10 * math.log10(1.5) + wid), abs=1e-9
+    )
+
+
+def test_up_pings_ring_down_ends_on_the_squared_bytes() -> None:
+    """The up pings' ring-down ends at the first 4 samples back within 4 floors of their
+    median squared byte: over a floor of bytes 1 (1 count^2), bytes 2 (4 counts^2) are back
+    within it, so a ring-down (40 at 0-5) that trails off in 2s (6-11) has ended at 6, and
+    the surface echo at 14 (0.28 m; 8 samples of 100) is read: its window [12, 24) (the
+    front [12, 20), a quarter of 0.28 m but at least a pulse (4) of tail) over the noise of
+    the bytes 1, (1 + 1/2)^2 = 2.25."""
+    down = _blocks([(50, 54, 100), (110, 114, 50)])
+    up = _blocks([(0, 6, 40), (6, 12, 2), (14, 22, 100)])
+    up[up == 0] = 1
+    est = bed_reflectivity(down, 10.0, up=up, head_depth_m=0.2)
+    e_surface = _echo_energy(14, 22, 100, 20, noise=2.25)
+    want = 10 * math.log10(_echo_energy(50, 54, 100, 56) / e_surface)
+    assert est.eq61_db == pytest.approx(want, abs=0.01)
