@@ -325,7 +325,22 @@ def test_fork_plugin_judges_each_kind_of_mutant_and_restores_the_file(tmp_path):
     assert calc.read_text() == CALC  # put back after every mutant
 
 
-SERVED = "def answer():\n    return 41 + 1\n\n\ndef sizes():\n    return [1, 2]\n"
+SERVED = """\
+def answer():
+    return 41 + 1
+
+
+def sizes():
+    return [1, 2]
+
+
+def offset(x):
+    \"\"\"
+    >>> offset(1) >= 0
+    True
+    \"\"\"
+    return x + 1
+"""
 
 SERVED_TESTS = """\
 import subprocess
@@ -406,6 +421,9 @@ def test_fork_plugin_restarts_a_fixture_that_spawns_and_narrows_a_collected_line
                 "mutants": [
                     {"line": 2, "text": _mutate(SERVED, "41 + 1", "41 + 2")},
                     {"line": 6, "text": _mutate(SERVED, "[1, 2]", "[1, 3]")},
+                    # Only the doctest runs it, and 1 - 1 >= 0 still: it survives. (Re-run
+                    # in a fork with the globals doctest cleared, it would fail: killed.)
+                    {"line": 15, "text": _mutate(SERVED, "x + 1", "x - 1")},
                 ],
             }
         ],
@@ -417,16 +435,18 @@ def test_fork_plugin_restarts_a_fixture_that_spawns_and_narrows_a_collected_line
     env["PYTHONDONTWRITEBYTECODE"] = "1"
     proc = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "mutants_fork",
-         *tests],
+         *tests, "--doctest-modules", "pkg/served.py"],
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout + proc.stderr
     base, *rest = [json.loads(ln) for ln in (tmp_path / "results.jsonl").read_text().splitlines()]
     # Both tests that use the fixture count as starting a process, and the test that
     # hangs traced (interrupted after 2 s) runs against every mutant too.
-    assert base["tests"] == 5 and base["spawning"] == 3
+    assert base["tests"] == 6 and base["spawning"] == 3
     assert [(r["outcome"], r["mode"]) for r in rest] == [
         ("killed", "fork"),  # the fixture's new process imported 41 + 2
         ("killed", "fresh, the test files that collect it and the tests that run it"),
+        ("survived", "fork"),
     ]
+    assert rest[-1]["tests"] == 3  # the doctest and the two tests that start a process
     assert served.read_text() == SERVED

@@ -580,6 +580,7 @@ class MutantJob:
         self.wide: dict[int, list[Any]] = {}
         self.fresh_timeout = 600.0
         self.first_failed = ""
+        self._doctest_globs: dict[str, dict[str, Any]] = {}  # doctest item -> its globals
 
     def _use(self, k: int) -> None:
         """Make the job's ``k``-th file the one under mutation."""
@@ -607,6 +608,31 @@ class MutantJob:
             self.tracer.stop()
             self.tracer.sinks = []
             self.collect_seconds = time.monotonic() - t0
+
+    # A doctest runs only once per process: doctest's runner clears the example's globals
+    # when it ends. The globals are kept at collection and put back before each run, from the
+    # live module (a fork's module values, patched), so that the forks run them as the first
+    # run did (a doctest re-run with empty globals fails on its first name: a false kill).
+    @pytest.hookimpl(tryfirst=True)
+    def pytest_collection_modifyitems(
+        self, session: pytest.Session, config: pytest.Config, items: list[pytest.Item]
+    ) -> None:
+        for item in items:
+            dtest = getattr(item, "dtest", None)
+            if dtest is not None:
+                self._doctest_globs[item.nodeid] = dict(dtest.globs)
+
+    @pytest.hookimpl(tryfirst=True)
+    def pytest_runtest_setup(self, item: pytest.Item) -> None:
+        saved = self._doctest_globs.get(item.nodeid)
+        dtest = getattr(item, "dtest", None)
+        if saved is None or dtest is None:
+            return
+        dtest.globs.clear()
+        dtest.globs.update(saved)
+        live = sys.modules.get(str(saved.get("__name__", "")))
+        if live is not None:
+            dtest.globs.update(vars(live))
 
     # Which test file's collection ran which line: a line run while collecting one test
     # file (its parametrize lists) needs a fresh run of that file, not of all of them.
