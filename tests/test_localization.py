@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import FrozenInstanceError
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from nimscore.errors import FormatError, InputError
+from nimscore.errors import FormatError, InputError, InputTypeError
 from nimscore.localization import (
     CableLayout,
     HallDecoder,
+    LookupEntry,
     LookupTable,
     SequenceTracker,
     bits_needed,
@@ -27,6 +29,7 @@ from nimscore.localization import (
     with_start_bit,
     write_lookup,
 )
+from nimscore.localization.codes import MAX_LOOKUP_BYTES, code_bits_for, debruijn_order_for
 from nimscore.sim.cable import Slip, simulate_cable
 
 # ----------------------------------------------------------------------------- codes
@@ -761,3 +764,149 @@ def test_a_chunk_must_start_after_the_previous_one_even_with_nothing_buffered():
     assert dec.feed(t + 0.015, quiet, quiet, 0.1) == []
     dec.reset()
     assert dec.feed(t, quiet, quiet, 0.1) == []
+
+
+# ----------------------------------------------------------------------------- code rules
+# codes.py's rules one by one: the argument ranges, the lookup table's checks and
+# neighbours, the De Bruijn order, the tracker's ends and windows.
+
+
+@pytest.mark.parametrize("bad", ["", "1", "012", 1011])
+def test_marker_bits_are_a_start_bit_and_at_least_one_code_bit(bad):
+    with pytest.raises(InputError):
+        strip_start_bit(bad)
+    if bad != "1":  # "1" is a valid one-bit code
+        with pytest.raises(InputError):
+            with_start_bit(bad)
+    assert strip_start_bit("10") == "0" and with_start_bit("0") == "10"
+
+
+def test_gray_codes_take_1_to_24_bits():
+    assert gray_codes(1) == ["0", "1"]
+    for bad in (0, 25):
+        with pytest.raises(InputError, match="n_bits"):
+            gray_codes(bad)
+
+
+def test_more_markers_than_24_bits_hold_are_refused():
+    assert code_bits_for(1 << 24) == 24
+    assert code_bits_for((1 << 23) + 1) == 24
+    with pytest.raises(InputError, match="n_markers"):
+        code_bits_for((1 << 24) + 1)
+
+
+@pytest.mark.parametrize(
+    ("n_slots", "order"), [(1, 1), (2, 1), (3, 2), (5, 2), (6, 3), (19, 4), (20, 5)]
+)
+def test_debruijn_order_is_the_smallest_whose_sequence_covers_the_slots(n_slots, order):
+    # order k writes out 2**k + k - 1 bits: 2, 5, 10, 19, 36 for k = 1..5
+    assert debruijn_order_for(n_slots) == order
+    assert len(debruijn(order)) >= n_slots
+    assert order == 1 or len(debruijn(order - 1)) < n_slots
+
+
+def test_debruijn_orders_run_from_1_to_20():
+    assert debruijn(1) == "01"
+    assert debruijn_order_for(1 << 20) == 20
+    for bad in (0, 21):
+        with pytest.raises(InputError, match="order"):
+            debruijn(bad)
+    with pytest.raises(InputError, match="n_slots"):
+        debruijn_order_for((1 << 20) + 1)
+    with pytest.raises(InputError, match="order"):
+        SequenceTracker("0" * 21, 21)
+    assert SequenceTracker("01", 1).order == 1
+
+
+def test_a_lookup_file_over_16_mib_is_refused(tmp_path):
+    path = tmp_path / "hall_lookup.txt"
+    head = b"0\t00\n5\t01\n#"
+    path.write_bytes(head + b" " * (MAX_LOOKUP_BYTES - len(head)))
+    assert MAX_LOOKUP_BYTES == 16 << 20 and len(read_lookup(path)) == 2
+    path.write_bytes(head + b" " * (MAX_LOOKUP_BYTES + 1 - len(head)))
+    with pytest.raises(FormatError, match="more than"):
+        read_lookup(path)
+
+
+def test_lookup_table_sorts_by_position_and_links_the_neighbours():
+    t = LookupTable([(5.0, "00"), (10.0, "10"), (0.0, "01")])
+    assert t.markers == [(0.0, "01"), (5.0, "00"), (10.0, "10")]
+    assert t["01"] == LookupEntry(None, 0.0, 5.0)
+    assert t["00"] == LookupEntry(0.0, 5.0, 10.0)
+    assert t["10"] == LookupEntry(5.0, 10.0, None)
+    assert t.neighbour(5.0, 1) == 10.0 and t.neighbour(5.0, -1) == 0.0
+    assert t.neighbour(5.0, 1.0) == 10.0 and t.neighbour(5.0, -1.0) == 0.0
+    assert t.neighbour(0.0, -1) is None and t.neighbour(10.0, +1) is None
+    assert t.neighbour(2.5, 1) is None  # no marker there
+    one = LookupTable([(3.0, "1")])
+    assert one.n_bits == 1 and one["1"] == LookupEntry(None, 3.0, None)
+
+
+@pytest.mark.parametrize("direction", [0, 2, -2, True, False, np.True_, "1", 0.5])
+def test_a_neighbour_is_asked_up_or_down_only(direction):
+    t = LookupTable([(0.0, "00"), (5.0, "01")])
+    with pytest.raises(InputError, match="direction"):
+        t.neighbour(0.0, direction)
+
+
+@pytest.mark.parametrize(
+    "markers",
+    [
+        [(0.0, "00"), (5.0, "001")],  # another width
+        [(0.0, "00"), (5.0, "0a")],  # not bits
+        [(0.0, "00"), (5.0, "")],
+        [(0.0, "00"), (5.0, "00")],  # a repeated code
+        [(0.0, "00"), (0.0, "01")],  # a repeated position
+        [(math.inf, "00")],
+    ],
+)
+def test_lookup_table_refuses_codes_of_mixed_width_repeats_and_non_finite_positions(markers):
+    with pytest.raises(InputError, match="markers"):
+        LookupTable(markers)
+
+
+@pytest.mark.parametrize("row", [(0.0, "00", "x"), (0.0,), "00", None])
+def test_each_lookup_marker_is_a_position_and_a_code(row):
+    with pytest.raises(InputTypeError, match="markers"):
+        LookupTable([(5.0, "01"), row])
+
+
+def test_a_lookup_entry_is_frozen():
+    e = LookupTable([(0.0, "0")])["0"]
+    with pytest.raises(FrozenInstanceError):
+        e.position = 1.0  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("bit", ["01", "2", "", 1, None])
+def test_the_tracker_reads_one_bit_at_a_time(bit):
+    with pytest.raises(InputError, match="bit"):
+        SequenceTracker(debruijn(3), 3).push(bit, 1)
+
+
+def test_a_new_tracker_has_no_direction_slot_or_correction():
+    t = SequenceTracker(debruijn(3), 3)
+    assert (t.slot, t.direction, t.last_corrected, t.window()) == (None, 0, False, None)
+    assert SequenceTracker("011", 3).push("0", 1) is None  # a sequence of one window serves
+
+
+def test_the_tracker_loses_the_position_past_either_end_of_the_cable():
+    seq = debruijn(3)  # 0001011100: slots 0..9
+    up = SequenceTracker(seq, 3)
+    assert [up.push(seq[s], 1) for s in (7, 8, 9)] == [None, None, 9]
+    assert up.push("0", 1) is None and up.slot is None  # there is no slot 10
+    down = SequenceTracker(seq, 3)
+    assert [down.push(seq[s], -1) for s in (4, 3, 2, 1, 0)] == [None, None, 2, 1, 0]
+    assert down.push("0", -1) is None and down.slot is None  # there is no slot -1
+
+
+def test_the_window_is_the_sequence_ending_at_the_slot_in_slot_order():
+    seq = debruijn(3)  # 0001011100
+    t = SequenceTracker(seq, 3)
+    got = [(t.push(seq[s], 1), t.window()) for s in (2, 3, 4, 5)]
+    assert got == [(None, None), (None, None), (4, "010"), (5, "101")]
+    t = SequenceTracker(seq, 3)
+    assert [t.push(seq[s], 1) for s in (0, 1, 2)] == [None, None, 2]
+    assert t.window() == "000"  # slots 0..2: the first window, moving up from slot 0
+    assert (t.push(seq[2], -1), t.window()) == (2, "010")  # down: slots 2..4
+    assert (t.push(seq[1], -1), t.window()) == (1, "001")
+    assert (t.push(seq[1], 1), t.window()) == (1, "00")  # up at slot 1: only slots 0..1
