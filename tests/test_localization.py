@@ -30,6 +30,7 @@ from nimscore.localization import (
     write_lookup,
 )
 from nimscore.localization.codes import MAX_LOOKUP_BYTES, code_bits_for, debruijn_order_for
+from nimscore.localization.layout import MAX_MARKERS
 from nimscore.sim.cable import Slip, simulate_cable
 
 # ----------------------------------------------------------------------------- codes
@@ -910,3 +911,123 @@ def test_the_window_is_the_sequence_ending_at_the_slot_in_slot_order():
     assert (t.push(seq[2], -1), t.window()) == (2, "010")  # down: slots 2..4
     assert (t.push(seq[1], -1), t.window()) == (1, "001")
     assert (t.push(seq[1], 1), t.window()) == (1, "00")  # up at slot 1: only slots 0..1
+
+
+# ----------------------------------------------------------------------------- layout rules
+# layout.py's rules one by one: which markers fit, the bits they carry, the spacing's
+# bounds, the summary's and the report's figures.
+
+
+@pytest.mark.parametrize(
+    ("length", "spacing"), [(70.0, 5.0), (15.0, 5.0), (20.0, 5.0), (16.0, 1.0), (0.1 + 0.7, 0.1)]
+)
+def test_a_gray_layout_gives_each_marker_the_bits_bits_needed_counts(length, spacing):
+    # bits_needed counts markers at 0, x, ... up to L (the last placed only if it fits)
+    lay = CableLayout(length, spacing)
+    assert lay.summary()["bits_per_marker"] == bits_needed(length, spacing)
+    assert all(len(lay.slot_bits(i)) == lay.n_bits + 1 for i in range(len(lay)))
+
+
+@pytest.mark.parametrize(
+    ("args", "positions"),
+    [
+        ((20.0, 5.0), [0.0, 5.0, 10.0, 15.0]),  # the marker at 20 m would end at 20.045 m
+        ((20.05, 5.0), [0.0, 5.0, 10.0, 15.0, 20.0]),  # it ends at 20.045 m: placed
+        ((2.5, 1.0, "gray", 0.25), [0.0, 1.0, 2.0]),  # the last slot exactly at the end
+        ((0.18, 0.05), [0.0, 0.05, 0.1, 0.15]),  # the same, 0.15 / 0.05 a hair under 3
+        ((0.015, 5.0), [0.0]),  # a cable exactly one marker long
+        ((0.5, 5.0), [0.0]),
+    ],
+)
+def test_only_markers_whose_last_slot_lies_on_the_cable_are_placed(args, positions):
+    lay = CableLayout(*args)
+    assert [m.position_m for m in lay.markers()] == pytest.approx(positions)
+    assert len({m.code for m in lay.markers()}) == len(lay)
+    mags = lay.magnet_positions()
+    assert mags[-1] <= args[0] + 1e-12
+    last = lay.markers()[-1].position_m + lay.n_bits * lay.bit_length_m
+    assert last <= args[0] + 1e-12
+
+
+def test_a_cable_shorter_than_one_marker_is_refused():
+    with pytest.raises(InputError, match="length_m"):
+        CableLayout(0.01, 5.0)
+
+
+def test_spacing_must_exceed_the_marker_plus_one_slot():
+    # 3 markers on 1.5 m: 2 code bits of 0.25 m, a marker 0.5 m long, plus a slot: 0.75 m
+    with pytest.raises(InputError, match="no room"):
+        CableLayout(1.5, 0.75, bit_length_m=0.25)
+    with pytest.raises(InputError, match="no room"):
+        CableLayout(1.5, 0.6, bit_length_m=0.25)
+    assert len(CableLayout(1.5, 0.76, bit_length_m=0.25)) == 2
+
+
+def test_a_layout_may_have_65536_markers_and_no_more():
+    assert MAX_MARKERS == 1 << 16
+    lay = CableLayout(65535.0, 1.0)  # 65536 positions, the last does not fit
+    assert lay.n_bits == 16 and len(lay) == 65535
+    with pytest.raises(InputError, match="65537 markers"):
+        CableLayout(65536.0, 1.0)
+
+
+def test_a_marker_is_frozen():
+    m = CableLayout(15.0, 5.0).markers()[0]
+    with pytest.raises(FrozenInstanceError):
+        m.code = "11"  # type: ignore[misc]
+
+
+def test_fix_distance_is_one_marker_for_gray_and_order_slots_for_debruijn():
+    # from anywhere: up to one spacing to the next marker (slot), then what must be read
+    gray = CableLayout(70.0, 5.0).summary()
+    assert (gray["fix_distance_m"], gray["marker_length_m"]) == (5.06, 0.06)
+    db = CableLayout(70.0, 5.0, code="debruijn").summary()  # order 4, 14 slots
+    assert (db["code_bits"], db["bits_per_marker"]) == (4, 1)
+    assert (db["fix_distance_m"], db["marker_length_m"]) == (20.015, 0.015)
+    assert db["update_distance_m"] == gray["update_distance_m"] == 5.0
+
+
+def test_the_summary_gives_lengths_to_the_micrometre():
+    s = CableLayout(70.0, 5.0, bit_length_m=0.0123456789).summary()  # 4 bits: 49.3827156 mm
+    assert (s["marker_length_m"], s["fix_distance_m"]) == (0.049383, 5.049383)
+
+
+def test_the_report_finds_the_debruijn_spacing_that_spends_the_gray_magnets():
+    # docs/calibration.md: 70 m, Gray every 5 m: 43 magnets; De Bruijn as many: 2.42 m, 42
+    r = CableLayout(70.0, 5.0).report()
+    same = r["debruijn_same_magnets"]
+    assert r["gray"]["magnets"] == 43
+    assert (same["marker_spacing_m"], same["magnets"], same["code_bits"]) == (2.42, 42, 5)
+    assert CableLayout(70.0, 2.41, "debruijn").magnet_positions().size > 43
+
+
+def _densest_debruijn_spacing(length, spacing, bit_length):
+    """The smallest multiple of 1 cm below ``spacing`` at which a De Bruijn cable spends no
+    more magnets than the Gray cable at ``spacing`` (a linear scan), else ``spacing``."""
+    budget = CableLayout(length, spacing, "gray", bit_length).magnet_positions().size
+    for cm in range(1, round(spacing * 100)):
+        try:
+            cand = CableLayout(length, cm / 100, "debruijn", bit_length)
+        except InputError:
+            continue
+        if cand.magnet_positions().size <= budget:
+            return cm / 100
+    return spacing
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        (0.05, 0.02, 0.001),  # 1 cm is the answer
+        (0.1, 0.17, 0.05),  # the search meets spacings too crowded for a slot
+        (0.1, 0.24, 0.05),
+        (1.3, 0.52, 0.015),
+        (0.1, 0.104, 0.05),  # no multiple of 1 cm below 10.4 cm: the layout's own spacing
+    ],
+)
+def test_the_report_takes_the_densest_centimetre_spacing_within_the_gray_magnets(args):
+    length, spacing, bit_length = args
+    r = CableLayout(length, spacing, bit_length_m=bit_length).report()
+    same = r["debruijn_same_magnets"]
+    assert same["marker_spacing_m"] == _densest_debruijn_spacing(*args)
+    assert same["magnets"] <= r["gray"]["magnets"]
