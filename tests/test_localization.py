@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import FrozenInstanceError
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from nimscore.errors import FormatError, InputError
+from nimscore.errors import FormatError, InputError, InputTypeError
 from nimscore.localization import (
     CableLayout,
     HallDecoder,
+    LookupEntry,
     LookupTable,
     SequenceTracker,
     bits_needed,
@@ -27,6 +29,8 @@ from nimscore.localization import (
     with_start_bit,
     write_lookup,
 )
+from nimscore.localization.codes import MAX_LOOKUP_BYTES, code_bits_for, debruijn_order_for
+from nimscore.localization.layout import MAX_MARKERS
 from nimscore.sim.cable import Slip, simulate_cable
 
 # ----------------------------------------------------------------------------- codes
@@ -761,3 +765,269 @@ def test_a_chunk_must_start_after_the_previous_one_even_with_nothing_buffered():
     assert dec.feed(t + 0.015, quiet, quiet, 0.1) == []
     dec.reset()
     assert dec.feed(t, quiet, quiet, 0.1) == []
+
+
+# ----------------------------------------------------------------------------- code rules
+# codes.py's rules one by one: the argument ranges, the lookup table's checks and
+# neighbours, the De Bruijn order, the tracker's ends and windows.
+
+
+@pytest.mark.parametrize("bad", ["", "1", "012", 1011])
+def test_marker_bits_are_a_start_bit_and_at_least_one_code_bit(bad):
+    with pytest.raises(InputError):
+        strip_start_bit(bad)
+    if bad != "1":  # "1" is a valid one-bit code
+        with pytest.raises(InputError):
+            with_start_bit(bad)
+    assert strip_start_bit("10") == "0" and with_start_bit("0") == "10"
+
+
+def test_gray_codes_take_1_to_24_bits():
+    assert gray_codes(1) == ["0", "1"]
+    for bad in (0, 25):
+        with pytest.raises(InputError, match="n_bits"):
+            gray_codes(bad)
+
+
+def test_more_markers_than_24_bits_hold_are_refused():
+    assert code_bits_for(1 << 24) == 24
+    assert code_bits_for((1 << 23) + 1) == 24
+    with pytest.raises(InputError, match="n_markers"):
+        code_bits_for((1 << 24) + 1)
+
+
+@pytest.mark.parametrize(
+    ("n_slots", "order"), [(1, 1), (2, 1), (3, 2), (5, 2), (6, 3), (19, 4), (20, 5)]
+)
+def test_debruijn_order_is_the_smallest_whose_sequence_covers_the_slots(n_slots, order):
+    # order k writes out 2**k + k - 1 bits: 2, 5, 10, 19, 36 for k = 1..5
+    assert debruijn_order_for(n_slots) == order
+    assert len(debruijn(order)) >= n_slots
+    assert order == 1 or len(debruijn(order - 1)) < n_slots
+
+
+def test_debruijn_orders_run_from_1_to_20():
+    assert debruijn(1) == "01"
+    assert debruijn_order_for(1 << 20) == 20
+    for bad in (0, 21):
+        with pytest.raises(InputError, match="order"):
+            debruijn(bad)
+    with pytest.raises(InputError, match="n_slots"):
+        debruijn_order_for((1 << 20) + 1)
+    with pytest.raises(InputError, match="order"):
+        SequenceTracker("0" * 21, 21)
+    assert SequenceTracker("01", 1).order == 1
+
+
+def test_a_lookup_file_over_16_mib_is_refused(tmp_path):
+    path = tmp_path / "hall_lookup.txt"
+    head = b"0\t00\n5\t01\n#"
+    path.write_bytes(head + b" " * (MAX_LOOKUP_BYTES - len(head)))
+    assert MAX_LOOKUP_BYTES == 16 << 20 and len(read_lookup(path)) == 2
+    path.write_bytes(head + b" " * (MAX_LOOKUP_BYTES + 1 - len(head)))
+    with pytest.raises(FormatError, match="more than"):
+        read_lookup(path)
+
+
+def test_lookup_table_sorts_by_position_and_links_the_neighbours():
+    t = LookupTable([(5.0, "00"), (10.0, "10"), (0.0, "01")])
+    assert t.markers == [(0.0, "01"), (5.0, "00"), (10.0, "10")]
+    assert t["01"] == LookupEntry(None, 0.0, 5.0)
+    assert t["00"] == LookupEntry(0.0, 5.0, 10.0)
+    assert t["10"] == LookupEntry(5.0, 10.0, None)
+    assert t.neighbour(5.0, 1) == 10.0 and t.neighbour(5.0, -1) == 0.0
+    assert t.neighbour(5.0, 1.0) == 10.0 and t.neighbour(5.0, -1.0) == 0.0
+    assert t.neighbour(0.0, -1) is None and t.neighbour(10.0, +1) is None
+    assert t.neighbour(2.5, 1) is None  # no marker there
+    one = LookupTable([(3.0, "1")])
+    assert one.n_bits == 1 and one["1"] == LookupEntry(None, 3.0, None)
+
+
+@pytest.mark.parametrize("direction", [0, 2, -2, True, False, np.True_, "1", 0.5])
+def test_a_neighbour_is_asked_up_or_down_only(direction):
+    t = LookupTable([(0.0, "00"), (5.0, "01")])
+    with pytest.raises(InputError, match="direction"):
+        t.neighbour(0.0, direction)
+
+
+@pytest.mark.parametrize(
+    "markers",
+    [
+        [(0.0, "00"), (5.0, "001")],  # another width
+        [(0.0, "00"), (5.0, "0a")],  # not bits
+        [(0.0, "00"), (5.0, "")],
+        [(0.0, "00"), (5.0, "00")],  # a repeated code
+        [(0.0, "00"), (0.0, "01")],  # a repeated position
+        [(math.inf, "00")],
+    ],
+)
+def test_lookup_table_refuses_codes_of_mixed_width_repeats_and_non_finite_positions(markers):
+    with pytest.raises(InputError, match="markers"):
+        LookupTable(markers)
+
+
+@pytest.mark.parametrize("row", [(0.0, "00", "x"), (0.0,), "00", None])
+def test_each_lookup_marker_is_a_position_and_a_code(row):
+    with pytest.raises(InputTypeError, match="markers"):
+        LookupTable([(5.0, "01"), row])
+
+
+def test_a_lookup_entry_is_frozen():
+    e = LookupTable([(0.0, "0")])["0"]
+    with pytest.raises(FrozenInstanceError):
+        e.position = 1.0  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("bit", ["01", "2", "", 1, None])
+def test_the_tracker_reads_one_bit_at_a_time(bit):
+    with pytest.raises(InputError, match="bit"):
+        SequenceTracker(debruijn(3), 3).push(bit, 1)
+
+
+def test_a_new_tracker_has_no_direction_slot_or_correction():
+    t = SequenceTracker(debruijn(3), 3)
+    assert (t.slot, t.direction, t.last_corrected, t.window()) == (None, 0, False, None)
+    assert SequenceTracker("011", 3).push("0", 1) is None  # a sequence of one window serves
+
+
+def test_the_tracker_loses_the_position_past_either_end_of_the_cable():
+    seq = debruijn(3)  # 0001011100: slots 0..9
+    up = SequenceTracker(seq, 3)
+    assert [up.push(seq[s], 1) for s in (7, 8, 9)] == [None, None, 9]
+    assert up.push("0", 1) is None and up.slot is None  # there is no slot 10
+    down = SequenceTracker(seq, 3)
+    assert [down.push(seq[s], -1) for s in (4, 3, 2, 1, 0)] == [None, None, 2, 1, 0]
+    assert down.push("0", -1) is None and down.slot is None  # there is no slot -1
+
+
+def test_the_window_is_the_sequence_ending_at_the_slot_in_slot_order():
+    seq = debruijn(3)  # 0001011100
+    t = SequenceTracker(seq, 3)
+    got = [(t.push(seq[s], 1), t.window()) for s in (2, 3, 4, 5)]
+    assert got == [(None, None), (None, None), (4, "010"), (5, "101")]
+    t = SequenceTracker(seq, 3)
+    assert [t.push(seq[s], 1) for s in (0, 1, 2)] == [None, None, 2]
+    assert t.window() == "000"  # slots 0..2: the first window, moving up from slot 0
+    assert (t.push(seq[2], -1), t.window()) == (2, "010")  # down: slots 2..4
+    assert (t.push(seq[1], -1), t.window()) == (1, "001")
+    assert (t.push(seq[1], 1), t.window()) == (1, "00")  # up at slot 1: only slots 0..1
+
+
+# ----------------------------------------------------------------------------- layout rules
+# layout.py's rules one by one: which markers fit, the bits they carry, the spacing's
+# bounds, the summary's and the report's figures.
+
+
+@pytest.mark.parametrize(
+    ("length", "spacing"), [(70.0, 5.0), (15.0, 5.0), (20.0, 5.0), (16.0, 1.0), (0.1 + 0.7, 0.1)]
+)
+def test_a_gray_layout_gives_each_marker_the_bits_bits_needed_counts(length, spacing):
+    # bits_needed counts markers at 0, x, ... up to L (the last placed only if it fits)
+    lay = CableLayout(length, spacing)
+    assert lay.summary()["bits_per_marker"] == bits_needed(length, spacing)
+    assert all(len(lay.slot_bits(i)) == lay.n_bits + 1 for i in range(len(lay)))
+
+
+@pytest.mark.parametrize(
+    ("args", "positions"),
+    [
+        ((20.0, 5.0), [0.0, 5.0, 10.0, 15.0]),  # the marker at 20 m would end at 20.045 m
+        ((20.05, 5.0), [0.0, 5.0, 10.0, 15.0, 20.0]),  # it ends at 20.045 m: placed
+        ((2.5, 1.0, "gray", 0.25), [0.0, 1.0, 2.0]),  # the last slot exactly at the end
+        ((0.18, 0.05), [0.0, 0.05, 0.1, 0.15]),  # the same, 0.15 / 0.05 a hair under 3
+        ((0.015, 5.0), [0.0]),  # a cable exactly one marker long
+        ((0.5, 5.0), [0.0]),
+    ],
+)
+def test_only_markers_whose_last_slot_lies_on_the_cable_are_placed(args, positions):
+    lay = CableLayout(*args)
+    assert [m.position_m for m in lay.markers()] == pytest.approx(positions)
+    assert len({m.code for m in lay.markers()}) == len(lay)
+    mags = lay.magnet_positions()
+    assert mags[-1] <= args[0] + 1e-12
+    last = lay.markers()[-1].position_m + lay.n_bits * lay.bit_length_m
+    assert last <= args[0] + 1e-12
+
+
+def test_a_cable_shorter_than_one_marker_is_refused():
+    with pytest.raises(InputError, match="length_m"):
+        CableLayout(0.01, 5.0)
+
+
+def test_spacing_must_exceed_the_marker_plus_one_slot():
+    # 3 markers on 1.5 m: 2 code bits of 0.25 m, a marker 0.5 m long, plus a slot: 0.75 m
+    with pytest.raises(InputError, match="no room"):
+        CableLayout(1.5, 0.75, bit_length_m=0.25)
+    with pytest.raises(InputError, match="no room"):
+        CableLayout(1.5, 0.6, bit_length_m=0.25)
+    assert len(CableLayout(1.5, 0.76, bit_length_m=0.25)) == 2
+
+
+def test_a_layout_may_have_65536_markers_and_no_more():
+    assert MAX_MARKERS == 1 << 16
+    lay = CableLayout(65535.0, 1.0)  # 65536 positions, the last does not fit
+    assert lay.n_bits == 16 and len(lay) == 65535
+    with pytest.raises(InputError, match="65537 markers"):
+        CableLayout(65536.0, 1.0)
+
+
+def test_a_marker_is_frozen():
+    m = CableLayout(15.0, 5.0).markers()[0]
+    with pytest.raises(FrozenInstanceError):
+        m.code = "11"  # type: ignore[misc]
+
+
+def test_fix_distance_is_one_marker_for_gray_and_order_slots_for_debruijn():
+    # from anywhere: up to one spacing to the next marker (slot), then what must be read
+    gray = CableLayout(70.0, 5.0).summary()
+    assert (gray["fix_distance_m"], gray["marker_length_m"]) == (5.06, 0.06)
+    db = CableLayout(70.0, 5.0, code="debruijn").summary()  # order 4, 14 slots
+    assert (db["code_bits"], db["bits_per_marker"]) == (4, 1)
+    assert (db["fix_distance_m"], db["marker_length_m"]) == (20.015, 0.015)
+    assert db["update_distance_m"] == gray["update_distance_m"] == 5.0
+
+
+def test_the_summary_gives_lengths_to_the_micrometre():
+    s = CableLayout(70.0, 5.0, bit_length_m=0.0123456789).summary()  # 4 bits: 49.3827156 mm
+    assert (s["marker_length_m"], s["fix_distance_m"]) == (0.049383, 5.049383)
+
+
+def test_the_report_finds_the_debruijn_spacing_that_spends_the_gray_magnets():
+    # docs/calibration.md: 70 m, Gray every 5 m: 43 magnets; De Bruijn as many: 2.42 m, 42
+    r = CableLayout(70.0, 5.0).report()
+    same = r["debruijn_same_magnets"]
+    assert r["gray"]["magnets"] == 43
+    assert (same["marker_spacing_m"], same["magnets"], same["code_bits"]) == (2.42, 42, 5)
+    assert CableLayout(70.0, 2.41, "debruijn").magnet_positions().size > 43
+
+
+def _densest_debruijn_spacing(length, spacing, bit_length):
+    """The smallest multiple of 1 cm below ``spacing`` at which a De Bruijn cable spends no
+    more magnets than the Gray cable at ``spacing`` (a linear scan), else ``spacing``."""
+    budget = CableLayout(length, spacing, "gray", bit_length).magnet_positions().size
+    for cm in range(1, round(spacing * 100)):
+        try:
+            cand = CableLayout(length, cm / 100, "debruijn", bit_length)
+        except InputError:
+            continue
+        if cand.magnet_positions().size <= budget:
+            return cm / 100
+    return spacing
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        (0.05, 0.02, 0.001),  # 1 cm is the answer
+        (0.1, 0.17, 0.05),  # the search meets spacings too crowded for a slot
+        (0.1, 0.24, 0.05),
+        (1.3, 0.52, 0.015),
+        (0.1, 0.104, 0.05),  # no multiple of 1 cm below 10.4 cm: the layout's own spacing
+    ],
+)
+def test_the_report_takes_the_densest_centimetre_spacing_within_the_gray_magnets(args):
+    length, spacing, bit_length = args
+    r = CableLayout(length, spacing, bit_length_m=bit_length).report()
+    same = r["debruijn_same_magnets"]
+    assert same["marker_spacing_m"] == _densest_debruijn_spacing(*args)
+    assert same["magnets"] <= r["gray"]["magnets"]
