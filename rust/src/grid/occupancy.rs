@@ -7,6 +7,8 @@ use std::collections::HashMap;
 
 mod runs;
 mod slices;
+#[cfg(test)]
+mod spec_tests;
 
 use runs::{floor_i32, floor_small, LineKeys};
 pub use runs::{BeamRuns, Run, RunScratch};
