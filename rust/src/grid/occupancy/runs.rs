@@ -455,7 +455,9 @@ mod tests {
     use super::*;
 
     /// The vectorised straight-beam split has the same effect as the
-    /// sample-at-a-time one, on grids that already hold cells on the beam.
+    /// sample-at-a-time one, on grids that already hold cells on the beam, for
+    /// random beams (the reference's own scans are in `spec_tests`; these are
+    /// few: each case costs a millisecond in the debug build the mutants use).
     #[test]
     fn line_runs_equal_sample_runs() {
         let mut state = 7u64;
@@ -467,7 +469,7 @@ mod tests {
         };
         let levels = [0u8, 5, 9, 10, 12, 15, 16, 90, 127];
         let mut line_used = 0;
-        for case in 0..3000 {
+        for case in 0..300 {
             let res = [0.01, 0.05, 0.1, 0.3, 1e-7][case % 5];
             let bounds = (case % 3 == 0).then_some(([-40, -20, -90], [30, 25, 10]));
             let mut g = OccupancyGrid::new(
@@ -514,7 +516,7 @@ mod tests {
                 assert_eq!(ga.out_of_bounds(), gb.out_of_bounds(), "case {case}");
             }
         }
-        assert!(line_used > 2000, "{line_used}");
+        assert!(line_used > 200, "{line_used}");
     }
 
     #[test]

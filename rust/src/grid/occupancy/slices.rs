@@ -581,13 +581,15 @@ mod tests {
     }
 
     /// Dense slices, the run path and threads give what one beam at a time
-    /// gives: cells, block index, out-of-bounds and sample counts.
+    /// gives: cells, block index, out-of-bounds and sample counts, on random
+    /// batches (the reference's scans are in `spec_tests`; these cases are
+    /// few, as each costs several milliseconds in the debug build).
     #[test]
     fn batches_equal_one_beam_at_a_time() {
         let mut next = rng(11);
         let levels = [0u8, 5, 9, 10, 12, 15, 16, 90, 127];
         let mut dense_used = 0;
-        for case in 0..400 {
+        for case in 0..60 {
             let res = [0.05, 0.1, 0.3, 0.02][case % 4];
             let bounds = (case % 3 == 0).then_some(([-40, -30, -90], [30, 25, 10]));
             let params = GridParams {
@@ -666,7 +668,7 @@ mod tests {
                 assert_eq!(idx, blocks_of(&many), "case {case}: block index");
             }
         }
-        assert!(dense_used > 200, "{dense_used}");
+        assert!(dense_used > 30, "{dense_used}");
     }
 
     /// The baseline build (what an ARM board runs) and every x86 vector
