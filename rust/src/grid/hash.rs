@@ -105,4 +105,49 @@ mod tests {
         assert_ne!(h([1, 0, 0]), h([0, 1, 0]));
         assert_ne!(h([0, 0, 1]), h([0, 0, -1]));
     }
+
+    /// The hasher as its comments state it, written out independently: a word
+    /// is `(state rotl 5 ^ w) * K`, a 12-byte key is three words mixed side by
+    /// side into the state, a byte left over is the word `b | 0x100`, and the
+    /// result is the folded 128-bit product of `(state ^ K4) * K5`.
+    fn word(s: u64, w: u64) -> u64 {
+        (s.rotate_left(5) ^ w).wrapping_mul(K)
+    }
+
+    fn fold(s: u64) -> u64 {
+        let m = u128::from(s ^ K4) * u128::from(K5);
+        (m as u64) ^ ((m >> 64) as u64)
+    }
+
+    #[test]
+    fn a_key_hashes_as_its_length_word_then_its_three_axes_side_by_side() {
+        for k in [[0, 0, 0], [1, 2, 3], [-1, 0, 7], [i32::MIN, i32::MAX, -8]] {
+            // [i32; 3] hashes its length (3) as a usize word, then its 12 bytes.
+            let s = word(0, 3);
+            let [a, b, c] = k.map(|v| u64::from(v as u32));
+            let s = s
+                ^ a.wrapping_mul(K)
+                ^ b.wrapping_mul(K2).rotate_left(21)
+                ^ c.wrapping_mul(K3).rotate_left(42);
+            assert_eq!(h(k), fold(s), "{k:?}");
+        }
+    }
+
+    #[test]
+    fn other_writes_take_one_word_at_a_time_and_tag_left_over_bytes() {
+        let mut x = KeyHasher::default();
+        x.write_u32(0xdead_beef);
+        x.write_usize(5);
+        assert_eq!(x.finish(), fold(word(word(0, 0xdead_beef), 5)));
+        // Five bytes: one 4-byte word, then the fifth as a tagged word, so a
+        // trailing zero byte still changes the hash.
+        let mut y = KeyHasher::default();
+        y.write(&[1, 2, 3, 4, 0]);
+        let w = u64::from(u32::from_le_bytes([1, 2, 3, 4]));
+        assert_eq!(y.finish(), fold(word(word(0, w), 0x100)));
+        let mut z = KeyHasher::default();
+        z.write(&[1, 2, 3, 4]);
+        assert_eq!(z.finish(), fold(word(0, w)));
+        assert_ne!(y.finish(), z.finish());
+    }
 }

@@ -402,6 +402,311 @@ mod tests {
         );
     }
 
+    /// A small grid with bounds, and its image with one edit and a fresh CRC (so
+    /// only the rule under test can refuse it).
+    fn bounded() -> OccupancyGrid {
+        let p = GridParams {
+            resolution: 0.25,
+            hit_threshold: 15.0,
+            miss_threshold: 10.0,
+            max_count: 9,
+            bounds: Some(([-3, -4, -5], [3, 4, 5])),
+        };
+        let mut g = OccupancyGrid::new(p, Mount::identity()).unwrap();
+        g.set_cells([([-3, 0, 5], 9), ([0, -4, 0], 1), ([3, 4, -5], 4)]);
+        g
+    }
+
+    fn edited(edit: impl FnOnce(&mut Vec<u8>)) -> Vec<u8> {
+        let mut b = to_binary(&bounded());
+        edit(&mut b);
+        let n = b.len() - 4;
+        let crc = crc32fast::hash(&b[..n]);
+        b[n..].copy_from_slice(&crc.to_le_bytes());
+        b
+    }
+
+    /// Where the first cell's fields start in an image.
+    const CELLS: usize = HEADER;
+
+    fn refusal(b: &[u8]) -> String {
+        match from_binary(Path::new("h.nimsgrid"), b) {
+            Err(CoreError::MapFormat(m)) => {
+                assert!(m.starts_with("h.nimsgrid: "), "{m}");
+                m
+            }
+            other => panic!("not refused as a map format error: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn binary_image_is_the_documented_layout() {
+        let g = bounded();
+        let b = to_binary(&g);
+        assert_eq!(b.len(), HEADER + 3 * CELL + 4);
+        assert_eq!(&b[..8], MAGIC);
+        assert_eq!(b[8..12], 1u32.to_le_bytes());
+        assert_eq!(b[12..20], 0.25f64.to_le_bytes());
+        assert_eq!(b[20..28], 15f64.to_le_bytes());
+        assert_eq!(b[28..36], 10f64.to_le_bytes());
+        assert_eq!(b[36..38], [9, 1]);
+        assert_eq!(b[38..42], (-3i32).to_le_bytes());
+        assert_eq!(b[58..62], 5i32.to_le_bytes());
+        assert_eq!(b[62..70], 3u64.to_le_bytes());
+        assert_eq!(b[70..83], [253, 255, 255, 255, 0, 0, 0, 0, 5, 0, 0, 0, 9]);
+        let n = b.len() - 4;
+        assert_eq!(b[n..], crc32fast::hash(&b[..n]).to_le_bytes());
+        let h = from_binary(Path::new("g"), &b).unwrap();
+        assert_eq!(h.cells_sorted(), g.cells_sorted());
+        assert_eq!(h.params(), g.params());
+        // Without bounds the flag is 0 and the bounds words are zero.
+        let mut p = *g.params();
+        p.bounds = None;
+        let mut u = OccupancyGrid::new(p, Mount::identity()).unwrap();
+        u.set_cells(g.cells_sorted());
+        let b = to_binary(&u);
+        assert_eq!(b[37], 0);
+        assert!(b[38..62].iter().all(|&v| v == 0));
+        assert_eq!(from_binary(Path::new("g"), &b).unwrap().params(), &p);
+        // An empty grid is a header and a CRC.
+        let e = OccupancyGrid::new(p, Mount::identity()).unwrap();
+        let b = to_binary(&e);
+        assert_eq!(b.len(), HEADER + 4);
+        assert!(from_binary(Path::new("g"), &b).unwrap().is_empty());
+    }
+
+    #[test]
+    fn binary_refuses_a_short_file_or_a_wrong_magic() {
+        let b = to_binary(&bounded());
+        assert!(refusal(&b[..HEADER + 3]).contains("bad magic or too short"));
+        let e = to_binary(&OccupancyGrid::new(*bounded().params(), Mount::identity()).unwrap());
+        assert!(from_binary(Path::new("g"), &e[..HEADER + 4]).is_ok());
+        let mut m = b.clone();
+        m[7] = b'X';
+        assert!(refusal(&m).contains("bad magic"));
+    }
+
+    #[test]
+    fn binary_refuses_another_version() {
+        let b = edited(|b| b[8..12].copy_from_slice(&2u32.to_le_bytes()));
+        assert!(refusal(&b).contains("unsupported grid version 2"));
+    }
+
+    #[test]
+    fn binary_refuses_a_cell_count_that_disagrees_with_the_length() {
+        for n in [2u64, 4, u64::MAX, u64::MAX / 13 + 1] {
+            let b = edited(|b| b[62..70].copy_from_slice(&n.to_le_bytes()));
+            assert!(refusal(&b).contains("truncated or padded"), "{n}");
+        }
+        let mut padded = to_binary(&bounded());
+        padded.push(0);
+        assert!(refusal(&padded).contains("truncated or padded"));
+        let b = to_binary(&bounded());
+        let mut cut = b[..b.len() - CELL].to_vec();
+        cut.extend_from_slice(&b[b.len() - 4..]);
+        assert!(refusal(&cut).contains("truncated or padded"));
+    }
+
+    #[test]
+    fn binary_refuses_a_checksum_mismatch() {
+        let b = to_binary(&bounded());
+        for at in [12, CELLS + 2, b.len() - 1] {
+            let mut bad = b.clone();
+            bad[at] ^= 0x10;
+            assert!(refusal(&bad).contains("checksum mismatch"), "byte {at}");
+        }
+    }
+
+    #[test]
+    fn binary_refuses_a_bounds_flag_other_than_0_or_1() {
+        let b = edited(|b| b[37] = 2);
+        assert!(refusal(&b).contains("bad bounds flag 2"));
+    }
+
+    #[test]
+    fn binary_refuses_constants_a_grid_refuses() {
+        for (at, v) in [(12, 0f64), (12, f64::NAN), (28, 20.0), (20, f64::INFINITY)] {
+            let b = edited(|b| b[at..at + 8].copy_from_slice(&v.to_le_bytes()));
+            let m = refusal(&b);
+            assert!(m.contains("resolution") || m.contains("threshold"), "{m}");
+        }
+        let b = edited(|b| b[36] = 0);
+        assert!(refusal(&b).contains("max_count"));
+        let b = edited(|b| {
+            b[38..42].copy_from_slice(&4i32.to_le_bytes());
+            b[70..74].copy_from_slice(&4i32.to_le_bytes());
+        });
+        assert!(refusal(&b).contains("bounds"));
+    }
+
+    #[test]
+    fn binary_refuses_keys_not_strictly_ascending() {
+        // The second cell's key made equal to the first's, then smaller.
+        let first = CELLS;
+        let second = CELLS + CELL;
+        let b = edited(|b| {
+            let k = b[first..first + 12].to_vec();
+            b[second..second + 12].copy_from_slice(&k);
+        });
+        assert!(refusal(&b).contains("cell 1: keys not strictly ascending"));
+        let b = edited(|b| b[second..second + 4].copy_from_slice(&(-4i32).to_le_bytes()));
+        assert!(refusal(&b).contains("cell 1: keys not strictly ascending"));
+        // Keys that differ only in y or z still ascend.
+        let b = edited(|b| {
+            b[second..second + 12].copy_from_slice(&[253, 255, 255, 255, 0, 0, 0, 0, 5, 0, 0, 0]);
+            b[first + 8..first + 12].copy_from_slice(&4i32.to_le_bytes());
+        });
+        assert!(from_binary(Path::new("g"), &b).is_ok());
+    }
+
+    #[test]
+    fn binary_refuses_cells_outside_the_bounds_on_any_axis_and_side() {
+        for (axis, v) in [(0, -4), (0, 4), (1, -5), (1, 5), (2, -6), (2, 6)] {
+            // The middle cell [0, -4, 0] moved one past a bound.
+            let at = CELLS + CELL + 4 * axis;
+            let b = edited(|b| b[at..at + 4].copy_from_slice(&(v as i32).to_le_bytes()));
+            // Some of these also break the ascending order: either refusal is right.
+            let m = refusal(&b);
+            assert!(
+                m.contains("outside the declared bounds") || m.contains("ascending"),
+                "{axis} {v}: {m}"
+            );
+        }
+        let b =
+            edited(|b| b[CELLS + CELL + 8..CELLS + CELL + 12].copy_from_slice(&6i32.to_le_bytes()));
+        assert!(refusal(&b).contains("cell 1: key [0, -4, 6] outside the declared bounds"));
+        // On the bounds themselves is inside (the sample's cells sit on both corners).
+        assert!(from_binary(Path::new("g"), &to_binary(&bounded())).is_ok());
+    }
+
+    #[test]
+    fn binary_refuses_counts_outside_1_to_max_count() {
+        let at = CELLS + CELL + 12;
+        for (c, ok) in [
+            (0u8, false),
+            (1, true),
+            (9, true),
+            (10, false),
+            (255, false),
+        ] {
+            let b = edited(|b| b[at] = c);
+            match from_binary(Path::new("g"), &b) {
+                Ok(g) => assert!(ok && g.get([0, -4, 0]) == c, "{c}"),
+                Err(CoreError::MapFormat(m)) => {
+                    assert!(
+                        !ok && m.contains(&format!("cell 1: count {c} outside 1..=9")),
+                        "{m}"
+                    )
+                }
+                Err(e) => panic!("{e}"),
+            }
+        }
+    }
+
+    #[test]
+    fn files_load_and_refuse_with_their_path() {
+        let dir = std::env::temp_dir().join(format!("nimsgrid-load-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let g = bounded();
+        let bin = dir.join("g.nimsgrid");
+        atomic_write(&bin, &to_binary(&g)).unwrap();
+        assert_eq!(load_binary(&bin).unwrap().cells_sorted(), g.cells_sorted());
+        let txt = dir.join("g.txt");
+        atomic_write(&txt, &to_text(&g)).unwrap();
+        let b = g.params().bounds;
+        assert_eq!(load_text_cells(&txt, b).unwrap(), g.cells_sorted());
+        assert_eq!(load_text_cells(&txt, None).unwrap(), g.cells_sorted());
+        // A text cell outside the bounds given, on either side.
+        let e = load_text_cells(&txt, Some(([-3, -4, -5], [3, 4, 4]))).unwrap_err();
+        assert!(
+            matches!(&e, CoreError::MapFormat(m) if m.contains("g.txt") && m.contains("cell 0: key [-3, 0, 5] outside")),
+            "{e}"
+        );
+        let e = load_text_cells(&txt, Some(([-3, -3, -5], [3, 4, 5]))).unwrap_err();
+        assert!(
+            matches!(&e, CoreError::MapFormat(m) if m.contains("cell 1")),
+            "{e}"
+        );
+        let missing = dir.join("none.nimsgrid");
+        for e in [
+            load_binary(&missing).unwrap_err(),
+            load_text_cells(&missing, None).unwrap_err(),
+        ] {
+            assert!(
+                matches!(&e, CoreError::Io { kind: std::io::ErrorKind::NotFound, message } if message.contains("none.nimsgrid")),
+                "{e}"
+            );
+        }
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn text_image_is_one_sorted_line_per_cell() {
+        assert_eq!(to_text(&bounded()), b"-3 0 5 9\n0 -4 0 1\n3 4 -5 4\n");
+    }
+
+    #[test]
+    fn text_reads_blank_lines_comments_tabs_commas_and_crlf() {
+        let t = b"# a map\n\n  1\t2  3 4\r\n-1,-2,-3,255\n#x\n 7 ,8, 9,1";
+        let cells = cells_from_text(Path::new("m"), &t[..]).unwrap();
+        assert_eq!(
+            cells,
+            vec![([1, 2, 3], 4), ([-1, -2, -3], 255), ([7, 8, 9], 1)]
+        );
+        assert!(cells_from_text(Path::new("m"), &b""[..])
+            .unwrap()
+            .is_empty());
+    }
+
+    #[test]
+    fn text_refuses_lines_that_are_not_four_integers() {
+        for bad in [
+            &b"1 2 3 4 5\n"[..],
+            b"1 2 3\n",
+            b"1 2 x 4\n",
+            b"1 2.5 3 4\n",
+            b"2147483648 0 0 1\n",
+            b"0 0 0 -1\n",
+            b"0 0 0 256\n",
+            b"1 2 3 4 # note\n",
+        ] {
+            let e = cells_from_text(Path::new("m.txt"), bad).unwrap_err();
+            assert!(
+                matches!(&e, CoreError::MapFormat(m) if m.contains("m.txt: line 1: expected 'xi yi zi count'")),
+                "{e}"
+            );
+        }
+        let e = cells_from_text(Path::new("m.txt"), &b"1 2 3 4\n\n1 2 3\n"[..]).unwrap_err();
+        assert!(
+            matches!(&e, CoreError::MapFormat(m) if m.contains("line 3")),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn text_reports_a_failing_reader_as_an_io_error() {
+        struct Failing;
+        impl Read for Failing {
+            fn read(&mut self, _: &mut [u8]) -> std::io::Result<usize> {
+                Err(std::io::Error::other("disk on fire"))
+            }
+        }
+        let e = cells_from_text(Path::new("m.txt"), Failing).unwrap_err();
+        assert!(
+            matches!(&e, CoreError::Io { kind: std::io::ErrorKind::Other, message } if message == "m.txt: disk on fire"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn atomic_write_refuses_a_path_without_a_file_name() {
+        let e = atomic_write(Path::new("/"), b"x").unwrap_err();
+        assert!(
+            matches!(&e, CoreError::MapFormat(m) if m.contains("not a file path")),
+            "{e}"
+        );
+    }
+
     #[test]
     fn atomic_write_replaces() {
         let dir = std::env::temp_dir().join(format!("nimsgrid-test-{}", std::process::id()));

@@ -570,6 +570,343 @@ mod tests {
             .is_err());
     }
 
+    fn params() -> GridParams {
+        *grid().params()
+    }
+
+    fn refused_arg(p: GridParams) -> &'static str {
+        p.validate().unwrap_err().argument().unwrap()
+    }
+
+    #[test]
+    fn constants_are_refused_unless_a_grid_can_use_them() {
+        for r in [0.0, -0.1, f64::NAN, f64::INFINITY] {
+            let p = GridParams {
+                resolution: r,
+                ..params()
+            };
+            assert_eq!(refused_arg(p), "resolution_m", "{r}");
+            assert!(OccupancyGrid::new(p, Mount::identity()).is_err());
+        }
+        for (h, m) in [
+            (f64::NAN, 1.0),
+            (1.0, f64::NAN),
+            (f64::INFINITY, 1.0),
+            (1.0, f64::NEG_INFINITY),
+        ] {
+            let p = GridParams {
+                hit_threshold: h,
+                miss_threshold: m,
+                ..params()
+            };
+            assert_eq!(refused_arg(p), "hit_threshold", "{h} {m}");
+        }
+        let p = GridParams {
+            hit_threshold: 10.0,
+            miss_threshold: 10.5,
+            ..params()
+        };
+        assert_eq!(refused_arg(p), "miss_threshold");
+        let p = GridParams {
+            max_count: 0,
+            ..params()
+        };
+        assert_eq!(refused_arg(p), "max_count");
+        for a in 0..3 {
+            let (lo, mut hi) = ([0; 3], [0; 3]);
+            hi[a] = -1;
+            let p = GridParams {
+                bounds: Some((lo, hi)),
+                ..params()
+            };
+            assert_eq!(refused_arg(p), "bounds", "axis {a}");
+        }
+        // The edges of what is allowed.
+        for p in [
+            GridParams {
+                resolution: 1e-300,
+                ..params()
+            },
+            GridParams {
+                hit_threshold: 10.0,
+                miss_threshold: 10.0,
+                ..params()
+            },
+            GridParams {
+                max_count: 1,
+                ..params()
+            },
+            GridParams {
+                max_count: 255,
+                ..params()
+            },
+            GridParams {
+                bounds: Some(([1, -2, 3], [1, -2, 3])),
+                ..params()
+            },
+        ] {
+            assert!(p.validate().is_ok(), "{p:?}");
+        }
+    }
+
+    #[test]
+    fn beams_are_refused_for_a_bad_position_angle_range_or_sample() {
+        let mut g = grid();
+        let e = [50u8; 4];
+        for (pos, ang, range, arg) in [
+            ([f64::NAN, 0.0, 0.0], 0.0, 1.0, "position"),
+            ([0.0, f64::INFINITY, 0.0], 0.0, 1.0, "position"),
+            ([0.0, 0.0, f64::NEG_INFINITY], 0.0, 1.0, "position"),
+            ([0.0; 3], f64::NAN, 1.0, "angle_deg"),
+            ([0.0; 3], 0.0, 0.0, "range_m"),
+            ([0.0; 3], 0.0, -1.0, "range_m"),
+            ([0.0; 3], 0.0, f64::INFINITY, "range_m"),
+            ([0.0; 3], 0.0, f64::NAN, "range_m"),
+        ] {
+            let err = g.update_beam(pos, ang, &e, range, None).unwrap_err();
+            assert_eq!(err.argument(), Some(arg), "{pos:?} {ang} {range}");
+        }
+        let err = g
+            .update_beam([0.0; 3], 0.0, &[1.0, f64::NAN], 1.0, None)
+            .unwrap_err();
+        assert_eq!(
+            (err.argument(), err.message()),
+            (Some("echo"), "sample 1 is NaN or infinite".into())
+        );
+        let err = g
+            .update_beam([0.0; 3], 0.0, &e, 1.0, Some(&[4]))
+            .unwrap_err();
+        assert_eq!(err.argument(), Some("hits"));
+        assert!(g.is_empty() && g.samples() == 0);
+        // The smallest range there is, and an empty echo, are beams.
+        g.update_beam([0.0; 3], 0.0, &e, f64::MIN_POSITIVE, None)
+            .unwrap();
+        assert_eq!(
+            (g.get([0, 0, 0]), g.get([0, 0, -1]), g.samples()),
+            (1, 3, 4)
+        );
+        g.update_beam::<u8>([0.0; 3], 0.0, &[], 1.0, None).unwrap();
+        assert_eq!((g.len(), g.samples(), g.out_of_bounds()), (2, 4, 0));
+    }
+
+    #[test]
+    fn hit_lists_must_ascend_strictly_inside_the_echo() {
+        assert!(check_hits(&[], 0).is_ok());
+        assert!(check_hits(&[0, 1, 9], 10).is_ok());
+        assert!(check_hits(&[9], 10).is_ok());
+        for (bad, n) in [(&[10][..], 10), (&[3, 3], 10), (&[4, 3], 10), (&[0], 0)] {
+            assert_eq!(
+                check_hits(bad, n).unwrap_err().argument(),
+                Some("hits"),
+                "{bad:?}"
+            );
+        }
+        assert_eq!(hit_list(&[0, 7, -1]), vec![0, 7, usize::MAX]);
+        assert!(check_hits(&hit_list(&[-1]), 10).is_err());
+    }
+
+    #[test]
+    fn flat_hit_lists_split_at_their_offsets() {
+        let flat = [1i64, 4, 2, 0, 3];
+        assert_eq!(
+            hit_lists(&flat, &[0, 2, 2, 5], 3).unwrap(),
+            vec![vec![1, 4], vec![], vec![2, 0, 3]]
+        );
+        assert_eq!(hit_lists(&[], &[0], 0).unwrap(), Vec::<Vec<usize>>::new());
+        for (offsets, rows) in [
+            (&[0, 2, 5][..], 3),
+            (&[0, 2, 2, 5, 5], 3),
+            (&[0, 3, 2, 5], 3),
+            (&[-1, 2, 2, 5], 3),
+            (&[0, 2, 2, 6], 3),
+            (&[][..], 0),
+        ] {
+            let e = hit_lists(&flat, offsets, rows).unwrap_err();
+            assert_eq!(e.argument(), Some("hits"), "{offsets:?}");
+        }
+    }
+
+    #[test]
+    fn a_batch_must_describe_the_same_beams_and_every_beam_must_be_good() {
+        let mut g = grid();
+        let echo = [50u8; 8];
+        let hits = vec![vec![1], vec![2]];
+        let ok = Beams {
+            positions: &[0.0; 6],
+            angles: &[0.0, 10.0],
+            echoes: &echo,
+            n_samples: 4,
+            range_m: 1.0,
+            hits: Some(&hits),
+        };
+        for bad in [
+            Beams {
+                positions: &[0.0; 5],
+                ..ok
+            },
+            Beams {
+                positions: &[0.0; 9],
+                ..ok
+            },
+            Beams {
+                echoes: &echo[..7],
+                ..ok
+            },
+            Beams { n_samples: 3, ..ok },
+            Beams {
+                hits: Some(&hits[..1]),
+                ..ok
+            },
+        ] {
+            let e = g.update_beams(&bad).unwrap_err();
+            assert_eq!(e.argument(), Some("beams"));
+        }
+        let pos = [0.0, 0.0, 0.0, 0.0, f64::NAN, 0.0];
+        let e = g
+            .update_beams(&Beams {
+                positions: &pos,
+                ..ok
+            })
+            .unwrap_err();
+        assert_eq!(e.argument(), Some("position"));
+        let e = g
+            .update_beams(&Beams {
+                angles: &[0.0, f64::INFINITY],
+                ..ok
+            })
+            .unwrap_err();
+        assert_eq!(e.argument(), Some("angle_deg"));
+        let e = g.update_beams(&Beams { range_m: 0.0, ..ok }).unwrap_err();
+        assert_eq!(e.argument(), Some("range_m"));
+        let nan = [1.0, 2.0, 3.0, 4.0, 5.0, f64::NAN, 0.0, 0.0];
+        let e = g
+            .update_beams(&Beams {
+                positions: ok.positions,
+                angles: ok.angles,
+                echoes: &nan,
+                n_samples: 4,
+                range_m: 1.0,
+                hits: None,
+            })
+            .unwrap_err();
+        assert_eq!(
+            (e.argument(), e.message()),
+            (Some("echoes"), "sample 5 is NaN or infinite".into())
+        );
+        let late = vec![vec![1], vec![4]];
+        let e = g
+            .update_beams(&Beams {
+                hits: Some(&late),
+                ..ok
+            })
+            .unwrap_err();
+        assert!(e.message().starts_with("beam 1: "), "{e}");
+        assert!(g.is_empty() && g.samples() == 0);
+        g.update_beams(&ok).unwrap();
+        assert_eq!(g.cells_sorted(), vec![([0, 0, -5], 1), ([0, 0, -3], 1)]);
+        assert_eq!(g.samples(), 8);
+    }
+
+    #[test]
+    fn keys_are_floors_and_keys_past_i32_are_out_of_bounds() {
+        let g = grid();
+        assert_eq!(g.key([0.0, -0.0, 0.05]), Some([0, 0, 0]));
+        assert_eq!(g.key([-0.05, 0.1, -0.1]), Some([-1, 1, -1]));
+        assert_eq!(g.key([-214748364.8, 0.0, 0.0]), Some([i32::MIN, 0, 0]));
+        assert_eq!(g.key([214748364.8, 0.0, 0.0]), None);
+        assert_eq!(g.key([0.0, -214748364.9, 0.0]), None);
+        assert_eq!(g.key([0.0, 0.0, f64::NAN]), None);
+        // A beam whose samples leave the i32 keys counts them out of bounds.
+        let mut g = grid();
+        g.update_beam([0.0, 0.0, 214748364.0], 180.0, &[50u8; 10], 2.0, None)
+            .unwrap();
+        assert_eq!((g.len(), g.out_of_bounds(), g.samples()), (4, 6, 10));
+        assert_eq!(g.get([0, 0, 2147483640]), 1);
+    }
+
+    #[test]
+    fn merge_adds_counts_saturating_and_counts_cells_outside_the_bounds() {
+        let mut a = grid();
+        a.set_cells([([0, 0, 0], 2), ([1, 0, 0], 1)]);
+        let mut b = grid();
+        b.set_cells([([0, 0, 0], 2), ([2, 0, 0], 3), ([1, 0, 0], 1)]);
+        a.merge(&b).unwrap();
+        assert_eq!(
+            a.cells_sorted(),
+            vec![([0, 0, 0], 3), ([1, 0, 0], 2), ([2, 0, 0], 3)]
+        );
+        // A larger max_count elsewhere is capped at this grid's.
+        let mut big = OccupancyGrid::new(
+            GridParams {
+                max_count: 200,
+                ..params()
+            },
+            Mount::identity(),
+        )
+        .unwrap();
+        big.set_cells([([5, 5, 5], 200)]);
+        a.merge(&big).unwrap();
+        assert_eq!(a.get([5, 5, 5]), 3);
+        // Cells outside this grid's bounds are counted, not added.
+        let mut c = OccupancyGrid::new(
+            GridParams {
+                bounds: Some(([0, 0, 0], [1, 1, 1])),
+                ..params()
+            },
+            Mount::identity(),
+        )
+        .unwrap();
+        c.merge(&a).unwrap();
+        assert_eq!(c.cells_sorted(), vec![([0, 0, 0], 3), ([1, 0, 0], 2)]);
+        assert_eq!(c.out_of_bounds(), 2);
+        let other = OccupancyGrid::new(
+            GridParams {
+                resolution: 0.2,
+                ..params()
+            },
+            Mount::identity(),
+        )
+        .unwrap();
+        assert_eq!(a.merge(&other).unwrap_err().argument(), Some("other"));
+        // The merged cells are in the block index: misses now count them down.
+        let mut d = grid();
+        d.merge(&b).unwrap();
+        d.update_beam([0.0, 0.0, 0.05], 90.0, &[0u8; 4], 0.4, None)
+            .unwrap();
+        assert_eq!(
+            d.cells_sorted(),
+            vec![([0, 0, 0], 1), ([1, 0, 0], 1), ([2, 0, 0], 3)]
+        );
+    }
+
+    #[test]
+    fn set_cells_replaces_drops_zero_counts_and_caps_at_max_count() {
+        let mut g = grid();
+        g.update_beam([1.0, 0.0, 0.0], 0.0, &[50u8; 10], 1.0, None)
+            .unwrap();
+        g.set_cells([([1, 2, 3], 0), ([4, 5, 6], 200), ([7, 8, 9], 2)]);
+        assert_eq!(g.cells_sorted(), vec![([4, 5, 6], 3), ([7, 8, 9], 2)]);
+        assert_eq!((g.len(), g.is_empty()), (2, false));
+        assert_eq!(g.get([1, 2, 3]), 0);
+        g.set_cells([]);
+        assert!(g.is_empty());
+    }
+
+    #[test]
+    fn memory_counts_both_tables_buckets_and_the_grid() {
+        let mut g = grid();
+        let base = std::mem::size_of::<OccupancyGrid>();
+        assert_eq!(g.memory_bytes(), base);
+        g.update_beam([0.0; 3], 90.0, &[50u8; 100], 10.0, None)
+            .unwrap();
+        let (cells, blocks) = (g.cells.capacity(), g.blocks.as_ref().unwrap().capacity());
+        assert!(cells >= 100 && blocks >= 13);
+        // A bucket is its (key, value) pair and one control byte.
+        assert_eq!(g.memory_bytes(), cells * 17 + blocks * 17 + base);
+        g.set_cells(g.cells_sorted());
+        assert_eq!(g.memory_bytes(), g.cells.capacity() * 17 + base);
+    }
+
     #[test]
     fn bad_hit_lists_are_refused_before_any_beam() {
         let mut g = grid();
