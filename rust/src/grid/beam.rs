@@ -177,4 +177,58 @@ mod tests {
         let err = beam_points([&[1.0], &[0.0], &[0.0]], &[f64::NAN], &[1.0], &mut out);
         assert_eq!(err.unwrap_err().argument(), Some("train_deg"));
     }
+
+    #[test]
+    fn points_take_each_argument_per_element_or_broadcast() {
+        let mut out = vec![9.0; 2];
+        beam_points(
+            [&[1.0, 2.0], &[0.5], &[-1.0, -3.0]],
+            &[90.0],
+            &[0.0, 2.0],
+            &mut out,
+        )
+        .unwrap();
+        assert_eq!(out.len(), 6, "replaced, not appended");
+        assert_eq!(out[..3], [1.0, 0.5, -1.0]);
+        assert_eq!(out[3..], [2.0, 2.5, -3.0]);
+        beam_points([&[], &[], &[]], &[], &[], &mut out).unwrap();
+        assert!(out.is_empty());
+    }
+
+    #[test]
+    fn only_no_offset_and_no_rotation_is_the_identity_mount() {
+        assert!(Mount::identity().is_identity() && Mount::default().is_identity());
+        assert!(Mount::new([0.0; 3], [0.0; 3]).is_identity());
+        assert!(!Mount::new([0.0, 0.0, 0.1], [0.0; 3]).is_identity());
+        assert!(!Mount::new([0.0; 3], [0.0, 1.0, 0.0]).is_identity());
+        let g = BeamGeometry::new([1.0, 2.0, 3.0], 10.0, 5.0, 10, Mount::identity());
+        let (o, cos, sin, step) = g.line().unwrap();
+        let t = (10.0f64 - 90.0).to_radians();
+        assert_eq!(
+            (o, cos, sin, step),
+            ([1.0, 2.0, 3.0], t.cos(), t.sin(), 0.5)
+        );
+        assert_eq!(g.point(3), cylindrical(o, cos, sin, 1.5));
+        let m = BeamGeometry::new(
+            [1.0, 2.0, 3.0],
+            10.0,
+            5.0,
+            10,
+            Mount::new([0.0, 0.0, 0.1], [0.0; 3]),
+        );
+        assert!(m.line().is_none());
+    }
+
+    #[test]
+    fn a_mount_turns_the_beam_then_offsets_it_from_the_platform() {
+        // Yaw 90 deg takes the beam's (0, y, z) to (-y, 0, z); then the mount's
+        // offset, then the platform's position.
+        let mount = Mount::new([0.5, -1.0, 0.25], [0.0, 0.0, 90.0]);
+        let g = BeamGeometry::new([10.0, 20.0, 30.0], 90.0, 4.0, 4, mount);
+        for i in 0..4 {
+            let p = g.point(i);
+            let want = [10.5 - i as f64, 19.0, 30.25];
+            assert!((0..3).all(|a| (p[a] - want[a]).abs() < 1e-12), "{i}: {p:?}");
+        }
+    }
 }

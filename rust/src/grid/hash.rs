@@ -138,7 +138,9 @@ mod tests {
         let mut x = KeyHasher::default();
         x.write_u32(0xdead_beef);
         x.write_usize(5);
-        assert_eq!(x.finish(), fold(word(word(0, 0xdead_beef), 5)));
+        x.write_usize(usize::MAX);
+        let all = usize::MAX as u64;
+        assert_eq!(x.finish(), fold(word(word(word(0, 0xdead_beef), 5), all)));
         // Five bytes: one 4-byte word, then the fifth as a tagged word, so a
         // trailing zero byte still changes the hash.
         let mut y = KeyHasher::default();

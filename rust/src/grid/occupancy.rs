@@ -908,6 +908,40 @@ mod tests {
     }
 
     #[test]
+    fn a_mounted_grid_keys_each_sample_through_its_mount() {
+        let mount = Mount::new([0.3, -0.2, 0.1], [5.0, -10.0, 90.0]);
+        let mut g = OccupancyGrid::new(params(), mount).unwrap();
+        let echo = [90u8; 30];
+        let (pos, ang) = ([1.0, 2.0, -1.0], 20.0);
+        g.update_beam(pos, ang, &echo, 3.0, None).unwrap();
+        let geom = BeamGeometry::new(pos, ang, 3.0, 30, mount);
+        let mut want: HashMap<Key, u8, BuildKeyHasher> = HashMap::default();
+        for i in 0..30 {
+            let c = want.entry(g.key(geom.point(i)).unwrap()).or_insert(0);
+            *c = (*c + 1).min(3);
+        }
+        let mut want: Vec<(Key, u8)> = want.into_iter().collect();
+        want.sort_unstable();
+        assert!(want.len() > 20);
+        assert_eq!(g.cells_sorted(), want);
+        let mut plain = grid();
+        plain.update_beam(pos, ang, &echo, 3.0, None).unwrap();
+        assert_ne!(plain.cells_sorted(), g.cells_sorted());
+        // Batched, the same.
+        let mut b = OccupancyGrid::new(params(), mount).unwrap();
+        let beams = Beams {
+            positions: &pos,
+            angles: &[ang],
+            echoes: &echo,
+            n_samples: 30,
+            range_m: 3.0,
+            hits: None,
+        };
+        b.update_beams_threads(&beams, 1).unwrap();
+        assert_eq!(b.cells_sorted(), g.cells_sorted());
+    }
+
+    #[test]
     fn bad_hit_lists_are_refused_before_any_beam() {
         let mut g = grid();
         let echo = vec![50u8; 40];

@@ -520,6 +520,115 @@ mod tests {
     }
 
     #[test]
+    fn floor_i32_takes_every_i32_and_nothing_past() {
+        for (v, want) in [
+            (-2147483648.0, Some(i32::MIN)),
+            (-2147483647.5, Some(i32::MIN)),
+            (-2147483648.5, None),
+            (2147483647.0, Some(i32::MAX)),
+            (2147483647.99, Some(i32::MAX)),
+            (2147483648.0, None),
+            (f64::INFINITY, None),
+            (f64::NEG_INFINITY, None),
+            (-0.5, Some(-1)),
+            (-1.0, Some(-1)),
+        ] {
+            assert_eq!(floor_i32(v), want, "{v}");
+        }
+    }
+
+    #[test]
+    fn floor_small_is_floor_below_2_pow_30() {
+        for v in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.999_999,
+            -2.000_000_1,
+            1e-300,
+            -1e-300,
+            123_456.0,
+            1_073_741_823.5,
+            -1_073_741_823.5,
+        ] {
+            assert_eq!(floor_small(v), v.floor() as i32, "{v}");
+        }
+    }
+
+    #[test]
+    fn a_hit_cursor_says_which_ascending_samples_are_listed() {
+        let mut all = HitCursor::new(None);
+        assert!((0..5).all(|i| all.at(i)));
+        let list = [0, 3, 4, 9];
+        let mut c = HitCursor::new(Some(&list));
+        let got: Vec<bool> = (0..12).map(|i| c.at(i)).collect();
+        let want: Vec<bool> = (0..12).map(|i| list.contains(&i)).collect();
+        assert_eq!(got, want);
+        // Skipping samples (runs start mid-list) and asking twice.
+        let mut c = HitCursor::new(Some(&list));
+        assert!(!c.at(2) && c.at(3) && c.at(3) && !c.at(8) && c.at(9) && !c.at(10));
+    }
+
+    #[test]
+    fn beam_runs_are_checked_and_kept_only_where_they_can_change_a_cell() {
+        let p = GridParams {
+            resolution: 1.0,
+            hit_threshold: 15.0,
+            miss_threshold: 10.0,
+            max_count: 3,
+            bounds: None,
+        };
+        let g = OccupancyGrid::new(p, Mount::identity()).unwrap();
+        let e = [1.0, f64::NAN];
+        assert!(g.beam_runs([0.0; 3], 0.0, &e, 2.0, None).is_err());
+        assert!(g.beam_runs([0.0; 3], f64::NAN, &[1u8], 2.0, None).is_err());
+        assert!(g.beam_runs([0.0; 3], 0.0, &[1u8], 2.0, Some(&[1])).is_err());
+        // Down a 1 m grid, 4 samples a cell (the first 1): nothing, one miss, a
+        // hit that is not listed (nothing), a listed hit, nothing. Only the
+        // runs that can change a cell are kept, on both paths.
+        let echo = [
+            12u8, 0, 12, 12, 12, 90, 12, 12, 12, 12, 12, 12, 90, 12, 12, 12,
+        ];
+        let geom = BeamGeometry::new([0.5, 0.5, 0.0], 0.0, 4.0, 16, Mount::identity());
+        for path in 0..2 {
+            let mut out = BeamRuns::default();
+            if path == 0 {
+                assert!(g.line_runs(
+                    &geom,
+                    &echo,
+                    Some(&[12]),
+                    &mut RunScratch::default(),
+                    &mut out
+                ));
+            } else {
+                g.sample_runs(&geom, &echo, Some(&[12]), &mut out);
+            }
+            let keys: Vec<(Key, u32, u32, u32, bool)> = out
+                .runs
+                .iter()
+                .map(|r| (r.key, r.start, r.end, r.misses, r.hits))
+                .collect();
+            assert_eq!(
+                keys,
+                vec![
+                    ([0, 0, 0], 0, 1, 0, false),
+                    ([0, 0, -1], 1, 5, 1, false),
+                    ([0, 0, -2], 5, 9, 0, false),
+                    ([0, 0, -3], 9, 13, 0, true),
+                    ([0, 0, -4], 13, 16, 0, false),
+                ]
+                .into_iter()
+                .filter(|r| r.4 || r.3 > 0)
+                .collect::<Vec<_>>(),
+                "path {path}"
+            );
+        }
+    }
+
+    #[test]
     fn floor_matches_libm() {
         for v in [
             -3.5,

@@ -720,6 +720,181 @@ mod tests {
         }
     }
 
+    fn unit_grid(bounds: Option<(Key, Key)>) -> OccupancyGrid {
+        let p = GridParams {
+            resolution: 1.0,
+            hit_threshold: 15.0,
+            miss_threshold: 10.0,
+            max_count: 3,
+            bounds,
+        };
+        OccupancyGrid::new(p, Mount::identity()).unwrap()
+    }
+
+    /// The plan of beams of `n` samples each, all in the key of their position
+    /// (a range far below the 1 m cell), so each slice's box is the box of the
+    /// positions' keys.
+    fn plan_of(g: &OccupancyGrid, positions: &[f64], n: usize) -> Plan {
+        let rows = positions.len() / 3;
+        let echoes = vec![0u8; rows * n];
+        let angles = vec![90.0; rows];
+        let beams = Beams {
+            positions,
+            angles: &angles,
+            echoes: &echoes,
+            n_samples: n,
+            range_m: 1e-9,
+            hits: None,
+        };
+        g.plan(&beams, 0..rows)
+    }
+
+    #[test]
+    fn a_slice_is_dense_while_its_box_holds_at_most_8_cells_a_sample() {
+        let g = unit_grid(None);
+        // Two one-sample beams at x key 0 spanning w x h keys: dense up to 16 cells.
+        for (w, h, dense) in [
+            (16, 1, true),
+            (17, 1, false),
+            (4, 4, true),
+            (1, 16, true),
+            (3, 6, false),
+        ] {
+            let pos = [0.5, 0.5, 0.5, 0.5, w as f64 - 0.5, h as f64 - 0.5];
+            let plan = plan_of(&g, &pos, 1);
+            assert_eq!(plan.dense.len(), usize::from(dense), "{w} x {h}");
+            assert_eq!(
+                plan.rest,
+                if dense { vec![] } else { vec![0, 1] },
+                "{w} x {h}"
+            );
+            assert_eq!(plan.samples, if dense { 2 } else { 0 });
+            if dense {
+                let s = &plan.dense[0];
+                assert_eq!((s.y0, s.z0, s.w, s.h, s.samples), (0, 0, w, h, 2));
+            }
+        }
+        // Boxes of at most 2^24 cells, however many samples.
+        let n = 1 << 21;
+        for (side, dense) in [(1 << 12, true), ((1 << 12) + 1, false)] {
+            let pos = [0.5, 0.5, 0.5, 0.5, side as f64 - 0.5, 4095.5];
+            let plan = plan_of(&g, &pos, n);
+            assert_eq!(plan.dense.len(), usize::from(dense), "{side}");
+        }
+    }
+
+    #[test]
+    fn beams_of_one_x_key_share_a_slice_and_keep_their_order() {
+        let g = unit_grid(None);
+        // x keys 0, 2, 0, 2, and a beam whose keys pass 2^30 (so its slice, x key
+        // 0, takes the run path, every beam of it) -- in order, after the sort.
+        let pos = [
+            0.1, 0.0, 0.0, 2.5, 0.0, 0.0, 0.9, 1.0, 1.0, 2.0, 1.0, 0.0, 0.2, 2e9, 0.0,
+        ];
+        let plan = plan_of(&g, &pos, 1);
+        assert_eq!(plan.dense.len(), 1);
+        assert_eq!(plan.dense[0].kx, 2);
+        let rows: Vec<usize> = plan.dense[0].beams.iter().map(|b| b.0).collect();
+        assert_eq!(rows, vec![1, 3]);
+        assert_eq!(plan.rest, vec![0, 2, 4]);
+        assert_eq!((plan.samples, plan.out_of_bounds), (2, 0));
+    }
+
+    #[test]
+    fn a_slice_outside_the_bounds_is_counted_out_of_bounds_whole() {
+        let g = unit_grid(Some(([0, 0, 0], [3, 3, 3])));
+        // x key 5 (outside in x), x key 1 below the bounds in z, x key 3 above them
+        // in y, x key -1 (outside in x), and x key 2 clipped to the bounds.
+        let pos = [
+            5.5, 1.0, 1.0, 1.5, 1.0, -2.0, 1.5, 2.0, -1.0, 3.5, 9.0, 1.0, -0.5, 1.0, 1.0, 2.5,
+            -3.0, -3.0, 2.5, 7.0, 9.0,
+        ];
+        let plan = plan_of(&g, &pos, 3);
+        assert_eq!(plan.out_of_bounds, 15, "x keys 5, 1, 3 and -1");
+        assert_eq!(plan.samples, 21);
+        assert_eq!(plan.dense.len(), 1);
+        let s = &plan.dense[0];
+        assert_eq!((s.kx, s.y0, s.z0, s.w, s.h), (2, 0, 0, 4, 4));
+        let mut g = g;
+        let echoes = vec![90u8; 21];
+        let angles = vec![90.0; 7];
+        let beams = Beams {
+            positions: &pos,
+            angles: &angles,
+            echoes: &echoes,
+            n_samples: 3,
+            range_m: 1e-9,
+            hits: None,
+        };
+        g.update_beams_threads(&beams, 1).unwrap();
+        assert_eq!(g.out_of_bounds(), 21);
+        assert!(g.is_empty());
+    }
+
+    #[test]
+    fn a_slice_loads_the_same_cells_with_or_without_the_block_index() {
+        let mut g = unit_grid(None);
+        // Cells in and around the box y 6..=21, z -3..=4 at x key 1, in many blocks.
+        let mut cells = Vec::new();
+        for y in 0..30 {
+            for z in -9..9 {
+                if (y * 7 + z * 3) % 4 == 0 {
+                    cells.push(([1, y, z], 1 + (y % 3) as u8));
+                    cells.push(([0, y, z], 3));
+                    cells.push(([9, y, z], 2));
+                }
+            }
+        }
+        let pos = [1.5, 6.5, -2.5, 1.5, 21.5, 4.5];
+        let plan = plan_of(&g, &pos, 30);
+        let s = &plan.dense[0];
+        assert_eq!((s.y0, s.z0, s.w, s.h), (6, -3, 16, 8));
+        let want: Vec<u8> = (0..s.w * s.h)
+            .map(|i| {
+                let k = [1, 6 + (i % s.w) as i32, -3 + (i / s.w) as i32];
+                cells.iter().find(|c| c.0 == k).map_or(0, |c| c.1)
+            })
+            .collect();
+        assert!(want.iter().filter(|&&c| c > 0).count() > 20);
+        let load = |g: &OccupancyGrid| {
+            let mut counts = vec![0u8; s.w * s.h + 1];
+            g.load_slice(s, &mut counts);
+            assert_eq!(counts[s.w * s.h], 0, "the cell past the box");
+            counts.truncate(s.w * s.h);
+            counts
+        };
+        g.set_cells(cells.iter().copied());
+        assert!(g.blocks.is_none());
+        assert_eq!(load(&g), want, "no index: every cell looked at");
+        g.ensure_blocks();
+        // The box covers 3 x 2 blocks; the index holds more (probes the box's) ...
+        assert!(g.blocks.as_ref().unwrap().len() > 6);
+        assert_eq!(load(&g), want, "probing the box's blocks");
+        // ... or fewer (walks the index).
+        g.set_cells(
+            cells
+                .iter()
+                .copied()
+                .filter(|c| c.0[0] == 1 && c.0[1] < 16 && (-8..8).contains(&c.0[2])),
+        );
+        g.ensure_blocks();
+        assert!(g.blocks.as_ref().unwrap().len() < 6);
+        let want: Vec<u8> = want
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| if 6 + (i % s.w) < 16 { c } else { 0 })
+            .collect();
+        assert_eq!(load(&g), want, "walking the index");
+        // Cells outside the box are none of its.
+        assert_eq!(s.index(&[1, 5, 0]), None);
+        assert_eq!(s.index(&[1, 22, 0]), None);
+        assert_eq!(s.index(&[1, 6, -4]), None);
+        assert_eq!(s.index(&[1, 6, 5]), None);
+        assert_eq!(s.index(&[2, 6, 0]), None);
+        assert_eq!(s.index(&[1, 7, -2]), Some(1 + 16));
+        assert_eq!(s.index(&[1, 21, 4]), Some(16 * 8 - 1));
+    }
+
     #[test]
     fn step_table_is_algorithm_4() {
         use crate::grid::occupancy::{DOWN, NEITHER, UP};
