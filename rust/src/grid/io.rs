@@ -12,6 +12,7 @@
 use std::fs::{self, File};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use super::beam::Mount;
 use super::occupancy::{GridParams, Key, OccupancyGrid};
@@ -51,6 +52,17 @@ fn check_destination(path: &Path) -> Result<()> {
     }
 }
 
+/// The `N` of the next temporary file `.NAME.tmpPID-N` of [`atomic_write`].
+static TEMP_SERIAL: AtomicU64 = AtomicU64::new(0);
+
+/// The folder `path` is in, where its temporary file goes (so that the rename
+/// stays inside one folder): `.` for a bare file name.
+fn folder_of(path: &Path) -> &Path {
+    path.parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+}
+
 /// Writes `bytes` to `path` atomically (temp file, fsync, rename, fsync dir).
 ///
 /// The destination must be a regular file or nothing ([`check_destination`],
@@ -58,12 +70,7 @@ fn check_destination(path: &Path) -> Result<()> {
 /// `.NAME.tmpPID-N` is created new (`create_new`: never an existing file or a
 /// link planted at that name), and removed on any error.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static SERIAL: AtomicU64 = AtomicU64::new(0);
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let dir = folder_of(path);
     let name = path
         .file_name()
         .ok_or_else(|| format_err(path, "not a file path"))?;
@@ -73,7 +80,7 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
             ".{}.tmp{}-{}",
             name.to_string_lossy(),
             std::process::id(),
-            SERIAL.fetch_add(1, Ordering::Relaxed)
+            TEMP_SERIAL.fetch_add(1, Ordering::Relaxed)
         ));
         match fs::OpenOptions::new()
             .write(true)
@@ -708,6 +715,56 @@ mod tests {
     }
 
     #[test]
+    fn the_temporary_file_goes_in_the_destinations_folder() {
+        assert_eq!(folder_of(Path::new("/a/b/g.nimsgrid")), Path::new("/a/b"));
+        assert_eq!(folder_of(Path::new("b/g.nimsgrid")), Path::new("b"));
+        assert_eq!(folder_of(Path::new("g.nimsgrid")), Path::new("."));
+        assert_eq!(folder_of(Path::new("/g")), Path::new("/"));
+    }
+
+    #[test]
+    fn atomic_write_into_a_missing_folder_is_an_io_error() {
+        let dir = std::env::temp_dir().join(format!("nimsgrid-missing-{}", std::process::id()));
+        let e = atomic_write(&dir.join("g.nimsgrid"), b"x").unwrap_err();
+        assert!(
+            matches!(
+                e,
+                CoreError::Io {
+                    kind: std::io::ErrorKind::NotFound,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(!dir.exists());
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn atomic_write_steps_past_files_and_links_planted_at_its_temporary_names() {
+        let dir = std::env::temp_dir().join(format!("nimsgrid-plant-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let victim = dir.join("victim");
+        fs::write(&victim, b"precious").unwrap();
+        // The next temporary names (other tests may take some meanwhile): links.
+        let next = TEMP_SERIAL.load(Ordering::Relaxed);
+        let pid = std::process::id();
+        for n in next..next + 64 {
+            std::os::unix::fs::symlink(&victim, dir.join(format!(".g.tmp{pid}-{n}"))).unwrap();
+        }
+        let p = dir.join("g");
+        atomic_write(&p, b"new").unwrap();
+        assert_eq!(fs::read(&p).unwrap(), b"new");
+        assert_eq!(fs::read(&victim).unwrap(), b"precious");
+        assert_eq!(
+            fs::read_dir(&dir).unwrap().count(),
+            64 + 2,
+            "the planted links stay"
+        );
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn atomic_write_replaces() {
         let dir = std::env::temp_dir().join(format!("nimsgrid-test-{}", std::process::id()));
         fs::create_dir_all(&dir).unwrap();
@@ -734,10 +791,14 @@ mod tests {
         std::os::unix::fs::symlink(&victim, &link).unwrap();
         let dangling = dir.join("d.nimsgrid");
         std::os::unix::fs::symlink(dir.join("nowhere"), &dangling).unwrap();
-        for target in [&link, &dangling, &dir.join("sub")] {
+        for (target, why) in [
+            (&link, "is a symbolic link"),
+            (&dangling, "is a symbolic link"),
+            (&dir.join("sub"), "not a regular file"),
+        ] {
             let err = atomic_write(target, b"x").unwrap_err();
             assert!(
-                matches!(err, CoreError::OutOfRange { arg: "path", .. }),
+                matches!(&err, CoreError::OutOfRange { arg: "path", message } if message.contains(why)),
                 "{err}"
             );
         }
