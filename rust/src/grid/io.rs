@@ -568,10 +568,10 @@ mod tests {
 
     #[test]
     fn binary_refuses_cells_outside_the_bounds_on_any_axis_and_side() {
-        for (axis, v) in [(0, -4), (0, 4), (1, -5), (1, 5), (2, -6), (2, 6)] {
+        for (axis, v) in [(0, -4i32), (0, 4), (1, -5), (1, 5), (2, -6), (2, 6)] {
             // The middle cell [0, -4, 0] moved one past a bound.
             let at = CELLS + CELL + 4 * axis;
-            let b = edited(|b| b[at..at + 4].copy_from_slice(&(v as i32).to_le_bytes()));
+            let b = edited(|b| b[at..at + 4].copy_from_slice(&v.to_le_bytes()));
             // Some of these also break the ascending order: either refusal is right.
             let m = refusal(&b);
             assert!(
