@@ -13,6 +13,8 @@ mutations tried and the test that caught each).
 from __future__ import annotations
 
 import math
+import os
+import re
 from collections.abc import Callable
 from typing import Any
 
@@ -647,3 +649,351 @@ def test_rows_and_records_may_differ_by_one_not_two(tmp_path: Any, rows: int, ok
     else:
         with pytest.raises(FormatError, match=r"pings\.csv has 1 rows but raw\.852 3 records"):
             read_rawlog(folder)
+
+
+# -- the survey's depth: pointing, the up range's rules, the sediment setting -----------
+
+
+@pytest.mark.parametrize(
+    ("roll", "pitch", "yaw"),
+    [(30.0, 0.0, 0.0), (0.0, 40.0, 0.0), (0.0, 0.0, 50.0), (10.0, -20.0, 75.0)],
+)
+def test_mount_rotation_is_roll_pitch_yaw_about_the_fixed_axes(roll, pitch, yaw) -> None:
+    """Rule (mount_rotation): Rz(yaw) @ Ry(pitch) @ Rx(roll), right-handed: the extrinsic
+    x-y-z Euler rotation (scipy's from_euler("xyz"), as nalgebra's from_euler_angles)."""
+    from scipy.spatial.transform import Rotation
+
+    from nimscore.survey.depth import mount_rotation
+    from nimscore.survey.plan import Mount
+
+    want = Rotation.from_euler("xyz", [roll, pitch, yaw], degrees=True).as_matrix()
+    got = mount_rotation(Mount(roll_deg=roll, pitch_deg=pitch, yaw_deg=yaw))
+    assert np.allclose(got, want, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("mount", "factor"),
+    [
+        ({}, 1.0),  # straight down: the range itself, exactly
+        ({"yaw_deg": 40.0}, 1.0),  # turned about the vertical: still straight down
+        ({"roll_deg": 30.0}, math.cos(math.radians(30.0))),
+        ({"pitch_deg": 30.0}, math.cos(math.radians(30.0))),
+        ({"roll_deg": 20.0, "pitch_deg": 30.0},
+         math.cos(math.radians(20.0)) * math.cos(math.radians(30.0))),
+    ],
+)  # fmt: skip
+def test_down_range_counts_the_vertical_component_of_a_tilted_beam(mount, factor) -> None:
+    """Rule (depth_from_pings): down_m is the echo core's range (times c / 1500) times the
+    vertical component of the down beam after the mount's rotation: exactly the range on
+    an identity mount or one turned about the vertical, cos(tilt) tilted by roll or
+    pitch, cos(roll) cos(pitch) by both."""
+    from nimscore.survey.depth import depth_from_pings, estimate
+    from nimscore.survey.plan import Mount
+
+    down = _echo_pings(3, 0)
+    r, _ = estimate(down, 10)
+    s = depth_from_pings(x_m=0.0, payload_z_m=0.5, down=(down, 10), mount=Mount(**mount))
+    if not mount:
+        assert s.down_m == r and s.depth_m == 0.5 + r
+    assert s.down_m == pytest.approx(r * factor, rel=1e-12)
+
+
+@pytest.mark.parametrize(("train", "bed"), [(0, True), (60, True), (-60, True), (120, True),
+                                            (63, False), (90, False), (117, False)])  # fmt: skip
+def test_a_beam_within_60_degrees_of_vertical_is_ranged_for_the_bed(train: int, bed: bool) -> None:
+    """Rule (ping_params): a scanning head's beam within 60 deg of vertical (inclusive:
+    cos 60 deg is 0.5 to within rounding, 0.49999999999999994 here) takes the bed's
+    definition (the defaults, {}); one further sideways keeps the first target's."""
+    from nimscore.survey.depth import ping_params
+
+    assert (ping_params(0x10, train) == {}) is bed
+
+
+def _up_pings(*starts: int) -> np.ndarray:
+    """Up pings at the 5 m setting, one return (3 samples of 200) per ping at each start."""
+    echo = np.zeros((len(starts), 500), np.uint8)
+    for i, k in enumerate(starts):
+        echo[i, k : k + 3] = 200
+    return echo
+
+
+def test_up_range_is_used_within_half_a_metre_of_the_encoder_depth_only() -> None:
+    """Rule (depth_from_pings): up + down needs the up range >= clearance_m (at it
+    counts) AND less than 0.5 m from the transducer's encoder depth (0.5 m off does not
+    count); the sample's confidence is then the lesser of the two ranges'."""
+    from nimscore.survey.depth import depth_from_pings, estimate
+
+    up = _up_pings(30, 30, 30)
+    u, _ = estimate(up, 5)
+    kw: dict[str, Any] = {"x_m": 0.0, "down": (_echo_pings(3, 0), 10), "up": (up, 5)}
+    at_clearance = depth_from_pings(payload_z_m=u, clearance_m=u, **kw)
+    assert at_clearance.method == "up+down" and at_clearance.up_m == u
+    off = u + 0.5
+    assert abs(u - off) == 0.5  # exactly half a metre, in floats too
+    assert depth_from_pings(payload_z_m=off, clearance_m=0.1, **kw).method == "encoder+down"
+    just = depth_from_pings(payload_z_m=u + 0.49, clearance_m=0.1, **kw)
+    assert just.method == "up+down" and just.depth_m == pytest.approx(u + just.down_m)
+    far = depth_from_pings(payload_z_m=u + 1.0, clearance_m=0.1, **kw)
+    assert far.method == "encoder+down" and far.depth_m == pytest.approx(u + 1.0 + far.down_m)
+    # the up pings disagree (confidence 0.5), the down ones do not (1.0): the lesser
+    mixed = _up_pings(30, 30, 40, 50)
+    _, uc = estimate(mixed, 5)
+    _, dc = estimate(_echo_pings(3, 0), 10)
+    assert uc < dc
+    s = depth_from_pings(x_m=0.0, payload_z_m=0.3, down=(_echo_pings(3, 0), 10), up=(mixed, 5),
+                         clearance_m=0.1)  # fmt: skip
+    assert s.method == "up+down" and s.confidence == uc
+
+
+def test_given_up_position_has_no_range_and_no_confidence() -> None:
+    """Rule: most down pings no bottom: depth and down_m NaN, confidence 0
+    (docs/field-survey.md), no_bottom the reason; one ping alone counts too."""
+    from nimscore.survey.depth import depth_from_pings, no_bottom_reason
+
+    assert no_bottom_reason(_echo_pings(0, 1), 10) == "no-echo"
+    assert no_bottom_reason(_echo_pings(1, 0), 10) == ""
+    s = depth_from_pings(x_m=0.0, payload_z_m=0.5, down=(_echo_pings(1, 2), 10))
+    assert s.no_bottom == "no-echo" and s.confidence == 0.0
+    assert math.isnan(s.depth_m) and math.isnan(s.down_m)
+
+
+@pytest.mark.parametrize(
+    ("down", "head", "want"),
+    [
+        (1.0, 0.5, 10),  # 3 D + 2 h = 4 m, with the margin 5.5 m
+        (2.0, 0.2, 10),  # 6.4 m: 8.6 m
+        (1.0, -0.5, 5),  # a head above the surface counts as at it: 3 m: 4.2 m
+        (0.0, 0.5, None),  # no range to the bed: no multiple to aim at
+        (-1.0, 0.5, None),
+        (1.0, math.nan, None),  # the head's depth not known
+        (math.inf, 0.5, None),
+    ],
+)
+def test_sediment_setting_needs_a_known_bed_range_and_head_depth(down, head, want) -> None:
+    """Rule (sediment_setting): the setting sediment_range_m picks for the water depth
+    D + h and the head depth h (h at least 0), D the range to the bed; None when D is not
+    a positive finite range or h is not finite."""
+    from nimscore.survey.depth import sediment_setting
+
+    assert sediment_setting(down, head) == want
+
+
+def test_no_bottom_summary_gives_given_up_positions_to_the_millimetre() -> None:
+    """Rule (no_bottom_summary): given_up_x_m lists the x of each position given up,
+    rounded to the millimetre; down_pings counts every down ping of every set."""
+    from nimscore.survey.depth import PositionPings, depth_from_pings, no_bottom_summary
+
+    none, bed = _echo_pings(0, 3), _echo_pings(3, 0)
+    pps = [PositionPings(down=(none, 10), earlier_down=((none, 5),)), PositionPings(down=(bed, 10))]
+    samples = [depth_from_pings(x_m=x, payload_z_m=0.5, down=pp.down)
+               for x, pp in zip((1.23456, 2.0), pps, strict=True)]  # fmt: skip
+    d = no_bottom_summary(samples, pps)
+    assert d["given_up_x_m"] == [1.235] and d["given_up_no_bottom"] == 1
+    assert d["down_pings"] == 9 and d["no_bottom_pings"]["no-echo"] == 6
+    assert d["longer_range_positions"] == 0 and d["longer_range"] == []
+
+
+# -- the survey's raw log: what a row holds, what a folder may look like -------------------
+
+
+def test_logged_ping_reads_back_every_column_of_its_row_and_record(tmp_path: Any) -> None:
+    """Rule (RawLog.add, read_rawlog): each pings.csv cell comes back as it was logged
+    (index, UTC time with microseconds, position, x, z, train, purpose, scan, range), the
+    echo, head and start gain from the raw.852 record; scan 0 when not given; the
+    record's time is the row's to the hundredth of a second."""
+    import datetime as dt
+
+    from nimscore.devices.sonar852 import SonarSettings, encode_reply
+    from nimscore.survey.rawlog import RawLog, read_rawlog, utc_iso
+
+    t = dt.datetime(2026, 3, 4, 5, 6, 7, 987654, tzinfo=dt.timezone.utc)
+    echo = (np.arange(500) % 100).astype(np.uint8)
+    with RawLog(tmp_path / "a" / "b", sound_speed_m_s=1480.0) as raw:  # parents made
+        for i, (purpose, scan, train) in enumerate([("up", None, 180), ("scan", 2, 30)]):
+            kw = {} if scan is None else {"scan": scan}
+            raw.add(
+                encode_reply(echo), purpose=purpose, position=3 + i, x_m=1.25 + i, z_m=0.75,
+                train_deg=train, range_m=20, settings=SonarSettings(start_gain_db=24), utc=t,
+                **kw,
+            )  # fmt: skip
+    up, scan = read_rawlog(tmp_path / "a" / "b")
+    assert (up.index, up.time_utc, up.position, up.x_m, up.z_m, up.train_deg) == (
+        0, utc_iso(t), 3, 1.25, 0.75, 180
+    )  # fmt: skip
+    assert (up.purpose, up.scan, up.range_m, up.start_gain_db) == ("up", 0, 20, 24)
+    assert (scan.index, scan.position, scan.x_m, scan.train_deg, scan.scan) == (1, 4, 2.25, 30, 2)
+    assert np.array_equal(up.echo, echo) and up.head_id == 0x10
+    assert up.sound_velocity_m_s == 1480.0 and up.time_utc.endswith(".987654+00:00")
+
+
+def test_a_new_raw_log_starts_afresh_and_an_appended_one_continues(tmp_path: Any) -> None:
+    """Rule (RawLog): append=False (the default) starts raw.852 and pings.csv afresh; append
+    continues them (the next index after the records there), and writes the header
+    only where pings.csv is missing or empty (a survey stopped before it)."""
+    from nimscore.devices.sonar852 import encode_reply
+    from nimscore.survey.rawlog import PINGS_HEADER, PINGS_NAME, RawLog, read_rawlog
+
+    frame = encode_reply(np.zeros(500, np.uint8))
+    kw: dict[str, Any] = {"purpose": "down", "x_m": 0.0, "z_m": 0.5, "train_deg": 0,
+                          "range_m": 10, "settings": None}  # fmt: skip
+    for append in (False, True):  # an empty folder: both write the header
+        folder = tmp_path / str(append)
+        with RawLog(folder, sound_speed_m_s=1500.0, append=append) as raw:
+            assert raw.add(frame, position=0, **kw) == 0
+        assert (folder / PINGS_NAME).read_text().split("\n")[0] == PINGS_HEADER
+    folder = rawlog_folder(tmp_path / "log", 2)
+    with RawLog(folder, sound_speed_m_s=1500.0, append=True) as raw:
+        assert raw.add(frame, position=2, **kw) == 2
+    assert [p.position for p in read_rawlog(folder)] == [0, 1, 2]
+    with RawLog(folder, sound_speed_m_s=1500.0) as raw:
+        assert raw.add(frame, position=7, **kw) == 0
+    assert [p.position for p in read_rawlog(folder)] == [7]
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / PINGS_NAME).write_text("")  # stopped before the header
+    with RawLog(tmp_path / "empty", sound_speed_m_s=1500.0, append=True) as raw:
+        raw.add(frame, position=0, **kw)
+    assert [p.index for p in read_rawlog(tmp_path / "empty")] == [0]
+
+
+def test_raw_log_closes_only_its_own_file(tmp_path: Any) -> None:
+    """Rule (RawLog.close): closing twice, or after a constructor that failed before
+    pings.csv was open, closes nothing else (the process's stdout stays open)."""
+    from nimscore.survey.rawlog import RAW_NAME, RawLog
+
+    raw = RawLog(tmp_path / "ok", sound_speed_m_s=1500.0)
+    raw.close()
+    raw.close()
+    (tmp_path / "bad" / RAW_NAME).mkdir(parents=True)  # raw.852 cannot be opened
+    with pytest.raises(InputError):
+        RawLog(tmp_path / "bad", sound_speed_m_s=1500.0)
+    os.fstat(1)  # still open
+
+
+@pytest.mark.parametrize(
+    ("row", "cell", "message"),
+    [
+        (1, {2: "-2"}, "line 3: position -2 or scan 0 below its least"),
+        (1, {2: "-1"}, None),  # -1: the probe
+        (1, {7: "-1"}, "line 3: position 1 or scan -1 below its least"),
+        (2, {3: "nan"}, "line 4: x_m 'nan' does not read"),
+        (1, {6: "up"}, "line 3: purpose, position, scan 'up 1 0' but the record's are 'down 1 0'"),
+        (1, {1: "2026-01-01T12:00:01.5+00:00"}, "line 3: time_utc"),
+    ],
+)
+def test_each_row_is_read_and_checked_against_its_record(
+    tmp_path: Any, row: int, cell: dict[int, str], message: str | None
+) -> None:
+    """Rule (read_rawlog): position >= -1 and scan >= 0; a cell that does not read (a float
+    not finite) or a row that its record contradicts (time to the hundredth, purpose,
+    position, scan) is refused naming its line (the header is line 1)."""
+    from nimscore.survey.rawlog import PINGS_NAME, read_rawlog
+
+    folder = rawlog_folder(tmp_path, 3)
+    path = folder / PINGS_NAME
+    lines = path.read_text().split("\n")
+    f = lines[1 + row].split(",")
+    for k, v in cell.items():
+        f[k] = v
+    lines[1 + row] = ",".join(f)
+    path.write_text("\n".join(lines))
+    if message is None:
+        with pytest.raises(FormatError, match="'down -1 0' but the record's are 'down 1 0'"):
+            read_rawlog(folder)
+        return
+    with pytest.raises(FormatError, match=re.escape(message)):
+        read_rawlog(folder)
+
+
+def test_pings_csv_must_be_there_with_its_header_and_utf8(tmp_path: Any) -> None:
+    """Rule (read_rawlog): with records in raw.852, pings.csv must exist, not be empty,
+    start with its header and be UTF-8 (an error names the line of the first bad byte);
+    a last row cut short is dropped, also when its newline got out."""
+    from nimscore.survey.rawlog import PINGS_NAME, read_rawlog
+
+    folder = rawlog_folder(tmp_path, 3)
+    path = folder / PINGS_NAME
+    good = path.read_bytes()
+    lines = good.split(b"\n")
+    path.write_bytes(b"\n".join([*lines[:3], lines[3][:20], b""]))  # the short row, then \n
+    assert [p.index for p in read_rawlog(folder)] == [0, 1]
+    path.write_bytes(b"\n".join([lines[0], lines[1], lines[2] + b"\xff", lines[3], b""]))
+    with pytest.raises(FormatError, match="line 3: not UTF-8"):
+        read_rawlog(folder)
+    path.write_bytes(b"x" + good)
+    with pytest.raises(FormatError, match=r"line 1: not a survey pings\.csv"):
+        read_rawlog(folder)
+    path.write_bytes(b"x")
+    with pytest.raises(FormatError, match=r"line 1: not a survey pings\.csv"):
+        read_rawlog(folder)
+    path.write_bytes(b"")
+    with pytest.raises(FormatError, match="missing"):
+        read_rawlog(folder)
+    path.unlink()
+    with pytest.raises(FormatError, match="missing"):
+        read_rawlog(folder)
+
+
+def test_a_partial_last_record_is_dropped_with_its_row(tmp_path: Any) -> None:
+    """Rule (read_rawlog): a last raw.852 record cut short by a crash is dropped (and its
+    row, the one extra); a raw.852 shorter than one shot holds no ping."""
+    from nimscore.survey.rawlog import RAW_NAME, read_rawlog
+
+    folder = rawlog_folder(tmp_path, 3)
+    raw = folder / RAW_NAME
+    data = raw.read_bytes()
+    raw.write_bytes(data[:-10])
+    assert [p.index for p in read_rawlog(folder)] == [0, 1]
+    shot = len(data) // 3
+    raw.write_bytes(data[: shot - 1])
+    with pytest.raises(FormatError, match=r"3 rows but raw\.852 0 records"):
+        read_rawlog(folder)
+    raw.write_bytes(data[:shot])
+    with pytest.raises(FormatError, match=r"3 rows but raw\.852 1 records"):
+        read_rawlog(folder)
+
+
+def test_truncate_rawlog_keeps_the_first_pings_and_the_cut_part(tmp_path: Any) -> None:
+    """Rule (truncate_rawlog): raw.852 and pings.csv cut back to their first `keep` pings;
+    the cut records and rows go to raw.852.cut-N and pings.csv.cut-N (under the header),
+    N the first number free for both, starting at 1; nothing cut, no files."""
+    from nimscore.survey.rawlog import (
+        PINGS_HEADER,
+        PINGS_NAME,
+        RAW_NAME,
+        read_rawlog,
+        truncate_rawlog,
+    )
+
+    folder = rawlog_folder(tmp_path, 4)
+    raw, csv = folder / RAW_NAME, folder / PINGS_NAME
+    data, rows = raw.read_bytes(), csv.read_text().split("\n")[1:-1]
+    shot = len(data) // 4
+    assert truncate_rawlog(folder, 4) == []
+    kept = truncate_rawlog(folder, 3)
+    assert [p.name for p in kept] == ["raw.852.cut-1", "pings.csv.cut-1"]
+    assert kept[0].read_bytes() == data[3 * shot :]
+    assert kept[1].read_text() == "\n".join([PINGS_HEADER, rows[3]]) + "\n"
+    assert [p.index for p in read_rawlog(folder)] == [0, 1, 2]
+    (folder / "pings.csv.cut-2").write_text("someone's")  # 2 is taken: the next is 3
+    kept = truncate_rawlog(folder, 1)
+    assert [p.name for p in kept] == ["raw.852.cut-3", "pings.csv.cut-3"]
+    assert kept[0].read_bytes() == data[shot : 3 * shot]
+    assert raw.read_bytes() == data[:shot] and csv.read_text().split("\n")[1:] == [rows[0], ""]
+    # a row whose record never got out: only the row is cut
+    csv.write_text("\n".join([PINGS_HEADER, *rows[:2]]) + "\n")
+    kept = truncate_rawlog(folder, 1)
+    assert kept[0].read_bytes() == b"" and kept[1].read_text().split("\n")[1] == rows[1]
+    assert truncate_rawlog(folder, 0)[0].read_bytes() == data[:shot]
+    assert raw.read_bytes() == b"" and csv.read_text() == PINGS_HEADER + "\n"
+
+
+def test_truncate_rawlog_of_a_survey_stopped_before_its_first_shot(tmp_path: Any) -> None:
+    """Rule (truncate_rawlog): a raw.852 shorter than a shot header and a pings.csv missing
+    (or without its header) are cut to nothing: raw.852 empty, pings.csv the header."""
+    from nimscore.survey.rawlog import PINGS_HEADER, PINGS_NAME, RAW_NAME, truncate_rawlog
+
+    (tmp_path / RAW_NAME).write_bytes(b"\x01\x02\x03")
+    kept = truncate_rawlog(tmp_path, 2)
+    assert kept[0].read_bytes() == b"\x01\x02\x03" and kept[1].read_text() == PINGS_HEADER + "\n"
+    assert (tmp_path / RAW_NAME).read_bytes() == b""
+    assert (tmp_path / PINGS_NAME).read_text() == PINGS_HEADER + "\n"

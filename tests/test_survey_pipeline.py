@@ -376,3 +376,286 @@ def test_mount_offset_changes_the_encoder_depth():
     assert raised.x_m == pytest.approx(1.3)
     slow = depth_from_pings(x_m=1.0, payload_z_m=0.5, down=(echo, 10), scale=0.96)
     assert slow.down_m == pytest.approx(plain.down_m * 0.96)
+
+
+# -- the depth profiler on a scripted head ----------------------------------------------
+
+
+class _ScriptedHead:
+    """The platform and the head simulators (real file interface, real 852 protocol over a
+    pty) over a flat world the test writes: the bed ``bed_m`` below the surface (a
+    callable of x), a 3-sample return at the bed's range down and at the surface's
+    range up, nothing beyond the range setting (a bed out of reach is no echo)."""
+
+    def __init__(
+        self, folder: Path, bed_m, *, head_id: int = 0x10, oz: float = 0.0, level: int = 120
+    ) -> None:
+        from nimscore.sim.nims import SimulatedNims
+        from nimscore.sim.sonar852 import SimulatedSonar852
+
+        self.bed_m, self.oz, self.level = bed_m, oz, level
+        self.folder = folder
+        self.nims_sim = SimulatedNims(folder, time_scale=200.0, rate_hz=100.0)
+        self.sonar_sim = SimulatedSonar852(echo_source=self._echo, timing=0, head_id=head_id)
+
+    def _echo(self, settings, angle_deg):
+        x, z = self.nims_sim.true_position()
+        z -= self.oz  # the transducer, oz above the payload's reference
+        r = z if abs(angle_deg) > 90 else self.bed_m(x) - z
+        echo = np.zeros(settings.data_points, np.uint8)
+        k = round(r / settings.range_m * settings.data_points)
+        if 0 <= k < settings.data_points - 3:
+            echo[k : k + 3] = self.level
+        return echo, 0
+
+    def __enter__(self):
+        from nimscore.devices.nims import NimsController
+        from nimscore.devices.sonar852 import Sonar852
+
+        self.nims_sim.start()
+        self.sonar_sim.start()
+        self.nims = NimsController(self.folder)
+        self.sonar = Sonar852(self.sonar_sim.url, timeout=1.0, retries=2)
+        return self
+
+    def __exit__(self, *exc):
+        self.sonar.close()
+        self.sonar_sim.stop()
+        self.nims_sim.stop()
+
+    def profiler(self, **kw):
+        from nimscore.survey.depth import DepthProfiler
+
+        self.log: list[tuple[str, int, int, float]] = []  # purpose, train, range, z
+        self.records: list = []
+
+        def on_ping(rec, purpose, x, z):
+            self.records.append(rec)
+            self.log.append((purpose, rec.request.train_deg, rec.request.settings.range_m, z))
+
+        kw.setdefault("pings", 3)
+        return DepthProfiler(self.nims, self.sonar, on_ping=on_ping, **kw)
+
+    def settings_of(self, purpose: str) -> list[int]:
+        return [r for p, _, r, _ in self.log if p == purpose]
+
+
+def test_profiler_pings_again_at_longer_settings_until_the_bed_is_seen(tmp_path):
+    """Rule (measure): no bed within the setting (no echo at all: the bed beyond it) is
+    pinged again at the next longer setting until a bed is seen; the position then
+    remembers the setting it started at (widened_from) and the sets before (earlier_down).
+    A 12 m bed from a 1 m first guess: the payload stays at the surface (0.1 m), the first
+    setting holds 1.25 * 0.9 + 0.5 m: 5 m; then 10 m (11.9 m is beyond), then 20 m."""
+    with _ScriptedHead(tmp_path, lambda x: 12.0) as head:
+        prof = head.profiler(start_m=0.0, stop_m=0.0, first_guess_m=1.0)
+        (s,) = prof.run()
+    assert head.settings_of("down") == [5] * 3 + [10] * 3 + [20] * 3
+    assert head.settings_of("up") == []  # the payload at the surface: no up range
+    pp = prof.pings_at[-1]
+    assert pp.widened_from == 5 and pp.down[1] == 20
+    assert [r for _, r in pp.earlier_down] == [5, 10]
+    assert s.method == "encoder+down" and s.no_bottom == ""
+    assert s.depth_m == pytest.approx(12.0, abs=0.1)
+
+
+def test_profiler_gives_up_after_the_longest_setting(tmp_path):
+    """Rule: the widening stops at the 852's longest setting, 50 m: a bed beyond it is
+    given up there (depth NaN, no_bottom the reason, confidence 0), never pinged at a
+    setting that does not exist."""
+    with _ScriptedHead(tmp_path, lambda x: 80.0) as head:
+        prof = head.profiler(start_m=0.0, stop_m=0.0)
+        (s,) = prof.run()
+    assert head.settings_of("down") == [r for r in (5, 10, 20, 30, 40, 50) for _ in range(3)]
+    assert s.no_bottom == "no-echo" and math.isnan(s.depth_m) and s.confidence == 0.0
+    assert prof.pings_at[-1].widened_from == 5
+
+
+def test_profiler_keeps_a_fixed_range_setting(tmp_path):
+    """Rule: with a fixed range_m every ping is at that setting: a bed beyond it is given
+    up there, not looked for at longer ones."""
+    with _ScriptedHead(tmp_path, lambda x: 12.0) as head:
+        prof = head.profiler(start_m=0.0, stop_m=0.0, range_m=5)
+        (s,) = prof.run()
+    assert head.settings_of("down") == [5] * 3
+    assert s.no_bottom == "no-echo" and prof.pings_at[-1].widened_from is None
+
+
+def test_profiler_takes_a_bed_in_the_last_tenth_of_the_setting_for_one_cut_off(tmp_path):
+    """Rule (_no_bed): a down range beyond NEAR_END_SHARE (0.9) of the setting may be a bed
+    cut off: pinged again at the next setting. A bed 4.7 m below the head at the 5 m
+    setting (0.94 of it) is measured at 10 m; at 4.3 m (0.86) it is kept at 5 m."""
+    with _ScriptedHead(tmp_path, lambda x: 4.8 if x < 0.5 else 4.4) as head:
+        prof = head.profiler()
+        far, near = prof.measure(0.0, 1.0), prof.measure(1.0, 1.0)  # both from the surface
+    downs = head.settings_of("down")
+    assert downs == [5] * 3 + [10] * 3 + [5] * 3
+    assert far.depth_m == pytest.approx(4.8, abs=0.05)
+    assert near.depth_m == pytest.approx(4.4, abs=0.05)
+    assert [pp.widened_from for pp in prof.pings_at] == [5, None]
+
+
+def test_profiler_measures_again_from_the_surface_when_the_bed_is_too_close_below(tmp_path):
+    """Rule (measure): from half the expected depth, a down range closer than clearance_m
+    (or none) sends the payload up to shallow_z_m to ping again there (no up range from
+    the surface); a clear range keeps it where it is and adds the up range.
+
+    Expected 4 m puts the payload at 2 m: a 2.2 m bed is 0.2 m below it, inside the 0.4 m
+    clearance: measured again from 0.1 m. A 4 m bed there is clear: up + down at 2 m."""
+    with _ScriptedHead(tmp_path, lambda x: 2.2 if x < 0.5 else 4.0) as head:
+        prof = head.profiler()
+        close = prof.measure(0.0, 4.0)
+        first = list(head.log)
+        clear = prof.measure(1.0, 4.0)
+    assert [(p, z) for p, _, _, z in first] == [("down", pytest.approx(2.0, abs=0.01))] * 3 + [
+        ("down", pytest.approx(0.1, abs=0.01))
+    ] * 3
+    assert close.method == "encoder+down" and close.depth_m == pytest.approx(2.2, abs=0.05)
+    assert len(prof.pings_at[0].earlier_down) == 1 and prof.pings_at[0].up is None
+    later = head.log[len(first) :]
+    assert [(p, t) for p, t, _, _ in later] == [("down", 0)] * 3 + [("up", 180)] * 3
+    assert clear.method == "up+down" and clear.payload_z_m == pytest.approx(2.0, abs=0.01)
+    assert clear.depth_m == pytest.approx(4.0, abs=0.05) and prof.pings_at[1].earlier_down == ()
+
+
+def test_profiler_range_settings_follow_the_expected_ranges_from_the_transducer(tmp_path):
+    """Rule: the down pings' setting holds the expected range below the transducer
+    (expected - payload z + the mount's z offset, the transducer above the payload's
+    reference), the up pings' the range above it (payload z - offset), each by
+    choose_setting. Expected 7 m, payload at 3 m (MAX_PAYLOAD_Z_M), transducer 0.6 m
+    above it (at 2.4 m): down 4.6 m needs 6.25 m: 10 m; up 2.4 m needs 3.5 m: 5 m.
+    The transducer 1 m below the reference (at 4 m): down 3 m needs 4.25 m: 5 m; up 4 m
+    needs 5.5 m: 10 m."""
+    got = {}
+    for oz in (0.6, -1.0):
+        with _ScriptedHead(tmp_path / str(oz), lambda x: 7.0, oz=oz) as head:
+            prof = head.profiler(mount=Mount(offset_m=(0.0, 0.0, oz)))
+            s = prof.measure(0.0, 7.0)
+            got[oz] = (head.settings_of("down")[0], head.settings_of("up")[0], s)
+    assert got[0.6][:2] == (10, 5) and got[-1.0][:2] == (5, 10)
+    for oz, (_, _, s) in got.items():
+        assert s.method == "up+down" and s.depth_m == pytest.approx(7.0, abs=0.05), oz
+
+
+def _gains(head, purpose):
+    pairs = zip(head.log, head.records, strict=True)
+    return [rec.request.settings.start_gain_db for (p, *_), rec in pairs if p == purpose]
+
+
+@pytest.mark.parametrize(("level", "gains"), [(120, [30]), (127, [30, 24, 18, 12])])
+def test_profiler_retakes_clipped_sediment_pings_at_most_max_retakes_times(tmp_path, level, gains):
+    """Rule (_sediment_pings): sediment_pings extra down pings (their own count, not
+    pings) at sediment_setting's range, after the depth; retaken at a lower gain
+    (retake_gain: 6 dB less) while they clip, at most MAX_RETAKES (3) times: from 30 dB,
+    30, 24, 18, 12. The position keeps the last set and its gain. A bed 4 m down from
+    2 m: sediment_setting(2, 2) is 20 m. The clock: the survey's, stepping 1 per call:
+    the sediment pings took 1 tick."""
+    import itertools
+
+    from nimscore.devices.sonar852 import SonarSettings
+
+    with _ScriptedHead(tmp_path, lambda x: 4.0, level=level) as head:
+        prof = head.profiler(
+            sediment_pings=1, settings=SonarSettings(start_gain_db=30),
+            clock=itertools.count().__next__,
+        )  # fmt: skip
+        prof.measure(0.0, 4.0)
+    assert head.settings_of("sediment") == [20] * len(gains)
+    assert _gains(head, "sediment") == gains and set(_gains(head, "down")) == {30}
+    pp = prof.pings_at[-1]
+    assert pp.sediment is not None and pp.sediment[1] == 20 and len(pp.sediment[0]) == 1
+    assert pp.sediment_gain_db == gains[-1]
+    assert prof.sediment_s == 1.0
+
+
+def test_profiler_keeps_a_fixed_sediment_gain(tmp_path):
+    """Rule: a given sediment_gain_db is used as it is (a calibrated site): clipped
+    sediment pings are not retaken; sediment_pings 0 takes none, and without a clock
+    sediment_s stays 0."""
+    with _ScriptedHead(tmp_path, lambda x: 4.0, level=127) as head:
+        prof = head.profiler(sediment_pings=2, sediment_gain_db=20)
+        prof.measure(0.0, 4.0)
+        assert _gains(head, "sediment") == [20, 20] and prof.pings_at[-1].sediment_gain_db == 20
+        assert set(_gains(head, "down")) == {12}  # the settings' own gain
+        none = head.profiler()
+        none.measure(1.0, 4.0)
+    assert none.sediment_pings == 0 and none.pings_at[-1].sediment is None
+    assert [p for p, *_ in head.log] == ["down"] * 3 + ["up"] * 3
+    assert prof.sediment_s == none.sediment_s == 0.0
+
+
+def test_profiler_times_a_position_from_its_first_ping_to_its_last_reply(tmp_path, caplog):
+    """Rule: DepthSample.t_start is the monotonic time the position's first ping was
+    sent, t_end the time its last reply (the up pings' here) came back; a platform that
+    held still during the pings gives no 'platform moved' warning, one that moved (here:
+    sent 0.5 m on by the last ping's callback) does."""
+    with _ScriptedHead(tmp_path, lambda x: 4.0) as head:
+        prof = head.profiler()
+        with caplog.at_level("WARNING", logger="nimscore.survey.depth"):
+            s = prof.measure(0.0, 4.0)
+        assert "platform moved" not in caplog.text
+        assert s.t_start == head.records[0].sent and s.t_end == head.records[-1].received
+        assert s.t_start < s.t_end and len(head.records) == 6
+        pushed = head.profiler()
+        pushed.on_ping = lambda rec, p, x, z: p == "up" and head.nims.move_to(x + 0.5, z)
+        with caplog.at_level("WARNING", logger="nimscore.survey.depth"):
+            pushed.measure(1.0, 4.0)
+    assert "platform moved 0.50 m during the pings at x=1.00" in caplog.text
+
+
+def test_profiler_refuses_an_empty_transect_and_lists_its_positions(tmp_path):
+    """Rule (DepthProfiler): positions start_m, start_m + spacing_m, ... <= stop_m (the
+    stop included); spacing_m > 0 and finite, stop_m >= start_m, pings >= 1. The
+    defaults: the seed's 70 m transect every 2 m, 5 pings (the plan's), a 1 m first guess,
+    no sediment pings, up pings, no sound-speed correction."""
+    from nimscore.devices.nims import NimsController
+    from nimscore.devices.sonar852 import Sonar852, SonarSettings
+    from nimscore.survey.depth import DepthProfiler
+    from nimscore.survey.loop import Pinger
+    from nimscore.survey.plan import SurveyPlan
+
+    nims = NimsController(tmp_path)
+    with Sonar852("loop://") as sonar:
+        d = DepthProfiler(nims, sonar)
+        assert d.positions.tolist() == [2.0 * i for i in range(36)]
+        plan = SurveyPlan(positions_m=(0.0,))
+        assert (d.pings, d.first_guess_m) == (plan.pings, plan.first_guess_m) == (5, 1.0)
+        assert (d.sediment_pings, d.scale, d.up_pings, d.range_m) == (0, 1.0, True, None)
+        assert d.expected_at([]) == 1.0 and d.sediment_s == 0.0
+        for bad in ({"spacing_m": 0.0}, {"spacing_m": -1.0}, {"spacing_m": math.inf},
+                    {"stop_m": -0.1}, {"pings": 0}):  # fmt: skip
+            with pytest.raises(InputError):
+                DepthProfiler(nims, sonar, **bad)
+        one = DepthProfiler(nims, sonar, start_m=3.0, stop_m=3.0, spacing_m=0.5, pings=1)
+        assert one.positions.tolist() == [3.0] and one.pings == 1
+        assert DepthProfiler(nims, sonar, stop_m=1.0, spacing_m=0.5).positions.tolist() == [
+            0.0, 0.5, 1.0
+        ]  # fmt: skip
+        st, mount, pinger = SonarSettings(start_gain_db=20), Mount(yaw_deg=5.0), Pinger(sonar)
+        given = DepthProfiler(nims, sonar, settings=st, mount=mount, pinger=pinger)
+        assert given.settings is st and given.mount is mount and given.pinger is pinger
+
+
+@pytest.mark.parametrize(
+    ("known", "want"),
+    [
+        ([], 1.5),  # the first guess
+        ([2.0], 2.0),  # the one depth known
+        ([2.0, 3.0], 4.0),  # falling 1 m: 1 m more
+        ([2.0, 2.5], 3.0),  # falling 0.5 m: 0.5 m more
+        ([3.0, 2.5], 1.5),  # rising 0.5 m: twice that, 1 m less
+        ([3.0, 2.0], 0.2),  # rising 1 m: 2 m less would be 0: at least 0.2 m
+        ([1.0, 2.0, 3.0], 4.0),  # the last two count
+        ([5.0, 2.0, 2.0], 2.0),  # level
+    ],
+)
+def test_expected_depth_extrapolates_the_last_two_depths(tmp_path, known, want):
+    """Rule (expected_at): the expected depth extrapolates the last two measured depths:
+    the last fall again, or twice the last rise (a steep bank rises faster still), and at
+    least 0.2 m; one depth: that one; none: first_guess_m."""
+    from nimscore.devices.nims import NimsController
+    from nimscore.devices.sonar852 import Sonar852
+    from nimscore.survey.depth import DepthProfiler
+
+    with Sonar852("loop://") as sonar:
+        d = DepthProfiler(NimsController(tmp_path), sonar, first_guess_m=1.5)
+        assert d.expected_at(known) == pytest.approx(want, abs=1e-12)
