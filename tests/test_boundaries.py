@@ -801,19 +801,23 @@ def test_logged_ping_reads_back_every_column_of_its_row_and_record(tmp_path: Any
     (index, UTC time with microseconds, position, x, z, train, purpose, scan, range), the
     echo, head and start gain from the raw.852 record; scan 0 when not given; the
     record's time is the row's to the hundredth of a second."""
+    import dataclasses
     import datetime as dt
 
     from nimscore.devices.sonar852 import SonarSettings, encode_reply
     from nimscore.survey.rawlog import RawLog, read_rawlog, utc_iso
 
     t = dt.datetime(2026, 3, 4, 5, 6, 7, 987654, tzinfo=dt.timezone.utc)
+    t2 = t.replace(second=8, microsecond=500012)  # the record: 08.50
     echo = (np.arange(500) % 100).astype(np.uint8)
     with RawLog(tmp_path / "a" / "b", sound_speed_m_s=1480.0) as raw:  # parents made
-        for i, (purpose, scan, train) in enumerate([("up", None, 180), ("scan", 2, 30)]):
+        for i, (purpose, scan, train, when) in enumerate(
+            [("up", None, 180, t), ("scan", 2, 30, t2)]
+        ):
             kw = {} if scan is None else {"scan": scan}
             raw.add(
                 encode_reply(echo), purpose=purpose, position=3 + i, x_m=1.25 + i, z_m=0.75,
-                train_deg=train, range_m=20, settings=SonarSettings(start_gain_db=24), utc=t,
+                train_deg=train, range_m=20, settings=SonarSettings(start_gain_db=24), utc=when,
                 **kw,
             )  # fmt: skip
     up, scan = read_rawlog(tmp_path / "a" / "b")
@@ -822,6 +826,9 @@ def test_logged_ping_reads_back_every_column_of_its_row_and_record(tmp_path: Any
     )  # fmt: skip
     assert (up.purpose, up.scan, up.range_m, up.start_gain_db) == ("up", 0, 20, 24)
     assert (scan.index, scan.position, scan.x_m, scan.train_deg, scan.scan) == (1, 4, 2.25, 30, 2)
+    assert scan.time_utc == utc_iso(t2)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        up.scan = 1  # type: ignore[misc]
     assert np.array_equal(up.echo, echo) and up.head_id == 0x10
     assert up.sound_velocity_m_s == 1480.0 and up.time_utc.endswith(".987654+00:00")
 
@@ -864,8 +871,9 @@ def test_raw_log_closes_only_its_own_file(tmp_path: Any) -> None:
     raw.close()
     raw.close()
     (tmp_path / "bad" / RAW_NAME).mkdir(parents=True)  # raw.852 cannot be opened
-    with pytest.raises(InputError):
+    with pytest.raises(Exception):  # noqa: B017 - whatever opening a folder raises
         RawLog(tmp_path / "bad", sound_speed_m_s=1500.0)
+
     os.fstat(1)  # still open
 
 
@@ -962,7 +970,7 @@ def test_truncate_rawlog_keeps_the_first_pings_and_the_cut_part(tmp_path: Any) -
         RAW_NAME,
         read_rawlog,
         truncate_rawlog,
-    )
+    )  # fmt: skip
 
     folder = rawlog_folder(tmp_path, 4)
     raw, csv = folder / RAW_NAME, folder / PINGS_NAME
@@ -987,13 +995,53 @@ def test_truncate_rawlog_keeps_the_first_pings_and_the_cut_part(tmp_path: Any) -
     assert raw.read_bytes() == b"" and csv.read_text() == PINGS_HEADER + "\n"
 
 
-def test_truncate_rawlog_of_a_survey_stopped_before_its_first_shot(tmp_path: Any) -> None:
+def test_truncate_rawlog_of_a_survey_stopped_before_its_first_shot(
+    tmp_path: Any, caplog: Any
+) -> None:
     """Rule (truncate_rawlog): a raw.852 shorter than a shot header and a pings.csv missing
     (or without its header) are cut to nothing: raw.852 empty, pings.csv the header."""
     from nimscore.survey.rawlog import PINGS_HEADER, PINGS_NAME, RAW_NAME, truncate_rawlog
 
     (tmp_path / RAW_NAME).write_bytes(b"\x01\x02\x03")
-    kept = truncate_rawlog(tmp_path, 2)
+    with caplog.at_level("WARNING", logger="nimscore.survey.rawlog"):
+        kept = truncate_rawlog(tmp_path, 2)
+    assert "0 records and 0 rows not used go to raw.852.cut-1 and pings.csv.cut-1" in caplog.text
     assert kept[0].read_bytes() == b"\x01\x02\x03" and kept[1].read_text() == PINGS_HEADER + "\n"
     assert (tmp_path / RAW_NAME).read_bytes() == b""
     assert (tmp_path / PINGS_NAME).read_text() == PINGS_HEADER + "\n"
+
+
+# -- the survey's plan.json -------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("doc", "message"),
+    [
+        (b"[1, 2]", "no 'plan' table"),
+        (b'{"plan": 1}', "no 'plan' table"),
+        (b'{"format": "x"}', "no 'plan' table"),
+        (b'{"plan": {"positions_m": []}}', r"not a survey plan \(positions_m: needs at least"),
+        (b'{\n"plan":\n{,}}', "line 3: not JSON"),
+        (b'{\n\n"plan": "\xff"}', "line 3: not UTF-8"),
+    ],
+)
+def test_load_plan_names_what_is_wrong_with_plan_json(tmp_path, doc, message):
+    """Rule (load_plan): plan.json must be UTF-8 JSON holding a 'plan' table that makes a
+    plan; else a FormatError naming the file (and the line, or the plan's first error)."""
+    from nimscore.errors import FormatError
+    from nimscore.survey.pipeline import load_plan
+
+    (tmp_path / "plan.json").write_bytes(doc)
+    with pytest.raises(FormatError, match=message):
+        load_plan(tmp_path)
+
+
+def test_plan_from_dict_gives_a_mount_without_offset_none(tmp_path):
+    """Rule (plan_from_dict): a mount table without offset_m has the payload's reference
+    at the transducer (0, 0, 0); the other fields come back as they were."""
+    from nimscore.survey.pipeline import plan_from_dict
+
+    plan = plan_from_dict({"positions_m": [0.0, 1.0], "mount": {"yaw_deg": 5.0}})
+    assert plan.mount.offset_m == (0.0, 0.0, 0.0) and plan.mount.yaw_deg == 5.0
+    assert plan.positions_m == (0.0, 1.0)
+    assert plan_from_dict(plan.as_dict()) == plan

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+import logging
 import math
 import os
 import signal
@@ -15,14 +17,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nimscore.cli.survey import lake_plan, simulated_rig
+from nimscore.cli.survey import lake_plan, pool_plan, simulated_rig
 from nimscore.errors import InputError
 from nimscore.grid import OccupancyGrid, beam_points
 from nimscore.io import read_852
 from nimscore.sim.rig import SimulatedRig
 from nimscore.sim.world import World
 from nimscore.survey.depth import depth_from_pings
-from nimscore.survey.pipeline import ResumeError, Survey
+from nimscore.survey.pipeline import ResumeError, Survey, SurveyResult
 from nimscore.survey.plan import Mount
 from nimscore.survey.ply import read_ply
 from nimscore.survey.rawlog import read_rawlog
@@ -253,6 +255,313 @@ class _StoppingRig:
         self.rig.__exit__(*exc)
 
 
+# -- a small pool survey: a profile, two scans, a case removed between them --------------
+
+
+class _SteppedClockRig(_StoppingRig):
+    """The simulated rig with a survey clock that steps 30 s at every reading."""
+
+    def __init__(self, rig) -> None:
+        super().__init__(rig, 10**6)
+        self.t = 0.0
+
+    def elapsed_s(self):
+        self.t += 30.0
+        return self.t
+
+
+class _Lines(logging.Handler):
+    def __init__(self) -> None:
+        super().__init__(logging.INFO)
+        self.lines: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.lines.append(record.getMessage())
+
+
+@pytest.fixture(scope="module")
+def pool(tmp_path_factory):
+    """The pool (0.5-3.5 m every 1 m) profiled (2 sediment pings a position) and scanned
+    twice at -30, 0, 30 deg, 2 pings an angle, the map saved every 2 positions; the
+    largest case gone in the second scan. Returns the folder, the summary, the result the
+    figures are drawn from, the rig, the map file's digest after each scan position and
+    the progress lines."""
+    out = tmp_path_factory.mktemp("pool")
+    plan = pool_plan(
+        spacing_m=1.0, scan_angles_deg=(-30, 0, 30), pings_per_angle=2, checkpoint_every=2,
+        profile=True, sediment_pings=2, sound_speed_m_s=1500.0,
+    )  # fmt: skip
+    rig = _SteppedClockRig(simulated_rig("pool", speed=SPEED))
+    drawn, maps = [], []
+
+    def on_position(phase: str, j: int) -> None:
+        if phase.startswith("scan"):
+            f = out / "map.nimsgrid"
+            maps.append((phase, j, hashlib.sha1(f.read_bytes()).hexdigest() if f.exists() else ""))
+
+    lines, logger = _Lines(), logging.getLogger("nimscore")
+    level = logger.level
+    logger.addHandler(lines)
+    logger.setLevel(logging.INFO)
+    try:
+        summary = Survey(plan, rig, on_position=on_position).run(
+            out, draw=lambda folder, res: drawn.append(res) or [], progress=True
+        )
+    finally:
+        logger.removeHandler(lines)
+        logger.setLevel(level)
+    return out, plan, summary, drawn[0], rig.rig, maps, lines.lines
+
+
+def test_two_scans_keep_the_map_of_each_and_report_the_removed_case(pool):
+    """Rule (Survey, finish): each scan's report is numbered from 1 with its map's cells;
+    the map after every scan but the last is kept (SurveyResult.grids: one per scan, the
+    last the map itself); the case gone before scan 2 is named in removed_objects and each
+    scan reports the most any of its cells was counted; the map figures' level is 2 with
+    2 pings an angle (SurveyResult's defaults: not simulated, level 2); pings.csv numbers
+    the scans' pings 1 and 2."""
+    from nimscore.survey.metrics import max_count_on
+
+    out, _, summary, res, rig, _, _ = pool
+    assert [r["scan"] for r in summary["scans"]] == [1, 2]
+    assert len(res.grids) == 2 and res.grids[-1] is res.grid
+    assert [r["cells"] for r in summary["scans"]] == [len(g) for g in res.grids]
+    assert summary["removed_objects"] == ["large case"]
+    large = next(o for o in rig.truth.objects(0) if o.name == "large case")
+    assert [r["removed_object_max_count"] for r in summary["scans"]] == [
+        max_count_on(g, large) for g in res.grids
+    ]
+    assert [[o.name for o in objs] for objs in res.objects] == [
+        [o.name for o in rig.truth.objects(k)] for k in (0, 1)
+    ]
+    assert res.map_level == summary["scan"]["map_figure_min_count"] == 2
+    assert res.simulated is True and res.head == "scanning head"
+    plain = SurveyResult(res.samples, None, res.points, res.grid, res.sediment, res.head)
+    assert plain.simulated is False and plain.map_level == 2  # the defaults
+    assert {p.scan for p in read_rawlog(out) if p.purpose == "scan"} == {1, 2}
+    assert summary["scan"]["pings"] == 2 * 4 * 3 * 2
+
+
+def test_recall_is_over_the_arcs_reach_on_the_bed_at_mid_transect(pool):
+    """Rule (recall_area): the recall table counts each object's cells within the
+    transect (first to last position) and across it within the arc's reach on the true
+    bed at mid-transect, (depth - scan payload z) * tan(widest angle) either side; at the
+    count levels 1, 2, 3, in every map after a scan, each object present or not."""
+    from nimscore.survey.metrics import recall_table
+
+    _, plan, summary, res, rig, _, _ = pool
+    mid = plan.positions_m[len(plan.positions_m) // 2]
+    half = (rig.truth.depth_at(mid) - plan.scan_payload_z_m) * math.tan(math.radians(30))
+    every = {}
+    for objs in res.objects:
+        for o in objs:
+            every.setdefault(o.name, o)
+    want = recall_table(
+        res.grids, list(every.values()), (1, 2, 3), swath=(-half, half),
+        x_range=(plan.positions_m[0], plan.positions_m[-1]),
+        present=[[o.name for o in objs] for objs in res.objects],
+    )  # fmt: skip
+    assert summary["recall"] == want
+    assert {k for k in want[0] if k.startswith("scan 2")} == {
+        f"scan 2, count >= {c}" for c in (1, 2, 3)
+    }
+
+
+def test_scan_map_is_saved_every_checkpoint_positions(pool):
+    """Rule (Survey): during a scan the map is saved after every checkpoint_every-th
+    position (2 here): not after the first, after the second, as it was after the third,
+    anew after the fourth; counted on across scans."""
+    _, _, _, _, _, maps, _ = pool
+    digests = [d for _, _, d in maps]
+    assert [(p, j) for p, j, _ in maps] == [("scan 1", j) for j in range(4)] + [
+        ("scan 2", j) for j in range(4)
+    ]
+    assert digests[0] == "" and digests[1] and digests[2] == digests[1] != digests[3]
+    assert digests[4] == digests[3] != digests[5] == digests[6] != digests[7]
+
+
+def test_progress_counts_every_position_of_each_phase(pool):
+    """Rule (Survey.run, progress=True, the default): a progress line per position of the
+    profile and of each scan, counting 1 to the number of positions."""
+    *_, lines = pool
+    for label in ("depth", "scan 1", "scan 2"):
+        done = [ln[len(label) + 1 :].split()[0] for ln in lines if ln.startswith(label + " ")]
+        assert done == [f"{k}/4" for k in range(1, 5)], (label, lines)
+
+
+def test_summary_times_are_minutes_of_the_rigs_clock(pool):
+    """Rule (Survey): elapsed_min, the profile's time_min and sediment_pings_time_min are
+    minutes of the rig's clock (here 30 s a reading: whole half minutes), the sediment
+    pings' the clock's time across each position's sediment pings (one step each);
+    seed_time_min the seed's 5 minutes; wall_time_s the run's own seconds."""
+    _, plan, summary, *_ = pool
+    depth = summary["depth"]
+    assert depth["sediment_pings_time_min"] == 0.5 * len(plan.positions_m)
+    for t in (summary["elapsed_min"], depth["time_min"]):
+        assert t > 0 and (2 * t) == int(2 * t)
+    assert depth["time_min"] < summary["elapsed_min"]
+    assert depth["seed_time_min"] == 5.0
+    assert 0 < summary["wall_time_s"] < 3600
+
+
+def test_map_cells_ply_holds_the_cells_centres(pool):
+    """Rule (finish): map_cells.ply holds the centre of every map cell, (key + 0.5) *
+    resolution, as SurveyResult.cell_points; files.json lists no hidden file (the lock)."""
+    out, _, _, res, *_ = pool
+    keys, _ = OccupancyGrid.load(out / "map.nimsgrid").cells()
+    pts, _, _ = read_ply(out / "map_cells.ply")
+    want = (keys + 0.5) * res.grid.resolution_m
+    assert np.allclose(pts, want, atol=1e-6) and np.allclose(res.cell_points, want)
+    files = json.loads((out / "files.json").read_text())["files"]
+    assert files and not [f for f in files if f.startswith(".")]
+
+
+def _tiny_plan(**changes):
+    """The pool profiled at 0.5, 2 and 3.5 m, no sediment pings, no scan (a few seconds)."""
+    base = {"profile": True, "scan": False, "sediment_pings": 0, "sound_speed_m_s": 1500.0}
+    return pool_plan(spacing_m=1.5, **{**base, **changes})
+
+
+@pytest.fixture(scope="module")
+def stopped(tmp_path_factory):
+    """A tiny pool survey stopped after its first profiled position (its row written)."""
+    out = tmp_path_factory.mktemp("stopped")
+    with pytest.raises(_Stop):
+        Survey(_tiny_plan(), simulated_rig("pool", speed=SPEED),
+               on_position=_stop_at("depth", 0)).run(out, progress=False)  # fmt: skip
+    return out
+
+
+def _copy(src: Path, dst: Path) -> Path:
+    import shutil
+
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns(".nimscore.lock"))
+    return dst
+
+
+def _positions_measured(out: Path) -> list[int]:
+    """The profile positions of the raw log, in the order their first ping was logged."""
+    seen: list[int] = []
+    for p in read_rawlog(out):
+        if p.purpose == "down" and (not seen or seen[-1] != p.position):
+            seen.append(p.position)
+    return seen
+
+
+def test_resume_counts_only_the_whole_rows_of_depth_profile_csv(stopped, tmp_path):
+    """Rule (_depth_rows): the positions a resume keeps are the complete rows of
+    depth_profile.csv (as many fields as its header): one whole row keeps position 0's
+    pings and measures 1 and 2; the row torn (a crash while writing it) measures 0 again,
+    its earlier pings kept in pings.csv.cut-1."""
+    from nimscore.survey.rawlog import PINGS_NAME
+
+    whole = _copy(stopped, tmp_path / "whole")
+    Survey(_tiny_plan(), simulated_rig("pool", speed=SPEED)).run(whole, resume=True,
+                                                                 progress=False)  # fmt: skip
+    assert _positions_measured(whole) == [0, 1, 2]
+    assert not list(whole.glob("*.cut-*"))
+    torn = _copy(stopped, tmp_path / "torn")
+    csv = torn / "depth_profile.csv"
+    header, row, _ = csv.read_text().split("\n")
+    csv.write_text(header + "\n" + row[: len(row) // 2])
+    Survey(_tiny_plan(), simulated_rig("pool", speed=SPEED)).run(torn, resume=True,
+                                                                progress=False)  # fmt: skip
+    assert _positions_measured(torn) == [0, 1, 2]
+    cut = (torn / f"{PINGS_NAME}.cut-1").read_text().split("\n")
+    assert {r.split(",")[2] for r in cut[1:] if r} == {"0"}  # position 0's pings
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (b"time_utc,x_m,depth_m\n\xff\n", r"depth_profile\.csv line 2: not UTF-8"),
+        (b"x_m,depth_m\n", r"depth_profile\.csv line 1: not a survey depth profile"),
+    ],
+)
+def test_resume_refuses_a_depth_profile_it_cannot_read(stopped, tmp_path, text, message):
+    """Rule (_depth_rows): a depth_profile.csv that is not UTF-8 (the line of the first bad
+    byte named) or does not start with the profile's columns stops the resume."""
+    from nimscore.survey.pipeline import ResumeError
+
+    out = _copy(stopped, tmp_path / "out")
+    (out / "depth_profile.csv").write_bytes(text)
+    with pytest.raises(ResumeError, match=message):
+        Survey(_tiny_plan(), simulated_rig("pool", speed=SPEED)).run(out, resume=True,
+                                                                    progress=False)  # fmt: skip
+
+
+def test_resume_refuses_another_sound_speed(stopped, tmp_path):
+    """Rule (Survey._check_resume): a survey is resumed at the sound speed it was
+    surveyed at; half a metre a second off is another."""
+    from nimscore.survey.pipeline import ResumeError
+
+    out = _copy(stopped, tmp_path / "out")
+    with pytest.raises(ResumeError, match=r"surveyed at 1500\.0 m/s, not 1500\.5 m/s"):
+        Survey(_tiny_plan(sound_speed_m_s=1500.5), simulated_rig("pool")).run(
+            out, resume=True, progress=False
+        )
+
+
+def test_overwrite_removes_the_earlier_surveys_files_only(tmp_path):
+    """Rule (_clear_earlier_survey): --overwrite removes every file of the earlier survey
+    (the names of outputs.FILES, figures and symlinks too, and the cut parts of its
+    resumes) but the site's calibration.json, and leaves other files alone; the plan's
+    run_info goes to plan.json (2-space indented); a survey without a scan writes an empty
+    point cloud."""
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in ("raw.852", "pings.csv", "raw.852.cut-1", "pings.csv.cut-2",
+                 "depth_profile.png", "calibration.json", "notes.txt"):  # fmt: skip
+        (out / name).write_text("earlier")
+    (tmp_path / "elsewhere.png").write_text("not the survey's")
+    (out / "map_top.png").symlink_to(tmp_path / "elsewhere.png")
+    Survey(_tiny_plan(), simulated_rig("pool", speed=SPEED), run_info={"world": "pool"}).run(
+        out, overwrite=True, progress=False
+    )
+    names = {p.name for p in out.iterdir()}
+    assert not names & {"raw.852.cut-1", "pings.csv.cut-2", "depth_profile.png", "map_top.png"}
+    assert (out / "calibration.json").read_text() == (out / "notes.txt").read_text() == "earlier"
+    assert (tmp_path / "elsewhere.png").exists()
+    text = (out / "plan.json").read_text()
+    assert json.loads(text)["run"] == {"world": "pool"} and '\n  "format": ' in text
+    pts, _, _ = read_ply(out / "point_cloud.ply")
+    assert pts.shape == (0, 3)
+
+
+def test_one_lake_scan_summary_has_no_recall_nor_removed_objects(sim_lake):
+    """Rule (finish, Survey): the probe ping is at the plan's range (10 m when chosen per
+    ping), straight down; one scan of a world without objects has no recall table and no
+    removed objects, and its map figures count cells from 1 (one ping an angle)."""
+    out, summary = sim_lake
+    probe = read_rawlog(out)[0]
+    assert (probe.purpose, probe.position, probe.range_m, probe.train_deg) == ("probe", -1, 10, 0)
+    assert "recall" not in summary and "removed_objects" not in summary
+    assert summary["scan"]["map_figure_min_count"] == 1
+
+
+def test_field_summary_counts_the_positions_by_method(sim_lake, tmp_path):
+    """Rule (finish, no truth): the depth summary counts the positions measured up + down
+    and encoder + down (depth_profile.csv's method column) and gives the least and the
+    greatest depth; depths_m are to 0.1 mm (at 1441 m/s every range has more digits)."""
+    from nimscore.survey.reprocess import reprocess
+
+    out, _ = sim_lake
+    rows = [r.split(",") for r in (out / "depth_profile.csv").read_text().splitlines()[1:]]
+    methods = [r[6] for r in rows]
+    assert "up+down" in methods and "encoder+down" in methods
+    again = reprocess(out, tmp_path, sound_speed_m_s=1441.0)["depth"]
+    assert again["up+down positions"] == methods.count("up+down")
+    assert again["encoder+down positions"] == methods.count("encoder+down")
+    csv = (tmp_path / "depth_profile.csv").read_text().splitlines()[1:]
+    ds = [float(r.split(",")[2]) for r in csv]
+    assert (again["min_depth_m"], again["max_depth_m"]) == pytest.approx(
+        (min(ds), max(ds)), abs=1e-4
+    )
+    assert again["depths_m"] == pytest.approx(ds, abs=1e-4)
+    assert all(round(d, 4) == d for d in again["depths_m"])
+    assert any(round(d, 3) != d for d in again["depths_m"])
+
+
 def test_interrupt_mid_position_then_resume_drops_the_partial_position(tmp_path):
     plan = lake10(scan=False)
     with pytest.raises(_Stop):
@@ -388,12 +697,14 @@ class _ScriptedHead:
     range up, nothing beyond the range setting (a bed out of reach is no echo)."""
 
     def __init__(
-        self, folder: Path, bed_m, *, head_id: int = 0x10, oz: float = 0.0, level: int = 120
-    ) -> None:
+        self, folder: Path, bed_m, *, head_id: int = 0x10, oz: float = 0.0, level: int = 120,
+        show=None,
+    ) -> None:  # fmt: skip
         from nimscore.sim.nims import SimulatedNims
         from nimscore.sim.sonar852 import SimulatedSonar852
 
         self.bed_m, self.oz, self.level = bed_m, oz, level
+        self.show, self.count = show, 0
         self.folder = folder
         self.nims_sim = SimulatedNims(folder, time_scale=200.0, rate_hz=100.0)
         self.sonar_sim = SimulatedSonar852(echo_source=self._echo, timing=0, head_id=head_id)
@@ -404,6 +715,9 @@ class _ScriptedHead:
         r = z if abs(angle_deg) > 90 else self.bed_m(x) - z
         echo = np.zeros(settings.data_points, np.uint8)
         k = round(r / settings.range_m * settings.data_points)
+        self.count += 1
+        if self.show is not None and not self.show(settings.range_m, self.count):
+            return echo, 0
         if 0 <= k < settings.data_points - 3:
             echo[k : k + 3] = self.level
         return echo, 0
@@ -440,17 +754,22 @@ class _ScriptedHead:
         return [r for p, _, r, _ in self.log if p == purpose]
 
 
-def test_profiler_pings_again_at_longer_settings_until_the_bed_is_seen(tmp_path):
+def test_profiler_pings_again_at_longer_settings_until_the_bed_is_seen(tmp_path, caplog):
     """Rule (measure): no bed within the setting (no echo at all: the bed beyond it) is
     pinged again at the next longer setting until a bed is seen; the position then
     remembers the setting it started at (widened_from) and the sets before (earlier_down).
     A 12 m bed from a 1 m first guess: the payload stays at the surface (0.1 m), the first
-    setting holds 1.25 * 0.9 + 0.5 m: 5 m; then 10 m (11.9 m is beyond), then 20 m."""
+    setting holds 1.25 * 0.9 + 0.5 m: 5 m; then 10 m (11.9 m is beyond), then 20 m. The
+    log says why: no bed within the setting, and the pings' reason."""
     with _ScriptedHead(tmp_path, lambda x: 12.0) as head:
         prof = head.profiler(start_m=0.0, stop_m=0.0, first_guess_m=1.0)
-        (s,) = prof.run()
+        with caplog.at_level("INFO", logger="nimscore.survey.depth"):
+            (s,) = prof.run()
+    assert "no bed within 5 m (no-echo); pinging again at 10 m" in caplog.text
+    assert "no bed within 10 m (no-echo); pinging again at 20 m" in caplog.text
     assert head.settings_of("down") == [5] * 3 + [10] * 3 + [20] * 3
     assert head.settings_of("up") == []  # the payload at the surface: no up range
+    assert head.settings_of("sediment") == []  # none asked for
     pp = prof.pings_at[-1]
     assert pp.widened_from == 5 and pp.down[1] == 20
     assert [r for _, r in pp.earlier_down] == [5, 10]
@@ -482,16 +801,48 @@ def test_profiler_keeps_a_fixed_range_setting(tmp_path):
 
 def test_profiler_takes_a_bed_in_the_last_tenth_of_the_setting_for_one_cut_off(tmp_path):
     """Rule (_no_bed): a down range beyond NEAR_END_SHARE (0.9) of the setting may be a bed
-    cut off: pinged again at the next setting. A bed 4.7 m below the head at the 5 m
-    setting (0.94 of it) is measured at 10 m; at 4.3 m (0.86) it is kept at 5 m."""
-    with _ScriptedHead(tmp_path, lambda x: 4.8 if x < 0.5 else 4.4) as head:
+    cut off: pinged again at the next setting. From the surface (0.1 m) at the 5 m
+    setting: a bed 4.7 m below the head (0.94 of it) is measured at 10 m; one at 4.5 m
+    (exactly 0.9: the return at sample 451 of 500) and one at 4.3 m are kept at 5 m."""
+    beds = {0.0: 4.8, 1.0: 4.61, 2.0: 4.4}
+    with _ScriptedHead(tmp_path, lambda x: beds[round(x)]) as head:
         prof = head.profiler()
-        far, near = prof.measure(0.0, 1.0), prof.measure(1.0, 1.0)  # both from the surface
+        far, edge, near = (prof.measure(x, 1.0) for x in beds)  # all from the surface
     downs = head.settings_of("down")
-    assert downs == [5] * 3 + [10] * 3 + [5] * 3
+    assert downs == [5] * 3 + [10] * 3 + [5] * 3 + [5] * 3
     assert far.depth_m == pytest.approx(4.8, abs=0.05)
-    assert near.depth_m == pytest.approx(4.4, abs=0.05)
-    assert [pp.widened_from for pp in prof.pings_at] == [5, None]
+    assert edge.down_m == 4.5 and near.depth_m == pytest.approx(4.4, abs=0.05)
+    assert [pp.widened_from for pp in prof.pings_at] == [5, None, None]
+
+
+def test_profiler_takes_a_bed_only_a_minority_of_pings_show_for_none(tmp_path, caplog):
+    """Rule (_no_bed, no_bottom_reason): a setting where most pings say no bottom shows no
+    bed even if the rest agree on one (clutter comes and goes, a bed stays): pinged again
+    at the next setting. Here the 5 m setting's pings show the 3 m bed one time in three,
+    the 10 m setting's every time."""
+    with _ScriptedHead(tmp_path, lambda x: 3.1, show=lambda r, n: r != 5 or n % 3 == 0) as head:
+        prof = head.profiler()
+        with caplog.at_level("INFO", logger="nimscore.survey.depth"):
+            s = prof.measure(0.0, 1.0)
+    assert head.settings_of("down") == [5] * 3 + [10] * 3
+    assert "no bed within 5 m (no-echo)" in caplog.text
+    assert s.depth_m == pytest.approx(3.1, abs=0.05) and prof.pings_at[-1].widened_from == 5
+
+
+def test_depth_samples_and_position_pings_are_values(tmp_path):
+    """Rule: DepthSample and PositionPings are frozen (the live survey and reprocess share
+    them; a sample's times are set by dataclasses.replace, never in place)."""
+    import dataclasses
+
+    from nimscore.survey.depth import PositionPings, depth_from_pings
+
+    echo = np.zeros((3, 500), np.uint8)
+    s = depth_from_pings(x_m=0.0, payload_z_m=0.5, down=(echo, 10))
+    pp = PositionPings(down=(echo, 10))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.depth_m = 1.0  # type: ignore[misc]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        pp.up = (echo, 5)  # type: ignore[misc]
 
 
 def test_profiler_measures_again_from_the_surface_when_the_bed_is_too_close_below(tmp_path):
