@@ -860,6 +860,11 @@ def test_a_new_raw_log_starts_afresh_and_an_appended_one_continues(tmp_path: Any
     with RawLog(tmp_path / "empty", sound_speed_m_s=1500.0, append=True) as raw:
         raw.add(frame, position=0, **kw)
     assert [p.index for p in read_rawlog(tmp_path / "empty")] == [0]
+    (tmp_path / "one").mkdir()
+    (tmp_path / "one" / PINGS_NAME).write_text("x")  # not empty: continued as it is
+    with RawLog(tmp_path / "one", sound_speed_m_s=1500.0, append=True) as raw:
+        raw.add(frame, position=0, **kw)
+    assert (tmp_path / "one" / PINGS_NAME).read_text().startswith("x0,")
 
 
 def test_raw_log_closes_only_its_own_file(tmp_path: Any) -> None:

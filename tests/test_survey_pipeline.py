@@ -282,16 +282,29 @@ class _Lines(logging.Handler):
 @pytest.fixture(scope="module")
 def pool(tmp_path_factory):
     """The pool (0.5-3.5 m every 1 m) profiled (2 sediment pings a position) and scanned
-    twice at -30, 0, 30 deg, 2 pings an angle, the map saved every 2 positions; the
-    largest case gone in the second scan. Returns the folder, the summary, the result the
+    twice at -30 to 30 deg every 15 deg, 2 pings an angle, the map saved every 2 positions; the
+    two largest cases gone in the second scan. Returns the folder, the summary, the result the
     figures are drawn from, the rig, the map file's digest after each scan position and
     the progress lines."""
     out = tmp_path_factory.mktemp("pool")
     plan = pool_plan(
-        spacing_m=1.0, scan_angles_deg=(-30, 0, 30), pings_per_angle=2, checkpoint_every=2,
+        spacing_m=1.0, scan_angles_deg=(-30, -15, 0, 15, 30), pings_per_angle=2,
+        checkpoint_every=2,
         profile=True, sediment_pings=2, sound_speed_m_s=1500.0,
     )  # fmt: skip
-    rig = _SteppedClockRig(simulated_rig("pool", speed=SPEED))
+    import dataclasses
+
+    from nimscore.sim.rig import SimulatedRig
+    from nimscore.sim.world import World
+    from nimscore.survey.metrics import volume
+
+    world = World.pool(seed=0)
+    gone = sorted(world.objects, key=volume)[-2:]  # the two largest cases
+    second = dataclasses.replace(world, objects=tuple(o for o in world.objects if o not in gone))
+    sim = SimulatedRig(
+        world, speed=SPEED, length_m=5.0, max_depth_m=1.2, scan_worlds=(world, second)
+    )
+    rig = _SteppedClockRig(sim)
     drawn, maps = [], []
 
     def on_position(phase: str, j: int) -> None:
@@ -305,19 +318,19 @@ def pool(tmp_path_factory):
     logger.setLevel(logging.INFO)
     try:
         summary = Survey(plan, rig, on_position=on_position).run(
-            out, draw=lambda folder, res: drawn.append(res) or [], progress=True
-        )
+            out, draw=lambda folder, res: drawn.append(res) or []
+        )  # progress: the default
     finally:
         logger.removeHandler(lines)
         logger.setLevel(level)
     return out, plan, summary, drawn[0], rig.rig, maps, lines.lines
 
 
-def test_two_scans_keep_the_map_of_each_and_report_the_removed_case(pool):
+def test_two_scans_keep_the_map_of_each_and_report_the_removed_cases(pool):
     """Rule (Survey, finish): each scan's report is numbered from 1 with its map's cells;
     the map after every scan but the last is kept (SurveyResult.grids: one per scan, the
-    last the map itself); the case gone before scan 2 is named in removed_objects and each
-    scan reports the most any of its cells was counted; the map figures' level is 2 with
+    last the map itself); the cases gone before scan 2 are named in removed_objects and
+    each scan reports the most any of their cells was counted; the map figures' level is 2 with
     2 pings an angle (SurveyResult's defaults: not simulated, level 2); pings.csv numbers
     the scans' pings 1 and 2."""
     from nimscore.survey.metrics import max_count_on
@@ -326,11 +339,12 @@ def test_two_scans_keep_the_map_of_each_and_report_the_removed_case(pool):
     assert [r["scan"] for r in summary["scans"]] == [1, 2]
     assert len(res.grids) == 2 and res.grids[-1] is res.grid
     assert [r["cells"] for r in summary["scans"]] == [len(g) for g in res.grids]
-    assert summary["removed_objects"] == ["large case"]
-    large = next(o for o in rig.truth.objects(0) if o.name == "large case")
-    assert [r["removed_object_max_count"] for r in summary["scans"]] == [
-        max_count_on(g, large) for g in res.grids
-    ]
+    kept = {o.name for o in rig.truth.objects(1)}
+    gone = [o for o in rig.truth.objects(0) if o.name not in kept]
+    assert summary["removed_objects"] == [o.name for o in gone] and len(gone) == 2
+    counts = [[max_count_on(g, o) for o in gone] for g in res.grids]
+    assert [r["removed_object_max_count"] for r in summary["scans"]] == [max(c) for c in counts]
+    assert min(counts[0]) < max(counts[0])  # the most, not the least
     assert [[o.name for o in objs] for objs in res.objects] == [
         [o.name for o in rig.truth.objects(k)] for k in (0, 1)
     ]
@@ -339,7 +353,7 @@ def test_two_scans_keep_the_map_of_each_and_report_the_removed_case(pool):
     plain = SurveyResult(res.samples, None, res.points, res.grid, res.sediment, res.head)
     assert plain.simulated is False and plain.map_level == 2  # the defaults
     assert {p.scan for p in read_rawlog(out) if p.purpose == "scan"} == {1, 2}
-    assert summary["scan"]["pings"] == 2 * 4 * 3 * 2
+    assert summary["scan"]["pings"] == 2 * 4 * 5 * 2
 
 
 def test_recall_is_over_the_arcs_reach_on_the_bed_at_mid_transect(pool):
@@ -446,6 +460,22 @@ def _positions_measured(out: Path) -> list[int]:
         if p.purpose == "down" and (not seen or seen[-1] != p.position):
             seen.append(p.position)
     return seen
+
+
+def test_a_stopped_survey_says_so_in_its_summary(stopped):
+    """Rule (Survey.run): a survey stopped by a signal writes its summary, interrupted,
+    with the run's own wall time."""
+    s = json.loads((stopped / "summary.json").read_text())
+    assert s["interrupted"] is True and 0 < s["wall_time_s"] < 3600
+
+
+def test_resume_without_depth_profile_csv_measures_every_position(stopped, tmp_path):
+    """Rule (_depth_rows): no depth_profile.csv: no position done; the logged ones are
+    measured again (their pings kept in the cut part)."""
+    out = _copy(stopped, tmp_path / "out")
+    (out / "depth_profile.csv").unlink()
+    Survey(_tiny_plan(), simulated_rig("pool", speed=SPEED)).run(out, resume=True, progress=False)
+    assert _positions_measured(out) == [0, 1, 2] and (out / "pings.csv.cut-1").exists()
 
 
 def test_resume_counts_only_the_whole_rows_of_depth_profile_csv(stopped, tmp_path):
@@ -694,17 +724,21 @@ class _ScriptedHead:
     """The platform and the head simulators (real file interface, real 852 protocol over a
     pty) over a flat world the test writes: the bed ``bed_m`` below the surface (a
     callable of x), a 3-sample return at the bed's range down and at the surface's
-    range up, nothing beyond the range setting (a bed out of reach is no echo)."""
+    range up, nothing beyond the range setting (a bed out of reach is no echo). ``oz``:
+    the transducer that far above the payload's reference; ``level``: the returns' level
+    (127, the most a head sends: clipped); ``show(range_m, n)``: whether the n-th ping
+    (from 1) shows its return; ``scatter``: ``(range_m, ranges)``: at that setting the
+    pings' returns at those ranges in turn (clutter, no bed)."""
 
     def __init__(
         self, folder: Path, bed_m, *, head_id: int = 0x10, oz: float = 0.0, level: int = 120,
-        show=None,
+        show=None, scatter=None,
     ) -> None:  # fmt: skip
         from nimscore.sim.nims import SimulatedNims
         from nimscore.sim.sonar852 import SimulatedSonar852
 
         self.bed_m, self.oz, self.level = bed_m, oz, level
-        self.show, self.count = show, 0
+        self.show, self.scatter, self.count = show, scatter, 0
         self.folder = folder
         self.nims_sim = SimulatedNims(folder, time_scale=200.0, rate_hz=100.0)
         self.sonar_sim = SimulatedSonar852(echo_source=self._echo, timing=0, head_id=head_id)
@@ -713,6 +747,8 @@ class _ScriptedHead:
         x, z = self.nims_sim.true_position()
         z -= self.oz  # the transducer, oz above the payload's reference
         r = z if abs(angle_deg) > 90 else self.bed_m(x) - z
+        if self.scatter is not None and settings.range_m == self.scatter[0]:
+            r = self.scatter[1][self.count % len(self.scatter[1])]
         echo = np.zeros(settings.data_points, np.uint8)
         k = round(r / settings.range_m * settings.data_points)
         self.count += 1
@@ -829,6 +865,31 @@ def test_profiler_takes_a_bed_only_a_minority_of_pings_show_for_none(tmp_path, c
     assert s.depth_m == pytest.approx(3.1, abs=0.05) and prof.pings_at[-1].widened_from == 5
 
 
+def test_profiler_takes_pings_that_disagree_for_no_clear_bed(tmp_path, caplog):
+    """Rule (_no_bed): pings whose returns disagree (confidence below MIN_BED_CONFIDENCE,
+    0.3) show no clear bed, though none says no bottom: pinged again at the next setting.
+    At 5 m four pings with returns at 1, 2, 3 and 4 m (confidence 0.25); at 10 m the
+    3.1 m bed in every ping."""
+    with _ScriptedHead(tmp_path, lambda x: 3.1, scatter=(5, [1.0, 2.0, 3.0, 4.0])) as head:
+        prof = head.profiler(pings=4)
+        with caplog.at_level("INFO", logger="nimscore.survey.depth"):
+            s = prof.measure(0.0, 1.0)
+    assert head.settings_of("down") == [5] * 4 + [10] * 4
+    assert "no bed within 5 m (unclear); pinging again at 10 m" in caplog.text
+    assert s.depth_m == pytest.approx(3.1, abs=0.05) and s.no_bottom == ""
+
+
+def test_profiler_takes_a_bed_three_pings_in_ten_agree_on(tmp_path):
+    """Rule (_no_bed): a confidence of exactly MIN_BED_CONFIDENCE (3 of 10 pings agree on
+    the range, the others scattered: 0.3) is clear enough: the bed is taken at 5 m."""
+    scattered = [2.0, 2.0, 2.0, 0.5, 1.0, 1.5, 2.5, 3.0, 3.5, 4.0]
+    with _ScriptedHead(tmp_path, lambda x: 2.1, scatter=(5, scattered)) as head:
+        prof = head.profiler(pings=10)
+        s = prof.measure(0.0, 1.0)
+    assert head.settings_of("down") == [5] * 10
+    assert s.confidence == 0.3 and s.depth_m == pytest.approx(2.1, abs=0.05)
+
+
 def test_depth_samples_and_position_pings_are_values(tmp_path):
     """Rule: DepthSample and PositionPings are frozen (the live survey and reprocess share
     them; a sample's times are set by dataclasses.replace, never in place)."""
@@ -851,21 +912,25 @@ def test_profiler_measures_again_from_the_surface_when_the_bed_is_too_close_belo
     the surface); a clear range keeps it where it is and adds the up range.
 
     Expected 4 m puts the payload at 2 m: a 2.2 m bed is 0.2 m below it, inside the 0.4 m
-    clearance: measured again from 0.1 m. A 4 m bed there is clear: up + down at 2 m."""
-    with _ScriptedHead(tmp_path, lambda x: 2.2 if x < 0.5 else 4.0) as head:
+    clearance: measured again from 0.1 m. A 4 m bed there is clear: up + down at 2 m; so
+    is one exactly 0.4 m below (the return at sample 41 of 500 at 5 m: 0.4 m)."""
+    beds = {0.0: 2.2, 1.0: 4.0, 2.0: 2.41}
+    with _ScriptedHead(tmp_path, lambda x: beds[round(x)]) as head:
         prof = head.profiler()
         close = prof.measure(0.0, 4.0)
         first = list(head.log)
         clear = prof.measure(1.0, 4.0)
+        later = head.log[len(first) :]
+        edge = prof.measure(2.0, 4.0)
     assert [(p, z) for p, _, _, z in first] == [("down", pytest.approx(2.0, abs=0.01))] * 3 + [
         ("down", pytest.approx(0.1, abs=0.01))
     ] * 3
     assert close.method == "encoder+down" and close.depth_m == pytest.approx(2.2, abs=0.05)
     assert len(prof.pings_at[0].earlier_down) == 1 and prof.pings_at[0].up is None
-    later = head.log[len(first) :]
     assert [(p, t) for p, t, _, _ in later] == [("down", 0)] * 3 + [("up", 180)] * 3
     assert clear.method == "up+down" and clear.payload_z_m == pytest.approx(2.0, abs=0.01)
     assert clear.depth_m == pytest.approx(4.0, abs=0.05) and prof.pings_at[1].earlier_down == ()
+    assert edge.down_m == 0.4 and edge.method == "up+down" and prof.pings_at[2].earlier_down == ()
 
 
 def test_profiler_range_settings_follow_the_expected_ranges_from_the_transducer(tmp_path):
@@ -968,6 +1033,8 @@ def test_profiler_refuses_an_empty_transect_and_lists_its_positions(tmp_path):
     with Sonar852("loop://") as sonar:
         d = DepthProfiler(nims, sonar)
         assert d.positions.tolist() == [2.0 * i for i in range(36)]
+        every_m = DepthProfiler(nims, sonar, spacing_m=1.0).positions
+        assert every_m.tolist() == [float(i) for i in range(71)]  # 0 to 70 m, 70 included
         plan = SurveyPlan(positions_m=(0.0,))
         assert (d.pings, d.first_guess_m) == (plan.pings, plan.first_guess_m) == (5, 1.0)
         assert (d.sediment_pings, d.scale, d.up_pings, d.range_m) == (0, 1.0, True, None)
