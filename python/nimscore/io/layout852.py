@@ -47,10 +47,8 @@ REPLY_OFFSET = 100
 SHOTS = {"IPX": (128, 0), "IMX": (384, 2), "IGX": (640, 3)}
 #: Shot size -> (nToReadIndex, nToRead).
 SHOT_SIZES = {size: (index, KINDS[kind.encode()][1]) for kind, (size, index) in SHOTS.items()}
-#: Shot size -> (reply kind, reply byte 1, data-byte count).
-SHOT_KINDS = {
-    size: (kind, kind.encode()[1], KINDS[kind.encode()][0]) for kind, (size, _) in SHOTS.items()
-}
+#: Shot size -> (reply kind, data-byte count).
+SHOT_KINDS = {size: (kind, KINDS[kind.encode()][0]) for kind, (size, _) in SHOTS.items()}
 DATE, TIME, HUNDREDTHS = slice(8, 20), slice(20, 29), slice(29, 33)
 FLAGS = 37  # bit 0 step fast, bit 6 transducer up, bit 7 clockwise
 STEP_FAST, TRANSDUCER_UP, CLOCKWISE = 0x01, 0x40, 0x80

@@ -267,7 +267,7 @@ def _read_fast(
     prefix = shot_prefix(size)
     expected = np.frombuffer(prefix, dtype=np.uint8)
     _, n_to_read = SHOT_SIZES[size]
-    kind, _, data_bytes = SHOT_KINDS[size]
+    kind, data_bytes = SHOT_KINDS[size]
     end = REPLY_OFFSET + n_to_read - 1  # the terminator's offset in the shot
     head = np.empty((n, KEEP), dtype=np.uint8)
     echoes = np.empty((n, data_bytes), dtype=np.uint8)

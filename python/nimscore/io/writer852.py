@@ -108,7 +108,7 @@ def _head_name(head_id: int) -> str:
 
 
 def _describe(size: int, head_id: int) -> str:
-    kind, _, samples = SHOT_KINDS[size]
+    kind, samples = SHOT_KINDS[size]
     return f"{size}-byte {kind} shots ({samples} samples) from the {_head_name(head_id)}"
 
 
