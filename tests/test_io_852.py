@@ -480,3 +480,114 @@ def test_per_shot_header_parse_reads_every_field_bit_by_bit(tmp_path: Path) -> N
         for r in records:
             assert r.header.kind == "IMX" and r.header.data_bytes == 252
             assert r.echo.shape == (252,) and not r.echo.any()
+
+
+# --- the date/time strings of bytes 8-32: which rows the vectorised parser takes -------------
+
+
+def _stamp_row(date: bytes, clock: bytes, fraction: bytes) -> bytes:
+    """Bytes 0-32 of a shot: zeros, then the date (8-19), time (20-28) and hundredths
+    (29-32) fields, each padded with NULs to its width (longer text fills the field)."""
+    row = bytearray(33)
+    for start, stop, text in ((8, 20, date), (20, 29, clock), (29, 33, fraction)):
+        row[start : start + len(text)] = text[: stop - start]
+    return bytes(row)
+
+
+_T = dt.datetime
+# (date, time, hundredths) -> the time they name, or None where they name none. Canonical
+# (bytes 8-32 exactly "DD-MMM-YYYY\0HH:MM:SS\0.hh\0", ASCII digits, a month name in any
+# case, a real calendar date and time): the vectorised parser decides alone.
+CANONICAL_STAMPS = [
+    ((b"24-DEC-2026", b"17:15:49", b".25"), _T(2026, 12, 24, 17, 15, 49, 250000)),
+    ((b"24-dec-2026", b"17:15:49", b".25"), _T(2026, 12, 24, 17, 15, 49, 250000)),
+    ((b"01-Apr-0001", b"00:00:00", b".00"), _T(1, 4, 1)),  # year 1, the first month key
+    ((b"31-AUG-9999", b"23:59:59", b".99"), _T(9999, 8, 31, 23, 59, 59, 990000)),
+    ((b"29-FEB-2024", b"12:34:56", b".78"), _T(2024, 2, 29, 12, 34, 56, 780000)),  # leap
+    ((b"29-FEB-2000", b"06:07:08", b".09"), _T(2000, 2, 29, 6, 7, 8, 90000)),
+    ((b"28-FEB-2023", b"19:28:37", b".46"), _T(2023, 2, 28, 19, 28, 37, 460000)),
+    ((b"30-SEP-2024", b"10:20:30", b".40"), _T(2024, 9, 30, 10, 20, 30, 400000)),  # last key
+    ((b"31-DEC-1999", b"23:59:59", b".99"), _T(1999, 12, 31, 23, 59, 59, 990000)),
+    ((b"31-JAN-2024", b"01:02:03", b".04"), _T(2024, 1, 31, 1, 2, 3, 40000)),
+    ((b"15-JUL-1970", b"13:14:15", b".16"), _T(1970, 7, 15, 13, 14, 15, 160000)),
+]
+NON_CANONICAL_STAMPS = [
+    ((b"29-FEB-2023", b"12:00:00", b".00"), None),  # not a leap year
+    ((b"29-FEB-1900", b"12:00:00", b".00"), None),
+    ((b"31-SEP-2024", b"12:00:00", b".00"), None),  # September has 30 days
+    ((b"31-APR-2024", b"12:00:00", b".00"), None),
+    ((b"32-JAN-2024", b"12:00:00", b".00"), None),
+    ((b"00-JAN-2024", b"12:00:00", b".00"), None),
+    ((b"01-JAN-0000", b"12:00:00", b".00"), None),  # no year 0
+    ((b"01-JAN-2024", b"24:00:00", b".00"), None),
+    ((b"01-JAN-2024", b"23:60:00", b".00"), None),
+    ((b"01-JAN-2024", b"23:59:60", b".00"), None),
+    ((b"0:-JAN-2024", b"12:00:00", b".00"), None),  # ':' is the byte after '9'
+    ((b"0/-JAN-2024", b"12:00:00", b".00"), None),  # '/' is the byte before '0'
+    ((b"01-JAN-2024", b"12:00:0:", b".00"), None),
+    ((b"01-XYZ-2024", b"12:00:00", b".00"), None),
+    ((b"01-ZZZ-2024", b"12:00:00", b".00"), None),  # after every month name
+    ((b"01-AAA-2024", b"12:00:00", b".00"), None),  # before every month name
+    ((b"01-J@N-2024", b"12:00:00", b".00"), None),
+    ((b"01/JAN/2024", b"12:00:00", b".00"), None),
+    ((b"01-JAN-2024", b"12.00.00", b".00"), None),
+    ((b"01-JAN-2024", b"12:00:00", b",00"), None),
+    # not canonical, but the scalar parser reads them (the reader asks it for such rows)
+    ((b"01-JAN-2024", b"12:00:00", b".5"), _T(2024, 1, 1, 12, 0, 0, 500000)),
+    ((b"01-JAN-2024", b"12:00:00", b".255"), _T(2024, 1, 1, 12, 0, 0, 255000)),
+    ((b" 1-JAN-2024", b"12:00:00", b".00"), _T(2024, 1, 1, 12)),
+    ((b"01-JAN-2024", b" 9:00:00", b".00"), _T(2024, 1, 1, 9)),
+]
+
+
+def test_timestamps_array_takes_exactly_the_canonical_rows() -> None:
+    """Rule: timestamps_array gives a row's stamp only when its bytes are canonical, and
+    then exactly what parse_timestamp gives; every other row is NaT and left to the
+    scalar parser (try_timestamp), whose answer the table gives."""
+    from nimscore.io.layout852 import parse_timestamp, timestamps_array, try_timestamp
+
+    cases = CANONICAL_STAMPS + NON_CANONICAL_STAMPS
+    rows = [_stamp_row(*fields) for fields, _ in cases]
+    shots = np.frombuffer(b"".join(rows), dtype=np.uint8).reshape(len(rows), 33)
+    stamps, canonical = timestamps_array(shots)
+    assert stamps.dtype == np.dtype("datetime64[ms]")
+    want_canonical = [True] * len(CANONICAL_STAMPS) + [False] * len(NON_CANONICAL_STAMPS)
+    assert canonical.tolist() == want_canonical
+    for row, stamp, ok, (fields, want) in zip(rows, stamps, canonical, cases, strict=True):
+        assert try_timestamp(row) == want, fields
+        if ok:
+            assert stamp == np.datetime64(want, "ms") == np.datetime64(parse_timestamp(row), "ms")
+        else:
+            assert np.isnat(stamp), fields
+
+
+def test_user_text_fills_all_32_bytes_without_a_nul(tmp_path: Path) -> None:
+    """Rule: bytes 48-79 are the user text up to the first NUL, Latin-1; a text that
+    fills all 32 bytes has no NUL and ends at byte 79, not in the next shot's bytes.
+    The per-shot parse and the vectorised reader say the same."""
+    from nimscore.io.layout852 import parse_shot
+
+    full = bytearray(_hand_shot(0x00, 70, b"\x00\x00", 0))
+    full[48:80] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZ012345"  # 32 bytes, no NUL
+    short = bytearray(_hand_shot(0x00, 70, b"\x00\x00", 0))
+    short[48:80] = b"caf\xe9\0" + b"x" * 27  # Latin-1, cut at the NUL
+    shots = [bytes(full), bytes(short), bytes(full)]
+    want = ["ABCDEFGHIJKLMNOPQRSTUVWXYZ012345", "caf\u00e9", "ABCDEFGHIJKLMNOPQRSTUVWXYZ012345"]
+    path = _write(tmp_path, "text.852", b"".join(shots))
+    assert [parse_shot(s).user_text for s in shots] == want
+    assert [r.user_text for r in iter_852(path)] == want
+    assert [r.user_text for r in read_852(path).records] == want
+
+
+def test_records_are_frozen_and_compare_by_identity(hanse: Recording852) -> None:
+    """Rule (Record852's docstring): records are immutable and compare by identity (an
+    echo array has no single truth value), also two records of the very same shot."""
+    import dataclasses
+
+    first, again = hanse.records[0], next(iter_852(HANSE))
+    assert first == first and not (first != first)
+    assert first != again and not (first == again)  # the same bytes, two records
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        first.start_gain_db = 7  # type: ignore[misc]
+    assert "echo=" not in repr(first)  # a 252-sample array is left out of the repr
+    assert not hasattr(first, "__dict__")  # slots: thousands of records per file

@@ -870,3 +870,49 @@ def test_sonar_record_refuses_to_resume_with_other_points(
     assert "384-byte IMX shots (252 samples)" in caplog.text
     assert "3 640-byte IGX shots (500 samples)" in caplog.text
     assert os.path.getsize(path) == size and len(read_852(path)) == 3
+
+
+def _one_of_each_case(tmp_path: Path, case: str) -> tuple[Path, bool]:
+    """A file the fast path must read whole, and whether it is read with allow_truncated."""
+    path = tmp_path / f"{case}.852"
+    if case in ("IMX", "IGX", "IPX"):
+        write_852(path, [make_frame(case)], [T0])  # one shot
+    elif case == "two-chunks":  # more shots than one 1 MiB read holds (1638 IGX shots)
+        frame = make_frame("IGX", profile_cm=123)
+        write_852(path, [frame] * 1700, stamps(1700))
+    elif case == "partial-last":
+        write_852(path, random_frames(3), stamps(3))
+        with path.open("ab") as f:
+            f.write(encode_shot(make_frame("IGX"), timestamp=T0)[:300])
+        return path, True
+    elif case == "one-digit-hundredths":  # not canonical, whole milliseconds
+        data = bytearray(b"".join(encode_shot(f, timestamp=T0) for f in random_frames(2)))
+        data[640 + 29 : 640 + 33] = b".5\0\0"
+        path.write_bytes(bytes(data))
+    elif case == "bad-time":  # kept, NaT (not strict)
+        data = bytearray(b"".join(encode_shot(f, timestamp=T0) for f in random_frames(3)))
+        data[640 + 20 : 640 + 22] = b"xx"
+        path.write_bytes(bytes(data))
+    return path, False
+
+
+@pytest.mark.parametrize(
+    "case",
+    ["IMX", "IGX", "IPX", "two-chunks", "partial-last", "one-digit-hundredths", "bad-time"],
+)
+def test_fast_path_reads_every_file_of_good_equal_shots(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, case: str
+) -> None:
+    """Rule (read_852's docstring): a file of equal-size shots that pass every check is
+    read whole by the vectorised path, also a single shot, a file longer than one read,
+    a partial last shot (allowed) and times that only the scalar parser reads or none
+    does; and it gives what the per-record path gives."""
+    path, allow = _one_of_each_case(tmp_path, case)
+    slow = read_slow(path, allow_truncated=allow)
+
+    def boom(shot: bytes, **_: object) -> Record852:
+        raise AssertionError("per-record path used")
+
+    monkeypatch.setattr(sonar852, "parse_shot", boom)
+    fast = read_852(path, allow_truncated=allow)
+    assert_same_recordings(fast, slow)
