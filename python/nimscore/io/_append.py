@@ -36,16 +36,15 @@ def fsync_directory(path: str) -> None:
 class AppendOnlyFile:
     """Base of the record writers (see the module docstring).
 
-    Subclasses set :attr:`record` (a word for log lines and errors) and
-    implement :meth:`_complete_length`.
+    Subclasses set :attr:`record` (a word for log lines and errors), implement
+    :meth:`_complete_length`, and pass ``append`` and ``fsync_every`` (the defaults
+    are theirs to document).
     """
 
     #: What one record is called in messages ("shot", "line").
     record = "record"
 
-    def __init__(
-        self, path: str | os.PathLike[str], *, append: bool = True, fsync_every: int = 1
-    ) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, append: bool, fsync_every: int) -> None:
         validate.flag("append", append)
         fsync = validate.integer("fsync_every", fsync_every, lo=0)
         self._path = os.fsdecode(path)
@@ -138,9 +137,8 @@ class AppendOnlyFile:
         try:
             if self._pending:
                 os.fsync(self._file.fileno())
-                self._pending = 0
         finally:
-            self._file.close()
+            self._file.close()  # closed for good: nothing reads _pending again
 
     def __enter__(self: _A) -> _A:
         return self
