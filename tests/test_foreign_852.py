@@ -141,3 +141,20 @@ def test_ranges_of_a_file_with_bad_and_backward_times(tmp_path, capsys) -> None:
     assert main(["ranges", str(path)]) == 0
     rows = capsys.readouterr().out.splitlines()[1:]
     assert [row.split("\t")[1][-3:] for row in rows[:3]] == ["950", "810", "200"]  # file order
+
+
+def test_bad_time_warning_counts_and_names_the_first_both_ways(tmp_path, caplog) -> None:
+    """Rule: one warning per read counts the records whose time does not parse and names
+    the first of them (here record 0, then 2 of 4), by the vectorised reader and the
+    per-shot one alike."""
+    data = bytearray(gen.SCANNING.read_bytes()[: 4 * 384])
+    for i in (0, 2):
+        data[i * 384 + 20 : i * 384 + 22] = b"xx"  # "xx:42:59"
+    path = gen.write(tmp_path / "first-bad.852", bytes(data))
+    want = f"{path}: 2 of 4 records have a date/time that does not parse (first: record 0, "
+    for read in (read_852, lambda p: list(iter_852(p))):
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger=LOGGER):
+            read(path)
+        (warning,) = _bad_time_warnings(caplog)
+        assert warning.startswith(want + "'02-FEB-2011' 'xx:42:59' '.82')"), warning

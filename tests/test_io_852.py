@@ -591,3 +591,33 @@ def test_records_are_frozen_and_compare_by_identity(hanse: Recording852) -> None
         first.start_gain_db = 7  # type: ignore[misc]
     assert "echo=" not in repr(first)  # a 252-sample array is left out of the repr
     assert not hasattr(first, "__dict__")  # slots: thousands of records per file
+
+
+def test_mixed_sample_counts_message_counts_each_kind(
+    tmp_path: Path, hanse_bytes: bytes, cidco_bytes: bytes
+) -> None:
+    """Rule: a Recording852 of records with several sample counts is refused with the
+    number of records of each kind and count, in the order first met."""
+    imx, igx = _shot(hanse_bytes, 0, IMX_SHOT), _shot(cidco_bytes, 0, IGX_SHOT)
+    records = list(iter_852(_write(tmp_path, "mixed.852", imx + igx + imx + imx)))
+    with pytest.raises(FormatError) as info:
+        Recording852(records)
+    assert str(info.value).startswith(
+        "records have different sample counts (3 IMX records with 252 samples, "
+        "1 IGX records with 500 samples); a Recording852 needs one count"
+    )
+    with pytest.raises(InputTypeError, match=r"records: item 1 is a str, not a Record852"):
+        Recording852([records[0], "IMX"])  # type: ignore[list-item]
+    with pytest.raises(FormatError, match="no records"):
+        Recording852([])
+
+
+def test_head_id_is_read_only_both_ways(hanse_path: Path) -> None:
+    """Rule: head_id (reply byte 3 per ping), like every array of a recording, is
+    read-only, decoded from the kept headers or from the records."""
+    fast = read_852(hanse_path)  # records not built yet
+    ids = fast.head_id
+    slow = Recording852(fast.records)
+    for column in (ids, slow.head_id):
+        assert column.dtype == np.uint8 and column.shape == (1744,)
+        assert set(column.tolist()) == {0x10} and not column.flags.writeable

@@ -916,3 +916,147 @@ def test_fast_path_reads_every_file_of_good_equal_shots(
     monkeypatch.setattr(sonar852, "parse_shot", boom)
     fast = read_852(path, allow_truncated=allow)
     assert_same_recordings(fast, slow)
+
+
+@pytest.mark.parametrize(
+    ("head_id", "name"),
+    [
+        (0x10, "scanning head 0x10"),
+        (0x11, "echo sounder 0x11"),
+        (0x15, "echo sounder 0x15"),  # 0x11-0x15: the echo sounder's IDs
+        (0x16, "head 0x16"),
+        (0x0F, "head 0x0f"),
+    ],
+)
+def test_append_refusal_names_the_head_type(tmp_path: Path, head_id: int, name: str) -> None:
+    """Rule: a refused shot's message names the file's heads by type: 0x10 the scanning
+    head, 0x11-0x15 the echo sounder, any other ID a plain head."""
+    path = tmp_path / "head.852"
+    write_852(path, [make_frame("IGX", head_id=head_id)] * 2, stamps(2))
+    with Writer852(path) as w, pytest.raises(FormatError) as info:
+        w.write(make_frame("IMX", head_id=head_id), timestamp=T0)
+    assert f"384-byte IMX shots (252 samples) from the {name}:" in str(info.value)
+    assert f"holds 2 640-byte IGX shots (500 samples) from the {name};" in str(info.value)
+
+
+def test_short_writes_are_finished_or_undone(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Rule (crash safety): a write the kernel takes only in part is continued until the
+    whole shot is down, however few bytes each call takes; a call that takes none
+    raises and leaves the file as it was before the shot."""
+    path = tmp_path / "short.852"
+    real_write = os.write
+    frame = make_frame("IGX", profile_cm=77)
+    with Writer852(path, fsync_every=0) as w:
+        fd = w._file.fileno()
+        calls: list[int] = []
+
+        def trickle(f: int, data: bytes) -> int:  # 300 bytes, then one byte a call
+            if f != fd:
+                return real_write(f, data)
+            calls.append(len(data))
+            return real_write(f, bytes(data)[: 300 if len(calls) == 1 else 1])
+
+        monkeypatch.setattr(os, "write", trickle)
+        w.write(frame, timestamp=T0)
+        assert len(calls) == 1 + 340 and os.path.getsize(path) == 640
+
+        def stall(f: int, data: bytes) -> int:  # 300 bytes, then nothing
+            if f != fd:
+                return real_write(f, data)
+            return real_write(f, bytes(data)[:300]) if len(data) == 640 else 0
+
+        monkeypatch.setattr(os, "write", stall)
+        with pytest.raises(OSError, match=r"short write \(300 of 640 bytes\)"):
+            w.write(frame, timestamp=T0)
+        monkeypatch.setattr(os, "write", real_write)
+        assert os.path.getsize(path) == 640 and w.shots_written == 1
+    assert [r.header.profile_range_cm for r in iter_852(path)] == [77]
+
+
+def test_flush_and_close_fsync_what_is_pending_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Rule: flush() fsyncs the shots written so far; close() then has nothing left to
+    fsync; close() after unflushed shots fsyncs them."""
+    fsyncs: list[int] = []
+    real_fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: fsyncs.append(fd) or real_fsync(fd))
+    for flush, expected in [(True, 1), (False, 1)]:
+        w = Writer852(tmp_path / f"flush{flush}.852", fsync_every=0)
+        fd = w._file.fileno()
+        for frame in random_frames(2):
+            w.write(frame, timestamp=T0)
+        fsyncs.clear()
+        if flush:
+            w.flush()
+        w.close()
+        assert fsyncs.count(fd) == expected, flush
+
+
+def test_the_folder_is_fsynced_when_a_file_is_created_or_emptied(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Rule: a new file's directory entry is made durable (its folder fsynced), as is an
+    emptied one (append=False); reopening an existing file to append is not a change."""
+    from nimscore.io import _append
+
+    folders: list[str] = []
+    real = _append.fsync_folder
+    monkeypatch.setattr(_append, "fsync_folder", lambda f: folders.append(f) or real(f))
+    path = tmp_path / "dir.852"
+    for append, expected in [(True, [str(tmp_path)]), (True, []), (False, [str(tmp_path)])]:
+        folders.clear()
+        Writer852(path, append=append).close()
+        assert folders == expected, append
+
+
+@pytest.mark.parametrize("allow", [False, True])
+def test_eight_bad_bytes_after_the_last_shot_are_a_bad_shot_not_a_cut(
+    tmp_path: Path, allow: bool
+) -> None:
+    """Rule: 8 or more bytes after the last complete shot are the prefix of the next
+    one; if that prefix is bad, the file breaks the format (not a truncation), with
+    the per-record path's message, also when truncation is allowed."""
+    path = tmp_path / "tail.852"
+    write_852(path, random_frames(3), stamps(3))
+    with path.open("ab") as f:
+        f.write(b"853xxxxx")
+    where = r"record 3 at byte offset 1920: bad magic b'853'"
+    with pytest.raises(FormatError, match=where) as fast:
+        read_852(path, allow_truncated=allow)
+    assert not isinstance(fast.value, TruncatedFileError)
+    with pytest.raises(FormatError, match=where):
+        list(iter_852(path, allow_truncated=allow))
+
+
+@pytest.mark.parametrize(
+    ("settings", "read_back"),
+    [
+        ({"start_gain_db": 255, "pulse_length_us": 255, "profile_mode": 4}, None),
+        ({"sector_width_deg": 360, "train_angle_deg": -210}, None),
+        ({"sector_width_deg": 0, "train_angle_deg": 210}, None),
+        ({"sound_velocity_m_s": 3276.7}, None),  # 0x7FFF tenths, the largest
+        ({"sound_velocity_m_s": 0.1}, None),  # one tenth, the smallest
+        ({"sound_velocity_m_s": 0.06}, {"sound_velocity_m_s": 0.1}),  # rounds to 0.1
+        ({"user_text": "x" * 31}, None),  # 31 characters and the NUL
+        ({"frequency_khz": 850.0}, {"frequency_khz": 850}),
+    ],
+)
+def test_settings_at_the_edges_of_their_ranges_read_back(
+    settings: dict, read_back: dict | None
+) -> None:
+    """Rule (encode_shot's docstring): each setting's extreme values are written and read
+    back as given (sound velocity to 0.1 m/s)."""
+    shot = encode_shot(make_frame(), timestamp=T0, settings=settings)
+    record = layout852.parse_shot(shot)
+    for name, value in (read_back or settings).items():
+        assert getattr(record, name) == value, name
+
+
+@pytest.mark.parametrize("velocity", [0.04, 3276.8, -1.0])
+def test_sound_velocity_outside_a_tenth_to_3276_7_is_refused(velocity: float) -> None:
+    """Rule: 0.04 m/s rounds to no tenth at all, 3276.8 needs a 16th bit: both refused."""
+    with pytest.raises(InputError, match=r"sound_velocity_m_s.*0\.1\.\.3276\.7"):
+        encode_shot(make_frame(), timestamp=T0, settings={"sound_velocity_m_s": velocity})

@@ -424,3 +424,57 @@ def test_random_round_trip_and_cut(
     path.write_bytes(data[:at])
     kept = read_seed_log(path, allow_truncated=True)
     assert kept == records[: data[:at].count(b"\n")]
+
+
+@pytest.mark.parametrize(
+    ("line", "message"),
+    [
+        (
+            GOOD_RAW.replace(" 30 ", " " + "1" * 30 + " ", 1),
+            "range_m is '" + "1" * 20 + "', expected",
+        ),
+        (GOOD_RAW.replace(" 124 1 ", " 124 01x ", 1), "reply byte 11 is '01x', expected 0..255"),
+        (GOOD_SPLINE.replace(" 0 1.5", " 2 1.5"), "placeholder 17 is '2', expected 0"),
+        (GOOD_SPLINE + " 2.5 x", "spline value 2 is 'x', expected a finite number"),
+    ],
+)
+def test_a_bad_number_is_named_by_its_place(tmp_path: Path, line: str, message: str) -> None:
+    """Rule: the message names the setting, the reply byte (from 0), the placeholder
+    (1-17) or the spline value (from 0) that is wrong, and shows at most 20 characters
+    of the token."""
+    path = write_lines(tmp_path / "bad.txt", [GOOD_RAW, line])
+    with pytest.raises(FormatError) as info:
+        read_seed_log(path)
+    assert str(info.value).startswith(f"{path}: line 2: {message}"), str(info.value)
+
+
+def test_leading_zeros_and_the_largest_byte_are_read(tmp_path: Path) -> None:
+    """Rule: a setting or reply byte is 0..255 in decimal, with any leading zeros."""
+    line = GOOD_RAW.replace(" 30 10 70 10 0 ", " 255 0010 000 00000000000000000007 0 ", 1)
+    (record,) = read_seed_log(write_lines(tmp_path / "z.txt", [line]))
+    assert (record.range_m, record.gain_db, record.train_code, record.pulse_us) == (255, 10, 0, 7)
+
+
+def test_a_partial_last_line_is_named_by_number_and_offset(tmp_path: Path) -> None:
+    """Rule: the message gives the partial line's number (from 1), its byte offset and
+    its length."""
+    path = tmp_path / "cut.txt"
+    path.write_bytes((GOOD_RAW + "\n" + GOOD_SPLINE + "\n").encode() + b"2T 1.0 0")
+    offset = len(GOOD_RAW) + len(GOOD_SPLINE) + 2
+    with pytest.raises(TruncatedFileError) as info:
+        read_seed_log(path)
+    assert str(info.value) == (
+        f"{path}: line 3 (byte offset {offset}) has no final newline: the file ends inside "
+        "a line (8 bytes)"
+    )
+
+
+def test_reopen_keeps_a_line_whose_newline_starts_the_last_chunk(tmp_path: Path) -> None:
+    """Rule: the writer keeps every byte up to the last newline, also when that newline
+    is the first byte of the 64 KiB tail it reads first."""
+    path = tmp_path / "edge.txt"
+    complete = (GOOD_RAW + "\n" + GOOD_SPLINE + "\n").encode()
+    path.write_bytes(complete + b"2" * ((1 << 16) - 1))  # the newline: 65536 bytes from the end
+    with SeedLogWriter(path) as log:
+        assert log.lines_written == 0
+    assert path.read_bytes() == complete

@@ -24,7 +24,7 @@ import xarray as xr
 import nimscore
 from nimscore.cli import main
 from nimscore.devices.sonar852 import encode_reply
-from nimscore.errors import InputError, MissingDependencyError, NimscoreError
+from nimscore.errors import InputError, MissingDependencyError, NimscoreError, TruncatedFileError
 from nimscore.io import Recording852, read_852, write_852
 from nimscore.io.xarray852 import read_852_dataset, to_xarray, write_dataset
 
@@ -299,3 +299,108 @@ def test_cli_refuses_two_inputs_into_one_output(tmp_path, capsys) -> None:
     err = capsys.readouterr().err
     assert f"FAILED {twin}" in err and "also the output of" in err
     assert [p.name for p in out.iterdir()] == ["cidco-2016-11-18-echosounder.nc"]
+
+
+def _with_header_speeds(path: Path, speeds: list[float | None], samples: int = 252) -> Path:
+    frames = [encode_reply(np.zeros(samples, np.uint8), range_m=10)] * len(speeds)
+    write_852(path, frames, settings=[{"sound_velocity_m_s": c} for c in speeds])
+    return path
+
+
+@pytest.mark.parametrize(
+    ("speeds", "c", "source"),
+    [
+        ([1300.0, 1300.0], 1300.0, "the recording's header"),  # the plausible window's ends
+        ([1700.0], 1700.0, "the recording's header"),
+        ([1299.9, 1700.1], 1500.0, "nominal"),  # outside it: not taken
+        ([None, 1299.9, 1470.0, 1460.0], 1470.0, "the recording's header (its first value"),
+        ([1460.0, 1460.1], 1460.0, "the recording's header (its first value; it changes)"),
+    ],
+)
+def test_sound_speed_from_the_header(tmp_path, speeds, c: float, source: str) -> None:
+    """Rule (to_xarray's docstring): without a given speed, the first header value set
+    within the plausible 1300-1700 m/s is used (a note says so when it changes), else
+    the nominal 1500 m/s."""
+    ds = read_852(_with_header_speeds(tmp_path / "c.852", speeds)).to_xarray()
+    assert float(ds.sound_speed) == c and ds.attrs["sound_speed"] == c
+    assert ds.attrs["sound_speed_source"].startswith(source)
+    assert ds.sound_speed.attrs["source"] == ds.attrs["sound_speed_source"]
+    if "(" not in source and "nominal" not in source:
+        assert ds.attrs["sound_speed_source"] == source  # one value: no note
+
+
+def test_given_sound_speed_and_utc_offset_at_their_limits(echosounder) -> None:
+    """Rule: a given speed is named by its source (default "given"); the UTC offset is
+    taken within -14..+14 h, exactly, and refused beyond."""
+    ds = to_xarray(echosounder, sound_speed_m_s=1700.0, sound_speed_source="CTD cast")
+    assert float(ds.sound_speed) == 1700.0 and ds.attrs["sound_speed_source"] == "CTD cast"
+    first = echosounder.timestamps[0].astype("datetime64[ns]")
+    for hours in (14.0, -14.0, 0.5):
+        ds = to_xarray(echosounder, utc_offset_h=hours)
+        shift = np.timedelta64(int(hours * 3600), "s").astype("timedelta64[ns]")
+        assert ds.ping_time.values[0] == first - shift
+        assert ds.attrs["time_zone"] == f"UTC: the recorded clock minus utc_offset_h = {hours:g} h"
+    for hours in (14.5, -14.5):
+        with pytest.raises(InputError, match="utc_offset_h"):
+            to_xarray(echosounder, utc_offset_h=hours)
+
+
+def test_models_flags_and_valid_range_attributes(scanning, echosounder) -> None:
+    """Rule: the model names each head by its ID; flags are 0/1 with their meanings; the
+    echo bytes' valid range is 0..255."""
+    a, b = to_xarray(scanning), to_xarray(echosounder)
+    assert a.attrs["sonar_model"] == "852 scanning sonar head (head ID 0x10)"
+    assert b.attrs["sonar_model"] == "852 echo sounder (head ID 0x11)"
+    for name in ("clockwise", "transducer_up", "step_fast"):
+        assert a[name].dtype == np.uint8
+        assert a[name].attrs["flag_values"].tolist() == [0, 1]
+        assert a[name].attrs["flag_meanings"] == "false true"
+    echo = a.backscatter_r.attrs
+    assert (echo["valid_min"], echo["valid_max"], echo["observed_max"]) == (0, 255, 127)
+
+
+@pytest.mark.parametrize("fmt", ["nc", "zarr"])
+def test_echo_variables_are_chunked_by_4096_pings(tmp_path, fmt: str) -> None:
+    """Rule (_encoding): the 2-D variables are stored in chunks of at most 4096 pings by
+    the whole range; NetCDF compresses them with zlib level 4."""
+    path = tmp_path / "long.852"
+    write_852(path, [encode_reply(np.ones(252, np.uint8))] * 4100)
+    out = write_dataset(read_852(path).to_xarray(), tmp_path / f"long.{fmt}")
+    with _open(out) as back:
+        for name in ("backscatter_r", "echo_range"):
+            enc = back[name].encoding
+            assert tuple(enc["chunksizes" if fmt == "nc" else "chunks"]) == (4096, 252)
+            if fmt == "nc":
+                assert enc["zlib"] is True and enc["complevel"] == 4
+
+
+@pytest.mark.parametrize("fmt", ["nc", "zarr"])
+def test_a_recording_without_echo_samples_converts(tmp_path, fmt: str) -> None:
+    """Rule: an IPX-only recording (0 samples a ping) converts and writes: no echo
+    range, an observed maximum of 0, nothing to chunk."""
+    path = tmp_path / "ipx.852"
+    write_852(path, [encode_reply(np.zeros(0, np.uint8), range_m=10)] * 3)
+    ds = read_852(path).to_xarray()
+    assert dict(ds.sizes) == {"ping_time": 3, "range_sample": 0}
+    assert ds.backscatter_r.attrs["observed_max"] == 0 and ds.echo_range.shape == (3, 0)
+    with _open(write_dataset(ds, tmp_path / f"ipx.{fmt}")) as back:
+        assert dict(back.sizes) == {"ping_time": 3, "range_sample": 0}
+
+
+def test_read_852_dataset_refuses_a_cut_file_unless_allowed(tmp_path) -> None:
+    """Rule: read_852_dataset reads as read_852 does: a partial last shot is refused,
+    unless allow_truncated."""
+    path = tmp_path / "cut.852"
+    write_852(path, [encode_reply(np.zeros(252, np.uint8))] * 3)
+    path.write_bytes(path.read_bytes()[:-10])
+    with pytest.raises(TruncatedFileError):
+        read_852_dataset(path)
+    assert read_852_dataset(path, allow_truncated=True).sizes["ping_time"] == 2
+
+
+def test_missing_h5py_is_named(monkeypatch, echosounder, tmp_path) -> None:
+    """Rule: NetCDF needs h5netcdf and the h5py it writes through; a missing one is named."""
+    monkeypatch.setitem(sys.modules, "h5py", None)
+    with pytest.raises(MissingDependencyError) as info:
+        write_dataset(to_xarray(echosounder), tmp_path / "x.nc")
+    assert info.value.package == "h5py" and not (tmp_path / "x.nc").exists()
