@@ -532,6 +532,9 @@ NON_CANONICAL_STAMPS = [
     ((b"01/JAN/2024", b"12:00:00", b".00"), None),
     ((b"01-JAN-2024", b"12.00.00", b".00"), None),
     ((b"01-JAN-2024", b"12:00:00", b",00"), None),
+    ((b"01-JAN-2024X", b"12:00:00", b".00"), None),  # no NUL ending a field
+    ((b"01-JAN-2024", b"12:00:00X", b".00"), None),
+    ((b"01-JAN-2024", b"12:00:00", b".00X"), None),
     # not canonical, but the scalar parser reads them (the reader asks it for such rows)
     ((b"01-JAN-2024", b"12:00:00", b".5"), _T(2024, 1, 1, 12, 0, 0, 500000)),
     ((b"01-JAN-2024", b"12:00:00", b".255"), _T(2024, 1, 1, 12, 0, 0, 255000)),

@@ -1060,3 +1060,17 @@ def test_sound_velocity_outside_a_tenth_to_3276_7_is_refused(velocity: float) ->
     """Rule: 0.04 m/s rounds to no tenth at all, 3276.8 needs a 16th bit: both refused."""
     with pytest.raises(InputError, match=r"sound_velocity_m_s.*0\.1\.\.3276\.7"):
         encode_shot(make_frame(), timestamp=T0, settings={"sound_velocity_m_s": velocity})
+
+
+def test_the_fast_paths_kept_headers_are_frozen_slotted_and_by_identity(tmp_path: Path) -> None:
+    """Rule: what the fast path keeps to build records later (layout852.LazyRecords) is
+    immutable, holds only its fields, and compares by identity (it holds an array)."""
+    path = tmp_path / "lazy.852"
+    write_852(path, random_frames(2), stamps(2))
+    lazy = read_852(path)._lazy
+    assert isinstance(lazy, layout852.LazyRecords)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        lazy.kind = "IMX"  # type: ignore[misc]
+    assert not hasattr(lazy, "__dict__")
+    twin = dataclasses.replace(lazy)  # the same kind, count and head array
+    assert lazy == lazy and lazy != twin
