@@ -8,6 +8,8 @@ pub mod peaks;
 pub mod processor;
 pub mod robust;
 pub mod seed;
+#[cfg(test)]
+mod spec_tests;
 pub mod spectrum;
 pub mod spline;
 pub mod track;
