@@ -1309,4 +1309,163 @@ mod tests {
         // Nothing found: no estimate.
         assert_eq!(robust_estimate(&[-1, -1], &[1.0, 1.0], 5.0), None);
     }
+
+    #[test]
+    fn the_lower_tail_spread_stands_in_only_when_the_threshold_is_above_every_sample() {
+        // 101 samples: six at 8 (the 5th percentile, order statistic 5), the rest
+        // at 10 (quartile and median) but one. The quartile spread is 0, raised to
+        // min_sigma 1, so the threshold is 10 + max(6, 8) = 18; the lower-tail
+        // spread is 2 / 0.9709.
+        let low = 2.0 / 0.9709;
+        for (top, sigma) in [(18.0, 1.0), (17.0, low), (19.0, 1.0)] {
+            let mut x = vec![10.0; 101];
+            for v in &mut x[40..46] {
+                *v = 8.0;
+            }
+            x[70] = top;
+            let r = run(&x, &RobustParams::default());
+            // a threshold exactly at the top sample is not above it
+            assert_eq!(r.sigma, sigma, "top {top}: {r:?}");
+            assert_eq!(r.floor, 10.0);
+        }
+    }
+
+    #[test]
+    fn with_the_ring_rule_off_and_no_ring_down_the_first_echo_is_the_bed() {
+        // No ring-down (blank 0): ring is 0, so bed_ring_rel 0 makes the bed level
+        // min(0, bed_top_rel x top) = 0, not bed_top_rel x top: the earlier, weaker
+        // echo (at least first_rel x the strongest) is the bed.
+        let mut x = ping(0.0, 110.0, 300);
+        for v in &mut x[120..128] {
+            *v = 70.0;
+        }
+        let p = RobustParams {
+            bed_ring_rel: 0.0,
+            bed_tail_rel: 0.0,
+            ..RobustParams::default()
+        };
+        let r = run(&x, &p);
+        assert_eq!(r.blank, 0, "{r:?}");
+        assert_eq!(r.reason, NoBottom::None, "{r:?}");
+        assert!((r.index - 120).abs() <= 2, "{r:?}");
+    }
+
+    #[test]
+    fn the_heads_run_holds_while_at_the_level_and_its_peak_is_the_first_highest() {
+        let p = RobustParams {
+            first_level: 90.0,
+            ..RobustParams::default()
+        };
+        let mut x = vec![5.0; 100];
+        // a sample exactly at the level inside the run does not end it
+        x[40..45].copy_from_slice(&[95.0, 90.0, 120.0, 120.0, 80.0]);
+        let r = run_with(&x, &p, PingInputs::default());
+        assert_eq!((r.index, r.peak), (40, 42), "{r:?}");
+        // the run ends below the level: a higher sample after it is not its peak
+        x[45] = 127.0;
+        let r = run_with(&x, &p, PingInputs::default());
+        assert_eq!((r.index, r.peak), (40, 42), "{r:?}");
+        // a run to the last sample
+        let mut x = vec![5.0; 100];
+        x[97..].copy_from_slice(&[91.0, 92.0, 93.0]);
+        let r = run_with(&x, &p, PingInputs::default());
+        assert_eq!((r.index, r.peak), (97, 99), "{r:?}");
+        assert_eq!(ws_keep(&x, &p), vec![99]);
+    }
+
+    fn ws_keep(x: &[f64], p: &RobustParams) -> Vec<usize> {
+        let filter = SmoothingFilter::new(p.lam, x.len()).unwrap();
+        let mut ws = Workspace::new(x.len());
+        ws.load(x);
+        robust_ping(&mut ws, p, &filter, PingInputs::default());
+        ws.keep
+    }
+
+    #[test]
+    fn the_heads_target_is_within_er_window_of_the_expected_range_inclusive() {
+        let p = RobustParams {
+            first_level: 90.0,
+            er_window: 10.0,
+            ..RobustParams::default()
+        };
+        let mut x = vec![5.0; 100];
+        x[30] = 100.0;
+        x[70] = 100.0;
+        let at = |e: f64| {
+            let inputs = PingInputs {
+                expected: Some(e),
+                gain_db: None,
+            };
+            run_with(&x, &p, inputs).index
+        };
+        assert_eq!(at(40.0), 30); // 10 before: within
+        assert_eq!(at(60.0), 70); // 10 after: within, 30 is 30 off
+        assert_eq!(at(50.0), -1); // both 20 off
+        assert_eq!(at(39.5), 30);
+        assert_eq!(at(40.5), -1); // 30 is 10.5 off
+    }
+
+    #[test]
+    fn a_one_sample_ping_is_not_smoothed() {
+        // The reference smooths only n > 1 samples. A lone 0.1 would come out of the
+        // spline as (c + 4c + c) / 6 = 0.09999999999999999, below a ring level of
+        // exactly the floor (0.1), so a one-sample gap would end the ring-down at 0.
+        let p = RobustParams {
+            ring_k_sigma: 0.0,
+            ring_min_excess: 0.0,
+            gap: 1,
+            max_blank: 1.0,
+            ..RobustParams::default()
+        };
+        let filter = SmoothingFilter::new(p.lam, 1).unwrap();
+        let mut ws = Workspace::new(1);
+        ws.load(&[0.1]);
+        let r = robust_ping(&mut ws, &p, &filter, PingInputs::default());
+        assert_eq!(ws.smooth, vec![0.1]);
+        assert_eq!((r.floor, r.blank, r.index), (0.1, 1, -1), "{r:?}");
+    }
+
+    #[test]
+    fn a_bed_exactly_bed_support_rel_x_the_ring_down_needs_no_support() {
+        // "weaker than bed_support_rel x the ring-down" is strict: find the ratio
+        // at which the bed's strength equals it to the last bit.
+        let x = ping(20.0, 50.0, 200);
+        let filter = SmoothingFilter::new(3.0, x.len()).unwrap();
+        let go = |p: &RobustParams| {
+            let mut ws = Workspace::new(x.len());
+            ws.load(&x);
+            let r = robust_ping(&mut ws, p, &filter, PingInputs::default());
+            (r, ws.smooth)
+        };
+        let (r, s) = go(&RobustParams::default());
+        assert!(r.needs_support && r.blank > 0, "{r:?}");
+        let ring = s[..r.blank].iter().copied().fold(f64::MIN, f64::max) - r.floor;
+        let strength = s[r.peak as usize] - r.floor;
+        let mut rel = strength / ring;
+        let mut tries = 0;
+        while rel * ring != strength {
+            rel = if rel * ring < strength {
+                f64::from_bits(rel.to_bits() + 1)
+            } else {
+                f64::from_bits(rel.to_bits() - 1)
+            };
+            tries += 1;
+            assert!(tries < 8, "no ratio gives the strength exactly");
+        }
+        let at = RobustParams {
+            bed_support_rel: rel,
+            ..RobustParams::default()
+        };
+        let (r, _) = go(&at);
+        assert!(!r.needs_support, "{r:?}");
+        let mut above = rel;
+        while above * ring <= strength {
+            above = f64::from_bits(above.to_bits() + 1);
+        }
+        let above = RobustParams {
+            bed_support_rel: above,
+            ..RobustParams::default()
+        };
+        assert!(go(&above).0.needs_support);
+    }
 }
