@@ -538,6 +538,27 @@ mod tests {
     }
 
     #[test]
+    fn line_keys_take_beams_of_1_to_i32_max_samples() {
+        let p = GridParams {
+            resolution: 1.0,
+            hit_threshold: 15.0,
+            miss_threshold: 10.0,
+            max_count: 3,
+            bounds: None,
+        };
+        let g = OccupancyGrid::new(p, Mount::identity()).unwrap();
+        let geom = |n| BeamGeometry::new([0.5; 3], 30.0, 1e-3, n, Mount::identity());
+        let max = i32::MAX as usize;
+        for n in [1, 2, max] {
+            let line = g.line_keys(&geom(n), n).unwrap();
+            assert_eq!((line.kx, line.y, line.z), (0, (0, 0), (0, 0)), "{n}");
+        }
+        // Sample indices must fit an i32 (the passes convert them as i32).
+        assert!(g.line_keys(&geom(max + 1), max + 1).is_none());
+        assert!(g.line_keys(&geom(0), 0).is_none());
+    }
+
+    #[test]
     fn floor_small_is_floor_below_2_pow_30() {
         for v in [
             0.0,
