@@ -787,16 +787,16 @@ mod tests {
     fn beams_of_one_x_key_share_a_slice_and_keep_their_order() {
         let g = unit_grid(None);
         // x keys 0, 2, 0, 2, and a beam whose keys pass 2^30 (so its slice, x key
-        // 0, takes the run path, every beam of it) -- in order, after the sort.
+        // 2, takes the run path, every beam of it) -- in order, after the sort.
         let pos = [
-            0.1, 0.0, 0.0, 2.5, 0.0, 0.0, 0.9, 1.0, 1.0, 2.0, 1.0, 0.0, 0.2, 2e9, 0.0,
+            0.1, 0.0, 0.0, 2.5, 0.0, 0.0, 0.9, 1.0, 1.0, 2.0, 1.0, 0.0, 2.2, 2e9, 0.0,
         ];
         let plan = plan_of(&g, &pos, 1);
         assert_eq!(plan.dense.len(), 1);
-        assert_eq!(plan.dense[0].kx, 2);
+        assert_eq!(plan.dense[0].kx, 0);
         let rows: Vec<usize> = plan.dense[0].beams.iter().map(|b| b.0).collect();
-        assert_eq!(rows, vec![1, 3]);
-        assert_eq!(plan.rest, vec![0, 2, 4]);
+        assert_eq!(rows, vec![0, 2]);
+        assert_eq!(plan.rest, vec![1, 3, 4]);
         assert_eq!((plan.samples, plan.out_of_bounds), (2, 0));
     }
 
@@ -885,6 +885,27 @@ mod tests {
             .map(|(i, &c)| if 6 + (i % s.w) < 16 { c } else { 0 })
             .collect();
         assert_eq!(load(&g), want, "walking the index");
+        // A box at positive keys (block corners computed by shifts either way).
+        let pos = [1.5, 11.5, 19.5, 1.5, 26.5, 33.5];
+        let plan = plan_of(&g, &pos, 30);
+        let t = &plan.dense[0];
+        assert_eq!((t.y0, t.z0, t.w, t.h), (11, 19, 16, 15));
+        let mut far = unit_grid(None);
+        let cells: Vec<(Key, u8)> = (0..40)
+            .flat_map(|y| (0..40).map(move |z| ([1, y, z], 1 + ((y + z) % 3) as u8)))
+            .collect();
+        far.set_cells(cells.iter().copied());
+        let want: Vec<u8> = (0..t.w * t.h)
+            .map(|i| 1 + ((11 + i % t.w + 19 + i / t.w) % 3) as u8)
+            .collect();
+        for index in [false, true] {
+            if index {
+                far.ensure_blocks();
+            }
+            let mut counts = vec![0u8; t.w * t.h + 1];
+            far.load_slice(t, &mut counts);
+            assert_eq!(counts[..t.w * t.h], want[..], "index {index}");
+        }
         // Cells outside the box are none of its.
         assert_eq!(s.index(&[1, 5, 0]), None);
         assert_eq!(s.index(&[1, 22, 0]), None);
