@@ -797,6 +797,13 @@ mod tests {
         let rows: Vec<usize> = plan.dense[0].beams.iter().map(|b| b.0).collect();
         assert_eq!(rows, vec![0, 2]);
         assert_eq!(plan.rest, vec![1, 3, 4]);
+        // The same on a 0.5 m grid: the loose beam at x 1.1 is in x key 2.
+        let mut p = *g.params();
+        p.resolution = 0.5;
+        let half = OccupancyGrid::new(p, Mount::identity()).unwrap();
+        let loose = plan_of(&half, &[1.2, 0.0, 0.0, 1.1, 1e9, 0.0], 1);
+        assert!(loose.dense.is_empty());
+        assert_eq!(loose.rest, vec![0, 1]);
         assert_eq!((plan.samples, plan.out_of_bounds), (2, 0));
     }
 
