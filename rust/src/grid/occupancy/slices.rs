@@ -924,6 +924,45 @@ mod tests {
     }
 
     #[test]
+    fn a_batch_at_positive_keys_writes_back_cells_and_blocks() {
+        // Beams up from z 19.5: cells in two blocks at positive keys.
+        let pos = [1.5, 11.5, 19.5, 1.5, 12.5, 20.5];
+        let (angles, echoes) = (
+            [180.0, 180.0],
+            [[90u8, 90, 0, 90, 90, 90, 90, 90]; 2].concat(),
+        );
+        let beams = Beams {
+            positions: &pos,
+            angles: &angles,
+            echoes: &echoes,
+            n_samples: 8,
+            range_m: 8.0,
+            hits: None,
+        };
+        let g = unit_grid(None);
+        assert_eq!(g.plan(&beams, 0..2).dense.len(), 1);
+        let mut many = g.clone();
+        many.update_beams_threads(&beams, 1).unwrap();
+        let mut one = g;
+        for r in 0..2 {
+            let (p, a, e, h) = beams.beam(r);
+            one.update_beam(p, a, e, 8.0, h).unwrap();
+        }
+        assert_eq!(many.cells_sorted(), one.cells_sorted());
+        assert_eq!(many.len(), 14);
+        let mut idx: Vec<_> = many
+            .blocks
+            .as_ref()
+            .unwrap()
+            .iter()
+            .map(|(k, c)| (*k, *c))
+            .collect();
+        idx.sort_unstable();
+        assert_eq!(idx, blocks_of(&many));
+        assert_eq!(idx.len(), 2);
+    }
+
+    #[test]
     fn step_table_is_algorithm_4() {
         use crate::grid::occupancy::{DOWN, NEITHER, UP};
         use crate::grid::{GridParams, Mount};
