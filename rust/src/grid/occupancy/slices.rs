@@ -787,16 +787,23 @@ mod tests {
     fn beams_of_one_x_key_share_a_slice_and_keep_their_order() {
         let g = unit_grid(None);
         // x keys 0, 2, 0, 2, and a beam whose keys pass 2^30 (so its slice, x key
-        // 0, takes the run path, every beam of it) -- in order, after the sort.
+        // 2, takes the run path, every beam of it) -- in order, after the sort.
         let pos = [
-            0.1, 0.0, 0.0, 2.5, 0.0, 0.0, 0.9, 1.0, 1.0, 2.0, 1.0, 0.0, 0.2, 2e9, 0.0,
+            0.1, 0.0, 0.0, 2.5, 0.0, 0.0, 0.9, 1.0, 1.0, 2.0, 1.0, 0.0, 2.2, 2e9, 0.0,
         ];
         let plan = plan_of(&g, &pos, 1);
         assert_eq!(plan.dense.len(), 1);
-        assert_eq!(plan.dense[0].kx, 2);
+        assert_eq!(plan.dense[0].kx, 0);
         let rows: Vec<usize> = plan.dense[0].beams.iter().map(|b| b.0).collect();
-        assert_eq!(rows, vec![1, 3]);
-        assert_eq!(plan.rest, vec![0, 2, 4]);
+        assert_eq!(rows, vec![0, 2]);
+        assert_eq!(plan.rest, vec![1, 3, 4]);
+        // The same on a 0.5 m grid: the loose beam at x 1.1 is in x key 2.
+        let mut p = *g.params();
+        p.resolution = 0.5;
+        let half = OccupancyGrid::new(p, Mount::identity()).unwrap();
+        let loose = plan_of(&half, &[1.2, 0.0, 0.0, 1.1, 1e9, 0.0], 1);
+        assert!(loose.dense.is_empty());
+        assert_eq!(loose.rest, vec![0, 1]);
         assert_eq!((plan.samples, plan.out_of_bounds), (2, 0));
     }
 
@@ -885,6 +892,27 @@ mod tests {
             .map(|(i, &c)| if 6 + (i % s.w) < 16 { c } else { 0 })
             .collect();
         assert_eq!(load(&g), want, "walking the index");
+        // A box at positive keys (block corners computed by shifts either way).
+        let pos = [1.5, 11.5, 19.5, 1.5, 26.5, 33.5];
+        let plan = plan_of(&g, &pos, 30);
+        let t = &plan.dense[0];
+        assert_eq!((t.y0, t.z0, t.w, t.h), (11, 19, 16, 15));
+        let mut far = unit_grid(None);
+        let cells: Vec<(Key, u8)> = (0..40)
+            .flat_map(|y| (0..40).map(move |z| ([1, y, z], 1 + ((y + z) % 3) as u8)))
+            .collect();
+        far.set_cells(cells.iter().copied());
+        let want: Vec<u8> = (0..t.w * t.h)
+            .map(|i| 1 + ((11 + i % t.w + 19 + i / t.w) % 3) as u8)
+            .collect();
+        for index in [false, true] {
+            if index {
+                far.ensure_blocks();
+            }
+            let mut counts = vec![0u8; t.w * t.h + 1];
+            far.load_slice(t, &mut counts);
+            assert_eq!(counts[..t.w * t.h], want[..], "index {index}");
+        }
         // Cells outside the box are none of its.
         assert_eq!(s.index(&[1, 5, 0]), None);
         assert_eq!(s.index(&[1, 22, 0]), None);
@@ -893,6 +921,45 @@ mod tests {
         assert_eq!(s.index(&[2, 6, 0]), None);
         assert_eq!(s.index(&[1, 7, -2]), Some(1 + 16));
         assert_eq!(s.index(&[1, 21, 4]), Some(16 * 8 - 1));
+    }
+
+    #[test]
+    fn a_batch_at_positive_keys_writes_back_cells_and_blocks() {
+        // Beams up from z 19.5: cells in two blocks at positive keys.
+        let pos = [1.5, 11.5, 19.5, 1.5, 12.5, 20.5];
+        let (angles, echoes) = (
+            [180.0, 180.0],
+            [[90u8, 90, 0, 90, 90, 90, 90, 90]; 2].concat(),
+        );
+        let beams = Beams {
+            positions: &pos,
+            angles: &angles,
+            echoes: &echoes,
+            n_samples: 8,
+            range_m: 8.0,
+            hits: None,
+        };
+        let g = unit_grid(None);
+        assert_eq!(g.plan(&beams, 0..2).dense.len(), 1);
+        let mut many = g.clone();
+        many.update_beams_threads(&beams, 1).unwrap();
+        let mut one = g;
+        for r in 0..2 {
+            let (p, a, e, h) = beams.beam(r);
+            one.update_beam(p, a, e, 8.0, h).unwrap();
+        }
+        assert_eq!(many.cells_sorted(), one.cells_sorted());
+        assert_eq!(many.len(), 14);
+        let mut idx: Vec<_> = many
+            .blocks
+            .as_ref()
+            .unwrap()
+            .iter()
+            .map(|(k, c)| (*k, *c))
+            .collect();
+        idx.sort_unstable();
+        assert_eq!(idx, blocks_of(&many));
+        assert_eq!(idx.len(), 2);
     }
 
     #[test]
