@@ -242,6 +242,22 @@ OTHER = "def triple(x):\n    return 3 * x\n"
 OTHER_TESTS = "from pkg.other import triple\n\n\ndef test_triple():\n    assert triple(2) == 6\n"
 
 
+def _run_plugin(tmp_path, job, args, timeout):
+    """Run pytest with the fork plugin on ``job`` in ``tmp_path``; the result records."""
+    (tmp_path / "job.json").write_text(json.dumps(job))
+    env = dict(os.environ)
+    env["NIMSCORE_MUTANTS_JOB"] = str(tmp_path / "job.json")
+    env["PYTHONPATH"] = os.pathsep.join([str(_TOOLS), str(tmp_path)])
+    env["PYTHONDONTWRITEBYTECODE"] = "1"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "mutants_fork",
+         *args],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=timeout,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return [json.loads(ln) for ln in (tmp_path / "results.jsonl").read_text().splitlines()]
+
+
 def _mutate(text, old, new):
     assert text.count(old) == 1
     return text.replace(old, new)
@@ -299,18 +315,7 @@ def test_fork_plugin_judges_each_kind_of_mutant_and_restores_the_file(tmp_path):
             "mutants": [{"line": 2, "text": _mutate(OTHER, "3 * x", "4 * x")}],
         },
     ]
-    (tmp_path / "job.json").write_text(json.dumps(job))
-    env = dict(os.environ)
-    env["NIMSCORE_MUTANTS_JOB"] = str(tmp_path / "job.json")
-    env["PYTHONPATH"] = os.pathsep.join([str(_TOOLS), str(tmp_path)])
-    env["PYTHONDONTWRITEBYTECODE"] = "1"
-    proc = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "mutants_fork",
-         "test_calc.py", "test_other.py"],
-        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    records = [json.loads(ln) for ln in (tmp_path / "results.jsonl").read_text().splitlines()]
+    records = _run_plugin(tmp_path, job, ["test_calc.py", "test_other.py"], timeout=120)
     base, *rest, last = records
     assert base["tests"] == 5 and base["spawning"] == 0
     assert [r["file"] for r in rest] == [0] * len(cases)
@@ -428,18 +433,8 @@ def test_fork_plugin_restarts_a_fixture_that_spawns_and_narrows_a_collected_line
             }
         ],
     }
-    (tmp_path / "job.json").write_text(json.dumps(job))
-    env = dict(os.environ)
-    env["NIMSCORE_MUTANTS_JOB"] = str(tmp_path / "job.json")
-    env["PYTHONPATH"] = os.pathsep.join([str(_TOOLS), str(tmp_path)])
-    env["PYTHONDONTWRITEBYTECODE"] = "1"
-    proc = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "mutants_fork",
-         *tests, "--doctest-modules", "pkg/served.py"],
-        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    base, *rest = [json.loads(ln) for ln in (tmp_path / "results.jsonl").read_text().splitlines()]
+    args = [*tests, "--doctest-modules", "pkg/served.py"]
+    base, *rest = _run_plugin(tmp_path, job, args, timeout=300)
     # Both tests that use the fixture count as starting a process, and the test that
     # hangs traced (interrupted after 2 s) runs against every mutant too.
     assert base["tests"] == 6 and base["spawning"] == 3
