@@ -627,8 +627,11 @@ def run_rust(
     try:
         cmd = ["cargo", "mutants", "-j", str(jobs), "--no-shuffle", "--timeout-multiplier",
                str(timeout_factor), "-o", str(out_dir)]  # fmt: skip
-        for a in cargo_test_args or []:  # e.g. --lib: build and run only the crate's own tests
-            cmd += [f"--cargo-test-arg={a}"]
+        # e.g. --lib: build and run only the crate's own tests. --cargo-arg, not
+        # --cargo-test-arg: the latter reaches only the test phase, and each mutant's build
+        # would still compile the cdylib, the examples and tests/*.rs.
+        for a in cargo_test_args or []:
+            cmd += [f"--cargo-arg={a}"]
         for f in files:
             cmd += ["--file", f]
         if since is not None:
@@ -692,6 +695,11 @@ def run_rust(
 
 
 # --------------------------------------------------------------------------- report
+
+
+def _in_tree(path: str) -> bool:
+    """Whether ``path`` (relative paths are the tree's own) lies inside the repository."""
+    return (ROOT / path).resolve().is_relative_to(ROOT.resolve())
 
 
 def _counts(results: list[Result]) -> dict[str, int]:
@@ -978,7 +986,15 @@ def main(argv: list[str] | None = None) -> int:
         )
     if only_files:
         notes.append("only " + ", ".join(f"`{f}`" for f in sorted(only_files)))
-    command = "tools/mutants.sh " + shlex.join(argv if argv is not None else sys.argv[1:])
+    # The report names its command with paths as the repository sees them: an --out outside
+    # the tree (a scratch file) is the machine's, not part of how the run was made.
+    shown = list(argv if argv is not None else sys.argv[1:])
+    for i, a in enumerate(shown):
+        if a == "--out" and i + 1 < len(shown) and not _in_tree(shown[i + 1]):
+            shown[i : i + 2] = ["--out", Path(shown[i + 1]).name]
+        elif a.startswith("--out=") and not _in_tree(a[6:]):
+            shown[i] = "--out=" + Path(a[6:]).name
+    command = "tools/mutants.sh " + shlex.join(shown)
     report = render(
         results, command.strip(), started, seconds, modules, all_modules, args.since,
         "; ".join(notes),
