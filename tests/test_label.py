@@ -104,6 +104,75 @@ def test_point_without_bracket() -> None:
     assert label_sediment(est(-3.0, NAN, NAN)).label == "hard"
 
 
+def test_class_intervals_are_the_docstrings_table() -> None:
+    """Rule (CLASS_INTERVALS_DB): the intervals are the published table the module's
+    docstring prints (hard -6.5...-1.5, sand -17...-5.5, soft at most -10), read from it."""
+    import re
+
+    import nimscore.semantic.label as label_mod
+
+    rows = {}
+    for line in (label_mod.__doc__ or "").splitlines():
+        m = re.match(r"(hard|sand|soft)\s+(at most )?(-?[\d.]+)(?: \.\.\. (-?[\d.]+))?", line)
+        if m:
+            lo, hi = (-INF, float(m[3])) if m[2] else (float(m[3]), float(m[4]))
+            rows[m[1]] = (lo, hi)
+    assert rows == label_mod.CLASS_INTERVALS_DB
+    assert label_mod.PLAUSIBLE_DB == (-40.0, 0.0)  # the docstring's "[-40, 0] dB"
+    assert "``[-40, 0]`` dB" in (label_mod.__doc__ or "")
+
+
+@pytest.mark.parametrize(
+    ("point", "label"),
+    [
+        (-17.5, "soft"),  # below sand's -17: soft only
+        (-16.5, "sand|soft"),
+        (-10.5, "sand|soft"),
+        (-9.5, "sand"),  # above soft's -10
+        (-6.8, "sand"),
+        (-6.2, "hard|sand"),  # above hard's -6.5
+        (-5.8, "hard|sand"),
+        (-5.2, "hard"),  # above sand's -5.5
+        (-1.0, "hard"),  # above hard's published -1.5: hard is extended to 0 dB
+        (-39.5, "soft"),
+        (-40.5, "unknown"),  # below the plausible range
+        (-0.5, "hard"),
+        (0.5, "unknown"),  # above it: |R| > 1
+    ],
+)
+def test_point_label_on_each_side_of_every_class_end(point: float, label: str) -> None:
+    """Rule (label_sediment on a point r_db): half a dB on either side of each class end
+    and of the plausible range's ends takes the segment the table gives."""
+    got = label_sediment(est(point, NAN, NAN))
+    assert got.label == label
+    members = label.split("|")
+    if label == "unknown":
+        assert all(math.isnan(v) for v in got.posterior.values())
+    else:
+        assert got.posterior == {c: (1 / len(members) if c in members else 0.0) for c in CLASSES}
+
+
+def test_a_bracket_with_one_nan_end_takes_the_point() -> None:
+    """Rule (_interval): a bracket with either end NaN is no bracket; the point r_db is the
+    interval (a NaN low end with a finite high end does not make a one-sided bracket)."""
+    assert label_sediment(est(-3.0, NAN, -20.0)).label == "hard"
+    assert label_sediment(est(-3.0, -25.0, NAN)).label == "hard"
+    assert label_sediment(est(NAN, NAN, -20.0)).label == "unknown"
+
+
+def test_posterior_of_a_narrow_interval_is_its_shares() -> None:
+    """Rule (class_posterior): an interval narrower than 1 dB is shared by length like any
+    other; the point rule is for zero width only. [-5.7, -5.3]: 0.2 dB of hard|sand overlap,
+    0.2 dB hard only."""
+    from nimscore.semantic.label import class_posterior
+
+    p = class_posterior(-5.7, -5.3)
+    assert p["hard"] == pytest.approx(0.75) and p["sand"] == pytest.approx(0.25)
+    assert p["soft"] == 0.0
+    p = class_posterior(-10.2, -9.9)  # 0.2 sand|soft, 0.1 sand only
+    assert p["sand"] == pytest.approx(2 / 3) and p["soft"] == pytest.approx(1 / 3)
+
+
 def test_rule_bad_input() -> None:
     with pytest.raises(InputTypeError):
         label_sediment({"r_db": -3.0})  # type: ignore[arg-type]

@@ -76,22 +76,36 @@ CLASS_INTERVALS_DB: dict[str, tuple[float, float]] = {
 PLAUSIBLE_DB: tuple[float, float] = (-40.0, 0.0)
 
 
-def _extended() -> dict[str, tuple[float, float]]:
-    lo, hi = PLAUSIBLE_DB
-    out = dict(CLASS_INTERVALS_DB)
+def _extended(
+    intervals: Mapping[str, tuple[float, float]] | None = None,
+    plausible: tuple[float, float] | None = None,
+) -> dict[str, tuple[float, float]]:
+    """The class intervals on the plausible range: hard up to its top, soft down to its
+    bottom (the module's constants when not given)."""
+    lo, hi = PLAUSIBLE_DB if plausible is None else plausible
+    out = dict(CLASS_INTERVALS_DB if intervals is None else intervals)
     out["hard"] = (out["hard"][0], hi)
     out["soft"] = (lo, out["soft"][1])
     return out
 
 
-#: Elementary segments of the plausible range and the classes each belongs to.
-_SEGMENTS: tuple[tuple[float, float, tuple[str, ...]], ...] = (
-    (-40.0, -17.0, ("soft",)),
-    (-17.0, -10.0, ("sand", "soft")),
-    (-10.0, -6.5, ("sand",)),
-    (-6.5, -5.5, ("hard", "sand")),
-    (-5.5, 0.0, ("hard",)),
-)
+def _segments(
+    intervals: Mapping[str, tuple[float, float]], plausible: tuple[float, float]
+) -> tuple[tuple[float, float, tuple[str, ...]], ...]:
+    """The elementary segments between the extended intervals' ends, each with the classes
+    (hardest first) whose interval holds it."""
+    ext = _extended(intervals, plausible)
+    cuts = sorted({b for iv in ext.values() for b in iv})
+    out = []
+    for a, b in itertools.pairwise(cuts):
+        mid = 0.5 * (a + b)
+        out.append((a, b, tuple(c for c in CLASSES if ext[c][0] <= mid <= ext[c][1])))
+    return tuple(out)
+
+
+#: Elementary segments of the plausible range and the classes each belongs to:
+#: soft below -17, sand|soft to -10, sand to -6.5, hard|sand to -5.5, hard above.
+_SEGMENTS = _segments(CLASS_INTERVALS_DB, PLAUSIBLE_DB)
 
 
 @dataclass(frozen=True)
