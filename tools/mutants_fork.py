@@ -1017,7 +1017,7 @@ class MutantJob:
         mode: str,
     ) -> tuple[str, str]:
         """The outcome of one mutant run in a fork, and how it was run."""
-        log = self.workdir / f"mutant-{index}.log"
+        log = self.workdir / f"mutant-{self.k}-{index}.log"  # a module's files share the folder
         self.source.write_text(m["text"], encoding="utf-8")  # for the tests' own processes
 
         def mutant() -> int:
@@ -1078,7 +1078,7 @@ class MutantJob:
 
     def _fresh(self, m: dict[str, Any], index: int, cmd: list[str] | None = None) -> str:
         cmd = cmd or self.fresh_cmd
-        log = self.workdir / f"mutant-{index}.fresh.log"
+        log = self.workdir / f"mutant-{self.k}-{index}.fresh.log"
         self.source.write_text(m["text"], encoding="utf-8")
         try:
             with log.open("wb") as out:
