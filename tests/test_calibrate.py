@@ -3,6 +3,7 @@ through the simulated BlueSentry over a pty into the real driver and the decoder
 
 from __future__ import annotations
 
+import functools
 import math
 import subprocess
 import sys
@@ -252,7 +253,12 @@ def test_a_fit_without_a_slope_or_threshold_is_refused(positions, extra, kwargs,
         fit_ticks_per_metre(dets, tt, tk, **kwargs)
 
 
-DET = Detection(5.0, 35.0, 1, "0101")
+# Built on first use, not at import: a line of the package run while the tests are collected
+# costs the mutation job a fresh pytest per mutant (tools/mutants_fork.py).
+@functools.cache
+def _det() -> Detection:
+    """A detection at 5 s, 35 m, direction 1, code 0101."""
+    return Detection(5.0, 35.0, 1, "0101")
 
 
 @pytest.mark.parametrize(
@@ -268,7 +274,7 @@ DET = Detection(5.0, 35.0, 1, "0101")
 )
 def test_a_tick_log_must_be_finite_matched_and_increasing(tick_times, ticks):
     with pytest.raises(InputError):
-        recover_position(DET, tick_times, ticks, 100.0)
+        recover_position(_det(), tick_times, ticks, 100.0)
     dets = [Detection(5.0, 0.0, 1, ""), Detection(6.0, 5.0, 1, "")]
     with pytest.raises(InputError):
         fit_ticks_per_metre(dets, tick_times, ticks)
@@ -280,7 +286,7 @@ def test_a_tick_log_must_be_finite_matched_and_increasing(tick_times, ticks):
     ids=["one-sample", "sub-second-steps"],
 )
 def test_a_tick_log_of_one_sample_or_fine_steps_serves(tick_times, ticks):
-    rec = recover_position(DET, tick_times, ticks, 100.0)
+    rec = recover_position(_det(), tick_times, ticks, 100.0)
     assert rec.offset == pytest.approx(500.0 - 100.0 * 35.0)
 
 
@@ -301,21 +307,21 @@ def test_a_detection_must_lie_within_the_tick_log_its_ends_included(when, inside
 
 @pytest.mark.parametrize("tpm", [1.0, -1.0, 1000.0])
 def test_recovery_keeps_the_slope_and_maps_the_detection_onto_its_marker(tpm):
-    rec = recover_position(DET, [0.0, 10.0], [0.0, 1000.0], tpm)
+    rec = recover_position(_det(), [0.0, 10.0], [0.0, 1000.0], tpm)
     assert rec.ticks_per_metre == tpm and rec.offset == pytest.approx(500.0 - tpm * 35.0)
     assert rec.offsets == [rec.offset] and rec.slips == [] and rec.outliers == []
     assert rec.residuals.tolist() == [0.0]  # one detection, on the line
     assert rec.fit_rms == 0.0
     earlier = Calibration(tpm, 0.0, np.zeros(3))
-    assert recover_position(DET, [0.0, 10.0], [0.0, 1000.0], earlier).offset == rec.offset
+    assert recover_position(_det(), [0.0, 10.0], [0.0, 1000.0], earlier).offset == rec.offset
 
 
 @pytest.mark.parametrize("tpm", [0.0, math.nan, math.inf, -math.inf])
 def test_recovery_needs_a_finite_non_zero_slope(tpm):
     with pytest.raises(InputError, match="ticks per metre"):
-        recover_position(DET, [0.0, 10.0], [0.0, 1000.0], tpm)
+        recover_position(_det(), [0.0, 10.0], [0.0, 1000.0], tpm)
     with pytest.raises(InputTypeError):
-        recover_position(DET, [0.0, 10.0], [0.0, 1000.0], "fast")
+        recover_position(_det(), [0.0, 10.0], [0.0, 1000.0], "fast")
 
 
 def test_a_calibration_is_a_frozen_value_maps_both_ways_and_hides_its_residuals():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import FrozenInstanceError
@@ -207,7 +208,15 @@ def test_layout_rejects_crowded_markers():
 
 # ----------------------------------------------------------------------------- decoding
 
-LAYOUT = CableLayout(30.0, 2.0)
+
+# Built on first use, not at import: a line of the package run while the tests are collected
+# costs the mutation job a fresh pytest per mutant (tools/mutants_fork.py).
+@functools.cache
+def _layout() -> CableLayout:
+    """The 30 m cable with markers 2 m apart."""
+    return CableLayout(30.0, 2.0)
+
+
 #: The shuttle speeds the decoder is checked at (m/s).
 SPEEDS = (0.05, 0.1, 0.2, 0.3)
 #: The simulated runs' seeds: every figure is asserted on each (or pooled over them).
@@ -256,11 +265,11 @@ def test_every_marker_pass_decoded(speed, gap, seed):
     # With the controller's speed every pass must be decoded: a missed or wrong
     # marker is a position error of metres, so the requirement is all of them.
     legs = [(29.5, speed), (-0.5, speed)]
-    run = simulate_cable(LAYOUT, legs, start_m=-0.5, seed=seed, sensor_gap_m=gap)
-    dec = HallDecoder(LAYOUT, sensor_gap_m=gap)
+    run = simulate_cable(_layout(), legs, start_m=-0.5, seed=seed, sensor_gap_m=gap)
+    dec = HallDecoder(_layout(), sensor_gap_m=gap)
     dets = _feed(dec, run, run.commanded_mps, seed=int(speed * 100))
-    passes = _passes(LAYOUT, run)
-    assert len(passes) == 2 * len(LAYOUT)
+    passes = _passes(_layout(), run)
+    assert len(passes) == 2 * len(_layout())
     assert sorted((d.position_m, d.direction) for d in dets) == sorted(passes)
     for d in dets:  # the time is when sensor 1 was over the start bit
         assert abs(run.position_at(d.time) - d.position_m) < 0.005
@@ -270,12 +279,14 @@ def test_every_marker_pass_decoded(speed, gap, seed):
 @HOUSINGS
 def test_streaming_matches_one_chunk(gap):
     legs = [(12.5, 0.15), (3.5, 0.25)]
-    run = simulate_cable(LAYOUT, legs, start_m=-0.5, seed=2, sensor_gap_m=gap)
-    dec = HallDecoder(LAYOUT, sensor_gap_m=gap)
+    run = simulate_cable(_layout(), legs, start_m=-0.5, seed=2, sensor_gap_m=gap)
+    dec = HallDecoder(_layout(), sensor_gap_m=gap)
     whole = dec.feed(run.times, run.ch1, run.ch2, run.commanded_mps) + dec.flush()
-    assert len(whole) == len(_passes(LAYOUT, run))
+    assert len(whole) == len(_passes(_layout(), run))
     for seed in range(3):
-        assert _feed(HallDecoder(LAYOUT, sensor_gap_m=gap), run, run.commanded_mps, seed) == whole
+        assert (
+            _feed(HallDecoder(_layout(), sensor_gap_m=gap), run, run.commanded_mps, seed) == whole
+        )
 
 
 @pytest.mark.parametrize("speed", SPEEDS)
@@ -284,29 +295,29 @@ def test_speed_and_direction_estimated_from_the_sensors(speed):
     legs = [(29.5, speed), (-0.5, speed)]
     right = direction = total = 0
     for seed in SEEDS:
-        run = simulate_cable(LAYOUT, legs, start_m=-0.5, seed=seed, sensor_gap_m=OFFSET)
-        dets = _feed(HallDecoder(LAYOUT, sensor_gap_m=OFFSET), run, None)
+        run = simulate_cable(_layout(), legs, start_m=-0.5, seed=seed, sensor_gap_m=OFFSET)
+        dets = _feed(HallDecoder(_layout(), sensor_gap_m=OFFSET), run, None)
         right += sum(abs(run.position_at(d.time) - d.position_m) < 0.01 for d in dets)
         truth = np.sign(np.interp([d.time for d in dets], run.times, run.velocities))
         direction += int(np.sum(truth == [d.direction for d in dets]))
         total += len(dets)
-    assert right >= ESTIMATED_SPEED_MIN * 2 * len(LAYOUT) * len(SEEDS)
+    assert right >= ESTIMATED_SPEED_MIN * 2 * len(_layout()) * len(SEEDS)
     assert direction > 0.9 * total
 
 
 def test_seed_housing_needs_the_commanded_speed():
-    run = simulate_cable(LAYOUT, [(3.0, 0.2)], start_m=1.5, seed=1)
+    run = simulate_cable(_layout(), [(3.0, 0.2)], start_m=1.5, seed=1)
     with pytest.raises(InputError, match="speed_mps"):
-        HallDecoder(LAYOUT).feed(run.times, run.ch1, run.ch2)
-    assert HallDecoder(LAYOUT).sensor_gap_m == 0.0
+        HallDecoder(_layout()).feed(run.times, run.ch1, run.ch2)
+    assert HallDecoder(_layout()).sensor_gap_m == 0.0
 
 
 @HOUSINGS
 def test_speed_changes_and_reversals(gap):
     legs = [(9.0, 0.05), (20.0, 0.3), (13.0, 0.1), (25.5, 0.2), (1.0, 0.3)]
-    run = simulate_cable(LAYOUT, legs, start_m=-0.5, seed=11, sensor_gap_m=gap)
-    dets = _feed(HallDecoder(LAYOUT, sensor_gap_m=gap), run, run.commanded_mps, seed=5)
-    passes = _passes(LAYOUT, run)
+    run = simulate_cable(_layout(), legs, start_m=-0.5, seed=11, sensor_gap_m=gap)
+    dets = _feed(HallDecoder(_layout(), sensor_gap_m=gap), run, run.commanded_mps, seed=5)
+    passes = _passes(_layout(), run)
     got = [(d.position_m, d.direction) for d in dets]
     assert len(got) >= len(passes) - 2  # markers crossed while accelerating may be lost
     assert set(got) <= set(passes)
@@ -333,8 +344,8 @@ LEGS = [(29.5, 0.2), (2.0, 0.1), (20.0, 0.3), (-0.5, 0.05)]
 
 
 def test_ticks_per_metre_within_half_a_percent():
-    run = simulate_cable(LAYOUT, LEGS, start_m=-0.5, seed=3, ticks_per_metre=1234.5)
-    dets = _feed(HallDecoder(LAYOUT), run, run.commanded_mps)
+    run = simulate_cable(_layout(), LEGS, start_m=-0.5, seed=3, ticks_per_metre=1234.5)
+    dets = _feed(HallDecoder(_layout()), run, run.commanded_mps)
     cal = fit_ticks_per_metre(dets, run.tick_times, run.ticks)
     assert abs(cal.ticks_per_metre / 1234.5 - 1) < 0.005
     assert cal.slips == []
@@ -345,8 +356,8 @@ def test_ticks_per_metre_within_half_a_percent():
 
 def test_slip_shows_in_the_residuals():
     slip = Slip(time_s=200.0, slip_m=0.3)
-    run = simulate_cable(LAYOUT, LEGS, start_m=-0.5, seed=3, slips=[slip])
-    dets = _feed(HallDecoder(LAYOUT), run, run.commanded_mps)
+    run = simulate_cable(_layout(), LEGS, start_m=-0.5, seed=3, slips=[slip])
+    dets = _feed(HallDecoder(_layout()), run, run.commanded_mps)
     cal = fit_ticks_per_metre(dets, run.tick_times, run.ticks)
     assert len(cal.slips) == 1
     j = cal.slips[0]
@@ -361,9 +372,9 @@ def test_slip_shows_in_the_residuals():
 
 def test_power_loss_recovered_at_the_next_marker():
     t_loss = 150.0
-    run = simulate_cable(LAYOUT, LEGS, start_m=-0.5, seed=9, tick_resets=[t_loss])
+    run = simulate_cable(_layout(), LEGS, start_m=-0.5, seed=9, tick_resets=[t_loss])
     before = run.times < t_loss
-    old = HallDecoder(LAYOUT).feed(
+    old = HallDecoder(_layout()).feed(
         run.times[before], run.ch1[before], run.ch2[before], run.commanded_mps[before]
     )
     tb = run.tick_times < t_loss
@@ -371,7 +382,7 @@ def test_power_loss_recovered_at_the_next_marker():
     # power back: the decoder and the tick counter start from nothing
     after = ~before
     ta = ~tb
-    fresh = HallDecoder(LAYOUT)
+    fresh = HallDecoder(_layout())
     dets = _feed(fresh, run, run.commanded_mps, mask=after)
     first = dets[0]
     assert not first.verified  # nothing to check it against, yet absolute
@@ -423,9 +434,15 @@ def test_lookup_table_rejects_duplicates():
 # other tests (notes/survivors-hall-run2.txt). The signals are built by hand: sensor
 # positions x(t), a magnet read within a few mm of the sensor, 0.2 V on, 4.8 V off.
 
+
 #: The module docstring's example cable: markers 0, 5, 10, 15, 20 m, codes 000, 001, 011,
 #: 010, 110 (3 code bits, 4 slots of 15 mm: 45 mm from start bit to last slot).
-DOC_LAYOUT = CableLayout(20.0, 5.0)
+# Built on first use, not at import: a line of the package run while the tests are collected
+# costs the mutation job a fresh pytest per mutant (tools/mutants_fork.py).
+@functools.cache
+def _doc_layout() -> CableLayout:
+    """The module docstring's example cable."""
+    return CableLayout(20.0, 5.0)
 
 
 def _volts(x, magnets, half_width_m=0.003, on_v=0.2):
@@ -512,7 +529,7 @@ def test_the_decoders_defaults_are_the_documented_ones():
     threshold is mid-rail of a 5 V switch (2.5 V); the default housing is the seed's
     (sensor gap 0).
     """
-    dec = HallDecoder(DOC_LAYOUT)
+    dec = HallDecoder(_doc_layout())
     assert dec.fs == 200.0
     assert dec.max_speed_mps == 0.5
     assert dec.threshold_v == 2.5
@@ -553,8 +570,8 @@ def test_max_speed_equal_to_min_speed_is_refused():
     range (and the docstring says "must exceed").
     """
     with pytest.raises(InputError, match="max_speed_mps"):
-        HallDecoder(DOC_LAYOUT, min_speed_mps=0.1, max_speed_mps=0.1)
-    assert HallDecoder(DOC_LAYOUT, min_speed_mps=0.1, max_speed_mps=0.11).max_speed_mps == 0.11
+        HallDecoder(_doc_layout(), min_speed_mps=0.1, max_speed_mps=0.1)
+    assert HallDecoder(_doc_layout(), min_speed_mps=0.1, max_speed_mps=0.11).max_speed_mps == 0.11
 
 
 def test_a_burst_timeout_of_exactly_120000_samples_is_allowed():
@@ -565,10 +582,10 @@ def test_a_burst_timeout_of_exactly_120000_samples_is_allowed():
     200 Hz 120 000 samples: exactly the limit, allowed. At 0.099 mm/s it is 121 212
     samples: refused.
     """
-    dec = HallDecoder(DOC_LAYOUT, min_speed_mps=0.0001)
+    dec = HallDecoder(_doc_layout(), min_speed_mps=0.0001)
     assert dec.quiet_s == 600.0
     with pytest.raises(InputError, match="min_speed_mps"):
-        HallDecoder(DOC_LAYOUT, min_speed_mps=0.000099)
+        HallDecoder(_doc_layout(), min_speed_mps=0.000099)
 
 
 def test_a_burst_closes_after_at_least_three_quiet_samples():
@@ -579,7 +596,7 @@ def test_a_burst_closes_after_at_least_three_quiet_samples():
     on the start bit of the 0 m marker (code 000: its only magnet) is decoded when the
     third quiet sample after it arrives, not at the second.
     """
-    dec = HallDecoder(DOC_LAYOUT, 10.0, min_speed_mps=0.4, max_speed_mps=0.5)
+    dec = HallDecoder(_doc_layout(), 10.0, min_speed_mps=0.4, max_speed_mps=0.5)
     t = np.array([0.0, 0.1, 0.2, 0.3])
     volts = np.array([0.2, 4.8, 4.8, 4.8])
     assert dec.feed(t[:3], volts[:3], volts[:3], 0.45) == []
@@ -595,7 +612,7 @@ def test_a_burst_longer_than_twenty_timeouts_is_dropped():
     at 200 Hz: a timeout of 172 samples, 20 of them 3440. A switch held on for 3440
     samples is still a burst being read; at the 3441st it is dropped and counted rejected.
     """
-    dec = HallDecoder(DOC_LAYOUT, min_speed_mps=0.07)
+    dec = HallDecoder(_doc_layout(), min_speed_mps=0.07)
     t = np.arange(3441) * 0.005
     on = np.full(t.size, 0.2)
     assert dec.feed(t[:3440], on[:3440], on[:3440], 0.1) == []
@@ -613,11 +630,11 @@ def test_a_timeout_as_long_as_the_marker_interval_at_top_speed_warns(caplog):
     0.49 m/s the markers are 10.2 s apart: no warning.
     """
     with caplog.at_level("WARNING", logger="nimscore.localization.hall"):
-        HallDecoder(DOC_LAYOUT, min_speed_mps=0.006, max_speed_mps=0.5)
+        HallDecoder(_doc_layout(), min_speed_mps=0.006, max_speed_mps=0.5)
     assert any("burst timeout" in r.getMessage() for r in caplog.records)
     caplog.clear()
     with caplog.at_level("WARNING", logger="nimscore.localization.hall"):
-        HallDecoder(DOC_LAYOUT, min_speed_mps=0.006, max_speed_mps=0.49)
+        HallDecoder(_doc_layout(), min_speed_mps=0.006, max_speed_mps=0.49)
     assert caplog.records == []
 
 
@@ -631,11 +648,11 @@ def test_each_commanded_speed_belongs_to_its_own_sample():
     which is then dropped as "stopped over the marker".
     """
     t, x = _doc_run()
-    volts = _volts(x, DOC_LAYOUT.magnet_positions())
+    volts = _volts(x, _doc_layout().magnet_positions())
     first = int(np.flatnonzero(volts < 2.5)[0])
     assert first > 0
     speed = np.where(np.arange(t.size) < first, 0.0, 0.1)
-    dec = HallDecoder(DOC_LAYOUT)
+    dec = HallDecoder(_doc_layout())
     dets = dec.feed(t, volts, volts, speed) + dec.flush()
     assert [(d.position_m, d.code, d.direction) for d in dets] == [
         (5.0, "001", 1),
@@ -651,10 +668,10 @@ def test_rejected_counts_undecoded_bursts_from_zero():
     over the 10 m marker (x from 9.99 to 10.06 m): that burst is dropped ("stopped over
     the marker"), the 5 m one read, so exactly one burst is rejected.
     """
-    dec = HallDecoder(DOC_LAYOUT)
+    dec = HallDecoder(_doc_layout())
     assert dec.rejected == 0
     t, x = _doc_run()
-    volts = _volts(x, DOC_LAYOUT.magnet_positions())
+    volts = _volts(x, _doc_layout().magnet_positions())
     speed = np.where((x > 9.99) & (x < 10.06), 0.0, 0.1)
     dets = dec.feed(t, volts, volts, speed) + dec.flush()
     assert [d.position_m for d in dets] == [5.0]
@@ -673,7 +690,7 @@ def test_a_two_dimensional_speed_is_refused():
     t = np.arange(4) * 0.005
     volts = np.full(4, 4.8)
     with pytest.raises(InputTypeError, match="speed_mps"):
-        HallDecoder(DOC_LAYOUT).feed(t, volts, volts, np.full((1, 4), 0.1))
+        HallDecoder(_doc_layout()).feed(t, volts, volts, np.full((1, 4), 0.1))
 
 
 def test_one_speed_serves_every_sample_but_two_for_three_samples_are_refused():
@@ -683,11 +700,11 @@ def test_one_speed_serves_every_sample_but_two_for_three_samples_are_refused():
     """
     t = np.arange(3) * 0.005
     volts = np.full(3, 4.8)
-    assert HallDecoder(DOC_LAYOUT).feed(t, volts, volts, 0.1) == []
-    assert HallDecoder(DOC_LAYOUT).feed(t, volts, volts, [0.1]) == []
-    assert HallDecoder(DOC_LAYOUT).feed(t, volts, volts, [0.1, 0.1, 0.1]) == []
+    assert HallDecoder(_doc_layout()).feed(t, volts, volts, 0.1) == []
+    assert HallDecoder(_doc_layout()).feed(t, volts, volts, [0.1]) == []
+    assert HallDecoder(_doc_layout()).feed(t, volts, volts, [0.1, 0.1, 0.1]) == []
     with pytest.raises(InputError, match="speed_mps"):
-        HallDecoder(DOC_LAYOUT).feed(t, volts, volts, [0.1, 0.1])
+        HallDecoder(_doc_layout()).feed(t, volts, volts, [0.1, 0.1])
 
 
 @pytest.mark.parametrize("bad", ["times", "ch1", "ch2"])
@@ -700,7 +717,7 @@ def test_a_non_finite_time_or_voltage_is_refused(bad, value):
     cols = {"times": np.arange(3) * 0.005, "ch1": np.full(3, 4.8), "ch2": np.full(3, 4.8)}
     cols[bad][1] = value
     with pytest.raises(InputError, match="finite"):
-        HallDecoder(DOC_LAYOUT).feed(cols["times"], cols["ch1"], cols["ch2"], 0.1)
+        HallDecoder(_doc_layout()).feed(cols["times"], cols["ch1"], cols["ch2"], 0.1)
 
 
 @pytest.mark.parametrize("times", [[0.0, 0.0], [0.0, 0.005, 0.005], [0.0, 0.01, 0.005]])
@@ -708,7 +725,7 @@ def test_repeated_or_decreasing_times_are_refused(times):
     """Times must be strictly increasing: two samples at one instant are refused, from 2 on."""
     volts = np.full(len(times), 4.8)
     with pytest.raises(InputError, match="increasing"):
-        HallDecoder(DOC_LAYOUT).feed(times, volts, volts, 0.1)
+        HallDecoder(_doc_layout()).feed(times, volts, volts, 0.1)
 
 
 def test_a_chunk_must_start_after_the_buffered_samples():
@@ -717,7 +734,7 @@ def test_a_chunk_must_start_after_the_buffered_samples():
     The first call ends on a magnet (its burst is open and kept); a second call starting at
     that call's last time repeats an instant: refused. Starting one sample later is fine.
     """
-    dec = HallDecoder(DOC_LAYOUT)
+    dec = HallDecoder(_doc_layout())
     t = np.array([0.0, 0.005, 0.010])
     assert dec.feed(t, [4.8, 0.2, 0.2], [4.8] * 3, 0.1) == []
     with pytest.raises(InputError, match="continue"):
@@ -737,9 +754,9 @@ def test_a_voltage_exactly_at_the_threshold_is_not_a_magnet(channel):
     high = np.full(t.size, 4.8)
     got = {}
     for on_v in (2.5, 2.49):
-        volts = _volts(x, DOC_LAYOUT.magnet_positions(), on_v=on_v)
+        volts = _volts(x, _doc_layout().magnet_positions(), on_v=on_v)
         ch1, ch2 = (volts, high) if channel == 1 else (high, volts)
-        dec = HallDecoder(DOC_LAYOUT)
+        dec = HallDecoder(_doc_layout())
         dets = dec.feed(t, ch1, ch2, 0.1) + dec.flush()
         got[on_v] = ([d.position_m for d in dets], dec.rejected)
     assert got[2.5] == ([], 0)
@@ -754,7 +771,7 @@ def test_a_chunk_must_start_after_the_previous_one_even_with_nothing_buffered():
     detections going back in time, so it is refused. After reset() the stream may start
     anew.
     """
-    dec = HallDecoder(DOC_LAYOUT)
+    dec = HallDecoder(_doc_layout())
     t = np.array([0.0, 0.005, 0.010])
     quiet = np.full(3, 4.8)
     assert dec.feed(t, quiet, quiet, 0.1) == []

@@ -11,6 +11,8 @@ nothing else (a bare ``ValueError``, ``TypeError``, ``OverflowError``,
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -35,7 +37,18 @@ from nimscore.localization import (
     write_lookup,
 )
 
-LAYOUTS = [CableLayout(30.0, 2.0), CableLayout(20.0, 0.5, "debruijn")]
+# Built on first use, not at import: a line of the package run while the tests are collected
+# costs the mutation job a fresh pytest per mutant (tools/mutants_fork.py).
+_LAYOUT_ARGS = [(30.0, 2.0, "gray"), (20.0, 0.5, "debruijn")]
+
+
+@functools.cache
+def _layouts(k: int) -> CableLayout:
+    """The fuzzed cables: 30 m Gray-coded 2 m apart, 20 m de Bruijn 0.5 m apart."""
+    return CableLayout(*_LAYOUT_ARGS[k])
+
+
+LAYOUTS = st.sampled_from(range(len(_LAYOUT_ARGS))).map(_layouts)
 
 # anything a caller might pass where a number, a string or an array is expected
 junk = st.one_of(
@@ -89,7 +102,7 @@ DEFAULTS = {
 
 
 @given(
-    layout=st.one_of(st.sampled_from(LAYOUTS), junk),
+    layout=st.one_of(LAYOUTS, junk),
     # each argument its default (so the others get through to where they matter) or anything
     kwargs=st.fixed_dictionaries(
         {k: st.one_of(st.just(v), numbers, junk) for k, v in DEFAULTS.items()}
@@ -109,7 +122,7 @@ def consistent(n):
 
 
 @given(
-    layout=st.sampled_from(LAYOUTS),
+    layout=LAYOUTS,
     gap=st.sampled_from([0.0, 0.04]),
     chans=st.integers(0, 8).flatmap(consistent),
     speed=st.one_of(st.none(), arrays, numbers, junk),
@@ -121,7 +134,7 @@ def test_decoder_feed_random_speed(layout, gap, chans, speed):
 
 
 @given(
-    layout=st.sampled_from(LAYOUTS),
+    layout=LAYOUTS,
     gap=st.sampled_from([0.0, 0.04]),
     calls=st.lists(
         st.tuples(
@@ -143,7 +156,7 @@ def test_decoder_feed_random_arrays(layout, gap, calls):
 
 
 @given(
-    layout=st.sampled_from(LAYOUTS),
+    layout=LAYOUTS,
     gap=st.sampled_from([0.0, 0.04]),
     seed=st.integers(0, 2**32 - 1),
     n=st.integers(0, 3000),
@@ -260,7 +273,9 @@ def test_code_helpers(a, b, c):
 
 @given(
     sequence=st.one_of(
-        st.sampled_from([debruijn(3), debruijn(5), "0110", "0000"]),
+        st.sampled_from([3, 5, "0110", "0000"]).map(
+            lambda v: debruijn(v) if isinstance(v, int) else v
+        ),  # built on first use, not at import
         st.text("01", max_size=10),
         junk,
     ),
@@ -301,4 +316,4 @@ def test_cable_layout_refuses_millions_of_markers():
     with pytest.raises(NimscoreError):
         CableLayout(1e4, 0.01, bit_length_m=1e-5)
     with pytest.raises(NimscoreError, match="min_speed_mps"):
-        HallDecoder(LAYOUTS[0], min_speed_mps=5e-324)  # was OverflowError
+        HallDecoder(_layouts(0), min_speed_mps=5e-324)  # was OverflowError
