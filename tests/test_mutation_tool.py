@@ -126,6 +126,23 @@ def test_equivalents_match_file_line_text_and_mutation(mutants, tmp_path):
         mutants.load_equivalents(bad)
 
 
+def test_an_equivalent_with_an_occurrence_names_one_of_a_lines_equal_mutations(mutants, tmp_path):
+    """Rule (occurrence): the same mutation twice on a line is numbered from the left; an
+    entry with ``occurrence`` marks that one only, one without it marks all of them."""
+    src = tmp_path / "m.py"
+    src.write_text("def f(a, b):\n    return (a - 1, b - 2)\n")
+    minus = [m for m in mutants.python_mutants(src) if m.mutation == "`-` -> `+`"]
+    assert [m.occurrence for m in minus] == [1, 2]
+    assert "(a + 1, b - 2)" in minus[0].text and "(a - 1, b + 2)" in minus[1].text
+    assert [m.label for m in minus] == ["`-` -> `+`", "`-` -> `+` (#2)"]
+    entry = {"file": minus[0].file, "line": minus[0].source_line, "mutation": "`-` -> `+`",
+             "reason": "r"}  # fmt: skip
+    assert [mutants.is_equivalent(m, [entry]) for m in minus] == [True, True]
+    assert [mutants.is_equivalent(m, [{**entry, "occurrence": 2}]) for m in minus] == [
+        False, True
+    ]  # fmt: skip
+
+
 def _outcome(summary, line, name):
     return {
         "scenario": {
@@ -164,6 +181,15 @@ def test_cargo_mutants_outcomes_become_the_same_table(mutants):
     assert row in report
     assert "`rust/src/echo/cluster.rs:19` replace > with >=" in report
     assert "`rust/src/echo/cluster.rs:20` replace += with *= (timeout)" in report
+
+    twice = {"outcomes": [
+        _outcome("MissedMutant", 19, "rust/src/echo/cluster.rs:19:61: replace > with >="),
+        _outcome("MissedMutant", 19, "rust/src/echo/cluster.rs:19:22: replace > with >="),
+    ]}  # fmt: skip
+    twice["outcomes"][0]["scenario"]["Mutant"]["span"]["start"]["column"] = 61
+    twice["outcomes"][1]["scenario"]["Mutant"]["span"]["start"]["column"] = 22
+    got = mutants.parse_cargo_mutants(twice, "echo", [])
+    assert [r.mutant.occurrence for r in got] == [2, 1]  # ranked by column, not by order
 
 
 def test_a_file_left_mutated_by_a_killed_run_is_restored(mutants, tmp_path, monkeypatch):

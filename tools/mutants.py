@@ -90,6 +90,12 @@ class Mutant:
     source_line: str  # the original line, stripped
     mutation: str  # e.g. "`<` -> `<=`"
     text: str = ""
+    occurrence: int = 1  # the same mutation's place on its line, from the left
+
+    @property
+    def label(self) -> str:
+        """The mutation, with its place on the line when it is not the first there."""
+        return self.mutation if self.occurrence == 1 else f"{self.mutation} (#{self.occurrence})"
 
 
 @dataclasses.dataclass
@@ -157,10 +163,26 @@ def load_equivalents(path: Path = EQUIVALENTS) -> list[dict[str, str]]:
 
 
 def is_equivalent(m: Mutant, equivalents: list[dict[str, str]]) -> bool:
+    """Whether a reviewed entry names ``m``: its file, line text and mutation, and its
+    ``occurrence`` when the entry gives one (else every occurrence on the line)."""
     return any(
         e["file"] == m.file and e["line"].strip() == m.source_line and e["mutation"] == m.mutation
+        and int(e.get("occurrence", m.occurrence)) == m.occurrence
         for e in equivalents
-    )
+    )  # fmt: skip
+
+
+def _number_occurrences(mutants: list[Mutant], cols: list[int]) -> list[Mutant]:
+    """The mutants with their ``occurrence`` set: each one's rank, by column, among the
+    mutants of the same file, line and mutation."""
+    out = list(mutants)
+    groups: dict[tuple[str, int, str], list[int]] = {}
+    for i, m in enumerate(mutants):
+        groups.setdefault((m.file, m.line, m.mutation), []).append(i)
+    for members in groups.values():
+        for rank, i in enumerate(sorted(members, key=lambda i: cols[i]), start=1):
+            out[i] = dataclasses.replace(mutants[i], occurrence=rank)
+    return out
 
 
 # --------------------------------------------------------------------------- Python mutants
@@ -284,6 +306,7 @@ def python_mutants(path: Path, only_lines: set[int] | None = None) -> list[Mutan
             edits.append((node.lineno, start, end, left, f"drop `{term}`"))
 
     mutants = []
+    cols: list[int] = []
     seen = set()
     for line, start, end, new, label in sorted(edits, key=lambda e: (e[1], e[4])):
         mutated = text[:start] + new + text[end:]
@@ -295,7 +318,8 @@ def python_mutants(path: Path, only_lines: set[int] | None = None) -> list[Mutan
         except SyntaxError:
             continue
         mutants.append(Mutant(rel, line, lines[line - 1].strip(), label, mutated))
-    return mutants
+        cols.append(start)
+    return _number_occurrences(mutants, cols)
 
 
 def _journal_dir() -> Path:
@@ -458,7 +482,7 @@ def run_python_group(
                     m = ms[r["index"]]
                     results.append(Result(module, "python", m, r["outcome"], r["seconds"]))
                     say(
-                        f"  {r['index'] + 1}/{len(ms)} {rel}:{m.line} {m.mutation}: "
+                        f"  {r['index'] + 1}/{len(ms)} {rel}:{m.line} {m.label}: "
                         f"{r['outcome']} ({r['seconds']:.1f} s, {r['mode']}, "
                         f"{r['tests'] if r['tests'] >= 0 else 'all'} tests)"
                     )
@@ -569,7 +593,8 @@ def parse_cargo_mutants(
     only_files: set[str] | None = None,
 ) -> list[Result]:
     """Read cargo-mutants' ``outcomes.json`` into results (the baseline is left out)."""
-    results = []
+    found: list[tuple[Mutant, str, float]] = []
+    cols: list[int] = []
     for o in outcomes.get("outcomes", []):
         scenario = o.get("scenario")
         if not isinstance(scenario, dict) or "Mutant" not in scenario:
@@ -578,8 +603,8 @@ def parse_cargo_mutants(
         file = mut.get("file", "?")
         if only_files is not None and file not in only_files:
             continue
-        span = mut.get("span") or {}
-        line = int((span.get("start") or {}).get("line", 0))
+        start = (mut.get("span") or {}).get("start") or {}
+        line = int(start.get("line", 0))
         name = mut.get("name") or _describe_rust(mut)
         # cargo-mutants' name starts with "file:line:col: "; the table keeps the mutation.
         mutation = re.sub(r"^\S+:\d+:\d+:\s*", "", name)
@@ -589,11 +614,15 @@ def parse_cargo_mutants(
             src = path.read_text(encoding="utf-8").splitlines()
             if line <= len(src):
                 source_line = src[line - 1].strip()
-        m = Mutant(file, line, source_line, mutation)
         outcome = _RUST_OUTCOME.get(o.get("summary", ""), o.get("summary", "?"))
+        secs = sum(float(p.get("duration", 0) or 0) for p in o.get("phase_results", []))
+        found.append((Mutant(file, line, source_line, mutation), outcome, secs))
+        cols.append(int(start.get("column", 0)))
+    numbered = _number_occurrences([m for m, _, _ in found], cols)
+    results = []
+    for m, (_, outcome, secs) in zip(numbered, found, strict=True):
         if outcome == SURVIVED and is_equivalent(m, equivalents):
             outcome = EQUIVALENT
-        secs = sum(float(p.get("duration", 0) or 0) for p in o.get("phase_results", []))
         results.append(Result(module, "rust", m, outcome, secs))
     return results
 
@@ -789,14 +818,14 @@ def render(
         for r in sorted(surv, key=lambda r: (r.mutant.file, r.mutant.line)):
             tag = "" if r.outcome == SURVIVED else " (timeout)"
             line = r.mutant.source_line.replace("`", "'")
-            out.append(f"* `{r.mutant.file}:{r.mutant.line}` {r.mutant.mutation}{tag}: `{line}`")
+            out.append(f"* `{r.mutant.file}:{r.mutant.line}` {r.mutant.label}{tag}: `{line}`")
     eq = [r for r in results if r.outcome == EQUIVALENT]
     if eq:
         out.append("")
         out.append("## Equivalent (reviewed, `tools/mutation_equivalents.toml`)")
         out.append("")
         for r in eq:
-            out.append(f"* `{r.mutant.file}:{r.mutant.line}` {r.mutant.mutation}")
+            out.append(f"* `{r.mutant.file}:{r.mutant.line}` {r.mutant.label}")
     out.append("")
     return "\n".join(out)
 
@@ -901,7 +930,7 @@ def main(argv: list[str] | None = None) -> int:
             for rel in pick(scope[m].get("python", [])):
                 wanted = None if only is None else only.get(rel, set())
                 for mut in python_mutants(ROOT / rel, wanted):
-                    say(f"{m}\t{rel}:{mut.line}\t{mut.mutation}\t{mut.source_line}")
+                    say(f"{m}\t{rel}:{mut.line}\t{mut.label}\t{mut.source_line}")
         return 0
 
     _lock = take_lock()  # held until the process ends
@@ -1011,7 +1040,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in results:
         if r.outcome == SURVIVED:
             m = r.mutant
-            say(f"SURVIVED {m.file}:{m.line} {m.mutation}: {m.source_line}")
+            say(f"SURVIVED {m.file}:{m.line} {m.label}: {m.source_line}")
     if c[NOT_RUN]:
         say(f"warning: {c[NOT_RUN]} mutants not run: --budget spent")
     # A timeout is a mutant the tests did not let finish (a loop that no longer ends): the
