@@ -159,6 +159,26 @@ def test_tracker_reacquires_after_two_misreads():
     assert got[13 + order :] == list(range(13 + order, 30))  # re-acquired from clean bits
 
 
+def test_tracker_last_corrected_is_set_only_by_a_kept_misread():
+    """Rule (SequenceTracker.push): ``last_corrected`` is True only after the push that kept a
+    misread as the expected slot; acquiring, reading right and losing the track leave it
+    False."""
+    order = 4
+    seq = debruijn(order)
+    tracker = SequenceTracker(seq, order)
+    flags = []
+    for slot in range(order):  # acquisition: None, None, None, then slot 3
+        tracker.push(seq[slot], 1)
+        flags.append(tracker.last_corrected)
+    assert tracker.slot == order - 1 and flags == [False] * order
+    flip = "1" if seq[order] == "0" else "0"
+    assert tracker.push(flip, 1) == order and tracker.last_corrected  # kept as a misread
+    assert tracker.push(seq[order + 1], 1) == order + 1 and not tracker.last_corrected
+    flip2 = "1" if seq[order + 2] == "0" else "0"
+    assert tracker.push(flip2, 1) is None  # a second misread within `order` bits: lost
+    assert not tracker.last_corrected
+
+
 def test_tracker_after_reversal():
     seq = debruijn(4)
     tracker = SequenceTracker(seq, 4)
@@ -586,6 +606,8 @@ def test_a_burst_timeout_of_exactly_120000_samples_is_allowed():
     assert dec.quiet_s == 600.0
     with pytest.raises(InputError, match="min_speed_mps"):
         HallDecoder(_doc_layout(), min_speed_mps=0.000099)
+    with pytest.raises(InputError, match="min_speed_mps"):  # 120 000.5 samples: over
+        HallDecoder(_doc_layout(), min_speed_mps=0.06 * 200 / 120_000.5)
 
 
 def test_a_burst_closes_after_at_least_three_quiet_samples():
