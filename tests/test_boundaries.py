@@ -627,6 +627,9 @@ def test_short_row_followed_by_a_full_row_is_refused(tmp_path: Any) -> None:
     path.write_text("\n".join([header, r0, short, r2, ""]))
     with pytest.raises(FormatError, match=r"line 3: 5 fields, not 9"):
         read_rawlog(folder)
+    path.write_text("\n".join([header, r0, short, r2]))  # also with no newline at the end
+    with pytest.raises(FormatError, match=r"line 3: 5 fields, not 9"):
+        read_rawlog(folder)
     path.write_text("\n".join([header, r0, r1, ",".join(r2.split(",")[:5])]))
     assert [p.index for p in read_rawlog(folder)] == [0, 1]
 

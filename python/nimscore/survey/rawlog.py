@@ -202,12 +202,13 @@ def _rows(path: Path, *, may_be_missing: bool = False) -> list[tuple[int, list[s
         raise FormatError(f"{path} line 1: not a survey pings.csv (header {lines[0][:80]!r})")
     rows = []
     body = lines[1:]
+    last = max((i for i, line in enumerate(body) if line), default=-1)
     for i, line in enumerate(body):
         if not line:
             continue
         f = line.split(",")
         if len(f) != 9:
-            if i >= len(body) - 2:  # a last row cut short by a crash
+            if i == last:  # the last row, cut short by a crash (its newline written or not)
                 log.warning("%s: dropping a partial last row", path)
                 break
             raise FormatError(f"{path} line {i + 2}: {len(f)} fields, not 9")
