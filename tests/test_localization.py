@@ -455,13 +455,14 @@ def test_lookup_table_rejects_duplicates():
 # positions x(t), a magnet read within a few mm of the sensor, 0.2 V on, 4.8 V off.
 
 
-#: The module docstring's example cable: markers 0, 5, 10, 15, 20 m, codes 000, 001, 011,
-#: 010, 110 (3 code bits, 4 slots of 15 mm: 45 mm from start bit to last slot).
+#: The hall module docstring's example cable: markers 0, 5, 10, 15 m, codes 000, 001, 011,
+#: 010 (3 code bits, sized for the 5 spacing ends 0-20 m, though a marker at 20 m would run
+#: off the cable; 4 slots of 15 mm: 45 mm from start bit to last slot).
 # Built on first use, not at import: a line of the package run while the tests are collected
 # costs the mutation job a fresh pytest per mutant (tools/mutants_fork.py).
 @functools.cache
 def _doc_layout() -> CableLayout:
-    """The module docstring's example cable."""
+    """The hall module docstring's example cable."""
     return CableLayout(20.0, 5.0)
 
 
