@@ -142,7 +142,8 @@ impl SmoothingFilter {
     /// `y[i] = cs x[i] - a1 y[i-1] - a2 y[i-2]` for `i >= 2`, two samples a
     /// step: the second of each pair is written in terms of the same two
     /// earlier outputs (look-ahead), so the two do not wait on each other.
-    /// The reference computes exactly these expressions.
+    /// The reference computes exactly these expressions. Every `y[i]` that
+    /// [`Self::backward`] reads (`i <= n - 3`) is written.
     #[inline]
     fn forward(&self, x: &[f64], y: &mut [f64]) {
         let (cs, a1, a2) = (self.cs, self.a1, self.a2);
@@ -161,9 +162,8 @@ impl SmoothingFilter {
             (y2, y1) = (v0, v1);
             i += 2;
         }
-        if i < n {
-            y[i] = (cs * x[i] - a2 * y2) - a1 * y1;
-        }
+        // An odd n leaves y[n - 1] unwritten: backward reads y only up to n - 3 (the
+        // last two outputs come from the mirrored end sums), so it would be a dead store.
     }
 
     /// The anti-causal twin of [`Self::forward`], for `i = n-3` down to 0.
