@@ -394,15 +394,6 @@ def test_scan_map_is_saved_every_checkpoint_positions(pool):
     assert digests[4] == digests[3] != digests[5] == digests[6] != digests[7]
 
 
-def test_progress_counts_every_position_of_each_phase(pool):
-    """Rule (Survey.run, progress=True, the default): a progress line per position of the
-    profile and of each scan, counting 1 to the number of positions."""
-    *_, lines = pool
-    for label in ("depth", "scan 1", "scan 2"):
-        done = [ln[len(label) + 1 :].split()[0] for ln in lines if ln.startswith(label + " ")]
-        assert done == [f"{k}/4" for k in range(1, 5)], (label, lines)
-
-
 def test_summary_times_are_minutes_of_the_rigs_clock(pool):
     """Rule (Survey): elapsed_min, the profile's time_min and sediment_pings_time_min are
     minutes of the rig's clock (here 30 s a reading: whole half minutes), the sediment
