@@ -331,3 +331,14 @@ def test_header_values_up_to_what_their_bits_hold_round_trip(field: str, top: in
         with pytest.raises(InputError) as info:
             encode_reply(np.zeros(252, np.uint8), **{field: value})
         assert info.value.argument == field
+
+
+def test_status_constants_are_what_the_real_heads_sent(echosounder, scanning) -> None:
+    """Rule (STATUS_ECHO_SOUNDER, STATUS_SCANNING_HEAD, SCANNING_HEAD_ID): the serial
+    status byte of every reply of the two real recordings: the HANSE scanning head (head
+    id 0x10) sent 0x42 throughout, the CIDCO echo sounder (0x11) 0x45 (the simulator
+    sends these)."""
+    assert {r.header.head_id for r in scanning.records} == {codec.SCANNING_HEAD_ID}
+    assert {r.header.status for r in scanning.records} == {codec.STATUS_SCANNING_HEAD}
+    assert codec.SCANNING_HEAD_ID not in {r.header.head_id for r in echosounder.records}
+    assert {r.header.status for r in echosounder.records} == {codec.STATUS_ECHO_SOUNDER}

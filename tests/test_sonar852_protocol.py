@@ -121,6 +121,21 @@ def test_thesis_command_layout():
     assert decode_switch(bytes(want)) == s
 
 
+@pytest.mark.parametrize(("points", "code", "kind"), [(252, 25, "IMX"), (500, 50, "IGX")])
+def test_data_points_codes_are_the_specs_and_match_the_real_replies(
+    points: int, code: int, kind: str, echosounder, scanning
+) -> None:
+    """Rule (DATA_POINTS, switch command byte 19): the 852 spec's codes (IMX-ES-SPEC,
+    NAMOS, HANSE drivers): 25 asks for 252 points, answered by an IMX reply; 50 for 500,
+    an IGX reply. The two real recordings pair reply kind and size the same way (HANSE's
+    scanning head: IMX, 252; CIDCO's echo sounder: IGX, 500)."""
+    cmd = encode_switch(SonarSettings(data_points=points))
+    assert cmd[19] == code
+    assert decode_switch(cmd).data_points == points
+    rec = scanning if points == 252 else echosounder
+    assert {(r.header.kind, r.header.data_bytes) for r in rec.records} == {(kind, points)}
+
+
 settings_st = st.builds(
     SonarSettings,
     range_m=st.sampled_from([5, 10, 20, 30, 40, 50]),
