@@ -334,3 +334,39 @@ def test_bad_hits_are_refused():
         g.update_beam((0, 0, 0), 0, np.zeros(10, np.uint8), 5.0, hits=[5, 3])
     with pytest.raises(ValueError):
         g.update_beam((0, 0, 0), 0, np.zeros(10, np.uint8), 5.0, hits=[10])
+
+
+def test_an_x_z_position_is_the_seeds_x_p_z_p_at_y_0() -> None:
+    """Rule (OccupancyGrid, positions and mount offsets): two numbers are the seed's
+    (x_p, z_p), the platform at y = 0; the grid is the one (x, 0, z) gives, and differs from
+    (x, 1, z)'s."""
+    from nimscore.grid import OccupancyGrid
+
+    echo = np.zeros(50, np.uint8)
+    echo[20:30] = 200
+    cells = []
+    for pos in [(2.0, -1.0), (2.0, 0.0, -1.0), (2.0, 1.0, -1.0)]:
+        g = OccupancyGrid(0.1)
+        g.update_beam(pos, 30.0, echo, 5.0)
+        cells.append(sorted(map(tuple, g.occupied().tolist())))
+    assert cells[0] == cells[1] != cells[2]
+    a = OccupancyGrid(0.1, mount_offset_m=(0.5, -0.2))
+    b = OccupancyGrid(0.1, mount_offset_m=(0.5, 0.0, -0.2))
+    for g in (a, b):
+        g.update_beam((2.0, 0.0, -1.0), 30.0, echo, 5.0)
+    assert sorted(map(tuple, a.occupied().tolist())) == sorted(map(tuple, b.occupied().tolist()))
+
+
+@pytest.mark.parametrize("k", range(4))
+def test_beam_points_names_the_non_finite_argument_as_called(k: int) -> None:
+    """Rule (beam_points): a NaN or infinite argument is refused before the core sees it,
+    as an InputError naming the Python argument (x_p, z_up, train_deg, r: the core calls
+    z_up z_p and names an element)."""
+    from nimscore.grid import beam_points
+
+    names = ["x_p", "z_up", "train_deg", "r"]
+    args = [1.0, -1.0, 10.0, 2.0]
+    args[k] = math.nan if k % 2 else math.inf
+    with pytest.raises(InputError) as info:
+        beam_points(*args)
+    assert str(info.value).startswith(f"{names[k]}: must be finite")
