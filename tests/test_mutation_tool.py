@@ -454,20 +454,106 @@ def test_fork_plugin_restarts_a_fixture_that_spawns_and_narrows_a_collected_line
                     {"line": 6, "text": _mutate(SERVED, "[1, 2]", "[1, 3]")},
                     # Only the doctest runs it, and 1 - 1 >= 0 still: it survives. (Re-run
                     # in a fork with the globals doctest cleared, it would fail: killed.)
-                    {"line": 15, "text": _mutate(SERVED, "x + 1", "x - 1")},
+                    {"line": 14, "text": _mutate(SERVED, "x + 1", "x - 1")},
                 ],
             }
         ],
     }
     args = [*tests, "--doctest-modules", "pkg/served.py"]
     base, *rest = _run_plugin(tmp_path, job, args, timeout=300)
-    # Both tests that use the fixture count as starting a process, and the test that
-    # hangs traced (interrupted after 2 s) runs against every mutant too.
-    assert base["tests"] == 6 and base["spawning"] == 3
+    # The fixture's process is a Python child the hook traces: what it ran (answer())
+    # counts as the fixture's, so its two tests run only for the mutants of those lines.
+    # The test that hangs traced (interrupted after 2 s) runs against every mutant.
+    assert base["tests"] == 6 and base["spawning"] == 1
     assert [(r["outcome"], r["mode"]) for r in rest] == [
         ("killed", "fork"),  # the fixture's new process imported 41 + 2
         ("killed", "fresh, the test files that collect it and the tests that run it"),
         ("survived", "fork"),
     ]
-    assert rest[-1]["tests"] == 3  # the doctest and the two tests that start a process
+    assert rest[0]["tests"] == 3  # the fixture's two tests (its child ran it), the hang
+    assert rest[-1]["tests"] == 2  # the doctest, and the test that hung traced
     assert served.read_text() == SERVED
+
+
+CHILD = """\
+def triple(x):
+    return 3 * x
+
+
+def square(x):
+    return x * x
+"""
+
+CHILD_TESTS = """\
+import os
+import subprocess
+import sys
+
+
+def _run(code, env=None):
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, cwd=os.path.dirname(os.path.abspath(__file__)))
+    assert out.returncode == 0, out.stderr
+    return out.stdout.strip()
+
+
+def test_triple_in_a_child():
+    assert _run("from pkg.child import triple; print(triple(2))") == "6"
+
+
+def test_square_in_a_child_without_the_hook():
+    # an environment of its own, without the job's PYTHONPATH: the hook cannot follow it
+    env = {"PATH": os.environ.get("PATH", "")}
+    assert _run("from pkg.child import square; print(square(3))", env) == "9"
+"""
+
+
+def test_fork_plugin_traces_the_tests_python_children(tmp_path):
+    """Rule (tools/mutants_child.py): a test's Python child, started with the job's
+    environment, traces the job's files: what it ran is the test's, so the test runs only
+    for the mutants of those lines, and kills them. A child the hook cannot follow (an
+    environment without it) makes its test run against every mutant."""
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    child = pkg / "child.py"
+    child.write_text(CHILD)
+    (tmp_path / "test_child.py").write_text(CHILD_TESTS)
+    job = {
+        "root": str(tmp_path),
+        "results": str(tmp_path / "results.jsonl"),
+        "workdir": str(tmp_path),
+        "timeout_factor": 3.0,
+        "timeout_floor": 20.0,
+        "sources": [
+            {
+                "source": str(child),
+                "fresh_cmd": [sys.executable, "-m", "pytest", "-x", "-q", "test_child.py"],
+                "mutants": [
+                    {"line": 2, "text": _mutate(CHILD, "3 * x", "4 * x")},
+                    {"line": 6, "text": _mutate(CHILD, "x * x", "x + x")},
+                ],
+            }
+        ],
+    }
+    base, triple, square = _run_plugin(tmp_path, job, ["test_child.py"], timeout=120)
+    assert base["always"] == ["test_child.py::test_square_in_a_child_without_the_hook"]
+    # triple's line ran in the traced child of test_triple_in_a_child: it is chosen (with
+    # the untraced one) and kills; square's ran only in the untraced child: only the
+    # untraced test runs it.
+    assert (triple["outcome"], triple["tests"]) == ("killed", 2)
+    assert (square["outcome"], square["tests"]) == ("killed", 1)
+    assert child.read_text() == CHILD
+    traces = mutants_child_traces(tmp_path / "child-traces")
+    assert [owner for owner, _ in traces] == ["t:test_child.py::test_triple_in_a_child"]
+    assert 2 in traces[0][1] and 6 not in traces[0][1]  # file 0's lines 2, not 6
+
+
+def mutants_child_traces(folder):
+    """The (owner, lines) of each child's file, as tools/mutants_child.py reads them."""
+    sys.path.insert(0, str(_TOOLS))
+    try:
+        import mutants_child
+    finally:
+        sys.path.remove(str(_TOOLS))
+    return [(o, lines) for o, lines, _ in mutants_child.read_traces(str(folder)).values()]

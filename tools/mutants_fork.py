@@ -7,13 +7,16 @@ does the expensive part once per source file:
 1. pytest collects the module's tests as usual, in this process (the *parent*).
 2. A forked child runs every collected test once, unmutated, with a line tracer on the file
    under mutation: which test (and which wider-scoped fixture) runs which line of it, how
-   long each test takes, and which tests start a process (their lines cannot be traced).
+   long each test takes, and which tests start a process. The tests' Python children
+   trace the file too (tools/mutants_child.py, through a ``sitecustomize`` put on their
+   ``PYTHONPATH``): their lines count as the test's (or the fixture's) that started them;
+   a test with a child that hook cannot follow runs against every mutant.
    A test that fails unmutated stops the file: its mutants cannot be judged.
 3. For each mutant, a forked child swaps the mutated functions' code objects into the
    already imported module (``function.__code__``; every reference to the function sees
    it) and runs, in collection order and stopping at the first failure, only the tests
-   that ran the mutated statement plus the tests that start a process. The mutated text is
-   also on disk for those processes. A test that did not run the statement unmutated cannot
+   that ran the mutated statement plus the tests that start an untraced process. The
+   mutated text is also on disk for those processes. A test that did not run the statement unmutated cannot
    see the mutation, so leaving it out changes no outcome.
 4. A mutant the swap cannot express (a module-level statement, a class body, a default
    value, or a line that ran while the tests were being collected) runs the old way: a
@@ -44,6 +47,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import mutants_child
 import pytest
 
 _JOB = os.environ.get("NIMSCORE_MUTANTS_JOB")
@@ -461,32 +465,70 @@ class TracedTimeout(Exception):
 
 
 class _Spawns:
-    """Marks the running test when it starts a process (subprocess, fork, multiprocessing)."""
+    """Marks the running test (or the wider fixture being set up) when it starts a process
+    (subprocess, fork, multiprocessing), and whether tools/mutants_child.py's hook can
+    trace that process: its owner, its pid and that verdict go to ``events``."""
 
     def __init__(self) -> None:
         self.current: str | None = None
         self.tests: set[str] = set()
         self.active: list[int] = []  # the wider fixtures being set up (ids of fixturedefs)
         self.fixtures: set[int] = set()  # those that started a process (a Dask cluster)
+        self.events: list[tuple[str, int | None, bool]] = []  # owner, pid, traceable
+
+    def owner(self) -> str | None:
+        """``f:<fixture id>`` while a wider fixture is set up, else ``t:<test id>``."""
+        if self.active:
+            return f"f:{self.active[-1]}"
+        return None if self.current is None else f"t:{self.current}"
+
+    def _mark(self) -> str | None:
+        if self.current is not None:
+            self.tests.add(self.current)
+        self.fixtures.update(self.active)
+        return self.owner()
 
     def install(self) -> None:
-        def wrap(fn: Any) -> Any:
+        def untraced(fn: Any) -> Any:  # a fork of this traced process, a shell: not followed
             def wrapper(*a: Any, **k: Any) -> Any:
-                if self.current is not None:
-                    self.tests.add(self.current)
-                self.fixtures.update(self.active)
+                owner = self._mark()
+                if owner is not None:
+                    self.events.append((owner, None, False))
                 return fn(*a, **k)
 
             return wrapper
 
-        subprocess.Popen.__init__ = wrap(subprocess.Popen.__init__)  # type: ignore[method-assign]
-        multiprocessing.process.BaseProcess.start = wrap(  # type: ignore[method-assign]
-            multiprocessing.process.BaseProcess.start
-        )
-        os.fork = wrap(os.fork)
-        os.system = wrap(os.system)
+        popen_init = subprocess.Popen.__init__
+
+        def popen(obj: Any, args: Any, *a: Any, **k: Any) -> None:
+            owner = self._mark()
+            popen_init(obj, args, *a, **k)
+            if owner is not None:
+                ok = not a and mutants_child.popen_traceable(args, k, os.environ)
+                self.events.append((owner, obj.pid, ok))
+
+        mp_start = multiprocessing.process.BaseProcess.start
+
+        def process_start(obj: Any) -> None:
+            owner = self._mark()
+            mp_start(obj)
+            if owner is not None:  # spawn: a new interpreter that inherits the hook
+                ok = type(getattr(obj, "_popen", None)).__module__.endswith("spawn_posix")
+                self.events.append((owner, obj.pid, ok))
+
+        subprocess.Popen.__init__ = popen  # type: ignore[method-assign]
+        multiprocessing.process.BaseProcess.start = process_start  # type: ignore[method-assign]
+        os.fork = untraced(os.fork)
+        os.system = untraced(os.system)
         if hasattr(os, "posix_spawn"):
-            os.posix_spawn = wrap(os.posix_spawn)
+            os.posix_spawn = untraced(os.posix_spawn)
+
+    def untraced_owners(self, traces: dict[int, tuple[str, set[int], bool]]) -> set[str]:
+        """The owners of a process the hook did not follow: not traceable, a Python child
+        that left no file, or a traced child that started one it could not follow."""
+        out = {o for o, pid, ok in self.events if not ok or pid not in traces}
+        out |= {owner for owner, _, untraced in traces.values() if untraced}
+        return out
 
 
 # --------------------------------------------------------------------------- running
@@ -692,9 +734,12 @@ class MutantJob:
         # A wider fixture that started processes (a Dask LocalCluster and its workers) is
         # not kept for the forks: its workers imported the unmutated code, and a fork would
         # share the parent's sockets to them. It is torn down here, so that each fork that
-        # needs it starts its own, whose processes import the mutated file from disk, and
-        # every test that uses it runs against every mutant, as a test that spawns does.
+        # needs it starts its own, whose processes import the mutated file from disk. The
+        # lines its processes ran (tools/mutants_child.py) are the fixture's, so a test
+        # that uses it runs for the mutants of those lines; when a process of it was not
+        # followed, every test that uses it runs against every mutant.
         spawning = {k for k in traced.get("spawning_fixtures", []) if k in by_id}
+        untraced = set(traced.get("untraced_fixtures", spawning))
         self._teardown([by_id[k] for k in spawning])
         spawns = set(traced["spawns"]) | set(traced["failed"])
         covered: dict[str, list[int]] = {}
@@ -703,7 +748,7 @@ class MutantJob:
             lines = set(traced["tests"].get(item.nodeid, []))
             extra = 0.0
             for d in self._wide_of(item):
-                if id(d) in spawning:
+                if id(d) in untraced:  # its processes ran lines no hook saw
                     spawns.add(item.nodeid)
                 entry = self.wide.get(id(d))
                 if entry is not None:
@@ -721,6 +766,16 @@ class MutantJob:
         }
 
     def _traced(self, session: pytest.Session, items: list[pytest.Item], out: Path) -> None:
+        # The tests' Python children trace the job's files too (tools/mutants_child.py):
+        # this is the traced baseline's own forked process, so the environment is its own.
+        trace_dir = self.workdir / "child-traces"
+        trace_dir.mkdir(exist_ok=True)
+        os.environ[mutants_child.TRACE_DIR] = str(trace_dir)
+        os.environ[mutants_child.FILES] = os.pathsep.join(self.tracer.index)
+        tools = os.path.dirname(os.path.abspath(mutants_child.__file__))
+        os.environ["PYTHONPATH"] = os.pathsep.join(
+            [mutants_child.HOOK_DIR, tools, *filter(None, [os.environ.get("PYTHONPATH")])]
+        )
         spawns = _Spawns()
         spawns.install()
         per_test: dict[str, set[int]] = {}
@@ -743,12 +798,14 @@ class MutantJob:
                 lines = per_test.setdefault(item.nodeid, set())
                 tracer.sinks = [lines]
                 spawns.current = item.nodeid
+                os.environ[mutants_child.OWNER] = f"t:{item.nodeid}"
                 before = session.testsfailed
                 yield
                 if session.testsfailed != before:
                     failed.append(item.nodeid)
                 tracer.sinks = []
                 spawns.current = None
+                os.environ.pop(mutants_child.OWNER, None)
 
             @pytest.hookimpl(hookwrapper=True)
             def pytest_runtest_makereport(self, item: pytest.Item, call: Any) -> Any:
@@ -770,11 +827,17 @@ class MutantJob:
                 sink = per_fixture.setdefault(id(fixturedef), set())
                 tracer.sinks.append(sink)
                 spawns.active.append(id(fixturedef))
+                owner = os.environ.get(mutants_child.OWNER)
+                os.environ[mutants_child.OWNER] = f"f:{id(fixturedef)}"
                 try:
                     yield
                 finally:
                     spawns.active.remove(id(fixturedef))
                     _drop(tracer.sinks, sink)
+                    if owner is None:
+                        os.environ.pop(mutants_child.OWNER, None)
+                    else:
+                        os.environ[mutants_child.OWNER] = owner
 
         session.config.pluginmanager.register(Hooks(), "nimscore-mutants-traced")
         tracer.start()
@@ -783,13 +846,24 @@ class MutantJob:
             item.config.hook.pytest_runtest_protocol(item=item, nextitem=nextitem)
         tracer.stop()
         signal.setitimer(signal.ITIMER_REAL, 0)
+        # What the children ran counts as their owner's; an owner with a child the hook
+        # could not follow runs against every mutant, as before the hook.
+        traces = mutants_child.read_traces(str(trace_dir))
+        for owner, lines, _ in traces.values():
+            if owner.startswith("t:"):
+                per_test.setdefault(owner[2:], set()).update(lines)
+            elif owner.startswith("f:") and owner[2:].isdigit():
+                per_fixture.setdefault(int(owner[2:]), set()).update(lines)
+        untraced = spawns.untraced_owners(traces)
         out.write_text(
             json.dumps(
                 {
                     "tests": {k: sorted(v) for k, v in per_test.items()},
                     "fixtures": {str(k): sorted(v) for k, v in per_fixture.items()},
-                    "spawns": sorted(spawns.tests),
+                    "spawns": sorted(t for t in spawns.tests if f"t:{t}" in untraced),
                     "spawning_fixtures": sorted(spawns.fixtures),
+                    "untraced_fixtures": sorted(f for f in spawns.fixtures if f"f:{f}" in untraced),
+                    "traced_children": len(traces),
                     "failed": failed,
                 }
             ),
@@ -890,6 +964,7 @@ class MutantJob:
                 "baseline": sum(seconds.values()),
                 "tests": len(items),
                 "spawning": len(base["spawns"]),
+                "always": sorted(base["spawns"]),  # the tests run against every mutant
             }
         )
         for k in range(len(self.sources)):

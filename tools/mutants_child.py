@@ -1,0 +1,190 @@
+"""Line tracing inside the tests' child processes, for the mutation job's traced baseline.
+
+tools/mutants_fork.py traces which test runs which line of the file under mutation, but a
+test that starts a process (``python -m nimscore ...``, a Dask ``LocalCluster``'s workers)
+runs code the parent cannot see, so such a test used to run against every mutant. During
+the traced baseline only, the parent puts ``tools/mutants_child_hook`` first on the
+children's ``PYTHONPATH``; its ``sitecustomize`` calls :func:`start`, which traces the
+job's files in the child and appends every line the child runs, the first time it runs it,
+to ``<dir>/<pid>.lines`` (unbuffered, so a child that is killed has written every line it
+ran). The file's first line names the test or the wider fixture the child was started
+for (its *owner*, inherited through the environment); a process forked by a traced child
+writes to the same file.
+
+A spawn the hook cannot follow (a non-Python program, a Python started with ``-I``, ``-E``
+or ``-S``, an ``env`` without the hook, ``os.fork`` / ``os.system`` in the parent) makes
+its owner *untraced*: its tests go on running against every mutant. The parent checks that
+every Python child it started left its file.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import sys
+import threading
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+TRACE_DIR = "NIMSCORE_MUTANTS_CHILD_TRACE"  # where the children write their lines
+FILES = "NIMSCORE_MUTANTS_CHILD_FILES"  # the job's files, os.pathsep-separated
+OWNER = "NIMSCORE_MUTANTS_OWNER"  # "t:<test id>" or "f:<fixture id>"
+HOOK_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "mutants_child_hook")
+LINE_BASE = 1_000_000  # as tools/mutants_fork.py: file index * LINE_BASE + line
+UNTRACED = b"untraced\n"
+
+
+def _argv(args: Any, kwargs: Mapping[str, Any]) -> list[str] | None:
+    """The child's argv as Popen will run it; None for a shell command line."""
+    if kwargs.get("shell"):
+        return None
+    if isinstance(args, str | bytes | os.PathLike):
+        argv = shlex.split(os.fsdecode(args)) if isinstance(args, str | bytes) else [args]
+    else:
+        argv = list(args)
+    argv = [os.fsdecode(a) for a in argv]
+    if kwargs.get("executable"):
+        argv = [os.fsdecode(kwargs["executable"]), *argv[1:]]
+    return argv
+
+
+def is_python(exe: str) -> bool:
+    """Whether ``exe`` is a Python interpreter (by name, or this one)."""
+    if os.path.basename(exe).startswith("python"):
+        return True
+    try:
+        return os.path.realpath(exe) == os.path.realpath(sys.executable)
+    except (OSError, ValueError):
+        return False
+
+
+def popen_traceable(args: Any, kwargs: Mapping[str, Any], environ: Mapping[str, str]) -> bool:
+    """Whether a ``subprocess.Popen(args, **kwargs)`` child will load the hook."""
+    argv = _argv(args, kwargs)
+    if not argv or not is_python(argv[0]):
+        return False
+    for a in argv[1:]:
+        if not a.startswith("-") or a in ("-c", "-m"):
+            break
+        if a.startswith("--"):
+            continue
+        if set(a[1:]) & set("IES"):
+            return False
+    env = kwargs.get("env")
+    if env is None:
+        env = environ
+    env = {os.fsdecode(k): os.fsdecode(v) for k, v in env.items()}
+    return bool(env.get(TRACE_DIR)) and HOOK_DIR in env.get("PYTHONPATH", "").split(os.pathsep)
+
+
+def read_traces(folder: str) -> dict[int, tuple[str, set[int], bool]]:
+    """pid -> (owner, lines, untraced) of every child's file in ``folder``."""
+    out: dict[int, tuple[str, set[int], bool]] = {}
+    for name in os.listdir(folder):
+        if not name.endswith(".lines"):
+            continue
+        with open(os.path.join(folder, name), "rb") as f:
+            rows = f.read().split(b"\n")
+        owner = rows[0].decode("utf-8", "replace").removeprefix("owner ") if rows else ""
+        lines: set[int] = set()
+        untraced = False
+        for r in rows[1:]:
+            if r.isdigit():
+                lines.add(int(r))
+            elif r + b"\n" == UNTRACED:
+                untraced = True
+        out[int(name.removesuffix(".lines"))] = (owner, lines, untraced)
+    return out
+
+
+def start(environ: Mapping[str, str] | None = None) -> bool:
+    """Trace this process's run of the job's files (from ``sitecustomize``); False when the
+    environment does not ask for it."""
+    env = os.environ if environ is None else environ
+    folder = env.get(TRACE_DIR)
+    if not folder:
+        return False
+    files: Sequence[str] = [f for f in env.get(FILES, "").split(os.pathsep) if f]
+    index = {f: i for i, f in enumerate(files)}
+    index.update({os.path.realpath(f): i for i, f in enumerate(files)})
+    known: dict[str, int | None] = {}  # co_filename -> file index, or None: not a job file
+    fd = os.open(
+        os.path.join(folder, f"{os.getpid()}.lines"), os.O_WRONLY | os.O_CREAT | os.O_APPEND,
+        0o600,
+    )  # fmt: skip
+    os.write(fd, f"owner {env.get(OWNER, '')}\n".encode())
+    seen: set[int] = set()
+
+    def record(key: int) -> None:
+        if key not in seen:
+            seen.add(key)
+            os.write(fd, b"%d\n" % key)
+
+    def make_local(offset: int) -> Any:
+        def local(frame: Any, event: str, arg: Any) -> Any:
+            if event == "line":
+                record(offset + frame.f_lineno)
+            return local
+
+        return local
+
+    locals_ = [make_local(i * LINE_BASE) for i in range(len(files))]
+
+    def glob(frame: Any, event: str, arg: Any) -> Any:
+        name = frame.f_code.co_filename
+        if name in known:
+            i = known[name]
+        else:  # a relative sys.path entry gives a relative co_filename
+            i = known[name] = index.get(name, index.get(os.path.realpath(name)))
+        if i is None:
+            return None
+        record(i * LINE_BASE + frame.f_lineno)
+        return locals_[i]
+
+    _watch_spawns(fd)
+    sys.settrace(glob)
+    threading.settrace(glob)
+    return True
+
+
+def _watch_spawns(fd: int) -> None:
+    """Mark this child's file untraced when it starts a process the hook cannot follow (a
+    forked child goes on writing the same file, traced, and needs no mark)."""
+    import subprocess
+
+    init = subprocess.Popen.__init__
+
+    def popen_init(self: Any, args: Any, *a: Any, **kw: Any) -> None:
+        if a or not popen_traceable(args, kw, os.environ):
+            os.write(fd, UNTRACED)
+        init(self, args, *a, **kw)
+
+    subprocess.Popen.__init__ = popen_init  # type: ignore[method-assign]
+    system = os.system
+
+    def os_system(command: Any) -> int:
+        os.write(fd, UNTRACED)
+        return system(command)
+
+    os.system = os_system
+    if hasattr(os, "posix_spawn"):
+        spawn = os.posix_spawn
+
+        def posix_spawn(*a: Any, **kw: Any) -> int:
+            os.write(fd, UNTRACED)
+            return spawn(*a, **kw)
+
+        os.posix_spawn = posix_spawn
+    import multiprocessing.process
+
+    mp_start = multiprocessing.process.BaseProcess.start
+
+    def process_start(self: Any) -> None:
+        # spawn: a new interpreter, the hook in its inherited environment; fork: this
+        # process's copy, tracing into this file. A forkserver's children would write the
+        # server's file under the owner of whoever started the server.
+        mp_start(self)
+        if type(getattr(self, "_popen", None)).__module__.endswith("forkserver"):
+            os.write(fd, UNTRACED)
+
+    multiprocessing.process.BaseProcess.start = process_start  # type: ignore[method-assign]
