@@ -15,8 +15,10 @@ from nimscore.io import read_852
 from nimscore.semantic.bed import (
     BedEstimate,
     _absorption,
+    _db,
     _Echoes,
     _edge,
+    _jackknife_db,
     _noise_profile,
     _nonneg_line,
     _pulse_samples,
@@ -1055,3 +1057,122 @@ def test_up_pings_ring_down_ends_on_the_squared_bytes() -> None:
     e_surface = _echo_energy(14, 22, 100, 20, noise=2.25)
     want = 10 * math.log10(_echo_energy(50, 54, 100, 56) / e_surface)
     assert est.eq61_db == pytest.approx(want, abs=0.01)
+
+
+# --------------------------------------------------------------------------- survivors of the
+# mutation job (issue 27): each rule below was changed by a mutant no test noticed.
+
+
+def test_water_absorption_at_850_khz_is_the_675_khz_range_scaled_by_f_squared() -> None:
+    """Rule (WATER_ABSORPTION_DB_M, _absorption): fresh water has no relaxation absorption at these
+    frequencies: it goes as f^2, so the 850 kHz range is the 675 kHz one, 0.10-0.14 dB/m, times (850
+    / 675)^2 (0.159-0.222, the docstring's 0.16-0.22). Against a TVG of 0: the middle 0.12 (850 /
+    675)^2 and the half-range 0.02 (850 / 675)^2."""
+    f2 = (850 / 675) ** 2
+    assert 0.155 < 0.10 * f2 < 0.165 and 0.215 < 0.14 * f2 < 0.225
+    got = _absorption({"absorption_db_m": 0.0, "frequency_khz": 850})
+    assert got == pytest.approx((0.12 * f2, 0.02 * f2), rel=1e-12)
+
+
+def _pair(n_pings: int = 4, **kw: object) -> BedEstimate:
+    """The hand-built pair of the tests above: D = 1 m (sample 50 of 0.02 m), h = 0.2 m, the bed 4
+    samples of 100, the multiple at 2 D + h (110) 4 samples of 60."""
+    pings = _blocks([(50, 54, 100), (110, 114, 60)], n_pings=n_pings)
+    return bed_reflectivity(pings, 10.0, head_depth_m=0.2, **kw)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("slope", "sloped"), [(2.0, False), (-2.0, False), (2.5, True), (-2.5, True), (None, False)]
+)
+def test_a_bed_sloped_more_than_2_degrees_bounds_r_from_below_only(
+    slope: float | None, sloped: bool
+) -> None:
+    """Rule (bed_reflectivity, MAX_SLOPE_DEG): over a bed sloped by more than MAX_SLOPE_DEG = 2
+    degrees (either way) the multiple may have left the beam: r_db_hi = +inf and the flag "sloped";
+    at 2 degrees exactly the reading is the flat bed's. The lower end and the estimate are
+    unchanged."""
+    flat = _pair()
+    est = _pair(settings={} if slope is None else {"bed_slope_deg": slope})
+    assert ("sloped" in est.flags) is sloped
+    assert (est.r_db, est.r_db_lo) == (flat.r_db, flat.r_db_lo)
+    assert est.r_db_hi == (math.inf if sloped else flat.r_db_hi)
+    assert math.isfinite(flat.r_db_hi)
+
+
+def test_uncensor_bounds_a_sample_clipped_on_more_than_0p7_of_its_pings() -> None:
+    """Rule (_uncensor, MAX_CLIPPED_SHARE): a sample clipped on more than MAX_CLIPPED_SHARE = 0.7 of
+    its pings stays a bound even with two pings free: 8 of 10 clipped (0.8) is a bound, 7 of 10
+    (exactly 0.7) is not."""
+    eight = np.array([[127]] * 8 + [[9]] * 2, dtype=np.uint8)
+    seven = np.array([[127]] * 7 + [[9]] * 3, dtype=np.uint8)
+    assert _uncensor(eight)[2].all()
+    assert not _uncensor(seven)[2].any()
+
+
+def test_jackknife_is_the_leave_one_out_spread_and_inf_without_every_ratio() -> None:
+    """Rule (_jackknife_db): the jackknife standard error of 10 log10(sum num / sum den): the
+    leave-one-out values v_i = 10 log10((sum num - num_i) / (sum den - den_i)), sqrt((n - 1) / n sum
+    (v_i - mean v)^2). Two pings are enough: num 0.1, 0.3 over den 0.2, 0.2 leave 0.3 / 0.2 and 0.1
+    / 0.2, 10 log10(3) apart, so the error is half of that. Sums under 1 are fine (0.1, 0.2, 0.3
+    over 0.3, 0.2, 0.4). A leave-one-out sum of 0 in num or in den (the whole energy in one ping)
+    has no ratio: inf, as for one ping."""
+    assert _jackknife_db(np.array([0.1, 0.3]), np.array([0.2, 0.2])) == pytest.approx(
+        5 * math.log10(3), rel=1e-12
+    )
+    num, den = np.array([0.1, 0.2, 0.3]), np.array([0.3, 0.2, 0.4])
+    v = [10 * math.log10(rn / rd) for rn, rd in ((0.5, 0.6), (0.4, 0.7), (0.3, 0.5))]
+    mean = sum(v) / 3
+    want = math.sqrt(2 / 3 * sum((x - mean) ** 2 for x in v))
+    assert _jackknife_db(num, den) == pytest.approx(want, rel=1e-12)
+    one_ping = np.array([0.0, 0.0, 3.0])
+    assert _jackknife_db(one_ping, den) == math.inf
+    assert _jackknife_db(num, one_ping) == math.inf
+    assert _jackknife_db(np.array([1.0]), np.array([1.0])) == math.inf
+
+
+def test_energy_in_db_is_minus_inf_without_energy() -> None:
+    """Rule (_db, bed_reflectivity): a window with nothing above the noise has no level: 10 log10 of
+    an energy <= 0 is -inf (BedEstimate.e1, .e2: "-inf when nothing is above the noise"). The bed of
+    the pair above is a pulse (4 samples) of silent tail: e1 = -inf."""
+    assert _db(0.0) == -math.inf and _db(-1.0) == -math.inf
+    assert _db(100.0) == pytest.approx(20.0, rel=1e-12)
+    assert _pair().e1 == -math.inf
+
+
+def test_three_pings_have_their_own_spread_two_the_fading_prior() -> None:
+    """Rule (bed_reflectivity): from 3 pings the bracket is widened by twice the jackknife error of
+    the pings (0 for identical pings), under 3 by twice the one-look prior 5.6 sqrt(2) / sqrt(n) dB
+    (flag "few_pings"), and by the rounding of both windows ([48, 60) holding the bed's 4 samples,
+    [108, 134) the multiple's 4) either way. M = E2 / E1 from the front windows."""
+    m_db = 10 * math.log10(_echo_energy(110, 114, 60, 116) / _echo_energy(50, 54, 100, 56))
+    for n, spread in ((3, 0.0), (2, 5.6)):
+        est = _pair(n_pings=n)
+        quant = sum(10 * math.log10(1 + _rounding([b] * 4, w, n)) for b, w in ((100, 12), (60, 26)))
+        wid = 2 * spread + quant
+        assert ("few_pings" in est.flags) is (n < 3)
+        assert (est.r_db, est.r_db_lo, est.r_db_hi) == pytest.approx(
+            (m_db, m_db - wid, m_db + 3.0 + wid), abs=1e-9
+        )
+
+
+@pytest.mark.parametrize(
+    ("pulse_us", "range_m", "n_s", "big_l", "margin"),
+    [
+        (40.0, 30.0, 500, 1, 2),  # 0.5 samples: at least one
+        (100.0, 10.0, 400, 3, 2),  # 2.9999999999999996 samples: 3, an integer to rounding
+        (350.0, 30.0, 800, 7, 3),  # 7.000000000000001 samples: 7, not 8; margin 7 // 2
+        (200.0, 10.0, 500, 8, 4),  # 7.5 samples: 8, margin 8 // 2
+    ],
+)
+def test_a_bed_is_read_only_when_its_front_window_fits_in_the_ping(
+    pulse_us: float, range_m: float, n_s: int, big_l: int, margin: int
+) -> None:
+    """Rule (bed_reflectivity): the first echo's front window [b - m, b + L + m) must end inside the
+    ping, else there is no bed: L the pulse (c tau / 2 over the sample) rounded up (within 1e-9 of
+    an integer it is that integer; at least 1), m = max(2, L // 2). A bed (100) from b to the last
+    sample: read at b = n_s - L - m, "no_bed" one sample later."""
+    settings = {"pulse_us": pulse_us}
+    for b, read in ((n_s - big_l - margin, True), (n_s - big_l - margin + 1, False)):
+        est = bed_reflectivity(_blocks([(b, n_s, 100)], n_s=n_s), range_m, settings=settings)
+        assert ("no_bed" not in est.flags) is read, b
+        assert math.isfinite(est.line_thickness_m) is read
