@@ -1176,3 +1176,128 @@ def test_a_bed_is_read_only_when_its_front_window_fits_in_the_ping(
         est = bed_reflectivity(_blocks([(b, n_s, 100)], n_s=n_s), range_m, settings=settings)
         assert ("no_bed" not in est.flags) is read, b
         assert math.isfinite(est.line_thickness_m) is read
+
+
+def test_bracket_widens_by_twice_the_reconstruction_error_of_both_echoes() -> None:
+    """Rule (bed_reflectivity): the E2 / E1 bracket [m - w, m + 3 + w], w = 2 se + rounding + 2
+    cens, cens = 10 log(1 + se_c1 / E1) + 10 log(1 + se_c2 / E2), se_c the standard error of each
+    window's reconstructed clipped energy. The pair above with one ping clipped (127) in each echo's
+    tail: at 57 (the first echo's tail [56, 60)) on ping 0 and at 117 (the multiple's, [116, 134))
+    on ping 1, each reconstructed under Rayleigh fading, I = (sum of the others' a^2 + k c^2) / (n -
+    k), the clipped ping c^2 + I, the variance (k / n)^2 I^2 / (n - k); se the jackknife error over
+    the 4 pings (under the prior 5.6 sqrt(2) / 2), the rounding sum(a + 1/4) / sum(a^2) / sqrt(n) of
+    each window."""
+    n, dx, c2 = 4, 0.02, 127.0**2
+    pings = _blocks([(50, 54, 100), (110, 114, 60)])
+    pings[0, 57] = pings[1, 117] = 127
+    est = bed_reflectivity(pings, 10.0, head_depth_m=0.2)
+
+    sq = (pings.astype(np.float64) + 0.5) ** 2
+    mean = (3 * 0.25 + c2) / 3  # one clipped ping of four, the others silent (1/4 each)
+    var = (1 / n) ** 2 * mean**2 / 3
+    sq[0, 57] = sq[1, 117] = c2 + mean
+    e1 = _echo_energy(50, 54, 100, 56) + (sq[:, 57] - 0.25) * dx
+    e2 = _echo_energy(110, 114, 60, 116) + (sq[:, 117] - 0.25) * dx
+    m_db = 10 * math.log10(e2.mean() / e1.mean())
+    rest = 10 * np.log10((e2.sum() - e2) / (e1.sum() - e1))
+    se = min(math.sqrt((n - 1) / n * np.sum((rest - rest.mean()) ** 2)), 5.6 * math.sqrt(2) / 2)
+
+    def rounding(lo: int, hi: int) -> float:
+        return float((pings[:, lo:hi] + 0.25).sum() / sq[:, lo:hi].sum()) / math.sqrt(n)
+
+    quant = 10 * math.log10(1 + rounding(48, 60)) + 10 * math.log10(1 + rounding(108, 134))
+    cens = sum(10 * math.log10(1 + math.sqrt(var) * dx / e.mean()) for e in (e1, e2))
+    wid = 2 * se + quant + 2 * cens
+    assert se > 0.1 and cens > 0.1 and "saturated" in est.flags
+    assert (est.r_db, est.r_db_lo, est.r_db_hi) == pytest.approx(
+        (m_db, m_db - wid, m_db + 3.0 + wid), abs=1e-9
+    )
+
+
+def test_a_multiple_read_to_the_last_sample_is_whole_one_sample_more_is_truncated() -> None:
+    """Rule (bed_reflectivity): a multiple above the noise whose window (with its tail) runs past
+    the last sample is a lower bound: flag "multiple_truncated", r_db_hi = +inf, r_db_lo kept. The
+    pair above: the multiple's window is [108, 134); a ping of 134 samples holds it whole (the
+    bracket's upper end finite), one of 133 does not."""
+    whole = bed_reflectivity(
+        _blocks([(50, 54, 100), (110, 114, 60)], n_s=134), 134 * 0.02, head_depth_m=0.2
+    )
+    cut = bed_reflectivity(
+        _blocks([(50, 54, 100), (110, 114, 60)], n_s=133), 133 * 0.02, head_depth_m=0.2
+    )
+    assert "multiple_truncated" not in whole.flags and math.isfinite(whole.r_db_hi)
+    assert "multiple_truncated" in cut.flags and cut.r_db_hi == math.inf
+    assert "no_multiple" not in cut.flags and math.isfinite(cut.r_db_lo)
+
+
+def test_the_next_pair_is_read_only_for_a_clipped_first_echo() -> None:
+    """Rule (bed_reflectivity): E3 / E2 replaces E2 / E1 only when the first echo is clipped beyond
+    reconstruction (r_db_lo = -inf). The pair above with a next echo at 3 D + 2 h (170, 8 samples of
+    30, which the clipped-echo test reads) reads E2 / E1 as without it."""
+    pair = _pair()
+    est = bed_reflectivity(
+        _blocks([(50, 54, 100), (110, 114, 60), (170, 178, 30)]), 10.0, head_depth_m=0.2
+    )
+    assert "third_echo" not in est.flags
+    assert (est.r_db, est.r_db_lo, est.r_db_hi) == (pair.r_db, pair.r_db_lo, pair.r_db_hi)
+
+
+def test_a_multiple_below_the_noise_is_bounded_by_its_window_inside_the_ping() -> None:
+    """Rule (bed_reflectivity): under the multiple, sigma is at least 1 count rms over the window's
+    samples inside the ping, sqrt(s2 - s0) dx / sqrt(n): the pair's window [108, 134) in a ping of
+    500, not the 392 samples to the ping's end. No multiple: r_db_hi = 10 log10(3 sigma / E1) + 3
+    dB, E1 the bed's front energy (its tail is silent)."""
+    est = bed_reflectivity(_blocks([(50, 54, 100)]), 10.0, head_depth_m=0.2)
+    sigma = math.sqrt(26) * 0.02 / 2
+    want = 10 * math.log10(3 * sigma / _echo_energy(50, 54, 100, 56)) + 3.0
+    assert "no_multiple" in est.flags and est.r_db_lo == -math.inf
+    assert est.r_db_hi == pytest.approx(want, abs=1e-9)
+
+
+def test_line_thickness_is_the_first_echo_over_its_own_peak() -> None:
+    """Rule (bed_reflectivity): the line thickness is the first echo's energy over its mean squared
+    peak, the peak taken in its front window [b - m, b + L + m) (48-56 here): a louder ring-down
+    (120 at 0-5) is not the peak. The pair's E1 is its front energy (a silent tail)."""
+    pings = _blocks([(0, 6, 120), (50, 54, 100), (110, 114, 60)])
+    est = bed_reflectivity(pings, 10.0, head_depth_m=0.2)
+    assert est.line_thickness_m == pytest.approx(_echo_energy(50, 54, 100, 56) / 100**2, rel=1e-9)
+
+
+def test_first_echo_tail_is_read_in_blocks_from_the_front_windows_end() -> None:
+    """Rule (bed_reflectivity, _Echoes.extent): the first echo's tail starts where its front window
+    [b - m, b + L + m) ends and runs in blocks of max(2, L) samples while they stand above the noise
+    (twice its deviation: a lone byte 3 over a background of 2, excess 6, does not; bytes 10, excess
+    104, do). A 40 us pulse at 30 m is 0.5 samples: L = 1, m = 2, blocks of 2, dx = 0.06. The bed at
+    50 (one sample of 100), bytes 10 at 53-55, bytes 3 at 56 and 58: blocks [53, 55) and [55, 57)
+    stand, [57, 59) and [59, 61) do not, so the tail is [53, 57): E1 = (3 x 104 + 6) dx. From 49 (b
+    + L - m) the block [49, 51) would hold the bed and take 58 in; blocks of 1 or 3 would leave 56
+    out."""
+    pings = _blocks([(50, 51, 100), (53, 56, 10), (56, 57, 3), (58, 59, 3)])
+    pings[pings == 0] = 2  # the noise: (2 + 1/2)^2 = 6.25 counts^2
+    est = bed_reflectivity(pings, 30.0, settings={"pulse_us": 40.0})
+    assert est.e1 == pytest.approx(10 * math.log10((3 * 104 + 6) * 0.06), abs=1e-9)
+
+
+def test_the_multiples_tail_is_at_most_a_quarter_of_its_image_range() -> None:
+    """Rule (bed_reflectivity): the multiple's tail T2 = 2 T1 (2 D + h) / D, at most a quarter of
+    its image range 2 D + h. The pair with a first echo whose tail stands to its own bound, a
+    quarter of D (bytes 20 over 54-68: T1 = 12): 2 T1 (2 D + h) / D = 53 samples, capped at 2.2 m /
+    4 / 0.02 = 28 (27.5, rounded to even), so the multiple's window is [108, 144): whole in a ping
+    of 144 samples."""
+    pings = _blocks([(50, 54, 100), (54, 68, 20), (110, 114, 60)], n_s=144)
+    est = bed_reflectivity(pings, 144 * 0.02, head_depth_m=0.2)
+    assert "multiple_truncated" not in est.flags and math.isfinite(est.r_db_hi)
+    cut = bed_reflectivity(pings[:, :143], 143 * 0.02, head_depth_m=0.2)
+    assert "multiple_truncated" in cut.flags
+
+
+def test_a_first_echo_under_one_count_squared_metre_is_read() -> None:
+    """Rule (bed_reflectivity): the multiple is read against any first echo energy above 0. A
+    one-sample bed of 7 (excess 48.75 over silence: 0.49 counts^2 m at dx = 0.01) at D = 1 m and a
+    one-sample multiple of 5 at 2 D + h = 2.05 m (h = 0.05 m): M = E2 / E1 from the front windows
+    (100 us: 7.5 samples, L = 8, m = 4; [96, 112) and [201, 217))."""
+    est = bed_reflectivity(_blocks([(100, 101, 7), (205, 206, 5)]), 5.0, head_depth_m=0.05)
+    e1 = _echo_energy(100, 101, 7, 112, dx=0.01, pulse=7.5)
+    e2 = _echo_energy(205, 206, 5, 217, dx=0.01, pulse=7.5)
+    assert e1 < 1.0 and "no_multiple" not in est.flags
+    assert est.r_db == pytest.approx(10 * math.log10(e2 / e1), abs=1e-9)
