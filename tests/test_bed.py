@@ -1301,3 +1301,37 @@ def test_a_first_echo_under_one_count_squared_metre_is_read() -> None:
     e2 = _echo_energy(205, 206, 5, 217, dx=0.01, pulse=7.5)
     assert e1 < 1.0 and "no_multiple" not in est.flags
     assert est.r_db == pytest.approx(10 * math.log10(e2 / e1), abs=1e-9)
+
+
+def _profile(means: list[float], gains: list[float]) -> np.ndarray:
+    """_noise_profile of one ping of chunks of ``means`` at TVG gains ``gains`` (all quiet), one
+    value per chunk."""
+    sq = _chunks(means)
+    gain = np.repeat(np.array(gains, dtype=np.float64), 8)
+    return _noise_profile(sq, gain, np.ones(sq.shape[1], dtype=bool))[::8]
+
+
+def test_noise_profile_is_the_relative_error_refit_of_the_uniform_fit() -> None:
+    """Rule (_noise_profile): the first fit has uniform weights (no model yet); each next one weighs
+    the chunks by 1 / model^2 (relative error) from the fit before, and the loop stops after the
+    first refit whose kept chunks are those of the fit before. Chunks 2, 2.5, 4.5, 5 at g = 1, 2, 3,
+    4 (not on a line, none above 3 times the model): the uniform fit, then one refit in relative
+    error, each an ordinary weighted least-squares line (both coefficients >= 0)."""
+    g, y = np.array([1.0, 2.0, 3.0, 4.0]), np.array([2.0, 2.5, 4.5, 5.0])
+    b0, a0 = np.polyfit(g, y, 1)
+    b1, a1 = np.polyfit(g, y, 1, w=1 / (a0 + b0 * g))  # polyfit squares its weights
+    assert min(a0, b0, a1, b1) > 0 and np.all(y <= 3 * (a1 + b1 * g))
+    assert _profile(list(y), list(g)) == pytest.approx(a1 + b1 * g, rel=1e-9)
+
+
+def test_noise_profile_refits_on_the_last_two_chunks() -> None:
+    """Rule (_noise_profile): the loop stops when fewer than two chunks are kept, not at two. Chunks
+    1, 100, 0, 10 at g = 0, 1, 2, 3: the uniform fit is the mean 27.75 (the free line falls), 100 is
+    dropped; the uniform refit of 1, 0, 10 is (0, b) with b = sum(g y) / sum(g^2) = 30 / 13 (the
+    free line's a is -1/2; the mean 11/3 leaves more), under which 1 (g = 0, a model of 0) and 100
+    are dropped: two chunks left, still refitted, with weights 1 / (30 g / 13)^2 ~ 1 / g^2: (0, (10
+    x 3 / 9) / (4 / 4 + 9 / 9)) = (0, 5 / 3), which keeps the same two and ends the loop. The
+    profile is 5 g / 3."""
+    assert _profile([1.0, 100.0, 0.0, 10.0], [0.0, 1.0, 2.0, 3.0]) == pytest.approx(
+        [0.0, 5 / 3, 10 / 3, 5.0], rel=1e-9, abs=1e-12
+    )
