@@ -1335,3 +1335,61 @@ def test_noise_profile_refits_on_the_last_two_chunks() -> None:
     assert _profile([1.0, 100.0, 0.0, 10.0], [0.0, 1.0, 2.0, 3.0]) == pytest.approx(
         [0.0, 5 / 3, 10 / 3, 5.0], rel=1e-9, abs=1e-12
     )
+
+
+def _reading(est: BedEstimate) -> tuple[float, ...]:
+    """What a reading says of the bed: the bracket, E2 and the line thickness (not E1, the first
+    echo's tail, which over a bare background is 0 to within rounding)."""
+    return (est.r_db, est.r_db_lo, est.r_db_hi, est.e2, est.line_thickness_m)
+
+
+def _pair_on_bytes_1(n_s: int = 500, dips: tuple[int, ...] = ()) -> tuple[float, ...]:
+    """The pair above over a background of bytes 1 (noise 2.25 counts^2), with 0s at ``dips`` (a dip
+    lowers the noise fit wherever it is taken in: a 0 is never dropped as an echo)."""
+    pings = _blocks([(50, 54, 100), (110, 114, 60)], n_s=n_s)
+    pings[pings == 0] = 1
+    pings[:, list(dips)] = 0
+    return _reading(bed_reflectivity(pings, n_s * 0.02, head_depth_m=0.2))
+
+
+def test_noise_refit_leaves_out_each_echo_with_its_tail_and_the_water_near_the_head() -> None:
+    """Rule (bed_reflectivity): the noise is refitted away from every echo of the ping (bed,
+    multiple, next ones at b + k (b2 - b)), each from its window's start b_k - m to its front
+    window's end b_k + L + m plus a tail of a quarter of its range (at least a pulse), and away from
+    the water before b // 2. The pair (b = 50, b2 = 110, L = 4, m = 2): the bed's [48, 56 + 12), the
+    multiple's [108, 116 + 28); before the bed only [25, 48) is taken. Dips at the ends of the two
+    tails (64-67, 140-143) or under b // 2 (16-24) leave the reading as it is; a dip at 25 counts as
+    one at 26 (the same chunk of the fit), and either moves it."""
+    bare = _pair_on_bytes_1()
+    assert _pair_on_bytes_1(dips=(64, 65, 66, 67, 140, 141, 142, 143)) == pytest.approx(
+        bare, rel=1e-12
+    )
+    assert _pair_on_bytes_1(dips=tuple(range(16, 25))) == pytest.approx(bare, rel=1e-12)
+    at_half = _pair_on_bytes_1(dips=(25,))
+    assert at_half == pytest.approx(_pair_on_bytes_1(dips=(26,)), rel=1e-12)
+    assert at_half[3] > bare[3] + 1e-6  # a lower noise fit: more of E2 above it
+
+
+def test_noise_refit_leaves_out_an_echo_starting_in_the_last_samples() -> None:
+    """Rule (bed_reflectivity): an echo of the series b + k (b2 - b) whose window starts before the
+    ping's last sample is left out of the noise refit, though its front window runs past the end.
+    The pair in a ping of 170 samples: the third echo (k = 2) at 170, its window from 168; the
+    multiple's tail allowance ends at 144. Dips at 168-169 leave the reading as it is."""
+    assert _pair_on_bytes_1(170, dips=(168, 169)) == pytest.approx(_pair_on_bytes_1(170), rel=1e-12)
+
+
+def test_a_long_pulse_front_window_starts_at_the_first_sample() -> None:
+    """Rule (bed_reflectivity): the front window [b - m, b + L + m) is clipped to the ping, also
+    when the margin reaches before the first sample: a 1 ms pulse at 5 m over 1000 samples is 150
+    samples (m = 75), the bed at 60 (past the first 5 %, where a rise is the ring-down), its window
+    from sample 0. The line thickness is E1 over the mean squared peak of that window: one ping with
+    a spike (127) at sample 0 peaks at 127, the others at the bed's 100; E1 = 10^((e2 - r_db) / 10),
+    as r_db = 10 log10(E2 / E1) (no up pings, no absorption). The multiple at 2 D + h = 2.8 m (h =
+    2.2 m, sample 560)."""
+    pings = _blocks([(60, 210, 100), (560, 710, 30)], n_s=1000)
+    pings[0, 0] = 127
+    est = bed_reflectivity(pings, 5.0, head_depth_m=2.2, settings={"pulse_us": 1000.0})
+    e1 = 10 ** ((est.e2 - est.r_db) / 10)
+    peak2 = np.mean([127.0**2, 100.0**2, 100.0**2, 100.0**2])
+    assert "no_multiple" not in est.flags and math.isfinite(est.r_db)
+    assert est.line_thickness_m == pytest.approx(e1 / peak2, rel=1e-9)
