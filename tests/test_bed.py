@@ -1393,3 +1393,108 @@ def test_a_long_pulse_front_window_starts_at_the_first_sample() -> None:
     peak2 = np.mean([127.0**2, 100.0**2, 100.0**2, 100.0**2])
     assert "no_multiple" not in est.flags and math.isfinite(est.r_db)
     assert est.line_thickness_m == pytest.approx(e1 / peak2, rel=1e-9)
+
+
+def _eq61_over_bytes_1(
+    *, ring: int | None = None, dips: tuple[int, ...] = (), tail: bool = False
+) -> float:
+    """Eq. 6.1 of the pair above (its bed echo over silence) against up pings over a background of
+    bytes 1 (noise 2.25): the surface 8 samples of 100 at 40 (0.8 m); ``ring``: a ring-down of that
+    byte at 0-2; ``dips``: 0s there; ``tail``: bytes 2 at 48-51, the surface echo's tail."""
+    up = _blocks([(40, 48, 100)])
+    if tail:
+        up[:, 48:52] = 2
+    up[up == 0] = 1
+    if ring is not None:
+        up[:, 0:3] = ring
+    up[:, list(dips)] = 0
+    down = _blocks([(50, 54, 100), (110, 114, 60)])
+    return bed_reflectivity(down, 10.0, up=up, head_depth_m=0.2).eq61_db
+
+
+def test_eq61_surface_energy_is_read_over_the_up_noise_fitted_outside_its_window() -> None:
+    """Rule (bed_reflectivity): the surface echo's energy is the excess of its window [bu - m, bu +
+    L + m + Tu) (Tu a quarter of its range, at least a pulse: [38, 56) here) over the up pings'
+    noise, fitted to their quiet samples: after their ring-down and outside that window. Over bytes
+    1 (noise 2.25) the surface's tail of bytes 2 (48-51) adds 4 x (6.25 - 2.25) dx to E_s and is not
+    noise. A ring-down (0-2) of 3s or of 4s leaves Eq. 6.1 as it is; without one the up noise is
+    fitted from sample 0: a dip (a 0) at sample 0 moves Eq. 6.1 as one at 1 does."""
+    e_bed = _echo_energy(50, 54, 100, 56)
+    e_s = _echo_energy(40, 48, 100, 46, noise=2.25)
+    assert _eq61_over_bytes_1() == pytest.approx(10 * math.log10(e_bed / e_s), abs=1e-9)
+    e_tail = e_s + 4 * (6.25 - 2.25) * 0.02
+    assert _eq61_over_bytes_1(tail=True) == pytest.approx(10 * math.log10(e_bed / e_tail), abs=1e-9)
+    assert _eq61_over_bytes_1(ring=3) == pytest.approx(_eq61_over_bytes_1(ring=4), abs=1e-12)
+    at_0 = _eq61_over_bytes_1(dips=(0,))
+    assert at_0 == pytest.approx(_eq61_over_bytes_1(dips=(1,)), abs=1e-12)
+    assert abs(at_0 - _eq61_over_bytes_1()) > 1e-6
+
+
+def test_eq61_needs_a_surface_energy_above_its_noise() -> None:
+    """Rule (bed_reflectivity): Eq. 6.1 is read only when the surface window's energy is above 0. Up
+    pings of bytes 3 (noise 12.25) with a surface of one 13 at 40 (excess 156.75 >= 12 noise powers
+    with 4 pings: the surface's edge) among 0s over its window [38, 56): 17 samples of -12, more
+    than the 170 of the 13 even before the TVG's rise is undone in the front: no reading (NaN), not
+    -inf."""
+    up = np.full((4, 500), 3, np.uint8)
+    up[:, 38:56] = 0
+    up[:, 40] = 13
+    est = bed_reflectivity(_blocks([(50, 54, 100), (110, 114, 60)]), 10.0, up=up, head_depth_m=0.2)
+    assert math.isnan(est.eq61_db) and math.isnan(est.roughness)
+    assert math.isfinite(est.r_db)
+
+
+def _ramp(slope: float) -> np.ndarray:
+    """Four pings whose bytes rise as round(slope i): noise a TVG raises with range."""
+    return np.tile(np.round(slope * np.arange(500)).astype(np.uint8), (4, 1))
+
+
+def test_a_surface_echo_from_the_first_sample_is_read() -> None:
+    """Rule (bed_reflectivity): the surface is any edge found in the up pings, sample 0 too (the
+    head at the surface). Over a noise rising with range (bytes 0.1 i, to 50) the up pings' median
+    squared byte is high enough that an echo of 30 at 0-3 is no ring-down (under 4 of it), and
+    against the noise model, small at short range, it is the surface's edge."""
+    up = _ramp(0.1)
+    up[:, 0:4] = 30
+    assert _ringdown_end(np.median(up.astype(np.float64) ** 2, axis=0)) == 0
+    est = bed_reflectivity(_blocks([(50, 54, 100), (110, 114, 60)]), 10.0, up=up, head_depth_m=0.2)
+    assert math.isfinite(est.eq61_db)
+
+
+def test_a_ring_down_the_median_floor_misses_is_found_against_the_noise_model() -> None:
+    """Rule (bed_reflectivity, _ringdown_end): the ring-down is found again against the noise model.
+    Over a noise rising with range (bytes 0.2 i) the pings' median squared byte (about 50^2) puts 4
+    floors above a ring-down of 60 at 0-5 (3600), which the noise model at short range (a few
+    counts^2) shows: the bed (4 samples of 100 at 100) is read as without the ring-down, not from
+    the ring-down (whose 3600 reach a quarter of the bed's 10^4)."""
+    plain = _ramp(0.2)
+    plain[:, 100:104] = 100
+    rung = plain.copy()
+    rung[:, 0:6] = 60
+    assert _ringdown_end(np.median(rung.astype(np.float64) ** 2, axis=0)) == 0
+    want = bed_reflectivity(plain, 10.0, head_depth_m=0.2)
+    est = bed_reflectivity(rung, 10.0, head_depth_m=0.2)
+    assert (est.r_db_hi, est.e1, est.line_thickness_m) == pytest.approx(
+        (want.r_db_hi, want.e1, want.line_thickness_m), rel=1e-12
+    )
+    assert want.line_thickness_m > 0 and "no_bed" not in est.flags
+
+
+def test_the_water_after_the_ring_down_is_noise_the_ring_down_is_not() -> None:
+    """Rule (bed_reflectivity, _ringdown_end): the down pings' ring-down ends at the first 4 samples
+    back within 4 floors of their median squared byte (raw bytes: bytes 1 give a floor of 1), and
+    the noise is refitted from there (and from b // 2 = 25 on). The pair over bytes 1 with a
+    ring-down of 3s (9 > 4) to sample 27: what the ring-down holds (a 4 at 26) does not move the
+    reading; bytes 2 (4, not above 4 floors) at 27-28 are water, in the noise fit: E2 (over a higher
+    noise) is lower."""
+
+    def pair(extra: dict[int, int]) -> BedEstimate:
+        pings = _blocks([(0, 27, 3), (50, 54, 100), (110, 114, 60)])
+        pings[pings == 0] = 1
+        for i, byte in extra.items():
+            pings[:, i] = byte
+        return bed_reflectivity(pings, 10.0, head_depth_m=0.2)
+
+    ring = pair({})
+    assert _reading(pair({26: 4})) == pytest.approx(_reading(ring), rel=1e-12)
+    assert pair({27: 2, 28: 2}).e2 < ring.e2 - 1e-6
