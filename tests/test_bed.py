@@ -1498,3 +1498,84 @@ def test_the_water_after_the_ring_down_is_noise_the_ring_down_is_not() -> None:
     ring = pair({})
     assert _reading(pair({26: 4})) == pytest.approx(_reading(ring), rel=1e-12)
     assert pair({27: 2, 28: 2}).e2 < ring.e2 - 1e-6
+
+
+def test_extent_block_exactly_at_its_bar_is_quiet() -> None:
+    """Rule (_Echoes.extent): a block stands only when its mean excess exceeds (is above, not at)
+    twice its noise deviation plus the model's share. One ping, dx = 1, a one-sample block of byte 4
+    (20.25 counts^2) on a noise N = 20.25 / 3.1: the excess 20.25 - N is the bar 2 (N + 0.05 N) (in
+    floating point too, checked below), so the block is quiet and the tail 0."""
+    noise = 20.25 / 3.1
+    assert 20.25 - noise == 2 * (math.sqrt(noise * noise) / 1.0 + 0.05 * noise)
+    ech = _Echoes(np.array([[4, 0, 0]], dtype=np.uint8), 1.0, np.array([noise, 1.0, 1.0]))
+    assert ech.extent(0, 3, 1) == 0
+
+
+# dx = 1/64 m (500 samples over 7.8125 m) keeps the energies below exact in floating point.
+_DX64 = 1 / 64
+
+
+def test_a_multiple_at_exactly_three_sigma_is_below_the_noise() -> None:
+    """Rule (bed_reflectivity): the multiple is read when E2 exceeds 3 sigma; at 3 sigma it is
+    "no_multiple". One silent ping (noise 1/4), dx = 1/64, 100 us (4.8 samples: L = 5, m = 2); the
+    bed 5 samples of 100 at 64 (D = 1 m), h = 0.65 m: b2 = 64 + round(1.65 x 64) = 170, T2 =
+    min(ceil(2 x 5 x 2.65 / 1), round(2.65 / 4 / dx)) = 27, the window [168, 204) of 36 samples:
+    sigma is its 1-count floor sqrt(36) dx (the noise model's, 1.5 dx + 5 % of 9 dx, is less). Bytes
+    3 and 2 in its tail (excess 12 + 6) make E2 = 18 dx = 3 sigma: not read; 3 and 3 (24 dx):
+    read."""
+    for tail, read in (((3, 2), False), ((3, 3), True)):
+        pings = _blocks([(64, 69, 100), (180, 181, tail[0]), (181, 182, tail[1])], n_pings=1)
+        est = bed_reflectivity(pings, 500 * _DX64, head_depth_m=0.65)
+        assert ("no_multiple" not in est.flags) is read, tail
+        assert math.isfinite(est.r_db_lo) is read
+
+
+def test_a_next_echo_at_exactly_three_sigma_is_not_read() -> None:
+    """Rule (bed_reflectivity): E3 is read when it exceeds 3 sigma3; at 3 sigma3 the clipped first
+    echo leaves r_db_lo = -inf. One silent ping, dx = 1/64, 100 us (L = 5, m = 2); the bed 5 samples
+    of 127 at 64 (D = 1 m, clipped beyond reconstruction), h = 0.3125 m: the multiple at 148 (5
+    samples of 60), the next echo at 2 x 148 - 64 = 232; T3 = min(ceil(3 x 5 x 3.625 / 1),
+    round(3.625 / 4 / dx)) = 55, its window [230, 294) of 64 samples: sigma3 = sqrt(64) dx (the
+    noise model's, 2 dx + 5 % of 16 dx, is less). Two 3s in its tail (24 dx = 3 sigma3): not read;
+    three (36 dx): read."""
+    for n3, read in ((2, False), (3, True)):
+        pings = _blocks([(64, 69, 127), (148, 153, 60), (250, 250 + n3, 3)], n_pings=1)
+        est = bed_reflectivity(pings, 500 * _DX64, head_depth_m=0.3125)
+        assert ("third_echo" in est.flags) is read, n3
+        assert math.isfinite(est.r_db_lo) is read
+
+
+def test_an_edge_at_the_first_sample_is_a_bed() -> None:
+    """Rule (bed_reflectivity): _edge's -1 is "no bed"; an edge at sample 0 is a bed. Five pings of
+    bytes 5 (25; noise 30.25, the median floor 25): a 10 at sample 0 (100, not above 4 median
+    floors: no ring-down; under 4 noise models, 121, either; its excess 69.75 is twice the noise and
+    a quarter of the echo) and a 17 at 100 (excess 258.75 >= 8 noise powers, above 8 times the water
+    before it): the edge is sample 0, and the reading goes on (no "no_bed")."""
+    pings = np.full((5, 500), 5, np.uint8)
+    pings[:, 0] = 10
+    pings[:, 100] = 17
+    assert _ringdown_end(np.median(pings.astype(np.float64) ** 2, axis=0)) == 0
+    est = bed_reflectivity(pings, 10.0)
+    assert "no_bed" not in est.flags and math.isfinite(est.line_thickness_m)
+
+
+def test_a_first_echo_of_no_energy_gives_no_multiple_and_no_eq61() -> None:
+    """Rule (bed_reflectivity): the multiple and Eq. 6.1 are read against a first echo energy above
+    0; at exactly 0, "no_multiple" and no Eq. 6.1 (not -inf, not a division by 0). Pings of bytes 1
+    over 200 samples, dx = 1/64, 500 us (24 samples: L = 24, m = 12), a ring-down (3s at 0-1), the
+    bed one 7 at 20 (excess 54 over 2.25) and 0s at 21-47 (27 x -2): the front window [8, 56) sums
+    to 0 (no TVG correction for a window of no excess), its tail [56, 80) over the noise is 0. With
+    h = 0.5 m the echo windows cover the ping after 8, so the noise is the median mean square, 2.25,
+    exactly. Up pings with a surface (8 samples of 100 at 60) do not change that."""
+    down = np.ones((4, 200), np.uint8)
+    down[:, 0:2] = 3
+    down[:, 20] = 7
+    down[:, 21:48] = 0
+    up = np.ones((4, 200), np.uint8)
+    up[:, 60:68] = 100
+    for ups in (None, up):
+        est = bed_reflectivity(
+            down, 200 * _DX64, up=ups, head_depth_m=0.5, settings={"pulse_us": 500.0}
+        )
+        assert "no_multiple" in est.flags and est.line_thickness_m == 0.0
+        assert math.isnan(est.r_db) and math.isnan(est.eq61_db)
