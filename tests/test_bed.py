@@ -1579,3 +1579,24 @@ def test_a_first_echo_of_no_energy_gives_no_multiple_and_no_eq61() -> None:
         )
         assert "no_multiple" in est.flags and est.line_thickness_m == 0.0
         assert math.isnan(est.r_db) and math.isnan(est.eq61_db)
+
+
+def test_eq61_needs_a_surface_energy_above_0_not_at_it() -> None:
+    """Rule (bed_reflectivity): Eq. 6.1 is read when the surface window's energy is above 0; at
+    exactly 0 it is not (NaN, no division by 0). Up pings of bytes 1 over 200 samples, dx = 1/64,
+    500 us (L = 24, m = 12): a ring-down of a 3 every 4th sample to 112 (never 4 quiet samples in a
+    row: it ends at 113), the surface one 7 at 127 (excess 54 over 2.25) and 0s at 128-154 (27 x
+    -2): its window [115, 195) sums to 0 (the front [115, 163) has no excess to correct), and the 7
+    quiet samples left (113-114, 195-199) make the noise the median mean square, 2.25, exactly. With
+    1s for the 0s the same surface is read."""
+    down = _blocks([(50, 74, 100)], n_s=200)
+    up = np.ones((4, 200), np.uint8)
+    up[:, 0:113:4] = 3
+    up[:, 127] = 7
+    settings = {"pulse_us": 500.0}
+    assert math.isfinite(
+        bed_reflectivity(down, 200 * _DX64, up=up, head_depth_m=0.5, settings=settings).eq61_db
+    )
+    up[:, 128:155] = 0
+    est = bed_reflectivity(down, 200 * _DX64, up=up, head_depth_m=0.5, settings=settings)
+    assert math.isnan(est.eq61_db)
