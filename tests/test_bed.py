@@ -1600,3 +1600,21 @@ def test_eq61_needs_a_surface_energy_above_0_not_at_it() -> None:
     up[:, 128:155] = 0
     est = bed_reflectivity(down, 200 * _DX64, up=up, head_depth_m=0.5, settings=settings)
     assert math.isnan(est.eq61_db)
+
+
+def test_noise_fit_of_one_gain_is_the_weighted_mean_there() -> None:
+    """Rule (_nonneg_line, _noise_profile): points at one gain (one chunk, or several at one g) fix
+    no line, only its value there: the weighted mean of the points. The free fit's determinant is 0
+    in exact arithmetic; rounding can leave it a few ulps above 0 (3e-21 for the point below), and
+    its 0 / 0 then gave (0, 1), a model of 37 for a point at 69.6. So one quiet chunk at a real TVG
+    gain (samples 456-463 of 500 at 0.02 m, bytes 2: 6.25) is fitted at its own samples, as at g =
+    0."""
+    g, y, w = 37.113138047588976, 69.57929605238171, 0.00010778473791306092
+    a, b = _nonneg_line(np.array([g]), np.array([y]), np.array([w]))
+    assert a + b * g == pytest.approx(y, rel=1e-12)
+    a, b = _nonneg_line(np.array([g, g]), np.array([1.0, 4.0]), np.array([2.0, 1.0]))
+    assert a + b * g == pytest.approx(2.0, rel=1e-12)
+    quiet = np.zeros(500, dtype=bool)
+    quiet[456:464] = True
+    prof = _noise_profile(np.full((4, 500), 6.25), _tvg_gain(500, 0.02, 0.0), quiet)
+    assert prof[456:464] == pytest.approx(np.full(8, 6.25), rel=0.05)  # the gain spans 3.5 %

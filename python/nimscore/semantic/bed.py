@@ -440,7 +440,7 @@ def _nonneg_line(g: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, fl
     sw, sg, sy = float(w.sum()), float(w @ g), float(w @ y)
     sgg, sgy = float(w @ (g * g)), float(w @ (g * y))
     det = sw * sgg - sg * sg
-    if det > 0:
+    if det > 1e-12 * sw * sgg:  # one gain (one chunk) has det 0 to rounding: no line
         a = (sgg * sy - sg * sgy) / det
         b = (sw * sgy - sg * sy) / det
         if a >= 0 and b >= 0:
