@@ -15,8 +15,10 @@ from nimscore.io import read_852
 from nimscore.semantic.bed import (
     BedEstimate,
     _absorption,
+    _db,
     _Echoes,
     _edge,
+    _jackknife_db,
     _noise_profile,
     _nonneg_line,
     _pulse_samples,
@@ -1055,3 +1057,564 @@ def test_up_pings_ring_down_ends_on_the_squared_bytes() -> None:
     e_surface = _echo_energy(14, 22, 100, 20, noise=2.25)
     want = 10 * math.log10(_echo_energy(50, 54, 100, 56) / e_surface)
     assert est.eq61_db == pytest.approx(want, abs=0.01)
+
+
+# --------------------------------------------------------------------------- survivors of the
+# mutation job (issue 27): each rule below was changed by a mutant no test noticed.
+
+
+def test_water_absorption_at_850_khz_is_the_675_khz_range_scaled_by_f_squared() -> None:
+    """Rule (WATER_ABSORPTION_DB_M, _absorption): fresh water has no relaxation absorption at these
+    frequencies: it goes as f^2, so the 850 kHz range is the 675 kHz one, 0.10-0.14 dB/m, times (850
+    / 675)^2 (0.159-0.222, the docstring's 0.16-0.22). Against a TVG of 0: the middle 0.12 (850 /
+    675)^2 and the half-range 0.02 (850 / 675)^2."""
+    f2 = (850 / 675) ** 2
+    assert 0.155 < 0.10 * f2 < 0.165 and 0.215 < 0.14 * f2 < 0.225
+    got = _absorption({"absorption_db_m": 0.0, "frequency_khz": 850})
+    assert got == pytest.approx((0.12 * f2, 0.02 * f2), rel=1e-12)
+
+
+def _pair(n_pings: int = 4, **kw: object) -> BedEstimate:
+    """The hand-built pair of the tests above: D = 1 m (sample 50 of 0.02 m), h = 0.2 m, the bed 4
+    samples of 100, the multiple at 2 D + h (110) 4 samples of 60."""
+    pings = _blocks([(50, 54, 100), (110, 114, 60)], n_pings=n_pings)
+    return bed_reflectivity(pings, 10.0, head_depth_m=0.2, **kw)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("slope", "sloped"), [(2.0, False), (-2.0, False), (2.5, True), (-2.5, True), (None, False)]
+)
+def test_a_bed_sloped_more_than_2_degrees_bounds_r_from_below_only(
+    slope: float | None, sloped: bool
+) -> None:
+    """Rule (bed_reflectivity, MAX_SLOPE_DEG): over a bed sloped by more than MAX_SLOPE_DEG = 2
+    degrees (either way) the multiple may have left the beam: r_db_hi = +inf and the flag "sloped";
+    at 2 degrees exactly the reading is the flat bed's. The lower end and the estimate are
+    unchanged."""
+    flat = _pair()
+    est = _pair(settings={} if slope is None else {"bed_slope_deg": slope})
+    assert ("sloped" in est.flags) is sloped
+    assert (est.r_db, est.r_db_lo) == (flat.r_db, flat.r_db_lo)
+    assert est.r_db_hi == (math.inf if sloped else flat.r_db_hi)
+    assert math.isfinite(flat.r_db_hi)
+
+
+def test_uncensor_bounds_a_sample_clipped_on_more_than_0p7_of_its_pings() -> None:
+    """Rule (_uncensor, MAX_CLIPPED_SHARE): a sample clipped on more than MAX_CLIPPED_SHARE = 0.7 of
+    its pings stays a bound even with two pings free: 8 of 10 clipped (0.8) is a bound, 7 of 10
+    (exactly 0.7) is not."""
+    eight = np.array([[127]] * 8 + [[9]] * 2, dtype=np.uint8)
+    seven = np.array([[127]] * 7 + [[9]] * 3, dtype=np.uint8)
+    assert _uncensor(eight)[2].all()
+    assert not _uncensor(seven)[2].any()
+
+
+def test_jackknife_is_the_leave_one_out_spread_and_inf_without_every_ratio() -> None:
+    """Rule (_jackknife_db): the jackknife standard error of 10 log10(sum num / sum den): the
+    leave-one-out values v_i = 10 log10((sum num - num_i) / (sum den - den_i)), sqrt((n - 1) / n sum
+    (v_i - mean v)^2). Two pings are enough: num 0.1, 0.3 over den 0.2, 0.2 leave 0.3 / 0.2 and 0.1
+    / 0.2, 10 log10(3) apart, so the error is half of that. Sums under 1 are fine (0.1, 0.2, 0.3
+    over 0.3, 0.2, 0.4). A leave-one-out sum of 0 in num or in den (the whole energy in one ping)
+    has no ratio: inf, as for one ping."""
+    assert _jackknife_db(np.array([0.1, 0.3]), np.array([0.2, 0.2])) == pytest.approx(
+        5 * math.log10(3), rel=1e-12
+    )
+    num, den = np.array([0.1, 0.2, 0.3]), np.array([0.3, 0.2, 0.4])
+    v = [10 * math.log10(rn / rd) for rn, rd in ((0.5, 0.6), (0.4, 0.7), (0.3, 0.5))]
+    mean = sum(v) / 3
+    want = math.sqrt(2 / 3 * sum((x - mean) ** 2 for x in v))
+    assert _jackknife_db(num, den) == pytest.approx(want, rel=1e-12)
+    one_ping = np.array([0.0, 0.0, 3.0])
+    assert _jackknife_db(one_ping, den) == math.inf
+    assert _jackknife_db(num, one_ping) == math.inf
+    assert _jackknife_db(np.array([1.0]), np.array([1.0])) == math.inf
+
+
+def test_energy_in_db_is_minus_inf_without_energy() -> None:
+    """Rule (_db, bed_reflectivity): a window with nothing above the noise has no level: 10 log10 of
+    an energy <= 0 is -inf (BedEstimate.e1, .e2: "-inf when nothing is above the noise"). The bed of
+    the pair above is a pulse (4 samples) of silent tail: e1 = -inf."""
+    assert _db(0.0) == -math.inf and _db(-1.0) == -math.inf
+    assert _db(100.0) == pytest.approx(20.0, rel=1e-12)
+    assert _pair().e1 == -math.inf
+
+
+def test_three_pings_have_their_own_spread_two_the_fading_prior() -> None:
+    """Rule (bed_reflectivity): from 3 pings the bracket is widened by twice the jackknife error of
+    the pings (0 for identical pings), under 3 by twice the one-look prior 5.6 sqrt(2) / sqrt(n) dB
+    (flag "few_pings"), and by the rounding of both windows ([48, 60) holding the bed's 4 samples,
+    [108, 134) the multiple's 4) either way. M = E2 / E1 from the front windows."""
+    m_db = 10 * math.log10(_echo_energy(110, 114, 60, 116) / _echo_energy(50, 54, 100, 56))
+    for n, spread in ((3, 0.0), (2, 5.6)):
+        est = _pair(n_pings=n)
+        quant = sum(10 * math.log10(1 + _rounding([b] * 4, w, n)) for b, w in ((100, 12), (60, 26)))
+        wid = 2 * spread + quant
+        assert ("few_pings" in est.flags) is (n < 3)
+        assert (est.r_db, est.r_db_lo, est.r_db_hi) == pytest.approx(
+            (m_db, m_db - wid, m_db + 3.0 + wid), abs=1e-9
+        )
+
+
+@pytest.mark.parametrize(
+    ("pulse_us", "range_m", "n_s", "big_l", "margin"),
+    [
+        (40.0, 30.0, 500, 1, 2),  # 0.5 samples: at least one
+        (100.0, 10.0, 400, 3, 2),  # 2.9999999999999996 samples: 3, an integer to rounding
+        (350.0, 30.0, 800, 7, 3),  # 7.000000000000001 samples: 7, not 8; margin 7 // 2
+        (200.0, 10.0, 500, 8, 4),  # 7.5 samples: 8, margin 8 // 2
+    ],
+)
+def test_a_bed_is_read_only_when_its_front_window_fits_in_the_ping(
+    pulse_us: float, range_m: float, n_s: int, big_l: int, margin: int
+) -> None:
+    """Rule (bed_reflectivity): the first echo's front window [b - m, b + L + m) must end inside the
+    ping, else there is no bed: L the pulse (c tau / 2 over the sample) rounded up (within 1e-9 of
+    an integer it is that integer; at least 1), m = max(2, L // 2). A bed (100) from b to the last
+    sample: read at b = n_s - L - m, "no_bed" one sample later."""
+    settings = {"pulse_us": pulse_us}
+    for b, read in ((n_s - big_l - margin, True), (n_s - big_l - margin + 1, False)):
+        est = bed_reflectivity(_blocks([(b, n_s, 100)], n_s=n_s), range_m, settings=settings)
+        assert ("no_bed" not in est.flags) is read, b
+        assert math.isfinite(est.line_thickness_m) is read
+
+
+def test_bracket_widens_by_twice_the_reconstruction_error_of_both_echoes() -> None:
+    """Rule (bed_reflectivity): the E2 / E1 bracket [m - w, m + 3 + w], w = 2 se + rounding + 2
+    cens, cens = 10 log(1 + se_c1 / E1) + 10 log(1 + se_c2 / E2), se_c the standard error of each
+    window's reconstructed clipped energy. The pair above with one ping clipped (127) in each echo's
+    tail: at 57 (the first echo's tail [56, 60)) on ping 0 and at 117 (the multiple's, [116, 134))
+    on ping 1, each reconstructed under Rayleigh fading, I = (sum of the others' a^2 + k c^2) / (n -
+    k), the clipped ping c^2 + I, the variance (k / n)^2 I^2 / (n - k); se the jackknife error over
+    the 4 pings (under the prior 5.6 sqrt(2) / 2), the rounding sum(a + 1/4) / sum(a^2) / sqrt(n) of
+    each window."""
+    n, dx, c2 = 4, 0.02, 127.0**2
+    pings = _blocks([(50, 54, 100), (110, 114, 60)])
+    pings[0, 57] = pings[1, 117] = 127
+    est = bed_reflectivity(pings, 10.0, head_depth_m=0.2)
+
+    sq = (pings.astype(np.float64) + 0.5) ** 2
+    mean = (3 * 0.25 + c2) / 3  # one clipped ping of four, the others silent (1/4 each)
+    var = (1 / n) ** 2 * mean**2 / 3
+    sq[0, 57] = sq[1, 117] = c2 + mean
+    e1 = _echo_energy(50, 54, 100, 56) + (sq[:, 57] - 0.25) * dx
+    e2 = _echo_energy(110, 114, 60, 116) + (sq[:, 117] - 0.25) * dx
+    m_db = 10 * math.log10(e2.mean() / e1.mean())
+    rest = 10 * np.log10((e2.sum() - e2) / (e1.sum() - e1))
+    se = min(math.sqrt((n - 1) / n * np.sum((rest - rest.mean()) ** 2)), 5.6 * math.sqrt(2) / 2)
+
+    def rounding(lo: int, hi: int) -> float:
+        return float((pings[:, lo:hi] + 0.25).sum() / sq[:, lo:hi].sum()) / math.sqrt(n)
+
+    quant = 10 * math.log10(1 + rounding(48, 60)) + 10 * math.log10(1 + rounding(108, 134))
+    cens = sum(10 * math.log10(1 + math.sqrt(var) * dx / e.mean()) for e in (e1, e2))
+    wid = 2 * se + quant + 2 * cens
+    assert se > 0.1 and cens > 0.1 and "saturated" in est.flags
+    assert (est.r_db, est.r_db_lo, est.r_db_hi) == pytest.approx(
+        (m_db, m_db - wid, m_db + 3.0 + wid), abs=1e-9
+    )
+
+
+def test_a_multiple_read_to_the_last_sample_is_whole_one_sample_more_is_truncated() -> None:
+    """Rule (bed_reflectivity): a multiple above the noise whose window (with its tail) runs past
+    the last sample is a lower bound: flag "multiple_truncated", r_db_hi = +inf, r_db_lo kept. The
+    pair above: the multiple's window is [108, 134); a ping of 134 samples holds it whole (the
+    bracket's upper end finite), one of 133 does not."""
+    whole = bed_reflectivity(
+        _blocks([(50, 54, 100), (110, 114, 60)], n_s=134), 134 * 0.02, head_depth_m=0.2
+    )
+    cut = bed_reflectivity(
+        _blocks([(50, 54, 100), (110, 114, 60)], n_s=133), 133 * 0.02, head_depth_m=0.2
+    )
+    assert "multiple_truncated" not in whole.flags and math.isfinite(whole.r_db_hi)
+    assert "multiple_truncated" in cut.flags and cut.r_db_hi == math.inf
+    assert "no_multiple" not in cut.flags and math.isfinite(cut.r_db_lo)
+
+
+def test_the_next_pair_is_read_only_for_a_clipped_first_echo() -> None:
+    """Rule (bed_reflectivity): E3 / E2 replaces E2 / E1 only when the first echo is clipped beyond
+    reconstruction (r_db_lo = -inf). The pair above with a next echo at 3 D + 2 h (170, 8 samples of
+    30, which the clipped-echo test reads) reads E2 / E1 as without it."""
+    pair = _pair()
+    est = bed_reflectivity(
+        _blocks([(50, 54, 100), (110, 114, 60), (170, 178, 30)]), 10.0, head_depth_m=0.2
+    )
+    assert "third_echo" not in est.flags
+    assert (est.r_db, est.r_db_lo, est.r_db_hi) == (pair.r_db, pair.r_db_lo, pair.r_db_hi)
+
+
+def test_a_multiple_below_the_noise_is_bounded_by_its_window_inside_the_ping() -> None:
+    """Rule (bed_reflectivity): under the multiple, sigma is at least 1 count rms over the window's
+    samples inside the ping, sqrt(s2 - s0) dx / sqrt(n): the pair's window [108, 134) in a ping of
+    500, not the 392 samples to the ping's end. No multiple: r_db_hi = 10 log10(3 sigma / E1) + 3
+    dB, E1 the bed's front energy (its tail is silent)."""
+    est = bed_reflectivity(_blocks([(50, 54, 100)]), 10.0, head_depth_m=0.2)
+    sigma = math.sqrt(26) * 0.02 / 2
+    want = 10 * math.log10(3 * sigma / _echo_energy(50, 54, 100, 56)) + 3.0
+    assert "no_multiple" in est.flags and est.r_db_lo == -math.inf
+    assert est.r_db_hi == pytest.approx(want, abs=1e-9)
+
+
+def test_line_thickness_is_the_first_echo_over_its_own_peak() -> None:
+    """Rule (bed_reflectivity): the line thickness is the first echo's energy over its mean squared
+    peak, the peak taken in its front window [b - m, b + L + m) (48-56 here): a louder ring-down
+    (120 at 0-5) is not the peak. The pair's E1 is its front energy (a silent tail)."""
+    pings = _blocks([(0, 6, 120), (50, 54, 100), (110, 114, 60)])
+    est = bed_reflectivity(pings, 10.0, head_depth_m=0.2)
+    assert est.line_thickness_m == pytest.approx(_echo_energy(50, 54, 100, 56) / 100**2, rel=1e-9)
+
+
+def test_first_echo_tail_is_read_in_blocks_from_the_front_windows_end() -> None:
+    """Rule (bed_reflectivity, _Echoes.extent): the first echo's tail starts where its front window
+    [b - m, b + L + m) ends and runs in blocks of max(2, L) samples while they stand above the noise
+    (twice its deviation: a lone byte 3 over a background of 2, excess 6, does not; bytes 10, excess
+    104, do). A 40 us pulse at 30 m is 0.5 samples: L = 1, m = 2, blocks of 2, dx = 0.06. The bed at
+    50 (one sample of 100), bytes 10 at 53-55, bytes 3 at 56 and 58: blocks [53, 55) and [55, 57)
+    stand, [57, 59) and [59, 61) do not, so the tail is [53, 57): E1 = (3 x 104 + 6) dx. From 49 (b
+    + L - m) the block [49, 51) would hold the bed and take 58 in; blocks of 1 or 3 would leave 56
+    out."""
+    pings = _blocks([(50, 51, 100), (53, 56, 10), (56, 57, 3), (58, 59, 3)])
+    pings[pings == 0] = 2  # the noise: (2 + 1/2)^2 = 6.25 counts^2
+    est = bed_reflectivity(pings, 30.0, settings={"pulse_us": 40.0})
+    assert est.e1 == pytest.approx(10 * math.log10((3 * 104 + 6) * 0.06), abs=1e-9)
+
+
+def test_the_multiples_tail_is_at_most_a_quarter_of_its_image_range() -> None:
+    """Rule (bed_reflectivity): the multiple's tail T2 = 2 T1 (2 D + h) / D, at most a quarter of
+    its image range 2 D + h. The pair with a first echo whose tail stands to its own bound, a
+    quarter of D (bytes 20 over 54-68: T1 = 12): 2 T1 (2 D + h) / D = 53 samples, capped at 2.2 m /
+    4 / 0.02 = 28 (27.5, rounded to even), so the multiple's window is [108, 144): whole in a ping
+    of 144 samples."""
+    pings = _blocks([(50, 54, 100), (54, 68, 20), (110, 114, 60)], n_s=144)
+    est = bed_reflectivity(pings, 144 * 0.02, head_depth_m=0.2)
+    assert "multiple_truncated" not in est.flags and math.isfinite(est.r_db_hi)
+    cut = bed_reflectivity(pings[:, :143], 143 * 0.02, head_depth_m=0.2)
+    assert "multiple_truncated" in cut.flags
+
+
+def test_a_first_echo_under_one_count_squared_metre_is_read() -> None:
+    """Rule (bed_reflectivity): the multiple is read against any first echo energy above 0. A
+    one-sample bed of 7 (excess 48.75 over silence: 0.49 counts^2 m at dx = 0.01) at D = 1 m and a
+    one-sample multiple of 5 at 2 D + h = 2.05 m (h = 0.05 m): M = E2 / E1 from the front windows
+    (100 us: 7.5 samples, L = 8, m = 4; [96, 112) and [201, 217))."""
+    est = bed_reflectivity(_blocks([(100, 101, 7), (205, 206, 5)]), 5.0, head_depth_m=0.05)
+    e1 = _echo_energy(100, 101, 7, 112, dx=0.01, pulse=7.5)
+    e2 = _echo_energy(205, 206, 5, 217, dx=0.01, pulse=7.5)
+    assert e1 < 1.0 and "no_multiple" not in est.flags
+    assert est.r_db == pytest.approx(10 * math.log10(e2 / e1), abs=1e-9)
+
+
+def _profile(means: list[float], gains: list[float]) -> np.ndarray:
+    """_noise_profile of one ping of chunks of ``means`` at TVG gains ``gains`` (all quiet), one
+    value per chunk."""
+    sq = _chunks(means)
+    gain = np.repeat(np.array(gains, dtype=np.float64), 8)
+    return _noise_profile(sq, gain, np.ones(sq.shape[1], dtype=bool))[::8]
+
+
+def test_noise_profile_is_the_relative_error_refit_of_the_uniform_fit() -> None:
+    """Rule (_noise_profile): the first fit has uniform weights (no model yet); each next one weighs
+    the chunks by 1 / model^2 (relative error) from the fit before, and the loop stops after the
+    first refit whose kept chunks are those of the fit before. Chunks 2, 2.5, 4.5, 5 at g = 1, 2, 3,
+    4 (not on a line, none above 3 times the model): the uniform fit, then one refit in relative
+    error, each an ordinary weighted least-squares line (both coefficients >= 0)."""
+    g, y = np.array([1.0, 2.0, 3.0, 4.0]), np.array([2.0, 2.5, 4.5, 5.0])
+    b0, a0 = np.polyfit(g, y, 1)
+    b1, a1 = np.polyfit(g, y, 1, w=1 / (a0 + b0 * g))  # polyfit squares its weights
+    assert min(a0, b0, a1, b1) > 0 and np.all(y <= 3 * (a1 + b1 * g))
+    assert _profile(list(y), list(g)) == pytest.approx(a1 + b1 * g, rel=1e-9)
+
+
+def test_noise_profile_refits_on_the_last_two_chunks() -> None:
+    """Rule (_noise_profile): the loop stops when fewer than two chunks are kept, not at two. Chunks
+    1, 100, 0, 10 at g = 0, 1, 2, 3: the uniform fit is the mean 27.75 (the free line falls), 100 is
+    dropped; the uniform refit of 1, 0, 10 is (0, b) with b = sum(g y) / sum(g^2) = 30 / 13 (the
+    free line's a is -1/2; the mean 11/3 leaves more), under which 1 (g = 0, a model of 0) and 100
+    are dropped: two chunks left, still refitted, with weights 1 / (30 g / 13)^2 ~ 1 / g^2: (0, (10
+    x 3 / 9) / (4 / 4 + 9 / 9)) = (0, 5 / 3), which keeps the same two and ends the loop. The
+    profile is 5 g / 3."""
+    assert _profile([1.0, 100.0, 0.0, 10.0], [0.0, 1.0, 2.0, 3.0]) == pytest.approx(
+        [0.0, 5 / 3, 10 / 3, 5.0], rel=1e-9, abs=1e-12
+    )
+
+
+def _reading(est: BedEstimate) -> tuple[float, ...]:
+    """What a reading says of the bed: the bracket, E2 and the line thickness (not E1, the first
+    echo's tail, which over a bare background is 0 to within rounding)."""
+    return (est.r_db, est.r_db_lo, est.r_db_hi, est.e2, est.line_thickness_m)
+
+
+def _pair_on_bytes_1(n_s: int = 500, dips: tuple[int, ...] = ()) -> tuple[float, ...]:
+    """The pair above over a background of bytes 1 (noise 2.25 counts^2), with 0s at ``dips`` (a dip
+    lowers the noise fit wherever it is taken in: a 0 is never dropped as an echo)."""
+    pings = _blocks([(50, 54, 100), (110, 114, 60)], n_s=n_s)
+    pings[pings == 0] = 1
+    pings[:, list(dips)] = 0
+    return _reading(bed_reflectivity(pings, n_s * 0.02, head_depth_m=0.2))
+
+
+def test_noise_refit_leaves_out_each_echo_with_its_tail_and_the_water_near_the_head() -> None:
+    """Rule (bed_reflectivity): the noise is refitted away from every echo of the ping (bed,
+    multiple, next ones at b + k (b2 - b)), each from its window's start b_k - m to its front
+    window's end b_k + L + m plus a tail of a quarter of its range (at least a pulse), and away from
+    the water before b // 2. The pair (b = 50, b2 = 110, L = 4, m = 2): the bed's [48, 56 + 12), the
+    multiple's [108, 116 + 28); before the bed only [25, 48) is taken. Dips at the ends of the two
+    tails (64-67, 140-143) or under b // 2 (16-24) leave the reading as it is; a dip at 25 counts as
+    one at 26 (the same chunk of the fit), and either moves it."""
+    bare = _pair_on_bytes_1()
+    assert _pair_on_bytes_1(dips=(64, 65, 66, 67, 140, 141, 142, 143)) == pytest.approx(
+        bare, rel=1e-12
+    )
+    assert _pair_on_bytes_1(dips=tuple(range(16, 25))) == pytest.approx(bare, rel=1e-12)
+    at_half = _pair_on_bytes_1(dips=(25,))
+    assert at_half == pytest.approx(_pair_on_bytes_1(dips=(26,)), rel=1e-12)
+    assert at_half[3] > bare[3] + 1e-6  # a lower noise fit: more of E2 above it
+
+
+def test_noise_refit_leaves_out_an_echo_starting_in_the_last_samples() -> None:
+    """Rule (bed_reflectivity): an echo of the series b + k (b2 - b) whose window starts before the
+    ping's last sample is left out of the noise refit, though its front window runs past the end.
+    The pair in a ping of 170 samples: the third echo (k = 2) at 170, its window from 168; the
+    multiple's tail allowance ends at 144. Dips at 168-169 leave the reading as it is."""
+    assert _pair_on_bytes_1(170, dips=(168, 169)) == pytest.approx(_pair_on_bytes_1(170), rel=1e-12)
+
+
+def test_a_long_pulse_front_window_starts_at_the_first_sample() -> None:
+    """Rule (bed_reflectivity): the front window [b - m, b + L + m) is clipped to the ping, also
+    when the margin reaches before the first sample: a 1 ms pulse at 5 m over 1000 samples is 150
+    samples (m = 75), the bed at 60 (past the first 5 %, where a rise is the ring-down), its window
+    from sample 0. The line thickness is E1 over the mean squared peak of that window: one ping with
+    a spike (127) at sample 0 peaks at 127, the others at the bed's 100; E1 = 10^((e2 - r_db) / 10),
+    as r_db = 10 log10(E2 / E1) (no up pings, no absorption). The multiple at 2 D + h = 2.8 m (h =
+    2.2 m, sample 560)."""
+    pings = _blocks([(60, 210, 100), (560, 710, 30)], n_s=1000)
+    pings[0, 0] = 127
+    est = bed_reflectivity(pings, 5.0, head_depth_m=2.2, settings={"pulse_us": 1000.0})
+    e1 = 10 ** ((est.e2 - est.r_db) / 10)
+    peak2 = np.mean([127.0**2, 100.0**2, 100.0**2, 100.0**2])
+    assert "no_multiple" not in est.flags and math.isfinite(est.r_db)
+    assert est.line_thickness_m == pytest.approx(e1 / peak2, rel=1e-9)
+
+
+def _eq61_over_bytes_1(
+    *, ring: int | None = None, dips: tuple[int, ...] = (), tail: bool = False
+) -> float:
+    """Eq. 6.1 of the pair above (its bed echo over silence) against up pings over a background of
+    bytes 1 (noise 2.25): the surface 8 samples of 100 at 40 (0.8 m); ``ring``: a ring-down of that
+    byte at 0-2; ``dips``: 0s there; ``tail``: bytes 2 at 48-51, the surface echo's tail."""
+    up = _blocks([(40, 48, 100)])
+    if tail:
+        up[:, 48:52] = 2
+    up[up == 0] = 1
+    if ring is not None:
+        up[:, 0:3] = ring
+    up[:, list(dips)] = 0
+    down = _blocks([(50, 54, 100), (110, 114, 60)])
+    return bed_reflectivity(down, 10.0, up=up, head_depth_m=0.2).eq61_db
+
+
+def test_eq61_surface_energy_is_read_over_the_up_noise_fitted_outside_its_window() -> None:
+    """Rule (bed_reflectivity): the surface echo's energy is the excess of its window [bu - m, bu +
+    L + m + Tu) (Tu a quarter of its range, at least a pulse: [38, 56) here) over the up pings'
+    noise, fitted to their quiet samples: after their ring-down and outside that window. Over bytes
+    1 (noise 2.25) the surface's tail of bytes 2 (48-51) adds 4 x (6.25 - 2.25) dx to E_s and is not
+    noise. A ring-down (0-2) of 3s or of 4s leaves Eq. 6.1 as it is; without one the up noise is
+    fitted from sample 0: a dip (a 0) at sample 0 moves Eq. 6.1 as one at 1 does."""
+    e_bed = _echo_energy(50, 54, 100, 56)
+    e_s = _echo_energy(40, 48, 100, 46, noise=2.25)
+    assert _eq61_over_bytes_1() == pytest.approx(10 * math.log10(e_bed / e_s), abs=1e-9)
+    e_tail = e_s + 4 * (6.25 - 2.25) * 0.02
+    assert _eq61_over_bytes_1(tail=True) == pytest.approx(10 * math.log10(e_bed / e_tail), abs=1e-9)
+    assert _eq61_over_bytes_1(ring=3) == pytest.approx(_eq61_over_bytes_1(ring=4), abs=1e-12)
+    at_0 = _eq61_over_bytes_1(dips=(0,))
+    assert at_0 == pytest.approx(_eq61_over_bytes_1(dips=(1,)), abs=1e-12)
+    assert abs(at_0 - _eq61_over_bytes_1()) > 1e-6
+
+
+def test_eq61_needs_a_surface_energy_above_its_noise() -> None:
+    """Rule (bed_reflectivity): Eq. 6.1 is read only when the surface window's energy is above 0. Up
+    pings of bytes 3 (noise 12.25) with a surface of one 13 at 40 (excess 156.75 >= 12 noise powers
+    with 4 pings: the surface's edge) among 0s over its window [38, 56): 17 samples of -12, more
+    than the 170 of the 13 even before the TVG's rise is undone in the front: no reading (NaN), not
+    -inf."""
+    up = np.full((4, 500), 3, np.uint8)
+    up[:, 38:56] = 0
+    up[:, 40] = 13
+    est = bed_reflectivity(_blocks([(50, 54, 100), (110, 114, 60)]), 10.0, up=up, head_depth_m=0.2)
+    assert math.isnan(est.eq61_db) and math.isnan(est.roughness)
+    assert math.isfinite(est.r_db)
+
+
+def _ramp(slope: float) -> np.ndarray:
+    """Four pings whose bytes rise as round(slope i): noise a TVG raises with range."""
+    return np.tile(np.round(slope * np.arange(500)).astype(np.uint8), (4, 1))
+
+
+def test_a_surface_echo_from_the_first_sample_is_read() -> None:
+    """Rule (bed_reflectivity): the surface is any edge found in the up pings, sample 0 too (the
+    head at the surface). Over a noise rising with range (bytes 0.1 i, to 50) the up pings' median
+    squared byte is high enough that an echo of 30 at 0-3 is no ring-down (under 4 of it), and
+    against the noise model, small at short range, it is the surface's edge."""
+    up = _ramp(0.1)
+    up[:, 0:4] = 30
+    assert _ringdown_end(np.median(up.astype(np.float64) ** 2, axis=0)) == 0
+    est = bed_reflectivity(_blocks([(50, 54, 100), (110, 114, 60)]), 10.0, up=up, head_depth_m=0.2)
+    assert math.isfinite(est.eq61_db)
+
+
+def test_a_ring_down_the_median_floor_misses_is_found_against_the_noise_model() -> None:
+    """Rule (bed_reflectivity, _ringdown_end): the ring-down is found again against the noise model.
+    Over a noise rising with range (bytes 0.2 i) the pings' median squared byte (about 50^2) puts 4
+    floors above a ring-down of 60 at 0-5 (3600), which the noise model at short range (a few
+    counts^2) shows: the bed (4 samples of 100 at 100) is read as without the ring-down, not from
+    the ring-down (whose 3600 reach a quarter of the bed's 10^4)."""
+    plain = _ramp(0.2)
+    plain[:, 100:104] = 100
+    rung = plain.copy()
+    rung[:, 0:6] = 60
+    assert _ringdown_end(np.median(rung.astype(np.float64) ** 2, axis=0)) == 0
+    want = bed_reflectivity(plain, 10.0, head_depth_m=0.2)
+    est = bed_reflectivity(rung, 10.0, head_depth_m=0.2)
+    assert (est.r_db_hi, est.e1, est.line_thickness_m) == pytest.approx(
+        (want.r_db_hi, want.e1, want.line_thickness_m), rel=1e-12
+    )
+    assert want.line_thickness_m > 0 and "no_bed" not in est.flags
+
+
+def test_the_water_after_the_ring_down_is_noise_the_ring_down_is_not() -> None:
+    """Rule (bed_reflectivity, _ringdown_end): the down pings' ring-down ends at the first 4 samples
+    back within 4 floors of their median squared byte (raw bytes: bytes 1 give a floor of 1), and
+    the noise is refitted from there (and from b // 2 = 25 on). The pair over bytes 1 with a
+    ring-down of 3s (9 > 4) to sample 27: what the ring-down holds (a 4 at 26) does not move the
+    reading; bytes 2 (4, not above 4 floors) at 27-28 are water, in the noise fit: E2 (over a higher
+    noise) is lower."""
+
+    def pair(extra: dict[int, int]) -> BedEstimate:
+        pings = _blocks([(0, 27, 3), (50, 54, 100), (110, 114, 60)])
+        pings[pings == 0] = 1
+        for i, byte in extra.items():
+            pings[:, i] = byte
+        return bed_reflectivity(pings, 10.0, head_depth_m=0.2)
+
+    ring = pair({})
+    assert _reading(pair({26: 4})) == pytest.approx(_reading(ring), rel=1e-12)
+    assert pair({27: 2, 28: 2}).e2 < ring.e2 - 1e-6
+
+
+def test_extent_block_exactly_at_its_bar_is_quiet() -> None:
+    """Rule (_Echoes.extent): a block stands only when its mean excess exceeds (is above, not at)
+    twice its noise deviation plus the model's share. One ping, dx = 1, a one-sample block of byte 4
+    (20.25 counts^2) on a noise N = 20.25 / 3.1: the excess 20.25 - N is the bar 2 (N + 0.05 N) (in
+    floating point too, checked below), so the block is quiet and the tail 0."""
+    noise = 20.25 / 3.1
+    assert 20.25 - noise == 2 * (math.sqrt(noise * noise) / 1.0 + 0.05 * noise)
+    ech = _Echoes(np.array([[4, 0, 0]], dtype=np.uint8), 1.0, np.array([noise, 1.0, 1.0]))
+    assert ech.extent(0, 3, 1) == 0
+
+
+# dx = 1/64 m (500 samples over 7.8125 m) keeps the energies below exact in floating point.
+_DX64 = 1 / 64
+
+
+def test_a_multiple_at_exactly_three_sigma_is_below_the_noise() -> None:
+    """Rule (bed_reflectivity): the multiple is read when E2 exceeds 3 sigma; at 3 sigma it is
+    "no_multiple". One silent ping (noise 1/4), dx = 1/64, 100 us (4.8 samples: L = 5, m = 2); the
+    bed 5 samples of 100 at 64 (D = 1 m), h = 0.65 m: b2 = 64 + round(1.65 x 64) = 170, T2 =
+    min(ceil(2 x 5 x 2.65 / 1), round(2.65 / 4 / dx)) = 27, the window [168, 204) of 36 samples:
+    sigma is its 1-count floor sqrt(36) dx (the noise model's, 1.5 dx + 5 % of 9 dx, is less). Bytes
+    3 and 2 in its tail (excess 12 + 6) make E2 = 18 dx = 3 sigma: not read; 3 and 3 (24 dx):
+    read."""
+    for tail, read in (((3, 2), False), ((3, 3), True)):
+        pings = _blocks([(64, 69, 100), (180, 181, tail[0]), (181, 182, tail[1])], n_pings=1)
+        est = bed_reflectivity(pings, 500 * _DX64, head_depth_m=0.65)
+        assert ("no_multiple" not in est.flags) is read, tail
+        assert math.isfinite(est.r_db_lo) is read
+
+
+def test_a_next_echo_at_exactly_three_sigma_is_not_read() -> None:
+    """Rule (bed_reflectivity): E3 is read when it exceeds 3 sigma3; at 3 sigma3 the clipped first
+    echo leaves r_db_lo = -inf. One silent ping, dx = 1/64, 100 us (L = 5, m = 2); the bed 5 samples
+    of 127 at 64 (D = 1 m, clipped beyond reconstruction), h = 0.3125 m: the multiple at 148 (5
+    samples of 60), the next echo at 2 x 148 - 64 = 232; T3 = min(ceil(3 x 5 x 3.625 / 1),
+    round(3.625 / 4 / dx)) = 55, its window [230, 294) of 64 samples: sigma3 = sqrt(64) dx (the
+    noise model's, 2 dx + 5 % of 16 dx, is less). Two 3s in its tail (24 dx = 3 sigma3): not read;
+    three (36 dx): read."""
+    for n3, read in ((2, False), (3, True)):
+        pings = _blocks([(64, 69, 127), (148, 153, 60), (250, 250 + n3, 3)], n_pings=1)
+        est = bed_reflectivity(pings, 500 * _DX64, head_depth_m=0.3125)
+        assert ("third_echo" in est.flags) is read, n3
+        assert math.isfinite(est.r_db_lo) is read
+
+
+def test_an_edge_at_the_first_sample_is_a_bed() -> None:
+    """Rule (bed_reflectivity): _edge's -1 is "no bed"; an edge at sample 0 is a bed. Five pings of
+    bytes 5 (25; noise 30.25, the median floor 25): a 10 at sample 0 (100, not above 4 median
+    floors: no ring-down; under 4 noise models, 121, either; its excess 69.75 is twice the noise and
+    a quarter of the echo) and a 17 at 100 (excess 258.75 >= 8 noise powers, above 8 times the water
+    before it): the edge is sample 0, and the reading goes on (no "no_bed")."""
+    pings = np.full((5, 500), 5, np.uint8)
+    pings[:, 0] = 10
+    pings[:, 100] = 17
+    assert _ringdown_end(np.median(pings.astype(np.float64) ** 2, axis=0)) == 0
+    est = bed_reflectivity(pings, 10.0)
+    assert "no_bed" not in est.flags and math.isfinite(est.line_thickness_m)
+
+
+def test_a_first_echo_of_no_energy_gives_no_multiple_and_no_eq61() -> None:
+    """Rule (bed_reflectivity): the multiple and Eq. 6.1 are read against a first echo energy above
+    0; at exactly 0, "no_multiple" and no Eq. 6.1 (not -inf, not a division by 0). Pings of bytes 1
+    over 200 samples, dx = 1/64, 500 us (24 samples: L = 24, m = 12), a ring-down (3s at 0-1), the
+    bed one 7 at 20 (excess 54 over 2.25) and 0s at 21-47 (27 x -2): the front window [8, 56) sums
+    to 0 (no TVG correction for a window of no excess), its tail [56, 80) over the noise is 0. With
+    h = 0.5 m the echo windows cover the ping after 8, so the noise is the median mean square, 2.25,
+    exactly. Up pings with a surface (8 samples of 100 at 60) do not change that."""
+    down = np.ones((4, 200), np.uint8)
+    down[:, 0:2] = 3
+    down[:, 20] = 7
+    down[:, 21:48] = 0
+    up = np.ones((4, 200), np.uint8)
+    up[:, 60:68] = 100
+    for ups in (None, up):
+        est = bed_reflectivity(
+            down, 200 * _DX64, up=ups, head_depth_m=0.5, settings={"pulse_us": 500.0}
+        )
+        assert "no_multiple" in est.flags and est.line_thickness_m == 0.0
+        assert math.isnan(est.r_db) and math.isnan(est.eq61_db)
+
+
+def test_eq61_needs_a_surface_energy_above_0_not_at_it() -> None:
+    """Rule (bed_reflectivity): Eq. 6.1 is read when the surface window's energy is above 0; at
+    exactly 0 it is not (NaN, no division by 0). Up pings of bytes 1 over 200 samples, dx = 1/64,
+    500 us (L = 24, m = 12): a ring-down of a 3 every 4th sample to 112 (never 4 quiet samples in a
+    row: it ends at 113), the surface one 7 at 127 (excess 54 over 2.25) and 0s at 128-154 (27 x
+    -2): its window [115, 195) sums to 0 (the front [115, 163) has no excess to correct), and the 7
+    quiet samples left (113-114, 195-199) make the noise the median mean square, 2.25, exactly. With
+    1s for the 0s the same surface is read."""
+    down = _blocks([(50, 74, 100)], n_s=200)
+    up = np.ones((4, 200), np.uint8)
+    up[:, 0:113:4] = 3
+    up[:, 127] = 7
+    settings = {"pulse_us": 500.0}
+    assert math.isfinite(
+        bed_reflectivity(down, 200 * _DX64, up=up, head_depth_m=0.5, settings=settings).eq61_db
+    )
+    up[:, 128:155] = 0
+    est = bed_reflectivity(down, 200 * _DX64, up=up, head_depth_m=0.5, settings=settings)
+    assert math.isnan(est.eq61_db)
+
+
+def test_noise_fit_of_one_gain_is_the_weighted_mean_there() -> None:
+    """Rule (_nonneg_line, _noise_profile): points at one gain (one chunk, or several at one g) fix
+    no line, only its value there: the weighted mean of the points. The free fit's determinant is 0
+    in exact arithmetic; rounding can leave it a few ulps above 0 (3e-21 for the point below), and
+    its 0 / 0 then gave (0, 1), a model of 37 for a point at 69.6. So one quiet chunk at a real TVG
+    gain (samples 456-463 of 500 at 0.02 m, bytes 2: 6.25) is fitted at its own samples, as at g =
+    0."""
+    g, y, w = 37.113138047588976, 69.57929605238171, 0.00010778473791306092
+    a, b = _nonneg_line(np.array([g]), np.array([y]), np.array([w]))
+    assert a + b * g == pytest.approx(y, rel=1e-12)
+    a, b = _nonneg_line(np.array([g, g]), np.array([1.0, 4.0]), np.array([2.0, 1.0]))
+    assert a + b * g == pytest.approx(2.0, rel=1e-12)
+    quiet = np.zeros(500, dtype=bool)
+    quiet[456:464] = True
+    prof = _noise_profile(np.full((4, 500), 6.25), _tvg_gain(500, 0.02, 0.0), quiet)
+    assert prof[456:464] == pytest.approx(np.full(8, 6.25), rel=0.05)  # the gain spans 3.5 %
