@@ -16,8 +16,8 @@ does the expensive part once per source file:
    already imported module (``function.__code__``; every reference to the function sees
    it) and runs, in collection order and stopping at the first failure, only the tests
    that ran the mutated statement plus the tests that start an untraced process. The
-   mutated text is also on disk for those processes. A test that did not run the statement unmutated cannot
-   see the mutation, so leaving it out changes no outcome.
+   mutated text is also on disk for those processes. A test that did not run the
+   statement unmutated cannot see the mutation, so leaving it out changes no outcome.
 4. A mutant the swap cannot express (a module-level statement, a class body, a default
    value, or a line that ran while the tests were being collected) runs the old way: a
    fresh pytest over all of the file's tests with the mutated file on disk.
@@ -776,6 +776,9 @@ class MutantJob:
         os.environ["PYTHONPATH"] = os.pathsep.join(
             [mutants_child.HOOK_DIR, tools, *filter(None, [os.environ.get("PYTHONPATH")])]
         )
+        # A test that hands its child this process's sys.path as PYTHONPATH (the archive's
+        # CLI tests) hands it the hook too.
+        sys.path[:0] = [p for p in (mutants_child.HOOK_DIR, tools) if p not in sys.path]
         spawns = _Spawns()
         spawns.install()
         per_test: dict[str, set[int]] = {}
