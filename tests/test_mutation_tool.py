@@ -557,3 +557,41 @@ def mutants_child_traces(folder):
     finally:
         sys.path.remove(str(_TOOLS))
     return [(o, lines) for o, lines, _ in mutants_child.read_traces(str(folder)).values()]
+
+
+def test_which_children_the_hook_can_follow(tmp_path):
+    """Rule (mutants_child.popen_traceable): a Python child with the hook in its
+    environment is followed; a shell, a launcher, a Python started with -I, -E or -S or
+    an environment without the hook is not (its test runs against every mutant); a
+    program that runs no Python (an executable without a Python #! line) has nothing to
+    follow (None)."""
+    sys.path.insert(0, str(_TOOLS))
+    try:
+        import mutants_child as child
+    finally:
+        sys.path.remove(str(_TOOLS))
+    script = tmp_path / "tool"
+    script.write_text("#!/usr/bin/env python3\nprint(1)\n")
+    shell = tmp_path / "tool.sh"
+    shell.write_text("#!/bin/sh\necho 1\n")
+    binary = tmp_path / "prog"
+    binary.write_bytes(b"\x7fELF" + bytes(60))
+    env = {"PATH": os.environ.get("PATH", ""), child.TRACE_DIR: str(tmp_path),
+           "PYTHONPATH": os.pathsep.join([child.HOOK_DIR, "x"])}  # fmt: skip
+    bare = {"PATH": env["PATH"]}
+    cases = [
+        ([sys.executable, "-c", "1"], env, True),
+        ([sys.executable, "-B", "-c", "1"], env, True),
+        ([sys.executable, "-I", "-c", "1"], env, False),
+        ([sys.executable, "-sE", "-c", "1"], env, False),
+        ([sys.executable, "-c", "1"], bare, False),
+        ([str(script)], env, True),
+        ([str(shell)], env, False),
+        (["sh", "-c", "python -c 1"], env, False),
+        (["timeout", "5", sys.executable, "-c", "1"], env, False),
+        ([str(binary)], env, None),
+        ([str(tmp_path / "missing")], env, False),
+    ]
+    for argv, e, want in cases:
+        assert child.popen_traceable(argv, {"env": e}, {}) is want, argv
+    assert child.popen_traceable("python3 -c 1", {"shell": True, "env": env}, {}) is False

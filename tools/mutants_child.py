@@ -11,10 +11,12 @@ ran). The file's first line names the test or the wider fixture the child was st
 for (its *owner*, inherited through the environment); a process forked by a traced child
 writes to the same file.
 
-A spawn the hook cannot follow (a non-Python program, a Python started with ``-I``, ``-E``
-or ``-S``, an ``env`` without the hook, ``os.fork`` / ``os.system`` in the parent) makes
-its owner *untraced*: its tests go on running against every mutant. The parent checks that
-every Python child it started left its file.
+A spawn the hook cannot follow (a shell or a launcher such as ``timeout``, a Python started
+with ``-I``, ``-E`` or ``-S``, an ``env`` without the hook, ``os.fork`` / ``os.system`` in
+the parent) makes its owner *untraced*: its tests go on running against every mutant. A
+program that runs no Python (an executable that is neither Python, a script with a Python
+``#!`` line, a shell nor a launcher: ``mount``, ``ldconfig``) has nothing to trace. The
+parent checks that every Python child it started left its file.
 """
 
 from __future__ import annotations
@@ -58,11 +60,65 @@ def is_python(exe: str) -> bool:
         return False
 
 
-def popen_traceable(args: Any, kwargs: Mapping[str, Any], environ: Mapping[str, str]) -> bool:
-    """Whether a ``subprocess.Popen(args, **kwargs)`` child will load the hook."""
-    argv = _argv(args, kwargs)
-    if not argv or not is_python(argv[0]):
+#: Programs that run another program given on their command line, and shells: a child of
+#: theirs may be a Python the hook does not see.
+LAUNCHERS = frozenset(
+    "sh bash dash zsh ksh fish env timeout nice nohup stdbuf setsid taskset ionice sudo su "
+    "runuser unshare script strace ltrace valgrind xvfb-run time xargs make".split()
+)
+
+
+def _which(exe: str, env: Mapping[str, str]) -> str | None:
+    if os.sep in exe:
+        return exe
+    import shutil
+
+    return shutil.which(exe, path=env.get("PATH", os.defpath))
+
+
+def _runs_python(exe: str, env: Mapping[str, str]) -> bool | None:
+    """True: a Python interpreter or a script run by one; None: a program that runs no
+    Python (an ELF that is not Python, not a launcher); False: a shell or a launcher, or
+    not found."""
+    if is_python(exe):
+        return True
+    if os.path.basename(exe) in LAUNCHERS:
         return False
+    path = _which(exe, env)
+    if path is None:
+        return False
+    try:
+        with open(path, "rb") as f:
+            head = f.read(256)
+    except OSError:
+        return False
+    if head.startswith(b"#!"):
+        line = head[2:].split(b"\n", 1)[0].decode("utf-8", "replace").split()
+        if any(os.path.basename(w).startswith("python") for w in line):
+            return True
+        return False  # a shell script, or another interpreter
+    if os.path.basename(os.path.realpath(path)) in LAUNCHERS:
+        return False
+    return None
+
+
+def popen_traceable(
+    args: Any, kwargs: Mapping[str, Any], environ: Mapping[str, str]
+) -> bool | None:
+    """Whether a ``subprocess.Popen(args, **kwargs)`` child will load the hook: True; None
+    when it runs no Python at all (``mount``, ``ldconfig``); False when it may run Python
+    the hook does not see (a shell, a launcher, a Python started with ``-I``, ``-E`` or
+    ``-S``, an environment without the hook)."""
+    argv = _argv(args, kwargs)
+    if not argv:
+        return False
+    env = kwargs.get("env")
+    if env is None:
+        env = environ
+    env = {os.fsdecode(k): os.fsdecode(v) for k, v in env.items()}
+    runs = _runs_python(argv[0], env)
+    if runs is not True:
+        return runs
     for a in argv[1:]:
         if not a.startswith("-") or a in ("-c", "-m"):
             break
@@ -70,10 +126,6 @@ def popen_traceable(args: Any, kwargs: Mapping[str, Any], environ: Mapping[str, 
             continue
         if set(a[1:]) & set("IES"):
             return False
-    env = kwargs.get("env")
-    if env is None:
-        env = environ
-    env = {os.fsdecode(k): os.fsdecode(v) for k, v in env.items()}
     return bool(env.get(TRACE_DIR)) and HOOK_DIR in env.get("PYTHONPATH", "").split(os.pathsep)
 
 
@@ -155,7 +207,7 @@ def _watch_spawns(fd: int) -> None:
     init = subprocess.Popen.__init__
 
     def popen_init(self: Any, args: Any, *a: Any, **kw: Any) -> None:
-        if a or not popen_traceable(args, kw, os.environ):
+        if a or popen_traceable(args, kw, os.environ) is False:
             os.write(fd, UNTRACED)
         init(self, args, *a, **kw)
 

@@ -503,9 +503,9 @@ class _Spawns:
         def popen(obj: Any, args: Any, *a: Any, **k: Any) -> None:
             owner = self._mark()
             popen_init(obj, args, *a, **k)
-            if owner is not None:
-                ok = not a and mutants_child.popen_traceable(args, k, os.environ)
-                self.events.append((owner, obj.pid, ok))
+            verdict = mutants_child.popen_traceable(args, k, os.environ)
+            if owner is not None and (a or verdict is not None):  # None: runs no Python
+                self.events.append((owner, obj.pid, not a and bool(verdict)))
 
         mp_start = multiprocessing.process.BaseProcess.start
 
