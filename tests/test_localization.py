@@ -684,6 +684,75 @@ def test_each_commanded_speed_belongs_to_its_own_sample():
     assert dec.rejected == 0
 
 
+def test_a_burst_starts_at_its_first_magnet_sample_even_one_sample_into_a_chunk():
+    """Rule (HallDecoder._process): a burst runs from its first magnet sample; the quiet
+    samples before it, however few, are not part of it (nor their commanded speeds).
+
+    One chunk: the shuttle waits (0 m/s) at 4.9968 m, 3.2 mm below the 5 m marker's start
+    bit, for one sample, then runs up at 0.1 m/s: the second sample, at 4.9973 m, is already
+    within the 3 mm read range. The burst's speeds are then all 0.1 m/s and the marker
+    (code 001) is read; the waiting sample's 0 m/s in the burst would drop it as "stopped
+    over the marker".
+    """
+    t = np.arange(0, 2, 0.005)
+    speed = np.where(np.arange(t.size) == 0, 0.0, 0.1)
+    x = 4.9968 + np.cumsum(speed) * 0.005  # at rest at sample 0, 0.5 mm up by sample 1
+    volts = _volts(x, _doc_layout().magnet_positions())
+    assert volts[0] > 2.5 and volts[1] < 2.5  # one quiet sample, then the start bit
+    dec = HallDecoder(_doc_layout())
+    dets = dec.feed(t, volts, volts, speed) + dec.flush()
+    assert [(d.position_m, d.code, d.direction) for d in dets] == [(5.0, "001", 1)]
+    assert dec.rejected == 0
+
+
+@pytest.mark.parametrize("then", ["the next marker", "the end of the data"])
+def test_a_burst_ends_at_its_last_magnet_sample(then):
+    """Rule (HallDecoder._process): a burst runs to its last magnet sample; the quiet
+    sample after it is not part of it (nor its commanded speed), whether the burst is
+    closed by the next marker's activity or by the quiet after it.
+
+    The docstring example's run from 4.9 m up at 0.1 m/s, but the shuttle stops (0 m/s)
+    from the first sample after the 5 m marker's last magnet is seen, for 3 s, and then
+    goes on up to the 10 m marker, or the data ends. The 5 m burst's speeds are all
+    0.1 m/s, so it is read (and so is the 10 m marker); the stopped sample in it would
+    drop it as "stopped over the marker".
+    """
+    t = np.arange(0, 60, 0.005)
+    moving = _volts(4.9 + 0.1 * t, _doc_layout().magnet_positions())
+    on = np.flatnonzero(moving < 2.5)
+    stop = int(on[np.flatnonzero(np.diff(on) > 1000)[0]]) + 1  # after the 5 m marker's last
+    speed = np.where((np.arange(t.size) >= stop) & (np.arange(t.size) < stop + 600), 0.0, 0.1)
+    if then == "the end of the data":
+        t, speed = t[: stop + 600], speed[: stop + 600]
+    x = 4.9 + np.concatenate(([0.0], np.cumsum(speed[:-1]) * 0.005))
+    volts = _volts(x, _doc_layout().magnet_positions())
+    assert volts[stop - 1] < 2.5 and np.all(volts[stop : stop + 600] > 2.5)
+    dec = HallDecoder(_doc_layout())
+    dets = dec.feed(t, volts, volts, speed) + dec.flush()
+    want = [5.0, 10.0] if then == "the next marker" else [5.0]
+    assert [d.position_m for d in dets] == want
+    assert dec.rejected == 0
+
+
+def test_a_burst_stays_open_over_fewer_quiet_samples_than_the_timeout():
+    """Rule (HallDecoder._process): two magnet samples with fewer quiet samples between them
+    than the burst timeout are one burst; as many as the timeout split them in two.
+
+    At 10 Hz with speeds 0.4..0.5 m/s the timeout is the floor of 3 samples (see the test
+    above). Two magnet samples 2 quiet samples apart are one burst (decoded or rejected: one
+    of the two counts); 3 quiet samples apart, two bursts (each the 0 m marker's lone start
+    bit, code 000).
+    """
+    counts = {}
+    for quiet in (2, 3):
+        volts = np.array([0.2] + [4.8] * quiet + [0.2] + [4.8] * 3)
+        t = np.arange(volts.size) * 0.1
+        dec = HallDecoder(_doc_layout(), 10.0, min_speed_mps=0.4, max_speed_mps=0.5)
+        dets = dec.feed(t, volts, volts, 0.45) + dec.flush()
+        counts[quiet] = len(dets) + dec.rejected
+    assert counts == {2: 1, 3: 2}
+
+
 def test_rejected_counts_undecoded_bursts_from_zero():
     """``rejected`` starts at 0 and counts each burst not decoded; reset() zeroes it again.
 
