@@ -577,6 +577,20 @@ def test_hall_burst_where_the_speed_touches_zero_is_dropped() -> None:
     assert hall_decode(WHOLE_MARKER, stopped) == ([], 1)
 
 
+def test_hall_burst_moving_down_where_the_speed_touches_zero_is_dropped() -> None:
+    """Rule: a burst over which the commanded speed touches zero is dropped moving down the
+    cable as well (negative speeds up to exactly 0).
+
+    The same burst at -0.5 m/s decodes as the 5 m marker read downwards (bits 101 read
+    backwards are 101; the start bit is then the last pulse, centred on sample 114,
+    0.57 s); with the speed exactly 0 at sample 108 it is rejected.
+    """
+    assert hall_decode(WHOLE_MARKER, -HALL_SPEED) == ([(5.0, -1, "01", pytest.approx(0.57))], 0)
+    stopped = np.full(400, -HALL_SPEED)
+    stopped[108] = 0.0
+    assert hall_decode(WHOLE_MARKER, stopped) == ([], 1)
+
+
 def test_hall_two_sample_dropout_inside_a_pulse_is_filled_at_few_samples_per_bit() -> None:
     """Rule: holes of up to max(2, int(0.3 * samples_per_bit)) samples inside a pulse are filled.
 

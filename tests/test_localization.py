@@ -325,6 +325,53 @@ def test_speed_and_direction_estimated_from_the_sensors(speed):
     assert direction > 0.9 * total
 
 
+def _offset_burst(ch1, ch2, n=80):
+    """Times at 200 Hz and the two channels' volts: a magnet (0.2 V) at the listed samples."""
+    idx = np.arange(n)
+    return idx / 200.0, np.where(np.isin(idx, ch1), 0.2, 4.8), np.where(np.isin(idx, ch2), 0.2, 4.8)
+
+
+#: The 5 m marker of the 20 m / 5 m cable (bits 1001: slots 0 and 3) passed up the cable at
+#: 0.5 m/s in the offset housing, one-sample pulses: a slot is 0.015 * 200 / 0.5 = 6 samples,
+#: sensor 2 (4 cm up) sees each magnet 0.04 * 200 / 0.5 = 16 samples before sensor 1.
+_AT_HALF_MPS = ([20, 38], [4, 22])
+
+
+def test_the_sensor_lags_searched_include_those_of_the_lowest_and_highest_speed():
+    """Rule (HallDecoder._candidates): without a commanded speed the lags searched are those
+    of every speed from ``min_speed_mps`` to ``max_speed_mps``, both included.
+
+    The 5 m marker passed at 0.5 m/s: the two sensors' pulses are 16 samples apart (and at
+    no other lag between 8 and 32 samples: the other pairs are -2 and 34 apart). It is read
+    by a decoder whose top speed is 0.5 m/s (lags 16..32) and by one whose lowest speed is
+    0.5 m/s (lags 8..16), at its start bit's time on sensor 1, sample 20.
+    """
+    t, v1, v2 = _offset_burst(*_AT_HALF_MPS)
+    for lo, hi in ((0.25, 0.5), (0.5, 1.0)):
+        dec = HallDecoder(_doc_layout(), sensor_gap_m=OFFSET, min_speed_mps=lo, max_speed_mps=hi)
+        dets = dec.feed(t, v1, v2) + dec.flush()
+        assert [(d.position_m, d.code, d.direction, d.time) for d in dets] == [
+            (5.0, "001", 1, t[20])
+        ], (lo, hi)
+
+
+def test_a_shuttle_faster_than_the_highest_speed_is_not_searched():
+    """Rule (HallDecoder._candidates): lags outside those of ``min_speed_mps`` ..
+    ``max_speed_mps`` are not candidates: a faster pass, without a commanded speed (and no
+    earlier estimate to reuse), is not decoded.
+
+    The 5 m marker passed at 0.6 m/s: slots of 5 samples (its magnets 15 samples apart),
+    sensor 2 13.3 samples ahead (pulses 13 samples apart). With speeds up to 0.5 m/s the
+    lags searched are 16..32 samples; the only pair there (28 samples apart, sensor 1's
+    last magnet against sensor 2's first) gives 0.29 m/s, at which the pulses fall 0.43 slot
+    off the grid: the burst is rejected.
+    """
+    t, v1, v2 = _offset_burst([40, 55], [27, 42])
+    dec = HallDecoder(_doc_layout(), sensor_gap_m=OFFSET, min_speed_mps=0.25, max_speed_mps=0.5)
+    assert dec.feed(t, v1, v2) + dec.flush() == []
+    assert dec.rejected == 1
+
+
 def test_seed_housing_needs_the_commanded_speed():
     run = simulate_cable(_layout(), [(3.0, 0.2)], start_m=1.5, seed=1)
     with pytest.raises(InputError, match="speed_mps"):
@@ -641,6 +688,27 @@ def test_a_burst_longer_than_twenty_timeouts_is_dropped():
     assert dec.feed(t[:3440], on[:3440], on[:3440], 0.1) == []
     assert dec.rejected == 0
     assert dec.feed(t[3440:], on[3440:], on[3440:], 0.1) == []
+    assert dec.rejected == 1
+
+
+def test_a_dropped_bursts_last_timeout_of_samples_stays_buffered():
+    """Rule (HallDecoder._process): a burst longer than 20 timeouts is dropped, but its last
+    timeout of samples is kept as the start of the next burst (the shuttle may be leaving
+    over a marker).
+
+    The cable and speeds of the test above: a 172-sample timeout, dropped at the 3441st
+    sample of a switch held on. The last 172 of them (samples 3269-3440) stay; when the
+    switch then goes quiet they close as one burst: one pulse, a lone start bit, that is
+    the 0 m marker (code 000), at the centre of those samples, (16.345 + 17.2) / 2 s.
+    """
+    dec = HallDecoder(_doc_layout(), min_speed_mps=0.07)
+    t = np.arange(3441 + 200) * 0.005
+    volts = np.where(np.arange(t.size) < 3441, 0.2, 4.8)
+    assert dec.feed(t[:3441], volts[:3441], volts[:3441], 0.1) == []
+    assert dec.rejected == 1
+    dets = dec.feed(t[3441:], volts[3441:], volts[3441:], 0.1)
+    assert [(d.position_m, d.code) for d in dets] == [(0.0, "000")]
+    assert dets[0].time == pytest.approx((t[3441 - 172] + t[3440]) / 2)
     assert dec.rejected == 1
 
 
