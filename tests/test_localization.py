@@ -372,6 +372,71 @@ def test_a_shuttle_faster_than_the_highest_speed_is_not_searched():
     assert dec.rejected == 1
 
 
+def test_one_magnet_seen_for_one_sample_by_both_sensors_gives_the_lag():
+    """Rule (HallDecoder._candidates): any positive peak of the two sensors' correlation is a
+    candidate lag, down to one magnet seen for a single sample by each sensor.
+
+    The 5 m marker (bits 1001) passed up at 0.5 m/s, as in the tests above, but sensor 2
+    sees only its start bit (sample 4) and sensor 1 both magnets (samples 20 and 38). The
+    only peak is 1 (one pair of samples) at lag 16 (the pair 34 apart is the burst's longest
+    lag, with no neighbour beyond it): the speed is 0.04 * 200 / 16 = 0.5 m/s, and the
+    marker is read at sample 20.
+    """
+    t, v1, v2 = _offset_burst([20, 38], [4])
+    dec = HallDecoder(_doc_layout(), sensor_gap_m=OFFSET)
+    dets = dec.feed(t, v1, v2) + dec.flush()
+    assert [(d.position_m, d.code, d.direction, d.time) for d in dets] == [(5.0, "001", 1, t[20])]
+    assert dets[0].speed_mps == pytest.approx(0.5)
+
+
+def test_the_sensor_lag_is_refined_between_samples_by_a_parabola_through_the_peak():
+    """Rule (HallDecoder._candidates): the lag is the vertex of the parabola through the
+    correlation's peak and its two neighbours, a fraction of a sample; the speed is
+    ``sensor_gap_m * rate / lag``.
+
+    The 0 m marker's one magnet passed up the cable at about 0.135 m/s, each sensor seeing
+    it with a low-flux hole of 3 samples at its centre (not filled when the lag is sought:
+    holes of 2 samples are): sensor 2 on at samples 40-42 and 46-50, sensor 1 at 100-101 and
+    105-109. Counting the samples on in both at each lag (computed below), the strongest
+    peak is 7 at 59 samples, between 5 (at 58) and 6 (at 60): the vertex is
+    59 + 0.5 * (5 - 6) / (5 - 2 * 7 + 6) = 59 + 1/6 samples. (The weaker peak, 3 at 67, puts
+    the two sensors' pulses further apart on the slot grid and loses.) A marker of one magnet
+    has no second slot to refit the pitch on, so the detection's speed is the lag's,
+    0.04 * 200 / (59 + 1/6) m/s.
+    """
+    ch1, ch2 = [100, 101, *range(105, 110)], [40, 41, 42, *range(46, 51)]
+
+    def overlap(lag):
+        return len(set(ch1) & {s + lag for s in ch2})
+
+    assert [overlap(lag) for lag in (57, 58, 59, 60, 61)] == [3, 5, 7, 6, 4]
+    lag = 59 + 0.5 * (overlap(58) - overlap(60)) / (overlap(58) - 2 * overlap(59) + overlap(60))
+    t, v1, v2 = _offset_burst(ch1, ch2, n=200)
+    dec = HallDecoder(_doc_layout(), sensor_gap_m=OFFSET)
+    dets = dec.feed(t, v1, v2) + dec.flush()
+    assert [(d.position_m, d.code, d.direction) for d in dets] == [(0.0, "000", 1)]
+    assert dets[0].speed_mps == pytest.approx(OFFSET * 200 / lag, rel=1e-12)
+
+
+def test_the_strongest_correlation_peaks_are_tried_first():
+    """Rule (HallDecoder._candidates): the correlation's peaks are tried strongest first (the
+    strongest 6 of them).
+
+    The 50 m marker of the 70 m / 5 m cable (bits 11111: a magnet in each of 5 slots) passed
+    up at 0.5 m/s, one-sample pulses: sensor 2 at samples 4, 10, .., 28, sensor 1 16 samples
+    later at 20, 26, .., 44. Pairs of the two sensors' magnets are 16 + 6 k samples apart,
+    5 - |k| pairs for each k: with speeds of 0.1 to 2 m/s (lags 4 to 80 samples) the peaks
+    are 5 at lag 16, 4 at 10 and 22, 3 at 4 and 28, 2 at 34 and 1 at -8 (the pairs 40
+    apart are the burst's longest lag, with no neighbour beyond it). Only lag 16 puts the
+    two sensors' magnets on one another; it is among the strongest, and the marker is read.
+    """
+    lay = CableLayout(70.0, 5.0)
+    t, v1, v2 = _offset_burst([20, 26, 32, 38, 44], [4, 10, 16, 22, 28], n=120)
+    dec = HallDecoder(lay, sensor_gap_m=OFFSET, min_speed_mps=0.1, max_speed_mps=2.0)
+    dets = dec.feed(t, v1, v2) + dec.flush()
+    assert [(d.position_m, d.code, d.direction, d.time) for d in dets] == [(50.0, "1111", 1, t[20])]
+
+
 def test_seed_housing_needs_the_commanded_speed():
     run = simulate_cable(_layout(), [(3.0, 0.2)], start_m=1.5, seed=1)
     with pytest.raises(InputError, match="speed_mps"):
