@@ -591,6 +591,31 @@ def test_hall_burst_moving_down_where_the_speed_touches_zero_is_dropped() -> Non
     assert hall_decode(WHOLE_MARKER, stopped) == ([], 1)
 
 
+def test_hall_speeds_from_half_the_minimum_to_twice_the_maximum_are_decoded() -> None:
+    """Rule: a burst is read at speeds from half ``min_speed_mps`` to twice ``max_speed_mps``,
+    both included; a speed outside rejects it.
+
+    The default decoder (0.03 to 0.5 m/s) on the 5 m marker (bits 101, slots 0 and 2) at
+    exactly 1.0 m/s (3 samples a slot: pulses at 100-101 and 106-107, start bit centred on
+    100.5) and at exactly 0.015 m/s (200 samples a slot: pulses at 100-249 and 500-649,
+    centred 400 samples apart on 174.5 and 574.5): both are read. At 1.01 m/s and at
+    0.0149 m/s the same bursts are rejected.
+    """
+    from nimscore.localization import CableLayout, HallDecoder
+
+    def decode(pulses: list[tuple[int, int]], speed: float) -> tuple[list[Any], int]:
+        dec = HallDecoder(CableLayout(*HALL_LAYOUT_ARGS))
+        t, volts = hall_burst(pulses, 1200)
+        dets = dec.feed(t, volts, volts, speed) + dec.flush()
+        return [(d.position_m, d.direction, d.code, d.time) for d in dets], dec.rejected
+
+    fast, slow = [(100, 102), (106, 108)], [(100, 250), (500, 650)]
+    assert decode(fast, 1.0) == ([(5.0, 1, "01", pytest.approx(100.5 / 200))], 0)
+    assert decode(slow, 0.015) == ([(5.0, 1, "01", pytest.approx(174.5 / 200))], 0)
+    assert decode(fast, 1.01) == ([], 1)
+    assert decode(slow, 0.0149) == ([], 1)
+
+
 def test_hall_two_sample_dropout_inside_a_pulse_is_filled_at_few_samples_per_bit() -> None:
     """Rule: holes of up to max(2, int(0.3 * samples_per_bit)) samples inside a pulse are filled.
 

@@ -437,6 +437,47 @@ def test_the_strongest_correlation_peaks_are_tried_first():
     assert [(d.position_m, d.code, d.direction, d.time) for d in dets] == [(50.0, "1111", 1, t[20])]
 
 
+def test_sensors_one_sample_apart_give_the_lag():
+    """Rule (HallDecoder._candidates): a lag of one sample is a lag like any other (only a
+    zero lag gives no speed), and a positive lag is a pass up the cable.
+
+    Sensors 5 mm apart at 200 Hz, speeds 0.25 to 1 m/s: lags of 1 to 4 samples. The 5 m
+    marker (bits 1001) passed up at 1 m/s: 3 samples a slot; sensor 2 sees the start bit
+    at sample 10, sensor 1 one sample later at 11 and the last magnet 9 samples after it,
+    at 20. The only peak is 1 pair at lag 1 (the pair 10 apart is the burst's longest lag):
+    the speed is 0.005 * 200 / 1 = 1 m/s, up the cable, and the marker is read.
+    """
+    t, v1, v2 = _offset_burst([11, 20], [10])
+    dec = HallDecoder(_doc_layout(), sensor_gap_m=0.005, min_speed_mps=0.25, max_speed_mps=1.0)
+    dets = dec.feed(t, v1, v2) + dec.flush()
+    assert [(d.position_m, d.code, d.direction, d.time) for d in dets] == [(5.0, "001", 1, t[11])]
+    assert dets[0].speed_mps == pytest.approx(1.0)
+
+
+def test_only_a_speed_estimated_from_the_sensors_is_reused_for_a_later_burst():
+    """Rule (HallDecoder._decode): a burst where the two sensors share no magnet reuses the
+    last speed and direction estimated from the sensors; a commanded speed is no estimate.
+
+    The offset housing, the 5 m marker passed up at 0.5 m/s (see the tests above), then the
+    10 m marker (bits 1011) seen by sensor 1 alone, without a commanded speed. After the
+    5 m marker read from the sensors' lag (no commanded speed), the 10 m marker is read with
+    that estimate; after the same 5 m marker read with the commanded 0.5 m/s, there is no
+    estimate, and the 10 m burst is rejected.
+    """
+    t, v1, v2 = _offset_burst(*_AT_HALF_MPS)
+    ch1_10m = [20, 32, 38]  # slots 0, 2 and 3 at 6 samples a slot
+    t2, w1, w2 = _offset_burst(ch1_10m, [])
+    t2 = t2 + 10.0
+    got = {}
+    for commanded in (None, 0.5):
+        dec = HallDecoder(_doc_layout(), sensor_gap_m=OFFSET)
+        first = dec.feed(t, v1, v2, commanded) + dec.flush()
+        second = dec.feed(t2, w1, w2, np.full(t2.size, np.nan)) + dec.flush()
+        got[commanded] = ([d.position_m for d in first + second], dec.rejected)
+    assert got[None] == ([5.0, 10.0], 0)
+    assert got[0.5] == ([5.0], 1)
+
+
 def test_seed_housing_needs_the_commanded_speed():
     run = simulate_cable(_layout(), [(3.0, 0.2)], start_m=1.5, seed=1)
     with pytest.raises(InputError, match="speed_mps"):
@@ -884,6 +925,26 @@ def test_a_burst_stays_open_over_fewer_quiet_samples_than_the_timeout():
         dets = dec.feed(t, volts, volts, 0.45) + dec.flush()
         counts[quiet] = len(dets) + dec.rejected
     assert counts == {2: 1, 3: 2}
+
+
+def test_a_code_one_bit_from_the_expected_neighbour_is_corrected_to_it():
+    """Rule (HallDecoder._lookup): a code not on the cable but one bit from the expected
+    neighbour's is read as that neighbour, ``corrected`` (and ``verified``).
+
+    The docstring example's run (5 m then 10 m, up the cable at 0.1 m/s) with an extra
+    magnet in the 10 m marker's slot 1 (bits 1111 for 1011): code 111 is not on this
+    4-marker cable and is one bit from 011, the 10 m marker's, the 5 m marker's neighbour
+    up the cable.
+    """
+    t, x = _doc_run()
+    mags = np.append(_doc_layout().magnet_positions(), 10.015)
+    volts = _volts(x, mags)
+    dec = HallDecoder(_doc_layout())
+    dets = dec.feed(t, volts, volts, 0.1) + dec.flush()
+    assert [(d.position_m, d.code, d.verified, d.corrected) for d in dets] == [
+        (5.0, "001", False, False),
+        (10.0, "011", True, True),
+    ]
 
 
 def test_rejected_counts_undecoded_bursts_from_zero():
