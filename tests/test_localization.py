@@ -478,6 +478,74 @@ def test_only_a_speed_estimated_from_the_sensors_is_reused_for_a_later_burst():
     assert got[0.5] == ([5.0], 1)
 
 
+@functools.cache
+def _cable_70m() -> CableLayout:
+    """The seed's 70 m cable, markers every 5 m (4 code bits)."""
+    return CableLayout(70.0, 5.0)
+
+
+def _offset_pass(position, speed, half_width_m, seen):
+    """One pass of the 70 m cable's marker at ``position`` in the offset housing, 300 samples
+    at 200 Hz from 2 cm before it (up) or 8 cm after it (down): ``seen[j]`` says who reads
+    magnet j (0 both sensors, 1 sensor 1 only, 2 sensor 2 only), each within
+    ``half_width_m`` of it; sensor 2 sits 4 cm up the cable from sensor 1.
+
+    Returns the times, the two channels' volts and the time sensor 1 is over the start bit.
+    """
+    lay = _cable_70m()
+    index = round(position / lay.spacing_m)
+    mags = [position + j * lay.bit_length_m for j, b in enumerate(lay.slot_bits(index)) if b == "1"]
+    t = np.arange(300) / 200.0
+    x0 = position - 0.02 if speed > 0 else position + 0.08
+    x = x0 + speed * t
+    near1, near2 = np.zeros(t.size, bool), np.zeros(t.size, bool)
+    for m, who in zip(mags, seen, strict=True):
+        if who != 2:
+            near1 |= np.abs(x - m) < half_width_m
+        if who != 1:
+            near2 |= np.abs(x + OFFSET - m) < half_width_m
+    return t, np.where(near1, 0.2, 4.8), np.where(near2, 0.2, 4.8), (position - x0) / speed
+
+
+@pytest.mark.parametrize(
+    ("position", "speed", "half_width_m", "seen"),
+    [
+        (35.0, 0.1, 0.0011, [0, 0]),
+        (45.0, -0.336, 0.0028, [2, 0, 2, 0]),
+        (65.0, -0.468, 0.0021, [2, 0, 1, 0]),
+        (45.0, -0.272, 0.0046, [0, 0, 1, 2]),
+        (65.0, -0.458, 0.0035, [1, 0, 0, 1]),
+        (20.0, -0.463, 0.0016, [0, 2, 0]),
+        (35.0, -0.203, 0.0034, [1, 0]),
+        (10.0, -0.167, 0.0025, [0, 1, 0]),
+    ],
+)
+def test_a_pass_seen_in_part_by_each_sensor_is_read_from_the_lag_that_fits(
+    position, speed, half_width_m, seen
+):
+    """Rule (HallDecoder._decode, _read, _plausible): without a commanded speed each peak of
+    the two sensors' correlation is a candidate speed and direction; a candidate whose read
+    is no marker of this cable (too many slots, a code neither on it nor one bit from the
+    expected one) is passed over, and of the others the one whose pulses, each sensor's
+    own, sit closest to its slot grid (ties: the stronger peak) is the detection.
+
+    Passes of the 70 m cable's markers in the offset housing, each magnet read by one
+    sensor or both (as the cable twists), from the search for the passes that tell the
+    candidates apart. Each is read as the marker passed, in the direction and at the
+    speed (within 5%) of the pass, at the time sensor 1 was over the start bit (within
+    2 samples).
+    """
+    t, v1, v2, when = _offset_pass(position, speed, half_width_m, seen)
+    dec = HallDecoder(_cable_70m(), sensor_gap_m=OFFSET)
+    dets = dec.feed(t, v1, v2) + dec.flush()
+    code = _cable_70m().markers()[round(position / 5.0)].code
+    assert [(d.position_m, d.code, d.direction) for d in dets] == [
+        (position, code, 1 if speed > 0 else -1)
+    ]
+    assert abs(dets[0].time - when) < 0.011
+    assert dets[0].speed_mps == pytest.approx(abs(speed), rel=0.05)
+
+
 def test_seed_housing_needs_the_commanded_speed():
     run = simulate_cable(_layout(), [(3.0, 0.2)], start_m=1.5, seed=1)
     with pytest.raises(InputError, match="speed_mps"):
