@@ -518,13 +518,15 @@ def _offset_pass(position, speed, half_width_m, seen):
         (20.0, -0.463, 0.0016, [0, 2, 0]),
         (35.0, -0.203, 0.0034, [1, 0]),
         (10.0, -0.167, 0.0025, [0, 1, 0]),
+        (25.0, -0.12, 0.0026, [0, 1, 1, 0]),
     ],
 )
 def test_a_pass_seen_in_part_by_each_sensor_is_read_from_the_lag_that_fits(
     position, speed, half_width_m, seen
 ):
-    """Rule (HallDecoder._decode, _read, _plausible): without a commanded speed each peak of
-    the two sensors' correlation is a candidate speed and direction; a candidate whose read
+    """Rule (HallDecoder._decode, _read, _plausible): without a commanded speed each of the 6
+    strongest peaks of the two sensors' correlation is a candidate speed and direction (a
+    seventh is not tried, though it may fit better); a candidate whose read
     is no marker of this cable (too many slots, a code neither on it nor one bit from the
     expected one) is passed over, and of the others the one whose pulses, each sensor's
     own, sit closest to its slot grid (ties: the stronger peak) is the detection.
@@ -1013,6 +1015,27 @@ def test_a_code_one_bit_from_the_expected_neighbour_is_corrected_to_it():
         (5.0, "001", False, False),
         (10.0, "011", True, True),
     ]
+
+
+def test_a_detections_speed_is_refitted_from_its_pulses_from_two_slots_on():
+    """Rule (HallDecoder._read): when a marker's pulses span two slots or more, the slot
+    pitch is refitted to them (least squares) and the detection's speed is the refitted one.
+
+    The 15 m marker of a 4-marker cable (code 10: bits 110, magnets in slots 0 and 1)
+    passed up at 0.12 m/s while the controller commands 0.1 m/s: 30 samples a slot at the
+    commanded speed, but the two magnets are 0.015 / 0.12 * 200 = 25 samples apart. They
+    round to slots 0 and 1 (25 / 30 = 0.83); the pitch refitted to them is 25 samples, so
+    the detection's speed is 0.015 * 200 / 25 = 0.12 m/s.
+    """
+    lay = CableLayout(15.03, 5.0)
+    assert [(m.position_m, m.code) for m in lay.markers()][-1] == (15.0, "10")
+    t = np.arange(0, 3, 0.005)
+    x = 14.9 + 0.12 * t
+    volts = _volts(x, lay.magnet_positions())
+    dec = HallDecoder(lay)
+    dets = dec.feed(t, volts, volts, 0.1) + dec.flush()
+    assert [(d.position_m, d.code) for d in dets] == [(15.0, "10")]
+    assert dets[0].speed_mps == pytest.approx(0.12, rel=0.01)
 
 
 def test_rejected_counts_undecoded_bursts_from_zero():
