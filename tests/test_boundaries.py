@@ -616,6 +616,27 @@ def test_hall_speeds_from_half_the_minimum_to_twice_the_maximum_are_decoded() ->
     assert decode(slow, 0.0149) == ([], 1)
 
 
+def test_hall_refitted_slot_pitch_may_be_a_quarter_off_the_commanded_speeds() -> None:
+    """Rule: the slot pitch refitted to a burst's pulses may differ from the commanded
+    speed's by up to 25% (included); further off, the burst is rejected.
+
+    The 15 m marker of a 4-marker cable (code 10, bits 110: magnets in slots 0 and 1) at a
+    commanded 0.5 m/s: 6 samples a slot. One-sample pulses 7.5 samples apart (at 100 and,
+    centred, 107.5) round to slots 0 and 1 and refit the pitch to 7.5 samples, exactly 25%
+    over 6: read, at 0.015 * 200 / 7.5 = 0.4 m/s. 8 samples apart (33% over): rejected.
+    """
+    from nimscore.localization import CableLayout, HallDecoder
+
+    def decode(pulses: list[tuple[int, int]]) -> tuple[list[Any], int]:
+        dec = HallDecoder(CableLayout(15.03, 5.0))
+        t, volts = hall_burst(pulses)
+        dets = dec.feed(t, volts, volts, 0.5) + dec.flush()
+        return [(d.position_m, d.code, d.speed_mps) for d in dets], dec.rejected
+
+    assert decode([(100, 101), (107, 109)]) == ([(15.0, "10", pytest.approx(0.4))], 0)
+    assert decode([(100, 101), (108, 109)]) == ([], 1)
+
+
 def test_hall_two_sample_dropout_inside_a_pulse_is_filled_at_few_samples_per_bit() -> None:
     """Rule: holes of up to max(2, int(0.3 * samples_per_bit)) samples inside a pulse are filled.
 

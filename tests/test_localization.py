@@ -519,6 +519,8 @@ def _offset_pass(position, speed, half_width_m, seen):
         (35.0, -0.203, 0.0034, [1, 0]),
         (10.0, -0.167, 0.0025, [0, 1, 0]),
         (25.0, -0.12, 0.0026, [0, 1, 1, 0]),
+        (5.0, -0.472, 0.0033, [2, 0]),
+        (40.0, -0.387, 0.0022, [0, 1, 0]),
     ],
 )
 def test_a_pass_seen_in_part_by_each_sensor_is_read_from_the_lag_that_fits(
