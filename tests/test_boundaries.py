@@ -637,6 +637,33 @@ def test_hall_refitted_slot_pitch_may_be_a_quarter_off_the_commanded_speeds() ->
     assert decode([(100, 101), (108, 109)]) == ([], 1)
 
 
+def test_hall_pulse_exactly_bit_tolerance_off_the_refitted_grid_is_kept() -> None:
+    """Rule: a pulse up to ``bit_tolerance`` slot off the refitted slot grid is read (the
+    tolerance included); further off, the burst is rejected.
+
+    The 10 m marker of CableLayout(15, 5) (code 11, bits 111: slots 0, 1, 2) at a commanded
+    0.5 m/s (6 samples a slot), one-sample pulses at 100, 107 and 112: they round to slots
+    0, 1, 2, the least-squares pitch is (7 * 1 + 12 * 2) / (1 + 4) = 6.2 samples, and the
+    worst pulse is the middle one, 7 / 6.2 - 1 = 0.129 slot off (computed below as the rule
+    says). A decoder whose tolerance is exactly that reads the marker; one whose tolerance is
+    the next float below rejects it.
+    """
+    from nimscore.localization import CableLayout, HallDecoder
+
+    centres = np.array([100.0, 107.0, 112.0])
+    k = np.array([0.0, 1.0, 2.0])
+    pitch = float(np.sum((centres - centres[0]) * k) / np.sum(k * k))
+    off = float(np.max(np.abs((centres - centres[0]) / pitch - k)))
+    assert pitch == pytest.approx(6.2) and off == pytest.approx(7 / 6.2 - 1)
+    got = {}
+    for tol in (off, float(np.nextafter(off, 0.0))):
+        dec = HallDecoder(CableLayout(*HALL_LAYOUT_ARGS), bit_tolerance=tol)
+        t, volts = hall_burst([(100, 101), (107, 108), (112, 113)])
+        dets = dec.feed(t, volts, volts, HALL_SPEED) + dec.flush()
+        got[tol] = ([(d.position_m, d.code) for d in dets], dec.rejected)
+    assert list(got.values()) == [([(10.0, "11")], 0), ([], 1)]
+
+
 def test_hall_two_sample_dropout_inside_a_pulse_is_filled_at_few_samples_per_bit() -> None:
     """Rule: holes of up to max(2, int(0.3 * samples_per_bit)) samples inside a pulse are filled.
 
