@@ -853,6 +853,23 @@ def test_a_burst_closes_after_at_least_three_quiet_samples():
     assert [(d.position_m, d.code, d.time) for d in dets] == [(0.0, "000", 0.0)]
 
 
+def test_a_detections_time_is_read_off_the_samples_own_times_even_for_two_samples():
+    """Rule (HallDecoder._read): a detection's time is the start bit's centre interpolated in
+    the samples' own time stamps (a logger's clock may step off the nominal rate), for a
+    burst of two samples as for longer ones.
+
+    The decoder of the test above (10 Hz, timeout 3 samples) on the 0 m marker's lone start
+    bit seen for two samples stamped 0.0 and 0.12 s (not 0.1): the pulse's centre is half
+    way, 0.06 s.
+    """
+    dec = HallDecoder(_doc_layout(), 10.0, min_speed_mps=0.4, max_speed_mps=0.5)
+    t = np.array([0.0, 0.12, 0.22, 0.32, 0.42])
+    volts = np.array([0.2, 0.2, 4.8, 4.8, 4.8])
+    dets = dec.feed(t, volts, volts, 0.45)
+    assert [(d.position_m, d.code) for d in dets] == [(0.0, "000")]
+    assert dets[0].time == pytest.approx(0.06)
+
+
 def test_a_burst_longer_than_twenty_timeouts_is_dropped():
     """Activity that does not end within 20 burst timeouts is dropped (a parked shuttle).
 
