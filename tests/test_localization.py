@@ -870,6 +870,47 @@ def test_a_detections_time_is_read_off_the_samples_own_times_even_for_two_sample
     assert dets[0].time == pytest.approx(0.06)
 
 
+def test_a_start_bit_between_a_bursts_first_two_samples_is_timed_in_their_own_stamps():
+    """Rule (HallDecoder._read): a detection's time is the start bit's centre interpolated in
+    the samples' own time stamps, also when it lies between the burst's first two samples.
+
+    The 5 m marker of CableLayout(15, 5) (bits 101) up the cable at 0.5 m/s (6 samples a
+    slot, 200 Hz): the start bit seen for two samples (100 and 101), the last magnet for
+    five (112-116), and the logger's clock a millisecond late from sample 101 on. The start
+    bit's centre is half way between the stamps of samples 100 and 101: 0.5 + 0.006 / 2 s
+    (an average sample spacing over the burst would give 0.5 + 0.0025).
+    """
+    lay = CableLayout(15.0, 5.0)
+    t = np.arange(400) / 200.0
+    t[101:] += 0.001
+    on = np.zeros(400, bool)
+    on[100:102] = on[112:117] = True
+    volts = np.where(on, 0.2, 4.8)
+    dec = HallDecoder(lay)
+    dets = dec.feed(t, volts, volts, 0.5) + dec.flush()
+    assert [(d.position_m, d.code) for d in dets] == [(5.0, "01")]
+    assert dets[0].time == pytest.approx(0.503, abs=1e-9)
+
+
+def test_a_start_bit_seen_for_one_sample_is_timed_at_that_samples_stamp_exactly():
+    """Rule (HallDecoder._read): the start bit's time is interpolated in the samples' own
+    stamps: a start bit seen for one sample is at that sample's stamp, to the last bit.
+
+    The 5 m marker of CableLayout(15, 5) (bits 101) up the cable at 0.5 m/s (6 samples a
+    slot), one-sample pulses at samples 1 and 13 of a 200 Hz stream: the detection's time
+    is the stamp of sample 1, 1 / 200 s exactly (not a reckoning back from the burst's end
+    over its average spacing, which gives 0.005 and 4 units in the last place).
+    """
+    lay = CableLayout(15.0, 5.0)
+    t = np.arange(400) / 200.0
+    on = np.isin(np.arange(400), [1, 13])
+    volts = np.where(on, 0.2, 4.8)
+    dec = HallDecoder(lay)
+    dets = dec.feed(t, volts, volts, 0.5) + dec.flush()
+    assert [(d.position_m, d.code) for d in dets] == [(5.0, "01")]
+    assert dets[0].time == t[1]
+
+
 def test_a_burst_longer_than_twenty_timeouts_is_dropped():
     """Activity that does not end within 20 burst timeouts is dropped (a parked shuttle).
 
