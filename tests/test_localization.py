@@ -454,6 +454,50 @@ def test_sensors_one_sample_apart_give_the_lag():
     assert dets[0].speed_mps == pytest.approx(1.0)
 
 
+@pytest.mark.parametrize(
+    ("gap", "speeds", "first", "alone", "direction", "after"),
+    [
+        (0.005, (0.25, 1.0), ([11, 20], [10]), [30, 31], 1, 1.5),
+        (OFFSET, (0.03, 0.5), _AT_HALF_MPS, [30, 31, 32], 1, 17.0),
+        (OFFSET, (0.03, 0.5), ([20, 38], [36, 54]), [30, 31, 32], -1, -15.0),
+        (OFFSET, (0.03, 0.5), _AT_HALF_MPS, [30], 1, 16.0),
+    ],
+    ids=["1-sample-lag", "up", "down", "one-sample-burst"],
+)
+def test_a_start_bit_seen_by_sensor_2_alone_is_timed_when_sensor_1_passes_it(
+    gap, speeds, first, alone, direction, after
+):
+    """Rule (HallDecoder._read): a detection's time is when sensor 1 was over the start bit;
+    seen by sensor 2 alone, that is sensor 2's time plus the lag moving up (sensor 2 sees it
+    first), minus it moving down, reckoned beyond the burst at its sample spacing.
+
+    A first burst read from the two sensors' lag leaves an estimate of the speed and
+    direction; a second later a lone magnet (a start bit alone: the 0 m marker's code 000)
+    is seen by sensor 2 alone, without a commanded speed, and read with that estimate.
+    ``after`` is where sensor 1 passes it, in samples after the burst's first: the centre
+    of sensor 2's pulse plus or minus the lag.
+
+    * sensors 5 mm apart, the 5 m marker up at 1 m/s (the test above): a lag of 1 sample;
+      two samples of sensor 2: 0.5 + 1 = 1.5.
+    * 4 cm apart, the 5 m marker up at 0.5 m/s (lag 16, as in the tests above); three
+      samples: 1 + 16 = 17.
+    * the same down the cable (sensor 1 sees the 5 m marker's last magnet at sample 20 and
+      its start bit at 38, sensor 2 each 16 samples later): 1 - 16 = -15, before the burst.
+    * up at 0.5 m/s, one sample of sensor 2: 0 + 16.
+    """
+    t, v1, v2 = _offset_burst(*first)
+    t2, w1, w2 = _offset_burst([], alone)
+    t2 = t2 + 1.0
+    lo, hi = speeds
+    dec = HallDecoder(_doc_layout(), sensor_gap_m=gap, min_speed_mps=lo, max_speed_mps=hi)
+    assert [(d.position_m, d.direction) for d in dec.feed(t, v1, v2) + dec.flush()] == [
+        (5.0, direction)
+    ]
+    dets = dec.feed(t2, w1, w2, np.full(t2.size, np.nan)) + dec.flush()
+    assert [(d.position_m, d.code, d.direction) for d in dets] == [(0.0, "000", direction)]
+    assert dets[0].time == pytest.approx(t2[alone[0]] + after / 200, abs=1e-9)
+
+
 def test_only_a_speed_estimated_from_the_sensors_is_reused_for_a_later_burst():
     """Rule (HallDecoder._decode): a burst where the two sensors share no magnet reuses the
     last speed and direction estimated from the sensors; a commanded speed is no estimate.
@@ -890,6 +934,27 @@ def test_a_start_bit_between_a_bursts_first_two_samples_is_timed_in_their_own_st
     dets = dec.feed(t, volts, volts, 0.5) + dec.flush()
     assert [(d.position_m, d.code) for d in dets] == [(5.0, "01")]
     assert dets[0].time == pytest.approx(0.503, abs=1e-9)
+
+
+def test_a_start_bit_between_a_bursts_last_two_samples_is_timed_in_their_own_stamps():
+    """Rule (HallDecoder._read): as above, moving down the cable, where the start bit is the
+    burst's last pulse.
+
+    The 5 m marker of CableLayout(15, 5) (bits 101) down the cable at 0.5 m/s: its last
+    magnet seen for five samples (100-104), the start bit for two (112 and 113), the
+    logger's clock a millisecond late from sample 113 on. The start bit's centre is half way
+    between the stamps of samples 112 and 113: 0.56 + 0.006 / 2 s.
+    """
+    lay = CableLayout(15.0, 5.0)
+    t = np.arange(400) / 200.0
+    t[113:] += 0.001
+    on = np.zeros(400, bool)
+    on[100:105] = on[112:114] = True
+    volts = np.where(on, 0.2, 4.8)
+    dec = HallDecoder(lay)
+    dets = dec.feed(t, volts, volts, -0.5) + dec.flush()
+    assert [(d.position_m, d.code, d.direction) for d in dets] == [(5.0, "01", -1)]
+    assert dets[0].time == pytest.approx(0.563, abs=1e-9)
 
 
 def test_a_start_bit_seen_for_one_sample_is_timed_at_that_samples_stamp_exactly():
