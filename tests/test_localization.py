@@ -1163,6 +1163,51 @@ def test_a_detections_speed_is_refitted_from_its_pulses_from_two_slots_on():
     assert dets[0].speed_mps == pytest.approx(0.12, rel=0.01)
 
 
+def test_debruijn_detections_carry_the_window_and_are_verified_once_tracking():
+    """Rule (HallDecoder._lookup, De Bruijn): a slot is reported once ``order`` slots are
+    read; its code is the window of the sequence ending at it, and it is ``verified`` when
+    the tracker was already tracking (not on acquisition, nor when it corrected a bit).
+
+    The module docstring's De Bruijn cable (sequence 0011, order 2: slots at 0, 5, 10, 15 m)
+    passed up at 0.2 m/s from -0.1 m: slot 0 is only read, slot 1 acquires the position
+    (window 00, not verified), slots 2 and 3 follow (windows 01 and 11, verified).
+    """
+    lay = CableLayout(20.0, 5.0, code="debruijn")
+    t = np.arange(0, 80, 0.005)
+    volts = _volts(-0.1 + 0.2 * t, lay.magnet_positions())
+    dec = HallDecoder(lay)
+    dets = dec.feed(t, volts, volts, 0.2) + dec.flush()
+    assert [(d.position_m, d.code, d.verified, d.corrected) for d in dets] == [
+        (5.0, "00", False, False),
+        (10.0, "01", True, False),
+        (15.0, "11", True, False),
+    ]
+
+
+def test_the_first_detection_is_not_logged_as_an_unexpected_neighbour(caplog):
+    """Rule (HallDecoder._lookup): "not the neighbour expected" is logged only when there was
+    an expected neighbour (a previous detection) and the marker is another one.
+
+    The docstring example's run (5 m then 10 m, up): the 5 m marker is the first (nothing
+    expected), the 10 m marker its neighbour up the cable: nothing is logged. Then the 0 m
+    marker's lone start bit (10 samples), read up the cable after the 10 m marker: 15 m was
+    expected, so that is logged.
+    """
+    t, x = _doc_run()
+    volts = _volts(x, _doc_layout().magnet_positions())
+    dec = HallDecoder(_doc_layout())
+    with caplog.at_level("INFO", logger="nimscore.localization.hall"):
+        dets = dec.feed(t, volts, volts, 0.1) + dec.flush()
+    assert [d.position_m for d in dets] == [5.0, 10.0]
+    assert not [r for r in caplog.records if "neighbour" in r.getMessage()]
+    t2 = 100.0 + np.arange(400) * 0.005
+    lone = np.where((np.arange(400) >= 100) & (np.arange(400) < 110), 0.2, 4.8)
+    with caplog.at_level("INFO", logger="nimscore.localization.hall"):
+        more = dec.feed(t2, lone, lone, 0.1) + dec.flush()
+    assert [(d.position_m, d.verified) for d in more] == [(0.0, False)]
+    assert [r for r in caplog.records if "not the neighbour expected" in r.getMessage()]
+
+
 def test_rejected_counts_undecoded_bursts_from_zero():
     """``rejected`` starts at 0 and counts each burst not decoded; reset() zeroes it again.
 
