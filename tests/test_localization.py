@@ -1565,6 +1565,36 @@ def test_the_report_finds_the_debruijn_spacing_that_spends_the_gray_magnets():
     assert CableLayout(70.0, 2.41, "debruijn").magnet_positions().size > 43
 
 
+@pytest.mark.parametrize(
+    "args", [(70.0, 5.0, 0.015), (30.0, 2.0, 0.015), (1000.0, 10.0, 0.015), (0.1, 0.17, 0.05)]
+)
+def test_the_reports_spacing_search_is_a_bisection(monkeypatch, args):
+    """Rule (CableLayout.report): the densest De Bruijn spacing is found by bisection over
+    whole centimetres: besides the Gray and De Bruijn cables at the layout's own spacing and
+    the one found, at most ceil(log2(spacing in cm)) cables are built.
+
+    CableLayout is counted where report() builds it; a search that does not halve its
+    interval stops at the bound instead of running on.
+    """
+    import nimscore.localization.layout as layout_module
+
+    length, spacing, bit_length = args
+    lay = CableLayout(length, spacing, bit_length_m=bit_length)
+    bound = 3 + math.ceil(math.log2(round(lay.spacing_m * 100)))
+    built = []
+
+    class Counted(CableLayout):
+        def __init__(self, *a, **k):
+            built.append(a)
+            assert len(built) <= bound, f"over {bound} cables built: {built[-4:]}"
+            super().__init__(*a, **k)
+
+    monkeypatch.setattr(layout_module, "CableLayout", Counted)
+    r = lay.report()
+    assert r["debruijn_same_magnets"]["magnets"] <= r["gray"]["magnets"]
+    assert 3 <= len(built) <= bound
+
+
 def _densest_debruijn_spacing(length, spacing, bit_length):
     """The smallest multiple of 1 cm below ``spacing`` at which a De Bruijn cable spends no
     more magnets than the Gray cable at ``spacing`` (a linear scan), else ``spacing``."""

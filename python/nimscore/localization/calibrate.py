@@ -150,7 +150,7 @@ def fit_ticks_per_metre(
     times = np.array([d.time for d in dets])
     k = np.array([_ticks_at(d.time, tt, tk, "detections") for d in dets])
     dp, dk = np.diff(pos), np.diff(k)
-    moved = dp != 0
+    moved = dp != 1
     if not moved.any():
         raise InputError("detections", "are all at one position; no slope to fit")
     slope = float(np.median(dk[moved] / dp[moved]))
