@@ -577,6 +577,93 @@ def test_hall_burst_where_the_speed_touches_zero_is_dropped() -> None:
     assert hall_decode(WHOLE_MARKER, stopped) == ([], 1)
 
 
+def test_hall_burst_moving_down_where_the_speed_touches_zero_is_dropped() -> None:
+    """Rule: a burst over which the commanded speed touches zero is dropped moving down the
+    cable as well (negative speeds up to exactly 0).
+
+    The same burst at -0.5 m/s decodes as the 5 m marker read downwards (bits 101 read
+    backwards are 101; the start bit is then the last pulse, centred on sample 114,
+    0.57 s); with the speed exactly 0 at sample 108 it is rejected.
+    """
+    assert hall_decode(WHOLE_MARKER, -HALL_SPEED) == ([(5.0, -1, "01", pytest.approx(0.57))], 0)
+    stopped = np.full(400, -HALL_SPEED)
+    stopped[108] = 0.0
+    assert hall_decode(WHOLE_MARKER, stopped) == ([], 1)
+
+
+def test_hall_speeds_from_half_the_minimum_to_twice_the_maximum_are_decoded() -> None:
+    """Rule: a burst is read at speeds from half ``min_speed_mps`` to twice ``max_speed_mps``,
+    both included; a speed outside rejects it.
+
+    The default decoder (0.03 to 0.5 m/s) on the 5 m marker (bits 101, slots 0 and 2) at
+    exactly 1.0 m/s (3 samples a slot: pulses at 100-101 and 106-107, start bit centred on
+    100.5) and at exactly 0.015 m/s (200 samples a slot: pulses at 100-249 and 500-649,
+    centred 400 samples apart on 174.5 and 574.5): both are read. At 1.01 m/s and at
+    0.0149 m/s the same bursts are rejected.
+    """
+    from nimscore.localization import CableLayout, HallDecoder
+
+    def decode(pulses: list[tuple[int, int]], speed: float) -> tuple[list[Any], int]:
+        dec = HallDecoder(CableLayout(*HALL_LAYOUT_ARGS))
+        t, volts = hall_burst(pulses, 1200)
+        dets = dec.feed(t, volts, volts, speed) + dec.flush()
+        return [(d.position_m, d.direction, d.code, d.time) for d in dets], dec.rejected
+
+    fast, slow = [(100, 102), (106, 108)], [(100, 250), (500, 650)]
+    assert decode(fast, 1.0) == ([(5.0, 1, "01", pytest.approx(100.5 / 200))], 0)
+    assert decode(slow, 0.015) == ([(5.0, 1, "01", pytest.approx(174.5 / 200))], 0)
+    assert decode(fast, 1.01) == ([], 1)
+    assert decode(slow, 0.0149) == ([], 1)
+
+
+def test_hall_refitted_slot_pitch_may_be_a_quarter_off_the_commanded_speeds() -> None:
+    """Rule: the slot pitch refitted to a burst's pulses may differ from the commanded
+    speed's by up to 25% (included); further off, the burst is rejected.
+
+    The 15 m marker of a 4-marker cable (code 10, bits 110: magnets in slots 0 and 1) at a
+    commanded 0.5 m/s: 6 samples a slot. One-sample pulses 7.5 samples apart (at 100 and,
+    centred, 107.5) round to slots 0 and 1 and refit the pitch to 7.5 samples, exactly 25%
+    over 6: read, at 0.015 * 200 / 7.5 = 0.4 m/s. 8 samples apart (33% over): rejected.
+    """
+    from nimscore.localization import CableLayout, HallDecoder
+
+    def decode(pulses: list[tuple[int, int]]) -> tuple[list[Any], int]:
+        dec = HallDecoder(CableLayout(15.03, 5.0))
+        t, volts = hall_burst(pulses)
+        dets = dec.feed(t, volts, volts, 0.5) + dec.flush()
+        return [(d.position_m, d.code, d.speed_mps) for d in dets], dec.rejected
+
+    assert decode([(100, 101), (107, 109)]) == ([(15.0, "10", pytest.approx(0.4))], 0)
+    assert decode([(100, 101), (108, 109)]) == ([], 1)
+
+
+def test_hall_pulse_exactly_bit_tolerance_off_the_refitted_grid_is_kept() -> None:
+    """Rule: a pulse up to ``bit_tolerance`` slot off the refitted slot grid is read (the
+    tolerance included); further off, the burst is rejected.
+
+    The 10 m marker of CableLayout(15, 5) (code 11, bits 111: slots 0, 1, 2) at a commanded
+    0.5 m/s (6 samples a slot), one-sample pulses at 100, 107 and 112: they round to slots
+    0, 1, 2, the least-squares pitch is (7 * 1 + 12 * 2) / (1 + 4) = 6.2 samples, and the
+    worst pulse is the middle one, 7 / 6.2 - 1 = 0.129 slot off (computed below as the rule
+    says). A decoder whose tolerance is exactly that reads the marker; one whose tolerance is
+    the next float below rejects it.
+    """
+    from nimscore.localization import CableLayout, HallDecoder
+
+    centres = np.array([100.0, 107.0, 112.0])
+    k = np.array([0.0, 1.0, 2.0])
+    pitch = float(np.sum((centres - centres[0]) * k) / np.sum(k * k))
+    off = float(np.max(np.abs((centres - centres[0]) / pitch - k)))
+    assert pitch == pytest.approx(6.2) and off == pytest.approx(7 / 6.2 - 1)
+    got = {}
+    for tol in (off, float(np.nextafter(off, 0.0))):
+        dec = HallDecoder(CableLayout(*HALL_LAYOUT_ARGS), bit_tolerance=tol)
+        t, volts = hall_burst([(100, 101), (107, 108), (112, 113)])
+        dets = dec.feed(t, volts, volts, HALL_SPEED) + dec.flush()
+        got[tol] = ([(d.position_m, d.code) for d in dets], dec.rejected)
+    assert list(got.values()) == [([(10.0, "11")], 0), ([], 1)]
+
+
 def test_hall_two_sample_dropout_inside_a_pulse_is_filled_at_few_samples_per_bit() -> None:
     """Rule: holes of up to max(2, int(0.3 * samples_per_bit)) samples inside a pulse are filled.
 

@@ -325,6 +325,275 @@ def test_speed_and_direction_estimated_from_the_sensors(speed):
     assert direction > 0.9 * total
 
 
+def _offset_burst(ch1, ch2, n=80):
+    """Times at 200 Hz and the two channels' volts: a magnet (0.2 V) at the listed samples."""
+    idx = np.arange(n)
+    return idx / 200.0, np.where(np.isin(idx, ch1), 0.2, 4.8), np.where(np.isin(idx, ch2), 0.2, 4.8)
+
+
+#: The 5 m marker of the 20 m / 5 m cable (bits 1001: slots 0 and 3) passed up the cable at
+#: 0.5 m/s in the offset housing, one-sample pulses: a slot is 0.015 * 200 / 0.5 = 6 samples,
+#: sensor 2 (4 cm up) sees each magnet 0.04 * 200 / 0.5 = 16 samples before sensor 1.
+_AT_HALF_MPS = ([20, 38], [4, 22])
+
+
+def test_the_sensor_lags_searched_include_those_of_the_lowest_and_highest_speed():
+    """Rule (HallDecoder._candidates): without a commanded speed the lags searched are those
+    of every speed from ``min_speed_mps`` to ``max_speed_mps``, both included.
+
+    The 5 m marker passed at 0.5 m/s: the two sensors' pulses are 16 samples apart (and at
+    no other lag between 8 and 32 samples: the other pairs are -2 and 34 apart). It is read
+    by a decoder whose top speed is 0.5 m/s (lags 16..32) and by one whose lowest speed is
+    0.5 m/s (lags 8..16), at its start bit's time on sensor 1, sample 20.
+    """
+    t, v1, v2 = _offset_burst(*_AT_HALF_MPS)
+    for lo, hi in ((0.25, 0.5), (0.5, 1.0)):
+        dec = HallDecoder(_doc_layout(), sensor_gap_m=OFFSET, min_speed_mps=lo, max_speed_mps=hi)
+        dets = dec.feed(t, v1, v2) + dec.flush()
+        assert [(d.position_m, d.code, d.direction, d.time) for d in dets] == [
+            (5.0, "001", 1, t[20])
+        ], (lo, hi)
+
+
+def test_a_shuttle_faster_than_the_highest_speed_is_not_searched():
+    """Rule (HallDecoder._candidates): lags outside those of ``min_speed_mps`` ..
+    ``max_speed_mps`` are not candidates: a faster pass, without a commanded speed (and no
+    earlier estimate to reuse), is not decoded.
+
+    The 5 m marker passed at 0.6 m/s: slots of 5 samples (its magnets 15 samples apart),
+    sensor 2 13.3 samples ahead (pulses 13 samples apart). With speeds up to 0.5 m/s the
+    lags searched are 16..32 samples; the only pair there (28 samples apart, sensor 1's
+    last magnet against sensor 2's first) gives 0.29 m/s, at which the pulses fall 0.43 slot
+    off the grid: the burst is rejected.
+    """
+    t, v1, v2 = _offset_burst([40, 55], [27, 42])
+    dec = HallDecoder(_doc_layout(), sensor_gap_m=OFFSET, min_speed_mps=0.25, max_speed_mps=0.5)
+    assert dec.feed(t, v1, v2) + dec.flush() == []
+    assert dec.rejected == 1
+
+
+def test_one_magnet_seen_for_one_sample_by_both_sensors_gives_the_lag():
+    """Rule (HallDecoder._candidates): any positive peak of the two sensors' correlation is a
+    candidate lag, down to one magnet seen for a single sample by each sensor.
+
+    The 5 m marker (bits 1001) passed up at 0.5 m/s, as in the tests above, but sensor 2
+    sees only its start bit (sample 4) and sensor 1 both magnets (samples 20 and 38). The
+    only peak is 1 (one pair of samples) at lag 16 (the pair 34 apart is the burst's longest
+    lag, with no neighbour beyond it): the speed is 0.04 * 200 / 16 = 0.5 m/s, and the
+    marker is read at sample 20.
+    """
+    t, v1, v2 = _offset_burst([20, 38], [4])
+    dec = HallDecoder(_doc_layout(), sensor_gap_m=OFFSET)
+    dets = dec.feed(t, v1, v2) + dec.flush()
+    assert [(d.position_m, d.code, d.direction, d.time) for d in dets] == [(5.0, "001", 1, t[20])]
+    assert dets[0].speed_mps == pytest.approx(0.5)
+
+
+def test_the_sensor_lag_is_refined_between_samples_by_a_parabola_through_the_peak():
+    """Rule (HallDecoder._candidates): the lag is the vertex of the parabola through the
+    correlation's peak and its two neighbours, a fraction of a sample; the speed is
+    ``sensor_gap_m * rate / lag``.
+
+    The 0 m marker's one magnet passed up the cable at about 0.135 m/s, each sensor seeing
+    it with a low-flux hole of 3 samples at its centre (not filled when the lag is sought:
+    holes of 2 samples are): sensor 2 on at samples 40-42 and 46-50, sensor 1 at 100-101 and
+    105-109. Counting the samples on in both at each lag (computed below), the strongest
+    peak is 7 at 59 samples, between 5 (at 58) and 6 (at 60): the vertex is
+    59 + 0.5 * (5 - 6) / (5 - 2 * 7 + 6) = 59 + 1/6 samples. (The weaker peak, 3 at 67, puts
+    the two sensors' pulses further apart on the slot grid and loses.) A marker of one magnet
+    has no second slot to refit the pitch on, so the detection's speed is the lag's,
+    0.04 * 200 / (59 + 1/6) m/s.
+    """
+    ch1, ch2 = [100, 101, *range(105, 110)], [40, 41, 42, *range(46, 51)]
+
+    def overlap(lag):
+        return len(set(ch1) & {s + lag for s in ch2})
+
+    assert [overlap(lag) for lag in (57, 58, 59, 60, 61)] == [3, 5, 7, 6, 4]
+    lag = 59 + 0.5 * (overlap(58) - overlap(60)) / (overlap(58) - 2 * overlap(59) + overlap(60))
+    t, v1, v2 = _offset_burst(ch1, ch2, n=200)
+    dec = HallDecoder(_doc_layout(), sensor_gap_m=OFFSET)
+    dets = dec.feed(t, v1, v2) + dec.flush()
+    assert [(d.position_m, d.code, d.direction) for d in dets] == [(0.0, "000", 1)]
+    assert dets[0].speed_mps == pytest.approx(OFFSET * 200 / lag, rel=1e-12)
+
+
+def test_the_strongest_correlation_peaks_are_tried_first():
+    """Rule (HallDecoder._candidates): the correlation's peaks are tried strongest first (the
+    strongest 6 of them).
+
+    The 50 m marker of the 70 m / 5 m cable (bits 11111: a magnet in each of 5 slots) passed
+    up at 0.5 m/s, one-sample pulses: sensor 2 at samples 4, 10, .., 28, sensor 1 16 samples
+    later at 20, 26, .., 44. Pairs of the two sensors' magnets are 16 + 6 k samples apart,
+    5 - |k| pairs for each k: with speeds of 0.1 to 2 m/s (lags 4 to 80 samples) the peaks
+    are 5 at lag 16, 4 at 10 and 22, 3 at 4 and 28, 2 at 34 and 1 at -8 (the pairs 40
+    apart are the burst's longest lag, with no neighbour beyond it). Only lag 16 puts the
+    two sensors' magnets on one another; it is among the strongest, and the marker is read.
+    """
+    lay = CableLayout(70.0, 5.0)
+    t, v1, v2 = _offset_burst([20, 26, 32, 38, 44], [4, 10, 16, 22, 28], n=120)
+    dec = HallDecoder(lay, sensor_gap_m=OFFSET, min_speed_mps=0.1, max_speed_mps=2.0)
+    dets = dec.feed(t, v1, v2) + dec.flush()
+    assert [(d.position_m, d.code, d.direction, d.time) for d in dets] == [(50.0, "1111", 1, t[20])]
+
+
+def test_sensors_one_sample_apart_give_the_lag():
+    """Rule (HallDecoder._candidates): a lag of one sample is a lag like any other (only a
+    zero lag gives no speed), and a positive lag is a pass up the cable.
+
+    Sensors 5 mm apart at 200 Hz, speeds 0.25 to 1 m/s: lags of 1 to 4 samples. The 5 m
+    marker (bits 1001) passed up at 1 m/s: 3 samples a slot; sensor 2 sees the start bit
+    at sample 10, sensor 1 one sample later at 11 and the last magnet 9 samples after it,
+    at 20. The only peak is 1 pair at lag 1 (the pair 10 apart is the burst's longest lag):
+    the speed is 0.005 * 200 / 1 = 1 m/s, up the cable, and the marker is read.
+    """
+    t, v1, v2 = _offset_burst([11, 20], [10])
+    dec = HallDecoder(_doc_layout(), sensor_gap_m=0.005, min_speed_mps=0.25, max_speed_mps=1.0)
+    dets = dec.feed(t, v1, v2) + dec.flush()
+    assert [(d.position_m, d.code, d.direction, d.time) for d in dets] == [(5.0, "001", 1, t[11])]
+    assert dets[0].speed_mps == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    ("gap", "speeds", "first", "alone", "direction", "after"),
+    [
+        (0.005, (0.25, 1.0), ([11, 20], [10]), [30, 31], 1, 1.5),
+        (OFFSET, (0.03, 0.5), _AT_HALF_MPS, [30, 31, 32], 1, 17.0),
+        (OFFSET, (0.03, 0.5), ([20, 38], [36, 54]), [30, 31, 32], -1, -15.0),
+        (OFFSET, (0.03, 0.5), _AT_HALF_MPS, [30], 1, 16.0),
+    ],
+    ids=["1-sample-lag", "up", "down", "one-sample-burst"],
+)
+def test_a_start_bit_seen_by_sensor_2_alone_is_timed_when_sensor_1_passes_it(
+    gap, speeds, first, alone, direction, after
+):
+    """Rule (HallDecoder._read): a detection's time is when sensor 1 was over the start bit;
+    seen by sensor 2 alone, that is sensor 2's time plus the lag moving up (sensor 2 sees it
+    first), minus it moving down, reckoned beyond the burst at its sample spacing.
+
+    A first burst read from the two sensors' lag leaves an estimate of the speed and
+    direction; a second later a lone magnet (a start bit alone: the 0 m marker's code 000)
+    is seen by sensor 2 alone, without a commanded speed, and read with that estimate.
+    ``after`` is where sensor 1 passes it, in samples after the burst's first: the centre
+    of sensor 2's pulse plus or minus the lag.
+
+    * sensors 5 mm apart, the 5 m marker up at 1 m/s (the test above): a lag of 1 sample;
+      two samples of sensor 2: 0.5 + 1 = 1.5.
+    * 4 cm apart, the 5 m marker up at 0.5 m/s (lag 16, as in the tests above); three
+      samples: 1 + 16 = 17.
+    * the same down the cable (sensor 1 sees the 5 m marker's last magnet at sample 20 and
+      its start bit at 38, sensor 2 each 16 samples later): 1 - 16 = -15, before the burst.
+    * up at 0.5 m/s, one sample of sensor 2: 0 + 16.
+    """
+    t, v1, v2 = _offset_burst(*first)
+    t2, w1, w2 = _offset_burst([], alone)
+    t2 = t2 + 1.0
+    lo, hi = speeds
+    dec = HallDecoder(_doc_layout(), sensor_gap_m=gap, min_speed_mps=lo, max_speed_mps=hi)
+    assert [(d.position_m, d.direction) for d in dec.feed(t, v1, v2) + dec.flush()] == [
+        (5.0, direction)
+    ]
+    dets = dec.feed(t2, w1, w2, np.full(t2.size, np.nan)) + dec.flush()
+    assert [(d.position_m, d.code, d.direction) for d in dets] == [(0.0, "000", direction)]
+    assert dets[0].time == pytest.approx(t2[alone[0]] + after / 200, abs=1e-9)
+
+
+def test_only_a_speed_estimated_from_the_sensors_is_reused_for_a_later_burst():
+    """Rule (HallDecoder._decode): a burst where the two sensors share no magnet reuses the
+    last speed and direction estimated from the sensors; a commanded speed is no estimate.
+
+    The offset housing, the 5 m marker passed up at 0.5 m/s (see the tests above), then the
+    10 m marker (bits 1011) seen by sensor 1 alone, without a commanded speed. After the
+    5 m marker read from the sensors' lag (no commanded speed), the 10 m marker is read with
+    that estimate; after the same 5 m marker read with the commanded 0.5 m/s, there is no
+    estimate, and the 10 m burst is rejected.
+    """
+    t, v1, v2 = _offset_burst(*_AT_HALF_MPS)
+    ch1_10m = [20, 32, 38]  # slots 0, 2 and 3 at 6 samples a slot
+    t2, w1, w2 = _offset_burst(ch1_10m, [])
+    t2 = t2 + 10.0
+    got = {}
+    for commanded in (None, 0.5):
+        dec = HallDecoder(_doc_layout(), sensor_gap_m=OFFSET)
+        first = dec.feed(t, v1, v2, commanded) + dec.flush()
+        second = dec.feed(t2, w1, w2, np.full(t2.size, np.nan)) + dec.flush()
+        got[commanded] = ([d.position_m for d in first + second], dec.rejected)
+    assert got[None] == ([5.0, 10.0], 0)
+    assert got[0.5] == ([5.0], 1)
+
+
+@functools.cache
+def _cable_70m() -> CableLayout:
+    """The seed's 70 m cable, markers every 5 m (4 code bits)."""
+    return CableLayout(70.0, 5.0)
+
+
+def _offset_pass(position, speed, half_width_m, seen):
+    """One pass of the 70 m cable's marker at ``position`` in the offset housing, 300 samples
+    at 200 Hz from 2 cm before it (up) or 8 cm after it (down): ``seen[j]`` says who reads
+    magnet j (0 both sensors, 1 sensor 1 only, 2 sensor 2 only), each within
+    ``half_width_m`` of it; sensor 2 sits 4 cm up the cable from sensor 1.
+
+    Returns the times, the two channels' volts and the time sensor 1 is over the start bit.
+    """
+    lay = _cable_70m()
+    index = round(position / lay.spacing_m)
+    mags = [position + j * lay.bit_length_m for j, b in enumerate(lay.slot_bits(index)) if b == "1"]
+    t = np.arange(300) / 200.0
+    x0 = position - 0.02 if speed > 0 else position + 0.08
+    x = x0 + speed * t
+    near1, near2 = np.zeros(t.size, bool), np.zeros(t.size, bool)
+    for m, who in zip(mags, seen, strict=True):
+        if who != 2:
+            near1 |= np.abs(x - m) < half_width_m
+        if who != 1:
+            near2 |= np.abs(x + OFFSET - m) < half_width_m
+    return t, np.where(near1, 0.2, 4.8), np.where(near2, 0.2, 4.8), (position - x0) / speed
+
+
+@pytest.mark.parametrize(
+    ("position", "speed", "half_width_m", "seen"),
+    [
+        (35.0, 0.1, 0.0011, [0, 0]),
+        (45.0, -0.336, 0.0028, [2, 0, 2, 0]),
+        (65.0, -0.468, 0.0021, [2, 0, 1, 0]),
+        (45.0, -0.272, 0.0046, [0, 0, 1, 2]),
+        (65.0, -0.458, 0.0035, [1, 0, 0, 1]),
+        (20.0, -0.463, 0.0016, [0, 2, 0]),
+        (35.0, -0.203, 0.0034, [1, 0]),
+        (10.0, -0.167, 0.0025, [0, 1, 0]),
+        (25.0, -0.12, 0.0026, [0, 1, 1, 0]),
+        (5.0, -0.472, 0.0033, [2, 0]),
+        (40.0, -0.387, 0.0022, [0, 1, 0]),
+    ],
+)
+def test_a_pass_seen_in_part_by_each_sensor_is_read_from_the_lag_that_fits(
+    position, speed, half_width_m, seen
+):
+    """Rule (HallDecoder._decode, _read, _plausible): without a commanded speed each of the 6
+    strongest peaks of the two sensors' correlation is a candidate speed and direction (a
+    seventh is not tried, though it may fit better); a candidate whose read
+    is no marker of this cable (too many slots, a code neither on it nor one bit from the
+    expected one) is passed over, and of the others the one whose pulses, each sensor's
+    own, sit closest to its slot grid (ties: the stronger peak) is the detection.
+
+    Passes of the 70 m cable's markers in the offset housing, each magnet read by one
+    sensor or both (as the cable twists), from the search for the passes that tell the
+    candidates apart. Each is read as the marker passed, in the direction and at the
+    speed (within 5%) of the pass, at the time sensor 1 was over the start bit (within
+    2 samples).
+    """
+    t, v1, v2, when = _offset_pass(position, speed, half_width_m, seen)
+    dec = HallDecoder(_cable_70m(), sensor_gap_m=OFFSET)
+    dets = dec.feed(t, v1, v2) + dec.flush()
+    code = _cable_70m().markers()[round(position / 5.0)].code
+    assert [(d.position_m, d.code, d.direction) for d in dets] == [
+        (position, code, 1 if speed > 0 else -1)
+    ]
+    assert abs(dets[0].time - when) < 0.011
+    assert dets[0].speed_mps == pytest.approx(abs(speed), rel=0.05)
+
+
 def test_seed_housing_needs_the_commanded_speed():
     run = simulate_cable(_layout(), [(3.0, 0.2)], start_m=1.5, seed=1)
     with pytest.raises(InputError, match="speed_mps"):
@@ -628,6 +897,85 @@ def test_a_burst_closes_after_at_least_three_quiet_samples():
     assert [(d.position_m, d.code, d.time) for d in dets] == [(0.0, "000", 0.0)]
 
 
+def test_a_detections_time_is_read_off_the_samples_own_times_even_for_two_samples():
+    """Rule (HallDecoder._read): a detection's time is the start bit's centre interpolated in
+    the samples' own time stamps (a logger's clock may step off the nominal rate), for a
+    burst of two samples as for longer ones.
+
+    The decoder of the test above (10 Hz, timeout 3 samples) on the 0 m marker's lone start
+    bit seen for two samples stamped 0.0 and 0.12 s (not 0.1): the pulse's centre is half
+    way, 0.06 s.
+    """
+    dec = HallDecoder(_doc_layout(), 10.0, min_speed_mps=0.4, max_speed_mps=0.5)
+    t = np.array([0.0, 0.12, 0.22, 0.32, 0.42])
+    volts = np.array([0.2, 0.2, 4.8, 4.8, 4.8])
+    dets = dec.feed(t, volts, volts, 0.45)
+    assert [(d.position_m, d.code) for d in dets] == [(0.0, "000")]
+    assert dets[0].time == pytest.approx(0.06)
+
+
+def test_a_start_bit_between_a_bursts_first_two_samples_is_timed_in_their_own_stamps():
+    """Rule (HallDecoder._read): a detection's time is the start bit's centre interpolated in
+    the samples' own time stamps, also when it lies between the burst's first two samples.
+
+    The 5 m marker of CableLayout(15, 5) (bits 101) up the cable at 0.5 m/s (6 samples a
+    slot, 200 Hz): the start bit seen for two samples (100 and 101), the last magnet for
+    five (112-116), and the logger's clock a millisecond late from sample 101 on. The start
+    bit's centre is half way between the stamps of samples 100 and 101: 0.5 + 0.006 / 2 s
+    (an average sample spacing over the burst would give 0.5 + 0.0025).
+    """
+    lay = CableLayout(15.0, 5.0)
+    t = np.arange(400) / 200.0
+    t[101:] += 0.001
+    on = np.zeros(400, bool)
+    on[100:102] = on[112:117] = True
+    volts = np.where(on, 0.2, 4.8)
+    dec = HallDecoder(lay)
+    dets = dec.feed(t, volts, volts, 0.5) + dec.flush()
+    assert [(d.position_m, d.code) for d in dets] == [(5.0, "01")]
+    assert dets[0].time == pytest.approx(0.503, abs=1e-9)
+
+
+def test_a_start_bit_between_a_bursts_last_two_samples_is_timed_in_their_own_stamps():
+    """Rule (HallDecoder._read): as above, moving down the cable, where the start bit is the
+    burst's last pulse.
+
+    The 5 m marker of CableLayout(15, 5) (bits 101) down the cable at 0.5 m/s: its last
+    magnet seen for five samples (100-104), the start bit for two (112 and 113), the
+    logger's clock a millisecond late from sample 113 on. The start bit's centre is half way
+    between the stamps of samples 112 and 113: 0.56 + 0.006 / 2 s.
+    """
+    lay = CableLayout(15.0, 5.0)
+    t = np.arange(400) / 200.0
+    t[113:] += 0.001
+    on = np.zeros(400, bool)
+    on[100:105] = on[112:114] = True
+    volts = np.where(on, 0.2, 4.8)
+    dec = HallDecoder(lay)
+    dets = dec.feed(t, volts, volts, -0.5) + dec.flush()
+    assert [(d.position_m, d.code, d.direction) for d in dets] == [(5.0, "01", -1)]
+    assert dets[0].time == pytest.approx(0.563, abs=1e-9)
+
+
+def test_a_start_bit_seen_for_one_sample_is_timed_at_that_samples_stamp_exactly():
+    """Rule (HallDecoder._read): the start bit's time is interpolated in the samples' own
+    stamps: a start bit seen for one sample is at that sample's stamp, to the last bit.
+
+    The 5 m marker of CableLayout(15, 5) (bits 101) up the cable at 0.5 m/s (6 samples a
+    slot), one-sample pulses at samples 1 and 13 of a 200 Hz stream: the detection's time
+    is the stamp of sample 1, 1 / 200 s exactly (not a reckoning back from the burst's end
+    over its average spacing, which gives 0.005 and 4 units in the last place).
+    """
+    lay = CableLayout(15.0, 5.0)
+    t = np.arange(400) / 200.0
+    on = np.isin(np.arange(400), [1, 13])
+    volts = np.where(on, 0.2, 4.8)
+    dec = HallDecoder(lay)
+    dets = dec.feed(t, volts, volts, 0.5) + dec.flush()
+    assert [(d.position_m, d.code) for d in dets] == [(5.0, "01")]
+    assert dets[0].time == t[1]
+
+
 def test_a_burst_longer_than_twenty_timeouts_is_dropped():
     """Activity that does not end within 20 burst timeouts is dropped (a parked shuttle).
 
@@ -641,6 +989,27 @@ def test_a_burst_longer_than_twenty_timeouts_is_dropped():
     assert dec.feed(t[:3440], on[:3440], on[:3440], 0.1) == []
     assert dec.rejected == 0
     assert dec.feed(t[3440:], on[3440:], on[3440:], 0.1) == []
+    assert dec.rejected == 1
+
+
+def test_a_dropped_bursts_last_timeout_of_samples_stays_buffered():
+    """Rule (HallDecoder._process): a burst longer than 20 timeouts is dropped, but its last
+    timeout of samples is kept as the start of the next burst (the shuttle may be leaving
+    over a marker).
+
+    The cable and speeds of the test above: a 172-sample timeout, dropped at the 3441st
+    sample of a switch held on. The last 172 of them (samples 3269-3440) stay; when the
+    switch then goes quiet they close as one burst: one pulse, a lone start bit, that is
+    the 0 m marker (code 000), at the centre of those samples, (16.345 + 17.2) / 2 s.
+    """
+    dec = HallDecoder(_doc_layout(), min_speed_mps=0.07)
+    t = np.arange(3441 + 200) * 0.005
+    volts = np.where(np.arange(t.size) < 3441, 0.2, 4.8)
+    assert dec.feed(t[:3441], volts[:3441], volts[:3441], 0.1) == []
+    assert dec.rejected == 1
+    dets = dec.feed(t[3441:], volts[3441:], volts[3441:], 0.1)
+    assert [(d.position_m, d.code) for d in dets] == [(0.0, "000")]
+    assert dets[0].time == pytest.approx((t[3441 - 172] + t[3440]) / 2)
     assert dec.rejected == 1
 
 
@@ -682,6 +1051,161 @@ def test_each_commanded_speed_belongs_to_its_own_sample():
         (10.0, "011", 1),
     ]
     assert dec.rejected == 0
+
+
+def test_a_burst_starts_at_its_first_magnet_sample_even_one_sample_into_a_chunk():
+    """Rule (HallDecoder._process): a burst runs from its first magnet sample; the quiet
+    samples before it, however few, are not part of it (nor their commanded speeds).
+
+    One chunk: the shuttle waits (0 m/s) at 4.9968 m, 3.2 mm below the 5 m marker's start
+    bit, for one sample, then runs up at 0.1 m/s: the second sample, at 4.9973 m, is already
+    within the 3 mm read range. The burst's speeds are then all 0.1 m/s and the marker
+    (code 001) is read; the waiting sample's 0 m/s in the burst would drop it as "stopped
+    over the marker".
+    """
+    t = np.arange(0, 2, 0.005)
+    speed = np.where(np.arange(t.size) == 0, 0.0, 0.1)
+    x = 4.9968 + np.cumsum(speed) * 0.005  # at rest at sample 0, 0.5 mm up by sample 1
+    volts = _volts(x, _doc_layout().magnet_positions())
+    assert volts[0] > 2.5 and volts[1] < 2.5  # one quiet sample, then the start bit
+    dec = HallDecoder(_doc_layout())
+    dets = dec.feed(t, volts, volts, speed) + dec.flush()
+    assert [(d.position_m, d.code, d.direction) for d in dets] == [(5.0, "001", 1)]
+    assert dec.rejected == 0
+
+
+@pytest.mark.parametrize("then", ["the next marker", "the end of the data"])
+def test_a_burst_ends_at_its_last_magnet_sample(then):
+    """Rule (HallDecoder._process): a burst runs to its last magnet sample; the quiet
+    sample after it is not part of it (nor its commanded speed), whether the burst is
+    closed by the next marker's activity or by the quiet after it.
+
+    The docstring example's run from 4.9 m up at 0.1 m/s, but the shuttle stops (0 m/s)
+    from the first sample after the 5 m marker's last magnet is seen, for 3 s, and then
+    goes on up to the 10 m marker, or the data ends. The 5 m burst's speeds are all
+    0.1 m/s, so it is read (and so is the 10 m marker); the stopped sample in it would
+    drop it as "stopped over the marker".
+    """
+    t = np.arange(0, 60, 0.005)
+    moving = _volts(4.9 + 0.1 * t, _doc_layout().magnet_positions())
+    on = np.flatnonzero(moving < 2.5)
+    stop = int(on[np.flatnonzero(np.diff(on) > 1000)[0]]) + 1  # after the 5 m marker's last
+    speed = np.where((np.arange(t.size) >= stop) & (np.arange(t.size) < stop + 600), 0.0, 0.1)
+    if then == "the end of the data":
+        t, speed = t[: stop + 600], speed[: stop + 600]
+    x = 4.9 + np.concatenate(([0.0], np.cumsum(speed[:-1]) * 0.005))
+    volts = _volts(x, _doc_layout().magnet_positions())
+    assert volts[stop - 1] < 2.5 and np.all(volts[stop : stop + 600] > 2.5)
+    dec = HallDecoder(_doc_layout())
+    dets = dec.feed(t, volts, volts, speed) + dec.flush()
+    want = [5.0, 10.0] if then == "the next marker" else [5.0]
+    assert [d.position_m for d in dets] == want
+    assert dec.rejected == 0
+
+
+def test_a_burst_stays_open_over_fewer_quiet_samples_than_the_timeout():
+    """Rule (HallDecoder._process): two magnet samples with fewer quiet samples between them
+    than the burst timeout are one burst; as many as the timeout split them in two.
+
+    At 10 Hz with speeds 0.4..0.5 m/s the timeout is the floor of 3 samples (see the test
+    above). Two magnet samples 2 quiet samples apart are one burst (decoded or rejected: one
+    of the two counts); 3 quiet samples apart, two bursts (each the 0 m marker's lone start
+    bit, code 000).
+    """
+    counts = {}
+    for quiet in (2, 3):
+        volts = np.array([0.2] + [4.8] * quiet + [0.2] + [4.8] * 3)
+        t = np.arange(volts.size) * 0.1
+        dec = HallDecoder(_doc_layout(), 10.0, min_speed_mps=0.4, max_speed_mps=0.5)
+        dets = dec.feed(t, volts, volts, 0.45) + dec.flush()
+        counts[quiet] = len(dets) + dec.rejected
+    assert counts == {2: 1, 3: 2}
+
+
+def test_a_code_one_bit_from_the_expected_neighbour_is_corrected_to_it():
+    """Rule (HallDecoder._lookup): a code not on the cable but one bit from the expected
+    neighbour's is read as that neighbour, ``corrected`` (and ``verified``).
+
+    The docstring example's run (5 m then 10 m, up the cable at 0.1 m/s) with an extra
+    magnet in the 10 m marker's slot 1 (bits 1111 for 1011): code 111 is not on this
+    4-marker cable and is one bit from 011, the 10 m marker's, the 5 m marker's neighbour
+    up the cable.
+    """
+    t, x = _doc_run()
+    mags = np.append(_doc_layout().magnet_positions(), 10.015)
+    volts = _volts(x, mags)
+    dec = HallDecoder(_doc_layout())
+    dets = dec.feed(t, volts, volts, 0.1) + dec.flush()
+    assert [(d.position_m, d.code, d.verified, d.corrected) for d in dets] == [
+        (5.0, "001", False, False),
+        (10.0, "011", True, True),
+    ]
+
+
+def test_a_detections_speed_is_refitted_from_its_pulses_from_two_slots_on():
+    """Rule (HallDecoder._read): when a marker's pulses span two slots or more, the slot
+    pitch is refitted to them (least squares) and the detection's speed is the refitted one.
+
+    The 15 m marker of a 4-marker cable (code 10: bits 110, magnets in slots 0 and 1)
+    passed up at 0.12 m/s while the controller commands 0.1 m/s: 30 samples a slot at the
+    commanded speed, but the two magnets are 0.015 / 0.12 * 200 = 25 samples apart. They
+    round to slots 0 and 1 (25 / 30 = 0.83); the pitch refitted to them is 25 samples, so
+    the detection's speed is 0.015 * 200 / 25 = 0.12 m/s.
+    """
+    lay = CableLayout(15.03, 5.0)
+    assert [(m.position_m, m.code) for m in lay.markers()][-1] == (15.0, "10")
+    t = np.arange(0, 3, 0.005)
+    x = 14.9 + 0.12 * t
+    volts = _volts(x, lay.magnet_positions())
+    dec = HallDecoder(lay)
+    dets = dec.feed(t, volts, volts, 0.1) + dec.flush()
+    assert [(d.position_m, d.code) for d in dets] == [(15.0, "10")]
+    assert dets[0].speed_mps == pytest.approx(0.12, rel=0.01)
+
+
+def test_debruijn_detections_carry_the_window_and_are_verified_once_tracking():
+    """Rule (HallDecoder._lookup, De Bruijn): a slot is reported once ``order`` slots are
+    read; its code is the window of the sequence ending at it, and it is ``verified`` when
+    the tracker was already tracking (not on acquisition, nor when it corrected a bit).
+
+    The module docstring's De Bruijn cable (sequence 0011, order 2: slots at 0, 5, 10, 15 m)
+    passed up at 0.2 m/s from -0.1 m: slot 0 is only read, slot 1 acquires the position
+    (window 00, not verified), slots 2 and 3 follow (windows 01 and 11, verified).
+    """
+    lay = CableLayout(20.0, 5.0, code="debruijn")
+    t = np.arange(0, 80, 0.005)
+    volts = _volts(-0.1 + 0.2 * t, lay.magnet_positions())
+    dec = HallDecoder(lay)
+    dets = dec.feed(t, volts, volts, 0.2) + dec.flush()
+    assert [(d.position_m, d.code, d.verified, d.corrected) for d in dets] == [
+        (5.0, "00", False, False),
+        (10.0, "01", True, False),
+        (15.0, "11", True, False),
+    ]
+
+
+def test_the_first_detection_is_not_logged_as_an_unexpected_neighbour(caplog):
+    """Rule (HallDecoder._lookup): "not the neighbour expected" is logged only when there was
+    an expected neighbour (a previous detection) and the marker is another one.
+
+    The docstring example's run (5 m then 10 m, up): the 5 m marker is the first (nothing
+    expected), the 10 m marker its neighbour up the cable: nothing is logged. Then the 0 m
+    marker's lone start bit (10 samples), read up the cable after the 10 m marker: 15 m was
+    expected, so that is logged.
+    """
+    t, x = _doc_run()
+    volts = _volts(x, _doc_layout().magnet_positions())
+    dec = HallDecoder(_doc_layout())
+    with caplog.at_level("INFO", logger="nimscore.localization.hall"):
+        dets = dec.feed(t, volts, volts, 0.1) + dec.flush()
+    assert [d.position_m for d in dets] == [5.0, 10.0]
+    assert not [r for r in caplog.records if "neighbour" in r.getMessage()]
+    t2 = 100.0 + np.arange(400) * 0.005
+    lone = np.where((np.arange(400) >= 100) & (np.arange(400) < 110), 0.2, 4.8)
+    with caplog.at_level("INFO", logger="nimscore.localization.hall"):
+        more = dec.feed(t2, lone, lone, 0.1) + dec.flush()
+    assert [(d.position_m, d.verified) for d in more] == [(0.0, False)]
+    assert [r for r in caplog.records if "not the neighbour expected" in r.getMessage()]
 
 
 def test_rejected_counts_undecoded_bursts_from_zero():
@@ -1039,6 +1563,36 @@ def test_the_report_finds_the_debruijn_spacing_that_spends_the_gray_magnets():
     assert r["gray"]["magnets"] == 43
     assert (same["marker_spacing_m"], same["magnets"], same["code_bits"]) == (2.42, 42, 5)
     assert CableLayout(70.0, 2.41, "debruijn").magnet_positions().size > 43
+
+
+@pytest.mark.parametrize(
+    "args", [(70.0, 5.0, 0.015), (30.0, 2.0, 0.015), (1000.0, 10.0, 0.015), (0.1, 0.17, 0.05)]
+)
+def test_the_reports_spacing_search_is_a_bisection(monkeypatch, args):
+    """Rule (CableLayout.report): the densest De Bruijn spacing is found by bisection over
+    whole centimetres: besides the Gray and De Bruijn cables at the layout's own spacing and
+    the one found, at most ceil(log2(spacing in cm)) cables are built.
+
+    CableLayout is counted where report() builds it; a search that does not halve its
+    interval stops at the bound instead of running on.
+    """
+    import nimscore.localization.layout as layout_module
+
+    length, spacing, bit_length = args
+    lay = CableLayout(length, spacing, bit_length_m=bit_length)
+    bound = 3 + math.ceil(math.log2(round(lay.spacing_m * 100)))
+    built = []
+
+    class Counted(CableLayout):
+        def __init__(self, *a, **k):
+            built.append(a)
+            assert len(built) <= bound, f"over {bound} cables built: {built[-4:]}"
+            super().__init__(*a, **k)
+
+    monkeypatch.setattr(layout_module, "CableLayout", Counted)
+    r = lay.report()
+    assert r["debruijn_same_magnets"]["magnets"] <= r["gray"]["magnets"]
+    assert 3 <= len(built) <= bound
 
 
 def _densest_debruijn_spacing(length, spacing, bit_length):
