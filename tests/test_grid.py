@@ -370,3 +370,59 @@ def test_beam_points_names_the_non_finite_argument_as_called(k: int) -> None:
     with pytest.raises(InputError) as info:
         beam_points(*args)
     assert str(info.value).startswith(f"{names[k]}: must be finite")
+
+
+def test_max_count_above_255_is_refused_by_the_python_front_first():
+    """Rule (OccupancyGrid): max_count is a u8 saturation count, 1..255, checked right
+    after resolution_m and before bounds and the mount: 256 is refused as max_count even
+    when the bounds are out of range too (the first bad argument is the one named)."""
+    far = float(2**40)
+    with pytest.raises(InputError) as info:
+        nimscore.OccupancyGrid(1.0, bounds=((0, 0, 0), (far, 0, 0)), max_count=256)
+    assert info.value.argument == "max_count"
+    assert "[1, 255]" in str(info.value) and "256" in str(info.value)
+    assert len(nimscore.OccupancyGrid(1.0, max_count=255)) == 0
+
+
+def test_bounds_must_lie_strictly_within_2_31_cells_of_the_origin():
+    """Rule (OccupancyGrid): every bound over resolution_m must be finite and of absolute
+    value below 2**31 cells; otherwise the Python front raises InputError naming bounds
+    with "must lie within 2**31 cells of the origin" (the core's i32 message is not it)."""
+    edge = 2**31
+    refused = [
+        (1.0, ((0, 0, 0), (edge, 0, 0))),  # exactly 2**31 cells
+        (1.0, ((-edge, 0, 0), (0, 0, 0))),  # exactly -2**31 cells (an i32, still refused)
+        (1.0, ((0, 0, 0), (0, 0, 2.0 * edge))),  # 2**32 cells
+        (0.5, ((0, 0, 0), (0, edge / 2, 0))),  # 2**30 m at 0.5 m is 2**31 cells
+    ]
+    for res, bounds in refused:
+        with pytest.raises(InputError, match=r"within 2\*\*31 cells") as info:
+            nimscore.OccupancyGrid(res, bounds=bounds)
+        assert info.value.argument == "bounds", bounds
+    ok = nimscore.OccupancyGrid(1.0, bounds=((-(edge - 1), 0, 0), (edge - 1, 0, 0)))
+    assert len(ok) == 0
+
+
+def test_update_beams_takes_x_z_positions_as_y_zero():
+    """Rule (OccupancyGrid.update_beams): positions of shape (n, 2) are (x, z) and mean
+    (x, 0, z): the grid ends as with those three-column positions."""
+    xz = np.array([[0.3, -0.2], [1.1, 0.4]])
+    angles = np.array([20.0, -35.0])
+    echoes = np.array([[0, 40, 90, 5, 60], [70, 0, 30, 100, 0]], np.uint8)
+    a = nimscore.OccupancyGrid(0.1)
+    a.update_beams(xz, angles, echoes, 2.0)
+    b = nimscore.OccupancyGrid(0.1)
+    for (x, z), t, e in zip(xz, angles, echoes, strict=True):
+        b.update_beam((x, 0.0, z), t, e, 2.0)
+    assert as_dict(a) == as_dict(b) and len(a) > 0
+
+
+@pytest.mark.parametrize("shape", [(2, 4), (2, 1), (3,), (2, 3, 1)])
+def test_update_beams_positions_of_other_shapes_are_refused_by_name(shape):
+    """Rule (OccupancyGrid.update_beams): positions must have shape (n, 3) or (n, 2);
+    any other shape raises InputTypeError naming positions."""
+    n = shape[0] if len(shape) > 1 else 1
+    g = nimscore.OccupancyGrid(0.1)
+    with pytest.raises(InputTypeError, match=r"\(n, 3\) or \(n, 2\)") as info:
+        g.update_beams(np.zeros(shape), np.zeros(n), np.zeros((n, 4), np.uint8), 2.0)
+    assert info.value.argument == "positions"
