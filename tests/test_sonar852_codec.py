@@ -342,3 +342,24 @@ def test_status_constants_are_what_the_real_heads_sent(echosounder, scanning) ->
     assert {r.header.status for r in scanning.records} == {codec.STATUS_SCANNING_HEAD}
     assert codec.SCANNING_HEAD_ID not in {r.header.head_id for r in echosounder.records}
     assert {r.header.status for r in echosounder.records} == {codec.STATUS_ECHO_SOUNDER}
+
+
+def test_encode_reply_defaults_to_a_10_m_range_and_no_profile_range() -> None:
+    """Rule (encode_reply): a frame built without range_m or profile_range_cm says a
+    10 m range (byte 7) and no profile range (0 cm, bytes 8-9)."""
+    frame = encode_reply(np.zeros(252, np.uint8))
+    assert frame[7] == 10 and frame[8] == 0 and frame[9] == 0
+    r = decode_reply(frame)
+    assert (r.range_m, r.profile_range_cm) == (10, 0)
+
+
+def test_reply_header_is_slotted_with_no_instance_dict() -> None:
+    """Rule (ReplyHeader): a frozen, slotted dataclass, so the header decode_header keeps
+    per frame holds its fields only: no __dict__, no attribute outside the fields."""
+    header = decode_header(encode_reply(np.zeros(252, np.uint8), head_position=1445))
+    assert type(header) is ReplyHeader
+    assert not hasattr(header, "__dict__")
+    names = {f.name for f in dataclasses.fields(ReplyHeader)}
+    assert set(ReplyHeader.__slots__) == names
+    with pytest.raises(AttributeError):
+        object.__setattr__(header, "extra", 1)
