@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -426,3 +427,22 @@ def test_update_beams_positions_of_other_shapes_are_refused_by_name(shape):
     with pytest.raises(InputTypeError, match=r"\(n, 3\) or \(n, 2\)") as info:
         g.update_beams(np.zeros(shape), np.zeros(n), np.zeros((n, 4), np.uint8), 2.0)
     assert info.value.argument == "positions"
+
+
+def test_save_does_not_fail_when_its_private_folder_cannot_be_removed(tmp_path, monkeypatch):
+    """Rule (OccupancyGrid.save): removing the private folder the core wrote in is
+    best-effort cleanup after the file is in place: a filesystem refusing the removal
+    leaves the save successful and the saved grid whole."""
+    g = nimscore.OccupancyGrid(0.1, max_count=5)
+    g.update_beam((0.0, 0.0, 0.0), 10.0, np.array([0, 50, 80, 0], np.uint8), 1.0)
+    expected = as_dict(g)
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "removal refused", args[0] if args else None)
+
+    target = tmp_path / "g.bin"
+    monkeypatch.setattr(os, "rmdir", refuse)
+    g.save(target)
+    monkeypatch.undo()
+    loaded = nimscore.OccupancyGrid.load(target)
+    assert as_dict(loaded) == expected and len(expected) > 0
