@@ -116,6 +116,22 @@ def test_full_ascii_frame_decodes():
     assert (p.samples, p.bad_lines, p.lost_samples) == (1, 0, 0)
 
 
+def test_feed_passes_each_line_end_once_and_returns():
+    """Rule (AdcFrameParser.feed): a call consumes its whole chunk, each line end once,
+    and returns the frames it completed: two frames and a bare line end come back as
+    two samples at once (run in a thread with a deadline, so a parser stuck on a line
+    end fails here instead of hanging the run)."""
+    p = AdcFrameParser(channels=1)
+    data = b"-0001 0001 \n-0002 0002 \r\n\n"
+    got: list[list[Sample]] = []
+    worker = threading.Thread(target=lambda: got.append(p.feed(data)), daemon=True)
+    worker.start()
+    worker.join(timeout=10.0)
+    assert not worker.is_alive(), "feed did not return"
+    assert [s.sequence for s in got[0]] == [1, 2]
+    assert (p.samples, p.bad_lines) == (2, 0)
+
+
 @pytest.mark.parametrize("eol", [b"\n\r", b"\r\n", b"\r", b"\n"])
 @pytest.mark.parametrize("sep", [b" ", b","])
 def test_line_ends_separators_and_prompts(eol, sep):
