@@ -446,3 +446,19 @@ def test_save_does_not_fail_when_its_private_folder_cannot_be_removed(tmp_path, 
     monkeypatch.undo()
     loaded = nimscore.OccupancyGrid.load(target)
     assert as_dict(loaded) == expected and len(expected) > 0
+
+
+def test_text_map_line_too_long_is_refused_at_its_file_offset(tmp_path):
+    """Rule (OccupancyGrid.load): a text map is checked from its first byte, and a line
+    of more than MAX_TEXT_LINE_BYTES bytes is refused with a MapFormatError giving the
+    line's byte offset in the file (a first line longer by one byte is refused too)."""
+    limit = nimscore.grid.MAX_TEXT_LINE_BYTES
+    first = b"1 2 3 4\n"
+    second = tmp_path / "second.txt"
+    second.write_bytes(first + b"5" * (limit + 1) + b"\n")
+    with pytest.raises(MapFormatError, match=rf"from byte offset {len(first)};"):
+        nimscore.OccupancyGrid.load(second, resolution_m=0.1)
+    only = tmp_path / "first.txt"
+    only.write_bytes(b"6" * (limit + 1) + b"\n" + first)
+    with pytest.raises(MapFormatError, match=r"longer than \d+ bytes \(from byte offset 0;"):
+        nimscore.OccupancyGrid.load(only, resolution_m=0.1)
