@@ -462,3 +462,18 @@ def test_text_map_line_too_long_is_refused_at_its_file_offset(tmp_path):
     only.write_bytes(b"6" * (limit + 1) + b"\n" + first)
     with pytest.raises(MapFormatError, match=r"longer than \d+ bytes \(from byte offset 0;"):
         nimscore.OccupancyGrid.load(only, resolution_m=0.1)
+
+
+def test_a_map_file_may_be_exactly_max_map_bytes_long(tmp_path):
+    """Rule (OccupancyGrid.load): a file is refused for its size only when it is longer
+    than MAX_MAP_BYTES: one of exactly MAX_MAP_BYTES bytes (sparse zeros here) passes the
+    size check and is refused for its content, one byte more for its size."""
+    limit = nimscore.grid.MAX_MAP_BYTES
+    at_limit, over = tmp_path / "at_limit.map", tmp_path / "over.map"
+    for path, size in ((at_limit, limit), (over, limit + 1)):
+        with open(path, "wb") as f:
+            f.truncate(size)
+    with pytest.raises(MapFormatError, match="not a binary nimscore map"):
+        nimscore.OccupancyGrid.load(at_limit)
+    with pytest.raises(MapFormatError, match=rf"{limit + 1} bytes, more than a map may be"):
+        nimscore.OccupancyGrid.load(over)
