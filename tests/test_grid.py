@@ -451,8 +451,10 @@ def test_save_does_not_fail_when_its_private_folder_cannot_be_removed(tmp_path, 
 def test_text_map_line_too_long_is_refused_at_its_file_offset(tmp_path):
     """Rule (OccupancyGrid.load): a text map is checked from its first byte, and a line
     of more than MAX_TEXT_LINE_BYTES bytes is refused with a MapFormatError giving the
-    line's byte offset in the file (a first line longer by one byte is refused too)."""
-    limit = nimscore.grid.MAX_TEXT_LINE_BYTES
+    line's byte offset in the file (a first line longer by one byte is refused too).
+    docs/mapping.md: MAX_TEXT_LINE_BYTES is 4096."""
+    limit = 4096
+    assert nimscore.grid.MAX_TEXT_LINE_BYTES == limit
     first = b"1 2 3 4\n"
     second = tmp_path / "second.txt"
     second.write_bytes(first + b"5" * (limit + 1) + b"\n")
@@ -467,8 +469,10 @@ def test_text_map_line_too_long_is_refused_at_its_file_offset(tmp_path):
 def test_a_map_file_may_be_exactly_max_map_bytes_long(tmp_path):
     """Rule (OccupancyGrid.load): a file is refused for its size only when it is longer
     than MAX_MAP_BYTES: one of exactly MAX_MAP_BYTES bytes (sparse zeros here) passes the
-    size check and is refused for its content, one byte more for its size."""
-    limit = nimscore.grid.MAX_MAP_BYTES
+    size check and is refused for its content, one byte more for its size.
+    docs/mapping.md: MAX_MAP_BYTES is 2 GiB."""
+    limit = 2 * 1024**3
+    assert nimscore.grid.MAX_MAP_BYTES == limit
     at_limit, over = tmp_path / "at_limit.map", tmp_path / "over.map"
     for path, size in ((at_limit, limit), (over, limit + 1)):
         with open(path, "wb") as f:
