@@ -464,6 +464,10 @@ def test_text_map_line_too_long_is_refused_at_its_file_offset(tmp_path):
     only.write_bytes(b"6" * (limit + 1) + b"\n" + first)
     with pytest.raises(MapFormatError, match=r"longer than \d+ bytes \(from byte offset 0;"):
         nimscore.OccupancyGrid.load(only, resolution_m=0.1)
+    at_limit = tmp_path / "at_limit.txt"
+    cell = b"5 6 7 3"
+    at_limit.write_bytes(first + b"0" * (limit - len(cell)) + cell + b"\n")
+    assert nimscore.OccupancyGrid.load(at_limit, resolution_m=0.1).count((5, 6, 7)) == 3
 
 
 def test_a_map_file_may_be_exactly_max_map_bytes_long(tmp_path):
