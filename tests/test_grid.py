@@ -485,3 +485,23 @@ def test_a_map_file_may_be_exactly_max_map_bytes_long(tmp_path):
         nimscore.OccupancyGrid.load(at_limit)
     with pytest.raises(MapFormatError, match=rf"{limit + 1} bytes, more than a map may be"):
         nimscore.OccupancyGrid.load(over)
+
+
+def test_a_text_map_longer_than_one_read_block_loads_whole(tmp_path):
+    """Rule (OccupancyGrid.load): the line-length check reads a text map in 1 MiB blocks
+    and measures every line at its true place, so a valid map of several blocks, with
+    lines cut by the block edges, loads whole; a too-long line past the first block is
+    refused at its own byte offset."""
+    lines = [f"{i} {i % 7} {-(i % 5)} {1 + i % 4}\n".encode() for i in range(250_000)]
+    body = b"".join(lines)
+    assert len(body) > 2 * (1 << 20)
+    good = tmp_path / "big.txt"
+    good.write_bytes(body)
+    g = nimscore.OccupancyGrid.load(good, resolution_m=0.1, max_count=4)
+    assert len(g) == len(lines)
+    i = 200_000
+    assert g.count((i, i % 7, -(i % 5))) == 1 + i % 4
+    bad = tmp_path / "bad.txt"
+    bad.write_bytes(body + b"7" * 4097 + b"\n")
+    with pytest.raises(MapFormatError, match=rf"from byte offset {len(body)};"):
+        nimscore.OccupancyGrid.load(bad, resolution_m=0.1, max_count=4)
