@@ -505,3 +505,41 @@ def test_a_text_map_longer_than_one_read_block_loads_whole(tmp_path):
     bad.write_bytes(body + b"7" * 4097 + b"\n")
     with pytest.raises(MapFormatError, match=rf"from byte offset {len(body)};"):
         nimscore.OccupancyGrid.load(bad, resolution_m=0.1, max_count=4)
+
+
+def _cell_line(x: int, y: int, z: int, count: int, length: int) -> bytes:
+    """The text-map line ``x y z count`` of exactly ``length`` bytes (x zero-padded)."""
+    tail = f" {y} {z} {count}"
+    return f"{x:0>{length - len(tail)}}{tail}".encode()
+
+
+def test_a_text_map_line_of_the_limit_may_cross_a_block_edge_or_end_the_file(tmp_path):
+    """Rule (OccupancyGrid.load): a text-map line of exactly MAX_TEXT_LINE_BYTES (4096,
+    docs/mapping.md) loads wherever it lies: across the edge of the 1 MiB read blocks,
+    or as the last line of the file without a line end."""
+    limit, block = 4096, 1 << 20
+    start = block - 2000  # the long line starts 2000 bytes before the first block's end
+    lines = [_cell_line(i, 0, 0, 1, 4000) for i in range(start // 4001)]
+    used = 4001 * len(lines)
+    lines.append(_cell_line(len(lines), 0, 0, 2, start - used - 1))
+    prefix = b"\n".join(lines) + b"\n"
+    assert len(prefix) == start
+    crossing = tmp_path / "crossing.txt"
+    crossing.write_bytes(prefix + _cell_line(7, 1, 1, 3, limit) + b"\n" + b"8 1 1 4\n")
+    g = nimscore.OccupancyGrid.load(crossing, resolution_m=0.1, max_count=4)
+    assert (g.count((7, 1, 1)), g.count((8, 1, 1)), len(g)) == (3, 4, len(lines) + 2)
+    last = tmp_path / "last.txt"
+    last.write_bytes(b"8 1 1 4\n" + _cell_line(9, 1, 1, 2, limit))
+    g = nimscore.OccupancyGrid.load(last, resolution_m=0.1, max_count=4)
+    assert (g.count((8, 1, 1)), g.count((9, 1, 1))) == (4, 2)
+
+
+def test_a_text_map_of_exactly_max_map_bytes_is_read(tmp_path, monkeypatch):
+    """Rule (OccupancyGrid.load): MAX_MAP_BYTES bounds a text map inclusively, in the
+    line check too: with the limit set to a text map's exact size, the map loads."""
+    body = b"1 2 3 4\n5 6 7 1\n"
+    path = tmp_path / "m.txt"
+    path.write_bytes(body)
+    monkeypatch.setattr(nimscore.grid, "MAX_MAP_BYTES", len(body))
+    g = nimscore.OccupancyGrid.load(path, resolution_m=0.1)
+    assert (g.count((1, 2, 3)), g.count((5, 6, 7))) == (4, 1)
