@@ -516,7 +516,8 @@ def _cell_line(x: int, y: int, z: int, count: int, length: int) -> bytes:
 def test_a_text_map_line_of_the_limit_may_cross_a_block_edge_or_end_the_file(tmp_path):
     """Rule (OccupancyGrid.load): a text-map line of exactly MAX_TEXT_LINE_BYTES (4096,
     docs/mapping.md) loads wherever it lies: across the edge of the 1 MiB read blocks,
-    or as the last line of the file without a line end."""
+    or as the last line of the file without a line end; one byte more across the edge
+    is refused at the line's offset."""
     limit, block = 4096, 1 << 20
     start = block - 2000  # the long line starts 2000 bytes before the first block's end
     lines = [_cell_line(i, 0, 0, 1, 4000) for i in range(start // 4001)]
@@ -528,6 +529,10 @@ def test_a_text_map_line_of_the_limit_may_cross_a_block_edge_or_end_the_file(tmp
     crossing.write_bytes(prefix + _cell_line(7, 1, 1, 3, limit) + b"\n" + b"8 1 1 4\n")
     g = nimscore.OccupancyGrid.load(crossing, resolution_m=0.1, max_count=4)
     assert (g.count((7, 1, 1)), g.count((8, 1, 1)), len(g)) == (3, 4, len(lines) + 2)
+    over = tmp_path / "over.txt"
+    over.write_bytes(prefix + _cell_line(7, 1, 1, 3, limit + 1) + b"\n" + b"8 1 1 4\n")
+    with pytest.raises(MapFormatError, match=rf"from byte offset {start};"):
+        nimscore.OccupancyGrid.load(over, resolution_m=0.1, max_count=4)
     last = tmp_path / "last.txt"
     last.write_bytes(b"8 1 1 4\n" + _cell_line(9, 1, 1, 2, limit))
     g = nimscore.OccupancyGrid.load(last, resolution_m=0.1, max_count=4)
