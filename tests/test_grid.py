@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -370,3 +371,180 @@ def test_beam_points_names_the_non_finite_argument_as_called(k: int) -> None:
     with pytest.raises(InputError) as info:
         beam_points(*args)
     assert str(info.value).startswith(f"{names[k]}: must be finite")
+
+
+def test_max_count_above_255_is_refused_by_the_python_front_first():
+    """Rule (OccupancyGrid): max_count is a u8 saturation count, 1..255, checked right
+    after resolution_m and before bounds and the mount: 256 is refused as max_count even
+    when the bounds are out of range too (the first bad argument is the one named)."""
+    far = float(2**40)
+    with pytest.raises(InputError) as info:
+        nimscore.OccupancyGrid(1.0, bounds=((0, 0, 0), (far, 0, 0)), max_count=256)
+    assert info.value.argument == "max_count"
+    assert "[1, 255]" in str(info.value) and "256" in str(info.value)
+    assert len(nimscore.OccupancyGrid(1.0, max_count=255)) == 0
+
+
+def test_bounds_must_lie_strictly_within_2_31_cells_of_the_origin():
+    """Rule (OccupancyGrid): every bound over resolution_m must be finite and of absolute
+    value below 2**31 cells; otherwise the Python front raises InputError naming bounds
+    with "must lie within 2**31 cells of the origin" (the core's i32 message is not it)."""
+    edge = 2**31
+    refused = [
+        (1.0, ((0, 0, 0), (edge, 0, 0))),  # exactly 2**31 cells
+        (1.0, ((-edge, 0, 0), (0, 0, 0))),  # exactly -2**31 cells (an i32, still refused)
+        (1.0, ((0, 0, 0), (0, 0, 2.0 * edge))),  # 2**32 cells
+        (0.5, ((0, 0, 0), (0, edge / 2, 0))),  # 2**30 m at 0.5 m is 2**31 cells
+    ]
+    for res, bounds in refused:
+        with pytest.raises(InputError, match=r"within 2\*\*31 cells") as info:
+            nimscore.OccupancyGrid(res, bounds=bounds)
+        assert info.value.argument == "bounds", bounds
+    ok = nimscore.OccupancyGrid(1.0, bounds=((-(edge - 1), 0, 0), (edge - 1, 0, 0)))
+    assert len(ok) == 0
+
+
+def test_update_beams_takes_x_z_positions_as_y_zero():
+    """Rule (OccupancyGrid.update_beams): positions of shape (n, 2) are (x, z) and mean
+    (x, 0, z): the grid ends as with those three-column positions."""
+    xz = np.array([[0.3, -0.2], [1.1, 0.4]])
+    angles = np.array([20.0, -35.0])
+    echoes = np.array([[0, 40, 90, 5, 60], [70, 0, 30, 100, 0]], np.uint8)
+    a = nimscore.OccupancyGrid(0.1)
+    a.update_beams(xz, angles, echoes, 2.0)
+    b = nimscore.OccupancyGrid(0.1)
+    for (x, z), t, e in zip(xz, angles, echoes, strict=True):
+        b.update_beam((x, 0.0, z), t, e, 2.0)
+    assert as_dict(a) == as_dict(b) and len(a) > 0
+
+
+@pytest.mark.parametrize("shape", [(2, 4), (2, 1), (3,), (2, 3, 1)])
+def test_update_beams_positions_of_other_shapes_are_refused_by_name(shape):
+    """Rule (OccupancyGrid.update_beams): positions must have shape (n, 3) or (n, 2);
+    any other shape raises InputTypeError naming positions."""
+    n = shape[0] if len(shape) > 1 else 1
+    g = nimscore.OccupancyGrid(0.1)
+    with pytest.raises(InputTypeError, match=r"\(n, 3\) or \(n, 2\)") as info:
+        g.update_beams(np.zeros(shape), np.zeros(n), np.zeros((n, 4), np.uint8), 2.0)
+    assert info.value.argument == "positions"
+
+
+def test_save_does_not_fail_when_its_private_folder_cannot_be_removed(tmp_path, monkeypatch):
+    """Rule (OccupancyGrid.save): removing the private folder the core wrote in is
+    best-effort cleanup after the file is in place: a filesystem refusing the removal
+    leaves the save successful and the saved grid whole."""
+    g = nimscore.OccupancyGrid(0.1, max_count=5)
+    g.update_beam((0.0, 0.0, 0.0), 10.0, np.array([0, 50, 80, 0], np.uint8), 1.0)
+    expected = as_dict(g)
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "removal refused", args[0] if args else None)
+
+    target = tmp_path / "g.bin"
+    monkeypatch.setattr(os, "rmdir", refuse)
+    g.save(target)
+    monkeypatch.undo()
+    loaded = nimscore.OccupancyGrid.load(target)
+    assert as_dict(loaded) == expected and len(expected) > 0
+
+
+def test_text_map_line_too_long_is_refused_at_its_file_offset(tmp_path):
+    """Rule (OccupancyGrid.load): a text map is checked from its first byte, and a line
+    of more than MAX_TEXT_LINE_BYTES bytes is refused with a MapFormatError giving the
+    line's byte offset in the file (a first line longer by one byte is refused too).
+    docs/mapping.md: MAX_TEXT_LINE_BYTES is 4096."""
+    limit = 4096
+    assert nimscore.grid.MAX_TEXT_LINE_BYTES == limit
+    first = b"1 2 3 4\n"
+    second = tmp_path / "second.txt"
+    second.write_bytes(first + b"5" * (limit + 1) + b"\n")
+    with pytest.raises(MapFormatError, match=rf"from byte offset {len(first)};"):
+        nimscore.OccupancyGrid.load(second, resolution_m=0.1)
+    only = tmp_path / "first.txt"
+    only.write_bytes(b"6" * (limit + 1) + b"\n" + first)
+    with pytest.raises(MapFormatError, match=r"longer than \d+ bytes \(from byte offset 0;"):
+        nimscore.OccupancyGrid.load(only, resolution_m=0.1)
+    at_limit = tmp_path / "at_limit.txt"
+    cell = b"5 6 7 3"
+    at_limit.write_bytes(first + b"0" * (limit - len(cell)) + cell + b"\n")
+    assert nimscore.OccupancyGrid.load(at_limit, resolution_m=0.1).count((5, 6, 7)) == 3
+
+
+def test_a_map_file_may_be_exactly_max_map_bytes_long(tmp_path):
+    """Rule (OccupancyGrid.load): a file is refused for its size only when it is longer
+    than MAX_MAP_BYTES: one of exactly MAX_MAP_BYTES bytes (sparse zeros here) passes the
+    size check and is refused for its content, one byte more for its size.
+    docs/mapping.md: MAX_MAP_BYTES is 2 GiB."""
+    limit = 2 * 1024**3
+    assert nimscore.grid.MAX_MAP_BYTES == limit
+    at_limit, over = tmp_path / "at_limit.map", tmp_path / "over.map"
+    for path, size in ((at_limit, limit), (over, limit + 1)):
+        with open(path, "wb") as f:
+            f.truncate(size)
+    with pytest.raises(MapFormatError, match="not a binary nimscore map"):
+        nimscore.OccupancyGrid.load(at_limit)
+    with pytest.raises(MapFormatError, match=rf"{limit + 1} bytes, more than a map may be"):
+        nimscore.OccupancyGrid.load(over)
+
+
+def test_a_text_map_longer_than_one_read_block_loads_whole(tmp_path):
+    """Rule (OccupancyGrid.load): the line-length check reads a text map in 1 MiB blocks
+    and measures every line at its true place, so a valid map of several blocks, with
+    lines cut by the block edges, loads whole; a too-long line past the first block is
+    refused at its own byte offset."""
+    lines = [f"{i} {i % 7} {-(i % 5)} {1 + i % 4}\n".encode() for i in range(250_000)]
+    body = b"".join(lines)
+    assert len(body) > 2 * (1 << 20)
+    good = tmp_path / "big.txt"
+    good.write_bytes(body)
+    g = nimscore.OccupancyGrid.load(good, resolution_m=0.1, max_count=4)
+    assert len(g) == len(lines)
+    i = 200_000
+    assert g.count((i, i % 7, -(i % 5))) == 1 + i % 4
+    bad = tmp_path / "bad.txt"
+    bad.write_bytes(body + b"7" * 4097 + b"\n")
+    with pytest.raises(MapFormatError, match=rf"from byte offset {len(body)};"):
+        nimscore.OccupancyGrid.load(bad, resolution_m=0.1, max_count=4)
+
+
+def _cell_line(x: int, y: int, z: int, count: int, length: int) -> bytes:
+    """The text-map line ``x y z count`` of exactly ``length`` bytes (x zero-padded)."""
+    tail = f" {y} {z} {count}"
+    return f"{x:0>{length - len(tail)}}{tail}".encode()
+
+
+def test_a_text_map_line_of_the_limit_may_cross_a_block_edge_or_end_the_file(tmp_path):
+    """Rule (OccupancyGrid.load): a text-map line of exactly MAX_TEXT_LINE_BYTES (4096,
+    docs/mapping.md) loads wherever it lies: across the edge of the 1 MiB read blocks,
+    or as the last line of the file without a line end; one byte more across the edge
+    is refused at the line's offset."""
+    limit, block = 4096, 1 << 20
+    start = block - 2000  # the long line starts 2000 bytes before the first block's end
+    lines = [_cell_line(i, 0, 0, 1, 4000) for i in range(start // 4001)]
+    used = 4001 * len(lines)
+    lines.append(_cell_line(len(lines), 0, 0, 2, start - used - 1))
+    prefix = b"\n".join(lines) + b"\n"
+    assert len(prefix) == start
+    crossing = tmp_path / "crossing.txt"
+    crossing.write_bytes(prefix + _cell_line(7, 1, 1, 3, limit) + b"\n" + b"8 1 1 4\n")
+    g = nimscore.OccupancyGrid.load(crossing, resolution_m=0.1, max_count=4)
+    assert (g.count((7, 1, 1)), g.count((8, 1, 1)), len(g)) == (3, 4, len(lines) + 2)
+    over = tmp_path / "over.txt"
+    over.write_bytes(prefix + _cell_line(7, 1, 1, 3, limit + 1) + b"\n" + b"8 1 1 4\n")
+    with pytest.raises(MapFormatError, match=rf"from byte offset {start};"):
+        nimscore.OccupancyGrid.load(over, resolution_m=0.1, max_count=4)
+    last = tmp_path / "last.txt"
+    last.write_bytes(b"8 1 1 4\n" + _cell_line(9, 1, 1, 2, limit))
+    g = nimscore.OccupancyGrid.load(last, resolution_m=0.1, max_count=4)
+    assert (g.count((8, 1, 1)), g.count((9, 1, 1))) == (4, 2)
+
+
+def test_a_text_map_of_exactly_max_map_bytes_is_read(tmp_path, monkeypatch):
+    """Rule (OccupancyGrid.load): MAX_MAP_BYTES bounds a text map inclusively, in the
+    line check too: with the limit set to a text map's exact size, the map loads."""
+    body = b"1 2 3 4\n5 6 7 1\n"
+    path = tmp_path / "m.txt"
+    path.write_bytes(body)
+    monkeypatch.setattr(nimscore.grid, "MAX_MAP_BYTES", len(body))
+    g = nimscore.OccupancyGrid.load(path, resolution_m=0.1)
+    assert (g.count((1, 2, 3)), g.count((5, 6, 7))) == (4, 1)
