@@ -428,7 +428,8 @@ MAX_TEXT_LINE_BYTES = 4096
 
 def _check_lines(f: Any, name: str) -> None:
     """Raise MapFormatError at the first line longer than MAX_TEXT_LINE_BYTES
-    (read in 1 MiB blocks, at most MAX_MAP_BYTES in all)."""
+    (read in 1 MiB blocks, at most MAX_MAP_BYTES in all). ``f`` is left where the reading
+    ended: the core opens the file again by its path."""
     line_start = 0  # offset of the current line's first byte
     offset = 0
     while block := f.read(1 << 20):
@@ -455,4 +456,3 @@ def _check_lines(f: Any, name: str) -> None:
             raise MapFormatError(
                 f"{name}: more than {MAX_MAP_BYTES} bytes (nimscore.grid.MAX_MAP_BYTES)"
             )
-    f.seek(0)
