@@ -289,18 +289,39 @@ def _mutate(text, old, new):
     return text.replace(old, new)
 
 
+def _package(tmp_path, module, text, tests):
+    """``pkg/<module>.py`` holding ``text`` under ``tmp_path``, and the test files
+    ``tests`` (name -> text) beside it; the module's path."""
+    pkg = tmp_path / "pkg"
+    pkg.mkdir(exist_ok=True)
+    (pkg / "__init__.py").write_text("")
+    source = pkg / f"{module}.py"
+    source.write_text(text)
+    for name, body in tests.items():
+        (tmp_path / name).write_text(body)
+    return source
+
+
+def _job(tmp_path, sources, factor, floor, **extra):
+    """The plugin's job file contents: results, logs and traces under ``tmp_path``."""
+    return {
+        "root": str(tmp_path),
+        "results": str(tmp_path / "results.jsonl"),
+        "workdir": str(tmp_path),
+        "timeout_factor": factor,
+        "timeout_floor": floor,
+        **extra,
+        "sources": sources,
+    }
+
+
 def test_fork_plugin_judges_each_kind_of_mutant_and_restores_the_file(tmp_path):
     """One pytest process, one collection: a function-body mutant (forked, only the test
     that ran the line), a module constant (patched into the live module), a class body
     (a fresh interpreter), a loop that no longer ends (timeout), a line no test runs
     (survives without a test), a mutant with the original's bytecode (equivalent), and a
     function only a cached session fixture runs (the fixture is set up again)."""
-    pkg = tmp_path / "pkg"
-    pkg.mkdir()
-    (pkg / "__init__.py").write_text("")
-    calc = pkg / "calc.py"
-    calc.write_text(CALC)
-    (tmp_path / "test_calc.py").write_text(CALC_TESTS)
+    calc = _package(tmp_path, "calc", CALC, {"test_calc.py": CALC_TESTS})
     cases = [
         ("if x > LIMIT:", "if x < LIMIT:", "killed", "fork"),
         ("LIMIT = 10", "LIMIT = 11", "killed", "fork, module value"),
@@ -311,14 +332,7 @@ def test_fork_plugin_judges_each_kind_of_mutant_and_restores_the_file(tmp_path):
         ("return 2 * x", "return 3 * x", "killed", "fork"),
     ]
     lines = CALC.splitlines()
-    job = {
-        "root": str(tmp_path),
-        "results": str(tmp_path / "results.jsonl"),
-        "workdir": str(tmp_path),
-        "timeout_factor": 2.0,
-        "timeout_floor": 1.0,
-        "sources": [],
-    }
+    job = _job(tmp_path, [], 2.0, 1.0)
     source = {
         "source": str(calc),
         "fresh_cmd": [sys.executable, "-m", "pytest", "-x", "-q", "test_calc.py"],
@@ -330,9 +344,7 @@ def test_fork_plugin_judges_each_kind_of_mutant_and_restores_the_file(tmp_path):
         ],
     }
     # A second file with its own test: one worker, one collection and one baseline for both.
-    other = pkg / "other.py"
-    other.write_text(OTHER)
-    (tmp_path / "test_other.py").write_text(OTHER_TESTS)
+    other = _package(tmp_path, "other", OTHER, {"test_other.py": OTHER_TESTS})
     job["sources"] = [
         source,
         {
@@ -513,29 +525,16 @@ def test_fork_plugin_traces_the_tests_python_children(tmp_path):
     environment, traces the job's files: what it ran is the test's, so the test runs only
     for the mutants of those lines, and kills them. A child the hook cannot follow (an
     environment without it) makes its test run against every mutant."""
-    pkg = tmp_path / "pkg"
-    pkg.mkdir()
-    (pkg / "__init__.py").write_text("")
-    child = pkg / "child.py"
-    child.write_text(CHILD)
-    (tmp_path / "test_child.py").write_text(CHILD_TESTS)
-    job = {
-        "root": str(tmp_path),
-        "results": str(tmp_path / "results.jsonl"),
-        "workdir": str(tmp_path),
-        "timeout_factor": 3.0,
-        "timeout_floor": 20.0,
-        "sources": [
-            {
-                "source": str(child),
-                "fresh_cmd": [sys.executable, "-m", "pytest", "-x", "-q", "test_child.py"],
-                "mutants": [
-                    {"line": 2, "text": _mutate(CHILD, "3 * x", "4 * x")},
-                    {"line": 6, "text": _mutate(CHILD, "x * x", "x + x")},
-                ],
-            }
+    child = _package(tmp_path, "child", CHILD, {"test_child.py": CHILD_TESTS})
+    source = {
+        "source": str(child),
+        "fresh_cmd": [sys.executable, "-m", "pytest", "-x", "-q", "test_child.py"],
+        "mutants": [
+            {"line": 2, "text": _mutate(CHILD, "3 * x", "4 * x")},
+            {"line": 6, "text": _mutate(CHILD, "x * x", "x + x")},
         ],
     }
+    job = _job(tmp_path, [source], 3.0, 20.0)
     base, triple, square = _run_plugin(tmp_path, job, ["test_child.py"], timeout=120)
     assert base["always"] == ["test_child.py::test_square_in_a_child_without_the_hook"]
     # triple's line ran in the traced child of test_triple_in_a_child: it is chosen (with
