@@ -25,7 +25,7 @@ import os
 import shlex
 import sys
 import threading
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 TRACE_DIR = "NIMSCORE_MUTANTS_CHILD_TRACE"  # where the children write their lines
@@ -193,50 +193,55 @@ def start(environ: Mapping[str, str] | None = None) -> bool:
         record(i * LINE_BASE + frame.f_lineno)
         return locals_[i]
 
-    _watch_spawns(fd)
+    def mark(pid: int | None, verdict: bool | None) -> None:
+        if verdict is False:  # a process the hook cannot follow: this file's owner is untraced
+            os.write(fd, UNTRACED)
+
+    watch_spawns(mark, fork_traced=True)
     sys.settrace(glob)
     threading.settrace(glob)
     return True
 
 
-def _watch_spawns(fd: int) -> None:
-    """Mark this child's file untraced when it starts a process the hook cannot follow (a
-    forked child goes on writing the same file, traced, and needs no mark)."""
+def watch_spawns(report: Callable[[int | None, bool | None], None], *, fork_traced: bool) -> None:
+    """Call ``report(pid, verdict)`` for every process this one starts: ``verdict`` is
+    :func:`popen_traceable`'s (True: a Python child that loads the hook; None: it runs no
+    Python; False: not followed), ``pid`` None when it is not known before the start.
+
+    ``fork_traced``: whether a fork of this process goes on tracing. A traced child's does
+    (its tracer writes the same file); the traced baseline's does not (its lines go to
+    memory the fork does not give back). A multiprocessing ``spawn`` is a new interpreter
+    with the hook in its inherited environment; a ``forkserver``'s children would trace
+    under the owner of whoever started the server, so they are not followed.
+    """
+    import multiprocessing.process
     import subprocess
 
     init = subprocess.Popen.__init__
 
-    def popen_init(self: Any, args: Any, *a: Any, **kw: Any) -> None:
-        if a or popen_traceable(args, kw, os.environ) is False:
-            os.write(fd, UNTRACED)
-        init(self, args, *a, **kw)
+    def popen_init(obj: Any, args: Any, *a: Any, **kw: Any) -> None:
+        init(obj, args, *a, **kw)
+        report(obj.pid, False if a else popen_traceable(args, kw, os.environ))
 
-    subprocess.Popen.__init__ = popen_init  # type: ignore[method-assign]
-    system = os.system
+    def before(fn: Any, verdict: bool) -> Any:
+        def wrapper(*a: Any, **kw: Any) -> Any:
+            report(None, verdict)
+            return fn(*a, **kw)
 
-    def os_system(command: Any) -> int:
-        os.write(fd, UNTRACED)
-        return system(command)
-
-    os.system = os_system
-    if hasattr(os, "posix_spawn"):
-        spawn = os.posix_spawn
-
-        def posix_spawn(*a: Any, **kw: Any) -> int:
-            os.write(fd, UNTRACED)
-            return spawn(*a, **kw)
-
-        os.posix_spawn = posix_spawn
-    import multiprocessing.process
+        return wrapper
 
     mp_start = multiprocessing.process.BaseProcess.start
 
-    def process_start(self: Any) -> None:
-        # spawn: a new interpreter, the hook in its inherited environment; fork: this
-        # process's copy, tracing into this file. A forkserver's children would write the
-        # server's file under the owner of whoever started the server.
-        mp_start(self)
-        if type(getattr(self, "_popen", None)).__module__.endswith("forkserver"):
-            os.write(fd, UNTRACED)
+    def process_start(obj: Any) -> None:
+        mp_start(obj)
+        kind = type(getattr(obj, "_popen", None)).__module__
+        report(
+            obj.pid, kind.endswith("spawn_posix") or (kind.endswith("popen_fork") and fork_traced)
+        )
 
+    subprocess.Popen.__init__ = popen_init  # type: ignore[method-assign]
     multiprocessing.process.BaseProcess.start = process_start  # type: ignore[method-assign]
+    os.fork = before(os.fork, fork_traced)
+    os.system = before(os.system, False)
+    if hasattr(os, "posix_spawn"):
+        os.posix_spawn = before(os.posix_spawn, False)

@@ -33,7 +33,6 @@ import ast
 import dis
 import gc
 import json
-import multiprocessing.process
 import os
 import re
 import signal
@@ -489,39 +488,13 @@ class _Spawns:
         return self.owner()
 
     def install(self) -> None:
-        def untraced(fn: Any) -> Any:  # a fork of this traced process, a shell: not followed
-            def wrapper(*a: Any, **k: Any) -> Any:
-                owner = self._mark()
-                if owner is not None:
-                    self.events.append((owner, None, False))
-                return fn(*a, **k)
-
-            return wrapper
-
-        popen_init = subprocess.Popen.__init__
-
-        def popen(obj: Any, args: Any, *a: Any, **k: Any) -> None:
+        def report(pid: int | None, verdict: bool | None) -> None:
             owner = self._mark()
-            popen_init(obj, args, *a, **k)
-            verdict = mutants_child.popen_traceable(args, k, os.environ)
-            if owner is not None and (a or verdict is not None):  # None: runs no Python
-                self.events.append((owner, obj.pid, not a and bool(verdict)))
+            if owner is not None and verdict is not None:  # None: it runs no Python
+                self.events.append((owner, pid, verdict))
 
-        mp_start = multiprocessing.process.BaseProcess.start
-
-        def process_start(obj: Any) -> None:
-            owner = self._mark()
-            mp_start(obj)
-            if owner is not None:  # spawn: a new interpreter that inherits the hook
-                ok = type(getattr(obj, "_popen", None)).__module__.endswith("spawn_posix")
-                self.events.append((owner, obj.pid, ok))
-
-        subprocess.Popen.__init__ = popen  # type: ignore[method-assign]
-        multiprocessing.process.BaseProcess.start = process_start  # type: ignore[method-assign]
-        os.fork = untraced(os.fork)
-        os.system = untraced(os.system)
-        if hasattr(os, "posix_spawn"):
-            os.posix_spawn = untraced(os.posix_spawn)
+        # A fork of this traced process traces into memory the fork does not give back.
+        mutants_child.watch_spawns(report, fork_traced=False)
 
     def untraced_owners(self, traces: dict[int, tuple[str, set[int], bool]]) -> set[str]:
         """The owners of a process the hook did not follow: not traceable, a Python child
