@@ -487,6 +487,44 @@ def test_fork_plugin_restarts_a_fixture_that_spawns_and_narrows_a_collected_line
     assert served.read_text() == SERVED
 
 
+POOLED = """\
+from concurrent.futures import ThreadPoolExecutor
+
+# One worker, started by the first submit: as Dask's offload pool, it outlives the tests.
+POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pooled")
+
+
+def offloaded(x):
+    return POOL.submit(lambda: x + 1).result(timeout=30)
+"""
+
+POOLED_TESTS = (
+    "from pkg.pooled import offloaded\n\n\ndef test_offloaded():\n    assert offloaded(1) == 2\n"
+)
+
+
+def test_fork_plugin_resets_a_thread_pool_whose_worker_stayed_in_the_parent(tmp_path):
+    """The timed baseline runs the tests in the parent, which starts the pool's one worker
+    thread; a fork has no such thread, yet the pool counts it and starts none. Without
+    the reset every fork's submit waited out its timeout (the archive's LocalClusters did)."""
+    pooled = _package(tmp_path, "pooled", POOLED, {"test_pooled.py": POOLED_TESTS})
+    job = _job(tmp_path, [], 3.0, 40.0)
+    job["sources"] = [
+        {
+            "source": str(pooled),
+            "fresh_cmd": [sys.executable, "-m", "pytest", "-x", "-q", "test_pooled.py"],
+            "mutants": [
+                {"line": 8, "text": _mutate(POOLED, "x + 1", "x + 2")},
+                {"line": 8, "text": _mutate(POOLED, "timeout=30", "timeout=31")},
+            ],
+        }
+    ]
+    base, *rest = _run_plugin(tmp_path, job, ["test_pooled.py"], timeout=200)
+    assert base["tests"] == 1
+    assert [(r["outcome"], r["mode"]) for r in rest] == [("killed", "fork"), ("survived", "fork")]
+    assert pooled.read_text() == POOLED
+
+
 CHILD = """\
 def triple(x):
     return 3 * x

@@ -536,6 +536,30 @@ def _stop(signum: int, frame: Any) -> None:
     raise SystemExit(128 + signum)
 
 
+def _repair_thread_pools() -> list[str]:
+    """In a fork: give fresh state to every thread pool whose workers were threads of the
+    parent. A fork keeps only the forking thread, but a ``ThreadPoolExecutor`` still counts
+    its parent's workers and so starts none: work submitted to it waits forever. Dask's
+    ``Dask-Offload`` pool is one (every LocalCluster after the first in a process hung in
+    the forks of the archive tests, which the timed baseline had run in the parent). The
+    names of the pools repaired."""
+    import concurrent.futures.thread as cft
+    import queue
+
+    repaired = []
+    for pool in gc.get_objects():
+        if not isinstance(pool, cft.ThreadPoolExecutor) or not pool._threads:
+            continue
+        if any(t.is_alive() for t in pool._threads):  # a thread of this process
+            continue
+        pool._threads = set()
+        pool._idle_semaphore = threading.Semaphore(0)
+        pool._shutdown_lock = threading.Lock()
+        pool._work_queue = queue.SimpleQueue()  # its items were the parent's pending work
+        repaired.append(pool._thread_name_prefix or "ThreadPoolExecutor")
+    return repaired
+
+
 def _fork(log: Path, body: Callable[[], int]) -> int:
     """Run ``body`` in a forked child, in a process group of its own, its output to
     ``log``; the child's exit code is what ``body`` returns (3 when it raises). The pid."""
@@ -545,6 +569,9 @@ def _fork(log: Path, body: Callable[[], int]) -> int:
         try:
             os.setpgid(0, 0)
             _to_log(str(log))
+            repaired = _repair_thread_pools()
+            if repaired:
+                os.write(2, f"mutants_fork: thread pools reset in the fork: {repaired}\n".encode())
             code = body()
         except BaseException:
             traceback.print_exc()
