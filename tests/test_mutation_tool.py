@@ -5,7 +5,6 @@ over a small package made here. Nothing here runs cargo-mutants or mutates nimsc
 
 from __future__ import annotations
 
-import datetime as dt
 import importlib.util
 import json
 import os
@@ -172,11 +171,11 @@ def test_cargo_mutants_outcomes_become_the_same_table(mutants):
     assert results[1].mutant.mutation == "replace > with >="
     assert results[1].mutant.line == 19 and results[1].seconds == 3.5
 
-    report = mutants.render(
-        results, "tools/mutants.sh --module echo", dt.datetime(2026, 1, 1, tzinfo=dt.timezone.utc),
-        90.0, ["echo"], ["echo", "grid"], None, "",
-    )  # fmt: skip
-    assert "**partial run**" in report and "not run: grid" in report
+    run = _run_record("tools/mutants.sh --module echo", "2026-01-01 00:00 UTC")
+    halves = [("echo", "rust"), ("grid", "python")]
+    report = mutants.render(mutants.sections_of(results, halves[:1], run), halves)
+    assert "**partial**: not run: grid (python)" in report
+    assert "* command: `tools/mutants.sh --module echo`" in report and "* commit: abc" in report
     row = "| echo | rust | `rust/src/echo/cluster.rs` | 4 | 1 | 1 | 1 | 0 | 1 | 0 | 50.0 % |"
     assert row in report
     assert "`rust/src/echo/cluster.rs:19` replace > with >=" in report
@@ -190,6 +189,59 @@ def test_cargo_mutants_outcomes_become_the_same_table(mutants):
     twice["outcomes"][1]["scenario"]["Mutant"]["span"]["start"]["column"] = 22
     got = mutants.parse_cargo_mutants(twice, "echo", [])
     assert [r.mutant.occurrence for r in got] == [2, 1]  # ranked by column, not by order
+
+
+def _run_record(command, date, **extra):
+    return {"command": command, "commit": "abc", "date": date, "seconds": 60.0, "notes": "",
+            "narrowed": "", **extra}  # fmt: skip
+
+
+def _result(mutants, module, tool, file, line, outcome):
+    m = mutants.Mutant(file, line, f"x = {line}", "`<` -> `<=`")
+    return mutants.Result(module, tool, m, outcome)
+
+
+def test_merge_keeps_the_module_halves_a_run_did_not_run_each_with_its_own_run(mutants, tmp_path):
+    halves = {("echo", "rust"): ["e.rs"], ("grid", "python"): ["g.py"], ("grid", "rust"): ["g.rs"]}
+    first = [
+        _result(mutants, "echo", "rust", "e.rs", 1, "killed"),
+        _result(mutants, "grid", "python", "g.py", 2, "survived"),
+        _result(mutants, "grid", "rust", "g.rs", 3, "killed"),
+    ]
+    run1 = _run_record("tools/mutants.sh", "2026-01-01 00:00 UTC")
+    saved = tmp_path / "mutation.json"
+    saved.write_text(json.dumps({"sections": mutants.sections_of(first, list(halves), run1)}))
+    report1 = mutants.render(json.loads(saved.read_text())["sections"], halves)
+    assert "* full: every module" in report1 and "`g.py:2` `<` -> `<=`: `x = 2`" in report1
+
+    # The grid's Python half again, its survivor now killed: echo and grid's Rust half stay.
+    run2 = _run_record("tools/mutants.sh --module grid --python-only", "2026-01-02 00:00 UTC")
+    again = [_result(mutants, "grid", "python", "g.py", 2, "killed")]
+    sections = mutants.merged(saved, mutants.sections_of(again, [("grid", "python")], run2), halves)
+    assert list(sections) == ["echo/rust", "grid/python", "grid/rust"]
+    assert sections["grid/python"]["run"] == run2 and sections["echo/rust"]["run"] == run1
+    report = mutants.render(sections, halves)
+    assert "* 2 runs, merged by `--merge`" in report and "* full: every module" in report
+    assert "| 2 | `tools/mutants.sh --module grid --python-only` | abc |" in report
+    assert "| **grid** | | **all** | **2** | **2** | **0** |" in report
+    assert "`g.py:2`" not in report
+
+    # A saved half whose files are no longer the map's is dropped, so reported as not run.
+    moved = {**halves, ("echo", "rust"): ["e.rs", "e2.rs"]}
+    sections = mutants.merged(saved, {}, moved)
+    assert "echo/rust" not in sections
+    assert "**partial**: not run: echo (rust)" in mutants.render(sections, moved)
+    # A narrowed run says so, and so does a budget that left mutants unrun.
+    run3 = _run_record("tools/mutants.sh --since HEAD~1", "2026-01-03 00:00 UTC",
+                       narrowed="only lines changed since `HEAD~1`")  # fmt: skip
+    unrun = [_result(mutants, "grid", "python", "g.py", 2, "not run")]
+    one = mutants.sections_of(unrun, [("grid", "python")], run3)
+    text = mutants.render(one, [("grid", "python")])
+    assert "narrowed to some lines or files (only lines changed since `HEAD~1`)" in text
+    assert "1 mutants not run (--budget)" in text
+    saved.write_text("not json")
+    with pytest.raises(SystemExit, match="not a report's sections file"):
+        mutants.merged(saved, {}, halves)
 
 
 def test_a_file_left_mutated_by_a_killed_run_is_restored(mutants, tmp_path, monkeypatch):

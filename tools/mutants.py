@@ -743,37 +743,122 @@ def _score(c: dict[str, int]) -> str:
     return "n/a" if denom == 0 else f"{100.0 * c[KILLED] / denom:.1f} %"
 
 
-def render(
-    results: list[Result],
-    command: str,
-    started: dt.datetime,
-    seconds: float,
-    modules_run: list[str],
-    all_modules: list[str],
-    since: str | None,
-    scope_note: str,
-) -> str:
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def git_commit() -> str:
+    """The commit the tree is at, with ``+changes`` when tracked files differ from it."""
+
+    def git(*a: str) -> str:
+        out = subprocess.run(["git", *a], cwd=ROOT, capture_output=True, text=True)
+        return out.stdout.strip() if out.returncode == 0 else ""
+
+    head = git("rev-parse", "--short=12", "HEAD") or "unknown"
+    return head + (" +changes" if git("status", "--porcelain", "--untracked-files=no") else "")
+
+
+def sections_of(results: list[Result], halves: list[tuple[str, str]], run: dict) -> dict:
+    """What the report shows of each (module, tool) half of a run, keyed ``module/tool``:
+    the run that made it (command, commit, date, run time, notes), the counts per file,
+    the survivors and timeouts, and the equivalents. The job saves these beside the report
+    (``<out>.json``) so that ``--merge`` can put a module run later into the same table."""
+    out: dict[str, dict] = {}
+    for module, tool in halves:
+        rs = [r for r in results if r.module == module and r.tool == tool]
+        files: dict[str, list[Result]] = {}
+        for r in rs:
+            files.setdefault(r.mutant.file, []).append(r)
+        out[f"{module}/{tool}"] = {
+            "module": module,
+            "tool": tool,
+            "run": run,
+            "files": {f: _counts(v) for f, v in sorted(files.items())},
+            "survivors": [
+                {
+                    "file": r.mutant.file,
+                    "line": r.mutant.line,
+                    "label": r.mutant.label,
+                    "outcome": r.outcome,
+                    "source_line": r.mutant.source_line,
+                }
+                for r in sorted(rs, key=lambda r: (r.mutant.file, r.mutant.line))
+                if r.outcome in (SURVIVED, TIMEOUT)
+            ],
+            "equivalents": [
+                {"file": r.mutant.file, "line": r.mutant.line, "label": r.mutant.label}
+                for r in rs
+                if r.outcome == EQUIVALENT
+            ],
+        }
+    return out
+
+
+def _sum(counts: Iterable[dict[str, int]]) -> dict[str, int]:
+    total = dict.fromkeys(OUTCOMES, 0)
+    for c in counts:
+        for k in OUTCOMES:
+            total[k] += c.get(k, 0)
+    return total
+
+
+def render(sections: dict[str, dict], halves: Iterable[tuple[str, str]]) -> str:
+    """The report: ``sections`` (from :func:`sections_of`, of one run or merged from
+    several) against ``halves``, every (module, tool) half the map has."""
     out = ["# Mutation testing: the last run", ""]
     out.append(
         "Written by `tools/mutants.sh` (do not edit by hand: rerun it). How to run it and "
         "how to mark a mutant equivalent: [testing.md](testing.md#mutation-job)."
     )
     out.append("")
-    out.append(f"* command: `{command}`")
-    out.append(f"* date: {started.strftime('%Y-%m-%d %H:%M UTC')}")
-    out.append(f"* run time: {seconds / 60:.1f} min ({seconds:.0f} s)")
-    partial = modules_run != all_modules or since is not None or scope_note
-    if partial:
-        skipped = [m for m in all_modules if m not in modules_run]
-        out.append(
-            "* **partial run**: modules run: "
-            + (", ".join(modules_run) or "none")
-            + (f"; not run: {', '.join(skipped)}" if skipped else "")
-            + (f"; only lines changed since `{since}`" if since else "")
-            + (f"; {scope_note}" if scope_note else "")
-        )
+    runs: list[dict] = []
+    for sec in sections.values():
+        if sec["run"] not in runs:
+            runs.append(sec["run"])
+    runs.sort(key=lambda r: r["date"])
+    halves = list(halves)
+    missing = [f"{m} ({t})" for m, t in halves if f"{m}/{t}" not in sections]
+    narrowed = [r for r in runs if r.get("narrowed")]
+    not_run = sum(c[NOT_RUN] for sec in sections.values() for c in sec["files"].values())
+    if len(runs) == 1:
+        run = runs[0]
+        out.append(f"* command: `{run['command']}`")
+        out.append(f"* commit: {run['commit']}")
+        out.append(f"* date: {run['date']}")
+        out.append(f"* run time: {run['seconds'] / 60:.1f} min ({run['seconds']:.0f} s)")
+        if run.get("notes"):
+            out.append(f"* notes: {run['notes']}")
+    elif runs:
+        out.append(f"* {len(runs)} runs, merged by `--merge` (each module half from its last run):")
+        out.append("")
+        out.append("| run | command | commit | date | run time | module halves | notes |")
+        out.append("|---:|---|---|---|---:|---|---|")
+        for i, run in enumerate(runs, 1):
+            mine = [f"{s['module']} ({s['tool']})" for s in sections.values() if s["run"] == run]
+            out.append(
+                f"| {i} | `{run['command']}` | {run['commit']} | {run['date']} | "
+                f"{run['seconds'] / 60:.1f} min | {', '.join(mine)} | {run.get('notes', '')} |"
+            )
+        out.append("")
+        total = sum(r["seconds"] for r in runs)
+        out.append(f"* run time, all runs: {total / 60:.1f} min ({total:.0f} s)")
+    if missing or narrowed or not_run:
+        why = []
+        if missing:
+            why.append("not run: " + ", ".join(missing))
+        if narrowed:
+            why.append(
+                "narrowed to some lines or files ("
+                + ", ".join(r["narrowed"] for r in narrowed)
+                + ")"
+            )
+        if not_run:
+            why.append(f"{not_run} mutants not run (--budget)")
+        out.append("* **partial**: " + "; ".join(why))
     else:
-        out.append("* full run: every module of `tools/mutation_scope.toml`")
+        out.append("* full: every module of `tools/mutation_scope.toml`, Python and Rust")
     out.append("")
     out.append("score = killed / (killed + survived); a timeout counts as neither.")
     out.append("")
@@ -782,20 +867,23 @@ def render(
         "| unviable | not run | score |"
     )
     out.append("|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for module in modules_run:
-        mres = [r for r in results if r.module == module]
-        groups: dict[tuple[str, str], list[Result]] = {}
-        for r in mres:
-            groups.setdefault((r.tool, r.mutant.file), []).append(r)
-        for (tool, file), rs in sorted(groups.items()):
-            c = _counts(rs)
-            out.append(
-                f"| {module} | {tool} | `{file}` | {len(rs)} | {c[KILLED]} | {c[SURVIVED]} | "
-                f"{c[TIMEOUT]} | {c[EQUIVALENT]} | {c[UNVIABLE]} | {c[NOT_RUN]} | {_score(c)} |"
-            )
-        c = _counts(mres)
+    modules = list(dict.fromkeys(m for m, _ in halves))
+    mine = {m: [sections[f"{m}/{t}"] for mm, t in halves if mm == m and f"{m}/{t}" in sections]
+            for m in modules}  # fmt: skip
+    for module in modules:
+        if not mine[module]:
+            continue
+        for sec in mine[module]:
+            for file, c in sec["files"].items():
+                n = sum(c.values())
+                out.append(
+                    f"| {module} | {sec['tool']} | `{file}` | {n} | {c[KILLED]} | "
+                    f"{c[SURVIVED]} | {c[TIMEOUT]} | {c[EQUIVALENT]} | {c[UNVIABLE]} | "
+                    f"{c[NOT_RUN]} | {_score(c)} |"
+                )
+        c = _sum(c for sec in mine[module] for c in sec["files"].values())
         out.append(
-            f"| **{module}** | | **all** | **{len(mres)}** | **{c[KILLED]}** | "
+            f"| **{module}** | | **all** | **{sum(c.values())}** | **{c[KILLED]}** | "
             f"**{c[SURVIVED]}** | **{c[TIMEOUT]}** | **{c[EQUIVALENT]}** | "
             f"**{c[UNVIABLE]}** | **{c[NOT_RUN]}** | **{_score(c)}** |"
         )
@@ -807,27 +895,56 @@ def render(
         "change does not change what the code does, add it to "
         "`tools/mutation_equivalents.toml` with the reason."
     )
-    for module in modules_run:
-        surv = [r for r in results if r.module == module and r.outcome in (SURVIVED, TIMEOUT)]
+    for module in modules:
+        if not mine[module]:
+            continue
+        surv = sorted(
+            (s for sec in mine[module] for s in sec["survivors"]),
+            key=lambda s: (s["file"], s["line"]),
+        )
         out.append("")
         out.append(f"### {module}")
         out.append("")
         if not surv:
             out.append("None.")
             continue
-        for r in sorted(surv, key=lambda r: (r.mutant.file, r.mutant.line)):
-            tag = "" if r.outcome == SURVIVED else " (timeout)"
-            line = r.mutant.source_line.replace("`", "'")
-            out.append(f"* `{r.mutant.file}:{r.mutant.line}` {r.mutant.label}{tag}: `{line}`")
-    eq = [r for r in results if r.outcome == EQUIVALENT]
+        for s in surv:
+            tag = "" if s["outcome"] == SURVIVED else " (timeout)"
+            line = s["source_line"].replace("`", "'")
+            out.append(f"* `{s['file']}:{s['line']}` {s['label']}{tag}: `{line}`")
+    eq = [e for m in modules for sec in mine[m] for e in sec["equivalents"]]
     if eq:
         out.append("")
         out.append("## Equivalent (reviewed, `tools/mutation_equivalents.toml`)")
         out.append("")
-        for r in eq:
-            out.append(f"* `{r.mutant.file}:{r.mutant.line}` {r.mutant.label}")
+        for e in eq:
+            out.append(f"* `{e['file']}:{e['line']}` {e['label']}")
     out.append("")
     return "\n".join(out)
+
+
+def halves_of(scope: dict[str, dict]) -> dict[tuple[str, str], list[str]]:
+    """Every (module, tool) half of the map, with its files."""
+    return {
+        (m, tool): cfg[tool] for m, cfg in scope.items() for tool in ("python", "rust")
+        if cfg.get(tool)
+    }  # fmt: skip
+
+
+def merged(old_path: Path, new: dict[str, dict], halves: dict[tuple[str, str], list[str]]) -> dict:
+    """``new`` over the sections saved at ``old_path`` (a module half run now replaces the
+    saved one; the rest stay, each with its own run). A saved half the map no longer has,
+    or whose files are no longer the map's, is dropped (reported as not run)."""
+    try:
+        old = json.loads(old_path.read_text(encoding="utf-8"))["sections"]
+    except FileNotFoundError:
+        return dict(new)
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise SystemExit(f"--merge: {old_path} is not a report's sections file ({exc})") from exc
+    files = {f"{m}/{t}": sorted(fs) for (m, t), fs in halves.items()}
+    out = {k: v for k, v in old.items() if k in files and sorted(v["files"]) == files[k]}
+    out.update(new)
+    return {k: out[k] for k in (f"{m}/{t}" for m, t in halves) if k in out}
 
 
 # --------------------------------------------------------------------------- main
@@ -895,6 +1012,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         "--rust-in-place", action="store_true",
         help="cargo mutants --in-place: mutate and build in this tree (CI's clean clone)",
     )  # fmt: skip
+    p.add_argument(
+        "--merge", action="store_true",
+        help="keep the modules of the last report (its .json beside it) that this run does "
+        "not run, each with its own command, commit and run time",
+    )  # fmt: skip
     p.add_argument("--list", action="store_true", help="list the Python mutants, run nothing")
     p.add_argument(
         "--fail-on-survivor", action="store_true",
@@ -933,7 +1055,10 @@ def main(argv: list[str] | None = None) -> int:
                     say(f"{m}\t{rel}:{mut.line}\t{mut.label}\t{mut.source_line}")
         return 0
 
+    if args.merge and (args.since or only_files):
+        raise SystemExit("--merge takes whole modules: not with --since or --file")
     _lock = take_lock()  # held until the process ends
+    commit = git_commit()  # before any file is mutated
     for rel in restore_from_journal():
         say(f"restored {rel}, which an earlier run left mutated")
     started = dt.datetime.now(dt.timezone.utc)
@@ -1013,8 +1138,6 @@ def main(argv: list[str] | None = None) -> int:
             f"{o.get('cargo_mutants_version', '?')}, {o.get('start_time', '?')[:19]} to "
             f"{(o.get('end_time') or 'not finished')[:19]} UTC), not included in the run time"
         )
-    if only_files:
-        notes.append("only " + ", ".join(f"`{f}`" for f in sorted(only_files)))
     # The report names its command with paths as the repository sees them: an --out outside
     # the tree (a scratch file) is the machine's, not part of how the run was made.
     shown = list(argv if argv is not None else sys.argv[1:])
@@ -1024,13 +1147,33 @@ def main(argv: list[str] | None = None) -> int:
         elif a.startswith("--out=") and not _in_tree(a[6:]):
             shown[i] = "--out=" + Path(a[6:]).name
     command = "tools/mutants.sh " + shlex.join(shown)
-    report = render(
-        results, command.strip(), started, seconds, modules, all_modules, args.since,
-        "; ".join(notes),
-    )  # fmt: skip
+    narrowed = []
+    if args.since:
+        narrowed.append(f"only lines changed since `{args.since}`")
+    if only_files:
+        narrowed.append("only " + ", ".join(f"`{f}`" for f in sorted(only_files)))
+    run = {
+        "command": command.strip(),
+        "commit": commit,
+        "date": started.strftime("%Y-%m-%d %H:%M UTC"),
+        "seconds": round(seconds, 1),
+        "notes": "; ".join(notes),
+        "narrowed": "; ".join(narrowed),
+    }
+    halves = halves_of(scope)
+    ran = [
+        (m, t) for (m, t) in halves
+        if m in modules and not (t == "rust" and args.python_only)
+        and not (t == "python" and args.rust_only)
+    ]  # fmt: skip
     out = ROOT / args.out
+    saved = out.with_suffix(".json")
+    sections = sections_of(results, ran, run)
+    if args.merge:
+        sections = merged(saved, sections, halves)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(report, encoding="utf-8")
+    _write_atomic(saved, json.dumps({"sections": sections}, indent=1) + "\n")
+    _write_atomic(out, render(sections, halves))
     c = _counts(results)
     say(
         f"{len(results)} mutants: {c[KILLED]} killed, {c[SURVIVED]} survived, "
