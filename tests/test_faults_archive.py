@@ -27,7 +27,15 @@ from nimscore.io import write_852
 zarr = pytest.importorskip("zarr")
 distributed = pytest.importorskip("distributed")
 
-ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+
+def child_env() -> dict[str, str]:
+    """This environment, now, with this interpreter's ``sys.path`` after its PYTHONPATH: a
+    child run from ``/`` or as another user imports the same packages (read at each call,
+    so that what the environment holds when a test runs reaches its children)."""
+    path = [p for p in (os.environ.get("PYTHONPATH", ""), *sys.path) if p]
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(path)}
+
+
 #: Longest a run of a handful of small files may take here (a LocalCluster included).
 RUN_TIMEOUT_S = 90.0
 
@@ -54,7 +62,7 @@ def archive(
     try:
         return subprocess.run(
             [*cmd, "--no-progress"], capture_output=True, encoding="utf-8",
-            errors="backslashreplace", env=ENV, timeout=timeout, cwd="/",
+            errors="backslashreplace", env=child_env(), timeout=timeout, cwd="/",
         )  # fmt: skip
     except subprocess.TimeoutExpired as exc:
         pytest.fail(f"nimscore archive did not end within {timeout:g} s: {exc.stderr!r}")
@@ -191,7 +199,7 @@ INTRUDER = textwrap.dedent(
 
 def intruder_python(home: Path) -> list[str]:
     """An interpreter uid 65534 can run, with this one's packages (distributed)."""
-    env = {**ENV, "HOME": str(home)}  # ENV's PYTHONPATH holds this one's site-packages
+    env = {**child_env(), "HOME": str(home)}  # its PYTHONPATH holds this one's site-packages
     for python in (sys.executable, "/usr/bin/python3", "/usr/local/bin/python3"):
         try:
             ok = subprocess.run(
@@ -231,7 +239,7 @@ def test_the_local_cluster_refuses_another_user_and_serves_no_dashboard(
     python = intruder_python(home)
     run = subprocess.run(
         [*python, "-c", INTRUDER, client.scheduler.address], capture_output=True, text=True,
-        env={**ENV, "HOME": str(home), "DASK_TEMPORARY_DIRECTORY": str(home)},
+        env={**child_env(), "HOME": str(home), "DASK_TEMPORARY_DIRECTORY": str(home)},
         cwd=home, user=65534, timeout=60,
     )  # fmt: skip
     assert run.returncode == 0, run.stderr
@@ -348,8 +356,12 @@ def test_out_of_memory_and_a_dead_worker_are_task_errors(private_cluster) -> Non
     futures = [
         client.submit(bytearray, 1 << 62, pure=False),  # a real MemoryError on the worker
         client.submit(list, "ab", pure=False),  # a task that returns a list: no error
-        client.submit(os._exit, 1, pure=False),  # the worker dies (each time it is retried)
     ]
+    # Only once those two are done: a task queued on the worker that dies is lost with it
+    # (under load the list was, now and then: KilledWorker for it too).
+    for _ in as_completed(futures, loop=client.loop):
+        pass
+    futures.append(client.submit(os._exit, 1, pure=False))  # the worker dies, each retry
     errors = {}
     finished = as_completed(futures, with_results=True, raise_errors=False, loop=client.loop)
     for future, result in finished:

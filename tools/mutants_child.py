@@ -160,10 +160,13 @@ def start(environ: Mapping[str, str] | None = None) -> bool:
     index = {f: i for i, f in enumerate(files)}
     index.update({os.path.realpath(f): i for i, f in enumerate(files)})
     known: dict[str, int | None] = {}  # co_filename -> file index, or None: not a job file
-    fd = os.open(
-        os.path.join(folder, f"{os.getpid()}.lines"), os.O_WRONLY | os.O_CREAT | os.O_APPEND,
-        0o600,
-    )  # fmt: skip
+    try:
+        fd = os.open(
+            os.path.join(folder, f"{os.getpid()}.lines"), os.O_WRONLY | os.O_CREAT | os.O_APPEND,
+            0o600,
+        )  # fmt: skip
+    except OSError:  # another user's child (``user=``): no file, so the parent counts it untraced
+        return False
     os.write(fd, f"owner {env.get(OWNER, '')}\n".encode())
     seen: set[int] = set()
 
