@@ -924,6 +924,27 @@ def test_profiler_measures_again_from_the_surface_when_the_bed_is_too_close_belo
     assert edge.down_m == 0.4 and edge.method == "up+down" and prof.pings_at[2].earlier_down == ()
 
 
+def test_profiler_from_the_surface_sets_the_range_for_the_transducers_offset(tmp_path, caplog):
+    """Rule (measure): measuring again from the surface, the down pings' setting holds the
+    expected depth plus the mount's z offset (the transducer oz above the payload's
+    reference sees the bed oz farther). Expected 4 m, payload at 2 m: with the transducer
+    0.6 m above (at 1.4 m) a 1.5 m bed is 0.1 m below it, too close: from the surface
+    choose_setting(4.6) is 10 m (with 4 - 0.6, 5 m). With it 1 m below (at 3 m) a 2.2 m
+    bed is above it, no bed below: choose_setting(3.0) is 5 m (with 4 + 1, 10 m). The
+    platform does not move while it pings: no warning of it."""
+    got = {}
+    for oz, bed in ((0.6, 1.5), (-1.0, 2.2)):
+        with _ScriptedHead(tmp_path / str(oz), lambda x, b=bed: b, oz=oz) as head:
+            prof = head.profiler(mount=Mount(offset_m=(0.0, 0.0, oz)))
+            with caplog.at_level("INFO", logger="nimscore.survey.depth"):
+                s = prof.measure(1.0, 4.0)
+            got[oz] = head.settings_of("down")
+        assert "measuring from the surface" in caplog.text, oz
+        assert len(prof.pings_at[0].earlier_down) == 1 and s.depth_m == pytest.approx(bed, abs=0.05)
+    assert got[0.6][-3:] == [10] * 3 and got[-1.0][-3:] == [5] * 3
+    assert "platform moved" not in caplog.text
+
+
 def test_profiler_range_settings_follow_the_expected_ranges_from_the_transducer(tmp_path):
     """Rule: the down pings' setting holds the expected range below the transducer
     (expected - payload z + the mount's z offset, the transducer above the payload's

@@ -81,7 +81,7 @@ class LoggedPing:
     echo: np.ndarray
     head_id: int
     sound_velocity_m_s: float | None  # None: the shot's header recorded no sound speed
-    start_gain_db: int = 0  # the shot's start gain (dB)
+    start_gain_db: int  # the shot's start gain (dB)
 
 
 def utc_iso(t: dt.datetime) -> str:
