@@ -741,6 +741,27 @@ def test_rows_and_records_may_differ_by_one_not_two(tmp_path: Any, rows: int, ok
             read_rawlog(folder)
 
 
+def test_every_ping_is_on_disk_in_both_files_before_the_next(
+    tmp_path: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Rule (RawLog): each ping's raw.852 record and its pings.csv row are each fsynced
+    before add() returns (a power loss loses at most the ping being logged): 3 pings, 3
+    fsyncs of each file (the real os.fsync, counted)."""
+    fsyncs: list[str] = []
+    real = os.fsync
+
+    def fsync(fd: int) -> None:
+        fsyncs.append(os.path.basename(os.readlink(f"/proc/self/fd/{fd}")))
+        real(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    rawlog_folder(tmp_path, 3)
+    monkeypatch.undo()
+    per_ping = [f for f in fsyncs if f in ("raw.852", "pings.csv")]
+    # after the files' creation (their first fsyncs), one of each per ping, record first
+    assert per_ping[-6:] == ["raw.852", "pings.csv"] * 3, fsyncs
+
+
 # -- the survey's depth: pointing, the up range's rules, the sediment setting -----------
 
 
