@@ -22,6 +22,7 @@ import pytest
 
 from nimscore.archive.store import PING_CHUNK, PING_COLUMNS, failures_csv_path
 from nimscore.devices.sonar852 import encode_reply
+from nimscore.errors import InputError
 from nimscore.io import write_852
 
 zarr = pytest.importorskip("zarr")
@@ -311,6 +312,45 @@ def test_a_scheduler_that_does_not_exist_fails_fast_with_one_line(tmp_path: Path
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and "nimscore" in lines[0] and "scheduler bogus" in lines[0], lines
     assert took < 15.0, f"took {took:.1f} s"
+
+
+def test_a_listener_that_never_answers_is_given_up_after_the_connect_timeout() -> None:
+    """A port that accepts the TCP connection but never speaks (an HTTP port such as the
+    dashboard's 8787 given as the scheduler): the probe gives up after CONNECT_TIMEOUT_S
+    (5 s) with a ClusterError naming it. distributed's own connect timeout covers only
+    the TCP connect, and its handshake read waited forever."""
+    from nimscore.archive.cluster import CONNECT_TIMEOUT_S, ClusterError, probe_scheduler
+
+    assert CONNECT_TIMEOUT_S == 5.0  # the documented wait (docs/archive.md)
+    with socket.socket() as silent:
+        silent.bind(("127.0.0.1", 0))
+        silent.listen(1)
+        address = f"tcp://127.0.0.1:{silent.getsockname()[1]}"
+        t0 = time.monotonic()
+        with pytest.raises(ClusterError, match=r"cannot connect within 5 s \(TimeoutError"):
+            probe_scheduler(address)
+    assert time.monotonic() - t0 >= CONNECT_TIMEOUT_S - 0.1  # it did wait that long
+
+
+def test_a_security_file_with_a_plain_tcp_address_is_a_usage_error(tmp_path: Path) -> None:
+    """A security file asks for encryption (require_encryption): a tcp:// scheduler then
+    is an InputError naming --security, not distributed's bare RuntimeError."""
+    from distributed import Security
+
+    from nimscore.archive.cluster import load_security, probe_scheduler
+
+    temporary = Security.temporary()
+    (tmp_path / "ca.pem").write_text(temporary.tls_ca_file)
+    (tmp_path / "cert.pem").write_text(temporary.tls_client_cert)
+    (tmp_path / "key.pem").write_text(temporary.tls_client_key)
+    (tmp_path / "security.yaml").write_text(
+        "distributed:\n  comm:\n    tls:\n      ca-file: ca.pem\n"
+        "      client:\n        cert: cert.pem\n        key: key.pem\n"
+    )
+    security = load_security(tmp_path / "security.yaml")
+    assert security.require_encryption
+    with pytest.raises(InputError, match=r"--security.*needs a tls:// address"):
+        probe_scheduler("tcp://127.0.0.1:9", security)
 
 
 def test_the_summary_counts_the_pings_of_duplicates_once(tmp_path: Path) -> None:

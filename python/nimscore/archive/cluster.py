@@ -131,8 +131,12 @@ def probe_scheduler(address: str, security: Any = None) -> None:
     Raises
     ------
     ClusterError
-        If `address` is not an address, nothing there answers in time, or it
-        refuses this process's TLS (or its lack of it).
+        If `address` is not an address, nothing there answers in time (a listener
+        that never speaks included), or it refuses this process's TLS (or its lack
+        of it).
+    InputError
+        A ``tls://`` address without `security`, or `security` (which requires
+        encryption) with an address that is not ``tls://``.
     """
     import asyncio
 
@@ -146,6 +150,11 @@ def probe_scheduler(address: str, security: Any = None) -> None:
         raise ClusterError(f"scheduler {address}: not a scheduler address ({exc})") from exc
     if security is None and address.startswith("tls://"):
         raise InputError("--security", f"scheduler {address} speaks TLS: give its security file")
+    if getattr(security, "require_encryption", False) and not address.startswith("tls://"):
+        # distributed itself refuses such a connection with a bare RuntimeError
+        raise InputError(
+            "--security", f"scheduler {address}: a security file needs a tls:// address"
+        )
     args = (security or Security()).get_connection_args("client")
 
     async def probe() -> None:
@@ -153,7 +162,9 @@ def probe_scheduler(address: str, security: Any = None) -> None:
         await comm.close()
 
     try:
-        asyncio.run(probe())
+        # connect's timeout covers the TCP connect, not the handshake read after it: a
+        # listener that never speaks (an HTTP port, the dashboard's 8787) would hang it
+        asyncio.run(asyncio.wait_for(probe(), CONNECT_TIMEOUT_S))
     except (OSError, ValueError, TypeError) as exc:  # refused, timed out, TLS refused
         raise ClusterError(_cannot(address, exc)) from exc
 
