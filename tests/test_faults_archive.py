@@ -278,6 +278,17 @@ def test_a_tls_scheduler_is_reached_with_a_security_file(private_cluster, tmp_pa
     refused = archive(tmp_path / "a.852", "--out", tmp_path / "t.zarr", "--scheduler", address)
     assert refused.returncode == 2 and "--security" in refused.stderr, refused.stderr
     no_traceback(refused)
+    # In Python: a client of its own, never made dask's default (a user's own client stays it)
+    from distributed.client import _get_global_client
+
+    from nimscore.archive.cluster import connect_scheduler, load_security
+
+    own = connect_scheduler(address, load_security(tmp_path / "security.yaml"))
+    try:
+        assert own.submit(sum, [1, 2]).result(timeout=30) == 3
+        assert _get_global_client() is not own
+    finally:
+        own.close()
 
 
 def _http_status(port: int, path: str) -> int:
