@@ -482,6 +482,25 @@ def test_per_shot_header_parse_reads_every_field_bit_by_bit(tmp_path: Path) -> N
             assert r.echo.shape == (252,) and not r.echo.any()
 
 
+def test_per_shot_parse_of_the_hanse_frequency_code_and_the_field_ends(tmp_path: Path) -> None:
+    """Rule (layout852): byte 87 = 135 (the 850 kHz switch-command code, which HANSE's own
+    recorder copies there) reads as 850 kHz, per shot and vectorised alike; the
+    hundredths field is bytes 29-32 only: a field filled without a NUL (".255") ends at
+    byte 32, whatever byte 33 holds ('9' here); check_shot_prefix reads bytes 0-7 of
+    whatever it is given, a whole shot included."""
+    from nimscore.io.layout852 import check_shot_prefix, parse_shot
+
+    shot = bytearray(_hand_shot(0x00, 70, b"\xb9\xd0", 135))
+    shot[29:33] = b".255"
+    shot[33] = ord("9")
+    shot = bytes(shot)
+    path = _write(tmp_path, "hanse-code.852", shot)
+    for record in (parse_shot(shot), next(iter(iter_852(path))), read_852(path).records[0]):
+        assert record.frequency_khz == 850
+        assert record.timestamp == dt.datetime(2026, 12, 24, 17, 15, 49, 255000)
+    assert check_shot_prefix(shot) == len(shot) == 384
+
+
 # --- the date/time strings of bytes 8-32: which rows the vectorised parser takes -------------
 
 
@@ -535,6 +554,9 @@ NON_CANONICAL_STAMPS = [
     ((b"01-JAN-2024X", b"12:00:00", b".00"), None),  # no NUL ending a field
     ((b"01-JAN-2024", b"12:00:00X", b".00"), None),
     ((b"01-JAN-2024", b"12:00:00", b".00X"), None),
+    # int() would take these (a sign, an underscore): only digits are read
+    ((b"01-JAN-2024", b"+1:00:00", b".00"), None),
+    ((b"01-JAN-2_24", b"12:00:00", b".00"), None),
     # not canonical, but the scalar parser reads them (the reader asks it for such rows)
     ((b"01-JAN-2024", b"12:00:00", b".5"), _T(2024, 1, 1, 12, 0, 0, 500000)),
     ((b"01-JAN-2024", b"12:00:00", b".255"), _T(2024, 1, 1, 12, 0, 0, 255000)),
