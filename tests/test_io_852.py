@@ -501,6 +501,19 @@ def test_per_shot_parse_of_the_hanse_frequency_code_and_the_field_ends(tmp_path:
     assert check_shot_prefix(shot) == len(shot) == 384
 
 
+def test_per_shot_parse_of_a_bad_date_raises_unless_not_strict() -> None:
+    """Rule (parse_shot): strict by default: a shot whose date names no day (31-SEP)
+    raises FormatError; strict=False decodes it with timestamp None."""
+    from nimscore.io.layout852 import parse_shot
+
+    shot = bytearray(_hand_shot(0x00, 70, b"\xb9\xd0", 0))
+    shot[8:20] = b"31-SEP-2026\0"
+    with pytest.raises(FormatError, match="31-SEP-2026"):
+        parse_shot(bytes(shot))
+    record = parse_shot(bytes(shot), strict=False)
+    assert record.timestamp is None and record.frequency_khz == 675
+
+
 # --- the date/time strings of bytes 8-32: which rows the vectorised parser takes -------------
 
 
