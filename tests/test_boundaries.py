@@ -762,6 +762,26 @@ def test_every_ping_is_on_disk_in_both_files_before_the_next(
     assert per_ping[-6:] == ["raw.852", "pings.csv"] * 3, fsyncs
 
 
+def test_truncate_rawlog_never_cuts_past_the_last_whole_record(tmp_path: Any) -> None:
+    """Rule (truncate_rawlog): keep is capped at the whole records raw.852 holds. 3 pings
+    of 640 bytes and 100 bytes of a torn fourth; keep 5 keeps the 3 (1920 bytes) and puts
+    the torn bytes aside in raw.852.cut-1. (Before, raw.852 was cut "back" to 5 x 640
+    bytes: grown with zeros, which the next read refused as a bad magic.)"""
+    from nimscore.survey.rawlog import RAW_NAME, read_rawlog, truncate_rawlog
+
+    folder = rawlog_folder(tmp_path, 3)
+    raw = folder / RAW_NAME
+    whole = raw.read_bytes()
+    assert len(whole) == 3 * 640
+    with open(raw, "ab") as f:
+        f.write(whole[:100])
+    kept = truncate_rawlog(folder, 5)
+    assert raw.read_bytes() == whole
+    assert [p.name for p in kept] == ["raw.852.cut-1", "pings.csv.cut-1"]
+    assert kept[0].read_bytes() == whole[:100]
+    assert [p.index for p in read_rawlog(folder)] == [0, 1, 2]
+
+
 # -- the survey's depth: pointing, the up range's rules, the sediment setting -----------
 
 

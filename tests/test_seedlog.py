@@ -434,6 +434,9 @@ def test_random_round_trip_and_cut(
             "range_m is '" + "1" * 20 + "', expected",
         ),
         (GOOD_RAW.replace(" 124 1 ", " 124 01x ", 1), "reply byte 11 is '01x', expected 0..255"),
+        # one past the largest byte, with and without leading zeros
+        (GOOD_RAW.replace(" 30 ", " 256 ", 1), "range_m is '256', expected 0..255"),
+        (GOOD_RAW.replace(" 124 1 ", " 124 0256 ", 1), "reply byte 11 is '0256', expected"),
         (GOOD_SPLINE.replace(" 0 1.5", " 2 1.5"), "placeholder 17 is '2', expected 0"),
         (GOOD_SPLINE + " 2.5 x", "spline value 2 is 'x', expected a finite number"),
     ],
@@ -453,6 +456,16 @@ def test_leading_zeros_and_the_largest_byte_are_read(tmp_path: Path) -> None:
     line = GOOD_RAW.replace(" 30 10 70 10 0 ", " 255 0010 000 00000000000000000007 0 ", 1)
     (record,) = read_seed_log(write_lines(tmp_path / "z.txt", [line]))
     assert (record.range_m, record.gain_db, record.train_code, record.pulse_us) == (255, 10, 0, 7)
+
+
+def test_records_are_frozen_slotted_values(tmp_path: Path) -> None:
+    """Rule: a SeedLogRecord is immutable and carries no per-instance dict (many per log)."""
+    import dataclasses
+
+    (record,) = read_seed_log(write_lines(tmp_path / "r.txt", [GOOD_RAW]))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        record.timestamp = "x"  # type: ignore[misc]
+    assert not hasattr(record, "__dict__")
 
 
 def test_a_partial_last_line_is_named_by_number_and_offset(tmp_path: Path) -> None:

@@ -335,7 +335,8 @@ def truncate_rawlog(folder: Path, keep: int) -> list[Path]:
     raw, path = folder / RAW_NAME, folder / PINGS_NAME
     data = raw.read_bytes() if raw.exists() else b""
     size = int.from_bytes(data[4:6], "big") if len(data) >= 6 else 0
-    cut_at = keep * size if keep and size else 0
+    # never past the last whole record: a keep beyond them would grow raw.852 with zeros
+    cut_at = min(keep * size, len(data) // size * size) if keep and size else 0
     lines = path.read_text(encoding="utf-8").split("\n") if path.exists() else []
     if not lines or lines[0] != PINGS_HEADER:  # none, or cut before its header was out
         lines = [PINGS_HEADER]
