@@ -780,6 +780,10 @@ def test_truncate_rawlog_never_cuts_past_the_last_whole_record(tmp_path: Any) ->
     assert [p.name for p in kept] == ["raw.852.cut-1", "pings.csv.cut-1"]
     assert kept[0].read_bytes() == whole[:100]
     assert [p.index for p in read_rawlog(folder)] == [0, 1, 2]
+    # raw.852 torn inside its first prefix (3 bytes: no size to read) under 3 rows
+    raw.write_bytes(whole[:3])
+    kept = truncate_rawlog(folder, 2)
+    assert raw.read_bytes() == b"" and kept[0].read_bytes() == whole[:3]
 
 
 # -- the survey's depth: pointing, the up range's rules, the sediment setting -----------
