@@ -514,6 +514,36 @@ def test_per_shot_parse_of_a_bad_date_raises_unless_not_strict() -> None:
     assert record.timestamp is None and record.frequency_khz == 675
 
 
+def test_a_file_that_shrinks_while_it_is_read_falls_back_from_its_start(
+    tmp_path: Path, hanse_bytes: bytes
+) -> None:
+    """Rule (_read_fast): when the file holds fewer bytes than its size said a moment
+    before (another process cut it while we read), the vectorised read gives up with the
+    stream back at byte 0, for the per-record path to start over. Two real shots; the
+    file is cut to one shot and a half between its size check and its first read."""
+    import io as io_module
+
+    from nimscore.io.layout852 import SHOT_SIZES
+    from nimscore.io.sonar852 import _read_fast
+
+    size = int.from_bytes(hanse_bytes[4:6], "big")
+    assert size in SHOT_SIZES
+    path = _write(tmp_path, "shrinks.852", hanse_bytes[: 2 * size])
+
+    class CutOnFirstRead(io_module.FileIO):
+        cut = False
+
+        def readinto(self, buffer):  # type: ignore[no-untyped-def, override]
+            if not self.cut and self.tell() == 0:
+                self.cut = True
+                os.truncate(path, size + size // 2)  # the real file, through another name
+            return super().readinto(buffer)
+
+    with CutOnFirstRead(path, "rb") as stream:  # cut at its first read, after its fstat
+        assert _read_fast(stream, str(path), False, True) is None
+        assert stream.tell() == 0
+
+
 # --- the date/time strings of bytes 8-32: which rows the vectorised parser takes -------------
 
 

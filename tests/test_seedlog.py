@@ -312,6 +312,16 @@ def test_reopen_truncates_partial_line(tmp_path: Path, caplog: pytest.LogCapture
         assert [r.to_line() for r in records[:-1]] == lines[:kept]
 
 
+def test_reopen_keeps_a_log_of_one_empty_line(tmp_path: Path) -> None:
+    """Rule (_complete_length): a 1-byte log that is a newline is one whole (empty) line:
+    reopened, it is kept, and the next line goes after it."""
+    path = tmp_path / "one.txt"
+    path.write_bytes(b"\n")
+    with SeedLogWriter(path) as log:
+        log.write_spline([1.0], smoothness=1, timestamp="T")
+    assert path.read_bytes().startswith(b"\n2T ") and path.read_bytes().count(b"\n") == 2
+
+
 def test_reopen_after_long_partial_line(tmp_path: Path) -> None:
     path = tmp_path / "long.txt"
     path.write_bytes((GOOD_SPLINE + "\n").encode() + b"2" + b"9" * 200_000)  # > one chunk
@@ -332,10 +342,12 @@ def test_one_write_per_line_and_fsync(tmp_path: Path, monkeypatch: pytest.Monkey
         os, "write", lambda fd, b: writes.append((fd, bytes(b))) or real_write(fd, b)
     )
     monkeypatch.setattr(os, "fsync", lambda fd: fsyncs.append(fd) or real_fsync(fd))
-    for every, expected in [(1, 4), (3, 2), (0, 1)]:
+    # None: the default, documented as every line
+    for every, expected in [(1, 4), (3, 2), (0, 1), (None, 4)]:
         writes.clear()
         fsyncs.clear()
-        log = SeedLogWriter(tmp_path / f"e{every}.txt", fsync_every=every)
+        kw = {} if every is None else {"fsync_every": every}
+        log = SeedLogWriter(tmp_path / f"e{every}.txt", **kw)
         fd = log._file.fileno()
         for _ in range(2):
             log.write_raw(frame(), timestamp="T", **SETTINGS)
