@@ -786,6 +786,46 @@ def test_truncate_rawlog_never_cuts_past_the_last_whole_record(tmp_path: Any) ->
     assert raw.read_bytes() == b"" and kept[0].read_bytes() == whole[:3]
 
 
+def test_reprocess_takes_the_last_down_set_also_of_one_ping_each() -> None:
+    """Rule (_position_pings): a position's depth comes from its last down set; with one
+    ping per set (pings=1) and the range widened from 5 m to 10 m, that is the 10 m ping
+    alone, and the 5 m one is an earlier set."""
+    from nimscore.survey.pipeline import _position_pings
+    from nimscore.survey.rawlog import LoggedPing
+
+    def ping(i: int, range_m: int) -> LoggedPing:
+        echo = np.full(500, i, np.uint8)
+        return LoggedPing(i, "t", 0, 1.0, 0.5, 0, "down", 0, range_m, echo, 0x11, 1480.0, 20)
+
+    pp, x, z = _position_pings([ping(0, 5), ping(1, 10)])
+    assert pp.down[1] == 10 and pp.down[0].tolist() == [[1] * 500]
+    assert [(e.tolist(), r) for e, r in pp.earlier_down] == [([[0] * 500], 5)]
+    assert pp.widened_from == 5 and (x, z) == (1.0, 0.5)
+
+
+def test_a_position_keeps_its_up_pings_only_when_its_depth_used_them() -> None:
+    """Rule (_Work.add_position): the up pings are kept with a position (for the
+    sediment reading's surface echo) only where the depth is up + down; where the up
+    range was refused (encoder + down) they are dropped. Down: a bed 2 m below at 10 m
+    (sample 100 of 500); up: a surface 0.5 m above (sample 50 of 500 at 5 m), or none."""
+    from nimscore.survey.depth import PositionPings
+    from nimscore.survey.pipeline import _Work
+    from nimscore.survey.plan import SurveyPlan
+
+    def pings(at: int | None, n: int = 5) -> np.ndarray:
+        echo = np.zeros((n, 500), np.uint8)
+        if at is not None:
+            echo[:, at : at + 3] = 120
+        return echo
+
+    work = _Work(SurveyPlan(positions_m=(0.0,)), 1.0, None)
+    for surface, method in ((50, "up+down"), (None, "encoder+down")):
+        pp = PositionPings(down=(pings(100), 10), up=(pings(surface), 5))
+        s = work.add_position(pp, 0.0, 0.5, "2026-01-01T00:00:00+00:00")
+        assert s.method == method
+        assert (work.pings_at[-1].up is not None) == (method == "up+down")
+
+
 # -- the survey's depth: pointing, the up range's rules, the sediment setting -----------
 
 
