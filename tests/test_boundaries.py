@@ -789,7 +789,8 @@ def test_truncate_rawlog_never_cuts_past_the_last_whole_record(tmp_path: Any) ->
 def test_reprocess_takes_the_last_down_set_also_of_one_ping_each() -> None:
     """Rule (_position_pings): a position's depth comes from its last down set; with one
     ping per set (pings=1) and the range widened from 5 m to 10 m, that is the 10 m ping
-    alone, and the 5 m one is an earlier set."""
+    alone, and the 5 m one is an earlier set; earlier consecutive pings at one setting
+    are one set."""
     from nimscore.survey.pipeline import _position_pings
     from nimscore.survey.rawlog import LoggedPing
 
@@ -801,6 +802,10 @@ def test_reprocess_takes_the_last_down_set_also_of_one_ping_each() -> None:
     assert pp.down[1] == 10 and pp.down[0].tolist() == [[1] * 500]
     assert [(e.tolist(), r) for e, r in pp.earlier_down] == [([[0] * 500], 5)]
     assert pp.widened_from == 5 and (x, z) == (1.0, 0.5)
+    # two pings a set at 5 m and 10 m before the last: two earlier sets of two
+    pp, _, _ = _position_pings([ping(0, 5), ping(1, 5), ping(2, 10), ping(3, 10), ping(4, 20)])
+    assert [(e.shape[0], r) for e, r in pp.earlier_down] == [(2, 5), (2, 10)]
+    assert pp.down[1] == 20 and pp.down[0].shape[0] == 1
 
 
 def test_a_position_keeps_its_up_pings_only_when_its_depth_used_them() -> None:
