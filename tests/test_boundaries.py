@@ -831,6 +831,24 @@ def test_a_position_keeps_its_up_pings_only_when_its_depth_used_them() -> None:
         assert (work.pings_at[-1].up is not None) == (method == "up+down")
 
 
+def test_the_scanned_swath_is_the_arcs_reach_at_mid_transect() -> None:
+    """Rule (_Work.recall_area): the swath is +/- (true depth at the middle position -
+    scan payload depth) x tan(widest scan angle). Positions 0..5 m: the middle is
+    positions[6 // 2] = 3 m, where a bed sloping 1 m a metre is 3 m deep."""
+    from nimscore.survey.pipeline import _Work
+    from nimscore.survey.plan import SurveyPlan
+
+    class Sloping:  # the one Truth method recall_area reads
+        def depth_at(self, x: float) -> float:
+            return float(x)
+
+    plan = SurveyPlan(positions_m=(0.0, 1.0, 2.0, 3.0, 4.0, 5.0))
+    (lo, hi), along = _Work(plan, 1.0, Sloping()).recall_area()  # type: ignore[arg-type]
+    widest = math.radians(max(abs(a) for a in plan.scan_angles_deg))
+    half = (3.0 - plan.scan_payload_z_m) * math.tan(widest)
+    assert (lo, hi) == pytest.approx((-half, half)) and along == (0.0, 5.0)
+
+
 # -- the survey's depth: pointing, the up range's rules, the sediment setting -----------
 
 
