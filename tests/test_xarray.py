@@ -130,13 +130,57 @@ def test_attributes_say_what_is_known(written) -> None:
 
 @pytest.mark.parametrize("name", ["scanning", "echosounder-bad-times"])
 def test_fast_path_and_records_give_the_same_dataset(sources, name: str) -> None:
+    """Rule: the Dataset of a fast-path recording (settings from its kept headers) is the
+    Dataset of the same pings as Record852 objects. `fast.records` builds the records and
+    drops the kept headers, so the fast Dataset is made first."""
     fast = read_852(sources[name])  # columns and kept headers, records not built
-    assert fast._lazy is not None
+    a = to_xarray(fast)
+    assert fast._lazy is not None  # to_xarray did not build the records
     slow = Recording852(fast.records)  # the same pings from Record852 objects
-    a, b = to_xarray(fast), to_xarray(slow)
+    b = to_xarray(slow)
     a.attrs.pop("date_created"), b.attrs.pop("date_created")
     b.attrs["record_kind"] = a.attrs["record_kind"]
     xr.testing.assert_identical(a, b)
+
+
+#: Per-ping settings that differ in every column the fast path decodes from the headers.
+VARIED = [
+    {"train_angle_deg": -30, "sector_width_deg": 90, "transducer_up": True, "step_fast": False,
+     "user_text": "abc", "sound_velocity_m_s": 1460.5},
+    {"train_angle_deg": 0, "sector_width_deg": 0, "transducer_up": False, "step_fast": True,
+     "user_text": "second line", "sound_velocity_m_s": None},
+    {"train_angle_deg": 45, "sector_width_deg": 360, "transducer_up": True, "step_fast": True,
+     "user_text": "", "sound_velocity_m_s": 1500.0},
+]  # fmt: skip
+
+
+def test_fast_path_decodes_every_setting_as_the_records_do(tmp_path) -> None:
+    """Rule: the settings the fast path reads from the kept headers (_settings_from_head)
+    are those of the records, ping by ping: train angle (3 deg a count), sector width
+    (3 deg a count), the transducer-up and step-fast bits, the header sound speed (set
+    only by bit 15) and every ping's user text. Three pings with the settings of VARIED,
+    and a fourth copied from the second with file byte 46 = 0x01: a foreign header whose
+    velocity bits are not zero but whose bit 15 says "not recorded" (NaN)."""
+    path = tmp_path / "varied.852"
+    frames = [encode_reply(np.zeros(252, np.uint8), range_m=10)] * 3
+    write_852(path, frames, settings=VARIED)
+    data = path.read_bytes()
+    foreign = bytearray(data[384:768])
+    foreign[46] = 0x01
+    path.write_bytes(data + bytes(foreign))
+    fast = read_852(path)
+    a = to_xarray(fast)
+    assert fast._lazy is not None  # a came from the kept headers
+    b = to_xarray(Recording852(fast.records))
+    a.attrs.pop("date_created"), b.attrs.pop("date_created")
+    b.attrs["record_kind"] = a.attrs["record_kind"]
+    xr.testing.assert_identical(a, b)
+    assert a.train_angle.values.tolist() == [-30, 0, 45, 0]
+    assert a.sector_width.values.tolist() == [90, 0, 360, 0]
+    assert a.transducer_up.values.tolist() == [1, 0, 1, 0]
+    assert a.step_fast.values.tolist() == [0, 1, 1, 1]
+    np.testing.assert_array_equal(a.header_sound_speed.values, [1460.5, np.nan, 1500, np.nan])
+    assert a.attrs["user_text"] == "abc; second line"  # sorted, the empty one left out
 
 
 @pytest.mark.parametrize("fmt", ["nc", "zarr"])
@@ -372,6 +416,34 @@ def test_echo_variables_are_chunked_by_4096_pings(tmp_path, fmt: str) -> None:
             assert tuple(enc["chunksizes" if fmt == "nc" else "chunks"]) == (4096, 252)
             if fmt == "nc":
                 assert enc["zlib"] is True and enc["complevel"] == 4
+
+
+def test_a_single_ping_is_chunked_and_compressed_too(tmp_path) -> None:
+    """Rule (_encoding): only a Dataset without pings or without samples has nothing to
+    chunk; one ping of 252 samples is stored in one (1, 252) chunk, zlib level 4, like
+    any other NetCDF output (h5netcdf would otherwise store it contiguous, uncompressed)."""
+    path = tmp_path / "one.852"
+    write_852(path, [encode_reply(np.ones(252, np.uint8))])
+    out = write_dataset(read_852(path).to_xarray(), tmp_path / "one.nc")
+    with _open(out) as back:
+        for name in ("backscatter_r", "echo_range"):
+            enc = back[name].encoding
+            assert tuple(enc.get("chunksizes") or ()) == (1, 252), name
+            assert enc["zlib"] is True and enc["complevel"] == 4, name
+
+
+def test_zarr_store_is_v3_whatever_zarrs_default(tmp_path, echosounder) -> None:
+    """Rule (module docstring): with zarr-python 3, write_dataset writes a Zarr v3 store
+    (a root zarr.json, no v2 .zgroup) even where zarr's configured default format is 2."""
+    zarr = pytest.importorskip("zarr")
+    if int(zarr.__version__.split(".", 1)[0]) < 3:
+        pytest.skip("zarr-python 2 writes only format 2")
+    ds = to_xarray(echosounder)
+    with zarr.config.set({"default_zarr_format": 2}):
+        store = write_dataset(ds, tmp_path / "v3.zarr")
+    assert (store / "zarr.json").is_file() and not (store / ".zgroup").exists()
+    with xr.open_zarr(store) as back:
+        np.testing.assert_array_equal(back.backscatter_r.values, echosounder.echoes)
 
 
 @pytest.mark.parametrize("fmt", ["nc", "zarr"])
