@@ -1076,3 +1076,67 @@ def test_the_fast_paths_kept_headers_are_frozen_slotted_and_by_identity(tmp_path
     assert not hasattr(lazy, "__dict__")
     twin = dataclasses.replace(lazy)  # the same kind, count and head array
     assert lazy == lazy and lazy != twin
+
+
+@pytest.mark.parametrize(
+    ("shots", "junk", "where"),
+    [
+        (3, b"X", "from byte offset 1920, after record 2"),
+        (3, b"852\x01", "from byte offset 1920, after record 2"),
+        (1, b"8X", "from byte offset 640, after record 0"),
+        (0, b"X", "from byte offset 0, before any complete record"),
+    ],
+)
+def test_one_to_seven_trailing_bytes_must_start_a_shot(
+    tmp_path: Path, shots: int, junk: bytes, where: str
+) -> None:
+    """Rule (_complete_length): 1 to 7 bytes after the last complete shot are kept only if
+    they begin some shot's bytes 0-7 (a cut, truncated on open); else the file is refused
+    untouched, the message naming the last complete record from 0. Here IGX shots of
+    640 bytes: after 3 the junk starts at byte 1920 and follows record 2. One byte
+    ("X") is the shortest tail, b"852\\x01" has no shot's nToReadIndex (0, 2 or 3)."""
+    path = tmp_path / "tail.852"
+    write_852(path, random_frames(shots), stamps(shots))
+    with path.open("ab") as f:
+        f.write(junk)
+    before = path.read_bytes()
+    with pytest.raises(FormatError, match="not the start of a shot") as info:
+        Writer852(path)
+    assert f"the last {len(junk)} bytes ({where}) are {junk!r}" in str(info.value)
+    assert path.read_bytes() == before
+
+
+def _spy_fsyncs(monkeypatch: pytest.MonkeyPatch) -> list[os.stat_result]:
+    """Record the os.stat_result of every file os.fsync is called on (still fsyncing)."""
+    synced: list[os.stat_result] = []
+    real_fsync = os.fsync
+
+    def fsync(fd: int) -> None:
+        synced.append(os.fstat(fd))
+        real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    return synced
+
+
+def test_writer_fsyncs_every_shot_by_default(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Rule (Writer852's docstring): fsync_every defaults to 1, every shot is on disk
+    once write returns: 3 shots written, 3 fsyncs of the file before close."""
+    path = tmp_path / "default.852"
+    synced = _spy_fsyncs(monkeypatch)
+    with Writer852(path) as w:
+        for frame in random_frames(3):
+            w.write(frame, timestamp=T0)
+        mine = [s for s in synced if os.path.samestat(s, os.fstat(w._file.fileno()))]
+        assert len(mine) == 3
+
+
+def test_write_852_fsyncs_once_by_default(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Rule (write_852's docstring): the default fsync_every=0 fsyncs the file once, when it
+    is complete: 4 shots, 1 fsync of the file (the folder's own fsync not counted)."""
+    path = tmp_path / "once.852"
+    synced = _spy_fsyncs(monkeypatch)
+    assert write_852(path, random_frames(4), stamps(4)) == 4
+    assert sum(os.path.samestat(s, path.stat()) for s in synced) == 1

@@ -177,9 +177,10 @@ def _complete_length(
         stream.seek(offset)
         fragment = read_up_to(stream, rest)
         if not _starts_a_shot(fragment):
+            after = f"after record {index - 1}" if index else "before any complete record"
             raise FormatError(
-                f"{name}: the last {rest} bytes (from byte offset {offset}, after record "
-                f"{index - 1}) are {fragment!r}, not the start of a shot; refusing to append"
+                f"{name}: the last {rest} bytes (from byte offset {offset}, {after}) are "
+                f"{fragment!r}, not the start of a shot; refusing to append"
             )
     return offset, index, total
 
