@@ -410,8 +410,9 @@ def test_out_of_memory_and_a_dead_worker_are_task_errors(private_cluster) -> Non
     ]
     # Only once those two are done: a task queued on the worker that dies is lost with it
     # (under load the list was, now and then: KilledWorker for it too).
-    for _ in as_completed(futures, loop=client.loop):
-        pass
+    deadline = time.monotonic() + 60.0
+    while any(f.status == "pending" for f in futures) and time.monotonic() < deadline:
+        time.sleep(0.05)
     futures.append(client.submit(os._exit, 1, pure=False))  # the worker dies, each retry
     errors = {}
     finished = as_completed(futures, with_results=True, raise_errors=False, loop=client.loop)
