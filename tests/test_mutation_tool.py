@@ -221,7 +221,8 @@ def test_merge_keeps_the_module_halves_a_run_did_not_run_each_with_its_own_run(m
     assert list(sections) == ["echo/rust", "grid/python", "grid/rust"]
     assert sections["grid/python"]["run"] == run2 and sections["echo/rust"]["run"] == run1
     report = mutants.render(sections, halves)
-    assert "* 2 runs, merged by `--merge`" in report and "* full: every module" in report
+    assert "* 2 runs, merged (`--merge`, `--combine`" in report
+    assert "* full: every module" in report
     assert "| 2 | `tools/mutants.sh --module grid --python-only` | abc |" in report
     assert "| **grid** | | **all** | **2** | **2** | **0** |" in report
     assert "`g.py:2`" not in report
@@ -242,6 +243,44 @@ def test_merge_keeps_the_module_halves_a_run_did_not_run_each_with_its_own_run(m
     saved.write_text("not json")
     with pytest.raises(SystemExit, match="not a report's sections file"):
         mutants.merged(saved, {}, halves)
+
+
+def test_combine_writes_one_report_from_runs_made_apart(mutants, tmp_path, monkeypatch):
+    """--combine runs nothing: the report of every module half the given .json files hold,
+    a later file's half replacing an earlier's."""
+    scope = mutants.load_scope()
+    halves = mutants.halves_of(scope)
+    (echo_rs, *_) = halves[("echo", "rust")]
+    grid_py = halves[("grid", "python")][0]
+    run1 = _run_record("tools/mutants.sh --module echo", "2026-01-01 00:00 UTC")
+    run2 = _run_record("tools/mutants.sh --module grid", "2026-01-02 00:00 UTC")
+    run3 = _run_record("tools/mutants.sh --module grid --python-only", "2026-01-03 00:00 UTC")
+    files = [halves[("echo", "rust")], [grid_py]]
+    a = mutants.sections_of(
+        [_result(mutants, "echo", "rust", f, 1, "killed") for f in files[0]]
+        + [_result(mutants, "grid", "python", grid_py, 2, "survived")],
+        [("echo", "rust")], run1,
+    )  # fmt: skip
+    a.update(mutants.sections_of(
+        [_result(mutants, "grid", "python", grid_py, 2, "survived")], [("grid", "python")], run2
+    ))  # fmt: skip
+    b = mutants.sections_of(
+        [_result(mutants, "grid", "python", grid_py, 2, "killed")], [("grid", "python")], run3
+    )
+    (tmp_path / "a.json").write_text(json.dumps({"sections": a}))
+    (tmp_path / "b.json").write_text(json.dumps({"sections": b}))
+    out = tmp_path / "all.md"
+    args = ["--combine", str(tmp_path / "a.json"), "--combine", str(tmp_path / "b.json")]
+    assert mutants.main([*args, "--out", str(out)]) == 0
+    report = out.read_text()
+    saved = json.loads(out.with_suffix(".json").read_text())["sections"]
+    assert sorted(saved) == ["echo/rust", "grid/python"]
+    assert saved["grid/python"]["run"] == run3 and saved["echo/rust"]["run"] == run1
+    assert "* 2 runs, merged (`--merge`, `--combine`" in report
+    assert "**partial**: not run:" in report
+    assert f"`{echo_rs}`" in report and f"`{grid_py}:2`" not in report
+    with pytest.raises(SystemExit, match="no such file"):
+        mutants.main(["--combine", str(tmp_path / "none.json"), "--out", str(out)])
 
 
 def test_a_file_left_mutated_by_a_killed_run_is_restored(mutants, tmp_path, monkeypatch):

@@ -831,7 +831,10 @@ def render(sections: dict[str, dict], halves: Iterable[tuple[str, str]]) -> str:
         if run.get("notes"):
             out.append(f"* notes: {run['notes']}")
     elif runs:
-        out.append(f"* {len(runs)} runs, merged by `--merge` (each module half from its last run):")
+        out.append(
+            f"* {len(runs)} runs, merged (`--merge`, `--combine`; each module half from its "
+            "last run):"
+        )
         out.append("")
         out.append("| run | command | commit | date | run time | module halves | notes |")
         out.append("|---:|---|---|---|---:|---|---|")
@@ -931,10 +934,17 @@ def halves_of(scope: dict[str, dict]) -> dict[tuple[str, str], list[str]]:
     }  # fmt: skip
 
 
-def merged(old_path: Path, new: dict[str, dict], halves: dict[tuple[str, str], list[str]]) -> dict:
+def merged(
+    old_path: Path,
+    new: dict[str, dict],
+    halves: dict[tuple[str, str], list[str]],
+    *,
+    prefer_new: bool = True,
+) -> dict:
     """``new`` over the sections saved at ``old_path`` (a module half run now replaces the
     saved one; the rest stay, each with its own run). A saved half the map no longer has,
-    or whose files are no longer the map's, is dropped (reported as not run)."""
+    or whose files are no longer the map's, is dropped (reported as not run).
+    ``prefer_new=False`` (``--combine``): the saved file's halves win over ``new``."""
     try:
         old = json.loads(old_path.read_text(encoding="utf-8"))["sections"]
     except FileNotFoundError:
@@ -943,7 +953,10 @@ def merged(old_path: Path, new: dict[str, dict], halves: dict[tuple[str, str], l
         raise SystemExit(f"--merge: {old_path} is not a report's sections file ({exc})") from exc
     files = {f"{m}/{t}": sorted(fs) for (m, t), fs in halves.items()}
     out = {k: v for k, v in old.items() if k in files and sorted(v["files"]) == files[k]}
-    out.update(new)
+    if prefer_new:  # the run made now replaces the saved one
+        out.update(new)
+    else:  # --combine: the file read now (old_path) replaces what earlier files gave
+        out = {**new, **out}
     return {k: out[k] for k in (f"{m}/{t}" for m, t in halves) if k in out}
 
 
@@ -1017,6 +1030,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         help="keep the modules of the last report (its .json beside it) that this run does "
         "not run, each with its own command, commit and run time",
     )  # fmt: skip
+    p.add_argument(
+        "--combine", metavar="JSON", action="append", default=[],
+        help="run nothing: write the report from these reports' .json files (repeatable; "
+        "a module half in a later file replaces one in an earlier)",
+    )  # fmt: skip
     p.add_argument("--list", action="store_true", help="list the Python mutants, run nothing")
     p.add_argument(
         "--fail-on-survivor", action="store_true",
@@ -1046,6 +1064,20 @@ def main(argv: list[str] | None = None) -> int:
     if args.since:
         py_files = [f for m in modules for f in scope[m].get("python", [])]
         only = changed_lines(git_diff(args.since, py_files))
+
+    if args.combine:
+        halves = halves_of(scope)
+        sections: dict[str, dict] = {}
+        for path in args.combine:
+            if not Path(path).is_file():
+                raise SystemExit(f"--combine: no such file {path}")
+            sections = merged(Path(path), sections, halves, prefer_new=False)
+        out = ROOT / args.out
+        out.parent.mkdir(parents=True, exist_ok=True)
+        _write_atomic(out.with_suffix(".json"), json.dumps({"sections": sections}, indent=1) + "\n")
+        _write_atomic(out, render(sections, halves))
+        say(f"report from {len(args.combine)} reports' sections: {args.out}")
+        return 0
 
     if args.list:
         for m in modules:
