@@ -964,6 +964,18 @@ def test_profiler_range_settings_follow_the_expected_ranges_from_the_transducer(
         assert s.method == "up+down" and s.depth_m == pytest.approx(7.0, abs=0.05), oz
 
 
+def test_profiler_sediment_setting_takes_the_transducers_depth(tmp_path):
+    """Rule (measure): the sediment pings' setting is sediment_setting(down range, the
+    transducer's depth: payload z - the mount's z offset). Expected 4 m puts the payload
+    at 2 m; the transducer 1 m below it (oz = -1) is at 3 m, the bed 1 m below that:
+    sediment_setting(1, 3) is 20 m (with the payload's z + 1 = 1 m for h: 10 m)."""
+    with _ScriptedHead(tmp_path, lambda x: 4.0, oz=-1.0) as head:
+        prof = head.profiler(sediment_pings=1, mount=Mount(offset_m=(0.0, 0.0, -1.0)))
+        s = prof.measure(0.0, 4.0)
+    assert s.down_m == pytest.approx(1.0, abs=0.05)
+    assert head.settings_of("sediment") == [20]
+
+
 def _gains(head, purpose):
     pairs = zip(head.log, head.records, strict=True)
     return [rec.request.settings.start_gain_db for (p, *_), rec in pairs if p == purpose]
