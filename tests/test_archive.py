@@ -257,8 +257,14 @@ def test_predicted_pings_are_those_read_852_reads(archive_dir, tmp_path: Path) -
         assert predict_pings(path) == len(read_852(path)), path.name
     cut = archive_dir["bad"][1]  # type: ignore[index]
     (tmp_path / "junk.852").write_bytes(b"852\x00" + bytes(700))
-    for path in (cut, tmp_path / "junk.852", tmp_path / "missing.852"):
-        assert predict_pings(path) == 0, path
+    # a whole 640-byte shot's sizes under another magic; and 7 bytes of a good prefix
+    shot = good[0].read_bytes()[:640]
+    (tmp_path / "other.852").write_bytes(b"853" + shot[3:])
+    (tmp_path / "seven.852").write_bytes(shot[:7])
+    assert int.from_bytes(shot[4:6], "big") == 640
+    for name in ("junk.852", "other.852", "seven.852", "missing.852"):
+        assert predict_pings(tmp_path / name) == 0, name
+    assert predict_pings(cut) == 0
 
 
 def test_a_file_that_changed_under_the_run_fails_without_a_checksum(tmp_path: Path) -> None:

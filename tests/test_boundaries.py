@@ -784,6 +784,7 @@ def test_truncate_rawlog_never_cuts_past_the_last_whole_record(tmp_path: Any) ->
     raw.write_bytes(whole[:3])
     kept = truncate_rawlog(folder, 2)
     assert raw.read_bytes() == b"" and kept[0].read_bytes() == whole[:3]
+    assert [p.name for p in kept] == ["raw.852.cut-2", "pings.csv.cut-2"]  # the next free N
 
 
 def test_reprocess_takes_the_last_down_set_also_of_one_ping_each() -> None:
