@@ -639,3 +639,26 @@ def test_a_run_on_a_client_that_is_not_the_default_one(
         with chunk_locks(str(store), region, 65536, client):
             assert lock_name(str(store), 0) in client.run_on_scheduler(held)
             assert lock_name(str(store), 0) not in other.run_on_scheduler(held)
+
+
+def test_a_region_ending_at_the_arrays_last_row_fits(tmp_path: Path) -> None:
+    """Rule (regions._array): a region may end exactly at an array's last row (stop ==
+    rows); one row further is refused, naming the rows; region_columns takes one result
+    per file of the region, no fewer."""
+    import zarr
+
+    from nimscore.archive import regions
+    from nimscore.archive.regions import Region, region_columns
+
+    store = str(tmp_path / "s.zarr")
+    zarr.open_array(os.path.join(store, "range_m"), mode="w", shape=(10,), dtype="f4")
+    regions._OPEN.pop(store, None)
+    try:
+        assert regions._array(store, "range_m", 10).shape == (10,)
+        regions._OPEN.pop(store, None)
+        with pytest.raises(RuntimeError, match="10 rows, a region needs 11"):
+            regions._array(store, "range_m", 11)
+    finally:
+        regions._OPEN.pop(store, None)
+    with pytest.raises(ValueError, match="zip"):
+        region_columns(Region(0, 0, ("a.852", "b.852"), (3, 4)), [None], False, 500)
