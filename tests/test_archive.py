@@ -662,3 +662,25 @@ def test_a_region_ending_at_the_arrays_last_row_fits(tmp_path: Path) -> None:
         regions._OPEN.pop(store, None)
     with pytest.raises(ValueError, match="zip"):
         region_columns(Region(0, 0, ("a.852", "b.852"), (3, 4)), [None], False, 500)
+
+
+def test_a_process_with_a_dask_client_counts_as_on_dask(client) -> None:
+    """Rule (regions._on_dask): a process that has a Dask client (the default one here)
+    takes the chunk locks, as a worker does (other processes may write the store); one
+    where distributed cannot be imported does not."""
+    import subprocess
+    import sys
+
+    from nimscore.archive.regions import _on_dask
+
+    assert _on_dask()
+    code = (
+        "import sys; sys.modules['distributed'] = None\n"
+        "from nimscore.archive.regions import _on_dask\n"
+        "print(_on_dask())"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+        env={**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)},
+    )  # fmt: skip
+    assert out.returncode == 0 and out.stdout.strip() == "False", out.stderr

@@ -795,9 +795,9 @@ def test_reprocess_takes_the_last_down_set_also_of_one_ping_each() -> None:
     from nimscore.survey.pipeline import _position_pings
     from nimscore.survey.rawlog import LoggedPing
 
-    def ping(i: int, range_m: int) -> LoggedPing:
+    def ping(i: int, range_m: int, purpose: str = "down", gain: int = 20) -> LoggedPing:
         echo = np.full(500, i, np.uint8)
-        return LoggedPing(i, "t", 0, 1.0, 0.5, 0, "down", 0, range_m, echo, 0x11, 1480.0, 20)
+        return LoggedPing(i, "t", 0, 1.0, 0.5, 0, purpose, 0, range_m, echo, 0x11, 1480.0, gain)
 
     pp, x, z = _position_pings([ping(0, 5), ping(1, 10)])
     assert pp.down[1] == 10 and pp.down[0].tolist() == [[1] * 500]
@@ -807,6 +807,18 @@ def test_reprocess_takes_the_last_down_set_also_of_one_ping_each() -> None:
     pp, _, _ = _position_pings([ping(0, 5), ping(1, 5), ping(2, 10), ping(3, 10), ping(4, 20)])
     assert [(e.shape[0], r) for e, r in pp.earlier_down] == [(2, 5), (2, 10)]
     assert pp.down[1] == 20 and pp.down[0].shape[0] == 1
+    # one up ping; sediment pings at 30 dB, then retaken three times at 24 dB, then one
+    # at 18 dB at another range: the last set is the 18 dB one alone ...
+    seds = [ping(10, 20, "sediment", 30)] + [ping(11 + j, 20, "sediment", 24) for j in range(3)]
+    rows = [ping(0, 10), ping(5, 5, "up"), *seds]
+    pp, _, _ = _position_pings([*rows, ping(20, 30, "sediment", 18)])
+    assert pp.up is not None and pp.up[1] == 5 and pp.up[0].shape[0] == 1
+    assert pp.sediment is not None and pp.sediment[1] == 30 and pp.sediment_gain_db == 18
+    assert pp.sediment[0].tolist() == [[20] * 500]
+    # ... and without it, the three at 24 dB (not the 30 dB one before them)
+    pp, _, _ = _position_pings(rows)
+    assert pp.sediment is not None and pp.sediment_gain_db == 24
+    assert pp.sediment[0][:, 0].tolist() == [11, 12, 13]
 
 
 def test_a_position_keeps_its_up_pings_only_when_its_depth_used_them() -> None:
