@@ -142,7 +142,7 @@ class StoredFile:
     sound_speed_source: str
     n_pings: int
     first_ping: int
-    seconds: float = 0.0
+    seconds: float
 
     @classmethod
     def of(cls, result: FileResult, first_ping: int) -> StoredFile:
