@@ -723,3 +723,23 @@ def test_which_children_the_hook_can_follow(tmp_path):
     for argv, e, want in cases:
         assert child.popen_traceable(argv, {"env": e}, {}) is want, argv
     assert child.popen_traceable("python3 -c 1", {"shell": True, "env": env}, {}) is False
+
+
+def test_the_report_shows_paths_outside_the_tree_by_name(tmp_path):
+    """A report names its command as the repository sees it: an --out or an outcomes file
+    outside the tree (a scratch folder of this machine) by its file name alone."""
+    outcomes = tmp_path / "scratch" / "grid.json"
+    outcomes.parent.mkdir()
+    outcomes.write_text(json.dumps({"outcomes": []}))
+    out = tmp_path / "scratch" / "report.md"
+    argv = ["--module", "grid", "--rust-only", f"--rust-outcomes={outcomes}", "--out", str(out)]
+    # a process of its own: main() holds the job's lock until its process ends
+    run = subprocess.run(
+        [sys.executable, str(_TOOLS / "mutants.py"), *argv], capture_output=True, text=True,
+        timeout=120,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    text = out.read_text()
+    want = "`tools/mutants.sh --module grid --rust-only --rust-outcomes=grid.json --out report.md`"
+    assert want in text and str(tmp_path) not in text
+    assert str(tmp_path) not in out.with_suffix(".json").read_text()

@@ -726,6 +726,10 @@ def run_rust(
 # --------------------------------------------------------------------------- report
 
 
+#: Options whose value is a path: one outside the tree is shown by its name alone.
+_PATH_OPTIONS = ("--out", "--rust-outcomes", "--keep-rust-outcomes", "--combine")
+
+
 def _in_tree(path: str) -> bool:
     """Whether ``path`` (relative paths are the tree's own) lies inside the repository."""
     return (ROOT / path).resolve().is_relative_to(ROOT.resolve())
@@ -1170,14 +1174,17 @@ def main(argv: list[str] | None = None) -> int:
             f"{o.get('cargo_mutants_version', '?')}, {o.get('start_time', '?')[:19]} to "
             f"{(o.get('end_time') or 'not finished')[:19]} UTC), not included in the run time"
         )
-    # The report names its command with paths as the repository sees them: an --out outside
-    # the tree (a scratch file) is the machine's, not part of how the run was made.
+    # The report names its command with paths as the repository sees them: a path outside
+    # the tree (a scratch --out, a saved outcomes file) is the machine's: its name only.
     shown = list(argv if argv is not None else sys.argv[1:])
     for i, a in enumerate(shown):
-        if a == "--out" and i + 1 < len(shown) and not _in_tree(shown[i + 1]):
-            shown[i : i + 2] = ["--out", Path(shown[i + 1]).name]
-        elif a.startswith("--out=") and not _in_tree(a[6:]):
-            shown[i] = "--out=" + Path(a[6:]).name
+        opt, eq, value = a.partition("=")
+        if opt not in _PATH_OPTIONS:
+            continue
+        if eq and not _in_tree(value):
+            shown[i] = f"{opt}={Path(value).name}"
+        elif not eq and i + 1 < len(shown) and not _in_tree(shown[i + 1]):
+            shown[i + 1] = Path(shown[i + 1]).name
     command = "tools/mutants.sh " + shlex.join(shown)
     narrowed = []
     if args.since:
