@@ -257,17 +257,24 @@ def test_the_local_cluster_refuses_another_user_and_serves_no_dashboard(
         assert not _listening(8787), "something of the archive listens on 8787"
 
 
-def test_a_tls_scheduler_is_reached_with_a_security_file(private_cluster, tmp_path: Path) -> None:
-    """``--scheduler tls://... --security FILE``: the cluster's certificate, from files."""
-    client, cluster, _ = private_cluster
-    security = cluster.security
-    (tmp_path / "ca.pem").write_text(security.tls_ca_file)
-    (tmp_path / "cert.pem").write_text(security.tls_client_cert)
-    (tmp_path / "key.pem").write_text(security.tls_client_key)
-    (tmp_path / "security.yaml").write_text(
+def security_file(folder: Path, security: object) -> Path:
+    """``folder/security.yaml`` naming the CA, certificate and key of `security` (a
+    ``distributed.Security`` holding them in memory), written beside it."""
+    (folder / "ca.pem").write_text(security.tls_ca_file)  # type: ignore[attr-defined]
+    (folder / "cert.pem").write_text(security.tls_client_cert)  # type: ignore[attr-defined]
+    (folder / "key.pem").write_text(security.tls_client_key)  # type: ignore[attr-defined]
+    path = folder / "security.yaml"
+    path.write_text(
         "distributed:\n  comm:\n    tls:\n      ca-file: ca.pem\n"
         "      client:\n        cert: cert.pem\n        key: key.pem\n"
     )
+    return path
+
+
+def test_a_tls_scheduler_is_reached_with_a_security_file(private_cluster, tmp_path: Path) -> None:
+    """``--scheduler tls://... --security FILE``: the cluster's certificate, from files."""
+    client, cluster, _ = private_cluster
+    security_file(tmp_path, cluster.security)
     n = write_file(tmp_path / "a.852", 12, seed=10)
     address = client.scheduler.address
     store = tmp_path / "s.zarr"
@@ -350,15 +357,7 @@ def test_a_security_file_with_a_plain_tcp_address_is_a_usage_error(tmp_path: Pat
 
     from nimscore.archive.cluster import load_security, probe_scheduler
 
-    temporary = Security.temporary()
-    (tmp_path / "ca.pem").write_text(temporary.tls_ca_file)
-    (tmp_path / "cert.pem").write_text(temporary.tls_client_cert)
-    (tmp_path / "key.pem").write_text(temporary.tls_client_key)
-    (tmp_path / "security.yaml").write_text(
-        "distributed:\n  comm:\n    tls:\n      ca-file: ca.pem\n"
-        "      client:\n        cert: cert.pem\n        key: key.pem\n"
-    )
-    security = load_security(tmp_path / "security.yaml")
+    security = load_security(security_file(tmp_path, Security.temporary()))
     assert security.require_encryption
     with pytest.raises(InputError, match=r"--security.*needs a tls:// address"):
         probe_scheduler("tcp://127.0.0.1:9", security)
