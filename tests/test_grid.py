@@ -548,3 +548,101 @@ def test_a_text_map_of_exactly_max_map_bytes_is_read(tmp_path, monkeypatch):
     monkeypatch.setattr(nimscore.grid, "MAX_MAP_BYTES", len(body))
     g = nimscore.OccupancyGrid.load(path, resolution_m=0.1)
     assert (g.count((1, 2, 3)), g.count((5, 6, 7))) == (4, 1)
+
+
+def test_default_max_count_saturates_at_127():
+    """Rule (OccupancyGrid, max_count default): a grid made without ``max_count``
+    saturates its counts at 127, the 852's echo ceiling (docs/mapping.md)."""
+    g = nimscore.OccupancyGrid(0.1)
+    echo = np.array([0, 0, 90, 0], np.uint8)
+    for _ in range(140):
+        g.update_beam((0.0, 0.0, 0.0), 0.0, echo, 1.0)
+    counts = g.cells()[1]
+    assert int(counts.max()) == 127
+
+
+def _three_pings():
+    pos = [(0.0, 0.0, 0.0), (0.5, 0.0, 0.0), (1.0, 0.0, 0.0)]
+    echoes = np.array([[0, 90, 0, 80, 0, 0], [0, 0, 90, 0, 0, 70], [60, 0, 0, 0, 90, 0]], np.uint8)
+    per_ping = [np.array([1]), np.array([2, 5]), np.array([0, 4])]
+    return pos, [0.0, 10.0, -10.0], echoes, per_ping
+
+
+def test_hits_tuple_of_two_is_flat_and_offsets_and_other_tuples_are_per_ping():
+    """Rule (OccupancyGrid.update_beams, hits): a tuple of exactly two arrays is
+    ``(flat, offsets)``; a tuple of any other length is one index array per ping, as a
+    list is."""
+    pos, ang, echoes, per_ping = _three_pings()
+    by_list = nimscore.OccupancyGrid(0.05)
+    by_list.update_beams(pos, ang, echoes, 1.0, hits=list(per_ping))
+    as_tuple = nimscore.OccupancyGrid(0.05)
+    as_tuple.update_beams(pos, ang, echoes, 1.0, hits=tuple(per_ping))
+    flat = np.concatenate(per_ping)
+    offsets = np.array([0, 1, 3, 5])
+    as_pair = nimscore.OccupancyGrid(0.05)
+    as_pair.update_beams(pos, ang, echoes, 1.0, hits=(flat, offsets))
+    expected = as_dict(by_list)
+    assert len(expected) > 0
+    assert as_dict(as_tuple) == expected
+    assert as_dict(as_pair) == expected
+
+
+def test_hits_with_maxima_but_no_offsets_are_read_as_per_ping_arrays():
+    """Rule (OccupancyGrid.update_beams, hits): only an object with both ``maxima`` and
+    ``offsets`` is read as a ragged batch; an iterable carrying just one of them is
+    read as one index array per ping."""
+    pos, ang, echoes, per_ping = _three_pings()
+
+    class Tagged(list):
+        maxima = np.zeros(0, np.int64)
+
+    by_list = nimscore.OccupancyGrid(0.05)
+    by_list.update_beams(pos, ang, echoes, 1.0, hits=list(per_ping))
+    tagged = nimscore.OccupancyGrid(0.05)
+    tagged.update_beams(pos, ang, echoes, 1.0, hits=Tagged(per_ping))
+    assert as_dict(tagged) == as_dict(by_list) and len(as_dict(by_list)) > 0
+
+
+def test_save_chooses_the_format_from_the_suffix_only_when_none_is_given(tmp_path):
+    """Rule (OccupancyGrid.save, format): without ``format`` a ``.txt`` path is text and
+    any other binary; an explicit ``format`` wins over the suffix."""
+    g = nimscore.OccupancyGrid(0.1)
+    g.update_beam((0.0, 0.0, 0.0), 0.0, np.array([0, 90, 0], np.uint8), 1.0)
+    g.save(tmp_path / "a.txt")
+    g.save(tmp_path / "b.nimsgrid")
+    g.save(tmp_path / "c.txt", format="binary")
+    g.save(tmp_path / "d.nimsgrid", format="text")
+    magic = nimscore.grid._MAGIC
+    assert not (tmp_path / "a.txt").read_bytes().startswith(magic)
+    assert (tmp_path / "b.nimsgrid").read_bytes().startswith(magic)
+    assert (tmp_path / "c.txt").read_bytes().startswith(magic)
+    assert not (tmp_path / "d.nimsgrid").read_bytes().startswith(magic)
+    assert as_dict(nimscore.OccupancyGrid.load(tmp_path / "c.txt")) == as_dict(g)
+
+
+def test_save_writes_in_a_private_folder_beside_the_target(tmp_path, monkeypatch):
+    """Rule (OccupancyGrid.save): the core writes in a private folder in the target's
+    own directory (so the final rename stays on one filesystem), not in the working
+    directory; a bare file name uses the working directory."""
+    import tempfile
+
+    made: list[str | None] = []
+    real = tempfile.mkdtemp
+
+    def spy(*args, **kwargs):
+        made.append(kwargs.get("dir"))
+        return real(*args, **kwargs)
+
+    g = nimscore.OccupancyGrid(0.1)
+    g.update_beam((0.0, 0.0, 0.0), 0.0, np.array([0, 90, 0], np.uint8), 1.0)
+    work = tmp_path / "work"
+    maps = tmp_path / "maps"
+    work.mkdir()
+    maps.mkdir()
+    monkeypatch.chdir(work)
+    monkeypatch.setattr(tempfile, "mkdtemp", spy)
+    g.save(maps / "g.nimsgrid")
+    g.save("here.nimsgrid")
+    monkeypatch.undo()
+    assert made == [str(maps), "."]
+    assert sorted(p.name for p in work.iterdir()) == ["here.nimsgrid"]
