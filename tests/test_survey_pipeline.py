@@ -1042,6 +1042,20 @@ def test_profiler_times_a_position_from_its_first_ping_to_its_last_reply(tmp_pat
     assert "platform moved 0.50 m during the pings at x=1.00" in caplog.text
 
 
+def test_profiler_platform_moved_warning_is_for_more_than_5_cm(tmp_path, caplog):
+    """Rule (DepthProfiler.measure): the 'platform moved' warning is for a move of more
+    than 0.05 m during a position's pings; a move of exactly 0.05 m is within it."""
+    with _ScriptedHead(tmp_path, lambda x: 4.0) as head:
+        for push, warned in ((0.05, False), (0.06, True)):
+            prof = head.profiler()
+            prof.on_ping = lambda rec, p, x, z, d=push: p == "up" and head.nims.move_to(x + d, z)
+            caplog.clear()
+            with caplog.at_level("WARNING", logger="nimscore.survey.depth"):
+                prof.measure(0.0, 4.0)
+            assert ("platform moved" in caplog.text) is warned, push
+            head.nims.move_to(0.0, 0.0)
+
+
 def test_profiler_refuses_an_empty_transect_and_lists_its_positions(tmp_path):
     """Rule (DepthProfiler): positions start_m, start_m + spacing_m, ... <= stop_m (the
     stop included); spacing_m > 0 and finite, stop_m >= start_m, pings >= 1. The
