@@ -253,8 +253,22 @@ def test_the_local_cluster_refuses_another_user_and_serves_no_dashboard(
     if http is not None:  # the scheduler's HTTP server, if any: nothing behind it
         assert http != 8787 and _http_status(http, "/health") == 404
         assert _http_status(http, "/json/identity.json") == 404
+        assert _http_status(http, "/status") == 404  # bokeh is installed: no dashboard
     if dashboard_free_before:
         assert not _listening(8787), "something of the archive listens on 8787"
+
+
+def test_the_local_cluster_serves_the_dashboard_only_when_asked() -> None:
+    """Rule (local_cluster, dashboard): with bokeh installed (the test extra has it, as
+    ``dask[complete]`` would), an address given serves Dask's dashboard there; the
+    check above sees it, so its 404 for the default cluster means something."""
+    import bokeh  # noqa: F401  (the dashboard needs it; a missing one fails here)
+
+    from nimscore.archive.cluster import local_cluster
+
+    with local_cluster(1, dashboard="127.0.0.1:0") as cluster:
+        http = cluster.scheduler.services["dashboard"].port
+        assert http != 8787 and _http_status(http, "/status") == 200
 
 
 def security_file(folder: Path, security: object) -> Path:
