@@ -616,6 +616,72 @@ def test_fork_plugin_resets_a_thread_pool_whose_worker_stayed_in_the_parent(tmp_
     assert pooled.read_text() == POOLED
 
 
+SLOTTED = """\
+from dataclasses import dataclass
+from typing import NamedTuple
+
+
+class Unit(NamedTuple):
+    name: str
+
+
+# A tuple of a class the mutant's module code makes again: patched (an equal value of
+# another class), so the fork had something to apply, as the codec's REPLY_FIELDS.
+UNITS = {"m": Unit("metre")}
+
+
+@dataclass(frozen=True, slots=True)
+class Point:
+    x: int
+
+
+def make(x):
+    return Point(x)
+"""
+
+SLOTTED_TESTS = """\
+import dataclasses
+
+import pytest
+
+from pkg.slotted import make
+
+
+def test_slotted():
+    assert not hasattr(make(1), "__dict__")
+
+
+def test_frozen():
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        make(1).x = 2
+"""
+
+
+def test_fork_plugin_judges_a_changed_class_decorator_fresh(tmp_path):
+    """A dataclass's ``slots`` or ``frozen`` makes another class, which no in-place patch
+    gives the live one: the fork cannot apply it, so a fresh interpreter judges it. It
+    was counted survived, as the live class ran the tests unchanged (the 852 codec's
+    ReplyHeader slots mutant, whose test does kill it)."""
+    slotted = _package(tmp_path, "slotted", SLOTTED, {"test_slotted.py": SLOTTED_TESTS})
+    job = _job(tmp_path, [], 3.0, 40.0)
+    line = SLOTTED.splitlines().index("@dataclass(frozen=True, slots=True)") + 1
+    job["sources"] = [
+        {
+            "source": str(slotted),
+            "fresh_cmd": [sys.executable, "-m", "pytest", "-x", "-q", "test_slotted.py"],
+            "mutants": [
+                {"line": line, "text": _mutate(SLOTTED, "slots=True", "slots=False")},
+                {"line": line, "text": _mutate(SLOTTED, "frozen=True", "frozen=False")},
+            ],
+        }
+    ]
+    base, *rest = _run_plugin(tmp_path, job, ["test_slotted.py"], timeout=200)
+    assert base["tests"] == 2
+    assert [r["outcome"] for r in rest] == ["killed", "killed"]
+    assert all(r["mode"] == "fresh (the fork could not apply it)" for r in rest), rest
+    assert slotted.read_text() == SLOTTED
+
+
 CHILD = """\
 def triple(x):
     return 3 * x

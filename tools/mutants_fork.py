@@ -200,6 +200,10 @@ def patch_module(filename: str, mutated: types.CodeType) -> int:
         elif isinstance(old, types.FunctionType) and isinstance(new, types.FunctionType):
             n += _patch_defaults(old, new)
         elif isinstance(old, type) and isinstance(new, type):
+            if _class_shape(old) != _class_shape(new):
+                # slots, a dataclass's frozen/order/eq, bases: the class itself changed,
+                # which no in-place patch can give the live class and its instances
+                raise ValueError(f"{name}: the class's shape changed; not patchable in place")
             for attr, value in list(vars(old).items()):
                 other = vars(new).get(attr)
                 if _is_data(value) and not attr.startswith("__"):
@@ -210,6 +214,17 @@ def patch_module(filename: str, mutated: types.CodeType) -> int:
                     if isinstance(other, types.FunctionType):
                         n += _patch_defaults(value, other)
     return n
+
+
+def _class_shape(cls: type) -> tuple[Any, ...]:
+    """What makes a class the class it is, beyond the values patch_module can set: its
+    attribute names (slots add member descriptors and drop ``__dict__``), its dataclass
+    parameters, its bases and its metaclass."""
+    params = getattr(cls, "__dataclass_params__", None)
+    return (
+        sorted(vars(cls)), repr(params) if params is not None else None,
+        tuple(b.__qualname__ for b in cls.__bases__), type(cls).__qualname__,
+    )  # fmt: skip
 
 
 def _patch_defaults(old: types.FunctionType, new: types.FunctionType) -> int:
