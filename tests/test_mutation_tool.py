@@ -625,8 +625,7 @@ class Unit(NamedTuple):
     name: str
 
 
-# A tuple of a class the mutant's module code makes again: patched (an equal value of
-# another class), so the fork had something to apply, as the codec's REPLY_FIELDS.
+# A table of a class the mutant's module code makes again, as the codec's REPLY_FIELDS.
 UNITS = {"m": Unit("metre")}
 
 
@@ -680,6 +679,38 @@ def test_fork_plugin_judges_a_changed_class_decorator_fresh(tmp_path):
     assert [r["outcome"] for r in rest] == ["killed", "killed"]
     assert all(r["mode"] == "fresh (the fork could not apply it)" for r in rest), rest
     assert slotted.read_text() == SLOTTED
+
+
+def test_patch_module_patches_values_and_refuses_a_class_it_cannot_change(tmp_path):
+    """patch_module on a live module: a changed constant is put in (1 value); the same
+    code again changes nothing (the NamedTuple table it makes anew is equal, not a
+    change: it was patched in before, so a slots mutant had a value to apply and ran on
+    the live, unchanged class); a changed dataclass ``slots`` raises (the fork then
+    cannot apply it, and a fresh interpreter judges it)."""
+    spec = importlib.util.spec_from_file_location("nimscore_tools_fork", _TOOLS / "mutants_fork.py")
+    assert spec is not None and spec.loader is not None
+    fork = importlib.util.module_from_spec(spec)
+    text = SLOTTED + "\nLIMIT = 1\n"
+    source = _package(tmp_path, "shaped", text, {})
+    sys.path[:0] = [str(_TOOLS), str(tmp_path)]  # the plugin imports its child hook
+    try:
+        spec.loader.exec_module(fork)
+        import pkg.shaped as live
+
+        def code(t):
+            return compile(t, str(source), "exec", dont_inherit=True)
+
+        assert fork.patch_module(str(source), code(text)) == 0
+        assert fork.patch_module(str(source), code(text.replace("LIMIT = 1", "LIMIT = 2"))) == 1
+        assert live.LIMIT == 2
+        both = text.replace("LIMIT = 1", "LIMIT = 3").replace("slots=True", "slots=False")
+        with pytest.raises(ValueError, match="Point"):
+            fork.patch_module(str(source), code(both))
+    finally:
+        sys.path.remove(str(tmp_path))
+        sys.path.remove(str(_TOOLS))
+        for name in ("pkg.shaped", "pkg"):
+            sys.modules.pop(name, None)
 
 
 CHILD = """\

@@ -149,7 +149,7 @@ def _is_data(v: Any) -> bool:
 
 
 def _same(a: Any, b: Any) -> bool:
-    if type(a) is not type(b):
+    if type(a) is not type(b) and not _remade(type(a), type(b)):
         return False
     np = sys.modules.get("numpy")
     if np is not None and isinstance(a, np.ndarray):
@@ -164,6 +164,16 @@ def _same(a: Any, b: Any) -> bool:
     if isinstance(a, dict):
         return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
     return bool(a == b)
+
+
+def _remade(a: type, b: type) -> bool:
+    """Whether ``b`` is the class ``a`` made again by the mutant's module code (a
+    NamedTuple of the module): its values are then compared, not its class's identity,
+    so an unchanged table of them is not patched in as a change."""
+    return (
+        a.__module__ == b.__module__ and a.__qualname__ == b.__qualname__
+        and issubclass(a, tuple) and issubclass(b, tuple)
+    )  # fmt: skip
 
 
 def patch_module(filename: str, mutated: types.CodeType) -> int:
