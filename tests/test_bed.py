@@ -19,11 +19,13 @@ from nimscore.semantic.bed import (
     _Echoes,
     _edge,
     _jackknife_db,
+    _mark,
     _noise_profile,
     _nonneg_line,
     _pulse_samples,
     _ratio_se_db,
     _ringdown_end,
+    _roughness,
     _tvg_alpha,
     _tvg_gain,
     _uncensor,
@@ -1618,3 +1620,34 @@ def test_noise_fit_of_one_gain_is_the_weighted_mean_there() -> None:
     quiet[456:464] = True
     prof = _noise_profile(np.full((4, 500), 6.25), _tvg_gain(500, 0.02, 0.0), quiet)
     assert prof[456:464] == pytest.approx(np.full(8, 6.25), rel=0.05)  # the gain spans 3.5 %
+
+
+def test_mark_takes_a_start_before_the_ping_as_sample_0():
+    """Rule (_mark, the quiet masks of the noise fit): a window reaching back past sample
+    0 covers the ping from sample 0 (so an echo at the head is never fitted as noise),
+    never from its end as a negative index would; a start of 0 includes sample 0."""
+    for start, stop, want in (
+        (-3, 2, [0, 1]),
+        (0, 2, [0, 1]),
+        (1, 3, [1, 2]),
+        (-2, None, [0, 1, 2, 3, 4]),
+    ):
+        mask = np.ones(5, dtype=bool)
+        _mark(mask, start, stop, False)
+        assert np.flatnonzero(~mask).tolist() == want, (start, stop)
+    mask = np.zeros(5, dtype=bool)
+    _mark(mask, -1, None, True)  # a ring-down that never ends (-1): all quiet
+    assert mask.all()
+
+
+def test_roughness_is_zero_within_one_standard_error_and_the_root_below_it():
+    """Rule (_roughness, Eq. 6.1 over the multiple): U - M at or above minus one standard
+    error is a smooth bed (x = 0), the boundary included; below it
+    x = ((1 - g) + sqrt(1 - g)) / g for g = 10^((U - M)/10), positive and growing as
+    U - M falls."""
+    assert _roughness(-0.5, 0.5) == 0.0  # exactly one standard error below: smooth
+    assert _roughness(0.3, 0.5) == 0.0 and _roughness(0.0, 0.0) == 0.0
+    below = _roughness(-0.5000001, 0.5)
+    g = 10 ** (-0.5000001 / 10)
+    assert below == pytest.approx(((1 - g) + math.sqrt(1 - g)) / g) and below > 0
+    assert _roughness(-3.0, 0.5) > _roughness(-1.0, 0.5) > below

@@ -435,6 +435,21 @@ def _noise_profile(sq: np.ndarray, gain: np.ndarray, quiet: np.ndarray) -> np.nd
     return a_fit + b_fit * gain
 
 
+def _mark(mask: np.ndarray, start: int, stop: int | None, value: bool) -> None:
+    """``mask[start:stop] = value``, a ``start`` before the ping's first sample taken as
+    0 (a window reaching back past sample 0 covers it from 0, never from the ping's end
+    as a negative index would)."""
+    mask[max(start, 0) : stop] = value
+
+
+def _roughness(u_minus_m_db: float, se_db: float) -> float:
+    """The roughness ``x`` from ``U / M`` in dB: 0, a smooth bed, when ``U - M`` is at or
+    above ``-se_db`` (within one standard error of 1, where the root is steep); else
+    ``((1 - g) + sqrt(1 - g)) / g`` for ``g = 10^((U - M) / 10)``."""
+    g = 1.0 if u_minus_m_db >= -se_db else 10 ** (u_minus_m_db / 10)
+    return 0.0 if g >= 1 else ((1 - g) + math.sqrt(1 - g)) / g
+
+
 def _nonneg_line(g: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, float]:
     """Weighted least squares ``y ~ a + b g`` with ``a, b >= 0``."""
     sw, sg, sy = float(w.sum()), float(w @ g), float(w @ y)
@@ -632,7 +647,7 @@ def bed_reflectivity(
     gain = _tvg_gain(n_s, dx, _tvg_alpha(settings))
     begin = _ringdown_end(np.median(a.astype(np.float64) ** 2, axis=0))
     quiet = np.zeros(n_s, dtype=bool)
-    quiet[max(begin, 0) :] = True
+    _mark(quiet, begin, None, True)
     ech.set_noise(_noise_profile(ech.sq, gain, quiet))
     if begin >= 0:  # the ring-down's end again, against the noise model
         begin = max(begin, _ringdown_end(np.median(ech.sq, axis=0), ech.noise_sq))
@@ -654,7 +669,7 @@ def bed_reflectivity(
     k = 0
     while b + k * period - m < n_s:
         lo_k, top_k = b + k * period - m, b + k * period + big_l + m
-        quiet[max(lo_k, 0) : top_k + _tail(d_m + k * period * dx, dx, big_l)] = False
+        _mark(quiet, lo_k, top_k + _tail(d_m + k * period * dx, dx, big_l), False)
         k += 1
     quiet[: max(b - m, 0)] &= np.arange(max(b - m, 0)) >= b // 2
     ech.set_noise(_noise_profile(ech.sq, gain, quiet))
@@ -680,13 +695,13 @@ def bed_reflectivity(
         eu = _Echoes(a_up, dx)
         begin_u = _ringdown_end(np.median(a_up.astype(np.float64) ** 2, axis=0))
         quiet_u = np.zeros(n_s, dtype=bool)
-        quiet_u[max(begin_u, 0) :] = True
+        _mark(quiet_u, begin_u, None, True)
         eu.set_noise(_noise_profile(eu.sq, gain, quiet_u))
         bu = _edge(a_up, begin_u, eu.noise_sq)
         if bu >= 0:
             tu = _tail(bu * dx, dx, big_l)
             g0, g1, g2 = bu - m, bu + big_l + m, bu + big_l + m + tu
-            quiet_u[max(g0, 0) : g2] = False
+            _mark(quiet_u, g0, g2, False)
             eu.set_noise(_noise_profile(eu.sq, gain, quiet_u))
             surf = eu.window(g0, g1, pulse=pulse_exact) + eu.window(g1, g2)
             if float(surf.mean()) > 0 and e_first > 0:
@@ -777,8 +792,7 @@ def bed_reflectivity(
     if math.isfinite(u_db) and pair == 1:
         # U / M; within one standard error of 1 it is a smooth bed (the root is steep there)
         se_g = math.sqrt(spread_u**2 + se**2) if math.isfinite(spread_u) else 0.0
-        g = 1.0 if u_db - m_db >= -se_g else 10 ** ((u_db - m_db) / 10)
-        x = 0.0 if g >= 1 else ((1 - g) + math.sqrt(1 - g)) / g
+        x = _roughness(u_db - m_db, se_g)
         out["roughness"] = x
         r_db = m_db + _db((1 + 2 * x) / (1 + x))
     out.update(r_db=r_db, r_db_lo=lo, r_db_hi=hi)
