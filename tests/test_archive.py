@@ -639,6 +639,27 @@ def test_a_run_on_a_client_that_is_not_the_default_one(
         with chunk_locks(str(store), region, 65536, client):
             assert lock_name(str(store), 0) in client.run_on_scheduler(held)
             assert lock_name(str(store), 0) not in other.run_on_scheduler(held)
+        # Rule (chunk_locks): a region's end is its last ping, ping_stop - 1: a region
+        # ending on a chunk boundary holds its own chunks' locks, not the next chunk's.
+        for start, size, chunks in ((0, 10, [0]), (10, 10, [1]), (5, 10, [0, 1])):
+            with chunk_locks(str(store), Region(start, 0, ("x",), (size,)), 10, client):
+                names = set(client.run_on_scheduler(held))
+            assert names == {lock_name(str(store), k) for k in chunks}, (start, size)
+
+
+def test_a_region_is_a_frozen_value() -> None:
+    """Rule (Region): a task's region is a frozen value: its fields cannot be changed
+    after the run planned it (a task and its retry write the same rows), and two equal
+    regions hash alike."""
+    import dataclasses
+
+    from nimscore.archive.regions import Region
+
+    region = Region(4, 2, ("a.852", "b.852"), (3, 4))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        region.ping_start = 0  # type: ignore[misc]
+    assert hash(region) == hash(Region(4, 2, ("a.852", "b.852"), (3, 4)))
+    assert (region.n_slots, region.ping_stop) == (7, 11)
 
 
 def test_a_region_ending_at_the_arrays_last_row_fits(tmp_path: Path) -> None:
