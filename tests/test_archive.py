@@ -650,7 +650,7 @@ def test_a_run_on_a_client_that_is_not_the_default_one(
 def test_a_region_is_a_frozen_value() -> None:
     """Rule (Region): a task's region is a frozen value: its fields cannot be changed
     after the run planned it (a task and its retry write the same rows), and two equal
-    regions hash alike."""
+    regions hash alike; it has one slot count per file (else an InputError)."""
     import dataclasses
 
     from nimscore.archive.regions import Region
@@ -660,6 +660,11 @@ def test_a_region_is_a_frozen_value() -> None:
         region.ping_start = 0  # type: ignore[misc]
     assert hash(region) == hash(Region(4, 2, ("a.852", "b.852"), (3, 4)))
     assert (region.n_slots, region.ping_stop) == (7, 11)
+    from nimscore.errors import InputError
+
+    with pytest.raises(InputError, match="2 slot counts for 1 files") as info:
+        Region(0, 0, ("a.852",), (3, 4))
+    assert info.value.argument == "slots"
 
 
 def test_a_region_ending_at_the_arrays_last_row_fits(tmp_path: Path) -> None:
@@ -683,6 +688,16 @@ def test_a_region_ending_at_the_arrays_last_row_fits(tmp_path: Path) -> None:
         regions._OPEN.pop(store, None)
     with pytest.raises(ValueError, match="zip"):
         region_columns(Region(0, 0, ("a.852", "b.852"), (3, 4)), [None], False, 500)
+    # Rule (write_region): a region of one slot is written (the last row here); one of
+    # none writes nothing and opens no array (its store need not have them)
+    try:
+        regions.write_region(store, Region(9, 0, ("a.852",), (1,)), {"range_m": np.ones(1)}, 10)
+        assert zarr.open_array(os.path.join(store, "range_m"), mode="r")[9] == 1.0
+        regions.write_region(str(tmp_path / "none.zarr"), Region(3, 0, ("b.852",), (0,)),
+                             {"range_m": np.ones(0)}, 10)  # fmt: skip
+        assert not (tmp_path / "none.zarr").exists()
+    finally:
+        regions._OPEN.pop(store, None)
 
 
 def test_a_process_with_a_dask_client_counts_as_on_dask(client) -> None:

@@ -326,6 +326,24 @@ def pool(tmp_path_factory):
     return out, plan, summary, drawn[0], rig.rig, maps, lines.lines
 
 
+def test_reprocess_of_two_scans_reports_each_scan_as_the_live_survey(pool, tmp_path):
+    """Rule (replay of scan pings): a scan ends when every position has logged its arc, and
+    is reported under its own number, so a reprocessed two-scan survey reports scans 1 and
+    2 with the live survey's cells after each, and the same map."""
+    from nimscore.survey.reprocess import reprocess
+
+    out, _, summary, res, _, _, _ = pool
+    again = reprocess(out, tmp_path / "R", draw=lambda folder, r: [])
+    assert [(r["scan"], r["cells"]) for r in again["scans"]] == [
+        (r["scan"], r["cells"]) for r in summary["scans"]
+    ]
+    assert [r["scan"] for r in again["scans"]] == [1, 2]
+    k1, c1 = res.grid.cells()
+    k2, c2 = OccupancyGrid.load(tmp_path / "R" / "map.nimsgrid").cells()
+    np.testing.assert_array_equal(k2, k1)
+    np.testing.assert_array_equal(c2, c1)
+
+
 def test_two_scans_keep_the_map_of_each_and_report_the_removed_cases(pool):
     """Rule (Survey, finish): each scan's report is numbered from 1 with its map's cells;
     the map after every scan but the last is kept (SurveyResult.grids: one per scan, the

@@ -49,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..io.layout852 import MAGIC, SHOT_SIZES
 from .tasks import FileFailure, FileResult, TaskSettings, open_regular, process_file
 
@@ -112,6 +113,12 @@ class Region:
     row_start: int
     paths: tuple[str, ...]
     slots: tuple[int, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.paths) != len(self.slots):
+            raise InputError(
+                "slots", f"{len(self.slots)} slot counts for {len(self.paths)} files: one each"
+            )
 
     @property
     def n_slots(self) -> int:

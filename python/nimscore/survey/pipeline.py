@@ -513,7 +513,7 @@ def finish(
     grid = work.grid
     grid.save(out / "map.nimsgrid")
     grid.save(out / "map.txt")
-    c = float(summary.get("sound_speed_m_s", 1500.0 * work.scale))
+    c = float(summary["sound_speed_m_s"])  # both callers record it (the run, reprocess)
     write_ply(out / "point_cloud.ply", points, attrs, comments=ply_comments(c))
     keys, counts = grid.cells()
     write_ply(
