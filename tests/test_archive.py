@@ -720,3 +720,23 @@ def test_a_process_with_a_dask_client_counts_as_on_dask(client) -> None:
         env={**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)},
     )  # fmt: skip
     assert out.returncode == 0 and out.stdout.strip() == "False", out.stderr
+
+
+def test_expand_paths_globs_recursively_and_keeps_names_as_given(tmp_path: Path) -> None:
+    """Rule (expand_paths): ``**`` in a pattern descends into every folder level; a
+    pattern's matches are sorted, folders left out, other non-files (a FIFO) kept for
+    the run to refuse; a plain string, bytes or Path is one file even with glob
+    characters; duplicates go, the first place kept."""
+    from nimscore.archive.run import expand_paths
+
+    for rel in ("a.852", "x/b.852", "x/y/c.852", "x/y/z/d.852"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_bytes(b"")
+    (tmp_path / "x" / "folder.852").mkdir()
+    os.mkfifo(tmp_path / "x" / "pipe.852")
+    found = expand_paths(str(tmp_path / "**" / "*.852"))
+    rel = [os.path.relpath(p, tmp_path) for p in found]
+    assert rel == ["a.852", "x/b.852", "x/pipe.852", "x/y/c.852", "x/y/z/d.852"]
+    odd = tmp_path / "c[1].852"
+    again = expand_paths([tmp_path / "a.852", os.fsencode(odd), str(tmp_path / "a.852")])
+    assert again == [str(tmp_path / "a.852"), str(odd)]
