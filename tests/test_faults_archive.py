@@ -271,6 +271,21 @@ def test_the_local_cluster_serves_the_dashboard_only_when_asked() -> None:
         assert http != 8787 and _http_status(http, "/status") == 200
 
 
+def test_the_local_cluster_has_a_worker_per_cpu_by_default(monkeypatch) -> None:
+    """Rule (process_archive, workers=None): the local cluster has one worker process per
+    CPU ``os.cpu_count()`` reports (3 here, patched), and one when it reports none."""
+    from nimscore.archive.run import _connect
+
+    for cpus, want in ((3, 3), (None, 1)):
+        monkeypatch.setattr(os, "cpu_count", lambda n=cpus: n)
+        client, to_close = _connect(None, None, None)
+        try:
+            assert len(client.scheduler_info()["workers"]) == want, cpus
+        finally:
+            for obj in to_close:
+                obj.close()
+
+
 def security_file(folder: Path, security: object) -> Path:
     """``folder/security.yaml`` naming the CA, certificate and key of `security` (a
     ``distributed.Security`` holding them in memory), written beside it."""
