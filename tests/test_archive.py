@@ -9,6 +9,7 @@ stops a real ``nimscore archive`` process with a real SIGTERM and resumes its st
 from __future__ import annotations
 
 import json
+import logging
 import os
 import shutil
 import signal
@@ -740,3 +741,20 @@ def test_expand_paths_globs_recursively_and_keeps_names_as_given(tmp_path: Path)
     odd = tmp_path / "c[1].852"
     again = expand_paths([tmp_path / "a.852", os.fsencode(odd), str(tmp_path / "a.852")])
     assert again == [str(tmp_path / "a.852"), str(odd)]
+
+
+def test_a_run_shows_its_progress_unless_told_not_to(
+    archive_dir: dict[str, object], client: object, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Rule (process_archive, progress): by default a run shows nimscore's progress (off a
+    terminal: "archive" log lines at each tenth); progress=False shows none."""
+    from nimscore.archive import process_archive
+
+    good: list[Path] = archive_dir["good"]  # type: ignore[assignment]
+    seen = []
+    for i, kwargs in enumerate(({}, {"progress": False})):
+        caplog.clear()
+        with caplog.at_level(logging.INFO, logger="nimscore"):
+            process_archive(good[:2], tmp_path / f"s{i}.zarr", client=client, **kwargs)
+        seen.append([r for r in caplog.records if r.getMessage().startswith("archive")])
+    assert len(seen[0]) > 0 and seen[1] == []

@@ -273,14 +273,20 @@ def test_the_local_cluster_serves_the_dashboard_only_when_asked() -> None:
 
 def test_the_local_cluster_has_a_worker_per_cpu_by_default(monkeypatch) -> None:
     """Rule (process_archive, workers=None): the local cluster has one worker process per
-    CPU ``os.cpu_count()`` reports (3 here, patched), and one when it reports none."""
+    CPU ``os.cpu_count()`` reports (3 here, patched), and one when it reports none; its
+    client does not become the process's default client."""
+    from distributed.client import _get_global_client
+
     from nimscore.archive.run import _connect
 
+    before = _get_global_client()
     for cpus, want in ((3, 3), (None, 1)):
         monkeypatch.setattr(os, "cpu_count", lambda n=cpus: n)
         client, to_close = _connect(None, None, None)
         try:
             assert len(client.scheduler_info()["workers"]) == want, cpus
+            # the client made here is the run's own, never the process's default one
+            assert _get_global_client() is before
         finally:
             for obj in to_close:
                 obj.close()
