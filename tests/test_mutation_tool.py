@@ -690,7 +690,7 @@ def test_patch_module_patches_values_and_refuses_a_class_it_cannot_change(tmp_pa
     spec = importlib.util.spec_from_file_location("nimscore_tools_fork", _TOOLS / "mutants_fork.py")
     assert spec is not None and spec.loader is not None
     fork = importlib.util.module_from_spec(spec)
-    text = SLOTTED + "\nLIMIT = 1\n"
+    text = SLOTTED + "\nLIMIT = 1\nFIELD = slice(1, 3)\n"
     source = _package(tmp_path, "shaped", text, {})
     sys.path[:0] = [str(_TOOLS), str(tmp_path)]  # the plugin imports its child hook
     try:
@@ -703,6 +703,9 @@ def test_patch_module_patches_values_and_refuses_a_class_it_cannot_change(tmp_pa
         assert fork.patch_module(str(source), code(text)) == 0
         assert fork.patch_module(str(source), code(text.replace("LIMIT = 1", "LIMIT = 2"))) == 1
         assert live.LIMIT == 2
+        # a slice (a record layout's field, as layout852's HUNDREDTHS) is a value too
+        assert fork.patch_module(str(source), code(text.replace("(1, 3)", "(1, 4)"))) == 2
+        assert live.FIELD == slice(1, 4)
         both = text.replace("LIMIT = 1", "LIMIT = 3").replace("slots=True", "slots=False")
         with pytest.raises(ValueError, match="Point"):
             fork.patch_module(str(source), code(both))

@@ -138,7 +138,9 @@ def plan_swap(original: str, mutated: str, filename: str) -> dict[tuple, types.C
 
 
 def _is_data(v: Any) -> bool:
-    if v is None or isinstance(v, bool | int | float | complex | str | bytes):
+    # slices and ranges too: values compared by value (a record layout's fields), which
+    # were left unpatched, so a mutant of one ran on the live layout and survived
+    if v is None or isinstance(v, bool | int | float | complex | str | bytes | slice | range):
         return True
     if isinstance(v, tuple | list | set | frozenset):
         return all(_is_data(x) for x in v)
