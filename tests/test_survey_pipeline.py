@@ -344,6 +344,25 @@ def test_reprocess_of_two_scans_reports_each_scan_as_the_live_survey(pool, tmp_p
     np.testing.assert_array_equal(c2, c1)
 
 
+def test_a_survey_shows_progress_per_position_from_1_to_all_by_default(pool):
+    """Rule (Survey.run, progress): by default (off a terminal: log lines at each tenth)
+    the depth phase and each scan count their positions done, from 1 after the first to
+    all of them after the last."""
+    import re
+
+    _, plan, _, _, _, _, lines = pool
+    n = len(plan.positions_m)
+    counts: dict[str, list[tuple[int, int]]] = {}
+    for line in lines:
+        m = re.match(r"^(depth|scan \d+) (-?\d+)/(\d+) ", line)
+        if m:
+            counts.setdefault(m.group(1), []).append((int(m.group(2)), int(m.group(3))))
+    assert sorted(counts) == ["depth", "scan 1", "scan 2"], lines
+    for label, seen in counts.items():
+        assert seen[0] == (1, n) and seen[-1] == (n, n), (label, seen)
+        assert all(a < b for (a, _), (b, _) in zip(seen, seen[1:], strict=False)), label
+
+
 def test_two_scans_keep_the_map_of_each_and_report_the_removed_cases(pool):
     """Rule (Survey, finish): each scan's report is numbered from 1 with its map's cells;
     the map after every scan but the last is kept (SurveyResult.grids: one per scan, the
