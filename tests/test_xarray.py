@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import os
 import subprocess
 import sys
 import warnings
@@ -476,3 +477,44 @@ def test_missing_h5py_is_named(monkeypatch, echosounder, tmp_path) -> None:
     with pytest.raises(MissingDependencyError) as info:
         write_dataset(to_xarray(echosounder), tmp_path / "x.nc")
     assert info.value.package == "h5py" and not (tmp_path / "x.nc").exists()
+
+
+@pytest.mark.parametrize(
+    ("missing", "blocked", "works"), [("h5netcdf", "nc", "zarr"), ("zarr", "zarr", "nc")]
+)
+def test_each_format_needs_its_own_package(
+    monkeypatch, echosounder, tmp_path, missing, blocked, works
+) -> None:
+    """Rule (write_dataset): NetCDF needs h5netcdf, Zarr needs zarr: without one, that
+    format is refused naming it, and the other format still writes."""
+    ds = to_xarray(echosounder)
+    monkeypatch.setitem(sys.modules, missing, None)
+    with pytest.raises(MissingDependencyError) as info:
+        write_dataset(ds, tmp_path / f"x.{blocked}")
+    assert info.value.package == missing and not (tmp_path / f"x.{blocked}").exists()
+    assert write_dataset(ds, tmp_path / f"y.{works}").exists()
+
+
+def test_a_failed_replace_keeps_the_previous_store(monkeypatch, echosounder, tmp_path) -> None:
+    """Rule (write_dataset, Zarr, overwrite): the previous store is moved aside, not
+    deleted, until the new one is in place; when both the new store's rename and the
+    move back fail (a filesystem refusing renames), the previous store is still on disk
+    beside the target, whole, and the error is raised."""
+    ds = to_xarray(echosounder)
+    target = tmp_path / "s.zarr"
+    write_dataset(ds, target)
+    before = sorted(p.relative_to(target) for p in target.rglob("*"))
+    real = os.replace
+
+    def refuse_onto_the_target(src, dst):
+        if os.fspath(dst) == os.fspath(target):  # the new store's rename, the move back
+            raise OSError(30, "rename refused", os.fspath(src))
+        return real(src, dst)
+
+    monkeypatch.setattr(os, "replace", refuse_onto_the_target)
+    with pytest.raises(OSError, match="rename refused"):
+        write_dataset(ds, target, overwrite=True)
+    monkeypatch.undo()
+    assert not target.exists()
+    (kept,) = [p for p in tmp_path.iterdir() if p.name != "s.zarr" and (p / "s.zarr").exists()]
+    assert sorted(p.relative_to(kept / "s.zarr") for p in (kept / "s.zarr").rglob("*")) == before
