@@ -452,6 +452,7 @@ def test_echoes_are_stored_padded_to_500_samples(archive_dir, client, tmp_path: 
         n = want["echoes"].shape[1]
         np.testing.assert_array_equal(got["echoes"][:, :n], want["echoes"])
         assert not got["echoes"][:, n:].any()
+        assert got["echoes"].shape[1] == 500  # the 852's most samples a ping, 252 padded
         np.testing.assert_array_equal(got["range_m"], want["range_m"])
 
 
@@ -758,3 +759,28 @@ def test_a_run_shows_its_progress_unless_told_not_to(
             process_archive(good[:2], tmp_path / f"s{i}.zarr", client=client, **kwargs)
         seen.append([r for r in caplog.records if r.getMessage().startswith("archive")])
     assert len(seen[0]) > 0 and seen[1] == []
+
+
+def test_a_run_with_nothing_new_reports_zero_of_everything_but_skipped(
+    archive_dir: dict[str, object], client: object, tmp_path: Path
+) -> None:
+    """Rule (process_archive's summary): a run over files the store already holds skips
+    them all, and reports 0 processed, pings, bytes, duplicates and failures."""
+    from nimscore.archive import process_archive
+
+    good: list[Path] = archive_dir["good"]  # type: ignore[assignment]
+    store = tmp_path / "again.zarr"
+    first = process_archive(good[:2], store, client=client, progress=False)
+    assert first["processed"] == 2 and first["pings"] > 0 and first["bytes"] > 0
+    again = process_archive(good[:2], store, client=client, progress=False)
+    counts = {
+        k: again[k] for k in ("skipped", "processed", "pings", "bytes", "duplicates", "failed")
+    }
+    assert counts == {
+        "skipped": 2,
+        "processed": 0,
+        "pings": 0,
+        "bytes": 0,
+        "duplicates": 0,
+        "failed": 0,
+    }
