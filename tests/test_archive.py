@@ -108,6 +108,7 @@ def read_store(path: Path) -> dict[str, dict[str, object]]:
     assert stored + meta.get("n_empty", 0) == n_pings
     assert int(np.sum(pings["file"] >= 0)) == stored
     assert np.all(pings["range_index"][pings["file"] < 0] == -1)
+    assert np.all(pings["ping_in_file"][pings["file"] < 0] == -1)  # an empty slot's fill
     return out
 
 

@@ -292,6 +292,30 @@ def test_the_local_cluster_has_a_worker_per_cpu_by_default(monkeypatch) -> None:
                 obj.close()
 
 
+def test_task_error_tells_outcomes_from_every_kind_of_failure() -> None:
+    """Rule (task_error): only a finished task's list is its outcomes; a finished task
+    that returned anything else, an errored one even with a list, Dask's
+    ``(type, exception, traceback)`` triple and a bare exception are errors; a tuple
+    that is not such a triple is a TypeError naming the task, never taken apart."""
+    from types import SimpleNamespace
+
+    from nimscore.archive.run import task_error
+
+    done, failed = (
+        SimpleNamespace(status="finished", key="t1"),
+        SimpleNamespace(status="error", key="t2"),
+    )
+    boom = MemoryError("out of memory")
+    assert task_error(done, []) is None and task_error(done, [1]) is None
+    assert isinstance(task_error(done, "x"), TypeError)
+    assert isinstance(task_error(failed, [1]), TypeError)
+    assert task_error(failed, (MemoryError, boom, None)) is boom
+    assert task_error(failed, boom) is boom
+    for odd in ((1, 2), (1, boom), (MemoryError, "not an exception", None)):
+        err = task_error(done, odd)
+        assert isinstance(err, TypeError) and "t1" in str(err), odd
+
+
 def security_file(folder: Path, security: object) -> Path:
     """``folder/security.yaml`` naming the CA, certificate and key of `security` (a
     ``distributed.Security`` holding them in memory), written beside it."""

@@ -348,6 +348,7 @@ def test_a_survey_shows_progress_per_position_from_1_to_all_by_default(pool):
     """Rule (Survey.run, progress): by default (off a terminal: log lines at each tenth)
     the depth phase and each scan count their positions done, from 1 after the first to
     all of them after the last."""
+    import itertools
     import re
 
     _, plan, _, _, _, _, lines = pool
@@ -360,7 +361,7 @@ def test_a_survey_shows_progress_per_position_from_1_to_all_by_default(pool):
     assert sorted(counts) == ["depth", "scan 1", "scan 2"], lines
     for label, seen in counts.items():
         assert seen[0] == (1, n) and seen[-1] == (n, n), (label, seen)
-        assert all(a < b for (a, _), (b, _) in zip(seen, seen[1:], strict=False)), label
+        assert all(a < b for (a, _), (b, _) in itertools.pairwise(seen)), label
 
 
 def test_two_scans_keep_the_map_of_each_and_report_the_removed_cases(pool):
