@@ -765,14 +765,20 @@ def test_a_run_shows_its_progress_unless_told_not_to(
 def test_a_run_with_nothing_new_reports_zero_of_everything_but_skipped(
     archive_dir: dict[str, object], client: object, tmp_path: Path
 ) -> None:
-    """Rule (process_archive's summary): a run over files the store already holds skips
-    them all, and reports 0 processed, pings, bytes, duplicates and failures."""
+    """Rule (process_archive's summary): a run counts only what it adds: into a store
+    holding one file, a run over it and one more reports 1 skipped, 1 processed and the
+    new file's pings alone; a run over files the store already holds skips them all and
+    reports 0 processed, pings, bytes, duplicates and failures."""
     from nimscore.archive import process_archive
 
     good: list[Path] = archive_dir["good"]  # type: ignore[assignment]
     store = tmp_path / "again.zarr"
-    first = process_archive(good[:2], store, client=client, progress=False)
-    assert first["processed"] == 2 and first["pings"] > 0 and first["bytes"] > 0
+    first = process_archive(good[:1], store, client=client, progress=False)
+    second = process_archive(good[:2], store, client=client, progress=False)
+    n_pings = {p: len(v["range_m"]) for p, v in read_store(store).items()}  # type: ignore[arg-type]
+    assert first["pings"] == n_pings[str(good[0])] and first["bytes"] > 0
+    assert (second["skipped"], second["processed"]) == (1, 1)
+    assert second["pings"] == n_pings[str(good[1])]
     again = process_archive(good[:2], store, client=client, progress=False)
     counts = {
         k: again[k] for k in ("skipped", "processed", "pings", "bytes", "duplicates", "failed")

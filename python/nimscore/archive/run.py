@@ -366,7 +366,6 @@ def _run(
     c, to_close = _connect(
         where.client, where.workers, where.scheduler, where.security, where.dashboard
     )
-    pings_before = archive.pings_stored
     archive.dask_client = c  # the chunk locks this process takes are on c's scheduler
     bar = Progress(len(todo), "archive") if progress else None
     store = os.path.abspath(archive.path)
@@ -396,7 +395,7 @@ def _run(
         n_files = sum(len(r.paths) for r, _ in ready)
         failed = sum(isinstance(o, FileFailure) for _, outs in ready for o in outs)
         summary["processed"] += stored
-        summary["pings"] = archive.pings_stored - pings_before  # each recording once
+        summary["pings"] = archive.pings_stored  # this run's: the store opened for it
         summary["failed"] += failed
         summary["duplicates"] += n_files - stored - failed
         for region, _ in ready:
