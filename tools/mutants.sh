@@ -2,7 +2,7 @@
 # The mutation job (issue 27): tools/mutants.py over the modules of tools/mutation_scope.toml,
 # report in docs/mutation.md. Options: tools/mutants.sh --help; docs/testing.md, "Mutation job".
 #
-#   tools/mutants.sh                                   # every module (about an hour on 2 cores)
+#   tools/mutants.sh                                   # every module (hours: docs/testing.md)
 #   tools/mutants.sh --module localization --python-only
 #   tools/mutants.sh --since origin/main               # only lines a diff touched
 #
