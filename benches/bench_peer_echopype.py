@@ -37,6 +37,7 @@ are in tests/test_no_bottom.py). The numbers are in docs/no-bottom.md.
 
 from __future__ import annotations
 
+import logging
 import sys
 import warnings
 
@@ -50,6 +51,7 @@ from nimscore.io import read_852
 if sys.version_info < (3, 11):  # echopype 0.11 needs Python >= 3.11
     pytest.skip("echopype needs Python >= 3.11", allow_module_level=True)
 
+_LOG_DISABLED = logging.root.manager.disable
 try:
     import echopype.mask
     import xarray as xr
@@ -58,6 +60,10 @@ except ImportError as exc:  # a failure, not a skip: the [test] extra brings ech
         f"the peer benchmark needs echopype ({exc}): pip install -e '.[test]' (or '.[compare]')",
         pytrace=False,
     )
+# importing echopype calls logging.disable(logging.WARNING) for the whole process: this
+# module is imported when the suite is collected, which hid every INFO and WARNING record
+# of every test after it from any handler but caplog's (a survey's progress lines)
+logging.disable(_LOG_DISABLED)
 
 FULL_SCALE_COUNTS = 127
 THRESHOLD_DB = 20 * np.log10(FULL_SCALE_COUNTS) - 6.0
